@@ -1,0 +1,152 @@
+"""DC motor with Coulomb + Stribeck friction (Deng et al. 2015, eqs. 1-4).
+
+    m*y'' = kf*u - B*y' - Ff(y') - f(t) - tau_ext
+    Ff(v) = l1*tanh(l2*v) + l3*(tanh(l4*v) - tanh(l5*v))
+
+Plain Python, no FMI. Integrated by classic RK4 with a fixed internal step; a
+communication interval that is not a multiple of it ends with one shorter
+sub-step, so any interval is integrated exactly on its own end point.
+"""
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, fields
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass
+class MotorParameters:
+    """True plant parameters (SI). Defaults are the paper's."""
+
+    m: float = 0.02      # load inertia, kg.m2
+    kf: float = 5.0      # torque constant, N.m/V
+    B: float = 10.0      # viscous friction, N.m.s/rad
+    l1: float = 0.1      # Coulomb friction level, N.m
+    l2: float = 700.0    # Coulomb shape, s/rad
+    l3: float = 0.06     # Stribeck level, N.m
+    l4: float = 15.0     # Stribeck shape, s/rad
+    l5: float = 1.5      # Stribeck shape, s/rad
+
+    def check(self) -> list[str]:
+        """Problems with these values, each naming the parameter and what is accepted."""
+        problems = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value):
+                problems.append(f"{f.name} = {value} is not finite")
+            elif f.name in ("m", "kf") and value <= 0.0:
+                problems.append(f"{f.name} = {value} must be > 0")
+            elif f.name != "m" and f.name != "kf" and value < 0.0:
+                problems.append(f"{f.name} = {value} must be >= 0")
+        return problems
+
+
+def friction_torque(v: float, p: MotorParameters) -> float:
+    """Ff(v) in N.m: Coulomb + Stribeck friction at velocity v [rad/s]."""
+    return p.l1 * math.tanh(p.l2 * v) + p.l3 * (math.tanh(p.l4 * v) - math.tanh(p.l5 * v))
+
+
+@dataclass
+class Disturbance:
+    """f(t) = f_const + f_amp*sin(f_omega*t + f_phase), in N.m."""
+
+    f_const: float = 0.0   # N.m
+    f_amp: float = 0.0     # N.m
+    f_omega: float = 0.0   # rad/s
+    f_phase: float = 0.0   # rad
+
+    def __call__(self, t: float) -> float:
+        if self.f_amp == 0.0:
+            return self.f_const
+        return self.f_const + self.f_amp * math.sin(self.f_omega * t + self.f_phase)
+
+
+@dataclass
+class Sensor:
+    """Position sensor: additive Gaussian noise, then encoder quantization."""
+
+    noise_std: float = 0.0        # rad, 0 = off
+    noise_seed: int = 0
+    counts_per_rev: int = 0       # encoder counts per revolution, 0 = off
+
+    def __post_init__(self):
+        self.rng = random.Random(self.noise_seed)
+
+    def read(self, theta: float) -> float:
+        if self.noise_std > 0.0:
+            theta += self.rng.gauss(0.0, self.noise_std)
+        if self.counts_per_rev > 0:
+            q = TWO_PI / self.counts_per_rev
+            theta = math.floor(theta / q + 0.5) * q
+        return theta
+
+
+class DCMotor:
+    """The plant's state and its integration over communication intervals."""
+
+    def __init__(self, params: MotorParameters | None = None, disturbance: Disturbance | None = None,
+                 sensor: Sensor | None = None, theta0: float = 0.0, omega0: float = 0.0,
+                 h_internal: float = 20e-6):
+        self.p = params or MotorParameters()
+        self.disturbance = disturbance or Disturbance()
+        self.sensor = sensor or Sensor()
+        if not (h_internal > 0.0 and math.isfinite(h_internal)):
+            raise ValueError(f"h_internal = {h_internal} must be a finite step > 0 s")
+        self.h_internal = h_internal
+        self.time = 0.0
+        self.theta = theta0
+        self.omega = omega0
+        self.theta_meas = self.sensor.read(theta0)
+
+    def acceleration(self, t: float, omega: float, u: float, tau_ext: float) -> float:
+        """y'' in rad/s2."""
+        p = self.p
+        return (p.kf * u - p.B * omega - friction_torque(omega, p)
+                - self.disturbance(t) - tau_ext) / p.m
+
+    def advance(self, t: float, dt: float, u: float, tau_ext: float = 0.0) -> None:
+        """Integrate from t to t+dt with u [V] and tau_ext [N.m] held; then read the sensor."""
+        n_full = int(dt / self.h_internal * (1.0 + 1e-12))
+        rest = dt - n_full * self.h_internal
+        if rest <= 1e-12 * dt:       # dt is a multiple of the step up to rounding
+            rest = 0.0
+        h = self.h_internal
+        for i in range(n_full):
+            self._rk4(t + i * h, h, u, tau_ext)
+        if rest > 0.0:
+            self._rk4(t + n_full * h, rest, u, tau_ext)
+        self.time = t + dt
+        self.theta_meas = self.sensor.read(self.theta)
+
+    def _rk4(self, t: float, h: float, u: float, tau_ext: float) -> None:
+        # Written out with locals: this is the hot loop of every simulation.
+        p = self.p
+        tanh = math.tanh
+        l1, l2, l3, l4, l5, B = p.l1, p.l2, p.l3, p.l4, p.l5, p.B
+        inv_m = 1.0 / p.m
+        drive = p.kf * u - tau_ext
+        dist = self.disturbance
+        half = 0.5 * h
+        f0 = dist(t)
+        fh = dist(t + half)
+        f1 = dist(t + h)
+        x, v = self.theta, self.omega
+
+        def acc(v, f):
+            return (drive - B * v - l1 * tanh(l2 * v) - l3 * (tanh(l4 * v) - tanh(l5 * v)) - f) * inv_m
+
+        k1v = acc(v, f0)
+        v2 = v + half * k1v
+        k2v = acc(v2, fh)
+        v3 = v + half * k2v
+        k3v = acc(v3, fh)
+        v4 = v + h * k3v
+        k4v = acc(v4, f1)
+        self.theta = x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        self.omega = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+
+    @property
+    def tau_friction(self) -> float:
+        return friction_torque(self.omega, self.p)
