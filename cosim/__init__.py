@@ -1,0 +1,24 @@
+"""cosim: a small fixed-step co-simulation master for FMI 2.0 / 3.0 Co-Simulation FMUs on fmpy.
+
+    system = System()
+    system.add("plant", "DCMotor.fmu", parameters={"J": 2e-3})
+    system.connect("controller.u", "plant.u")
+    result = simulate(system, stop_time=1.0, step_size=1e-3, record=["plant.theta"])
+"""
+
+__version__ = "0.1.0"
+
+from .errors import ConfigurationError, CosimError, ScenarioError
+from .fmu import Instance
+from .master import TickGrid, simulate
+from .result import Result, read_csv
+from .system import System
+
+try:  # scenario needs tomllib (Python 3.11+)
+    from .scenario import Scenario, load_scenario, run_scenario
+except ImportError:  # pragma: no cover
+    pass
+
+__all__ = ["System", "simulate", "Result", "read_csv", "load_scenario", "run_scenario",
+           "Scenario", "CosimError", "ConfigurationError", "ScenarioError", "Instance",
+           "TickGrid"]

@@ -1,0 +1,455 @@
+"""Fixed-step co-simulation master: Gauss-Seidel or Jacobi, multi-rate, on an integer tick grid.
+
+A macro step is one base step from t_k to t_{k+1}, t_k = start_time + k*step_size
+computed from the integer k. An instance with step_multiple m steps at ticks
+k % m == 0 over m*step_size; its outputs are fetched ("published") in the macro step
+where that step ends, and held in between (zero-order hold for faster consumers).
+
+Gauss-Seidel: for each instance in `order`: set its inputs from the published outputs
+(already updated in this macro step for instances earlier in the order), step, publish.
+Jacobi: set every instance's inputs from the outputs published at t_k, then step all,
+then publish all.
+"""
+
+import datetime
+import math
+import os
+import sys
+import time as _time
+import warnings
+
+import numpy as np
+
+from .errors import ConfigurationError, CosimError
+from .fmu import Instance, value_class
+from .result import Result
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+INIT_PASSES = 20      # bound on the output -> input propagation during initialization
+_CHUNK = 1000         # ticks between progress updates
+
+
+def _multiple(x, step, what):
+    """x / step as an integer, or ConfigurationError if x is not a multiple within 1e-9."""
+    ratio = x / step
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * n:
+        raise ConfigurationError(
+            f"{what} = {x!r} is not an integer multiple of step_size = {step!r} "
+            f"({ratio!r} steps); choose a step that divides it")
+    return n
+
+
+class TickGrid:
+    """Communication points on an integer grid: time(k) = start_time + k*step_size.
+
+    No float accumulates: time(n_steps) is exactly stop_time.
+    """
+
+    def __init__(self, start_time, stop_time, step_size, output_interval=None):
+        for label, x in (("start_time", start_time), ("stop_time", stop_time),
+                         ("step_size", step_size)):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise ConfigurationError(f"{label} must be a finite number, got {x!r}")
+        if step_size <= 0:
+            raise ConfigurationError(f"step_size must be > 0, got {step_size!r}")
+        if stop_time <= start_time:
+            raise ConfigurationError(
+                f"stop_time = {stop_time!r} must be greater than start_time = {start_time!r}")
+        self.start_time = float(start_time)
+        self.stop_time = float(stop_time)
+        self.step_size = float(step_size)
+        self.n_steps = _multiple(self.stop_time - self.start_time, self.step_size,
+                                 "stop_time - start_time")
+        if output_interval is None:
+            self.record_every = 1
+        else:
+            if (isinstance(output_interval, bool) or not isinstance(output_interval, (int, float))
+                    or not output_interval > 0):
+                raise ConfigurationError(f"output_interval must be > 0, got {output_interval!r}")
+            self.record_every = _multiple(float(output_interval), self.step_size, "output_interval")
+        self.output_interval = self.record_every * self.step_size
+
+    def time(self, k):
+        return self.stop_time if k == self.n_steps else self.start_time + k * self.step_size
+
+    def record_ticks(self):
+        """Ticks where values are recorded: 0, every record_every, and the last one."""
+        ticks = list(range(0, self.n_steps + 1, self.record_every))
+        if ticks[-1] != self.n_steps:
+            ticks.append(self.n_steps)
+        return ticks
+
+
+def _check_order(system, order):
+    names = list(system.instances)
+    if order is None:
+        return names
+    order = list(order)
+    missing = [n for n in names if n not in order]
+    unknown = [n for n in order if n not in system.instances]
+    dup = sorted({n for n in order if order.count(n) > 1})
+    if missing or unknown or dup:
+        raise ConfigurationError(
+            f"order must list each instance exactly once; instances are {names}"
+            + (f"; missing {missing}" if missing else "")
+            + (f"; unknown {unknown}" if unknown else "")
+            + (f"; repeated {dup}" if dup else ""))
+    return order
+
+
+class _Plan:
+    """Precomputed per-instance call lists for the macro step loop."""
+
+    def __init__(self, system, order, record, instances, grid):
+        self.instances = instances
+        inputs = {n: [] for n in order}     # connected inputs per instance (variables)
+        pubs = {n: [] for n in order}       # connected outputs + recorded variables
+        for c in system.connections:
+            s_spec, s_var = system.variable(c.src)
+            d_spec, d_var = system.variable(c.dst)
+            if s_var not in pubs[s_spec.name]:
+                pubs[s_spec.name].append(s_var)
+            inputs[d_spec.name].append(d_var)
+        for ref in record:
+            spec, var = system.variable(ref)
+            if var not in pubs[spec.name]:
+                pubs[spec.name].append(var)
+
+        in_pos, pub_pos, in_ports, pub_ports = {}, {}, {}, {}
+        for n in order:
+            inst = instances[n]
+            in_ports[n] = inst.port(inputs[n]) if inputs[n] else []
+            pub_ports[n] = inst.port(pubs[n]) if pubs[n] else []
+            for ports, vars_, pos in ((in_ports[n], inputs[n], in_pos),
+                                      (pub_ports[n], pubs[n], pub_pos)):
+                for g in ports:
+                    for j, i in enumerate(g[5]):
+                        pos[(n, vars_[i].name)] = (g[2], j)
+
+        copies = {n: ([], []) for n in order}
+        for c in system.connections:
+            si_n, si_v = c.src.split(".", 1)
+            di_n, di_v = c.dst.split(".", 1)
+            src, si = pub_pos[(si_n, si_v)]
+            dst, di = in_pos[(di_n, di_v)]
+            if c.factor == 1.0 and c.offset == 0.0:
+                copies[di_n][0].append((dst, di, src, si))
+            else:
+                copies[di_n][1].append((dst, di, src, si, c.factor, c.offset))
+
+        self.entries = []
+        for n in order:
+            inst = instances[n]
+            m = system.instances[n].step_multiple
+            setters = [(g[1], g[4]) for g in in_ports[n]]
+            getters = [(g[0], g[3]) for g in pub_ports[n]]
+            step = inst.stepper()
+            call = "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"
+            self.entries.append((inst, m, m * grid.step_size, copies[n][0], copies[n][1],
+                                 setters, getters, step, call))
+        self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
+        self.pub_arrays = [g[2] for n in order for g in pub_ports[n]]
+
+    def snapshot(self):
+        return [list(a) for a in self.pub_arrays]
+
+    def exchange(self, t):
+        """One Gauss-Seidel pass without stepping: set inputs, read outputs (initialization)."""
+        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
+            inst.time = t
+            _transfer(inst, plain, scaled, setters)
+            for fn, name in getters:
+                st = fn()
+                if st > 1:
+                    raise inst._error(name, st)
+
+
+def _transfer(inst, plain, scaled, setters):
+    for dst, di, src, si in plain:
+        dst[di] = src[si]
+    for dst, di, src, si, f, o in scaled:
+        dst[di] = src[si] * f + o
+    for fn, name in setters:
+        st = fn()
+        if st > 1:
+            raise inst._error(name, st)
+
+
+def _step_failed(inst, call, st, t):
+    inst.time = t
+    if st == 5 and inst.fmi3:
+        return inst._error(call, st, "asked to terminate the simulation")
+    return inst._error(call, st)
+
+
+def _run_gauss_seidel(entries, t0, h, k0, k1, rec):
+    for k in range(k0, k1):
+        t = t0 + k * h
+        k_next = k + 1
+        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
+            if m == 1 or k % m == 0:
+                for dst, di, src, si in plain:
+                    dst[di] = src[si]
+                for dst, di, src, si, f, o in scaled:
+                    dst[di] = src[si] * f + o
+                for fn, name in setters:
+                    st = fn()
+                    if st > 1:
+                        inst.time = t
+                        raise inst._error(name, st)
+                st = step(t, hm, 1)
+                if st > 1:
+                    raise _step_failed(inst, call, st, t)
+            if m == 1 or k_next % m == 0:
+                for fn, name in getters:
+                    st = fn()
+                    if st > 1:
+                        inst.time = t + h
+                        raise inst._error(name, st)
+        if k_next == rec.next_tick:
+            rec.take(k_next)
+
+
+def _run_jacobi(entries, t0, h, k0, k1, rec):
+    for k in range(k0, k1):
+        t = t0 + k * h
+        k_next = k + 1
+        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
+            if m == 1 or k % m == 0:
+                for dst, di, src, si in plain:
+                    dst[di] = src[si]
+                for dst, di, src, si, f, o in scaled:
+                    dst[di] = src[si] * f + o
+                for fn, name in setters:
+                    st = fn()
+                    if st > 1:
+                        inst.time = t
+                        raise inst._error(name, st)
+        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
+            if m == 1 or k % m == 0:
+                st = step(t, hm, 1)
+                if st > 1:
+                    raise _step_failed(inst, call, st, t)
+        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
+            if m == 1 or k_next % m == 0:
+                for fn, name in getters:
+                    st = fn()
+                    if st > 1:
+                        inst.time = t + h
+                        raise inst._error(name, st)
+        if k_next == rec.next_tick:
+            rec.take(k_next)
+
+
+class _Recorder:
+    """Fills a preallocated float64 table at the record ticks."""
+
+    def __init__(self, grid, sources):
+        self.grid = grid
+        self.ticks = grid.record_ticks() + [-1]  # sentinel
+        self.data = np.zeros((len(self.ticks) - 1, 1 + len(sources)))
+        self.sources = sources
+        self.rows = 0
+        self.next_tick = self.ticks[0]
+
+    def take(self, k):
+        row = self.data[self.rows]
+        row[0] = self.grid.time(k)
+        if self.sources:
+            row[1:] = [a[i] for a, i in self.sources]
+        self.rows += 1
+        self.next_tick = self.ticks[self.rows]
+
+
+class _Progress:
+    def __init__(self, enabled, total):
+        self.enabled = enabled
+        self.total = total
+        self.last = 0.0
+        self.start = _time.perf_counter()
+
+    def update(self, k, t, done=False):
+        if not self.enabled:
+            return
+        now = _time.perf_counter()
+        if not done and now - self.last < 0.2:
+            return
+        self.last = now
+        frac = k / self.total
+        width = 30
+        bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
+        eta = (now - self.start) * (1 - frac) / frac if frac > 0 else 0.0
+        sys.stderr.write(f"\rcosim [{bar}] {frac * 100:5.1f}%  t={t:.6g} s  eta {eta:5.1f} s ")
+        if done:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
+             order=None, record=(), output_interval=None, progress=None, tolerance=None,
+             log_size=20, logging_on=False, metadata=None):
+    """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
+
+    algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
+    order (default: the order they were added). record: "instance.variable" names,
+    recorded at start_time and every `output_interval` seconds (default: every step).
+    progress: None shows a bar on stderr when it is a TTY, True always, False never.
+    tolerance: passed to the FMUs' setup. log_size: FMU log messages kept per instance.
+    metadata: extra entries for Result.metadata.
+
+    Returns a Result. On failure (CosimError, KeyboardInterrupt, ...) the exception is
+    re-raised with `.result` set to the partial Result; every instance is freed.
+    """
+    system.check()
+    grid = TickGrid(start_time, stop_time, step_size, output_interval)
+    alg = str(algorithm).lower().replace("_", "-")
+    if alg not in ALGORITHMS:
+        raise ConfigurationError(f"unknown algorithm {algorithm!r}; accepted: {list(ALGORITHMS)}")
+    order = _check_order(system, order)
+    for spec in system.instances.values():
+        if grid.n_steps % spec.step_multiple:
+            raise ConfigurationError(
+                f"instance '{spec.name}': step_multiple {spec.step_multiple} does not divide "
+                f"the {grid.n_steps} base steps")
+    record = list(record)
+    for ref in record:
+        _, var = system.variable(ref)
+        if value_class(var.type) == "str":
+            raise ConfigurationError(f"record: {ref} is a String; only numbers and booleans are recorded")
+    dups = sorted({r for r in record if record.count(r) > 1})
+    if dups:
+        raise ConfigurationError(f"record: names repeated: {dups}")
+    if progress is None:
+        show = sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK
+    else:
+        show = bool(progress)
+
+    meta = _metadata(system, grid, alg, order, record)
+    meta.update(metadata or {})
+    instances = {}
+    rec = None
+    k = 0
+    wall0 = _time.perf_counter()
+    loop_time = 0.0
+    try:
+        for n in order:
+            spec = system.instances[n]
+            instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
+                                    log_size=log_size, logging_on=logging_on)
+            instances[n].instantiate()
+        plan = _Plan(system, order, record, instances, grid)
+        rec = _Recorder(grid, plan.record)
+
+        # initialization: parameters, then propagate connected outputs until stable
+        t0 = grid.start_time
+        for n in order:
+            inst = instances[n]
+            inst.setup(t0, grid.stop_time, tolerance)
+            inst.apply(system.instances[n].parameters)
+        for n in order:
+            instances[n].enter_initialization()
+        passes, converged = 0, False
+        previous = None
+        while passes < INIT_PASSES:
+            plan.exchange(t0)
+            passes += 1
+            now = plan.snapshot()
+            if now == previous:
+                converged = True
+                break
+            previous = now
+        if not converged and plan.pub_arrays:
+            warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
+                          "(algebraic loop between FMUs?)", RuntimeWarning)
+        meta["init_passes"], meta["init_converged"] = passes, converged
+        for n in order:
+            instances[n].exit_initialization()
+        plan.exchange(t0)  # so the first step sees the values after initialization
+        rec.take(0)
+
+        run = _run_gauss_seidel if alg == "gauss-seidel" else _run_jacobi
+        bar = _Progress(show, grid.n_steps)
+        loop0 = _time.perf_counter()
+        h = grid.step_size
+        while k < grid.n_steps:
+            k_end = min(k + _CHUNK, grid.n_steps)
+            run(plan.entries, t0, h, k, k_end, rec)
+            k = k_end
+            bar.update(k, grid.time(k))
+        loop_time = _time.perf_counter() - loop0
+        bar.update(k, grid.time(k), done=True)
+        for n in order:
+            instances[n].time = grid.stop_time
+            instances[n].terminate()
+        meta["completed"] = True
+    except BaseException as e:
+        if show:
+            sys.stderr.write("\n")
+        meta["completed"] = False
+        meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
+        if loop_time == 0.0:
+            loop_time = _time.perf_counter() - wall0
+        e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+        raise
+    finally:
+        for inst in instances.values():
+            inst.close()
+    return _result(rec, meta, system, record, wall0, loop_time, grid.n_steps)
+
+
+def _result(rec, meta, system, record, wall0, loop_time, steps):
+    fields = [("time", np.float64)]
+    for ref in record:
+        _, var = system.variable(ref)
+        cls = value_class(var.type)
+        fields.append((ref, {"float": np.float64, "int": np.int64, "bool": np.bool_}[cls]))
+    rows = rec.rows if rec is not None else 0
+    values = np.zeros(rows, dtype=fields)
+    if rows:
+        for j, (name, _) in enumerate(fields):
+            values[name] = rec.data[:rows, j]
+    meta["wall_time_s"] = _time.perf_counter() - wall0
+    meta["recorded_rows"] = rows
+    if meta.get("completed"):
+        meta["completed_steps"] = steps
+        meta["us_per_step"] = 1e6 * loop_time / steps if steps else None
+    else:
+        # the last recorded tick: how far the run is known to have come
+        meta["completed_steps"] = None if rows == 0 else rec.ticks[rows - 1]
+    meta.setdefault("error", None)
+    return Result(values, meta)
+
+
+def _metadata(system, grid, alg, order, record):
+    from . import __version__
+    inst = {}
+    for n in order:
+        spec = system.instances[n]
+        md = spec.model_description
+        inst[n] = {
+            "fmu": os.path.abspath(spec.fmu_path),
+            "guid": md.guid,
+            "fmi_version": md.fmiVersion,
+            "model_name": md.modelName,
+            "generation_tool": md.generationTool,
+            "parameters": dict(spec.parameters),
+            "step_multiple": spec.step_multiple,
+        }
+    return {
+        "cosim_version": __version__,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "instances": inst,
+        "connections": [{"from": c.src, "to": c.dst, "factor": c.factor, "offset": c.offset}
+                        for c in system.connections],
+        "start_time": grid.start_time,
+        "stop_time": grid.stop_time,
+        "step_size": grid.step_size,
+        "output_interval": grid.output_interval,
+        "n_steps": grid.n_steps,
+        "algorithm": alg,
+        "order": list(order),
+        "record": list(record),
+        "completed": False,
+        "error": None,
+    }
