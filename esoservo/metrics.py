@@ -48,7 +48,7 @@ def result_metrics(result) -> dict:
         raise KeyError(f"metrics need the recorded columns {missing}; recorded: {list(result.names)}")
     gain = result[GAIN] if GAIN in result.names else None
     return tracking_metrics(result.time, result[ERROR], result[INPUT], gain,
-                            result.metadata.get("wall_time", float("nan")))
+                            result.metadata.get("wall_time_s", float("nan")))
 
 
 def markdown_table(rows: dict[str, dict]) -> str:

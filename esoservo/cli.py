@@ -1,0 +1,170 @@
+"""esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
+
+    esoservo build
+    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]
+    esoservo reproduce [--out DIR] [--stop-time T]
+    esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from esoservo.build import FMU_DIR, ROOT, build_all
+
+SCENARIO_DIR = ROOT / "scenarios"
+PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
+EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
+
+
+class UsageError(Exception):
+    """Bad input from the command line: one line, no traceback."""
+
+
+def _overrides(pairs) -> dict:
+    out = {}
+    for pair in pairs or ():
+        name, sep, value = pair.partition("=")
+        if not sep or "." not in name:
+            raise UsageError(f"--set {pair!r}: expected instance.variable=value, "
+                             f"e.g. --set plant.m=0.03 or --set simulation.stop_time=5")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def run_one(scenario_path, out_dir, overrides=None, progress=None) -> dict:
+    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir."""
+    from cosim import CosimError, load_scenario, run_scenario
+    from esoservo.metrics import result_metrics
+
+    out_dir = Path(out_dir)
+    scenario = load_scenario(scenario_path, overrides or {})
+    try:
+        result = run_scenario(scenario, out_dir=out_dir, progress=progress)
+    except CosimError as err:
+        partial = getattr(err, "result", None)
+        if partial is not None and len(partial) > 1:
+            _write_metrics(partial, out_dir)
+        raise
+    return _write_metrics(result, out_dir)
+
+
+def _write_metrics(result, out_dir: Path) -> dict:
+    from esoservo.metrics import METRICS, result_metrics
+    try:
+        metrics = result_metrics(result)
+    except KeyError as missing:   # a scenario without our controller's columns
+        metrics = {"note": str(missing)}
+    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
+           "completed": bool(result.metadata.get("completed", True))}
+    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    return metrics
+
+
+def _reproduce_worker(args):
+    name, out_dir, overrides = args
+    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
+
+
+def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
+              build: bool = True) -> dict:
+    """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md."""
+    from cosim import read_csv
+    from esoservo.figures import paper_figures
+    from esoservo.metrics import markdown_table
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if build:
+        for fmu in build_all():
+            print(f"built {fmu}")
+    work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+    metrics = {}
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for name, m in pool.map(_reproduce_worker, work):
+                metrics[name] = m
+                print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
+    else:
+        for item in work:
+            name, m = _reproduce_worker(item)
+            metrics[name] = m
+            print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
+    results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
+    figures = paper_figures(results, out_dir)
+    table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
+             "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
+             "over the samples.\n\n" + markdown_table(metrics))
+    (out_dir / "metrics.md").write_text(table)
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    print(table)
+    for f in figures:
+        print(f"wrote {f}")
+    return metrics
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("build", help="build the DCMotor, ESOController and Trajectory FMUs")
+    p.add_argument("--dest", type=Path, default=FMU_DIR, help="folder for the FMUs (default: fmus/)")
+    p = sub.add_parser("run", help="one co-simulation from a scenario file")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override a parameter (or simulation.stop_time etc.); repeatable")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--no-progress", action="store_true")
+    p = sub.add_parser("reproduce", help="build, run the paper's six cases, write figures and metrics")
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
+    p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
+    p.add_argument("csv", type=Path)
+    p.add_argument("names", nargs="*", help="columns to plot (default: all)")
+    p.add_argument("-o", "--output", type=Path, default=None)
+    args = parser.parse_args(argv)
+
+    from cosim import ConfigurationError, CosimError
+    try:
+        if args.command == "build":
+            for fmu in build_all(args.dest):
+                print(f"built {fmu}")
+        elif args.command == "run":
+            if not args.scenario.is_file():
+                raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
+                                 f"{SCENARIO_DIR}")
+            out = args.out or ROOT / "out" / args.scenario.stem
+            metrics = run_one(args.scenario, out, _overrides(args.set),
+                              progress=False if args.no_progress else None)
+            print(json.dumps(metrics, indent=2))
+            print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "reproduce":
+            overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
+            reproduce(args.out, overrides, jobs=args.jobs)
+        elif args.command == "plot":
+            from cosim import read_csv
+            from esoservo.figures import plot_columns
+            if not args.csv.is_file():
+                raise UsageError(f"result file {args.csv} does not exist")
+            result = read_csv(args.csv)
+            unknown = [n for n in args.names if n not in result.names]
+            if unknown:
+                raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}")
+            path = plot_columns(result, args.names, args.output or args.csv.with_suffix(".png"),
+                                title=str(args.csv))
+            print(f"wrote {path}")
+    except (UsageError, ConfigurationError, FileNotFoundError, ValueError) as err:
+        print(f"esoservo: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except CosimError as err:
+        print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
