@@ -1,0 +1,186 @@
+"""Shared fixtures: our three FMUs built once per session, the vendor FMUs folder,
+and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
+
+Fixtures
+    fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
+                    once into a session tmp dir with native=False
+    fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
+                    every instance still alive at the end of the test is freed
+    vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
+Helpers (importable as `from conftest import ...`)
+    vendor_fmus_dir()  the folder or None;  VENDOR_ENV  the environment variable
+    Instance           one FMU instance with set/get by name and captured messages
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+from ctypes import byref
+from pathlib import Path
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import calloc, free
+
+REPO = Path(__file__).resolve().parent.parent
+MODELS = ("DCMotor", "ESOController", "Trajectory")
+VENDOR_ENV = "ESOSERVO_VENDOR_FMUS"
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+FMI2_OK, FMI2_WARNING, FMI2_DISCARD, FMI2_ERROR = 0, 1, 2, 3
+
+
+# ---- vendor FMUs -----------------------------------------------------------------------
+def vendor_fmus_dir() -> Path | None:
+    """The third-party FMUs folder: $ESOSERVO_VENDOR_FMUS, else <repo>/../shared/vendor-fmus."""
+    env = os.environ.get(VENDOR_ENV)
+    if env:
+        return Path(env) if Path(env).is_dir() else None
+    default = REPO.parent / "shared" / "vendor-fmus"
+    return default if default.is_dir() else None
+
+
+@pytest.fixture(scope="session")
+def vendor_fmus() -> Path:
+    folder = vendor_fmus_dir()
+    if folder is None:
+        env = os.environ.get(VENDOR_ENV)
+        where = (f"{VENDOR_ENV}={env} is not a folder" if env else
+                 f"neither {VENDOR_ENV} is set nor {REPO.parent / 'shared' / 'vendor-fmus'} exists")
+        pytest.skip(f"vendor FMUs not available: {where}")
+    return folder
+
+
+# ---- our FMUs ----------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    from esoservo.build import build_fmu
+    dest = tmp_path_factory.mktemp("fmus")
+    return {model: build_fmu(model, dest, native=False) for model in MODELS}
+
+
+_counter = itertools.count()
+
+
+class Instance:
+    """One Co-Simulation instance through fmpy's FMU2Slave, with every log message kept.
+
+    `messages` is a list of (status name, category, text). FMI calls that return a
+    non-OK status raise fmpy's FMICallException (its .status is the FMI status)."""
+
+    def __init__(self, path, name=None, unzipdir=None, model_description=None):
+        self.path = Path(path)
+        self.md = model_description or read_model_description(str(path))
+        self.unzipdir = unzipdir or extract(str(path))
+        self._own_unzipdir = unzipdir is None
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[str, str, str]] = []
+        self.name = name or f"{self.md.modelName}_{next(_counter)}"
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=self.name)
+        self.callbacks = self._callbacks()
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.alive = True
+        self.time = 0.0
+
+    def _callbacks(self):
+        def logger(component, instance_name, status, category, message):
+            self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
+                                  (category or b"").decode("utf-8", "replace"),
+                                  (message or b"").decode("utf-8", "replace")))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(callbacks))
+        except Exception:   # without the proxy the message is the unformatted string
+            pass
+        return callbacks
+
+    # ---- values by name ------------------------------------------------------------------
+    def set(self, **values):
+        for name, value in values.items():
+            var = self.vars[name]
+            vr = [var.valueReference]
+            if var.type == "Real":
+                self.fmu.setReal(vr, [float(value)])
+            elif var.type in ("Integer", "Enumeration"):
+                self.fmu.setInteger(vr, [int(value)])
+            elif var.type == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                self.fmu.setString(vr, [str(value)])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            var = self.vars[name]
+            vr = [var.valueReference]
+            if var.type == "Real":
+                out.append(self.fmu.getReal(vr)[0])
+            elif var.type in ("Integer", "Enumeration"):
+                out.append(self.fmu.getInteger(vr)[0])
+            elif var.type == "Boolean":
+                out.append(self.fmu.getBoolean(vr)[0])
+            else:
+                out.append(self.fmu.getString(vr)[0])
+        return out[0] if len(names) == 1 else out
+
+    def outputs(self):
+        return [v.name for v in self.md.modelVariables if v.causality == "output"]
+
+    # ---- life cycle -----------------------------------------------------------------------
+    def initialize(self, start_time=0.0, **values):
+        self.fmu.setupExperiment(startTime=start_time)
+        self.set(**values)             # parameters before initialization mode (fixed)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+        return self
+
+    def step(self, h):
+        """doStep(time, h); returns the FMI status (0 OK, 2 Discard, ...) instead of raising."""
+        try:
+            self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        except FMICallException as exc:
+            return exc.status
+        self.time += h
+        return FMI2_OK
+
+    def errors(self):
+        return [text for status, _, text in self.messages if status in ("Error", "Fatal", "Discard")]
+
+    def free(self):
+        if not self.alive:
+            return
+        self.alive = False
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+        if self._own_unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+@pytest.fixture
+def fmu_factory():
+    """open_fmu(path, name=None, unzipdir=None) -> Instance; frees what is left at teardown."""
+    opened: list[Instance] = []
+
+    def open_fmu(path, name=None, unzipdir=None):
+        instance = Instance(path, name=name, unzipdir=unzipdir)
+        opened.append(instance)
+        return instance
+
+    yield open_fmu
+    for instance in reversed(opened):
+        instance.free()
