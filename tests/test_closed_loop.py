@@ -1,0 +1,58 @@
+"""The co-simulation of Trajectory + ESOController + DCMotor is the model:
+it equals a plain Python loop over the same physics modules, step by step."""
+import numpy as np
+import pytest
+
+from controller_fmu.laws import Gains
+from cosim import load_scenario, run_scenario
+from esoservo.build import build_all
+from esoservo.cli import SCENARIO_DIR
+from esoservo.plain_loop import run_plain_loop
+from plant_fmu.motor import Disturbance
+
+HORIZON = 0.6   # s: 3000 samples, through the start-up transient
+
+
+@pytest.fixture(scope="module", autouse=True)
+def paper_fmus():
+    # the scenarios point at the project's fmus/ folder
+    return build_all()
+
+
+def cosimulate(case, law, **overrides):
+    settings = {"simulation.stop_time": str(HORIZON), **overrides}
+    return run_scenario(load_scenario(SCENARIO_DIR / f"case{case}_{law}.toml", settings),
+                        progress=False)
+
+
+def plain(case, law, delayed=False):
+    disturbance = Disturbance(f_const=1.0) if case == 1 else Disturbance(f_amp=1.0, f_omega=1.0)
+    beta = 55.0 if case == 1 else 105.0
+    return run_plain_loop(law.upper(), HORIZON, gains=Gains(beta=beta), disturbance=disturbance,
+                          delayed=delayed)
+
+
+@pytest.mark.parametrize("case,law", [(1, "pid"), (1, "dofc"), (1, "ofceso"), (2, "ofceso")])
+def test_gauss_seidel_equals_the_plain_loop(case, law):
+    co, ref = cosimulate(case, law), plain(case, law)
+    assert np.array_equal(co.time, ref["time"]) or np.allclose(co.time, ref["time"], rtol=0, atol=1e-15)
+    for column, name in (("theta_true", "plant.theta_true"), ("u", "controller.u"),
+                         ("z1", "controller.z1"), ("x1d", "reference.x1d")):
+        difference = np.max(np.abs(co[name] - ref[column]))
+        assert difference <= 1e-12, (name, difference)
+    assert np.max(np.abs(ref["z1"])) > 1e-4     # the comparison is not between zeros
+
+
+def test_jacobi_is_the_loop_with_one_sample_of_delay():
+    co = cosimulate(1, "ofceso", **{"simulation.algorithm": "jacobi"})
+    delayed, undelayed = plain(1, "ofceso", delayed=True), plain(1, "ofceso")
+    assert np.max(np.abs(co["plant.theta_true"] - delayed["theta_true"])) <= 1e-12
+    assert np.max(np.abs(co["controller.u"] - delayed["u"])) <= 1e-12
+    # and the delay is visible: Jacobi is not Gauss-Seidel
+    assert np.max(np.abs(co["plant.theta_true"] - undelayed["theta_true"])) > 1e-8
+
+
+def test_grid_ends_exactly_on_the_stop_time():
+    co = cosimulate(2, "pid")
+    assert co.time[-1] == HORIZON
+    assert len(co.time) == round(HORIZON / 2e-4) + 1
