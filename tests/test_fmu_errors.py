@@ -1,0 +1,122 @@
+"""Bad parameters, non-finite inputs and unusable communication steps give a non-OK
+status (fmi2Discard from fmi2DoStep) and an Error log message that names the variable,
+and the process lives on: the instance is freed and a new one works."""
+import math
+import re
+
+import pytest
+
+from conftest import FMI2_DISCARD, FMI2_OK
+
+TS = 2e-4
+
+BAD_PARAMETERS = [
+    ("DCMotor", {"m": 0.0}, "m"),
+    ("DCMotor", {"m": -0.02}, "m"),
+    ("DCMotor", {"B": math.nan}, "B"),
+    ("DCMotor", {"h_internal": 0.0}, "h_internal"),
+    ("ESOController", {"Ts": 0.0}, "Ts"),
+    ("ESOController", {"Ts": -2e-4}, "Ts"),
+    ("ESOController", {"alpha": math.nan}, "alpha"),
+    ("ESOController", {"m_nom": 0.0}, "m_nom"),
+    ("ESOController", {"law": 7}, "law"),
+    ("Trajectory", {"amplitude": math.nan}, "amplitude"),
+    ("Trajectory", {"shape": 7}, "shape"),
+]
+
+GOOD_STEP = {"DCMotor": TS, "ESOController": TS, "Trajectory": TS}
+
+
+def names(message: str, variable: str) -> bool:
+    return re.search(rf"(?<![\w.]){re.escape(variable)}(?![\w])", message) is not None
+
+
+def assert_fresh_instance_works(fmus, fmu_factory, model):
+    fresh = fmu_factory(fmus[model])
+    fresh.initialize()
+    assert fresh.step(GOOD_STEP[model]) == FMI2_OK, fresh.errors()
+    assert fresh.errors() == []
+    fresh.free()
+
+
+@pytest.mark.parametrize("model, values, variable", BAD_PARAMETERS,
+                         ids=[f"{m}-{next(iter(v))}={next(iter(v.values()))}" for m, v, _ in BAD_PARAMETERS])
+def test_bad_parameter_is_refused_with_its_name(fmus, fmu_factory, model, values, variable):
+    bad = fmu_factory(fmus[model])
+    bad.initialize(**values)
+    init_errors = bad.errors()
+    assert init_errors, f"{model}: no Error logged at initialization for {values}"
+    assert any(names(text, variable) for text in init_errors), init_errors
+    assert [s for s, _, t in bad.messages if t in init_errors][0] == "Error"
+
+    status = bad.step(GOOD_STEP[model])
+    assert status == FMI2_DISCARD
+    step_errors = bad.errors()[len(init_errors):]
+    assert any(names(text, variable) for text in step_errors), step_errors
+    assert bad.step(GOOD_STEP[model]) == FMI2_DISCARD        # stays refused
+    bad.free()
+    assert_fresh_instance_works(fmus, fmu_factory, model)
+
+
+@pytest.mark.parametrize("model, variable, value", [
+    ("DCMotor", "u", math.nan),
+    ("DCMotor", "tau_ext", math.inf),
+    ("ESOController", "theta_meas", math.nan),
+    ("ESOController", "x1d", -math.inf),
+    ("ESOController", "ddx1d", math.nan),
+])
+def test_non_finite_input_is_refused_with_its_name(fmus, fmu_factory, model, variable, value):
+    inst = fmu_factory(fmus[model])
+    inst.initialize()
+    assert inst.step(TS) == FMI2_OK
+    before = inst.get(*inst.outputs())
+    inst.set(**{variable: value})
+    assert inst.step(TS) == FMI2_DISCARD
+    errors = inst.errors()
+    assert errors and any(names(text, variable) for text in errors), errors
+    assert inst.get(*inst.outputs()) == before              # the refused step changed nothing
+    inst.set(**{variable: 0.0})                             # a finite input: it steps again
+    assert inst.step(TS) == FMI2_OK
+    inst.free()
+    assert_fresh_instance_works(fmus, fmu_factory, model)
+
+
+def test_non_finite_input_at_initialization_is_refused(fmus, fmu_factory):
+    c = fmu_factory(fmus["ESOController"])
+    c.initialize(theta_meas=math.nan)
+    assert any(names(t, "theta_meas") for t in c.errors()), c.messages
+    assert c.step(TS) == FMI2_DISCARD
+
+
+@pytest.mark.parametrize("h", [3e-4, 1e-4, 0.0])
+def test_controller_step_not_a_whole_number_of_samples_is_refused(fmus, fmu_factory, h):
+    c = fmu_factory(fmus["ESOController"])
+    c.initialize(Ts=TS)
+    u0 = c.get("u")
+    assert c.step(h) == FMI2_DISCARD
+    errors = c.errors()
+    assert errors and any("Ts" in t and "communication step" in t for t in errors), errors
+    assert c.get("u") == u0
+    assert c.step(2 * TS) == FMI2_OK                        # N * Ts is fine afterwards
+    assert c.step(5 * TS) == FMI2_OK
+    assert c.errors() == errors
+
+
+@pytest.mark.parametrize("model", ["DCMotor", "Trajectory"])
+def test_non_positive_communication_step_is_refused(fmus, fmu_factory, model):
+    inst = fmu_factory(fmus[model])
+    inst.initialize()
+    assert inst.step(-TS) == FMI2_DISCARD
+    assert inst.errors()
+    assert inst.step(TS) == FMI2_OK
+
+
+def test_many_failures_in_one_process(fmus, fmu_factory):
+    """Ten failed instances in a row, then a good one of each model."""
+    for i in range(10):
+        bad = fmu_factory(fmus["DCMotor"])
+        bad.initialize(m=-1.0 * i)
+        assert bad.step(TS) == FMI2_DISCARD
+        bad.free()
+    for model in fmus:
+        assert_fresh_instance_works(fmus, fmu_factory, model)
