@@ -124,7 +124,7 @@ def settable(variable):
 
 
 # --- logging --------------------------------------------------------------------------
-# fmpy's native logger proxy (it formats the variadic message) forwards to ONE global
+# fmpy's native logger proxy (it formats the variadic message) forwards to ONE static
 # Python logger, so we route FMI 2 messages by componentEnvironment to their instance.
 _log_sinks = {}
 _next_env = [1]
@@ -147,13 +147,37 @@ def _format_log(status, category, message):
 
 
 _FMI2_LOGGER = None
+_add_proxy = None
+
+
+def _own_logger_proxy():
+    """addLoggerProxy from a private copy of fmpy's logging library.
+
+    The proxy keeps one static target logger per loaded library; with our own copy,
+    other code in the process that uses fmpy's proxy neither steals nor gets our messages.
+    """
+    global _add_proxy
+    if _add_proxy is None:
+        import os
+        from fmpy.logging import logging as shared
+        try:
+            import atexit
+            folder = tempfile.mkdtemp(prefix="cosim_logging_")
+            atexit.register(shutil.rmtree, folder, True)
+            copy = os.path.join(folder, os.path.basename(shared._name))
+            shutil.copyfile(shared._name, copy)
+            fn = ctypes.cdll.LoadLibrary(copy).addLoggerProxy
+        except OSError:  # fall back to the shared proxy
+            fn = shared.addLoggerProxy
+        fn.argtypes, fn.restype = [c_void_p], None
+        _add_proxy = fn
+    return _add_proxy
 
 
 def _fmi2_callbacks(env):
     global _FMI2_LOGGER
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
     if _FMI2_LOGGER is None:
         _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_fmi2_logger)
     cb = fmi2CallbackFunctions()
@@ -161,7 +185,7 @@ def _fmi2_callbacks(env):
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
     cb.componentEnvironment = env
-    addLoggerProxy(byref(cb))  # re-points the global proxy at our logger each time
+    _own_logger_proxy()(byref(cb))  # the native proxy formats the variadic message
     return cb
 
 
@@ -171,6 +195,9 @@ class Instance:
     """One FMU instance. Use as a context manager: it always frees what it made.
 
     Instance(name, fmu_path, *, model_description=None, log_size=20, logging_on=False)
+
+    logging_on=False still asks for the FMI status categories (logStatusWarning ...
+    logStatusFatal) where the FMU declares them, so errors are explained in the log.
     """
 
     def __init__(self, name, fmu_path, *, model_description=None, log_size=20,
@@ -231,11 +258,25 @@ class Instance:
         cb = _fmi2_callbacks(self._env)
         self._keep.append(cb)
         uri = pathlib.Path(self._dir, "resources").as_uri()
+        quiet = self._quiet_categories()
         c = self._f["fmi2Instantiate"](self.name.encode(), 1, self.md.guid.encode(),
-                                       uri.encode(), byref(cb), 0, int(self.logging_on))
+                                       uri.encode(), byref(cb), 0,
+                                       int(self.logging_on or bool(quiet)))
         if not c:
             raise self._error("fmi2Instantiate", None, "returned NULL")
         self._c = self._fmu.component = c
+        if quiet:  # only the status categories, so errors reach the log without debug noise
+            cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
+            self._check("fmi2SetDebugLogging",
+                        self._f["fmi2SetDebugLogging"](c, 1, len(quiet), cats))
+
+    def _quiet_categories(self):
+        """Standard status log categories the FMU declares, when logging_on is False."""
+        if self.logging_on:
+            return []
+        names = [c.name for c in self.md.logCategories]
+        return [n for n in names if n in ("logStatusWarning", "logStatusDiscard",
+                                          "logStatusError", "logStatusFatal")]
 
     def _instantiate3(self):
         import os
@@ -251,12 +292,17 @@ class Instance:
         req = (fmi3ValueReference * 0)()
         self._keep += [lm, iu, req]
         res = os.path.join(self._dir, "resources") + os.path.sep
+        quiet = self._quiet_categories()
         c = self._f["fmi3InstantiateCoSimulation"](
             self.name.encode(), self.md.guid.encode(), res.encode(), False,
-            bool(self.logging_on), False, False, req, 0, fmi3InstanceEnvironment(), lm, iu)
+            bool(self.logging_on or quiet), False, False, req, 0, fmi3InstanceEnvironment(), lm, iu)
         if not c:
             raise self._error("fmi3InstantiateCoSimulation", None, "returned NULL")
         self._c = self._fmu.component = c
+        if quiet:
+            cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
+            self._check("fmi3SetDebugLogging",
+                        self._f["fmi3SetDebugLogging"](c, True, len(quiet), cats))
         # doStep's output arguments, allocated once
         self._ev, self._term, self._early, self._last = c_bool(), c_bool(), c_bool(), c_double()
         self._step_refs = (byref(self._ev), byref(self._term), byref(self._early),

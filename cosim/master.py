@@ -154,6 +154,15 @@ class _Plan:
     def snapshot(self):
         return [list(a) for a in self.pub_arrays]
 
+    def read_all(self, t):
+        """Fetch every published variable (initial outputs, before the first pass)."""
+        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
+            inst.time = t
+            for fn, name in getters:
+                st = fn()
+                if st > 1:
+                    raise inst._error(name, st)
+
     def exchange(self, t):
         """One Gauss-Seidel pass without stepping: set inputs, read outputs (initialization)."""
         for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
@@ -349,8 +358,9 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
             inst.apply(system.instances[n].parameters)
         for n in order:
             instances[n].enter_initialization()
+        plan.read_all(t0)
         passes, converged = 0, False
-        previous = None
+        previous = plan.snapshot()
         while passes < INIT_PASSES:
             plan.exchange(t0)
             passes += 1
