@@ -146,13 +146,15 @@ class Instance:
         self.time = start_time
         return self
 
-    def step(self, h):
-        """doStep(time, h); returns the FMI status (0 OK, 2 Discard, ...) instead of raising."""
+    def step(self, h, t=None):
+        """doStep(t, h), t defaulting to where the last step ended; returns the FMI
+        status (0 OK, 2 Discard, ...) instead of raising."""
+        t = self.time if t is None else t
         try:
-            self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+            self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except FMICallException as exc:
             return exc.status
-        self.time += h
+        self.time = t + h
         return FMI2_OK
 
     def errors(self):
