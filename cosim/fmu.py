@@ -11,7 +11,7 @@ import ctypes
 import shutil
 import tempfile
 from collections import deque
-from ctypes import byref, c_bool, c_char_p, c_double, c_float, c_int, c_uint, c_void_p
+from ctypes import byref, c_bool, c_char_p, c_double, c_float, c_int, c_size_t, c_uint, c_void_p
 from functools import partial
 
 import fmpy
@@ -417,11 +417,17 @@ class Instance:
         vr = (c_uint * n)(*[v.valueReference for v in variables])
         values = (ctype * n)()
         p = "fmi3" if self.fmi3 else "fmi2"
-        get, set_ = self._f[f"{p}Get{call}"], self._f[f"{p}Set{call}"]
-        extra = (n,) if self.fmi3 else ()  # FMI 3 also passes nValues
-        return (partial(get, self._c, vr, n, values, *extra),
-                partial(set_, self._c, vr, n, values, *extra),
-                values, f"{p}Get{call}", f"{p}Set{call}")
+        get, set_ = self._untyped(f"{p}Get{call}"), self._untyped(f"{p}Set{call}")
+        # arguments converted once: a call then costs about half of fmpy's typed call
+        args = (c_void_p(self._c), vr, c_size_t(n), values) + ((c_size_t(n),) if self.fmi3 else ())
+        return (partial(get, *args), partial(set_, *args), values,
+                f"{p}Get{call}", f"{p}Set{call}")
+
+    def _untyped(self, name):
+        """A fresh function object (not fmpy's) without argtypes, for pre-converted args."""
+        f = self._fmu.dll[name]
+        f.restype = c_int
+        return f
 
     def set(self, name, value):
         """Set one variable by name (value already of the right Python type)."""
