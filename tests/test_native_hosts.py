@@ -1,0 +1,389 @@
+"""Native (non-Python) FMI hosts run pythonfmu FMUs made loadable by
+fmu_support.native.make_native_loadable.
+
+Hosts: (a) a small C host compiled here that dlopens the FMU with RTLD_LOCAL,
+(b) Ecos' C++ command-line host `ecos` (pip ecospy; needs Debian's libtbb12),
+(c) libcosimpy (libcosim, steps FMUs on worker threads). Every host runs in a
+subprocess so that a crash shows up as a signal, not as a dead pytest.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmu_support import native
+
+MODEL_SOURCE = 'import math\nimport numpy as np\nfrom pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer\n\n\nclass NativeProbeGain(Fmi2Slave):\n    author = "esoservo tests"\n    description = "y = k*u, plus math/numpy so extension modules load"\n\n    def __init__(self, **kwargs):\n        super().__init__(**kwargs)\n        self.k = 2.0\n        self.u = 0.0\n        self.y = 0.0\n        self.mode = 0   # 0 ok, 1 do_step returns False, 2 do_step raises\n        self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Integer("mode", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Real("u", causality=Fmi2Causality.input))\n        self.register_variable(Real("y", causality=Fmi2Causality.output))\n\n    def do_step(self, current_time, step_size):\n        if self.mode == 1 and current_time > 0.25:\n            return False\n        if self.mode == 2 and current_time > 0.25:\n            raise RuntimeError("probe failure requested")\n        self.y = float(np.multiply(self.k, self.u)) * math.cos(0.0)\n        return True\n'
+
+HOST_SOURCE = '/* Minimal native FMI 2.0 co-simulation host for tests/test_native_*.py.\n * usage: native_host <unzipped fmu dir> <modelIdentifier> <guid> <k> <mode> <steps> [thread]\n * dlopens binaries/linux64/<id>.so with RTLD_NOW | RTLD_LOCAL (like libcosim and\n * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints\n * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,\n * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"\n * every call after loading runs on a second thread. */\n#include <dlfcn.h>\n#include <pthread.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n#include <string.h>\n\ntypedef void *fmi2Component;\ntypedef unsigned int fmi2ValueReference;\ntypedef int fmi2Status;\ntypedef struct {\n    void (*logger)(void *, const char *, fmi2Status, const char *, const char *, ...);\n    void *(*allocateMemory)(size_t, size_t);\n    void (*freeMemory)(void *);\n    void (*stepFinished)(void *, fmi2Status);\n    void *componentEnvironment;\n} fmi2CallbackFunctions;\n\nstatic void logger(void *env, const char *name, fmi2Status s, const char *cat, const char *msg, ...)\n{\n    va_list ap; va_start(ap, msg);\n    fprintf(stdout, "log [%s] status=%d: ", cat ? cat : "", s);\n    vfprintf(stdout, msg, ap);\n    fputc(\'\\n\', stdout);\n    va_end(ap);\n}\n\nstatic const char **g_argv;\nstatic int g_rc;\n\n#define SYM(T, n) T *n = (T *)dlsym(lib, #n); if (!n) { printf("missing %s\\n", #n); g_rc = 2; return NULL; }\n#define CHECK(call, name) do { fmi2Status st_ = (call); if (st_ != 0) { printf("status %s %d\\n", name, st_); g_rc = 3; goto done; } } while (0)\n\nstatic void *run(void *lib)\n{\n    const char *dir = g_argv[1], *guid = g_argv[3];\n    double k = atof(g_argv[4]);\n    int mode = atoi(g_argv[5]), steps = atoi(g_argv[6]);\n    typedef fmi2Component fmi2Instantiate_t(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int, int);\n    SYM(fmi2Instantiate_t, fmi2Instantiate)\n    typedef fmi2Status fmi2SetupExperiment_t(fmi2Component, int, double, double, int, double);\n    SYM(fmi2SetupExperiment_t, fmi2SetupExperiment)\n    typedef fmi2Status fmi2EnterInitializationMode_t(fmi2Component);\n    SYM(fmi2EnterInitializationMode_t, fmi2EnterInitializationMode)\n    typedef fmi2Status fmi2ExitInitializationMode_t(fmi2Component);\n    SYM(fmi2ExitInitializationMode_t, fmi2ExitInitializationMode)\n    typedef fmi2Status fmi2SetReal_t(fmi2Component, const fmi2ValueReference *, size_t, const double *);\n    SYM(fmi2SetReal_t, fmi2SetReal)\n    typedef fmi2Status fmi2GetReal_t(fmi2Component, const fmi2ValueReference *, size_t, double *);\n    SYM(fmi2GetReal_t, fmi2GetReal)\n    typedef fmi2Status fmi2SetInteger_t(fmi2Component, const fmi2ValueReference *, size_t, const int *);\n    SYM(fmi2SetInteger_t, fmi2SetInteger)\n    typedef fmi2Status fmi2DoStep_t(fmi2Component, double, double, int);\n    SYM(fmi2DoStep_t, fmi2DoStep)\n    typedef fmi2Status fmi2Terminate_t(fmi2Component);\n    SYM(fmi2Terminate_t, fmi2Terminate)\n    typedef void fmi2FreeInstance_t(fmi2Component);\n    SYM(fmi2FreeInstance_t, fmi2FreeInstance)\n\n    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};\n    char uri[4096];\n    snprintf(uri, sizeof uri, "file://%s/resources", dir);\n    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);\n    if (!c) { printf("instantiate failed\\n"); g_rc = 2; return NULL; }\n    /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */\n    fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;\n    double t = 0.0, dt = 0.1, u, y;\n    CHECK(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");\n    CHECK(fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode");\n    CHECK(fmi2SetReal(c, &vk, 1, &k), "fmi2SetReal");\n    CHECK(fmi2SetInteger(c, &vmode, 1, &mode), "fmi2SetInteger");\n    CHECK(fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode");\n    for (int i = 0; i < steps; i++) {\n        u = 1.0 + i;\n        CHECK(fmi2SetReal(c, &vu, 1, &u), "fmi2SetReal");\n        CHECK(fmi2DoStep(c, t, dt, 1), "fmi2DoStep");\n        t += dt;\n        CHECK(fmi2GetReal(c, &vy, 1, &y), "fmi2GetReal");\n        printf("t=%.3f y=%.6f\\n", t, y);\n    }\n    CHECK(fmi2Terminate(c), "fmi2Terminate");\ndone:\n    if (g_rc == 3) {\n        /* after an error a host may only free the instance (FMI 2.0 state machine) */\n        if (!getenv("NATIVE_HOST_LEAK_ON_ERROR")) fmi2FreeInstance(c);\n    } else {\n        fmi2FreeInstance(c);\n    }\n    return NULL;\n}\n\nint main(int argc, const char **argv)\n{\n    if (argc < 7) { fprintf(stderr, "usage: %s dir id guid k mode steps [thread]\\n", argv[0]); return 64; }\n    g_argv = argv;\n    char path[4096];\n    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);\n    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);\n    if (!lib) { printf("dlopen failed: %s\\n", dlerror()); return 2; }\n    if (argc > 7 && strcmp(argv[7], "thread") == 0) {\n        pthread_t th;\n        pthread_create(&th, NULL, run, lib);\n        pthread_join(th, NULL);\n    } else {\n        run(lib);\n    }\n    fflush(stdout);\n    if (!getenv("NATIVE_HOST_NO_DLCLOSE")) dlclose(lib);\n    printf("exit %d\\n", g_rc);\n    return g_rc;\n}\n'
+
+TIMEOUT = 60
+
+
+def _tools_or_skip():
+    if not (native.find_tool("gcc") or native.find_tool("cc")):
+        pytest.skip("no C compiler (gcc) on this machine")
+    if not native.find_tool("patchelf"):
+        pytest.skip("patchelf not installed (pip install patchelf)")
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    _tools_or_skip()
+    from pythonfmu import FmuBuilder
+    d = tmp_path_factory.mktemp("native")
+    script = d / "native_probe_gain.py"
+    script.write_text(MODEL_SOURCE)
+    raw = Path(FmuBuilder.build_FMU(script, dest=d / "raw"))
+    sys.modules.pop("native_probe_gain", None)
+    fmu = d / "NativeProbeGain.fmu"
+    shutil.copy(raw, fmu)
+    native.make_native_loadable(fmu)
+    unpacked = d / "unpacked"
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(unpacked)
+    guid = _guid(unpacked / "modelDescription.xml")
+    return {"dir": d, "raw": raw, "fmu": fmu, "unpacked": unpacked, "guid": guid}
+
+
+def _guid(md: Path) -> str:
+    from xml.etree import ElementTree
+    return ElementTree.parse(md).getroot().get("guid")
+
+
+@pytest.fixture(scope="module")
+def c_host(work):
+    src = work["dir"] / "native_host.c"
+    src.write_text(HOST_SOURCE)
+    exe = work["dir"] / "native_host"
+    cc = native.find_tool("gcc") or native.find_tool("cc")
+    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(src), "-ldl", "-lpthread"], check=True)
+    return exe
+
+
+def _clean_env():
+    env = dict(os.environ)
+    for k in ("PYTHONHOME", "PYTHONPATH", "PYTHONFMU_NATIVE_VERBOSE"):
+        env.pop(k, None)
+    return env
+
+
+def _run(cmd, cwd=None, env=None):
+    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env or _clean_env(),
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    assert r.returncode >= 0, (f"host killed by {signal.Signals(-r.returncode).name}\n"
+                               f"stdout:\n{r.stdout}\nstderr:\n{r.stderr}")
+    return r
+
+
+def _ys(out: str) -> list[float]:
+    return [float(line.split("y=")[1]) for line in out.splitlines() if line.startswith("t=")]
+
+
+# ---------------------------------------------------------------- the post-processing
+
+def test_binary_needs_shim_and_libpython(work):
+    info = native.native_info(work["fmu"])
+    shim = native.shim_name(info["model_identifier"])
+    facts = native.python_facts()
+    assert shim in info["needed"] and facts.libpython_soname in info["needed"]
+    assert info["runpath"].split(":")[0] == "$ORIGIN"
+    assert str(Path(facts.libpython_path).parent) in info["runpath"].split(":")
+    assert f"binaries/linux64/{shim}" in info["files"]
+
+
+def test_idempotent_and_windows_untouched(work, tmp_path):
+    again = tmp_path / "again.fmu"
+    shutil.copy(work["fmu"], again)
+    native.make_native_loadable(again)
+    assert hashlib.sha256(again.read_bytes()).digest() == hashlib.sha256(work["fmu"].read_bytes()).digest()
+    with zipfile.ZipFile(work["raw"]) as a, zipfile.ZipFile(work["fmu"]) as b:
+        assert a.read("binaries/win64/NativeProbeGain.dll") == b.read("binaries/win64/NativeProbeGain.dll")
+        untouched = [n for n in a.namelist() if n != "binaries/linux64/NativeProbeGain.so"]
+        assert all(a.read(n) == b.read(n) for n in untouched)
+    assert native.native_info(again)["needed"].count(native.shim_name("NativeProbeGain")) == 1
+
+
+def test_missing_tools_raise_clear_error(work, tmp_path):
+    copy = tmp_path / "x.fmu"
+    shutil.copy(work["raw"], copy)
+    orig = native.find_tool
+    try:
+        native.find_tool = lambda name: None
+        with pytest.raises(native.NativeToolMissing, match="patchelf"):
+            native.make_native_loadable(copy, cc=orig("gcc") or orig("cc"))
+        with pytest.raises(native.NativeToolMissing, match="gcc"):
+            os.environ.pop("CC", None)
+            native.make_native_loadable(copy)
+    finally:
+        native.find_tool = orig
+
+
+# ---------------------------------------------------------------- (a) C host, RTLD_LOCAL
+
+def _c(c_host, work, k, mode, steps, *extra, env=None):
+    return _run([c_host, work["unpacked"], "NativeProbeGain", work["guid"], k, mode, steps, *extra], env=env)
+
+
+def test_c_host_rtld_local_worker_thread(c_host, work):
+    r = _c(c_host, work, 3, 0, 4, "thread")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]      # y = k*u, u = 1 + step
+
+
+@pytest.mark.xfail(reason="known: calls from the host's main thread give correct results, but the "
+                          "process aborts at exit (free(): corrupted unsorted chunks in numpy's "
+                          "libgfortran destructor after pythonfmu's Py_Finalize); not with "
+                          "OPENBLAS_NUM_THREADS=1 or PYTHONMALLOC=malloc set before the host starts",
+                   strict=False)
+def test_c_host_rtld_local_main_thread(c_host, work):
+    r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "4"],
+                       env=_clean_env(), capture_output=True, text=True, timeout=TIMEOUT)
+    assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_c_host_main_thread_with_single_blas_thread(c_host, work):
+    env = _clean_env()
+    env["OPENBLAS_NUM_THREADS"] = "1"
+    r = _c(c_host, work, 3, 0, 4, env=env)
+    assert r.returncode == 0 and _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0], r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("mode,expected", [(1, "status fmi2DoStep 2"),   # False -> fmi2Discard
+                                           (2, "status fmi2DoStep 4")])  # raise -> fmi2Fatal
+def test_c_host_failing_step_is_reported(c_host, work, mode, expected):
+    r = _c(c_host, work, 3, mode, 6, "thread")
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert expected in r.stdout
+    assert _ys(r.stdout) == [3.0, 6.0, 9.0]          # steps before t > 0.25 went through
+    if mode == 2:
+        assert "probe failure requested" in r.stdout   # the Python exception reaches the FMI logger
+
+
+def test_c_host_missing_libpython_fails_cleanly(c_host, work, tmp_path):
+    """An importing machine without the libpython the FMU needs: the loader refuses it."""
+    broken = tmp_path / "broken"
+    shutil.copytree(work["unpacked"], broken)
+    so = broken / "binaries/linux64/NativeProbeGain.so"
+    soname = native.python_facts().libpython_soname
+    subprocess.run([native.find_tool("patchelf"), "--replace-needed", soname, "libpython3.99.so.1.0",
+                    str(so)], check=True)
+    r = _run([c_host, broken, "NativeProbeGain", work["guid"], 3, 0, 2, "thread"])
+    assert r.returncode == 2
+    assert "libpython3.99.so.1.0: cannot open shared object file" in r.stdout
+
+
+def test_c_host_missing_stdlib_fails_cleanly(c_host, work, tmp_path):
+    """PYTHONHOME pointing nowhere: Python cannot start; the host must not crash silently."""
+    env = _clean_env()
+    env["PYTHONHOME"] = str(tmp_path / "no-python-here")
+    r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "2",
+                        "thread"], env=env, capture_output=True, text=True, timeout=TIMEOUT)
+    # CPython's Py_Initialize aborts the process on a broken home (Fatal Python error):
+    # not a segmentation fault, and the reason is printed.
+    assert r.returncode != -signal.SIGSEGV
+    assert r.returncode == 0 or "Fatal Python error" in r.stderr, r.stderr
+
+
+# ---------------------------------------------------------------- the Python host still works
+
+def test_fmpy_still_runs_patched_fmu(work):
+    code = textwrap.dedent(f"""
+        from fmpy import simulate_fmu
+        r = simulate_fmu({str(work["fmu"])!r}, stop_time=0.5, output_interval=0.1,
+                         start_values={{"k": 3.0, "u": 2.0}})
+        print("Y", r["y"][-1])
+    """)
+    r = _run([sys.executable, "-c", code])
+    assert r.returncode == 0, r.stderr
+    assert "Y 6.0" in r.stdout
+    assert "pythonfmu-native" not in r.stderr   # Python host: the shim stays quiet
+
+
+# ---------------------------------------------------------------- (b) Ecos' ecos command line
+
+def _ecos_or_skip() -> Path:
+    spec = importlib.util.find_spec("ecospy")
+    if spec is None:
+        pytest.skip("ecospy not installed (pip install ecospy)")
+    exe = Path(spec.origin).parent / "binaries" / "ecos"
+    if not exe.is_file():
+        pytest.skip(f"ecospy has no Linux ecos binary at {exe}")
+    if not os.access(exe, os.X_OK):
+        exe.chmod(0o755)
+    r = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"ecos does not start (apt-get install libtbb12?): {r.stderr.strip()[:200]}")
+    return exe
+
+
+SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription version="1.0" name="probe"
+    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
+  <ssd:System name="probe">
+    <ssd:Elements>
+      <ssd:Component name="g1" source="resources/NativeProbeGain.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>
+            <ssv:Parameter name="k"><ssv:Real value="3.0"/></ssv:Parameter>
+            <ssv:Parameter name="u"><ssv:Real value="2.0"/></ssv:Parameter>
+            <ssv:Parameter name="mode"><ssv:Integer value="MODE"/></ssv:Parameter>
+          </ssv:Parameters></ssv:ParameterSet>
+        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+      </ssd:Component>
+      <ssd:Component name="g2" source="resources/NativeProbeGain.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>
+            <ssv:Parameter name="k"><ssv:Real value="0.5"/></ssv:Parameter>
+          </ssv:Parameters></ssv:ParameterSet>
+        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="g1" startConnector="y" endElement="g2" endConnector="u"/>
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="1"/>
+</ssd:SystemStructureDescription>
+"""
+
+
+def _ssp(work, mode: int) -> Path:
+    """Two instances of the probe FMU: g1.y = 3*2 = 6 feeds g2.u, g2.y = 0.5*6 = 3."""
+    path = work["dir"] / f"probe_mode{mode}.ssp"
+    if not path.exists():
+        with zipfile.ZipFile(path, "w") as z:
+            z.writestr("SystemStructure.ssd", SSD.replace("MODE", str(mode)))
+            z.write(work["fmu"], "resources/NativeProbeGain.fmu")
+    return path
+
+
+def _read_ecos_csv(path: Path) -> dict[str, list[float]]:
+    import csv
+    with open(path, newline="") as f:
+        rows = [[c.strip() for c in row] for row in csv.reader(f)]
+    cols = {name: [float(r[i]) for r in rows[1:]] for i, name in enumerate(rows[0])}
+    return cols
+
+
+def test_ecos_cli_runs_ssp(work, tmp_path):
+    exe = _ecos_or_skip()
+    r = _run([exe, "simulate", "--path", _ssp(work, 0), "--stepSize", "0.1", "--stopTime", "1",
+              "--parameterSet", "initialValues"], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    cols = _read_ecos_csv(tmp_path / "probe_mode0.csv")
+    assert cols["time"][-1] == pytest.approx(1.0)
+    assert cols["g1::y[REAL]"][-1] == pytest.approx(6.0)
+    assert cols["g2::y[REAL]"][-1] == pytest.approx(3.0)
+
+
+def test_ecos_cli_runs_single_fmu(work, tmp_path):
+    exe = _ecos_or_skip()
+    # (ecos 0.7.2 dies of SIGFPE in its progress report when stopTime/stepSize < 10)
+    r = _run([exe, "simulate", "--path", work["fmu"], "--stepSize", "0.1", "--stopTime", "1",
+              "--noParallel"], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    cols = _read_ecos_csv(tmp_path / "NativeProbeGain.csv")
+    assert cols["instance::k[REAL]"][0] == 2.0 and len(cols["time"]) == 11
+
+
+PYTHONFMU_RAISE = pytest.mark.xfail(
+    reason="pythonfmu 0.7.0: after a Python exception in an FMI call, handle_py_exception frees "
+           "the Python instance but keeps the pointers, and the host's next call (terminate/free) "
+           "can use them: SIGSEGV. Our slaves never raise (fmu_support.slave guards every call).",
+    strict=False)
+
+
+def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
+    exe = _ecos_or_skip()
+    r = _run([exe, "simulate", "--path", _ssp(work, 1), "--stepSize", "0.1", "--stopTime", "1",
+              "--parameterSet", "initialValues"], cwd=tmp_path)
+    # ecos 0.7.2 ignores fmi2Discard from fmi2DoStep: it goes on to stopTime, exit code 0.
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _read_ecos_csv(tmp_path / "probe_mode1.csv")["time"][-1] == pytest.approx(1.0)
+
+
+@PYTHONFMU_RAISE
+def test_ecos_cli_raising_step_does_not_crash(work, tmp_path):
+    exe = _ecos_or_skip()
+    r = _run([exe, "simulate", "--path", _ssp(work, 2), "--stepSize", "0.1", "--stopTime", "1",
+              "--parameterSet", "initialValues", "--noCsv"], cwd=tmp_path)
+    assert "probe failure requested" in r.stdout + r.stderr
+
+
+# ---------------------------------------------------------------- (c) libcosimpy
+
+LIBCOSIM_SCRIPT = textwrap.dedent("""
+    import sys
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.ERROR)
+    kind, path, mode = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    if kind == "ssp":
+        ex = CosimExecution.from_ssp_file(path, step_size=int(0.1e9))
+    else:
+        ex = CosimExecution.from_step_size(step_size=int(0.1e9))
+        i = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="g1"))
+        ex.real_initial_value(i, 0, 3.0)      # k
+        ex.real_initial_value(i, 2, 2.0)      # u
+        ex.integer_initial_value(i, 1, mode)  # mode
+    index = {s.name.decode(): s.index for s in ex.slave_infos()}
+    last = CosimObserver.create_last_value()
+    ex.add_observer(last)
+    ok = ex.simulate_until(int(1e9))
+    print("OK", ok, "T", ex.status().current_time)
+    for name, i in sorted(index.items()):
+        print("Y", name, last.last_real_values(i, [3])[0])
+    sys.exit(0 if ok else 3)
+""")
+
+
+def _libcosim(work, kind, path, mode):
+    if importlib.util.find_spec("libcosimpy") is None:
+        pytest.skip("libcosimpy not installed (pip install libcosimpy)")
+    return _run([sys.executable, "-c", LIBCOSIM_SCRIPT, kind, path, mode], cwd=work["dir"])
+
+
+def test_libcosim_runs_fmu(work):
+    r = _libcosim(work, "fmu", work["fmu"], 0)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Y g1 6.0" in r.stdout and "T 1000000000" in r.stdout
+
+
+def test_libcosim_runs_ssp(work):
+    r = _libcosim(work, "ssp", _ssp(work, 0), 0)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Y g1 6.0" in r.stdout and "Y g2 3.0" in r.stdout
+
+
+@pytest.mark.parametrize("mode", [1, pytest.param(2, marks=PYTHONFMU_RAISE)])
+def test_libcosim_failing_step_does_not_crash(work, mode):
+    r = _libcosim(work, "fmu", work["fmu"], mode)
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert "OK False" in r.stdout and "T 300000000" in r.stdout
+    if mode == 2:
+        assert "probe failure requested" in r.stdout + r.stderr
