@@ -588,3 +588,121 @@ def test_scenario_override_errors(scenario_file, over, words):
 def test_missing_scenario_file(tmp_path):
     with pytest.raises(ScenarioError, match="scenario file not found"):
         load_scenario(tmp_path / "none.toml")
+
+
+# --- FMI 3.0 (pythonfmu3, when installed) ---------------------------------------------------
+
+RAMP3 = '''
+from pythonfmu3 import Fmi3Slave
+from pythonfmu3.enums import Fmi3Causality, Fmi3Variability, Fmi3Status
+from pythonfmu3.variables import Float64, Int32
+
+
+class CosimTestRamp3(Fmi3Slave):
+    """FMI 3 twin of CosimTestRamp: y = time after each step, n = steps; fails at fail_at."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time = 0.0
+        self.y = 0.0
+        self.n = 0
+        self.fail_at = 1e300
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous))
+        self.register_variable(Float64("fail_at", causality=Fmi3Causality.parameter,
+                                       variability=Fmi3Variability.tunable))
+        self.register_variable(Float64("y", causality=Fmi3Causality.output))
+        self.register_variable(Int32("n", causality=Fmi3Causality.output,
+                                     variability=Fmi3Variability.discrete))
+
+    def do_step(self, current_time, step_size):
+        if current_time >= self.fail_at:
+            self.log("ramp3 failing on purpose", status=Fmi3Status.error)
+            return False
+        self.y = current_time + step_size
+        self.n += 1
+        return True
+'''
+
+INTEGRATOR3 = '''
+from pythonfmu3 import Fmi3Slave
+from pythonfmu3.enums import Fmi3Causality, Fmi3Variability
+from pythonfmu3.variables import Float64, Int32
+
+
+class CosimTestIntegrator3(Fmi3Slave):
+    """FMI 3 twin of CosimTestIntegrator: x += u*h; k_out = k_in."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time = 0.0
+        self.u = 0.0
+        self.x = 0.0
+        self.k_in = 0
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous))
+        self.register_variable(Float64("u", causality=Fmi3Causality.input))
+        self.register_variable(Float64("x", causality=Fmi3Causality.output))
+        self.register_variable(Int32("k_in", causality=Fmi3Causality.input,
+                                     variability=Fmi3Variability.discrete))
+        self.register_variable(Int32("k_out", causality=Fmi3Causality.output,
+                                     variability=Fmi3Variability.discrete,
+                                     getter=lambda: self.k_in))
+
+    def do_step(self, current_time, step_size):
+        self.x += self.u * step_size
+        return True
+'''
+
+
+@pytest.fixture(scope="session")
+def cosim_fmus3(tmp_path_factory):
+    pytest.importorskip("pythonfmu3", reason="pythonfmu3 not installed: no FMI 3.0 test FMUs")
+    from pythonfmu3.builder import FmuBuilder
+    folder = tmp_path_factory.mktemp("cosim_fmus3")
+    out = {}
+    for key, module, text in (("ramp3", "cosim_test_ramp3", RAMP3),
+                              ("integrator3", "cosim_test_integrator3", INTEGRATOR3)):
+        script = folder / f"{module}.py"
+        script.write_text(text)
+        out[key] = str(FmuBuilder.build_FMU(script, dest=folder))
+    return out
+
+
+def test_fmi3_and_fmi2_instances_in_one_system(cosim_fmus, cosim_fmus3):
+    s = System()
+    s.add("ramp3", cosim_fmus3["ramp3"])
+    s.add("integ3", cosim_fmus3["integrator3"])
+    s.add("ramp2", cosim_fmus["ramp"])
+    s.add("integ2", cosim_fmus["integrator"])
+    s.connect("ramp2.y", "integ3.u")     # FMI 2 Real -> FMI 3 Float64
+    s.connect("ramp3.y", "integ2.u")     # FMI 3 Float64 -> FMI 2 Real
+    s.connect("ramp2.n", "integ3.k_in")  # Integer -> Int32
+    r = simulate(s, N * H, H, record=["integ3.x", "integ2.x", "integ3.k_out", "ramp3.n"],
+                 order=["ramp3", "ramp2", "integ3", "integ2"])
+    j = np.arange(N + 1)
+    expect = (H * H * j * (j + 1) / 2).tolist()
+    assert r["integ3.x"].tolist() == expect and r["integ2.x"].tolist() == expect
+    assert r["integ3.k_out"].tolist() == j.tolist() and r["ramp3.n"].tolist() == j.tolist()
+    assert r.metadata["instances"]["ramp3"]["fmi_version"].startswith("3")
+
+
+def test_fmi3_failure_keeps_partial_result(cosim_fmus3):
+    s = System()
+    s.add("ramp3", cosim_fmus3["ramp3"], parameters={"fail_at": 0.6})
+    with pytest.raises(CosimError) as e:
+        simulate(s, N * H, H, record=["ramp3.y"])
+    assert e.value.instance == "ramp3" and e.value.call == "fmi3DoStep"
+    assert e.value.time == 0.75
+    assert any("ramp3 failing on purpose" in m for m in e.value.log)
+    assert e.value.result["ramp3.y"].tolist() == [0.0, 0.25, 0.5, 0.75]
+
+
+def test_progress_bar_goes_to_stderr_only_when_asked(cosim_fmus, capsys):
+    s = ramp_integrator(cosim_fmus)
+    simulate(s, 1.0, H, progress=True)
+    err = capsys.readouterr().err
+    assert "cosim [" in err and "100.0%" in err
+    simulate(s, 1.0, H)  # auto: stderr is not a TTY under pytest
+    simulate(s, 1.0, H, progress=False)
+    assert capsys.readouterr().err == ""
