@@ -706,3 +706,19 @@ def test_progress_bar_goes_to_stderr_only_when_asked(cosim_fmus, capsys):
     simulate(s, 1.0, H)  # auto: stderr is not a TTY under pytest
     simulate(s, 1.0, H, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_command_line_runs_a_scenario(scenario_file, tmp_path, capsys):
+    from cosim.__main__ import main
+    out = tmp_path / "cli"
+    assert main([str(scenario_file), "--out", str(out), "--set", "ramp.slope=4",
+                 "--set", "simulation.stop_time=1.0", "--no-progress"]) == 0
+    assert "us per macro step" in capsys.readouterr().out
+    r = read_csv(out / "result.csv")
+    assert r.time[-1] == 1.0
+    assert json.loads((out / "run.json").read_text())["instances"]["ramp"]["parameters"] == {"slope": 4.0}
+    assert main([str(scenario_file), "--set", "ramp.slope=steep"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "ramp.slope" in err
+    assert main([str(scenario_file), "--set", "ramp.fail_at=0.5", "--out", str(out)]) == 1
+    assert read_csv(out / "result.csv").time.tolist() == [0.0, 0.5]
