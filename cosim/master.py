@@ -400,7 +400,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
         meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
         if loop_time == 0.0:
             loop_time = _time.perf_counter() - wall0
-        e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+        try:  # never let building the partial result hide the original error
+            e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+        except Exception:
+            pass
         raise
     finally:
         for inst in instances.values():
