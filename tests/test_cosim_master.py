@@ -243,6 +243,19 @@ def test_multi_rate_slow_instance_steps_every_second_base_step(cosim_fmus):
     assert r["integ.x"].tolist() == expect_x
 
 
+def test_multi_rate_jacobi_slow_instance_sees_outputs_of_its_step_start(cosim_fmus):
+    s = System()
+    s.add("ramp", cosim_fmus["ramp"])
+    s.add("integ", cosim_fmus["integrator"], step_multiple=2)
+    s.connect("ramp.y", "integ.u")
+    r = simulate(s, N * H, H, record=["integ.x", "integ.steps"], algorithm="jacobi")
+    # steps at ticks 0, 2, 4, 6 use u = y(t_k) = 0, 2H, 4H, 6H over 2H
+    expect_x = [0.0, 0.0] + [sum(2 * H * (2 * m) * H for m in range(i // 2))
+                             for i in range(2, N + 1)]
+    assert r["integ.x"].tolist() == expect_x
+    assert r["integ.steps"].tolist() == [i // 2 for i in range(N + 1)]
+
+
 def test_multi_rate_step_multiple_must_divide_the_run(cosim_fmus):
     s = System()
     s.add("ramp", cosim_fmus["ramp"], step_multiple=3)
