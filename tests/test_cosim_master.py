@@ -735,3 +735,17 @@ def test_command_line_runs_a_scenario(scenario_file, tmp_path, capsys):
     assert err.count("\n") == 1 and "ramp.slope" in err
     assert main([str(scenario_file), "--set", "ramp.fail_at=0.5", "--out", str(out)]) == 1
     assert read_csv(out / "result.csv").time.tolist() == [0.0, 0.5]
+
+
+def test_two_instances_of_one_fmu_are_independent(cosim_fmus):
+    s = System()
+    s.add("ramp", cosim_fmus["ramp"])
+    s.add("a", cosim_fmus["integrator"], parameters={"x0": 1.0})
+    s.add("b", cosim_fmus["integrator"], parameters={"x0": 3.0})
+    s.connect("ramp.y", "a.u")
+    s.connect("ramp.y", "b.u", factor=2.0)
+    r = simulate(s, N * H, H, record=["a.x", "b.x"])
+    j = np.arange(N + 1)
+    ramp_int = H * H * j * (j + 1) / 2
+    assert r["a.x"].tolist() == (1.0 + ramp_int).tolist()
+    assert r["b.x"].tolist() == (3.0 + 2 * ramp_int).tolist()
