@@ -1,0 +1,359 @@
+"""The FMI 3.0 Co-Simulation build (esoservo.build3, fmu_support.slave3) against the
+FMI standard (fmpy's validation), against the FMI 2.0 build of the same tables and
+physics, and against the plain Python loop; with FMI 2 and FMI 3 FMUs loaded into
+this one process together."""
+from __future__ import annotations
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from esoservo.build import SOURCES, build_fmu
+from esoservo.build3 import build_fmu3
+from esoservo.plain_loop import run_plain_loop
+from fmu_support.variables import UNITS
+from trajectory_fmu.trajectory import TrajectorySettings
+
+MODELS = tuple(SOURCES)
+DISCARD, ERROR = 2, 3
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """{(model, 2 | 3): path}: every FMU built once, FMI 2 and FMI 3 in separate folders."""
+    fmi2 = tmp_path_factory.mktemp("fmi2")
+    fmi3 = tmp_path_factory.mktemp("fmi3")
+    built = {}
+    for model in MODELS:
+        built[model, 2] = build_fmu(model, fmi2, native=False)
+        built[model, 3] = build_fmu3(model, fmi3)
+    return built
+
+
+def _table(model):
+    return importlib.import_module(SOURCES[model].interface).VARIABLES
+
+
+class Instance:
+    """One instance of an FMU through fmpy's low-level API, FMI 2 or 3, by variable name."""
+
+    def __init__(self, path, name="instance"):
+        self.md = read_model_description(path)
+        self.version = 3 if self.md.fmiVersion.startswith("3") else 2
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.messages = []   # (status, message) logged by the FMU
+        cls = FMU3Slave if self.version == 3 else FMU2Slave
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=extract(path), instanceName=name,
+                       modelIdentifier=self.md.coSimulation.modelIdentifier)
+        if self.version == 3:
+            def log(env, status, category, message):
+                self.messages.append((status, message.decode()))
+            self.fmu.instantiate(logMessage=log)
+        else:
+            self.fmu.instantiate()
+
+    def init(self, start=0.0, **values):
+        if self.version == 3:
+            self.fmu.enterInitializationMode(startTime=start)
+        else:
+            self.fmu.setupExperiment(startTime=start)
+            self.fmu.enterInitializationMode()
+        self.set(**values)
+        self.fmu.exitInitializationMode()
+
+    def set(self, **values):
+        for name, value in values.items():
+            kind = self.types[name]
+            if kind in ("Float64", "Real"):
+                (self.fmu.setFloat64 if self.version == 3 else self.fmu.setReal)(
+                    [self.vr[name]], [float(value)])
+            elif kind in ("Int32", "Integer"):
+                (self.fmu.setInt32 if self.version == 3 else self.fmu.setInteger)(
+                    [self.vr[name]], [int(value)])
+            else:
+                self.fmu.setBoolean([self.vr[name]], [bool(value)])
+
+    def get(self, *names):
+        get = self.fmu.getFloat64 if self.version == 3 else self.fmu.getReal
+        values = get([self.vr[n] for n in names])
+        return values[0] if len(names) == 1 else values
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def free(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+# ---- the model descriptions -------------------------------------------------------------
+@pytest.mark.parametrize("model", MODELS)
+def test_fmi3_fmu_passes_fmpy_validation(fmus, model):
+    assert validate_fmu(str(fmus[model, 3])) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmi3_model_description_is_the_table(fmus, model):
+    md3 = read_model_description(fmus[model, 3])
+    md2 = read_model_description(fmus[model, 2])
+    interface = importlib.import_module(SOURCES[model].interface)
+    table = interface.VARIABLES
+    assert md3.fmiVersion == "3.0" and md3.modelName == model
+    assert md3.description == interface.DESCRIPTION
+    assert md3.coSimulation.canHandleVariableCommunicationStepSize
+    assert md3.coSimulation.canGetAndSetFMUstate and md3.coSimulation.canSerializeFMUstate
+    assert float(md3.defaultExperiment.stepSize) == interface.DEFAULT_STEP
+    by_name = {v.name: v for v in md3.modelVariables}
+    assert [v.name for v in md3.modelVariables] == [v.name for v in table] + ["time"]
+    assert by_name["time"].causality == "independent" and by_name["time"].unit == "s"
+    vr2 = {v.name: v.valueReference for v in md2.modelVariables}
+    fmi3_type = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+    for var in table:
+        v = by_name[var.name]
+        assert v.valueReference == vr2[var.name]      # same numbering as the FMI 2 build
+        assert (v.type, v.causality, v.variability, v.description) == \
+            (fmi3_type[var.type], var.causality, var.fmi_variability, var.description)
+        if var.type == "Real":
+            assert v.unit == var.unit
+        if var.causality in ("parameter", "input"):
+            start = {"Real": float, "Integer": int}.get(var.type)
+            if start:
+                assert start(v.start) == var.start
+            else:
+                assert v.start in ("true", "false", True, False)
+        if var.minimum is not None:
+            assert float(v.min) == var.minimum
+        if var.maximum is not None:
+            assert float(v.max) == var.maximum
+    units = {u.name: u.baseUnit for u in md3.unitDefinitions}
+    for var in table:
+        if var.type == "Real":
+            base = units[var.unit]
+            expected = UNITS[var.unit]
+            for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+                assert getattr(base, key) == expected.get(key, 0), (var.unit, key)
+    outputs = [v.name for v in table if v.causality == "output"]
+    assert [u.variable.name for u in md3.outputs] == outputs
+    assert [u.variable.name for u in md3.initialUnknowns] == outputs
+
+
+def test_fmi3_start_values_round_trip_every_double(tmp_path):
+    third = 1 / 3      # 16 significant digits, pythonfmu3's own format, lose its last bit
+    fmu = build_fmu3("DCMotor", tmp_path, defaults={"m": third})
+    start = {v.name: v.start for v in read_model_description(fmu).modelVariables}
+    assert float(start["m"]) == third
+    inst = Instance(fmu)
+    try:
+        inst.init()
+        assert inst.get("m") == third
+    finally:
+        inst.free()
+
+
+# ---- same results as the FMI 2 build ------------------------------------------------------
+def _both(fmus, model, **kwargs):
+    return (simulate_fmu(str(fmus[model, 2]), **kwargs),
+            simulate_fmu(str(fmus[model, 3]), **kwargs))
+
+
+@pytest.mark.parametrize("start_values", [
+    {}, {"shape": 1, "amplitude": 0.5, "omega": 3.0},
+    {"shape": 2, "x_start": 0.2, "x_end": -1.0, "t_start": 0.3, "duration": 0.9}])
+def test_trajectory_outputs_equal_the_fmi2_build(fmus, start_values):
+    r2, r3 = _both(fmus, "Trajectory", stop_time=1.5, output_interval=0.01,
+                   start_values=start_values)
+    assert len(r3) == 151
+    for name in ("time", "x1d", "dx1d", "ddx1d"):
+        np.testing.assert_array_equal(r3[name], r2[name])
+    assert np.ptp(r3["x1d"]) > 0.02
+
+
+def test_dcmotor_with_constant_u_gives_the_fmi2_theta(fmus):
+    start = {"u": 1.2, "f_amp": 1.0, "f_omega": 50.0, "f_const": 0.05, "encoder_counts": 4096}
+    r2, r3 = _both(fmus, "DCMotor", stop_time=0.05, output_interval=2e-4, start_values=start)
+    assert len(r3) == 251
+    for name in ("theta", "omega", "theta_true", "tau_friction"):
+        assert np.max(np.abs(r3[name] - r2[name])) <= 1e-12, name
+    np.testing.assert_array_equal(r3["theta_true"], r2["theta_true"])   # in fact bit-identical
+    assert r3["theta_true"][-1] > 0.01
+
+
+def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
+    t = np.arange(0.0, 0.02 + 1e-12, 2e-4)
+    signal = np.zeros(len(t), dtype=[("time", float), ("theta_meas", float), ("x1d", float),
+                                     ("dx1d", float), ("ddx1d", float)])
+    signal["time"] = t
+    signal["x1d"] = np.sin(10 * t)
+    signal["dx1d"] = 10 * np.cos(10 * t)
+    signal["ddx1d"] = -100 * np.sin(10 * t)
+    signal["theta_meas"] = 0.8 * np.sin(10 * t - 0.1)
+    for law in (0, 1, 2):
+        r2, r3 = _both(fmus, "ESOController", stop_time=0.02, output_interval=2e-4,
+                       input=signal, start_values={"law": law})
+        for name in ("u", "xhat1", "xhat2", "xhat3", "beta_hat", "z1", "mu"):
+            np.testing.assert_array_equal(r3[name], r2[name], err_msg=f"law {law}: {name}")
+        assert np.ptp(r3["u"]) > 0.1
+
+
+# ---- failures: a status, a message, and the process goes on -----------------------------
+def test_bad_parameter_gives_error_and_a_message(fmus):
+    inst = Instance(fmus["DCMotor", 3])
+    try:
+        inst.init(m=-1.0)
+        assert any(status == ERROR and "cannot initialize" in msg and "m" in msg
+                   for status, msg in inst.messages), inst.messages
+        with pytest.raises(FMICallException) as failed:
+            inst.step(0.0, 2e-4)
+        assert failed.value.status == ERROR
+        assert "cannot step" in inst.messages[-1][1]
+        with pytest.raises(FMICallException):   # stays refused, and nothing crashes
+            inst.step(0.0, 2e-4)
+    finally:
+        inst.free()
+
+
+def test_bad_controller_parameter_and_wrong_step_size(fmus):
+    bad = Instance(fmus["ESOController", 3], "bad")
+    good = Instance(fmus["ESOController", 3], "good")
+    try:
+        bad.init(law=7)
+        assert any("law = 7" in msg for _, msg in bad.messages), bad.messages
+        with pytest.raises(FMICallException) as failed:
+            bad.step(0.0, 2e-4)
+        assert failed.value.status == ERROR
+        good.init(x1d=0.1)
+        with pytest.raises(FMICallException) as failed:
+            good.step(0.0, 3e-4)                # not a whole number of samples of Ts
+        assert failed.value.status == DISCARD
+        assert "whole number of samples" in good.messages[-1][1]
+        good.step(0.0, 4e-4)                    # the instance is still usable
+        assert math.isfinite(good.get("u")) and good.get("u") != 0.0
+    finally:
+        bad.free()
+        good.free()
+
+
+def test_nan_input_gives_discard_and_a_message_then_recovers(fmus):
+    inst = Instance(fmus["DCMotor", 3])
+    ref = Instance(fmus["DCMotor", 3], "reference")
+    try:
+        inst.init()
+        ref.init()
+        inst.set(u=1.0)
+        ref.set(u=1.0)
+        inst.step(0.0, 2e-4)
+        ref.step(0.0, 2e-4)
+        inst.set(u=math.nan)
+        with pytest.raises(FMICallException) as failed:
+            inst.step(2e-4, 2e-4)
+        assert failed.value.status == DISCARD
+        status, msg = inst.messages[-1]
+        assert status == ERROR and "input u = nan [V] is not finite" in msg
+        inst.set(u=1.0)
+        inst.step(2e-4, 2e-4)                   # a discarded step left the state alone
+        ref.step(2e-4, 2e-4)
+        assert inst.get("theta_true") == ref.get("theta_true") > 0.0
+    finally:
+        inst.free()
+        ref.free()
+
+
+def test_setting_the_independent_variable_is_refused_not_fatal(fmus):
+    inst = Instance(fmus["Trajectory", 3])
+    try:
+        inst.init()
+        inst.fmu.setFloat64([inst.vr["time"]], [5.0])
+        assert "independent variable" in inst.messages[-1][1]
+        inst.step(0.0, 0.5)
+        assert inst.get("time") == 0.5
+    finally:
+        inst.free()
+
+
+# ---- FMU state ------------------------------------------------------------------------------
+def test_fmu_state_get_set_and_serialize(fmus):
+    inst = Instance(fmus["DCMotor", 3])
+    try:
+        inst.init(f_amp=1.0, f_omega=50.0)
+        inst.set(u=2.0)
+        for k in range(5):
+            inst.step(k * 2e-4, 2e-4)
+        state = inst.fmu.getFMUState()
+        blob = inst.fmu.serializeFMUState(state)
+        for k in range(5, 10):
+            inst.step(k * 2e-4, 2e-4)
+        after = inst.get("theta_true", "omega", "time")
+        inst.fmu.setFMUState(state)
+        assert inst.get("time") == pytest.approx(1e-3)
+        for k in range(5, 10):
+            inst.step(k * 2e-4, 2e-4)
+        assert inst.get("theta_true", "omega", "time") == after
+        restored = inst.fmu.deserializeFMUState(blob)
+        inst.fmu.setFMUState(restored)
+        for k in range(5, 10):
+            inst.step(k * 2e-4, 2e-4)
+        assert inst.get("theta_true", "omega", "time") == after
+        inst.fmu.freeFMUState(state)
+        inst.fmu.freeFMUState(restored)
+    finally:
+        inst.free()
+
+
+# ---- FMI 2 and FMI 3 together in one process -------------------------------------------------
+def _closed_loop(traj, ctrl, plant, Ts, n):
+    """Gauss-Seidel, plant first: the sampled loop of esoservo.plain_loop (delayed=False)."""
+    traj.init(shape=1, amplitude=1.0, omega=10.0)
+    plant.init()
+    ctrl.init(theta_meas=plant.get("theta"), **dict(zip(
+        ("x1d", "dx1d", "ddx1d"), traj.get("x1d", "dx1d", "ddx1d"))), Ts=Ts)
+    u = [ctrl.get("u")]
+    theta = [plant.get("theta_true")]
+    for k in range(n):
+        t = k * Ts
+        plant.set(u=u[-1])
+        plant.step(t, Ts)
+        traj.step(t, Ts)
+        ctrl.set(theta_meas=plant.get("theta"),
+                 **dict(zip(("x1d", "dx1d", "ddx1d"), traj.get("x1d", "dx1d", "ddx1d"))))
+        ctrl.step(t, Ts)
+        u.append(ctrl.get("u"))
+        theta.append(plant.get("theta_true"))
+    return np.array(u), np.array(theta)
+
+
+def test_fmi2_and_fmi3_fmus_together_in_one_process(fmus):
+    Ts, n = 2e-4, 250
+    mixed = (Instance(fmus["Trajectory", 3], "traj3"), Instance(fmus["ESOController", 3], "ctrl3"),
+             Instance(fmus["DCMotor", 2], "plant2"))
+    other = (Instance(fmus["Trajectory", 2], "traj2"), Instance(fmus["ESOController", 2], "ctrl2"),
+             Instance(fmus["DCMotor", 3], "plant3"))
+    try:
+        u_a, theta_a = _closed_loop(*mixed, Ts, n)
+        u_b, theta_b = _closed_loop(*other, Ts, n)
+    finally:
+        for inst in mixed + other:
+            inst.free()
+    np.testing.assert_array_equal(u_a, u_b)
+    np.testing.assert_array_equal(theta_a, theta_b)
+    # the plain loop reads the trajectory at k*Ts, the FMU at (k-1)*Ts + Ts: round-off apart
+    plain = run_plain_loop("OFCESO", n * Ts, Ts, trajectory=TrajectorySettings("sine", 1.0, 10.0))
+    np.testing.assert_allclose(u_a, plain["u"], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(theta_a, plain["theta_true"], rtol=1e-9, atol=1e-15)
+    assert np.max(np.abs(plain["theta_true"])) > 0.1 and np.max(np.abs(u_a)) > 0.1
+
+
+@pytest.mark.xfail(strict=True, reason="pythonfmu3 0.3.4's fmi3EnterInitializationMode drops "
+                   "startTime, so outputs read before the first doStep belong to t = 0")
+def test_trajectory_initial_outputs_at_a_nonzero_start_time(fmus):
+    r2, r3 = _both(fmus, "Trajectory", start_time=1.0, stop_time=1.5, output_interval=0.25,
+                   start_values={"shape": 1})
+    np.testing.assert_array_equal(r3["x1d"][1:], r2["x1d"][1:])   # from the first step on: right
+    np.testing.assert_array_equal(r3["x1d"][0], r2["x1d"][0])
