@@ -39,6 +39,9 @@ class TableSlave(Fmi2Slave):
         self.problem = None     # why the instance cannot step, once something failed
         self.in_initialization = False
         self.start_time = 0.0   # s
+        # the Real variables of each causality, looked up once: checked at every step
+        self._reals = {c: tuple(v for v in self.VARIABLES if v.causality == c and v.type == "Real")
+                       for c in ("parameter", "input", "output", "local")}
         for var in self.VARIABLES:
             setattr(self, var.name, _CAST[var.type](self.DEFAULTS.get(var.name, var.start)))
             self.register_variable(_TYPES[var.type](
@@ -68,12 +71,11 @@ class TableSlave(Fmi2Slave):
         self.log(message, Fmi2Status.error)
 
     def _check_finite(self, causality: str) -> str | None:
-        for var in self.VARIABLES:
-            if var.causality == causality and var.type == "Real":
-                value = getattr(self, var.name)
-                if not math.isfinite(value):
-                    return (f"{causality} {var.name} = {value} [{var.unit}] is not finite; "
-                            f"a finite real number is accepted")
+        for var in self._reals[causality]:
+            value = getattr(self, var.name)
+            if not math.isfinite(value):
+                return (f"{causality} {var.name} = {value} [{var.unit}] is not finite; "
+                        f"a finite real number is accepted")
         return None
 
     def _build(self) -> bool:
