@@ -19,10 +19,12 @@ def run_plain_loop(law: str, stop_time: float, Ts: float = 2e-4, *, gains: Gains
                    plant: MotorParameters | None = None, nominal: MotorParameters | None = None,
                    disturbance: Disturbance | None = None,
                    trajectory: TrajectorySettings | None = None, delayed: bool = False,
-                   h_internal: float = 20e-6, record_every: int = 1) -> np.ndarray:
+                   h_internal: float = 20e-6, h_smooth: float = 1e-4,
+                   record_every: int = 1) -> np.ndarray:
     """Simulate to stop_time [s]; returns a structured array with COLUMNS (SI units)."""
     trajectory = trajectory or TrajectorySettings()
-    motor = DCMotor(plant or MotorParameters(), disturbance or Disturbance(), h_internal=h_internal)
+    motor = DCMotor(plant or MotorParameters(), disturbance or Disturbance(), h_internal=h_internal,
+                    h_smooth=h_smooth)
     controller = SampledController(law, gains or Gains(), nominal or MotorParameters(), Ts)
     n_steps = int(round(stop_time / Ts))
     out = np.zeros(n_steps // record_every + 1, dtype=[(c, float) for c in COLUMNS])

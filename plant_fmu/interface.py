@@ -38,6 +38,8 @@ VARIABLES = (
       type="Integer", minimum=0),
     V("h_internal", "parameter", 20e-6, "s", "internal RK4 step; a shorter last sub-step ends "
       "a communication step that is not a multiple of it", minimum=0.0),
+    V("h_smooth", "parameter", 1e-4, "s", "internal RK4 step over intervals where |l2*omega| > 20 "
+      "(Coulomb friction flat); 0 = always h_internal", minimum=0.0),
 )
 
 
@@ -45,6 +47,8 @@ def check(v) -> list[str]:
     problems = MotorParameters(v.m, v.kf, v.B, v.l1, v.l2, v.l3, v.l4, v.l5).check()
     if not (v.h_internal > 0.0 and math.isfinite(v.h_internal)):
         problems.append(f"h_internal = {v.h_internal} must be a finite step > 0 s")
+    if not (v.h_smooth >= 0.0 and math.isfinite(v.h_smooth)):
+        problems.append(f"h_smooth = {v.h_smooth} must be a finite step >= 0 s (0 = off)")
     if v.noise_std < 0.0:
         problems.append(f"noise_std = {v.noise_std} must be >= 0 rad")
     if v.encoder_counts < 0:
@@ -57,7 +61,8 @@ def create(v) -> DCMotor:
         MotorParameters(v.m, v.kf, v.B, v.l1, v.l2, v.l3, v.l4, v.l5),
         Disturbance(v.f_const, v.f_amp, v.f_omega, v.f_phase),
         Sensor(v.noise_std, v.noise_seed, v.encoder_counts),
-        theta0=v.theta0, omega0=v.omega0, h_internal=v.h_internal)
+        theta0=v.theta0, omega0=v.omega0, h_internal=v.h_internal,
+        h_smooth=v.h_smooth)
 
 
 def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:

@@ -29,7 +29,8 @@ def test_velocity_step_response_matches_closed_form():
 
 def _final_state(h, t_end=0.01, u=0.8):
     # moving away from zero velocity, where the friction is smooth
-    motor = DCMotor(MotorParameters(), Disturbance(f_amp=1.0, f_omega=50.0), omega0=0.3, h_internal=h)
+    motor = DCMotor(MotorParameters(), Disturbance(f_amp=1.0, f_omega=50.0), omega0=0.3,
+                    h_internal=h, h_smooth=0.0)
     motor.advance(0.0, t_end, u)
     return np.array([motor.theta, motor.omega])
 
@@ -165,3 +166,14 @@ def test_saturation_limits_u():
     c = SampledController("PID", Gains(), MotorParameters(), 2e-4, u_limits=(-1.0, 1.0))
     assert c.start(-1.0, Reference()) == 1.0
     assert c.sample(1.0, Reference()) == -1.0
+
+
+@pytest.mark.parametrize("law", ["PID", "OFCESO"])
+def test_plant_integration_is_converged_in_the_closed_loop(law):
+    # the default (20 us near zero velocity, 100 us elsewhere) against a 10 us RK4 throughout
+    from esoservo.plain_loop import run_plain_loop
+    kwargs = dict(disturbance=Disturbance(f_const=1.0), record_every=5)
+    default = run_plain_loop(law, 8.0, **kwargs)
+    fine = run_plain_loop(law, 8.0, h_internal=10e-6, h_smooth=0.0, **kwargs)
+    assert np.max(np.abs(default["theta_true"] - fine["theta_true"])) < 1e-9
+    assert np.max(np.abs(fine["z1"])) > 1e-4
