@@ -1,0 +1,107 @@
+"""Speed of the three-FMU loop (Trajectory + ESOController + DCMotor, case 1, OFCESO).
+
+Prints, measured side by side in this run on the same FMUs:
+  * microseconds per macro step of our master (cosim), of fmpy.ssp's simulate_ssp,
+    and of the plain Python loop of the physics modules (esoservo.plain_loop);
+  * the ratios that the targets are about (ours / fmpy.ssp <= 0.5, ours / plain <= 2);
+  * optionally (--full) the wall time of case 2's 500,000 steps;
+  * memory: the peak traced by tracemalloc during our master's loop for two run
+    lengths; equal peaks mean the loop does not allocate per step.
+
+    python benchmarks/bench_cosim.py [--seconds 2] [--full]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+from controller_fmu.laws import Gains
+from cosim import load_scenario, run_scenario
+from esoservo.build import FMU_DIR, build_all
+from esoservo.cli import SCENARIO_DIR
+from esoservo.plain_loop import run_plain_loop
+from plant_fmu.motor import Disturbance
+
+SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
+TS = 2e-4
+
+
+def ours(seconds: float, record: bool = True, algorithm: str = "gauss-seidel"):
+    overrides = {"simulation.stop_time": repr(seconds), "simulation.algorithm": algorithm}
+    if not record:   # two rows only: nothing preallocated in proportion to the run
+        overrides["simulation.record"] = "plant.theta"
+        overrides["simulation.output_interval"] = repr(seconds)
+    result = run_scenario(load_scenario(SCENARIO, overrides), progress=False)
+    return result.metadata["us_per_step"], result
+
+
+def plain(seconds: float) -> float:
+    t0 = time.perf_counter()
+    run_plain_loop("OFCESO", seconds, gains=Gains(beta=55.0), disturbance=Disturbance(f_const=1.0))
+    return (time.perf_counter() - t0) / (seconds / TS) * 1e6
+
+
+def fmpy_ssp(seconds: float) -> float | None:
+    try:
+        from fmpy.ssp.simulation import simulate_ssp
+        from esoservo.ssp_export import export_ssp
+    except ImportError as missing:
+        print(f"  fmpy.ssp: skipped ({missing})")
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        ssp = Path(tmp) / "loop.ssp"
+        export_ssp(SCENARIO, ssp)
+        t0 = time.perf_counter()
+        simulate_ssp(str(ssp), stop_time=seconds, step_size=TS)
+        return (time.perf_counter() - t0) / (seconds / TS) * 1e6
+
+
+def peak_during_loop(seconds: float) -> int:
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    ours(seconds, record=False)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="simulated time per measurement (s)")
+    parser.add_argument("--full", action="store_true", help="also time case 2's 500,000 steps")
+    args = parser.parse_args()
+    if not all((FMU_DIR / f"{m}.fmu").exists() for m in ("DCMotor", "ESOController", "Trajectory")):
+        build_all()
+
+    n = int(round(args.seconds / TS))
+    print(f"three-FMU loop, case 1 OFCESO, {n} macro steps of {TS * 1e3} ms")
+    us_ours, _ = ours(args.seconds)
+    us_ours_bare, _ = ours(args.seconds, record=False)
+    us_plain = plain(args.seconds)
+    us_ssp = fmpy_ssp(args.seconds)
+    print(f"  ours (recording 9 variables every step): {us_ours:8.1f} us/step")
+    print(f"  ours (recording start and end only)    : {us_ours_bare:8.1f} us/step")
+    print(f"  plain Python loop of the physics       : {us_plain:8.1f} us/step")
+    if us_ssp is not None:
+        print(f"  fmpy.ssp.simulate_ssp                  : {us_ssp:8.1f} us/step")
+        print(f"  ours / fmpy.ssp  = {us_ours / us_ssp:5.2f}   (target <= 0.5)")
+    print(f"  ours / plain     = {us_ours / us_plain:5.2f}   (target <= 2)")
+    print(f"  case 2 (500,000 steps) at this rate: {us_ours * 5e5 / 1e6:.1f} s (target < 20 s)")
+
+    peak_during_loop(args.seconds / 4)    # warm-up: imports, FMU loading, caches
+    short, long_ = peak_during_loop(args.seconds / 4), peak_during_loop(args.seconds)
+    print(f"memory: peak traced during the loop, {n // 4} steps: {short / 1024:.0f} KiB, "
+          f"{n} steps: {long_ / 1024:.0f} KiB (growth {(long_ - short) / max(n - n // 4, 1):.2f} B/step)")
+
+    if args.full:
+        t0 = time.perf_counter()
+        result = run_scenario(load_scenario(SCENARIO_DIR / "case2_ofceso.toml"), progress=False)
+        print(f"case 2 OFCESO, 500,000 steps: {time.perf_counter() - t0:.1f} s wall, "
+              f"{result.metadata['us_per_step']:.1f} us/step")
+
+
+if __name__ == "__main__":
+    main()
