@@ -120,3 +120,15 @@ def test_many_failures_in_one_process(fmus, fmu_factory):
         bad.free()
     for model in fmus:
         assert_fresh_instance_works(fmus, fmu_factory, model)
+
+
+def test_reset_after_a_refused_parameter_gives_a_working_instance(fmus, fmu_factory):
+    """fmi2Reset (pythonfmu makes a new Python object) clears the refusal."""
+    from conftest import FMI2_DISCARD
+    c = fmu_factory(fmus["ESOController"])
+    c.initialize(m_nom=0.0)
+    assert c.step(TS) == FMI2_DISCARD
+    c.fmu.reset()
+    c.initialize(law=0, x1d=0.2)
+    assert c.step(TS, 0.0) == FMI2_OK
+    assert c.get("u") == pytest.approx(100 * 0.2 + 500 * 2 * TS * 0.2, rel=1e-12)
