@@ -1,9 +1,11 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
     esoservo build
-    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]
+    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
+    esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
+    esoservo crosscheck [--out DIR] [--simulate]
 """
 from __future__ import annotations
 
@@ -118,6 +120,13 @@ def main(argv=None) -> int:
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
     p.add_argument("--no-progress", action="store_true")
+    p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
+    p.add_argument("--ssv", action="store_true", help="parameters in resources/<instance>.ssv "
+                   "files instead of inline parameter sets")
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override a parameter or simulation setting before export; repeatable")
     p = sub.add_parser("reproduce", help="build, run the paper's six cases, write figures and metrics")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
@@ -126,6 +135,9 @@ def main(argv=None) -> int:
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None)
+    p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
+    p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     args = parser.parse_args(argv)
 
     from cosim import ConfigurationError, CosimError
@@ -142,9 +154,19 @@ def main(argv=None) -> int:
                               progress=False if args.no_progress else None)
             print(json.dumps(metrics, indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "export-ssp":
+            from esoservo.ssp_export import export_ssp
+            if not args.scenario.is_file():
+                raise UsageError(f"scenario file {args.scenario} does not exist")
+            path = export_ssp(args.scenario, args.output, parameter_files=args.ssv,
+                              overrides=_overrides(args.set))
+            print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out, overrides, jobs=args.jobs)
+        elif args.command == "crosscheck":
+            from esoservo.crosscheck import main as crosscheck
+            return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from cosim import read_csv
             from esoservo.figures import plot_columns
