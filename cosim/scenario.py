@@ -66,9 +66,13 @@ def _convert_sim(key, value, fail, from_text=False):
 
 
 def load_scenario(path, overrides=None):
-    """Read a TOML scenario into a Scenario; `overrides` maps "instance.variable" or
-    "simulation.key" to a string value (converted to the variable's FMI type)."""
+    """Read a TOML scenario (or an .ssp/.ssd, via cosim.ssp) into a Scenario; `overrides`
+    maps "instance.variable" or "simulation.key" to a string value (converted to the
+    variable's FMI type)."""
     path = os.fspath(path)
+    if path.lower().endswith((".ssp", ".ssd")):   # SSP: see cosim/ssp.py
+        from .ssp import load_ssp_scenario
+        return load_ssp_scenario(path, overrides)
     base = os.path.dirname(os.path.abspath(path))
 
     def fail(key, what):

@@ -1,0 +1,217 @@
+"""Export a scenario as an SSP 1.0 archive that libcosim, Ecos and our master run unchanged.
+
+    esoservo export-ssp scenarios/case1_ofceso.toml -o case1.ssp [--ssv]
+    export_ssp("scenarios/case1_ofceso.toml", "case1.ssp", parameter_files=False)
+
+The archive holds SystemStructure.ssd and the FMUs under resources/ (one copy per FMU
+file, however many instances use it). In the .ssd:
+
+* one ssd:Component per instance (type application/x-fmu-sharedlibrary, implementation
+  CoSimulation), in the scenario's stepping order (the order our master and libcosim
+  see them in), with ssd:Connectors for every input and output of the FMU and for
+  every parameter the scenario sets (kind, ssc:Real/Integer/Boolean/String with unit);
+* ssd:Connections, with ssc:LinearTransformation where the scenario has factor/offset;
+* the scenario's parameters as a ParameterBinding: an inline ssv:ParameterSet, or with
+  parameter_files=True a resources/<instance>.ssv file named by `source`. The set is
+  named "initialValues": libcosim applies the first set of a component whatever its
+  name; Ecos applies a set only when asked for it by name (`ecos simulate
+  --parameterSet initialValues`, `EcosSimulation.init(parameter_set="initialValues")`);
+* ssd:DefaultExperiment with startTime and stopTime, the step size as libcosim reads it
+  (annotation com.opensimulationplatform, osp:FixedStepAlgorithm baseStepSize), and the
+  rest of the run settings (algorithm, order, output_interval, record) in our own
+  annotation org.esoservo.cosim, so `esoservo run X.ssp` is the scenario's run.
+  Ecos takes the step size from its caller.
+* ssc:Unit definitions (SI base units, factor 1) for the units used.
+
+Library choice: plain xml.etree.ElementTree, ~150 lines. pyssp-standard (0.9.1, PyPI,
+"Development Status :: 3 - Alpha") was checked: it pulls in lxml, xmlschema and pint
+for what is here a flat list of components, connectors, connections and parameters,
+and its Connection reader keeps only the four start/end attributes (no
+LinearTransformation, no suppressUnitConversion), so the import side, which needs those
+and nested systems, could not use it either; one small module for both directions,
+with namespace prefixes exactly as libcosim's parser expects them (ssd:, ssc:, ssv:,
+osp: are matched literally there), is less to depend on.
+"""
+from __future__ import annotations
+
+import os
+import re
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from cosim.ssp import NS, OSP_ANNOTATION, OUR_ANNOTATION
+from cosim.fmu import value_class
+
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+# SI exponents (kg, m, s, A, K, mol, cd, rad) of the units our FMUs use
+_SI = {
+    "V": (1, 2, -3, -1, 0, 0, 0, 0), "N.m": (1, 2, -2, 0, 0, 0, 0, 0),
+    "rad": (0, 0, 0, 0, 0, 0, 0, 1), "rad/s": (0, 0, -1, 0, 0, 0, 0, 1),
+    "rad/s2": (0, 0, -2, 0, 0, 0, 0, 1), "s": (0, 0, 1, 0, 0, 0, 0, 0),
+    "kg.m2": (1, 2, 0, 0, 0, 0, 0, 0), "N.m/V": (0, 0, 1, 1, 0, 0, 0, 0),
+    "N.m.s/rad": (1, 2, -1, 0, 0, 0, 0, -1), "s/rad": (0, 0, 1, 0, 0, 0, 0, -1),
+    "1/s": (0, 0, -1, 0, 0, 0, 0, 0), "V/rad": (1, 2, -3, -1, 0, 0, 0, -1),
+    "V/(rad.s)": (1, 2, -4, -1, 0, 0, 0, -1), "V.s/rad": (1, 2, -2, -1, 0, 0, 0, -1),
+    "1": (0, 0, 0, 0, 0, 0, 0, 0), "A": (0, 0, 0, 1, 0, 0, 0, 0),
+}
+_SI_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_SSC_TYPE = {"float": "Real", "int": "Integer", "bool": "Boolean", "str": "String"}
+
+
+def _q(prefix, name):
+    return f"{{{NS[prefix]}}}{name}"
+
+
+def _text(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)      # shortest round-trip text
+    return str(value)
+
+
+def _unit(var):
+    unit = getattr(var, "unit", None)
+    if unit is None and getattr(var, "declaredType", None) is not None:
+        unit = getattr(var.declaredType, "unit", None)
+    return unit
+
+
+def _type_elem(parent, var, prefix):
+    kind = _SSC_TYPE[value_class(var.type)]
+    attrs = {}
+    unit = _unit(var)
+    if kind == "Real" and unit:
+        attrs["unit"] = unit
+    return ET.SubElement(parent, _q(prefix, kind), attrs), unit
+
+
+def _resource_names(system, order):
+    """{instance: resources/<name>.fmu}, one entry per distinct FMU file."""
+    by_file, taken, out = {}, set(), {}
+    for n in order:
+        path = os.path.abspath(system.instances[n].fmu_path)
+        if path not in by_file:
+            stem = Path(path).stem
+            name, i = f"{stem}.fmu", 2
+            while name in taken:
+                name, i = f"{stem}_{i}.fmu", i + 1
+            taken.add(name)
+            by_file[path] = f"resources/{name}"
+        out[n] = by_file[path]
+    return out
+
+
+def _parameter_set(system, name, root_tag=None):
+    spec = system.instances[name]
+    pset = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": "initialValues"})
+    params = ET.SubElement(pset, _q("ssv", "Parameters"))
+    for var_name, value in spec.parameters.items():
+        var = spec.variables[var_name]
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
+        t, unit = _type_elem(p, var, "ssv")
+        t.set("value", _text(value))
+    return pset
+
+
+def ssd_document(system, settings, parameter_files=False, name="system"):
+    """(ElementTree of SystemStructure.ssd, {archive path: bytes of extra files},
+    {instance: archive path of its FMU})."""
+    order = list(settings.get("order") or system.instances)
+    resources = _resource_names(system, order)
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
+    sys_elem = ET.SubElement(root, _q("ssd", "System"), {"name": name})
+    elements = ET.SubElement(sys_elem, _q("ssd", "Elements"))
+    extra, units = {}, set()
+    for n in order:
+        spec = system.instances[n]
+        comp = ET.SubElement(elements, _q("ssd", "Component"), {
+            "name": n, "type": "application/x-fmu-sharedlibrary", "source": resources[n],
+            "implementation": "CoSimulation"})
+        conns = ET.SubElement(comp, _q("ssd", "Connectors"))
+        for var in spec.model_description.modelVariables:
+            if var.causality in ("input", "output") or var.name in spec.parameters:
+                if value_class(var.type) == "str" and var.causality != "parameter":
+                    continue
+                kind = var.causality if var.causality in ("input", "output") else "parameter"
+                c = ET.SubElement(conns, _q("ssd", "Connector"), {"name": var.name, "kind": kind})
+                _, unit = _type_elem(c, var, "ssc")
+                if unit and value_class(var.type) == "float":
+                    units.add(unit)
+        if spec.parameters:
+            bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
+            if parameter_files:
+                path = f"resources/{n}.ssv"
+                ET.SubElement(bindings, _q("ssd", "ParameterBinding"),
+                              {"type": "application/x-ssp-parameter-set", "source": path})
+                extra[path] = _xml_bytes(ET.ElementTree(_parameter_set(system, n)))
+            else:
+                binding = ET.SubElement(bindings, _q("ssd", "ParameterBinding"))
+                values = ET.SubElement(binding, _q("ssd", "ParameterValues"))
+                values.append(_parameter_set(system, n))
+    connections = ET.SubElement(sys_elem, _q("ssd", "Connections"))
+    for c in system.connections:
+        si, sv = c.src.split(".", 1)
+        di, dv = c.dst.split(".", 1)
+        e = ET.SubElement(connections, _q("ssd", "Connection"), {
+            "startElement": si, "startConnector": sv, "endElement": di, "endConnector": dv})
+        if c.factor != 1.0 or c.offset != 0.0:
+            ET.SubElement(e, _q("ssc", "LinearTransformation"),
+                          {"factor": _text(c.factor), "offset": _text(c.offset)})
+    known = sorted(u for u in units if u in _SI)
+    if known:
+        ue = ET.SubElement(root, _q("ssd", "Units"))
+        for u in known:
+            unit = ET.SubElement(ue, _q("ssc", "Unit"), {"name": u})
+            attrs = {k: str(x) for k, x in zip(_SI_KEYS, _SI[u])}
+            attrs.update(factor="1.0", offset="0.0")
+            ET.SubElement(unit, _q("ssc", "BaseUnit"), attrs)
+    de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {
+        "startTime": _text(float(settings.get("start_time", 0.0))),
+        "stopTime": _text(float(settings["stop_time"]))})
+    anns = ET.SubElement(de, _q("ssd", "Annotations"))
+    osp = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
+    alg = ET.SubElement(osp, _q("osp", "Algorithm"))
+    ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"),
+                  {"baseStepSize": _text(float(settings["step_size"]))})
+    ours = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OUR_ANNOTATION})
+    sim = {"step_size": _text(float(settings["step_size"])),
+           "algorithm": settings.get("algorithm", "gauss-seidel"), "order": " ".join(order)}
+    if settings.get("output_interval") is not None:
+        sim["output_interval"] = _text(float(settings["output_interval"]))
+    if settings.get("record"):
+        sim["record"] = " ".join(settings["record"])
+    ET.SubElement(ours, _q("esoservo", "Simulation"), sim)
+    return ET.ElementTree(root), extra, resources
+
+
+def _xml_bytes(tree):
+    ET.indent(tree, "  ")
+    return ET.tostring(tree.getroot(), encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def export_ssp(scenario, out_path, parameter_files=False, overrides=None):
+    """Write `scenario` (a cosim Scenario or the path of a TOML scenario) as an SSP archive."""
+    from cosim.scenario import Scenario, load_scenario
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario, overrides or {})
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(scenario.path).stem) or "system"
+    tree, extra, resources = ssd_document(scenario.system, scenario.settings,
+                                          parameter_files, name)
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_path.with_name(out_path.name + ".part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", _xml_bytes(tree))
+        written = set()
+        for inst, arc in resources.items():
+            if arc not in written:
+                z.write(scenario.system.instances[inst].fmu_path, arc)
+                written.add(arc)
+        for arc, data in extra.items():
+            z.writestr(arc, data)
+    os.replace(tmp, out_path)
+    return out_path
