@@ -130,41 +130,35 @@ class DCMotor:
         self.theta_meas = self.sensor.read(self.theta)
 
     def _integrate(self, t: float, dt: float, u: float, tau_ext: float, h: float) -> None:
+        """Classic RK4 over [t, t+dt] in steps of h, the last one shorter if need be."""
         n_full = int(dt / h * (1.0 + 1e-12))
         rest = dt - n_full * h
         if rest <= 1e-12 * dt:       # dt is a multiple of the step up to rounding
             rest = 0.0
-        for i in range(n_full):
-            self._rk4(t + i * h, h, u, tau_ext)
-        if rest > 0.0:
-            self._rk4(t + n_full * h, rest, u, tau_ext)
-
-    def _rk4(self, t: float, h: float, u: float, tau_ext: float) -> None:
         # Written out with locals: this is the hot loop of every simulation.
-        p = self.p
-        tanh = math.tanh
+        p, dist, tanh = self.p, self.disturbance, math.tanh
         l1, l2, l3, l4, l5, B = p.l1, p.l2, p.l3, p.l4, p.l5, p.B
         inv_m = 1.0 / p.m
         drive = p.kf * u - tau_ext
-        dist = self.disturbance
-        half = 0.5 * h
-        f0 = dist(t)
-        fh = dist(t + half)
-        f1 = dist(t + h)
+        constant = dist.f_amp == 0.0
+        f0 = fh = f1 = dist.f_const
         x, v = self.theta, self.omega
-
-        def acc(v, f):
-            return (drive - B * v - l1 * tanh(l2 * v) - l3 * (tanh(l4 * v) - tanh(l5 * v)) - f) * inv_m
-
-        k1v = acc(v, f0)
-        v2 = v + half * k1v
-        k2v = acc(v2, fh)
-        v3 = v + half * k2v
-        k3v = acc(v3, fh)
-        v4 = v + h * k3v
-        k4v = acc(v4, f1)
-        self.theta = x + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        self.omega = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        for i in range(n_full + (rest > 0.0)):
+            hk = h if i < n_full else rest
+            tk = t + i * h
+            half = 0.5 * hk
+            if not constant:
+                f0, fh, f1 = dist(tk), dist(tk + half), dist(tk + hk)
+            k1 = (drive - B * v - l1 * tanh(l2 * v) - l3 * (tanh(l4 * v) - tanh(l5 * v)) - f0) * inv_m
+            v2 = v + half * k1
+            k2 = (drive - B * v2 - l1 * tanh(l2 * v2) - l3 * (tanh(l4 * v2) - tanh(l5 * v2)) - fh) * inv_m
+            v3 = v + half * k2
+            k3 = (drive - B * v3 - l1 * tanh(l2 * v3) - l3 * (tanh(l4 * v3) - tanh(l5 * v3)) - fh) * inv_m
+            v4 = v + hk * k3
+            k4 = (drive - B * v4 - l1 * tanh(l2 * v4) - l3 * (tanh(l4 * v4) - tanh(l5 * v4)) - f1) * inv_m
+            x += hk / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v += hk / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.theta, self.omega = x, v
 
     @property
     def tau_friction(self) -> float:
