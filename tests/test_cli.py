@@ -1,0 +1,105 @@
+"""The esoservo command line: scenario mistakes give one clear line, no traceback, non-zero exit;
+a run writes its result, metadata and metrics."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from esoservo.build import ROOT, build_all
+
+CASE = ROOT / "scenarios" / "case1_ofceso.toml"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def paper_fmus():
+    return build_all()
+
+
+def esoservo(*args, cwd=ROOT):
+    done = subprocess.run([sys.executable, "-m", "esoservo.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+    return done.returncode, done.stdout, done.stderr
+
+
+def one_line_error(stderr):
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert "Traceback" not in stderr
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def test_run_writes_result_metadata_and_metrics(tmp_path):
+    rc, out, err = esoservo("run", CASE, "--set", "simulation.stop_time=0.2", "--set", "plant.m=0.025",
+                            "--out", tmp_path, "--no-progress")
+    assert rc == 0, err
+    header = (tmp_path / "result.csv").read_text().splitlines()[0]
+    assert header.startswith('"time","reference.x1d"')
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["instances"]["plant"]["parameters"]["m"] == 0.025
+    assert run["stop_time"] == 0.2 and run["completed"]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["units"]["max_abs_z1"] == "rad"
+    assert 0 < metrics["metrics"]["max_abs_z1"] < 1e-2
+
+
+def _scenario_with(tmp_path, old, new):
+    text = CASE.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    assert old in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("old,new,expected", [
+    ('fmu = "../fmus/DCMotor.fmu"', 'fmu = "../fmus/NoSuchMotor.fmu"', "NoSuchMotor.fmu"),
+    ('from = "plant.theta"', 'from = "plant.angle"', "angle"),
+    ("law = 2", 'law = "fast"', "law"),
+    ("step_size = 2e-4", "step_size = 3e-4", "step_size"),
+])
+def test_scenario_mistakes_give_one_line_and_exit_2(tmp_path, old, new, expected):
+    old = old.replace("../fmus/", str(ROOT / "fmus") + "/")
+    new = new.replace("../fmus/", str(ROOT / "fmus") + "/")
+    rc, _, err = esoservo("run", _scenario_with(tmp_path, old, new), "--out", tmp_path / "out")
+    assert rc == 2
+    assert expected in one_line_error(err)
+
+
+@pytest.mark.parametrize("override,expected", [
+    ("plant.mass=3", "mass"),
+    ("controller.law=abc", "law"),
+    ("nodot", "instance.variable=value"),
+    ("ghost.m=1", "ghost"),
+])
+def test_bad_overrides_give_one_line_and_exit_2(tmp_path, override, expected):
+    rc, _, err = esoservo("run", CASE, "--set", override, "--out", tmp_path)
+    assert rc == 2
+    assert expected in one_line_error(err)
+
+
+def test_missing_scenario_file(tmp_path):
+    rc, _, err = esoservo("run", tmp_path / "nothing.toml")
+    assert rc == 2 and "does not exist" in one_line_error(err)
+
+
+def test_a_failing_fmu_stops_the_run_keeps_the_results_and_exits_1(tmp_path):
+    # the controller refuses a communication step that is not a whole number of samples
+    rc, _, err = esoservo("run", CASE, "--set", "simulation.stop_time=0.01", "--set",
+                          "controller.Ts=3e-4", "--out", tmp_path, "--no-progress")
+    assert rc == 1
+    assert "controller" in err and "fmi2DoStep" in err and "Ts" in err and "Traceback" not in err
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["completed"] is False
+    assert (tmp_path / "result.csv").read_text().count("\n") >= 2   # header and t = 0
+
+
+def test_plot_writes_a_png(tmp_path):
+    rc, _, err = esoservo("run", CASE, "--set", "simulation.stop_time=0.05", "--out", tmp_path,
+                          "--no-progress")
+    assert rc == 0, err
+    rc, out, err = esoservo("plot", tmp_path / "result.csv", "controller.z1", "-o", tmp_path / "z1.png")
+    assert rc == 0, err
+    assert (tmp_path / "z1.png").read_bytes()[:4] == b"\x89PNG"
+    rc, _, err = esoservo("plot", tmp_path / "result.csv", "controller.nothing")
+    assert rc == 2 and "controller.nothing" in one_line_error(err)
