@@ -18,7 +18,7 @@ def omega_closed_form(t, kf=KF, u=1.0):
 
 
 def test_two_fmus_interleaved(fmus, fmu_factory):
-    plant = fmu_factory(fmus["DCMotor"]).initialize(l1=0.0, l3=0.0)
+    plant = fmu_factory(fmus["DCMotor"]).initialize(l1=0.0, l3=0.0, h_smooth=0.0)
     traj = fmu_factory(fmus["Trajectory"]).initialize(shape=1, amplitude=2.0, omega=3.0)
     for k in range(1, 101):
         plant.set(u=1.0)
@@ -37,7 +37,7 @@ def test_three_fmus_closed_loop_equals_the_plain_loop(fmus, fmu_factory):
     ref = run_plain_loop("PID", n * TS, TS, trajectory=TrajectorySettings("sine", 0.5, 10.0))
     traj = fmu_factory(fmus["Trajectory"]).initialize(shape=1, amplitude=0.5, omega=10.0)
     plant = fmu_factory(fmus["DCMotor"]).initialize()
-    other = fmu_factory(fmus["DCMotor"]).initialize(l1=0.0, l3=0.0, kf=2.0)
+    other = fmu_factory(fmus["DCMotor"]).initialize(l1=0.0, l3=0.0, kf=2.0, h_smooth=0.0)
     ctrl = fmu_factory(fmus["ESOController"])
     x1d, dx1d, ddx1d = traj.get("x1d", "dx1d", "ddx1d")
     ctrl.initialize(law=0, theta_meas=plant.get("theta"), x1d=x1d, dx1d=dx1d, ddx1d=ddx1d)
@@ -75,7 +75,7 @@ def test_simulate_three_fmus_one_after_another_twice(fmus):
 def _final_omega(path):
     u = np.array([(0.0, 1.0), (1.0, 1.0)], dtype=[("time", np.float64), ("u", np.float64)])
     result = simulate_fmu(str(path), stop_time=0.05, output_interval=TS, input=u,
-                          start_values={"l1": 0.0, "l3": 0.0})
+                          start_values={"l1": 0.0, "l3": 0.0, "h_smooth": 0.0})
     return result["omega"][-1]
 
 

@@ -39,17 +39,25 @@ def test_trajectory_sine_shape_integer_parameter(fmus):
     np.testing.assert_allclose(result["dx1d"], 6.0 * np.cos(3.0 * t), rtol=1e-12, atol=1e-15)
 
 
-def test_motor_without_friction_matches_the_closed_form(fmus):
+# h_smooth = 0: every RK4 step is h_internal = 20 us (the design's converged step);
+# default h_smooth = 100 us away from zero velocity (plant_fmu.motor) is less exact in omega
+@pytest.mark.parametrize("h_smooth, tol_theta, tol_omega", [(0.0, 1e-12, 1e-9), (None, 1e-10, 1e-8)],
+                         ids=["h_internal-only", "default-h_smooth"])
+def test_motor_without_friction_matches_the_closed_form(fmus, h_smooth, tol_theta, tol_omega):
     """m w' = kf u - B w, w(0) = 0, u = 1 V: w(t) = kf/B (1 - exp(-B/m t))."""
     m, kf, B = 0.02, 5.0, 10.0
-    u = np.array([(0.0, 1.0), (1.0, 1.0)], dtype=[("time", np.float64), ("u", np.float64)])
+    u = np.array([(0.0, 1.0, 0.0), (1.0, 1.0, 0.0)],
+                 dtype=[("time", np.float64), ("u", np.float64), ("tau_ext", np.float64)])
+    start = {"l1": 0.0, "l3": 0.0}
+    if h_smooth is not None:
+        start["h_smooth"] = h_smooth
     result = simulate_fmu(str(fmus["DCMotor"]), stop_time=0.05, output_interval=TS, input=u,
-                          start_values={"l1": 0.0, "l3": 0.0})
+                          start_values=start)
     t = result["time"]
     omega = kf / B * (1.0 - np.exp(-B / m * t))
     theta = kf / B * (t - m / B * (1.0 - np.exp(-B / m * t)))
-    assert np.max(np.abs(result["omega"] - omega)) < 1e-9
-    assert np.max(np.abs(result["theta_true"] - theta)) < 1e-9
+    assert np.max(np.abs(result["omega"] - omega)) < tol_omega
+    assert np.max(np.abs(result["theta_true"] - theta)) < tol_theta
     np.testing.assert_array_equal(result["theta"], result["theta_true"])   # no noise, no encoder
     assert result["omega"][-1] == pytest.approx(0.5, rel=1e-9)             # settled: kf/B
     assert np.all(result["tau_friction"] == 0.0)
