@@ -72,7 +72,9 @@ def build_fmu(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None
         raise ValueError(f"{model} has no variable {unknown}; it has {sorted(names)}")
 
     files = _sources(source.packages)
+    # this file is hashed too: it writes the FMU's script
     digest = hashlib.sha256(repr((sorted(files.items()), sorted(defaults.items()),
+                                  Path(__file__).read_text(),
                                   pythonfmu.__version__)).encode()).hexdigest()[:12]
     bundle = f"esoservo_{model.lower()}_{digest}"
     dest_dir = Path(dest_dir)
