@@ -12,14 +12,13 @@ T_FAIL); Ecos does not show the FMU's log message.
 """
 from __future__ import annotations
 
-import shutil
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 
-from engines import (REPO, ecos_column, native_tools_or_skip, run, run_ecos_cli, run_ecospy, run_libcosim)
+from engines import (REPO, ecos_column, native_tools_or_skip, run_ecos_cli, run_ecospy, run_libcosim)
 
 T_FAIL = 0.5   # s
 H = 0.01       # s  (stop/step >= 10: ecos 0.7.2 dies of SIGFPE in its progress report below)
