@@ -63,7 +63,9 @@ def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = Non
     files = _sources(source.packages)
     pythonfmu_files = {p.name: p.read_text() for p in
                        sorted(Path(pythonfmu.__file__).parent.glob("*.py"))}
+    # this file is hashed too: it writes the FMU's script
     digest = hashlib.sha256(repr(("fmi3", sorted(files.items()), sorted(defaults.items()),
+                                  Path(__file__).read_text(),
                                   pythonfmu3.__version__, pythonfmu.__version__)).encode()
                             ).hexdigest()[:12]
     bundle = f"esoservo3_{model.lower()}_{digest}"

@@ -53,6 +53,10 @@ class TableSlave3(Fmi3Slave):
         self.start_time = 0.0   # s
         self.time = 0.0         # s, the independent variable
         self._stepped = False   # has a doStep been asked for yet (fixes start_time)
+        # what TableSlave.__init__ gives the shared methods besides the above
+        # (tests/test_fmi3_fmus.py checks that nothing is missing)
+        self._reals = {c: tuple(v for v in self.VARIABLES if v.causality == c and v.type == "Real")
+                       for c in ("parameter", "input", "output", "local")}
         if any(var.name == TIME for var in self.VARIABLES):
             raise ValueError(f"{self.INTERFACE.__name__}: the name {TIME!r} is the FMI 3 "
                              f"independent variable")

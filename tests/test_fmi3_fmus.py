@@ -94,6 +94,28 @@ class Instance:
         self.fmu.freeInstance()
 
 
+# ---- the slave ------------------------------------------------------------------------------
+@pytest.mark.parametrize("model", MODELS)
+def test_slave3_has_every_attribute_the_shared_fmi2_methods_use(model):
+    """TableSlave3 borrows TableSlave's methods: it must set up what TableSlave.__init__ does."""
+    from pythonfmu import Fmi2Slave
+    from fmu_support.slave import TableSlave
+    from fmu_support.slave3 import TableSlave3
+
+    interface = importlib.import_module(SOURCES[model].interface)
+
+    class Plain2(Fmi2Slave):
+        def do_step(self, t, h):
+            return True
+
+    fmi2 = type("Two", (TableSlave,), {"INTERFACE": interface})(instance_name="two")
+    fmi3 = type("Three", (TableSlave3,), {"INTERFACE": interface})(instance_name="three")
+    missing = set(vars(fmi2)) - set(vars(Plain2(instance_name="plain"))) - set(vars(fmi3))
+    assert not missing, f"TableSlave3.__init__ does not set {sorted(missing)}"
+    for name in ("_reals", "problem", "model", "in_initialization", "start_time"):
+        assert getattr(fmi3, name) == getattr(fmi2, name), name
+
+
 # ---- the model descriptions -------------------------------------------------------------
 @pytest.mark.parametrize("model", MODELS)
 def test_fmi3_fmu_passes_fmpy_validation(fmus, model):
@@ -204,11 +226,13 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 
 
 # ---- failures: a status, a message, and the process goes on -----------------------------
-def test_bad_parameter_gives_error_and_a_message(fmus):
+@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m"), ({"B": math.nan}, "B = nan"),
+                                          ({"h_internal": 0.0}, "h_internal")])
+def test_bad_parameter_gives_error_and_a_message(fmus, values, says):
     inst = Instance(fmus["DCMotor", 3])
     try:
-        inst.init(m=-1.0)
-        assert any(status == ERROR and "cannot initialize" in msg and "m" in msg
+        inst.init(**values)
+        assert any(status == ERROR and "cannot initialize" in msg and says in msg
                    for status, msg in inst.messages), inst.messages
         with pytest.raises(FMICallException) as failed:
             inst.step(0.0, 2e-4)
