@@ -105,14 +105,14 @@ def _resource_names(system, order):
     return out
 
 
-def _parameter_set(system, name, root_tag=None):
+def _parameter_set(system, name):
     spec = system.instances[name]
     pset = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": "initialValues"})
     params = ET.SubElement(pset, _q("ssv", "Parameters"))
     for var_name, value in spec.parameters.items():
         var = spec.variables[var_name]
         p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
-        t, unit = _type_elem(p, var, "ssv")
+        t, _ = _type_elem(p, var, "ssv")
         t.set("value", _text(value))
     return pset
 
