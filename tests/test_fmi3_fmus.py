@@ -381,3 +381,28 @@ def test_trajectory_initial_outputs_at_a_nonzero_start_time(fmus):
                    start_values={"shape": 1})
     np.testing.assert_array_equal(r3["x1d"][1:], r2["x1d"][1:])   # from the first step on: right
     np.testing.assert_array_equal(r3["x1d"][0], r2["x1d"][0])
+
+
+def test_fmi3_loaded_first_then_fmi2_in_a_fresh_process(fmus):
+    """No build in that process: each FMU's own bundled code is all that runs, and the
+    pythonfmu copy that the FMI 3 FMU brings is the one the FMI 2 FMU then finds."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from fmpy import simulate_fmu
+        paths = sys.argv[1:]
+        runs = [simulate_fmu(p, stop_time=0.01, output_interval=2e-4,
+                             start_values={"u": 1.0}) for p in paths]
+        assert "pythonfmu" in sys.modules and "resources" in sys.modules["pythonfmu"].__file__
+        np.testing.assert_array_equal(runs[0]["theta_true"], runs[1]["theta_true"])
+        assert runs[0]["theta_true"][-1] > 1e-3
+        print("ok", sys.modules["pythonfmu"].__file__)
+    """)
+    done = subprocess.run([sys.executable, "-c", script, str(fmus["DCMotor", 3]),
+                           str(fmus["DCMotor", 2])], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.startswith("ok")
