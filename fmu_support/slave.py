@@ -80,18 +80,18 @@ class TableSlave(Fmi2Slave):
 
     def _build(self) -> bool:
         """(Re)build the model from parameters and inputs; False if they are unusable."""
-        problems = self.check_parameters()
-        for causality in ("parameter", "input"):
-            bad = self._check_finite(causality)
-            if bad:
-                problems.append(bad)
-        if problems:
-            self._fail(f"{self.instance_name}: cannot initialize: " + "; ".join(problems))
-            return False
-        try:
+        try:  # never let anything reach pythonfmu, the interface's own checks included
+            problems = self.check_parameters()
+            for causality in ("parameter", "input"):
+                bad = self._check_finite(causality)
+                if bad:
+                    problems.append(bad)
+            if problems:
+                self._fail(f"{self.instance_name}: cannot initialize: " + "; ".join(problems))
+                return False
             self.model = self.create_model()
             self.publish()
-        except Exception as exc:  # never let it reach pythonfmu
+        except Exception as exc:
             self._fail(f"{self.instance_name}: initialization failed: {exc!r}")
             return False
         self.problem = None
