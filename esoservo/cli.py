@@ -1,6 +1,6 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
-    esoservo build
+    esoservo build [--fmi 2|3|both]
     esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
@@ -114,6 +114,8 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build the DCMotor, ESOController and Trajectory FMUs")
     p.add_argument("--dest", type=Path, default=FMU_DIR, help="folder for the FMUs (default: fmus/)")
+    p.add_argument("--fmi", choices=("2", "3", "both"), default="both",
+                   help="FMI version: 2 (Model.fmu), 3 (Model_fmi3.fmu) or both (default)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
     p.add_argument("scenario", type=Path)
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
@@ -143,7 +145,11 @@ def main(argv=None) -> int:
     from cosim import ConfigurationError, CosimError
     try:
         if args.command == "build":
-            for fmu in build_all(args.dest):
+            fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
+            if args.fmi in ("3", "both"):
+                from esoservo.build3 import build_all3
+                fmus += build_all3(args.dest)
+            for fmu in fmus:
                 print(f"built {fmu}")
         elif args.command == "run":
             if not args.scenario.is_file():

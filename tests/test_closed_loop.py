@@ -6,6 +6,7 @@ import pytest
 from controller_fmu.laws import Gains
 from cosim import load_scenario, run_scenario
 from esoservo.build import build_all
+from esoservo.build3 import build_all3
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import run_plain_loop
 from plant_fmu.motor import Disturbance
@@ -16,7 +17,7 @@ HORIZON = 0.6   # s: 3000 samples, through the start-up transient
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
     # the scenarios point at the project's fmus/ folder
-    return build_all()
+    return build_all() + build_all3()
 
 
 def cosimulate(case, law, **overrides):
@@ -56,3 +57,12 @@ def test_grid_ends_exactly_on_the_stop_time():
     co = cosimulate(2, "pid")
     assert co.time[-1] == HORIZON
     assert len(co.time) == round(HORIZON / 2e-4) + 1
+
+
+def test_the_mixed_fmi3_scenario_gives_the_fmi2_loop_bit_for_bit():
+    settings = {"simulation.stop_time": "0.3"}
+    mixed = run_scenario(load_scenario(SCENARIO_DIR / "case1_ofceso_fmi3.toml", settings), progress=False)
+    fmi2 = run_scenario(load_scenario(SCENARIO_DIR / "case1_ofceso.toml", settings), progress=False)
+    assert {i["fmi_version"] for i in mixed.metadata["instances"].values()} == {"2.0", "3.0"}
+    for name in fmi2.names:
+        assert np.array_equal(mixed[name], fmi2[name]), name
