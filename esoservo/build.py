@@ -61,31 +61,17 @@ def _sources(packages) -> dict[str, str]:
 def build_fmu(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None,
               native: bool = True) -> Path:
     """Build one of our FMUs (a key of SOURCES) into dest_dir; `defaults` overrides start values."""
-    if model not in SOURCES:
-        raise ValueError(f"unknown FMU {model!r}; we build {sorted(SOURCES)}")
-    source = SOURCES[model]
-    interface = importlib.import_module(source.interface)
-    defaults = dict(defaults or {})
-    names = {v.name for v in interface.VARIABLES}
-    unknown = sorted(set(defaults) - names)
-    if unknown:
-        raise ValueError(f"{model} has no variable {unknown}; it has {sorted(names)}")
-
+    source, interface, defaults = _source_and_defaults(model, defaults)
     files = _sources(source.packages)
     # this file is hashed too: it writes the FMU's script
-    digest = hashlib.sha256(repr((sorted(files.items()), sorted(defaults.items()),
-                                  Path(__file__).read_text(),
-                                  pythonfmu.__version__)).encode()).hexdigest()[:12]
-    bundle = f"esoservo_{model.lower()}_{digest}"
+    bundle = _bundle_name("esoservo", model, sorted(files.items()), sorted(defaults.items()),
+                          Path(__file__).read_text(), pythonfmu.__version__)
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build_") as tmp:
         tmp = Path(tmp)
-        for relative, text in files.items():
-            target = tmp / bundle / relative
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_text(_IMPORT.sub(rf"\1\2 {bundle}.\3", text))
-        (tmp / bundle / "__init__.py").write_text(
+        package = _write_bundle(
+            tmp, bundle, files,
             "# references to the FMU script's globals; see _KEEP_GLOBALS in esoservo/build.py\n"
             "SCRIPT_GLOBALS = []\n")
         script = tmp / f"{bundle}_slave.py"
@@ -97,12 +83,43 @@ def build_fmu(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None
             f"class {model}(Fmi2Slave):\n"
             f"    DEFAULTS = {defaults!r}\n")
         fmu = FmuBuilder.build_FMU(script, dest=dest_dir / f"{model}.fmu",
-                                   project_files=[tmp / bundle],
+                                   project_files=[package],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     _rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
     if native:
         _make_native_loadable(fmu)
     return Path(fmu)
+
+
+def _source_and_defaults(model: str, defaults: dict | None):
+    """(FmuSource, interface module, defaults) of one of our FMUs; defaults must name its variables."""
+    if model not in SOURCES:
+        raise ValueError(f"unknown FMU {model!r}; we build {sorted(SOURCES)}")
+    source = SOURCES[model]
+    interface = importlib.import_module(source.interface)
+    defaults = dict(defaults or {})
+    names = {v.name for v in interface.VARIABLES}
+    unknown = sorted(set(defaults) - names)
+    if unknown:
+        raise ValueError(f"{model} has no variable {unknown}; it has {sorted(names)}")
+    return source, interface, defaults
+
+
+def _bundle_name(prefix: str, model: str, *content) -> str:
+    """A package name that changes with whatever goes into, or writes, the bundle."""
+    digest = hashlib.sha256(repr(content).encode()).hexdigest()[:12]
+    return f"{prefix}_{model.lower()}_{digest}"
+
+
+def _write_bundle(folder: Path, bundle: str, files: dict, init: str) -> Path:
+    """Write `files` ({relative path: text}) as the package folder/bundle, our imports
+    renamed into it, with `init` as its __init__.py; returns the package's folder."""
+    for relative, text in files.items():
+        target = folder / bundle / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(_IMPORT.sub(rf"\1\2 {bundle}.\3", text))
+    (folder / bundle / "__init__.py").write_text(init)
+    return folder / bundle
 
 
 # pythonfmu 0.7.0's fmi2Instantiate (findClass) imports this script, runs its code

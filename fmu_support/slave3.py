@@ -1,11 +1,9 @@
 """The FMI 3.0 Co-Simulation twin of `fmu_support.slave.TableSlave`, over pythonfmu3.
 
-The same interface modules drive it (`check`, `create`, `advance`, `outputs`
-and the VARIABLES table), and every piece of the state machine that knows
-nothing of the FMI version is *taken* from TableSlave rather than copied:
-the hooks, the finite checks, the (re)build with its error reporting, the
-guarded doStep, the FMU state and its serialization. What is here is only
-what FMI 3 / pythonfmu3 does differently:
+The same interface modules drive it, and the version-free half of the state
+machine is `fmu_support.table_logic.TableLogic`, shared with the FMI 2 slave;
+nothing here imports pythonfmu. What is here is what FMI 3 / pythonfmu3 does
+differently:
 
 * types and names: Float64 / Int32 / Boolean, `get_float64`, `set_int32`, ...;
 * the `independent` variable `time` that FMI 3.0 requires, registered after
@@ -31,32 +29,23 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.variables import Boolean, Float64, Int32
 
-from fmu_support.slave import TableSlave
+from fmu_support.table_logic import DISCARD, ERROR, OK, TableLogic
 from fmu_support.variables import UNITS
 
 _TYPES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
-_CAST = {"Real": float, "Integer": int, "Boolean": bool}
+_STATUS = {OK: Fmi3Status.ok, DISCARD: Fmi3Status.discard, ERROR: Fmi3Status.error}
 TIME = "time"   # the FMI 3.0 independent variable
 
 
-class TableSlave3(Fmi3Slave):
-    INTERFACE = None            # the model's interface module
-    DEFAULTS: dict = {}         # start values overridden at build time
+class TableSlave3(TableLogic, Fmi3Slave):
+    _GET_STATE, _SET_STATE = "fmi3GetFMUState", "fmi3SetFMUState"
 
     def __init__(self, **kwargs):
-        self.VARIABLES = self.INTERFACE.VARIABLES
         super().__init__(**kwargs)
+        self._init_table_state()
         self.description = self.INTERFACE.DESCRIPTION
-        self.model = None
-        self.problem = None     # why the instance cannot step, once something failed
-        self.in_initialization = False
-        self.start_time = 0.0   # s
         self.time = 0.0         # s, the independent variable
         self._stepped = False   # has a doStep been asked for yet (fixes start_time)
-        # what TableSlave.__init__ gives the shared methods besides the above
-        # (tests/test_fmi3_fmus.py checks that nothing is missing)
-        self._reals = {c: tuple(v for v in self.VARIABLES if v.causality == c and v.type == "Real")
-                       for c in ("parameter", "input", "output", "local")}
         if any(var.name == TIME for var in self.VARIABLES):
             raise ValueError(f"{self.INTERFACE.__name__}: the name {TIME!r} is the FMI 3 "
                              f"independent variable")
@@ -65,7 +54,6 @@ class TableSlave3(Fmi3Slave):
         self.default_experiment = DefaultExperiment(start_time=0.0,
                                                     step_size=self.INTERFACE.DEFAULT_STEP)
         for var in self.VARIABLES:
-            setattr(self, var.name, _CAST[var.type](self.DEFAULTS.get(var.name, var.start)))
             extra = {"unit": var.unit} if var.type == "Real" else {}
             self.register_variable(_TYPES[var.type](
                 var.name,
@@ -78,30 +66,12 @@ class TableSlave3(Fmi3Slave):
             TIME, causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous,
             description="simulation time", unit="s"))
 
-    # ---- shared with the FMI 2 slave: hooks, checks, build, step, state ----------
-    check_parameters = TableSlave.check_parameters
-    create_model = TableSlave.create_model
-    advance = TableSlave.advance
-    publish = TableSlave.publish
-    _fail = TableSlave._fail
-    _check_finite = TableSlave._check_finite
-    _build = TableSlave._build
-    _build_quietly = TableSlave._build_quietly
-    _guard = TableSlave._guard
-    _fmi2_do_step = TableSlave.do_step
-    _fmi2_get_fmu_state = TableSlave._get_fmu_state
-    _fmi2_set_fmu_state = TableSlave._set_fmu_state
-    _fmu_state_to_bytes = staticmethod(TableSlave._fmu_state_to_bytes)   # pickle, not JSON
-    _fmu_state_from_bytes = staticmethod(TableSlave._fmu_state_from_bytes)
-
-    def log(self, msg, status=Fmi3Status.ok, category=None, debug=False):
-        """The shared code logs with pythonfmu's Fmi2Status; same numbers, FMI 3 names."""
+    def _log_error(self, message: str) -> None:
         try:
-            super().log(msg, Fmi3Status(int(status)), category, debug)
+            self.log(message, Fmi3Status.error)
         except Exception:
             pass
 
-    # ---- the state machine -----------------------------------------------------
     def setup_experiment(self, start_time, *args, **kwargs):
         # not called by pythonfmu3 0.3.4; kept for a release that passes startTime on
         try:
@@ -109,31 +79,17 @@ class TableSlave3(Fmi3Slave):
         except Exception:
             pass
 
-    def enter_initialization_mode(self):
-        self.in_initialization = True
-
-    def exit_initialization_mode(self):
-        self.in_initialization = False
-        try:
-            self._build()
-        except Exception as exc:  # check() raising: never let it reach pythonfmu3
-            self._fail(f"{self.instance_name}: initialization failed: {exc!r}")
-
     def do_step(self, current_time, step_size):
         try:
             if not self._stepped:
                 self._stepped = True
                 self.start_time = current_time
-            ok = self._fmi2_do_step(current_time, step_size)
-            if ok:
+            outcome = self._step(current_time, step_size)
+            if outcome == OK:
                 self.time = current_time + step_size
-                return Fmi3StepResult(status=Fmi3Status.ok)
-            return Fmi3StepResult(status=Fmi3Status.error if self.problem else Fmi3Status.discard)
+            return Fmi3StepResult(status=_STATUS[outcome])
         except Exception:
             return Fmi3StepResult(status=Fmi3Status.error)
-
-    def terminate(self):
-        pass
 
     # Outputs asked for during initialization are computed from what is set now.
     def get_float64(self, vrs):
@@ -142,8 +98,8 @@ class TableSlave3(Fmi3Slave):
                 self._build_quietly()
             return super().get_float64(vrs)
         except Exception as exc:
-            self.log(f"{self.instance_name}: fmi3GetFloat64 failed for value references "
-                     f"{list(vrs)}: {exc!r}", Fmi3Status.error)
+            self._log_error(f"{self.instance_name}: fmi3GetFloat64 failed for value references "
+                            f"{list(vrs)}: {exc!r}")
             return [math.nan] * len(vrs)
 
     def get_int32(self, vrs):
@@ -176,17 +132,11 @@ class TableSlave3(Fmi3Slave):
             return setter(vrs, values)
         return call
 
-    # ---- FMU state: the FMI 2 slave's, plus the FMI 3 bookkeeping ------------------
-    def _get_fmu_state(self):
-        state = self._fmi2_get_fmu_state()
-        if state:
-            state["fmi3"] = {"time": self.time, "stepped": self._stepped}
-        return state
+    # ---- FMU state: the shared one, plus the FMI 3 bookkeeping ------------------------
+    def _state(self):
+        return {**super()._state(), "fmi3": {"time": self.time, "stepped": self._stepped}}
 
-    def _set_fmu_state(self, state):
-        self._fmi2_set_fmu_state(state)
-        try:
-            self.time = state["fmi3"]["time"]
-            self._stepped = state["fmi3"]["stepped"]
-        except Exception as exc:
-            self._fail(f"{self.instance_name}: fmi3SetFMUState got an unusable state: {exc!r}")
+    def _restore(self, state):
+        super()._restore(state)
+        self.time = state["fmi3"]["time"]
+        self._stepped = state["fmi3"]["stepped"]
