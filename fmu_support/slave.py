@@ -31,6 +31,7 @@ class TableSlave(TableLogic, Fmi2Slave):
                 variability=getattr(Fmi2Variability, var.fmi_variability),
                 description=var.description,
             ))
+        self._real_names = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
 
     def _log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -42,15 +43,28 @@ class TableSlave(TableLogic, Fmi2Slave):
     def do_step(self, current_time, step_size):
         return self._step(current_time, step_size) == OK
 
-    # Outputs asked for during initialization are computed from what is set now.
+    # Real get/set are on every macro step's path: straight attribute access by value
+    # reference (pythonfmu numbers variables in registration order, i.e. table order);
+    # anything unusual goes through pythonfmu's own checks, which raise, and is logged.
     def get_real(self, vrs):
         try:
-            if self.in_initialization:
+            if self.in_initialization:   # outputs follow what is set now
                 self._build_quietly()
-            return super().get_real(vrs)
+            names = self._real_names
+            return [getattr(self, names[vr]) for vr in vrs]
+        except KeyError:
+            return self._guard(super().get_real, "fmi2GetReal", vrs, [0.0] * len(vrs))
         except Exception as exc:
             self._log_error(f"{self.instance_name}: fmi2GetReal failed: {exc!r}")
             return [0.0] * len(vrs)
+
+    def set_real(self, vrs, values):
+        try:
+            names = self._real_names
+            for vr, value in zip(vrs, values):
+                setattr(self, names[vr], value)
+        except Exception:
+            self._guard(super().set_real, "fmi2SetReal", vrs, None, values)
 
     def get_integer(self, vrs):
         return self._guard(super().get_integer, "fmi2GetInteger", vrs, [0] * len(vrs))
@@ -60,9 +74,6 @@ class TableSlave(TableLogic, Fmi2Slave):
 
     def get_string(self, vrs):
         return self._guard(super().get_string, "fmi2GetString", vrs, [""] * len(vrs))
-
-    def set_real(self, vrs, values):
-        self._guard(super().set_real, "fmi2SetReal", vrs, None, values)
 
     def set_integer(self, vrs, values):
         self._guard(super().set_integer, "fmi2SetInteger", vrs, None, values)
