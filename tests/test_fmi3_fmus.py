@@ -97,23 +97,22 @@ class Instance:
 # ---- the slave ------------------------------------------------------------------------------
 @pytest.mark.parametrize("model", MODELS)
 def test_slave3_has_every_attribute_the_shared_fmi2_methods_use(model):
-    """TableSlave3 borrows TableSlave's methods: it must set up what TableSlave.__init__ does."""
-    from pythonfmu import Fmi2Slave
+    """Both versions run fmu_support.table_logic's code: each must hold the table state it uses."""
     from fmu_support.slave import TableSlave
     from fmu_support.slave3 import TableSlave3
+    from fmu_support.table_logic import TableLogic
 
     interface = importlib.import_module(SOURCES[model].interface)
 
-    class Plain2(Fmi2Slave):
-        def do_step(self, t, h):
-            return True
+    class Bare:
+        INTERFACE, DEFAULTS = interface, {}
 
+    shared = Bare()
+    TableLogic._init_table_state(shared)
     fmi2 = type("Two", (TableSlave,), {"INTERFACE": interface})(instance_name="two")
     fmi3 = type("Three", (TableSlave3,), {"INTERFACE": interface})(instance_name="three")
-    missing = set(vars(fmi2)) - set(vars(Plain2(instance_name="plain"))) - set(vars(fmi3))
-    assert not missing, f"TableSlave3.__init__ does not set {sorted(missing)}"
-    for name in ("_reals", "problem", "model", "in_initialization", "start_time"):
-        assert getattr(fmi3, name) == getattr(fmi2, name), name
+    for name in vars(shared):
+        assert getattr(fmi3, name) == getattr(fmi2, name) == getattr(shared, name), name
 
 
 # ---- the model descriptions -------------------------------------------------------------
