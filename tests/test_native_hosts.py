@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from engines import ecos_exe_or_skip
+
 from fmu_support import native
 
 MODEL_SOURCE = 'import math\nimport numpy as np\nfrom pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer\n\n\nclass NativeProbeGain(Fmi2Slave):\n    author = "esoservo tests"\n    description = "y = k*u, plus math/numpy so extension modules load"\n\n    def __init__(self, **kwargs):\n        super().__init__(**kwargs)\n        self.k = 2.0\n        self.u = 0.0\n        self.y = 0.0\n        self.mode = 0   # 0 ok, 1 do_step returns False, 2 do_step raises\n        self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Integer("mode", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Real("u", causality=Fmi2Causality.input))\n        self.register_variable(Real("y", causality=Fmi2Causality.output))\n\n    def do_step(self, current_time, step_size):\n        if self.mode == 1 and current_time > 0.25:\n            return False\n        if self.mode == 2 and current_time > 0.25:\n            raise RuntimeError("probe failure requested")\n        self.y = float(np.multiply(self.k, self.u)) * math.cos(0.0)\n        return True\n'
@@ -213,21 +215,6 @@ def test_fmpy_still_runs_patched_fmu(work):
 
 # ---------------------------------------------------------------- (b) Ecos' ecos command line
 
-def _ecos_or_skip() -> Path:
-    spec = importlib.util.find_spec("ecospy")
-    if spec is None:
-        pytest.skip("ecospy not installed (pip install ecospy)")
-    exe = Path(spec.origin).parent / "binaries" / "ecos"
-    if not exe.is_file():
-        pytest.skip(f"ecospy has no Linux ecos binary at {exe}")
-    if not os.access(exe, os.X_OK):
-        exe.chmod(0o755)
-    r = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"ecos does not start (apt-get install libtbb12?): {r.stderr.strip()[:200]}")
-    return exe
-
-
 SSD = """<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription version="1.0" name="probe"
     xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -288,7 +275,7 @@ def _read_ecos_csv(path: Path) -> dict[str, list[float]]:
 
 
 def test_ecos_cli_runs_ssp(work, tmp_path):
-    exe = _ecos_or_skip()
+    exe = ecos_exe_or_skip()
     r = _run([exe, "simulate", "--path", _ssp(work, 0), "--stepSize", "0.1", "--stopTime", "1",
               "--parameterSet", "initialValues"], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -299,7 +286,7 @@ def test_ecos_cli_runs_ssp(work, tmp_path):
 
 
 def test_ecos_cli_runs_single_fmu(work, tmp_path):
-    exe = _ecos_or_skip()
+    exe = ecos_exe_or_skip()
     # (ecos 0.7.2 dies of SIGFPE in its progress report when stopTime/stepSize < 10)
     r = _run([exe, "simulate", "--path", work["fmu"], "--stepSize", "0.1", "--stopTime", "1",
               "--noParallel"], cwd=tmp_path)
@@ -316,7 +303,7 @@ PYTHONFMU_RAISE = pytest.mark.xfail(
 
 
 def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
-    exe = _ecos_or_skip()
+    exe = ecos_exe_or_skip()
     r = _run([exe, "simulate", "--path", _ssp(work, 1), "--stepSize", "0.1", "--stopTime", "1",
               "--parameterSet", "initialValues"], cwd=tmp_path)
     # ecos 0.7.2 ignores fmi2Discard from fmi2DoStep: it goes on to stopTime, exit code 0.
@@ -326,7 +313,7 @@ def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
 
 @PYTHONFMU_RAISE
 def test_ecos_cli_raising_step_does_not_crash(work, tmp_path):
-    exe = _ecos_or_skip()
+    exe = ecos_exe_or_skip()
     r = _run([exe, "simulate", "--path", _ssp(work, 2), "--stepSize", "0.1", "--stopTime", "1",
               "--parameterSet", "initialValues", "--noCsv"], cwd=tmp_path)
     assert "probe failure requested" in r.stdout + r.stderr
