@@ -36,9 +36,10 @@ class InstanceSpec:
         return [v.name for v in self.model_description.modelVariables if v.causality == causality]
 
     def describe(self):
-        """'inputs [..] and outputs [..]' for error messages."""
-        return (f"{self.name} ({os.path.basename(self.fmu_path)}) has inputs "
-                f"{_names(self.names_with('input'))} and outputs {_names(self.names_with('output'))}")
+        """'inputs [..], outputs [..] and parameters [..]' for error messages."""
+        text = (f"{self.name} ({os.path.basename(self.fmu_path)}) has inputs "
+                f"{_names(self.names_with('input'))}, outputs {_names(self.names_with('output'))}")
+        return text + f" and parameters {_names(self.names_with('parameter'))}"
 
 
 @dataclass
