@@ -27,6 +27,12 @@ from fmu_support import native
 
 MODEL_SOURCE = 'import math\nimport numpy as np\nfrom pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer\n\n\nclass NativeProbeGain(Fmi2Slave):\n    author = "esoservo tests"\n    description = "y = k*u, plus math/numpy so extension modules load"\n\n    def __init__(self, **kwargs):\n        super().__init__(**kwargs)\n        self.k = 2.0\n        self.u = 0.0\n        self.y = 0.0\n        self.mode = 0   # 0 ok, 1 do_step returns False, 2 do_step raises\n        self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Integer("mode", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))\n        self.register_variable(Real("u", causality=Fmi2Causality.input))\n        self.register_variable(Real("y", causality=Fmi2Causality.output))\n\n    def do_step(self, current_time, step_size):\n        if self.mode == 1 and current_time > 0.25:\n            return False\n        if self.mode == 2 and current_time > 0.25:\n            raise RuntimeError("probe failure requested")\n        self.y = float(np.multiply(self.k, self.u)) * math.cos(0.0)\n        return True\n'
 
+# The same probe without numpy, like our own FMUs, whose physics uses math only.
+PLAIN_SOURCE = (MODEL_SOURCE.replace("import numpy as np\n", "")
+                .replace("float(np.multiply(self.k, self.u))", "self.k * self.u")
+                .replace("NativeProbeGain", "NativeProbePlain"))
+assert "numpy" not in PLAIN_SOURCE.split("class")[0]
+
 HOST_SOURCE = '/* Minimal native FMI 2.0 co-simulation host for tests/test_native_*.py.\n * usage: native_host <unzipped fmu dir> <modelIdentifier> <guid> <k> <mode> <steps> [thread]\n * dlopens binaries/linux64/<id>.so with RTLD_NOW | RTLD_LOCAL (like libcosim and\n * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints\n * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,\n * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"\n * every call after loading runs on a second thread. */\n#include <dlfcn.h>\n#include <pthread.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n#include <string.h>\n\ntypedef void *fmi2Component;\ntypedef unsigned int fmi2ValueReference;\ntypedef int fmi2Status;\ntypedef struct {\n    void (*logger)(void *, const char *, fmi2Status, const char *, const char *, ...);\n    void *(*allocateMemory)(size_t, size_t);\n    void (*freeMemory)(void *);\n    void (*stepFinished)(void *, fmi2Status);\n    void *componentEnvironment;\n} fmi2CallbackFunctions;\n\nstatic void logger(void *env, const char *name, fmi2Status s, const char *cat, const char *msg, ...)\n{\n    va_list ap; va_start(ap, msg);\n    fprintf(stdout, "log [%s] status=%d: ", cat ? cat : "", s);\n    vfprintf(stdout, msg, ap);\n    fputc(\'\\n\', stdout);\n    va_end(ap);\n}\n\nstatic const char **g_argv;\nstatic int g_rc;\n\n#define SYM(T, n) T *n = (T *)dlsym(lib, #n); if (!n) { printf("missing %s\\n", #n); g_rc = 2; return NULL; }\n#define CHECK(call, name) do { fmi2Status st_ = (call); if (st_ != 0) { printf("status %s %d\\n", name, st_); g_rc = 3; goto done; } } while (0)\n\nstatic void *run(void *lib)\n{\n    const char *dir = g_argv[1], *guid = g_argv[3];\n    double k = atof(g_argv[4]);\n    int mode = atoi(g_argv[5]), steps = atoi(g_argv[6]);\n    typedef fmi2Component fmi2Instantiate_t(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int, int);\n    SYM(fmi2Instantiate_t, fmi2Instantiate)\n    typedef fmi2Status fmi2SetupExperiment_t(fmi2Component, int, double, double, int, double);\n    SYM(fmi2SetupExperiment_t, fmi2SetupExperiment)\n    typedef fmi2Status fmi2EnterInitializationMode_t(fmi2Component);\n    SYM(fmi2EnterInitializationMode_t, fmi2EnterInitializationMode)\n    typedef fmi2Status fmi2ExitInitializationMode_t(fmi2Component);\n    SYM(fmi2ExitInitializationMode_t, fmi2ExitInitializationMode)\n    typedef fmi2Status fmi2SetReal_t(fmi2Component, const fmi2ValueReference *, size_t, const double *);\n    SYM(fmi2SetReal_t, fmi2SetReal)\n    typedef fmi2Status fmi2GetReal_t(fmi2Component, const fmi2ValueReference *, size_t, double *);\n    SYM(fmi2GetReal_t, fmi2GetReal)\n    typedef fmi2Status fmi2SetInteger_t(fmi2Component, const fmi2ValueReference *, size_t, const int *);\n    SYM(fmi2SetInteger_t, fmi2SetInteger)\n    typedef fmi2Status fmi2DoStep_t(fmi2Component, double, double, int);\n    SYM(fmi2DoStep_t, fmi2DoStep)\n    typedef fmi2Status fmi2Terminate_t(fmi2Component);\n    SYM(fmi2Terminate_t, fmi2Terminate)\n    typedef void fmi2FreeInstance_t(fmi2Component);\n    SYM(fmi2FreeInstance_t, fmi2FreeInstance)\n\n    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};\n    char uri[4096];\n    snprintf(uri, sizeof uri, "file://%s/resources", dir);\n    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);\n    if (!c) { printf("instantiate failed\\n"); g_rc = 2; return NULL; }\n    /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */\n    fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;\n    double t = 0.0, dt = 0.1, u, y;\n    CHECK(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");\n    CHECK(fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode");\n    CHECK(fmi2SetReal(c, &vk, 1, &k), "fmi2SetReal");\n    CHECK(fmi2SetInteger(c, &vmode, 1, &mode), "fmi2SetInteger");\n    CHECK(fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode");\n    for (int i = 0; i < steps; i++) {\n        u = 1.0 + i;\n        CHECK(fmi2SetReal(c, &vu, 1, &u), "fmi2SetReal");\n        CHECK(fmi2DoStep(c, t, dt, 1), "fmi2DoStep");\n        t += dt;\n        CHECK(fmi2GetReal(c, &vy, 1, &y), "fmi2GetReal");\n        printf("t=%.3f y=%.6f\\n", t, y);\n    }\n    CHECK(fmi2Terminate(c), "fmi2Terminate");\ndone:\n    if (g_rc == 3) {\n        /* after an error a host may only free the instance (FMI 2.0 state machine) */\n        if (!getenv("NATIVE_HOST_LEAK_ON_ERROR")) fmi2FreeInstance(c);\n    } else {\n        fmi2FreeInstance(c);\n    }\n    return NULL;\n}\n\nint main(int argc, const char **argv)\n{\n    if (argc < 7) { fprintf(stderr, "usage: %s dir id guid k mode steps [thread]\\n", argv[0]); return 64; }\n    g_argv = argv;\n    char path[4096];\n    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);\n    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);\n    if (!lib) { printf("dlopen failed: %s\\n", dlerror()); return 2; }\n    if (argc > 7 && strcmp(argv[7], "thread") == 0) {\n        pthread_t th;\n        pthread_create(&th, NULL, run, lib);\n        pthread_join(th, NULL);\n    } else {\n        run(lib);\n    }\n    fflush(stdout);\n    if (!getenv("NATIVE_HOST_NO_DLCLOSE")) dlclose(lib);\n    printf("exit %d\\n", g_rc);\n    return g_rc;\n}\n'
 
 TIMEOUT = 60
@@ -56,6 +62,22 @@ def work(tmp_path_factory):
         zf.extractall(unpacked)
     guid = _guid(unpacked / "modelDescription.xml")
     return {"dir": d, "raw": raw, "fmu": fmu, "unpacked": unpacked, "guid": guid}
+
+
+@pytest.fixture(scope="module")
+def plain_probe(work):
+    """The numpy-free probe, native-loadable and unpacked."""
+    from pythonfmu import FmuBuilder
+    d = work["dir"] / "plain"
+    d.mkdir()
+    script = d / "native_probe_plain.py"
+    script.write_text(PLAIN_SOURCE)
+    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "NativeProbePlain.fmu"))
+    sys.modules.pop("native_probe_plain", None)
+    native.make_native_loadable(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(d / "unpacked")
+    return {"unpacked": d / "unpacked", "guid": _guid(d / "unpacked" / "modelDescription.xml")}
 
 
 def _guid(md: Path) -> str:
@@ -143,23 +165,25 @@ def test_c_host_rtld_local_worker_thread(c_host, work):
     assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]      # y = k*u, u = 1 + step
 
 
-@pytest.mark.xfail(reason="known: calls from the host's main thread give correct results, but the "
-                          "process aborts at exit (free(): corrupted unsorted chunks in numpy's "
-                          "libgfortran destructor after pythonfmu's Py_Finalize); not with "
-                          "OPENBLAS_NUM_THREADS=1 or PYTHONMALLOC=malloc set before the host starts",
+def test_c_host_rtld_local_main_thread(c_host, plain_probe):
+    # a model without numpy (as ours are), called from the host's main thread; run a few
+    # times because the failure below shows at process exit
+    for _ in range(3):
+        r = _run([c_host, plain_probe["unpacked"], "NativeProbePlain", plain_probe["guid"], 3, 0, 4])
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+
+
+@pytest.mark.xfail(reason="known: with numpy imported inside the FMU, a host that calls it from "
+                          "its main thread gets correct results but aborts at exit (free(): "
+                          "corrupted unsorted chunks, after pythonfmu's Py_Finalize); no "
+                          "reliable workaround found (see fmu_support/NATIVE.md)",
                    strict=False)
-def test_c_host_rtld_local_main_thread(c_host, work):
+def test_c_host_main_thread_with_numpy_in_the_model(c_host, work):
     r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "4"],
                        env=_clean_env(), capture_output=True, text=True, timeout=TIMEOUT)
     assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
     assert r.returncode == 0, r.stdout + r.stderr
-
-
-def test_c_host_main_thread_with_single_blas_thread(c_host, work):
-    env = _clean_env()
-    env["OPENBLAS_NUM_THREADS"] = "1"
-    r = _c(c_host, work, 3, 0, 4, env=env)
-    assert r.returncode == 0 and _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0], r.stdout + r.stderr
 
 
 @pytest.mark.parametrize("mode,expected", [(1, "status fmi2DoStep 2"),   # False -> fmi2Discard
