@@ -58,6 +58,17 @@ OUR_ANNOTATION = "org.esoservo.cosim"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 
 
+def _read_root(path, expected, where):
+    """The root element of an XML file, which must be `expected` (local name)."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ConfigurationError(f"{where}: not valid XML: {e}") from None
+    if _local(root.tag) != expected:
+        raise ConfigurationError(f"{where}: root is {_local(root.tag)}, not {expected}")
+    return root
+
+
 def _local(tag):
     return tag.rsplit("}", 1)[-1]
 
@@ -142,13 +153,7 @@ def _parameter_sets(binding, base, where):
         path = os.path.normpath(os.path.join(base, source))
         if not os.path.isfile(path):
             raise ConfigurationError(f"{where}: parameter file {source} not found ({path})")
-        try:
-            root = ET.parse(path).getroot()
-        except ET.ParseError as e:
-            raise ConfigurationError(f"{where}: {source} is not valid XML: {e}") from None
-        if _local(root.tag) != "ParameterSet":
-            raise ConfigurationError(f"{where}: {source} holds no ssv:ParameterSet")
-        return [root]
+        return [_read_root(path, "ParameterSet", f"{where}: {source}")]
     return _children(_child(binding, "ParameterValues"), "ParameterSet")
 
 
@@ -360,12 +365,7 @@ def load_ssp(path, extract_to=None):
     tmp = extract_to or _tempdir()
     ssd = _find_ssd(path, tmp)
     base = os.path.dirname(os.path.abspath(ssd))
-    try:
-        root = ET.parse(ssd).getroot()
-    except ET.ParseError as e:
-        raise ConfigurationError(f"{ssd}: not valid XML: {e}") from None
-    if _local(root.tag) != "SystemStructureDescription":
-        raise ConfigurationError(f"{ssd}: root is {_local(root.tag)}, not SystemStructureDescription")
+    root = _read_root(ssd, "SystemStructureDescription", ssd)
     top = _child(root, "System")
     if top is None:
         raise ConfigurationError(f"{ssd}: no ssd:System")
