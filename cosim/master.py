@@ -192,6 +192,8 @@ def _step_failed(inst, call, st, t):
     return inst._error(call, st)
 
 
+# The two stepping loops below write the input transfer and the output fetch out
+# in place rather than calling _transfer: they run once per instance per macro step.
 def _run_gauss_seidel(entries, t0, h, k0, k1, rec):
     for k in range(k0, k1):
         t = t0 + k * h
