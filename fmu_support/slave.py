@@ -9,6 +9,11 @@ status pythonfmu can return without destroying the instance.
 """
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import sys
+from pathlib import Path
+
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
@@ -16,6 +21,31 @@ from pythonfmu.variables import Boolean, Integer, Real
 from fmu_support.table_logic import OK, TableLogic
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+
+# pythonfmu 0.7.0's library keeps its Python state in a static shared_ptr, which the C
+# runtime destroys at process exit, and then resets that shared_ptr again from an ELF
+# destructor (finalizePythonInterpreter): a write to freed memory (valgrind shows it),
+# seen as intermittent "corrupted double-linked list" aborts at exit, in Python hosts
+# and native hosts alike. Registering finalizePythonInterpreter as an exit handler once
+# an instance exists makes it run before that static's destructor (exit handlers run
+# last in, first out), so both later steps find an empty pointer. The library stays mapped
+# until exit (its C++ unique symbols make glibc keep it loaded), so the call is safe.
+_EXIT_RESET_REGISTERED: set[str] = set()
+
+
+def _reset_pythonfmu_state_at_exit(resources, model_identifier: str) -> None:
+    if not resources or not sys.platform.startswith("linux"):
+        return
+    library = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    if str(library) in _EXIT_RESET_REGISTERED or not library.is_file():
+        return   # registered already, or not running from an FMU (the build)
+    reset = ctypes.CDLL(str(library)).finalizePythonInterpreter
+    # libc exports no atexit() (it is linked statically into programs); __cxa_atexit
+    # with no DSO handle is the same registration. The argument is ignored.
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    if libc.__cxa_atexit(ctypes.cast(reset, ctypes.c_void_p), None, None) != 0:
+        raise OSError("__cxa_atexit refused the registration")
+    _EXIT_RESET_REGISTERED.add(str(library))
 
 
 class TableSlave(TableLogic, Fmi2Slave):
@@ -32,6 +62,11 @@ class TableSlave(TableLogic, Fmi2Slave):
                 description=var.description,
             ))
         self._real_names = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
+        try:
+            _reset_pythonfmu_state_at_exit(self.resources, type(self).__name__)
+        except Exception as exc:   # the FMU still works; only the exit-time risk remains
+            self.log(f"{self.instance_name}: could not register pythonfmu's state reset "
+                     f"at exit: {exc!r}", Fmi2Status.warning)
 
     def _log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)

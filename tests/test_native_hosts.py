@@ -33,6 +33,49 @@ PLAIN_SOURCE = (MODEL_SOURCE.replace("import numpy as np\n", "")
                 .replace("NativeProbeGain", "NativeProbePlain"))
 assert "numpy" not in PLAIN_SOURCE.split("class")[0]
 
+# The probe again, on our TableSlave (as our FMUs are), numpy included, the variables in
+# the order the C host expects: k=0, mode=1, u=2, y=3.
+TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on fmu_support.slave.TableSlave, with numpy."""
+import numpy as np
+from fmu_support.slave import TableSlave
+from fmu_support.variables import Variable as V
+
+
+class _Model:
+    y = 0.0
+
+
+class _Interface:
+    VARIABLES = (V("k", "parameter", 2.0, "1", "gain"),
+                 V("mode", "parameter", 0, "", "0 ok, 1 discard, 2 raise", type="Integer"),
+                 V("u", "input", 0.0, "1", "input"),
+                 V("y", "output", 0.0, "1", "k*u"))
+
+    @staticmethod
+    def check(v):
+        return []
+
+    @staticmethod
+    def create(v):
+        return _Model()
+
+    @staticmethod
+    def advance(model, v, t, dt):
+        if v.mode == 1 and t > 0.25:
+            return "discard requested"
+        if v.mode == 2 and t > 0.25:
+            raise RuntimeError("probe failure requested")
+        model.y = float(np.multiply(v.k, v.u))
+
+    @staticmethod
+    def outputs(model):
+        return {"y": model.y}
+
+
+class NativeProbeTable(TableSlave):
+    INTERFACE = _Interface
+'''
+
 HOST_SOURCE = '/* Minimal native FMI 2.0 co-simulation host for tests/test_native_*.py.\n * usage: native_host <unzipped fmu dir> <modelIdentifier> <guid> <k> <mode> <steps> [thread]\n * dlopens binaries/linux64/<id>.so with RTLD_NOW | RTLD_LOCAL (like libcosim and\n * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints\n * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,\n * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"\n * every call after loading runs on a second thread. */\n#include <dlfcn.h>\n#include <pthread.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n#include <string.h>\n\ntypedef void *fmi2Component;\ntypedef unsigned int fmi2ValueReference;\ntypedef int fmi2Status;\ntypedef struct {\n    void (*logger)(void *, const char *, fmi2Status, const char *, const char *, ...);\n    void *(*allocateMemory)(size_t, size_t);\n    void (*freeMemory)(void *);\n    void (*stepFinished)(void *, fmi2Status);\n    void *componentEnvironment;\n} fmi2CallbackFunctions;\n\nstatic void logger(void *env, const char *name, fmi2Status s, const char *cat, const char *msg, ...)\n{\n    va_list ap; va_start(ap, msg);\n    fprintf(stdout, "log [%s] status=%d: ", cat ? cat : "", s);\n    vfprintf(stdout, msg, ap);\n    fputc(\'\\n\', stdout);\n    va_end(ap);\n}\n\nstatic const char **g_argv;\nstatic int g_rc;\n\n#define SYM(T, n) T *n = (T *)dlsym(lib, #n); if (!n) { printf("missing %s\\n", #n); g_rc = 2; return NULL; }\n#define CHECK(call, name) do { fmi2Status st_ = (call); if (st_ != 0) { printf("status %s %d\\n", name, st_); g_rc = 3; goto done; } } while (0)\n\nstatic void *run(void *lib)\n{\n    const char *dir = g_argv[1], *guid = g_argv[3];\n    double k = atof(g_argv[4]);\n    int mode = atoi(g_argv[5]), steps = atoi(g_argv[6]);\n    typedef fmi2Component fmi2Instantiate_t(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int, int);\n    SYM(fmi2Instantiate_t, fmi2Instantiate)\n    typedef fmi2Status fmi2SetupExperiment_t(fmi2Component, int, double, double, int, double);\n    SYM(fmi2SetupExperiment_t, fmi2SetupExperiment)\n    typedef fmi2Status fmi2EnterInitializationMode_t(fmi2Component);\n    SYM(fmi2EnterInitializationMode_t, fmi2EnterInitializationMode)\n    typedef fmi2Status fmi2ExitInitializationMode_t(fmi2Component);\n    SYM(fmi2ExitInitializationMode_t, fmi2ExitInitializationMode)\n    typedef fmi2Status fmi2SetReal_t(fmi2Component, const fmi2ValueReference *, size_t, const double *);\n    SYM(fmi2SetReal_t, fmi2SetReal)\n    typedef fmi2Status fmi2GetReal_t(fmi2Component, const fmi2ValueReference *, size_t, double *);\n    SYM(fmi2GetReal_t, fmi2GetReal)\n    typedef fmi2Status fmi2SetInteger_t(fmi2Component, const fmi2ValueReference *, size_t, const int *);\n    SYM(fmi2SetInteger_t, fmi2SetInteger)\n    typedef fmi2Status fmi2DoStep_t(fmi2Component, double, double, int);\n    SYM(fmi2DoStep_t, fmi2DoStep)\n    typedef fmi2Status fmi2Terminate_t(fmi2Component);\n    SYM(fmi2Terminate_t, fmi2Terminate)\n    typedef void fmi2FreeInstance_t(fmi2Component);\n    SYM(fmi2FreeInstance_t, fmi2FreeInstance)\n\n    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};\n    char uri[4096];\n    snprintf(uri, sizeof uri, "file://%s/resources", dir);\n    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);\n    if (!c) { printf("instantiate failed\\n"); g_rc = 2; return NULL; }\n    /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */\n    fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;\n    double t = 0.0, dt = 0.1, u, y;\n    CHECK(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");\n    CHECK(fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode");\n    CHECK(fmi2SetReal(c, &vk, 1, &k), "fmi2SetReal");\n    CHECK(fmi2SetInteger(c, &vmode, 1, &mode), "fmi2SetInteger");\n    CHECK(fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode");\n    for (int i = 0; i < steps; i++) {\n        u = 1.0 + i;\n        CHECK(fmi2SetReal(c, &vu, 1, &u), "fmi2SetReal");\n        CHECK(fmi2DoStep(c, t, dt, 1), "fmi2DoStep");\n        t += dt;\n        CHECK(fmi2GetReal(c, &vy, 1, &y), "fmi2GetReal");\n        printf("t=%.3f y=%.6f\\n", t, y);\n    }\n    CHECK(fmi2Terminate(c), "fmi2Terminate");\ndone:\n    if (g_rc == 3) {\n        /* after an error a host may only free the instance (FMI 2.0 state machine) */\n        if (!getenv("NATIVE_HOST_LEAK_ON_ERROR")) fmi2FreeInstance(c);\n    } else {\n        fmi2FreeInstance(c);\n    }\n    return NULL;\n}\n\nint main(int argc, const char **argv)\n{\n    if (argc < 7) { fprintf(stderr, "usage: %s dir id guid k mode steps [thread]\\n", argv[0]); return 64; }\n    g_argv = argv;\n    char path[4096];\n    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);\n    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);\n    if (!lib) { printf("dlopen failed: %s\\n", dlerror()); return 2; }\n    if (argc > 7 && strcmp(argv[7], "thread") == 0) {\n        pthread_t th;\n        pthread_create(&th, NULL, run, lib);\n        pthread_join(th, NULL);\n    } else {\n        run(lib);\n    }\n    fflush(stdout);\n    if (!getenv("NATIVE_HOST_NO_DLCLOSE")) dlclose(lib);\n    printf("exit %d\\n", g_rc);\n    return g_rc;\n}\n'
 
 TIMEOUT = 60
@@ -62,6 +105,23 @@ def work(tmp_path_factory):
         zf.extractall(unpacked)
     guid = _guid(unpacked / "modelDescription.xml")
     return {"dir": d, "raw": raw, "fmu": fmu, "unpacked": unpacked, "guid": guid}
+
+
+@pytest.fixture(scope="module")
+def table_probe(work):
+    """The numpy probe on our TableSlave, native-loadable and unpacked."""
+    from pythonfmu import FmuBuilder
+    d = work["dir"] / "table"
+    d.mkdir()
+    script = d / "native_probe_table.py"
+    script.write_text(TABLE_SOURCE)
+    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "NativeProbeTable.fmu",
+                                    project_files=[Path(native.__file__).parent]))
+    sys.modules.pop("native_probe_table", None)
+    native.make_native_loadable(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(d / "unpacked")
+    return {"unpacked": d / "unpacked", "guid": _guid(d / "unpacked" / "modelDescription.xml")}
 
 
 @pytest.fixture(scope="module")
@@ -174,10 +234,19 @@ def test_c_host_rtld_local_main_thread(c_host, plain_probe):
         assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
 
 
-@pytest.mark.xfail(reason="known: with numpy imported inside the FMU, a host that calls it from "
-                          "its main thread gets correct results but aborts at exit (free(): "
-                          "corrupted unsorted chunks, after pythonfmu's Py_Finalize); no "
-                          "reliable workaround found (see fmu_support/NATIVE.md)",
+def test_c_host_main_thread_with_numpy_in_a_table_slave(c_host, table_probe):
+    # TableSlave registers pythonfmu's state reset as an exit handler, so the library's
+    # exit-time use-after-free (which the raw probe below runs into) finds nothing to free
+    for _ in range(3):
+        r = _run([c_host, table_probe["unpacked"], "NativeProbeTable", table_probe["guid"], 3, 0, 4])
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+
+
+@pytest.mark.xfail(reason="pythonfmu 0.7.0: at exit its library writes to its already destroyed "
+                          "static Python-state pointer (valgrind: invalid read in "
+                          "finalizePythonInterpreter); with numpy in the model the heap "
+                          "corruption shows as an abort. Our TableSlave avoids it (test above)",
                    strict=False)
 def test_c_host_main_thread_with_numpy_in_the_model(c_host, work):
     r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "4"],
