@@ -4,14 +4,15 @@ pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` embeds CPython without linking
 libpython: it works inside Python hosts (fmpy) only. `make_native_loadable`
 post-processes a built FMU in place:
 
-* compiles ``native_shim.c`` into ``binaries/linux64/lib<id>_native.so`` with
-  the building Python's facts baked in (version, libpython, home, packages);
-* with patchelf, adds that shim and libpython as DT_NEEDED of ``<id>.so`` and
-  sets its RUNPATH to ``$ORIGIN:<libpython folder>``;
-* leaves every other entry (Windows binaries, resources, ...) untouched.
+* pythonfmu's library moves, unmodified, to ``binaries/linux64/<id>_pythonfmu.so``;
+* ``binaries/linux64/<id>.so`` becomes a small forwarding wrapper compiled from
+  ``native_wrapper.c`` with the building Python's facts baked in (version,
+  libpython, home, packages): it exports the FMI 2.0 functions, loads libpython
+  in native hosts only, and then forwards every call to the original;
+* every other entry (Windows binaries, resources, ...) is left untouched.
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
-same FMU (the shim is rebuilt, nothing is added twice).
+same FMU (the wrapper is rebuilt, the original is kept). Needs gcc only.
 """
 from __future__ import annotations
 
@@ -28,9 +29,9 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts",
-           "make_native_loadable", "shim_name", "find_tool"]
+           "make_native_loadable", "original_name", "find_tool"]
 
-SHIM_SOURCE = Path(__file__).with_name("native_shim.c")
+WRAPPER_SOURCE = Path(__file__).with_name("native_wrapper.c")
 
 
 class NativeBuildError(RuntimeError):
@@ -38,7 +39,7 @@ class NativeBuildError(RuntimeError):
 
 
 class NativeToolMissing(NativeBuildError):
-    """gcc or patchelf is not available."""
+    """gcc is not available."""
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ def _site_dirs_with_pth(dirs: list[str]) -> list[str]:
 
 
 def python_facts(extra_paths=()) -> PythonFacts:
-    """What the shim must know about the Python running this function."""
+    """What the wrapper must know about the Python running this function."""
     if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
         raise NativeBuildError(
             f"this Python ({sys.executable}) is built without a shared libpython "
@@ -114,7 +115,7 @@ def python_facts(extra_paths=()) -> PythonFacts:
 
 
 def find_tool(name: str) -> str | None:
-    """A tool on PATH, or next to this Python (pip's patchelf lands in the venv's bin)."""
+    """A tool on PATH, or next to this Python (its venv's bin)."""
     found = shutil.which(name)
     if found:
         return found
@@ -124,8 +125,9 @@ def find_tool(name: str) -> str | None:
     return None
 
 
-def shim_name(model_identifier: str) -> str:
-    return f"lib{model_identifier}_native.so"
+def original_name(model_identifier: str) -> str:
+    """File name of pythonfmu's own library inside binaries/linux64 once wrapped."""
+    return f"{model_identifier}_pythonfmu.so"
 
 
 def _model_identifier(zf: zipfile.ZipFile) -> str:
@@ -147,7 +149,7 @@ def _run(cmd: list[str]) -> str:
     return r.stdout
 
 
-def compile_shim(out: Path, facts: PythonFacts, cc: str) -> None:
+def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str) -> None:
     defines = {
         "NATIVE_PY_VERSION": facts.version,
         "NATIVE_LIBPYTHON_SONAME": facts.libpython_soname,
@@ -155,84 +157,81 @@ def compile_shim(out: Path, facts: PythonFacts, cc: str) -> None:
         "NATIVE_PYTHONHOME": facts.home,
         "NATIVE_STDLIB_LANDMARK": facts.stdlib_landmark,
         "NATIVE_PYTHONPATH": ":".join(facts.pythonpath),
+        "NATIVE_ORIGINAL": original_name(model_identifier),
     }
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-o", str(out), str(SHIM_SOURCE),
-           f"-Wl,-soname,{out.name}"]
+    # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
+    # wrapper that points into it (exit handlers registered through it stay valid).
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
+           str(WRAPPER_SOURCE), f"-Wl,-soname,{model_identifier}.so", "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
     cmd += ["-ldl"]
     _run(cmd)
 
 
 def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None,
-                         patchelf: str | None = None) -> Path:
+                         facts: PythonFacts | None = None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
     extra_pythonpath: folders the embedded Python must also search (appended
-    to PYTHONPATH by the shim when they exist on the importing machine).
-    Raises NativeToolMissing without gcc/patchelf, NativeBuildError otherwise.
+    to PYTHONPATH by the wrapper when they exist on the importing machine).
+    facts: the Python to bake in (default: this one; tests use others).
+    Raises NativeToolMissing without gcc, NativeBuildError otherwise.
     """
     fmu_path = Path(fmu_path)
     cc = cc or os.environ.get("CC") or find_tool("gcc") or find_tool("cc")
-    patchelf = patchelf or find_tool("patchelf")
     if not cc or not shutil.which(cc) and not Path(cc).is_file():
         raise NativeToolMissing("no C compiler (gcc) found: install gcc "
                                 "(apt-get install gcc) to make FMUs loadable by native hosts")
-    if not patchelf:
-        raise NativeToolMissing("patchelf not found: `pip install patchelf` "
-                                "(or apt-get install patchelf) to make FMUs loadable by native hosts")
-    facts = python_facts(extra_pythonpath)
+    facts = facts or python_facts(extra_pythonpath)
 
     with zipfile.ZipFile(fmu_path) as zf:
         mid = _model_identifier(zf)
         so_arc = f"binaries/linux64/{mid}.so"
-        shim_arc = f"binaries/linux64/{shim_name(mid)}"
+        orig_arc = f"binaries/linux64/{original_name(mid)}"
         names = zf.namelist()
         if so_arc not in names:
             raise NativeBuildError(f"{fmu_path} has no {so_arc}")
+        original = zf.read(orig_arc if orig_arc in names else so_arc)
+        if f"lib{mid}_native.so".encode() in original:
+            raise NativeBuildError(f"{fmu_path} was patched by the former shim design; "
+                                   "rebuild it from its Python source")
 
         with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
-            tmp = Path(tmp)
-            so = tmp / f"{mid}.so"
-            so.write_bytes(zf.read(so_arc))
-            shim = tmp / shim_name(mid)
-            compile_shim(shim, facts, cc)
-
-            needed = _run([patchelf, "--print-needed", str(so)]).split()
-            # Our shim first so its constructor is ordered like the loader sees it;
-            # libpython for the FMU's own Python symbols.
-            for lib in (facts.libpython_soname, shim.name):
-                if lib not in needed:
-                    _run([patchelf, "--add-needed", lib, str(so)])
-            libdir = str(Path(facts.libpython_path).parent)
-            _run([patchelf, "--set-rpath", f"$ORIGIN:{libdir}", str(so)])
-
-            out = tmp / "out.fmu"
+            wrapper = Path(tmp) / f"{mid}.so"
+            compile_wrapper(wrapper, facts, mid, cc)
+            so_info = zf.getinfo(so_arc)
+            out = Path(tmp) / "out.fmu"
             with zipfile.ZipFile(out, "w") as dst:
                 for info in zf.infolist():
-                    if info.filename == shim_arc:
+                    if info.filename == orig_arc:
+                        continue          # written right after the wrapper
+                    if info.filename != so_arc:
+                        dst.writestr(info, zf.read(info), compress_type=info.compress_type)
                         continue
-                    data = so.read_bytes() if info.filename == so_arc else zf.read(info)
-                    dst.writestr(info, data, compress_type=info.compress_type)
-                shim_info = zipfile.ZipInfo(shim_arc, date_time=zf.getinfo(so_arc).date_time)
-                shim_info.external_attr = 0o755 << 16
-                dst.writestr(shim_info, shim.read_bytes(), compress_type=zipfile.ZIP_DEFLATED)
+                    dst.writestr(info, wrapper.read_bytes(), compress_type=info.compress_type)
+                    orig_info = zipfile.ZipInfo(orig_arc, date_time=so_info.date_time)
+                    orig_info.external_attr = so_info.external_attr or 0o755 << 16
+                    dst.writestr(orig_info, original, compress_type=zipfile.ZIP_DEFLATED)
             zf.close()
             os.replace(out, fmu_path)
     return fmu_path
 
 
 def native_info(fmu_path) -> dict:
-    """NEEDED entries and RUNPATH of an FMU's Linux binary (for tests/diagnostics)."""
-    patchelf = find_tool("patchelf")
-    if not patchelf:
-        raise NativeToolMissing("patchelf not found")
+    """NEEDED entries of the FMU's Linux wrapper and original (for tests/diagnostics)."""
+    readelf = find_tool("readelf")
+    if not readelf:
+        raise NativeToolMissing("readelf (binutils) not found")
     with zipfile.ZipFile(fmu_path) as zf, tempfile.TemporaryDirectory() as tmp:
         mid = _model_identifier(zf)
-        so = Path(tmp) / f"{mid}.so"
-        so.write_bytes(zf.read(f"binaries/linux64/{mid}.so"))
-        return {
-            "model_identifier": mid,
-            "needed": _run([patchelf, "--print-needed", str(so)]).split(),
-            "runpath": _run([patchelf, "--print-rpath", str(so)]).strip(),
-            "files": sorted(zf.namelist()),
-        }
+        info = {"model_identifier": mid, "files": sorted(zf.namelist())}
+        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid))):
+            arc = f"binaries/linux64/{name}"
+            if arc not in info["files"]:
+                continue
+            so = Path(tmp) / name
+            so.write_bytes(zf.read(arc))
+            dyn = _run([readelf, "-d", str(so)])
+            info[key] = [line.split("[", 1)[1].rstrip("]") for line in dyn.splitlines()
+                         if "(NEEDED)" in line]
+        return info

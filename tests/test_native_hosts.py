@@ -1,5 +1,6 @@
 """Native (non-Python) FMI hosts run pythonfmu FMUs made loadable by
-fmu_support.native.make_native_loadable.
+fmu_support.native.make_native_loadable (a forwarding wrapper as <id>.so, pythonfmu's
+library unmodified next to it), and Python hosts still do.
 
 Hosts: (a) a small C host compiled here that dlopens the FMU with RTLD_LOCAL,
 (b) Ecos' C++ command-line host `ecos` (pip ecospy; needs Debian's libtbb12),
@@ -76,7 +77,7 @@ class NativeProbeTable(TableSlave):
     INTERFACE = _Interface
 '''
 
-HOST_SOURCE = '/* Minimal native FMI 2.0 co-simulation host for tests/test_native_*.py.\n * usage: native_host <unzipped fmu dir> <modelIdentifier> <guid> <k> <mode> <steps> [thread]\n * dlopens binaries/linux64/<id>.so with RTLD_NOW | RTLD_LOCAL (like libcosim and\n * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints\n * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,\n * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"\n * every call after loading runs on a second thread. */\n#include <dlfcn.h>\n#include <pthread.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n#include <string.h>\n\ntypedef void *fmi2Component;\ntypedef unsigned int fmi2ValueReference;\ntypedef int fmi2Status;\ntypedef struct {\n    void (*logger)(void *, const char *, fmi2Status, const char *, const char *, ...);\n    void *(*allocateMemory)(size_t, size_t);\n    void (*freeMemory)(void *);\n    void (*stepFinished)(void *, fmi2Status);\n    void *componentEnvironment;\n} fmi2CallbackFunctions;\n\nstatic void logger(void *env, const char *name, fmi2Status s, const char *cat, const char *msg, ...)\n{\n    va_list ap; va_start(ap, msg);\n    fprintf(stdout, "log [%s] status=%d: ", cat ? cat : "", s);\n    vfprintf(stdout, msg, ap);\n    fputc(\'\\n\', stdout);\n    va_end(ap);\n}\n\nstatic const char **g_argv;\nstatic int g_rc;\n\n#define SYM(T, n) T *n = (T *)dlsym(lib, #n); if (!n) { printf("missing %s\\n", #n); g_rc = 2; return NULL; }\n#define CHECK(call, name) do { fmi2Status st_ = (call); if (st_ != 0) { printf("status %s %d\\n", name, st_); g_rc = 3; goto done; } } while (0)\n\nstatic void *run(void *lib)\n{\n    const char *dir = g_argv[1], *guid = g_argv[3];\n    double k = atof(g_argv[4]);\n    int mode = atoi(g_argv[5]), steps = atoi(g_argv[6]);\n    typedef fmi2Component fmi2Instantiate_t(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int, int);\n    SYM(fmi2Instantiate_t, fmi2Instantiate)\n    typedef fmi2Status fmi2SetupExperiment_t(fmi2Component, int, double, double, int, double);\n    SYM(fmi2SetupExperiment_t, fmi2SetupExperiment)\n    typedef fmi2Status fmi2EnterInitializationMode_t(fmi2Component);\n    SYM(fmi2EnterInitializationMode_t, fmi2EnterInitializationMode)\n    typedef fmi2Status fmi2ExitInitializationMode_t(fmi2Component);\n    SYM(fmi2ExitInitializationMode_t, fmi2ExitInitializationMode)\n    typedef fmi2Status fmi2SetReal_t(fmi2Component, const fmi2ValueReference *, size_t, const double *);\n    SYM(fmi2SetReal_t, fmi2SetReal)\n    typedef fmi2Status fmi2GetReal_t(fmi2Component, const fmi2ValueReference *, size_t, double *);\n    SYM(fmi2GetReal_t, fmi2GetReal)\n    typedef fmi2Status fmi2SetInteger_t(fmi2Component, const fmi2ValueReference *, size_t, const int *);\n    SYM(fmi2SetInteger_t, fmi2SetInteger)\n    typedef fmi2Status fmi2DoStep_t(fmi2Component, double, double, int);\n    SYM(fmi2DoStep_t, fmi2DoStep)\n    typedef fmi2Status fmi2Terminate_t(fmi2Component);\n    SYM(fmi2Terminate_t, fmi2Terminate)\n    typedef void fmi2FreeInstance_t(fmi2Component);\n    SYM(fmi2FreeInstance_t, fmi2FreeInstance)\n\n    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};\n    char uri[4096];\n    snprintf(uri, sizeof uri, "file://%s/resources", dir);\n    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);\n    if (!c) { printf("instantiate failed\\n"); g_rc = 2; return NULL; }\n    /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */\n    fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;\n    double t = 0.0, dt = 0.1, u, y;\n    CHECK(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");\n    CHECK(fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode");\n    CHECK(fmi2SetReal(c, &vk, 1, &k), "fmi2SetReal");\n    CHECK(fmi2SetInteger(c, &vmode, 1, &mode), "fmi2SetInteger");\n    CHECK(fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode");\n    for (int i = 0; i < steps; i++) {\n        u = 1.0 + i;\n        CHECK(fmi2SetReal(c, &vu, 1, &u), "fmi2SetReal");\n        CHECK(fmi2DoStep(c, t, dt, 1), "fmi2DoStep");\n        t += dt;\n        CHECK(fmi2GetReal(c, &vy, 1, &y), "fmi2GetReal");\n        printf("t=%.3f y=%.6f\\n", t, y);\n    }\n    CHECK(fmi2Terminate(c), "fmi2Terminate");\ndone:\n    if (g_rc == 3) {\n        /* after an error a host may only free the instance (FMI 2.0 state machine) */\n        if (!getenv("NATIVE_HOST_LEAK_ON_ERROR")) fmi2FreeInstance(c);\n    } else {\n        fmi2FreeInstance(c);\n    }\n    return NULL;\n}\n\nint main(int argc, const char **argv)\n{\n    if (argc < 7) { fprintf(stderr, "usage: %s dir id guid k mode steps [thread]\\n", argv[0]); return 64; }\n    g_argv = argv;\n    char path[4096];\n    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);\n    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);\n    if (!lib) { printf("dlopen failed: %s\\n", dlerror()); return 2; }\n    if (argc > 7 && strcmp(argv[7], "thread") == 0) {\n        pthread_t th;\n        pthread_create(&th, NULL, run, lib);\n        pthread_join(th, NULL);\n    } else {\n        run(lib);\n    }\n    fflush(stdout);\n    if (!getenv("NATIVE_HOST_NO_DLCLOSE")) dlclose(lib);\n    printf("exit %d\\n", g_rc);\n    return g_rc;\n}\n'
+HOST_SOURCE = '/* Minimal native FMI 2.0 co-simulation host for tests/test_native_*.py.\n * usage: native_host <unzipped fmu dir> <modelIdentifier> <guid> <k> <mode> <steps> [thread]\n * dlopens binaries/linux64/<id>.so with RTLD_NOW | RTLD_LOCAL (like libcosim and\n * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints\n * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,\n * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"\n * every call after loading runs on a second thread. */\n#include <dlfcn.h>\n#include <pthread.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n#include <string.h>\n\ntypedef void *fmi2Component;\ntypedef unsigned int fmi2ValueReference;\ntypedef int fmi2Status;\ntypedef struct {\n    void (*logger)(void *, const char *, fmi2Status, const char *, const char *, ...);\n    void *(*allocateMemory)(size_t, size_t);\n    void (*freeMemory)(void *);\n    void (*stepFinished)(void *, fmi2Status);\n    void *componentEnvironment;\n} fmi2CallbackFunctions;\n\nstatic void logger(void *env, const char *name, fmi2Status s, const char *cat, const char *msg, ...)\n{\n    va_list ap; va_start(ap, msg);\n    fprintf(stdout, "log [%s] status=%d: ", cat ? cat : "", s);\n    vfprintf(stdout, msg, ap);\n    fputc(\'\\n\', stdout);\n    va_end(ap);\n}\n\nstatic const char **g_argv;\nstatic int g_rc;\n\n#define SYM(T, n) T *n = (T *)dlsym(lib, #n); if (!n) { printf("missing %s\\n", #n); g_rc = 2; return NULL; }\n#define CHECK(call, name) do { fmi2Status st_ = (call); if (st_ != 0) { printf("status %s %d\\n", name, st_); g_rc = 3; goto done; } } while (0)\n\nstatic void *run(void *lib)\n{\n    const char *dir = g_argv[1], *guid = g_argv[3];\n    double k = atof(g_argv[4]);\n    int mode = atoi(g_argv[5]), steps = atoi(g_argv[6]);\n    typedef fmi2Component fmi2Instantiate_t(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int, int);\n    SYM(fmi2Instantiate_t, fmi2Instantiate)\n    typedef fmi2Status fmi2SetupExperiment_t(fmi2Component, int, double, double, int, double);\n    SYM(fmi2SetupExperiment_t, fmi2SetupExperiment)\n    typedef fmi2Status fmi2EnterInitializationMode_t(fmi2Component);\n    SYM(fmi2EnterInitializationMode_t, fmi2EnterInitializationMode)\n    typedef fmi2Status fmi2ExitInitializationMode_t(fmi2Component);\n    SYM(fmi2ExitInitializationMode_t, fmi2ExitInitializationMode)\n    typedef fmi2Status fmi2SetReal_t(fmi2Component, const fmi2ValueReference *, size_t, const double *);\n    SYM(fmi2SetReal_t, fmi2SetReal)\n    typedef fmi2Status fmi2GetReal_t(fmi2Component, const fmi2ValueReference *, size_t, double *);\n    SYM(fmi2GetReal_t, fmi2GetReal)\n    typedef fmi2Status fmi2SetInteger_t(fmi2Component, const fmi2ValueReference *, size_t, const int *);\n    SYM(fmi2SetInteger_t, fmi2SetInteger)\n    typedef fmi2Status fmi2DoStep_t(fmi2Component, double, double, int);\n    SYM(fmi2DoStep_t, fmi2DoStep)\n    typedef fmi2Status fmi2Terminate_t(fmi2Component);\n    SYM(fmi2Terminate_t, fmi2Terminate)\n    typedef void fmi2FreeInstance_t(fmi2Component);\n    SYM(fmi2FreeInstance_t, fmi2FreeInstance)\n\n    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};\n    char uri[4096];\n    snprintf(uri, sizeof uri, "file://%s/resources", dir);\n    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);\n    if (!c) { printf("instantiate failed\\n"); g_rc = 2; return NULL; }\n    /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */\n    fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;\n    double t = 0.0, dt = 0.1, u, y;\n    CHECK(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), "fmi2SetupExperiment");\n    CHECK(fmi2EnterInitializationMode(c), "fmi2EnterInitializationMode");\n    CHECK(fmi2SetReal(c, &vk, 1, &k), "fmi2SetReal");\n    CHECK(fmi2SetInteger(c, &vmode, 1, &mode), "fmi2SetInteger");\n    CHECK(fmi2ExitInitializationMode(c), "fmi2ExitInitializationMode");\n    for (int i = 0; i < steps; i++) {\n        u = 1.0 + i;\n        CHECK(fmi2SetReal(c, &vu, 1, &u), "fmi2SetReal");\n        CHECK(fmi2DoStep(c, t, dt, 1), "fmi2DoStep");\n        t += dt;\n        CHECK(fmi2GetReal(c, &vy, 1, &y), "fmi2GetReal");\n        printf("t=%.3f y=%.6f\\n", t, y);\n    }\n    CHECK(fmi2Terminate(c), "fmi2Terminate");\ndone:\n    if (g_rc == 3) {\n        /* after an error a host may only free the instance (FMI 2.0 state machine);\n           NATIVE_HOST_TERMINATE_ON_ERROR breaks that rule on purpose */\n        if (getenv("NATIVE_HOST_TERMINATE_ON_ERROR")) printf("late fmi2Terminate %d\\n", fmi2Terminate(c));\n        if (!getenv("NATIVE_HOST_LEAK_ON_ERROR")) fmi2FreeInstance(c);\n    } else {\n        fmi2FreeInstance(c);\n    }\n    return NULL;\n}\n\nint main(int argc, const char **argv)\n{\n    if (argc < 7) { fprintf(stderr, "usage: %s dir id guid k mode steps [thread]\\n", argv[0]); return 64; }\n    g_argv = argv;\n    char path[4096];\n    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);\n    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);\n    if (!lib) { printf("dlopen failed: %s\\n", dlerror()); return 2; }\n    if (argc > 7 && strcmp(argv[7], "thread") == 0) {\n        pthread_t th;\n        pthread_create(&th, NULL, run, lib);\n        pthread_join(th, NULL);\n    } else {\n        run(lib);\n    }\n    fflush(stdout);\n    if (!getenv("NATIVE_HOST_NO_DLCLOSE")) dlclose(lib);\n    printf("exit %d\\n", g_rc);\n    return g_rc;\n}\n'
 
 TIMEOUT = 60
 
@@ -84,8 +85,8 @@ TIMEOUT = 60
 def _tools_or_skip():
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no C compiler (gcc) on this machine")
-    if not native.find_tool("patchelf"):
-        pytest.skip("patchelf not installed (pip install patchelf)")
+    if not native.find_tool("readelf"):
+        pytest.skip("readelf (binutils) not installed")
 
 
 @pytest.fixture(scope="module")
@@ -176,14 +177,29 @@ def _ys(out: str) -> list[float]:
 
 # ---------------------------------------------------------------- the post-processing
 
-def test_binary_needs_shim_and_libpython(work):
+def test_wrapper_forwards_to_unmodified_original(work):
     info = native.native_info(work["fmu"])
-    shim = native.shim_name(info["model_identifier"])
-    facts = native.python_facts()
-    assert shim in info["needed"] and facts.libpython_soname in info["needed"]
-    assert info["runpath"].split(":")[0] == "$ORIGIN"
-    assert str(Path(facts.libpython_path).parent) in info["runpath"].split(":")
-    assert f"binaries/linux64/{shim}" in info["files"]
+    mid = info["model_identifier"]
+    assert f"binaries/linux64/{native.original_name(mid)}" in info["files"]
+    # no libpython anywhere: Python hosts keep their own, native hosts get it at run time
+    assert not any(n.startswith("libpython") for n in info["needed"] + info["original_needed"])
+    with zipfile.ZipFile(work["raw"]) as a, zipfile.ZipFile(work["fmu"]) as b:
+        assert a.read(f"binaries/linux64/{mid}.so") == b.read(f"binaries/linux64/{native.original_name(mid)}")
+
+
+def test_wrapper_exports_every_fmi2_function(work):
+    nm = native.find_tool("nm")
+    if not nm:
+        pytest.skip("nm (binutils) not installed")
+    out = subprocess.run([nm, "-D", "--defined-only", work["unpacked"] / "binaries/linux64/NativeProbeGain.so"],
+                         capture_output=True, text=True, check=True).stdout
+    exported = {line.split()[-1] for line in out.splitlines()}
+    original = subprocess.run([nm, "-D", "--defined-only",
+                               work["unpacked"] / "binaries/linux64/NativeProbeGain_pythonfmu.so"],
+                              capture_output=True, text=True, check=True).stdout
+    fmi2 = {line.split()[-1] for line in original.splitlines() if line.split()[-1].startswith("fmi2")}
+    assert len(fmi2) == 34 and fmi2 <= exported
+    assert "finalizePythonInterpreter" in exported     # fmu_support/slave.py looks it up
 
 
 def test_idempotent_and_windows_untouched(work, tmp_path):
@@ -195,22 +211,22 @@ def test_idempotent_and_windows_untouched(work, tmp_path):
         assert a.read("binaries/win64/NativeProbeGain.dll") == b.read("binaries/win64/NativeProbeGain.dll")
         untouched = [n for n in a.namelist() if n != "binaries/linux64/NativeProbeGain.so"]
         assert all(a.read(n) == b.read(n) for n in untouched)
-    assert native.native_info(again)["needed"].count(native.shim_name("NativeProbeGain")) == 1
+        assert set(b.namelist()) == set(a.namelist()) | {"binaries/linux64/NativeProbeGain_pythonfmu.so"}
 
 
-def test_missing_tools_raise_clear_error(work, tmp_path):
+def test_missing_compiler_raises_clear_error(work, tmp_path):
     copy = tmp_path / "x.fmu"
     shutil.copy(work["raw"], copy)
     orig = native.find_tool
+    cc = os.environ.pop("CC", None)
     try:
         native.find_tool = lambda name: None
-        with pytest.raises(native.NativeToolMissing, match="patchelf"):
-            native.make_native_loadable(copy, cc=orig("gcc") or orig("cc"))
         with pytest.raises(native.NativeToolMissing, match="gcc"):
-            os.environ.pop("CC", None)
             native.make_native_loadable(copy)
     finally:
         native.find_tool = orig
+        if cc is not None:
+            os.environ["CC"] = cc
 
 
 # ---------------------------------------------------------------- (a) C host, RTLD_LOCAL
@@ -235,24 +251,22 @@ def test_c_host_rtld_local_main_thread(c_host, plain_probe):
 
 
 def test_c_host_main_thread_with_numpy_in_a_table_slave(c_host, table_probe):
-    # TableSlave registers pythonfmu's state reset as an exit handler, so the library's
-    # exit-time use-after-free (which the raw probe below runs into) finds nothing to free
+    # TableSlave registers pythonfmu's state reset as an exit handler too (through the
+    # wrapper's finalizePythonInterpreter forwarder): running it twice is harmless
     for _ in range(3):
         r = _run([c_host, table_probe["unpacked"], "NativeProbeTable", table_probe["guid"], 3, 0, 4])
         assert r.returncode == 0, r.stdout + r.stderr
         assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
 
 
-@pytest.mark.xfail(reason="pythonfmu 0.7.0: at exit its library writes to its already destroyed "
-                          "static Python-state pointer (valgrind: invalid read in "
-                          "finalizePythonInterpreter); with numpy in the model the heap "
-                          "corruption shows as an abort. Our TableSlave avoids it (test above)",
-                   strict=False)
 def test_c_host_main_thread_with_numpy_in_the_model(c_host, work):
-    r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "4"],
-                       env=_clean_env(), capture_output=True, text=True, timeout=TIMEOUT)
-    assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
-    assert r.returncode == 0, r.stdout + r.stderr
+    # a raw pythonfmu model: pythonfmu 0.7.0 resets its already destroyed static Python-state
+    # pointer from an ELF destructor at exit (heap corruption, an abort with numpy loaded);
+    # the wrapper registers that reset as an exit handler, which runs before the destruction
+    for _ in range(5):
+        r = _run([c_host, work["unpacked"], "NativeProbeGain", work["guid"], 3, 0, 4])
+        assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+        assert r.returncode == 0, r.stdout + r.stderr
 
 
 @pytest.mark.parametrize("mode,expected", [(1, "status fmi2DoStep 2"),   # False -> fmi2Discard
@@ -266,29 +280,114 @@ def test_c_host_failing_step_is_reported(c_host, work, mode, expected):
         assert "probe failure requested" in r.stdout   # the Python exception reaches the FMI logger
 
 
+@pytest.mark.parametrize("thread", ["thread", "main"])
+def test_c_host_calls_after_a_python_exception_are_refused(c_host, work, thread):
+    # pythonfmu has released the Python instance when it returns fmi2Fatal; a call after
+    # that must not reach it, and fmi2FreeInstance must not free it a second time
+    env = _clean_env()
+    env["NATIVE_HOST_TERMINATE_ON_ERROR"] = "1"
+    r = _c(c_host, work, 3, 2, 6, thread, env=env)
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert "status fmi2DoStep 4" in r.stdout and "late fmi2Terminate 3" in r.stdout
+    assert ("fmi2Terminate refused: this instance returned fmi2Fatal from fmi2DoStep" in r.stdout)
+    assert "exit 3" in r.stdout
+
+
 def test_c_host_missing_libpython_fails_cleanly(c_host, work, tmp_path):
-    """An importing machine without the libpython the FMU needs: the loader refuses it."""
-    broken = tmp_path / "broken"
-    shutil.copytree(work["unpacked"], broken)
-    so = broken / "binaries/linux64/NativeProbeGain.so"
+    """An importing machine without the libpython the FMU needs: our message, no crash."""
+    import dataclasses
+    broken = tmp_path / "broken.fmu"
+    shutil.copy(work["raw"], broken)
+    facts = dataclasses.replace(native.python_facts(), version="3.99", libpython_soname="libpython3.99.so.1.0",
+                                libpython_path=str(tmp_path / "gone/libpython3.99.so.1.0"))
+    native.make_native_loadable(broken, facts=facts)
+    with zipfile.ZipFile(broken) as zf:
+        zf.extractall(tmp_path / "broken")
+    r = _run([c_host, tmp_path / "broken", "NativeProbeGain", work["guid"], 3, 0, 2, "thread"])
+    assert r.returncode == 2 and "instantiate failed" in r.stdout, r.stdout + r.stderr
+    log = [line for line in r.stdout.splitlines() if line.startswith("log [logStatusError] status=3:")]
+    assert len(log) == 1, r.stdout
+    assert "needs Python 3.99's shared library libpython3.99.so.1.0, which was not found" in log[0]
+    assert "apt-get install libpython3.99" in log[0] and "LD_LIBRARY_PATH" in log[0]
+    assert "PYTHONHOME" in log[0]
+
+
+def _moved_libpython_fmu(work, tmp_path):
+    """The probe as built on a machine whose libpython is not where this one's is."""
+    import dataclasses
+    fmu = tmp_path / "moved.fmu"
+    shutil.copy(work["raw"], fmu)
+    facts = native.python_facts()
+    native.make_native_loadable(fmu, facts=dataclasses.replace(
+        facts, libpython_path=str(tmp_path / "elsewhere" / facts.libpython_soname)))
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path / "moved")
+    return tmp_path / "moved"
+
+
+def test_c_host_finds_libpython_on_ld_library_path(c_host, work, tmp_path):
+    facts = native.python_facts()
+    env = _clean_env()
+    env["LD_LIBRARY_PATH"] = str(Path(facts.libpython_path).parent)
+    env["PYTHONFMU_NATIVE_VERBOSE"] = "1"
+    r = _run([c_host, _moved_libpython_fmu(work, tmp_path), "NativeProbeGain", work["guid"], 3, 0, 2,
+              "thread"], env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _ys(r.stdout) == [3.0, 6.0]
+    assert f"loaded {facts.libpython_path} globally" in r.stderr, r.stderr
+
+
+def test_c_host_finds_the_systems_libpython(c_host, work, tmp_path):
     soname = native.python_facts().libpython_soname
-    subprocess.run([native.find_tool("patchelf"), "--replace-needed", soname, "libpython3.99.so.1.0",
-                    str(so)], check=True)
-    r = _run([c_host, broken, "NativeProbeGain", work["guid"], 3, 0, 2, "thread"])
-    assert r.returncode == 2
-    assert "libpython3.99.so.1.0: cannot open shared object file" in r.stdout
+    cache = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True).stdout
+    system = [line.split("=>")[-1].strip() for line in cache.splitlines() if line.strip().startswith(soname + " ")]
+    if not system:
+        pytest.skip(f"no {soname} known to ldconfig")
+    env = _clean_env()
+    env["PYTHONFMU_NATIVE_VERBOSE"] = "1"
+    r = _run([c_host, _moved_libpython_fmu(work, tmp_path), "NativeProbeGain", work["guid"], 3, 0, 2,
+              "thread"], env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _ys(r.stdout) == [3.0, 6.0]
+    assert f"loaded {system[0]} globally; PYTHONHOME left unset" in r.stderr, r.stderr
+
+
+def test_ecos_cli_missing_libpython_does_not_crash(work, tmp_path):
+    import dataclasses
+    exe = ecos_exe_or_skip()
+    broken = tmp_path / "NativeProbeGain.fmu"
+    shutil.copy(work["raw"], broken)
+    native.make_native_loadable(broken, facts=dataclasses.replace(
+        native.python_facts(), version="3.99", libpython_soname="libpython3.99.so.1.0",
+        libpython_path=str(tmp_path / "gone/libpython3.99.so.1.0")))
+    r = _run([exe, "simulate", "--path", broken, "--stepSize", "0.1", "--stopTime", "1", "--noParallel"],
+             cwd=tmp_path)
+    # ecos 0.7.2 shows no FMU log and goes on with the missing instance; stderr says why
+    assert "pythonfmu-native: this FMU runs Python code and needs Python 3.99's shared library" in r.stderr
 
 
 def test_c_host_missing_stdlib_fails_cleanly(c_host, work, tmp_path):
-    """PYTHONHOME pointing nowhere: Python cannot start; the host must not crash silently."""
+    """PYTHONHOME pointing nowhere: Python could not start; refused with our message."""
     env = _clean_env()
     env["PYTHONHOME"] = str(tmp_path / "no-python-here")
+    r = _c(c_host, work, 3, 0, 2, "thread", env=env)
+    assert r.returncode == 2 and "instantiate failed" in r.stdout, r.stdout + r.stderr
+    assert f"PYTHONHOME={tmp_path / 'no-python-here'} has no standard library of Python" in r.stdout
+
+
+def test_c_host_stdlib_missing_behind_the_wrappers_back(c_host, work, tmp_path):
+    """A PYTHONHOME with lib/python3.X/os.py but nothing else: CPython itself aborts,
+    with its reason printed (Py_Initialize cannot fail softly); never a SIGSEGV."""
+    home = tmp_path / "fake-home"
+    ver = native.python_facts().version
+    (home / "lib" / f"python{ver}").mkdir(parents=True)
+    (home / "lib" / f"python{ver}" / "os.py").write_text("")
+    env = _clean_env()
+    env["PYTHONHOME"] = str(home)
     r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "2",
                         "thread"], env=env, capture_output=True, text=True, timeout=TIMEOUT)
-    # CPython's Py_Initialize aborts the process on a broken home (Fatal Python error):
-    # not a segmentation fault, and the reason is printed.
     assert r.returncode != -signal.SIGSEGV
-    assert r.returncode == 0 or "Fatal Python error" in r.stderr, r.stderr
+    assert r.returncode == 0 or "Fatal Python error" in r.stderr, r.stdout + r.stderr
 
 
 # ---------------------------------------------------------------- the Python host still works
@@ -299,11 +398,52 @@ def test_fmpy_still_runs_patched_fmu(work):
         r = simulate_fmu({str(work["fmu"])!r}, stop_time=0.5, output_interval=0.1,
                          start_values={{"k": 3.0, "u": 2.0}})
         print("Y", r["y"][-1])
+        with open("/proc/self/maps") as f:
+            print("LIBPYTHON", len({{line.split()[-1] for line in f if "libpython" in line}}))
     """)
     r = _run([sys.executable, "-c", code])
     assert r.returncode == 0, r.stderr
     assert "Y 6.0" in r.stdout
-    assert "pythonfmu-native" not in r.stderr   # Python host: the shim stays quiet
+    assert "LIBPYTHON 1" in r.stdout or "LIBPYTHON 0" in r.stdout   # the host's own, nothing added
+    assert "pythonfmu-native" not in r.stderr   # Python host: the wrapper stays quiet
+
+
+@pytest.fixture(scope="session")
+def static_python(tmp_path_factory):
+    """A venv with fmpy on Debian's python3.11, which is linked statically (no libpython)."""
+    exe = Path("/usr/bin/python3.11")
+    if not exe.is_file():
+        pytest.skip("no /usr/bin/python3.11 (Debian's statically linked Python)")
+    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
+    if "libpython" in ldd:
+        pytest.skip(f"{exe} links libpython: not the static case")
+    venv = tmp_path_factory.mktemp("static_python_venv")
+    py = venv / "bin/python"
+    try:
+        subprocess.run([exe, "-m", "venv", venv], check=True, capture_output=True, timeout=120)
+        subprocess.run([py, "-m", "pip", "install", "-q", "fmpy"], check=True, capture_output=True,
+                       timeout=300)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as e:
+        pytest.skip(f"cannot make a venv with fmpy on {exe}: {e}")
+    return py
+
+
+def test_static_python_host_runs_wrapped_fmu_without_a_second_libpython(work, static_python):
+    code = textwrap.dedent(f"""
+        from fmpy import simulate_fmu
+        r = simulate_fmu({str(work["fmu"])!r}, stop_time=0.5, output_interval=0.1,
+                         start_values={{"k": 3.0, "u": 2.0}})
+        print("Y", r["y"][-1])
+        with open("/proc/self/maps") as f:   # (fmpy has removed the extracted files: " (deleted)")
+            libs = {{line.split(None, 5)[-1].strip() for line in f if ".so" in line}}
+        print("FMU", any("NativeProbeGain_pythonfmu.so" in p for p in libs))
+        print("LIBPYTHON", sorted(p for p in libs if "libpython" in p))
+    """)
+    r = _run([static_python, "-c", code])
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Y 6.0" in r.stdout
+    assert "FMU True" in r.stdout                 # the original was loaded in this process
+    assert "LIBPYTHON []" in r.stdout, r.stdout   # ... against the executable's own Python
 
 
 # ---------------------------------------------------------------- (b) Ecos' ecos command line
@@ -388,13 +528,6 @@ def test_ecos_cli_runs_single_fmu(work, tmp_path):
     assert cols["instance::k[REAL]"][0] == 2.0 and len(cols["time"]) == 11
 
 
-PYTHONFMU_RAISE = pytest.mark.xfail(
-    reason="pythonfmu 0.7.0: after a Python exception in an FMI call, handle_py_exception frees "
-           "the Python instance but keeps the pointers, and the host's next call (terminate/free) "
-           "can use them: SIGSEGV. Our slaves never raise (fmu_support.slave guards every call).",
-    strict=False)
-
-
 def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
     exe = ecos_exe_or_skip()
     r = _run([exe, "simulate", "--path", _ssp(work, 1), "--stepSize", "0.1", "--stopTime", "1",
@@ -404,12 +537,17 @@ def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
     assert _read_ecos_csv(tmp_path / "probe_mode1.csv")["time"][-1] == pytest.approx(1.0)
 
 
-@PYTHONFMU_RAISE
 def test_ecos_cli_raising_step_does_not_crash(work, tmp_path):
+    # pythonfmu returns fmi2Fatal after the exception and has already released the Python
+    # instance; the wrapper refuses the host's later calls and does not forward the free.
     exe = ecos_exe_or_skip()
     r = _run([exe, "simulate", "--path", _ssp(work, 2), "--stepSize", "0.1", "--stopTime", "1",
-              "--parameterSet", "initialValues", "--noCsv"], cwd=tmp_path)
-    assert "probe failure requested" in r.stdout + r.stderr
+              "--parameterSet", "initialValues"], cwd=tmp_path)
+    # ecos 0.7.2 ignores the status of fmi2DoStep (and does not show FMU log messages)
+    assert r.returncode == 0, r.stdout + r.stderr
+    cols = _read_ecos_csv(tmp_path / "probe_mode2.csv")
+    assert cols["time"][-1] == pytest.approx(1.0)
+    assert cols["g1::y[REAL]"][1] == pytest.approx(6.0)   # stepped before t > 0.25
 
 
 # ---------------------------------------------------------------- (c) libcosimpy
@@ -460,7 +598,7 @@ def test_libcosim_runs_ssp(work):
     assert "Y g1 6.0" in r.stdout and "Y g2 3.0" in r.stdout
 
 
-@pytest.mark.parametrize("mode", [1, pytest.param(2, marks=PYTHONFMU_RAISE)])
+@pytest.mark.parametrize("mode", [1, 2])
 def test_libcosim_failing_step_does_not_crash(work, mode):
     r = _libcosim(work, "fmu", work["fmu"], mode)
     assert r.returncode == 3, r.stdout + r.stderr
