@@ -138,11 +138,13 @@ def build_all(dest_dir: Path = FMU_DIR, native: bool = True) -> list[Path]:
 
 
 def _make_native_loadable(fmu: Path) -> None:
+    """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
+    import warnings
+    from fmu_support.native import NativeToolMissing, make_native_loadable
     try:
-        from fmu_support.native import make_native_loadable
-    except ImportError:
-        return
-    make_native_loadable(fmu)
+        make_native_loadable(fmu)
+    except NativeToolMissing as missing:
+        warnings.warn(f"{fmu.name}: built for Python hosts only (fmpy, ...), not native ones: {missing}")
 
 
 # ---- model description ---------------------------------------------------------------

@@ -48,8 +48,6 @@ def native_tools_or_skip():
     from fmu_support import native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no C compiler (gcc): FMUs cannot be made native-loadable")
-    if not native.find_tool("patchelf"):
-        pytest.skip("patchelf not installed (pip install patchelf)")
 
 
 def native_fmus(dest: Path) -> dict[str, Path]:
