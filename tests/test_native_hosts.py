@@ -108,37 +108,31 @@ def work(tmp_path_factory):
     return {"dir": d, "raw": raw, "fmu": fmu, "unpacked": unpacked, "guid": guid}
 
 
-@pytest.fixture(scope="module")
-def table_probe(work):
-    """The numpy probe on our TableSlave, native-loadable and unpacked."""
+def _wrapped_probe(folder: Path, module: str, source: str, project_files=()) -> dict:
+    """Build the probe `source` (script `module`.py) into folder, make it native-loadable, unpack it."""
     from pythonfmu import FmuBuilder
-    d = work["dir"] / "table"
-    d.mkdir()
-    script = d / "native_probe_table.py"
-    script.write_text(TABLE_SOURCE)
-    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "NativeProbeTable.fmu",
-                                    project_files=[Path(native.__file__).parent]))
-    sys.modules.pop("native_probe_table", None)
+    folder.mkdir()
+    script = folder / f"{module}.py"
+    script.write_text(source)
+    fmu = Path(FmuBuilder.build_FMU(script, dest=folder, project_files=project_files))
+    sys.modules.pop(module, None)
     native.make_native_loadable(fmu)
     with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(d / "unpacked")
-    return {"unpacked": d / "unpacked", "guid": _guid(d / "unpacked" / "modelDescription.xml")}
+        zf.extractall(folder / "unpacked")
+    return {"unpacked": folder / "unpacked", "guid": _guid(folder / "unpacked" / "modelDescription.xml")}
+
+
+@pytest.fixture(scope="module")
+def table_probe(work):
+    """The numpy probe on our TableSlave."""
+    return _wrapped_probe(work["dir"] / "table", "native_probe_table", TABLE_SOURCE,
+                          project_files=[Path(native.__file__).parent])
 
 
 @pytest.fixture(scope="module")
 def plain_probe(work):
-    """The numpy-free probe, native-loadable and unpacked."""
-    from pythonfmu import FmuBuilder
-    d = work["dir"] / "plain"
-    d.mkdir()
-    script = d / "native_probe_plain.py"
-    script.write_text(PLAIN_SOURCE)
-    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "NativeProbePlain.fmu"))
-    sys.modules.pop("native_probe_plain", None)
-    native.make_native_loadable(fmu)
-    with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(d / "unpacked")
-    return {"unpacked": d / "unpacked", "guid": _guid(d / "unpacked" / "modelDescription.xml")}
+    """The numpy-free probe."""
+    return _wrapped_probe(work["dir"] / "plain", "native_probe_plain", PLAIN_SOURCE)
 
 
 def _guid(md: Path) -> str:
