@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
+import operator
 import pickle
 import traceback
 
@@ -29,6 +30,12 @@ CAST = {"Real": float, "Integer": int, "Boolean": bool}
 # the outcome of a step, which each version maps to its status: DISCARD when this
 # step cannot be taken, ERROR when the instance can no longer step (self.problem)
 OK, DISCARD, ERROR = "ok", "discard", "error"
+
+
+def _tuple_getter(names):
+    """obj -> tuple of its attributes `names` (attrgetter gives a bare value for one name)."""
+    get = operator.attrgetter(*names)
+    return get if len(names) > 1 else (lambda obj: (get(obj),))
 
 
 class TableLogic:
@@ -46,6 +53,9 @@ class TableLogic:
         # the Real variables of each causality, looked up once: checked at every step
         self._reals = {c: tuple(v for v in self.VARIABLES if v.causality == c and v.type == "Real")
                        for c in ("parameter", "input", "output", "local")}
+        # and their values fetched in one call
+        self._read_reals = {c: _tuple_getter([v.name for v in reals])
+                            for c, reals in self._reals.items() if reals}
         for var in self.VARIABLES:
             setattr(self, var.name, CAST[var.type](self.DEFAULTS.get(var.name, var.start)))
 
@@ -63,8 +73,7 @@ class TableLogic:
         return self.INTERFACE.advance(self.model, self, t, dt)
 
     def publish(self) -> None:
-        for name, value in self.INTERFACE.outputs(self.model).items():
-            setattr(self, name, value)
+        self.__dict__.update(self.INTERFACE.outputs(self.model))
 
     # ---- the state machine -----------------------------------------------------
     def _fail(self, message: str) -> None:
@@ -72,6 +81,9 @@ class TableLogic:
         self._log_error(message)
 
     def _check_finite(self, causality: str) -> str | None:
+        read = self._read_reals.get(causality)
+        if read is None or all(map(math.isfinite, read(self))):
+            return None   # the usual case, on every step: one pass in C
         for var in self._reals[causality]:
             value = getattr(self, var.name)
             if not math.isfinite(value):

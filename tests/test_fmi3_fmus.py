@@ -112,6 +112,12 @@ def test_slave3_has_every_attribute_the_shared_fmi2_methods_use(model):
     fmi2 = type("Two", (TableSlave,), {"INTERFACE": interface})(instance_name="two")
     fmi3 = type("Three", (TableSlave3,), {"INTERFACE": interface})(instance_name="three")
     for name in vars(shared):
+        if name == "_read_reals":   # getters: compare what they read
+            for causality, read in shared._read_reals.items():
+                assert fmi3._read_reals[causality](fmi3) == fmi2._read_reals[causality](fmi2) \
+                    == read(shared), causality
+            assert set(fmi3._read_reals) == set(fmi2._read_reals) == set(shared._read_reals)
+            continue
         assert getattr(fmi3, name) == getattr(fmi2, name) == getattr(shared, name), name
 
 
