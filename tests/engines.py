@@ -7,6 +7,7 @@ crash of a native host shows up as a signal, not as a dead pytest.
     run_libcosim(ssp, h, T, names)    {name: values at t_1..t_n} (libcosim's observer)
     run_ecospy(ssp, h, T, names)      {name: values at t_0..t_n} read with get_real after init/each step
     run_ecos_cli(ssp, h, T, cwd)      the ecos CSV as {column: values}
+    probe_ssd(name, components, ...)  an SSD of u -> y probe FMUs, parameters in "initialValues"
 Every runner returns (data, CompletedProcess) and asserts that the host was not killed.
 """
 from __future__ import annotations
@@ -165,6 +166,47 @@ def ecos_exe_or_skip() -> Path:
     if r.returncode != 0:
         pytest.skip(f"ecos does not start (apt-get install libtbb12?): {r.stderr.strip()[:200]}")
     return exe
+
+
+_SSD_NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"\n'
+           '    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"\n'
+           '    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
+
+
+def probe_ssd(name: str, components, connections=(), stop_time: float = 1.0) -> str:
+    """SystemStructure.ssd text for probe FMUs with a Real input u and a Real output y.
+
+    components: (instance, FMU file in resources/, {parameter: (ssv type, value)});
+    connections: (from instance, to instance), each y -> u.
+    """
+    elements = []
+    for instance, fmu, parameters in components:
+        values = "".join(f'\n            <ssv:Parameter name="{p}"><ssv:{kind} value="{v}"/></ssv:Parameter>'
+                         for p, (kind, v) in parameters.items())
+        elements.append(f"""
+      <ssd:Component name="{instance}" source="resources/{fmu}">
+        <ssd:Connectors>
+          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>{values}
+          </ssv:Parameters></ssv:ParameterSet>
+        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+      </ssd:Component>""")
+    links = "".join(f'\n      <ssd:Connection startElement="{a}" startConnector="y" endElement="{b}" '
+                    f'endConnector="u"/>' for a, b in connections)
+    connection_block = f"\n    <ssd:Connections>{links}\n    </ssd:Connections>" if connections else ""
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription version="1.0" name="{name}"
+    {_SSD_NS}>
+  <ssd:System name="{name}">
+    <ssd:Elements>{"".join(elements)}
+    </ssd:Elements>{connection_block}
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="{stop_time:g}"/>
+</ssd:SystemStructureDescription>
+"""
 
 
 def read_ecos_csv(path: Path) -> dict[str, list[float]]:

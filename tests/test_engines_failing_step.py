@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from engines import (REPO, ecos_column, native_tools_or_skip, run_ecos_cli, run_ecospy, run_libcosim)
+from engines import (REPO, ecos_column, native_tools_or_skip, probe_ssd, run_ecos_cli, run_ecospy,
+                     run_libcosim)
 
 T_FAIL = 0.5   # s
 H = 0.01       # s  (stop/step >= 10: ecos 0.7.2 dies of SIGFPE in its progress report below)
@@ -69,29 +70,6 @@ class RaisingProbe(TableSlave):
     description = "advance raises from t >= T_FAIL on"
 ''' % T_FAIL
 
-SSD = """<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription version="1.0" name="raising"
-    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
-    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
-    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
-  <ssd:System name="raising">
-    <ssd:Elements>
-      <ssd:Component name="probe" source="resources/RaisingProbe.fmu">
-        <ssd:Connectors>
-          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
-          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
-        </ssd:Connectors>
-        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
-          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>
-            <ssv:Parameter name="u"><ssv:Real value="3.0"/></ssv:Parameter>
-          </ssv:Parameters></ssv:ParameterSet>
-        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
-      </ssd:Component>
-    </ssd:Elements>
-  </ssd:System>
-  <ssd:DefaultExperiment startTime="0" stopTime="1"/>
-</ssd:SystemStructureDescription>
-"""
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +86,8 @@ def probe(tmp_path_factory):
     native.make_native_loadable(fmu)
     ssp = d / "raising.ssp"
     with zipfile.ZipFile(ssp, "w") as z:
-        z.writestr("SystemStructure.ssd", SSD)
+        z.writestr("SystemStructure.ssd", probe_ssd(
+            "raising", [("probe", "RaisingProbe.fmu", {"u": ("Real", 3.0)})]))
         z.write(fmu, "resources/RaisingProbe.fmu")
     return {"dir": d, "fmu": fmu, "ssp": ssp}
 

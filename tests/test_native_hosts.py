@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from engines import ecos_exe_or_skip
+from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
 
 from fmu_support import native
 
@@ -150,15 +150,8 @@ def c_host(work):
     return exe
 
 
-def _clean_env():
-    env = dict(os.environ)
-    for k in ("PYTHONHOME", "PYTHONPATH", "PYTHONFMU_NATIVE_VERBOSE"):
-        env.pop(k, None)
-    return env
-
-
 def _run(cmd, cwd=None, env=None):
-    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env or _clean_env(),
+    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env or clean_env(),
                        capture_output=True, text=True, timeout=TIMEOUT)
     assert r.returncode >= 0, (f"host killed by {signal.Signals(-r.returncode).name}\n"
                                f"stdout:\n{r.stdout}\nstderr:\n{r.stderr}")
@@ -278,7 +271,7 @@ def test_c_host_failing_step_is_reported(c_host, work, mode, expected):
 def test_c_host_calls_after_a_python_exception_are_refused(c_host, work, thread):
     # pythonfmu has released the Python instance when it returns fmi2Fatal; a call after
     # that must not reach it, and fmi2FreeInstance must not free it a second time
-    env = _clean_env()
+    env = clean_env()
     env["NATIVE_HOST_TERMINATE_ON_ERROR"] = "1"
     r = _c(c_host, work, 3, 2, 6, thread, env=env)
     assert r.returncode == 3, r.stdout + r.stderr
@@ -321,7 +314,7 @@ def _moved_libpython_fmu(work, tmp_path):
 
 def test_c_host_finds_libpython_on_ld_library_path(c_host, work, tmp_path):
     facts = native.python_facts()
-    env = _clean_env()
+    env = clean_env()
     env["LD_LIBRARY_PATH"] = str(Path(facts.libpython_path).parent)
     env["PYTHONFMU_NATIVE_VERBOSE"] = "1"
     r = _run([c_host, _moved_libpython_fmu(work, tmp_path), "NativeProbeGain", work["guid"], 3, 0, 2,
@@ -337,7 +330,7 @@ def test_c_host_finds_the_systems_libpython(c_host, work, tmp_path):
     system = [line.split("=>")[-1].strip() for line in cache.splitlines() if line.strip().startswith(soname + " ")]
     if not system:
         pytest.skip(f"no {soname} known to ldconfig")
-    env = _clean_env()
+    env = clean_env()
     env["PYTHONFMU_NATIVE_VERBOSE"] = "1"
     r = _run([c_host, _moved_libpython_fmu(work, tmp_path), "NativeProbeGain", work["guid"], 3, 0, 2,
               "thread"], env=env)
@@ -362,7 +355,7 @@ def test_ecos_cli_missing_libpython_does_not_crash(work, tmp_path):
 
 def test_c_host_missing_stdlib_fails_cleanly(c_host, work, tmp_path):
     """PYTHONHOME pointing nowhere: Python could not start; refused with our message."""
-    env = _clean_env()
+    env = clean_env()
     env["PYTHONHOME"] = str(tmp_path / "no-python-here")
     r = _c(c_host, work, 3, 0, 2, "thread", env=env)
     assert r.returncode == 2 and "instantiate failed" in r.stdout, r.stdout + r.stderr
@@ -376,7 +369,7 @@ def test_c_host_stdlib_missing_behind_the_wrappers_back(c_host, work, tmp_path):
     ver = native.python_facts().version
     (home / "lib" / f"python{ver}").mkdir(parents=True)
     (home / "lib" / f"python{ver}" / "os.py").write_text("")
-    env = _clean_env()
+    env = clean_env()
     env["PYTHONHOME"] = str(home)
     r = subprocess.run([str(c_host), str(work["unpacked"]), "NativeProbeGain", work["guid"], "3", "0", "2",
                         "thread"], env=env, capture_output=True, text=True, timeout=TIMEOUT)
@@ -442,45 +435,6 @@ def test_static_python_host_runs_wrapped_fmu_without_a_second_libpython(work, st
 
 # ---------------------------------------------------------------- (b) Ecos' ecos command line
 
-SSD = """<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription version="1.0" name="probe"
-    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
-    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
-    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
-  <ssd:System name="probe">
-    <ssd:Elements>
-      <ssd:Component name="g1" source="resources/NativeProbeGain.fmu">
-        <ssd:Connectors>
-          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
-          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
-        </ssd:Connectors>
-        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
-          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>
-            <ssv:Parameter name="k"><ssv:Real value="3.0"/></ssv:Parameter>
-            <ssv:Parameter name="u"><ssv:Real value="2.0"/></ssv:Parameter>
-            <ssv:Parameter name="mode"><ssv:Integer value="MODE"/></ssv:Parameter>
-          </ssv:Parameters></ssv:ParameterSet>
-        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
-      </ssd:Component>
-      <ssd:Component name="g2" source="resources/NativeProbeGain.fmu">
-        <ssd:Connectors>
-          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
-          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
-        </ssd:Connectors>
-        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
-          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>
-            <ssv:Parameter name="k"><ssv:Real value="0.5"/></ssv:Parameter>
-          </ssv:Parameters></ssv:ParameterSet>
-        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
-      </ssd:Component>
-    </ssd:Elements>
-    <ssd:Connections>
-      <ssd:Connection startElement="g1" startConnector="y" endElement="g2" endConnector="u"/>
-    </ssd:Connections>
-  </ssd:System>
-  <ssd:DefaultExperiment startTime="0" stopTime="1"/>
-</ssd:SystemStructureDescription>
-"""
 
 
 def _ssp(work, mode: int) -> Path:
@@ -488,17 +442,12 @@ def _ssp(work, mode: int) -> Path:
     path = work["dir"] / f"probe_mode{mode}.ssp"
     if not path.exists():
         with zipfile.ZipFile(path, "w") as z:
-            z.writestr("SystemStructure.ssd", SSD.replace("MODE", str(mode)))
+            z.writestr("SystemStructure.ssd", probe_ssd("probe", [
+                ("g1", "NativeProbeGain.fmu", {"k": ("Real", 3.0), "u": ("Real", 2.0),
+                                               "mode": ("Integer", mode)}),
+                ("g2", "NativeProbeGain.fmu", {"k": ("Real", 0.5)})], [("g1", "g2")]))
             z.write(work["fmu"], "resources/NativeProbeGain.fmu")
     return path
-
-
-def _read_ecos_csv(path: Path) -> dict[str, list[float]]:
-    import csv
-    with open(path, newline="") as f:
-        rows = [[c.strip() for c in row] for row in csv.reader(f)]
-    cols = {name: [float(r[i]) for r in rows[1:]] for i, name in enumerate(rows[0])}
-    return cols
 
 
 def test_ecos_cli_runs_ssp(work, tmp_path):
@@ -506,7 +455,7 @@ def test_ecos_cli_runs_ssp(work, tmp_path):
     r = _run([exe, "simulate", "--path", _ssp(work, 0), "--stepSize", "0.1", "--stopTime", "1",
               "--parameterSet", "initialValues"], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    cols = _read_ecos_csv(tmp_path / "probe_mode0.csv")
+    cols = read_ecos_csv(tmp_path / "probe_mode0.csv")
     assert cols["time"][-1] == pytest.approx(1.0)
     assert cols["g1::y[REAL]"][-1] == pytest.approx(6.0)
     assert cols["g2::y[REAL]"][-1] == pytest.approx(3.0)
@@ -518,7 +467,7 @@ def test_ecos_cli_runs_single_fmu(work, tmp_path):
     r = _run([exe, "simulate", "--path", work["fmu"], "--stepSize", "0.1", "--stopTime", "1",
               "--noParallel"], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    cols = _read_ecos_csv(tmp_path / "NativeProbeGain.csv")
+    cols = read_ecos_csv(tmp_path / "NativeProbeGain.csv")
     assert cols["instance::k[REAL]"][0] == 2.0 and len(cols["time"]) == 11
 
 
@@ -528,7 +477,7 @@ def test_ecos_cli_step_returning_false_does_not_crash(work, tmp_path):
               "--parameterSet", "initialValues"], cwd=tmp_path)
     # ecos 0.7.2 ignores fmi2Discard from fmi2DoStep: it goes on to stopTime, exit code 0.
     assert r.returncode == 0, r.stdout + r.stderr
-    assert _read_ecos_csv(tmp_path / "probe_mode1.csv")["time"][-1] == pytest.approx(1.0)
+    assert read_ecos_csv(tmp_path / "probe_mode1.csv")["time"][-1] == pytest.approx(1.0)
 
 
 def test_ecos_cli_raising_step_does_not_crash(work, tmp_path):
@@ -539,7 +488,7 @@ def test_ecos_cli_raising_step_does_not_crash(work, tmp_path):
               "--parameterSet", "initialValues"], cwd=tmp_path)
     # ecos 0.7.2 ignores the status of fmi2DoStep (and does not show FMU log messages)
     assert r.returncode == 0, r.stdout + r.stderr
-    cols = _read_ecos_csv(tmp_path / "probe_mode2.csv")
+    cols = read_ecos_csv(tmp_path / "probe_mode2.csv")
     assert cols["time"][-1] == pytest.approx(1.0)
     assert cols["g1::y[REAL]"][1] == pytest.approx(6.0)   # stepped before t > 0.25
 
