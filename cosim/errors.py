@@ -28,3 +28,18 @@ class ConfigurationError(ValueError):
 
 class ScenarioError(ConfigurationError):
     """A scenario file is wrong: one line naming the file, the key and what is accepted."""
+
+
+class DivergedError(CosimError):
+    """The run left its limits or produced a non-finite Real (see cosim.guard).
+
+    Carries `variable`, `value`, `time` [s], `bounds` ((low, high) or None) and `reason`
+    ("limits" or "non-finite"); `.result` is the partial result up to that row.
+    """
+
+
+def fmt_time(t):
+    """A time [s] as a user writes it: 0.8842, not 0.8842000000000001."""
+    if t is None:
+        return "?"
+    return f"{float(t):.12g}"

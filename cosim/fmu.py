@@ -17,7 +17,7 @@ from functools import partial
 import fmpy
 from fmpy.model_description import read_model_description
 
-from .errors import ConfigurationError, CosimError
+from .errors import ConfigurationError, CosimError, fmt_time
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
@@ -397,7 +397,7 @@ class Instance:
             self._failed = True
         if what is None:
             what = "returned " + (STATUS[status] if 0 <= status < len(STATUS) else str(status))
-        t = "" if self.time is None else f" at t={self.time!r} s"
+        t = "" if self.time is None else f" at t = {fmt_time(self.time)} s"
         return CosimError(f"instance '{self.name}': {call} {what}{t}",
                           instance=self.name, call=call, time=self.time,
                           status=status, log=list(self.log))

@@ -20,8 +20,9 @@ import warnings
 
 import numpy as np
 
-from .errors import ConfigurationError, CosimError
+from .errors import ConfigurationError, CosimError, DivergedError
 from .fmu import Instance, value_class
+from .guard import Guard, check_limits
 from .result import Result
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -141,7 +142,7 @@ class _Plan:
         self.entries = []
         for n in order:
             inst = instances[n]
-            m = system.instances[n].step_multiple
+            m = (system.instances.get(n) or system.signals[n]).step_multiple
             setters = [(g[1], g[4]) for g in in_ports[n]]
             getters = [(g[0], g[3]) for g in pub_ports[n]]
             step = inst.stepper()
@@ -149,6 +150,7 @@ class _Plan:
             self.entries.append((inst, m, m * grid.step_size, copies[n][0], copies[n][1],
                                  setters, getters, step, call))
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
+        self.pub_pos = pub_pos
         self.pub_arrays = [g[2] for n in order for g in pub_ports[n]]
 
     def snapshot(self):
@@ -299,7 +301,7 @@ class _Progress:
 
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
              order=None, record=(), output_interval=None, progress=None, tolerance=None,
-             log_size=20, logging_on=False, metadata=None):
+             log_size=20, logging_on=False, metadata=None, limits=None):
     """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
 
     algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
@@ -307,7 +309,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     recorded at start_time and every `output_interval` seconds (default: every step).
     progress: None shows a bar on stderr when it is a TTY, True always, False never.
     tolerance: passed to the FMUs' setup. log_size: FMU log messages kept per instance.
-    metadata: extra entries for Result.metadata.
+    metadata: extra entries for Result.metadata. limits: {"instance.variable": (low, high)};
+    leaving them, or any connected/recorded Real becoming non-finite, stops the run with
+    DivergedError (cosim.guard; limited variables are added to `record`).
+    Signal tables (system.signals) are stepped after every FMU: see cosim.signals.
 
     Returns a Result. On failure (CosimError, KeyboardInterrupt, ...) the exception is
     re-raised with `.result` set to the partial Result; every instance is freed.
@@ -324,6 +329,8 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 f"instance '{spec.name}': step_multiple {spec.step_multiple} does not divide "
                 f"the {grid.n_steps} base steps")
     record = list(record)
+    limits = check_limits(system, limits)
+    record += [ref for ref in limits if ref not in record]
     for ref in record:
         _, var = system.variable(ref)
         if value_class(var.type) == "str":
@@ -337,9 +344,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
         show = bool(progress)
 
     meta = _metadata(system, grid, alg, order, record)
+    meta["limits"] = {ref: list(b) for ref, b in limits.items()}
     meta.update(metadata or {})
     instances = {}
-    rec = None
+    rec = guard = None
     k = 0
     wall0 = _time.perf_counter()
     loop_time = 0.0
@@ -349,8 +357,13 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
             instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
                                     log_size=log_size, logging_on=logging_on)
             instances[n].instantiate()
-        plan = _Plan(system, order, record, instances, grid)
+        signals = {n: spec.instance() for n, spec in system.signals.items()}
+        for sig in signals.values():
+            sig.start(grid)
+        # signals last: an FMU stepping from t_k sees a table's value at t_k
+        plan = _Plan(system, order + list(signals), record, {**instances, **signals}, grid)
         rec = _Recorder(grid, plan.record)
+        guard = Guard(system, record, limits, plan.pub_pos)
 
         # initialization: parameters, then propagate connected outputs until stable
         t0 = grid.start_time
@@ -388,6 +401,7 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
             k_end = min(k + _CHUNK, grid.n_steps)
             run(plan.entries, t0, h, k, k_end, rec)
             k = k_end
+            guard.check(rec, grid.time(k))
             bar.update(k, grid.time(k))
         loop_time = _time.perf_counter() - loop0
         bar.update(k, grid.time(k), done=True)
@@ -395,22 +409,40 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
             instances[n].time = grid.stop_time
             instances[n].terminate()
         meta["completed"] = True
+        meta["status"] = "completed"
     except BaseException as e:
         if show:
             sys.stderr.write("\n")
+        err = _diverged_cause(guard, rec, e)   # e, or the divergence that led to it
         meta["completed"] = False
-        meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
+        meta["status"] = ("diverged" if isinstance(err, DivergedError) else
+                          "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
+        meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
         if loop_time == 0.0:
             loop_time = _time.perf_counter() - wall0
         try:  # never let building the partial result hide the original error
-            e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+            err.result = _result(rec, meta, system, record, wall0, loop_time, k)
         except Exception:
             pass
-        raise
+        if err is e:
+            raise
+        raise err from e
     finally:
         for inst in instances.values():
             inst.close()
     return _result(rec, meta, system, record, wall0, loop_time, grid.n_steps)
+
+
+def _diverged_cause(guard, rec, e):
+    """A DivergedError when the recorded values already diverged before `e` (an FMU
+    failing on an infinite input, say); else `e` itself."""
+    if guard is None or rec is None or isinstance(e, DivergedError) or not isinstance(e, CosimError):
+        return e
+    try:
+        found = guard.find(rec)
+    except Exception:
+        return e
+    return e if found is None else found
 
 
 def _result(rec, meta, system, record, wall0, loop_time, steps):
@@ -455,6 +487,7 @@ def _metadata(system, grid, alg, order, record):
         "cosim_version": __version__,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "instances": inst,
+        "signals": {n: spec.metadata() for n, spec in system.signals.items()},
         "connections": [{"from": c.src, "to": c.dst, "factor": c.factor, "offset": c.offset}
                         for c in system.connections],
         "start_time": grid.start_time,

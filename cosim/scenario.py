@@ -9,6 +9,7 @@
 Every mistake is a ScenarioError of one line: file, key, what is wrong, what is accepted.
 """
 
+import contextlib
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -16,9 +17,13 @@ from dataclasses import dataclass, field
 from .errors import ConfigurationError, CosimError, ScenarioError
 from .fmu import parse_value
 from .master import TickGrid, _check_order, simulate
+from .guard import check_limits
+from .scenario_tables import read_metrics, signal_table
+from .signals import read_signal_csv
 from .system import System
 
-_TOP = {"description", "simulation", "instances", "connections"}
+_TOP = {"description", "simulation", "instances", "connections", "signals", "limits",
+        "metrics", "ssp"}
 _SIM = {"start_time": float, "stop_time": float, "step_size": float, "algorithm": str,
         "order": list, "output_interval": float, "record": list}
 _INST = {"fmu", "step_multiple", "parameters"}
@@ -32,6 +37,7 @@ class Scenario:
     description: str
     system: System
     settings: dict = field(default_factory=dict)
+    metrics: dict | None = None    # [metrics]: {"error": [ref(, ref)], "input": ref, "after": s}
 
 
 def _keys(table, allowed, where, fail):
@@ -65,18 +71,21 @@ def _convert_sim(key, value, fail, from_text=False):
     return value
 
 
-def load_scenario(path, overrides=None):
+def load_scenario(path, overrides=None, signals=None):
     """Read a TOML scenario (or an .ssp/.ssd, via cosim.ssp) into a Scenario; `overrides`
     maps "instance.variable" or "simulation.key" to a string value (converted to the
-    variable's FMI type)."""
+    variable's FMI type); `signals` maps a signal name to a CSV file (relative to the
+    current folder) that replaces that [signals.NAME] table's data or, for an SSP, binds
+    the system input connectors named like its columns (cosim.ssp).
+
+    Every mistake found is one line of the ScenarioError; all are reported at once."""
     path = os.fspath(path)
     if path.lower().endswith((".ssp", ".ssd")):   # SSP: see cosim/ssp.py
         from .ssp import load_ssp_scenario
-        return load_ssp_scenario(path, overrides)
+        return load_ssp_scenario(path, overrides, signals)
     base = os.path.dirname(os.path.abspath(path))
-
-    def fail(key, what):
-        raise ScenarioError(f"{path}: {key}: {what}")
+    problems = Problems(path)
+    fail, each = problems.fail, problems.each
 
     try:
         with open(path, "rb") as f:
@@ -86,102 +95,254 @@ def load_scenario(path, overrides=None):
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
 
-    _keys(doc, _TOP, "(top level)", fail)
+    with each():
+        _keys(doc, _TOP, "(top level)", fail)
     description = doc.get("description", "")
     sim = doc.get("simulation", {})
-    if not isinstance(sim, dict):
-        fail("simulation", "must be a table [simulation]")
-    _keys(sim, _SIM, "simulation", fail)
-    settings = {k: _convert_sim(k, v, fail) for k, v in sim.items()}
+    settings = {}
+    with each():
+        if not isinstance(sim, dict):
+            sim = {}
+            fail("simulation", "must be a table [simulation]")
+    for k, v in sim.items():
+        with each():
+            _keys({k: v}, _SIM, "simulation", fail)
+            settings[k] = _convert_sim(k, v, fail)
 
     # split overrides: run settings vs parameters
     param_over = {}
     for key, text in (overrides or {}).items():
-        if key.startswith("simulation."):
-            k = key.split(".", 1)[1]
-            if k not in _SIM:
-                fail(f"override {key}", f"unknown key; accepted: "
-                     + ", ".join("simulation." + s for s in sorted(_SIM)))
-            settings[k] = _convert_sim(k, str(text), fail, from_text=True)
-        elif "." in key:
-            param_over[key] = str(text)
-        else:
-            fail(f"override {key}", "expected instance.variable or simulation.key")
-
-    for k in ("stop_time", "step_size"):
-        if k not in settings:
-            fail(f"simulation.{k}", "missing (a number, seconds)")
+        with each():
+            if key.startswith("simulation."):
+                k = key.split(".", 1)[1]
+                if k not in _SIM:
+                    fail(f"override {key}", f"unknown key; accepted: "
+                         + ", ".join("simulation." + s for s in sorted(_SIM)))
+                settings[k] = _convert_sim(k, str(text), fail, from_text=True)
+            elif "." in key:
+                param_over[key] = str(text)
+            else:
+                fail(f"override {key}", "expected instance.variable or simulation.key")
 
     system = System()
+    broken = set()      # instances and signals that could not be added: references skipped
+    sig_doc = doc.get("signals", {})
+    signal_files = dict(signals or {})
+    with each():
+        if not isinstance(sig_doc, dict):
+            sig_doc = {}
+            fail("signals", "must be tables [signals.NAME]")
+    if "ssp" in doc:   # include: instances, connections and settings of an SSP system
+        with each():
+            system, ssp_settings = _include_ssp(doc["ssp"], base, sig_doc, signal_files,
+                                                fail, problems)
+            settings = {**ssp_settings, **settings}
+    else:
+        for name in signal_files:
+            with each():
+                if name not in sig_doc:
+                    fail(f"--signal {name}", "the scenario has no [signals." + name + "]; its "
+                         f"signals: {', '.join(sig_doc) or 'none'}")
+        for name, table in sig_doc.items():
+            broken.add(name)
+            with each():
+                system.add_signal(name, problems.check(
+                    signal_table, name, table, base, fail, signal_files.get(name)))
+                broken.discard(name)
+
+    for k in ("stop_time", "step_size"):
+        with each():
+            if k not in settings:
+                fail(f"simulation.{k}", "missing (a number, seconds)")
+
     instances = doc.get("instances", {})
-    if not isinstance(instances, dict) or not instances:
-        fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
+    with each():
+        if not isinstance(instances, dict) or (not instances and not system.instances):
+            instances = {}
+            fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
     for name, table in instances.items():
         where = f"instances.{name}"
-        if not isinstance(table, dict):
-            fail(where, "must be a table")
-        _keys(table, _INST, where, fail)
-        if "fmu" not in table or not isinstance(table["fmu"], str):
-            fail(f"{where}.fmu", "missing: path of the FMU file, relative to the scenario file")
-        fmu = os.path.normpath(os.path.join(base, table["fmu"]))
-        if not os.path.isfile(fmu):
-            fail(f"{where}.fmu", f"FMU file not found: {fmu}")
-        params = table.get("parameters", {})
-        if not isinstance(params, dict):
-            fail(f"{where}.parameters", "must be a table of variable = value")
-        try:
-            system.add(name, fmu, step_multiple=table.get("step_multiple", 1))
-        except ConfigurationError as e:
-            fail(where, str(e))
-        for var, value in params.items():
+        broken.add(name)
+        with each():
+            if not isinstance(table, dict):
+                fail(where, "must be a table")
+            _keys(table, _INST, where, fail)
+            if "fmu" not in table or not isinstance(table["fmu"], str):
+                fail(f"{where}.fmu", "missing: path of the FMU file, relative to the scenario file")
+            fmu = os.path.normpath(os.path.join(base, table["fmu"]))
+            if not os.path.isfile(fmu):
+                fail(f"{where}.fmu", f"FMU file not found: {fmu}")
+            params = table.get("parameters", {})
+            if not isinstance(params, dict):
+                fail(f"{where}.parameters", "must be a table of variable = value")
             try:
-                system.set_parameter(name, var, value)
+                system.add(name, fmu, step_multiple=table.get("step_multiple", 1))
             except ConfigurationError as e:
-                fail(f"{where}.parameters.{var}", str(e))
+                fail(where, str(e))
+            broken.discard(name)
+            for var, value in params.items():
+                with each():
+                    try:
+                        system.set_parameter(name, var, value)
+                    except ConfigurationError as e:
+                        fail(f"{where}.parameters.{var}", str(e))
+
+    def usable(*refs):
+        """False when a reference names an instance that failed to load (already reported)."""
+        return not any(isinstance(r, str) and r.split(".", 1)[0] in broken for r in refs)
 
     for key, text in param_over.items():
-        try:
-            spec, var = system.variable(key)
-            value = parse_value(var, text, key)
-            system.set_parameter(spec.name, var.name, value)
-        except ConfigurationError as e:
-            fail(f"override {key}", str(e))
+        if not usable(key):
+            continue
+        with each():
+            try:
+                spec, var = system.variable(key)
+                value = parse_value(var, text, key)
+                system.set_parameter(spec.name, var.name, value)
+            except ConfigurationError as e:
+                fail(f"override {key}", str(e))
 
     conns = doc.get("connections", [])
-    if not isinstance(conns, list):
-        fail("connections", "must be an array of tables [[connections]]")
+    with each():
+        if not isinstance(conns, list):
+            conns = []
+            fail("connections", "must be an array of tables [[connections]]")
     for i, c in enumerate(conns):
         where = f"connections[{i}]"
-        if not isinstance(c, dict):
-            fail(where, "must be a table with from/to")
-        _keys(c, _CONN, where, fail)
-        for k in ("from", "to"):
-            if not isinstance(c.get(k), str):
-                fail(f"{where}.{k}", "missing: \"instance.variable\"")
-        try:
-            system.connect(c["from"], c["to"], c.get("factor", 1.0), c.get("offset", 0.0))
-        except ConfigurationError as e:
-            fail(where, str(e))
+        with each():
+            if not isinstance(c, dict):
+                fail(where, "must be a table with from/to")
+            _keys(c, _CONN, where, fail)
+            for k in ("from", "to"):
+                if not isinstance(c.get(k), str):
+                    fail(f"{where}.{k}", "missing: \"instance.variable\"")
+            if usable(c["from"], c["to"]):
+                try:
+                    system.connect(c["from"], c["to"], c.get("factor", 1.0), c.get("offset", 0.0))
+                except ConfigurationError as e:
+                    fail(where, str(e))
 
     # check run settings now, so a bad step fails at load time
-    try:
-        TickGrid(settings.get("start_time", 0.0), settings["stop_time"], settings["step_size"],
-                 settings.get("output_interval"))
-    except ConfigurationError as e:
-        fail("simulation", str(e))
-    if "order" in settings:
-        try:
-            _check_order(system, settings["order"])
-        except ConfigurationError as e:
-            fail("simulation.order", str(e))
-    if settings.get("algorithm", "gauss-seidel").lower() not in ("gauss-seidel", "jacobi"):
-        fail("simulation.algorithm", f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
+    with each():
+        if "stop_time" in settings and "step_size" in settings:
+            try:
+                TickGrid(settings.get("start_time", 0.0), settings["stop_time"],
+                         settings["step_size"], settings.get("output_interval"))
+            except ConfigurationError as e:
+                fail("simulation", str(e))
+    with each():
+        if "order" in settings and not broken:
+            try:
+                _check_order(system, settings["order"])
+            except ConfigurationError as e:
+                fail("simulation.order", str(e))
+    with each():
+        if str(settings.get("algorithm", "gauss-seidel")).lower() not in ("gauss-seidel", "jacobi"):
+            fail("simulation.algorithm",
+                 f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
     for ref in settings.get("record", []):
+        with each():
+            if usable(ref):
+                try:
+                    system.variable(ref)
+                except ConfigurationError as e:
+                    fail("simulation.record", str(e))
+    lim_doc = doc.get("limits", {})
+    limits = {}
+    with each():
+        if not isinstance(lim_doc, dict):
+            lim_doc = {}
+            fail("limits", "must be a table \"instance.variable\" = [low, high]")
+    for ref, bounds in lim_doc.items():
+        with each():
+            if usable(ref):
+                limits.update(problems.check(check_limits, system, {ref: bounds}))
+    metrics = None
+    m_doc = doc.get("metrics")
+    m_refs = []
+    if isinstance(m_doc, dict):
+        err = m_doc.get("error")
+        m_refs = [m_doc.get("input")] + (err if isinstance(err, list) else [err])
+    with each():
+        if usable(*m_refs):
+            metrics = read_metrics(doc, system, fail)
+    problems.raise_if_any()
+    if limits:
+        settings["limits"] = limits
+    if metrics is not None:   # the metrics' variables must be recorded
+        record = settings.setdefault("record", [])
+        record += [r for r in metrics["error"] + [metrics["input"]] if r and r not in record]
+    return Scenario(path, description, system, settings, metrics)
+
+
+def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
+    """(System, settings) of the SSP named by `ssp = "..."`, its system inputs bound to
+    the scenario's signals (and --signal files)."""
+    from .ssp import load_ssp
+    if not isinstance(ssp, str):
+        fail("ssp", "must be the path of an .ssp, .ssd or a folder, relative to the scenario")
+    tables = {}
+    for name, table in sig_doc.items():
+        with problems.each():
+            tables[name] = problems.check(signal_table, name, table, base, fail,
+                                          signal_files.get(name))
+    for name, csv_path in signal_files.items():
+        if name not in sig_doc:
+            with problems.each():
+                tables[name] = problems.check(read_signal_csv, csv_path, "linear",
+                                              f"--signal {name}")
+    try:
+        return load_ssp(os.path.join(base, ssp), signals=tables)
+    except ConfigurationError as e:
+        fail("ssp", str(e))
+
+
+class _Skip(Exception):
+    """Raised by Problems.fail: the item at fault is skipped, the checks go on."""
+
+
+class Problems:
+    """Collects one line per mistake; `with problems.each():` skips one item on a failure."""
+
+    def __init__(self, path):
+        self.path = path
+        self.lines = []
+
+    def fail(self, key, what):
+        for line in str(what).split("\n"):
+            self.lines.append(f"{self.path}: {key}: {line}")
+        raise _Skip
+
+    def fail_each(self, key, what):
+        """Like fail, but records and returns: the caller goes on with the next entry."""
         try:
-            system.variable(ref)
+            self.fail(key, what)
+        except _Skip:
+            pass
+
+    @contextlib.contextmanager
+    def each(self):
+        try:
+            yield
+        except _Skip:
+            pass
+
+    def check(self, fn, *args):
+        """fn(*args); a ConfigurationError of several lines (each "key: what") is recorded
+        line by line, then the item is skipped."""
+        try:
+            return fn(*args)
         except ConfigurationError as e:
-            fail("simulation.record", str(e))
-    return Scenario(path, description, system, settings)
+            for line in str(e).split("\n"):
+                key, sep, what = line.partition(": ")
+                self.lines.append(f"{self.path}: {line}")
+            raise _Skip from None
+
+    def raise_if_any(self):
+        if self.lines:
+            err = ScenarioError("\n".join(self.lines))
+            err.problems = list(self.lines)
+            raise err
 
 
 def run_scenario(scenario, out_dir=None, progress=None):

@@ -98,6 +98,7 @@ class _Parsed:
     conns: list = field(default_factory=list)
     params: dict = field(default_factory=dict)       # component path -> {variable: value}
     units: dict = field(default_factory=dict)        # unit name -> (exponents, factor, offset)
+    system_inputs: list = field(default_factory=list)  # (connector, dst path, dst var, f, o)
 
 
 def _number(text, where, kind=float):
@@ -261,13 +262,19 @@ def _flatten(parsed):
         chain = [c]
         node = c.start
         seen = {c.end}
+        free = False                           # starts at a system connector nobody feeds
         while node[0] not in comps:           # a system connector: who feeds it?
             if node in seen:
                 raise ConfigurationError(f"connection loop through system connector {node}")
             seen.add(node)
             feeding = into.get(node, [])
             if not feeding:
-                chain = None                   # an unconnected system input: nothing to do
+                free = True
+                # a nested system's unfed input: the component input keeps its start value;
+                # a top-level system input is bound to a signal by load_ssp, or refused there
+                top_input = (node[0] == () and
+                             parsed.connectors.get(node, ("?",))[0] in ("input", "inout"))
+                chain = chain if top_input else None
                 break
             if len(feeding) > 1:
                 raise ConfigurationError(
@@ -290,6 +297,9 @@ def _flatten(parsed):
                 if (uf, uo) != (1.0, 0.0):
                     f, o = uf, uo
             factor, offset = f * factor, f * offset + o
+        if free:
+            parsed.system_inputs.append((node[1], c.end[0], c.end[1], factor, offset))
+            continue
         out.append((node[0], node[1], c.end[0], c.end[1], factor, offset))
     return out
 
@@ -352,7 +362,7 @@ def _find_ssd(path, tmp):
     return path
 
 
-def load_ssp(path, extract_to=None):
+def load_ssp(path, extract_to=None, signals=None):
     """(System, settings) from an .ssp archive, an .ssd file (sources relative to its
     folder) or a folder with SystemStructure.ssd.
 
@@ -360,6 +370,10 @@ def load_ssp(path, extract_to=None):
     the life of the process: the System refers to the FMUs in it). settings holds what the
     SSD says of start_time, stop_time, step_size (and, from our annotation, algorithm,
     order, output_interval, record); default record: every output of every instance.
+
+    signals: {name: cosim.signals.SignalTable} added to the system; each top-level system
+    input connector is bound to the signal column of its name (see bind_system_inputs).
+    A system input left unbound is a ConfigurationError (it is never dropped silently).
     """
     path = os.fspath(path)
     tmp = extract_to or _tempdir()
@@ -397,6 +411,10 @@ def load_ssp(path, extract_to=None):
             system.set_parameter(names[p], var, value)
     for sp, sv, dp, dv, factor, offset in _flatten(parsed):
         system.connect(f"{names[sp]}.{sv}", f"{names[dp]}.{dv}", factor, offset)
+    for name, table in (signals or {}).items():
+        system.add_signal(name, table)
+    bind_system_inputs(system, parsed, names)
+    system.ssp_inputs = list(parsed.system_inputs)
 
     settings = _read_settings(root)
     settings.setdefault("record", [f"{n}.{v}" for n, spec in system.instances.items()
@@ -434,10 +452,11 @@ import atexit  # noqa: E402
 atexit.register(_cleanup)
 
 
-def load_ssp_scenario(path, overrides=None):
+def load_ssp_scenario(path, overrides=None, signals=None):
     """A cosim Scenario from an .ssp/.ssd (what `load_scenario` returns for those files).
 
     overrides as for TOML scenarios: "simulation.key" or "instance.variable" -> text.
+    signals: {name: CSV file} bound to the system inputs (see bind_system_inputs).
     A missing stop_time or step_size (an SSD without DefaultExperiment stopTime or a
     step-size annotation) is a ScenarioError that says how to give it.
     """
@@ -452,9 +471,14 @@ def load_ssp_scenario(path, overrides=None):
         raise ScenarioError(f"{path}: {key}: {what}")
 
     try:
-        system, settings = load_ssp(path)
+        system, settings = load_ssp(path, signals=_signal_files(signals))
     except ConfigurationError as e:
-        raise ScenarioError(f"{path}: {e}") from None
+        raise ScenarioError("\n".join(f"{path}: {line}" for line in str(e).split("\n"))) from None
+    for name in signals or {}:
+        if not any(c.src.startswith(name + ".") for c in system.connections):
+            inputs = sorted({conn for conn, *_ in system.ssp_inputs}) or ["none"]
+            fail(f"--signal {name}", "binds no system input (a system input connector is "
+                 f"bound to the signal column of its name); the system inputs: {', '.join(inputs)}")
     for key, text in (overrides or {}).items():
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
@@ -487,3 +511,49 @@ def load_ssp_scenario(path, overrides=None):
     if settings.get("algorithm", "gauss-seidel").lower() not in ("gauss-seidel", "jacobi"):
         fail("simulation.algorithm", f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
     return Scenario(path, f"SSP {os.path.basename(path)}", system, settings)
+
+
+def _signal_files(files):
+    """{name: SignalTable} from {name: CSV path} (--signal NAME=FILE.csv), all problems."""
+    from .signals import read_signal_csv
+    tables, problems = {}, []
+    for name, csv_path in (files or {}).items():
+        try:
+            tables[name] = read_signal_csv(csv_path, where=f"--signal {name}")
+        except ConfigurationError as e:
+            problems.append(str(e))
+    if problems:
+        raise ConfigurationError("\n".join(problems))
+    return tables
+
+
+def bind_system_inputs(system, parsed, names):
+    """Connect each top-level system input connector C to a signal: the column C of the
+    one signal that has it, or the only column of a signal named C. Unbound inputs, and
+    signals that bind nothing, are ConfigurationErrors (one line each, all at once)."""
+    feeds = {}
+    for conn, dp, dv, factor, offset in parsed.system_inputs:
+        feeds.setdefault(conn, []).append((f"{names[dp]}.{dv}", factor, offset))
+    problems = []
+    for conn, targets in feeds.items():
+        found = sorted({f"{n}.{conn}" for n, s in system.signals.items() if conn in s.variables}
+                       | {f"{conn}.{v}" for n, s in system.signals.items()
+                          if n == conn and len(s.variables) == 1 for v in s.variables})
+        kind, typ, unit = parsed.connectors.get(((), conn), (None, None, None))
+        what = f"system input {conn} ({typ or '?'}{', ' + unit if unit else ''}) feeding " \
+               + ", ".join(t for t, _, _ in targets)
+        if not found:
+            problems.append(f"{what} is bound to nothing; bind it to a table: --signal "
+                            f"{conn}=FILE.csv (columns time,{conn}) or a scenario with ssp = "
+                            f"\"...\" and a [signals.NAME] that has a column {conn}")
+            continue
+        if len(found) > 1:
+            problems.append(f"{what}: ambiguous, signals {', '.join(found)} all fit; keep one")
+            continue
+        for dst, factor, offset in targets:
+            try:
+                system.connect(found[0], dst, factor, offset)
+            except ConfigurationError as e:
+                problems.append(f"{what}: {e}")
+    if problems:
+        raise ConfigurationError("\n".join(problems))

@@ -57,6 +57,7 @@ class System:
     def __init__(self):
         self.instances = {}     # name -> InstanceSpec, in the order they were added
         self.connections = []   # list of Connection
+        self.signals = {}       # name -> cosim.signals.SignalSpec: tables with outputs only
         self._md_cache = {}
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
@@ -69,6 +70,8 @@ class System:
             raise ConfigurationError(f"instance name {name!r} must be a non-empty string without '.'")
         if name in self.instances:
             raise ConfigurationError(f"instance '{name}' already exists: {_names(self.instances)}")
+        if name in self.signals:
+            raise ConfigurationError(f"instance '{name}': a signal has that name already")
         fmu_path = os.fspath(fmu_path)
         if not os.path.isfile(fmu_path):
             raise ConfigurationError(f"instance '{name}': FMU file not found: {fmu_path}")
@@ -80,6 +83,20 @@ class System:
         self.instances[name] = spec
         for var, value in (parameters or {}).items():
             self.set_parameter(name, var, value)
+        return spec
+
+    def add_signal(self, name, table):
+        """Add a signal source `name` (a cosim.signals.SignalTable): an element with one
+        Real output per column, connected like an instance's outputs ("name.column")."""
+        from .signals import SignalSpec
+        if not isinstance(name, str) or not name or "." in name:
+            raise ConfigurationError(f"signal name {name!r} must be a non-empty string without '.'")
+        if name in self.instances:
+            raise ConfigurationError(f"signal '{name}': an instance has that name already")
+        if name in self.signals:
+            raise ConfigurationError(f"signal '{name}' already exists: {_names(self.signals)}")
+        spec = SignalSpec(name, table)
+        self.signals[name] = spec
         return spec
 
     def _read(self, fmu_path, name):
@@ -100,6 +117,9 @@ class System:
 
     def set_parameter(self, instance, variable, value):
         """Set (or replace) one parameter / start value, checked against the model description."""
+        if instance in self.signals:
+            raise ConfigurationError(f"{instance}.{variable}: {instance} is a signal table; "
+                                     "it has outputs only, nothing to set")
         spec = self._instance(instance, f"{instance}.{variable}")
         v = spec.variables.get(variable)
         where = f"{instance}.{variable}"
@@ -149,10 +169,12 @@ class System:
         return c
 
     def _instance(self, name, ref):
-        spec = self.instances.get(name)
+        spec = self.instances.get(name) or self.signals.get(name)
         if spec is None:
+            signals = f" and signals {_names(self.signals)}" if self.signals else ""
             raise ConfigurationError(
-                f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}")
+                f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}"
+                + signals)
         return spec
 
     def variable(self, ref):
