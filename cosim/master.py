@@ -439,7 +439,7 @@ def _diverged_cause(guard, rec, e):
     if guard is None or rec is None or isinstance(e, DivergedError) or not isinstance(e, CosimError):
         return e
     try:
-        found = guard.find(rec)
+        found = guard.find(rec, getattr(e, "time", None))
     except Exception:
         return e
     return e if found is None else found

@@ -9,7 +9,7 @@ run the first one's code in one process.
 * pi: a discrete PI controller, u = kp*e + ki*integral(e), e = r - y (integral by
   explicit Euler over each step), with outputs u and e (pythonfmu 0.7 declares no units).
 * integrator: x' = k*u by explicit Euler; with u = x fed back it grows by (1 + k*h)
-  per step (a loop that diverges for k > 0).
+  per step (a loop that diverges for k > 0); a non-finite u makes doStep Discard.
 """
 from __future__ import annotations
 
@@ -73,7 +73,10 @@ class ProbePIController(Fmi2Slave):
 '''
 
 INTEGRATOR = '''
+import math
+
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
 
 
 class ProbeGainIntegrator(Fmi2Slave):
@@ -96,6 +99,9 @@ class ProbeGainIntegrator(Fmi2Slave):
         self.x = self.x0
 
     def do_step(self, current_time, step_size):
+        if not math.isfinite(self.u):
+            self.log(f"u = {self.u} is not finite", status=Fmi2Status.error)
+            return False            # Discard
         self.x += self.k * self.u * step_size
         return True
 '''

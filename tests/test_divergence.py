@@ -1,0 +1,117 @@
+"""The divergence guard (cosim.guard) on a loop that is not ours: a probe integrator
+x' = k*u fed back with u = x, so x_n = x0*(1 + k*h)^n exactly (explicit Euler).
+
+* [limits] "p.x" = [-100, 100]: the run stops at the first recorded row outside, with
+  status "diverged", the variable, value and time named, the rows up to it kept.
+* A value that overflows to inf stops the run as diverged (recorded or only connected).
+* When an FMU then refuses the infinite value (Discard), the divergence is named as
+  the cause, not the FMU's refusal.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cosim import System, simulate
+from cosim.errors import CosimError, DivergedError
+from cosim.scenario import load_scenario, run_scenario
+from probes import build_probes
+
+H = 0.1
+
+
+@pytest.fixture(scope="module")
+def probes(tmp_path_factory):
+    return build_probes(tmp_path_factory.mktemp("probes"))
+
+
+def loop(probes, k, x0=1.0):
+    s = System()
+    s.add("p", probes["integrator"], parameters={"k": k, "x0": x0})
+    s.connect("p.x", "p.u")
+    return s
+
+
+def test_leaving_the_limits_stops_the_run_as_diverged(probes):
+    k = 10.0                                    # x_n = 2^n
+    n_out = next(n for n in range(100) if (1 + k * H) ** n > 100.0)     # 7: x = 128
+    with pytest.raises(DivergedError) as e:
+        simulate(loop(probes, k), 5.0, H, record=["p.x"], limits={"p.x": (-100.0, 100.0)},
+                 progress=False)
+    err = e.value
+    assert err.variable == "p.x" and err.value == 128.0 and err.bounds == (-100.0, 100.0)
+    assert err.time == pytest.approx(n_out * H)
+    assert str(err) == "diverged: p.x = 128 left its limits [-100, 100] at t = 0.7 s"
+    r = err.result
+    assert r["p.x"].tolist() == [2.0 ** n for n in range(n_out + 1)]    # up to the offending row
+    assert r.metadata["status"] == "diverged" and r.metadata["completed"] is False
+    assert r.metadata["limits"] == {"p.x": [-100.0, 100.0]}
+
+
+def test_a_limited_variable_is_recorded_and_a_stable_run_completes(probes):
+    r = simulate(loop(probes, -1.0), 2.0, H, limits={"p.x": (0.0, 1.0)}, progress=False)
+    assert r.names == ["p.x"] and r.metadata["status"] == "completed"
+    assert r["p.x"].tolist() == pytest.approx([0.9 ** n for n in range(21)])
+
+
+def test_overflow_to_inf_is_diverged_recorded_or_connected(probes, monkeypatch):
+    # x1 = 1 + 1e300*0.1 = 1e299, x2 = inf; the step from 0.2 then gets u = inf and the
+    # probe refuses it (Discard): the report names the divergence, not the refusal
+    with pytest.raises(DivergedError) as e:
+        simulate(loop(probes, 1e300), 1.0, H, record=["p.x"], progress=False)
+    assert e.value.variable == "p.x" and e.value.value == math.inf
+    assert e.value.time == pytest.approx(0.2)
+    assert str(e.value) == "diverged: p.x became inf at t = 0.2 s"
+    assert isinstance(e.value.__cause__, CosimError) and "Discard" in str(e.value.__cause__)
+    assert e.value.result["p.x"][-1] == math.inf and len(e.value.result) == 3
+    # not recorded, only connected: found in the connected outputs when the FMU refuses
+    with pytest.raises(DivergedError) as e:
+        simulate(loop(probes, 1e300), 1.0, H, progress=False)
+    assert e.value.variable == "p.x" and e.value.time == pytest.approx(0.2)
+    # or at the check after each chunk of steps (here: every step)
+    import cosim.master as master
+    monkeypatch.setattr(master, "_CHUNK", 1)
+    s = System()
+    s.add("p", probes["integrator"], parameters={"k": 1e300, "u": 1e10})   # x1 = inf
+    s.add("q", probes["signal_probe"])       # takes inf without complaint
+    s.connect("p.x", "q.u_c")
+    with pytest.raises(DivergedError) as e:
+        simulate(s, 1.0, H, progress=False)
+    assert e.value.variable == "p.x" and e.value.time == pytest.approx(0.1)
+    assert e.value.__cause__ is None
+
+
+def test_scenario_limits_and_cli_exit_status(probes, tmp_path, capsys):
+    from esoservo.cli import main
+    path = tmp_path / "loop.toml"
+    path.write_text(f"""
+[simulation]
+stop_time = 5.0
+step_size = 0.1
+record = ["p.u"]
+[limits]
+"p.x" = [-100.0, 100.0]
+[instances.p]
+fmu = "{probes['integrator']}"
+[instances.p.parameters]
+k = 10.0
+[[connections]]
+from = "p.x"
+to = "p.u"
+""")
+    sc = load_scenario(path)
+    assert sc.settings["limits"] == {"p.x": (-100.0, 100.0)}
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "p.x = 128 left its limits [-100, 100] at t = 0.7 s" in err
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "diverged" and meta["completed"] is False
+    assert (out / "result.csv").read_text().count("\n") == 9        # header + 8 rows
+    bad = path.read_text().replace("[-100.0, 100.0]", "[100.0, -100.0]")
+    path.write_text(bad)
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
+    assert "loop.toml: limits: p.x needs [low, high] with low <= high" in capsys.readouterr().err
