@@ -1,7 +1,9 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
     esoservo build [--fmi 2|3|both]
-    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
+    esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
+                                                                 (TOML, .ssp or .ssd)
+    esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
@@ -37,30 +39,52 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None) -> dict:
-    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir."""
+def _signals(pairs) -> dict:
+    out = {}
+    for pair in pairs or ():
+        name, sep, path = pair.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UsageError(f"--signal {pair!r}: expected NAME=FILE.csv, e.g. --signal U=voltage.csv")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def run_one(scenario_path, out_dir, overrides=None, progress=None, signals=None) -> dict:
+    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir.
+    signals: {name: CSV file} (--signal), see cosim.load_scenario."""
     from cosim import CosimError, load_scenario, run_scenario
-    from esoservo.metrics import result_metrics
 
     out_dir = Path(out_dir)
-    scenario = load_scenario(scenario_path, overrides or {})
+    scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
     try:
         result = run_scenario(scenario, out_dir=out_dir, progress=progress)
     except CosimError as err:
         partial = getattr(err, "result", None)
         if partial is not None and len(partial) > 1:
-            _write_metrics(partial, out_dir)
+            _write_metrics(partial, out_dir, scenario)
         raise
-    return _write_metrics(result, out_dir)
+    return _write_metrics(result, out_dir, scenario)
 
 
-def _write_metrics(result, out_dir: Path) -> dict:
-    from esoservo.metrics import METRICS, result_metrics
+def _write_metrics(result, out_dir: Path, scenario=None) -> dict:
+    from esoservo.metrics import metric_units, result_metrics
+    spec = getattr(scenario, "metrics", None)
+
+    def unit_of(ref):
+        try:
+            _, var = scenario.system.variable(ref)
+        except Exception:
+            return None
+        declared = getattr(var, "declaredType", None)
+        return var.unit or getattr(declared, "unit", None)
+
     try:
-        metrics = result_metrics(result)
+        metrics = result_metrics(result, spec)
     except KeyError as missing:   # a scenario without our controller's columns
-        metrics = {"note": str(missing)}
-    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
+        metrics = {"note": str(missing).strip("'\"") + "; name them in a [metrics] table "
+                   "(error = ..., input = ...)"}
+    doc = {"metrics": metrics, "units": metric_units(spec, unit_of if scenario else lambda r: None),
+           "definition": spec or {"error": ["controller.z1"], "input": "controller.u", "after": 5.0},
            "completed": bool(result.metadata.get("completed", True))}
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
     return metrics
@@ -120,8 +144,14 @@ def main(argv=None) -> int:
     p.add_argument("scenario", type=Path)
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scenario> in the current folder)")
+    p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
+                   help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
+                   "SSP's system inputs named like its columns; repeatable")
     p.add_argument("--no-progress", action="store_true")
+    p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
+    p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
     p.add_argument("scenario", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -143,6 +173,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from cosim import ConfigurationError, CosimError
+    from cosim.errors import DivergedError
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
@@ -155,11 +186,15 @@ def main(argv=None) -> int:
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
                                  f"{SCENARIO_DIR}")
-            out = args.out or ROOT / "out" / args.scenario.stem
+            out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None)
+                              progress=False if args.no_progress else None,
+                              signals=_signals(args.signal))
             print(json.dumps(metrics, indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "inspect":
+            from cosim.inspect import inspect_path
+            print(inspect_path(args.path))
         elif args.command == "export-ssp":
             from esoservo.ssp_export import export_ssp
             if not args.scenario.is_file():
@@ -186,8 +221,12 @@ def main(argv=None) -> int:
                                 title=str(args.csv))
             print(f"wrote {path}")
     except (UsageError, ConfigurationError, FileNotFoundError, ValueError) as err:
-        print(f"esoservo: error: {err}", file=sys.stderr)
+        for line in str(err).split("\n"):   # a scenario's mistakes: one line each
+            print(f"esoservo: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except DivergedError as err:
+        print(f"esoservo: {err}", file=sys.stderr)
+        return EXIT_FAILED
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
