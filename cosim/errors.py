@@ -28,3 +28,35 @@ class ConfigurationError(ValueError):
 
 class ScenarioError(ConfigurationError):
     """A scenario file is wrong: one line naming the file, the key and what is accepted."""
+
+
+class OutputError(ConfigurationError):
+    """An output folder or file cannot be used (a file, read-only, used by another run, ...)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by SIGINT or SIGTERM between two chunks of macro steps.
+
+    A KeyboardInterrupt, so code that stops on Ctrl-C stops on it too. `signum` is the
+    signal, `time` the simulation time [s] reached; `result` the partial Result (set by
+    simulate). exit_code follows the shell's convention 128 + signal number.
+    """
+
+    def __init__(self, signum, time=None):
+        import signal
+        self.signum = signum
+        self.time = time
+        self.result = None
+        try:
+            self.signal_name = signal.Signals(signum).name
+        except ValueError:
+            self.signal_name = f"signal {signum}"
+        super().__init__(self.message())
+
+    @property
+    def exit_code(self):
+        return 128 + self.signum
+
+    def message(self):
+        where = "" if self.time is None else f" at t = {self.time!r} s"
+        return f"interrupted{where} ({self.signal_name})"

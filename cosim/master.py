@@ -20,18 +20,24 @@ import warnings
 
 import numpy as np
 
+from . import interrupt
 from .errors import ConfigurationError, CosimError
 from .fmu import Instance, value_class
-from .result import Result
+from .result import CsvSink, Result
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
-_CHUNK = 1000         # ticks between progress updates
+_CHUNK = 1000         # ticks between progress updates and checks for a signal
+MAX_STEPS = 2 ** 53   # beyond, k*step_size is no longer exact in a double
 
 
 def _multiple(x, step, what):
     """x / step as an integer, or ConfigurationError if x is not a multiple within 1e-9."""
     ratio = x / step
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ConfigurationError(
+            f"{what} = {x!r} is {ratio!r} steps of step_size = {step!r}; accepted: at most "
+            f"2**53 steps (a longer step or a shorter run)")
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * n:
         raise ConfigurationError(
@@ -69,6 +75,24 @@ class TickGrid:
                 raise ConfigurationError(f"output_interval must be > 0, got {output_interval!r}")
             self.record_every = _multiple(float(output_interval), self.step_size, "output_interval")
         self.output_interval = self.record_every * self.step_size
+        # every communication point must be a distinct double
+        span = max(abs(self.start_time), abs(self.stop_time))
+        if self.step_size <= 4 * math.ulp(span):
+            raise ConfigurationError(
+                f"step_size = {step_size!r} is below the resolution of the times around "
+                f"{span!r} s (spacing of doubles {math.ulp(span)!r}); accepted: step_size > "
+                f"{4 * math.ulp(span)!r} or times nearer 0")
+
+    @property
+    def n_rows(self):
+        """Number of recorded rows: record_ticks() without building the list."""
+        return self.n_steps // self.record_every + 1 + (1 if self.n_steps % self.record_every else 0)
+
+    def next_record_tick(self, k):
+        """The record tick after tick k, or -1 after the last one."""
+        if k >= self.n_steps:
+            return -1
+        return min(k + self.record_every - k % self.record_every, self.n_steps)
 
     def time(self, k):
         return self.stop_time if k == self.n_steps else self.start_time + k * self.step_size
@@ -254,23 +278,51 @@ def _run_jacobi(entries, t0, h, k0, k1, rec):
 
 
 class _Recorder:
-    """Fills a preallocated float64 table at the record ticks."""
+    """Fills float64 rows at the record ticks and hands them to the sinks in blocks.
 
-    def __init__(self, grid, sources):
+    keep=True: one table of all rows (the in-memory Result), blocks are views of it;
+    keep=False: a buffer of BLOCK_ROWS rows, reused, so memory does not grow with the run.
+    """
+
+    BLOCK_ROWS = CsvSink.BLOCK_ROWS
+
+    def __init__(self, grid, columns, sinks=(), keep=True):
         self.grid = grid
-        self.ticks = grid.record_ticks() + [-1]  # sentinel
-        self.data = np.zeros((len(self.ticks) - 1, 1 + len(sources)))
-        self.sources = sources
-        self.rows = 0
-        self.next_tick = self.ticks[0]
+        self.sources = []      # (ctypes array, index) per recorded column but time
+        self.sinks = list(sinks)
+        self.keep = keep
+        size = grid.n_rows if keep else min(grid.n_rows, self.BLOCK_ROWS)
+        self.data = np.zeros((size, columns))
+        self.rows = 0          # rows taken in all
+        self.fill = 0          # rows in self.data
+        self.flushed = 0       # rows of self.data already given to the sinks
+        self.last_tick = None
+        self.sink_time = 0.0   # seconds spent in the sinks (not the master's step time)
+        self.next_tick = 0
 
     def take(self, k):
-        row = self.data[self.rows]
+        row = self.data[self.fill]
         row[0] = self.grid.time(k)
         if self.sources:
             row[1:] = [a[i] for a, i in self.sources]
+        self.fill += 1
         self.rows += 1
-        self.next_tick = self.ticks[self.rows]
+        self.last_tick = k
+        self.next_tick = self.grid.next_record_tick(k)
+        if self.fill - self.flushed == self.BLOCK_ROWS:
+            self.flush()
+
+    def flush(self):
+        if self.fill > self.flushed and self.sinks:
+            t0 = _time.perf_counter()
+            block = self.data[self.flushed:self.fill]
+            for sink in self.sinks:
+                sink.write(block)
+            self.sink_time += _time.perf_counter() - t0
+        if self.keep:
+            self.flushed = self.fill
+        else:
+            self.fill = self.flushed = 0
 
 
 class _Progress:
@@ -299,7 +351,7 @@ class _Progress:
 
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
              order=None, record=(), output_interval=None, progress=None, tolerance=None,
-             log_size=20, logging_on=False, metadata=None):
+             log_size=20, logging_on=False, metadata=None, sinks=(), keep=True):
     """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
 
     algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
@@ -308,9 +360,16 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     progress: None shows a bar on stderr when it is a TTY, True always, False never.
     tolerance: passed to the FMUs' setup. log_size: FMU log messages kept per instance.
     metadata: extra entries for Result.metadata.
+    sinks: objects with open(columns, kinds) (called once the settings are checked, before
+    any FMU is loaded) and write(block) (2-D float64 rows, time first) that receive the
+    recorded rows in blocks during the run (e.g. cosim.result.CsvSink). keep: also keep
+    every row in memory for the returned Result (False: its values have no rows and
+    memory stays flat for any run length; metadata["recorded_rows"] says how many).
 
-    Returns a Result. On failure (CosimError, KeyboardInterrupt, ...) the exception is
-    re-raised with `.result` set to the partial Result; every instance is freed.
+    SIGINT/SIGTERM during the run stop it between two chunks of steps with
+    cosim.Interrupted (see cosim.interrupt). Returns a Result. On failure (CosimError,
+    Interrupted, ...) the exception is re-raised with `.result` set to the partial
+    Result; every instance is freed.
     """
     system.check()
     grid = TickGrid(start_time, stop_time, step_size, output_interval)
@@ -331,6 +390,9 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     dups = sorted({r for r in record if record.count(r) > 1})
     if dups:
         raise ConfigurationError(f"record: names repeated: {dups}")
+    kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in record]
+    if keep:
+        _check_memory(grid, len(kinds))
     if progress is None:
         show = sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK
     else:
@@ -343,74 +405,131 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     k = 0
     wall0 = _time.perf_counter()
     loop_time = 0.0
-    try:
-        for n in order:
-            spec = system.instances[n]
-            instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
-                                    log_size=log_size, logging_on=logging_on)
-            instances[n].instantiate()
-        plan = _Plan(system, order, record, instances, grid)
-        rec = _Recorder(grid, plan.record)
+    with interrupt.deferred():
+        try:
+            for sink in sinks:
+                sink.open(["time"] + record, kinds)
+            try:
+                rec = _Recorder(grid, len(kinds), sinks, keep)   # sources: once the FMUs are loaded
+            except MemoryError:
+                raise ConfigurationError(_memory_text(grid, len(kinds))) from None
+            for n in order:
+                spec = system.instances[n]
+                instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
+                                        log_size=log_size, logging_on=logging_on)
+                instances[n].instantiate()
+            plan = _Plan(system, order, record, instances, grid)
+            rec.sources = plan.record
 
-        # initialization: parameters, then propagate connected outputs until stable
-        t0 = grid.start_time
-        for n in order:
-            inst = instances[n]
-            inst.setup(t0, grid.stop_time, tolerance)
-            inst.apply(system.instances[n].parameters)
-        for n in order:
-            instances[n].enter_initialization()
-        plan.read_all(t0)
-        passes, converged = 0, False
-        previous = plan.snapshot()
-        while passes < INIT_PASSES:
-            plan.exchange(t0)
-            passes += 1
-            now = plan.snapshot()
-            if now == previous:
-                converged = True
-                break
-            previous = now
-        if not converged and plan.pub_arrays:
-            warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
-                          "(algebraic loop between FMUs?)", RuntimeWarning)
-        meta["init_passes"], meta["init_converged"] = passes, converged
-        for n in order:
-            instances[n].exit_initialization()
-        plan.exchange(t0)  # so the first step sees the values after initialization
-        rec.take(0)
+            # initialization: parameters, then propagate connected outputs until stable
+            t0 = grid.start_time
+            for n in order:
+                inst = instances[n]
+                inst.setup(t0, grid.stop_time, tolerance)
+                inst.apply(system.instances[n].parameters)
+            for n in order:
+                instances[n].enter_initialization()
+            plan.read_all(t0)
+            passes, converged = 0, False
+            previous = plan.snapshot()
+            while passes < INIT_PASSES:
+                plan.exchange(t0)
+                passes += 1
+                now = plan.snapshot()
+                if now == previous:
+                    converged = True
+                    break
+                previous = now
+            if not converged and plan.pub_arrays:
+                warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
+                              "(algebraic loop between FMUs?)", RuntimeWarning)
+            meta["init_passes"], meta["init_converged"] = passes, converged
+            for n in order:
+                instances[n].exit_initialization()
+            plan.exchange(t0)  # so the first step sees the values after initialization
+            rec.take(0)
 
-        run = _run_gauss_seidel if alg == "gauss-seidel" else _run_jacobi
-        bar = _Progress(show, grid.n_steps)
-        loop0 = _time.perf_counter()
-        h = grid.step_size
-        while k < grid.n_steps:
-            k_end = min(k + _CHUNK, grid.n_steps)
-            run(plan.entries, t0, h, k, k_end, rec)
-            k = k_end
-            bar.update(k, grid.time(k))
-        loop_time = _time.perf_counter() - loop0
-        bar.update(k, grid.time(k), done=True)
-        for n in order:
-            instances[n].time = grid.stop_time
-            instances[n].terminate()
-        meta["completed"] = True
-    except BaseException as e:
-        if show:
-            sys.stderr.write("\n")
-        meta["completed"] = False
-        meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
-        if loop_time == 0.0:
-            loop_time = _time.perf_counter() - wall0
-        try:  # never let building the partial result hide the original error
-            e.result = _result(rec, meta, system, record, wall0, loop_time, k)
-        except Exception:
-            pass
-        raise
-    finally:
-        for inst in instances.values():
-            inst.close()
+            run = _run_gauss_seidel if alg == "gauss-seidel" else _run_jacobi
+            bar = _Progress(show, grid.n_steps)
+            loop0 = _time.perf_counter()
+            h = grid.step_size
+            pending = interrupt._pending
+            while k < grid.n_steps:
+                if pending[0] is not None:   # a signal: stop here, between two steps
+                    interrupt.check(grid.time(k))
+                k_end = min(k + _CHUNK, grid.n_steps)
+                run(plan.entries, t0, h, k, k_end, rec)
+                k = k_end
+                bar.update(k, grid.time(k))
+            interrupt.check(grid.time(k))
+            loop_time = _time.perf_counter() - loop0
+            bar.update(k, grid.time(k), done=True)
+            for n in order:
+                instances[n].time = grid.stop_time
+                instances[n].terminate()
+            rec.flush()
+            meta["completed"] = True
+        except BaseException as e:
+            if show:
+                sys.stderr.write("\n")
+            meta["completed"] = False
+            if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
+                    and rec.last_tick is not None:
+                e.time = grid.time(rec.last_tick)
+            meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
+            if loop_time == 0.0:
+                loop_time = _time.perf_counter() - wall0
+            if rec is not None:
+                try:   # the rows still in the buffer belong to the partial result
+                    rec.flush()
+                except Exception:
+                    pass
+            try:  # never let building the partial result hide the original error
+                e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+            except Exception:
+                pass
+            raise
+        finally:
+            for inst in instances.values():
+                inst.close()
     return _result(rec, meta, system, record, wall0, loop_time, grid.n_steps)
+
+
+_KIND = {"float": "f", "int": "i", "bool": "b"}
+_CSV_WIDTH = {"f": 20, "i": 12, "b": 2}   # typical characters per value, with the comma
+
+
+def output_size(grid, kinds):
+    """(rows, columns, CSV bytes, bytes in memory with keep=True) of a run's recording;
+    kinds as for the sinks ("f", "i", "b"), time included. The CSV size is an estimate."""
+    rows, cols = grid.n_rows, len(kinds)
+    return rows, cols, rows * sum(_CSV_WIDTH[k] for k in kinds), 2 * 8 * rows * cols
+
+
+def _available_memory():
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _memory_text(grid, cols, available=None):
+    need = output_size(grid, ["f"] * cols)[3]
+    have = "" if available is None else f", more than the {available / 1e6:,.0f} MB available"
+    return (f"recording {grid.n_rows:,} rows x {cols} columns in memory needs about "
+            f"{need / 1e6:,.0f} MB{have}; record fewer variables, a longer output_interval, "
+            "or stream to a file (keep=False with a sink, as the command line does)")
+
+
+def _check_memory(grid, cols):
+    need = output_size(grid, ["f"] * cols)[3]
+    available = _available_memory()
+    if available is not None and need > available:
+        raise ConfigurationError(_memory_text(grid, cols, available))
 
 
 def _result(rec, meta, system, record, wall0, loop_time, steps):
@@ -420,18 +539,22 @@ def _result(rec, meta, system, record, wall0, loop_time, steps):
         cls = value_class(var.type)
         fields.append((ref, {"float": np.float64, "int": np.int64, "bool": np.bool_}[cls]))
     rows = rec.rows if rec is not None else 0
-    values = np.zeros(rows, dtype=fields)
-    if rows:
+    kept = rec.fill if rec is not None and rec.keep else 0
+    values = np.zeros(kept, dtype=fields)
+    if kept:
         for j, (name, _) in enumerate(fields):
-            values[name] = rec.data[:rows, j]
+            values[name] = rec.data[:kept, j]
+    sink_time = rec.sink_time if rec is not None else 0.0
     meta["wall_time_s"] = _time.perf_counter() - wall0
     meta["recorded_rows"] = rows
+    meta["output_time_s"] = sink_time
     if meta.get("completed"):
         meta["completed_steps"] = steps
-        meta["us_per_step"] = 1e6 * loop_time / steps if steps else None
+        # the master's own time per step: what the sinks (writing the CSV) took is not in it
+        meta["us_per_step"] = 1e6 * max(loop_time - sink_time, 0.0) / steps if steps else None
     else:
         # the last recorded tick: how far the run is known to have come
-        meta["completed_steps"] = None if rows == 0 else rec.ticks[rows - 1]
+        meta["completed_steps"] = None if rows == 0 else rec.last_tick
     meta.setdefault("error", None)
     return Result(values, meta)
 

@@ -1,9 +1,13 @@
-"""Recorded results: a numpy structured array plus run metadata."""
+"""Recorded results: a numpy structured array plus run metadata, and the CSV they stream to."""
 
 import csv
+import hashlib
 import json
+import os
 
 import numpy as np
+
+from .tempdirs import part_name
 
 
 class Result:
@@ -46,33 +50,100 @@ class Result:
         return f"<Result {len(self)} rows x {len(self.names)} variables, {state}>"
 
     def to_csv(self, path):
-        """FMI cross-check style CSV: quoted header starting with "time", full precision."""
+        """FMI cross-check style CSV: quoted header starting with "time", full precision.
+        Written atomically (a temporary name in the same folder, then renamed)."""
         cols = self.values.dtype.names
-        kinds = [self.values.dtype[c].kind for c in cols]
-        with open(path, "w", newline="") as f:
-            f.write(",".join('"' + c.replace('"', '""') + '"' for c in cols) + "\n")
-            for row in self.values.tolist():
-                f.write(",".join(_fmt(x, k) for x, k in zip(row, kinds)) + "\n")
+        sink = CsvSink(path)
+        sink.open(list(cols), [self.values.dtype[c].kind for c in cols])
+        try:
+            for start in range(0, len(self.values), CsvSink.BLOCK_ROWS):
+                sink.write_rows(self.values[start:start + CsvSink.BLOCK_ROWS].tolist())
+        except BaseException:
+            sink.abort()
+            raise
+        return sink.finish()
 
     def write_json(self, path):
-        """Write the metadata as JSON."""
-        with open(path, "w") as f:
-            json.dump(self.metadata, f, indent=2, default=_json_default)
-            f.write("\n")
+        """Write the metadata as strict JSON (NaN/inf as null), atomically."""
+        from .outdir import atomic_write, json_bytes
+        atomic_write(path, json_bytes(self.metadata))
 
 
-def _fmt(x, kind):
-    if kind == "f":
-        return repr(float(x))  # shortest text that reads back to the same double
-    if kind == "b":
-        return "1" if x else "0"
-    return str(int(x))
+class CsvSink:
+    """Streams recorded blocks into a CSV written under a temporary name (same folder);
+    `finish()` renames it into place and returns rows, bytes and sha256; `abort()` removes it.
 
+    A sink of `simulate`: open(columns, kinds) once before the run (kinds: numpy kind
+    letters, "f" float, "i" int, "b" bool), write(block) with 2-D float64 row blocks.
+    Floats are written with repr (the shortest text that reads back to the same double).
+    """
 
-def _json_default(x):
-    if isinstance(x, np.generic):
-        return x.item()
-    return str(x)
+    BLOCK_ROWS = 4096
+
+    def __init__(self, path, before_open=None):
+        self.path = os.fspath(path)
+        self.before_open = before_open
+        self.tmp = None
+        self.rows = 0
+        self.bytes = 0
+        self._sha = hashlib.sha256()
+        self._f = None
+        self._exact = []          # columns written as integers
+
+    @property
+    def is_open(self):
+        return self._f is not None
+
+    def open(self, columns, kinds):
+        if self.before_open is not None:
+            self.before_open()
+        self.columns = list(columns)
+        self._exact = [j for j, k in enumerate(kinds) if k in "iub"]
+        self.tmp = part_name(self.path)
+        self._f = open(self.tmp, "wb")
+        self._emit(",".join('"' + c.replace('"', '""') + '"' for c in self.columns) + "\n")
+
+    def write(self, block):
+        self.write_rows(block.tolist())
+
+    def write_rows(self, rows):
+        if not rows:
+            return
+        if self._exact:
+            rows = [list(r) for r in rows] if isinstance(rows[0], tuple) else rows
+            for r in rows:
+                for j in self._exact:
+                    r[j] = int(r[j])
+        self._emit("\n".join([",".join(map(repr, r)) for r in rows]) + "\n")
+        self.rows += len(rows)
+
+    def _emit(self, text):
+        data = text.encode()
+        self._f.write(data)
+        self._sha.update(data)
+        self.bytes += len(data)
+
+    def finish(self, **info):
+        """Rename into place; {"rows", "columns", "bytes", "sha256", **info}."""
+        f, self._f = self._f, None
+        try:
+            f.flush()
+            os.fsync(f.fileno())
+        finally:
+            f.close()
+        os.replace(self.tmp, self.path)
+        return {"rows": self.rows, "columns": len(self.columns), "bytes": self.bytes,
+                "sha256": self._sha.hexdigest(), **info}
+
+    def abort(self):
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+        if self.tmp:
+            try:
+                os.unlink(self.tmp)
+            except OSError:
+                pass
 
 
 def read_csv(path):

@@ -13,9 +13,11 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
+from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError
-from .fmu import parse_value
-from .master import TickGrid, _check_order, simulate
+from .fmu import parse_value, value_class
+from .master import _KIND, TickGrid, _check_order, output_size, simulate
+from .result import CsvSink
 from .system import System
 
 _TOP = {"description", "simulation", "instances", "connections"}
@@ -184,26 +186,67 @@ def load_scenario(path, overrides=None):
     return Scenario(path, description, system, settings)
 
 
-def run_scenario(scenario, out_dir=None, progress=None):
-    """Simulate a Scenario (or a path to one). With out_dir, write result.csv and run.json
-    there, also when the run fails (then with the partial result, and the error re-raised)."""
+def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
+                 extra_files=None):
+    """Simulate a Scenario (or a path to one).
+
+    With out_dir: the folder is checked and locked before anything runs (OutputError),
+    the previous run's files in it are removed, result.csv streams there during the run
+    (under a temporary name, renamed at the end), then the `extra_files(result)` ->
+    {name: bytes} are written, then run.json, last, naming the files of this run with
+    their rows, sizes and sha256. All of this also when the run fails or is interrupted
+    (then with the partial result, marked incomplete, and the error re-raised).
+    keep: keep the rows in memory for the returned Result (False: memory stays flat).
+    sinks: more receivers of the recorded blocks (see `simulate`).
+    """
+    from .outdir import OutputFolder, check_disk
+
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     s = dict(scenario.settings)
     meta = {"scenario": os.path.abspath(scenario.path), "description": scenario.description}
-    try:
-        result = simulate(scenario.system, s.pop("stop_time"), s.pop("step_size"),
-                          progress=progress, metadata=meta, **s)
-    except (CosimError, KeyboardInterrupt) as e:
-        if out_dir is not None and getattr(e, "result", None) is not None:
-            _write(e.result, out_dir)
-        raise
-    if out_dir is not None:
-        _write(result, out_dir)
+    stop, step = s.pop("stop_time"), s.pop("step_size")
+    if out_dir is None:
+        return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
+                        sinks=sinks, keep=keep, **s)
+    folder = OutputFolder(out_dir)
+    check_disk(folder.path, output_size_of(scenario)[2])
+    csv = CsvSink(folder.file("result.csv"), before_open=folder.begin)
+    with folder, interrupt.deferred():
+        try:
+            result = simulate(scenario.system, stop, step, progress=progress, metadata=meta,
+                              sinks=[csv, *sinks], keep=keep, **s)
+        except (CosimError, KeyboardInterrupt) as e:
+            partial = getattr(e, "result", None)
+            if csv.is_open and partial is not None:
+                _finish(folder, csv, partial, extra_files)
+            else:
+                csv.abort()
+            raise
+        except BaseException:
+            csv.abort()
+            raise
+        _finish(folder, csv, result, extra_files)
+        interrupt.check(result.metadata["stop_time"])  # a signal while the files were written
     return result
 
 
-def _write(result, out_dir):
-    os.makedirs(out_dir, exist_ok=True)
-    result.to_csv(os.path.join(out_dir, "result.csv"))
-    result.write_json(os.path.join(out_dir, "run.json"))
+def output_size_of(scenario):
+    """(rows, columns, CSV bytes (estimate), bytes in memory with keep=True) of a scenario's run."""
+    st = scenario.settings
+    grid = TickGrid(st.get("start_time", 0.0), st["stop_time"], st["step_size"],
+                    st.get("output_interval"))
+    kinds = ["f"] + [_KIND[value_class(scenario.system.variable(r)[1].type)]
+                     for r in st.get("record", [])]
+    return output_size(grid, kinds)
+
+
+def _finish(folder, csv, result, extra_files):
+    """result.csv renamed into place, the extra files, then run.json."""
+    complete = bool(result.metadata.get("completed"))
+    try:
+        folder.files["result.csv"] = csv.finish(complete=complete)
+        for name, data in (extra_files(result) if extra_files else {}).items():
+            folder.write(name, data, complete=complete)
+    finally:
+        folder.finish(result.metadata)

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -37,36 +40,44 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None) -> dict:
-    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir."""
-    from cosim import CosimError, load_scenario, run_scenario
-    from esoservo.metrics import result_metrics
+def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None) -> dict:
+    """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
+    into out_dir; memory stays flat for any run length (the rows are not kept)."""
+    from cosim import load_scenario, run_scenario
+    from cosim.outdir import OutputFolder
+    from cosim.scenario import output_size_of
+    from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
     scenario = load_scenario(scenario_path, overrides or {})
-    try:
-        result = run_scenario(scenario, out_dir=out_dir, progress=progress)
-    except CosimError as err:
-        partial = getattr(err, "result", None)
-        if partial is not None and len(partial) > 1:
-            _write_metrics(partial, out_dir)
-        raise
-    return _write_metrics(result, out_dir)
+    OutputFolder(out_dir)          # refuse a bad --out before anything runs
+    if announce is not None:
+        rows, cols, csv_bytes, _ = output_size_of(scenario)
+        announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
+                 f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
+    sink = MetricsSink()
+    metrics = {}
 
+    def metrics_file(result):
+        metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
+        return {"metrics.json": _metrics_json(metrics, result)}
 
-def _write_metrics(result, out_dir: Path) -> dict:
-    from esoservo.metrics import METRICS, result_metrics
-    try:
-        metrics = result_metrics(result)
-    except KeyError as missing:   # a scenario without our controller's columns
-        metrics = {"note": str(missing)}
-    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
-           "completed": bool(result.metadata.get("completed", True))}
-    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
+                 extra_files=metrics_file)
     return metrics
 
 
+def _metrics_json(metrics: dict, result) -> bytes:
+    from cosim.outdir import json_bytes
+    from esoservo.metrics import METRICS
+    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
+           "completed": bool(result.metadata.get("completed", True))}
+    return json_bytes(doc)
+
+
 def _reproduce_worker(args):
+    from cosim import interrupt
+    interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides = args
     return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
 
@@ -78,30 +89,49 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
 
+    from cosim.outdir import OutputFolder
+    from cosim.outdir import json_bytes
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if build:
-        for fmu in build_all():
-            print(f"built {fmu}")
-    work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
-    metrics = {}
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for name, m in pool.map(_reproduce_worker, work):
+    with OutputFolder(out_dir) as folder:
+        folder.begin()
+        if build:
+            for fmu in build_all():
+                print(f"built {fmu}")
+        work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+        metrics = {}
+        if jobs > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                try:
+                    for name, m in pool.map(_reproduce_worker, work):
+                        metrics[name] = m
+                        print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
+                except KeyboardInterrupt as stop:   # pass the signal on: workers write what they have
+                    for process in list(getattr(pool, "_processes", {}).values()):
+                        try:
+                            os.kill(process.pid, getattr(stop, "signum", signal.SIGINT))
+                        except (OSError, AttributeError):
+                            pass
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
+        else:
+            for item in work:
+                name, m = _reproduce_worker(item)
                 metrics[name] = m
                 print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    else:
-        for item in work:
-            name, m = _reproduce_worker(item)
-            metrics[name] = m
-            print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
-    figures = paper_figures(results, out_dir)
-    table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
-             "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-             "over the samples.\n\n" + markdown_table(metrics))
-    (out_dir / "metrics.md").write_text(table)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
+        figures = paper_figures(results, out_dir)
+        table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
+                 "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
+                 "over the samples.\n\n" + markdown_table(metrics))
+        for f in figures:
+            folder.add(Path(f).name)
+        folder.write("metrics.md", table.encode())
+        folder.write("metrics.json", json_bytes(metrics))
+        for name in PAPER_RUNS:   # each case's own run.json names (and checks) its files
+            folder.add(f"{name}/run.json")
+        folder.finish({"command": "reproduce", "runs": PAPER_RUNS, "completed": True,
+                       "overrides": overrides or {}})
     print(table)
     for f in figures:
         print(f"wrote {f}")
@@ -137,12 +167,19 @@ def main(argv=None) -> int:
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("--partial", action="store_true",
+                   help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError
+    from cosim import ConfigurationError, CosimError, Interrupted, interrupt
+    from cosim.outdir import finite
+    from cosim.tempdirs import remove_all, remove_leftovers
+    if threading.current_thread() is threading.main_thread():
+        interrupt.install()
+    remove_leftovers()      # what SIGKILLed runs left in the temporary folder
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
@@ -157,8 +194,9 @@ def main(argv=None) -> int:
                                  f"{SCENARIO_DIR}")
             out = args.out or ROOT / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None)
-            print(json.dumps(metrics, indent=2))
+                              progress=False if args.no_progress else None,
+                              announce=lambda text: print(f"esoservo: {text}", flush=True))
+            print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
         elif args.command == "export-ssp":
             from esoservo.ssp_export import export_ssp
@@ -175,9 +213,11 @@ def main(argv=None) -> int:
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from cosim import read_csv
+            from cosim.outdir import verify
             from esoservo.figures import plot_columns
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
+            verify(args.csv, allow_partial=args.partial)
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
@@ -185,13 +225,34 @@ def main(argv=None) -> int:
             path = plot_columns(result, args.names, args.output or args.csv.with_suffix(".png"),
                                 title=str(args.csv))
             print(f"wrote {path}")
-    except (UsageError, ConfigurationError, FileNotFoundError, ValueError) as err:
+    except (UsageError, ConfigurationError) as err:   # only our own types are bad input
         print(f"esoservo: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
+    except Interrupted as stop:
+        done = "" if stop.time is not None else " after the run, its files written"
+        print(f"esoservo: {stop}{done}", file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:
+        print("esoservo: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    finally:
+        _release_fmus()
+        remove_all()
     return 0
+
+
+def _release_fmus():
+    """Free the FMUs the runtime keeps loaded (cosim.fmu, when it has such a cache)."""
+    import cosim.fmu
+    release = getattr(cosim.fmu, "release_all", None)
+    if release is not None:
+        try:
+            release()
+        except Exception:
+            pass
 
 
 if __name__ == "__main__":

@@ -60,3 +60,74 @@ def markdown_table(rows: dict[str, dict]) -> str:
         cells = [f"{m[k]:.3g}" if k != "wall_time" else f"{m[k]:.1f}" for k in METRICS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+class MetricsSink:
+    """The metrics of `tracking_metrics`, computed from the recorded blocks as they stream
+    (a sink of cosim.simulate): memory is one block plus the last 10 s of z1, whatever the
+    run length. `metrics(wall_time)` gives the dict, or {"note": ...} when the run did not
+    record our controller's columns or has fewer than two rows."""
+
+    WINDOW = 10.0   # s, as max_abs_z1_last_10s
+
+    def open(self, columns, kinds):
+        self.missing = [name for name in (ERROR, INPUT) if name not in columns]
+        if self.missing:
+            self.columns = list(columns)
+            return
+        self.z, self.u = columns.index(ERROR), columns.index(INPUT)
+        self.b = columns.index(GAIN) if GAIN in columns else None
+        self.rows = 0
+        self.max_abs_z1 = 0.0
+        self.sum_sq_after_5s, self.n_after_5s = 0.0, 0
+        self.u_min, self.u_max = float("inf"), float("-inf")
+        self.sum_abs_du, self.last_u = 0.0, None
+        self.final_beta_hat = float("nan")
+        self.recent = []            # [(time, |z1|)] blocks covering the last WINDOW seconds
+        self.z_nan = self.u_nan = False   # numpy's max/min say NaN; Python's max/min do not
+
+    def write(self, block):
+        if self.missing or len(block) == 0:
+            return
+        t, z, u = block[:, 0], np.abs(block[:, self.z]), block[:, self.u]
+        self.rows += len(block)
+        self.max_abs_z1 = max(self.max_abs_z1, float(np.max(z)))
+        self.z_nan = self.z_nan or bool(np.isnan(z).any())
+        self.u_nan = self.u_nan or bool(np.isnan(u).any())
+        settled = t > 5.0
+        if settled.any():
+            self.sum_sq_after_5s += float(np.sum(z[settled] ** 2))
+            self.n_after_5s += int(settled.sum())
+        self.u_min = min(self.u_min, float(np.min(u)))
+        self.u_max = max(self.u_max, float(np.max(u)))
+        if self.last_u is not None:
+            self.sum_abs_du += abs(float(u[0]) - self.last_u)
+        self.sum_abs_du += float(np.sum(np.abs(np.diff(u))))
+        self.last_u = float(u[-1])
+        if self.b is not None:
+            self.final_beta_hat = float(block[-1, self.b])
+        self.recent.append((t.copy(), z.copy()))
+        last = float(t[-1])
+        while len(self.recent) > 1 and self.recent[0][0][-1] < last - self.WINDOW:
+            self.recent.pop(0)
+
+    def metrics(self, wall_time=float("nan")) -> dict:
+        if self.missing:
+            return {"note": f"metrics need the recorded columns {self.missing}; recorded: "
+                            f"{self.columns[1:]}"}
+        if self.rows < 2:
+            return {"note": "metrics need at least two recorded points"}
+        t = np.concatenate([b[0] for b in self.recent])
+        z = np.concatenate([b[1] for b in self.recent])
+        nan = float("nan")
+        return {
+            "max_abs_z1": nan if self.z_nan else self.max_abs_z1,
+            "max_abs_z1_last_10s": float(np.max(z[t >= t[-1] - self.WINDOW])),
+            "rms_z1_after_5s": (float(np.sqrt(self.sum_sq_after_5s / self.n_after_5s))
+                                if self.n_after_5s else nan),
+            "u_min": nan if self.u_nan else self.u_min,
+            "u_max": nan if self.u_nan else self.u_max,
+            "mean_abs_du": self.sum_abs_du / (self.rows - 1),
+            "final_beta_hat": self.final_beta_hat,
+            "wall_time": float(wall_time),
+        }
