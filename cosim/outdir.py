@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 import os
+import tempfile
 from contextlib import contextmanager
 
 from . import tempdirs
@@ -106,8 +107,12 @@ def check_folder(path, what="output folder"):
         parent = up
     if not os.path.isdir(parent):
         raise OutputError(f"{what} {path} cannot be created: {parent} is a file")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{what} {path}: {parent} is not writable")
+    try:   # os.access says yes to root everywhere: try it
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".esoservo-probe-")
+    except OSError as e:
+        raise OutputError(f"{what} {path}: {parent} is not writable ({e.strerror})") from None
+    os.close(fd)
+    _unlink(probe)
     return path
 
 
