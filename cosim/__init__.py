@@ -8,7 +8,7 @@
 
 __version__ = "0.1.0"
 
-from .errors import ConfigurationError, CosimError, Interrupted, OutputError, ScenarioError
+from .errors import ConfigurationError, CosimError, Interrupted, OutputError, ScenarioError, TimeLimitExceeded
 from .fmu import Instance
 from .master import TickGrid, simulate
 from .result import Result, read_csv
@@ -21,4 +21,4 @@ except ImportError:  # pragma: no cover
 
 __all__ = ["System", "simulate", "Result", "read_csv", "load_scenario", "run_scenario",
            "Scenario", "CosimError", "ConfigurationError", "ScenarioError", "Instance",
-           "TickGrid", "Interrupted", "OutputError"]
+           "TickGrid", "Interrupted", "OutputError", "TimeLimitExceeded"]

@@ -22,6 +22,11 @@ class CosimError(RuntimeError):
         super().__init__(text)
 
 
+class TimeLimitExceeded(CosimError):
+    """The run took longer than its wall-clock limit (simulate(time_limit=...)); checked
+    between chunks of macro steps, like a signal. `.result` is the partial Result."""
+
+
 class ConfigurationError(ValueError):
     """The system or the run settings are inconsistent (found before anything runs)."""
 

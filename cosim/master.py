@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 
 from . import interrupt
-from .errors import ConfigurationError, CosimError
+from .errors import ConfigurationError, CosimError, TimeLimitExceeded
 from .fmu import Instance, value_class
 from .result import CsvSink, Result
 
@@ -351,7 +351,8 @@ class _Progress:
 
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
              order=None, record=(), output_interval=None, progress=None, tolerance=None,
-             log_size=20, logging_on=False, metadata=None, sinks=(), keep=True):
+             log_size=20, logging_on=False, metadata=None, sinks=(), keep=True,
+             time_limit=None):
     """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
 
     algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
@@ -365,6 +366,8 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     recorded rows in blocks during the run (e.g. cosim.result.CsvSink). keep: also keep
     every row in memory for the returned Result (False: its values have no rows and
     memory stays flat for any run length; metadata["recorded_rows"] says how many).
+    time_limit: wall-clock seconds for the run; beyond, TimeLimitExceeded (with the
+    partial result) at the next chunk boundary.
 
     SIGINT/SIGTERM during the run stop it between two chunks of steps with
     cosim.Interrupted (see cosim.interrupt). Returns a Result. On failure (CosimError,
@@ -390,6 +393,9 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     dups = sorted({r for r in record if record.count(r) > 1})
     if dups:
         raise ConfigurationError(f"record: names repeated: {dups}")
+    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(
+            time_limit, (int, float)) or not time_limit > 0):
+        raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
     kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in record]
     if keep:
         _check_memory(grid, len(kinds))
@@ -454,9 +460,14 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
             loop0 = _time.perf_counter()
             h = grid.step_size
             pending = interrupt._pending
+            deadline = math.inf if time_limit is None else wall0 + float(time_limit)
             while k < grid.n_steps:
                 if pending[0] is not None:   # a signal: stop here, between two steps
                     interrupt.check(grid.time(k))
+                if _time.perf_counter() > deadline:
+                    raise TimeLimitExceeded(
+                        f"the run exceeded its time limit of {time_limit!r} s (wall clock) at "
+                        f"t={grid.time(k)!r} s", time=grid.time(k))
                 k_end = min(k + _CHUNK, grid.n_steps)
                 run(plan.entries, t0, h, k, k_end, rec)
                 k = k_end

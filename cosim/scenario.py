@@ -187,7 +187,7 @@ def load_scenario(path, overrides=None):
 
 
 def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
-                 extra_files=None):
+                 extra_files=None, time_limit=None):
     """Simulate a Scenario (or a path to one).
 
     With out_dir: the folder is checked and locked before anything runs (OutputError),
@@ -197,7 +197,8 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     their rows, sizes and sha256. All of this also when the run fails or is interrupted
     (then with the partial result, marked incomplete, and the error re-raised).
     keep: keep the rows in memory for the returned Result (False: memory stays flat).
-    sinks: more receivers of the recorded blocks (see `simulate`).
+    sinks: more receivers of the recorded blocks (see `simulate`); time_limit: wall-clock
+    seconds (see `simulate`).
     """
     from .outdir import OutputFolder, check_disk
 
@@ -206,6 +207,7 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     s = dict(scenario.settings)
     meta = {"scenario": os.path.abspath(scenario.path), "description": scenario.description}
     stop, step = s.pop("stop_time"), s.pop("step_size")
+    s["time_limit"] = time_limit
     if out_dir is None:
         return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
                         sinks=sinks, keep=keep, **s)

@@ -7,6 +7,8 @@ exception inside a pythonfmu call destroys the instance).
 """
 
 import csv
+import os
+import time
 import json
 import math
 import pathlib
@@ -749,3 +751,102 @@ def test_two_instances_of_one_fmu_are_independent(cosim_fmus):
     ramp_int = H * H * j * (j + 1) / 2
     assert r["a.x"].tolist() == (1.0 + ramp_int).tolist()
     assert r["b.x"].tolist() == (3.0 + 2 * ramp_int).tolist()
+
+
+# --- streaming, signals, limits (cosim.interrupt, sinks, keep) -------------------------------
+
+class _Blocks:
+    """A sink that keeps copies of the blocks it is given, and can act on the n-th one."""
+
+    def __init__(self, on_block=None):
+        self.blocks, self.on_block = [], on_block
+
+    def open(self, columns, kinds):
+        self.columns, self.kinds = columns, kinds
+
+    def write(self, block):
+        self.blocks.append(block.copy())
+        if self.on_block:
+            self.on_block(len(self.blocks))
+
+
+def test_streamed_csv_equals_the_in_memory_result_and_keep_false_keeps_no_rows(cosim_fmus, tmp_path,
+                                                                             monkeypatch):
+    import cosim.master as master
+    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 7)     # many blocks, a partial last one
+    record = ["ramp.y", "ramp.n", "ramp.odd", "integ.x"]
+    full = simulate(ramp_integrator(cosim_fmus, slope=0.3), 100 * H, H, record=record)
+    full.to_csv(tmp_path / "memory.csv")
+    sink = cosim.result.CsvSink(tmp_path / "streamed.csv")
+    blocks = _Blocks()
+    flat = simulate(ramp_integrator(cosim_fmus, slope=0.3), 100 * H, H, record=record,
+                    sinks=[sink, blocks], keep=False)
+    info = sink.finish()
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "memory.csv").read_bytes()
+    assert info["rows"] == 101 and len(flat) == 0 and flat.metadata["recorded_rows"] == 101
+    assert [len(b) for b in blocks.blocks] == [7] * 14 + [3]
+    assert blocks.kinds == ["f", "f", "i", "b", "f"]
+    assert np.concatenate(blocks.blocks)[:, 2].tolist() == full["ramp.n"].tolist()
+    assert sorted(os.listdir(tmp_path)) == ["memory.csv", "streamed.csv"]   # no .part left
+
+
+def test_a_signal_stops_the_run_between_chunks_and_the_handlers_come_back(cosim_fmus, monkeypatch):
+    import signal
+    import cosim.master as master
+    monkeypatch.setattr(master, "_CHUNK", 10)
+    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 5)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    # the signal arrives in the middle of a chunk (while rows are handed out, rows 11..15)
+    sink = _Blocks(lambda n: n == 3 and os.kill(os.getpid(), signal.SIGTERM))
+    with pytest.raises(cosim.Interrupted) as e:
+        simulate(ramp_integrator(cosim_fmus), 100 * H, H, record=["ramp.n"], sinks=[sink])
+    stop = e.value
+    assert stop.signum == signal.SIGTERM and stop.exit_code == 143
+    assert stop.time == pytest.approx(20 * H)          # the end of that chunk, not inside it
+    assert "interrupted at t = " in str(stop)
+    r = stop.result
+    assert r["ramp.n"].tolist() == list(range(21)) and not r.completed
+    assert r.metadata["completed_steps"] == 20
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert cosim.interrupt.pending() is None
+    again = simulate(ramp_integrator(cosim_fmus), 10 * H, H, record=["ramp.n"])
+    assert again.completed    # the signal did not outlive its run
+
+
+def test_time_limit_stops_with_the_partial_result(cosim_fmus, monkeypatch):
+    import cosim.master as master
+    monkeypatch.setattr(master, "_CHUNK", 10)
+    slow = _Blocks(lambda n: time.sleep(0.05))
+    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 1)
+    with pytest.raises(cosim.TimeLimitExceeded) as e:
+        simulate(ramp_integrator(cosim_fmus), 1000 * H, H, record=["ramp.n"], sinks=[slow],
+                 time_limit=0.2)
+    r = e.value.result
+    assert 1 < len(r) < 1001 and not r.completed and "time limit" in r.metadata["error"]
+    assert r["ramp.n"][-1] == len(r) - 1
+    with pytest.raises(ConfigurationError, match="time_limit"):
+        simulate(ramp_integrator(cosim_fmus), 10 * H, H, time_limit=-1)
+
+
+@pytest.mark.parametrize("args,words", [
+    ((-1e308, 1.0, 1e-3), "2**53 steps"),
+    ((0.0, 1e308, 1e-3), "2**53 steps"),
+    ((1e12, 1e12 + 1.0, 1e-6), "resolution"),
+    ((0.0, 1e6, 1e-12), "2**53 steps"),
+])
+def test_tick_grid_refuses_what_a_double_cannot_count(args, words):
+    with pytest.raises(ConfigurationError, match=words.replace("*", r"\*")) as e:
+        TickGrid(*args)
+    assert "\n" not in str(e.value)
+
+
+def test_a_recording_that_cannot_fit_in_memory_is_refused_before_loading(cosim_fmus, monkeypatch):
+    import cosim.master as master
+    monkeypatch.setattr(master, "_available_memory", lambda: 10_000_000)   # 10 MB
+    loaded = []
+    monkeypatch.setattr(master.Instance, "instantiate", lambda self: loaded.append(self))
+    with pytest.raises(ConfigurationError, match=r"1,000,001 rows x 2 columns.*32 MB.*10 MB"):
+        simulate(ramp_integrator(cosim_fmus), 1e6 * H, H, record=["ramp.n"])
+    assert loaded == []
+    rows, cols, csv_bytes, memory = master.output_size(TickGrid(0, 1e6 * H, H), ["f", "i"])
+    assert (rows, cols, memory) == (1_000_001, 2, 32_000_032)
