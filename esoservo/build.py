@@ -82,13 +82,27 @@ def build_fmu(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None
             + _KEEP_GLOBALS.format(bundle=bundle) + "\n\n"
             f"class {model}(Fmi2Slave):\n"
             f"    DEFAULTS = {defaults!r}\n")
-        fmu = FmuBuilder.build_FMU(script, dest=dest_dir / f"{model}.fmu",
+        # built, completed and wrapped in the temporary folder; then put in place at once,
+        # so a run never reads a half-written FMU and two builds never share a file
+        fmu = FmuBuilder.build_FMU(script, dest=tmp / "out" / f"{model}.fmu",
                                    project_files=[package],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    _rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
-    if native:
-        _make_native_loadable(fmu)
-    return Path(fmu)
+        _rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
+        if native:
+            _make_native_loadable(fmu)
+        return install_fmu(fmu, dest_dir / f"{model}.fmu")
+
+
+def install_fmu(built: Path, dest: Path) -> Path:
+    """Copy `built` to `dest` atomically: under a temporary name beside dest (see
+    cosim.tempdirs.part_name; leftovers of dead builds are removed first), then renamed."""
+    from cosim.outdir import atomic_file
+    from cosim.tempdirs import remove_leftovers
+    dest = Path(dest)
+    remove_leftovers(str(dest.parent))
+    with open(built, "rb") as src, atomic_file(dest, "wb") as dst:
+        shutil.copyfileobj(src, dst, 1 << 20)
+    return dest
 
 
 def _source_and_defaults(model: str, defaults: dict | None):
@@ -197,13 +211,14 @@ def complete_model_description(xml: bytes, interface) -> bytes:
 
 
 def _rewrite_model_description(fmu: Path, change) -> None:
-    """Replace modelDescription.xml inside the FMU archive by change(old_xml)."""
+    """Replace modelDescription.xml inside the FMU archive by change(old_xml), atomically
+    (a temporary file of this process beside it, then renamed)."""
+    from cosim.outdir import atomic_file
     fmu = Path(fmu)
-    tmp = fmu.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+    with zipfile.ZipFile(fmu) as src, atomic_file(fmu, "wb") as f, \
+            zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             data = src.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = change(data)
             dst.writestr(item, data)
-    shutil.move(tmp, fmu)

@@ -27,7 +27,6 @@ the references it owns.
 """
 from __future__ import annotations
 
-import shutil
 import tempfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -37,7 +36,7 @@ from pythonfmu3 import FmuBuilder as Fmu3Builder
 
 from esoservo import build
 from esoservo.build import (FMU_DIR, SOURCES, _bundle_name, _rewrite_model_description,
-                            _source_and_defaults, _sources, _write_bundle)
+                            _source_and_defaults, _sources, _write_bundle, install_fmu)
 from fmu_support.variables import UNITS
 
 SLAVE3 = "fmu_support.slave3"
@@ -79,11 +78,11 @@ def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = Non
             # pythonfmu3 0.3.4 writes this one from an unrelated option's value; say it
             canHandleVariableCommunicationStepSize=True,
             canGetAndSetFMUState=True, canSerializeFMUState=True)
-        # built is tmp/out/<model>.fmu: never written where the FMI 2 <model>.fmu lives
-        shutil.move(built, dest)
-    _rewrite_model_description(dest, lambda xml: complete_model_description3(
-        xml, interface, defaults))
-    return dest
+        # built is tmp/out/<model>.fmu: never written where the FMI 2 <model>.fmu lives;
+        # completed there, then put in place at once (esoservo.build.install_fmu)
+        _rewrite_model_description(built, lambda xml: complete_model_description3(
+            xml, interface, defaults))
+        return install_fmu(built, dest)
 
 
 def build_all3(dest_dir: Path = FMU_DIR) -> list[Path]:

@@ -40,8 +40,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from cosim.ssp import NS, OSP_ANNOTATION, OUR_ANNOTATION
+from cosim.errors import OutputError
 from cosim.fmu import value_class
+from cosim.outdir import atomic_file, check_folder
+from cosim.ssp import NS, OSP_ANNOTATION, OUR_ANNOTATION
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -202,9 +204,9 @@ def export_ssp(scenario, out_path, parameter_files=False, overrides=None):
     tree, extra, resources = ssd_document(scenario.system, scenario.settings,
                                           parameter_files, name)
     out_path = Path(out_path)
+    _check_target(out_path, scenario)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(out_path.name + ".part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+    with atomic_file(out_path, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", _xml_bytes(tree))
         written = set()
         for inst, arc in resources.items():
@@ -213,5 +215,23 @@ def export_ssp(scenario, out_path, parameter_files=False, overrides=None):
                 written.add(arc)
         for arc, data in extra.items():
             z.writestr(arc, data)
-    os.replace(tmp, out_path)
     return out_path
+
+
+def _check_target(out_path: Path, scenario) -> None:
+    """OutputError (one line) for an -o that is a folder, lies under a file, or is one of
+    the files the archive is made from (the scenario, its FMUs)."""
+    if out_path.is_dir():
+        raise OutputError(f"-o {out_path} is a folder; give the .ssp file to write")
+    check_folder(out_path.parent, "folder of -o")
+    if not out_path.exists():
+        return
+    own = [scenario.path] + [spec.fmu_path for spec in scenario.system.instances.values()]
+    for path in own:
+        try:
+            same = os.path.samefile(out_path, path)
+        except OSError:
+            continue
+        if same:
+            raise OutputError(f"-o {out_path} is {path}, one of the scenario's own files; "
+                              "give a new file name")
