@@ -35,15 +35,17 @@ the pyssp-standard package.
 """
 from __future__ import annotations
 
+import math
 import os
-import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from xml.etree import ElementTree as ET
 
+from . import archive, tempdirs
 from .errors import ConfigurationError
 from .system import System
+
+MAX_DEPTH = 50    # nesting of ssd:System elements
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -102,9 +104,13 @@ class _Parsed:
 
 def _number(text, where, kind=float):
     try:
-        return kind(text)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{where}: {text!r} is not a number") from None
+        value = kind(text)
+    except (TypeError, ValueError, OverflowError):
+        shown = text if text is None or len(text) <= 40 else text[:30] + "..."
+        raise ConfigurationError(f"{where}: {shown!r} is not a number") from None
+    if kind is float and not math.isfinite(value):
+        raise ConfigurationError(f"{where}: {text!r} is not a finite number")
+    return value
 
 
 def _parameter_value(p, where):
@@ -139,9 +145,15 @@ def _read_units(root, parsed):
             b = _child(u, "BaseUnit")
             if b is None:
                 continue
-            dims = tuple(int(b.get(k, "0")) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
-            parsed.units.setdefault(u.get("name"), (dims, float(b.get("factor", "1")),
-                                                    float(b.get("offset", "0"))))
+            where = f"ssc:Unit {u.get('name')!r} BaseUnit"
+            dims = tuple(_number(b.get(k, "0"), f"{where} {k}", int)
+                         for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+            factor = _number(b.get("factor", "1"), f"{where} factor")
+            offset = _number(b.get("offset", "0"), f"{where} offset")
+            if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0:
+                raise ConfigurationError(f"{where}: factor {factor!r} and offset {offset!r} "
+                                         "must be finite, the factor non-zero")
+            parsed.units.setdefault(u.get("name"), (dims, factor, offset))
 
 
 def _parameter_sets(binding, base, where):
@@ -175,8 +187,18 @@ def _bindings(elem, base, where):
 def _read_system(sys_elem, path, base, parsed, inherited):
     """Collect components, connectors, connections and parameters of one (sub)system."""
     where = "System " + ("/".join(path) or sys_elem.get("name", "?"))
+    if len(path) > MAX_DEPTH:
+        raise ConfigurationError(f"{where[:200]}...: systems nested more than {MAX_DEPTH} deep; "
+                                 f"accepted: at most {MAX_DEPTH}")
     for c in _children(_child(sys_elem, "Connectors"), "Connector"):
         parsed.connectors[(path, c.get("name"))] = _connector(c)
+    seen = set()
+    for elem in list(_child(sys_elem, "Elements") or []):
+        name = elem.get("name")
+        if name in seen:
+            raise ConfigurationError(f"{where}: two elements are named {name!r}; element names "
+                                     "must be unique within a system")
+        seen.add(name)
     # a system's parameters address "element.variable" below it (or deeper)
     mine = list(inherited) + [(name, v) for name, v in _bindings(sys_elem, base, where)]
     for elem in list(_child(sys_elem, "Elements") or []):
@@ -295,9 +317,18 @@ def _flatten(parsed):
 
 
 def _instance_names(paths):
+    """Component paths -> instance names: the component's name, or its path joined with
+    "__" when two share a name; characters an instance name cannot have become "_"."""
     leaves = [p[-1] for p in paths]
-    return {p: (p[-1] if leaves.count(p[-1]) == 1 else "__".join(p)).replace(".", "_")
-            for p in paths}
+
+    def clean(text):
+        return "".join(c if c.isalnum() or c in "_-" else "_" for c in text)
+    names = {p: clean(p[-1] if leaves.count(p[-1]) == 1 else "__".join(p)) for p in paths}
+    clash = sorted({n for n in names.values() if list(names.values()).count(n) > 1})
+    if clash:
+        raise ConfigurationError(f"components {clash} have the same instance name once their "
+                                 "characters are made valid ('.', ' ', ... become '_'); rename one")
+    return names
 
 
 def _read_settings(root):
@@ -340,14 +371,10 @@ def _find_ssd(path, tmp):
     if not os.path.isfile(path):
         raise ConfigurationError(f"{path}: SSP file not found")
     if zipfile.is_zipfile(path):
-        with zipfile.ZipFile(path) as z:
+        with archive.open_checked(path, "SSP") as z:
             if "SystemStructure.ssd" not in z.namelist():
                 raise ConfigurationError(f"{path}: the archive has no SystemStructure.ssd")
-            for name in z.namelist():
-                target = os.path.realpath(os.path.join(tmp, name))
-                if not target.startswith(os.path.realpath(tmp) + os.sep):
-                    raise ConfigurationError(f"{path}: archive member {name} points outside")
-            z.extractall(tmp)
+        archive.extract(path, tmp, "SSP")
         return os.path.join(tmp, "SystemStructure.ssd")
     return path
 
@@ -415,23 +442,9 @@ def _enum_value(var, text, where):
         raise ConfigurationError(f"{where}: {text!r} is no item of the enumeration") from None
 
 
-_TEMPDIRS = []
-
-
 def _tempdir():
-    d = tempfile.mkdtemp(prefix="cosim_ssp_")
-    _TEMPDIRS.append(d)
-    return d
-
-
-def _cleanup():  # pragma: no cover - at interpreter exit
-    for d in _TEMPDIRS:
-        shutil.rmtree(d, ignore_errors=True)
-
-
-import atexit  # noqa: E402
-
-atexit.register(_cleanup)
+    """An extraction folder kept for the life of the process (cosim.tempdirs removes it)."""
+    return tempdirs.make("ssp")
 
 
 def load_ssp_scenario(path, overrides=None):

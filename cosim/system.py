@@ -9,8 +9,43 @@ from dataclasses import dataclass, field
 
 from fmpy.model_description import read_model_description
 
+from . import archive
 from .errors import ConfigurationError
 from .fmu import coerce, settable, value_class
+
+MAX_NAME = 100   # characters of an instance name
+
+
+def check_instance_name(name):
+    """Instance names: 1 to MAX_NAME letters (any script), digits, '_' or '-'.
+
+    They reach FMUs (instanceName), file names and CSV headers, and '.' separates the
+    instance from the variable in "instance.variable"."""
+    if not isinstance(name, str) or not name:
+        raise ConfigurationError(f"instance name {name!r} must be a non-empty string")
+    shown = name if len(name) <= 40 else f"{name[:30]}... ({len(name)} characters)"
+    if len(name) > MAX_NAME:
+        raise ConfigurationError(f"instance name {shown!r} is too long; accepted: at most "
+                                 f"{MAX_NAME} characters")
+    bad = sorted({c for c in name if not (c.isalnum() or c in "_-")})
+    if bad:
+        raise ConfigurationError(f"instance name {shown!r} contains {''.join(bad)!r}; accepted: "
+                                 "letters, digits, '_' and '-'")
+
+
+def _check_binary(md, entries, fmu_path, name):
+    """ConfigurationError unless the FMU has a Co-Simulation binary for this platform."""
+    import fmpy
+    platform = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    mid = md.coSimulation.modelIdentifier
+    binary = f"binaries/{platform}/{mid}{fmpy.sharedLibraryExtension}"
+    if binary not in entries:
+        have = sorted({e.split("/")[1] for e in entries
+                       if e.startswith("binaries/") and e.count("/") >= 2 and e.split("/")[1]})
+        raise ConfigurationError(
+            f"instance '{name}': {fmu_path} has no binary for this platform ({binary}); it has "
+            + (f"binaries for {', '.join(have)}" if have else "no binaries")
+            + "; accepted: an FMU built for " + platform)
 
 
 def _names(items, limit=30):
@@ -65,8 +100,7 @@ class System:
         parameters: {variable name: value} set before initialization (parameters or
         start values). step_multiple: the instance steps every `step_multiple` base steps.
         """
-        if not isinstance(name, str) or not name or "." in name:
-            raise ConfigurationError(f"instance name {name!r} must be a non-empty string without '.'")
+        check_instance_name(name)
         if name in self.instances:
             raise ConfigurationError(f"instance '{name}' already exists: {_names(self.instances)}")
         fmu_path = os.fspath(fmu_path)
@@ -86,15 +120,22 @@ class System:
         key = os.path.abspath(fmu_path)
         if key not in self._md_cache:
             try:
+                with archive.open_checked(fmu_path, "FMU") as z:
+                    entries = set(z.namelist())
+            except ConfigurationError as e:
+                raise ConfigurationError(f"instance '{name}': {e}") from None
+            try:
                 md = read_model_description(fmu_path)
             except Exception as e:
-                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {e}") from None
+                text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
+                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
             if md.coSimulation is None:
                 raise ConfigurationError(
                     f"instance '{name}': {fmu_path} has no Co-Simulation interface")
             if not (md.fmiVersion.startswith("2") or md.fmiVersion.startswith("3")):
                 raise ConfigurationError(
                     f"instance '{name}': FMI {md.fmiVersion} is not supported (accepted: 2.0, 3.0)")
+            _check_binary(md, entries, fmu_path, name)
             self._md_cache[key] = md
         return self._md_cache[key]
 

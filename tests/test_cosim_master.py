@@ -359,7 +359,7 @@ def test_parameter_errors_name_variable_and_accepted_type(cosim_fmus):
         System().add("ramp", cosim_fmus["ramp"], parameters={"y": 1.0})
     with pytest.raises(ConfigurationError, match="FMU file not found"):
         System().add("x", "/nonexistent/model.fmu")
-    with pytest.raises(ConfigurationError, match="without '.'"):
+    with pytest.raises(ConfigurationError, match=r"contains '\.'; accepted: letters, digits"):
         System().add("a.b", cosim_fmus["ramp"])
     s = System()
     s.add("ramp", cosim_fmus["ramp"], parameters={"label": "hello", "slope": 2})
