@@ -36,10 +36,16 @@ class Scenario:
     settings: dict = field(default_factory=dict)
 
 
+def _short(text, limit=40):
+    """A key or value as shown in a message: long ones cut (a message stays one short line)."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit - 10]}...({len(text)} characters)"
+
+
 def _keys(table, allowed, where, fail):
     for k in table:
         if k not in allowed:
-            fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(allowed))}")
+            fail(where, f"unknown key '{_short(k)}'; accepted: {', '.join(sorted(allowed))}")
 
 
 def _convert_sim(key, value, fail, from_text=False):
@@ -50,20 +56,20 @@ def _convert_sim(key, value, fail, from_text=False):
             try:
                 return float(value)
             except ValueError:
-                fail(where, f"needs a number, got {value!r}")
+                fail(where, f"needs a number, got {_short(repr(value))}")
         if kind is list:
             return [x.strip() for x in value.split(",") if x.strip()]
         return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(where, f"needs a number, got {type(value).__name__} {value!r}")
+            fail(where, f"needs a number, got {type(value).__name__} {_short(repr(value))}")
         return float(value)
     if kind is list:
         if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-            fail(where, f"needs a list of strings, got {value!r}")
+            fail(where, f"needs a list of strings, got {_short(repr(value))}")
         return list(value)
     if not isinstance(value, str):
-        fail(where, f"needs a string, got {value!r}")
+        fail(where, f"needs a string, got {_short(repr(value))}")
     return value
 
 
@@ -102,13 +108,13 @@ def load_scenario(path, overrides=None):
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
             if k not in _SIM:
-                fail(f"override {key}", f"unknown key; accepted: "
+                fail(f"override {_short(key)}", f"unknown key; accepted: "
                      + ", ".join("simulation." + s for s in sorted(_SIM)))
             settings[k] = _convert_sim(k, str(text), fail, from_text=True)
         elif "." in key:
             param_over[key] = str(text)
         else:
-            fail(f"override {key}", "expected instance.variable or simulation.key")
+            fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
 
     for k in ("stop_time", "step_size"):
         if k not in settings:
@@ -119,7 +125,7 @@ def load_scenario(path, overrides=None):
     if not isinstance(instances, dict) or not instances:
         fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
     for name, table in instances.items():
-        where = f"instances.{name}"
+        where = f"instances.{_short(name)}"
         if not isinstance(table, dict):
             fail(where, "must be a table")
         _keys(table, _INST, where, fail)
@@ -139,7 +145,7 @@ def load_scenario(path, overrides=None):
             try:
                 system.set_parameter(name, var, value)
             except ConfigurationError as e:
-                fail(f"{where}.parameters.{var}", str(e))
+                fail(f"{where}.parameters.{_short(var)}", str(e))
 
     for key, text in param_over.items():
         try:
@@ -147,7 +153,7 @@ def load_scenario(path, overrides=None):
             value = parse_value(var, text, key)
             system.set_parameter(spec.name, var.name, value)
         except ConfigurationError as e:
-            fail(f"override {key}", str(e))
+            fail(f"override {_short(key)}", str(e))
 
     conns = doc.get("connections", [])
     if not isinstance(conns, list):
@@ -200,8 +206,6 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     sinks: more receivers of the recorded blocks (see `simulate`); time_limit: wall-clock
     seconds (see `simulate`).
     """
-    from .outdir import OutputFolder, check_disk
-
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     s = dict(scenario.settings)
@@ -211,8 +215,7 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     if out_dir is None:
         return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
                         sinks=sinks, keep=keep, **s)
-    folder = OutputFolder(out_dir)
-    check_disk(folder.path, output_size_of(scenario)[2])
+    folder = check_output(scenario, out_dir)
     csv = CsvSink(folder.file("result.csv"), before_open=folder.begin)
     with folder, interrupt.deferred():
         try:
@@ -231,6 +234,15 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
         _finish(folder, csv, result, extra_files)
         interrupt.check(result.metadata["stop_time"])  # a signal while the files were written
     return result
+
+
+def check_output(scenario, out_dir):
+    """The OutputFolder for a run of `scenario` into out_dir, checked (OutputError): a usable
+    folder, not in use, with room for the CSV the run will write."""
+    from .outdir import OutputFolder, check_disk
+    folder = OutputFolder(out_dir)
+    check_disk(folder.path, output_size_of(scenario)[2])
+    return folder
 
 
 def output_size_of(scenario):

@@ -457,7 +457,7 @@ def load_ssp_scenario(path, overrides=None):
     from .errors import ScenarioError
     from .fmu import parse_value
     from .master import TickGrid, _check_order
-    from .scenario import _SIM, Scenario, _convert_sim
+    from .scenario import _SIM, Scenario, _convert_sim, _short
 
     path = os.fspath(path)
 
@@ -472,7 +472,7 @@ def load_ssp_scenario(path, overrides=None):
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
             if k not in _SIM:
-                fail(f"override {key}", "unknown key; accepted: "
+                fail(f"override {_short(key)}", "unknown key; accepted: "
                      + ", ".join("simulation." + s for s in sorted(_SIM)))
             settings[k] = _convert_sim(k, str(text), fail, from_text=True)
         elif "." in key:
@@ -480,9 +480,9 @@ def load_ssp_scenario(path, overrides=None):
                 spec, var = system.variable(key)
                 system.set_parameter(spec.name, var.name, parse_value(var, str(text), key))
             except ConfigurationError as e:
-                fail(f"override {key}", str(e))
+                fail(f"override {_short(key)}", str(e))
         else:
-            fail(f"override {key}", "expected instance.variable or simulation.key")
+            fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
     for k, where in (("stop_time", "DefaultExperiment stopTime"),
                      ("step_size", f"annotation {OSP_ANNOTATION} baseStepSize")):
         if k not in settings:

@@ -44,13 +44,12 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept)."""
     from cosim import load_scenario, run_scenario
-    from cosim.outdir import OutputFolder
-    from cosim.scenario import output_size_of
+    from cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
     scenario = load_scenario(scenario_path, overrides or {})
-    OutputFolder(out_dir)          # refuse a bad --out before anything runs
+    check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
         announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
