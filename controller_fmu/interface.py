@@ -100,6 +100,11 @@ def samples_in(dt: float, Ts: float) -> int | None:
     return n if n >= 1 and abs(n * Ts - dt) <= 1e-9 * dt else None
 
 
+def internal_steps(v, dt: float) -> tuple[float, str]:
+    """Samples a communication step of dt [s] takes, and the parameter that spaces them."""
+    return dt / v.Ts, "Ts"
+
+
 def advance(controller: SampledController, v, t: float, dt: float) -> str | None:
     n = samples_in(dt, controller.Ts)
     if n is None:

@@ -11,10 +11,21 @@ differently:
 * units (UnitDefinitions with BaseUnit exponents from `variables.UNITS`) and
   the DefaultExperiment, which pythonfmu3 writes itself;
 * doStep returns an `Fmi3StepResult`: Discard when this step cannot be taken
-  (non-finite input, step size the model refuses) and Error when the instance
-  can no longer step (unusable parameters, non-finite outputs, an exception);
+  (non-finite input, step size the model refuses) and Error when the call is
+  illegal or the instance can no longer step (refused call, illegal arguments,
+  unusable parameters, non-finite outputs, an exception);
 * pythonfmu3 0.3.4 never calls `setup_experiment` (its fmi3EnterInitializationMode
-  drops startTime), so the start time is taken from the first doStep.
+  drops startTime), so the start time is taken from the first doStep, and the first
+  doStep's time cannot be checked;
+* the limit of pythonfmu3 0.3.4 (its C++ read in PySlaveInstance.cpp and cppfmu's
+  fmi_functions.cpp): every call but doStep is `void` towards Python and returns
+  fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
+  So a refused fmi3SetXxx, an unknown value reference, a refused call and refused
+  parameters at fmi3ExitInitializationMode are reported by one logged line with
+  status Error while the call itself returns fmi3OK; nothing is changed, and after
+  refused parameters the instance is in state `error`, so every later fmi3DoStep
+  returns fmi3Error naming the problem. fmi3Error from those calls themselves would
+  need a C layer between host and pythonfmu3 (as the FMI 2 builds have).
 
 As with pythonfmu, a Python exception that reaches pythonfmu3's C++ makes it
 free the Python instance and return Fatal, and the host's next call on that
@@ -22,14 +33,13 @@ instance can crash the host. So no method the C++ calls may raise.
 """
 from __future__ import annotations
 
-import math
-
 from pythonfmu3 import DefaultExperiment, Fmi3Slave, Unit
 from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.variables import Boolean, Float64, Int32
 
-from fmu_support.table_logic import DISCARD, ERROR, OK, TableLogic
+from fmu_support.table_logic import (DISCARD, ERROR, LOG_DISCARD, LOG_ERROR, LOG_WARNING, OK,
+                                     TableLogic)
 from fmu_support.variables import UNITS
 
 _TYPES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
@@ -38,14 +48,24 @@ TIME = "time"   # the FMI 3.0 independent variable
 
 
 class TableSlave3(TableLogic, Fmi3Slave):
-    _GET_STATE, _SET_STATE = "fmi3GetFMUState", "fmi3SetFMUState"
+    FMI_VERSION = 3
+    _FUNCTION = {
+        "setup_experiment": "fmi3EnterInitializationMode",   # FMI 3 has no setupExperiment
+        "enter_initialization_mode": "fmi3EnterInitializationMode",
+        "exit_initialization_mode": "fmi3ExitInitializationMode",
+        "do_step": "fmi3DoStep", "terminate": "fmi3Terminate",
+        "get_fmu_state": "fmi3GetFMUState", "set_fmu_state": "fmi3SetFMUState",
+        "types": {t: (f"fmi3Get{t}", f"fmi3Set{t}")
+                  for t in ("Float64", "Int32", "Boolean", "String")},
+    }
+    _LEVEL = {LOG_ERROR: Fmi3Status.error, LOG_DISCARD: Fmi3Status.discard,
+              LOG_WARNING: Fmi3Status.warning}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._init_table_state()
         self.description = self.INTERFACE.DESCRIPTION
         self.time = 0.0         # s, the independent variable
-        self._stepped = False   # has a doStep been asked for yet (fixes start_time)
         if any(var.name == TIME for var in self.VARIABLES):
             raise ValueError(f"{self.INTERFACE.__name__}: the name {TIME!r} is the FMI 3 "
                              f"independent variable")
@@ -65,25 +85,26 @@ class TableSlave3(TableLogic, Fmi3Slave):
         self.register_variable(Float64(
             TIME, causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous,
             description="simulation time", unit="s"))
+        self._init_access()
 
-    def _log_error(self, message: str) -> None:
+    def _fmi_type(self, var) -> str:
+        return type(var).__name__   # pythonfmu3's Float64, Int32, Boolean, String
+
+    def _log(self, message: str, level: str = LOG_ERROR) -> None:
         try:
-            self.log(message, Fmi3Status.error)
+            self.log(message, self._LEVEL[level])
         except Exception:
             pass
 
     def setup_experiment(self, start_time, *args, **kwargs):
         # not called by pythonfmu3 0.3.4; kept for a release that passes startTime on
-        try:
-            self.start_time = self.time = float(start_time)
-        except Exception:
-            pass
+        super().setup_experiment(start_time)
+        self.time = self.start_time
 
     def do_step(self, current_time, step_size):
         try:
-            if not self._stepped:
-                self._stepped = True
-                self.start_time = current_time
+            if self.t_end is None and self.fmi_state == "step":
+                self.start_time = current_time   # the first step fixes the start time
             outcome = self._step(current_time, step_size)
             if outcome == OK:
                 self.time = current_time + step_size
@@ -91,52 +112,34 @@ class TableSlave3(TableLogic, Fmi3Slave):
         except Exception:
             return Fmi3StepResult(status=Fmi3Status.error)
 
-    # Outputs asked for during initialization are computed from what is set now.
     def get_float64(self, vrs):
-        try:
-            if self.in_initialization:
-                self._build_quietly()
-            return super().get_float64(vrs)
-        except Exception as exc:
-            self._log_error(f"{self.instance_name}: fmi3GetFloat64 failed for value references "
-                            f"{list(vrs)}: {exc!r}")
-            return [math.nan] * len(vrs)
+        return self._get_values("Float64", vrs, float("nan"))
 
     def get_int32(self, vrs):
-        return self._guard(super().get_int32, "fmi3GetInt32", vrs, [0] * len(vrs))
+        return self._get_values("Int32", vrs, 0)
 
     def get_boolean(self, vrs):
-        return self._guard(super().get_boolean, "fmi3GetBoolean", vrs, [False] * len(vrs))
+        return self._get_values("Boolean", vrs, False)
 
     def get_string(self, vrs):
-        return self._guard(super().get_string, "fmi3GetString", vrs, [""] * len(vrs))
+        return self._get_values("String", vrs, "")
 
     def set_float64(self, vrs, values):
-        self._guard(self._set_checked(super().set_float64), "fmi3SetFloat64", vrs, None, values)
+        self._set_values("Float64", vrs, values)
 
     def set_int32(self, vrs, values):
-        self._guard(self._set_checked(super().set_int32), "fmi3SetInt32", vrs, None, values)
+        self._set_values("Int32", vrs, values)
 
     def set_boolean(self, vrs, values):
-        self._guard(self._set_checked(super().set_boolean), "fmi3SetBoolean", vrs, None, values)
+        self._set_values("Boolean", vrs, values)
 
     def set_string(self, vrs, values):
-        self._guard(super().set_string, "fmi3SetString", vrs, None, values)
+        self._set_values("String", vrs, values)
 
-    def _set_checked(self, setter):
-        """The independent variable is not for the host to set (FMI 3.0, 2.4.7.4)."""
-        def call(vrs, values):
-            for vr in vrs:
-                if self.vars[vr].name == TIME:
-                    raise ValueError(f"{TIME} is the independent variable; it cannot be set")
-            return setter(vrs, values)
-        return call
-
-    # ---- FMU state: the shared one, plus the FMI 3 bookkeeping ------------------------
+    # ---- FMU state: the shared one, plus the independent variable ---------------------
     def _state(self):
-        return {**super()._state(), "fmi3": {"time": self.time, "stepped": self._stepped}}
+        return {**super()._state(), "fmi3": {"time": self.time}}
 
     def _restore(self, state):
         super()._restore(state)
         self.time = state["fmi3"]["time"]
-        self._stepped = state["fmi3"]["stepped"]

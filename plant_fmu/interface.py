@@ -65,6 +65,15 @@ def create(v) -> DCMotor:
         h_smooth=v.h_smooth)
 
 
+def internal_steps(v, dt: float) -> tuple[float, str]:
+    """RK4 steps a communication step of dt [s] may take at most, and the parameter that
+    bounds them: h_internal, plus one pass of h_smooth steps when those are in use."""
+    count = dt / v.h_internal
+    if v.h_smooth > v.h_internal:
+        count += dt / v.h_smooth
+    return count, "h_internal"
+
+
 def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:
     if not dt > 0.0:
         return f"communication step {dt} s must be > 0"

@@ -48,6 +48,11 @@ def create(v) -> _Clock:
     return _Clock(settings(v), getattr(v, "start_time", 0.0))
 
 
+def internal_steps(v, dt: float) -> tuple[float, None]:
+    """The outputs are analytic in t: one evaluation per step, whatever dt."""
+    return 1.0, None
+
+
 def advance(clock: _Clock, v, t: float, dt: float) -> str | None:
     if not (dt > 0.0 and math.isfinite(dt)):
         return f"communication step {dt} s must be > 0"
