@@ -184,11 +184,9 @@ def _set_class(causality: str, variability: str):
     return None
 
 
-def may_set(variable, state: str) -> str | None:
-    """None if `variable` (fmu_support.variables.Variable or anything with .causality and
-    .fmi_variability) may be written in `state`, else the rule that forbids it."""
-    causality = variable.causality
-    variability = getattr(variable, "fmi_variability", None) or variable.variability
+def write_rule(causality: str, variability: str, state: str) -> str | None:
+    """None if a variable of this causality and FMI variability may be written in `state`,
+    else the rule that forbids it."""
     if state not in STATES:
         raise ValueError(f"unknown state {state!r}; states are {STATES}")
     if variability == "constant":
@@ -201,14 +199,23 @@ def may_set(variable, state: str) -> str | None:
     return _SET_RULE[key]
 
 
+def _variability(variable) -> str:
+    return getattr(variable, "fmi_variability", None) or variable.variability
+
+
+def may_set(variable, state: str) -> str | None:
+    """None if `variable` (fmu_support.variables.Variable or anything with .causality and
+    .fmi_variability) may be written in `state`, else the rule that forbids it."""
+    return write_rule(variable.causality, _variability(variable), state)
+
+
 def set_refusal(instance: str, variable, state: str) -> str | None:
     """The logged line when writing `variable` in `state` is refused, or None if allowed."""
     rule = may_set(variable, state)
     if rule is None:
         return None
-    variability = getattr(variable, "fmi_variability", None) or variable.variability
     return SET_REFUSED.format(instance=instance, name=variable.name, causality=variable.causality,
-                              variability=variability, state=state, rule=rule)
+                              variability=_variability(variable), state=state, rule=rule)
 
 
 # ---- doStep arguments ------------------------------------------------------------------------
