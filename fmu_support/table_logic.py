@@ -6,8 +6,10 @@ FMU of one version needs nothing of the other's package. A model names its
 interface module, which holds the variable table and functions that know nothing
 of FMI: `check(values) -> [problem]`, `create(values) -> model`,
 `advance(model, values, t, dt) -> problem or None`, `outputs(model) -> {name: value}`,
-and `internal_steps(values, dt) -> (count, parameter)`: how many internal steps or
-samples a communication step dt needs, and which parameter sets their length;
+and optionally `internal_steps(values, dt) -> (count, parameter)`: how many internal
+steps or samples a communication step dt needs, and which parameter sets their length
+(checked against rules.MAX_INTERNAL_STEPS before each step, and for DEFAULT_STEP at
+the end of initialization);
 `values` is any object with one attribute per variable (here: the slave).
 
 The FMI state machine. Which call is allowed in which state, and which variable may
@@ -75,10 +77,8 @@ OK, DISCARD, ERROR = "ok", "discard", "error"
 LOG_ERROR, LOG_DISCARD, LOG_WARNING = "error", "discard", "warning"
 
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED, FAILED = (
-    "instantiated", "initialization", "step", "terminated", "error")
-STATES = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, FAILED)
-# relative tolerance on "doStep starts where the last step ended" (COMMON contract)
-TIME_TOLERANCE = 1e-9
+    rules.INSTANTIATED, rules.INITIALIZATION, rules.STEP, rules.TERMINATED, rules.ERROR)
+STATES = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, FAILED)   # those Python can be in
 
 
 def _tuple_getter(names):
@@ -94,6 +94,21 @@ def _one_line(exc: BaseException) -> str:
         tb = tb.tb_next
     where = f" at {tb.tb_frame.f_code.co_filename.rsplit('/', 1)[-1]}:{tb.tb_lineno}" if tb else ""
     return (f"{exc!r}{where}").replace("\n", " ")
+
+
+def _ranges(numbers) -> str:
+    """[0, 1, 2, 5] -> 'value references 0-2, 5' (none: 'none')."""
+    if not numbers:
+        return "none"
+    parts, start, prev = [], numbers[0], numbers[0]
+    for n in list(numbers[1:]) + [None]:
+        if n is not None and n == prev + 1:
+            prev = n
+            continue
+        parts.append(f"{start}" if start == prev else f"{start}-{prev}")
+        if n is not None:
+            start = prev = n
+    return "value references " + ", ".join(parts)
 
 
 _NAMED_VALUE = re.compile(r"^(\w+) = (\S+)")
@@ -123,11 +138,11 @@ class TableLogic:
                             for c, reals in self._reals.items() if reals}
         for var in self.VARIABLES:
             setattr(self, var.name, CAST[var.type](self.DEFAULTS.get(var.name, var.start)))
-        self._allowed = {}      # FMI function -> the states it is allowed in (rules)
 
     def _init_access(self) -> None:
         """After registration: per FMI type, which value references may be read and written
         in which state (from `self.vars`, pythonfmu(3)'s {vr: variable}, and rules.may_set)."""
+        self._allowed = {}      # FMI function -> the states it is allowed in (rules)
         self._names = {}        # FMI type -> {vr: attribute name}
         self._writable = {}     # FMI type -> {state: {vr: name} or None (call not allowed)}
         self._info = {}         # vr -> (name, FMI type, causality, variability)
@@ -144,7 +159,7 @@ class TableLogic:
                     table[state] = None
                     continue
                 table[state] = {vr: name for vr, (name, t, caus, variab) in self._info.items()
-                                if t == fmi_type and rules.may_set(caus, variab, state) is None}
+                                if t == fmi_type and rules.write_rule(caus, variab, state) is None}
             self._writable[fmi_type] = table
         self._readable_states = frozenset(self._states_of(self._FUNCTION["types"][
             next(iter(self._FUNCTION["types"]))][0]))
@@ -182,7 +197,7 @@ class TableLogic:
     def _states_of(self, function: str) -> tuple:
         states = self._allowed.get(function)
         if states is None:
-            states = self._allowed[function] = tuple(rules.allowed_states(self.FMI_VERSION, function))
+            states = self._allowed[function] = tuple(rules.allowed_states(function, self.FMI_VERSION))
         return states
 
     def _call_allowed(self, function: str, extra: str = "") -> bool:
@@ -191,8 +206,9 @@ class TableLogic:
         if self.fmi_state in states:
             return True
         why = f"; the instance failed: {self.problem}" if self.fmi_state == FAILED and self.problem else ""
-        self._log_error(f"{self.instance_name}: {function}{extra} is not allowed in state "
-                        f"{self.fmi_state}; allowed in {', '.join(states) or 'no state'}{why}")
+        self._log_error(rules.CALL_REFUSED.format(
+            instance=self.instance_name, function=function + extra, state=self.fmi_state,
+            allowed=rules.describe_states(states)) + why)
         return False
 
     # ---- hooks: the model's interface module does the work --------------------
@@ -238,7 +254,10 @@ class TableLogic:
 
     def _work_problem(self, dt: float) -> str | None:
         """Why a step of dt [s] needs more internal steps than rules.MAX_INTERNAL_STEPS, or None."""
-        count, parameter = self.INTERFACE.internal_steps(self, dt)
+        internal_steps = getattr(self.INTERFACE, "internal_steps", None)
+        if internal_steps is None:
+            return None   # an interface without it does bounded work per step
+        count, parameter = internal_steps(self, dt)
         limit = rules.MAX_INTERNAL_STEPS
         if count <= limit:   # also False for nan: refused below
             return None
@@ -256,9 +275,11 @@ class TableLogic:
             bad = self._check_finite(causality)
             if bad and not any(p.startswith(bad.split(" ")[1] + " ") for p in problems):
                 problems.append(bad)
-        if not problems:   # Ts / h_internal so short that a default step is unbounded work
-            dt = self.INTERFACE.DEFAULT_STEP
-            count, parameter = self.INTERFACE.internal_steps(self, dt)
+        internal_steps = getattr(self.INTERFACE, "internal_steps", None)
+        dt = getattr(self.INTERFACE, "DEFAULT_STEP", None)
+        if not problems and internal_steps and dt:
+            # Ts / h_internal so short that a default step would be unbounded work
+            count, parameter = internal_steps(self, dt)
             if not count <= rules.MAX_INTERNAL_STEPS:
                 var = self._by_name[parameter]
                 value = getattr(self, parameter)
@@ -338,16 +359,8 @@ class TableLogic:
             if not self._call_allowed(function, f"(t = {current_time} s)"):
                 return ERROR
             name = self.instance_name
-            illegal = None
-            if not math.isfinite(current_time):
-                illegal = f"current communication point {current_time} s is not finite"
-            elif not math.isfinite(step_size) or not step_size > 0.0:
-                illegal = (f"communication step size {step_size} s is not accepted; "
-                           f"a finite step size > 0 s is")
-            elif self.t_end is not None and abs(current_time - self.t_end) > \
-                    TIME_TOLERANCE * max(abs(self.t_end), step_size):
-                illegal = (f"current communication point {current_time!r} s is not where the "
-                           f"last step ended, {self.t_end!r} s")
+            illegal = rules.step_problem(
+                current_time, step_size, current_time if self.t_end is None else self.t_end)
             if illegal:
                 self._fail(f"{name}: {function} at t = {current_time} s: {illegal}")
                 return ERROR
@@ -373,18 +386,21 @@ class TableLogic:
 
     # ---- getters and setters by value reference ---------------------------------
     def _get_values(self, fmi_type: str, vrs, fallback):
-        """Values of `vrs` of one FMI type; on a refused call or unknown reference: Error
-        logged and `fallback` per value."""
+        """Values of `vrs` of one FMI type. A call the state forbids logs its refusal
+        (status Error) and still gives the values: reading changes nothing, and
+        pythonfmu(3)'s builder reads the start values before any FMI call. An unknown
+        reference logs Error and gives `fallback` for every value."""
         try:
             if self.fmi_state == INITIALIZATION:   # outputs follow what is set now
                 self._build_quietly()
-            if self.fmi_state in self._readable_states:
-                names = self._names.get(fmi_type, {})
-                try:
-                    return [getattr(self, names[vr]) for vr in vrs]
-                except KeyError:
-                    pass
-            self._refuse_access(self._FUNCTION["types"][fmi_type][0], fmi_type, vrs, None)
+            function = self._FUNCTION["types"][fmi_type][0]
+            if self.fmi_state not in self._readable_states:
+                self._call_allowed(function)
+            names = self._names.get(fmi_type, {})
+            try:
+                return [getattr(self, names[vr]) for vr in vrs]
+            except KeyError:
+                self._refuse_access(function, fmi_type, vrs, None, state_checked=True)
         except Exception as exc:
             self._log_error(f"{self.instance_name}: get of {fmi_type} values failed: {_one_line(exc)}")
         return [fallback] * len(vrs)
@@ -409,9 +425,9 @@ class TableLogic:
             self._log_error(f"{self.instance_name}: set of {fmi_type} values failed: {_one_line(exc)}")
         return False
 
-    def _refuse_access(self, function, fmi_type, vrs, values) -> None:
+    def _refuse_access(self, function, fmi_type, vrs, values, state_checked=False) -> None:
         """Log why a get (values None) or set call is refused: one line per problem."""
-        if not self._call_allowed(function):
+        if not state_checked and not self._call_allowed(function):
             return
         if values is not None and len(values) != len(vrs):
             self._log_error(f"{self.instance_name}: {function}: {len(vrs)} value references "
@@ -420,7 +436,10 @@ class TableLogic:
         for vr in vrs:
             info = self._info.get(vr)
             if info is None:
-                self._log_error(f"{self.instance_name}: {function}: unknown value reference {vr}")
+                known = sorted(v for v, i in self._info.items() if i[1] == fmi_type)
+                self._log_error(rules.UNKNOWN_VR.format(
+                    instance=self.instance_name, function=function, vr=vr, type=fmi_type,
+                    known=_ranges(known)))
                 continue
             name, its_type, causality, variability = info
             if its_type != fmi_type:
@@ -428,10 +447,11 @@ class TableLogic:
                                 f"{name}, a {its_type} variable, not {fmi_type}")
                 continue
             if values is not None:
-                rule = rules.may_set(causality, variability, self.fmi_state)
+                rule = rules.write_rule(causality, variability, self.fmi_state)
                 if rule is not None:
-                    self._log_error(f"{self.instance_name}: cannot set {name} ({causality}, "
-                                    f"{variability}) in state {self.fmi_state}: {rule}")
+                    self._log_error(rules.SET_REFUSED.format(
+                        instance=self.instance_name, name=name, causality=causality,
+                        variability=variability, state=self.fmi_state, rule=rule))
 
     # ---- FMU state: every variable and the whole physics object ------------------
     def _state(self) -> dict:
