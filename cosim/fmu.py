@@ -5,11 +5,41 @@ we check each returned status ourselves and raise a `CosimError` naming the
 instance, the call, the simulation time and the FMU's last log messages.
 `Instance.port()` hands out precomputed, allocation-free call objects for the
 master's hot loop.
+
+Each distinct FMU (by content: SHA-256 of the file, remembered per path, size,
+mtime and inode) is extracted and its shared library loaded once per process and
+reused by later Instances, which only instantiate (and free) their own FMI
+instance on it. A library is lent to one live Instance at a time; several live
+instances of one FMU (one run with two plants, or runs in parallel threads) get
+one extraction each, as before, so an FMU that keeps global state is not shared.
+Why not unload: the libraries of our pythonfmu FMUs cannot be unloaded (Python
+lives in them; the forwarding wrapper is linked -z nodelete), so freeing them per
+run left each run's copy mapped from its deleted folder: ~1 MB and ~40 maps per run,
+until mmap failed after ~1,550 runs. With the pool (benchmarks/bench_soak.py,
+10-step runs of the case 1 loop): before ~+994 KiB and +42 maps per run, after ~0.
+An FMU made by pythonfmu / pythonfmu3 is moreover not freed at `Instance.close()`
+but reset (fmi2Reset / fmi3Reset: pythonfmu builds a new Python object, a complete
+reset) and parked on its library for the next Instance of the same name: pythonfmu
+0.7.0's fmi2Instantiate compiles the model script anew each time and keeps what it
+made (~6 KiB per instantiation, which no unloading can return), its reset does not.
+Measured with the DCMotor FMU (/tmp/rp-style loop of setup, init, one step, terminate;
+this machine): FMI 2 instantiate + free 0.47-0.60 ms and +6.2 KiB per run, reset
+0.23-0.31 ms and flat; FMI 3 instantiate + free 0.81 ms and +0.9 KiB, reset 0.37 ms
+and +0.1 KiB. Reset is twice as fast and the only flat one, so it is used where it is
+needed; other FMUs are instantiated anew on their kept library (a vendor FMU's reset is
+not trusted to be complete).
+
+Extraction folders are `cosim.tempdirs` folders (`$TMPDIR/cosim-fmu-<pid>-*`), removed
+at exit, and those of dead processes by `tempdirs.remove_leftovers()` (run once per
+process at the first extraction); `release_all()` removes the idle ones now.
 """
 
+import atexit
 import ctypes
+import hashlib
+import os
 import shutil
-import tempfile
+import threading
 from collections import deque
 from ctypes import byref, c_bool, c_char_p, c_double, c_float, c_int, c_size_t, c_uint, c_void_p
 from functools import partial
@@ -17,6 +47,7 @@ from functools import partial
 import fmpy
 from fmpy.model_description import read_model_description
 
+from . import tempdirs
 from .errors import ConfigurationError, CosimError
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
@@ -202,12 +233,31 @@ _next_env = [1]
 
 
 def _fmi2_logger(env, instance_name, status, category, message):
-    sink = _log_sinks.get(env)
-    text = _format_log(status, category, message)
-    if sink is not None:
-        sink.append(text)
+    if env in _log_sinks:
+        sink = _log_sinks[env]
+        if sink is not None:   # None: a parked instance (resetting) says something
+            sink.append(_format_log(status, category, message))
     else:  # an FMU that is not ours (e.g. fmpy.simulate_fmu in the same process)
-        print(text)
+        print(_format_log(status, category, message))
+
+
+def _fmi3_logger(env, status, category, message):
+    sink = _log_sinks.get(env)
+    if sink is not None:
+        sink.append(_format_log(status, category, message))
+
+
+_FMI3_CALLBACKS = None
+
+
+def _fmi3_callbacks():
+    """The FMI 3 log and intermediate-update callbacks, one of each per process: the
+    instance environment (the number of the instance's log sink) routes the messages."""
+    global _FMI3_CALLBACKS
+    if _FMI3_CALLBACKS is None:
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
+        _FMI3_CALLBACKS = (fmi3LogMessageCallback(_fmi3_logger), fmi3IntermediateUpdateCallback())
+    return _FMI3_CALLBACKS
 
 
 def _format_log(status, category, message):
@@ -229,12 +279,9 @@ def _own_logger_proxy():
     """
     global _add_proxy
     if _add_proxy is None:
-        import os
         from fmpy.logging import logging as shared
         try:
-            import atexit
-            folder = tempfile.mkdtemp(prefix="cosim_logging_")
-            atexit.register(shutil.rmtree, folder, True)
+            folder = tempdirs.make("logging")   # removed at exit
             copy = os.path.join(folder, os.path.basename(shared._name))
             shutil.copyfile(shared._name, copy)
             fn = ctypes.cdll.LoadLibrary(copy).addLoggerProxy
@@ -245,19 +292,154 @@ def _own_logger_proxy():
     return _add_proxy
 
 
+_FMI2_MEMORY = None
+
+
 def _fmi2_callbacks(env):
-    global _FMI2_LOGGER
+    global _FMI2_LOGGER, _FMI2_MEMORY
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                            fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    if _FMI2_LOGGER is None:
+    if _FMI2_LOGGER is None:   # one C callback of each kind per process, for every instance
         _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_fmi2_logger)
+        _FMI2_MEMORY = (fmi2CallbackAllocateMemoryTYPE(fmpy.calloc),
+                        fmi2CallbackFreeMemoryTYPE(fmpy.free))
     cb = fmi2CallbackFunctions()
     cb.logger = _FMI2_LOGGER
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    cb.allocateMemory, cb.freeMemory = _FMI2_MEMORY
     cb.componentEnvironment = env
     _own_logger_proxy()(byref(cb))  # the native proxy formats the variadic message
     return cb
+
+
+# --- FMUs extracted and loaded once per process ----------------------------------------
+
+# FMUs whose instances are reset and kept instead of freed (see the module docstring),
+# by the start of their generationTool
+REUSE_BY_RESET = ("PythonFMU",)
+
+
+class _Parked:
+    """An FMI instance kept after a successful reset, with what must outlive it."""
+
+    def __init__(self, c, env, keep):
+        self.c, self.env, self.keep = c, env, keep
+
+
+class _Library:
+    """One extraction of one FMU with its shared library loaded (fmpy's FMU2Slave /
+    FMU3Slave object: its raw functions are called with each instance's own pointer),
+    and the instances parked on it by name."""
+
+    def __init__(self, key, path, md):
+        self.key = key
+        self.dir = tempdirs.make("fmu")
+        try:
+            fmpy.extract(path, unzipdir=self.dir)
+            kw = dict(guid=md.guid, unzipDirectory=self.dir,
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+            if md.fmiVersion.startswith("3"):
+                from fmpy.fmi3 import FMU3Slave
+                self.fmu = FMU3Slave(**kw)
+            else:
+                from fmpy.fmi2 import FMU2Slave
+                self.fmu = FMU2Slave(**kw)
+        except BaseException:
+            tempdirs.remove(self.dir)
+            raise
+        self.fmi3 = md.fmiVersion.startswith("3")
+        self.in_use = False
+        self.retired = False     # its folder is gone: never lent again
+        self.parked = {}         # instance name -> _Parked
+
+    def free_parked(self):
+        functions = self.fmu._functions
+        free = functions["fmi3FreeInstance" if self.fmi3 else "fmi2FreeInstance"]
+        for name, parked in list(self.parked.items()):
+            del self.parked[name]
+            try:
+                free(parked.c)
+            except Exception:
+                pass
+            _log_sinks.pop(parked.env, None)
+
+
+_POOL = {}           # key -> [_Library]
+_DIGESTS = {}        # (path, size, mtime_ns, inode, device) -> SHA-256 of the file
+_POOL_LOCK = threading.Lock()
+_LEFTOVERS_REMOVED = []
+
+
+def _content_key(path, md):
+    st = os.stat(path)
+    stamp = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev)
+    digest = _DIGESTS.get(stamp)
+    if digest is None:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        digest = _DIGESTS[stamp] = h.hexdigest()
+    return digest, md.fmiVersion, md.coSimulation.modelIdentifier
+
+
+def _acquire(path, md, name):
+    """(library, parked instance or None): a loaded library of this FMU that no live
+    Instance uses (extracted if need be), preferring one with an instance parked under
+    `name`, which is handed over too."""
+    key = _content_key(path, md)
+    with _POOL_LOCK:
+        if not _LEFTOVERS_REMOVED:
+            _LEFTOVERS_REMOVED.append(True)
+            tempdirs.remove_leftovers()   # folders of dead processes (after a SIGKILL)
+        idle = [lib for lib in _POOL.get(key, ()) if not lib.in_use and not lib.retired]
+        for lib in sorted(idle, key=lambda lib: name not in lib.parked):
+            lib.in_use = True
+            return lib, lib.parked.pop(name, None)
+    lib = _Library(key, path, md)         # outside the lock: extraction takes a while
+    lib.in_use = True
+    with _POOL_LOCK:
+        _POOL.setdefault(key, []).append(lib)
+    return lib, None
+
+
+def _release(lib):
+    with _POOL_LOCK:
+        lib.in_use = False
+        if lib.retired:
+            _retire(lib)
+
+
+def _retire(lib):
+    """Free its parked instances, remove the folder of an idle library and forget it
+    (its code stays mapped)."""
+    lib.retired = True
+    if not lib.in_use:
+        lib.free_parked()
+        tempdirs.remove(lib.dir)
+        libs = _POOL.get(lib.key, [])
+        if lib in libs:
+            libs.remove(lib)
+
+
+def release_all():
+    """Free the parked instances and remove the extraction folders of all FMUs loaded by
+    this process; the next Instance extracts again. Libraries in use by a live Instance go
+    when it is closed. The loaded code itself stays mapped (our pythonfmu libraries cannot
+    be unloaded). Runs at exit (before cosim.tempdirs removes what is left)."""
+    with _POOL_LOCK:
+        for libs in list(_POOL.values()):
+            for lib in list(libs):
+                _retire(lib)
+
+
+atexit.register(release_all)   # after tempdirs' own handler was registered: runs before it
+
+
+def loaded_libraries():
+    """How many FMU extractions this process holds, and how many are in use: (total, in use)."""
+    with _POOL_LOCK:
+        libs = [lib for libs in _POOL.values() for lib in libs]
+        return len(libs), sum(lib.in_use for lib in libs)
 
 
 # --- one instance --------------------------------------------------------------------
@@ -285,10 +467,12 @@ class Instance:
         self.logging_on = logging_on
         self.time = None          # last known simulation time, for error messages
         self._fmu = None
+        self._lib = None          # the _Library lent to this instance
         self._c = None            # component / instance pointer (int)
         self._dir = None
         self._state = "new"       # new, instantiated, initializing, stepping, terminated, failed
         self._failed = False
+        self._fatal = False       # a call returned Fatal: only freeInstance is left
         self._env = None
         self._keep = []           # ctypes objects that must outlive the instance
 
@@ -302,30 +486,51 @@ class Instance:
         return False
 
     def instantiate(self):
-        """Extract the FMU, load its library and create the instance."""
-        self._dir = tempfile.mkdtemp(prefix=f"cosim_{self.name}_")
-        fmpy.extract(self.path, unzipdir=self._dir)
-        cs = self.md.coSimulation
-        kw = dict(guid=self.md.guid, unzipDirectory=self._dir,
-                  modelIdentifier=cs.modelIdentifier, instanceName=self.name)
-        if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave
-            self._fmu = FMU3Slave(**kw)
-        else:
-            from fmpy.fmi2 import FMU2Slave
-            self._fmu = FMU2Slave(**kw)
+        """Create the instance on a loaded library of the FMU (extracted and loaded once
+        per process, see the module docstring)."""
+        try:
+            self._lib, parked = _acquire(self.path, self.md, self.name)
+        except OSError as e:
+            raise ConfigurationError(f"instance '{self.name}': cannot extract or load "
+                                     f"{self.path}: {e}") from None
+        self._dir = self._lib.dir
+        self._fmu = self._lib.fmu
         self._f = self._fmu._functions  # raw ctypes functions; we check statuses
-        if self.fmi3:
+        if parked is not None:
+            self._adopt(parked)
+        elif self.fmi3:
             self._instantiate3()
         else:
             self._instantiate2()
         self._state = "instantiated"
 
+    def _reusable(self):
+        tool = self.md.generationTool or ""
+        return tool.startswith(REUSE_BY_RESET)
+
+    def _adopt(self, parked):
+        """Take over an instance that was reset and parked (see the module docstring)."""
+        self._c = self._fmu.component = parked.c
+        self._env, self._keep = parked.env, parked.keep
+        _log_sinks[self._env] = self.log
+        p = "fmi3" if self.fmi3 else "fmi2"
+        quiet = self._quiet_categories()
+        cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
+        on = self.logging_on or bool(quiet)
+        self._check(p + "SetDebugLogging",
+                    self._f[p + "SetDebugLogging"](self._c, on, len(quiet), cats))
+        if self.fmi3:
+            self._step_outputs()
+
+    def _new_env(self):
+        with _POOL_LOCK:
+            self._env = _next_env[0]
+            _next_env[0] += 1
+        _log_sinks[self._env] = self.log
+
     def _instantiate2(self):
         import pathlib
-        self._env = _next_env[0]
-        _next_env[0] += 1
-        _log_sinks[self._env] = self.log
+        self._new_env()
         cb = _fmi2_callbacks(self._env)
         self._keep.append(cb)
         uri = pathlib.Path(self._dir, "resources").as_uri()
@@ -350,23 +555,17 @@ class Instance:
                                           "logStatusError", "logStatusFatal")]
 
     def _instantiate3(self):
-        import os
-        from fmpy.fmi3 import (fmi3InstanceEnvironment, fmi3IntermediateUpdateCallback,
-                               fmi3LogMessageCallback, fmi3ValueReference)
-        log = self.log
-
-        def logger(env, status, category, message):
-            log.append(_format_log(status, category, message))
-
-        lm = fmi3LogMessageCallback(logger)
-        iu = fmi3IntermediateUpdateCallback()
+        from fmpy.fmi3 import fmi3InstanceEnvironment, fmi3ValueReference
+        lm, iu = _fmi3_callbacks()
+        self._new_env()
         req = (fmi3ValueReference * 0)()
-        self._keep += [lm, iu, req]
+        self._keep += [req]
         res = os.path.join(self._dir, "resources") + os.path.sep
         quiet = self._quiet_categories()
         c = self._f["fmi3InstantiateCoSimulation"](
             self.name.encode(), self.md.guid.encode(), res.encode(), False,
-            bool(self.logging_on or quiet), False, False, req, 0, fmi3InstanceEnvironment(), lm, iu)
+            bool(self.logging_on or quiet), False, False, req, 0,
+            fmi3InstanceEnvironment(self._env), lm, iu)
         if not c:
             raise self._error("fmi3InstantiateCoSimulation", None, "returned NULL")
         self._c = self._fmu.component = c
@@ -374,7 +573,10 @@ class Instance:
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
             self._check("fmi3SetDebugLogging",
                         self._f["fmi3SetDebugLogging"](c, True, len(quiet), cats))
-        # doStep's output arguments, allocated once
+        self._step_outputs()
+
+    def _step_outputs(self):
+        """doStep's output arguments, allocated once per Instance."""
         self._ev, self._term, self._early, self._last = c_bool(), c_bool(), c_bool(), c_double()
         self._step_refs = (byref(self._ev), byref(self._term), byref(self._early),
                            byref(self._last))
@@ -422,7 +624,8 @@ class Instance:
         self._check(p + "Terminate", st)
 
     def close(self):
-        """Terminate if that is still allowed, then free the instance and library.
+        """Terminate if that is still allowed, then free the instance; the library goes
+        back to the pool.
 
         After an Error or Fatal status only freeInstance is called, as FMI requires.
         Never raises: cleanup must not hide the error that caused it.
@@ -431,30 +634,38 @@ class Instance:
             self._cleanup_dir()
             return
         p = "fmi3" if self.fmi3 else "fmi2"
+        parked = None
         try:
             if self._state in ("initializing", "stepping") and not self._failed:
                 try:
                     self._f[p + "Terminate"](self._c)
                 except Exception:
                     pass
-            if self._c:  # FMI allows freeInstance after any status
+            # reset is allowed after Error too, not after Fatal
+            if self._c and not self._fatal and self._reusable() \
+                    and self._f[p + "Reset"](self._c) <= 1:
+                parked = _Parked(self._c, self._env, self._keep)
+            elif self._c:  # FMI allows freeInstance after any status
                 self._f[p + "FreeInstance"](self._c)
-        except Exception:
-            pass
-        try:
-            self._fmu.freeLibrary()
         except Exception:
             pass
         self._fmu = None
         self._c = None
         self._state = "freed"
-        _log_sinks.pop(self._env, None)
+        if parked is None:
+            _log_sinks.pop(self._env, None)
+        else:
+            _log_sinks[self._env] = None   # messages of a parked instance are dropped
+            with _POOL_LOCK:
+                self._lib.parked[self.name] = parked
+        self._keep = []
         self._cleanup_dir()
 
     def _cleanup_dir(self):
-        if self._dir:
-            shutil.rmtree(self._dir, ignore_errors=True)
-            self._dir = None
+        self._dir = None
+        lib, self._lib = self._lib, None
+        if lib is not None:
+            _release(lib)
 
     # -- errors ----------------------------------------------------------------------
 
@@ -466,6 +677,7 @@ class Instance:
         if status is not None and status >= 3:
             # after Error/Fatal we must not terminate; Fatal allows only freeInstance
             self._failed = True
+            self._fatal = self._fatal or status == 4
         if what is None:
             what = "returned " + (STATUS[status] if 0 <= status < len(STATUS) else str(status))
         t = "" if self.time is None else f" at t={self.time!r} s"
