@@ -3,8 +3,9 @@
 Checked once per chunk of macro steps (cosim.master._CHUNK), not per step, so it costs
 nothing measurable in the loop:
 
-* every recorded Real, on each row recorded since the last check (numpy, vectorized):
-  the first offending row names the variable, its value and the row's time exactly;
+* every recorded Real, on each row recorded since the last check (numpy, vectorized;
+  also before each block goes to the sinks, so no streamed row escapes it): the first
+  offending row names the variable, its value and the row's time exactly;
 * every connected Real output that is not recorded, at the check (its current value);
 * `limits` {"instance.variable": (low, high)}: a recorded value outside [low, high]
   (limited variables are always recorded: simulate adds them to `record`).
@@ -63,34 +64,48 @@ class Guard:
                     self.unrecorded.append((arr, i, c.src))
         self.checked = 0                          # rows checked so far
 
+    def scan(self, rec):
+        """Raise DivergedError at the first offending row among the rows of the recorder's
+        buffer not yet checked (rec.data[checked:fill]); the recorder then ends at that row."""
+        found = self._scan(rec)
+        if found is not None:
+            raise found
+
+    def _scan(self, rec):
+        a, b = self.checked, rec.fill
+        if b <= a:
+            return None
+        block = rec.data[a:b]
+        first = None                              # (row, column, bounds) of the earliest
+        if self.float_cols.size:
+            bad = ~np.isfinite(block[:, self.float_cols])
+            if bad.any():
+                r, c = np.argwhere(bad)[0]
+                first = (int(r), int(self.float_cols[c]), None)
+        for col, lo, hi, ref in self.limits:
+            out = (block[:, col] < lo) | (block[:, col] > hi)
+            if out.any():
+                r = int(np.argmax(out))
+                if first is None or r < first[0]:
+                    first = (r, col, (lo, hi))
+        if first is None:
+            self.checked = b
+            return None
+        r, col, bounds = first
+        row = a + r
+        t = float(rec.data[row, 0])
+        found = _diverged(self.names[col - 1], float(rec.data[row, col]), t, bounds)
+        # keep the rows up to and including the offending one
+        rec.rows -= b - (row + 1)
+        rec.fill = row + 1
+        rec.last_tick = int(round((t - rec.grid.start_time) / rec.grid.step_size))
+        self.checked = row + 1
+        return found
+
     def find(self, rec, t_now=None):
         """The first violation in rows not yet checked (and, when t_now is given, in the
         connected outputs now), as a DivergedError; None when all is well."""
-        a, b = self.checked, rec.rows
-        found = None
-        if b > a:
-            block = rec.data[a:b]
-            first = None                          # (row, column) of the earliest violation
-            if self.float_cols.size:
-                vals = block[:, self.float_cols]
-                bad = ~np.isfinite(vals)
-                if bad.any():
-                    r, c = np.argwhere(bad)[0]
-                    first = (r, self.float_cols[c], None)
-            for col, lo, hi, ref in self.limits:
-                out = (block[:, col] < lo) | (block[:, col] > hi)
-                if out.any():
-                    r = int(np.argmax(out))
-                    if first is None or r < first[0]:
-                        first = (r, col, (lo, hi))
-            if first is not None:
-                r, col, bounds = first
-                row = a + int(r)
-                name = self.names[col - 1]
-                found = _diverged(name, float(rec.data[row, col]), float(rec.data[row, 0]), bounds)
-                rec.rows = row + 1                # keep the result up to the offending row
-            else:
-                self.checked = b
+        found = self._scan(rec)
         if found is None and t_now is not None:
             for arr, i, name in self.unrecorded:
                 x = arr[i]

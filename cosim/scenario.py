@@ -14,10 +14,12 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
+from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError
-from .fmu import parse_value
-from .master import TickGrid, _check_order, simulate
+from .fmu import parse_value, value_class
 from .guard import check_limits
+from .master import _KIND, TickGrid, _check_order, output_size, simulate
+from .result import CsvSink
 from .scenario_tables import read_metrics, signal_table
 from .signals import read_signal_csv
 from .system import System
@@ -40,10 +42,16 @@ class Scenario:
     metrics: dict | None = None    # [metrics]: {"error": [ref(, ref)], "input": ref, "after": s}
 
 
+def _short(text, limit=40):
+    """A key or value as shown in a message: long ones cut (a message stays one short line)."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit - 10]}...({len(text)} characters)"
+
+
 def _keys(table, allowed, where, fail):
     for k in table:
         if k not in allowed:
-            fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(allowed))}")
+            fail(where, f"unknown key '{_short(k)}'; accepted: {', '.join(sorted(allowed))}")
 
 
 def _convert_sim(key, value, fail, from_text=False):
@@ -54,20 +62,20 @@ def _convert_sim(key, value, fail, from_text=False):
             try:
                 return float(value)
             except ValueError:
-                fail(where, f"needs a number, got {value!r}")
+                fail(where, f"needs a number, got {_short(repr(value))}")
         if kind is list:
             return [x.strip() for x in value.split(",") if x.strip()]
         return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(where, f"needs a number, got {type(value).__name__} {value!r}")
+            fail(where, f"needs a number, got {type(value).__name__} {_short(repr(value))}")
         return float(value)
     if kind is list:
         if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-            fail(where, f"needs a list of strings, got {value!r}")
+            fail(where, f"needs a list of strings, got {_short(repr(value))}")
         return list(value)
     if not isinstance(value, str):
-        fail(where, f"needs a string, got {value!r}")
+        fail(where, f"needs a string, got {_short(repr(value))}")
     return value
 
 
@@ -116,13 +124,13 @@ def load_scenario(path, overrides=None, signals=None):
             if key.startswith("simulation."):
                 k = key.split(".", 1)[1]
                 if k not in _SIM:
-                    fail(f"override {key}", f"unknown key; accepted: "
+                    fail(f"override {_short(key)}", f"unknown key; accepted: "
                          + ", ".join("simulation." + s for s in sorted(_SIM)))
                 settings[k] = _convert_sim(k, str(text), fail, from_text=True)
             elif "." in key:
                 param_over[key] = str(text)
             else:
-                fail(f"override {key}", "expected instance.variable or simulation.key")
+                fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
 
     system = System()
     broken = set()      # instances and signals that could not be added: references skipped
@@ -161,7 +169,7 @@ def load_scenario(path, overrides=None, signals=None):
             instances = {}
             fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
     for name, table in instances.items():
-        where = f"instances.{name}"
+        where = f"instances.{_short(name)}"
         broken.add(name)
         with each():
             if not isinstance(table, dict):
@@ -185,7 +193,7 @@ def load_scenario(path, overrides=None, signals=None):
                     try:
                         system.set_parameter(name, var, value)
                     except ConfigurationError as e:
-                        fail(f"{where}.parameters.{var}", str(e))
+                        fail(f"{where}.parameters.{_short(var)}", str(e))
 
     def usable(*refs):
         """False when a reference names an instance that failed to load (already reported)."""
@@ -200,7 +208,7 @@ def load_scenario(path, overrides=None, signals=None):
                 value = parse_value(var, text, key)
                 system.set_parameter(spec.name, var.name, value)
             except ConfigurationError as e:
-                fail(f"override {key}", str(e))
+                fail(f"override {_short(key)}", str(e))
 
     conns = doc.get("connections", [])
     with each():
@@ -345,26 +353,75 @@ class Problems:
             raise err
 
 
-def run_scenario(scenario, out_dir=None, progress=None):
-    """Simulate a Scenario (or a path to one). With out_dir, write result.csv and run.json
-    there, also when the run fails (then with the partial result, and the error re-raised)."""
+def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
+                 extra_files=None, time_limit=None):
+    """Simulate a Scenario (or a path to one).
+
+    With out_dir: the folder is checked and locked before anything runs (OutputError),
+    the previous run's files in it are removed, result.csv streams there during the run
+    (under a temporary name, renamed at the end), then the `extra_files(result)` ->
+    {name: bytes} are written, then run.json, last, naming the files of this run with
+    their rows, sizes and sha256. All of this also when the run fails or is interrupted
+    (then with the partial result, marked incomplete, and the error re-raised).
+    keep: keep the rows in memory for the returned Result (False: memory stays flat).
+    sinks: more receivers of the recorded blocks (see `simulate`); time_limit: wall-clock
+    seconds (see `simulate`).
+    """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     s = dict(scenario.settings)
     meta = {"scenario": os.path.abspath(scenario.path), "description": scenario.description}
-    try:
-        result = simulate(scenario.system, s.pop("stop_time"), s.pop("step_size"),
-                          progress=progress, metadata=meta, **s)
-    except (CosimError, KeyboardInterrupt) as e:
-        if out_dir is not None and getattr(e, "result", None) is not None:
-            _write(e.result, out_dir)
-        raise
-    if out_dir is not None:
-        _write(result, out_dir)
+    stop, step = s.pop("stop_time"), s.pop("step_size")
+    s["time_limit"] = time_limit
+    if out_dir is None:
+        return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
+                        sinks=sinks, keep=keep, **s)
+    folder = check_output(scenario, out_dir)
+    csv = CsvSink(folder.file("result.csv"), before_open=folder.begin)
+    with folder, interrupt.deferred():
+        try:
+            result = simulate(scenario.system, stop, step, progress=progress, metadata=meta,
+                              sinks=[csv, *sinks], keep=keep, **s)
+        except (CosimError, KeyboardInterrupt) as e:
+            partial = getattr(e, "result", None)
+            if csv.is_open and partial is not None:
+                _finish(folder, csv, partial, extra_files)
+            else:
+                csv.abort()
+            raise
+        except BaseException:
+            csv.abort()
+            raise
+        _finish(folder, csv, result, extra_files)
+        interrupt.check(result.metadata["stop_time"])  # a signal while the files were written
     return result
 
 
-def _write(result, out_dir):
-    os.makedirs(out_dir, exist_ok=True)
-    result.to_csv(os.path.join(out_dir, "result.csv"))
-    result.write_json(os.path.join(out_dir, "run.json"))
+def check_output(scenario, out_dir):
+    """The OutputFolder for a run of `scenario` into out_dir, checked (OutputError): a usable
+    folder, not in use, with room for the CSV the run will write."""
+    from .outdir import OutputFolder, check_disk
+    folder = OutputFolder(out_dir)
+    check_disk(folder.path, output_size_of(scenario)[2])
+    return folder
+
+
+def output_size_of(scenario):
+    """(rows, columns, CSV bytes (estimate), bytes in memory with keep=True) of a scenario's run."""
+    st = scenario.settings
+    grid = TickGrid(st.get("start_time", 0.0), st["stop_time"], st["step_size"],
+                    st.get("output_interval"))
+    kinds = ["f"] + [_KIND[value_class(scenario.system.variable(r)[1].type)]
+                     for r in st.get("record", [])]
+    return output_size(grid, kinds)
+
+
+def _finish(folder, csv, result, extra_files):
+    """result.csv renamed into place, the extra files, then run.json."""
+    complete = bool(result.metadata.get("completed"))
+    try:
+        folder.files["result.csv"] = csv.finish(complete=complete)
+        for name, data in (extra_files(result) if extra_files else {}).items():
+            folder.write(name, data, complete=complete)
+    finally:
+        folder.finish(result.metadata)

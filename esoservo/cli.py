@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -49,25 +52,37 @@ def _signals(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None, signals=None) -> dict:
-    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir.
+def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
+            signals=None) -> dict:
+    """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
+    into out_dir; memory stays flat for any run length (the rows are not kept).
     signals: {name: CSV file} (--signal), see cosim.load_scenario."""
-    from cosim import CosimError, load_scenario, run_scenario
+    from cosim import load_scenario, run_scenario
+    from cosim.scenario import check_output, output_size_of
+    from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
     scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
-    try:
-        result = run_scenario(scenario, out_dir=out_dir, progress=progress)
-    except CosimError as err:
-        partial = getattr(err, "result", None)
-        if partial is not None and len(partial) > 1:
-            _write_metrics(partial, out_dir, scenario)
-        raise
-    return _write_metrics(result, out_dir, scenario)
+    check_output(scenario, out_dir)          # refuse a bad --out before anything runs
+    if announce is not None:
+        rows, cols, csv_bytes, _ = output_size_of(scenario)
+        announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
+                 f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
+    sink = MetricsSink(scenario.metrics)
+    metrics = {}
+
+    def metrics_file(result):
+        metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
+        return {"metrics.json": _metrics_json(metrics, result, scenario)}
+
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
+                 extra_files=metrics_file)
+    return metrics
 
 
-def _write_metrics(result, out_dir: Path, scenario=None) -> dict:
-    from esoservo.metrics import metric_units, result_metrics
+def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
+    from cosim.outdir import json_bytes
+    from esoservo.metrics import DEFAULT_SPEC, metric_units
     spec = getattr(scenario, "metrics", None)
 
     def unit_of(ref):
@@ -75,22 +90,17 @@ def _write_metrics(result, out_dir: Path, scenario=None) -> dict:
             _, var = scenario.system.variable(ref)
         except Exception:
             return None
-        declared = getattr(var, "declaredType", None)
-        return var.unit or getattr(declared, "unit", None)
+        return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
 
-    try:
-        metrics = result_metrics(result, spec)
-    except KeyError as missing:   # a scenario without our controller's columns
-        metrics = {"note": str(missing).strip("'\"") + "; name them in a [metrics] table "
-                   "(error = ..., input = ...)"}
-    doc = {"metrics": metrics, "units": metric_units(spec, unit_of if scenario else lambda r: None),
-           "definition": spec or {"error": ["controller.z1"], "input": "controller.u", "after": 5.0},
+    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+           "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
-    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
-    return metrics
+    return json_bytes(doc)
 
 
 def _reproduce_worker(args):
+    from cosim import interrupt
+    interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides = args
     return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
 
@@ -102,30 +112,49 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
 
+    from cosim.outdir import OutputFolder
+    from cosim.outdir import json_bytes
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if build:
-        for fmu in build_all():
-            print(f"built {fmu}")
-    work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
-    metrics = {}
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for name, m in pool.map(_reproduce_worker, work):
+    with OutputFolder(out_dir) as folder:
+        folder.begin()
+        if build:
+            for fmu in build_all():
+                print(f"built {fmu}")
+        work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+        metrics = {}
+        if jobs > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                try:
+                    for name, m in pool.map(_reproduce_worker, work):
+                        metrics[name] = m
+                        print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
+                except KeyboardInterrupt as stop:   # pass the signal on: workers write what they have
+                    for process in list(getattr(pool, "_processes", {}).values()):
+                        try:
+                            os.kill(process.pid, getattr(stop, "signum", signal.SIGINT))
+                        except (OSError, AttributeError):
+                            pass
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
+        else:
+            for item in work:
+                name, m = _reproduce_worker(item)
                 metrics[name] = m
                 print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    else:
-        for item in work:
-            name, m = _reproduce_worker(item)
-            metrics[name] = m
-            print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
-    figures = paper_figures(results, out_dir)
-    table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
-             "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-             "over the samples.\n\n" + markdown_table(metrics))
-    (out_dir / "metrics.md").write_text(table)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
+        figures = paper_figures(results, out_dir)
+        table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
+                 "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
+                 "over the samples.\n\n" + markdown_table(metrics))
+        for f in figures:
+            folder.add(Path(f).name)
+        folder.write("metrics.md", table.encode())
+        folder.write("metrics.json", json_bytes(metrics))
+        for name in PAPER_RUNS:   # each case's own run.json names (and checks) its files
+            folder.add(f"{name}/run.json")
+        folder.finish({"command": "reproduce", "runs": PAPER_RUNS, "completed": True,
+                       "overrides": overrides or {}})
     print(table)
     for f in figures:
         print(f"wrote {f}")
@@ -167,13 +196,20 @@ def main(argv=None) -> int:
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("--partial", action="store_true",
+                   help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError
+    from cosim import ConfigurationError, CosimError, Interrupted, interrupt
     from cosim.errors import DivergedError
+    from cosim.outdir import finite
+    from cosim.tempdirs import remove_all, remove_leftovers
+    if threading.current_thread() is threading.main_thread():
+        interrupt.install()
+    remove_leftovers()      # what SIGKILLed runs left in the temporary folder
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
@@ -189,8 +225,9 @@ def main(argv=None) -> int:
             out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
                               progress=False if args.no_progress else None,
+                              announce=lambda text: print(f"esoservo: {text}", flush=True),
                               signals=_signals(args.signal))
-            print(json.dumps(metrics, indent=2))
+            print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
         elif args.command == "inspect":
             from cosim.inspect import inspect_path
@@ -210,9 +247,11 @@ def main(argv=None) -> int:
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from cosim import read_csv
+            from cosim.outdir import verify
             from esoservo.figures import plot_columns
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
+            verify(args.csv, allow_partial=args.partial)
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
@@ -220,7 +259,7 @@ def main(argv=None) -> int:
             path = plot_columns(result, args.names, args.output or args.csv.with_suffix(".png"),
                                 title=str(args.csv))
             print(f"wrote {path}")
-    except (UsageError, ConfigurationError, FileNotFoundError, ValueError) as err:
+    except (UsageError, ConfigurationError) as err:   # only our own types are bad input
         for line in str(err).split("\n"):   # a scenario's mistakes: one line each
             print(f"esoservo: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -230,7 +269,28 @@ def main(argv=None) -> int:
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
+    except Interrupted as stop:
+        done = "" if stop.time is not None else " after the run, its files written"
+        print(f"esoservo: {stop}{done}", file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:
+        print("esoservo: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    finally:
+        _release_fmus()
+        remove_all()
     return 0
+
+
+def _release_fmus():
+    """Free the FMUs the runtime keeps loaded (cosim.fmu, when it has such a cache)."""
+    import cosim.fmu
+    release = getattr(cosim.fmu, "release_all", None)
+    if release is not None:
+        try:
+            release()
+        except Exception:
+            pass
 
 
 if __name__ == "__main__":

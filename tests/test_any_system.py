@@ -169,6 +169,10 @@ to = "emachine.phi"
     assert "final_beta_hat" not in m and "rms_z1_after_5s" not in m
     assert doc["units"]["max_abs_z1"] == "rad/s" and doc["units"]["rms_z1_after_2s"] == "rad/s"
     assert doc["definition"]["error"] == ["setpoint.w_ref", "mass.wA"]
+    # the streamed metrics (the command line's) equal those of the whole result in memory
+    again = result_metrics(r, sc.metrics)
+    assert {k: v for k, v in again.items() if k != "wall_time"} == pytest.approx(
+        {k: v for k, v in m.items() if k != "wall_time"}, rel=1e-12)
     # at the end, u holds the voltage of the steady state at 80 rad/s: U = (w(d + k^2/R) - M_B) R/k
     assert u[-1] == pytest.approx((80.0 * (D + K * K / R) - M_B) * R / K, rel=1e-3)
 
