@@ -18,15 +18,13 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from controller_fmu.laws import Gains
 from cosim import load_scenario, run_scenario
 from esoservo.build import FMU_DIR, build_all
 from esoservo.cli import SCENARIO_DIR
-from esoservo.plain_loop import run_plain_loop
-from plant_fmu.motor import Disturbance
+from esoservo.plain_loop import paper_case, run_plain_loop
+from servo.paper import TS
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
-TS = 2e-4
 
 
 def ours(seconds: float, record: bool = True, algorithm: str = "gauss-seidel"):
@@ -40,7 +38,7 @@ def ours(seconds: float, record: bool = True, algorithm: str = "gauss-seidel"):
 
 def plain(seconds: float) -> float:
     t0 = time.perf_counter()
-    run_plain_loop("OFCESO", seconds, gains=Gains(beta=55.0), disturbance=Disturbance(f_const=1.0))
+    run_plain_loop("OFCESO", seconds, **paper_case(1))
     return (time.perf_counter() - t0) / (seconds / TS) * 1e6
 
 

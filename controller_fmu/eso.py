@@ -10,7 +10,7 @@ estimates at the sample instants (see control-law.md).
 """
 from __future__ import annotations
 
-from plant_fmu.motor import MotorParameters, friction_torque
+from servo.model import MotorParameters, friction_torque
 
 
 def phi(v: float, nominal: MotorParameters) -> float:

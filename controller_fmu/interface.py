@@ -15,12 +15,14 @@ import math
 
 from fmu_support.variables import Variable as V
 from controller_fmu.laws import LAWS, Gains, Reference, SampledController
-from plant_fmu.motor import MotorParameters
+from servo.model import PARAMETERS, MotorParameters
+from servo.paper import DOFC_BETA, GAINS, PLANT, TS
 
 MODEL_NAME = "ESOController"
 DESCRIPTION = ("Sampled servo controller from position only: extended state observer with "
                "OFCESO (Deng et al., CCC 2015), DOFC or PID")
-DEFAULT_STEP = 2e-4   # s
+DEFAULT_STEP = TS   # s
+NOMINAL = "_nom"   # the suffix of the nominal model's parameters
 
 VARIABLES = (
     V("theta_meas", "input", 0.0, "rad", "measured position"),
@@ -38,26 +40,21 @@ VARIABLES = (
     V("mu", "output", 0.0, "rad", "filtered error z1 + zf", variability="discrete"),
     V("law", "parameter", 2, "", "control law: 0 = PID, 1 = DOFC, 2 = OFCESO", type="Integer",
       minimum=0, maximum=2),
-    V("Ts", "parameter", 2e-4, "s", "sample time; a communication step must be a whole number of samples",
+    V("Ts", "parameter", TS, "s", "sample time; a communication step must be a whole number of samples",
       minimum=0.0),
-    V("alpha", "parameter", 100.0, "1", "filter gain alpha (OFCESO, DOFC)", minimum=0.0),
-    V("gamma", "parameter", 200.0, "1/s", "adaptation gain gamma of beta_hat (OFCESO)", minimum=0.0),
-    V("w0", "parameter", 1000.0, "rad/s", "observer bandwidth w0", minimum=0.0),
-    V("beta_hat0", "parameter", 0.0, "rad/s2", "initial beta_hat (OFCESO)"),
-    V("beta", "parameter", 55.0, "rad/s2", "fixed robust gain (DOFC; paper: 55 case 1, 105 case 2)"),
-    V("kp", "parameter", 100.0, "V/rad", "PID proportional gain"),
-    V("ki", "parameter", 500.0, "V/(rad.s)", "PID integral gain"),
-    V("kd", "parameter", 0.1, "V.s/rad", "PID derivative gain"),
-    V("Tf", "parameter", 0.0, "s", "PID derivative filter time constant (0 = plain difference)",
+    V("alpha", "parameter", GAINS["alpha"], "1", "filter gain alpha (OFCESO, DOFC)", minimum=0.0),
+    V("gamma", "parameter", GAINS["gamma"], "1/s", "adaptation gain gamma of beta_hat (OFCESO)", minimum=0.0),
+    V("w0", "parameter", GAINS["w0"], "rad/s", "observer bandwidth w0", minimum=0.0),
+    V("beta_hat0", "parameter", GAINS["beta_hat0"], "rad/s2", "initial beta_hat (OFCESO)"),
+    V("beta", "parameter", GAINS["beta"], "rad/s2",
+      "fixed robust gain (DOFC; paper: %g case 1, %g case 2)" % (DOFC_BETA[1], DOFC_BETA[2])),
+    V("kp", "parameter", GAINS["kp"], "V/rad", "PID proportional gain"),
+    V("ki", "parameter", GAINS["ki"], "V/(rad.s)", "PID integral gain"),
+    V("kd", "parameter", GAINS["kd"], "V.s/rad", "PID derivative gain"),
+    V("Tf", "parameter", GAINS["Tf"], "s", "PID derivative filter time constant (0 = plain difference)",
       minimum=0.0),
-    V("m_nom", "parameter", 0.02, "kg.m2", "nominal load inertia used by the law", minimum=0.0),
-    V("kf_nom", "parameter", 5.0, "N.m/V", "nominal torque constant used by the law", minimum=0.0),
-    V("B_nom", "parameter", 10.0, "N.m.s/rad", "nominal viscous friction used by the law", minimum=0.0),
-    V("l1_nom", "parameter", 0.1, "N.m", "nominal Coulomb level used by the law", minimum=0.0),
-    V("l2_nom", "parameter", 700.0, "s/rad", "nominal Coulomb shape used by the law", minimum=0.0),
-    V("l3_nom", "parameter", 0.06, "N.m", "nominal Stribeck level used by the law", minimum=0.0),
-    V("l4_nom", "parameter", 15.0, "s/rad", "nominal Stribeck shape (fast) used by the law", minimum=0.0),
-    V("l5_nom", "parameter", 1.5, "s/rad", "nominal Stribeck shape (slow) used by the law", minimum=0.0),
+    *(V(p.name + NOMINAL, "parameter", PLANT[p.name], p.unit,
+        f"nominal {p.description} used by the law", minimum=0.0) for p in PARAMETERS),
     V("saturate", "parameter", False, "", "limit u to [u_min, u_max]", type="Boolean"),
     V("u_min", "parameter", -12.0, "V", "lower voltage limit (when saturate)"),
     V("u_max", "parameter", 12.0, "V", "upper voltage limit (when saturate)"),
@@ -65,7 +62,7 @@ VARIABLES = (
 
 
 def nominal(v) -> MotorParameters:
-    return MotorParameters(v.m_nom, v.kf_nom, v.B_nom, v.l1_nom, v.l2_nom, v.l3_nom, v.l4_nom, v.l5_nom)
+    return MotorParameters(*(getattr(v, p.name + NOMINAL) for p in PARAMETERS))
 
 
 def reference(v) -> Reference:
@@ -73,7 +70,7 @@ def reference(v) -> Reference:
 
 
 def check(v) -> list[str]:
-    problems = [p.replace(" ", "_nom ", 1) for p in nominal(v).check()]
+    problems = nominal(v).check(suffix=NOMINAL)
     if not 0 <= v.law < len(LAWS):
         problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):

@@ -7,10 +7,10 @@ computes the new u from the new sample. All signals SI: y [rad], u [V].
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from plant_fmu.motor import MotorParameters, friction_torque
+from servo.model import MotorParameters, friction_torque
+from servo.paper import GAINS
 from controller_fmu.eso import ExtendedStateObserver
 
 LAWS = ("PID", "DOFC", "OFCESO")   # FMU parameter `law`: 0, 1, 2
@@ -18,15 +18,16 @@ LAWS = ("PID", "DOFC", "OFCESO")   # FMU parameter `law`: 0, 1, 2
 
 @dataclass
 class Gains:
-    alpha: float = 100.0     # filter gain, 1
-    gamma: float = 200.0     # adaptation gain of beta_hat, 1/s
-    w0: float = 1000.0       # observer bandwidth, rad/s
-    beta_hat0: float = 0.0   # initial beta_hat, rad/s2
-    beta: float = 55.0       # DOFC's fixed robust gain, rad/s2
-    kp: float = 100.0        # PID proportional gain, V/rad
-    ki: float = 500.0        # PID integral gain, V/(rad.s)
-    kd: float = 0.1          # PID derivative gain, V.s/rad
-    Tf: float = 0.0          # PID derivative filter time constant, s (0 = plain difference)
+    """The laws' gains; the defaults are the paper's (servo.paper.GAINS)."""
+    alpha: float = GAINS["alpha"]           # filter gain, 1
+    gamma: float = GAINS["gamma"]           # adaptation gain of beta_hat, 1/s
+    w0: float = GAINS["w0"]                 # observer bandwidth, rad/s
+    beta_hat0: float = GAINS["beta_hat0"]   # initial beta_hat, rad/s2
+    beta: float = GAINS["beta"]             # DOFC's fixed robust gain, rad/s2
+    kp: float = GAINS["kp"]                 # PID proportional gain, V/rad
+    ki: float = GAINS["ki"]                 # PID integral gain, V/(rad.s)
+    kd: float = GAINS["kd"]                 # PID derivative gain, V.s/rad
+    Tf: float = GAINS["Tf"]                 # PID derivative filter time constant, s (0 = plain difference)
 
 
 @dataclass
@@ -38,10 +39,6 @@ class Reference:
 
 def sgn(x: float) -> float:
     return (x > 0.0) - (x < 0.0)
-
-
-def stribeck(v: float, n: MotorParameters) -> float:
-    return math.tanh(n.l4 * v) - math.tanh(n.l5 * v)
 
 
 def model_compensation(v: float, n: MotorParameters) -> float:

@@ -6,7 +6,7 @@
     result = simulate(system, stop_time=1.0, step_size=1e-3, record=["plant.theta"])
 """
 
-__version__ = "0.1.0"
+from .version import VERSION as __version__
 
 from .errors import ConfigurationError, CosimError, ScenarioError
 from .fmu import Instance
@@ -14,10 +14,7 @@ from .master import TickGrid, simulate
 from .result import Result, read_csv
 from .system import System
 
-try:  # scenario needs tomllib (Python 3.11+)
-    from .scenario import Scenario, load_scenario, run_scenario
-except ImportError:  # pragma: no cover
-    pass
+from .scenario import Scenario, load_scenario, run_scenario
 
 __all__ = ["System", "simulate", "Result", "read_csv", "load_scenario", "run_scenario",
            "Scenario", "CosimError", "ConfigurationError", "ScenarioError", "Instance",

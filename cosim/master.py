@@ -23,6 +23,7 @@ import numpy as np
 from .errors import ConfigurationError, CosimError
 from .fmu import Instance, value_class
 from .result import Result
+from .version import VERSION
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
@@ -437,7 +438,6 @@ def _result(rec, meta, system, record, wall0, loop_time, steps):
 
 
 def _metadata(system, grid, alg, order, record):
-    from . import __version__
     inst = {}
     for n in order:
         spec = system.instances[n]
@@ -452,7 +452,7 @@ def _metadata(system, grid, alg, order, record):
             "step_multiple": spec.step_multiple,
         }
     return {
-        "cosim_version": __version__,
+        "cosim_version": VERSION,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "instances": inst,
         "connections": [{"from": c.src, "to": c.dst, "factor": c.factor, "offset": c.offset}

@@ -1,5 +1,6 @@
 """TOML scenario files: a System plus run settings, with command-line overrides.
 
+    extends = "base.toml"   (optional: this file lists only its differences from that one)
     description = "..."
     [simulation]      start_time, stop_time, step_size, algorithm, order, output_interval, record
     [instances.NAME]  fmu = "path relative to this file", step_multiple = 1
@@ -18,7 +19,8 @@ from .fmu import parse_value
 from .master import TickGrid, _check_order, simulate
 from .system import System
 
-_TOP = {"description", "simulation", "instances", "connections"}
+_TOP = {"extends", "description", "simulation", "instances", "connections"}
+MAX_EXTENDS = 16     # depth of a chain of `extends`
 _SIM = {"start_time": float, "stop_time": float, "step_size": float, "algorithm": str,
         "order": list, "output_interval": float, "record": list}
 _INST = {"fmu", "step_multiple", "parameters"}
@@ -65,6 +67,51 @@ def _convert_sim(key, value, fail, from_text=False):
     return value
 
 
+def _read_toml(path, chain):
+    """The scenario file's table, with what it `extends` merged under it: tables merge
+    key by key, any other value (arrays too) replaces the base's. FMU paths of a base
+    are made absolute first, since they are relative to the base's own file."""
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: scenario file not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {e.strerror}") from None
+    base_name = doc.pop("extends", None)
+    if base_name is None:
+        return doc
+    if not isinstance(base_name, str) or not base_name.strip():
+        raise ScenarioError(f"{path}: extends: needs the path of a scenario file, relative to "
+                            f"this one, got {base_name!r}")
+    base_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), base_name))
+    chain = chain + [os.path.abspath(path)]
+    if base_path in chain:
+        raise ScenarioError(f"{path}: extends: {base_name} leads back to a file of the chain "
+                            f"{' -> '.join(chain + [base_path])}")
+    if len(chain) > MAX_EXTENDS:
+        raise ScenarioError(f"{path}: extends: more than {MAX_EXTENDS} files in the chain")
+    base = _read_toml(base_path, chain)
+    folder = os.path.dirname(base_path)
+    instances = base.get("instances")
+    for table in instances.values() if isinstance(instances, dict) else ():
+        if isinstance(table, dict) and isinstance(table.get("fmu"), str):
+            table["fmu"] = os.path.normpath(os.path.join(folder, table["fmu"]))
+    return _merged(base, doc)
+
+
+def _merged(base, over):
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
 def load_scenario(path, overrides=None):
     """Read a TOML scenario (or an .ssp/.ssd, via cosim.ssp) into a Scenario; `overrides`
     maps "instance.variable" or "simulation.key" to a string value (converted to the
@@ -78,14 +125,7 @@ def load_scenario(path, overrides=None):
     def fail(key, what):
         raise ScenarioError(f"{path}: {key}: {what}")
 
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: scenario file not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
-
+    doc = _read_toml(path, [])
     _keys(doc, _TOP, "(top level)", fail)
     description = doc.get("description", "")
     sim = doc.get("simulation", {})

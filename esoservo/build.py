@@ -28,7 +28,7 @@ from fmu_support.variables import UNITS
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "fmus"
-OUR_PACKAGES = ("fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu")
+OUR_PACKAGES = ("fmu_support", "servo", "plant_fmu", "controller_fmu", "trajectory_fmu")
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,12 @@ class FmuSource:
 
 
 SOURCES = {
-    "DCMotor": FmuSource("plant_fmu.interface", "plant_fmu.slave", ("fmu_support", "plant_fmu")),
+    "DCMotor": FmuSource("plant_fmu.interface", "plant_fmu.slave",
+                         ("fmu_support", "servo", "plant_fmu")),
     "ESOController": FmuSource("controller_fmu.interface", "controller_fmu.slave",
-                               ("fmu_support", "plant_fmu", "controller_fmu")),
+                               ("fmu_support", "servo", "controller_fmu")),
     "Trajectory": FmuSource("trajectory_fmu.interface", "trajectory_fmu.slave",
-                            ("fmu_support", "trajectory_fmu")),
+                            ("fmu_support", "servo", "trajectory_fmu")),
 }
 
 _IMPORT = re.compile(r"^(\s*)(from|import)\s+(" + "|".join(OUR_PACKAGES) + r")\b", re.MULTILINE)
@@ -152,7 +153,6 @@ def complete_model_description(xml: bytes, interface) -> bytes:
     root = ET.fromstring(xml)
     table = {v.name: v for v in interface.VARIABLES}
     root.set("description", interface.DESCRIPTION)
-    children = list(root)
 
     def insert_after(tags, element):
         positions = [i for i, child in enumerate(list(root)) if child.tag in tags]
@@ -169,7 +169,6 @@ def complete_model_description(xml: bytes, interface) -> bytes:
     experiment = ET.Element("DefaultExperiment", startTime="0.0",
                             stepSize=repr(interface.DEFAULT_STEP))
     insert_after(("CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories"), experiment)
-    del children
 
     outputs = []
     for index, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):

@@ -34,7 +34,9 @@ from typing import Callable
 import numpy as np
 
 from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance, MotorParameters
+from plant_fmu.motor import DCMotor, Disturbance
+from servo.model import MotorParameters
+from servo.paper import DISTURBANCE, TS
 from trajectory_fmu import trajectory
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
@@ -111,13 +113,12 @@ def _motor_reference(t, inputs):
 
 
 # ---- ESOController: a measured position from the paper's closed loop, case 1 ----------------
-TS = 2e-4   # s, the controller's default sample time
 
 
 def _controller_inputs(t):
     """theta_meas from the plain closed loop (paper's plant, f = 1 N.m, OFCESO) sampled on
     the grid; x1d, dx1d, ddx1d the paper's trajectory on the grid."""
-    motor = DCMotor(MotorParameters(), Disturbance(f_const=1.0))
+    motor = DCMotor(MotorParameters(), Disturbance(**DISTURBANCE[1]))
     law = SampledController("OFCESO", Gains(), MotorParameters(), TS)
     every = int(round((t[1] - t[0]) / TS))
     theta = np.empty(len(t))

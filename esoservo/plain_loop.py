@@ -9,13 +9,15 @@ from __future__ import annotations
 import numpy as np
 
 from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance, MotorParameters
+from plant_fmu.motor import DCMotor, Disturbance
+from servo.model import MotorParameters
+from servo.paper import DISTURBANCE, DOFC_BETA, TS
 from trajectory_fmu.trajectory import TrajectorySettings
 
 COLUMNS = ("time", "x1d", "theta_true", "theta", "u", "z1", "beta_hat")
 
 
-def run_plain_loop(law: str, stop_time: float, Ts: float = 2e-4, *, gains: Gains | None = None,
+def run_plain_loop(law: str, stop_time: float, Ts: float = TS, *, gains: Gains | None = None,
                    plant: MotorParameters | None = None, nominal: MotorParameters | None = None,
                    disturbance: Disturbance | None = None,
                    trajectory: TrajectorySettings | None = None, delayed: bool = False,
@@ -46,3 +48,8 @@ def run_plain_loop(law: str, stop_time: float, Ts: float = 2e-4, *, gains: Gains
             out[k // record_every] = (t, ref.x1d, motor.theta, y, u, controller.z1,
                                       controller.beta_hat)
     return out
+
+
+def paper_case(case: int) -> dict:
+    """run_plain_loop's gains and disturbance for the paper's case 1 or 2."""
+    return {"gains": Gains(beta=DOFC_BETA[case]), "disturbance": Disturbance(**DISTURBANCE[case])}

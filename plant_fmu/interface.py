@@ -4,12 +4,14 @@ from __future__ import annotations
 import math
 
 from fmu_support.variables import Variable as V
-from plant_fmu.motor import DCMotor, Disturbance, MotorParameters, Sensor
+from plant_fmu.motor import DCMotor, Disturbance, Sensor
+from servo.model import PARAMETERS, MotorParameters
+from servo.paper import PLANT, TS
 
 MODEL_NAME = "DCMotor"
 DESCRIPTION = ("DC motor with Coulomb and Stribeck friction and a disturbance torque "
                "(Deng et al., CCC 2015, eqs. 1-4), RK4 with a fixed internal step")
-DEFAULT_STEP = 2e-4   # s, the paper's controller sample time
+DEFAULT_STEP = TS   # s, the paper's controller sample time
 
 VARIABLES = (
     V("u", "input", 0.0, "V", "control voltage"),
@@ -18,14 +20,8 @@ VARIABLES = (
     V("omega", "output", 0.0, "rad/s", "true velocity"),
     V("theta_true", "output", 0.0, "rad", "true position"),
     V("tau_friction", "output", 0.0, "N.m", "friction torque Ff(omega)"),
-    V("m", "parameter", 0.02, "kg.m2", "load inertia", minimum=0.0),
-    V("kf", "parameter", 5.0, "N.m/V", "torque constant", minimum=0.0),
-    V("B", "parameter", 10.0, "N.m.s/rad", "viscous friction coefficient", minimum=0.0),
-    V("l1", "parameter", 0.1, "N.m", "Coulomb friction level", minimum=0.0),
-    V("l2", "parameter", 700.0, "s/rad", "Coulomb friction shape", minimum=0.0),
-    V("l3", "parameter", 0.06, "N.m", "Stribeck friction level", minimum=0.0),
-    V("l4", "parameter", 15.0, "s/rad", "Stribeck friction shape (fast)", minimum=0.0),
-    V("l5", "parameter", 1.5, "s/rad", "Stribeck friction shape (slow)", minimum=0.0),
+    *(V(p.name, "parameter", PLANT[p.name], p.unit, p.description, minimum=0.0)
+      for p in PARAMETERS),
     V("theta0", "parameter", 0.0, "rad", "initial position"),
     V("omega0", "parameter", 0.0, "rad/s", "initial velocity"),
     V("f_const", "parameter", 0.0, "N.m", "disturbance f(t): constant part (case 1: 1)"),
@@ -43,8 +39,12 @@ VARIABLES = (
 )
 
 
+def parameters(v) -> MotorParameters:
+    return MotorParameters(*(getattr(v, p.name) for p in PARAMETERS))
+
+
 def check(v) -> list[str]:
-    problems = MotorParameters(v.m, v.kf, v.B, v.l1, v.l2, v.l3, v.l4, v.l5).check()
+    problems = parameters(v).check()
     if not (v.h_internal > 0.0 and math.isfinite(v.h_internal)):
         problems.append(f"h_internal = {v.h_internal} must be a finite step > 0 s")
     if not (v.h_smooth >= 0.0 and math.isfinite(v.h_smooth)):
@@ -58,7 +58,7 @@ def check(v) -> list[str]:
 
 def create(v) -> DCMotor:
     return DCMotor(
-        MotorParameters(v.m, v.kf, v.B, v.l1, v.l2, v.l3, v.l4, v.l5),
+        parameters(v),
         Disturbance(v.f_const, v.f_amp, v.f_omega, v.f_phase),
         Sensor(v.noise_std, v.noise_seed, v.encoder_counts),
         theta0=v.theta0, omega0=v.omega0, h_internal=v.h_internal,

@@ -16,43 +16,13 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from servo.model import MotorParameters, friction_torque
 
 TWO_PI = 2.0 * math.pi
 # |l2*omega| beyond which tanh(l2*omega) is 1 to double precision (1 - tanh(20) = 8e-18)
 SMOOTH_COULOMB = 20.0
-
-
-@dataclass
-class MotorParameters:
-    """True plant parameters (SI). Defaults are the paper's."""
-
-    m: float = 0.02      # load inertia, kg.m2
-    kf: float = 5.0      # torque constant, N.m/V
-    B: float = 10.0      # viscous friction, N.m.s/rad
-    l1: float = 0.1      # Coulomb friction level, N.m
-    l2: float = 700.0    # Coulomb shape, s/rad
-    l3: float = 0.06     # Stribeck level, N.m
-    l4: float = 15.0     # Stribeck shape, s/rad
-    l5: float = 1.5      # Stribeck shape, s/rad
-
-    def check(self) -> list[str]:
-        """Problems with these values, each naming the parameter and what is accepted."""
-        problems = []
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value):
-                problems.append(f"{f.name} = {value} is not finite")
-            elif f.name in ("m", "kf") and value <= 0.0:
-                problems.append(f"{f.name} = {value} must be > 0")
-            elif f.name != "m" and f.name != "kf" and value < 0.0:
-                problems.append(f"{f.name} = {value} must be >= 0")
-        return problems
-
-
-def friction_torque(v: float, p: MotorParameters) -> float:
-    """Ff(v) in N.m: Coulomb + Stribeck friction at velocity v [rad/s]."""
-    return p.l1 * math.tanh(p.l2 * v) + p.l3 * (math.tanh(p.l4 * v) - math.tanh(p.l5 * v))
 
 
 @dataclass
@@ -107,12 +77,6 @@ class DCMotor:
         self.theta = theta0
         self.omega = omega0
         self.theta_meas = self.sensor.read(theta0)
-
-    def acceleration(self, t: float, omega: float, u: float, tau_ext: float) -> float:
-        """y'' in rad/s2."""
-        p = self.p
-        return (p.kf * u - p.B * omega - friction_torque(omega, p)
-                - self.disturbance(t) - tau_ext) / p.m
 
     def advance(self, t: float, dt: float, u: float, tau_ext: float = 0.0) -> None:
         """Integrate from t to t+dt with u [V] and tau_ext [N.m] held; then read the sensor."""

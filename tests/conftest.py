@@ -4,6 +4,8 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
                     once into a session tmp dir with native=False
+    scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
+                    FMI 2 and FMI 3 builds, so tests never build into the repository
     fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
                     every instance still alive at the end of the test is freed
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
@@ -186,3 +188,16 @@ def fmu_factory():
     yield open_fmu
     for instance in reversed(opened):
         instance.free()
+
+
+@pytest.fixture(scope="session")
+def scenario_dir(tmp_path_factory, fmus) -> Path:
+    """<tmp>/scenarios (a copy of the repository's) next to <tmp>/fmus with our builds."""
+    from esoservo.build3 import build_all3
+    root = tmp_path_factory.mktemp("project")
+    (root / "fmus").mkdir()
+    for path in fmus.values():
+        shutil.copy2(path, root / "fmus" / path.name)
+    build_all3(root / "fmus")
+    shutil.copytree(REPO / "scenarios", root / "scenarios")
+    return root / "scenarios"

@@ -3,13 +3,12 @@ it equals a plain Python loop over the same physics modules, step by step."""
 import numpy as np
 import pytest
 
-from controller_fmu.laws import Gains
 from cosim import load_scenario, run_scenario
 from esoservo.build import build_all
 from esoservo.build3 import build_all3
 from esoservo.cli import SCENARIO_DIR
-from esoservo.plain_loop import run_plain_loop
-from plant_fmu.motor import Disturbance
+from esoservo.plain_loop import paper_case, run_plain_loop
+from servo.paper import TS
 
 HORIZON = 0.6   # s: 3000 samples, through the start-up transient
 
@@ -27,10 +26,7 @@ def cosimulate(case, law, **overrides):
 
 
 def plain(case, law, delayed=False):
-    disturbance = Disturbance(f_const=1.0) if case == 1 else Disturbance(f_amp=1.0, f_omega=1.0)
-    beta = 55.0 if case == 1 else 105.0
-    return run_plain_loop(law.upper(), HORIZON, gains=Gains(beta=beta), disturbance=disturbance,
-                          delayed=delayed)
+    return run_plain_loop(law.upper(), HORIZON, delayed=delayed, **paper_case(case))
 
 
 @pytest.mark.parametrize("case,law", [(1, "pid"), (1, "dofc"), (1, "ofceso"), (2, "ofceso")])
@@ -56,7 +52,7 @@ def test_jacobi_is_the_loop_with_one_sample_of_delay():
 def test_grid_ends_exactly_on_the_stop_time():
     co = cosimulate(2, "pid")
     assert co.time[-1] == HORIZON
-    assert len(co.time) == round(HORIZON / 2e-4) + 1
+    assert len(co.time) == round(HORIZON / TS) + 1
 
 
 def test_the_mixed_fmi3_scenario_gives_the_fmi2_loop_bit_for_bit():

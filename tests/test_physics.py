@@ -6,7 +6,8 @@ import pytest
 
 from controller_fmu.eso import ExtendedStateObserver, phi
 from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance, MotorParameters, Sensor
+from plant_fmu.motor import DCMotor, Disturbance, Sensor
+from servo.model import MotorParameters
 from trajectory_fmu import trajectory
 
 LINEAR = MotorParameters(l1=0.0, l3=0.0)   # no friction nonlinearity: a first-order system in omega

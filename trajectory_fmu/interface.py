@@ -4,11 +4,12 @@ from __future__ import annotations
 import math
 
 from fmu_support.variables import Variable as V
+from servo.paper import TS
 from trajectory_fmu.trajectory import SHAPES, TrajectorySettings
 
 MODEL_NAME = "Trajectory"
 DESCRIPTION = "Reference trajectory with analytic velocity and acceleration"
-DEFAULT_STEP = 2e-4   # s
+DEFAULT_STEP = TS   # s, the paper's sample time
 
 VARIABLES = (
     V("x1d", "output", 0.0, "rad", "reference position"),

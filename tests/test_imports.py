@@ -1,0 +1,103 @@
+"""The import graph of our packages: no circle (function-level imports count too), and
+the layers point one way: physics knows nothing of FMI, the master nothing of motors."""
+import ast
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+PACKAGES = ("servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
+            "esoservo")
+PHYSICS = ("servo.model", "servo.paper", "plant_fmu.motor", "controller_fmu.eso",
+           "controller_fmu.laws", "trajectory_fmu.trajectory")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path, module: str) -> set[str]:
+    """Every module that `module` imports, anywhere in the file, as absolute names."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - node.level + 1]
+                prefix = ".".join(base + ([node.module] if node.module else []))
+            else:
+                prefix = node.module
+            found.add(prefix)
+            found.update(f"{prefix}.{alias.name}" for alias in node.names)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    files = {_module_name(p): p for pkg in PACKAGES for p in (REPO / pkg).glob("*.py")}
+    return {m: {i for i in _imports(p, m) if i in files and i != m} for m, p in files.items()}
+
+
+def _cycles(graph):
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_checker_finds_a_planted_circle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_our_packages_import_no_circle():
+    graph = import_graph()
+    assert len(graph) > 30 and graph["cosim.scenario"]   # the graph is really read
+    assert _cycles(graph) == []
+
+
+def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
+    everything = {}
+    for pkg in PACKAGES:
+        for p in (REPO / pkg).glob("*.py"):
+            everything[_module_name(p)] = _imports(p, _module_name(p))
+    fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmu_support", "cosim", "esoservo")
+    for module in PHYSICS:
+        bad = sorted(i for i in everything[module] if i.split(".")[0] in fmi)
+        assert not bad, f"{module} imports {bad}"
+    ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_support", "esoservo")
+    for module, imported in everything.items():
+        if module.split(".")[0] == "cosim":
+            bad = sorted(i for i in imported if i.split(".")[0] in ours)
+            assert not bad, f"{module} imports {bad}"
+    controller = {i for m, imp in everything.items() if m.startswith("controller_fmu") for i in imp}
+    assert not [i for i in controller if i.startswith("plant_fmu")]
