@@ -18,6 +18,7 @@ import math
 import os
 import pathlib
 
+import numpy as np
 import pytest
 
 from cosim import System, simulate
@@ -98,10 +99,15 @@ def test_dc_motor_parameters_reach_the_fmus(dymola):
     assert r.metadata["instances"]["emachine"]["parameters"] == {"resistor.R": 2.0, "emf.k": 0.02}
 
 
-def test_dc_motor_speed_of_the_macro_step(dymola):
-    """Not a benchmark gate: prints us per macro step (3 FMUs, 0.2 ms) for the record."""
+def test_dc_motor_long_run_keeps_its_steady_state(dymola):
+    """20,000 macro steps of the three Dymola FMUs at 0.2 ms: the grid ends on 4 s and the
+    speed rises as the first-order response to the hand-computed steady state, with
+    tau = J/(d + k^2/R), all along (speed is measured by benchmarks/, not here)."""
     r = simulate(motor(dymola), 4.0, 2e-4, record=["mass.wA", "emachine.I"],
                  output_interval=1e-3, progress=False)
     assert r.metadata["n_steps"] == 20_000 and r.time[-1] == 4.0
-    print(f"\n3 Dymola FMUs, 0.2 ms base step: {r.metadata['us_per_step']:.1f} us per macro step")
-    assert r.metadata["us_per_step"] < 1000
+    w, _ = steady(R, K, 1.0)
+    tau = J / (D + K * K / R)
+    rise = 1.0 - np.exp(-r.time / tau)
+    assert np.max(np.abs(r["mass.wA"] / w - rise)) < 0.01
+    assert r["mass.wA"][-1] / w > 0.85

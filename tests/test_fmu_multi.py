@@ -2,6 +2,8 @@
 runs its own model with its own values."""
 import numpy as np
 import pytest
+
+from trajectory_fmu.trajectory import paper
 from fmpy import simulate_fmu
 
 from conftest import FMI2_OK
@@ -62,11 +64,17 @@ def test_three_fmus_closed_loop_equals_the_plain_loop(fmus, fmu_factory):
 
 def test_simulate_three_fmus_one_after_another_twice(fmus):
     for _ in range(2):
-        traj = simulate_fmu(str(fmus["Trajectory"]), stop_time=0.01, output_interval=TS)
-        assert traj["x1d"][-1] > 0.0
+        traj = simulate_fmu(str(fmus["Trajectory"]), stop_time=0.5, output_interval=TS)
+        expected = np.array([paper(t) for t in traj["time"]])
+        assert np.max(np.abs(traj["x1d"] - expected[:, 0])) < 1e-15
+        assert np.max(np.abs(traj["ddx1d"] - expected[:, 2])) < 1e-12
+        assert traj["x1d"][-1] > 1e-4                  # the comparison is not between zeros
         ctrl = simulate_fmu(str(fmus["ESOController"]), stop_time=0.01, output_interval=TS,
                             start_values={"law": 0, "x1d": 0.1})
-        assert ctrl["u"][0] == pytest.approx(100 * 0.1 + 500 * TS * 0.1)
+        # PID on a constant error e = 0.1 rad: u_k = kp*e + ki*Ts*(k+1)*e, no derivative
+        k = np.arange(len(ctrl["u"]))
+        assert len(k) == 51
+        assert np.max(np.abs(ctrl["u"] - (100 * 0.1 + 500 * TS * (k + 1) * 0.1))) < 1e-12
         plant = simulate_fmu(str(fmus["DCMotor"]), stop_time=0.01, output_interval=TS,
                              start_values={"l1": 0.0, "l3": 0.0, "theta0": 0.25})
         assert np.all(plant["theta"] == 0.25)

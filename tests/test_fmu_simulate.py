@@ -127,3 +127,23 @@ def test_outputs_during_initialization_follow_the_inputs_set_then(fmus, fmu_fact
     assert p.get("theta", "omega") == pytest.approx([0.7, 0.1])
     p.fmu.exitInitializationMode()
     assert p.get("theta_true") == 0.7
+
+
+@pytest.mark.parametrize("law", [1, 2])
+def test_dofc_and_ofceso_fmu_follow_the_papers_forms(fmus, fmu_factory, law):
+    """2000 samples (ESO, filters and beta_hat well away from zero) against the laws written
+    from control-law.md in tests/paper_forms.py."""
+    from paper_forms import paper_law, synthetic_samples
+    samples = synthetic_samples(2000)
+    expected = paper_law({1: "DOFC", 2: "OFCESO"}[law], samples)
+    c = fmu_factory(fmus["ESOController"])
+    names = ("theta_meas", "x1d", "dx1d", "ddx1d")
+    c.initialize(law=law, **dict(zip(names, samples[0])))
+    got = [c.get("u")]
+    for row in samples[1:]:
+        c.set(**dict(zip(names, row)))
+        assert c.step(TS) == 0
+        got.append(c.get("u"))
+    assert np.max(np.abs(np.array(got) - expected)) <= 1e-9 * np.max(np.abs(expected))
+    if law == 2:
+        assert abs(c.get("beta_hat")) > 1e-3 and abs(c.get("xhat3")) > 1.0   # all in play

@@ -178,3 +178,21 @@ def test_plant_integration_is_converged_in_the_closed_loop(law):
     fine = run_plain_loop(law, 8.0, h_internal=10e-6, h_smooth=0.0, **kwargs)
     assert np.max(np.abs(default["theta_true"] - fine["theta_true"])) < 1e-9
     assert np.max(np.abs(fine["z1"])) > 1e-4
+
+
+@pytest.mark.parametrize("law,beta", [("DOFC", 55.0), ("DOFC", 105.0), ("OFCESO", 0.0)])
+def test_laws_equal_the_papers_own_forms(law, beta):
+    """Against tests/paper_forms.py, written from control-law.md: filters with p' in the
+    paper's form, the ESO (5)-(6), OFCESO (18)-(21), DOFC (28)."""
+    from paper_forms import paper_law, synthetic_samples
+    samples = synthetic_samples(3000)
+    expected = paper_law(law, samples, beta=beta or 55.0)
+    c = SampledController(law, Gains(beta=beta or 55.0), MotorParameters(), 2e-4)
+    got = []
+    for k, (y, *ref) in enumerate(samples):
+        got.append((c.start if k == 0 else c.sample)(y, Reference(*ref)))
+    got, expected = np.array(got), np.array(expected)
+    assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected))
+    assert np.ptp(expected) > 0.5                   # u really moves (V)
+    if law == "DOFC":   # beta*sgn(mu) switched: u jumps by 2*(m/kf)*beta somewhere
+        assert np.max(np.abs(np.diff(got))) > 1.5 * (0.02 / 5.0) * (beta or 55.0)
