@@ -25,6 +25,7 @@ from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExce
 from .fmu import Instance, value_class
 from .guard import Guard, check_limits
 from .result import CsvSink, Result
+from .version import VERSION
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
@@ -608,7 +609,6 @@ def _result(rec, meta, system, record, wall0, loop_time, steps):
 
 
 def _metadata(system, grid, alg, order, record):
-    from . import __version__
     inst = {}
     for n in order:
         spec = system.instances[n]
@@ -623,7 +623,7 @@ def _metadata(system, grid, alg, order, record):
             "step_multiple": spec.step_multiple,
         }
     return {
-        "cosim_version": __version__,
+        "cosim_version": VERSION,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "instances": inst,
         "signals": {n: spec.metadata() for n, spec in system.signals.items()},
