@@ -43,8 +43,8 @@ def _multiple(x, step, what):
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * n:
         raise ConfigurationError(
-            f"{what} = {x!r} is not an integer multiple of step_size = {step!r} "
-            f"({ratio!r} steps); choose a step that divides it")
+            f"{what} = {fmt_time(x)} s is not an integer multiple of step_size = "
+            f"{fmt_time(step)} s ({ratio:.6g} steps); choose a step that divides it")
     return n
 
 
@@ -63,7 +63,8 @@ class TickGrid:
             raise ConfigurationError(f"step_size must be > 0, got {step_size!r}")
         if stop_time <= start_time:
             raise ConfigurationError(
-                f"stop_time = {stop_time!r} must be greater than start_time = {start_time!r}")
+                f"stop_time = {fmt_time(stop_time)} s must be greater than start_time = "
+                f"{fmt_time(start_time)} s")
         self.start_time = float(start_time)
         self.stop_time = float(stop_time)
         self.step_size = float(step_size)

@@ -187,10 +187,12 @@ def load_scenario(path, overrides=None, signals=None):
             sig_doc = {}
             fail("signals", "must be tables [signals.NAME]")
     if "ssp" in doc:   # include: instances, connections and settings of an SSP system
+        broken.add(" ssp")   # until it loads: what refers to its instances is not checked
         with each():
             system, ssp_settings = _include_ssp(doc["ssp"], base, sig_doc, signal_files,
                                                 fail, problems)
             settings = {**ssp_settings, **settings}
+            broken.discard(" ssp")
     else:
         for name in signal_files:
             with each():
@@ -211,7 +213,7 @@ def load_scenario(path, overrides=None, signals=None):
 
     instances = doc.get("instances", {})
     with each():
-        if not isinstance(instances, dict) or (not instances and not system.instances):
+        if not isinstance(instances, dict) or (not instances and "ssp" not in doc):
             instances = {}
             fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
     for name, table in instances.items():

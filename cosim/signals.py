@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 from fmpy.model_description import ModelVariable
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, fmt_time
 
 INTERPOLATIONS = ("linear", "previous")
 
@@ -131,9 +131,9 @@ def table_problems(where, time, columns, interpolation):
     back = [i for i in range(1, len(time)) if time[i] < time[i - 1]]
     if back:
         i = back[0]
-        out.append(f"{where}: times are not sorted: time[{i}] = {time[i]!r} s comes after "
-                   f"time[{i - 1}] = {time[i - 1]!r} s (equal times make a jump; decreasing "
-                   "ones are refused)")
+        out.append(f"{where}: times are not sorted: time[{i}] = {fmt_time(time[i])} s comes "
+                   f"after time[{i - 1}] = {fmt_time(time[i - 1])} s (equal times make a jump; "
+                   "decreasing ones are refused)")
     return out
 
 

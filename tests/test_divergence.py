@@ -115,3 +115,20 @@ to = "p.u"
     path.write_text(bad)
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
     assert "loop.toml: limits: p.x needs [low, high] with low <= high" in capsys.readouterr().err
+
+
+def test_times_in_messages_are_written_as_a_user_writes_them(tmp_path):
+    """3 * 0.1 is 0.30000000000000004 in binary; messages say 0.3."""
+    from test_cosim_master import build_all
+    fmus = build_all(tmp_path)
+    s = System()
+    s.add("ramp", fmus["ramp"], parameters={"fail_at": 0.25})
+    with pytest.raises(CosimError) as e:
+        simulate(s, 1.0, H, record=["ramp.y"], progress=False)
+    assert e.value.time == 3 * H and 3 * H != 0.3
+    assert "fmi2DoStep returned Discard at t = 0.3 s" in str(e.value)
+    from cosim import TickGrid
+    from cosim.errors import ConfigurationError
+    with pytest.raises(ConfigurationError, match=r"stop_time - start_time = 0.2 s is not an integer "
+                       r"multiple of step_size = 0.3 s \(0.666667 steps\)"):
+        TickGrid(0.1, 0.30000000000000004, 0.3)

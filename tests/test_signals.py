@@ -229,7 +229,7 @@ def test_scenario_with_csv_and_inline_signals(scenario, tmp_path):
 
 
 @pytest.mark.parametrize("csv, words", [
-    ("time,w\n0,1\n1,2\n0.5,3\n", r"times are not sorted: time\[2\] = 0.5 s comes after time\[1\] = 1.0 s"),
+    ("time,w\n0,1\n1,2\n0.5,3\n", r"times are not sorted: time\[2\] = 0.5 s comes after time\[1\] = 1 s"),
     ("time,w\n0,1\n1,abc\n", r"line 3, column w: 'abc' is not a finite number"),
     ("time,w\n0,1\n1,nan\n", r"line 3, column w: 'nan' is not a finite number"),
     ("time,w\n0,1\n1\n", r"line 3: 1 cells, the header has 2"),
@@ -277,3 +277,46 @@ def test_signal_name_clash_with_an_instance(probes):
         s.connect("probe.y_c", "w.w")
     with pytest.raises(ConfigurationError, match="nothing to set"):
         s.set_parameter("w", "w", 1.0)
+
+
+def test_a_scenario_includes_an_ssp_and_binds_its_system_input(probes, tmp_path):
+    """ssp = "..." brings the SSP's instances, connections and settings; the scenario's
+    signal with a column named like the system input binds it; more instances, signals,
+    connections and settings may be added beside."""
+    ssp = tmp_path / "input.ssp"
+    with zipfile.ZipFile(ssp, "w") as z:
+        z.writestr("SystemStructure.ssd", SSD_WITH_INPUT.replace("PROBE", "resources/probe.fmu"))
+        z.write(probes["signal_probe"], "resources/probe.fmu")
+    (tmp_path / "w.csv").write_text(CSV)
+    path = tmp_path / "with_ssp.toml"
+    path.write_text(f"""
+ssp = "input.ssp"
+[simulation]
+stop_time = 1.0
+step_size = 0.1
+record = ["probe.x", "probe.y_d", "table.w"]
+[signals.table]
+csv = "w.csv"
+[signals.hold]
+interpolation = "previous"
+time = [0.0, 0.5]
+level = [1.0, 2.0]
+[[connections]]
+from = "hold.level"
+to = "probe.u_d"
+""")
+    sc = load_scenario(path)
+    wiring = {(c.src, c.dst) for c in sc.system.connections}
+    assert wiring == {("table.w", "probe.u_c"), ("hold.level", "probe.u_d")}
+    r = run_scenario(sc, progress=False)
+    f = read_signal_csv(tmp_path / "w.csv").evaluator()
+    x = np.concatenate([[0.0], np.cumsum([f(k * H)[0] for k in range(10)]) * H])
+    assert r["probe.x"] == pytest.approx(x, abs=1e-12)
+    assert r["probe.y_d"].tolist() == [1.0] * 6 + [2.0] * 5
+    # without a signal for w: one line naming the system input
+    path.write_text(path.read_text().replace('[signals.table]\ncsv = "w.csv"\n', "")
+                    .replace(', "table.w"', ""))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(path)
+    assert "\n" not in str(e.value)
+    assert "ssp: system input w (Real) feeding probe.u_c is bound to nothing" in str(e.value)
