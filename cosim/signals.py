@@ -13,7 +13,8 @@ it (after_event=True), so a table gives the values fmpy's `simulate_fmu(input=..
   counts as reached), so a row's value holds from its own time on.
 * Before the first time and after the last: the first and the last values (held), for
   both. (fmpy's one quirk is kept too: at exactly the first time, a jump there gives the
-  value before the jump.)
+  value before the jump.) This is fmpy 0.3's rule (checked against the installed fmpy in
+  tests/test_signals.py); older fmpy versions extrapolated linearly outside the table.
 
 In the master a signal is evaluated at each communication point: an FMU stepping from
 t_k sees the value at t_k (what fmpy.simulate_fmu applies before doStep(t_k)), in both

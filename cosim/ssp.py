@@ -15,6 +15,9 @@ What is read (everything else, e.g. geometry, signal dictionaries, is ignored):
 * Connectors (kind, type, unit) and Connections. Connections through system connectors
   are followed to the component input they end at and the component output they start
   from; connections that end at no component input (to a system output only) are dropped.
+  A top-level system input connector is bound to a signal table (see bind_system_inputs),
+  or refused: never dropped. A nested system's input that nothing feeds leaves the
+  component input at its start value.
 * ssc:LinearTransformation on a connection: dst = factor*src + offset, composed along a
   path through system connectors. Unit conversion between connectors whose ssc:Unit
   definitions differ in BaseUnit factor/offset (and suppressUnitConversion is not true)
