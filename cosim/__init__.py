@@ -9,13 +9,16 @@
 from .version import VERSION as __version__
 
 from .errors import ConfigurationError, CosimError, Interrupted, OutputError, ScenarioError, TimeLimitExceeded
+from .errors import DivergedError
 from .fmu import Instance
 from .master import TickGrid, simulate
 from .result import Result, read_csv
+from .signals import SignalTable, read_signal_csv
 from .system import System
 
 from .scenario import Scenario, load_scenario, run_scenario
 
 __all__ = ["System", "simulate", "Result", "read_csv", "load_scenario", "run_scenario",
            "Scenario", "CosimError", "ConfigurationError", "ScenarioError", "Instance",
-           "TickGrid", "Interrupted", "OutputError", "TimeLimitExceeded"]
+           "TickGrid", "Interrupted", "OutputError", "TimeLimitExceeded", "DivergedError",
+           "SignalTable", "read_signal_csv"]

@@ -29,7 +29,8 @@ def main(argv=None):
         sc = load_scenario(a.scenario, overrides)
         r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None)
     except ConfigurationError as e:
-        print(f"error: {e}", file=sys.stderr)
+        for line in str(e).split("\n"):   # a scenario's mistakes: one line each
+            print(f"error: {line}", file=sys.stderr)
         return 2
     except CosimError as e:
         print(f"run failed: {e}", file=sys.stderr)
