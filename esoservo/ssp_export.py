@@ -200,6 +200,12 @@ def export_ssp(scenario, out_path, parameter_files=False, overrides=None):
     from cosim.scenario import Scenario, load_scenario
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, overrides or {})
+    if scenario.system.signals:   # SSP 1.0 has no table sources: refuse rather than drop them
+        from cosim import ConfigurationError
+        raise ConfigurationError(
+            f"{scenario.path}: signal tables ({', '.join(scenario.system.signals)}) cannot be "
+            "exported to SSP; export the system without them and bind its inputs on import "
+            "(esoservo run FILE.ssp --signal NAME=FILE.csv)")
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(scenario.path).stem) or "system"
     tree, extra, resources = ssd_document(scenario.system, scenario.settings,
                                           parameter_files, name)

@@ -320,3 +320,9 @@ to = "probe.u_d"
         load_scenario(path)
     assert "\n" not in str(e.value)
     assert "ssp: system input w (Real) feeding probe.u_c is bound to nothing" in str(e.value)
+
+
+def test_export_ssp_refuses_signal_tables(scenario, tmp_path):
+    from esoservo.cli import main
+    assert main(["export-ssp", str(scenario), "-o", str(tmp_path / "x.ssp")]) == 2
+    assert not (tmp_path / "x.ssp").exists()
