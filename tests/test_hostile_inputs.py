@@ -196,7 +196,8 @@ def test_a_deeply_nested_ssd_is_refused(tmp_path):
 @pytest.mark.parametrize("change,expected", [
     (lambda t: t.replace('factor="1.0"', 'factor="lots"', 1), "factor"),
     (lambda t: t.replace('stopTime="50.0"', 'stopTime="1e999"'), "stopTime"),
-    (lambda t: t.replace('"0.0002"', '"-0.0002"'), "step_size"),
+    (lambda t: t.replace('baseStepSize="0.0002"', 'baseStepSize="-0.0002"')
+     .replace('step_size="0.0002"', 'step_size="-0.0002"'), "step_size"),
     (lambda t: t.replace('<ssd:Elements>', '<ssd:Elements><ssd:Component name="x" '
                          'source="/etc/passwd"/>'), "/etc/passwd"),
 ])
