@@ -93,6 +93,10 @@ def load_scenario(path, overrides=None):
         raise ScenarioError(f"{path}: scenario file not found") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are UTF-8") from None
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot be read: {e.strerror or e}") from None
 
     _keys(doc, _TOP, "(top level)", fail)
     description = doc.get("description", "")
