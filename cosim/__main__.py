@@ -1,14 +1,16 @@
 """python -m cosim SCENARIO.toml [--out DIR] [--set NAME=VALUE ...] [--no-progress]
 
 Runs a scenario; NAME is "instance.variable" or "simulation.key" (e.g. simulation.stop_time).
-Exit status: 0 done, 1 the run failed (partial results written), 2 configuration error.
+Exit status: 0 done, 1 the run failed (partial results written), 2 configuration error
+(or an unusable --out), 130 / 143 interrupted by SIGINT / SIGTERM (partial results written).
 """
 
 import argparse
 import sys
 
-from .errors import ConfigurationError, CosimError
-from .scenario import load_scenario, run_scenario
+from . import interrupt
+from .errors import ConfigurationError, CosimError, Interrupted
+from .scenario import check_output, load_scenario, output_size_of, run_scenario
 
 
 def main(argv=None):
@@ -25,17 +27,29 @@ def main(argv=None):
             p.error(f"--set {item!r}: expected NAME=VALUE")
         k, v = item.split("=", 1)
         overrides[k.strip()] = v.strip()
+    with interrupt.installed():
+        return _run(a, overrides)
+
+
+def _run(a, overrides):
     try:
         sc = load_scenario(a.scenario, overrides)
-        r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None)
+        if a.out is not None:
+            check_output(sc, a.out)
+            rows, cols, size, _ = output_size_of(sc)
+            print(f"{rows:,} rows x {cols} columns, about {size / 1e6:,.1f} MB of CSV", flush=True)
+        r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None, keep=False)
     except ConfigurationError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except CosimError as e:
         print(f"run failed: {e}", file=sys.stderr)
         return 1
+    except Interrupted as e:
+        print(f"{e}", file=sys.stderr)
+        return e.exit_code
     m = r.metadata
-    print(f"{len(r)} rows, {m['n_steps']} steps in {m['wall_time_s']:.2f} s "
+    print(f"{m['recorded_rows']} rows, {m['n_steps']} steps in {m['wall_time_s']:.2f} s "
           f"({m['us_per_step']:.1f} us per macro step)" + (f"; wrote {a.out}" if a.out else ""))
     return 0
 

@@ -39,6 +39,23 @@ def install() -> None:
     _installed[0] = True
 
 
+@contextmanager
+def installed():
+    """install() for the duration (a command line's main); the previous handlers after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.getsignal(s) for s in SIGNALS}
+    was = _installed[0]
+    install()
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        _installed[0] = was
+
+
 def pending():
     """The recorded signal number, or None."""
     return _pending[0]

@@ -14,7 +14,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -173,12 +172,18 @@ def main(argv=None) -> int:
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError, Interrupted, interrupt
-    from cosim.outdir import finite
-    from cosim.tempdirs import remove_all, remove_leftovers
-    if threading.current_thread() is threading.main_thread():
-        interrupt.install()
+    from cosim import interrupt
+    from cosim.tempdirs import remove_leftovers
     remove_leftovers()      # what SIGKILLed runs left in the temporary folder
+    with interrupt.installed():
+        return _command(args)
+
+
+def _command(args) -> int:
+    """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
+    from cosim import ConfigurationError, CosimError, Interrupted
+    from cosim.outdir import finite
+    from cosim.tempdirs import remove_all
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []

@@ -12,9 +12,14 @@ COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
 
 
 def _save(fig, path: Path) -> Path:
+    """PNG written atomically (cosim.outdir.atomic_file): never a half-written figure."""
+    from cosim.outdir import atomic_file
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        with atomic_file(path, "wb") as f:
+            fig.savefig(f, dpi=120, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
