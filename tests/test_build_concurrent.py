@@ -50,3 +50,30 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
     for name in names:
         with zipfile.ZipFile(dest / name) as z:
             assert z.testzip() is None
+
+
+def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
+    """Both build the FMUs into fmus/ at once and run; a third into the first's --out while
+    it runs is refused (a lock), not interleaved."""
+    import json
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+
+    def reproduce(out):
+        return subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--out",
+                                 str(out), "--stop-time", "0.2", "--jobs", "1"], cwd=ROOT,
+                                env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first, second = reproduce(tmp_path / "a"), reproduce(tmp_path / "b")
+    import time
+    end = time.monotonic() + 60
+    while not (tmp_path / "a" / ".esoservo.lock").exists() and time.monotonic() < end:
+        time.sleep(0.01)
+    third = reproduce(tmp_path / "a")
+    results = [p.communicate(timeout=300) + (p.returncode,) for p in (first, second, third)]
+    for out, err, rc in results[:2]:
+        assert rc == 0, err
+        assert out.count("built ") == 3 and "fig8_beta_hat.png" in out
+    out, err, rc = results[2]
+    assert rc == 2 and "in use by another run" in err and "Traceback" not in err
+    for folder in ("a", "b"):
+        run = json.loads((tmp_path / folder / "run.json").read_text())
+        assert run["completed"] and len(run["files"]) == 16
