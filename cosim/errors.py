@@ -56,7 +56,10 @@ class Interrupted(KeyboardInterrupt):
             self.signal_name = signal.Signals(signum).name
         except ValueError:
             self.signal_name = f"signal {signum}"
-        super().__init__(self.message())
+        super().__init__(signum, time)   # args: so it pickles (a worker process raises it)
+
+    def __str__(self):
+        return self.message()
 
     @property
     def exit_code(self):

@@ -150,25 +150,40 @@ def read_csv(path):
     """Read a CSV written by `Result.to_csv` (or any cross-check style CSV) into a Result.
 
     Columns whose every entry is an integer literal become int64, the rest float64.
+    A file that is not such a CSV is a ConfigurationError (a ValueError) of one line.
     """
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    from .errors import ConfigurationError
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as e:
+        raise ConfigurationError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    except csv.Error as e:
+        raise ConfigurationError(f"{path}: not a CSV file ({e})") from None
     if not rows:
-        raise ValueError(f"{path}: empty CSV file")
+        raise ConfigurationError(f"{path}: empty CSV file")
     header, body = rows[0], [r for r in rows[1:] if r]
     for i, r in enumerate(body):
         if len(r) != len(header):
-            raise ValueError(f"{path}: row {i + 2} has {len(r)} columns, the header has {len(header)}")
+            raise ConfigurationError(
+                f"{path}: row {i + 2} has {len(r)} columns, the header has {len(header)}")
     columns = list(zip(*body)) if body else [()] * len(header)
     fields, data = [], []
     for name, col in zip(header, columns):
-        if name != "time" and col and all(_is_int(x) for x in col):
-            fields.append((name, np.int64))
-            data.append(np.array([int(x) for x in col], dtype=np.int64))
-        else:
-            fields.append((name, np.float64))
-            data.append(np.array([float(x) for x in col], dtype=np.float64))
-    values = np.zeros(len(body), dtype=fields)
+        try:
+            if name != "time" and col and all(_is_int(x) for x in col):
+                fields.append((name, np.int64))
+                data.append(np.array([int(x) for x in col], dtype=np.int64))
+            else:
+                fields.append((name, np.float64))
+                data.append(np.array([float(x) for x in col], dtype=np.float64))
+        except (ValueError, OverflowError) as e:
+            raise ConfigurationError(f"{path}: column {name[:40]!r} holds a value that is not a "
+                                     f"number ({str(e)[:80]})") from None
+    try:
+        values = np.zeros(len(body), dtype=fields)
+    except (ValueError, TypeError) as e:   # e.g. two columns of one name
+        raise ConfigurationError(f"{path}: header {header[:5]}...: {e}") from None
     for (name, _), d in zip(fields, data):
         values[name] = d
     return Result(values, {"source": str(path)})

@@ -259,3 +259,17 @@ def test_an_internal_value_error_is_not_reported_as_bad_input(monkeypatch, tmp_p
     monkeypatch.setattr(cli, "run_one", broken)
     with pytest.raises(ValueError, match="a bug in our code"):
         cli.main(["run", str(CASE), "--out", str(tmp_path / "out")])
+
+
+@pytest.mark.parametrize("data,expected", [
+    (b'"time","x"\n0.0,abc\n', "not a number"),
+    (b'"time","x","x"\n0.0,1,2\n', "more than once"),
+    (b'\xff\xfe\x00', "not UTF-8"),
+    (b'"time","x"\n0.0\n', "row 2 has 1 columns"),
+    (b"", "empty CSV"),
+])
+def test_plot_of_a_malformed_csv_is_one_line(tmp_path, data, expected):
+    path = tmp_path / "given.csv"
+    path.write_bytes(data)
+    assert expected in refused("plot", path, "-o", tmp_path / "p.png")
+    assert not (tmp_path / "p.png").exists()
