@@ -4,7 +4,7 @@ Python delivers a signal to the main thread between two bytecodes, often inside 
 code of a pythonfmu FMU; an exception raised there kills the FMU instance (pythonfmu turns
 it into fmi2Fatal). So while a run is `deferred()`, the handler only records the signal;
 the master raises `Interrupted` at the next chunk boundary (cosim.master: `check`), where
-nothing of an FMU is on the stack. A second signal before that stops at once.
+nothing of an FMU is on the stack. The same signal a second time before that stops at once.
 
 Outside a run (the command line installs the handlers for its whole life with `install()`)
 the handler raises `Interrupted` at once, so `finally` clauses and atexit hooks run on
@@ -25,9 +25,12 @@ _installed = [False]     # install() was called: handlers stay for the process
 
 
 def _handler(signum, frame):
-    if _depth[0] > 0 and _pending[0] is None:
-        _pending[0] = signum
-        return
+    if _depth[0] > 0:
+        if _pending[0] is None:
+            _pending[0] = signum
+            return
+        if _pending[0] != signum:
+            return    # another signal (e.g. SIGTERM passed on by a parent after Ctrl-C): one stop
     _pending[0] = None
     raise Interrupted(signum)
 

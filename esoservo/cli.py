@@ -104,10 +104,12 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
                     for name, m in pool.map(_reproduce_worker, work):
                         metrics[name] = m
                         print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-                except KeyboardInterrupt as stop:   # pass the signal on: workers write what they have
+                except KeyboardInterrupt:
+                    # stop the workers too (SIGTERM: a worker that got Ctrl-C's SIGINT as
+                    # well stops once, cleanly); each writes its partial result
                     for process in list(getattr(pool, "_processes", {}).values()):
                         try:
-                            os.kill(process.pid, getattr(stop, "signum", signal.SIGINT))
+                            os.kill(process.pid, signal.SIGTERM)
                         except (OSError, AttributeError):
                             pass
                     pool.shutdown(wait=True, cancel_futures=True)
