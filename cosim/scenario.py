@@ -92,8 +92,10 @@ def _read_toml(path, chain):
         raise ScenarioError(f"{path}: scenario file not found") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are UTF-8") from None
     except OSError as e:
-        raise ScenarioError(f"{path}: cannot read the scenario file: {e.strerror}") from None
+        raise ScenarioError(f"{path}: cannot be read: {e.strerror or e}") from None
     base_name = doc.pop("extends", None)
     if base_name is None:
         return doc

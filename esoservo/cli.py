@@ -16,7 +16,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -129,10 +128,12 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
                     for name, m in pool.map(_reproduce_worker, work):
                         metrics[name] = m
                         print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-                except KeyboardInterrupt as stop:   # pass the signal on: workers write what they have
+                except KeyboardInterrupt:
+                    # stop the workers too (SIGTERM: a worker that got Ctrl-C's SIGINT as
+                    # well stops once, cleanly); each writes its partial result
                     for process in list(getattr(pool, "_processes", {}).values()):
                         try:
-                            os.kill(process.pid, getattr(stop, "signum", signal.SIGINT))
+                            os.kill(process.pid, signal.SIGTERM)
                         except (OSError, AttributeError):
                             pass
                     pool.shutdown(wait=True, cancel_futures=True)
@@ -203,13 +204,19 @@ def main(argv=None) -> int:
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError, Interrupted, interrupt
+    from cosim import interrupt
+    from cosim.tempdirs import remove_leftovers
+    remove_leftovers()      # what SIGKILLed runs left in the temporary folder
+    with interrupt.installed():
+        return _command(args)
+
+
+def _command(args) -> int:
+    """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
+    from cosim import ConfigurationError, CosimError, Interrupted
     from cosim.errors import DivergedError
     from cosim.outdir import finite
-    from cosim.tempdirs import remove_all, remove_leftovers
-    if threading.current_thread() is threading.main_thread():
-        interrupt.install()
-    remove_leftovers()      # what SIGKILLed runs left in the temporary folder
+    from cosim.tempdirs import remove_all
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
