@@ -42,9 +42,10 @@ from pathlib import Path
 
 from fmu_support import rules
 
-TYPE_ENUM = {"Real": "ESO_REAL", "Integer": "ESO_INTEGER", "Boolean": "ESO_BOOLEAN"}
-TYPE_NAME = {2: {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"},
-             3: {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}}
+TYPE_ENUM = {"Real": "ESO_REAL", "Integer": "ESO_INTEGER", "Boolean": "ESO_BOOLEAN", "String": "ESO_STRING"}
+TYPES = tuple(TYPE_ENUM)
+TYPE_NAME = {2: {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"},
+             3: {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}}
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,11 @@ class Row:
 
 def rows(variables, fmi_version: int = 2, value_references=None) -> list[Row]:
     """The table's variables with their value references (see the module docstring)."""
+    if variables and all(isinstance(v, Row) for v in variables):
+        out = sorted(variables, key=lambda r: r.vr)
+        if [r.vr for r in out] != list(range(len(out))):
+            raise ValueError("value references must be 0 .. n-1, one per variable")
+        return out
     out = []
     for index, var in enumerate(variables):
         vr = value_references[var.name] if value_references else index
@@ -80,6 +86,36 @@ def rows(variables, fmi_version: int = 2, value_references=None) -> list[Row]:
     if [r.vr for r in out] != list(range(len(out))):
         raise ValueError("value references must be 0 .. n-1, one per variable")
     return out
+
+
+def rows_from_model_description(xml: bytes) -> list[Row]:
+    """The variables of an FMI 2.0 modelDescription.xml (any pythonfmu FMU) as Rows."""
+    from xml.etree import ElementTree
+    root = ElementTree.fromstring(xml)
+    if not root.get("fmiVersion", "").startswith("2"):
+        raise ValueError(f"fmiVersion {root.get('fmiVersion')!r}: only FMI 2.0 model descriptions are read")
+    out = []
+    for sv in root.iter("ScalarVariable"):
+        typed = sv[0]
+        kind = {"Enumeration": "Integer"}.get(typed.tag, typed.tag)
+        if kind not in TYPE_ENUM:
+            raise ValueError(f"{sv.get('name')}: unsupported type {typed.tag}")
+
+        def number(key, default=None):
+            value = typed.get(key)
+            if value is None:
+                return default
+            if kind == "Boolean":
+                return 1.0 if value in ("true", "1") else 0.0
+            return float(value)
+
+        out.append(Row(int(sv.get("valueReference")), sv.get("name"), kind,
+                       sv.get("causality", "local"), sv.get("variability", "continuous"),
+                       0.0 if kind == "String" else number("start", 0.0),
+                       None if kind == "String" else number("min"),
+                       None if kind == "String" else number("max"),
+                       typed.get("unit", ""), sv.get("description", "")))
+    return rows(out)
 
 
 def c_string(text) -> str:
@@ -194,12 +230,11 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
 
     names = TYPE_NAME[fmi_version]
     lines += [
-        "enum { ESO_REAL, ESO_INTEGER, ESO_BOOLEAN, ESO_N_TYPES };",
+        "enum { " + ", ".join(TYPE_ENUM.values()) + ", ESO_N_TYPES };",
         "static const char *const eso_type_names[ESO_N_TYPES] = {"
-        + ", ".join(c_string(names[t]) for t in ("Real", "Integer", "Boolean")) + "};",
+        + ", ".join(c_string(names[t]) for t in TYPES) + "};",
         "static const char *const eso_known_vrs[ESO_N_TYPES] = {"
-        + ", ".join(c_string(_ranges([r.vr for r in table if r.type == t]))
-                    for t in ("Real", "Integer", "Boolean")) + "};",
+        + ", ".join(c_string(_ranges([r.vr for r in table if r.type == t])) for t in TYPES) + "};",
         "typedef struct {",
         "    unsigned vr; const char *name; int type; const char *causality; const char *variability;",
         "    double start; int has_min; double min; int has_max; double max;",
@@ -214,7 +249,7 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         settable = [s for s in states if rules.may_set(row, s) is None]
         lines.append(
             f"    {{{row.vr}, {c_string(row.name)}, {TYPE_ENUM[row.type]}, {c_string(row.causality)}, "
-            f"{c_string(row.fmi_variability)}, {c_double(row.start)}, "
+            f"{c_string(row.fmi_variability)}, {c_double(row.start if row.type != 'String' else 0.0)}, "
             f"{int(row.minimum is not None)}, {c_double(row.minimum or 0.0)}, "
             f"{int(row.maximum is not None)}, {c_double(row.maximum or 0.0)}, "
             f"{c_string(row.unit)}, {c_string(row.description)}, {mask(settable)}, {rule_index}}},")

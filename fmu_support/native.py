@@ -149,7 +149,17 @@ def _run(cmd: list[str]) -> str:
     return r.stdout
 
 
-def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str) -> None:
+def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
+                    model_description: bytes) -> None:
+    """Compile native_wrapper.c into `out` with the state-machine tables of `model_description`
+    (fmu_support.ctables from its variables and fmu_support.rules) and the build's facts."""
+    from fmu_support import ctables
+    root = ElementTree.fromstring(model_description)
+    guid = root.get("guid") or ""
+    tables = out.parent / "eso_tables.h"
+    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), 2,
+                                     root.get("modelName", ""), "modelDescription.xml"),
+                      encoding="ascii")
     defines = {
         "NATIVE_PY_VERSION": facts.version,
         "NATIVE_LIBPYTHON_SONAME": facts.libpython_soname,
@@ -162,9 +172,10 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           str(WRAPPER_SOURCE), f"-Wl,-soname,{model_identifier}.so", "-Wl,-z,nodelete"]
+           f"-I{tables.parent}", str(WRAPPER_SOURCE), f"-Wl,-soname,{model_identifier}.so",
+           "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
-    cmd += ["-ldl"]
+    cmd += [f"-DNATIVE_GUID={ctables.c_string(guid)}", "-ldl", "-lpthread", "-lm"]
     _run(cmd)
 
 
@@ -198,7 +209,7 @@ def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None
 
         with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
             wrapper = Path(tmp) / f"{mid}.so"
-            compile_wrapper(wrapper, facts, mid, cc)
+            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"))
             so_info = zf.getinfo(so_arc)
             out = Path(tmp) / "out.fmu"
             with zipfile.ZipFile(out, "w") as dst:

@@ -3,7 +3,10 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
-                    once into a session tmp dir with native=False
+                    once into a session tmp dir as `esoservo build` ships them: with the
+                    C wrapper (the FMI 2 state machine, fmu_support/native_wrapper.c) when
+                    gcc exists
+    fmus_python_only  the same without the wrapper (a build on a machine without gcc)
     fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
                     every instance still alive at the end of the test is freed
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
@@ -60,7 +63,21 @@ def vendor_fmus() -> Path:
 def fmus(tmp_path_factory) -> dict[str, Path]:
     from esoservo.build import build_fmu
     dest = tmp_path_factory.mktemp("fmus")
+    return {model: build_fmu(model, dest, native=True) for model in MODELS}
+
+
+@pytest.fixture(scope="session")
+def fmus_python_only(tmp_path_factory) -> dict[str, Path]:
+    from esoservo.build import build_fmu
+    dest = tmp_path_factory.mktemp("fmus_python_only")
     return {model: build_fmu(model, dest, native=False) for model in MODELS}
+
+
+def has_wrapper(fmu_path) -> bool:
+    """Does this FMU carry the C wrapper (pythonfmu's library beside it as <id>_pythonfmu.so)?"""
+    import zipfile
+    with zipfile.ZipFile(fmu_path) as zf:
+        return any(n.endswith("_pythonfmu.so") for n in zf.namelist())
 
 
 _counter = itertools.count()
