@@ -99,11 +99,17 @@ def test_state_restores_parameters_and_inputs_too(fmus, fmu_factory):
 
 
 def test_state_of_a_failed_instance_keeps_it_failed(fmus, fmu_factory):
-    """A state taken after a refused parameter restores the refusal, not a working model."""
-    from conftest import FMI2_DISCARD
-    bad = fmu_factory(fmus["DCMotor"]).initialize(m=0.0)
-    state = bad.fmu.getFMUstate()
-    assert bad.step(TS) == FMI2_DISCARD
+    """A state taken after refused parameters (exitInitializationMode returned Error, the
+    instance is in state error) restores the failed instance, not a working model."""
+    from fmpy.fmi1 import FMICallException
+    from conftest import FMI2_ERROR
+    bad = fmu_factory(fmus["DCMotor"])
+    with pytest.raises(FMICallException) as refused:
+        bad.initialize(m=0.0)
+    assert refused.value.status == FMI2_ERROR
+    state = bad.fmu.getFMUstate()             # allowed in state error
+    assert bad.step(TS) == FMI2_ERROR
     bad.fmu.setFMUstate(state)
-    assert bad.step(TS) == FMI2_DISCARD
+    assert bad.step(TS) == FMI2_ERROR
+    assert "fmi2DoStep is not allowed in state error" in bad.errors()[-1]
     bad.fmu.freeFMUstate(state)
