@@ -393,6 +393,17 @@ static char *format_alloc(const char *fmt, va_list ap)
     return out;
 }
 
+/* x with the fewest digits that read back as x (as Python's repr) */
+static const char *shortest(char buf[32], double x)
+{
+    for (int digits = 1; digits <= 17; digits++) {
+        snprintf(buf, 32, "%.*g", digits, x);
+        if (strtod(buf, NULL) == x || x != x) break;
+    }
+    if (isfinite(x) && !strpbrk(buf, ".e")) strcat(buf, ".0");   /* 1.0, not 1 */
+    return buf;
+}
+
 static const char *category_of(fmi2Status status)
 {
     switch (status) {
@@ -776,8 +787,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
 {
     BEGIN(fmi2SetupExperiment);
     if (!isfinite(start) || (stopDefined && !(isfinite(stop) && stop >= start))) {
-        say(w, fmi2Error, "%s: fmi2SetupExperiment: startTime = %.17g s must be finite and stopTime = "
-            "%.17g s (when defined) finite and >= startTime", w->name, start, stop);
+        char b1[32], b2[32];
+        say(w, fmi2Error, "%s: fmi2SetupExperiment: startTime = %s s must be finite and stopTime = "
+            "%s s (when defined) finite and >= startTime", w->name, shortest(b1, start), shortest(b2, stop));
         return fmi2Error;
     }
     fmi2Status s = finish(w, ESO_CALL_fmi2SetupExperiment,
@@ -942,20 +954,19 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     BEGIN(fmi2DoStep);
-    const char *problem = NULL;
-    if (!isfinite(t)) problem = "currentCommunicationPoint = %.17g s is not finite";
-    else if (!isfinite(h) || h <= 0.0) problem = "communicationStepSize = %.17g s is not a finite number > 0 s";
+    char bt[32], bh[32], be[32];
+    shortest(bt, t), shortest(bh, h), shortest(be, w->t_end);
+    const char *problem = NULL, *arg = bt;   /* a format of one or two %s: arg, then be */
+    if (!isfinite(t)) problem = "currentCommunicationPoint = %s s is not finite";
+    else if (!isfinite(h) || h <= 0.0) {
+        problem = "communicationStepSize = %s s is not a finite number > 0 s";
+        arg = bh;
+    } else if (fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h))
+        problem = "currentCommunicationPoint = %s s is not where the previous step ended (%s s)";
     if (problem) {
         char what[256];
-        snprintf(what, sizeof what, problem, isfinite(t) ? h : t);
-        say(w, fmi2Error, "%s: fmi2DoStep(%.17g, %.17g) is illegal: %s", w->name, t, h, what);
-        w->state = ESO_ERROR;
-        return fmi2Error;
-    }
-    double scale = fmax(fmax(fabs(t), fabs(w->t_end)), h);
-    if (fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * scale) {
-        say(w, fmi2Error, "%s: fmi2DoStep(%.17g, %.17g) is illegal: currentCommunicationPoint = %.17g s "
-            "is not where the previous step ended (%.17g s)", w->name, t, h, t, w->t_end);
+        snprintf(what, sizeof what, problem, arg, be);
+        say(w, fmi2Error, "%s: fmi2DoStep(%s, %s) is illegal: %s", w->name, bt, bh, what);
         w->state = ESO_ERROR;
         return fmi2Error;
     }

@@ -443,6 +443,7 @@ def test_illegal_do_step_arguments(open_fmu, t, h, word):
     before = inst.get(*READABLE)
     assert inst.step(h, t=t) == FMI2_ERROR
     assert word in inst.errors()[-1]
+    assert inst.errors()[-1].endswith(" is illegal: " + rules.step_problem(t, h, 0.0))
     assert inst.get(*READABLE) == before
     assert inst.step(TS, t=0.0) == FMI2_ERROR                   # the instance is in state error
     assert inst.errors()[-1] == rules.call_refusal(inst.name, "fmi2DoStep", ERROR)
