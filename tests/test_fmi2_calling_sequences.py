@@ -581,3 +581,29 @@ def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatc
         assert "communication step" in inst.errors()[-1]
     finally:
         inst.free()
+
+
+def test_a_scenario_runs_from_folders_with_spaces_and_non_ascii_letters(shipped, tmp_path):
+    """The paper's scenario with our FMUs, the scenario, the output and TMPDIR (where the master
+    extracts the FMUs) all under a folder with spaces and non-ASCII letters."""
+    import os
+    import subprocess
+    import sys
+    from esoservo.build import ROOT
+    odd = tmp_path / "Prüfung ω" / "a b"
+    (odd / "fmus").mkdir(parents=True)
+    (odd / "scenarios").mkdir()
+    (odd / "tmp ü").mkdir()
+    for model, path in shipped.items():
+        shutil.copy(path, odd / "fmus" / f"{model}.fmu")
+    scenario = odd / "scenarios" / "case 1 ü.toml"
+    scenario.write_text((ROOT / "scenarios" / "case1_ofceso.toml").read_text(encoding="utf-8"),
+                        encoding="utf-8")
+    env = dict(os.environ, TMPDIR=str(odd / "tmp ü"), PYTHONPATH=str(ROOT))
+    done = subprocess.run([sys.executable, "-m", "esoservo.cli", "run", str(scenario),
+                           "--set", "simulation.stop_time=0.02", "--out", str(odd / "out ü"),
+                           "--no-progress"], capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = (odd / "out ü" / "result.csv").read_text().splitlines()
+    assert len(rows) > 10 and rows[0].startswith('"time"')
+    assert list((odd / "tmp ü").iterdir()) == []          # nothing left behind
