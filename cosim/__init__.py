@@ -8,7 +8,7 @@
 
 from .version import VERSION as __version__
 
-from .errors import ConfigurationError, CosimError, ScenarioError
+from .errors import ConfigurationError, CosimError, Interrupted, OutputError, ScenarioError
 from .fmu import Instance
 from .master import TickGrid, simulate
 from .result import Result, read_csv
@@ -18,4 +18,4 @@ from .scenario import Scenario, load_scenario, run_scenario
 
 __all__ = ["System", "simulate", "Result", "read_csv", "load_scenario", "run_scenario",
            "Scenario", "CosimError", "ConfigurationError", "ScenarioError", "Instance",
-           "TickGrid"]
+           "TickGrid", "Interrupted", "OutputError"]
