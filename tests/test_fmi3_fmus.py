@@ -231,20 +231,24 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 
 
 # ---- failures: a status, a message, and the process goes on -----------------------------
-@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m"), ({"B": math.nan}, "B = nan"),
-                                          ({"h_internal": 0.0}, "h_internal")])
+@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2 must be > 0"),
+                                          ({"B": math.nan}, "B = nan N.m.s/rad is not finite"),
+                                          ({"h_internal": 0.0}, "h_internal = 0.0 s must be")])
 def test_bad_parameter_gives_error_and_a_message(fmus, values, says):
+    """pythonfmu3 cannot return fmi3Error from exitInitializationMode (see fmu_support.slave3):
+    the refusal is one Error line there, and every later doStep returns fmi3Error."""
     inst = Instance(fmus["DCMotor", 3])
     try:
         inst.init(**values)
-        assert any(status == ERROR and "cannot initialize" in msg and says in msg
-                   for status, msg in inst.messages), inst.messages
-        with pytest.raises(FMICallException) as failed:
-            inst.step(0.0, 2e-4)
-        assert failed.value.status == ERROR
-        assert "cannot step" in inst.messages[-1][1]
-        with pytest.raises(FMICallException):   # stays refused, and nothing crashes
-            inst.step(0.0, 2e-4)
+        init_lines = [msg for status, msg in inst.messages if status == ERROR]
+        assert len(init_lines) == 1 and "cannot initialize" in init_lines[0] \
+            and says in init_lines[0], inst.messages
+        for _ in range(2):                      # stays refused, and nothing crashes
+            with pytest.raises(FMICallException) as failed:
+                inst.step(0.0, 2e-4)
+            assert failed.value.status == ERROR
+            assert "fmi3DoStep(t = 0.0 s) is not allowed in state error" in inst.messages[-1][1]
+            assert says in inst.messages[-1][1]
     finally:
         inst.free()
 
@@ -285,7 +289,7 @@ def test_nan_input_gives_discard_and_a_message_then_recovers(fmus):
             inst.step(2e-4, 2e-4)
         assert failed.value.status == DISCARD
         status, msg = inst.messages[-1]
-        assert status == ERROR and "input u = nan [V] is not finite" in msg
+        assert status == DISCARD and "input u = nan [V] is not finite" in msg
         inst.set(u=1.0)
         inst.step(2e-4, 2e-4)                   # a discarded step left the state alone
         ref.step(2e-4, 2e-4)
