@@ -9,11 +9,12 @@ macro steps each and prints, every `--every` runs, the resident set size
 and ~0 maps per run.
 
     python benchmarks/bench_soak.py [--runs 10000] [--every 1000] [--steps 10]
-                                    [--fmus DIR] [--python-only]
+                                    [--fmus DIR] [--python-only] [--fmi3]
 
---fmus: a folder with DCMotor.fmu, ESOController.fmu, Trajectory.fmu (default:
-built into a temporary folder, with the native forwarding wrapper unless
---python-only).
+--fmus: a folder with DCMotor.fmu, ESOController.fmu, Trajectory.fmu (with --fmi3:
+the names esoservo.build3 gives them) (default:
+built into a temporary folder: FMI 2 with the native forwarding wrapper unless
+--python-only, or FMI 3 with --fmi3).
 """
 from __future__ import annotations
 
@@ -64,7 +65,10 @@ def one_run(system: System, steps: int) -> float:
     return float(result["plant.theta_true"][-1])
 
 
-def build(folder: Path, native: bool) -> dict[str, Path]:
+def build(folder: Path, native: bool, fmi3: bool = False) -> dict[str, Path]:
+    if fmi3:
+        from esoservo.build3 import build_fmu3
+        return {model: build_fmu3(model, folder) for model in MODELS}
     from esoservo.build import build_fmu
     return {model: build_fmu(model, folder, native=native) for model in MODELS}
 
@@ -73,6 +77,7 @@ def soak(fmus: dict[str, Path], runs: int, every: int, steps: int, out=sys.stdou
     """Run the loop `runs` times; returns [(runs done, RSS KiB, maps, seconds)] every `every` runs."""
     system = loop_system(fmus)
     first = one_run(system, steps)
+    print(f"theta_true at the end of every run: {first!r} rad", file=out)
     reports = [(1, rss_kib(), map_count(), 0.0)]
     print(f"{'runs':>7} {'RSS MiB':>9} {'maps':>6} {'s/run':>8}", file=out)
     print(f"{1:7d} {reports[0][1] / 1024:9.1f} {reports[0][2]:6d} {'':>8}", file=out, flush=True)
@@ -107,17 +112,22 @@ def main(argv=None) -> int:
     parser.add_argument("--fmus", type=Path, help="folder with the three FMUs")
     parser.add_argument("--python-only", action="store_true",
                         help="build without the native forwarding wrapper")
+    parser.add_argument("--fmi3", action="store_true", help="build the FMI 3.0 FMUs")
     args = parser.parse_args(argv)
     if args.runs < 2 or args.every < 1 or args.steps < 1:
         parser.error("--runs >= 2, --every >= 1 and --steps >= 1 are accepted")
     with tempfile.TemporaryDirectory(prefix="bench-soak-") as tmp:
         if args.fmus:
-            fmus = {m: args.fmus / f"{m}.fmu" for m in MODELS}
+            if args.fmi3:
+                from esoservo.build3 import fmu3_path
+                fmus = {m: fmu3_path(m, args.fmus) for m in MODELS}
+            else:
+                fmus = {m: args.fmus / f"{m}.fmu" for m in MODELS}
             missing = [str(p) for p in fmus.values() if not p.is_file()]
             if missing:
                 parser.error(f"not found: {', '.join(missing)}")
         else:
-            fmus = build(Path(tmp), native=not args.python_only)
+            fmus = build(Path(tmp), native=not args.python_only, fmi3=args.fmi3)
         print(f"{args.runs} runs of {args.steps} steps of the case 1 loop in process {os.getpid()}")
         reports = soak(fmus, args.runs, args.every, args.steps)
     per_run_kib, per_run_maps = growth(reports)

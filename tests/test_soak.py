@@ -1,0 +1,100 @@
+"""Many runs in one process keep memory and memory maps flat, and the FMUs' temporary
+folders go at exit, also when the temporary folder has spaces and non-ASCII letters.
+
+Each soak runs benchmarks/bench_soak.py in a fresh process (nothing else loaded there),
+reading its reports of RSS and /proc/self/maps lines. Before cosim.fmu kept one
+extraction per FMU a run added ~1 MB and ~40 maps (mmap failed after ~1,550 runs)."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+BENCH = REPO / "benchmarks" / "bench_soak.py"
+REPORT = re.compile(r"^\s*(\d+)\s+([\d.]+)\s+(\d+)", re.M)
+MODELS = ("DCMotor", "ESOController", "Trajectory")
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs Linux /proc")
+
+
+def soak(fmus_dir, runs, every, extra=(), env=None):
+    done = subprocess.run([sys.executable, str(BENCH), "--runs", str(runs), "--every", str(every),
+                           "--fmus", str(fmus_dir), *extra],
+                          capture_output=True, text=True, timeout=900, cwd=REPO,
+                          env={**os.environ, "PYTHONPATH": str(REPO), **(env or {})})
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    reports = [(int(k), float(mib) * 1024, int(maps)) for k, mib, maps in REPORT.findall(done.stdout)]
+    assert reports[-1][0] == runs, done.stdout
+    return reports, done
+
+
+def assert_flat(reports, kib_per_run):
+    """After the first report past warm-up: no map added, RSS within kib_per_run per run."""
+    (k0, rss0, maps0), (k1, rss1, maps1) = reports[1], reports[-1]
+    assert all(abs(maps - maps0) <= 2 for _, _, maps in reports[1:]), reports
+    assert (rss1 - rss0) / (k1 - k0) < kib_per_run, reports
+
+
+@pytest.fixture(scope="module")
+def fmi3_dir(tmp_path_factory):
+    from esoservo.build3 import build_fmu3
+    folder = tmp_path_factory.mktemp("fmi3-soak")
+    for model in MODELS:
+        build_fmu3(model, folder)
+    return folder
+
+
+def test_2000_runs_in_one_process_keep_memory_and_maps_flat(fmus):
+    """The FMUs as shipped (FMI 2, with the C wrapper where gcc exists). A leak of the old
+    size (~990 KiB and 42 maps per run) fails both; the bound is 1 KiB per run."""
+    reports, _ = soak(fmus["DCMotor"].parent, 2000, 500)
+    assert_flat(reports, kib_per_run=1.0)
+
+
+def test_300_runs_of_the_fmi3_builds_keep_maps_flat(fmi3_dir):
+    reports, _ = soak(fmi3_dir, 300, 100, extra=["--fmi3"])
+    assert_flat(reports, kib_per_run=4.0)   # pythonfmu3 warms up longer (see bench_soak)
+
+
+def test_runs_from_a_temporary_folder_with_spaces_and_non_ascii_letters(fmus, fmi3_dir, tmp_path):
+    """Extraction into '$TMPDIR' = '.../tmp dir ü ø' (FMI 2: percent-encoded resource URI;
+    FMI 3: the native path), same results as from a plain folder, nothing left at exit."""
+    odd = tmp_path / "tmp dir ü ø"
+    odd.mkdir()
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    for folder, extra in ((fmus["DCMotor"].parent, []), (fmi3_dir, ["--fmi3"])):
+        _, normal = soak(folder, 20, 10, extra, env={"TMPDIR": str(plain)})
+        _, unusual = soak(folder, 20, 10, extra, env={"TMPDIR": str(odd)})
+        theta = re.compile(r"theta_true at the end of every run: (\S+) rad")
+        assert theta.search(unusual.stdout).group(1) == theta.search(normal.stdout).group(1)
+        assert float(theta.search(normal.stdout).group(1)) != 0.0
+        assert "Error" not in unusual.stderr, unusual.stderr
+        assert os.listdir(odd) == [] and os.listdir(plain) == []   # removed at exit
+
+
+def test_one_extraction_per_fmu_is_reused_across_runs(fmus, tmp_path):
+    script = f"""
+import sys
+sys.path.insert(0, {str(REPO / 'benchmarks')!r})
+import bench_soak as b
+from pathlib import Path
+from cosim.fmu import loaded_libraries
+fmus = {{m: Path({str(fmus['DCMotor'].parent)!r}) / f"{{m}}.fmu" for m in b.MODELS}}
+system = b.loop_system(fmus)
+first = b.one_run(system, 5)
+for _ in range(30):
+    assert b.one_run(system, 5) == first
+print(loaded_libraries())
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO),
+                                                      "TMPDIR": str(tmp_path)})
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip() == "(3, 0)"    # three FMUs, one extraction each, none in use
+    assert os.listdir(tmp_path) == []
