@@ -22,6 +22,11 @@ class CosimError(RuntimeError):
         super().__init__(text)
 
 
+class TimeLimitExceeded(CosimError):
+    """The run took longer than its wall-clock limit (simulate(time_limit=...)); checked
+    between chunks of macro steps, like a signal. `.result` is the partial Result."""
+
+
 class ConfigurationError(ValueError):
     """The system or the run settings are inconsistent (found before anything runs)."""
 
@@ -51,7 +56,10 @@ class Interrupted(KeyboardInterrupt):
             self.signal_name = signal.Signals(signum).name
         except ValueError:
             self.signal_name = f"signal {signum}"
-        super().__init__(self.message())
+        super().__init__(signum, time)   # args: so it pickles (a worker process raises it)
+
+    def __str__(self):
+        return self.message()
 
     @property
     def exit_code(self):
