@@ -1,0 +1,173 @@
+"""The C physics (native/models/*.c) equal the Python physics modules, which are the
+specification, step by step and to the last bit: the motor (RK4 with its shorter last
+sub-step, the h_smooth rule, friction, disturbance, sensor noise from CPython's own
+generator, encoder quantization), the ESO and the three laws with saturation, the
+trajectories, and the repr() of floats that the error messages use."""
+import ctypes
+import math
+import random
+
+import numpy as np
+import pytest
+
+from controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.build_native import compile_physics_probe
+from plant_fmu.motor import DCMotor, Disturbance, MotorParameters, Sensor
+from trajectory_fmu.trajectory import TrajectorySettings
+
+D = ctypes.c_double
+ARRAY = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    lib = ctypes.CDLL(str(compile_physics_probe(tmp_path_factory.mktemp("probe"))))
+    for name in ("probe_motor_size", "probe_controller_size"):
+        getattr(lib, name).restype = ctypes.c_size_t
+    lib.probe_motor_init.argtypes = [ctypes.c_void_p, ARRAY, ARRAY, D, ctypes.c_int, ctypes.c_int,
+                                     D, D, D, D]
+    lib.probe_motor_advance.argtypes = [ctypes.c_void_p, D, D, D, D, ARRAY]
+    lib.probe_motor_read.argtypes = [ctypes.c_void_p, ARRAY]
+    lib.probe_controller_init.argtypes = [ctypes.c_void_p, ctypes.c_int, ARRAY, ARRAY, D,
+                                          ctypes.c_int, D, D]
+    lib.probe_controller_start.argtypes = [ctypes.c_void_p, D, ARRAY, ARRAY]
+    lib.probe_controller_sample.argtypes = [ctypes.c_void_p, D, ARRAY, ARRAY]
+    lib.probe_trajectory.argtypes = [ctypes.c_int, ARRAY, D, ARRAY]
+    lib.probe_gauss.argtypes = [ctypes.c_int, ctypes.c_int, ARRAY]
+    lib.probe_repr.argtypes = [D, ctypes.c_char_p, ctypes.c_size_t]
+    lib.probe_motor_check.argtypes = [ARRAY, ctypes.c_char_p, ctypes.c_size_t]
+    return lib
+
+
+def _motor_pair(lib, params=MotorParameters(), dist=Disturbance(), sensor=(0.0, 0, 0),
+                theta0=0.0, omega0=0.0, h_internal=20e-6, h_smooth=1e-4):
+    py = DCMotor(params, dist, Sensor(*sensor), theta0=theta0, omega0=omega0,
+                 h_internal=h_internal, h_smooth=h_smooth)
+    c = ctypes.create_string_buffer(lib.probe_motor_size())
+    p = np.array([params.m, params.kf, params.B, params.l1, params.l2, params.l3, params.l4, params.l5])
+    d = np.array([dist.f_const, dist.f_amp, dist.f_omega, dist.f_phase])
+    lib.probe_motor_init(c, p, d, sensor[0], sensor[1], sensor[2], theta0, omega0, h_internal, h_smooth)
+    return py, c
+
+
+def _py_motor_out(m):
+    return [m.theta_meas, m.omega, m.theta, m.tau_friction]
+
+
+MOTOR_CASES = {
+    "paper case 1": dict(dist=Disturbance(f_const=1.0)),
+    "paper case 2, sine disturbance": dict(dist=Disturbance(f_amp=1.0, f_omega=1.0, f_phase=0.3)),
+    "noise and encoder": dict(sensor=(1e-4, 7, 4096)),
+    "negative seed": dict(sensor=(2e-3, -123456, 0)),
+    "no h_smooth, off-grid h": dict(h_internal=3e-5, h_smooth=0.0),
+    "other plant, start moving": dict(params=MotorParameters(m=0.03, B=8.0, l2=300.0), omega0=2.0,
+                                      theta0=0.1),
+}
+
+
+@pytest.mark.parametrize("case", MOTOR_CASES)
+def test_motor_equals_python_bit_for_bit(lib, case):
+    py, c = _motor_pair(lib, **MOTOR_CASES[case])
+    out = np.zeros(4)
+    lib.probe_motor_read(c, out)
+    assert list(out) == _py_motor_out(py)
+    rng = random.Random(1)
+    t, moved = 0.0, 0.0
+    for k in range(3000):
+        # steps on and off the internal grid, voltages that cross zero velocity and saturate it
+        dt = 2e-4 if k % 7 else rng.choice([1e-5, 7.3e-5, 2e-4, 1.1e-3])
+        u = 3.0 * math.sin(0.01 * k) + rng.uniform(-0.5, 0.5)
+        tau = 0.0 if k % 3 else rng.uniform(-0.1, 0.1)
+        py.advance(t, dt, u, tau)
+        lib.probe_motor_advance(c, t, dt, u, tau, out)
+        assert list(out) == _py_motor_out(py), (case, k)
+        moved = max(moved, abs(py.omega))
+        t += dt
+    assert moved > 0.1     # the comparison is not between zeros
+
+
+def test_gauss_sequence_equals_random_gauss(lib):
+    for seed in (0, 1, 42, -5, 2**31 - 1, -2**31):
+        r = random.Random(seed)
+        expected = [r.gauss(0.0, 1.0) for _ in range(1500)]   # past one MT19937 refill
+        out = np.zeros(1500)
+        lib.probe_gauss(seed, 1500, out)
+        assert list(out) == expected, seed
+
+
+LAW_CASES = [("OFCESO", False), ("DOFC", False), ("PID", False), ("OFCESO", True), ("PID", True)]
+
+
+@pytest.mark.parametrize("law,saturate", LAW_CASES)
+def test_controller_equals_python_bit_for_bit(lib, law, saturate):
+    gains = Gains(Tf=1e-3 if law == "PID" and saturate else 0.0, beta_hat0=0.5)
+    nominal = MotorParameters(m=0.021, B=9.5)
+    limits = (-0.02, 0.22) if saturate else None
+    py = SampledController(law, gains, nominal, 2e-4, limits)
+    c = ctypes.create_string_buffer(lib.probe_controller_size())
+    g = np.array([gains.alpha, gains.gamma, gains.w0, gains.beta_hat0, gains.beta, gains.kp,
+                  gains.ki, gains.kd, gains.Tf])
+    n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3,
+                  nominal.l4, nominal.l5])
+    lib.probe_controller_init(c, ["PID", "DOFC", "OFCESO"].index(law), g, n, 2e-4, saturate,
+                              *(limits or (0.0, 0.0)))
+    out = np.zeros(7)
+    traj = TrajectorySettings()
+    motor = DCMotor(MotorParameters(), Disturbance(f_const=1.0))
+
+    def state():
+        return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
+
+    ref = np.array(traj(0.0))
+    reference = lambda r: Reference(*map(float, r))
+    py.start(motor.theta_meas, reference(ref))
+    lib.probe_controller_start(c, motor.theta_meas, ref, out)
+    assert list(out) == state()
+    clipped = 0
+    for k in range(1, 5000):
+        motor.advance((k - 1) * 2e-4, 2e-4, py.u)
+        ref = np.array(traj(k * 2e-4))
+        py.sample(motor.theta_meas, reference(ref))
+        lib.probe_controller_sample(c, motor.theta_meas, ref, out)
+        assert list(out) == state(), (law, k)
+        clipped += saturate and py.u in limits
+    assert max(abs(py.eso.xh3), abs(py.z1)) > 1e-6
+    assert clipped > 0 or not saturate
+
+
+TRAJECTORIES = [("paper", 0, {}), ("sine", 1, dict(amplitude=0.7, omega=2.3)),
+                ("point_to_point", 2, dict(x_start=-0.2, x_end=1.3, t_start=0.5, duration=2.0))]
+
+
+@pytest.mark.parametrize("shape,index,settings", TRAJECTORIES)
+def test_trajectory_equals_python_bit_for_bit(lib, shape, index, settings):
+    s = TrajectorySettings(shape, **settings)
+    params = np.array([s.amplitude, s.omega, s.x_start, s.x_end, s.t_start, s.duration])
+    out = np.zeros(3)
+    for t in np.concatenate([np.linspace(0.0, 100.0, 20001), [0.5, 2.5, -1.0, 1e-9]]):
+        lib.probe_trajectory(index, params, float(t), out)
+        assert tuple(out) == s(float(t)), (shape, t)
+
+
+REPRS = [0.0, -0.0, 1.0, -1.5, 0.1, 2e-4, 1e-5, 0.0001, 123456789.0, 1e15, 1e16, 1.2345e16,
+         1e22, 5e-324, 1.7976931348623157e308, math.inf, -math.inf, math.nan, 0.30000000000000004,
+         700.0, 1 / 3, -2.5e-7, 9999999999999998.0, 1e-4]
+
+
+def test_repr_is_pythons(lib):
+    buf = ctypes.create_string_buffer(64)
+    rng = random.Random(3)
+    values = REPRS + [rng.uniform(-1, 1) * 10 ** rng.randint(-30, 30) for _ in range(3000)]
+    for x in values:
+        lib.probe_repr(x, buf, 64)
+        assert buf.value.decode() == repr(x)
+
+
+@pytest.mark.parametrize("bad", [dict(m=0.0), dict(kf=-1.0), dict(B=-0.5), dict(l2=math.nan),
+                                 dict(l5=math.inf, m=-2e-4), dict(l3=-1e-20)])
+def test_parameter_check_messages_are_pythons(lib, bad):
+    p = MotorParameters(**bad)
+    values = np.array([p.m, p.kf, p.B, p.l1, p.l2, p.l3, p.l4, p.l5])
+    buf = ctypes.create_string_buffer(2048)
+    n = lib.probe_motor_check(values, buf, 2048)
+    assert buf.value.decode().split("\n") == p.check() and n == len(p.check()) > 0
