@@ -1,0 +1,80 @@
+/* The DCMotor FMU's variables mapped onto the motor: the C port of plant_fmu/interface.py
+ * (check, internal_steps, create, advance, outputs). Values comes from its variable table. */
+#include <math.h>
+#include <stdio.h>
+#include "model.h"
+#include "dcmotor.h"
+
+struct ModelState { DCMotor motor; };
+
+size_t model_state_size(void) { return sizeof(struct ModelState); }
+
+static MotorParameters parameters(const Values *v)
+{
+    MotorParameters p = {v->m, v->kf, v->B, v->l1, v->l2, v->l3, v->l4, v->l5};
+    return p;
+}
+
+int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_problems)
+{
+    char motor_problems[8][160], text[40];
+    MotorParameters p = parameters(v);
+    int n = 0, k, count = motor_parameters_check(&p, motor_problems, 8);
+    for (k = 0; k < count && n < max_problems; k++)
+        snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
+    if (n < max_problems && !(v->h_internal > 0.0 && isfinite(v->h_internal))) {
+        py_repr(v->h_internal, text, sizeof text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "h_internal = %s must be a finite step > 0 s", text);
+    }
+    if (n < max_problems && !(v->h_smooth >= 0.0 && isfinite(v->h_smooth))) {
+        py_repr(v->h_smooth, text, sizeof text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "h_smooth = %s must be a finite step >= 0 s (0 = off)", text);
+    }
+    if (n < max_problems && v->noise_std < 0.0) {
+        py_repr(v->noise_std, text, sizeof text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "noise_std = %s must be >= 0 rad", text);
+    }
+    if (n < max_problems && v->encoder_counts < 0)
+        snprintf(problems[n++], PROBLEM_LENGTH, "encoder_counts = %d must be >= 0 (0 = off)", v->encoder_counts);
+    return n;
+}
+
+double model_internal_steps(const Values *v, double dt, unsigned *parameter_vr)
+{
+    /* RK4 steps at most: h_internal, plus one pass of h_smooth steps when those are in use */
+    double count = dt / v->h_internal;
+    if (v->h_smooth > v->h_internal)
+        count += dt / v->h_smooth;
+    *parameter_vr = VR_h_internal;
+    return count;
+}
+
+void model_create(ModelState *m, const Values *v, double start_time)
+{
+    MotorParameters p = parameters(v);
+    Disturbance d = {v->f_const, v->f_amp, v->f_omega, v->f_phase};
+    Sensor sensor;
+    (void)start_time;
+    sensor_init(&sensor, v->noise_std, v->noise_seed, v->encoder_counts);
+    motor_init(&m->motor, &p, &d, &sensor, v->theta0, v->omega0, v->h_internal, v->h_smooth);
+}
+
+int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size)
+{
+    if (!(dt > 0.0)) {
+        char text[40];
+        py_repr(dt, text, sizeof text);
+        snprintf(problem, size, "communication step %s s must be > 0", text);
+        return 1;
+    }
+    motor_advance(&m->motor, t, dt, v->u, v->tau_ext);
+    return 0;
+}
+
+void model_outputs(const ModelState *m, Values *v)
+{
+    v->theta = m->motor.theta_meas;
+    v->omega = m->motor.omega;
+    v->theta_true = m->motor.theta;
+    v->tau_friction = friction_torque(m->motor.omega, &m->motor.p);
+}

@@ -1,0 +1,108 @@
+/* The ESOController FMU's variables mapped onto the sampled controller: the C port of
+ * controller_fmu/interface.py (check, internal_steps, create, advance, outputs). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "model.h"
+#include "esocontroller.h"
+
+struct ModelState { SampledController controller; };
+
+size_t model_state_size(void) { return sizeof(struct ModelState); }
+
+static MotorParameters nominal(const Values *v)
+{
+    MotorParameters p = {v->m_nom, v->kf_nom, v->B_nom, v->l1_nom, v->l2_nom, v->l3_nom, v->l4_nom, v->l5_nom};
+    return p;
+}
+
+static Reference reference(const Values *v)
+{
+    Reference r = {v->x1d, v->dx1d, v->ddx1d};
+    return r;
+}
+
+int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_problems)
+{
+    char motor_problems[8][160], text[40], text2[40];
+    MotorParameters p = nominal(v);
+    int n = 0, k, count = motor_parameters_check(&p, motor_problems, 8);
+    const char *names[4] = {"alpha", "gamma", "w0", "Tf"};
+    const double values[4] = {v->alpha, v->gamma, v->w0, v->Tf};
+    for (k = 0; k < count && n < max_problems; k++) {   /* "m = ..." -> "m_nom = ..." */
+        const char *space = strchr(motor_problems[k], ' ');
+        snprintf(problems[n++], PROBLEM_LENGTH, "%.*s_nom%s", (int)(space - motor_problems[k]),
+                 motor_problems[k], space);
+    }
+    if (n < max_problems && !(0 <= v->law && v->law < 3))
+        snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be 0 (PID), 1 (DOFC) or 2 (OFCESO)", v->law);
+    if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {
+        py_repr(v->Ts, text, sizeof text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s must be a finite sample time > 0 s", text);
+    }
+    for (k = 0; k < 4 && n < max_problems; k++) {
+        if (values[k] < 0.0) {
+            py_repr(values[k], text, sizeof text);
+            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s must be >= 0", names[k], text);
+        }
+    }
+    if (n < max_problems && v->saturate && !(v->u_min < v->u_max)) {
+        py_repr(v->u_min, text, sizeof text);
+        py_repr(v->u_max, text2, sizeof text2);
+        snprintf(problems[n++], PROBLEM_LENGTH, "u_min = %s V must be below u_max = %s V", text, text2);
+    }
+    return n;
+}
+
+double model_internal_steps(const Values *v, double dt, unsigned *parameter_vr)
+{
+    *parameter_vr = VR_Ts;
+    return dt / v->Ts;     /* samples a step takes */
+}
+
+void model_create(ModelState *m, const Values *v, double start_time)
+{
+    Gains g = {v->alpha, v->gamma, v->w0, v->beta_hat0, v->beta, v->kp, v->ki, v->kd, v->Tf};
+    MotorParameters p = nominal(v);
+    Reference r = reference(v);
+    (void)start_time;
+    controller_init(&m->controller, v->law, &g, &p, v->Ts, v->saturate, v->u_min, v->u_max);
+    controller_start(&m->controller, v->theta_meas, &r);
+}
+
+/* interface.samples_in: how many samples a step holds, or 0 if it is not a whole number */
+static long samples_in(double dt, double Ts)
+{
+    double n = nearbyint(dt / Ts);   /* Python's round(): half to even, the default rounding mode */
+    return n >= 1 && fabs(n * Ts - dt) <= 1e-9 * dt ? (long)n : 0;
+}
+
+int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size)
+{
+    long n = samples_in(dt, m->controller.Ts), k;
+    Reference r = reference(v);
+    (void)t;
+    if (n == 0) {
+        char dt_text[40], ts_text[40];
+        py_repr(dt, dt_text, sizeof dt_text);
+        py_repr(m->controller.Ts, ts_text, sizeof ts_text);
+        snprintf(problem, size, "communication step %s s is not a whole number of samples of Ts = %s s; "
+                 "use a step of N*Ts with N = 1, 2, ...", dt_text, ts_text);
+        return 1;
+    }
+    for (k = 0; k < n; k++)
+        controller_sample(&m->controller, v->theta_meas, &r);
+    return 0;
+}
+
+void model_outputs(const ModelState *m, Values *v)
+{
+    const SampledController *c = &m->controller;
+    v->u = c->u;
+    v->xhat1 = c->eso.xh1;
+    v->xhat2 = c->eso.xh2;
+    v->xhat3 = c->eso.xh3;
+    v->beta_hat = c->beta_hat;
+    v->z1 = c->z1;
+    v->mu = c->mu;
+}

@@ -1,0 +1,66 @@
+/* The Trajectory FMU's variables mapped onto the trajectories: the C port of
+ * trajectory_fmu/interface.py (check, internal_steps, create, advance, outputs). */
+#include <math.h>
+#include <stdio.h>
+#include "model.h"
+#include "trajectory.h"
+
+struct ModelState {
+    TrajectorySettings settings;
+    double t;     /* s, the time the outputs belong to */
+};
+
+size_t model_state_size(void) { return sizeof(struct ModelState); }
+
+int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_problems)
+{
+    char text[40];
+    int n = 0;
+    if (max_problems < 1) return 0;
+    if (!(0 <= v->shape && v->shape < 3)) {
+        snprintf(problems[n++], PROBLEM_LENGTH, "shape = %d must be 0 (paper), 1 (sine) or 2 (point to point)",
+                 v->shape);
+        return n;
+    }
+    if (v->shape == SHAPE_POINT_TO_POINT && !(v->duration > 0.0)) {
+        py_repr(v->duration, text, sizeof text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "duration = %s must be > 0 s", text);
+    }
+    return n;
+}
+
+double model_internal_steps(const Values *v, double dt, unsigned *parameter_vr)
+{
+    (void)v; (void)dt;
+    *parameter_vr = 0;
+    return 1.0;   /* the outputs are analytic in t: one evaluation per step */
+}
+
+void model_create(ModelState *m, const Values *v, double start_time)
+{
+    TrajectorySettings s = {v->shape, v->amplitude, v->omega, v->x_start, v->x_end, v->t_start, v->duration};
+    m->settings = s;
+    m->t = start_time;
+}
+
+int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size)
+{
+    (void)v;
+    if (!(dt > 0.0 && isfinite(dt))) {
+        char text[40];
+        py_repr(dt, text, sizeof text);
+        snprintf(problem, size, "communication step %s s must be > 0", text);
+        return 1;
+    }
+    m->t = t + dt;
+    return 0;
+}
+
+void model_outputs(const ModelState *m, Values *v)
+{
+    double out[3];
+    trajectory_at(&m->settings, m->t, out);
+    v->x1d = out[0];
+    v->dx1d = out[1];
+    v->ddx1d = out[2];
+}
