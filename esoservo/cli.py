@@ -37,13 +37,17 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None) -> dict:
-    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir."""
+def run_one(scenario_path, out_dir, overrides=None, progress=None, native=False) -> dict:
+    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir.
+    native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
     from cosim import CosimError, load_scenario, run_scenario
     from esoservo.metrics import result_metrics
 
     out_dir = Path(out_dir)
     scenario = load_scenario(scenario_path, overrides or {})
+    if native:
+        from esoservo.build_native import use_native
+        use_native(scenario)
     try:
         result = run_scenario(scenario, out_dir=out_dir, progress=progress)
     except CosimError as err:
@@ -67,12 +71,13 @@ def _write_metrics(result, out_dir: Path) -> dict:
 
 
 def _reproduce_worker(args):
-    name, out_dir, overrides = args
-    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
+    name, out_dir, overrides, native = args
+    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False,
+                         native=native)
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True) -> dict:
+              build: bool = True, native: bool = False) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md."""
     from cosim import read_csv
     from esoservo.figures import paper_figures
@@ -83,7 +88,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     if build:
         for fmu in build_all():
             print(f"built {fmu}")
-    work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+        if native:
+            from esoservo.build_native import build_all_native
+            for fmu in build_all_native(versions=(2,)):
+                print(f"built {fmu}")
+    work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
     metrics = {}
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -122,6 +131,8 @@ def main(argv=None) -> int:
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
+                   "(fmus/native/) wherever the scenario names one")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
     p.add_argument("scenario", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -133,6 +144,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
@@ -149,6 +161,12 @@ def main(argv=None) -> int:
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
                 fmus += build_all3(args.dest)
+            from esoservo.build_native import NativeBuildError, build_all_native
+            versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+            try:
+                fmus += build_all_native(args.dest / "native", versions)
+            except NativeBuildError as missing:
+                print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
             for fmu in fmus:
                 print(f"built {fmu}")
         elif args.command == "run":
@@ -157,7 +175,7 @@ def main(argv=None) -> int:
                                  f"{SCENARIO_DIR}")
             out = args.out or ROOT / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None)
+                              progress=False if args.no_progress else None, native=args.native)
             print(json.dumps(metrics, indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
         elif args.command == "export-ssp":
@@ -169,7 +187,7 @@ def main(argv=None) -> int:
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out, overrides, jobs=args.jobs)
+            reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             return crosscheck(args.out, simulate=args.simulate)
