@@ -28,19 +28,20 @@ def find_compiler(name: str = "gcc") -> str | None:
 
 
 def compile_shared(sources, output: Path, compiler: str = "gcc", include=(), defines=(),
-                   extra=()) -> Path:
-    """Compile C sources into the shared library `output`; raises NativeBuildError."""
+                   extra=(), cwd=None) -> Path:
+    """Compile C sources into the shared library `output`; raises NativeBuildError.
+    With cwd, sources are named relative to it (no build folder path in the binary)."""
     exe = find_compiler(compiler)
     if exe is None:
         raise NativeBuildError(f"no C compiler {compiler!r} on PATH (apt-get install gcc)")
-    output = Path(output)
+    output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
     cmd = [exe, *CFLAGS, "-shared", "-o", str(output)]
     if not compiler.endswith("mingw32-gcc"):
         cmd.insert(1, "-fPIC")
     cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
     cmd += [str(s) for s in sources] + ["-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
     if r.returncode != 0:
         raise NativeBuildError(f"{' '.join(cmd)} failed:\n{r.stderr}")
     return output
@@ -239,15 +240,16 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
     src.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (src / name).write_text(text)
-    units = [src / f for f in c_files(files)]
+    units = c_files(files)     # relative to src: the binary holds no path of this build
     out = {}
-    so = compile_shared(units, Path(folder) / "linux" / f"{model}.so", include=[src])
+    so = compile_shared(units, Path(folder) / "linux" / f"{model}.so", include=["."], cwd=src)
     out[f"binaries/{PLATFORMS[fmi_version]['linux']}/{model}.so"] = so.read_bytes()
     if windows is None:
         windows = find_compiler(MINGW) is not None
     if windows:
         dll = compile_shared(units, Path(folder) / "windows" / f"{model}.dll", compiler=MINGW,
-                             include=[src], extra=("-static-libgcc", "-Wl,--no-insert-timestamp"))
+                             include=["."], extra=("-static-libgcc", "-s", "-frandom-seed=esoservo", "-Wl,--no-insert-timestamp"),
+                             cwd=src)
         out[f"binaries/{PLATFORMS[fmi_version]['windows']}/{model}.dll"] = dll.read_bytes()
     return out
 
