@@ -1,7 +1,9 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
     esoservo build [--fmi 2|3|both]
-    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
+    esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
+                                                                 (TOML, .ssp or .ssd)
+    esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
@@ -39,17 +41,28 @@ def _overrides(pairs) -> dict:
     return out
 
 
+def _signals(pairs) -> dict:
+    out = {}
+    for pair in pairs or ():
+        name, sep, path = pair.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UsageError(f"--signal {pair!r}: expected NAME=FILE.csv, e.g. --signal U=voltage.csv")
+        out[name.strip()] = path.strip()
+    return out
+
+
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-            native=False) -> dict:
+            signals=None, native=False) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
+    signals: {name: CSV file} (--signal), see cosim.load_scenario.
     native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
     from cosim import load_scenario, run_scenario
     from cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
-    scenario = load_scenario(scenario_path, overrides or {})
+    scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
     if native:
         from esoservo.build_native import use_native
         use_native(scenario)
@@ -58,22 +71,32 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
         rows, cols, csv_bytes, _ = output_size_of(scenario)
         announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
                  f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
-    sink = MetricsSink()
+    sink = MetricsSink(scenario.metrics)
     metrics = {}
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
-        return {"metrics.json": _metrics_json(metrics, result)}
+        return {"metrics.json": _metrics_json(metrics, result, scenario)}
 
     run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
                  extra_files=metrics_file)
     return metrics
 
 
-def _metrics_json(metrics: dict, result) -> bytes:
+def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
     from cosim.outdir import json_bytes
-    from esoservo.metrics import METRICS
-    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
+    from esoservo.metrics import DEFAULT_SPEC, metric_units
+    spec = getattr(scenario, "metrics", None)
+
+    def unit_of(ref):
+        try:
+            _, var = scenario.system.variable(ref)
+        except Exception:
+            return None
+        return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
+
+    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+           "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
     return json_bytes(doc)
 
@@ -160,10 +183,16 @@ def main(argv=None) -> int:
     p.add_argument("scenario", type=Path)
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scenario> in the current folder)")
+    p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
+                   help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
+                   "SSP's system inputs named like its columns; repeatable")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
                    "(fmus/native/) wherever the scenario names one")
+    p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
+    p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
     p.add_argument("scenario", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -197,6 +226,7 @@ def main(argv=None) -> int:
 def _command(args) -> int:
     """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
     from cosim import ConfigurationError, CosimError, Interrupted
+    from cosim.errors import DivergedError
     from cosim.outdir import finite
     from cosim.tempdirs import remove_all
     try:
@@ -217,12 +247,16 @@ def _command(args) -> int:
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
                                  f"{SCENARIO_DIR}")
-            out = args.out or ROOT / "out" / args.scenario.stem
+            out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
                               progress=False if args.no_progress else None, native=args.native,
-                              announce=lambda text: print(f"esoservo: {text}", flush=True))
+                              announce=lambda text: print(f"esoservo: {text}", flush=True),
+                              signals=_signals(args.signal))
             print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "inspect":
+            from cosim.inspect import inspect_path
+            print(inspect_path(args.path))
         elif args.command == "export-ssp":
             from esoservo.ssp_export import export_ssp
             if not args.scenario.is_file():
@@ -251,8 +285,12 @@ def _command(args) -> int:
                                 title=str(args.csv))
             print(f"wrote {path}")
     except (UsageError, ConfigurationError) as err:   # only our own types are bad input
-        print(f"esoservo: error: {err}", file=sys.stderr)
+        for line in str(err).split("\n"):   # a scenario's mistakes: one line each
+            print(f"esoservo: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except DivergedError as err:
+        print(f"esoservo: {err}", file=sys.stderr)
+        return EXIT_FAILED
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
