@@ -6,6 +6,7 @@
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
+    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N]
 """
 from __future__ import annotations
 
@@ -140,6 +141,17 @@ def main(argv=None) -> int:
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
+    p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
+                       "(esoservo/study.py)")
+    p.add_argument("study", type=Path, help="the study file (studies/*.toml)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes "
+                   "(default: one per core); 0: run in this process without Dask")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override for every point (e.g. simulation.stop_time=10); repeatable")
     args = parser.parse_args(argv)
 
     from cosim import ConfigurationError, CosimError
@@ -170,6 +182,9 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out, overrides, jobs=args.jobs)
+        elif args.command == "study":
+            from esoservo.study import main as study
+            return study(args)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             return crosscheck(args.out, simulate=args.simulate)
