@@ -581,6 +581,14 @@ def _beyond(result, limits):
     return None
 
 
+def _reason(err):
+    """One line: the master's message and the FMU's last log message (its why)."""
+    text = str(err).split("\n")[0]
+    if getattr(err, "log", None):
+        text += " -- " + err.log[-1].strip().split("\n")[0]
+    return text
+
+
 def worker_name():
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -605,7 +613,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
         result = getattr(e, "result", None)
         out.update(status="timeout" if dog.fired else "failed",
                    reason=f"no result within {spec['timeout']:g} s of wall time" if dog.fired
-                   else str(e).split("\n")[0])
+                   else _reason(e))
     except Exception as e:   # a point must never take the study down
         out.update(status="failed", reason=f"{type(e).__name__}: {e}".split("\n")[0])
     if result is not None and out["status"] in ("ok", "failed"):
@@ -742,11 +750,12 @@ def _duration(s):
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
-def connect(scheduler=None, workers=None, timeout=CONNECT_TIMEOUT):
+def connect(scheduler=None, workers=None, timeout=None):
     """A dask.distributed Client: to `scheduler` (an address) or to a new LocalCluster of
     `workers` processes (default: one per core) with one thread each. Returns (client, cluster)."""
     import logging
     from distributed import Client, LocalCluster
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
     if scheduler:
         try:
             return Client(scheduler, timeout=timeout), None
