@@ -23,7 +23,8 @@ A study file (TOML, paths relative to it):
     "controller.law" = 0
     [metrics]
     scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time
-    signals = { "plant.omega" = ["final", "max_abs", "rms"] }    # also: max, min, mean
+    signals = { "plant.omega" = ["final", "max_abs", "rms"] }    # also: max, min, mean, rms_after_5s
+                             # a signal may be a difference: "reference.x1d - plant.theta_true"
     [diverge]                # max |signal| beyond which a run counts as diverged
     "controller.z1" = 1.0
     [trace]                  # optional: a down-sampled trace per run, in runs/<key>.json
@@ -61,7 +62,7 @@ from cosim.fmu import coerce, settable, value_class
 from cosim.scenario import _SIM as SIMULATION_KEYS
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
-STATS = ("final", "max", "min", "max_abs", "mean", "rms")
+STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
 SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
 STATUSES = ("ok", "diverged", "failed", "timeout", "lost")
 RERUN = ("timeout", "lost")      # statuses a rerun tries again; the others are results
@@ -360,7 +361,8 @@ def load_study(path, overrides=None) -> Study:
     study.figure_metrics = list(fm)
 
     # what the runs must record: the scenario's record plus what metrics, limits, traces read
-    needed = list(signal_stats) + list(diverge) + (trace["signals"] if trace else [])
+    needed = [part for sig in [*signal_stats, *diverge, *(trace["signals"] if trace else [])]
+              for part in signal_parts(sig)]
     if scenario_metrics:
         needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else [])
     record = list(base.settings.get("record", []))
@@ -384,14 +386,33 @@ def _all_names(system):
             for v in s.model_description.modelVariables}
 
 
+def signal_parts(sig):
+    """A signal is a recorded variable "inst.var" or the difference "inst.a - inst.b"."""
+    return [x.strip() for x in sig.split(" - ")] if " - " in sig else [sig]
+
+
+def signal_values(result, sig):
+    a, *b = signal_parts(sig)
+    x = np.asarray(result[a], dtype=float)
+    return x - np.asarray(result[b[0]], dtype=float) if b else x
+
+
 def _signal_unit(system, sig, where, fail):
-    try:
-        _, var = system.variable(sig)
-    except ConfigurationError as e:
-        fail(where, str(e))
-    if value_class(var.type) == "str":
-        fail(where, f"{sig} is a String; only numbers are accepted")
-    return var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+    units = []
+    parts = signal_parts(sig)
+    if len(parts) > 2:
+        fail(where, f"{sig!r}: a signal is \"inst.var\" or a difference \"inst.a - inst.b\"")
+    for part in parts:
+        try:
+            _, var = system.variable(part)
+        except ConfigurationError as e:
+            fail(where, str(e))
+        if value_class(var.type) == "str":
+            fail(where, f"{part} is a String; only numbers are accepted")
+        units.append(var.unit or (var.declaredType.unit if var.declaredType is not None else "") or "")
+    if len(set(units)) > 1:
+        fail(where, f"{sig!r}: the two signals have different units {units}")
+    return units[0]
 
 
 def _params(table, names, where, fail):
@@ -536,8 +557,10 @@ class _Watchdog:
         return False
 
 
-def _stat(kind, x):
-    x = np.asarray(x, dtype=float)
+def _stat(kind, x, t):
+    if kind == "rms_after_5s":   # as the scenario metric rms_z1_after_5s (esoservo/metrics.py)
+        x = x[t > 5.0]
+        return float(np.sqrt(np.mean(x * x))) if len(x) else math.nan
     if kind == "final":
         return float(x[-1])
     if kind == "max":
@@ -558,13 +581,13 @@ def _measure(result, spec):
         metrics.update({k: m[k] for k in SCENARIO_METRICS})
     for sig, stats in spec["signal_stats"].items():
         for s in stats:
-            metrics[f"{s}({sig})"] = _stat(s, result[sig])
+            metrics[f"{s}({sig})"] = _stat(s, signal_values(result, sig), result.time)
     trace = None
     if spec["trace"]:
         n = len(result)
         idx = np.unique(np.linspace(0, n - 1, min(spec["trace"]["points"], n)).round().astype(int))
         trace = {"time": result.time[idx].tolist()}
-        trace.update({s: np.asarray(result[s], dtype=float)[idx].tolist()
+        trace.update({s: signal_values(result, s)[idx].tolist()
                       for s in spec["trace"]["signals"]})
     return metrics, trace
 
@@ -572,8 +595,8 @@ def _measure(result, spec):
 def _beyond(result, limits):
     """The first limit that the (partial) result exceeds, as a reason, or None."""
     for sig, limit in limits.items():
-        if sig in result.names and len(result):
-            x = np.asarray(result[sig], dtype=float)
+        if all(part in result.names for part in signal_parts(sig)) and len(result):
+            x = signal_values(result, sig)
             bad = ~np.isfinite(x) | (np.abs(x) > limit)
             if bad.any():
                 i = int(np.argmax(bad))
@@ -628,7 +651,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
             out.update(status="failed", reason=f"metrics: {e}".split("\n")[0])
         else:
             bad = [k for k, v in out["metrics"].items() if not math.isfinite(v)
-                   and k != "rms_z1_after_5s"]
+                   and "after_5s" not in k]   # NaN there: a run of 5 s or less
             if bad:
                 out.update(status="diverged", reason=f"non-finite {bad[0]}")
     out["wall_time_s"] = time.perf_counter() - t0
