@@ -619,7 +619,8 @@ def worker_name():
 def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     """Run one point; never raises (a failure is a status and a one-line reason).
 
-    Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"}.
+    Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"} and, for a
+    completed run, "loop_time_s" (the master's stepping loop; the rest is per-run overhead).
     """
     t0 = time.perf_counter()
     out = {"status": "ok", "reason": "", "metrics": {}, "trace": None, "worker": worker_name()}
@@ -655,6 +656,9 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
             if bad:
                 out.update(status="diverged", reason=f"non-finite {bad[0]}")
     out["wall_time_s"] = time.perf_counter() - t0
+    meta = result.metadata if result is not None else {}
+    if meta.get("us_per_step") and meta.get("completed_steps"):   # the stepping loop alone
+        out["loop_time_s"] = meta["us_per_step"] * meta["completed_steps"] * 1e-6
     return out
 
 

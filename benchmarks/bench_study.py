@@ -1,0 +1,159 @@
+"""Throughput of `esoservo study`: runs per hour of the Monte Carlo study (studies/monte_carlo.toml,
+shortened) with 1 and 2 Dask workers, measured side by side in this run, and where a run's
+time goes.
+
+Prints:
+  * runs per hour in this process (--workers 0), on a LocalCluster of 1 and of 2 worker
+    processes, and with FMPy's parameter-variation recipe (dask.bag on the multiprocessing
+    scheduler, 2 processes, same run function); the ratio 2 workers / 1 worker (target >= 1.8);
+  * the per-run overhead against a run of --seconds simulated seconds: load_scenario, the part of
+    simulate outside the stepping loop (instantiate, initialize, free), metrics, and scheduling +
+    storing (the client's time per point minus the workers' time), as % of the loop (target < 5 %);
+  * instantiate + free against fmi2Reset on a live instance (what a reused FMU would cost).
+
+    python benchmarks/bench_study.py [--seconds 1] [--points 24]
+
+The clusters are started before the clock starts and each worker runs one point first, so
+start-up and the first load of the FMUs are not counted (a study runs thousands of points).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from esoservo.build import ROOT, build_all
+from esoservo.study import connect, load_study, run_point
+
+STUDY = ROOT / "studies" / "monte_carlo.toml"
+
+
+def throughput(study, points, workers):
+    """Runs per hour over `points` on a fresh LocalCluster of `workers` (0: in this process)."""
+    spec, scenario = study.spec(), str(study.scenario)
+    if workers == 0:
+        run_point(scenario, points[0].overrides, spec)       # warm: the FMUs loaded once
+        t0 = time.perf_counter()
+        rows = [run_point(scenario, p.overrides, spec) for p in points]
+        return 3600 * len(points) / (time.perf_counter() - t0), rows
+    from distributed import wait
+    client, cluster = connect(workers=workers)
+    try:
+        warm = [client.submit(run_point, scenario, points[0].overrides, spec, pure=False,
+                              workers=[w]) for w in client.scheduler_info()["workers"]]
+        wait(warm)
+        t0 = time.perf_counter()
+        futures = [client.submit(run_point, scenario, p.overrides, spec, pure=False) for p in points]
+        rows = client.gather(futures)
+        return 3600 * len(points) / (time.perf_counter() - t0), rows
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _bag_run(args):
+    return run_point(*args)
+
+
+def fmpy_recipe(study, points, workers=2):
+    """FMPy's parameter_variation example: dask.bag mapped on the multiprocessing scheduler."""
+    import dask.bag as db
+    spec, scenario = study.spec(), str(study.scenario)
+    t0 = time.perf_counter()
+    rows = db.from_sequence([(scenario, p.overrides, spec) for p in points],
+                            npartitions=len(points)).map(_bag_run).compute(
+        scheduler="processes", num_workers=workers)
+    return 3600 * len(points) / (time.perf_counter() - t0), rows
+
+
+def overhead(study, point, repeats=5):
+    """Seconds per run spent outside the stepping loop, by part, in this process."""
+    from cosim import load_scenario, run_scenario
+    from esoservo.study import _measure
+    spec = study.spec()
+    run_point(str(study.scenario), point.overrides, spec)
+    load, setup, measure, loop = [], [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        scenario = load_scenario(study.scenario, point.overrides)
+        t1 = time.perf_counter()
+        result = run_scenario(scenario, progress=False)
+        t2 = time.perf_counter()
+        _measure(result, spec)
+        t3 = time.perf_counter()
+        lp = result.metadata["us_per_step"] * result.metadata["completed_steps"] * 1e-6
+        load.append(t1 - t0)
+        setup.append(t2 - t1 - lp)
+        measure.append(t3 - t2)
+        loop.append(lp)
+    return {k: statistics.median(v) for k, v in
+            (("load_scenario", load), ("simulate outside the loop", setup),
+             ("metrics", measure), ("loop", loop))}
+
+
+def reset_vs_instantiate(fmu_path, repeats=20):
+    """Seconds per instantiate+free (what each run does) and per fmi2Reset of a live instance."""
+    from cosim.fmu import Instance
+    from fmpy.model_description import read_model_description
+    md = read_model_description(str(fmu_path))
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        inst = Instance("probe", fmu_path, model_description=md)
+        inst.instantiate()
+        inst.setup(0.0, 1.0)
+        inst.close()
+    fresh = (time.perf_counter() - t0) / repeats
+    inst = Instance("probe", fmu_path, model_description=md)
+    inst.instantiate()
+    reset = inst._f.get("fmi2Reset") if not inst.fmi3 else inst._f.get("fmi3Reset")
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        inst._check("reset", reset(inst._c))
+        inst.setup(0.0, 1.0)
+    reset_time = (time.perf_counter() - t0) / repeats
+    inst.close()
+    return fresh, reset_time
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per run")
+    ap.add_argument("--points", type=int, default=24, help="points per configuration")
+    args = ap.parse_args()
+    build_all()
+    study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)})
+    points = study.points[:args.points]
+    print(f"{STUDY.name}, first {len(points)} points, {args.seconds:g} s simulated per run "
+          f"(the FMUs in {ROOT / 'fmus'})")
+
+    parts = overhead(study, points[0])
+    loop = parts["loop"]
+    print(f"\nper-run time in one process (median of 5), against the loop of {loop * 1e3:.1f} ms:")
+    for name, sec in parts.items():
+        if name != "loop":
+            print(f"  {name:28s} {sec * 1e3:7.2f} ms  {100 * sec / loop:5.1f} %")
+
+    rates = {}
+    for workers in (0, 1, 2):
+        rate, rows = throughput(study, points, workers)
+        rates[workers] = rate
+        bad = sum(r["status"] != "ok" for r in rows)
+        worker_time = statistics.mean(r["wall_time_s"] for r in rows)
+        per_point = 3600 / rate * max(workers, 1)
+        print(f"  workers={workers}: {rate:8.0f} runs/h  (a run: {worker_time * 1e3:.1f} ms in the "
+              f"worker, {per_point * 1e3:.1f} ms per point and worker; scheduling + storing "
+              f"{100 * (per_point - worker_time) / loop:+.1f} % of the loop)"
+              + (f", {bad} not ok" if bad else ""))
+    rate_bag, _ = fmpy_recipe(study, points)
+    print(f"  fmpy recipe (dask.bag, processes=2): {rate_bag:8.0f} runs/h")
+    print(f"\nratio 2 workers / 1 worker: {rates[2] / rates[1]:.2f}  (target >= 1.8)")
+    print(f"ratio 2 workers / fmpy recipe: {rates[2] / rate_bag:.2f}")
+
+    fresh, reset = reset_vs_instantiate(study.scenario.parent / "../fmus/DCMotor.fmu")
+    print(f"\nDCMotor.fmu: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
+          f"(per run, one of three FMUs)")
+
+
+if __name__ == "__main__":
+    main()
