@@ -41,7 +41,6 @@ the FMUs' GUIDs, the base scenario's text and the point's overrides); a rerun sk
 """
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import itertools
 import json
@@ -516,47 +515,6 @@ def point_key(guids: dict, scenario_text: bytes, overrides: dict) -> str:
 
 # --- one point (runs in a worker: plain data in, plain data out) ---------------------------------
 
-class PointTimeout(BaseException):
-    """Raised into the thread running a point when its wall-time budget is spent."""
-
-
-class _Watchdog:
-    """Interrupts the calling thread after `seconds` (an asynchronous PointTimeout); works in
-    Dask worker threads, where signals cannot be used."""
-
-    def __init__(self, seconds):
-        self.seconds = seconds
-        self.fired = False
-        self._lock = threading.Lock()
-        self._active = False
-        self._tid = threading.get_ident()
-        self._timer = None
-
-    def _fire(self):
-        with self._lock:
-            if self._active:
-                self.fired = True
-                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self._tid),
-                                                           ctypes.py_object(PointTimeout))
-
-    def __enter__(self):
-        if self.seconds:
-            self._active = True
-            self._timer = threading.Timer(self.seconds, self._fire)
-            self._timer.daemon = True
-            self._timer.start()
-        return self
-
-    def __exit__(self, *exc):
-        if self._timer is not None:
-            with self._lock:
-                self._active = False
-                self._timer.cancel()
-                if self.fired:   # not delivered yet? then it must not hit unrelated code
-                    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self._tid), None)
-        return False
-
-
 def _stat(kind, x, t):
     if kind == "rms_after_5s":   # as the scenario metric rms_z1_after_5s (esoservo/metrics.py)
         x = x[t > 5.0]
@@ -622,22 +580,24 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"} and, for a
     completed run, "loop_time_s" (the master's stepping loop; the rest is per-run overhead).
     """
+    from cosim import TimeLimitExceeded, run_scenario
     t0 = time.perf_counter()
     out = {"status": "ok", "reason": "", "metrics": {}, "trace": None, "worker": worker_name()}
-    dog = _Watchdog(spec.get("timeout"))
     result = None
     try:
-        with dog:
-            from cosim import run_scenario
-            result = run_scenario(load_scenario(scenario_path, overrides), progress=False)
-    except PointTimeout as e:
-        result = getattr(e, "result", None)
-        out.update(status="timeout", reason=f"no result within {spec['timeout']:g} s of wall time")
+        limit = spec.get("timeout")
+        scenario = load_scenario(scenario_path, overrides)
+        result = run_scenario(scenario, progress=False,
+                              time_limit=None if limit is None
+                              else max(limit - (time.perf_counter() - t0), 1e-3))
+    except TimeLimitExceeded as e:
+        result = e.result
+        reached = f" (stopped at t = {e.time:.6g} s)" if isinstance(e.time, float) else ""
+        out.update(status="timeout", reason=f"no result within {spec['timeout']:g} s of wall time"
+                   + reached)
     except CosimError as e:
-        result = getattr(e, "result", None)
-        out.update(status="timeout" if dog.fired else "failed",
-                   reason=f"no result within {spec['timeout']:g} s of wall time" if dog.fired
-                   else _reason(e))
+        result = e.result
+        out.update(status="failed", reason=_reason(e))
     except Exception as e:   # a point must never take the study down
         out.update(status="failed", reason=f"{type(e).__name__}: {e}".split("\n")[0])
     if result is not None and out["status"] in ("ok", "failed"):

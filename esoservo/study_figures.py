@@ -96,7 +96,7 @@ def study_figures(study, records, out: Path) -> list[Path]:
             logy = _positive_spread(ys) and all(v > 0 for v in ys if np.isfinite(v))
             xs_all = [p.values[g.name] for p in points]
             logx = _positive_spread(xs_all)
-            for lab in labels:
+            for i, lab in enumerate(labels):
                 mine = [p for p in points if series[p.key] == lab]
                 x = np.array([p.values[g.name] for p in mine], dtype=float)
                 y = np.array([value(p, metric) for p in mine])
@@ -104,8 +104,8 @@ def study_figures(study, records, out: Path) -> list[Path]:
                 x, y = x[order], y[order]
                 line, = ax.plot(x[np.isfinite(y)], y[np.isfinite(y)], "o-", label=lab or metric)
                 bad = x[~np.isfinite(y)]
-                if len(bad):   # not ok: an x at the top edge
-                    ax.plot(bad, np.ones_like(bad), "x", color=line.get_color(), markersize=9,
+                if len(bad):   # not ok: an x near the top edge, one row per series
+                    ax.plot(bad, np.full_like(bad, 1.0 - 0.035 * i), "x", color=line.get_color(), markersize=9,
                             transform=ax.get_xaxis_transform(), clip_on=False,
                             label=f"{lab}: not ok" if lab else "not ok")
             ax.set_xlabel(_factor_label(g))
