@@ -833,8 +833,14 @@ def main(args) -> int:
     print(f"{study.path}: {len(study.points)} points"
           + (f", running the first {args.limit}" if args.limit else "")
           + f" -> {out}", file=sys.stderr)
-    records = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
-                        limit=args.limit)
+    try:
+        records = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
+                            limit=args.limit)
+    except KeyboardInterrupt:
+        stored = len(list((out / "runs").glob("*.json")))
+        print(f"esoservo: study interrupted; {stored} points are stored in {out / 'runs'}, "
+              "the same command runs the rest", file=sys.stderr)
+        return 130
     counts = {s: sum(r["status"] == s for r in records.values()) for s in STATUSES}
     print(", ".join(f"{n} {s}" for s, n in counts.items() if n))
     return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else EXIT_FAILED

@@ -325,3 +325,25 @@ def test_same_rows_in_process_on_a_local_cluster_and_on_an_external_one(tmp_path
                     sorted((tmp_path / "remote" / "runs").iterdir())):
         ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
         assert a.name == b.name and ra["trace"] == rb["trace"] and ra["metrics"] == rb["metrics"]
+
+
+def test_ctrl_c_keeps_the_finished_points_and_a_rerun_does_the_rest(tmp_path):
+    path = write_study(tmp_path, TINY.replace('"simulation.stop_time" = 0.2', '"simulation.stop_time" = 4.0'))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "esoservo.cli", "study", str(path), "--out", str(out), "--workers", "0"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    stored = {p.name: p.read_text() for p in (out / "runs").glob("*.json")}
+    assert 1 <= len(stored) < 4
+    assert not [p for p in (out / "runs").iterdir() if p.suffix != ".json"]
+    assert len(rows(out)) == len(stored)
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(stored)} stored before" in done.stderr
+    assert {p.name: p.read_text() for p in (out / "runs").glob("*.json") if p.name in stored} == stored
+    assert [r["status"] for r in rows(out)] == ["ok"] * 4
