@@ -121,14 +121,15 @@ def study_figures(study, records, out: Path) -> list[Path]:
             gx, gy = grids
             xs, ys = list(dict.fromkeys(gx.values)), list(dict.fromkeys(gy.values))
             n = len(labels)
-            fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 1, 4.2), squeeze=False)
+            fig, axes = plt.subplots(1, n, figsize=(4.2 * n + 1.5, 4.4), squeeze=False,
+                                     sharey=True, constrained_layout=True)
             allv = np.array([value(p, metric) for p in points])
             finite = allv[np.isfinite(allv)]
             use_log = len(finite) and finite.min() > 0 and _positive_spread(finite)
             norm = LogNorm(finite.min(), finite.max()) if use_log else None
             vmin, vmax = (None, None) if use_log or not len(finite) else (finite.min(), finite.max())
             image = None
-            for ax, lab in zip(axes[0], labels):
+            for col, (ax, lab) in enumerate(zip(axes[0], labels)):
                 grid = np.full((len(ys), len(xs)), np.nan)
                 for p in points:
                     if series[p.key] == lab:
@@ -140,11 +141,22 @@ def study_figures(study, records, out: Path) -> list[Path]:
                 ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs], rotation=45, fontsize=8)
                 ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys], fontsize=8)
                 ax.set_xlabel(_factor_label(gx))
-                ax.set_ylabel(_factor_label(gy))
+                if col == 0:
+                    ax.set_ylabel(_factor_label(gy))
+                if len(xs) <= 8 and len(ys) <= 8:   # the numbers themselves, for reading off
+                    for (r, c), v in np.ndenumerate(grid):
+                        red, green, blue, _ = image.cmap(image.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
+                        dark = 0.3 * red + 0.6 * green + 0.1 * blue < 0.5
+                        ax.text(c, r, f"{v:.2g}" if np.isfinite(v) else "-", ha="center",
+                                va="center", fontsize=7, color="w" if dark else "k")
                 ax.set_title(lab or metric, fontsize=10)
             if image is not None:
                 fig.colorbar(image, ax=list(axes[0]), label=_label(study, metric) + " (grey: not ok)")
             fig.suptitle(study.description, fontsize=10)
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+            continue
         else:
             continue   # no standard figure for this mix of factors
         fig.savefig(path, dpi=110, bbox_inches="tight")
