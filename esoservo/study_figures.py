@@ -78,11 +78,13 @@ def study_figures(study, records, out: Path) -> list[Path]:
                 if not len(ok):
                     continue
                 ax_h.hist(ok, bins=bins, histtype="step", linewidth=1.5, label=name)
-                ax_e.step(ok, np.arange(1, len(ok) + 1) / len(v), where="post", label=name)
+                ax_e.step(np.r_[ok[0], ok], np.arange(len(ok) + 1) / len(v), where="post", label=name)
             for ax in (ax_h, ax_e):
                 ax.set_xlabel(_label(study, metric))
                 if logx:
                     ax.set_xscale("log")
+                else:
+                    ax.ticklabel_format(axis="x", style="sci", scilimits=(-2, 3))
                 ax.grid(True, alpha=0.3)
             ax_h.set_ylabel("runs")
             ax_e.set_ylabel("fraction of runs <= x")
