@@ -374,7 +374,7 @@ def load_study(path, overrides=None) -> Study:
     study.points = _expand(study, fail)
     _check_points(study, fail)
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
-    content = scenario.read_bytes()
+    content = scenario_content(load_scenario(scenario))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
@@ -505,10 +505,22 @@ def _describe(p):
     return ", ".join(f"{k}={v!r}" for k, v in p.values.items())
 
 
-def point_key(guids: dict, scenario_text: bytes, overrides: dict) -> str:
-    """The identity of one run: FMUs (by GUID), base scenario and overrides."""
+def scenario_content(scenario) -> str:
+    """The base scenario as loaded (so a file it extends counts, comments do not): instances
+    with their parameters, connections and run settings, as canonical JSON."""
+    system = scenario.system
+    return json.dumps({
+        "instances": [[n, spec.step_multiple, sorted(spec.parameters.items())]
+                      for n, spec in system.instances.items()],
+        "connections": [[c.src, c.dst, c.factor, c.offset] for c in system.connections],
+        "settings": sorted(scenario.settings.items())}, sort_keys=True, default=str)
+
+
+def point_key(guids: dict, scenario: str, overrides: dict) -> str:
+    """The identity of one run: the FMUs (by GUID), the base scenario's content and the
+    point's overrides."""
     doc = json.dumps({"guids": sorted(guids.items()),
-                      "scenario": hashlib.sha256(scenario_text).hexdigest(),
+                      "scenario": hashlib.sha256(scenario.encode()).hexdigest(),
                       "overrides": sorted(overrides.items())}, sort_keys=True)
     return hashlib.sha256(doc.encode()).hexdigest()[:20]
 

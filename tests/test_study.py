@@ -347,3 +347,23 @@ def test_ctrl_c_keeps_the_finished_points_and_a_rerun_does_the_rest(tmp_path):
     assert f"{len(stored)} stored before" in done.stderr
     assert {p.name: p.read_text() for p in (out / "runs").glob("*.json") if p.name in stored} == stored
     assert [r["status"] for r in rows(out)] == ["ok"] * 4
+
+
+def test_the_key_follows_the_fmus_the_scenario_and_the_overrides(tmp_path):
+    s = st.load_study(write_study(tmp_path, TINY))
+    keys = [p.key for p in s.points]
+    text = CASE1.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    (tmp_path / "commented.toml").write_text("# a comment changes nothing\n" + text)
+    (tmp_path / "changed.toml").write_text(text.replace("alpha = 100.0", "alpha = 90.0"))
+    same = st.load_study(_with_scenario(tmp_path, "commented.toml"))
+    other = st.load_study(_with_scenario(tmp_path, "changed.toml"))
+    assert [p.key for p in same.points] == keys
+    assert not set(p.key for p in other.points) & set(keys)
+    guids = dict(s.guids, plant="another build")
+    assert st.point_key(guids, "x", {}) != st.point_key(s.guids, "x", {})
+
+
+def _with_scenario(tmp_path, name):
+    path = tmp_path / f"study_{name}"
+    path.write_text(f'scenario = "{name}"\n' + TINY)
+    return path
