@@ -822,8 +822,8 @@ def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progr
             cluster.close()
         table = write_table(out, study, records)
         log(f"wrote {table} ({len(records)} of {len(study.points)} points)")
-    from esoservo.study_figures import study_figures
-    for path in study_figures(study, records, out):
+    from esoservo.study_report import study_figures, write_summary
+    for path in study_figures(study, records, out) + [write_summary(study, records, out)]:
         log(f"wrote {path}")
     return records
 

@@ -215,6 +215,9 @@ def test_rows_equal_single_runs_and_the_signal_statistics(tmp_path):
     assert len(rec["trace"]["time"]) == 11 and rec["trace"]["controller.z1"][-1] == z1[-1]
     assert rec["trace"]["time"][0] == 0.0 and rec["trace"]["time"][-1] == pytest.approx(0.2)
     assert sorted(p.name for p in out.glob("fig_*.png")) == ["fig_max_abs_z1.png"]
+    summary = (out / "summary.md").read_text()
+    pid, ofceso = (records[q.key]["metrics"]["max_abs_z1"] for q in s.points[2:])
+    assert f"| 1000 | {pid:.3g} | {ofceso:.3g} |" in summary   # the table of the figure, in numbers
 
 
 def test_rerun_skips_stored_points_and_limit_runs_the_first(tmp_path, monkeypatch):

@@ -1,4 +1,4 @@
-"""Figures of a study's table (matplotlib, Agg): written next to runs.csv.
+"""Figures and a Markdown summary of a study's table, written next to runs.csv.
 
 The factors of levels (e.g. the law) make the series; of the other factors:
 one grid factor -> a curve per series; two -> a heat map per series; random factors
@@ -165,3 +165,72 @@ def study_figures(study, records, out: Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _fmt(v):
+    return f"{v:.3g}" if np.isfinite(v) else "-"
+
+
+def write_summary(study, records, out: Path) -> Path:
+    """DIR/summary.md: the figure metrics per series, as the figures show them, in numbers."""
+    from esoservo.study import write_atomic
+    points = [p for p in study.points if p.key in records]
+    series, _ = _series(study, points)
+    labels = list(dict.fromkeys(series[p.key] for p in points))
+    grids = [f for f in study.factors if f.kind == "grid"]
+    random = [f for f in study.factors if f.kind == "random"]
+    counts = {s: sum(records[p.key]["status"] == s for p in points)
+              for s in ("ok", "diverged", "failed", "timeout", "lost")}
+    lines = [f"# {study.description}", "",
+             f"{len(points)} of {len(study.points)} points: "
+             + ", ".join(f"{n} {s}" for s, n in counts.items() if n) + ".", ""]
+
+    def value(p, metric):
+        rec = records[p.key]
+        v = (rec.get("metrics") or {}).get(metric, math.nan) if rec["status"] == "ok" else math.nan
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    def cell(p, metric):
+        rec = records[p.key]
+        return _fmt(value(p, metric)) if rec["status"] == "ok" else rec["status"]
+
+    for metric in study.figure_metrics:
+        lines += [f"## {_label(study, metric)}", ""]
+        if random and not grids:
+            lines += ["| series | ok / runs | median | 90 % | 95 % | max |", "|---|---|---|---|---|---|"]
+            for lab in labels:
+                v = np.array([value(p, metric) for p in points if series[p.key] == lab])
+                ok = v[np.isfinite(v)]
+                q = (np.percentile(ok, [50, 90, 95]).tolist() + [ok.max()]) if len(ok) else [math.nan] * 4
+                lines.append(f"| {lab or 'all'} | {len(ok)} / {len(v)} | " + " | ".join(map(_fmt, q)) + " |")
+        elif len(grids) == 1 and not random:
+            g = grids[0]
+            xs = list(dict.fromkeys(p.values[g.name] for p in points))
+            lines += [f"| {_factor_label(g)} | " + " | ".join(lab or metric for lab in labels) + " |",
+                      "|---" * (len(labels) + 1) + "|"]
+            for x in xs:
+                cells = []
+                for lab in labels:
+                    mine = [p for p in points if series[p.key] == lab and p.values[g.name] == x]
+                    cells.append(cell(mine[0], metric) if mine else "")
+                lines.append(f"| {x:.4g} | " + " | ".join(cells) + " |")
+        elif len(grids) == 2 and not random:
+            gx, gy = grids
+            xs = list(dict.fromkeys(p.values[gx.name] for p in points))
+            ys = list(dict.fromkeys(p.values[gy.name] for p in points))
+            for lab in labels:
+                lines += [f"{lab}:" if lab else "", "",
+                          f"| {_factor_label(gy)} \\ {_factor_label(gx)} | "
+                          + " | ".join(f"{x:.3g}" for x in xs) + " |", "|---" * (len(xs) + 1) + "|"]
+                for y in ys:
+                    cells = []
+                    for x in xs:
+                        mine = [p for p in points if series[p.key] == lab
+                                and p.values[gx.name] == x and p.values[gy.name] == y]
+                        cells.append(cell(mine[0], metric) if mine else "")
+                    lines.append(f"| {y:.3g} | " + " | ".join(cells) + " |")
+                lines.append("")
+        lines.append("")
+    path = out / "summary.md"
+    write_atomic(path, "\n".join(lines).rstrip() + "\n")
+    return path
