@@ -8,6 +8,7 @@
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
+    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N]
 """
 from __future__ import annotations
 
@@ -52,16 +53,20 @@ def _signals(pairs) -> dict:
 
 
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-            signals=None) -> dict:
+            signals=None, native=False) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
-    signals: {name: CSV file} (--signal), see cosim.load_scenario."""
+    signals: {name: CSV file} (--signal), see cosim.load_scenario.
+    native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
     from cosim import load_scenario, run_scenario
     from cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
     scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
+    if native:
+        from esoservo.build_native import use_native
+        use_native(scenario)
     check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
@@ -100,12 +105,13 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
 def _reproduce_worker(args):
     from cosim import interrupt
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
-    name, out_dir, overrides = args
-    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
+    name, out_dir, overrides, native = args
+    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False,
+                         native=native)
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True) -> dict:
+              build: bool = True, native: bool = False) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md."""
     from cosim import read_csv
     from esoservo.figures import paper_figures
@@ -120,7 +126,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         if build:
             for fmu in build_all():
                 print(f"built {fmu}")
-        work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+            if native:
+                from esoservo.build_native import build_all_native
+                for fmu in build_all_native(versions=(2,)):
+                    print(f"built {fmu}")
+        work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
         metrics = {}
         if jobs > 1:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -180,6 +190,8 @@ def main(argv=None) -> int:
                    help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
                    "SSP's system inputs named like its columns; repeatable")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
+                   "(fmus/native/) wherever the scenario names one")
     p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
     p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
@@ -193,6 +205,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
@@ -202,6 +215,17 @@ def main(argv=None) -> int:
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
+    p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
+                       "(esoservo/study.py)")
+    p.add_argument("study", type=Path, help="the study file (studies/*.toml)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes "
+                   "(default: one per core); 0: run in this process without Dask")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override for every point (e.g. simulation.stop_time=10); repeatable")
     args = parser.parse_args(argv)
 
     from cosim import interrupt
@@ -223,6 +247,12 @@ def _command(args) -> int:
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
                 fmus += build_all3(args.dest)
+            from esoservo.build_native import NativeBuildError, build_all_native
+            versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+            try:
+                fmus += build_all_native(args.dest / "native", versions)
+            except NativeBuildError as missing:
+                print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
             for fmu in fmus:
                 print(f"built {fmu}")
         elif args.command == "run":
@@ -231,7 +261,7 @@ def _command(args) -> int:
                                  f"{SCENARIO_DIR}")
             out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None,
+                              progress=False if args.no_progress else None, native=args.native,
                               announce=lambda text: print(f"esoservo: {text}", flush=True),
                               signals=_signals(args.signal))
             print(json.dumps(finite(metrics), indent=2))
@@ -248,7 +278,10 @@ def _command(args) -> int:
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out, overrides, jobs=args.jobs)
+            reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
+        elif args.command == "study":
+            from esoservo.study import main as study
+            return study(args)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             return crosscheck(args.out, simulate=args.simulate)
