@@ -15,6 +15,12 @@ def inspect_path(path):
     path = os.fspath(path)
     if path.lower().endswith(".fmu"):
         return describe_fmu(path)
+    if path.lower().endswith((".ssp", ".ssd")) or os.path.isdir(path):
+        # the SSP as it is: no stop time or step needed to look at it
+        from .scenario import Scenario
+        from .ssp import load_ssp
+        system, settings = load_ssp(path)
+        return describe_scenario(Scenario(path, f"SSP {os.path.basename(path)}", system, settings))
     from .scenario import load_scenario
     return describe_scenario(load_scenario(path))
 
@@ -80,8 +86,11 @@ def describe_scenario(scenario):
     keep, recorded names, limits and metrics."""
     system, st = scenario.system, scenario.settings
     lines = [f"scenario {scenario.path}" + (f": {scenario.description}" if scenario.description else "")]
-    run = (f"  simulation: start {fmt_time(st.get('start_time', 0.0))} s, stop "
-           f"{fmt_time(st['stop_time'])} s, step {fmt_time(st['step_size'])} s, "
+    def sec(key, default="not given"):
+        return f"{fmt_time(st[key])} s" if key in st else default
+
+    run = (f"  simulation: start {sec('start_time', '0 s')}, stop {sec('stop_time')}, "
+           f"step {sec('step_size')}, "
            f"{st.get('algorithm', 'gauss-seidel')}, order "
            f"[{', '.join(st.get('order') or system.instances)}]")
     if st.get("output_interval"):

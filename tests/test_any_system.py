@@ -253,3 +253,12 @@ def test_inspect_a_scenario_shows_the_wiring(dymola, probes, tmp_path, capsys):
     err = capsys.readouterr().err.strip().split("\n")
     assert len(err) == 2 and all(e.startswith("esoservo: error: ") for e in err)
     assert "emf.kk" in err[0] and "mass.M_AA" in err[1]
+
+
+def test_inspect_an_ssd_without_run_settings(dymola, capsys):
+    """An SSD needs no stop time or step to be looked at (running it does)."""
+    assert main(["inspect", str(dymola / "SystemStructure.ssd")]) == 0
+    out = capsys.readouterr().out
+    assert "stop not given, step not given" in out
+    assert "stimuli_model.U -> emachine_model.U" in out and "resistor.R = 0.5 Ohm" in out
+    assert "unconnected inputs (0)" in out
