@@ -28,7 +28,10 @@ def check_limits(system, limits):
     """{ref: (low, high)} as floats; ConfigurationError naming the first bad entry."""
     out = {}
     for ref, bounds in dict(limits or {}).items():
-        _, var = system.variable(ref)
+        try:
+            _, var = system.variable(ref)
+        except ConfigurationError as e:
+            raise ConfigurationError(f"limits: {e}") from None
         if value_class(var.type) not in ("float", "int"):
             raise ConfigurationError(f"limits: {ref} is {var.type}; only numbers can be bounded")
         ok = (isinstance(bounds, (list, tuple)) and len(bounds) == 2

@@ -396,7 +396,6 @@ class Problems:
             return fn(*args)
         except ConfigurationError as e:
             for line in str(e).split("\n"):
-                key, sep, what = line.partition(": ")
                 self.lines.append(f"{self.path}: {line}")
             raise _Skip from None
 

@@ -115,6 +115,12 @@ to = "p.u"
     path.write_text(bad)
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
     assert "loop.toml: limits: p.x needs [low, high] with low <= high" in capsys.readouterr().err
+    path.write_text(bad.replace('"p.x" = [100.0, -100.0]', '"p.y" = [0, 1]\n"p.x" = "wide"'))
+    assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 2, err
+    assert "loop.toml: limits: unknown variable 'p.y'" in err[0]
+    assert "loop.toml: limits: p.x needs [low, high] with low <= high, got 'wide'" in err[1]
 
 
 def test_times_in_messages_are_written_as_a_user_writes_them(tmp_path):
