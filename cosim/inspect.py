@@ -19,7 +19,7 @@ def inspect_path(path):
         # the SSP as it is: no stop time or step needed to look at it
         from .scenario import Scenario
         from .ssp import load_ssp
-        system, settings = load_ssp(path)
+        system, settings = load_ssp(path, bind_inputs=False)
         return describe_scenario(Scenario(path, f"SSP {os.path.basename(path)}", system, settings))
     from .scenario import load_scenario
     return describe_scenario(load_scenario(path))
@@ -116,6 +116,14 @@ def describe_scenario(scenario):
     for c in system.connections:
         scale = "" if (c.factor, c.offset) == (1.0, 0.0) else f"   (= {c.factor!r} * src + {c.offset!r})"
         lines.append(f"    {c.src} -> {c.dst}{scale}")
+    if system.ssp_inputs:
+        bound = {c.dst: c.src for c in system.connections}
+        lines.append(f"  system inputs ({len(system.ssp_inputs)}):")
+        for conn, dst, factor, offset in system.ssp_inputs:
+            scale = "" if (factor, offset) == (1.0, 0.0) else f"   (= {factor!r} * src + {offset!r})"
+            by = f"bound to {bound[dst]}" if dst in bound else \
+                f"unbound: give --signal {conn}=FILE.csv (columns time,{conn})"
+            lines.append(f"    {conn} -> {dst}{scale}  ({by})")
     connected = {c.dst for c in system.connections}
     free = []
     for name, spec in system.instances.items():

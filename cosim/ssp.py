@@ -392,7 +392,7 @@ def _find_ssd(path, tmp):
     return path
 
 
-def load_ssp(path, extract_to=None, signals=None):
+def load_ssp(path, extract_to=None, signals=None, bind_inputs=True):
     """(System, settings) from an .ssp archive, an .ssd file (sources relative to its
     folder) or a folder with SystemStructure.ssd.
 
@@ -403,7 +403,9 @@ def load_ssp(path, extract_to=None, signals=None):
 
     signals: {name: cosim.signals.SignalTable} added to the system; each top-level system
     input connector is bound to the signal column of its name (see bind_system_inputs).
-    A system input left unbound is a ConfigurationError (it is never dropped silently).
+    A system input left unbound is a ConfigurationError (it is never dropped silently);
+    bind_inputs=False leaves them unbound (to look at the system: cosim.inspect).
+    system.ssp_inputs lists them: (connector, "instance.input", factor, offset).
     """
     path = os.fspath(path)
     tmp = extract_to or _tempdir()
@@ -443,8 +445,10 @@ def load_ssp(path, extract_to=None, signals=None):
         system.connect(f"{names[sp]}.{sv}", f"{names[dp]}.{dv}", factor, offset)
     for name, table in (signals or {}).items():
         system.add_signal(name, table)
-    bind_system_inputs(system, parsed, names)
-    system.ssp_inputs = list(parsed.system_inputs)
+    if bind_inputs:
+        bind_system_inputs(system, parsed, names)
+    system.ssp_inputs = [(conn, f"{names[dp]}.{dv}", f, o) for conn, dp, dv, f, o in
+                         parsed.system_inputs]
 
     settings = _read_settings(root)
     settings.setdefault("record", [f"{n}.{v}" for n, spec in system.instances.items()

@@ -93,7 +93,7 @@ class System:
         self.instances = {}     # name -> InstanceSpec, in the order they were added
         self.connections = []   # list of Connection
         self.signals = {}       # name -> cosim.signals.SignalSpec: tables with outputs only
-        self.ssp_inputs = []    # read from an SSP: its system input connectors (cosim.ssp)
+        self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
         self._md_cache = {}
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):

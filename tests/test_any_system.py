@@ -197,6 +197,10 @@ def test_dymola_ssd_voltage_as_a_system_input_bound_by_signal(dymola, tmp_path, 
     assert main(run) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "system input U_in (Real, V) feeding emachine_model.U is bound to nothing" in err
+    assert main(["inspect", str(ssd_path)]) == 0      # inspect shows it, unbound
+    out = capsys.readouterr().out
+    assert "system inputs (1):\n    U_in -> emachine_model.U  (unbound: give --signal U_in=FILE.csv" in out
+    assert "emachine_model.U = 0.0 V  (start value)" in out
     (tmp_path / "u.csv").write_text("time,U_in\n0,0\n1,0\n1,12\n")
     assert main(run + ["--signal", f"U={tmp_path / 'u.csv'}"]) == 0
     meta = json.loads((tmp_path / "o" / "run.json").read_text())
