@@ -74,10 +74,15 @@ def _metrics_json(metrics: dict, result) -> bytes:
 
 
 def _reproduce_worker(args):
-    from cosim import interrupt
+    from cosim import interrupt, tempdirs
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides = args
-    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
+    try:
+        return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides,
+                             progress=False)
+    finally:   # a pool's worker process ends without running atexit: clean up now
+        _release_fmus()
+        tempdirs.remove_all()
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,

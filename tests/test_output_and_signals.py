@@ -238,3 +238,35 @@ def test_plot_refuses_a_truncated_csv(tmp_path):
     rc, _, err = esoservo(tmp_path, "plot", out / "result.csv", "-o", tmp_path / "p.png")
     assert rc == 2 and "checksum" in one_line(err)
     assert not (tmp_path / "p.png").exists()
+
+
+def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
+    """The parent passes the signal on; each worker writes its partial result; nothing
+    temporary is left anywhere."""
+    out = tmp_path / "paper"
+    env, tmp = environment(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--out", str(out),
+                             "--stop-time", "20", "--jobs", "2"], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    end = time.monotonic() + 120
+    while time.monotonic() < end:
+        parts = glob.glob(str(out / "*" / ".result.csv.*.part"))
+        if parts and os.path.getsize(parts[0]) > 100_000:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "interrupted" in err and "Traceback" not in err
+    left = [p for p in glob.glob(str(out / "**" / "*"), recursive=True) + glob.glob(
+        str(out / "**" / ".*"), recursive=True) if p.endswith((".part", ".esoservo.lock"))]
+    assert left == []
+    assert os.listdir(tmp) == []
+    written = glob.glob(str(out / "*" / "run.json"))
+    assert written                                   # the running cases kept their rows
+    for run_json in written:
+        doc = json.loads(Path(run_json).read_text())
+        csv_file = Path(run_json).with_name("result.csv")
+        assert doc["files"]["result.csv"]["sha256"] == sha256(csv_file)
+        assert len(read_csv(csv_file)) == doc["files"]["result.csv"]["rows"]
+    assert not (out / "run.json").exists()           # the paper's set is not complete
