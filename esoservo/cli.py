@@ -189,10 +189,11 @@ def main(argv=None) -> int:
 def _command(args) -> int:
     """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
     from cosim import ConfigurationError, CosimError, Interrupted
-    from cosim.outdir import finite
+    from cosim.outdir import check_folder, finite
     from cosim.tempdirs import remove_all
     try:
         if args.command == "build":
+            check_folder(args.dest, "--dest")
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
@@ -221,6 +222,7 @@ def _command(args) -> int:
             reproduce(args.out, overrides, jobs=args.jobs)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
+            check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from cosim import read_csv
@@ -229,12 +231,15 @@ def _command(args) -> int:
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
             verify(args.csv, allow_partial=args.partial)
+            png = args.output or args.csv.with_suffix(".png")
+            if png.is_dir():
+                raise UsageError(f"-o {png} is a folder; give the .png file to write")
+            check_folder(png.parent, "folder of -o")
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
                 raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}")
-            path = plot_columns(result, args.names, args.output or args.csv.with_suffix(".png"),
-                                title=str(args.csv))
+            path = plot_columns(result, args.names, png, title=str(args.csv))
             print(f"wrote {path}")
     except (UsageError, ConfigurationError) as err:   # only our own types are bad input
         print(f"esoservo: error: {err}", file=sys.stderr)

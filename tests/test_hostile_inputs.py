@@ -273,3 +273,16 @@ def test_plot_of_a_malformed_csv_is_one_line(tmp_path, data, expected):
     path.write_bytes(data)
     assert expected in refused("plot", path, "-o", tmp_path / "p.png")
     assert not (tmp_path / "p.png").exists()
+
+
+@pytest.mark.parametrize("command", ["build", "plot", "crosscheck"])
+def test_output_paths_of_other_commands_under_a_file_are_one_line(tmp_path, command):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("mine")
+    csv = tmp_path / "r.csv"
+    csv.write_text('"time","x"\n0.0,1.0\n0.5,2.0\n')
+    args = {"build": ["build", "--dest", a_file / "fmus"],
+            "plot": ["plot", csv, "-o", a_file / "p.png"],
+            "crosscheck": ["crosscheck", "--out", a_file / "cc"]}[command]
+    assert "is a file" in refused(*args)
+    assert a_file.read_text() == "mine"
