@@ -66,5 +66,20 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
     def message(self):
-        where = "" if self.time is None else f" at t = {self.time!r} s"
+        where = "" if self.time is None else f" at t = {fmt_time(self.time)} s"
         return f"interrupted{where} ({self.signal_name})"
+
+
+class DivergedError(CosimError):
+    """The run left its limits or produced a non-finite Real (see cosim.guard).
+
+    Carries `variable`, `value`, `time` [s], `bounds` ((low, high) or None) and `reason`
+    ("limits" or "non-finite"); `.result` is the partial result up to that row.
+    """
+
+
+def fmt_time(t):
+    """A time [s] as a user writes it: 0.8842, not 0.8842000000000001."""
+    if t is None:
+        return "?"
+    return f"{float(t):.12g}"

@@ -21,9 +21,11 @@ import warnings
 import numpy as np
 
 from . import interrupt
-from .errors import ConfigurationError, CosimError, TimeLimitExceeded
+from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExceeded, fmt_time
 from .fmu import Instance, value_class
+from .guard import Guard, check_limits
 from .result import CsvSink, Result
+from .version import VERSION
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
@@ -41,8 +43,8 @@ def _multiple(x, step, what):
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * n:
         raise ConfigurationError(
-            f"{what} = {x!r} is not an integer multiple of step_size = {step!r} "
-            f"({ratio!r} steps); choose a step that divides it")
+            f"{what} = {fmt_time(x)} s is not an integer multiple of step_size = "
+            f"{fmt_time(step)} s ({ratio:.6g} steps); choose a step that divides it")
     return n
 
 
@@ -61,7 +63,8 @@ class TickGrid:
             raise ConfigurationError(f"step_size must be > 0, got {step_size!r}")
         if stop_time <= start_time:
             raise ConfigurationError(
-                f"stop_time = {stop_time!r} must be greater than start_time = {start_time!r}")
+                f"stop_time = {fmt_time(stop_time)} s must be greater than start_time = "
+                f"{fmt_time(start_time)} s")
         self.start_time = float(start_time)
         self.stop_time = float(stop_time)
         self.step_size = float(step_size)
@@ -165,7 +168,7 @@ class _Plan:
         self.entries = []
         for n in order:
             inst = instances[n]
-            m = system.instances[n].step_multiple
+            m = (system.instances.get(n) or system.signals[n]).step_multiple
             setters = [(g[1], g[4]) for g in in_ports[n]]
             getters = [(g[0], g[3]) for g in pub_ports[n]]
             step = inst.stepper()
@@ -173,6 +176,7 @@ class _Plan:
             self.entries.append((inst, m, m * grid.step_size, copies[n][0], copies[n][1],
                                  setters, getters, step, call))
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
+        self.pub_pos = pub_pos
         self.pub_arrays = [g[2] for n in order for g in pub_ports[n]]
 
     def snapshot(self):
@@ -299,6 +303,7 @@ class _Recorder:
         self.last_tick = None
         self.sink_time = 0.0   # seconds spent in the sinks (not the master's step time)
         self.next_tick = 0
+        self.guard = None      # cosim.guard.Guard: checks each block before the sinks get it
 
     def take(self, k):
         row = self.data[self.fill]
@@ -313,6 +318,8 @@ class _Recorder:
             self.flush()
 
     def flush(self):
+        if self.guard is not None:
+            self.guard.scan(self)   # DivergedError: the rows end at the offending one
         if self.fill > self.flushed and self.sinks:
             t0 = _time.perf_counter()
             block = self.data[self.flushed:self.fill]
@@ -323,6 +330,8 @@ class _Recorder:
             self.flushed = self.fill
         else:
             self.fill = self.flushed = 0
+        if self.guard is not None:
+            self.guard.checked = self.fill
 
 
 class _Progress:
@@ -352,7 +361,7 @@ class _Progress:
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
              order=None, record=(), output_interval=None, progress=None, tolerance=None,
              log_size=20, logging_on=False, metadata=None, sinks=(), keep=True,
-             time_limit=None):
+             time_limit=None, limits=None):
     """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
 
     algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
@@ -360,7 +369,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     recorded at start_time and every `output_interval` seconds (default: every step).
     progress: None shows a bar on stderr when it is a TTY, True always, False never.
     tolerance: passed to the FMUs' setup. log_size: FMU log messages kept per instance.
-    metadata: extra entries for Result.metadata.
+    metadata: extra entries for Result.metadata. limits: {"instance.variable": (low, high)};
+    leaving them, or any connected/recorded Real becoming non-finite, stops the run with
+    DivergedError (cosim.guard; limited variables are added to `record`).
+    Signal tables (system.signals) are stepped after every FMU: see cosim.signals.
     sinks: objects with open(columns, kinds) (called once the settings are checked, before
     any FMU is loaded) and write(block) (2-D float64 rows, time first) that receive the
     recorded rows in blocks during the run (e.g. cosim.result.CsvSink). keep: also keep
@@ -386,6 +398,8 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 f"instance '{spec.name}': step_multiple {spec.step_multiple} does not divide "
                 f"the {grid.n_steps} base steps")
     record = list(record)
+    limits = check_limits(system, limits)
+    record += [ref for ref in limits if ref not in record]
     for ref in record:
         _, var = system.variable(ref)
         if value_class(var.type) == "str":
@@ -405,9 +419,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
         show = bool(progress)
 
     meta = _metadata(system, grid, alg, order, record)
+    meta["limits"] = {ref: list(b) for ref, b in limits.items()}
     meta.update(metadata or {})
     instances = {}
-    rec = None
+    rec = guard = None
     k = 0
     wall0 = _time.perf_counter()
     loop_time = 0.0
@@ -424,8 +439,13 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
                                         log_size=log_size, logging_on=logging_on)
                 instances[n].instantiate()
-            plan = _Plan(system, order, record, instances, grid)
+            signals = {n: spec.instance() for n, spec in system.signals.items()}
+            for sig in signals.values():
+                sig.start(grid)
+            # signals last: an FMU stepping from t_k sees a table's value at t_k
+            plan = _Plan(system, order + list(signals), record, {**instances, **signals}, grid)
             rec.sources = plan.record
+            rec.guard = guard = Guard(system, record, limits, plan.pub_pos)
 
             # initialization: parameters, then propagate connected outputs until stable
             t0 = grid.start_time
@@ -467,10 +487,11 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 if _time.perf_counter() > deadline:
                     raise TimeLimitExceeded(
                         f"the run exceeded its time limit of {time_limit!r} s (wall clock) at "
-                        f"t={grid.time(k)!r} s", time=grid.time(k))
+                        f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
                 k_end = min(k + _CHUNK, grid.n_steps)
                 run(plan.entries, t0, h, k, k_end, rec)
                 k = k_end
+                guard.check(rec, grid.time(k))
                 bar.update(k, grid.time(k))
             interrupt.check(grid.time(k))
             loop_time = _time.perf_counter() - loop0
@@ -480,14 +501,18 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 instances[n].terminate()
             rec.flush()
             meta["completed"] = True
+            meta["status"] = "completed"
         except BaseException as e:
             if show:
                 sys.stderr.write("\n")
+            err = _diverged_cause(guard, rec, e)   # e, or the divergence that led to it
             meta["completed"] = False
+            meta["status"] = ("diverged" if isinstance(err, DivergedError) else
+                              "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
             if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
                     and rec.last_tick is not None:
                 e.time = grid.time(rec.last_tick)
-            meta["error"] = f"{type(e).__name__}: {e}".split("\n")[0]
+            meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
             if loop_time == 0.0:
                 loop_time = _time.perf_counter() - wall0
             if rec is not None:
@@ -496,10 +521,12 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
                 except Exception:
                     pass
             try:  # never let building the partial result hide the original error
-                e.result = _result(rec, meta, system, record, wall0, loop_time, k)
+                err.result = _result(rec, meta, system, record, wall0, loop_time, k)
             except Exception:
                 pass
-            raise
+            if err is e:
+                raise
+            raise err from e
         finally:
             for inst in instances.values():
                 inst.close()
@@ -543,6 +570,18 @@ def _check_memory(grid, cols):
         raise ConfigurationError(_memory_text(grid, cols, available))
 
 
+def _diverged_cause(guard, rec, e):
+    """A DivergedError when the recorded or connected values already diverged before `e`
+    (an FMU failing on an infinite input, say); else `e` itself."""
+    if guard is None or rec is None or isinstance(e, DivergedError) or not isinstance(e, CosimError):
+        return e
+    try:
+        found = guard.find(rec, getattr(e, "time", None))
+    except Exception:
+        return e
+    return e if found is None else found
+
+
 def _result(rec, meta, system, record, wall0, loop_time, steps):
     fields = [("time", np.float64)]
     for ref in record:
@@ -571,7 +610,6 @@ def _result(rec, meta, system, record, wall0, loop_time, steps):
 
 
 def _metadata(system, grid, alg, order, record):
-    from . import __version__
     inst = {}
     for n in order:
         spec = system.instances[n]
@@ -586,9 +624,10 @@ def _metadata(system, grid, alg, order, record):
             "step_multiple": spec.step_multiple,
         }
     return {
-        "cosim_version": __version__,
+        "cosim_version": VERSION,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "instances": inst,
+        "signals": {n: spec.metadata() for n, spec in system.signals.items()},
         "connections": [{"from": c.src, "to": c.dst, "factor": c.factor, "offset": c.offset}
                         for c in system.connections],
         "start_time": grid.start_time,
