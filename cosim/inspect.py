@@ -43,8 +43,11 @@ def describe_fmu(path):
     every variable (causality, variability, type, unit, start, description)."""
     from fmpy import supported_platforms
     from fmpy.model_description import read_model_description
+    from . import archive
     if not os.path.isfile(path):
         raise ConfigurationError(f"{path}: FMU file not found")
+    with archive.open_checked(path, "FMU"):   # the same archive checks as a run's
+        pass
     try:
         md = read_model_description(path)
         platforms = supported_platforms(path)

@@ -266,3 +266,13 @@ def test_inspect_an_ssd_without_run_settings(dymola, capsys):
     assert "stop not given, step not given" in out
     assert "stimuli_model.U -> emachine_model.U" in out and "resistor.R = 0.5 Ohm" in out
     assert "unconnected inputs (0)" in out
+
+
+def test_inspect_refuses_what_is_no_fmu_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.fmu"
+    bad.write_bytes(b"not a zip")
+    assert main(["inspect", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "bad.fmu: not a readable zip archive" in err
+    assert main(["inspect", str(tmp_path / "none.fmu")]) == 2
+    assert "none.fmu: FMU file not found" in capsys.readouterr().err
