@@ -138,3 +138,36 @@ def test_times_in_messages_are_written_as_a_user_writes_them(tmp_path):
     with pytest.raises(ConfigurationError, match=r"stop_time - start_time = 0.2 s is not an integer "
                        r"multiple of step_size = 0.3 s \(0.666667 steps\)"):
         TickGrid(0.1, 0.30000000000000004, 0.3)
+
+
+def test_streamed_rows_end_at_the_offending_row(probes, tmp_path, monkeypatch):
+    """Streaming (keep=False, as the command line runs): the guard checks each block before
+    the CSV gets it, so the file ends at the offending row even when it lies in a block
+    that is written before the next chunk check."""
+    import cosim.master as master
+    from cosim import read_csv
+    monkeypatch.setattr(master, "_CHUNK", 100_000)     # no chunk check before the block flush
+    k, h = 1.5, 1e-3
+    n_out = next(n for n in range(10_000) if (1 + k * h) ** n > 100.0)
+    assert 0 < n_out < master._Recorder.BLOCK_ROWS < 2 * n_out
+    path = tmp_path / "loop.toml"
+    path.write_text(f"""
+[simulation]
+stop_time = 10.0
+step_size = {h}
+[limits]
+"p.x" = [-100.0, 100.0]
+[instances.p]
+fmu = "{probes['integrator']}"
+[instances.p.parameters]
+k = {k}
+[[connections]]
+from = "p.x"
+to = "p.u"
+""")
+    with pytest.raises(DivergedError) as e:
+        run_scenario(load_scenario(path), out_dir=tmp_path / "out", progress=False, keep=False)
+    assert e.value.time == pytest.approx(n_out * h)
+    r = read_csv(tmp_path / "out" / "result.csv")
+    assert len(r) == n_out + 1 and r["p.x"][-1] > 100.0 >= r["p.x"][-2]
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["status"] == "diverged"
