@@ -10,17 +10,12 @@ J = 5e-4 kg.m2 (tau = 45 ms) and M_B = -0.05 N.m.
 from __future__ import annotations
 
 import json
-import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim import System, simulate
-from cosim.errors import ScenarioError
-from cosim.scenario import load_scenario, run_scenario
-from cosim.signals import SignalTable
+from cosim.scenario import load_scenario
 from esoservo.build import ROOT
 from esoservo.cli import main
 from esoservo.metrics import result_metrics

@@ -10,7 +10,6 @@
 """
 from __future__ import annotations
 
-import math
 import zipfile
 
 import numpy as np
