@@ -4,6 +4,8 @@ Prints, measured side by side in this run on the same FMUs:
   * microseconds per macro step of our master (cosim), of fmpy.ssp's simulate_ssp,
     and of the plain Python loop of the physics modules (esoservo.plain_loop);
   * the ratios that the targets are about (ours / fmpy.ssp <= 0.5, ours / plain <= 2);
+  * the cost of the divergence guard: our master with and without its checks (best of 3,
+    interleaved);
   * optionally (--full) the wall time of case 2's 500,000 steps;
   * memory: the peak traced by tracemalloc during our master's loop for two run
     lengths; equal peaks mean the loop does not allocate per step.
@@ -57,6 +59,26 @@ def fmpy_ssp(seconds: float) -> float | None:
         return (time.perf_counter() - t0) / (seconds / TS) * 1e6
 
 
+def guard_cost(seconds: float, repeat: int = 3):
+    """(us/step with the divergence guard and a [limits] entry, us/step with the guard's
+    checks switched off), best of `repeat` interleaved runs of the recording loop."""
+    import cosim.guard as guard
+    scenario = load_scenario(SCENARIO, {"simulation.stop_time": repr(seconds)})
+    scenario.settings["limits"] = {"plant.theta": (-100.0, 100.0)}
+    check, scan = guard.Guard.check, guard.Guard.scan
+    on, off = [], []
+    try:
+        for _ in range(repeat):
+            guard.Guard.check, guard.Guard.scan = check, scan
+            on.append(run_scenario(scenario, progress=False).metadata["us_per_step"])
+            guard.Guard.check = lambda self, rec, t: None
+            guard.Guard.scan = lambda self, rec: None
+            off.append(run_scenario(scenario, progress=False).metadata["us_per_step"])
+    finally:
+        guard.Guard.check, guard.Guard.scan = check, scan
+    return min(on), min(off)
+
+
 def peak_during_loop(seconds: float) -> int:
     tracemalloc.start()
     tracemalloc.reset_peak()
@@ -88,6 +110,9 @@ def main():
         print(f"  ours / fmpy.ssp  = {us_ours / us_ssp:5.2f}   (target <= 0.5)")
     print(f"  ours / plain     = {us_ours / us_plain:5.2f}   (target <= 2)")
     print(f"  case 2 (500,000 steps) at this rate: {us_ours * 5e5 / 1e6:.1f} s (target < 20 s)")
+    with_guard, without = guard_cost(args.seconds)
+    print(f"  divergence guard (+ a limit on plant.theta): {with_guard:.1f} us/step, its checks "
+          f"off: {without:.1f} us/step, ratio {with_guard / without:5.3f}")
 
     peak_during_loop(args.seconds / 4)    # warm-up: imports, FMU loading, caches
     short, long_ = peak_during_loop(args.seconds / 4), peak_during_loop(args.seconds)
