@@ -38,7 +38,8 @@ def _multiple(x, step, what):
     ratio = x / step
     if not math.isfinite(ratio) or ratio > MAX_STEPS:
         raise ConfigurationError(
-            f"{what} = {x!r} is {ratio!r} steps of step_size = {step!r}; accepted: at most "
+            f"{what} = {fmt_time(x)} s is {ratio:.6g} steps of step_size = {fmt_time(step)} s; "
+            f"accepted: at most "
             f"2**53 steps (a longer step or a shorter run)")
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * n:
