@@ -325,3 +325,27 @@ def test_export_ssp_refuses_signal_tables(scenario, tmp_path):
     from esoservo.cli import main
     assert main(["export-ssp", str(scenario), "-o", str(tmp_path / "x.ssp")]) == 2
     assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "previous"])
+def test_any_sorted_table_equals_fmpy_interpolation(interpolation):
+    """Property: for any table with sorted (possibly repeated) times and any query time,
+    the value equals fmpy's Input.interpolate (after_event=True)."""
+    from hypothesis import given, settings, strategies as st
+    finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+    steps = st.lists(st.sampled_from([0.0, 0.0, 0.1, 0.25, 1.0, 3.0]), min_size=0, max_size=8)
+
+    @settings(max_examples=200, deadline=None)
+    @given(t0=st.floats(min_value=-10, max_value=10), steps=steps,
+           values=st.lists(finite, min_size=9, max_size=9),
+           queries=st.lists(st.floats(min_value=-20, max_value=40), min_size=1, max_size=10))
+    def check(t0, steps, values, queries):
+        times = [t0]
+        for d in steps:
+            times.append(times[-1] + d)
+        vals = values[:len(times)]
+        f = SignalTable.from_columns("t", times, {"w": vals}, interpolation).evaluator()
+        for q in queries + times:
+            expect = fmpy_interp(times, vals, q, interpolation == "previous")
+            assert f(q)[0] == pytest.approx(expect, rel=1e-12, abs=1e-9), (times, vals, q)
+    check()
