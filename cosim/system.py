@@ -14,6 +14,8 @@ from .errors import ConfigurationError
 from .fmu import coerce, settable, value_class
 
 MAX_NAME = 100   # characters of an instance name
+# (path, mtime, size, inode) -> checked model description; read only, shared by all Systems
+_MODEL_DESCRIPTIONS = {}
 
 
 def check_instance_name(name):
@@ -93,7 +95,7 @@ class System:
         self.instances = {}     # name -> InstanceSpec, in the order they were added
         self.connections = []   # list of Connection
         self.signals = {}       # name -> cosim.signals.SignalSpec: tables with outputs only
-        self._md_cache = {}
+        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked and parsed once
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
         """Add an instance of the FMU at `fmu_path` under `name`.
@@ -136,7 +138,9 @@ class System:
         return spec
 
     def _read(self, fmu_path, name):
-        key = os.path.abspath(fmu_path)
+        path = os.path.abspath(fmu_path)
+        st = os.stat(path)
+        key = (path, st.st_mtime_ns, st.st_size, st.st_ino)   # a rebuilt FMU is read again
         if key not in self._md_cache:
             try:
                 with archive.open_checked(fmu_path, "FMU") as z:

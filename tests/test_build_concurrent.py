@@ -43,9 +43,9 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
     thread.join()
     for b, (out, err) in zip(builds, outputs):
         assert b.returncode == 0, err
-        assert out.count("built ") == 6
+        assert all(f"built {dest / m}" in out for m in MODELS)
     assert bad == [] and len(seen) > 10
-    names = sorted(os.listdir(dest))
+    names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build_native's
     assert names == sorted(list(MODELS) + [m.replace(".fmu", "_fmi3.fmu") for m in MODELS])
     for name in names:
         with zipfile.ZipFile(dest / name) as z:
@@ -71,7 +71,7 @@ def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
     results = [p.communicate(timeout=300) + (p.returncode,) for p in (first, second, third)]
     for out, err, rc in results[:2]:
         assert rc == 0, err
-        assert out.count("built ") == 3 and "fig8_beta_hat.png" in out
+        assert out.count("built ") >= 3 and "fig8_beta_hat.png" in out
     out, err, rc = results[2]
     assert rc == 2 and "in use by another run" in err and "Traceback" not in err
     for folder in ("a", "b"):

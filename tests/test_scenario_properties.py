@@ -24,11 +24,14 @@ def valid_text():
 
 
 def load_or_refuse(path, overrides=None):
-    """load_scenario's outcome; fails the test on any exception but one ScenarioError."""
+    """load_scenario's outcome; fails the test on any exception but one ScenarioError
+    (one line per problem found, each naming the file)."""
     try:
         result = load_scenario(path, overrides)
     except ScenarioError as e:
-        assert "\n" not in str(e), str(e)
+        lines = str(e).split("\n")
+        assert all(line.startswith(str(path)) for line in lines), str(e)
+        assert "Traceback" not in str(e)
         return e
     assert isinstance(result, Scenario)
     return result
