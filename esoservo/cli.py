@@ -319,8 +319,8 @@ def _command(args) -> int:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
     except Interrupted as stop:
-        done = "" if stop.time is not None else " after the run, its files written"
-        print(f"esoservo: {stop}{done}", file=sys.stderr)
+        # time None: before a run started (or outside one); else the time reached
+        print(f"esoservo: {stop}", file=sys.stderr)
         return stop.exit_code
     except KeyboardInterrupt:
         print("esoservo: interrupted (SIGINT)", file=sys.stderr)
