@@ -24,14 +24,15 @@ def valid_text():
 
 
 def load_or_refuse(path, overrides=None):
-    """load_scenario's outcome; fails the test on any exception but one ScenarioError,
-    whose lines (one per mistake, all reported at once) each name the file."""
+    """load_scenario's outcome; fails the test on any exception but one ScenarioError
+    (one line per problem found, each naming the file)."""
     try:
         result = load_scenario(path, overrides)
     except ScenarioError as e:
         lines = str(e).split("\n")
         assert all(line.startswith(f"{path}: ") for line in lines), str(e)
         assert len(set(lines)) == len(lines), str(e)
+        assert "Traceback" not in str(e)
         return e
     assert isinstance(result, Scenario)
     return result
