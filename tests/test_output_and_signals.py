@@ -138,7 +138,9 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     run.wait(timeout=30)
     assert os.path.exists(part) and (out / ".esoservo.lock").exists()   # left behind
     _, tmp = environment(tmp_path)
-    dead_folder = tmp / f"cosim-fmu-{run.pid}-abcd1234"     # as cosim.tempdirs names them
+    killed = [n for n in os.listdir(tmp) if n.startswith(f"cosim-fmu-{run.pid}-")]
+    assert killed                                  # the killed run's real extraction folders
+    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as cosim.tempdirs names them
     dead_folder.mkdir()
     live_folder = tmp / f"cosim-fmu-{os.getpid()}-abcd1234"
     live_folder.mkdir()
@@ -149,6 +151,7 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     assert sorted(os.listdir(out)) == ["metrics.json", "result.csv", "run.json"]
     assert json.loads((out / "run.json").read_text())["completed"] is True
     assert not dead_folder.exists() and live_folder.exists()
+    assert [n for n in os.listdir(tmp) if f"-{run.pid}-" in n] == []
 
 
 def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path):
