@@ -273,3 +273,21 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
         assert doc["files"]["result.csv"]["sha256"] == sha256(csv_file)
         assert len(read_csv(csv_file)) == doc["files"]["result.csv"]["rows"]
     assert not (out / "run.json").exists()           # the paper's set is not complete
+
+
+def test_python_m_cosim_stops_cleanly_on_sigterm_too(tmp_path):
+    out = tmp_path / "out"
+    env, tmp = environment(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", str(CASE), "--out", str(out),
+                             "--set", LONG, "--no-progress"], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    wait_for_rows(out, min_bytes=50_000)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert one_line(stderr).startswith("interrupted at t = ")
+    assert "rows x 10 columns" in stdout          # the size, said before the run
+    run_json = json.loads((out / "run.json").read_text())
+    assert run_json["completed"] is False
+    assert run_json["files"]["result.csv"]["sha256"] == sha256(out / "result.csv")
+    assert sorted(os.listdir(out)) == ["result.csv", "run.json"] and os.listdir(tmp) == []
