@@ -138,7 +138,9 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     run.wait(timeout=30)
     assert os.path.exists(part) and (out / ".esoservo.lock").exists()   # left behind
     _, tmp = environment(tmp_path)
-    dead_folder = tmp / f"cosim-fmu-{run.pid}-abcd1234"     # as cosim.tempdirs names them
+    killed = [n for n in os.listdir(tmp) if n.startswith(f"cosim-fmu-{run.pid}-")]
+    assert killed                                  # the killed run's real extraction folders
+    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as cosim.tempdirs names them
     dead_folder.mkdir()
     live_folder = tmp / f"cosim-fmu-{os.getpid()}-abcd1234"
     live_folder.mkdir()
@@ -149,6 +151,7 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     assert sorted(os.listdir(out)) == ["metrics.json", "result.csv", "run.json"]
     assert json.loads((out / "run.json").read_text())["completed"] is True
     assert not dead_folder.exists() and live_folder.exists()
+    assert [n for n in os.listdir(tmp) if f"-{run.pid}-" in n] == []
 
 
 def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path):
@@ -270,3 +273,21 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
         assert doc["files"]["result.csv"]["sha256"] == sha256(csv_file)
         assert len(read_csv(csv_file)) == doc["files"]["result.csv"]["rows"]
     assert not (out / "run.json").exists()           # the paper's set is not complete
+
+
+def test_python_m_cosim_stops_cleanly_on_sigterm_too(tmp_path):
+    out = tmp_path / "out"
+    env, tmp = environment(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", str(CASE), "--out", str(out),
+                             "--set", LONG, "--no-progress"], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    wait_for_rows(out, min_bytes=50_000)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert one_line(stderr).startswith("interrupted at t = ")
+    assert "rows x 10 columns" in stdout          # the size, said before the run
+    run_json = json.loads((out / "run.json").read_text())
+    assert run_json["completed"] is False
+    assert run_json["files"]["result.csv"]["sha256"] == sha256(out / "result.csv")
+    assert sorted(os.listdir(out)) == ["result.csv", "run.json"] and os.listdir(tmp) == []
