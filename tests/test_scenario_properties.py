@@ -1,6 +1,6 @@
 """Property-based tests (hypothesis) of the scenario loader and the --set parser: any text
 as a scenario file (TOML or SSD), any edit of a valid scenario, any --set string gives a
-Scenario or one ScenarioError (our error type, one line), never another exception."""
+Scenario or one ScenarioError (our error type, one line per mistake), never another exception."""
 import string
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
@@ -24,11 +24,15 @@ def valid_text():
 
 
 def load_or_refuse(path, overrides=None):
-    """load_scenario's outcome; fails the test on any exception but one ScenarioError."""
+    """load_scenario's outcome; fails the test on any exception but one ScenarioError
+    (one line per problem found, each naming the file)."""
     try:
         result = load_scenario(path, overrides)
     except ScenarioError as e:
-        assert "\n" not in str(e), str(e)
+        lines = str(e).split("\n")
+        assert all(line.startswith(f"{path}: ") for line in lines), str(e)
+        assert len(set(lines)) == len(lines), str(e)
+        assert "Traceback" not in str(e)
         return e
     assert isinstance(result, Scenario)
     return result
