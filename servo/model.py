@@ -54,12 +54,14 @@ class MotorParameters:
         problems = []
         for p in PARAMETERS:
             value = getattr(self, p.name)
-            bound = "> 0" if p.positive else ">= 0"
-            if not (math.isfinite(value) and (value > 0.0 if p.positive else value >= 0.0)):
-                problems.append(f"{p.name}{suffix} = {value} {p.unit} is not accepted; "
-                                f"a finite value {bound} {p.unit} is")
+            named = f"{p.name}{suffix} = {value} {p.unit}"
+            if not math.isfinite(value):
+                problems.append(f"{named} is not finite")
+            elif p.positive and not value > 0.0:
+                problems.append(f"{named} must be > 0")
+            elif not value >= 0.0:
+                problems.append(f"{named} must be >= 0")
         return problems
-
 
 
 def friction_torque(v: float, p: MotorParameters) -> float:

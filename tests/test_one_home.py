@@ -1,6 +1,7 @@
 """Each fact has one home: the paper's values in servo/paper.py reach the FMUs' tables,
 the built model descriptions and the scenarios; scenarios extend each other; the
 controller FMU carries no plant code."""
+import math
 import zipfile
 
 import pytest
@@ -42,9 +43,8 @@ def test_both_tables_name_and_unit_the_model_parameters_alike():
 
 def test_parameter_problems_name_the_variable_value_and_unit():
     problems = MotorParameters(m=0.0, B=-1.0).check(suffix="_nom")
-    assert problems == [
-        "m_nom = 0.0 kg.m2 is not accepted; a finite value > 0 kg.m2 is",
-        "B_nom = -1.0 N.m.s/rad is not accepted; a finite value >= 0 N.m.s/rad is"]
+    assert problems == ["m_nom = 0.0 kg.m2 must be > 0", "B_nom = -1.0 N.m.s/rad must be >= 0"]
+    assert MotorParameters(l2=math.nan).check() == ["l2 = nan s/rad is not finite"]
     assert MotorParameters().check() == []
 
 
