@@ -490,8 +490,8 @@ static void unregister(Instance *w)
 
 static fmi2Status refuse_after_fatal(Instance *w, const char *fn)
 {
-    say(w, fmi2Error, "%s refused: this instance returned fmi2Fatal from %s (a Python exception, "
-        "reported above); only fmi2FreeInstance is allowed now", fn, w->fatal_in);
+    say(w, fmi2Error, "%s: %s refused: this instance returned fmi2Fatal from %s (a Python exception, "
+        "reported above); only fmi2FreeInstance is allowed now", w->name, fn, w->fatal_in);
     return fmi2Error;
 }
 

@@ -282,6 +282,23 @@ def test_c_host_calls_after_a_python_exception_are_refused(c_host, work, thread)
     assert "exit 3" in r.stdout
 
 
+@pytest.mark.parametrize("name", ["100%s%n%s", "Prüfung \"ω\" 'a b'"])
+def test_c_host_odd_folder_and_instance_name(c_host, work, tmp_path, name):
+    # a native host that formats the FMU's messages (printf-style, as FMI 2.0 allows) and
+    # an extraction folder with spaces and non-ASCII letters, in its URI unencoded
+    folder = tmp_path / "tëst dir ü"
+    shutil.copytree(work["unpacked"], folder)
+    env = clean_env()
+    env["NATIVE_HOST_INSTANCE_NAME"] = name
+    r = _run([c_host, folder, "NativeProbeGain", work["guid"], 3, 0, 4], env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+    env["NATIVE_HOST_TERMINATE_ON_ERROR"] = "1"             # a logged line carrying the name
+    r = _run([c_host, folder, "NativeProbeGain", work["guid"], 3, 2, 6], env=env)
+    assert r.returncode == 3, r.stdout + r.stderr
+    assert f"{name}: fmi2Terminate refused: this instance returned fmi2Fatal" in r.stdout
+
+
 def test_c_host_missing_libpython_fails_cleanly(c_host, work, tmp_path):
     """An importing machine without the libpython the FMU needs: our message, no crash."""
     import dataclasses

@@ -4,7 +4,8 @@
  * FMI Library do), sets k, mode and u = 1 + step, steps by 0.1 and prints
  * "t=<time> y=<y>" per step. Exit codes: 0 ok, 2 load/instantiate failure,
  * 3 a call returned non-OK (printed as "status <name> <code>"). With "thread"
- * every call after loading runs on a second thread. */
+ * every call after loading runs on a second thread. The instance name is "probe", or
+ * $NATIVE_HOST_INSTANCE_NAME. */
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdarg.h>
@@ -67,7 +68,8 @@ static void *run(void *lib)
     static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     char uri[4096];
     snprintf(uri, sizeof uri, "file://%s/resources", dir);
-    fmi2Component c = fmi2Instantiate("probe", 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);
+    const char *name = getenv("NATIVE_HOST_INSTANCE_NAME") ? getenv("NATIVE_HOST_INSTANCE_NAME") : "probe";
+    fmi2Component c = fmi2Instantiate(name, 1 /* fmi2CoSimulation */, guid, uri, &cb, 0, 1);
     if (!c) { printf("instantiate failed\n"); g_rc = 2; return NULL; }
     /* value references in declaration order of native_probe_gain.py: k=0 mode=1 u=2 y=3 */
     fmi2ValueReference vk = 0, vmode = 1, vu = 2, vy = 3;
