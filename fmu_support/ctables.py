@@ -15,7 +15,7 @@ What the header holds (prefix ESO_ / eso_; one header per compiled FMU):
   states where it is allowed, the text of those states, the state a successful call leads
   to or -1};
 * the variables, indexed by value reference (eso_variables[vr].vr == vr): name, type
-  (ESO_REAL, ESO_INTEGER, ESO_BOOLEAN), the FMI type name, causality, variability, start,
+  (ESO_REAL, ESO_INTEGER, ESO_BOOLEAN, ESO_STRING), the FMI type name, causality, variability, start,
   min/max (has_min/has_max), unit, description, set_mask (states where it may be set) and
   set_rule, an index into eso_set_rules[][ESO_N_STATES] (NULL where allowed, else the rule
   of rules.may_set); eso_known_vrs[type] lists each type's value references for messages;
@@ -27,6 +27,9 @@ What the header holds (prefix ESO_ / eso_; one header per compiled FMU):
 Value references: pythonfmu and pythonfmu3 number the variables in table order from 0;
 FMI 3 builds append the independent variable `time` after the table. `fmi_version=3`
 adds that row (a native build that numbers differently passes its own `value_references`).
+`rows_from_model_description(xml)` reads the same rows from a built FMI 2.0
+modelDescription.xml (what fmu_support/native.py uses, so any pythonfmu FMU can be wrapped;
+for our FMUs it gives the same header as their interface's VARIABLES).
 """
 from __future__ import annotations
 

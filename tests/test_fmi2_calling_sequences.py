@@ -193,12 +193,8 @@ FORBIDDEN = [(fn, state) for fn, allowed in rules.FMI2_CS.items() for state in R
              if state not in allowed]
 
 
-def test_every_function_is_exercised():
-    names = set(calls(type("Fake", (), {"fmu": type("F", (), {"component": None})(),
-                                         "vars": {n: type("V", (), {"valueReference": 0})()
-                                                  for n in ("x1d", "law", "saturate")},
-                                         "time": 0.0})()))
-    assert names | {"fmi2FreeInstance"} == set(rules.FMI2_CS)
+def test_every_function_is_exercised(open_fmu):
+    assert set(calls(open_fmu())) | {"fmi2FreeInstance"} == set(rules.FMI2_CS)
     assert len(FORBIDDEN) > 40
 
 

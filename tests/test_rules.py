@@ -225,3 +225,16 @@ def test_c_tables_match_rules(tmp_path, version):
 
 def test_c_string_escapes_non_ascii_and_quotes():
     assert ctables.c_string('a "b" \\ ω?') == '"a \\"b\\" \\\\ \\317\\211\\077"'
+
+
+def test_header_from_a_built_model_description_equals_the_one_from_the_table(fmus):
+    """native.py generates the wrapper's tables from the FMU's modelDescription.xml: for our
+    FMUs that is the same header as from the interface's VARIABLES (one source)."""
+    import importlib
+    import zipfile
+    from esoservo.build import SOURCES
+    for model, path in fmus.items():
+        interface = importlib.import_module(SOURCES[model].interface)
+        xml = zipfile.ZipFile(path).read("modelDescription.xml")
+        assert ctables.header(ctables.rows_from_model_description(xml), 2, model, "x") == \
+            ctables.header(interface.VARIABLES, 2, model, "x")
