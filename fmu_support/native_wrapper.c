@@ -955,7 +955,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 {
     BEGIN(fmi2DoStep);
     char bt[32], bh[32], be[32];
-    shortest(bt, t), shortest(bh, h), shortest(be, w->t_end);
     const char *problem = NULL, *arg = bt;   /* a format of one or two %s: arg, then be */
     if (!isfinite(t)) problem = "currentCommunicationPoint = %s s is not finite";
     else if (!isfinite(h) || h <= 0.0) {
@@ -965,6 +964,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         problem = "currentCommunicationPoint = %s s is not where the previous step ended (%s s)";
     if (problem) {
         char what[256];
+        shortest(bt, t), shortest(bh, h), shortest(be, w->t_end);   /* only now: it costs */
         snprintf(what, sizeof what, problem, arg, be);
         say(w, fmi2Error, "%s: fmi2DoStep(%s, %s) is illegal: %s", w->name, bt, bh, what);
         w->state = ESO_ERROR;
