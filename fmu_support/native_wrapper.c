@@ -344,6 +344,7 @@ EXPORT void finalizePythonInterpreter(void)
 
 #define LIVE_MAGIC 0x45534f57u    /* "ESOW" */
 #define STATE_MAGIC 0x45534f53u   /* "ESOS" */
+#define SERIAL_MAGIC 0x45534f5au  /* "ESOZ": a serialized FMU state */
 
 struct Instance {
     unsigned magic;
@@ -363,12 +364,14 @@ struct Instance {
     struct Instance *next;          /* the registry of live instances */
 };
 
-/* An FMU state: pythonfmu's and the state machine's. */
-typedef struct {
+/* An FMU state: pythonfmu's and the state machine's; live ones are in a registry too. */
+typedef struct SavedState {
     unsigned magic;
     fmi2FMUstate inner;
     int state;
     double start_time, t_end;
+    Instance *owner;                /* freed with it if the host did not free it */
+    struct SavedState *next;
 } SavedState;
 
 /* the header of a serialized FMU state, before pythonfmu's bytes */
@@ -379,7 +382,8 @@ typedef struct {
 } SavedHeader;
 
 static Instance *live;
-static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+static SavedState *live_states;
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;   /* both registries */
 
 static char *format_alloc(const char *fmt, va_list ap)
 {
@@ -752,6 +756,24 @@ void fmi2FreeInstance(fmi2Component c)
     Instance *w = find(c, "fmi2FreeInstance");
     if (!w) return;   /* NULL, freed already, or not ours: nothing to do (FMI: ignore NULL) */
     unregister(w);
+    /* FMU states the host did not free go with the instance (FMI: freeInstance frees all) */
+    SavedState *orphans = NULL;
+    pthread_mutex_lock(&live_lock);
+    for (SavedState **p = &live_states; *p;) {
+        SavedState *st = *p;
+        if (st->owner != w) { p = &st->next; continue; }
+        *p = st->next;
+        st->next = orphans;
+        orphans = st;
+    }
+    pthread_mutex_unlock(&live_lock);   /* pythonfmu takes the GIL: not under our lock */
+    while (orphans) {
+        SavedState *st = orphans;
+        orphans = st->next;
+        if (w->state != ESO_FATAL && o_fmi2FreeFMUstate) o_fmi2FreeFMUstate(w->inner, &st->inner);
+        st->magic = 0;
+        free(st);
+    }
     /* After fmi2Fatal pythonfmu has released the Python objects but kept the pointers;
        its fmi2FreeInstance would release them again. Leak it instead. */
     if (w->state != ESO_FATAL && o_fmi2FreeInstance) o_fmi2FreeInstance(w->inner);
@@ -830,13 +852,32 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---- FMU states: pythonfmu's plus the state machine's ------------------------------------ */
 static SavedState *saved(Instance *w, const char *fn, fmi2FMUstate s)
 {
-    SavedState *st = (SavedState *)s;
-    if (!st || st->magic != STATE_MAGIC) {
+    SavedState *st;
+    pthread_mutex_lock(&live_lock);
+    for (st = live_states; st && st != (SavedState *)s; st = st->next) {}
+    pthread_mutex_unlock(&live_lock);
+    if (!st) {
         say(w, fmi2Error, "%s: %s: %p is not an FMU state of this FMU (from fmi2GetFMUstate or "
             "fmi2DeSerializeFMUstate, not freed)", w->name, fn, s);
         return NULL;
     }
     return st;
+}
+
+static void keep_state(SavedState *st)
+{
+    pthread_mutex_lock(&live_lock);
+    st->next = live_states;
+    live_states = st;
+    pthread_mutex_unlock(&live_lock);
+}
+
+static void drop_state(SavedState *st)
+{
+    pthread_mutex_lock(&live_lock);
+    for (SavedState **p = &live_states; *p; p = &(*p)->next)
+        if (*p == st) { *p = st->next; break; }
+    pthread_mutex_unlock(&live_lock);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
@@ -856,6 +897,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
     st->state = state;
     st->start_time = w->start_time;
     st->t_end = w->t_end;
+    st->owner = w;
+    if (fresh) keep_state(st);
     *s = st;
     return r;
 }
@@ -881,6 +924,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
     SavedState *st = saved(w, "fmi2FreeFMUstate", *s);
     if (!st) return fmi2Error;
     fmi2Status r = finish(w, ESO_CALL_fmi2FreeFMUstate, o_fmi2FreeFMUstate(w->inner, &st->inner));
+    drop_state(st);
     st->magic = 0;
     free(st);
     *s = NULL;
@@ -909,7 +953,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
             "fmi2SerializedFMUstateSize says", w->name, n);
         return fmi2Error;
     }
-    SavedHeader h = {STATE_MAGIC, st->state, st->start_time, st->t_end};
+    SavedHeader h = {SERIAL_MAGIC, st->state, st->start_time, st->t_end};
     memcpy(b, &h, sizeof h);
     return finish(w, ESO_CALL_fmi2SerializeFMUstate,
                   o_fmi2SerializeFMUstate(w->inner, st->inner, b + sizeof h, n - sizeof h));
@@ -920,7 +964,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     BEGIN(fmi2DeSerializeFMUstate);
     SavedHeader h;
     if (b && n >= sizeof h) memcpy(&h, b, sizeof h);
-    if (!s || !b || n < sizeof h || h.magic != STATE_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
+    if (!s || !b || n < sizeof h || h.magic != SERIAL_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
         say(w, fmi2Error, "%s: fmi2DeSerializeFMUstate: these %zu bytes are not an FMU state serialized "
             "by this FMU", w->name, n);
         return fmi2Error;
@@ -934,6 +978,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     st->state = h.state;
     st->start_time = h.start_time;
     st->t_end = h.t_end;
+    st->owner = w;
+    keep_state(st);
     *s = st;
     return r;
 }

@@ -603,3 +603,19 @@ def test_a_scenario_runs_from_folders_with_spaces_and_non_ascii_letters(shipped,
     rows = (odd / "out ü" / "result.csv").read_text().splitlines()
     assert len(rows) > 10 and rows[0].startswith('"time"')
     assert list((odd / "tmp ü").iterdir()) == []          # nothing left behind
+
+
+def test_a_pointer_that_is_not_a_live_fmu_state_is_refused(open_fmu):
+    """setFMUstate / freeFMUstate with a freed FMU state, or with the bytes of a serialized one
+    (which start like one), are refused without touching them; the instance goes on."""
+    inst = open_fmu()
+    inst.initialize()
+    f, c = inst.fmu, inst.fmu.component
+    state = f.getFMUstate()
+    blob = (ctypes.c_char * 200).from_buffer_copy(bytes(f.serializeFMUstate(state)[:200]).ljust(200, b"\0"))
+    freed = c_void_p(state.value)
+    f.freeFMUstate(state)                   # (sets fmpy's `state` to NULL; `freed` keeps the address)
+    for bogus in (freed, ctypes.cast(blob, c_void_p)):
+        assert status(f.fmi2SetFMUstate, c, bogus) == FMI2_ERROR
+        assert "is not an FMU state of this FMU" in inst.errors()[-1]
+    assert inst.step(TS) == FMI2_OK
