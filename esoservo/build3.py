@@ -48,9 +48,11 @@ def fmu3_path(model: str, dest_dir: Path = FMU_DIR) -> Path:
     return Path(dest_dir) / f"{model}{SUFFIX}.fmu"
 
 
-def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None) -> Path:
+def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None,
+               native: bool = True) -> Path:
     """Build one of our FMUs (a key of SOURCES) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
-    `defaults` overrides start values."""
+    `defaults` overrides start values. native: put the C wrapper (the FMI 3.0 state machine,
+    fmu_support/native_wrapper3.c; native hosts) in front of pythonfmu3's library when gcc exists."""
     source, interface, defaults = _source_and_defaults(model, defaults)
     files = _sources(source.packages)
     # the build code is hashed too: it writes the bundle and the FMU's script
@@ -82,11 +84,13 @@ def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = Non
         # completed there, then put in place at once (esoservo.build.install_fmu)
         _rewrite_model_description(built, lambda xml: complete_model_description3(
             xml, interface, defaults))
+        if native:
+            build._make_native_loadable(built)
         return install_fmu(built, dest)
 
 
-def build_all3(dest_dir: Path = FMU_DIR) -> list[Path]:
-    return [build_fmu3(model, dest_dir) for model in SOURCES]
+def build_all3(dest_dir: Path = FMU_DIR, native: bool = True) -> list[Path]:
+    return [build_fmu3(model, dest_dir, native=native) for model in SOURCES]
 
 
 # ---- model description ---------------------------------------------------------------

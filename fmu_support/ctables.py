@@ -27,9 +27,9 @@ What the header holds (prefix ESO_ / eso_; one header per compiled FMU):
 Value references: pythonfmu and pythonfmu3 number the variables in table order from 0;
 FMI 3 builds append the independent variable `time` after the table. `fmi_version=3`
 adds that row (a native build that numbers differently passes its own `value_references`).
-`rows_from_model_description(xml)` reads the same rows from a built FMI 2.0
-modelDescription.xml (what fmu_support/native.py uses, so any pythonfmu FMU can be wrapped;
-for our FMUs it gives the same header as their interface's VARIABLES).
+`rows_from_model_description(xml)` reads the same rows from a built FMI 2.0 or 3.0
+modelDescription.xml (what fmu_support/native.py uses, so any pythonfmu / pythonfmu3 FMU can be
+wrapped; for our FMUs it gives the same header as their interface's VARIABLES).
 """
 from __future__ import annotations
 
@@ -91,16 +91,25 @@ def rows(variables, fmi_version: int = 2, value_references=None) -> list[Row]:
     return out
 
 
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
 def rows_from_model_description(xml: bytes) -> list[Row]:
-    """The variables of an FMI 2.0 modelDescription.xml (any pythonfmu FMU) as Rows."""
+    """The variables of an FMI 2.0 or FMI 3.0 modelDescription.xml (any pythonfmu / pythonfmu3
+    FMU) as Rows; FMI 3 types Float64 / Int32 / Boolean / String are Real / Integer / ..."""
     from xml.etree import ElementTree
     root = ElementTree.fromstring(xml)
-    if not root.get("fmiVersion", "").startswith("2"):
-        raise ValueError(f"fmiVersion {root.get('fmiVersion')!r}: only FMI 2.0 model descriptions are read")
+    version = root.get("fmiVersion", "")
+    if version.startswith("2"):
+        elements = [(sv, sv[0], {"Enumeration": "Integer"}.get(sv[0].tag, sv[0].tag))
+                    for sv in root.iter("ScalarVariable")]
+    elif version.startswith("3"):
+        variables = root.find("ModelVariables")
+        elements = [(v, v, FMI3_TYPES.get(v.tag, v.tag)) for v in (variables if variables is not None else [])]
+    else:
+        raise ValueError(f"fmiVersion {version!r}: only FMI 2.0 and 3.0 model descriptions are read")
     out = []
-    for sv in root.iter("ScalarVariable"):
-        typed = sv[0]
-        kind = {"Enumeration": "Integer"}.get(typed.tag, typed.tag)
+    for sv, typed, kind in elements:
         if kind not in TYPE_ENUM:
             raise ValueError(f"{sv.get('name')}: unsupported type {typed.tag}")
 

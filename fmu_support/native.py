@@ -31,7 +31,14 @@ from xml.etree import ElementTree
 __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts",
            "make_native_loadable", "original_name", "find_tool"]
 
-WRAPPER_SOURCE = Path(__file__).with_name("native_wrapper.c")
+_HERE = Path(__file__).parent
+CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, registries, checks
+LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
+                3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
+WRAPPER_SOURCE = LAYER_SOURCE[2]
+# where each FMI version keeps the Linux binary, and what the original is called once wrapped
+PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
 
 
 class NativeBuildError(RuntimeError):
@@ -125,9 +132,19 @@ def find_tool(name: str) -> str | None:
     return None
 
 
-def original_name(model_identifier: str) -> str:
-    """File name of pythonfmu's own library inside binaries/linux64 once wrapped."""
-    return f"{model_identifier}_pythonfmu.so"
+def original_name(model_identifier: str, fmi_version: int = 2) -> str:
+    """File name of pythonfmu's (FMI 2) / pythonfmu3's (FMI 3) own library beside the wrapper."""
+    return f"{model_identifier}_{ORIGINAL_KIND[fmi_version]}.so"
+
+
+def fmi_version_of(model_description: bytes) -> int:
+    """2 or 3, from modelDescription.xml's fmiVersion."""
+    version = ElementTree.fromstring(model_description).get("fmiVersion", "")
+    if version.startswith("2."):
+        return 2
+    if version.startswith("3."):
+        return 3
+    raise NativeBuildError(f"fmiVersion {version!r}: only FMI 2.0 and 3.0 FMUs are wrapped")
 
 
 def _model_identifier(zf: zipfile.ZipFile) -> str:
@@ -151,13 +168,15 @@ def _run(cmd: list[str]) -> str:
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
                     model_description: bytes) -> None:
-    """Compile native_wrapper.c into `out` with the state-machine tables of `model_description`
+    """Compile native_core.c and the layer of the FMU's FMI version (native_wrapper.c,
+    native_wrapper3.c) into `out` with the state-machine tables of `model_description`
     (fmu_support.ctables from its variables and fmu_support.rules) and the build's facts."""
     from fmu_support import ctables
     root = ElementTree.fromstring(model_description)
-    guid = root.get("guid") or ""
+    version = fmi_version_of(model_description)
+    token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
     tables = out.parent / "eso_tables.h"
-    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), 2,
+    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
                                      root.get("modelName", ""), "modelDescription.xml"),
                       encoding="ascii")
     defines = {
@@ -167,15 +186,17 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
         "NATIVE_PYTHONHOME": facts.home,
         "NATIVE_STDLIB_LANDMARK": facts.stdlib_landmark,
         "NATIVE_PYTHONPATH": ":".join(facts.pythonpath),
-        "NATIVE_ORIGINAL": original_name(model_identifier),
+        "NATIVE_ORIGINAL": original_name(model_identifier, version),
+        "NATIVE_ORIGINAL_KIND": ORIGINAL_KIND[version],
     }
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", str(WRAPPER_SOURCE), f"-Wl,-soname,{model_identifier}.so",
+           f"-I{tables.parent}", f"-I{_HERE}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+           f"-Wl,-soname,{model_identifier}.so",
            "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
-    cmd += [f"-DNATIVE_GUID={ctables.c_string(guid)}", "-ldl", "-lpthread", "-lm"]
+    cmd += [f"-DNATIVE_GUID={ctables.c_string(token)}", "-ldl", "-lpthread", "-lm"]
     _run(cmd)
 
 
@@ -197,8 +218,10 @@ def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None
 
     with zipfile.ZipFile(fmu_path) as zf:
         mid = _model_identifier(zf)
-        so_arc = f"binaries/linux64/{mid}.so"
-        orig_arc = f"binaries/linux64/{original_name(mid)}"
+        version = fmi_version_of(zf.read("modelDescription.xml"))
+        platform = PLATFORM_DIR[version]
+        so_arc = f"binaries/{platform}/{mid}.so"
+        orig_arc = f"binaries/{platform}/{original_name(mid, version)}"
         names = zf.namelist()
         if so_arc not in names:
             raise NativeBuildError(f"{fmu_path} has no {so_arc}")
@@ -235,9 +258,10 @@ def native_info(fmu_path) -> dict:
         raise NativeToolMissing("readelf (binutils) not found")
     with zipfile.ZipFile(fmu_path) as zf, tempfile.TemporaryDirectory() as tmp:
         mid = _model_identifier(zf)
+        version = fmi_version_of(zf.read("modelDescription.xml"))
         info = {"model_identifier": mid, "files": sorted(zf.namelist())}
-        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid))):
-            arc = f"binaries/linux64/{name}"
+        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid, version))):
+            arc = f"binaries/{PLATFORM_DIR[version]}/{name}"
             if arc not in info["files"]:
                 continue
             so = Path(tmp) / name

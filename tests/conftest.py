@@ -76,10 +76,11 @@ def fmus_python_only(tmp_path_factory) -> dict[str, Path]:
 
 
 def has_wrapper(fmu_path) -> bool:
-    """Does this FMU carry the C wrapper (pythonfmu's library beside it as <id>_pythonfmu.so)?"""
+    """Does this FMU carry the C wrapper (pythonfmu's library beside it as <id>_pythonfmu.so,
+    pythonfmu3's as <id>_pythonfmu3.so)?"""
     import zipfile
     with zipfile.ZipFile(fmu_path) as zf:
-        return any(n.endswith("_pythonfmu.so") for n in zf.namelist())
+        return any(n.endswith(("_pythonfmu.so", "_pythonfmu3.so")) for n in zf.namelist())
 
 
 _counter = itertools.count()
