@@ -12,9 +12,13 @@ Fixtures
     fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
                     every instance still alive at the end of the test is freed
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
+    fmus3           {"DCMotor": Path, ...}: the FMI 3 builds as `esoservo build` ships them,
+                    with the C wrapper (fmu_support/native_wrapper3.c) when gcc exists
+    fmus3_python_only  the FMI 3 builds without it (pythonfmu3's library alone)
 Helpers (importable as `from conftest import ...`)
     vendor_fmus_dir()  the folder or None;  VENDOR_ENV  the environment variable
     Instance           one FMU instance with set/get by name and captured messages
+    Instance3          the same over fmpy's FMU3Slave (FMI 3.0)
 """
 from __future__ import annotations
 
@@ -73,6 +77,20 @@ def fmus_python_only(tmp_path_factory) -> dict[str, Path]:
     from esoservo.build import build_fmu
     dest = tmp_path_factory.mktemp("fmus_python_only")
     return {model: build_fmu(model, dest, native=False) for model in MODELS}
+
+
+@pytest.fixture(scope="session")
+def fmus3(tmp_path_factory) -> dict[str, Path]:
+    from esoservo.build3 import build_fmu3
+    dest = tmp_path_factory.mktemp("fmus3")
+    return {model: build_fmu3(model, dest, native=True) for model in MODELS}
+
+
+@pytest.fixture(scope="session")
+def fmus3_python_only(tmp_path_factory) -> dict[str, Path]:
+    from esoservo.build3 import build_fmu3
+    dest = tmp_path_factory.mktemp("fmus3_python_only")
+    return {model: build_fmu3(model, dest, native=False) for model in MODELS}
 
 
 def has_wrapper(fmu_path) -> bool:
@@ -172,6 +190,89 @@ class Instance:
         t = self.time if t is None else t
         try:
             self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except FMICallException as exc:
+            return exc.status
+        self.time = t + h
+        return FMI2_OK
+
+    def errors(self):
+        return [text for status, _, text in self.messages if status in ("Error", "Fatal", "Discard")]
+
+    def free(self):
+        if not self.alive:
+            return
+        self.alive = False
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+        if self._own_unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+class Instance3:
+    """One FMI 3.0 Co-Simulation instance through fmpy's FMU3Slave, with the interface of
+    Instance: messages (status name, category, text), set/get by name, initialize, step."""
+
+    def __init__(self, path, name=None, unzipdir=None, model_description=None):
+        from fmpy.fmi3 import FMU3Slave
+        self.path = Path(path)
+        self.md = model_description or read_model_description(str(path))
+        self.unzipdir = unzipdir or extract(str(path))
+        self._own_unzipdir = unzipdir is None
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[str, str, str]] = []
+        self.name = name or f"{self.md.modelName}_{next(_counter)}"
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=str(self.unzipdir),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=self.name)
+
+        def log(env, status, category, message):
+            self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
+                                  (category or b"").decode("utf-8", "replace"),
+                                  (message or b"").decode("utf-8", "replace")))
+        self.fmu.instantiate(loggingOn=True, logMessage=log)
+        self.alive = True
+        self.time = 0.0
+
+    def set(self, **values):
+        for name, value in values.items():
+            var = self.vars[name]
+            vr = [var.valueReference]
+            if var.type == "Float64":
+                self.fmu.setFloat64(vr, [float(value)])
+            elif var.type == "Int32":
+                self.fmu.setInt32(vr, [int(value)])
+            elif var.type == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                self.fmu.setString(vr, [str(value)])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            var = self.vars[name]
+            get = {"Float64": self.fmu.getFloat64, "Int32": self.fmu.getInt32,
+                   "Boolean": self.fmu.getBoolean}.get(var.type, self.fmu.getString)
+            out.append(get([var.valueReference])[0])
+        return out[0] if len(names) == 1 else out
+
+    def outputs(self):
+        return [v.name for v in self.md.modelVariables if v.causality == "output"]
+
+    def initialize(self, start_time=0.0, **values):
+        self.set(**values)             # parameters before initialization mode (fixed)
+        self.fmu.enterInitializationMode(startTime=start_time)
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+        return self
+
+    def step(self, h, t=None):
+        """doStep(t, h), t defaulting to where the last step ended; returns the FMI status."""
+        t = self.time if t is None else t
+        try:
+            self.fmu.doStep(t, h)
         except FMICallException as exc:
             return exc.status
         self.time = t + h
