@@ -27,14 +27,22 @@ DISCARD, ERROR = 2, 3
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
-    """{(model, 2 | 3): path}: every FMU built once, FMI 2 and FMI 3 in separate folders."""
+    """{(model, 2 | 3 | "3py"): path}: every FMU built once, FMI 2 and FMI 3 in separate folders;
+    3 as shipped (with the C wrapper where gcc exists), "3py" without it (pythonfmu3 alone)."""
     fmi2 = tmp_path_factory.mktemp("fmi2")
     fmi3 = tmp_path_factory.mktemp("fmi3")
+    fmi3py = tmp_path_factory.mktemp("fmi3py")
     built = {}
     for model in MODELS:
         built[model, 2] = build_fmu(model, fmi2, native=False)
         built[model, 3] = build_fmu3(model, fmi3)
+        built[model, "3py"] = build_fmu3(model, fmi3py, native=False)
     return built
+
+
+def _wrapped(path) -> bool:
+    from conftest import has_wrapper
+    return has_wrapper(path)
 
 
 def _table(model):
@@ -231,15 +239,25 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 
 
 # ---- failures: a status, a message, and the process goes on -----------------------------
+@pytest.mark.parametrize("build", [3, "3py"])
 @pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2 must be > 0"),
                                           ({"B": math.nan}, "B = nan N.m.s/rad is not finite"),
                                           ({"h_internal": 0.0}, "h_internal = 0.0 s must be")])
-def test_bad_parameter_gives_error_and_a_message(fmus, values, says):
-    """pythonfmu3 cannot return fmi3Error from exitInitializationMode (see fmu_support.slave3):
-    the refusal is one Error line there, and every later doStep returns fmi3Error."""
-    inst = Instance(fmus["DCMotor", 3])
+def test_bad_parameter_gives_error_and_a_message(fmus, values, says, build):
+    """One Error line at exitInitializationMode, and every later doStep returns fmi3Error. With
+    the C wrapper, exitInitializationMode itself returns fmi3Error and doStep is refused with the
+    rules' line; pythonfmu3 alone cannot return fmi3Error there (see fmu_support.slave3): the
+    call returns fmi3OK with the line, and the Python side refuses the steps."""
+    from fmu_support import rules
+    inst = Instance(fmus["DCMotor", build])
+    wrapped = _wrapped(fmus["DCMotor", build])
     try:
-        inst.init(**values)
+        if wrapped:
+            with pytest.raises(FMICallException) as refused:
+                inst.init(**values)
+            assert refused.value.status == ERROR
+        else:
+            inst.init(**values)
         init_lines = [msg for status, msg in inst.messages if status == ERROR]
         assert len(init_lines) == 1 and "cannot initialize" in init_lines[0] \
             and says in init_lines[0], inst.messages
@@ -247,17 +265,26 @@ def test_bad_parameter_gives_error_and_a_message(fmus, values, says):
             with pytest.raises(FMICallException) as failed:
                 inst.step(0.0, 2e-4)
             assert failed.value.status == ERROR
-            assert "fmi3DoStep(t = 0.0 s) is not allowed in state error" in inst.messages[-1][1]
-            assert says in inst.messages[-1][1]
+            if wrapped:
+                assert inst.messages[-1][1] == rules.call_refusal("instance", "fmi3DoStep", rules.ERROR, 3)
+            else:
+                assert "fmi3DoStep(t = 0.0 s) is not allowed in state error" in inst.messages[-1][1]
+                assert says in inst.messages[-1][1]
     finally:
-        inst.free()
+        inst.free() if not wrapped else inst.fmu.freeInstance()
 
 
-def test_bad_controller_parameter_and_wrong_step_size(fmus):
-    bad = Instance(fmus["ESOController", 3], "bad")
-    good = Instance(fmus["ESOController", 3], "good")
+@pytest.mark.parametrize("build", [3, "3py"])
+def test_bad_controller_parameter_and_wrong_step_size(fmus, build):
+    bad = Instance(fmus["ESOController", build], "bad")
+    good = Instance(fmus["ESOController", build], "good")
     try:
-        bad.init(law=7)
+        if _wrapped(fmus["ESOController", build]):
+            with pytest.raises(FMICallException) as refused:
+                bad.init(law=7)
+            assert refused.value.status == ERROR
+        else:
+            bad.init(law=7)
         assert any("law = 7" in msg for _, msg in bad.messages), bad.messages
         with pytest.raises(FMICallException) as failed:
             bad.step(0.0, 2e-4)
@@ -270,7 +297,7 @@ def test_bad_controller_parameter_and_wrong_step_size(fmus):
         good.step(0.0, 4e-4)                    # the instance is still usable
         assert math.isfinite(good.get("u")) and good.get("u") != 0.0
     finally:
-        bad.free()
+        bad.fmu.freeInstance()
         good.free()
 
 
@@ -299,11 +326,17 @@ def test_nan_input_gives_discard_and_a_message_then_recovers(fmus):
         ref.free()
 
 
-def test_setting_the_independent_variable_is_refused_not_fatal(fmus):
-    inst = Instance(fmus["Trajectory", 3])
+@pytest.mark.parametrize("build", [3, "3py"])
+def test_setting_the_independent_variable_is_refused_not_fatal(fmus, build):
+    inst = Instance(fmus["Trajectory", build])
     try:
         inst.init()
-        inst.fmu.setFloat64([inst.vr["time"]], [5.0])
+        if _wrapped(fmus["Trajectory", build]):     # the wrapper: fmi3Error
+            with pytest.raises(FMICallException) as refused:
+                inst.fmu.setFloat64([inst.vr["time"]], [5.0])
+            assert refused.value.status == ERROR
+        else:                                       # pythonfmu3 alone: fmi3OK with the line
+            inst.fmu.setFloat64([inst.vr["time"]], [5.0])
         assert "independent variable" in inst.messages[-1][1]
         inst.step(0.0, 0.5)
         assert inst.get("time") == 0.5

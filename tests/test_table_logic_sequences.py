@@ -1,7 +1,7 @@
 """The Python side of our FMUs' state machine (fmu_support.table_logic) along FMI calling
-sequences, through fmpy: the FMI 3.0 builds (pythonfmu3: nothing between host and
-TableLogic) and the FMI 2.0 builds without the C wrapper (what a machine without gcc
-gets). The C wrapper's own sequences are tests/test_fmi2_calling_sequences.py.
+sequences, through fmpy: the FMI 3.0 and FMI 2.0 builds without the C wrapper (what a
+machine without gcc gets: pythonfmu(3) alone between host and TableLogic). The C wrappers'
+own sequences are tests/test_fmi2_calling_sequences.py and test_fmi3_calling_sequences.py.
 
 Forbidden calls and writes log one line with status Error naming the function or the
 variable and the rule of fmu_support.rules, and change nothing (values read back and
@@ -30,14 +30,14 @@ MODELS = ("DCMotor", "ESOController", "Trajectory")
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
-    """{(model, version): FMU path}: FMI 2 without the C wrapper, FMI 3 as shipped."""
+    """{(model, version): FMU path}: FMI 2 and FMI 3 without the C wrapper."""
     from esoservo.build import build_fmu
     from esoservo.build3 import build_fmu3
     two, three = tmp_path_factory.mktemp("fmi2-python"), tmp_path_factory.mktemp("fmi3")
     out = {}
     for model in MODELS:
         out[model, 2] = build_fmu(model, two, native=False)
-        out[model, 3] = build_fmu3(model, three)
+        out[model, 3] = build_fmu3(model, three, native=False)
     return out
 
 
