@@ -42,6 +42,9 @@
 
 #include "native_core.h"
 
+#define CORE_STR(x) #x
+#define CORE_FMI(x) "fmi" CORE_STR(x)   /* CORE_FMI(ESO_FMI_VERSION): "fmi2" / "fmi3" */
+
 #ifndef NATIVE_PY_VERSION       /* "3.11" */
 #define NATIVE_PY_VERSION ""
 #endif
@@ -389,7 +392,8 @@ Instance *core_find(void *c, const char *fn)
     for (w = live; w && w != (Instance *)c; w = w->next) {}
     pthread_mutex_unlock(&live_lock);
     if (!w) fprintf(stderr, "pythonfmu-native: %s: %p is not a live instance of this FMU (freed "
-                            "already, or never returned by the instantiate function); the call is refused\n", fn, c);
+                            "already, or never returned by " CORE_FMI(ESO_FMI_VERSION) "%s); the call is refused\n", fn, c,
+                            ESO_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
     return w;
 }
 
@@ -430,8 +434,9 @@ void core_delete(Instance *w)
 
 static int refuse_after_fatal(Instance *w, const char *fn)
 {
-    core_say(w, CORE_ERROR, "%s: %s refused: this instance returned Fatal from %s (a Python exception, "
-             "reported above); only the free-instance function is allowed now", w->name, fn, w->fatal_in);
+    core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(ESO_FMI_VERSION) "Fatal from %s "
+             "(a Python exception, reported above); only " CORE_FMI(ESO_FMI_VERSION) "FreeInstance is allowed now",
+             w->name, fn, w->fatal_in);
     return CORE_ERROR;
 }
 
@@ -546,8 +551,10 @@ SavedState *core_saved(Instance *w, const char *fn, void *s)
     for (st = live_states; st && st != (SavedState *)s; st = st->next) {}
     pthread_mutex_unlock(&live_lock);
     if (!st) {
-        core_say(w, CORE_ERROR, "%s: %s: %p is not an FMU state of this FMU (made by this FMU's "
-                 "get or deserialize FMU state function, not freed)", w->name, fn, s);
+        core_say(w, CORE_ERROR, ESO_FMI_VERSION == 2
+                 ? "%s: %s: %p is not an FMU state of this FMU (from fmi2GetFMUstate or fmi2DeSerializeFMUstate, not freed)"
+                 : "%s: %s: %p is not an FMU state of this FMU (from fmi3GetFMUState or fmi3DeserializeFMUState, not freed)",
+                 w->name, fn, s);
         return NULL;
     }
     return st;

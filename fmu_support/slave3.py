@@ -15,21 +15,27 @@ differently:
   illegal or the instance can no longer step (refused call, illegal arguments,
   unusable parameters, non-finite outputs, an exception);
 * pythonfmu3 0.3.4 never calls `setup_experiment` (its fmi3EnterInitializationMode
-  drops startTime), so the start time is taken from the first doStep, and the first
-  doStep's time cannot be checked;
+  drops startTime), so the start time is taken from the first doStep; the C wrapper
+  (below) keeps startTime and refuses a first doStep that does not start there;
 * the limit of pythonfmu3 0.3.4 (its C++ read in PySlaveInstance.cpp and cppfmu's
   fmi_functions.cpp): every call but doStep is `void` towards Python and returns
   fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
-  So a refused fmi3SetXxx, an unknown value reference, a refused call and refused
-  parameters at fmi3ExitInitializationMode are reported by one logged line with
-  status Error while the call itself returns fmi3OK; nothing is changed, and after
-  refused parameters the instance is in state `error`, so every later fmi3DoStep
-  returns fmi3Error naming the problem. fmi3Error from those calls themselves would
-  need a C layer between host and pythonfmu3 (as the FMI 2 builds have).
+  Every FMI 3 build made where gcc exists therefore has the C forwarding wrapper in
+  front of pythonfmu3's library (fmu_support/native_wrapper3.c over native_core.c, the
+  twin of the FMI 2 one; see NATIVE.md): it applies rules.FMI3_CS, the value references
+  and may_set itself before forwarding and returns fmi3Error with the rules' line, and
+  an Error line logged here during a call (refused parameters at
+  fmi3ExitInitializationMode, a failed step) makes that call return fmi3Error. Without
+  the wrapper (a build without gcc) a refused fmi3SetXxx, an unknown value reference, a
+  refused call and refused parameters at fmi3ExitInitializationMode are reported by
+  this side's one logged line with status Error while the call itself returns fmi3OK;
+  nothing is changed, and after refused parameters the instance is in state `error`,
+  so every later fmi3DoStep returns fmi3Error naming the problem.
 
 As with pythonfmu, a Python exception that reaches pythonfmu3's C++ makes it
-free the Python instance and return Fatal, and the host's next call on that
-instance can crash the host. So no method the C++ calls may raise.
+free the Python instance and return Fatal; the wrapper then refuses every later
+call, but without it the host's next call on that instance can crash the host.
+So no method the C++ calls may raise.
 """
 from __future__ import annotations
 
