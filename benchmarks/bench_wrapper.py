@@ -1,12 +1,14 @@
-"""Cost of the FMI 2 state-machine wrapper (fmu_support/native_wrapper.c) per macro step.
+"""Cost of the state-machine wrappers (fmu_support/native_core.c with native_wrapper.c for
+FMI 2, native_wrapper3.c for FMI 3) per macro step.
 
-Builds ESOController twice, with the wrapper (as `esoservo build` ships it) and without
-(pythonfmu's library alone, a build on a machine without gcc), and times, in one process,
-`--steps` macro steps of setReal(theta_meas) + doStep(TS) + getReal(u) through fmpy's
-FMU2Slave on each, interleaved `--repeat` times, best of each. Prints microseconds per macro
-step and the ratio wrapper / pythonfmu alone (1.0 = no cost; the work is in Python).
+Builds ESOController twice per FMI version, with the wrapper (as `esoservo build` ships it)
+and without (pythonfmu's / pythonfmu3's library alone, a build on a machine without gcc), and
+times, in one process, `--steps` macro steps of set(theta_meas) + doStep(TS) + get(u) through
+fmpy's FMU2Slave / FMU3Slave on each, interleaved `--repeat` times, best of each. Prints
+microseconds per macro step and the ratio wrapper / original alone (1.0 = no cost; the work
+is in Python).
 
-    python benchmarks/bench_wrapper.py [--steps 5000] [--repeat 5]
+    python benchmarks/bench_wrapper.py [--steps 5000] [--repeat 5] [--fmi 2 3]
 """
 from __future__ import annotations
 
@@ -18,8 +20,10 @@ from pathlib import Path
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
 from esoservo.build import build_fmu
+from esoservo.build3 import build_fmu3
 
 TS = 2e-4   # s, the controller's default sample time
 
@@ -28,22 +32,29 @@ def per_step(path: Path, steps: int) -> float:
     """Seconds per macro step (set + doStep + get) of one fresh instance of `path`."""
     md = read_model_description(str(path))
     folder = extract(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    three = md.fmiVersion.startswith("3")
+    fmu = (FMU3Slave if three else FMU2Slave)(guid=md.guid, unzipDirectory=folder,
+                                               modelIdentifier=md.coSimulation.modelIdentifier,
+                                               instanceName="bench")
     try:
         fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
+        if three:
+            fmu.enterInitializationMode(startTime=0.0)
+        else:
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         refs = {v.name: v.valueReference for v in md.modelVariables}
         theta, u = [refs["theta_meas"]], [refs["u"]]
+        set_real = fmu.setFloat64 if three else fmu.setReal
+        get_real = fmu.getFloat64 if three else fmu.getReal
         t = 0.0
         start = time.perf_counter()
         for k in range(steps):
-            fmu.setReal(theta, [1e-3 * k])
+            set_real(theta, [1e-3 * k])
             fmu.doStep(t, TS)
             t += TS
-            fmu.getReal(u)
+            get_real(u)
         elapsed = time.perf_counter() - start
         fmu.terminate()
         fmu.freeInstance()
@@ -56,17 +67,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--fmi", type=int, nargs="+", choices=(2, 3), default=[2, 3])
     args = parser.parse_args()
+    build = {2: build_fmu, 3: build_fmu3}
     with tempfile.TemporaryDirectory(prefix="bench_wrapper_") as tmp:
-        builds = {"wrapper": build_fmu("ESOController", Path(tmp) / "wrapped", native=True),
-                  "pythonfmu alone": build_fmu("ESOController", Path(tmp) / "plain", native=False)}
+        builds = {}
+        for version in args.fmi:
+            alone = "pythonfmu" if version == 2 else "pythonfmu3"
+            builds[f"FMI {version} wrapper"] = build[version](
+                "ESOController", Path(tmp) / f"wrapped{version}", native=True)
+            builds[f"FMI {version} {alone} alone"] = build[version](
+                "ESOController", Path(tmp) / f"plain{version}", native=False)
         best = {name: float("inf") for name in builds}
         for _ in range(args.repeat):
             for name, path in builds.items():
                 best[name] = min(best[name], per_step(path, args.steps))
     for name, seconds in best.items():
-        print(f"{name:16s} {seconds * 1e6:8.1f} us per macro step (setReal + doStep + getReal)")
-    print(f"ratio wrapper / pythonfmu alone: {best['wrapper'] / best['pythonfmu alone']:.3f}")
+        print(f"{name:26s} {seconds * 1e6:8.1f} us per macro step (set + doStep + get)")
+    names = list(best)
+    for wrapped, alone in zip(names[::2], names[1::2]):
+        print(f"ratio {wrapped} / {alone}: {best[wrapped] / best[alone]:.3f} "
+              f"({(best[wrapped] - best[alone]) * 1e6 / 3:+.2f} us per call)")
 
 
 if __name__ == "__main__":

@@ -572,3 +572,35 @@ def test_ecos_runs_the_fmi3_controller(shipped, tmp_path):
     assert len(cols["time"]) >= 20 and cols["time"][-1] >= 19 * TS
     assert cols["instance::time[REAL]"] == pytest.approx(cols["time"], abs=1e-9)   # ecos prints %f
     assert cols["instance::Ts[REAL]"][0] == TS
+
+
+LIBCOSIM_PROBE = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+from libcosimpy._internal import get_last_error_message
+slave = CosimLocalSlave(fmu_path=sys.argv[1], instance_name="controller")
+if not slave._CosimLocalSlave__ptr:
+    print("refused:", get_last_error_message())
+    sys.exit(0)
+ex = CosimExecution.from_step_size(step_size=200_000)       # ns: TS
+ex.add_local_slave(local_slave=slave)
+print("stepped:", ex.simulate_until(target_time=2_000_000))
+"""
+
+
+def test_libcosim_runs_the_fmi3_controller_if_it_loads_fmi3(shipped):
+    """libcosim (libcosimpy) 0.x loads FMI 1 and 2 only; skipped with its own message until it
+    loads FMI 3, then the controller must step."""
+    import importlib.util
+    from engines import clean_env
+    if importlib.util.find_spec("libcosimpy") is None:
+        pytest.skip("libcosimpy not installed")
+    r = subprocess.run([os.sys.executable, "-c", LIBCOSIM_PROBE, str(shipped["ESOController"])],
+                       capture_output=True, text=True, timeout=120, env=clean_env())
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    refused = [line for line in r.stdout.splitlines() if line.startswith("refused:")]
+    if refused:      # (libcosim logs on stdout too)
+        assert "Unsupported FMI version" in refused[0], r.stdout
+        pytest.skip(f"libcosim does not load FMI 3.0 FMUs: {refused[0][len('refused: '):]}")
+    assert "stepped: True" in r.stdout, r.stdout + r.stderr
