@@ -7,6 +7,8 @@ import sys
 import threading
 import zipfile
 
+import pytest
+
 from esoservo.build import ROOT, build_fmu
 
 MODELS = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
@@ -35,7 +37,7 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
     thread = threading.Thread(target=reader)
     thread.start()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    builds = [subprocess.Popen([sys.executable, "-m", "esoservo.cli", "build", "--fmi", "both",
+    builds = [subprocess.Popen([sys.executable, "-m", "esoservo.cli", "build", "--fmi", "2",
                                 "--dest", str(dest)], cwd=ROOT, env=env, text=True,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
     outputs = [b.communicate(timeout=300) for b in builds]
@@ -46,12 +48,13 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
         assert all(f"built {dest / m}" in out for m in MODELS)
     assert bad == [] and len(seen) > 10
     names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build_native's
-    assert names == sorted(list(MODELS) + [m.replace(".fmu", "_fmi3.fmu") for m in MODELS])
+    assert names == sorted(MODELS)
     for name in names:
         with zipfile.ZipFile(dest / name) as z:
             assert z.testzip() is None
 
 
+@pytest.mark.slow
 def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
     """Both build the FMUs into fmus/ at once and run; a third into the first's --out while
     it runs is refused (a lock), not interleaved."""

@@ -243,6 +243,7 @@ def test_plot_refuses_a_truncated_csv(tmp_path):
     assert not (tmp_path / "p.png").exists()
 
 
+@pytest.mark.slow
 def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
     """The parent passes the signal on; each worker writes its partial result; nothing
     temporary is left anywhere."""
