@@ -148,6 +148,10 @@ class OutputFolder:
         self._lock_fd = None
         if os.path.isdir(self.path):
             self._refuse_if_locked()
+            for name in STANDARD_FILES:
+                if os.path.isdir(self.file(name)):
+                    raise OutputError(f"{what} {self.path}: {name} in it is a folder; the run "
+                                      "writes a file of that name (move the folder away)")
 
     def __enter__(self):
         return self

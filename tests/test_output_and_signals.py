@@ -190,19 +190,22 @@ def _refuses(folder):
     return False
 
 
-@pytest.mark.parametrize("kind", ["file", "under a file", "read-only"])
+@pytest.mark.parametrize("kind", ["file", "under a file", "read-only", "result.csv a folder"])
 def test_a_bad_out_folder_is_refused_before_any_work(tmp_path, kind):
     a_file = tmp_path / "a_file"
     a_file.write_text("mine\n")
     out = {"file": a_file, "under a file": a_file / "sub" / "out",
-           "read-only": None}[kind]
+           "read-only": None, "result.csv a folder": tmp_path / "out"}[kind]
     if kind == "read-only":
         out = read_only_folder(tmp_path) / "out"
+    if kind == "result.csv a folder":
+        (out / "result.csv").mkdir(parents=True)
     t0 = time.monotonic()
     rc, stdout, err = esoservo(tmp_path, "run", CASE, "--out", out, "--no-progress")
     line = one_line(err)
     assert rc == 2 and str(out) in line
-    assert {"file": "is a file", "under a file": "is a file", "read-only": "not writable"}[kind] in line
+    assert {"file": "is a file", "under a file": "is a file", "read-only": "not writable",
+            "result.csv a folder": "result.csv in it is a folder"}[kind] in line
     assert "rows x" not in stdout          # refused before the run was even announced
     assert a_file.read_text() == "mine\n"
     assert time.monotonic() - t0 < 30      # the 50 s scenario did not run
