@@ -306,14 +306,18 @@ class _Recorder:
         self.guard = None      # cosim.guard.Guard: checks each block before the sinks get it
 
     def take(self, k):
+        # grid.time(k) and grid.next_record_tick(k) written out: this runs once per row
+        g = self.grid
+        n = g.n_steps
         row = self.data[self.fill]
-        row[0] = self.grid.time(k)
+        row[0] = g.start_time + k * g.step_size if k != n else g.stop_time
         if self.sources:
             row[1:] = [a[i] for a, i in self.sources]
         self.fill += 1
         self.rows += 1
         self.last_tick = k
-        self.next_tick = self.grid.next_record_tick(k)
+        following = k + g.record_every - k % g.record_every
+        self.next_tick = following if following < n else (n if k < n else -1)
         if self.fill - self.flushed == self.BLOCK_ROWS:
             self.flush()
 
