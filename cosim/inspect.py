@@ -15,6 +15,12 @@ def inspect_path(path):
     path = os.fspath(path)
     if path.lower().endswith(".fmu"):
         return describe_fmu(path)
+    if path.lower().endswith((".ssp", ".ssd")) or os.path.isdir(path):
+        # the SSP as it is: no stop time or step needed to look at it
+        from .scenario import Scenario
+        from .ssp import load_ssp
+        system, settings = load_ssp(path, bind_inputs=False)
+        return describe_scenario(Scenario(path, f"SSP {os.path.basename(path)}", system, settings))
     from .scenario import load_scenario
     return describe_scenario(load_scenario(path))
 
@@ -37,8 +43,11 @@ def describe_fmu(path):
     every variable (causality, variability, type, unit, start, description)."""
     from fmpy import supported_platforms
     from fmpy.model_description import read_model_description
+    from . import archive
     if not os.path.isfile(path):
         raise ConfigurationError(f"{path}: FMU file not found")
+    with archive.open_checked(path, "FMU"):   # the same archive checks as a run's
+        pass
     try:
         md = read_model_description(path)
         platforms = supported_platforms(path)
@@ -80,8 +89,11 @@ def describe_scenario(scenario):
     keep, recorded names, limits and metrics."""
     system, st = scenario.system, scenario.settings
     lines = [f"scenario {scenario.path}" + (f": {scenario.description}" if scenario.description else "")]
-    run = (f"  simulation: start {fmt_time(st.get('start_time', 0.0))} s, stop "
-           f"{fmt_time(st['stop_time'])} s, step {fmt_time(st['step_size'])} s, "
+    def sec(key, default="not given"):
+        return f"{fmt_time(st[key])} s" if key in st else default
+
+    run = (f"  simulation: start {sec('start_time', '0 s')}, stop {sec('stop_time')}, "
+           f"step {sec('step_size')}, "
            f"{st.get('algorithm', 'gauss-seidel')}, order "
            f"[{', '.join(st.get('order') or system.instances)}]")
     if st.get("output_interval"):
@@ -107,6 +119,14 @@ def describe_scenario(scenario):
     for c in system.connections:
         scale = "" if (c.factor, c.offset) == (1.0, 0.0) else f"   (= {c.factor!r} * src + {c.offset!r})"
         lines.append(f"    {c.src} -> {c.dst}{scale}")
+    if system.ssp_inputs:
+        bound = {c.dst: c.src for c in system.connections}
+        lines.append(f"  system inputs ({len(system.ssp_inputs)}):")
+        for conn, dst, factor, offset in system.ssp_inputs:
+            scale = "" if (factor, offset) == (1.0, 0.0) else f"   (= {factor!r} * src + {offset!r})"
+            by = f"bound to {bound[dst]}" if dst in bound else \
+                f"unbound: give --signal {conn}=FILE.csv (columns time,{conn})"
+            lines.append(f"    {conn} -> {dst}{scale}  ({by})")
     connected = {c.dst for c in system.connections}
     free = []
     for name, spec in system.instances.items():

@@ -95,6 +95,7 @@ class System:
         self.instances = {}     # name -> InstanceSpec, in the order they were added
         self.connections = []   # list of Connection
         self.signals = {}       # name -> cosim.signals.SignalSpec: tables with outputs only
+        self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
         self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked and parsed once
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
