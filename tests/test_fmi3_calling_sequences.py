@@ -78,6 +78,36 @@ def raw(inst, function, *args):
     return f(c_void_p(inst.fmu.component), *args)
 
 
+def test_the_tables_from_the_fmi3_model_description_are_the_interfaces(shipped):
+    """native.py generates the wrapper's tables from the FMU's modelDescription.xml: for our
+    FMI 3 builds, the header of the interface's VARIABLES with `time` appended (one source)."""
+    import importlib
+    from esoservo.build import SOURCES
+    from fmu_support import ctables
+    for model, path in shipped.items():
+        interface = importlib.import_module(SOURCES[model].interface)
+        xml = zipfile.ZipFile(path).read("modelDescription.xml")
+        assert ctables.header(ctables.rows_from_model_description(xml), 3, model, "x") == \
+            ctables.header(interface.VARIABLES, 3, model, "x")
+
+
+def test_the_wrapper_exports_every_function_of_pythonfmu3s_library(unzipped):
+    from fmu_support import native
+    nm = native.find_tool("nm")
+    if not nm:
+        pytest.skip("nm (binutils) not installed")
+    folder = unzipped["ESOController"] / "binaries" / "x86_64-linux"
+
+    def exported(name):
+        out = subprocess.run([nm, "-D", "--defined-only", str(folder / name)], capture_output=True,
+                             text=True, check=True).stdout
+        return {line.split()[-1] for line in out.splitlines()
+                if line.split()[-1].startswith(("fmi3", "finalizePythonInterpreter"))}
+
+    original = exported("ESOController_pythonfmu3.so")
+    assert len(original) > 70 and original <= exported("ESOController.so")
+
+
 # ---- the controller's reference run --------------------------------------------------------
 _REFERENCE = {}
 
