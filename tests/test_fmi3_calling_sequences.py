@@ -634,3 +634,36 @@ def test_libcosim_runs_the_fmi3_controller_if_it_loads_fmi3(shipped):
         assert "Unsupported FMI version" in refused[0], r.stdout
         pytest.skip(f"libcosim does not load FMI 3.0 FMUs: {refused[0][len('refused: '):]}")
     assert "stepped: True" in r.stdout, r.stdout + r.stderr
+
+
+# ---- any pythonfmu3 FMU, and Fatal -------------------------------------------------------------------------
+def test_any_pythonfmu3_fmu_is_wrapped_and_a_fatal_instance_is_refused_then_freed(tmp_path):
+    """A plain pythonfmu3 model (tests/data/native_probe3.py) wrapped by make_native_loadable: after
+    a Python exception (pythonfmu3: fmi3Fatal, its Python instance released) every call but
+    fmi3FreeInstance is refused with a line, and freeing it does not release it a second time."""
+    import sys
+    from pythonfmu3 import FmuBuilder
+    from fmu_support import native
+    shutil.copy(DATA / "native_probe3.py", tmp_path / "native_probe3.py")
+    fmu = Path(FmuBuilder.build_FMU(tmp_path / "native_probe3.py", dest=tmp_path))
+    sys.modules.pop("native_probe3", None)
+    native.make_native_loadable(fmu)
+    assert has_wrapper(fmu)
+    inst = Instance3(fmu, name="probe3")
+    try:
+        inst.initialize()
+        assert inst.step(0.1) == OK and inst.get("y") == 2.0
+        inst.set(k=-1.0)                                          # tunable: allowed in step
+        assert inst.step(0.1) == 4                                # fmi3Fatal: k < 0 raised
+        assert "RuntimeError('k < 0')" in inst.messages[-1][2]
+        for name in ("fmi3DoStep", "fmi3GetFloat64", "fmi3Terminate"):
+            call = {"fmi3DoStep": lambda: inst.step(0.1), "fmi3GetFloat64": lambda: status(inst.get, "y"),
+                    "fmi3Terminate": lambda: status(inst.fmu.terminate)}[name]
+            assert call() == ERROR
+            assert inst.messages[-1][2] == (f"probe3: {name} refused: this instance returned fmi3Fatal from "
+                                            "fmi3DoStep (a Python exception, reported above); only "
+                                            "fmi3FreeInstance is allowed now")
+    finally:
+        inst.alive = False
+        inst.fmu.freeInstance()
+        shutil.rmtree(inst.unzipdir, ignore_errors=True)
