@@ -519,6 +519,28 @@ def test_a_pointer_that_is_not_a_live_fmu_state_is_refused(open_fmu):
     assert inst.step(TS) == OK
 
 
+@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+def test_runs_from_a_folder_with_spaces_and_non_ascii_letters(shipped, tmp_path, model):
+    folder = tmp_path / "tëst dir ü" / "with spaces" / model
+    folder.mkdir(parents=True)
+    zipfile.ZipFile(shipped[model]).extractall(folder)
+    inst = Instance3(shipped[model], unzipdir=folder, name="ü-motor ω 100%s")
+    try:
+        inst.initialize()
+        assert inst.step(TS) == OK and inst.errors() == []
+    finally:
+        inst.free()
+
+
+def test_a_missing_resources_folder_is_refused_with_a_line(shipped, tmp_path):
+    zipfile.ZipFile(shipped["ESOController"]).extractall(tmp_path)
+    shutil.rmtree(tmp_path / "resources")
+    fmu, messages = _instantiate(shipped, {"ESOController": tmp_path})
+    assert not fmu.component
+    assert len(messages) == 1 and "resources folder" in messages[0][1] and "does not exist" in messages[0][1]
+    fmu.freeLibrary()
+
+
 # ---- builds without gcc ----------------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build3 import build_fmu3
