@@ -1,14 +1,17 @@
-"""Make a pythonfmu FMU loadable by native (non-Python) FMI hosts on Linux.
+"""Make a pythonfmu (FMI 2) or pythonfmu3 (FMI 3) FMU loadable by native (non-Python) FMI
+hosts on Linux, with our FMI state machine in front of it.
 
-pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` embeds CPython without linking
-libpython: it works inside Python hosts (fmpy) only. `make_native_loadable`
-post-processes a built FMU in place:
+pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` and pythonfmu3 0.3.4's
+``binaries/x86_64-linux/<id>.so`` embed CPython without linking libpython: they work
+inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built FMU in place:
 
-* pythonfmu's library moves, unmodified, to ``binaries/linux64/<id>_pythonfmu.so``;
-* ``binaries/linux64/<id>.so`` becomes a small forwarding wrapper compiled from
-  ``native_wrapper.c`` with the building Python's facts baked in (version,
-  libpython, home, packages): it exports the FMI 2.0 functions, loads libpython
-  in native hosts only, and then forwards every call to the original;
+* the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
+  beside it;
+* ``<id>.so`` becomes a small forwarding wrapper compiled from ``native_core.c`` and the
+  layer of the FMU's FMI version (``native_wrapper.c``, ``native_wrapper3.c``) with the
+  state-machine tables of its modelDescription.xml and the building Python's facts baked in
+  (version, libpython, home, packages): it exports the FMI functions, loads libpython in
+  native hosts only, and forwards every call the state machine allows to the original;
 * every other entry (Windows binaries, resources, ...) is left untouched.
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
