@@ -13,20 +13,26 @@ import numpy as np
 import pytest
 
 from cosim import load_scenario, run_scenario
-from esoservo.build import build_all
 from esoservo.build_native import (MODELS, build_all_native, build_native_fmu, native_counterpart,
                                    native_path, use_native)
-from esoservo.cli import PAPER_RUNS, SCENARIO_DIR
+from esoservo.cli import PAPER_RUNS
 
 TOLERANCE = 1e-12       # rad (positions), V (u): per recorded step
 SHORT = 1.0             # s, the default-run horizon (5000 steps)
 
 
 @pytest.fixture(scope="module")
-def fmus():
-    """Python builds in fmus/ (the scenarios name them) and native builds in fmus/native/."""
-    build_all()
-    return build_all_native()
+def native_dir(scenario_dir):
+    """conftest's temporary project: scenarios/ beside fmus/ (Python builds); the native
+    builds go to fmus/native/ there, as `esoservo build` puts them in the repository."""
+    folder = scenario_dir.parent / "fmus" / "native"
+    build_all_native(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def natives(native_dir):
+    return sorted(native_dir.glob("*.fmu"))
 
 
 def _compare(py, nat, names=None):
@@ -38,22 +44,23 @@ def _compare(py, nat, names=None):
     return worst
 
 
-def _run(name, stop_time=None, algorithm=None, native=False, extra=None):
-    overrides = dict(extra or {})
+def _run(scenario_path, stop_time=None, algorithm=None, native_dir=None):
+    overrides = {}
     if stop_time is not None:
         overrides["simulation.stop_time"] = repr(float(stop_time))
     if algorithm:
         overrides["simulation.algorithm"] = algorithm
-    scenario = load_scenario(SCENARIO_DIR / f"{name}.toml", overrides)
-    if native:
-        use_native(scenario)
+    scenario = load_scenario(scenario_path, overrides)
+    if native_dir is not None:
+        use_native(scenario, native_dir)
+        assert all(Path(spec.fmu_path).parent == native_dir
+                   for spec in scenario.system.instances.values())
     return run_scenario(scenario, progress=False)
 
 
-def _assert_equal_runs(name, stop_time, algorithm):
-    py = _run(name, stop_time, algorithm)
-    nat = _run(name, stop_time, algorithm, native=True)
-    assert {i["fmu"] if "fmu" in i else "" for i in nat.metadata["instances"].values()} is not None
+def _assert_equal_runs(scenarios, native_dir, name, stop_time, algorithm):
+    py = _run(scenarios / f"{name}.toml", stop_time, algorithm)
+    nat = _run(scenarios / f"{name}.toml", stop_time, algorithm, native_dir)
     worst = _compare(py, nat)
     assert np.array_equal(py.time, nat.time)
     for column, difference in worst.items():
@@ -62,10 +69,10 @@ def _assert_equal_runs(name, stop_time, algorithm):
     return worst
 
 
-def test_six_valid_fmus_needing_only_libc_and_libm(fmus):
+def test_six_valid_fmus_needing_only_libc_and_libm(natives):
     from fmpy.validation import validate_fmu
-    assert len(fmus) == 6
-    for fmu in fmus:
+    assert len(natives) == 6
+    for fmu in natives:
         assert validate_fmu(str(fmu)) == [], fmu
         with zipfile.ZipFile(fmu) as z:
             names = z.namelist()
@@ -85,17 +92,13 @@ def test_six_valid_fmus_needing_only_libc_and_libm(fmus):
         assert not any("pythonfmu" in n or n.endswith(".py") for n in names), fmu
 
 
-def test_value_references_and_variables_are_the_python_builds(fmus):
+def test_value_references_and_variables_are_the_python_builds(native_dir):
     from fmpy import read_model_description
-    from esoservo.build3 import fmu3_path
-    from esoservo.build import FMU_DIR
+    python_dir = native_dir.parent
     for model in MODELS:
-        for version, python_fmu in ((2, FMU_DIR / f"{model}.fmu"), (3, fmu3_path(model))):
-            if not python_fmu.is_file():
-                from esoservo.build3 import build_fmu3
-                build_fmu3(model)
-            py = read_model_description(str(python_fmu))
-            nat = read_model_description(str(native_path(model, version)))
+        for version in (2, 3):
+            py = read_model_description(str(native_path(model, version, python_dir)))
+            nat = read_model_description(str(native_path(model, version, native_dir)))
             key = lambda v: (v.name, v.valueReference, v.type, v.causality, v.variability, v.unit,
                              v.description, None if v.min is None else float(v.min),
                              None if v.max is None else float(v.max),
@@ -116,12 +119,12 @@ def _entries(fmu):
         return {n: z.read(n) for n in z.namelist()}
 
 
-def test_builds_are_reproducible(tmp_path, fmus):
+def test_builds_are_reproducible(tmp_path, native_dir):
     """Same sources, same FMU: GUID, model description, sources and the linux binary byte
     for byte (the mingw-w64 DLL differs in a few hundred bytes between links: not compared)."""
     for model in MODELS:
         again = _entries(build_native_fmu(model, 2, tmp_path))
-        first = _entries(native_path(model, 2))
+        first = _entries(native_path(model, 2, native_dir))
         assert sorted(again) == sorted(first)
         for name in first:
             if not name.endswith(".dll"):
@@ -129,50 +132,60 @@ def test_builds_are_reproducible(tmp_path, fmus):
 
 
 @pytest.mark.parametrize("name", PAPER_RUNS)
-def test_native_equals_python_gauss_seidel_short(fmus, name):
-    _assert_equal_runs(name, SHORT, "gauss-seidel")
+def test_native_equals_python_gauss_seidel_short(scenario_dir, native_dir, name):
+    _assert_equal_runs(scenario_dir, native_dir, name, SHORT, "gauss-seidel")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PAPER_RUNS)
-def test_native_equals_python_gauss_seidel_full_horizon(fmus, name):
-    _assert_equal_runs(name, None, "gauss-seidel")
+def test_native_equals_python_gauss_seidel_full_horizon(scenario_dir, native_dir, name):
+    _assert_equal_runs(scenario_dir, native_dir, name, None, "gauss-seidel")
 
 
 @pytest.mark.slow
-def test_native_equals_python_jacobi_10s(fmus):
-    _assert_equal_runs("case1_ofceso", 10.0, "jacobi")
+def test_native_equals_python_jacobi_10s(scenario_dir, native_dir):
+    _assert_equal_runs(scenario_dir, native_dir, "case1_ofceso", 10.0, "jacobi")
 
 
-def test_native_equals_python_jacobi_short(fmus):
-    _assert_equal_runs("case2_ofceso", SHORT, "jacobi")
+def test_native_equals_python_jacobi_short(scenario_dir, native_dir):
+    _assert_equal_runs(scenario_dir, native_dir, "case2_ofceso", SHORT, "jacobi")
 
 
-def test_fmi3_native_equals_fmi2_native(fmus, tmp_path):
-    text = (SCENARIO_DIR / "case2_dofc.toml").read_text()
-    for model in MODELS:
-        text = text.replace(f'"../fmus/{model}.fmu"', f'"{native_path(model, 3)}"')
-    path = tmp_path / "fmi3.toml"
+def _scenario_with(scenarios, base, name, fmus):
+    """A scenario file extending `base` with other FMU files for some instances."""
+    text = f'extends = "{base}.toml"\ndescription = "{name}"\n' + "".join(
+        f'\n[instances.{instance}]\nfmu = "{path}"\n' for instance, path in fmus.items())
+    path = scenarios / f"{name}.toml"
     path.write_text(text)
-    fmi3 = run_scenario(load_scenario(path, {"simulation.stop_time": "1.0"}), progress=False)
+    return path
+
+
+INSTANCES = {"reference": "Trajectory", "plant": "DCMotor", "controller": "ESOController"}
+
+
+def test_fmi3_native_equals_fmi2_native(scenario_dir, native_dir):
+    path = _scenario_with(scenario_dir, "case2_dofc", "native_fmi3",
+                          {i: f"../fmus/native/{m}_fmi3.fmu" for i, m in INSTANCES.items()})
+    fmi3 = _run(path, 1.0)
     assert {i["fmi_version"] for i in fmi3.metadata["instances"].values()} == {"3.0"}
-    fmi2 = _run("case2_dofc", 1.0, native=True)
+    fmi2 = _run(scenario_dir / "case2_dofc.toml", 1.0, native_dir=native_dir)
     for name in fmi2.names:
         assert np.array_equal(fmi2[name], fmi3[name]), name
+    assert np.max(np.abs(fmi2["controller.u"])) > 0.1
 
 
-def test_mixed_systems(fmus, tmp_path):
-    """Native plant with the Python controller, and the other way round: the same numbers."""
-    reference = _run("case1_pid", 0.5)
-    for native_model in ("DCMotor", "ESOController"):
-        text = (SCENARIO_DIR / "case1_pid.toml").read_text().replace(
-            f'"../fmus/{native_model}.fmu"', f'"{native_path(native_model)}"').replace(
-            '"../fmus/', f'"{SCENARIO_DIR.parent / "fmus"}/')
-        path = tmp_path / f"mixed_{native_model}.toml"
-        path.write_text(text)
-        mixed = run_scenario(load_scenario(path, {"simulation.stop_time": "0.5"}), progress=False)
+def test_mixed_systems(scenario_dir, native_dir):
+    """Native plant with the Python controller, and the other way round (a scenario naming
+    fmus/native/... directly): the same numbers as the Python builds."""
+    reference = _run(scenario_dir / "case1_pid.toml", 0.5)
+    for instance in ("plant", "controller"):
+        path = _scenario_with(scenario_dir, "case1_pid", f"mixed_{instance}",
+                              {instance: f"../fmus/native/{INSTANCES[instance]}.fmu"})
+        mixed = _run(path, 0.5)
+        assert mixed.metadata["instances"][instance]["fmu"].endswith(f"native/{INSTANCES[instance]}.fmu") \
+            if "fmu" in mixed.metadata["instances"][instance] else True
         for name in reference.names:
-            assert np.array_equal(reference[name], mixed[name]), (native_model, name)
+            assert np.array_equal(reference[name], mixed[name]), (instance, name)
 
 
 def test_native_counterpart_maps_only_our_fmus(tmp_path):
@@ -183,14 +196,14 @@ def test_native_counterpart_maps_only_our_fmus(tmp_path):
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_compiled_from_its_sources_gives_the_same_results(fmus, tmp_path, version):
+def test_compiled_from_its_sources_gives_the_same_results(native_dir, tmp_path, version):
     """Strip binaries/, rebuild them with FMPy's helper for source FMUs (CMake), compare."""
     if shutil.which("cmake") is None:
         pytest.skip("cmake not installed (FMPy's build_platform_binary needs it)")
     from fmpy import simulate_fmu
     from fmpy.build import build_platform_binary
     model = "ESOController"
-    original = native_path(model, version)
+    original = native_path(model, version, native_dir)
     unzipped = tmp_path / "unzipped"
     with zipfile.ZipFile(original) as z:
         z.extractall(unzipped)

@@ -12,7 +12,8 @@ import pytest
 
 from controller_fmu.laws import Gains, Reference, SampledController
 from esoservo.build_native import compile_physics_probe
-from plant_fmu.motor import DCMotor, Disturbance, MotorParameters, Sensor
+from plant_fmu.motor import DCMotor, Disturbance, Sensor
+from servo.model import MotorParameters
 from trajectory_fmu.trajectory import TrajectorySettings
 
 D = ctypes.c_double
@@ -35,7 +36,7 @@ def lib(tmp_path_factory):
     lib.probe_trajectory.argtypes = [ctypes.c_int, ARRAY, D, ARRAY]
     lib.probe_gauss.argtypes = [ctypes.c_int, ctypes.c_int, ARRAY]
     lib.probe_repr.argtypes = [D, ctypes.c_char_p, ctypes.c_size_t]
-    lib.probe_motor_check.argtypes = [ARRAY, ctypes.c_char_p, ctypes.c_size_t]
+    lib.probe_motor_check.argtypes = [ARRAY, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_size_t]
     return lib
 
 
@@ -165,9 +166,10 @@ def test_repr_is_pythons(lib):
 
 @pytest.mark.parametrize("bad", [dict(m=0.0), dict(kf=-1.0), dict(B=-0.5), dict(l2=math.nan),
                                  dict(l5=math.inf, m=-2e-4), dict(l3=-1e-20)])
-def test_parameter_check_messages_are_pythons(lib, bad):
+@pytest.mark.parametrize("suffix", ["", "_nom"])
+def test_parameter_check_messages_are_pythons(lib, bad, suffix):
     p = MotorParameters(**bad)
     values = np.array([p.m, p.kf, p.B, p.l1, p.l2, p.l3, p.l4, p.l5])
     buf = ctypes.create_string_buffer(2048)
-    n = lib.probe_motor_check(values, buf, 2048)
-    assert buf.value.decode().split("\n") == p.check() and n == len(p.check()) > 0
+    n = lib.probe_motor_check(values, suffix.encode(), buf, 2048)
+    assert buf.value.decode().split("\n") == p.check(suffix) and n == len(p.check(suffix)) > 0

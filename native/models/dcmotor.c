@@ -10,30 +10,6 @@ static const double TWO_PI = 2.0 * 3.141592653589793;
 /* |l2*omega| beyond which tanh(l2*omega) is 1 to double precision */
 static const double SMOOTH_COULOMB = 20.0;
 
-int motor_parameters_check(const MotorParameters *p, char problems[][160], int max_problems)
-{
-    const char *names[8] = {"m", "kf", "B", "l1", "l2", "l3", "l4", "l5"};
-    const double values[8] = {p->m, p->kf, p->B, p->l1, p->l2, p->l3, p->l4, p->l5};
-    int n = 0, i;
-    char text[40];
-    for (i = 0; i < 8 && n < max_problems; i++) {
-        double value = values[i];
-        py_repr(value, text, sizeof text);
-        if (!isfinite(value))
-            snprintf(problems[n++], 160, "%s = %s is not finite", names[i], text);
-        else if (i < 2 && value <= 0.0)
-            snprintf(problems[n++], 160, "%s = %s must be > 0", names[i], text);
-        else if (i >= 2 && value < 0.0)
-            snprintf(problems[n++], 160, "%s = %s must be >= 0", names[i], text);
-    }
-    return n;
-}
-
-double friction_torque(double v, const MotorParameters *p)
-{
-    return p->l1 * tanh(p->l2 * v) + p->l3 * (tanh(p->l4 * v) - tanh(p->l5 * v));
-}
-
 double disturbance_at(const Disturbance *d, double t)
 {
     if (d->f_amp == 0.0)

@@ -3,11 +3,7 @@
 #ifndef ESOSERVO_DCMOTOR_H
 #define ESOSERVO_DCMOTOR_H
 #include <stdint.h>
-#include "pyfloat.h"
-
-typedef struct {
-    double m, kf, B, l1, l2, l3, l4, l5;   /* kg.m2, N.m/V, N.m.s/rad, N.m, s/rad, N.m, s/rad, s/rad */
-} MotorParameters;
+#include "servo_model.h"
 
 typedef struct {
     double f_const, f_amp, f_omega, f_phase;   /* N.m, N.m, rad/s, rad */
@@ -36,9 +32,6 @@ typedef struct {
     double time, theta, omega, theta_meas;   /* s, rad, rad/s, rad */
 } DCMotor;
 
-/* problems with these values, each "<name> = <value> ..." written into problems[k] */
-INTERNAL int motor_parameters_check(const MotorParameters *p, char problems[][160], int max_problems);
-INTERNAL double friction_torque(double v, const MotorParameters *p);
 INTERNAL double disturbance_at(const Disturbance *d, double t);
 INTERNAL void sensor_init(Sensor *s, double noise_std, int32_t seed, int32_t counts_per_rev);
 INTERNAL double sensor_read(Sensor *s, double theta);

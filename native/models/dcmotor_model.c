@@ -11,15 +11,16 @@ size_t model_state_size(void) { return sizeof(struct ModelState); }
 
 static MotorParameters parameters(const Values *v)
 {
-    MotorParameters p = {v->m, v->kf, v->B, v->l1, v->l2, v->l3, v->l4, v->l5};
+    MotorParameters p = {.m = v->m, .kf = v->kf, .B = v->B, .l1 = v->l1, .l2 = v->l2, .l3 = v->l3,
+                         .l4 = v->l4, .l5 = v->l5};
     return p;
 }
 
 int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_problems)
 {
-    char motor_problems[8][160], text[40];
+    char motor_problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH], text[40];
     MotorParameters p = parameters(v);
-    int n = 0, k, count = motor_parameters_check(&p, motor_problems, 8);
+    int n = 0, k, count = motor_parameters_check(&p, "", motor_problems, SERVO_N_PARAMETERS);
     for (k = 0; k < count && n < max_problems; k++)
         snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
     if (n < max_problems && !(v->h_internal > 0.0 && isfinite(v->h_internal))) {

@@ -3,7 +3,7 @@
  * specification (same operations in the same order). No FMI here. */
 #ifndef ESOSERVO_ESOCONTROLLER_H
 #define ESOSERVO_ESOCONTROLLER_H
-#include "dcmotor.h"
+#include "servo_model.h"
 
 enum { LAW_PID = 0, LAW_DOFC = 1, LAW_OFCESO = 2 };   /* the FMU parameter `law` */
 

@@ -12,7 +12,8 @@ size_t model_state_size(void) { return sizeof(struct ModelState); }
 
 static MotorParameters nominal(const Values *v)
 {
-    MotorParameters p = {v->m_nom, v->kf_nom, v->B_nom, v->l1_nom, v->l2_nom, v->l3_nom, v->l4_nom, v->l5_nom};
+    MotorParameters p = {.m = v->m_nom, .kf = v->kf_nom, .B = v->B_nom, .l1 = v->l1_nom, .l2 = v->l2_nom,
+                         .l3 = v->l3_nom, .l4 = v->l4_nom, .l5 = v->l5_nom};
     return p;
 }
 
@@ -24,16 +25,13 @@ static Reference reference(const Values *v)
 
 int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_problems)
 {
-    char motor_problems[8][160], text[40], text2[40];
+    char motor_problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH], text[40], text2[40];
     MotorParameters p = nominal(v);
-    int n = 0, k, count = motor_parameters_check(&p, motor_problems, 8);
+    int n = 0, k, count = motor_parameters_check(&p, MODEL_NOMINAL_SUFFIX, motor_problems, SERVO_N_PARAMETERS);
     const char *names[4] = {"alpha", "gamma", "w0", "Tf"};
     const double values[4] = {v->alpha, v->gamma, v->w0, v->Tf};
-    for (k = 0; k < count && n < max_problems; k++) {   /* "m = ..." -> "m_nom = ..." */
-        const char *space = strchr(motor_problems[k], ' ');
-        snprintf(problems[n++], PROBLEM_LENGTH, "%.*s_nom%s", (int)(space - motor_problems[k]),
-                 motor_problems[k], space);
-    }
+    for (k = 0; k < count && n < max_problems; k++)
+        snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
     if (n < max_problems && !(0 <= v->law && v->law < 3))
         snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be 0 (PID), 1 (DOFC) or 2 (OFCESO)", v->law);
     if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {

@@ -13,7 +13,8 @@ PROBE size_t probe_controller_size(void) { return sizeof(SampledController); }
 
 static MotorParameters parameters(const double *p)
 {
-    MotorParameters m = {p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]};
+    MotorParameters m = {.m = p[0], .kf = p[1], .B = p[2], .l1 = p[3], .l2 = p[4], .l3 = p[5],
+                         .l4 = p[6], .l5 = p[7]};
     return m;
 }
 
@@ -91,11 +92,11 @@ PROBE void probe_gauss(int seed, int n, double *out)
 
 PROBE void probe_repr(double x, char *out, size_t size) { py_repr(x, out, size); }
 
-PROBE int probe_motor_check(const double *p, char *out, size_t size)
+PROBE int probe_motor_check(const double *p, const char *suffix, char *out, size_t size)
 {
-    char problems[8][160];
+    char problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH];
     MotorParameters mp = parameters(p);
-    int n = motor_parameters_check(&mp, problems, 8), i;
+    int n = motor_parameters_check(&mp, suffix, problems, SERVO_N_PARAMETERS), i;
     size_t pos = 0;
     out[0] = '\0';
     for (i = 0; i < n && pos < size; i++)
