@@ -1,0 +1,262 @@
+"""Error reporting of the native FMUs: the statuses of the contract (COMMON.md,
+fmu_support/rules.py) and the messages of the Python builds, whose texts come from the
+same interface modules (check(), advance()) and rules.py's formats - derived here from
+them, not retyped. Also FMU states (get/set, serialize), freed instances and logging."""
+import math
+import re
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance
+from controller_fmu import interface as controller_interface
+from esoservo.build_native import build_native_fmu
+from fmu_support import rules
+from plant_fmu import interface as plant_interface
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("native_errors")
+    return {m: build_native_fmu(m, 2, folder) for m in ("DCMotor", "ESOController", "Trajectory")}
+
+
+@pytest.fixture
+def open_native(native):
+    opened = []
+
+    def open_fmu(model, name=None):
+        instance = Instance(native[model], name=name)
+        opened.append(instance)
+        return instance
+
+    yield open_fmu
+    for instance in reversed(opened):
+        instance.free()
+
+
+def _values(interface, **overrides):
+    return SimpleNamespace(**{v.name: overrides.get(v.name, v.start) for v in interface.VARIABLES})
+
+
+def _with_unit(interface, problem):
+    """The contract's rule: 'h_internal = -1.0 must be ...' names the value with its unit."""
+    match = re.match(r"^(\w+) = (\S+)", problem)
+    var = {v.name: v for v in interface.VARIABLES}.get(match.group(1)) if match else None
+    rest = problem[match.end():] if match else ""
+    if var is None or not var.unit or rest.startswith((" " + var.unit, " [")):
+        return problem
+    return f"{problem[:match.end()]} {var.unit}{rest}"
+
+
+def _exit_initialization(instance):
+    try:
+        instance.fmu.exitInitializationMode()
+    except FMICallException as exc:
+        return exc.status
+    return FMI2_OK
+
+
+@pytest.mark.parametrize("model,interface,bad", [
+    ("DCMotor", plant_interface, dict(m=0.0, l2=-700.0, h_internal=-1e-5, encoder_counts=-3)),
+    ("DCMotor", plant_interface, dict(kf=math.nan, h_smooth=math.inf, noise_std=-0.1)),
+    ("ESOController", controller_interface, dict(law=5, Ts=0.0, m_nom=-0.02, gamma=-1.0)),
+    ("ESOController", controller_interface, dict(saturate=True, u_min=3.0, u_max=1.0)),
+])
+def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, model, interface, bad):
+    inst = open_native(model, name="bad")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.set(**bad)
+    inst.fmu.enterInitializationMode()
+    assert _exit_initialization(inst) == FMI2_ERROR
+    expected = [f"bad: cannot initialize: {_with_unit(interface, p)}"
+                for p in interface.check(_values(interface, **bad))]
+    assert len(expected) >= 1
+    errors = [text for status, _, text in inst.messages if status == "Error"]
+    # the model's check first, then (if not named already) the first non-finite parameter
+    assert errors[:len(expected)] == expected
+    # state error: doStep is refused with the contract's line, getters still work
+    assert inst.step(2e-4) == FMI2_ERROR
+    assert inst.messages[-1][2].startswith("bad: fmi2DoStep(t = 0.0 s) is not allowed in state error; "
+                                           "allowed in step; the instance failed: cannot initialize: ")
+    inst.get(inst.outputs()[0])
+
+
+def test_non_finite_input_is_discard_and_changes_nothing(open_native):
+    a = open_native("DCMotor", name="a")
+    a.initialize(u=1.0)
+    a.set(u=math.nan)
+    assert a.step(2e-4) == FMI2_DISCARD
+    assert a.errors()[-1] == ("a: fmi2DoStep at t = 0.0 s: input u = nan [V] is not finite; "
+                              "a finite real number is accepted")
+    a.set(u=1.0)
+    b = open_native("DCMotor", name="b")    # (fmpy's logger proxy serves the newest instance)
+    b.initialize(u=1.0)
+    for inst in (a, b):
+        assert inst.step(2e-4) == FMI2_OK
+    assert a.get("theta_true", "omega") == b.get("theta_true", "omega") != [0.0, 0.0]
+
+
+def test_step_not_a_whole_number_of_samples_is_discard(open_native):
+    inst = open_native("ESOController", name="ctl")
+    inst.initialize(x1d=0.1)
+    u0 = inst.get("u")
+    assert inst.step(3e-4) == FMI2_DISCARD
+    problem = controller_interface.advance(
+        controller_interface.create(_values(controller_interface, x1d=0.1)), _values(controller_interface),
+        0.0, 3e-4)
+    assert inst.errors()[-1] == f"ctl: fmi2DoStep at t = 0.0 s: {problem}"
+    assert inst.get("u") == u0
+    assert inst.step(4e-4) == FMI2_OK and inst.get("u") != u0
+
+
+def test_more_than_max_internal_steps_is_discard(open_native):
+    inst = open_native("DCMotor", name="big")
+    inst.initialize()
+    assert inst.step(rules.MAX_INTERNAL_STEPS * 2e-5) == FMI2_DISCARD      # 20 s at h = 20 us, + h_smooth
+    assert "more than the 1000000 allowed in one call" in inst.errors()[-1]
+    assert inst.step(2e-4) == FMI2_OK
+
+
+def test_illegal_step_arguments_are_error(open_native):
+    inst = open_native("Trajectory", name="traj")
+    inst.initialize()
+    assert inst.step(2e-4) == FMI2_OK
+    assert inst.step(2e-4, t=0.5) == FMI2_ERROR          # not where the last step ended
+    assert inst.errors()[-1] == ("traj: fmi2DoStep at t = 0.5 s: current communication point 0.5 s "
+                                 "is not where the last step ended, 0.0002 s")
+    assert inst.step(2e-4, t=0.0002) == FMI2_ERROR        # state error now
+
+
+def test_refused_writes_and_unknown_references_change_nothing(open_native):
+    inst = open_native("ESOController", name="ctl")
+    inst.initialize()
+    alpha = inst.vars["alpha"]
+    with pytest.raises(FMICallException) as refused:
+        inst.fmu.setReal([inst.vars["theta_meas"].valueReference, alpha.valueReference], [0.5, 1.0])
+    assert refused.value.status == FMI2_ERROR
+    assert inst.errors()[-1] == rules.set_refusal("ctl", next(v for v in controller_interface.VARIABLES
+                                                              if v.name == "alpha"), "step")
+    assert inst.get("theta_meas", "alpha") == [0.0, 100.0]     # the input was not written either
+    with pytest.raises(FMICallException):
+        inst.fmu.getReal([999])
+    assert "unknown value reference 999" in inst.errors()[-1]
+    with pytest.raises(FMICallException):
+        inst.fmu.getInteger([inst.vars["alpha"].valueReference])   # a Real, asked as Integer
+
+
+def test_errors_are_logged_with_logging_off(open_native):
+    inst = open_native("ESOController", name="quiet")
+    inst.fmu.setDebugLogging(False, [])
+    inst.initialize()
+    assert inst.step(1e-4) == FMI2_DISCARD
+    assert inst.errors()
+
+
+def test_fmu_state_get_set_and_serialize_replay_exactly(open_native):
+    inst = open_native("DCMotor", name="state")
+    inst.initialize(u=2.0, noise_std=1e-3, noise_seed=3, f_amp=1.0, f_omega=1.0)
+    for _ in range(10):
+        inst.step(2e-4)
+    state = inst.fmu.getFMUstate()
+    blob = inst.fmu.serializeFMUstate(state)
+    first = []
+    for _ in range(50):
+        inst.step(2e-4)
+        first.append(inst.get("theta", "omega"))
+    inst.fmu.setFMUstate(state)
+    inst.time = 10 * 2e-4
+    again = []
+    for _ in range(50):
+        inst.step(2e-4)
+        again.append(inst.get("theta", "omega"))
+    assert again == first                       # the noise generator is in the state too
+    restored = inst.fmu.deSerializeFMUstate(blob)
+    inst.fmu.setFMUstate(restored)
+    inst.time = 10 * 2e-4
+    inst.step(2e-4)
+    assert inst.get("theta", "omega") == first[0]
+    with pytest.raises(FMICallException):
+        inst.fmu.deSerializeFMUstate(bytes(len(blob)))
+    inst.fmu.freeFMUstate(state)
+    inst.fmu.freeFMUstate(restored)
+
+
+def test_freed_instance_is_not_touched(native):
+    inst = Instance(native["Trajectory"], name="gone")
+    inst.initialize()
+    inst.fmu.terminate()
+    inst.alive = False
+    # the FMI functions themselves (fmpy's freeInstance also unloads the library)
+    inst.fmu.fmi2FreeInstance(inst.fmu.component)
+    inst.fmu.fmi2FreeInstance(inst.fmu.component)     # twice: harmless
+    with pytest.raises(FMICallException) as after:
+        inst.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=2e-4)
+    assert after.value.status == FMI2_ERROR
+    inst.fmu.freeLibrary()
+
+
+WRONG_GUID = """
+import sys
+from fmpy import extract
+from fmpy.fmi2 import FMU2Slave
+fmu = FMU2Slave(guid="{wrong}", unzipDirectory=extract(sys.argv[1]), modelIdentifier="DCMotor",
+                instanceName="x")
+try:
+    fmu.instantiate()
+except Exception as exc:
+    print("REFUSED", exc)
+"""
+
+
+def test_wrong_guid_gives_null_with_a_logged_line(native):
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-c", WRONG_GUID, str(native["DCMotor"])], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "REFUSED" in r.stdout
+    assert "fmi2Instantiate: wrong GUID; this build of DCMotor has {" in r.stdout + r.stderr
+
+
+def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
+    fmu_path = build_native_fmu("ESOController", 3, tmp_path)
+    unzipped = extract(str(fmu_path))
+    md = read_model_description(unzipped)
+    messages = []
+
+    def log(env, status, category, message):
+        messages.append((status, message.decode()))
+
+    logger = fmi3LogMessageCallback(log)
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="ESOController",
+                    instanceName="ctl3")
+    fmu.instantiate(loggingOn=False, logMessage=logger)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException) as discard:
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=3e-4)
+    assert discard.value.status == FMI2_DISCARD      # fmi3Discard has the same number
+    problem = controller_interface.advance(
+        controller_interface.create(_values(controller_interface)), _values(controller_interface), 0.0, 3e-4)
+    assert messages[-1] == (FMI2_DISCARD, f"ctl3: fmi3DoStep at t = 0.0 s: {problem}")
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=4e-4)
+    assert fmu.getFloat64([vr["time"]]) == [4e-4]
+    with pytest.raises(FMICallException):
+        fmu.setFloat64([vr["time"]], [1.0])
+    assert messages[-1][1] == rules.SET_REFUSED.format(
+        instance="ctl3", name="time", causality="independent", variability="continuous", state="step",
+        rule=rules.write_rule("independent", "continuous", "step"))
+    fmu.reset()
+    fmu.setInt32([vr["law"]], [7])
+    fmu.enterInitializationMode(startTime=0.0)
+    with pytest.raises(FMICallException) as error:
+        fmu.exitInitializationMode()
+    assert error.value.status == FMI2_ERROR
+    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
+    fmu.freeInstance()
