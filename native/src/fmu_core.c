@@ -23,32 +23,44 @@
 /* ---- registry of live instances: a freed pointer is recognised, never dereferenced ------- */
 #define REGISTRY_SIZE 4096
 static void *volatile registry[REGISTRY_SIZE];
+static volatile long registry_top;   /* slots [0, top) have ever been used: the lookups scan only those */
 
 static int registry_add(void *p)
 {
-    int i;
+    long i;
     for (i = 0; i < REGISTRY_SIZE; i++) {
 #if defined(_MSC_VER)
-        if (InterlockedCompareExchangePointer((void *volatile *)&registry[i], p, NULL) == NULL) return 1;
+        if (InterlockedCompareExchangePointer((void *volatile *)&registry[i], p, NULL) == NULL) {
 #else
-        if (__sync_bool_compare_and_swap(&registry[i], NULL, p)) return 1;
+        if (__sync_bool_compare_and_swap(&registry[i], NULL, p)) {
 #endif
+            while (registry_top < i + 1) {   /* raise the high-water mark to i + 1 */
+#if defined(_MSC_VER)
+                long top = registry_top;
+                InterlockedCompareExchange(&registry_top, i + 1, top);
+#else
+                long top = registry_top;
+                __sync_bool_compare_and_swap(&registry_top, top, i + 1);
+#endif
+            }
+            return 1;
+        }
     }
     return 0;
 }
 
 static void registry_remove(void *p)
 {
-    int i;
-    for (i = 0; i < REGISTRY_SIZE; i++)
+    long i, top = registry_top;
+    for (i = 0; i < top; i++)
         if (registry[i] == p) { registry[i] = NULL; return; }
 }
 
 int core_live(const void *p)
 {
-    int i;
+    long i, top = registry_top;
     if (p == NULL) return 0;
-    for (i = 0; i < REGISTRY_SIZE; i++)
+    for (i = 0; i < top; i++)
         if (registry[i] == p) return 1;
     return 0;
 }
@@ -178,16 +190,43 @@ static int check_refs(Instance *inst, int call, int type, const unsigned *vrs, s
     return 1;
 }
 
+/* the Real variables of one causality, by value reference: looked up once, checked every step */
+typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
+
+static const RealList *reals_of(const char *causality)
+{
+    static RealList lists[3];
+    static const char *const names[3] = {"parameter", "input", "output"};
+    static volatile int ready;
+    int c, i;
+    if (!ready) {   /* the same result whoever fills it first */
+        for (c = 0; c < 3; c++) {
+            RealList list;
+            list.count = 0;
+            for (i = 0; i < ESO_N_VARIABLES; i++)
+                if (eso_variables[i].type == ESO_REAL && strcmp(eso_variables[i].causality, names[c]) == 0)
+                    list.vr[list.count++] = i;
+            lists[c] = list;
+        }
+        ready = 1;
+    }
+    for (c = 0; c < 3; c++)
+        if (strcmp(causality, names[c]) == 0) return &lists[c];
+    return NULL;
+}
+
 /* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
 static int first_non_finite(Instance *inst, const char *causality, char *out, size_t size)
 {
-    int i;
+    const RealList *list = reals_of(causality);
+    int k;
     char text[40];
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
-        const eso_variable *var = &eso_variables[i];
-        if (var->type != ESO_REAL || strcmp(var->causality, causality) != 0) continue;
-        if (!isfinite(real_value(inst, i))) {
-            py_repr(real_value(inst, i), text, sizeof text);
+    for (k = 0; k < list->count; k++) {
+        int vr = list->vr[k];
+        double value = real_value(inst, vr);
+        if (!isfinite(value)) {
+            const eso_variable *var = &eso_variables[vr];
+            py_repr(value, text, sizeof text);
             snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
                      causality, var->name, text, var->unit);
             return 1;
@@ -378,35 +417,42 @@ int core_do_step(Instance *inst, int call, double t, double h)
     const char *function = eso_calls[call].name;
     char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
     char line[1024];
-    py_repr(t, t_text, sizeof t_text);
+    unsigned parameter = 0;
+    double count;
     if (!(eso_calls[call].mask & ESO_BIT(m->state))) {
+        py_repr(t, t_text, sizeof t_text);
         snprintf(line, sizeof line, "%s(t = %s s)", function, t_text);
         refuse_call(inst, line, call);
         return CORE_ERROR;
     }
-    py_repr(h, h_text, sizeof h_text);
-    bad[0] = '\0';
-    if (!isfinite(t))
-        snprintf(bad, sizeof bad, "current communication point %s s is not finite", t_text);
-    else if (!isfinite(h) || !(h > 0.0))
-        snprintf(bad, sizeof bad, "communication step size %s s is not accepted; a finite step size > 0 s is",
-                 h_text);
-    else if (m->t_end_known && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fabs(m->t_end), h)) {
-        py_repr(m->t_end, end_text, sizeof end_text);
-        snprintf(bad, sizeof bad, "current communication point %s s is not where the last step ended, %s s",
-                 t_text, end_text);
-    }
-    if (bad[0]) {
+    /* illegal arguments (FMI: Error); the texts are made only when needed: this is every step */
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)
+        || (m->t_end_known && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fabs(m->t_end), h))) {
+        py_repr(t, t_text, sizeof t_text);
+        py_repr(h, h_text, sizeof h_text);
+        if (!isfinite(t))
+            snprintf(bad, sizeof bad, "current communication point %s s is not finite", t_text);
+        else if (!isfinite(h) || !(h > 0.0))
+            snprintf(bad, sizeof bad, "communication step size %s s is not accepted; a finite step size > 0 s is",
+                     h_text);
+        else {
+            py_repr(m->t_end, end_text, sizeof end_text);
+            snprintf(bad, sizeof bad, "current communication point %s s is not where the last step ended, %s s",
+                     t_text, end_text);
+        }
         snprintf(line, sizeof line, "%s at t = %s s: %s", function, t_text, bad);
         fail(inst, line);
         return CORE_ERROR;
     }
+    /* a step the model cannot take (Discard, nothing changed) */
+    bad[0] = '\0';
+    count = 0.0;
     if (!first_non_finite(inst, "input", bad, sizeof bad)) {
-        unsigned parameter = 0;
-        double count = model_internal_steps(core_values(inst), h, &parameter);
+        count = model_internal_steps(core_values(inst), h, &parameter);
         if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
             double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
             char value_text[40];
+            py_repr(h, h_text, sizeof h_text);
             py_repr(real_value(inst, (int)parameter), value_text, sizeof value_text);
             snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
                      "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
@@ -414,12 +460,11 @@ int core_do_step(Instance *inst, int call, double t, double h)
                      ESO_MAX_INTERNAL_STEPS, longest);
         }
     }
+    if (!bad[0] && model_advance(model_of(inst), core_values(inst), t, h, problem, sizeof problem))
+        snprintf(bad, sizeof bad, "%s", problem);
     if (bad[0]) {
+        py_repr(t, t_text, sizeof t_text);
         core_log(inst, CORE_DISCARD, "%s: %s at t = %s s: %s", inst->name, function, t_text, bad);
-        return CORE_DISCARD;
-    }
-    if (model_advance(model_of(inst), core_values(inst), t, h, problem, sizeof problem)) {
-        core_log(inst, CORE_DISCARD, "%s: %s at t = %s s: %s", inst->name, function, t_text, problem);
         return CORE_DISCARD;
     }
     model_outputs(model_of(inst), core_values(inst));
