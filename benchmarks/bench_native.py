@@ -4,6 +4,8 @@ The paper's three-FMU loop (Trajectory + ESOController + DCMotor, case 1, OFCESO
 microseconds per macro step of 0.2 ms for:
   * our master (cosim) with the Python builds and with the native builds;
   * the plain Python loop of the physics modules (esoservo.plain_loop), the baseline;
+  * a minimal C host (native/tests/loop_host.c) over the native builds: the floor of any
+    host's per-step cost, i.e. what the FMUs themselves take;
   * libcosim (libcosimpy) and Ecos (ecospy) on the SSP exported by `esoservo export-ssp`,
     with the native builds and with the Python builds (each in its own process; the time
     of the stepping only, loading and initialization excluded);
@@ -74,6 +76,34 @@ def plain(seconds: float) -> float:
     return (time.perf_counter() - t0) / (seconds / TS) * 1e6
 
 
+def c_host(seconds: float) -> float | None:
+    """us per step of the three native FMUs driven by a C loop (no Python at all)."""
+    from fmpy import extract, read_model_description
+    from esoservo.build_native import NATIVE, NativeBuildError, compile_executable, native_path
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            exe = compile_executable([NATIVE / "tests" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))
+        except NativeBuildError as missing:
+            print(f"    (C host: {missing})")
+            return None
+        args, vrs = [], {}
+        for model in ("Trajectory", "DCMotor", "ESOController"):
+            folder = extract(str(native_path(model)), unzipdir=str(Path(tmp) / model))
+            md = read_model_description(folder)
+            vrs[model] = {v.name: v.valueReference for v in md.modelVariables}
+            args += [folder, md.guid] + ([str(vrs[model]["f_const"]), "1.0"] if model == "DCMotor" else [])
+        t, p, c = vrs["Trajectory"], vrs["DCMotor"], vrs["ESOController"]
+        args += [str(t["x1d"]), str(t["dx1d"]), str(t["ddx1d"]), str(p["u"]), str(p["theta"]),
+                 str(c["theta_meas"]), str(c["x1d"]), str(c["dx1d"]), str(c["ddx1d"]), str(c["u"]), "-"]
+        r = subprocess.run([str(exe), str(round(seconds / TS)), repr(TS), *args], capture_output=True,
+                           text=True, timeout=600)
+        line = [x for x in r.stdout.splitlines() if x.startswith("US_PER_STEP ")]
+        if r.returncode != 0 or not line:
+            print(f"    (C host failed: {r.stderr.strip()[-300:]})")
+            return None
+        return float(line[0].split()[1])
+
+
 def engine(script: str, ssp: Path, seconds: float, args) -> float | None:
     """us per step of the steps after the first, or None (engine missing or failing)."""
     steps = round(seconds / TS)
@@ -101,7 +131,8 @@ def main() -> int:
     print(f"case 1 OFCESO, three FMUs, macro step {TS * 1e3} ms; our master {n} steps")
     us = {"master, Python builds": master(args.seconds, False),
           "master, native builds": master(args.seconds, True),
-          "plain Python loop": plain(args.seconds)}
+          "plain Python loop": plain(args.seconds),
+          "C host, native builds": c_host(args.seconds)}
     with tempfile.TemporaryDirectory() as tmp:
         ssp_py, ssp_native = Path(tmp) / "python.ssp", Path(tmp) / "native.ssp"
         export_ssp(SCENARIO, ssp_py)

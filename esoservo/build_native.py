@@ -47,6 +47,18 @@ def compile_shared(sources, output: Path, compiler: str = "gcc", include=(), def
     return output
 
 
+def compile_executable(sources, output: Path, libs=()) -> Path:
+    """A test or benchmark program (native/tests/) with our compiler flags."""
+    exe = find_compiler("gcc")
+    if exe is None:
+        raise NativeBuildError("no C compiler 'gcc' on PATH (apt-get install gcc)")
+    cmd = [exe, *CFLAGS, "-o", str(output), *map(str, sources), *libs, "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise NativeBuildError(f"{' '.join(cmd)} failed:\n{r.stderr}")
+    return Path(output)
+
+
 def servo_parameters_header() -> str:
     """servo_parameters.h: MotorParameters and its table (name, unit, > 0 or >= 0), generated
     from servo.model.PARAMETERS, the one home of the motor model's parameters."""

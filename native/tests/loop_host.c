@@ -1,0 +1,87 @@
+/* A minimal FMI 2.0 host in C: the paper's three-FMU loop (Gauss-Seidel: reference, plant,
+ * controller) over the native FMUs, timed. The floor of any host's per-step cost
+ * (benchmarks/bench_native.py). Value references and GUIDs come on the command line:
+ *   loop_host STEPS H  DIR GUID  (Trajectory)  DIR GUID f_const_vr f_const (DCMotor)
+ *                      DIR GUID (ESOController)  x1d dx1d ddx1d  u theta  theta_meas x1d dx1d ddx1d  u
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+typedef void *Component;
+typedef struct { void *logger, *allocate, *free, *step_finished, *environment; } Callbacks;
+typedef struct {
+    Component c;
+    int (*step)(Component, double, double, int);
+    int (*set_real)(Component, const unsigned *, size_t, const double *);
+    int (*get_real)(Component, const unsigned *, size_t, double *);
+} Fmu;
+
+static Fmu load(const char *dir, const char *model, const char *guid, unsigned param_vr, double param, int has_param)
+{
+    char path[4096];
+    Fmu f;
+    Callbacks callbacks = {0};
+    void *h;
+    Component (*instantiate)(const char *, int, const char *, const char *, const Callbacks *, int, int);
+    int (*setup)(Component, int, double, double, int, double), (*enter)(Component), (*leave)(Component);
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
+    h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (h == NULL) { fprintf(stderr, "%s\n", dlerror()); exit(2); }
+    *(void **)&instantiate = dlsym(h, "fmi2Instantiate");
+    *(void **)&setup = dlsym(h, "fmi2SetupExperiment");
+    *(void **)&enter = dlsym(h, "fmi2EnterInitializationMode");
+    *(void **)&leave = dlsym(h, "fmi2ExitInitializationMode");
+    *(void **)&f.step = dlsym(h, "fmi2DoStep");
+    *(void **)&f.set_real = dlsym(h, "fmi2SetReal");
+    *(void **)&f.get_real = dlsym(h, "fmi2GetReal");
+    f.c = instantiate(model, 1, guid, "", &callbacks, 0, 0);
+    if (f.c == NULL) { fprintf(stderr, "%s: instantiate failed\n", model); exit(2); }
+    setup(f.c, 0, 0.0, 0.0, 0, 0.0);
+    if (has_param) f.set_real(f.c, &param_vr, 1, &param);
+    enter(f.c);
+    if (leave(f.c) != 0) { fprintf(stderr, "%s: exitInitializationMode failed\n", model); exit(2); }
+    return f;
+}
+
+int main(int argc, char **argv)
+{
+    long n, k;
+    double h, ref[3], theta, in[4], u;
+    unsigned ref_vr[3], u_vr, theta_vr, in_vr[4], out_u_vr;
+    struct timespec a, b;
+    Fmu traj, plant, ctl;
+    int i;
+    if (argc != 22) { fprintf(stderr, "usage: see loop_host.c\n"); return 2; }
+    n = atol(argv[1]);
+    h = atof(argv[2]);
+    traj = load(argv[3], "Trajectory", argv[4], 0, 0.0, 0);
+    plant = load(argv[5], "DCMotor", argv[6], (unsigned)atol(argv[7]), atof(argv[8]), 1);
+    ctl = load(argv[9], "ESOController", argv[10], 0, 0.0, 0);
+    for (i = 0; i < 3; i++) ref_vr[i] = (unsigned)atol(argv[11 + i]);
+    u_vr = (unsigned)atol(argv[14]);
+    theta_vr = (unsigned)atol(argv[15]);
+    for (i = 0; i < 4; i++) in_vr[i] = (unsigned)atol(argv[16 + i]);
+    out_u_vr = (unsigned)atol(argv[20]);
+    (void)argv[21];
+    ctl.get_real(ctl.c, &out_u_vr, 1, &u);
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    for (k = 0; k < n; k++) {
+        double t = k * h;
+        traj.step(traj.c, t, h, 1);
+        traj.get_real(traj.c, ref_vr, 3, ref);
+        plant.set_real(plant.c, &u_vr, 1, &u);
+        plant.step(plant.c, t, h, 1);
+        plant.get_real(plant.c, &theta_vr, 1, &theta);
+        in[0] = theta; in[1] = ref[0]; in[2] = ref[1]; in[3] = ref[2];
+        ctl.set_real(ctl.c, in_vr, 4, in);
+        ctl.step(ctl.c, t, h, 1);
+        ctl.get_real(ctl.c, &out_u_vr, 1, &u);
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    printf("US_PER_STEP %.4f u %.17g theta %.17g\n",
+           ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / 1e3 / n, u, theta);
+    return 0;
+}
