@@ -337,20 +337,22 @@ def build_all_native(dest_dir: Path = NATIVE_DIR, versions=(2, 3)) -> list[Path]
 
 
 # ---- selecting the native builds in a scenario -------------------------------------------------
-def native_counterpart(fmu_path, native_dir: Path = NATIVE_DIR) -> Path | None:
-    """fmus/X.fmu or fmus/X_fmi3.fmu of one of our models -> its native build; None otherwise
-    (another FMU, or a native build already)."""
+def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
+    """<folder>/X.fmu or <folder>/X_fmi3.fmu of one of our models -> its native build,
+    <folder>/native/X.fmu (as `esoservo build` writes them: fmus/ -> fmus/native/), or in
+    native_dir if given; None for another FMU, or a native build already."""
     path = Path(fmu_path)
     stem = path.name[:-len(".fmu")] if path.name.endswith(".fmu") else None
-    if stem is None or path.resolve().parent == Path(native_dir).resolve():
+    folder = Path(native_dir) if native_dir is not None else path.parent / "native"
+    if stem is None or path.parent.name == "native" or path.resolve().parent == folder.resolve():
         return None
     model, version = (stem[:-len(SUFFIX3)], 3) if stem.endswith(SUFFIX3) else (stem, 2)
-    return native_path(model, version, native_dir) if model in MODELS else None
+    return native_path(model, version, folder) if model in MODELS else None
 
 
-def use_native(scenario, native_dir: Path = NATIVE_DIR):
+def use_native(scenario, native_dir: Path | None = None):
     """Point every instance of one of our FMUs in a loaded scenario at its native build
-    (built if missing); other FMUs are left alone, so mixed systems stay mixed."""
+    (built there if missing); other FMUs are left alone, so mixed systems stay mixed."""
     system = scenario.system
     for spec in system.instances.values():
         target = native_counterpart(spec.fmu_path, native_dir)
@@ -359,7 +361,7 @@ def use_native(scenario, native_dir: Path = NATIVE_DIR):
         if not target.is_file():
             stem = target.name[:-len(".fmu")]
             model = stem[:-len(SUFFIX3)] if stem.endswith(SUFFIX3) else stem
-            build_native_fmu(model, 3 if stem.endswith(SUFFIX3) else 2, native_dir)
+            build_native_fmu(model, 3 if stem.endswith(SUFFIX3) else 2, target.parent)
         spec.fmu_path = str(target)
         spec.model_description = system._read(str(target), spec.name)
     return scenario

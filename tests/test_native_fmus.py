@@ -189,10 +189,29 @@ def test_mixed_systems(scenario_dir, native_dir):
 
 
 def test_native_counterpart_maps_only_our_fmus(tmp_path):
-    assert native_counterpart("fmus/DCMotor.fmu") == native_path("DCMotor")
-    assert native_counterpart("/x/ESOController_fmi3.fmu") == native_path("ESOController", 3)
+    assert native_counterpart("fmus/DCMotor.fmu") == Path("fmus/native/DCMotor.fmu")
+    assert native_counterpart("/x/ESOController_fmi3.fmu") == Path("/x/native/ESOController_fmi3.fmu")
+    assert native_counterpart("/x/Trajectory.fmu", tmp_path) == tmp_path / "Trajectory.fmu"
     assert native_counterpart("vendor/OtherMotor.fmu") is None
-    assert native_counterpart(native_path("Trajectory")) is None
+    assert native_counterpart("fmus/native/Trajectory.fmu") is None
+
+
+def test_cli_run_native(scenario_dir, native_dir, tmp_path):
+    """esoservo run --native: our FMUs swapped for fmus/native/ beside them, same numbers."""
+    import json
+    from cosim import read_csv
+    from esoservo.cli import main
+    scenario = scenario_dir / "case1_dofc.toml"
+    runs = {}
+    for flag in ([], ["--native"]):
+        out = tmp_path / ("native" if flag else "python")
+        assert main(["run", str(scenario), "--set", "simulation.stop_time=0.3", "--out", str(out),
+                     "--no-progress", *flag]) == 0
+        runs[bool(flag)] = read_csv(out / "result.csv")
+        fmus = [i["fmu"] for i in json.loads((out / "run.json").read_text())["instances"].values()]
+        assert all(("/native/" in f) == bool(flag) for f in fmus), fmus
+    for name in runs[False].names:
+        assert np.array_equal(runs[False][name], runs[True][name]), name
 
 
 @pytest.mark.parametrize("version", [2, 3])
