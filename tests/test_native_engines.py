@@ -62,8 +62,12 @@ def test_ecos_command_runs_the_native_ssp(native_ssp, monkeypatch, tmp_path):
     """The `ecos` command (a native process; its CSV has 6 decimals: within 5e-7)."""
     ssp, ours = native_ssp
     _python_free_env(monkeypatch)
+    monkeypatch.setenv("LD_DEBUG", "libs")       # the dynamic loader reports every library it opens
     cols, r = run_ecos_cli(ssp, H, T, tmp_path)
     assert cols is not None, r.stderr[-2000:]
+    loaded = [line for line in (r.stdout + r.stderr).splitlines() if "calling init:" in line]
+    assert any("DCMotor.so" in line for line in loaded), loaded[-10:]
+    assert not any("python" in line.lower() for line in loaded), [l for l in loaded if "python" in l.lower()]
     for name in NAMES:
         values = np.array(ecos_column(cols, name))
         expected = np.asarray(ours[name])
