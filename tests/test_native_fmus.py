@@ -44,8 +44,8 @@ def _compare(py, nat, names=None):
     return worst
 
 
-def _run(scenario_path, stop_time=None, algorithm=None, native_dir=None):
-    overrides = {}
+def _run(scenario_path, stop_time=None, algorithm=None, native_dir=None, overrides=None):
+    overrides = dict(overrides or {})
     if stop_time is not None:
         overrides["simulation.stop_time"] = repr(float(stop_time))
     if algorithm:
@@ -153,6 +153,19 @@ def test_native_equals_python_jacobi_10s(scenario_dir, native_dir):
 
 def test_native_equals_python_jacobi_short(scenario_dir, native_dir):
     _assert_equal_runs(scenario_dir, native_dir, "case2_ofceso", SHORT, "jacobi")
+
+
+def test_native_equals_python_with_sensor_noise_and_encoder(scenario_dir, native_dir):
+    """CPython's own generator (MT19937 + gauss) in C: equal with noise on, too."""
+    noisy = {"plant.noise_std": "2e-5", "plant.noise_seed": "11", "plant.encoder_counts": "100000"}
+    py = _run(scenario_dir / "case2_ofceso.toml", 0.5, overrides=noisy)
+    nat = _run(scenario_dir / "case2_ofceso.toml", 0.5, native_dir=native_dir, overrides=noisy)
+    for name in py.names:
+        assert np.array_equal(py[name], nat[name]), name
+    quantum = 2 * np.pi / 100000
+    residue = np.asarray(py["plant.theta"]) / quantum
+    assert np.allclose(residue, np.round(residue), atol=1e-6)          # quantized
+    assert np.std(np.asarray(py["plant.theta"]) - np.asarray(py["plant.theta_true"])) > 1e-5   # noisy
 
 
 def _scenario_with(scenarios, base, name, fmus):
