@@ -287,9 +287,12 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
     if windows is None:
         windows = find_compiler(MINGW) is not None
     if windows:
+        # reproducible DLLs: no symbols, no time stamp, and a fixed image base (the automatic
+        # one is a hash of the output path, here a temporary folder)
         dll = compile_shared(units, Path(folder) / "windows" / f"{model}.dll", compiler=MINGW,
-                             include=["."], extra=("-static-libgcc", "-s", "-frandom-seed=esoservo", "-Wl,--no-insert-timestamp"),
-                             cwd=src)
+                             include=["."], cwd=src,
+                             extra=("-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+                                    "-Wl,--disable-auto-image-base"))
         out[f"binaries/{PLATFORMS[fmi_version]['windows']}/{model}.dll"] = dll.read_bytes()
     return out
 

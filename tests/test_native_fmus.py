@@ -124,15 +124,15 @@ def _entries(fmu):
 
 
 def test_builds_are_reproducible(tmp_path, native_dir):
-    """Same sources, same FMU: GUID, model description, sources and the linux binary byte
-    for byte (the mingw-w64 DLL differs in a few hundred bytes between links: not compared)."""
+    """Same sources, same FMU, byte for byte: GUID, model description, sources, binaries."""
     for model in MODELS:
-        again = _entries(build_native_fmu(model, 2, tmp_path))
-        first = _entries(native_path(model, 2, native_dir))
-        assert sorted(again) == sorted(first)
-        for name in first:
-            if not name.endswith(".dll"):
-                assert again[name] == first[name], (model, name)
+        for version in (2, 3):
+            again = build_native_fmu(model, version, tmp_path)
+            first = native_path(model, version, native_dir)
+            if again.read_bytes() != first.read_bytes():
+                a, b = _entries(again), _entries(first)
+                assert sorted(a) == sorted(b)
+                assert [n for n in a if a[n] != b[n]] == [], (model, version)
 
 
 @pytest.mark.parametrize("name", PAPER_RUNS)
