@@ -127,6 +127,9 @@ def main() -> int:
     build_all()
     build_all_native(versions=(2,))
 
+    for native in (False, True):       # warm-up: imports, FMU extraction and loading, caches
+        master(0.1, native)
+    plain(0.1)
     n = round(args.seconds / TS)
     print(f"case 1 OFCESO, three FMUs, macro step {TS * 1e3} ms; our master {n} steps")
     us = {"master, Python builds": master(args.seconds, False),
