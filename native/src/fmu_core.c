@@ -193,10 +193,13 @@ static int check_refs(Instance *inst, int call, int type, const unsigned *vrs, s
 /* the Real variables of one causality, by value reference: looked up once, checked every step */
 typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
 
-static const RealList *reals_of(const char *causality)
+enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
+static const char *const real_causalities[3] = {"parameter", "input", "output"};
+
+static const RealList *reals_of(int which)
 {
     static RealList lists[3];
-    static const char *const names[3] = {"parameter", "input", "output"};
+    static const char *const *const names = real_causalities;
     static volatile int ready;
     int c, i;
     if (!ready) {   /* the same result whoever fills it first */
@@ -210,15 +213,14 @@ static const RealList *reals_of(const char *causality)
         }
         ready = 1;
     }
-    for (c = 0; c < 3; c++)
-        if (strcmp(causality, names[c]) == 0) return &lists[c];
-    return NULL;
+    return &lists[which];
 }
 
 /* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
-static int first_non_finite(Instance *inst, const char *causality, char *out, size_t size)
+static int first_non_finite(Instance *inst, int which, char *out, size_t size)
 {
-    const RealList *list = reals_of(causality);
+    const RealList *list = reals_of(which);
+    const char *causality = real_causalities[which];
     int k;
     char text[40];
     for (k = 0; k < list->count; k++) {
@@ -277,7 +279,7 @@ static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH])
     char raw[MAX_PROBLEMS][PROBLEM_LENGTH], bad[PROBLEM_LENGTH];
     const Values *v = core_values(inst);
     int n = model_check(v, raw, MAX_PROBLEMS - 3), k, c;
-    static const char *const causalities[2] = {"parameter", "input"};
+    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
     for (k = 0; k < n; k++) with_unit(raw[k], problems[k], PROBLEM_LENGTH);
     for (c = 0; c < 2; c++) {
         if (first_non_finite(inst, causalities[c], bad, sizeof bad)) {
@@ -447,7 +449,7 @@ int core_do_step(Instance *inst, int call, double t, double h)
     /* a step the model cannot take (Discard, nothing changed) */
     bad[0] = '\0';
     count = 0.0;
-    if (!first_non_finite(inst, "input", bad, sizeof bad)) {
+    if (!first_non_finite(inst, REALS_INPUT, bad, sizeof bad)) {
         count = model_internal_steps(core_values(inst), h, &parameter);
         if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
             double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
@@ -470,7 +472,7 @@ int core_do_step(Instance *inst, int call, double t, double h)
     model_outputs(model_of(inst), core_values(inst));
     m->t_end = t + h;
     m->t_end_known = 1;
-    if (first_non_finite(inst, "output", bad, sizeof bad)) {
+    if (first_non_finite(inst, REALS_OUTPUT, bad, sizeof bad)) {
         py_repr(t + h, end_text, sizeof end_text);
         snprintf(line, sizeof line, "at t = %s s: %s", end_text, bad);
         fail(inst, line);
