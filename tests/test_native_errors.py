@@ -79,8 +79,7 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     assert errors[:len(expected)] == expected
     # state error: doStep is refused with the contract's line, getters still work
     assert inst.step(2e-4) == FMI2_ERROR
-    assert inst.messages[-1][2].startswith("bad: fmi2DoStep(t = 0.0 s) is not allowed in state error; "
-                                           "allowed in step; the instance failed: cannot initialize: ")
+    assert inst.messages[-1][2] == rules.call_refusal("bad", "fmi2DoStep", "error", 2)
     inst.get(inst.outputs()[0])
 
 
@@ -125,9 +124,17 @@ def test_illegal_step_arguments_are_error(open_native):
     inst.initialize()
     assert inst.step(2e-4) == FMI2_OK
     assert inst.step(2e-4, t=0.5) == FMI2_ERROR          # not where the last step ended
-    assert inst.errors()[-1] == ("traj: fmi2DoStep at t = 0.5 s: current communication point 0.5 s "
-                                 "is not where the last step ended, 0.0002 s")
+    assert inst.errors()[-1] == f"traj: fmi2DoStep(0.5, 0.0002) is illegal: {rules.step_problem(0.5, 2e-4, 2e-4)}"
     assert inst.step(2e-4, t=0.0002) == FMI2_ERROR        # state error now
+    assert inst.errors()[-1] == rules.call_refusal("traj", "fmi2DoStep", "error", 2)
+
+
+@pytest.mark.parametrize("t,h", [(math.nan, 2e-4), (0.0, 0.0), (0.0, -1e-3), (0.0, math.inf)])
+def test_non_finite_or_non_positive_step_arguments_are_error(open_native, t, h):
+    inst = open_native("DCMotor", name="args")
+    inst.initialize()
+    assert inst.step(h, t=t) == FMI2_ERROR
+    assert inst.errors()[-1] == f"args: fmi2DoStep({t!r}, {h!r}) is illegal: {rules.step_problem(t, h, 0.0)}"
 
 
 def test_refused_writes_and_unknown_references_change_nothing(open_native):

@@ -142,13 +142,8 @@ static const char *state_name(Instance *inst) { return eso_state_names[core_mach
 
 static int refuse_call(Instance *inst, const char *function, int call)
 {
-    Machine *m = core_machine(inst);
-    if (m->state == ESO_ERROR && m->problem[0])
-        core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED "; the instance failed: %s", inst->name,
-                 function, state_name(inst), eso_calls[call].allowed, m->problem);
-    else
-        core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED, inst->name, function, state_name(inst),
-                 eso_calls[call].allowed);
+    core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED, inst->name, function, state_name(inst),
+             eso_calls[call].allowed);
     return 0;
 }
 
@@ -422,27 +417,26 @@ int core_do_step(Instance *inst, int call, double t, double h)
     unsigned parameter = 0;
     double count;
     if (!(eso_calls[call].mask & ESO_BIT(m->state))) {
-        py_repr(t, t_text, sizeof t_text);
-        snprintf(line, sizeof line, "%s(t = %s s)", function, t_text);
-        refuse_call(inst, line, call);
+        refuse_call(inst, function, call);
         return CORE_ERROR;
     }
-    /* illegal arguments (FMI: Error); the texts are made only when needed: this is every step */
+    /* illegal arguments (FMI: Error), the texts of rules.step_problem; made only when needed:
+     * this runs every step */
     if (!isfinite(t) || !isfinite(h) || !(h > 0.0)
-        || (m->t_end_known && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fabs(m->t_end), h))) {
+        || (m->t_end_known
+            && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(m->t_end)), h))) {
         py_repr(t, t_text, sizeof t_text);
         py_repr(h, h_text, sizeof h_text);
         if (!isfinite(t))
-            snprintf(bad, sizeof bad, "current communication point %s s is not finite", t_text);
+            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not finite", t_text);
         else if (!isfinite(h) || !(h > 0.0))
-            snprintf(bad, sizeof bad, "communication step size %s s is not accepted; a finite step size > 0 s is",
-                     h_text);
+            snprintf(bad, sizeof bad, "communicationStepSize = %s s is not a finite number > 0 s", h_text);
         else {
             py_repr(m->t_end, end_text, sizeof end_text);
-            snprintf(bad, sizeof bad, "current communication point %s s is not where the last step ended, %s s",
-                     t_text, end_text);
+            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not where the previous step ended "
+                     "(%s s)", t_text, end_text);
         }
-        snprintf(line, sizeof line, "%s at t = %s s: %s", function, t_text, bad);
+        snprintf(line, sizeof line, "%s(%s, %s) is illegal: %s", function, t_text, h_text, bad);
         fail(inst, line);
         return CORE_ERROR;
     }
