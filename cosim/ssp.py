@@ -15,6 +15,9 @@ What is read (everything else, e.g. geometry, signal dictionaries, is ignored):
 * Connectors (kind, type, unit) and Connections. Connections through system connectors
   are followed to the component input they end at and the component output they start
   from; connections that end at no component input (to a system output only) are dropped.
+  A top-level system input connector is bound to a signal table (see bind_system_inputs),
+  or refused: never dropped. A nested system's input that nothing feeds leaves the
+  component input at its start value.
 * ssc:LinearTransformation on a connection: dst = factor*src + offset, composed along a
   path through system connectors. Unit conversion between connectors whose ssc:Unit
   definitions differ in BaseUnit factor/offset (and suppressUnitConversion is not true)
@@ -35,15 +38,17 @@ the pyssp-standard package.
 """
 from __future__ import annotations
 
+import math
 import os
-import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from xml.etree import ElementTree as ET
 
+from . import archive, tempdirs
 from .errors import ConfigurationError
 from .system import System
+
+MAX_DEPTH = 50    # nesting of ssd:System elements
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -98,13 +103,18 @@ class _Parsed:
     conns: list = field(default_factory=list)
     params: dict = field(default_factory=dict)       # component path -> {variable: value}
     units: dict = field(default_factory=dict)        # unit name -> (exponents, factor, offset)
+    system_inputs: list = field(default_factory=list)  # (connector, dst path, dst var, f, o)
 
 
 def _number(text, where, kind=float):
     try:
-        return kind(text)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{where}: {text!r} is not a number") from None
+        value = kind(text)
+    except (TypeError, ValueError, OverflowError):
+        shown = text if text is None or len(text) <= 40 else text[:30] + "..."
+        raise ConfigurationError(f"{where}: {shown!r} is not a number") from None
+    if kind is float and not math.isfinite(value):
+        raise ConfigurationError(f"{where}: {text!r} is not a finite number")
+    return value
 
 
 def _parameter_value(p, where):
@@ -139,9 +149,15 @@ def _read_units(root, parsed):
             b = _child(u, "BaseUnit")
             if b is None:
                 continue
-            dims = tuple(int(b.get(k, "0")) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
-            parsed.units.setdefault(u.get("name"), (dims, float(b.get("factor", "1")),
-                                                    float(b.get("offset", "0"))))
+            where = f"ssc:Unit {u.get('name')!r} BaseUnit"
+            dims = tuple(_number(b.get(k, "0"), f"{where} {k}", int)
+                         for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+            factor = _number(b.get("factor", "1"), f"{where} factor")
+            offset = _number(b.get("offset", "0"), f"{where} offset")
+            if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0:
+                raise ConfigurationError(f"{where}: factor {factor!r} and offset {offset!r} "
+                                         "must be finite, the factor non-zero")
+            parsed.units.setdefault(u.get("name"), (dims, factor, offset))
 
 
 def _parameter_sets(binding, base, where):
@@ -175,8 +191,18 @@ def _bindings(elem, base, where):
 def _read_system(sys_elem, path, base, parsed, inherited):
     """Collect components, connectors, connections and parameters of one (sub)system."""
     where = "System " + ("/".join(path) or sys_elem.get("name", "?"))
+    if len(path) > MAX_DEPTH:
+        raise ConfigurationError(f"{where[:200]}...: systems nested more than {MAX_DEPTH} deep; "
+                                 f"accepted: at most {MAX_DEPTH}")
     for c in _children(_child(sys_elem, "Connectors"), "Connector"):
         parsed.connectors[(path, c.get("name"))] = _connector(c)
+    seen = set()
+    for elem in list(_child(sys_elem, "Elements") or []):
+        name = elem.get("name")
+        if name in seen:
+            raise ConfigurationError(f"{where}: two elements are named {name!r}; element names "
+                                     "must be unique within a system")
+        seen.add(name)
     # a system's parameters address "element.variable" below it (or deeper)
     mine = list(inherited) + [(name, v) for name, v in _bindings(sys_elem, base, where)]
     for elem in list(_child(sys_elem, "Elements") or []):
@@ -261,13 +287,19 @@ def _flatten(parsed):
         chain = [c]
         node = c.start
         seen = {c.end}
+        free = False                           # starts at a system connector nobody feeds
         while node[0] not in comps:           # a system connector: who feeds it?
             if node in seen:
                 raise ConfigurationError(f"connection loop through system connector {node}")
             seen.add(node)
             feeding = into.get(node, [])
             if not feeding:
-                chain = None                   # an unconnected system input: nothing to do
+                free = True
+                # a nested system's unfed input: the component input keeps its start value;
+                # a top-level system input is bound to a signal by load_ssp, or refused there
+                top_input = (node[0] == () and
+                             parsed.connectors.get(node, ("?",))[0] in ("input", "inout"))
+                chain = chain if top_input else None
                 break
             if len(feeding) > 1:
                 raise ConfigurationError(
@@ -290,14 +322,26 @@ def _flatten(parsed):
                 if (uf, uo) != (1.0, 0.0):
                     f, o = uf, uo
             factor, offset = f * factor, f * offset + o
+        if free:
+            parsed.system_inputs.append((node[1], c.end[0], c.end[1], factor, offset))
+            continue
         out.append((node[0], node[1], c.end[0], c.end[1], factor, offset))
     return out
 
 
 def _instance_names(paths):
+    """Component paths -> instance names: the component's name, or its path joined with
+    "__" when two share a name; characters an instance name cannot have become "_"."""
     leaves = [p[-1] for p in paths]
-    return {p: (p[-1] if leaves.count(p[-1]) == 1 else "__".join(p)).replace(".", "_")
-            for p in paths}
+
+    def clean(text):
+        return "".join(c if c.isalnum() or c in "_-" else "_" for c in text)
+    names = {p: clean(p[-1] if leaves.count(p[-1]) == 1 else "__".join(p)) for p in paths}
+    clash = sorted({n for n in names.values() if list(names.values()).count(n) > 1})
+    if clash:
+        raise ConfigurationError(f"components {clash} have the same instance name once their "
+                                 "characters are made valid ('.', ' ', ... become '_'); rename one")
+    return names
 
 
 def _read_settings(root):
@@ -340,19 +384,15 @@ def _find_ssd(path, tmp):
     if not os.path.isfile(path):
         raise ConfigurationError(f"{path}: SSP file not found")
     if zipfile.is_zipfile(path):
-        with zipfile.ZipFile(path) as z:
+        with archive.open_checked(path, "SSP") as z:
             if "SystemStructure.ssd" not in z.namelist():
                 raise ConfigurationError(f"{path}: the archive has no SystemStructure.ssd")
-            for name in z.namelist():
-                target = os.path.realpath(os.path.join(tmp, name))
-                if not target.startswith(os.path.realpath(tmp) + os.sep):
-                    raise ConfigurationError(f"{path}: archive member {name} points outside")
-            z.extractall(tmp)
+        archive.extract(path, tmp, "SSP")
         return os.path.join(tmp, "SystemStructure.ssd")
     return path
 
 
-def load_ssp(path, extract_to=None):
+def load_ssp(path, extract_to=None, signals=None, bind_inputs=True):
     """(System, settings) from an .ssp archive, an .ssd file (sources relative to its
     folder) or a folder with SystemStructure.ssd.
 
@@ -360,6 +400,12 @@ def load_ssp(path, extract_to=None):
     the life of the process: the System refers to the FMUs in it). settings holds what the
     SSD says of start_time, stop_time, step_size (and, from our annotation, algorithm,
     order, output_interval, record); default record: every output of every instance.
+
+    signals: {name: cosim.signals.SignalTable} added to the system; each top-level system
+    input connector is bound to the signal column of its name (see bind_system_inputs).
+    A system input left unbound is a ConfigurationError (it is never dropped silently);
+    bind_inputs=False leaves them unbound (to look at the system: cosim.inspect).
+    system.ssp_inputs lists them: (connector, "instance.input", factor, offset).
     """
     path = os.fspath(path)
     tmp = extract_to or _tempdir()
@@ -397,6 +443,12 @@ def load_ssp(path, extract_to=None):
             system.set_parameter(names[p], var, value)
     for sp, sv, dp, dv, factor, offset in _flatten(parsed):
         system.connect(f"{names[sp]}.{sv}", f"{names[dp]}.{dv}", factor, offset)
+    for name, table in (signals or {}).items():
+        system.add_signal(name, table)
+    if bind_inputs:
+        bind_system_inputs(system, parsed, names)
+    system.ssp_inputs = [(conn, f"{names[dp]}.{dv}", f, o) for conn, dp, dv, f, o in
+                         parsed.system_inputs]
 
     settings = _read_settings(root)
     settings.setdefault("record", [f"{n}.{v}" for n, spec in system.instances.items()
@@ -415,36 +467,23 @@ def _enum_value(var, text, where):
         raise ConfigurationError(f"{where}: {text!r} is no item of the enumeration") from None
 
 
-_TEMPDIRS = []
-
-
 def _tempdir():
-    d = tempfile.mkdtemp(prefix="cosim_ssp_")
-    _TEMPDIRS.append(d)
-    return d
+    """An extraction folder kept for the life of the process (cosim.tempdirs removes it)."""
+    return tempdirs.make("ssp")
 
 
-def _cleanup():  # pragma: no cover - at interpreter exit
-    for d in _TEMPDIRS:
-        shutil.rmtree(d, ignore_errors=True)
-
-
-import atexit  # noqa: E402
-
-atexit.register(_cleanup)
-
-
-def load_ssp_scenario(path, overrides=None):
+def load_ssp_scenario(path, overrides=None, signals=None):
     """A cosim Scenario from an .ssp/.ssd (what `load_scenario` returns for those files).
 
     overrides as for TOML scenarios: "simulation.key" or "instance.variable" -> text.
+    signals: {name: CSV file} bound to the system inputs (see bind_system_inputs).
     A missing stop_time or step_size (an SSD without DefaultExperiment stopTime or a
     step-size annotation) is a ScenarioError that says how to give it.
     """
     from .errors import ScenarioError
     from .fmu import parse_value
     from .master import TickGrid, _check_order
-    from .scenario import _SIM, Scenario, _convert_sim
+    from .scenario import _SIM, Scenario, _convert_sim, _short
 
     path = os.fspath(path)
 
@@ -452,14 +491,19 @@ def load_ssp_scenario(path, overrides=None):
         raise ScenarioError(f"{path}: {key}: {what}")
 
     try:
-        system, settings = load_ssp(path)
+        system, settings = load_ssp(path, signals=_signal_files(signals))
     except ConfigurationError as e:
-        raise ScenarioError(f"{path}: {e}") from None
+        raise ScenarioError("\n".join(f"{path}: {line}" for line in str(e).split("\n"))) from None
+    for name in signals or {}:
+        if not any(c.src.startswith(name + ".") for c in system.connections):
+            inputs = sorted({conn for conn, *_ in system.ssp_inputs}) or ["none"]
+            fail(f"--signal {name}", "binds no system input (a system input connector is "
+                 f"bound to the signal column of its name); the system inputs: {', '.join(inputs)}")
     for key, text in (overrides or {}).items():
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
             if k not in _SIM:
-                fail(f"override {key}", "unknown key; accepted: "
+                fail(f"override {_short(key)}", "unknown key; accepted: "
                      + ", ".join("simulation." + s for s in sorted(_SIM)))
             settings[k] = _convert_sim(k, str(text), fail, from_text=True)
         elif "." in key:
@@ -467,9 +511,9 @@ def load_ssp_scenario(path, overrides=None):
                 spec, var = system.variable(key)
                 system.set_parameter(spec.name, var.name, parse_value(var, str(text), key))
             except ConfigurationError as e:
-                fail(f"override {key}", str(e))
+                fail(f"override {_short(key)}", str(e))
         else:
-            fail(f"override {key}", "expected instance.variable or simulation.key")
+            fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
     for k, where in (("stop_time", "DefaultExperiment stopTime"),
                      ("step_size", f"annotation {OSP_ANNOTATION} baseStepSize")):
         if k not in settings:
@@ -487,3 +531,49 @@ def load_ssp_scenario(path, overrides=None):
     if settings.get("algorithm", "gauss-seidel").lower() not in ("gauss-seidel", "jacobi"):
         fail("simulation.algorithm", f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
     return Scenario(path, f"SSP {os.path.basename(path)}", system, settings)
+
+
+def _signal_files(files):
+    """{name: SignalTable} from {name: CSV path} (--signal NAME=FILE.csv), all problems."""
+    from .signals import read_signal_csv
+    tables, problems = {}, []
+    for name, csv_path in (files or {}).items():
+        try:
+            tables[name] = read_signal_csv(csv_path, where=f"--signal {name}")
+        except ConfigurationError as e:
+            problems.append(str(e))
+    if problems:
+        raise ConfigurationError("\n".join(problems))
+    return tables
+
+
+def bind_system_inputs(system, parsed, names):
+    """Connect each top-level system input connector C to a signal: the column C of the
+    one signal that has it, or the only column of a signal named C. Unbound inputs, and
+    signals that bind nothing, are ConfigurationErrors (one line each, all at once)."""
+    feeds = {}
+    for conn, dp, dv, factor, offset in parsed.system_inputs:
+        feeds.setdefault(conn, []).append((f"{names[dp]}.{dv}", factor, offset))
+    problems = []
+    for conn, targets in feeds.items():
+        found = sorted({f"{n}.{conn}" for n, s in system.signals.items() if conn in s.variables}
+                       | {f"{conn}.{v}" for n, s in system.signals.items()
+                          if n == conn and len(s.variables) == 1 for v in s.variables})
+        kind, typ, unit = parsed.connectors.get(((), conn), (None, None, None))
+        what = f"system input {conn} ({typ or '?'}{', ' + unit if unit else ''}) feeding " \
+               + ", ".join(t for t, _, _ in targets)
+        if not found:
+            problems.append(f"{what} is bound to nothing; bind it to a table: --signal "
+                            f"{conn}=FILE.csv (columns time,{conn}) or a scenario with ssp = "
+                            f"\"...\" and a [signals.NAME] that has a column {conn}")
+            continue
+        if len(found) > 1:
+            problems.append(f"{what}: ambiguous, signals {', '.join(found)} all fit; keep one")
+            continue
+        for dst, factor, offset in targets:
+            try:
+                system.connect(found[0], dst, factor, offset)
+            except ConfigurationError as e:
+                problems.append(f"{what}: {e}")
+    if problems:
+        raise ConfigurationError("\n".join(problems))

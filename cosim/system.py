@@ -9,8 +9,45 @@ from dataclasses import dataclass, field
 
 from fmpy.model_description import read_model_description
 
+from . import archive
 from .errors import ConfigurationError
 from .fmu import coerce, settable, value_class
+
+MAX_NAME = 100   # characters of an instance name
+# (path, mtime, size, inode) -> checked model description; read only, shared by all Systems
+_MODEL_DESCRIPTIONS = {}
+
+
+def check_instance_name(name):
+    """Instance names: 1 to MAX_NAME letters (any script), digits, '_' or '-'.
+
+    They reach FMUs (instanceName), file names and CSV headers, and '.' separates the
+    instance from the variable in "instance.variable"."""
+    if not isinstance(name, str) or not name:
+        raise ConfigurationError(f"instance name {name!r} must be a non-empty string")
+    shown = name if len(name) <= 40 else f"{name[:30]}... ({len(name)} characters)"
+    if len(name) > MAX_NAME:
+        raise ConfigurationError(f"instance name {shown!r} is too long; accepted: at most "
+                                 f"{MAX_NAME} characters")
+    bad = sorted({c for c in name if not (c.isalnum() or c in "_-")})
+    if bad:
+        raise ConfigurationError(f"instance name {shown!r} contains {''.join(bad)!r}; accepted: "
+                                 "letters, digits, '_' and '-'")
+
+
+def _check_binary(md, entries, fmu_path, name):
+    """ConfigurationError unless the FMU has a Co-Simulation binary for this platform."""
+    import fmpy
+    platform = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    mid = md.coSimulation.modelIdentifier
+    binary = f"binaries/{platform}/{mid}{fmpy.sharedLibraryExtension}"
+    if binary not in entries:
+        have = sorted({e.split("/")[1] for e in entries
+                       if e.startswith("binaries/") and e.count("/") >= 2 and e.split("/")[1]})
+        raise ConfigurationError(
+            f"instance '{name}': {fmu_path} has no binary for this platform ({binary}); it has "
+            + (f"binaries for {', '.join(have)}" if have else "no binaries")
+            + "; accepted: an FMU built for " + platform)
 
 
 def _names(items, limit=30):
@@ -57,7 +94,9 @@ class System:
     def __init__(self):
         self.instances = {}     # name -> InstanceSpec, in the order they were added
         self.connections = []   # list of Connection
-        self._md_cache = {}
+        self.signals = {}       # name -> cosim.signals.SignalSpec: tables with outputs only
+        self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
+        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked and parsed once
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
         """Add an instance of the FMU at `fmu_path` under `name`.
@@ -65,10 +104,11 @@ class System:
         parameters: {variable name: value} set before initialization (parameters or
         start values). step_multiple: the instance steps every `step_multiple` base steps.
         """
-        if not isinstance(name, str) or not name or "." in name:
-            raise ConfigurationError(f"instance name {name!r} must be a non-empty string without '.'")
+        check_instance_name(name)
         if name in self.instances:
             raise ConfigurationError(f"instance '{name}' already exists: {_names(self.instances)}")
+        if name in self.signals:
+            raise ConfigurationError(f"instance '{name}': a signal has that name already")
         fmu_path = os.fspath(fmu_path)
         if not os.path.isfile(fmu_path):
             raise ConfigurationError(f"instance '{name}': FMU file not found: {fmu_path}")
@@ -82,24 +122,52 @@ class System:
             self.set_parameter(name, var, value)
         return spec
 
+    def add_signal(self, name, table):
+        """Add a signal source `name` (a cosim.signals.SignalTable): an element with one
+        Real output per column, connected like an instance's outputs ("name.column")."""
+        from .signals import SignalSpec
+        try:
+            check_instance_name(name)
+        except ConfigurationError as e:
+            raise ConfigurationError(str(e).replace("instance name", "signal name", 1)) from None
+        if name in self.instances:
+            raise ConfigurationError(f"signal '{name}': an instance has that name already")
+        if name in self.signals:
+            raise ConfigurationError(f"signal '{name}' already exists: {_names(self.signals)}")
+        spec = SignalSpec(name, table)
+        self.signals[name] = spec
+        return spec
+
     def _read(self, fmu_path, name):
-        key = os.path.abspath(fmu_path)
+        path = os.path.abspath(fmu_path)
+        st = os.stat(path)
+        key = (path, st.st_mtime_ns, st.st_size, st.st_ino)   # a rebuilt FMU is read again
         if key not in self._md_cache:
+            try:
+                with archive.open_checked(fmu_path, "FMU") as z:
+                    entries = set(z.namelist())
+            except ConfigurationError as e:
+                raise ConfigurationError(f"instance '{name}': {e}") from None
             try:
                 md = read_model_description(fmu_path)
             except Exception as e:
-                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {e}") from None
+                text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
+                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
             if md.coSimulation is None:
                 raise ConfigurationError(
                     f"instance '{name}': {fmu_path} has no Co-Simulation interface")
             if not (md.fmiVersion.startswith("2") or md.fmiVersion.startswith("3")):
                 raise ConfigurationError(
                     f"instance '{name}': FMI {md.fmiVersion} is not supported (accepted: 2.0, 3.0)")
+            _check_binary(md, entries, fmu_path, name)
             self._md_cache[key] = md
         return self._md_cache[key]
 
     def set_parameter(self, instance, variable, value):
         """Set (or replace) one parameter / start value, checked against the model description."""
+        if instance in self.signals:
+            raise ConfigurationError(f"{instance}.{variable}: {instance} is a signal table; "
+                                     "it has outputs only, nothing to set")
         spec = self._instance(instance, f"{instance}.{variable}")
         v = spec.variables.get(variable)
         where = f"{instance}.{variable}"
@@ -149,10 +217,12 @@ class System:
         return c
 
     def _instance(self, name, ref):
-        spec = self.instances.get(name)
+        spec = self.instances.get(name) or self.signals.get(name)
         if spec is None:
+            signals = f" and signals {_names(self.signals)}" if self.signals else ""
             raise ConfigurationError(
-                f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}")
+                f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}"
+                + signals)
         return spec
 
     def variable(self, ref):

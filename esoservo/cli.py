@@ -1,16 +1,21 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
     esoservo build [--fmi 2|3|both]
-    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
+    esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
+                                                                 (TOML, .ssp or .ssd)
+    esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
+    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -37,43 +42,76 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None, native=False) -> dict:
-    """One co-simulation: writes result.csv, run.json and metrics.json into out_dir.
+def _signals(pairs) -> dict:
+    out = {}
+    for pair in pairs or ():
+        name, sep, path = pair.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UsageError(f"--signal {pair!r}: expected NAME=FILE.csv, e.g. --signal U=voltage.csv")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
+            signals=None, native=False) -> dict:
+    """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
+    into out_dir; memory stays flat for any run length (the rows are not kept).
+    signals: {name: CSV file} (--signal), see cosim.load_scenario.
     native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
-    from cosim import CosimError, load_scenario, run_scenario
-    from esoservo.metrics import result_metrics
+    from cosim import load_scenario, run_scenario
+    from cosim.scenario import check_output, output_size_of
+    from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
-    scenario = load_scenario(scenario_path, overrides or {})
+    scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
     if native:
         from esoservo.build_native import use_native
         use_native(scenario)
-    try:
-        result = run_scenario(scenario, out_dir=out_dir, progress=progress)
-    except CosimError as err:
-        partial = getattr(err, "result", None)
-        if partial is not None and len(partial) > 1:
-            _write_metrics(partial, out_dir)
-        raise
-    return _write_metrics(result, out_dir)
+    check_output(scenario, out_dir)          # refuse a bad --out before anything runs
+    if announce is not None:
+        rows, cols, csv_bytes, _ = output_size_of(scenario)
+        announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
+                 f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
+    sink = MetricsSink(scenario.metrics)
+    metrics = {}
 
+    def metrics_file(result):
+        metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
+        return {"metrics.json": _metrics_json(metrics, result, scenario)}
 
-def _write_metrics(result, out_dir: Path) -> dict:
-    from esoservo.metrics import METRICS, result_metrics
-    try:
-        metrics = result_metrics(result)
-    except KeyError as missing:   # a scenario without our controller's columns
-        metrics = {"note": str(missing)}
-    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
-           "completed": bool(result.metadata.get("completed", True))}
-    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
+                 extra_files=metrics_file)
     return metrics
 
 
+def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
+    from cosim.outdir import json_bytes
+    from esoservo.metrics import DEFAULT_SPEC, metric_units
+    spec = getattr(scenario, "metrics", None)
+
+    def unit_of(ref):
+        try:
+            _, var = scenario.system.variable(ref)
+        except Exception:
+            return None
+        return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
+
+    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+           "definition": spec or DEFAULT_SPEC,
+           "completed": bool(result.metadata.get("completed", True))}
+    return json_bytes(doc)
+
+
 def _reproduce_worker(args):
+    from cosim import interrupt, tempdirs
+    interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides, native = args
-    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False,
-                         native=native)
+    try:
+        return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides,
+                             progress=False, native=native)
+    finally:   # a pool's worker process ends without running atexit: clean up now
+        _release_fmus()
+        tempdirs.remove_all()
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
@@ -83,34 +121,55 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
 
+    from cosim.outdir import OutputFolder
+    from cosim.outdir import json_bytes
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if build:
-        for fmu in build_all():
-            print(f"built {fmu}")
-        if native:
-            from esoservo.build_native import build_all_native
-            for fmu in build_all_native(versions=(2,)):
+    with OutputFolder(out_dir) as folder:
+        folder.begin()
+        if build:
+            for fmu in build_all():
                 print(f"built {fmu}")
-    work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
-    metrics = {}
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for name, m in pool.map(_reproduce_worker, work):
+            if native:
+                from esoservo.build_native import build_all_native
+                for fmu in build_all_native(versions=(2,)):
+                    print(f"built {fmu}")
+        work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
+        metrics = {}
+        if jobs > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                try:
+                    for name, m in pool.map(_reproduce_worker, work):
+                        metrics[name] = m
+                        print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
+                except KeyboardInterrupt:
+                    # stop the workers too (SIGTERM: a worker that got Ctrl-C's SIGINT as
+                    # well stops once, cleanly); each writes its partial result
+                    for process in list(getattr(pool, "_processes", {}).values()):
+                        try:
+                            os.kill(process.pid, signal.SIGTERM)
+                        except (OSError, AttributeError):
+                            pass
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
+        else:
+            for item in work:
+                name, m = _reproduce_worker(item)
                 metrics[name] = m
                 print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    else:
-        for item in work:
-            name, m = _reproduce_worker(item)
-            metrics[name] = m
-            print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-    results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
-    figures = paper_figures(results, out_dir)
-    table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
-             "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-             "over the samples.\n\n" + markdown_table(metrics))
-    (out_dir / "metrics.md").write_text(table)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
+        figures = paper_figures(results, out_dir)
+        table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
+                 "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
+                 "over the samples.\n\n" + markdown_table(metrics))
+        for f in figures:
+            folder.add(Path(f).name)
+        folder.write("metrics.md", table.encode())
+        folder.write("metrics.json", json_bytes(metrics))
+        for name in PAPER_RUNS:   # each case's own run.json names (and checks) its files
+            folder.add(f"{name}/run.json")
+        folder.finish({"command": "reproduce", "runs": PAPER_RUNS, "completed": True,
+                       "overrides": overrides or {}})
     print(table)
     for f in figures:
         print(f"wrote {f}")
@@ -129,10 +188,16 @@ def main(argv=None) -> int:
     p.add_argument("scenario", type=Path)
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scenario> in the current folder)")
+    p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
+                   help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
+                   "SSP's system inputs named like its columns; repeatable")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
                    "(fmus/native/) wherever the scenario names one")
+    p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
+    p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
     p.add_argument("scenario", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -149,14 +214,40 @@ def main(argv=None) -> int:
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("--partial", action="store_true",
+                   help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
+    p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
+                       "(esoservo/study.py)")
+    p.add_argument("study", type=Path, help="the study file (studies/*.toml)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes "
+                   "(default: one per core); 0: run in this process without Dask")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override for every point (e.g. simulation.stop_time=10); repeatable")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError
+    from cosim import interrupt
+    from cosim.tempdirs import remove_leftovers
+    remove_leftovers()      # what SIGKILLed runs left in the temporary folder
+    with interrupt.installed():
+        return _command(args)
+
+
+def _command(args) -> int:
+    """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
+    from cosim import ConfigurationError, CosimError, Interrupted
+    from cosim.errors import DivergedError
+    from cosim.outdir import check_folder, finite
+    from cosim.tempdirs import remove_all
     try:
         if args.command == "build":
+            check_folder(args.dest, "--dest")
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
@@ -173,11 +264,16 @@ def main(argv=None) -> int:
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
                                  f"{SCENARIO_DIR}")
-            out = args.out or ROOT / "out" / args.scenario.stem
+            out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None, native=args.native)
-            print(json.dumps(metrics, indent=2))
+                              progress=False if args.no_progress else None, native=args.native,
+                              announce=lambda text: print(f"esoservo: {text}", flush=True),
+                              signals=_signals(args.signal))
+            print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "inspect":
+            from cosim.inspect import inspect_path
+            print(inspect_path(args.path))
         elif args.command == "export-ssp":
             from esoservo.ssp_export import export_ssp
             if not args.scenario.is_file():
@@ -188,28 +284,62 @@ def main(argv=None) -> int:
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
+        elif args.command == "study":
+            from esoservo.study import main as study
+            return study(args)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
+            check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from cosim import read_csv
+            from cosim.outdir import verify
             from esoservo.figures import plot_columns
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
+            verify(args.csv, allow_partial=args.partial)
+            png = args.output or args.csv.with_suffix(".png")
+            if png.is_dir():
+                raise UsageError(f"-o {png} is a folder; give the .png file to write")
+            check_folder(png.parent, "folder of -o")
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
                 raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}")
-            path = plot_columns(result, args.names, args.output or args.csv.with_suffix(".png"),
-                                title=str(args.csv))
+            path = plot_columns(result, args.names, png, title=str(args.csv))
             print(f"wrote {path}")
-    except (UsageError, ConfigurationError, FileNotFoundError, ValueError) as err:
-        print(f"esoservo: error: {err}", file=sys.stderr)
+    except (UsageError, ConfigurationError) as err:   # only our own types are bad input
+        for line in str(err).split("\n"):   # a scenario's mistakes: one line each
+            print(f"esoservo: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except DivergedError as err:
+        print(f"esoservo: {err}", file=sys.stderr)
+        return EXIT_FAILED
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED
+    except Interrupted as stop:
+        # time None: before a run started (or outside one); else the time reached
+        print(f"esoservo: {stop}", file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:
+        print("esoservo: interrupted (SIGINT)", file=sys.stderr)
+        return 128 + signal.SIGINT
+    finally:
+        _release_fmus()
+        remove_all()
     return 0
+
+
+def _release_fmus():
+    """Free the FMUs the runtime keeps loaded (cosim.fmu, when it has such a cache)."""
+    import cosim.fmu
+    release = getattr(cosim.fmu, "release_all", None)
+    if release is not None:
+        try:
+            release()
+        except Exception:
+            pass
 
 
 if __name__ == "__main__":

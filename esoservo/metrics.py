@@ -1,7 +1,11 @@
 """Tracking metrics of one run, from recorded columns.
 
 Our scenarios name the controller instance `controller`; its outputs z1 [rad]
-(tracking error), u [V] and beta_hat [rad/s2] are what the metrics read.
+(tracking error), u [V] and beta_hat [rad/s2] are what the metrics read by default.
+Any other loop names its own in the scenario's [metrics] table (cosim.scenario_tables):
+error = "pi.e" or a pair ["setpoint.w", "mass.wA"] (error = first - second),
+input = "pi.u", after = 5.0 (s, start of the RMS window). The metric names keep "z1"
+for the error and "u" for the input; their units are the recorded variables' units.
 """
 from __future__ import annotations
 
@@ -22,33 +26,75 @@ METRICS = {
 }
 
 
-def tracking_metrics(time, z1, u, beta_hat=None, wall_time=float("nan")) -> dict:
-    """The metrics of METRICS from arrays sampled on one time grid (seconds)."""
-    time, z1, u = (np.asarray(a, dtype=float) for a in (time, z1, u))
+def tracking_metrics(time, z1, u, beta_hat=None, wall_time=float("nan"), after=5.0) -> dict:
+    """The metrics of METRICS from arrays sampled on one time grid (seconds); u may be
+    None (no input metrics); the RMS window starts after `after` seconds."""
+    time, z1 = (np.asarray(a, dtype=float) for a in (time, z1))
     if len(time) < 2:
         raise ValueError("metrics need at least two recorded points")
     last = time >= time[-1] - 10.0
-    settled = time > 5.0
+    settled = time > after
+    nan = float("nan")
+    u = None if u is None else np.asarray(u, dtype=float)
     return {
         "max_abs_z1": float(np.max(np.abs(z1))),
         "max_abs_z1_last_10s": float(np.max(np.abs(z1[last]))),
-        "rms_z1_after_5s": float(np.sqrt(np.mean(z1[settled] ** 2))) if settled.any() else float("nan"),
-        "u_min": float(np.min(u)),
-        "u_max": float(np.max(u)),
-        "mean_abs_du": float(np.mean(np.abs(np.diff(u)))),
+        rms_key(after): float(np.sqrt(np.mean(z1[settled] ** 2))) if settled.any() else nan,
+        "u_min": nan if u is None else float(np.min(u)),
+        "u_max": nan if u is None else float(np.max(u)),
+        "mean_abs_du": nan if u is None else float(np.mean(np.abs(np.diff(u)))),
         "final_beta_hat": float(beta_hat[-1]) if beta_hat is not None else float("nan"),
         "wall_time": float(wall_time),
     }
 
 
-def result_metrics(result) -> dict:
-    """Metrics of a co-simulation result that recorded controller.z1 and controller.u."""
-    missing = [name for name in (ERROR, INPUT) if name not in result.names]
+DEFAULT_SPEC = {"error": [ERROR], "input": INPUT, "after": 5.0}
+
+
+def result_metrics(result, spec=None) -> dict:
+    """Metrics of a co-simulation result: by default of controller.z1 and controller.u;
+    `spec` (a scenario's [metrics]: {"error": [ref] or [ref, ref], "input": ref or None,
+    "after": s}) names the error (first - second) and the input of any other loop."""
+    spec = spec or DEFAULT_SPEC
+    names = list(spec["error"]) + ([spec["input"]] if spec.get("input") else [])
+    missing = [name for name in names if name not in result.names]
     if missing:
         raise KeyError(f"metrics need the recorded columns {missing}; recorded: {list(result.names)}")
-    gain = result[GAIN] if GAIN in result.names else None
-    return tracking_metrics(result.time, result[ERROR], result[INPUT], gain,
-                            result.metadata.get("wall_time_s", float("nan")))
+    error = result[spec["error"][0]].astype(float)
+    if len(spec["error"]) == 2:
+        error = error - result[spec["error"][1]]
+    after = float(spec.get("after", 5.0))
+    inp = result[spec["input"]] if spec.get("input") else None
+    gain = result[GAIN] if spec is DEFAULT_SPEC and GAIN in result.names else None
+    m = tracking_metrics(result.time, error, inp, gain,
+                         result.metadata.get("wall_time_s", float("nan")), after=after)
+    if spec is not DEFAULT_SPEC:
+        m.pop("final_beta_hat")
+    return m
+
+
+def metric_units(spec=None, unit_of=lambda ref: None) -> dict:
+    """{metric: unit}; unit_of(ref) gives a recorded variable's unit (None: not declared),
+    our defaults otherwise (the error's unit for the error metrics, the input's for u)."""
+    spec = spec or DEFAULT_SPEC
+    err_unit = unit_of(spec["error"][0]) or (METRICS["max_abs_z1"][0] if spec is DEFAULT_SPEC else "")
+    in_unit = (unit_of(spec["input"]) if spec.get("input") else None) or \
+        (METRICS["u_min"][0] if spec is DEFAULT_SPEC else "")
+    units = {}
+    for key, (unit, _) in METRICS.items():
+        if key.startswith(("max_abs_z1", "rms_z1")):
+            unit = err_unit
+        elif key in ("u_min", "u_max", "mean_abs_du"):
+            unit = in_unit
+        units[rms_key(spec.get("after", 5.0)) if key == "rms_z1_after_5s" else key] = unit
+    if spec is not DEFAULT_SPEC:
+        units.pop("final_beta_hat")
+    return units
+
+
+def rms_key(after) -> str:
+    """The name of the RMS metric for a window starting at `after` seconds."""
+    return f"rms_z1_after_{float(after):g}s"
 
 
 def markdown_table(rows: dict[str, dict]) -> str:
@@ -60,3 +106,92 @@ def markdown_table(rows: dict[str, dict]) -> str:
         cells = [f"{m[k]:.3g}" if k != "wall_time" else f"{m[k]:.1f}" for k in METRICS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+class MetricsSink:
+    """The metrics of `tracking_metrics`, computed from the recorded blocks as they stream
+    (a sink of cosim.simulate): memory is one block plus the last 10 s of z1, whatever the
+    run length. `spec` as for result_metrics (default: our controller's z1 and u).
+    `metrics(wall_time)` gives the dict, or {"note": ...} when the run did not record the
+    columns or has fewer than two rows."""
+
+    WINDOW = 10.0   # s, as max_abs_z1_last_10s
+
+    def __init__(self, spec=None):
+        self.spec = spec or DEFAULT_SPEC
+
+    def open(self, columns, kinds):
+        spec = self.spec
+        names = list(spec["error"]) + ([spec["input"]] if spec.get("input") else [])
+        self.missing = [name for name in names if name not in columns]
+        if self.missing:
+            self.columns = list(columns)
+            return
+        self.z = [columns.index(name) for name in spec["error"]]
+        self.u = columns.index(spec["input"]) if spec.get("input") else None
+        self.after = float(spec.get("after", 5.0))
+        self.b = (columns.index(GAIN) if spec is DEFAULT_SPEC and GAIN in columns else None)
+        self.rows = 0
+        self.max_abs_z1 = 0.0
+        self.sum_sq_after, self.n_after = 0.0, 0
+        self.u_min, self.u_max = float("inf"), float("-inf")
+        self.sum_abs_du, self.last_u = 0.0, None
+        self.final_beta_hat = float("nan")
+        self.recent = []            # [(time, |z1|)] blocks covering the last WINDOW seconds
+        self.z_nan = self.u_nan = False   # numpy's max/min say NaN; Python's max/min do not
+
+    def write(self, block):
+        if self.missing or len(block) == 0:
+            return
+        t = block[:, 0]
+        z = block[:, self.z[0]] - block[:, self.z[1]] if len(self.z) == 2 else block[:, self.z[0]]
+        z = np.abs(z)
+        self.rows += len(block)
+        self.max_abs_z1 = max(self.max_abs_z1, float(np.max(z)))
+        self.z_nan = self.z_nan or bool(np.isnan(z).any())
+        settled = t > self.after
+        if settled.any():
+            self.sum_sq_after += float(np.sum(z[settled] ** 2))
+            self.n_after += int(settled.sum())
+        if self.u is not None:
+            u = block[:, self.u]
+            self.u_nan = self.u_nan or bool(np.isnan(u).any())
+            self.u_min = min(self.u_min, float(np.min(u)))
+            self.u_max = max(self.u_max, float(np.max(u)))
+            if self.last_u is not None:
+                self.sum_abs_du += abs(float(u[0]) - self.last_u)
+            self.sum_abs_du += float(np.sum(np.abs(np.diff(u))))
+            self.last_u = float(u[-1])
+        if self.b is not None:
+            self.final_beta_hat = float(block[-1, self.b])
+        self.recent.append((t.copy(), z.copy()))
+        last = float(t[-1])
+        while len(self.recent) > 1 and self.recent[0][0][-1] < last - self.WINDOW:
+            self.recent.pop(0)
+
+    def metrics(self, wall_time=float("nan")) -> dict:
+        if self.missing:
+            hint = ("; name them in a [metrics] table (error = ..., input = ...)"
+                    if self.spec is DEFAULT_SPEC else "")
+            return {"note": f"metrics need the recorded columns {self.missing}; recorded: "
+                            f"{self.columns[1:]}{hint}"}
+        if self.rows < 2:
+            return {"note": "metrics need at least two recorded points"}
+        t = np.concatenate([b[0] for b in self.recent])
+        z = np.concatenate([b[1] for b in self.recent])
+        nan = float("nan")
+        no_u = self.u is None or self.u_nan
+        out = {
+            "max_abs_z1": nan if self.z_nan else self.max_abs_z1,
+            "max_abs_z1_last_10s": float(np.max(z[t >= t[-1] - self.WINDOW])),
+            rms_key(self.after): (float(np.sqrt(self.sum_sq_after / self.n_after))
+                                  if self.n_after else nan),
+            "u_min": nan if no_u else self.u_min,
+            "u_max": nan if no_u else self.u_max,
+            "mean_abs_du": nan if self.u is None else self.sum_abs_du / (self.rows - 1),
+            "final_beta_hat": self.final_beta_hat,
+            "wall_time": float(wall_time),
+        }
+        if self.spec is not DEFAULT_SPEC:
+            out.pop("final_beta_hat")
+        return out

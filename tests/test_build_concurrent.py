@@ -1,0 +1,79 @@
+"""Builds are atomic and safe to run twice at once: two `esoservo build` processes into one
+folder both succeed, and a reader never sees a half-written FMU (what a run started during
+a build would load)."""
+import os
+import subprocess
+import sys
+import threading
+import zipfile
+
+from esoservo.build import ROOT, build_fmu
+
+MODELS = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
+
+
+def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
+    dest = tmp_path / "fmus"
+    build_fmu("DCMotor", dest, native=False)       # a previous build the reader opens
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    leftover = dest / f".DCMotor.fmu.{dead}.0badc0de.part"   # a SIGKILLed build's
+    leftover.write_bytes(b"half")
+
+    seen, bad, stop = [], [], threading.Event()
+
+    def reader():
+        while not stop.is_set():
+            try:
+                with zipfile.ZipFile(dest / "DCMotor.fmu") as z:
+                    if z.testzip() is not None or "modelDescription.xml" not in z.namelist():
+                        bad.append("corrupt member")
+                    seen.append(len(z.namelist()))
+            except (zipfile.BadZipFile, OSError, EOFError) as e:
+                bad.append(repr(e))
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    builds = [subprocess.Popen([sys.executable, "-m", "esoservo.cli", "build", "--fmi", "both",
+                                "--dest", str(dest)], cwd=ROOT, env=env, text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
+    outputs = [b.communicate(timeout=300) for b in builds]
+    stop.set()
+    thread.join()
+    for b, (out, err) in zip(builds, outputs):
+        assert b.returncode == 0, err
+        assert all(f"built {dest / m}" in out for m in MODELS)
+    assert bad == [] and len(seen) > 10
+    names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build_native's
+    assert names == sorted(list(MODELS) + [m.replace(".fmu", "_fmi3.fmu") for m in MODELS])
+    for name in names:
+        with zipfile.ZipFile(dest / name) as z:
+            assert z.testzip() is None
+
+
+def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
+    """Both build the FMUs into fmus/ at once and run; a third into the first's --out while
+    it runs is refused (a lock), not interleaved."""
+    import json
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+
+    def reproduce(out):
+        return subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--out",
+                                 str(out), "--stop-time", "0.2", "--jobs", "1"], cwd=ROOT,
+                                env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first, second = reproduce(tmp_path / "a"), reproduce(tmp_path / "b")
+    import time
+    end = time.monotonic() + 60
+    while not (tmp_path / "a" / ".esoservo.lock").exists() and time.monotonic() < end:
+        time.sleep(0.01)
+    third = reproduce(tmp_path / "a")
+    results = [p.communicate(timeout=300) + (p.returncode,) for p in (first, second, third)]
+    for out, err, rc in results[:2]:
+        assert rc == 0, err
+        assert out.count("built ") >= 3 and "fig8_beta_hat.png" in out
+    out, err, rc = results[2]
+    assert rc == 2 and "in use by another run" in err and "Traceback" not in err
+    for folder in ("a", "b"):
+        run = json.loads((tmp_path / folder / "run.json").read_text())
+        assert run["completed"] and len(run["files"]) == 16
