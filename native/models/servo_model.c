@@ -11,11 +11,17 @@ int motor_parameters_check(const MotorParameters *p, const char *suffix,
     for (i = 0; i < SERVO_N_PARAMETERS && n < max_problems; i++) {
         const ServoParameter *par = &servo_parameters[i];
         double value = *(const double *)((const char *)p + par->offset);
-        const char *bound = par->positive ? "> 0" : ">= 0";
-        if (!(isfinite(value) && (par->positive ? value > 0.0 : value >= 0.0))) {
+        const char *why = NULL;
+        if (!isfinite(value))
+            why = "is not finite";
+        else if (par->positive && !(value > 0.0))
+            why = "must be > 0";
+        else if (!(value >= 0.0))
+            why = "must be >= 0";
+        if (why) {
             py_repr(value, text, sizeof text);
-            snprintf(problems[n++], SERVO_PROBLEM_LENGTH, "%s%s = %s %s is not accepted; a finite value %s %s is",
-                     par->name, suffix, text, par->unit, bound, par->unit);
+            snprintf(problems[n++], SERVO_PROBLEM_LENGTH, "%s%s = %s %s %s", par->name, suffix, text,
+                     par->unit, why);
         }
     }
     return n;
