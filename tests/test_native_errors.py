@@ -267,3 +267,22 @@ def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
     assert error.value.status == FMI2_ERROR
     assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
     fmu.freeInstance()
+
+
+def test_freed_or_foreign_fmu_states_are_refused_not_read(open_native):
+    from ctypes import byref, c_void_p, create_string_buffer
+    inst = open_native("DCMotor", name="st")
+    inst.initialize(u=1.0)
+    state = inst.fmu.getFMUstate()
+    stale = c_void_p(state.value)
+    inst.fmu.freeFMUstate(state)
+    for call, args in (("fmi2SetFMUstate", (stale,)), ("fmi2FreeFMUstate", (byref(stale),)),
+                       ("fmi2SetFMUstate", (c_void_p(1234),))):
+        with pytest.raises(FMICallException) as refused:
+            getattr(inst.fmu, call)(inst.fmu.component, *args)
+        assert refused.value.status == FMI2_ERROR
+        assert "is not an FMU state of this FMU that is still alive" in inst.errors()[-1]
+    foreign = create_string_buffer(64)     # a blob passed where a state belongs
+    with pytest.raises(FMICallException):
+        inst.fmu.fmi2SetFMUstate(inst.fmu.component, foreign)
+    assert inst.step(2e-4) == FMI2_OK                    # the instance is unharmed

@@ -187,80 +187,60 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
     return fmi2Error;
 }
 
-/* ---- FMU state ------------------------------------------------------------------------------------ */
-static int known_state(Instance *inst, fmi2FMUstate state, const char *function)
-{
-    if (state != NULL) return 1;
-    core_log(inst, CORE_ERROR, "%s: %s: the FMU state is NULL", inst->name, function);
-    return 0;
-}
-
+/* ---- FMU state (fmu_core.c: copies of the instance's data, in a registry of live states) ---- */
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
+    void *state;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi2GetFMUstate)) || FMUstate == NULL) return fmi2Error;
-    if (*FMUstate != NULL) {       /* FMI 2: a state the host passes back is overwritten */
-        memcpy(*FMUstate, inst->data, inst->data_size);
-        return fmi2OK;
-    }
-    *FMUstate = core_get_state(inst);
-    return *FMUstate ? fmi2OK : fmi2Error;
+    state = core_get_state(inst, *FMUstate, "fmi2GetFMUstate");
+    if (state == NULL) return fmi2Error;
+    *FMUstate = state;
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi2SetFMUstate)) || !known_state(inst, FMUstate, "fmi2SetFMUstate"))
-        return fmi2Error;
-    core_set_state(inst, FMUstate);
-    return fmi2OK;
+    if (!core_allowed(inst, CALL(fmi2SetFMUstate))) return fmi2Error;
+    return (fmi2Status)core_set_state(inst, FMUstate, "fmi2SetFMUstate");
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
+    int status;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi2FreeFMUstate))) return fmi2Error;
-    if (FMUstate && *FMUstate) {
-        free(*FMUstate);
-        *FMUstate = NULL;
-    }
-    return fmi2OK;
+    if (FMUstate == NULL) return fmi2OK;
+    status = core_free_state(inst, *FMUstate, "fmi2FreeFMUstate");
+    if (status == CORE_OK) *FMUstate = NULL;
+    return (fmi2Status)status;
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
     INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi2SerializedFMUstateSize)) || size == NULL) return fmi2Error;
     (void)FMUstate;
+    if (!core_allowed(inst, CALL(fmi2SerializedFMUstateSize)) || size == NULL) return fmi2Error;
     *size = core_serialized_size(inst);
     return fmi2OK;
 }
 
-EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                        size_t size)
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
     INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi2SerializeFMUstate)) || !known_state(inst, FMUstate, "fmi2SerializeFMUstate"))
-        return fmi2Error;
-    if (serializedState == NULL || size < core_serialized_size(inst)) {
-        core_log(inst, CORE_ERROR, "%s: fmi2SerializeFMUstate: the buffer has %u bytes, %u are needed",
-                 inst->name, (unsigned)size, (unsigned)core_serialized_size(inst));
-        return fmi2Error;
-    }
-    core_serialize(inst, FMUstate, (unsigned char *)serializedState);
-    return fmi2OK;
+    if (!core_allowed(inst, CALL(fmi2SerializeFMUstate))) return fmi2Error;
+    return (fmi2Status)core_serialize(inst, FMUstate, (unsigned char *)serializedState, size, "fmi2SerializeFMUstate");
 }
 
-EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                          fmi2FMUstate *FMUstate)
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate)
 {
     void *state;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi2DeSerializeFMUstate)) || FMUstate == NULL) return fmi2Error;
     state = core_deserialize(inst, (const unsigned char *)serializedState, size);
     if (state == NULL) return fmi2Error;
-    if (*FMUstate) free(*FMUstate);
-    *FMUstate = state;
+    *FMUstate = state;   /* a new state: the one passed in, if any, stays the host's to free */
     return fmi2OK;
 }
 

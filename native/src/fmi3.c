@@ -281,40 +281,34 @@ EXPORT fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], si
     return no_variables(c, CALL(fmi3SetClock), "Clock", vr, nvr);
 }
 
-/* ---- FMU state ------------------------------------------------------------------------------------- */
+/* ---- FMU state (fmu_core.c: copies of the instance's data, in a registry of live states) ---- */
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
+    void *state;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi3GetFMUState)) || FMUState == NULL) return fmi3Error;
-    if (*FMUState != NULL) {      /* a state the host passes back is overwritten */
-        memcpy(*FMUState, inst->data, inst->data_size);
-        return fmi3OK;
-    }
-    *FMUState = core_get_state(inst);
-    return *FMUState ? fmi3OK : fmi3Error;
+    state = core_get_state(inst, *FMUState, "fmi3GetFMUState");
+    if (state == NULL) return fmi3Error;
+    *FMUState = state;
+    return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState)
 {
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi3SetFMUState))) return fmi3Error;
-    if (FMUState == NULL) {
-        core_log(inst, CORE_ERROR, "%s: fmi3SetFMUState: the FMU state is NULL", inst->name);
-        return fmi3Error;
-    }
-    core_set_state(inst, FMUState);
-    return fmi3OK;
+    return (fmi3Status)core_set_state(inst, FMUState, "fmi3SetFMUState");
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
+    int status;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi3FreeFMUState))) return fmi3Error;
-    if (FMUState && *FMUState) {
-        free(*FMUState);
-        *FMUState = NULL;
-    }
-    return fmi3OK;
+    if (FMUState == NULL) return fmi3OK;
+    status = core_free_state(inst, *FMUState, "fmi3FreeFMUState");
+    if (status == CORE_OK) *FMUState = NULL;
+    return (fmi3Status)status;
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size)
@@ -326,30 +320,21 @@ EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUSta
     return fmi3OK;
 }
 
-EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[],
-                                        size_t size)
+EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size)
 {
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi3SerializeFMUState))) return fmi3Error;
-    if (FMUState == NULL || serializedState == NULL || size < core_serialized_size(inst)) {
-        core_log(inst, CORE_ERROR, "%s: fmi3SerializeFMUState: no state, or a buffer of %u bytes (%u needed)",
-                 inst->name, (unsigned)size, (unsigned)core_serialized_size(inst));
-        return fmi3Error;
-    }
-    core_serialize(inst, FMUState, serializedState);
-    return fmi3OK;
+    return (fmi3Status)core_serialize(inst, FMUState, (unsigned char *)serializedState, size, "fmi3SerializeFMUState");
 }
 
-EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
-                                          fmi3FMUState *FMUState)
+EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState)
 {
     void *state;
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, CALL(fmi3DeserializeFMUState)) || FMUState == NULL) return fmi3Error;
-    state = core_deserialize(inst, serializedState, size);
+    state = core_deserialize(inst, (const unsigned char *)serializedState, size);
     if (state == NULL) return fmi3Error;
-    if (*FMUState) free(*FMUState);
-    *FMUState = state;
+    *FMUState = state;   /* a new state: the one passed in, if any, stays the host's to free */
     return fmi3OK;
 }
 

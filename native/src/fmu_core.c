@@ -20,27 +20,35 @@
 #define OFFSET_MODEL (OFFSET_VALUES + ALIGN(sizeof(Values)))
 #define NO_FIELD ((size_t)-1)
 
-/* ---- registry of live instances: a freed pointer is recognised, never dereferenced ------- */
+/* ---- registries of live pointers (instances, FMU states): a freed pointer is recognised,
+ * never dereferenced. Lookups scan only the slots ever used. ------------------------------- */
 #define REGISTRY_SIZE 4096
-static void *volatile registry[REGISTRY_SIZE];
-static volatile long registry_top;   /* slots [0, top) have ever been used: the lookups scan only those */
+typedef struct {
+    void *volatile slot[REGISTRY_SIZE];
+    volatile long top;
+} Registry;
+static Registry instances, states;
 
-static int registry_add(void *p)
+static int cas_pointer(void *volatile *where, void *expected, void *value)
+{
+#if defined(_MSC_VER)
+    return InterlockedCompareExchangePointer((void *volatile *)where, value, expected) == expected;
+#else
+    return __sync_bool_compare_and_swap(where, expected, value);
+#endif
+}
+
+static int registry_add(Registry *r, void *p)
 {
     long i;
     for (i = 0; i < REGISTRY_SIZE; i++) {
+        if (cas_pointer(&r->slot[i], NULL, p)) {
+            while (r->top < i + 1) {   /* raise the high-water mark to i + 1 */
+                long top = r->top;
 #if defined(_MSC_VER)
-        if (InterlockedCompareExchangePointer((void *volatile *)&registry[i], p, NULL) == NULL) {
+                InterlockedCompareExchange(&r->top, i + 1, top);
 #else
-        if (__sync_bool_compare_and_swap(&registry[i], NULL, p)) {
-#endif
-            while (registry_top < i + 1) {   /* raise the high-water mark to i + 1 */
-#if defined(_MSC_VER)
-                long top = registry_top;
-                InterlockedCompareExchange(&registry_top, i + 1, top);
-#else
-                long top = registry_top;
-                __sync_bool_compare_and_swap(&registry_top, top, i + 1);
+                __sync_bool_compare_and_swap(&r->top, top, i + 1);
 #endif
             }
             return 1;
@@ -49,21 +57,24 @@ static int registry_add(void *p)
     return 0;
 }
 
-static void registry_remove(void *p)
+static int registry_remove(Registry *r, const void *p)
 {
-    long i, top = registry_top;
+    long i, top = r->top;
     for (i = 0; i < top; i++)
-        if (registry[i] == p) { registry[i] = NULL; return; }
-}
-
-int core_live(const void *p)
-{
-    long i, top = registry_top;
-    if (p == NULL) return 0;
-    for (i = 0; i < top; i++)
-        if (registry[i] == p) return 1;
+        if (r->slot[i] == p && cas_pointer(&r->slot[i], (void *)p, NULL)) return 1;
     return 0;
 }
+
+static int registry_has(Registry *r, const void *p)
+{
+    long i, top = r->top;
+    if (p == NULL) return 0;
+    for (i = 0; i < top; i++)
+        if (r->slot[i] == p) return 1;
+    return 0;
+}
+
+int core_live(const void *p) { return registry_has(&instances, p); }
 
 /* ---- instances ----------------------------------------------------------------------------- */
 Machine *core_machine(Instance *inst) { return (Machine *)inst->data; }
@@ -101,7 +112,7 @@ Instance *core_instantiate(const char *name, EmitLog emit, void *const host[4], 
     inst->name = (char *)malloc(n);
     inst->data_size = OFFSET_MODEL + ALIGN(model_state_size());
     inst->data = (unsigned char *)calloc(1, inst->data_size);
-    if (inst->name == NULL || inst->data == NULL || !registry_add(inst)) {
+    if (inst->name == NULL || inst->data == NULL || !registry_add(&instances, inst)) {
         free(inst->name);
         free(inst->data);
         free(inst);
@@ -117,7 +128,7 @@ Instance *core_instantiate(const char *name, EmitLog emit, void *const host[4], 
 
 void core_free(Instance *inst)
 {
-    registry_remove(inst);
+    registry_remove(&instances, inst);
     inst->magic = 0;
     free(inst->name);
     free(inst->data);
@@ -496,17 +507,61 @@ typedef struct {
     char token[64];
 } StateHeader;
 
-void *core_get_state(Instance *inst)
+/* an FMU state: the instance's data, owned by the registry of live states */
+static void *new_state(Instance *inst)
 {
-    void *copy = malloc(inst->data_size);
-    if (copy) memcpy(copy, inst->data, inst->data_size);
-    else core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
-    return copy;
+    void *state = malloc(inst->data_size);
+    if (state == NULL) {
+        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
+        return NULL;
+    }
+    if (!registry_add(&states, state)) {
+        free(state);
+        core_log(inst, CORE_ERROR, "%s: more than %d FMU states alive; free some first", inst->name,
+                 REGISTRY_SIZE);
+        return NULL;
+    }
+    return state;
 }
 
-void core_set_state(Instance *inst, const void *state)
+static int known_state(Instance *inst, const void *state, const char *function)
 {
+    if (registry_has(&states, state)) return 1;
+    core_log(inst, CORE_ERROR, "%s: %s: %s is not an FMU state of this FMU that is still alive", inst->name,
+             function, state ? "the pointer" : "NULL");
+    return 0;
+}
+
+void *core_get_state(Instance *inst, void *reuse, const char *function)
+{
+    void *state;
+    if (reuse != NULL) {   /* FMI: a state passed back is overwritten */
+        if (!known_state(inst, reuse, function)) return NULL;
+        memcpy(reuse, inst->data, inst->data_size);
+        return reuse;
+    }
+    state = new_state(inst);
+    if (state) memcpy(state, inst->data, inst->data_size);
+    return state;
+}
+
+int core_set_state(Instance *inst, const void *state, const char *function)
+{
+    if (!known_state(inst, state, function)) return CORE_ERROR;
     memcpy(inst->data, state, inst->data_size);
+    return CORE_OK;
+}
+
+int core_free_state(Instance *inst, void *state, const char *function)
+{
+    if (state == NULL) return CORE_OK;
+    if (!registry_remove(&states, state)) {
+        core_log(inst, CORE_ERROR, "%s: %s: the pointer is not an FMU state of this FMU that is still alive",
+                 inst->name, function);
+        return CORE_ERROR;
+    }
+    free(state);
+    return CORE_OK;
 }
 
 size_t core_serialized_size(Instance *inst)
@@ -514,7 +569,7 @@ size_t core_serialized_size(Instance *inst)
     return sizeof(StateHeader) + inst->data_size;
 }
 
-void core_serialize(Instance *inst, const void *state, unsigned char *out)
+int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size, const char *function)
 {
     StateHeader header;
     memset(&header, 0, sizeof header);
@@ -522,8 +577,15 @@ void core_serialize(Instance *inst, const void *state, unsigned char *out)
     header.format_version = STATE_FORMAT_VERSION;
     header.size = inst->data_size;
     snprintf(header.token, sizeof header.token, "%s", MODEL_TOKEN);
+    if (!known_state(inst, state, function)) return CORE_ERROR;
+    if (out == NULL || size < core_serialized_size(inst)) {
+        core_log(inst, CORE_ERROR, "%s: %s: the buffer has %u bytes, %u are needed", inst->name, function,
+                 (unsigned)size, (unsigned)core_serialized_size(inst));
+        return CORE_ERROR;
+    }
     memcpy(out, &header, sizeof header);
     memcpy(out + sizeof header, state, inst->data_size);
+    return CORE_OK;
 }
 
 void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size)
@@ -542,19 +604,15 @@ void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size)
                  inst->name, MODEL_IDENTIFIER, MODEL_TOKEN);
         return NULL;
     }
-    state = malloc(inst->data_size);
-    if (state == NULL) {
-        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
-        return NULL;
-    }
-    memcpy(state, bytes + sizeof header, inst->data_size);
-    {   /* a state from another machine state word must name a state we know */
-        Machine *m = (Machine *)state;
-        if (m->state < 0 || m->state >= ESO_FREED) {
-            free(state);
+    {   /* the machine state word must name a state we know */
+        Machine m;
+        memcpy(&m, bytes + sizeof header, sizeof m);
+        if (m.state < 0 || m.state >= ESO_FREED) {
             core_log(inst, CORE_ERROR, "%s: the serialized FMU state is damaged", inst->name);
             return NULL;
         }
     }
+    state = new_state(inst);
+    if (state) memcpy(state, bytes + sizeof header, inst->data_size);
     return state;
 }

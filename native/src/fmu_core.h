@@ -51,10 +51,13 @@ INTERNAL int core_do_step(Instance *inst, int call, double t, double h);
 INTERNAL int core_terminate(Instance *inst, int call);
 INTERNAL int core_reset(Instance *inst, int call);
 
-INTERNAL void *core_get_state(Instance *inst);                 /* NULL if out of memory */
-INTERNAL void core_set_state(Instance *inst, const void *state);
+/* FMU states live in a registry: a freed or foreign pointer is refused (logged), never read */
+INTERNAL void *core_get_state(Instance *inst, void *reuse, const char *function);   /* NULL: refused */
+INTERNAL int core_set_state(Instance *inst, const void *state, const char *function);
+INTERNAL int core_free_state(Instance *inst, void *state, const char *function);
 INTERNAL size_t core_serialized_size(Instance *inst);
-INTERNAL void core_serialize(Instance *inst, const void *state, unsigned char *out);
+INTERNAL int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size,
+                            const char *function);
 INTERNAL void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size);  /* logs why not */
 
 #endif
