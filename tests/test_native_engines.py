@@ -74,3 +74,31 @@ def test_ecos_command_runs_the_native_ssp(native_ssp, monkeypatch, tmp_path):
         n = min(len(values), len(expected))
         assert n >= round(T / H)
         assert np.all(np.abs(values[:n] - expected[:n]) <= 5.0001e-7), name
+
+
+def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkeypatch):
+    """FMI 3.0 native builds in Ecos (libcosim reads FMI 1 and 2 only). Ecos computes the
+    communication points its own way (within 1e-12 of ours, not bit for bit)."""
+    import shutil
+    from esoservo.build_native import MODELS, native_path
+    natives = tmp_path / "native"
+    for model in MODELS:
+        from esoservo.build_native import build_native_fmu
+        build_native_fmu(model, 3, natives)
+    shutil.copytree(SCENARIO_DIR, tmp_path / "scenarios")
+    instances = {"reference": "Trajectory", "plant": "DCMotor", "controller": "ESOController"}
+    (tmp_path / "scenarios" / "native3.toml").write_text(
+        'extends = "case1_ofceso.toml"\ndescription = "FMI 3 native"\n' + "".join(
+            f'\n[instances.{i}]\nfmu = "{native_path(m, 3, natives)}"\n' for i, m in instances.items()))
+    scenario = load_scenario(tmp_path / "scenarios" / "native3.toml",
+                             {"simulation.stop_time": repr(T), "simulation.algorithm": "jacobi"})
+    ours = run_scenario(scenario, progress=False)
+    assert {i["fmi_version"] for i in ours.metadata["instances"].values()} == {"3.0"}
+    ssp = export_ssp(scenario, tmp_path / "native3.ssp")
+    _python_free_env(monkeypatch)
+    data, r = run_ecospy(ssp, H, T, list(NAMES), cwd=tmp_path)
+    assert data is not None, r.stderr[-2000:]
+    for name in NAMES:
+        values, expected = np.array(data[name]), np.asarray(ours[name])
+        assert len(values) == len(expected)
+        assert np.max(np.abs(values - expected)) <= 1e-12, name
