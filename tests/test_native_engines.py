@@ -9,7 +9,6 @@ import pytest
 
 from cosim import load_scenario, run_scenario
 from esoservo.build_native import build_all_native, use_native
-from esoservo.cli import SCENARIO_DIR
 from esoservo.ssp_export import export_ssp
 from tests.engines import ecos_column, run_ecos_cli, run_ecospy, run_libcosim
 
@@ -18,11 +17,12 @@ NAMES = ("plant.theta_true", "controller.u")
 
 
 @pytest.fixture(scope="module")
-def native_ssp(tmp_path_factory):
-    build_all_native(versions=(2,))
+def native_ssp(tmp_path_factory, scenario_dir):
     folder = tmp_path_factory.mktemp("native_ssp")
-    scenario = use_native(load_scenario(SCENARIO_DIR / "case1_ofceso.toml",
-                                        {"simulation.stop_time": repr(T), "simulation.algorithm": "jacobi"}))
+    build_all_native(folder / "native", versions=(2,))
+    scenario = use_native(load_scenario(scenario_dir / "case1_ofceso.toml",
+                                        {"simulation.stop_time": repr(T), "simulation.algorithm": "jacobi"}),
+                          folder / "native")
     ssp = export_ssp(scenario, folder / "case1_native.ssp")
     ours = run_scenario(scenario, progress=False)
     return Path(ssp), ours
@@ -76,7 +76,7 @@ def test_ecos_command_runs_the_native_ssp(native_ssp, monkeypatch, tmp_path):
         assert np.all(np.abs(values[:n] - expected[:n]) <= 5.0001e-7), name
 
 
-def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkeypatch):
+def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkeypatch, scenario_dir):
     """FMI 3.0 native builds in Ecos (libcosim reads FMI 1 and 2 only). Ecos computes the
     communication points its own way (within 1e-12 of ours, not bit for bit)."""
     import shutil
@@ -85,7 +85,7 @@ def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkey
     for model in MODELS:
         from esoservo.build_native import build_native_fmu
         build_native_fmu(model, 3, natives)
-    shutil.copytree(SCENARIO_DIR, tmp_path / "scenarios")
+    shutil.copytree(scenario_dir, tmp_path / "scenarios")
     instances = {"reference": "Trajectory", "plant": "DCMotor", "controller": "ESOController"}
     (tmp_path / "scenarios" / "native3.toml").write_text(
         'extends = "case1_ofceso.toml"\ndescription = "FMI 3 native"\n' + "".join(

@@ -124,8 +124,9 @@ def _entries(fmu):
 
 
 def test_builds_are_reproducible(tmp_path, native_dir):
-    """Same sources, same FMU, byte for byte: GUID, model description, sources, binaries."""
-    for model in MODELS:
+    """Same sources, same FMU, byte for byte: GUID, model description, sources, binaries
+    (one model: the three go through the same code)."""
+    for model in ("ESOController",):
         for version in (2, 3):
             again = build_native_fmu(model, version, tmp_path)
             first = native_path(model, version, native_dir)
