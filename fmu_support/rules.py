@@ -1,8 +1,9 @@
 """Which FMI call, and which variable write, our FMUs allow when: the one home of these rules.
 
-Every build of our FMUs applies exactly these rules: the Python side (TableLogic, for
-FMI 3 builds and FMI 2 builds without gcc), the FMI 2 C forwarding wrapper in front of
-pythonfmu (fmu_support/native_wrapper.c) and the native C builds. The C layers get them
+Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
+builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
+(fmu_support/native_core.c with native_wrapper.c for FMI 2, native_wrapper3.c for FMI 3)
+and the native C builds. The C layers get them
 as tables generated from this module (fmu_support/ctables.py); nothing here imports FMI
 code, so any build and any test can use it.
 
