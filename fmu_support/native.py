@@ -1,14 +1,17 @@
-"""Make a pythonfmu FMU loadable by native (non-Python) FMI hosts on Linux.
+"""Make a pythonfmu (FMI 2) or pythonfmu3 (FMI 3) FMU loadable by native (non-Python) FMI
+hosts on Linux, with our FMI state machine in front of it.
 
-pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` embeds CPython without linking
-libpython: it works inside Python hosts (fmpy) only. `make_native_loadable`
-post-processes a built FMU in place:
+pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` and pythonfmu3 0.3.4's
+``binaries/x86_64-linux/<id>.so`` embed CPython without linking libpython: they work
+inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built FMU in place:
 
-* pythonfmu's library moves, unmodified, to ``binaries/linux64/<id>_pythonfmu.so``;
-* ``binaries/linux64/<id>.so`` becomes a small forwarding wrapper compiled from
-  ``native_wrapper.c`` with the building Python's facts baked in (version,
-  libpython, home, packages): it exports the FMI 2.0 functions, loads libpython
-  in native hosts only, and then forwards every call to the original;
+* the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
+  beside it;
+* ``<id>.so`` becomes a small forwarding wrapper compiled from ``native_core.c`` and the
+  layer of the FMU's FMI version (``native_wrapper.c``, ``native_wrapper3.c``) with the
+  state-machine tables of its modelDescription.xml and the building Python's facts baked in
+  (version, libpython, home, packages): it exports the FMI functions, loads libpython in
+  native hosts only, and forwards every call the state machine allows to the original;
 * every other entry (Windows binaries, resources, ...) is left untouched.
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
@@ -31,7 +34,14 @@ from xml.etree import ElementTree
 __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts",
            "make_native_loadable", "original_name", "find_tool"]
 
-WRAPPER_SOURCE = Path(__file__).with_name("native_wrapper.c")
+_HERE = Path(__file__).parent
+CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, registries, checks
+LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
+                3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
+WRAPPER_SOURCE = LAYER_SOURCE[2]
+# where each FMI version keeps the Linux binary, and what the original is called once wrapped
+PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
 
 
 class NativeBuildError(RuntimeError):
@@ -125,9 +135,19 @@ def find_tool(name: str) -> str | None:
     return None
 
 
-def original_name(model_identifier: str) -> str:
-    """File name of pythonfmu's own library inside binaries/linux64 once wrapped."""
-    return f"{model_identifier}_pythonfmu.so"
+def original_name(model_identifier: str, fmi_version: int = 2) -> str:
+    """File name of pythonfmu's (FMI 2) / pythonfmu3's (FMI 3) own library beside the wrapper."""
+    return f"{model_identifier}_{ORIGINAL_KIND[fmi_version]}.so"
+
+
+def fmi_version_of(model_description: bytes) -> int:
+    """2 or 3, from modelDescription.xml's fmiVersion."""
+    version = ElementTree.fromstring(model_description).get("fmiVersion", "")
+    if version.startswith("2."):
+        return 2
+    if version.startswith("3."):
+        return 3
+    raise NativeBuildError(f"fmiVersion {version!r}: only FMI 2.0 and 3.0 FMUs are wrapped")
 
 
 def _model_identifier(zf: zipfile.ZipFile) -> str:
@@ -151,13 +171,15 @@ def _run(cmd: list[str]) -> str:
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
                     model_description: bytes) -> None:
-    """Compile native_wrapper.c into `out` with the state-machine tables of `model_description`
+    """Compile native_core.c and the layer of the FMU's FMI version (native_wrapper.c,
+    native_wrapper3.c) into `out` with the state-machine tables of `model_description`
     (fmu_support.ctables from its variables and fmu_support.rules) and the build's facts."""
     from fmu_support import ctables
     root = ElementTree.fromstring(model_description)
-    guid = root.get("guid") or ""
+    version = fmi_version_of(model_description)
+    token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
     tables = out.parent / "eso_tables.h"
-    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), 2,
+    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
                                      root.get("modelName", ""), "modelDescription.xml"),
                       encoding="ascii")
     defines = {
@@ -167,15 +189,17 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
         "NATIVE_PYTHONHOME": facts.home,
         "NATIVE_STDLIB_LANDMARK": facts.stdlib_landmark,
         "NATIVE_PYTHONPATH": ":".join(facts.pythonpath),
-        "NATIVE_ORIGINAL": original_name(model_identifier),
+        "NATIVE_ORIGINAL": original_name(model_identifier, version),
+        "NATIVE_ORIGINAL_KIND": ORIGINAL_KIND[version],
     }
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", str(WRAPPER_SOURCE), f"-Wl,-soname,{model_identifier}.so",
+           f"-I{tables.parent}", f"-I{_HERE}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+           f"-Wl,-soname,{model_identifier}.so",
            "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
-    cmd += [f"-DNATIVE_GUID={ctables.c_string(guid)}", "-ldl", "-lpthread", "-lm"]
+    cmd += [f"-DNATIVE_GUID={ctables.c_string(token)}", "-ldl", "-lpthread", "-lm"]
     _run(cmd)
 
 
@@ -197,8 +221,10 @@ def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None
 
     with zipfile.ZipFile(fmu_path) as zf:
         mid = _model_identifier(zf)
-        so_arc = f"binaries/linux64/{mid}.so"
-        orig_arc = f"binaries/linux64/{original_name(mid)}"
+        version = fmi_version_of(zf.read("modelDescription.xml"))
+        platform = PLATFORM_DIR[version]
+        so_arc = f"binaries/{platform}/{mid}.so"
+        orig_arc = f"binaries/{platform}/{original_name(mid, version)}"
         names = zf.namelist()
         if so_arc not in names:
             raise NativeBuildError(f"{fmu_path} has no {so_arc}")
@@ -235,9 +261,10 @@ def native_info(fmu_path) -> dict:
         raise NativeToolMissing("readelf (binutils) not found")
     with zipfile.ZipFile(fmu_path) as zf, tempfile.TemporaryDirectory() as tmp:
         mid = _model_identifier(zf)
+        version = fmi_version_of(zf.read("modelDescription.xml"))
         info = {"model_identifier": mid, "files": sorted(zf.namelist())}
-        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid))):
-            arc = f"binaries/linux64/{name}"
+        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid, version))):
+            arc = f"binaries/{PLATFORM_DIR[version]}/{name}"
             if arc not in info["files"]:
                 continue
             so = Path(tmp) / name
