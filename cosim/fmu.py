@@ -22,8 +22,8 @@ but reset (fmi2Reset / fmi3Reset: pythonfmu builds a new Python object, a comple
 reset) and parked on its library for the next Instance of the same name: pythonfmu
 0.7.0's fmi2Instantiate compiles the model script anew each time and keeps what it
 made (~6 KiB per instantiation, which no unloading can return), its reset does not.
-Measured with the DCMotor FMU (/tmp/rp-style loop of setup, init, one step, terminate;
-this machine): FMI 2 instantiate + free 0.47-0.60 ms and +6.2 KiB per run, reset
+Measured with the DCMotor FMU on one loaded library (per run: setup, initialization,
+one step, terminate; this machine, 2,000 runs): FMI 2 instantiate + free 0.47-0.60 ms and +6.2 KiB per run, reset
 0.23-0.31 ms and flat; FMI 3 instantiate + free 0.81 ms and +0.9 KiB, reset 0.37 ms
 and +0.1 KiB. Reset is twice as fast and the only flat one, so it is used where it is
 needed; other FMUs are instantiated anew on their kept library (a vendor FMU's reset is

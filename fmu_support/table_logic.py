@@ -259,7 +259,7 @@ class TableLogic:
             return None   # an interface without it does bounded work per step
         count, parameter = internal_steps(self, dt)
         limit = rules.MAX_INTERNAL_STEPS
-        if count <= limit:   # also False for nan: refused below
+        if count <= limit * (1.0 + 1e-9):   # h = MAX*Ts up to rounding is accepted; nan is not
             return None
         var = self._by_name[parameter]
         value = getattr(self, parameter)
