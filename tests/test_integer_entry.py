@@ -6,6 +6,7 @@ cosim.fmu.coerce: scenario files, --set overrides (parse_value first), SSP param
 bindings; so each entry is tested, the command line included."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import zipfile
@@ -136,7 +137,7 @@ def test_command_line_set_refuses_a_wrapping_law_with_one_line_and_exit_2(tmp_pa
         [sys.executable, "-m", "esoservo.cli", "run", str(path), "--set",
          "controller.law=4294967297", "--out", str(tmp_path / "out"), "--no-progress"],
         capture_output=True, text=True, timeout=120, cwd=REPO,
-        env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+        env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.returncode == 2, done.stdout + done.stderr
     assert "Traceback" not in done.stderr
     assert "controller.law" in done.stderr and "[0, 2]" in done.stderr
