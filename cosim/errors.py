@@ -22,6 +22,11 @@ class CosimError(RuntimeError):
         super().__init__(text)
 
 
+class TimeLimitExceeded(CosimError):
+    """The run took longer than its wall-clock limit (simulate(time_limit=...)); checked
+    between chunks of macro steps, like a signal. `.result` is the partial Result."""
+
+
 class ConfigurationError(ValueError):
     """The system or the run settings are inconsistent (found before anything runs)."""
 
@@ -51,12 +56,30 @@ class Interrupted(KeyboardInterrupt):
             self.signal_name = signal.Signals(signum).name
         except ValueError:
             self.signal_name = f"signal {signum}"
-        super().__init__(self.message())
+        super().__init__(signum, time)   # args: so it pickles (a worker process raises it)
+
+    def __str__(self):
+        return self.message()
 
     @property
     def exit_code(self):
         return 128 + self.signum
 
     def message(self):
-        where = "" if self.time is None else f" at t = {self.time!r} s"
+        where = "" if self.time is None else f" at t = {fmt_time(self.time)} s"
         return f"interrupted{where} ({self.signal_name})"
+
+
+class DivergedError(CosimError):
+    """The run left its limits or produced a non-finite Real (see cosim.guard).
+
+    Carries `variable`, `value`, `time` [s], `bounds` ((low, high) or None) and `reason`
+    ("limits" or "non-finite"); `.result` is the partial result up to that row.
+    """
+
+
+def fmt_time(t):
+    """A time [s] as a user writes it: 0.8842, not 0.8842000000000001."""
+    if t is None:
+        return "?"
+    return f"{float(t):.12g}"

@@ -1,11 +1,14 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
     esoservo build [--fmi 2|3|both]
-    esoservo run SCENARIO [--set inst.var=value ...] [--out DIR]   (TOML, .ssp or .ssd)
+    esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
+                                                                 (TOML, .ssp or .ssd)
+    esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
+    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N]
 """
 from __future__ import annotations
 
@@ -14,7 +17,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -40,37 +42,62 @@ def _overrides(pairs) -> dict:
     return out
 
 
-def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None) -> dict:
+def _signals(pairs) -> dict:
+    out = {}
+    for pair in pairs or ():
+        name, sep, path = pair.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UsageError(f"--signal {pair!r}: expected NAME=FILE.csv, e.g. --signal U=voltage.csv")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
+            signals=None, native=False) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
-    into out_dir; memory stays flat for any run length (the rows are not kept)."""
+    into out_dir; memory stays flat for any run length (the rows are not kept).
+    signals: {name: CSV file} (--signal), see cosim.load_scenario.
+    native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
     from cosim import load_scenario, run_scenario
-    from cosim.outdir import OutputFolder
-    from cosim.scenario import output_size_of
+    from cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
-    scenario = load_scenario(scenario_path, overrides or {})
-    OutputFolder(out_dir)          # refuse a bad --out before anything runs
+    scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
+    if native:
+        from esoservo.build_native import use_native
+        use_native(scenario)
+    check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
         announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
                  f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
-    sink = MetricsSink()
+    sink = MetricsSink(scenario.metrics)
     metrics = {}
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
-        return {"metrics.json": _metrics_json(metrics, result)}
+        return {"metrics.json": _metrics_json(metrics, result, scenario)}
 
     run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
                  extra_files=metrics_file)
     return metrics
 
 
-def _metrics_json(metrics: dict, result) -> bytes:
+def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
     from cosim.outdir import json_bytes
-    from esoservo.metrics import METRICS
-    doc = {"metrics": metrics, "units": {k: u for k, (u, _) in METRICS.items()},
+    from esoservo.metrics import DEFAULT_SPEC, metric_units
+    spec = getattr(scenario, "metrics", None)
+
+    def unit_of(ref):
+        try:
+            _, var = scenario.system.variable(ref)
+        except Exception:
+            return None
+        return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
+
+    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+           "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
     return json_bytes(doc)
 
@@ -78,12 +105,13 @@ def _metrics_json(metrics: dict, result) -> bytes:
 def _reproduce_worker(args):
     from cosim import interrupt
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
-    name, out_dir, overrides = args
-    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False)
+    name, out_dir, overrides, native = args
+    return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides, progress=False,
+                         native=native)
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True) -> dict:
+              build: bool = True, native: bool = False) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md."""
     from cosim import read_csv
     from esoservo.figures import paper_figures
@@ -98,7 +126,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         if build:
             for fmu in build_all():
                 print(f"built {fmu}")
-        work = [(name, str(out_dir), overrides or {}) for name in PAPER_RUNS]
+            if native:
+                from esoservo.build_native import build_all_native
+                for fmu in build_all_native(versions=(2,)):
+                    print(f"built {fmu}")
+        work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
         metrics = {}
         if jobs > 1:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -106,10 +138,12 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
                     for name, m in pool.map(_reproduce_worker, work):
                         metrics[name] = m
                         print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-                except KeyboardInterrupt as stop:   # pass the signal on: workers write what they have
+                except KeyboardInterrupt:
+                    # stop the workers too (SIGTERM: a worker that got Ctrl-C's SIGINT as
+                    # well stops once, cleanly); each writes its partial result
                     for process in list(getattr(pool, "_processes", {}).values()):
                         try:
-                            os.kill(process.pid, getattr(stop, "signum", signal.SIGINT))
+                            os.kill(process.pid, signal.SIGTERM)
                         except (OSError, AttributeError):
                             pass
                     pool.shutdown(wait=True, cancel_futures=True)
@@ -150,8 +184,16 @@ def main(argv=None) -> int:
     p.add_argument("scenario", type=Path)
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/<scenario>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/<scenario> in the current folder)")
+    p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
+                   help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
+                   "SSP's system inputs named like its columns; repeatable")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
+                   "(fmus/native/) wherever the scenario names one")
+    p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
+    p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
     p.add_argument("scenario", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
@@ -163,6 +205,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
@@ -172,32 +215,60 @@ def main(argv=None) -> int:
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
+    p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
+                       "(esoservo/study.py)")
+    p.add_argument("study", type=Path, help="the study file (studies/*.toml)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes "
+                   "(default: one per core); 0: run in this process without Dask")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
+                   help="override for every point (e.g. simulation.stop_time=10); repeatable")
     args = parser.parse_args(argv)
 
-    from cosim import ConfigurationError, CosimError, Interrupted, interrupt
-    from cosim.outdir import finite
-    from cosim.tempdirs import remove_all, remove_leftovers
-    if threading.current_thread() is threading.main_thread():
-        interrupt.install()
+    from cosim import interrupt
+    from cosim.tempdirs import remove_leftovers
     remove_leftovers()      # what SIGKILLed runs left in the temporary folder
+    with interrupt.installed():
+        return _command(args)
+
+
+def _command(args) -> int:
+    """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
+    from cosim import ConfigurationError, CosimError, Interrupted
+    from cosim.errors import DivergedError
+    from cosim.outdir import finite
+    from cosim.tempdirs import remove_all
     try:
         if args.command == "build":
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
                 fmus += build_all3(args.dest)
+            from esoservo.build_native import NativeBuildError, build_all_native
+            versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+            try:
+                fmus += build_all_native(args.dest / "native", versions)
+            except NativeBuildError as missing:
+                print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
             for fmu in fmus:
                 print(f"built {fmu}")
         elif args.command == "run":
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
                                  f"{SCENARIO_DIR}")
-            out = args.out or ROOT / "out" / args.scenario.stem
+            out = args.out or Path.cwd() / "out" / args.scenario.stem
             metrics = run_one(args.scenario, out, _overrides(args.set),
-                              progress=False if args.no_progress else None,
-                              announce=lambda text: print(f"esoservo: {text}", flush=True))
+                              progress=False if args.no_progress else None, native=args.native,
+                              announce=lambda text: print(f"esoservo: {text}", flush=True),
+                              signals=_signals(args.signal))
             print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+        elif args.command == "inspect":
+            from cosim.inspect import inspect_path
+            print(inspect_path(args.path))
         elif args.command == "export-ssp":
             from esoservo.ssp_export import export_ssp
             if not args.scenario.is_file():
@@ -207,7 +278,10 @@ def main(argv=None) -> int:
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out, overrides, jobs=args.jobs)
+            reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
+        elif args.command == "study":
+            from esoservo.study import main as study
+            return study(args)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             return crosscheck(args.out, simulate=args.simulate)
@@ -226,8 +300,12 @@ def main(argv=None) -> int:
                                 title=str(args.csv))
             print(f"wrote {path}")
     except (UsageError, ConfigurationError) as err:   # only our own types are bad input
-        print(f"esoservo: error: {err}", file=sys.stderr)
+        for line in str(err).split("\n"):   # a scenario's mistakes: one line each
+            print(f"esoservo: error: {line}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except DivergedError as err:
+        print(f"esoservo: {err}", file=sys.stderr)
+        return EXIT_FAILED
     except CosimError as err:
         print(f"esoservo: co-simulation failed: {err}", file=sys.stderr)
         return EXIT_FAILED

@@ -7,6 +7,8 @@ Fixtures
                     C wrapper (the FMI 2 state machine, fmu_support/native_wrapper.c) when
                     gcc exists
     fmus_python_only  the same without the wrapper (a build on a machine without gcc)
+    scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
+                    FMI 2 and FMI 3 builds, so tests never build into the repository
     fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
                     every instance still alive at the end of the test is freed
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
@@ -203,3 +205,16 @@ def fmu_factory():
     yield open_fmu
     for instance in reversed(opened):
         instance.free()
+
+
+@pytest.fixture(scope="session")
+def scenario_dir(tmp_path_factory, fmus) -> Path:
+    """<tmp>/scenarios (a copy of the repository's) next to <tmp>/fmus with our builds."""
+    from esoservo.build3 import build_all3
+    root = tmp_path_factory.mktemp("project")
+    (root / "fmus").mkdir()
+    for path in fmus.values():
+        shutil.copy2(path, root / "fmus" / path.name)
+    build_all3(root / "fmus")
+    shutil.copytree(REPO / "scenarios", root / "scenarios")
+    return root / "scenarios"
