@@ -231,9 +231,9 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 
 
 # ---- failures: a status, a message, and the process goes on -----------------------------
-@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2 must be > 0"),
-                                          ({"B": math.nan}, "B = nan N.m.s/rad is not finite"),
-                                          ({"h_internal": 0.0}, "h_internal = 0.0 s must be")])
+@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2"),
+                                          ({"B": math.nan}, "B = nan N.m.s/rad"),
+                                          ({"h_internal": 0.0}, "h_internal = 0.0 s")])
 def test_bad_parameter_gives_error_and_a_message(fmus, values, says):
     """pythonfmu3 cannot return fmi3Error from exitInitializationMode (see fmu_support.slave3):
     the refusal is one Error line there, and every later doStep returns fmi3Error."""

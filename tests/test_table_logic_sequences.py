@@ -380,6 +380,7 @@ def test_each_refused_parameter_has_its_own_line(open_fmu, version):
     p = open_fmu("DCMotor", version).initialize(m=0.0, kf=-1.0, noise_std=-1.0)
     lines = [t for s, _, t in p.messages if s == "Error"]
     assert len(lines) == 3, lines
-    assert any("m = 0.0 kg.m2 must be > 0" in t for t in lines)
-    assert any("kf = -1.0 N.m/V must be > 0" in t for t in lines)
-    assert any("noise_std = -1.0 rad must be >= 0" in t for t in lines)
+    # each names the variable, its value and unit, and the accepted range
+    assert any("m = 0.0 kg.m2" in t and "> 0 kg.m2" in t for t in lines), lines
+    assert any("kf = -1.0 N.m/V" in t and "> 0 N.m/V" in t for t in lines), lines
+    assert any("noise_std = -1.0 rad" in t and ">= 0 rad" in t for t in lines), lines
