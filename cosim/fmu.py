@@ -15,19 +15,24 @@ one extraction each, as before, so an FMU that keeps global state is not shared.
 Why not unload: the libraries of our pythonfmu FMUs cannot be unloaded (Python
 lives in them; the forwarding wrapper is linked -z nodelete), so freeing them per
 run left each run's copy mapped from its deleted folder: ~1 MB and ~40 maps per run,
-until mmap failed after ~1,550 runs. With the pool (benchmarks/bench_soak.py,
-10-step runs of the case 1 loop): before ~+994 KiB and +42 maps per run, after ~0.
+until mmap failed after ~1,550 runs.
+
 An FMU made by pythonfmu / pythonfmu3 is moreover not freed at `Instance.close()`
 but reset (fmi2Reset / fmi3Reset: pythonfmu builds a new Python object, a complete
 reset) and parked on its library for the next Instance of the same name: pythonfmu
 0.7.0's fmi2Instantiate compiles the model script anew each time and keeps what it
-made (~6 KiB per instantiation, which no unloading can return), its reset does not.
-Measured with the DCMotor FMU on one loaded library (per run: setup, initialization,
-one step, terminate; this machine, 2,000 runs): FMI 2 instantiate + free 0.47-0.60 ms and +6.2 KiB per run, reset
-0.23-0.31 ms and flat; FMI 3 instantiate + free 0.81 ms and +0.9 KiB, reset 0.37 ms
-and +0.1 KiB. Reset is twice as fast and the only flat one, so it is used where it is
-needed; other FMUs are instantiated anew on their kept library (a vendor FMU's reset is
-not trusted to be complete).
+made (~6 KiB per instantiation, which no unloading can return); its reset does not.
+Measured with the DCMotor FMU on one loaded library (2,000 runs of setup,
+initialization, one step, terminate; this machine):
+
+    FMI 2  instantiate + free  0.47-0.60 ms  +6.2 KiB/run    reset  0.23-0.31 ms  flat
+    FMI 3  instantiate + free  0.81 ms       +0.9 KiB/run    reset  0.37 ms       +0.1 KiB/run
+
+Reset is twice as fast and the only flat one, so it is used where it is needed; other
+FMUs are instantiated anew on their kept library (a vendor FMU's reset is not trusted
+to be complete). The whole (benchmarks/bench_soak.py, 10-step runs of the case 1 loop,
+10,000 runs in one process): before +994 KiB and +42 maps per run, 57 ms per run;
+after +0.1 KiB and 0 maps per run (FMI 2 as shipped; FMI 3: 0 and 0), ~3 ms per run.
 
 Extraction folders are `cosim.tempdirs` folders (`$TMPDIR/cosim-fmu-<pid>-*`), removed
 at exit, and those of dead processes by `tempdirs.remove_leftovers()` (run once per
