@@ -387,6 +387,21 @@ def _content_key(path, md):
     return digest, md.fmiVersion, md.coSimulation.modelIdentifier
 
 
+_DESCRIPTIONS = {}   # (path, size, mtime_ns, inode, device) -> fmpy ModelDescription
+
+
+def cached_model_description(path):
+    """fmpy's read_model_description(path), read once per file version and process (the
+    key is the file's real path, size, mtime and inode: a rebuilt FMU is read again).
+    The object is shared: callers must not change it."""
+    st = os.stat(path)
+    stamp = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev)
+    md = _DESCRIPTIONS.get(stamp)
+    if md is None:
+        md = _DESCRIPTIONS[stamp] = read_model_description(os.fspath(path))
+    return md
+
+
 def _acquire(path, md, name):
     """(library, parked instance or None): a loaded library of this FMU that no live
     Instance uses (extracted if need be), preferring one with an instance parked under

@@ -98,3 +98,16 @@ print(loaded_libraries())
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip() == "(3, 0)"    # three FMUs, one extraction each, none in use
     assert os.listdir(tmp_path) == []
+
+
+def test_model_description_cache_follows_the_file(fmus, tmp_path):
+    import shutil
+    from cosim.fmu import cached_model_description
+    copy = tmp_path / "DCMotor.fmu"
+    shutil.copyfile(fmus["DCMotor"], copy)
+    first = cached_model_description(copy)
+    assert cached_model_description(copy) is first
+    assert first.modelName == "DCMotor"
+    shutil.copyfile(fmus["ESOController"], tmp_path / "new.fmu")
+    os.replace(tmp_path / "new.fmu", copy)          # rebuilt in place: another file
+    assert cached_model_description(copy).modelName == "ESOController"
