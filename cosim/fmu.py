@@ -369,6 +369,11 @@ class _Library:
 
 
 _POOL = {}           # key -> [_Library]
+# held while a library is loaded: fmpy's loader changes the process's working directory
+# for a moment (os.chdir to the binaries folder), which would make a relative path that
+# another thread resolves meanwhile point elsewhere; Instance makes its path absolute
+# under it, and only a first extraction per FMU copy ever takes it for long
+_LOAD_LOCK = threading.RLock()
 _DIGESTS = {}        # (path, size, mtime_ns, inode, device) -> SHA-256 of the file
 _POOL_LOCK = threading.Lock()
 _LEFTOVERS_REMOVED = []
@@ -415,7 +420,8 @@ def _acquire(path, md, name):
         for lib in sorted(idle, key=lambda lib: name not in lib.parked):
             lib.in_use = True
             return lib, lib.parked.pop(name, None)
-    lib = _Library(key, path, md)         # outside the lock: extraction takes a while
+    with _LOAD_LOCK:                      # not the pool's lock: extraction takes a while
+        lib = _Library(key, path, md)
     lib.in_use = True
     with _POOL_LOCK:
         _POOL.setdefault(key, []).append(lib)
@@ -476,7 +482,8 @@ class Instance:
     def __init__(self, name, fmu_path, *, model_description=None, log_size=20,
                  logging_on=False):
         self.name = name
-        self.path = str(fmu_path)
+        with _LOAD_LOCK:   # not while another thread loads a library (fmpy changes the cwd)
+            self.path = os.path.abspath(os.fspath(fmu_path))
         self.md = model_description or read_model_description(self.path)
         if self.md.coSimulation is None:
             raise ConfigurationError(f"{name}: {self.path} has no Co-Simulation interface")

@@ -111,3 +111,40 @@ def test_model_description_cache_follows_the_file(fmus, tmp_path):
     shutil.copyfile(fmus["ESOController"], tmp_path / "new.fmu")
     os.replace(tmp_path / "new.fmu", copy)          # rebuilt in place: another file
     assert cached_model_description(copy).modelName == "ESOController"
+
+
+def test_parallel_threads_with_relative_paths_get_their_own_copies(fmus, tmp_path):
+    """Runs in threads (as in a Dask worker): each live instance has its own library copy,
+    the results are those of a lone run, and relative FMU paths keep working although
+    fmpy's loader changes the working directory for a moment."""
+    script = f"""
+import sys, threading
+sys.path.insert(0, {str(REPO / 'benchmarks')!r})
+import bench_soak as b
+from pathlib import Path
+from cosim.fmu import loaded_libraries
+fmus = {{m: Path(f"{{m}}.fmu") for m in b.MODELS}}      # relative to the cwd
+first = b.one_run(b.loop_system(fmus), 10)
+bad = []
+def work():
+    try:
+        system = b.loop_system(fmus)
+        for _ in range(15):
+            r = b.one_run(system, 10)
+            if r != first:
+                bad.append(r)
+    except Exception as e:
+        bad.append(repr(e))
+threads = [threading.Thread(target=work) for _ in range(4)]
+for t in threads: t.start()
+for t in threads: t.join()
+print(bad, loaded_libraries())
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=fmus["DCMotor"].parent,
+                          env={**os.environ, "PYTHONPATH": str(REPO), "TMPDIR": str(tmp_path)})
+    assert done.returncode == 0, done.stderr[-3000:]
+    bad, libs = done.stdout.strip().split(" (")
+    assert bad == "[]", done.stdout
+    total, in_use = (int(x) for x in libs.rstrip(")").split(", "))
+    assert in_use == 0 and 3 < total <= 12, done.stdout   # at most one copy per thread and FMU
