@@ -20,7 +20,9 @@ enter/exit_initialization_mode, do_step, terminate; fmi2Reset/fmi3Reset make
 pythonfmu(3) build a new Python object, i.e. state `instantiated`) and the rules are
 applied to every call: a refused call, a refused write or an unknown value reference
 logs one line with status Error and changes nothing (a set call is checked whole
-before anything is written).
+before anything is written). A getter called in a state that forbids it (FMI 2:
+`instantiated`) logs its refusal but still returns the values: reading changes
+nothing, and pythonfmu(3)'s builder reads the start values that way.
 
 Status convention (agreed with the FMI 2 forwarding wrapper, fmu_support/native_wrapper.c,
 which maps an Error logged during a call to that call's fmi2Error):
@@ -34,8 +36,9 @@ which maps an Error logged during a call to that call's fmi2Error):
   samples; a non-finite input); the state is unchanged and the host may retry.
 
 What pythonfmu(3) can return from Python, and so what a build without the wrapper
-reports (read in their C++: pythonfmu 0.7.0, pythonfmu3 0.3.4, PySlaveInstance.cpp
-and cppfmu's fmi_functions.cpp):
+reports (read in their C++, PySlaveInstance.cpp and cppfmu's fmi_functions.cpp of
+github.com/NTNU-IHB/PythonFMU and github.com/StephenSmith25/PythonFMU3, pythonfmu3's
+home page; the installed binaries import the same Python C API calls):
 * doStep: pythonfmu takes a bool (True -> OK, False -> Discard); pythonfmu3 takes an
   Fmi3StepResult whose status it returns as is, so the FMI 3 build returns fmi3Error
   and fmi3Discard from doStep itself;
