@@ -10,17 +10,12 @@ J = 5e-4 kg.m2 (tau = 45 ms) and M_B = -0.05 N.m.
 from __future__ import annotations
 
 import json
-import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cosim import System, simulate
-from cosim.errors import ScenarioError
-from cosim.scenario import load_scenario, run_scenario
-from cosim.signals import SignalTable
+from cosim.scenario import load_scenario
 from esoservo.build import ROOT
 from esoservo.cli import main
 from esoservo.metrics import result_metrics
@@ -197,6 +192,10 @@ def test_dymola_ssd_voltage_as_a_system_input_bound_by_signal(dymola, tmp_path, 
     assert main(run) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "system input U_in (Real, V) feeding emachine_model.U is bound to nothing" in err
+    assert main(["inspect", str(ssd_path)]) == 0      # inspect shows it, unbound
+    out = capsys.readouterr().out
+    assert "system inputs (1):\n    U_in -> emachine_model.U  (unbound: give --signal U_in=FILE.csv" in out
+    assert "emachine_model.U = 0.0 V  (start value)" in out
     (tmp_path / "u.csv").write_text("time,U_in\n0,0\n1,0\n1,12\n")
     assert main(run + ["--signal", f"U={tmp_path / 'u.csv'}"]) == 0
     meta = json.loads((tmp_path / "o" / "run.json").read_text())
@@ -253,3 +252,22 @@ def test_inspect_a_scenario_shows_the_wiring(dymola, probes, tmp_path, capsys):
     err = capsys.readouterr().err.strip().split("\n")
     assert len(err) == 2 and all(e.startswith("esoservo: error: ") for e in err)
     assert "emf.kk" in err[0] and "mass.M_AA" in err[1]
+
+
+def test_inspect_an_ssd_without_run_settings(dymola, capsys):
+    """An SSD needs no stop time or step to be looked at (running it does)."""
+    assert main(["inspect", str(dymola / "SystemStructure.ssd")]) == 0
+    out = capsys.readouterr().out
+    assert "stop not given, step not given" in out
+    assert "stimuli_model.U -> emachine_model.U" in out and "resistor.R = 0.5 Ohm" in out
+    assert "unconnected inputs (0)" in out
+
+
+def test_inspect_refuses_what_is_no_fmu_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.fmu"
+    bad.write_bytes(b"not a zip")
+    assert main(["inspect", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "bad.fmu: not a readable zip archive" in err
+    assert main(["inspect", str(tmp_path / "none.fmu")]) == 2
+    assert "none.fmu: FMU file not found" in capsys.readouterr().err
