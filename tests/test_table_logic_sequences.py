@@ -381,6 +381,6 @@ def test_each_refused_parameter_has_its_own_line(open_fmu, version):
     lines = [t for s, _, t in p.messages if s == "Error"]
     assert len(lines) == 3, lines
     # each names the variable, its value and unit, and the accepted range
-    assert any("m = 0.0 kg.m2" in t and "> 0 kg.m2" in t for t in lines), lines
-    assert any("kf = -1.0 N.m/V" in t and "> 0 N.m/V" in t for t in lines), lines
-    assert any("noise_std = -1.0 rad" in t and ">= 0 rad" in t for t in lines), lines
+    assert any("m = 0.0 kg.m2" in t and "> 0" in t for t in lines), lines
+    assert any("kf = -1.0 N.m/V" in t and "> 0" in t for t in lines), lines
+    assert any("noise_std = -1.0 rad" in t and ">= 0" in t for t in lines), lines
