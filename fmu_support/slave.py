@@ -11,43 +11,19 @@ was logged returns fmi2Error instead (see table_logic's status convention).
 """
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-import sys
-from pathlib import Path
-
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
+from fmu_support.exit_reset import reset_state_at_exit
 from fmu_support.table_logic import LOG_DISCARD, LOG_ERROR, LOG_WARNING, OK, TableLogic
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
-# pythonfmu 0.7.0's library keeps its Python state in a static shared_ptr, which the C
-# runtime destroys at process exit, and then resets that shared_ptr again from an ELF
-# destructor (finalizePythonInterpreter): a write to freed memory (valgrind shows it),
-# seen as intermittent "corrupted double-linked list" aborts at exit, in Python hosts
-# and native hosts alike. Registering finalizePythonInterpreter as an exit handler once
-# an instance exists makes it run before that static's destructor (exit handlers run
-# last in, first out), so both later steps find an empty pointer. The library stays mapped
-# until exit (its C++ unique symbols make glibc keep it loaded), so the call is safe.
-_EXIT_RESET_REGISTERED: set[str] = set()
-
 
 def _reset_pythonfmu_state_at_exit(resources, model_identifier: str) -> None:
-    if not resources or not sys.platform.startswith("linux"):
-        return
-    library = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
-    if str(library) in _EXIT_RESET_REGISTERED or not library.is_file():
-        return   # registered already, or not running from an FMU (the build)
-    reset = ctypes.CDLL(str(library)).finalizePythonInterpreter
-    # libc exports no atexit() (it is linked statically into programs); __cxa_atexit
-    # with no DSO handle is the same registration. The argument is ignored.
-    libc = ctypes.CDLL(ctypes.util.find_library("c"))
-    if libc.__cxa_atexit(ctypes.cast(reset, ctypes.c_void_p), None, None) != 0:
-        raise OSError("__cxa_atexit refused the registration")
-    _EXIT_RESET_REGISTERED.add(str(library))
+    """See fmu_support.exit_reset: pythonfmu's exit-time double reset of its state."""
+    reset_state_at_exit(resources, "linux64", model_identifier)
 
 
 class TableSlave(TableLogic, Fmi2Slave):

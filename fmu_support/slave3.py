@@ -38,6 +38,7 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.variables import Boolean, Float64, Int32
 
+from fmu_support.exit_reset import reset_state_at_exit
 from fmu_support.table_logic import (DISCARD, ERROR, LOG_DISCARD, LOG_ERROR, LOG_WARNING, OK,
                                      TableLogic)
 from fmu_support.variables import UNITS
@@ -86,6 +87,11 @@ class TableSlave3(TableLogic, Fmi3Slave):
             TIME, causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous,
             description="simulation time", unit="s"))
         self._init_access()
+        try:   # pythonfmu3 has pythonfmu's exit-time double reset too (fmu_support.exit_reset)
+            reset_state_at_exit(self.resources, "x86_64-linux", type(self).__name__)
+        except Exception as exc:   # the FMU still works; only the exit-time risk remains
+            self._log(f"{self.instance_name}: could not register pythonfmu3's state reset "
+                      f"at exit: {exc!r}", LOG_WARNING)
 
     def _fmi_type(self, var) -> str:
         return type(var).__name__   # pythonfmu3's Float64, Int32, Boolean, String

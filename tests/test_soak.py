@@ -56,9 +56,11 @@ def test_2000_runs_in_one_process_keep_memory_and_maps_flat(fmus):
     assert_flat(reports, kib_per_run=1.0)
 
 
-def test_300_runs_of_the_fmi3_builds_keep_maps_flat(fmi3_dir):
-    reports, _ = soak(fmi3_dir, 300, 100, extra=["--fmi3"])
-    assert_flat(reports, kib_per_run=4.0)   # pythonfmu3 warms up longer (see bench_soak)
+def test_1600_runs_of_the_fmi3_builds_keep_memory_and_maps_flat(fmi3_dir):
+    """pythonfmu3's process grows ~3 MB over its first ~800 runs (measured: 400 -> 800 runs
+    +0.5 MB), then stays flat: so the growth is measured from run 800 on."""
+    reports, _ = soak(fmi3_dir, 1600, 800, extra=["--fmi3"])
+    assert_flat(reports, kib_per_run=1.0)
 
 
 def test_runs_from_a_temporary_folder_with_spaces_and_non_ascii_letters(fmus, fmi3_dir, tmp_path):
