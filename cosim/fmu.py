@@ -665,7 +665,8 @@ class Instance:
         try:
             if self._state in ("initializing", "stepping") and not self._failed:
                 try:
-                    self._f[p + "Terminate"](self._c)
+                    if self._f[p + "Terminate"](self._c) >= 4:
+                        self._fatal = True   # then only freeInstance
                 except Exception:
                     pass
             # reset is allowed after Error too, not after Fatal
