@@ -150,3 +150,39 @@ print(bad, loaded_libraries())
     assert bad == "[]", done.stdout
     total, in_use = (int(x) for x in libs.rstrip(")").split(", "))
     assert in_use == 0 and 3 < total <= 12, done.stdout   # at most one copy per thread and FMU
+
+
+def test_an_instance_reset_after_a_failed_run_gives_a_fresh_run(fmus, tmp_path):
+    """A run that fails (refused parameters: Error at exitInitializationMode; a step of
+    too many samples: Discard) leaves its instances reset and parked; the next run with
+    the same names reuses them and gets exactly the result of the first good run."""
+    script = f"""
+import sys
+sys.path.insert(0, {str(REPO / 'benchmarks')!r})
+import bench_soak as b
+from pathlib import Path
+from cosim import CosimError, simulate
+from cosim.fmu import loaded_libraries
+fmus = {{m: Path({str(fmus['DCMotor'].parent)!r}) / f"{{m}}.fmu" for m in b.MODELS}}
+good = b.one_run(b.loop_system(fmus), 10)
+bad = b.loop_system(fmus)
+bad.set_parameter("controller", "m_nom", 0.0)
+try:
+    b.one_run(bad, 10)
+    raise SystemExit("the run with m_nom = 0 did not fail")
+except CosimError as e:
+    assert "m_nom" in str(e) and "ExitInitializationMode" in str(e), str(e)
+try:
+    simulate(b.loop_system(fmus), stop_time=1e6, step_size=1e6, progress=False,
+             record=["plant.theta_true"])
+    raise SystemExit("the step of 5e9 samples did not fail")
+except CosimError as e:
+    assert "allowed in one call" in str(e), str(e)
+assert b.one_run(b.loop_system(fmus), 10) == good
+print(loaded_libraries())
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO),
+                                                      "TMPDIR": str(tmp_path)})
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    assert done.stdout.strip() == "(3, 0)"
