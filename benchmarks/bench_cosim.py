@@ -47,7 +47,7 @@ def plain(seconds: float) -> float:
 def fmpy_ssp(seconds: float) -> float | None:
     try:
         from fmpy.ssp.simulation import simulate_ssp
-        from esoservo.ssp_export import export_ssp
+        from cosim.ssp_export import export_ssp
     except ImportError as missing:
         print(f"  fmpy.ssp: skipped ({missing})")
         return None

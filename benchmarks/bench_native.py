@@ -30,7 +30,7 @@ from esoservo.build import build_all
 from esoservo.build_native import build_all_native, use_native
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import run_plain_loop
-from esoservo.ssp_export import export_ssp
+from cosim.ssp_export import export_ssp
 from plant_fmu.motor import Disturbance
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"

@@ -11,7 +11,8 @@ from .version import VERSION as __version__
 from .errors import ConfigurationError, CosimError, Interrupted, OutputError, ScenarioError, TimeLimitExceeded
 from .errors import DivergedError
 from .fmu import Instance
-from .master import TickGrid, simulate
+from .grid import TickGrid
+from .master import simulate
 from .result import Result, read_csv
 from .signals import SignalTable, read_signal_csv
 from .system import System

@@ -17,7 +17,7 @@ def inspect_path(path):
         return describe_fmu(path)
     if path.lower().endswith((".ssp", ".ssd")) or os.path.isdir(path):
         # the SSP as it is: no stop time or step needed to look at it
-        from .scenario import Scenario
+        from .settings import Scenario
         from .ssp import load_ssp
         system, settings = load_ssp(path, bind_inputs=False)
         return describe_scenario(Scenario(path, f"SSP {os.path.basename(path)}", system, settings))

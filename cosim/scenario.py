@@ -10,75 +10,34 @@
 Every mistake is a ScenarioError of one line: file, key, what is wrong, what is accepted.
 """
 
-import contextlib
 import os
 import tomllib
-from dataclasses import dataclass, field
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError
-from .fmu import parse_value, value_class
+from .fmu import value_class
 from .guard import check_limits
-from .master import _KIND, TickGrid, _check_order, output_size, simulate
+from .master import _KIND, output_size, simulate
 from .result import CsvSink
 from .scenario_tables import read_metrics, signal_table
+from .settings import (SIMULATION_KEYS, Problems, Scenario, apply_parameter_overrides,
+                       apply_simulation_overrides, check_settings, convert_setting, grid_of,
+                       short)
 from .signals import read_signal_csv
+from .ssp import load_ssp, load_ssp_scenario
 from .system import System
 
 _TOP = {"extends", "description", "simulation", "instances", "connections", "signals",
         "limits", "metrics", "ssp"}
 MAX_EXTENDS = 16     # depth of a chain of `extends`
-_SIM = {"start_time": float, "stop_time": float, "step_size": float, "algorithm": str,
-        "order": list, "output_interval": float, "record": list}
 _INST = {"fmu", "step_multiple", "parameters"}
 _CONN = {"from", "to", "factor", "offset"}
-
-
-@dataclass
-class Scenario:
-    """A loaded scenario: `system` plus `settings` (keyword arguments of simulate)."""
-    path: str
-    description: str
-    system: System
-    settings: dict = field(default_factory=dict)
-    metrics: dict | None = None    # [metrics]: {"error": [ref(, ref)], "input": ref, "after": s}
-
-
-def _short(text, limit=40):
-    """A key or value as shown in a message: long ones cut (a message stays one short line)."""
-    text = str(text)
-    return text if len(text) <= limit else f"{text[:limit - 10]}...({len(text)} characters)"
 
 
 def _keys(table, allowed, where, fail):
     for k in table:
         if k not in allowed:
-            fail(where, f"unknown key '{_short(k)}'; accepted: {', '.join(sorted(allowed))}")
-
-
-def _convert_sim(key, value, fail, from_text=False):
-    kind = _SIM[key]
-    where = f"simulation.{key}"
-    if from_text:
-        if kind is float:
-            try:
-                return float(value)
-            except ValueError:
-                fail(where, f"needs a number, got {_short(repr(value))}")
-        if kind is list:
-            return [x.strip() for x in value.split(",") if x.strip()]
-        return value
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(where, f"needs a number, got {type(value).__name__} {_short(repr(value))}")
-        return float(value)
-    if kind is list:
-        if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-            fail(where, f"needs a list of strings, got {_short(repr(value))}")
-        return list(value)
-    if not isinstance(value, str):
-        fail(where, f"needs a string, got {_short(repr(value))}")
-    return value
+            fail(where, f"unknown key '{short(k)}'; accepted: {', '.join(sorted(allowed))}")
 
 
 def _read_toml(path, chain):
@@ -144,7 +103,6 @@ def load_scenario(path, overrides=None, signals=None):
     Every mistake found is one line of the ScenarioError; all are reported at once."""
     path = os.fspath(path)
     if path.lower().endswith((".ssp", ".ssd")):   # SSP: see cosim/ssp.py
-        from .ssp import load_ssp_scenario
         return load_ssp_scenario(path, overrides, signals)
     base = os.path.dirname(os.path.abspath(path))
     problems = Problems(path)
@@ -162,23 +120,9 @@ def load_scenario(path, overrides=None, signals=None):
             fail("simulation", "must be a table [simulation]")
     for k, v in sim.items():
         with each():
-            _keys({k: v}, _SIM, "simulation", fail)
-            settings[k] = _convert_sim(k, v, fail)
-
-    # split overrides: run settings vs parameters
-    param_over = {}
-    for key, text in (overrides or {}).items():
-        with each():
-            if key.startswith("simulation."):
-                k = key.split(".", 1)[1]
-                if k not in _SIM:
-                    fail(f"override {_short(key)}", f"unknown key; accepted: "
-                         + ", ".join("simulation." + s for s in sorted(_SIM)))
-                settings[k] = _convert_sim(k, str(text), fail, from_text=True)
-            elif "." in key:
-                param_over[key] = str(text)
-            else:
-                fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
+            _keys({k: v}, SIMULATION_KEYS, "simulation", fail)
+            settings[k] = convert_setting(k, v, fail)
+    param_over = apply_simulation_overrides(settings, overrides, problems)
 
     system = System()
     broken = set()      # instances and signals that could not be added: references skipped
@@ -208,18 +152,13 @@ def load_scenario(path, overrides=None, signals=None):
                     signal_table, name, table, base, fail, signal_files.get(name)))
                 broken.discard(name)
 
-    for k in ("stop_time", "step_size"):
-        with each():
-            if k not in settings:
-                fail(f"simulation.{k}", "missing (a number, seconds)")
-
     instances = doc.get("instances", {})
     with each():
         if not isinstance(instances, dict) or (not instances and "ssp" not in doc):
             instances = {}
             fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
     for name, table in instances.items():
-        where = f"instances.{_short(name)}"
+        where = f"instances.{short(name)}"
         broken.add(name)
         with each():
             if not isinstance(table, dict):
@@ -243,7 +182,7 @@ def load_scenario(path, overrides=None, signals=None):
                     try:
                         system.set_parameter(name, var, value)
                     except ConfigurationError as e:
-                        fail(f"{where}.parameters.{_short(var)}", str(e))
+                        fail(f"{where}.parameters.{short(var)}", str(e))
 
     def usable(*refs):
         """False when a reference names an instance that failed to load (already reported),
@@ -253,16 +192,7 @@ def load_scenario(path, overrides=None, signals=None):
                                                (broken and r.split(".", 1)[0] not in known))
                        for r in refs)
 
-    for key, text in param_over.items():
-        if not usable(key):
-            continue
-        with each():
-            try:
-                spec, var = system.variable(key)
-                value = parse_value(var, text, key)
-                system.set_parameter(spec.name, var.name, value)
-            except ConfigurationError as e:
-                fail(f"override {_short(key)}", str(e))
+    apply_parameter_overrides(system, param_over, problems, usable)
 
     conns = doc.get("connections", [])
     with each():
@@ -284,31 +214,8 @@ def load_scenario(path, overrides=None, signals=None):
                 except ConfigurationError as e:
                     fail(where, str(e))
 
-    # check run settings now, so a bad step fails at load time
-    with each():
-        if "stop_time" in settings and "step_size" in settings:
-            try:
-                TickGrid(settings.get("start_time", 0.0), settings["stop_time"],
-                         settings["step_size"], settings.get("output_interval"))
-            except ConfigurationError as e:
-                fail("simulation", str(e))
-    with each():
-        if "order" in settings and not broken:
-            try:
-                _check_order(system, settings["order"])
-            except ConfigurationError as e:
-                fail("simulation.order", str(e))
-    with each():
-        if str(settings.get("algorithm", "gauss-seidel")).lower() not in ("gauss-seidel", "jacobi"):
-            fail("simulation.algorithm",
-                 f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
-    for ref in settings.get("record", []):
-        with each():
-            if usable(ref):
-                try:
-                    system.variable(ref)
-                except ConfigurationError as e:
-                    fail("simulation.record", str(e))
+    # the run settings checked now, so a bad step fails at load time
+    check_settings(system, settings, problems, usable)
     lim_doc = doc.get("limits", {})
     limits = {}
     with each():
@@ -340,7 +247,6 @@ def load_scenario(path, overrides=None, signals=None):
 def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
     """(System, settings) of the SSP named by `ssp = "..."`, its system inputs bound to
     the scenario's signals (and --signal files)."""
-    from .ssp import load_ssp
     if not isinstance(ssp, str):
         fail("ssp", "must be the path of an .ssp, .ssd or a folder, relative to the scenario")
     tables = {}
@@ -357,53 +263,6 @@ def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
         return load_ssp(os.path.join(base, ssp), signals=tables)
     except ConfigurationError as e:
         fail("ssp", str(e))
-
-
-class _Skip(Exception):
-    """Raised by Problems.fail: the item at fault is skipped, the checks go on."""
-
-
-class Problems:
-    """Collects one line per mistake; `with problems.each():` skips one item on a failure."""
-
-    def __init__(self, path):
-        self.path = path
-        self.lines = []
-
-    def fail(self, key, what):
-        for line in str(what).split("\n"):
-            self.lines.append(f"{self.path}: {key}: {line}")
-        raise _Skip
-
-    def fail_each(self, key, what):
-        """Like fail, but records and returns: the caller goes on with the next entry."""
-        try:
-            self.fail(key, what)
-        except _Skip:
-            pass
-
-    @contextlib.contextmanager
-    def each(self):
-        try:
-            yield
-        except _Skip:
-            pass
-
-    def check(self, fn, *args):
-        """fn(*args); a ConfigurationError of several lines (each "key: what") is recorded
-        line by line, then the item is skipped."""
-        try:
-            return fn(*args)
-        except ConfigurationError as e:
-            for line in str(e).split("\n"):
-                self.lines.append(f"{self.path}: {line}")
-            raise _Skip from None
-
-    def raise_if_any(self):
-        if self.lines:
-            err = ScenarioError("\n".join(self.lines))
-            err.problems = list(self.lines)
-            raise err
 
 
 def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
@@ -462,8 +321,7 @@ def check_output(scenario, out_dir):
 def output_size_of(scenario):
     """(rows, columns, CSV bytes (estimate), bytes in memory with keep=True) of a scenario's run."""
     st = scenario.settings
-    grid = TickGrid(st.get("start_time", 0.0), st["stop_time"], st["step_size"],
-                    st.get("output_interval"))
+    grid = grid_of(st)
     kinds = ["f"] + [_KIND[value_class(scenario.system.variable(r)[1].type)]
                      for r in st.get("record", [])]
     return output_size(grid, kinds)

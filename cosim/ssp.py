@@ -33,7 +33,7 @@ What is read (everything else, e.g. geometry, signal dictionaries, is ignored):
   or ours, `org.esoservo.cosim` (esoservo:Simulation with step_size, algorithm, order,
   output_interval, record: what `esoservo export-ssp` writes so a scenario round-trips).
 
-Written with the standard library's ElementTree: see esoservo/ssp_export.py for why not
+Written with the standard library's ElementTree: see cosim/ssp_export.py for why not
 the pyssp-standard package.
 """
 from __future__ import annotations
@@ -46,6 +46,9 @@ from xml.etree import ElementTree as ET
 
 from . import archive, tempdirs
 from .errors import ConfigurationError
+from .settings import (Problems, Scenario, apply_parameter_overrides, apply_simulation_overrides,
+                       check_settings)
+from .signals import read_signal_csv
 from .system import System
 
 MAX_DEPTH = 50    # nesting of ssd:System elements
@@ -61,6 +64,7 @@ NS = {
 OSP_ANNOTATION = "com.opensimulationplatform"
 OUR_ANNOTATION = "org.esoservo.cosim"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")   # ssc:BaseUnit exponents, in order
 
 
 def _read_root(path, expected, where):
@@ -94,6 +98,7 @@ class _Conn:
     end: tuple
     factor: float = 1.0
     offset: float = 0.0
+    suppress: bool = False   # suppressUnitConversion="true": no conversion between the units
 
 
 @dataclass
@@ -151,7 +156,7 @@ def _read_units(root, parsed):
                 continue
             where = f"ssc:Unit {u.get('name')!r} BaseUnit"
             dims = tuple(_number(b.get(k, "0"), f"{where} {k}", int)
-                         for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+                         for k in BASE_UNITS)
             factor = _number(b.get("factor", "1"), f"{where} factor")
             offset = _number(b.get("offset", "0"), f"{where} offset")
             if not (math.isfinite(factor) and math.isfinite(offset)) or factor == 0:
@@ -244,9 +249,8 @@ def _read_system(sys_elem, path, base, parsed, inherited):
                       "EnumerationMappingTransformation"):
             if _child(c, other) is not None:
                 raise ConfigurationError(f"{w}: ssc:{other} is not supported")
-        conn = _Conn(start, end, factor, offset)
-        conn.suppress = c.get("suppressUnitConversion", "false") in ("true", "1")
-        parsed.conns.append(conn)
+        parsed.conns.append(_Conn(start, end, factor, offset,
+                                  c.get("suppressUnitConversion", "false") in ("true", "1")))
 
 
 def _connector(c):
@@ -311,7 +315,7 @@ def _flatten(parsed):
         factor, offset = 1.0, 0.0
         for link in reversed(chain):          # from the source to the destination
             f, o = link.factor, link.offset
-            if not getattr(link, "suppress", False):
+            if not link.suppress:
                 su = parsed.connectors.get(link.start, (None, None, None))[2]
                 du = parsed.connectors.get(link.end, (None, None, None))[2]
                 uf, uo = _unit_map(parsed, su, du, f"connection {link.start} -> {link.end}")
@@ -478,64 +482,34 @@ def load_ssp_scenario(path, overrides=None, signals=None):
     overrides as for TOML scenarios: "simulation.key" or "instance.variable" -> text.
     signals: {name: CSV file} bound to the system inputs (see bind_system_inputs).
     A missing stop_time or step_size (an SSD without DefaultExperiment stopTime or a
-    step-size annotation) is a ScenarioError that says how to give it.
+    step-size annotation) is a ScenarioError that says how to give it. The settings
+    are checked as for a TOML scenario (cosim.settings.check_settings); every mistake
+    found is one line of the ScenarioError.
     """
-    from .errors import ScenarioError
-    from .fmu import parse_value
-    from .master import TickGrid, _check_order
-    from .scenario import _SIM, Scenario, _convert_sim, _short
-
     path = os.fspath(path)
-
-    def fail(key, what):
-        raise ScenarioError(f"{path}: {key}: {what}")
-
-    try:
-        system, settings = load_ssp(path, signals=_signal_files(signals))
-    except ConfigurationError as e:
-        raise ScenarioError("\n".join(f"{path}: {line}" for line in str(e).split("\n"))) from None
+    problems = Problems(path)
+    with problems.each():
+        system, settings = problems.check(
+            lambda: load_ssp(path, signals=_signal_files(signals)))
+    problems.raise_if_any()    # nothing to check the rest against
     for name in signals or {}:
         if not any(c.src.startswith(name + ".") for c in system.connections):
             inputs = sorted({conn for conn, *_ in system.ssp_inputs}) or ["none"]
-            fail(f"--signal {name}", "binds no system input (a system input connector is "
-                 f"bound to the signal column of its name); the system inputs: {', '.join(inputs)}")
-    for key, text in (overrides or {}).items():
-        if key.startswith("simulation."):
-            k = key.split(".", 1)[1]
-            if k not in _SIM:
-                fail(f"override {_short(key)}", "unknown key; accepted: "
-                     + ", ".join("simulation." + s for s in sorted(_SIM)))
-            settings[k] = _convert_sim(k, str(text), fail, from_text=True)
-        elif "." in key:
-            try:
-                spec, var = system.variable(key)
-                system.set_parameter(spec.name, var.name, parse_value(var, str(text), key))
-            except ConfigurationError as e:
-                fail(f"override {_short(key)}", str(e))
-        else:
-            fail(f"override {_short(key)}", "expected instance.variable or simulation.key")
-    for k, where in (("stop_time", "DefaultExperiment stopTime"),
-                     ("step_size", f"annotation {OSP_ANNOTATION} baseStepSize")):
-        if k not in settings:
-            fail(f"simulation.{k}", f"not in the SSD ({where}); give it with "
-                 f"--set simulation.{k}=SECONDS")
-    try:
-        TickGrid(settings.get("start_time", 0.0), settings["stop_time"], settings["step_size"],
-                 settings.get("output_interval"))
-        if "order" in settings:
-            _check_order(system, settings["order"])
-        for ref in settings.get("record", []):
-            system.variable(ref)
-    except ConfigurationError as e:
-        fail("simulation", str(e))
-    if settings.get("algorithm", "gauss-seidel").lower() not in ("gauss-seidel", "jacobi"):
-        fail("simulation.algorithm", f"unknown {settings['algorithm']!r}; accepted: gauss-seidel, jacobi")
+            problems.fail_each(f"--signal {name}", "binds no system input (a system input "
+                               "connector is bound to the signal column of its name); the "
+                               f"system inputs: {', '.join(inputs)}")
+    parameters = apply_simulation_overrides(settings, overrides, problems)
+    apply_parameter_overrides(system, parameters, problems)
+    check_settings(system, settings, problems, missing={
+        k: f"not in the SSD ({where}); give it with --set simulation.{k}=SECONDS"
+        for k, where in (("stop_time", "DefaultExperiment stopTime"),
+                         ("step_size", f"annotation {OSP_ANNOTATION} baseStepSize"))})
+    problems.raise_if_any()
     return Scenario(path, f"SSP {os.path.basename(path)}", system, settings)
 
 
 def _signal_files(files):
     """{name: SignalTable} from {name: CSV path} (--signal NAME=FILE.csv), all problems."""
-    from .signals import read_signal_csv
     tables, problems = {}, []
     for name, csv_path in (files or {}).items():
         try:

@@ -275,7 +275,7 @@ def _command(args) -> int:
             from cosim.inspect import inspect_path
             print(inspect_path(args.path))
         elif args.command == "export-ssp":
-            from esoservo.ssp_export import export_ssp
+            from cosim.ssp_export import export_ssp
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist")
             path = export_ssp(args.scenario, args.output, parameter_files=args.ssv,
@@ -286,7 +286,7 @@ def _command(args) -> int:
             reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
         elif args.command == "study":
             from esoservo.study import main as study
-            return study(args)
+            return study(args, _overrides(args.set), EXIT_FAILED)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             check_folder(args.out, "--out")

@@ -58,7 +58,7 @@ import numpy as np
 
 from cosim import ConfigurationError, CosimError, load_scenario
 from cosim.fmu import coerce, settable, value_class
-from cosim.scenario import _SIM as SIMULATION_KEYS
+from cosim.settings import SIMULATION_KEYS
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
@@ -828,16 +828,16 @@ def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progr
     return records
 
 
-def main(args) -> int:
-    """`esoservo study` (wired in esoservo/cli.py): returns the exit code."""
-    from esoservo.cli import EXIT_FAILED, _overrides
+def main(args, overrides, exit_failed) -> int:
+    """`esoservo study` (wired in esoservo/cli.py, which parses --set into `overrides` and
+    gives its exit code for points left without a result): returns the exit code."""
     if args.workers is not None and args.workers < 0:
         raise StudyError(f"--workers {args.workers}: needs 0 (in this process) or more")
     if args.limit is not None and args.limit < 1:
         raise StudyError(f"--limit {args.limit}: needs 1 or more points")
     if args.scheduler and args.workers is not None:
         raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
-    study = load_study(args.study, _overrides(args.set))
+    study = load_study(args.study, overrides)
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
     from esoservo.build import ROOT
@@ -855,4 +855,4 @@ def main(args) -> int:
         return 130
     counts = {s: sum(r["status"] == s for r in records.values()) for s in STATUSES}
     print(", ".join(f"{n} {s}" for s, n in counts.items() if n))
-    return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else EXIT_FAILED
+    return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else exit_failed

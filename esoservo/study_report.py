@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.outdir import atomic_file
+
 
 def _series(study, points):
     """Series label of each point: the level names of its level factors ('' if none)."""
@@ -173,7 +175,6 @@ def _fmt(v):
 
 def write_summary(study, records, out: Path) -> Path:
     """DIR/summary.md: the figure metrics per series, as the figures show them, in numbers."""
-    from esoservo.study import write_atomic
     points = [p for p in study.points if p.key in records]
     series, _ = _series(study, points)
     labels = list(dict.fromkeys(series[p.key] for p in points))
@@ -232,5 +233,6 @@ def write_summary(study, records, out: Path) -> Path:
                 lines.append("")
         lines.append("")
     path = out / "summary.md"
-    write_atomic(path, "\n".join(lines).rstrip() + "\n")
+    with atomic_file(path, "w", newline="", encoding="utf-8") as f:
+        f.write("\n".join(lines).rstrip() + "\n")
     return path

@@ -28,7 +28,7 @@ import pytest
 from cosim.scenario import run_scenario
 from engines import (case1_scenario, ecos_column, native_fmus, run_ecos_cli, run_ecospy,
                      run_libcosim)
-from esoservo.ssp_export import export_ssp
+from cosim.ssp_export import export_ssp
 
 H, T = 2e-4, 2.0
 N = round(T / H)

@@ -20,7 +20,10 @@ def _module_name(path: Path) -> str:
 
 
 def _imports(path: Path, module: str) -> set[str]:
-    """Every module that `module` imports, anywhere in the file, as absolute names."""
+    """Every module that `module` imports, anywhere in the file, as absolute names.
+    `from pkg import name` imports pkg.name and pkg; the caller drops what is no module
+    and a module's import of its own package (`from . import x` in pkg.y: pkg is being
+    imported already when pkg.y runs, it is no edge of a circle)."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -40,7 +43,12 @@ def _imports(path: Path, module: str) -> set[str]:
 
 def import_graph() -> dict[str, set[str]]:
     files = {_module_name(p): p for pkg in PACKAGES for p in (REPO / pkg).glob("*.py")}
-    return {m: {i for i in _imports(p, m) if i in files and i != m} for m, p in files.items()}
+    return {m: {i for i in _imports(p, m) if i in files and i != m and not _parent_of(i, m)}
+            for m, p in files.items()}
+
+
+def _parent_of(package: str, module: str) -> bool:
+    return module.startswith(package + ".")
 
 
 def _cycles(graph):
@@ -81,7 +89,20 @@ def test_the_checker_finds_a_planted_circle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-@pytest.mark.xfail(strict=True, reason="cosim.scenario <-> cosim.ssp: issue 11, the scenario core")
+def test_a_package_that_imports_its_own_modules_is_a_circle_only_through_its_init(tmp_path):
+    # "from . import b" in pkg.a: pkg.b (a module) counts, pkg itself does not
+    assert _imports_of("from . import b\nfrom .c import d\n", "pkg.a", tmp_path) >= {"pkg.b", "pkg.c"}
+    graph = {"pkg": {"pkg.a"}, "pkg.a": {"pkg.b"}, "pkg.b": set()}
+    assert _cycles(graph) == []
+    assert not _parent_of("pkg", "pkg") and _parent_of("pkg", "pkg.a") and not _parent_of("pk", "pkg.a")
+
+
+def _imports_of(text, module, folder):
+    path = folder / "a.py"
+    path.write_text(text, encoding="utf-8")
+    return _imports(path, module)
+
+
 def test_our_packages_import_no_circle():
     graph = import_graph()
     assert len(graph) > 30 and graph["cosim.scenario"]   # the graph is really read

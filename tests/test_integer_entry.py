@@ -146,7 +146,7 @@ def test_command_line_set_refuses_a_wrapping_law_with_one_line_and_exit_2(tmp_pa
 
 def test_ssp_parameter_binding_out_of_range(tmp_path, fmus):
     from cosim.ssp import load_ssp
-    from esoservo.ssp_export import export_ssp
+    from cosim.ssp_export import export_ssp
     source = scenario(tmp_path, fmus, controller="law = 2")
     ssp = tmp_path / "s.ssp"
     export_ssp(source, ssp)

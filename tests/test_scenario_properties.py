@@ -130,7 +130,7 @@ def test_the_valid_scenario_loads(tmp_path):
 def valid_ssd(tmp_path_factory):
     """case 1 exported and unpacked: a SystemStructure.ssd with its FMUs beside it."""
     import zipfile
-    from esoservo.ssp_export import export_ssp
+    from cosim.ssp_export import export_ssp
     folder = tmp_path_factory.mktemp("ssd")
     export_ssp(CASE, folder / "case1.ssp")
     with zipfile.ZipFile(folder / "case1.ssp") as z:

@@ -1,4 +1,4 @@
-"""SSP in and out: cosim.ssp.load_ssp and esoservo.ssp_export.
+"""SSP in and out: cosim.ssp.load_ssp and cosim.ssp_export.
 
 * Dymola's DC motor SystemStructure.ssd (a nested SuT system, system connectors, its
   own parameter sets, no DefaultExperiment) runs in our master and settles at the
@@ -20,7 +20,7 @@ from cosim import simulate
 from cosim.errors import ConfigurationError, ScenarioError
 from cosim.scenario import load_scenario, run_scenario
 from cosim.ssp import load_ssp
-from esoservo.ssp_export import export_ssp
+from cosim.ssp_export import export_ssp
 from test_cosim_dymola import dymola_dir
 
 U, M_LOAD, R, K, D, J = 12.0, -0.5, 0.5, 0.1, 0.001, 0.002
@@ -186,3 +186,73 @@ def test_bad_ssp_files_are_one_line_errors(tmp_path):
         load_scenario(bad)
     with pytest.raises(ConfigurationError, match="not found"):
         load_ssp(tmp_path / "missing.ssd")
+
+
+def _fmu_unit_definitions(fmu_path):
+    """{unit: (exponents kg..rad, factor, offset)} read from the FMU's modelDescription.xml
+    with ElementTree (not fmpy, which the exporter reads them with)."""
+    from xml.etree import ElementTree as ET
+    with zipfile.ZipFile(fmu_path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    out = {}
+    for unit in root.iter("Unit"):
+        base = unit.find("BaseUnit")
+        if base is not None:
+            out[unit.get("name")] = (tuple(int(base.get(k, "0")) for k in
+                                           ("kg", "m", "s", "A", "K", "mol", "cd", "rad")),
+                                     float(base.get("factor", "1")), float(base.get("offset", "0")))
+    return out
+
+
+def test_exported_units_are_the_fmus_own_definitions(case1, tmp_path):
+    import warnings
+    from xml.etree import ElementTree as ET
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")       # our FMUs define every unit they use
+        path = export_ssp(case1, tmp_path / "case1.ssp")
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ssc = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+    written = {u.get("name"): (tuple(int(u.find(ssc + "BaseUnit").get(k)) for k in
+                                     ("kg", "m", "s", "A", "K", "mol", "cd", "rad")),
+                               float(u.find(ssc + "BaseUnit").get("factor")),
+                               float(u.find(ssc + "BaseUnit").get("offset")))
+               for u in root.iter(ssc + "Unit")}
+    used = {e.get("unit") for e in root.iter(ssc + "Real") if e.get("unit")}
+    assert used and set(written) == used          # each unit used is defined, no other
+    defined = {}
+    for spec in case1.system.instances.values():
+        defined.update(_fmu_unit_definitions(spec.fmu_path))
+    assert written == {u: defined[u] for u in used}
+    assert written["V"] == ((1, 2, -3, -1, 0, 0, 0, 0), 1.0, 0.0)    # kg.m2/(s3.A)
+
+
+def test_a_unit_no_fmu_defines_is_a_warning_and_two_definitions_an_error(case1):
+    import copy
+    import dataclasses
+    from cosim.ssp_export import ssd_document
+    system = case1.system
+
+    def with_units(name, change):
+        md = copy.deepcopy(system.instances[name].model_description)   # the cached one stays
+        change(md)
+        system.instances = {**system.instances, name: dataclasses.replace(
+            system.instances[name], model_description=md)}
+
+    for name in system.instances:     # no FMU defines V any more
+        with_units(name, lambda md: setattr(md, "unitDefinitions",
+                                            [u for u in md.unitDefinitions if u.name != "V"]))
+    with pytest.warns(UserWarning, match=r"unit 'V' \(plant\.u, controller\.u\) has no UnitDefinition"):
+        tree, _, _ = ssd_document(system, case1.settings)
+    ssd = _xml_text(tree)
+    assert 'name="V"' not in ssd and 'unit="V"' in ssd    # on its connectors, not defined
+    # "rad" defined as degrees by one FMU and as radians by the others: refused
+    with_units("controller", lambda md: setattr(
+        next(u for u in md.unitDefinitions if u.name == "rad").baseUnit, "factor", 0.0174532925))
+    with pytest.raises(ConfigurationError, match="unit 'rad' is defined differently by the FMUs"):
+        ssd_document(system, case1.settings)
+
+
+def _xml_text(tree):
+    from xml.etree import ElementTree as ET
+    return ET.tostring(tree.getroot(), encoding="unicode")

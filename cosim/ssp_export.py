@@ -21,7 +21,11 @@ file, however many instances use it). In the .ssd:
   rest of the run settings (algorithm, order, output_interval, record) in our own
   annotation org.esoservo.cosim, so `esoservo run X.ssp` is the scenario's run.
   Ecos takes the step size from its caller.
-* ssc:Unit definitions (SI base units, factor 1) for the units used.
+* ssc:Unit definitions of the units the connectors use, each as the FMU that uses it
+  defines it (its model description's UnitDefinitions: SI base-unit exponents, factor,
+  offset). A unit no FMU defines is written on its connector without a definition, with
+  a warning (an importer cannot convert it); two FMUs defining one unit name differently
+  is a ConfigurationError (an SSD has one definition per name).
 
 Library choice: plain xml.etree.ElementTree, ~150 lines. pyssp-standard (0.9.1, PyPI,
 "Development Status :: 3 - Alpha") was checked: it pulls in lxml, xmlschema and pint
@@ -36,30 +40,21 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from cosim.errors import OutputError
-from cosim.fmu import value_class
-from cosim.outdir import atomic_file, check_folder
-from cosim.ssp import NS, OSP_ANNOTATION, OUR_ANNOTATION
+from .errors import ConfigurationError, OutputError
+from .fmu import value_class
+from .outdir import atomic_file, check_folder
+from .scenario import load_scenario
+from .settings import Scenario
+from .ssp import BASE_UNITS, NS, OSP_ANNOTATION, OUR_ANNOTATION
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
-# SI exponents (kg, m, s, A, K, mol, cd, rad) of the units our FMUs use
-_SI = {
-    "V": (1, 2, -3, -1, 0, 0, 0, 0), "N.m": (1, 2, -2, 0, 0, 0, 0, 0),
-    "rad": (0, 0, 0, 0, 0, 0, 0, 1), "rad/s": (0, 0, -1, 0, 0, 0, 0, 1),
-    "rad/s2": (0, 0, -2, 0, 0, 0, 0, 1), "s": (0, 0, 1, 0, 0, 0, 0, 0),
-    "kg.m2": (1, 2, 0, 0, 0, 0, 0, 0), "N.m/V": (0, 0, 1, 1, 0, 0, 0, 0),
-    "N.m.s/rad": (1, 2, -1, 0, 0, 0, 0, -1), "s/rad": (0, 0, 1, 0, 0, 0, 0, -1),
-    "1/s": (0, 0, -1, 0, 0, 0, 0, 0), "V/rad": (1, 2, -3, -1, 0, 0, 0, -1),
-    "V/(rad.s)": (1, 2, -4, -1, 0, 0, 0, -1), "V.s/rad": (1, 2, -2, -1, 0, 0, 0, -1),
-    "1": (0, 0, 0, 0, 0, 0, 0, 0), "A": (0, 0, 0, 1, 0, 0, 0, 0),
-}
-_SI_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _SSC_TYPE = {"float": "Real", "int": "Integer", "bool": "Boolean", "str": "String"}
 
 
@@ -127,7 +122,7 @@ def ssd_document(system, settings, parameter_files=False, name="system"):
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     sys_elem = ET.SubElement(root, _q("ssd", "System"), {"name": name})
     elements = ET.SubElement(sys_elem, _q("ssd", "Elements"))
-    extra, units = {}, set()
+    extra, units = {}, {}     # units: name -> [(instance, variable)] of the connectors using it
     for n in order:
         spec = system.instances[n]
         comp = ET.SubElement(elements, _q("ssd", "Component"), {
@@ -142,7 +137,7 @@ def ssd_document(system, settings, parameter_files=False, name="system"):
                 c = ET.SubElement(conns, _q("ssd", "Connector"), {"name": var.name, "kind": kind})
                 _, unit = _type_elem(c, var, "ssc")
                 if unit and value_class(var.type) == "float":
-                    units.add(unit)
+                    units.setdefault(unit, []).append((n, var.name))
         if spec.parameters:
             bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
             if parameter_files:
@@ -163,13 +158,13 @@ def ssd_document(system, settings, parameter_files=False, name="system"):
         if c.factor != 1.0 or c.offset != 0.0:
             ET.SubElement(e, _q("ssc", "LinearTransformation"),
                           {"factor": _text(c.factor), "offset": _text(c.offset)})
-    known = sorted(u for u in units if u in _SI)
-    if known:
+    definitions = _unit_definitions(system, order, units)
+    if definitions:
         ue = ET.SubElement(root, _q("ssd", "Units"))
-        for u in known:
+        for u, (exponents, factor, offset) in sorted(definitions.items()):
             unit = ET.SubElement(ue, _q("ssc", "Unit"), {"name": u})
-            attrs = {k: str(x) for k, x in zip(_SI_KEYS, _SI[u])}
-            attrs.update(factor="1.0", offset="0.0")
+            attrs = {k: str(x) for k, x in zip(BASE_UNITS, exponents)}
+            attrs.update(factor=_text(float(factor)), offset=_text(float(offset)))
             ET.SubElement(unit, _q("ssc", "BaseUnit"), attrs)
     de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {
         "startTime": _text(float(settings.get("start_time", 0.0))),
@@ -190,6 +185,33 @@ def ssd_document(system, settings, parameter_files=False, name="system"):
     return ET.ElementTree(root), extra, resources
 
 
+def _unit_definitions(system, order, used):
+    """{unit: (base-unit exponents, factor, offset)} for the units in `used` ({unit:
+    [(instance, variable)]}), from the UnitDefinitions of the FMUs' model descriptions.
+    A unit no FMU defines: a warning naming it. Two different definitions of one name:
+    ConfigurationError."""
+    defined = {}   # unit -> (definition, instance whose FMU gave it)
+    for n in order:
+        for u in system.instances[n].model_description.unitDefinitions:
+            if u.name not in used or u.baseUnit is None:
+                continue
+            b = u.baseUnit
+            definition = (tuple(int(getattr(b, k)) for k in BASE_UNITS), float(b.factor),
+                          float(b.offset))
+            if u.name in defined and defined[u.name][0] != definition:
+                raise ConfigurationError(
+                    f"unit {u.name!r} is defined differently by the FMUs of {defined[u.name][1]} "
+                    f"({defined[u.name][0]}) and {n} ({definition}); an SSP has one definition "
+                    "per unit name: make them agree")
+            defined.setdefault(u.name, (definition, n))
+    for u in sorted(set(used) - set(defined)):
+        where = ", ".join(f"{i}.{v}" for i, v in used[u])
+        warnings.warn(f"unit {u!r} ({where}) has no UnitDefinition with a BaseUnit in its FMU's "
+                      "model description: written on the connectors without an ssc:Unit "
+                      "definition, so an importer cannot convert it", UserWarning, stacklevel=3)
+    return {u: d for u, (d, _) in defined.items()}
+
+
 def _xml_bytes(tree):
     ET.indent(tree, "  ")
     return ET.tostring(tree.getroot(), encoding="UTF-8", xml_declaration=True) + b"\n"
@@ -197,11 +219,9 @@ def _xml_bytes(tree):
 
 def export_ssp(scenario, out_path, parameter_files=False, overrides=None):
     """Write `scenario` (a cosim Scenario or the path of a TOML scenario) as an SSP archive."""
-    from cosim.scenario import Scenario, load_scenario
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario, overrides or {})
     if scenario.system.signals:   # SSP 1.0 has no table sources: refuse rather than drop them
-        from cosim import ConfigurationError
         raise ConfigurationError(
             f"{scenario.path}: signal tables ({', '.join(scenario.system.signals)}) cannot be "
             "exported to SSP; export the system without them and bind its inputs on import "
