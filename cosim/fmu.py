@@ -46,8 +46,10 @@ import os
 import shutil
 import threading
 from collections import deque
+from collections.abc import Callable
 from ctypes import byref, c_bool, c_char_p, c_double, c_float, c_int, c_size_t, c_uint, c_void_p
 from functools import partial
+from typing import NamedTuple
 
 import fmpy
 from fmpy.model_description import read_model_description
@@ -470,6 +472,16 @@ def loaded_libraries():
 
 # --- one instance --------------------------------------------------------------------
 
+class Port(NamedTuple):
+    """Allocation-free access to some variables of one FMI type of one instance."""
+    get: Callable[[], int]     # reads the variables into `values`; returns the FMI status
+    set: Callable[[], int]     # writes `values` to the variables; returns the FMI status
+    values: object             # the ctypes array (a list for a signal table)
+    get_name: str              # the FMI function names, for error messages
+    set_name: str
+    indices: list              # port position -> position in the variables given to port()
+
+
 class Instance:
     """One FMU instance. Use as a context manager: it always frees what it made.
 
@@ -566,7 +578,7 @@ class Instance:
                                        uri.encode(), byref(cb), 0,
                                        int(self.logging_on or bool(quiet)))
         if not c:
-            raise self._error("fmi2Instantiate", None, "returned NULL")
+            raise self.fail("fmi2Instantiate", None, "returned NULL")
         self._c = self._fmu.component = c
         if quiet:  # only the status categories, so errors reach the log without debug noise
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
@@ -594,7 +606,7 @@ class Instance:
             bool(self.logging_on or quiet), False, False, req, 0,
             fmi3InstanceEnvironment(self._env), lm, iu)
         if not c:
-            raise self._error("fmi3InstantiateCoSimulation", None, "returned NULL")
+            raise self.fail("fmi3InstantiateCoSimulation", None, "returned NULL")
         self._c = self._fmu.component = c
         if quiet:
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
@@ -639,12 +651,15 @@ class Instance:
             st = self._f["fmi3DoStep"](self._c, time, step_size, True, *self._step_refs)
             self._check("fmi3DoStep", st)
             if self._term.value:
-                raise self._error("fmi3DoStep", st, "FMU requested to terminate the simulation")
+                raise self.fail("fmi3DoStep", st, "FMU requested to terminate the simulation")
         else:
             self._check("fmi2DoStep", self._f["fmi2DoStep"](self._c, time, step_size, 1))
         self.time = time + step_size
 
-    def terminate(self):
+    def terminate(self, time=None):
+        """fmiXTerminate (time: the simulation time reached, for an error message)."""
+        if time is not None:
+            self.time = time
         p = "fmi3" if self.fmi3 else "fmi2"
         st = self._f[p + "Terminate"](self._c)
         self._state = "terminated"
@@ -698,9 +713,17 @@ class Instance:
 
     def _check(self, call, status):
         if status > 1:
-            raise self._error(call, status)
+            raise self.fail(call, status)
 
-    def _error(self, call, status, what=None):
+    def fail(self, call, status, what=None, time=None):
+        """The CosimError for `call` having returned `status` (at simulation `time`, when
+        given: it becomes the instance's last known time), to raise. Status 5 is the
+        FMI 3 stepper's "the FMU asked to terminate" (see stepper). After Error, Fatal or
+        that, the instance is marked failed: close() then only frees it."""
+        if time is not None:
+            self.time = time
+        if status == 5 and self.fmi3 and what is None:
+            what = "asked to terminate the simulation"
         if status is not None and status >= 3:
             # after Error/Fatal we must not terminate; Fatal allows only freeInstance
             self._failed = True
@@ -780,21 +803,12 @@ class Instance:
     # -- hot loop ---------------------------------------------------------------------
 
     def port(self, variables):
-        """Precomputed access to a fixed list of variables, grouped by FMI type.
-
-        Returns a list of groups (getter, setter, values, get_name, set_name, indices):
-        getter()/setter() are argument-free partials of the raw FMI functions that
-        read into / write from the ctypes array `values`; `indices` maps each group
-        position back to the position in `variables`.
-        """
+        """Precomputed access to a fixed list of variables: one Port per FMI type among them
+        (see Port)."""
         by_type = {}
         for i, v in enumerate(variables):
             by_type.setdefault(self.types[v.type][1], []).append(i)
-        groups = []
-        for idx in by_type.values():
-            g = self._group([variables[i] for i in idx])
-            groups.append(g + (idx,))
-        return groups
+        return [Port(*self._group([variables[i] for i in idx]), idx) for idx in by_type.values()]
 
     def stepper(self):
         """An allocation-free step(time, step_size, 1) -> status for the master loop.

@@ -17,6 +17,7 @@ import os
 import sys
 import time as _time
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,10 +34,28 @@ INIT_PASSES = 20      # bound on the output -> input propagation during initiali
 _CHUNK = 1000         # ticks between progress updates and checks for a signal
 
 
-class _Plan:
-    """Precomputed per-instance call lists for the macro step loop."""
+class _Entry(NamedTuple):
+    """What the loop does for one instance (an FMU or a signal table) in a macro step."""
+    inst: object       # cosim.fmu.Instance or cosim.signals.SignalInstance
+    m: int             # step_multiple: it steps at ticks k % m == 0 ...
+    hm: float          # ... over m * step_size seconds
+    plain: list        # (dst array, index, src array, index): input = published output
+    scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
+    setters: list      # (Port.set, its FMI name) per port of its connected inputs
+    getters: list      # (Port.get, its FMI name) per port of what it publishes
+    step: object       # Instance.stepper(): step(t, h, 1) -> status
+    call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
 
-    def __init__(self, system, order, record, instances, grid):
+
+class _Plan:
+    """Precomputed per-instance call lists for the macro step loop.
+
+    entries: one _Entry per instance, in stepping order (signals last). stages: the
+    entries grouped for the loop (see _run): one stage per instance for Gauss-Seidel,
+    one stage of all for Jacobi.
+    """
+
+    def __init__(self, system, order, record, instances, grid, algorithm):
         self.instances = instances
         inputs = {n: [] for n in order}     # connected inputs per instance (variables)
         pubs = {n: [] for n in order}       # connected outputs + recorded variables
@@ -58,9 +77,9 @@ class _Plan:
             pub_ports[n] = inst.port(pubs[n]) if pubs[n] else []
             for ports, vars_, pos in ((in_ports[n], inputs[n], in_pos),
                                       (pub_ports[n], pubs[n], pub_pos)):
-                for g in ports:
-                    for j, i in enumerate(g[5]):
-                        pos[(n, vars_[i].name)] = (g[2], j)
+                for port in ports:
+                    for j, i in enumerate(port.indices):
+                        pos[(n, vars_[i].name)] = (port.values, j)
 
         copies = {n: ([], []) for n in order}
         for c in system.connections:
@@ -77,114 +96,86 @@ class _Plan:
         for n in order:
             inst = instances[n]
             m = (system.instances.get(n) or system.signals[n]).step_multiple
-            setters = [(g[1], g[4]) for g in in_ports[n]]
-            getters = [(g[0], g[3]) for g in pub_ports[n]]
-            step = inst.stepper()
-            call = "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"
-            self.entries.append((inst, m, m * grid.step_size, copies[n][0], copies[n][1],
-                                 setters, getters, step, call))
+            self.entries.append(_Entry(
+                inst, m, m * grid.step_size, copies[n][0], copies[n][1],
+                [(p.set, p.set_name) for p in in_ports[n]],
+                [(p.get, p.get_name) for p in pub_ports[n]],
+                inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
+        self.stages = ([[e] for e in self.entries] if algorithm == "gauss-seidel"
+                       else [self.entries])
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
         self.pub_pos = pub_pos
-        self.pub_arrays = [g[2] for n in order for g in pub_ports[n]]
+        self.pub_arrays = [p.values for n in order for p in pub_ports[n]]
 
     def snapshot(self):
         return [list(a) for a in self.pub_arrays]
 
     def read_all(self, t):
         """Fetch every published variable (initial outputs, before the first pass)."""
-        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
-            inst.time = t
-            for fn, name in getters:
-                st = fn()
-                if st > 1:
-                    raise inst._error(name, st)
+        for e in self.entries:
+            _publish(e, t)
 
     def exchange(self, t):
         """One Gauss-Seidel pass without stepping: set inputs, read outputs (initialization)."""
-        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
-            inst.time = t
-            _transfer(inst, plain, scaled, setters)
-            for fn, name in getters:
-                st = fn()
-                if st > 1:
-                    raise inst._error(name, st)
+        for e in self.entries:
+            _transfer(e, t)
+            _publish(e, t)
 
 
-def _transfer(inst, plain, scaled, setters):
-    for dst, di, src, si in plain:
+def _transfer(e, t):
+    """The entry's inputs from the published outputs (slow path: the loop has it inline)."""
+    for dst, di, src, si in e.plain:
         dst[di] = src[si]
-    for dst, di, src, si, f, o in scaled:
+    for dst, di, src, si, f, o in e.scaled:
         dst[di] = src[si] * f + o
-    for fn, name in setters:
+    for fn, name in e.setters:
         st = fn()
         if st > 1:
-            raise inst._error(name, st)
+            raise e.inst.fail(name, st, time=t)
 
 
-def _step_failed(inst, call, st, t):
-    inst.time = t
-    if st == 5 and inst.fmi3:
-        return inst._error(call, st, "asked to terminate the simulation")
-    return inst._error(call, st)
+def _publish(e, t):
+    for fn, name in e.getters:
+        st = fn()
+        if st > 1:
+            raise e.inst.fail(name, st, time=t)
 
 
-# The two stepping loops below write the input transfer and the output fetch out
-# in place rather than calling _transfer: they run once per instance per macro step.
-def _run_gauss_seidel(entries, t0, h, k0, k1, rec):
+def _run(stages, t0, h, k0, k1, rec):
+    """Macro steps k0 .. k1-1. In each stage, every instance due at tick k gets its inputs,
+    then each of them steps, then every instance whose step ends at k+1 publishes its
+    outputs. Gauss-Seidel: a stage per instance, in order (later ones see the outputs
+    published by earlier ones in the same macro step); Jacobi: one stage of all (every
+    input from the outputs at t_k).
+
+    The input transfer and the output fetch are written out here rather than calling
+    _transfer/_publish: a Python call per instance per macro step costs measurable time
+    (benchmarks/bench_cosim.py)."""
     for k in range(k0, k1):
         t = t0 + k * h
         k_next = k + 1
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                for dst, di, src, si in plain:
-                    dst[di] = src[si]
-                for dst, di, src, si, f, o in scaled:
-                    dst[di] = src[si] * f + o
-                for fn, name in setters:
-                    st = fn()
+        for stage in stages:
+            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
+                if m == 1 or k % m == 0:
+                    for dst, di, src, si in plain:
+                        dst[di] = src[si]
+                    for dst, di, src, si, f, o in scaled:
+                        dst[di] = src[si] * f + o
+                    for fn, name in setters:
+                        st = fn()
+                        if st > 1:
+                            raise inst.fail(name, st, time=t)
+            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
+                if m == 1 or k % m == 0:
+                    st = step(t, hm, 1)
                     if st > 1:
-                        inst.time = t
-                        raise inst._error(name, st)
-                st = step(t, hm, 1)
-                if st > 1:
-                    raise _step_failed(inst, call, st, t)
-            if m == 1 or k_next % m == 0:
-                for fn, name in getters:
-                    st = fn()
-                    if st > 1:
-                        inst.time = t + h
-                        raise inst._error(name, st)
-        if k_next == rec.next_tick:
-            rec.take(k_next)
-
-
-def _run_jacobi(entries, t0, h, k0, k1, rec):
-    for k in range(k0, k1):
-        t = t0 + k * h
-        k_next = k + 1
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                for dst, di, src, si in plain:
-                    dst[di] = src[si]
-                for dst, di, src, si, f, o in scaled:
-                    dst[di] = src[si] * f + o
-                for fn, name in setters:
-                    st = fn()
-                    if st > 1:
-                        inst.time = t
-                        raise inst._error(name, st)
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                st = step(t, hm, 1)
-                if st > 1:
-                    raise _step_failed(inst, call, st, t)
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k_next % m == 0:
-                for fn, name in getters:
-                    st = fn()
-                    if st > 1:
-                        inst.time = t + h
-                        raise inst._error(name, st)
+                        raise inst.fail(call, st, time=t)
+            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
+                if m == 1 or k_next % m == 0:
+                    for fn, name in getters:
+                        st = fn()
+                        if st > 1:
+                            raise inst.fail(name, st, time=t + h)
         if k_next == rec.next_tick:
             rec.take(k_next)
 
@@ -298,141 +289,175 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     Interrupted, ...) the exception is re-raised with `.result` set to the partial
     Result; every instance is freed.
     """
-    system.check()
-    grid = TickGrid(start_time, stop_time, step_size, output_interval)
-    alg = algorithm_name(algorithm)
-    order = check_order(system, order)
-    for name, line in step_multiple_problems(system, grid):
-        raise ConfigurationError(f"instance '{name}': {line}")
-    record = list(record)
-    limits = check_limits(system, limits)
-    record += [ref for ref in limits if ref not in record]
-    for line in record_problems(system, record):
-        raise ConfigurationError(f"record: {line}")
-    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(
-            time_limit, (int, float)) or not time_limit > 0):
-        raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
-    kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in record]
-    if keep:
-        _check_memory(grid, len(kinds))
-    if progress is None:
-        show = sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK
-    else:
-        show = bool(progress)
-
-    meta = _metadata(system, grid, alg, order, record)
-    meta["limits"] = {ref: list(b) for ref, b in limits.items()}
-    meta.update(metadata or {})
-    instances = {}
-    rec = guard = None
-    k = 0
-    wall0 = _time.perf_counter()
-    loop_time = 0.0
+    run = _Run(system, stop_time, step_size, start_time, algorithm, order, record,
+               output_interval, progress, keep, time_limit, limits, metadata)
     with interrupt.deferred():
         try:
-            for sink in sinks:
-                sink.open(["time"] + record, kinds)
-            try:
-                rec = _Recorder(grid, len(kinds), sinks, keep)   # sources: once the FMUs are loaded
-            except MemoryError:
-                raise ConfigurationError(_memory_text(grid, len(kinds))) from None
-            for n in order:
-                spec = system.instances[n]
-                instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
-                                        log_size=log_size, logging_on=logging_on)
-                instances[n].instantiate()
-            signals = {n: spec.instance() for n, spec in system.signals.items()}
-            for sig in signals.values():
-                sig.start(grid)
-            # signals last: an FMU stepping from t_k sees a table's value at t_k
-            plan = _Plan(system, order + list(signals), record, {**instances, **signals}, grid)
-            rec.sources = plan.record
-            rec.guard = guard = Guard(system, record, limits, plan.pub_pos)
-
-            # initialization: parameters, then propagate connected outputs until stable
-            t0 = grid.start_time
-            for n in order:
-                inst = instances[n]
-                inst.setup(t0, grid.stop_time, tolerance)
-                inst.apply(system.instances[n].parameters)
-            for n in order:
-                instances[n].enter_initialization()
-            plan.read_all(t0)
-            passes, converged = 0, False
-            previous = plan.snapshot()
-            while passes < INIT_PASSES:
-                plan.exchange(t0)
-                passes += 1
-                now = plan.snapshot()
-                if now == previous:
-                    converged = True
-                    break
-                previous = now
-            if not converged and plan.pub_arrays:
-                warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
-                              "(algebraic loop between FMUs?)", RuntimeWarning)
-            meta["init_passes"], meta["init_converged"] = passes, converged
-            for n in order:
-                instances[n].exit_initialization()
-            plan.exchange(t0)  # so the first step sees the values after initialization
-            rec.take(0)
-
-            run = _run_gauss_seidel if alg == "gauss-seidel" else _run_jacobi
-            bar = _Progress(show, grid.n_steps)
-            loop0 = _time.perf_counter()
-            h = grid.step_size
-            pending = interrupt._pending
-            deadline = math.inf if time_limit is None else wall0 + float(time_limit)
-            while k < grid.n_steps:
-                if pending[0] is not None:   # a signal: stop here, between two steps
-                    interrupt.check(grid.time(k))
-                if _time.perf_counter() > deadline:
-                    raise TimeLimitExceeded(
-                        f"the run exceeded its time limit of {time_limit!r} s (wall clock) at "
-                        f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
-                k_end = min(k + _CHUNK, grid.n_steps)
-                run(plan.entries, t0, h, k, k_end, rec)
-                k = k_end
-                guard.check(rec, grid.time(k))
-                bar.update(k, grid.time(k))
-            interrupt.check(grid.time(k))
-            loop_time = _time.perf_counter() - loop0
-            bar.update(k, grid.time(k), done=True)
-            for n in order:
-                instances[n].time = grid.stop_time
-                instances[n].terminate()
-            rec.flush()
-            meta["completed"] = True
-            meta["status"] = "completed"
+            run.initialize(sinks, tolerance, log_size, logging_on)
+            run.step_to_the_end()
+            run.finish()
         except BaseException as e:
-            if show:
-                sys.stderr.write("\n")
-            err = _diverged_cause(guard, rec, e)   # e, or the divergence that led to it
-            meta["completed"] = False
-            meta["status"] = ("diverged" if isinstance(err, DivergedError) else
-                              "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
-            if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
-                    and rec.last_tick is not None:
-                e.time = grid.time(rec.last_tick)
-            meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
-            if loop_time == 0.0:
-                loop_time = _time.perf_counter() - wall0
-            if rec is not None:
-                try:   # the rows still in the buffer belong to the partial result
-                    rec.flush()
-                except Exception:
-                    pass
-            try:  # never let building the partial result hide the original error
-                err.result = _result(rec, meta, system, record, wall0, loop_time, k)
-            except Exception:
-                pass
+            err = run.failed(e)
             if err is e:
                 raise
             raise err from e
         finally:
-            for inst in instances.values():
+            for inst in run.instances.values():
                 inst.close()
-    return _result(rec, meta, system, record, wall0, loop_time, grid.n_steps)
+    return run.result()
+
+
+class _Run:
+    """One run of `simulate`: checked (the constructor: nothing runs yet), initialize,
+    step_to_the_end, finish; on an exception, failed(e) gives what to raise."""
+
+    def __init__(self, system, stop_time, step_size, start_time, algorithm, order, record,
+                 output_interval, progress, keep, time_limit, limits, metadata):
+        system.check()
+        self.system = system
+        self.grid = grid = TickGrid(start_time, stop_time, step_size, output_interval)
+        self.algorithm = algorithm_name(algorithm)
+        self.order = check_order(system, order)
+        for name, line in step_multiple_problems(system, grid):
+            raise ConfigurationError(f"instance '{name}': {line}")
+        self.limits = check_limits(system, limits)
+        self.record = list(record) + [ref for ref in self.limits if ref not in record]
+        for line in record_problems(system, self.record):
+            raise ConfigurationError(f"record: {line}")
+        if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(
+                time_limit, (int, float)) or not time_limit > 0):
+            raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
+        self.time_limit = time_limit
+        self.kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in self.record]
+        self.keep = keep
+        if keep:
+            _check_memory(grid, len(self.kinds))
+        self.show = (sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK if progress is None
+                     else bool(progress))
+        self.meta = _metadata(system, grid, self.algorithm, self.order, self.record)
+        self.meta["limits"] = {ref: list(b) for ref, b in self.limits.items()}
+        self.meta.update(metadata or {})
+        self.instances = {}
+        self.rec = self.guard = self.plan = None
+        self.k = 0                   # ticks done
+        self.wall0 = _time.perf_counter()
+        self.loop_time = 0.0
+
+    def initialize(self, sinks, tolerance, log_size, logging_on):
+        """Open the sinks, load and instantiate the FMUs, set parameters, initialize,
+        propagate connected outputs until stable, record t = start_time."""
+        system, grid, order, meta = self.system, self.grid, self.order, self.meta
+        for sink in sinks:
+            sink.open(["time"] + self.record, self.kinds)
+        try:
+            rec = self.rec = _Recorder(grid, len(self.kinds), sinks, self.keep)
+        except MemoryError:
+            raise ConfigurationError(_memory_text(grid, len(self.kinds))) from None
+        instances = self.instances
+        for n in order:
+            spec = system.instances[n]
+            instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
+                                    log_size=log_size, logging_on=logging_on)
+            instances[n].instantiate()
+        signals = {n: spec.instance() for n, spec in system.signals.items()}
+        for sig in signals.values():
+            sig.start(grid)
+        # signals last: an FMU stepping from t_k sees a table's value at t_k
+        plan = self.plan = _Plan(system, order + list(signals), self.record,
+                                 {**instances, **signals}, grid, self.algorithm)
+        rec.sources = plan.record
+        rec.guard = self.guard = Guard(system, self.record, self.limits, plan.pub_pos)
+
+        t0 = grid.start_time
+        for n in order:
+            instances[n].setup(t0, grid.stop_time, tolerance)
+            instances[n].apply(system.instances[n].parameters)
+        for n in order:
+            instances[n].enter_initialization()
+        plan.read_all(t0)
+        passes, converged = 0, False
+        previous = plan.snapshot()
+        while passes < INIT_PASSES:
+            plan.exchange(t0)
+            passes += 1
+            now = plan.snapshot()
+            if now == previous:
+                converged = True
+                break
+            previous = now
+        if not converged and plan.pub_arrays:
+            warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
+                          "(algebraic loop between FMUs?)", RuntimeWarning)
+        meta["init_passes"], meta["init_converged"] = passes, converged
+        for n in order:
+            instances[n].exit_initialization()
+        plan.exchange(t0)  # so the first step sees the values after initialization
+        rec.take(0)
+
+    def step_to_the_end(self):
+        """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
+        limit, the divergence guard, the progress bar."""
+        grid, rec, guard, stages = self.grid, self.rec, self.guard, self.plan.stages
+        bar = _Progress(self.show, grid.n_steps)
+        loop0 = _time.perf_counter()
+        t0, h = grid.start_time, grid.step_size
+        pending = interrupt._pending
+        deadline = math.inf if self.time_limit is None else self.wall0 + float(self.time_limit)
+        k = self.k
+        while k < grid.n_steps:
+            if pending[0] is not None:   # a signal: stop here, between two steps
+                interrupt.check(grid.time(k))
+            if _time.perf_counter() > deadline:
+                raise TimeLimitExceeded(
+                    f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
+                    f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
+            k_end = min(k + _CHUNK, grid.n_steps)
+            _run(stages, t0, h, k, k_end, rec)
+            k = self.k = k_end
+            guard.check(rec, grid.time(k))
+            bar.update(k, grid.time(k))
+        interrupt.check(grid.time(k))
+        self.loop_time = _time.perf_counter() - loop0
+        bar.update(k, grid.time(k), done=True)
+
+    def finish(self):
+        for n in self.order:
+            self.instances[n].terminate(self.grid.stop_time)
+        self.rec.flush()
+        self.meta["completed"] = True
+        self.meta["status"] = "completed"
+
+    def failed(self, e):
+        """The exception to raise for `e` (itself, or the divergence that led to it), with
+        the partial Result as `.result`."""
+        rec, meta = self.rec, self.meta
+        if self.show:
+            sys.stderr.write("\n")
+        err = _diverged_cause(self.guard, rec, e)
+        meta["completed"] = False
+        meta["status"] = ("diverged" if isinstance(err, DivergedError) else
+                          "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
+        if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
+                and rec.last_tick is not None:
+            e.time = self.grid.time(rec.last_tick)
+        meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
+        if self.loop_time == 0.0:
+            self.loop_time = _time.perf_counter() - self.wall0
+        if rec is not None:
+            try:   # the rows still in the buffer belong to the partial result
+                rec.flush()
+            except Exception:
+                pass
+        try:  # never let building the partial result hide the original error
+            err.result = self.result()
+        except Exception:
+            pass
+        return err
+
+    def result(self):
+        steps = self.grid.n_steps if self.meta.get("completed") else self.k
+        return _result(self.rec, self.meta, self.system, self.record, self.wall0,
+                       self.loop_time, steps)
 
 
 _KIND = {"float": "f", "int": "i", "bool": "b"}

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from fmpy.model_description import ModelVariable
 
 from .errors import ConfigurationError, fmt_time
+from .fmu import Port
 
 INTERPOLATIONS = ("linear", "previous")
 
@@ -251,7 +252,7 @@ class SignalInstance:
                 values[j] = row[i]
             return 0
 
-        return [(get, lambda: 0, values, "signal", "signal", list(range(len(variables))))]
+        return [Port(get, lambda: 0, values, "signal", "signal", list(range(len(variables))))]
 
     def stepper(self):
         def step(t, h, _no_set_prior):
@@ -260,5 +261,5 @@ class SignalInstance:
             return 0
         return step
 
-    def _error(self, call, status, what=None):   # never called: a table cannot fail
+    def fail(self, call, status, what=None, time=None):   # never called: a table cannot fail
         raise AssertionError(f"signal {self.name}: {call}")
