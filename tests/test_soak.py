@@ -56,9 +56,11 @@ def test_2000_runs_in_one_process_keep_memory_and_maps_flat(fmus):
     assert_flat(reports, kib_per_run=1.0)
 
 
-def test_300_runs_of_the_fmi3_builds_keep_maps_flat(fmi3_dir):
-    reports, _ = soak(fmi3_dir, 300, 100, extra=["--fmi3"])
-    assert_flat(reports, kib_per_run=4.0)   # pythonfmu3 warms up longer (see bench_soak)
+def test_1600_runs_of_the_fmi3_builds_keep_memory_and_maps_flat(fmi3_dir):
+    """pythonfmu3's process grows ~3 MB over its first ~800 runs (measured: 400 -> 800 runs
+    +0.5 MB), then stays flat: so the growth is measured from run 800 on."""
+    reports, _ = soak(fmi3_dir, 1600, 800, extra=["--fmi3"])
+    assert_flat(reports, kib_per_run=1.0)
 
 
 def test_runs_from_a_temporary_folder_with_spaces_and_non_ascii_letters(fmus, fmi3_dir, tmp_path):
@@ -148,3 +150,39 @@ print(bad, loaded_libraries())
     assert bad == "[]", done.stdout
     total, in_use = (int(x) for x in libs.rstrip(")").split(", "))
     assert in_use == 0 and 3 < total <= 12, done.stdout   # at most one copy per thread and FMU
+
+
+def test_an_instance_reset_after_a_failed_run_gives_a_fresh_run(fmus, tmp_path):
+    """A run that fails (refused parameters: Error at exitInitializationMode; a step of
+    too many samples: Discard) leaves its instances reset and parked; the next run with
+    the same names reuses them and gets exactly the result of the first good run."""
+    script = f"""
+import sys
+sys.path.insert(0, {str(REPO / 'benchmarks')!r})
+import bench_soak as b
+from pathlib import Path
+from cosim import CosimError, simulate
+from cosim.fmu import loaded_libraries
+fmus = {{m: Path({str(fmus['DCMotor'].parent)!r}) / f"{{m}}.fmu" for m in b.MODELS}}
+good = b.one_run(b.loop_system(fmus), 10)
+bad = b.loop_system(fmus)
+bad.set_parameter("controller", "m_nom", 0.0)
+try:
+    b.one_run(bad, 10)
+    raise SystemExit("the run with m_nom = 0 did not fail")
+except CosimError as e:
+    assert "m_nom" in str(e) and "ExitInitializationMode" in str(e), str(e)
+try:
+    simulate(b.loop_system(fmus), stop_time=1e6, step_size=1e6, progress=False,
+             record=["plant.theta_true"])
+    raise SystemExit("the step of 5e9 samples did not fail")
+except CosimError as e:
+    assert "allowed in one call" in str(e), str(e)
+assert b.one_run(b.loop_system(fmus), 10) == good
+print(loaded_libraries())
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO),
+                                                      "TMPDIR": str(tmp_path)})
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    assert done.stdout.strip() == "(3, 0)"
