@@ -43,7 +43,6 @@ import atexit
 import ctypes
 import hashlib
 import os
-import shutil
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -54,7 +53,7 @@ from typing import NamedTuple
 import fmpy
 from fmpy.model_description import read_model_description
 
-from . import tempdirs
+from . import fmpy_adapter, tempdirs
 from .errors import ConfigurationError, CosimError, fmt_time
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
@@ -275,30 +274,6 @@ def _format_log(status, category, message):
 
 
 _FMI2_LOGGER = None
-_add_proxy = None
-
-
-def _own_logger_proxy():
-    """addLoggerProxy from a private copy of fmpy's logging library.
-
-    The proxy keeps one static target logger per loaded library; with our own copy,
-    other code in the process that uses fmpy's proxy neither steals nor gets our messages.
-    """
-    global _add_proxy
-    if _add_proxy is None:
-        from fmpy.logging import logging as shared
-        try:
-            folder = tempdirs.make("logging")   # removed at exit
-            copy = os.path.join(folder, os.path.basename(shared._name))
-            shutil.copyfile(shared._name, copy)
-            fn = ctypes.cdll.LoadLibrary(copy).addLoggerProxy
-        except OSError:  # fall back to the shared proxy
-            fn = shared.addLoggerProxy
-        fn.argtypes, fn.restype = [c_void_p], None
-        _add_proxy = fn
-    return _add_proxy
-
-
 _FMI2_MEMORY = None
 
 
@@ -314,7 +289,7 @@ def _fmi2_callbacks(env):
     cb.logger = _FMI2_LOGGER
     cb.allocateMemory, cb.freeMemory = _FMI2_MEMORY
     cb.componentEnvironment = env
-    _own_logger_proxy()(byref(cb))  # the native proxy formats the variadic message
+    fmpy_adapter.logger_proxy()(byref(cb))  # the native proxy formats the variadic message
     return cb
 
 
@@ -342,14 +317,7 @@ class _Library:
         self.dir = tempdirs.make("fmu")
         try:
             fmpy.extract(path, unzipdir=self.dir)
-            kw = dict(guid=md.guid, unzipDirectory=self.dir,
-                      modelIdentifier=md.coSimulation.modelIdentifier)
-            if md.fmiVersion.startswith("3"):
-                from fmpy.fmi3 import FMU3Slave
-                self.fmu = FMU3Slave(**kw)
-            else:
-                from fmpy.fmi2 import FMU2Slave
-                self.fmu = FMU2Slave(**kw)
+            self.fmu = fmpy_adapter.load_library(md, self.dir)
         except BaseException:
             tempdirs.remove(self.dir)
             raise
@@ -359,7 +327,7 @@ class _Library:
         self.parked = {}         # instance name -> _Parked
 
     def free_parked(self):
-        functions = self.fmu._functions
+        functions = fmpy_adapter.functions(self.fmu)
         free = functions["fmi3FreeInstance" if self.fmi3 else "fmi2FreeInstance"]
         for name, parked in list(self.parked.items()):
             del self.parked[name]
@@ -534,7 +502,7 @@ class Instance:
                                      f"{self.path}: {e}") from None
         self._dir = self._lib.dir
         self._fmu = self._lib.fmu
-        self._f = self._fmu._functions  # raw ctypes functions; we check statuses
+        self._f = fmpy_adapter.functions(self._fmu)  # raw ctypes functions; we check statuses
         if parked is not None:
             self._adopt(parked)
         elif self.fmi3:
@@ -549,7 +517,8 @@ class Instance:
 
     def _adopt(self, parked):
         """Take over an instance that was reset and parked (see the module docstring)."""
-        self._c = self._fmu.component = parked.c
+        self._c = parked.c
+        fmpy_adapter.set_instance(self._fmu, parked.c)
         self._env, self._keep = parked.env, parked.keep
         _log_sinks[self._env] = self.log
         p = "fmi3" if self.fmi3 else "fmi2"
@@ -579,7 +548,8 @@ class Instance:
                                        int(self.logging_on or bool(quiet)))
         if not c:
             raise self.fail("fmi2Instantiate", None, "returned NULL")
-        self._c = self._fmu.component = c
+        self._c = c
+        fmpy_adapter.set_instance(self._fmu, c)
         if quiet:  # only the status categories, so errors reach the log without debug noise
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
             self._check("fmi2SetDebugLogging",
@@ -607,7 +577,8 @@ class Instance:
             fmi3InstanceEnvironment(self._env), lm, iu)
         if not c:
             raise self.fail("fmi3InstantiateCoSimulation", None, "returned NULL")
-        self._c = self._fmu.component = c
+        self._c = c
+        fmpy_adapter.set_instance(self._fmu, c)
         if quiet:
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
             self._check("fmi3SetDebugLogging",
@@ -759,9 +730,7 @@ class Instance:
 
     def _untyped(self, name):
         """A fresh function object (not fmpy's) without argtypes, for pre-converted args."""
-        f = self._fmu.dll[name]
-        f.restype = c_int
-        return f
+        return fmpy_adapter.untyped_function(self._fmu, name)
 
     def set(self, name, value):
         """Set one variable by name (value already of the right Python type)."""

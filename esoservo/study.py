@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import ConfigurationError, CosimError, load_scenario
-from cosim.fmu import coerce, settable, value_class
+from cosim.fmu import settable, value_class
 from cosim.settings import SIMULATION_KEYS
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
