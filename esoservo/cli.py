@@ -85,14 +85,17 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
 
 def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
+    from cosim import ConfigurationError
     from cosim.outdir import json_bytes
     from esoservo.metrics import DEFAULT_SPEC, metric_units
     spec = getattr(scenario, "metrics", None)
 
     def unit_of(ref):
+        if scenario is None:
+            return None
         try:
             _, var = scenario.system.variable(ref)
-        except Exception:
+        except ConfigurationError:   # a name the metrics spec has but this system lacks
             return None
         return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
 
@@ -332,14 +335,13 @@ def _command(args) -> int:
 
 
 def _release_fmus():
-    """Free the FMUs the runtime keeps loaded (cosim.fmu, when it has such a cache)."""
-    import cosim.fmu
-    release = getattr(cosim.fmu, "release_all", None)
-    if release is not None:
-        try:
-            release()
-        except Exception:
-            pass
+    """Free the FMUs cosim.fmu keeps loaded and remove their folders (never raises: it
+    runs in a finally, after the command's own error was reported)."""
+    from cosim.fmu import release_all
+    try:
+        release_all()
+    except Exception:
+        pass
 
 
 if __name__ == "__main__":

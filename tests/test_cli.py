@@ -103,3 +103,16 @@ def test_plot_writes_a_png(tmp_path):
     assert (tmp_path / "z1.png").read_bytes()[:4] == b"\x89PNG"
     rc, _, err = esoservo("plot", tmp_path / "result.csv", "controller.nothing")
     assert rc == 2 and "controller.nothing" in one_line_error(err)
+
+
+def test_an_internal_error_is_not_reported_as_bad_input(tmp_path, monkeypatch):
+    """Only our own error types (UsageError, cosim's ConfigurationError) mean exit 2; a
+    ValueError from a bug propagates (a traceback, exit 1), never 'esoservo: error: ...'."""
+    import cosim.ssp_export
+    from esoservo.cli import main
+
+    def broken(*args, **kwargs):
+        raise ValueError("a bug, not the user's mistake")
+    monkeypatch.setattr(cosim.ssp_export, "export_ssp", broken)
+    with pytest.raises(ValueError, match="a bug"):
+        main(["export-ssp", str(CASE), "-o", str(tmp_path / "x.ssp")])
