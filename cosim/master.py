@@ -51,7 +51,7 @@ class _Plan:
     """Precomputed per-instance call lists for the macro step loop.
 
     entries: one _Entry per instance, in stepping order (signals last). stages: the
-    entries grouped for the loop (see _run): one stage per instance for Gauss-Seidel,
+    entries grouped for the loop (see _macro_steps): one stage per instance for Gauss-Seidel,
     one stage of all for Jacobi.
     """
 
@@ -141,7 +141,7 @@ def _publish(e, t):
             raise e.inst.fail(name, st, time=t)
 
 
-def _run(stages, t0, h, k0, k1, rec):
+def _macro_steps(stages, t0, h, k0, k1, rec):
     """Macro steps k0 .. k1-1. In each stage, every instance due at tick k gets its inputs,
     then each of them steps, then every instance whose step ends at k+1 publishes its
     outputs. Gauss-Seidel: a stage per instance, in order (later ones see the outputs
@@ -412,7 +412,7 @@ class _Run:
                     f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
                     f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
             k_end = min(k + _CHUNK, grid.n_steps)
-            _run(stages, t0, h, k, k_end, rec)
+            _macro_steps(stages, t0, h, k, k_end, rec)
             k = self.k = k_end
             guard.check(rec, grid.time(k))
             bar.update(k, grid.time(k))
