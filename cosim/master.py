@@ -50,9 +50,8 @@ class _Entry(NamedTuple):
 class _Plan:
     """Precomputed per-instance call lists for the macro step loop.
 
-    entries: one _Entry per instance, in stepping order (signals last). stages: the
-    entries grouped for the loop (see _macro_steps): one stage per instance for Gauss-Seidel,
-    one stage of all for Jacobi.
+    entries: one _Entry per instance, in stepping order (signals last). loop: what
+    _macro_steps runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
     """
 
     def __init__(self, system, order, record, instances, grid, algorithm):
@@ -101,8 +100,7 @@ class _Plan:
                 [(p.set, p.set_name) for p in in_ports[n]],
                 [(p.get, p.get_name) for p in pub_ports[n]],
                 inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
-        self.stages = ([[e] for e in self.entries] if algorithm == "gauss-seidel"
-                       else [self.entries])
+        self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
         self.pub_pos = pub_pos
         self.pub_arrays = [p.values for n in order for p in pub_ports[n]]
@@ -141,41 +139,50 @@ def _publish(e, t):
             raise e.inst.fail(name, st, time=t)
 
 
-def _macro_steps(stages, t0, h, k0, k1, rec):
-    """Macro steps k0 .. k1-1. In each stage, every instance due at tick k gets its inputs,
-    then each of them steps, then every instance whose step ends at k+1 publishes its
-    outputs. Gauss-Seidel: a stage per instance, in order (later ones see the outputs
-    published by earlier ones in the same macro step); Jacobi: one stage of all (every
-    input from the outputs at t_k).
+def _no_step(t, h, no_set_prior):
+    return 0
 
-    The input transfer and the output fetch are written out here rather than calling
-    _transfer/_publish: a Python call per instance per macro step costs measurable time
-    (benchmarks/bench_cosim.py)."""
+
+def _jacobi_entries(entries):
+    """Jacobi as a Gauss-Seidel pass over split entries: first each instance's input
+    transfer alone, then each one's step alone, then each one's output fetch alone; so
+    every input comes from the outputs published at t_k, and one loop serves both."""
+    return ([e._replace(getters=[], step=_no_step) for e in entries]
+            + [e._replace(plain=[], scaled=[], setters=[], getters=[]) for e in entries]
+            + [e._replace(plain=[], scaled=[], setters=[], step=_no_step) for e in entries])
+
+
+def _macro_steps(entries, t0, h, k0, k1, rec):
+    """Macro steps k0 .. k1-1: for each entry in order, when it is due at tick k, its
+    inputs from the published outputs, then its step; when its step ends at k+1, its
+    outputs published. Gauss-Seidel: one entry per instance; Jacobi: _jacobi_entries.
+
+    The transfer and the fetch are written out here rather than calling _transfer and
+    _publish: a Python call per instance per macro step costs measurable time. So did a
+    loop over stages of entries (Gauss-Seidel +1 us per step with 3 instances, measured
+    with fake calls); Jacobi's split entries cost it about as much (+1.2 us), the price of
+    one loop for both instead of two copies; Gauss-Seidel, the default, costs what it did."""
     for k in range(k0, k1):
         t = t0 + k * h
         k_next = k + 1
-        for stage in stages:
-            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
-                if m == 1 or k % m == 0:
-                    for dst, di, src, si in plain:
-                        dst[di] = src[si]
-                    for dst, di, src, si, f, o in scaled:
-                        dst[di] = src[si] * f + o
-                    for fn, name in setters:
-                        st = fn()
-                        if st > 1:
-                            raise inst.fail(name, st, time=t)
-            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
-                if m == 1 or k % m == 0:
-                    st = step(t, hm, 1)
+        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
+            if m == 1 or k % m == 0:
+                for dst, di, src, si in plain:
+                    dst[di] = src[si]
+                for dst, di, src, si, f, o in scaled:
+                    dst[di] = src[si] * f + o
+                for fn, name in setters:
+                    st = fn()
                     if st > 1:
-                        raise inst.fail(call, st, time=t)
-            for inst, m, hm, plain, scaled, setters, getters, step, call in stage:
-                if m == 1 or k_next % m == 0:
-                    for fn, name in getters:
-                        st = fn()
-                        if st > 1:
-                            raise inst.fail(name, st, time=t + h)
+                        raise inst.fail(name, st, time=t)
+                st = step(t, hm, 1)
+                if st > 1:
+                    raise inst.fail(call, st, time=t)
+            if m == 1 or k_next % m == 0:
+                for fn, name in getters:
+                    st = fn()
+                    if st > 1:
+                        raise inst.fail(name, st, time=t + h)
         if k_next == rec.next_tick:
             rec.take(k_next)
 
@@ -397,7 +404,7 @@ class _Run:
     def step_to_the_end(self):
         """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
         limit, the divergence guard, the progress bar."""
-        grid, rec, guard, stages = self.grid, self.rec, self.guard, self.plan.stages
+        grid, rec, guard, loop = self.grid, self.rec, self.guard, self.plan.loop
         bar = _Progress(self.show, grid.n_steps)
         loop0 = _time.perf_counter()
         t0, h = grid.start_time, grid.step_size
@@ -412,7 +419,7 @@ class _Run:
                     f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
                     f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
             k_end = min(k + _CHUNK, grid.n_steps)
-            _macro_steps(stages, t0, h, k, k_end, rec)
+            _macro_steps(loop, t0, h, k, k_end, rec)
             k = self.k = k_end
             guard.check(rec, grid.time(k))
             bar.update(k, grid.time(k))
