@@ -145,10 +145,10 @@ def _no_step(t, h, no_set_prior):
 
 def _jacobi_entries(entries):
     """Jacobi as a Gauss-Seidel pass over split entries: first each instance's input
-    transfer alone, then each one's step alone, then each one's output fetch alone; so
-    every input comes from the outputs published at t_k, and one loop serves both."""
-    return ([e._replace(getters=[], step=_no_step) for e in entries]
-            + [e._replace(plain=[], scaled=[], setters=[], getters=[]) for e in entries]
+    transfer and step, without its output fetch, then each one's output fetch alone. Only
+    the fetch changes the published outputs, so every input comes from the outputs at t_k
+    (as if all inputs were set before any step), and one loop serves both algorithms."""
+    return ([e._replace(getters=[]) for e in entries]
             + [e._replace(plain=[], scaled=[], setters=[], step=_no_step) for e in entries])
 
 
@@ -160,8 +160,9 @@ def _macro_steps(entries, t0, h, k0, k1, rec):
     The transfer and the fetch are written out here rather than calling _transfer and
     _publish: a Python call per instance per macro step costs measurable time. So did a
     loop over stages of entries (Gauss-Seidel +1 us per step with 3 instances, measured
-    with fake calls); Jacobi's split entries cost it about as much (+1.2 us), the price of
-    one loop for both instead of two copies; Gauss-Seidel, the default, costs what it did."""
+    with fake calls). Gauss-Seidel costs what its own loop did; Jacobi's split entries cost
+    it a little (one more entry and a no-op step call per instance), the price of one loop
+    for both instead of two copies."""
     for k in range(k0, k1):
         t = t0 + k * h
         k_next = k + 1
