@@ -43,16 +43,17 @@ import atexit
 import ctypes
 import hashlib
 import os
-import shutil
 import threading
 from collections import deque
+from collections.abc import Callable
 from ctypes import byref, c_bool, c_char_p, c_double, c_float, c_int, c_size_t, c_uint, c_void_p
 from functools import partial
+from typing import NamedTuple
 
 import fmpy
 from fmpy.model_description import read_model_description
 
-from . import tempdirs
+from . import fmpy_adapter, tempdirs
 from .errors import ConfigurationError, CosimError, fmt_time
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
@@ -273,30 +274,6 @@ def _format_log(status, category, message):
 
 
 _FMI2_LOGGER = None
-_add_proxy = None
-
-
-def _own_logger_proxy():
-    """addLoggerProxy from a private copy of fmpy's logging library.
-
-    The proxy keeps one static target logger per loaded library; with our own copy,
-    other code in the process that uses fmpy's proxy neither steals nor gets our messages.
-    """
-    global _add_proxy
-    if _add_proxy is None:
-        from fmpy.logging import logging as shared
-        try:
-            folder = tempdirs.make("logging")   # removed at exit
-            copy = os.path.join(folder, os.path.basename(shared._name))
-            shutil.copyfile(shared._name, copy)
-            fn = ctypes.cdll.LoadLibrary(copy).addLoggerProxy
-        except OSError:  # fall back to the shared proxy
-            fn = shared.addLoggerProxy
-        fn.argtypes, fn.restype = [c_void_p], None
-        _add_proxy = fn
-    return _add_proxy
-
-
 _FMI2_MEMORY = None
 
 
@@ -312,7 +289,7 @@ def _fmi2_callbacks(env):
     cb.logger = _FMI2_LOGGER
     cb.allocateMemory, cb.freeMemory = _FMI2_MEMORY
     cb.componentEnvironment = env
-    _own_logger_proxy()(byref(cb))  # the native proxy formats the variadic message
+    fmpy_adapter.logger_proxy()(byref(cb))  # the native proxy formats the variadic message
     return cb
 
 
@@ -340,14 +317,7 @@ class _Library:
         self.dir = tempdirs.make("fmu")
         try:
             fmpy.extract(path, unzipdir=self.dir)
-            kw = dict(guid=md.guid, unzipDirectory=self.dir,
-                      modelIdentifier=md.coSimulation.modelIdentifier)
-            if md.fmiVersion.startswith("3"):
-                from fmpy.fmi3 import FMU3Slave
-                self.fmu = FMU3Slave(**kw)
-            else:
-                from fmpy.fmi2 import FMU2Slave
-                self.fmu = FMU2Slave(**kw)
+            self.fmu = fmpy_adapter.load_library(md, self.dir)
         except BaseException:
             tempdirs.remove(self.dir)
             raise
@@ -357,7 +327,7 @@ class _Library:
         self.parked = {}         # instance name -> _Parked
 
     def free_parked(self):
-        functions = self.fmu._functions
+        functions = fmpy_adapter.functions(self.fmu)
         free = functions["fmi3FreeInstance" if self.fmi3 else "fmi2FreeInstance"]
         for name, parked in list(self.parked.items()):
             del self.parked[name]
@@ -470,6 +440,16 @@ def loaded_libraries():
 
 # --- one instance --------------------------------------------------------------------
 
+class Port(NamedTuple):
+    """Allocation-free access to some variables of one FMI type of one instance."""
+    get: Callable[[], int]     # reads the variables into `values`; returns the FMI status
+    set: Callable[[], int]     # writes `values` to the variables; returns the FMI status
+    values: object             # the ctypes array (a list for a signal table)
+    get_name: str              # the FMI function names, for error messages
+    set_name: str
+    indices: list              # port position -> position in the variables given to port()
+
+
 class Instance:
     """One FMU instance. Use as a context manager: it always frees what it made.
 
@@ -522,7 +502,7 @@ class Instance:
                                      f"{self.path}: {e}") from None
         self._dir = self._lib.dir
         self._fmu = self._lib.fmu
-        self._f = self._fmu._functions  # raw ctypes functions; we check statuses
+        self._f = fmpy_adapter.functions(self._fmu)  # raw ctypes functions; we check statuses
         if parked is not None:
             self._adopt(parked)
         elif self.fmi3:
@@ -537,7 +517,8 @@ class Instance:
 
     def _adopt(self, parked):
         """Take over an instance that was reset and parked (see the module docstring)."""
-        self._c = self._fmu.component = parked.c
+        self._c = parked.c
+        fmpy_adapter.set_instance(self._fmu, parked.c)
         self._env, self._keep = parked.env, parked.keep
         _log_sinks[self._env] = self.log
         p = "fmi3" if self.fmi3 else "fmi2"
@@ -566,8 +547,9 @@ class Instance:
                                        uri.encode(), byref(cb), 0,
                                        int(self.logging_on or bool(quiet)))
         if not c:
-            raise self._error("fmi2Instantiate", None, "returned NULL")
-        self._c = self._fmu.component = c
+            raise self.fail("fmi2Instantiate", None, "returned NULL")
+        self._c = c
+        fmpy_adapter.set_instance(self._fmu, c)
         if quiet:  # only the status categories, so errors reach the log without debug noise
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
             self._check("fmi2SetDebugLogging",
@@ -594,8 +576,9 @@ class Instance:
             bool(self.logging_on or quiet), False, False, req, 0,
             fmi3InstanceEnvironment(self._env), lm, iu)
         if not c:
-            raise self._error("fmi3InstantiateCoSimulation", None, "returned NULL")
-        self._c = self._fmu.component = c
+            raise self.fail("fmi3InstantiateCoSimulation", None, "returned NULL")
+        self._c = c
+        fmpy_adapter.set_instance(self._fmu, c)
         if quiet:
             cats = (c_char_p * len(quiet))(*[q.encode() for q in quiet])
             self._check("fmi3SetDebugLogging",
@@ -639,12 +622,15 @@ class Instance:
             st = self._f["fmi3DoStep"](self._c, time, step_size, True, *self._step_refs)
             self._check("fmi3DoStep", st)
             if self._term.value:
-                raise self._error("fmi3DoStep", st, "FMU requested to terminate the simulation")
+                raise self.fail("fmi3DoStep", st, "FMU requested to terminate the simulation")
         else:
             self._check("fmi2DoStep", self._f["fmi2DoStep"](self._c, time, step_size, 1))
         self.time = time + step_size
 
-    def terminate(self):
+    def terminate(self, time=None):
+        """fmiXTerminate (time: the simulation time reached, for an error message)."""
+        if time is not None:
+            self.time = time
         p = "fmi3" if self.fmi3 else "fmi2"
         st = self._f[p + "Terminate"](self._c)
         self._state = "terminated"
@@ -699,9 +685,17 @@ class Instance:
 
     def _check(self, call, status):
         if status > 1:
-            raise self._error(call, status)
+            raise self.fail(call, status)
 
-    def _error(self, call, status, what=None):
+    def fail(self, call, status, what=None, time=None):
+        """The CosimError for `call` having returned `status` (at simulation `time`, when
+        given: it becomes the instance's last known time), to raise. Status 5 is the
+        FMI 3 stepper's "the FMU asked to terminate" (see stepper). After Error, Fatal or
+        that, the instance is marked failed: close() then only frees it."""
+        if time is not None:
+            self.time = time
+        if status == 5 and self.fmi3 and what is None:
+            what = "asked to terminate the simulation"
         if status is not None and status >= 3:
             # after Error/Fatal we must not terminate; Fatal allows only freeInstance
             self._failed = True
@@ -736,9 +730,7 @@ class Instance:
 
     def _untyped(self, name):
         """A fresh function object (not fmpy's) without argtypes, for pre-converted args."""
-        f = self._fmu.dll[name]
-        f.restype = c_int
-        return f
+        return fmpy_adapter.untyped_function(self._fmu, name)
 
     def set(self, name, value):
         """Set one variable by name (value already of the right Python type)."""
@@ -781,21 +773,12 @@ class Instance:
     # -- hot loop ---------------------------------------------------------------------
 
     def port(self, variables):
-        """Precomputed access to a fixed list of variables, grouped by FMI type.
-
-        Returns a list of groups (getter, setter, values, get_name, set_name, indices):
-        getter()/setter() are argument-free partials of the raw FMI functions that
-        read into / write from the ctypes array `values`; `indices` maps each group
-        position back to the position in `variables`.
-        """
+        """Precomputed access to a fixed list of variables: one Port per FMI type among them
+        (see Port)."""
         by_type = {}
         for i, v in enumerate(variables):
             by_type.setdefault(self.types[v.type][1], []).append(i)
-        groups = []
-        for idx in by_type.values():
-            g = self._group([variables[i] for i in idx])
-            groups.append(g + (idx,))
-        return groups
+        return [Port(*self._group([variables[i] for i in idx]), idx) for idx in by_type.values()]
 
     def stepper(self):
         """An allocation-free step(time, step_size, 1) -> status for the master loop.

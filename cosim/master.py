@@ -17,119 +17,44 @@ import os
 import sys
 import time as _time
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExceeded, fmt_time
 from .fmu import Instance, value_class
+from .grid import TickGrid
 from .guard import Guard, check_limits
 from .result import CsvSink, Result
+from .settings import algorithm_name, check_order, record_problems, step_multiple_problems
 from .version import VERSION
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
 _CHUNK = 1000         # ticks between progress updates and checks for a signal
-MAX_STEPS = 2 ** 53   # beyond, k*step_size is no longer exact in a double
 
 
-def _multiple(x, step, what):
-    """x / step as an integer, or ConfigurationError if x is not a multiple within 1e-9."""
-    ratio = x / step
-    if not math.isfinite(ratio) or ratio > MAX_STEPS:
-        raise ConfigurationError(
-            f"{what} = {fmt_time(x)} s is {ratio:.6g} steps of step_size = {fmt_time(step)} s; "
-            f"accepted: at most "
-            f"2**53 steps (a longer step or a shorter run)")
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9 * n:
-        raise ConfigurationError(
-            f"{what} = {fmt_time(x)} s is not an integer multiple of step_size = "
-            f"{fmt_time(step)} s ({ratio:.6g} steps); choose a step that divides it")
-    return n
-
-
-class TickGrid:
-    """Communication points on an integer grid: time(k) = start_time + k*step_size.
-
-    No float accumulates: time(n_steps) is exactly stop_time.
-    """
-
-    def __init__(self, start_time, stop_time, step_size, output_interval=None):
-        for label, x in (("start_time", start_time), ("stop_time", stop_time),
-                         ("step_size", step_size)):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise ConfigurationError(f"{label} must be a finite number, got {x!r}")
-        if step_size <= 0:
-            raise ConfigurationError(f"step_size must be > 0, got {step_size!r}")
-        if stop_time <= start_time:
-            raise ConfigurationError(
-                f"stop_time = {fmt_time(stop_time)} s must be greater than start_time = "
-                f"{fmt_time(start_time)} s")
-        self.start_time = float(start_time)
-        self.stop_time = float(stop_time)
-        self.step_size = float(step_size)
-        self.n_steps = _multiple(self.stop_time - self.start_time, self.step_size,
-                                 "stop_time - start_time")
-        if output_interval is None:
-            self.record_every = 1
-        else:
-            if (isinstance(output_interval, bool) or not isinstance(output_interval, (int, float))
-                    or not output_interval > 0):
-                raise ConfigurationError(f"output_interval must be > 0, got {output_interval!r}")
-            self.record_every = _multiple(float(output_interval), self.step_size, "output_interval")
-        self.output_interval = self.record_every * self.step_size
-        # every communication point must be a distinct double
-        span = max(abs(self.start_time), abs(self.stop_time))
-        if self.step_size <= 4 * math.ulp(span):
-            raise ConfigurationError(
-                f"step_size = {step_size!r} is below the resolution of the times around "
-                f"{span!r} s (spacing of doubles {math.ulp(span)!r}); accepted: step_size > "
-                f"{4 * math.ulp(span)!r} or times nearer 0")
-
-    @property
-    def n_rows(self):
-        """Number of recorded rows: record_ticks() without building the list."""
-        return self.n_steps // self.record_every + 1 + (1 if self.n_steps % self.record_every else 0)
-
-    def next_record_tick(self, k):
-        """The record tick after tick k, or -1 after the last one."""
-        if k >= self.n_steps:
-            return -1
-        return min(k + self.record_every - k % self.record_every, self.n_steps)
-
-    def time(self, k):
-        return self.stop_time if k == self.n_steps else self.start_time + k * self.step_size
-
-    def record_ticks(self):
-        """Ticks where values are recorded: 0, every record_every, and the last one."""
-        ticks = list(range(0, self.n_steps + 1, self.record_every))
-        if ticks[-1] != self.n_steps:
-            ticks.append(self.n_steps)
-        return ticks
-
-
-def _check_order(system, order):
-    names = list(system.instances)
-    if order is None:
-        return names
-    order = list(order)
-    missing = [n for n in names if n not in order]
-    unknown = [n for n in order if n not in system.instances]
-    dup = sorted({n for n in order if order.count(n) > 1})
-    if missing or unknown or dup:
-        raise ConfigurationError(
-            f"order must list each instance exactly once; instances are {names}"
-            + (f"; missing {missing}" if missing else "")
-            + (f"; unknown {unknown}" if unknown else "")
-            + (f"; repeated {dup}" if dup else ""))
-    return order
+class _Entry(NamedTuple):
+    """What the loop does for one instance (an FMU or a signal table) in a macro step."""
+    inst: object       # cosim.fmu.Instance or cosim.signals.SignalInstance
+    m: int             # step_multiple: it steps at ticks k % m == 0 ...
+    hm: float          # ... over m * step_size seconds
+    plain: list        # (dst array, index, src array, index): input = published output
+    scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
+    setters: list      # (Port.set, its FMI name) per port of its connected inputs
+    getters: list      # (Port.get, its FMI name) per port of what it publishes
+    step: object       # Instance.stepper(): step(t, h, 1) -> status
+    call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
 
 
 class _Plan:
-    """Precomputed per-instance call lists for the macro step loop."""
+    """Precomputed per-instance call lists for the macro step loop.
 
-    def __init__(self, system, order, record, instances, grid):
+    entries: one _Entry per instance, in stepping order (signals last). loop: what
+    _macro_steps runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
+    """
+
+    def __init__(self, system, order, record, instances, grid, algorithm):
         self.instances = instances
         inputs = {n: [] for n in order}     # connected inputs per instance (variables)
         pubs = {n: [] for n in order}       # connected outputs + recorded variables
@@ -151,9 +76,9 @@ class _Plan:
             pub_ports[n] = inst.port(pubs[n]) if pubs[n] else []
             for ports, vars_, pos in ((in_ports[n], inputs[n], in_pos),
                                       (pub_ports[n], pubs[n], pub_pos)):
-                for g in ports:
-                    for j, i in enumerate(g[5]):
-                        pos[(n, vars_[i].name)] = (g[2], j)
+                for port in ports:
+                    for j, i in enumerate(port.indices):
+                        pos[(n, vars_[i].name)] = (port.values, j)
 
         copies = {n: ([], []) for n in order}
         for c in system.connections:
@@ -170,60 +95,74 @@ class _Plan:
         for n in order:
             inst = instances[n]
             m = (system.instances.get(n) or system.signals[n]).step_multiple
-            setters = [(g[1], g[4]) for g in in_ports[n]]
-            getters = [(g[0], g[3]) for g in pub_ports[n]]
-            step = inst.stepper()
-            call = "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"
-            self.entries.append((inst, m, m * grid.step_size, copies[n][0], copies[n][1],
-                                 setters, getters, step, call))
+            self.entries.append(_Entry(
+                inst, m, m * grid.step_size, copies[n][0], copies[n][1],
+                [(p.set, p.set_name) for p in in_ports[n]],
+                [(p.get, p.get_name) for p in pub_ports[n]],
+                inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
+        self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
         self.pub_pos = pub_pos
-        self.pub_arrays = [g[2] for n in order for g in pub_ports[n]]
+        self.pub_arrays = [p.values for n in order for p in pub_ports[n]]
 
     def snapshot(self):
         return [list(a) for a in self.pub_arrays]
 
     def read_all(self, t):
         """Fetch every published variable (initial outputs, before the first pass)."""
-        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
-            inst.time = t
-            for fn, name in getters:
-                st = fn()
-                if st > 1:
-                    raise inst._error(name, st)
+        for e in self.entries:
+            _publish(e, t)
 
     def exchange(self, t):
         """One Gauss-Seidel pass without stepping: set inputs, read outputs (initialization)."""
-        for inst, m, hm, plain, scaled, setters, getters, step, call in self.entries:
-            inst.time = t
-            _transfer(inst, plain, scaled, setters)
-            for fn, name in getters:
-                st = fn()
-                if st > 1:
-                    raise inst._error(name, st)
+        for e in self.entries:
+            _transfer(e, t)
+            _publish(e, t)
 
 
-def _transfer(inst, plain, scaled, setters):
-    for dst, di, src, si in plain:
+def _transfer(e, t):
+    """The entry's inputs from the published outputs (slow path: the loop has it inline)."""
+    for dst, di, src, si in e.plain:
         dst[di] = src[si]
-    for dst, di, src, si, f, o in scaled:
+    for dst, di, src, si, f, o in e.scaled:
         dst[di] = src[si] * f + o
-    for fn, name in setters:
+    for fn, name in e.setters:
         st = fn()
         if st > 1:
-            raise inst._error(name, st)
+            raise e.inst.fail(name, st, time=t)
 
 
-def _step_failed(inst, call, st, t):
-    inst.time = t
-    if st == 5 and inst.fmi3:
-        return inst._error(call, st, "asked to terminate the simulation")
-    return inst._error(call, st)
+def _publish(e, t):
+    for fn, name in e.getters:
+        st = fn()
+        if st > 1:
+            raise e.inst.fail(name, st, time=t)
 
 
-# The two stepping loops below write the input transfer and the output fetch out
-# in place rather than calling _transfer: they run once per instance per macro step.
-def _run_gauss_seidel(entries, t0, h, k0, k1, rec):
+def _no_step(t, h, no_set_prior):
+    return 0
+
+
+def _jacobi_entries(entries):
+    """Jacobi as a Gauss-Seidel pass over split entries: first each instance's input
+    transfer and step, without its output fetch, then each one's output fetch alone. Only
+    the fetch changes the published outputs, so every input comes from the outputs at t_k
+    (as if all inputs were set before any step), and one loop serves both algorithms."""
+    return ([e._replace(getters=[]) for e in entries]
+            + [e._replace(plain=[], scaled=[], setters=[], step=_no_step) for e in entries])
+
+
+def _macro_steps(entries, t0, h, k0, k1, rec):
+    """Macro steps k0 .. k1-1: for each entry in order, when it is due at tick k, its
+    inputs from the published outputs, then its step; when its step ends at k+1, its
+    outputs published. Gauss-Seidel: one entry per instance; Jacobi: _jacobi_entries.
+
+    The transfer and the fetch are written out here rather than calling _transfer and
+    _publish: a Python call per instance per macro step costs measurable time. So did a
+    loop over stages of entries (Gauss-Seidel +1 us per step with 3 instances, measured
+    with fake calls). Gauss-Seidel costs what its own loop did; Jacobi's split entries cost
+    it a little (one more entry and a no-op step call per instance), the price of one loop
+    for both instead of two copies."""
     for k in range(k0, k1):
         t = t0 + k * h
         k_next = k + 1
@@ -236,48 +175,15 @@ def _run_gauss_seidel(entries, t0, h, k0, k1, rec):
                 for fn, name in setters:
                     st = fn()
                     if st > 1:
-                        inst.time = t
-                        raise inst._error(name, st)
+                        raise inst.fail(name, st, time=t)
                 st = step(t, hm, 1)
                 if st > 1:
-                    raise _step_failed(inst, call, st, t)
+                    raise inst.fail(call, st, time=t)
             if m == 1 or k_next % m == 0:
                 for fn, name in getters:
                     st = fn()
                     if st > 1:
-                        inst.time = t + h
-                        raise inst._error(name, st)
-        if k_next == rec.next_tick:
-            rec.take(k_next)
-
-
-def _run_jacobi(entries, t0, h, k0, k1, rec):
-    for k in range(k0, k1):
-        t = t0 + k * h
-        k_next = k + 1
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                for dst, di, src, si in plain:
-                    dst[di] = src[si]
-                for dst, di, src, si, f, o in scaled:
-                    dst[di] = src[si] * f + o
-                for fn, name in setters:
-                    st = fn()
-                    if st > 1:
-                        inst.time = t
-                        raise inst._error(name, st)
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                st = step(t, hm, 1)
-                if st > 1:
-                    raise _step_failed(inst, call, st, t)
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k_next % m == 0:
-                for fn, name in getters:
-                    st = fn()
-                    if st > 1:
-                        inst.time = t + h
-                        raise inst._error(name, st)
+                        raise inst.fail(name, st, time=t + h)
         if k_next == rec.next_tick:
             rec.take(k_next)
 
@@ -391,151 +297,175 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     Interrupted, ...) the exception is re-raised with `.result` set to the partial
     Result; every instance is freed.
     """
-    system.check()
-    grid = TickGrid(start_time, stop_time, step_size, output_interval)
-    alg = str(algorithm).lower().replace("_", "-")
-    if alg not in ALGORITHMS:
-        raise ConfigurationError(f"unknown algorithm {algorithm!r}; accepted: {list(ALGORITHMS)}")
-    order = _check_order(system, order)
-    for spec in system.instances.values():
-        if grid.n_steps % spec.step_multiple:
-            raise ConfigurationError(
-                f"instance '{spec.name}': step_multiple {spec.step_multiple} does not divide "
-                f"the {grid.n_steps} base steps")
-    record = list(record)
-    limits = check_limits(system, limits)
-    record += [ref for ref in limits if ref not in record]
-    for ref in record:
-        _, var = system.variable(ref)
-        if value_class(var.type) == "str":
-            raise ConfigurationError(f"record: {ref} is a String; only numbers and booleans are recorded")
-    dups = sorted({r for r in record if record.count(r) > 1})
-    if dups:
-        raise ConfigurationError(f"record: names repeated: {dups}")
-    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(
-            time_limit, (int, float)) or not time_limit > 0):
-        raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
-    kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in record]
-    if keep:
-        _check_memory(grid, len(kinds))
-    if progress is None:
-        show = sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK
-    else:
-        show = bool(progress)
-
-    meta = _metadata(system, grid, alg, order, record)
-    meta["limits"] = {ref: list(b) for ref, b in limits.items()}
-    meta.update(metadata or {})
-    instances = {}
-    rec = guard = None
-    k = 0
-    wall0 = _time.perf_counter()
-    loop_time = 0.0
+    run = _Run(system, stop_time, step_size, start_time, algorithm, order, record,
+               output_interval, progress, keep, time_limit, limits, metadata)
     with interrupt.deferred():
         try:
-            for sink in sinks:
-                sink.open(["time"] + record, kinds)
-            try:
-                rec = _Recorder(grid, len(kinds), sinks, keep)   # sources: once the FMUs are loaded
-            except MemoryError:
-                raise ConfigurationError(_memory_text(grid, len(kinds))) from None
-            for n in order:
-                spec = system.instances[n]
-                instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
-                                        log_size=log_size, logging_on=logging_on)
-                instances[n].instantiate()
-            signals = {n: spec.instance() for n, spec in system.signals.items()}
-            for sig in signals.values():
-                sig.start(grid)
-            # signals last: an FMU stepping from t_k sees a table's value at t_k
-            plan = _Plan(system, order + list(signals), record, {**instances, **signals}, grid)
-            rec.sources = plan.record
-            rec.guard = guard = Guard(system, record, limits, plan.pub_pos)
-
-            # initialization: parameters, then propagate connected outputs until stable
-            t0 = grid.start_time
-            for n in order:
-                inst = instances[n]
-                inst.setup(t0, grid.stop_time, tolerance)
-                inst.apply(system.instances[n].parameters)
-            for n in order:
-                instances[n].enter_initialization()
-            plan.read_all(t0)
-            passes, converged = 0, False
-            previous = plan.snapshot()
-            while passes < INIT_PASSES:
-                plan.exchange(t0)
-                passes += 1
-                now = plan.snapshot()
-                if now == previous:
-                    converged = True
-                    break
-                previous = now
-            if not converged and plan.pub_arrays:
-                warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
-                              "(algebraic loop between FMUs?)", RuntimeWarning)
-            meta["init_passes"], meta["init_converged"] = passes, converged
-            for n in order:
-                instances[n].exit_initialization()
-            plan.exchange(t0)  # so the first step sees the values after initialization
-            rec.take(0)
-
-            run = _run_gauss_seidel if alg == "gauss-seidel" else _run_jacobi
-            bar = _Progress(show, grid.n_steps)
-            loop0 = _time.perf_counter()
-            h = grid.step_size
-            pending = interrupt._pending
-            deadline = math.inf if time_limit is None else wall0 + float(time_limit)
-            while k < grid.n_steps:
-                if pending[0] is not None:   # a signal: stop here, between two steps
-                    interrupt.check(grid.time(k))
-                if _time.perf_counter() > deadline:
-                    raise TimeLimitExceeded(
-                        f"the run exceeded its time limit of {time_limit!r} s (wall clock) at "
-                        f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
-                k_end = min(k + _CHUNK, grid.n_steps)
-                run(plan.entries, t0, h, k, k_end, rec)
-                k = k_end
-                guard.check(rec, grid.time(k))
-                bar.update(k, grid.time(k))
-            interrupt.check(grid.time(k))
-            loop_time = _time.perf_counter() - loop0
-            bar.update(k, grid.time(k), done=True)
-            for n in order:
-                instances[n].time = grid.stop_time
-                instances[n].terminate()
-            rec.flush()
-            meta["completed"] = True
-            meta["status"] = "completed"
+            run.initialize(sinks, tolerance, log_size, logging_on)
+            run.step_to_the_end()
+            run.finish()
         except BaseException as e:
-            if show:
-                sys.stderr.write("\n")
-            err = _diverged_cause(guard, rec, e)   # e, or the divergence that led to it
-            meta["completed"] = False
-            meta["status"] = ("diverged" if isinstance(err, DivergedError) else
-                              "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
-            if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
-                    and rec.last_tick is not None:
-                e.time = grid.time(rec.last_tick)
-            meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
-            if loop_time == 0.0:
-                loop_time = _time.perf_counter() - wall0
-            if rec is not None:
-                try:   # the rows still in the buffer belong to the partial result
-                    rec.flush()
-                except Exception:
-                    pass
-            try:  # never let building the partial result hide the original error
-                err.result = _result(rec, meta, system, record, wall0, loop_time, k)
-            except Exception:
-                pass
+            err = run.failed(e)
             if err is e:
                 raise
             raise err from e
         finally:
-            for inst in instances.values():
+            for inst in run.instances.values():
                 inst.close()
-    return _result(rec, meta, system, record, wall0, loop_time, grid.n_steps)
+    return run.result()
+
+
+class _Run:
+    """One run of `simulate`: checked (the constructor: nothing runs yet), initialize,
+    step_to_the_end, finish; on an exception, failed(e) gives what to raise."""
+
+    def __init__(self, system, stop_time, step_size, start_time, algorithm, order, record,
+                 output_interval, progress, keep, time_limit, limits, metadata):
+        system.check()
+        self.system = system
+        self.grid = grid = TickGrid(start_time, stop_time, step_size, output_interval)
+        self.algorithm = algorithm_name(algorithm)
+        self.order = check_order(system, order)
+        for name, line in step_multiple_problems(system, grid):
+            raise ConfigurationError(f"instance '{name}': {line}")
+        self.limits = check_limits(system, limits)
+        self.record = list(record) + [ref for ref in self.limits if ref not in record]
+        for line in record_problems(system, self.record):
+            raise ConfigurationError(f"record: {line}")
+        if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(
+                time_limit, (int, float)) or not time_limit > 0):
+            raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
+        self.time_limit = time_limit
+        self.kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in self.record]
+        self.keep = keep
+        if keep:
+            _check_memory(grid, len(self.kinds))
+        self.show = (sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK if progress is None
+                     else bool(progress))
+        self.meta = _metadata(system, grid, self.algorithm, self.order, self.record)
+        self.meta["limits"] = {ref: list(b) for ref, b in self.limits.items()}
+        self.meta.update(metadata or {})
+        self.instances = {}
+        self.rec = self.guard = self.plan = None
+        self.k = 0                   # ticks done
+        self.wall0 = _time.perf_counter()
+        self.loop_time = 0.0
+
+    def initialize(self, sinks, tolerance, log_size, logging_on):
+        """Open the sinks, load and instantiate the FMUs, set parameters, initialize,
+        propagate connected outputs until stable, record t = start_time."""
+        system, grid, order, meta = self.system, self.grid, self.order, self.meta
+        for sink in sinks:
+            sink.open(["time"] + self.record, self.kinds)
+        try:
+            rec = self.rec = _Recorder(grid, len(self.kinds), sinks, self.keep)
+        except MemoryError:
+            raise ConfigurationError(_memory_text(grid, len(self.kinds))) from None
+        instances = self.instances
+        for n in order:
+            spec = system.instances[n]
+            instances[n] = Instance(n, spec.fmu_path, model_description=spec.model_description,
+                                    log_size=log_size, logging_on=logging_on)
+            instances[n].instantiate()
+        signals = {n: spec.instance() for n, spec in system.signals.items()}
+        for sig in signals.values():
+            sig.start(grid)
+        # signals last: an FMU stepping from t_k sees a table's value at t_k
+        plan = self.plan = _Plan(system, order + list(signals), self.record,
+                                 {**instances, **signals}, grid, self.algorithm)
+        rec.sources = plan.record
+        rec.guard = self.guard = Guard(system, self.record, self.limits, plan.pub_pos)
+
+        t0 = grid.start_time
+        for n in order:
+            instances[n].setup(t0, grid.stop_time, tolerance)
+            instances[n].apply(system.instances[n].parameters)
+        for n in order:
+            instances[n].enter_initialization()
+        plan.read_all(t0)
+        passes, converged = 0, False
+        previous = plan.snapshot()
+        while passes < INIT_PASSES:
+            plan.exchange(t0)
+            passes += 1
+            now = plan.snapshot()
+            if now == previous:
+                converged = True
+                break
+            previous = now
+        if not converged and plan.pub_arrays:
+            warnings.warn(f"initialization did not settle in {INIT_PASSES} passes "
+                          "(algebraic loop between FMUs?)", RuntimeWarning)
+        meta["init_passes"], meta["init_converged"] = passes, converged
+        for n in order:
+            instances[n].exit_initialization()
+        plan.exchange(t0)  # so the first step sees the values after initialization
+        rec.take(0)
+
+    def step_to_the_end(self):
+        """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
+        limit, the divergence guard, the progress bar."""
+        grid, rec, guard, loop = self.grid, self.rec, self.guard, self.plan.loop
+        bar = _Progress(self.show, grid.n_steps)
+        loop0 = _time.perf_counter()
+        t0, h = grid.start_time, grid.step_size
+        pending = interrupt._pending
+        deadline = math.inf if self.time_limit is None else self.wall0 + float(self.time_limit)
+        k = self.k
+        while k < grid.n_steps:
+            if pending[0] is not None:   # a signal: stop here, between two steps
+                interrupt.check(grid.time(k))
+            if _time.perf_counter() > deadline:
+                raise TimeLimitExceeded(
+                    f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
+                    f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
+            k_end = min(k + _CHUNK, grid.n_steps)
+            _macro_steps(loop, t0, h, k, k_end, rec)
+            k = self.k = k_end
+            guard.check(rec, grid.time(k))
+            bar.update(k, grid.time(k))
+        interrupt.check(grid.time(k))
+        self.loop_time = _time.perf_counter() - loop0
+        bar.update(k, grid.time(k), done=True)
+
+    def finish(self):
+        for n in self.order:
+            self.instances[n].terminate(self.grid.stop_time)
+        self.rec.flush()
+        self.meta["completed"] = True
+        self.meta["status"] = "completed"
+
+    def failed(self, e):
+        """The exception to raise for `e` (itself, or the divergence that led to it), with
+        the partial Result as `.result`."""
+        rec, meta = self.rec, self.meta
+        if self.show:
+            sys.stderr.write("\n")
+        err = _diverged_cause(self.guard, rec, e)
+        meta["completed"] = False
+        meta["status"] = ("diverged" if isinstance(err, DivergedError) else
+                          "interrupted" if isinstance(err, KeyboardInterrupt) else "failed")
+        if isinstance(e, interrupt.Interrupted) and e.time is None and rec is not None \
+                and rec.last_tick is not None:
+            e.time = self.grid.time(rec.last_tick)
+        meta["error"] = f"{type(err).__name__}: {err}".split("\n")[0]
+        if self.loop_time == 0.0:
+            self.loop_time = _time.perf_counter() - self.wall0
+        if rec is not None:
+            try:   # the rows still in the buffer belong to the partial result
+                rec.flush()
+            except Exception:
+                pass
+        try:  # never let building the partial result hide the original error
+            err.result = self.result()
+        except Exception:
+            pass
+        return err
+
+    def result(self):
+        steps = self.grid.n_steps if self.meta.get("completed") else self.k
+        return _result(self.rec, self.meta, self.system, self.record, self.wall0,
+                       self.loop_time, steps)
 
 
 _KIND = {"float": "f", "int": "i", "bool": "b"}
