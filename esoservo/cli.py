@@ -108,9 +108,9 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
 def _reproduce_worker(args):
     from cosim import interrupt, tempdirs
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
-    name, out_dir, overrides, native = args
+    name, out_dir, overrides, native, scenario_dir = args
     try:
-        return name, run_one(SCENARIO_DIR / f"{name}.toml", Path(out_dir) / name, overrides,
+        return name, run_one(Path(scenario_dir) / f"{name}.toml", Path(out_dir) / name, overrides,
                              progress=False, native=native)
     finally:   # a pool's worker process ends without running atexit: clean up now
         _release_fmus()
@@ -118,8 +118,11 @@ def _reproduce_worker(args):
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True, native: bool = False) -> dict:
-    """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md."""
+              build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR) -> dict:
+    """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md.
+
+    scenario_dir: the folder of the paper's scenarios, whose FMUs are built into the `fmus/`
+    folder beside it (the scenarios name ../fmus/...)."""
     from cosim import read_csv
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
@@ -130,14 +133,16 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     out_dir = Path(out_dir)
     with OutputFolder(out_dir) as folder:
         folder.begin()
+        fmu_dir = Path(scenario_dir).parent / "fmus"
         if build:
-            for fmu in build_all():
+            for fmu in build_all(fmu_dir):
                 print(f"built {fmu}")
             if native:
                 from esoservo.build_native import build_all_native
-                for fmu in build_all_native(versions=(2,)):
+                for fmu in build_all_native(fmu_dir / "native", versions=(2,)):
                     print(f"built {fmu}")
-        work = [(name, str(out_dir), overrides or {}, native) for name in PAPER_RUNS]
+        work = [(name, str(out_dir), overrides or {}, native, str(scenario_dir))
+                for name in PAPER_RUNS]
         metrics = {}
         if jobs > 1:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -213,6 +218,9 @@ def main(argv=None) -> int:
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
+    p.add_argument("--scenarios", type=Path, default=SCENARIO_DIR,
+                   help="folder of the paper's scenario files; the FMUs are built into the fmus/ "
+                   "folder beside it (default: the repository's scenarios/)")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
@@ -286,7 +294,8 @@ def _command(args) -> int:
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out, overrides, jobs=args.jobs, native=args.native)
+            reproduce(args.out, overrides, jobs=args.jobs, native=args.native,
+                      scenario_dir=args.scenarios)
         elif args.command == "study":
             from esoservo.study import main as study
             return study(args, _overrides(args.set), EXIT_FAILED)

@@ -22,9 +22,11 @@ Helpers (importable as `from conftest import ...`)
 """
 from __future__ import annotations
 
+import atexit
 import itertools
 import os
 import shutil
+import tempfile
 from ctypes import byref
 from pathlib import Path
 
@@ -309,14 +311,21 @@ def fmu_factory():
         instance.free()
 
 
+# A copy of the project's scenarios beside a temporary fmus/ folder, made when the tests
+# start and removed at their end: tests build and run there, never in the repository.
+PROJECT = Path(tempfile.mkdtemp(prefix="esoservo-tests-"))
+SCENARIOS, STUDIES, FMUS = PROJECT / "scenarios", PROJECT / "studies", PROJECT / "fmus"
+shutil.copytree(REPO / "scenarios", SCENARIOS)
+shutil.copytree(REPO / "studies", STUDIES)
+FMUS.mkdir()
+atexit.register(shutil.rmtree, PROJECT, True)
+
+
 @pytest.fixture(scope="session")
-def scenario_dir(tmp_path_factory, fmus) -> Path:
-    """<tmp>/scenarios (a copy of the repository's) next to <tmp>/fmus with our builds."""
+def scenario_dir(fmus) -> Path:
+    """SCENARIOS, with the FMI 2 builds of `fmus` and FMI 3 builds in FMUS beside it."""
     from esoservo.build3 import build_all3
-    root = tmp_path_factory.mktemp("project")
-    (root / "fmus").mkdir()
     for path in fmus.values():
-        shutil.copy2(path, root / "fmus" / path.name)
-    build_all3(root / "fmus")
-    shutil.copytree(REPO / "scenarios", root / "scenarios")
-    return root / "scenarios"
+        shutil.copy2(path, FMUS / path.name)
+    build_all3(FMUS)
+    return SCENARIOS

@@ -9,6 +9,8 @@ import zipfile
 
 import pytest
 
+from conftest import SCENARIOS
+
 from esoservo.build import ROOT, build_fmu
 
 MODELS = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
@@ -62,7 +64,8 @@ def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
 
     def reproduce(out):
-        return subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--out",
+        return subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce",
+                                 "--scenarios", str(SCENARIOS), "--out",
                                  str(out), "--stop-time", "0.2", "--jobs", "1"], cwd=ROOT,
                                 env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     first, second = reproduce(tmp_path / "a"), reproduce(tmp_path / "b")

@@ -7,14 +7,15 @@ from pathlib import Path
 
 import pytest
 
+from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 
-CASE = ROOT / "scenarios" / "case1_ofceso.toml"
+CASE = SCENARIOS / "case1_ofceso.toml"
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all()
+    return build_all(FMUS)
 
 
 def esoservo(*args, cwd=ROOT):
@@ -45,7 +46,7 @@ def test_run_writes_result_metadata_and_metrics(tmp_path):
 
 
 def _scenario_with(tmp_path, old, new):
-    text = CASE.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    text = CASE.read_text().replace("../fmus/", str(FMUS) + "/")
     assert old in text
     path = tmp_path / "bad.toml"
     path.write_text(text.replace(old, new))
@@ -59,8 +60,8 @@ def _scenario_with(tmp_path, old, new):
     ("step_size = 2e-4", "step_size = 3e-4", "step_size"),
 ])
 def test_scenario_mistakes_give_one_line_and_exit_2(tmp_path, old, new, expected):
-    old = old.replace("../fmus/", str(ROOT / "fmus") + "/")
-    new = new.replace("../fmus/", str(ROOT / "fmus") + "/")
+    old = old.replace("../fmus/", str(FMUS) + "/")
+    new = new.replace("../fmus/", str(FMUS) + "/")
     rc, _, err = esoservo("run", _scenario_with(tmp_path, old, new), "--out", tmp_path / "out")
     assert rc == 2
     assert expected in one_line_error(err)

@@ -15,14 +15,15 @@ from pathlib import Path
 
 import pytest
 
+from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 
-CASE = ROOT / "scenarios" / "case1_ofceso.toml"
+CASE = SCENARIOS / "case1_ofceso.toml"
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all()
+    return build_all(FMUS)
 
 
 def esoservo(*args, cwd=ROOT):
@@ -43,9 +44,9 @@ def refused(*args):
 
 def scenario(tmp_path, text_edit=lambda t: t, fmus=None):
     """case 1 with absolute FMU paths (optionally replaced), edited by text_edit."""
-    text = CASE.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    text = CASE.read_text().replace("../fmus/", str(FMUS) + "/")
     for name, path in (fmus or {}).items():
-        text = text.replace(str(ROOT / "fmus" / name), str(path))
+        text = text.replace(str(FMUS / name), str(path))
     path = tmp_path / "scenario.toml"
     path.write_text(text_edit(text))
     return path
@@ -77,7 +78,7 @@ def link_entry(name, target):
     ("not a zip", "not a readable zip archive"),
 ])
 def test_hostile_fmu_archives(tmp_path, case, expected):
-    motor = ROOT / "fmus" / "DCMotor.fmu"
+    motor = FMUS / "DCMotor.fmu"
     bad = tmp_path / "DCMotor.fmu"
     if case == "no binary for this platform":
         rewrite_fmu(motor, bad, drop=("binaries/linux64/",))
@@ -236,8 +237,8 @@ def test_a_zip_bomb_is_refused_without_unpacking(zip_bomb, tmp_path):
 def test_export_ssp_onto_its_own_inputs_or_a_folder_is_refused(tmp_path, target):
     path = scenario(tmp_path)
     own_fmu = tmp_path / "DCMotor.fmu"
-    own_fmu.write_bytes((ROOT / "fmus" / "DCMotor.fmu").read_bytes())
-    path.write_text(path.read_text().replace(str(ROOT / "fmus" / "DCMotor.fmu"), str(own_fmu)))
+    own_fmu.write_bytes((FMUS / "DCMotor.fmu").read_bytes())
+    path.write_text(path.read_text().replace(str(FMUS / "DCMotor.fmu"), str(own_fmu)))
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     out = {"the scenario": path, "an FMU": own_fmu, "a folder": tmp_path,

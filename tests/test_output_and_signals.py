@@ -17,15 +17,16 @@ from pathlib import Path
 import pytest
 
 from cosim import read_csv
+from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 
-CASE = ROOT / "scenarios" / "case1_ofceso.toml"
+CASE = SCENARIOS / "case1_ofceso.toml"
 LONG = "simulation.stop_time=40"      # 200,000 steps: some seconds, longer than any test waits
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all()
+    return build_all(FMUS)
 
 
 def environment(tmp_path):
@@ -252,7 +253,7 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
     temporary is left anywhere."""
     out = tmp_path / "paper"
     env, tmp = environment(tmp_path)
-    proc = subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "esoservo.cli", "reproduce", "--scenarios", str(SCENARIOS), "--out", str(out),
                              "--stop-time", "20", "--jobs", "2"], cwd=ROOT, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     end = time.monotonic() + 120

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import SCENARIOS
 from cosim import read_csv
 from esoservo.cli import PAPER_RUNS, reproduce
 
@@ -13,7 +14,7 @@ from esoservo.cli import PAPER_RUNS, reproduce
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
-    metrics = reproduce(out, jobs=2)
+    metrics = reproduce(out, jobs=2, scenario_dir=SCENARIOS)   # builds beside them, not in fmus/
     return out, metrics
 
 

@@ -6,21 +6,22 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from cosim import Scenario, ScenarioError, load_scenario
+from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 from esoservo.cli import UsageError, _overrides
 
-CASE = ROOT / "scenarios" / "case1_ofceso.toml"
+CASE = SCENARIOS / "case1_ofceso.toml"
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all()
+    return build_all(FMUS)
 
 
 def valid_text():
-    return CASE.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    return CASE.read_text().replace("../fmus/", str(FMUS) + "/")
 
 
 def load_or_refuse(path, overrides=None):

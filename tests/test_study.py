@@ -16,15 +16,16 @@ import numpy as np
 import pytest
 
 from esoservo import study as st
+from conftest import FMUS, SCENARIOS, STUDIES
 from esoservo.build import ROOT, build_all
 
-CASE1 = ROOT / "scenarios" / "case1_ofceso.toml"
-SHIPPED = sorted((ROOT / "studies").glob("*.toml"))
+CASE1 = SCENARIOS / "case1_ofceso.toml"
+SHIPPED = sorted(STUDIES.glob("*.toml"))   # copies, beside the copied scenarios
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all()
+    return build_all(FMUS)
 
 
 def write_study(tmp_path, body, name="s.toml"):
@@ -355,7 +356,7 @@ def test_ctrl_c_keeps_the_finished_points_and_a_rerun_does_the_rest(tmp_path):
 def test_the_key_follows_the_fmus_the_scenario_and_the_overrides(tmp_path):
     s = st.load_study(write_study(tmp_path, TINY))
     keys = [p.key for p in s.points]
-    text = CASE1.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
+    text = CASE1.read_text().replace("../fmus/", str(FMUS) + "/")
     (tmp_path / "commented.toml").write_text("# a comment changes nothing\n" + text)
     (tmp_path / "changed.toml").write_text(text.replace("alpha = 100.0", "alpha = 90.0"))
     same = st.load_study(_with_scenario(tmp_path, "commented.toml"))
