@@ -11,7 +11,7 @@ Prints:
     storing (the client's time per point minus the workers' time), as % of the loop (target < 5 %);
   * instantiate + free against fmi2Reset on a live instance (what a reused FMU would cost).
 
-    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1]
+    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1] [--native]
 
 The clusters are started before the clock starts and each worker runs one point first, so
 start-up and the first load of the FMUs are not counted (a study runs thousands of points).
@@ -70,14 +70,14 @@ def fmpy_recipe(study, points, workers=2):
 
 def overhead(study, point, repeats=5):
     """Seconds per run spent outside the stepping loop, by part, in this process."""
-    from cosim import load_scenario, run_scenario
-    from esoservo.study import _measure
+    from cosim import run_scenario
+    from esoservo.study import _load, _measure
     spec = study.spec()
     run_point(str(study.scenario), point.overrides, spec)
     load, setup, measure, loop = [], [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        scenario = load_scenario(study.scenario, point.overrides)
+        scenario = _load(study.scenario, point.overrides, study.native)
         t1 = time.perf_counter()
         result = run_scenario(scenario, progress=False)
         t2 = time.perf_counter()
@@ -121,14 +121,15 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per run")
     ap.add_argument("--points", type=int, default=24, help="points per configuration")
+    ap.add_argument("--native", action="store_true", help="our FMUs' native (C) builds")
     ap.add_argument("--repeat", type=int, default=1, help="measure each configuration N times, "
                     "interleaved, and keep the best (for a busy machine)")
     args = ap.parse_args()
     build_all()
-    study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)})
+    study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)}, native=args.native)
     points = study.points[:args.points]
     print(f"{STUDY.name}, first {len(points)} points, {args.seconds:g} s simulated per run "
-          f"(the FMUs in {ROOT / 'fmus'})")
+          f"({'native' if args.native else 'Python'} FMUs)")
 
     parts = overhead(study, points[0])
     loop = parts["loop"]
@@ -157,8 +158,9 @@ def main():
     print(f"\nratio 2 workers / 1 worker: {rates[2] / rates[1]:.2f}  (target >= 1.8)")
     print(f"ratio 2 workers / fmpy recipe: {rates[2] / rate_bag:.2f}")
 
-    fresh, reset = reset_vs_instantiate(study.scenario.parent / "../fmus/DCMotor.fmu")
-    print(f"\nDCMotor.fmu: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
+    plant = study.scenario.parent / ("../fmus/native/DCMotor.fmu" if args.native else "../fmus/DCMotor.fmu")
+    fresh, reset = reset_vs_instantiate(plant)
+    print(f"\n{plant.name}: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
           f"(per run, one of three FMUs)")
 
 

@@ -8,7 +8,7 @@
     esoservo reproduce [--out DIR] [--stop-time T]
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
-    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N]
+    esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
 """
 from __future__ import annotations
 
@@ -226,6 +226,7 @@ def main(argv=None) -> int:
     p.add_argument("--limit", type=int, default=None, help="run only the first N points")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
+    p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     args = parser.parse_args(argv)
 
     from cosim import interrupt

@@ -110,6 +110,7 @@ class Study:
     diverge: dict         # signal -> limit
     trace: dict | None    # {"signals": [...], "points": n}
     figure_metrics: list
+    native: bool = False  # our FMUs' Python-free builds (fmus/native/) in place of the Python ones
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
     guids: dict = field(default_factory=dict)    # instance -> GUID
@@ -122,7 +123,8 @@ class Study:
     def spec(self):
         """What a worker needs besides the scenario and the overrides (plain data)."""
         return {"scenario_metrics": self.scenario_metrics, "signal_stats": self.signal_stats,
-                "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout}
+                "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
+                "native": self.native}
 
 
 # --- reading and checking a study file ------------------------------------------------------
@@ -142,9 +144,18 @@ def _number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def load_study(path, overrides=None) -> Study:
+def _load(path, overrides, native):
+    scenario = load_scenario(path, overrides)
+    if native:   # our FMUs -> their native builds (built here if missing, not in the workers)
+        from esoservo.build_native import use_native
+        use_native(scenario)
+    return scenario
+
+
+def load_study(path, overrides=None, native=False) -> Study:
     """Read, expand and check a study; `overrides` ({key: text}, e.g. from --set) go on top of
-    its [set] table. Raises StudyError (one line) before anything runs."""
+    its [set] table; native: run our FMUs' native builds. Raises StudyError (one line) before
+    anything runs."""
     path = Path(path)
 
     def fail(where, what):
@@ -179,7 +190,7 @@ def load_study(path, overrides=None) -> Study:
 
     # the base scenario with the fixed overrides: checks them and gives the model descriptions
     try:
-        base = load_scenario(scenario, {k: _text(v) for k, v in fixed.items()})
+        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native)
     except ConfigurationError as e:
         raise StudyError(f"{path}: scenario: {e}") from None
     system = base.system
@@ -374,7 +385,8 @@ def load_study(path, overrides=None) -> Study:
     study.points = _expand(study, fail)
     _check_points(study, fail)
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
-    content = scenario_content(load_scenario(scenario))
+    study.native = native
+    content = scenario_content(_load(scenario, {}, native))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
@@ -496,7 +508,7 @@ def _check_points(study, fail):
             continue
         seen.add(sim)
         try:
-            load_scenario(study.scenario, dict(p.overrides))
+            _load(study.scenario, dict(p.overrides), study.native)
         except ConfigurationError as e:
             fail(f"point {p.index} ({_describe(p)})", str(e))
 
@@ -598,7 +610,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     result = None
     try:
         limit = spec.get("timeout")
-        scenario = load_scenario(scenario_path, overrides)
+        scenario = _load(scenario_path, overrides, spec.get("native", False))
         result = run_scenario(scenario, progress=False,
                               time_limit=None if limit is None
                               else max(limit - (time.perf_counter() - t0), 1e-3))
@@ -837,7 +849,12 @@ def main(args) -> int:
         raise StudyError(f"--limit {args.limit}: needs 1 or more points")
     if args.scheduler and args.workers is not None:
         raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
-    study = load_study(args.study, _overrides(args.set))
+    try:
+        study = load_study(args.study, _overrides(args.set), native=args.native)
+    except RuntimeError as e:   # esoservo.build_native.NativeBuildError: no compiler, ...
+        if type(e).__name__ != "NativeBuildError":
+            raise
+        raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
     from esoservo.build import ROOT

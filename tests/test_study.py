@@ -370,3 +370,17 @@ def _with_scenario(tmp_path, name):
     path = tmp_path / f"study_{name}"
     path.write_text(f'scenario = "{name}"\n' + TINY)
     return path
+
+
+def test_native_builds_give_the_same_rows(tmp_path):
+    from esoservo.build_native import NativeBuildError
+    python = st.load_study(write_study(tmp_path, TINY))
+    try:
+        native = st.load_study(write_study(tmp_path, TINY), native=True)
+    except NativeBuildError as e:
+        pytest.skip(f"no native builds here: {e}")
+    assert set(native.guids.values()).isdisjoint(python.guids.values())   # other FMUs, other keys
+    st.run_study(python, tmp_path / "py", workers=0, progress=False, log=quiet)
+    st.run_study(native, tmp_path / "native", workers=0, progress=False, log=quiet)
+    strip = lambda table: [{k: v for k, v in r.items() if k != "key"} for r in numbers_only(table)]
+    assert strip(rows(tmp_path / "native")) == strip(rows(tmp_path / "py"))
