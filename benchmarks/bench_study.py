@@ -69,28 +69,39 @@ def fmpy_recipe(study, points, workers=2):
 
 
 def overhead(study, point, repeats=5):
-    """Seconds per run spent outside the stepping loop, by part, in this process."""
+    """CPU seconds per run outside the stepping loop, by part, in this process (CPU time, not
+    wall time: the machine is shared). The part of simulate outside the loop is the CPU time of
+    a run of one step; the loop is the CPU time of the whole run minus that."""
     from cosim import run_scenario
     from esoservo.study import _load, _measure
     spec = study.spec()
+    one_step = dict(point.overrides)
+    step = _load(study.scenario, point.overrides, study.native).settings["step_size"]
+    one_step["simulation.stop_time"] = repr(step)
+    one_step["simulation.output_interval"] = repr(step)
     run_point(str(study.scenario), point.overrides, spec)
-    load, setup, measure, loop = [], [], [], []
+    cpu = time.process_time
+    load, setup, measure, whole = [], [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = cpu()
         scenario = _load(study.scenario, point.overrides, study.native)
-        t1 = time.perf_counter()
+        t1 = cpu()
         result = run_scenario(scenario, progress=False)
-        t2 = time.perf_counter()
+        t2 = cpu()
         _measure(result, spec)
-        t3 = time.perf_counter()
-        lp = result.metadata["us_per_step"] * result.metadata["completed_steps"] * 1e-6
+        t3 = cpu()
+        short = _load(study.scenario, one_step, study.native)
+        t4 = cpu()
+        run_scenario(short, progress=False)
+        t5 = cpu()
         load.append(t1 - t0)
-        setup.append(t2 - t1 - lp)
+        whole.append(t2 - t1)
         measure.append(t3 - t2)
-        loop.append(lp)
-    return {k: statistics.median(v) for k, v in
-            (("load_scenario", load), ("simulate outside the loop", setup),
-             ("metrics", measure), ("loop", loop))}
+        setup.append(t5 - t4)
+    parts = {k: statistics.median(v) for k, v in
+             (("load_scenario", load), ("simulate outside the loop", setup), ("metrics", measure))}
+    parts["loop"] = statistics.median(whole) - parts["simulate outside the loop"]
+    return parts
 
 
 def reset_vs_instantiate(fmu_path, repeats=20):
@@ -133,7 +144,7 @@ def main():
 
     parts = overhead(study, points[0])
     loop = parts["loop"]
-    print(f"\nper-run time in one process (median of 5), against the loop of {loop * 1e3:.1f} ms:")
+    print(f"\nper-run CPU time in one process (median of 5), against the loop's {loop * 1e3:.1f} ms:")
     for name, sec in parts.items():
         if name != "loop":
             print(f"  {name:28s} {sec * 1e3:7.2f} ms  {100 * sec / loop:5.1f} %")
