@@ -22,7 +22,6 @@ import argparse
 import os
 import statistics
 import time
-from pathlib import Path
 
 from esoservo.build import ROOT, build_all
 from esoservo.study import connect, load_study, run_point

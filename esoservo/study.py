@@ -12,7 +12,8 @@ A study file (TOML, paths relative to it):
     samples = 500
     seed = 1
     [[factor]]
-    name = "Ts"              # the column name; `key = "controller.Ts"` or several keys, set together:
+    name = "Ts"              # the column name (unit = "..." to name its unit; default: the variable's)
+                             # `key = "controller.Ts"`, or several keys set to the same value:
     keys = ["controller.Ts", "simulation.step_size", "simulation.output_interval"]
     values = [1e-4, 2e-4]    # or linspace = {start, stop, count}, logspace = {start, stop, count}
                              # (start/stop are values, not exponents), or one random law:
@@ -57,7 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import ConfigurationError, CosimError, load_scenario
-from cosim.fmu import coerce, settable, value_class
+from cosim.fmu import settable, value_class
 from cosim.scenario import _SIM as SIMULATION_KEYS
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
