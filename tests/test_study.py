@@ -357,7 +357,8 @@ def test_the_key_follows_the_fmus_the_scenario_and_the_overrides(tmp_path):
     keys = [p.key for p in s.points]
     text = CASE1.read_text().replace("../fmus/", str(ROOT / "fmus") + "/")
     (tmp_path / "commented.toml").write_text("# a comment changes nothing\n" + text)
-    (tmp_path / "changed.toml").write_text(text.replace("alpha = 100.0", "alpha = 90.0"))
+    assert "f_const = 1.0" in text
+    (tmp_path / "changed.toml").write_text(text.replace("f_const = 1.0", "f_const = 0.5"))
     same = st.load_study(_with_scenario(tmp_path, "commented.toml"))
     other = st.load_study(_with_scenario(tmp_path, "changed.toml"))
     assert [p.key for p in same.points] == keys
