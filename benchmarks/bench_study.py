@@ -158,7 +158,7 @@ def main():
         worker_time = statistics.mean(r["wall_time_s"] for r in rows)
         per_point = 3600 / rate * max(workers, 1)
         print(f"  workers={workers}: {rate:8.0f} runs/h  (a run: {worker_time * 1e3:.1f} ms in the "
-              f"worker, {per_point * 1e3:.1f} ms per point and worker; scheduling + storing "
+              f"worker, {per_point * 1e3:.1f} ms per point and worker; scheduling, storing and idle "
               f"{100 * (per_point - worker_time) / loop:+.1f} % of the loop)"
               + (f", {bad} not ok" if bad else ""))
     rate_bag, _ = fmpy_recipe(study, points)

@@ -775,9 +775,13 @@ def connect(scheduler=None, workers=None, timeout=None):
             raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered within "
                              f"{timeout:g} s ({type(e).__name__}); start one with "
                              "`dask scheduler` and give its tcp://HOST:PORT") from None
+    import dask
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    # the workers' statistical profiler samples every thread's stack every 10 ms, which costs a
+    # pure-Python stepping loop a good part of its time; nobody reads those profiles here
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
