@@ -40,7 +40,8 @@ def _run(a, overrides):
             print(f"{rows:,} rows x {cols} columns, about {size / 1e6:,.1f} MB of CSV", flush=True)
         r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None, keep=False)
     except ConfigurationError as e:
-        print(f"error: {e}", file=sys.stderr)
+        for line in str(e).split("\n"):   # a scenario's mistakes: one line each
+            print(f"error: {line}", file=sys.stderr)
         return 2
     except CosimError as e:
         print(f"run failed: {e}", file=sys.stderr)

@@ -15,19 +15,24 @@ one extraction each, as before, so an FMU that keeps global state is not shared.
 Why not unload: the libraries of our pythonfmu FMUs cannot be unloaded (Python
 lives in them; the forwarding wrapper is linked -z nodelete), so freeing them per
 run left each run's copy mapped from its deleted folder: ~1 MB and ~40 maps per run,
-until mmap failed after ~1,550 runs. With the pool (benchmarks/bench_soak.py,
-10-step runs of the case 1 loop): before ~+994 KiB and +42 maps per run, after ~0.
+until mmap failed after ~1,550 runs.
+
 An FMU made by pythonfmu / pythonfmu3 is moreover not freed at `Instance.close()`
 but reset (fmi2Reset / fmi3Reset: pythonfmu builds a new Python object, a complete
 reset) and parked on its library for the next Instance of the same name: pythonfmu
 0.7.0's fmi2Instantiate compiles the model script anew each time and keeps what it
-made (~6 KiB per instantiation, which no unloading can return), its reset does not.
-Measured with the DCMotor FMU (/tmp/rp-style loop of setup, init, one step, terminate;
-this machine): FMI 2 instantiate + free 0.47-0.60 ms and +6.2 KiB per run, reset
-0.23-0.31 ms and flat; FMI 3 instantiate + free 0.81 ms and +0.9 KiB, reset 0.37 ms
-and +0.1 KiB. Reset is twice as fast and the only flat one, so it is used where it is
-needed; other FMUs are instantiated anew on their kept library (a vendor FMU's reset is
-not trusted to be complete).
+made (~6 KiB per instantiation, which no unloading can return); its reset does not.
+Measured with the DCMotor FMU on one loaded library (2,000 runs of setup,
+initialization, one step, terminate; this machine):
+
+    FMI 2  instantiate + free  0.47-0.60 ms  +6.2 KiB/run    reset  0.23-0.31 ms  flat
+    FMI 3  instantiate + free  0.81 ms       +0.9 KiB/run    reset  0.37 ms       +0.1 KiB/run
+
+Reset is twice as fast and the only flat one, so it is used where it is needed; other
+FMUs are instantiated anew on their kept library (a vendor FMU's reset is not trusted
+to be complete). The whole (benchmarks/bench_soak.py, 10-step runs of the case 1 loop,
+10,000 runs in one process): before +994 KiB and +42 maps per run, 57 ms per run;
+after +0.1 KiB and 0 maps per run (FMI 2 as shipped; FMI 3: 0 and 0), ~3 ms per run.
 
 Extraction folders are `cosim.tempdirs` folders (`$TMPDIR/cosim-fmu-<pid>-*`), removed
 at exit, and those of dead processes by `tempdirs.remove_leftovers()` (run once per
@@ -364,6 +369,11 @@ class _Library:
 
 
 _POOL = {}           # key -> [_Library]
+# held while a library is loaded: fmpy's loader changes the process's working directory
+# for a moment (os.chdir to the binaries folder), which would make a relative path that
+# another thread resolves meanwhile point elsewhere; Instance makes its path absolute
+# under it, and only a first extraction per FMU copy ever takes it for long
+_LOAD_LOCK = threading.RLock()
 _DIGESTS = {}        # (path, size, mtime_ns, inode, device) -> SHA-256 of the file
 _POOL_LOCK = threading.Lock()
 _LEFTOVERS_REMOVED = []
@@ -382,6 +392,21 @@ def _content_key(path, md):
     return digest, md.fmiVersion, md.coSimulation.modelIdentifier
 
 
+_DESCRIPTIONS = {}   # (path, size, mtime_ns, inode, device) -> fmpy ModelDescription
+
+
+def cached_model_description(path):
+    """fmpy's read_model_description(path), read once per file version and process (the
+    key is the file's real path, size, mtime and inode: a rebuilt FMU is read again).
+    The object is shared: callers must not change it."""
+    st = os.stat(path)
+    stamp = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev)
+    md = _DESCRIPTIONS.get(stamp)
+    if md is None:
+        md = _DESCRIPTIONS[stamp] = read_model_description(os.fspath(path))
+    return md
+
+
 def _acquire(path, md, name):
     """(library, parked instance or None): a loaded library of this FMU that no live
     Instance uses (extracted if need be), preferring one with an instance parked under
@@ -395,7 +420,8 @@ def _acquire(path, md, name):
         for lib in sorted(idle, key=lambda lib: name not in lib.parked):
             lib.in_use = True
             return lib, lib.parked.pop(name, None)
-    lib = _Library(key, path, md)         # outside the lock: extraction takes a while
+    with _LOAD_LOCK:                      # not the pool's lock: extraction takes a while
+        lib = _Library(key, path, md)
     lib.in_use = True
     with _POOL_LOCK:
         _POOL.setdefault(key, []).append(lib)
@@ -456,7 +482,8 @@ class Instance:
     def __init__(self, name, fmu_path, *, model_description=None, log_size=20,
                  logging_on=False):
         self.name = name
-        self.path = str(fmu_path)
+        with _LOAD_LOCK:   # not while another thread loads a library (fmpy changes the cwd)
+            self.path = os.path.abspath(os.fspath(fmu_path))
         self.md = model_description or read_model_description(self.path)
         if self.md.coSimulation is None:
             raise ConfigurationError(f"{name}: {self.path} has no Co-Simulation interface")
@@ -638,7 +665,8 @@ class Instance:
         try:
             if self._state in ("initializing", "stepping") and not self._failed:
                 try:
-                    self._f[p + "Terminate"](self._c)
+                    if self._f[p + "Terminate"](self._c) >= 4:
+                        self._fatal = True   # then only freeInstance
                 except Exception:
                     pass
             # reset is allowed after Error too, not after Fatal

@@ -1,6 +1,6 @@
 """Property-based tests (hypothesis) of the scenario loader and the --set parser: any text
 as a scenario file (TOML or SSD), any edit of a valid scenario, any --set string gives a
-Scenario or one ScenarioError (our error type, one line), never another exception."""
+Scenario or one ScenarioError (our error type, one line per mistake), never another exception."""
 import string
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
@@ -30,7 +30,8 @@ def load_or_refuse(path, overrides=None):
         result = load_scenario(path, overrides)
     except ScenarioError as e:
         lines = str(e).split("\n")
-        assert all(line.startswith(str(path)) for line in lines), str(e)
+        assert all(line.startswith(f"{path}: ") for line in lines), str(e)
+        assert len(set(lines)) == len(lines), str(e)
         assert "Traceback" not in str(e)
         return e
     assert isinstance(result, Scenario)

@@ -20,38 +20,61 @@
 #define OFFSET_MODEL (OFFSET_VALUES + ALIGN(sizeof(Values)))
 #define NO_FIELD ((size_t)-1)
 
-/* ---- registry of live instances: a freed pointer is recognised, never dereferenced ------- */
+/* ---- registries of live pointers (instances, FMU states): a freed pointer is recognised,
+ * never dereferenced. Lookups scan only the slots ever used. ------------------------------- */
 #define REGISTRY_SIZE 4096
-static void *volatile registry[REGISTRY_SIZE];
+typedef struct {
+    void *volatile slot[REGISTRY_SIZE];
+    volatile long top;
+} Registry;
+static Registry instances, states;
 
-static int registry_add(void *p)
+static int cas_pointer(void *volatile *where, void *expected, void *value)
 {
-    int i;
-    for (i = 0; i < REGISTRY_SIZE; i++) {
 #if defined(_MSC_VER)
-        if (InterlockedCompareExchangePointer((void *volatile *)&registry[i], p, NULL) == NULL) return 1;
+    return InterlockedCompareExchangePointer((void *volatile *)where, value, expected) == expected;
 #else
-        if (__sync_bool_compare_and_swap(&registry[i], NULL, p)) return 1;
+    return __sync_bool_compare_and_swap(where, expected, value);
 #endif
+}
+
+static int registry_add(Registry *r, void *p)
+{
+    long i;
+    for (i = 0; i < REGISTRY_SIZE; i++) {
+        if (cas_pointer(&r->slot[i], NULL, p)) {
+            while (r->top < i + 1) {   /* raise the high-water mark to i + 1 */
+                long top = r->top;
+#if defined(_MSC_VER)
+                InterlockedCompareExchange(&r->top, i + 1, top);
+#else
+                __sync_bool_compare_and_swap(&r->top, top, i + 1);
+#endif
+            }
+            return 1;
+        }
     }
     return 0;
 }
 
-static void registry_remove(void *p)
+static int registry_remove(Registry *r, const void *p)
 {
-    int i;
-    for (i = 0; i < REGISTRY_SIZE; i++)
-        if (registry[i] == p) { registry[i] = NULL; return; }
-}
-
-int core_live(const void *p)
-{
-    int i;
-    if (p == NULL) return 0;
-    for (i = 0; i < REGISTRY_SIZE; i++)
-        if (registry[i] == p) return 1;
+    long i, top = r->top;
+    for (i = 0; i < top; i++)
+        if (r->slot[i] == p && cas_pointer(&r->slot[i], (void *)p, NULL)) return 1;
     return 0;
 }
+
+static int registry_has(Registry *r, const void *p)
+{
+    long i, top = r->top;
+    if (p == NULL) return 0;
+    for (i = 0; i < top; i++)
+        if (r->slot[i] == p) return 1;
+    return 0;
+}
+
+int core_live(const void *p) { return registry_has(&instances, p); }
 
 /* ---- instances ----------------------------------------------------------------------------- */
 Machine *core_machine(Instance *inst) { return (Machine *)inst->data; }
@@ -89,7 +112,7 @@ Instance *core_instantiate(const char *name, EmitLog emit, void *const host[4], 
     inst->name = (char *)malloc(n);
     inst->data_size = OFFSET_MODEL + ALIGN(model_state_size());
     inst->data = (unsigned char *)calloc(1, inst->data_size);
-    if (inst->name == NULL || inst->data == NULL || !registry_add(inst)) {
+    if (inst->name == NULL || inst->data == NULL || !registry_add(&instances, inst)) {
         free(inst->name);
         free(inst->data);
         free(inst);
@@ -105,7 +128,7 @@ Instance *core_instantiate(const char *name, EmitLog emit, void *const host[4], 
 
 void core_free(Instance *inst)
 {
-    registry_remove(inst);
+    registry_remove(&instances, inst);
     inst->magic = 0;
     free(inst->name);
     free(inst->data);
@@ -130,13 +153,8 @@ static const char *state_name(Instance *inst) { return eso_state_names[core_mach
 
 static int refuse_call(Instance *inst, const char *function, int call)
 {
-    Machine *m = core_machine(inst);
-    if (m->state == ESO_ERROR && m->problem[0])
-        core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED "; the instance failed: %s", inst->name,
-                 function, state_name(inst), eso_calls[call].allowed, m->problem);
-    else
-        core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED, inst->name, function, state_name(inst),
-                 eso_calls[call].allowed);
+    core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED, inst->name, function, state_name(inst),
+             eso_calls[call].allowed);
     return 0;
 }
 
@@ -178,16 +196,45 @@ static int check_refs(Instance *inst, int call, int type, const unsigned *vrs, s
     return 1;
 }
 
-/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
-static int first_non_finite(Instance *inst, const char *causality, char *out, size_t size)
+/* the Real variables of one causality, by value reference: looked up once, checked every step */
+typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
+
+enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
+static const char *const real_causalities[3] = {"parameter", "input", "output"};
+
+static const RealList *reals_of(int which)
 {
-    int i;
+    static RealList lists[3];
+    static const char *const *const names = real_causalities;
+    static volatile int ready;
+    int c, i;
+    if (!ready) {   /* the same result whoever fills it first */
+        for (c = 0; c < 3; c++) {
+            RealList list;
+            list.count = 0;
+            for (i = 0; i < ESO_N_VARIABLES; i++)
+                if (eso_variables[i].type == ESO_REAL && strcmp(eso_variables[i].causality, names[c]) == 0)
+                    list.vr[list.count++] = i;
+            lists[c] = list;
+        }
+        ready = 1;
+    }
+    return &lists[which];
+}
+
+/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
+static int first_non_finite(Instance *inst, int which, char *out, size_t size)
+{
+    const RealList *list = reals_of(which);
+    const char *causality = real_causalities[which];
+    int k;
     char text[40];
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
-        const eso_variable *var = &eso_variables[i];
-        if (var->type != ESO_REAL || strcmp(var->causality, causality) != 0) continue;
-        if (!isfinite(real_value(inst, i))) {
-            py_repr(real_value(inst, i), text, sizeof text);
+    for (k = 0; k < list->count; k++) {
+        int vr = list->vr[k];
+        double value = real_value(inst, vr);
+        if (!isfinite(value)) {
+            const eso_variable *var = &eso_variables[vr];
+            py_repr(value, text, sizeof text);
             snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
                      causality, var->name, text, var->unit);
             return 1;
@@ -238,7 +285,7 @@ static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH])
     char raw[MAX_PROBLEMS][PROBLEM_LENGTH], bad[PROBLEM_LENGTH];
     const Values *v = core_values(inst);
     int n = model_check(v, raw, MAX_PROBLEMS - 3), k, c;
-    static const char *const causalities[2] = {"parameter", "input"};
+    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
     for (k = 0; k < n; k++) with_unit(raw[k], problems[k], PROBLEM_LENGTH);
     for (c = 0; c < 2; c++) {
         if (first_non_finite(inst, causalities[c], bad, sizeof bad)) {
@@ -378,35 +425,41 @@ int core_do_step(Instance *inst, int call, double t, double h)
     const char *function = eso_calls[call].name;
     char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
     char line[1024];
-    py_repr(t, t_text, sizeof t_text);
+    unsigned parameter = 0;
+    double count;
     if (!(eso_calls[call].mask & ESO_BIT(m->state))) {
-        snprintf(line, sizeof line, "%s(t = %s s)", function, t_text);
-        refuse_call(inst, line, call);
+        refuse_call(inst, function, call);
         return CORE_ERROR;
     }
-    py_repr(h, h_text, sizeof h_text);
-    bad[0] = '\0';
-    if (!isfinite(t))
-        snprintf(bad, sizeof bad, "current communication point %s s is not finite", t_text);
-    else if (!isfinite(h) || !(h > 0.0))
-        snprintf(bad, sizeof bad, "communication step size %s s is not accepted; a finite step size > 0 s is",
-                 h_text);
-    else if (m->t_end_known && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fabs(m->t_end), h)) {
-        py_repr(m->t_end, end_text, sizeof end_text);
-        snprintf(bad, sizeof bad, "current communication point %s s is not where the last step ended, %s s",
-                 t_text, end_text);
-    }
-    if (bad[0]) {
-        snprintf(line, sizeof line, "%s at t = %s s: %s", function, t_text, bad);
+    /* illegal arguments (FMI: Error), the texts of rules.step_problem; made only when needed:
+     * this runs every step */
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)
+        || (m->t_end_known
+            && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(m->t_end)), h))) {
+        py_repr(t, t_text, sizeof t_text);
+        py_repr(h, h_text, sizeof h_text);
+        if (!isfinite(t))
+            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not finite", t_text);
+        else if (!isfinite(h) || !(h > 0.0))
+            snprintf(bad, sizeof bad, "communicationStepSize = %s s is not a finite number > 0 s", h_text);
+        else {
+            py_repr(m->t_end, end_text, sizeof end_text);
+            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not where the previous step ended "
+                     "(%s s)", t_text, end_text);
+        }
+        snprintf(line, sizeof line, "%s(%s, %s) is illegal: %s", function, t_text, h_text, bad);
         fail(inst, line);
         return CORE_ERROR;
     }
-    if (!first_non_finite(inst, "input", bad, sizeof bad)) {
-        unsigned parameter = 0;
-        double count = model_internal_steps(core_values(inst), h, &parameter);
+    /* a step the model cannot take (Discard, nothing changed) */
+    bad[0] = '\0';
+    count = 0.0;
+    if (!first_non_finite(inst, REALS_INPUT, bad, sizeof bad)) {
+        count = model_internal_steps(core_values(inst), h, &parameter);
         if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
             double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
             char value_text[40];
+            py_repr(h, h_text, sizeof h_text);
             py_repr(real_value(inst, (int)parameter), value_text, sizeof value_text);
             snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
                      "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
@@ -414,18 +467,17 @@ int core_do_step(Instance *inst, int call, double t, double h)
                      ESO_MAX_INTERNAL_STEPS, longest);
         }
     }
+    if (!bad[0] && model_advance(model_of(inst), core_values(inst), t, h, problem, sizeof problem))
+        snprintf(bad, sizeof bad, "%s", problem);
     if (bad[0]) {
+        py_repr(t, t_text, sizeof t_text);
         core_log(inst, CORE_DISCARD, "%s: %s at t = %s s: %s", inst->name, function, t_text, bad);
-        return CORE_DISCARD;
-    }
-    if (model_advance(model_of(inst), core_values(inst), t, h, problem, sizeof problem)) {
-        core_log(inst, CORE_DISCARD, "%s: %s at t = %s s: %s", inst->name, function, t_text, problem);
         return CORE_DISCARD;
     }
     model_outputs(model_of(inst), core_values(inst));
     m->t_end = t + h;
     m->t_end_known = 1;
-    if (first_non_finite(inst, "output", bad, sizeof bad)) {
+    if (first_non_finite(inst, REALS_OUTPUT, bad, sizeof bad)) {
         py_repr(t + h, end_text, sizeof end_text);
         snprintf(line, sizeof line, "at t = %s s: %s", end_text, bad);
         fail(inst, line);
@@ -455,17 +507,61 @@ typedef struct {
     char token[64];
 } StateHeader;
 
-void *core_get_state(Instance *inst)
+/* an FMU state: the instance's data, owned by the registry of live states */
+static void *new_state(Instance *inst)
 {
-    void *copy = malloc(inst->data_size);
-    if (copy) memcpy(copy, inst->data, inst->data_size);
-    else core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
-    return copy;
+    void *state = malloc(inst->data_size);
+    if (state == NULL) {
+        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
+        return NULL;
+    }
+    if (!registry_add(&states, state)) {
+        free(state);
+        core_log(inst, CORE_ERROR, "%s: more than %d FMU states alive; free some first", inst->name,
+                 REGISTRY_SIZE);
+        return NULL;
+    }
+    return state;
 }
 
-void core_set_state(Instance *inst, const void *state)
+static int known_state(Instance *inst, const void *state, const char *function)
 {
+    if (registry_has(&states, state)) return 1;
+    core_log(inst, CORE_ERROR, "%s: %s: %s is not an FMU state of this FMU that is still alive", inst->name,
+             function, state ? "the pointer" : "NULL");
+    return 0;
+}
+
+void *core_get_state(Instance *inst, void *reuse, const char *function)
+{
+    void *state;
+    if (reuse != NULL) {   /* FMI: a state passed back is overwritten */
+        if (!known_state(inst, reuse, function)) return NULL;
+        memcpy(reuse, inst->data, inst->data_size);
+        return reuse;
+    }
+    state = new_state(inst);
+    if (state) memcpy(state, inst->data, inst->data_size);
+    return state;
+}
+
+int core_set_state(Instance *inst, const void *state, const char *function)
+{
+    if (!known_state(inst, state, function)) return CORE_ERROR;
     memcpy(inst->data, state, inst->data_size);
+    return CORE_OK;
+}
+
+int core_free_state(Instance *inst, void *state, const char *function)
+{
+    if (state == NULL) return CORE_OK;
+    if (!registry_remove(&states, state)) {
+        core_log(inst, CORE_ERROR, "%s: %s: the pointer is not an FMU state of this FMU that is still alive",
+                 inst->name, function);
+        return CORE_ERROR;
+    }
+    free(state);
+    return CORE_OK;
 }
 
 size_t core_serialized_size(Instance *inst)
@@ -473,7 +569,7 @@ size_t core_serialized_size(Instance *inst)
     return sizeof(StateHeader) + inst->data_size;
 }
 
-void core_serialize(Instance *inst, const void *state, unsigned char *out)
+int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size, const char *function)
 {
     StateHeader header;
     memset(&header, 0, sizeof header);
@@ -481,8 +577,15 @@ void core_serialize(Instance *inst, const void *state, unsigned char *out)
     header.format_version = STATE_FORMAT_VERSION;
     header.size = inst->data_size;
     snprintf(header.token, sizeof header.token, "%s", MODEL_TOKEN);
+    if (!known_state(inst, state, function)) return CORE_ERROR;
+    if (out == NULL || size < core_serialized_size(inst)) {
+        core_log(inst, CORE_ERROR, "%s: %s: the buffer has %u bytes, %u are needed", inst->name, function,
+                 (unsigned)size, (unsigned)core_serialized_size(inst));
+        return CORE_ERROR;
+    }
     memcpy(out, &header, sizeof header);
     memcpy(out + sizeof header, state, inst->data_size);
+    return CORE_OK;
 }
 
 void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size)
@@ -501,19 +604,15 @@ void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size)
                  inst->name, MODEL_IDENTIFIER, MODEL_TOKEN);
         return NULL;
     }
-    state = malloc(inst->data_size);
-    if (state == NULL) {
-        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
-        return NULL;
-    }
-    memcpy(state, bytes + sizeof header, inst->data_size);
-    {   /* a state from another machine state word must name a state we know */
-        Machine *m = (Machine *)state;
-        if (m->state < 0 || m->state >= ESO_FREED) {
-            free(state);
+    {   /* the machine state word must name a state we know */
+        Machine m;
+        memcpy(&m, bytes + sizeof header, sizeof m);
+        if (m.state < 0 || m.state >= ESO_FREED) {
             core_log(inst, CORE_ERROR, "%s: the serialized FMU state is damaged", inst->name);
             return NULL;
         }
     }
+    state = new_state(inst);
+    if (state) memcpy(state, bytes + sizeof header, inst->data_size);
     return state;
 }
