@@ -11,7 +11,7 @@ Prints:
     storing (the client's time per point minus the workers' time), as % of the loop (target < 5 %);
   * instantiate + free against fmi2Reset on a live instance (what a reused FMU would cost).
 
-    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1]
+    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1] [--native]
 
 The clusters are started before the clock starts and each worker runs one point first, so
 start-up and the first load of the FMUs are not counted (a study runs thousands of points).
@@ -22,7 +22,6 @@ import argparse
 import os
 import statistics
 import time
-from pathlib import Path
 
 from esoservo.build import ROOT, build_all
 from esoservo.study import connect, load_study, run_point
@@ -69,28 +68,39 @@ def fmpy_recipe(study, points, workers=2):
 
 
 def overhead(study, point, repeats=5):
-    """Seconds per run spent outside the stepping loop, by part, in this process."""
-    from cosim import load_scenario, run_scenario
-    from esoservo.study import _measure
+    """CPU seconds per run outside the stepping loop, by part, in this process (CPU time, not
+    wall time: the machine is shared). The part of simulate outside the loop is the CPU time of
+    a run of one step; the loop is the CPU time of the whole run minus that."""
+    from cosim import run_scenario
+    from esoservo.study import _load, _measure
     spec = study.spec()
+    one_step = dict(point.overrides)
+    step = _load(study.scenario, point.overrides, study.native).settings["step_size"]
+    one_step["simulation.stop_time"] = repr(step)
+    one_step["simulation.output_interval"] = repr(step)
     run_point(str(study.scenario), point.overrides, spec)
-    load, setup, measure, loop = [], [], [], []
+    cpu = time.process_time
+    load, setup, measure, whole = [], [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        scenario = load_scenario(study.scenario, point.overrides)
-        t1 = time.perf_counter()
+        t0 = cpu()
+        scenario = _load(study.scenario, point.overrides, study.native)
+        t1 = cpu()
         result = run_scenario(scenario, progress=False)
-        t2 = time.perf_counter()
+        t2 = cpu()
         _measure(result, spec)
-        t3 = time.perf_counter()
-        lp = result.metadata["us_per_step"] * result.metadata["completed_steps"] * 1e-6
+        t3 = cpu()
+        short = _load(study.scenario, one_step, study.native)
+        t4 = cpu()
+        run_scenario(short, progress=False)
+        t5 = cpu()
         load.append(t1 - t0)
-        setup.append(t2 - t1 - lp)
+        whole.append(t2 - t1)
         measure.append(t3 - t2)
-        loop.append(lp)
-    return {k: statistics.median(v) for k, v in
-            (("load_scenario", load), ("simulate outside the loop", setup),
-             ("metrics", measure), ("loop", loop))}
+        setup.append(t5 - t4)
+    parts = {k: statistics.median(v) for k, v in
+             (("load_scenario", load), ("simulate outside the loop", setup), ("metrics", measure))}
+    parts["loop"] = statistics.median(whole) - parts["simulate outside the loop"]
+    return parts
 
 
 def reset_vs_instantiate(fmu_path, repeats=20):
@@ -121,18 +131,19 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per run")
     ap.add_argument("--points", type=int, default=24, help="points per configuration")
+    ap.add_argument("--native", action="store_true", help="our FMUs' native (C) builds")
     ap.add_argument("--repeat", type=int, default=1, help="measure each configuration N times, "
                     "interleaved, and keep the best (for a busy machine)")
     args = ap.parse_args()
     build_all()
-    study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)})
+    study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)}, native=args.native)
     points = study.points[:args.points]
     print(f"{STUDY.name}, first {len(points)} points, {args.seconds:g} s simulated per run "
-          f"(the FMUs in {ROOT / 'fmus'})")
+          f"({'native' if args.native else 'Python'} FMUs)")
 
     parts = overhead(study, points[0])
     loop = parts["loop"]
-    print(f"\nper-run time in one process (median of 5), against the loop of {loop * 1e3:.1f} ms:")
+    print(f"\nper-run CPU time in one process (median of 5), against the loop's {loop * 1e3:.1f} ms:")
     for name, sec in parts.items():
         if name != "loop":
             print(f"  {name:28s} {sec * 1e3:7.2f} ms  {100 * sec / loop:5.1f} %")
@@ -147,7 +158,7 @@ def main():
         worker_time = statistics.mean(r["wall_time_s"] for r in rows)
         per_point = 3600 / rate * max(workers, 1)
         print(f"  workers={workers}: {rate:8.0f} runs/h  (a run: {worker_time * 1e3:.1f} ms in the "
-              f"worker, {per_point * 1e3:.1f} ms per point and worker; scheduling + storing "
+              f"worker, {per_point * 1e3:.1f} ms per point and worker; scheduling, storing and idle "
               f"{100 * (per_point - worker_time) / loop:+.1f} % of the loop)"
               + (f", {bad} not ok" if bad else ""))
     rate_bag, _ = fmpy_recipe(study, points)
@@ -157,8 +168,9 @@ def main():
     print(f"\nratio 2 workers / 1 worker: {rates[2] / rates[1]:.2f}  (target >= 1.8)")
     print(f"ratio 2 workers / fmpy recipe: {rates[2] / rate_bag:.2f}")
 
-    fresh, reset = reset_vs_instantiate(study.scenario.parent / "../fmus/DCMotor.fmu")
-    print(f"\nDCMotor.fmu: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
+    plant = study.scenario.parent / ("../fmus/native/DCMotor.fmu" if args.native else "../fmus/DCMotor.fmu")
+    fresh, reset = reset_vs_instantiate(plant)
+    print(f"\n{plant.name}: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
           f"(per run, one of three FMUs)")
 
 

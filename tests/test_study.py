@@ -358,7 +358,8 @@ def test_the_key_follows_the_fmus_the_scenario_and_the_overrides(tmp_path):
     keys = [p.key for p in s.points]
     text = CASE1.read_text().replace("../fmus/", str(FMUS) + "/")
     (tmp_path / "commented.toml").write_text("# a comment changes nothing\n" + text)
-    (tmp_path / "changed.toml").write_text(text.replace("alpha = 100.0", "alpha = 90.0"))
+    assert "f_const = 1.0" in text
+    (tmp_path / "changed.toml").write_text(text.replace("f_const = 1.0", "f_const = 0.5"))
     same = st.load_study(_with_scenario(tmp_path, "commented.toml"))
     other = st.load_study(_with_scenario(tmp_path, "changed.toml"))
     assert [p.key for p in same.points] == keys
@@ -371,3 +372,17 @@ def _with_scenario(tmp_path, name):
     path = tmp_path / f"study_{name}"
     path.write_text(f'scenario = "{name}"\n' + TINY)
     return path
+
+
+def test_native_builds_give_the_same_rows(tmp_path):
+    from esoservo.build_native import NativeBuildError
+    python = st.load_study(write_study(tmp_path, TINY))
+    try:
+        native = st.load_study(write_study(tmp_path, TINY), native=True)
+    except NativeBuildError as e:
+        pytest.skip(f"no native builds here: {e}")
+    assert set(native.guids.values()).isdisjoint(python.guids.values())   # other FMUs, other keys
+    st.run_study(python, tmp_path / "py", workers=0, progress=False, log=quiet)
+    st.run_study(native, tmp_path / "native", workers=0, progress=False, log=quiet)
+    strip = lambda table: [{k: v for k, v in r.items() if k != "key"} for r in numbers_only(table)]
+    assert strip(rows(tmp_path / "native")) == strip(rows(tmp_path / "py"))
