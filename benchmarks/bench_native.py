@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -104,10 +105,12 @@ def c_host(seconds: float) -> float | None:
         return float(line[0].split()[1])
 
 
-def engine(script: str, ssp: Path, seconds: float, args) -> float | None:
-    """us per step of the steps after the first, or None (engine missing or failing)."""
+def engine(script: str, ssp: Path, seconds: float, args, one_core: bool = False) -> float | None:
+    """us per step of the steps after the first, or None (engine missing or failing).
+    one_core: pinned to one core with taskset (libcosim's worker threads then share it)."""
     steps = round(seconds / TS)
-    r = subprocess.run([sys.executable, "-c", script, str(ssp), *args(seconds)],
+    pin = ["taskset", "-c", "0"] if one_core and shutil.which("taskset") else []
+    r = subprocess.run([*pin, sys.executable, "-c", script, str(ssp), *args(seconds)],
                        capture_output=True, text=True, timeout=1800)
     line = [x for x in r.stdout.splitlines() if x.startswith("SECONDS ")]
     if r.returncode != 0 or not line:
@@ -142,18 +145,23 @@ def main() -> int:
         export_ssp(use_native(load_scenario(SCENARIO)), ssp_native)
         ns = lambda s: [str(round(TS * 1e9)), str(round(s * 1e9))]
         plain_s = lambda s: [repr(TS), repr(s)]
-        for label, script, fmt in (("libcosim", LIBCOSIM, ns), ("Ecos", ECOS, plain_s)):
-            us[f"{label}, Python builds"] = engine(script, ssp_py, args.engine_seconds, fmt)
-            us[f"{label}, native builds"] = engine(script, ssp_native, 10 * args.engine_seconds, fmt)
+        # libcosim steps its FMUs on worker threads: on this 2-core machine handing each step
+        # to another core costs ~50 us, so it is measured pinned to one core too
+        for label, script, fmt, pin in (("libcosim", LIBCOSIM, ns, False),
+                                        ("libcosim on one core", LIBCOSIM, ns, True),
+                                        ("Ecos", ECOS, plain_s, False)):
+            us[f"{label}, Python builds"] = engine(script, ssp_py, args.engine_seconds, fmt, pin)
+            us[f"{label}, native builds"] = engine(script, ssp_native, 10 * args.engine_seconds, fmt,
+                                                   pin)
     for label, value in us.items():
-        print(f"  {label:28s}: " + ("   n/a" if value is None else f"{value:8.2f} us/step"))
+        print(f"  {label:40s}: " + ("   n/a" if value is None else f"{value:8.2f} us/step"))
     base = us["plain Python loop"]
     print(f"  master+native / plain loop     = {us['master, native builds'] / base:6.2f}   (target <= 1.0)")
     print(f"  master+Python / master+native  = {us['master, Python builds'] / us['master, native builds']:6.2f}")
-    for label in ("libcosim", "Ecos"):
+    for label in ("libcosim", "libcosim on one core", "Ecos"):
         a, b = us[f"{label}, Python builds"], us[f"{label}, native builds"]
         if a and b:
-            print(f"  {label} Python / native{' ' * (14 - len(label))}= {a / b:6.1f}   (target >= 20)")
+            print(f"  {label + ' Python / native':36s}= {a / b:6.1f}   (target >= 20)")
     if not args.no_case2:
         scenario = use_native(load_scenario(SCENARIO_DIR / "case2_ofceso.toml"))
         t0 = time.perf_counter()
