@@ -10,7 +10,7 @@ import pytest
 from cosim import load_scenario, run_scenario
 from esoservo.build_native import build_all_native, use_native
 from cosim.ssp_export import export_ssp
-from tests.engines import ecos_column, run_ecos_cli, run_ecospy, run_libcosim
+from engines import ecos_column, run_ecos_cli, run_ecospy, run_libcosim
 
 H, T = 2e-4, 0.5
 NAMES = ("plant.theta_true", "controller.u")
