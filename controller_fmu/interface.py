@@ -60,6 +60,8 @@ VARIABLES = (
     V("u_max", "parameter", 12.0, "V", "upper voltage limit (when saturate)"),
 )
 
+UNIT = {var.name: var.unit for var in VARIABLES}
+
 
 def nominal(v) -> MotorParameters:
     return MotorParameters(*(getattr(v, p.name + NOMINAL) for p in PARAMETERS))
@@ -74,10 +76,10 @@ def check(v) -> list[str]:
     if not 0 <= v.law < len(LAWS):
         problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
-        problems.append(f"Ts = {v.Ts} must be a finite sample time > 0 s")
+        problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
     for name in ("alpha", "gamma", "w0", "Tf"):
         if getattr(v, name) < 0.0:
-            problems.append(f"{name} = {getattr(v, name)} must be >= 0")
+            problems.append(f"{name} = {getattr(v, name)} {UNIT[name]} must be >= 0")
     if v.saturate and not v.u_min < v.u_max:
         problems.append(f"u_min = {v.u_min} V must be below u_max = {v.u_max} V")
     return problems

@@ -65,7 +65,6 @@ import copy
 import math
 import operator
 import pickle
-import re
 import sys
 
 from fmu_support import rules
@@ -114,7 +113,6 @@ def _ranges(numbers) -> str:
     return "value references " + ", ".join(parts)
 
 
-_NAMED_VALUE = re.compile(r"^(\w+) = (\S+)")
 
 
 class TableLogic:
@@ -234,16 +232,6 @@ class TableLogic:
         self.fmi_state = FAILED
         self._log_error(message)
 
-    def _with_unit(self, problem: str) -> str:
-        """'m = 0.0 must be > 0' -> 'm = 0.0 kg.m2 must be > 0' for a Real of the table."""
-        match = _NAMED_VALUE.match(problem)
-        if match:
-            var = self._by_name.get(match.group(1))
-            if var is not None and var.unit and not problem[match.end():].startswith(
-                    (" " + var.unit, " [")):
-                return f"{problem[:match.end()]} {var.unit}{problem[match.end():]}"
-        return problem
-
     def _check_finite(self, causality: str) -> str | None:
         read = self._read_reals.get(causality)
         if read is None or all(map(math.isfinite, read(self))):
@@ -273,7 +261,7 @@ class TableLogic:
 
     def _parameter_problems(self) -> list[str]:
         """Everything wrong with the parameters and inputs, each naming the variable."""
-        problems = [self._with_unit(p) for p in self.check_parameters()]
+        problems = list(self.check_parameters())   # each names its variable, value and unit
         for causality in ("parameter", "input"):
             bad = self._check_finite(causality)
             if bad and not any(p.startswith(bad.split(" ")[1] + " ") for p in problems):

@@ -3,7 +3,6 @@ fmu_support/rules.py) and the messages of the Python builds, whose texts come fr
 same interface modules (check(), advance()) and rules.py's formats - derived here from
 them, not retyped. Also FMU states (get/set, serialize), freed instances and logging."""
 import math
-import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -41,14 +40,11 @@ def _values(interface, **overrides):
     return SimpleNamespace(**{v.name: overrides.get(v.name, v.start) for v in interface.VARIABLES})
 
 
-def _with_unit(interface, problem):
-    """The contract's rule: 'h_internal = -1.0 must be ...' names the value with its unit."""
-    match = re.match(r"^(\w+) = (\S+)", problem)
-    var = {v.name: v for v in interface.VARIABLES}.get(match.group(1)) if match else None
-    rest = problem[match.end():] if match else ""
-    if var is None or not var.unit or rest.startswith((" " + var.unit, " [")):
-        return problem
-    return f"{problem[:match.end()]} {var.unit}{rest}"
+def _names_its_unit(interface, problem):
+    """The contract: 'h_internal = -1e-05 s must be ...' gives the value with its unit."""
+    name, _, rest = problem.partition(" = ")
+    var = {v.name: v for v in interface.VARIABLES}.get(name)
+    return var is None or not var.unit or rest.split(" ", 1)[1].startswith(var.unit + " ")
 
 
 def _exit_initialization(instance):
@@ -71,9 +67,9 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     inst.set(**bad)
     inst.fmu.enterInitializationMode()
     assert _exit_initialization(inst) == FMI2_ERROR
-    expected = [f"bad: cannot initialize: {_with_unit(interface, p)}"
-                for p in interface.check(_values(interface, **bad))]
-    assert len(expected) >= 1
+    problems = interface.check(_values(interface, **bad))
+    assert problems and all(_names_its_unit(interface, p) for p in problems), problems
+    expected = [f"bad: cannot initialize: {p}" for p in problems]
     errors = [text for status, _, text in inst.messages if status == "Error"]
     # the model's check first, then (if not named already) the first non-finite parameter
     assert errors[:len(expected)] == expected

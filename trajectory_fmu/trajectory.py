@@ -59,7 +59,7 @@ class TrajectorySettings:
         if self.shape not in SHAPES:
             problems.append(f"shape {self.shape!r} is not one of {SHAPES}")
         if self.shape == "point_to_point" and not self.duration > 0.0:
-            problems.append(f"duration = {self.duration} must be > 0 s")
+            problems.append(f"duration = {self.duration} s must be > 0 s")
         return problems
 
     def __call__(self, t: float) -> tuple[float, float, float]:

@@ -28,7 +28,7 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     char motor_problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH], text[40], text2[40];
     MotorParameters p = nominal(v);
     int n = 0, k, count = motor_parameters_check(&p, MODEL_NOMINAL_SUFFIX, motor_problems, SERVO_N_PARAMETERS);
-    const char *names[4] = {"alpha", "gamma", "w0", "Tf"};
+    const char *names[4] = {"alpha", "gamma", "w0", "Tf"}, *units[4] = {"1", "1/s", "rad/s", "s"};
     const double values[4] = {v->alpha, v->gamma, v->w0, v->Tf};
     for (k = 0; k < count && n < max_problems; k++)
         snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
@@ -36,12 +36,12 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
         snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be 0 (PID), 1 (DOFC) or 2 (OFCESO)", v->law);
     if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {
         py_repr(v->Ts, text, sizeof text);
-        snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s must be a finite sample time > 0 s", text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s s must be a finite sample time > 0 s", text);
     }
     for (k = 0; k < 4 && n < max_problems; k++) {
         if (values[k] < 0.0) {
             py_repr(values[k], text, sizeof text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s must be >= 0", names[k], text);
+            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be >= 0", names[k], text, units[k]);
         }
     }
     if (n < max_problems && v->saturate && !(v->u_min < v->u_max)) {

@@ -24,7 +24,7 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     }
     if (v->shape == SHAPE_POINT_TO_POINT && !(v->duration > 0.0)) {
         py_repr(v->duration, text, sizeof text);
-        snprintf(problems[n++], PROBLEM_LENGTH, "duration = %s must be > 0 s", text);
+        snprintf(problems[n++], PROBLEM_LENGTH, "duration = %s s must be > 0 s", text);
     }
     return n;
 }

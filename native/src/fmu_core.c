@@ -243,50 +243,12 @@ static int first_non_finite(Instance *inst, int which, char *out, size_t size)
     return 0;
 }
 
-static int find_variable(const char *name, size_t length)
-{
-    int i;
-    for (i = 0; i < ESO_N_VARIABLES; i++)
-        if (strlen(eso_variables[i].name) == length && strncmp(eso_variables[i].name, name, length) == 0)
-            return i;
-    return -1;
-}
-
-/* table_logic's _with_unit: "m = 0.0 must be > 0" -> "m = 0.0 kg.m2 must be > 0" */
-static void with_unit(const char *problem, char *out, size_t size)
-{
-    size_t name_end = 0, value_end;
-    int vr;
-    while ((problem[name_end] >= 'a' && problem[name_end] <= 'z') || (problem[name_end] >= 'A' && problem[name_end] <= 'Z')
-           || (problem[name_end] >= '0' && problem[name_end] <= '9') || problem[name_end] == '_')
-        name_end++;
-    if (name_end == 0 || strncmp(problem + name_end, " = ", 3) != 0 || problem[name_end + 3] == '\0'
-        || problem[name_end + 3] == ' ') {
-        snprintf(out, size, "%s", problem);
-        return;
-    }
-    value_end = name_end + 3;
-    while (problem[value_end] && problem[value_end] != ' ' && problem[value_end] != '\t') value_end++;
-    vr = find_variable(problem, name_end);
-    if (vr >= 0 && eso_variables[vr].unit[0]) {
-        const char *rest = problem + value_end, *unit = eso_variables[vr].unit;
-        size_t ul = strlen(unit);
-        int has_unit = (rest[0] == ' ' && strncmp(rest + 1, unit, ul) == 0) || strncmp(rest, " [", 2) == 0;
-        if (!has_unit) {
-            snprintf(out, size, "%.*s %s%s", (int)value_end, problem, unit, rest);
-            return;
-        }
-    }
-    snprintf(out, size, "%s", problem);
-}
-
 static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH])
 {
-    char raw[MAX_PROBLEMS][PROBLEM_LENGTH], bad[PROBLEM_LENGTH];
+    char bad[PROBLEM_LENGTH];
     const Values *v = core_values(inst);
-    int n = model_check(v, raw, MAX_PROBLEMS - 3), k, c;
+    int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
     static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
-    for (k = 0; k < n; k++) with_unit(raw[k], problems[k], PROBLEM_LENGTH);
     for (c = 0; c < 2; c++) {
         if (first_non_finite(inst, causalities[c], bad, sizeof bad)) {
             /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
