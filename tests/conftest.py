@@ -128,11 +128,14 @@ class Instance:
         self.alive = True
         self.time = 0.0
 
+    def _record(self, status, category, message):
+        self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
+                              (category or b"").decode("utf-8", "replace"),
+                              (message or b"").decode("utf-8", "replace")))
+
     def _callbacks(self):
         def logger(component, instance_name, status, category, message):
-            self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
-                                  (category or b"").decode("utf-8", "replace"),
-                                  (message or b"").decode("utf-8", "replace")))
+            self._record(status, category, message)
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
@@ -213,9 +216,10 @@ class Instance:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
-class Instance3:
+class Instance3(Instance):
     """One FMI 3.0 Co-Simulation instance through fmpy's FMU3Slave, with the interface of
-    Instance: messages (status name, category, text), set/get by name, initialize, step."""
+    Instance: messages (status name, category, text), set/get by name, initialize, step;
+    what does not depend on the FMI version (outputs, step, errors, free) is Instance's."""
 
     def __init__(self, path, name=None, unzipdir=None, model_description=None):
         from fmpy.fmi3 import FMU3Slave
@@ -231,9 +235,7 @@ class Instance3:
                              instanceName=self.name)
 
         def log(env, status, category, message):
-            self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
-                                  (category or b"").decode("utf-8", "replace"),
-                                  (message or b"").decode("utf-8", "replace")))
+            self._record(status, category, message)
         self.fmu.instantiate(loggingOn=True, logMessage=log)
         self.alive = True
         self.time = 0.0
@@ -260,40 +262,12 @@ class Instance3:
             out.append(get([var.valueReference])[0])
         return out[0] if len(names) == 1 else out
 
-    def outputs(self):
-        return [v.name for v in self.md.modelVariables if v.causality == "output"]
-
     def initialize(self, start_time=0.0, **values):
         self.set(**values)             # parameters before initialization mode (fixed)
         self.fmu.enterInitializationMode(startTime=start_time)
         self.fmu.exitInitializationMode()
         self.time = start_time
         return self
-
-    def step(self, h, t=None):
-        """doStep(t, h), t defaulting to where the last step ended; returns the FMI status."""
-        t = self.time if t is None else t
-        try:
-            self.fmu.doStep(t, h)
-        except FMICallException as exc:
-            return exc.status
-        self.time = t + h
-        return FMI2_OK
-
-    def errors(self):
-        return [text for status, _, text in self.messages if status in ("Error", "Fatal", "Discard")]
-
-    def free(self):
-        if not self.alive:
-            return
-        self.alive = False
-        try:
-            self.fmu.terminate()
-        except FMICallException:
-            pass
-        self.fmu.freeInstance()
-        if self._own_unzipdir:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
 
 
 @pytest.fixture
