@@ -12,7 +12,6 @@ from pathlib import Path
 import pytest
 
 from esoservo.build_native import build_native_fmu
-from fmu_support import table_logic
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 TESTS = Path(__file__).resolve().parent
@@ -72,9 +71,6 @@ def _answers(folder):
 
 
 def test_same_statuses_and_messages_as_the_python_builds(tmp_path):
-    if not hasattr(table_logic.TableLogic, "_call_allowed"):
-        pytest.skip("the Python builds' TableLogic does not apply fmu_support/rules.py yet "
-                    "(runtime-py's TableLogic not merged)")
     from esoservo.build import build_fmu
     from fmu_support import native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
