@@ -20,11 +20,11 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from cosim import load_scenario, run_scenario
+from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build import FMU_DIR, build_all
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import paper_case, run_plain_loop
-from servo.paper import TS
+from esoservo.servo.paper import TS
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
 
@@ -47,7 +47,7 @@ def plain(seconds: float) -> float:
 def fmpy_ssp(seconds: float) -> float | None:
     try:
         from fmpy.ssp.simulation import simulate_ssp
-        from cosim.ssp_export import export_ssp
+        from esoservo.cosim.ssp_export import export_ssp
     except ImportError as missing:
         print(f"  fmpy.ssp: skipped ({missing})")
         return None
@@ -62,7 +62,7 @@ def fmpy_ssp(seconds: float) -> float | None:
 def guard_cost(seconds: float, repeat: int = 3):
     """(us/step with the divergence guard and a [limits] entry, us/step with the guard's
     checks switched off), best of `repeat` interleaved runs of the recording loop."""
-    import cosim.guard as guard
+    import esoservo.cosim.guard as guard
     scenario = load_scenario(SCENARIO, {"simulation.stop_time": repr(seconds)})
     scenario.settings["limits"] = {"plant.theta": (-100.0, 100.0)}
     check, scan = guard.Guard.check, guard.Guard.scan

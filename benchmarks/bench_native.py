@@ -27,14 +27,14 @@ import textwrap
 import time
 from pathlib import Path
 
-from controller_fmu.laws import Gains
-from cosim import load_scenario, run_scenario
+from esoservo.controller_fmu.laws import Gains
+from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build import build_all
 from esoservo.build_native import build_all_native, use_native
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import run_plain_loop
-from cosim.ssp_export import export_ssp
-from plant_fmu.motor import Disturbance
+from esoservo.cosim.ssp_export import export_ssp
+from esoservo.plant_fmu.motor import Disturbance
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
 TS = 2e-4

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim import System, simulate
+from esoservo.cosim import System, simulate
 
 MODELS = ("Trajectory", "ESOController", "DCMotor")
 TS = 2e-4   # s, the controller's sample time = the base step

@@ -26,7 +26,7 @@ import time
 from esoservo.build import ROOT, build_all
 from esoservo.study import connect, load_study, run_point
 
-STUDY = ROOT / "studies" / "monte_carlo.toml"
+STUDY = ROOT / "esoservo" / "studies" / "monte_carlo.toml"
 
 
 def throughput(study, points, workers):
@@ -71,7 +71,7 @@ def overhead(study, point, repeats=5):
     """CPU seconds per run outside the stepping loop, by part, in this process (CPU time, not
     wall time: the machine is shared). The part of simulate outside the loop is the CPU time of
     a run of one step; the loop is the CPU time of the whole run minus that."""
-    from cosim import run_scenario
+    from esoservo.cosim import run_scenario
     from esoservo.study import _load, _measure
     spec = study.spec()
     one_step = dict(point.overrides)
@@ -105,7 +105,7 @@ def overhead(study, point, repeats=5):
 
 def reset_vs_instantiate(fmu_path, repeats=20):
     """Seconds per instantiate+free (what each run does) and per fmi2Reset of a live instance."""
-    from cosim.fmu import Instance
+    from esoservo.cosim.fmu import Instance
     from fmpy.model_description import read_model_description
     md = read_model_description(str(fmu_path))
     t0 = time.perf_counter()

@@ -2,7 +2,7 @@
 
 Same physics modules, same interface modules and variable tables as
 `esoservo.build`, whose helpers this reuses; the FMI 3 slave is
-`fmu_support.slave3.TableSlave3`. The FMUs are written as `<Model>_fmi3.fmu`.
+`esoservo.fmu_support.slave3.TableSlave3`. The FMUs are written as `<Model>_fmi3.fmu`.
 
 pythonfmu3 0.3.4 writes units, the DefaultExperiment, <Output> and
 <InitialUnknown> from what the slave registers; `complete_model_description3`
@@ -18,8 +18,8 @@ FMI 3 build bundles under `esoservo3_<model>_<hash>`, a name the FMI 2 build
 defaults, the build code (this file and `esoservo.build`, whose helpers write
 the bundle) and pythonfmu3's version.
 
-`fmu_support.slave3` imports pythonfmu3 only (the state machine it shares with
-the FMI 2 slave is `fmu_support.table_logic`), so the FMU carries pythonfmu3,
+`esoservo.fmu_support.slave3` imports pythonfmu3 only (the state machine it shares with
+the FMI 2 slave is `esoservo.fmu_support.table_logic`), so the FMU carries pythonfmu3,
 which its builder embeds, and nothing of pythonfmu. The bundle's __init__ needs
 no SCRIPT_GLOBALS (see `_KEEP_GLOBALS` in esoservo.build): pythonfmu3 0.3.4's
 instantiation imports the script with PyImport_ImportModule and releases only
@@ -37,9 +37,9 @@ from pythonfmu3 import FmuBuilder as Fmu3Builder
 from esoservo import build
 from esoservo.build import (FMU_DIR, SOURCES, _bundle_name, _rewrite_model_description,
                             _source_and_defaults, _sources, _write_bundle, install_fmu)
-from fmu_support.variables import UNITS
+from esoservo.fmu_support.variables import UNITS
 
-SLAVE3 = "fmu_support.slave3"
+SLAVE3 = "fmu_support.slave3"   # inside the bundle
 SUFFIX = "_fmi3"
 _TYPE_TAGS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
@@ -59,7 +59,7 @@ def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = Non
     bundle = _bundle_name("esoservo3", model, sorted(files.items()),
                           sorted(defaults.items()), Path(__file__).read_text(),
                           Path(build.__file__).read_text(), pythonfmu3.__version__)
-    package, module = source.interface.rsplit(".", 1)
+    package, module = source.bundled(source.interface).rsplit(".", 1)
     dest = fmu3_path(model, dest_dir)
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build3_") as tmp:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from esoservo.build import FMU_DIR, ROOT, build_all
 
-SCENARIO_DIR = ROOT / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 
@@ -56,10 +56,10 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
             signals=None, native=False) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
-    signals: {name: CSV file} (--signal), see cosim.load_scenario.
+    signals: {name: CSV file} (--signal), see esoservo.cosim.load_scenario.
     native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
-    from cosim import load_scenario, run_scenario
-    from cosim.scenario import check_output, output_size_of
+    from esoservo.cosim import load_scenario, run_scenario
+    from esoservo.cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
@@ -85,8 +85,8 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
 
 def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
-    from cosim import ConfigurationError
-    from cosim.outdir import json_bytes
+    from esoservo.cosim import ConfigurationError
+    from esoservo.cosim.outdir import json_bytes
     from esoservo.metrics import DEFAULT_SPEC, metric_units
     spec = getattr(scenario, "metrics", None)
 
@@ -106,7 +106,7 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
 
 
 def _reproduce_worker(args):
-    from cosim import interrupt, tempdirs
+    from esoservo.cosim import interrupt, tempdirs
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides, native, scenario_dir = args
     try:
@@ -123,12 +123,12 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
 
     scenario_dir: the folder of the paper's scenarios, whose FMUs are built into the `fmus/`
     folder beside it (the scenarios name ../fmus/...)."""
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
 
-    from cosim.outdir import OutputFolder
-    from cosim.outdir import json_bytes
+    from esoservo.cosim.outdir import OutputFolder
+    from esoservo.cosim.outdir import json_bytes
 
     out_dir = Path(out_dir)
     with OutputFolder(out_dir) as folder:
@@ -244,8 +244,8 @@ def main(argv=None) -> int:
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     args = parser.parse_args(argv)
 
-    from cosim import interrupt
-    from cosim.tempdirs import remove_leftovers
+    from esoservo.cosim import interrupt
+    from esoservo.cosim.tempdirs import remove_leftovers
     remove_leftovers()      # what SIGKILLed runs left in the temporary folder
     with interrupt.installed():
         return _command(args)
@@ -253,10 +253,10 @@ def main(argv=None) -> int:
 
 def _command(args) -> int:
     """Run one parsed command; the exit status (0, 1 failed run, 2 bad input, 128+signal)."""
-    from cosim import ConfigurationError, CosimError, Interrupted
-    from cosim.errors import DivergedError
-    from cosim.outdir import check_folder, finite
-    from cosim.tempdirs import remove_all
+    from esoservo.cosim import ConfigurationError, CosimError, Interrupted
+    from esoservo.cosim.errors import DivergedError
+    from esoservo.cosim.outdir import check_folder, finite
+    from esoservo.cosim.tempdirs import remove_all
     try:
         if args.command == "build":
             check_folder(args.dest, "--dest")
@@ -284,10 +284,10 @@ def _command(args) -> int:
             print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
         elif args.command == "inspect":
-            from cosim.inspect import inspect_path
+            from esoservo.cosim.inspect import inspect_path
             print(inspect_path(args.path))
         elif args.command == "export-ssp":
-            from cosim.ssp_export import export_ssp
+            from esoservo.cosim.ssp_export import export_ssp
             if not args.scenario.is_file():
                 raise UsageError(f"scenario file {args.scenario} does not exist")
             path = export_ssp(args.scenario, args.output, parameter_files=args.ssv,
@@ -305,8 +305,8 @@ def _command(args) -> int:
             check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
-            from cosim import read_csv
-            from cosim.outdir import verify
+            from esoservo.cosim import read_csv
+            from esoservo.cosim.outdir import verify
             from esoservo.figures import plot_columns
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
@@ -345,9 +345,9 @@ def _command(args) -> int:
 
 
 def _release_fmus():
-    """Free the FMUs cosim.fmu keeps loaded and remove their folders (never raises: it
+    """Free the FMUs esoservo.cosim.fmu keeps loaded and remove their folders (never raises: it
     runs in a finally, after the command's own error was reported)."""
-    from cosim.fmu import release_all
+    from esoservo.cosim.fmu import release_all
     try:
         release_all()
     except Exception:

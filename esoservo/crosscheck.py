@@ -11,8 +11,8 @@
         passed | failed    empty indicator file, from fmpy.cross_check.validate_result
         ReadMe.md
 
-The reference is computed from the plain physics modules (plant_fmu.motor,
-controller_fmu.laws, trajectory_fmu.trajectory), not from the FMU, so the
+The reference is computed from the plain physics modules (esoservo.plant_fmu.motor,
+esoservo.controller_fmu.laws, esoservo.trajectory_fmu.trajectory), not from the FMU, so the
 cross-check compares the FMU against a second path through the same equations.
 
 Input semantics are those of a Co-Simulation master such as fmpy: at each
@@ -33,11 +33,11 @@ from typing import Callable
 
 import numpy as np
 
-from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance
-from servo.model import MotorParameters
-from servo.paper import DISTURBANCE, TS
-from trajectory_fmu import trajectory
+from esoservo.controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.plant_fmu.motor import DCMotor, Disturbance
+from esoservo.servo.model import MotorParameters
+from esoservo.servo.paper import DISTURBANCE, TS
+from esoservo.trajectory_fmu import trajectory
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 TOOL, TOOL_VERSION = "esoservo", "0.1.0"
@@ -169,19 +169,19 @@ CASES = {
                     "Open loop, the FMU's default (the paper's) parameters, no disturbance: "
                     "voltage u 0 V, a step to 2 V at 0.05 s, a ramp from 2 V at 0.15 s to -2 V "
                     "at 0.3 s, a step to 0.5 V at 0.4 s; load torque tau_ext steps to 0.5 N.m "
-                    "at 0.2 s. Reference: plant_fmu.motor.DCMotor.advance over each step with "
+                    "at 0.2 s. Reference: esoservo.plant_fmu.motor.DCMotor.advance over each step with "
                     "the inputs at its start."),
     "ESOController": Case(1.0, 2e-3, _controller_inputs, _controller_reference,
                           "Open loop, the FMU's defaults: OFCESO with the paper's gains and "
                           "nominal model, Ts = 0.2 ms, so each 2 ms step holds 10 samples. Inputs: "
                           "theta_meas is the position of the paper's case 1 closed loop (plain "
                           "Python, f = 1 N.m) on the 2 ms grid, x1d/dx1d/ddx1d the paper's "
-                          "trajectory. Reference: controller_fmu.laws.SampledController fed "
+                          "trajectory. Reference: esoservo.controller_fmu.laws.SampledController fed "
                           "the inputs at the start of each step, 10 samples per step."),
     "Trajectory": Case(10.0, 0.02, None, _trajectory_reference,
                        "No inputs; the FMU's default shape 0, the paper's "
                        "x1d = atan(sin t)*(1 - exp(-0.01 t^3)) with its analytic derivatives. "
-                       "Reference: trajectory_fmu.trajectory.paper."),
+                       "Reference: esoservo.trajectory_fmu.trajectory.paper."),
 }
 
 

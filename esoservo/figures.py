@@ -12,8 +12,8 @@ COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
 
 
 def _save(fig, path: Path) -> Path:
-    """PNG written atomically (cosim.outdir.atomic_file): never a half-written figure."""
-    from cosim.outdir import atomic_file
+    """PNG written atomically (esoservo.cosim.outdir.atomic_file): never a half-written figure."""
+    from esoservo.cosim.outdir import atomic_file
     fig.tight_layout()
     try:
         with atomic_file(path, "wb") as f:

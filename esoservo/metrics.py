@@ -2,7 +2,7 @@
 
 Our scenarios name the controller instance `controller`; its outputs z1 [rad]
 (tracking error), u [V] and beta_hat [rad/s2] are what the metrics read by default.
-Any other loop names its own in the scenario's [metrics] table (cosim.scenario_tables):
+Any other loop names its own in the scenario's [metrics] table (esoservo.cosim.scenario_tables):
 error = "pi.e" or a pair ["setpoint.w", "mass.wA"] (error = first - second),
 input = "pi.u", after = 5.0 (s, start of the RMS window). The metric names keep "z1"
 for the error and "u" for the input; their units are the recorded variables' units.
@@ -110,7 +110,7 @@ def markdown_table(rows: dict[str, dict]) -> str:
 
 class MetricsSink:
     """The metrics of `tracking_metrics`, computed from the recorded blocks as they stream
-    (a sink of cosim.simulate): memory is one block plus the last 10 s of z1, whatever the
+    (a sink of esoservo.cosim.simulate): memory is one block plus the last 10 s of z1, whatever the
     run length. `spec` as for result_metrics (default: our controller's z1 and u).
     `metrics(wall_time)` gives the dict, or {"note": ...} when the run did not record the
     columns or has fewer than two rows."""

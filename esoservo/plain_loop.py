@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance
-from servo.model import MotorParameters
-from servo.paper import DISTURBANCE, DOFC_BETA, TS
-from trajectory_fmu.trajectory import TrajectorySettings
+from esoservo.controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.plant_fmu.motor import DCMotor, Disturbance
+from esoservo.servo.model import MotorParameters
+from esoservo.servo.paper import DISTURBANCE, DOFC_BETA, TS
+from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 COLUMNS = ("time", "x1d", "theta_true", "theta", "u", "z1", "beta_hat")
 

@@ -57,9 +57,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import ConfigurationError, CosimError, load_scenario
-from cosim.fmu import settable, value_class
-from cosim.settings import SIMULATION_KEYS
+from esoservo.cosim import ConfigurationError, CosimError, load_scenario
+from esoservo.cosim.fmu import settable, value_class
+from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
@@ -605,7 +605,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"} and, for a
     completed run, "loop_time_s" (the master's stepping loop; the rest is per-run overhead).
     """
-    from cosim import TimeLimitExceeded, run_scenario
+    from esoservo.cosim import TimeLimitExceeded, run_scenario
     t0 = time.perf_counter()
     out = {"status": "ok", "reason": "", "metrics": {}, "trace": None, "worker": worker_name()}
     result = None

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.outdir import atomic_file
+from esoservo.cosim.outdir import atomic_file
 
 
 def _series(study, points):

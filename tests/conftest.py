@@ -37,6 +37,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
+from esoservo import paths
+
 REPO = Path(__file__).resolve().parent.parent
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 VENDOR_ENV = "ESOSERVO_VENDOR_FMUS"
@@ -289,8 +291,8 @@ def fmu_factory():
 # start and removed at their end: tests build and run there, never in the repository.
 PROJECT = Path(tempfile.mkdtemp(prefix="esoservo-tests-"))
 SCENARIOS, STUDIES, FMUS = PROJECT / "scenarios", PROJECT / "studies", PROJECT / "fmus"
-shutil.copytree(REPO / "scenarios", SCENARIOS)
-shutil.copytree(REPO / "studies", STUDIES)
+shutil.copytree(paths.SCENARIOS, SCENARIOS)
+shutil.copytree(paths.STUDIES, STUDIES)
 FMUS.mkdir()
 atexit.register(shutil.rmtree, PROJECT, True)
 

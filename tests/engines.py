@@ -24,6 +24,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from esoservo import paths
 
 REPO = Path(__file__).resolve().parent.parent
 TIMEOUT = 300
@@ -46,7 +47,7 @@ def run(cmd, cwd=None, timeout=TIMEOUT):
 
 
 def native_tools_or_skip():
-    from fmu_support import native
+    from esoservo.fmu_support import native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no C compiler (gcc): FMUs cannot be made native-loadable")
 
@@ -60,8 +61,8 @@ def native_fmus(dest: Path) -> dict[str, Path]:
 def case1_scenario(fmus: dict[str, Path], folder: Path, stop_time=2.0, algorithm="jacobi",
                    record=("plant.theta_true", "plant.u", "controller.u", "controller.theta_meas")):
     """scenarios/case1_ofceso.toml with our FMUs from `fmus`, loaded as a cosim Scenario."""
-    from cosim.scenario import load_scenario
-    text = (REPO / "scenarios" / "case1_ofceso.toml").read_text()
+    from esoservo.cosim.scenario import load_scenario
+    text = (paths.SCENARIOS / "case1_ofceso.toml").read_text()
     for m, path in fmus.items():
         text = text.replace(f'"../fmus/{m}.fmu"', json.dumps(str(path)))
     path = Path(folder) / "case1_ofceso.toml"

@@ -2,10 +2,10 @@
 implementation for the tests: filters (11)-(16) with p' in the paper's form, the ESO (5)-(6),
 OFCESO (18)-(21) and DOFC (28), each state advanced by forward Euler over Ts from the
 previous sample, as the discretization section prescribes. Shares no code with
-controller_fmu: only the numbers of servo.paper."""
+controller_fmu: only the numbers of esoservo.servo.paper."""
 import math
 
-from servo.paper import GAINS, PLANT, TS
+from esoservo.servo.paper import GAINS, PLANT, TS
 
 
 def _S(v, p):
@@ -64,7 +64,7 @@ def paper_law(law, samples, beta=GAINS["beta"], Ts=TS, p=PLANT, alpha=GAINS["alp
 
 def synthetic_samples(n, Ts=TS):
     """A measured position that wanders around the paper's reference: (y, x1d, dx1d, ddx1d)."""
-    from trajectory_fmu.trajectory import paper
+    from esoservo.trajectory_fmu.trajectory import paper
     rows = []
     for k in range(n):
         t = k * Ts

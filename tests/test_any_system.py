@@ -15,11 +15,12 @@ import re
 import numpy as np
 import pytest
 
-from cosim.scenario import load_scenario
+from esoservo.cosim.scenario import load_scenario
 from esoservo.build import ROOT
 from esoservo.cli import main
 from esoservo.metrics import result_metrics
 from probes import build_probes
+from esoservo import paths
 
 K, R, D, M_B = 0.1, 1.0, 1e-3, -0.05
 
@@ -44,11 +45,11 @@ def probes(tmp_path_factory):
 
 def localized(name, dymola, folder):
     """scenarios/<name> copied with its CSVs, vendor FMU paths pointed at `dymola`."""
-    text = (ROOT / "scenarios" / name).read_text()
+    text = (paths.SCENARIOS / name).read_text()
     text, n = re.subn(r'"\.\./\.\./shared/vendor-fmus/dymola-dcmotor/', f'"{dymola.as_posix()}/', text)
     assert n >= 2
     for csv in re.findall(r'csv\s*=\s*"([^"]+)"', text):
-        (folder / csv).write_text((ROOT / "scenarios" / csv).read_text())
+        (folder / csv).write_text((paths.SCENARIOS / csv).read_text())
     path = folder / name
     path.write_text(text)
     return path
@@ -61,7 +62,7 @@ def test_the_readme_table_driven_vendor_motor(dymola, tmp_path, capsys, monkeypa
     out = tmp_path / "out" / "vendor_motor_voltage_table"
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "completed" and meta["signals"]["supply"]["units"] == {"U": "V"}
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     r = read_csv(out / "result.csv")
     at = {round(t, 6): i for i, t in enumerate(r.time)}
     # the table: 0 V to 0.5 s, ramp to 12 V at 1 s, 12 V to the jump at 2.5 s, then 6 V
@@ -72,7 +73,7 @@ def test_the_readme_table_driven_vendor_motor(dymola, tmp_path, capsys, monkeypa
         assert r["mass.wA"][at[t]] == pytest.approx(w, rel=1e-4)
         assert r["emachine.I"][at[t]] == pytest.approx(i, rel=1e-4)
     # the same system built by hand, with the CSV read by numpy's own interpolation
-    csv = np.loadtxt(ROOT / "scenarios" / "vendor_motor_voltage.csv", delimiter=",", skiprows=1)
+    csv = np.loadtxt(paths.SCENARIOS / "vendor_motor_voltage.csv", delimiter=",", skiprows=1)
     mid = r.time[(r.time > 0.5) & (r.time < 1.0)]
     assert r["supply.U"][(r.time > 0.5) & (r.time < 1.0)] == pytest.approx(
         np.interp(mid, csv[:, 0], csv[:, 1]), abs=1e-12)
@@ -149,7 +150,7 @@ to = "emachine.phi"
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
     doc = json.loads((out / "metrics.json").read_text())
     m = doc["metrics"]
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     r = read_csv(out / "result.csv")
     e = r["setpoint.w_ref"] - r["mass.wA"]
     u = r["pi.u"]
@@ -200,7 +201,7 @@ def test_dymola_ssd_voltage_as_a_system_input_bound_by_signal(dymola, tmp_path, 
     assert main(run + ["--signal", f"U={tmp_path / 'u.csv'}"]) == 0
     meta = json.loads((tmp_path / "o" / "run.json").read_text())
     assert {"from": "U.U_in", "to": "emachine_model.U", "factor": 1.0, "offset": 0.0} in meta["connections"]
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     r = read_csv(tmp_path / "o" / "result.csv")
     # the SSD's parameters (R = 0.5, k = 0.1, M_load = -0.5): 12 V from t = 1 s, 21 tau by 2 s
     w = (0.1 * 12.0 / 0.5 - 0.5) / (0.001 + 0.01 / 0.5)

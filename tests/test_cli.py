@@ -109,11 +109,11 @@ def test_plot_writes_a_png(tmp_path):
 def test_an_internal_error_is_not_reported_as_bad_input(tmp_path, monkeypatch):
     """Only our own error types (UsageError, cosim's ConfigurationError) mean exit 2; a
     ValueError from a bug propagates (a traceback, exit 1), never 'esoservo: error: ...'."""
-    import cosim.ssp_export
+    import esoservo.cosim.ssp_export
     from esoservo.cli import main
 
     def broken(*args, **kwargs):
         raise ValueError("a bug, not the user's mistake")
-    monkeypatch.setattr(cosim.ssp_export, "export_ssp", broken)
+    monkeypatch.setattr(esoservo.cosim.ssp_export, "export_ssp", broken)
     with pytest.raises(ValueError, match="a bug"):
         main(["export-ssp", str(CASE), "-o", str(tmp_path / "x.ssp")])

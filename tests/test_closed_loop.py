@@ -3,9 +3,9 @@ it equals a plain Python loop over the same physics modules, step by step."""
 import numpy as np
 import pytest
 
-from cosim import load_scenario, run_scenario
+from esoservo.cosim import load_scenario, run_scenario
 from esoservo.plain_loop import paper_case, run_plain_loop
-from servo.paper import TS
+from esoservo.servo.paper import TS
 
 HORIZON = 0.6   # s: 3000 samples, through the start-up transient
 

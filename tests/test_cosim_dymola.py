@@ -21,7 +21,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from cosim import System, simulate
+from esoservo.cosim import System, simulate
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 U, M_LOAD = 12.0, 0.05     # stimuli: 12 V step at t = 0, constant 0.05 N.m (modelDescription)

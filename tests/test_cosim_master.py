@@ -16,10 +16,10 @@ import pathlib
 import numpy as np
 import pytest
 
-import cosim
-from cosim import (ConfigurationError, CosimError, Result, ScenarioError, System, TickGrid,
+from esoservo import cosim
+from esoservo.cosim import (ConfigurationError, CosimError, Result, ScenarioError, System, TickGrid,
                    load_scenario, read_csv, run_scenario, simulate)
-from cosim.fmu import Instance
+from esoservo.cosim.fmu import Instance
 
 RAMP = '''
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real, Integer, Boolean, String
@@ -406,7 +406,7 @@ def test_failure_keeps_partial_result_and_explains(cosim_fmus):
 
 
 def test_keyboard_interrupt_keeps_partial_result(cosim_fmus, monkeypatch):
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master, "_CHUNK", 4)
     calls = []
 
@@ -724,7 +724,7 @@ def test_progress_bar_goes_to_stderr_only_when_asked(cosim_fmus, capsys):
 
 
 def test_command_line_runs_a_scenario(scenario_file, tmp_path, capsys):
-    from cosim.__main__ import main
+    from esoservo.cosim.__main__ import main
     out = tmp_path / "cli"
     assert main([str(scenario_file), "--out", str(out), "--set", "ramp.slope=4",
                  "--set", "simulation.stop_time=1.0", "--no-progress"]) == 0
@@ -772,7 +772,7 @@ class _Blocks:
 
 def test_streamed_csv_equals_the_in_memory_result_and_keep_false_keeps_no_rows(cosim_fmus, tmp_path,
                                                                              monkeypatch):
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 7)     # many blocks, a partial last one
     record = ["ramp.y", "ramp.n", "ramp.odd", "integ.x"]
     full = simulate(ramp_integrator(cosim_fmus, slope=0.3), 100 * H, H, record=record)
@@ -792,7 +792,7 @@ def test_streamed_csv_equals_the_in_memory_result_and_keep_false_keeps_no_rows(c
 
 def test_a_signal_stops_the_run_between_chunks_and_the_handlers_come_back(cosim_fmus, monkeypatch):
     import signal
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master, "_CHUNK", 10)
     monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 5)
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
@@ -814,7 +814,7 @@ def test_a_signal_stops_the_run_between_chunks_and_the_handlers_come_back(cosim_
 
 
 def test_time_limit_stops_with_the_partial_result(cosim_fmus, monkeypatch):
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master, "_CHUNK", 10)
     slow = _Blocks(lambda n: time.sleep(0.05))
     monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 1)
@@ -841,7 +841,7 @@ def test_tick_grid_refuses_what_a_double_cannot_count(args, words):
 
 
 def test_a_recording_that_cannot_fit_in_memory_is_refused_before_loading(cosim_fmus, monkeypatch):
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master, "_available_memory", lambda: 10_000_000)   # 10 MB
     loaded = []
     monkeypatch.setattr(master.Instance, "instantiate", lambda self: loaded.append(self))

@@ -78,8 +78,8 @@ def test_fmpy_result_equals_the_plain_modules(root, results, model):
 def test_validation_rejects_a_wrong_result(root, results):
     """The check has teeth: the plant with 30 % more torque per volt fails it."""
     pytest.importorskip("scipy.ndimage", reason="fmpy.cross_check.validate_result needs scipy")
-    from plant_fmu.motor import DCMotor, Disturbance
-    from servo.model import MotorParameters
+    from esoservo.plant_fmu.motor import DCMotor, Disturbance
+    from esoservo.servo.model import MotorParameters
     folder = cc.fmu_folder(root, "DCMotor")
     ref = read_csv(str(folder / "DCMotor_ref.csv"))
     inputs = cc.CASES["DCMotor"].inputs(ref["time"])

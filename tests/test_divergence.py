@@ -1,4 +1,4 @@
-"""The divergence guard (cosim.guard) on a loop that is not ours: a probe integrator
+"""The divergence guard (esoservo.cosim.guard) on a loop that is not ours: a probe integrator
 x' = k*u fed back with u = x, so x_n = x0*(1 + k*h)^n exactly (explicit Euler).
 
 * [limits] "p.x" = [-100, 100]: the run stops at the first recorded row outside, with
@@ -14,9 +14,9 @@ import math
 
 import pytest
 
-from cosim import System, simulate
-from cosim.errors import CosimError, DivergedError
-from cosim.scenario import load_scenario, run_scenario
+from esoservo.cosim import System, simulate
+from esoservo.cosim.errors import CosimError, DivergedError
+from esoservo.cosim.scenario import load_scenario, run_scenario
 from probes import build_probes
 
 H = 0.1
@@ -71,7 +71,7 @@ def test_overflow_to_inf_is_diverged_recorded_or_connected(probes, monkeypatch):
         simulate(loop(probes, 1e300), 1.0, H, progress=False)
     assert e.value.variable == "p.x" and e.value.time == pytest.approx(0.2)
     # or at the check after each chunk of steps (here: every step)
-    import cosim.master as master
+    import esoservo.cosim.master as master
     monkeypatch.setattr(master, "_CHUNK", 1)
     s = System()
     s.add("p", probes["integrator"], parameters={"k": 1e300, "u": 1e10})   # x1 = inf
@@ -132,8 +132,8 @@ def test_times_in_messages_are_written_as_a_user_writes_them(tmp_path):
         simulate(s, 1.0, H, record=["ramp.y"], progress=False)
     assert e.value.time == 3 * H and 3 * H != 0.3
     assert "fmi2DoStep returned Discard at t = 0.3 s" in str(e.value)
-    from cosim import TickGrid
-    from cosim.errors import ConfigurationError
+    from esoservo.cosim import TickGrid
+    from esoservo.cosim.errors import ConfigurationError
     with pytest.raises(ConfigurationError, match=r"stop_time - start_time = 0.2 s is not an integer "
                        r"multiple of step_size = 0.3 s \(0.666667 steps\)"):
         TickGrid(0.1, 0.30000000000000004, 0.3)
@@ -143,8 +143,8 @@ def test_streamed_rows_end_at_the_offending_row(probes, tmp_path, monkeypatch):
     """Streaming (keep=False, as the command line runs): the guard checks each block before
     the CSV gets it, so the file ends at the offending row even when it lies in a block
     that is written before the next chunk check."""
-    import cosim.master as master
-    from cosim import read_csv
+    import esoservo.cosim.master as master
+    from esoservo.cosim import read_csv
     monkeypatch.setattr(master, "_CHUNK", 100_000)     # no chunk check before the block flush
     k, h = 1.5, 1e-3
     n_out = next(n for n in range(10_000) if (1 + k * h) ** n > 100.0)

@@ -25,10 +25,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.scenario import run_scenario
+from esoservo.cosim.scenario import run_scenario
 from engines import (case1_scenario, ecos_column, native_fmus, run_ecos_cli, run_ecospy,
                      run_libcosim)
-from cosim.ssp_export import export_ssp
+from esoservo.cosim.ssp_export import export_ssp
 
 H, T = 2e-4, 2.0
 N = round(T / H)
@@ -107,7 +107,7 @@ def test_ecos_cli_equals_our_jacobi_at_csv_precision(case):
 
 def test_our_master_runs_the_export_unchanged(case):
     """`esoservo run X.ssp`: the same run as the TOML scenario, bit for bit."""
-    from cosim.scenario import load_scenario
+    from esoservo.cosim.scenario import load_scenario
     for which in ("ssp", "ssv"):
         back = load_scenario(case[which])
         assert back.settings["algorithm"] == "jacobi" and back.settings["stop_time"] == T

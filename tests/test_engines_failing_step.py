@@ -1,6 +1,6 @@
 """A model whose step raises must not crash the native hosts.
 
-The FMU is built here on fmu_support.slave.TableSlave, with an interface whose
+The FMU is built here on esoservo.fmu_support.slave.TableSlave, with an interface whose
 `advance` raises RuntimeError once t >= T_FAIL. TableSlave catches it, logs it
 through the FMI logger (status Error) and fmi2DoStep returns fmi2Discard. The hosts
 run in subprocesses: a negative return code (a signal, e.g. SIGSEGV) fails the test.
@@ -25,8 +25,8 @@ T_FAIL = 0.5   # s
 H = 0.01       # s  (stop/step >= 10: ecos 0.7.2 dies of SIGFPE in its progress report below)
 
 SCRIPT = '''"""RaisingProbe: y = 2*u + t, and advance raises from t >= T_FAIL on."""
-from fmu_support.slave import TableSlave
-from fmu_support.variables import Variable as V
+from esoservo.fmu_support.slave import TableSlave
+from esoservo.fmu_support.variables import Variable as V
 
 T_FAIL = %r
 
@@ -76,12 +76,11 @@ class RaisingProbe(TableSlave):
 def probe(tmp_path_factory):
     native_tools_or_skip()
     from pythonfmu import FmuBuilder
-    from fmu_support import native
+    from esoservo.fmu_support import native
     d = tmp_path_factory.mktemp("raising")
     script = d / "raising_probe.py"
     script.write_text(SCRIPT)
-    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "RaisingProbe.fmu",
-                                    project_files=[REPO / "fmu_support"]))
+    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "RaisingProbe.fmu"))
     sys.modules.pop("raising_probe", None)
     native.make_native_loadable(fmu)
     ssp = d / "raising.ssp"
@@ -93,8 +92,8 @@ def probe(tmp_path_factory):
 
 
 def test_our_master_reports_the_failing_step(probe):
-    from cosim import CosimError, simulate
-    from cosim.ssp import load_ssp
+    from esoservo.cosim import CosimError, simulate
+    from esoservo.cosim.ssp import load_ssp
     system, settings = load_ssp(probe["ssp"])
     with pytest.raises(CosimError) as err:
         simulate(system, 1.0, H, record=["probe.y"], progress=False)

@@ -2,7 +2,7 @@
 fmpy's FMU2Slave along the calling sequences of FMI 2.0 (section 4.2.4).
 
 Allowed sequences succeed with the right results. Forbidden ones return fmi2Error, log one
-line that names the function or the variable and the rule (the text of fmu_support.rules),
+line that names the function or the variable and the rule (the text of esoservo.fmu_support.rules),
 and change nothing: the values read back are the old ones, and the model goes on computing
 exactly what it computes without the refused call. The forbidden calls are derived from
 rules.FMI2_CS: every function in every reachable state where it is not allowed.
@@ -21,8 +21,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
 
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance, has_wrapper
-from fmu_support import rules
-from fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
+from esoservo.fmu_support import rules
+from esoservo.fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
+from esoservo import paths
 
 TS = 2e-4              # s, the controller's default sample time and our step
 REACHABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)
@@ -312,7 +313,7 @@ def test_fixed_parameter_after_initialization_is_refused_and_the_model_keeps_the
 
 
 def _table_var(name):
-    from controller_fmu.interface import VARIABLES
+    from esoservo.controller_fmu.interface import VARIABLES
     return next(v for v in VARIABLES if v.name == name)
 
 
@@ -563,7 +564,7 @@ def test_unusable_instance_names_are_refused_with_a_line(shipped, unzipped, name
 # ---- builds without gcc --------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build import build_fmu
-    from fmu_support import native
+    from esoservo.fmu_support import native
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setattr(native, "find_tool", lambda name: None)
     with pytest.warns(UserWarning, match="Python hosts only"):
@@ -593,7 +594,7 @@ def test_a_scenario_runs_from_folders_with_spaces_and_non_ascii_letters(shipped,
     for model, path in shipped.items():
         shutil.copy(path, odd / "fmus" / f"{model}.fmu")
     scenario = odd / "scenarios" / "case 1 ü.toml"
-    scenario.write_text((ROOT / "scenarios" / "case1_ofceso.toml").read_text(encoding="utf-8"),
+    scenario.write_text((paths.SCENARIOS / "case1_ofceso.toml").read_text(encoding="utf-8"),
                         encoding="utf-8")
     env = dict(os.environ, TMPDIR=str(odd / "tmp ü"), PYTHONPATH=str(ROOT))
     done = subprocess.run([sys.executable, "-m", "esoservo.cli", "run", str(scenario),

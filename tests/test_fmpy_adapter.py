@@ -1,7 +1,7 @@
-"""The fmpy internals cosim.fmpy_adapter relies on are there, with the shape it expects.
+"""The fmpy internals esoservo.cosim.fmpy_adapter relies on are there, with the shape it expects.
 
 When an fmpy version changes one of them, this test names it (rather than a run failing
-somewhere inside cosim.fmu). The argument counts are the FMI standards' signatures.
+somewhere inside esoservo.cosim.fmu). The argument counts are the FMI standards' signatures.
 """
 from __future__ import annotations
 
@@ -15,11 +15,11 @@ import fmpy
 import pytest
 from fmpy.model_description import read_model_description
 
-from cosim import fmpy_adapter
+from esoservo.cosim import fmpy_adapter
 
 REPO = Path(__file__).resolve().parent.parent
 
-# the FMI functions cosim.fmu calls, with their number of arguments in the standard
+# the FMI functions esoservo.cosim.fmu calls, with their number of arguments in the standard
 FMI2 = {"fmi2Instantiate": 7, "fmi2SetDebugLogging": 4, "fmi2SetupExperiment": 6,
         "fmi2EnterInitializationMode": 1, "fmi2ExitInitializationMode": 1, "fmi2DoStep": 4,
         "fmi2Terminate": 1, "fmi2Reset": 1, "fmi2FreeInstance": 1, "fmi2GetReal": 4,

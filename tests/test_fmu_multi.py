@@ -3,13 +3,13 @@ runs its own model with its own values."""
 import numpy as np
 import pytest
 
-from trajectory_fmu.trajectory import paper
+from esoservo.trajectory_fmu.trajectory import paper
 from fmpy import simulate_fmu
 
 from conftest import FMI2_OK
 from esoservo.build import build_fmu
 from esoservo.plain_loop import run_plain_loop
-from trajectory_fmu.trajectory import TrajectorySettings
+from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 TS = 2e-4
 M, KF, B = 0.02, 5.0, 10.0

@@ -6,8 +6,8 @@ import pytest
 from fmpy import simulate_fmu
 
 from conftest import FMI2_OK
-from plant_fmu.motor import DCMotor
-from servo.model import MotorParameters
+from esoservo.plant_fmu.motor import DCMotor
+from esoservo.servo.model import MotorParameters
 
 H_COMM = 0.00025      # s: 12.5 internal steps of 20 us
 H_INT = 20e-6

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from trajectory_fmu.trajectory import paper
+from esoservo.trajectory_fmu.trajectory import paper
 
 TS = 2e-4
 
@@ -40,7 +40,7 @@ def test_trajectory_sine_shape_integer_parameter(fmus):
 
 
 # h_smooth = 0: every RK4 step is h_internal = 20 us (the design's converged step);
-# default h_smooth = 100 us away from zero velocity (plant_fmu.motor) is less exact in omega
+# default h_smooth = 100 us away from zero velocity (esoservo.plant_fmu.motor) is less exact in omega
 @pytest.mark.parametrize("h_smooth, tol_theta, tol_omega", [(0.0, 1e-12, 1e-9), (None, 1e-10, 1e-8)],
                          ids=["h_internal-only", "default-h_smooth"])
 def test_motor_without_friction_matches_the_closed_form(fmus, h_smooth, tol_theta, tol_omega):

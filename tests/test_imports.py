@@ -6,10 +6,10 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ("servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
-            "esoservo")
-PHYSICS = ("servo.model", "servo.paper", "plant_fmu.motor", "controller_fmu.eso",
-           "controller_fmu.laws", "trajectory_fmu.trajectory")
+PACKAGE = REPO / "esoservo"   # one import namespace: every module of ours is esoservo.*
+SUBPACKAGES = ("servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim")
+PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
+           "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
 
 
 def _module_name(path: Path) -> str:
@@ -41,8 +41,20 @@ def _imports(path: Path, module: str) -> set[str]:
     return found
 
 
+def _our_modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _layer(module: str) -> str:
+    """esoservo.cosim.fmu -> cosim; esoservo.cli -> esoservo (the application); fmpy.x -> fmpy."""
+    parts = module.split(".")
+    if parts[0] == "esoservo" and len(parts) > 1 and parts[1] in SUBPACKAGES:
+        return parts[1]
+    return parts[0]
+
+
 def import_graph() -> dict[str, set[str]]:
-    files = {_module_name(p): p for pkg in PACKAGES for p in (REPO / pkg).glob("*.py")}
+    files = _our_modules()
     return {m: {i for i in _imports(p, m) if i in files and i != m and not _parent_of(i, m)}
             for m, p in files.items()}
 
@@ -105,23 +117,26 @@ def _imports_of(text, module, folder):
 
 def test_our_packages_import_no_circle():
     graph = import_graph()
-    assert len(graph) > 30 and graph["cosim.scenario"]   # the graph is really read
+    assert len(graph) > 30 and graph["esoservo.cosim.scenario"]   # the graph is really read
     assert _cycles(graph) == []
 
 
 def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
-    everything = {}
-    for pkg in PACKAGES:
-        for p in (REPO / pkg).glob("*.py"):
-            everything[_module_name(p)] = _imports(p, _module_name(p))
+    everything = {m: _imports(p, m) for m, p in _our_modules().items()}
+    assert set(PHYSICS) <= set(everything)
     fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmu_support", "cosim", "esoservo")
     for module in PHYSICS:
-        bad = sorted(i for i in everything[module] if i.split(".")[0] in fmi)
+        bad = sorted(i for i in everything[module] if _layer(i) in fmi)
         assert not bad, f"{module} imports {bad}"
     ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_support", "esoservo")
     for module, imported in everything.items():
-        if module.split(".")[0] == "cosim":
-            bad = sorted(i for i in imported if i.split(".")[0] in ours)
+        if _layer(module) == "cosim":
+            bad = sorted(i for i in imported if _layer(i) in ours)
             assert not bad, f"{module} imports {bad}"
-    controller = {i for m, imp in everything.items() if m.startswith("controller_fmu") for i in imp}
-    assert not [i for i in controller if i.startswith("plant_fmu")]
+    controller = {i for m, imp in everything.items() if _layer(m) == "controller_fmu" for i in imp}
+    assert not [i for i in controller if _layer(i) == "plant_fmu"]
+
+
+def test_the_layer_of_a_module():
+    assert _layer("esoservo.cosim.fmu") == "cosim" and _layer("esoservo.cli") == "esoservo"
+    assert _layer("esoservo") == "esoservo" and _layer("fmpy.fmi2") == "fmpy"

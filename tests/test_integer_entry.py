@@ -2,7 +2,7 @@
 names the variable and the accepted range: the FMI type's range for integers (32-bit
 for FMI 2 Integer / FMI 3 Int32) narrowed by the min/max the model description
 declares, and the declared min/max of Reals. Every entry passes through
-cosim.fmu.coerce: scenario files, --set overrides (parse_value first), SSP parameter
+esoservo.cosim.fmu.coerce: scenario files, --set overrides (parse_value first), SSP parameter
 bindings; so each entry is tested, the command line included."""
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from cosim import ScenarioError, load_scenario
-from cosim.errors import ConfigurationError
-from cosim.fmu import accepted_range, coerce, parse_value
+from esoservo.cosim import ScenarioError, load_scenario
+from esoservo.cosim.errors import ConfigurationError
+from esoservo.cosim.fmu import accepted_range, coerce, parse_value
 
 INT32 = "[-2147483648, 2147483647]"
 REPO = Path(__file__).resolve().parent.parent
@@ -145,8 +145,8 @@ def test_command_line_set_refuses_a_wrapping_law_with_one_line_and_exit_2(tmp_pa
 
 
 def test_ssp_parameter_binding_out_of_range(tmp_path, fmus):
-    from cosim.ssp import load_ssp
-    from cosim.ssp_export import export_ssp
+    from esoservo.cosim.ssp import load_ssp
+    from esoservo.cosim.ssp_export import export_ssp
     source = scenario(tmp_path, fmus, controller="law = 2")
     ssp = tmp_path / "s.ssp"
     export_ssp(source, ssp)

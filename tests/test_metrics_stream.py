@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from cosim.outdir import json_bytes
+from esoservo.cosim.outdir import json_bytes
 from esoservo.metrics import ERROR, GAIN, INPUT, MetricsSink, tracking_metrics
 
 COLUMNS = ["time", "plant.theta", ERROR, INPUT, GAIN]

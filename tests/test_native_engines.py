@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import load_scenario, run_scenario
+from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build_native import build_all_native, use_native
-from cosim.ssp_export import export_ssp
+from esoservo.cosim.ssp_export import export_ssp
 from engines import ecos_column, run_ecos_cli, run_ecospy, run_libcosim
 
 H, T = 2e-4, 0.5

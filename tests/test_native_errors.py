@@ -10,10 +10,10 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance
-from controller_fmu import interface as controller_interface
+from esoservo.controller_fmu import interface as controller_interface
 from esoservo.build_native import build_native_fmu
-from fmu_support import rules
-from plant_fmu import interface as plant_interface
+from esoservo.fmu_support import rules
+from esoservo.plant_fmu import interface as plant_interface
 
 
 @pytest.fixture(scope="module")

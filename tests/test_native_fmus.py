@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import load_scenario, run_scenario
+from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build_native import (MODELS, build_all_native, build_native_fmu, native_counterpart,
                                    native_path, use_native)
 from esoservo.cli import PAPER_RUNS
@@ -217,7 +217,7 @@ def test_native_counterpart_maps_only_our_fmus(tmp_path):
 def test_cli_run_native(scenario_dir, native_dir, tmp_path):
     """esoservo run --native: our FMUs swapped for fmus/native/ beside them, same numbers."""
     import json
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     from esoservo.cli import main
     scenario = scenario_dir / "case1_dofc.toml"
     runs = {}
@@ -273,7 +273,7 @@ def _exported_functions(dll: Path) -> tuple[set[str], set[str]]:
 def test_win64_binaries_export_the_fmi_functions(natives, tmp_path, version):
     if shutil.which("x86_64-w64-mingw32-objdump") is None:
         pytest.skip("mingw-w64 not installed (apt-get install gcc-mingw-w64-x86-64)")
-    from fmu_support import rules
+    from esoservo.fmu_support import rules
     platform = "win64" if version == 2 else "x86_64-windows"
     for fmu in natives:
         if fmu.stem.endswith("_fmi3") != (version == 3):

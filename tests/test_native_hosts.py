@@ -1,5 +1,5 @@
 """Native (non-Python) FMI hosts run pythonfmu FMUs made loadable by
-fmu_support.native.make_native_loadable (a forwarding wrapper as <id>.so, pythonfmu's
+esoservo.fmu_support.native.make_native_loadable (a forwarding wrapper as <id>.so, pythonfmu's
 library unmodified next to it), and Python hosts still do.
 
 Hosts: (a) a small C host compiled here that dlopens the FMU with RTLD_LOCAL,
@@ -24,7 +24,7 @@ import pytest
 
 from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
 
-from fmu_support import native
+from esoservo.fmu_support import native
 
 DATA = Path(__file__).resolve().parent / "data"   # the probe model and the C host, as files
 
@@ -38,10 +38,10 @@ assert "numpy" not in PLAIN_SOURCE.split("class")[0]
 
 # The probe again, on our TableSlave (as our FMUs are), numpy included, the variables in
 # the order the C host expects: k=0, mode=1, u=2, y=3.
-TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on fmu_support.slave.TableSlave, with numpy."""
+TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on esoservo.fmu_support.slave.TableSlave, with numpy."""
 import numpy as np
-from fmu_support.slave import TableSlave
-from fmu_support.variables import Variable as V
+from esoservo.fmu_support.slave import TableSlave
+from esoservo.fmu_support.variables import Variable as V
 
 
 class _Model:
@@ -127,8 +127,7 @@ def _wrapped_probe(folder: Path, module: str, source: str, project_files=()) -> 
 @pytest.fixture(scope="module")
 def table_probe(work):
     """The numpy probe on our TableSlave."""
-    return _wrapped_probe(work["dir"] / "table", "native_probe_table", TABLE_SOURCE,
-                          project_files=[Path(native.__file__).parent])
+    return _wrapped_probe(work["dir"] / "table", "native_probe_table", TABLE_SOURCE)
 
 
 @pytest.fixture(scope="module")

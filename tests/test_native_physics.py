@@ -10,11 +10,11 @@ import random
 import numpy as np
 import pytest
 
-from controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.controller_fmu.laws import Gains, Reference, SampledController
 from esoservo.build_native import compile_physics_probe
-from plant_fmu.motor import DCMotor, Disturbance, Sensor
-from servo.model import MotorParameters
-from trajectory_fmu.trajectory import TrajectorySettings
+from esoservo.plant_fmu.motor import DCMotor, Disturbance, Sensor
+from esoservo.servo.model import MotorParameters
+from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 D = ctypes.c_double
 ARRAY = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

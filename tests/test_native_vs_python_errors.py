@@ -72,7 +72,7 @@ def _answers(folder):
 
 def test_same_statuses_and_messages_as_the_python_builds(tmp_path):
     from esoservo.build import build_fmu
-    from fmu_support import native
+    from esoservo.fmu_support import native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no gcc: the Python builds would ship without the forwarding wrapper")
     python, natives = tmp_path / "python", tmp_path / "native"

@@ -7,10 +7,10 @@ import zipfile
 import pytest
 from fmpy import read_model_description
 
-from cosim import ScenarioError, load_scenario
+from esoservo.cosim import ScenarioError, load_scenario
 from esoservo.cli import PAPER_RUNS
-from servo import paper
-from servo.model import PARAMETERS, MotorParameters
+from esoservo.servo import paper
+from esoservo.servo.model import PARAMETERS, MotorParameters
 
 
 def _starts(fmu):
@@ -31,8 +31,8 @@ def test_built_fmus_default_to_the_papers_values(fmus):
 
 
 def test_both_tables_name_and_unit_the_model_parameters_alike():
-    from controller_fmu.interface import NOMINAL, VARIABLES as CONTROLLER
-    from plant_fmu.interface import VARIABLES as PLANT
+    from esoservo.controller_fmu.interface import NOMINAL, VARIABLES as CONTROLLER
+    from esoservo.plant_fmu.interface import VARIABLES as PLANT
     plant = {v.name: v for v in PLANT}
     controller = {v.name: v for v in CONTROLLER}
     for p in PARAMETERS:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import read_csv
+from esoservo.cosim import read_csv
 from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 
@@ -109,7 +109,7 @@ def test_signal_during_an_atomic_write_leaves_no_file(tmp_path):
     target = tmp_path / "big.csv"
     script = f"""
 import sys, numpy as np
-from cosim import Result, interrupt
+from esoservo.cosim import Result, interrupt
 interrupt.install()
 values = np.zeros(3_000_000, dtype=[("time", float), ("x", float), ("n", np.int64)])
 values["x"] = np.random.default_rng(1).random(len(values))
@@ -141,7 +141,7 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     _, tmp = environment(tmp_path)
     killed = [n for n in os.listdir(tmp) if n.startswith(f"cosim-fmu-{run.pid}-")]
     assert killed                                  # the killed run's real extraction folders
-    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as cosim.tempdirs names them
+    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as esoservo.cosim.tempdirs names them
     dead_folder.mkdir()
     live_folder = tmp / f"cosim-fmu-{os.getpid()}-abcd1234"
     live_folder.mkdir()
@@ -283,7 +283,7 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
 def test_python_m_cosim_stops_cleanly_on_sigterm_too(tmp_path):
     out = tmp_path / "out"
     env, tmp = environment(tmp_path)
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", str(CASE), "--out", str(out),
+    proc = subprocess.Popen([sys.executable, "-m", "esoservo.cosim", str(CASE), "--out", str(out),
                              "--set", LONG, "--no-progress"], cwd=ROOT, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     wait_for_rows(out, min_bytes=50_000)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from cosim import read_csv
+from esoservo.cosim import read_csv
 from esoservo.cli import PAPER_RUNS, reproduce
 
 

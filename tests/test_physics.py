@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from controller_fmu.eso import ExtendedStateObserver, phi
-from controller_fmu.laws import Gains, Reference, SampledController
-from plant_fmu.motor import DCMotor, Disturbance, Sensor
-from servo.model import MotorParameters
-from trajectory_fmu import trajectory
+from esoservo.controller_fmu.eso import ExtendedStateObserver, phi
+from esoservo.controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.plant_fmu.motor import DCMotor, Disturbance, Sensor
+from esoservo.servo.model import MotorParameters
+from esoservo.trajectory_fmu import trajectory
 
 LINEAR = MotorParameters(l1=0.0, l3=0.0)   # no friction nonlinearity: a first-order system in omega
 

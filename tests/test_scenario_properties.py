@@ -5,7 +5,7 @@ import string
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from cosim import Scenario, ScenarioError, load_scenario
+from esoservo.cosim import Scenario, ScenarioError, load_scenario
 from conftest import FMUS, SCENARIOS
 from esoservo.build import ROOT, build_all
 from esoservo.cli import UsageError, _overrides
@@ -131,7 +131,7 @@ def test_the_valid_scenario_loads(tmp_path):
 def valid_ssd(tmp_path_factory):
     """case 1 exported and unpacked: a SystemStructure.ssd with its FMUs beside it."""
     import zipfile
-    from cosim.ssp_export import export_ssp
+    from esoservo.cosim.ssp_export import export_ssp
     folder = tmp_path_factory.mktemp("ssd")
     export_ssp(CASE, folder / "case1.ssp")
     with zipfile.ZipFile(folder / "case1.ssp") as z:

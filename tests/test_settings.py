@@ -1,13 +1,13 @@
-"""cosim.settings: one rule for each run setting, whichever way it comes in (a TOML
+"""esoservo.cosim.settings: one rule for each run setting, whichever way it comes in (a TOML
 scenario, an SSP, a --set override, a call of simulate), checked at load time."""
 from __future__ import annotations
 
 import pytest
 
-from cosim import ConfigurationError, ScenarioError, simulate
-from cosim.scenario import load_scenario
-from cosim.settings import ALGORITHMS, algorithm_name
-from cosim.ssp_export import export_ssp
+from esoservo.cosim import ConfigurationError, ScenarioError, simulate
+from esoservo.cosim.scenario import load_scenario
+from esoservo.cosim.settings import ALGORITHMS, algorithm_name
+from esoservo.cosim.ssp_export import export_ssp
 
 SHORT = {"simulation.stop_time": "0.01"}
 

@@ -1,4 +1,4 @@
-"""Signal tables as sources (cosim.signals), checked against fmpy's own interpolation.
+"""Signal tables as sources (esoservo.cosim.signals), checked against fmpy's own interpolation.
 
 * The table's values equal fmpy.simulation.Input.interpolate (fmpy's co-simulation
   call: after_event=True) at times on, between, before and after the break points,
@@ -15,10 +15,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim import System, simulate
-from cosim.errors import ConfigurationError, ScenarioError
-from cosim.scenario import load_scenario, run_scenario
-from cosim.signals import SignalTable, read_signal_csv
+from esoservo.cosim import System, simulate
+from esoservo.cosim.errors import ConfigurationError, ScenarioError
+from esoservo.cosim.scenario import load_scenario, run_scenario
+from esoservo.cosim.signals import SignalTable, read_signal_csv
 from probes import build_probes
 
 H = 0.1

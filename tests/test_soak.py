@@ -2,7 +2,7 @@
 folders go at exit, also when the temporary folder has spaces and non-ASCII letters.
 
 Each soak runs benchmarks/bench_soak.py in a fresh process (nothing else loaded there),
-reading its reports of RSS and /proc/self/maps lines. Before cosim.fmu kept one
+reading its reports of RSS and /proc/self/maps lines. Before esoservo.cosim.fmu kept one
 extraction per FMU a run added ~1 MB and ~40 maps (mmap failed after ~1,550 runs)."""
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ import sys
 sys.path.insert(0, {str(REPO / 'benchmarks')!r})
 import bench_soak as b
 from pathlib import Path
-from cosim.fmu import loaded_libraries
+from esoservo.cosim.fmu import loaded_libraries
 fmus = {{m: Path({str(fmus['DCMotor'].parent)!r}) / f"{{m}}.fmu" for m in b.MODELS}}
 system = b.loop_system(fmus)
 first = b.one_run(system, 5)
@@ -104,7 +104,7 @@ print(loaded_libraries())
 
 def test_model_description_cache_follows_the_file(fmus, tmp_path):
     import shutil
-    from cosim.fmu import cached_model_description
+    from esoservo.cosim.fmu import cached_model_description
     copy = tmp_path / "DCMotor.fmu"
     shutil.copyfile(fmus["DCMotor"], copy)
     first = cached_model_description(copy)
@@ -124,7 +124,7 @@ import sys, threading
 sys.path.insert(0, {str(REPO / 'benchmarks')!r})
 import bench_soak as b
 from pathlib import Path
-from cosim.fmu import loaded_libraries
+from esoservo.cosim.fmu import loaded_libraries
 fmus = {{m: Path(f"{{m}}.fmu") for m in b.MODELS}}      # relative to the cwd
 first = b.one_run(b.loop_system(fmus), 10)
 bad = []
@@ -161,8 +161,8 @@ import sys
 sys.path.insert(0, {str(REPO / 'benchmarks')!r})
 import bench_soak as b
 from pathlib import Path
-from cosim import CosimError, simulate
-from cosim.fmu import loaded_libraries
+from esoservo.cosim import CosimError, simulate
+from esoservo.cosim.fmu import loaded_libraries
 fmus = {{m: Path({str(fmus['DCMotor'].parent)!r}) / f"{{m}}.fmu" for m in b.MODELS}}
 good = b.one_run(b.loop_system(fmus), 10)
 bad = b.loop_system(fmus)

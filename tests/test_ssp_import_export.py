@@ -1,4 +1,4 @@
-"""SSP in and out: cosim.ssp.load_ssp and cosim.ssp_export.
+"""SSP in and out: esoservo.cosim.ssp.load_ssp and esoservo.cosim.ssp_export.
 
 * Dymola's DC motor SystemStructure.ssd (a nested SuT system, system connectors, its
   own parameter sets, no DefaultExperiment) runs in our master and settles at the
@@ -16,11 +16,11 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim import simulate
-from cosim.errors import ConfigurationError, ScenarioError
-from cosim.scenario import load_scenario, run_scenario
-from cosim.ssp import load_ssp
-from cosim.ssp_export import export_ssp
+from esoservo.cosim import simulate
+from esoservo.cosim.errors import ConfigurationError, ScenarioError
+from esoservo.cosim.scenario import load_scenario, run_scenario
+from esoservo.cosim.ssp import load_ssp
+from esoservo.cosim.ssp_export import export_ssp
 from test_cosim_dymola import dymola_dir
 
 U, M_LOAD, R, K, D, J = 12.0, -0.5, 0.5, 0.1, 0.001, 0.002
@@ -230,7 +230,7 @@ def test_exported_units_are_the_fmus_own_definitions(case1, tmp_path):
 def test_a_unit_no_fmu_defines_is_a_warning_and_two_definitions_an_error(case1):
     import copy
     import dataclasses
-    from cosim.ssp_export import ssd_document
+    from esoservo.cosim.ssp_export import ssd_document
     system = case1.system
 
     def with_units(name, change):

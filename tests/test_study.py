@@ -194,7 +194,7 @@ def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path, monkeypatch, cap
 # --- rows ---------------------------------------------------------------------------------------
 
 def test_rows_equal_single_runs_and_the_signal_statistics(tmp_path):
-    from cosim import read_csv
+    from esoservo.cosim import read_csv
     from esoservo.cli import run_one
     s = st.load_study(write_study(tmp_path, TINY))
     out = tmp_path / "out"

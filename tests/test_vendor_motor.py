@@ -12,10 +12,10 @@ import tomllib
 import numpy as np
 import pytest
 
-from cosim import load_scenario, run_scenario
-from conftest import REPO
+from esoservo.cosim import load_scenario, run_scenario
+from esoservo import paths
 
-SCENARIOS = REPO / "scenarios"
+SCENARIOS = paths.SCENARIOS
 HORIZON = 10.0   # s
 
 # measured on the 10 s horizon (docs/vendor_motor.md): OFCESO max|z1| 15.2 mrad (load step

@@ -1,0 +1,120 @@
+"""The ESOController FMU's variables and how they map onto esoservo.controller_fmu.laws (no FMI here).
+
+Timing. The controller is sampled with period Ts. After initialization u is
+u_0, computed from the initial inputs. A call doStep(t, h) needs h = N*Ts
+(N >= 1 whole); it takes the samples at t+Ts, ..., t+h, each from the input
+values set before the call, and leaves u at t+h on the output, to be held
+until the next sample. So the inputs are sampled at the moment doStep is
+called: under Gauss-Seidel with the plant stepped before the controller they
+are the plant's values at t+h (no delay, the classic sampled loop); under
+Jacobi they are the values at t (one sample of delay).
+"""
+from __future__ import annotations
+
+import math
+
+from ..fmu_support.variables import Variable as V
+from .laws import LAWS, Gains, Reference, SampledController
+from ..servo.model import PARAMETERS, MotorParameters
+from ..servo.paper import DOFC_BETA, GAINS, PLANT, TS
+
+MODEL_NAME = "ESOController"
+DESCRIPTION = ("Sampled servo controller from position only: extended state observer with "
+               "OFCESO (Deng et al., CCC 2015), DOFC or PID")
+DEFAULT_STEP = TS   # s
+NOMINAL = "_nom"   # the suffix of the nominal model's parameters
+
+VARIABLES = (
+    V("theta_meas", "input", 0.0, "rad", "measured position"),
+    V("x1d", "input", 0.0, "rad", "reference position"),
+    V("dx1d", "input", 0.0, "rad/s", "reference velocity"),
+    V("ddx1d", "input", 0.0, "rad/s2", "reference acceleration"),
+    V("u", "output", 0.0, "V", "control voltage, held between samples", variability="discrete"),
+    V("xhat1", "output", 0.0, "rad", "ESO estimate of the position", variability="discrete"),
+    V("xhat2", "output", 0.0, "rad/s", "ESO estimate of the velocity", variability="discrete"),
+    V("xhat3", "output", 0.0, "rad/s2", "ESO estimate of the lumped disturbance",
+      variability="discrete"),
+    V("beta_hat", "output", 0.0, "rad/s2", "robust gain in use: adaptive (OFCESO), beta (DOFC), 0 (PID)",
+      variability="discrete"),
+    V("z1", "output", 0.0, "rad", "tracking error x1d - theta_meas", variability="discrete"),
+    V("mu", "output", 0.0, "rad", "filtered error z1 + zf", variability="discrete"),
+    V("law", "parameter", 2, "", "control law: 0 = PID, 1 = DOFC, 2 = OFCESO", type="Integer",
+      minimum=0, maximum=2),
+    V("Ts", "parameter", TS, "s", "sample time; a communication step must be a whole number of samples",
+      minimum=0.0),
+    V("alpha", "parameter", GAINS["alpha"], "1", "filter gain alpha (OFCESO, DOFC)", minimum=0.0),
+    V("gamma", "parameter", GAINS["gamma"], "1/s", "adaptation gain gamma of beta_hat (OFCESO)", minimum=0.0),
+    V("w0", "parameter", GAINS["w0"], "rad/s", "observer bandwidth w0", minimum=0.0),
+    V("beta_hat0", "parameter", GAINS["beta_hat0"], "rad/s2", "initial beta_hat (OFCESO)"),
+    V("beta", "parameter", GAINS["beta"], "rad/s2",
+      "fixed robust gain (DOFC; paper: %g case 1, %g case 2)" % (DOFC_BETA[1], DOFC_BETA[2])),
+    V("kp", "parameter", GAINS["kp"], "V/rad", "PID proportional gain"),
+    V("ki", "parameter", GAINS["ki"], "V/(rad.s)", "PID integral gain"),
+    V("kd", "parameter", GAINS["kd"], "V.s/rad", "PID derivative gain"),
+    V("Tf", "parameter", GAINS["Tf"], "s", "PID derivative filter time constant (0 = plain difference)",
+      minimum=0.0),
+    *(V(p.name + NOMINAL, "parameter", PLANT[p.name], p.unit,
+        f"nominal {p.description} used by the law", minimum=0.0) for p in PARAMETERS),
+    V("saturate", "parameter", False, "", "limit u to [u_min, u_max]", type="Boolean"),
+    V("u_min", "parameter", -12.0, "V", "lower voltage limit (when saturate)"),
+    V("u_max", "parameter", 12.0, "V", "upper voltage limit (when saturate)"),
+)
+
+UNIT = {var.name: var.unit for var in VARIABLES}
+
+
+def nominal(v) -> MotorParameters:
+    return MotorParameters(*(getattr(v, p.name + NOMINAL) for p in PARAMETERS))
+
+
+def reference(v) -> Reference:
+    return Reference(v.x1d, v.dx1d, v.ddx1d)
+
+
+def check(v) -> list[str]:
+    problems = nominal(v).check(suffix=NOMINAL)
+    if not 0 <= v.law < len(LAWS):
+        problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
+    if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
+        problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
+    for name in ("alpha", "gamma", "w0", "Tf"):
+        if getattr(v, name) < 0.0:
+            problems.append(f"{name} = {getattr(v, name)} {UNIT[name]} must be >= 0")
+    if v.saturate and not v.u_min < v.u_max:
+        problems.append(f"u_min = {v.u_min} V must be below u_max = {v.u_max} V")
+    return problems
+
+
+def create(v) -> SampledController:
+    gains = Gains(v.alpha, v.gamma, v.w0, v.beta_hat0, v.beta, v.kp, v.ki, v.kd, v.Tf)
+    controller = SampledController(LAWS[v.law], gains, nominal(v), v.Ts,
+                                   (v.u_min, v.u_max) if v.saturate else None)
+    controller.start(v.theta_meas, reference(v))
+    return controller
+
+
+def samples_in(dt: float, Ts: float) -> int | None:
+    """How many samples a communication step holds, or None if it is not a whole number."""
+    n = round(dt / Ts)
+    return n if n >= 1 and abs(n * Ts - dt) <= 1e-9 * dt else None
+
+
+def internal_steps(v, dt: float) -> tuple[float, str]:
+    """Samples a communication step of dt [s] takes, and the parameter that spaces them."""
+    return dt / v.Ts, "Ts"
+
+
+def advance(controller: SampledController, v, t: float, dt: float) -> str | None:
+    n = samples_in(dt, controller.Ts)
+    if n is None:
+        return (f"communication step {dt!r} s is not a whole number of samples of Ts = "
+                f"{controller.Ts!r} s; use a step of N*Ts with N = 1, 2, ...")
+    ref = reference(v)
+    for _ in range(n):
+        controller.sample(v.theta_meas, ref)
+    return None
+
+
+def outputs(c: SampledController) -> dict:
+    return {"u": c.u, "xhat1": c.eso.xh1, "xhat2": c.eso.xh2, "xhat3": c.eso.xh3,
+            "beta_hat": c.beta_hat, "z1": c.z1, "mu": c.mu}

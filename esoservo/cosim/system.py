@@ -1,0 +1,242 @@
+"""A system: named FMU instances and the connections between their variables.
+
+Everything here works on model descriptions only (nothing is loaded), so
+configuration mistakes surface as `ConfigurationError` before a run starts.
+"""
+
+import os
+from dataclasses import dataclass, field
+
+from fmpy.model_description import read_model_description
+
+from . import archive
+from .errors import ConfigurationError
+from .fmu import coerce, settable, value_class
+
+MAX_NAME = 100   # characters of an instance name
+# (path, mtime, size, inode) -> checked model description; read only, shared by all Systems
+_MODEL_DESCRIPTIONS = {}
+
+
+def check_instance_name(name):
+    """Instance names: 1 to MAX_NAME letters (any script), digits, '_' or '-'.
+
+    They reach FMUs (instanceName), file names and CSV headers, and '.' separates the
+    instance from the variable in "instance.variable"."""
+    if not isinstance(name, str) or not name:
+        raise ConfigurationError(f"instance name {name!r} must be a non-empty string")
+    shown = name if len(name) <= 40 else f"{name[:30]}... ({len(name)} characters)"
+    if len(name) > MAX_NAME:
+        raise ConfigurationError(f"instance name {shown!r} is too long; accepted: at most "
+                                 f"{MAX_NAME} characters")
+    bad = sorted({c for c in name if not (c.isalnum() or c in "_-")})
+    if bad:
+        raise ConfigurationError(f"instance name {shown!r} contains {''.join(bad)!r}; accepted: "
+                                 "letters, digits, '_' and '-'")
+
+
+def _check_binary(md, entries, fmu_path, name):
+    """ConfigurationError unless the FMU has a Co-Simulation binary for this platform."""
+    import fmpy
+    platform = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    mid = md.coSimulation.modelIdentifier
+    binary = f"binaries/{platform}/{mid}{fmpy.sharedLibraryExtension}"
+    if binary not in entries:
+        have = sorted({e.split("/")[1] for e in entries
+                       if e.startswith("binaries/") and e.count("/") >= 2 and e.split("/")[1]})
+        raise ConfigurationError(
+            f"instance '{name}': {fmu_path} has no binary for this platform ({binary}); it has "
+            + (f"binaries for {', '.join(have)}" if have else "no binaries")
+            + "; accepted: an FMU built for " + platform)
+
+
+def _names(items, limit=30):
+    items = list(items)
+    more = f", ... ({len(items) - limit} more)" if len(items) > limit else ""
+    return "[" + ", ".join(items[:limit]) + more + "]"
+
+
+@dataclass
+class InstanceSpec:
+    """What `System.add` records about one instance."""
+    name: str
+    fmu_path: str
+    model_description: object
+    parameters: dict = field(default_factory=dict)
+    step_multiple: int = 1
+
+    @property
+    def variables(self):
+        return {v.name: v for v in self.model_description.modelVariables}
+
+    def names_with(self, causality):
+        return [v.name for v in self.model_description.modelVariables if v.causality == causality]
+
+    def describe(self):
+        """'inputs [..], outputs [..] and parameters [..]' for error messages."""
+        text = (f"{self.name} ({os.path.basename(self.fmu_path)}) has inputs "
+                f"{_names(self.names_with('input'))}, outputs {_names(self.names_with('output'))}")
+        return text + f" and parameters {_names(self.names_with('parameter'))}"
+
+
+@dataclass
+class Connection:
+    """`src` output -> `dst` input; a Real connection may scale: dst = factor*src + offset."""
+    src: str
+    dst: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+class System:
+    """Named FMU instances and connections by name ("instance.variable")."""
+
+    def __init__(self):
+        self.instances = {}     # name -> InstanceSpec, in the order they were added
+        self.connections = []   # list of Connection
+        self.signals = {}       # name -> esoservo.cosim.signals.SignalSpec: tables with outputs only
+        self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
+        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked and parsed once
+
+    def add(self, name, fmu_path, parameters=None, step_multiple=1):
+        """Add an instance of the FMU at `fmu_path` under `name`.
+
+        parameters: {variable name: value} set before initialization (parameters or
+        start values). step_multiple: the instance steps every `step_multiple` base steps.
+        """
+        check_instance_name(name)
+        if name in self.instances:
+            raise ConfigurationError(f"instance '{name}' already exists: {_names(self.instances)}")
+        if name in self.signals:
+            raise ConfigurationError(f"instance '{name}': a signal has that name already")
+        fmu_path = os.fspath(fmu_path)
+        if not os.path.isfile(fmu_path):
+            raise ConfigurationError(f"instance '{name}': FMU file not found: {fmu_path}")
+        if isinstance(step_multiple, bool) or not isinstance(step_multiple, int) or step_multiple < 1:
+            raise ConfigurationError(
+                f"instance '{name}': step_multiple must be a positive integer, got {step_multiple!r}")
+        md = self._read(fmu_path, name)
+        spec = InstanceSpec(name, fmu_path, md, {}, step_multiple)
+        self.instances[name] = spec
+        for var, value in (parameters or {}).items():
+            self.set_parameter(name, var, value)
+        return spec
+
+    def add_signal(self, name, table):
+        """Add a signal source `name` (a esoservo.cosim.signals.SignalTable): an element with one
+        Real output per column, connected like an instance's outputs ("name.column")."""
+        from .signals import SignalSpec
+        try:
+            check_instance_name(name)
+        except ConfigurationError as e:
+            raise ConfigurationError(str(e).replace("instance name", "signal name", 1)) from None
+        if name in self.instances:
+            raise ConfigurationError(f"signal '{name}': an instance has that name already")
+        if name in self.signals:
+            raise ConfigurationError(f"signal '{name}' already exists: {_names(self.signals)}")
+        spec = SignalSpec(name, table)
+        self.signals[name] = spec
+        return spec
+
+    def _read(self, fmu_path, name):
+        path = os.path.abspath(fmu_path)
+        st = os.stat(path)
+        key = (path, st.st_mtime_ns, st.st_size, st.st_ino)   # a rebuilt FMU is read again
+        if key not in self._md_cache:
+            try:
+                with archive.open_checked(fmu_path, "FMU") as z:
+                    entries = set(z.namelist())
+            except ConfigurationError as e:
+                raise ConfigurationError(f"instance '{name}': {e}") from None
+            try:
+                md = read_model_description(fmu_path)
+            except Exception as e:
+                text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
+                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
+            if md.coSimulation is None:
+                raise ConfigurationError(
+                    f"instance '{name}': {fmu_path} has no Co-Simulation interface")
+            if not (md.fmiVersion.startswith("2") or md.fmiVersion.startswith("3")):
+                raise ConfigurationError(
+                    f"instance '{name}': FMI {md.fmiVersion} is not supported (accepted: 2.0, 3.0)")
+            _check_binary(md, entries, fmu_path, name)
+            self._md_cache[key] = md
+        return self._md_cache[key]
+
+    def set_parameter(self, instance, variable, value):
+        """Set (or replace) one parameter / start value, checked against the model description."""
+        if instance in self.signals:
+            raise ConfigurationError(f"{instance}.{variable}: {instance} is a signal table; "
+                                     "it has outputs only, nothing to set")
+        spec = self._instance(instance, f"{instance}.{variable}")
+        v = spec.variables.get(variable)
+        where = f"{instance}.{variable}"
+        if v is None:
+            settable_names = [x.name for x in spec.model_description.modelVariables if settable(x)]
+            raise ConfigurationError(
+                f"{where}: unknown variable; settable variables of {instance} are {_names(settable_names)}")
+        if not settable(v):
+            raise ConfigurationError(
+                f"{where}: cannot be set (causality {v.causality}, variability {v.variability}); "
+                "accepted: parameters, inputs, or variables with initial exact/approx")
+        spec.parameters[variable] = coerce(v, value, where)
+
+    def connect(self, src, dst, factor=1.0, offset=0.0):
+        """Connect output `src` ("instance.variable") to input `dst`."""
+        s_spec, s_var = self.variable(src)
+        d_spec, d_var = self.variable(dst)
+        if s_var.causality != "output":
+            kind = "input-to-input" if s_var.causality == "input" else f"{s_var.causality}-to-..."
+            raise ConfigurationError(
+                f"connection {src} -> {dst}: {src} is {s_var.causality}, not an output "
+                f"({kind}); {s_spec.describe()}")
+        if d_var.causality != "input":
+            kind = "output-to-output" if d_var.causality == "output" else f"...-to-{d_var.causality}"
+            raise ConfigurationError(
+                f"connection {src} -> {dst}: {dst} is {d_var.causality}, not an input "
+                f"({kind}); {d_spec.describe()}")
+        for c in self.connections:
+            if c.dst == dst:
+                raise ConfigurationError(
+                    f"connection {src} -> {dst}: input {dst} is already connected to {c.src}")
+        cs, cd = value_class(s_var.type), value_class(d_var.type)
+        if cs != cd:
+            raise ConfigurationError(
+                f"connection {src} -> {dst}: type mismatch, {src} is {s_var.type} "
+                f"but {dst} is {d_var.type}")
+        if cs == "str":
+            raise ConfigurationError(f"connection {src} -> {dst}: String connections are not supported")
+        for label, x in (("factor", factor), ("offset", offset)):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise ConfigurationError(f"connection {src} -> {dst}: {label} must be a number, got {x!r}")
+        if cs != "float" and (factor != 1.0 or offset != 0.0):
+            raise ConfigurationError(
+                f"connection {src} -> {dst}: factor/offset need Real variables, not {s_var.type}")
+        c = Connection(src, dst, float(factor), float(offset))
+        self.connections.append(c)
+        return c
+
+    def _instance(self, name, ref):
+        spec = self.instances.get(name) or self.signals.get(name)
+        if spec is None:
+            signals = f" and signals {_names(self.signals)}" if self.signals else ""
+            raise ConfigurationError(
+                f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}"
+                + signals)
+        return spec
+
+    def variable(self, ref):
+        """(InstanceSpec, ModelVariable) for "instance.variable" (split at the first dot)."""
+        if not isinstance(ref, str) or "." not in ref:
+            raise ConfigurationError(f"'{ref}' is not of the form instance.variable")
+        inst, var = ref.split(".", 1)
+        spec = self._instance(inst, ref)
+        v = spec.variables.get(var)
+        if v is None:
+            raise ConfigurationError(f"unknown variable '{ref}'; {spec.describe()}")
+        return spec, v
+
+    def check(self):
+        """Consistency checks that need the whole system; connect() checked the rest."""
+        if not self.instances:
+            raise ConfigurationError("the system has no instances")

@@ -1,0 +1,275 @@
+"""Make a pythonfmu (FMI 2) or pythonfmu3 (FMI 3) FMU loadable by native (non-Python) FMI
+hosts on Linux, with our FMI state machine in front of it.
+
+pythonfmu 0.7.0's ``binaries/linux64/<id>.so`` and pythonfmu3 0.3.4's
+``binaries/x86_64-linux/<id>.so`` embed CPython without linking libpython: they work
+inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built FMU in place:
+
+* the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
+  beside it;
+* ``<id>.so`` becomes a small forwarding wrapper compiled from ``native_core.c`` and the
+  layer of the FMU's FMI version (``native_wrapper.c``, ``native_wrapper3.c``) with the
+  state-machine tables of its modelDescription.xml and the building Python's facts baked in
+  (version, libpython, home, packages): it exports the FMI functions, loads libpython in
+  native hosts only, and forwards every call the state machine allows to the original;
+* every other entry (Windows binaries, resources, ...) is left untouched.
+
+See NATIVE.md for what an importing machine needs. Running it twice gives the
+same FMU (the wrapper is rebuilt, the original is kept). Needs gcc only.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import site
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.etree import ElementTree
+
+__all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts",
+           "make_native_loadable", "original_name", "find_tool"]
+
+_HERE = Path(__file__).parent
+CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, registries, checks
+LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
+                3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
+WRAPPER_SOURCE = LAYER_SOURCE[2]
+# where each FMI version keeps the Linux binary, and what the original is called once wrapped
+PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
+
+
+class NativeBuildError(RuntimeError):
+    """The FMU cannot be made native-loadable (not a pythonfmu FMU, static Python, ...)."""
+
+
+class NativeToolMissing(NativeBuildError):
+    """gcc is not available."""
+
+
+@dataclass(frozen=True)
+class PythonFacts:
+    version: str                 # "3.11"
+    libpython_soname: str        # "libpython3.11.so.1.0"
+    libpython_path: str          # absolute path of that file
+    home: str                    # PYTHONHOME value: "prefix" or "prefix:exec_prefix"
+    stdlib_landmark: str         # <stdlib>/os.py
+    pythonpath: list[str] = field(default_factory=list)  # environment's site-packages
+
+
+def _site_dirs_with_pth(dirs: list[str]) -> list[str]:
+    """dirs plus the plain folders their .pth files add (import lines are skipped)."""
+    out: list[str] = []
+    for d in dirs:
+        if d not in out:
+            out.append(d)
+        p = Path(d)
+        if not p.is_dir():
+            continue
+        for pth in sorted(p.glob("*.pth")):
+            try:
+                lines = pth.read_text(encoding="utf-8", errors="replace").splitlines()
+            except OSError:
+                continue
+            for line in lines:
+                line = line.strip()
+                if not line or line.startswith(("#", "import ", "import\t")):
+                    continue
+                extra = (p / line).resolve()
+                if extra.is_dir() and str(extra) not in out:
+                    out.append(str(extra))
+    return out
+
+
+def python_facts(extra_paths=()) -> PythonFacts:
+    """What the wrapper must know about the Python running this function."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        raise NativeBuildError(
+            f"this Python ({sys.executable}) is built without a shared libpython "
+            "(Py_ENABLE_SHARED=0); native hosts need libpythonX.Y.so. Use a Python "
+            "configured with --enable-shared (Debian's python3, pyenv with "
+            "PYTHON_CONFIGURE_OPTS=--enable-shared, ...).")
+    soname = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    candidates = [Path(libdir) / soname]
+    multiarch = sysconfig.get_config_var("MULTIARCH")
+    if multiarch:
+        candidates.append(Path(libdir) / multiarch / soname)
+    lib = next((c for c in candidates if c.exists()), None)
+    if lib is None:
+        raise NativeBuildError(f"cannot find {soname} in {', '.join(map(str, candidates))}")
+    home = sys.base_prefix if sys.base_prefix == sys.base_exec_prefix else \
+        f"{sys.base_prefix}:{sys.base_exec_prefix}"
+    stdlib = sysconfig.get_paths(vars={"base": sys.base_prefix, "installed_base": sys.base_prefix,
+                                       "platbase": sys.base_exec_prefix})["stdlib"]
+    paths: list[str] = []
+    if sys.prefix != sys.base_prefix:  # a venv: its site-packages are unknown to the embedded Python
+        paths.extend(site.getsitepackages())
+    paths.extend(str(Path(p).resolve()) for p in extra_paths)
+    for p in (home, *paths):
+        if '"' in p or "\\" in p:
+            raise NativeBuildError(f"unsupported character in path {p!r}")
+    return PythonFacts(
+        version=f"{sys.version_info.major}.{sys.version_info.minor}",
+        libpython_soname=soname,
+        libpython_path=str(lib),
+        home=home,
+        stdlib_landmark=str(Path(stdlib) / "os.py"),
+        pythonpath=_site_dirs_with_pth(paths),
+    )
+
+
+def find_tool(name: str) -> str | None:
+    """A tool on PATH, or next to this Python (its venv's bin)."""
+    found = shutil.which(name)
+    if found:
+        return found
+    for d in {Path(sys.executable).parent, Path(sys.prefix) / "bin"}:
+        if (d / name).is_file() and os.access(d / name, os.X_OK):
+            return str(d / name)
+    return None
+
+
+def original_name(model_identifier: str, fmi_version: int = 2) -> str:
+    """File name of pythonfmu's (FMI 2) / pythonfmu3's (FMI 3) own library beside the wrapper."""
+    return f"{model_identifier}_{ORIGINAL_KIND[fmi_version]}.so"
+
+
+def fmi_version_of(model_description: bytes) -> int:
+    """2 or 3, from modelDescription.xml's fmiVersion."""
+    version = ElementTree.fromstring(model_description).get("fmiVersion", "")
+    if version.startswith("2."):
+        return 2
+    if version.startswith("3."):
+        return 3
+    raise NativeBuildError(f"fmiVersion {version!r}: only FMI 2.0 and 3.0 FMUs are wrapped")
+
+
+def _model_identifier(zf: zipfile.ZipFile) -> str:
+    root = ElementTree.fromstring(zf.read("modelDescription.xml"))
+    cs = root.find("CoSimulation")
+    if cs is None or not cs.get("modelIdentifier"):
+        raise NativeBuildError("modelDescription.xml has no CoSimulation modelIdentifier")
+    return cs.get("modelIdentifier")
+
+
+def _c_string(s: str) -> str:
+    return '"' + s + '"'
+
+
+def _run(cmd: list[str]) -> str:
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise NativeBuildError(f"{' '.join(cmd)} failed ({r.returncode}):\n{r.stderr.strip()}")
+    return r.stdout
+
+
+def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
+                    model_description: bytes) -> None:
+    """Compile native_core.c and the layer of the FMU's FMI version (native_wrapper.c,
+    native_wrapper3.c) into `out` with the state-machine tables of `model_description`
+    (esoservo.fmu_support.ctables from its variables and esoservo.fmu_support.rules) and the build's facts."""
+    from . import ctables
+    root = ElementTree.fromstring(model_description)
+    version = fmi_version_of(model_description)
+    token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
+    tables = out.parent / "eso_tables.h"
+    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
+                                     root.get("modelName", ""), "modelDescription.xml"),
+                      encoding="ascii")
+    defines = {
+        "NATIVE_PY_VERSION": facts.version,
+        "NATIVE_LIBPYTHON_SONAME": facts.libpython_soname,
+        "NATIVE_LIBPYTHON_PATH": facts.libpython_path,
+        "NATIVE_PYTHONHOME": facts.home,
+        "NATIVE_STDLIB_LANDMARK": facts.stdlib_landmark,
+        "NATIVE_PYTHONPATH": ":".join(facts.pythonpath),
+        "NATIVE_ORIGINAL": original_name(model_identifier, version),
+        "NATIVE_ORIGINAL_KIND": ORIGINAL_KIND[version],
+    }
+    # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
+    # wrapper that points into it (exit handlers registered through it stay valid).
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
+           f"-I{tables.parent}", f"-I{_HERE}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+           f"-Wl,-soname,{model_identifier}.so",
+           "-Wl,-z,nodelete"]
+    cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
+    cmd += [f"-DNATIVE_GUID={ctables.c_string(token)}", "-ldl", "-lpthread", "-lm"]
+    _run(cmd)
+
+
+def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None,
+                         facts: PythonFacts | None = None) -> Path:
+    """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
+
+    extra_pythonpath: folders the embedded Python must also search (appended
+    to PYTHONPATH by the wrapper when they exist on the importing machine).
+    facts: the Python to bake in (default: this one; tests use others).
+    Raises NativeToolMissing without gcc, NativeBuildError otherwise.
+    """
+    fmu_path = Path(fmu_path)
+    cc = cc or os.environ.get("CC") or find_tool("gcc") or find_tool("cc")
+    if not cc or not shutil.which(cc) and not Path(cc).is_file():
+        raise NativeToolMissing("no C compiler (gcc) found: install gcc "
+                                "(apt-get install gcc) to make FMUs loadable by native hosts")
+    facts = facts or python_facts(extra_pythonpath)
+
+    with zipfile.ZipFile(fmu_path) as zf:
+        mid = _model_identifier(zf)
+        version = fmi_version_of(zf.read("modelDescription.xml"))
+        platform = PLATFORM_DIR[version]
+        so_arc = f"binaries/{platform}/{mid}.so"
+        orig_arc = f"binaries/{platform}/{original_name(mid, version)}"
+        names = zf.namelist()
+        if so_arc not in names:
+            raise NativeBuildError(f"{fmu_path} has no {so_arc}")
+        original = zf.read(orig_arc if orig_arc in names else so_arc)
+        if f"lib{mid}_native.so".encode() in original:
+            raise NativeBuildError(f"{fmu_path} was patched by the former shim design; "
+                                   "rebuild it from its Python source")
+
+        with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
+            wrapper = Path(tmp) / f"{mid}.so"
+            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"))
+            so_info = zf.getinfo(so_arc)
+            out = Path(tmp) / "out.fmu"
+            with zipfile.ZipFile(out, "w") as dst:
+                for info in zf.infolist():
+                    if info.filename == orig_arc:
+                        continue          # written right after the wrapper
+                    if info.filename != so_arc:
+                        dst.writestr(info, zf.read(info), compress_type=info.compress_type)
+                        continue
+                    dst.writestr(info, wrapper.read_bytes(), compress_type=info.compress_type)
+                    orig_info = zipfile.ZipInfo(orig_arc, date_time=so_info.date_time)
+                    orig_info.external_attr = so_info.external_attr or 0o755 << 16
+                    dst.writestr(orig_info, original, compress_type=zipfile.ZIP_DEFLATED)
+            zf.close()
+            os.replace(out, fmu_path)
+    return fmu_path
+
+
+def native_info(fmu_path) -> dict:
+    """NEEDED entries of the FMU's Linux wrapper and original (for tests/diagnostics)."""
+    readelf = find_tool("readelf")
+    if not readelf:
+        raise NativeToolMissing("readelf (binutils) not found")
+    with zipfile.ZipFile(fmu_path) as zf, tempfile.TemporaryDirectory() as tmp:
+        mid = _model_identifier(zf)
+        version = fmi_version_of(zf.read("modelDescription.xml"))
+        info = {"model_identifier": mid, "files": sorted(zf.namelist())}
+        for key, name in (("needed", f"{mid}.so"), ("original_needed", original_name(mid, version))):
+            arc = f"binaries/{PLATFORM_DIR[version]}/{name}"
+            if arc not in info["files"]:
+                continue
+            so = Path(tmp) / name
+            so.write_bytes(zf.read(arc))
+            dyn = _run([readelf, "-d", str(so)])
+            info[key] = [line.split("[", 1)[1].rstrip("]") for line in dyn.splitlines()
+                         if "(NEEDED)" in line]
+        return info

@@ -1,0 +1,242 @@
+"""Which FMI call, and which variable write, our FMUs allow when: the one home of these rules.
+
+Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
+builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
+(fmu_support/native_core.c with native_wrapper.c for FMI 2, native_wrapper3.c for FMI 3)
+and the native C builds. The C layers get them
+as tables generated from this module (fmu_support/ctables.py); nothing here imports FMI
+code, so any build and any test can use it.
+
+Sources. FMI 2.0.4, section 4.2.4 "State Machine of Calling Sequence from Master to Slave"
+(the table of allowed calls per state; the Reference FMUs / FMU SDK encode it as the
+MASK_fmi2* state masks). FMI 3.0.2, section 3.2 "FMU states" (super state FMU State
+Settable; Instantiated; Initialization Mode; super state Initialized; Terminated) and
+section 4.2.1 "State: Step Mode" for Co-Simulation.
+
+Our states are the Co-Simulation states of both versions that our FMUs can be in:
+
+    instantiated    after instantiate and reset
+    initialization  FMI 2 initializationMode, FMI 3 Initialization Mode
+    step            FMI 2 stepComplete, FMI 3 Step Mode
+    terminated
+    error           a call returned Error (FMI 2 "error"; FMI 3 sends the instance to
+                    Terminated, whose allowed calls are the same but terminate)
+    fatal           never produced by us
+    freed           after freeInstance (any call on the pointer is refused)
+
+FMI 2's stepInProgress / stepCanceled do not occur (our doStep is synchronous). Where the
+standard has stepFailed (doStep returned Discard), we stay in `step`: our Discard is
+returned before the step changes anything, so the instance is exactly at the
+communication point where it was, and the host may retry with another step size.
+"""
+from __future__ import annotations
+
+import math
+
+STATES = ("instantiated", "initialization", "step", "terminated", "error", "fatal", "freed")
+INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR, FATAL, FREED = STATES
+
+MAX_INTERNAL_STEPS = 1_000_000     # internal steps / samples one doStep may take
+STEP_TIME_TOLERANCE = 1e-9         # relative: doStep's t must equal the last step's end
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1   # FMI 2 Integer, FMI 3 Int32
+
+_SETTABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)   # FMI 2 "all but start/end, fatal, stepInProgress"
+
+# ---- FMI 2.0 Co-Simulation: function -> states where it may be called ---------------------
+FMI2_CS: dict[str, tuple[str, ...]] = {
+    "fmi2SetDebugLogging": _SETTABLE,
+    "fmi2FreeInstance": _SETTABLE,
+    "fmi2SetupExperiment": (INSTANTIATED,),
+    "fmi2EnterInitializationMode": (INSTANTIATED,),
+    "fmi2ExitInitializationMode": (INITIALIZATION,),
+    "fmi2Terminate": (STEP,),
+    "fmi2Reset": _SETTABLE,
+    "fmi2GetReal": (INITIALIZATION, STEP, TERMINATED, ERROR),
+    "fmi2GetInteger": (INITIALIZATION, STEP, TERMINATED, ERROR),
+    "fmi2GetBoolean": (INITIALIZATION, STEP, TERMINATED, ERROR),
+    "fmi2GetString": (INITIALIZATION, STEP, TERMINATED, ERROR),
+    "fmi2SetReal": (INSTANTIATED, INITIALIZATION, STEP),
+    "fmi2SetInteger": (INSTANTIATED, INITIALIZATION, STEP),
+    "fmi2SetBoolean": (INSTANTIATED, INITIALIZATION, STEP),
+    "fmi2SetString": (INSTANTIATED, INITIALIZATION, STEP),
+    "fmi2GetFMUstate": _SETTABLE,
+    "fmi2SetFMUstate": _SETTABLE,
+    "fmi2FreeFMUstate": _SETTABLE,
+    "fmi2SerializedFMUstateSize": _SETTABLE,
+    "fmi2SerializeFMUstate": _SETTABLE,
+    "fmi2DeSerializeFMUstate": _SETTABLE,
+    "fmi2GetDirectionalDerivative": (INITIALIZATION, STEP, TERMINATED, ERROR),
+    "fmi2SetRealInputDerivatives": (INSTANTIATED, INITIALIZATION, STEP),
+    "fmi2GetRealOutputDerivatives": (STEP, TERMINATED, ERROR),
+    "fmi2DoStep": (STEP,),
+    "fmi2CancelStep": (),                       # stepInProgress only: never with us
+    "fmi2GetStatus": (STEP, TERMINATED),        # + stepInProgress, stepFailed
+    "fmi2GetRealStatus": (STEP, TERMINATED),
+    "fmi2GetIntegerStatus": (STEP, TERMINATED),
+    "fmi2GetBooleanStatus": (STEP, TERMINATED),
+    "fmi2GetStringStatus": (STEP, TERMINATED),
+}
+
+# ---- FMI 3.0 Co-Simulation (without Event Mode, Configuration Mode, clocks) ---------------
+_FMI3_SETTABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)   # FMU State Settable
+_FMI3_GET = (INITIALIZATION, STEP, TERMINATED, ERROR)
+_FMI3_SET = (INSTANTIATED, INITIALIZATION, STEP)     # which variables: may_set
+_FMI3_TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+               "Int64", "UInt64", "Boolean", "String", "Binary", "Clock")
+FMI3_CS: dict[str, tuple[str, ...]] = {
+    "fmi3SetDebugLogging": _FMI3_SETTABLE,
+    "fmi3FreeInstance": _FMI3_SETTABLE,
+    "fmi3Reset": _FMI3_SETTABLE,
+    "fmi3GetFMUState": _FMI3_SETTABLE,
+    "fmi3SetFMUState": _FMI3_SETTABLE,
+    "fmi3FreeFMUState": _FMI3_SETTABLE,
+    "fmi3SerializedFMUStateSize": _FMI3_SETTABLE,
+    "fmi3SerializeFMUState": _FMI3_SETTABLE,
+    "fmi3DeserializeFMUState": _FMI3_SETTABLE,
+    "fmi3EnterConfigurationMode": (),           # we have no structural parameters
+    "fmi3ExitConfigurationMode": (),
+    "fmi3EnterInitializationMode": (INSTANTIATED,),
+    "fmi3ExitInitializationMode": (INITIALIZATION,),
+    "fmi3EnterEventMode": (),                   # eventModeUsed is never granted
+    "fmi3Terminate": (STEP,),
+    "fmi3GetNumberOfContinuousStates": (),      # Model Exchange only
+    "fmi3GetNumberOfEventIndicators": (),
+    "fmi3GetDirectionalDerivative": (INITIALIZATION, STEP, TERMINATED),
+    "fmi3GetAdjointDerivative": (INITIALIZATION, STEP, TERMINATED),
+    "fmi3GetOutputDerivatives": (STEP, TERMINATED),
+    "fmi3EnterStepMode": (),                    # from Event Mode only
+    "fmi3DoStep": (STEP,),
+    **{f"fmi3Get{t}": _FMI3_GET for t in _FMI3_TYPES},
+    **{f"fmi3Set{t}": _FMI3_SET for t in _FMI3_TYPES},
+}
+
+CALLS = {2: FMI2_CS, 3: FMI3_CS}
+
+# where a successful call leads (a call returning Error leads to ERROR, Fatal to FATAL;
+# setFMUstate / deserialize restore the state the FMU state was taken in)
+TRANSITIONS = {
+    2: {"fmi2EnterInitializationMode": INITIALIZATION, "fmi2ExitInitializationMode": STEP,
+        "fmi2Terminate": TERMINATED, "fmi2Reset": INSTANTIATED, "fmi2FreeInstance": FREED},
+    3: {"fmi3EnterInitializationMode": INITIALIZATION, "fmi3ExitInitializationMode": STEP,
+        "fmi3Terminate": TERMINATED, "fmi3Reset": INSTANTIATED, "fmi3FreeInstance": FREED},
+}
+
+# ---- the messages (C layers get them as printf formats, fields in this order) -------------
+CALL_REFUSED = "{instance}: {function} is not allowed in state {state}; allowed in {allowed}"
+SET_REFUSED = "{instance}: cannot set {name} ({causality}, {variability}) in state {state}: {rule}"
+UNKNOWN_VR = "{instance}: {function}: unknown value reference {vr}; this FMU's {type} variables have {known}"
+
+
+def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
+    calls = CALLS[fmi_version]
+    if function not in calls:
+        raise KeyError(f"{function} is not an FMI {fmi_version}.0 Co-Simulation function")
+    return calls[function]
+
+
+def describe_states(states) -> str:
+    return ", ".join(states) if states else "no state of a Co-Simulation FMU like this one"
+
+
+def may_call(function: str, state: str, fmi_version: int = 2) -> str | None:
+    """None if `function` may be called in `state`, else why not (without the instance name)."""
+    allowed = allowed_states(function, fmi_version)
+    if state in allowed:
+        return None
+    return CALL_REFUSED.format(instance="", function=function, state=state,
+                               allowed=describe_states(allowed))[2:]
+
+
+def call_refusal(instance: str, function: str, state: str, fmi_version: int = 2) -> str | None:
+    """The logged line when `function` is refused in `state`, or None if it is allowed."""
+    allowed = allowed_states(function, fmi_version)
+    if state in allowed:
+        return None
+    return CALL_REFUSED.format(instance=instance, function=function, state=state,
+                               allowed=describe_states(allowed))
+
+
+# ---- variable writes -----------------------------------------------------------------------
+NEVER_SET = {"output": "outputs are computed by the FMU and never set",
+             "local": "local variables are computed by the FMU and never set",
+             "independent": "the independent variable (time) is never set",
+             "calculatedParameter": "calculated parameters are computed by the FMU and never set"}
+
+SET_STATES = {     # (causality, variability) -> states where a write is allowed
+    ("input", None): (INSTANTIATED, INITIALIZATION, STEP),
+    ("parameter", "fixed"): (INSTANTIATED, INITIALIZATION),
+    ("parameter", "tunable"): (INSTANTIATED, INITIALIZATION, STEP),
+}
+_SET_RULE = {
+    ("input", None): "inputs may be set in instantiated, initialization and step",
+    ("parameter", "fixed"): ("a fixed parameter may be set only until initialization ends "
+                             "(in instantiated, initialization)"),
+    ("parameter", "tunable"): "a tunable parameter may be set in instantiated, initialization and step",
+}
+
+
+def _set_class(causality: str, variability: str):
+    if variability == "constant":
+        return None
+    if causality == "input":
+        return ("input", None)
+    if causality == "parameter" and variability in ("fixed", "tunable"):
+        return ("parameter", variability)
+    return None
+
+
+def write_rule(causality: str, variability: str, state: str) -> str | None:
+    """None if a variable of this causality and FMI variability may be written in `state`,
+    else the rule that forbids it."""
+    if state not in STATES:
+        raise ValueError(f"unknown state {state!r}; states are {STATES}")
+    if variability == "constant":
+        return "constants are never set"
+    key = _set_class(causality, variability)
+    if key is None:
+        return NEVER_SET.get(causality, f"a {causality} {variability} variable is never set")
+    if state in SET_STATES[key]:
+        return None
+    return _SET_RULE[key]
+
+
+def _variability(variable) -> str:
+    return getattr(variable, "fmi_variability", None) or variable.variability
+
+
+def may_set(variable, state: str) -> str | None:
+    """None if `variable` (esoservo.fmu_support.variables.Variable or anything with .causality and
+    .fmi_variability) may be written in `state`, else the rule that forbids it."""
+    return write_rule(variable.causality, _variability(variable), state)
+
+
+def set_refusal(instance: str, variable, state: str) -> str | None:
+    """The logged line when writing `variable` in `state` is refused, or None if allowed."""
+    rule = may_set(variable, state)
+    if rule is None:
+        return None
+    return SET_REFUSED.format(instance=instance, name=variable.name, causality=variable.causality,
+                              variability=_variability(variable), state=state, rule=rule)
+
+
+# ---- doStep arguments ------------------------------------------------------------------------
+def step_problem(current_time: float, step_size: float, expected_time: float) -> str | None:
+    """Why doStep(current_time, step_size) is illegal (FMI prescribes Error), or None.
+    expected_time: where the previous step ended (the start time before the first step)."""
+    if not math.isfinite(current_time):
+        return f"currentCommunicationPoint = {current_time} s is not finite"
+    if not math.isfinite(step_size) or step_size <= 0.0:
+        return f"communicationStepSize = {step_size} s is not a finite number > 0 s"
+    scale = max(abs(current_time), abs(expected_time), step_size)
+    if abs(current_time - expected_time) > STEP_TIME_TOLERANCE * scale:
+        return (f"currentCommunicationPoint = {current_time!r} s is not where the previous "
+                f"step ended ({expected_time!r} s)")
+    return None
+
+
+def int32_problem(name: str, value) -> str | None:
+    """Why `value` cannot be the value of the FMI Integer / Int32 variable `name`, or None."""
+    if isinstance(value, bool) or not isinstance(value, int) or not INT32_MIN <= value <= INT32_MAX:
+        return (f"{name} = {value!r} is not an integer in [{INT32_MIN}, {INT32_MAX}] "
+                "(a 32-bit FMI Integer)")
+    return None

@@ -1,0 +1,13 @@
+"""Where things are: what the package ships (read-only, inside the installed package) and
+where a user's work goes (the current folder). Nothing here imports anything of ours."""
+from __future__ import annotations
+
+from importlib.resources import files
+from pathlib import Path
+
+# The package is installed as plain files (wheels are unzipped), so its resources are paths:
+# the C compiler and the TOML loader need real files.
+PACKAGE = Path(str(files("esoservo")))
+SCENARIOS = PACKAGE / "scenarios"        # the paper's scenarios and the vendor-motor examples
+STUDIES = PACKAGE / "studies"            # the shipped robustness studies
+NATIVE_SOURCES = PACKAGE / "native"      # C sources of the Python-free builds

@@ -1,0 +1,86 @@
+"""The DCMotor FMU's variables and how they map onto esoservo.plant_fmu.motor (no FMI here)."""
+from __future__ import annotations
+
+import math
+
+from ..fmu_support.variables import Variable as V
+from .motor import DCMotor, Disturbance, Sensor
+from ..servo.model import PARAMETERS, MotorParameters
+from ..servo.paper import PLANT, TS
+
+MODEL_NAME = "DCMotor"
+DESCRIPTION = ("DC motor with Coulomb and Stribeck friction and a disturbance torque "
+               "(Deng et al., CCC 2015, eqs. 1-4), RK4 with a fixed internal step")
+DEFAULT_STEP = TS   # s, the paper's controller sample time
+
+VARIABLES = (
+    V("u", "input", 0.0, "V", "control voltage"),
+    V("tau_ext", "input", 0.0, "N.m", "extra load torque, opposing positive motion like f(t)"),
+    V("theta", "output", 0.0, "rad", "position as read by the sensor (noise, quantization)"),
+    V("omega", "output", 0.0, "rad/s", "true velocity"),
+    V("theta_true", "output", 0.0, "rad", "true position"),
+    V("tau_friction", "output", 0.0, "N.m", "friction torque Ff(omega)"),
+    *(V(p.name, "parameter", PLANT[p.name], p.unit, p.description, minimum=0.0)
+      for p in PARAMETERS),
+    V("theta0", "parameter", 0.0, "rad", "initial position"),
+    V("omega0", "parameter", 0.0, "rad/s", "initial velocity"),
+    V("f_const", "parameter", 0.0, "N.m", "disturbance f(t): constant part (case 1: 1)"),
+    V("f_amp", "parameter", 0.0, "N.m", "disturbance f(t): amplitude of the sine (case 2: 1)"),
+    V("f_omega", "parameter", 0.0, "rad/s", "disturbance f(t): angular frequency of the sine (case 2: 1)"),
+    V("f_phase", "parameter", 0.0, "rad", "disturbance f(t): phase of the sine"),
+    V("noise_std", "parameter", 0.0, "rad", "sensor noise standard deviation (0 = off)", minimum=0.0),
+    V("noise_seed", "parameter", 0, "", "sensor noise generator seed", type="Integer"),
+    V("encoder_counts", "parameter", 0, "", "encoder counts per revolution (0 = no quantization)",
+      type="Integer", minimum=0),
+    V("h_internal", "parameter", 20e-6, "s", "internal RK4 step; a shorter last sub-step ends "
+      "a communication step that is not a multiple of it", minimum=0.0),
+    V("h_smooth", "parameter", 1e-4, "s", "internal RK4 step over intervals where |l2*omega| > 20 "
+      "(Coulomb friction flat); 0 = always h_internal", minimum=0.0),
+)
+
+
+def parameters(v) -> MotorParameters:
+    return MotorParameters(*(getattr(v, p.name) for p in PARAMETERS))
+
+
+def check(v) -> list[str]:
+    problems = parameters(v).check()
+    if not (v.h_internal > 0.0 and math.isfinite(v.h_internal)):
+        problems.append(f"h_internal = {v.h_internal} s must be a finite step > 0 s")
+    if not (v.h_smooth >= 0.0 and math.isfinite(v.h_smooth)):
+        problems.append(f"h_smooth = {v.h_smooth} s must be a finite step >= 0 s (0 = off)")
+    if v.noise_std < 0.0:
+        problems.append(f"noise_std = {v.noise_std} rad must be >= 0 rad")
+    if v.encoder_counts < 0:
+        problems.append(f"encoder_counts = {v.encoder_counts} must be >= 0 (0 = off)")
+    return problems
+
+
+def create(v) -> DCMotor:
+    return DCMotor(
+        parameters(v),
+        Disturbance(v.f_const, v.f_amp, v.f_omega, v.f_phase),
+        Sensor(v.noise_std, v.noise_seed, v.encoder_counts),
+        theta0=v.theta0, omega0=v.omega0, h_internal=v.h_internal,
+        h_smooth=v.h_smooth)
+
+
+def internal_steps(v, dt: float) -> tuple[float, str]:
+    """RK4 steps a communication step of dt [s] may take at most, and the parameter that
+    bounds them: h_internal, plus one pass of h_smooth steps when those are in use."""
+    count = dt / v.h_internal
+    if v.h_smooth > v.h_internal:
+        count += dt / v.h_smooth
+    return count, "h_internal"
+
+
+def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:
+    if not dt > 0.0:
+        return f"communication step {dt} s must be > 0"
+    motor.advance(t, dt, v.u, v.tau_ext)
+    return None
+
+
+def outputs(motor: DCMotor) -> dict:
+    return {"theta": motor.theta_meas, "omega": motor.omega, "theta_true": motor.theta,
+            "tau_friction": motor.tau_friction}

@@ -1,0 +1,66 @@
+"""The Trajectory FMU's variables and how they map onto esoservo.trajectory_fmu.trajectory (no FMI here)."""
+from __future__ import annotations
+
+import math
+
+from ..fmu_support.variables import Variable as V
+from ..servo.paper import TS
+from .trajectory import SHAPES, TrajectorySettings
+
+MODEL_NAME = "Trajectory"
+DESCRIPTION = "Reference trajectory with analytic velocity and acceleration"
+DEFAULT_STEP = TS   # s, the paper's sample time
+
+VARIABLES = (
+    V("x1d", "output", 0.0, "rad", "reference position"),
+    V("dx1d", "output", 0.0, "rad/s", "reference velocity"),
+    V("ddx1d", "output", 0.0, "rad/s2", "reference acceleration"),
+    V("shape", "parameter", 0, "",
+      "0 = the paper's atan(sin t)*(1 - exp(-0.01 t^3)), 1 = amplitude*sin(omega t), "
+      "2 = quintic point-to-point move", type="Integer", minimum=0, maximum=2),
+    V("amplitude", "parameter", 1.0, "rad", "amplitude of the sine (shape 1)"),
+    V("omega", "parameter", 1.0, "rad/s", "angular frequency of the sine (shape 1)"),
+    V("x_start", "parameter", 0.0, "rad", "start position of the move (shape 2)"),
+    V("x_end", "parameter", 1.0, "rad", "end position of the move (shape 2)"),
+    V("t_start", "parameter", 0.0, "s", "start time of the move (shape 2)"),
+    V("duration", "parameter", 1.0, "s", "duration of the move (shape 2)", minimum=0.0),
+)
+
+
+class _Clock:
+    """The settings and the time the outputs belong to."""
+
+    def __init__(self, settings: TrajectorySettings, t: float):
+        self.settings, self.t = settings, t
+
+
+def check(v) -> list[str]:
+    if not 0 <= v.shape < len(SHAPES):
+        return [f"shape = {v.shape} must be 0 (paper), 1 (sine) or 2 (point to point)"]
+    return settings(v).check()
+
+
+def settings(v) -> TrajectorySettings:
+    return TrajectorySettings(SHAPES[v.shape], v.amplitude, v.omega, v.x_start, v.x_end,
+                              v.t_start, v.duration)
+
+
+def create(v) -> _Clock:
+    return _Clock(settings(v), getattr(v, "start_time", 0.0))
+
+
+def internal_steps(v, dt: float) -> tuple[float, None]:
+    """The outputs are analytic in t: one evaluation per step, whatever dt."""
+    return 1.0, None
+
+
+def advance(clock: _Clock, v, t: float, dt: float) -> str | None:
+    if not (dt > 0.0 and math.isfinite(dt)):
+        return f"communication step {dt} s must be > 0"
+    clock.t = t + dt
+    return None
+
+
+def outputs(clock: _Clock) -> dict:
+    x, dx, ddx = clock.settings(clock.t)
+    return {"x1d": x, "dx1d": dx, "ddx1d": ddx}
