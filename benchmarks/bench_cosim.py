@@ -20,8 +20,10 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from esoservo.cosim import load_scenario, run_scenario
-from esoservo.build import FMU_DIR, build_all
+from esoservo.cosim import run_scenario
+from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
+from esoservo.build import build_all
+from esoservo.workspace import fmu_dir
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import paper_case, run_plain_loop
 from esoservo.servo.paper import TS
@@ -53,7 +55,7 @@ def fmpy_ssp(seconds: float) -> float | None:
         return None
     with tempfile.TemporaryDirectory() as tmp:
         ssp = Path(tmp) / "loop.ssp"
-        export_ssp(SCENARIO, ssp)
+        export_ssp(load_scenario(SCENARIO), ssp)
         t0 = time.perf_counter()
         simulate_ssp(str(ssp), stop_time=seconds, step_size=TS)
         return (time.perf_counter() - t0) / (seconds / TS) * 1e6
@@ -93,7 +95,7 @@ def main():
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated time per measurement (s)")
     parser.add_argument("--full", action="store_true", help="also time case 2's 500,000 steps")
     args = parser.parse_args()
-    if not all((FMU_DIR / f"{m}.fmu").exists() for m in ("DCMotor", "ESOController", "Trajectory")):
+    if not all((fmu_dir() / f"{m}.fmu").exists() for m in ("DCMotor", "ESOController", "Trajectory")):
         build_all()
 
     n = int(round(args.seconds / TS))

@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 
 from esoservo.controller_fmu.laws import Gains
-from esoservo.cosim import load_scenario, run_scenario
+from esoservo.cosim import run_scenario
+from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
 from esoservo.build import build_all
 from esoservo.build_native import build_all_native, use_native
 from esoservo.cli import SCENARIO_DIR
@@ -141,7 +142,7 @@ def main() -> int:
           "C host, native builds": c_host(args.seconds)}
     with tempfile.TemporaryDirectory() as tmp:
         ssp_py, ssp_native = Path(tmp) / "python.ssp", Path(tmp) / "native.ssp"
-        export_ssp(SCENARIO, ssp_py)
+        export_ssp(load_scenario(SCENARIO), ssp_py)
         export_ssp(use_native(load_scenario(SCENARIO)), ssp_native)
         ns = lambda s: [str(round(TS * 1e9)), str(round(s * 1e9))]
         plain_s = lambda s: [repr(TS), repr(s)]

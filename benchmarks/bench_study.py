@@ -23,10 +23,11 @@ import os
 import statistics
 import time
 
-from esoservo.build import ROOT, build_all
+from esoservo.build import build_all
+from esoservo.paths import STUDIES
 from esoservo.study import connect, load_study, run_point
 
-STUDY = ROOT / "esoservo" / "studies" / "monte_carlo.toml"
+STUDY = STUDIES / "monte_carlo.toml"
 
 
 def throughput(study, points, workers):

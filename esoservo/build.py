@@ -24,11 +24,10 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 from pythonfmu import FmuBuilder
 
+from esoservo import workspace
 from esoservo.fmu_support.variables import UNITS
 
 PACKAGE = Path(__file__).resolve().parent     # the esoservo package: the FMUs' Python sources
-ROOT = PACKAGE.parent
-FMU_DIR = ROOT / "fmus"
 # the subpackages of esoservo an FMU may carry; inside the FMU they live under its bundle
 OUR_PACKAGES = ("fmu_support", "servo", "plant_fmu", "controller_fmu", "trajectory_fmu")
 
@@ -68,15 +67,16 @@ def _sources(packages) -> dict[str, str]:
     return files
 
 
-def build_fmu(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None,
+def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
               native: bool = True) -> Path:
-    """Build one of our FMUs (a key of SOURCES) into dest_dir; `defaults` overrides start values."""
+    """Build one of our FMUs (a key of SOURCES) into dest_dir (default ./fmus); `defaults`
+    overrides start values."""
     source, interface, defaults = _source_and_defaults(model, defaults)
     files = _sources(source.packages)
     # this file is hashed too: it writes the FMU's script
     bundle = _bundle_name("esoservo", model, sorted(files.items()), sorted(defaults.items()),
                           Path(__file__).read_text(), pythonfmu.__version__)
-    dest_dir = Path(dest_dir)
+    dest_dir = workspace.fmu_dir(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build_") as tmp:
         tmp = Path(tmp)
@@ -160,7 +160,7 @@ _KEEP_GLOBALS = ("from {bundle} import SCRIPT_GLOBALS as _script_globals\n"
                  "_script_globals.append(globals())  # pythonfmu 0.7.0 drops one per instance\n")
 
 
-def build_all(dest_dir: Path = FMU_DIR, native: bool = True) -> list[Path]:
+def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
     return [build_fmu(model, dest_dir, native=native) for model in SOURCES]
 
 

@@ -35,7 +35,8 @@ import pythonfmu3
 from pythonfmu3 import FmuBuilder as Fmu3Builder
 
 from esoservo import build
-from esoservo.build import (FMU_DIR, SOURCES, _bundle_name, _rewrite_model_description,
+from esoservo import workspace
+from esoservo.build import (SOURCES, _bundle_name, _rewrite_model_description,
                             _source_and_defaults, _sources, _write_bundle, install_fmu)
 from esoservo.fmu_support.variables import UNITS
 
@@ -44,11 +45,11 @@ SUFFIX = "_fmi3"
 _TYPE_TAGS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 
-def fmu3_path(model: str, dest_dir: Path = FMU_DIR) -> Path:
-    return Path(dest_dir) / f"{model}{SUFFIX}.fmu"
+def fmu3_path(model: str, dest_dir: Path | None = None) -> Path:
+    return workspace.fmu_dir(dest_dir) / f"{model}{SUFFIX}.fmu"
 
 
-def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = None,
+def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
                native: bool = True) -> Path:
     """Build one of our FMUs (a key of SOURCES) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
     `defaults` overrides start values. native: put the C wrapper (the FMI 3.0 state machine,
@@ -89,7 +90,7 @@ def build_fmu3(model: str, dest_dir: Path = FMU_DIR, defaults: dict | None = Non
         return install_fmu(built, dest)
 
 
-def build_all3(dest_dir: Path = FMU_DIR, native: bool = True) -> list[Path]:
+def build_all3(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
     return [build_fmu3(model, dest_dir, native=native) for model in SOURCES]
 
 

@@ -12,8 +12,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from esoservo.build import FMU_DIR
-
 NATIVE = Path(__file__).resolve().parent / "native"   # the C sources of the native builds
 # IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
 CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra",
@@ -102,7 +100,6 @@ from xml.etree import ElementTree as ET
 from esoservo.fmu_support import ctables
 from esoservo.fmu_support.variables import UNITS
 
-NATIVE_DIR = FMU_DIR / "native"
 SUFFIX3 = "_fmi3"
 MINGW = "x86_64-w64-mingw32-gcc"
 FMI_LAYER = {2: "fmi2.c", 3: "fmi3.c"}
@@ -129,7 +126,11 @@ MODELS = {
 }
 
 
-def native_path(model: str, fmi_version: int = 2, dest_dir: Path = NATIVE_DIR) -> Path:
+def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
+    """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
+    if dest_dir is None:
+        from esoservo import workspace
+        dest_dir = workspace.fmu_dir() / "native"
     return Path(dest_dir) / f"{model}{SUFFIX3 if fmi_version == 3 else ''}.fmu"
 
 
@@ -319,7 +320,7 @@ def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
     return path
 
 
-def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path = NATIVE_DIR,
+def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = None,
                      windows: bool | None = None) -> Path:
     """Build the native FMU of one of our models (FMI 2 or 3) into dest_dir."""
     if model not in MODELS:
@@ -336,7 +337,7 @@ def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path = NATIVE_D
     return _write_zip_atomically(native_path(model, fmi_version, dest_dir), entries)
 
 
-def build_all_native(dest_dir: Path = NATIVE_DIR, versions=(2, 3)) -> list[Path]:
+def build_all_native(dest_dir: Path | None = None, versions=(2, 3)) -> list[Path]:
     return [build_native_fmu(m, v, dest_dir) for v in versions for m in MODELS]
 
 

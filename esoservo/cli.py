@@ -1,6 +1,6 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
-    esoservo build [--fmi 2|3|both]
+    esoservo build [--fmi 2|3|both] [--out DIR]                  (default: ./fmus)
     esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
                                                                  (TOML, .ssp or .ssd)
     esoservo inspect FMU|SCENARIO
@@ -9,6 +9,11 @@
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
+    esoservo scenarios [--copy DIR]
+
+The paper's scenarios and the studies are shipped with esoservo and found by name from any
+folder (`esoservo run case2_ofceso`, `esoservo study studies/monte_carlo.toml`); FMUs and results
+go to the current folder (./fmus, ./out), our FMUs built there on first use.
 """
 from __future__ import annotations
 
@@ -20,9 +25,9 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from esoservo.build import FMU_DIR, ROOT, build_all
+from esoservo import workspace
+from esoservo.paths import SCENARIOS as SCENARIO_DIR
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 
@@ -53,20 +58,18 @@ def _signals(pairs) -> dict:
 
 
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-            signals=None, native=False) -> dict:
+            signals=None, native=False, fmus=None) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
     signals: {name: CSV file} (--signal), see esoservo.cosim.load_scenario.
-    native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one."""
-    from esoservo.cosim import load_scenario, run_scenario
+    native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one.
+    fmus: the folder of our FMUs for a shipped scenario (default ./fmus; see esoservo.workspace)."""
+    from esoservo.cosim import run_scenario
     from esoservo.cosim.scenario import check_output, output_size_of
     from esoservo.metrics import MetricsSink
 
     out_dir = Path(out_dir)
-    scenario = load_scenario(scenario_path, overrides or {}, signals=signals)
-    if native:
-        from esoservo.build_native import use_native
-        use_native(scenario)
+    scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
     check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
@@ -108,21 +111,23 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
 def _reproduce_worker(args):
     from esoservo.cosim import interrupt, tempdirs
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
-    name, out_dir, overrides, native, scenario_dir = args
+    name, out_dir, overrides, native, scenario_dir, fmus = args
     try:
         return name, run_one(Path(scenario_dir) / f"{name}.toml", Path(out_dir) / name, overrides,
-                             progress=False, native=native)
+                             progress=False, native=native, fmus=fmus)
     finally:   # a pool's worker process ends without running atexit: clean up now
         _release_fmus()
         tempdirs.remove_all()
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR) -> dict:
+              build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR,
+              fmus: Path | None = None) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md.
 
-    scenario_dir: the folder of the paper's scenarios, whose FMUs are built into the `fmus/`
-    folder beside it (the scenarios name ../fmus/...)."""
+    scenario_dir: the folder of the paper's scenarios (default: the shipped ones). Our FMUs are
+    built into `fmus` (default: ./fmus for the shipped scenarios, else the fmus/ folder beside
+    scenario_dir, which its scenarios name as ../fmus/...)."""
     from esoservo.cosim import read_csv
     from esoservo.figures import paper_figures
     from esoservo.metrics import markdown_table
@@ -133,15 +138,19 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     out_dir = Path(out_dir)
     with OutputFolder(out_dir) as folder:
         folder.begin()
-        fmu_dir = Path(scenario_dir).parent / "fmus"
+        if fmus is not None or workspace.is_shipped(scenario_dir):
+            fmu_dir = workspace.fmu_dir(fmus)
+        else:
+            fmu_dir = Path(scenario_dir).absolute().parent / "fmus"
         if build:
+            from esoservo.build import build_all
             for fmu in build_all(fmu_dir):
                 print(f"built {fmu}")
             if native:
                 from esoservo.build_native import build_all_native
                 for fmu in build_all_native(fmu_dir / "native", versions=(2,)):
                     print(f"built {fmu}")
-        work = [(name, str(out_dir), overrides or {}, native, str(scenario_dir))
+        work = [(name, str(out_dir), overrides or {}, native, str(scenario_dir), str(fmu_dir))
                 for name in PAPER_RUNS]
         metrics = {}
         if jobs > 1:
@@ -184,16 +193,51 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     return metrics
 
 
+def _scenarios(copy_to: Path | None) -> None:
+    """`esoservo scenarios`: list the shipped scenario and study files with their descriptions,
+    or copy them (with the CSV tables they name) into copy_to/scenarios and copy_to/studies,
+    where they name ../fmus/ (copy_to/fmus) and each other as they do in the package."""
+    import tomllib
+
+    from esoservo import paths
+    from esoservo.cosim.outdir import atomic_file, check_folder
+    if copy_to is None:
+        for kind, title, folder in (("scenario", "scenarios", paths.SCENARIOS),
+                                    ("study", "studies", paths.STUDIES)):
+            print(f"{title} ({folder}):")
+            for path in workspace.shipped(kind):
+                doc = tomllib.loads(path.read_text(encoding="utf-8"))
+                print(f"  {path.stem:<28} {doc.get('description', '')}")
+        print("run one by name from any folder, e.g. `esoservo run case2_ofceso`; "
+              "`esoservo scenarios --copy DIR` copies them for editing")
+        return
+    check_folder(copy_to, "--copy")
+    for source in (paths.SCENARIOS, paths.STUDIES):
+        target = Path(copy_to) / source.name
+        for path in sorted(p for p in source.iterdir() if p.is_file()):
+            dest = target / path.name
+            if dest.exists():
+                print(f"kept {dest} (exists)")
+                continue
+            target.mkdir(parents=True, exist_ok=True)
+            with atomic_file(dest, "wb") as f:
+                f.write(path.read_bytes())
+            print(f"wrote {dest}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build the DCMotor, ESOController and Trajectory FMUs")
-    p.add_argument("--dest", type=Path, default=FMU_DIR, help="folder for the FMUs (default: fmus/)")
+    p.add_argument("--out", "--dest", dest="dest", type=Path, default=None, metavar="DIR",
+                   help="folder for the FMUs (default: fmus/ in the current folder; the native "
+                   "builds go to DIR/native/)")
     p.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2 (Model.fmu), 3 (Model_fmi3.fmu) or both (default)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, help="a TOML scenario, an .ssp or an .ssd; or the name "
+                   "of a shipped scenario (esoservo scenarios lists them)")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
     p.add_argument("--out", type=Path, default=None,
@@ -214,13 +258,15 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter or simulation setting before export; repeatable")
     p = sub.add_parser("reproduce", help="build, run the paper's six cases, write figures and metrics")
-    p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/paper in the current folder)")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     p.add_argument("--scenarios", type=Path, default=SCENARIO_DIR,
-                   help="folder of the paper's scenario files; the FMUs are built into the fmus/ "
-                   "folder beside it (default: the repository's scenarios/)")
+                   help="folder of the paper's scenario files (default: the shipped ones, with "
+                   "the FMUs built into ./fmus); the FMUs of another folder are built into the "
+                   "fmus/ folder beside it")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
     p.add_argument("csv", type=Path)
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
@@ -228,11 +274,13 @@ def main(argv=None) -> int:
     p.add_argument("--partial", action="store_true",
                    help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
-    p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/crosscheck in the current folder)")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
                        "(esoservo/study.py)")
-    p.add_argument("study", type=Path, help="the study file (studies/*.toml)")
+    p.add_argument("study", type=Path, help="the study file, or the name of a shipped study "
+                   "(esoservo scenarios lists them)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask cluster's scheduler, e.g. tcp://10.0.0.5:8786")
@@ -242,6 +290,10 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
+    p = sub.add_parser("scenarios", help="list the shipped scenarios and studies, or copy them "
+                       "into a folder to edit")
+    p.add_argument("--copy", type=Path, default=None, metavar="DIR",
+                   help="copy them into DIR/scenarios and DIR/studies (existing files are kept)")
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt
@@ -259,7 +311,9 @@ def _command(args) -> int:
     from esoservo.cosim.tempdirs import remove_all
     try:
         if args.command == "build":
-            check_folder(args.dest, "--dest")
+            args.dest = workspace.fmu_dir(args.dest)
+            check_folder(args.dest, "--out")
+            from esoservo.build import build_all
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):
                 from esoservo.build3 import build_all3
@@ -273,10 +327,10 @@ def _command(args) -> int:
             for fmu in fmus:
                 print(f"built {fmu}")
         elif args.command == "run":
-            if not args.scenario.is_file():
-                raise UsageError(f"scenario file {args.scenario} does not exist; the paper's are in "
-                                 f"{SCENARIO_DIR}")
-            out = args.out or Path.cwd() / "out" / args.scenario.stem
+            args.scenario = workspace.find(args.scenario, "scenario")
+            if not args.scenario.exists():
+                raise UsageError(workspace.missing_line(args.scenario, "scenario"))
+            out = args.out or workspace.out_dir(args.scenario.stem)
             metrics = run_one(args.scenario, out, _overrides(args.set),
                               progress=False if args.no_progress else None, native=args.native,
                               announce=lambda text: print(f"esoservo: {text}", flush=True),
@@ -284,24 +338,35 @@ def _command(args) -> int:
             print(json.dumps(finite(metrics), indent=2))
             print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
         elif args.command == "inspect":
-            from esoservo.cosim.inspect import inspect_path
-            print(inspect_path(args.path))
+            from esoservo.cosim.inspect import describe_scenario, inspect_path
+            path = workspace.find(args.path, "scenario")
+            if path.suffix.lower() == ".toml":   # our FMUs of a shipped scenario: see workspace
+                print(describe_scenario(workspace.load(path)))
+            else:
+                print(inspect_path(path))
         elif args.command == "export-ssp":
             from esoservo.cosim.ssp_export import export_ssp
+            args.scenario = workspace.find(args.scenario, "scenario")
             if not args.scenario.is_file():
-                raise UsageError(f"scenario file {args.scenario} does not exist")
-            path = export_ssp(args.scenario, args.output, parameter_files=args.ssv,
-                              overrides=_overrides(args.set))
+                raise UsageError(workspace.missing_line(args.scenario, "scenario"))
+            path = export_ssp(workspace.load(args.scenario, _overrides(args.set)), args.output,
+                              parameter_files=args.ssv)
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out, overrides, jobs=args.jobs, native=args.native,
-                      scenario_dir=args.scenarios)
+            reproduce(args.out or workspace.out_dir("paper"), overrides, jobs=args.jobs,
+                      native=args.native, scenario_dir=args.scenarios)
         elif args.command == "study":
             from esoservo.study import main as study
+            args.study = workspace.find(args.study, "study")
+            if not args.study.is_file():
+                raise UsageError(workspace.missing_line(args.study, "study"))
             return study(args, _overrides(args.set), EXIT_FAILED)
+        elif args.command == "scenarios":
+            _scenarios(args.copy)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
+            args.out = args.out or workspace.out_dir("crosscheck")
             check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":

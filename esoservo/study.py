@@ -112,6 +112,7 @@ class Study:
     trace: dict | None    # {"signals": [...], "points": n}
     figure_metrics: list
     native: bool = False  # our FMUs' Python-free builds (fmus/native/) in place of the Python ones
+    fmus: str | None = None   # the folder of our FMUs for a shipped scenario (esoservo.workspace)
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
     guids: dict = field(default_factory=dict)    # instance -> GUID
@@ -125,7 +126,7 @@ class Study:
         """What a worker needs besides the scenario and the overrides (plain data)."""
         return {"scenario_metrics": self.scenario_metrics, "signal_stats": self.signal_stats,
                 "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
-                "native": self.native}
+                "native": self.native, "fmus": self.fmus}
 
 
 # --- reading and checking a study file ------------------------------------------------------
@@ -145,19 +146,20 @@ def _number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _load(path, overrides, native):
-    scenario = load_scenario(path, overrides)
-    if native:   # our FMUs -> their native builds (built here if missing, not in the workers)
-        from esoservo.build_native import use_native
-        use_native(scenario)
-    return scenario
+def _load(path, overrides, native, fmus):
+    """The scenario with our FMUs taken from `fmus` (see esoservo.workspace); the native builds
+    and the FMUs missing there are built by the first load, in this process, not in the workers."""
+    from esoservo import workspace
+    return workspace.load(path, overrides, native=native, fmus=fmus)
 
 
-def load_study(path, overrides=None, native=False) -> Study:
+def load_study(path, overrides=None, native=False, fmus=None) -> Study:
     """Read, expand and check a study; `overrides` ({key: text}, e.g. from --set) go on top of
-    its [set] table; native: run our FMUs' native builds. Raises StudyError (one line) before
-    anything runs."""
+    its [set] table; native: run our FMUs' native builds; fmus: the folder of our FMUs for a
+    shipped scenario (default ./fmus). Raises StudyError (one line) before anything runs."""
+    from esoservo import workspace
     path = Path(path)
+    fmus = str(workspace.fmu_dir(fmus))   # absolute: the workers may run elsewhere
 
     def fail(where, what):
         raise StudyError(f"{path}: {where}: {what}")
@@ -191,7 +193,7 @@ def load_study(path, overrides=None, native=False) -> Study:
 
     # the base scenario with the fixed overrides: checks them and gives the model descriptions
     try:
-        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native)
+        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native, fmus)
     except ConfigurationError as e:
         raise StudyError(f"{path}: scenario: {e}") from None
     system = base.system
@@ -386,8 +388,8 @@ def load_study(path, overrides=None, native=False) -> Study:
     study.points = _expand(study, fail)
     _check_points(study, fail)
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
-    study.native = native
-    content = scenario_content(_load(scenario, {}, native))
+    study.native, study.fmus = native, fmus
+    content = scenario_content(_load(scenario, {}, native, fmus))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
@@ -509,7 +511,7 @@ def _check_points(study, fail):
             continue
         seen.add(sim)
         try:
-            _load(study.scenario, dict(p.overrides), study.native)
+            _load(study.scenario, dict(p.overrides), study.native, study.fmus)
         except ConfigurationError as e:
             fail(f"point {p.index} ({_describe(p)})", str(e))
 
@@ -611,7 +613,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     result = None
     try:
         limit = spec.get("timeout")
-        scenario = _load(scenario_path, overrides, spec.get("native", False))
+        scenario = _load(scenario_path, overrides, spec.get("native", False), spec.get("fmus"))
         result = run_scenario(scenario, progress=False,
                               time_limit=None if limit is None
                               else max(limit - (time.perf_counter() - t0), 1e-3))
@@ -861,8 +863,8 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
-    from esoservo.build import ROOT
-    out = args.out or ROOT / "out" / "studies" / args.study.stem
+    from esoservo import workspace
+    out = args.out or workspace.out_dir("studies", args.study.stem)
     print(f"{study.path}: {len(study.points)} points"
           + (f", running the first {args.limit}" if args.limit else "")
           + f" -> {out}", file=sys.stderr)

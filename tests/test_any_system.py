@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from esoservo.cosim.scenario import load_scenario
-from esoservo.build import ROOT
+from conftest import REPO as ROOT
 from esoservo.cli import main
 from esoservo.metrics import result_metrics
 from probes import build_probes
@@ -46,7 +46,7 @@ def probes(tmp_path_factory):
 def localized(name, dymola, folder):
     """scenarios/<name> copied with its CSVs, vendor FMU paths pointed at `dymola`."""
     text = (paths.SCENARIOS / name).read_text()
-    text, n = re.subn(r'"\.\./\.\./shared/vendor-fmus/dymola-dcmotor/', f'"{dymola.as_posix()}/', text)
+    text, n = re.subn(r'"\.\./\.\./\.\./shared/vendor-fmus/dymola-dcmotor/', f'"{dymola.as_posix()}/', text)
     assert n >= 2
     for csv in re.findall(r'csv\s*=\s*"([^"]+)"', text):
         (folder / csv).write_text((paths.SCENARIOS / csv).read_text())

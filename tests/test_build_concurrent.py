@@ -11,7 +11,8 @@ import pytest
 
 from conftest import SCENARIOS
 
-from esoservo.build import ROOT, build_fmu
+from conftest import REPO as ROOT
+from esoservo.build import build_fmu
 
 MODELS = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from conftest import FMUS, SCENARIOS
-from esoservo.build import ROOT, build_all
+from conftest import REPO as ROOT
+from esoservo.build import build_all
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 

@@ -586,7 +586,7 @@ def test_a_scenario_runs_from_folders_with_spaces_and_non_ascii_letters(shipped,
     import os
     import subprocess
     import sys
-    from esoservo.build import ROOT
+    from conftest import REPO as ROOT
     odd = tmp_path / "Prüfung ω" / "a b"
     (odd / "fmus").mkdir(parents=True)
     (odd / "scenarios").mkdir()

@@ -18,7 +18,8 @@ import pytest
 
 from esoservo.cosim import read_csv
 from conftest import FMUS, SCENARIOS
-from esoservo.build import ROOT, build_all
+from conftest import REPO as ROOT
+from esoservo.build import build_all
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 LONG = "simulation.stop_time=40"      # 200,000 steps: some seconds, longer than any test waits

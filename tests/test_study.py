@@ -17,7 +17,8 @@ import pytest
 
 from esoservo import study as st
 from conftest import FMUS, SCENARIOS, STUDIES
-from esoservo.build import ROOT, build_all
+from conftest import REPO as ROOT
+from esoservo.build import build_all
 
 CASE1 = SCENARIOS / "case1_ofceso.toml"
 SHIPPED = sorted(STUDIES.glob("*.toml"))   # copies, beside the copied scenarios

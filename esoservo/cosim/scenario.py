@@ -93,12 +93,14 @@ def _merged(base, over):
     return out
 
 
-def load_scenario(path, overrides=None, signals=None):
+def load_scenario(path, overrides=None, signals=None, locate_fmu=None):
     """Read a TOML scenario (or an .ssp/.ssd, via esoservo.cosim.ssp) into a Scenario; `overrides`
     maps "instance.variable" or "simulation.key" to a string value (converted to the
     variable's FMI type); `signals` maps a signal name to a CSV file (relative to the
     current folder) that replaces that [signals.NAME] table's data or, for an SSP, binds
-    the system input connectors named like its columns (esoservo.cosim.ssp).
+    the system input connectors named like its columns (esoservo.cosim.ssp). `locate_fmu`
+    maps each instance's FMU path (resolved against its file) to the file to load, e.g. to
+    take FMUs named by files of an installed package from the user's folder instead.
 
     Every mistake found is one line of the ScenarioError; all are reported at once."""
     path = os.fspath(path)
@@ -167,6 +169,8 @@ def load_scenario(path, overrides=None, signals=None):
             if "fmu" not in table or not isinstance(table["fmu"], str):
                 fail(f"{where}.fmu", "missing: path of the FMU file, relative to the scenario file")
             fmu = os.path.normpath(os.path.join(base, table["fmu"]))
+            if locate_fmu is not None:
+                fmu = locate_fmu(fmu)
             if not os.path.isfile(fmu):
                 fail(f"{where}.fmu", f"FMU file not found: {fmu}")
             params = table.get("parameters", {})

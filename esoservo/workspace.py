@@ -1,0 +1,109 @@
+"""The user's work folder, and the shipped files found from any folder.
+
+The package ships the paper's scenarios and the robustness studies (esoservo/scenarios,
+esoservo/studies; see esoservo.paths) but never holds FMUs or results: those go where the user
+works. Two rules make the shipped files usable from any folder:
+
+- a scenario or study path that does not exist is looked up among the shipped ones, by its
+  name (`scenarios/case1_pid.toml`, `case1_pid.toml` and `case1_pid` all name it);
+- an FMU that a shipped file names (`../fmus/DCMotor.fmu`, i.e. inside the package) is taken
+  from the FMU folder instead (default ./fmus), and one of ours that is missing there is
+  built there on first use, with a line saying so.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from esoservo import paths
+
+# where the shipped scenarios' "../fmus/X.fmu" point: inside the package, where no FMU ever is
+_SHIPPED_FMUS = paths.PACKAGE / "fmus"
+_KINDS = {"scenario": (paths.SCENARIOS, (".toml", ".ssp", ".ssd")), "study": (paths.STUDIES, (".toml",))}
+
+
+def fmu_dir(folder=None) -> Path:
+    """The folder of our built FMUs: `folder` if given, else ./fmus of the current folder."""
+    return Path(folder).absolute() if folder is not None else Path.cwd() / "fmus"
+
+
+def out_dir(*parts) -> Path:
+    """Default output folder: ./out/<parts> of the current folder."""
+    return Path.cwd().joinpath("out", *parts)
+
+
+def is_shipped(path) -> bool:
+    return Path(path).absolute().is_relative_to(paths.PACKAGE)
+
+
+def shipped(kind: str) -> list[Path]:
+    """The shipped scenario or study files, sorted by name."""
+    folder, suffixes = _KINDS[kind]
+    return sorted(p for p in folder.iterdir() if p.suffix in suffixes)
+
+
+def find(path, kind: str) -> Path:
+    """`path` if it exists, else the shipped file it names; else `path` itself (the caller
+    reports it missing, naming the shipped ones)."""
+    path = Path(path)
+    if path.exists():
+        return path
+    folder, suffixes = _KINDS[kind]
+    name = path.name if path.suffix in suffixes else path.name + ".toml"
+    candidate = folder / name
+    # only a bare name or <kind folder>/name: a path into some other folder is the user's own
+    bare = len(path.parts) == 1 or (len(path.parts) == 2 and path.parts[0] == folder.name)
+    return candidate if bare and candidate.is_file() else path
+
+
+def missing_line(path, kind: str) -> str:
+    names = ", ".join(p.stem for p in shipped(kind))
+    return (f"{kind} file {path} does not exist; the shipped {kind}s (by name, from any folder): "
+            f"{names}; `esoservo scenarios --copy DIR` copies them for editing")
+
+
+def locate_fmu(path: str, fmus: str) -> str:
+    """An FMU path named by a scenario -> the file to load: one that a shipped file names is
+    taken from the FMU folder `fmus`; one of ours missing in `fmus` is built there first."""
+    target = Path(path)
+    if target.is_relative_to(_SHIPPED_FMUS):
+        target = Path(fmus) / target.relative_to(_SHIPPED_FMUS)
+    if not target.is_file() and target.parent == Path(fmus) and _ours(target.name):
+        _build_first_use(target)
+    return str(target)
+
+
+def load(scenario_path, overrides=None, signals=None, native=False, fmus=None):
+    """esoservo.cosim.load_scenario with the rules above; native: our FMUs' Python-free builds
+    (fmus/native/, built there if missing) wherever the scenario names one of ours."""
+    from functools import partial
+
+    from esoservo.cosim import load_scenario
+    scenario = load_scenario(scenario_path, overrides or {}, signals=signals,
+                             locate_fmu=partial(locate_fmu, fmus=str(fmu_dir(fmus))))
+    if native:
+        from esoservo.build_native import use_native
+        use_native(scenario)
+    return scenario
+
+
+def _ours(name: str) -> bool:
+    """Is `name` the file name of one of our Python builds (Model.fmu or Model_fmi3.fmu)?"""
+    from esoservo.build import SOURCES
+    from esoservo.build3 import SUFFIX
+    if not name.endswith(".fmu"):
+        return False
+    stem = name[:-len(".fmu")]
+    return stem in SOURCES or (stem.endswith(SUFFIX) and stem[:-len(SUFFIX)] in SOURCES)
+
+
+def _build_first_use(target: Path) -> None:
+    from esoservo.build import build_fmu
+    from esoservo.build3 import SUFFIX, build_fmu3
+    stem = target.name[:-len(".fmu")]
+    print(f"esoservo: building {target} (first use; `esoservo build` builds them all)",
+          file=sys.stderr, flush=True)
+    if stem.endswith(SUFFIX):
+        build_fmu3(stem[:-len(SUFFIX)], target.parent)
+    else:
+        build_fmu(stem, target.parent)
