@@ -24,7 +24,7 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 from pythonfmu import FmuBuilder
 
-from esoservo import workspace
+from esoservo import paths
 from esoservo.fmu_support.variables import UNITS
 
 PACKAGE = Path(__file__).resolve().parent     # the esoservo package: the FMUs' Python sources
@@ -76,7 +76,7 @@ def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = 
     # this file is hashed too: it writes the FMU's script
     bundle = _bundle_name("esoservo", model, sorted(files.items()), sorted(defaults.items()),
                           Path(__file__).read_text(), pythonfmu.__version__)
-    dest_dir = workspace.fmu_dir(dest_dir)
+    dest_dir = paths.fmu_dir(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build_") as tmp:
         tmp = Path(tmp)

@@ -35,7 +35,7 @@ import pythonfmu3
 from pythonfmu3 import FmuBuilder as Fmu3Builder
 
 from esoservo import build
-from esoservo import workspace
+from esoservo import paths
 from esoservo.build import (SOURCES, _bundle_name, _rewrite_model_description,
                             _source_and_defaults, _sources, _write_bundle, install_fmu)
 from esoservo.fmu_support.variables import UNITS
@@ -46,7 +46,7 @@ _TYPE_TAGS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 
 def fmu3_path(model: str, dest_dir: Path | None = None) -> Path:
-    return workspace.fmu_dir(dest_dir) / f"{model}{SUFFIX}.fmu"
+    return paths.fmu_dir(dest_dir) / f"{model}{SUFFIX}.fmu"
 
 
 def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None = None,

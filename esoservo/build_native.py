@@ -129,8 +129,8 @@ MODELS = {
 def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
     """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
     if dest_dir is None:
-        from esoservo import workspace
-        dest_dir = workspace.fmu_dir() / "native"
+        from esoservo.paths import fmu_dir
+        dest_dir = fmu_dir() / "native"
     return Path(dest_dir) / f"{model}{SUFFIX3 if fmi_version == 3 else ''}.fmu"
 
 

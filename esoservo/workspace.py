@@ -16,20 +16,11 @@ import sys
 from pathlib import Path
 
 from esoservo import paths
+from esoservo.paths import fmu_dir, out_dir  # noqa: F401  (the CLI's defaults)
 
 # where the shipped scenarios' "../fmus/X.fmu" point: inside the package, where no FMU ever is
 _SHIPPED_FMUS = paths.PACKAGE / "fmus"
 _KINDS = {"scenario": (paths.SCENARIOS, (".toml", ".ssp", ".ssd")), "study": (paths.STUDIES, (".toml",))}
-
-
-def fmu_dir(folder=None) -> Path:
-    """The folder of our built FMUs: `folder` if given, else ./fmus of the current folder."""
-    return Path(folder).absolute() if folder is not None else Path.cwd() / "fmus"
-
-
-def out_dir(*parts) -> Path:
-    """Default output folder: ./out/<parts> of the current folder."""
-    return Path.cwd().joinpath("out", *parts)
 
 
 def is_shipped(path) -> bool:

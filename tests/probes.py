@@ -121,3 +121,21 @@ def build_probes(folder) -> dict[str, str]:
         script.write_text(text)
         out[key] = str(FmuBuilder.build_FMU(script, dest=folder))
     return out
+
+
+def build_table_probe(script, **kwargs):
+    """Build a pythonfmu probe whose script imports our TableSlave as `fmu_support.slave`: the
+    FMU carries esoservo/fmu_support as its own top-level package (its modules import each
+    other relatively), so it runs in native hosts that cannot import esoservo. The builder
+    imports the script, so esoservo's folder is on sys.path while it does."""
+    import sys
+
+    from pythonfmu.builder import FmuBuilder
+
+    from esoservo import paths
+    sys.path.insert(0, str(paths.PACKAGE))
+    try:
+        return pathlib.Path(FmuBuilder.build_FMU(
+            script, project_files=[paths.PACKAGE / "fmu_support"], **kwargs))
+    finally:
+        sys.path.remove(str(paths.PACKAGE))

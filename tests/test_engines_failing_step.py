@@ -20,13 +20,14 @@ import pytest
 
 from engines import (REPO, ecos_column, native_tools_or_skip, probe_ssd, run_ecos_cli, run_ecospy,
                      run_libcosim)
+from probes import build_table_probe
 
 T_FAIL = 0.5   # s
 H = 0.01       # s  (stop/step >= 10: ecos 0.7.2 dies of SIGFPE in its progress report below)
 
 SCRIPT = '''"""RaisingProbe: y = 2*u + t, and advance raises from t >= T_FAIL on."""
-from esoservo.fmu_support.slave import TableSlave
-from esoservo.fmu_support.variables import Variable as V
+from fmu_support.slave import TableSlave
+from fmu_support.variables import Variable as V
 
 T_FAIL = %r
 
@@ -75,12 +76,11 @@ class RaisingProbe(TableSlave):
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
     native_tools_or_skip()
-    from pythonfmu import FmuBuilder
     from esoservo.fmu_support import native
     d = tmp_path_factory.mktemp("raising")
     script = d / "raising_probe.py"
     script.write_text(SCRIPT)
-    fmu = Path(FmuBuilder.build_FMU(script, dest=d / "RaisingProbe.fmu"))
+    fmu = build_table_probe(script, dest=d / "RaisingProbe.fmu")
     sys.modules.pop("raising_probe", None)
     native.make_native_loadable(fmu)
     ssp = d / "raising.ssp"

@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
+from probes import build_table_probe
 
 from esoservo.fmu_support import native
 
@@ -40,8 +41,8 @@ assert "numpy" not in PLAIN_SOURCE.split("class")[0]
 # the order the C host expects: k=0, mode=1, u=2, y=3.
 TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on esoservo.fmu_support.slave.TableSlave, with numpy."""
 import numpy as np
-from esoservo.fmu_support.slave import TableSlave
-from esoservo.fmu_support.variables import Variable as V
+from fmu_support.slave import TableSlave
+from fmu_support.variables import Variable as V
 
 
 class _Model:
@@ -110,13 +111,14 @@ def work(tmp_path_factory):
     return {"dir": d, "raw": raw, "fmu": fmu, "unpacked": unpacked, "guid": guid}
 
 
-def _wrapped_probe(folder: Path, module: str, source: str, project_files=()) -> dict:
+def _wrapped_probe(folder: Path, module: str, source: str, table_slave=False) -> dict:
     """Build the probe `source` (script `module`.py) into folder, make it native-loadable, unpack it."""
     from pythonfmu import FmuBuilder
     folder.mkdir()
     script = folder / f"{module}.py"
     script.write_text(source)
-    fmu = Path(FmuBuilder.build_FMU(script, dest=folder, project_files=project_files))
+    fmu = (build_table_probe(script, dest=folder) if table_slave
+           else Path(FmuBuilder.build_FMU(script, dest=folder)))
     sys.modules.pop(module, None)
     native.make_native_loadable(fmu)
     with zipfile.ZipFile(fmu) as zf:
@@ -127,7 +129,8 @@ def _wrapped_probe(folder: Path, module: str, source: str, project_files=()) -> 
 @pytest.fixture(scope="module")
 def table_probe(work):
     """The numpy probe on our TableSlave."""
-    return _wrapped_probe(work["dir"] / "table", "native_probe_table", TABLE_SOURCE)
+    return _wrapped_probe(work["dir"] / "table", "native_probe_table", TABLE_SOURCE,
+                          table_slave=True)
 
 
 @pytest.fixture(scope="module")
