@@ -10,6 +10,8 @@ from conftest import SCENARIOS
 from esoservo.cosim import read_csv
 from esoservo.cli import PAPER_RUNS, reproduce
 
+pytestmark = pytest.mark.slow   # about 3 minutes on 2 cores: `pytest -m slow`
+
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):

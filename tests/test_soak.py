@@ -19,7 +19,8 @@ BENCH = REPO / "benchmarks" / "bench_soak.py"
 REPORT = re.compile(r"^\s*(\d+)\s+([\d.]+)\s+(\d+)", re.M)
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs Linux /proc")
+pytestmark = [pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs Linux /proc"),
+              pytest.mark.slow]   # thousands of runs in one process: `pytest -m slow`
 
 
 def soak(fmus_dir, runs, every, extra=(), env=None):
