@@ -108,7 +108,7 @@ MINGW = "x86_64-w64-mingw32-gcc"
 FMI_LAYER = {2: "fmi2.c", 3: "fmi3.c"}
 PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
              3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
-CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "models/pyfloat.c", "models/pyfloat.h")
+CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "src/host_args.h", "models/pyfloat.c", "models/pyfloat.h")
 SERVO = ("models/servo_model.c", "models/servo_model.h")   # + the generated servo_parameters.h
 
 

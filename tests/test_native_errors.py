@@ -221,7 +221,7 @@ def test_wrong_guid_gives_null_with_a_logged_line(native):
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "REFUSED" in r.stdout
-    assert "fmi2Instantiate: wrong GUID; this build of DCMotor has {" in r.stdout + r.stderr
+    assert "x: fmi2Instantiate: GUID {wrong} is not this FMU's {" in r.stdout + r.stderr
 
 
 def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):

@@ -22,7 +22,9 @@ What the header holds (prefix ESO_ / eso_; one header per compiled FMU):
 * the messages as printf formats, fields in the order of rules.CALL_REFUSED etc.:
   ESO_FMT_CALL_REFUSED (instance, function, state, allowed), ESO_FMT_SET_REFUSED
   (instance, name, causality, variability, state, rule), ESO_FMT_UNKNOWN_VR (instance,
-  function, vr as %u, type, known).
+  function, vr as %u, type, known); the instantiation lines ESO_FMT_NAME_EMPTY,
+  ESO_FMT_NAME_NOT_UTF8, ESO_FMT_NOT_CO_SIMULATION, ESO_FMT_WRONG_TOKEN,
+  ESO_FMT_NO_EVENT_MODE, ESO_FMT_REQUIRED_NULL and ESO_NAME_SHOWN_WHEN_UNUSABLE.
 
 Value references: pythonfmu and pythonfmu3 number the variables in table order from 0;
 FMI 3 builds append the independent variable `time` after the table. `fmi_version=3`
@@ -213,6 +215,22 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         f"#define ESO_FMT_CALL_REFUSED {c_string(c_format(rules.CALL_REFUSED))}",
         f"#define ESO_FMT_SET_REFUSED {c_string(c_format(rules.SET_REFUSED))}",
         f"#define ESO_FMT_UNKNOWN_VR {c_string(c_format(rules.UNKNOWN_VR, numeric=('vr',)))}",
+        "/* instantiation (rules.NAME_EMPTY ...): type as %d, n as %zu */",
+        f"#define ESO_FMT_NAME_EMPTY {c_string(c_format(rules.NAME_EMPTY))}",
+        f"#define ESO_FMT_NAME_NOT_UTF8 {c_string(c_format(rules.NAME_NOT_UTF8))}",
+        f"#define ESO_NAME_SHOWN_WHEN_UNUSABLE {c_string(rules.NAME_SHOWN_WHEN_UNUSABLE)}",
+        f"#define ESO_FMT_NOT_CO_SIMULATION {c_string(c_format(rules.NOT_CO_SIMULATION, numeric=('type',)).replace('%u', '%d'))}",
+        f"#define ESO_FMT_WRONG_TOKEN {c_string(c_format(rules.WRONG_TOKEN))}",
+        "#define ESO_ONLY_CO_SIMULATION(function) "
+        + " function ".join(c_string(part) for part in rules.ONLY_CO_SIMULATION.split("{function}")),
+        f"#define ESO_FMT_NO_EVENT_MODE {c_string(c_format(rules.NO_EVENT_MODE))}",
+        "/* status queries (rules.STATUS_KINDS): kind as %d */",
+        f"#define ESO_FMT_STATUS_KIND_NOT_PROVIDED "
+        f"{c_string(c_format(rules.STATUS_KIND_NOT_PROVIDED, numeric=('kind',)).replace('%u', '%d'))}",
+        f"#define ESO_STATUS_KINDS_PROVIDED "
+        f"{c_string(', '.join(f'{k} ({f})' for f, k in rules.STATUS_KINDS.items()))}",
+        f"#define ESO_FMT_NULL_ARGUMENT {c_string(c_format(rules.NULL_ARGUMENT))}",
+        f"#define ESO_FMT_REQUIRED_NULL {c_string(c_format(rules.REQUIRED_NULL, numeric=('n',)).replace('%u', '%zu'))}",
         "",
         f"/* calls: the states where each FMI {fmi_version}.0 CS function may be called */",
         "enum { " + ", ".join(f"ESO_CALL_{name}" for name in calls) + ", ESO_N_CALLS };",

@@ -39,6 +39,7 @@ CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, regi
 LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
                 3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
 WRAPPER_SOURCE = LAYER_SOURCE[2]
+SHARED_C = _HERE.parent / "native" / "src"       # host_args.h: the checks every C layer shares
 # where each FMI version keeps the Linux binary, and what the original is called once wrapped
 PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
 ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
@@ -195,7 +196,7 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", f"-I{_HERE}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+           f"-I{tables.parent}", f"-I{_HERE}", f"-I{SHARED_C}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
            f"-Wl,-soname,{model_identifier}.so",
            "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]

@@ -589,21 +589,7 @@ void core_fill_state(SavedState *st, Instance *w, void *inner, int state)
 }
 
 /* ---- instantiation --------------------------------------------------------------------------- */
-static int utf8_ok(const unsigned char *s)
-{
-    while (*s) {
-        int extra;
-        if (*s < 0x80) { s++; continue; }
-        else if ((*s & 0xE0) == 0xC0 && *s >= 0xC2) extra = 1;
-        else if ((*s & 0xF0) == 0xE0) extra = 2;
-        else if ((*s & 0xF8) == 0xF0 && *s <= 0xF4) extra = 3;
-        else return 0;
-        s++;
-        for (int i = 0; i < extra; i++, s++)
-            if ((*s & 0xC0) != 0x80) return 0;
-    }
-    return 1;
-}
+#define utf8_ok(s) host_utf8_ok((const char *)(s))
 
 static int hex_value(char ch)
 {
@@ -684,18 +670,9 @@ char *core_resources_folder(const char *location, char **why)
 }
 
 
-int core_valid_utf8(const char *s) { return utf8_ok((const unsigned char *)s); }
-
 int core_check_name(Instance *w, const char *fn, const char *name)
 {
-    if (!name || !name[strspn(name, " \t\r\n")]) {
-        core_say(w, CORE_ERROR, "%s: the instance name must be a non-empty string (with a character "
-                 "that is not white space)", fn);
-        return 0;
-    }
-    if (!utf8_ok((const unsigned char *)name)) {
-        core_say(w, CORE_ERROR, "%s: the instance name is not valid UTF-8; use a UTF-8 name (any characters)", fn);
-        return 0;
-    }
-    return 1;
+    const char *problem = host_name_problem(name);
+    if (problem) core_say(w, CORE_ERROR, problem, fn);
+    return problem == NULL;
 }

@@ -15,6 +15,7 @@
 #include <stddef.h>
 
 #include "eso_tables.h"     /* generated: fmu_support/ctables.py */
+#include "host_args.h"      /* native/src: the instantiation checks of every C layer */
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -41,6 +42,7 @@ struct Instance {
     int logged_error;               /* the Python side logged Error/Fatal during this call */
     double start_time;              /* s */
     double t_end;                   /* s, where the last step ended (start_time before) */
+    int last_step;                  /* the status the last doStep returned (OK before any) */
     char *name;
     struct Instance *next;          /* the registry of live instances */
 };
@@ -103,7 +105,6 @@ void core_drop_state(SavedState *st);
 void core_fill_state(SavedState *st, Instance *w, void *inner, int state);
 
 /* ---- instantiation ------------------------------------------------------------------------ */
-int core_valid_utf8(const char *s);
 int core_check_name(Instance *w, const char *fn, const char *name);   /* 1 ok, else logged */
 char *core_resources_folder(const char *location, char **why);
 

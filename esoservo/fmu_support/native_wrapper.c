@@ -162,7 +162,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 {
     fmi2CallbackLogger logger = cb ? cb->logger : NULL;
     fmi2ComponentEnvironment env = cb ? cb->componentEnvironment : NULL;
-    const char *shown = name && core_valid_utf8(name) ? name : "?";
+    const char *shown = host_shown_name(name);
     if (*core_load_error || !o_fmi2Instantiate) {
         say_to(logger, env, shown, fmi2Error, *core_load_error ? core_load_error
                                                                : "pythonfmu's library has no fmi2Instantiate");
@@ -181,14 +181,12 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     char *folder = NULL, *why = NULL;
     if (!core_check_name(w, "fmi2Instantiate", name)) goto refused;
     if (type != fmi2CoSimulation) {
-        core_say(w, CORE_ERROR, "%s: fmi2Instantiate: this FMU implements Co-Simulation only "
-                 "(fmuType = %d given, fmi2CoSimulation = 1)", name, (int)type);
+        core_say(w, CORE_ERROR, ESO_FMT_NOT_CO_SIMULATION, name, "fmi2Instantiate", (int)type);
         goto refused;
     }
     if (!guid || strcmp(guid, NATIVE_GUID) != 0) {
-        core_say(w, CORE_ERROR, "%s: fmi2Instantiate: GUID %s is not this FMU's %s (its "
-                 "modelDescription.xml): the model description and the binary are from different builds",
-                 name, guid ? guid : "(NULL)", NATIVE_GUID);
+        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, name, "fmi2Instantiate", "GUID", guid ? guid : "(NULL)",
+                 NATIVE_GUID);
         goto refused;
     }
     folder = core_resources_folder(resources, &why);
@@ -260,6 +258,7 @@ fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(fmi2Terminate); }
 fmi2Status fmi2Reset(fmi2Component c)
 {
     BEGIN(fmi2Reset);
+    w->last_step = CORE_OK;   /* no doStep since */
     fmi2Status s = FINISH(fmi2Reset, o_fmi2Reset(w->inner));
     if (s <= fmi2Warning) w->start_time = w->t_end = 0.0;
     return s;
@@ -388,23 +387,49 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real v[])
 { FORWARD(fmi2GetRealOutputDerivatives, vr, n, order, v); }
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+static fmi2Status do_step(Instance *w, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
-    BEGIN(fmi2DoStep);
+    if (!core_allowed(w, ESO_CALL_fmi2DoStep)) return fmi2Error;
+    if (!o_fmi2DoStep) return (fmi2Status)core_missing(w, "fmi2DoStep");
+    w->logged_error = 0;
     if (core_step_refused(w, "fmi2DoStep", t, h)) return fmi2Error;
     fmi2Status s = FINISH(fmi2DoStep, o_fmi2DoStep(w->inner, t, h, noSetPrior));
     if (s <= fmi2Warning) w->t_end = t + h;
     return s;
 }
 
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    Instance *w = core_find(c, "fmi2DoStep");
+    if (!w) return fmi2Error;
+    w->last_step = (int)do_step(w, t, h, noSetPrior);   /* whatever the outcome: the status queries tell it */
+    return (fmi2Status)w->last_step;
+}
+
 fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(fmi2CancelStep); }
+/* answered here, alike in every build (host_args.h): pythonfmu answers some, not all */
+static fmi2Status status_query(fmi2Component c, int call, int query, fmi2StatusKind k, void *v)
+{
+    Instance *w = core_find(c, eso_calls[call].name);
+    if (!w) return fmi2Error;
+    if (!core_allowed(w, call)) return fmi2Error;
+    if (!v) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "value");
+        return fmi2Error;
+    }
+    if (host_status_answer(query, (int)k, w->last_step, w->t_end, v)) return fmi2OK;
+    core_say(w, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, w->name, eso_calls[call].name, (int)k,
+             ESO_STATUS_KINDS_PROVIDED);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
-{ FORWARD(fmi2GetStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetStatus, HOST_GET_STATUS, k, v); }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
-{ FORWARD(fmi2GetRealStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetRealStatus, HOST_GET_REAL_STATUS, k, v); }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
-{ FORWARD(fmi2GetIntegerStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetIntegerStatus, HOST_GET_INTEGER_STATUS, k, v); }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
-{ FORWARD(fmi2GetBooleanStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetBooleanStatus, HOST_GET_BOOLEAN_STATUS, k, v); }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
-{ FORWARD(fmi2GetStringStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetStringStatus, HOST_GET_STRING_STATUS, k, v); }

@@ -158,7 +158,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     (void)intermediateUpdate;   /* never called: doStep never returns early */
-    const char *shown = name && core_valid_utf8(name) ? name : "?";
+    const char *shown = host_shown_name(name);
     if (*core_load_error || !o_fmi3InstantiateCoSimulation) {
         say_to(logger, env, fmi3Error, *core_load_error ? core_load_error
                                                        : "pythonfmu3's library has no fmi3InstantiateCoSimulation");
@@ -173,19 +173,16 @@ fmi3Instance fmi3InstantiateCoSimulation(
     char *folder = NULL, *why = NULL;
     if (!core_check_name(w, "fmi3InstantiateCoSimulation", name)) goto refused;
     if (!token || strcmp(token, NATIVE_GUID) != 0) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: instantiationToken %s is not this FMU's %s "
-                 "(its modelDescription.xml): the model description and the binary are from different builds",
-                 name, token ? token : "(NULL)", NATIVE_GUID);
+        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, name, "fmi3InstantiateCoSimulation", "instantiationToken",
+                 token ? token : "(NULL)", NATIVE_GUID);
         goto refused;
     }
     if (eventModeUsed) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no "
-                 "Event Mode (hasEventMode is false)", name);
+        core_say(w, CORE_ERROR, ESO_FMT_NO_EVENT_MODE, name, "fmi3InstantiateCoSimulation");
         goto refused;
     }
     if (nRequired > 0 && !required) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: requiredIntermediateVariables is NULL with "
-                 "nRequiredIntermediateVariables = %zu", name, nRequired);
+        core_say(w, CORE_ERROR, ESO_FMT_REQUIRED_NULL, name, "fmi3InstantiateCoSimulation", nRequired);
         goto refused;
     }
     folder = core_resources_folder(resourcePath, &why);
@@ -217,7 +214,7 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String tok
                                                  fmi3InstanceEnvironment env, fmi3LogMessageCallback logger)
 {
     (void)name; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
-    say_to(logger, env, fmi3Error, "fmi3InstantiateModelExchange: this FMU implements Co-Simulation only");
+    say_to(logger, env, fmi3Error, ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
     return NULL;
 }
 
@@ -228,7 +225,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
 {
     (void)name; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    say_to(logger, env, fmi3Error, "fmi3InstantiateScheduledExecution: this FMU implements Co-Simulation only");
+    say_to(logger, env, fmi3Error, ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
     return NULL;
 }
 
@@ -505,6 +502,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
         w->t_end = t + h;
         *lastSuccessfulTime = t + h;
     }
+    *terminateSimulation = s == fmi3Discard;   /* this step cannot be taken as asked (rules.STATUS_KINDS) */
     return s;
 }
 

@@ -125,6 +125,29 @@ TRANSITIONS = {
 CALL_REFUSED = "{instance}: {function} is not allowed in state {state}; allowed in {allowed}"
 SET_REFUSED = "{instance}: cannot set {name} ({causality}, {variability}) in state {state}: {rule}"
 UNKNOWN_VR = "{instance}: {function}: unknown value reference {vr}; this FMU's {type} variables have {known}"
+# instantiation: what every build says about the host's arguments (the instance name
+# is data: the C layers pass every line to the host's logger as ("%s", line))
+NAME_EMPTY = ("{function}: the instance name must be a non-empty string (with a character "
+              "that is not white space)")
+NAME_NOT_UTF8 = "{function}: the instance name is not valid UTF-8; use a UTF-8 name (any characters)"
+NAME_SHOWN_WHEN_UNUSABLE = "?"   # the instance name given to the logger for a NULL or non-UTF-8 name
+NOT_CO_SIMULATION = ("{instance}: {function}: this FMU implements Co-Simulation only "
+                     "(fmuType = {type} given, fmi2CoSimulation = 1)")
+WRONG_TOKEN = ("{instance}: {function}: {argument} {given} is not this FMU's {token} (its "
+               "modelDescription.xml): the model description and the binary are from different builds")
+ONLY_CO_SIMULATION = "{function}: this FMU implements Co-Simulation only"
+NO_EVENT_MODE = ("{instance}: {function}: eventModeUsed = true, but this FMU has no "
+                 "Event Mode (hasEventMode is false)")
+# FMI 2 status queries (doStep is synchronous, so only these kinds mean something); a
+# doStep that returned Discard cannot be taken again as asked: fmi2Terminated answers true
+# (FMI 3: doStep's terminateSimulation), so a host that retries the same step stops instead
+STATUS_KINDS = {"fmi2GetStatus": "fmi2DoStepStatus", "fmi2GetRealStatus": "fmi2LastSuccessfulTime",
+                "fmi2GetBooleanStatus": "fmi2Terminated"}
+STATUS_KIND_NOT_PROVIDED = ("{instance}: {function}: status kind {kind} is not provided (doStep is "
+                            "synchronous); provided: {provided}")
+NULL_ARGUMENT = "{instance}: {function}: {argument} is NULL; a pointer to the host's variable is needed"
+REQUIRED_NULL = ("{instance}: {function}: requiredIntermediateVariables is NULL with "
+                 "nRequiredIntermediateVariables = {n}")
 
 
 def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:

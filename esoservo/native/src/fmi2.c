@@ -2,9 +2,11 @@
  * all three FMUs: what differs between them is the generated tables and the model file.
  * The FMI 2.0 types are declared here (ABI of fmi2TypesPlatform.h / fmi2FunctionTypes.h),
  * so the sources compile without the standard's headers. */
+#include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmu_core.h"
+#include "host_args.h"
 
 #if ESO_FMI_VERSION != 2
 #error fmi2.c needs the FMI 2 tables (ctables --fmi 2)
@@ -41,7 +43,21 @@ typedef struct {
 static void emit(Instance *inst, int status, const char *category, const char *message)
 {
     fmi2CallbackLogger logger = (fmi2CallbackLogger)(size_t)inst->host[0];
-    if (logger) logger(inst->host[1], inst->name, (fmi2Status)status, category, message);
+    if (logger) logger(inst->host[1], inst->name, (fmi2Status)status, category, "%s", message);   /* data, never a format */
+}
+
+/* a line before an instance exists: to the host's logger, as data */
+static void refuse_instantiate(const fmi2CallbackFunctions *functions, const char *shown, const char *format, ...)
+{
+    va_list args;
+    char *line;
+    if (functions == NULL || functions->logger == NULL) return;
+    va_start(args, format);
+    line = core_format(format, args);
+    va_end(args);
+    functions->logger(functions->componentEnvironment, shown, fmi2Error, "logStatusError", "%s",
+                      line ? line : "fmi2Instantiate: out of memory");
+    free(line);
 }
 
 /* the instance behind a host's pointer, or NULL (freed, foreign or NULL: nothing touched) */
@@ -68,25 +84,27 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
                                      fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     void *host[4] = {NULL, NULL, NULL, NULL};
-    const char *name = instanceName ? instanceName : "";
+    const char *shown = host_shown_name(instanceName), *problem = host_name_problem(instanceName);
     Instance *inst;
-    (void)fmuResourceLocation; (void)visible;
+    (void)fmuResourceLocation; (void)visible;   /* the native builds need no resources */
     if (functions) {
         host[0] = (void *)(size_t)functions->logger;
         host[1] = functions->componentEnvironment;
     }
-    if (fmuType != fmi2CoSimulation || fmuGUID == NULL || strcmp(fmuGUID, MODEL_TOKEN) != 0) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                              fmuType != fmi2CoSimulation
-                                  ? "fmi2Instantiate: " MODEL_IDENTIFIER " is a Co-Simulation FMU only"
-                                  : "fmi2Instantiate: wrong GUID; this build of " MODEL_IDENTIFIER " has " MODEL_TOKEN);
+    /* the checks and lines of the Python builds' layer, in its order */
+    if (problem) { refuse_instantiate(functions, shown, problem, "fmi2Instantiate"); return NULL; }
+    if (fmuType != fmi2CoSimulation) {
+        refuse_instantiate(functions, shown, ESO_FMT_NOT_CO_SIMULATION, instanceName, "fmi2Instantiate", (int)fmuType);
         return NULL;
     }
-    inst = core_instantiate(name, emit, host, loggingOn != 0);
-    if (inst == NULL && functions && functions->logger)
-        functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                          "fmi2Instantiate: out of memory (or too many instances)");
+    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_TOKEN) != 0) {
+        refuse_instantiate(functions, shown, ESO_FMT_WRONG_TOKEN, instanceName, "fmi2Instantiate", "GUID",
+                           fmuGUID ? fmuGUID : "(NULL)", MODEL_TOKEN);
+        return NULL;
+    }
+    inst = core_instantiate(instanceName, emit, host, loggingOn != 0);
+    if (inst == NULL) refuse_instantiate(functions, shown, "%s: fmi2Instantiate: out of memory (or too many instances)",
+                                         instanceName);
     return inst;
 }
 
@@ -125,6 +143,7 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c)
 EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     INSTANCE_OR_ERROR;
+    inst->last_step = CORE_OK;   /* no doStep since */
     return (fmi2Status)core_reset(inst, CALL(fmi2Reset));
 }
 
@@ -283,7 +302,8 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
 {
     INSTANCE_OR_ERROR;
     (void)noSetFMUStatePriorToCurrentPoint;
-    return (fmi2Status)core_do_step(inst, CALL(fmi2DoStep), currentCommunicationPoint, communicationStepSize);
+    inst->last_step = core_do_step(inst, CALL(fmi2DoStep), currentCommunicationPoint, communicationStepSize);
+    return (fmi2Status)inst->last_step;
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
@@ -293,42 +313,42 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
     return fmi2Error;
 }
 
-static fmi2Status get_status(fmi2Component c, int call, const fmi2StatusKind s, void *value, int kind)
+/* answered alike in every build (host_args.h) */
+static fmi2Status status_query(fmi2Component c, int call, int query, fmi2StatusKind kind, void *value)
 {
     INSTANCE_OR_ERROR;
     if (!core_allowed(inst, call)) return fmi2Error;
-    if (kind == 0 && s == fmi2DoStepStatus) { *(fmi2Status *)value = fmi2OK; return fmi2OK; }
-    if (kind == 1 && s == fmi2LastSuccessfulTime) {
-        *(fmi2Real *)value = core_machine(inst)->t_end;
-        return fmi2OK;
+    if (value == NULL) {
+        core_log(inst, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, inst->name, eso_calls[call].name, "value");
+        return fmi2Error;
     }
-    if (kind == 2 && s == fmi2Terminated) { *(fmi2Boolean *)value = 0; return fmi2OK; }
-    core_log(inst, CORE_DISCARD, "%s: %s: status kind %d is not provided (doStep is synchronous)",
-             inst->name, eso_calls[call].name, (int)s);
+    if (host_status_answer(query, (int)kind, inst->last_step, core_machine(inst)->t_end, value)) return fmi2OK;
+    core_log(inst, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, inst->name, eso_calls[call].name, (int)kind,
+             ESO_STATUS_KINDS_PROVIDED);
     return fmi2Discard;
 }
 
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    return get_status(c, CALL(fmi2GetStatus), s, value, 0);
+    return status_query(c, CALL(fmi2GetStatus), HOST_GET_STATUS, s, value);
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    return get_status(c, CALL(fmi2GetRealStatus), s, value, 1);
+    return status_query(c, CALL(fmi2GetRealStatus), HOST_GET_REAL_STATUS, s, value);
 }
 
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    return get_status(c, CALL(fmi2GetIntegerStatus), s, value, 3);
+    return status_query(c, CALL(fmi2GetIntegerStatus), HOST_GET_INTEGER_STATUS, s, value);
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    return get_status(c, CALL(fmi2GetBooleanStatus), s, value, 2);
+    return status_query(c, CALL(fmi2GetBooleanStatus), HOST_GET_BOOLEAN_STATUS, s, value);
 }
 
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    return get_status(c, CALL(fmi2GetStringStatus), s, value, 4);
+    return status_query(c, CALL(fmi2GetStringStatus), HOST_GET_STRING_STATUS, s, value);
 }

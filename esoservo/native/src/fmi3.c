@@ -3,9 +3,11 @@
  * Model Exchange, Scheduled Execution, clocks and Event Mode are not provided: those
  * functions exist (hosts resolve them all) and return fmi3Error with one logged line. */
 #include <stdint.h>
+#include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmu_core.h"
+#include "host_args.h"
 
 #if ESO_FMI_VERSION != 3
 #error fmi3.c needs the FMI 3 tables (ctables --fmi 3)
@@ -53,6 +55,19 @@ static void emit(Instance *inst, int status, const char *category, const char *m
     if (logger) logger(inst->host[1], (fmi3Status)status, category, message);
 }
 
+/* a line before an instance exists, to the host's logger */
+static void refuse_instantiate(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, const char *format, ...)
+{
+    va_list args;
+    char *line;
+    if (logger == NULL) return;
+    va_start(args, format);
+    line = core_format(format, args);
+    va_end(args);
+    logger(env, fmi3Error, "logStatusError", line ? line : "fmi3InstantiateCoSimulation: out of memory");
+    free(line);
+}
+
 static Instance *live(fmi3Instance c) { return core_live(c) ? (Instance *)c : NULL; }
 
 #define CALL(fn) ESO_CALL_##fn
@@ -78,25 +93,30 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     void *host[4] = {(void *)(size_t)logMessage, instanceEnvironment, NULL, NULL};
+    const char *problem = host_name_problem(instanceName), *fn = "fmi3InstantiateCoSimulation";
     Instance *inst;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
-    (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+    (void)intermediateUpdate;
+    /* the checks and lines of the Python builds' layer, in its order */
+    if (problem) { refuse_instantiate(logMessage, instanceEnvironment, problem, fn); return NULL; }
     if (instantiationToken == NULL || strcmp(instantiationToken, MODEL_TOKEN) != 0) {
-        if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: wrong "
-                       "instantiationToken; this build of " MODEL_IDENTIFIER " has " MODEL_TOKEN);
+        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
+                           instantiationToken ? instantiationToken : "(NULL)", MODEL_TOKEN);
         return NULL;
     }
     if (eventModeUsed) {
-        if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: "
-                       MODEL_IDENTIFIER " has no Event Mode (hasEventMode is false)");
+        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_NO_EVENT_MODE, instanceName, fn);
         return NULL;
     }
-    inst = core_instantiate(instanceName ? instanceName : "", emit, host, loggingOn);
-    if (inst == NULL && logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateCoSimulation: out of memory (or too many instances)");
+    if (nRequiredIntermediateVariables > 0 && requiredIntermediateVariables == NULL) {
+        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_REQUIRED_NULL, instanceName, fn,
+                           nRequiredIntermediateVariables);
+        return NULL;
+    }
+    inst = core_instantiate(instanceName, emit, host, loggingOn);
+    if (inst == NULL)
+        refuse_instantiate(logMessage, instanceEnvironment, "%s: %s: out of memory (or too many instances)",
+                           instanceName, fn);
     return inst;
 }
 
@@ -108,7 +128,7 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3St
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     if (logMessage)
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: " MODEL_IDENTIFIER " is a Co-Simulation FMU only");
+                   ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
     return NULL;
 }
 
@@ -122,7 +142,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     if (logMessage)
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: " MODEL_IDENTIFIER " is a Co-Simulation FMU only");
+                   ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
     return NULL;
 }
 
@@ -349,7 +369,7 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
     (void)noSetFMUStatePriorToCurrentPoint;
     status = core_do_step(inst, CALL(fmi3DoStep), currentCommunicationPoint, communicationStepSize);
     if (eventHandlingNeeded) *eventHandlingNeeded = 0;
-    if (terminateSimulation) *terminateSimulation = 0;
+    if (terminateSimulation) *terminateSimulation = status == CORE_DISCARD;   /* rules.STATUS_KINDS */
     if (earlyReturn) *earlyReturn = 0;
     if (lastSuccessfulTime)
         *lastSuccessfulTime = status == CORE_OK ? core_machine(inst)->t_end : currentCommunicationPoint;

@@ -136,17 +136,31 @@ void core_free(Instance *inst)
 }
 
 /* ---- logging: problems always, the rest when logging is on ---------------------------------- */
+char *core_format(const char *format, va_list args)
+{
+    va_list again;
+    int n;
+    char *text;
+    va_copy(again, args);
+    n = vsnprintf(NULL, 0, format, again);
+    va_end(again);
+    if (n < 0 || (text = (char *)malloc((size_t)n + 1)) == NULL) return NULL;
+    vsnprintf(text, (size_t)n + 1, format, args);
+    return text;
+}
+
 void core_log(Instance *inst, int status, const char *format, ...)
 {
-    char message[2048];
+    char *message;
     va_list args;
     if (status == CORE_OK && !inst->logging_on) return;
     va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
+    message = core_format(format, args);   /* whole, however long the instance name */
     va_end(args);
     inst->emit(inst, status, status >= CORE_ERROR ? "logStatusError"
                : status == CORE_DISCARD ? "logStatusDiscard"
-               : status == CORE_WARNING ? "logStatusWarning" : "logAll", message);
+               : status == CORE_WARNING ? "logStatusWarning" : "logAll", message ? message : "out of memory");
+    free(message);
 }
 
 static const char *state_name(Instance *inst) { return eso_state_names[core_machine(inst)->state]; }

@@ -4,6 +4,7 @@
  * fmi3.c map the FMI functions onto this. */
 #ifndef ESOSERVO_FMU_CORE_H
 #define ESOSERVO_FMU_CORE_H
+#include <stdarg.h>
 #include <stddef.h>
 #include "model.h"
 
@@ -25,6 +26,7 @@ struct Instance {
     unsigned magic;
     char *name;
     int logging_on;
+    int last_step;             /* the status the last doStep returned (OK before any) */
     EmitLog emit;
     void *host[4];             /* the version's callbacks and environment */
     unsigned char *data;       /* Machine, Values, ModelState: the FMU state */
@@ -38,6 +40,7 @@ INTERNAL Machine *core_machine(Instance *inst);
 INTERNAL Values *core_values(Instance *inst);
 
 INTERNAL void core_log(Instance *inst, int status, const char *format, ...);
+INTERNAL char *core_format(const char *format, va_list args);   /* malloc'd, or NULL */
 INTERNAL int core_allowed(Instance *inst, int call);     /* logs the refusal */
 
 INTERNAL int core_get(Instance *inst, int call, int type, const unsigned *vrs, size_t n,
