@@ -99,7 +99,7 @@ import zipfile
 from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
-from esoservo.fmu_support import ctables
+from esoservo.fmu_support import ctables, saved_state
 from esoservo.fmu_support.variables import UNITS
 
 NATIVE_DIR = FMU_DIR / "native"
@@ -108,7 +108,7 @@ MINGW = "x86_64-w64-mingw32-gcc"
 FMI_LAYER = {2: "fmi2.c", 3: "fmi3.c"}
 PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
              3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
-CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "src/host_args.h", "models/pyfloat.c", "models/pyfloat.h")
+CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "src/host_args.h", "src/saved_layout.h", "models/pyfloat.c", "models/pyfloat.h")
 SERVO = ("models/servo_model.c", "models/servo_model.h")   # + the generated servo_parameters.h
 
 
@@ -145,6 +145,16 @@ def _values_header(interface, fmi_version: int, token: str) -> str:
              f"#define MODEL_DEFAULT_STEP {interface.DEFAULT_STEP!r}"]
     if hasattr(interface, "NOMINAL"):    # the suffix of the controller's nominal parameters
         lines.append(f"#define MODEL_NOMINAL_SUFFIX {ctables.c_string(interface.NOMINAL)}")
+    saved = getattr(interface, "SAVED", ())
+    kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
+    lines += ["", "/* the model's fields in a saved FMU state: interface.SAVED (fmu_support/saved_state.py) */",
+              f"#define MODEL_STATE_SCHEMA {saved_state.schema(interface.VARIABLES, saved):#010x}u",
+              f"#define MODEL_N_SAVED {len(saved)}",
+              f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
+              "static const char *const model_saved_names[MODEL_N_SAVED] = {"
+              + ", ".join(ctables.c_string(name) for name, _ in saved) + "};",
+              "static const int model_saved_kinds[MODEL_N_SAVED] = {"
+              + ", ".join(kinds[kind] for _, kind in saved) + "};"]
     lines += ["", "typedef struct {"]
     table = [r for r in rows if r.causality != "independent"]
     lines += [f"    {ctype[r.type]} {r.name};   /* {r.unit or r.type} */" for r in table]

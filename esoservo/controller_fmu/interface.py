@@ -118,3 +118,22 @@ def advance(controller: SampledController, v, t: float, dt: float) -> str | None
 def outputs(c: SampledController) -> dict:
     return {"u": c.u, "xhat1": c.eso.xh1, "xhat2": c.eso.xh2, "xhat3": c.eso.xh3,
             "beta_hat": c.beta_hat, "z1": c.z1, "mu": c.mu}
+
+
+# the controller's fields in a saved FMU state (fmu_support/saved_state.py), in order; the
+# rest (law, gains, Ts, limits) is made again from the restored parameters by create()
+_OBSERVER = ("xh1", "xh2", "xh3")
+_SAMPLED = ("zf", "p", "abs_mu0", "int_abs_mu", "integral", "derivative", "y", "z1", "mu",
+            "g_filter", "beta_hat", "u")
+SAVED = tuple((name, "f64") for name in _OBSERVER + _SAMPLED)
+
+
+def save(c: SampledController) -> list:
+    return [getattr(c.eso, n) for n in _OBSERVER] + [getattr(c, n) for n in _SAMPLED]
+
+
+def load(c: SampledController, fields) -> None:
+    for name, value in zip(_OBSERVER, fields):
+        setattr(c.eso, name, value)
+    for name, value in zip(_SAMPLED, fields[len(_OBSERVER):]):
+        setattr(c, name, value)

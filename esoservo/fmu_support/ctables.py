@@ -229,6 +229,9 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         f"{c_string(c_format(rules.STATUS_KIND_NOT_PROVIDED, numeric=('kind',)).replace('%u', '%d'))}",
         f"#define ESO_STATUS_KINDS_PROVIDED "
         f"{c_string(', '.join(f'{k} ({f})' for f, k in rules.STATUS_KINDS.items()))}",
+        f"#define ESO_FMT_STATE_REFUSED {c_string(c_format(rules.STATE_REFUSED))}",
+        f"#define ESO_FMT_BUFFER_TOO_SMALL "
+        f"{c_string(c_format(rules.BUFFER_TOO_SMALL, numeric=('given', 'needed')).replace('%u', '%zu'))}",
         f"#define ESO_FMT_NULL_ARGUMENT {c_string(c_format(rules.NULL_ARGUMENT))}",
         f"#define ESO_FMT_REQUIRED_NULL {c_string(c_format(rules.REQUIRED_NULL, numeric=('n',)).replace('%u', '%zu'))}",
         "",

@@ -676,3 +676,23 @@ int core_check_name(Instance *w, const char *fn, const char *name)
     if (problem) core_say(w, CORE_ERROR, problem, fn);
     return problem == NULL;
 }
+
+int core_state_header(Instance *w, const char *fn, const void *bytes, size_t n, SavedStateHeader *h)
+{
+    char why[256];
+    if (saved_check_header((const unsigned char *)bytes, n, 0, 0, ESO_MODEL_NAME, ESO_FMI_VERSION, h, why,
+                           sizeof why))
+        return 1;
+    core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why);
+    return 0;
+}
+
+int core_python_refusal(Instance *w, const char *fn, const char *bytes, size_t n)
+{
+    size_t length = sizeof SAVED_REFUSED_PREFIX - 1;
+    if (n < length || memcmp(bytes, SAVED_REFUSED_PREFIX, length) != 0) return 0;
+    char *why = strndup(bytes + length, n - length);
+    core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
+    free(why);
+    return 1;
+}

@@ -16,6 +16,7 @@
 
 #include "eso_tables.h"     /* generated: fmu_support/ctables.py */
 #include "host_args.h"      /* native/src: the instantiation checks of every C layer */
+#include "saved_layout.h"   /* native/src: the serialized FMU state */
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -57,13 +58,8 @@ typedef struct SavedState {
     struct SavedState *next;
 } SavedState;
 
-/* the header of a serialized FMU state, before the original's bytes */
-typedef struct {
-    unsigned magic;
-    int state;
-    double start_time, t_end;
-} SavedHeader;
-#define CORE_SERIAL_MAGIC 0x45534f5au  /* "ESOZ" */
+/* a serialized FMU state is the layout of fmu_support/saved_state.py, written by the Python
+   side; its header is checked here first (native/src/saved_layout.h) */
 
 /* ---- loading (the core's constructor runs first) ------------------------------------------ */
 extern char core_load_error[2048];     /* why the original cannot run; empty when fine */
@@ -103,6 +99,10 @@ SavedState *core_saved(Instance *w, const char *fn, void *s);
 void core_keep_state(SavedState *st);
 void core_drop_state(SavedState *st);
 void core_fill_state(SavedState *st, Instance *w, void *inner, int state);
+/* the header of a serialized state, checked before the original sees the bytes: 1, or 0 after the line */
+int core_state_header(Instance *w, const char *fn, const void *bytes, size_t n, SavedStateHeader *h);
+/* 1 after the line if `bytes` (a deserialized state serialized again) is the Python side's refusal */
+int core_python_refusal(Instance *w, const char *fn, const char *bytes, size_t n);
 
 /* ---- instantiation ------------------------------------------------------------------------ */
 int core_check_name(Instance *w, const char *fn, const char *name);   /* 1 ok, else logged */

@@ -305,7 +305,9 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
     BEGIN(fmi2SetFMUstate);
     SavedState *st = core_saved(w, "fmi2SetFMUstate", s);
     if (!st) return fmi2Error;
+    int before = w->state;
     fmi2Status r = FINISH(fmi2SetFMUstate, o_fmi2SetFMUstate(w->inner, st->inner));
+    if (r > fmi2Warning && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
     if (r <= fmi2Warning) {
         w->state = st->state;
         w->start_time = st->start_time;
@@ -333,7 +335,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n
     if (!st || !n) return fmi2Error;
     size_t inner = 0;
     fmi2Status r = FINISH(fmi2SerializedFMUstateSize, o_fmi2SerializedFMUstateSize(w->inner, st->inner, &inner));
-    *n = inner + sizeof(SavedHeader);
+    *n = inner;
     return r;
 }
 
@@ -342,34 +344,53 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
     BEGIN(fmi2SerializeFMUstate);
     SavedState *st = core_saved(w, "fmi2SerializeFMUstate", s);
     if (!st) return fmi2Error;
-    if (!b || n < sizeof(SavedHeader)) {
-        core_say(w, CORE_ERROR, "%s: fmi2SerializeFMUstate: the buffer (%zu bytes) is smaller than "
-            "fmi2SerializedFMUstateSize says", w->name, n);
+    size_t need = 0;
+    if (o_fmi2SerializedFMUstateSize(w->inner, st->inner, &need) > fmi2Warning || !b || n < need) {
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi2SerializeFMUstate", b ? n : (size_t)0, need);
         return fmi2Error;
     }
-    SavedHeader h = {CORE_SERIAL_MAGIC, st->state, st->start_time, st->t_end};
-    memcpy(b, &h, sizeof h);
-    return FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b + sizeof h, n - sizeof h));
+    return FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b, n));
+}
+
+/* The Python side checks every field at deserialization but cannot log there: a refused buffer
+   comes back as a state whose bytes say why (table_logic._RefusedState); 1 after that line. */
+static int python_refused(Instance *w, void *inner)
+{
+    size_t n = 0;
+    int refused = 0;
+    if (o_fmi2SerializedFMUstateSize(w->inner, inner, &n) > fmi2Warning || n > (1u << 20)) return 0;
+    char *bytes = malloc(n ? n : 1);
+    if (bytes && o_fmi2SerializeFMUstate(w->inner, inner, (void *)bytes, n) <= fmi2Warning)
+        refused = core_python_refusal(w, "fmi2DeSerializeFMUstate", bytes, n);
+    free(bytes);
+    return refused;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
 {
     BEGIN(fmi2DeSerializeFMUstate);
-    SavedHeader h;
-    if (b && n >= sizeof h) memcpy(&h, b, sizeof h);
-    if (!s || !b || n < sizeof h || h.magic != CORE_SERIAL_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
-        core_say(w, CORE_ERROR, "%s: fmi2DeSerializeFMUstate: these %zu bytes are not an FMU state serialized "
-            "by this FMU", w->name, n);
+    SavedStateHeader h;
+    if (!s) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi2DeSerializeFMUstate", "FMUstate");
         return fmi2Error;
     }
+    if (!core_state_header(w, "fmi2DeSerializeFMUstate", b, n, &h)) return fmi2Error;
     SavedState *st = calloc(1, sizeof *st);
     if (!st) return fmi2Error;
-    fmi2Status r = FINISH(fmi2DeSerializeFMUstate,
-                          o_fmi2DeSerializeFMUstate(w->inner, b + sizeof h, n - sizeof h, &st->inner));
-    if (r > fmi2Warning) { free(st); return r; }
+    int before = w->state;
+    fmi2Status r = FINISH(fmi2DeSerializeFMUstate, o_fmi2DeSerializeFMUstate(w->inner, b, n, &st->inner));
+    if (r <= fmi2Warning && python_refused(w, st->inner)) r = fmi2Error;
+    if (r > fmi2Warning) {   /* refused by the Python side (it says why): the instance is as it was */
+        if (w->state != ESO_FATAL) {
+            w->state = before;
+            if (st->inner && o_fmi2FreeFMUstate) o_fmi2FreeFMUstate(w->inner, &st->inner);
+        }
+        free(st);
+        return r;
+    }
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
-    st->t_end = h.t_end;
+    st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
     core_keep_state(st);
     *s = st;
     return r;

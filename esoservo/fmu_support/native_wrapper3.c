@@ -430,7 +430,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState s, size_t *n)
     size_t inner = 0;
     core_calling = w;
     fmi3Status r = FINISH(fmi3SerializedFMUStateSize, o_fmi3SerializedFMUStateSize(w->inner, st->inner, &inner));
-    *n = inner + sizeof(SavedHeader);
+    *n = inner;
     return r;
 }
 
@@ -440,37 +440,56 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState s, fmi3Byte b[], s
     core_calling = NULL;
     SavedState *st = core_saved(w, "fmi3SerializeFMUState", s);
     if (!st) return fmi3Error;
-    if (!b || n < sizeof(SavedHeader)) {
-        core_say(w, CORE_ERROR, "%s: fmi3SerializeFMUState: the buffer (%zu bytes) is smaller than "
-                 "fmi3SerializedFMUStateSize says", w->name, n);
+    size_t need = 0;
+    if (o_fmi3SerializedFMUStateSize(w->inner, st->inner, &need) > fmi3Warning || !b || n < need) {
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi3SerializeFMUState", b ? n : (size_t)0, need);
         return fmi3Error;
     }
-    SavedHeader h = {CORE_SERIAL_MAGIC, st->state, st->start_time, st->t_end};
-    memcpy(b, &h, sizeof h);
     core_calling = w;
-    return FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b + sizeof h, n - sizeof h));
+    return FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b, n));
+}
+
+/* The Python side checks every field at deserialization but cannot log there: a refused buffer
+   comes back as a state whose bytes say why (table_logic._RefusedState); 1 after that line. */
+static int python_refused(Instance *w, void *inner)
+{
+    size_t n = 0;
+    int refused = 0;
+    if (o_fmi3SerializedFMUStateSize(w->inner, inner, &n) > fmi3Warning || n > (1u << 20)) return 0;
+    char *bytes = malloc(n ? n : 1);
+    if (bytes && o_fmi3SerializeFMUState(w->inner, inner, (void *)bytes, n) <= fmi3Warning)
+        refused = core_python_refusal(w, "fmi3DeserializeFMUState", bytes, n);
+    free(bytes);
+    return refused;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte b[], size_t n, fmi3FMUState *s)
 {
     BEGIN(fmi3DeserializeFMUState);
     core_calling = NULL;
-    SavedHeader h;
-    if (b && n >= sizeof h) memcpy(&h, b, sizeof h);
-    if (!s || !b || n < sizeof h || h.magic != CORE_SERIAL_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
-        core_say(w, CORE_ERROR, "%s: fmi3DeserializeFMUState: these %zu bytes are not an FMU state serialized "
-                 "by this FMU", w->name, n);
+    SavedStateHeader h;
+    if (!s) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3DeserializeFMUState", "FMUState");
         return fmi3Error;
     }
+    if (!core_state_header(w, "fmi3DeserializeFMUState", b, n, &h)) return fmi3Error;
     SavedState *st = calloc(1, sizeof *st);
     if (!st) return fmi3Error;
+    int before = w->state;
     core_calling = w;
-    fmi3Status r = FINISH(fmi3DeserializeFMUState,
-                          o_fmi3DeserializeFMUState(w->inner, b + sizeof h, n - sizeof h, &st->inner));
-    if (r > fmi3Warning) { free(st); return r; }
+    fmi3Status r = FINISH(fmi3DeserializeFMUState, o_fmi3DeserializeFMUState(w->inner, b, n, &st->inner));
+    if (r <= fmi3Warning && python_refused(w, st->inner)) r = fmi3Error;
+    if (r > fmi3Warning) {   /* refused by the Python side (it says why): the instance is as it was */
+        if (w->state != ESO_FATAL) {
+            w->state = before;
+            if (st->inner && o_fmi3FreeFMUState) o_fmi3FreeFMUState(w->inner, &st->inner);
+        }
+        free(st);
+        return r;
+    }
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
-    st->t_end = h.t_end;
+    st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
     core_keep_state(st);
     *s = st;
     return r;

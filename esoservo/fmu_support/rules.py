@@ -145,6 +145,9 @@ STATUS_KINDS = {"fmi2GetStatus": "fmi2DoStepStatus", "fmi2GetRealStatus": "fmi2L
                 "fmi2GetBooleanStatus": "fmi2Terminated"}
 STATUS_KIND_NOT_PROVIDED = ("{instance}: {function}: status kind {kind} is not provided (doStep is "
                             "synchronous); provided: {provided}")
+# a serialized FMU state that is not usable (fmu_support/saved_state.py says why)
+STATE_REFUSED = "{instance}: {function}: the FMU state is refused, the instance is unchanged: {why}"
+BUFFER_TOO_SMALL = "{instance}: {function}: the buffer has {given} bytes, {needed} are needed"
 NULL_ARGUMENT = "{instance}: {function}: {argument} is NULL; a pointer to the host's variable is needed"
 REQUIRED_NULL = ("{instance}: {function}: requiredIntermediateVariables is NULL with "
                  "nRequiredIntermediateVariables = {n}")

@@ -34,6 +34,7 @@ class TableSlave(TableLogic, Fmi2Slave):
         "exit_initialization_mode": "fmi2ExitInitializationMode",
         "do_step": "fmi2DoStep", "terminate": "fmi2Terminate",
         "get_fmu_state": "fmi2GetFMUstate", "set_fmu_state": "fmi2SetFMUstate",
+        "deserialize_fmu_state": "fmi2DeSerializeFMUstate",
         "types": {t: (f"fmi2Get{t}", f"fmi2Set{t}") for t in ("Real", "Integer", "Boolean", "String")},
     }
     _LEVEL = {LOG_ERROR: Fmi2Status.error, LOG_DISCARD: Fmi2Status.discard,

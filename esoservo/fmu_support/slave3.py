@@ -62,6 +62,7 @@ class TableSlave3(TableLogic, Fmi3Slave):
         "exit_initialization_mode": "fmi3ExitInitializationMode",
         "do_step": "fmi3DoStep", "terminate": "fmi3Terminate",
         "get_fmu_state": "fmi3GetFMUState", "set_fmu_state": "fmi3SetFMUState",
+        "deserialize_fmu_state": "fmi3DeserializeFMUState",
         "types": {t: (f"fmi3Get{t}", f"fmi3Set{t}")
                   for t in ("Float64", "Int32", "Boolean", "String")},
     }
@@ -149,9 +150,6 @@ class TableSlave3(TableLogic, Fmi3Slave):
         self._set_values("String", vrs, values)
 
     # ---- FMU state: the shared one, plus the independent variable ---------------------
-    def _state(self):
-        return {**super()._state(), "fmi3": {"time": self.time}}
-
-    def _restore(self, state):
-        super()._restore(state)
-        self.time = state["fmi3"]["time"]
+    def _restore(self, content):
+        super()._restore(content)
+        self.time = self.start_time if self.t_end is None else self.t_end

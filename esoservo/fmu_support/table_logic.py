@@ -64,10 +64,9 @@ from __future__ import annotations
 import copy
 import math
 import operator
-import pickle
 import sys
 
-from . import rules
+from . import rules, saved_state
 
 CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
@@ -444,51 +443,102 @@ class TableLogic:
                         instance=self.instance_name, name=name, causality=causality,
                         variability=variability, state=self.fmi_state, rule=rule))
 
-    # ---- FMU state: every variable and the whole physics object ------------------
-    def _state(self) -> dict:
-        return {"variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
-                "model": self.model, "problem": self.problem, "fmi_state": self.fmi_state,
-                "start_time": self.start_time, "t_end": self.t_end}
+    # ---- FMU state: the bytes of fmu_support/saved_state.py, checked before use -------
+    def _saved(self):
+        return getattr(self.INTERFACE, "SAVED", ())
 
-    def _restore(self, state: dict) -> None:
-        for name, value in state["variables"].items():
-            setattr(self, name, value)
-        self.model = state["model"]
-        self.problem = state["problem"]
-        self.fmi_state = state["fmi_state"]
-        self.start_time = state["start_time"]
-        self.t_end = state["t_end"]
+    def _state(self) -> bytes:
+        """This instance as a saved FMU state (an immutable byte string)."""
+        fields = None if self.model is None else self.INTERFACE.save(self.model)
+        return saved_state.encode(self.INTERFACE.MODEL_NAME, self.VARIABLES, self._saved(),
+                                  self.FMI_VERSION, self.fmi_state, self.start_time, self.t_end,
+                                  [getattr(self, v.name) for v in self.VARIABLES], fields)
+
+    @classmethod
+    def _checked(cls, data) -> dict:
+        """The content of saved state `data`, every field checked, and the model made again
+        from it; Refused (one line) if anything is wrong. Touches no instance: pythonfmu(3)
+        call _fmu_state_from_bytes on the class."""
+        content = saved_state.decode(data, cls.INTERFACE.MODEL_NAME, cls.INTERFACE.VARIABLES,
+                                     getattr(cls.INTERFACE, "SAVED", ()), cls.FMI_VERSION)
+        candidate = cls.__new__(cls)   # the restored values, checked as exitInitializationMode does
+        candidate._init_table_state()
+        for var, value in zip(candidate.VARIABLES, content["values"]):
+            setattr(candidate, var.name, CAST[var.type](value))
+        candidate.start_time, candidate.t_end = content["start_time"], content["t_end"]
+        model = None
+        if content["fields"] is not None:
+            if content["state"] in (STEP, TERMINATED):
+                problems = candidate._parameter_problems()
+                if problems:
+                    raise saved_state.Refused("its parameters are refused: " + "; ".join(problems))
+            model = cls.INTERFACE.create(candidate)
+            cls.INTERFACE.load(model, content["fields"])
+        content["model"] = model
+        content["values"] = {v.name: getattr(candidate, v.name) for v in candidate.VARIABLES}
+        return content
+
+    def _restore(self, content: dict) -> None:
+        self.__dict__.update(content["values"])
+        self.model = content["model"]
+        self.problem = None
+        self.fmi_state = content["state"]
+        self.start_time = content["start_time"]
+        self.t_end = content["t_end"]
+
+    def _refuse_state(self, function: str, why) -> None:
+        self._log_error(rules.STATE_REFUSED.format(instance=self.instance_name, function=function, why=why))
 
     def _get_fmu_state(self):
         try:
             if not self._call_allowed(self._FUNCTION["get_fmu_state"]):
-                return {}
-            return copy.deepcopy(self._state())
+                return b""
+            return self._state()
         except Exception as exc:
             self._log_error(f"{self.instance_name}: {self._FUNCTION['get_fmu_state']} failed: "
                             f"{_one_line(exc)}")
-            return {}
+            return b""
 
     def _set_fmu_state(self, state):
+        function = self._FUNCTION["set_fmu_state"]
         try:
-            if not self._call_allowed(self._FUNCTION["set_fmu_state"]):
+            if not self._call_allowed(function):
                 return
-            restored = copy.deepcopy(state)   # the same state may be restored again later
-            if not isinstance(restored, dict) or "fmi_state" not in restored:
-                raise ValueError("not an FMU state of this model")
-            self._restore(restored)
+            if isinstance(state, _RefusedState):
+                raise saved_state.Refused(state.why)
+            content = self._checked(state)
+        except saved_state.Refused as why:
+            self._refuse_state(function, why)
+            return
         except Exception as exc:
-            self._fail(f"{self.instance_name}: {self._FUNCTION['set_fmu_state']} got an unusable "
-                       f"state: {_one_line(exc)}")
+            self._refuse_state(function, _one_line(exc))
+            return
+        self._restore(content)
 
-    # pickle, not pythonfmu's JSON: the state holds the physics object
+    # The state is already bytes: nothing to convert, nothing decoded by a code-running
+    # decoder. pythonfmu(3) call these on the class, so a refused buffer cannot be logged
+    # here: it becomes a _RefusedState whose bytes say why, which the C layer in front
+    # (native_wrapper*.c) turns into Error with that line at deserialization; a build
+    # without it refuses the state at setFMUstate.
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state)
+        if isinstance(state, _RefusedState):
+            return saved_state.REFUSED_PREFIX + state.why.encode("utf-8", "replace")
+        return bytes(state)
 
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes):
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
         try:
-            return pickle.loads(state)
-        except Exception:
-            return {}   # refused, with a message, by _set_fmu_state
+            cls._checked(data)
+        except saved_state.Refused as why:
+            return _RefusedState(str(why))
+        except Exception as exc:
+            return _RefusedState(_one_line(exc))
+        return bytes(data)
+
+
+class _RefusedState:
+    """A deserialized buffer that is not a usable state (why: one line)."""
+
+    def __init__(self, why: str):
+        self.why = why

@@ -84,3 +84,20 @@ def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:
 def outputs(motor: DCMotor) -> dict:
     return {"theta": motor.theta_meas, "omega": motor.omega, "theta_true": motor.theta,
             "tau_friction": motor.tau_friction}
+
+
+# the motor's fields in a saved FMU state (fmu_support/saved_state.py), in order; the rest
+# of the motor is made again from the restored parameters by create()
+SAVED = (("time", "f64"), ("theta", "f64"), ("omega", "f64"), ("theta_meas", "f64"),
+         ("noise", "mt19937"))
+
+
+def save(motor: DCMotor) -> list:
+    _, internal, gauss = motor.sensor.rng.getstate()
+    return [motor.time, motor.theta, motor.omega, motor.theta_meas,
+            (internal[:-1], internal[-1], gauss)]
+
+
+def load(motor: DCMotor, fields) -> None:
+    motor.time, motor.theta, motor.omega, motor.theta_meas, (words, index, gauss) = fields
+    motor.sensor.rng.setstate((3, tuple(words) + (index,), gauss))

@@ -64,3 +64,16 @@ def advance(clock: _Clock, v, t: float, dt: float) -> str | None:
 def outputs(clock: _Clock) -> dict:
     x, dx, ddx = clock.settings(clock.t)
     return {"x1d": x, "dx1d": dx, "ddx1d": ddx}
+
+
+# the clock's field in a saved FMU state (fmu_support/saved_state.py); the settings are made
+# again from the restored parameters by create()
+SAVED = (("t", "f64"),)
+
+
+def save(clock: _Clock) -> list:
+    return [clock.t]
+
+
+def load(clock: _Clock, fields) -> None:
+    (clock.t,) = fields

@@ -2,6 +2,7 @@
  * (check, internal_steps, create, advance, outputs). Values comes from its variable table. */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 #include "model.h"
 #include "dcmotor.h"
 
@@ -78,4 +79,32 @@ void model_outputs(const ModelState *m, Values *v)
     v->omega = m->motor.omega;
     v->theta_true = m->motor.theta;
     v->tau_friction = friction_torque(m->motor.omega, &m->motor.p);
+}
+
+/* interface.SAVED: time, theta, omega, theta_meas, noise */
+void model_saved_fields(ModelState *m, void *fields[])
+{
+    fields[0] = &m->motor.time;
+    fields[1] = &m->motor.theta;
+    fields[2] = &m->motor.omega;
+    fields[3] = &m->motor.theta_meas;
+    fields[4] = &m->motor.sensor.rng;
+}
+
+void model_mt_get(const void *generator, uint32_t words[624], int *index, int *has_gauss, double *gauss)
+{
+    const PyRandom *r = (const PyRandom *)generator;
+    memcpy(words, r->mt, sizeof r->mt);
+    *index = r->index;
+    *has_gauss = r->has_gauss_next;
+    *gauss = r->has_gauss_next ? r->gauss_next : 0.0;
+}
+
+void model_mt_set(void *generator, const uint32_t words[624], int index, int has_gauss, double gauss)
+{
+    PyRandom *r = (PyRandom *)generator;
+    memcpy(r->mt, words, sizeof r->mt);
+    r->index = index;
+    r->has_gauss_next = has_gauss;
+    r->gauss_next = has_gauss ? gauss : 0.0;
 }

@@ -104,3 +104,14 @@ void model_outputs(const ModelState *m, Values *v)
     v->z1 = c->z1;
     v->mu = c->mu;
 }
+
+/* interface.SAVED: the observer's xh1..xh3, then the sampled controller's states */
+void model_saved_fields(ModelState *m, void *fields[])
+{
+    SampledController *c = &m->controller;
+    double *const pointers[] = {&c->eso.xh1, &c->eso.xh2, &c->eso.xh3, &c->zf, &c->p, &c->abs_mu0,
+                                &c->int_abs_mu, &c->integral, &c->derivative, &c->y, &c->z1, &c->mu,
+                                &c->g_filter, &c->beta_hat, &c->u};
+    int k;
+    for (k = 0; k < MODEL_N_SAVED; k++) fields[k] = pointers[k];
+}

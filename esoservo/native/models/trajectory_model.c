@@ -64,3 +64,9 @@ void model_outputs(const ModelState *m, Values *v)
     v->dx1d = out[1];
     v->ddx1d = out[2];
 }
+
+/* interface.SAVED: t */
+void model_saved_fields(ModelState *m, void *fields[])
+{
+    fields[0] = &m->t;
+}

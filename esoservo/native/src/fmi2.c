@@ -256,8 +256,12 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
 {
     void *state;
     INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi2DeSerializeFMUstate)) || FMUstate == NULL) return fmi2Error;
-    state = core_deserialize(inst, (const unsigned char *)serializedState, size);
+    if (!core_allowed(inst, CALL(fmi2DeSerializeFMUstate))) return fmi2Error;
+    if (FMUstate == NULL) {
+        core_log(inst, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, inst->name, "fmi2DeSerializeFMUstate", "FMUstate");
+        return fmi2Error;
+    }
+    state = core_deserialize(inst, (const unsigned char *)serializedState, size, "fmi2DeSerializeFMUstate");
     if (state == NULL) return fmi2Error;
     *FMUstate = state;   /* a new state: the one passed in, if any, stays the host's to free */
     return fmi2OK;

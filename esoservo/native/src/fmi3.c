@@ -351,8 +351,12 @@ EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte seriali
 {
     void *state;
     INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3DeserializeFMUState)) || FMUState == NULL) return fmi3Error;
-    state = core_deserialize(inst, (const unsigned char *)serializedState, size);
+    if (!core_allowed(inst, CALL(fmi3DeserializeFMUState))) return fmi3Error;
+    if (FMUState == NULL) {
+        core_log(inst, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, inst->name, "fmi3DeserializeFMUState", "FMUState");
+        return fmi3Error;
+    }
+    state = core_deserialize(inst, (const unsigned char *)serializedState, size, "fmi3DeserializeFMUState");
     if (state == NULL) return fmi3Error;
     *FMUState = state;   /* a new state: the one passed in, if any, stays the host's to free */
     return fmi3OK;

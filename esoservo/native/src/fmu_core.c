@@ -14,7 +14,6 @@
 #endif
 
 #define MAGIC 0x45534f53u                  /* "ESOS" */
-#define STATE_FORMAT_VERSION 1u
 #define ALIGN(n) (((n) + 15u) & ~(size_t)15u)
 #define OFFSET_VALUES ALIGN(sizeof(Machine))
 #define OFFSET_MODEL (OFFSET_VALUES + ALIGN(sizeof(Values)))
@@ -476,13 +475,7 @@ int core_reset(Instance *inst, int call)
     return CORE_OK;
 }
 
-/* ---- FMU states: a copy of the instance's data, serialized with a header ---------------------- */
-typedef struct {
-    unsigned magic, format_version;
-    unsigned long long size;
-    char token[64];
-} StateHeader;
-
+/* ---- FMU states: copies of the instance's data ------------------------------------------------ */
 /* an FMU state: the instance's data, owned by the registry of live states */
 static void *new_state(Instance *inst)
 {
@@ -540,55 +533,208 @@ int core_free_state(Instance *inst, void *state, const char *function)
     return CORE_OK;
 }
 
+/* ---- serialized FMU states: the layout of fmu_support/saved_state.py (saved_layout.h) ------ */
+static size_t values_bytes(void)
+{
+    size_t n = 0;
+    int i;
+    for (i = 0; i < ESO_N_VARIABLES; i++)
+        if (model_value_offsets[i] != NO_FIELD) n += eso_variables[i].type == ESO_REAL ? 8 : 4;
+    return n;
+}
+
+static size_t model_bytes(void)
+{
+    size_t n = 0;
+    int k;
+    for (k = 0; k < MODEL_N_SAVED; k++) n += model_saved_kinds[k] == SAVED_F64 ? 8 : SAVED_MT_WORDS * 4 + 16;
+    return n;
+}
+
 size_t core_serialized_size(Instance *inst)
 {
-    return sizeof(StateHeader) + inst->data_size;
+    (void)inst;
+    return SAVED_HEADER_SIZE + values_bytes() + model_bytes();
+}
+
+/* the instance data `data` (Machine, Values, ModelState) as layout bytes */
+static void encode_state(Instance *inst, const unsigned char *data, unsigned char *out)
+{
+    Instance view = *inst;
+    const Machine *m;
+    unsigned char *p = out + SAVED_HEADER_SIZE;
+    size_t total = core_serialized_size(inst);
+    int i, k;
+    view.data = (unsigned char *)data;
+    m = core_machine(&view);
+    memset(out, 0, total);
+    memcpy(out, SAVED_MAGIC, 8);
+    saved_put_u32(out + 8, SAVED_LAYOUT_VERSION);
+    saved_put_u32(out + 12, (uint32_t)total);
+    memcpy(out + 20, ESO_MODEL_NAME, strlen(ESO_MODEL_NAME) < 32 ? strlen(ESO_MODEL_NAME) : 32);
+    saved_put_u32(out + 52, MODEL_STATE_SCHEMA);
+    saved_put_u32(out + 56, ESO_FMI_VERSION);
+    saved_put_u32(out + 60, (uint32_t)m->state);
+    saved_put_u32(out + 64, (m->t_end_known ? SAVED_FLAG_T_END : 0u) | (m->has_model ? SAVED_FLAG_MODEL : 0u));
+    saved_put_f64(out + 68, m->start_time);
+    saved_put_f64(out + 76, m->t_end_known ? m->t_end : 0.0);
+    for (i = 0; i < ESO_N_VARIABLES; i++) {
+        const char *field = (const char *)core_values(&view) + model_value_offsets[i];
+        if (model_value_offsets[i] == NO_FIELD) continue;
+        if (eso_variables[i].type == ESO_REAL) { saved_put_f64(p, *(const double *)field); p += 8; }
+        else { saved_put_u32(p, (uint32_t)*(const int *)field); p += 4; }
+    }
+    if (m->has_model) {
+        void *fields[MODEL_N_SAVED + 1];
+        model_saved_fields(model_of(&view), fields);
+        for (k = 0; k < MODEL_N_SAVED; k++) {
+            if (model_saved_kinds[k] == SAVED_F64) { saved_put_f64(p, *(const double *)fields[k]); p += 8; continue; }
+#if MODEL_HAS_MT
+            {
+                uint32_t words[SAVED_MT_WORDS];
+                int index, has_gauss, w;
+                double gauss;
+                model_mt_get(fields[k], words, &index, &has_gauss, &gauss);
+                for (w = 0; w < SAVED_MT_WORDS; w++) saved_put_u32(p + 4 * w, words[w]);
+                p += 4 * SAVED_MT_WORDS;
+                saved_put_u32(p, (uint32_t)index);
+                saved_put_u32(p + 4, (uint32_t)has_gauss);
+                saved_put_f64(p + 8, gauss);
+                p += 16;
+            }
+#endif
+        }
+    }
+    saved_put_u32(out + 16, saved_crc32(out + SAVED_CRC_FROM, total - SAVED_CRC_FROM));
 }
 
 int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size, const char *function)
 {
-    StateHeader header;
-    memset(&header, 0, sizeof header);
-    header.magic = MAGIC;
-    header.format_version = STATE_FORMAT_VERSION;
-    header.size = inst->data_size;
-    snprintf(header.token, sizeof header.token, "%s", MODEL_TOKEN);
     if (!known_state(inst, state, function)) return CORE_ERROR;
     if (out == NULL || size < core_serialized_size(inst)) {
-        core_log(inst, CORE_ERROR, "%s: %s: the buffer has %u bytes, %u are needed", inst->name, function,
-                 (unsigned)size, (unsigned)core_serialized_size(inst));
+        core_log(inst, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, inst->name, function, out ? size : (size_t)0,
+                 core_serialized_size(inst));
         return CORE_ERROR;
     }
-    memcpy(out, &header, sizeof header);
-    memcpy(out + sizeof header, state, inst->data_size);
+    encode_state(inst, (const unsigned char *)state, out);
     return CORE_OK;
 }
 
-void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size)
+/* every field of `bytes` checked, in the order of saved_state.decode, into the new instance
+ * data `data` (zeroed, data_size bytes): 1, or 0 with the reason in why */
+static int decode_state(Instance *inst, const unsigned char *bytes, size_t size, unsigned char *data,
+                        char *why, size_t why_size)
 {
-    StateHeader header;
-    void *state;
-    if (bytes == NULL || size != core_serialized_size(inst)) {
-        core_log(inst, CORE_ERROR, "%s: a serialized FMU state of this FMU has %u bytes, not %u", inst->name,
-                 (unsigned)core_serialized_size(inst), (unsigned)size);
-        return NULL;
-    }
-    memcpy(&header, bytes, sizeof header);
-    if (header.magic != MAGIC || header.format_version != STATE_FORMAT_VERSION || header.size != inst->data_size
-        || strncmp(header.token, MODEL_TOKEN, sizeof header.token - 1) != 0) {
-        core_log(inst, CORE_ERROR, "%s: the serialized FMU state is not one of this build of %s (%s)",
-                 inst->name, MODEL_IDENTIFIER, MODEL_TOKEN);
-        return NULL;
-    }
-    {   /* the machine state word must name a state we know */
-        Machine m;
-        memcpy(&m, bytes + sizeof header, sizeof m);
-        if (m.state < 0 || m.state >= ESO_FREED) {
-            core_log(inst, CORE_ERROR, "%s: the serialized FMU state is damaged", inst->name);
-            return NULL;
+    SavedStateHeader h;
+    Instance view = *inst;
+    Machine *m;
+    const unsigned char *p = bytes + SAVED_HEADER_SIZE, *fields_at;
+    int i, k, built, steps;
+    char text[40];
+    if (!saved_check_header(bytes, size, core_serialized_size(inst), MODEL_STATE_SCHEMA, ESO_MODEL_NAME,
+                            ESO_FMI_VERSION, &h, why, why_size))
+        return 0;
+    view.data = data;
+    m = core_machine(&view);
+    m->state = h.state;
+    m->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
+    m->has_model = built = (h.flags & SAVED_FLAG_MODEL) != 0;
+    m->start_time = h.start_time;
+    m->t_end = m->t_end_known ? h.t_end : 0.0;
+    steps = h.state == ESO_STEP || h.state == ESO_TERMINATED;
+    for (i = 0; i < ESO_N_VARIABLES; i++) {
+        char *field = (char *)core_values(&view) + model_value_offsets[i];
+        if (model_value_offsets[i] == NO_FIELD) continue;
+        if (eso_variables[i].type == ESO_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
+        *(int *)field = (int)(int32_t)saved_get_u32(p);
+        p += 4;
+        if (eso_variables[i].type == ESO_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
+            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", eso_variables[i].name, *(int *)field);
+            return 0;
         }
     }
+    fields_at = p;
+    for (k = 0; k < MODEL_N_SAVED; k++) {   /* checked here, written after the model is made */
+        if (model_saved_kinds[k] == SAVED_F64) {
+            double x = saved_get_f64(p);
+            p += 8;
+            if (built && steps && !isfinite(x)) {
+                py_repr(x, text, sizeof text);
+                snprintf(why, why_size, "model field %s = %s is not finite", model_saved_names[k], text);
+                return 0;
+            }
+        } else {
+            uint32_t any = 0;
+            int w, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
+            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
+            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
+            for (w = 0; w < SAVED_MT_WORDS; w++) any |= saved_get_u32(p + 4 * w);
+            p += 4 * SAVED_MT_WORDS + 16;
+            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
+                || (built && any == 0)) {
+                py_repr(gauss, text, sizeof text);
+                snprintf(why, why_size, "model field %s: generator index %d (0..%d), has_gauss %d (0/1), "
+                         "gauss_next %s (finite) or all-zero words", model_saved_names[k], index, SAVED_MT_WORDS,
+                         has_gauss, text);
+                return 0;
+            }
+        }
+    }
+    if (!built) {
+        const unsigned char *q;
+        for (q = fields_at; q < bytes + size; q++)
+            if (*q) { snprintf(why, why_size, "model fields are set although the model is not built"); return 0; }
+        return 1;
+    }
+    if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
+        char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
+        int n = parameter_problems(&view, problems);
+        if (n > 0) {
+            size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
+            for (k = 0; k < n && pos < why_size; k++)
+                pos += (size_t)snprintf(why + pos, why_size - pos, "%s%s", k ? "; " : "", problems[k]);
+            return 0;
+        }
+    }
+    model_create(model_of(&view), core_values(&view), m->start_time);   /* the model's own copies */
+    {
+        void *fields[MODEL_N_SAVED + 1];
+        model_saved_fields(model_of(&view), fields);
+        p = fields_at;
+        for (k = 0; k < MODEL_N_SAVED; k++) {
+            if (model_saved_kinds[k] == SAVED_F64) { *(double *)fields[k] = saved_get_f64(p); p += 8; continue; }
+#if MODEL_HAS_MT
+            {
+                uint32_t words[SAVED_MT_WORDS];
+                int w;
+                for (w = 0; w < SAVED_MT_WORDS; w++) words[w] = saved_get_u32(p + 4 * w);
+                model_mt_set(fields[k], words, (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS),
+                             (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4),
+                             saved_get_f64(p + 4 * SAVED_MT_WORDS + 8));
+            }
+#endif
+            p += 4 * SAVED_MT_WORDS + 16;
+        }
+    }
+    return 1;
+}
+
+void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size, const char *function)
+{
+    char why[1024];
+    unsigned char *data = (unsigned char *)calloc(1, inst->data_size);
+    void *state;
+    if (data == NULL) {
+        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
+        return NULL;
+    }
+    if (!decode_state(inst, bytes, size, data, why, sizeof why)) {
+        core_log(inst, CORE_ERROR, ESO_FMT_STATE_REFUSED, inst->name, function, why);
+        free(data);
+        return NULL;
+    }
     state = new_state(inst);
-    if (state) memcpy(state, bytes + sizeof header, inst->data_size);
+    if (state) memcpy(state, data, inst->data_size);
+    free(data);
     return state;
 }

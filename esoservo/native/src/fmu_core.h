@@ -61,6 +61,7 @@ INTERNAL int core_free_state(Instance *inst, void *state, const char *function);
 INTERNAL size_t core_serialized_size(Instance *inst);
 INTERNAL int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size,
                             const char *function);
-INTERNAL void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size);  /* logs why not */
+INTERNAL void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size,
+                                const char *function);  /* logs why not */
 
 #endif

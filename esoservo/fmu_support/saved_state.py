@@ -1,0 +1,169 @@
+"""The serialized FMU state of our FMUs: one declared, versioned binary layout for every
+build (Python and native C, which writes and reads the same bytes: fmu_support/native's
+native/src/saved_layout.h and fmu_core.c), decoded with `struct` only: nothing in it is
+ever executed (no pickle, no eval).
+
+Layout version 1, little-endian, fixed length for a model:
+
+    offset  type      field
+    0       8 bytes   magic b"ESOSTATE"
+    8       uint32    layout version (1)
+    12      uint32    length of the whole state in bytes
+    16      uint32    CRC-32 (zlib) of bytes 20 .. length
+    20      32 bytes  model name (MODEL_NAME, UTF-8, NUL-padded)
+    52      uint32    schema: CRC-32 of schema_text() (the variable table and the fields)
+    56      uint32    FMI version (2 or 3)
+    60      int32     state: index into rules.STATES (instantiated .. error)
+    64      uint32    flags: 1 = where the last step ended is known, 2 = the model is built
+    68      float64   start time [s]
+    76      float64   where the last step ended [s] (0 if not known)
+    84      values    every variable of the interface's table in its order: Real float64,
+                      Integer and Boolean int32
+    ...     model     the interface's SAVED fields in order (all zero when not built):
+                      f64 float64; mt19937 624 uint32 words, int32 index (0..624),
+                      int32 has_gauss (0/1), float64 gauss_next (CPython's random.Random)
+
+Every field is checked before anything changes (`decode` raises Refused with one line):
+magic, version, length, checksum, model, schema, FMI version, state and flags, finite
+times, Booleans 0/1, the generator's index and flags, finite physics where the model
+steps; the caller then checks the restored parameters as exitInitializationMode does
+(the interface's check and the work cap), so a restored state can do no more work per
+step than one set by the host.
+"""
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+
+from . import rules
+
+MAGIC = b"ESOSTATE"
+# what the Python builds' _fmu_state_to_bytes gives for a buffer refused at deserialization
+# (pythonfmu calls the decoder on the class, where nothing can be logged): the C layer in
+# front reads the reason after it and returns Error with it
+REFUSED_PREFIX = b"ESOSTATE-REFUSED:"
+LAYOUT_VERSION = 1
+HEADER = struct.Struct("<8sIII32sIIiIdd")
+CRC_FROM = 20                      # the checksum covers bytes 20 .. length
+FLAG_T_END, FLAG_MODEL = 1, 2
+RESTORABLE = (rules.INSTANTIATED, rules.INITIALIZATION, rules.STEP, rules.TERMINATED, rules.ERROR)
+VALUE_FORMAT = {"Real": "d", "Integer": "i", "Boolean": "i"}
+MT_WORDS = 624
+KIND_FORMAT = {"f64": "d", "mt19937": f"{MT_WORDS}Iiid"}
+
+
+class Refused(ValueError):
+    """A buffer that is not a usable FMU state of this FMU; str() is the one line why."""
+
+
+def schema_text(variables, saved) -> str:
+    return ("ESOSTATE1;" + ";".join(f"{v.name}:{v.type}" for v in variables) + "|"
+            + ";".join(f"{name}:{kind}" for name, kind in saved))
+
+
+def schema(variables, saved) -> int:
+    return zlib.crc32(schema_text(variables, saved).encode("utf-8"))
+
+
+def _body(variables, saved) -> struct.Struct:
+    return struct.Struct("<" + "".join(VALUE_FORMAT[v.type] for v in variables)
+                         + "".join(KIND_FORMAT[kind] for _, kind in saved))
+
+
+def size(variables, saved) -> int:
+    return HEADER.size + _body(variables, saved).size
+
+
+def encode(model_name: str, variables, saved, fmi_version: int, state: str, start_time: float,
+           t_end: float | None, values, fields) -> bytes:
+    """values: in table order; fields: the model's SAVED values (None: not built)."""
+    flat = [int(bool(v)) if var.type == "Boolean" else v for var, v in zip(variables, values)]
+    for (_, kind), value in zip(saved, fields if fields is not None else [None] * len(saved)):
+        if kind == "f64":
+            flat.append(0.0 if value is None else value)
+        else:   # (words, index, gauss_next or None)
+            words, index, gauss = value if value is not None else ((0,) * MT_WORDS, 0, None)
+            flat += [*words, index, gauss is not None, 0.0 if gauss is None else gauss]
+    body = _body(variables, saved).pack(*flat)
+    flags = (FLAG_T_END if t_end is not None else 0) | (FLAG_MODEL if fields is not None else 0)
+    header = HEADER.pack(MAGIC, LAYOUT_VERSION, HEADER.size + len(body), 0,
+                         model_name.encode("utf-8"), schema(variables, saved), fmi_version,
+                         rules.STATES.index(state), flags, start_time,
+                         0.0 if t_end is None else t_end)
+    data = header + body
+    crc = zlib.crc32(data[CRC_FROM:])
+    return data[:16] + struct.pack("<I", crc) + data[CRC_FROM:]
+
+
+def seal(data: bytes) -> bytes:
+    """`data` with its checksum made right again (for tests that change fields on purpose)."""
+    return data[:16] + struct.pack("<I", zlib.crc32(data[CRC_FROM:])) + data[CRC_FROM:]
+
+
+def decode(data, model_name: str, variables, saved, fmi_version: int) -> dict:
+    """The checked content of `data`, or Refused (one line: what is wrong)."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise Refused("not a byte string")
+    data = bytes(data)
+    expected = size(variables, saved)
+    if len(data) < HEADER.size:
+        raise Refused(f"{len(data)} bytes, fewer than the {HEADER.size} of the header")
+    (magic, version, length, crc, name, its_schema, its_fmi, state, flags, start_time,
+     t_end) = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise Refused("no ESOSTATE magic: not a serialized FMU state of our FMUs")
+    if version != LAYOUT_VERSION:
+        raise Refused(f"layout version {version}; this build reads version {LAYOUT_VERSION}")
+    if length != len(data):
+        raise Refused(f"{len(data)} bytes, but its header says {length}")
+    if len(data) != expected:
+        raise Refused(f"{len(data)} bytes; a state of this FMU has {expected}")
+    if zlib.crc32(data[CRC_FROM:]) != crc:
+        raise Refused("the checksum does not match: the bytes were changed")
+    if name != model_name.encode("utf-8").ljust(32, b"\0"):
+        raise Refused(f"a state of another model, not of {model_name}")
+    if its_fmi != fmi_version:
+        raise Refused(f"a state of an FMI {its_fmi} build; this one is FMI {fmi_version}")
+    ours = schema(variables, saved)
+    if its_schema != ours:
+        raise Refused(f"a state of another version of {model_name} (schema {its_schema:08x}; "
+                      f"this one: {ours:08x})")
+    if not 0 <= state < len(rules.STATES) or rules.STATES[state] not in RESTORABLE:
+        raise Refused(f"state index {state} is not one of {', '.join(RESTORABLE)}")
+    state_name = rules.STATES[state]
+    if flags & ~(FLAG_T_END | FLAG_MODEL):
+        raise Refused(f"flags {flags:#x} has bits this layout does not define")
+    built = bool(flags & FLAG_MODEL)
+    if built and state_name == rules.INSTANTIATED:
+        raise Refused("a built model in state instantiated")
+    if not math.isfinite(start_time) or not math.isfinite(t_end):
+        raise Refused("start time or step end is not finite")
+    flat = _body(variables, saved).unpack_from(data, HEADER.size)
+    values = list(flat[:len(variables)])
+    for var, value in zip(variables, values):
+        if var.type == "Boolean" and value not in (0, 1):
+            raise Refused(f"Boolean {var.name} = {value}: 0 or 1 is accepted")
+    steps = state_name in (rules.STEP, rules.TERMINATED)
+    fields, k = [], len(variables)
+    for name, kind in saved:
+        if kind == "f64":
+            value = flat[k]
+            k += 1
+            if built and steps and not math.isfinite(value):
+                raise Refused(f"model field {name} = {value!r} is not finite")
+            fields.append(value)
+        else:
+            words, index, has_gauss, gauss = flat[k:k + MT_WORDS], *flat[k + MT_WORDS:k + MT_WORDS + 3]
+            k += MT_WORDS + 3
+            if not 0 <= index <= MT_WORDS or has_gauss not in (0, 1) or not math.isfinite(gauss) \
+                    or (built and not any(words)):
+                raise Refused(f"model field {name}: generator index {index} (0..{MT_WORDS}), "
+                              f"has_gauss {has_gauss} (0/1), gauss_next {gauss!r} (finite) or "
+                              f"all-zero words")
+            fields.append((tuple(words), index, gauss if has_gauss else None))
+    if not built and any(flat[len(variables):]):
+        raise Refused("model fields are set although the model is not built")
+    return {"state": state_name, "start_time": start_time,
+            "t_end": t_end if flags & FLAG_T_END else None, "values": values,
+            "fields": fields if built else None}

@@ -1,0 +1,118 @@
+"""Saved FMU states across builds, driven by fmpy in its own process (one build per process):
+
+    python state_probe.py <fmu> <model> save <out file>     run, save a state midway, run on
+    python state_probe.py <fmu> <model> load <state file>   restore that state, run on
+    python state_probe.py <fmu> <model> mutate <state file> <mutations file>
+
+prints JSON: the serialized bytes (hex) and the outputs after the continued run (as hex of
+the doubles, so bit for bit), or per mutation the status, the lines and whether the
+instance still answers as before."""
+from __future__ import annotations
+
+import json
+import struct
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import Instance, Instance3   # noqa: E402
+from fmpy.fmi1 import FMICallException   # noqa: E402
+
+SETTINGS = {   # a run where every part of the state matters (noise generator, observer, clock)
+    "DCMotor": ({"noise_std": 1e-3, "noise_seed": 7, "encoder_counts": 4096}, {"u": 2.0}),
+    "ESOController": ({}, {"theta_meas": 0.01, "x1d": 0.2, "dx1d": 0.1, "ddx1d": 0.0}),
+    "Trajectory": ({"shape": 1}, {}),
+}
+H = 2e-4
+STEPS = 25
+
+
+def bits(values):
+    return [struct.pack("<d", v).hex() for v in values]
+
+
+def open_instance(path):
+    from fmpy import read_model_description
+    md = read_model_description(path)
+    return (Instance if md.fmiVersion.startswith("2") else Instance3)(path, name="s")
+
+
+def run_on(inst, model, steps):
+    _, inputs = SETTINGS[model]
+    outputs = [v.name for v in inst.md.modelVariables if v.causality == "output"]
+    got = []
+    for _ in range(steps):
+        inst.set(**inputs)
+        inst.step(H)
+        got += inst.get(*outputs)
+    return bits(got)
+
+
+def serialize(inst):
+    f = inst.fmu
+    if hasattr(f, "serializeFMUstate"):
+        s = f.getFMUstate()
+        data = f.serializeFMUstate(s)
+        f.freeFMUstate(s)
+    else:
+        s = f.getFMUState()
+        data = f.serializeFMUState(s)
+        f.freeFMUState(s)
+    return bytes(data)
+
+
+def restore(inst, data):
+    f = inst.fmu
+    if hasattr(f, "deSerializeFMUstate"):
+        s = f.deSerializeFMUstate(data)
+        f.setFMUstate(s)
+        f.freeFMUstate(s)
+    else:
+        s = f.deserializeFMUState(data)
+        f.setFMUState(s)
+        f.freeFMUState(s)
+
+
+def try_restore(inst, data):
+    """Deserialize (and set, if accepted): the status and the new lines."""
+    n = len(inst.messages)
+    try:
+        restore(inst, data)
+        status = 0
+    except FMICallException as exc:
+        status = exc.status
+    return status, [m[2] for m in inst.messages[n:]]
+
+
+def main(path, model, action, state_file, mutations_file=None):
+    parameters, _ = SETTINGS[model]
+    inst = open_instance(path)
+    inst.initialize(**parameters)
+    if action == "save":
+        run_on(inst, model, STEPS)
+        data = serialize(inst)
+        Path(state_file).write_bytes(data)
+        print(json.dumps({"state": data.hex(), "outputs": run_on(inst, model, STEPS)}))
+        return
+    data = Path(state_file).read_bytes()
+    if action == "load":
+        restore(inst, data)
+        for _ in range(STEPS):   # the host's clock, as the saving run advanced it
+            inst.time += H
+        print(json.dumps({"state": serialize(inst).hex(), "outputs": run_on(inst, model, STEPS)}))
+        return
+    # mutate: every buffer is refused (or accepted as a valid state); the instance keeps its state
+    run_on(inst, model, 3)
+    before = serialize(inst)
+    results = []
+    for hex_buffer in json.loads(Path(mutations_file).read_text()):
+        status, lines = try_restore(inst, bytes.fromhex(hex_buffer))
+        unchanged = serialize(inst) == before
+        if status == 0:           # a valid state after all (e.g. a mutation re-sealed to a legal
+            restore(inst, before)  # value): go back for the next one
+        results.append([status, lines, unchanged])
+    print(json.dumps(results))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
