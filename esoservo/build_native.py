@@ -308,6 +308,12 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
     return out
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
     """A reproducible archive (sorted entries, fixed dates), written to a temp name then renamed."""
     path = Path(path)
@@ -321,6 +327,7 @@ def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
                 z.writestr(info, entries[name])
+        os.chmod(tmp, 0o666 & ~_umask())   # as an ordinary file (mkstemp makes it 0600)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -287,3 +287,15 @@ def test_win64_binaries_export_the_fmi_functions(natives, tmp_path, version):
         assert set(rules.CALLS[version]) <= exports, sorted(set(rules.CALLS[version]) - exports)
         assert all(e.startswith(f"fmi{version}") for e in exports), sorted(exports)
         assert {i.lower() for i in imports} <= {"kernel32.dll", "msvcrt.dll"}, imports
+
+
+def test_built_fmus_are_ordinary_files(tmp_path):
+    """Mode 0644 under umask 022, like the Python builds (mkstemp alone gives 0600)."""
+    import os
+    import stat
+    old = os.umask(0o022)
+    try:
+        fmu = build_native_fmu("Trajectory", 2, tmp_path)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(fmu.stat().st_mode) == 0o644
