@@ -108,8 +108,9 @@ def main(path, model, action, state_file, mutations_file=None):
     for hex_buffer in json.loads(Path(mutations_file).read_text()):
         status, lines = try_restore(inst, bytes.fromhex(hex_buffer))
         unchanged = serialize(inst) == before
-        if status == 0:           # a valid state after all (e.g. a mutation re-sealed to a legal
-            restore(inst, before)  # value): go back for the next one
+        if status == 0:           # accepted after all: it must also step (under the sanitizers
+            inst.step(H)          # too); then back to the state before, for the next one
+            restore(inst, before)
         results.append([status, lines, unchanged])
     print(json.dumps(results))
 
