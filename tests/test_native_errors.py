@@ -277,7 +277,8 @@ def test_freed_or_foreign_fmu_states_are_refused_not_read(open_native):
         with pytest.raises(FMICallException) as refused:
             getattr(inst.fmu, call)(inst.fmu.component, *args)
         assert refused.value.status == FMI2_ERROR
-        assert "is not an FMU state of this FMU that is still alive" in inst.errors()[-1]
+        assert "is not an FMU state of this FMU (from fmi2GetFMUstate or fmi2DeSerializeFMUstate, not freed)" \
+            in inst.errors()[-1]
     foreign = create_string_buffer(64)     # a blob passed where a state belongs
     with pytest.raises(FMICallException):
         inst.fmu.fmi2SetFMUstate(inst.fmu.component, foreign)

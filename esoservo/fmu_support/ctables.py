@@ -230,6 +230,8 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         f"#define ESO_STATUS_KINDS_PROVIDED "
         f"{c_string(', '.join(f'{k} ({f})' for f, k in rules.STATUS_KINDS.items()))}",
         f"#define ESO_FMT_STATE_REFUSED {c_string(c_format(rules.STATE_REFUSED))}",
+        f"#define ESO_FMT_EXPERIMENT_REFUSED {c_string(c_format(rules.EXPERIMENT_REFUSED))}",
+        f"#define ESO_FMT_STATE_UNKNOWN {c_string(c_format(rules.STATE_UNKNOWN))}",
         f"#define ESO_FMT_BUFFER_TOO_SMALL "
         f"{c_string(c_format(rules.BUFFER_TOO_SMALL, numeric=('given', 'needed')).replace('%u', '%zu'))}",
         f"#define ESO_FMT_NULL_ARGUMENT {c_string(c_format(rules.NULL_ARGUMENT))}",

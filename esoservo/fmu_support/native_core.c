@@ -523,7 +523,7 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
     else if (!isfinite(h) || h <= 0.0) {
         problem = "communicationStepSize = %s s is not a finite number > 0 s";
         arg = bh;
-    } else if (fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h))
+    } else if (w->t_end_known && fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h))
         problem = "currentCommunicationPoint = %s s is not where the previous step ended (%s s)";
     if (!problem) return 0;
     char what[256];
@@ -536,10 +536,9 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
 
 int core_experiment_refused(Instance *w, const char *fn, double start, int stop_defined, double stop)
 {
-    if (isfinite(start) && (!stop_defined || (isfinite(stop) && stop >= start))) return 0;
+    if (!host_experiment_refused(start, stop_defined, stop)) return 0;
     char b1[32], b2[32];
-    core_say(w, CORE_ERROR, "%s: %s: startTime = %s s must be finite and stopTime = %s s (when defined) "
-             "finite and >= startTime", w->name, fn, core_shortest(b1, start), core_shortest(b2, stop));
+    core_say(w, CORE_ERROR, ESO_FMT_EXPERIMENT_REFUSED, w->name, fn, core_shortest(b1, start), core_shortest(b2, stop));
     return 1;
 }
 
@@ -551,10 +550,8 @@ SavedState *core_saved(Instance *w, const char *fn, void *s)
     for (st = live_states; st && st != (SavedState *)s; st = st->next) {}
     pthread_mutex_unlock(&live_lock);
     if (!st) {
-        core_say(w, CORE_ERROR, ESO_FMI_VERSION == 2
-                 ? "%s: %s: %p is not an FMU state of this FMU (from fmi2GetFMUstate or fmi2DeSerializeFMUstate, not freed)"
-                 : "%s: %s: %p is not an FMU state of this FMU (from fmi3GetFMUState or fmi3DeserializeFMUState, not freed)",
-                 w->name, fn, s);
+        core_say(w, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, w->name, fn, s ? "the pointer" : "NULL", HOST_STATE_GETTER,
+                 HOST_STATE_DESERIALIZER);
         return NULL;
     }
     return st;
@@ -585,6 +582,7 @@ void core_fill_state(SavedState *st, Instance *w, void *inner, int state)
     st->state = state;
     st->start_time = w->start_time;
     st->t_end = w->t_end;
+    st->t_end_known = w->t_end_known;
     st->owner = w;
 }
 
@@ -695,4 +693,15 @@ int core_python_refusal(Instance *w, const char *fn, const char *bytes, size_t n
     core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
     free(why);
     return 1;
+}
+
+void core_patch_machine(const SavedState *st, unsigned char *b, size_t n)
+{
+    if (!b || n < SAVED_HEADER_SIZE || memcmp(b, SAVED_MAGIC, 8) != 0 || saved_get_u32(b + 12) != n) return;
+    uint32_t flags = (saved_get_u32(b + 64) & SAVED_FLAG_MODEL) | (st->t_end_known ? SAVED_FLAG_T_END : 0u);
+    saved_put_u32(b + 60, (uint32_t)st->state);
+    saved_put_u32(b + 64, flags);
+    saved_put_f64(b + 68, st->start_time);
+    saved_put_f64(b + 76, st->t_end_known ? st->t_end : 0.0);
+    saved_put_u32(b + 16, saved_crc32(b + SAVED_CRC_FROM, n - SAVED_CRC_FROM));
 }

@@ -44,6 +44,7 @@ struct Instance {
     double start_time;              /* s */
     double t_end;                   /* s, where the last step ended (start_time before) */
     int last_step;                  /* the status the last doStep returned (OK before any) */
+    int t_end_known;                /* t_end is set (setup, a step, a restored state): doStep must start there */
     char *name;
     struct Instance *next;          /* the registry of live instances */
 };
@@ -54,6 +55,7 @@ typedef struct SavedState {
     void *inner;
     int state;
     double start_time, t_end;
+    int t_end_known;
     Instance *owner;                /* freed with it if the host did not free it */
     struct SavedState *next;
 } SavedState;
@@ -101,6 +103,9 @@ void core_drop_state(SavedState *st);
 void core_fill_state(SavedState *st, Instance *w, void *inner, int state);
 /* the header of a serialized state, checked before the original sees the bytes: 1, or 0 after the line */
 int core_state_header(Instance *w, const char *fn, const void *bytes, size_t n, SavedStateHeader *h);
+/* the state machine's fields of a serialized state (state word, flags, times) are this layer's,
+   which may know more than the Python side (a call this layer refused, FMI 3's start time) */
+void core_patch_machine(const SavedState *st, unsigned char *b, size_t n);
 /* 1 after the line if `bytes` (a deserialized state serialized again) is the Python side's refusal */
 int core_python_refusal(Instance *w, const char *fn, const char *bytes, size_t n);
 

@@ -247,7 +247,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
     if (core_experiment_refused(w, "fmi2SetupExperiment", start, stopDefined, stop)) return fmi2Error;
     fmi2Status s = FINISH(fmi2SetupExperiment, o_fmi2SetupExperiment(w->inner, tolDefined, tol, start,
                                                                       stopDefined, stop));
-    if (s <= fmi2Warning) w->start_time = w->t_end = start;
+    if (s <= fmi2Warning) { w->start_time = w->t_end = start; w->t_end_known = 1; }
     return s;
 }
 
@@ -260,7 +260,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     BEGIN(fmi2Reset);
     w->last_step = CORE_OK;   /* no doStep since */
     fmi2Status s = FINISH(fmi2Reset, o_fmi2Reset(w->inner));
-    if (s <= fmi2Warning) w->start_time = w->t_end = 0.0;
+    if (s <= fmi2Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
     return s;
 }
 
@@ -312,6 +312,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
         w->state = st->state;
         w->start_time = st->start_time;
         w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
     }
     return r;
 }
@@ -349,7 +350,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
         core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi2SerializeFMUstate", b ? n : (size_t)0, need);
         return fmi2Error;
     }
-    return FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b, n));
+    fmi2Status r = FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b, n));
+    if (r <= fmi2Warning) core_patch_machine(st, (unsigned char *)b, need);
+    return r;
 }
 
 /* The Python side checks every field at deserialization but cannot log there: a refused buffer
@@ -391,6 +394,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
     st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
     core_keep_state(st);
     *s = st;
     return r;
@@ -415,7 +419,7 @@ static fmi2Status do_step(Instance *w, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     w->logged_error = 0;
     if (core_step_refused(w, "fmi2DoStep", t, h)) return fmi2Error;
     fmi2Status s = FINISH(fmi2DoStep, o_fmi2DoStep(w->inner, t, h, noSetPrior));
-    if (s <= fmi2Warning) w->t_end = t + h;
+    if (s <= fmi2Warning) { w->t_end = t + h; w->t_end_known = 1; }
     return s;
 }
 

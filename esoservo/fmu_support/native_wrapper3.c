@@ -265,7 +265,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDefined, f
     }
     fmi3Status s = FINISH(fmi3EnterInitializationMode,
                           o_fmi3EnterInitializationMode(w->inner, tolDefined, tol, start, stopDefined, stop));
-    if (s <= fmi3Warning) w->start_time = w->t_end = start;   /* pythonfmu3 drops it: we check */
+    if (s <= fmi3Warning) { w->start_time = w->t_end = start; w->t_end_known = 1; }   /* pythonfmu3 drops it: we check */
     return s;
 }
 
@@ -276,7 +276,7 @@ fmi3Status fmi3Reset(fmi3Instance c)
 {
     BEGIN(fmi3Reset);
     fmi3Status s = FINISH(fmi3Reset, o_fmi3Reset(w->inner));
-    if (s <= fmi3Warning) w->start_time = w->t_end = 0.0;
+    if (s <= fmi3Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
     return s;
 }
 
@@ -402,6 +402,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState s)
         w->state = st->state;
         w->start_time = st->start_time;
         w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
     }
     return r;
 }
@@ -446,7 +447,9 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState s, fmi3Byte b[], s
         return fmi3Error;
     }
     core_calling = w;
-    return FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b, n));
+    fmi3Status r = FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b, n));
+    if (r <= fmi3Warning) core_patch_machine(st, (unsigned char *)b, need);
+    return r;
 }
 
 /* The Python side checks every field at deserialization but cannot log there: a refused buffer
@@ -490,6 +493,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte b[], size_t n,
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
     st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
     core_keep_state(st);
     *s = st;
     return r;
@@ -519,6 +523,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     fmi3Status s = FINISH(fmi3DoStep, o_fmi3DoStep(w->inner, t, h, noSetPrior, &e1, &e2, &e3, &last));
     if (s <= fmi3Warning) {
         w->t_end = t + h;
+        w->t_end_known = 1;
         *lastSuccessfulTime = t + h;
     }
     *terminateSimulation = s == fmi3Discard;   /* this step cannot be taken as asked (rules.STATUS_KINDS) */

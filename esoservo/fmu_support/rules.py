@@ -147,6 +147,10 @@ STATUS_KIND_NOT_PROVIDED = ("{instance}: {function}: status kind {kind} is not p
                             "synchronous); provided: {provided}")
 # a serialized FMU state that is not usable (fmu_support/saved_state.py says why)
 STATE_REFUSED = "{instance}: {function}: the FMU state is refused, the instance is unchanged: {why}"
+EXPERIMENT_REFUSED = ("{instance}: {function}: startTime = {start} s must be finite and stopTime = {stop} s "
+                      "(when defined) finite and >= startTime")
+STATE_UNKNOWN = ("{instance}: {function}: {what} is not an FMU state of this FMU (from {getter} or "
+                 "{deserializer}, not freed)")
 BUFFER_TOO_SMALL = "{instance}: {function}: the buffer has {given} bytes, {needed} are needed"
 NULL_ARGUMENT = "{instance}: {function}: {argument} is NULL; a pointer to the host's variable is needed"
 REQUIRED_NULL = ("{instance}: {function}: requiredIntermediateVariables is NULL with "

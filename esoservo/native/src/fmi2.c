@@ -118,8 +118,8 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     INSTANCE_OR_ERROR;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    return (fmi2Status)core_setup(inst, CALL(fmi2SetupExperiment), startTime);
+    (void)toleranceDefined; (void)tolerance;
+    return (fmi2Status)core_setup(inst, CALL(fmi2SetupExperiment), startTime, stopTimeDefined != 0, stopTime);
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)

@@ -158,9 +158,9 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolera
 {
     int status;
     INSTANCE_OR_ERROR;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    (void)toleranceDefined; (void)tolerance;
     if (!core_allowed(inst, CALL(fmi3EnterInitializationMode))) return fmi3Error;
-    status = core_setup(inst, CALL(fmi3EnterInitializationMode), startTime);
+    status = core_setup(inst, CALL(fmi3EnterInitializationMode), startTime, stopTimeDefined, stopTime);
     if (status != CORE_OK) return (fmi3Status)status;
     return (fmi3Status)core_enter_initialization(inst, CALL(fmi3EnterInitializationMode));
 }

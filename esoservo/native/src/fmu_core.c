@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "fmu_core.h"
+#include "host_args.h"
 #if defined(_MSC_VER)
 #include <windows.h>
 #endif
@@ -345,15 +346,16 @@ int core_set(Instance *inst, int call, int type, const unsigned *vrs, size_t n, 
 }
 
 /* ---- the state machine --------------------------------------------------------------------------- */
-int core_setup(Instance *inst, int call, double start_time)
+int core_setup(Instance *inst, int call, double start_time, int stop_defined, double stop_time)
 {
     Machine *m = core_machine(inst);
-    char text[40];
+    char start_text[40], stop_text[40];
     if (!core_allowed(inst, call)) return CORE_ERROR;
-    if (!isfinite(start_time)) {
-        py_repr(start_time, text, sizeof text);
-        core_log(inst, CORE_ERROR, "%s: %s: start time %s s is not finite; a finite time is accepted",
-                 inst->name, eso_calls[call].name, text);
+    if (host_experiment_refused(start_time, stop_defined, stop_time)) {
+        py_repr(start_time, start_text, sizeof start_text);
+        py_repr(stop_time, stop_text, sizeof stop_text);
+        core_log(inst, CORE_ERROR, ESO_FMT_EXPERIMENT_REFUSED, inst->name, eso_calls[call].name, start_text,
+                 stop_text);
         return CORE_ERROR;
     }
     m->start_time = m->t_end = start_time;
@@ -496,8 +498,8 @@ static void *new_state(Instance *inst)
 static int known_state(Instance *inst, const void *state, const char *function)
 {
     if (registry_has(&states, state)) return 1;
-    core_log(inst, CORE_ERROR, "%s: %s: %s is not an FMU state of this FMU that is still alive", inst->name,
-             function, state ? "the pointer" : "NULL");
+    core_log(inst, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, inst->name, function, state ? "the pointer" : "NULL",
+             HOST_STATE_GETTER, HOST_STATE_DESERIALIZER);
     return 0;
 }
 
@@ -525,8 +527,8 @@ int core_free_state(Instance *inst, void *state, const char *function)
 {
     if (state == NULL) return CORE_OK;
     if (!registry_remove(&states, state)) {
-        core_log(inst, CORE_ERROR, "%s: %s: the pointer is not an FMU state of this FMU that is still alive",
-                 inst->name, function);
+        core_log(inst, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, inst->name, function, "the pointer", HOST_STATE_GETTER,
+                 HOST_STATE_DESERIALIZER);
         return CORE_ERROR;
     }
     free(state);

@@ -47,7 +47,7 @@ INTERNAL int core_get(Instance *inst, int call, int type, const unsigned *vrs, s
                       double *reals, int *ints);
 INTERNAL int core_set(Instance *inst, int call, int type, const unsigned *vrs, size_t n,
                       const double *reals, const int *ints);
-INTERNAL int core_setup(Instance *inst, int call, double start_time);
+INTERNAL int core_setup(Instance *inst, int call, double start_time, int stop_defined, double stop_time);
 INTERNAL int core_enter_initialization(Instance *inst, int call);
 INTERNAL int core_exit_initialization(Instance *inst, int call);
 INTERNAL int core_do_step(Instance *inst, int call, double t, double h);

@@ -5,6 +5,7 @@
  * ("%s", line), never as a format. Needs eso_tables.h first. */
 #ifndef ESOSERVO_HOST_ARGS_H
 #define ESOSERVO_HOST_ARGS_H
+#include <math.h>
 #include <string.h>
 
 /* 1 if s is well-formed UTF-8 (no overlong 2-byte forms, nothing above U+10FFFF) */
@@ -38,6 +39,17 @@ static inline const char *host_name_problem(const char *name)
     if (!host_utf8_ok(name)) return ESO_FMT_NAME_NOT_UTF8;
     return NULL;
 }
+
+/* 1 if the experiment's times are refused (rules.EXPERIMENT_REFUSED): a start time that is
+ * not finite, or a defined stop time that is not finite or is before the start */
+static inline int host_experiment_refused(double start, int stop_defined, double stop)
+{
+    return !(isfinite(start) && (!stop_defined || (isfinite(stop) && stop >= start)));
+}
+
+/* what the state lines call an FMU state pointer the host passes */
+#define HOST_STATE_GETTER (ESO_FMI_VERSION == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState")
+#define HOST_STATE_DESERIALIZER (ESO_FMI_VERSION == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState")
 
 /* The FMI 2 status queries, answered alike by every build (rules.STATUS_KINDS): kind is
  * fmi2StatusKind (0 DoStepStatus, 2 LastSuccessfulTime, 3 Terminated), query the function
