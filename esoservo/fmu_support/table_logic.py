@@ -258,10 +258,12 @@ class TableLogic:
                 f"{parameter} = {value!r} {var.unit}, more than the {limit} allowed in one "
                 f"call; accepted: 0 < h <= {longest:.6g} s")
 
-    def _parameter_problems(self) -> list[str]:
-        """Everything wrong with the parameters and inputs, each naming the variable."""
+    def _parameter_problems(self, inputs: bool = True) -> list[str]:
+        """Everything wrong with the parameters (and the inputs), each naming the variable.
+        A restored FMU state is checked without its inputs: a host may have set a non-finite
+        input before saving it (the next doStep discards, as it would have)."""
         problems = list(self.check_parameters())   # each names its variable, value and unit
-        for causality in ("parameter", "input"):
+        for causality in ("parameter", "input") if inputs else ("parameter",):
             bad = self._check_finite(causality)
             if bad and not any(p.startswith(bad.split(" ")[1] + " ") for p in problems):
                 problems.append(bad)
@@ -469,7 +471,7 @@ class TableLogic:
         model = None
         if content["fields"] is not None:
             if content["state"] in (STEP, TERMINATED):
-                problems = candidate._parameter_problems()
+                problems = candidate._parameter_problems(inputs=False)
                 if problems:
                     raise saved_state.Refused("its parameters are refused: " + "; ".join(problems))
             model = cls.INTERFACE.create(candidate)

@@ -257,13 +257,15 @@ static int first_non_finite(Instance *inst, int which, char *out, size_t size)
     return 0;
 }
 
-static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH])
+/* what exitInitializationMode refuses; a restored FMU state is checked without its inputs
+ * (inputs 0): a host may have set a non-finite input before saving it */
+static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH], int inputs)
 {
     char bad[PROBLEM_LENGTH];
     const Values *v = core_values(inst);
     int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
     static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
-    for (c = 0; c < 2; c++) {
+    for (c = 0; c < (inputs ? 2 : 1); c++) {
         if (first_non_finite(inst, causalities[c], bad, sizeof bad)) {
             /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
             const char *name = strchr(bad, ' ') + 1;
@@ -297,7 +299,7 @@ static void build_quietly(Instance *inst)
 {
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
     Machine *m = core_machine(inst);
-    if (parameter_problems(inst, problems) == 0) {
+    if (parameter_problems(inst, problems, 1) == 0) {
         model_create(model_of(inst), core_values(inst), m->start_time);
         model_outputs(model_of(inst), core_values(inst));
         m->has_model = 1;
@@ -377,7 +379,7 @@ int core_exit_initialization(Instance *inst, int call)
     int n, k;
     size_t pos;
     if (!core_allowed(inst, call)) return CORE_ERROR;
-    n = parameter_problems(inst, problems);
+    n = parameter_problems(inst, problems, 1);
     if (n > 0) {
         pos = (size_t)snprintf(m->problem, sizeof m->problem, "cannot initialize: ");
         for (k = 0; k < n; k++) {   /* one line per problem */
@@ -690,7 +692,7 @@ static int decode_state(Instance *inst, const unsigned char *bytes, size_t size,
     }
     if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
         char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-        int n = parameter_problems(&view, problems);
+        int n = parameter_problems(&view, problems, 0);
         if (n > 0) {
             size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
             for (k = 0; k < n && pos < why_size; k++)
