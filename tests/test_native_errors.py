@@ -221,7 +221,7 @@ def test_wrong_guid_gives_null_with_a_logged_line(native):
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "REFUSED" in r.stdout
-    assert "fmi2Instantiate: wrong GUID; this build of DCMotor has {" in r.stdout + r.stderr
+    assert "x: fmi2Instantiate: GUID {wrong} is not this FMU's {" in r.stdout + r.stderr
 
 
 def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
@@ -277,7 +277,8 @@ def test_freed_or_foreign_fmu_states_are_refused_not_read(open_native):
         with pytest.raises(FMICallException) as refused:
             getattr(inst.fmu, call)(inst.fmu.component, *args)
         assert refused.value.status == FMI2_ERROR
-        assert "is not an FMU state of this FMU that is still alive" in inst.errors()[-1]
+        assert "is not an FMU state of this FMU (from fmi2GetFMUstate or fmi2DeSerializeFMUstate, not freed)" \
+            in inst.errors()[-1]
     foreign = create_string_buffer(64)     # a blob passed where a state belongs
     with pytest.raises(FMICallException):
         inst.fmu.fmi2SetFMUstate(inst.fmu.component, foreign)

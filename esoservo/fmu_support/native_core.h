@@ -15,6 +15,8 @@
 #include <stddef.h>
 
 #include "eso_tables.h"     /* generated: fmu_support/ctables.py */
+#include "host_args.h"      /* native/src: the instantiation checks of every C layer */
+#include "saved_layout.h"   /* native/src: the serialized FMU state */
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -41,6 +43,8 @@ struct Instance {
     int logged_error;               /* the Python side logged Error/Fatal during this call */
     double start_time;              /* s */
     double t_end;                   /* s, where the last step ended (start_time before) */
+    int last_step;                  /* the status the last doStep returned (OK before any) */
+    int t_end_known;                /* t_end is set (setup, a step, a restored state): doStep must start there */
     char *name;
     struct Instance *next;          /* the registry of live instances */
 };
@@ -51,17 +55,13 @@ typedef struct SavedState {
     void *inner;
     int state;
     double start_time, t_end;
+    int t_end_known;
     Instance *owner;                /* freed with it if the host did not free it */
     struct SavedState *next;
 } SavedState;
 
-/* the header of a serialized FMU state, before the original's bytes */
-typedef struct {
-    unsigned magic;
-    int state;
-    double start_time, t_end;
-} SavedHeader;
-#define CORE_SERIAL_MAGIC 0x45534f5au  /* "ESOZ" */
+/* a serialized FMU state is the layout of fmu_support/saved_state.py, written by the Python
+   side; its header is checked here first (native/src/saved_layout.h) */
 
 /* ---- loading (the core's constructor runs first) ------------------------------------------ */
 extern char core_load_error[2048];     /* why the original cannot run; empty when fine */
@@ -101,9 +101,15 @@ SavedState *core_saved(Instance *w, const char *fn, void *s);
 void core_keep_state(SavedState *st);
 void core_drop_state(SavedState *st);
 void core_fill_state(SavedState *st, Instance *w, void *inner, int state);
+/* the header of a serialized state, checked before the original sees the bytes: 1, or 0 after the line */
+int core_state_header(Instance *w, const char *fn, const void *bytes, size_t n, SavedStateHeader *h);
+/* the state machine's fields of a serialized state (state word, flags, times) are this layer's,
+   which may know more than the Python side (a call this layer refused, FMI 3's start time) */
+void core_patch_machine(const SavedState *st, unsigned char *b, size_t n);
+/* 1 after the line if `bytes` (a deserialized state serialized again) is the Python side's refusal */
+int core_python_refusal(Instance *w, const char *fn, const char *bytes, size_t n);
 
 /* ---- instantiation ------------------------------------------------------------------------ */
-int core_valid_utf8(const char *s);
 int core_check_name(Instance *w, const char *fn, const char *name);   /* 1 ok, else logged */
 char *core_resources_folder(const char *location, char **why);
 

@@ -162,7 +162,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 {
     fmi2CallbackLogger logger = cb ? cb->logger : NULL;
     fmi2ComponentEnvironment env = cb ? cb->componentEnvironment : NULL;
-    const char *shown = name && core_valid_utf8(name) ? name : "?";
+    const char *shown = host_shown_name(name);
     if (*core_load_error || !o_fmi2Instantiate) {
         say_to(logger, env, shown, fmi2Error, *core_load_error ? core_load_error
                                                                : "pythonfmu's library has no fmi2Instantiate");
@@ -181,14 +181,12 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     char *folder = NULL, *why = NULL;
     if (!core_check_name(w, "fmi2Instantiate", name)) goto refused;
     if (type != fmi2CoSimulation) {
-        core_say(w, CORE_ERROR, "%s: fmi2Instantiate: this FMU implements Co-Simulation only "
-                 "(fmuType = %d given, fmi2CoSimulation = 1)", name, (int)type);
+        core_say(w, CORE_ERROR, ESO_FMT_NOT_CO_SIMULATION, name, "fmi2Instantiate", (int)type);
         goto refused;
     }
     if (!guid || strcmp(guid, NATIVE_GUID) != 0) {
-        core_say(w, CORE_ERROR, "%s: fmi2Instantiate: GUID %s is not this FMU's %s (its "
-                 "modelDescription.xml): the model description and the binary are from different builds",
-                 name, guid ? guid : "(NULL)", NATIVE_GUID);
+        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, name, "fmi2Instantiate", "GUID", guid ? guid : "(NULL)",
+                 NATIVE_GUID);
         goto refused;
     }
     folder = core_resources_folder(resources, &why);
@@ -249,7 +247,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
     if (core_experiment_refused(w, "fmi2SetupExperiment", start, stopDefined, stop)) return fmi2Error;
     fmi2Status s = FINISH(fmi2SetupExperiment, o_fmi2SetupExperiment(w->inner, tolDefined, tol, start,
                                                                       stopDefined, stop));
-    if (s <= fmi2Warning) w->start_time = w->t_end = start;
+    if (s <= fmi2Warning) { w->start_time = w->t_end = start; w->t_end_known = 1; }
     return s;
 }
 
@@ -260,8 +258,9 @@ fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(fmi2Terminate); }
 fmi2Status fmi2Reset(fmi2Component c)
 {
     BEGIN(fmi2Reset);
+    w->last_step = CORE_OK;   /* no doStep since */
     fmi2Status s = FINISH(fmi2Reset, o_fmi2Reset(w->inner));
-    if (s <= fmi2Warning) w->start_time = w->t_end = 0.0;
+    if (s <= fmi2Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
     return s;
 }
 
@@ -306,11 +305,14 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
     BEGIN(fmi2SetFMUstate);
     SavedState *st = core_saved(w, "fmi2SetFMUstate", s);
     if (!st) return fmi2Error;
+    int before = w->state;
     fmi2Status r = FINISH(fmi2SetFMUstate, o_fmi2SetFMUstate(w->inner, st->inner));
+    if (r > fmi2Warning && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
     if (r <= fmi2Warning) {
         w->state = st->state;
         w->start_time = st->start_time;
         w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
     }
     return r;
 }
@@ -334,7 +336,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n
     if (!st || !n) return fmi2Error;
     size_t inner = 0;
     fmi2Status r = FINISH(fmi2SerializedFMUstateSize, o_fmi2SerializedFMUstateSize(w->inner, st->inner, &inner));
-    *n = inner + sizeof(SavedHeader);
+    *n = inner;
     return r;
 }
 
@@ -343,34 +345,56 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
     BEGIN(fmi2SerializeFMUstate);
     SavedState *st = core_saved(w, "fmi2SerializeFMUstate", s);
     if (!st) return fmi2Error;
-    if (!b || n < sizeof(SavedHeader)) {
-        core_say(w, CORE_ERROR, "%s: fmi2SerializeFMUstate: the buffer (%zu bytes) is smaller than "
-            "fmi2SerializedFMUstateSize says", w->name, n);
+    size_t need = 0;
+    if (o_fmi2SerializedFMUstateSize(w->inner, st->inner, &need) > fmi2Warning || !b || n < need) {
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi2SerializeFMUstate", b ? n : (size_t)0, need);
         return fmi2Error;
     }
-    SavedHeader h = {CORE_SERIAL_MAGIC, st->state, st->start_time, st->t_end};
-    memcpy(b, &h, sizeof h);
-    return FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b + sizeof h, n - sizeof h));
+    fmi2Status r = FINISH(fmi2SerializeFMUstate, o_fmi2SerializeFMUstate(w->inner, st->inner, b, n));
+    if (r <= fmi2Warning) core_patch_machine(st, (unsigned char *)b, need);
+    return r;
+}
+
+/* The Python side checks every field at deserialization but cannot log there: a refused buffer
+   comes back as a state whose bytes say why (table_logic._RefusedState); 1 after that line. */
+static int python_refused(Instance *w, void *inner)
+{
+    size_t n = 0;
+    int refused = 0;
+    if (o_fmi2SerializedFMUstateSize(w->inner, inner, &n) > fmi2Warning || n > (1u << 20)) return 0;
+    char *bytes = malloc(n ? n : 1);
+    if (bytes && o_fmi2SerializeFMUstate(w->inner, inner, (void *)bytes, n) <= fmi2Warning)
+        refused = core_python_refusal(w, "fmi2DeSerializeFMUstate", bytes, n);
+    free(bytes);
+    return refused;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
 {
     BEGIN(fmi2DeSerializeFMUstate);
-    SavedHeader h;
-    if (b && n >= sizeof h) memcpy(&h, b, sizeof h);
-    if (!s || !b || n < sizeof h || h.magic != CORE_SERIAL_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
-        core_say(w, CORE_ERROR, "%s: fmi2DeSerializeFMUstate: these %zu bytes are not an FMU state serialized "
-            "by this FMU", w->name, n);
+    SavedStateHeader h;
+    if (!s) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi2DeSerializeFMUstate", "FMUstate");
         return fmi2Error;
     }
+    if (!core_state_header(w, "fmi2DeSerializeFMUstate", b, n, &h)) return fmi2Error;
     SavedState *st = calloc(1, sizeof *st);
     if (!st) return fmi2Error;
-    fmi2Status r = FINISH(fmi2DeSerializeFMUstate,
-                          o_fmi2DeSerializeFMUstate(w->inner, b + sizeof h, n - sizeof h, &st->inner));
-    if (r > fmi2Warning) { free(st); return r; }
+    int before = w->state;
+    fmi2Status r = FINISH(fmi2DeSerializeFMUstate, o_fmi2DeSerializeFMUstate(w->inner, b, n, &st->inner));
+    if (r <= fmi2Warning && python_refused(w, st->inner)) r = fmi2Error;
+    if (r > fmi2Warning) {   /* refused by the Python side (it says why): the instance is as it was */
+        if (w->state != ESO_FATAL) {
+            w->state = before;
+            if (st->inner && o_fmi2FreeFMUstate) o_fmi2FreeFMUstate(w->inner, &st->inner);
+        }
+        free(st);
+        return r;
+    }
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
-    st->t_end = h.t_end;
+    st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
     core_keep_state(st);
     *s = st;
     return r;
@@ -388,23 +412,49 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real v[])
 { FORWARD(fmi2GetRealOutputDerivatives, vr, n, order, v); }
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+static fmi2Status do_step(Instance *w, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
-    BEGIN(fmi2DoStep);
+    if (!core_allowed(w, ESO_CALL_fmi2DoStep)) return fmi2Error;
+    if (!o_fmi2DoStep) return (fmi2Status)core_missing(w, "fmi2DoStep");
+    w->logged_error = 0;
     if (core_step_refused(w, "fmi2DoStep", t, h)) return fmi2Error;
     fmi2Status s = FINISH(fmi2DoStep, o_fmi2DoStep(w->inner, t, h, noSetPrior));
-    if (s <= fmi2Warning) w->t_end = t + h;
+    if (s <= fmi2Warning) { w->t_end = t + h; w->t_end_known = 1; }
     return s;
 }
 
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    Instance *w = core_find(c, "fmi2DoStep");
+    if (!w) return fmi2Error;
+    w->last_step = (int)do_step(w, t, h, noSetPrior);   /* whatever the outcome: the status queries tell it */
+    return (fmi2Status)w->last_step;
+}
+
 fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(fmi2CancelStep); }
+/* answered here, alike in every build (host_args.h): pythonfmu answers some, not all */
+static fmi2Status status_query(fmi2Component c, int call, int query, fmi2StatusKind k, void *v)
+{
+    Instance *w = core_find(c, eso_calls[call].name);
+    if (!w) return fmi2Error;
+    if (!core_allowed(w, call)) return fmi2Error;
+    if (!v) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "value");
+        return fmi2Error;
+    }
+    if (host_status_answer(query, (int)k, w->last_step, w->t_end, v)) return fmi2OK;
+    core_say(w, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, w->name, eso_calls[call].name, (int)k,
+             ESO_STATUS_KINDS_PROVIDED);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
-{ FORWARD(fmi2GetStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetStatus, HOST_GET_STATUS, k, v); }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
-{ FORWARD(fmi2GetRealStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetRealStatus, HOST_GET_REAL_STATUS, k, v); }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
-{ FORWARD(fmi2GetIntegerStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetIntegerStatus, HOST_GET_INTEGER_STATUS, k, v); }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
-{ FORWARD(fmi2GetBooleanStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetBooleanStatus, HOST_GET_BOOLEAN_STATUS, k, v); }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
-{ FORWARD(fmi2GetStringStatus, k, v); }
+{ return status_query(c, ESO_CALL_fmi2GetStringStatus, HOST_GET_STRING_STATUS, k, v); }

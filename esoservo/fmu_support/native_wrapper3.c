@@ -158,7 +158,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     (void)intermediateUpdate;   /* never called: doStep never returns early */
-    const char *shown = name && core_valid_utf8(name) ? name : "?";
+    const char *shown = host_shown_name(name);
     if (*core_load_error || !o_fmi3InstantiateCoSimulation) {
         say_to(logger, env, fmi3Error, *core_load_error ? core_load_error
                                                        : "pythonfmu3's library has no fmi3InstantiateCoSimulation");
@@ -173,19 +173,16 @@ fmi3Instance fmi3InstantiateCoSimulation(
     char *folder = NULL, *why = NULL;
     if (!core_check_name(w, "fmi3InstantiateCoSimulation", name)) goto refused;
     if (!token || strcmp(token, NATIVE_GUID) != 0) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: instantiationToken %s is not this FMU's %s "
-                 "(its modelDescription.xml): the model description and the binary are from different builds",
-                 name, token ? token : "(NULL)", NATIVE_GUID);
+        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, name, "fmi3InstantiateCoSimulation", "instantiationToken",
+                 token ? token : "(NULL)", NATIVE_GUID);
         goto refused;
     }
     if (eventModeUsed) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no "
-                 "Event Mode (hasEventMode is false)", name);
+        core_say(w, CORE_ERROR, ESO_FMT_NO_EVENT_MODE, name, "fmi3InstantiateCoSimulation");
         goto refused;
     }
     if (nRequired > 0 && !required) {
-        core_say(w, CORE_ERROR, "%s: fmi3InstantiateCoSimulation: requiredIntermediateVariables is NULL with "
-                 "nRequiredIntermediateVariables = %zu", name, nRequired);
+        core_say(w, CORE_ERROR, ESO_FMT_REQUIRED_NULL, name, "fmi3InstantiateCoSimulation", nRequired);
         goto refused;
     }
     folder = core_resources_folder(resourcePath, &why);
@@ -217,7 +214,7 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String tok
                                                  fmi3InstanceEnvironment env, fmi3LogMessageCallback logger)
 {
     (void)name; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
-    say_to(logger, env, fmi3Error, "fmi3InstantiateModelExchange: this FMU implements Co-Simulation only");
+    say_to(logger, env, fmi3Error, ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
     return NULL;
 }
 
@@ -228,7 +225,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
 {
     (void)name; (void)token; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    say_to(logger, env, fmi3Error, "fmi3InstantiateScheduledExecution: this FMU implements Co-Simulation only");
+    say_to(logger, env, fmi3Error, ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
     return NULL;
 }
 
@@ -268,7 +265,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolDefined, f
     }
     fmi3Status s = FINISH(fmi3EnterInitializationMode,
                           o_fmi3EnterInitializationMode(w->inner, tolDefined, tol, start, stopDefined, stop));
-    if (s <= fmi3Warning) w->start_time = w->t_end = start;   /* pythonfmu3 drops it: we check */
+    if (s <= fmi3Warning) { w->start_time = w->t_end = start; w->t_end_known = 1; }   /* pythonfmu3 drops it: we check */
     return s;
 }
 
@@ -279,7 +276,7 @@ fmi3Status fmi3Reset(fmi3Instance c)
 {
     BEGIN(fmi3Reset);
     fmi3Status s = FINISH(fmi3Reset, o_fmi3Reset(w->inner));
-    if (s <= fmi3Warning) w->start_time = w->t_end = 0.0;
+    if (s <= fmi3Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
     return s;
 }
 
@@ -405,6 +402,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState s)
         w->state = st->state;
         w->start_time = st->start_time;
         w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
     }
     return r;
 }
@@ -433,7 +431,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState s, size_t *n)
     size_t inner = 0;
     core_calling = w;
     fmi3Status r = FINISH(fmi3SerializedFMUStateSize, o_fmi3SerializedFMUStateSize(w->inner, st->inner, &inner));
-    *n = inner + sizeof(SavedHeader);
+    *n = inner;
     return r;
 }
 
@@ -443,37 +441,59 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState s, fmi3Byte b[], s
     core_calling = NULL;
     SavedState *st = core_saved(w, "fmi3SerializeFMUState", s);
     if (!st) return fmi3Error;
-    if (!b || n < sizeof(SavedHeader)) {
-        core_say(w, CORE_ERROR, "%s: fmi3SerializeFMUState: the buffer (%zu bytes) is smaller than "
-                 "fmi3SerializedFMUStateSize says", w->name, n);
+    size_t need = 0;
+    if (o_fmi3SerializedFMUStateSize(w->inner, st->inner, &need) > fmi3Warning || !b || n < need) {
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi3SerializeFMUState", b ? n : (size_t)0, need);
         return fmi3Error;
     }
-    SavedHeader h = {CORE_SERIAL_MAGIC, st->state, st->start_time, st->t_end};
-    memcpy(b, &h, sizeof h);
     core_calling = w;
-    return FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b + sizeof h, n - sizeof h));
+    fmi3Status r = FINISH(fmi3SerializeFMUState, o_fmi3SerializeFMUState(w->inner, st->inner, b, n));
+    if (r <= fmi3Warning) core_patch_machine(st, (unsigned char *)b, need);
+    return r;
+}
+
+/* The Python side checks every field at deserialization but cannot log there: a refused buffer
+   comes back as a state whose bytes say why (table_logic._RefusedState); 1 after that line. */
+static int python_refused(Instance *w, void *inner)
+{
+    size_t n = 0;
+    int refused = 0;
+    if (o_fmi3SerializedFMUStateSize(w->inner, inner, &n) > fmi3Warning || n > (1u << 20)) return 0;
+    char *bytes = malloc(n ? n : 1);
+    if (bytes && o_fmi3SerializeFMUState(w->inner, inner, (void *)bytes, n) <= fmi3Warning)
+        refused = core_python_refusal(w, "fmi3DeserializeFMUState", bytes, n);
+    free(bytes);
+    return refused;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte b[], size_t n, fmi3FMUState *s)
 {
     BEGIN(fmi3DeserializeFMUState);
     core_calling = NULL;
-    SavedHeader h;
-    if (b && n >= sizeof h) memcpy(&h, b, sizeof h);
-    if (!s || !b || n < sizeof h || h.magic != CORE_SERIAL_MAGIC || h.state < 0 || h.state >= ESO_N_STATES) {
-        core_say(w, CORE_ERROR, "%s: fmi3DeserializeFMUState: these %zu bytes are not an FMU state serialized "
-                 "by this FMU", w->name, n);
+    SavedStateHeader h;
+    if (!s) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3DeserializeFMUState", "FMUState");
         return fmi3Error;
     }
+    if (!core_state_header(w, "fmi3DeserializeFMUState", b, n, &h)) return fmi3Error;
     SavedState *st = calloc(1, sizeof *st);
     if (!st) return fmi3Error;
+    int before = w->state;
     core_calling = w;
-    fmi3Status r = FINISH(fmi3DeserializeFMUState,
-                          o_fmi3DeserializeFMUState(w->inner, b + sizeof h, n - sizeof h, &st->inner));
-    if (r > fmi3Warning) { free(st); return r; }
+    fmi3Status r = FINISH(fmi3DeserializeFMUState, o_fmi3DeserializeFMUState(w->inner, b, n, &st->inner));
+    if (r <= fmi3Warning && python_refused(w, st->inner)) r = fmi3Error;
+    if (r > fmi3Warning) {   /* refused by the Python side (it says why): the instance is as it was */
+        if (w->state != ESO_FATAL) {
+            w->state = before;
+            if (st->inner && o_fmi3FreeFMUState) o_fmi3FreeFMUState(w->inner, &st->inner);
+        }
+        free(st);
+        return r;
+    }
     core_fill_state(st, w, st->inner, h.state);
     st->start_time = h.start_time;
-    st->t_end = h.t_end;
+    st->t_end = (h.flags & SAVED_FLAG_T_END) ? h.t_end : h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
     core_keep_state(st);
     *s = st;
     return r;
@@ -503,8 +523,10 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     fmi3Status s = FINISH(fmi3DoStep, o_fmi3DoStep(w->inner, t, h, noSetPrior, &e1, &e2, &e3, &last));
     if (s <= fmi3Warning) {
         w->t_end = t + h;
+        w->t_end_known = 1;
         *lastSuccessfulTime = t + h;
     }
+    *terminateSimulation = s == fmi3Discard;   /* this step cannot be taken as asked (rules.STATUS_KINDS) */
     return s;
 }
 

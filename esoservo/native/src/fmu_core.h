@@ -4,6 +4,7 @@
  * fmi3.c map the FMI functions onto this. */
 #ifndef ESOSERVO_FMU_CORE_H
 #define ESOSERVO_FMU_CORE_H
+#include <stdarg.h>
 #include <stddef.h>
 #include "model.h"
 
@@ -25,6 +26,7 @@ struct Instance {
     unsigned magic;
     char *name;
     int logging_on;
+    int last_step;             /* the status the last doStep returned (OK before any) */
     EmitLog emit;
     void *host[4];             /* the version's callbacks and environment */
     unsigned char *data;       /* Machine, Values, ModelState: the FMU state */
@@ -38,13 +40,14 @@ INTERNAL Machine *core_machine(Instance *inst);
 INTERNAL Values *core_values(Instance *inst);
 
 INTERNAL void core_log(Instance *inst, int status, const char *format, ...);
+INTERNAL char *core_format(const char *format, va_list args);   /* malloc'd, or NULL */
 INTERNAL int core_allowed(Instance *inst, int call);     /* logs the refusal */
 
 INTERNAL int core_get(Instance *inst, int call, int type, const unsigned *vrs, size_t n,
                       double *reals, int *ints);
 INTERNAL int core_set(Instance *inst, int call, int type, const unsigned *vrs, size_t n,
                       const double *reals, const int *ints);
-INTERNAL int core_setup(Instance *inst, int call, double start_time);
+INTERNAL int core_setup(Instance *inst, int call, double start_time, int stop_defined, double stop_time);
 INTERNAL int core_enter_initialization(Instance *inst, int call);
 INTERNAL int core_exit_initialization(Instance *inst, int call);
 INTERNAL int core_do_step(Instance *inst, int call, double t, double h);
@@ -58,6 +61,7 @@ INTERNAL int core_free_state(Instance *inst, void *state, const char *function);
 INTERNAL size_t core_serialized_size(Instance *inst);
 INTERNAL int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size,
                             const char *function);
-INTERNAL void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size);  /* logs why not */
+INTERNAL void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size,
+                                const char *function);  /* logs why not */
 
 #endif
