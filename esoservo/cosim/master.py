@@ -420,13 +420,18 @@ class _Run:
                     f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
                     f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
             k_end = min(k + _CHUNK, grid.n_steps)
-            _macro_steps(loop, t0, h, k, k_end, rec)
+            self.advance(k, k_end)
             k = self.k = k_end
             guard.check(rec, grid.time(k))
             bar.update(k, grid.time(k))
         interrupt.check(grid.time(k))
         self.loop_time = _time.perf_counter() - loop0
         bar.update(k, grid.time(k), done=True)
+
+    def advance(self, k0, k1):
+        """Macro steps k0 .. k1-1."""
+        g = self.grid
+        _macro_steps(self.plan.loop, g.start_time, g.step_size, k0, k1, self.rec)
 
     def finish(self):
         for n in self.order:
