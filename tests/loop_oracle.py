@@ -28,18 +28,18 @@ def macro_steps(entries, t0, h, k0, k1, rec):
                     dst[di] = src[si]
                 for dst, di, src, si, f, o in e.scaled:
                     dst[di] = src[si] * f + o
-                for fn, name in e.setters:
-                    st = fn()
+                for p in e.setters:
+                    st = p.set()
                     if st > 1:
-                        raise inst.fail(name, st, time=t)
+                        raise inst.fail(p.set_name, st, time=t)
                 st = e.step(t, hm, 1)
                 if st > 1:
                     raise inst.fail(e.call, st, time=t)
             if m == 1 or k_next % m == 0:
-                for fn, name in e.getters:
-                    st = fn()
+                for p in e.getters:
+                    st = p.get()
                     if st > 1:
-                        raise inst.fail(name, st, time=t + h)
+                        raise inst.fail(p.get_name, st, time=t + h)
         if k_next == rec.next_tick:
             rec.take(k_next)
 

@@ -448,6 +448,8 @@ class Port(NamedTuple):
     get_name: str              # the FMI function names, for error messages
     set_name: str
     indices: list              # port position -> position in the variables given to port()
+    native: tuple = None       # (get address, set address, instance, value references, n,
+    #                            FMI 3?): the same calls for the native loop (esoservo.cosim.loop)
 
 
 class Instance:
@@ -725,8 +727,10 @@ class Instance:
         get, set_ = self._untyped(f"{p}Get{call}"), self._untyped(f"{p}Set{call}")
         # arguments converted once: a call then costs about half of fmpy's typed call
         args = (c_void_p(self._c), vr, c_size_t(n), values) + ((c_size_t(n),) if self.fmi3 else ())
+        native = (ctypes.cast(get, c_void_p).value, ctypes.cast(set_, c_void_p).value,
+                  self._c, vr, n, self.fmi3)
         return (partial(get, *args), partial(set_, *args), values,
-                f"{p}Get{call}", f"{p}Set{call}")
+                f"{p}Get{call}", f"{p}Set{call}", native)
 
     def _untyped(self, name):
         """A fresh function object (not fmpy's) without argtypes, for pre-converted args."""
@@ -735,13 +739,13 @@ class Instance:
     def set(self, name, value):
         """Set one variable by name (value already of the right Python type)."""
         v = self.variable(name)
-        _, setter, values, _, sname = self._group([v])
+        _, setter, values, _, sname, _ = self._group([v])
         values[0] = value.encode() if isinstance(value, str) else value
         self._check(sname, setter())
 
     def get(self, name):
         v = self.variable(name)
-        getter, _, values, gname, _ = self._group([v])
+        getter, _, values, gname, _, _ = self._group([v])
         self._check(gname, getter())
         x = values[0]
         cls = value_class(v.type)
@@ -778,7 +782,11 @@ class Instance:
         by_type = {}
         for i, v in enumerate(variables):
             by_type.setdefault(self.types[v.type][1], []).append(i)
-        return [Port(*self._group([variables[i] for i in idx]), idx) for idx in by_type.values()]
+        ports = []
+        for idx in by_type.values():
+            get, set_, values, get_name, set_name, native = self._group([variables[i] for i in idx])
+            ports.append(Port(get, set_, values, get_name, set_name, idx, native))
+        return ports
 
     def stepper(self):
         """An allocation-free step(time, step_size, 1) -> status for the master loop.
@@ -793,3 +801,11 @@ class Instance:
                 return 5 if (st <= 1 and term.value) else st  # 5: terminate requested
             return step3
         return partial(self._f["fmi2DoStep"], self._c)
+
+    def native_stepper(self):
+        """What stepper() calls, for the native loop: (FMI version, doStep address,
+        instance, addresses of the FMI 3 doStep outputs or None)."""
+        f = self._f["fmi3DoStep" if self.fmi3 else "fmi2DoStep"]
+        outs = (tuple(ctypes.addressof(x) for x in (self._ev, self._term, self._early, self._last))
+                if self.fmi3 else None)
+        return 3 if self.fmi3 else 2, ctypes.cast(f, c_void_p).value, self._c, outs

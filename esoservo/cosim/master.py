@@ -26,6 +26,8 @@ from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExce
 from .fmu import Instance, value_class
 from .grid import TickGrid
 from .guard import Guard, check_limits
+from .loop import NativeLoop, no_step
+from .loop import library as native_loop
 from .result import CsvSink, Result
 from .settings import algorithm_name, check_order, record_problems, step_multiple_problems
 from .version import VERSION
@@ -41,8 +43,8 @@ class _Entry(NamedTuple):
     hm: float          # ... over m * step_size seconds
     plain: list        # (dst array, index, src array, index): input = published output
     scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
-    setters: list      # (Port.set, its FMI name) per port of its connected inputs
-    getters: list      # (Port.get, its FMI name) per port of what it publishes
+    setters: list      # esoservo.cosim.fmu.Port per FMI type of its connected inputs (Port.set)
+    getters: list      # Port per FMI type of what it publishes (Port.get)
     step: object       # Instance.stepper(): step(t, h, 1) -> status
     call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
 
@@ -97,8 +99,7 @@ class _Plan:
             m = (system.instances.get(n) or system.signals[n]).step_multiple
             self.entries.append(_Entry(
                 inst, m, m * grid.step_size, copies[n][0], copies[n][1],
-                [(p.set, p.set_name) for p in in_ports[n]],
-                [(p.get, p.get_name) for p in pub_ports[n]],
+                in_ports[n], pub_ports[n],
                 inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
         self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
@@ -126,21 +127,17 @@ def _transfer(e, t):
         dst[di] = src[si]
     for dst, di, src, si, f, o in e.scaled:
         dst[di] = src[si] * f + o
-    for fn, name in e.setters:
-        st = fn()
+    for p in e.setters:
+        st = p.set()
         if st > 1:
-            raise e.inst.fail(name, st, time=t)
+            raise e.inst.fail(p.set_name, st, time=t)
 
 
 def _publish(e, t):
-    for fn, name in e.getters:
-        st = fn()
+    for p in e.getters:
+        st = p.get()
         if st > 1:
-            raise e.inst.fail(name, st, time=t)
-
-
-def _no_step(t, h, no_set_prior):
-    return 0
+            raise e.inst.fail(p.get_name, st, time=t)
 
 
 def _jacobi_entries(entries):
@@ -149,43 +146,7 @@ def _jacobi_entries(entries):
     the fetch changes the published outputs, so every input comes from the outputs at t_k
     (as if all inputs were set before any step), and one loop serves both algorithms."""
     return ([e._replace(getters=[]) for e in entries]
-            + [e._replace(plain=[], scaled=[], setters=[], step=_no_step) for e in entries])
-
-
-def _macro_steps(entries, t0, h, k0, k1, rec):
-    """Macro steps k0 .. k1-1: for each entry in order, when it is due at tick k, its
-    inputs from the published outputs, then its step; when its step ends at k+1, its
-    outputs published. Gauss-Seidel: one entry per instance; Jacobi: _jacobi_entries.
-
-    The transfer and the fetch are written out here rather than calling _transfer and
-    _publish: a Python call per instance per macro step costs measurable time. So did a
-    loop over stages of entries (Gauss-Seidel +1 us per step with 3 instances, measured
-    with fake calls). Gauss-Seidel costs what its own loop did; Jacobi's split entries cost
-    it a little (one more entry and a no-op step call per instance), the price of one loop
-    for both instead of two copies."""
-    for k in range(k0, k1):
-        t = t0 + k * h
-        k_next = k + 1
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                for dst, di, src, si in plain:
-                    dst[di] = src[si]
-                for dst, di, src, si, f, o in scaled:
-                    dst[di] = src[si] * f + o
-                for fn, name in setters:
-                    st = fn()
-                    if st > 1:
-                        raise inst.fail(name, st, time=t)
-                st = step(t, hm, 1)
-                if st > 1:
-                    raise inst.fail(call, st, time=t)
-            if m == 1 or k_next % m == 0:
-                for fn, name in getters:
-                    st = fn()
-                    if st > 1:
-                        raise inst.fail(name, st, time=t + h)
-        if k_next == rec.next_tick:
-            rec.take(k_next)
+            + [e._replace(plain=[], scaled=[], setters=[], step=no_step) for e in entries])
 
 
 class _Recorder:
@@ -345,8 +306,9 @@ class _Run:
         self.meta = _metadata(system, grid, self.algorithm, self.order, self.record)
         self.meta["limits"] = {ref: list(b) for ref, b in self.limits.items()}
         self.meta.update(metadata or {})
+        native_loop()                # compiled (or found in the cache) before any work
         self.instances = {}
-        self.rec = self.guard = self.plan = None
+        self.rec = self.guard = self.plan = self.stepper = None
         self.k = 0                   # ticks done
         self.wall0 = _time.perf_counter()
         self.loop_time = 0.0
@@ -401,14 +363,14 @@ class _Run:
             instances[n].exit_initialization()
         plan.exchange(t0)  # so the first step sees the values after initialization
         rec.take(0)
+        self.stepper = NativeLoop(plan.loop, grid, rec)
 
     def step_to_the_end(self):
         """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
         limit, the divergence guard, the progress bar."""
-        grid, rec, guard, loop = self.grid, self.rec, self.guard, self.plan.loop
+        grid, guard = self.grid, self.guard
         bar = _Progress(self.show, grid.n_steps)
         loop0 = _time.perf_counter()
-        t0, h = grid.start_time, grid.step_size
         pending = interrupt._pending
         deadline = math.inf if self.time_limit is None else self.wall0 + float(self.time_limit)
         k = self.k
@@ -422,16 +384,15 @@ class _Run:
             k_end = min(k + _CHUNK, grid.n_steps)
             self.advance(k, k_end)
             k = self.k = k_end
-            guard.check(rec, grid.time(k))
+            guard.check(self.rec, grid.time(k))
             bar.update(k, grid.time(k))
         interrupt.check(grid.time(k))
         self.loop_time = _time.perf_counter() - loop0
         bar.update(k, grid.time(k), done=True)
 
     def advance(self, k0, k1):
-        """Macro steps k0 .. k1-1."""
-        g = self.grid
-        _macro_steps(self.plan.loop, g.start_time, g.step_size, k0, k1, self.rec)
+        """Macro steps k0 .. k1-1, in C (esoservo.cosim.loop)."""
+        self.stepper.run(k0, k1)
 
     def finish(self):
         for n in self.order:

@@ -24,6 +24,7 @@ Columns are Real; a table's time must not decrease (equal times make a jump).
 from __future__ import annotations
 
 import csv
+import ctypes
 import math
 import os
 from bisect import bisect_left
@@ -234,6 +235,7 @@ class SignalInstance:
         self.time = None
         self._at = spec.table.evaluator()
         self._clock = 0.0
+        self.published = None   # (table column per published value, their array): port()
 
     def start(self, grid):
         """At the grid's start; each step then moves to the next grid time (exact ticks)."""
@@ -243,8 +245,9 @@ class SignalInstance:
     def port(self, variables):
         names = list(self.spec.table.columns)
         idx = [names.index(v.name) for v in variables]
-        values = [0.0] * len(variables)
+        values = (ctypes.c_double * len(variables))()
         at = self._at
+        self.published = (idx, values)
 
         def get():
             row = at(self._clock)
@@ -253,6 +256,22 @@ class SignalInstance:
             return 0
 
         return [Port(get, lambda: 0, values, "signal", "signal", list(range(len(variables))))]
+
+    def values_at_ticks(self, k0, k1):
+        """The published values at ticks k0 .. k1-1 (what its port's get gives when its
+        clock is there), as rows: the table the native loop publishes from."""
+        idx, _ = self.published
+        at, time = self._at, self._grid.time
+        out = []
+        for k in range(k0, k1):
+            row = at(time(k))
+            out.extend([row[i] for i in idx])
+        return out
+
+    def moved_to(self, k):
+        """Its clock at tick k (after the native loop stepped it there)."""
+        self._k = k
+        self._clock = self._grid.time(k)
 
     def stepper(self):
         def step(t, h, _no_set_prior):

@@ -1,0 +1,104 @@
+"""The C compiler driver: which compiler, with which flags, and the per-user cache of what
+the master compiles for itself (its native stepping loop).
+
+    compiler()                                  [$CC split into words] or gcc or cc; CompilerError
+    compile_shared(sources, output, ...)        a shared library with CFLAGS (-fPIC where needed)
+    cached_shared_library(name, source)         path of the library built from one C source,
+                                                compiled once per source, compiler and flags
+
+$CC is honoured everywhere a C compiler is needed (the native FMU builds and the master);
+without it gcc, then cc, is looked up on PATH.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+# IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
+CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra",
+          "-fvisibility=hidden")
+
+
+class CompilerError(RuntimeError):
+    """No C compiler, or a compilation that failed: the message is one line (the first of
+    the compiler's errors follows on the next lines)."""
+
+
+def compiler() -> list[str]:
+    """The compiler command: $CC (may hold options, e.g. "ccache gcc"), else gcc, else cc."""
+    env = os.environ.get("CC", "").strip()
+    if env:
+        words = shlex.split(env)
+        if shutil.which(words[0]) is None and not Path(words[0]).is_file():
+            raise CompilerError(f"$CC is {env!r} but {words[0]!r} is not an executable on PATH")
+        return words
+    for name in ("gcc", "cc"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    raise CompilerError("no C compiler found (neither $CC nor gcc nor cc on PATH): "
+                        "install one, e.g. apt-get install gcc")
+
+
+def compile_shared(sources, output, include=(), defines=(), extra=(), cwd=None,
+                   flags=CFLAGS) -> Path:
+    """Compile C sources into the shared library `output`; CompilerError on failure.
+    With cwd, sources are named relative to it (no build folder path in the binary)."""
+    cmd = compiler()
+    output = Path(output).resolve()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    pic = [] if cmd[-1].endswith("mingw32-gcc") else ["-fPIC"]
+    cmd = [*cmd, *pic, *flags, "-shared", "-o", str(output)]
+    cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
+    cmd += [str(s) for s in sources] + ["-lm"]
+    _run(cmd, cwd)
+    return output
+
+
+def compile_executable(sources, output, libs=(), flags=CFLAGS) -> Path:
+    """A test or benchmark program with our compiler flags."""
+    _run([*compiler(), *flags, "-o", str(output), *map(str, sources), *libs, "-lm"])
+    return Path(output)
+
+
+def _run(cmd, cwd=None):
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
+    except OSError as e:
+        raise CompilerError(f"cannot run {cmd[0]}: {e}") from None
+    if r.returncode != 0:
+        raise CompilerError(f"{' '.join(cmd)} failed:\n{r.stderr.strip()}")
+
+
+def cache_dir() -> Path:
+    """Where compiled helpers are kept: $XDG_CACHE_HOME/esoservo, else ~/.cache/esoservo."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "esoservo"
+
+
+def cached_shared_library(name: str, source: bytes, flags=CFLAGS) -> str:
+    """The shared library compiled from `source` (C text): <cache_dir>/<name>-<hash>.so,
+    the hash of the source, the compiler command and the flags; compiled into a temporary
+    name in the same folder and renamed, so concurrent first uses never see half a file."""
+    cmd = compiler()
+    key = hashlib.sha256(b"\0".join([source, " ".join(cmd).encode(), " ".join(flags).encode()]))
+    folder = cache_dir()
+    path = folder / f"{name}-{key.hexdigest()[:16]}.so"
+    if path.is_file():
+        return str(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CompilerError(f"cannot make the cache folder {folder}: {e} "
+                            "(set XDG_CACHE_HOME to a writable folder)") from None
+    with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=folder) as tmp:
+        c_file = Path(tmp) / f"{name}.c"
+        c_file.write_bytes(source)
+        built = compile_shared([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags)
+        os.replace(built, path)
+    return str(path)
