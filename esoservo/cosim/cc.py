@@ -46,7 +46,7 @@ def compiler() -> list[str]:
 
 
 def compile_shared(sources, output, include=(), defines=(), extra=(), cwd=None,
-                   flags=CFLAGS) -> Path:
+                   flags=CFLAGS, libs=()) -> Path:
     """Compile C sources into the shared library `output`; CompilerError on failure.
     With cwd, sources are named relative to it (no build folder path in the binary)."""
     cmd = compiler()
@@ -55,7 +55,7 @@ def compile_shared(sources, output, include=(), defines=(), extra=(), cwd=None,
     pic = [] if cmd[-1].endswith("mingw32-gcc") else ["-fPIC"]
     cmd = [*cmd, *pic, *flags, "-shared", "-o", str(output)]
     cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
-    cmd += [str(s) for s in sources] + ["-lm"]
+    cmd += [str(s) for s in sources] + list(libs) + ["-lm"]
     _run(cmd, cwd)
     return output
 
@@ -81,12 +81,13 @@ def cache_dir() -> Path:
     return Path(base) / "esoservo"
 
 
-def cached_shared_library(name: str, source: bytes, flags=CFLAGS) -> str:
+def cached_shared_library(name: str, source: bytes, flags=CFLAGS, libs=()) -> str:
     """The shared library compiled from `source` (C text): <cache_dir>/<name>-<hash>.so,
     the hash of the source, the compiler command and the flags; compiled into a temporary
     name in the same folder and renamed, so concurrent first uses never see half a file."""
     cmd = compiler()
-    key = hashlib.sha256(b"\0".join([source, " ".join(cmd).encode(), " ".join(flags).encode()]))
+    key = hashlib.sha256(b"\0".join([source, " ".join(cmd).encode(),
+                                     " ".join([*flags, *libs]).encode()]))
     folder = cache_dir()
     path = folder / f"{name}-{key.hexdigest()[:16]}.so"
     if path.is_file():
@@ -99,6 +100,7 @@ def cached_shared_library(name: str, source: bytes, flags=CFLAGS) -> str:
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=folder) as tmp:
         c_file = Path(tmp) / f"{name}.c"
         c_file.write_bytes(source)
-        built = compile_shared([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags)
+        built = compile_shared([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags,
+                               libs=libs)
         os.replace(built, path)
     return str(path)

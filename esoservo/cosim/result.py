@@ -1,6 +1,7 @@
 """Recorded results: a numpy structured array plus run metadata, and the CSV they stream to."""
 
 import csv
+import ctypes
 import hashlib
 import os
 
@@ -88,6 +89,8 @@ class CsvSink:
         self._sha = hashlib.sha256()
         self._f = None
         self._exact = []          # columns written as integers
+        self._mask = None         # the same, one byte per column, for native_csv.c
+        self._buffer = None       # the text of a block, reused
 
     @property
     def is_open(self):
@@ -103,7 +106,22 @@ class CsvSink:
         self._emit(",".join('"' + c.replace('"', '""') + '"' for c in self.columns) + "\n")
 
     def write(self, block):
-        self.write_rows(block.tolist())
+        """A 2-D float64 block of rows (time first), formatted in C (native_csv.c: the
+        same text as write_rows, Python's repr of each float)."""
+        if not len(block):
+            return
+        block = np.ascontiguousarray(block, dtype=np.float64)
+        rows, columns = block.shape
+        if self._mask is None:
+            self._mask = (ctypes.c_uint8 * columns)(*[j in self._exact for j in range(columns)])
+        need = rows * columns * 32 + rows
+        if self._buffer is None or len(self._buffer) < need:
+            self._buffer = ctypes.create_string_buffer(need)
+        n = _csv_rows()(block.ctypes.data, rows, columns, self._mask, self._buffer)
+        if n < 0:
+            raise MemoryError("formatting the CSV rows failed")
+        self._emit_bytes(ctypes.string_at(self._buffer, n))
+        self.rows += rows
 
     def write_rows(self, rows):
         if not rows:
@@ -117,7 +135,9 @@ class CsvSink:
         self.rows += len(rows)
 
     def _emit(self, text):
-        data = text.encode()
+        self._emit_bytes(text.encode())
+
+    def _emit_bytes(self, data):
         self._f.write(data)
         self._sha.update(data)
         self.bytes += len(data)
@@ -143,6 +163,32 @@ class CsvSink:
                 os.unlink(self.tmp)
             except OSError:
                 pass
+
+
+_CSV_ROWS = []
+
+
+def _csv_rows():
+    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc)."""
+    if not _CSV_ROWS:
+        from . import cc
+        from .errors import ConfigurationError
+        with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "native_csv.c"),
+                  "rb") as f:
+            source = f.read()
+        try:
+            lib = ctypes.PyDLL(cc.cached_shared_library("native_csv", source, libs=("-ldl",)))
+        except cc.CompilerError as e:
+            raise ConfigurationError(f"the CSV writer: {e}") from None
+        if not lib.esoservo_csv_init():
+            raise ConfigurationError("the CSV writer: this Python does not export "
+                                     "PyOS_double_to_string")
+        fn = lib.esoservo_csv_rows
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
+                       ctypes.c_void_p]
+        fn.restype = ctypes.c_int64
+        _CSV_ROWS.append(fn)
+    return _CSV_ROWS[0]
 
 
 def read_csv(path):
