@@ -47,3 +47,36 @@ def test_integer_and_boolean_columns_are_integers(tmp_path):
     assert c == py
     assert c.splitlines()[1:] == [b"0.0,3,1,0", b"0.5,-4611686018427387904,0,9223372036854775808",
                                   b"1.0,9007199254740992,1,-10000000000000000000"]
+
+
+def test_npy_result_is_the_results_array_bit_for_bit(tmp_path):
+    from test_cosim_master import build_all
+    from esoservo.cosim import System, run_scenario, simulate
+    from esoservo.cosim.result import NpySink
+    (tmp_path / "fmus").mkdir()
+    fmus = build_all(tmp_path / "fmus")
+    s = System()
+    s.add("ramp", fmus["ramp"], parameters={"slope": 0.3})
+    s.add("integ", fmus["integrator"])
+    s.connect("ramp.y", "integ.u", factor=1 / 3)
+    s.connect("ramp.n", "integ.k_in")
+    s.connect("ramp.odd", "integ.b_in")
+    record = ["integ.x", "integ.k_out", "integ.b_out", "ramp.y"]
+    sink = NpySink(tmp_path / "r.npy")
+    kept = simulate(s, 2.0, 1e-3, record=record, sinks=[sink], progress=False)
+    info = sink.finish()
+    loaded = np.load(tmp_path / "r.npy")
+    assert loaded.dtype == kept.values.dtype and loaded.dtype["integ.b_out"] == np.bool_
+    assert loaded.tobytes() == kept.values.tobytes() and len(loaded) == 2001 == info["rows"]
+    # the last step (tick 1999) got ramp.n = 2000 (even) from ramp, stepped before it
+    assert loaded["integ.k_out"][-1] == 2000 and not loaded["integ.b_out"][-1]
+    assert loaded["integ.b_out"][-2]
+    assert info["bytes"] == (tmp_path / "r.npy").stat().st_size
+
+
+def test_an_unknown_result_extension_is_one_line(tmp_path):
+    import pytest
+    from esoservo.cosim import ConfigurationError
+    from esoservo.cosim.result import result_sink
+    with pytest.raises(ConfigurationError, match=r"unknown format \.parquet; accepted: \.csv, \.npy"):
+        result_sink(tmp_path / "result.parquet")

@@ -1,4 +1,5 @@
 """python -m esoservo.cosim SCENARIO.toml [--out DIR] [--set NAME=VALUE ...] [--no-progress]
+                                         [--format csv|npy]
 
 Runs a scenario; NAME is "instance.variable" or "simulation.key" (e.g. simulation.stop_time).
 Exit status: 0 done, 1 the run failed (partial results written), 2 configuration error
@@ -20,6 +21,8 @@ def main(argv=None):
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (instance.variable) or simulation.key")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--format", choices=("csv", "npy"), default="csv",
+                   help="result.csv (text) or result.npy (NumPy: numpy.load reads it)")
     a = p.parse_args(argv)
     overrides = {}
     for item in a.set:
@@ -38,7 +41,8 @@ def _run(a, overrides):
             check_output(sc, a.out)
             rows, cols, size, _ = output_size_of(sc)
             print(f"{rows:,} rows x {cols} columns, about {size / 1e6:,.1f} MB of CSV", flush=True)
-        r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None, keep=False)
+        r = run_scenario(sc, out_dir=a.out, progress=False if a.no_progress else None, keep=False,
+                         result_file=f"result.{a.format}")
     except ConfigurationError as e:
         for line in str(e).split("\n"):   # a scenario's mistakes: one line each
             print(f"error: {line}", file=sys.stderr)

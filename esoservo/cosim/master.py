@@ -297,7 +297,7 @@ class _Run:
                 time_limit, (int, float)) or not time_limit > 0):
             raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
         self.time_limit = time_limit
-        self.kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in self.record]
+        self.kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)] for r in self.record]
         self.keep = keep
         if keep:
             _check_memory(grid, len(self.kinds))
@@ -434,7 +434,7 @@ class _Run:
                        self.loop_time, steps)
 
 
-_KIND = {"float": "f", "int": "i", "bool": "b"}
+VALUE_KINDS = {"float": "f", "int": "i", "bool": "b"}   # sink column kind of each value class
 _CSV_WIDTH = {"f": 20, "i": 12, "b": 2}   # typical characters per value, with the comma
 
 

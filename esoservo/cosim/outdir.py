@@ -27,7 +27,7 @@ from .errors import OutputError
 
 LOCK = ".esoservo.lock"
 RUN_JSON = "run.json"
-STANDARD_FILES = ("result.csv", "run.json", "metrics.json")
+STANDARD_FILES = ("result.csv", "result.npy", "run.json", "metrics.json")
 
 
 @contextmanager

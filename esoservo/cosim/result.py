@@ -165,6 +165,105 @@ class CsvSink:
                 pass
 
 
+class NpySink:
+    """Streams recorded blocks into a NumPy .npy file of one structured array: "time" and
+    each recorded name as a field (float64; int64 for integer, bool for boolean columns),
+    the array `simulate` returns as Result.values and the kind fmpy's simulate_fmu returns:
+
+        values = numpy.load("result.npy")              # numpy / fmpy (fmpy.util.plot_result)
+        frame = pandas.DataFrame(numpy.load("result.npy"))
+        values = numpy.load("result.npy", mmap_mode="r")  # a large run without reading it all
+
+    Why .npy: NumPy's own documented format (no new dependency), written at disk speed
+    (about 8 bytes per value, against about 20 in CSV), read back bit for bit, streamable
+    (the header, with the row count, is rewritten at the end), and one line for the
+    Python users (numpy, pandas, fmpy); MATLAB reads it with npy-matlab's readNPY.
+    A sink of `simulate` like CsvSink, written under a temporary name and renamed by finish().
+    """
+
+    HEADER_BYTES = 4096      # room for the header whatever the row count (rewritten at finish)
+
+    def __init__(self, path, before_open=None):
+        self.path = os.fspath(path)
+        self.before_open = before_open
+        self.tmp = None
+        self.rows = 0
+        self.bytes = 0
+        self._f = None
+
+    @property
+    def is_open(self):
+        return self._f is not None
+
+    def open(self, columns, kinds):
+        if self.before_open is not None:
+            self.before_open()
+        self.columns = list(columns)
+        self.dtype = np.dtype([(c, {"i": "<i8", "u": "<i8", "b": "?"}.get(k, "<f8"))
+                               for c, k in zip(self.columns, kinds)])
+        self.tmp = part_name(self.path)
+        self._f = open(self.tmp, "w+b")
+        self._f.write(self._header())
+
+    def _header(self):
+        text = repr({"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
+                     "shape": (self.rows,)})
+        size = self.HEADER_BYTES - 10
+        if len(text) + 1 > size:
+            raise ValueError(f"{self.path}: the column names need more than "
+                             f"{self.HEADER_BYTES} bytes of .npy header")
+        head = text.ljust(size - 1) + "\n"
+        return b"\x93NUMPY\x01\x00" + size.to_bytes(2, "little") + head.encode("latin1")
+
+    def write(self, block):
+        if not len(block):
+            return
+        out = np.empty(len(block), dtype=self.dtype)
+        for j, name in enumerate(self.columns):
+            out[name] = block[:, j]
+        self._f.write(out.tobytes())
+        self.rows += len(block)
+
+    def write_rows(self, rows):
+        self.write(np.array(rows, dtype=np.float64).reshape(len(rows), len(self.columns)))
+
+    def finish(self, **info):
+        """Header with the row count, then rename into place; {"rows", "columns", "bytes",
+        "sha256", **info}."""
+        f, self._f = self._f, None
+        try:
+            f.seek(0)
+            f.write(self._header())
+            f.flush()
+            os.fsync(f.fileno())
+            f.seek(0)
+            sha = hashlib.sha256()
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                sha.update(chunk)
+            self.bytes = f.tell()
+        finally:
+            f.close()
+        os.replace(self.tmp, self.path)
+        return {"rows": self.rows, "columns": len(self.columns), "bytes": self.bytes,
+                "sha256": sha.hexdigest(), **info}
+
+    def abort(self):
+        CsvSink.abort(self)
+
+
+RESULT_FORMATS = {".csv": CsvSink, ".npy": NpySink}
+
+
+def result_sink(path, before_open=None):
+    """The sink for a result file, by its extension (RESULT_FORMATS)."""
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext not in RESULT_FORMATS:
+        from .errors import ConfigurationError
+        raise ConfigurationError(f"result file {os.fspath(path)!r}: unknown format {ext or '(none)'}; "
+                                 f"accepted: {', '.join(RESULT_FORMATS)}")
+    return RESULT_FORMATS[ext](path, before_open=before_open)
+
+
 _CSV_ROWS = []
 
 

@@ -17,8 +17,8 @@ from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError
 from .fmu import value_class
 from .guard import check_limits
-from .master import _KIND, output_size, simulate
-from .result import CsvSink
+from .master import VALUE_KINDS, output_size, simulate
+from .result import result_sink
 from .scenario_tables import read_metrics, signal_table
 from .settings import (SIMULATION_KEYS, Problems, Scenario, apply_parameter_overrides,
                        apply_simulation_overrides, check_settings, convert_setting, grid_of,
@@ -266,7 +266,7 @@ def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
 
 
 def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
-                 extra_files=None, time_limit=None):
+                 extra_files=None, time_limit=None, result_file="result.csv"):
     """Simulate a Scenario (or a path to one).
 
     With out_dir: the folder is checked and locked before anything runs (OutputError),
@@ -277,7 +277,8 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     (then with the partial result, marked incomplete, and the error re-raised).
     keep: keep the rows in memory for the returned Result (False: memory stays flat).
     sinks: more receivers of the recorded blocks (see `simulate`); time_limit: wall-clock
-    seconds (see `simulate`).
+    seconds (see `simulate`). result_file: the name of the result in out_dir; its
+    extension chooses the format (result.RESULT_FORMATS: .csv, .npy).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -288,8 +289,9 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     if out_dir is None:
         return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
                         sinks=sinks, keep=keep, **s)
+    csv = result_sink(result_file)   # the name checked before anything is touched
     folder = check_output(scenario, out_dir)
-    csv = CsvSink(folder.file("result.csv"), before_open=folder.begin)
+    csv = result_sink(folder.file(result_file), before_open=folder.begin)
     with folder, interrupt.deferred():
         try:
             result = simulate(scenario.system, stop, step, progress=progress, metadata=meta,
@@ -297,14 +299,14 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
         except (CosimError, KeyboardInterrupt) as e:
             partial = getattr(e, "result", None)
             if csv.is_open and partial is not None:
-                _finish(folder, csv, partial, extra_files)
+                _finish(folder, csv, partial, extra_files, result_file)
             else:
                 csv.abort()
             raise
         except BaseException:
             csv.abort()
             raise
-        _finish(folder, csv, result, extra_files)
+        _finish(folder, csv, result, extra_files, result_file)
         interrupt.check(result.metadata["stop_time"])  # a signal while the files were written
     return result
 
@@ -322,16 +324,16 @@ def output_size_of(scenario):
     """(rows, columns, CSV bytes (estimate), bytes in memory with keep=True) of a scenario's run."""
     st = scenario.settings
     grid = grid_of(st)
-    kinds = ["f"] + [_KIND[value_class(scenario.system.variable(r)[1].type)]
+    kinds = ["f"] + [VALUE_KINDS[value_class(scenario.system.variable(r)[1].type)]
                      for r in st.get("record", [])]
     return output_size(grid, kinds)
 
 
-def _finish(folder, csv, result, extra_files):
-    """result.csv renamed into place, the extra files, then run.json."""
+def _finish(folder, csv, result, extra_files, result_file):
+    """The result file renamed into place, the extra files, then run.json."""
     complete = bool(result.metadata.get("completed"))
     try:
-        folder.files["result.csv"] = csv.finish(complete=complete)
+        folder.files[result_file] = csv.finish(complete=complete)
         for name, data in (extra_files(result) if extra_files else {}).items():
             folder.write(name, data, complete=complete)
     finally:
