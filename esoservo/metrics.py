@@ -109,16 +109,22 @@ def markdown_table(rows: dict[str, dict]) -> str:
 
 
 class MetricsSink:
-    """The metrics of `tracking_metrics`, computed from the recorded blocks as they stream
-    (a sink of esoservo.cosim.simulate): memory is one block plus the last 10 s of z1, whatever the
-    run length. `spec` as for result_metrics (default: our controller's z1 and u).
+    """The metrics of `tracking_metrics`, computed from the blocks of every macro step as
+    they stream (a `samples` sink of esoservo.cosim.simulate: every sample even when the
+    output interval is coarser or nothing is recorded): memory is one block plus the last
+    10 s of z1, whatever the run length. `spec` as for result_metrics (default: our controller's z1 and u).
     `metrics(wall_time)` gives the dict, or {"note": ...} when the run did not record the
     columns or has fewer than two rows."""
 
     WINDOW = 10.0   # s, as max_abs_z1_last_10s
 
     def __init__(self, spec=None):
-        self.spec = spec or DEFAULT_SPEC
+        self.spec = spec = spec or DEFAULT_SPEC
+        # what it reads, at every macro step whatever the output interval (simulate's
+        # `samples` sinks); the master gives those the system has
+        self.samples = list(spec["error"]) + ([spec["input"]] if spec.get("input") else [])
+        if spec is DEFAULT_SPEC:
+            self.samples.append(GAIN)
 
     def open(self, columns, kinds):
         spec = self.spec

@@ -180,3 +180,26 @@ def test_vendor_fmus_with_a_signal_table(vendor_fmus, tmp_path):
         s, 1.5, 1e-3, record=["supply.U", "mass.wA", "mass.phiA", "emachine.I", "emachine.M"],
         progress=False))
     assert r["mass.wA"][-1] > 50.0
+
+
+def test_metrics_see_every_sample_whatever_is_recorded(scenario_dir, natives):
+    from esoservo.metrics import MetricsSink, result_metrics
+
+    def metrics(**settings):
+        scenario = paper(scenario_dir, "case1_dofc", natives)
+        scenario.settings.update(settings)
+        sink = MetricsSink()
+        result = run_scenario(scenario, progress=False, sinks=[sink])
+        m = sink.metrics()
+        m.pop("wall_time")
+        return {k: repr(v) for k, v in m.items()}, result     # repr: NaN equals NaN
+
+    every, full = metrics()
+    coarse, sparse = metrics(output_interval=0.01)
+    nothing, empty = metrics(record=[])
+    assert len(full) == 1001 and len(sparse) == 21 and empty.names == []
+    assert every == coarse == nothing
+    # what the coarse rows alone would give is another number: the chattering of DOFC
+    from_rows = result_metrics(sparse)
+    assert repr(from_rows["mean_abs_du"]) != every["mean_abs_du"]
+    assert repr(result_metrics(full)["mean_abs_du"]) == every["mean_abs_du"]

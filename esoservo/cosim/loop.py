@@ -1,6 +1,6 @@
 """The master's macro-step loop in C (native_loop.c), set up from the master's plan.
 
-    stepper = NativeLoop(plan.loop, grid, recorder)
+    stepper = NativeLoop(plan.loop, grid, [recorder, ...])
     stepper.run(k0, k1)      # macro steps k0 .. k1-1; CosimError at a failing call
 
 The C loop calls the FMUs' FMI functions through the addresses of the functions fmpy
@@ -92,7 +92,7 @@ def library():
         lib = ctypes.CDLL(path)
         fn = lib.esoservo_macro_steps
         fn.argtypes = [POINTER(_Entry), c_int64, c_double, c_double, c_int64, c_int64,
-                       POINTER(_Recorder), POINTER(_Stop)]
+                       POINTER(_Recorder), c_int64, POINTER(_Stop)]
         fn.restype = c_int
         _LIBRARY.append(fn)
     return _LIBRARY[0]
@@ -116,11 +116,11 @@ def _calls(ports, setter):
 
 class NativeLoop:
     """The C loop over the entries of a master._Plan (its `loop`: Gauss-Seidel entries or
-    their Jacobi split), filling a master._Recorder."""
+    their Jacobi split), filling master._Recorders (each on its own grid of record ticks)."""
 
-    def __init__(self, entries, grid, rec):
+    def __init__(self, entries, grid, recs):
         self.fn = library()
-        self.grid, self.rec, self.entries = grid, rec, entries
+        self.grid, self.recs, self.entries = grid, list(recs), entries
         self.keep = []                 # every ctypes object the C structures point into
         self.tables = []               # (_Entry, SignalInstance) publishing from a table
         self.signals = []              # SignalInstances to move to the end of each run
@@ -128,7 +128,7 @@ class NativeLoop:
         for ce, e in zip(c_entries, entries):
             self._fill(ce, e)
         self.c_entries = c_entries
-        self.c_rec = self._recorder()
+        self.c_recs = (_Recorder * len(self.recs))(*[self._recorder(r) for r in self.recs])
         self.stop = _Stop()
 
     def _fill(self, ce, e):
@@ -166,8 +166,8 @@ class NativeLoop:
         if outputs is not None:
             ce.step_outputs[:] = outputs
 
-    def _recorder(self):
-        rec, g = self.rec, self.grid
+    def _recorder(self, rec):
+        g = rec.grid
         n = len(rec.sources)
         src = (c_void_p * max(n, 1))(*[ctypes.addressof(a) for a, _ in rec.sources])
         index = (c_int64 * max(n, 1))(*[i for _, i in rec.sources])
@@ -185,21 +185,25 @@ class NativeLoop:
             self.keep_table = table
             ce.table = table.ctypes.data_as(POINTER(c_double))
             ce.table_tick0 = k0 + 1
-        rec, c_rec, stop = self.rec, self.c_rec, self.stop
+        pairs, stop = list(zip(self.recs, self.c_recs)), self.stop
         k = k0
         while True:
-            last = -1 if rec.last_tick is None else rec.last_tick
-            c_rec.fill, c_rec.flushed, c_rec.rows = rec.fill, rec.flushed, rec.rows
-            c_rec.last_tick, c_rec.next_tick = last, rec.next_tick
+            for rec, c_rec in pairs:
+                c_rec.fill, c_rec.flushed, c_rec.rows = rec.fill, rec.flushed, rec.rows
+                c_rec.last_tick = -1 if rec.last_tick is None else rec.last_tick
+                c_rec.next_tick = rec.next_tick
             outcome = self.fn(self.c_entries, len(self.entries), self.grid.start_time,
-                              self.grid.step_size, k, k1, c_rec, stop)
-            rec.fill, rec.rows, rec.next_tick = c_rec.fill, c_rec.rows, c_rec.next_tick
-            rec.last_tick = None if c_rec.last_tick < 0 else c_rec.last_tick
+                              self.grid.step_size, k, k1, self.c_recs, len(pairs), stop)
+            for rec, c_rec in pairs:
+                rec.fill, rec.rows, rec.next_tick = c_rec.fill, c_rec.rows, c_rec.next_tick
+                rec.last_tick = None if c_rec.last_tick < 0 else c_rec.last_tick
             if outcome == FAILED:
                 raise self._failure()
             k = stop.tick
             if outcome == BLOCK_FULL:
-                rec.flush()
+                for rec in self.recs:
+                    if rec.fill - rec.flushed == rec.BLOCK_ROWS:
+                        rec.flush()
             if k >= k1:
                 break
         for sig in self.signals:

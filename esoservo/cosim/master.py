@@ -189,6 +189,13 @@ class _Recorder:
         if self.fill - self.flushed == self.BLOCK_ROWS:
             self.flush()
 
+    def flush_until(self, time):
+        """Flush the rows not given to the sinks yet up to `time` [s] (None: all)."""
+        if time is not None:
+            times = self.data[self.flushed:self.fill, 0]
+            self.fill = self.flushed + int(np.searchsorted(times, time, side="right"))
+        self.flush()
+
     def flush(self):
         if self.guard is not None:
             self.guard.scan(self)   # DivergedError: the rows end at the offending one
@@ -247,7 +254,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     Signal tables (system.signals) are stepped after every FMU: see esoservo.cosim.signals.
     sinks: objects with open(columns, kinds) (called once the settings are checked, before
     any FMU is loaded) and write(block) (2-D float64 rows, time first) that receive the
-    recorded rows in blocks during the run (e.g. esoservo.cosim.result.CsvSink). keep: also keep
+    recorded rows in blocks during the run (e.g. esoservo.cosim.result.CsvSink). A sink with
+    an attribute `samples` (a list of "instance.variable" names) gets instead the rows of
+    every macro step of those of its names that the system has, whatever is recorded
+    (e.g. esoservo.metrics.MetricsSink: metrics on every sample). keep: also keep
     every row in memory for the returned Result (False: its values have no rows and
     memory stays flat for any run length; metadata["recorded_rows"] says how many).
     time_limit: wall-clock seconds for the run; beyond, TimeLimitExceeded (with the
@@ -308,7 +318,7 @@ class _Run:
         self.meta.update(metadata or {})
         native_loop()                # compiled (or found in the cache) before any work
         self.instances = {}
-        self.rec = self.guard = self.plan = self.stepper = None
+        self.rec = self.guard = self.plan = self.stepper = self.samples = None
         self.k = 0                   # ticks done
         self.wall0 = _time.perf_counter()
         self.loop_time = 0.0
@@ -317,12 +327,24 @@ class _Run:
         """Open the sinks, load and instantiate the FMUs, set parameters, initialize,
         propagate connected outputs until stable, record t = start_time."""
         system, grid, order, meta = self.system, self.grid, self.order, self.meta
+        per_step = [s for s in sinks if getattr(s, "samples", None) is not None]
+        sinks = [s for s in sinks if getattr(s, "samples", None) is None]
+        samples = []
+        for sink in per_step:
+            samples += [r for r in sink.samples if r not in samples and _numeric(system, r)]
         for sink in sinks:
             sink.open(["time"] + self.record, self.kinds)
+        sample_kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)]
+                                for r in samples]
+        for sink in per_step:
+            sink.open(["time"] + samples, sample_kinds)
         try:
             rec = self.rec = _Recorder(grid, len(self.kinds), sinks, self.keep)
         except MemoryError:
             raise ConfigurationError(_memory_text(grid, len(self.kinds))) from None
+        every_step = TickGrid(grid.start_time, grid.stop_time, grid.step_size)
+        self.samples = _Recorder(every_step, len(sample_kinds), per_step, keep=False) \
+            if per_step else None
         instances = self.instances
         for n in order:
             spec = system.instances[n]
@@ -333,9 +355,10 @@ class _Run:
         for sig in signals.values():
             sig.start(grid)
         # signals last: an FMU stepping from t_k sees a table's value at t_k
-        plan = self.plan = _Plan(system, order + list(signals), self.record,
+        published = self.record + [r for r in samples if r not in self.record]
+        plan = self.plan = _Plan(system, order + list(signals), published,
                                  {**instances, **signals}, grid, self.algorithm)
-        rec.sources = plan.record
+        rec.sources = plan.record[:len(self.record)]
         rec.guard = self.guard = Guard(system, self.record, self.limits, plan.pub_pos)
 
         t0 = grid.start_time
@@ -363,7 +386,12 @@ class _Run:
             instances[n].exit_initialization()
         plan.exchange(t0)  # so the first step sees the values after initialization
         rec.take(0)
-        self.stepper = NativeLoop(plan.loop, grid, rec)
+        recorders = [rec]
+        if self.samples is not None:
+            self.samples.sources = [plan.pub_pos[tuple(r.split(".", 1))] for r in samples]
+            self.samples.take(0)
+            recorders.append(self.samples)
+        self.stepper = NativeLoop(plan.loop, grid, recorders)
 
     def step_to_the_end(self):
         """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
@@ -398,6 +426,8 @@ class _Run:
         for n in self.order:
             self.instances[n].terminate(self.grid.stop_time)
         self.rec.flush()
+        if self.samples is not None:
+            self.samples.flush()
         self.meta["completed"] = True
         self.meta["status"] = "completed"
 
@@ -420,6 +450,12 @@ class _Run:
         if rec is not None:
             try:   # the rows still in the buffer belong to the partial result
                 rec.flush()
+            except Exception:
+                pass
+        if self.samples is not None:
+            try:   # the samples of the partial result: up to its last recorded row
+                last = None if rec is None or rec.last_tick is None else rec.last_tick
+                self.samples.flush_until(None if last is None else self.grid.time(last))
             except Exception:
                 pass
         try:  # never let building the partial result hide the original error
@@ -469,6 +505,13 @@ def _check_memory(grid, cols):
     available = _available_memory()
     if available is not None and need > available:
         raise ConfigurationError(_memory_text(grid, cols, available))
+
+
+def _numeric(system, ref):
+    try:
+        return value_class(system.variable(ref)[1].type) in VALUE_KINDS
+    except ConfigurationError:
+        return False
 
 
 def _diverged_cause(guard, rec, e):

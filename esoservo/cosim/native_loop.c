@@ -57,7 +57,8 @@ typedef struct {
     double *table; int64_t table_tick0; int64_t n_columns; double *published;
 } Entry;
 
-typedef struct {            /* master._Recorder, the part the loop fills */
+typedef struct {            /* a master._Recorder, the part the loop fills (the recorded
+                               rows; the rows of every step for the sinks that want them) */
     double *data;
     int64_t columns;
     int64_t fill, flushed, block_rows, rows, last_tick, next_tick;
@@ -152,7 +153,8 @@ static void take(Recorder *r, int64_t k) {
 
 __attribute__((visibility("default")))
 int esoservo_macro_steps(Entry *entries, int64_t n_entries, double t0, double h,
-                         int64_t k0, int64_t k1, Recorder *rec, Stop *stop) {
+                         int64_t k0, int64_t k1, Recorder *recs, int64_t n_recs,
+                         Stop *stop) {
     for (int64_t k = k0; k < k1; k++) {
         double t = t0 + (double)k * h;
         int64_t k_next = k + 1;
@@ -205,12 +207,17 @@ int esoservo_macro_steps(Entry *entries, int64_t n_entries, double t0, double h,
                 }
             }
         }
-        if (k_next == rec->next_tick) {
-            take(rec, k_next);
-            if (rec->fill - rec->flushed == rec->block_rows) {
-                stop->tick = k_next;
-                return BLOCK_FULL;
+        bool full = false;
+        for (int64_t i = 0; i < n_recs; i++) {
+            Recorder *rec = &recs[i];
+            if (k_next == rec->next_tick) {
+                take(rec, k_next);
+                full = full || rec->fill - rec->flushed == rec->block_rows;
             }
+        }
+        if (full) {
+            stop->tick = k_next;
+            return BLOCK_FULL;
         }
     }
     stop->tick = k1;
