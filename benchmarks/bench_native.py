@@ -9,15 +9,19 @@ microseconds per macro step of 0.2 ms for:
   * libcosim (libcosimpy) and Ecos (ecospy) on the SSP exported by `esoservo export-ssp`,
     with the native builds and with the Python builds (each in its own process; the time
     of the stepping only, loading and initialization excluded);
-then the ratios the targets are about (master+native / plain <= 1.0; engine with Python
-builds / engine with native builds >= 20), and case 2 OFCESO (500,000 steps) with the
-native builds in our master (target < 4 s).
+then the ratios the targets are about (master+native / C host <= 1.5, master+native /
+plain <= 1.0; engine with Python builds / engine with native builds >= 20), and case 2
+OFCESO (500,000 steps) with the native builds end to end (load, run, every step written,
+metrics): as CSV (target <= 2.5 s), as .npy (<= 1.5 s), recording nothing (<= 1.0 s), each
+against the master's former Python loop and Python CSV formatter measured in the same run
+(tests/loop_oracle.py, CsvSink.write_rows). Everything is built into a temporary project.
 
-    python benchmarks/bench_native.py [--seconds 2] [--engine-seconds 1] [--no-case2]
+    python benchmarks/bench_native.py [--seconds 2] [--engine-seconds 1] [--no-case2] [--no-engines]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import subprocess
@@ -27,16 +31,23 @@ import textwrap
 import time
 from pathlib import Path
 
+from esoservo import paths
 from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import load_scenario, run_scenario
+from esoservo.cosim.result import CsvSink
 from esoservo.build import build_all
-from esoservo.build_native import build_all_native, use_native
-from esoservo.cli import SCENARIO_DIR
+from esoservo.build_native import build_all_native, native_path, use_native
+from esoservo.metrics import MetricsSink
 from esoservo.plain_loop import run_plain_loop
 from esoservo.cosim.ssp_export import export_ssp
 from esoservo.plant_fmu.motor import Disturbance
 
-SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from loop_oracle import python_loop  # noqa: E402  (the master's former loop, the baseline)
+
+PROJECT = Path(tempfile.mkdtemp(prefix="bench-native-"))
+SCENARIOS, FMUS = PROJECT / "scenarios", PROJECT / "fmus"
+SCENARIO = SCENARIOS / "case1_ofceso.toml"
 TS = 2e-4
 
 LIBCOSIM = textwrap.dedent("""
@@ -64,11 +75,37 @@ ECOS = textwrap.dedent("""
 """)
 
 
-def master(seconds: float, native: bool) -> float:
+def master(seconds: float, native: bool, loop=contextlib.nullcontext) -> float:
     scenario = load_scenario(SCENARIO, {"simulation.stop_time": repr(seconds)})
     if native:
         use_native(scenario)
-    return run_scenario(scenario, progress=False).metadata["us_per_step"]
+    with loop():
+        return run_scenario(scenario, progress=False).metadata["us_per_step"]
+
+
+@contextlib.contextmanager
+def python_csv():
+    """CsvSink.write as it was: the rows formatted by Python (write_rows)."""
+    saved = CsvSink.write
+    CsvSink.write = lambda self, block: self.write_rows(block.tolist())
+    try:
+        yield
+    finally:
+        CsvSink.write = saved
+
+
+def case2(out: Path, result_file="result.csv", record=True) -> float:
+    """Wall seconds of `esoservo run scenarios/case2_ofceso.toml --native` in-process: load,
+    500,000 steps, every step written, metrics.json and run.json."""
+    t0 = time.perf_counter()
+    scenario = use_native(load_scenario(SCENARIOS / "case2_ofceso.toml"))
+    if not record:
+        scenario.settings["record"] = []
+    sink = MetricsSink(scenario.metrics)
+    run_scenario(scenario, out_dir=out, progress=False, keep=False, sinks=[sink],
+                 result_file=result_file,
+                 extra_files=lambda r: {"metrics.json": repr(sink.metrics()).encode()})
+    return time.perf_counter() - t0
 
 
 def plain(seconds: float) -> float:
@@ -80,7 +117,7 @@ def plain(seconds: float) -> float:
 def c_host(seconds: float) -> float | None:
     """us per step of the three native FMUs driven by a C loop (no Python at all)."""
     from fmpy import extract, read_model_description
-    from esoservo.build_native import NATIVE, NativeBuildError, compile_executable, native_path
+    from esoservo.build_native import NATIVE, NativeBuildError, compile_executable
     with tempfile.TemporaryDirectory() as tmp:
         try:
             exe = compile_executable([NATIVE / "tests" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))
@@ -89,7 +126,7 @@ def c_host(seconds: float) -> float | None:
             return None
         args, vrs = [], {}
         for model in ("Trajectory", "DCMotor", "ESOController"):
-            folder = extract(str(native_path(model)), unzipdir=str(Path(tmp) / model))
+            folder = extract(str(native_path(model, 2, FMUS / "native")), unzipdir=str(Path(tmp) / model))
             md = read_model_description(folder)
             vrs[model] = {v.name: v.valueReference for v in md.modelVariables}
             args += [folder, md.guid] + ([str(vrs[model]["f_const"]), "1.0"] if model == "DCMotor" else [])
@@ -126,19 +163,63 @@ def main() -> int:
                         help="simulated time for libcosim / Ecos with the Python builds (s); "
                              "the native builds get 10 times as much")
     parser.add_argument("--no-case2", action="store_true")
+    parser.add_argument("--no-engines", action="store_true")
     args = parser.parse_args()
-    build_all()
-    build_all_native(versions=(2,))
+    shutil.copytree(paths.SCENARIOS, SCENARIOS)
+    build_all(FMUS)
+    build_all_native(FMUS / "native", versions=(2,))
 
     for native in (False, True):       # warm-up: imports, FMU extraction and loading, caches
         master(0.1, native)
+        master(0.1, native, python_loop)
     plain(0.1)
     n = round(args.seconds / TS)
-    print(f"case 1 OFCESO, three FMUs, macro step {TS * 1e3} ms; our master {n} steps")
+    print(f"case 1 OFCESO, three FMUs, macro step {TS * 1e3} ms, 9 variables recorded; "
+          f"our master {n} steps")
     us = {"master, Python builds": master(args.seconds, False),
+          "master (former Python loop), Python builds": master(args.seconds, False, python_loop),
           "master, native builds": master(args.seconds, True),
+          "master (former Python loop), native builds": master(args.seconds, True, python_loop),
           "plain Python loop": plain(args.seconds),
           "C host, native builds": c_host(args.seconds)}
+    if not args.no_engines:
+        engines(us, args.engine_seconds)
+    for label, value in us.items():
+        print(f"  {label:44s}: " + ("   n/a" if value is None else f"{value:8.2f} us/step"))
+    native, host = us["master, native builds"], us["C host, native builds"]
+    if host:
+        print(f"  master+native / C host            = {native / host:6.2f}   (target <= 1.5)")
+    print(f"  former loop / native loop, native = "
+          f"{us['master (former Python loop), native builds'] / native:6.2f}")
+    print(f"  former loop / native loop, Python = "
+          f"{us['master (former Python loop), Python builds'] / us['master, Python builds']:6.2f}"
+          "   (target >= 1: no slower)")
+    print(f"  master+native / plain loop        = {native / us['plain Python loop']:6.2f}   (target <= 1.0)")
+    print(f"  master+Python / master+native     = {us['master, Python builds'] / native:6.2f}")
+    for label in ("libcosim", "libcosim on one core", "Ecos"):
+        a, b = us.get(f"{label}, Python builds"), us.get(f"{label}, native builds")
+        if a and b:
+            print(f"  {label + ' Python / native':34s}= {a / b:6.1f}   (target >= 20)")
+    if not args.no_case2:
+        out = PROJECT / "out"
+        print("case 2 OFCESO, native builds, 500,000 steps end to end (load, run, results, metrics):")
+        with python_loop(), python_csv():
+            before = case2(out / "former")
+        walls = {"CSV": (case2(out / "csv"), 2.5),
+                 ".npy": (case2(out / "npy", "result.npy"), 1.5),
+                 "nothing recorded, metrics": (case2(out / "none", record=False), 1.0)}
+        same = (out / "former" / "result.csv").read_bytes() == (out / "csv" / "result.csv").read_bytes()
+        print(f"  former loop and CSV formatter : {before:6.2f} s wall")
+        for label, (wall, target) in walls.items():
+            print(f"  {label:30s}: {wall:6.2f} s wall, former / this = {before / wall:5.2f}"
+                  f"   (target <= {target} s, {9.2 / target:.1f}x the 9.2 s of the issue)")
+        print(f"  the two CSVs are byte for byte the same: {same}")
+    print(json.dumps({k: v for k, v in us.items()}))
+    shutil.rmtree(PROJECT, ignore_errors=True)
+    return 0
+
+
+def engines(us, seconds):
     with tempfile.TemporaryDirectory() as tmp:
         ssp_py, ssp_native = Path(tmp) / "python.ssp", Path(tmp) / "native.ssp"
         export_ssp(SCENARIO, ssp_py)
@@ -150,26 +231,8 @@ def main() -> int:
         for label, script, fmt, pin in (("libcosim", LIBCOSIM, ns, False),
                                         ("libcosim on one core", LIBCOSIM, ns, True),
                                         ("Ecos", ECOS, plain_s, False)):
-            us[f"{label}, Python builds"] = engine(script, ssp_py, args.engine_seconds, fmt, pin)
-            us[f"{label}, native builds"] = engine(script, ssp_native, 10 * args.engine_seconds, fmt,
-                                                   pin)
-    for label, value in us.items():
-        print(f"  {label:40s}: " + ("   n/a" if value is None else f"{value:8.2f} us/step"))
-    base = us["plain Python loop"]
-    print(f"  master+native / plain loop     = {us['master, native builds'] / base:6.2f}   (target <= 1.0)")
-    print(f"  master+Python / master+native  = {us['master, Python builds'] / us['master, native builds']:6.2f}")
-    for label in ("libcosim", "libcosim on one core", "Ecos"):
-        a, b = us[f"{label}, Python builds"], us[f"{label}, native builds"]
-        if a and b:
-            print(f"  {label + ' Python / native':36s}= {a / b:6.1f}   (target >= 20)")
-    if not args.no_case2:
-        scenario = use_native(load_scenario(SCENARIO_DIR / "case2_ofceso.toml"))
-        t0 = time.perf_counter()
-        result = run_scenario(scenario, progress=False)
-        print(f"case 2 OFCESO, native, 500,000 steps in our master: {time.perf_counter() - t0:.2f} s wall "
-              f"({result.metadata['us_per_step']:.2f} us/step; target < 4 s)")
-    print(json.dumps({k: v for k, v in us.items()}))
-    return 0
+            us[f"{label}, Python builds"] = engine(script, ssp_py, seconds, fmt, pin)
+            us[f"{label}, native builds"] = engine(script, ssp_native, 10 * seconds, fmt, pin)
 
 
 if __name__ == "__main__":

@@ -9,55 +9,53 @@ the Python builds use, so that the builds cannot differ in them.
 from __future__ import annotations
 
 import shutil
-import subprocess
 from pathlib import Path
 
 from esoservo.build import FMU_DIR
+from esoservo.cosim import cc
 
 NATIVE = Path(__file__).resolve().parent / "native"   # the C sources of the native builds
-# IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
-CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra",
-          "-fvisibility=hidden")
+CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (esoservo.cosim.cc)
 
 
 class NativeBuildError(RuntimeError):
     """A native FMU cannot be built (no C compiler, a compile error)."""
 
 
-def find_compiler(name: str = "gcc") -> str | None:
-    return shutil.which(name)
+def find_compiler(name: str | None = None) -> str | None:
+    """The compiler `name` on PATH, or without a name the C compiler of esoservo.cosim.cc
+    ($CC, else gcc, else cc); None when there is none."""
+    if name is not None:
+        return shutil.which(name)
+    try:
+        return " ".join(cc.compiler())
+    except cc.CompilerError:
+        return None
 
 
-def compile_shared(sources, output: Path, compiler: str = "gcc", include=(), defines=(),
+def compile_shared(sources, output: Path, compiler: str | None = None, include=(), defines=(),
                    extra=(), cwd=None) -> Path:
-    """Compile C sources into the shared library `output`; raises NativeBuildError.
-    With cwd, sources are named relative to it (no build folder path in the binary)."""
-    exe = find_compiler(compiler)
-    if exe is None:
-        raise NativeBuildError(f"no C compiler {compiler!r} on PATH (apt-get install gcc)")
-    output = Path(output).resolve()
-    output.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [exe, *CFLAGS, "-shared", "-o", str(output)]
-    if not compiler.endswith("mingw32-gcc"):
-        cmd.insert(1, "-fPIC")
-    cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
-    cmd += [str(s) for s in sources] + ["-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
-    if r.returncode != 0:
-        raise NativeBuildError(f"{' '.join(cmd)} failed:\n{r.stderr}")
-    return output
+    """Compile C sources into the shared library `output` (compiler: a cross compiler's
+    name; default esoservo.cosim.cc's, $CC honoured); raises NativeBuildError. With cwd,
+    sources are named relative to it (no build folder path in the binary)."""
+    command = None
+    if compiler is not None:
+        found = shutil.which(compiler)
+        if found is None:
+            raise NativeBuildError(f"no C compiler {compiler!r} on PATH")
+        command = [found]
+    try:
+        return cc.compile_shared(sources, output, include, defines, extra, cwd, command=command)
+    except cc.CompilerError as e:
+        raise NativeBuildError(str(e)) from None
 
 
 def compile_executable(sources, output: Path, libs=()) -> Path:
     """A test or benchmark program (native/tests/) with our compiler flags."""
-    exe = find_compiler("gcc")
-    if exe is None:
-        raise NativeBuildError("no C compiler 'gcc' on PATH (apt-get install gcc)")
-    cmd = [exe, *CFLAGS, "-o", str(output), *map(str, sources), *libs, "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise NativeBuildError(f"{' '.join(cmd)} failed:\n{r.stderr}")
-    return Path(output)
+    try:
+        return cc.compile_executable(sources, output, libs)
+    except cc.CompilerError as e:
+        raise NativeBuildError(str(e)) from None
 
 
 def servo_parameters_header() -> str:

@@ -46,10 +46,11 @@ def compiler() -> list[str]:
 
 
 def compile_shared(sources, output, include=(), defines=(), extra=(), cwd=None,
-                   flags=CFLAGS, libs=()) -> Path:
+                   flags=CFLAGS, libs=(), command=None) -> Path:
     """Compile C sources into the shared library `output`; CompilerError on failure.
-    With cwd, sources are named relative to it (no build folder path in the binary)."""
-    cmd = compiler()
+    With cwd, sources are named relative to it (no build folder path in the binary).
+    command: another compiler than compiler()'s (a cross compiler), as a list of words."""
+    cmd = list(command) if command else compiler()
     output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
     pic = [] if cmd[-1].endswith("mingw32-gcc") else ["-fPIC"]
