@@ -52,8 +52,8 @@ class _Entry(NamedTuple):
 class _Plan:
     """Precomputed per-instance call lists for the macro step loop.
 
-    entries: one _Entry per instance, in stepping order (signals last). loop: what
-    _macro_steps runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
+    entries: one _Entry per instance, in stepping order (signals last). loop: what the
+    native loop (esoservo.cosim.loop) runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
     """
 
     def __init__(self, system, order, record, instances, grid, algorithm):
