@@ -91,7 +91,6 @@ def compile_physics_probe(folder: Path) -> Path:
 # ---- the FMUs ------------------------------------------------------------------------------------
 import hashlib
 import importlib
-import os
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -297,23 +296,17 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
 
 
 def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
-    """A reproducible archive (sorted entries, fixed dates), written to a temp name then renamed."""
+    """A reproducible archive (sorted entries, fixed dates), written atomically
+    (esoservo.cosim.outdir.atomic_file: a temporary name beside it, then renamed)."""
+    from esoservo.cosim.outdir import atomic_file
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for name in sorted(entries):
-                info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                z.writestr(info, entries[name])
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, entries[name])
     return path
 
 

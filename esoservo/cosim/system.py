@@ -7,11 +7,10 @@ configuration mistakes surface as `ConfigurationError` before a run starts.
 import os
 from dataclasses import dataclass, field
 
-from fmpy.model_description import read_model_description
 
 from . import archive
 from .errors import ConfigurationError
-from .fmu import coerce, settable, value_class
+from .fmu import cached_model_description, coerce, settable, value_class
 
 MAX_NAME = 100   # characters of an instance name
 # (path, mtime, size, inode) -> checked model description; read only, shared by all Systems
@@ -96,7 +95,7 @@ class System:
         self.connections = []   # list of Connection
         self.signals = {}       # name -> esoservo.cosim.signals.SignalSpec: tables with outputs only
         self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
-        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked and parsed once
+        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked once (fmu.py parses)
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
         """Add an instance of the FMU at `fmu_path` under `name`.
@@ -149,7 +148,7 @@ class System:
             except ConfigurationError as e:
                 raise ConfigurationError(f"instance '{name}': {e}") from None
             try:
-                md = read_model_description(fmu_path)
+                md = cached_model_description(fmu_path)   # parsed once per file version
             except Exception as e:
                 text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
                 raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
