@@ -165,7 +165,7 @@ class CsvSink:
                 pass
 
 
-class NpySink:
+class NpySink(CsvSink):
     """Streams recorded blocks into a NumPy .npy file of one structured array: "time" and
     each recorded name as a field (float64; int64 for integer, bool for boolean columns),
     the array `simulate` returns as Result.values and the kind fmpy's simulate_fmu returns:
@@ -178,22 +178,11 @@ class NpySink:
     (about 8 bytes per value, against about 20 in CSV), read back bit for bit, streamable
     (the header, with the row count, is rewritten at the end), and one line for the
     Python users (numpy, pandas, fmpy); MATLAB reads it with npy-matlab's readNPY.
-    A sink of `simulate` like CsvSink, written under a temporary name and renamed by finish().
+    A sink of `simulate` like CsvSink, whose life it shares (a temporary name beside the
+    file, renamed by finish(), removed by abort()).
     """
 
     HEADER_BYTES = 4096      # room for the header whatever the row count (rewritten at finish)
-
-    def __init__(self, path, before_open=None):
-        self.path = os.fspath(path)
-        self.before_open = before_open
-        self.tmp = None
-        self.rows = 0
-        self.bytes = 0
-        self._f = None
-
-    @property
-    def is_open(self):
-        return self._f is not None
 
     def open(self, columns, kinds):
         if self.before_open is not None:
@@ -246,9 +235,6 @@ class NpySink:
         os.replace(self.tmp, self.path)
         return {"rows": self.rows, "columns": len(self.columns), "bytes": self.bytes,
                 "sha256": sha.hexdigest(), **info}
-
-    def abort(self):
-        CsvSink.abort(self)
 
 
 RESULT_FORMATS = {".csv": CsvSink, ".npy": NpySink}
