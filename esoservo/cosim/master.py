@@ -26,6 +26,8 @@ from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExce
 from .fmu import Instance, value_class
 from .grid import TickGrid
 from .guard import Guard, check_limits
+from .loop import NativeLoop, no_step
+from .loop import library as native_loop
 from .result import CsvSink, Result
 from .settings import algorithm_name, check_order, record_problems, step_multiple_problems
 from .version import VERSION
@@ -41,8 +43,8 @@ class _Entry(NamedTuple):
     hm: float          # ... over m * step_size seconds
     plain: list        # (dst array, index, src array, index): input = published output
     scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
-    setters: list      # (Port.set, its FMI name) per port of its connected inputs
-    getters: list      # (Port.get, its FMI name) per port of what it publishes
+    setters: list      # esoservo.cosim.fmu.Port per FMI type of its connected inputs (Port.set)
+    getters: list      # Port per FMI type of what it publishes (Port.get)
     step: object       # Instance.stepper(): step(t, h, 1) -> status
     call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
 
@@ -50,8 +52,8 @@ class _Entry(NamedTuple):
 class _Plan:
     """Precomputed per-instance call lists for the macro step loop.
 
-    entries: one _Entry per instance, in stepping order (signals last). loop: what
-    _macro_steps runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
+    entries: one _Entry per instance, in stepping order (signals last). loop: what the
+    native loop (esoservo.cosim.loop) runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
     """
 
     def __init__(self, system, order, record, instances, grid, algorithm):
@@ -97,8 +99,7 @@ class _Plan:
             m = (system.instances.get(n) or system.signals[n]).step_multiple
             self.entries.append(_Entry(
                 inst, m, m * grid.step_size, copies[n][0], copies[n][1],
-                [(p.set, p.set_name) for p in in_ports[n]],
-                [(p.get, p.get_name) for p in pub_ports[n]],
+                in_ports[n], pub_ports[n],
                 inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
         self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
@@ -126,21 +127,17 @@ def _transfer(e, t):
         dst[di] = src[si]
     for dst, di, src, si, f, o in e.scaled:
         dst[di] = src[si] * f + o
-    for fn, name in e.setters:
-        st = fn()
+    for p in e.setters:
+        st = p.set()
         if st > 1:
-            raise e.inst.fail(name, st, time=t)
+            raise e.inst.fail(p.set_name, st, time=t)
 
 
 def _publish(e, t):
-    for fn, name in e.getters:
-        st = fn()
+    for p in e.getters:
+        st = p.get()
         if st > 1:
-            raise e.inst.fail(name, st, time=t)
-
-
-def _no_step(t, h, no_set_prior):
-    return 0
+            raise e.inst.fail(p.get_name, st, time=t)
 
 
 def _jacobi_entries(entries):
@@ -149,43 +146,7 @@ def _jacobi_entries(entries):
     the fetch changes the published outputs, so every input comes from the outputs at t_k
     (as if all inputs were set before any step), and one loop serves both algorithms."""
     return ([e._replace(getters=[]) for e in entries]
-            + [e._replace(plain=[], scaled=[], setters=[], step=_no_step) for e in entries])
-
-
-def _macro_steps(entries, t0, h, k0, k1, rec):
-    """Macro steps k0 .. k1-1: for each entry in order, when it is due at tick k, its
-    inputs from the published outputs, then its step; when its step ends at k+1, its
-    outputs published. Gauss-Seidel: one entry per instance; Jacobi: _jacobi_entries.
-
-    The transfer and the fetch are written out here rather than calling _transfer and
-    _publish: a Python call per instance per macro step costs measurable time. So did a
-    loop over stages of entries (Gauss-Seidel +1 us per step with 3 instances, measured
-    with fake calls). Gauss-Seidel costs what its own loop did; Jacobi's split entries cost
-    it a little (one more entry and a no-op step call per instance), the price of one loop
-    for both instead of two copies."""
-    for k in range(k0, k1):
-        t = t0 + k * h
-        k_next = k + 1
-        for inst, m, hm, plain, scaled, setters, getters, step, call in entries:
-            if m == 1 or k % m == 0:
-                for dst, di, src, si in plain:
-                    dst[di] = src[si]
-                for dst, di, src, si, f, o in scaled:
-                    dst[di] = src[si] * f + o
-                for fn, name in setters:
-                    st = fn()
-                    if st > 1:
-                        raise inst.fail(name, st, time=t)
-                st = step(t, hm, 1)
-                if st > 1:
-                    raise inst.fail(call, st, time=t)
-            if m == 1 or k_next % m == 0:
-                for fn, name in getters:
-                    st = fn()
-                    if st > 1:
-                        raise inst.fail(name, st, time=t + h)
-        if k_next == rec.next_tick:
-            rec.take(k_next)
+            + [e._replace(plain=[], scaled=[], setters=[], step=no_step) for e in entries])
 
 
 class _Recorder:
@@ -227,6 +188,13 @@ class _Recorder:
         self.next_tick = following if following < n else (n if k < n else -1)
         if self.fill - self.flushed == self.BLOCK_ROWS:
             self.flush()
+
+    def flush_until(self, time):
+        """Flush the rows not given to the sinks yet up to `time` [s] (None: all)."""
+        if time is not None:
+            times = self.data[self.flushed:self.fill, 0]
+            self.fill = self.flushed + int(np.searchsorted(times, time, side="right"))
+        self.flush()
 
     def flush(self):
         if self.guard is not None:
@@ -286,7 +254,10 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     Signal tables (system.signals) are stepped after every FMU: see esoservo.cosim.signals.
     sinks: objects with open(columns, kinds) (called once the settings are checked, before
     any FMU is loaded) and write(block) (2-D float64 rows, time first) that receive the
-    recorded rows in blocks during the run (e.g. esoservo.cosim.result.CsvSink). keep: also keep
+    recorded rows in blocks during the run (e.g. esoservo.cosim.result.CsvSink). A sink with
+    an attribute `samples` (a list of "instance.variable" names) gets instead the rows of
+    every macro step of those of its names that the system has, whatever is recorded
+    (e.g. esoservo.metrics.MetricsSink: metrics on every sample). keep: also keep
     every row in memory for the returned Result (False: its values have no rows and
     memory stays flat for any run length; metadata["recorded_rows"] says how many).
     time_limit: wall-clock seconds for the run; beyond, TimeLimitExceeded (with the
@@ -336,7 +307,7 @@ class _Run:
                 time_limit, (int, float)) or not time_limit > 0):
             raise ConfigurationError(f"time_limit must be a number of seconds > 0, got {time_limit!r}")
         self.time_limit = time_limit
-        self.kinds = ["f"] + [_KIND[value_class(system.variable(r)[1].type)] for r in self.record]
+        self.kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)] for r in self.record]
         self.keep = keep
         if keep:
             _check_memory(grid, len(self.kinds))
@@ -345,8 +316,9 @@ class _Run:
         self.meta = _metadata(system, grid, self.algorithm, self.order, self.record)
         self.meta["limits"] = {ref: list(b) for ref, b in self.limits.items()}
         self.meta.update(metadata or {})
+        native_loop()                # compiled (or found in the cache) before any work
         self.instances = {}
-        self.rec = self.guard = self.plan = None
+        self.rec = self.guard = self.plan = self.stepper = self.samples = None
         self.k = 0                   # ticks done
         self.wall0 = _time.perf_counter()
         self.loop_time = 0.0
@@ -355,12 +327,24 @@ class _Run:
         """Open the sinks, load and instantiate the FMUs, set parameters, initialize,
         propagate connected outputs until stable, record t = start_time."""
         system, grid, order, meta = self.system, self.grid, self.order, self.meta
+        per_step = [s for s in sinks if getattr(s, "samples", None) is not None]
+        sinks = [s for s in sinks if getattr(s, "samples", None) is None]
+        samples = []
+        for sink in per_step:
+            samples += [r for r in sink.samples if r not in samples and _numeric(system, r)]
         for sink in sinks:
             sink.open(["time"] + self.record, self.kinds)
+        sample_kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)]
+                                for r in samples]
+        for sink in per_step:
+            sink.open(["time"] + samples, sample_kinds)
         try:
             rec = self.rec = _Recorder(grid, len(self.kinds), sinks, self.keep)
         except MemoryError:
             raise ConfigurationError(_memory_text(grid, len(self.kinds))) from None
+        every_step = TickGrid(grid.start_time, grid.stop_time, grid.step_size)
+        self.samples = _Recorder(every_step, len(sample_kinds), per_step, keep=False) \
+            if per_step else None
         instances = self.instances
         for n in order:
             spec = system.instances[n]
@@ -371,9 +355,10 @@ class _Run:
         for sig in signals.values():
             sig.start(grid)
         # signals last: an FMU stepping from t_k sees a table's value at t_k
-        plan = self.plan = _Plan(system, order + list(signals), self.record,
+        published = self.record + [r for r in samples if r not in self.record]
+        plan = self.plan = _Plan(system, order + list(signals), published,
                                  {**instances, **signals}, grid, self.algorithm)
-        rec.sources = plan.record
+        rec.sources = plan.record[:len(self.record)]
         rec.guard = self.guard = Guard(system, self.record, self.limits, plan.pub_pos)
 
         t0 = grid.start_time
@@ -401,14 +386,19 @@ class _Run:
             instances[n].exit_initialization()
         plan.exchange(t0)  # so the first step sees the values after initialization
         rec.take(0)
+        recorders = [rec]
+        if self.samples is not None:
+            self.samples.sources = [plan.pub_pos[tuple(r.split(".", 1))] for r in samples]
+            self.samples.take(0)
+            recorders.append(self.samples)
+        self.stepper = NativeLoop(plan.loop, grid, recorders)
 
     def step_to_the_end(self):
         """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
         limit, the divergence guard, the progress bar."""
-        grid, rec, guard, loop = self.grid, self.rec, self.guard, self.plan.loop
+        grid, guard = self.grid, self.guard
         bar = _Progress(self.show, grid.n_steps)
         loop0 = _time.perf_counter()
-        t0, h = grid.start_time, grid.step_size
         pending = interrupt._pending
         deadline = math.inf if self.time_limit is None else self.wall0 + float(self.time_limit)
         k = self.k
@@ -420,18 +410,24 @@ class _Run:
                     f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
                     f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
             k_end = min(k + _CHUNK, grid.n_steps)
-            _macro_steps(loop, t0, h, k, k_end, rec)
+            self.advance(k, k_end)
             k = self.k = k_end
-            guard.check(rec, grid.time(k))
+            guard.check(self.rec, grid.time(k))
             bar.update(k, grid.time(k))
         interrupt.check(grid.time(k))
         self.loop_time = _time.perf_counter() - loop0
         bar.update(k, grid.time(k), done=True)
 
+    def advance(self, k0, k1):
+        """Macro steps k0 .. k1-1, in C (esoservo.cosim.loop)."""
+        self.stepper.run(k0, k1)
+
     def finish(self):
         for n in self.order:
             self.instances[n].terminate(self.grid.stop_time)
         self.rec.flush()
+        if self.samples is not None:
+            self.samples.flush()
         self.meta["completed"] = True
         self.meta["status"] = "completed"
 
@@ -456,6 +452,12 @@ class _Run:
                 rec.flush()
             except Exception:
                 pass
+        if self.samples is not None:
+            try:   # the samples of the partial result: up to its last recorded row
+                last = None if rec is None or rec.last_tick is None else rec.last_tick
+                self.samples.flush_until(None if last is None else self.grid.time(last))
+            except Exception:
+                pass
         try:  # never let building the partial result hide the original error
             err.result = self.result()
         except Exception:
@@ -468,7 +470,7 @@ class _Run:
                        self.loop_time, steps)
 
 
-_KIND = {"float": "f", "int": "i", "bool": "b"}
+VALUE_KINDS = {"float": "f", "int": "i", "bool": "b"}   # sink column kind of each value class
 _CSV_WIDTH = {"f": 20, "i": 12, "b": 2}   # typical characters per value, with the comma
 
 
@@ -503,6 +505,13 @@ def _check_memory(grid, cols):
     available = _available_memory()
     if available is not None and need > available:
         raise ConfigurationError(_memory_text(grid, cols, available))
+
+
+def _numeric(system, ref):
+    try:
+        return value_class(system.variable(ref)[1].type) in VALUE_KINDS
+    except ConfigurationError:
+        return False
 
 
 def _diverged_cause(guard, rec, e):

@@ -1,6 +1,7 @@
 """Recorded results: a numpy structured array plus run metadata, and the CSV they stream to."""
 
 import csv
+import ctypes
 import hashlib
 import os
 
@@ -88,6 +89,8 @@ class CsvSink:
         self._sha = hashlib.sha256()
         self._f = None
         self._exact = []          # columns written as integers
+        self._mask = None         # the same, one byte per column, for native_csv.c
+        self._buffer = None       # the text of a block, reused
 
     @property
     def is_open(self):
@@ -103,7 +106,22 @@ class CsvSink:
         self._emit(",".join('"' + c.replace('"', '""') + '"' for c in self.columns) + "\n")
 
     def write(self, block):
-        self.write_rows(block.tolist())
+        """A 2-D float64 block of rows (time first), formatted in C (native_csv.c: the
+        same text as write_rows, Python's repr of each float)."""
+        if not len(block):
+            return
+        block = np.ascontiguousarray(block, dtype=np.float64)
+        rows, columns = block.shape
+        if self._mask is None:
+            self._mask = (ctypes.c_uint8 * columns)(*[j in self._exact for j in range(columns)])
+        need = rows * columns * 32 + rows
+        if self._buffer is None or len(self._buffer) < need:
+            self._buffer = ctypes.create_string_buffer(need)
+        n = _csv_rows()(block.ctypes.data, rows, columns, self._mask, self._buffer)
+        if n < 0:
+            raise MemoryError("formatting the CSV rows failed")
+        self._emit_bytes(ctypes.string_at(self._buffer, n))
+        self.rows += rows
 
     def write_rows(self, rows):
         if not rows:
@@ -117,7 +135,9 @@ class CsvSink:
         self.rows += len(rows)
 
     def _emit(self, text):
-        data = text.encode()
+        self._emit_bytes(text.encode())
+
+    def _emit_bytes(self, data):
         self._f.write(data)
         self._sha.update(data)
         self.bytes += len(data)
@@ -143,6 +163,117 @@ class CsvSink:
                 os.unlink(self.tmp)
             except OSError:
                 pass
+
+
+class NpySink(CsvSink):
+    """Streams recorded blocks into a NumPy .npy file of one structured array: "time" and
+    each recorded name as a field (float64; int64 for integer, bool for boolean columns),
+    the array `simulate` returns as Result.values and the kind fmpy's simulate_fmu returns:
+
+        values = numpy.load("result.npy")              # numpy / fmpy (fmpy.util.plot_result)
+        frame = pandas.DataFrame(numpy.load("result.npy"))
+        values = numpy.load("result.npy", mmap_mode="r")  # a large run without reading it all
+
+    Why .npy: NumPy's own documented format (no new dependency), written at disk speed
+    (about 8 bytes per value, against about 20 in CSV), read back bit for bit, streamable
+    (the header, with the row count, is rewritten at the end), and one line for the
+    Python users (numpy, pandas, fmpy); MATLAB reads it with npy-matlab's readNPY.
+    A sink of `simulate` like CsvSink, whose life it shares (a temporary name beside the
+    file, renamed by finish(), removed by abort()).
+    """
+
+    HEADER_BYTES = 4096      # room for the header whatever the row count (rewritten at finish)
+
+    def open(self, columns, kinds):
+        if self.before_open is not None:
+            self.before_open()
+        self.columns = list(columns)
+        self.dtype = np.dtype([(c, {"i": "<i8", "u": "<i8", "b": "?"}.get(k, "<f8"))
+                               for c, k in zip(self.columns, kinds)])
+        self.tmp = part_name(self.path)
+        self._f = open(self.tmp, "w+b")
+        self._f.write(self._header())
+
+    def _header(self):
+        text = repr({"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
+                     "shape": (self.rows,)})
+        size = self.HEADER_BYTES - 10
+        if len(text) + 1 > size:
+            raise ValueError(f"{self.path}: the column names need more than "
+                             f"{self.HEADER_BYTES} bytes of .npy header")
+        head = text.ljust(size - 1) + "\n"
+        return b"\x93NUMPY\x01\x00" + size.to_bytes(2, "little") + head.encode("latin1")
+
+    def write(self, block):
+        if not len(block):
+            return
+        out = np.empty(len(block), dtype=self.dtype)
+        for j, name in enumerate(self.columns):
+            out[name] = block[:, j]
+        self._f.write(out.tobytes())
+        self.rows += len(block)
+
+    def write_rows(self, rows):
+        self.write(np.array(rows, dtype=np.float64).reshape(len(rows), len(self.columns)))
+
+    def finish(self, **info):
+        """Header with the row count, then rename into place; {"rows", "columns", "bytes",
+        "sha256", **info}."""
+        f, self._f = self._f, None
+        try:
+            f.seek(0)
+            f.write(self._header())
+            f.flush()
+            os.fsync(f.fileno())
+            f.seek(0)
+            sha = hashlib.sha256()
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                sha.update(chunk)
+            self.bytes = f.tell()
+        finally:
+            f.close()
+        os.replace(self.tmp, self.path)
+        return {"rows": self.rows, "columns": len(self.columns), "bytes": self.bytes,
+                "sha256": sha.hexdigest(), **info}
+
+
+RESULT_FORMATS = {".csv": CsvSink, ".npy": NpySink}
+
+
+def result_sink(path, before_open=None):
+    """The sink for a result file, by its extension (RESULT_FORMATS)."""
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext not in RESULT_FORMATS:
+        from .errors import ConfigurationError
+        raise ConfigurationError(f"result file {os.fspath(path)!r}: unknown format {ext or '(none)'}; "
+                                 f"accepted: {', '.join(RESULT_FORMATS)}")
+    return RESULT_FORMATS[ext](path, before_open=before_open)
+
+
+_CSV_ROWS = []
+
+
+def _csv_rows():
+    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc)."""
+    if not _CSV_ROWS:
+        from . import cc
+        from .errors import ConfigurationError
+        with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "native_csv.c"),
+                  "rb") as f:
+            source = f.read()
+        try:
+            lib = ctypes.PyDLL(cc.cached_shared_library("native_csv", source, libs=("-ldl",)))
+        except cc.CompilerError as e:
+            raise ConfigurationError(f"the CSV writer: {e}") from None
+        if not lib.esoservo_csv_init():
+            raise ConfigurationError("the CSV writer: this Python does not export "
+                                     "PyOS_double_to_string")
+        fn = lib.esoservo_csv_rows
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
+                       ctypes.c_void_p]
+        fn.restype = ctypes.c_int64
+        _CSV_ROWS.append(fn)
+    return _CSV_ROWS[0]
 
 
 def read_csv(path):
