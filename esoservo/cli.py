@@ -239,6 +239,9 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=None, help="local worker processes "
                    "(default: one per core); 0: run in this process without Dask")
     p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help="refuse a study of more than N points before any is made "
+                   "(default: 1000000)")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")

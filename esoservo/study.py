@@ -42,6 +42,7 @@ the FMUs' GUIDs, the base scenario's text and the point's overrides); a rerun sk
 """
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
 import json
@@ -52,6 +53,7 @@ import sys
 import threading
 import time
 import tomllib
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -67,8 +69,10 @@ SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a c
 STATUSES = ("ok", "diverged", "failed", "timeout", "lost")
 RERUN = ("timeout", "lost")      # statuses a rerun tries again; the others are results
 CONNECT_TIMEOUT = 10.0           # s to wait for a scheduler to answer
-_TOP = {"description", "scenario", "combine", "timeout", "set", "random", "factor",
-        "metrics", "diverge", "trace", "figures"}
+MAX_POINTS = 10**6               # a study of more points is refused unless --max-points says so
+DESIGNS = ("monte_carlo", "sobol", "morris")   # how the random factors are sampled
+_TOP = {"description", "scenario", "combine", "design", "timeout", "set", "random", "factor",
+        "metrics", "diverge", "trace", "figures", "spec"}
 _FACTOR = {"name", "key", "keys", "values", "linspace", "logspace", "uniform", "normal",
            "lognormal", "levels", "unit"}
 _RANDOM = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": ("median", "sigma")}
@@ -76,7 +80,23 @@ _GRID = {"linspace": ("start", "stop", "count"), "logspace": ("start", "stop", "
 
 
 class StudyError(ConfigurationError):
-    """A study file or its input is wrong: one line naming the file, the key and what is accepted."""
+    """A study file or its input is wrong: one line per mistake, naming the file, the key and
+    what is accepted."""
+
+
+class _Mistake(Exception):
+    """Ends one check of load_study after its mistake was noted."""
+
+
+def _closest(name, candidates, prefix=""):
+    """'; did you mean ...?' with the closest names (case first), or ''."""
+    candidates = list(candidates)
+    lower = {c.lower(): c for c in candidates}
+    if name.lower() in lower and lower[name.lower()] != name:
+        close = [lower[name.lower()]]     # only the case differs: that one
+    else:
+        close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
+    return f"; did you mean {', '.join(prefix + c for c in close[:3])}?" if close else ""
 
 
 @dataclass
@@ -87,6 +107,7 @@ class Factor:
     kind: str             # "grid", "levels" or "random"
     levels: dict = field(default_factory=dict)   # level name -> {key: value}
     unit: str = ""
+    law: tuple | None = None   # random: ("uniform" | "normal" | "lognormal", [two parameters])
 
 
 @dataclass
@@ -112,6 +133,11 @@ class Study:
     trace: dict | None    # {"signals": [...], "points": n}
     figure_metrics: list
     native: bool = False  # our FMUs' Python-free builds (fmus/native/) in place of the Python ones
+    design: str = "monte_carlo"   # how the random factors are sampled (DESIGNS)
+    seed: int = 0
+    samples: int | None = None    # [random] samples: draws, or Sobol base samples / Morris trajectories
+    morris_levels: int = 4
+    spec_limits: dict = field(default_factory=dict)   # metric -> upper limit ([spec])
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
     guids: dict = field(default_factory=dict)    # instance -> GUID
@@ -153,14 +179,32 @@ def _load(path, overrides, native):
     return scenario
 
 
-def load_study(path, overrides=None, native=False) -> Study:
+def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Study:
     """Read, expand and check a study; `overrides` ({key: text}, e.g. from --set) go on top of
-    its [set] table; native: run our FMUs' native builds. Raises StudyError (one line) before
-    anything runs."""
+    its [set] table; native: run our FMUs' native builds; a study of more than `max_points`
+    points is refused before any is made. Raises StudyError (one line per mistake, every
+    mistake of the file at once) before anything runs."""
     path = Path(path)
+    errors = []
 
     def fail(where, what):
-        raise StudyError(f"{path}: {where}: {what}")
+        """Note a mistake and leave the check it was found in (see `checking`)."""
+        line = f"{path}: {where}: {what}"
+        if line not in errors:
+            errors.append(line)
+        raise _Mistake
+
+    @contextmanager
+    def checking():
+        """One independent check: its first mistake is noted, the next checks still run."""
+        try:
+            yield
+        except _Mistake:
+            pass
+
+    def stop_if_wrong():
+        if errors:
+            raise StudyError("\n".join(errors))
 
     try:
         doc = tomllib.loads(path.read_text())
@@ -169,31 +213,46 @@ def load_study(path, overrides=None, native=False) -> Study:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None
     for k in doc:
-        if k not in _TOP:
-            fail("(top level)", f"unknown key '{k}'; accepted: {', '.join(sorted(_TOP))}")
-    if not isinstance(doc.get("scenario"), str):
-        fail("scenario", "missing: the base scenario file, relative to the study file")
-    scenario = (path.parent / doc["scenario"]).resolve()
-    if not scenario.is_file():
-        fail("scenario", f"file not found: {scenario}")
+        with checking():
+            if k not in _TOP:
+                fail("(top level)", f"unknown key '{k}'; accepted: {', '.join(sorted(_TOP))}"
+                     + _closest(k, _TOP))
+    scenario = None
+    with checking():
+        if not isinstance(doc.get("scenario"), str):
+            fail("scenario", "missing: the base scenario file, relative to the study file")
+        scenario = (path.parent / doc["scenario"]).resolve()
+        if not scenario.is_file():
+            fail("scenario", f"file not found: {scenario}")
     combine = doc.get("combine", "product")
-    if combine not in ("product", "zip"):
-        fail("combine", f"unknown {combine!r}; accepted: product, zip")
+    with checking():
+        if combine not in ("product", "zip"):
+            fail("combine", f"unknown {combine!r}; accepted: product, zip")
+    design = doc.get("design", "monte_carlo")
+    with checking():
+        if design not in DESIGNS:
+            fail("design", f"unknown {design!r}; accepted: {', '.join(DESIGNS)}")
+        if design != "monte_carlo" and combine != "product":
+            fail("design", f"{design} needs combine = \"product\" (its points are its own design)")
     timeout = doc.get("timeout")
-    if timeout is not None and not (_number(timeout) and timeout > 0):
-        fail("timeout", f"needs a number of seconds > 0, got {timeout!r}")
+    with checking():
+        if timeout is not None and not (_number(timeout) and timeout > 0):
+            fail("timeout", f"needs a number of seconds > 0, got {timeout!r}")
 
     fixed = doc.get("set", {})
-    if not isinstance(fixed, dict):
-        fail("set", "must be a table of \"instance.variable\" = value")
-    fixed = dict(fixed)
+    with checking():
+        if not isinstance(fixed, dict):
+            fail("set", "must be a table of \"instance.variable\" = value")
+    fixed = dict(fixed) if isinstance(fixed, dict) else {}
     fixed.update(overrides or {})
+    if scenario is None or not scenario.is_file():
+        stop_if_wrong()   # without the base scenario nothing else can be checked
 
     # the base scenario with the fixed overrides: checks them and gives the model descriptions
     try:
         base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native)
     except ConfigurationError as e:
-        raise StudyError(f"{path}: scenario: {e}") from None
+        raise StudyError("\n".join(errors + [f"{path}: scenario: {e}"])) from None
     system = base.system
 
     def variable(key, where):
@@ -202,14 +261,15 @@ def load_study(path, overrides=None, native=False) -> Study:
             k = key.split(".", 1)[1]
             if k not in SIMULATION_KEYS:
                 fail(where, f"unknown key {key}; accepted: "
-                     + ", ".join("simulation." + s for s in sorted(SIMULATION_KEYS)))
+                     + ", ".join("simulation." + s for s in sorted(SIMULATION_KEYS))
+                     + _closest(k, SIMULATION_KEYS, "simulation."))
             kind = SIMULATION_KEYS[k]
             unit = "s" if kind is float else ""
             return unit, {float: "float", str: "str", list: "list"}[kind], None, None
         try:
             spec, var = system.variable(key)
         except ConfigurationError as e:
-            fail(where, str(e))
+            fail(where, str(e) + _closest(key, _all_names(system)))
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
@@ -245,152 +305,258 @@ def load_study(path, overrides=None, native=False) -> Study:
                  f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]")
         return int(value) if cls == "int" else value
 
-    for key, value in fixed.items():
-        if not isinstance(value, str):   # text from --set was checked by load_scenario above
-            fixed[key] = check_value(key, value, f"set.{key}")
+    for key, value in list(fixed.items()):
+        with checking():
+            if not isinstance(value, str):   # text from --set was checked by load_scenario above
+                fixed[key] = check_value(key, value, f"set.{key}")
 
     # random settings
     rnd = doc.get("random", {})
-    if not isinstance(rnd, dict) or set(rnd) - {"samples", "seed"}:
-        fail("random", "must be a table with samples = N and seed = N")
+    random_ok = True
+    with checking():
+        random_ok = False
+        if not isinstance(rnd, dict) or set(rnd) - {"samples", "seed", "levels"}:
+            fail("random", "must be a table with samples = N, seed = N (and levels = N for morris)")
+        random_ok = True
+    rnd = rnd if isinstance(rnd, dict) else {}
     samples, seed = rnd.get("samples"), rnd.get("seed", 0)
+    morris_levels = rnd.get("levels", 4)
 
-    # factors
+    def check_random():
+        """The [random] numbers (checked where a random factor needs them)."""
+        if not random_ok:
+            raise _Mistake
+        if samples is None:
+            fail("random", "a random factor needs [random] samples = N (and seed = N)")
+        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+            fail("random.samples", f"needs an integer >= 1, got {samples!r}")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            fail("random.seed", f"needs an integer >= 0, got {seed!r}")
+        if design == "sobol" and samples & (samples - 1):
+            fail("random.samples", f"sobol needs a power of 2 (Saltelli sampling keeps the "
+                 f"Sobol' sequence's balance only then), got {samples}")
+        if design == "morris" and not (isinstance(morris_levels, int) and morris_levels >= 2
+                                       and morris_levels % 2 == 0):
+            fail("random.levels", f"morris needs an even number of grid levels >= 2, "
+                 f"got {morris_levels!r}")
+        if samples > max_points:
+            fail("random.samples", f"{samples:,} samples are over the limit of {max_points:,} "
+                 "points; --max-points N raises it")
+
+    # factors: sizes first (nothing is expanded before the study's size is known)
     raw = doc.get("factor", [])
-    if not isinstance(raw, list) or not raw:
-        fail("factor", "needs at least one [[factor]] table")
+    with checking():
+        if not isinstance(raw, list) or not raw:
+            fail("factor", "needs at least one [[factor]] table")
+    raw = raw if isinstance(raw, list) else []
     factors, owner = [], {k: "[set]" for k in fixed}
+    broken = False   # a factor with a mistake: the study's size is unknown
     for i, t in enumerate(raw):
-        where = f"factor[{i}]"
-        if not isinstance(t, dict):
-            fail(where, "must be a table")
-        for k in t:
-            if k not in _FACTOR:
-                fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(_FACTOR))}")
-        name = t.get("name")
-        if not isinstance(name, str) or not name:
-            fail(f"{where}.name", "missing: the factor's column name")
-        where = f"factor {name!r}"
-        if any(f.name == name for f in factors):
-            fail(where, "a factor of this name exists already")
-        sources = [k for k in ("values", "levels", *_GRID, *_RANDOM) if k in t]
-        if len(sources) != 1:
-            fail(where, "needs exactly one of values, linspace, logspace, uniform, normal, "
-                 f"lognormal, levels; got {sources or 'none'}")
-        source = sources[0]
-        if source == "levels":
-            levels = t["levels"]
-            if "key" in t or "keys" in t:
-                fail(where, "a factor of levels names its keys in each level, not in key/keys")
-            if not isinstance(levels, dict) or not levels:
-                fail(f"{where}.levels", "needs at least one [factor.levels.NAME] table")
-            for level, table in levels.items():
-                if not isinstance(table, dict) or not table:
-                    fail(f"{where}.levels.{level}", "must be a table of \"instance.variable\" = value")
-                levels[level] = {key: check_value(key, value, f"{where}.levels.{level}")
-                                 for key, value in table.items()}
-            keys = sorted({k for table in levels.values() for k in table})
-            f = Factor(name, [], list(levels), "levels", dict(levels))
-        else:
-            keys = t.get("keys", [t["key"]] if "key" in t else None)
-            if (not isinstance(keys, list) or not keys
-                    or not all(isinstance(k, str) for k in keys) or ("key" in t and "keys" in t)):
-                fail(where, "needs key = \"instance.variable\" or keys = [\"...\", ...]")
-            if source == "values":
-                values = t["values"]
-                if not isinstance(values, list) or not values:
-                    fail(f"{where}.values", "empty: needs a list of at least one value")
-                kind = "grid"
-            elif source in _GRID:
-                values = _grid(source, t[source], f"{where}.{source}", fail)
-                kind = "grid"
-            else:
-                if samples is None:
-                    fail(where, "a random factor needs [random] samples = N (and seed = N)")
-                if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
-                    fail("random.samples", f"needs an integer >= 1, got {samples!r}")
-                if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-                    fail("random.seed", f"needs an integer >= 0, got {seed!r}")
-                values = _draw(source, t[source], samples, (seed, i), f"{where}.{source}", fail)
-                kind = "random"
-            for key in keys:
-                values = [check_value(key, v, where) for v in values]
-            f = Factor(name, list(keys), list(values), kind)
-        for key in keys:
-            if key in owner:
-                fail(where, f"{key} is set by {owner[key]} too; each key has one source")
-            owner[key] = f"factor {name!r}"
-        f.unit = t.get("unit") or (variable(f.keys[0], where)[0] if f.keys else "")
-        factors.append(f)
+        f = None
+        with checking():
+            f = _read_factor(i, t, factors, fail, check_value, variable, check_random,
+                             samples, seed, max_points, design)
+            for key in f.keys + sorted({k for table in f.levels.values() for k in table}):
+                if key in owner:
+                    fail(f"factor {f.name!r}", f"{key} is set by {owner[key]} too; "
+                         "each key has one source")
+                owner[key] = f"factor {f.name!r}"
+            factors.append(f)
+        broken = broken or f is None or f not in factors
+    with checking():
+        if design != "monte_carlo":
+            rand = [f for f in factors if f.kind == "random"]
+            if len(rand) < 2 and not broken:
+                fail("design", f"{design} needs at least two random factors, got {len(rand)}")
+            grids = [f.name for f in factors if f.kind == "grid"]
+            if grids:
+                fail("design", f"{design} varies the random factors; make {grids} levels "
+                     "(each level is analysed on its own) or random factors")
 
     # metrics, divergence, trace, figures
     m = doc.get("metrics", {})
-    if not isinstance(m, dict) or set(m) - {"scenario", "signals"}:
-        fail("metrics", "must be a table with scenario = true/false and signals = {...}")
-    scenario_metrics = m.get("scenario", True)
-    if not isinstance(scenario_metrics, bool):
-        fail("metrics.scenario", f"needs true or false, got {scenario_metrics!r}")
-    signal_stats = m.get("signals", {})
-    if not isinstance(signal_stats, dict):
-        fail("metrics.signals", "must be a table: \"instance.variable\" = [\"final\", \"max\", \"rms\"]")
-    units = {}
-    for sig, stats in signal_stats.items():
-        if not isinstance(stats, list) or not stats or any(s not in STATS for s in stats):
-            fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}")
-        units.update({f"{s}({sig})": _signal_unit(system, sig, f"metrics.signals.{sig}", fail)
-                      for s in stats})
+    scenario_metrics, signal_stats, units = True, {}, {}
+    with checking():
+        if not isinstance(m, dict) or set(m) - {"scenario", "signals"}:
+            fail("metrics", "must be a table with scenario = true/false and signals = {...}")
+        scenario_metrics = m.get("scenario", True)
+        if not isinstance(scenario_metrics, bool):
+            fail("metrics.scenario", f"needs true or false, got {scenario_metrics!r}")
+    with checking():
+        signal_stats = m.get("signals", {}) if isinstance(m, dict) else {}
+        if not isinstance(signal_stats, dict):
+            signal_stats = {}
+            fail("metrics.signals", "must be a table: \"instance.variable\" = [\"final\", \"max\", \"rms\"]")
+    for sig, stats in list(signal_stats.items()):
+        with checking():
+            if not isinstance(stats, list) or not stats or any(s not in STATS for s in stats):
+                del signal_stats[sig]   # not collected: no metric names from it
+                fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}")
+            try:
+                units.update({f"{s}({sig})": _signal_unit(system, sig, f"metrics.signals.{sig}", fail)
+                              for s in stats})
+            except _Mistake:
+                del signal_stats[sig]
+                raise
     diverge = doc.get("diverge", {ERROR: 1.0} if ERROR in _all_names(system) else {})
-    if not isinstance(diverge, dict):
-        fail("diverge", "must be a table: \"instance.variable\" = limit")
+    with checking():
+        if not isinstance(diverge, dict):
+            diverge = {}
+            fail("diverge", "must be a table: \"instance.variable\" = limit")
     for sig, limit in diverge.items():
-        _signal_unit(system, sig, f"diverge.{sig}", fail)
-        if not (_number(limit) and limit > 0):
-            fail(f"diverge.{sig}", f"needs a limit > 0, got {limit!r}")
+        with checking():
+            _signal_unit(system, sig, f"diverge.{sig}", fail)
+            if not (_number(limit) and limit > 0):
+                fail(f"diverge.{sig}", f"needs a limit > 0, got {limit!r}")
     trace = doc.get("trace")
-    if trace is not None:
-        if (not isinstance(trace, dict) or set(trace) - {"signals", "points"}
-                or not isinstance(trace.get("signals"), list) or not trace["signals"]):
-            fail("trace", "must be a table with signals = [\"instance.variable\", ...] and points = N")
-        for sig in trace["signals"]:
-            _signal_unit(system, sig, "trace.signals", fail)
-        pts = trace.get("points", 200)
-        if not isinstance(pts, int) or isinstance(pts, bool) or pts < 2:
-            fail("trace.points", f"needs an integer >= 2, got {pts!r}")
-        trace = {"signals": list(trace["signals"]), "points": pts}
+    with checking():
+        if trace is not None:
+            if (not isinstance(trace, dict) or set(trace) - {"signals", "points"}
+                    or not isinstance(trace.get("signals"), list) or not trace["signals"]):
+                trace = None
+                fail("trace", "must be a table with signals = [\"instance.variable\", ...] and points = N")
+            for sig in trace["signals"]:
+                _signal_unit(system, sig, "trace.signals", fail)
+            pts = trace.get("points", 200)
+            if not isinstance(pts, int) or isinstance(pts, bool) or pts < 2:
+                fail("trace.points", f"needs an integer >= 2, got {pts!r}")
+            trace = {"signals": list(trace["signals"]), "points": pts}
     study = Study(path, doc.get("description", ""), scenario, fixed, factors, combine, timeout,
-                  scenario_metrics, dict(signal_stats), dict(diverge), trace, [])
-    if scenario_metrics:
+                  scenario_metrics, dict(signal_stats), dict(diverge),
+                  trace if isinstance(trace, dict) else None, [], design=design,
+                  seed=seed if isinstance(seed, int) else 0, morris_levels=morris_levels,
+                  samples=samples if isinstance(samples, int) else None)
+    if scenario_metrics is True:
         units.update({k: METRICS[k][0] for k in SCENARIO_METRICS})
     study.units = units
     figs = doc.get("figures", {})
-    if not isinstance(figs, dict) or set(figs) - {"metrics"}:
-        fail("figures", "must be a table with metrics = [\"...\"]")
-    fm = figs.get("metrics", study.metric_names[:1])
-    unknown = [x for x in fm if x not in study.metric_names]
-    if unknown:
-        fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}")
-    study.figure_metrics = list(fm)
+    with checking():
+        if not isinstance(figs, dict) or set(figs) - {"metrics"}:
+            fail("figures", "must be a table with metrics = [\"...\"]")
+        fm = figs.get("metrics", study.metric_names[:1])
+        unknown = [x for x in fm if x not in study.metric_names]
+        if unknown:
+            fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
+                 + _closest(unknown[0], study.metric_names))
+        study.figure_metrics = list(fm)
+    limits = doc.get("spec", {})
+    with checking():
+        if not isinstance(limits, dict):
+            limits = {}
+            fail("spec", "must be a table of metric = upper limit, e.g. rms_z1_after_5s = 1e-5")
+    for name, limit in limits.items():
+        with checking():
+            if name not in study.metric_names:
+                fail(f"spec.{name}", f"unknown metric; the study collects {study.metric_names}"
+                     + _closest(name, study.metric_names))
+            if not (_number(limit) and math.isfinite(limit)):
+                fail(f"spec.{name}", f"needs a finite number (the metric's upper limit), got {limit!r}")
+            study.spec_limits[name] = float(limit)
 
     # what the runs must record: the scenario's record plus what metrics, limits, traces read
-    needed = [part for sig in [*signal_stats, *diverge, *(trace["signals"] if trace else [])]
+    needed = [part for sig in [*signal_stats, *diverge, *(study.trace["signals"] if study.trace else [])]
               for part in signal_parts(sig)]
     if scenario_metrics:
         needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else [])
     record = list(base.settings.get("record", []))
     extra = [s for s in dict.fromkeys(needed) if s not in record]
-    if extra:
-        if "simulation.record" in owner and owner["simulation.record"] != "[set]":
-            fail("metrics", f"{extra} must be recorded, but simulation.record is a factor")
-        study.fixed["simulation.record"] = record + extra
+    with checking():
+        if extra:
+            if "simulation.record" in owner and owner["simulation.record"] != "[set]":
+                fail("metrics", f"{extra} must be recorded, but simulation.record is a factor")
+            study.fixed["simulation.record"] = record + extra
+    if broken:
+        stop_if_wrong()
+    with checking():   # the size, before anything is expanded
+        total = study_size(study)
+        if total > max_points:
+            fail("(study)", f"{total:,} points ({_size_text(study)}) are over the limit of "
+                 f"{max_points:,}; --max-points N raises it")
+    stop_if_wrong()
+    if design != "monte_carlo":   # the design's columns, checked as any other values
+        for f, column in zip([f for f in factors if f.kind == "random"], design_matrix(study).T):
+            with checking():
+                values = [float(v) for v in column]
+                for key in f.keys:
+                    values = [check_value(key, v, f"factor {f.name!r}") for v in values]
+                f.values = values
+        stop_if_wrong()
 
     study.points = _expand(study, fail)
-    _check_points(study, fail)
+    with checking():
+        _check_points(study, fail)
+    stop_if_wrong()
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
     study.native = native
     content = scenario_content(_load(scenario, {}, native))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
+
+
+def _read_factor(i, t, factors, fail, check_value, variable, check_random, samples, seed,
+                 max_points, design):
+    """One [[factor]] table as a Factor (its size checked before its values are made)."""
+    where = f"factor[{i}]"
+    if not isinstance(t, dict):
+        fail(where, "must be a table")
+    for k in t:
+        if k not in _FACTOR:
+            fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(_FACTOR))}"
+                 + _closest(k, _FACTOR))
+    name = t.get("name")
+    if not isinstance(name, str) or not name:
+        fail(f"{where}.name", "missing: the factor's column name")
+    where = f"factor {name!r}"
+    if any(f.name == name for f in factors):
+        fail(where, "a factor of this name exists already")
+    sources = [k for k in ("values", "levels", *_GRID, *_RANDOM) if k in t]
+    if len(sources) != 1:
+        fail(where, "needs exactly one of values, linspace, logspace, uniform, normal, "
+             f"lognormal, levels; got {sources or 'none'}")
+    source = sources[0]
+    if source == "levels":
+        levels = t["levels"]
+        if "key" in t or "keys" in t:
+            fail(where, "a factor of levels names its keys in each level, not in key/keys")
+        if not isinstance(levels, dict) or not levels:
+            fail(f"{where}.levels", "needs at least one [factor.levels.NAME] table")
+        if len(levels) > max_points:
+            fail(f"{where}.levels", f"{len(levels):,} levels are over the limit of "
+                 f"{max_points:,} points; --max-points N raises it")
+        checked = {}
+        for level, table in levels.items():
+            if not isinstance(table, dict) or not table:
+                fail(f"{where}.levels.{level}", "must be a table of \"instance.variable\" = value")
+            checked[level] = {key: check_value(key, value, f"{where}.levels.{level}")
+                              for key, value in table.items()}
+        return Factor(name, [], list(checked), "levels", checked)
+    keys = t.get("keys", [t["key"]] if "key" in t else None)
+    if (not isinstance(keys, list) or not keys
+            or not all(isinstance(k, str) for k in keys) or ("key" in t and "keys" in t)):
+        fail(where, "needs key = \"instance.variable\" or keys = [\"...\", ...]")
+    law = None
+    if source == "values":
+        values = t["values"]
+        if not isinstance(values, list) or not values:
+            fail(f"{where}.values", "empty: needs a list of at least one value")
+        kind = "grid"
+    elif source in _GRID:
+        values = _grid(source, t[source], f"{where}.{source}", fail, max_points)
+        kind = "grid"
+    else:
+        check_random()
+        law = (source, _law(source, t[source], f"{where}.{source}", fail))
+        if design == "morris" and source != "uniform":
+            fail(f"{where}.{source}", "morris needs uniform factors (its grid reaches the "
+                 "ends of each range)")
+        values = (_draw(source, law[1], samples, (seed, i)) if design == "monte_carlo"
+                  else [])   # a sensitivity design's columns are made with all its factors
+        kind = "random"
+    for key in keys:
+        values = [check_value(key, v, where) for v in values]
+    unit = t.get("unit") or variable(keys[0], where)[0]
+    return Factor(name, list(keys), list(values), kind, unit=unit, law=law)
 
 
 def _all_names(system):
@@ -436,10 +602,13 @@ def _params(table, names, where, fail):
     return [table[n] for n in names]
 
 
-def _grid(kind, table, where, fail):
+def _grid(kind, table, where, fail, max_points):
     start, stop, count = _params(table, _GRID[kind], where, fail)
     if not isinstance(count, int) or count < 1:
         fail(f"{where}.count", f"empty range: needs an integer count >= 1, got {count!r}")
+    if count > max_points:
+        fail(f"{where}.count", f"{count:,} values are over the limit of {max_points:,} points; "
+             "--max-points N raises it")
     if kind == "logspace":
         if not (start > 0 and stop > 0):
             fail(where, f"logspace needs start and stop > 0 (values, not exponents), got {start}, {stop}")
@@ -447,22 +616,76 @@ def _grid(kind, table, where, fail):
     return [float(x) for x in np.linspace(start, stop, count)]
 
 
-def _draw(kind, table, n, seed, where, fail):
+def _law(kind, table, where, fail):
+    """The two parameters of a random law, checked."""
     a, b = _params(table, _RANDOM[kind], where, fail)
+    if kind == "uniform" and not a < b:
+        fail(where, f"empty range: needs low < high, got {a}, {b}")
+    if kind == "normal" and not b > 0:
+        fail(where, f"needs std > 0, got {b}")
+    if kind == "lognormal" and not (a > 0 and b > 0):
+        fail(where, f"needs median > 0 and sigma > 0 (of ln x), got {a}, {b}")
+    return [a, b]
+
+
+def _draw(kind, params, n, seed):
+    a, b = params
     rng = np.random.default_rng(list(seed))
     if kind == "uniform":
-        if not a < b:
-            fail(where, f"empty range: needs low < high, got {a}, {b}")
         x = rng.uniform(a, b, n)
     elif kind == "normal":
-        if not b > 0:
-            fail(where, f"needs std > 0, got {b}")
         x = rng.normal(a, b, n)
     else:
-        if not (a > 0 and b > 0):
-            fail(where, f"needs median > 0 and sigma > 0 (of ln x), got {a}, {b}")
         x = rng.lognormal(math.log(a), b, n)
     return [float(v) for v in x]
+
+
+def salib_problem(factors):
+    """SALib's problem of the random factors (its "dists" name our laws)."""
+    dists = {"uniform": "unif", "normal": "norm", "lognormal": "lognorm"}
+    bounds = [[a, b] if kind != "lognormal" else [math.log(a), b]
+              for kind, (a, b) in (f.law for f in factors)]
+    return {"num_vars": len(factors), "names": [f.name for f in factors], "bounds": bounds,
+            "dists": [dists[f.law[0]] for f in factors]}
+
+
+def design_rows(study) -> int:
+    """The number of rows (joint draws) of the random factors' design."""
+    d = sum(f.kind == "random" for f in study.factors)
+    if not d:
+        return 1
+    if study.design == "sobol":      # Saltelli with second-order indices: N (2D + 2)
+        return study.samples * (2 * d + 2)
+    if study.design == "morris":     # N trajectories of D + 1 points
+        return study.samples * (d + 1)
+    return study.samples
+
+
+def design_matrix(study):
+    """The random factors' values, one row per joint draw (SALib for sobol and morris)."""
+    rand = [f for f in study.factors if f.kind == "random"]
+    problem = salib_problem(rand)
+    if study.design == "sobol":
+        from SALib.sample import sobol
+        return sobol.sample(problem, study.samples, calc_second_order=True, seed=study.seed)
+    from SALib.sample import morris
+    return morris.sample(problem, study.samples, num_levels=study.morris_levels, seed=study.seed)
+
+
+def study_size(study) -> int:
+    """The number of points, from the factors' sizes (nothing expanded)."""
+    sizes = [len(f.values) for f in study.factors if f.kind != "random"]
+    if any(f.kind == "random" for f in study.factors):
+        sizes.append(design_rows(study))
+    return max(sizes) if study.combine == "zip" else math.prod(sizes)
+
+
+def _size_text(study):
+    parts = [f"{f.name}: {len(f.values):,}" for f in study.factors if f.kind != "random"]
+    rand = [f.name for f in study.factors if f.kind == "random"]
+    if rand:
+        parts.append(f"{', '.join(rand)}: {design_rows(study):,} {study.design} rows")
+    return (" with " if study.combine == "zip" else " x ").join(parts)
 
 
 def _expand(study, fail):
@@ -663,16 +886,57 @@ def _record_path(out: Path, key: str) -> Path:
     return out / "runs" / f"{key}.json"
 
 
-def load_record(out: Path, study: Study, point: Point):
-    """The stored result of a point, if it is complete for this study's metrics and trace."""
+def _record_problem(rec):
+    """Why a parsed record cannot be used (its shape), or ''."""
+    if not isinstance(rec, dict):
+        return f"a JSON {type(rec).__name__}, not an object"
+    if rec.get("status") not in STATUSES:
+        return f"status {rec.get('status')!r} is none of {', '.join(STATUSES)}"
+    if not isinstance(rec.get("overrides"), dict):
+        return "no overrides object"
+    if not isinstance(rec.get("metrics", {}), dict):
+        return "metrics is not an object"
+    if rec.get("metrics") and not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      for v in rec["metrics"].values()):
+        return "a metric that is not a number"
+    if rec.get("trace") is not None and not isinstance(rec["trace"], dict):
+        return "trace is not an object"
+    return ""
+
+
+def _move_aside(out: Path, path: Path, why: str, log):
+    """A stored point that cannot be used goes to DIR/runs-aside/ (kept for a look), once."""
+    aside = out / "runs-aside"
+    aside.mkdir(exist_ok=True)
+    target = aside / path.name
+    os.replace(path, target)
+    log(f"esoservo: {path}: {why}; moved to {target}, the point runs again")
+
+
+def load_record(out: Path, study: Study, point: Point, log=None):
+    """The stored result of a point, if it is complete for this study's metrics and trace.
+    A file that cannot be read or has the wrong shape is moved aside, and the point runs again."""
+    log = log or (lambda text: print(text, file=sys.stderr))
     path = _record_path(out, point.key)
     try:
-        rec = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        text = path.read_bytes()
+    except FileNotFoundError:
         return None
-    if rec.get("status") in RERUN or rec.get("overrides") != point.overrides:
+    try:
+        rec = json.loads(text.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        _move_aside(out, path, f"not UTF-8 text ({e.reason} at byte {e.start})", log)
         return None
-    if rec.get("status") == "ok":
+    except json.JSONDecodeError as e:
+        _move_aside(out, path, f"not valid JSON ({e.msg} at line {e.lineno})", log)
+        return None
+    why = _record_problem(rec)
+    if why:
+        _move_aside(out, path, f"not a stored point ({why})", log)
+        return None
+    if rec["status"] in RERUN or rec["overrides"] != point.overrides:
+        return None
+    if rec["status"] == "ok":
         if any(m not in rec.get("metrics", {}) for m in study.metric_names):
             return None
         if study.trace and not (rec.get("trace") and all(
@@ -764,17 +1028,14 @@ def _duration(s):
 
 def connect(scheduler=None, workers=None, timeout=None):
     """A dask.distributed Client: to `scheduler` (an address) or to a new LocalCluster of
-    `workers` processes (default: one per core) with one thread each. Returns (client, cluster)."""
+    `workers` processes (default: one per core) with one thread each. Returns (client, cluster).
+    A scheduler that does not answer within `timeout` s (default CONNECT_TIMEOUT), or an
+    address Dask does not accept, is a StudyError naming the address and what answered."""
     import logging
     from distributed import Client, LocalCluster
     timeout = CONNECT_TIMEOUT if timeout is None else timeout
     if scheduler:
-        try:
-            return Client(scheduler, timeout=timeout), None
-        except (OSError, TimeoutError) as e:
-            raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered within "
-                             f"{timeout:g} s ({type(e).__name__}); start one with "
-                             "`dask scheduler` and give its tcp://HOST:PORT") from None
+        return _client_within(scheduler, timeout), None
     import dask
     n = workers or os.cpu_count() or 1
     # the workers' statistical profiler samples every thread's stack every 10 ms, which costs a
@@ -785,18 +1046,94 @@ def connect(scheduler=None, workers=None, timeout=None):
     return Client(cluster), cluster
 
 
+def _client_within(address, timeout):
+    """Client(address) or a StudyError within about `timeout` s: Dask's own timeout does not
+    cover a server that accepts the connection and never speaks its protocol (an HTTP server
+    waits for a request forever), so the attempt runs in a thread we stop waiting for."""
+    from distributed import Client
+    from distributed.comm import parse_address
+    where = f"--scheduler {address}"
+    try:
+        scheme, _ = parse_address(address)
+        from distributed.comm.registry import get_backend
+        get_backend(scheme)
+    except (ValueError, TypeError) as e:
+        raise StudyError(f"{where}: not an address Dask accepts ({str(e).splitlines()[0]}); "
+                         "give tcp://HOST:PORT (or tls://, ws://, wss://)") from None
+    done = {}
+
+    def attempt():
+        try:
+            done["client"] = Client(address, timeout=timeout, set_as_default=False)
+        except BaseException as e:   # reported by the caller's thread
+            done["error"] = e
+
+    thread = threading.Thread(target=attempt, name="esoservo-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" in done:
+        return done["client"]
+    error = done.get("error")
+    if error is not None and not isinstance(error, (OSError, TimeoutError)):
+        raise StudyError(f"{where}: not an address Dask accepts ({type(error).__name__}: "
+                         f"{str(error).splitlines()[0] if str(error) else ''}); give tcp://HOST:PORT") from None
+    raise StudyError(f"{where}: no Dask scheduler answered within {timeout:g} s "
+                     f"({_what_answers(address)}); start one with `dask scheduler` and give "
+                     "its tcp://HOST:PORT") from None
+
+
+def _what_answers(address, wait=2.0):
+    """A few words on what listens at a scheduler's address (after Dask failed to talk to it)."""
+    from distributed.comm import parse_address, parse_host_port
+    try:
+        _, location = parse_address(address)
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        return "no host:port in the address"
+    try:
+        sock = socket.create_connection((host, port), timeout=wait)
+    except socket.timeout:
+        return f"nothing accepted a connection to {host}:{port}"
+    except OSError as e:
+        return f"{host}:{port}: {e.strerror or type(e).__name__}"
+    with sock:
+        try:   # a Dask scheduler speaks first (its handshake); an HTTP server waits for a request
+            first = sock.recv(64)
+            return (f"{host}:{port} accepted and sent {len(first)} bytes, but no Dask handshake"
+                    if first else f"{host}:{port} accepted and closed the connection")
+        except socket.timeout:
+            pass
+        try:
+            sock.sendall(b"HEAD / HTTP/1.0\r\n\r\n")
+            reply = sock.recv(200).split(b"\r\n")[0].decode("latin-1")
+        except OSError:
+            reply = ""
+    if reply.startswith("HTTP/"):
+        return f"an HTTP server answered at {host}:{port} ({reply.strip()}), not a Dask scheduler"
+    return f"{host}:{port} accepted the connection but said nothing"
+
+
 def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progress=True,
               log=print) -> dict:
     """Run the points of `study` that have no stored result; write runs.csv and figures.
 
     workers=0: in this process, without Dask. Returns {key: record} of the points covered.
     """
+    from esoservo.cosim.outdir import OutputFolder
     out = Path(out)
+    # one study at a time on a folder (a second one would run every point again): the lock
+    # of `esoservo run`, held until the figures are written
+    with OutputFolder(out, "--out") as folder:
+        folder.begin()
+        return _run_locked(study, out, scheduler, workers, limit, progress, log)
+
+
+def _run_locked(study, out, scheduler, workers, limit, progress, log):
     (out / "runs").mkdir(parents=True, exist_ok=True)
     points = study.points if limit is None else study.points[:limit]
     records, todo = {}, {}
     for p in points:
-        rec = load_record(out, study, p)
+        rec = load_record(out, study, p, log=lambda text: print(text, file=sys.stderr))
         if rec is not None:
             records[p.key] = rec
         elif p.key not in todo:
@@ -854,9 +1191,12 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--limit {args.limit}: needs 1 or more points")
     if args.scheduler and args.workers is not None:
         raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
+    max_points = getattr(args, "max_points", None) or MAX_POINTS
+    if max_points < 1:
+        raise StudyError(f"--max-points {max_points}: needs 1 or more")
     from esoservo.build_native import NativeBuildError
     try:
-        study = load_study(args.study, overrides, native=args.native)
+        study = load_study(args.study, overrides, native=args.native, max_points=max_points)
     except NativeBuildError as e:   # --native without a compiler, ...
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
