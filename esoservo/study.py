@@ -62,6 +62,8 @@ import numpy as np
 from esoservo.cosim import ConfigurationError, CosimError, load_scenario
 from esoservo.cosim.fmu import settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
+from esoservo.study_sensitivity import design_matrix as design_matrix_of
+from esoservo.study_sensitivity import design_rows as design_rows_of
 from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
@@ -138,6 +140,7 @@ class Study:
     samples: int | None = None    # [random] samples: draws, or Sobol base samples / Morris trajectories
     morris_levels: int = 4
     spec_limits: dict = field(default_factory=dict)   # metric -> upper limit ([spec])
+    nominal: dict = field(default_factory=dict)   # factor name -> the base scenario's value
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
     guids: dict = field(default_factory=dict)    # instance -> GUID
@@ -488,6 +491,9 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
     stop_if_wrong()
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
     study.native = native
+    for f in factors:
+        if f.keys:
+            study.nominal[f.name] = _nominal(base, f.keys[0])
     content = scenario_content(_load(scenario, {}, native))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
@@ -557,6 +563,19 @@ def _read_factor(i, t, factors, fail, check_value, variable, check_random, sampl
         values = [check_value(key, v, where) for v in values]
     unit = t.get("unit") or variable(keys[0], where)[0]
     return Factor(name, list(keys), list(values), kind, unit=unit, law=law)
+
+
+def _nominal(scenario, key):
+    """The value of an override key in the (base) scenario itself, as a float, or None."""
+    if key.startswith("simulation."):
+        value = scenario.settings.get(key.split(".", 1)[1])
+    else:
+        spec, var = scenario.system.variable(key)
+        value = spec.parameters.get(var.name, var.start)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 def _all_names(system):
@@ -640,36 +659,16 @@ def _draw(kind, params, n, seed):
     return [float(v) for v in x]
 
 
-def salib_problem(factors):
-    """SALib's problem of the random factors (its "dists" name our laws)."""
-    dists = {"uniform": "unif", "normal": "norm", "lognormal": "lognorm"}
-    bounds = [[a, b] if kind != "lognormal" else [math.log(a), b]
-              for kind, (a, b) in (f.law for f in factors)]
-    return {"num_vars": len(factors), "names": [f.name for f in factors], "bounds": bounds,
-            "dists": [dists[f.law[0]] for f in factors]}
-
-
 def design_rows(study) -> int:
-    """The number of rows (joint draws) of the random factors' design."""
+    """The number of rows (joint draws) of the random factors' design (1 without any)."""
     d = sum(f.kind == "random" for f in study.factors)
-    if not d:
-        return 1
-    if study.design == "sobol":      # Saltelli with second-order indices: N (2D + 2)
-        return study.samples * (2 * d + 2)
-    if study.design == "morris":     # N trajectories of D + 1 points
-        return study.samples * (d + 1)
-    return study.samples
+    return design_rows_of(study.design, d, study.samples) if d else 1
 
 
 def design_matrix(study):
-    """The random factors' values, one row per joint draw (SALib for sobol and morris)."""
-    rand = [f for f in study.factors if f.kind == "random"]
-    problem = salib_problem(rand)
-    if study.design == "sobol":
-        from SALib.sample import sobol
-        return sobol.sample(problem, study.samples, calc_second_order=True, seed=study.seed)
-    from SALib.sample import morris
-    return morris.sample(problem, study.samples, num_levels=study.morris_levels, seed=study.seed)
+    """The random factors' values of a sensitivity design, one row per joint draw."""
+    return design_matrix_of(study.design, [f for f in study.factors if f.kind == "random"],
+                            study.samples, study.seed, study.morris_levels)
 
 
 def study_size(study) -> int:
@@ -1114,7 +1113,7 @@ def _what_answers(address, wait=2.0):
 
 
 def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progress=True,
-              log=print) -> dict:
+              log=print, formats=("png",)) -> dict:
     """Run the points of `study` that have no stored result; write runs.csv and figures.
 
     workers=0: in this process, without Dask. Returns {key: record} of the points covered.
@@ -1125,10 +1124,10 @@ def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progr
     # of `esoservo run`, held until the figures are written
     with OutputFolder(out, "--out") as folder:
         folder.begin()
-        return _run_locked(study, out, scheduler, workers, limit, progress, log)
+        return _run_locked(study, out, scheduler, workers, limit, progress, log, formats)
 
 
-def _run_locked(study, out, scheduler, workers, limit, progress, log):
+def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
     (out / "runs").mkdir(parents=True, exist_ok=True)
     points = study.points if limit is None else study.points[:limit]
     records, todo = {}, {}
@@ -1177,7 +1176,7 @@ def _run_locked(study, out, scheduler, workers, limit, progress, log):
         table = write_table(out, study, records)
         log(f"wrote {table} ({len(records)} of {len(study.points)} points)")
     from esoservo.study_report import study_figures, write_summary
-    for path in study_figures(study, records, out) + [write_summary(study, records, out)]:
+    for path in study_figures(study, records, out, formats) + [write_summary(study, records, out)]:
         log(f"wrote {path}")
     return records
 

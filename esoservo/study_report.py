@@ -2,17 +2,31 @@
 
 The factors of levels (e.g. the law) make the series; of the other factors:
 one grid factor -> a curve per series; two -> a heat map per series; random factors
-(Monte Carlo) -> a histogram and an ECDF per series. Points that are not "ok" are
-marked (x on the curves, grey cells in heat maps) and counted in the legends.
+(Monte Carlo) -> a histogram (Freedman-Diaconis bins) and an ECDF per series, and the metric
+against each random factor (a scatter with a running median). A sensitivity design (sobol,
+morris) adds a bar chart of its indices per metric. Points that are not "ok" are marked
+(x on the curves, grey cells in heat maps) and counted in the legends; the nominal value of
+each factor (the base scenario's) is a dotted line, the study's [spec] limits dashed red.
+
+summary.md: the figures' numbers, the fraction of points within spec with its 95 % Wilson
+interval (a point that is not ok is not within spec), the worst and best points with their
+factor values, and the ranked sensitivity indices.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from esoservo.cosim.outdir import atomic_file
+from esoservo.study_sensitivity import analyse
+
+FORMATS = ("png", "svg", "pdf")
+PNG_DPI = 200          # about 1500 px across a 7.5 in figure: fit for a paper
+SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
+NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
 
 
 def _series(study, points):
@@ -22,7 +36,7 @@ def _series(study, points):
 
 
 def _safe(name):
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
 def _label(study, metric):
@@ -39,12 +53,65 @@ def _positive_spread(x):
     return len(x) > 1 and x.max() / x.min() > 100
 
 
-def study_figures(study, records, out: Path) -> list[Path]:
+def _value(records, p, metric):
+    rec = records[p.key]
+    if rec["status"] != "ok":
+        return math.nan
+    v = (rec.get("metrics") or {}).get(metric, math.nan)
+    return float(v) if isinstance(v, (int, float)) else math.nan
+
+
+def fd_bins(x, log=False):
+    """Histogram bin edges by the Freedman-Diaconis rule (on log10 x for a log axis)."""
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2 or x.min() == x.max():
+        return 1 if not len(x) else np.array([x.min() - 0.5, x.max() + 0.5]) if not log \
+            else np.array([x.min() / 1.1, x.max() * 1.1])
+    if log:
+        return 10 ** np.histogram_bin_edges(np.log10(x), bins="fd")
+    return np.histogram_bin_edges(x, bins="fd")
+
+
+def wilson(k, n, z=1.959963984540054):
+    """The 95 % Wilson score interval of a proportion k / n: (low, high)."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def save_figure(fig, stem: Path, formats=("png",)) -> list[Path]:
+    """The figure in each format (PNG at PNG_DPI, SVG, PDF), each written atomically."""
+    import matplotlib.pyplot as plt
+    paths = []
+    try:
+        for fmt in formats:
+            path = stem.with_name(stem.name + "." + fmt)
+            with atomic_file(path, "wb") as f:
+                fig.savefig(f, format=fmt, dpi=PNG_DPI, bbox_inches="tight")
+            paths.append(path)
+    finally:
+        plt.close(fig)
+    return paths
+
+
+def running_median(x, y, bins=10):
+    """(x centres, medians) of y over quantile bins of x: a trend robust to outliers."""
+    order = np.argsort(x)
+    x, y = np.asarray(x)[order], np.asarray(y)[order]
+    groups = [g for g in np.array_split(np.arange(len(x)), min(bins, max(len(x) // 5, 1))) if len(g)]
+    return (np.array([np.median(x[g]) for g in groups]), np.array([np.median(y[g]) for g in groups]))
+
+
+def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
     """Write the figures for the points that have records; returns the paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
+    from matplotlib.ticker import MaxNLocator
 
     points = [p for p in study.points if p.key in records]
     if not points or not study.figure_metrics:
@@ -56,23 +123,17 @@ def study_figures(study, records, out: Path) -> list[Path]:
     paths = []
 
     def value(p, metric):
-        rec = records[p.key]
-        if rec["status"] != "ok":
-            return math.nan
-        v = (rec.get("metrics") or {}).get(metric, math.nan)
-        return float(v) if isinstance(v, (int, float)) else math.nan
+        return _value(records, p, metric)
 
     for metric in study.figure_metrics:
-        path = out / f"fig_{_safe(metric)}.png"
+        stem = out / f"fig_{_safe(metric)}"
+        limit = study.spec_limits.get(metric)
         if random and not grids:
             fig, (ax_h, ax_e) = plt.subplots(1, 2, figsize=(11, 4.2))
             allv = [value(p, metric) for p in points]
-            logx = _positive_spread(allv) and all(v > 0 for v in allv if np.isfinite(v))
             finite = np.array([v for v in allv if np.isfinite(v)])
-            if logx and len(finite):
-                bins = np.geomspace(finite.min(), finite.max(), 40)
-            else:
-                bins = 40
+            logx = _positive_spread(allv) and all(v > 0 for v in finite)
+            bins = fd_bins(finite, logx) if len(finite) else 10
             for lab in labels:
                 v = np.array([value(p, metric) for p in points if series[p.key] == lab])
                 ok = np.sort(v[np.isfinite(v)])
@@ -87,12 +148,18 @@ def study_figures(study, records, out: Path) -> list[Path]:
                     ax.set_xscale("log")
                 else:
                     ax.ticklabel_format(axis="x", style="sci", scilimits=(-2, 3))
+                if limit is not None:
+                    ax.axvline(limit, label=f"spec {limit:g}", **SPEC_STYLE)
                 ax.grid(True, alpha=0.3)
-            ax_h.set_ylabel("runs")
+            ax_h.yaxis.set_major_locator(MaxNLocator(integer=True))
+            ax_h.set_ylabel("runs (Freedman-Diaconis bins)")
             ax_e.set_ylabel("fraction of runs <= x")
             ax_h.legend(fontsize=8)
             ax_e.legend(fontsize=8, loc="lower right")
             fig.suptitle(f"{study.description}: {len(points)} runs")
+            paths += save_figure(fig, stem, formats)
+            paths += _against_factors(study, records, points, series, labels, metric, random,
+                                      out / f"fig_{_safe(metric)}_vs_factors", formats)
         elif len(grids) == 1 and not random:
             g = grids[0]
             fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -112,6 +179,7 @@ def study_figures(study, records, out: Path) -> list[Path]:
                     ax.plot(bad, np.full_like(bad, 1.0 - 0.035 * i), "x", color=line.get_color(), markersize=9,
                             transform=ax.get_xaxis_transform(), clip_on=False,
                             label=f"{lab}: not ok" if lab else "not ok")
+            _marks(ax, study, g, limit)
             ax.set_xlabel(_factor_label(g))
             ax.set_ylabel(_label(study, metric))
             if logy:
@@ -121,6 +189,7 @@ def study_figures(study, records, out: Path) -> list[Path]:
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=8)
             ax.set_title(study.description, fontsize=10)
+            paths += save_figure(fig, stem, formats)
         elif len(grids) == 2 and not random:
             gx, gy = grids
             xs, ys = list(dict.fromkeys(gx.values)), list(dict.fromkeys(gy.values))
@@ -147,6 +216,17 @@ def study_figures(study, records, out: Path) -> list[Path]:
                 ax.set_xlabel(_factor_label(gx))
                 if col == 0:
                     ax.set_ylabel(_factor_label(gy))
+                for g, axis in ((gx, "x"), (gy, "y")):   # the nominal cell's row and column
+                    nominal = study.nominal.get(g.name)
+                    grid_values = xs if axis == "x" else ys
+                    if nominal is not None and nominal in grid_values:
+                        at = grid_values.index(nominal)
+                        (ax.axvline if axis == "x" else ax.axhline)(at, **NOMINAL_STYLE)
+                if limit is not None:   # cells beyond spec: a red frame
+                    for (r, c), v in np.ndenumerate(grid):
+                        if np.isfinite(v) and v > limit:
+                            ax.add_patch(matplotlib.patches.Rectangle(
+                                (c - 0.5, r - 0.5), 1, 1, fill=False, edgecolor="tab:red", lw=1.2))
                 if len(xs) <= 8 and len(ys) <= 8:   # the numbers themselves, for reading off
                     for (r, c), v in np.ndenumerate(grid):
                         red, green, blue, _ = image.cmap(image.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
@@ -155,18 +235,106 @@ def study_figures(study, records, out: Path) -> list[Path]:
                                 va="center", fontsize=7, color="w" if dark else "k")
                 ax.set_title(lab or metric, fontsize=10)
             if image is not None:
-                fig.colorbar(image, ax=list(axes[0]), label=_label(study, metric) + " (grey: not ok)")
-            fig.suptitle(study.description, fontsize=10)
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            paths.append(path)
-            continue
-        else:
-            continue   # no standard figure for this mix of factors
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(path)
+                note = " (grey: not ok" + (f"; red frame: over spec {limit:g}" if limit is not None
+                                           else "") + ")"
+                fig.colorbar(image, ax=list(axes[0]), label=_label(study, metric) + note)
+            fig.suptitle(study.description + " (dotted: nominal)", fontsize=10)
+            paths += save_figure(fig, stem, formats)
+    paths += _sensitivity_figures(study, records, series, out, formats)
     return paths
+
+
+def _marks(ax, study, factor, limit):
+    """The nominal value of `factor` (vertical) and the spec limit (horizontal)."""
+    nominal = study.nominal.get(factor.name)
+    if nominal is not None:
+        ax.axvline(nominal, label=f"nominal {factor.name} = {nominal:g}", **NOMINAL_STYLE)
+    if limit is not None:
+        ax.axhline(limit, label=f"spec {limit:g}", **SPEC_STYLE)
+
+
+def _against_factors(study, records, points, series, labels, metric, factors, stem, formats):
+    """The metric against each random factor: one panel per factor, a scatter per series with
+    its running median, the nominal value and the spec limit."""
+    import matplotlib.pyplot as plt
+    n = len(factors)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols + 0.6, 2.9 * rows + 0.6),
+                             squeeze=False, sharey=True)
+    ys = np.array([_value(records, p, metric) for p in points])
+    logy = _positive_spread(ys) and all(v > 0 for v in ys if np.isfinite(v))
+    limit = study.spec_limits.get(metric)
+    for ax, f in zip(axes.flat, factors):
+        for i, lab in enumerate(labels):
+            mine = [p for p in points if series[p.key] == lab]
+            x = np.array([p.values[f.name] for p in mine], dtype=float)
+            y = np.array([_value(records, p, metric) for p in mine])
+            ok = np.isfinite(y)
+            dots = ax.scatter(x[ok], y[ok], s=6, alpha=0.45, label=lab or metric)
+            if ok.sum() >= 10:
+                cx, cy = running_median(x[ok], y[ok])
+                ax.plot(cx, cy, "-", color=dots.get_facecolor()[0][:3], lw=1.8)
+            bad = x[~ok]
+            if len(bad):
+                ax.plot(bad, np.full_like(bad, 1.0 - 0.04 * i), "x", color=dots.get_facecolor()[0][:3],
+                        transform=ax.get_xaxis_transform(), clip_on=False,
+                        label=f"{lab}: not ok" if lab else "not ok")
+        _marks(ax, study, f, limit)
+        ax.set_xlabel(_factor_label(f), fontsize=9)
+        if logy:
+            ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.tick_params(labelsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(_label(study, metric), fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    keep = [(h, t) for h, t in zip(handles, names) if not t.startswith("nominal")]
+    fig.legend([h for h, _ in keep], [t for _, t in keep], loc="lower center",
+               ncol=min(len(keep), 5), fontsize=8, bbox_to_anchor=(0.5, -0.02))
+    fig.suptitle(f"{study.description}: {metric} against each factor (line: running median; "
+                 "dotted: nominal)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return save_figure(fig, stem, formats)
+
+
+def _sensitivity_figures(study, records, series, out, formats):
+    """A bar chart of the indices per metric (sobol: S1 and ST with 95 % intervals; morris:
+    mu* with its interval), one group of bars per series."""
+    import matplotlib.pyplot as plt
+    result = analyse(study, records, series)
+    paths = []
+    rand = [f.name for f in study.factors if f.kind == "random"]
+    for metric, by_series in result.items():
+        shown = {lab: r for lab, r in by_series.items() if r["rows"]}
+        if not shown:
+            continue
+        sobol = study.design == "sobol"
+        fig, axes = plt.subplots(1, len(shown), figsize=(max(3.2, 0.55 * len(rand) + 1.6) * len(shown), 3.8),
+                                 squeeze=False, sharey=sobol)
+        for ax, (lab, r) in zip(axes[0], shown.items()):
+            by_name = {row["factor"]: row for row in r["rows"]}
+            x = np.arange(len(rand))
+            if sobol:
+                for shift, key, name in ((-0.2, "S1", "first order S1"), (0.2, "ST", "total ST")):
+                    ax.bar(x + shift, [by_name[n][key] for n in rand], 0.4, label=name,
+                           yerr=[by_name[n][key + "_conf"] for n in rand], capsize=3)
+                ax.set_ylabel("Sobol' index (95 % interval)")
+            else:
+                ax.bar(x, [by_name[n]["mu_star"] for n in rand], 0.6, label="mu*",
+                       yerr=[by_name[n]["mu_star_conf"] for n in rand], capsize=3)
+                ax.set_ylabel(f"Morris mu* [{study.units.get(metric, '')}]")
+            ax.set_xticks(x, rand, rotation=45 if len(rand) > 5 else 0)
+            ax.set_title(lab or metric, fontsize=10)
+            ax.grid(True, axis="y", alpha=0.3)
+        axes[0, 0].legend(fontsize=8)
+        fig.suptitle(f"{study.description}: sensitivity of {metric}", fontsize=10)
+        paths += save_figure(fig, out / f"fig_sensitivity_{_safe(metric)}", formats)
+    with atomic_file(out / "sensitivity.json", "w", encoding="utf-8") as f:
+        json.dump({m: by for m, by in result.items()}, f, indent=1, allow_nan=True)
+    return paths + [out / "sensitivity.json"] if result else paths
 
 
 def _fmt(v):
@@ -187,9 +355,7 @@ def write_summary(study, records, out: Path) -> Path:
              + ", ".join(f"{n} {s}" for s, n in counts.items() if n) + ".", ""]
 
     def value(p, metric):
-        rec = records[p.key]
-        v = (rec.get("metrics") or {}).get(metric, math.nan) if rec["status"] == "ok" else math.nan
-        return float(v) if isinstance(v, (int, float)) else math.nan
+        return _value(records, p, metric)
 
     def cell(p, metric):
         rec = records[p.key]
@@ -232,7 +398,81 @@ def write_summary(study, records, out: Path) -> Path:
                     lines.append(f"| {y:.3g} | " + " | ".join(cells) + " |")
                 lines.append("")
         lines.append("")
+        lines += _spec_lines(study, points, series, labels, metric, value)
+        lines += _extremes(study, points, series, metric, value, records)
+    lines += _sensitivity_lines(study, records, series)
     path = out / "summary.md"
     with atomic_file(path, "w", newline="", encoding="utf-8") as f:
         f.write("\n".join(lines).rstrip() + "\n")
     return path
+
+
+def _spec_lines(study, points, series, labels, metric, value):
+    limit = study.spec_limits.get(metric)
+    if limit is None:
+        return []
+    lines = [f"Within spec ({metric} <= {limit:g}; a point that is not ok is not within spec; "
+             "95 % Wilson interval):", "",
+             "| series | within / points | fraction | 95 % interval |", "|---|---|---|---|"]
+    for lab in labels:
+        v = np.array([value(p, metric) for p in points if series[p.key] == lab])
+        k = int(np.sum(np.isfinite(v) & (v <= limit)))
+        lo, hi = wilson(k, len(v))
+        lines.append(f"| {lab or 'all'} | {k} / {len(v)} | {k / len(v):.3f} | [{lo:.3f}, {hi:.3f}] |")
+    return lines + [""]
+
+
+def _describe_point(study, p):
+    parts = []
+    for f in study.factors:
+        v = p.values[f.name]
+        parts.append(f"{f.name} = {v:.4g}{' ' + f.unit if f.unit else ''}"
+                     if isinstance(v, float) else f"{f.name} = {v}")
+    return ", ".join(parts)
+
+
+def _extremes(study, points, series, metric, value, records, n=3):
+    """The worst points (not ok first, then the largest metric) and the best, with their
+    factor values."""
+    ok = sorted((p for p in points if np.isfinite(value(p, metric))), key=lambda p: value(p, metric))
+    not_ok = [p for p in points if records[p.key]["status"] != "ok"]
+    worst = (not_ok + ok[::-1])[:n]
+    if not worst:
+        return []
+    lines = ["| | point | " + metric + " | factors |", "|---|---|---|---|"]
+    for rank, p in enumerate(worst, 1):
+        v = records[p.key]["status"] if records[p.key]["status"] != "ok" else _fmt(value(p, metric))
+        lines.append(f"| worst {rank} | {p.index} | {v} | {_describe_point(study, p)} |")
+    if ok:
+        lines.append(f"| best | {ok[0].index} | {_fmt(value(ok[0], metric))} | "
+                     f"{_describe_point(study, ok[0])} |")
+    return lines + [""]
+
+
+def _sensitivity_lines(study, records, series):
+    result = analyse(study, records, series)
+    if not result:
+        return []
+    sobol = study.design == "sobol"
+    n = study.samples
+    lines = [f"## Sensitivity ({'Sobol, Saltelli sampling' if sobol else 'Morris elementary effects'}, "
+             f"N = {n}, SALib)", ""]
+    for metric, by_series in result.items():
+        for lab, r in by_series.items():
+            lines += [f"### {metric}{' -- ' + lab if lab else ''}", ""]
+            if not r["rows"]:
+                lines += [r["note"], ""]
+                continue
+            if sobol:
+                lines += ["| rank | factor | first order S1 | 95 % +- | total ST | 95 % +- |",
+                          "|---|---|---|---|---|---|"]
+                lines += [f"| {i} | {row['factor']} | {row['S1']:.3f} | {row['S1_conf']:.3f} | "
+                          f"{row['ST']:.3f} | {row['ST_conf']:.3f} |" for i, row in enumerate(r["rows"], 1)]
+            else:
+                unit = study.units.get(metric, "")
+                lines += [f"| rank | factor | mu* [{unit}] | 95 % +- | sigma [{unit}] |",
+                          "|---|---|---|---|---|"]
+                lines += [f"| {i} | {row['factor']} | {row['mu_star']:.3g} | {row['mu_star_conf']:.3g} | "
+                          f"{row['sigma']:.3g} |" for i, row in enumerate(r["rows"], 1)]
+            lines.append("")
+    return lines
