@@ -434,8 +434,9 @@ def _describe_point(study, p):
 def _extremes(study, points, series, metric, value, records, n=3):
     """The worst points (not ok first, then the largest metric) and the best, with their
     factor values."""
-    ok = sorted((p for p in points if np.isfinite(value(p, metric))), key=lambda p: value(p, metric))
-    not_ok = [p for p in points if records[p.key]["status"] != "ok"]
+    unique = list({p.key: p for p in reversed(points)}.values())[::-1]   # a design may repeat a point
+    ok = sorted((p for p in unique if np.isfinite(value(p, metric))), key=lambda p: value(p, metric))
+    not_ok = [p for p in unique if records[p.key]["status"] != "ok"]
     worst = (not_ok + ok[::-1])[:n]
     if not worst:
         return []

@@ -82,14 +82,18 @@ def analyse(study, records, series) -> dict:
             mine = [p for p in study.points if series[p.key] == label]
             recs = [records.get(p.key) for p in mine]
             missing = sum(r is None for r in recs)
+            failed = sum(r is not None and r["status"] != "ok" for r in recs)
             y = np.array([(r.get("metrics") or {}).get(metric, math.nan)
                           if r is not None and r["status"] == "ok" else math.nan for r in recs],
                          dtype=float)
-            bad = int((~np.isfinite(y)).sum()) - missing
-            if missing or bad:
-                note = ", ".join(t for t in (f"{missing} of {len(mine)} points not run" if missing else "",
-                                             f"{bad} not ok" if bad else "") if t)
-                out[metric][label] = {"rows": [], "note": f"no indices: {note} (every row is needed)"}
+            empty = int((~np.isfinite(y)).sum()) - missing - failed
+            if missing or failed or empty:
+                why = [f"{missing} of {len(mine)} points not run" if missing else "",
+                       f"{failed} not ok" if failed else "",
+                       f"{empty} without a value (e.g. an RMS after 5 s of a run of 5 s or less)"
+                       if empty else ""]
+                out[metric][label] = {"rows": [], "note": "no indices: " + ", ".join(
+                    t for t in why if t) + " (every row of the design is needed)"}
                 continue
             x = np.array([[p.values[f.name] for f in rand] for p in mine], dtype=float)
             out[metric][label] = {"rows": indices(study.design, rand, x, y, study.seed,

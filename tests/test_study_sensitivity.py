@@ -106,7 +106,7 @@ def test_a_failed_point_leaves_a_series_without_indices(tmp_path, monkeypatch):
     monkeypatch.setattr(st, "run_point", run)
     st.run_study(s, tmp_path / "out", workers=0, progress=False, log=quiet)
     doc = json.loads((tmp_path / "out" / "sensitivity.json").read_text())
-    assert doc["final(plant.omega)"][""] == {"rows": [], "note": "no indices: 1 not ok (every row is needed)"}
+    assert doc["final(plant.omega)"][""] == {"rows": [], "note": "no indices: 1 not ok (every row of the design is needed)"}
 
 
 @pytest.mark.parametrize("body,expected", [
@@ -122,3 +122,35 @@ def test_design_mistakes(tmp_path, body, expected):
            '[[factor]]\nname = "B"\nkey = "plant.B"\nuniform = { low = 8.0, high = 12.0 }\n')
     with pytest.raises(st.StudyError, match=expected.replace("[", r"\[").replace("(", r"\(")):
         st.load_study(write_study(tmp_path, body + two))
+
+
+def test_on_our_loop_sobol_ranks_the_factors_as_a_one_at_a_time_grid(tmp_path):
+    """Inertia m and viscous friction B within +-20 % (case 1, OFCESO, 1 s): the factor with
+    the larger total index is the one whose one-at-a-time swing moves the metric more."""
+    from esoservo.build_native import NativeBuildError
+    metrics = ["rms(reference.x1d - plant.theta_true)", "max_abs_z1"]
+    common = ('[set]\n"simulation.stop_time" = 1.0\n'
+              '[metrics]\nsignals = { "reference.x1d - plant.theta_true" = ["rms"] }\n'
+              f'[figures]\nmetrics = {json.dumps(metrics)}\n')
+    ranges = {"m": ("plant.m", 0.016, 0.024), "B": ("plant.B", 8.0, 12.0)}
+    sobol = 'design = "sobol"\n[random]\nsamples = 8\nseed = 5\n' + common + "".join(
+        f'[[factor]]\nname = "{n}"\nkey = "{k}"\nuniform = {{ low = {a}, high = {b} }}\n'
+        for n, (k, a, b) in ranges.items())
+    oat = 'combine = "zip"\n' + common + "".join(   # nominal, then each factor at its two ends
+        f'[[factor]]\nname = "{n}"\nkey = "{k}"\nvalues = {vals}\n'
+        for n, k, vals in (("m", "plant.m", [0.02, 0.016, 0.024, 0.02, 0.02]),
+                           ("B", "plant.B", [10.0, 10.0, 10.0, 8.0, 12.0])))
+    try:
+        s = st.load_study(write_study(tmp_path, sobol, "sobol.toml"), native=True)
+        g = st.load_study(write_study(tmp_path, oat, "oat.toml"), native=True)
+    except NativeBuildError as e:
+        pytest.skip(f"no native builds here: {e}")
+    st.run_study(s, tmp_path / "sobol", workers=0, progress=False, log=quiet)
+    records = st.run_study(g, tmp_path / "oat", workers=0, progress=False, log=quiet)
+    indices = json.loads((tmp_path / "sobol" / "sensitivity.json").read_text())
+    for metric in metrics:
+        y = [records[p.key]["metrics"][metric] for p in g.points]
+        swing = {"m": abs(y[2] - y[1]), "B": abs(y[4] - y[3])}
+        rows = indices[metric][""]["rows"]
+        assert rows[0]["factor"] == max(swing, key=swing.get), (metric, rows, swing)
+        assert rows[0]["ST"] > rows[1]["ST"]
