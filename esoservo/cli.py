@@ -6,9 +6,11 @@
     esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
-    esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
+    esoservo plot RESULT.csv [VAR ...] [-o FILE.png] [--from T] [--to T] [--title TEXT] [--format png|svg|pdf]
     esoservo crosscheck [--out DIR] [--simulate]
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
+                              [--max-points N] [--format png|svg|pdf]
+    esoservo --version
 """
 from __future__ import annotations
 
@@ -25,6 +27,15 @@ from esoservo.build import FMU_DIR, ROOT, build_all
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("esoservo")
+    except PackageNotFoundError:   # run from a source tree that is not installed
+        return "unknown (not installed)"
 
 
 class UsageError(Exception):
@@ -77,14 +88,14 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
-        return {"metrics.json": _metrics_json(metrics, result, scenario)}
+        return {"metrics.json": _metrics_json(metrics, result, scenario, sink.windows())}
 
     run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
                  extra_files=metrics_file)
     return metrics
 
 
-def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
+def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
     from esoservo.cosim import ConfigurationError
     from esoservo.cosim.outdir import json_bytes
     from esoservo.metrics import DEFAULT_SPEC, metric_units
@@ -102,6 +113,8 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
     doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
            "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
+    if windows:   # a run shorter than a metric's window: what the metric covers instead
+        doc["windows"] = windows
     return json_bytes(doc)
 
 
@@ -118,7 +131,8 @@ def _reproduce_worker(args):
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
-              build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR) -> dict:
+              build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR,
+              formats=("png",)) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md.
 
     scenario_dir: the folder of the paper's scenarios, whose FMUs are built into the `fmus/`
@@ -166,10 +180,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
                 metrics[name] = m
                 print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
         results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
-        figures = paper_figures(results, out_dir)
+        figures = paper_figures(results, out_dir, formats)
         table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
                  "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-                 "over the samples.\n\n" + markdown_table(metrics))
+                 "over the samples; \"-\": does not apply (PID has no beta_hat; DOFC's is its fixed "
+                 "beta).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
         for f in figures:
             folder.add(Path(f).name)
         folder.write("metrics.md", table.encode())
@@ -187,13 +202,15 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"esoservo {_version()}",
+                        help="print esoservo's version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build the DCMotor, ESOController and Trajectory FMUs")
     p.add_argument("--dest", type=Path, default=FMU_DIR, help="folder for the FMUs (default: fmus/)")
     p.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2 (Model.fmu), 3 (Model_fmi3.fmu) or both (default)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, help="the scenario: a TOML file, an .ssp or an .ssd")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
     p.add_argument("--out", type=Path, default=None,
@@ -201,34 +218,47 @@ def main(argv=None) -> int:
     p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
                    help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
                    "SSP's system inputs named like its columns; repeatable")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
                    "(fmus/native/) wherever the scenario names one")
     p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
     p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, help="the TOML scenario to export")
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
     p.add_argument("--ssv", action="store_true", help="parameters in resources/<instance>.ssv "
                    "files instead of inline parameter sets")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter or simulation setting before export; repeatable")
     p = sub.add_parser("reproduce", help="build, run the paper's six cases, write figures and metrics")
-    p.add_argument("--out", type=Path, default=ROOT / "out" / "paper")
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "paper",
+                   help="output folder (default: out/paper)")
     p.add_argument("--stop-time", type=float, default=None, help="shorten every run (s)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
     p.add_argument("--scenarios", type=Path, default=SCENARIO_DIR,
                    help="folder of the paper's scenario files; the FMUs are built into the fmus/ "
                    "folder beside it (default: the repository's scenarios/)")
+    p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
+                   help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
-    p.add_argument("csv", type=Path)
+    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run")
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
-    p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="the figure to write (default: the CSV's name with the format's suffix)")
+    p.add_argument("--from", dest="start", type=float, default=None, metavar="T",
+                   help="plot from this time on (s)")
+    p.add_argument("--to", dest="stop", type=float, default=None, metavar="T",
+                   help="plot up to this time (s)")
+    p.add_argument("--title", default=None,
+                   help="the figure's title (default: the run's description from run.json)")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default=None,
+                   help="png (200 dpi), svg or pdf (default: -o's suffix, else png)")
     p.add_argument("--partial", action="store_true",
                    help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
-    p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck")
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "crosscheck",
+                   help="output folder (default: out/crosscheck)")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
                        "(esoservo/study.py)")
@@ -245,6 +275,8 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
+    p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
+                   help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt
@@ -299,10 +331,10 @@ def _command(args) -> int:
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out, overrides, jobs=args.jobs, native=args.native,
-                      scenario_dir=args.scenarios)
+                      scenario_dir=args.scenarios, formats=tuple(args.format or ("png",)))
         elif args.command == "study":
             from esoservo.study import main as study
-            return study(args, _overrides(args.set), EXIT_FAILED)
+            return study(args, _overrides(args.set), EXIT_FAILED)   # --format: args.format
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
             check_folder(args.out, "--out")
@@ -314,15 +346,29 @@ def _command(args) -> int:
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
             verify(args.csv, allow_partial=args.partial)
-            png = args.output or args.csv.with_suffix(".png")
+            from esoservo.figures import column_units
+            fmt = args.format or (args.output.suffix[1:].lower() if args.output is not None
+                                  and args.output.suffix[1:].lower() in FIGURE_FORMATS else "png")
+            png = args.output or args.csv.with_suffix("." + fmt)
             if png.is_dir():
-                raise UsageError(f"-o {png} is a folder; give the .png file to write")
+                raise UsageError(f"-o {png} is a folder; give the .{fmt} file to write")
+            if args.start is not None and args.stop is not None and args.start >= args.stop:
+                raise UsageError(f"--from {args.start:g} s is not before --to {args.stop:g} s")
             check_folder(png.parent, "folder of -o")
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
-                raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}")
-            path = plot_columns(result, args.names, png, title=str(args.csv))
+                from esoservo.study import closest_names
+                raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}"
+                                 + closest_names(unknown[0], result.names))
+            title = args.title
+            if title is None:   # the run's own description, not a file path
+                try:
+                    title = json.loads((args.csv.parent / "run.json").read_text()).get("description", "")
+                except (OSError, ValueError, AttributeError):
+                    title = ""
+            path = plot_columns(result, args.names, png, title=title, units=column_units(args.csv),
+                                start=args.start, stop=args.stop, formats=[fmt])[0]
             print(f"wrote {path}")
     except (UsageError, ConfigurationError) as err:   # only our own types are bad input
         for line in str(err).split("\n"):   # a scenario's mistakes: one line each

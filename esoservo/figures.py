@@ -9,18 +9,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
+FORMATS = ("png", "svg", "pdf")
+PNG_DPI = 200        # 1500 px across the 7.5 in figures: fit for a paper
 
 
-def _save(fig, path: Path) -> Path:
-    """PNG written atomically (esoservo.cosim.outdir.atomic_file): never a half-written figure."""
+def _save(fig, path: Path, formats=None) -> list[Path] | Path:
+    """The figure written atomically (esoservo.cosim.outdir.atomic_file): never half-written.
+    formats None: `path` as it is named (PNG); else one file per format beside it, a list."""
     from esoservo.cosim.outdir import atomic_file
     fig.tight_layout()
+    targets = [Path(path)] if formats is None else [Path(path).with_suffix("." + f) for f in formats]
     try:
-        with atomic_file(path, "wb") as f:
-            fig.savefig(f, dpi=120, format="png")
+        for target in targets:
+            fmt = target.suffix[1:].lower() if target.suffix[1:].lower() in FORMATS else "png"
+            with atomic_file(target, "wb") as f:
+                fig.savefig(f, dpi=PNG_DPI, format=fmt)
     finally:
         plt.close(fig)
-    return path
+    return targets[0] if formats is None else targets
 
 
 def _axes(title, ylabel):
@@ -32,24 +38,41 @@ def _axes(title, ylabel):
     return fig, ax
 
 
-def paper_figures(results: dict, out_dir: Path) -> list[Path]:
-    """results: {"case1_pid": Result, ...}; writes fig1.png ... fig8.png into out_dir."""
+def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
+    """results: {"case1_pid": Result, ...}; writes fig1 ... fig8 into out_dir in each format."""
+    import numpy as np
     out_dir = Path(out_dir)
     written = []
+
+    def _save(fig, path):
+        return _save_formats(fig, path, formats)
+
     ref = results["case2_ofceso"] if "case2_ofceso" in results else next(iter(results.values()))
     fig, ax = _axes("Fig. 1: desired trajectory x1d = atan(sin t)(1 - exp(-0.01 t^3))", "x1d [rad]")
     ax.plot(ref.time, ref["reference.x1d"], "k")
-    written.append(_save(fig, out_dir / "fig1_trajectory.png"))
+    written.extend(_save(fig, out_dir / "fig1_trajectory.png"))
 
     number = 2
     for case in (1, 2):
-        fig, ax = _axes(f"Fig. {number}: tracking errors, case {case}", "z1 [rad]")
+        # the paper's linear panel, and |z1| on a log scale below it: OFCESO's error decays to
+        # 1e-7 rad, a flat line on the linear scale
+        fig, (ax, ax_log) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True,
+                                         gridspec_kw={"height_ratios": [1, 1]})
+        ax.set_title(f"Fig. {number}: tracking errors, case {case}")
+        ax.set_ylabel("z1 [rad]")
+        ax_log.set_ylabel("|z1| [rad]")
+        ax_log.set_xlabel("time [s]")
         for law in ("pid", "dofc", "ofceso"):
             r = results.get(f"case{case}_{law}")
             if r is not None:
-                ax.plot(r.time, r["controller.z1"], color=COLORS[law], lw=0.8, label=law.upper())
+                z1 = np.asarray(r["controller.z1"], dtype=float)
+                ax.plot(r.time, z1, color=COLORS[law], lw=0.8, label=law.upper())
+                ax_log.semilogy(r.time, np.maximum(np.abs(z1), 1e-12), color=COLORS[law], lw=0.6)
+        for a in (ax, ax_log):
+            a.grid(True, alpha=0.3, which="both")
+        ax_log.set_ylim(bottom=1e-9)
         ax.legend(loc="upper right")
-        written.append(_save(fig, out_dir / f"fig{number}_case{case}_errors.png"))
+        written.extend(_save(fig, out_dir / f"fig{number}_case{case}_errors.png"))
         number += 1
         for law in ("dofc", "ofceso"):
             r = results.get(f"case{case}_{law}")
@@ -57,7 +80,7 @@ def paper_figures(results: dict, out_dir: Path) -> list[Path]:
                 continue
             fig, ax = _axes(f"Fig. {number}: control input of {law.upper()}, case {case}", "u [V]")
             ax.plot(r.time, r["controller.u"], color=COLORS[law], lw=0.5)
-            written.append(_save(fig, out_dir / f"fig{number}_case{case}_{law}_input.png"))
+            written.extend(_save(fig, out_dir / f"fig{number}_case{case}_{law}_input.png"))
             number += 1
     fig, ax = _axes(f"Fig. {number}: adaptive gain beta_hat of OFCESO", "beta_hat [rad/s2]")
     for case, style in ((1, "-"), (2, "--")):
@@ -65,20 +88,56 @@ def paper_figures(results: dict, out_dir: Path) -> list[Path]:
         if r is not None:
             ax.plot(r.time, r["controller.beta_hat"], "g" + style, label=f"case {case}")
     ax.legend(loc="lower right")
-    written.append(_save(fig, out_dir / f"fig{number}_beta_hat.png"))
+    written.extend(_save(fig, out_dir / f"fig{number}_beta_hat.png"))
     return written
 
 
-def plot_columns(result, names, path: Path, title: str = "") -> Path:
-    """One panel per recorded variable."""
+def _save_formats(fig, path, formats):
+    return _save(fig, path, formats)
+
+
+def column_units(csv_path) -> dict:
+    """{column: unit} of a result CSV, from the model descriptions of the FMUs its run.json
+    names ({} where that file or an FMU is gone: the plot then has no units)."""
+    import json
+    from fmpy import read_model_description
+    try:
+        instances = json.loads((Path(csv_path).parent / "run.json").read_text())["instances"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    units = {}
+    for name, info in (instances.items() if isinstance(instances, dict) else ()):
+        try:
+            md = read_model_description(info["fmu"])
+        except Exception:   # a moved or foreign FMU: no units from it, the plot still comes
+            continue
+        for v in md.modelVariables:
+            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+            if unit:
+                units[f"{name}.{v.name}"] = unit
+    return units
+
+
+def plot_columns(result, names, path: Path, title: str = "", units=None, start=None,
+                 stop=None, formats=None):
+    """One panel per recorded variable, y labels with their units ({name: unit}); only the
+    rows with start <= time <= stop (s) when given. formats: see _save."""
+    import numpy as np
     names = list(names) or [n for n in result.names]
+    units = units or {}
+    time = np.asarray(result.time)
+    keep = np.ones(len(time), dtype=bool)
+    if start is not None:
+        keep &= time >= start
+    if stop is not None:
+        keep &= time <= stop
     fig, axes = plt.subplots(len(names), 1, figsize=(7.5, 2.0 * len(names) + 0.6), sharex=True,
                              squeeze=False)
     for ax, name in zip(axes[:, 0], names):
-        ax.plot(result.time, result[name], lw=0.8)
-        ax.set_ylabel(name, fontsize=8)
+        ax.plot(time[keep], np.asarray(result[name])[keep], lw=0.8)
+        ax.set_ylabel(f"{name} [{units[name]}]" if units.get(name) else name, fontsize=8)
         ax.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         axes[0, 0].set_title(title)
-    return _save(fig, Path(path))
+    return _save(fig, Path(path), formats)

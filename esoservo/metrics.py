@@ -65,10 +65,10 @@ def result_metrics(result, spec=None) -> dict:
         error = error - result[spec["error"][1]]
     after = float(spec.get("after", 5.0))
     inp = result[spec["input"]] if spec.get("input") else None
-    gain = result[GAIN] if spec is DEFAULT_SPEC and GAIN in result.names else None
+    gain = result[GAIN] if GAIN in result.names else None
     m = tracking_metrics(result.time, error, inp, gain,
                          result.metadata.get("wall_time_s", float("nan")), after=after)
-    if spec is not DEFAULT_SPEC:
+    if spec is not DEFAULT_SPEC and gain is None:   # another loop: no beta_hat to report
         m.pop("final_beta_hat")
     return m
 
@@ -87,7 +87,7 @@ def metric_units(spec=None, unit_of=lambda ref: None) -> dict:
         elif key in ("u_min", "u_max", "mean_abs_du"):
             unit = in_unit
         units[rms_key(spec.get("after", 5.0)) if key == "rms_z1_after_5s" else key] = unit
-    if spec is not DEFAULT_SPEC:
+    if spec is not DEFAULT_SPEC and unit_of(GAIN) is None:
         units.pop("final_beta_hat")
     return units
 
@@ -97,14 +97,36 @@ def rms_key(after) -> str:
     return f"rms_z1_after_{float(after):g}s"
 
 
-def markdown_table(rows: dict[str, dict]) -> str:
-    """A Markdown table: one row per run name, one column per metric with its unit."""
-    head = "| run | " + " | ".join(f"{d} [{u}]" for u, d in METRICS.values()) + " |"
+# how each law of our controller uses beta_hat (interface.py: adaptive in OFCESO, the fixed
+# beta in DOFC, 0 in PID): the table writes "-" where a metric does not apply
+LAW_CELLS = {"pid": {"final_beta_hat": lambda v: "-"},
+             "dofc": {"final_beta_hat": lambda v: f"{v:.3g} (fixed)"}}
+
+
+def _cell_text(text):
+    """A Markdown table cell: a | in it would end the cell."""
+    return text.replace("|", "\\|")
+
+
+def markdown_table(rows: dict[str, dict], laws: dict | None = None) -> str:
+    """A Markdown table: one row per run name, one column per metric with its unit.
+    laws: {run name: "pid" | "dofc" | "ofceso"}, for the metrics that do not apply to a law
+    ("-"); a metric that is NaN or missing (no input recorded, ...) is "-" too."""
+    head = "| run | " + " | ".join(_cell_text(f"{d} [{u}]") for u, d in METRICS.values()) + " |"
     rule = "|---" * (len(METRICS) + 1) + "|"
     lines = [head, rule]
     for name, m in rows.items():
-        cells = [f"{m[k]:.3g}" if k != "wall_time" else f"{m[k]:.1f}" for k in METRICS]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        special = LAW_CELLS.get((laws or {}).get(name), {})
+        cells = []
+        for k in METRICS:
+            v = m.get(k, float("nan"))
+            if not isinstance(v, (int, float)) or not np.isfinite(v):
+                cells.append("-")
+            elif k in special:
+                cells.append(special[k](v))
+            else:
+                cells.append(f"{v:.3g}" if k != "wall_time" else f"{v:.1f}")
+        lines.append(f"| {_cell_text(name)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -130,7 +152,8 @@ class MetricsSink:
         self.z = [columns.index(name) for name in spec["error"]]
         self.u = columns.index(spec["input"]) if spec.get("input") else None
         self.after = float(spec.get("after", 5.0))
-        self.b = (columns.index(GAIN) if spec is DEFAULT_SPEC and GAIN in columns else None)
+        self.b = columns.index(GAIN) if GAIN in columns else None
+        self.first_time = None
         self.rows = 0
         self.max_abs_z1 = 0.0
         self.sum_sq_after, self.n_after = 0.0, 0
@@ -144,6 +167,9 @@ class MetricsSink:
         if self.missing or len(block) == 0:
             return
         t = block[:, 0]
+        if self.first_time is None:
+            self.first_time = float(t[0])
+        self.last_time = float(t[-1])
         z = block[:, self.z[0]] - block[:, self.z[1]] if len(self.z) == 2 else block[:, self.z[0]]
         z = np.abs(z)
         self.rows += len(block)
@@ -192,6 +218,20 @@ class MetricsSink:
             "final_beta_hat": self.final_beta_hat,
             "wall_time": float(wall_time),
         }
-        if self.spec is not DEFAULT_SPEC:
+        if self.spec is not DEFAULT_SPEC and self.b is None:
             out.pop("final_beta_hat")
         return out
+
+    def windows(self) -> dict:
+        """{metric: note} for the windowed metrics whose window the run does not fill: the
+        span they cover instead (s). Empty for a run longer than the windows."""
+        if self.missing or self.rows < 2:
+            return {}
+        start, end = self.first_time, self.last_time
+        notes = {}
+        if end - start < self.WINDOW:
+            notes["max_abs_z1_last_10s"] = (f"the whole run, {start:g} .. {end:g} s: it is "
+                                            f"shorter than {self.WINDOW:g} s")
+        if end <= self.after:
+            notes[rms_key(self.after)] = f"no value: the run ends at {end:g} s, not after {self.after:g} s"
+        return notes

@@ -90,7 +90,7 @@ class _Mistake(Exception):
     """Ends one check of load_study after its mistake was noted."""
 
 
-def _closest(name, candidates, prefix=""):
+def closest_names(name, candidates, prefix=""):
     """'; did you mean ...?' with the closest names (case first), or ''."""
     candidates = list(candidates)
     lower = {c.lower(): c for c in candidates}
@@ -219,7 +219,7 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
         with checking():
             if k not in _TOP:
                 fail("(top level)", f"unknown key '{k}'; accepted: {', '.join(sorted(_TOP))}"
-                     + _closest(k, _TOP))
+                     + closest_names(k, _TOP))
     scenario = None
     with checking():
         if not isinstance(doc.get("scenario"), str):
@@ -265,14 +265,14 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
             if k not in SIMULATION_KEYS:
                 fail(where, f"unknown key {key}; accepted: "
                      + ", ".join("simulation." + s for s in sorted(SIMULATION_KEYS))
-                     + _closest(k, SIMULATION_KEYS, "simulation."))
+                     + closest_names(k, SIMULATION_KEYS, "simulation."))
             kind = SIMULATION_KEYS[k]
             unit = "s" if kind is float else ""
             return unit, {float: "float", str: "str", list: "list"}[kind], None, None
         try:
             spec, var = system.variable(key)
         except ConfigurationError as e:
-            fail(where, str(e) + _closest(key, _all_names(system)))
+            fail(where, str(e) + closest_names(key, _all_names(system)))
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
@@ -440,7 +440,7 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
         unknown = [x for x in fm if x not in study.metric_names]
         if unknown:
             fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
-                 + _closest(unknown[0], study.metric_names))
+                 + closest_names(unknown[0], study.metric_names))
         study.figure_metrics = list(fm)
     limits = doc.get("spec", {})
     with checking():
@@ -451,7 +451,7 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
         with checking():
             if name not in study.metric_names:
                 fail(f"spec.{name}", f"unknown metric; the study collects {study.metric_names}"
-                     + _closest(name, study.metric_names))
+                     + closest_names(name, study.metric_names))
             if not (_number(limit) and math.isfinite(limit)):
                 fail(f"spec.{name}", f"needs a finite number (the metric's upper limit), got {limit!r}")
             study.spec_limits[name] = float(limit)
@@ -509,7 +509,7 @@ def _read_factor(i, t, factors, fail, check_value, variable, check_random, sampl
     for k in t:
         if k not in _FACTOR:
             fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(_FACTOR))}"
-                 + _closest(k, _FACTOR))
+                 + closest_names(k, _FACTOR))
     name = t.get("name")
     if not isinstance(name, str) or not name:
         fail(f"{where}.name", "missing: the factor's column name")
@@ -1207,7 +1207,7 @@ def main(args, overrides, exit_failed) -> int:
           + f" -> {out}", file=sys.stderr)
     try:
         records = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
-                            limit=args.limit)
+                            limit=args.limit, formats=tuple(getattr(args, "format", None) or ("png",)))
     except KeyboardInterrupt:
         stored = len(list((out / "runs").glob("*.json")))
         print(f"esoservo: study interrupted; {stored} points are stored in {out / 'runs'}, "
