@@ -304,7 +304,7 @@ def _sensitivity_figures(study, records, series, out, formats):
     """A bar chart of the indices per metric (sobol: S1 and ST with 95 % intervals; morris:
     mu* with its interval), one group of bars per series."""
     import matplotlib.pyplot as plt
-    result = analyse(study, records, series)
+    result = analyse(study, records, _series(study, study.points)[0])   # every point: a partial run too
     paths = []
     rand = [f.name for f in study.factors if f.kind == "random"]
     for metric, by_series in result.items():
@@ -451,7 +451,7 @@ def _extremes(study, points, series, metric, value, records, n=3):
 
 
 def _sensitivity_lines(study, records, series):
-    result = analyse(study, records, series)
+    result = analyse(study, records, _series(study, study.points)[0])   # every point: a partial run too
     if not result:
         return []
     sobol = study.design == "sobol"

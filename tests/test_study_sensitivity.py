@@ -104,6 +104,9 @@ def test_a_failed_point_leaves_a_series_without_indices(tmp_path, monkeypatch):
         row = fake_run(scenario, overrides, spec)
         return dict(row, status="failed", reason="test", metrics={}) if overrides == victim else row
     monkeypatch.setattr(st, "run_point", run)
+    st.run_study(s, tmp_path / "out", workers=0, progress=False, log=quiet, limit=3)   # --limit 3
+    doc = json.loads((tmp_path / "out" / "sensitivity.json").read_text())
+    assert doc["final(plant.omega)"][""]["note"].startswith("no indices: 61 of 64 points not run")
     st.run_study(s, tmp_path / "out", workers=0, progress=False, log=quiet)
     doc = json.loads((tmp_path / "out" / "sensitivity.json").read_text())
     assert doc["final(plant.omega)"][""] == {"rows": [], "note": "no indices: 1 not ok (every row of the design is needed)"}
