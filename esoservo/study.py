@@ -33,12 +33,24 @@ A study file (TOML, paths relative to it):
     points = 200
     [figures]
     metrics = ["rms_z1_after_5s"]
+    [spec]                   # optional: upper limits drawn in the figures; summary.md gives the
+    rms_z1_after_5s = 1e-5   # fraction of points within them with a 95 % Wilson interval
+
+    design = "sobol"         # optional: the random factors' design: "monte_carlo" (default: joint
+                             # draws), "sobol" (Saltelli: N (2D + 2) rows for D random factors,
+                             # samples = N a power of 2; Sobol' S1 and ST with 95 % intervals) or
+                             # "morris" (samples = N trajectories of D + 1 points, uniform factors,
+                             # [random] levels = 4); indices by SALib in sensitivity.json and
+                             # summary.md, a bar chart per figure metric (esoservo/study_sensitivity.py)
 
 Random factors are drawn together (`samples` joint draws, each factor from its own
 stream seeded by (seed, factor index)) and enter the product as one factor; under "zip"
-every factor needs `samples` values. Every mistake is one StudyError line before any
-point runs. Each finished point is stored at once as DIR/runs/<key>.json (key: a hash of
-the FMUs' GUIDs, the base scenario's text and the point's overrides); a rerun skips them.
+every factor needs `samples` values. Every mistake of the file is reported at once, one
+StudyError line each, before any point runs. Each finished point is stored at once as DIR/runs/<key>.json (key: a hash of
+the FMUs' GUIDs, the base scenario's text and the point's overrides); a rerun skips them,
+and moves a stored file it cannot use (not JSON, the wrong shape) to DIR/runs-aside/ and runs
+its point again. The number of points is known before any is made: more than --max-points
+(default 10^6) is refused. One study at a time per DIR (the lock of `esoservo run`).
 """
 from __future__ import annotations
 
