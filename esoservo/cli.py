@@ -27,7 +27,7 @@ from esoservo.build import FMU_DIR, ROOT, build_all
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
-FIGURE_FORMATS = ("png", "svg", "pdf")
+from esoservo.figure_files import FORMATS as FIGURE_FORMATS  # noqa: E402
 
 
 def _version() -> str:

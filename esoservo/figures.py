@@ -8,24 +8,16 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from esoservo.figure_files import save_figure  # noqa: E402
+
 COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
-FORMATS = ("png", "svg", "pdf")
-PNG_DPI = 200        # 1500 px across the 7.5 in figures: fit for a paper
 
 
 def _save(fig, path: Path, formats=None) -> list[Path] | Path:
-    """The figure written atomically (esoservo.cosim.outdir.atomic_file): never half-written.
-    formats None: `path` as it is named (PNG); else one file per format beside it, a list."""
-    from esoservo.cosim.outdir import atomic_file
+    """formats None: `path` as it is named (PNG); else one file per format beside it, a list."""
     fig.tight_layout()
     targets = [Path(path)] if formats is None else [Path(path).with_suffix("." + f) for f in formats]
-    try:
-        for target in targets:
-            fmt = target.suffix[1:].lower() if target.suffix[1:].lower() in FORMATS else "png"
-            with atomic_file(target, "wb") as f:
-                fig.savefig(f, dpi=PNG_DPI, format=fmt)
-    finally:
-        plt.close(fig)
+    save_figure(fig, targets)
     return targets[0] if formats is None else targets
 
 

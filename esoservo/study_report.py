@@ -21,10 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.cosim.outdir import atomic_file
+from esoservo.figure_files import save_figure as write_figure
 from esoservo.study_sensitivity import analyse
 
-FORMATS = ("png", "svg", "pdf")
-PNG_DPI = 200          # about 1500 px across a 7.5 in figure: fit for a paper
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
 
@@ -83,18 +82,9 @@ def wilson(k, n, z=1.959963984540054):
 
 
 def save_figure(fig, stem: Path, formats=("png",)) -> list[Path]:
-    """The figure in each format (PNG at PNG_DPI, SVG, PDF), each written atomically."""
-    import matplotlib.pyplot as plt
-    paths = []
-    try:
-        for fmt in formats:
-            path = stem.with_name(stem.name + "." + fmt)
-            with atomic_file(path, "wb") as f:
-                fig.savefig(f, format=fmt, dpi=PNG_DPI, bbox_inches="tight")
-            paths.append(path)
-    finally:
-        plt.close(fig)
-    return paths
+    """The figure as stem.png, stem.svg ... (esoservo/figure_files.py), cropped to its content."""
+    return write_figure(fig, [stem.with_name(stem.name + "." + fmt) for fmt in formats],
+                        bbox_inches="tight")
 
 
 def running_median(x, y, bins=10):
