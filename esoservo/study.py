@@ -147,6 +147,7 @@ class Study:
     trace: dict | None    # {"signals": [...], "points": n}
     figure_metrics: list
     native: bool = False  # our FMUs' Python-free builds (fmus/native/) in place of the Python ones
+    fmus: str | None = None   # the folder of our FMUs for a shipped scenario (esoservo.workspace)
     design: str = "monte_carlo"   # how the random factors are sampled (DESIGNS)
     seed: int = 0
     samples: int | None = None    # [random] samples: draws, or Sobol base samples / Morris trajectories
@@ -166,7 +167,7 @@ class Study:
         """What a worker needs besides the scenario and the overrides (plain data)."""
         return {"scenario_metrics": self.scenario_metrics, "signal_stats": self.signal_stats,
                 "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
-                "native": self.native}
+                "native": self.native, "fmus": self.fmus}
 
 
 # --- reading and checking a study file ------------------------------------------------------
@@ -186,20 +187,22 @@ def _number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _load(path, overrides, native):
-    scenario = load_scenario(path, overrides)
-    if native:   # our FMUs -> their native builds (built here if missing, not in the workers)
-        from esoservo.build_native import use_native
-        use_native(scenario)
-    return scenario
+def _load(path, overrides, native, fmus):
+    """The scenario with our FMUs taken from `fmus` (see esoservo.workspace); the native builds
+    and the FMUs missing there are built by the first load, in this process, not in the workers."""
+    from esoservo import workspace
+    return workspace.load(path, overrides, native=native, fmus=fmus)
 
 
-def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Study:
+def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POINTS) -> Study:
     """Read, expand and check a study; `overrides` ({key: text}, e.g. from --set) go on top of
-    its [set] table; native: run our FMUs' native builds; a study of more than `max_points`
-    points is refused before any is made. Raises StudyError (one line per mistake, every
-    mistake of the file at once) before anything runs."""
+    its [set] table; native: run our FMUs' native builds; fmus: the folder of our FMUs for a
+    shipped scenario (default ./fmus); a study of more than `max_points` points is refused
+    before any is made. Raises StudyError (one line per mistake, every mistake of the file at
+    once) before anything runs."""
+    from esoservo import workspace
     path = Path(path)
+    fmus = str(workspace.fmu_dir(fmus))   # absolute: the workers may run elsewhere
     errors = []
 
     def fail(where, what):
@@ -265,7 +268,7 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
 
     # the base scenario with the fixed overrides: checks them and gives the model descriptions
     try:
-        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native)
+        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native, fmus)
     except ConfigurationError as e:
         raise StudyError("\n".join(errors + [f"{path}: scenario: {e}"])) from None
     system = base.system
@@ -502,11 +505,11 @@ def load_study(path, overrides=None, native=False, max_points=MAX_POINTS) -> Stu
         _check_points(study, fail)
     stop_if_wrong()
     study.guids = {n: s.model_description.guid for n, s in system.instances.items()}
-    study.native = native
+    study.native, study.fmus = native, fmus
     for f in factors:
         if f.keys:
             study.nominal[f.name] = _nominal(base, f.keys[0])
-    content = scenario_content(_load(scenario, {}, native))
+    content = scenario_content(_load(scenario, {}, native, fmus))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
@@ -743,7 +746,7 @@ def _check_points(study, fail):
             continue
         seen.add(sim)
         try:
-            _load(study.scenario, dict(p.overrides), study.native)
+            _load(study.scenario, dict(p.overrides), study.native, study.fmus)
         except ConfigurationError as e:
             fail(f"point {p.index} ({_describe(p)})", str(e))
 
@@ -845,7 +848,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     result = None
     try:
         limit = spec.get("timeout")
-        scenario = _load(scenario_path, overrides, spec.get("native", False))
+        scenario = _load(scenario_path, overrides, spec.get("native", False), spec.get("fmus"))
         result = run_scenario(scenario, progress=False,
                               time_limit=None if limit is None
                               else max(limit - (time.perf_counter() - t0), 1e-3))
@@ -1212,8 +1215,8 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
-    from esoservo.build import ROOT
-    out = args.out or ROOT / "out" / "studies" / args.study.stem
+    from esoservo import workspace
+    out = args.out or workspace.out_dir("studies", args.study.stem)
     print(f"{study.path}: {len(study.points)} points"
           + (f", running the first {args.limit}" if args.limit else "")
           + f" -> {out}", file=sys.stderr)
