@@ -11,7 +11,8 @@ import threading
 import pytest
 
 from esoservo import study as st
-from esoservo.build import ROOT, build_all
+from esoservo.build import build_all
+from conftest import REPO as ROOT
 from esoservo.cosim.outdir import OutputFolder
 from conftest import FMUS
 from test_study import TINY, quiet, rows, write_study
