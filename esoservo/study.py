@@ -1078,7 +1078,7 @@ def _client_within(address, timeout):
 
     def attempt():
         try:
-            done["client"] = Client(address, timeout=timeout, set_as_default=False)
+            done["client"] = Client(address, timeout=timeout)
         except BaseException as e:   # reported by the caller's thread
             done["error"] = e
 
