@@ -197,8 +197,7 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
                 for p in points:
                     if series[p.key] == lab:
                         grid[ys.index(p.values[gy.name]), xs.index(p.values[gx.name])] = value(p, metric)
-                cmap = matplotlib.colormaps["viridis"].copy()
-                cmap.set_bad("0.75")
+                cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.75")
                 image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
                                   cmap=cmap, norm=norm, vmin=vmin, vmax=vmax)
                 ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs], rotation=45, fontsize=8)
