@@ -6,10 +6,12 @@
     esoservo inspect FMU|SCENARIO
     esoservo export-ssp SCENARIO -o FILE.ssp [--ssv]
     esoservo reproduce [--out DIR] [--stop-time T]
-    esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
+    esoservo plot RESULT.csv [VAR ...] [-o FILE.png] [--from T] [--to T] [--title TEXT] [--format png|svg|pdf]
     esoservo crosscheck [--out DIR] [--simulate]
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
+                              [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
+    esoservo --version
 
 The paper's scenarios and the studies are shipped with esoservo and found by name from any
 folder (`esoservo run case2_ofceso`, `esoservo study studies/monte_carlo.toml`); FMUs and results
@@ -30,6 +32,15 @@ from esoservo.paths import SCENARIOS as SCENARIO_DIR
 
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
+from esoservo.figure_files import FORMATS as FIGURE_FORMATS  # noqa: E402
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("esoservo")
+    except PackageNotFoundError:   # run from a source tree that is not installed
+        return "unknown (not installed)"
 
 
 class UsageError(Exception):
@@ -80,14 +91,14 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
-        return {"metrics.json": _metrics_json(metrics, result, scenario)}
+        return {"metrics.json": _metrics_json(metrics, result, scenario, sink.windows())}
 
     run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
                  extra_files=metrics_file)
     return metrics
 
 
-def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
+def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
     from esoservo.cosim import ConfigurationError
     from esoservo.cosim.outdir import json_bytes
     from esoservo.metrics import DEFAULT_SPEC, metric_units
@@ -105,6 +116,8 @@ def _metrics_json(metrics: dict, result, scenario=None) -> bytes:
     doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
            "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
+    if windows:   # a run shorter than a metric's window: what the metric covers instead
+        doc["windows"] = windows
     return json_bytes(doc)
 
 
@@ -122,7 +135,7 @@ def _reproduce_worker(args):
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
               build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR,
-              fmus: Path | None = None) -> dict:
+              fmus: Path | None = None, formats=("png",)) -> dict:
     """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md.
 
     scenario_dir: the folder of the paper's scenarios (default: the shipped ones). Our FMUs are
@@ -175,10 +188,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
                 metrics[name] = m
                 print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
         results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
-        figures = paper_figures(results, out_dir)
+        figures = paper_figures(results, out_dir, formats)
         table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
                  "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-                 "over the samples.\n\n" + markdown_table(metrics))
+                 "over the samples; \"-\": does not apply (PID has no beta_hat; DOFC's is its fixed "
+                 "beta).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
         for f in figures:
             folder.add(Path(f).name)
         folder.write("metrics.md", table.encode())
@@ -228,6 +242,8 @@ def _scenarios(copy_to: Path | None) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"esoservo {_version()}",
+                        help="print esoservo's version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build the DCMotor, ESOController and Trajectory FMUs")
     p.add_argument("--out", "--dest", dest="dest", type=Path, default=None, metavar="DIR",
@@ -245,13 +261,13 @@ def main(argv=None) -> int:
     p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
                    help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
                    "SSP's system inputs named like its columns; repeatable")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
                    "(fmus/native/) wherever the scenario names one")
     p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")
     p.add_argument("path", type=Path, help="an .fmu, a TOML scenario, an .ssp or an .ssd")
     p = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive (FMUs included)")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, help="the TOML scenario to export")
     p.add_argument("-o", "--output", type=Path, required=True, help="the .ssp file to write")
     p.add_argument("--ssv", action="store_true", help="parameters in resources/<instance>.ssv "
                    "files instead of inline parameter sets")
@@ -267,10 +283,21 @@ def main(argv=None) -> int:
                    help="folder of the paper's scenario files (default: the shipped ones, with "
                    "the FMUs built into ./fmus); the FMUs of another folder are built into the "
                    "fmus/ folder beside it")
+    p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
+                   help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
-    p.add_argument("csv", type=Path)
+    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run")
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
-    p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="the figure to write (default: the CSV's name with the format's suffix)")
+    p.add_argument("--from", dest="start", type=float, default=None, metavar="T",
+                   help="plot from this time on (s)")
+    p.add_argument("--to", dest="stop", type=float, default=None, metavar="T",
+                   help="plot up to this time (s)")
+    p.add_argument("--title", default=None,
+                   help="the figure's title (default: the run's description from run.json)")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default=None,
+                   help="png (200 dpi), svg or pdf (default: -o's suffix, else png)")
     p.add_argument("--partial", action="store_true",
                    help="also plot the partial result of a run that did not complete")
     p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
@@ -287,9 +314,14 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=None, help="local worker processes "
                    "(default: one per core); 0: run in this process without Dask")
     p.add_argument("--limit", type=int, default=None, help="run only the first N points")
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help="refuse a study of more than N points before any is made "
+                   "(default: 1000000)")
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
+    p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
+                   help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     p = sub.add_parser("scenarios", help="list the shipped scenarios and studies, or copy them "
                        "into a folder to edit")
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
@@ -355,13 +387,14 @@ def _command(args) -> int:
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out or workspace.out_dir("paper"), overrides, jobs=args.jobs,
-                      native=args.native, scenario_dir=args.scenarios)
+                      native=args.native, scenario_dir=args.scenarios,
+                      formats=tuple(args.format or ("png",)))
         elif args.command == "study":
             from esoservo.study import main as study
             args.study = workspace.find(args.study, "study")
             if not args.study.is_file():
                 raise UsageError(workspace.missing_line(args.study, "study"))
-            return study(args, _overrides(args.set), EXIT_FAILED)
+            return study(args, _overrides(args.set), EXIT_FAILED)   # --format: args.format
         elif args.command == "scenarios":
             _scenarios(args.copy)
         elif args.command == "crosscheck":
@@ -376,15 +409,29 @@ def _command(args) -> int:
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
             verify(args.csv, allow_partial=args.partial)
-            png = args.output or args.csv.with_suffix(".png")
+            from esoservo.figures import column_units
+            fmt = args.format or (args.output.suffix[1:].lower() if args.output is not None
+                                  and args.output.suffix[1:].lower() in FIGURE_FORMATS else "png")
+            png = args.output or args.csv.with_suffix("." + fmt)
             if png.is_dir():
-                raise UsageError(f"-o {png} is a folder; give the .png file to write")
+                raise UsageError(f"-o {png} is a folder; give the .{fmt} file to write")
+            if args.start is not None and args.stop is not None and args.start >= args.stop:
+                raise UsageError(f"--from {args.start:g} s is not before --to {args.stop:g} s")
             check_folder(png.parent, "folder of -o")
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
-                raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}")
-            path = plot_columns(result, args.names, png, title=str(args.csv))
+                from esoservo.study import closest_names
+                raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}"
+                                 + closest_names(unknown[0], result.names))
+            title = args.title
+            if title is None:   # the run's own description, not a file path
+                try:
+                    title = json.loads((args.csv.parent / "run.json").read_text()).get("description", "")
+                except (OSError, ValueError, AttributeError):
+                    title = ""
+            path = plot_columns(result, args.names, png, title=title, units=column_units(args.csv),
+                                start=args.start, stop=args.stop, formats=[fmt])[0]
             print(f"wrote {path}")
     except (UsageError, ConfigurationError) as err:   # only our own types are bad input
         for line in str(err).split("\n"):   # a scenario's mistakes: one line each
