@@ -1,0 +1,288 @@
+"""The sampled loop's linear part, with python-control.
+
+What is linear and what is left out: the nominal plant with viscous friction only
+(m*y'' = kf*u - B*y' - f), held u over each sample (zero-order hold at Ts), the ESO as
+esoservo.controller_fmu.eso discretizes it (forward Euler over Ts, driven by the previous
+sample and the held u, its phi reduced to (B/m)*xh2), and the law's linear part. Left out:
+the discontinuous term beta_hat*sgn(mu) and the adaptation of beta_hat, the Coulomb and
+Stribeck friction (of the plant and of the compensation), saturation and quantization.
+
+Timing is the co-simulation's: the plant steps over [t_k, t_k+Ts) with u_k held, then the
+controller samples y_(k+1) and puts out u_(k+1) at once (Gauss-Seidel, plant first: no
+delay), so the controller has a direct feedthrough from y to u.
+
+Signals: y, x1d [rad], dx1d [rad/s], ddx1d [rad/s2], f [N.m] (load, opposing positive
+motion), u [V]. Frequencies in rad/s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, asdict
+
+import control as ct
+import numpy as np
+
+from esoservo.controller_fmu.laws import Gains
+from esoservo.servo.model import MotorParameters
+
+CONTROLLER_INPUTS = ("y", "x1d", "dx1d", "ddx1d")
+
+
+def plant(nominal: MotorParameters, Ts: float) -> ct.StateSpace:
+    """Discrete plant, states (theta rad, omega rad/s), inputs (u V, f N.m), output theta."""
+    m, kf, B = nominal.m, nominal.kf, nominal.B
+    A = [[0.0, 1.0], [0.0, -B / m]]
+    Bm = [[0.0, 0.0], [kf / m, -1.0 / m]]
+    return ct.c2d(ct.ss(A, Bm, [[1.0, 0.0]], [[0.0, 0.0]]), Ts, method="zoh")
+
+
+def controller(law: str, gains: Gains, nominal: MotorParameters, Ts: float) -> ct.StateSpace:
+    """The law's linear part as a discrete state space: inputs (y, x1d, dx1d, ddx1d), output u.
+
+    With c the internal states at sample k and w = (y, x1d, dx1d, ddx1d) its inputs:
+    u_k = Cc c_k + Dc w_k and c_(k+1) = Ac c_k + Bw w_k + Bu u_k (the updates of laws.py
+    use the previous sample and the held u), closed here into one state space."""
+    m, kf, B = nominal.m, nominal.kf, nominal.B
+    if law == "OFCESO":
+        a, w0 = gains.alpha, gains.w0
+        # c = (xh1, xh2, xh3, zf, p); z1 = x1d - y; g = p - (a+1)*z1
+        # u = (m/kf)*(ddx1d - xh3 + z1 - zf - (a+3)*g) + (B/kf)*xh2
+        k = m / kf
+        Cc = np.array([[0.0, B / kf, -k, -k, -k * (a + 3.0)]])
+        z1_gain = k * (1.0 + (a + 3.0) * (a + 1.0))          # u per rad of z1
+        Dc = np.array([[-z1_gain, z1_gain, 0.0, k]])
+        Ac = np.eye(5)
+        Ac[0, :] += Ts * np.array([-3.0 * w0, 1.0, 0.0, 0.0, 0.0])
+        Ac[1, :] += Ts * np.array([-3.0 * w0 * w0, -B / m, 1.0, 0.0, 0.0])
+        Ac[2, :] += Ts * np.array([-w0 ** 3, 0.0, 0.0, 0.0, 0.0])
+        Ac[3, :] += Ts * np.array([0.0, 0.0, 0.0, -1.0, 1.0])          # zf' = -zf + g (p part)
+        Ac[4, :] += Ts * np.array([0.0, 0.0, 0.0, -1.0, -(a + 2.0)])
+        Bw = np.zeros((5, 4))
+        Bw[0, 0] = Ts * 3.0 * w0
+        Bw[1, 0] = Ts * 3.0 * w0 * w0
+        Bw[2, 0] = Ts * w0 ** 3
+        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])                        # z1 in terms of w
+        Bw[3, :] = Ts * (-(a + 1.0)) * z1_row                           # g's z1 part
+        Bw[4, :] = Ts * ((a + 1.0) * (a + 2.0) - a) * z1_row
+        Bu = np.zeros((5, 1))
+        Bu[1, 0] = Ts * kf / m
+    elif law == "DOFC":
+        a = gains.alpha
+        k = m / kf
+        # c = (zf, p); u = (m/kf)*(ddx1d + z1 - zf - (a+3)*g) + (B/kf)*dx1d
+        Cc = np.array([[-k, -k * (a + 3.0)]])
+        z1_gain = k * (1.0 + (a + 3.0) * (a + 1.0))
+        Dc = np.array([[-z1_gain, z1_gain, B / kf, k]])
+        Ac = np.eye(2) + Ts * np.array([[-1.0, 1.0], [-1.0, -(a + 2.0)]])
+        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])
+        Bw = Ts * np.vstack([-(a + 1.0) * z1_row, ((a + 1.0) * (a + 2.0) - a) * z1_row])
+        Bu = np.zeros((2, 1))
+    elif law == "PID":
+        kp, ki, kd, Tf = gains.kp, gains.ki, gains.kd, gains.Tf
+        # c = (integral before this sample rad.s, derivative rad/s, previous z1 rad)
+        # integral_k = integral + Ts*z1; derivative_k = (Tf*derivative + z1 - z1_prev)/(Tf + Ts)
+        h = 1.0 / (Tf + Ts)
+        z1_gain = kp + ki * Ts + kd * h
+        Cc = np.array([[ki, kd * Tf * h, -kd * h]])
+        Dc = np.array([[-z1_gain, z1_gain, 0.0, 0.0]])
+        Ac = np.array([[1.0, 0.0, 0.0], [0.0, Tf * h, -h], [0.0, 0.0, 0.0]])
+        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])
+        Bw = np.vstack([Ts * z1_row, h * z1_row, z1_row])
+        Bu = np.zeros((3, 1))
+    else:
+        raise ValueError(f"law {law!r} is not one of OFCESO, DOFC, PID")
+    # close the held-u loop: c_(k+1) = (Ac + Bu Cc) c_k + (Bw + Bu Dc) w_k
+    return ct.ss(Ac + Bu @ Cc, Bw + Bu @ Dc, Cc, Dc, Ts)
+
+
+def loop(law, gains, nominal, Ts) -> ct.StateSpace:
+    """The loop transfer L(z) = -K_y(z) * P_u(z), broken at u (negative-feedback convention:
+    the closed loop is stable when 1 + L has its zeros inside the unit circle)."""
+    P = plant(nominal, Ts)[0, 0]
+    K = controller(law, gains, nominal, Ts)[0, 0]
+    return -K * P
+
+
+def closed_loop(law, gains, nominal, Ts) -> ct.StateSpace:
+    """Inputs (x1d, dx1d, ddx1d, f, n), outputs (theta, u, z1 = x1d - theta): the plant, the
+    law and the sensor noise n [rad] added to the measured position."""
+    P = plant(nominal, Ts)
+    K = controller(law, gains, nominal, Ts)
+    Ap, Bp, Cp = (np.asarray(x) for x in (P.A, P.B, P.C))
+    Ak, Bk, Ck, Dk = (np.asarray(x) for x in (K.A, K.B, K.C, K.D))
+    n_p, n_k = Ap.shape[0], Ak.shape[0]
+    # u = Ck c + Dk (Cp x + n, x1d, dx1d, ddx1d)
+    Ux = Dk[:, :1] @ Cp
+    Uc = Ck
+    Ur = Dk[:, 1:]
+    Un = Dk[:, :1]
+    A = np.block([[Ap + Bp[:, :1] @ Ux, Bp[:, :1] @ Uc],
+                  [Bk[:, :1] @ Cp, Ak]])
+    Bin = np.block([[Bp[:, :1] @ Ur, Bp[:, 1:], Bp[:, :1] @ Un],
+                    [Bk[:, 1:], np.zeros((n_k, 1)), Bk[:, :1]]])
+    C = np.block([[Cp, np.zeros((1, n_k))], [Ux, Uc], [-Cp, np.zeros((1, n_k))]])
+    D = np.block([[np.zeros((1, 5))],
+                  [Ur, np.zeros((1, 1)), Un],
+                  [np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])]])
+    return ct.ss(A, Bin, C, D, Ts)
+
+
+@dataclass
+class Analysis:
+    """The loop's linear figures (units in the names' comments)."""
+    law: str
+    Ts: float                      # s
+    stable: bool
+    spectral_radius: float         # 1, largest |closed-loop pole| (< 1: stable)
+    gain_margin: float             # 1, by how much the loop gain may grow (inf: no crossing)
+    gain_margin_db: float          # dB
+    phase_crossover: float         # rad/s, where angle L = -180 deg for gain_margin (nan: none)
+    gain_margin_low: float         # 1, to which factor it may shrink (0: no such crossing)
+    phase_crossover_low: float     # rad/s
+    phase_margin: float            # deg (the smallest, over the crossovers)
+    crossover: float               # rad/s, |L| = 1 there
+    bandwidth: float               # rad/s, |T| falls below 1/sqrt(2) (T = L/(1+L))
+    peak_sensitivity: float        # 1, max |S|, S = 1/(1+L)
+    peak_sensitivity_freq: float   # rad/s
+    noise_to_u_peak: float         # V/rad, max over frequency of |u/n|
+    noise_to_u_rms: float          # V/rad, H2 norm per sample: sigma_u = this * sigma_n for white n
+    noise_to_du_rms: float         # V/rad, the same for u_k - u_(k-1)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+UNITS = {"Ts": "s", "spectral_radius": "1", "gain_margin": "1", "gain_margin_db": "dB",
+         "gain_margin_low": "1", "phase_crossover_low": "rad/s",
+         "phase_margin": "deg", "crossover": "rad/s", "phase_crossover": "rad/s",
+         "bandwidth": "rad/s", "peak_sensitivity": "1", "peak_sensitivity_freq": "rad/s",
+         "noise_to_u_peak": "V/rad", "noise_to_u_rms": "V/rad", "noise_to_du_rms": "V/rad"}
+
+
+def frequency_grid(Ts: float, n: int = 4000) -> np.ndarray:
+    """rad/s, log-spaced from 0.01 rad/s to just below the Nyquist frequency pi/Ts."""
+    return np.logspace(-2, math.log10(0.999 * math.pi / Ts), n)
+
+
+def impulse_energy(sys: ct.StateSpace, max_samples: int = 400_000) -> float:
+    """sqrt(sum_k h_k^2) of a stable discrete SISO system (h its impulse response), summed
+    until the state has died out: the RMS gain for white noise of unit variance per sample.
+    (The Lyapunov-equation route is ill-conditioned with poles this close to 1.)"""
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    total = float(D[0, 0]) ** 2
+    x = B[:, 0].copy()
+    c = C[0]
+    scale = max(np.linalg.norm(x), 1e-300)
+    for k in range(max_samples):
+        h = float(c @ x)
+        total += h * h
+        x = A @ x
+        if k % 256 == 0 and np.linalg.norm(x) < 1e-9 * scale:
+            break
+    return math.sqrt(total)
+
+
+def difference(sys: ct.StateSpace) -> ct.StateSpace:
+    """The output y_k - y_(k-1) of a discrete SISO system, as a state space."""
+    return ct.ss([[0.0]], [[1.0]], [[-1.0]], [[1.0]], sys.dt) * sys
+
+
+def noise_gains(law, gains, nominal, Ts) -> tuple[float, float]:
+    """(RMS of u, RMS of u_k - u_(k-1)) in V per rad RMS of white sensor noise."""
+    noise_u = closed_loop(law, gains, nominal, Ts)[1, 4]
+    return impulse_energy(noise_u), impulse_energy(difference(noise_u))
+
+
+def _refine(f, lo, hi, steps=60):
+    """The root of f between lo and hi (a sign change), by bisection on log-frequency."""
+    flo = f(lo)
+    for _ in range(steps):
+        mid = math.sqrt(lo * hi)
+        fm = f(mid)
+        if (fm > 0) == (flo > 0):
+            lo, flo = mid, fm
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
+
+
+def margins(L: ct.StateSpace) -> dict:
+    """Gain and phase margins of a discrete loop, from its frequency response on a dense grid
+    up to the Nyquist frequency, each crossing refined by bisection. (python-control's
+    stability_margins falls back to a coarse method for loops with poles this close to z = 1
+    and then reports crossings that are not there.) The loop may be conditionally stable:
+    gain_margin_low is the factor to which its gain may shrink (0: no such crossing)."""
+    Ts = L.dt
+    value = lambda w: complex(np.asarray(L(np.exp(1j * w * Ts))).ravel()[0])
+    w = frequency_grid(Ts, 20000)
+    Lw = np.asarray(L(np.exp(1j * w * Ts))).ravel()
+    nan, inf = float("nan"), float("inf")
+    gm_up, w_up, gm_low, w_low = inf, nan, 0.0, nan
+    im = np.sign(Lw.imag)
+    for i in np.nonzero(im[:-1] * im[1:] < 0)[0]:
+        if Lw.real[i] >= 0 and Lw.real[i + 1] >= 0:
+            continue
+        wc = _refine(lambda x: value(x).imag, w[i], w[i + 1])
+        re = value(wc).real
+        if re >= 0:
+            continue
+        g = -1.0 / re
+        if g > 1.0 and g < gm_up:
+            gm_up, w_up = g, wc
+        elif g < 1.0 and g > gm_low:
+            gm_low, w_low = g, wc
+    pm, wgc = inf, nan
+    mag = np.sign(np.abs(Lw) - 1.0)
+    for i in np.nonzero(mag[:-1] * mag[1:] < 0)[0]:
+        wc = _refine(lambda x: abs(value(x)) - 1.0, w[i], w[i + 1])
+        p = 180.0 + math.degrees(np.angle(value(wc)))
+        p = (p + 180.0) % 360.0 - 180.0
+        if abs(p) < abs(pm):
+            pm, wgc = p, wc
+    return {"gain_margin": gm_up, "phase_crossover": w_up, "gain_margin_low": gm_low,
+            "phase_crossover_low": w_low, "phase_margin": pm, "crossover": wgc}
+
+
+def analyze(law, gains, nominal, Ts) -> Analysis:
+    L = loop(law, gains, nominal, Ts)
+    cl = closed_loop(law, gains, nominal, Ts)
+    radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
+    stable = radius < 1.0
+    mg = margins(L)
+    w = frequency_grid(Ts)
+    Lw = np.asarray(L(np.exp(1j * w * Ts))).ravel()
+    S = np.abs(1.0 / (1.0 + Lw))
+    T = np.abs(Lw / (1.0 + Lw))
+    below = np.nonzero(T < 1.0 / math.sqrt(2.0))[0]
+    bw = float(w[below[0]]) if len(below) and T[0] >= 1.0 / math.sqrt(2.0) else float("nan")
+    i = int(np.argmax(S))
+    nan = float("nan")
+    if stable:
+        noise_u = cl[1, 4]
+        nu_peak = float(np.max(np.abs(np.asarray(noise_u(np.exp(1j * w * Ts))).ravel())))
+        u_rms, du_rms = noise_gains(law, gains, nominal, Ts)
+    else:
+        u_rms = du_rms = nu_peak = nan
+    gm = mg["gain_margin"]
+    return Analysis(
+        law=law, Ts=Ts, stable=stable, spectral_radius=radius,
+        gain_margin=gm, gain_margin_db=20.0 * math.log10(gm) if math.isfinite(gm) else gm,
+        phase_crossover=mg["phase_crossover"], gain_margin_low=mg["gain_margin_low"],
+        phase_crossover_low=mg["phase_crossover_low"], phase_margin=mg["phase_margin"],
+        crossover=mg["crossover"],
+        bandwidth=bw, peak_sensitivity=float(S[i]), peak_sensitivity_freq=float(w[i]),
+        noise_to_u_peak=nu_peak, noise_to_u_rms=u_rms, noise_to_du_rms=du_rms)
+
+
+def simulate(law, gains, nominal, Ts, reference, stop_time: float, load: float = 0.0):
+    """The linear closed loop's response to the reference (a callable t -> (x1d, dx1d, ddx1d))
+    and a constant load f [N.m] from t = 0, all states 0 at t = 0 as in our FMUs (the filter
+    p starts at (alpha+1)*z1(0), which is 0 here). Returns (t s, theta rad, u V, z1 rad)."""
+    cl = closed_loop(law, gains, nominal, Ts)
+    n = int(round(stop_time / Ts)) + 1
+    t = np.arange(n) * Ts
+    r = np.array([reference(tk) for tk in t]).T
+    inputs = np.vstack([r, np.full((1, n), load), np.zeros((1, n))])
+    response = ct.forced_response(cl, t, inputs)
+    theta, u, z1 = np.asarray(response.outputs)
+    return t, theta, u, z1
