@@ -9,6 +9,8 @@
     esoservo plot RESULT.csv [VAR ...] [-o FILE.png]
     esoservo crosscheck [--out DIR] [--simulate]
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
+    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python]
+    esoservo analyze SCENARIO [--controller NAME]
 """
 from __future__ import annotations
 
@@ -242,6 +244,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override for every point (e.g. simulation.stop_time=10); repeatable")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs")
+    _tune_parsers(sub)
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt
@@ -297,6 +300,8 @@ def _command(args) -> int:
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
             reproduce(args.out, overrides, jobs=args.jobs, native=args.native,
                       scenario_dir=args.scenarios)
+        elif args.command in ("tune", "analyze"):
+            return _tune_command(args)
         elif args.command == "study":
             from esoservo.study import main as study
             return study(args, _overrides(args.set), EXIT_FAILED)
@@ -342,6 +347,47 @@ def _command(args) -> int:
         _release_fmus()
         remove_all()
     return 0
+
+
+def _tune_parsers(sub):
+    """The tune and analyze subcommands (esoservo/tune)."""
+    p = sub.add_parser("tune", help="from a motor file (datasheet + spec) to a tuned, verified "
+                       "controller: scenario.toml, tuning.md, tuning.json, figures")
+    p.add_argument("motor", type=Path, help="the motor file (TOML; docs/your_motor.md)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/tune/<motor>)")
+    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso")
+    p.add_argument("--native", dest="native", action="store_true", default=True,
+                   help="run the Python-free builds of our FMUs (the default)")
+    p.add_argument("--python", dest="native", action="store_false",
+                   help="run the Python builds instead (slower)")
+    p.add_argument("--fmus", type=Path, default=None, help="folder of our FMUs, built there if "
+                   "missing (default: fmus/ of the repository); scenario.toml names them")
+    p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
+                       "bandwidth, sensitivity, sensor noise to u")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--controller", default="controller", help="the ESOController instance's name")
+
+
+def _tune_command(args) -> int:
+    from esoservo.cosim.outdir import check_folder
+    from esoservo.tune.motorfile import MotorFileError
+    try:
+        if args.command == "tune":
+            from esoservo.tune.command import tune
+            out = args.out or Path.cwd() / "out" / "tune" / args.motor.stem
+            check_folder(out, "--out")
+            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
+        from esoservo.tune.command import analyze
+        if not args.scenario.is_file():
+            raise UsageError(f"scenario file {args.scenario} does not exist")
+        print(analyze(args.scenario, args.controller), end="")
+        return 0
+    except MotorFileError as err:
+        for line in err.problems:
+            print(f"esoservo: error: {line}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as err:   # analyze: the scenario has no ESOController of that name
+        raise UsageError(str(err)) from None
 
 
 def _release_fmus():

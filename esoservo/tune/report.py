@@ -1,0 +1,100 @@
+"""What `esoservo tune` writes: tuning.md (every number with its unit), tuning.json, figures."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from esoservo.cosim.outdir import atomic_write, json_bytes
+
+from . import linear
+from .scenario import GAIN_NAMES, GAIN_UNITS
+
+LEFT_OUT = ("the discontinuous term beta_hat*sgn(mu) and beta_hat's adaptation, Coulomb and "
+            "Stribeck friction (plant and compensation), saturation and quantization")
+
+
+def _f(x, unit="") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    text = f"{x:.4g}" if isinstance(x, float) else str(x)
+    return f"{text} {unit}".rstrip()
+
+
+def analysis_lines(a: linear.Analysis) -> list[str]:
+    u = linear.UNITS
+    rows = [("stable (largest closed-loop pole modulus)", f"{a.stable} ({_f(a.spectral_radius, '1')})"),
+            ("gain margin (increase)", f"{_f(a.gain_margin, '1')} = {_f(a.gain_margin_db, 'dB')} at "
+             f"{_f(a.phase_crossover, 'rad/s')}"),
+            ("gain margin (decrease; 0: none)", f"{_f(a.gain_margin_low, '1')} at {_f(a.phase_crossover_low, 'rad/s')}"),
+            ("phase margin", f"{_f(a.phase_margin, 'deg')} at the crossover {_f(a.crossover, 'rad/s')}"),
+            ("closed-loop bandwidth (|T| = -3 dB)", _f(a.bandwidth, u["bandwidth"])),
+            ("peak sensitivity max|S|", f"{_f(a.peak_sensitivity, '1')} at {_f(a.peak_sensitivity_freq, 'rad/s')}"),
+            ("sensor noise to u, peak gain", _f(a.noise_to_u_peak, "V/rad")),
+            ("sensor noise to u, RMS gain (white noise)", _f(a.noise_to_u_rms, "V/rad")),
+            ("sensor noise to u_k - u_(k-1), RMS gain", _f(a.noise_to_du_rms, "V/rad"))]
+    return ["| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
+
+
+def gains_line(law, gains, Ts) -> str:
+    return ", ".join(f"{g} = {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in GAIN_NAMES[law]) + \
+        f", Ts = {Ts:g} s"
+
+
+def figures(out: Path, law, gains, nominal, Ts, result=None) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = []
+    L = linear.loop(law, gains, nominal, Ts)
+    w = linear.frequency_grid(Ts, 2000)
+    Lw = np.asarray(L(np.exp(1j * w * Ts))).ravel()
+    S = 1.0 / (1.0 + Lw)
+    a = linear.margins(L)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax1.semilogx(w, 20 * np.log10(np.abs(Lw)), label="|L|")
+    ax1.semilogx(w, 20 * np.log10(np.abs(S)), label="|S| = |1/(1+L)|")
+    ax1.axhline(0.0, color="k", lw=0.5)
+    if math.isfinite(a["crossover"]):
+        ax1.axvline(a["crossover"], color="g", ls=":", label=f"crossover {a['crossover']:.4g} rad/s")
+    ax1.set_ylabel("gain [dB]")
+    ax1.legend(fontsize=8)
+    ax2.semilogx(w, np.degrees(np.unwrap(np.angle(Lw))))
+    ax2.axhline(-180.0, color="k", lw=0.5)
+    ax2.set_ylabel("phase of L [deg]")
+    ax2.set_xlabel("frequency [rad/s]")
+    ax1.set_title(f"{law} loop, phase margin {a['phase_margin']:.3g} deg, gain margin "
+                  f"{a['gain_margin']:.3g}")
+    names.append(_save(fig, out / "bode.png"))
+    if result is not None:
+        t = result.time
+        err = result["reference.x1d"] - result["plant.theta_true"]
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        ax1.plot(t, err)
+        ax1.set_ylabel("x1d - theta_true [rad]")
+        ax2.plot(t, result["controller.u"], lw=0.5)
+        ax2.set_ylabel("u [V]")
+        ax2.set_xlabel("time [s]")
+        ax1.set_title("verification run")
+        names.append(_save(fig, out / "verification.png"))
+    return names
+
+
+def _save(fig, path: Path) -> str:
+    import io
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
+    return path.name
+
+
+def write_json(path: Path, doc: dict) -> None:
+    atomic_write(path, json_bytes(doc))
+
+
+def write_text(path: Path, text: str) -> None:
+    atomic_write(path, text.encode())

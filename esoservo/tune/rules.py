@@ -1,0 +1,194 @@
+"""The first proposal of gains and Ts, from documented rules, and the limits no tuning passes.
+
+Rules (OFCESO; see docs/your_motor.md for where they come from):
+* Error dynamics. With the ESO converged, z1 obeys a 4th-order linear system whose poles are
+  a fast pair of modulus about alpha (rad/s, damping 0.5) and a slow pair at about -1 rad/s
+  (the filter zf' = -zf + g). An acceleration error e of the ESO moves z1 by e/alpha (static
+  gain), and what it leaves in the slow pair decays as exp(-t): a load f [N.m] applied at
+  t = 0 leaves about 3*|f|/(m*w0*alpha) * exp(-t) rad. So alpha*w0 >= 3*|f|/m*exp(-T_settle)
+  / (max_error/2).
+* Observer: forward Euler of the ESO over Ts needs w0*Ts well below 1 (the loop loses
+  stability near w0*Ts = 1 for the paper's plant); the rule keeps w0*Ts <= W0TS_MAX, and
+  alpha*Ts <= ALPHATS_MAX for the filters' Euler steps.
+* Sensor: u moves with the measured position through the gain from sensor noise to u (the
+  linear analysis); an encoder's quantization is about white with RMS q/sqrt(12), so the
+  chattering mean |du| is about sqrt(2/pi)*q/sqrt(12)*||du/n||_2 and must stay below
+  max_chatter/2. The true position cannot be held closer than q/2 by a controller that sees
+  only counts: max_error >= q/2 is necessary.
+* Voltage: the reference's acceleration, velocity (B including the back EMF), Coulomb
+  friction and load need (m*|x1d''| + B*|x1d'| + l1 + |f|)/kf volts; that must fit in
+  VOLTAGE_SHARE of the limit.
+* gamma: beta_hat grows by gamma*|mu| per second; under quantization |mu| is about q/4, and
+  the switching step 2*(m/kf)*beta_hat must stay below a tenth of max_chatter over the run.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from esoservo.controller_fmu.laws import Gains
+from esoservo.servo.model import MotorParameters
+from esoservo.servo.paper import GAINS
+
+from . import linear
+from .motorfile import MotorFile
+from .nominal import reference_peaks, trajectory, voltage_needed
+from .scenario import horizon
+
+W0TS_MAX = 0.5          # 1, largest w0*Ts proposed
+ALPHATS_MAX = 0.5       # 1, largest alpha*Ts proposed
+VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load may take
+DEFAULT_TS = 2e-4       # s, the paper's sample time, proposed when the motor file has none
+MIN_TS = 2.5e-5         # s, shortest sample time proposed
+ERROR_SHARE = 0.5       # 1, share of max_error (and max_chatter) the linear prediction may take
+ALPHAS = (30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0)
+W0S = (300.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0, 20000.0, 40000.0)
+PID_BANDWIDTHS = (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0)
+
+
+class Infeasible(Exception):
+    """No tuning can meet the spec: `limit` names the binding one, the message what to change."""
+
+    def __init__(self, limit: str, message: str):
+        self.limit = limit
+        super().__init__(f"{limit}: {message}")
+
+
+@dataclass
+class Candidate:
+    gains: Gains
+    Ts: float                        # s
+    stable: bool
+    predicted_error: float           # rad, linear loop's max |z1| after the settling time + q/2
+    predicted_chatter: float         # V, from the quantization through du/n
+    score: float = 0.0               # 1, the larger share of the spec it takes (lower is better)
+    noise_to_du: float = math.inf    # V/rad, RMS of du per RMS of white sensor noise
+    notes: list = field(default_factory=list)
+
+
+def check_limits(motor: MotorFile, nominal: MotorParameters) -> dict:
+    """The limits that do not depend on the gains; Infeasible when one already binds.
+    Returns the figures (voltage need V, quantum rad) for the report."""
+    need = voltage_needed(motor, nominal, horizon(motor))
+    if need["total"] > VOLTAGE_SHARE * motor.voltage_limit:
+        raise Infeasible("voltage", f"the reference and the load need up to {need['total']:.4g} V "
+                         f"(acceleration {need['acceleration']:.3g} V, velocity {need['velocity']:.3g} V,"
+                         f" Coulomb {need['coulomb']:.3g} V, load {need['load']:.3g} V) against "
+                         f"{VOLTAGE_SHARE:.0%} of the {motor.voltage_limit:g} V limit; raise "
+                         f"voltage_limit to at least {need['total'] / VOLTAGE_SHARE:.4g} V, or ask for a "
+                         "slower reference or a smaller load")
+    q = motor.quantum
+    if q and motor.max_error < q / 2.0:
+        counts = math.ceil(math.pi / motor.max_error)
+        raise Infeasible("sensor resolution", f"one count of the {motor.counts_per_rev}-count "
+                         f"encoder is {q:.4g} rad: the true position cannot be held within "
+                         f"max_error = {motor.max_error:g} rad of the reference by a controller that "
+                         f"sees counts (half a count is {q / 2:.4g} rad); use at least {counts} "
+                         "counts per revolution or accept a max_error of at least "
+                         f"{q / 2:.4g} rad")
+    return {"voltage_need": need, "quantum": q}
+
+
+def _sample_times(motor: MotorFile) -> list[float]:
+    if motor.sample_time is not None:
+        return [motor.sample_time]
+    out, Ts = [], DEFAULT_TS
+    while Ts >= MIN_TS * (1 - 1e-9):
+        out.append(Ts)
+        Ts /= 2.0
+    return out
+
+
+def gamma_for(motor: MotorFile, nominal: MotorParameters) -> float:
+    """1/s: the paper's gamma, lowered so that the switching step stays small (see the rules)."""
+    gamma = GAINS["gamma"]
+    q = motor.quantum
+    if q and motor.max_chatter is not None:
+        bound = 0.1 * motor.max_chatter * nominal.kf / (2.0 * nominal.m * (q / 4.0) * horizon(motor))
+        gamma = min(gamma, bound)
+    return gamma
+
+
+def product_rule(motor: MotorFile, nominal: MotorParameters) -> float:
+    """rad2/s2: the smallest alpha*w0 the load-step rule allows."""
+    load = abs(motor.load_torque + motor.disturbance) + nominal.l1
+    return 3.0 * load / nominal.m * math.exp(-motor.settling_time) / (ERROR_SHARE * motor.max_error)
+
+
+def _gain_sets(law: str, motor: MotorFile, nominal: MotorParameters, Ts: float):
+    m, kf, B = nominal.m, nominal.kf, nominal.B
+    if law == "OFCESO":
+        gamma = gamma_for(motor, nominal)
+        for a in ALPHAS:
+            for w0 in W0S:
+                if w0 * Ts <= W0TS_MAX and a * Ts <= ALPHATS_MAX:
+                    yield Gains(alpha=a, gamma=gamma, w0=w0, beta_hat0=0.0)
+    elif law == "DOFC":
+        load = abs(motor.load_torque + motor.disturbance) + nominal.l1
+        beta = max(1.0, 1.5 * load / m)
+        for a in ALPHAS:
+            if a * Ts <= ALPHATS_MAX:
+                yield Gains(alpha=a, beta=beta)
+    else:   # PID by pole placement: m s^3 + (B + kf kd) s^2 + kf kp s + kf ki = m (s + wc)^3
+        for wc in PID_BANDWIDTHS:
+            if wc * Ts <= 0.2:
+                kd = max(0.0, (3.0 * m * wc - B) / kf)
+                yield Gains(kp=3.0 * m * wc * wc / kf, ki=m * wc ** 3 / kf, kd=kd, Tf=0.0)
+
+
+def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Candidate]:
+    """Every gain set of the rules' grid with its linear prediction, best first."""
+    out = []
+    stop = horizon(motor)
+    traj = trajectory(motor)
+    load = motor.load_torque + motor.disturbance
+    q = motor.quantum
+    for Ts in _sample_times(motor):
+        for gains in _gain_sets(law, motor, nominal, Ts):
+            cl = linear.closed_loop(law, gains, nominal, Ts)
+            radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
+            if not radius < 1.0:
+                out.append(Candidate(gains, Ts, False, math.inf, math.inf, math.inf))
+                continue
+            t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, traj, stop, load)
+            err = float(np.max(np.abs(z1[t >= motor.settling_time]))) + q / 2.0
+            _, du = linear.noise_gains(law, gains, nominal, Ts)
+            chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
+            score = err / motor.max_error
+            if motor.max_chatter is not None:
+                score = max(score, chatter / motor.max_chatter)
+            out.append(Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du))
+    # those predicted to meet the spec first, the least noise-sensitive of them first; then the
+    # others, the closest first
+    out.sort(key=lambda c: (c.score > ERROR_SHARE, c.noise_to_du if c.score <= ERROR_SHARE else c.score))
+    return out
+
+
+def binding_limit(law: str, motor: MotorFile, cands: list[Candidate]) -> Infeasible:
+    """Why no candidate is predicted to meet the spec: the limit that binds."""
+    stable = [c for c in cands if c.stable]
+    if not stable:
+        return Infeasible("observer stability", f"no gain set of the rules' grid gives a stable "
+                          f"sampled loop at Ts = {min(c.Ts for c in cands):g} s; shorten the sample time")
+    error_ok = [c for c in stable if c.predicted_error <= ERROR_SHARE * motor.max_error]
+    if error_ok and motor.max_chatter is not None:
+        best = min(error_ok, key=lambda c: c.predicted_chatter)
+        need = math.ceil(motor.counts_per_rev * best.predicted_chatter / (ERROR_SHARE * motor.max_chatter))
+        return Infeasible("sensor resolution", f"the gains fast enough for max_error = "
+                          f"{motor.max_error:g} rad amplify the encoder's counts into at least "
+                          f"{best.predicted_chatter:.3g} V of chattering (mean |du|) against "
+                          f"max_chatter = {motor.max_chatter:g} V; use about {need} counts per "
+                          "revolution or more, or accept more chattering")
+    best = min(stable, key=lambda c: c.predicted_error)
+    Ts = best.Ts
+    if law == "OFCESO" and best.gains.w0 * Ts >= W0TS_MAX * 0.99 or best.gains.alpha * Ts >= ALPHATS_MAX * 0.99:
+        return Infeasible("sample time", f"the best gain set the Euler observer allows at "
+                          f"Ts = {Ts:g} s (alpha {best.gains.alpha:g}, w0 {best.gains.w0:g} rad/s, "
+                          f"w0*Ts <= {W0TS_MAX:g}) still leaves {best.predicted_error:.3g} rad "
+                          f"against max_error = {motor.max_error:g} rad; shorten the sample time "
+                          "(give [drive] sample_time) or relax the spec")
+    return Infeasible("observer stability", f"the best stable gain set leaves "
+                      f"{best.predicted_error:.3g} rad after the settling time against "
+                      f"max_error = {motor.max_error:g} rad; relax the spec or lengthen settling_time")
