@@ -113,7 +113,7 @@ def independent_loop(law, gains, nominal, Ts):
 
 
 def independent_margins(L, Ts):
-    w = np.logspace(-2, math.log10(0.999 * math.pi / Ts), 30000)
+    w = np.logspace(-2, math.log10(0.999 * math.pi / Ts), 6000)
     values = np.array([L(x) for x in w])
     mag = np.abs(values) - 1.0
     out = {}

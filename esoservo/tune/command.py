@@ -151,7 +151,7 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
               f"| mean \\|u_k - u_(k-1)\\| after {motor.settling_time:g} s | {verified.chatter:.3g} V | {spec_chatter} |",
               f"| peak error (whole run) | {verified.peak_error:.3g} rad | |",
               f"| max \\|u\\| | {verified.u_peak:.3g} V | {motor.voltage_limit:g} V |",
-              f"| samples at the voltage limit | {verified.saturated:.3g} (fraction) | 0 |",
+              f"| samples at the voltage limit | {verified.saturated:.3g} (fraction, 1) | 0 (fraction, 1) |",
               f"| final beta_hat | {verified.beta_hat_final:.3g} rad/s2 | |",
               f"| beta_hat slope, last 10 % | {verified.beta_hat_growth:.3g} rad/s2 per s | |",
               "", f"Spec met: **{doc['spec']['met']}**.", ""]

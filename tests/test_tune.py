@@ -1,0 +1,203 @@
+"""esoservo tune and analyze, end to end: the motor file's mistakes (exit 2), the example motor
+of issue 15 tuned and then verified by `esoservo run` from result.csv (not from tune's own
+report), impossible specs (exit 1, naming the binding limit), and analyze's figures."""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from esoservo.cli import main
+from esoservo.cosim import read_csv
+from esoservo.tune.motorfile import read_motor_file
+from esoservo.tune.nominal import nominal_model
+
+EXAMPLE = Path(__file__).parent / "data" / "motor_example.toml"
+
+
+def motor_file(tmp_path, text=None, **changes) -> Path:
+    """The example motor file with `changes` {"section.key": "toml value"} (None: removed;
+    a key or section the file lacks is added)."""
+    sections: dict[str, list[str]] = {}
+    section = ""
+    for line in (text or EXAMPLE.read_text()).splitlines():
+        m = re.match(r"\[(\w+)\]", line)
+        if m:
+            section = m.group(1)
+            sections.setdefault(section, [])
+            continue
+        key = line.split("=")[0].strip() if "=" in line else None
+        name = f"{section}.{key}"
+        if key and name in changes:
+            if changes[name] is not None:
+                sections[section].append(f"{key} = {changes[name]}")
+            changes.pop(name)
+            continue
+        sections.setdefault(section, []).append(line)
+    for name, value in changes.items():
+        section, key = name.split(".")
+        sections.setdefault(section, []).append(f"{key} = {value}")
+    out = []
+    for section, lines in sections.items():
+        out += ([f"[{section}]"] if section else []) + lines
+    path = tmp_path / "motor.toml"
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_nominal_model_is_the_datasheets_motor_without_inductance():
+    """kf = kt/R and B + kt^2/R: the torque kt*(u - kt*w)/R of a motor with no inductance,
+    evaluated at a few (u, w), equals kf*u - (B - B_motor)*w."""
+    motor = read_motor_file(EXAMPLE)
+    nominal, steps = nominal_model(motor)
+    kt, R = 0.0235, 1.9
+    for u, w in ((1.0, 0.0), (0.0, 10.0), (3.0, -7.0)):
+        torque = kt * (u - kt * w) / R - 2e-6 * w
+        assert nominal.kf * u - nominal.B * w == pytest.approx(torque, rel=1e-12)
+    assert nominal.m == 1.2e-5
+    assert {s.name for s in steps} >= {"m", "kf", "B"}
+    assert all(s.unit for s in steps if s.name in ("m", "kf", "B", "l1"))
+
+
+def test_every_mistake_of_a_motor_file_at_once_exit_2(tmp_path, capsys):
+    path = motor_file(tmp_path, **{"motor.resistance": "-1.9", "motor.rotor_inertia": None,
+                                   "drive.voltage_limit": '"twelve"', "sensor.counts_per_rev": "4096.5",
+                                   "reference.shape": '"square"', "spec.max_error": "0",
+                                   "motor.torqe_constant": "1"})
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    expected = ["[motor] resistance", "[motor] rotor_inertia missing", "[drive] voltage_limit",
+                "[sensor] counts_per_rev", "[reference] shape", "[spec] max_error",
+                "[motor] unknown key 'torqe_constant'"]
+    for text in expected:
+        assert sum(text in line for line in err) == 1, (text, err)
+    assert len(err) == 7, err
+    assert all(line.startswith("esoservo: error: ") and str(path) in line for line in err)
+    assert not (tmp_path / "out").exists()        # nothing done
+
+
+def test_a_missing_section_and_unknown_keys(tmp_path, capsys):
+    text = EXAMPLE.read_text().replace("[spec]", "[specs]")
+    path = tmp_path / "motor.toml"
+    path.write_text(text)
+    assert main(["tune", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown section [specs]" in err and "missing section [spec]" in err
+
+
+def _check_result(folder: Path, motor_path: Path):
+    """The spec from result.csv of `esoservo run`: max |x1d - theta_true| and mean |du|
+    after the settling time."""
+    motor = read_motor_file(motor_path)
+    result = read_csv(folder / "result.csv")
+    t = result.time
+    after = t >= motor.settling_time
+    err = np.abs(result["reference.x1d"] - result["plant.theta_true"])[after]
+    du = np.abs(np.diff(result["controller.u"][after]))
+    assert t[-1] >= motor.settling_time + 1.0
+    assert np.max(err) <= motor.max_error
+    assert np.mean(du) <= motor.max_chatter
+    assert np.max(np.abs(result["controller.u"])) < motor.voltage_limit
+    return float(np.max(err)), float(np.mean(du))
+
+
+def _tune_and_run(tmp_path, path, fmus, capsys, run_native=True):
+    out = tmp_path / "tuned"
+    code = main(["tune", str(path), "--out", str(out), "--fmus", str(fmus["DCMotor"].parent)])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    for name in ("scenario.toml", "tuning.md", "tuning.json", "bode.png", "verification.png"):
+        assert (out / name).is_file(), name
+    doc = json.loads((out / "tuning.json").read_text())
+    assert doc["spec"]["met"] is True
+    run = tmp_path / "run"
+    args = ["run", str(out / "scenario.toml"), "--out", str(run), "--no-progress"]
+    assert main(args + (["--native"] if run_native else [])) == 0
+    return out, doc, _check_result(run, path)
+
+
+def _units_everywhere(md: str):
+    """Every number in tuning.md's tables has its unit, in the cell or in the column's header
+    ("name [unit]")."""
+    header = None
+    for line in md.splitlines():
+        if not line.startswith("|"):
+            header = None
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if header is None:
+            header = cells
+            continue
+        if line.startswith("|---"):
+            continue
+        for head, cell in list(zip(header, cells))[1:]:
+            if re.fullmatch(r"-?[\d.]+(e[-+]?\d+)?", cell) and "[" not in head:
+                pytest.fail(f"a number without its unit in tuning.md: {line}")
+
+
+def test_example_motor_with_a_4096_count_encoder_meets_the_spec_in_esoservo_run(
+        tmp_path, fmus, capsys):
+    path = motor_file(tmp_path, **{"sensor.counts_per_rev": "4096"})
+    out, doc, (err, chatter) = _tune_and_run(tmp_path, path, fmus, capsys)
+    assert "encoder_counts = 4096" in (out / "scenario.toml").read_text()
+    assert doc["verification"]["max_error"] == pytest.approx(err, rel=1e-9)
+    _units_everywhere((out / "tuning.md").read_text())
+    assert doc["wall_time_s"] < 120
+
+
+@pytest.mark.slow
+def test_example_motor_without_encoder_meets_the_spec_in_esoservo_run(tmp_path, fmus, capsys):
+    out, doc, _ = _tune_and_run(tmp_path, EXAMPLE, fmus, capsys, run_native=False)
+    assert "encoder_counts" not in (out / "scenario.toml").read_text()
+
+
+@pytest.mark.parametrize("changes,limit", [
+    ({"sensor.counts_per_rev": "512", "spec.max_error": "1e-9"}, "sensor resolution"),
+    ({"reference.frequency": "100.0"}, "voltage"),
+])
+def test_an_impossible_spec_exits_1_naming_the_binding_limit(tmp_path, capsys, changes, limit):
+    path = motor_file(tmp_path, **changes)
+    out = tmp_path / "out"
+    assert main(["tune", str(path), "--out", str(out)]) == 1
+    printed = capsys.readouterr().out
+    assert f"binding limit: {limit}" in printed
+    doc = json.loads((out / "tuning.json").read_text())
+    assert doc["spec"] == {"met": False, "binding_limit": limit, "why": doc["spec"]["why"]}
+
+
+def test_analyze_prints_the_linear_figures_of_a_scenario(tmp_path, capsys):
+    from esoservo.paths import SCENARIOS
+    from esoservo.tune import linear
+    from esoservo.controller_fmu.laws import Gains
+    from esoservo.servo.model import MotorParameters
+    scenario = SCENARIOS / "case1_ofceso.toml"
+    if not (SCENARIOS.parent / "fmus" / "ESOController.fmu").is_file() and \
+            not (SCENARIOS.parent.parent / "fmus" / "ESOController.fmu").is_file():
+        pytest.skip("analyze reads the scenario's FMUs: esoservo build first")
+    assert main(["analyze", str(scenario)]) == 0
+    text = capsys.readouterr().out
+    a = linear.analyze("OFCESO", Gains(), MotorParameters(), 2e-4)
+    assert f"{a.phase_margin:.4g} deg" in text
+    assert "discontinuous term" in text
+
+
+def test_analyze_of_a_written_scenario(tmp_path, capsys, fmus):
+    from esoservo.tune import linear
+    from esoservo.tune import scenario as sc
+    from esoservo.controller_fmu.laws import Gains
+    motor = read_motor_file(EXAMPLE)
+    nominal, _ = nominal_model(motor)
+    gains = Gains(alpha=300, w0=1000)
+    path = tmp_path / "s.toml"
+    path.write_text(sc.scenario_text(motor, nominal, "OFCESO", gains, 2e-4, fmus["DCMotor"].parent,
+                                     tmp_path))
+    assert main(["analyze", str(path)]) == 0
+    text = capsys.readouterr().out
+    a = linear.analyze("OFCESO", gains, nominal, 2e-4)
+    assert f"{a.phase_margin:.4g} deg at the crossover {a.crossover:.4g} rad/s" in text
+    assert f"{a.gain_margin:.4g} 1" in text
+    assert main(["analyze", str(path), "--controller", "nobody"]) == 2
