@@ -25,8 +25,8 @@ class Parameter:
 
 PARAMETERS = (
     Parameter("m", "kg.m2", "load inertia", positive=True),
-    Parameter("kf", "N.m/V", "torque constant", positive=True),
-    Parameter("B", "N.m.s/rad", "viscous friction coefficient"),
+    Parameter("kf", "N.m/V", "torque per volt = kt/R (not the datasheet kt in N.m/A)", positive=True),
+    Parameter("B", "N.m.s/rad", "viscous friction, including the back EMF kt^2/R"),
     Parameter("l1", "N.m", "Coulomb friction level"),
     Parameter("l2", "s/rad", "Coulomb friction shape"),
     Parameter("l3", "N.m", "Stribeck friction level"),

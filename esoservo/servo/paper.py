@@ -5,7 +5,7 @@ the FMUs' defaults) and the tests take them from here.
 """
 TS = 2e-4   # s, the controller's sample time; also every FMU's default step
 
-# the plant: inertia kg.m2, torque constant N.m/V, viscous friction N.m.s/rad,
+# the plant: inertia kg.m2, torque per volt kf = kt/R N.m/V, viscous friction N.m.s/rad,
 # Coulomb level N.m and shape s/rad, Stribeck level N.m and shapes s/rad
 PLANT = {"m": 0.02, "kf": 5.0, "B": 10.0, "l1": 0.1, "l2": 700.0, "l3": 0.06,
          "l4": 15.0, "l5": 1.5}
