@@ -80,7 +80,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     if verified.beta_hat_growth > 0.01 * max(1.0, abs(verified.beta_hat_final)):
         warnings.append(f"beta_hat still growing at {verified.beta_hat_growth:.3g} rad/s2 per s over "
                         "the last 10 % of the run (it grows without bound under quantization)")
-    names = report.figures(out, law, chosen.gains, nominal, chosen.Ts, result)
+    names = report.figures(out, law, chosen.gains, nominal, chosen.Ts, result, motor)
     doc["figures"] = names
     doc["wall_time_s"] = time.perf_counter() - start
     report.write_text(out / "tuning.md", _markdown(motor, doc, derivation, analysis, law, chosen,

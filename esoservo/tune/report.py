@@ -42,7 +42,7 @@ def gains_line(law, gains, Ts) -> str:
         f", Ts = {Ts:g} s"
 
 
-def figures(out: Path, law, gains, nominal, Ts, result=None) -> list[str]:
+def figures(out: Path, law, gains, nominal, Ts, result=None, motor=None) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -71,8 +71,13 @@ def figures(out: Path, law, gains, nominal, Ts, result=None) -> list[str]:
         t = result.time
         err = result["reference.x1d"] - result["plant.theta_true"]
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-        ax1.plot(t, err)
+        ax1.plot(t, err, lw=0.7)
         ax1.set_ylabel("x1d - theta_true [rad]")
+        if motor is not None:
+            for level in (-motor.max_error, motor.max_error):
+                ax1.hlines(level, motor.settling_time, t[-1], colors="r", linestyles="--", lw=0.8)
+            ax1.axvline(motor.settling_time, color="r", ls=":", lw=0.8)
+            ax1.set_ylim(-3 * motor.max_error, max(3 * motor.max_error, 0.2 * float(np.max(err))))
         ax2.plot(t, result["controller.u"], lw=0.5)
         ax2.set_ylabel("u [V]")
         ax2.set_xlabel("time [s]")
