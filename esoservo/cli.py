@@ -69,19 +69,27 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
     if native:
         from esoservo.build_native import use_native
         use_native(scenario)
+    from esoservo.tune.guards import GuardSink, step_problems
+    problems = step_problems(scenario)       # our controller's Ts against the step
+    if problems:
+        raise UsageError("\n".join(f"{scenario.path}: {line}" for line in problems))
     check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
         announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
                  f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
     sink = MetricsSink(scenario.metrics)
+    guard = GuardSink(scenario)
     metrics = {}
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
+        warnings = guard.warnings()
+        if warnings:
+            metrics["warnings"] = warnings
         return {"metrics.json": _metrics_json(metrics, result, scenario)}
 
-    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink, guard],
                  extra_files=metrics_file)
     return metrics
 

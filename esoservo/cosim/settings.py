@@ -209,10 +209,28 @@ def apply_parameter_overrides(system, overrides, problems, usable=None):
             continue
         with problems.each():
             try:
+                name, _, rest = key.partition(".")
+                spec = system.instances.get(name)
+                if rest == "step_multiple" and spec is not None and "step_multiple" not in \
+                        {v.name for v in spec.model_description.modelVariables}:
+                    spec.step_multiple = _step_multiple(text, key)
+                    continue
                 spec, var = system.variable(key)
                 system.set_parameter(spec.name, var.name, parse_value(var, text, key))
             except ConfigurationError as e:
                 problems.fail(f"override {short(key)}", str(e))
+
+
+def _step_multiple(text, key):
+    """--set INSTANCE.step_multiple=N: the instance steps every N base steps."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1 or str(n) != text.strip():
+        raise ConfigurationError(f"{key} = {text!r}: needs a whole number >= 1 (the instance "
+                                 "steps every N base steps)")
+    return n
 
 
 def check_settings(system, settings, problems, usable=None, missing=None):

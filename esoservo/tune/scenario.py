@@ -29,10 +29,13 @@ RECORD = ("reference.x1d", "plant.theta_true", "plant.theta", "controller.u", "c
 
 
 def horizon(motor: MotorFile) -> float:
-    """s: the verification run's length, the settling time plus two periods of the reference
-    (at least 1 s): long enough to see the error and chattering settled."""
-    period = 1.0 / motor.frequency if motor.shape == "sine" else 2.0 * math.pi
-    return motor.settling_time + max(2.0 * period, 1.0)
+    """s: the verification run's length, the settling time plus two periods of a sine (one of
+    the paper's reference, 2*pi s), at least 1 s, rounded up to 0.1 s and to a whole number
+    of sample times: long enough to see the error and chattering settled."""
+    after = max(2.0 / motor.frequency, 1.0) if motor.shape == "sine" else 2.0 * math.pi
+    stop = math.ceil((motor.settling_time + after) * 10.0 - 1e-9) / 10.0
+    Ts = motor.sample_time or 2e-4
+    return round(math.ceil(stop / Ts - 1e-9) * Ts, 12)
 
 
 def _num(x: float) -> str:
