@@ -84,10 +84,18 @@ def test_missing_scenario_file(tmp_path):
     assert rc == 2 and "does not exist" in one_line_error(err)
 
 
-def test_a_failing_fmu_stops_the_run_keeps_the_results_and_exits_1(tmp_path):
-    # the controller refuses a communication step that is not a whole number of samples
-    rc, _, err = esoservo("run", CASE, "--set", "simulation.stop_time=0.01", "--set",
-                          "controller.Ts=3e-4", "--out", tmp_path, "--no-progress")
+def test_a_failing_fmu_stops_the_run_keeps_the_results_and_exits_1(tmp_path, monkeypatch, capsys):
+    # the controller refuses a communication step that is not a whole number of samples;
+    # `esoservo run` refuses it before the run (esoservo/tune/guards.py, exit 2), so the guard
+    # is switched off here to see the FMU's own refusal mid-run handled
+    from esoservo.cli import main
+    from esoservo.tune import guards
+    args = ["run", str(CASE), "--set", "simulation.stop_time=0.01", "--set", "controller.Ts=3e-4",
+            "--out", str(tmp_path), "--no-progress"]
+    assert main(args) == 2 and "step_multiple" in capsys.readouterr().err
+    monkeypatch.setattr(guards, "step_problems", lambda scenario: [])
+    rc = main(args)
+    err = capsys.readouterr().err
     assert rc == 1
     assert "controller" in err and "fmi2DoStep" in err and "Ts" in err and "Traceback" not in err
     run = json.loads((tmp_path / "run.json").read_text())
