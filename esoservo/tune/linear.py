@@ -193,6 +193,18 @@ def noise_gains(law, gains, nominal, Ts) -> tuple[float, float]:
     return impulse_energy(noise_u), impulse_energy(difference(noise_u))
 
 
+def response(sys: ct.StateSpace, w) -> np.ndarray:
+    """The frequency response of a discrete SISO state space at w [rad/s] (array), by one
+    batched linear solve: C (zI - A)^-1 B + D at z = exp(j w Ts)."""
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    z = np.exp(1j * w * sys.dt)
+    n = A.shape[0]
+    M = z[:, None, None] * np.eye(n)[None] - A[None]
+    x = np.linalg.solve(M, np.broadcast_to(B[:, :1].astype(complex), (len(w), n, 1)))
+    return (C[:1] @ x)[:, 0, 0] + D[0, 0]
+
+
 def _refine(f, lo, hi, steps=60):
     """The root of f between lo and hi (a sign change), by bisection on log-frequency."""
     flo = f(lo)
@@ -213,9 +225,9 @@ def margins(L: ct.StateSpace) -> dict:
     and then reports crossings that are not there.) The loop may be conditionally stable:
     gain_margin_low is the factor to which its gain may shrink (0: no such crossing)."""
     Ts = L.dt
-    value = lambda w: complex(np.asarray(L(np.exp(1j * w * Ts))).ravel()[0])
+    value = lambda w: complex(response(L, w)[0])
     w = frequency_grid(Ts, 20000)
-    Lw = np.asarray(L(np.exp(1j * w * Ts))).ravel()
+    Lw = response(L, w)
     nan, inf = float("nan"), float("inf")
     gm_up, w_up, gm_low, w_low = inf, nan, 0.0, nan
     im = np.sign(Lw.imag)
@@ -250,7 +262,7 @@ def analyze(law, gains, nominal, Ts) -> Analysis:
     stable = radius < 1.0
     mg = margins(L)
     w = frequency_grid(Ts)
-    Lw = np.asarray(L(np.exp(1j * w * Ts))).ravel()
+    Lw = response(L, w)
     S = np.abs(1.0 / (1.0 + Lw))
     T = np.abs(Lw / (1.0 + Lw))
     below = np.nonzero(T < 1.0 / math.sqrt(2.0))[0]
@@ -259,7 +271,7 @@ def analyze(law, gains, nominal, Ts) -> Analysis:
     nan = float("nan")
     if stable:
         noise_u = cl[1, 4]
-        nu_peak = float(np.max(np.abs(np.asarray(noise_u(np.exp(1j * w * Ts))).ravel())))
+        nu_peak = float(np.max(np.abs(response(noise_u, w))))
         u_rms, du_rms = noise_gains(law, gains, nominal, Ts)
     else:
         u_rms = du_rms = nu_peak = nan
@@ -274,14 +286,20 @@ def analyze(law, gains, nominal, Ts) -> Analysis:
         noise_to_u_peak=nu_peak, noise_to_u_rms=u_rms, noise_to_du_rms=du_rms)
 
 
+def reference_samples(reference, Ts: float, stop_time: float) -> np.ndarray:
+    """(3, n) array of x1d, dx1d, ddx1d at the sample instants 0, Ts, ..., stop_time."""
+    n = int(round(stop_time / Ts)) + 1
+    return np.array([reference(k * Ts) for k in range(n)]).T
+
+
 def simulate(law, gains, nominal, Ts, reference, stop_time: float, load: float = 0.0):
     """The linear closed loop's response to the reference (a callable t -> (x1d, dx1d, ddx1d))
     and a constant load f [N.m] from t = 0, all states 0 at t = 0 as in our FMUs (the filter
     p starts at (alpha+1)*z1(0), which is 0 here). Returns (t s, theta rad, u V, z1 rad)."""
     cl = closed_loop(law, gains, nominal, Ts)
-    n = int(round(stop_time / Ts)) + 1
+    r = reference if isinstance(reference, np.ndarray) else reference_samples(reference, Ts, stop_time)
+    n = r.shape[1]
     t = np.arange(n) * Ts
-    r = np.array([reference(tk) for tk in t]).T
     inputs = np.vstack([r, np.full((1, n), load), np.zeros((1, n))])
     response = ct.forced_response(cl, t, inputs)
     theta, u, z1 = np.asarray(response.outputs)

@@ -62,6 +62,13 @@ def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = Tr
     stable = [c for c in cands if c.stable]
     if not stable:
         return found
+    robust = []
+    for cand in stable:      # the margins only of as many as are run: they take a while
+        if rules.robust(cand, nominal, law):
+            robust.append(cand)
+            if len(robust) == MAX_CANDIDATES:
+                break
+    stable = robust or stable
     with tempfile.TemporaryDirectory(prefix="esoservo-tune-") as tmp:
         path = Path(tmp) / "trial.toml"
         extra = _beta_hat0s(motor, nominal) if law == "OFCESO" else [None]

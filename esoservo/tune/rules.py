@@ -38,6 +38,8 @@ from .nominal import reference_peaks, trajectory, voltage_needed
 from .scenario import horizon
 
 W0TS_MAX = 0.5          # 1, largest w0*Ts proposed
+MIN_PHASE_MARGIN = 30.0  # deg, of the linear loop, for a gain set to be run
+MIN_GAIN_MARGIN = 2.0    # 1 (6 dB)
 ALPHATS_MAX = 0.5       # 1, largest alpha*Ts proposed
 VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load may take
 DEFAULT_TS = 2e-4       # s, the paper's sample time, proposed when the motor file has none
@@ -146,13 +148,14 @@ def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Can
     load = motor.load_torque + motor.disturbance
     q = motor.quantum
     for Ts in _sample_times(motor):
+        r = linear.reference_samples(traj, Ts, stop)
         for gains in _gain_sets(law, motor, nominal, Ts):
             cl = linear.closed_loop(law, gains, nominal, Ts)
             radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
             if not radius < 1.0:
                 out.append(Candidate(gains, Ts, False, math.inf, math.inf, math.inf))
                 continue
-            t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, traj, stop, load)
+            t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, r, stop, load)
             err = float(np.max(np.abs(z1[t >= motor.settling_time]))) + q / 2.0
             _, du = linear.noise_gains(law, gains, nominal, Ts)
             chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
@@ -160,10 +163,21 @@ def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Can
             if motor.max_chatter is not None:
                 score = max(score, chatter / motor.max_chatter)
             out.append(Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du))
-    # those predicted to meet the spec first, the least noise-sensitive of them first; then the
-    # others, the closest first
-    out.sort(key=lambda c: (c.score > ERROR_SHARE, c.noise_to_du if c.score <= ERROR_SHARE else c.score))
+    # those predicted to meet the spec first: with an encoder the least noise-sensitive of them
+    # first, with an ideal sensor the most accurate; then the others, the closest first
+    def rank(c):
+        if c.score > ERROR_SHARE:
+            return (1, c.score)
+        return (0, c.noise_to_du if q else c.predicted_error)
+    out.sort(key=rank)
     return out
+
+
+def robust(c: Candidate, nominal: MotorParameters, law: str) -> bool:
+    """The linear loop's margins are the usual minimum (30 deg, 6 dB): the model leaves out the
+    inductance and the friction's shape, which a loop without margins would not survive."""
+    m = linear.margins(linear.loop(law, c.gains, nominal, c.Ts))
+    return m["phase_margin"] >= MIN_PHASE_MARGIN and m["gain_margin"] >= MIN_GAIN_MARGIN
 
 
 def binding_limit(law: str, motor: MotorFile, cands: list[Candidate]) -> Infeasible:
