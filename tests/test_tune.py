@@ -201,3 +201,55 @@ def test_analyze_of_a_written_scenario(tmp_path, capsys, fmus):
     assert f"{a.phase_margin:.4g} deg at the crossover {a.crossover:.4g} rad/s" in text
     assert f"{a.gain_margin:.4g} 1" in text
     assert main(["analyze", str(path), "--controller", "nobody"]) == 2
+
+
+PAPER_MOTOR = """# The paper's plant as a motor file: kf = kt/R = 5 N.m/V, B = 5 + kt^2/R = 10 N.m.s/rad
+[motor]
+torque_constant = 1.0
+resistance = 0.2
+rotor_inertia = 0.02
+viscous_friction = 5.0
+coulomb_friction = 0.1
+[load]
+torque = 1.0
+[drive]
+voltage_limit = 12.0
+sample_time = 2e-4
+[reference]
+shape = "paper"
+[spec]
+settling_time = 5.0
+max_error = 1e-4
+max_chatter = 0.1
+"""
+
+
+@pytest.mark.slow
+def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path, fmus, capsys):
+    """tune on the paper's motor (Stribeck friction is not in a motor file), then both its gains
+    and the paper's on the paper's own case 1 scenario (its plant, Stribeck included), 20 s."""
+    import shutil
+    from esoservo.paths import SCENARIOS
+    path = tmp_path / "paper_motor.toml"
+    path.write_text(PAPER_MOTOR)
+    out = tmp_path / "tuned"
+    assert main(["tune", str(path), "--out", str(out), "--fmus", str(fmus["DCMotor"].parent)]) == 0
+    gains = json.loads((out / "tuning.json").read_text())["final"]["gains"]
+    case = tmp_path / "case1_ofceso.toml"
+    text = (SCENARIOS / "case1_ofceso.toml").read_text()
+    case.write_text(text.replace("../fmus/", str(fmus["DCMotor"].parent) + "/"))
+    def metrics(overrides):
+        run = tmp_path / "run"
+        args = ["run", str(case), "--out", str(run), "--native", "--no-progress",
+                "--set", "simulation.stop_time=20"]
+        for key, value in overrides.items():
+            args += ["--set", f"controller.{key}={value}"]
+        assert main(args) == 0
+        return json.loads((run / "metrics.json").read_text())["metrics"]
+    paper = metrics({})
+    tuned = metrics({k.split("_")[0] if not k.startswith("beta_hat0") else "beta_hat0": v
+                     for k, v in gains.items()})
+    capsys.readouterr()
+    assert tuned["max_abs_z1"] <= paper["max_abs_z1"]
+    assert tuned["rms_z1_after_5s"] <= paper["rms_z1_after_5s"]
+    assert tuned["mean_abs_du"] <= 1.05 * paper["mean_abs_du"]
