@@ -247,8 +247,7 @@ def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path
         assert main(args) == 0
         return json.loads((run / "metrics.json").read_text())["metrics"]
     paper = metrics({})
-    tuned = metrics({k.split("_")[0] if not k.startswith("beta_hat0") else "beta_hat0": v
-                     for k, v in gains.items()})
+    tuned = metrics(gains)
     capsys.readouterr()
     assert tuned["max_abs_z1"] <= paper["max_abs_z1"]
     assert tuned["rms_z1_after_5s"] <= paper["rms_z1_after_5s"]

@@ -29,7 +29,8 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     out.mkdir(parents=True, exist_ok=True)
     nominal, derivation = nominal_model(motor)
     doc = {"motor_file": str(Path(motor_path).resolve()), "law": law,
-           "nominal": [asdict(d) for d in derivation], "warnings": []}
+           "nominal": [asdict(d) for d in derivation], "warnings": [],
+           "gain_units": {g: GAIN_UNITS[g] for g in GAIN_NAMES[law]}}
     warnings = doc["warnings"]
     try:
         limits = rules.check_limits(motor, nominal)
@@ -99,8 +100,8 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
 
 
 def _gains(law, gains) -> dict:
-    return {f"{g}_{GAIN_UNITS[g].replace('/', '_per_').replace('.', '')}": getattr(gains, g)
-            for g in GAIN_NAMES[law]}
+    """{parameter of the ESOController FMU: value}; their units are tuning.json's gain_units."""
+    return {g: getattr(gains, g) for g in GAIN_NAMES[law]}
 
 
 def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
@@ -138,7 +139,7 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
               "|---|---|---|---|---|"]
     for i, t in enumerate(doc["trials"], 1):
         m = t["metrics"]
-        g = ", ".join(f"{k} {v:.4g}" for k, v in t["gains"].items())
+        g = ", ".join(f"{k} {v:.4g} {GAIN_UNITS[k]}" for k, v in t["gains"].items())
         lines.append(f"| {i} | {g} | {m['max_error']:.3g} | {m['chatter']:.3g} | {t['wall_time_s']:.2f} |")
     lines += ["", "## Linear analysis of the final tuning", "",
               f"Left out of the linear loop: {report.LEFT_OUT}.", ""]
