@@ -158,6 +158,7 @@ def test_example_motor_without_encoder_meets_the_spec_in_esoservo_run(tmp_path, 
 @pytest.mark.parametrize("changes,limit", [
     ({"sensor.counts_per_rev": "512", "spec.max_error": "1e-9"}, "sensor resolution"),
     ({"reference.frequency": "100.0"}, "voltage"),
+    ({"drive.sample_time": "1e-3", "spec.max_error": "1e-5"}, "sample time"),
 ])
 def test_an_impossible_spec_exits_1_naming_the_binding_limit(tmp_path, capsys, changes, limit):
     path = motor_file(tmp_path, **changes)

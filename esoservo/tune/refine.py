@@ -60,8 +60,8 @@ def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = Tr
     cands = rules.candidates(law, motor, nominal)
     found = Search(law, cands)
     stable = [c for c in cands if c.stable]
-    if not stable:
-        return found
+    if not stable or min(c.score for c in stable) > rules.HOPELESS:
+        return found        # clearly cannot be: the switching term does not win a factor of 4
     robust = []
     for cand in stable:      # the margins only of as many as are run: they take a while
         if rules.robust(cand, nominal, law):

@@ -45,6 +45,7 @@ VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load m
 DEFAULT_TS = 2e-4       # s, the paper's sample time, proposed when the motor file has none
 MIN_TS = 2.5e-5         # s, shortest sample time proposed
 ERROR_SHARE = 0.5       # 1, share of max_error (and max_chatter) the linear prediction may take
+HOPELESS = 4.0          # 1, a best predicted share beyond this is not worth running
 ALPHAS = (30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0)
 W0S = (300.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0, 20000.0, 40000.0)
 PID_BANDWIDTHS = (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0)
@@ -197,12 +198,15 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate]) -> Infeasi
                           "revolution or more, or accept more chattering")
     best = min(stable, key=lambda c: c.predicted_error)
     Ts = best.Ts
-    if law == "OFCESO" and best.gains.w0 * Ts >= W0TS_MAX * 0.99 or best.gains.alpha * Ts >= ALPHATS_MAX * 0.99:
+    at_euler_limit = {"OFCESO": best.gains.w0 * Ts >= W0TS_MAX * 0.99,
+                      "DOFC": False}.get(law, False) or \
+        (law != "PID" and best.gains.alpha * Ts >= ALPHATS_MAX * 0.99)
+    if at_euler_limit:
         return Infeasible("sample time", f"the best gain set the Euler observer allows at "
                           f"Ts = {Ts:g} s (alpha {best.gains.alpha:g}, w0 {best.gains.w0:g} rad/s, "
                           f"w0*Ts <= {W0TS_MAX:g}) still leaves {best.predicted_error:.3g} rad "
-                          f"against max_error = {motor.max_error:g} rad; shorten the sample time "
-                          "(give [drive] sample_time) or relax the spec")
+                          f"against max_error = {motor.max_error:g} rad; shorten [drive] sample_time "
+                          f"(or leave it out: tune tries down to {MIN_TS:g} s) or relax the spec")
     return Infeasible("observer stability", f"the best stable gain set leaves "
                       f"{best.predicted_error:.3g} rad after the settling time against "
                       f"max_error = {motor.max_error:g} rad; relax the spec or lengthen settling_time")
