@@ -30,7 +30,7 @@ import numpy as np
 
 from esoservo.controller_fmu.laws import Gains
 from esoservo.servo.model import MotorParameters
-from esoservo.servo.paper import GAINS
+from esoservo.servo.paper import GAINS, TS
 
 from . import linear
 from .motorfile import MotorFile
@@ -42,7 +42,7 @@ MIN_PHASE_MARGIN = 30.0  # deg, of the linear loop, for a gain set to be run
 MIN_GAIN_MARGIN = 2.0    # 1 (6 dB)
 ALPHATS_MAX = 0.5       # 1, largest alpha*Ts proposed
 VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load may take
-DEFAULT_TS = 2e-4       # s, the paper's sample time, proposed when the motor file has none
+DEFAULT_TS = TS         # s, the paper's sample time, proposed when the motor file has none
 MIN_TS = 2.5e-5         # s, shortest sample time proposed
 ERROR_SHARE = 0.5       # 1, share of max_error (and max_chatter) the linear prediction may take
 HOPELESS = 4.0          # 1, a best predicted share beyond this is not worth running

@@ -16,6 +16,7 @@ import numpy as np
 
 from esoservo.controller_fmu.laws import LAWS, Gains
 from esoservo.servo.model import PARAMETERS, MotorParameters
+from esoservo.servo.paper import TS
 
 from .motorfile import MotorFile
 
@@ -34,7 +35,7 @@ def horizon(motor: MotorFile) -> float:
     of sample times: long enough to see the error and chattering settled."""
     after = max(2.0 / motor.frequency, 1.0) if motor.shape == "sine" else 2.0 * math.pi
     stop = math.ceil((motor.settling_time + after) * 10.0 - 1e-9) / 10.0
-    Ts = motor.sample_time or 2e-4
+    Ts = motor.sample_time or TS
     return round(math.ceil(stop / Ts - 1e-9) * Ts, 12)
 
 
