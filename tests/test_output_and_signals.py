@@ -212,7 +212,7 @@ def test_a_bad_out_folder_is_refused_before_any_work(tmp_path, kind):
     assert time.monotonic() - t0 < 30      # the 50 s scenario did not run
 
 
-def test_a_reused_out_folder_keeps_nothing_of_the_previous_run(tmp_path):
+def test_a_reused_out_folder_keeps_nothing_of_the_previous_run(tmp_path, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()
     (out / "old_figure.png").write_bytes(b"old")
@@ -222,10 +222,15 @@ def test_a_reused_out_folder_keeps_nothing_of_the_previous_run(tmp_path):
     (out / "run.json").write_text(json.dumps({"completed": True, "files": {
         "result.csv": {}, "metrics.json": {}, "old_figure.png": {}, "../outside.txt": {}}}))
     (tmp_path / "outside.txt").write_text("not in the folder")
-    # a run that fails at its first step: its own, partial files only
-    rc, _, err = esoservo(tmp_path, "run", CASE, "--out", out, "--no-progress",
-                          "--set", "simulation.stop_time=0.01", "--set", "controller.Ts=3e-4")
-    assert rc == 1, err
+    # a run that fails at its first step: its own, partial files only (the controller refuses
+    # a step of 0.2 ms with Ts = 0.3 ms; the pre-run guard that refuses it first is switched off,
+    # in process: esoservo/tune/guards.py)
+    from esoservo.cli import main
+    from esoservo.tune import guards
+    monkeypatch.setattr(guards, "step_problems", lambda scenario: [])
+    rc = main(["run", str(CASE), "--out", str(out), "--no-progress",
+               "--set", "simulation.stop_time=0.01", "--set", "controller.Ts=3e-4"])
+    assert rc == 1
     assert sorted(os.listdir(out)) == ["metrics.json", "notes.txt", "result.csv", "run.json"]
     run_json = json.loads((out / "run.json").read_text())
     assert run_json["completed"] is False
