@@ -170,15 +170,15 @@ def test_an_impossible_spec_exits_1_naming_the_binding_limit(tmp_path, capsys, c
     assert doc["spec"] == {"met": False, "binding_limit": limit, "why": doc["spec"]["why"]}
 
 
-def test_analyze_prints_the_linear_figures_of_a_scenario(tmp_path, capsys):
+def test_analyze_prints_the_linear_figures_of_a_scenario(tmp_path, capsys, fmus):
+    """The paper's case 1 scenario (its controller on the FMU's defaults, the paper's gains)."""
     from esoservo.paths import SCENARIOS
     from esoservo.tune import linear
     from esoservo.controller_fmu.laws import Gains
     from esoservo.servo.model import MotorParameters
-    scenario = SCENARIOS / "case1_ofceso.toml"
-    if not (SCENARIOS.parent / "fmus" / "ESOController.fmu").is_file() and \
-            not (SCENARIOS.parent.parent / "fmus" / "ESOController.fmu").is_file():
-        pytest.skip("analyze reads the scenario's FMUs: esoservo build first")
+    scenario = tmp_path / "case1_ofceso.toml"
+    scenario.write_text((SCENARIOS / "case1_ofceso.toml").read_text()
+                        .replace("../fmus/", str(fmus["DCMotor"].parent) + "/"))
     assert main(["analyze", str(scenario)]) == 0
     text = capsys.readouterr().out
     a = linear.analyze("OFCESO", Gains(), MotorParameters(), 2e-4)
