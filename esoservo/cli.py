@@ -11,6 +11,8 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
+    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python]
+    esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
 The paper's scenarios and the studies are shipped with esoservo and found by name from any
@@ -81,19 +83,27 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
     out_dir = Path(out_dir)
     scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
+    from esoservo.tune.guards import GuardSink, step_problems
+    problems = step_problems(scenario)       # our controller's Ts against the step
+    if problems:
+        raise UsageError("\n".join(f"{scenario.path}: {line}" for line in problems))
     check_output(scenario, out_dir)          # refuse a bad --out before anything runs
     if announce is not None:
         rows, cols, csv_bytes, _ = output_size_of(scenario)
         announce(f"{scenario.path}: {rows:,} rows x {cols} columns, about "
                  f"{csv_bytes / 1e6:,.1f} MB of CSV into {out_dir}")
     sink = MetricsSink(scenario.metrics)
+    guard = GuardSink(scenario)
     metrics = {}
 
     def metrics_file(result):
         metrics.update(sink.metrics(result.metadata.get("wall_time_s", float("nan"))))
+        warnings = guard.warnings()
+        if warnings:
+            metrics["warnings"] = warnings
         return {"metrics.json": _metrics_json(metrics, result, scenario, sink.windows())}
 
-    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink],
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink, guard],
                  extra_files=metrics_file)
     return metrics
 
@@ -326,6 +336,7 @@ def main(argv=None) -> int:
                        "into a folder to edit")
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
                    help="copy them into DIR/scenarios and DIR/studies (existing files are kept)")
+    _tune_parsers(sub)
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt
@@ -389,6 +400,8 @@ def _command(args) -> int:
             reproduce(args.out or workspace.out_dir("paper"), overrides, jobs=args.jobs,
                       native=args.native, scenario_dir=args.scenarios,
                       formats=tuple(args.format or ("png",)))
+        elif args.command in ("tune", "analyze"):
+            return _tune_command(args)
         elif args.command == "study":
             from esoservo.study import main as study
             args.study = workspace.find(args.study, "study")
@@ -454,6 +467,47 @@ def _command(args) -> int:
         _release_fmus()
         remove_all()
     return 0
+
+
+def _tune_parsers(sub):
+    """The tune and analyze subcommands (esoservo/tune)."""
+    p = sub.add_parser("tune", help="from a motor file (datasheet + spec) to a tuned, verified "
+                       "controller: scenario.toml, tuning.md, tuning.json, figures")
+    p.add_argument("motor", type=Path, help="the motor file (TOML; docs/your_motor.md)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: out/tune/<motor>)")
+    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso")
+    p.add_argument("--native", dest="native", action="store_true", default=True,
+                   help="run the Python-free builds of our FMUs (the default)")
+    p.add_argument("--python", dest="native", action="store_false",
+                   help="run the Python builds instead (slower)")
+    p.add_argument("--fmus", type=Path, default=None, help="folder of our FMUs, built there if "
+                   "missing (default: fmus/ of the repository); scenario.toml names them")
+    p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
+                       "bandwidth, sensitivity, sensor noise to u")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--controller", default="controller", help="the ESOController instance's name")
+
+
+def _tune_command(args) -> int:
+    from esoservo.cosim.outdir import check_folder
+    from esoservo.tune.motorfile import MotorFileError
+    try:
+        if args.command == "tune":
+            from esoservo.tune.command import tune
+            out = args.out or Path.cwd() / "out" / "tune" / args.motor.stem
+            check_folder(out, "--out")
+            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
+        from esoservo.tune.command import analyze
+        if not args.scenario.is_file():
+            raise UsageError(f"scenario file {args.scenario} does not exist")
+        print(analyze(args.scenario, args.controller), end="")
+        return 0
+    except MotorFileError as err:
+        for line in err.problems:
+            print(f"esoservo: error: {line}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as err:   # analyze: the scenario has no ESOController of that name
+        raise UsageError(str(err)) from None
 
 
 def _release_fmus():
