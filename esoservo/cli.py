@@ -475,16 +475,18 @@ def _tune_parsers(sub):
                        "controller: scenario.toml, tuning.md, tuning.json, figures")
     p.add_argument("motor", type=Path, help="the motor file (TOML; docs/your_motor.md)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/tune/<motor>)")
-    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso")
+    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso",
+                   help="the control law to tune (default: ofceso)")
     p.add_argument("--native", dest="native", action="store_true", default=True,
                    help="run the Python-free builds of our FMUs (the default)")
     p.add_argument("--python", dest="native", action="store_false",
                    help="run the Python builds instead (slower)")
     p.add_argument("--fmus", type=Path, default=None, help="folder of our FMUs, built there if "
-                   "missing (default: fmus/ of the repository); scenario.toml names them")
+                   "missing (default: fmus/ in the current folder); scenario.toml names them")
     p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
                        "bandwidth, sensitivity, sensor noise to u")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, help="a TOML scenario with our ESOController, or the "
+                   "name of a shipped scenario (esoservo scenarios lists them)")
     p.add_argument("--controller", default="controller", help="the ESOController instance's name")
 
 
@@ -494,12 +496,13 @@ def _tune_command(args) -> int:
     try:
         if args.command == "tune":
             from esoservo.tune.command import tune
-            out = args.out or Path.cwd() / "out" / "tune" / args.motor.stem
+            out = args.out or workspace.out_dir("tune", args.motor.stem)
             check_folder(out, "--out")
             return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
         from esoservo.tune.command import analyze
+        args.scenario = workspace.find(args.scenario, "scenario")
         if not args.scenario.is_file():
-            raise UsageError(f"scenario file {args.scenario} does not exist")
+            raise UsageError(workspace.missing_line(args.scenario, "scenario"))
         print(analyze(args.scenario, args.controller), end="")
         return 0
     except MotorFileError as err:

@@ -21,7 +21,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
          log=print) -> int:
     """Derive, propose, refine, verify, write; the exit status (0 met, 1 not met; a bad motor
     file raises motorfile.MotorFileError before anything is done)."""
-    from esoservo.build import FMU_DIR
+    from esoservo.paths import fmu_dir as default_fmu_dir
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
     law = LAW_NAMES[law.lower()]
@@ -37,7 +37,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     except rules.Infeasible as bad:
         return _infeasible(out, doc, motor, bad, log)
     doc["voltage_need_V"] = limits["voltage_need"]
-    fmus = ensure_fmus(Path(fmu_dir) if fmu_dir else FMU_DIR)
+    fmus = ensure_fmus(default_fmu_dir(fmu_dir))   # ./fmus unless --fmus
     found = refine.search(law, motor, nominal, fmus, native=native,
                           log=lambda text: log(f"esoservo tune: {text}"))
     doc["screened"] = len(found.candidates)
@@ -164,7 +164,7 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
 
 def analyze(scenario_path, controller: str = "controller") -> str:
     """The linear analysis (Markdown) of a scenario's instance of our ESOController."""
-    from esoservo.cosim import load_scenario
+    from esoservo.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
     from esoservo.servo.model import PARAMETERS, MotorParameters
     from esoservo.controller_fmu import interface
     scenario = load_scenario(scenario_path)
