@@ -344,17 +344,26 @@ def build_all_native(dest_dir: Path | None = None, versions=(2, 3)) -> list[Path
 
 
 # ---- selecting the native builds in a scenario -------------------------------------------------
+def our_fmu_name(name: str) -> tuple[str, int] | None:
+    """(model, FMI version) when `name` is the file name of one of our FMUs (Model.fmu: FMI 2,
+    Model_fmi3.fmu: FMI 3, as every build names them), else None."""
+    if not name.endswith(".fmu"):
+        return None
+    stem = name[:-len(".fmu")]
+    model, version = (stem[:-len(SUFFIX3)], 3) if stem.endswith(SUFFIX3) else (stem, 2)
+    return (model, version) if model in MODELS else None
+
+
 def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
     """<folder>/X.fmu or <folder>/X_fmi3.fmu of one of our models -> its native build,
     <folder>/native/X.fmu (as `esoservo build` writes them: fmus/ -> fmus/native/), or in
     native_dir if given; None for another FMU, or a native build already."""
     path = Path(fmu_path)
-    stem = path.name[:-len(".fmu")] if path.name.endswith(".fmu") else None
+    ours = our_fmu_name(path.name)
     folder = Path(native_dir) if native_dir is not None else path.parent / "native"
-    if stem is None or path.parent.name == "native" or path.resolve().parent == folder.resolve():
+    if ours is None or path.parent.name == "native" or path.resolve().parent == folder.resolve():
         return None
-    model, version = (stem[:-len(SUFFIX3)], 3) if stem.endswith(SUFFIX3) else (stem, 2)
-    return native_path(model, version, folder) if model in MODELS else None
+    return native_path(*ours, folder)
 
 
 def use_native(scenario, native_dir: Path | None = None):
@@ -366,9 +375,7 @@ def use_native(scenario, native_dir: Path | None = None):
         if target is None:
             continue
         if not target.is_file():
-            stem = target.name[:-len(".fmu")]
-            model = stem[:-len(SUFFIX3)] if stem.endswith(SUFFIX3) else stem
-            build_native_fmu(model, 3 if stem.endswith(SUFFIX3) else 2, target.parent)
+            build_native_fmu(*our_fmu_name(target.name), target.parent)
         spec.fmu_path = str(target)
         spec.model_description = system._read(str(target), spec.name)
     return scenario

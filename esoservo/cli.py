@@ -29,7 +29,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from esoservo import workspace
+from esoservo import paths, workspace
 from esoservo.paths import SCENARIOS as SCENARIO_DIR
 
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
@@ -162,7 +162,7 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     with OutputFolder(out_dir) as folder:
         folder.begin()
         if fmus is not None or workspace.is_shipped(scenario_dir):
-            fmu_dir = workspace.fmu_dir(fmus)
+            fmu_dir = paths.fmu_dir(fmus)
         else:
             fmu_dir = Path(scenario_dir).absolute().parent / "fmus"
         if build:
@@ -223,7 +223,6 @@ def _scenarios(copy_to: Path | None) -> None:
     where they name ../fmus/ (copy_to/fmus) and each other as they do in the package."""
     import tomllib
 
-    from esoservo import paths
     from esoservo.cosim.outdir import atomic_file, check_folder
     if copy_to is None:
         for kind, title, folder in (("scenario", "scenarios", paths.SCENARIOS),
@@ -354,7 +353,7 @@ def _command(args) -> int:
     from esoservo.cosim.tempdirs import remove_all
     try:
         if args.command == "build":
-            args.dest = workspace.fmu_dir(args.dest)
+            args.dest = paths.fmu_dir(args.dest)
             check_folder(args.dest, "--out")
             from esoservo.build import build_all
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
@@ -373,7 +372,7 @@ def _command(args) -> int:
             args.scenario = workspace.find(args.scenario, "scenario")
             if not args.scenario.exists():
                 raise UsageError(workspace.missing_line(args.scenario, "scenario"))
-            out = args.out or workspace.out_dir(args.scenario.stem)
+            out = args.out or paths.out_dir(args.scenario.stem)
             metrics = run_one(args.scenario, out, _overrides(args.set),
                               progress=False if args.no_progress else None, native=args.native,
                               announce=lambda text: print(f"esoservo: {text}", flush=True),
@@ -397,7 +396,7 @@ def _command(args) -> int:
             print(f"wrote {path}")
         elif args.command == "reproduce":
             overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
-            reproduce(args.out or workspace.out_dir("paper"), overrides, jobs=args.jobs,
+            reproduce(args.out or paths.out_dir("paper"), overrides, jobs=args.jobs,
                       native=args.native, scenario_dir=args.scenarios,
                       formats=tuple(args.format or ("png",)))
         elif args.command in ("tune", "analyze"):
@@ -412,7 +411,7 @@ def _command(args) -> int:
             _scenarios(args.copy)
         elif args.command == "crosscheck":
             from esoservo.crosscheck import main as crosscheck
-            args.out = args.out or workspace.out_dir("crosscheck")
+            args.out = args.out or paths.out_dir("crosscheck")
             check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
@@ -496,7 +495,7 @@ def _tune_command(args) -> int:
     try:
         if args.command == "tune":
             from esoservo.tune.command import tune
-            out = args.out or workspace.out_dir("tune", args.motor.stem)
+            out = args.out or paths.out_dir("tune", args.motor.stem)
             check_folder(out, "--out")
             return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
         from esoservo.tune.command import analyze

@@ -200,9 +200,9 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     shipped scenario (default ./fmus); a study of more than `max_points` points is refused
     before any is made. Raises StudyError (one line per mistake, every mistake of the file at
     once) before anything runs."""
-    from esoservo import workspace
+    from esoservo import paths
     path = Path(path)
-    fmus = str(workspace.fmu_dir(fmus))   # absolute: the workers may run elsewhere
+    fmus = str(paths.fmu_dir(fmus))   # absolute: the workers may run elsewhere
     errors = []
 
     def fail(where, what):
@@ -1215,8 +1215,8 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
-    from esoservo import workspace
-    out = args.out or workspace.out_dir("studies", args.study.stem)
+    from esoservo import paths
+    out = args.out or paths.out_dir("studies", args.study.stem)
     print(f"{study.path}: {len(study.points)} points"
           + (f", running the first {args.limit}" if args.limit else "")
           + f" -> {out}", file=sys.stderr)

@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 from esoservo import paths
-from esoservo.paths import fmu_dir, out_dir  # noqa: F401  (the CLI's defaults)
 
 # where the shipped scenarios' "../fmus/X.fmu" point: inside the package, where no FMU ever is
 _SHIPPED_FMUS = paths.PACKAGE / "fmus"
@@ -59,8 +58,10 @@ def locate_fmu(path: str, fmus: str) -> str:
     target = Path(path)
     if target.is_relative_to(_SHIPPED_FMUS):
         target = Path(fmus) / target.relative_to(_SHIPPED_FMUS)
-    if not target.is_file() and target.parent == Path(fmus) and _ours(target.name):
-        _build_first_use(target)
+    from esoservo.build_native import our_fmu_name
+    ours = our_fmu_name(target.name)
+    if ours is not None and not target.is_file() and target.parent == Path(fmus):
+        _build_first_use(target, *ours)
     return str(target)
 
 
@@ -71,30 +72,16 @@ def load(scenario_path, overrides=None, signals=None, native=False, fmus=None):
 
     from esoservo.cosim import load_scenario
     scenario = load_scenario(scenario_path, overrides or {}, signals=signals,
-                             locate_fmu=partial(locate_fmu, fmus=str(fmu_dir(fmus))))
+                             locate_fmu=partial(locate_fmu, fmus=str(paths.fmu_dir(fmus))))
     if native:
         from esoservo.build_native import use_native
         use_native(scenario)
     return scenario
 
 
-def _ours(name: str) -> bool:
-    """Is `name` the file name of one of our Python builds (Model.fmu or Model_fmi3.fmu)?"""
-    from esoservo.build import SOURCES
-    from esoservo.build3 import SUFFIX
-    if not name.endswith(".fmu"):
-        return False
-    stem = name[:-len(".fmu")]
-    return stem in SOURCES or (stem.endswith(SUFFIX) and stem[:-len(SUFFIX)] in SOURCES)
-
-
-def _build_first_use(target: Path) -> None:
+def _build_first_use(target: Path, model: str, fmi_version: int) -> None:
     from esoservo.build import build_fmu
-    from esoservo.build3 import SUFFIX, build_fmu3
-    stem = target.name[:-len(".fmu")]
+    from esoservo.build3 import build_fmu3
     print(f"esoservo: building {target} (first use; `esoservo build` builds them all)",
           file=sys.stderr, flush=True)
-    if stem.endswith(SUFFIX):
-        build_fmu3(stem[:-len(SUFFIX)], target.parent)
-    else:
-        build_fmu(stem, target.parent)
+    (build_fmu3 if fmi_version == 3 else build_fmu)(model, target.parent)

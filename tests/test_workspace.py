@@ -84,8 +84,8 @@ def test_scenarios_lists_and_copies_keeping_the_users_files(tmp_path):
 
 def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert workspace.fmu_dir() == tmp_path / "fmus"
-    assert workspace.out_dir("paper") == tmp_path / "out" / "paper"
+    assert paths.fmu_dir() == tmp_path / "fmus"
+    assert paths.out_dir("paper") == tmp_path / "out" / "paper"
     from esoservo.build_native import native_path
     from esoservo.build3 import fmu3_path
     assert native_path("DCMotor") == tmp_path / "fmus" / "native" / "DCMotor.fmu"
