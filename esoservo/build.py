@@ -27,7 +27,6 @@ from pythonfmu import FmuBuilder
 from esoservo import paths
 from esoservo.fmu_support.variables import UNITS
 
-PACKAGE = Path(__file__).resolve().parent     # the esoservo package: the FMUs' Python sources
 # the subpackages of esoservo an FMU may carry; inside the FMU they live under its bundle
 OUR_PACKAGES = ("fmu_support", "servo", "plant_fmu", "controller_fmu", "trajectory_fmu")
 
@@ -62,7 +61,7 @@ def _sources(packages) -> dict[str, str]:
     """{relative path: text} of the packages' Python files."""
     files = {}
     for package in packages:
-        for path in sorted((PACKAGE / package).glob("*.py")):
+        for path in sorted((paths.PACKAGE / package).glob("*.py")):
             files[f"{package}/{path.name}"] = path.read_text()
     return files
 
