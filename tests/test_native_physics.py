@@ -4,6 +4,7 @@ sub-step, the h_smooth rule, friction, disturbance, sensor noise from CPython's 
 generator, encoder quantization), the ESO and the three laws with saturation, the
 trajectories, and the repr() of floats that the error messages use."""
 import ctypes
+import dataclasses
 import math
 import random
 
@@ -96,18 +97,20 @@ def test_gauss_sequence_equals_random_gauss(lib):
         assert list(out) == expected, seed
 
 
-LAW_CASES = [("OFCESO", False), ("DOFC", False), ("PID", False), ("OFCESO", True), ("PID", True)]
+LAW_CASES = [("OFCESO", False, {}), ("DOFC", False, {}), ("PID", False, {}), ("OFCESO", True, {}),
+             ("PID", True, {}), ("OFCESO", False, dict(beta_leakage=40.0)),
+             ("OFCESO", True, dict(beta_leakage=3.0, beta_dead_zone=2e-5)),
+             ("OFCESO", False, dict(beta_dead_zone=1e-4))]
 
 
-@pytest.mark.parametrize("law,saturate", LAW_CASES)
-def test_controller_equals_python_bit_for_bit(lib, law, saturate):
-    gains = Gains(Tf=1e-3 if law == "PID" and saturate else 0.0, beta_hat0=0.5)
+@pytest.mark.parametrize("law,saturate,robust", LAW_CASES)
+def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
+    gains = Gains(Tf=1e-3 if law == "PID" and saturate else 0.0, beta_hat0=0.5, **robust)
     nominal = MotorParameters(m=0.021, B=9.5)
     limits = (-0.02, 0.22) if saturate else None
     py = SampledController(law, gains, nominal, 2e-4, limits)
     c = ctypes.create_string_buffer(lib.probe_controller_size())
-    g = np.array([gains.alpha, gains.gamma, gains.w0, gains.beta_hat0, gains.beta, gains.kp,
-                  gains.ki, gains.kd, gains.Tf])
+    g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])   # the C struct's order
     n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3,
                   nominal.l4, nominal.l5])
     lib.probe_controller_init(c, ["PID", "DOFC", "OFCESO"].index(law), g, n, 2e-4, saturate,

@@ -12,6 +12,7 @@ Jacobi they are the values at t (one sample of delay).
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 from ..fmu_support.variables import Variable as V
 from .laws import LAWS, Gains, Reference, SampledController
@@ -46,6 +47,11 @@ VARIABLES = (
     V("gamma", "parameter", GAINS["gamma"], "1/s", "adaptation gain gamma of beta_hat (OFCESO)", minimum=0.0),
     V("w0", "parameter", GAINS["w0"], "rad/s", "observer bandwidth w0", minimum=0.0),
     V("beta_hat0", "parameter", GAINS["beta_hat0"], "rad/s2", "initial beta_hat (OFCESO)"),
+    V("beta_leakage", "parameter", 0.0, "1/s",
+      "leakage (sigma-modification) of beta_hat's adaptation, pulling it back to beta_hat0 "
+      "(OFCESO; 0 = off, the paper's law; below 1/Ts)", minimum=0.0),
+    V("beta_dead_zone", "parameter", 0.0, "rad",
+      "|mu| below this does not raise beta_hat (OFCESO; 0 = off, the paper's law)", minimum=0.0),
     V("beta", "parameter", GAINS["beta"], "rad/s2",
       "fixed robust gain (DOFC; paper: %g case 1, %g case 2)" % (DOFC_BETA[1], DOFC_BETA[2])),
     V("kp", "parameter", GAINS["kp"], "V/rad", "PID proportional gain"),
@@ -77,16 +83,19 @@ def check(v) -> list[str]:
         problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
         problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
-    for name in ("alpha", "gamma", "w0", "Tf"):
+    for name in ("alpha", "gamma", "w0", "Tf", "beta_leakage", "beta_dead_zone"):
         if getattr(v, name) < 0.0:
             problems.append(f"{name} = {getattr(v, name)} {UNIT[name]} must be >= 0")
+    if v.Ts > 0.0 and math.isfinite(v.Ts) and v.beta_leakage * v.Ts >= 1.0:
+        # forward Euler: beta_hat - beta_hat0 shrinks by (1 - beta_leakage*Ts) per sample
+        problems.append(f"beta_leakage = {v.beta_leakage} 1/s must be below 1/Ts = {1.0 / v.Ts} 1/s")
     if v.saturate and not v.u_min < v.u_max:
         problems.append(f"u_min = {v.u_min} V must be below u_max = {v.u_max} V")
     return problems
 
 
 def create(v) -> SampledController:
-    gains = Gains(v.alpha, v.gamma, v.w0, v.beta_hat0, v.beta, v.kp, v.ki, v.kd, v.Tf)
+    gains = Gains(**{f.name: getattr(v, f.name) for f in fields(Gains)})   # parameters named as the gains
     controller = SampledController(LAWS[v.law], gains, nominal(v), v.Ts,
                                    (v.u_min, v.u_max) if v.saturate else None)
     controller.start(v.theta_meas, reference(v))

@@ -28,6 +28,9 @@ class Gains:
     ki: float = GAINS["ki"]                 # PID integral gain, V/(rad.s)
     kd: float = GAINS["kd"]                 # PID derivative gain, V.s/rad
     Tf: float = GAINS["Tf"]                 # PID derivative filter time constant, s (0 = plain difference)
+    # beyond the paper (0 = off, the paper's law (21)): robust adaptation of beta_hat
+    beta_leakage: float = 0.0               # sigma-modification rate, 1/s: pulls beta_hat back to beta_hat0
+    beta_dead_zone: float = 0.0             # rad: |mu| below this does not raise beta_hat
 
 
 @dataclass
@@ -98,7 +101,7 @@ class SampledController:
         gf = self.p - (a + 1.0) * z1
         mu = z1 + self.zf
         if not first:
-            self.int_abs_mu += 0.5 * Ts * (abs(self.mu) + abs(mu))      # trapezoid rule
+            self.int_abs_mu += self._adaptation_increment(mu)
         if self.law == "OFCESO":
             self.beta_hat = g.beta_hat0 + g.gamma * (abs(mu) - self.abs_mu0) + g.gamma * self.int_abs_mu
             xh2 = self.eso.xh2
@@ -120,3 +123,24 @@ class SampledController:
             u = min(max(u, self.u_limits[0]), self.u_limits[1])
         self.y, self.z1, self.mu, self.g_filter, self.u = y, z1, mu, gf, u
         return u
+
+    def _adaptation_increment(self, mu: float) -> float:
+        """The sample's increment of int_abs_mu [rad.s], the integral in (21).
+
+        The paper's law integrates |mu| (trapezoid rule), so beta_hat only grows while any
+        error is left, without bound under sensor quantization or noise. Two options bound
+        it (both 0 = off, the paper's law bit for bit):
+        - dead zone d [rad]: the integrand is max(|mu| - d, 0);
+        - leakage sigma [1/s] (sigma-modification): d(beta_hat)/dt gains the term
+          -sigma*(beta_hat - beta_hat0), folded into the integral as
+          -(sigma/gamma)*(beta_hat - beta_hat0) (forward Euler on the previous sample's
+          beta_hat), so that a constant |mu| = c settles beta_hat at beta_hat0 + gamma*c/sigma.
+        """
+        g, Ts = self.g, self.Ts
+        before, now = abs(self.mu), abs(mu)
+        if g.beta_dead_zone > 0.0:
+            before, now = max(before - g.beta_dead_zone, 0.0), max(now - g.beta_dead_zone, 0.0)
+        increment = 0.5 * Ts * (before + now)      # trapezoid rule
+        if g.beta_leakage > 0.0 and g.gamma > 0.0 and self.law == "OFCESO":
+            increment -= Ts * (g.beta_leakage / g.gamma) * (self.beta_hat - g.beta_hat0)
+        return increment

@@ -113,5 +113,6 @@ class GuardSink:
             if rise > GROWTH_SHARE * max(abs(self.b_last), 1e-12):
                 out.append(f"{self.name}.beta_hat still growing over the last 10 % of the run "
                            f"({self.b_tail_first:.4g} to {self.b_last:.4g} rad/s2): the adaptation "
-                           "has no leakage, it grows without bound under noise or quantization")
+                           "grows without bound under noise or quantization with the paper's law; set the "
+                           "controller's beta_leakage [1/s] or beta_dead_zone [rad] (docs/your_motor.md)")
         return out

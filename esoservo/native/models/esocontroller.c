@@ -56,6 +56,25 @@ void controller_init(SampledController *c, int law, const Gains *g, const MotorP
     c->u = 0.0;
 }
 
+/* laws.py's _adaptation_increment: the sample's increment of the integral in (21), with the
+ * optional dead zone and leakage (both 0: the paper's trapezoid rule, bit for bit) */
+static double adaptation_increment(const SampledController *c, double mu)
+{
+    const Gains *g = &c->g;
+    const double Ts = c->Ts;
+    double before = fabs(c->mu), now = fabs(mu), increment;
+    if (g->beta_dead_zone > 0.0) {   /* Python's max(x - d, 0.0) */
+        before = before - g->beta_dead_zone;
+        before = 0.0 > before ? 0.0 : before;
+        now = now - g->beta_dead_zone;
+        now = 0.0 > now ? 0.0 : now;
+    }
+    increment = 0.5 * Ts * (before + now);      /* trapezoid rule */
+    if (g->beta_leakage > 0.0 && g->gamma > 0.0 && c->law == LAW_OFCESO)
+        increment -= Ts * (g->beta_leakage / g->gamma) * (c->beta_hat - g->beta_hat0);
+    return increment;
+}
+
 static double output(SampledController *c, double y, double z1, const Reference *ref, int first)
 {
     const Gains *g = &c->g;
@@ -65,7 +84,7 @@ static double output(SampledController *c, double y, double z1, const Reference 
     double mu = z1 + c->zf;
     double u;
     if (!first)
-        c->int_abs_mu += 0.5 * Ts * (fabs(c->mu) + fabs(mu));      /* trapezoid rule */
+        c->int_abs_mu += adaptation_increment(c, mu);
     if (c->law == LAW_OFCESO) {
         double xh2 = c->eso.xh2;
         c->beta_hat = g->beta_hat0 + g->gamma * (fabs(mu) - c->abs_mu0) + g->gamma * c->int_abs_mu;

@@ -16,6 +16,7 @@ typedef struct {
 
 typedef struct {
     double alpha, gamma, w0, beta_hat0, beta, kp, ki, kd, Tf;
+    double beta_leakage, beta_dead_zone;   /* 1/s, rad: 0 = off, the paper's law */
 } Gains;
 
 typedef struct {

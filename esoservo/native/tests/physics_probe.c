@@ -50,7 +50,7 @@ PROBE void probe_motor_read(DCMotor *motor, double *out)
 PROBE void probe_controller_init(SampledController *c, int law, const double *g, const double *n,
                                  double Ts, int saturate, double u_min, double u_max)
 {
-    Gains gains = {g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8]};
+    Gains gains = {g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9], g[10]};   /* laws.Gains' fields */
     MotorParameters nominal = parameters(n);
     controller_init(c, law, &gains, &nominal, Ts, saturate, u_min, u_max);
 }
