@@ -369,6 +369,7 @@ def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
 def use_native(scenario, native_dir: Path | None = None):
     """Point every instance of one of our FMUs in a loaded scenario at its native build
     (built there if missing); other FMUs are left alone, so mixed systems stay mixed."""
+    from esoservo.cosim.system import checked_model_description
     system = scenario.system
     for spec in system.instances.values():
         target = native_counterpart(spec.fmu_path, native_dir)
@@ -377,5 +378,5 @@ def use_native(scenario, native_dir: Path | None = None):
         if not target.is_file():
             build_native_fmu(*our_fmu_name(target.name), target.parent)
         spec.fmu_path = str(target)
-        spec.model_description = system._read(str(target), spec.name)
+        spec.model_description = checked_model_description(str(target), spec.name)
     return scenario

@@ -433,7 +433,7 @@ def _command(args) -> int:
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
-                from esoservo.study import closest_names
+                from esoservo.cosim.errors import closest_names
                 raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}"
                                  + closest_names(unknown[0], result.names))
             title = args.title
@@ -513,9 +513,9 @@ def _tune_command(args) -> int:
 
 
 def _release_fmus():
-    """Free the FMUs esoservo.cosim.fmu keeps loaded and remove their folders (never raises: it
+    """Free the FMUs esoservo.cosim.pool keeps loaded and remove their folders (never raises: it
     runs in a finally, after the command's own error was reported)."""
-    from esoservo.cosim.fmu import release_all
+    from esoservo.cosim.pool import release_all
     try:
         release_all()
     except Exception:

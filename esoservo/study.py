@@ -54,7 +54,6 @@ its point again. The number of points is known before any is made: more than --m
 """
 from __future__ import annotations
 
-import difflib
 import hashlib
 import itertools
 import json
@@ -72,7 +71,9 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.cosim import ConfigurationError, CosimError, load_scenario
-from esoservo.cosim.fmu import settable, value_class
+from esoservo.cosim.errors import closest_names
+from esoservo.cosim.outdir import atomic_write
+from esoservo.cosim.values import coerce, settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.study_sensitivity import design_matrix as design_matrix_of
 from esoservo.study_sensitivity import design_rows as design_rows_of
@@ -100,17 +101,6 @@ class StudyError(ConfigurationError):
 
 class _Mistake(Exception):
     """Ends one check of load_study after its mistake was noted."""
-
-
-def closest_names(name, candidates, prefix=""):
-    """'; did you mean ...?' with the closest names (case first), or ''."""
-    candidates = list(candidates)
-    lower = {c.lower(): c for c in candidates}
-    if name.lower() in lower and lower[name.lower()] != name:
-        close = [lower[name.lower()]]     # only the case differs: that one
-    else:
-        close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
-    return f"; did you mean {', '.join(prefix + c for c in close[:3])}?" if close else ""
 
 
 @dataclass
@@ -274,7 +264,8 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     system = base.system
 
     def variable(key, where):
-        """(unit, python class, min, max) of an override key; fails for unknown ones."""
+        """(unit, python class, the FMU variable or None for a simulation.* key) of an
+        override key; fails for unknown ones."""
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
             if k not in SIMULATION_KEYS:
@@ -283,31 +274,34 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
                      + closest_names(k, SIMULATION_KEYS, "simulation."))
             kind = SIMULATION_KEYS[k]
             unit = "s" if kind is float else ""
-            return unit, {float: "float", str: "str", list: "list"}[kind], None, None
+            return unit, {float: "float", str: "str", list: "list"}[kind], None
         try:
-            spec, var = system.variable(key)
+            spec, var = system.variable(key)   # an unknown name: the closest ones suggested
         except ConfigurationError as e:
-            fail(where, str(e) + closest_names(key, _all_names(system)))
+            fail(where, str(e))
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
         unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
-        lo = None if var.min is None else float(var.min)
-        hi = None if var.max is None else float(var.max)
-        return unit, value_class(var.type), lo, hi
+        return unit, value_class(var.type), var
 
     def check_value(key, value, where):
-        unit, cls, lo, hi = variable(key, where)
+        unit, cls, var = variable(key, where)
+        if var is not None:
+            # the rule of every value given to an FMU variable (its FMI type's range and its
+            # declared min/max), plus the study's own: a number must be finite
+            if cls == "float" and _number(value) and not math.isfinite(value):
+                fail(where, f"{key} needs a finite number, got {value!r}")
+            try:
+                checked = coerce(var, value, key)
+            except ConfigurationError as e:
+                fail(where, str(e))
+            # a whole number given to a Real stays as written: the points' keys stay those
+            # of earlier runs of the study
+            return value if cls == "float" else checked
         if cls == "float":
             ok = _number(value) and math.isfinite(value)
             need = "a finite number"
-        elif cls == "int":
-            ok = isinstance(value, int) and not isinstance(value, bool) or (
-                isinstance(value, float) and value.is_integer())
-            need = "an integer"
-        elif cls == "bool":
-            ok = isinstance(value, bool)
-            need = "true or false"
         elif cls == "list":
             ok = isinstance(value, list) and all(isinstance(x, str) for x in value)
             need = "a list of strings"
@@ -316,12 +310,7 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
             need = "a string"
         if not ok:
             fail(where, f"{key} needs {need}, got {type(value).__name__} {value!r}")
-        if cls == "int" and not -2**31 <= value < 2**31:
-            fail(where, f"{key} = {value!r} does not fit a 32-bit integer")
-        if lo is not None and value < lo or hi is not None and value > hi:
-            fail(where, f"{key} = {value!r} {unit} is outside the variable's range "
-                 f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]")
-        return int(value) if cls == "int" else value
+        return value
 
     for key, value in list(fixed.items()):
         with checking():
@@ -886,16 +875,6 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
 
 # --- storage ------------------------------------------------------------------------------
 
-def write_atomic(path: Path, text: str):
-    """Write a whole file or nothing: a temporary name in the same folder, then os.replace."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    with open(tmp, "w", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _record_path(out: Path, key: str) -> Path:
     return out / "runs" / f"{key}.json"
 
@@ -962,7 +941,7 @@ def load_record(out: Path, study: Study, point: Point, log=None):
 def store_record(out: Path, study: Study, point: Point, row: dict) -> dict:
     rec = dict(row, key=point.key, overrides=point.overrides, guids=study.guids,
                scenario=str(study.scenario), stored=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    write_atomic(_record_path(out, point.key), json.dumps(rec, indent=1) + "\n")
+    atomic_write(_record_path(out, point.key), (json.dumps(rec, indent=1) + "\n").encode())
     return rec
 
 
@@ -991,7 +970,7 @@ def write_table(out: Path, study: Study, records: dict) -> Path:
                    + [_cell(metrics.get(m, "")) for m in study.metric_names]
                    + [f"{rec.get('wall_time_s', float('nan')):.3f}", rec.get("worker", "")])
     path = out / "runs.csv"
-    write_atomic(path, buf.getvalue())
+    atomic_write(path, buf.getvalue().encode())
     return path
 
 

@@ -1,4 +1,5 @@
-"""Exceptions raised by the co-simulation master."""
+"""Exceptions raised by the co-simulation master, and the wording their messages share
+(times as a user writes them, suggestions of the closest names)."""
 
 
 class CosimError(RuntimeError):
@@ -83,3 +84,17 @@ def fmt_time(t):
     if t is None:
         return "?"
     return f"{float(t):.12g}"
+
+
+def closest_names(name, candidates, prefix=""):
+    """'; did you mean ...?' with up to three names of `candidates` closest to `name` (one
+    that differs only in case first and alone; otherwise difflib's ratio >= 0.6), or ''.
+    `prefix` is put before each suggested name (e.g. "simulation.")."""
+    import difflib
+    candidates = list(candidates)
+    lower = {c.lower(): c for c in candidates}
+    if name.lower() in lower and lower[name.lower()] != name:
+        close = [lower[name.lower()]]     # only the case differs: that one
+    else:
+        close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
+    return f"; did you mean {', '.join(prefix + c for c in close[:3])}?" if close else ""

@@ -1,6 +1,6 @@
 """What cosim takes from fmpy that fmpy does not document as its API, in one place.
 
-esoservo.cosim.fmu calls the FMU's FMI functions itself (to check every status and to keep the
+esoservo.cosim.instance calls the FMU's FMI functions itself (to check every status and to keep the
 hot loop free of allocations), so it needs a few of fmpy's internals. They are used only
 through this module; tests/test_fmpy_adapter.py fails, naming the attribute, when an fmpy
 version changes one of them. Tested with fmpy 0.3.32 (pyproject.toml: fmpy>=0.3.20,<0.4).

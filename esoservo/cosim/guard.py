@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from .errors import ConfigurationError, DivergedError, fmt_time
-from .fmu import value_class
+from .values import value_class
 
 
 def check_limits(system, limits):

@@ -4,7 +4,7 @@
     stepper.run(k0, k1)      # macro steps k0 .. k1-1; CosimError at a failing call
 
 The C loop calls the FMUs' FMI functions through the addresses of the functions fmpy
-loaded (esoservo.cosim.fmu.Port.native, Instance.native_stepper), on the master's own
+loaded (esoservo.cosim.instance.Port.native, Instance.native_stepper), on the master's own
 ctypes arrays, and records into the recorder's numpy buffer, so everything the master
 does between chunks (guard, sinks, progress, signals) sees the same arrays. Signal
 tables are evaluated in Python (esoservo.cosim.signals, the one home of their

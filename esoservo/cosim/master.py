@@ -23,7 +23,8 @@ import numpy as np
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExceeded, fmt_time
-from .fmu import Instance, value_class
+from .instance import Instance
+from .values import value_class
 from .grid import TickGrid
 from .guard import Guard, check_limits
 from .loop import NativeLoop, no_step
@@ -38,12 +39,12 @@ _CHUNK = 1000         # ticks between progress updates and checks for a signal
 
 class _Entry(NamedTuple):
     """What the loop does for one instance (an FMU or a signal table) in a macro step."""
-    inst: object       # esoservo.cosim.fmu.Instance or esoservo.cosim.signals.SignalInstance
+    inst: object       # esoservo.cosim.instance.Instance or esoservo.cosim.signals.SignalInstance
     m: int             # step_multiple: it steps at ticks k % m == 0 ...
     hm: float          # ... over m * step_size seconds
     plain: list        # (dst array, index, src array, index): input = published output
     scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
-    setters: list      # esoservo.cosim.fmu.Port per FMI type of its connected inputs (Port.set)
+    setters: list      # esoservo.cosim.instance.Port per FMI type of its connected inputs (Port.set)
     getters: list      # Port per FMI type of what it publishes (Port.get)
     step: object       # Instance.stepper(): step(t, h, 1) -> status
     call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
@@ -100,7 +101,7 @@ class _Plan:
             self.entries.append(_Entry(
                 inst, m, m * grid.step_size, copies[n][0], copies[n][1],
                 in_ports[n], pub_ports[n],
-                inst.stepper(), "fmi3DoStep" if inst.fmi3 else "fmi2DoStep"))
+                inst.stepper(), inst.step_call))
         self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
         self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
         self.pub_pos = pub_pos

@@ -15,7 +15,7 @@ import tomllib
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError
-from .fmu import value_class
+from .values import value_class
 from .guard import check_limits
 from .master import VALUE_KINDS, output_size, simulate
 from .result import result_sink

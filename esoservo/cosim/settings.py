@@ -17,7 +17,7 @@ import contextlib
 from dataclasses import dataclass, field
 
 from .errors import ConfigurationError, ScenarioError
-from .fmu import parse_value, value_class
+from .values import parse_value, value_class
 from .grid import TickGrid
 from .system import System
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from fmpy.model_description import ModelVariable
 
 from .errors import ConfigurationError, fmt_time
-from .fmu import Port
+from .instance import Port
 
 INTERPOLATIONS = ("linear", "previous")
 
@@ -220,7 +220,7 @@ class SignalSpec:
 
 
 class SignalInstance:
-    """The master's view of a signal: the calls of esoservo.cosim.fmu.Instance that its loop uses.
+    """The master's view of a signal: the calls of esoservo.cosim.instance.Instance that its loop uses.
 
     Its "step" moves its clock to the next grid time; its getter writes the table's
     values at the clock into the published array. The master steps signals after every
@@ -228,6 +228,7 @@ class SignalInstance:
     """
 
     fmi3 = False
+    step_call = "fmi2DoStep"   # as an FMI 2 FMU's; named in no error (a table cannot fail)
 
     def __init__(self, spec):
         self.name = spec.name

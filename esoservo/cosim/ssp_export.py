@@ -46,7 +46,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .errors import ConfigurationError, OutputError
-from .fmu import value_class
+from .values import value_class
 from .outdir import atomic_file, check_folder
 from .scenario import load_scenario
 from .settings import Scenario

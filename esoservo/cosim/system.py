@@ -8,13 +8,11 @@ import os
 from dataclasses import dataclass, field
 
 
-from . import archive
-from .errors import ConfigurationError
-from .fmu import cached_model_description, coerce, settable, value_class
+from . import fmufile
+from .errors import ConfigurationError, closest_names
+from .values import coerce, settable, value_class
 
 MAX_NAME = 100   # characters of an instance name
-# (path, mtime, size, inode) -> checked model description; read only, shared by all Systems
-_MODEL_DESCRIPTIONS = {}
 
 
 def check_instance_name(name):
@@ -53,6 +51,29 @@ def _names(items, limit=30):
     items = list(items)
     more = f", ... ({len(items) - limit} more)" if len(items) > limit else ""
     return "[" + ", ".join(items[:limit]) + more + "]"
+
+
+def checked_model_description(fmu_path, name):
+    """The model description of the FMU file for instance `name`, after the checks a run
+    needs (a sound archive, readable, Co-Simulation, FMI 2.0 or 3.0, a binary for this
+    platform): ConfigurationError of one line otherwise. The file is read once per version
+    (esoservo.cosim.fmufile); the checks are in memory."""
+    try:
+        entries = fmufile.entries(fmu_path)
+    except ConfigurationError as e:
+        raise ConfigurationError(f"instance '{name}': {e}") from None
+    try:
+        md = fmufile.model_description(fmu_path)
+    except Exception as e:
+        text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
+        raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
+    if md.coSimulation is None:
+        raise ConfigurationError(f"instance '{name}': {fmu_path} has no Co-Simulation interface")
+    if not (md.fmiVersion.startswith("2") or md.fmiVersion.startswith("3")):
+        raise ConfigurationError(
+            f"instance '{name}': FMI {md.fmiVersion} is not supported (accepted: 2.0, 3.0)")
+    _check_binary(md, entries, fmu_path, name)
+    return md
 
 
 @dataclass
@@ -95,7 +116,6 @@ class System:
         self.connections = []   # list of Connection
         self.signals = {}       # name -> esoservo.cosim.signals.SignalSpec: tables with outputs only
         self.ssp_inputs = []    # read from an SSP: (system input, "inst.input", factor, offset)
-        self._md_cache = _MODEL_DESCRIPTIONS   # one per process: checked once (fmu.py parses)
 
     def add(self, name, fmu_path, parameters=None, step_multiple=1):
         """Add an instance of the FMU at `fmu_path` under `name`.
@@ -114,7 +134,7 @@ class System:
         if isinstance(step_multiple, bool) or not isinstance(step_multiple, int) or step_multiple < 1:
             raise ConfigurationError(
                 f"instance '{name}': step_multiple must be a positive integer, got {step_multiple!r}")
-        md = self._read(fmu_path, name)
+        md = checked_model_description(fmu_path, name)
         spec = InstanceSpec(name, fmu_path, md, {}, step_multiple)
         self.instances[name] = spec
         for var, value in (parameters or {}).items():
@@ -137,31 +157,6 @@ class System:
         self.signals[name] = spec
         return spec
 
-    def _read(self, fmu_path, name):
-        path = os.path.abspath(fmu_path)
-        st = os.stat(path)
-        key = (path, st.st_mtime_ns, st.st_size, st.st_ino)   # a rebuilt FMU is read again
-        if key not in self._md_cache:
-            try:
-                with archive.open_checked(fmu_path, "FMU") as z:
-                    entries = set(z.namelist())
-            except ConfigurationError as e:
-                raise ConfigurationError(f"instance '{name}': {e}") from None
-            try:
-                md = cached_model_description(fmu_path)   # parsed once per file version
-            except Exception as e:
-                text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
-                raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
-            if md.coSimulation is None:
-                raise ConfigurationError(
-                    f"instance '{name}': {fmu_path} has no Co-Simulation interface")
-            if not (md.fmiVersion.startswith("2") or md.fmiVersion.startswith("3")):
-                raise ConfigurationError(
-                    f"instance '{name}': FMI {md.fmiVersion} is not supported (accepted: 2.0, 3.0)")
-            _check_binary(md, entries, fmu_path, name)
-            self._md_cache[key] = md
-        return self._md_cache[key]
-
     def set_parameter(self, instance, variable, value):
         """Set (or replace) one parameter / start value, checked against the model description."""
         if instance in self.signals:
@@ -173,7 +168,8 @@ class System:
         if v is None:
             settable_names = [x.name for x in spec.model_description.modelVariables if settable(x)]
             raise ConfigurationError(
-                f"{where}: unknown variable; settable variables of {instance} are {_names(settable_names)}")
+                f"{where}: unknown variable; settable variables of {instance} are "
+                f"{_names(settable_names)}" + closest_names(variable, settable_names, instance + "."))
         if not settable(v):
             raise ConfigurationError(
                 f"{where}: cannot be set (causality {v.causality}, variability {v.variability}); "
@@ -232,7 +228,8 @@ class System:
         spec = self._instance(inst, ref)
         v = spec.variables.get(var)
         if v is None:
-            raise ConfigurationError(f"unknown variable '{ref}'; {spec.describe()}")
+            raise ConfigurationError(f"unknown variable '{ref}'; {spec.describe()}"
+                                     + closest_names(var, spec.variables, inst + "."))
         return spec, v
 
     def check(self):
