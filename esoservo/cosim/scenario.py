@@ -106,146 +106,177 @@ def load_scenario(path, overrides=None, signals=None, locate_fmu=None):
     path = os.fspath(path)
     if path.lower().endswith((".ssp", ".ssd")):   # SSP: see cosim/ssp.py
         return load_ssp_scenario(path, overrides, signals)
-    base = os.path.dirname(os.path.abspath(path))
-    problems = Problems(path)
-    fail, each = problems.fail, problems.each
-
-    doc = _read_toml(path, [])
-    with each():
-        _keys(doc, _TOP, "(top level)", fail)
-    description = doc.get("description", "")
-    sim = doc.get("simulation", {})
-    settings = {}
-    with each():
-        if not isinstance(sim, dict):
-            sim = {}
-            fail("simulation", "must be a table [simulation]")
-    for k, v in sim.items():
-        with each():
-            _keys({k: v}, SIMULATION_KEYS, "simulation", fail)
-            settings[k] = convert_setting(k, v, fail)
-    param_over = apply_simulation_overrides(settings, overrides, problems)
-
-    system = System()
-    broken = set()      # instances and signals that could not be added: references skipped
-    sig_doc = doc.get("signals", {})
-    signal_files = dict(signals or {})
-    with each():
-        if not isinstance(sig_doc, dict):
-            sig_doc = {}
-            fail("signals", "must be tables [signals.NAME]")
-    if "ssp" in doc:   # include: instances, connections and settings of an SSP system
-        broken.add(" ssp")   # until it loads: what refers to its instances is not checked
-        with each():
-            system, ssp_settings = _include_ssp(doc["ssp"], base, sig_doc, signal_files,
-                                                fail, problems)
-            settings = {**ssp_settings, **settings}
-            broken.discard(" ssp")
-    else:
-        for name in signal_files:
-            with each():
-                if name not in sig_doc:
-                    fail(f"--signal {name}", "the scenario has no [signals." + name + "]; its "
-                         f"signals: {', '.join(sig_doc) or 'none'}")
-        for name, table in sig_doc.items():
-            broken.add(name)
-            with each():
-                system.add_signal(name, problems.check(
-                    signal_table, name, table, base, fail, signal_files.get(name)))
-                broken.discard(name)
-
-    instances = doc.get("instances", {})
-    with each():
-        if not isinstance(instances, dict) or (not instances and "ssp" not in doc):
-            instances = {}
-            fail("instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
-    for name, table in instances.items():
-        where = f"instances.{short(name)}"
-        broken.add(name)
-        with each():
-            if not isinstance(table, dict):
-                fail(where, "must be a table")
-            _keys(table, _INST, where, fail)
-            if "fmu" not in table or not isinstance(table["fmu"], str):
-                fail(f"{where}.fmu", "missing: path of the FMU file, relative to the scenario file")
-            fmu = os.path.normpath(os.path.join(base, table["fmu"]))
-            if locate_fmu is not None:
-                fmu = locate_fmu(fmu)
-            if not os.path.isfile(fmu):
-                fail(f"{where}.fmu", f"FMU file not found: {fmu}")
-            params = table.get("parameters", {})
-            if not isinstance(params, dict):
-                fail(f"{where}.parameters", "must be a table of variable = value")
-            try:
-                system.add(name, fmu, step_multiple=table.get("step_multiple", 1))
-            except ConfigurationError as e:
-                fail(where, str(e))
-            broken.discard(name)
-            for var, value in params.items():
-                with each():
-                    try:
-                        system.set_parameter(name, var, value)
-                    except ConfigurationError as e:
-                        fail(f"{where}.parameters.{short(var)}", str(e))
-
-    def usable(*refs):
-        """False when a reference names an instance that failed to load (already reported),
-        or, once one failed, names no known instance (it may mean the one that failed)."""
-        known = set(system.instances) | set(system.signals)
-        return not any(isinstance(r, str) and (r.split(".", 1)[0] in broken or
-                                               (broken and r.split(".", 1)[0] not in known))
-                       for r in refs)
-
-    apply_parameter_overrides(system, param_over, problems, usable)
-
-    conns = doc.get("connections", [])
-    with each():
-        if not isinstance(conns, list):
-            conns = []
-            fail("connections", "must be an array of tables [[connections]]")
-    for i, c in enumerate(conns):
-        where = f"connections[{i}]"
-        with each():
-            if not isinstance(c, dict):
-                fail(where, "must be a table with from/to")
-            _keys(c, _CONN, where, fail)
-            for k in ("from", "to"):
-                if not isinstance(c.get(k), str):
-                    fail(f"{where}.{k}", "missing: \"instance.variable\"")
-            if usable(c["from"], c["to"]):
-                try:
-                    system.connect(c["from"], c["to"], c.get("factor", 1.0), c.get("offset", 0.0))
-                except ConfigurationError as e:
-                    fail(where, str(e))
-
-    # the run settings checked now, so a bad step fails at load time
-    check_settings(system, settings, problems, usable)
-    lim_doc = doc.get("limits", {})
-    limits = {}
-    with each():
-        if not isinstance(lim_doc, dict):
-            lim_doc = {}
-            fail("limits", "must be a table \"instance.variable\" = [low, high]")
-    for ref, bounds in lim_doc.items():
-        with each():
-            if usable(ref):
-                limits.update(problems.check(check_limits, system, {ref: bounds}))
-    metrics = None
-    m_doc = doc.get("metrics")
-    m_refs = []
-    if isinstance(m_doc, dict):
-        err = m_doc.get("error")
-        m_refs = [m_doc.get("input")] + (err if isinstance(err, list) else [err])
-    with each():
-        if usable(*m_refs):
-            metrics = read_metrics(doc, system, fail)
-    problems.raise_if_any()
+    load = _Loader(path, _read_toml(path, []), locate_fmu)
+    parameter_overrides = load.settings(overrides)
+    load.system_parts(dict(signals or {}))
+    apply_parameter_overrides(load.system, parameter_overrides, load.problems, load.usable)
+    load.connections()
+    check_settings(load.system, load.run_settings, load.problems, load.usable)  # a bad step fails now
+    limits = load.limits()
+    metrics = load.metrics()
+    load.problems.raise_if_any()
+    settings = load.run_settings
     if limits:
         settings["limits"] = limits
     if metrics is not None:   # the metrics' variables must be recorded
         record = settings.setdefault("record", [])
         record += [r for r in metrics["error"] + [metrics["input"]] if r and r not in record]
-    return Scenario(path, description, system, settings, metrics)
+    return Scenario(path, load.doc.get("description", ""), load.system, settings, metrics)
+
+
+class _Loader:
+    """The steps of load_scenario over one scenario document, in the order they run. Each
+    notes its mistakes in `problems` and goes on; what refers to an instance or signal that
+    could not be added is skipped (`usable`), since that mistake is reported already."""
+
+    def __init__(self, path, doc, locate_fmu):
+        self.path, self.doc, self.locate_fmu = path, doc, locate_fmu
+        self.base = os.path.dirname(os.path.abspath(path))
+        self.problems = Problems(path)
+        self.fail, self.each = self.problems.fail, self.problems.each
+        self.system = System()
+        self.run_settings = {}
+        self.broken = set()     # instances and signals that could not be added
+        with self.each():
+            _keys(doc, _TOP, "(top level)", self.fail)
+
+    def table(self, key, default, mistake):
+        """doc[key] if it has the type of `default`, else `default` (the mistake noted)."""
+        value = self.doc.get(key, default)
+        if not isinstance(value, type(default)):
+            self.problems.fail_each(key, mistake)
+            return default
+        return value
+
+    def settings(self, overrides):
+        """[simulation] converted, then the simulation.* overrides; returns the others."""
+        sim = self.table("simulation", {}, "must be a table [simulation]")
+        for k, v in sim.items():
+            with self.each():
+                _keys({k: v}, SIMULATION_KEYS, "simulation", self.fail)
+                self.run_settings[k] = convert_setting(k, v, self.fail)
+        return apply_simulation_overrides(self.run_settings, overrides, self.problems)
+
+    def system_parts(self, signal_files):
+        """The signal tables (or the included SSP system), then the instances."""
+        sig_doc = self.table("signals", {}, "must be tables [signals.NAME]")
+        if "ssp" in self.doc:
+            self.include_ssp(sig_doc, signal_files)
+        else:
+            self.signals(sig_doc, signal_files)
+        self.instances()
+
+    def include_ssp(self, sig_doc, signal_files):
+        """Instances, connections and settings of an SSP system (ssp = "...")."""
+        self.broken.add(" ssp")   # until it loads: what refers to its instances is not checked
+        with self.each():
+            self.system, ssp_settings = _include_ssp(self.doc["ssp"], self.base, sig_doc,
+                                                     signal_files, self.fail, self.problems)
+            self.run_settings = {**ssp_settings, **self.run_settings}
+            self.broken.discard(" ssp")
+
+    def signals(self, sig_doc, signal_files):
+        for name in signal_files:
+            with self.each():
+                if name not in sig_doc:
+                    self.fail(f"--signal {name}", "the scenario has no [signals." + name + "]; "
+                              f"its signals: {', '.join(sig_doc) or 'none'}")
+        for name, table in sig_doc.items():
+            self.broken.add(name)
+            with self.each():
+                self.system.add_signal(name, self.problems.check(
+                    signal_table, name, table, self.base, self.fail, signal_files.get(name)))
+                self.broken.discard(name)
+
+    def instances(self):
+        instances = self.doc.get("instances", {})
+        if not isinstance(instances, dict) or (not instances and "ssp" not in self.doc):
+            self.problems.fail_each(
+                "instances", "needs at least one [instances.NAME] table with fmu = \"...\"")
+            instances = {}
+        for name, table in instances.items():
+            self.broken.add(name)
+            with self.each():
+                self.instance(name, table)
+
+    def instance(self, name, table):
+        """One [instances.NAME]: its FMU added, then its parameters set one by one."""
+        where = f"instances.{short(name)}"
+        fail = self.fail
+        if not isinstance(table, dict):
+            fail(where, "must be a table")
+        _keys(table, _INST, where, fail)
+        if "fmu" not in table or not isinstance(table["fmu"], str):
+            fail(f"{where}.fmu", "missing: path of the FMU file, relative to the scenario file")
+        fmu = os.path.normpath(os.path.join(self.base, table["fmu"]))
+        if self.locate_fmu is not None:
+            fmu = self.locate_fmu(fmu)
+        if not os.path.isfile(fmu):
+            fail(f"{where}.fmu", f"FMU file not found: {fmu}")
+        params = table.get("parameters", {})
+        if not isinstance(params, dict):
+            fail(f"{where}.parameters", "must be a table of variable = value")
+        try:
+            self.system.add(name, fmu, step_multiple=table.get("step_multiple", 1))
+        except ConfigurationError as e:
+            fail(where, str(e))
+        self.broken.discard(name)
+        for var, value in params.items():
+            with self.each():
+                try:
+                    self.system.set_parameter(name, var, value)
+                except ConfigurationError as e:
+                    fail(f"{where}.parameters.{short(var)}", str(e))
+
+    def usable(self, *refs):
+        """False when a reference names an instance that failed to load (already reported),
+        or, once one failed, names no known instance (it may mean the one that failed)."""
+        known = set(self.system.instances) | set(self.system.signals)
+        broken = self.broken
+        return not any(isinstance(r, str) and (r.split(".", 1)[0] in broken or
+                                               (broken and r.split(".", 1)[0] not in known))
+                       for r in refs)
+
+    def connections(self):
+        conns = self.table("connections", [], "must be an array of tables [[connections]]")
+        for i, c in enumerate(conns):
+            where = f"connections[{i}]"
+            with self.each():
+                if not isinstance(c, dict):
+                    self.fail(where, "must be a table with from/to")
+                _keys(c, _CONN, where, self.fail)
+                for k in ("from", "to"):
+                    if not isinstance(c.get(k), str):
+                        self.fail(f"{where}.{k}", "missing: \"instance.variable\"")
+                if self.usable(c["from"], c["to"]):
+                    try:
+                        self.system.connect(c["from"], c["to"], c.get("factor", 1.0),
+                                            c.get("offset", 0.0))
+                    except ConfigurationError as e:
+                        self.fail(where, str(e))
+
+    def limits(self):
+        """[limits] "instance.variable" = [low, high], checked (esoservo.cosim.guard)."""
+        lim_doc = self.table("limits", {},
+                             "must be a table \"instance.variable\" = [low, high]")
+        limits = {}
+        for ref, bounds in lim_doc.items():
+            with self.each():
+                if self.usable(ref):
+                    limits.update(self.problems.check(check_limits, self.system, {ref: bounds}))
+        return limits
+
+    def metrics(self):
+        """[metrics] (esoservo.cosim.scenario_tables.read_metrics), or None."""
+        m_doc = self.doc.get("metrics")
+        refs = []
+        if isinstance(m_doc, dict):
+            err = m_doc.get("error")
+            refs = [m_doc.get("input")] + (err if isinstance(err, list) else [err])
+        with self.each():
+            if self.usable(*refs):
+                return read_metrics(self.doc, self.system, self.fail)
+        return None
 
 
 def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
