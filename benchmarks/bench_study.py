@@ -106,7 +106,7 @@ def overhead(study, point, repeats=5):
 
 def reset_vs_instantiate(fmu_path, repeats=20):
     """Seconds per instantiate+free (what each run does) and per fmi2Reset of a live instance."""
-    from esoservo.cosim.fmu import Instance
+    from esoservo.cosim.instance import Instance
     from fmpy.model_description import read_model_description
     md = read_model_description(str(fmu_path))
     t0 = time.perf_counter()
@@ -118,10 +118,10 @@ def reset_vs_instantiate(fmu_path, repeats=20):
     fresh = (time.perf_counter() - t0) / repeats
     inst = Instance("probe", fmu_path, model_description=md)
     inst.instantiate()
-    reset = inst._f.get("fmi2Reset") if not inst.fmi3 else inst._f.get("fmi3Reset")
     t0 = time.perf_counter()
     for _ in range(repeats):
-        inst._check("reset", reset(inst._c))
+        status = inst.calls.reset()
+        assert status <= 1, f"{inst.calls.name('Reset')} returned {status}"
         inst.setup(0.0, 1.0)
     reset_time = (time.perf_counter() - t0) / repeats
     inst.close()

@@ -72,6 +72,7 @@ import numpy as np
 
 from esoservo.cosim import ConfigurationError, CosimError, load_scenario
 from esoservo.cosim.errors import closest_names
+from esoservo.cosim import tempdirs
 from esoservo.cosim.outdir import atomic_write
 from esoservo.cosim.values import coerce, settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
@@ -290,8 +291,8 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
         if var is not None:
             # the rule of every value given to an FMU variable (its FMI type's range and its
             # declared min/max), plus the study's own: a number must be finite
-            if cls == "float" and _number(value) and not math.isfinite(value):
-                fail(where, f"{key} needs a finite number, got {value!r}")
+            if cls == "float" and not (_number(value) and math.isfinite(value)):
+                fail(where, f"{key} needs a finite number, got {type(value).__name__} {value!r}")
             try:
                 checked = coerce(var, value, key)
             except ConfigurationError as e:
@@ -1123,6 +1124,7 @@ def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progr
 
 def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    tempdirs.remove_leftovers(out / "runs")   # what stores killed in the middle left there
     points = study.points if limit is None else study.points[:limit]
     records, todo = {}, {}
     for p in points:

@@ -2,7 +2,7 @@
 names the variable and the accepted range: the FMI type's range for integers (32-bit
 for FMI 2 Integer / FMI 3 Int32) narrowed by the min/max the model description
 declares, and the declared min/max of Reals. Every entry passes through
-esoservo.cosim.fmu.coerce: scenario files, --set overrides (parse_value first), SSP parameter
+esoservo.cosim.values.coerce: scenario files, --set overrides (parse_value first), SSP parameter
 bindings; so each entry is tested, the command line included."""
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from fmpy import read_model_description
 
 from esoservo.cosim import ScenarioError, load_scenario
 from esoservo.cosim.errors import ConfigurationError
-from esoservo.cosim.fmu import accepted_range, coerce, parse_value
+from esoservo.cosim.values import accepted_range, coerce, parse_value
 
 INT32 = "[-2147483648, 2147483647]"
 REPO = Path(__file__).resolve().parent.parent

@@ -158,7 +158,7 @@ BAD = [
      "empty range"),
     ('[[factor]]\nname = "x"\nkey = "plant.m"\nvalues = [0.02, "heavy"]\n', "needs a finite number"),
     ('[[factor]]\nname = "x"\nkey = "controller.law"\nvalues = [0, 1.5]\n', "needs an integer"),
-    ('[[factor]]\nname = "x"\nkey = "plant.m"\nvalues = [-0.02]\n', "outside the variable's range"),
+    ('[[factor]]\nname = "x"\nkey = "plant.m"\nvalues = [-0.02]\n', "outside the accepted range"),
     ('[[factor]]\nname = "x"\nkey = "simulation.stop_tim"\nvalues = [1.0]\n', "simulation.stop_time"),
     ('[[factor]]\nname = "x"\nkey = "plant.theta"\nvalues = [1.0]\n', "cannot be set"),
     ('[random]\nsamples = 5\n[[factor]]\nname = "x"\nkey = "plant.m"\nuniform = { low = 0.03, high = 0.01 }\n',

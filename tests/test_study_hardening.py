@@ -205,8 +205,8 @@ max_abs_z1 = "small"
     lines = error_lines(done)
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     expected = ["unknown key 'timout'", "did you mean timeout", "combine: unknown 'zipped'",
-                "controller.W0", "did you mean controller.w0", "outside the variable's range",
-                "controller.law needs an integer", "metrics.signals.plant.omega",
+                "controller.W0", "did you mean controller.w0", "outside the accepted range",
+                "controller.law: Integer variable needs an integer", "metrics.signals.plant.omega",
                 "figures.metrics", "did you mean rms_z1_after_5s", "spec.max_abs_z1"]
     for text in expected:
         assert any(text in x for x in lines), (text, lines)
