@@ -92,7 +92,7 @@ def column_units(csv_path) -> dict:
     """{column: unit} of a result CSV, from the model descriptions of the FMUs its run.json
     names ({} where that file or an FMU is gone: the plot then has no units)."""
     import json
-    from fmpy import read_model_description
+    from esoservo.cosim.fmufile import model_description as read_model_description
     try:
         instances = json.loads((Path(csv_path).parent / "run.json").read_text())["instances"]
     except (OSError, ValueError, KeyError, TypeError):

@@ -75,6 +75,11 @@ class _Calls:
         """The arguments after the values array in fmiXGet*/fmiXSet* (FMI 3: nValues)."""
         return ()
 
+    @staticmethod
+    def status_text(status):
+        """What a step's status means beyond the FMI names, or None (FMI 2: 5 is Pending)."""
+        return None
+
 
 class FMI2Calls(_Calls):
     version = 2
@@ -190,6 +195,10 @@ class FMI3Calls(_Calls):
 
     def value_args(self, n):
         return (c_size_t(n),)
+
+    @staticmethod
+    def status_text(status):
+        return "asked to terminate the simulation" if status == TERMINATE_REQUESTED else None
 
 
 def calls_for(md):

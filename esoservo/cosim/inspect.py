@@ -42,14 +42,12 @@ def describe_fmu(path):
     """FMI version, model, generation tool, interfaces, default experiment, platforms and
     every variable (causality, variability, type, unit, start, description)."""
     from fmpy import supported_platforms
-    from fmpy.model_description import read_model_description
-    from . import archive
+    from . import fmufile
     if not os.path.isfile(path):
         raise ConfigurationError(f"{path}: FMU file not found")
-    with archive.open_checked(path, "FMU"):   # the same archive checks as a run's
-        pass
+    fmufile.entries(path)   # the same archive checks as a run's
     try:
-        md = read_model_description(path)
+        md = fmufile.model_description(path)
         platforms = supported_platforms(path)
     except Exception as e:
         raise ConfigurationError(f"{path}: cannot read the FMU: {e}") from None

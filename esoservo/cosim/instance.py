@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 from . import fmpy_adapter, fmufile, fmulog, pool
 from .errors import ConfigurationError, CosimError, fmt_time
-from .fmi_calls import TERMINATE_REQUESTED, calls_for
+from .fmi_calls import calls_for
 from .values import value_class
 
 _STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
@@ -217,8 +217,8 @@ class Instance:
         that, the instance is marked failed: close() then only frees it."""
         if time is not None:
             self.time = time
-        if status == TERMINATE_REQUESTED and self.fmi3 and what is None:
-            what = "asked to terminate the simulation"
+        if what is None:
+            what = self._calls_class.status_text(status)
         if status is not None and status >= 3:
             # after Error/Fatal we must not terminate; Fatal allows only freeInstance
             self._failed = True
