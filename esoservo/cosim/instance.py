@@ -99,8 +99,8 @@ class Instance:
                                      f"{self.path}: {e}") from None
         self._dir = self._lib.dir
         self._fmu = self._lib.fmu
-        self._f = fmpy_adapter.functions(self._fmu)  # raw ctypes functions; we check statuses
-        self.calls = self._calls_class(self._f, self._check)
+        # the raw ctypes functions, called by the version's adapter; we check every status
+        self.calls = self._calls_class(fmpy_adapter.functions(self._fmu), self._check)
         quiet = self._quiet_categories()
         if parked is not None:   # an instance that was reset and parked (esoservo.cosim.pool)
             self._c = parked.c
