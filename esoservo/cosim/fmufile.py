@@ -18,13 +18,15 @@ _LOCK = threading.Lock()
 
 
 def _version(path):
+    """The file's identity: one stat (the inode and device tell files apart, the path is
+    for reading; abspath costs no system call, realpath one per path component)."""
     st = os.stat(path)
-    return os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev
+    return os.path.abspath(path), st.st_size, st.st_mtime_ns, st.st_ino, st.st_dev
 
 
-def _cached(path, what, read):
+def _cached(path, what, read, key=None):
     """The `what` fact of this version of the file, read by read(path) the first time."""
-    key = _version(path)
+    key = key or _version(path)
     facts = _FILES.get(key)
     if facts is None or what not in facts:
         value = read(path)
@@ -60,6 +62,14 @@ def model_description(path):
 def entries(path):
     """The names in the FMU's archive (a frozenset), after esoservo.cosim.archive's checks."""
     return _cached(path, "entries", _read_entries)
+
+
+def description_and_entries(path):
+    """(model_description(path), entries(path)) with one look at the file; the archive is
+    checked first, so a bad archive is refused before fmpy parses it."""
+    key = _version(path)
+    names = _cached(path, "entries", _read_entries, key)
+    return _cached(path, "md", _read_description, key), names
 
 
 def sha256(path):

@@ -59,11 +59,9 @@ def checked_model_description(fmu_path, name):
     platform): ConfigurationError of one line otherwise. The file is read once per version
     (esoservo.cosim.fmufile); the checks are in memory."""
     try:
-        entries = fmufile.entries(fmu_path)
-    except ConfigurationError as e:
+        md, entries = fmufile.description_and_entries(fmu_path)
+    except ConfigurationError as e:   # the archive's checks (esoservo.cosim.archive)
         raise ConfigurationError(f"instance '{name}': {e}") from None
-    try:
-        md = fmufile.model_description(fmu_path)
     except Exception as e:
         text = str(e).splitlines()[0][:300] if str(e) else type(e).__name__
         raise ConfigurationError(f"instance '{name}': cannot read {fmu_path}: {text}") from None
