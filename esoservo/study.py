@@ -942,7 +942,10 @@ def load_record(out: Path, study: Study, point: Point, log=None):
 def store_record(out: Path, study: Study, point: Point, row: dict) -> dict:
     rec = dict(row, key=point.key, overrides=point.overrides, guids=study.guids,
                scenario=str(study.scenario), stored=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    atomic_write(_record_path(out, point.key), (json.dumps(rec, indent=1) + "\n").encode())
+    # not durable: an fsync per point costs the client 10-30 ms per point (branch study,
+    # 31caadc); a point lost to a power cut only runs again
+    atomic_write(_record_path(out, point.key), (json.dumps(rec, indent=1) + "\n").encode(),
+                 durable=False)
     return rec
 
 

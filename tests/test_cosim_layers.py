@@ -103,9 +103,9 @@ def test_a_study_record_that_fails_to_write_leaves_nothing_behind(tmp_path, monk
     study = SimpleNamespace(guids={}, scenario="s.toml")
     point = SimpleNamespace(key="k1", overrides={"plant.m": 1.0})
 
-    def no_room(fd):
+    def cannot_rename(src, dst):
         raise OSError(28, "No space left on device")
-    monkeypatch.setattr(os, "fsync", no_room)
+    monkeypatch.setattr(os, "replace", cannot_rename)
     with pytest.raises(OSError):
         st.store_record(tmp_path, study, point, {"status": "ok"})
     assert list((tmp_path / "runs").iterdir()) == []
@@ -148,3 +148,15 @@ def test_a_misspelt_parameter_in_a_scenario_file_suggests_the_closest_settable_n
     lines = str(e.value).splitlines()
     assert len(lines) == 1 and "instances.controller.parameters.W0: " in lines[0], lines
     assert lines[0].endswith("; did you mean controller.w0?"), lines[0]
+
+
+def test_atomic_writes_fsync_unless_told_not_to(tmp_path, monkeypatch):
+    from esoservo.cosim.outdir import atomic_write
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real(fd))
+    atomic_write(tmp_path / "a.json", b"{}\n")
+    atomic_write(tmp_path / "b.json", b"[]\n", durable=False)
+    assert len(synced) == 1
+    assert (tmp_path / "a.json").read_bytes() == b"{}\n" and (tmp_path / "b.json").read_bytes() == b"[]\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.json"]

@@ -31,15 +31,18 @@ STANDARD_FILES = ("result.csv", "result.npy", "run.json", "metrics.json")
 
 
 @contextmanager
-def atomic_file(path, mode="w", **kwargs):
-    """open() for writing, under a temporary name renamed to `path` when the block ends."""
+def atomic_file(path, mode="w", durable=True, **kwargs):
+    """open() for writing, under a temporary name renamed to `path` when the block ends.
+    durable=False skips the fsync: readers still never see a partial file, only a power
+    loss may lose the file (for many small files that can be written again)."""
     path = os.fspath(path)
     tmp = tempdirs.part_name(path)
     f = open(tmp, mode, **kwargs)
     try:
         yield f
         f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            os.fsync(f.fileno())
         f.close()
         os.replace(tmp, path)
     except BaseException:
@@ -48,9 +51,9 @@ def atomic_file(path, mode="w", **kwargs):
         raise
 
 
-def atomic_write(path, data: bytes) -> dict:
-    """Write bytes atomically; returns {"bytes": n, "sha256": hex}."""
-    with atomic_file(path, "wb") as f:
+def atomic_write(path, data: bytes, durable=True) -> dict:
+    """Write bytes atomically (see atomic_file); returns {"bytes": n, "sha256": hex}."""
+    with atomic_file(path, "wb", durable=durable) as f:
         f.write(data)
     return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
