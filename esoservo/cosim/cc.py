@@ -82,13 +82,16 @@ def cache_dir() -> Path:
     return Path(base) / "esoservo"
 
 
-def cached_shared_library(name: str, source: bytes, flags=CFLAGS, libs=()) -> str:
+def cached_shared_library(name: str, source: bytes, flags=CFLAGS, libs=(), header=None) -> str:
     """The shared library compiled from `source` (C text): <cache_dir>/<name>-<hash>.so,
     the hash of the source, the compiler command and the flags; compiled into a temporary
-    name in the same folder and renamed, so concurrent first uses never see half a file."""
+    name in the same folder and renamed, so concurrent first uses never see half a file.
+    header: (key bytes, make) for generated C text (tables) put before the source: keyed by
+    what generates it (e.g. the generator's own source), made only when compiling."""
     cmd = compiler()
     key = hashlib.sha256(b"\0".join([source, " ".join(cmd).encode(),
-                                     " ".join([*flags, *libs]).encode()]))
+                                     " ".join([*flags, *libs]).encode()]
+                                    + ([b"header", header[0]] if header else [])))
     folder = cache_dir()
     path = folder / f"{name}-{key.hexdigest()[:16]}.so"
     if path.is_file():
@@ -100,7 +103,7 @@ def cached_shared_library(name: str, source: bytes, flags=CFLAGS, libs=()) -> st
                             "(set XDG_CACHE_HOME to a writable folder)") from None
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=folder) as tmp:
         c_file = Path(tmp) / f"{name}.c"
-        c_file.write_bytes(source)
+        c_file.write_bytes((header[1]() + b"\n" if header else b"") + source)
         built = compile_shared([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags,
                                libs=libs)
         os.replace(built, path)

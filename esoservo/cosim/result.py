@@ -79,6 +79,7 @@ class CsvSink:
     """
 
     BLOCK_ROWS = 4096
+    VALUE_BYTES = 25         # the longest text of a value and its comma: -2.2250738585072014e-308,
 
     def __init__(self, path, before_open=None):
         self.path = os.fspath(path)
@@ -107,20 +108,24 @@ class CsvSink:
 
     def write(self, block):
         """A 2-D float64 block of rows (time first), formatted in C (native_csv.c: the
-        same text as write_rows, Python's repr of each float)."""
+        same text as write_rows, Python's repr of each float). A block with an integer
+        column value that is not an integer below 2^64 in magnitude (no FMU gives one)
+        goes to write_rows."""
         if not len(block):
             return
         block = np.ascontiguousarray(block, dtype=np.float64)
         rows, columns = block.shape
         if self._mask is None:
             self._mask = (ctypes.c_uint8 * columns)(*[j in self._exact for j in range(columns)])
-        need = rows * columns * 32 + rows
+        if self._exact:
+            ints = block[:, self._exact]
+            if not (np.abs(ints) < 2.0 ** 64).all() or (ints != np.trunc(ints)).any():
+                return self.write_rows(block.tolist())
+        need = rows * (columns * self.VALUE_BYTES + 1)
         if self._buffer is None or len(self._buffer) < need:
             self._buffer = ctypes.create_string_buffer(need)
         n = _csv_rows()(block.ctypes.data, rows, columns, self._mask, self._buffer)
-        if n < 0:
-            raise MemoryError("formatting the CSV rows failed")
-        self._emit_bytes(ctypes.string_at(self._buffer, n))
+        self._emit_bytes(memoryview(self._buffer).cast("B")[:n])
         self.rows += rows
 
     def write_rows(self, rows):
@@ -251,23 +256,28 @@ def result_sink(path, before_open=None):
 
 
 _CSV_ROWS = []
+_HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def _csv_rows():
-    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc)."""
+    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc,
+    with the tables of native_csv_table.py before it)."""
     if not _CSV_ROWS:
         from . import cc
         from .errors import ConfigurationError
-        with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "native_csv.c"),
-                  "rb") as f:
+        with open(os.path.join(_HERE, "native_csv.c"), "rb") as f:
             source = f.read()
+        with open(os.path.join(_HERE, "native_csv_table.py"), "rb") as f:
+            generator = f.read()
+
+        def tables():
+            from .native_csv_table import c_header
+            return c_header().encode()
         try:
-            lib = ctypes.PyDLL(cc.cached_shared_library("native_csv", source, libs=("-ldl",)))
+            lib = ctypes.CDLL(cc.cached_shared_library("native_csv", source,
+                                                       header=(generator, tables)))
         except cc.CompilerError as e:
             raise ConfigurationError(f"the CSV writer: {e}") from None
-        if not lib.esoservo_csv_init():
-            raise ConfigurationError("the CSV writer: this Python does not export "
-                                     "PyOS_double_to_string")
         fn = lib.esoservo_csv_rows
         fn.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_void_p,
                        ctypes.c_void_p]
