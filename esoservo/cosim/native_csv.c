@@ -83,21 +83,35 @@ static const char PAIRS[201] =
     "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
     "8081828384858687888990919293949596979899";
 
-/* the decimal digits of v, no leading zeros; returns their count */
-static int digits(uint64_t v, char *p) {
+/* the 8 decimal digits of v < 10^8, leading zeros included */
+static inline void eight_digits(uint32_t v, char *p) {
+    uint32_t hi = v / 10000, lo = v % 10000;
+    memcpy(p, PAIRS + 2 * (hi / 100), 2);
+    memcpy(p + 2, PAIRS + 2 * (hi % 100), 2);
+    memcpy(p + 4, PAIRS + 2 * (lo / 100), 2);
+    memcpy(p + 6, PAIRS + 2 * (lo % 100), 2);
+}
+
+/* the decimal digits of v, no leading zeros; returns their count (1 .. 20) */
+static inline int digits(uint64_t v, char *p) {
     char tmp[24];
     char *end = tmp + sizeof tmp, *d = end;
-    while (v >= 100) {
-        unsigned r = (unsigned)(v % 100);
-        v /= 100;
-        d -= 2;
-        memcpy(d, PAIRS + 2 * r, 2);
+    while (v >= 100000000) {            /* 8 digits at a time, in 32-bit arithmetic */
+        d -= 8;
+        eight_digits((uint32_t)(v % 100000000), d);
+        v /= 100000000;
     }
-    if (v >= 10) {
+    uint32_t w = (uint32_t)v;
+    while (w >= 100) {
         d -= 2;
-        memcpy(d, PAIRS + 2 * v, 2);
+        memcpy(d, PAIRS + 2 * (w % 100), 2);
+        w /= 100;
+    }
+    if (w >= 10) {
+        d -= 2;
+        memcpy(d, PAIRS + 2 * w, 2);
     } else {
-        *--d = (char)('0' + v);
+        *--d = (char)('0' + w);
     }
     int n = (int)(end - d);
     memcpy(p, d, (size_t)n);
@@ -105,8 +119,7 @@ static int digits(uint64_t v, char *p) {
 }
 
 /* repr(x) into p; returns its length (at most 24) */
-__attribute__((visibility("default")))
-int esoservo_repr(double x, char *p) {
+static inline int repr_text(double x, char *p) {
     uint64_t bits;
     memcpy(&bits, &x, sizeof bits);
     uint64_t t = bits & (C_MIN - 1);
@@ -173,6 +186,11 @@ int esoservo_repr(double x, char *p) {
     return (int)(p - start);
 }
 
+__attribute__((visibility("default")))
+int esoservo_repr(double x, char *p) {
+    return repr_text(x, p);
+}
+
 /* int(x) of an integer or boolean column: an integer-valued double, |x| < 2^64
    (result.CsvSink formats any other block in Python) */
 static int integer_text(double x, char *p) {
@@ -193,7 +211,7 @@ int64_t esoservo_csv_rows(const double *data, int64_t rows, int64_t columns,
         for (int64_t j = 0; j < columns; j++) {
             if (j)
                 *p++ = ',';
-            p += integer[j] ? integer_text(row[j], p) : esoservo_repr(row[j], p);
+            p += integer[j] ? integer_text(row[j], p) : repr_text(row[j], p);
         }
         *p++ = '\n';
     }
