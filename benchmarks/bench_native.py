@@ -14,7 +14,11 @@ plain <= 1.0; engine with Python builds / engine with native builds >= 20), and 
 OFCESO (500,000 steps) with the native builds end to end (load, run, every step written,
 metrics): as CSV (target <= 2.5 s), as .npy (<= 1.5 s), recording nothing (<= 1.0 s), each
 against the master's former Python loop and Python CSV formatter measured in the same run
-(tests/loop_oracle.py, CsvSink.write_rows). Everything is built into a temporary project.
+(tests/loop_oracle.py, CsvSink.write_rows), in this process (wall and CPU seconds, and where
+they go: the stepping, the sinks, the rest) and as the command `esoservo run
+scenarios/case2_ofceso.toml --native` in a new process (its imports included). The load
+average is printed with them: other processes share the cores. Everything is built into a
+temporary project.
 
     python benchmarks/bench_native.py [--seconds 2] [--engine-seconds 1] [--no-case2] [--no-engines]
 """
@@ -23,6 +27,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -95,18 +100,35 @@ def python_csv():
         CsvSink.write = saved
 
 
-def case2(out: Path, result_file="result.csv", record=True) -> float:
-    """Wall seconds of `esoservo run scenarios/case2_ofceso.toml --native` in-process: load,
-    500,000 steps, every step written, metrics.json and run.json."""
-    t0 = time.perf_counter()
+def case2(out: Path, result_file="result.csv", record=True):
+    """`esoservo run scenarios/case2_ofceso.toml --native` in-process: load, 500,000 steps,
+    every step written, metrics.json and run.json. (wall s, CPU s, the loop's s (stepping,
+    guard, metrics), the result file's s (formatting, writing))."""
+    t0, c0 = time.perf_counter(), time.process_time()
     scenario = use_native(load_scenario(SCENARIOS / "case2_ofceso.toml"))
     if not record:
         scenario.settings["record"] = []
     sink = MetricsSink(scenario.metrics)
-    run_scenario(scenario, out_dir=out, progress=False, keep=False, sinks=[sink],
-                 result_file=result_file,
-                 extra_files=lambda r: {"metrics.json": repr(sink.metrics()).encode()})
-    return time.perf_counter() - t0
+    result = run_scenario(scenario, out_dir=out, progress=False, keep=False, sinks=[sink],
+                          result_file=result_file,
+                          extra_files=lambda r: {"metrics.json": repr(sink.metrics()).encode()})
+    m = result.metadata
+    return (time.perf_counter() - t0, time.process_time() - c0,
+            m["us_per_step"] * m["completed_steps"] * 1e-6, m["output_time_s"])
+
+
+def case2_command(out: Path) -> float:
+    """Wall seconds of the command `esoservo run scenarios/case2_ofceso.toml --native` in a
+    new process, from the project folder (imports, load, run, result.csv, metrics)."""
+    command = Path(sys.executable).with_name("esoservo")
+    t0 = time.perf_counter()
+    r = subprocess.run([str(command), "run", "scenarios/case2_ofceso.toml", "--native",
+                        "--no-progress", "--out", str(out)], cwd=PROJECT, capture_output=True,
+                       text=True, timeout=1800)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"esoservo run failed: {r.stderr.strip()[-300:]}")
+    return wall
 
 
 def plain(seconds: float) -> float:
@@ -203,18 +225,25 @@ def main() -> int:
             print(f"  {label + ' Python / native':34s}= {a / b:6.1f}   (target >= 20)")
     if not args.no_case2:
         out = PROJECT / "out"
-        print("case 2 OFCESO, native builds, 500,000 steps end to end (load, run, results, metrics):")
+        print("case 2 OFCESO, native builds, 500,000 steps end to end (load, run, results, metrics), "
+              f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
         with python_loop(), python_csv():
-            before = case2(out / "former")
-        walls = {"CSV": (case2(out / "csv"), 2.5),
-                 ".npy": (case2(out / "npy", "result.npy"), 1.5),
-                 "nothing recorded, metrics": (case2(out / "none", record=False), 1.0)}
+            before = case2(out / "former")[0]
+        runs = {"CSV": (case2(out / "csv"), 2.5),
+                ".npy": (case2(out / "npy", "result.npy"), 1.5),
+                "nothing recorded, metrics": (case2(out / "none", record=False), 1.0)}
         same = (out / "former" / "result.csv").read_bytes() == (out / "csv" / "result.csv").read_bytes()
         print(f"  former loop and CSV formatter : {before:6.2f} s wall")
-        for label, (wall, target) in walls.items():
+        for label, ((wall, cpu, stepping, sinks), target) in runs.items():
             print(f"  {label:30s}: {wall:6.2f} s wall, former / this = {before / wall:5.2f}"
                   f"   (target <= {target} s, {9.2 / target:.1f}x the 9.2 s of the issue)")
-        print(f"  the two CSVs are byte for byte the same: {same}")
+            print(f"  {'':30s}  {cpu:6.2f} s CPU; of the wall: the loop (stepping, guard, metrics) "
+                  f"{stepping:5.2f} s, the result file {sinks:5.2f} s, the rest (load, instantiate, "
+                  f"close, fsync) {max(wall - stepping - sinks, 0.0):5.2f} s")
+        walls = [case2_command(out / "command") for _ in range(2)]
+        print(f"  the command, in a new process : {min(walls):6.2f} s wall (best of 2; target <= 2.5 s)")
+        print(f"  the two CSVs are byte for byte the same: {same}; "
+              f"load average now {os.getloadavg()[0]:.1f}")
     print(json.dumps({k: v for k, v in us.items()}))
     shutil.rmtree(PROJECT, ignore_errors=True)
     return 0

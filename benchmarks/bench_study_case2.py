@@ -1,0 +1,106 @@
+"""`esoservo study` of 500 runs of case 2 at its full horizon (100 s, 500,000 macro steps a
+run) with the native builds on a local Dask cluster of 2 workers: wall time and runs per
+hour, against the master's former Python loop (tests/loop_oracle.py, the loop of the issue's
+"today") measured in the same run on the same cluster.
+
+The runs are the first --runs points of studies/monte_carlo.toml (plant parameters drawn
+within +-20 %, the three laws in turn), everything built into a temporary project. Prints:
+  * `esoservo study` end to end (run_study: cluster start, the runs, runs.csv, figures,
+    summary) for --runs points: wall seconds, runs per hour (target: 500 runs < 3 min);
+  * the throughput of warm workers (the cluster started and each worker's FMUs loaded
+    before the clock starts) with this master and with the former loop on --baseline-runs
+    points, and their ratio;
+  * the load average: other processes share the 2 cores.
+
+    python benchmarks/bench_study_case2.py [--runs 500] [--baseline-runs 8] [--workers 2]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from esoservo import paths
+from esoservo.build import build_all
+from esoservo.build_native import build_all_native
+from esoservo.study import connect, load_study, run_point, run_study
+
+TESTS = str(Path(__file__).resolve().parent.parent / "tests")
+PROJECT = Path(tempfile.mkdtemp(prefix="bench-study-case2-"))
+FMUS = PROJECT / "fmus"
+
+
+def former_run_point(tests, scenario, overrides, spec):
+    """run_point with the master's former Python loop (in the worker process)."""
+    sys.path.insert(0, tests)
+    from loop_oracle import python_loop
+    with python_loop():
+        return run_point(scenario, overrides, spec)
+
+
+def warm_rate(study, points, workers, former=False):
+    """Runs per hour of warm workers over `points`, and the rows."""
+    from distributed import wait
+    spec, scenario = study.spec(), str(study.scenario)
+    fn = (lambda *a: former_run_point(TESTS, *a)) if former else run_point
+    client, cluster = connect(workers=workers)
+    try:
+        warm = [client.submit(run_point, scenario, points[0].overrides,
+                              spec, pure=False, workers=[w])
+                for w in client.scheduler_info()["workers"]]
+        wait(warm)
+        t0 = time.perf_counter()
+        futures = [client.submit(fn, scenario, p.overrides, spec, pure=False) for p in points]
+        rows = client.gather(futures)
+        return 3600 * len(points) / (time.perf_counter() - t0), rows
+    finally:
+        client.close()
+        cluster.close()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=500, help="points of the study to run (default 500)")
+    ap.add_argument("--baseline-runs", type=int, default=8,
+                    help="points run with the former Python loop (default 8)")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    shutil.copytree(paths.SCENARIOS, PROJECT / "scenarios")
+    shutil.copytree(paths.STUDIES, PROJECT / "studies")
+    build_all(FMUS)
+    build_all_native(FMUS / "native", versions=(2,))
+    study = load_study(PROJECT / "studies" / "monte_carlo.toml", native=True, fmus=FMUS)
+    points = study.points[:args.runs]
+    load0 = os.getloadavg()[0]
+    print(f"{study.path.name}: {len(points)} runs of case 2, 100 s (500,000 steps) each, native "
+          f"builds, LocalCluster of {args.workers} workers; load average {load0:.1f} on "
+          f"{os.cpu_count()} cores at the start")
+
+    t0 = time.perf_counter()
+    records = run_study(study, PROJECT / "out", workers=args.workers, limit=args.runs,
+                        progress=False, log=lambda text: None)
+    wall = time.perf_counter() - t0
+    bad = sum(r["status"] != "ok" for r in records.values())
+    print(f"  esoservo study end to end: {wall:7.1f} s for {len(records)} runs "
+          f"({3600 * len(records) / wall:7.0f} runs/h; {wall * 500 / len(records) / 60:.2f} min "
+          f"for 500, target < 3 min)" + (f"; {bad} not ok" if bad else ""))
+
+    rate, rows = warm_rate(study, points[:max(args.baseline_runs, 2 * args.workers) * 4],
+                           args.workers)
+    former, former_rows = warm_rate(study, points[:args.baseline_runs], args.workers, former=True)
+    same = all(a["metrics"] == b["metrics"] for a, b in zip(rows, former_rows))
+    print(f"  warm workers, this master      : {rate:7.0f} runs/h")
+    print(f"  warm workers, former Python loop: {former:7.0f} runs/h "
+          f"({args.baseline_runs} runs; the same metrics: {same})")
+    print(f"  this / former = {rate / former:5.2f}")
+    print(f"  load average (1 min) at the end: {os.getloadavg()[0]:.1f}")
+    shutil.rmtree(PROJECT, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
