@@ -30,13 +30,15 @@ from esoservo.study import connect, load_study, run_point
 STUDY = STUDIES / "monte_carlo.toml"
 
 
-def throughput(study, points, workers):
-    """Runs per hour over `points` on a fresh LocalCluster of `workers` (0: in this process)."""
+def throughput(study, points, workers, run=run_point):
+    """Runs per hour over `points` on a fresh LocalCluster of `workers` (0: in this process),
+    and the rows; run(scenario, overrides, spec) runs a point (each worker warms up with
+    run_point, so its FMUs are loaded before the clock starts)."""
     spec, scenario = study.spec(), str(study.scenario)
     if workers == 0:
         run_point(scenario, points[0].overrides, spec)       # warm: the FMUs loaded once
         t0 = time.perf_counter()
-        rows = [run_point(scenario, p.overrides, spec) for p in points]
+        rows = [run(scenario, p.overrides, spec) for p in points]
         return 3600 * len(points) / (time.perf_counter() - t0), rows
     from distributed import wait
     client, cluster = connect(workers=workers)
@@ -45,7 +47,7 @@ def throughput(study, points, workers):
                               workers=[w]) for w in client.scheduler_info()["workers"]]
         wait(warm)
         t0 = time.perf_counter()
-        futures = [client.submit(run_point, scenario, p.overrides, spec, pure=False) for p in points]
+        futures = [client.submit(run, scenario, p.overrides, spec, pure=False) for p in points]
         rows = client.gather(futures)
         return 3600 * len(points) / (time.perf_counter() - t0), rows
     finally:

@@ -27,7 +27,10 @@ from pathlib import Path
 from esoservo import paths
 from esoservo.build import build_all
 from esoservo.build_native import build_all_native
-from esoservo.study import connect, load_study, run_point, run_study
+from esoservo.study import load_study, run_point, run_study
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_study import throughput  # noqa: E402  (warm workers, runs per hour)
 
 TESTS = str(Path(__file__).resolve().parent.parent / "tests")
 PROJECT = Path(tempfile.mkdtemp(prefix="bench-study-case2-"))
@@ -42,24 +45,8 @@ def former_run_point(tests, scenario, overrides, spec):
         return run_point(scenario, overrides, spec)
 
 
-def warm_rate(study, points, workers, former=False):
-    """Runs per hour of warm workers over `points`, and the rows."""
-    from distributed import wait
-    spec, scenario = study.spec(), str(study.scenario)
-    fn = (lambda *a: former_run_point(TESTS, *a)) if former else run_point
-    client, cluster = connect(workers=workers)
-    try:
-        warm = [client.submit(run_point, scenario, points[0].overrides,
-                              spec, pure=False, workers=[w])
-                for w in client.scheduler_info()["workers"]]
-        wait(warm)
-        t0 = time.perf_counter()
-        futures = [client.submit(fn, scenario, p.overrides, spec, pure=False) for p in points]
-        rows = client.gather(futures)
-        return 3600 * len(points) / (time.perf_counter() - t0), rows
-    finally:
-        client.close()
-        cluster.close()
+def former(scenario, overrides, spec):
+    return former_run_point(TESTS, scenario, overrides, spec)
 
 
 def main() -> int:
@@ -89,14 +76,14 @@ def main() -> int:
           f"({3600 * len(records) / wall:7.0f} runs/h; {wall * 500 / len(records) / 60:.2f} min "
           f"for 500, target < 3 min)" + (f"; {bad} not ok" if bad else ""))
 
-    rate, rows = warm_rate(study, points[:max(args.baseline_runs, 2 * args.workers) * 4],
-                           args.workers)
-    former, former_rows = warm_rate(study, points[:args.baseline_runs], args.workers, former=True)
-    same = all(a["metrics"] == b["metrics"] for a, b in zip(rows, former_rows))
-    print(f"  warm workers, this master      : {rate:7.0f} runs/h")
-    print(f"  warm workers, former Python loop: {former:7.0f} runs/h "
+    rate, rows = throughput(study, points[:4 * max(args.baseline_runs, args.workers)],
+                            args.workers)
+    before, before_rows = throughput(study, points[:args.baseline_runs], args.workers, former)
+    same = all(a["metrics"] == b["metrics"] for a, b in zip(rows, before_rows))
+    print(f"  warm workers, this master       : {rate:7.0f} runs/h")
+    print(f"  warm workers, former Python loop: {before:7.0f} runs/h "
           f"({args.baseline_runs} runs; the same metrics: {same})")
-    print(f"  this / former = {rate / former:5.2f}")
+    print(f"  this / former = {rate / before:5.2f}")
     print(f"  load average (1 min) at the end: {os.getloadavg()[0]:.1f}")
     shutil.rmtree(PROJECT, ignore_errors=True)
     return 0

@@ -21,10 +21,11 @@ typedef unsigned __int128 u128;
 #define C_MIN ((uint64_t)1 << 52)
 #define Q_MIN (-1074)
 
-/* g x / 2^127 rounded to odd, g = G[.][0] 2^63 + G[.][1], x < 2^61: floor, with the
+/* g x / 2^127 rounded to odd, g = G[.][0] 2^63 + G[.][1], x < 2^61: the floor, its
    lowest bit set when the fraction is nonzero in its first 63 bits. g exceeds 10^-k 2^r
-   by less than one: what lies below those 63 bits is that excess, not the exact
-   product's (section 9 of the paper), so an exact product (a tie) is seen as exact. */
+   by at most one: what lies below those 63 bits comes from that excess (the paper's
+   proof), so a product that is exact with 10^-k (a tie) is seen as exact. Computing the
+   whole fraction instead breaks the ties (tests/test_result_writers.py). */
 static inline uint64_t round_to_odd(const uint64_t *g, uint64_t x) {
     u128 upper = (u128)g[0] * x;                            /* y1 2^64 + y0 */
     uint64_t x1 = (uint64_t)(((u128)g[1] * x) >> 64);
