@@ -3,8 +3,9 @@ the master compiles for itself (its native stepping loop).
 
     compiler()                                  [$CC split into words] or gcc or cc; CompilerError
     compile_shared(sources, output, ...)        a shared library with CFLAGS (-fPIC where needed)
-    cached_shared_library(name, source)         path of the library built from one C source,
-                                                compiled once per source, compiler and flags
+    cached_shared_library(name, source)         path of the library built from one C source
+                                                (and generated tables, header=), compiled
+                                                once per source, compiler and flags
 
 $CC is honoured everywhere a C compiler is needed (the native FMU builds and the master);
 without it gcc, then cc, is looked up on PATH.
