@@ -482,6 +482,9 @@ def _tune_parsers(sub):
                    help="run the Python builds instead (slower)")
     p.add_argument("--fmus", type=Path, default=None, help="folder of our FMUs, built there if "
                    "missing (default: fmus/ in the current folder); scenario.toml names them")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="the refinement's "
+                   "runs after the first on a local Dask cluster of N workers when that is "
+                   "expected faster (default: one per core; 0 or 1: never)")
     p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
                        "bandwidth, sensitivity, sensor noise to u")
     p.add_argument("scenario", type=Path, help="a TOML scenario with our ESOController, or the "
@@ -497,7 +500,11 @@ def _tune_command(args) -> int:
             from esoservo.tune.command import tune
             out = args.out or paths.out_dir("tune", args.motor.stem)
             check_folder(out, "--out")
-            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
+            if args.workers is not None and args.workers < 0:
+                raise UsageError(f"--workers {args.workers}: needs a number of workers >= 0 "
+                                 "(0 or 1: no Dask cluster)")
+            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus,
+                        workers=args.workers)
         from esoservo.tune.command import analyze
         args.scenario = workspace.find(args.scenario, "scenario")
         if not args.scenario.is_file():

@@ -105,15 +105,17 @@ def _check_result(folder: Path, motor_path: Path):
     return float(np.max(err)), float(np.mean(du))
 
 
-def _tune_and_run(tmp_path, path, fmus, capsys, run_native=True):
+def _tune_and_run(tmp_path, path, fmus, capsys, run_native=True, law="ofceso"):
     out = tmp_path / "tuned"
-    code = main(["tune", str(path), "--out", str(out), "--fmus", str(fmus["DCMotor"].parent)])
+    code = main(["tune", str(path), "--out", str(out), "--fmus", str(fmus["DCMotor"].parent),
+                 "--law", law])
     printed = capsys.readouterr().out
     assert code == 0, printed
     for name in ("scenario.toml", "tuning.md", "tuning.json", "bode.png", "verification.png"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "tuning.json").read_text())
     assert doc["spec"]["met"] is True
+    assert not (out / "best_attempt.toml").exists()
     run = tmp_path / "run"
     args = ["run", str(out / "scenario.toml"), "--out", str(run), "--no-progress"]
     assert main(args + (["--native"] if run_native else [])) == 0
@@ -153,6 +155,71 @@ def test_example_motor_with_a_4096_count_encoder_meets_the_spec_in_esoservo_run(
 def test_example_motor_without_encoder_meets_the_spec_in_esoservo_run(tmp_path, fmus, capsys):
     out, doc, _ = _tune_and_run(tmp_path, EXAMPLE, fmus, capsys, run_native=False)
     assert "encoder_counts" not in (out / "scenario.toml").read_text()
+
+
+def test_pid_with_the_4096_count_encoder_meets_the_spec_in_esoservo_run(tmp_path, fmus, capsys):
+    """PID by pole placement, its derivative filtered (the counts differenced every Ts would
+    chatter): from result.csv of `esoservo run`."""
+    path = motor_file(tmp_path, **{"sensor.counts_per_rev": "4096"})
+    out, doc, _ = _tune_and_run(tmp_path, path, fmus, capsys, law="pid")
+    text = (out / "scenario.toml").read_text()
+    assert "law = 0 " in text and "encoder_counts = 4096" in text
+    assert doc["law"] == "PID" and doc["final"]["gains"]["Tf"] > 0.0
+    _units_everywhere((out / "tuning.md").read_text())
+
+
+@pytest.mark.slow
+def test_dofc_meets_a_spec_it_can_in_esoservo_run(tmp_path, fmus, capsys):
+    """DOFC holds the example motor's load by beta*sgn(mu) alone: 50 mrad after 2 s it can."""
+    path = motor_file(tmp_path, **{"spec.max_error": "5e-2"})
+    out, doc, _ = _tune_and_run(tmp_path, path, fmus, capsys, law="dofc")
+    assert "law = 1 " in (out / "scenario.toml").read_text()
+    beta = doc["final"]["gains"]["beta"]
+    assert 0.005 / 1.2e-5 < beta < 2.1 * 0.005 / 1.2e-5        # above |f|/m, as the rule says
+
+
+def _best_attempt_misses(tmp_path, out, path, metric):
+    """Runs tune's best_attempt.toml with `esoservo run`: from result.csv it misses the spec on
+    `metric` ("error": max |x1d - theta_true| after the settling time; "chatter": mean |du|)."""
+    motor = read_motor_file(path)
+    assert not (out / "scenario.toml").exists()
+    run = tmp_path / "run"
+    assert main(["run", str(out / "best_attempt.toml"), "--out", str(run), "--native",
+                 "--no-progress"]) == 0
+    result = read_csv(run / "result.csv")
+    after = result.time >= motor.settling_time
+    if metric == "error":
+        err = np.abs(result["reference.x1d"] - result["plant.theta_true"])[after]
+        assert np.max(err) > motor.max_error
+    else:
+        assert np.mean(np.abs(np.diff(result["controller.u"][after]))) > motor.max_chatter
+
+
+@pytest.mark.slow
+def test_dofc_on_the_example_motor_exits_1_naming_the_robust_gain(tmp_path, fmus, capsys):
+    """2 mrad DOFC cannot: the load needs beta > |f|/m = 417 rad/s2, whose switching leaves
+    more; its best attempt, run by `esoservo run`, misses max_error."""
+    out = tmp_path / "out"
+    assert main(["tune", str(EXAMPLE), "--out", str(out), "--law", "dofc",
+                 "--fmus", str(fmus["DCMotor"].parent)]) == 1
+    printed = capsys.readouterr().out
+    assert "binding limit: robust gain" in printed and "--law ofceso" in printed
+    assert json.loads((out / "tuning.json").read_text())["spec"]["binding_limit"] == "robust gain"
+    _best_attempt_misses(tmp_path, out, EXAMPLE, "error")
+
+
+def test_pid_that_cannot_chatter_little_enough_exits_1_naming_the_sensor(tmp_path, fmus, capsys):
+    """PID with the 4096-count encoder and 1 mV of chattering: the screening says the sensor
+    binds; its closest gain set, run by `esoservo run`, does chatter more than that."""
+    path = motor_file(tmp_path, **{"sensor.counts_per_rev": "4096", "spec.max_chatter": "1e-3"})
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "scenario.toml").write_text("# an earlier tune's, now stale\n")
+    assert main(["tune", str(path), "--out", str(out), "--law", "pid",
+                 "--fmus", str(fmus["DCMotor"].parent)]) == 1
+    printed = capsys.readouterr().out
+    assert "binding limit: sensor resolution" in printed
+    _best_attempt_misses(tmp_path, out, path, "chatter")
 
 
 @pytest.mark.parametrize("changes,limit", [
@@ -228,8 +295,8 @@ max_chatter = 0.1
 @pytest.mark.slow
 def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path, fmus, capsys):
     """tune on the paper's motor (Stribeck friction is not in a motor file), then both its gains
-    and the paper's on the paper's own case 1 scenario (its plant, Stribeck included), 20 s."""
-    import shutil
+    and the paper's on the paper's own case 1 scenario (its plant, Stribeck included, its 50 s),
+    compared on every metric of the paper (esoservo run's metrics.json, as reproduce's table)."""
     from esoservo.paths import SCENARIOS
     path = tmp_path / "paper_motor.toml"
     path.write_text(PAPER_MOTOR)
@@ -241,8 +308,7 @@ def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path
     case.write_text(text.replace("../fmus/", str(fmus["DCMotor"].parent) + "/"))
     def metrics(overrides):
         run = tmp_path / "run"
-        args = ["run", str(case), "--out", str(run), "--native", "--no-progress",
-                "--set", "simulation.stop_time=20"]
+        args = ["run", str(case), "--out", str(run), "--native", "--no-progress"]
         for key, value in overrides.items():
             args += ["--set", f"controller.{key}={value}"]
         assert main(args) == 0
@@ -250,6 +316,39 @@ def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path
     paper = metrics({})
     tuned = metrics(gains)
     capsys.readouterr()
-    assert tuned["max_abs_z1"] <= paper["max_abs_z1"]
-    assert tuned["rms_z1_after_5s"] <= paper["rms_z1_after_5s"]
-    assert tuned["mean_abs_du"] <= 1.05 * paper["mean_abs_du"]
+    assert paper["max_abs_z1_last_10s"] == pytest.approx(7.08e-8, rel=0.01)   # README's table
+    for name in ("max_abs_z1", "max_abs_z1_last_10s", "rms_z1_after_5s", "mean_abs_du"):
+        assert tuned[name] <= paper[name], (name, tuned[name], paper[name])
+
+
+def test_the_sampled_data_floor_is_the_linear_loops_and_the_rules_beta_hat0_removes_it(
+        tmp_path, fmus, capsys):
+    """With a fast alpha the last-10-s error of case 1 is the sampled-data floor of the linear
+    loop (rules.py: the reference's acceleration changes while u is held), not friction: our
+    FMUs with the switching term off (gamma 0, beta_hat0 0) leave the linear prediction to
+    10 %; with the rules' beta_hat0 (still gamma 0) less than half of it."""
+    from esoservo.controller_fmu.laws import Gains
+    from esoservo.paths import SCENARIOS
+    from esoservo.tune import rules
+    path = tmp_path / "paper_motor.toml"
+    path.write_text(PAPER_MOTOR)
+    motor = read_motor_file(path)
+    nominal, _ = nominal_model(motor)
+    predicted = rules.predict("OFCESO", Gains(alpha=2000.0, w0=1000.0), motor, nominal, 2e-4)
+    beta_hat0 = rules.floor_beta_hat0(predicted)
+    assert beta_hat0 == pytest.approx(3.0 * 2000.0 * predicted.steady_error, rel=0.05)
+    case = tmp_path / "case1_ofceso.toml"
+    case.write_text((SCENARIOS / "case1_ofceso.toml").read_text()
+                    .replace("../fmus/", str(fmus["DCMotor"].parent) + "/"))
+
+    def last_10s(b0):
+        run = tmp_path / "run"
+        args = ["run", str(case), "--out", str(run), "--native", "--no-progress",
+                "--set", "simulation.stop_time=20"]
+        for key, value in {"alpha": 2000, "w0": 1000, "gamma": 0, "beta_hat0": b0}.items():
+            args += ["--set", f"controller.{key}={value}"]
+        assert main(args) == 0
+        return json.loads((run / "metrics.json").read_text())["metrics"]["max_abs_z1_last_10s"]
+    assert last_10s(0.0) == pytest.approx(predicted.steady_error, rel=0.1)
+    assert last_10s(beta_hat0) < 0.5 * predicted.steady_error
+    capsys.readouterr()

@@ -14,11 +14,12 @@ from .nominal import electrical_time_constant, nominal_model, voltage_needed
 from .scenario import GAIN_NAMES, GAIN_UNITS, ensure_fmus, horizon, result_metrics, run, scenario_text
 
 EXIT_OK, EXIT_NOT_MET, EXIT_BAD_INPUT = 0, 1, 2
+BEST_ATTEMPT = "best_attempt.toml"   # written instead of scenario.toml when no run met the spec
 LAW_NAMES = {"ofceso": "OFCESO", "dofc": "DOFC", "pid": "PID"}
 
 
 def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=None,
-         log=print) -> int:
+         log=print, workers: int | None = None) -> int:
     """Derive, propose, refine, verify, write; the exit status (0 met, 1 not met; a bad motor
     file raises motorfile.MotorFileError before anything is done)."""
     from esoservo.paths import fmu_dir as default_fmu_dir
@@ -39,16 +40,36 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     doc["voltage_need_V"] = limits["voltage_need"]
     fmus = ensure_fmus(default_fmu_dir(fmu_dir))   # ./fmus unless --fmus
     found = refine.search(law, motor, nominal, fmus, native=native,
-                          log=lambda text: log(f"esoservo tune: {text}"))
+                          log=lambda text: log(f"esoservo tune: {text}"), workers=workers)
     doc["screened"] = len(found.candidates)
+    doc["refinement"] = {"runs": len(found.trials), "where": (
+        f"the first in this process, the others on a local Dask cluster of "
+        f"{workers or refine.default_workers()} workers" if found.cluster else "this process")}
     doc["trials"] = [{"gains": _gains(law, t.gains), "Ts_s": t.Ts, "metrics": asdict(t.metrics),
                       "wall_time_s": t.seconds} for t in found.trials]
     if found.chosen is None:
-        bad = rules.binding_limit(law, motor, found.candidates)
+        bad = rules.binding_limit(law, motor, found.candidates, nominal, found.trials)
+        best = None
         if found.trials:
             best = min(found.trials, key=lambda t: t.score(motor))
-            bad = rules.Infeasible(bad.limit, f"{bad}; the best of {len(found.trials)} runs left "
-                                   f"{best.metrics.max_error:.3g} rad and {best.metrics.chatter:.3g} V")
+            bad = rules.Infeasible(bad.limit, f"{bad.message}; the best of {len(found.trials)} runs left "
+                                   f"{best.metrics.max_error:.3g} rad and {best.metrics.chatter:.3g} V "
+                                   f"(its scenario: {BEST_ATTEMPT})")
+            doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
+                                   "scenario": BEST_ATTEMPT, "metrics": asdict(best.metrics)}
+        elif bad.candidate is not None:     # screened out: the closest gain set, not run
+            best = bad.candidate
+            bad = rules.Infeasible(bad.limit, f"{bad.message} (the closest gain set's scenario, "
+                                   f"not run: {BEST_ATTEMPT})")
+            doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
+                                   "scenario": BEST_ATTEMPT,
+                                   "predicted_max_error_rad": best.predicted_error,
+                                   "predicted_chatter_V": best.predicted_chatter}
+        if best is not None:
+            # the closest scenario, for the user to see (and a test to check) how far it is
+            report.write_text(out / BEST_ATTEMPT, "# The best attempt: it does NOT meet the spec "
+                              "(see tuning.md).\n" + scenario_text(motor, nominal, law, best.gains,
+                                                                    best.Ts, fmus, out))
         return _infeasible(out, doc, motor, bad, log)
     chosen = found.chosen
     first = found.candidates[0]
@@ -87,6 +108,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     report.write_text(out / "tuning.md", _markdown(motor, doc, derivation, analysis, law, chosen,
                                                    first, verified))
     report.write_json(out / "tuning.json", doc)
+    _remove(out, (BEST_ATTEMPT,))
     log(f"esoservo tune: {report.gains_line(law, chosen.gains, chosen.Ts)}")
     log(f"esoservo tune: verification: max error {verified.max_error:.3g} rad (spec "
         f"{motor.max_error:g} rad), chattering {verified.chatter:.3g} V"
@@ -104,7 +126,16 @@ def _gains(law, gains) -> dict:
     return {g: getattr(gains, g) for g in GAIN_NAMES[law]}
 
 
+def _remove(out: Path, names) -> None:
+    """Files of an earlier tune into the same folder that this one does not write: none may stay
+    stale (a scenario.toml of an earlier success next to a failure's tuning.md)."""
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+
+
 def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
+    _remove(out, ("scenario.toml", "bode.png", "verification.png")
+            + (() if "best_attempt" in doc else (BEST_ATTEMPT,)))
     doc["spec"] = {"met": False, "binding_limit": bad.limit, "why": str(bad)}
     report.write_json(out / "tuning.json", doc)
     report.write_text(out / "tuning.md", f"# Tuning of {motor.path}: no tuning meets the spec\n\n"
@@ -130,7 +161,8 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
               f" (limit {motor.voltage_limit:g} V).", ""]
     lines += ["## Gains", "",
               f"Screened {doc['screened']} gain sets of the rules' grid with the linear loop "
-              f"(esoservo/tune/rules.py), then ran {len(doc['trials'])} short runs of our FMUs.", "",
+              f"(esoservo/tune/rules.py), then ran {len(doc['trials'])} short runs of our FMUs "
+              f"({doc['refinement']['where']}).", "",
               f"* proposed by the rules: {report.gains_line(law, first.gains, first.Ts)} "
               f"(linear prediction: max error {first.predicted_error:.3g} rad, chattering "
               f"{first.predicted_chatter:.3g} V)",

@@ -61,6 +61,11 @@ def trajectory(motor: MotorFile) -> TrajectorySettings:
     return TrajectorySettings("sine", motor.amplitude, 2.0 * math.pi * motor.frequency)
 
 
+def reference_period(motor: MotorFile) -> float:
+    """s: the reference's period (the paper's atan(sin t) has sin's, 2*pi s)."""
+    return 1.0 / motor.frequency if motor.shape == "sine" else 2.0 * math.pi
+
+
 def reference_peaks(motor: MotorFile, horizon: float) -> tuple[float, float]:
     """(max |x1d'| rad/s, max |x1d''| rad/s2) of the reference over [0, horizon] s."""
     if motor.shape == "sine":

@@ -3,12 +3,15 @@ loop (friction, quantization, saturation, load, the switching term), until the s
 with margin or no candidate is left.
 
 The linear analysis cannot see the switching term beta_hat*sgn(mu); it is what removes the
-slow tail the reference's start leaves in the filters (poles near -1 rad/s), so each
-candidate is also run with a few initial robust gains beta_hat0 (rad/s2), smallest first.
+slow tail the reference's start leaves in the filters (poles near -1 rad/s) and the
+sampled-data floor (rules.py), so each candidate is run with a few initial robust gains
+beta_hat0 (rad/s2), smallest first: the floor's (rules.floor_beta_hat0), then shares of the
+load's and the reference's acceleration.
 """
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
@@ -23,7 +26,10 @@ from .scenario import RunMetrics, horizon, result_metrics, run, scenario_text
 
 MARGIN = 0.8                          # 1, the share of each spec limit a run may take to be accepted
 MAX_CANDIDATES = 5                    # gain sets of the screening run on the nonlinear loop
-BETA_HAT0_SHARES = (0.0, 0.01, 0.05, 0.12)   # of (|f|/m + max|x1d''|), rad/s2
+CLUSTER_START_S = 8.0                 # s, a local Dask cluster of 2 workers up and each worker's
+                                      # first run done (measured: benchmarks/bench_tune.py --cluster)
+CLUSTER_RUN_FACTOR = 1.0              # 1, a run on a worker against the first run here
+BETA_HAT0_SHARES = (0.01, 0.05, 0.12)   # after the floor's, of (|f|/m + max|x1d''|), rad/s2
 
 
 @dataclass
@@ -46,17 +52,29 @@ class Search:
     candidates: list                  # rules.Candidate, best first
     trials: list = field(default_factory=list)
     chosen: Trial | None = None
+    cluster: bool = False             # the runs after the first went to a local Dask cluster
 
 
-def _beta_hat0s(motor: MotorFile, nominal) -> list[float]:
+def _beta_hat0s(motor: MotorFile, nominal, cand: rules.Candidate) -> list[float]:
     _, acc = reference_peaks(motor, horizon(motor))
     scale = abs(motor.load_torque + motor.disturbance + nominal.l1) / nominal.m + acc
-    return [round(share * scale, 3) for share in BETA_HAT0_SHARES]
+    floor = rules.floor_beta_hat0(cand)
+    return [floor] + [b for b in (round(share * scale, 3) for share in BETA_HAT0_SHARES) if b > floor]
+
+
+def _variants(law, motor, nominal, cand: rules.Candidate) -> list[Gains]:
+    """The gain sets run for one candidate: OFCESO with each beta_hat0, DOFC with each beta."""
+    if law == "OFCESO":
+        return [replace(cand.gains, beta_hat0=b0) for b0 in _beta_hat0s(motor, nominal, cand)]
+    if law == "DOFC":
+        return [replace(cand.gains, beta=b) for b in rules.dofc_betas(motor, nominal)]
+    return [cand.gains]
 
 
 def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = True,
-           log=lambda text: None) -> Search:
-    """Screen, then run; Search.chosen is the accepted trial (None: no run met the spec)."""
+           log=lambda text: None, workers: int | None = None) -> Search:
+    """Screen, then run; Search.chosen is the accepted trial (None: no run met the spec): the
+    first run here, the others here too or on a local Dask cluster (use_cluster's rule)."""
     cands = rules.candidates(law, motor, nominal)
     found = Search(law, cands)
     stable = [c for c in cands if c.stable]
@@ -69,23 +87,73 @@ def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = Tr
             if len(robust) == MAX_CANDIDATES:
                 break
     stable = robust or stable
+    runs = [(gains, cand.Ts) for cand in stable[:MAX_CANDIDATES]
+            for gains in _variants(law, motor, nominal, cand)]
     with tempfile.TemporaryDirectory(prefix="esoservo-tune-") as tmp:
-        path = Path(tmp) / "trial.toml"
-        extra = _beta_hat0s(motor, nominal) if law == "OFCESO" else [None]
-        for cand in stable[:MAX_CANDIDATES]:
-            for b0 in extra:
-                gains = cand.gains if b0 is None else replace(cand.gains, beta_hat0=b0)
-                path.write_text(scenario_text(motor, nominal, law, gains, cand.Ts, fmu_dir, Path(tmp)))
-                start = time.perf_counter()
-                result = run(path, native=native)
-                trial = Trial(gains, cand.Ts, result_metrics(result, motor), time.perf_counter() - start)
-                found.trials.append(trial)
-                log(f"trial {len(found.trials)}: {_describe(law, gains, cand.Ts)}: max error "
-                    f"{trial.metrics.max_error:.3g} rad, chattering {trial.metrics.chatter:.3g} V")
-                if trial.metrics.meets(motor, MARGIN):
-                    found.chosen = trial
-                    return found
+        paths = []
+        for i, (gains, Ts) in enumerate(runs):
+            paths.append(Path(tmp) / f"trial_{i + 1}.toml")
+            paths[-1].write_text(scenario_text(motor, nominal, law, gains, Ts, fmu_dir, Path(tmp)))
+
+        def record(i, metrics, seconds) -> bool:
+            trial = Trial(runs[i][0], runs[i][1], metrics, seconds)
+            found.trials.append(trial)
+            log(f"trial {len(found.trials)}: {_describe(law, *runs[i])}: max error "
+                f"{metrics.max_error:.3g} rad, chattering {metrics.chatter:.3g} V")
+            if metrics.meets(motor, MARGIN):
+                found.chosen = trial
+            return found.chosen is not None
+
+        for i, path in enumerate(paths):
+            if i and use_cluster(len(runs) - i, found.trials[-1].seconds, workers):
+                found.cluster = True
+                log(f"the {len(runs) - i} runs left on a local Dask cluster of "
+                    f"{workers or default_workers()} workers")
+                for j, (metrics, seconds) in enumerate(_on_cluster(paths[i:], motor, native, workers)):
+                    if record(i + j, metrics, seconds):
+                        break
+                break
+            if record(i, *run_trial(str(path), motor, native)):
+                break
     return found
+
+
+def run_trial(path: str, motor: MotorFile, native: bool) -> tuple[RunMetrics, float]:
+    """One run of a trial scenario: its spec metrics and wall time (s). Module level: a Dask
+    worker runs it as it is."""
+    start = time.perf_counter()
+    result = run(Path(path), native=native)
+    return result_metrics(result, motor), time.perf_counter() - start
+
+
+def use_cluster(remaining: int, seconds_per_run: float, workers: int | None) -> bool:
+    """The rule, asked after each run here: the runs left go to a local Dask cluster when
+    starting it (CLUSTER_START_S, each worker's first run included) and running them `workers`
+    at a time, each CLUSTER_RUN_FACTOR as long as the last run here took, is expected to be
+    faster than running them one after another here (which may also stop early, at the first
+    that meets the spec; the cluster runs them all). workers: None = one per core; 0 or 1 =
+    never."""
+    workers = default_workers() if workers is None else workers
+    if workers < 2 or remaining < 2:
+        return False
+    parallel = CLUSTER_START_S + math.ceil(remaining / workers) * CLUSTER_RUN_FACTOR * seconds_per_run
+    return parallel < remaining * seconds_per_run
+
+
+def default_workers() -> int:
+    return os.cpu_count() or 1
+
+
+def _on_cluster(paths, motor, native, workers):
+    """(metrics, seconds) of each trial scenario, in order, run on a new local Dask cluster."""
+    from esoservo.study import connect
+    client, cluster = connect(workers=workers or default_workers())
+    try:
+        futures = [client.submit(run_trial, str(p), motor, native, pure=False) for p in paths]
+        return client.gather(futures)
+    finally:
+        client.close()
+        cluster.close()
 
 
 def _describe(law, gains, Ts) -> str:

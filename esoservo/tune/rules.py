@@ -18,8 +18,26 @@ Rules (OFCESO; see docs/your_motor.md for where they come from):
 * Voltage: the reference's acceleration, velocity (B including the back EMF), Coulomb
   friction and load need (m*|x1d''| + B*|x1d'| + l1 + |f|)/kf volts; that must fit in
   VOLTAGE_SHARE of the limit.
+* Sampled-data floor (OFCESO): u, and with it the reference's acceleration ddx1d, is held over
+  each sample while the reference's acceleration goes on changing; that leaves the linear loop
+  an acceleration error of order Ts*|x1d'''| which the ESO cannot see (the plant does exactly
+  what the held u says), and a periodic z1 of about that over alpha, whatever w0 (measured on
+  the paper's case 1: 2.1e-4/alpha rad at Ts = 2e-4 s, halved with Ts). The switching term
+  beta_hat*sgn(mu) removes it once beta_hat exceeds it; with a fast alpha the error is too small
+  for the adaptation (gamma*|mu|) ever to get there, so beta_hat0 starts at BETA_HAT0_FLOOR
+  times that acceleration error (alpha * the linear loop's steady max |z1|).
 * gamma: beta_hat grows by gamma*|mu| per second; under quantization |mu| is about q/4, and
   the switching step 2*(m/kf)*beta_hat must stay below a tenth of max_chatter over the run.
+
+DOFC (no observer): the same filters and error dynamics (alpha as above, Euler alpha*Ts <=
+ALPHATS_MAX); the load and the Coulomb friction, d = (|f| + l1)/m rad/s2, are held only by the
+switching term beta*sgn(mu), so beta > d (the paper: 55 rad/s2 for d = 50); the linear
+prediction leaves the load out (the switching term holds it) and refine tries beta =
+DOFC_BETA_SHARES * d, smallest first (each flip of sgn(mu) moves u by 2*(m/kf)*beta).
+PID: pole placement of the loop with viscous friction, m s^3 + (B + kf kd) s^2 + kf kp s + kf ki
+= m (s + wc)^3, wc from PID_BANDWIDTHS with wc*Ts <= PID_WCTS_MAX, each with the derivative
+a plain difference (Tf = 0) and filtered at PID_FILTERS * wc (Tf = 1/(that)): the filter is
+what keeps an encoder's counts (differenced every Ts) out of u; the integral holds the load.
 """
 from __future__ import annotations
 
@@ -34,7 +52,7 @@ from esoservo.servo.paper import GAINS, TS
 
 from . import linear
 from .motorfile import MotorFile
-from .nominal import reference_peaks, trajectory, voltage_needed
+from .nominal import reference_peaks, reference_period, trajectory, voltage_needed
 from .scenario import horizon
 
 W0TS_MAX = 0.5          # 1, largest w0*Ts proposed
@@ -45,17 +63,22 @@ VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load m
 DEFAULT_TS = TS         # s, the paper's sample time, proposed when the motor file has none
 MIN_TS = 2.5e-5         # s, shortest sample time proposed
 ERROR_SHARE = 0.5       # 1, share of max_error (and max_chatter) the linear prediction may take
+BETA_HAT0_FLOOR = 3.0   # 1, beta_hat0 = this * the sampled-data floor (2..15 worked on case 1)
 HOPELESS = 4.0          # 1, a best predicted share beyond this is not worth running
 ALPHAS = (30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0)
 W0S = (300.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0, 20000.0, 40000.0)
+DOFC_BETA_SHARES = (1.1, 1.5, 2.0)   # 1, of d = (|f| + l1)/m: beta tried by refine
+PID_FILTERS = (None, 10.0, 3.0)   # 1, PID's derivative filter pole over wc (None: no filter)
+PID_WCTS_MAX = 0.2      # 1, largest wc*Ts of PID's pole placement
 PID_BANDWIDTHS = (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0)
 
 
 class Infeasible(Exception):
     """No tuning can meet the spec: `limit` names the binding one, the message what to change."""
 
-    def __init__(self, limit: str, message: str):
-        self.limit = limit
+    def __init__(self, limit: str, message: str, candidate=None):
+        self.limit, self.message = limit, message
+        self.candidate = candidate      # the closest gain set (Candidate), when there is one
         super().__init__(f"{limit}: {message}")
 
 
@@ -68,6 +91,7 @@ class Candidate:
     predicted_chatter: float         # V, from the quantization through du/n
     score: float = 0.0               # 1, the larger share of the spec it takes (lower is better)
     noise_to_du: float = math.inf    # V/rad, RMS of du per RMS of white sensor noise
+    steady_error: float = math.inf   # rad, the linear loop's max |z1| over the last half period
     notes: list = field(default_factory=list)
 
 
@@ -120,6 +144,17 @@ def product_rule(motor: MotorFile, nominal: MotorParameters) -> float:
     return 3.0 * load / nominal.m * math.exp(-motor.settling_time) / (ERROR_SHARE * motor.max_error)
 
 
+def dofc_disturbance(motor: MotorFile, nominal: MotorParameters) -> float:
+    """rad/s2: what DOFC's beta must exceed, (|f| + l1)/m (at least 1 rad/s2)."""
+    return max(1.0, (abs(motor.load_torque + motor.disturbance) + nominal.l1) / nominal.m)
+
+
+def dofc_betas(motor: MotorFile, nominal: MotorParameters) -> list[float]:
+    """rad/s2: the betas refine tries, smallest first, three significant digits."""
+    d = dofc_disturbance(motor, nominal)
+    return [float(f"{share * d:.3g}") for share in DOFC_BETA_SHARES]
+
+
 def _gain_sets(law: str, motor: MotorFile, nominal: MotorParameters, Ts: float):
     m, kf, B = nominal.m, nominal.kf, nominal.B
     if law == "OFCESO":
@@ -129,41 +164,50 @@ def _gain_sets(law: str, motor: MotorFile, nominal: MotorParameters, Ts: float):
                 if w0 * Ts <= W0TS_MAX and a * Ts <= ALPHATS_MAX:
                     yield Gains(alpha=a, gamma=gamma, w0=w0, beta_hat0=0.0)
     elif law == "DOFC":
-        load = abs(motor.load_torque + motor.disturbance) + nominal.l1
-        beta = max(1.0, 1.5 * load / m)
+        beta = DOFC_BETA_SHARES[0] * dofc_disturbance(motor, nominal)
         for a in ALPHAS:
             if a * Ts <= ALPHATS_MAX:
                 yield Gains(alpha=a, beta=beta)
     else:   # PID by pole placement: m s^3 + (B + kf kd) s^2 + kf kp s + kf ki = m (s + wc)^3
         for wc in PID_BANDWIDTHS:
-            if wc * Ts <= 0.2:
+            if wc * Ts <= PID_WCTS_MAX:
                 kd = max(0.0, (3.0 * m * wc - B) / kf)
-                yield Gains(kp=3.0 * m * wc * wc / kf, ki=m * wc ** 3 / kf, kd=kd, Tf=0.0)
+                for n in PID_FILTERS:
+                    yield Gains(kp=3.0 * m * wc * wc / kf, ki=m * wc ** 3 / kf, kd=kd,
+                                Tf=0.0 if n is None else float(f"{1.0 / (n * wc):.3g}"))
+
+
+def predict(law: str, gains: Gains, motor: MotorFile, nominal: MotorParameters, Ts: float,
+            reference=None) -> Candidate:
+    """One gain set with its linear prediction (reference: linear.reference_samples of the
+    motor's reference over the horizon at Ts, computed when not given)."""
+    stop = horizon(motor)
+    q = motor.quantum
+    cl = linear.closed_loop(law, gains, nominal, Ts)
+    radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
+    if not radius < 1.0:
+        return Candidate(gains, Ts, False, math.inf, math.inf, math.inf)
+    r = linear.reference_samples(trajectory(motor), Ts, stop) if reference is None else reference
+    load = 0.0 if law == "DOFC" else motor.load_torque + motor.disturbance   # DOFC: beta holds it
+    t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, r, stop, load)
+    err = float(np.max(np.abs(z1[t >= motor.settling_time]))) + q / 2.0
+    _, du = linear.noise_gains(law, gains, nominal, Ts)
+    chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
+    score = err / motor.max_error
+    if motor.max_chatter is not None:
+        score = max(score, chatter / motor.max_chatter)
+    return Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du,
+                     steady_error=float(np.max(np.abs(z1[t >= t_steady(motor)]))))
 
 
 def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Candidate]:
     """Every gain set of the rules' grid with its linear prediction, best first."""
     out = []
-    stop = horizon(motor)
-    traj = trajectory(motor)
-    load = motor.load_torque + motor.disturbance
     q = motor.quantum
     for Ts in _sample_times(motor):
-        r = linear.reference_samples(traj, Ts, stop)
-        for gains in _gain_sets(law, motor, nominal, Ts):
-            cl = linear.closed_loop(law, gains, nominal, Ts)
-            radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
-            if not radius < 1.0:
-                out.append(Candidate(gains, Ts, False, math.inf, math.inf, math.inf))
-                continue
-            t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, r, stop, load)
-            err = float(np.max(np.abs(z1[t >= motor.settling_time]))) + q / 2.0
-            _, du = linear.noise_gains(law, gains, nominal, Ts)
-            chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
-            score = err / motor.max_error
-            if motor.max_chatter is not None:
-                score = max(score, chatter / motor.max_chatter)
-            out.append(Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du))
+        r = linear.reference_samples(trajectory(motor), Ts, horizon(motor))
+        out += [predict(law, gains, motor, nominal, Ts, r)
+                for gains in _gain_sets(law, motor, nominal, Ts)]
     # those predicted to meet the spec first: with an encoder the least noise-sensitive of them
     # first, with an ideal sensor the most accurate; then the others, the closest first
     def rank(c):
@@ -174,6 +218,19 @@ def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Can
     return out
 
 
+def t_steady(motor: MotorFile) -> float:
+    """s: the start of the last half period of the linear run (its periodic steady state: the
+    slow e^-t tail of the start has died out; half a period holds both signs of the error)."""
+    return horizon(motor) - 0.5 * reference_period(motor)
+
+
+def floor_beta_hat0(c: Candidate) -> float:
+    """rad/s2: the initial robust gain that removes the sampled-data floor (see the rules),
+    two significant digits."""
+    b = BETA_HAT0_FLOOR * c.gains.alpha * c.steady_error
+    return float(f"{b:.2g}") if math.isfinite(b) and b > 0.0 else 0.0
+
+
 def robust(c: Candidate, nominal: MotorParameters, law: str) -> bool:
     """The linear loop's margins are the usual minimum (30 deg, 6 dB): the model leaves out the
     inductance and the friction's shape, which a loop without margins would not survive."""
@@ -181,21 +238,33 @@ def robust(c: Candidate, nominal: MotorParameters, law: str) -> bool:
     return m["phase_margin"] >= MIN_PHASE_MARGIN and m["gain_margin"] >= MIN_GAIN_MARGIN
 
 
-def binding_limit(law: str, motor: MotorFile, cands: list[Candidate]) -> Infeasible:
-    """Why no candidate is predicted to meet the spec: the limit that binds."""
+def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=None,
+                  trials=()) -> Infeasible:
+    """Why no candidate is predicted to meet the spec, or (trials: refine's runs, none of which
+    met it) why none did: the limit that binds."""
     stable = [c for c in cands if c.stable]
+    if law == "DOFC" and trials and nominal is not None:
+        d = dofc_disturbance(motor, nominal)
+        beta = min(t.gains.beta for t in trials)
+        return Infeasible("robust gain", f"DOFC has no observer: the load and the Coulomb friction "
+                          f"(|f| + l1)/m = {d:.4g} rad/s2 are held only by beta*sgn(mu) with beta > "
+                          f"that, and each flip of sgn(mu) moves u by 2*(m/kf)*beta = "
+                          f"{2.0 * nominal.m / nominal.kf * beta:.3g} V at beta = {beta:.4g} rad/s2, "
+                          "while z1 on the sliding surface decays only as the filter's e^-t; use "
+                          "--law ofceso (its ESO estimates the load), a smaller load, or relax "
+                          "max_error / max_chatter")
     if not stable:
         return Infeasible("observer stability", f"no gain set of the rules' grid gives a stable "
                           f"sampled loop at Ts = {min(c.Ts for c in cands):g} s; shorten the sample time")
     error_ok = [c for c in stable if c.predicted_error <= ERROR_SHARE * motor.max_error]
-    if error_ok and motor.max_chatter is not None:
+    if error_ok and motor.max_chatter is not None and motor.quantum:
         best = min(error_ok, key=lambda c: c.predicted_chatter)
         need = math.ceil(motor.counts_per_rev * best.predicted_chatter / (ERROR_SHARE * motor.max_chatter))
         return Infeasible("sensor resolution", f"the gains fast enough for max_error = "
                           f"{motor.max_error:g} rad amplify the encoder's counts into at least "
                           f"{best.predicted_chatter:.3g} V of chattering (mean |du|) against "
                           f"max_chatter = {motor.max_chatter:g} V; use about {need} counts per "
-                          "revolution or more, or accept more chattering")
+                          "revolution or more, or accept more chattering", best)
     best = min(stable, key=lambda c: c.predicted_error)
     Ts = best.Ts
     at_euler_limit = {"OFCESO": best.gains.w0 * Ts >= W0TS_MAX * 0.99,
@@ -206,7 +275,8 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate]) -> Infeasi
                           f"Ts = {Ts:g} s (alpha {best.gains.alpha:g}, w0 {best.gains.w0:g} rad/s, "
                           f"w0*Ts <= {W0TS_MAX:g}) still leaves {best.predicted_error:.3g} rad "
                           f"against max_error = {motor.max_error:g} rad; shorten [drive] sample_time "
-                          f"(or leave it out: tune tries down to {MIN_TS:g} s) or relax the spec")
+                          f"(or leave it out: tune tries down to {MIN_TS:g} s) or relax the spec", best)
     return Infeasible("observer stability", f"the best stable gain set leaves "
                       f"{best.predicted_error:.3g} rad after the settling time against "
-                      f"max_error = {motor.max_error:g} rad; relax the spec or lengthen settling_time")
+                      f"max_error = {motor.max_error:g} rad; relax the spec or lengthen settling_time",
+                      best)
