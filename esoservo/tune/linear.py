@@ -296,11 +296,35 @@ def simulate(law, gains, nominal, Ts, reference, stop_time: float, load: float =
     """The linear closed loop's response to the reference (a callable t -> (x1d, dx1d, ddx1d))
     and a constant load f [N.m] from t = 0, all states 0 at t = 0 as in our FMUs (the filter
     p starts at (alpha+1)*z1(0), which is 0 here). Returns (t s, theta rad, u V, z1 rad)."""
-    cl = closed_loop(law, gains, nominal, Ts)
+    t, y = simulate_many(law, [gains], nominal, Ts, reference, stop_time, load)
+    theta, u, z1 = y[0]
+    return t, theta, u, z1
+
+
+def simulate_many(law, gains_list, nominal, Ts, reference, stop_time: float, load: float = 0.0,
+                  batch: int = 64, block: int = 2048):
+    """simulate for many gain sets at once (the same law, plant, Ts and inputs): the recursion
+    x_(k+1) = A x_k + B w_k, y_k = C x_k + D w_k of each closed loop, stepped together (one
+    numpy operation per sample for a batch of gain sets, instead of a Python loop per system
+    in scipy's dlsim). Returns (t s, y) with y[i] = (theta rad, u V, z1 rad) of gains_list[i]."""
     r = reference if isinstance(reference, np.ndarray) else reference_samples(reference, Ts, stop_time)
     n = r.shape[1]
     t = np.arange(n) * Ts
-    inputs = np.vstack([r, np.full((1, n), load), np.zeros((1, n))])
-    response = ct.forced_response(cl, t, inputs)
-    theta, u, z1 = np.asarray(response.outputs)
-    return t, theta, u, z1
+    w = np.vstack([r, np.full((1, n), load), np.zeros((1, n))]).T.copy()      # (n, 5)
+    out = np.empty((len(gains_list), 3, n))
+    for first in range(0, len(gains_list), batch):
+        systems = [closed_loop(law, g, nominal, Ts) for g in gains_list[first:first + batch]]
+        A, B, C, D = (np.stack([np.asarray(getattr(s, m), dtype=float) for s in systems])
+                      for m in "ABCD")
+        AT, CT = A.transpose(0, 2, 1), C.transpose(0, 2, 1)
+        x = np.zeros(A.shape[:2])
+        y = np.empty((n, len(systems), 3))
+        for start in range(0, n, block):        # the inputs' terms a block of samples at a time
+            Bw = np.einsum("bij,kj->kbi", B, w[start:start + block])     # (samples, batch, states)
+            Dw = np.einsum("bij,kj->kbi", D, w[start:start + block])     # (samples, batch, 3)
+            for k in range(len(Bw)):
+                xr = x[:, None, :]
+                y[start + k] = (xr @ CT)[:, 0, :] + Dw[k]
+                x = (xr @ AT)[:, 0, :] + Bw[k]
+        out[first:first + len(systems)] = y.transpose(1, 2, 0)
+    return t, out

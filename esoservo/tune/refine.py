@@ -26,9 +26,11 @@ from .scenario import RunMetrics, horizon, result_metrics, run, scenario_text
 
 MARGIN = 0.8                          # 1, the share of each spec limit a run may take to be accepted
 MAX_CANDIDATES = 5                    # gain sets of the screening run on the nonlinear loop
-CLUSTER_START_S = 8.0                 # s, a local Dask cluster of 2 workers up and each worker's
-                                      # first run done (measured: benchmarks/bench_tune.py --cluster)
-CLUSTER_RUN_FACTOR = 1.0              # 1, a run on a worker against the first run here
+# benchmarks/bench_tune.py --cluster measures these (2 cores, load average 10-13 from other
+# work: start-up 21.6 s native, 34.9 s Python builds; a round of 2 warm runs on 2 workers 2.7 x
+# one run here, i.e. no core free; with the cores free a round of 2 takes about one run's time)
+CLUSTER_START_S = 20.0                # s, a local cluster up and each worker's first run done
+CLUSTER_RUN_FACTOR = 1.0              # 1, a warm run on a free worker against one here
 BETA_HAT0_SHARES = (0.01, 0.05, 0.12)   # after the floor's, of (|f|/m + max|x1d''|), rad/s2
 
 
@@ -126,17 +128,22 @@ def run_trial(path: str, motor: MotorFile, native: bool) -> tuple[RunMetrics, fl
     return result_metrics(result, motor), time.perf_counter() - start
 
 
-def use_cluster(remaining: int, seconds_per_run: float, workers: int | None) -> bool:
+def use_cluster(remaining: int, seconds_per_run: float, workers: int | None,
+                free_cores: float | None = None) -> bool:
     """The rule, asked after each run here: the runs left go to a local Dask cluster when
-    starting it (CLUSTER_START_S, each worker's first run included) and running them `workers`
-    at a time, each CLUSTER_RUN_FACTOR as long as the last run here took, is expected to be
-    faster than running them one after another here (which may also stop early, at the first
-    that meets the spec; the cluster runs them all). workers: None = one per core; 0 or 1 =
-    never."""
+    starting it (CLUSTER_START_S, each worker's first run included) and running them as many
+    at a time as there are workers and free cores, each CLUSTER_RUN_FACTOR as long as the last
+    run here took, is expected to be faster than running them one after another here (which
+    may also stop early, at the first that meets the spec; the cluster runs them all).
+    workers: None = one per core, 0 or 1 = never; free_cores: cores not busy with other work
+    (default: cores - the 1-min load average + 1, this process counting in the load)."""
     workers = default_workers() if workers is None else workers
-    if workers < 2 or remaining < 2:
+    if free_cores is None:
+        free_cores = default_workers() - os.getloadavg()[0] + 1.0
+    at_once = min(workers, math.floor(free_cores))
+    if at_once < 2 or remaining < 2:
         return False
-    parallel = CLUSTER_START_S + math.ceil(remaining / workers) * CLUSTER_RUN_FACTOR * seconds_per_run
+    parallel = CLUSTER_START_S + math.ceil(remaining / at_once) * CLUSTER_RUN_FACTOR * seconds_per_run
     return parallel < remaining * seconds_per_run
 
 

@@ -90,7 +90,8 @@ def _save(fig, path: Path) -> str:
     import io
     import matplotlib.pyplot as plt
     buf = io.BytesIO()
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every tick label and took half of tune's figure time
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.93, bottom=0.09, hspace=0.1)
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     atomic_write(path, buf.getvalue())

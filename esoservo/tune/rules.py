@@ -181,23 +181,38 @@ def predict(law: str, gains: Gains, motor: MotorFile, nominal: MotorParameters, 
             reference=None) -> Candidate:
     """One gain set with its linear prediction (reference: linear.reference_samples of the
     motor's reference over the horizon at Ts, computed when not given)."""
+    return predict_many(law, [gains], motor, nominal, Ts, reference)[0]
+
+
+def predict_many(law: str, gains_list, motor: MotorFile, nominal: MotorParameters, Ts: float,
+                 reference=None) -> list[Candidate]:
+    """predict for many gain sets at one Ts (their linear runs stepped together)."""
     stop = horizon(motor)
     q = motor.quantum
-    cl = linear.closed_loop(law, gains, nominal, Ts)
-    radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
-    if not radius < 1.0:
-        return Candidate(gains, Ts, False, math.inf, math.inf, math.inf)
+    out, stable = [], []
+    for gains in gains_list:
+        cl = linear.closed_loop(law, gains, nominal, Ts)
+        radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
+        out.append(Candidate(gains, Ts, False, math.inf, math.inf, math.inf))
+        if radius < 1.0:
+            stable.append(len(out) - 1)
+    if not stable:
+        return out
     r = linear.reference_samples(trajectory(motor), Ts, stop) if reference is None else reference
     load = 0.0 if law == "DOFC" else motor.load_torque + motor.disturbance   # DOFC: beta holds it
-    t, theta, u, z1 = linear.simulate(law, gains, nominal, Ts, r, stop, load)
-    err = float(np.max(np.abs(z1[t >= motor.settling_time]))) + q / 2.0
-    _, du = linear.noise_gains(law, gains, nominal, Ts)
-    chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
-    score = err / motor.max_error
-    if motor.max_chatter is not None:
-        score = max(score, chatter / motor.max_chatter)
-    return Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du,
-                     steady_error=float(np.max(np.abs(z1[t >= t_steady(motor)]))))
+    t, y = linear.simulate_many(law, [out[i].gains for i in stable], nominal, Ts, r, stop, load)
+    settled, steady = t >= motor.settling_time, t >= t_steady(motor)
+    for i, (theta, u, z1) in zip(stable, y):
+        gains = out[i].gains
+        err = float(np.max(np.abs(z1[settled]))) + q / 2.0
+        _, du = linear.noise_gains(law, gains, nominal, Ts)
+        chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
+        score = err / motor.max_error
+        if motor.max_chatter is not None:
+            score = max(score, chatter / motor.max_chatter)
+        out[i] = Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du,
+                           steady_error=float(np.max(np.abs(z1[steady]))))
+    return out
 
 
 def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Candidate]:
@@ -205,9 +220,7 @@ def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Can
     out = []
     q = motor.quantum
     for Ts in _sample_times(motor):
-        r = linear.reference_samples(trajectory(motor), Ts, horizon(motor))
-        out += [predict(law, gains, motor, nominal, Ts, r)
-                for gains in _gain_sets(law, motor, nominal, Ts)]
+        out += predict_many(law, list(_gain_sets(law, motor, nominal, Ts)), motor, nominal, Ts)
     # those predicted to meet the spec first: with an encoder the least noise-sensitive of them
     # first, with an ideal sensor the most accurate; then the others, the closest first
     def rank(c):
