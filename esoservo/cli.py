@@ -11,7 +11,7 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
-    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python]
+    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python] [--workers N]
     esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
