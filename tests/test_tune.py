@@ -205,6 +205,9 @@ def test_dofc_on_the_example_motor_exits_1_naming_the_robust_gain(tmp_path, fmus
     printed = capsys.readouterr().out
     assert "binding limit: robust gain" in printed and "--law ofceso" in printed
     assert json.loads((out / "tuning.json").read_text())["spec"]["binding_limit"] == "robust gain"
+    md = (out / "tuning.md").read_text()
+    assert md.count("beta 458 rad/s2") >= 1 and "best_attempt.toml" in md    # what was tried
+    _units_everywhere(md)
     _best_attempt_misses(tmp_path, out, EXAMPLE, "error")
 
 

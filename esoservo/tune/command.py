@@ -138,10 +138,29 @@ def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
             + (() if "best_attempt" in doc else (BEST_ATTEMPT,)))
     doc["spec"] = {"met": False, "binding_limit": bad.limit, "why": str(bad)}
     report.write_json(out / "tuning.json", doc)
-    report.write_text(out / "tuning.md", f"# Tuning of {motor.path}: no tuning meets the spec\n\n"
-                      f"Binding limit: **{bad.limit}**. {bad}\n")
+    lines = [f"# Tuning of {motor.path}: no tuning meets the spec", "",
+             f"Binding limit: **{bad.limit}**. {bad}", ""]
+    if doc.get("trials"):
+        lines += [f"Runs of our FMUs ({doc['refinement']['where']}), against max_error = "
+                  f"{motor.max_error:g} rad and max_chatter = "
+                  f"{'none' if motor.max_chatter is None else format(motor.max_chatter, 'g') + ' V'}:", ""]
+        lines += _trials_table(doc["trials"])
+    if "best_attempt" in doc:
+        lines += ["", f"The closest tuning is in {BEST_ATTEMPT} (`esoservo run {BEST_ATTEMPT}` shows "
+                  "how far it is)."]
+    report.write_text(out / "tuning.md", "\n".join(lines) + "\n")
     log(f"esoservo tune: no tuning meets the spec; binding limit: {bad}")
     return EXIT_NOT_MET
+
+
+def _trials_table(trials) -> list[str]:
+    lines = ["| run | gains | max error [rad] | chattering [V] | wall time [s] |",
+             "|---|---|---|---|---|"]
+    for i, t in enumerate(trials, 1):
+        m = t["metrics"]
+        g = ", ".join(f"{k} {v:.4g} {GAIN_UNITS[k]}" for k, v in t["gains"].items())
+        lines.append(f"| {i} | {g} | {m['max_error']:.3g} | {m['chatter']:.3g} | {t['wall_time_s']:.2f} |")
+    return lines
 
 
 def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, verified) -> str:
@@ -167,12 +186,7 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
               f"(linear prediction: max error {first.predicted_error:.3g} rad, chattering "
               f"{first.predicted_chatter:.3g} V)",
               f"* final: {report.gains_line(law, chosen.gains, chosen.Ts)}", "",
-              "| run | gains | max error [rad] | chattering [V] | wall time [s] |",
-              "|---|---|---|---|---|"]
-    for i, t in enumerate(doc["trials"], 1):
-        m = t["metrics"]
-        g = ", ".join(f"{k} {v:.4g} {GAIN_UNITS[k]}" for k, v in t["gains"].items())
-        lines.append(f"| {i} | {g} | {m['max_error']:.3g} | {m['chatter']:.3g} | {t['wall_time_s']:.2f} |")
+              *_trials_table(doc["trials"])]
     lines += ["", "## Linear analysis of the final tuning", "",
               f"Left out of the linear loop: {report.LEFT_OUT}.", ""]
     lines += report.analysis_lines(analysis)
