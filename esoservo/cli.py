@@ -123,7 +123,8 @@ def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
             return None
         return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
 
-    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+    doc = {"metrics": metrics,
+           "units": metric_units(spec, unit_of, true_error="max_abs_true_error" in metrics),
            "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
     if windows:   # a run shorter than a metric's window: what the metric covers instead

@@ -23,7 +23,9 @@ A study file (TOML, paths relative to it):
     [factor.levels.PID]
     "controller.law" = 0
     [metrics]
-    scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time
+    scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time;
+                             # the true-error ones (rms_true_error_after_5s, ...) where the base
+                             # scenario has reference.x1d and plant.theta_true
     signals = { "plant.omega" = ["final", "max_abs", "rms"] }    # also: max, min, mean, rms_after_5s
                              # a signal may be a difference: "reference.x1d - plant.theta_true"
     [diverge]                # max |signal| beyond which a run counts as diverged
@@ -76,7 +78,7 @@ from esoservo.cosim.fmu import settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.study_sensitivity import design_matrix as design_matrix_of
 from esoservo.study_sensitivity import design_rows as design_rows_of
-from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
+from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, TRUE_ERROR, TRUE_METRICS, result_metrics
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
 SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
@@ -91,6 +93,12 @@ _FACTOR = {"name", "key", "keys", "values", "linspace", "logspace", "uniform", "
            "lognormal", "levels", "unit"}
 _RANDOM = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": ("median", "sigma")}
 _GRID = {"linspace": ("start", "stop", "count"), "logspace": ("start", "stop", "count")}
+
+
+def scenario_metric_names(true_error: bool) -> list:
+    """The scenario metrics a study collects: SCENARIO_METRICS, without TRUE_METRICS when the
+    system lacks TRUE_ERROR's variables."""
+    return [k for k in SCENARIO_METRICS if true_error or k not in TRUE_METRICS]
 
 
 class StudyError(ConfigurationError):
@@ -153,6 +161,7 @@ class Study:
     samples: int | None = None    # [random] samples: draws, or Sobol base samples / Morris trajectories
     morris_levels: int = 4
     spec_limits: dict = field(default_factory=dict)   # metric -> upper limit ([spec])
+    true_error: bool = False   # the system has TRUE_ERROR's variables: TRUE_METRICS are collected
     nominal: dict = field(default_factory=dict)   # factor name -> the base scenario's value
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
@@ -160,12 +169,13 @@ class Study:
 
     @property
     def metric_names(self):
-        names = list(SCENARIO_METRICS) if self.scenario_metrics else []
+        names = scenario_metric_names(self.true_error) if self.scenario_metrics else []
         return names + [f"{s}({sig})" for sig, stats in self.signal_stats.items() for s in stats]
 
     def spec(self):
         """What a worker needs besides the scenario and the overrides (plain data)."""
-        return {"scenario_metrics": self.scenario_metrics, "signal_stats": self.signal_stats,
+        return {"scenario_metrics": self.scenario_metrics, "true_error": self.true_error,
+                "signal_stats": self.signal_stats,
                 "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
                 "native": self.native, "fmus": self.fmus}
 
@@ -443,9 +453,10 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
                   scenario_metrics, dict(signal_stats), dict(diverge),
                   trace if isinstance(trace, dict) else None, [], design=design,
                   seed=seed if isinstance(seed, int) else 0, morris_levels=morris_levels,
-                  samples=samples if isinstance(samples, int) else None)
+                  samples=samples if isinstance(samples, int) else None,
+                  true_error=all(name in _all_names(system) for name in TRUE_ERROR))
     if scenario_metrics is True:
-        units.update({k: METRICS[k][0] for k in SCENARIO_METRICS})
+        units.update({k: METRICS[k][0] for k in scenario_metric_names(study.true_error)})
     study.units = units
     figs = doc.get("figures", {})
     with checking():
@@ -475,7 +486,8 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     needed = [part for sig in [*signal_stats, *diverge, *(study.trace["signals"] if study.trace else [])]
               for part in signal_parts(sig)]
     if scenario_metrics:
-        needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else [])
+        needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else []) + (
+            list(TRUE_ERROR) if study.true_error else [])
     record = list(base.settings.get("record", []))
     extra = [s for s in dict.fromkeys(needed) if s not in record]
     with checking():
@@ -798,7 +810,7 @@ def _measure(result, spec):
     metrics = {}
     if spec["scenario_metrics"]:
         m = result_metrics(result)
-        metrics.update({k: m[k] for k in SCENARIO_METRICS})
+        metrics.update({k: m[k] for k in scenario_metric_names(spec["true_error"])})
     for sig, stats in spec["signal_stats"].items():
         for s in stats:
             metrics[f"{s}({sig})"] = _stat(s, signal_values(result, sig), result.time)

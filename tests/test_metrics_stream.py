@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from esoservo.cosim.outdir import json_bytes
-from esoservo.metrics import ERROR, GAIN, INPUT, MetricsSink, tracking_metrics
+from esoservo.metrics import ERROR, GAIN, INPUT, TRUE_ERROR, MetricsSink, tracking_metrics
 
-COLUMNS = ["time", "plant.theta", ERROR, INPUT, GAIN]
+COLUMNS = ["time", "plant.theta", ERROR, INPUT, GAIN, *TRUE_ERROR]
 
 
 def table(rows, seed, h=2e-3):
@@ -38,9 +38,10 @@ def streamed(data, cuts):
 ])
 def test_streamed_metrics_equal_the_array_metrics(rows, seed, cuts):
     data = table(rows, seed)
-    expected = tracking_metrics(data[:, 0], data[:, 2], data[:, 3], data[:, 4], wall_time=1.5)
+    expected = tracking_metrics(data[:, 0], data[:, 2], data[:, 3], data[:, 4], wall_time=1.5,
+                                true_error=data[:, 5] - data[:, 6])
     got = streamed(data, cuts)
-    assert got.keys() == expected.keys()
+    assert got.keys() == expected.keys() and "rms_true_error_after_5s" in got
     for key in expected:
         assert got[key] == pytest.approx(expected[key], rel=1e-12, abs=0), key
 
@@ -65,6 +66,6 @@ def test_runs_without_the_controller_columns_or_rows_get_a_note():
     sink.write(np.zeros((5, 2)))
     assert "controller.z1" in sink.metrics()["note"]
     sink = MetricsSink()
-    sink.open(COLUMNS, ["f"] * 5)
+    sink.open(COLUMNS, ["f"] * len(COLUMNS))
     sink.write(table(1, 6))
     assert "two recorded points" in sink.metrics()["note"]
