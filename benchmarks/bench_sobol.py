@@ -2,9 +2,14 @@
 base samples -> 256 x (2 x 4 + 2) = 2,560 runs of 1 s, native builds, case 1 OFCESO, on a local
 cluster of 2 workers: under 5 minutes, Saltelli sampling, storage and the analysis included.
 
-Prints the study's wall time; a baseline measured in the same run (the same runs' worth of
-run_point in this process, from a sample of them, divided by the workers): the ratio
-study / baseline is what scheduling, storing and the analysis cost on top of the runs.
+Prints the study's wall time with the load average (the machine may be shared: the coordinator
+reruns it idle); a baseline measured in the same run (the same runs' worth of run_point in this
+process, from a sample of them, divided by the workers): the ratio study / baseline is what
+scheduling, storing and the analysis cost on top of the runs; and where the study's time went:
+starting the cluster and running the points (with the workers' busy time, the sum of the runs'
+own wall times / workers) against writing runs.csv, the figures, the analysis and summary.md.
+On a loaded machine the workers get less than a core each, so the ratio grows with the load;
+the busy fraction says whether the workers were kept fed.
 
     python benchmarks/bench_sobol.py [--samples 256] [--workers 2] [--seconds 1] [--python]
 
@@ -13,6 +18,7 @@ It works in a temporary copy of the scenarios with freshly built FMUs (never in 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import tempfile
@@ -88,15 +94,29 @@ def main():
         per_run = statistics.median(times)
         baseline = n * per_run / args.workers
 
+        marks = {}
+
+        def log(text):   # run_study logs runs.csv once the points are done, then the report
+            if "runs.csv" in text:
+                marks["points"] = time.perf_counter()
+
+        load_before = os.getloadavg()
         t0 = time.perf_counter()
-        records = run_study(study, work / "out", workers=args.workers, progress=False,
-                            log=lambda *_: None)
+        records = run_study(study, work / "out", workers=args.workers, progress=False, log=log)
         wall = time.perf_counter() - t0
+        load_after = os.getloadavg()
         ok = sum(r["status"] == "ok" for r in records.values())
+        points = marks.get("points", t0 + wall) - t0
+        busy = sum(r.get("wall_time_s", 0.0) for r in records.values()) / args.workers
         print(f"run_point in this process: {per_run * 1e3:.0f} ms per run (median of {len(times)})")
         print(f"baseline (runs / workers): {baseline:.1f} s")
         print(f"study wall time:           {wall:.1f} s  ({ok} of {len(records)} ok)")
+        print(f"  cluster + points:        {points:.1f} s (workers busy {busy:.1f} s each, "
+              f"{busy / points:.0%}; {busy * args.workers / len(records) * 1e3:.0f} ms per run there)")
+        print(f"  runs.csv, figures, analysis, summary: {wall - points:.1f} s")
         print(f"ratio study / baseline:    {wall / baseline:.2f}")
+        print(f"load average (1, 5, 15 min): before {' '.join(f'{x:.1f}' for x in load_before)}, "
+              f"after {' '.join(f'{x:.1f}' for x in load_after)} ({os.cpu_count()} cores)")
         if args.samples == 256 and args.seconds == 1.0 and args.workers == 2:
             print(f"target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'NOT met'}")
         print((work / "out" / "summary.md").read_text().split("## Sensitivity", 1)[-1][:1500])

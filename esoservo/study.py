@@ -898,13 +898,16 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
 
 # --- storage ------------------------------------------------------------------------------
 
-def write_atomic(path: Path, text: str):
-    """Write a whole file or nothing: a temporary name in the same folder, then os.replace."""
+def write_atomic(path: Path, text: str, durable: bool = True):
+    """Write a whole file or nothing: a temporary name in the same folder, then os.replace.
+    durable=False skips the fsync (readers never see a partial file either way; only a power
+    cut may leave it empty or torn)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     with open(tmp, "w", newline="") as f:
         f.write(text)
         f.flush()
-        os.fsync(f.fileno())
+        if durable:
+            os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
@@ -974,7 +977,10 @@ def load_record(out: Path, study: Study, point: Point, log=None):
 def store_record(out: Path, study: Study, point: Point, row: dict) -> dict:
     rec = dict(row, key=point.key, overrides=point.overrides, guids=study.guids,
                scenario=str(study.scenario), stored=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    write_atomic(_record_path(out, point.key), json.dumps(rec, indent=1) + "\n")
+    # not durable: an fsync per point cost 10-30 ms of the client's time per point (a
+    # quarter of a 1 s native run), and a record torn by a power cut is moved aside and run
+    # again by load_record
+    write_atomic(_record_path(out, point.key), json.dumps(rec, indent=1) + "\n", durable=False)
     return rec
 
 
@@ -1185,10 +1191,14 @@ def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
                 fut = client.submit(run_point, scenario, p.overrides, spec,
                                     key=f"esoservo-point-{p.key}", pure=False)
                 futures[fut] = p
-            for fut in as_completed(futures):
+            # with_results: the results come in batches with the completions, not one
+            # round trip to a worker per fut.result()
+            for fut, result in as_completed(futures, with_results=True, raise_errors=False):
                 p = futures[fut]
                 try:
-                    row = fut.result()
+                    if fut.status != "finished":
+                        fut.result()   # raises the task's error
+                    row = result
                 except Exception as e:   # the worker died or the task could not run
                     row = {"status": "lost", "reason": f"{type(e).__name__}: {e}".split("\n")[0],
                            "metrics": {}, "trace": None, "wall_time_s": float("nan"), "worker": ""}

@@ -52,6 +52,21 @@ def _positive_spread(x):
     return len(x) > 1 and x.max() / x.min() > 100
 
 
+def _factor_text(x):
+    """A factor value in a table heading: integers whole (4096 counts, not 4.1e+03)."""
+    if isinstance(x, (int, float)) and float(x).is_integer() and abs(x) < 1e9:
+        return str(int(x))
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def _nearest(values, x):
+    """The index of x among grid values (a logspace's 0.019999999999999997 is 0.02), or None."""
+    for i, v in enumerate(values):
+        if math.isclose(v, x, rel_tol=1e-9, abs_tol=0.0):
+            return i
+    return None
+
+
 def _value(records, p, metric):
     rec = records[p.key]
     if rec["status"] != "ok":
@@ -200,16 +215,16 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
                 cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.75")
                 image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto",
                                   cmap=cmap, norm=norm, vmin=vmin, vmax=vmax)
-                ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs], rotation=45, fontsize=8)
-                ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys], fontsize=8)
+                ax.set_xticks(range(len(xs)), [_factor_text(v) for v in xs], rotation=45, fontsize=8)
+                ax.set_yticks(range(len(ys)), [_factor_text(v) for v in ys], fontsize=8)
                 ax.set_xlabel(_factor_label(gx))
                 if col == 0:
                     ax.set_ylabel(_factor_label(gy))
                 for g, axis in ((gx, "x"), (gy, "y")):   # the nominal cell's row and column
                     nominal = study.nominal.get(g.name)
                     grid_values = xs if axis == "x" else ys
-                    if nominal is not None and nominal in grid_values:
-                        at = grid_values.index(nominal)
+                    at = None if nominal is None else _nearest(grid_values, nominal)
+                    if at is not None:
                         (ax.axvline if axis == "x" else ax.axhline)(at, **NOMINAL_STYLE)
                 if limit is not None:   # cells beyond spec: a red frame
                     for (r, c), v in np.ndenumerate(grid):
@@ -321,9 +336,11 @@ def _sensitivity_figures(study, records, series, out, formats):
         axes[0, 0].legend(fontsize=8)
         fig.suptitle(f"{study.description}: sensitivity of {metric}", fontsize=10)
         paths += save_figure(fig, out / f"fig_sensitivity_{_safe(metric)}", formats)
+    if not result:   # not a sensitivity design
+        return paths
     with atomic_file(out / "sensitivity.json", "w", encoding="utf-8") as f:
         json.dump({m: by for m, by in result.items()}, f, indent=1, allow_nan=True)
-    return paths + [out / "sensitivity.json"] if result else paths
+    return paths + [out / "sensitivity.json"]
 
 
 def _fmt(v):
@@ -369,7 +386,7 @@ def write_summary(study, records, out: Path) -> Path:
                 for lab in labels:
                     mine = [p for p in points if series[p.key] == lab and p.values[g.name] == x]
                     cells.append(cell(mine[0], metric) if mine else "")
-                lines.append(f"| {x:.4g} | " + " | ".join(cells) + " |")
+                lines.append(f"| {_factor_text(x)} | " + " | ".join(cells) + " |")
         elif len(grids) == 2 and not random:
             gx, gy = grids
             xs = list(dict.fromkeys(p.values[gx.name] for p in points))
@@ -377,14 +394,14 @@ def write_summary(study, records, out: Path) -> Path:
             for lab in labels:
                 lines += [f"{lab}:" if lab else "", "",
                           f"| {_factor_label(gy)} \\ {_factor_label(gx)} | "
-                          + " | ".join(f"{x:.3g}" for x in xs) + " |", "|---" * (len(xs) + 1) + "|"]
+                          + " | ".join(_factor_text(x) for x in xs) + " |", "|---" * (len(xs) + 1) + "|"]
                 for y in ys:
                     cells = []
                     for x in xs:
                         mine = [p for p in points if series[p.key] == lab
                                 and p.values[gx.name] == x and p.values[gy.name] == y]
                         cells.append(cell(mine[0], metric) if mine else "")
-                    lines.append(f"| {y:.3g} | " + " | ".join(cells) + " |")
+                    lines.append(f"| {_factor_text(y)} | " + " | ".join(cells) + " |")
                 lines.append("")
         lines.append("")
         lines += _spec_lines(study, points, series, labels, metric, value)
