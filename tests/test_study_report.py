@@ -100,3 +100,11 @@ def test_wilson_interval_and_freedman_diaconis_bins():
     assert len(fd_bins(np.full(5, 2.0))) == 2        # one value: one bin
     logs = fd_bins(10 ** x, log=True)
     assert np.diff(np.log10(logs))[0] == pytest.approx(np.diff(edges)[0], rel=1e-6)
+
+
+def test_table_headings_and_the_nominal_line_of_a_grid():
+    from esoservo.study_report import _factor_text, _nearest
+    assert [_factor_text(x) for x in (4096, 1048576.0, 0.0, 2.5e-4, "case1")] == \
+        ["4096", "1048576", "0", "0.00025", "case1"]
+    grid = [float(x) for x in np.geomspace(0.01, 0.04, 5)]   # 0.020000000000000004, not 0.02
+    assert 0.02 not in grid and _nearest(grid, 0.02) == 2 and _nearest(grid, 0.025) is None
