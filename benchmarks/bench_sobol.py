@@ -9,7 +9,10 @@ scheduling, storing and the analysis cost on top of the runs; and where the stud
 starting the cluster and running the points (with the workers' busy time, the sum of the runs'
 own wall times / workers) against writing runs.csv, the figures, the analysis and summary.md.
 On a loaded machine the workers get less than a core each, so the ratio grows with the load;
-the busy fraction says whether the workers were kept fed.
+the busy fraction says whether the workers were kept fed, and the CPU time the study used (this
+process, the scheduler and the workers, from getrusage once the cluster is closed: the points'
+share divided by the workers, plus the report's, which runs in this process alone) estimates
+what the study takes on an idle machine, whatever the load.
 
     python benchmarks/bench_sobol.py [--samples 256] [--workers 2] [--seconds 1] [--python]
 
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import tempfile
@@ -71,6 +75,10 @@ def main():
     ap.add_argument("--baseline-runs", type=int, default=12, help="runs timed in this process")
     args = ap.parse_args()
 
+    def cpu_seconds():   # this process and its finished children (the cluster's processes)
+        return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                     resource.getrusage(resource.RUSAGE_CHILDREN)))
+
     work = Path(tempfile.mkdtemp(prefix="esoservo-bench-sobol-"))
     try:
         shutil.copytree(paths.SCENARIOS, work / "scenarios")
@@ -96,14 +104,17 @@ def main():
 
         marks = {}
 
-        def log(text):   # run_study logs runs.csv once the points are done, then the report
-            if "runs.csv" in text:
+        def log(text):   # run_study logs runs.csv once the points are done and the cluster
+            if "runs.csv" in text:   # closed (its processes reaped: in RUSAGE_CHILDREN), then the report
                 marks["points"] = time.perf_counter()
+                marks["points_cpu"] = cpu_seconds()
 
         load_before = os.getloadavg()
+        cpu0 = cpu_seconds()
         t0 = time.perf_counter()
         records = run_study(study, work / "out", workers=args.workers, progress=False, log=log)
         wall = time.perf_counter() - t0
+        cpu = cpu_seconds() - cpu0
         load_after = os.getloadavg()
         ok = sum(r["status"] == "ok" for r in records.values())
         points = marks.get("points", t0 + wall) - t0
@@ -115,6 +126,11 @@ def main():
               f"{busy / points:.0%}; {busy * args.workers / len(records) * 1e3:.0f} ms per run there)")
         print(f"  runs.csv, figures, analysis, summary: {wall - points:.1f} s")
         print(f"ratio study / baseline:    {wall / baseline:.2f}")
+        points_cpu = marks.get("points_cpu", cpu0 + cpu) - cpu0
+        idle = points_cpu / args.workers + (cpu - points_cpu)
+        print(f"CPU time of the study:     {cpu:.1f} s in all its processes ({points_cpu:.1f} s cluster "
+              f"+ points, {cpu - points_cpu:.1f} s report)")
+        print(f"idle-machine estimate:     {idle:.1f} s (points' CPU / {args.workers} workers + report's)")
         print(f"load average (1, 5, 15 min): before {' '.join(f'{x:.1f}' for x in load_before)}, "
               f"after {' '.join(f'{x:.1f}' for x in load_after)} ({os.cpu_count()} cores)")
         if args.samples == 256 and args.seconds == 1.0 and args.workers == 2:
