@@ -134,7 +134,9 @@ def main():
         print(f"load average (1, 5, 15 min): before {' '.join(f'{x:.1f}' for x in load_before)}, "
               f"after {' '.join(f'{x:.1f}' for x in load_after)} ({os.cpu_count()} cores)")
         if args.samples == 256 and args.seconds == 1.0 and args.workers == 2:
-            print(f"target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'NOT met'}")
+            print(f"target < {TARGET_S:.0f} s: {'met' if wall < TARGET_S else 'NOT met'} by the wall time; "
+                  f"{'met' if idle < TARGET_S else 'NOT met'} by the idle-machine estimate "
+                  f"(at most {cpu:.0f} s if nothing ran in parallel)")
         print((work / "out" / "summary.md").read_text().split("## Sensitivity", 1)[-1][:1500])
     finally:
         shutil.rmtree(work, ignore_errors=True)
