@@ -92,44 +92,23 @@ import hashlib
 import importlib
 import tempfile
 import zipfile
-from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
+from esoservo import registry
 from esoservo.fmu_support import ctables, saved_state
 from esoservo.fmu_support.variables import UNITS
 
-SUFFIX3 = "_fmi3"
 MINGW = "x86_64-w64-mingw32-gcc"
 FMI_LAYER = {2: "fmi2.c", 3: "fmi3.c"}
 PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
              3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
 CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "src/host_args.h", "src/saved_layout.h", "models/pyfloat.c", "models/pyfloat.h")
-SERVO = ("models/servo_model.c", "models/servo_model.h")   # + the generated servo_parameters.h
-
-
-@dataclass(frozen=True)
-class NativeModel:
-    interface: str        # the Python interface module whose VARIABLES make the tables
-    files: tuple          # native/ files of its physics and interface port
-
-
-MODELS = {
-    "DCMotor": NativeModel("esoservo.plant_fmu.interface",
-                           SERVO + ("models/dcmotor.c", "models/dcmotor.h", "models/dcmotor_model.c")),
-    "ESOController": NativeModel("esoservo.controller_fmu.interface",
-                                 SERVO + ("models/esocontroller.c", "models/esocontroller.h",
-                                          "models/esocontroller_model.c")),
-    "Trajectory": NativeModel("esoservo.trajectory_fmu.interface",
-                              ("models/trajectory.c", "models/trajectory.h", "models/trajectory_model.c")),
-}
-
-
 def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
     """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
     if dest_dir is None:
         from esoservo.paths import fmu_dir
         dest_dir = fmu_dir() / "native"
-    return Path(dest_dir) / f"{model}{SUFFIX3 if fmi_version == 3 else ''}.fmu"
+    return Path(dest_dir) / registry.fmu_file_name(model, fmi_version)
 
 
 def _values_header(interface, fmi_version: int, token: str) -> str:
@@ -174,11 +153,11 @@ def _token(model: str, fmi_version: int, files: dict) -> str:
 
 def native_sources(model: str, fmi_version: int) -> dict[str, str]:
     """{file name in sources/: text} of one native FMU, tables generated."""
-    spec = MODELS[model]
+    spec = registry.model(model)
     interface = importlib.import_module(spec.interface)
     files = {Path(f).name: (NATIVE / f).read_text()
-             for f in (f"src/{FMI_LAYER[fmi_version]}",) + CORE + spec.files}
-    if any(f.startswith("models/servo_model") for f in spec.files):
+             for f in (f"src/{FMI_LAYER[fmi_version]}",) + CORE + spec.c_sources}
+    if any(f in registry.SERVO_C for f in spec.c_sources):
         files["servo_parameters.h"] = servo_parameters_header()
     files["eso_tables.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
                                            interface.__name__)
@@ -207,7 +186,7 @@ def _start_text(row) -> str:
 
 
 def model_description(model: str, fmi_version: int, files: dict) -> bytes:
-    spec = MODELS[model]
+    spec = registry.model(model)
     interface = importlib.import_module(spec.interface)
     rows = ctables.rows(interface.VARIABLES, fmi_version)
     token = _token_of(files)
@@ -325,10 +304,9 @@ def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
 def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = None,
                      windows: bool | None = None) -> Path:
     """Build the native FMU of one of our models (FMI 2 or 3) into dest_dir."""
-    if model not in MODELS:
-        raise ValueError(f"unknown FMU {model!r}; we build {sorted(MODELS)}")
-    if fmi_version not in (2, 3):
-        raise ValueError(f"FMI version {fmi_version} is not 2 or 3")
+    if registry.check_fmi_version(fmi_version) not in registry.model(model).fmi_versions:
+        raise ValueError(f"{model} is built for FMI {list(registry.model(model).fmi_versions)}, "
+                         f"not {fmi_version}")
     files = native_sources(model, fmi_version)
     entries = {f"sources/{name}": text.encode() for name, text in files.items()}
     entries["modelDescription.xml"] = model_description(model, fmi_version, files)
@@ -340,26 +318,17 @@ def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = N
 
 
 def build_all_native(dest_dir: Path | None = None, versions=(2, 3)) -> list[Path]:
-    return [build_native_fmu(m, v, dest_dir) for v in versions for m in MODELS]
+    return [build_native_fmu(m, v, dest_dir) for v in versions for m, spec in registry.MODELS.items()
+            if v in spec.fmi_versions]
 
 
 # ---- selecting the native builds in a scenario -------------------------------------------------
-def our_fmu_name(name: str) -> tuple[str, int] | None:
-    """(model, FMI version) when `name` is the file name of one of our FMUs (Model.fmu: FMI 2,
-    Model_fmi3.fmu: FMI 3, as every build names them), else None."""
-    if not name.endswith(".fmu"):
-        return None
-    stem = name[:-len(".fmu")]
-    model, version = (stem[:-len(SUFFIX3)], 3) if stem.endswith(SUFFIX3) else (stem, 2)
-    return (model, version) if model in MODELS else None
-
-
 def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
     """<folder>/X.fmu or <folder>/X_fmi3.fmu of one of our models -> its native build,
     <folder>/native/X.fmu (as `esoservo build` writes them: fmus/ -> fmus/native/), or in
     native_dir if given; None for another FMU, or a native build already."""
     path = Path(fmu_path)
-    ours = our_fmu_name(path.name)
+    ours = registry.our_fmu_name(path.name)
     folder = Path(native_dir) if native_dir is not None else path.parent / "native"
     if ours is None or path.parent.name == "native" or path.resolve().parent == folder.resolve():
         return None
@@ -375,7 +344,7 @@ def use_native(scenario, native_dir: Path | None = None):
         if target is None:
             continue
         if not target.is_file():
-            build_native_fmu(*our_fmu_name(target.name), target.parent)
+            build_native_fmu(*registry.our_fmu_name(target.name), target.parent)
         spec.fmu_path = str(target)
         spec.model_description = system._read(str(target), spec.name)
     return scenario

@@ -58,7 +58,7 @@ def locate_fmu(path: str, fmus: str) -> str:
     target = Path(path)
     if target.is_relative_to(_SHIPPED_FMUS):
         target = Path(fmus) / target.relative_to(_SHIPPED_FMUS)
-    from esoservo.build_native import our_fmu_name
+    from esoservo.registry import our_fmu_name
     ours = our_fmu_name(target.name)
     if ours is not None and not target.is_file() and target.parent == Path(fmus):
         _build_first_use(target, *ours)

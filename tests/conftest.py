@@ -37,10 +37,10 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-from esoservo import paths
+from esoservo import paths, registry
 
 REPO = Path(__file__).resolve().parent.parent
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)   # our FMUs (esoservo.registry)
 VENDOR_ENV = "ESOSERVO_VENDOR_FMUS"
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")

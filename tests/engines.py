@@ -24,11 +24,12 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from esoservo import registry
 from esoservo import paths
 
 REPO = Path(__file__).resolve().parent.parent
 TIMEOUT = 300
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)
 
 
 def clean_env():

@@ -20,6 +20,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
 
+from conftest import MODELS
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance, has_wrapper
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
@@ -218,7 +219,7 @@ def test_forbidden_call_is_refused_and_changes_nothing(open_fmu, function, state
 
 
 # ---- allowed sequences -----------------------------------------------------------------------
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_the_whole_allowed_sequence(open_fmu, model):
     inst = open_fmu(model)
     f = inst.fmu
@@ -471,7 +472,7 @@ def test_bad_parameters_give_error_at_exit_initialization(open_fmu):
 ODD_FOLDER = "tëst dir ü/with spaces"
 
 
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_runs_from_a_folder_with_spaces_and_non_ascii_letters(shipped, tmp_path, model):
     folder = tmp_path / ODD_FOLDER / model
     folder.mkdir(parents=True)

@@ -25,6 +25,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
+from conftest import MODELS
 from conftest import FMI2_DISCARD as DISCARD, FMI2_ERROR as ERROR, FMI2_OK as OK
 from conftest import Instance3, has_wrapper
 from esoservo.fmu_support import rules
@@ -82,10 +83,10 @@ def test_the_tables_from_the_fmi3_model_description_are_the_interfaces(shipped):
     """native.py generates the wrapper's tables from the FMU's modelDescription.xml: for our
     FMI 3 builds, the header of the interface's VARIABLES with `time` appended (one source)."""
     import importlib
-    from esoservo.build import SOURCES
+    from esoservo.registry import MODELS
     from esoservo.fmu_support import ctables
     for model, path in shipped.items():
-        interface = importlib.import_module(SOURCES[model].interface)
+        interface = importlib.import_module(MODELS[model].interface)
         xml = zipfile.ZipFile(path).read("modelDescription.xml")
         assert ctables.header(ctables.rows_from_model_description(xml), 3, model, "x") == \
             ctables.header(interface.VARIABLES, 3, model, "x")
@@ -256,7 +257,7 @@ def test_forbidden_call_is_refused_and_changes_nothing(open_fmu, function, state
 
 
 # ---- allowed sequences -------------------------------------------------------------------------
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_the_whole_allowed_sequence(open_fmu, model):
     inst = open_fmu(model)
     f = inst.fmu
@@ -519,7 +520,7 @@ def test_a_pointer_that_is_not_a_live_fmu_state_is_refused(open_fmu):
     assert inst.step(TS) == OK
 
 
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_runs_from_a_folder_with_spaces_and_non_ascii_letters(shipped, tmp_path, model):
     folder = tmp_path / "tëst dir ü" / "with spaces" / model
     folder.mkdir(parents=True)

@@ -15,13 +15,14 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from esoservo.build import SOURCES, build_fmu
+from esoservo.build import build_fmu
+from esoservo.registry import MODELS as REGISTRY
 from esoservo.build3 import build_fmu3
 from esoservo.plain_loop import run_plain_loop
 from esoservo.fmu_support.variables import UNITS
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
-MODELS = tuple(SOURCES)
+MODELS = tuple(REGISTRY)
 DISCARD, ERROR = 2, 3
 
 
@@ -46,7 +47,7 @@ def _wrapped(path) -> bool:
 
 
 def _table(model):
-    return importlib.import_module(SOURCES[model].interface).VARIABLES
+    return importlib.import_module(REGISTRY[model].interface).VARIABLES
 
 
 class Instance:
@@ -110,7 +111,7 @@ def test_slave3_has_every_attribute_the_shared_fmi2_methods_use(model):
     from esoservo.fmu_support.slave3 import TableSlave3
     from esoservo.fmu_support.table_logic import TableLogic
 
-    interface = importlib.import_module(SOURCES[model].interface)
+    interface = importlib.import_module(REGISTRY[model].interface)
 
     class Bare:
         INTERFACE, DEFAULTS = interface, {}
@@ -139,7 +140,7 @@ def test_fmi3_fmu_passes_fmpy_validation(fmus, model):
 def test_fmi3_model_description_is_the_table(fmus, model):
     md3 = read_model_description(fmus[model, 3])
     md2 = read_model_description(fmus[model, 2])
-    interface = importlib.import_module(SOURCES[model].interface)
+    interface = importlib.import_module(REGISTRY[model].interface)
     table = interface.VARIABLES
     assert md3.fmiVersion == "3.0" and md3.modelName == model
     assert md3.description == interface.DESCRIPTION

@@ -9,10 +9,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from esoservo import registry
 
 from esoservo.build_native import build_native_fmu
 
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)
 TESTS = Path(__file__).resolve().parent
 
 SEQUENCES = r'''

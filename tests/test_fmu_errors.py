@@ -14,6 +14,7 @@ import re
 import pytest
 from fmpy.fmi1 import FMICallException
 
+from conftest import MODELS
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK
 
 TS = 2e-4
@@ -115,7 +116,7 @@ def test_controller_step_not_a_whole_number_of_samples_is_discarded(fmus, fmu_fa
     assert c.errors() == errors
 
 
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("h", [0.0, -TS, math.nan, math.inf])
 def test_illegal_communication_step_is_an_error(fmus, fmu_factory, model, h):
     inst = fmu_factory(fmus[model])

@@ -80,7 +80,8 @@ def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkey
     """FMI 3.0 native builds in Ecos (libcosim reads FMI 1 and 2 only). Ecos computes the
     communication points its own way (within 1e-12 of ours, not bit for bit)."""
     import shutil
-    from esoservo.build_native import MODELS, native_path
+    from esoservo.build_native import native_path
+    from esoservo.registry import MODELS
     natives = tmp_path / "native"
     for model in MODELS:
         from esoservo.build_native import build_native_fmu

@@ -232,7 +232,7 @@ def test_header_from_a_built_model_description_equals_the_one_from_the_table(fmu
     FMUs that is the same header as from the interface's VARIABLES (one source)."""
     import importlib
     import zipfile
-    from esoservo.build import SOURCES
+    from esoservo.registry import MODELS as SOURCES
     for model, path in fmus.items():
         interface = importlib.import_module(SOURCES[model].interface)
         xml = zipfile.ZipFile(path).read("modelDescription.xml")

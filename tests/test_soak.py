@@ -13,11 +13,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from esoservo import registry
 
 REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks" / "bench_soak.py"
 REPORT = re.compile(r"^\s*(\d+)\s+([\d.]+)\s+(\d+)", re.M)
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)
 
 pytestmark = [pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs Linux /proc"),
               pytest.mark.slow]   # thousands of runs in one process: `pytest -m slow`

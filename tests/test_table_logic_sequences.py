@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from esoservo import registry
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
@@ -25,7 +26,7 @@ from esoservo.fmu_support import rules
 TS = 2e-4                      # s
 OK, DISCARD, ERROR = 0, 2, 3
 VERSIONS = (2, 3)
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,0 @@
-"""The FMI 2.0 Co-Simulation slave of DCMotor: the table-driven state machine of
-esoservo.fmu_support.slave over esoservo.plant_fmu.interface. Built by `esoservo build`."""
-from ..fmu_support.slave import TableSlave
-from . import interface
-
-
-class DCMotor(TableSlave):
-    INTERFACE = interface
-    description = interface.DESCRIPTION
