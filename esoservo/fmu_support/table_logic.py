@@ -12,6 +12,15 @@ steps or samples a communication step dt needs, and which parameter sets their l
 the end of initialization);
 `values` is any object with one attribute per variable (here: the slave).
 
+When these checks apply. Every Python build made where a C compiler exists has the C
+forwarding layer in front of pythonfmu(3) (fmu_support/native.py, called by esoservo.build
+and esoservo.build3), which applies rules.py to every host call (call allowed in this state,
+value references, write rules, doStep's arguments, the experiment's times, NULL pointers) and
+forwards only what it accepts: behind it the FMI-rule checks here never refuse anything. They
+are what a build made without a compiler has (pythonfmu's library alone, Python hosts only),
+so they stay, once, here. What only the model knows (check, the internal-step cap, non-finite
+inputs and outputs, a saved state's fields) is checked here in every Python build.
+
 The FMI state machine. Which call is allowed in which state, and which variable may
 be written in which state, is not decided here: `esoservo.fmu_support.rules` holds it for
 every build of our FMUs (the C builds' tables are generated from it). Here the state
