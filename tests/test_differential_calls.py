@@ -4,54 +4,24 @@ denormal values, doStep off the clock, FMU states got, set, freed twice, seriali
 damaged and deserialized, an instance name with %s%n) give the same status and the same
 logged lines, call by call, from the Python build (pythonfmu behind the C layer) and the
 native build of each model. A short run in the default set; >= 100,000 calls per build
-pair in the slow set. FMI 3.0 is not covered here yet."""
-import json
-import subprocess
-import sys
-import zipfile
+pair in the slow set. The FMI 3.0 twin: test_differential_calls3.py."""
 from pathlib import Path
 
 import pytest
 
 from conftest import MODELS
-from esoservo.build_native import build_native_fmu
+from differential import compare, unzipped_pairs
 
 PROBE = Path(__file__).resolve().parent / "sequence_probe.py"
 
 
 @pytest.fixture(scope="module")
 def pairs(fmus, tmp_path_factory):
-    dest = tmp_path_factory.mktemp("differential")
-    out = {}
-    for model in MODELS:
-        folders = []
-        for build, fmu in (("python", fmus[model]), ("native", build_native_fmu(model, 2, dest / "fmus"))):
-            folder = dest / f"{model}_{build}"
-            zipfile.ZipFile(fmu).extractall(folder)
-            folders.append(folder)
-        out[model] = folders
-    return out
-
-
-def _calls(folder, model, seed, n, only_finite):
-    import re
-    guid = re.search(r'guid="([^"]+)"', (folder / "modelDescription.xml").read_text()).group(1)
-    r = subprocess.run([sys.executable, str(PROBE), str(folder), model, guid, str(seed), str(n),
-                        "finite" if only_finite else ""], capture_output=True, text=True, timeout=1800)
-    assert r.returncode == 0, (folder, seed, r.returncode, r.stderr[-2000:])
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return unzipped_pairs(fmus, MODELS, 2, tmp_path_factory.mktemp("differential"))
 
 
 def _compare(pairs, model, seeds, n, only_finite=False):
-    python, native = pairs[model]
-    total = 0
-    for seed in seeds:
-        a, b = _calls(python, model, seed, n, only_finite), _calls(native, model, seed, n, only_finite)
-        assert len(a) == len(b)
-        for k, (x, y) in enumerate(zip(a, b)):
-            assert x == y, (model, seed, k, x, y)
-        total += len(a)
-    return total
+    return len(compare(PROBE, pairs[model], model, 2, seeds, n, "finite" if only_finite else ""))
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -11,55 +11,24 @@ A short run in the default set; >= 100,000 calls per build pair in the slow set.
 The divergences it found and that are not fixed yet are each a strict xfail below, naming the
 call, what each build answers and which one is wrong; the random runs above them leave those
 inputs out (the probe's flags), so that they keep checking everything else."""
-import json
-import re
-import subprocess
-import sys
-import zipfile
 from collections import Counter
 from pathlib import Path
 
 import pytest
 
 from conftest import MODELS
-from esoservo.build_native import build_native_fmu
+from differential import compare, unzipped_pairs
 
 PROBE = Path(__file__).resolve().parent / "sequence_probe3.py"
 
 
 @pytest.fixture(scope="module")
 def pairs3(fmus3, tmp_path_factory):
-    dest = tmp_path_factory.mktemp("differential3")
-    out = {}
-    for model in MODELS:
-        folders = []
-        for build, fmu in (("python", fmus3[model]), ("native", build_native_fmu(model, 3, dest / "fmus"))):
-            folder = dest / f"{model}_{build}"
-            zipfile.ZipFile(fmu).extractall(folder)
-            folders.append(folder)
-        out[model] = folders
-    return out
-
-
-def _calls(folder, model, seed, n, flags):
-    token = re.search(r'instantiationToken="([^"]+)"', (folder / "modelDescription.xml").read_text()).group(1)
-    r = subprocess.run([sys.executable, str(PROBE), str(folder), model, token, str(seed), str(n), ",".join(flags)],
-                       capture_output=True, text=True, timeout=1800)
-    assert r.returncode == 0, (folder.name, seed, "exit status", r.returncode, r.stderr[-2000:])
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return unzipped_pairs(fmus3, MODELS, 3, tmp_path_factory.mktemp("differential3"))
 
 
 def _compare(pairs3, model, seeds, n, flags=()):
-    """The calls made, after checking that both builds answered each one alike."""
-    python, native = pairs3[model]
-    calls = []
-    for seed in seeds:
-        a, b = _calls(python, model, seed, n, flags), _calls(native, model, seed, n, flags)
-        assert len(a) == len(b)
-        for k, (x, y) in enumerate(zip(a, b)):
-            assert x == y, f"{model} seed {seed} call {k}:\n  Python {x}\n  native {y}"
-        calls += a
-    return calls
+    return compare(PROBE, pairs3[model], model, 3, seeds, n, ",".join(flags))
 
 
 def _flags(model):
