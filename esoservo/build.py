@@ -26,9 +26,6 @@ from pythonfmu import FmuBuilder
 from esoservo import paths, registry
 from esoservo.fmu_support.variables import UNITS
 
-# the subpackages of esoservo an FMU may carry; inside the FMU they live under its bundle
-OUR_PACKAGES = tuple(dict.fromkeys(p for m in registry.MODELS.values() for p in m.packages))
-
 
 def bundled(module: str) -> str:
     """The name of one of our modules inside the FMU's bundle: esoservo.X.y -> X.y."""
