@@ -1,7 +1,8 @@
 """Python-free builds of our three FMUs: C physics + one FMI 2.0 / 3.0 layer.
 
-The physics are C ports of the Python modules (native/models/); the FMI function
-layers (native/src/) are written once for all three FMUs; each FMU's variable table
+The physics are C ports of the Python modules (native/models/); the FMI layer (native/src/,
+the one of every compiled build, fmu_support.native.layer_files) is written once for all
+three FMUs, here over its physics backend; each FMU's variable table
 (value references, names, types, causality, variability, start, min, max, unit) and
 its model descriptions are generated here from the same `interface.py` VARIABLES that
 the Python builds use, so that the builds cannot differ in them.
@@ -81,10 +82,9 @@ def compile_physics_probe(folder: Path) -> Path:
     models = NATIVE / "models"
     folder = Path(folder)
     (folder / "servo_parameters.h").write_text(servo_parameters_header())
-    sources = [models / f for f in ("pyfloat.c", "servo_model.c", "dcmotor.c", "esocontroller.c",
-                                    "trajectory.c")]
-    return compile_shared(sources + [NATIVE / "tests" / "physics_probe.c"],
-                          folder / "physics_probe.so", include=[models, folder])
+    sources = [models / f for f in ("servo_model.c", "dcmotor.c", "esocontroller.c", "trajectory.c")]
+    return compile_shared(sources + [NATIVE / "src" / "pyfloat.c", NATIVE / "tests" / "physics_probe.c"],
+                          folder / "physics_probe.so", include=[models, NATIVE / "src", folder])
 
 
 # ---- the FMUs ------------------------------------------------------------------------------------
@@ -96,14 +96,13 @@ from dataclasses import dataclass
 from xml.etree import ElementTree as ET
 
 from esoservo.fmu_support import ctables, saved_state
+from esoservo.fmu_support.native import LAYER_DIR, layer_files   # the one C FMI layer
 from esoservo.fmu_support.variables import UNITS
 
 SUFFIX3 = "_fmi3"
 MINGW = "x86_64-w64-mingw32-gcc"
-FMI_LAYER = {2: "fmi2.c", 3: "fmi3.c"}
 PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
              3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
-CORE = ("src/fmu_core.c", "src/fmu_core.h", "src/model.h", "src/host_args.h", "src/saved_layout.h", "models/pyfloat.c", "models/pyfloat.h")
 SERVO = ("models/servo_model.c", "models/servo_model.h")   # + the generated servo_parameters.h
 
 
@@ -176,8 +175,8 @@ def native_sources(model: str, fmi_version: int) -> dict[str, str]:
     """{file name in sources/: text} of one native FMU, tables generated."""
     spec = MODELS[model]
     interface = importlib.import_module(spec.interface)
-    files = {Path(f).name: (NATIVE / f).read_text()
-             for f in (f"src/{FMI_LAYER[fmi_version]}",) + CORE + spec.files}
+    files = {f: (LAYER_DIR / f).read_text() for f in layer_files(fmi_version, "physics")}
+    files.update({Path(f).name: (NATIVE / f).read_text() for f in spec.files})
     if any(f.startswith("models/servo_model") for f in spec.files):
         files["servo_parameters.h"] = servo_parameters_header()
     files["eso_tables.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,

@@ -62,7 +62,7 @@ def test_the_wheel_installs_esoservo_and_nothing_else_at_the_top_level(dist):
                               paths.PACKAGE / "fmu_support")
                for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
     assert shipped and shipped <= set(names), sorted(shipped - set(names))
-    assert "esoservo/fmu_support/native_wrapper3.c" in names and "esoservo/native/src/fmi2.c" in names
+    assert "esoservo/native/src/python_backend.c" in names and "esoservo/native/src/fmi2.c" in names
     # metadata a package index shows
     assert "License-Expression: MIT" in metadata and "Classifier: " in metadata
     assert "Description-Content-Type: text/markdown" in metadata

@@ -7,8 +7,8 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 
 * the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
   beside it;
-* ``<id>.so`` becomes a small forwarding wrapper compiled from ``native_core.c`` and the
-  layer of the FMU's FMI version (``native_wrapper.c``, ``native_wrapper3.c``) with the
+* ``<id>.so`` becomes a small forwarding wrapper: the one C FMI layer (``native/src``: the
+  core, the functions of the FMU's FMI version, the backend forwarding to pythonfmu) with the
   state-machine tables of its modelDescription.xml and the building Python's facts baked in
   (version, libpython, home, packages): it exports the FMI functions, loads libpython in
   native hosts only, and forwards every call the state machine allows to the original;
@@ -35,11 +35,21 @@ __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts
            "make_native_loadable", "original_name", "find_tool"]
 
 _HERE = Path(__file__).parent
-CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, registries, checks
-LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
-                3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
-WRAPPER_SOURCE = LAYER_SOURCE[2]
-SHARED_C = _HERE.parent / "native" / "src"       # host_args.h: the checks every C layer shares
+
+# The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
+# files. Each build compiles the core, the function layer of its FMI version and its backend.
+LAYER_DIR = _HERE.parent / "native" / "src"
+LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "saved_layout.h", "pyfloat.c",
+              "pyfloat.h")
+LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
+LAYER_BACKEND = {"physics": ("physics_backend.c", "model.h"),   # our C physics (build_native)
+                 "python": ("python_backend.c",)}               # pythonfmu / pythonfmu3 (this module)
+
+
+def layer_files(fmi_version: int, backend: str) -> tuple[str, ...]:
+    """The names (in LAYER_DIR) of the layer's files a build of `backend` compiles."""
+    return (LAYER_FMI[fmi_version],) + LAYER_CORE + LAYER_BACKEND[backend]
+
 # where each FMI version keeps the Linux binary, and what the original is called once wrapped
 PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
 ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
@@ -172,8 +182,8 @@ def _run(cmd: list[str]) -> str:
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
                     model_description: bytes) -> None:
-    """Compile native_core.c and the layer of the FMU's FMI version (native_wrapper.c,
-    native_wrapper3.c) into `out` with the state-machine tables of `model_description`
+    """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
+    state-machine tables of `model_description`
     (esoservo.fmu_support.ctables from its variables and esoservo.fmu_support.rules) and the build's facts."""
     from . import ctables
     root = ElementTree.fromstring(model_description)
@@ -196,7 +206,8 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
     cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", f"-I{_HERE}", f"-I{SHARED_C}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+           f"-I{tables.parent}", f"-I{LAYER_DIR}",
+           *(str(LAYER_DIR / f) for f in layer_files(version, "python") if f.endswith(".c")),
            f"-Wl,-soname,{model_identifier}.so",
            "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]

@@ -1,88 +1,31 @@
-/* The FMI 3.0 Co-Simulation functions of our native FMUs, over fmu_core.c (the twin of
- * fmi2.c). Types declared here with the ABI of fmi3PlatformTypes.h / fmi3FunctionTypes.h.
- * Model Exchange, Scheduled Execution, clocks and Event Mode are not provided: those
- * functions exist (hosts resolve them all) and return fmi3Error with one logged line. */
-#include <stdint.h>
-#include <stdarg.h>
+/* The FMI 3.0 Co-Simulation functions of every compiled build of our FMUs, over fmu_core.c
+ * and the build's backend (backend.h); the twin of fmi2.c. Model Exchange, Scheduled
+ * Execution, clocks and Event Mode are not provided: those functions exist (hosts resolve
+ * them all) and return fmi3Error with one logged line. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include "fmu_core.h"
-#include "host_args.h"
+#include "backend.h"
+#include "fmi_types.h"
 
 #if ESO_FMI_VERSION != 3
 #error fmi3.c needs the FMI 3 tables (ctables --fmi 3)
 #endif
 
-#if defined(_WIN32)
-#define EXPORT __declspec(dllexport)
-#else
-#define EXPORT __attribute__((visibility("default")))
-#endif
-
-typedef void *fmi3Instance;
-typedef void *fmi3InstanceEnvironment;
-typedef void *fmi3FMUState;
-typedef uint32_t fmi3ValueReference;
-typedef float fmi3Float32;
-typedef double fmi3Float64;
-typedef int8_t fmi3Int8;
-typedef uint8_t fmi3UInt8;
-typedef int16_t fmi3Int16;
-typedef uint16_t fmi3UInt16;
-typedef int32_t fmi3Int32;
-typedef uint32_t fmi3UInt32;
-typedef int64_t fmi3Int64;
-typedef uint64_t fmi3UInt64;
-typedef _Bool fmi3Boolean;
-typedef char fmi3Char;
-typedef const fmi3Char *fmi3String;
-typedef uint8_t fmi3Byte;
-typedef const fmi3Byte *fmi3Binary;
-typedef _Bool fmi3Clock;
-typedef enum { fmi3OK, fmi3Warning, fmi3Discard, fmi3Error, fmi3Fatal } fmi3Status;
-typedef enum { fmi3IntervalNotYetKnown, fmi3IntervalUnchanged, fmi3IntervalChanged } fmi3IntervalQualifier;
-typedef enum { fmi3Independent, fmi3Constant, fmi3Fixed, fmi3Tunable, fmi3Discrete, fmi3Dependent } fmi3DependencyKind;
-typedef void (*fmi3LogMessageCallback)(fmi3InstanceEnvironment, fmi3Status, fmi3String, fmi3String);
-typedef void (*fmi3IntermediateUpdateCallback)(fmi3InstanceEnvironment, fmi3Float64, fmi3Boolean, fmi3Boolean,
-                                               fmi3Boolean, fmi3Boolean, fmi3Boolean *, fmi3Float64 *);
-typedef void (*fmi3ClockUpdateCallback)(fmi3InstanceEnvironment);
-typedef void (*fmi3LockPreemptionCallback)(void);
-typedef void (*fmi3UnlockPreemptionCallback)(void);
-
-static void emit(Instance *inst, int status, const char *category, const char *message)
-{
-    fmi3LogMessageCallback logger = (fmi3LogMessageCallback)(size_t)inst->host[0];
-    if (logger) logger(inst->host[1], (fmi3Status)status, category, message);
-}
-
-/* a line before an instance exists, to the host's logger */
-static void refuse_instantiate(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, const char *format, ...)
-{
-    va_list args;
-    char *line;
-    if (logger == NULL) return;
-    va_start(args, format);
-    line = core_format(format, args);
-    va_end(args);
-    logger(env, fmi3Error, "logStatusError", line ? line : "fmi3InstantiateCoSimulation: out of memory");
-    free(line);
-}
-
-static Instance *live(fmi3Instance c) { return core_live(c) ? (Instance *)c : NULL; }
-
 #define CALL(fn) ESO_CALL_##fn
-#define INSTANCE_OR_ERROR Instance *inst = live(c); if (inst == NULL) return fmi3Error
+/* the instance, allowed in its state, or the call's Error */
+#define BEGIN(fn) \
+    Instance *w = core_find(c, #fn); \
+    if (!w || !core_allowed(w, CALL(fn))) return fmi3Error
+#define FINISH(fn, status) ((fmi3Status)core_finish(w, CALL(fn), (status)))
 
 EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
 
 EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
                                       const fmi3String categories[])
 {
-    INSTANCE_OR_ERROR;
-    (void)nCategories; (void)categories;
-    if (!core_allowed(inst, CALL(fmi3SetDebugLogging))) return fmi3Error;
-    inst->logging_on = loggingOn;
-    return fmi3OK;
+    BEGIN(fmi3SetDebugLogging);
+    return (fmi3Status)core_set_logging(w, loggingOn, nCategories, categories, "fmi3SetDebugLogging");
 }
 
 EXPORT fmi3Instance fmi3InstantiateCoSimulation(
@@ -92,32 +35,55 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
     fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    void *host[4] = {(void *)(size_t)logMessage, instanceEnvironment, NULL, NULL};
-    const char *problem = host_name_problem(instanceName), *fn = "fmi3InstantiateCoSimulation";
-    Instance *inst;
-    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
-    (void)intermediateUpdate;
-    /* the checks and lines of the Python builds' layer, in its order */
-    if (problem) { refuse_instantiate(logMessage, instanceEnvironment, problem, fn); return NULL; }
-    if (instantiationToken == NULL || strcmp(instantiationToken, MODEL_TOKEN) != 0) {
-        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
-                           instantiationToken ? instantiationToken : "(NULL)", MODEL_TOKEN);
+    const char *fn = "fmi3InstantiateCoSimulation", *shown = core_shown_name(instanceName);
+    const char *token = backend_token();
+    void *logger = (void *)(size_t)logMessage;
+    Instantiation a;
+    Instance *w;
+    (void)intermediateUpdate;   /* never called: doStep never returns early */
+    if (*backend_load_error()) {
+        core_say_to(logger, instanceEnvironment, shown, CORE_ERROR, "%s", backend_load_error());
         return NULL;
+    }
+    if (*backend_load_warning())
+        core_say_to(logger, instanceEnvironment, shown, CORE_WARNING, "%s", backend_load_warning());
+    w = core_new(shown, logger, instanceEnvironment, loggingOn);
+    if (!w) {
+        core_say_to(logger, instanceEnvironment, shown, CORE_ERROR, "%s: out of memory", fn);
+        return NULL;
+    }
+    /* the checks in the order of rules.py's instantiation lines */
+    if (!core_check_name(w, fn, instanceName)) goto refused;
+    if (instantiationToken == NULL || strcmp(instantiationToken, token) != 0) {
+        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
+                 instantiationToken ? instantiationToken : "(NULL)", token);
+        goto refused;
     }
     if (eventModeUsed) {
-        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_NO_EVENT_MODE, instanceName, fn);
-        return NULL;
+        core_say(w, CORE_ERROR, ESO_FMT_NO_EVENT_MODE, instanceName, fn);
+        goto refused;
     }
     if (nRequiredIntermediateVariables > 0 && requiredIntermediateVariables == NULL) {
-        refuse_instantiate(logMessage, instanceEnvironment, ESO_FMT_REQUIRED_NULL, instanceName, fn,
-                           nRequiredIntermediateVariables);
-        return NULL;
+        core_say(w, CORE_ERROR, ESO_FMT_REQUIRED_NULL, instanceName, fn, nRequiredIntermediateVariables);
+        goto refused;
     }
-    inst = core_instantiate(instanceName, emit, host, loggingOn);
-    if (inst == NULL)
-        refuse_instantiate(logMessage, instanceEnvironment, "%s: %s: out of memory (or too many instances)",
-                           instanceName, fn);
-    return inst;
+    memset(&a, 0, sizeof a);
+    a.name = instanceName;
+    a.token = instantiationToken;
+    a.resources = resourcePath;
+    a.visible = visible;
+    a.early_return = earlyReturnAllowed;
+    a.required = requiredIntermediateVariables;
+    a.n_required = nRequiredIntermediateVariables;
+    if (backend_instantiate(w, &a) != CORE_OK) goto refused;
+    if (!core_register(w)) {
+        backend_free(w);
+        goto refused;
+    }
+    return w;
+refused:
+    core_delete(w);
+    return NULL;
 }
 
 EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -126,9 +92,8 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3St
                                                  fmi3LogMessageCallback logMessage)
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
+    core_say_to((void *)(size_t)logMessage, instanceEnvironment, NULL, CORE_ERROR, "%s",
+                ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
     return NULL;
 }
 
@@ -140,121 +105,91 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
+    core_say_to((void *)(size_t)logMessage, instanceEnvironment, NULL, CORE_ERROR, "%s",
+                ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
     return NULL;
 }
 
 EXPORT void fmi3FreeInstance(fmi3Instance c)
 {
-    Instance *inst = live(c);
-    if (inst) core_free(inst);
+    Instance *w = core_find(c, "fmi3FreeInstance");
+    if (w) core_free(w);   /* NULL, freed already, or not ours: nothing to do */
 }
 
 EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                               fmi3Float64 startTime, fmi3Boolean stopTimeDefined,
                                               fmi3Float64 stopTime)
 {
-    int status;
-    INSTANCE_OR_ERROR;
-    (void)toleranceDefined; (void)tolerance;
-    if (!core_allowed(inst, CALL(fmi3EnterInitializationMode))) return fmi3Error;
-    status = core_setup(inst, CALL(fmi3EnterInitializationMode), startTime, stopTimeDefined, stopTime);
-    if (status != CORE_OK) return (fmi3Status)status;
-    return (fmi3Status)core_enter_initialization(inst, CALL(fmi3EnterInitializationMode));
+    fmi3Status s;
+    BEGIN(fmi3EnterInitializationMode);
+    if (core_experiment_refused(w, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime))
+        return fmi3Error;
+    s = FINISH(fmi3EnterInitializationMode, backend_setup(w, toleranceDefined, tolerance, startTime,
+                                                          stopTimeDefined, stopTime));
+    if (s <= fmi3Warning) { w->start_time = w->t_end = startTime; w->t_end_known = 1; }
+    return s;
 }
 
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance c)
 {
-    INSTANCE_OR_ERROR;
-    return (fmi3Status)core_exit_initialization(inst, CALL(fmi3ExitInitializationMode));
+    BEGIN(fmi3ExitInitializationMode);
+    return FINISH(fmi3ExitInitializationMode, backend_exit_initialization(w));
 }
 
 EXPORT fmi3Status fmi3Terminate(fmi3Instance c)
 {
-    INSTANCE_OR_ERROR;
-    return (fmi3Status)core_terminate(inst, CALL(fmi3Terminate));
+    BEGIN(fmi3Terminate);
+    return FINISH(fmi3Terminate, backend_terminate(w));
 }
 
 EXPORT fmi3Status fmi3Reset(fmi3Instance c)
 {
-    INSTANCE_OR_ERROR;
-    return (fmi3Status)core_reset(inst, CALL(fmi3Reset));
+    fmi3Status s;
+    BEGIN(fmi3Reset);
+    s = FINISH(fmi3Reset, backend_reset(w));
+    if (s <= fmi3Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
+    return s;
 }
 
 /* ---- values ---------------------------------------------------------------------------------------- */
+#define GET_SET(fn, type, writing, backend_call) do { \
+        BEGIN(fn); \
+        if (!core_scalar_counts(w, #fn, nvr, nValues) || !core_check_refs(w, #fn, vr, nvr, values, type, writing)) \
+            return fmi3Error; \
+        return FINISH(fn, backend_call(w, type, vr, nvr, values)); \
+    } while (0)
+
 EXPORT fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
                                  size_t nValues)
-{
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    return (fmi3Status)core_get(inst, CALL(fmi3GetFloat64), ESO_REAL, vr, nvr, values, NULL);
-}
-
-EXPORT fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                 const fmi3Float64 values[], size_t nValues)
-{
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    return (fmi3Status)core_set(inst, CALL(fmi3SetFloat64), ESO_REAL, vr, nvr, values, NULL);
-}
-
+{ GET_SET(fmi3GetFloat64, ESO_REAL, 0, backend_get); }
 EXPORT fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                                size_t nValues)
-{
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    return (fmi3Status)core_get(inst, CALL(fmi3GetInt32), ESO_INTEGER, vr, nvr, NULL, (int *)values);
-}
-
-EXPORT fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
-                               size_t nValues)
-{
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    return (fmi3Status)core_set(inst, CALL(fmi3SetInt32), ESO_INTEGER, vr, nvr, NULL, (const int *)values);
-}
-
+{ GET_SET(fmi3GetInt32, ESO_INTEGER, 0, backend_get); }
 EXPORT fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                                  size_t nValues)
-{
-    int status, *ints;
-    size_t k;
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    ints = (int *)calloc(nvr ? nvr : 1, sizeof(int));
-    if (ints == NULL) return fmi3Error;
-    status = core_get(inst, CALL(fmi3GetBoolean), ESO_BOOLEAN, vr, nvr, NULL, ints);
-    if (status == CORE_OK)
-        for (k = 0; k < nvr; k++) values[k] = ints[k] != 0;
-    free(ints);
-    return (fmi3Status)status;
-}
-
+{ GET_SET(fmi3GetBoolean, ESO_BOOLEAN, 0, backend_get); }
+EXPORT fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
+                                size_t nValues)
+{ GET_SET(fmi3GetString, ESO_STRING, 0, backend_get); }
+EXPORT fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                                 const fmi3Float64 values[], size_t nValues)
+{ GET_SET(fmi3SetFloat64, ESO_REAL, 1, backend_set); }
+EXPORT fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
+                               size_t nValues)
+{ GET_SET(fmi3SetInt32, ESO_INTEGER, 1, backend_set); }
 EXPORT fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                  const fmi3Boolean values[], size_t nValues)
-{
-    int status, *ints;
-    size_t k;
-    INSTANCE_OR_ERROR;
-    (void)nValues;
-    ints = (int *)calloc(nvr ? nvr : 1, sizeof(int));
-    if (ints == NULL) return fmi3Error;
-    for (k = 0; k < nvr; k++) ints[k] = values[k] ? 1 : 0;
-    status = core_set(inst, CALL(fmi3SetBoolean), ESO_BOOLEAN, vr, nvr, NULL, ints);
-    free(ints);
-    return (fmi3Status)status;
-}
+{ GET_SET(fmi3SetBoolean, ESO_BOOLEAN, 1, backend_set); }
+EXPORT fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                                const fmi3String values[], size_t nValues)
+{ GET_SET(fmi3SetString, ESO_STRING, 1, backend_set); }
 
 /* types of which these FMUs have no variables: allowed or not by state, then unknown references */
 static fmi3Status no_variables(fmi3Instance c, int call, const char *type, const fmi3ValueReference vr[], size_t nvr)
 {
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, call)) return fmi3Error;
-    if (nvr == 0) return fmi3OK;
-    core_log(inst, CORE_ERROR, ESO_FMT_UNKNOWN_VR, inst->name, eso_calls[call].name, vr[0], type, "none");
-    return fmi3Error;
+    Instance *w = core_find(c, eso_calls[call].name);
+    if (!w || !core_allowed(w, call)) return fmi3Error;
+    return core_no_variables(w, eso_calls[call].name, type, vr, nvr) ? fmi3OK : fmi3Error;
 }
 
 #define NO_VARIABLES(T, CT)                                                                                     \
@@ -273,7 +208,6 @@ NO_VARIABLES(UInt16, fmi3UInt16)
 NO_VARIABLES(UInt32, fmi3UInt32)
 NO_VARIABLES(Int64, fmi3Int64)
 NO_VARIABLES(UInt64, fmi3UInt64)
-NO_VARIABLES(String, fmi3String)
 
 EXPORT fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
                                 fmi3Binary values[], size_t nValues)
@@ -301,65 +235,126 @@ EXPORT fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], si
     return no_variables(c, CALL(fmi3SetClock), "Clock", vr, nvr);
 }
 
-/* ---- FMU state (fmu_core.c: copies of the instance's data, in a registry of live states) ---- */
+/* ---- FMU states: the state machine's fields and the backend's copy, in a registry ----------- */
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
-    void *state;
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3GetFMUState)) || FMUState == NULL) return fmi3Error;
-    state = core_get_state(inst, *FMUState, "fmi3GetFMUState");
-    if (state == NULL) return fmi3Error;
-    *FMUState = state;
-    return fmi3OK;
+    SavedState *st;
+    void *body;
+    int state, fresh;
+    fmi3Status r;
+    BEGIN(fmi3GetFMUState);
+    if (!FMUState) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3GetFMUState", "FMUState");
+        return fmi3Error;
+    }
+    fresh = *FMUState == NULL;   /* FMI: a state passed back is overwritten */
+    st = fresh ? core_new_state(w) : core_saved(w, "fmi3GetFMUState", *FMUState);
+    if (!st) return fmi3Error;
+    state = w->state;
+    body = st->body;
+    r = FINISH(fmi3GetFMUState, backend_get_state(w, &body));
+    if (r > fmi3Warning) { if (fresh) core_drop_state(st); return r; }
+    st->body = body;
+    core_fill_state(st, w, state);
+    *FMUState = st;
+    return r;
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState)
 {
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3SetFMUState))) return fmi3Error;
-    return (fmi3Status)core_set_state(inst, FMUState, "fmi3SetFMUState");
+    SavedState *st;
+    int before;
+    fmi3Status r;
+    BEGIN(fmi3SetFMUState);
+    st = core_saved(w, "fmi3SetFMUState", FMUState);
+    if (!st) return fmi3Error;
+    before = w->state;
+    r = FINISH(fmi3SetFMUState, backend_set_state(w, st->body));
+    if (r > fmi3Warning && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
+    if (r <= fmi3Warning) {
+        w->state = st->state;
+        w->start_time = st->start_time;
+        w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
+    }
+    return r;
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
-    int status;
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3FreeFMUState))) return fmi3Error;
-    if (FMUState == NULL) return fmi3OK;
-    status = core_free_state(inst, *FMUState, "fmi3FreeFMUState");
-    if (status == CORE_OK) *FMUState = NULL;
-    return (fmi3Status)status;
+    SavedState *st;
+    BEGIN(fmi3FreeFMUState);
+    if (!FMUState || !*FMUState) return fmi3OK;   /* FMI: nothing to free */
+    st = core_saved(w, "fmi3FreeFMUState", *FMUState);
+    if (!st) return fmi3Error;
+    backend_free_state(w, st->body);
+    core_drop_state(st);
+    *FMUState = NULL;
+    return FINISH(fmi3FreeFMUState, CORE_OK);
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size)
 {
-    INSTANCE_OR_ERROR;
-    (void)FMUState;
-    if (!core_allowed(inst, CALL(fmi3SerializedFMUStateSize)) || size == NULL) return fmi3Error;
-    *size = core_serialized_size(inst);
-    return fmi3OK;
-}
-
-EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size)
-{
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3SerializeFMUState))) return fmi3Error;
-    return (fmi3Status)core_serialize(inst, FMUState, (unsigned char *)serializedState, size, "fmi3SerializeFMUState");
-}
-
-EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size, fmi3FMUState *FMUState)
-{
-    void *state;
-    INSTANCE_OR_ERROR;
-    if (!core_allowed(inst, CALL(fmi3DeserializeFMUState))) return fmi3Error;
-    if (FMUState == NULL) {
-        core_log(inst, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, inst->name, "fmi3DeserializeFMUState", "FMUState");
+    SavedState *st;
+    BEGIN(fmi3SerializedFMUStateSize);
+    st = core_saved(w, "fmi3SerializedFMUStateSize", FMUState);
+    if (!st) return fmi3Error;
+    if (!size) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3SerializedFMUStateSize", "size");
         return fmi3Error;
     }
-    state = core_deserialize(inst, (const unsigned char *)serializedState, size, "fmi3DeserializeFMUState");
-    if (state == NULL) return fmi3Error;
-    *FMUState = state;   /* a new state: the one passed in, if any, stays the host's to free */
-    return fmi3OK;
+    return FINISH(fmi3SerializedFMUStateSize, backend_state_size(w, st->body, size));
+}
+
+EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                        size_t size)
+{
+    SavedState *st;
+    size_t need = 0;
+    fmi3Status r;
+    BEGIN(fmi3SerializeFMUState);
+    st = core_saved(w, "fmi3SerializeFMUState", FMUState);
+    if (!st) return fmi3Error;
+    if (backend_state_size(w, st->body, &need) > CORE_WARNING || !serializedState || size < need) {
+        w->logged_error = 0;
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi3SerializeFMUState",
+                 serializedState ? size : (size_t)0, need);
+        return fmi3Error;
+    }
+    r = FINISH(fmi3SerializeFMUState, backend_serialize(w, st->body, (unsigned char *)serializedState, size));
+    if (r <= fmi3Warning) core_patch_machine(st, (unsigned char *)serializedState, need);
+    return r;
+}
+
+EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
+                                          fmi3FMUState *FMUState)
+{
+    SavedStateHeader h;
+    SavedState *st;
+    void *body = NULL;
+    int before;
+    fmi3Status r;
+    BEGIN(fmi3DeserializeFMUState);
+    if (!FMUState) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3DeserializeFMUState", "FMUState");
+        return fmi3Error;
+    }
+    before = w->state;
+    r = FINISH(fmi3DeserializeFMUState, backend_deserialize(w, (const unsigned char *)serializedState, size,
+                                                            "fmi3DeserializeFMUState", &h, &body));
+    if (r > fmi3Warning) {   /* refused (the backend said why): the instance is as it was */
+        if (w->state != ESO_FATAL) w->state = before;
+        return r;
+    }
+    st = core_new_state(w);
+    if (!st) { backend_free_state(w, body); return fmi3Error; }
+    st->body = body;
+    st->state = h.state;
+    st->start_time = h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
+    st->t_end = st->t_end_known ? h.t_end : h.start_time;
+    *FMUState = st;   /* a new state: the one passed in, if any, stays the host's to free */
+    return r;
 }
 
 /* ---- stepping -------------------------------------------------------------------------------------- */
@@ -368,24 +363,38 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
                              fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                              fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
-    int status;
-    INSTANCE_OR_ERROR;
-    (void)noSetFMUStatePriorToCurrentPoint;
-    status = core_do_step(inst, CALL(fmi3DoStep), currentCommunicationPoint, communicationStepSize);
-    if (eventHandlingNeeded) *eventHandlingNeeded = 0;
-    if (terminateSimulation) *terminateSimulation = status == CORE_DISCARD;   /* rules.STATUS_KINDS */
-    if (earlyReturn) *earlyReturn = 0;
-    if (lastSuccessfulTime)
-        *lastSuccessfulTime = status == CORE_OK ? core_machine(inst)->t_end : currentCommunicationPoint;
-    return (fmi3Status)status;
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    fmi3Status s;
+    BEGIN(fmi3DoStep);
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
+        core_say(w, CORE_ERROR, "%s: fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
+                 "lastSuccessfulTime must point to variables of the host", w->name);
+        return fmi3Error;
+    }
+    *eventHandlingNeeded = 0;
+    *terminateSimulation = 0;
+    *earlyReturn = 0;
+    *lastSuccessfulTime = t;
+    if (core_step_refused(w, "fmi3DoStep", t, h)) return fmi3Error;
+    s = FINISH(fmi3DoStep, backend_do_step(w, t, h, noSetFMUStatePriorToCurrentPoint));
+    if (s <= fmi3Warning) {
+        w->t_end = t + h;
+        w->t_end_known = 1;
+        *lastSuccessfulTime = t + h;
+    }
+    *terminateSimulation = s == fmi3Discard;   /* this step cannot be taken as asked (rules.STATUS_KINDS) */
+    return s;
 }
 
 /* ---- refused: what a Co-Simulation FMU without events, clocks, derivatives does not do ------------ */
 static fmi3Status refused(fmi3Instance c, int call, const char *why)
 {
-    INSTANCE_OR_ERROR;
-    if (call >= 0 && !core_allowed(inst, call)) return fmi3Error;
-    core_log(inst, CORE_ERROR, "%s: %s", inst->name, why);
+    char fn[64];   /* the function: its call's name, or the first word of why */
+    Instance *w;
+    snprintf(fn, sizeof fn, "%.*s", (int)strcspn(why, " :"), why);
+    w = core_find(c, call >= 0 ? eso_calls[call].name : fn);
+    if (!w || (call >= 0 && !core_allowed(w, call))) return fmi3Error;
+    core_say(w, CORE_ERROR, "%s: %s", w->name, why);
     return fmi3Error;
 }
 

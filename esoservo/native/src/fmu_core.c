@@ -1,24 +1,23 @@
-/* The FMI-version-free half of our native FMUs; see fmu_core.h. The rules (which call in
- * which state, which variable write in which state, the message formats) come from the
- * generated eso_tables.h (fmu_support/rules.py); the behaviour of initialization and of a
- * step is that of the Python builds' fmu_support/table_logic.py. */
+/* The FMI-version-free core of our one FMI layer; see fmu_core.h. Portable C99 (the native
+ * builds compile it for Windows too): the registries are lock-free arrays of pointers. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include "fmu_core.h"
-#include "host_args.h"
+#include "backend.h"
+#include "fmi_types.h"
 #if defined(_MSC_VER)
 #include <windows.h>
 #endif
 
-#define MAGIC 0x45534f53u                  /* "ESOS" */
-#define ALIGN(n) (((n) + 15u) & ~(size_t)15u)
-#define OFFSET_VALUES ALIGN(sizeof(Machine))
-#define OFFSET_MODEL (OFFSET_VALUES + ALIGN(sizeof(Values)))
-#define NO_FIELD ((size_t)-1)
+#define LIVE_MAGIC 0x45534f57u    /* "ESOW" */
+#define STATE_MAGIC 0x45534f53u   /* "ESOS" */
+#define CORE_STR(x) #x
+#define CORE_FMI(x) "fmi" CORE_STR(x)   /* CORE_FMI(ESO_FMI_VERSION): "fmi2" / "fmi3" */
+#define STATE_GETTER (ESO_FMI_VERSION == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState")
+#define STATE_DESERIALIZER (ESO_FMI_VERSION == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState")
 
 /* ---- registries of live pointers (instances, FMU states): a freed pointer is recognised,
  * never dereferenced. Lookups scan only the slots ever used. ------------------------------- */
@@ -74,68 +73,15 @@ static int registry_has(Registry *r, const void *p)
     return 0;
 }
 
-int core_live(const void *p) { return registry_has(&instances, p); }
-
-/* ---- instances ----------------------------------------------------------------------------- */
-Machine *core_machine(Instance *inst) { return (Machine *)inst->data; }
-Values *core_values(Instance *inst) { return (Values *)(inst->data + OFFSET_VALUES); }
-static ModelState *model_of(Instance *inst) { return (ModelState *)(inst->data + OFFSET_MODEL); }
-
-static void set_defaults(Instance *inst)
+static char *copy_text(const char *s)
 {
-    Values *v = core_values(inst);
-    int i;
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
-        size_t offset = model_value_offsets[i];
-        if (offset == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL)
-            *(double *)((char *)v + offset) = eso_variables[i].start;
-        else
-            *(int *)((char *)v + offset) = (int)eso_variables[i].start;
-    }
+    size_t n = strlen(s) + 1;
+    char *out = (char *)malloc(n);
+    if (out) memcpy(out, s, n);
+    return out;
 }
 
-static void machine_reset(Instance *inst)
-{
-    Machine *m = core_machine(inst);
-    memset(inst->data, 0, inst->data_size);
-    m->state = ESO_INSTANTIATED;
-    set_defaults(inst);
-}
-
-Instance *core_instantiate(const char *name, EmitLog emit, void *const host[4], int logging_on)
-{
-    Instance *inst = (Instance *)calloc(1, sizeof(Instance));
-    size_t n = strlen(name ? name : "") + 1;
-    if (inst == NULL) return NULL;
-    inst->magic = MAGIC;
-    inst->name = (char *)malloc(n);
-    inst->data_size = OFFSET_MODEL + ALIGN(model_state_size());
-    inst->data = (unsigned char *)calloc(1, inst->data_size);
-    if (inst->name == NULL || inst->data == NULL || !registry_add(&instances, inst)) {
-        free(inst->name);
-        free(inst->data);
-        free(inst);
-        return NULL;
-    }
-    memcpy(inst->name, name ? name : "", n);
-    inst->emit = emit;
-    memcpy(inst->host, host, sizeof inst->host);
-    inst->logging_on = logging_on;
-    machine_reset(inst);
-    return inst;
-}
-
-void core_free(Instance *inst)
-{
-    registry_remove(&instances, inst);
-    inst->magic = 0;
-    free(inst->name);
-    free(inst->data);
-    free(inst);
-}
-
-/* ---- logging: problems always, the rest when logging is on ---------------------------------- */
+/* ---- messages --------------------------------------------------------------------------------- */
 char *core_format(const char *format, va_list args)
 {
     va_list again;
@@ -149,596 +95,399 @@ char *core_format(const char *format, va_list args)
     return text;
 }
 
-void core_log(Instance *inst, int status, const char *format, ...)
+static const char *category_of(int status)
+{
+    switch (status) {
+    case CORE_OK: return "logAll";
+    case CORE_WARNING: return "logStatusWarning";
+    case CORE_DISCARD: return "logStatusDiscard";
+    case CORE_ERROR: return "logStatusError";
+    case CORE_FATAL: return "logStatusFatal";
+    default: return "logStatusPending";
+    }
+}
+
+/* one line to the host's logger, as data: never formatted a second time (names may hold '%') */
+static void emit(void *logger, void *env, const char *shown_name, int status, const char *category,
+                 const char *message)
+{
+    if (!logger) { backend_stderr(message); return; }
+#if ESO_FMI_VERSION == 2
+    ((fmi2CallbackLogger)(size_t)logger)(env, shown_name ? shown_name : "", (fmi2Status)status, category, "%s",
+                                         message);
+#else
+    (void)shown_name;
+    ((fmi3LogMessageCallback)(size_t)logger)(env, (fmi3Status)status, category, message);
+#endif
+}
+
+static int category_enabled(const Instance *w, const char *category)
+{
+    size_t i;
+    if (!w->logging_on) return 0;
+    if (w->n_categories == 0) return 1;
+    for (i = 0; i < w->n_categories; i++)
+        if (category && strcmp(w->categories[i], category) == 0) return 1;
+    return 0;
+}
+
+/* Our own lines: "<instance>: ..." (the formats of eso_tables.h carry the instance first);
+   problems always, the rest when the host turned logging on. */
+void core_say(Instance *w, int status, const char *format, ...)
 {
     char *message;
     va_list args;
-    if (status == CORE_OK && !inst->logging_on) return;
+    if (status == CORE_OK && !category_enabled(w, "logAll")) return;
     va_start(args, format);
     message = core_format(format, args);   /* whole, however long the instance name */
     va_end(args);
-    inst->emit(inst, status, status >= CORE_ERROR ? "logStatusError"
-               : status == CORE_DISCARD ? "logStatusDiscard"
-               : status == CORE_WARNING ? "logStatusWarning" : "logAll", message ? message : "out of memory");
+    emit(w->host_logger, w->host_env, w->name, status, category_of(status), message ? message : "out of memory");
     free(message);
 }
 
-static const char *state_name(Instance *inst) { return eso_state_names[core_machine(inst)->state]; }
-
-static int refuse_call(Instance *inst, const char *function, int call)
+/* a line before an instance exists */
+void core_say_to(void *logger, void *env, const char *shown_name, int status, const char *format, ...)
 {
-    core_log(inst, CORE_ERROR, ESO_FMT_CALL_REFUSED, inst->name, function, state_name(inst),
+    char *message;
+    va_list args;
+    va_start(args, format);
+    message = core_format(format, args);
+    va_end(args);
+    emit(logger, env, shown_name, status, category_of(status), message ? message : "out of memory");
+    free(message);
+}
+
+/* A message of the backend (plain text): Warning and worse always, OK-status ones on request. */
+void core_backend_message(Instance *w, int status, const char *category, const char *message)
+{
+    if (status == CORE_ERROR || status == CORE_FATAL) w->logged_error = 1;
+    if ((status == CORE_OK || status == CORE_PENDING) && !category_enabled(w, category)) return;
+    emit(w->host_logger, w->host_env, w->name, status, category && *category ? category : category_of(status),
+         message ? message : "");
+}
+
+static void free_categories(Instance *w)
+{
+    size_t i;
+    for (i = 0; i < w->n_categories; i++) free(w->categories[i]);
+    free(w->categories);
+    w->categories = NULL;
+    w->n_categories = 0;
+}
+
+int core_set_logging(Instance *w, int on, size_t n, const char *const categories[], const char *fn)
+{
+    size_t i;
+    if (n > 0 && !categories) {
+        core_say(w, CORE_ERROR, "%s: %s: categories[] is NULL with nCategories = %lu", w->name, fn,
+                 (unsigned long)n);
+        return CORE_ERROR;
+    }
+    free_categories(w);
+    w->logging_on = on != 0;
+    if (n > 0) {
+        w->categories = (char **)calloc(n, sizeof *w->categories);
+        if (!w->categories) return CORE_ERROR;
+        for (i = 0; i < n; i++) w->categories[i] = copy_text(categories[i] ? categories[i] : "");
+        w->n_categories = n;
+    }
+    return CORE_OK;
+}
+
+/* ---- instances ---------------------------------------------------------------------------------- */
+Instance *core_new(const char *shown_name, void *logger, void *env, int logging_on)
+{
+    Instance *w = (Instance *)calloc(1, sizeof *w);
+    char *name = copy_text(shown_name ? shown_name : "");
+    if (!w || !name) { free(w); free(name); return NULL; }
+    w->magic = LIVE_MAGIC;
+    w->name = name;
+    w->host_logger = logger;
+    w->host_env = env;
+    w->logging_on = logging_on != 0;
+    w->state = ESO_INSTANTIATED;
+    return w;
+}
+
+int core_register(Instance *w)
+{
+    if (registry_add(&instances, w)) return 1;
+    core_say(w, CORE_ERROR, "%s: more than %d instances alive; free some first", w->name, REGISTRY_SIZE);
+    return 0;
+}
+
+/* A live instance of ours, or NULL (then nothing of it is touched). */
+Instance *core_find(void *c, const char *fn)
+{
+    char line[256];
+    if (!c) return NULL;
+    if (registry_has(&instances, c)) return (Instance *)c;
+    snprintf(line, sizeof line, "%s: %p is not a live instance of this FMU (freed already, or never returned by "
+             CORE_FMI(ESO_FMI_VERSION) "%s); the call is refused", fn, c,
+             ESO_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
+    backend_stderr(line);
+    return NULL;
+}
+
+Instance *core_by_inner(const void *inner)
+{
+    long i, top = instances.top;
+    for (i = 0; i < top; i++) {
+        Instance *w = (Instance *)instances.slot[i];
+        if (w && w->inner == inner) return w;
+    }
+    return NULL;
+}
+
+void core_delete(Instance *w)
+{
+    free_categories(w);
+    free(w->name);
+    w->magic = 0;
+    free(w);
+}
+
+void core_free(Instance *w)
+{
+    long i, top;
+    registry_remove(&instances, w);
+    /* FMU states the host did not free go with the instance (FMI: freeInstance frees all) */
+    top = states.top;
+    for (i = 0; i < top; i++) {
+        SavedState *st = (SavedState *)states.slot[i];
+        if (st && st->owner == w && registry_remove(&states, st)) {
+            backend_free_state(w, st->body);
+            st->magic = 0;
+            free(st);
+        }
+    }
+    backend_free(w);
+    core_delete(w);
+}
+
+/* ---- the state machine ---------------------------------------------------------------------------- */
+int core_allowed(Instance *w, int call)
+{
+    if (w->state == ESO_FATAL) {
+        core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(ESO_FMI_VERSION) "Fatal from %s "
+                 "(a Python exception, reported above); only " CORE_FMI(ESO_FMI_VERSION) "FreeInstance is allowed now",
+                 w->name, eso_calls[call].name, w->fatal_in);
+        return 0;
+    }
+    if (eso_calls[call].mask & ESO_BIT(w->state)) return 1;
+    core_say(w, CORE_ERROR, ESO_FMT_CALL_REFUSED, w->name, eso_calls[call].name, eso_state_names[w->state],
              eso_calls[call].allowed);
     return 0;
 }
 
-int core_allowed(Instance *inst, int call)
+/* The status of a call the backend ran, and the state it leads to. */
+int core_finish(Instance *w, int call, int s)
 {
-    if (eso_calls[call].mask & ESO_BIT(core_machine(inst)->state)) return 1;
-    return refuse_call(inst, eso_calls[call].name, call);
-}
-
-static void fail(Instance *inst, const char *message)
-{
-    Machine *m = core_machine(inst);
-    if (!m->problem[0]) snprintf(m->problem, sizeof m->problem, "%s", message);
-    m->state = ESO_ERROR;
-    core_log(inst, CORE_ERROR, "%s: %s", inst->name, message);
-}
-
-/* ---- values ------------------------------------------------------------------------------------ */
-static double real_value(Instance *inst, int vr)
-{
-    size_t offset = model_value_offsets[vr];
-    if (offset == NO_FIELD) {   /* the FMI 3 independent variable */
-        Machine *m = core_machine(inst);
-        return m->t_end_known ? m->t_end : m->start_time;
+    if (s < CORE_ERROR && w->logged_error) s = CORE_ERROR;   /* the backend logged an Error */
+    w->logged_error = 0;
+    if (s == CORE_FATAL) {
+        w->state = ESO_FATAL;
+        snprintf(w->fatal_in, sizeof w->fatal_in, "%s", eso_calls[call].name);
+    } else if (s == CORE_ERROR) {
+        w->state = ESO_ERROR;
+    } else if (eso_calls[call].next >= 0 && s != CORE_DISCARD) {
+        w->state = eso_calls[call].next;
     }
-    return *(double *)((char *)core_values(inst) + offset);
+    return s;
 }
 
-static int check_refs(Instance *inst, int call, int type, const unsigned *vrs, size_t n)
+/* Value references exist, have `type` and, when writing, may be set in this state: all
+   checked before anything is written. */
+int core_check_refs(Instance *w, const char *fn, const unsigned vr[], size_t n, const void *values, int type,
+                    int writing)
 {
-    size_t k;
-    for (k = 0; k < n; k++) {
-        if (vrs[k] >= ESO_N_VARIABLES || eso_variables[vrs[k]].type != type) {
-            core_log(inst, CORE_ERROR, ESO_FMT_UNKNOWN_VR, inst->name, eso_calls[call].name, vrs[k],
-                     eso_type_names[type], eso_known_vrs[type]);
-            return 0;
-        }
-    }
-    return 1;
-}
-
-/* the Real variables of one causality, by value reference: looked up once, checked every step */
-typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
-
-enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
-static const char *const real_causalities[3] = {"parameter", "input", "output"};
-
-static const RealList *reals_of(int which)
-{
-    static RealList lists[3];
-    static const char *const *const names = real_causalities;
-    static volatile int ready;
-    int c, i;
-    if (!ready) {   /* the same result whoever fills it first */
-        for (c = 0; c < 3; c++) {
-            RealList list;
-            list.count = 0;
-            for (i = 0; i < ESO_N_VARIABLES; i++)
-                if (eso_variables[i].type == ESO_REAL && strcmp(eso_variables[i].causality, names[c]) == 0)
-                    list.vr[list.count++] = i;
-            lists[c] = list;
-        }
-        ready = 1;
-    }
-    return &lists[which];
-}
-
-/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
-static int first_non_finite(Instance *inst, int which, char *out, size_t size)
-{
-    const RealList *list = reals_of(which);
-    const char *causality = real_causalities[which];
-    int k;
-    char text[40];
-    for (k = 0; k < list->count; k++) {
-        int vr = list->vr[k];
-        double value = real_value(inst, vr);
-        if (!isfinite(value)) {
-            const eso_variable *var = &eso_variables[vr];
-            py_repr(value, text, sizeof text);
-            snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
-                     causality, var->name, text, var->unit);
-            return 1;
-        }
-    }
-    return 0;
-}
-
-/* what exitInitializationMode refuses; a restored FMU state is checked without its inputs
- * (inputs 0): a host may have set a non-finite input before saving it */
-static int parameter_problems(Instance *inst, char problems[][PROBLEM_LENGTH], int inputs)
-{
-    char bad[PROBLEM_LENGTH];
-    const Values *v = core_values(inst);
-    int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
-    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
-    for (c = 0; c < (inputs ? 2 : 1); c++) {
-        if (first_non_finite(inst, causalities[c], bad, sizeof bad)) {
-            /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
-            const char *name = strchr(bad, ' ') + 1;
-            size_t length = (size_t)(strchr(name, ' ') - name);
-            int named = 0;
-            for (k = 0; k < n; k++)
-                if (strncmp(problems[k], name, length) == 0 && problems[k][length] == ' ') named = 1;
-            if (!named) snprintf(problems[n++], PROBLEM_LENGTH, "%s", bad);
-        }
-    }
-    if (n == 0) {   /* Ts / h_internal so short that a default step is unbounded work */
-        unsigned parameter = 0;
-        double dt = MODEL_DEFAULT_STEP, count = model_internal_steps(v, dt, &parameter);
-        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
-            double value = real_value(inst, (int)parameter);
-            double shortest = isfinite(count) ? value * count / ESO_MAX_INTERNAL_STEPS : INFINITY;
-            char value_text[40], dt_text[40];
-            py_repr(value, value_text, sizeof value_text);
-            py_repr(dt, dt_text, sizeof dt_text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s makes the default step of %s s need %.6g "
-                     "internal steps, more than the %d allowed in one call; accepted: %s >= %.6g %s",
-                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit, dt_text,
-                     count, ESO_MAX_INTERNAL_STEPS, eso_variables[parameter].name, shortest,
-                     eso_variables[parameter].unit);
-        }
-    }
-    return n;
-}
-
-static void build_quietly(Instance *inst)
-{
-    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    Machine *m = core_machine(inst);
-    if (parameter_problems(inst, problems, 1) == 0) {
-        model_create(model_of(inst), core_values(inst), m->start_time);
-        model_outputs(model_of(inst), core_values(inst));
-        m->has_model = 1;
-    }
-}
-
-int core_get(Instance *inst, int call, int type, const unsigned *vrs, size_t n, double *reals, int *ints)
-{
-    size_t k;
-    if (!core_allowed(inst, call) || !check_refs(inst, call, type, vrs, n)) return CORE_ERROR;
-    if (core_machine(inst)->state == ESO_INITIALIZATION)   /* outputs follow what is set now */
-        build_quietly(inst);
-    for (k = 0; k < n; k++) {
-        if (type == ESO_REAL)
-            reals[k] = real_value(inst, (int)vrs[k]);
-        else
-            ints[k] = *(int *)((char *)core_values(inst) + model_value_offsets[vrs[k]]);
-    }
-    return CORE_OK;
-}
-
-int core_set(Instance *inst, int call, int type, const unsigned *vrs, size_t n, const double *reals,
-             const int *ints)
-{
-    size_t k;
-    int state = core_machine(inst)->state;
-    if (!core_allowed(inst, call) || !check_refs(inst, call, type, vrs, n)) return CORE_ERROR;
-    for (k = 0; k < n; k++) {   /* check all, then write: a refused call changes nothing */
-        const eso_variable *var = &eso_variables[vrs[k]];
-        if (!(var->set_mask & ESO_BIT(state))) {
-            core_log(inst, CORE_ERROR, ESO_FMT_SET_REFUSED, inst->name, var->name, var->causality,
-                     var->variability, eso_state_names[state], eso_set_rules[var->set_rule][state]);
-            return CORE_ERROR;
-        }
-    }
-    for (k = 0; k < n; k++) {
-        char *field = (char *)core_values(inst) + model_value_offsets[vrs[k]];
-        if (type == ESO_REAL)
-            *(double *)field = reals[k];
-        else if (type == ESO_BOOLEAN)
-            *(int *)field = ints[k] != 0;
-        else
-            *(int *)field = ints[k];
-    }
-    return CORE_OK;
-}
-
-/* ---- the state machine --------------------------------------------------------------------------- */
-int core_setup(Instance *inst, int call, double start_time, int stop_defined, double stop_time)
-{
-    Machine *m = core_machine(inst);
-    char start_text[40], stop_text[40];
-    if (!core_allowed(inst, call)) return CORE_ERROR;
-    if (host_experiment_refused(start_time, stop_defined, stop_time)) {
-        py_repr(start_time, start_text, sizeof start_text);
-        py_repr(stop_time, stop_text, sizeof stop_text);
-        core_log(inst, CORE_ERROR, ESO_FMT_EXPERIMENT_REFUSED, inst->name, eso_calls[call].name, start_text,
-                 stop_text);
-        return CORE_ERROR;
-    }
-    m->start_time = m->t_end = start_time;
-    m->t_end_known = 1;
-    return CORE_OK;
-}
-
-int core_enter_initialization(Instance *inst, int call)
-{
-    if (!core_allowed(inst, call)) return CORE_ERROR;
-    core_machine(inst)->state = ESO_INITIALIZATION;
-    return CORE_OK;
-}
-
-int core_exit_initialization(Instance *inst, int call)
-{
-    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    Machine *m = core_machine(inst);
-    int n, k;
-    size_t pos;
-    if (!core_allowed(inst, call)) return CORE_ERROR;
-    n = parameter_problems(inst, problems, 1);
-    if (n > 0) {
-        pos = (size_t)snprintf(m->problem, sizeof m->problem, "cannot initialize: ");
-        for (k = 0; k < n; k++) {   /* one line per problem */
-            core_log(inst, CORE_ERROR, "%s: cannot initialize: %s", inst->name, problems[k]);
-            if (pos < sizeof m->problem)
-                pos += (size_t)snprintf(m->problem + pos, sizeof m->problem - pos, "%s%s", k ? "; " : "",
-                                        problems[k]);
-        }
-        m->state = ESO_ERROR;
-        return CORE_ERROR;
-    }
-    model_create(model_of(inst), core_values(inst), m->start_time);
-    model_outputs(model_of(inst), core_values(inst));
-    m->has_model = 1;
-    m->state = ESO_STEP;
-    return CORE_OK;
-}
-
-int core_do_step(Instance *inst, int call, double t, double h)
-{
-    Machine *m = core_machine(inst);
-    const char *function = eso_calls[call].name;
-    char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
-    char line[1024];
-    unsigned parameter = 0;
-    double count;
-    if (!(eso_calls[call].mask & ESO_BIT(m->state))) {
-        refuse_call(inst, function, call);
-        return CORE_ERROR;
-    }
-    /* illegal arguments (FMI: Error), the texts of rules.step_problem; made only when needed:
-     * this runs every step */
-    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)
-        || (m->t_end_known
-            && fabs(t - m->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(m->t_end)), h))) {
-        py_repr(t, t_text, sizeof t_text);
-        py_repr(h, h_text, sizeof h_text);
-        if (!isfinite(t))
-            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not finite", t_text);
-        else if (!isfinite(h) || !(h > 0.0))
-            snprintf(bad, sizeof bad, "communicationStepSize = %s s is not a finite number > 0 s", h_text);
-        else {
-            py_repr(m->t_end, end_text, sizeof end_text);
-            snprintf(bad, sizeof bad, "currentCommunicationPoint = %s s is not where the previous step ended "
-                     "(%s s)", t_text, end_text);
-        }
-        snprintf(line, sizeof line, "%s(%s, %s) is illegal: %s", function, t_text, h_text, bad);
-        fail(inst, line);
-        return CORE_ERROR;
-    }
-    /* a step the model cannot take (Discard, nothing changed) */
-    bad[0] = '\0';
-    count = 0.0;
-    if (!first_non_finite(inst, REALS_INPUT, bad, sizeof bad)) {
-        count = model_internal_steps(core_values(inst), h, &parameter);
-        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
-            double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
-            char value_text[40];
-            py_repr(h, h_text, sizeof h_text);
-            py_repr(real_value(inst, (int)parameter), value_text, sizeof value_text);
-            snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
-                     "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
-                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit,
-                     ESO_MAX_INTERNAL_STEPS, longest);
-        }
-    }
-    if (!bad[0] && model_advance(model_of(inst), core_values(inst), t, h, problem, sizeof problem))
-        snprintf(bad, sizeof bad, "%s", problem);
-    if (bad[0]) {
-        py_repr(t, t_text, sizeof t_text);
-        core_log(inst, CORE_DISCARD, "%s: %s at t = %s s: %s", inst->name, function, t_text, bad);
-        return CORE_DISCARD;
-    }
-    model_outputs(model_of(inst), core_values(inst));
-    m->t_end = t + h;
-    m->t_end_known = 1;
-    if (first_non_finite(inst, REALS_OUTPUT, bad, sizeof bad)) {
-        py_repr(t + h, end_text, sizeof end_text);
-        snprintf(line, sizeof line, "at t = %s s: %s", end_text, bad);
-        fail(inst, line);
-        return CORE_ERROR;
-    }
-    return CORE_OK;
-}
-
-int core_terminate(Instance *inst, int call)
-{
-    if (!core_allowed(inst, call)) return CORE_ERROR;
-    core_machine(inst)->state = ESO_TERMINATED;
-    return CORE_OK;
-}
-
-int core_reset(Instance *inst, int call)
-{
-    if (!core_allowed(inst, call)) return CORE_ERROR;
-    machine_reset(inst);
-    return CORE_OK;
-}
-
-/* ---- FMU states: copies of the instance's data ------------------------------------------------ */
-/* an FMU state: the instance's data, owned by the registry of live states */
-static void *new_state(Instance *inst)
-{
-    void *state = malloc(inst->data_size);
-    if (state == NULL) {
-        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
-        return NULL;
-    }
-    if (!registry_add(&states, state)) {
-        free(state);
-        core_log(inst, CORE_ERROR, "%s: more than %d FMU states alive; free some first", inst->name,
-                 REGISTRY_SIZE);
-        return NULL;
-    }
-    return state;
-}
-
-static int known_state(Instance *inst, const void *state, const char *function)
-{
-    if (registry_has(&states, state)) return 1;
-    core_log(inst, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, inst->name, function, state ? "the pointer" : "NULL",
-             HOST_STATE_GETTER, HOST_STATE_DESERIALIZER);
-    return 0;
-}
-
-void *core_get_state(Instance *inst, void *reuse, const char *function)
-{
-    void *state;
-    if (reuse != NULL) {   /* FMI: a state passed back is overwritten */
-        if (!known_state(inst, reuse, function)) return NULL;
-        memcpy(reuse, inst->data, inst->data_size);
-        return reuse;
-    }
-    state = new_state(inst);
-    if (state) memcpy(state, inst->data, inst->data_size);
-    return state;
-}
-
-int core_set_state(Instance *inst, const void *state, const char *function)
-{
-    if (!known_state(inst, state, function)) return CORE_ERROR;
-    memcpy(inst->data, state, inst->data_size);
-    return CORE_OK;
-}
-
-int core_free_state(Instance *inst, void *state, const char *function)
-{
-    if (state == NULL) return CORE_OK;
-    if (!registry_remove(&states, state)) {
-        core_log(inst, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, inst->name, function, "the pointer", HOST_STATE_GETTER,
-                 HOST_STATE_DESERIALIZER);
-        return CORE_ERROR;
-    }
-    free(state);
-    return CORE_OK;
-}
-
-/* ---- serialized FMU states: the layout of fmu_support/saved_state.py (saved_layout.h) ------ */
-static size_t values_bytes(void)
-{
-    size_t n = 0;
-    int i;
-    for (i = 0; i < ESO_N_VARIABLES; i++)
-        if (model_value_offsets[i] != NO_FIELD) n += eso_variables[i].type == ESO_REAL ? 8 : 4;
-    return n;
-}
-
-static size_t model_bytes(void)
-{
-    size_t n = 0;
-    int k;
-    for (k = 0; k < MODEL_N_SAVED; k++) n += model_saved_kinds[k] == SAVED_F64 ? 8 : SAVED_MT_WORDS * 4 + 16;
-    return n;
-}
-
-size_t core_serialized_size(Instance *inst)
-{
-    (void)inst;
-    return SAVED_HEADER_SIZE + values_bytes() + model_bytes();
-}
-
-/* the instance data `data` (Machine, Values, ModelState) as layout bytes */
-static void encode_state(Instance *inst, const unsigned char *data, unsigned char *out)
-{
-    Instance view = *inst;
-    const Machine *m;
-    unsigned char *p = out + SAVED_HEADER_SIZE;
-    size_t total = core_serialized_size(inst);
-    int i, k;
-    view.data = (unsigned char *)data;
-    m = core_machine(&view);
-    memset(out, 0, total);
-    memcpy(out, SAVED_MAGIC, 8);
-    saved_put_u32(out + 8, SAVED_LAYOUT_VERSION);
-    saved_put_u32(out + 12, (uint32_t)total);
-    memcpy(out + 20, ESO_MODEL_NAME, strlen(ESO_MODEL_NAME) < 32 ? strlen(ESO_MODEL_NAME) : 32);
-    saved_put_u32(out + 52, MODEL_STATE_SCHEMA);
-    saved_put_u32(out + 56, ESO_FMI_VERSION);
-    saved_put_u32(out + 60, (uint32_t)m->state);
-    saved_put_u32(out + 64, (m->t_end_known ? SAVED_FLAG_T_END : 0u) | (m->has_model ? SAVED_FLAG_MODEL : 0u));
-    saved_put_f64(out + 68, m->start_time);
-    saved_put_f64(out + 76, m->t_end_known ? m->t_end : 0.0);
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
-        const char *field = (const char *)core_values(&view) + model_value_offsets[i];
-        if (model_value_offsets[i] == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL) { saved_put_f64(p, *(const double *)field); p += 8; }
-        else { saved_put_u32(p, (uint32_t)*(const int *)field); p += 4; }
-    }
-    if (m->has_model) {
-        void *fields[MODEL_N_SAVED + 1];
-        model_saved_fields(model_of(&view), fields);
-        for (k = 0; k < MODEL_N_SAVED; k++) {
-            if (model_saved_kinds[k] == SAVED_F64) { saved_put_f64(p, *(const double *)fields[k]); p += 8; continue; }
-#if MODEL_HAS_MT
-            {
-                uint32_t words[SAVED_MT_WORDS];
-                int index, has_gauss, w;
-                double gauss;
-                model_mt_get(fields[k], words, &index, &has_gauss, &gauss);
-                for (w = 0; w < SAVED_MT_WORDS; w++) saved_put_u32(p + 4 * w, words[w]);
-                p += 4 * SAVED_MT_WORDS;
-                saved_put_u32(p, (uint32_t)index);
-                saved_put_u32(p + 4, (uint32_t)has_gauss);
-                saved_put_f64(p + 8, gauss);
-                p += 16;
-            }
-#endif
-        }
-    }
-    saved_put_u32(out + 16, saved_crc32(out + SAVED_CRC_FROM, total - SAVED_CRC_FROM));
-}
-
-int core_serialize(Instance *inst, const void *state, unsigned char *out, size_t size, const char *function)
-{
-    if (!known_state(inst, state, function)) return CORE_ERROR;
-    if (out == NULL || size < core_serialized_size(inst)) {
-        core_log(inst, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, inst->name, function, out ? size : (size_t)0,
-                 core_serialized_size(inst));
-        return CORE_ERROR;
-    }
-    encode_state(inst, (const unsigned char *)state, out);
-    return CORE_OK;
-}
-
-/* every field of `bytes` checked, in the order of saved_state.decode, into the new instance
- * data `data` (zeroed, data_size bytes): 1, or 0 with the reason in why */
-static int decode_state(Instance *inst, const unsigned char *bytes, size_t size, unsigned char *data,
-                        char *why, size_t why_size)
-{
-    SavedStateHeader h;
-    Instance view = *inst;
-    Machine *m;
-    const unsigned char *p = bytes + SAVED_HEADER_SIZE, *fields_at;
-    int i, k, built, steps;
-    char text[40];
-    if (!saved_check_header(bytes, size, core_serialized_size(inst), MODEL_STATE_SCHEMA, ESO_MODEL_NAME,
-                            ESO_FMI_VERSION, &h, why, why_size))
+    size_t i;
+    if (n == 0) return 1;
+    if (!vr || !values) {
+        core_say(w, CORE_ERROR, "%s: %s: the value references or the values are NULL with %lu value references",
+                 w->name, fn, (unsigned long)n);
         return 0;
-    view.data = data;
-    m = core_machine(&view);
-    m->state = h.state;
-    m->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
-    m->has_model = built = (h.flags & SAVED_FLAG_MODEL) != 0;
-    m->start_time = h.start_time;
-    m->t_end = m->t_end_known ? h.t_end : 0.0;
-    steps = h.state == ESO_STEP || h.state == ESO_TERMINATED;
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
-        char *field = (char *)core_values(&view) + model_value_offsets[i];
-        if (model_value_offsets[i] == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
-        *(int *)field = (int)(int32_t)saved_get_u32(p);
-        p += 4;
-        if (eso_variables[i].type == ESO_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
-            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", eso_variables[i].name, *(int *)field);
+    }
+    for (i = 0; i < n; i++) {
+        if (vr[i] >= ESO_N_VARIABLES || eso_variables[vr[i]].type != type) {
+            core_say(w, CORE_ERROR, ESO_FMT_UNKNOWN_VR, w->name, fn, vr[i], eso_type_names[type],
+                     eso_known_vrs[type]);
             return 0;
         }
     }
-    fields_at = p;
-    for (k = 0; k < MODEL_N_SAVED; k++) {   /* checked here, written after the model is made */
-        if (model_saved_kinds[k] == SAVED_F64) {
-            double x = saved_get_f64(p);
-            p += 8;
-            if (built && steps && !isfinite(x)) {
-                py_repr(x, text, sizeof text);
-                snprintf(why, why_size, "model field %s = %s is not finite", model_saved_names[k], text);
-                return 0;
-            }
-        } else {
-            uint32_t any = 0;
-            int w, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
-            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
-            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
-            for (w = 0; w < SAVED_MT_WORDS; w++) any |= saved_get_u32(p + 4 * w);
-            p += 4 * SAVED_MT_WORDS + 16;
-            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
-                || (built && any == 0)) {
-                py_repr(gauss, text, sizeof text);
-                snprintf(why, why_size, "model field %s: generator index %d (0..%d), has_gauss %d (0/1), "
-                         "gauss_next %s (finite) or all-zero words", model_saved_names[k], index, SAVED_MT_WORDS,
-                         has_gauss, text);
-                return 0;
-            }
-        }
-    }
-    if (!built) {
-        const unsigned char *q;
-        for (q = fields_at; q < bytes + size; q++)
-            if (*q) { snprintf(why, why_size, "model fields are set although the model is not built"); return 0; }
-        return 1;
-    }
-    if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
-        char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-        int n = parameter_problems(&view, problems, 0);
-        if (n > 0) {
-            size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
-            for (k = 0; k < n && pos < why_size; k++)
-                pos += (size_t)snprintf(why + pos, why_size - pos, "%s%s", k ? "; " : "", problems[k]);
+    if (!writing) return 1;
+    for (i = 0; i < n; i++) {
+        const eso_variable *v = &eso_variables[vr[i]];
+        const char *rule = eso_set_rules[v->set_rule][w->state];
+        if (rule) {
+            core_say(w, CORE_ERROR, ESO_FMT_SET_REFUSED, w->name, v->name, v->causality, v->variability,
+                     eso_state_names[w->state], rule);
             return 0;
-        }
-    }
-    model_create(model_of(&view), core_values(&view), m->start_time);   /* the model's own copies */
-    {
-        void *fields[MODEL_N_SAVED + 1];
-        model_saved_fields(model_of(&view), fields);
-        p = fields_at;
-        for (k = 0; k < MODEL_N_SAVED; k++) {
-            if (model_saved_kinds[k] == SAVED_F64) { *(double *)fields[k] = saved_get_f64(p); p += 8; continue; }
-#if MODEL_HAS_MT
-            {
-                uint32_t words[SAVED_MT_WORDS];
-                int w;
-                for (w = 0; w < SAVED_MT_WORDS; w++) words[w] = saved_get_u32(p + 4 * w);
-                model_mt_set(fields[k], words, (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS),
-                             (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4),
-                             saved_get_f64(p + 4 * SAVED_MT_WORDS + 8));
-            }
-#endif
-            p += 4 * SAVED_MT_WORDS + 16;
         }
     }
     return 1;
 }
 
-void *core_deserialize(Instance *inst, const unsigned char *bytes, size_t size, const char *function)
+/* a call of a type that has no variables here: 1 when there is nothing to do (n == 0) */
+int core_no_variables(Instance *w, const char *fn, const char *type, const unsigned vr[], size_t n)
 {
-    char why[1024];
-    unsigned char *data = (unsigned char *)calloc(1, inst->data_size);
-    void *state;
-    if (data == NULL) {
-        core_log(inst, CORE_ERROR, "%s: out of memory for an FMU state", inst->name);
+    if (n == 0) return 1;
+    if (!vr) {
+        core_say(w, CORE_ERROR, "%s: %s: the value references are NULL with %lu value references", w->name, fn,
+                 (unsigned long)n);
+        return 0;
+    }
+    core_say(w, CORE_ERROR, ESO_FMT_UNKNOWN_VR, w->name, fn, vr[0], type, "none");
+    return 0;
+}
+
+/* FMI 3: our variables are scalars, so nValues must be nValueReferences */
+int core_scalar_counts(Instance *w, const char *fn, size_t nvr, size_t n_values)
+{
+    if (nvr == n_values) return 1;
+    core_say(w, CORE_ERROR, "%s: %s: nValues = %lu, but the %lu value references name scalar variables "
+             "(nValues must be %lu)", w->name, fn, (unsigned long)n_values, (unsigned long)nvr, (unsigned long)nvr);
+    return 0;
+}
+
+/* doStep's arguments (rules.step_problem): illegal ones are an Error and the instance's end;
+   the texts are made only when needed: this runs every step */
+int core_step_refused(Instance *w, const char *fn, double t, double h)
+{
+    char bt[40], bh[40], be[40], what[256];
+    if (isfinite(t) && isfinite(h) && h > 0.0
+        && !(w->t_end_known
+             && fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h)))
+        return 0;
+    py_repr(t, bt, sizeof bt);
+    py_repr(h, bh, sizeof bh);
+    if (!isfinite(t))
+        snprintf(what, sizeof what, "currentCommunicationPoint = %s s is not finite", bt);
+    else if (!isfinite(h) || !(h > 0.0))
+        snprintf(what, sizeof what, "communicationStepSize = %s s is not a finite number > 0 s", bh);
+    else {
+        py_repr(w->t_end, be, sizeof be);
+        snprintf(what, sizeof what, "currentCommunicationPoint = %s s is not where the previous step ended (%s s)",
+                 bt, be);
+    }
+    core_say(w, CORE_ERROR, "%s: %s(%s, %s) is illegal: %s", w->name, fn, bt, bh, what);
+    w->state = ESO_ERROR;
+    return 1;
+}
+
+/* rules.EXPERIMENT_REFUSED: a start time that is not finite, or a defined stop time that is
+   not finite or is before the start */
+int core_experiment_refused(Instance *w, const char *fn, double start, int stop_defined, double stop)
+{
+    char b1[40], b2[40];
+    if (isfinite(start) && (!stop_defined || (isfinite(stop) && stop >= start))) return 0;
+    py_repr(start, b1, sizeof b1);
+    py_repr(stop, b2, sizeof b2);
+    core_say(w, CORE_ERROR, ESO_FMT_EXPERIMENT_REFUSED, w->name, fn, b1, b2);
+    return 1;
+}
+
+/* 1 if s is well-formed UTF-8 (no overlong 2-byte forms, nothing above U+10FFFF) */
+int core_utf8_ok(const char *text)
+{
+    const unsigned char *s = (const unsigned char *)text;
+    while (*s) {
+        int extra, i;
+        if (*s < 0x80) { s++; continue; }
+        else if ((*s & 0xE0) == 0xC0 && *s >= 0xC2) extra = 1;
+        else if ((*s & 0xF0) == 0xE0) extra = 2;
+        else if ((*s & 0xF8) == 0xF0 && *s <= 0xF4) extra = 3;
+        else return 0;
+        s++;
+        for (i = 0; i < extra; i++, s++)
+            if ((*s & 0xC0) != 0x80) return 0;
+    }
+    return 1;
+}
+
+/* the name the host's logger is given for instance `name` (NULL or not UTF-8: "?") */
+const char *core_shown_name(const char *name)
+{
+    return name && core_utf8_ok(name) ? name : ESO_NAME_SHOWN_WHEN_UNUSABLE;
+}
+
+/* an instance name is data from code we do not control: 1 if usable, else 0 after the line */
+int core_check_name(Instance *w, const char *fn, const char *name)
+{
+    if (!name || !name[strspn(name, " \t\r\n")]) core_say(w, CORE_ERROR, ESO_FMT_NAME_EMPTY, fn);
+    else if (!core_utf8_ok(name)) core_say(w, CORE_ERROR, ESO_FMT_NAME_NOT_UTF8, fn);
+    else return 1;
+    return 0;
+}
+
+/* ---- FMU states ------------------------------------------------------------------------------- */
+SavedState *core_saved(Instance *w, const char *fn, void *s)
+{
+    if (registry_has(&states, s)) return (SavedState *)s;
+    core_say(w, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, w->name, fn, s ? "the pointer" : "NULL", STATE_GETTER,
+             STATE_DESERIALIZER);
+    return NULL;
+}
+
+SavedState *core_new_state(Instance *w)
+{
+    SavedState *st = (SavedState *)calloc(1, sizeof *st);
+    if (st == NULL) {
+        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
         return NULL;
     }
-    if (!decode_state(inst, bytes, size, data, why, sizeof why)) {
-        core_log(inst, CORE_ERROR, ESO_FMT_STATE_REFUSED, inst->name, function, why);
-        free(data);
+    if (!registry_add(&states, st)) {
+        free(st);
+        core_say(w, CORE_ERROR, "%s: more than %d FMU states alive; free some first", w->name, REGISTRY_SIZE);
         return NULL;
     }
-    state = new_state(inst);
-    if (state) memcpy(state, data, inst->data_size);
-    free(data);
-    return state;
+    st->magic = STATE_MAGIC;
+    st->owner = w;
+    return st;
+}
+
+void core_drop_state(SavedState *st)
+{
+    registry_remove(&states, st);
+    st->magic = 0;
+    free(st);
+}
+
+void core_fill_state(SavedState *st, Instance *w, int state)
+{
+    st->state = state;
+    st->start_time = w->start_time;
+    st->t_end = w->t_end;
+    st->t_end_known = w->t_end_known;
+}
+
+void core_patch_machine(const SavedState *st, unsigned char *b, size_t n)
+{
+    uint32_t flags;
+    if (!b || n < SAVED_HEADER_SIZE || memcmp(b, SAVED_MAGIC, 8) != 0 || saved_get_u32(b + 12) != n) return;
+    flags = (saved_get_u32(b + 64) & SAVED_FLAG_MODEL) | (st->t_end_known ? SAVED_FLAG_T_END : 0u);
+    saved_put_u32(b + 60, (uint32_t)st->state);
+    saved_put_u32(b + 64, flags);
+    saved_put_f64(b + 68, st->start_time);
+    saved_put_f64(b + 76, st->t_end_known ? st->t_end : 0.0);
+    saved_put_u32(b + 16, saved_crc32(b + SAVED_CRC_FROM, n - SAVED_CRC_FROM));
+}
+
+/* ---- the FMI 2 status queries, answered alike by every build (rules.STATUS_KINDS) ---------------
+ * kind: fmi2StatusKind (0 DoStepStatus, 2 LastSuccessfulTime, 3 Terminated) */
+int core_status_query(void *c, int call, int query, int kind, void *value)
+{
+    Instance *w = core_find(c, eso_calls[call].name);
+    if (!w) return CORE_ERROR;
+    if (!core_allowed(w, call)) return CORE_ERROR;
+    if (!value) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "value");
+        return CORE_ERROR;
+    }
+    if (query == CORE_GET_STATUS && kind == 0) { *(int *)value = w->last_step; return CORE_OK; }
+    if (query == CORE_GET_REAL_STATUS && kind == 2) { *(double *)value = w->t_end; return CORE_OK; }
+    if (query == CORE_GET_BOOLEAN_STATUS && kind == 3) { *(int *)value = w->last_step == CORE_DISCARD; return CORE_OK; }
+    core_say(w, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, w->name, eso_calls[call].name, kind,
+             ESO_STATUS_KINDS_PROVIDED);
+    return CORE_DISCARD;
 }

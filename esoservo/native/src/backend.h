@@ -1,0 +1,52 @@
+/* What a build puts behind the one FMI layer (fmi2.c / fmi3.c over fmu_core.c): the
+ * backend. Two exist: physics_backend.c (our C physics, the native builds) and
+ * python_backend.c (forwarding to pythonfmu / pythonfmu3, the Python builds). The layer has
+ * checked the call (live instance, state, value references, writes, doStep's arguments)
+ * before a backend function runs, and applies core_finish to the status it returns. A
+ * backend says why it refuses with core_say; a refusal it cannot log in the call's
+ * function turns into Error through Instance.logged_error. */
+#ifndef ESOSERVO_BACKEND_H
+#define ESOSERVO_BACKEND_H
+#include "fmu_core.h"
+
+/* what a host passes at instantiation, after the layer's checks */
+typedef struct {
+    const char *name;              /* a usable instance name */
+    const char *token;             /* the GUID / instantiationToken, checked */
+    const char *resources;         /* fmuResourceLocation / resourcePath, as given */
+    int fmu_type, visible, early_return;
+    const unsigned *required;      /* FMI 3 requiredIntermediateVariables */
+    size_t n_required;
+    const void *callbacks;         /* FMI 2: the host's fmi2CallbackFunctions */
+} Instantiation;
+
+INTERNAL const char *backend_token(void);           /* this FMU's GUID / instantiationToken */
+INTERNAL const char *backend_load_error(void);      /* why no instance can be made; "" when fine */
+INTERNAL const char *backend_load_warning(void);    /* logged at each instantiation; "" when none */
+INTERNAL void backend_stderr(const char *line);     /* a line no logger can take */
+
+INTERNAL int backend_instantiate(Instance *w, const Instantiation *a);  /* w->inner / w->backend */
+INTERNAL void backend_free(Instance *w);
+/* FMI 2 fmi2SetupExperiment; FMI 3 fmi3EnterInitializationMode (both times checked) */
+INTERNAL int backend_setup(Instance *w, int tolerance_defined, double tolerance, double start,
+                           int stop_defined, double stop);
+INTERNAL int backend_enter_initialization(Instance *w);   /* FMI 2 only */
+INTERNAL int backend_exit_initialization(Instance *w);
+INTERNAL int backend_terminate(Instance *w);
+INTERNAL int backend_reset(Instance *w);
+/* values in the FMI version's C types (ESO_BOOLEAN: fmi2Boolean / fmi3Boolean) */
+INTERNAL int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values);
+INTERNAL int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values);
+INTERNAL int backend_do_step(Instance *w, double t, double h, int no_set_prior);
+
+/* FMU states: *body NULL makes a new copy, else the copy is overwritten */
+INTERNAL int backend_get_state(Instance *w, void **body);
+INTERNAL int backend_set_state(Instance *w, void *body);
+INTERNAL void backend_free_state(Instance *w, void *body);
+INTERNAL int backend_state_size(Instance *w, void *body, size_t *size);
+INTERNAL int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size);
+/* every field checked; the header's machine fields into h; CORE_OK, or Error after the line */
+INTERNAL int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
+                                 SavedStateHeader *h, void **body);
+
+#endif

@@ -1,0 +1,475 @@
+/* The backend of the native builds (backend.h): our C physics behind the one FMI layer. The
+ * values of every variable and the model (native/models/<model>_model.c, model.h) live in
+ * one block per instance, which an FMU state copies; initialization and a step behave as the
+ * Python builds' fmu_support/table_logic.py. Portable C99 (Windows too). */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "backend.h"
+#include "model.h"
+
+#define ALIGN(n) (((n) + 15u) & ~(size_t)15u)
+#define OFFSET_VALUES ALIGN(sizeof(Block))
+#define OFFSET_MODEL (OFFSET_VALUES + ALIGN(sizeof(Values)))
+#define BLOCK_SIZE (OFFSET_MODEL + ALIGN(model_state_size()))
+#define NO_FIELD ((size_t)-1)
+
+/* the head of an instance's block: whether the model is made (else only the values count) */
+typedef struct { int has_model; } Block;
+
+static Values *values_in(void *block) { return (Values *)((unsigned char *)block + OFFSET_VALUES); }
+static ModelState *model_in(void *block) { return (ModelState *)((unsigned char *)block + OFFSET_MODEL); }
+
+const char *backend_token(void) { return MODEL_TOKEN; }
+const char *backend_load_error(void) { return ""; }
+const char *backend_load_warning(void) { return ""; }
+void backend_stderr(const char *line) { (void)line; }   /* a native build never writes to the host's stderr */
+
+static void reset_block(void *block)
+{
+    Values *v = values_in(block);
+    int i;
+    memset(block, 0, BLOCK_SIZE);
+    for (i = 0; i < ESO_N_VARIABLES; i++) {
+        size_t offset = model_value_offsets[i];
+        if (offset == NO_FIELD) continue;
+        if (eso_variables[i].type == ESO_REAL)
+            *(double *)((char *)v + offset) = eso_variables[i].start;
+        else
+            *(int *)((char *)v + offset) = (int)eso_variables[i].start;
+    }
+}
+
+int backend_instantiate(Instance *w, const Instantiation *a)
+{
+    (void)a;   /* the native builds need no resources */
+    w->backend = malloc(BLOCK_SIZE);
+    if (w->backend == NULL) {
+        core_say(w, CORE_ERROR, "%s: %s: out of memory", w->name,
+                 ESO_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
+        return CORE_ERROR;
+    }
+    reset_block(w->backend);
+    return CORE_OK;
+}
+
+void backend_free(Instance *w)
+{
+    free(w->backend);
+    w->backend = NULL;
+}
+
+/* ---- values ------------------------------------------------------------------------------------ */
+/* a Real of the table in `block` (not the independent variable) */
+static double real_in(void *block, int vr)
+{
+    return *(double *)((char *)values_in(block) + model_value_offsets[vr]);
+}
+
+/* the Real variables of one causality, by value reference: looked up once, checked every step */
+typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
+
+enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
+static const char *const real_causalities[3] = {"parameter", "input", "output"};
+
+static const RealList *reals_of(int which)
+{
+    static RealList lists[3];
+    static volatile int ready;
+    int c, i;
+    if (!ready) {   /* the same result whoever fills it first */
+        for (c = 0; c < 3; c++) {
+            RealList list;
+            list.count = 0;
+            for (i = 0; i < ESO_N_VARIABLES; i++)
+                if (eso_variables[i].type == ESO_REAL && strcmp(eso_variables[i].causality, real_causalities[c]) == 0)
+                    list.vr[list.count++] = i;
+            lists[c] = list;
+        }
+        ready = 1;
+    }
+    return &lists[which];
+}
+
+/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
+static int first_non_finite(void *block, int which, char *out, size_t size)
+{
+    const RealList *list = reals_of(which);
+    int k;
+    char text[40];
+    for (k = 0; k < list->count; k++) {
+        int vr = list->vr[k];
+        double value = real_in(block, vr);
+        if (!isfinite(value)) {
+            const eso_variable *var = &eso_variables[vr];
+            py_repr(value, text, sizeof text);
+            snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
+                     real_causalities[which], var->name, text, var->unit);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* what exitInitializationMode refuses; a restored FMU state is checked without its inputs
+ * (inputs 0): a host may have set a non-finite input before saving it */
+static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int inputs)
+{
+    char bad[PROBLEM_LENGTH];
+    const Values *v = values_in(block);
+    int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
+    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
+    for (c = 0; c < (inputs ? 2 : 1); c++) {
+        if (first_non_finite(block, causalities[c], bad, sizeof bad)) {
+            /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
+            const char *name = strchr(bad, ' ') + 1;
+            size_t length = (size_t)(strchr(name, ' ') - name);
+            int named = 0;
+            for (k = 0; k < n; k++)
+                if (strncmp(problems[k], name, length) == 0 && problems[k][length] == ' ') named = 1;
+            if (!named) snprintf(problems[n++], PROBLEM_LENGTH, "%s", bad);
+        }
+    }
+    if (n == 0) {   /* Ts / h_internal so short that a default step is unbounded work */
+        unsigned parameter = 0;
+        double dt = MODEL_DEFAULT_STEP, count = model_internal_steps(v, dt, &parameter);
+        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
+            double value = real_in(block, (int)parameter);
+            double shortest = isfinite(count) ? value * count / ESO_MAX_INTERNAL_STEPS : INFINITY;
+            char value_text[40], dt_text[40];
+            py_repr(value, value_text, sizeof value_text);
+            py_repr(dt, dt_text, sizeof dt_text);
+            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s makes the default step of %s s need %.6g "
+                     "internal steps, more than the %d allowed in one call; accepted: %s >= %.6g %s",
+                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit, dt_text,
+                     count, ESO_MAX_INTERNAL_STEPS, eso_variables[parameter].name, shortest,
+                     eso_variables[parameter].unit);
+        }
+    }
+    return n;
+}
+
+static void build(void *block, double start_time)
+{
+    model_create(model_in(block), values_in(block), start_time);
+    model_outputs(model_in(block), values_in(block));
+    ((Block *)block)->has_model = 1;
+}
+
+int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
+{
+    size_t k;
+    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
+    if (type == ESO_STRING) return CORE_OK;   /* no String variables: n is 0 here */
+    if (w->state == ESO_INITIALIZATION && parameter_problems(w->backend, problems, 1) == 0)
+        build(w->backend, w->start_time);     /* outputs follow what is set now */
+    for (k = 0; k < n; k++) {
+        size_t offset = model_value_offsets[vr[k]];
+        const char *field = (const char *)values_in(w->backend) + offset;
+        if (type == ESO_REAL)   /* the FMI 3 independent variable has no field */
+            ((double *)values)[k] = offset == NO_FIELD ? (w->t_end_known ? w->t_end : w->start_time)
+                                                       : *(const double *)field;
+#if ESO_FMI_VERSION == 3
+        else if (type == ESO_BOOLEAN)
+            ((_Bool *)values)[k] = *(const int *)field != 0;
+#endif
+        else
+            ((int *)values)[k] = *(const int *)field;
+    }
+    return CORE_OK;
+}
+
+int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
+{
+    size_t k;
+    for (k = 0; k < n; k++) {
+        char *field = (char *)values_in(w->backend) + model_value_offsets[vr[k]];
+        if (type == ESO_REAL)
+            *(double *)field = ((const double *)values)[k];
+#if ESO_FMI_VERSION == 3
+        else if (type == ESO_BOOLEAN)
+            *(int *)field = ((const _Bool *)values)[k] ? 1 : 0;
+#endif
+        else if (type == ESO_BOOLEAN)
+            *(int *)field = ((const int *)values)[k] != 0;
+        else if (type == ESO_INTEGER)
+            *(int *)field = ((const int *)values)[k];
+    }
+    return CORE_OK;
+}
+
+/* ---- the state machine's steps -------------------------------------------------------------------- */
+int backend_setup(Instance *w, int tolerance_defined, double tolerance, double start, int stop_defined, double stop)
+{
+    (void)w; (void)tolerance_defined; (void)tolerance; (void)start; (void)stop_defined; (void)stop;
+    return CORE_OK;
+}
+
+int backend_enter_initialization(Instance *w) { (void)w; return CORE_OK; }
+int backend_terminate(Instance *w) { (void)w; return CORE_OK; }
+
+int backend_reset(Instance *w)
+{
+    reset_block(w->backend);
+    return CORE_OK;
+}
+
+int backend_exit_initialization(Instance *w)
+{
+    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
+    int n = parameter_problems(w->backend, problems, 1), k;
+    for (k = 0; k < n; k++)   /* one line per problem */
+        core_say(w, CORE_ERROR, "%s: cannot initialize: %s", w->name, problems[k]);
+    if (n > 0) return CORE_ERROR;
+    build(w->backend, w->start_time);
+    return CORE_OK;
+}
+
+int backend_do_step(Instance *w, double t, double h, int no_set_prior)
+{
+    const char *function = ESO_FMI_VERSION == 2 ? "fmi2DoStep" : "fmi3DoStep";
+    char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
+    unsigned parameter = 0;
+    double count;
+    void *block = w->backend;
+    (void)no_set_prior;
+    /* a step the model cannot take (Discard, nothing changed) */
+    bad[0] = '\0';
+    if (!first_non_finite(block, REALS_INPUT, bad, sizeof bad)) {
+        count = model_internal_steps(values_in(block), h, &parameter);
+        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
+            double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
+            char value_text[40];
+            py_repr(h, h_text, sizeof h_text);
+            py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
+            snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
+                     "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
+                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit,
+                     ESO_MAX_INTERNAL_STEPS, longest);
+        }
+    }
+    if (!bad[0] && model_advance(model_in(block), values_in(block), t, h, problem, sizeof problem))
+        snprintf(bad, sizeof bad, "%s", problem);
+    if (bad[0]) {
+        py_repr(t, t_text, sizeof t_text);
+        core_say(w, CORE_DISCARD, "%s: %s at t = %s s: %s", w->name, function, t_text, bad);
+        return CORE_DISCARD;
+    }
+    model_outputs(model_in(block), values_in(block));
+    w->t_end = t + h;
+    w->t_end_known = 1;
+    if (first_non_finite(block, REALS_OUTPUT, bad, sizeof bad)) {
+        py_repr(t + h, end_text, sizeof end_text);
+        core_say(w, CORE_ERROR, "%s: at t = %s s: %s", w->name, end_text, bad);
+        return CORE_ERROR;
+    }
+    return CORE_OK;
+}
+
+/* ---- FMU states: copies of the block ------------------------------------------------------------ */
+int backend_get_state(Instance *w, void **body)
+{
+    if (*body == NULL && (*body = malloc(BLOCK_SIZE)) == NULL) {
+        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        return CORE_ERROR;
+    }
+    memcpy(*body, w->backend, BLOCK_SIZE);
+    return CORE_OK;
+}
+
+int backend_set_state(Instance *w, void *body)
+{
+    memcpy(w->backend, body, BLOCK_SIZE);
+    return CORE_OK;
+}
+
+void backend_free_state(Instance *w, void *body)
+{
+    (void)w;
+    free(body);
+}
+
+/* ---- serialized FMU states: the layout of fmu_support/saved_state.py (saved_layout.h) ------ */
+static size_t values_bytes(void)
+{
+    size_t n = 0;
+    int i;
+    for (i = 0; i < ESO_N_VARIABLES; i++)
+        if (model_value_offsets[i] != NO_FIELD) n += eso_variables[i].type == ESO_REAL ? 8 : 4;
+    return n;
+}
+
+static size_t model_bytes(void)
+{
+    size_t n = 0;
+    int k;
+    for (k = 0; k < MODEL_N_SAVED; k++) n += model_saved_kinds[k] == SAVED_F64 ? 8 : SAVED_MT_WORDS * 4 + 16;
+    return n;
+}
+
+static size_t serialized_size(void) { return SAVED_HEADER_SIZE + values_bytes() + model_bytes(); }
+
+int backend_state_size(Instance *w, void *body, size_t *size)
+{
+    (void)w; (void)body;
+    *size = serialized_size();
+    return CORE_OK;
+}
+
+/* the block as layout bytes; the state machine's header fields are the core's (core_patch_machine) */
+int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
+{
+    unsigned char *p = out + SAVED_HEADER_SIZE;
+    size_t total = serialized_size();
+    int i, k, has_model = ((Block *)body)->has_model;
+    (void)w; (void)size;
+    memset(out, 0, total);
+    memcpy(out, SAVED_MAGIC, 8);
+    saved_put_u32(out + 8, SAVED_LAYOUT_VERSION);
+    saved_put_u32(out + 12, (uint32_t)total);
+    memcpy(out + 20, ESO_MODEL_NAME, strlen(ESO_MODEL_NAME) < 32 ? strlen(ESO_MODEL_NAME) : 32);
+    saved_put_u32(out + 52, MODEL_STATE_SCHEMA);
+    saved_put_u32(out + 56, ESO_FMI_VERSION);
+    saved_put_u32(out + 64, has_model ? SAVED_FLAG_MODEL : 0u);
+    for (i = 0; i < ESO_N_VARIABLES; i++) {
+        const char *field = (const char *)values_in(body) + model_value_offsets[i];
+        if (model_value_offsets[i] == NO_FIELD) continue;
+        if (eso_variables[i].type == ESO_REAL) { saved_put_f64(p, *(const double *)field); p += 8; }
+        else { saved_put_u32(p, (uint32_t)*(const int *)field); p += 4; }
+    }
+    if (has_model) {
+        void *fields[MODEL_N_SAVED + 1];
+        model_saved_fields(model_in(body), fields);
+        for (k = 0; k < MODEL_N_SAVED; k++) {
+            if (model_saved_kinds[k] == SAVED_F64) { saved_put_f64(p, *(const double *)fields[k]); p += 8; continue; }
+#if MODEL_HAS_MT
+            {
+                uint32_t words[SAVED_MT_WORDS];
+                int index, has_gauss, j;
+                double gauss;
+                model_mt_get(fields[k], words, &index, &has_gauss, &gauss);
+                for (j = 0; j < SAVED_MT_WORDS; j++) saved_put_u32(p + 4 * j, words[j]);
+                p += 4 * SAVED_MT_WORDS;
+                saved_put_u32(p, (uint32_t)index);
+                saved_put_u32(p + 4, (uint32_t)has_gauss);
+                saved_put_f64(p + 8, gauss);
+                p += 16;
+            }
+#endif
+        }
+    }
+    saved_put_u32(out + 16, saved_crc32(out + SAVED_CRC_FROM, total - SAVED_CRC_FROM));
+    return CORE_OK;
+}
+
+/* every field of `bytes` checked, in the order of saved_state.decode, into the new block
+ * (zeroed): 1, or 0 with the reason in why */
+static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeader *h, void *block, char *why,
+                        size_t why_size)
+{
+    const unsigned char *p = bytes + SAVED_HEADER_SIZE, *fields_at;
+    int i, k, built, steps;
+    double start_time;
+    char text[40];
+    if (!saved_check_header(bytes, size, serialized_size(), MODEL_STATE_SCHEMA, ESO_MODEL_NAME, ESO_FMI_VERSION, h,
+                            why, why_size))
+        return 0;
+    ((Block *)block)->has_model = built = (h->flags & SAVED_FLAG_MODEL) != 0;
+    start_time = h->start_time;
+    steps = h->state == ESO_STEP || h->state == ESO_TERMINATED;
+    for (i = 0; i < ESO_N_VARIABLES; i++) {
+        char *field = (char *)values_in(block) + model_value_offsets[i];
+        if (model_value_offsets[i] == NO_FIELD) continue;
+        if (eso_variables[i].type == ESO_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
+        *(int *)field = (int)(int32_t)saved_get_u32(p);
+        p += 4;
+        if (eso_variables[i].type == ESO_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
+            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", eso_variables[i].name, *(int *)field);
+            return 0;
+        }
+    }
+    fields_at = p;
+    for (k = 0; k < MODEL_N_SAVED; k++) {   /* checked here, written after the model is made */
+        if (model_saved_kinds[k] == SAVED_F64) {
+            double x = saved_get_f64(p);
+            p += 8;
+            if (built && steps && !isfinite(x)) {
+                py_repr(x, text, sizeof text);
+                snprintf(why, why_size, "model field %s = %s is not finite", model_saved_names[k], text);
+                return 0;
+            }
+        } else {
+            uint32_t any = 0;
+            int j, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
+            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
+            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
+            for (j = 0; j < SAVED_MT_WORDS; j++) any |= saved_get_u32(p + 4 * j);
+            p += 4 * SAVED_MT_WORDS + 16;
+            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
+                || (built && any == 0)) {
+                py_repr(gauss, text, sizeof text);
+                snprintf(why, why_size, "model field %s: generator index %d (0..%d), has_gauss %d (0/1), "
+                         "gauss_next %s (finite) or all-zero words", model_saved_names[k], index, SAVED_MT_WORDS,
+                         has_gauss, text);
+                return 0;
+            }
+        }
+    }
+    if (!built) {
+        const unsigned char *q;
+        for (q = fields_at; q < bytes + size; q++)
+            if (*q) { snprintf(why, why_size, "model fields are set although the model is not built"); return 0; }
+        return 1;
+    }
+    if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
+        char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
+        int n = parameter_problems(block, problems, 0);
+        if (n > 0) {
+            size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
+            for (k = 0; k < n && pos < why_size; k++)
+                pos += (size_t)snprintf(why + pos, why_size - pos, "%s%s", k ? "; " : "", problems[k]);
+            return 0;
+        }
+    }
+    model_create(model_in(block), values_in(block), start_time);   /* the model's own copies */
+    {
+        void *fields[MODEL_N_SAVED + 1];
+        model_saved_fields(model_in(block), fields);
+        p = fields_at;
+        for (k = 0; k < MODEL_N_SAVED; k++) {
+            if (model_saved_kinds[k] == SAVED_F64) { *(double *)fields[k] = saved_get_f64(p); p += 8; continue; }
+#if MODEL_HAS_MT
+            {
+                uint32_t words[SAVED_MT_WORDS];
+                int j;
+                for (j = 0; j < SAVED_MT_WORDS; j++) words[j] = saved_get_u32(p + 4 * j);
+                model_mt_set(fields[k], words, (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS),
+                             (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4),
+                             saved_get_f64(p + 4 * SAVED_MT_WORDS + 8));
+            }
+#endif
+            p += 4 * SAVED_MT_WORDS + 16;
+        }
+    }
+    return 1;
+}
+
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
+                        void **body)
+{
+    char why[1024];
+    void *block = calloc(1, BLOCK_SIZE);
+    if (block == NULL) {
+        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        return CORE_ERROR;
+    }
+    if (!decode_state(bytes, size, h, block, why, sizeof why)) {
+        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why);
+        free(block);
+        return CORE_ERROR;
+    }
+    *body = block;
+    return CORE_OK;
+}

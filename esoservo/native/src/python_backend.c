@@ -1,0 +1,707 @@
+/*
+ * python_backend.c - the backend of the Python builds (backend.h): the one FMI layer (fmi2.c /
+ * fmi3.c over fmu_core.c) in front of pythonfmu's (FMI 2) or pythonfmu3's (FMI 3) own library,
+ * which ships unmodified beside it (<id>_pythonfmu.so / <id>_pythonfmu3.so); see NATIVE.md.
+ * Linux only (dlopen); compiled by fmu_support/native.py.
+ *
+ * pythonfmu's and pythonfmu3's libraries embed CPython without linking libpython. When a host
+ * loads the wrapper, its constructor makes sure the Python C API is there:
+ *
+ *   - Python host (the C API is in the global scope already, whether the python
+ *     executable is static or links libpython): load nothing else;
+ *   - native host: dlopen libpython RTLD_GLOBAL (the building Python's file, then the
+ *     soname via the normal search), so that the original and Python's extension modules
+ *     (which do not link libpython) find its symbols; pin PYTHONHOME to the building
+ *     installation when that is what we loaded; append the building environment's
+ *     site-packages to PYTHONPATH;
+ *
+ * then loads the original. If that fails, instantiation logs why and returns NULL.
+ *
+ * The layer has checked every call before it is forwarded. The original logs to us (its
+ * logger gets ours, logging always on): its messages go through core_backend_message, so an
+ * Error it logs turns the call into Error. After the original returned Fatal (a Python
+ * exception, after which it has released the Python instance but kept the pointers) the core
+ * refuses every further call, and nothing more is forwarded to that instance: it is leaked
+ * rather than released twice.
+ *
+ * What pythonfmu3 0.3.4 does (its cppfmu fmi_functions.cpp, PySlaveInstance.cpp) and why the
+ * layer stands in front of it: every call but doStep returns fmi3OK whatever the Python side
+ * logs; the instantiationToken is not checked; its logger passes its own Component as the
+ * instance environment and drops messages of categories not enabled, errors too; fmi3DoStep
+ * leaves its output arguments unwritten; a dozen functions (the other types' getters and
+ * setters, Model Exchange, clocks, ...) throw a C++ exception through the C interface, which
+ * aborts the host. Only what it implements soundly is forwarded.
+ *
+ * Build-time values come in as -D string macros (native.py).
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "backend.h"
+#include "fmi_types.h"
+
+#ifndef NATIVE_GUID            /* the modelDescription.xml's guid / instantiationToken */
+#define NATIVE_GUID ""
+#endif
+#ifndef NATIVE_PY_VERSION       /* "3.11" */
+#define NATIVE_PY_VERSION ""
+#endif
+#ifndef NATIVE_LIBPYTHON_SONAME /* "libpython3.11.so.1.0" */
+#define NATIVE_LIBPYTHON_SONAME ""
+#endif
+#ifndef NATIVE_LIBPYTHON_PATH   /* absolute path on the building machine */
+#define NATIVE_LIBPYTHON_PATH ""
+#endif
+#ifndef NATIVE_PYTHONHOME       /* "prefix" or "prefix:exec_prefix" */
+#define NATIVE_PYTHONHOME ""
+#endif
+#ifndef NATIVE_STDLIB_LANDMARK  /* <stdlib>/os.py */
+#define NATIVE_STDLIB_LANDMARK ""
+#endif
+#ifndef NATIVE_PYTHONPATH       /* ':'-separated site-packages of the building environment */
+#define NATIVE_PYTHONPATH ""
+#endif
+#ifndef NATIVE_ORIGINAL         /* "<id>_pythonfmu.so" / "<id>_pythonfmu3.so", in this library's folder */
+#define NATIVE_ORIGINAL ""
+#endif
+#ifndef NATIVE_ORIGINAL_KIND    /* "pythonfmu" / "pythonfmu3": for messages */
+#define NATIVE_ORIGINAL_KIND "pythonfmu"
+#endif
+
+static char load_error[2048];      /* why the original cannot run; empty when fine */
+static char load_warning[2048];    /* to log at each instantiation */
+static char status_text[2048] = "not run";
+static int status_code = -1;        /* 0 native host ok, 1 Python host, 2 warning, 3 error */
+static void *original;
+
+/* What the constructor did, for tests and diagnostics. */
+EXPORT const char *pythonfmu_native_status(int *code)
+{
+    if (code) *code = status_code;
+    return status_text;
+}
+
+static void report(int code, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(status_text, sizeof status_text, fmt, ap);
+    va_end(ap);
+    status_code = code;
+    if (code == 3) snprintf(load_error, sizeof load_error, "%s", status_text);
+    if (code == 2) snprintf(load_warning, sizeof load_warning, "%s", status_text);
+    /* problems also go to stderr, once: some hosts (ecos) show no FMU log messages */
+    const char *v = getenv("PYTHONFMU_NATIVE_VERBOSE");
+    if (code >= 2 || (v && *v && strcmp(v, "0") != 0)) fprintf(stderr, "pythonfmu-native: %s\n", status_text);
+}
+
+static int same_file(const char *a, const char *b)
+{
+    char ra[PATH_MAX], rb[PATH_MAX];
+    return realpath(a, ra) && realpath(b, rb) && strcmp(ra, rb) == 0;
+}
+
+/* Does the standard library live under this PYTHONHOME? (else Py_Initialize aborts) */
+static int home_has_stdlib(const char *home)
+{
+    char prefix[PATH_MAX], p[PATH_MAX + 64];
+    snprintf(prefix, sizeof prefix, "%.*s", (int)strcspn(home, ":"), home);
+    const char *forms[] = {"%s/lib/python" NATIVE_PY_VERSION "/os.py",
+                           "%s/lib64/python" NATIVE_PY_VERSION "/os.py"};
+    for (int i = 0; i < 2; i++) {
+        snprintf(p, sizeof p, forms[i], prefix);
+        if (access(p, R_OK) == 0) return 1;
+    }
+    return 0;
+}
+
+/* Append the entries of `extra` to PYTHONPATH that exist and are not there yet. */
+static void extend_pythonpath(const char *extra)
+{
+    if (!*extra) return;
+    const char *old = getenv("PYTHONPATH");
+    char *out = malloc((old ? strlen(old) : 0) + strlen(extra) + 2);
+    char *work = strdup(extra);
+    if (!out || !work) { free(out); free(work); return; }
+    strcpy(out, old ? old : "");
+    for (char *save = NULL, *tok = strtok_r(work, ":", &save); tok; tok = strtok_r(NULL, ":", &save)) {
+        size_t n = strlen(tok);
+        int present = 0;
+        for (const char *p = out; *p;) {
+            const char *e = strchr(p, ':');
+            size_t len = e ? (size_t)(e - p) : strlen(p);
+            if (len == n && strncmp(p, tok, n) == 0) { present = 1; break; }
+            if (!e) break;
+            p = e + 1;
+        }
+        if (present || access(tok, F_OK) != 0) continue;
+        if (*out) strcat(out, ":");
+        strcat(out, tok);
+    }
+    setenv("PYTHONPATH", out, 1);
+    free(out);
+    free(work);
+}
+
+/* Native host: libpython into the global scope and the environment Python reads. 0 = ok. */
+static int prepare_native_host(void)
+{
+    const char *fix = "Install Python " NATIVE_PY_VERSION " with its shared library (Debian/Ubuntu: "
+                      "apt-get install libpython" NATIVE_PY_VERSION "; pyenv: PYTHON_CONFIGURE_OPTS="
+                      "--enable-shared), or put the folder holding " NATIVE_LIBPYTHON_SONAME
+                      " on LD_LIBRARY_PATH (and PYTHONHOME on that installation's prefix)";
+    char first_error[512] = "";
+    void *h = NULL;
+    if (*NATIVE_LIBPYTHON_PATH) {
+        h = dlopen(NATIVE_LIBPYTHON_PATH, RTLD_NOW | RTLD_GLOBAL);
+        if (!h) snprintf(first_error, sizeof first_error, "%s", dlerror());
+    }
+    if (!h) h = dlopen(NATIVE_LIBPYTHON_SONAME, RTLD_NOW | RTLD_GLOBAL);
+    if (!h) {
+        report(3, "this FMU runs Python code and needs Python " NATIVE_PY_VERSION "'s shared library "
+                  NATIVE_LIBPYTHON_SONAME ", which was not found (tried %s: %s; then the library search "
+                  "path: %s). %s.", NATIVE_LIBPYTHON_PATH, first_error, dlerror(), fix);
+        return -1;
+    }
+    Dl_info info;
+    void *sym = dlsym(h, "Py_Initialize");
+    const char *loaded = (sym && dladdr(sym, &info) && info.dli_fname) ? info.dli_fname : "?";
+
+    const char *home = getenv("PYTHONHOME");
+    const char *home_note = "PYTHONHOME set by the user";
+    if (home && *home) {
+        if (!home_has_stdlib(home)) {
+            report(3, "PYTHONHOME=%s has no standard library of Python " NATIVE_PY_VERSION
+                      " (no lib/python" NATIVE_PY_VERSION "/os.py): Python would abort the process. "
+                      "Set PYTHONHOME to the prefix of a Python " NATIVE_PY_VERSION
+                      " installation, or unset it.", home);
+            return -1;
+        }
+    } else if (*NATIVE_PYTHONHOME && same_file(loaded, NATIVE_LIBPYTHON_PATH)) {
+        if (access(NATIVE_STDLIB_LANDMARK, R_OK) != 0) {
+            report(3, "the standard library of Python " NATIVE_PY_VERSION " (" NATIVE_STDLIB_LANDMARK
+                      ") is missing although %s is there: Python would abort the process. Set "
+                      "PYTHONHOME to the prefix of a complete Python " NATIVE_PY_VERSION
+                      " installation.", loaded);
+            return -1;
+        }
+        setenv("PYTHONHOME", NATIVE_PYTHONHOME, 1);
+        home_note = "PYTHONHOME=" NATIVE_PYTHONHOME;
+    } else {
+        home_note = "PYTHONHOME left unset";
+    }
+    extend_pythonpath(NATIVE_PYTHONPATH);
+    const char *pp = getenv("PYTHONPATH");
+    report(0, "loaded %s globally; %s; PYTHONPATH=%s", loaded, home_note, pp ? pp : "");
+    return 0;
+}
+
+
+static void (*o_finalizePythonInterpreter)(void);
+
+/* Runs before the layers' constructors (which resolve their functions with core_symbol). */
+__attribute__((constructor(200))) static void load_original(void)
+{
+    /* Python host (fmpy, libcosimpy, ...): the C API is there already, static or shared. */
+    void *is_init = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_init) {
+        const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+        const char *v = get_version ? get_version() : "";
+        size_t n = strlen(NATIVE_PY_VERSION);
+        if (n && (strncmp(v, NATIVE_PY_VERSION, n) != 0 || (v[n] != '.' && v[n] != ' ' && v[n] != '+')))
+            report(2, "this FMU was built for Python " NATIVE_PY_VERSION " but the host process runs "
+                      "Python %.20s; its Python code may fail. Rebuild the FMU with the host's Python.", v);
+        else
+            report(1, "Python host (Python %.20s): libpython not loaded", v);
+    } else if (prepare_native_host() != 0) {
+        return;
+    }
+
+    /* The original sits next to us. */
+    Dl_info self;
+    char path[PATH_MAX];
+    if (!dladdr((void *)load_original, &self) || !self.dli_fname) {
+        report(3, "cannot find the folder of this library");
+        return;
+    }
+    snprintf(path, sizeof path, "%s", self.dli_fname);
+    char *slash = strrchr(path, '/');
+    size_t dir = slash ? (size_t)(slash - path + 1) : 0;
+    snprintf(path + dir, sizeof path - dir, "%s", NATIVE_ORIGINAL);
+    original = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!original) {
+        report(3, "cannot load " NATIVE_ORIGINAL_KIND "'s library of this FMU: %s", dlerror());
+        return;
+    }
+    o_finalizePythonInterpreter = (void (*)(void))dlsym(original, "finalizePythonInterpreter");
+    /* pythonfmu's static Python-state pointer is destroyed by an exit handler the original
+       registered while loading, then reset again by its ELF destructor: a use-after-free.
+       Exit handlers run last in, first out, so this reset runs first and leaves both later
+       steps an empty pointer. (We are linked -z nodelete: still mapped at exit.) */
+    if (o_finalizePythonInterpreter) atexit(o_finalizePythonInterpreter);
+}
+
+static void *original_symbol(const char *name)
+{
+    return original ? dlsym(original, name) : NULL;
+}
+
+/* the original's Python-state reset; fmu_support/slave.py registers it as an exit handler */
+EXPORT void finalizePythonInterpreter(void)
+{
+    if (o_finalizePythonInterpreter) o_finalizePythonInterpreter();
+}
+
+/* ---- the resources folder ------------------------------------------------------------------- */
+
+static int hex_value(char ch)
+{
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* The resources folder named by fmuResourceLocation (file:///p, file://localhost/p, file:/p,
+   percent-encoded; or a plain absolute path, taken as it is), checked to be what pythonfmu
+   will read. Returns a malloc'ed path, or NULL with the reason in `why` (malloc'ed). */
+static char *resources_folder(const char *location, char **why)
+{
+#define WHY(...) do { *why = NULL; if (asprintf(why, __VA_ARGS__) < 0) *why = NULL; free(path); return NULL; } while (0)
+    char *path = NULL;
+    if (!location || !*location)
+        WHY("no fmuResourceLocation given: this FMU runs the Python code in its resources folder");
+    const char *p = NULL;
+    int decode = 1;
+    if (strncmp(location, "file://localhost/", 17) == 0) p = location + 16;
+    else if (strncmp(location, "file:///", 8) == 0) p = location + 7;
+    else if (strncmp(location, "file://", 7) == 0)
+        WHY("fmuResourceLocation %s names another host; only local folders (file:///...) are supported", location);
+    else if (strncmp(location, "file:/", 6) == 0) p = location + 5;
+    else if (location[0] == '/') { p = location; decode = 0; }
+    else
+        WHY("fmuResourceLocation %s is neither a file URI (file:///...) nor an absolute path", location);
+    path = malloc(strlen(p) + 1);
+    if (!path) WHY("out of memory");
+    char *out = path;
+    for (; *p; p++) {
+        if (decode && *p == '%') {
+            int hi = hex_value(p[1]), lo = hi < 0 ? -1 : hex_value(p[2]);
+            if (lo < 0 || (hi == 0 && lo == 0))
+                WHY("fmuResourceLocation %s: '%%' must be followed by two hexadecimal digits (not %%00)", location);
+            *out++ = (char)(hi * 16 + lo);
+            p += 2;
+        } else if (decode && (*p == '?' || *p == '#')) {
+            break;   /* a query or fragment names no folder */
+        } else {
+            *out++ = *p;
+        }
+    }
+    *out = '\0';
+    while (out - path > 1 && out[-1] == '/') *--out = '\0';
+    if (!core_utf8_ok(path))
+        WHY("the resources folder %s is not valid UTF-8: the FMU's Python code cannot be imported from it; "
+            "extract the FMU to a folder whose name is UTF-8", path);
+    /* pythonfmu 0.7.0 and pythonfmu3 0.3.4 turn every "%20" into a space and cut the first "file://" */
+    if (strstr(path, "%20") || strstr(path, "file://"))
+        WHY("the resources folder %s contains \"%%20\" or \"file://\", which pythonfmu rewrites; "
+            "extract the FMU to another folder", path);
+    struct stat st;
+    if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode))
+        WHY("the FMU's resources folder %s does not exist (fmuResourceLocation %s): it holds this FMU's "
+            "Python code; extract the whole FMU archive", path, location);
+    /* what pythonfmu reads first: slavemodule.txt names the script <module>.py */
+    char *file = NULL, line[512] = "";
+    if (asprintf(&file, "%s/slavemodule.txt", path) < 0) WHY("out of memory");
+    FILE *f = fopen(file, "r");
+    free(file);
+    if (!f || !fgets(line, sizeof line, f)) {
+        if (f) fclose(f);
+        WHY("%s/slavemodule.txt is missing or empty: the resources folder is not the one of this FMU "
+            "or was not extracted completely", path);
+    }
+    fclose(f);
+    line[strcspn(line, "\r\n")] = '\0';
+    if (asprintf(&file, "%s/%s.py", path, line) < 0) WHY("out of memory");
+    int readable = access(file, R_OK) == 0;
+    free(file);
+    if (!*line || !readable)
+        WHY("%s/%s.py (the model script named by slavemodule.txt) is missing: the resources folder is not "
+            "the one of this FMU or was not extracted completely", path, line);
+    return path;
+#undef WHY
+}
+
+
+
+/* ==========================================================================================
+ * The backend
+ * ========================================================================================== */
+const char *backend_token(void) { return NATIVE_GUID; }
+const char *backend_load_error(void) { return load_error; }
+const char *backend_load_warning(void) { return load_warning; }
+void backend_stderr(const char *line) { fprintf(stderr, "pythonfmu-native: %s\n", line); }
+
+/* the instance whose call is forwarded right now (pythonfmu3's logger does not say) */
+static __thread Instance *calling;
+#define FORWARD(w, call) (calling = (w), (w)->logged_error = 0, forwarded((call)))
+static int forwarded(int status) { calling = NULL; return status; }
+
+static int missing(Instance *w, const char *fn)
+{
+    core_say(w, CORE_ERROR, "%s: %s is not provided by " NATIVE_ORIGINAL_KIND "'s library", w->name, fn);
+    return CORE_ERROR;
+}
+#define NEED(w, fn) NEED_(w, fn)   /* fn macro-expanded first */
+#define NEED_(w, fn) if (!o_##fn) return missing((w), #fn)
+
+#if ESO_FMI_VERSION == 2
+#define ORIGINAL_FUNCTIONS(X) \
+    X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment) \
+    X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) \
+    X(fmi2GetReal) X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) \
+    X(fmi2SetReal) X(fmi2SetInteger) X(fmi2SetBoolean) X(fmi2SetString) \
+    X(fmi2GetFMUstate) X(fmi2SetFMUstate) X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize) \
+    X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) X(fmi2DoStep)
+typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
+                                     fmi2Boolean, fmi2Boolean);
+typedef void (*FreeInstance)(fmi2Component);
+typedef fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
+typedef fmi2Status (*Plain)(fmi2Component);
+typedef fmi2Status (*GetValues)(fmi2Component, const fmi2ValueReference[], size_t, void *);
+typedef fmi2Status (*SetValues)(fmi2Component, const fmi2ValueReference[], size_t, const void *);
+typedef fmi2Status (*GetState)(fmi2Component, fmi2FMUstate *);
+typedef fmi2Status (*SetState)(fmi2Component, fmi2FMUstate);
+typedef fmi2Status (*StateSize)(fmi2Component, fmi2FMUstate, size_t *);
+typedef fmi2Status (*Serialize)(fmi2Component, fmi2FMUstate, fmi2Byte[], size_t);
+typedef fmi2Status (*Deserialize)(fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *);
+typedef fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+static Instantiate o_fmi2Instantiate;
+static FreeInstance o_fmi2FreeInstance;
+static SetupExperiment o_fmi2SetupExperiment;
+static Plain o_fmi2EnterInitializationMode, o_fmi2ExitInitializationMode, o_fmi2Terminate, o_fmi2Reset;
+static GetValues o_fmi2GetReal, o_fmi2GetInteger, o_fmi2GetBoolean, o_fmi2GetString;
+static SetValues o_fmi2SetReal, o_fmi2SetInteger, o_fmi2SetBoolean, o_fmi2SetString;
+static GetState o_fmi2GetFMUstate, o_fmi2FreeFMUstate;
+static SetState o_fmi2SetFMUstate;
+static StateSize o_fmi2SerializedFMUstateSize;
+static Serialize o_fmi2SerializeFMUstate;
+static Deserialize o_fmi2DeSerializeFMUstate;
+static DoStep o_fmi2DoStep;
+#define O(name) o_fmi2##name
+#define ORIGINAL_GET_STATE fmi2GetFMUstate
+#define o_ORIGINAL_GET_STATE o_fmi2GetFMUstate
+#define ORIGINAL_SET_STATE fmi2SetFMUstate
+#define o_ORIGINAL_SET_STATE o_fmi2SetFMUstate
+#define ORIGINAL_FREE_STATE fmi2FreeFMUstate
+#define o_ORIGINAL_FREE_STATE o_fmi2FreeFMUstate
+#define ORIGINAL_STATE_SIZE fmi2SerializedFMUstateSize
+#define o_ORIGINAL_STATE_SIZE o_fmi2SerializedFMUstateSize
+#define ORIGINAL_SERIALIZE fmi2SerializeFMUstate
+#define o_ORIGINAL_SERIALIZE o_fmi2SerializeFMUstate
+#define ORIGINAL_DESERIALIZE fmi2DeSerializeFMUstate
+#define o_ORIGINAL_DESERIALIZE o_fmi2DeSerializeFMUstate
+#define O_NAME(name) "fmi2" #name
+#else
+#define ORIGINAL_FUNCTIONS(X) \
+    X(fmi3InstantiateCoSimulation) X(fmi3FreeInstance) X(fmi3EnterInitializationMode) \
+    X(fmi3ExitInitializationMode) X(fmi3Terminate) X(fmi3Reset) \
+    X(fmi3GetFloat64) X(fmi3GetInt32) X(fmi3GetBoolean) X(fmi3GetString) \
+    X(fmi3SetFloat64) X(fmi3SetInt32) X(fmi3SetBoolean) X(fmi3SetString) \
+    X(fmi3GetFMUState) X(fmi3SetFMUState) X(fmi3FreeFMUState) X(fmi3SerializedFMUStateSize) \
+    X(fmi3SerializeFMUState) X(fmi3DeserializeFMUState) X(fmi3DoStep)
+typedef fmi3Instance (*Instantiate)(fmi3String, fmi3String, fmi3String, fmi3Boolean, fmi3Boolean, fmi3Boolean,
+                                    fmi3Boolean, const fmi3ValueReference[], size_t, fmi3InstanceEnvironment,
+                                    fmi3LogMessageCallback, fmi3IntermediateUpdateCallback);
+typedef void (*FreeInstance)(fmi3Instance);
+typedef fmi3Status (*EnterInitialization)(fmi3Instance, fmi3Boolean, fmi3Float64, fmi3Float64, fmi3Boolean,
+                                          fmi3Float64);
+typedef fmi3Status (*Plain)(fmi3Instance);
+typedef fmi3Status (*GetValues)(fmi3Instance, const fmi3ValueReference[], size_t, void *, size_t);
+typedef fmi3Status (*SetValues)(fmi3Instance, const fmi3ValueReference[], size_t, const void *, size_t);
+typedef fmi3Status (*GetState)(fmi3Instance, fmi3FMUState *);
+typedef fmi3Status (*SetState)(fmi3Instance, fmi3FMUState);
+typedef fmi3Status (*StateSize)(fmi3Instance, fmi3FMUState, size_t *);
+typedef fmi3Status (*Serialize)(fmi3Instance, fmi3FMUState, fmi3Byte[], size_t);
+typedef fmi3Status (*Deserialize)(fmi3Instance, const fmi3Byte[], size_t, fmi3FMUState *);
+typedef fmi3Status (*DoStep)(fmi3Instance, fmi3Float64, fmi3Float64, fmi3Boolean, fmi3Boolean *, fmi3Boolean *,
+                             fmi3Boolean *, fmi3Float64 *);
+static Instantiate o_fmi3InstantiateCoSimulation;
+static FreeInstance o_fmi3FreeInstance;
+static EnterInitialization o_fmi3EnterInitializationMode;
+static Plain o_fmi3ExitInitializationMode, o_fmi3Terminate, o_fmi3Reset;
+static GetValues o_fmi3GetFloat64, o_fmi3GetInt32, o_fmi3GetBoolean, o_fmi3GetString;
+static SetValues o_fmi3SetFloat64, o_fmi3SetInt32, o_fmi3SetBoolean, o_fmi3SetString;
+static GetState o_fmi3GetFMUState, o_fmi3FreeFMUState;
+static SetState o_fmi3SetFMUState;
+static StateSize o_fmi3SerializedFMUStateSize;
+static Serialize o_fmi3SerializeFMUState;
+static Deserialize o_fmi3DeserializeFMUState;
+static DoStep o_fmi3DoStep;
+#define O(name) o_fmi3##name
+#define ORIGINAL_GET_STATE fmi3GetFMUState
+#define o_ORIGINAL_GET_STATE o_fmi3GetFMUState
+#define ORIGINAL_SET_STATE fmi3SetFMUState
+#define o_ORIGINAL_SET_STATE o_fmi3SetFMUState
+#define ORIGINAL_FREE_STATE fmi3FreeFMUState
+#define o_ORIGINAL_FREE_STATE o_fmi3FreeFMUState
+#define ORIGINAL_STATE_SIZE fmi3SerializedFMUStateSize
+#define o_ORIGINAL_STATE_SIZE o_fmi3SerializedFMUStateSize
+#define ORIGINAL_SERIALIZE fmi3SerializeFMUState
+#define o_ORIGINAL_SERIALIZE o_fmi3SerializeFMUState
+#define ORIGINAL_DESERIALIZE fmi3DeserializeFMUState
+#define o_ORIGINAL_DESERIALIZE o_fmi3DeserializeFMUState
+#define O_NAME(name) "fmi3" #name
+#endif
+
+__attribute__((constructor(300))) static void resolve_original(void)
+{
+#define RESOLVE(n) *(void **)&o_##n = original_symbol(#n);
+    ORIGINAL_FUNCTIONS(RESOLVE)
+}
+
+/* ---- the original's logger ------------------------------------------------------------------ */
+#if ESO_FMI_VERSION == 2
+/* pythonfmu calls it with env = our instance; its message is plain text */
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                         fmi2String message, ...)
+{
+    Instance *w = (Instance *)env;
+    (void)name;
+    if (w && w->magic == 0x45534f57u) core_backend_message(w, (int)status, category, message);
+}
+
+/* what pythonfmu keeps a pointer to: our logger, env = the instance */
+typedef struct { fmi2CallbackFunctions callbacks; } Layer;
+#else
+/* pythonfmu3 calls it with its own Component as the environment: the instance is the one whose
+   call is forwarded right now (or, outside calls, the one owning that Component) */
+static void inner_logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message)
+{
+    Instance *w = calling ? calling : core_by_inner(env);
+    if (w) core_backend_message(w, (int)status, category, message);
+    else backend_stderr(message ? message : "");
+}
+#endif
+
+/* ---- instances ---------------------------------------------------------------------------------- */
+int backend_instantiate(Instance *w, const Instantiation *a)
+{
+    const char *fn = ESO_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
+    char *why = NULL, *folder = resources_folder(a->resources, &why);
+    if (!folder) {
+        core_say(w, CORE_ERROR, "%s: %s: %s", a->name, fn, why ? why : "out of memory");
+        free(why);
+        return CORE_ERROR;
+    }
+#if ESO_FMI_VERSION == 2
+    {
+        const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)a->callbacks;
+        Layer *layer = (Layer *)calloc(1, sizeof *layer);
+        if (!layer) { free(folder); core_say(w, CORE_ERROR, "%s: %s: out of memory", a->name, fn); return CORE_ERROR; }
+        layer->callbacks.logger = inner_logger;
+        layer->callbacks.allocateMemory = cb ? cb->allocateMemory : NULL;
+        layer->callbacks.freeMemory = cb ? cb->freeMemory : NULL;
+        layer->callbacks.componentEnvironment = w;
+        w->backend = layer;
+        /* pythonfmu's logger passes nothing on unless logging is on: always on, the core filters */
+        w->inner = o_fmi2Instantiate(a->name, (fmi2Type)a->fmu_type, a->token, folder, &layer->callbacks,
+                                     a->visible, fmi2True);
+    }
+#else
+    calling = w;
+    /* pythonfmu3's logger drops debug messages unless logging is on: always on, the core filters */
+    w->inner = o_fmi3InstantiateCoSimulation(a->name, a->token, folder, a->visible, 1, 0, a->early_return,
+                                             a->required, a->n_required, w, inner_logger, NULL);
+    calling = NULL;
+#endif
+    free(folder);
+    if (!w->inner) {
+        core_say(w, CORE_ERROR, "%s: %s: " NATIVE_ORIGINAL_KIND " could not create the instance (see above)",
+                 a->name, fn);
+        free(w->backend);
+        w->backend = NULL;
+        return CORE_ERROR;
+    }
+    return CORE_OK;
+}
+
+void backend_free(Instance *w)
+{
+    /* After Fatal the original has released the Python objects but kept the pointers; its
+       freeInstance would release them again. Leak it instead. */
+    if (w->state != ESO_FATAL && O(FreeInstance)) {
+        calling = w;
+        O(FreeInstance)(w->inner);
+        calling = NULL;
+    }
+    free(w->backend);
+    w->backend = NULL;
+}
+
+/* ---- the state machine's steps ------------------------------------------------------------------ */
+int backend_setup(Instance *w, int tolerance_defined, double tolerance, double start, int stop_defined, double stop)
+{
+#if ESO_FMI_VERSION == 2
+    NEED(w, fmi2SetupExperiment);
+    return FORWARD(w, o_fmi2SetupExperiment(w->inner, tolerance_defined, tolerance, start, stop_defined, stop));
+#else
+    NEED(w, fmi3EnterInitializationMode);   /* pythonfmu3 drops the start time: the core keeps it */
+    return FORWARD(w, o_fmi3EnterInitializationMode(w->inner, tolerance_defined, tolerance, start, stop_defined,
+                                                    stop));
+#endif
+}
+
+int backend_enter_initialization(Instance *w)
+{
+#if ESO_FMI_VERSION == 2
+    NEED(w, fmi2EnterInitializationMode);
+    return FORWARD(w, o_fmi2EnterInitializationMode(w->inner));
+#else
+    (void)w;
+    return CORE_OK;
+#endif
+}
+
+#define PLAIN(function, name) \
+    int function(Instance *w) \
+    { \
+        if (!O(name)) return missing(w, O_NAME(name)); \
+        return FORWARD(w, O(name)(w->inner)); \
+    }
+PLAIN(backend_exit_initialization, ExitInitializationMode)
+PLAIN(backend_terminate, Terminate)
+PLAIN(backend_reset, Reset)
+
+/* ---- values ------------------------------------------------------------------------------------- */
+#if ESO_FMI_VERSION == 2
+static GetValues *const getters[ESO_N_TYPES] = {&o_fmi2GetReal, &o_fmi2GetInteger, &o_fmi2GetBoolean, &o_fmi2GetString};
+static SetValues *const setters[ESO_N_TYPES] = {&o_fmi2SetReal, &o_fmi2SetInteger, &o_fmi2SetBoolean, &o_fmi2SetString};
+#define VALUES_ARGS(n)
+#else
+static GetValues *const getters[ESO_N_TYPES] = {&o_fmi3GetFloat64, &o_fmi3GetInt32, &o_fmi3GetBoolean, &o_fmi3GetString};
+static SetValues *const setters[ESO_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3SetInt32, &o_fmi3SetBoolean, &o_fmi3SetString};
+#define VALUES_ARGS(n) , (n)   /* nValues: our variables are scalars */
+#endif
+
+int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
+{
+    GetValues get = *getters[type];
+    if (!get) return missing(w, eso_type_names[type]);
+    return FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+}
+
+int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
+{
+    SetValues set = *setters[type];
+    if (!set) return missing(w, eso_type_names[type]);
+    return FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
+}
+
+int backend_do_step(Instance *w, double t, double h, int no_set_prior)
+{
+#if ESO_FMI_VERSION == 2
+    NEED(w, fmi2DoStep);
+    return FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
+#else
+    fmi3Boolean e1 = 0, e2 = 0, e3 = 0;   /* pythonfmu3 writes none of these: the layer does */
+    double last = t;
+    NEED(w, fmi3DoStep);
+    return FORWARD(w, o_fmi3DoStep(w->inner, t, h, no_set_prior, &e1, &e2, &e3, &last));
+#endif
+}
+
+/* ---- FMU states: the original's ------------------------------------------------------------------- */
+int backend_get_state(Instance *w, void **body)
+{
+    void *inner = NULL;
+    int s;
+    NEED(w, ORIGINAL_GET_STATE);
+    s = FORWARD(w, o_ORIGINAL_GET_STATE(w->inner, &inner));
+    if (s > CORE_WARNING) return s;
+    if (*body) backend_free_state(w, *body);   /* updated in place */
+    *body = inner;
+    return s;
+}
+
+int backend_set_state(Instance *w, void *body)
+{
+    NEED(w, ORIGINAL_SET_STATE);
+    return FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
+}
+
+void backend_free_state(Instance *w, void *body)
+{
+    if (body && w->state != ESO_FATAL && o_ORIGINAL_FREE_STATE) {
+        calling = w;
+        o_ORIGINAL_FREE_STATE(w->inner, &body);
+        calling = NULL;
+    }
+}
+
+int backend_state_size(Instance *w, void *body, size_t *size)
+{
+    size_t n = 0;
+    int s;
+    NEED(w, ORIGINAL_STATE_SIZE);
+    s = FORWARD(w, o_ORIGINAL_STATE_SIZE(w->inner, body, &n));
+    *size = n;
+    return s;
+}
+
+int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
+{
+    NEED(w, ORIGINAL_SERIALIZE);
+    return FORWARD(w, o_ORIGINAL_SERIALIZE(w->inner, body, (void *)out, size));
+}
+
+/* The Python side checks every field at deserialization but cannot log there (pythonfmu calls
+   the decoder on the class): a refused buffer comes back as a state whose bytes say why
+   (table_logic._RefusedState); 1 after that line. */
+static int python_refused(Instance *w, void *inner, const char *fn)
+{
+    size_t n = 0, length = sizeof SAVED_REFUSED_PREFIX - 1;
+    int refused = 0;
+    char *bytes;
+    if (o_ORIGINAL_STATE_SIZE(w->inner, inner, &n) > CORE_WARNING || n > (1u << 20)) return 0;
+    bytes = (char *)malloc(n ? n : 1);
+    if (bytes && o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
+        && n >= length && memcmp(bytes, SAVED_REFUSED_PREFIX, length) == 0) {
+        char *why = strndup(bytes + length, n - length);
+        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
+        free(why);
+        refused = 1;
+    }
+    free(bytes);
+    return refused;
+}
+
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
+                        void **body)
+{
+    char why[256];
+    void *inner = NULL;
+    int s;
+    /* the header is checked here, before the original sees the bytes; the rest by the Python side */
+    if (!saved_check_header(bytes, size, 0, 0, ESO_MODEL_NAME, ESO_FMI_VERSION, h, why, sizeof why)) {
+        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why);
+        return CORE_ERROR;
+    }
+    NEED(w, ORIGINAL_DESERIALIZE);
+    s = FORWARD(w, o_ORIGINAL_DESERIALIZE(w->inner, (const void *)bytes, size, &inner));
+    if (s <= CORE_WARNING && python_refused(w, inner, fn)) s = CORE_ERROR;
+    if (s > CORE_WARNING) {
+        if (w->state != ESO_FATAL && inner) backend_free_state(w, inner);
+        return s;
+    }
+    *body = inner;
+    return s;
+}
