@@ -115,15 +115,15 @@ def test_the_registry_and_the_native_build_import_no_python_fmu_builder():
 
 def test_native_sources_are_the_layer_plus_the_registered_model_files():
     from esoservo import build_native
-    layer = {Path(f).name for f in build_native.CORE} | {
-        Path(f).name for f in build_native.FMI_LAYER.values()}
+    from esoservo.fmu_support.native import layer_files
     generated = {"eso_tables.h", "fmi_rules.h", "model_values.h", "servo_parameters.h"}
     for name, model in registry.MODELS.items():
         for version in model.fmi_versions:
             files = set(build_native.native_sources(name, version))
             own = {Path(f).name for f in model.c_sources}
-            assert own <= files
-            assert files - own - generated <= layer, (name, version, sorted(files - own - generated - layer))
+            layer = set(layer_files(version, "physics"))
+            assert own <= files and not own & layer
+            assert files - own - generated == layer, (name, version, sorted(files - own - generated - layer))
 
 
 def test_the_fmu_script_is_the_registered_slave_over_the_interface():
