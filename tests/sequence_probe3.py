@@ -9,14 +9,8 @@ deserialized. The twin of sequence_probe.py (FMI 2.0). Run in its own process:
     python sequence_probe3.py <unzipped FMU dir> <model identifier> <token> <seed> <calls> [flags]
 
 flags, comma-separated: "finite": no step of 1e300 s, whose overflow the Trajectory builds
-report differently; the known divergences (tests/test_differential_calls3.py says each one and
-which build is wrong), each left out unless asked for: "nullarrays": NULL value-reference or
-value arrays with a count > 0; "nullout": NULL for doStep's output pointers, fmi3GetFMUState's
-FMUState, fmi3SerializedFMUStateSize's FMU state and categories[] with nCategories > 0;
-"nvalues": nValues other than the number of value references; "tens": a refused stopTime
-of 10.0 s (a number whose shortest %g is not Python's repr); "huge": huge counts for
-fmi3GetBoolean / fmi3SetBoolean; "start": startTime other than 0 (the variable `time`
-before the first step)
+report differently; "start": startTime other than 0, whose variable `time` the Python build
+reads as 0 until the first step (tests/test_differential_calls3.py, a strict xfail)
 
 prints one JSON list, per call [function, status, [logged lines]]: the answers that must be
 the same in the Python and the native FMI 3.0 build of the model."""
@@ -65,8 +59,7 @@ EMPTY_TYPES = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64",
 def main(folder, identifier, token, seed, calls, flags=""):
     flags = set(flags.split(",")) - {""}
     only_finite = "finite" in flags
-    null_arrays, null_out, bad_counts = "nullarrays" in flags, "nullout" in flags, "nvalues" in flags
-    tens, huge_booleans, other_starts = "tens" in flags, "huge" in flags, "start" in flags
+    other_starts = "start" in flags
     lib = ctypes.CDLL(str(Path(folder) / "binaries" / "x86_64-linux" / f"{identifier}.so"))
     lines: list = []
 
@@ -119,7 +112,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
     def ref(n, huge=False, kind=None):
         """(pointer to n value references, or NULL) for a call with count n: mostly of the
         variables of `kind`, some of any type, some past the end."""
-        if rng.random() < 0.05 and (null_arrays or not n):
+        if rng.random() < 0.05:
             return None
         count = 4 if huge else max(n, 1)
 
@@ -137,7 +130,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
 
     def values(kind, n, huge=False):
         count = 4 if huge else max(n, 1)
-        if rng.random() < 0.05 and (null_arrays or not n):
+        if rng.random() < 0.05:
             return None, None
         if kind == "Float64":
             array = (c_double * count)(*[rng.choice(REALS) for _ in range(count)])
@@ -177,7 +170,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
             start = 0.0 if steer else rng.choice((0.0, 0.0, float("nan"), float("inf"))
                                                  + ((1.0, -1.0) if other_starts else ()))
             stop_defined = rng.random() < 0.3
-            stop = rng.choice((10.0 if tens else 0.5, start, -5.0, float("nan"), float("inf")))
+            stop = rng.choice((10.0, 0.5, start, -5.0, float("nan"), float("inf")))
             tolerance_defined = rng.random() < 0.2
             name = "fmi3EnterInitializationMode"
             status = f.fmi3EnterInitializationMode(inst, tolerance_defined, rng.choice((1e-6, -1.0, float("nan"))),
@@ -196,7 +189,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
             h = 2e-4 if steer and rng.random() < 0.8 else rng.choice(steps)
             at = t if (steer or rng.random() < 0.9) else rng.choice((t + 1.0, float("nan"), t - 2e-4))
             outs = [c_bool(True), c_bool(False), c_bool(True), c_double(-7.0)]
-            pointers = [byref(x) if rng.random() < 0.97 or not null_out else None for x in outs]
+            pointers = [byref(x) if rng.random() < 0.97 else None for x in outs]
             name = "fmi3DoStep"
             status = f.fmi3DoStep(inst, at, h, rng.random() < 0.5, *pointers)
             if status in (0, 1, 2):
@@ -206,9 +199,9 @@ def main(folder, identifier, token, seed, calls, flags=""):
                 t = at + h
         elif op in ("get", "set"):
             kind = rng.choice(("Float64", "Float64", "Int32", "Boolean", "String"))
-            huge = rng.random() < 0.04 and (kind != "Boolean" or huge_booleans)
+            huge = rng.random() < 0.04
             n = rng.choice(HUGE) if huge else rng.choice((0, 1, 1, 1, 2, 4))
-            n_values = n if rng.random() < 0.93 or not bad_counts else rng.choice((0, n + 1, max(n - 1, 0)))
+            n_values = n if rng.random() < 0.93 else rng.choice((0, n + 1, max(n - 1, 0)))
             refs = ref(n, huge, kind)
             array, pointer = values(kind, n, huge)
             name = f"fmi3{op.capitalize()}{kind}"
@@ -222,7 +215,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
         elif op == "logging":
             n = rng.choice((0, 0, 1, 2))
             categories = (c_char_p * 2)(b"logStatusError", b"%s%n")
-            pointer = ctypes.addressof(categories) if rng.random() < 0.9 or (n and not null_out) else None
+            pointer = ctypes.addressof(categories) if rng.random() < 0.9 else None
             name = "fmi3SetDebugLogging"
             status = f.fmi3SetDebugLogging(inst, rng.random() < 0.7, n, pointer)
         elif op == "empty":
@@ -276,7 +269,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
         elif op == "getstate":
             s = c_void_p()
             name = "fmi3GetFMUState"
-            if rng.random() < 0.05 and null_out:
+            if rng.random() < 0.05:
                 status = f.fmi3GetFMUState(inst, None)
             else:
                 if states and rng.random() < 0.3:
@@ -304,9 +297,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
             name = "fmi3SerializeFMUState"
             size = c_size_t()
             s = rng.choice(states) if states and rng.random() < 0.95 else None
-            if s is None and not null_out:
-                continue
-            status = f.fmi3SerializedFMUStateSize(inst, s, byref(size) if rng.random() < 0.97 or not null_out else None)
+            status = f.fmi3SerializedFMUStateSize(inst, s, byref(size) if rng.random() < 0.97 else None)
             lines.append(f"size: status {status}")
             if status == 0:
                 n = size.value if rng.random() < 0.9 else max(size.value - 1, 0)

@@ -8,9 +8,12 @@ the Python FMI 3.0 build (pythonfmu3 behind the C forwarding layer, as `esoservo
 it) and the native FMI 3.0 build of each model. The twin of test_differential_calls.py (FMI 2.0).
 A short run in the default set; >= 100,000 calls per build pair in the slow set.
 
-The divergences it found and that are not fixed yet are each a strict xfail below, naming the
-call, what each build answers and which one is wrong; the random runs above them leave those
-inputs out (the probe's flags), so that they keep checking everything else."""
+Found by it and removed by the one C layer (fmu_support/native.py's layer_files, merge of
+branch fmi): NULL value-reference / value arrays with nvr > 0 (the native build crashed), NULL
+output pointers, FMU states, sizes and categories, nValues != nValueReferences, huge counts
+of Boolean get/set, and numbers in lines written as shortest %g instead of Python's repr
+('1e+01' for 10.0). Not fixed yet, each a strict xfail below naming the call, what each build
+answers and which one is wrong; the random runs leave those inputs out (the probe's flags)."""
 from collections import Counter
 from pathlib import Path
 
@@ -47,40 +50,11 @@ def test_random_fmi3_call_sequences_answer_alike(pairs3, model):
 
 
 # ---- known divergences (issue 14), each a strict xfail: it fails the day the builds agree --------
-KNOWN = {
-    "nullarrays": "a NULL value-reference (or value) array with nvr > 0, e.g. fmi3SetString(inst, NULL, 1, "
-                  "values, 1): the native build dereferences it (SIGSEGV in native/src/fmi3.c no_variables "
-                  "and fmu_core.c check_refs); the Python build's C layer answers fmi3Error with one line",
-    "nullout": "NULL output pointers: fmi3DoStep's eventHandlingNeeded/terminateSimulation/earlyReturn/"
-               "lastSuccessfulTime, fmi3GetFMUState(inst, NULL), fmi3SerializedFMUStateSize(inst, NULL state "
-               "or NULL size), fmi3SetDebugLogging(categories NULL, nCategories > 0): the Python build answers "
-               "fmi3Error with a line ('... must point to variables of the host', 'FMUState is NULL', 'NULL is "
-               "not an FMU state', 'size is NULL', 'categories[] is NULL with nCategories = 2'); the native "
-               "build answers fmi3OK (doStep, SetDebugLogging, SerializedFMUStateSize of NULL) or fmi3Error "
-               "without a line (GetFMUState, NULL size)",
-    "nvalues": "nValues != nValueReferences for our scalar variables: the Python build's C layer refuses "
-               "(fmi3Error, 'nValues = 0, but the 1 value references name scalar variables (nValues must be "
-               "1)'); the native build ignores nValues (fmi3OK, or its unknown-reference line)",
-    "tens": "a refused fmi3EnterInitializationMode with stopTime = 10.0: the Python build's C layer writes "
-            "'stopTime = 1e+01 s' (fmu_support/native_core.c core_shortest: the shortest %g, not Python's "
-            "repr), the native build 'stopTime = 10.0 s' (py_repr, as rules.py formats); the same for any "
-            "time of the doStep lines whose shortest %g has an exponent (10.0, 100.0, 1e5 ...)",
-    "huge": "fmi3GetBoolean / fmi3SetBoolean with nvr = 2**62 and an unknown value reference first: the "
-            "Python build answers fmi3Error 'unknown value reference 999; ...'; the native build's calloc of "
-            "nvr ints fails first: fmi3Error without a line (native/src/fmi3.c fmi3GetBoolean; fmi3SetBoolean "
-            "reads values[] up to nvr before any check)",
-}
 START_TIME = ("startTime 1.0: the independent variable `time` reads 0.0 in the Python build from "
               "fmi3EnterInitializationMode until the first fmi3DoStep (pythonfmu3 0.3.4 drops startTime, so "
               "slave3.py cannot know it), 1.0 in the native build (right: time = startTime in Initialization "
               "Mode); seen by fmi3GetFloat64(time) and after fmi3SetFMUState of a state got there "
               "(the probe's flag 'start')")
-
-
-@pytest.mark.parametrize("flag", [pytest.param(flag, marks=pytest.mark.xfail(strict=True, reason=reason))
-                                  for flag, reason in sorted(KNOWN.items())])
-def test_known_fmi3_divergence(pairs3, flag):
-    _compare(pairs3, "ESOController", seeds=(1, 2, 3), n=1500, flags=(flag,))
 
 
 @pytest.mark.xfail(strict=True, reason=START_TIME)
