@@ -12,9 +12,9 @@ steps or samples a communication step dt needs, and which parameter sets their l
 the end of initialization);
 `values` is any object with one attribute per variable (here: the slave).
 
-When these checks apply. Every Python build made where a C compiler exists has the C
-forwarding layer in front of pythonfmu(3) (fmu_support/native.py, called by esoservo.build
-and esoservo.build3), which applies rules.py to every host call (call allowed in this state,
+When these checks apply. Every Python build made where a C compiler exists has the one C
+FMI layer (native/src, with its backend forwarding to pythonfmu(3); fmu_support/native.py,
+called by esoservo.build and esoservo.build3) in front of pythonfmu(3), which applies rules.py to every host call (call allowed in this state,
 value references, write rules, doStep's arguments, the experiment's times, NULL pointers) and
 forwards only what it accepts: behind it the FMI-rule checks here never refuse anything. They
 are what a build made without a compiler has (pythonfmu's library alone, Python hosts only),
