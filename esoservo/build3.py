@@ -50,8 +50,8 @@ def fmu3_path(model: str, dest_dir: Path | None = None) -> Path:
 def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
                native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
-    `defaults` overrides start values. native: put the C wrapper (the FMI 3.0 state machine,
-    fmu_support/native_wrapper3.c; native hosts) in front of pythonfmu3's library when gcc exists."""
+    `defaults` overrides start values. native: put the one C FMI layer (native/src, FMI 3.0,
+    forwarding backend; native hosts) in front of pythonfmu3's library when a C compiler exists."""
     source, interface, defaults = _source_and_defaults(model, defaults, 3)
     files = _sources(source.packages)
     # the build code is hashed too: it writes the bundle and the FMU's script
