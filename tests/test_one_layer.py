@@ -1,0 +1,99 @@
+"""One C FMI layer for every compiled build (issue 14 item 1): the C sources compiled into each
+built FMU, the native builds' and the Python builds' forwarding wrapper, come from one folder
+(esoservo/native/src, fmu_support.native.layer_files) plus the model's own files
+(build_native.MODELS) and generated headers; no C file outside that folder applies FMI rules.
+
+What is compiled is read from the compiler itself (`-MM`: every file a unit includes), not
+from our lists, so a header found elsewhere on an include path would show."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from esoservo import build_native
+from esoservo.fmu_support import native
+from esoservo.fmu_support.native import LAYER_DIR, layer_files
+
+GENERATED = {"eso_tables.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
+PACKAGE = Path(build_native.__file__).parent
+# what only the FMI layer may hold: the generated rule tables and the rule lines' words
+RULE_MARKS = ("ESO_FMT_", "eso_calls", "eso_set_rules", "is not allowed in state", "ESO_CALL_")
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+
+
+def _included(units, folder: Path, include=()) -> set[Path]:
+    """Every file the compiler reads for `units` (compiled in `folder`), resolved."""
+    flags = [f"-I{i}" for i in include]
+    out = subprocess.run(["gcc", "-MM", "-I.", *flags, *map(str, units)], cwd=folder, capture_output=True,
+                         text=True, check=True).stdout
+    words = out.replace("\\\n", " ").split()
+    return {(folder / w).resolve() for w in words if not w.endswith(":")}
+
+
+@needs_gcc
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("model", sorted(build_native.MODELS))
+def test_native_builds_compile_the_layer_and_their_model_only(model, version, tmp_path):
+    files = build_native.native_sources(model, version)
+    own = {Path(f).name: build_native.NATIVE / f for f in build_native.MODELS[model].files}
+    layer = set(layer_files(version, "physics"))
+    for name, text in files.items():
+        if name in layer:
+            assert text == (LAYER_DIR / name).read_text(), name
+        elif name in own:
+            assert text == own[name].read_text(), name
+        else:
+            assert name in GENERATED, f"{name}: neither the layer's, nor {model}'s, nor generated"
+    assert layer <= set(files)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    units = build_native.c_files(files)
+    assert {u for u in units if u in layer} == {f for f in layer if f.endswith(".c")}
+    assert _included(units, tmp_path) <= {(tmp_path / n).resolve() for n in files}
+    # the FMU ships what it was compiled from, and names it
+    fmu = build_native.build_native_fmu(model, version, tmp_path / "fmus", windows=False)
+    with zipfile.ZipFile(fmu) as z:
+        shipped = {n[len("sources/"):] for n in z.namelist() if n.startswith("sources/")}
+    assert shipped - {"buildDescription.xml"} == set(files)
+
+
+@needs_gcc
+@pytest.mark.parametrize("version", (2, 3))
+def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3, tmp_path, monkeypatch):
+    fmu = (fmus if version == 2 else fmus3)["ESOController"]
+    commands = []
+    monkeypatch.setattr(native, "_run", lambda cmd: commands.append(cmd) or "")
+    with zipfile.ZipFile(fmu) as z:
+        description = z.read("modelDescription.xml")
+    out = tmp_path / "ESOController.so"
+    native.compile_wrapper(out, native.python_facts(), "ESOController", "gcc", description)
+    (cmd,) = commands
+    units = [Path(w) for w in cmd if w.endswith(".c")]
+    includes = {Path(w[2:]) for w in cmd if w.startswith("-I")}
+    assert set(units) == {LAYER_DIR / f for f in layer_files(version, "python") if f.endswith(".c")}
+    assert includes == {LAYER_DIR, tmp_path}          # the layer and the generated eso_tables.h
+    read = _included(units, tmp_path, [LAYER_DIR])
+    assert read <= {(LAYER_DIR / f).resolve() for f in layer_files(version, "python")} | \
+        {(tmp_path / "eso_tables.h").resolve()}, sorted(map(str, read))
+
+
+def test_the_layer_folder_holds_the_layer_only():
+    listed = {f for v in (2, 3) for b in native.LAYER_BACKEND for f in layer_files(v, b)}
+    assert {p.name for p in LAYER_DIR.iterdir() if p.suffix in (".c", ".h")} == listed
+
+
+def test_no_fmi_rules_in_c_outside_the_layer():
+    """The rules reach C once, through eso_tables.h into native/src; the models, the tests'
+    C hosts and the master's loop hold none of them."""
+    outside = [p for p in PACKAGE.rglob("*") if p.suffix in (".c", ".h") and LAYER_DIR not in p.parents]
+    assert outside, "no C sources found outside the layer: the scan looks in the wrong place"
+    for path in outside:
+        text = path.read_text()
+        found = [m for m in RULE_MARKS if m in text] + re.findall(r'#include "eso_tables\.h"', text)
+        assert not found, f"{path.relative_to(PACKAGE)}: {found}"
