@@ -1,5 +1,5 @@
-"""Cost of the state-machine wrappers (fmu_support/native_core.c with native_wrapper.c for
-FMI 2, native_wrapper3.c for FMI 3) per macro step.
+"""Cost of the state-machine wrappers (the C FMI layer native/src over python_backend.c,
+FMI 2 and FMI 3) per macro step.
 
 Builds ESOController twice per FMI version, with the wrapper (as `esoservo build` ships it)
 and without (pythonfmu's / pythonfmu3's library alone, a build on a machine without gcc), and

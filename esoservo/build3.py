@@ -53,7 +53,7 @@ def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None =
                native: bool = True) -> Path:
     """Build one of our FMUs (a key of SOURCES) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
     `defaults` overrides start values. native: put the C wrapper (the FMI 3.0 state machine,
-    fmu_support/native_wrapper3.c; native hosts) in front of pythonfmu3's library when gcc exists."""
+    the C FMI layer native/src; native hosts) in front of pythonfmu3's library when gcc exists."""
     source, interface, defaults = _source_and_defaults(model, defaults)
     files = _sources(source.packages)
     # the build code is hashed too: it writes the bundle and the FMU's script

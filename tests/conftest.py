@@ -4,7 +4,7 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
                     once into a session tmp dir as `esoservo build` ships them: with the
-                    C wrapper (the FMI 2 state machine, fmu_support/native_wrapper.c) when
+                    C wrapper (the one C FMI layer, native/src, over python_backend.c) when
                     gcc exists
     fmus_python_only  the same without the wrapper (a build on a machine without gcc)
     scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
@@ -13,7 +13,7 @@ Fixtures
                     every instance still alive at the end of the test is freed
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
     fmus3           {"DCMotor": Path, ...}: the FMI 3 builds as `esoservo build` ships them,
-                    with the C wrapper (fmu_support/native_wrapper3.c) when gcc exists
+                    with the C wrapper (the same layer, FMI 3) when gcc exists
     fmus3_python_only  the FMI 3 builds without it (pythonfmu3's library alone)
 Helpers (importable as `from conftest import ...`)
     vendor_fmus_dir()  the folder or None;  VENDOR_ENV  the environment variable

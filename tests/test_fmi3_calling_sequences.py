@@ -1,5 +1,5 @@
 """Our three FMI 3 FMUs, as shipped (pythonfmu3 + the C state-machine wrapper,
-fmu_support/native_wrapper3.c over native_core.c), driven through fmpy's FMU3Slave along the
+native/src/fmi3.c over python_backend.c), driven through fmpy's FMU3Slave along the
 calling sequences of FMI 3.0 Co-Simulation; the twin of test_fmi2_calling_sequences.py.
 
 Allowed sequences succeed with the right results. Forbidden ones return fmi3Error, log one

@@ -2,8 +2,8 @@
 
 Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
 builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
-(fmu_support/native_core.c with native_wrapper.c for FMI 2, native_wrapper3.c for FMI 3)
-and the native C builds. The C layers get them
+(native/src over python_backend.c) and the native C builds (the same layer over
+physics_backend.c): one C layer, native/src. The C layers get them
 as tables generated from this module (fmu_support/ctables.py); nothing here imports FMI
 code, so any build and any test can use it.
 

@@ -6,7 +6,7 @@ version). What is here is what FMI 2.0 / pythonfmu does its own way: the
 variable types and enums, Fmi2Status, the FMI 2 getter/setter names, and
 doStep's bool: a step that is not OK returns `fmi2Discard`, the only non-OK
 status pythonfmu can return without destroying the instance. Where the build has
-the forwarding wrapper (fmu_support/native_wrapper.c), a call during which an Error
+the forwarding wrapper (the C FMI layer, native/src over python_backend.c), a call during which an Error
 was logged returns fmi2Error instead (see table_logic's status convention).
 """
 from __future__ import annotations

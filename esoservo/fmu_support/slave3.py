@@ -21,8 +21,8 @@ differently:
   fmi_functions.cpp): every call but doStep is `void` towards Python and returns
   fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
   Every FMI 3 build made where gcc exists therefore has the C forwarding wrapper in
-  front of pythonfmu3's library (fmu_support/native_wrapper3.c over native_core.c, the
-  twin of the FMI 2 one; see NATIVE.md): it applies rules.FMI3_CS, the value references
+  front of pythonfmu3's library (the one C FMI layer, native/src/fmi3.c over
+  python_backend.c, that of the FMI 2 builds and the native ones; see NATIVE.md): it applies rules.FMI3_CS, the value references
   and may_set itself before forwarding and returns fmi3Error with the rules' line, and
   an Error line logged here during a call (refused parameters at
   fmi3ExitInitializationMode, a failed step) makes that call return fmi3Error. Without

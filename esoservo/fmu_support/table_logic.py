@@ -24,7 +24,7 @@ before anything is written). A getter called in a state that forbids it (FMI 2:
 `instantiated`) logs its refusal but still returns the values: reading changes
 nothing, and pythonfmu(3)'s builder reads the start values that way.
 
-Status convention (agreed with the FMI 2 forwarding wrapper, fmu_support/native_wrapper.c,
+Status convention (agreed with the C FMI layer in front, native/src over python_backend.c,
 which maps an Error logged during a call to that call's fmi2Error):
 * logged with status Error exactly when the call must fail: refused call or write,
   unknown value reference, doStep with illegal arguments (non-finite time, non-finite
@@ -520,7 +520,7 @@ class TableLogic:
     # The state is already bytes: nothing to convert, nothing decoded by a code-running
     # decoder. pythonfmu(3) call these on the class, so a refused buffer cannot be logged
     # here: it becomes a _RefusedState whose bytes say why, which the C layer in front
-    # (native_wrapper*.c) turns into Error with that line at deserialization; a build
+    # (native/src/python_backend.c) turns into Error with that line at deserialization; a build
     # without it refuses the state at setFMUstate.
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
