@@ -1,7 +1,7 @@
 """One C FMI layer for every compiled build (issue 14 item 1): the C sources compiled into each
 built FMU, the native builds' and the Python builds' forwarding wrapper, come from one folder
 (esoservo/native/src, fmu_support.native.layer_files) plus the model's own files
-(build_native.MODELS) and generated headers; no C file outside that folder applies FMI rules.
+(esoservo.registry) and generated headers; no C file outside that folder applies FMI rules.
 
 What is compiled is read from the compiler itself (`-MM`: every file a unit includes), not
 from our lists, so a header found elsewhere on an include path would show."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from esoservo import build_native
+from esoservo import build_native, registry
 from esoservo.fmu_support import native
 from esoservo.fmu_support.native import LAYER_DIR, layer_files
 
@@ -38,10 +38,10 @@ def _included(units, folder: Path, include=()) -> set[Path]:
 
 @needs_gcc
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("model", sorted(build_native.MODELS))
+@pytest.mark.parametrize("model", sorted(registry.MODELS))
 def test_native_builds_compile_the_layer_and_their_model_only(model, version, tmp_path):
     files = build_native.native_sources(model, version)
-    own = {Path(f).name: build_native.NATIVE / f for f in build_native.MODELS[model].files}
+    own = {Path(f).name: build_native.NATIVE / f for f in registry.MODELS[model].c_sources}
     layer = set(layer_files(version, "physics"))
     for name, text in files.items():
         if name in layer:
