@@ -10,7 +10,7 @@
 #include "fmu_core.h"
 
 /* what a host passes at instantiation, after the layer's checks */
-typedef struct {
+typedef struct Instantiation {
     const char *name;              /* a usable instance name */
     const char *token;             /* the GUID / instantiationToken, checked */
     const char *resources;         /* fmuResourceLocation / resourcePath, as given */

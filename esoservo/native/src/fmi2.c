@@ -32,30 +32,22 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
                                      fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    const char *fn = "fmi2Instantiate", *shown = core_shown_name(instanceName), *token = backend_token();
-    void *logger = functions ? (void *)(size_t)functions->logger : NULL;
-    void *env = functions ? functions->componentEnvironment : NULL;
+    const char *fn = "fmi2Instantiate", *token = backend_token();
     Instantiation a;
-    Instance *w;
-    if (*backend_load_error()) {
-        core_say_to(logger, env, shown, CORE_ERROR, "%s", backend_load_error());
-        return NULL;
-    }
-    if (*backend_load_warning()) core_say_to(logger, env, shown, CORE_WARNING, "%s", backend_load_warning());
-    w = core_new(shown, logger, env, loggingOn != fmi2False);
-    if (!w) {
-        core_say_to(logger, env, shown, CORE_ERROR, "%s: out of memory", fn);
-        return NULL;
-    }
-    /* the checks in the order of rules.py's instantiation lines */
-    if (!core_check_name(w, fn, instanceName)) goto refused;
+    Instance *w = core_start_instance(functions ? (void *)(size_t)functions->logger : NULL,
+                                      functions ? functions->componentEnvironment : NULL, instanceName,
+                                      loggingOn != fmi2False, fn);
+    if (!w) return NULL;
+    /* the checks in the order of rules.py's instantiation lines (the name's first) */
     if (fmuType != fmi2CoSimulation) {
         core_say(w, CORE_ERROR, ESO_FMT_NOT_CO_SIMULATION, instanceName, fn, (int)fmuType);
-        goto refused;
+        core_delete(w);
+        return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, token) != 0) {
         core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, instanceName, fn, "GUID", fmuGUID ? fmuGUID : "(NULL)", token);
-        goto refused;
+        core_delete(w);
+        return NULL;
     }
     memset(&a, 0, sizeof a);
     a.name = instanceName;
@@ -64,15 +56,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     a.fmu_type = (int)fmuType;
     a.visible = visible != fmi2False;
     a.callbacks = functions;
-    if (backend_instantiate(w, &a) != CORE_OK) goto refused;
-    if (!core_register(w)) {
-        backend_free(w);
-        goto refused;
-    }
-    return w;
-refused:
-    core_delete(w);
-    return NULL;
+    return core_end_instance(w, &a);
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c)
@@ -84,13 +68,9 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    fmi2Status s;
     BEGIN(fmi2SetupExperiment);
-    if (core_experiment_refused(w, "fmi2SetupExperiment", startTime, stopTimeDefined, stopTime)) return fmi2Error;
-    s = FINISH(fmi2SetupExperiment, backend_setup(w, toleranceDefined, tolerance, startTime, stopTimeDefined,
-                                                  stopTime));
-    if (s <= fmi2Warning) { w->start_time = w->t_end = startTime; w->t_end_known = 1; }
-    return s;
+    return (fmi2Status)core_setup(w, CALL(fmi2SetupExperiment), toleranceDefined, tolerance, startTime,
+                                  stopTimeDefined, stopTime);
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
@@ -113,12 +93,9 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c)
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
-    fmi2Status s;
     BEGIN(fmi2Reset);
     w->last_step = CORE_OK;   /* no doStep since */
-    s = FINISH(fmi2Reset, backend_reset(w));
-    if (s <= fmi2Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
-    return s;
+    return (fmi2Status)core_reset(w, CALL(fmi2Reset));
 }
 
 /* ---- values ------------------------------------------------------------------------------------ */
@@ -147,126 +124,43 @@ EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[],
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 { GET_SET(fmi2SetString, ESO_STRING, 1, backend_set); }
 
-/* ---- FMU states: the state machine's fields and the backend's copy, in a registry ----------- */
+/* ---- FMU states: the state machine's fields and the backend's copy (fmu_core.c) ------------ */
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    SavedState *st;
-    void *body;
-    int state, fresh;
-    fmi2Status r;
     BEGIN(fmi2GetFMUstate);
-    if (!FMUstate) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi2GetFMUstate", "FMUstate");
-        return fmi2Error;
-    }
-    fresh = *FMUstate == NULL;   /* FMI: a state passed back is overwritten */
-    st = fresh ? core_new_state(w) : core_saved(w, "fmi2GetFMUstate", *FMUstate);
-    if (!st) return fmi2Error;
-    state = w->state;
-    body = st->body;
-    r = FINISH(fmi2GetFMUstate, backend_get_state(w, &body));
-    if (r > fmi2Warning) { if (fresh) core_drop_state(st); return r; }
-    st->body = body;
-    core_fill_state(st, w, state);
-    *FMUstate = st;
-    return r;
+    return (fmi2Status)core_get_state(w, CALL(fmi2GetFMUstate), FMUstate);
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    SavedState *st;
-    int before;
-    fmi2Status r;
     BEGIN(fmi2SetFMUstate);
-    st = core_saved(w, "fmi2SetFMUstate", FMUstate);
-    if (!st) return fmi2Error;
-    before = w->state;
-    r = FINISH(fmi2SetFMUstate, backend_set_state(w, st->body));
-    if (r > fmi2Warning && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
-    if (r <= fmi2Warning) {
-        w->state = st->state;
-        w->start_time = st->start_time;
-        w->t_end = st->t_end;
-        w->t_end_known = st->t_end_known;
-    }
-    return r;
+    return (fmi2Status)core_set_state(w, CALL(fmi2SetFMUstate), FMUstate);
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    SavedState *st;
     BEGIN(fmi2FreeFMUstate);
-    if (!FMUstate || !*FMUstate) return fmi2OK;   /* FMI: nothing to free */
-    st = core_saved(w, "fmi2FreeFMUstate", *FMUstate);
-    if (!st) return fmi2Error;
-    backend_free_state(w, st->body);
-    core_drop_state(st);
-    *FMUstate = NULL;
-    return FINISH(fmi2FreeFMUstate, CORE_OK);
+    return (fmi2Status)core_free_state(w, CALL(fmi2FreeFMUstate), FMUstate);
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    SavedState *st;
     BEGIN(fmi2SerializedFMUstateSize);
-    st = core_saved(w, "fmi2SerializedFMUstateSize", FMUstate);
-    if (!st) return fmi2Error;
-    if (!size) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi2SerializedFMUstateSize", "size");
-        return fmi2Error;
-    }
-    return FINISH(fmi2SerializedFMUstateSize, backend_state_size(w, st->body, size));
+    return (fmi2Status)core_state_size(w, CALL(fmi2SerializedFMUstateSize), FMUstate, size);
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                         size_t size)
 {
-    SavedState *st;
-    size_t need = 0;
-    fmi2Status r;
     BEGIN(fmi2SerializeFMUstate);
-    st = core_saved(w, "fmi2SerializeFMUstate", FMUstate);
-    if (!st) return fmi2Error;
-    if (backend_state_size(w, st->body, &need) > CORE_WARNING || !serializedState || size < need) {
-        w->logged_error = 0;
-        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi2SerializeFMUstate",
-                 serializedState ? size : (size_t)0, need);
-        return fmi2Error;
-    }
-    r = FINISH(fmi2SerializeFMUstate, backend_serialize(w, st->body, (unsigned char *)serializedState, size));
-    if (r <= fmi2Warning) core_patch_machine(st, (unsigned char *)serializedState, need);
-    return r;
+    return (fmi2Status)core_serialize(w, CALL(fmi2SerializeFMUstate), FMUstate, (unsigned char *)serializedState, size);
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                           fmi2FMUstate *FMUstate)
 {
-    SavedStateHeader h;
-    SavedState *st;
-    void *body = NULL;
-    int before;
-    fmi2Status r;
     BEGIN(fmi2DeSerializeFMUstate);
-    if (!FMUstate) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi2DeSerializeFMUstate", "FMUstate");
-        return fmi2Error;
-    }
-    before = w->state;
-    r = FINISH(fmi2DeSerializeFMUstate, backend_deserialize(w, (const unsigned char *)serializedState, size,
-                                                            "fmi2DeSerializeFMUstate", &h, &body));
-    if (r > fmi2Warning) {   /* refused (the backend said why): the instance is as it was */
-        if (w->state != ESO_FATAL) w->state = before;
-        return r;
-    }
-    st = core_new_state(w);
-    if (!st) { backend_free_state(w, body); return fmi2Error; }
-    st->body = body;
-    st->state = h.state;
-    st->start_time = h.start_time;
-    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
-    st->t_end = st->t_end_known ? h.t_end : h.start_time;
-    *FMUstate = st;   /* a new state: the one passed in, if any, stays the host's to free */
-    return r;
+    return (fmi2Status)core_deserialize(w, CALL(fmi2DeSerializeFMUstate), (const unsigned char *)serializedState, size, FMUstate);
 }
 
 /* ---- what these FMUs do not provide ------------------------------------------------------------- */
@@ -303,24 +197,16 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueR
                         "(maxOutputDerivativeOrder is 0)");
 }
 
-static fmi2Status do_step(Instance *w, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
-{
-    fmi2Status s;
-    if (!core_allowed(w, CALL(fmi2DoStep))) return fmi2Error;
-    if (core_step_refused(w, "fmi2DoStep", t, h)) return fmi2Error;
-    s = FINISH(fmi2DoStep, backend_do_step(w, t, h, noSetPrior != fmi2False));
-    if (s <= fmi2Warning) { w->t_end = t + h; w->t_end_known = 1; }
-    return s;
-}
-
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     Instance *w = core_find(c, "fmi2DoStep");
     if (!w) return fmi2Error;
     /* whatever the outcome: the status queries tell it */
-    w->last_step = (int)do_step(w, currentCommunicationPoint, communicationStepSize,
-                                noSetFMUStatePriorToCurrentPoint);
+    w->last_step = core_allowed(w, CALL(fmi2DoStep))
+        ? core_do_step(w, CALL(fmi2DoStep), currentCommunicationPoint, communicationStepSize,
+                       noSetFMUStatePriorToCurrentPoint != fmi2False)
+        : CORE_ERROR;
     return (fmi2Status)w->last_step;
 }
 

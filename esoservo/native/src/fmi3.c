@@ -35,25 +35,12 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     fmi3InstanceEnvironment instanceEnvironment, fmi3LogMessageCallback logMessage,
     fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    const char *fn = "fmi3InstantiateCoSimulation", *shown = core_shown_name(instanceName);
-    const char *token = backend_token();
-    void *logger = (void *)(size_t)logMessage;
+    const char *fn = "fmi3InstantiateCoSimulation", *token = backend_token();
     Instantiation a;
-    Instance *w;
+    Instance *w = core_start_instance((void *)(size_t)logMessage, instanceEnvironment, instanceName, loggingOn, fn);
     (void)intermediateUpdate;   /* never called: doStep never returns early */
-    if (*backend_load_error()) {
-        core_say_to(logger, instanceEnvironment, shown, CORE_ERROR, "%s", backend_load_error());
-        return NULL;
-    }
-    if (*backend_load_warning())
-        core_say_to(logger, instanceEnvironment, shown, CORE_WARNING, "%s", backend_load_warning());
-    w = core_new(shown, logger, instanceEnvironment, loggingOn);
-    if (!w) {
-        core_say_to(logger, instanceEnvironment, shown, CORE_ERROR, "%s: out of memory", fn);
-        return NULL;
-    }
-    /* the checks in the order of rules.py's instantiation lines */
-    if (!core_check_name(w, fn, instanceName)) goto refused;
+    if (!w) return NULL;
+    /* the checks in the order of rules.py's instantiation lines (the name's first) */
     if (instantiationToken == NULL || strcmp(instantiationToken, token) != 0) {
         core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
                  instantiationToken ? instantiationToken : "(NULL)", token);
@@ -75,12 +62,7 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     a.early_return = earlyReturnAllowed;
     a.required = requiredIntermediateVariables;
     a.n_required = nRequiredIntermediateVariables;
-    if (backend_instantiate(w, &a) != CORE_OK) goto refused;
-    if (!core_register(w)) {
-        backend_free(w);
-        goto refused;
-    }
-    return w;
+    return core_end_instance(w, &a);
 refused:
     core_delete(w);
     return NULL;
@@ -120,14 +102,9 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolera
                                               fmi3Float64 startTime, fmi3Boolean stopTimeDefined,
                                               fmi3Float64 stopTime)
 {
-    fmi3Status s;
     BEGIN(fmi3EnterInitializationMode);
-    if (core_experiment_refused(w, "fmi3EnterInitializationMode", startTime, stopTimeDefined, stopTime))
-        return fmi3Error;
-    s = FINISH(fmi3EnterInitializationMode, backend_setup(w, toleranceDefined, tolerance, startTime,
-                                                          stopTimeDefined, stopTime));
-    if (s <= fmi3Warning) { w->start_time = w->t_end = startTime; w->t_end_known = 1; }
-    return s;
+    return (fmi3Status)core_setup(w, CALL(fmi3EnterInitializationMode), toleranceDefined, tolerance, startTime,
+                                  stopTimeDefined, stopTime);
 }
 
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance c)
@@ -144,11 +121,8 @@ EXPORT fmi3Status fmi3Terminate(fmi3Instance c)
 
 EXPORT fmi3Status fmi3Reset(fmi3Instance c)
 {
-    fmi3Status s;
     BEGIN(fmi3Reset);
-    s = FINISH(fmi3Reset, backend_reset(w));
-    if (s <= fmi3Warning) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
-    return s;
+    return (fmi3Status)core_reset(w, CALL(fmi3Reset));
 }
 
 /* ---- values ---------------------------------------------------------------------------------------- */
@@ -235,126 +209,43 @@ EXPORT fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], si
     return no_variables(c, CALL(fmi3SetClock), "Clock", vr, nvr);
 }
 
-/* ---- FMU states: the state machine's fields and the backend's copy, in a registry ----------- */
+/* ---- FMU states: the state machine's fields and the backend's copy (fmu_core.c) ------------ */
 EXPORT fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
-    SavedState *st;
-    void *body;
-    int state, fresh;
-    fmi3Status r;
     BEGIN(fmi3GetFMUState);
-    if (!FMUState) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3GetFMUState", "FMUState");
-        return fmi3Error;
-    }
-    fresh = *FMUState == NULL;   /* FMI: a state passed back is overwritten */
-    st = fresh ? core_new_state(w) : core_saved(w, "fmi3GetFMUState", *FMUState);
-    if (!st) return fmi3Error;
-    state = w->state;
-    body = st->body;
-    r = FINISH(fmi3GetFMUState, backend_get_state(w, &body));
-    if (r > fmi3Warning) { if (fresh) core_drop_state(st); return r; }
-    st->body = body;
-    core_fill_state(st, w, state);
-    *FMUState = st;
-    return r;
+    return (fmi3Status)core_get_state(w, CALL(fmi3GetFMUState), FMUState);
 }
 
 EXPORT fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState)
 {
-    SavedState *st;
-    int before;
-    fmi3Status r;
     BEGIN(fmi3SetFMUState);
-    st = core_saved(w, "fmi3SetFMUState", FMUState);
-    if (!st) return fmi3Error;
-    before = w->state;
-    r = FINISH(fmi3SetFMUState, backend_set_state(w, st->body));
-    if (r > fmi3Warning && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
-    if (r <= fmi3Warning) {
-        w->state = st->state;
-        w->start_time = st->start_time;
-        w->t_end = st->t_end;
-        w->t_end_known = st->t_end_known;
-    }
-    return r;
+    return (fmi3Status)core_set_state(w, CALL(fmi3SetFMUState), FMUState);
 }
 
 EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState)
 {
-    SavedState *st;
     BEGIN(fmi3FreeFMUState);
-    if (!FMUState || !*FMUState) return fmi3OK;   /* FMI: nothing to free */
-    st = core_saved(w, "fmi3FreeFMUState", *FMUState);
-    if (!st) return fmi3Error;
-    backend_free_state(w, st->body);
-    core_drop_state(st);
-    *FMUState = NULL;
-    return FINISH(fmi3FreeFMUState, CORE_OK);
+    return (fmi3Status)core_free_state(w, CALL(fmi3FreeFMUState), FMUState);
 }
 
 EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size)
 {
-    SavedState *st;
     BEGIN(fmi3SerializedFMUStateSize);
-    st = core_saved(w, "fmi3SerializedFMUStateSize", FMUState);
-    if (!st) return fmi3Error;
-    if (!size) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3SerializedFMUStateSize", "size");
-        return fmi3Error;
-    }
-    return FINISH(fmi3SerializedFMUStateSize, backend_state_size(w, st->body, size));
+    return (fmi3Status)core_state_size(w, CALL(fmi3SerializedFMUStateSize), FMUState, size);
 }
 
 EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                         size_t size)
 {
-    SavedState *st;
-    size_t need = 0;
-    fmi3Status r;
     BEGIN(fmi3SerializeFMUState);
-    st = core_saved(w, "fmi3SerializeFMUState", FMUState);
-    if (!st) return fmi3Error;
-    if (backend_state_size(w, st->body, &need) > CORE_WARNING || !serializedState || size < need) {
-        w->logged_error = 0;
-        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, "fmi3SerializeFMUState",
-                 serializedState ? size : (size_t)0, need);
-        return fmi3Error;
-    }
-    r = FINISH(fmi3SerializeFMUState, backend_serialize(w, st->body, (unsigned char *)serializedState, size));
-    if (r <= fmi3Warning) core_patch_machine(st, (unsigned char *)serializedState, need);
-    return r;
+    return (fmi3Status)core_serialize(w, CALL(fmi3SerializeFMUState), FMUState, (unsigned char *)serializedState, size);
 }
 
 EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                           fmi3FMUState *FMUState)
 {
-    SavedStateHeader h;
-    SavedState *st;
-    void *body = NULL;
-    int before;
-    fmi3Status r;
     BEGIN(fmi3DeserializeFMUState);
-    if (!FMUState) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, "fmi3DeserializeFMUState", "FMUState");
-        return fmi3Error;
-    }
-    before = w->state;
-    r = FINISH(fmi3DeserializeFMUState, backend_deserialize(w, (const unsigned char *)serializedState, size,
-                                                            "fmi3DeserializeFMUState", &h, &body));
-    if (r > fmi3Warning) {   /* refused (the backend said why): the instance is as it was */
-        if (w->state != ESO_FATAL) w->state = before;
-        return r;
-    }
-    st = core_new_state(w);
-    if (!st) { backend_free_state(w, body); return fmi3Error; }
-    st->body = body;
-    st->state = h.state;
-    st->start_time = h.start_time;
-    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
-    st->t_end = st->t_end_known ? h.t_end : h.start_time;
-    *FMUState = st;   /* a new state: the one passed in, if any, stays the host's to free */
-    return r;
+    return (fmi3Status)core_deserialize(w, CALL(fmi3DeserializeFMUState), (const unsigned char *)serializedState, size, FMUState);
 }
 
 /* ---- stepping -------------------------------------------------------------------------------------- */
@@ -375,13 +266,8 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
     *terminateSimulation = 0;
     *earlyReturn = 0;
     *lastSuccessfulTime = t;
-    if (core_step_refused(w, "fmi3DoStep", t, h)) return fmi3Error;
-    s = FINISH(fmi3DoStep, backend_do_step(w, t, h, noSetFMUStatePriorToCurrentPoint));
-    if (s <= fmi3Warning) {
-        w->t_end = t + h;
-        w->t_end_known = 1;
-        *lastSuccessfulTime = t + h;
-    }
+    s = (fmi3Status)core_do_step(w, CALL(fmi3DoStep), t, h, noSetFMUStatePriorToCurrentPoint);
+    if (s <= fmi3Warning) *lastSuccessfulTime = t + h;
     *terminateSimulation = s == fmi3Discard;   /* this step cannot be taken as asked (rules.STATUS_KINDS) */
     return s;
 }

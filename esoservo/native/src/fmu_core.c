@@ -453,14 +453,6 @@ void core_drop_state(SavedState *st)
     free(st);
 }
 
-void core_fill_state(SavedState *st, Instance *w, int state)
-{
-    st->state = state;
-    st->start_time = w->start_time;
-    st->t_end = w->t_end;
-    st->t_end_known = w->t_end_known;
-}
-
 void core_patch_machine(const SavedState *st, unsigned char *b, size_t n)
 {
     uint32_t flags;
@@ -490,4 +482,175 @@ int core_status_query(void *c, int call, int query, int kind, void *value)
     core_say(w, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, w->name, eso_calls[call].name, kind,
              ESO_STATUS_KINDS_PROVIDED);
     return CORE_DISCARD;
+}
+
+/* ---- the FMU-state functions of both FMI versions (call: their ESO_CALL_; the layer has
+ * found the instance and checked the call's state) ------------------------------------------- */
+#define STATE_ARGUMENT (ESO_FMI_VERSION == 2 ? "FMUstate" : "FMUState")
+
+int core_get_state(Instance *w, int call, void **FMUstate)
+{
+    SavedState *st;
+    void *body;
+    int state, fresh, r;
+    if (!FMUstate) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, STATE_ARGUMENT);
+        return CORE_ERROR;
+    }
+    fresh = *FMUstate == NULL;   /* FMI: a state passed back is overwritten */
+    st = fresh ? core_new_state(w) : core_saved(w, eso_calls[call].name, *FMUstate);
+    if (!st) return CORE_ERROR;
+    state = w->state;
+    body = st->body;
+    r = core_finish(w, call, backend_get_state(w, &body));
+    if (r > CORE_WARNING) { if (fresh) core_drop_state(st); return r; }
+    st->body = body;
+    st->state = state;
+    st->start_time = w->start_time;
+    st->t_end = w->t_end;
+    st->t_end_known = w->t_end_known;
+    *FMUstate = st;
+    return r;
+}
+
+int core_set_state(Instance *w, int call, void *FMUstate)
+{
+    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    int before = w->state, r;
+    if (!st) return CORE_ERROR;
+    r = core_finish(w, call, backend_set_state(w, st->body));
+    if (r > CORE_WARNING && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
+    if (r <= CORE_WARNING) {
+        w->state = st->state;
+        w->start_time = st->start_time;
+        w->t_end = st->t_end;
+        w->t_end_known = st->t_end_known;
+    }
+    return r;
+}
+
+int core_free_state(Instance *w, int call, void **FMUstate)
+{
+    SavedState *st;
+    if (!FMUstate || !*FMUstate) return CORE_OK;   /* FMI: nothing to free */
+    st = core_saved(w, eso_calls[call].name, *FMUstate);
+    if (!st) return CORE_ERROR;
+    backend_free_state(w, st->body);
+    core_drop_state(st);
+    *FMUstate = NULL;
+    return core_finish(w, call, CORE_OK);
+}
+
+int core_state_size(Instance *w, int call, void *FMUstate, size_t *size)
+{
+    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    if (!st) return CORE_ERROR;
+    if (!size) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "size");
+        return CORE_ERROR;
+    }
+    return core_finish(w, call, backend_state_size(w, st->body, size));
+}
+
+int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, size_t size)
+{
+    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    size_t need = 0;
+    int r;
+    if (!st) return CORE_ERROR;
+    if (backend_state_size(w, st->body, &need) > CORE_WARNING || !out || size < need) {
+        w->logged_error = 0;
+        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, eso_calls[call].name, out ? size : (size_t)0,
+                 need);
+        return CORE_ERROR;
+    }
+    r = core_finish(w, call, backend_serialize(w, st->body, out, size));
+    if (r <= CORE_WARNING) core_patch_machine(st, out, need);
+    return r;
+}
+
+int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t size, void **FMUstate)
+{
+    SavedStateHeader h;
+    SavedState *st;
+    void *body = NULL;
+    int before = w->state, r;
+    if (!FMUstate) {
+        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, STATE_ARGUMENT);
+        return CORE_ERROR;
+    }
+    r = core_finish(w, call, backend_deserialize(w, bytes, size, eso_calls[call].name, &h, &body));
+    if (r > CORE_WARNING) {   /* refused (the backend said why): the instance is as it was */
+        if (w->state != ESO_FATAL) w->state = before;
+        return r;
+    }
+    st = core_new_state(w);
+    if (!st) { backend_free_state(w, body); return CORE_ERROR; }
+    st->body = body;
+    st->state = h.state;
+    st->start_time = h.start_time;
+    st->t_end_known = (h.flags & SAVED_FLAG_T_END) != 0;
+    st->t_end = st->t_end_known ? h.t_end : h.start_time;
+    *FMUstate = st;   /* a new state: the one passed in, if any, stays the host's to free */
+    return r;
+}
+
+/* ---- instantiation, setup, reset, doStep: the parts both FMI versions share ----------------- */
+/* the instance of an instantiate call whose name is usable, or NULL (after the line) */
+Instance *core_start_instance(void *logger, void *env, const char *name, int logging_on, const char *fn)
+{
+    const char *shown = core_shown_name(name);
+    Instance *w;
+    if (*backend_load_error()) {
+        core_say_to(logger, env, shown, CORE_ERROR, "%s", backend_load_error());
+        return NULL;
+    }
+    if (*backend_load_warning()) core_say_to(logger, env, shown, CORE_WARNING, "%s", backend_load_warning());
+    w = core_new(shown, logger, env, logging_on);
+    if (!w) {
+        core_say_to(logger, env, shown, CORE_ERROR, "%s: out of memory", fn);
+        return NULL;
+    }
+    if (core_check_name(w, fn, name)) return w;
+    core_delete(w);
+    return NULL;
+}
+
+/* after the version's checks: the backend's instance, registered; NULL (after the line) */
+Instance *core_end_instance(Instance *w, const Instantiation *a)
+{
+    if (backend_instantiate(w, a) == CORE_OK) {
+        if (core_register(w)) return w;
+        backend_free(w);
+    }
+    core_delete(w);
+    return NULL;
+}
+
+/* FMI 2 fmi2SetupExperiment, FMI 3 fmi3EnterInitializationMode */
+int core_setup(Instance *w, int call, int tolerance_defined, double tolerance, double start, int stop_defined,
+               double stop)
+{
+    int s;
+    if (core_experiment_refused(w, eso_calls[call].name, start, stop_defined, stop)) return CORE_ERROR;
+    s = core_finish(w, call, backend_setup(w, tolerance_defined, tolerance, start, stop_defined, stop));
+    if (s <= CORE_WARNING) { w->start_time = w->t_end = start; w->t_end_known = 1; }
+    return s;
+}
+
+int core_reset(Instance *w, int call)
+{
+    int s = core_finish(w, call, backend_reset(w));
+    if (s <= CORE_WARNING) { w->start_time = w->t_end = 0.0; w->t_end_known = 0; }
+    return s;
+}
+
+/* doStep after the layer's checks of its pointers: the arguments, the backend's step */
+int core_do_step(Instance *w, int call, double t, double h, int no_set_prior)
+{
+    int s;
+    if (core_step_refused(w, eso_calls[call].name, t, h)) return CORE_ERROR;
+    s = core_finish(w, call, backend_do_step(w, t, h, no_set_prior));
+    if (s <= CORE_WARNING) { w->t_end = t + h; w->t_end_known = 1; }
+    return s;
 }

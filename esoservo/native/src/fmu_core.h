@@ -77,9 +77,24 @@ INTERNAL int core_utf8_ok(const char *text);
 INTERNAL SavedState *core_saved(Instance *w, const char *fn, void *s);   /* a live state, or NULL after the line */
 INTERNAL SavedState *core_new_state(Instance *w);                        /* registered, or NULL after the line */
 INTERNAL void core_drop_state(SavedState *st);
-INTERNAL void core_fill_state(SavedState *st, Instance *w, int state);
 /* the state machine's fields of a serialized state (state word, flags, times) are the core's */
 INTERNAL void core_patch_machine(const SavedState *st, unsigned char *bytes, size_t n);
+/* the FMU-state functions of both versions, after the layer's BEGIN (call: their ESO_CALL_) */
+INTERNAL int core_get_state(Instance *w, int call, void **FMUstate);
+INTERNAL int core_set_state(Instance *w, int call, void *FMUstate);
+INTERNAL int core_free_state(Instance *w, int call, void **FMUstate);
+INTERNAL int core_state_size(Instance *w, int call, void *FMUstate, size_t *size);
+INTERNAL int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, size_t size);
+INTERNAL int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t size, void **FMUstate);
+
+/* ---- what both FMI versions share beyond the checks (backend.h's Instantiation) ------------- */
+struct Instantiation;
+INTERNAL Instance *core_start_instance(void *logger, void *env, const char *name, int logging_on, const char *fn);
+INTERNAL Instance *core_end_instance(Instance *w, const struct Instantiation *a);
+INTERNAL int core_setup(Instance *w, int call, int tolerance_defined, double tolerance, double start,
+                        int stop_defined, double stop);
+INTERNAL int core_reset(Instance *w, int call);
+INTERNAL int core_do_step(Instance *w, int call, double t, double h, int no_set_prior);
 
 /* ---- the FMI 2 status queries (rules.STATUS_KINDS) ------------------------------------------ */
 enum { CORE_GET_STATUS, CORE_GET_REAL_STATUS, CORE_GET_INTEGER_STATUS, CORE_GET_BOOLEAN_STATUS,

@@ -671,9 +671,9 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     size_t n = 0, length = sizeof SAVED_REFUSED_PREFIX - 1;
     int refused = 0;
     char *bytes;
-    if (o_ORIGINAL_STATE_SIZE(w->inner, inner, &n) > CORE_WARNING || n > (1u << 20)) return 0;
+    if ((int)o_ORIGINAL_STATE_SIZE(w->inner, inner, &n) > CORE_WARNING || n > (1u << 20)) return 0;
     bytes = (char *)malloc(n ? n : 1);
-    if (bytes && o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
+    if (bytes && (int)o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
         && n >= length && memcmp(bytes, SAVED_REFUSED_PREFIX, length) == 0) {
         char *why = strndup(bytes + length, n - length);
         core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
