@@ -179,7 +179,7 @@ def native_sources(model: str, fmi_version: int) -> dict[str, str]:
     files.update({Path(f).name: (NATIVE / f).read_text() for f in spec.files})
     if any(f.startswith("models/servo_model") for f in spec.files):
         files["servo_parameters.h"] = servo_parameters_header()
-    files["eso_tables.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
+    files["fmi_rules.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
                                            interface.__name__)
     files["model_values.h"] = _values_header(interface, fmi_version, "")
     token = _token(model, fmi_version, files)

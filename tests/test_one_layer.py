@@ -19,10 +19,10 @@ from esoservo import build_native
 from esoservo.fmu_support import native
 from esoservo.fmu_support.native import LAYER_DIR, layer_files
 
-GENERATED = {"eso_tables.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
+GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
 PACKAGE = Path(build_native.__file__).parent
 # what only the FMI layer may hold: the generated rule tables and the rule lines' words
-RULE_MARKS = ("ESO_FMT_", "eso_calls", "eso_set_rules", "is not allowed in state", "ESO_CALL_")
+RULE_MARKS = ("FMI_RULE_FMT_", "fmi_rule_calls", "fmi_rule_set_rules", "is not allowed in state", "FMI_RULE_CALL_")
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 
@@ -77,10 +77,10 @@ def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3,
     units = [Path(w) for w in cmd if w.endswith(".c")]
     includes = {Path(w[2:]) for w in cmd if w.startswith("-I")}
     assert set(units) == {LAYER_DIR / f for f in layer_files(version, "python") if f.endswith(".c")}
-    assert includes == {LAYER_DIR, tmp_path}          # the layer and the generated eso_tables.h
+    assert includes == {LAYER_DIR, tmp_path}          # the layer and the generated fmi_rules.h
     read = _included(units, tmp_path, [LAYER_DIR])
     assert read <= {(LAYER_DIR / f).resolve() for f in layer_files(version, "python")} | \
-        {(tmp_path / "eso_tables.h").resolve()}, sorted(map(str, read))
+        {(tmp_path / "fmi_rules.h").resolve()}, sorted(map(str, read))
 
 
 def test_the_layer_folder_holds_the_layer_only():
@@ -89,11 +89,11 @@ def test_the_layer_folder_holds_the_layer_only():
 
 
 def test_no_fmi_rules_in_c_outside_the_layer():
-    """The rules reach C once, through eso_tables.h into native/src; the models, the tests'
+    """The rules reach C once, through fmi_rules.h into native/src; the models, the tests'
     C hosts and the master's loop hold none of them."""
     outside = [p for p in PACKAGE.rglob("*") if p.suffix in (".c", ".h") and LAYER_DIR not in p.parents]
     assert outside, "no C sources found outside the layer: the scan looks in the wrong place"
     for path in outside:
         text = path.read_text()
-        found = [m for m in RULE_MARKS if m in text] + re.findall(r'#include "eso_tables\.h"', text)
+        found = [m for m in RULE_MARKS if m in text] + re.findall(r'#include "fmi_rules\.h"', text)
         assert not found, f"{path.relative_to(PACKAGE)}: {found}"

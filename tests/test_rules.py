@@ -174,21 +174,21 @@ PROBE = r"""
 #include <stdio.h>
 #include "tables.h"
 int main(void) {
-    for (int c = 0; c < ESO_N_CALLS; c++)
-        for (int s = 0; s < ESO_N_STATES; s++)
-            if (!(eso_calls[c].mask & ESO_BIT(s)))
-                printf("CALL " ESO_FMT_CALL_REFUSED "\n", "I", eso_calls[c].name, eso_state_names[s],
-                       eso_calls[c].allowed);
-    for (int v = 0; v < ESO_N_VARIABLES; v++) {
-        const eso_variable *x = &eso_variables[v];
+    for (int c = 0; c < FMI_RULE_N_CALLS; c++)
+        for (int s = 0; s < FMI_RULE_N_STATES; s++)
+            if (!(fmi_rule_calls[c].mask & FMI_RULE_BIT(s)))
+                printf("CALL " FMI_RULE_FMT_CALL_REFUSED "\n", "I", fmi_rule_calls[c].name, fmi_rule_state_names[s],
+                       fmi_rule_calls[c].allowed);
+    for (int v = 0; v < FMI_RULE_N_VARIABLES; v++) {
+        const fmi_rule_variable *x = &fmi_rule_variables[v];
         if (x->vr != (unsigned)v) printf("BAD VR %d\n", v);
-        for (int s = 0; s < ESO_N_STATES; s++) {
-            const char *rule = eso_set_rules[x->set_rule][s];
-            if (!rule != !!(x->set_mask & ESO_BIT(s))) printf("BAD MASK %s\n", x->name);
-            if (rule) printf("SET " ESO_FMT_SET_REFUSED "\n", "I", x->name, x->causality,
-                             x->variability, eso_state_names[s], rule);
+        for (int s = 0; s < FMI_RULE_N_STATES; s++) {
+            const char *rule = fmi_rule_set_rules[x->set_rule][s];
+            if (!rule != !!(x->set_mask & FMI_RULE_BIT(s))) printf("BAD MASK %s\n", x->name);
+            if (rule) printf("SET " FMI_RULE_FMT_SET_REFUSED "\n", "I", x->name, x->causality,
+                             x->variability, fmi_rule_state_names[s], rule);
         }
-        printf("VAR %u %s %s %.17g\n", x->vr, x->name, eso_type_names[x->type], x->start);
+        printf("VAR %u %s %s %.17g\n", x->vr, x->name, fmi_rule_type_names[x->type], x->start);
     }
     return 0;
 }

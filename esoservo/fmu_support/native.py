@@ -189,7 +189,7 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)
     token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
-    tables = out.parent / "eso_tables.h"
+    tables = out.parent / "fmi_rules.h"
     tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
                                      root.get("modelName", ""), "modelDescription.xml"),
                       encoding="ascii")

@@ -34,7 +34,7 @@ INTERNAL int backend_enter_initialization(Instance *w);   /* FMI 2 only */
 INTERNAL int backend_exit_initialization(Instance *w);
 INTERNAL int backend_terminate(Instance *w);
 INTERNAL int backend_reset(Instance *w);
-/* values in the FMI version's C types (ESO_BOOLEAN: fmi2Boolean / fmi3Boolean) */
+/* values in the FMI version's C types (FMI_RULE_BOOLEAN: fmi2Boolean / fmi3Boolean) */
 INTERNAL int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values);
 INTERNAL int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values);
 INTERNAL int backend_do_step(Instance *w, double t, double h, int no_set_prior);

@@ -7,11 +7,11 @@
 #include "backend.h"
 #include "fmi_types.h"
 
-#if ESO_FMI_VERSION != 2
+#if FMI_RULE_FMI_VERSION != 2
 #error fmi2.c needs the FMI 2 tables (ctables --fmi 2)
 #endif
 
-#define CALL(fn) ESO_CALL_##fn
+#define CALL(fn) FMI_RULE_CALL_##fn
 /* the instance, allowed in its state, or the call's Error */
 #define BEGIN(fn) \
     Instance *w = core_find(c, #fn); \
@@ -40,12 +40,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     if (!w) return NULL;
     /* the checks in the order of rules.py's instantiation lines (the name's first) */
     if (fmuType != fmi2CoSimulation) {
-        core_say(w, CORE_ERROR, ESO_FMT_NOT_CO_SIMULATION, instanceName, fn, (int)fmuType);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NOT_CO_SIMULATION, instanceName, fn, (int)fmuType);
         core_delete(w);
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, token) != 0) {
-        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, instanceName, fn, "GUID", fmuGUID ? fmuGUID : "(NULL)", token);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_WRONG_TOKEN, instanceName, fn, "GUID", fmuGUID ? fmuGUID : "(NULL)", token);
         core_delete(w);
         return NULL;
     }
@@ -106,23 +106,23 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
     } while (0)
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
-{ GET_SET(fmi2GetReal, ESO_REAL, 0, backend_get); }
+{ GET_SET(fmi2GetReal, FMI_RULE_REAL, 0, backend_get); }
 EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{ GET_SET(fmi2GetInteger, ESO_INTEGER, 0, backend_get); }
+{ GET_SET(fmi2GetInteger, FMI_RULE_INTEGER, 0, backend_get); }
 EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{ GET_SET(fmi2GetBoolean, ESO_BOOLEAN, 0, backend_get); }
+{ GET_SET(fmi2GetBoolean, FMI_RULE_BOOLEAN, 0, backend_get); }
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{ GET_SET(fmi2GetString, ESO_STRING, 0, backend_get); }
+{ GET_SET(fmi2GetString, FMI_RULE_STRING, 0, backend_get); }
 EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
-{ GET_SET(fmi2SetReal, ESO_REAL, 1, backend_set); }
+{ GET_SET(fmi2SetReal, FMI_RULE_REAL, 1, backend_set); }
 EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  const fmi2Integer value[])
-{ GET_SET(fmi2SetInteger, ESO_INTEGER, 1, backend_set); }
+{ GET_SET(fmi2SetInteger, FMI_RULE_INTEGER, 1, backend_set); }
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  const fmi2Boolean value[])
-{ GET_SET(fmi2SetBoolean, ESO_BOOLEAN, 1, backend_set); }
+{ GET_SET(fmi2SetBoolean, FMI_RULE_BOOLEAN, 1, backend_set); }
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{ GET_SET(fmi2SetString, ESO_STRING, 1, backend_set); }
+{ GET_SET(fmi2SetString, FMI_RULE_STRING, 1, backend_set); }
 
 /* ---- FMU states: the state machine's fields and the backend's copy (fmu_core.c) ------------ */
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
@@ -166,9 +166,9 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
 /* ---- what these FMUs do not provide ------------------------------------------------------------- */
 static fmi2Status not_provided(fmi2Component c, int call, const char *what)
 {
-    Instance *w = core_find(c, eso_calls[call].name);
+    Instance *w = core_find(c, fmi_rule_calls[call].name);
     if (!w || !core_allowed(w, call)) return fmi2Error;
-    core_say(w, CORE_ERROR, "%s: %s: %s", w->name, eso_calls[call].name, what);
+    core_say(w, CORE_ERROR, "%s: %s: %s", w->name, fmi_rule_calls[call].name, what);
     return fmi2Error;
 }
 

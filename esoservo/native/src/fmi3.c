@@ -8,11 +8,11 @@
 #include "backend.h"
 #include "fmi_types.h"
 
-#if ESO_FMI_VERSION != 3
+#if FMI_RULE_FMI_VERSION != 3
 #error fmi3.c needs the FMI 3 tables (ctables --fmi 3)
 #endif
 
-#define CALL(fn) ESO_CALL_##fn
+#define CALL(fn) FMI_RULE_CALL_##fn
 /* the instance, allowed in its state, or the call's Error */
 #define BEGIN(fn) \
     Instance *w = core_find(c, #fn); \
@@ -42,16 +42,16 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(
     if (!w) return NULL;
     /* the checks in the order of rules.py's instantiation lines (the name's first) */
     if (instantiationToken == NULL || strcmp(instantiationToken, token) != 0) {
-        core_say(w, CORE_ERROR, ESO_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_WRONG_TOKEN, instanceName, fn, "instantiationToken",
                  instantiationToken ? instantiationToken : "(NULL)", token);
         goto refused;
     }
     if (eventModeUsed) {
-        core_say(w, CORE_ERROR, ESO_FMT_NO_EVENT_MODE, instanceName, fn);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NO_EVENT_MODE, instanceName, fn);
         goto refused;
     }
     if (nRequiredIntermediateVariables > 0 && requiredIntermediateVariables == NULL) {
-        core_say(w, CORE_ERROR, ESO_FMT_REQUIRED_NULL, instanceName, fn, nRequiredIntermediateVariables);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_REQUIRED_NULL, instanceName, fn, nRequiredIntermediateVariables);
         goto refused;
     }
     memset(&a, 0, sizeof a);
@@ -75,7 +75,7 @@ EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3St
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     core_say_to((void *)(size_t)logMessage, instanceEnvironment, NULL, CORE_ERROR, "%s",
-                ESO_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
+                FMI_RULE_ONLY_CO_SIMULATION("fmi3InstantiateModelExchange"));
     return NULL;
 }
 
@@ -88,7 +88,7 @@ EXPORT fmi3Instance fmi3InstantiateScheduledExecution(
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     core_say_to((void *)(size_t)logMessage, instanceEnvironment, NULL, CORE_ERROR, "%s",
-                ESO_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
+                FMI_RULE_ONLY_CO_SIMULATION("fmi3InstantiateScheduledExecution"));
     return NULL;
 }
 
@@ -135,35 +135,35 @@ EXPORT fmi3Status fmi3Reset(fmi3Instance c)
 
 EXPORT fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
                                  size_t nValues)
-{ GET_SET(fmi3GetFloat64, ESO_REAL, 0, backend_get); }
+{ GET_SET(fmi3GetFloat64, FMI_RULE_REAL, 0, backend_get); }
 EXPORT fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                                size_t nValues)
-{ GET_SET(fmi3GetInt32, ESO_INTEGER, 0, backend_get); }
+{ GET_SET(fmi3GetInt32, FMI_RULE_INTEGER, 0, backend_get); }
 EXPORT fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                                  size_t nValues)
-{ GET_SET(fmi3GetBoolean, ESO_BOOLEAN, 0, backend_get); }
+{ GET_SET(fmi3GetBoolean, FMI_RULE_BOOLEAN, 0, backend_get); }
 EXPORT fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
                                 size_t nValues)
-{ GET_SET(fmi3GetString, ESO_STRING, 0, backend_get); }
+{ GET_SET(fmi3GetString, FMI_RULE_STRING, 0, backend_get); }
 EXPORT fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                  const fmi3Float64 values[], size_t nValues)
-{ GET_SET(fmi3SetFloat64, ESO_REAL, 1, backend_set); }
+{ GET_SET(fmi3SetFloat64, FMI_RULE_REAL, 1, backend_set); }
 EXPORT fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
                                size_t nValues)
-{ GET_SET(fmi3SetInt32, ESO_INTEGER, 1, backend_set); }
+{ GET_SET(fmi3SetInt32, FMI_RULE_INTEGER, 1, backend_set); }
 EXPORT fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                  const fmi3Boolean values[], size_t nValues)
-{ GET_SET(fmi3SetBoolean, ESO_BOOLEAN, 1, backend_set); }
+{ GET_SET(fmi3SetBoolean, FMI_RULE_BOOLEAN, 1, backend_set); }
 EXPORT fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                 const fmi3String values[], size_t nValues)
-{ GET_SET(fmi3SetString, ESO_STRING, 1, backend_set); }
+{ GET_SET(fmi3SetString, FMI_RULE_STRING, 1, backend_set); }
 
 /* types of which these FMUs have no variables: allowed or not by state, then unknown references */
 static fmi3Status no_variables(fmi3Instance c, int call, const char *type, const fmi3ValueReference vr[], size_t nvr)
 {
-    Instance *w = core_find(c, eso_calls[call].name);
+    Instance *w = core_find(c, fmi_rule_calls[call].name);
     if (!w || !core_allowed(w, call)) return fmi3Error;
-    return core_no_variables(w, eso_calls[call].name, type, vr, nvr) ? fmi3OK : fmi3Error;
+    return core_no_variables(w, fmi_rule_calls[call].name, type, vr, nvr) ? fmi3OK : fmi3Error;
 }
 
 #define NO_VARIABLES(T, CT)                                                                                     \
@@ -278,7 +278,7 @@ static fmi3Status refused(fmi3Instance c, int call, const char *why)
     char fn[64];   /* the function: its call's name, or the first word of why */
     Instance *w;
     snprintf(fn, sizeof fn, "%.*s", (int)strcspn(why, " :"), why);
-    w = core_find(c, call >= 0 ? eso_calls[call].name : fn);
+    w = core_find(c, call >= 0 ? fmi_rule_calls[call].name : fn);
     if (!w || (call >= 0 && !core_allowed(w, call))) return fmi3Error;
     core_say(w, CORE_ERROR, "%s: %s", w->name, why);
     return fmi3Error;

@@ -1,4 +1,4 @@
-/* The FMI types of the build's version (ESO_FMI_VERSION of eso_tables.h), with the ABI of
+/* The FMI types of the build's version (FMI_RULE_FMI_VERSION of fmi_rules.h), with the ABI of
  * fmi2TypesPlatform.h / fmi2FunctionTypes.h and fmi3PlatformTypes.h / fmi3FunctionTypes.h,
  * declared here so that the layer compiles without the standard's headers. */
 #ifndef ESOSERVO_FMI_TYPES_H
@@ -12,7 +12,7 @@
 #define EXPORT __attribute__((visibility("default")))
 #endif
 
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
 typedef void *fmi2FMUstate;

@@ -15,9 +15,9 @@
 #define LIVE_MAGIC 0x45534f57u    /* "ESOW" */
 #define STATE_MAGIC 0x45534f53u   /* "ESOS" */
 #define CORE_STR(x) #x
-#define CORE_FMI(x) "fmi" CORE_STR(x)   /* CORE_FMI(ESO_FMI_VERSION): "fmi2" / "fmi3" */
-#define STATE_GETTER (ESO_FMI_VERSION == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState")
-#define STATE_DESERIALIZER (ESO_FMI_VERSION == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState")
+#define CORE_FMI(x) "fmi" CORE_STR(x)   /* CORE_FMI(FMI_RULE_FMI_VERSION): "fmi2" / "fmi3" */
+#define STATE_GETTER (FMI_RULE_FMI_VERSION == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState")
+#define STATE_DESERIALIZER (FMI_RULE_FMI_VERSION == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState")
 
 /* ---- registries of live pointers (instances, FMU states): a freed pointer is recognised,
  * never dereferenced. Lookups scan only the slots ever used. ------------------------------- */
@@ -112,7 +112,7 @@ static void emit(void *logger, void *env, const char *shown_name, int status, co
                  const char *message)
 {
     if (!logger) { backend_stderr(message); return; }
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
     ((fmi2CallbackLogger)(size_t)logger)(env, shown_name ? shown_name : "", (fmi2Status)status, category, "%s",
                                          message);
 #else
@@ -131,7 +131,7 @@ static int category_enabled(const Instance *w, const char *category)
     return 0;
 }
 
-/* Our own lines: "<instance>: ..." (the formats of eso_tables.h carry the instance first);
+/* Our own lines: "<instance>: ..." (the formats of fmi_rules.h carry the instance first);
    problems always, the rest when the host turned logging on. */
 void core_say(Instance *w, int status, const char *format, ...)
 {
@@ -205,7 +205,7 @@ Instance *core_new(const char *shown_name, void *logger, void *env, int logging_
     w->host_logger = logger;
     w->host_env = env;
     w->logging_on = logging_on != 0;
-    w->state = ESO_INSTANTIATED;
+    w->state = FMI_RULE_INSTANTIATED;
     return w;
 }
 
@@ -223,8 +223,8 @@ Instance *core_find(void *c, const char *fn)
     if (!c) return NULL;
     if (registry_has(&instances, c)) return (Instance *)c;
     snprintf(line, sizeof line, "%s: %p is not a live instance of this FMU (freed already, or never returned by "
-             CORE_FMI(ESO_FMI_VERSION) "%s); the call is refused", fn, c,
-             ESO_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
+             CORE_FMI(FMI_RULE_FMI_VERSION) "%s); the call is refused", fn, c,
+             FMI_RULE_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
     backend_stderr(line);
     return NULL;
 }
@@ -268,15 +268,15 @@ void core_free(Instance *w)
 /* ---- the state machine ---------------------------------------------------------------------------- */
 int core_allowed(Instance *w, int call)
 {
-    if (w->state == ESO_FATAL) {
-        core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(ESO_FMI_VERSION) "Fatal from %s "
-                 "(a Python exception, reported above); only " CORE_FMI(ESO_FMI_VERSION) "FreeInstance is allowed now",
-                 w->name, eso_calls[call].name, w->fatal_in);
+    if (w->state == FMI_RULE_FATAL) {
+        core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(FMI_RULE_FMI_VERSION) "Fatal from %s "
+                 "(a Python exception, reported above); only " CORE_FMI(FMI_RULE_FMI_VERSION) "FreeInstance is allowed now",
+                 w->name, fmi_rule_calls[call].name, w->fatal_in);
         return 0;
     }
-    if (eso_calls[call].mask & ESO_BIT(w->state)) return 1;
-    core_say(w, CORE_ERROR, ESO_FMT_CALL_REFUSED, w->name, eso_calls[call].name, eso_state_names[w->state],
-             eso_calls[call].allowed);
+    if (fmi_rule_calls[call].mask & FMI_RULE_BIT(w->state)) return 1;
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_CALL_REFUSED, w->name, fmi_rule_calls[call].name, fmi_rule_state_names[w->state],
+             fmi_rule_calls[call].allowed);
     return 0;
 }
 
@@ -286,12 +286,12 @@ int core_finish(Instance *w, int call, int s)
     if (s < CORE_ERROR && w->logged_error) s = CORE_ERROR;   /* the backend logged an Error */
     w->logged_error = 0;
     if (s == CORE_FATAL) {
-        w->state = ESO_FATAL;
-        snprintf(w->fatal_in, sizeof w->fatal_in, "%s", eso_calls[call].name);
+        w->state = FMI_RULE_FATAL;
+        snprintf(w->fatal_in, sizeof w->fatal_in, "%s", fmi_rule_calls[call].name);
     } else if (s == CORE_ERROR) {
-        w->state = ESO_ERROR;
-    } else if (eso_calls[call].next >= 0 && s != CORE_DISCARD) {
-        w->state = eso_calls[call].next;
+        w->state = FMI_RULE_ERROR;
+    } else if (fmi_rule_calls[call].next >= 0 && s != CORE_DISCARD) {
+        w->state = fmi_rule_calls[call].next;
     }
     return s;
 }
@@ -309,19 +309,19 @@ int core_check_refs(Instance *w, const char *fn, const unsigned vr[], size_t n, 
         return 0;
     }
     for (i = 0; i < n; i++) {
-        if (vr[i] >= ESO_N_VARIABLES || eso_variables[vr[i]].type != type) {
-            core_say(w, CORE_ERROR, ESO_FMT_UNKNOWN_VR, w->name, fn, vr[i], eso_type_names[type],
-                     eso_known_vrs[type]);
+        if (vr[i] >= FMI_RULE_N_VARIABLES || fmi_rule_variables[vr[i]].type != type) {
+            core_say(w, CORE_ERROR, FMI_RULE_FMT_UNKNOWN_VR, w->name, fn, vr[i], fmi_rule_type_names[type],
+                     fmi_rule_known_vrs[type]);
             return 0;
         }
     }
     if (!writing) return 1;
     for (i = 0; i < n; i++) {
-        const eso_variable *v = &eso_variables[vr[i]];
-        const char *rule = eso_set_rules[v->set_rule][w->state];
+        const fmi_rule_variable *v = &fmi_rule_variables[vr[i]];
+        const char *rule = fmi_rule_set_rules[v->set_rule][w->state];
         if (rule) {
-            core_say(w, CORE_ERROR, ESO_FMT_SET_REFUSED, w->name, v->name, v->causality, v->variability,
-                     eso_state_names[w->state], rule);
+            core_say(w, CORE_ERROR, FMI_RULE_FMT_SET_REFUSED, w->name, v->name, v->causality, v->variability,
+                     fmi_rule_state_names[w->state], rule);
             return 0;
         }
     }
@@ -337,7 +337,7 @@ int core_no_variables(Instance *w, const char *fn, const char *type, const unsig
                  (unsigned long)n);
         return 0;
     }
-    core_say(w, CORE_ERROR, ESO_FMT_UNKNOWN_VR, w->name, fn, vr[0], type, "none");
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_UNKNOWN_VR, w->name, fn, vr[0], type, "none");
     return 0;
 }
 
@@ -357,7 +357,7 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
     char bt[40], bh[40], be[40], what[256];
     if (isfinite(t) && isfinite(h) && h > 0.0
         && !(w->t_end_known
-             && fabs(t - w->t_end) > ESO_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h)))
+             && fabs(t - w->t_end) > FMI_RULE_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h)))
         return 0;
     py_repr(t, bt, sizeof bt);
     py_repr(h, bh, sizeof bh);
@@ -371,7 +371,7 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
                  bt, be);
     }
     core_say(w, CORE_ERROR, "%s: %s(%s, %s) is illegal: %s", w->name, fn, bt, bh, what);
-    w->state = ESO_ERROR;
+    w->state = FMI_RULE_ERROR;
     return 1;
 }
 
@@ -383,7 +383,7 @@ int core_experiment_refused(Instance *w, const char *fn, double start, int stop_
     if (isfinite(start) && (!stop_defined || (isfinite(stop) && stop >= start))) return 0;
     py_repr(start, b1, sizeof b1);
     py_repr(stop, b2, sizeof b2);
-    core_say(w, CORE_ERROR, ESO_FMT_EXPERIMENT_REFUSED, w->name, fn, b1, b2);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_EXPERIMENT_REFUSED, w->name, fn, b1, b2);
     return 1;
 }
 
@@ -408,14 +408,14 @@ int core_utf8_ok(const char *text)
 /* the name the host's logger is given for instance `name` (NULL or not UTF-8: "?") */
 const char *core_shown_name(const char *name)
 {
-    return name && core_utf8_ok(name) ? name : ESO_NAME_SHOWN_WHEN_UNUSABLE;
+    return name && core_utf8_ok(name) ? name : FMI_RULE_NAME_SHOWN_WHEN_UNUSABLE;
 }
 
 /* an instance name is data from code we do not control: 1 if usable, else 0 after the line */
 int core_check_name(Instance *w, const char *fn, const char *name)
 {
-    if (!name || !name[strspn(name, " \t\r\n")]) core_say(w, CORE_ERROR, ESO_FMT_NAME_EMPTY, fn);
-    else if (!core_utf8_ok(name)) core_say(w, CORE_ERROR, ESO_FMT_NAME_NOT_UTF8, fn);
+    if (!name || !name[strspn(name, " \t\r\n")]) core_say(w, CORE_ERROR, FMI_RULE_FMT_NAME_EMPTY, fn);
+    else if (!core_utf8_ok(name)) core_say(w, CORE_ERROR, FMI_RULE_FMT_NAME_NOT_UTF8, fn);
     else return 1;
     return 0;
 }
@@ -424,7 +424,7 @@ int core_check_name(Instance *w, const char *fn, const char *name)
 SavedState *core_saved(Instance *w, const char *fn, void *s)
 {
     if (registry_has(&states, s)) return (SavedState *)s;
-    core_say(w, CORE_ERROR, ESO_FMT_STATE_UNKNOWN, w->name, fn, s ? "the pointer" : "NULL", STATE_GETTER,
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_UNKNOWN, w->name, fn, s ? "the pointer" : "NULL", STATE_GETTER,
              STATE_DESERIALIZER);
     return NULL;
 }
@@ -469,24 +469,24 @@ void core_patch_machine(const SavedState *st, unsigned char *b, size_t n)
  * kind: fmi2StatusKind (0 DoStepStatus, 2 LastSuccessfulTime, 3 Terminated) */
 int core_status_query(void *c, int call, int query, int kind, void *value)
 {
-    Instance *w = core_find(c, eso_calls[call].name);
+    Instance *w = core_find(c, fmi_rule_calls[call].name);
     if (!w) return CORE_ERROR;
     if (!core_allowed(w, call)) return CORE_ERROR;
     if (!value) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "value");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, "value");
         return CORE_ERROR;
     }
     if (query == CORE_GET_STATUS && kind == 0) { *(int *)value = w->last_step; return CORE_OK; }
     if (query == CORE_GET_REAL_STATUS && kind == 2) { *(double *)value = w->t_end; return CORE_OK; }
     if (query == CORE_GET_BOOLEAN_STATUS && kind == 3) { *(int *)value = w->last_step == CORE_DISCARD; return CORE_OK; }
-    core_say(w, CORE_DISCARD, ESO_FMT_STATUS_KIND_NOT_PROVIDED, w->name, eso_calls[call].name, kind,
-             ESO_STATUS_KINDS_PROVIDED);
+    core_say(w, CORE_DISCARD, FMI_RULE_FMT_STATUS_KIND_NOT_PROVIDED, w->name, fmi_rule_calls[call].name, kind,
+             FMI_RULE_STATUS_KINDS_PROVIDED);
     return CORE_DISCARD;
 }
 
-/* ---- the FMU-state functions of both FMI versions (call: their ESO_CALL_; the layer has
+/* ---- the FMU-state functions of both FMI versions (call: their FMI_RULE_CALL_; the layer has
  * found the instance and checked the call's state) ------------------------------------------- */
-#define STATE_ARGUMENT (ESO_FMI_VERSION == 2 ? "FMUstate" : "FMUState")
+#define STATE_ARGUMENT (FMI_RULE_FMI_VERSION == 2 ? "FMUstate" : "FMUState")
 
 int core_get_state(Instance *w, int call, void **FMUstate)
 {
@@ -494,11 +494,11 @@ int core_get_state(Instance *w, int call, void **FMUstate)
     void *body;
     int state, fresh, r;
     if (!FMUstate) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, STATE_ARGUMENT);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, STATE_ARGUMENT);
         return CORE_ERROR;
     }
     fresh = *FMUstate == NULL;   /* FMI: a state passed back is overwritten */
-    st = fresh ? core_new_state(w) : core_saved(w, eso_calls[call].name, *FMUstate);
+    st = fresh ? core_new_state(w) : core_saved(w, fmi_rule_calls[call].name, *FMUstate);
     if (!st) return CORE_ERROR;
     state = w->state;
     body = st->body;
@@ -515,11 +515,11 @@ int core_get_state(Instance *w, int call, void **FMUstate)
 
 int core_set_state(Instance *w, int call, void *FMUstate)
 {
-    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    SavedState *st = core_saved(w, fmi_rule_calls[call].name, FMUstate);
     int before = w->state, r;
     if (!st) return CORE_ERROR;
     r = core_finish(w, call, backend_set_state(w, st->body));
-    if (r > CORE_WARNING && w->state != ESO_FATAL) w->state = before;   /* refused: as it was */
+    if (r > CORE_WARNING && w->state != FMI_RULE_FATAL) w->state = before;   /* refused: as it was */
     if (r <= CORE_WARNING) {
         w->state = st->state;
         w->start_time = st->start_time;
@@ -533,7 +533,7 @@ int core_free_state(Instance *w, int call, void **FMUstate)
 {
     SavedState *st;
     if (!FMUstate || !*FMUstate) return CORE_OK;   /* FMI: nothing to free */
-    st = core_saved(w, eso_calls[call].name, *FMUstate);
+    st = core_saved(w, fmi_rule_calls[call].name, *FMUstate);
     if (!st) return CORE_ERROR;
     backend_free_state(w, st->body);
     core_drop_state(st);
@@ -543,10 +543,10 @@ int core_free_state(Instance *w, int call, void **FMUstate)
 
 int core_state_size(Instance *w, int call, void *FMUstate, size_t *size)
 {
-    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    SavedState *st = core_saved(w, fmi_rule_calls[call].name, FMUstate);
     if (!st) return CORE_ERROR;
     if (!size) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, "size");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, "size");
         return CORE_ERROR;
     }
     return core_finish(w, call, backend_state_size(w, st->body, size));
@@ -554,13 +554,13 @@ int core_state_size(Instance *w, int call, void *FMUstate, size_t *size)
 
 int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, size_t size)
 {
-    SavedState *st = core_saved(w, eso_calls[call].name, FMUstate);
+    SavedState *st = core_saved(w, fmi_rule_calls[call].name, FMUstate);
     size_t need = 0;
     int r;
     if (!st) return CORE_ERROR;
     if (backend_state_size(w, st->body, &need) > CORE_WARNING || !out || size < need) {
         w->logged_error = 0;
-        core_say(w, CORE_ERROR, ESO_FMT_BUFFER_TOO_SMALL, w->name, eso_calls[call].name, out ? size : (size_t)0,
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_BUFFER_TOO_SMALL, w->name, fmi_rule_calls[call].name, out ? size : (size_t)0,
                  need);
         return CORE_ERROR;
     }
@@ -576,12 +576,12 @@ int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t s
     void *body = NULL;
     int before = w->state, r;
     if (!FMUstate) {
-        core_say(w, CORE_ERROR, ESO_FMT_NULL_ARGUMENT, w->name, eso_calls[call].name, STATE_ARGUMENT);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, STATE_ARGUMENT);
         return CORE_ERROR;
     }
-    r = core_finish(w, call, backend_deserialize(w, bytes, size, eso_calls[call].name, &h, &body));
+    r = core_finish(w, call, backend_deserialize(w, bytes, size, fmi_rule_calls[call].name, &h, &body));
     if (r > CORE_WARNING) {   /* refused (the backend said why): the instance is as it was */
-        if (w->state != ESO_FATAL) w->state = before;
+        if (w->state != FMI_RULE_FATAL) w->state = before;
         return r;
     }
     st = core_new_state(w);
@@ -632,7 +632,7 @@ int core_setup(Instance *w, int call, int tolerance_defined, double tolerance, d
                double stop)
 {
     int s;
-    if (core_experiment_refused(w, eso_calls[call].name, start, stop_defined, stop)) return CORE_ERROR;
+    if (core_experiment_refused(w, fmi_rule_calls[call].name, start, stop_defined, stop)) return CORE_ERROR;
     s = core_finish(w, call, backend_setup(w, tolerance_defined, tolerance, start, stop_defined, stop));
     if (s <= CORE_WARNING) { w->start_time = w->t_end = start; w->t_end_known = 1; }
     return s;
@@ -649,7 +649,7 @@ int core_reset(Instance *w, int call)
 int core_do_step(Instance *w, int call, double t, double h, int no_set_prior)
 {
     int s;
-    if (core_step_refused(w, eso_calls[call].name, t, h)) return CORE_ERROR;
+    if (core_step_refused(w, fmi_rule_calls[call].name, t, h)) return CORE_ERROR;
     s = core_finish(w, call, backend_do_step(w, t, h, no_set_prior));
     if (s <= CORE_WARNING) { w->t_end = t + h; w->t_end_known = 1; }
     return s;

@@ -32,13 +32,13 @@ static void reset_block(void *block)
     Values *v = values_in(block);
     int i;
     memset(block, 0, BLOCK_SIZE);
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         size_t offset = model_value_offsets[i];
         if (offset == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL)
-            *(double *)((char *)v + offset) = eso_variables[i].start;
+        if (fmi_rule_variables[i].type == FMI_RULE_REAL)
+            *(double *)((char *)v + offset) = fmi_rule_variables[i].start;
         else
-            *(int *)((char *)v + offset) = (int)eso_variables[i].start;
+            *(int *)((char *)v + offset) = (int)fmi_rule_variables[i].start;
     }
 }
 
@@ -48,7 +48,7 @@ int backend_instantiate(Instance *w, const Instantiation *a)
     w->backend = malloc(BLOCK_SIZE);
     if (w->backend == NULL) {
         core_say(w, CORE_ERROR, "%s: %s: out of memory", w->name,
-                 ESO_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
+                 FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
         return CORE_ERROR;
     }
     reset_block(w->backend);
@@ -69,7 +69,7 @@ static double real_in(void *block, int vr)
 }
 
 /* the Real variables of one causality, by value reference: looked up once, checked every step */
-typedef struct { int count; int vr[ESO_N_VARIABLES]; } RealList;
+typedef struct { int count; int vr[FMI_RULE_N_VARIABLES]; } RealList;
 
 enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
 static const char *const real_causalities[3] = {"parameter", "input", "output"};
@@ -83,8 +83,8 @@ static const RealList *reals_of(int which)
         for (c = 0; c < 3; c++) {
             RealList list;
             list.count = 0;
-            for (i = 0; i < ESO_N_VARIABLES; i++)
-                if (eso_variables[i].type == ESO_REAL && strcmp(eso_variables[i].causality, real_causalities[c]) == 0)
+            for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
+                if (fmi_rule_variables[i].type == FMI_RULE_REAL && strcmp(fmi_rule_variables[i].causality, real_causalities[c]) == 0)
                     list.vr[list.count++] = i;
             lists[c] = list;
         }
@@ -103,7 +103,7 @@ static int first_non_finite(void *block, int which, char *out, size_t size)
         int vr = list->vr[k];
         double value = real_in(block, vr);
         if (!isfinite(value)) {
-            const eso_variable *var = &eso_variables[vr];
+            const fmi_rule_variable *var = &fmi_rule_variables[vr];
             py_repr(value, text, sizeof text);
             snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
                      real_causalities[which], var->name, text, var->unit);
@@ -135,17 +135,17 @@ static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int 
     if (n == 0) {   /* Ts / h_internal so short that a default step is unbounded work */
         unsigned parameter = 0;
         double dt = MODEL_DEFAULT_STEP, count = model_internal_steps(v, dt, &parameter);
-        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
+        if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
             double value = real_in(block, (int)parameter);
-            double shortest = isfinite(count) ? value * count / ESO_MAX_INTERNAL_STEPS : INFINITY;
+            double shortest = isfinite(count) ? value * count / FMI_RULE_MAX_INTERNAL_STEPS : INFINITY;
             char value_text[40], dt_text[40];
             py_repr(value, value_text, sizeof value_text);
             py_repr(dt, dt_text, sizeof dt_text);
             snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s makes the default step of %s s need %.6g "
                      "internal steps, more than the %d allowed in one call; accepted: %s >= %.6g %s",
-                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit, dt_text,
-                     count, ESO_MAX_INTERNAL_STEPS, eso_variables[parameter].name, shortest,
-                     eso_variables[parameter].unit);
+                     fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit, dt_text,
+                     count, FMI_RULE_MAX_INTERNAL_STEPS, fmi_rule_variables[parameter].name, shortest,
+                     fmi_rule_variables[parameter].unit);
         }
     }
     return n;
@@ -162,17 +162,17 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
 {
     size_t k;
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    if (type == ESO_STRING) return CORE_OK;   /* no String variables: n is 0 here */
-    if (w->state == ESO_INITIALIZATION && parameter_problems(w->backend, problems, 1) == 0)
+    if (type == FMI_RULE_STRING) return CORE_OK;   /* no String variables: n is 0 here */
+    if (w->state == FMI_RULE_INITIALIZATION && parameter_problems(w->backend, problems, 1) == 0)
         build(w->backend, w->start_time);     /* outputs follow what is set now */
     for (k = 0; k < n; k++) {
         size_t offset = model_value_offsets[vr[k]];
         const char *field = (const char *)values_in(w->backend) + offset;
-        if (type == ESO_REAL)   /* the FMI 3 independent variable has no field */
+        if (type == FMI_RULE_REAL)   /* the FMI 3 independent variable has no field */
             ((double *)values)[k] = offset == NO_FIELD ? (w->t_end_known ? w->t_end : w->start_time)
                                                        : *(const double *)field;
-#if ESO_FMI_VERSION == 3
-        else if (type == ESO_BOOLEAN)
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN)
             ((_Bool *)values)[k] = *(const int *)field != 0;
 #endif
         else
@@ -186,15 +186,15 @@ int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void
     size_t k;
     for (k = 0; k < n; k++) {
         char *field = (char *)values_in(w->backend) + model_value_offsets[vr[k]];
-        if (type == ESO_REAL)
+        if (type == FMI_RULE_REAL)
             *(double *)field = ((const double *)values)[k];
-#if ESO_FMI_VERSION == 3
-        else if (type == ESO_BOOLEAN)
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN)
             *(int *)field = ((const _Bool *)values)[k] ? 1 : 0;
 #endif
-        else if (type == ESO_BOOLEAN)
+        else if (type == FMI_RULE_BOOLEAN)
             *(int *)field = ((const int *)values)[k] != 0;
-        else if (type == ESO_INTEGER)
+        else if (type == FMI_RULE_INTEGER)
             *(int *)field = ((const int *)values)[k];
     }
     return CORE_OK;
@@ -229,7 +229,7 @@ int backend_exit_initialization(Instance *w)
 
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
-    const char *function = ESO_FMI_VERSION == 2 ? "fmi2DoStep" : "fmi3DoStep";
+    const char *function = FMI_RULE_FMI_VERSION == 2 ? "fmi2DoStep" : "fmi3DoStep";
     char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
     unsigned parameter = 0;
     double count;
@@ -239,15 +239,15 @@ int backend_do_step(Instance *w, double t, double h, int no_set_prior)
     bad[0] = '\0';
     if (!first_non_finite(block, REALS_INPUT, bad, sizeof bad)) {
         count = model_internal_steps(values_in(block), h, &parameter);
-        if (!(count <= ESO_MAX_INTERNAL_STEPS)) {
-            double longest = count > 0 && isfinite(count) ? h * ESO_MAX_INTERNAL_STEPS / count : 0.0;
+        if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
+            double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
             char value_text[40];
             py_repr(h, h_text, sizeof h_text);
             py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
             snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
                      "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
-                     eso_variables[parameter].name, value_text, eso_variables[parameter].unit,
-                     ESO_MAX_INTERNAL_STEPS, longest);
+                     fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit,
+                     FMI_RULE_MAX_INTERNAL_STEPS, longest);
         }
     }
     if (!bad[0] && model_advance(model_in(block), values_in(block), t, h, problem, sizeof problem))
@@ -296,8 +296,8 @@ static size_t values_bytes(void)
 {
     size_t n = 0;
     int i;
-    for (i = 0; i < ESO_N_VARIABLES; i++)
-        if (model_value_offsets[i] != NO_FIELD) n += eso_variables[i].type == ESO_REAL ? 8 : 4;
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
+        if (model_value_offsets[i] != NO_FIELD) n += fmi_rule_variables[i].type == FMI_RULE_REAL ? 8 : 4;
     return n;
 }
 
@@ -329,14 +329,14 @@ int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
     memcpy(out, SAVED_MAGIC, 8);
     saved_put_u32(out + 8, SAVED_LAYOUT_VERSION);
     saved_put_u32(out + 12, (uint32_t)total);
-    memcpy(out + 20, ESO_MODEL_NAME, strlen(ESO_MODEL_NAME) < 32 ? strlen(ESO_MODEL_NAME) : 32);
+    memcpy(out + 20, FMI_RULE_MODEL_NAME, strlen(FMI_RULE_MODEL_NAME) < 32 ? strlen(FMI_RULE_MODEL_NAME) : 32);
     saved_put_u32(out + 52, MODEL_STATE_SCHEMA);
-    saved_put_u32(out + 56, ESO_FMI_VERSION);
+    saved_put_u32(out + 56, FMI_RULE_FMI_VERSION);
     saved_put_u32(out + 64, has_model ? SAVED_FLAG_MODEL : 0u);
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         const char *field = (const char *)values_in(body) + model_value_offsets[i];
         if (model_value_offsets[i] == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL) { saved_put_f64(p, *(const double *)field); p += 8; }
+        if (fmi_rule_variables[i].type == FMI_RULE_REAL) { saved_put_f64(p, *(const double *)field); p += 8; }
         else { saved_put_u32(p, (uint32_t)*(const int *)field); p += 4; }
     }
     if (has_model) {
@@ -373,20 +373,20 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
     int i, k, built, steps;
     double start_time;
     char text[40];
-    if (!saved_check_header(bytes, size, serialized_size(), MODEL_STATE_SCHEMA, ESO_MODEL_NAME, ESO_FMI_VERSION, h,
+    if (!saved_check_header(bytes, size, serialized_size(), MODEL_STATE_SCHEMA, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h,
                             why, why_size))
         return 0;
     ((Block *)block)->has_model = built = (h->flags & SAVED_FLAG_MODEL) != 0;
     start_time = h->start_time;
-    steps = h->state == ESO_STEP || h->state == ESO_TERMINATED;
-    for (i = 0; i < ESO_N_VARIABLES; i++) {
+    steps = h->state == FMI_RULE_STEP || h->state == FMI_RULE_TERMINATED;
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         char *field = (char *)values_in(block) + model_value_offsets[i];
         if (model_value_offsets[i] == NO_FIELD) continue;
-        if (eso_variables[i].type == ESO_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
+        if (fmi_rule_variables[i].type == FMI_RULE_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
         *(int *)field = (int)(int32_t)saved_get_u32(p);
         p += 4;
-        if (eso_variables[i].type == ESO_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
-            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", eso_variables[i].name, *(int *)field);
+        if (fmi_rule_variables[i].type == FMI_RULE_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
+            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", fmi_rule_variables[i].name, *(int *)field);
             return 0;
         }
     }
@@ -466,7 +466,7 @@ int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, co
         return CORE_ERROR;
     }
     if (!decode_state(bytes, size, h, block, why, sizeof why)) {
-        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
         free(block);
         return CORE_ERROR;
     }

@@ -363,7 +363,7 @@ static int missing(Instance *w, const char *fn)
 #define NEED(w, fn) NEED_(w, fn)   /* fn macro-expanded first */
 #define NEED_(w, fn) if (!o_##fn) return missing((w), #fn)
 
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
 #define ORIGINAL_FUNCTIONS(X) \
     X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment) \
     X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) \
@@ -469,7 +469,7 @@ __attribute__((constructor(300))) static void resolve_original(void)
 }
 
 /* ---- the original's logger ------------------------------------------------------------------ */
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
 /* pythonfmu calls it with env = our instance; its message is plain text */
 static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                          fmi2String message, ...)
@@ -495,14 +495,14 @@ static void inner_logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3Str
 /* ---- instances ---------------------------------------------------------------------------------- */
 int backend_instantiate(Instance *w, const Instantiation *a)
 {
-    const char *fn = ESO_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
+    const char *fn = FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
     char *why = NULL, *folder = resources_folder(a->resources, &why);
     if (!folder) {
         core_say(w, CORE_ERROR, "%s: %s: %s", a->name, fn, why ? why : "out of memory");
         free(why);
         return CORE_ERROR;
     }
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
     {
         const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)a->callbacks;
         Layer *layer = (Layer *)calloc(1, sizeof *layer);
@@ -538,7 +538,7 @@ void backend_free(Instance *w)
 {
     /* After Fatal the original has released the Python objects but kept the pointers; its
        freeInstance would release them again. Leak it instead. */
-    if (w->state != ESO_FATAL && O(FreeInstance)) {
+    if (w->state != FMI_RULE_FATAL && O(FreeInstance)) {
         calling = w;
         O(FreeInstance)(w->inner);
         calling = NULL;
@@ -550,7 +550,7 @@ void backend_free(Instance *w)
 /* ---- the state machine's steps ------------------------------------------------------------------ */
 int backend_setup(Instance *w, int tolerance_defined, double tolerance, double start, int stop_defined, double stop)
 {
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
     NEED(w, fmi2SetupExperiment);
     return FORWARD(w, o_fmi2SetupExperiment(w->inner, tolerance_defined, tolerance, start, stop_defined, stop));
 #else
@@ -562,7 +562,7 @@ int backend_setup(Instance *w, int tolerance_defined, double tolerance, double s
 
 int backend_enter_initialization(Instance *w)
 {
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
     NEED(w, fmi2EnterInitializationMode);
     return FORWARD(w, o_fmi2EnterInitializationMode(w->inner));
 #else
@@ -582,33 +582,33 @@ PLAIN(backend_terminate, Terminate)
 PLAIN(backend_reset, Reset)
 
 /* ---- values ------------------------------------------------------------------------------------- */
-#if ESO_FMI_VERSION == 2
-static GetValues *const getters[ESO_N_TYPES] = {&o_fmi2GetReal, &o_fmi2GetInteger, &o_fmi2GetBoolean, &o_fmi2GetString};
-static SetValues *const setters[ESO_N_TYPES] = {&o_fmi2SetReal, &o_fmi2SetInteger, &o_fmi2SetBoolean, &o_fmi2SetString};
+#if FMI_RULE_FMI_VERSION == 2
+static GetValues *const getters[FMI_RULE_N_TYPES] = {&o_fmi2GetReal, &o_fmi2GetInteger, &o_fmi2GetBoolean, &o_fmi2GetString};
+static SetValues *const setters[FMI_RULE_N_TYPES] = {&o_fmi2SetReal, &o_fmi2SetInteger, &o_fmi2SetBoolean, &o_fmi2SetString};
 #define VALUES_ARGS(n)
 #else
-static GetValues *const getters[ESO_N_TYPES] = {&o_fmi3GetFloat64, &o_fmi3GetInt32, &o_fmi3GetBoolean, &o_fmi3GetString};
-static SetValues *const setters[ESO_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3SetInt32, &o_fmi3SetBoolean, &o_fmi3SetString};
+static GetValues *const getters[FMI_RULE_N_TYPES] = {&o_fmi3GetFloat64, &o_fmi3GetInt32, &o_fmi3GetBoolean, &o_fmi3GetString};
+static SetValues *const setters[FMI_RULE_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3SetInt32, &o_fmi3SetBoolean, &o_fmi3SetString};
 #define VALUES_ARGS(n) , (n)   /* nValues: our variables are scalars */
 #endif
 
 int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
 {
     GetValues get = *getters[type];
-    if (!get) return missing(w, eso_type_names[type]);
+    if (!get) return missing(w, fmi_rule_type_names[type]);
     return FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
 }
 
 int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
 {
     SetValues set = *setters[type];
-    if (!set) return missing(w, eso_type_names[type]);
+    if (!set) return missing(w, fmi_rule_type_names[type]);
     return FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
 }
 
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
-#if ESO_FMI_VERSION == 2
+#if FMI_RULE_FMI_VERSION == 2
     NEED(w, fmi2DoStep);
     return FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
 #else
@@ -640,7 +640,7 @@ int backend_set_state(Instance *w, void *body)
 
 void backend_free_state(Instance *w, void *body)
 {
-    if (body && w->state != ESO_FATAL && o_ORIGINAL_FREE_STATE) {
+    if (body && w->state != FMI_RULE_FATAL && o_ORIGINAL_FREE_STATE) {
         calling = w;
         o_ORIGINAL_FREE_STATE(w->inner, &body);
         calling = NULL;
@@ -676,7 +676,7 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     if (bytes && (int)o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
         && n >= length && memcmp(bytes, SAVED_REFUSED_PREFIX, length) == 0) {
         char *why = strndup(bytes + length, n - length);
-        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
         free(why);
         refused = 1;
     }
@@ -691,15 +691,15 @@ int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, co
     void *inner = NULL;
     int s;
     /* the header is checked here, before the original sees the bytes; the rest by the Python side */
-    if (!saved_check_header(bytes, size, 0, 0, ESO_MODEL_NAME, ESO_FMI_VERSION, h, why, sizeof why)) {
-        core_say(w, CORE_ERROR, ESO_FMT_STATE_REFUSED, w->name, fn, why);
+    if (!saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h, why, sizeof why)) {
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
         return CORE_ERROR;
     }
     NEED(w, ORIGINAL_DESERIALIZE);
     s = FORWARD(w, o_ORIGINAL_DESERIALIZE(w->inner, (const void *)bytes, size, &inner));
     if (s <= CORE_WARNING && python_refused(w, inner, fn)) s = CORE_ERROR;
     if (s > CORE_WARNING) {
-        if (w->state != ESO_FATAL && inner) backend_free_state(w, inner);
+        if (w->state != FMI_RULE_FATAL && inner) backend_free_state(w, inner);
         return s;
     }
     *body = inner;

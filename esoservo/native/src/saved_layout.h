@@ -2,7 +2,7 @@
  * (which documents the layout and is its home). Read with explicit little-endian byte
  * access, never by casting the host's buffer. Used by the native core (whole state) and
  * by the Python builds' C layer (the header, before anything is forwarded). Needs
- * eso_tables.h first (ESO_N_STATES ...). */
+ * fmi_rules.h first (FMI_RULE_N_STATES ...). */
 #ifndef ESOSERVO_SAVED_LAYOUT_H
 #define ESOSERVO_SAVED_LAYOUT_H
 #include <math.h>
@@ -124,7 +124,7 @@ static inline int saved_check_header(const unsigned char *bytes, size_t n, size_
     h->flags = saved_get_u32(bytes + 64);
     h->start_time = saved_get_f64(bytes + 68);
     h->t_end = saved_get_f64(bytes + 76);
-    if (h->state < 0 || h->state > ESO_ERROR) {
+    if (h->state < 0 || h->state > FMI_RULE_ERROR) {
         snprintf(why, why_size, "state index %d is not one of instantiated, initialization, step, terminated, "
                  "error", (int)h->state);
         return 0;
@@ -133,7 +133,7 @@ static inline int saved_check_header(const unsigned char *bytes, size_t n, size_
         snprintf(why, why_size, "flags %#x has bits this layout does not define", (unsigned)h->flags);
         return 0;
     }
-    if ((h->flags & SAVED_FLAG_MODEL) && h->state == ESO_INSTANTIATED) {
+    if ((h->flags & SAVED_FLAG_MODEL) && h->state == FMI_RULE_INSTANTIATED) {
         snprintf(why, why_size, "a built model in state instantiated");
         return 0;
     }
