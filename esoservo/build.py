@@ -166,10 +166,11 @@ def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
 def _make_native_loadable(fmu: Path) -> None:
     """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
     import warnings
+    from esoservo.cosim import cc
     from esoservo.fmu_support.native import NativeToolMissing, make_native_loadable
     try:
-        make_native_loadable(fmu)
-    except NativeToolMissing as missing:
+        make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
+    except (NativeToolMissing, cc.CompilerError) as missing:
         warnings.warn(f"{fmu.name}: built for Python hosts only (fmpy, ...), not native ones: {missing}")
 
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from esoservo.cosim.cc import compiler
+
 from engines import (REPO, ecos_column, native_tools_or_skip, probe_ssd, run_ecos_cli, run_ecospy,
                      run_libcosim)
 from probes import build_table_probe
@@ -82,7 +84,7 @@ def probe(tmp_path_factory):
     script.write_text(SCRIPT)
     fmu = build_table_probe(script, dest=d / "RaisingProbe.fmu")
     sys.modules.pop("raising_probe", None)
-    native.make_native_loadable(fmu)
+    native.make_native_loadable(fmu, compiler())
     ssp = d / "raising.ssp"
     with zipfile.ZipFile(ssp, "w") as z:
         z.writestr("SystemStructure.ssd", probe_ssd(

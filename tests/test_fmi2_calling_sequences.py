@@ -564,9 +564,7 @@ def test_unusable_instance_names_are_refused_with_a_line(shipped, unzipped, name
 # ---- builds without gcc --------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build import build_fmu
-    from esoservo.fmu_support import native
-    monkeypatch.delenv("CC", raising=False)
-    monkeypatch.setattr(native, "find_tool", lambda name: None)
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu("ESOController", tmp_path)
     assert not has_wrapper(path)

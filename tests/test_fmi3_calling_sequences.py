@@ -27,6 +27,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from conftest import FMI2_DISCARD as DISCARD, FMI2_ERROR as ERROR, FMI2_OK as OK
 from conftest import Instance3, has_wrapper
+from esoservo.cosim.cc import compiler
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import INITIALIZATION, INSTANTIATED, STEP, TERMINATED
 from test_fmi2_calling_sequences import N_STEPS, REACHABLE, READABLE, X1D, new_lines, status
@@ -544,9 +545,7 @@ def test_a_missing_resources_folder_is_refused_with_a_line(shipped, tmp_path):
 # ---- builds without gcc ----------------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build3 import build_fmu3
-    from esoservo.fmu_support import native
-    monkeypatch.delenv("CC", raising=False)
-    monkeypatch.setattr(native, "find_tool", lambda name: None)
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu3("ESOController", tmp_path)
     assert not has_wrapper(path)
@@ -669,7 +668,7 @@ def test_any_pythonfmu3_fmu_is_wrapped_and_a_fatal_instance_is_refused_then_free
     shutil.copy(DATA / "native_probe3.py", tmp_path / "native_probe3.py")
     fmu = Path(FmuBuilder.build_FMU(tmp_path / "native_probe3.py", dest=tmp_path))
     sys.modules.pop("native_probe3", None)
-    native.make_native_loadable(fmu)
+    native.make_native_loadable(fmu, compiler())
     assert has_wrapper(fmu)
     inst = Instance3(fmu, name="probe3")
     try:

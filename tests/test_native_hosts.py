@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from esoservo.cosim.cc import compiler
+
 from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
 from probes import build_table_probe
 
@@ -103,7 +105,7 @@ def work(tmp_path_factory):
     sys.modules.pop("native_probe_gain", None)
     fmu = d / "NativeProbeGain.fmu"
     shutil.copy(raw, fmu)
-    native.make_native_loadable(fmu)
+    native.make_native_loadable(fmu, compiler())
     unpacked = d / "unpacked"
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(unpacked)
@@ -120,7 +122,7 @@ def _wrapped_probe(folder: Path, module: str, source: str, table_slave=False) ->
     fmu = (build_table_probe(script, dest=folder) if table_slave
            else Path(FmuBuilder.build_FMU(script, dest=folder)))
     sys.modules.pop(module, None)
-    native.make_native_loadable(fmu)
+    native.make_native_loadable(fmu, compiler())
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(folder / "unpacked")
     return {"unpacked": folder / "unpacked", "guid": _guid(folder / "unpacked" / "modelDescription.xml")}
@@ -196,7 +198,7 @@ def test_wrapper_exports_every_fmi2_function(work):
 def test_idempotent_and_windows_untouched(work, tmp_path):
     again = tmp_path / "again.fmu"
     shutil.copy(work["fmu"], again)
-    native.make_native_loadable(again)
+    native.make_native_loadable(again, compiler())
     assert hashlib.sha256(again.read_bytes()).digest() == hashlib.sha256(work["fmu"].read_bytes()).digest()
     with zipfile.ZipFile(work["raw"]) as a, zipfile.ZipFile(work["fmu"]) as b:
         assert a.read("binaries/win64/NativeProbeGain.dll") == b.read("binaries/win64/NativeProbeGain.dll")
@@ -205,19 +207,17 @@ def test_idempotent_and_windows_untouched(work, tmp_path):
         assert set(b.namelist()) == set(a.namelist()) | {"binaries/linux64/NativeProbeGain_pythonfmu.so"}
 
 
-def test_missing_compiler_raises_clear_error(work, tmp_path):
+def test_missing_compiler_raises_clear_error(work, tmp_path, monkeypatch):
+    from esoservo.cosim import cc
     copy = tmp_path / "x.fmu"
     shutil.copy(work["raw"], copy)
-    orig = native.find_tool
-    cc = os.environ.pop("CC", None)
-    try:
-        native.find_tool = lambda name: None
-        with pytest.raises(native.NativeToolMissing, match="gcc"):
-            native.make_native_loadable(copy)
-    finally:
-        native.find_tool = orig
-        if cc is not None:
-            os.environ["CC"] = cc
+    with pytest.raises(native.NativeToolMissing, match="gcc"):
+        native.make_native_loadable(copy, None)
+    monkeypatch.setenv("CC", "no-such-compiler-here")
+    with pytest.raises(cc.CompilerError, match="CC is 'no-such-compiler-here'"):
+        cc.compiler()
+    assert zipfile.ZipFile(copy).read("binaries/linux64/NativeProbeGain.so") == \
+        zipfile.ZipFile(work["raw"]).read("binaries/linux64/NativeProbeGain.so")   # untouched
 
 
 # ---------------------------------------------------------------- (a) C host, RTLD_LOCAL
@@ -308,7 +308,7 @@ def test_c_host_missing_libpython_fails_cleanly(c_host, work, tmp_path):
     shutil.copy(work["raw"], broken)
     facts = dataclasses.replace(native.python_facts(), version="3.99", libpython_soname="libpython3.99.so.1.0",
                                 libpython_path=str(tmp_path / "gone/libpython3.99.so.1.0"))
-    native.make_native_loadable(broken, facts=facts)
+    native.make_native_loadable(broken, compiler(), facts=facts)
     with zipfile.ZipFile(broken) as zf:
         zf.extractall(tmp_path / "broken")
     r = _run([c_host, tmp_path / "broken", "NativeProbeGain", work["guid"], 3, 0, 2, "thread"])
@@ -326,7 +326,7 @@ def _moved_libpython_fmu(work, tmp_path):
     fmu = tmp_path / "moved.fmu"
     shutil.copy(work["raw"], fmu)
     facts = native.python_facts()
-    native.make_native_loadable(fmu, facts=dataclasses.replace(
+    native.make_native_loadable(fmu, compiler(), facts=dataclasses.replace(
         facts, libpython_path=str(tmp_path / "elsewhere" / facts.libpython_soname)))
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(tmp_path / "moved")
@@ -365,7 +365,7 @@ def test_ecos_cli_missing_libpython_does_not_crash(work, tmp_path):
     exe = ecos_exe_or_skip()
     broken = tmp_path / "NativeProbeGain.fmu"
     shutil.copy(work["raw"], broken)
-    native.make_native_loadable(broken, facts=dataclasses.replace(
+    native.make_native_loadable(broken, compiler(), facts=dataclasses.replace(
         native.python_facts(), version="3.99", libpython_soname="libpython3.99.so.1.0",
         libpython_path=str(tmp_path / "gone/libpython3.99.so.1.0")))
     r = _run([exe, "simulate", "--path", broken, "--stepSize", "0.1", "--stopTime", "1", "--noParallel"],

@@ -72,7 +72,7 @@ def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3,
     with zipfile.ZipFile(fmu) as z:
         description = z.read("modelDescription.xml")
     out = tmp_path / "ESOController.so"
-    native.compile_wrapper(out, native.python_facts(), "ESOController", "gcc", description)
+    native.compile_wrapper(out, native.python_facts(), "ESOController", ["gcc"], description)
     (cmd,) = commands
     units = [Path(w) for w in cmd if w.endswith(".c")]
     includes = {Path(w[2:]) for w in cmd if w.startswith("-I")}
@@ -97,3 +97,21 @@ def test_no_fmi_rules_in_c_outside_the_layer():
         text = path.read_text()
         found = [m for m in RULE_MARKS if m in text] + re.findall(r'#include "fmi_rules\.h"', text)
         assert not found, f"{path.relative_to(PACKAGE)}: {found}"
+
+
+@needs_gcc
+def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
+    """$CC reaches the Python builds' wrapper through the one driver (cosim.cc), as it reaches
+    the native builds and the master's loop: a recording compiler sees both compiles."""
+    from esoservo.build import _make_native_loadable
+    log = tmp_path / "cc.log"
+    recorder = tmp_path / "recording-cc"
+    recorder.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec gcc "$@"\n')
+    recorder.chmod(0o755)
+    monkeypatch.setenv("CC", str(recorder))
+    fmu = tmp_path / "ESOController.fmu"
+    shutil.copy(fmus["ESOController"], fmu)
+    _make_native_loadable(fmu)
+    assert "python_backend.c" in log.read_text()
+    build_native.build_native_fmu("Trajectory", 2, tmp_path / "native", windows=False)
+    assert "physics_backend.c" in log.read_text()

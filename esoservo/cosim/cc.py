@@ -6,8 +6,10 @@ the master compiles for itself (its native stepping loop).
     cached_shared_library(name, source)         path of the library built from one C source,
                                                 compiled once per source, compiler and flags
 
-$CC is honoured everywhere a C compiler is needed (the native FMU builds and the master);
-without it gcc, then cc, is looked up on PATH.
+$CC is honoured everywhere a C compiler is needed (the native FMU builds, the Python builds'
+wrapper: build.py passes compiler() to fmu_support.native, which is carried inside the FMUs
+and imports nothing outside them; and the master); without it gcc, then cc, is looked up on
+PATH.
 """
 from __future__ import annotations
 

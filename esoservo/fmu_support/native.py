@@ -15,7 +15,9 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 * every other entry (Windows binaries, resources, ...) is left untouched.
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
-same FMU (the wrapper is rebuilt, the original is kept). Needs gcc only.
+same FMU (the wrapper is rebuilt, the original is kept). Needs a C compiler only: the caller
+passes it (esoservo.cosim.cc.compiler(), the one driver: $CC, else gcc, else cc); this package
+is carried inside the FMUs and imports nothing outside them.
 """
 from __future__ import annotations
 
@@ -180,7 +182,7 @@ def _run(cmd: list[str]) -> str:
     return r.stdout
 
 
-def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
+def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: list[str],
                     model_description: bytes) -> None:
     """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
     state-machine tables of `model_description`
@@ -205,7 +207,7 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     }
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
+    cmd = [*cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
            f"-I{tables.parent}", f"-I{LAYER_DIR}",
            *(str(LAYER_DIR / f) for f in layer_files(version, "python") if f.endswith(".c")),
            f"-Wl,-soname,{model_identifier}.so",
@@ -215,18 +217,18 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     _run(cmd)
 
 
-def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None,
+def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
                          facts: PythonFacts | None = None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
+    cc: the C compiler command as words (esoservo.cosim.cc.compiler()); None: there is none.
     extra_pythonpath: folders the embedded Python must also search (appended
     to PYTHONPATH by the wrapper when they exist on the importing machine).
     facts: the Python to bake in (default: this one; tests use others).
-    Raises NativeToolMissing without gcc, NativeBuildError otherwise.
+    Raises NativeToolMissing without a compiler, NativeBuildError otherwise.
     """
     fmu_path = Path(fmu_path)
-    cc = cc or os.environ.get("CC") or find_tool("gcc") or find_tool("cc")
-    if not cc or not shutil.which(cc) and not Path(cc).is_file():
+    if not cc:
         raise NativeToolMissing("no C compiler (gcc) found: install gcc "
                                 "(apt-get install gcc) to make FMUs loadable by native hosts")
     facts = facts or python_facts(extra_pythonpath)
