@@ -155,6 +155,12 @@ BUFFER_TOO_SMALL = "{instance}: {function}: the buffer has {given} bytes, {neede
 NULL_ARGUMENT = "{instance}: {function}: {argument} is NULL; a pointer to the host's variable is needed"
 REQUIRED_NULL = ("{instance}: {function}: requiredIntermediateVariables is NULL with "
                  "nRequiredIntermediateVariables = {n}")
+# doStep's arguments (step_problem): FMI prescribes Error
+STEP_ILLEGAL = "{instance}: {function}({current_time}, {step_size}) is illegal: {problem}"
+STEP_TIME_NOT_FINITE = "currentCommunicationPoint = {current_time} s is not finite"
+STEP_SIZE_ILLEGAL = "communicationStepSize = {step_size} s is not a finite number > 0 s"
+STEP_NOT_WHERE_ENDED = ("currentCommunicationPoint = {current_time} s is not where the previous step "
+                        "ended ({expected_time} s)")
 
 
 def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
@@ -254,13 +260,12 @@ def step_problem(current_time: float, step_size: float, expected_time: float) ->
     """Why doStep(current_time, step_size) is illegal (FMI prescribes Error), or None.
     expected_time: where the previous step ended (the start time before the first step)."""
     if not math.isfinite(current_time):
-        return f"currentCommunicationPoint = {current_time} s is not finite"
+        return STEP_TIME_NOT_FINITE.format(current_time=repr(current_time))
     if not math.isfinite(step_size) or step_size <= 0.0:
-        return f"communicationStepSize = {step_size} s is not a finite number > 0 s"
+        return STEP_SIZE_ILLEGAL.format(step_size=repr(step_size))
     scale = max(abs(current_time), abs(expected_time), step_size)
     if abs(current_time - expected_time) > STEP_TIME_TOLERANCE * scale:
-        return (f"currentCommunicationPoint = {current_time!r} s is not where the previous "
-                f"step ended ({expected_time!r} s)")
+        return STEP_NOT_WHERE_ENDED.format(current_time=repr(current_time), expected_time=repr(expected_time))
     return None
 
 

@@ -362,15 +362,14 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
     py_repr(t, bt, sizeof bt);
     py_repr(h, bh, sizeof bh);
     if (!isfinite(t))
-        snprintf(what, sizeof what, "currentCommunicationPoint = %s s is not finite", bt);
+        snprintf(what, sizeof what, FMI_RULE_FMT_STEP_TIME_NOT_FINITE, bt);
     else if (!isfinite(h) || !(h > 0.0))
-        snprintf(what, sizeof what, "communicationStepSize = %s s is not a finite number > 0 s", bh);
+        snprintf(what, sizeof what, FMI_RULE_FMT_STEP_SIZE_ILLEGAL, bh);
     else {
         py_repr(w->t_end, be, sizeof be);
-        snprintf(what, sizeof what, "currentCommunicationPoint = %s s is not where the previous step ended (%s s)",
-                 bt, be);
+        snprintf(what, sizeof what, FMI_RULE_FMT_STEP_NOT_WHERE_ENDED, bt, be);
     }
-    core_say(w, CORE_ERROR, "%s: %s(%s, %s) is illegal: %s", w->name, fn, bt, bh, what);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_STEP_ILLEGAL, w->name, fn, bt, bh, what);
     w->state = FMI_RULE_ERROR;
     return 1;
 }
