@@ -1,5 +1,5 @@
 """Our three FMI 3 FMUs, as shipped (pythonfmu3 + the C state-machine wrapper,
-fmu_support/native_wrapper3.c over native_core.c), driven through fmpy's FMU3Slave along the
+native/src/fmi3.c over python_backend.c), driven through fmpy's FMU3Slave along the
 calling sequences of FMI 3.0 Co-Simulation; the twin of test_fmi2_calling_sequences.py.
 
 Allowed sequences succeed with the right results. Forbidden ones return fmi3Error, log one
@@ -25,8 +25,10 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
+from conftest import MODELS
 from conftest import FMI2_DISCARD as DISCARD, FMI2_ERROR as ERROR, FMI2_OK as OK
 from conftest import Instance3, has_wrapper
+from esoservo.cosim.cc import compiler
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import INITIALIZATION, INSTANTIATED, STEP, TERMINATED
 from test_fmi2_calling_sequences import N_STEPS, REACHABLE, READABLE, X1D, new_lines, status
@@ -82,10 +84,10 @@ def test_the_tables_from_the_fmi3_model_description_are_the_interfaces(shipped):
     """native.py generates the wrapper's tables from the FMU's modelDescription.xml: for our
     FMI 3 builds, the header of the interface's VARIABLES with `time` appended (one source)."""
     import importlib
-    from esoservo.build import SOURCES
+    from esoservo.registry import MODELS
     from esoservo.fmu_support import ctables
     for model, path in shipped.items():
-        interface = importlib.import_module(SOURCES[model].interface)
+        interface = importlib.import_module(MODELS[model].interface)
         xml = zipfile.ZipFile(path).read("modelDescription.xml")
         assert ctables.header(ctables.rows_from_model_description(xml), 3, model, "x") == \
             ctables.header(interface.VARIABLES, 3, model, "x")
@@ -256,7 +258,7 @@ def test_forbidden_call_is_refused_and_changes_nothing(open_fmu, function, state
 
 
 # ---- allowed sequences -------------------------------------------------------------------------
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_the_whole_allowed_sequence(open_fmu, model):
     inst = open_fmu(model)
     f = inst.fmu
@@ -519,7 +521,7 @@ def test_a_pointer_that_is_not_a_live_fmu_state_is_refused(open_fmu):
     assert inst.step(TS) == OK
 
 
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_runs_from_a_folder_with_spaces_and_non_ascii_letters(shipped, tmp_path, model):
     folder = tmp_path / "tëst dir ü" / "with spaces" / model
     folder.mkdir(parents=True)
@@ -544,9 +546,7 @@ def test_a_missing_resources_folder_is_refused_with_a_line(shipped, tmp_path):
 # ---- builds without gcc ----------------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build3 import build_fmu3
-    from esoservo.fmu_support import native
-    monkeypatch.delenv("CC", raising=False)
-    monkeypatch.setattr(native, "find_tool", lambda name: None)
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu3("ESOController", tmp_path)
     assert not has_wrapper(path)
@@ -669,7 +669,7 @@ def test_any_pythonfmu3_fmu_is_wrapped_and_a_fatal_instance_is_refused_then_free
     shutil.copy(DATA / "native_probe3.py", tmp_path / "native_probe3.py")
     fmu = Path(FmuBuilder.build_FMU(tmp_path / "native_probe3.py", dest=tmp_path))
     sys.modules.pop("native_probe3", None)
-    native.make_native_loadable(fmu)
+    native.make_native_loadable(fmu, compiler())
     assert has_wrapper(fmu)
     inst = Instance3(fmu, name="probe3")
     try:

@@ -12,6 +12,15 @@ steps or samples a communication step dt needs, and which parameter sets their l
 the end of initialization);
 `values` is any object with one attribute per variable (here: the slave).
 
+When these checks apply. Every Python build made where a C compiler exists has the one C
+FMI layer (native/src, with its backend forwarding to pythonfmu(3); fmu_support/native.py,
+called by esoservo.build and esoservo.build3) in front of pythonfmu(3), which applies rules.py to every host call (call allowed in this state,
+value references, write rules, doStep's arguments, the experiment's times, NULL pointers) and
+forwards only what it accepts: behind it the FMI-rule checks here never refuse anything. They
+are what a build made without a compiler has (pythonfmu's library alone, Python hosts only),
+so they stay, once, here. What only the model knows (check, the internal-step cap, non-finite
+inputs and outputs, a saved state's fields) is checked here in every Python build.
+
 The FMI state machine. Which call is allowed in which state, and which variable may
 be written in which state, is not decided here: `esoservo.fmu_support.rules` holds it for
 every build of our FMUs (the C builds' tables are generated from it). Here the state
@@ -24,7 +33,7 @@ before anything is written). A getter called in a state that forbids it (FMI 2:
 `instantiated`) logs its refusal but still returns the values: reading changes
 nothing, and pythonfmu(3)'s builder reads the start values that way.
 
-Status convention (agreed with the FMI 2 forwarding wrapper, fmu_support/native_wrapper.c,
+Status convention (agreed with the C FMI layer in front, native/src over python_backend.c,
 which maps an Error logged during a call to that call's fmi2Error):
 * logged with status Error exactly when the call must fail: refused call or write,
   unknown value reference, doStep with illegal arguments (non-finite time, non-finite
@@ -520,7 +529,7 @@ class TableLogic:
     # The state is already bytes: nothing to convert, nothing decoded by a code-running
     # decoder. pythonfmu(3) call these on the class, so a refused buffer cannot be logged
     # here: it becomes a _RefusedState whose bytes say why, which the C layer in front
-    # (native_wrapper*.c) turns into Error with that line at deserialization; a build
+    # (native/src/python_backend.c) turns into Error with that line at deserialization; a build
     # without it refuses the state at setFMUstate.
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
