@@ -30,13 +30,15 @@ from esoservo.study import connect, load_study, run_point
 STUDY = STUDIES / "monte_carlo.toml"
 
 
-def throughput(study, points, workers):
-    """Runs per hour over `points` on a fresh LocalCluster of `workers` (0: in this process)."""
+def throughput(study, points, workers, run=run_point):
+    """Runs per hour over `points` on a fresh LocalCluster of `workers` (0: in this process),
+    and the rows; run(scenario, overrides, spec) runs a point (each worker warms up with
+    run_point, so its FMUs are loaded before the clock starts)."""
     spec, scenario = study.spec(), str(study.scenario)
     if workers == 0:
         run_point(scenario, points[0].overrides, spec)       # warm: the FMUs loaded once
         t0 = time.perf_counter()
-        rows = [run_point(scenario, p.overrides, spec) for p in points]
+        rows = [run(scenario, p.overrides, spec) for p in points]
         return 3600 * len(points) / (time.perf_counter() - t0), rows
     from distributed import wait
     client, cluster = connect(workers=workers)
@@ -45,7 +47,7 @@ def throughput(study, points, workers):
                               workers=[w]) for w in client.scheduler_info()["workers"]]
         wait(warm)
         t0 = time.perf_counter()
-        futures = [client.submit(run_point, scenario, p.overrides, spec, pure=False) for p in points]
+        futures = [client.submit(run, scenario, p.overrides, spec, pure=False) for p in points]
         rows = client.gather(futures)
         return 3600 * len(points) / (time.perf_counter() - t0), rows
     finally:
@@ -106,7 +108,7 @@ def overhead(study, point, repeats=5):
 
 def reset_vs_instantiate(fmu_path, repeats=20):
     """Seconds per instantiate+free (what each run does) and per fmi2Reset of a live instance."""
-    from esoservo.cosim.fmu import Instance
+    from esoservo.cosim.instance import Instance
     from fmpy.model_description import read_model_description
     md = read_model_description(str(fmu_path))
     t0 = time.perf_counter()
@@ -118,10 +120,10 @@ def reset_vs_instantiate(fmu_path, repeats=20):
     fresh = (time.perf_counter() - t0) / repeats
     inst = Instance("probe", fmu_path, model_description=md)
     inst.instantiate()
-    reset = inst._f.get("fmi2Reset") if not inst.fmi3 else inst._f.get("fmi3Reset")
     t0 = time.perf_counter()
     for _ in range(repeats):
-        inst._check("reset", reset(inst._c))
+        status = inst.calls.reset()
+        assert status <= 1, f"{inst.calls.name('Reset')} returned {status}"
         inst.setup(0.0, 1.0)
     reset_time = (time.perf_counter() - t0) / repeats
     inst.close()

@@ -11,7 +11,7 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
-    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python]
+    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python] [--workers N]
     esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
@@ -123,7 +123,8 @@ def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
             return None
         return var.unit or getattr(getattr(var, "declaredType", None), "unit", None)
 
-    doc = {"metrics": metrics, "units": metric_units(spec, unit_of),
+    doc = {"metrics": metrics,
+           "units": metric_units(spec, unit_of, true_error="max_abs_true_error" in metrics),
            "definition": spec or DEFAULT_SPEC,
            "completed": bool(result.metadata.get("completed", True))}
     if windows:   # a run shorter than a metric's window: what the metric covers instead
@@ -433,7 +434,7 @@ def _command(args) -> int:
             result = read_csv(args.csv)
             unknown = [n for n in args.names if n not in result.names]
             if unknown:
-                from esoservo.study import closest_names
+                from esoservo.cosim.errors import closest_names
                 raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}"
                                  + closest_names(unknown[0], result.names))
             title = args.title
@@ -482,6 +483,9 @@ def _tune_parsers(sub):
                    help="run the Python builds instead (slower)")
     p.add_argument("--fmus", type=Path, default=None, help="folder of our FMUs, built there if "
                    "missing (default: fmus/ in the current folder); scenario.toml names them")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="the refinement's "
+                   "runs after the first on a local Dask cluster of N workers when that is "
+                   "expected faster (default: one per core; 0 or 1: never)")
     p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
                        "bandwidth, sensitivity, sensor noise to u")
     p.add_argument("scenario", type=Path, help="a TOML scenario with our ESOController, or the "
@@ -497,7 +501,11 @@ def _tune_command(args) -> int:
             from esoservo.tune.command import tune
             out = args.out or paths.out_dir("tune", args.motor.stem)
             check_folder(out, "--out")
-            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus)
+            if args.workers is not None and args.workers < 0:
+                raise UsageError(f"--workers {args.workers}: needs a number of workers >= 0 "
+                                 "(0 or 1: no Dask cluster)")
+            return tune(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus,
+                        workers=args.workers)
         from esoservo.tune.command import analyze
         args.scenario = workspace.find(args.scenario, "scenario")
         if not args.scenario.is_file():
@@ -513,9 +521,9 @@ def _tune_command(args) -> int:
 
 
 def _release_fmus():
-    """Free the FMUs esoservo.cosim.fmu keeps loaded and remove their folders (never raises: it
+    """Free the FMUs esoservo.cosim.pool keeps loaded and remove their folders (never raises: it
     runs in a finally, after the command's own error was reported)."""
-    from esoservo.cosim.fmu import release_all
+    from esoservo.cosim.pool import release_all
     try:
         release_all()
     except Exception:

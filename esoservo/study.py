@@ -23,7 +23,9 @@ A study file (TOML, paths relative to it):
     [factor.levels.PID]
     "controller.law" = 0
     [metrics]
-    scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time
+    scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time;
+                             # the true-error ones (rms_true_error_after_5s, ...) where the base
+                             # scenario has reference.x1d and plant.theta_true
     signals = { "plant.omega" = ["final", "max_abs", "rms"] }    # also: max, min, mean, rms_after_5s
                              # a signal may be a difference: "reference.x1d - plant.theta_true"
     [diverge]                # max |signal| beyond which a run counts as diverged
@@ -54,7 +56,6 @@ its point again. The number of points is known before any is made: more than --m
 """
 from __future__ import annotations
 
-import difflib
 import hashlib
 import itertools
 import json
@@ -72,11 +73,14 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.cosim import ConfigurationError, CosimError, load_scenario
-from esoservo.cosim.fmu import settable, value_class
+from esoservo.cosim.errors import closest_names
+from esoservo.cosim import tempdirs
+from esoservo.cosim.outdir import atomic_write
+from esoservo.cosim.values import coerce, settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.study_sensitivity import design_matrix as design_matrix_of
 from esoservo.study_sensitivity import design_rows as design_rows_of
-from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, result_metrics
+from esoservo.metrics import ERROR, GAIN, INPUT, METRICS, TRUE_ERROR, TRUE_METRICS, result_metrics
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
 SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
@@ -93,6 +97,12 @@ _RANDOM = {"uniform": ("low", "high"), "normal": ("mean", "std"), "lognormal": (
 _GRID = {"linspace": ("start", "stop", "count"), "logspace": ("start", "stop", "count")}
 
 
+def scenario_metric_names(true_error: bool) -> list:
+    """The scenario metrics a study collects: SCENARIO_METRICS, without TRUE_METRICS when the
+    system lacks TRUE_ERROR's variables."""
+    return [k for k in SCENARIO_METRICS if true_error or k not in TRUE_METRICS]
+
+
 class StudyError(ConfigurationError):
     """A study file or its input is wrong: one line per mistake, naming the file, the key and
     what is accepted."""
@@ -100,17 +110,6 @@ class StudyError(ConfigurationError):
 
 class _Mistake(Exception):
     """Ends one check of load_study after its mistake was noted."""
-
-
-def closest_names(name, candidates, prefix=""):
-    """'; did you mean ...?' with the closest names (case first), or ''."""
-    candidates = list(candidates)
-    lower = {c.lower(): c for c in candidates}
-    if name.lower() in lower and lower[name.lower()] != name:
-        close = [lower[name.lower()]]     # only the case differs: that one
-    else:
-        close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
-    return f"; did you mean {', '.join(prefix + c for c in close[:3])}?" if close else ""
 
 
 @dataclass
@@ -153,6 +152,7 @@ class Study:
     samples: int | None = None    # [random] samples: draws, or Sobol base samples / Morris trajectories
     morris_levels: int = 4
     spec_limits: dict = field(default_factory=dict)   # metric -> upper limit ([spec])
+    true_error: bool = False   # the system has TRUE_ERROR's variables: TRUE_METRICS are collected
     nominal: dict = field(default_factory=dict)   # factor name -> the base scenario's value
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
@@ -160,12 +160,13 @@ class Study:
 
     @property
     def metric_names(self):
-        names = list(SCENARIO_METRICS) if self.scenario_metrics else []
+        names = scenario_metric_names(self.true_error) if self.scenario_metrics else []
         return names + [f"{s}({sig})" for sig, stats in self.signal_stats.items() for s in stats]
 
     def spec(self):
         """What a worker needs besides the scenario and the overrides (plain data)."""
-        return {"scenario_metrics": self.scenario_metrics, "signal_stats": self.signal_stats,
+        return {"scenario_metrics": self.scenario_metrics, "true_error": self.true_error,
+                "signal_stats": self.signal_stats,
                 "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
                 "native": self.native, "fmus": self.fmus}
 
@@ -274,7 +275,8 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     system = base.system
 
     def variable(key, where):
-        """(unit, python class, min, max) of an override key; fails for unknown ones."""
+        """(unit, python class, the FMU variable or None for a simulation.* key) of an
+        override key; fails for unknown ones."""
         if key.startswith("simulation."):
             k = key.split(".", 1)[1]
             if k not in SIMULATION_KEYS:
@@ -283,31 +285,34 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
                      + closest_names(k, SIMULATION_KEYS, "simulation."))
             kind = SIMULATION_KEYS[k]
             unit = "s" if kind is float else ""
-            return unit, {float: "float", str: "str", list: "list"}[kind], None, None
+            return unit, {float: "float", str: "str", list: "list"}[kind], None
         try:
-            spec, var = system.variable(key)
+            spec, var = system.variable(key)   # an unknown name: the closest ones suggested
         except ConfigurationError as e:
-            fail(where, str(e) + closest_names(key, _all_names(system)))
+            fail(where, str(e))
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
         unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
-        lo = None if var.min is None else float(var.min)
-        hi = None if var.max is None else float(var.max)
-        return unit, value_class(var.type), lo, hi
+        return unit, value_class(var.type), var
 
     def check_value(key, value, where):
-        unit, cls, lo, hi = variable(key, where)
+        unit, cls, var = variable(key, where)
+        if var is not None:
+            # the rule of every value given to an FMU variable (its FMI type's range and its
+            # declared min/max), plus the study's own: a number must be finite
+            if cls == "float" and not (_number(value) and math.isfinite(value)):
+                fail(where, f"{key} needs a finite number, got {type(value).__name__} {value!r}")
+            try:
+                checked = coerce(var, value, key)
+            except ConfigurationError as e:
+                fail(where, str(e))
+            # a whole number given to a Real stays as written: the points' keys stay those
+            # of earlier runs of the study
+            return value if cls == "float" else checked
         if cls == "float":
             ok = _number(value) and math.isfinite(value)
             need = "a finite number"
-        elif cls == "int":
-            ok = isinstance(value, int) and not isinstance(value, bool) or (
-                isinstance(value, float) and value.is_integer())
-            need = "an integer"
-        elif cls == "bool":
-            ok = isinstance(value, bool)
-            need = "true or false"
         elif cls == "list":
             ok = isinstance(value, list) and all(isinstance(x, str) for x in value)
             need = "a list of strings"
@@ -316,12 +321,7 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
             need = "a string"
         if not ok:
             fail(where, f"{key} needs {need}, got {type(value).__name__} {value!r}")
-        if cls == "int" and not -2**31 <= value < 2**31:
-            fail(where, f"{key} = {value!r} does not fit a 32-bit integer")
-        if lo is not None and value < lo or hi is not None and value > hi:
-            fail(where, f"{key} = {value!r} {unit} is outside the variable's range "
-                 f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]")
-        return int(value) if cls == "int" else value
+        return value
 
     for key, value in list(fixed.items()):
         with checking():
@@ -443,9 +443,10 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
                   scenario_metrics, dict(signal_stats), dict(diverge),
                   trace if isinstance(trace, dict) else None, [], design=design,
                   seed=seed if isinstance(seed, int) else 0, morris_levels=morris_levels,
-                  samples=samples if isinstance(samples, int) else None)
+                  samples=samples if isinstance(samples, int) else None,
+                  true_error=all(name in _all_names(system) for name in TRUE_ERROR))
     if scenario_metrics is True:
-        units.update({k: METRICS[k][0] for k in SCENARIO_METRICS})
+        units.update({k: METRICS[k][0] for k in scenario_metric_names(study.true_error)})
     study.units = units
     figs = doc.get("figures", {})
     with checking():
@@ -475,7 +476,8 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     needed = [part for sig in [*signal_stats, *diverge, *(study.trace["signals"] if study.trace else [])]
               for part in signal_parts(sig)]
     if scenario_metrics:
-        needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else [])
+        needed += [ERROR, INPUT] + ([GAIN] if GAIN in _all_names(system) else []) + (
+            list(TRUE_ERROR) if study.true_error else [])
     record = list(base.settings.get("record", []))
     extra = [s for s in dict.fromkeys(needed) if s not in record]
     with checking():
@@ -798,7 +800,7 @@ def _measure(result, spec):
     metrics = {}
     if spec["scenario_metrics"]:
         m = result_metrics(result)
-        metrics.update({k: m[k] for k in SCENARIO_METRICS})
+        metrics.update({k: m[k] for k in scenario_metric_names(spec["true_error"])})
     for sig, stats in spec["signal_stats"].items():
         for s in stats:
             metrics[f"{s}({sig})"] = _stat(s, signal_values(result, sig), result.time)
@@ -886,16 +888,6 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
 
 # --- storage ------------------------------------------------------------------------------
 
-def write_atomic(path: Path, text: str):
-    """Write a whole file or nothing: a temporary name in the same folder, then os.replace."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    with open(tmp, "w", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _record_path(out: Path, key: str) -> Path:
     return out / "runs" / f"{key}.json"
 
@@ -962,7 +954,10 @@ def load_record(out: Path, study: Study, point: Point, log=None):
 def store_record(out: Path, study: Study, point: Point, row: dict) -> dict:
     rec = dict(row, key=point.key, overrides=point.overrides, guids=study.guids,
                scenario=str(study.scenario), stored=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    write_atomic(_record_path(out, point.key), json.dumps(rec, indent=1) + "\n")
+    # not durable: an fsync per point costs the client 10-30 ms per point (branch study,
+    # 31caadc); a point lost to a power cut only runs again
+    atomic_write(_record_path(out, point.key), (json.dumps(rec, indent=1) + "\n").encode(),
+                 durable=False)
     return rec
 
 
@@ -991,7 +986,7 @@ def write_table(out: Path, study: Study, records: dict) -> Path:
                    + [_cell(metrics.get(m, "")) for m in study.metric_names]
                    + [f"{rec.get('wall_time_s', float('nan')):.3f}", rec.get("worker", "")])
     path = out / "runs.csv"
-    write_atomic(path, buf.getvalue())
+    atomic_write(path, buf.getvalue().encode())
     return path
 
 
@@ -1144,6 +1139,7 @@ def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progr
 
 def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    tempdirs.remove_leftovers(out / "runs")   # what stores killed in the middle left there
     points = study.points if limit is None else study.points[:limit]
     records, todo = {}, {}
     for p in points:
@@ -1173,10 +1169,14 @@ def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
                 fut = client.submit(run_point, scenario, p.overrides, spec,
                                     key=f"esoservo-point-{p.key}", pure=False)
                 futures[fut] = p
-            for fut in as_completed(futures):
+            # with_results: the results come in batches with the completions, not one
+            # round trip to a worker per fut.result()
+            for fut, result in as_completed(futures, with_results=True, raise_errors=False):
                 p = futures[fut]
                 try:
-                    row = fut.result()
+                    if fut.status != "finished":
+                        fut.result()   # raises the task's error
+                    row = result
                 except Exception as e:   # the worker died or the task could not run
                     row = {"status": "lost", "reason": f"{type(e).__name__}: {e}".split("\n")[0],
                            "metrics": {}, "trace": None, "wall_time_s": float("nan"), "worker": ""}

@@ -20,6 +20,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
 
+from conftest import MODELS
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance, has_wrapper
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
@@ -218,7 +219,7 @@ def test_forbidden_call_is_refused_and_changes_nothing(open_fmu, function, state
 
 
 # ---- allowed sequences -----------------------------------------------------------------------
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_the_whole_allowed_sequence(open_fmu, model):
     inst = open_fmu(model)
     f = inst.fmu
@@ -471,7 +472,7 @@ def test_bad_parameters_give_error_at_exit_initialization(open_fmu):
 ODD_FOLDER = "tëst dir ü/with spaces"
 
 
-@pytest.mark.parametrize("model", ["DCMotor", "ESOController", "Trajectory"])
+@pytest.mark.parametrize("model", MODELS)
 def test_runs_from_a_folder_with_spaces_and_non_ascii_letters(shipped, tmp_path, model):
     folder = tmp_path / ODD_FOLDER / model
     folder.mkdir(parents=True)
@@ -564,9 +565,7 @@ def test_unusable_instance_names_are_refused_with_a_line(shipped, unzipped, name
 # ---- builds without gcc --------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
     from esoservo.build import build_fmu
-    from esoservo.fmu_support import native
-    monkeypatch.delenv("CC", raising=False)
-    monkeypatch.setattr(native, "find_tool", lambda name: None)
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu("ESOController", tmp_path)
     assert not has_wrapper(path)

@@ -7,15 +7,17 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 
 * the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
   beside it;
-* ``<id>.so`` becomes a small forwarding wrapper compiled from ``native_core.c`` and the
-  layer of the FMU's FMI version (``native_wrapper.c``, ``native_wrapper3.c``) with the
+* ``<id>.so`` becomes a small forwarding wrapper: the one C FMI layer (``native/src``: the
+  core, the functions of the FMU's FMI version, the backend forwarding to pythonfmu) with the
   state-machine tables of its modelDescription.xml and the building Python's facts baked in
   (version, libpython, home, packages): it exports the FMI functions, loads libpython in
   native hosts only, and forwards every call the state machine allows to the original;
 * every other entry (Windows binaries, resources, ...) is left untouched.
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
-same FMU (the wrapper is rebuilt, the original is kept). Needs gcc only.
+same FMU (the wrapper is rebuilt, the original is kept). Needs a C compiler only: the caller
+passes it (esoservo.cosim.cc.compiler(), the one driver: $CC, else gcc, else cc); this package
+is carried inside the FMUs and imports nothing outside them.
 """
 from __future__ import annotations
 
@@ -35,11 +37,21 @@ __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts
            "make_native_loadable", "original_name", "find_tool"]
 
 _HERE = Path(__file__).parent
-CORE_SOURCE = _HERE / "native_core.c"            # version-free: libpython, registries, checks
-LAYER_SOURCE = {2: _HERE / "native_wrapper.c",    # the FMI 2.0 functions over pythonfmu
-                3: _HERE / "native_wrapper3.c"}   # the FMI 3.0 functions over pythonfmu3
-WRAPPER_SOURCE = LAYER_SOURCE[2]
-SHARED_C = _HERE.parent / "native" / "src"       # host_args.h: the checks every C layer shares
+
+# The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
+# files. Each build compiles the core, the function layer of its FMI version and its backend.
+LAYER_DIR = _HERE.parent / "native" / "src"
+LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "saved_layout.h", "pyfloat.c",
+              "pyfloat.h")
+LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
+LAYER_BACKEND = {"physics": ("physics_backend.c", "model.h"),   # our C physics (build_native)
+                 "python": ("python_backend.c",)}               # pythonfmu / pythonfmu3 (this module)
+
+
+def layer_files(fmi_version: int, backend: str) -> tuple[str, ...]:
+    """The names (in LAYER_DIR) of the layer's files a build of `backend` compiles."""
+    return (LAYER_FMI[fmi_version],) + LAYER_CORE + LAYER_BACKEND[backend]
+
 # where each FMI version keeps the Linux binary, and what the original is called once wrapped
 PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
 ORIGINAL_KIND = {2: "pythonfmu", 3: "pythonfmu3"}
@@ -170,16 +182,16 @@ def _run(cmd: list[str]) -> str:
     return r.stdout
 
 
-def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: str,
+def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: list[str],
                     model_description: bytes) -> None:
-    """Compile native_core.c and the layer of the FMU's FMI version (native_wrapper.c,
-    native_wrapper3.c) into `out` with the state-machine tables of `model_description`
+    """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
+    state-machine tables of `model_description`
     (esoservo.fmu_support.ctables from its variables and esoservo.fmu_support.rules) and the build's facts."""
     from . import ctables
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)
     token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
-    tables = out.parent / "eso_tables.h"
+    tables = out.parent / "fmi_rules.h"
     tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
                                      root.get("modelName", ""), "modelDescription.xml"),
                       encoding="ascii")
@@ -195,8 +207,9 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     }
     # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
     # wrapper that points into it (exit handlers registered through it stay valid).
-    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", f"-I{_HERE}", f"-I{SHARED_C}", str(CORE_SOURCE), str(LAYER_SOURCE[version]),
+    cmd = [*cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
+           f"-I{tables.parent}", f"-I{LAYER_DIR}",
+           *(str(LAYER_DIR / f) for f in layer_files(version, "python") if f.endswith(".c")),
            f"-Wl,-soname,{model_identifier}.so",
            "-Wl,-z,nodelete"]
     cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
@@ -204,18 +217,18 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: st
     _run(cmd)
 
 
-def make_native_loadable(fmu_path, *, extra_pythonpath=(), cc: str | None = None,
+def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
                          facts: PythonFacts | None = None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
+    cc: the C compiler command as words (esoservo.cosim.cc.compiler()); None: there is none.
     extra_pythonpath: folders the embedded Python must also search (appended
     to PYTHONPATH by the wrapper when they exist on the importing machine).
     facts: the Python to bake in (default: this one; tests use others).
-    Raises NativeToolMissing without gcc, NativeBuildError otherwise.
+    Raises NativeToolMissing without a compiler, NativeBuildError otherwise.
     """
     fmu_path = Path(fmu_path)
-    cc = cc or os.environ.get("CC") or find_tool("gcc") or find_tool("cc")
-    if not cc or not shutil.which(cc) and not Path(cc).is_file():
+    if not cc:
         raise NativeToolMissing("no C compiler (gcc) found: install gcc "
                                 "(apt-get install gcc) to make FMUs loadable by native hosts")
     facts = facts or python_facts(extra_pythonpath)
