@@ -26,16 +26,16 @@ def _compare(pairs, model, seeds, n, only_finite=False):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_random_call_sequences_answer_alike(pairs, model):
-    assert _compare(pairs, model, seeds=(1, 2), n=600, only_finite=model == "Trajectory") > 1000
+    assert _compare(pairs, model, seeds=(1, 2), n=600, only_finite=False) > 1000
 
 
-@pytest.mark.xfail(strict=True, reason="Trajectory: a step of 1e300 s overflows in Python (OverflowError) "
-                   "but gives NaN outputs in C: both Error, different lines (issue 14, left open)")
 def test_trajectory_huge_steps_answer_alike(pairs):
+    """A step of 1e300 s overflows t**3: the Python physics gives inf as the C build does
+    (trajectory._power), both builds then refuse the non-finite outputs with the same line."""
     _compare(pairs, "Trajectory", seeds=(1,), n=600)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("model", MODELS)
 def test_a_hundred_thousand_random_calls_answer_alike(pairs, model):
-    assert _compare(pairs, model, seeds=range(100, 110), n=10_300, only_finite=model == "Trajectory") >= 100_000
+    assert _compare(pairs, model, seeds=range(100, 110), n=10_300, only_finite=False) >= 100_000

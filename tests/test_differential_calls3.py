@@ -12,8 +12,9 @@ Found by it and removed by the one C layer (fmu_support/native.py's layer_files,
 branch fmi): NULL value-reference / value arrays with nvr > 0 (the native build crashed), NULL
 output pointers, FMU states, sizes and categories, nValues != nValueReferences, huge counts
 of Boolean get/set, and numbers in lines written as shortest %g instead of Python's repr
-('1e+01' for 10.0). Not fixed yet, each a strict xfail below naming the call, what each build
-answers and which one is wrong; the random runs leave those inputs out (the probe's flags)."""
+('1e+01' for 10.0); then (issue 14) `time` in Initialization Mode of the Python build (0.0
+instead of startTime: the layer answers it now) and the 1e300 s step (an OverflowError in the
+Python physics against inf in C: trajectory._power now gives inf)."""
 from collections import Counter
 from pathlib import Path
 
@@ -35,7 +36,7 @@ def _compare(pairs3, model, seeds, n, flags=()):
 
 
 def _flags(model):
-    return ("finite",) if model == "Trajectory" else ()   # the 1e300 s step: xfail below
+    return ("start",)   # start times other than 0; every model takes the 1e300 s steps too
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -49,17 +50,11 @@ def test_random_fmi3_call_sequences_answer_alike(pairs3, model):
     assert answered["fmi3DoStep", 3] > 5 and answered["fmi3InstantiateCoSimulation", None] > 5
 
 
-# ---- known divergences (issue 14), each a strict xfail: it fails the day the builds agree --------
-START_TIME = ("startTime 1.0: the independent variable `time` reads 0.0 in the Python build from "
-              "fmi3EnterInitializationMode until the first fmi3DoStep (pythonfmu3 0.3.4 drops startTime, so "
-              "slave3.py cannot know it), 1.0 in the native build (right: time = startTime in Initialization "
-              "Mode); seen by fmi3GetFloat64(time) and after fmi3SetFMUState of a state got there "
-              "(the probe's flag 'start')")
-
-
-@pytest.mark.xfail(strict=True, reason=START_TIME)
+# ---- former divergences (issue 14), kept as tests of their own ---------------------------------
 @pytest.mark.parametrize("model", MODELS)
 def test_time_is_the_start_time_in_initialization_mode(pairs3, model):
+    """pythonfmu3 0.3.4 drops startTime; the C layer in front of it answers `time` until the
+    first step, as the native build does (FMI 3.0: time = startTime in Initialization Mode)."""
     from conftest import Instance3
     seen = {}
     for build, folder in zip(("python", "native"), pairs3[model]):
@@ -73,9 +68,8 @@ def test_time_is_the_start_time_in_initialization_mode(pairs3, model):
     assert seen["python"] == seen["native"] == (1.0, 1.0), seen
 
 
-@pytest.mark.xfail(strict=True, reason="Trajectory: a step of 1e300 s overflows in Python (OverflowError) "
-                   "but gives NaN outputs in C: both fmi3Error, different lines (as in FMI 2.0)")
 def test_trajectory_huge_steps_answer_alike_fmi3(pairs3):
+    """As in FMI 2.0; and `time` after the refused step is where it ended in both builds."""
     _compare(pairs3, "Trajectory", seeds=(1, 2), n=1500)
 
 

@@ -119,8 +119,9 @@ class TableSlave3(TableLogic, Fmi3Slave):
             if self.t_end is None and self.fmi_state == "step":
                 self.start_time = current_time   # the first step fixes the start time
             outcome = self._step(current_time, step_size)
-            if outcome == OK:
-                self.time = current_time + step_size
+            # `time` is where the last step ended, also after a step whose outputs were
+            # refused (Error after advancing), as in the C layer and after a restore
+            self._time_from_machine()
             return Fmi3StepResult(status=_STATUS[outcome])
         except Exception:
             return Fmi3StepResult(status=Fmi3Status.error)
@@ -152,4 +153,7 @@ class TableSlave3(TableLogic, Fmi3Slave):
     # ---- FMU state: the shared one, plus the independent variable ---------------------
     def _restore(self, content):
         super()._restore(content)
+        self._time_from_machine()
+
+    def _time_from_machine(self):
         self.time = self.start_time if self.t_end is None else self.t_end

@@ -595,8 +595,21 @@ static SetValues *const setters[FMI_RULE_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3S
 int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
 {
     GetValues get = *getters[type];
+    int s;
     if (!get) return missing(w, fmi_rule_type_names[type]);
-    return FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+    s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+#if FMI_RULE_FMI_VERSION == 3
+    /* pythonfmu3 drops fmi3EnterInitializationMode's startTime, so until the first step the
+       Python side's `time` is 0.0: the layer, which kept startTime, answers it (as the
+       physics backend does); after a step both sides hold where it ended */
+    if (s <= CORE_WARNING && type == FMI_RULE_REAL && (!w->t_end_known || w->t_end == w->start_time)) {
+        size_t k;
+        for (k = 0; k < n; k++)
+            if (strcmp(fmi_rule_variables[vr[k]].causality, "independent") == 0)
+                ((double *)values)[k] = w->start_time;
+    }
+#endif
+    return s;
 }
 
 int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
