@@ -32,8 +32,11 @@ def _included(units, folder: Path, include=()) -> set[Path]:
     flags = [f"-I{i}" for i in include]
     out = subprocess.run(["gcc", "-MM", "-I.", *flags, *map(str, units)], cwd=folder, capture_output=True,
                          text=True, check=True).stdout
-    words = out.replace("\\\n", " ").split()
-    return {(folder / w).resolve() for w in words if not w.endswith(":")}
+    # make syntax: lines continued by a backslash, spaces in names escaped as "\ " (a checkout
+    # under "/tmp/ci tëst"), "$$" for "$"
+    words = re.split(r"(?<!\\)\s+", out.replace("\\\n", " ").strip())
+    words = [w.replace("\\ ", " ").replace("\\#", "#").replace("$$", "$") for w in words]
+    return {(folder / w).resolve() for w in words if w and not w.endswith(":")}
 
 
 @needs_gcc
