@@ -78,7 +78,7 @@ def overhead(study, point, repeats=5):
     from esoservo.study import _load, _measure
     spec = study.spec()
     one_step = dict(point.overrides)
-    step = _load(study.scenario, point.overrides, study.native).settings["step_size"]
+    step = _load(study.scenario, point.overrides, study.native, spec.get("fmus")).settings["step_size"]
     one_step["simulation.stop_time"] = repr(step)
     one_step["simulation.output_interval"] = repr(step)
     run_point(str(study.scenario), point.overrides, spec)
@@ -86,13 +86,13 @@ def overhead(study, point, repeats=5):
     load, setup, measure, whole = [], [], [], []
     for _ in range(repeats):
         t0 = cpu()
-        scenario = _load(study.scenario, point.overrides, study.native)
+        scenario = _load(study.scenario, point.overrides, study.native, spec.get("fmus"))
         t1 = cpu()
         result = run_scenario(scenario, progress=False)
         t2 = cpu()
         _measure(result, spec)
         t3 = cpu()
-        short = _load(study.scenario, one_step, study.native)
+        short = _load(study.scenario, one_step, study.native, spec.get("fmus"))
         t4 = cpu()
         run_scenario(short, progress=False)
         t5 = cpu()

@@ -119,9 +119,8 @@ class TableSlave3(TableLogic, Fmi3Slave):
             if self.t_end is None and self.fmi_state == "step":
                 self.start_time = current_time   # the first step fixes the start time
             outcome = self._step(current_time, step_size)
-            # `time` is where the last step ended, also after a step whose outputs were
-            # refused (Error after advancing), as in the C layer and after a restore
-            self._time_from_machine()
+            if outcome == OK:   # `time` moves with a step that succeeded, as in the C layer
+                self.time = current_time + step_size
             return Fmi3StepResult(status=_STATUS[outcome])
         except Exception:
             return Fmi3StepResult(status=Fmi3Status.error)

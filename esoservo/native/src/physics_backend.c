@@ -258,13 +258,15 @@ int backend_do_step(Instance *w, double t, double h, int no_set_prior)
         return CORE_DISCARD;
     }
     model_outputs(model_in(block), values_in(block));
-    w->t_end = t + h;
-    w->t_end_known = 1;
     if (first_non_finite(block, REALS_OUTPUT, bad, sizeof bad)) {
         py_repr(t + h, end_text, sizeof end_text);
         core_say(w, CORE_ERROR, "%s: at t = %s s: %s", w->name, end_text, bad);
         return CORE_ERROR;
     }
+    /* where the last step ended moves with a step that succeeded only, in every backend
+       (core_do_step), so `time` and the saved machine agree between the builds */
+    w->t_end = t + h;
+    w->t_end_known = 1;
     return CORE_OK;
 }
 

@@ -599,14 +599,14 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
     if (!get) return missing(w, fmi_rule_type_names[type]);
     s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
 #if FMI_RULE_FMI_VERSION == 3
-    /* pythonfmu3 drops fmi3EnterInitializationMode's startTime, so until the first step the
-       Python side's `time` is 0.0: the layer, which kept startTime, answers it (as the
-       physics backend does); after a step both sides hold where it ended */
-    if (s <= CORE_WARNING && type == FMI_RULE_REAL && (!w->t_end_known || w->t_end == w->start_time)) {
+    /* the independent variable is the layer's, as in the physics backend: pythonfmu3 drops
+       fmi3EnterInitializationMode's startTime (its `time` would read 0.0 until the first step),
+       and the layer's machine says where the last successful step ended */
+    if (s <= CORE_WARNING && type == FMI_RULE_REAL) {
         size_t k;
         for (k = 0; k < n; k++)
             if (strcmp(fmi_rule_variables[vr[k]].causality, "independent") == 0)
-                ((double *)values)[k] = w->start_time;
+                ((double *)values)[k] = w->t_end_known ? w->t_end : w->start_time;
     }
 #endif
     return s;
