@@ -22,6 +22,7 @@ import argparse
 import os
 import statistics
 import time
+from pathlib import Path
 
 from esoservo.build import build_all
 from esoservo.paths import STUDIES
@@ -171,7 +172,9 @@ def main():
     print(f"\nratio 2 workers / 1 worker: {rates[2] / rates[1]:.2f}  (target >= 1.8)")
     print(f"ratio 2 workers / fmpy recipe: {rates[2] / rate_bag:.2f}")
 
-    plant = study.scenario.parent / ("../fmus/native/DCMotor.fmu" if args.native else "../fmus/DCMotor.fmu")
+    from esoservo.paths import fmu_dir
+    folder = Path(study.spec().get("fmus") or fmu_dir())   # where the study's runs took our FMUs
+    plant = folder / ("native/DCMotor.fmu" if args.native else "DCMotor.fmu")
     fresh, reset = reset_vs_instantiate(plant)
     print(f"\n{plant.name}: instantiate + free {fresh * 1e3:.2f} ms, fmi2Reset {reset * 1e3:.2f} ms "
           f"(per run, one of three FMUs)")
