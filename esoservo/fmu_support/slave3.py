@@ -152,7 +152,4 @@ class TableSlave3(TableLogic, Fmi3Slave):
     # ---- FMU state: the shared one, plus the independent variable ---------------------
     def _restore(self, content):
         super()._restore(content)
-        self._time_from_machine()
-
-    def _time_from_machine(self):
         self.time = self.start_time if self.t_end is None else self.t_end

@@ -1,17 +1,16 @@
 """`esoservo tune MOTOR.toml` and `esoservo analyze SCENARIO`: the commands' work (no argparse)."""
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 
 from esoservo.controller_fmu.laws import LAWS, Gains
 
 from . import linear, refine, report, rules
 from .motorfile import MotorFile, read_motor_file
-from .nominal import electrical_time_constant, nominal_model, voltage_needed
-from .scenario import GAIN_NAMES, GAIN_UNITS, ensure_fmus, horizon, result_metrics, run, scenario_text
+from .nominal import electrical_time_constant, nominal_model
+from .scenario import GAIN_NAMES, GAIN_UNITS, ensure_fmus, result_metrics, run, scenario_text
 
 EXIT_OK, EXIT_NOT_MET, EXIT_BAD_INPUT = 0, 1, 2
 BEST_ATTEMPT = "best_attempt.toml"   # written instead of scenario.toml when no run met the spec
@@ -223,8 +222,7 @@ def analyze(scenario_path, controller: str = "controller") -> str:
     values = dict(start)
     values.update(getattr(spec, "parameters", {}) or {})
     law = LAWS[int(values["law"])]
-    gains = Gains(*(float(values[g]) for g in ("alpha", "gamma", "w0", "beta_hat0", "beta", "kp",
-                                                "ki", "kd", "Tf")))
+    gains = Gains(**{f.name: float(values[f.name]) for f in fields(Gains)})   # named as the parameters
     nominal = MotorParameters(*(float(values[p.name + interface.NOMINAL]) for p in PARAMETERS))
     Ts = float(values["Ts"])
     a = linear.analyze(law, gains, nominal, Ts)
