@@ -535,8 +535,12 @@ def _result(rec, meta, system, record, wall0, loop_time, steps):
         fields.append((ref, {"float": np.float64, "int": np.int64, "bool": np.bool_}[cls]))
     rows = rec.rows if rec is not None else 0
     kept = rec.fill if rec is not None and rec.keep else 0
-    values = np.zeros(kept, dtype=fields)
-    if kept:
+    dtype = np.dtype(fields)
+    if kept and all(t == np.float64 for _, t in fields):
+        # every column a float64: the recorder's rows are the table already (a view, no copy)
+        values = rec.data[:kept].view(dtype)[:, 0]
+    else:
+        values = np.zeros(kept, dtype=dtype)
         for j, (name, _) in enumerate(fields):
             values[name] = rec.data[:kept, j]
     sink_time = rec.sink_time if rec is not None else 0.0

@@ -17,6 +17,17 @@ double disturbance_at(const Disturbance *d, double t)
     return d->f_const + d->f_amp * sin(d->f_omega * t + d->f_phase);
 }
 
+static double disturbance_memo(const Disturbance *d, double t, DisturbanceMemo *m)
+{
+    uint64_t bits;
+    memcpy(&bits, &t, sizeof bits);
+    if (bits != m->t) {
+        m->t = bits;
+        m->value = disturbance_at(d, t);
+    }
+    return m->value;
+}
+
 /* ---- CPython's random.Random (Modules/_randommodule.c, Lib/random.py) ------------------ */
 static void mt_init_genrand(PyRandom *r, uint32_t s)
 {
@@ -124,6 +135,9 @@ void motor_init(DCMotor *motor, const MotorParameters *p, const Disturbance *d,
     motor->theta = theta0;
     motor->omega = omega0;
     motor->theta_meas = sensor_read(&motor->sensor, theta0);
+    memset(&motor->friction, 0, sizeof motor->friction);   /* valid: tanh(+0.0) = +0.0 */
+    motor->f_memo.t = 0;                                    /* t = +0.0 */
+    motor->f_memo.value = disturbance_at(d, 0.0);
 }
 
 /* Classic RK4 over [t, t+dt] in steps of h, the last one shorter if need be. */
@@ -131,6 +145,7 @@ static void integrate(DCMotor *motor, double t, double dt, double u, double tau_
 {
     const MotorParameters *p = &motor->p;
     const Disturbance *dist = &motor->disturbance;
+    FrictionMemo *fm = &motor->friction;   /* k1 of the first step: the velocity of the outputs */
     const double l1 = p->l1, l2 = p->l2, l3 = p->l3, l4 = p->l4, l5 = p->l5, B = p->B;
     const double inv_m = 1.0 / p->m;
     const double drive = p->kf * u - tau_ext;
@@ -147,11 +162,12 @@ static void integrate(DCMotor *motor, double t, double dt, double u, double tau_
         double tk = t + (double)i * h;
         double half = 0.5 * hk, k1, k2, k3, k4, v2, v3, v4;
         if (!constant) {
-            f0 = disturbance_at(dist, tk);
+            f0 = disturbance_memo(dist, tk, &motor->f_memo);   /* often the last step's f1 */
             fh = disturbance_at(dist, tk + half);
-            f1 = disturbance_at(dist, tk + hk);
+            f1 = disturbance_memo(dist, tk + hk, &motor->f_memo);
         }
-        k1 = (drive - B * v - l1 * tanh(l2 * v) - l3 * (tanh(l4 * v) - tanh(l5 * v)) - f0) * inv_m;
+        k1 = (drive - B * v - l1 * memo_tanh(&fm->coulomb, l2 * v)
+              - l3 * (memo_tanh(&fm->stribeck_fast, l4 * v) - memo_tanh(&fm->stribeck_slow, l5 * v)) - f0) * inv_m;
         v2 = v + half * k1;
         k2 = (drive - B * v2 - l1 * tanh(l2 * v2) - l3 * (tanh(l4 * v2) - tanh(l5 * v2)) - fh) * inv_m;
         v3 = v + half * k2;

@@ -24,12 +24,19 @@ typedef struct {
     PyRandom rng;
 } Sensor;
 
+/* f(t) at the time seen last (by bits): the end of one RK4 step is often the start of the next */
+typedef struct { uint64_t t; double value; } DisturbanceMemo;
+
 typedef struct {
     MotorParameters p;
     Disturbance disturbance;
     Sensor sensor;
     double h_internal, h_smooth;   /* s */
     double time, theta, omega, theta_meas;   /* s, rad, rad/s, rad */
+    /* made again from the above whenever they change: values of pure functions only, so
+       results are the same with or without them (not part of a saved state) */
+    FrictionMemo friction;         /* the friction's tanh at the velocity seen last */
+    DisturbanceMemo f_memo;
 } DCMotor;
 
 INTERNAL double disturbance_at(const Disturbance *d, double t);

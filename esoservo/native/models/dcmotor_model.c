@@ -73,12 +73,13 @@ int model_advance(ModelState *m, const Values *v, double t, double dt, char *pro
     return 0;
 }
 
-void model_outputs(const ModelState *m, Values *v)
+void model_outputs(ModelState *m, Values *v)
 {
     v->theta = m->motor.theta_meas;
     v->omega = m->motor.omega;
     v->theta_true = m->motor.theta;
-    v->tau_friction = friction_torque(m->motor.omega, &m->motor.p);
+    /* the next step's first k1 takes these tanh from the memo */
+    v->tau_friction = friction_torque_memo(m->motor.omega, &m->motor.p, &m->motor.friction);
 }
 
 /* interface.SAVED: time, theta, omega, theta_meas, noise */

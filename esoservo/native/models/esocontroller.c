@@ -2,12 +2,20 @@
  * (18)-(21), DOFC (28) and PID: the C port of controller_fmu/eso.py and laws.py.
  * Every expression keeps the Python's operation order. */
 #include <math.h>
+#include <string.h>
 #include "esocontroller.h"
 
 /* ---- eso.py ---------------------------------------------------------------------------- */
+static double phi(double v, const MotorParameters *n, FrictionMemo *memo)
+{
+    return (n->B * v + friction_torque_memo(v, n, memo)) / n->m;
+}
+
 double eso_phi(double v, const MotorParameters *n)
 {
-    return (n->B * v + friction_torque(v, n)) / n->m;
+    FrictionMemo none;
+    memset(&none, 0, sizeof none);
+    return phi(v, n, &none);
 }
 
 void eso_update(ExtendedStateObserver *eso, double y, double u)
@@ -16,7 +24,7 @@ void eso_update(ExtendedStateObserver *eso, double y, double u)
     const MotorParameters *n = &eso->nominal;
     double e = y - eso->xh1;
     double d1 = eso->xh2 + 3.0 * w0 * e;
-    double d2 = (n->kf / n->m) * u - eso_phi(eso->xh2, n) + eso->xh3 + 3.0 * w0 * w0 * e;
+    double d2 = (n->kf / n->m) * u - phi(eso->xh2, n, &eso->friction) + eso->xh3 + 3.0 * w0 * w0 * e;
     double d3 = w0 * w0 * w0 * e;
     eso->xh1 += eso->Ts * d1;
     eso->xh2 += eso->Ts * d2;
@@ -29,9 +37,9 @@ static double sgn(double x)
     return (double)((x > 0.0) - (x < 0.0));
 }
 
-static double model_compensation(double v, const MotorParameters *n)
+static double model_compensation(double v, const MotorParameters *n, FrictionMemo *memo)
 {
-    return (n->B * v + friction_torque(v, n)) / n->kf;
+    return (n->B * v + friction_torque_memo(v, n, memo)) / n->kf;
 }
 
 void controller_init(SampledController *c, int law, const Gains *g, const MotorParameters *nominal,
@@ -48,6 +56,7 @@ void controller_init(SampledController *c, int law, const Gains *g, const MotorP
     c->eso.nominal = *nominal;
     c->eso.Ts = Ts;
     c->eso.xh1 = c->eso.xh2 = c->eso.xh3 = 0.0;
+    memset(&c->eso.friction, 0, sizeof c->eso.friction);   /* valid: tanh(+0.0) = +0.0 */
     c->zf = c->p = 0.0;
     c->abs_mu0 = c->int_abs_mu = 0.0;
     c->integral = c->derivative = 0.0;
@@ -89,11 +98,11 @@ static double output(SampledController *c, double y, double z1, const Reference 
         double xh2 = c->eso.xh2;
         c->beta_hat = g->beta_hat0 + g->gamma * (fabs(mu) - c->abs_mu0) + g->gamma * c->int_abs_mu;
         u = (n->m / n->kf) * (ref->ddx1d - c->eso.xh3 + c->beta_hat * sgn(mu) + z1 - c->zf
-                              - (a + 3.0) * gf) + model_compensation(xh2, n);
+                              - (a + 3.0) * gf) + model_compensation(xh2, n, &c->eso.friction);
     } else if (c->law == LAW_DOFC) {
         c->beta_hat = g->beta;
         u = (n->m / n->kf) * (ref->ddx1d + g->beta * sgn(mu) + z1 - c->zf - (a + 3.0) * gf)
-            + model_compensation(ref->dx1d, n);
+            + model_compensation(ref->dx1d, n, &c->eso.friction);
     } else {   /* PID on e = z1 */
         c->beta_hat = 0.0;
         c->integral += Ts * z1;

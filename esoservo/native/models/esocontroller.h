@@ -12,6 +12,10 @@ typedef struct {
     MotorParameters nominal;
     double Ts;                   /* s */
     double xh1, xh2, xh3;        /* rad, rad/s, rad/s2 */
+    /* the nominal friction's tanh at the velocity seen last: OFCESO's compensation at xh2
+       and the next sample's phi(xh2) share them (values of a pure function: the results
+       are the same without it) */
+    FrictionMemo friction;
 } ExtendedStateObserver;
 
 typedef struct {

@@ -1,6 +1,7 @@
 /* The motor model's parameter check and friction law: the C port of servo/model.py. */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 #include "servo_model.h"
 
 int motor_parameters_check(const MotorParameters *p, const char *suffix,
@@ -27,7 +28,26 @@ int motor_parameters_check(const MotorParameters *p, const char *suffix,
     return n;
 }
 
+double memo_tanh(TanhMemo *m, double x)
+{
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);   /* by bits: -0.0 is not +0.0, a NaN is itself */
+    if (bits != m->x) {
+        m->x = bits;
+        m->value = tanh(x);
+    }
+    return m->value;
+}
+
+double friction_torque_memo(double v, const MotorParameters *p, FrictionMemo *memo)
+{
+    return p->l1 * memo_tanh(&memo->coulomb, p->l2 * v)
+           + p->l3 * (memo_tanh(&memo->stribeck_fast, p->l4 * v) - memo_tanh(&memo->stribeck_slow, p->l5 * v));
+}
+
 double friction_torque(double v, const MotorParameters *p)
 {
-    return p->l1 * tanh(p->l2 * v) + p->l3 * (tanh(p->l4 * v) - tanh(p->l5 * v));
+    FrictionMemo none;
+    memset(&none, 0, sizeof none);
+    return friction_torque_memo(v, p, &none);
 }

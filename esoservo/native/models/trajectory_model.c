@@ -56,7 +56,7 @@ int model_advance(ModelState *m, const Values *v, double t, double dt, char *pro
     return 0;
 }
 
-void model_outputs(const ModelState *m, Values *v)
+void model_outputs(ModelState *m, Values *v)
 {
     double out[3];
     trajectory_at(&m->settings, m->t, out);

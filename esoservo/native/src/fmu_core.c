@@ -352,13 +352,13 @@ int core_scalar_counts(Instance *w, const char *fn, size_t nvr, size_t n_values)
 
 /* doStep's arguments (rules.step_problem): illegal ones are an Error and the instance's end;
    the texts are made only when needed: this runs every step */
-int core_step_refused(Instance *w, const char *fn, double t, double h)
+/* fmax as far as the check below can tell: with a NaN t_end (a restored state's) the
+   comparison is false either way, and t, h are finite there */
+static double larger(double a, double b) { return a > b ? a : b; }
+
+static int step_refusal(Instance *w, const char *fn, double t, double h)
 {
     char bt[40], bh[40], be[40], what[256];
-    if (isfinite(t) && isfinite(h) && h > 0.0
-        && !(w->t_end_known
-             && fabs(t - w->t_end) > FMI_RULE_STEP_TIME_TOLERANCE * fmax(fmax(fabs(t), fabs(w->t_end)), h)))
-        return 0;
     py_repr(t, bt, sizeof bt);
     py_repr(h, bh, sizeof bh);
     if (!isfinite(t))
@@ -372,6 +372,15 @@ int core_step_refused(Instance *w, const char *fn, double t, double h)
     core_say(w, CORE_ERROR, FMI_RULE_FMT_STEP_ILLEGAL, w->name, fn, bt, bh, what);
     w->state = FMI_RULE_ERROR;
     return 1;
+}
+
+int core_step_refused(Instance *w, const char *fn, double t, double h)
+{
+    if (isfinite(t) && isfinite(h) && h > 0.0
+        && !(w->t_end_known
+             && fabs(t - w->t_end) > FMI_RULE_STEP_TIME_TOLERANCE * larger(larger(fabs(t), fabs(w->t_end)), h)))
+        return 0;
+    return step_refusal(w, fn, t, h);
 }
 
 /* rules.EXPERIMENT_REFUSED: a start time that is not finite, or a defined stop time that is

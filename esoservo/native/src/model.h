@@ -23,7 +23,7 @@ INTERNAL double model_internal_steps(const Values *v, double dt, unsigned *param
 INTERNAL void model_create(ModelState *m, const Values *v, double start_time);
 /* the interface's advance(): 0, or 1 with the reason written into problem (Discard) */
 INTERNAL int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size);
-INTERNAL void model_outputs(const ModelState *m, Values *v);
+INTERNAL void model_outputs(ModelState *m, Values *v);
 /* the fields of a saved FMU state (interface.SAVED, in order; the rest of the model is made
  * again by model_create from the restored values): a pointer to each f64 field's double, and
  * to the generator of a mt19937 field, read and written by model_mt_get / model_mt_set */

@@ -68,8 +68,9 @@ static double real_in(void *block, int vr)
     return *(double *)((char *)values_in(block) + model_value_offsets[vr]);
 }
 
-/* the Real variables of one causality, by value reference: looked up once, checked every step */
-typedef struct { int count; int vr[FMI_RULE_N_VARIABLES]; } RealList;
+/* the Real variables of one causality, by value reference and where each lives in the
+   values: looked up once, checked every step */
+typedef struct { int count; int vr[FMI_RULE_N_VARIABLES]; size_t offset[FMI_RULE_N_VARIABLES]; } RealList;
 
 enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
 static const char *const real_causalities[3] = {"parameter", "input", "output"};
@@ -84,8 +85,10 @@ static const RealList *reals_of(int which)
             RealList list;
             list.count = 0;
             for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
-                if (fmi_rule_variables[i].type == FMI_RULE_REAL && strcmp(fmi_rule_variables[i].causality, real_causalities[c]) == 0)
-                    list.vr[list.count++] = i;
+                if (fmi_rule_variables[i].type == FMI_RULE_REAL && strcmp(fmi_rule_variables[i].causality, real_causalities[c]) == 0) {
+                    list.vr[list.count] = i;
+                    list.offset[list.count++] = model_value_offsets[i];
+                }
             lists[c] = list;
         }
         ready = 1;
@@ -94,11 +97,23 @@ static const RealList *reals_of(int which)
 }
 
 /* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
+/* every step's case: all finite (no text, no search) */
+static int all_finite(void *block, int which)
+{
+    const RealList *list = reals_of(which);
+    const char *values = (const char *)values_in(block);
+    int k, finite = 1;
+    for (k = 0; k < list->count; k++)
+        finite &= isfinite(*(const double *)(values + list->offset[k])) != 0;
+    return finite;
+}
+
 static int first_non_finite(void *block, int which, char *out, size_t size)
 {
     const RealList *list = reals_of(which);
     int k;
     char text[40];
+    if (all_finite(block, which)) return 0;
     for (k = 0; k < list->count; k++) {
         int vr = list->vr[k];
         double value = real_in(block, vr);
@@ -158,13 +173,20 @@ static void build(void *block, double start_time)
     ((Block *)block)->has_model = 1;
 }
 
+/* in initialization mode, outputs follow what is set now (when it is accepted) */
+static void build_if_accepted(Instance *w)
+{
+    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
+    if (parameter_problems(w->backend, problems, 1) == 0)
+        build(w->backend, w->start_time);
+}
+
 int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
 {
     size_t k;
-    char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
     if (type == FMI_RULE_STRING) return CORE_OK;   /* no String variables: n is 0 here */
-    if (w->state == FMI_RULE_INITIALIZATION && parameter_problems(w->backend, problems, 1) == 0)
-        build(w->backend, w->start_time);     /* outputs follow what is set now */
+    if (w->state == FMI_RULE_INITIALIZATION)
+        build_if_accepted(w);
     for (k = 0; k < n; k++) {
         size_t offset = model_value_offsets[vr[k]];
         const char *field = (const char *)values_in(w->backend) + offset;
