@@ -26,7 +26,7 @@ import numpy as np
 from esoservo import paths
 from esoservo.build_native import build_all_native, use_native
 from esoservo.cosim import cc, run_scenario
-from esoservo.cosim.result import CsvSink, _csv_rows
+from esoservo.cosim.result import CsvSink, native_csv_rows
 from esoservo.workspace import load as load_scenario
 
 # the writer as it was: one PyOS_double_to_string (David Gay's dtoa) per number
@@ -98,7 +98,7 @@ def main() -> int:
                                                      libs=("-ldl",)))
         assert pyos.pyos_init()
         pyos.pyos_rows.restype = ctypes.c_int64
-        ours = _csv_rows()
+        ours = native_csv_rows()
         print(f"CSV text of recorded rows, ns per number (best CPU time of {args.repeat}); "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         for label, block in blocks.items():

@@ -13,7 +13,8 @@ then the ratios the targets are about (master+native / C host <= 1.5, master+nat
 plain <= 1.0; engine with Python builds / engine with native builds >= 20), and case 2
 OFCESO (500,000 steps) with the native builds end to end (load, run, every step written,
 metrics): as CSV (target <= 2.5 s), as .npy (<= 1.5 s), recording nothing (<= 1.0 s), each
-against the master's former Python loop and Python CSV formatter measured in the same run
+against the C host's 500,000 steps of case 2 (the FMUs alone: no host runs case 2 faster)
+and the master's former Python loop and Python CSV formatter measured in the same run
 (tests/loop_oracle.py, CsvSink.write_rows), in this process (wall and CPU seconds, and where
 they go: the stepping, the sinks, the rest) and as the command `esoservo run
 scenarios/case2_ofceso.toml --native` in a new process (its imports included). The load
@@ -137,8 +138,13 @@ def plain(seconds: float) -> float:
     return (time.perf_counter() - t0) / (seconds / TS) * 1e6
 
 
-def c_host(seconds: float) -> float | None:
-    """us per step of the three native FMUs driven by a C loop (no Python at all)."""
+CASE1_PLANT = {"f_const": 1.0}                    # N.m: case 1's disturbance
+CASE2_PLANT = {"f_amp": 1.0, "f_omega": 1.0}     # N.m, rad/s: case 2's f(t) = sin t
+
+
+def c_host(seconds: float, plant=CASE1_PLANT) -> float | None:
+    """us per step of the three native FMUs driven by a C loop (no Python at all), with the
+    DCMotor parameters `plant` {name: value} set."""
     from fmpy import extract, read_model_description
     from esoservo.build_native import NATIVE, NativeBuildError, compile_executable
     with tempfile.TemporaryDirectory() as tmp:
@@ -152,7 +158,11 @@ def c_host(seconds: float) -> float | None:
             folder = extract(str(native_path(model, 2, FMUS / "native")), unzipdir=str(Path(tmp) / model))
             md = read_model_description(folder)
             vrs[model] = {v.name: v.valueReference for v in md.modelVariables}
-            args += [folder, md.guid] + ([str(vrs[model]["f_const"]), "1.0"] if model == "DCMotor" else [])
+            if model == "DCMotor":
+                extra = [",".join(str(vrs[model][k]) for k in plant), ",".join(map(repr, plant.values()))]
+            else:
+                extra = []
+            args += [folder, md.guid] + extra
         t, p, c = vrs["Trajectory"], vrs["DCMotor"], vrs["ESOController"]
         args += [str(t["x1d"]), str(t["dx1d"]), str(t["ddx1d"]), str(p["u"]), str(p["theta"]),
                  str(c["theta_meas"]), str(c["x1d"]), str(c["dx1d"]), str(c["ddx1d"]), str(c["u"]), "-"]
@@ -227,6 +237,11 @@ def main() -> int:
         out = PROJECT / "out"
         print("case 2 OFCESO, native builds, 500,000 steps end to end (load, run, results, metrics), "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
+        floor = c_host(100.0, CASE2_PLANT)
+        floor_s = None if floor is None else floor * 500_000 * 1e-6
+        if floor_s is not None:
+            print(f"  the FMUs alone (C host)       : {floor_s:6.2f} s ({floor:.2f} us per step): the floor "
+                  "of every run below, whatever the host")
         with python_loop(), python_csv():
             before = case2(out / "former")[0]
         runs = {"CSV": (case2(out / "csv"), 2.5),
@@ -237,6 +252,8 @@ def main() -> int:
         for label, ((wall, cpu, stepping, sinks), target) in runs.items():
             print(f"  {label:30s}: {wall:6.2f} s wall, former / this = {before / wall:5.2f}"
                   f"   (target <= {target} s, {9.2 / target:.1f}x the 9.2 s of the issue)")
+            if floor_s:
+                print(f"  {'':30s}  wall / the FMUs alone = {wall / floor_s:5.2f}")
             print(f"  {'':30s}  {cpu:6.2f} s CPU; of the wall: the loop (stepping, guard, metrics) "
                   f"{stepping:5.2f} s, the result file {sinks:5.2f} s, the rest (load, instantiate, "
                   f"close, fsync) {max(wall - stepping - sinks, 0.0):5.2f} s")

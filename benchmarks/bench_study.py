@@ -76,10 +76,10 @@ def overhead(study, point, repeats=5):
     wall time: the machine is shared). The part of simulate outside the loop is the CPU time of
     a run of one step; the loop is the CPU time of the whole run minus that."""
     from esoservo.cosim import run_scenario
-    from esoservo.study import _load, _measure
+    from esoservo.study import load_point_scenario, measure_point
     spec = study.spec()
     one_step = dict(point.overrides)
-    step = _load(study.scenario, point.overrides, study.native, spec.get("fmus")).settings["step_size"]
+    step = load_point_scenario(study.scenario, point.overrides, study.native, spec.get("fmus")).settings["step_size"]
     one_step["simulation.stop_time"] = repr(step)
     one_step["simulation.output_interval"] = repr(step)
     run_point(str(study.scenario), point.overrides, spec)
@@ -87,13 +87,13 @@ def overhead(study, point, repeats=5):
     load, setup, measure, whole = [], [], [], []
     for _ in range(repeats):
         t0 = cpu()
-        scenario = _load(study.scenario, point.overrides, study.native, spec.get("fmus"))
+        scenario = load_point_scenario(study.scenario, point.overrides, study.native, spec.get("fmus"))
         t1 = cpu()
         result = run_scenario(scenario, progress=False)
         t2 = cpu()
-        _measure(result, spec)
+        measure_point(result, spec)
         t3 = cpu()
-        short = _load(study.scenario, one_step, study.native, spec.get("fmus"))
+        short = load_point_scenario(study.scenario, one_step, study.native, spec.get("fmus"))
         t4 = cpu()
         run_scenario(short, progress=False)
         t5 = cpu()

@@ -6,7 +6,9 @@ hour, against the master's former Python loop (tests/loop_oracle.py, the loop of
 The runs are the first --runs points of studies/monte_carlo.toml (plant parameters drawn
 within +-20 %, the three laws in turn), everything built into a temporary project. Prints:
   * `esoservo study` end to end (run_study: cluster start, the runs, runs.csv, figures,
-    summary) for --runs points: wall seconds, runs per hour (target: 500 runs < 3 min);
+    summary) for --runs points: wall seconds, runs per hour (target: 500 runs < 3 min), and
+    the runs' stepping alone (their loop_time_s: the FMUs and the master's loop) divided by
+    the workers, the floor of that wall time whatever the study machinery does;
   * the throughput of warm workers (the cluster started and each worker's FMUs loaded
     before the clock starts) with this master and with the former loop on --baseline-runs
     points, and their ratio;
@@ -75,6 +77,14 @@ def main() -> int:
     print(f"  esoservo study end to end: {wall:7.1f} s for {len(records)} runs "
           f"({3600 * len(records) / wall:7.0f} runs/h; {wall * 500 / len(records) / 60:.2f} min "
           f"for 500, target < 3 min)" + (f"; {bad} not ok" if bad else ""))
+    # where the workers' time went: the stepping loop (the FMUs and the master's C loop) is
+    # the floor of any study of these runs on this many cores; the rest is per run
+    stepping = sum(r.get("loop_time_s", 0.0) for r in records.values())
+    worker = sum(r.get("wall_time_s", 0.0) for r in records.values())
+    print(f"  of the workers' time: the stepping {stepping:7.1f} s (on {args.workers} workers at "
+          f"least {stepping / args.workers:6.1f} s, {stepping / len(records):.3f} s a run), the "
+          f"rest of run_point {(worker - stepping) / len(records):.3f} s a run; end to end / "
+          f"stepping on {args.workers} workers = {wall / (stepping / args.workers):.2f}")
 
     rate, rows = throughput(study, points[:4 * max(args.baseline_runs, args.workers)],
                             args.workers)

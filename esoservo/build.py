@@ -38,7 +38,7 @@ def bundled(module: str) -> str:
 _ABSOLUTE_IMPORT = re.compile(r"^\s*(from|import)\s+esoservo\b", re.MULTILINE)
 
 
-def _sources(packages) -> dict[str, str]:
+def package_sources(packages) -> dict[str, str]:
     """{relative path: text} of the packages' Python files."""
     files = {}
     for package in packages:
@@ -51,16 +51,16 @@ def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = 
               native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) into dest_dir (default
     ./fmus); `defaults` overrides start values."""
-    source, interface, defaults = _source_and_defaults(model, defaults)
-    files = _sources(source.packages)
+    source, interface, defaults = source_and_defaults(model, defaults)
+    files = package_sources(source.packages)
     # this file is hashed too: it writes the FMU's script
-    bundle = _bundle_name("esoservo", model, sorted(files.items()), sorted(defaults.items()),
-                          Path(__file__).read_text(), pythonfmu.__version__)
+    bundle = bundle_name("esoservo", model, sorted(files.items()), sorted(defaults.items()),
+                         Path(__file__).read_text(), pythonfmu.__version__)
     dest_dir = paths.fmu_dir(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build_") as tmp:
         tmp = Path(tmp)
-        package = _write_bundle(
+        package = write_bundle(
             tmp, bundle, files,
             "# references to the FMU script's globals; see _KEEP_GLOBALS in esoservo/build.py\n"
             "SCRIPT_GLOBALS = []\n")
@@ -71,9 +71,9 @@ def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = 
         fmu = FmuBuilder.build_FMU(script, dest=tmp / "out" / f"{model}.fmu",
                                    project_files=[package],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        _rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
+        rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
         if native:
-            _make_native_loadable(fmu)
+            make_native_loadable(fmu)
         return install_fmu(fmu, dest_dir / registry.fmu_file_name(model, 2))
 
 
@@ -108,7 +108,7 @@ def install_fmu(built: Path, dest: Path) -> Path:
     return dest
 
 
-def _source_and_defaults(model: str, defaults: dict | None, fmi_version: int = 2):
+def source_and_defaults(model: str, defaults: dict | None, fmi_version: int = 2):
     """(registry.Model, interface module, defaults) of one of our FMUs; defaults must name its
     variables."""
     source = registry.model(model)
@@ -123,13 +123,13 @@ def _source_and_defaults(model: str, defaults: dict | None, fmi_version: int = 2
     return source, interface, defaults
 
 
-def _bundle_name(prefix: str, model: str, *content) -> str:
+def bundle_name(prefix: str, model: str, *content) -> str:
     """A package name that changes with whatever goes into, or writes, the bundle."""
     digest = hashlib.sha256(repr(content).encode()).hexdigest()[:12]
     return f"{prefix}_{model.lower()}_{digest}"
 
 
-def _write_bundle(folder: Path, bundle: str, files: dict, init: str) -> Path:
+def write_bundle(folder: Path, bundle: str, files: dict, init: str) -> Path:
     """Write `files` ({relative path: text}) as the package folder/bundle, with `init` as its
     __init__.py; returns the package's folder."""
     for relative, text in files.items():
@@ -159,7 +159,7 @@ def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
             if 2 in source.fmi_versions]
 
 
-def _make_native_loadable(fmu: Path) -> None:
+def make_native_loadable(fmu: Path) -> None:
     """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
     import warnings
     from esoservo.cosim import cc
@@ -217,7 +217,7 @@ def complete_model_description(xml: bytes, interface) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def _rewrite_model_description(fmu: Path, change) -> None:
+def rewrite_model_description(fmu: Path, change) -> None:
     """Replace modelDescription.xml inside the FMU archive by change(old_xml), atomically
     (a temporary file of this process beside it, then renamed)."""
     from esoservo.cosim.outdir import atomic_file

@@ -36,8 +36,8 @@ from pythonfmu3 import FmuBuilder as Fmu3Builder
 
 from esoservo import build
 from esoservo import paths, registry
-from esoservo.build import (_bundle_name, _rewrite_model_description, _source_and_defaults,
-                            _sources, _write_bundle, fmu_script, install_fmu)
+from esoservo.build import (bundle_name, rewrite_model_description, source_and_defaults,
+                            package_sources, write_bundle, fmu_script, install_fmu)
 from esoservo.fmu_support.variables import UNITS
 
 _TYPE_TAGS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
@@ -52,17 +52,17 @@ def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None =
     """Build one of our FMUs (a name of esoservo.registry.MODELS) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
     `defaults` overrides start values. native: put the one C FMI layer (native/src, FMI 3.0,
     forwarding backend; native hosts) in front of pythonfmu3's library when a C compiler exists."""
-    source, interface, defaults = _source_and_defaults(model, defaults, 3)
-    files = _sources(source.packages)
+    source, interface, defaults = source_and_defaults(model, defaults, 3)
+    files = package_sources(source.packages)
     # the build code is hashed too: it writes the bundle and the FMU's script
-    bundle = _bundle_name("esoservo3", model, sorted(files.items()),
+    bundle = bundle_name("esoservo3", model, sorted(files.items()),
                           sorted(defaults.items()), Path(__file__).read_text(),
                           Path(build.__file__).read_text(), pythonfmu3.__version__)
     dest = fmu3_path(model, dest_dir)
     dest.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="esoservo_build3_") as tmp:
         tmp = Path(tmp)
-        bundled = _write_bundle(tmp, bundle, files, "")
+        bundled = write_bundle(tmp, bundle, files, "")
         script = tmp / f"{bundle}_slave.py"
         script.write_text(fmu_script(source, bundle, 3, defaults))
         built = Fmu3Builder.build_FMU(
@@ -72,10 +72,10 @@ def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None =
             canGetAndSetFMUState=True, canSerializeFMUState=True)
         # built is tmp/out/<model>.fmu: never written where the FMI 2 <model>.fmu lives;
         # completed there, then put in place at once (esoservo.build.install_fmu)
-        _rewrite_model_description(built, lambda xml: complete_model_description3(
+        rewrite_model_description(built, lambda xml: complete_model_description3(
             xml, interface, defaults))
         if native:
-            build._make_native_loadable(built)
+            build.make_native_loadable(built)
         return install_fmu(built, dest)
 
 

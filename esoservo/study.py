@@ -72,7 +72,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esoservo.cosim import ConfigurationError, CosimError, load_scenario
+from esoservo.cosim import ConfigurationError, CosimError
 from esoservo.cosim.errors import closest_names
 from esoservo.cosim import tempdirs
 from esoservo.cosim.outdir import atomic_write
@@ -188,7 +188,7 @@ def _number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _load(path, overrides, native, fmus):
+def load_point_scenario(path, overrides, native, fmus):
     """The scenario with our FMUs taken from `fmus` (see esoservo.workspace); the native builds
     and the FMUs missing there are built by the first load, in this process, not in the workers."""
     from esoservo import workspace
@@ -269,7 +269,7 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
 
     # the base scenario with the fixed overrides: checks them and gives the model descriptions
     try:
-        base = _load(scenario, {k: _text(v) for k, v in fixed.items()}, native, fmus)
+        base = load_point_scenario(scenario, {k: _text(v) for k, v in fixed.items()}, native, fmus)
     except ConfigurationError as e:
         raise StudyError("\n".join(errors + [f"{path}: scenario: {e}"])) from None
     system = base.system
@@ -511,7 +511,7 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     for f in factors:
         if f.keys:
             study.nominal[f.name] = _nominal(base, f.keys[0])
-    content = scenario_content(_load(scenario, {}, native, fmus))
+    content = scenario_content(load_point_scenario(scenario, {}, native, fmus))
     for p in study.points:
         p.key = point_key(study.guids, content, p.overrides)
     return study
@@ -748,7 +748,7 @@ def _check_points(study, fail):
             continue
         seen.add(sim)
         try:
-            _load(study.scenario, dict(p.overrides), study.native, study.fmus)
+            load_point_scenario(study.scenario, dict(p.overrides), study.native, study.fmus)
         except ConfigurationError as e:
             fail(f"point {p.index} ({_describe(p)})", str(e))
 
@@ -796,7 +796,7 @@ def _stat(kind, x, t):
     return float(np.sqrt(np.mean(x * x)))
 
 
-def _measure(result, spec):
+def measure_point(result, spec):
     metrics = {}
     if spec["scenario_metrics"]:
         m = result_metrics(result)
@@ -850,7 +850,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     result = None
     try:
         limit = spec.get("timeout")
-        scenario = _load(scenario_path, overrides, spec.get("native", False), spec.get("fmus"))
+        scenario = load_point_scenario(scenario_path, overrides, spec.get("native", False), spec.get("fmus"))
         result = run_scenario(scenario, progress=False,
                               time_limit=None if limit is None
                               else max(limit - (time.perf_counter() - t0), 1e-3))
@@ -871,7 +871,7 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
                        else f"{over}; then {out['reason']}")
     if out["status"] == "ok":
         try:
-            out["metrics"], out["trace"] = _measure(result, spec)
+            out["metrics"], out["trace"] = measure_point(result, spec)
         except (KeyError, ValueError) as e:
             out.update(status="failed", reason=f"metrics: {e}".split("\n")[0])
         else:

@@ -3,7 +3,6 @@ a run writes its result, metadata and metrics."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 

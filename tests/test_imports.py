@@ -3,7 +3,6 @@ the layers point one way: physics knows nothing of FMI, the master nothing of mo
 import ast
 from pathlib import Path
 
-import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = REPO / "esoservo"   # one import namespace: every module of ours is esoservo.*

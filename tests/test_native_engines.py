@@ -1,7 +1,6 @@
 """The native FMUs in native hosts with no Python library reachable: libcosim (libcosimpy)
 and the `ecos` command run the SSP that `esoservo export-ssp` writes of the paper's case 1
 with the native builds, and agree with our Jacobi master to 1e-12 (rad, V)."""
-import os
 from pathlib import Path
 
 import numpy as np

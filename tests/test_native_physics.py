@@ -30,6 +30,7 @@ def lib(tmp_path_factory):
                                      D, D, D, D]
     lib.probe_motor_advance.argtypes = [ctypes.c_void_p, D, D, D, D, ARRAY]
     lib.probe_motor_read.argtypes = [ctypes.c_void_p, ARRAY]
+    lib.probe_memo_tanh.argtypes = [ARRAY, ctypes.c_int, ARRAY]
     lib.probe_controller_init.argtypes = [ctypes.c_void_p, ctypes.c_int, ARRAY, ARRAY, D,
                                           ctypes.c_int, D, D]
     lib.probe_controller_start.argtypes = [ctypes.c_void_p, D, ARRAY, ARRAY]
@@ -156,6 +157,20 @@ def test_trajectory_equals_python_bit_for_bit(lib, shape, index, settings):
 REPRS = [0.0, -0.0, 1.0, -1.5, 0.1, 2e-4, 1e-5, 0.0001, 123456789.0, 1e15, 1e16, 1.2345e16,
          1e22, 5e-324, 1.7976931348623157e308, math.inf, -math.inf, math.nan, 0.30000000000000004,
          700.0, 1 / 3, -2.5e-7, 9999999999999998.0, 1e-4]
+
+
+def test_memo_tanh_is_tanh_bit_for_bit_whatever_came_before(lib):
+    """The friction's memo (native/models/servo_model.c) answers an argument met again from
+    its last call: by bits, so -0.0 after +0.0, a NaN after itself, a subnormal, a value met
+    again after another all come back as math.tanh gives them."""
+    rng = random.Random(5)
+    specials = [0.0, -0.0, -0.0, 0.0, math.nan, math.nan, math.inf, -math.inf, 5e-324, -5e-324,
+                2.2250738585072014e-308, 1e-300, 19.0, 21.9, 22.0, 22.1, -700.0, 1.0, 1.0]
+    x = specials + [rng.choice(specials + [rng.uniform(-30, 30)]) for _ in range(2000)]
+    out = np.empty(len(x))
+    lib.probe_memo_tanh(np.array(x), len(x), out)
+    bits = lambda v: np.array(v, dtype=np.float64).view(np.uint64)
+    assert np.array_equal(bits(out), bits([math.tanh(v) for v in x]))
 
 
 def test_repr_is_pythons(lib):

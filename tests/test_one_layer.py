@@ -106,7 +106,7 @@ def test_no_fmi_rules_in_c_outside_the_layer():
 def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     """$CC reaches the Python builds' wrapper through the one driver (cosim.cc), as it reaches
     the native builds and the master's loop: a recording compiler sees both compiles."""
-    from esoservo.build import _make_native_loadable
+    from esoservo.build import make_native_loadable
     log = tmp_path / "cc.log"
     recorder = tmp_path / "recording-cc"
     recorder.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec gcc "$@"\n')
@@ -114,7 +114,7 @@ def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", str(recorder))
     fmu = tmp_path / "ESOController.fmu"
     shutil.copy(fmus["ESOController"], fmu)
-    _make_native_loadable(fmu)
+    make_native_loadable(fmu)
     assert "python_backend.c" in log.read_text()
     build_native.build_native_fmu("Trajectory", 2, tmp_path / "native", windows=False)
     assert "physics_backend.c" in log.read_text()

@@ -13,7 +13,7 @@ import struct
 import numpy as np
 import pytest
 
-from esoservo.cosim.result import CsvSink, _csv_rows, read_csv
+from esoservo.cosim.result import CsvSink, native_csv_rows, read_csv
 
 SPECIAL = [0.0, -0.0, 1.0, -1.5, 0.1, 1 / 3, 1e16, 1e15 + 0.5, 9007199254740993.0, 1e22, 1e-4,
            9.999999999999999e-05, 1e-5, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
@@ -57,7 +57,7 @@ def test_integer_and_boolean_columns_are_integers(tmp_path):
 
 def test_npy_result_is_the_results_array_bit_for_bit(tmp_path):
     from test_cosim_master import build_all
-    from esoservo.cosim import System, run_scenario, simulate
+    from esoservo.cosim import System, simulate
     from esoservo.cosim.result import NpySink
     (tmp_path / "fmus").mkdir()
     fmus = build_all(tmp_path / "fmus")
@@ -92,7 +92,7 @@ def c_texts(values):
     """The C writer's text of each double (one column, one row each)."""
     block = np.ascontiguousarray(np.asarray(values, dtype=np.float64).reshape(-1, 1))
     out = ctypes.create_string_buffer(len(block) * (CsvSink.VALUE_BYTES + 1))
-    n = _csv_rows()(block.ctypes.data, len(block), 1, (ctypes.c_uint8 * 1)(0), out)
+    n = native_csv_rows()(block.ctypes.data, len(block), 1, (ctypes.c_uint8 * 1)(0), out)
     return out.raw[:n].decode("ascii").split("\n")[:-1]
 
 

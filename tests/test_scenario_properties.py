@@ -7,7 +7,6 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from esoservo.cosim import Scenario, ScenarioError, load_scenario
 from conftest import FMUS, SCENARIOS
-from conftest import REPO as ROOT
 from esoservo.build import build_all
 from esoservo.cli import UsageError, _overrides
 

@@ -37,7 +37,7 @@ def soak(fmus_dir, runs, every, extra=(), env=None):
 
 def assert_flat(reports, kib_per_run):
     """After the first report past warm-up: no map added, RSS within kib_per_run per run."""
-    (k0, rss0, maps0), (k1, rss1, maps1) = reports[1], reports[-1]
+    (k0, rss0, maps0), (k1, rss1, _) = reports[1], reports[-1]
     assert all(abs(maps - maps0) <= 2 for _, _, maps in reports[1:]), reports
     assert (rss1 - rss0) / (k1 - k0) < kib_per_run, reports
 

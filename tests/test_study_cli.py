@@ -2,11 +2,9 @@
 with units from the FMUs' model descriptions, a time window, the run's title and --format,
 closest-name suggestions, and `esoservo study --format`."""
 import argparse
-import json
 import re
 import xml.etree.ElementTree as ET
 
-import numpy as np
 import pytest
 
 from esoservo.build import build_all

@@ -4,7 +4,6 @@ analysis), and on our loop a ranking that agrees with a one-at-a-time grid."""
 import json
 import math
 
-import numpy as np
 import pytest
 
 from esoservo import study as st

@@ -95,8 +95,8 @@ def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch
 @pytest.mark.parametrize("module", ["servo", "plant_fmu", "controller_fmu", "trajectory_fmu",
                                     "fmu_support"])
 def test_code_an_fmu_carries_imports_esoservo_only_relatively(module, tmp_path):
-    from esoservo.build import _write_bundle
+    from esoservo.build import write_bundle
     files = {f"{module}/{p.name}": p.read_text() for p in (paths.PACKAGE / module).glob("*.py")}
-    _write_bundle(tmp_path, "bundle", files, "")    # refuses an absolute import
+    write_bundle(tmp_path, "bundle", files, "")    # refuses an absolute import
     with pytest.raises(ValueError, match="imports esoservo absolutely"):
-        _write_bundle(tmp_path, "bundle2", {"x/y.py": "from esoservo.servo import model\n"}, "")
+        write_bundle(tmp_path, "bundle2", {"x/y.py": "from esoservo.servo import model\n"}, "")

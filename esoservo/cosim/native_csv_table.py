@@ -1,6 +1,6 @@
 """The constants of native_csv.c's shortest round-trip formatting (Schubfach, R. Giulietti,
 "The Schubfach way to render doubles", 2020), computed here with exact integer arithmetic
-and prepended to the C source before it is compiled (esoservo.cosim.result._csv_rows).
+and prepended to the C source before it is compiled (esoservo.cosim.result.native_csv_rows).
 
     c_header() -> C text: K_MIN, K_MAX, the 126-bit approximations G[k - K_MIN] of 10^-k,
                   and the three logarithm formulas, each checked here against the exact

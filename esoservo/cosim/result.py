@@ -124,7 +124,7 @@ class CsvSink:
         need = rows * (columns * self.VALUE_BYTES + 1)
         if self._buffer is None or len(self._buffer) < need:
             self._buffer = ctypes.create_string_buffer(need)
-        n = _csv_rows()(block.ctypes.data, rows, columns, self._mask, self._buffer)
+        n = native_csv_rows()(block.ctypes.data, rows, columns, self._mask, self._buffer)
         self._emit_bytes(memoryview(self._buffer).cast("B")[:n])
         self.rows += rows
 
@@ -259,7 +259,7 @@ _CSV_ROWS = []
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def _csv_rows():
+def native_csv_rows():
     """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc,
     with the tables of native_csv_table.py before it)."""
     if not _CSV_ROWS:

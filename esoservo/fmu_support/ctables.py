@@ -184,7 +184,6 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         raise ValueError(f"FMI version {fmi_version} is not one of {sorted(rules.CALLS)}")
     table = rows(variables, fmi_version, value_references)
     states = rules.STATES
-    index = {s: i for i, s in enumerate(states)}
     calls = rules.CALLS[fmi_version]
     transitions = rules.TRANSITIONS[fmi_version]
 
@@ -284,6 +283,9 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         "    int set_rule;        /* row of fmi_rule_set_rules */",
         "} fmi_rule_variable;",
         f"#define FMI_RULE_N_VARIABLES {len(table)}",
+        "/* the value reference of the independent variable (FMI 3 `time`), or -1 if none */",
+        "#define FMI_RULE_VR_INDEPENDENT "
+        + str(next((r.vr for r in table if r.causality == "independent"), -1)),
         "static const fmi_rule_variable fmi_rule_variables[FMI_RULE_N_VARIABLES] = {",
     ]
     for row, rule_index in zip(table, var_rule):

@@ -70,7 +70,6 @@ registration (then `_init_access()`), the FMI-specific getter/setter names and d
 """
 from __future__ import annotations
 
-import copy
 import math
 import operator
 import sys

@@ -110,7 +110,7 @@ def closed_loop(law, gains, nominal, Ts) -> ct.StateSpace:
     K = controller(law, gains, nominal, Ts)
     Ap, Bp, Cp = (np.asarray(x) for x in (P.A, P.B, P.C))
     Ak, Bk, Ck, Dk = (np.asarray(x) for x in (K.A, K.B, K.C, K.D))
-    n_p, n_k = Ap.shape[0], Ak.shape[0]
+    n_k = Ak.shape[0]
     # u = Ck c + Dk (Cp x + n, x1d, dx1d, ddx1d)
     Ux = Dk[:, :1] @ Cp
     Uc = Ck

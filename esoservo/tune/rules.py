@@ -42,7 +42,7 @@ what keeps an encoder's counts (differenced every Ts) out of u; the integral hol
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,7 +52,7 @@ from esoservo.servo.paper import GAINS, TS
 
 from . import linear
 from .motorfile import MotorFile
-from .nominal import reference_peaks, reference_period, trajectory, voltage_needed
+from .nominal import reference_period, trajectory, voltage_needed
 from .scenario import horizon
 
 W0TS_MAX = 0.5          # 1, largest w0*Ts proposed

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from esoservo.controller_fmu.interface import UNIT
 from esoservo.controller_fmu.laws import LAWS, Gains
 from esoservo.servo.model import PARAMETERS, MotorParameters
 from esoservo.servo.paper import TS
@@ -23,8 +24,7 @@ from .motorfile import MotorFile
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 GAIN_NAMES = {"OFCESO": ("alpha", "gamma", "w0", "beta_hat0"), "DOFC": ("alpha", "beta"),
               "PID": ("kp", "ki", "kd", "Tf")}
-GAIN_UNITS = {"alpha": "1", "gamma": "1/s", "w0": "rad/s", "beta_hat0": "rad/s2",
-              "beta": "rad/s2", "kp": "V/rad", "ki": "V/(rad.s)", "kd": "V.s/rad", "Tf": "s"}
+GAIN_UNITS = {g: UNIT[g] for names in GAIN_NAMES.values() for g in names}   # the FMU's table
 RECORD = ("reference.x1d", "plant.theta_true", "plant.theta", "controller.u", "controller.z1",
           "controller.beta_hat", "controller.xhat3")
 

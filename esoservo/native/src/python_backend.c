@@ -605,7 +605,7 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
     if (s <= CORE_WARNING && type == FMI_RULE_REAL) {
         size_t k;
         for (k = 0; k < n; k++)
-            if (strcmp(fmi_rule_variables[vr[k]].causality, "independent") == 0)
+            if ((long)vr[k] == FMI_RULE_VR_INDEPENDENT)
                 ((double *)values)[k] = w->t_end_known ? w->t_end : w->start_time;
     }
 #endif

@@ -1,8 +1,9 @@
 /* A minimal FMI 2.0 host in C: the paper's three-FMU loop (Gauss-Seidel: reference, plant,
  * controller) over the native FMUs, timed. The floor of any host's per-step cost
  * (benchmarks/bench_native.py). Value references and GUIDs come on the command line:
- *   loop_host STEPS H  DIR GUID  (Trajectory)  DIR GUID f_const_vr f_const (DCMotor)
+ *   loop_host STEPS H  DIR GUID  (Trajectory)  DIR GUID VRS VALUES (DCMotor)
  *                      DIR GUID (ESOController)  x1d dx1d ddx1d  u theta  theta_meas x1d dx1d ddx1d  u
+ * VRS and VALUES: the DCMotor parameters to set, comma-separated (e.g. 17,18 1.0,1.0).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -19,7 +20,9 @@ typedef struct {
     int (*get_real)(Component, const unsigned *, size_t, double *);
 } Fmu;
 
-static Fmu load(const char *dir, const char *model, const char *guid, unsigned param_vr, double param, int has_param)
+#define MAX_PARAMETERS 16
+
+static Fmu load(const char *dir, const char *model, const char *guid, const char *vrs, const char *values)
 {
     char path[4096];
     Fmu f;
@@ -40,7 +43,19 @@ static Fmu load(const char *dir, const char *model, const char *guid, unsigned p
     f.c = instantiate(model, 1, guid, "", &callbacks, 0, 0);
     if (f.c == NULL) { fprintf(stderr, "%s: instantiate failed\n", model); exit(2); }
     setup(f.c, 0, 0.0, 0.0, 0, 0.0);
-    if (has_param) f.set_real(f.c, &param_vr, 1, &param);
+    if (vrs && values) {
+        unsigned vr[MAX_PARAMETERS];
+        double value[MAX_PARAMETERS];
+        size_t n = 0;
+        char *a = (char *)vrs, *b = (char *)values;
+        while (n < MAX_PARAMETERS && *a && *b) {
+            vr[n] = (unsigned)strtoul(a, &a, 10);
+            value[n++] = strtod(b, &b);
+            if (*a == ',') a++;
+            if (*b == ',') b++;
+        }
+        if (f.set_real(f.c, vr, n, value) != 0) { fprintf(stderr, "%s: setting parameters failed\n", model); exit(2); }
+    }
     enter(f.c);
     if (leave(f.c) != 0) { fprintf(stderr, "%s: exitInitializationMode failed\n", model); exit(2); }
     return f;
@@ -57,9 +72,9 @@ int main(int argc, char **argv)
     if (argc != 22) { fprintf(stderr, "usage: see loop_host.c\n"); return 2; }
     n = atol(argv[1]);
     h = atof(argv[2]);
-    traj = load(argv[3], "Trajectory", argv[4], 0, 0.0, 0);
-    plant = load(argv[5], "DCMotor", argv[6], (unsigned)atol(argv[7]), atof(argv[8]), 1);
-    ctl = load(argv[9], "ESOController", argv[10], 0, 0.0, 0);
+    traj = load(argv[3], "Trajectory", argv[4], NULL, NULL);
+    plant = load(argv[5], "DCMotor", argv[6], argv[7], argv[8]);
+    ctl = load(argv[9], "ESOController", argv[10], NULL, NULL);
     for (i = 0; i < 3; i++) ref_vr[i] = (unsigned)atol(argv[11 + i]);
     u_vr = (unsigned)atol(argv[14]);
     theta_vr = (unsigned)atol(argv[15]);

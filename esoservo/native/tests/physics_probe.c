@@ -29,22 +29,30 @@ PROBE void probe_motor_init(DCMotor *motor, const double *p, const double *d, do
     motor_init(motor, &mp, &dist, &sensor, theta0, omega0, h_internal, h_smooth);
 }
 
-PROBE void probe_motor_advance(DCMotor *motor, double t, double dt, double u, double tau_ext,
-                               double *out)
-{
-    motor_advance(motor, t, dt, u, tau_ext);
-    out[0] = motor->theta_meas;
-    out[1] = motor->omega;
-    out[2] = motor->theta;
-    out[3] = friction_torque(motor->omega, &motor->p);
-}
-
+/* the outputs as the FMU's model_outputs makes them: the friction through the motor's memo,
+ * whose tanh the next step's first RK4 stage takes */
 PROBE void probe_motor_read(DCMotor *motor, double *out)
 {
     out[0] = motor->theta_meas;
     out[1] = motor->omega;
     out[2] = motor->theta;
-    out[3] = friction_torque(motor->omega, &motor->p);
+    out[3] = friction_torque_memo(motor->omega, &motor->p, &motor->friction);
+}
+
+/* tanh through a memo, for a sequence of arguments: out[k] = memo_tanh(x[k]) */
+PROBE void probe_memo_tanh(const double *x, int n, double *out)
+{
+    TanhMemo memo;
+    int k;
+    memset(&memo, 0, sizeof memo);
+    for (k = 0; k < n; k++) out[k] = memo_tanh(&memo, x[k]);
+}
+
+PROBE void probe_motor_advance(DCMotor *motor, double t, double dt, double u, double tau_ext,
+                               double *out)
+{
+    motor_advance(motor, t, dt, u, tau_ext);
+    probe_motor_read(motor, out);
 }
 
 PROBE void probe_controller_init(SampledController *c, int law, const double *g, const double *n,
