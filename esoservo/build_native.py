@@ -17,9 +17,10 @@ from esoservo.cosim import cc
 NATIVE = Path(__file__).resolve().parent / "native"   # the C sources of the native builds
 CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (esoservo.cosim.cc)
 # the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
-# call crosses three of them; link-time optimization inlines across them (the arithmetic is
-# the same: CFLAGS hold for every function). The source FMU's own build is the user's.
-LTO = ("-flto",)
+# call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
+# unrolls more (the arithmetic is the same: no contraction, no fast-math, CFLAGS hold for
+# every function). The source FMU's own build is the user's.
+FMU_BINARY_FLAGS = ("-O3", "-flto")
 
 
 class NativeBuildError(RuntimeError):
@@ -276,7 +277,7 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
         (src / name).write_text(text)
     units = c_files(files)     # relative to src: the binary holds no path of this build
     out = {}
-    so = compile_shared(units, Path(folder) / "linux" / f"{model}.so", include=["."], cwd=src, extra=LTO)
+    so = compile_shared(units, Path(folder) / "linux" / f"{model}.so", include=["."], cwd=src, extra=FMU_BINARY_FLAGS)
     out[f"binaries/{PLATFORMS[fmi_version]['linux']}/{model}.so"] = so.read_bytes()
     if windows is None:
         windows = find_compiler(MINGW) is not None
@@ -285,7 +286,7 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
         # one is a hash of the output path, here a temporary folder)
         dll = compile_shared(units, Path(folder) / "windows" / f"{model}.dll", compiler=MINGW,
                              include=["."], cwd=src,
-                             extra=(*LTO, "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+                             extra=(*FMU_BINARY_FLAGS, "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
                                     "-Wl,--disable-auto-image-base"))
         out[f"binaries/{PLATFORMS[fmi_version]['windows']}/{model}.dll"] = dll.read_bytes()
     return out
