@@ -1,7 +1,8 @@
 """Speed of the native (C) builds against the Python builds, side by side in one run.
 
 The paper's three-FMU loop (Trajectory + ESOController + DCMotor, case 1, OFCESO),
-microseconds per macro step of 0.2 ms for:
+microseconds per macro step of 0.2 ms (the best of --repeats rounds, interleaved: this
+machine's speed changes by up to two times within minutes) for:
   * our master (cosim) with the Python builds and with the native builds;
   * the plain Python loop of the physics modules (esoservo.plain_loop), the baseline;
   * a minimal C host (native/tests/loop_host.c) over the native builds: the floor of any
@@ -21,7 +22,8 @@ scenarios/case2_ofceso.toml --native` in a new process (its imports included). T
 average is printed with them: other processes share the cores. Everything is built into a
 temporary project.
 
-    python benchmarks/bench_native.py [--seconds 2] [--engine-seconds 1] [--no-case2] [--no-engines]
+    python benchmarks/bench_native.py [--seconds 10] [--engine-seconds 1] [--no-case2] [--no-engines]
+                                      [--repeats 3]
 """
 from __future__ import annotations
 
@@ -191,12 +193,15 @@ def engine(script: str, ssp: Path, seconds: float, args, one_core: bool = False)
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=2.0, help="simulated time for our master (s)")
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="simulated time of case 1 (s; runs of tens of ms are noise on this machine)")
     parser.add_argument("--engine-seconds", type=float, default=1.0,
                         help="simulated time for libcosim / Ecos with the Python builds (s); "
                              "the native builds get 10 times as much")
     parser.add_argument("--no-case2", action="store_true")
     parser.add_argument("--no-engines", action="store_true")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="rounds of every measurement, interleaved; the best of each is shown")
     args = parser.parse_args()
     shutil.copytree(paths.SCENARIOS, SCENARIOS)
     build_all(FMUS)
@@ -209,12 +214,17 @@ def main() -> int:
     n = round(args.seconds / TS)
     print(f"case 1 OFCESO, three FMUs, macro step {TS * 1e3} ms, 9 variables recorded; "
           f"our master {n} steps")
-    us = {"master, Python builds": master(args.seconds, False),
-          "master (former Python loop), Python builds": master(args.seconds, False, python_loop),
-          "master, native builds": master(args.seconds, True),
-          "master (former Python loop), native builds": master(args.seconds, True, python_loop),
-          "plain Python loop": plain(args.seconds),
-          "C host, native builds": c_host(args.seconds)}
+    # this machine's speed changes by up to two times within minutes: every measurement runs
+    # args.repeats times, interleaved round by round, and the best of each is shown
+    kinds = {"master, Python builds": lambda: master(args.seconds, False),
+             "master (former Python loop), Python builds": lambda: master(args.seconds, False, python_loop),
+             "master, native builds": lambda: master(args.seconds, True),
+             "master (former Python loop), native builds": lambda: master(args.seconds, True, python_loop),
+             "plain Python loop": lambda: plain(args.seconds),
+             "C host, native builds": lambda: c_host(args.seconds)}
+    rounds = [{label: run() for label, run in kinds.items()} for _ in range(args.repeats)]
+    us = {label: min((r[label] for r in rounds if r[label] is not None), default=None) for label in kinds}
+    print(f"  (best of {args.repeats} interleaved rounds)")
     if not args.no_engines:
         engines(us, args.engine_seconds)
     for label, value in us.items():
@@ -237,28 +247,42 @@ def main() -> int:
         out = PROJECT / "out"
         print("case 2 OFCESO, native builds, 500,000 steps end to end (load, run, results, metrics), "
               f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
-        floor = c_host(100.0, CASE2_PLANT)
-        floor_s = None if floor is None else floor * 500_000 * 1e-6
-        if floor_s is not None:
-            print(f"  the FMUs alone (C host)       : {floor_s:6.2f} s ({floor:.2f} us per step): the floor "
-                  "of every run below, whatever the host")
         with python_loop(), python_csv():
             before = case2(out / "former")[0]
-        runs = {"CSV": (case2(out / "csv"), 2.5),
-                ".npy": (case2(out / "npy", "result.npy"), 1.5),
-                "nothing recorded, metrics": (case2(out / "none", record=False), 1.0)}
-        same = (out / "former" / "result.csv").read_bytes() == (out / "csv" / "result.csv").read_bytes()
         print(f"  former loop and CSV formatter : {before:6.2f} s wall")
-        for label, ((wall, cpu, stepping, sinks), target) in runs.items():
+        # this machine's speed changes by up to two times within minutes: each kind runs
+        # args.repeats times, interleaved round by round, and the best of each is compared
+        kinds = {"CSV": (lambda: case2(out / "csv"), 2.5),
+                 ".npy": (lambda: case2(out / "npy", "result.npy"), 1.5),
+                 "nothing recorded, metrics": (lambda: case2(out / "none", record=False), 1.0)}
+        floors, best, walls = [], {}, []
+        for _ in range(args.repeats):
+            us_step = c_host(100.0, CASE2_PLANT)
+            if us_step is not None:
+                floors.append(us_step * 500_000 * 1e-6)
+            for label, (run, _) in kinds.items():
+                measured = run()
+                if label not in best or measured[0] < best[label][0]:
+                    best[label] = measured
+            walls.append(case2_command(out / "command"))
+        floor_s = min(floors) if floors else None
+        if floor_s is not None:
+            print(f"  the FMUs alone (C host)       : {floor_s:6.2f} s ({floor_s / 0.5:.2f} us per step): "
+                  "the floor of every run below, whatever the host")
+        print(f"  best of {args.repeats} interleaved rounds:")
+        for label, (_, target) in kinds.items():
+            wall, cpu, stepping, sinks = best[label]
             print(f"  {label:30s}: {wall:6.2f} s wall, former / this = {before / wall:5.2f}"
                   f"   (target <= {target} s, {9.2 / target:.1f}x the 9.2 s of the issue)")
             if floor_s:
-                print(f"  {'':30s}  wall / the FMUs alone = {wall / floor_s:5.2f}")
+                print(f"  {'':30s}  wall / the FMUs alone = {wall / floor_s:5.2f}, the loop / the FMUs "
+                      f"alone = {stepping / floor_s:5.2f}")
             print(f"  {'':30s}  {cpu:6.2f} s CPU; of the wall: the loop (stepping, guard, metrics) "
                   f"{stepping:5.2f} s, the result file {sinks:5.2f} s, the rest (load, instantiate, "
                   f"close, fsync) {max(wall - stepping - sinks, 0.0):5.2f} s")
-        walls = [case2_command(out / "command") for _ in range(2)]
-        print(f"  the command, in a new process : {min(walls):6.2f} s wall (best of 2; target <= 2.5 s)")
+        same = (out / "former" / "result.csv").read_bytes() == (out / "csv" / "result.csv").read_bytes()
+        print(f"  the command, in a new process : {min(walls):6.2f} s wall (best of {len(walls)}; "
+              "target <= 2.5 s)")
         print(f"  the two CSVs are byte for byte the same: {same}; "
               f"load average now {os.getloadavg()[0]:.1f}")
     print(json.dumps({k: v for k, v in us.items()}))

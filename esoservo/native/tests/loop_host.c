@@ -61,42 +61,60 @@ static Fmu load(const char *dir, const char *model, const char *guid, const char
     return f;
 }
 
-int main(int argc, char **argv)
+/* the value references of the loop's connections */
+typedef struct { unsigned ref[3], u, theta, in[4], out_u; } Wiring;
+
+/* STEPS macro steps of fresh instances; seconds of the loop, and the last u and theta */
+static double run(char **argv, long n, double h, const Wiring *v, double *u_out, double *theta_out)
 {
-    long n, k;
-    double h, ref[3], theta, in[4], u;
-    unsigned ref_vr[3], u_vr, theta_vr, in_vr[4], out_u_vr;
+    long k;
+    double ref[3], theta = 0.0, in[4], u;
     struct timespec a, b;
-    Fmu traj, plant, ctl;
-    int i;
-    if (argc != 22) { fprintf(stderr, "usage: see loop_host.c\n"); return 2; }
-    n = atol(argv[1]);
-    h = atof(argv[2]);
-    traj = load(argv[3], "Trajectory", argv[4], NULL, NULL);
-    plant = load(argv[5], "DCMotor", argv[6], argv[7], argv[8]);
-    ctl = load(argv[9], "ESOController", argv[10], NULL, NULL);
-    for (i = 0; i < 3; i++) ref_vr[i] = (unsigned)atol(argv[11 + i]);
-    u_vr = (unsigned)atol(argv[14]);
-    theta_vr = (unsigned)atol(argv[15]);
-    for (i = 0; i < 4; i++) in_vr[i] = (unsigned)atol(argv[16 + i]);
-    out_u_vr = (unsigned)atol(argv[20]);
-    (void)argv[21];
-    ctl.get_real(ctl.c, &out_u_vr, 1, &u);
+    Fmu traj = load(argv[3], "Trajectory", argv[4], NULL, NULL);
+    Fmu plant = load(argv[5], "DCMotor", argv[6], argv[7], argv[8]);
+    Fmu ctl = load(argv[9], "ESOController", argv[10], NULL, NULL);
+    ctl.get_real(ctl.c, &v->out_u, 1, &u);
     clock_gettime(CLOCK_MONOTONIC, &a);
     for (k = 0; k < n; k++) {
         double t = k * h;
         traj.step(traj.c, t, h, 1);
-        traj.get_real(traj.c, ref_vr, 3, ref);
-        plant.set_real(plant.c, &u_vr, 1, &u);
+        traj.get_real(traj.c, v->ref, 3, ref);
+        plant.set_real(plant.c, &v->u, 1, &u);
         plant.step(plant.c, t, h, 1);
-        plant.get_real(plant.c, &theta_vr, 1, &theta);
+        plant.get_real(plant.c, &v->theta, 1, &theta);
         in[0] = theta; in[1] = ref[0]; in[2] = ref[1]; in[3] = ref[2];
-        ctl.set_real(ctl.c, in_vr, 4, in);
+        ctl.set_real(ctl.c, v->in, 4, in);
         ctl.step(ctl.c, t, h, 1);
-        ctl.get_real(ctl.c, &out_u_vr, 1, &u);
+        ctl.get_real(ctl.c, &v->out_u, 1, &u);
     }
     clock_gettime(CLOCK_MONOTONIC, &b);
-    printf("US_PER_STEP %.4f u %.17g theta %.17g\n",
-           ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / 1e3 / n, u, theta);
+    *u_out = u;
+    *theta_out = theta;
+    return (b.tv_sec - a.tv_sec) + (b.tv_nsec - a.tv_nsec) * 1e-9;
+}
+
+int main(int argc, char **argv)
+{
+    long n;
+    double h, u, theta, seconds;
+    Wiring v;
+    int i;
+    if (argc != 22) { fprintf(stderr, "usage: see loop_host.c\n"); return 2; }
+    n = atol(argv[1]);
+    h = atof(argv[2]);
+    for (i = 0; i < 3; i++) v.ref[i] = (unsigned)atol(argv[11 + i]);
+    v.u = (unsigned)atol(argv[14]);
+    v.theta = (unsigned)atol(argv[15]);
+    for (i = 0; i < 4; i++) v.in[i] = (unsigned)atol(argv[16 + i]);
+    v.out_u = (unsigned)atol(argv[20]);
+    (void)argv[21];
+    /* untimed passes first, each on its own instances, for 0.3 s at least: a new process lands
+       on an idle core, whose clock takes a while to come up, and a short run would time that
+       (seen: 2.6 us per step for 10,000 steps, 0.9 for 250,000), and the first touch of the
+       code and data */
+    for (seconds = 0.0; seconds < 0.3;)
+        seconds += run(argv, n, h, &v, &u, &theta);
+    seconds = run(argv, n, h, &v, &u, &theta);
+    printf("US_PER_STEP %.4f u %.17g theta %.17g\n", seconds * 1e6 / n, u, theta);
     return 0;
 }
