@@ -147,7 +147,17 @@ def _values_header(interface, fmi_version: int, token: str) -> str:
     lines += ["};", "", "static const size_t model_value_offsets[] = {"]
     lines += [f"    {'(size_t)-1' if r.causality == 'independent' else f'offsetof(Values, {r.name})'},"
               for r in rows]
-    lines += ["};", "", "#endif", ""]
+    lines += ["};", "",
+              "/* the Real variables of each causality, checked for finite values: value references",
+              " * and offsets in Values (a -1 / 0 ends each list: C has no empty arrays) */"]
+    for causality in ("parameter", "input", "output"):
+        reals = [r for r in table if r.type == "Real" and r.causality == causality]
+        lines += [f"#define MODEL_N_REAL_{causality.upper()}S {len(reals)}",
+                  f"static const int model_real_{causality}_vrs[] = {{"
+                  + ", ".join([str(r.vr) for r in reals] + ["-1"]) + "};",
+                  f"static const size_t model_real_{causality}_offsets[] = {{"
+                  + ", ".join([f"offsetof(Values, {r.name})" for r in reals] + ["0"]) + "};"]
+    lines += ["", "#endif", ""]
     return "\n".join(lines)
 
 

@@ -69,34 +69,19 @@ static double real_in(void *block, int vr)
 }
 
 /* the Real variables of one causality, by value reference and where each lives in the
-   values: looked up once, checked every step */
-typedef struct { int count; int vr[FMI_RULE_N_VARIABLES]; size_t offset[FMI_RULE_N_VARIABLES]; } RealList;
+   values (tables generated into model_values.h): checked every step */
+typedef struct { int count; const int *vr; const size_t *offset; } RealList;
 
 enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
 static const char *const real_causalities[3] = {"parameter", "input", "output"};
+static const RealList real_lists[3] = {
+    {MODEL_N_REAL_PARAMETERS, model_real_parameter_vrs, model_real_parameter_offsets},
+    {MODEL_N_REAL_INPUTS, model_real_input_vrs, model_real_input_offsets},
+    {MODEL_N_REAL_OUTPUTS, model_real_output_vrs, model_real_output_offsets},
+};
 
-static const RealList *reals_of(int which)
-{
-    static RealList lists[3];
-    static volatile int ready;
-    int c, i;
-    if (!ready) {   /* the same result whoever fills it first */
-        for (c = 0; c < 3; c++) {
-            RealList list;
-            list.count = 0;
-            for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
-                if (fmi_rule_variables[i].type == FMI_RULE_REAL && strcmp(fmi_rule_variables[i].causality, real_causalities[c]) == 0) {
-                    list.vr[list.count] = i;
-                    list.offset[list.count++] = model_value_offsets[i];
-                }
-            lists[c] = list;
-        }
-        ready = 1;
-    }
-    return &lists[which];
-}
+static const RealList *reals_of(int which) { return &real_lists[which]; }
 
-/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
 /* every step's case: all finite (no text, no search) */
 static int all_finite(void *block, int which)
 {
