@@ -43,11 +43,18 @@ def _error_metrics(time, error, after, name):
     """max |e|, max |e| over the last WINDOW s and the RMS of e after `after` s, named for
     `name` ("z1" or "true_error")."""
     nan = float("nan")
-    last = time >= time[-1] - WINDOW
-    settled = time > after
-    return {f"max_abs_{name}": float(np.max(np.abs(error))),
-            f"max_abs_{name}_last_10s": float(np.max(np.abs(error[last]))),
-            rms_key(after, name): float(np.sqrt(np.mean(error[settled] ** 2))) if settled.any() else nan}
+    abs_error = np.abs(error)
+    if np.all(time[1:] >= time[:-1]):
+        # a time grid (every result of the master): the windows are slices, no masks or copies;
+        # the same elements in the same order, so the same numbers
+        last = abs_error[np.searchsorted(time, time[-1] - WINDOW, side="left"):]
+        settled = error[np.searchsorted(time, after, side="right"):]
+    else:
+        last = abs_error[time >= time[-1] - WINDOW]
+        settled = error[time > after]
+    return {f"max_abs_{name}": float(np.max(abs_error)),
+            f"max_abs_{name}_last_10s": float(np.max(last)),
+            rms_key(after, name): float(np.sqrt(np.mean(settled * settled))) if len(settled) else nan}
 
 
 def tracking_metrics(time, z1, u, beta_hat=None, wall_time=float("nan"), after=5.0,

@@ -819,7 +819,8 @@ def _beyond(result, limits):
     for sig, limit in limits.items():
         if all(part in result.names for part in signal_parts(sig)) and len(result):
             x = signal_values(result, sig)
-            bad = ~np.isfinite(x) | (np.abs(x) > limit)
+            # one pass: NaN and +-inf fail the comparison too (a limit of inf: the largest double)
+            bad = ~(np.abs(x) <= min(limit, sys.float_info.max))
             if bad.any():
                 i = int(np.argmax(bad))
                 return f"|{sig}| = {abs(x[i]):.3g} > {limit:g} at t = {result.time[i]:.6g} s"

@@ -55,6 +55,9 @@ class Guard:
             if value_class(var.type) == "float":
                 floats.append(j + 1)              # column in the recorder's table
         self.float_cols = np.array(floats, dtype=int)
+        # the usual case, the Real columns side by side: a slice, checked without copying it first
+        self.float_slice = (slice(int(floats[0]), int(floats[-1]) + 1)
+                            if floats and list(floats) == list(range(floats[0], floats[-1] + 1)) else None)
         self.limits = [(record.index(ref) + 1, lo, hi, ref) for ref, (lo, hi) in limits.items()]
         self.unrecorded = []                      # (array, index, name) of connected Reals
         recorded = set(record)
@@ -80,7 +83,8 @@ class Guard:
             return None
         block = rec.data[a:b]
         first = None                              # (row, column, bounds) of the earliest
-        if self.float_cols.size:
+        if self.float_cols.size and not (self.float_slice is not None
+                                         and np.isfinite(block[:, self.float_slice]).all()):
             bad = ~np.isfinite(block[:, self.float_cols])
             if bad.any():
                 r, c = np.argwhere(bad)[0]
