@@ -93,6 +93,7 @@ static int all_finite(void *block, int which)
     return finite;
 }
 
+/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
 static int first_non_finite(void *block, int which, char *out, size_t size)
 {
     const RealList *list = reals_of(which);
