@@ -19,8 +19,11 @@ CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (e
 # the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
 # call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
 # unrolls more (the arithmetic is the same: no contraction, no fast-math, CFLAGS hold for
-# every function). The source FMU's own build is the user's.
+# every function). A compiler or linker without LTO ($CC=clang without its linker plugin)
+# builds without it: slower, the same results. The source FMU's own build is the user's.
 FMU_BINARY_FLAGS = ("-O3", "-flto")
+WITHOUT_LTO = ("-O3",)
+
 
 
 class NativeBuildError(RuntimeError):
@@ -278,6 +281,15 @@ def build_description(model: str, files: dict) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
+def _compile_fmu_binary(units, output: Path, src: Path, compiler=None, extra=()) -> Path:
+    """One binary of an FMU with FMU_BINARY_FLAGS, or without LTO where that fails."""
+    try:
+        return compile_shared(units, output, compiler=compiler, include=["."], cwd=src,
+                              extra=(*FMU_BINARY_FLAGS, *extra))
+    except NativeBuildError:
+        return compile_shared(units, output, compiler=compiler, include=["."], cwd=src,
+                              extra=(*WITHOUT_LTO, *extra))
+
 def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
                      windows: bool | None = None) -> dict[str, bytes]:
     """{archive path: bytes} of the binaries: linux always, win64 where mingw-w64 is installed."""
@@ -287,17 +299,16 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
         (src / name).write_text(text)
     units = c_files(files)     # relative to src: the binary holds no path of this build
     out = {}
-    so = compile_shared(units, Path(folder) / "linux" / f"{model}.so", include=["."], cwd=src, extra=FMU_BINARY_FLAGS)
+    so = _compile_fmu_binary(units, Path(folder) / "linux" / f"{model}.so", src)
     out[f"binaries/{PLATFORMS[fmi_version]['linux']}/{model}.so"] = so.read_bytes()
     if windows is None:
         windows = find_compiler(MINGW) is not None
     if windows:
         # reproducible DLLs: no symbols, no time stamp, and a fixed image base (the automatic
         # one is a hash of the output path, here a temporary folder)
-        dll = compile_shared(units, Path(folder) / "windows" / f"{model}.dll", compiler=MINGW,
-                             include=["."], cwd=src,
-                             extra=(*FMU_BINARY_FLAGS, "-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
-                                    "-Wl,--disable-auto-image-base"))
+        dll = _compile_fmu_binary(units, Path(folder) / "windows" / f"{model}.dll", src, MINGW,
+                                  ("-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
+                                   "-Wl,--disable-auto-image-base"))
         out[f"binaries/{PLATFORMS[fmi_version]['windows']}/{model}.dll"] = dll.read_bytes()
     return out
 

@@ -118,3 +118,29 @@ def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     assert "python_backend.c" in log.read_text()
     build_native.build_native_fmu("Trajectory", 2, tmp_path / "native", windows=False)
     assert "physics_backend.c" in log.read_text()
+
+
+@needs_gcc
+def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
+    """The native binaries are linked with -flto where the compiler can (build_native's
+    FMU_BINARY_FLAGS); a compiler that refuses it builds them without, with the same results."""
+    import numpy as np
+    from fmpy import simulate_fmu
+    log = tmp_path / "cc.log"
+    refusing = tmp_path / "no-lto-cc"
+    refusing.write_text('#!/bin/sh\n'
+                        f'echo "$@" >> "{log}"\n'
+                        'for a in "$@"; do [ "$a" = "-flto" ] && { echo "no-lto-cc: -flto unsupported" >&2; exit 1; }; done\n'
+                        'exec gcc "$@"\n')
+    refusing.chmod(0o755)
+    with_lto = build_native.build_native_fmu("DCMotor", 2, tmp_path / "lto", windows=False)
+    monkeypatch.setenv("CC", str(refusing))
+    without = build_native.build_native_fmu("DCMotor", 2, tmp_path / "no-lto", windows=False)
+    compiles = log.read_text().splitlines()
+    assert any("-flto" in line for line in compiles)                      # tried first,
+    assert any("physics_backend.c" in line and "-flto" not in line for line in compiles)   # then without
+    runs = [simulate_fmu(str(f), stop_time=0.5, output_interval=2e-4, start_values={"u": 1.0, "f_amp": 1.0,
+                         "f_omega": 1.0}, output=["theta", "omega", "tau_friction"]) for f in (with_lto, without)]
+    for name in ("theta", "omega", "tau_friction"):
+        assert np.array_equal(runs[0][name], runs[1][name]), name
+    assert np.ptp(runs[0]["omega"]) > 0.1                                   # it moved
