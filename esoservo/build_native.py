@@ -25,7 +25,6 @@ FMU_BINARY_FLAGS = ("-O3", "-flto")
 WITHOUT_LTO = ("-O3",)
 
 
-
 class NativeBuildError(RuntimeError):
     """A native FMU cannot be built (no C compiler, a compile error)."""
 
@@ -289,6 +288,7 @@ def _compile_fmu_binary(units, output: Path, src: Path, compiler=None, extra=())
     except NativeBuildError:
         return compile_shared(units, output, compiler=compiler, include=["."], cwd=src,
                               extra=(*WITHOUT_LTO, *extra))
+
 
 def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
                      windows: bool | None = None) -> dict[str, bytes]:

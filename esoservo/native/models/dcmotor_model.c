@@ -79,7 +79,7 @@ void model_outputs(ModelState *m, Values *v)
     v->omega = m->motor.omega;
     v->theta_true = m->motor.theta;
     /* the next step's first k1 takes these tanh from the memo */
-    v->tau_friction = friction_torque_memo(m->motor.omega, &m->motor.p, &m->motor.friction);
+    v->tau_friction = friction_torque(m->motor.omega, &m->motor.p, &m->motor.friction);
 }
 
 /* interface.SAVED: time, theta, omega, theta_meas, noise */

@@ -6,16 +6,10 @@
 #include "esocontroller.h"
 
 /* ---- eso.py ---------------------------------------------------------------------------- */
+/* eso.py's phi: (B/m)*v + (l1/m)*S(v) + (l3/m)*P(v) [rad/s2], the nominal model's loss */
 static double phi(double v, const MotorParameters *n, FrictionMemo *memo)
 {
-    return (n->B * v + friction_torque_memo(v, n, memo)) / n->m;
-}
-
-double eso_phi(double v, const MotorParameters *n)
-{
-    FrictionMemo none;
-    memset(&none, 0, sizeof none);
-    return phi(v, n, &none);
+    return (n->B * v + friction_torque(v, n, memo)) / n->m;
 }
 
 void eso_update(ExtendedStateObserver *eso, double y, double u)
@@ -39,7 +33,7 @@ static double sgn(double x)
 
 static double model_compensation(double v, const MotorParameters *n, FrictionMemo *memo)
 {
-    return (n->B * v + friction_torque_memo(v, n, memo)) / n->kf;
+    return (n->B * v + friction_torque(v, n, memo)) / n->kf;
 }
 
 void controller_init(SampledController *c, int law, const Gains *g, const MotorParameters *nominal,

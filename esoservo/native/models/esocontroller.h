@@ -39,7 +39,6 @@ typedef struct {
     double y, z1, mu, g_filter, beta_hat, u;
 } SampledController;
 
-INTERNAL double eso_phi(double v, const MotorParameters *nominal);
 INTERNAL void eso_update(ExtendedStateObserver *eso, double y, double u);
 INTERNAL void controller_init(SampledController *c, int law, const Gains *g,
                               const MotorParameters *nominal, double Ts,

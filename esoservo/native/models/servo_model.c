@@ -39,15 +39,8 @@ double memo_tanh(TanhMemo *m, double x)
     return m->value;
 }
 
-double friction_torque_memo(double v, const MotorParameters *p, FrictionMemo *memo)
+double friction_torque(double v, const MotorParameters *p, FrictionMemo *memo)
 {
     return p->l1 * memo_tanh(&memo->coulomb, p->l2 * v)
            + p->l3 * (memo_tanh(&memo->stribeck_fast, p->l4 * v) - memo_tanh(&memo->stribeck_slow, p->l5 * v));
-}
-
-double friction_torque(double v, const MotorParameters *p)
-{
-    FrictionMemo none;
-    memset(&none, 0, sizeof none);
-    return friction_torque_memo(v, p, &none);
 }

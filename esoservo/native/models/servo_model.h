@@ -19,9 +19,8 @@ typedef struct { uint64_t x; double value; } TanhMemo;
 typedef struct { TanhMemo coulomb, stribeck_fast, stribeck_slow; } FrictionMemo;   /* l2, l4, l5 */
 INTERNAL double memo_tanh(TanhMemo *m, double x);
 
-/* Ff(v) in N.m at velocity v [rad/s] */
-INTERNAL double friction_torque(double v, const MotorParameters *p);
-/* the same, with a memo of its three tanh: a velocity met again costs no tanh */
-INTERNAL double friction_torque_memo(double v, const MotorParameters *p, FrictionMemo *memo);
+/* Ff(v) in N.m at velocity v [rad/s], its three tanh through `memo`: a velocity met again
+ * costs no tanh */
+INTERNAL double friction_torque(double v, const MotorParameters *p, FrictionMemo *memo);
 
 #endif

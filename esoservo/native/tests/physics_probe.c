@@ -36,7 +36,7 @@ PROBE void probe_motor_read(DCMotor *motor, double *out)
     out[0] = motor->theta_meas;
     out[1] = motor->omega;
     out[2] = motor->theta;
-    out[3] = friction_torque_memo(motor->omega, &motor->p, &motor->friction);
+    out[3] = friction_torque(motor->omega, &motor->p, &motor->friction);
 }
 
 /* tanh through a memo, for a sequence of arguments: out[k] = memo_tanh(x[k]) */
