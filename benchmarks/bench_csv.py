@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from esoservo import paths
+from esoservo.base import paths
 from esoservo.build_native import build_all_native, use_native
-from esoservo.cosim import cc, run_scenario
+from esoservo.base import cc
+from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink, native_csv_rows
 from esoservo.workspace import load as load_scenario
 

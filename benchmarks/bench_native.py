@@ -5,7 +5,7 @@ microseconds per macro step of 0.2 ms (the best of --repeats rounds, interleaved
 machine's speed changes by up to two times within minutes) for:
   * our master (cosim) with the Python builds and with the native builds;
   * the plain Python loop of the physics modules (esoservo.plain_loop), the baseline;
-  * a minimal C host (native/tests/loop_host.c) over the native builds: the floor of any
+  * a minimal C host (tests/c/loop_host.c) over the native builds: the floor of any
     host's per-step cost, i.e. what the FMUs themselves take;
   * libcosim (libcosimpy) and Ecos (ecospy) on the SSP exported by `esoservo export-ssp`,
     with the native builds and with the Python builds (each in its own process; the time
@@ -39,7 +39,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from esoservo import paths
+from esoservo.base import paths
 from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink
@@ -151,7 +151,7 @@ def c_host(seconds: float, plant=CASE1_PLANT) -> float | None:
     from esoservo.build_native import NATIVE, NativeBuildError, compile_executable
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            exe = compile_executable([NATIVE / "tests" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))
+            exe = compile_executable([Path(__file__).resolve().parent.parent / "tests" / "c" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))
         except NativeBuildError as missing:
             print(f"    (C host: {missing})")
             return None

@@ -63,7 +63,7 @@ metrics = ["rms(reference.x1d - plant.theta_true)", "max_abs_z1"]
 
 
 def main():
-    from esoservo import paths
+    from esoservo.base import paths
     from esoservo.build import build_all
     from esoservo.study import load_study, run_point, run_study
 

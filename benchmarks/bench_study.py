@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from esoservo.build import build_all
-from esoservo.paths import STUDIES
+from esoservo.base.paths import STUDIES
 from esoservo.study import connect, load_study, run_point
 
 STUDY = STUDIES / "monte_carlo.toml"
@@ -172,7 +172,7 @@ def main():
     print(f"\nratio 2 workers / 1 worker: {rates[2] / rates[1]:.2f}  (target >= 1.8)")
     print(f"ratio 2 workers / fmpy recipe: {rates[2] / rate_bag:.2f}")
 
-    from esoservo.paths import fmu_dir
+    from esoservo.base.paths import fmu_dir
     folder = Path(study.spec().get("fmus") or fmu_dir())   # where the study's runs took our FMUs
     plant = folder / ("native/DCMotor.fmu" if args.native else "DCMotor.fmu")
     fresh, reset = reset_vs_instantiate(plant)

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from esoservo import paths
+from esoservo.base import paths
 from esoservo.build import build_all
 from esoservo.build_native import build_all_native
 from esoservo.study import load_study, run_point, run_study
@@ -59,10 +59,9 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     shutil.copytree(paths.SCENARIOS, PROJECT / "scenarios")
-    shutil.copytree(paths.STUDIES, PROJECT / "studies")
     build_all(FMUS)
     build_all_native(FMUS / "native", versions=(2,))
-    study = load_study(PROJECT / "studies" / "monte_carlo.toml", native=True, fmus=FMUS)
+    study = load_study(PROJECT / "scenarios" / "studies" / "monte_carlo.toml", native=True, fmus=FMUS)
     points = study.points[:args.runs]
     load0 = os.getloadavg()[0]
     print(f"{study.path.name}: {len(points)} runs of case 2, 100 s (500,000 steps) each, native "

@@ -23,7 +23,8 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 from pythonfmu import FmuBuilder
 
-from esoservo import paths, registry
+from esoservo.base import paths
+from esoservo import registry
 from esoservo.fmu_support.variables import UNITS
 
 
@@ -42,7 +43,7 @@ def package_sources(packages) -> dict[str, str]:
     """{relative path: text} of the packages' Python files."""
     files = {}
     for package in packages:
-        for path in sorted((paths.PACKAGE / package).glob("*.py")):
+        for path in sorted(paths.package_folder(package).glob("*.py")):
             files[f"{package}/{path.name}"] = path.read_text()
     return files
 
@@ -98,9 +99,9 @@ def fmu_script(source: registry.Model, bundle: str, fmi_version: int, defaults: 
 
 def install_fmu(built: Path, dest: Path) -> Path:
     """Copy `built` to `dest` atomically: under a temporary name beside dest (see
-    esoservo.cosim.tempdirs.part_name; leftovers of dead builds are removed first), then renamed."""
-    from esoservo.cosim.outdir import atomic_file
-    from esoservo.cosim.tempdirs import remove_leftovers
+    esoservo.base.tempdirs.part_name; leftovers of dead builds are removed first), then renamed."""
+    from esoservo.base.files import atomic_file
+    from esoservo.base.tempdirs import remove_leftovers
     dest = Path(dest)
     remove_leftovers(str(dest.parent))
     with open(built, "rb") as src, atomic_file(dest, "wb") as dst:
@@ -162,7 +163,7 @@ def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
 def make_native_loadable(fmu: Path) -> None:
     """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
     import warnings
-    from esoservo.cosim import cc
+    from esoservo.base import cc
     from esoservo.fmu_support.native import NativeToolMissing, make_native_loadable
     try:
         make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
@@ -220,7 +221,7 @@ def complete_model_description(xml: bytes, interface) -> bytes:
 def rewrite_model_description(fmu: Path, change) -> None:
     """Replace modelDescription.xml inside the FMU archive by change(old_xml), atomically
     (a temporary file of this process beside it, then renamed)."""
-    from esoservo.cosim.outdir import atomic_file
+    from esoservo.base.files import atomic_file
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as src, atomic_file(fmu, "wb") as f, \
             zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as dst:

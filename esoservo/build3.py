@@ -35,7 +35,8 @@ import pythonfmu3
 from pythonfmu3 import FmuBuilder as Fmu3Builder
 
 from esoservo import build
-from esoservo import paths, registry
+from esoservo.base import paths
+from esoservo import registry
 from esoservo.build import (bundle_name, rewrite_model_description, source_and_defaults,
                             package_sources, write_bundle, fmu_script, install_fmu)
 from esoservo.fmu_support.variables import UNITS

@@ -1,6 +1,7 @@
 """Python-free builds of our three FMUs: C physics + one FMI 2.0 / 3.0 layer.
 
-The physics are C ports of the Python modules (native/models/); the FMI layer (native/src/,
+The physics are C ports of the Python modules (each model's c/ folder, registry.c_source); the
+FMI layer (native/src/,
 the one of every compiled build, fmu_support.native.layer_files) is written once for all
 three FMUs, here over its physics backend; each FMU's variable table
 (value references, names, types, causality, variability, start, min, max, unit) and
@@ -12,10 +13,10 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from esoservo.cosim import cc
+from esoservo.base import cc
 
-NATIVE = Path(__file__).resolve().parent / "native"   # the C sources of the native builds
-CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (esoservo.cosim.cc)
+NATIVE = Path(__file__).resolve().parent / "native"   # the one FMI layer's C sources (src/)
+CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (esoservo.base.cc)
 # the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
 # call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
 # unrolls more (the arithmetic is the same: no contraction, no fast-math, CFLAGS hold for
@@ -30,7 +31,7 @@ class NativeBuildError(RuntimeError):
 
 
 def find_compiler(name: str | None = None) -> str | None:
-    """The compiler `name` on PATH, or without a name the C compiler of esoservo.cosim.cc
+    """The compiler `name` on PATH, or without a name the C compiler of esoservo.base.cc
     ($CC, else gcc, else cc); None when there is none."""
     if name is not None:
         return shutil.which(name)
@@ -43,7 +44,7 @@ def find_compiler(name: str | None = None) -> str | None:
 def compile_shared(sources, output: Path, compiler: str | None = None, include=(), defines=(),
                    extra=(), cwd=None) -> Path:
     """Compile C sources into the shared library `output` (compiler: a cross compiler's
-    name; default esoservo.cosim.cc's, $CC honoured); raises NativeBuildError. With cwd,
+    name; default esoservo.base.cc's, $CC honoured); raises NativeBuildError. With cwd,
     sources are named relative to it (no build folder path in the binary)."""
     command = None
     if compiler is not None:
@@ -58,7 +59,7 @@ def compile_shared(sources, output: Path, compiler: str | None = None, include=(
 
 
 def compile_executable(sources, output: Path, libs=()) -> Path:
-    """A test or benchmark program (native/tests/) with our compiler flags."""
+    """A test or benchmark program (tests/c/) with our compiler flags."""
     try:
         return cc.compile_executable(sources, output, libs)
     except cc.CompilerError as e:
@@ -84,14 +85,18 @@ def servo_parameters_header() -> str:
     return "\n".join(lines)
 
 
-def compile_physics_probe(folder: Path) -> Path:
-    """The physics C files with test entry points (tests/test_native_physics.py)."""
-    models = NATIVE / "models"
+def compile_physics_probe(folder: Path, probe: Path) -> Path:
+    """Every model's C physics (not its FMI part, *_model.c) with the test entry points of
+    `probe` (tests/c/physics_probe.c, for tests/test_native_physics.py)."""
     folder = Path(folder)
     (folder / "servo_parameters.h").write_text(servo_parameters_header())
-    sources = [models / f for f in ("servo_model.c", "dcmotor.c", "esocontroller.c", "trajectory.c")]
-    return compile_shared(sources + [NATIVE / "src" / "pyfloat.c", NATIVE / "tests" / "physics_probe.c"],
-                          folder / "physics_probe.so", include=[models, NATIVE / "src", folder])
+    entries = dict.fromkeys(f for m in registry.MODELS.values() for f in m.c_sources)
+    sources = [registry.c_source(f) for f in entries if f.endswith(".c")]
+    # the FMI part of each model (over the layer's model.h) is left out: the probe calls the physics
+    sources = [s for s in sources if '#include "model.h"' not in s.read_text()]
+    include = dict.fromkeys(registry.c_source(f).parent for f in entries)
+    return compile_shared(sources + [NATIVE / "src" / "pyfloat.c", Path(probe)],
+                          folder / "physics_probe.so", include=[*include, NATIVE / "src", folder])
 
 
 # ---- the FMUs ------------------------------------------------------------------------------------
@@ -114,7 +119,7 @@ PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
 def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
     """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
     if dest_dir is None:
-        from esoservo.paths import fmu_dir
+        from esoservo.base.paths import fmu_dir
         dest_dir = fmu_dir() / "native"
     return Path(dest_dir) / registry.fmu_file_name(model, fmi_version)
 
@@ -174,7 +179,7 @@ def native_sources(model: str, fmi_version: int) -> dict[str, str]:
     spec = registry.model(model)
     interface = importlib.import_module(spec.interface)
     files = {f: (LAYER_DIR / f).read_text() for f in layer_files(fmi_version, "physics")}
-    files.update({Path(f).name: (NATIVE / f).read_text() for f in spec.c_sources})
+    files.update({Path(f).name: registry.c_source(f).read_text() for f in spec.c_sources})
     if any(f in registry.SERVO_C for f in spec.c_sources):
         files["servo_parameters.h"] = servo_parameters_header()
     files["fmi_rules.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
@@ -315,8 +320,8 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
 
 def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
     """A reproducible archive (sorted entries, fixed dates), written atomically
-    (esoservo.cosim.outdir.atomic_file: a temporary name beside it, then renamed)."""
-    from esoservo.cosim.outdir import atomic_file
+    (esoservo.base.files.atomic_file: a temporary name beside it, then renamed)."""
+    from esoservo.base.files import atomic_file
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:

@@ -29,8 +29,9 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from esoservo import paths, workspace
-from esoservo.paths import SCENARIOS as SCENARIO_DIR
+from esoservo.base import paths
+from esoservo import workspace
+from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
@@ -133,7 +134,8 @@ def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
 
 
 def _reproduce_worker(args):
-    from esoservo.cosim import interrupt, tempdirs
+    from esoservo.base import tempdirs
+    from esoservo.cosim import interrupt
     interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides, native, scenario_dir, fmus = args
     try:
@@ -220,11 +222,13 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
 
 def _scenarios(copy_to: Path | None) -> None:
     """`esoservo scenarios`: list the shipped scenario and study files with their descriptions,
-    or copy them (with the CSV tables they name) into copy_to/scenarios and copy_to/studies,
-    where they name ../fmus/ (copy_to/fmus) and each other as they do in the package."""
+    or copy them (with the CSV tables they name) into copy_to/scenarios and
+    copy_to/scenarios/studies, where they name ../fmus/ (copy_to/fmus) and each other as they
+    do in the package."""
     import tomllib
 
-    from esoservo.cosim.outdir import atomic_file, check_folder
+    from esoservo.base.files import atomic_file
+    from esoservo.cosim.outdir import check_folder
     if copy_to is None:
         for kind, title, folder in (("scenario", "scenarios", paths.SCENARIOS),
                                     ("study", "studies", paths.STUDIES)):
@@ -236,17 +240,15 @@ def _scenarios(copy_to: Path | None) -> None:
               "`esoservo scenarios --copy DIR` copies them for editing")
         return
     check_folder(copy_to, "--copy")
-    for source in (paths.SCENARIOS, paths.STUDIES):
-        target = Path(copy_to) / source.name
-        for path in sorted(p for p in source.iterdir() if p.is_file()):
-            dest = target / path.name
-            if dest.exists():
-                print(f"kept {dest} (exists)")
-                continue
-            target.mkdir(parents=True, exist_ok=True)
-            with atomic_file(dest, "wb") as f:
-                f.write(path.read_bytes())
-            print(f"wrote {dest}")
+    for path, relative in workspace.shipped_data():
+        dest = Path(copy_to) / relative
+        if dest.exists():
+            print(f"kept {dest} (exists)")
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(dest, "wb") as f:
+            f.write(path.read_bytes())
+        print(f"wrote {dest}")
 
 
 def main(argv=None) -> int:
@@ -335,12 +337,12 @@ def main(argv=None) -> int:
     p = sub.add_parser("scenarios", help="list the shipped scenarios and studies, or copy them "
                        "into a folder to edit")
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
-                   help="copy them into DIR/scenarios and DIR/studies (existing files are kept)")
+                   help="copy them into DIR/scenarios and DIR/scenarios/studies (existing files are kept)")
     _tune_parsers(sub)
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt
-    from esoservo.cosim.tempdirs import remove_leftovers
+    from esoservo.base.tempdirs import remove_leftovers
     remove_leftovers()      # what SIGKILLed runs left in the temporary folder
     with interrupt.installed():
         return _command(args)
@@ -351,7 +353,7 @@ def _command(args) -> int:
     from esoservo.cosim import ConfigurationError, CosimError, Interrupted
     from esoservo.cosim.errors import DivergedError
     from esoservo.cosim.outdir import check_folder, finite
-    from esoservo.cosim.tempdirs import remove_all
+    from esoservo.base.tempdirs import remove_all
     try:
         if args.command == "build":
             args.dest = paths.fmu_dir(args.dest)

@@ -10,9 +10,9 @@ PNG_DPI = 200        # 1500 px across a 7.5 in figure: fit for a paper
 
 def save_figure(fig, targets, **savefig) -> list[Path]:
     """Write `fig` to each target path, in the format its suffix names (PNG at PNG_DPI), each
-    atomically (esoservo.cosim.outdir.atomic_file: never a half-written figure); closes it."""
+    atomically (esoservo.base.files.atomic_file: never a half-written figure); closes it."""
     import matplotlib.pyplot as plt
-    from esoservo.cosim.outdir import atomic_file
+    from esoservo.base.files import atomic_file
     paths = [Path(t) for t in targets]
     try:
         for path in paths:

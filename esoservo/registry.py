@@ -1,30 +1,36 @@
 """Our FMUs, listed once: every build (esoservo.build, esoservo.build3, esoservo.build_native),
 the FMU scripts they generate, the C tables and the file names of the built FMUs come from here.
 
-A model is one subpackage esoservo/<package>/ holding its physics and interface.py (VARIABLES,
-MODEL_NAME, DESCRIPTION, DEFAULT_STEP and the hooks esoservo.fmu_support.table_logic calls:
-check, create, advance, outputs, internal_steps, SAVED / save / load), plus the C port of that
-physics in esoservo/native/models/ for the Python-free builds. The FMI slaves are not written
+A model is one folder at the repository's top level, <package>/ (installed as esoservo.<package>
+by pyproject.toml's package-dir), holding its physics, interface.py (VARIABLES, MODEL_NAME,
+DESCRIPTION, DEFAULT_STEP and the hooks esoservo.fmu_support.table_logic calls: check, create,
+advance, outputs, internal_steps, SAVED / save / load) and c/, the C port of that physics for the
+Python-free builds. The FMI slaves are not written
 per model: the builds generate each FMU's script from `Model.interface` over the one FMI 2.0 /
 FMI 3.0 slave of `SLAVE`, and the C tables from the same VARIABLES.
 
-A new model or law therefore touches only its own folder and this list:
-  * esoservo/<package>/interface.py and its physics, importing our other subpackages relatively
+A new model therefore touches only its own folder, this list and pyproject.toml:
+  * <package>/interface.py and its physics, importing our other subpackages relatively
     (`from ..servo.model import X`; the FMU carries them under its bundle name, and the build
     refuses an absolute `esoservo` import);
-  * for the native builds, its C port esoservo/native/models/<name>*.c / .h (the model part
-    declared by esoservo/native/src/model.h), named in `c_sources`;
-  * one `Model(...)` line in MODELS below.
-A new law of the controller is a change inside esoservo/controller_fmu (laws.py, interface.py)
-and its C port (native/models/esocontroller*.c); nothing here changes unless its Python code
-needs another of our subpackages (`uses`) or its C port another file (`c_sources`).
+  * for the native builds, its C port <package>/c/<name>*.c / .h (the model part declared by
+    esoservo/native/src/model.h), named in `c_sources` as "<package>/<file>";
+  * one `Model(...)` line in MODELS below;
+  * in pyproject.toml, its line in package-dir and in packages, and its c/ files in package-data
+    (tests/test_layout.py checks both against this list).
+A new law of the controller is a change inside controller_fmu/ (laws, interface.py, c/); nothing
+here changes unless its Python code needs another of our subpackages (`uses`) or its C port
+another file (`c_sources`).
 
-Imports nothing but the standard library: the native builds (no pythonfmu), the master and the
+Imports nothing but the standard library and esoservo.base.paths: the native builds (no pythonfmu), the master and the
 CLI read it, and no code carried inside an FMU does (that code imports only relatively).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+
+from esoservo.base.paths import package_folder
 
 FMI_VERSIONS = (2, 3)
 # the file name of a built FMU: <model><SUFFIX[version]>.fmu, the same for the Python and the
@@ -36,14 +42,14 @@ SLAVE = {2: ("fmu_support.slave", "TableSlave"), 3: ("fmu_support.slave3", "Tabl
 SUPPORT = "fmu_support"
 # the C port of esoservo.servo (the motor model both motor-side FMUs share; with the generated
 # servo_parameters.h), a model file like the others
-SERVO_C = ("models/servo_model.c", "models/servo_model.h")
+SERVO_C = ("servo/servo_model.c", "servo/servo_model.h")
 
 
 @dataclass(frozen=True)
 class Model:
     name: str              # the FMU's modelName / modelIdentifier (= interface.MODEL_NAME)
     package: str           # esoservo.<package>: interface.py and the physics
-    c_sources: tuple       # files under esoservo/native/ of the model's own C port
+    c_sources: tuple       # its C port: "<package>/<file>", the file in that package's c/ folder
     uses: tuple = ("servo",)            # our other subpackages its Python code imports
     fmi_versions: tuple = FMI_VERSIONS  # the FMI versions it is built for
 
@@ -60,12 +66,19 @@ class Model:
 
 MODELS = {m.name: m for m in (
     Model("DCMotor", "plant_fmu",
-          SERVO_C + ("models/dcmotor.c", "models/dcmotor.h", "models/dcmotor_model.c")),
+          SERVO_C + ("plant_fmu/dcmotor.c", "plant_fmu/dcmotor.h", "plant_fmu/dcmotor_model.c")),
     Model("ESOController", "controller_fmu",
-          SERVO_C + ("models/esocontroller.c", "models/esocontroller.h", "models/esocontroller_model.c")),
+          SERVO_C + ("controller_fmu/esocontroller.c", "controller_fmu/esocontroller.h",
+                     "controller_fmu/esocontroller_model.c")),
     Model("Trajectory", "trajectory_fmu",
-          ("models/trajectory.c", "models/trajectory.h", "models/trajectory_model.c")),
+          ("trajectory_fmu/trajectory.c", "trajectory_fmu/trajectory.h", "trajectory_fmu/trajectory_model.c")),
 )}
+
+
+def c_source(entry: str) -> Path:
+    """The file of a `c_sources` entry "<package>/<file>": <package folder>/c/<file>."""
+    package, _, name = entry.partition("/")
+    return package_folder(package) / "c" / name
 
 
 def model(name: str) -> Model:

@@ -3,7 +3,7 @@
 A study file (TOML, paths relative to it):
 
     description = "Sample time"
-    scenario = "../scenarios/case1_ofceso.toml"     # the base scenario
+    scenario = "../case1_ofceso.toml"     # the base scenario, relative to this file
     combine = "product"      # full factorial (default) or "zip" (all factors of one length)
     timeout = 600            # s of wall time per point (default: none)
     [set]                    # overrides of every point, like `esoservo run --set`
@@ -74,8 +74,8 @@ import numpy as np
 
 from esoservo.cosim import ConfigurationError, CosimError
 from esoservo.cosim.errors import closest_names
-from esoservo.cosim import tempdirs
-from esoservo.cosim.outdir import atomic_write
+from esoservo.base import tempdirs
+from esoservo.base.files import atomic_write
 from esoservo.cosim.values import coerce, settable, value_class
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.study_sensitivity import design_matrix as design_matrix_of
@@ -201,7 +201,7 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     shipped scenario (default ./fmus); a study of more than `max_points` points is refused
     before any is made. Raises StudyError (one line per mistake, every mistake of the file at
     once) before anything runs."""
-    from esoservo import paths
+    from esoservo.base import paths
     path = Path(path)
     fmus = str(paths.fmu_dir(fmus))   # absolute: the workers may run elsewhere
     errors = []
@@ -1216,7 +1216,7 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
     if args.scheduler:   # a scheduler that does not answer is an input error: check it now
         connect(args.scheduler)[0].close()
-    from esoservo import paths
+    from esoservo.base import paths
     out = args.out or paths.out_dir("studies", args.study.stem)
     print(f"{study.path}: {len(study.points)} points"
           + (f", running the first {args.limit}" if args.limit else "")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from esoservo.cosim.outdir import atomic_file
+from esoservo.base.files import atomic_file
 from esoservo.figure_files import save_figure as write_figure
 from esoservo.study_sensitivity import analyse
 

@@ -1,12 +1,12 @@
 """The user's work folder, and the shipped files found from any folder.
 
-The package ships the paper's scenarios and the robustness studies (esoservo/scenarios,
-esoservo/studies; see esoservo.paths) but never holds FMUs or results: those go where the user
+The package ships the paper's scenarios and the robustness studies (scenarios/ and
+scenarios/studies/ of the checkout; see esoservo.base.paths) but never holds FMUs or results: those go where the user
 works. Two rules make the shipped files usable from any folder:
 
 - a scenario or study path that does not exist is looked up among the shipped ones, by its
   name (`scenarios/case1_pid.toml`, `case1_pid.toml` and `case1_pid` all name it);
-- an FMU that a shipped file names (`../fmus/DCMotor.fmu`, i.e. inside the package) is taken
+- an FMU that a shipped file names (`../fmus/DCMotor.fmu`, beside the shipped scenarios) is taken
   from the FMU folder instead (default ./fmus), and one of ours that is missing there is
   built there on first use, with a line saying so.
 """
@@ -15,21 +15,31 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from esoservo import paths
+from esoservo.base import paths
 
-# where the shipped scenarios' "../fmus/X.fmu" point: inside the package, where no FMU ever is
-_SHIPPED_FMUS = paths.PACKAGE / "fmus"
+# where the shipped scenarios' "../fmus/X.fmu" point: beside the shipped scenarios, i.e. the
+# checkout's fmus/ (when ./fmus is the checkout's, the same folder) or inside the installed
+# package, where no FMU ever is
+_SHIPPED_FMUS = paths.SCENARIOS.parent / "fmus"
 _KINDS = {"scenario": (paths.SCENARIOS, (".toml", ".ssp", ".ssd")), "study": (paths.STUDIES, (".toml",))}
 
 
 def is_shipped(path) -> bool:
-    return Path(path).absolute().is_relative_to(paths.PACKAGE)
+    return Path(path).absolute().is_relative_to(paths.SCENARIOS)
 
 
 def shipped(kind: str) -> list[Path]:
     """The shipped scenario or study files, sorted by name."""
     folder, suffixes = _KINDS[kind]
     return sorted(p for p in folder.iterdir() if p.suffix in suffixes)
+
+
+def shipped_data() -> list[tuple[Path, Path]]:
+    """Every shipped data file (scenarios, their tables, studies; not the packages' Python) with
+    its path relative to the folder holding scenarios/: what `esoservo scenarios --copy` copies."""
+    top = paths.SCENARIOS.parent
+    return [(p, p.relative_to(top)) for folder in (paths.SCENARIOS, paths.STUDIES)
+            for p in sorted(folder.iterdir()) if p.is_file() and p.suffix not in (".py", ".pyc")]
 
 
 def find(path, kind: str) -> Path:

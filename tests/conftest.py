@@ -37,7 +37,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
-from esoservo import paths, registry
+from esoservo.base import paths
+from esoservo import registry
 
 REPO = Path(__file__).resolve().parent.parent
 MODELS = tuple(registry.MODELS)   # our FMUs (esoservo.registry)
@@ -290,9 +291,9 @@ def fmu_factory():
 # A copy of the project's scenarios beside a temporary fmus/ folder, made when the tests
 # start and removed at their end: tests build and run there, never in the repository.
 PROJECT = Path(tempfile.mkdtemp(prefix="esoservo-tests-"))
-SCENARIOS, STUDIES, FMUS = PROJECT / "scenarios", PROJECT / "studies", PROJECT / "fmus"
-shutil.copytree(paths.SCENARIOS, SCENARIOS)
-shutil.copytree(paths.STUDIES, STUDIES)
+SCENARIOS, FMUS = PROJECT / "scenarios", PROJECT / "fmus"
+STUDIES = SCENARIOS / paths.STUDIES.relative_to(paths.SCENARIOS)
+shutil.copytree(paths.SCENARIOS, SCENARIOS, ignore=shutil.ignore_patterns("__pycache__"))
 FMUS.mkdir()
 atexit.register(shutil.rmtree, PROJECT, True)
 

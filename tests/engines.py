@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from esoservo import registry
-from esoservo import paths
+from esoservo.base import paths
 
 REPO = Path(__file__).resolve().parent.parent
 TIMEOUT = 300

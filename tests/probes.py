@@ -132,7 +132,7 @@ def build_table_probe(script, **kwargs):
 
     from pythonfmu.builder import FmuBuilder
 
-    from esoservo import paths
+    from esoservo.base import paths
     sys.path.insert(0, str(paths.PACKAGE))
     try:
         return pathlib.Path(FmuBuilder.build_FMU(

@@ -20,7 +20,7 @@ from conftest import REPO as ROOT
 from esoservo.cli import main
 from esoservo.metrics import result_metrics
 from probes import build_probes
-from esoservo import paths
+from esoservo.base import paths
 
 K, R, D, M_B = 0.1, 1.0, 1e-3, -0.05
 

@@ -151,7 +151,7 @@ def test_a_misspelt_parameter_in_a_scenario_file_suggests_the_closest_settable_n
 
 
 def test_atomic_writes_fsync_unless_told_not_to(tmp_path, monkeypatch):
-    from esoservo.cosim.outdir import atomic_write
+    from esoservo.base.files import atomic_write
     synced = []
     real = os.fsync
     monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real(fd))

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.cosim.cc import compiler
+from esoservo.base.cc import compiler
 
 from engines import (REPO, ecos_column, native_tools_or_skip, probe_ssd, run_ecos_cli, run_ecospy,
                      run_libcosim)

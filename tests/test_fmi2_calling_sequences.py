@@ -24,7 +24,7 @@ from conftest import MODELS
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance, has_wrapper
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
-from esoservo import paths
+from esoservo.base import paths
 
 TS = 2e-4              # s, the controller's default sample time and our step
 REACHABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)

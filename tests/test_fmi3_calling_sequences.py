@@ -28,7 +28,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 from conftest import MODELS
 from conftest import FMI2_DISCARD as DISCARD, FMI2_ERROR as ERROR, FMI2_OK as OK
 from conftest import Instance3, has_wrapper
-from esoservo.cosim.cc import compiler
+from esoservo.base.cc import compiler
 from esoservo.fmu_support import rules
 from esoservo.fmu_support.rules import INITIALIZATION, INSTANTIATED, STEP, TERMINATED
 from test_fmi2_calling_sequences import N_STEPS, REACHABLE, READABLE, X1D, new_lines, status

@@ -4,18 +4,12 @@ import ast
 from pathlib import Path
 
 
-REPO = Path(__file__).resolve().parent.parent
-PACKAGE = REPO / "esoservo"   # one import namespace: every module of ours is esoservo.*
-SUBPACKAGES = ("servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim")
+from layout import module_files   # one import namespace: every module of ours is esoservo.*
+
+SUBPACKAGES = ("base", "servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
+               "scenarios")
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
            "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
-
-
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(REPO).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
 
 
 def _imports(path: Path, module: str) -> set[str]:
@@ -41,7 +35,7 @@ def _imports(path: Path, module: str) -> set[str]:
 
 
 def _our_modules() -> dict[str, Path]:
-    return {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    return module_files()
 
 
 def _layer(module: str) -> str:
@@ -131,6 +125,11 @@ def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
     for module, imported in everything.items():
         if _layer(module) == "cosim":
             bad = sorted(i for i in imported if _layer(i) in ours)
+            assert not bad, f"{module} imports {bad}"
+    # base is below everything: it imports nothing of ours but itself
+    for module, imported in everything.items():
+        if _layer(module) == "base":
+            bad = sorted(i for i in imported if i.startswith("esoservo") and _layer(i) != "base")
             assert not bad, f"{module} imports {bad}"
     controller = {i for m, imp in everything.items() if _layer(m) == "controller_fmu" for i in imp}
     assert not [i for i in controller if _layer(i) == "plant_fmu"]

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.cosim.cc import compiler
+from esoservo.base.cc import compiler
 
 from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
 from probes import build_table_probe
@@ -208,7 +208,7 @@ def test_idempotent_and_windows_untouched(work, tmp_path):
 
 
 def test_missing_compiler_raises_clear_error(work, tmp_path, monkeypatch):
-    from esoservo.cosim import cc
+    from esoservo.base import cc
     copy = tmp_path / "x.fmu"
     shutil.copy(work["raw"], copy)
     with pytest.raises(native.NativeToolMissing, match="gcc"):

@@ -1,9 +1,10 @@
-"""The C physics (native/models/*.c) equal the Python physics modules, which are the
+"""The C physics (each model's c/ folder) equal the Python physics modules, which are the
 specification, step by step and to the last bit: the motor (RK4 with its shorter last
 sub-step, the h_smooth rule, friction, disturbance, sensor noise from CPython's own
 generator, encoder quantization), the ESO and the three laws with saturation, the
 trajectories, and the repr() of floats that the error messages use."""
 import ctypes
+from pathlib import Path
 import dataclasses
 import math
 import random
@@ -23,7 +24,8 @@ ARRAY = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    lib = ctypes.CDLL(str(compile_physics_probe(tmp_path_factory.mktemp("probe"))))
+    lib = ctypes.CDLL(str(compile_physics_probe(tmp_path_factory.mktemp("probe"),
+                                            Path(__file__).parent / "c" / "physics_probe.c")))
     for name in ("probe_motor_size", "probe_controller_size"):
         getattr(lib, name).restype = ctypes.c_size_t
     lib.probe_motor_init.argtypes = [ctypes.c_void_p, ARRAY, ARRAY, D, ctypes.c_int, ctypes.c_int,
@@ -160,7 +162,7 @@ REPRS = [0.0, -0.0, 1.0, -1.5, 0.1, 2e-4, 1e-5, 0.0001, 123456789.0, 1e15, 1e16,
 
 
 def test_memo_tanh_is_tanh_bit_for_bit_whatever_came_before(lib):
-    """The friction's memo (native/models/servo_model.c) answers an argument met again from
+    """The friction's memo (esoservo/servo/c/servo_model.c) answers an argument met again from
     its last call: by bits, so -0.0 after +0.0, a NaN after itself, a subnormal, a value met
     again after another all come back as math.tanh gives them."""
     rng = random.Random(5)

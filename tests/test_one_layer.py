@@ -18,9 +18,9 @@ import pytest
 from esoservo import build_native, registry
 from esoservo.fmu_support import native
 from esoservo.fmu_support.native import LAYER_DIR, layer_files
+from layout import REPO, source_files
 
 GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
-PACKAGE = Path(build_native.__file__).parent
 # what only the FMI layer may hold: the generated rule tables and the rule lines' words
 RULE_MARKS = ("FMI_RULE_FMT_", "fmi_rule_calls", "fmi_rule_set_rules", "is not allowed in state", "FMI_RULE_CALL_")
 
@@ -44,7 +44,7 @@ def _included(units, folder: Path, include=()) -> set[Path]:
 @pytest.mark.parametrize("model", sorted(registry.MODELS))
 def test_native_builds_compile_the_layer_and_their_model_only(model, version, tmp_path):
     files = build_native.native_sources(model, version)
-    own = {Path(f).name: build_native.NATIVE / f for f in registry.MODELS[model].c_sources}
+    own = {Path(f).name: registry.c_source(f) for f in registry.MODELS[model].c_sources}
     layer = set(layer_files(version, "physics"))
     for name, text in files.items():
         if name in layer:
@@ -94,12 +94,13 @@ def test_the_layer_folder_holds_the_layer_only():
 def test_no_fmi_rules_in_c_outside_the_layer():
     """The rules reach C once, through fmi_rules.h into native/src; the models, the tests'
     C hosts and the master's loop hold none of them."""
-    outside = [p for p in PACKAGE.rglob("*") if p.suffix in (".c", ".h") and LAYER_DIR not in p.parents]
+    outside = [p for p in source_files((".c", ".h")) + sorted((REPO / "tests" / "c").glob("*.c"))
+               if LAYER_DIR not in p.parents]
     assert outside, "no C sources found outside the layer: the scan looks in the wrong place"
     for path in outside:
         text = path.read_text()
         found = [m for m in RULE_MARKS if m in text] + re.findall(r'#include "fmi_rules\.h"', text)
-        assert not found, f"{path.relative_to(PACKAGE)}: {found}"
+        assert not found, f"{path.relative_to(REPO)}: {found}"
 
 
 @needs_gcc

@@ -142,7 +142,7 @@ def test_after_sigkill_the_next_run_takes_over_and_removes_the_leftovers(tmp_pat
     _, tmp = environment(tmp_path)
     killed = [n for n in os.listdir(tmp) if n.startswith(f"cosim-fmu-{run.pid}-")]
     assert killed                                  # the killed run's real extraction folders
-    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as esoservo.cosim.tempdirs names them
+    dead_folder = tmp / f"cosim-ssp-{run.pid}-abcd1234"     # as esoservo.base.tempdirs names them
     dead_folder.mkdir()
     live_folder = tmp / f"cosim-fmu-{os.getpid()}-abcd1234"
     live_folder.mkdir()

@@ -13,7 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from esoservo import paths, registry
+from esoservo.base import paths
+from esoservo import registry
+from layout import module_files
 
 PACKAGE = paths.PACKAGE
 # the code that builds our FMUs or runs inside them for every model: it may know the models
@@ -37,22 +39,22 @@ def _strings(path: Path, code_only: bool = False):
 
 
 def test_every_model_package_is_registered_under_its_model_name():
-    packages = sorted(p.parent.name for p in PACKAGE.glob("*/interface.py"))
+    packages = sorted(m.split(".")[1] for m in module_files() if m.count(".") == 2 and m.endswith(".interface"))
     assert packages == sorted(m.package for m in registry.MODELS.values())
     for name, model in registry.MODELS.items():
         interface = importlib.import_module(model.interface)
         assert interface.MODEL_NAME == name == model.name
         for package in model.packages:
-            assert (PACKAGE / package / "__init__.py").is_file(), (name, package)
+            assert (paths.package_folder(package) / "__init__.py").is_file(), (name, package)
         for source in model.c_sources:
-            assert (paths.NATIVE_SOURCES / source).is_file(), (name, source)
+            assert registry.c_source(source).is_file(), (name, source)
         assert set(model.fmi_versions) <= set(registry.FMI_VERSIONS)
 
 
 def test_no_model_package_writes_its_own_slave():
     """The slave class of each FMU is generated from the registry (build.fmu_script)."""
     for model in registry.MODELS.values():
-        assert not (PACKAGE / model.package / "slave.py").exists(), model.package
+        assert not (paths.package_folder(model.package) / "slave.py").exists(), model.package
 
 
 @pytest.mark.parametrize("relative", GENERIC)
@@ -65,9 +67,8 @@ def test_the_builds_and_slaves_name_no_model(relative):
 
 
 def test_the_fmi3_file_name_suffix_has_one_home():
-    spelled = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
-               if any(s.startswith("_fmi3") for s in _strings(p))]
-    assert spelled == ["registry.py"]
+    spelled = [m for m, p in module_files().items() if any(s.startswith("_fmi3") for s in _strings(p))]
+    assert spelled == ["esoservo.registry"]
 
 
 @pytest.mark.parametrize("name", sorted(registry.MODELS))

@@ -242,7 +242,7 @@ def test_an_impossible_spec_exits_1_naming_the_binding_limit(tmp_path, capsys, c
 
 def test_analyze_prints_the_linear_figures_of_a_scenario(tmp_path, capsys, fmus):
     """The paper's case 1 scenario (its controller on the FMU's defaults, the paper's gains)."""
-    from esoservo.paths import SCENARIOS
+    from esoservo.base.paths import SCENARIOS
     from esoservo.tune import linear
     from esoservo.controller_fmu.laws import Gains
     from esoservo.servo.model import MotorParameters
@@ -300,7 +300,7 @@ def test_the_papers_motor_gets_gains_no_worse_than_the_papers_on_case_1(tmp_path
     """tune on the paper's motor (Stribeck friction is not in a motor file), then both its gains
     and the paper's on the paper's own case 1 scenario (its plant, Stribeck included, its 50 s),
     compared on every metric of the paper (esoservo run's metrics.json, as reproduce's table)."""
-    from esoservo.paths import SCENARIOS
+    from esoservo.base.paths import SCENARIOS
     path = tmp_path / "paper_motor.toml"
     path.write_text(PAPER_MOTOR)
     out = tmp_path / "tuned"
@@ -331,7 +331,7 @@ def test_the_sampled_data_floor_is_the_linear_loops_and_the_rules_beta_hat0_remo
     FMUs with the switching term off (gamma 0, beta_hat0 0) leave the linear prediction to
     10 %; with the rules' beta_hat0 (still gamma 0) less than half of it."""
     from esoservo.controller_fmu.laws import Gains
-    from esoservo.paths import SCENARIOS
+    from esoservo.base.paths import SCENARIOS
     from esoservo.tune import rules
     path = tmp_path / "paper_motor.toml"
     path.write_text(PAPER_MOTOR)

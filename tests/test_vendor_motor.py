@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from esoservo.cosim import load_scenario, run_scenario
-from esoservo import paths
+from esoservo.base import paths
 
 SCENARIOS = paths.SCENARIOS
 HORIZON = 10.0   # s

@@ -20,7 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from esoservo import paths
+from esoservo.base import paths
+from esoservo import registry
+from layout import PACKAGES, folder_of
 
 REPO = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
@@ -57,10 +59,13 @@ def test_the_wheel_installs_esoservo_and_nothing_else_at_the_top_level(dist):
     dist_info = {t for t in top if t.endswith(".dist-info")}
     assert len(dist_info) == 1 and top - dist_info == {"esoservo"}, sorted(top)
     # what the commands read at run time, beside the Python code
-    shipped = {p.relative_to(paths.PACKAGE.parent).as_posix()
-               for folder in (paths.SCENARIOS, paths.STUDIES, paths.NATIVE_SOURCES,
-                              paths.PACKAGE / "fmu_support")
-               for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+    shipped = {f"{package.replace('.', '/')}/{p.relative_to(folder_of(package)).as_posix()}"
+               for package in PACKAGES for folder in [folder_of(package)]
+               for p in folder.glob("*") if p.is_file() and p.suffix != ".pyc"}
+    shipped |= {f"esoservo/{p.relative_to(paths.PACKAGE).as_posix()}"
+                for p in paths.NATIVE_SOURCES.rglob("*") if p.is_file()}
+    shipped |= {f"esoservo/{m.package}/c/{p.name}" for m in registry.MODELS.values()
+                for p in (paths.package_folder(m.package) / "c").iterdir()}
     assert shipped and shipped <= set(names), sorted(shipped - set(names))
     assert "esoservo/native/src/python_backend.c" in names and "esoservo/native/src/fmi2.c" in names
     # metadata a package index shows
@@ -73,7 +78,8 @@ def test_the_sdist_carries_the_sources_tests_need_not(dist):
     with tarfile.open(dist["sdist"]) as sdist:
         names = {n.split("/", 1)[1] for n in sdist.getnames() if "/" in n}
     for needed in ("pyproject.toml", "README.md", "LICENSE", "esoservo/native/src/fmi3.c",
-                   "esoservo/scenarios/case1_ofceso.toml", "esoservo/studies/monte_carlo.toml"):
+                   "scenarios/case1_ofceso.toml", "scenarios/studies/monte_carlo.toml",
+                   "plant_fmu/c/dcmotor.c", "controller_fmu/interface.py"):
         assert needed in names, needed
 
 
@@ -106,6 +112,11 @@ def test_the_installed_wheel_works_from_an_empty_folder_with_the_checkouts_numbe
     where = _run([python, "-c", "import esoservo; print(esoservo.__file__)"], cwd=work,
                  env=env).stdout.strip()
     assert Path(where).is_relative_to(site), where
+    # every package the card's layout maps into esoservo imports from the wheel, from its folder there
+    folders = _run([python, "-c", "import importlib, sys\n"
+                    "for p in sys.argv[1:]: print(importlib.import_module(p).__path__[0])", *PACKAGES],
+                   cwd=work, env=env).stdout.split("\n")[:len(PACKAGES)]
+    assert [Path(f) for f in folders] == [site.joinpath(*p.split(".")) for p in PACKAGES], folders
 
     esoservo = env_dir / "bin" / "esoservo"
     _run([esoservo, "build"], cwd=work, env=env)
@@ -120,7 +131,7 @@ def test_the_installed_wheel_works_from_an_empty_folder_with_the_checkouts_numbe
 
     listed = _run([esoservo, "scenarios", "--copy", work / "mine"], cwd=work, env=env)
     assert (work / "mine" / "scenarios" / "case1_ofceso.toml").is_file(), listed.stdout
-    assert (work / "mine" / "studies" / "monte_carlo.toml").is_file()
+    assert (work / "mine" / "scenarios" / "studies" / "monte_carlo.toml").is_file()
 
     after = _snapshot(site)
     assert after == before, sorted(set(after.items()) ^ set(before.items()))[:10]

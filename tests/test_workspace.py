@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
-from esoservo import paths, workspace
+from esoservo.base import paths
+from esoservo import workspace
 
 
 def esoservo(*args, cwd):
@@ -37,7 +38,7 @@ def test_a_shipped_file_is_found_by_its_name_and_a_users_file_wins(tmp_path, mon
 
 
 def test_fmus_named_by_shipped_files_come_from_the_fmu_folder(tmp_path):
-    inside = str(paths.PACKAGE / "fmus" / "native" / "Somebody.fmu")
+    inside = str(paths.SCENARIOS.parent / "fmus" / "native" / "Somebody.fmu")
     assert workspace.locate_fmu(inside, str(tmp_path)) == str(tmp_path / "native" / "Somebody.fmu")
     other = str(tmp_path / "vendor" / "X.fmu")
     assert workspace.locate_fmu(other, str(tmp_path / "fmus")) == other   # not ours: untouched
@@ -76,10 +77,14 @@ def test_scenarios_lists_and_copies_keeping_the_users_files(tmp_path):
     assert rc == 0, err
     assert (tmp_path / "w" / "scenarios" / "case1_pid.toml").read_text() == "# edited\n"
     assert "kept" in out and "case1_pid.toml" in out
-    for source in (paths.SCENARIOS, paths.STUDIES):
-        for path in source.iterdir():
-            if path.is_file() and path.name != "case1_pid.toml":
-                assert (tmp_path / "w" / source.name / path.name).read_bytes() == path.read_bytes()
+    copied = workspace.shipped_data()
+    assert {r.parts[0] for _, r in copied} == {"scenarios"} and len(copied) > 15
+    assert {p.suffix for p, _ in copied} == {".toml", ".csv"}
+    for path, relative in copied:
+        if path.name != "case1_pid.toml":
+            assert (tmp_path / "w" / relative).read_bytes() == path.read_bytes()
+    assert (tmp_path / "w" / "scenarios" / "studies" / "monte_carlo.toml").is_file()
+    assert not list((tmp_path / "w").rglob("*.py"))
 
 
 def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch):
@@ -96,7 +101,7 @@ def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch
                                     "fmu_support"])
 def test_code_an_fmu_carries_imports_esoservo_only_relatively(module, tmp_path):
     from esoservo.build import write_bundle
-    files = {f"{module}/{p.name}": p.read_text() for p in (paths.PACKAGE / module).glob("*.py")}
+    files = {f"{module}/{p.name}": p.read_text() for p in paths.package_folder(module).glob("*.py")}
     write_bundle(tmp_path, "bundle", files, "")    # refuses an absolute import
     with pytest.raises(ValueError, match="imports esoservo absolutely"):
         write_bundle(tmp_path, "bundle2", {"x/y.py": "from esoservo.servo import model\n"}, "")

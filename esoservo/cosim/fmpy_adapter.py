@@ -26,7 +26,7 @@ import os
 import shutil
 from ctypes import c_int, c_void_p
 
-from . import tempdirs
+from ..base import tempdirs
 
 TESTED = "0.3.32"
 

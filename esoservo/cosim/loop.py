@@ -10,7 +10,7 @@ does between chunks (guard, sinks, progress, signals) sees the same arrays. Sign
 tables are evaluated in Python (esoservo.cosim.signals, the one home of their
 interpolation) for the ticks of each call; the loop copies them in.
 
-The library is compiled at first use with the C compiler of esoservo.cosim.cc and cached
+The library is compiled at first use with the C compiler of esoservo.base.cc and cached
 per user ($XDG_CACHE_HOME/esoservo, else ~/.cache/esoservo) under a name holding the hash
 of its source, compiler and flags, so a changed source or compiler builds a new one.
 """
@@ -22,7 +22,7 @@ from ctypes import POINTER, Structure, c_double, c_int, c_int32, c_int64, c_void
 
 import numpy as np
 
-from . import cc
+from ..base import cc
 from .errors import ConfigurationError
 
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "native_loop.c")

@@ -1,8 +1,6 @@
 """Output folders and files that are never half-written, stale or shared.
 
-* `atomic_file(path)`: write under a temporary name in the same folder (see
-  esoservo.cosim.tempdirs.part_name), fsync, rename into place; on any exception the temporary
-  file is removed and `path` is untouched.
+* files are written by esoservo.base.files.atomic_file / atomic_write: never half-written.
 * `OutputFolder(path)`: checked at once (not a file, not under a file, writable, not used
   by another live run: one OutputError line). `begin()` creates it, takes the lock
   (.esoservo.lock, an flock held for the life of the run: the kernel drops it when the
@@ -20,42 +18,14 @@ import json
 import math
 import os
 import tempfile
-from contextlib import contextmanager
 
-from . import tempdirs
+from ..base import tempdirs
+from ..base.files import atomic_write, unlink_quietly
 from .errors import OutputError
 
 LOCK = ".esoservo.lock"
 RUN_JSON = "run.json"
 STANDARD_FILES = ("result.csv", "result.npy", "run.json", "metrics.json")
-
-
-@contextmanager
-def atomic_file(path, mode="w", durable=True, **kwargs):
-    """open() for writing, under a temporary name renamed to `path` when the block ends.
-    durable=False skips the fsync: readers still never see a partial file, only a power
-    loss may lose the file (for many small files that can be written again)."""
-    path = os.fspath(path)
-    tmp = tempdirs.part_name(path)
-    f = open(tmp, mode, **kwargs)
-    try:
-        yield f
-        f.flush()
-        if durable:
-            os.fsync(f.fileno())
-        f.close()
-        os.replace(tmp, path)
-    except BaseException:
-        f.close()
-        _unlink(tmp)
-        raise
-
-
-def atomic_write(path, data: bytes, durable=True) -> dict:
-    """Write bytes atomically (see atomic_file); returns {"bytes": n, "sha256": hex}."""
-    with atomic_file(path, "wb", durable=durable) as f:
-        f.write(data)
-    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
 def json_bytes(doc) -> bytes:
@@ -79,13 +49,6 @@ def finite(x):
 
 def _json_default(x):
     return str(x)
-
-
-def _unlink(path):
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
 
 
 def sha256_file(path, chunk=1 << 20) -> str:
@@ -115,7 +78,7 @@ def check_folder(path, what="output folder"):
     except OSError as e:
         raise OutputError(f"{what} {path}: {parent} is not writable ({e.strerror})") from None
     os.close(fd)
-    _unlink(probe)
+    unlink_quietly(probe)
     return path
 
 
@@ -214,7 +177,7 @@ class OutputFolder:
     def close(self):
         """Release the lock (the lock file goes too)."""
         if self._lock_fd is not None:
-            _unlink(self.file(LOCK))
+            unlink_quietly(self.file(LOCK))
             os.close(self._lock_fd)
             self._lock_fd = None
 
@@ -248,7 +211,7 @@ class OutputFolder:
             if os.path.dirname(target) != self.path and not target.startswith(self.path + os.sep):
                 continue          # a hostile or foreign run.json names nothing outside
             if os.path.islink(target) or os.path.isfile(target):
-                _unlink(target)
+                unlink_quietly(target)
 
     def write(self, name, data: bytes, **info) -> dict:
         entry = atomic_write(self.file(name), data)

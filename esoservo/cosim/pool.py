@@ -26,7 +26,7 @@ complete). The whole (benchmarks/bench_soak.py, 10-step runs of the case 1 loop,
 in one process): before +994 KiB and +42 maps per run, 57 ms per run; after +0.1 KiB and 0 maps
 per run (FMI 2 as shipped; FMI 3: 0 and 0), ~3 ms per run.
 
-Extraction folders are esoservo.cosim.tempdirs folders ($TMPDIR/cosim-fmu-<pid>-*), removed at
+Extraction folders are esoservo.base.tempdirs folders ($TMPDIR/cosim-fmu-<pid>-*), removed at
 exit, and those of dead processes by tempdirs.remove_leftovers() (once per process, at the
 first extraction); `release_all()` removes the idle ones now.
 """
@@ -34,7 +34,8 @@ first extraction); `release_all()` removes the idle ones now.
 import atexit
 import threading
 
-from . import fmpy_adapter, fmufile, fmulog, tempdirs
+from ..base import tempdirs
+from . import fmpy_adapter, fmufile, fmulog
 from .fmi_calls import calls_for
 
 # FMUs whose instances are reset and parked instead of freed, by the start of their
@@ -147,7 +148,7 @@ def release_all():
     """Free the parked instances and remove the extraction folders of all FMUs loaded by
     this process; the next Instance extracts again. Libraries in use by a live Instance go
     when it is closed. The loaded code itself stays mapped (our pythonfmu libraries cannot
-    be unloaded). Runs at exit (before esoservo.cosim.tempdirs removes what is left)."""
+    be unloaded). Runs at exit (before esoservo.base.tempdirs removes what is left)."""
     with _POOL_LOCK:
         for libs in list(_POOL.values()):
             for lib in list(libs):

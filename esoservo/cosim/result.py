@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from .tempdirs import part_name
+from ..base.tempdirs import part_name
 
 
 class Result:
@@ -65,7 +65,8 @@ class Result:
 
     def write_json(self, path):
         """Write the metadata as strict JSON (NaN/inf as null), atomically."""
-        from .outdir import atomic_write, json_bytes
+        from ..base.files import atomic_write
+        from .outdir import json_bytes
         atomic_write(path, json_bytes(self.metadata))
 
 
@@ -260,10 +261,10 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def native_csv_rows():
-    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.cosim.cc,
+    """esoservo_csv_rows of native_csv.c (compiled and cached at first use, esoservo.base.cc,
     with the tables of native_csv_table.py before it)."""
     if not _CSV_ROWS:
-        from . import cc
+        from ..base import cc
         from .errors import ConfigurationError
         with open(os.path.join(_HERE, "native_csv.c"), "rb") as f:
             source = f.read()

@@ -44,7 +44,8 @@ import zipfile
 from dataclasses import dataclass, field
 from xml.etree import ElementTree as ET
 
-from . import archive, tempdirs
+from ..base import tempdirs
+from . import archive
 from .errors import ConfigurationError
 from .settings import (Problems, Scenario, apply_parameter_overrides, apply_simulation_overrides,
                        check_settings)
@@ -472,7 +473,7 @@ def _enum_value(var, text, where):
 
 
 def _tempdir():
-    """An extraction folder kept for the life of the process (esoservo.cosim.tempdirs removes it)."""
+    """An extraction folder kept for the life of the process (esoservo.base.tempdirs removes it)."""
     return tempdirs.make("ssp")
 
 

@@ -47,7 +47,8 @@ from xml.etree import ElementTree as ET
 
 from .errors import ConfigurationError, OutputError
 from .values import value_class
-from .outdir import atomic_file, check_folder
+from ..base.files import atomic_file
+from .outdir import check_folder
 from .scenario import load_scenario
 from .settings import Scenario
 from .ssp import BASE_UNITS, NS, OSP_ANNOTATION, OUR_ANNOTATION

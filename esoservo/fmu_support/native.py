@@ -16,7 +16,7 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
 same FMU (the wrapper is rebuilt, the original is kept). Needs a C compiler only: the caller
-passes it (esoservo.cosim.cc.compiler(), the one driver: $CC, else gcc, else cc); this package
+passes it (esoservo.base.cc.compiler(), the one driver: $CC, else gcc, else cc); this package
 is carried inside the FMUs and imports nothing outside them.
 """
 from __future__ import annotations
@@ -221,7 +221,7 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
                          facts: PythonFacts | None = None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
-    cc: the C compiler command as words (esoservo.cosim.cc.compiler()); None: there is none.
+    cc: the C compiler command as words (esoservo.base.cc.compiler()); None: there is none.
     extra_pythonpath: folders the embedded Python must also search (appended
     to PYTHONPATH by the wrapper when they exist on the importing machine).
     facts: the Python to bake in (default: this one; tests use others).

@@ -21,7 +21,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
          log=print, workers: int | None = None) -> int:
     """Derive, propose, refine, verify, write; the exit status (0 met, 1 not met; a bad motor
     file raises motorfile.MotorFileError before anything is done)."""
-    from esoservo.paths import fmu_dir as default_fmu_dir
+    from esoservo.base.paths import fmu_dir as default_fmu_dir
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
     law = LAW_NAMES[law.lower()]

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from esoservo.cosim.outdir import atomic_write, json_bytes
+from esoservo.base.files import atomic_write
+from esoservo.cosim.outdir import json_bytes
 
 from . import linear
 from .scenario import GAIN_NAMES, GAIN_UNITS

@@ -1,5 +1,5 @@
 /* What the FMI layers (fmi2.c, fmi3.c over fmu_core.c) need from a model, and what each
- * model's interface file (native/models/<model>_model.c, the port of its interface.py)
+ * model's interface file (<package>/c/<model>_model.c, the port of its interface.py)
  * provides. Values is the generated struct with one field per variable of the table. */
 #ifndef ESOSERVO_MODEL_H
 #define ESOSERVO_MODEL_H

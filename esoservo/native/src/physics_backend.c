@@ -1,5 +1,5 @@
 /* The backend of the native builds (backend.h): our C physics behind the one FMI layer. The
- * values of every variable and the model (native/models/<model>_model.c, model.h) live in
+ * values of every variable and the model (<package>/c/<model>_model.c, model.h) live in
  * one block per instance, which an FMU state copies; initialization and a step behave as the
  * Python builds' fmu_support/table_logic.py. Portable C99 (Windows too). */
 #include <math.h>

@@ -2,9 +2,9 @@
  * through ctypes with plain arrays, to compare them step by step with the Python modules. */
 #include <stdio.h>
 #include <string.h>
-#include "../models/dcmotor.h"
-#include "../models/esocontroller.h"
-#include "../models/trajectory.h"
+#include "dcmotor.h"
+#include "esocontroller.h"
+#include "trajectory.h"
 
 #define PROBE __attribute__((visibility("default")))
 
