@@ -22,7 +22,7 @@ from pathlib import Path
 
 from esoservo.cosim import run_scenario
 from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from esoservo.workspace import fmu_dir
 from esoservo.cli import SCENARIO_DIR
 from esoservo.plain_loop import paper_case, run_plain_loop

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.base import paths
-from esoservo.build_native import build_all_native, use_native
+from esoservo.build.native import build_all_native
+from esoservo.runs.native_counterparts import use_native
 from esoservo.base import cc
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink, native_csv_rows
@@ -67,7 +68,7 @@ int64_t pyos_rows(const double *data, int64_t rows, int64_t columns, char *out) 
 def case2_rows(seconds, project):
     shutil.copytree(paths.SCENARIOS, project / "scenarios")
     build_all_native(project / "fmus" / "native", versions=(2,))
-    from esoservo.build import build_all
+    from esoservo.build.python_fmi2 import build_all
     build_all(project / "fmus")
     scenario = use_native(load_scenario(project / "scenarios" / "case2_ofceso.toml",
                                         {"simulation.stop_time": repr(seconds)}))

@@ -44,8 +44,9 @@ from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink
 from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
-from esoservo.build import build_all
-from esoservo.build_native import build_all_native, native_path, use_native
+from esoservo.build.python_fmi2 import build_all
+from esoservo.build.native import build_all_native, native_path
+from esoservo.runs.native_counterparts import use_native
 from esoservo.metrics import MetricsSink
 from esoservo.plain_loop import run_plain_loop
 from esoservo.cosim.ssp_export import export_ssp
@@ -148,7 +149,7 @@ def c_host(seconds: float, plant=CASE1_PLANT) -> float | None:
     """us per step of the three native FMUs driven by a C loop (no Python at all), with the
     DCMotor parameters `plant` {name: value} set."""
     from fmpy import extract, read_model_description
-    from esoservo.build_native import NATIVE, NativeBuildError, compile_executable
+    from esoservo.build.native import NativeBuildError, compile_executable
     with tempfile.TemporaryDirectory() as tmp:
         try:
             exe = compile_executable([Path(__file__).resolve().parent.parent / "tests" / "c" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))

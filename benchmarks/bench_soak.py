@@ -12,7 +12,7 @@ and ~0 maps per run.
                                     [--fmus DIR] [--python-only] [--fmi3]
 
 --fmus: a folder with DCMotor.fmu, ESOController.fmu, Trajectory.fmu (with --fmi3:
-the names esoservo.build3 gives them) (default:
+the names esoservo.build.python_fmi3 gives them) (default:
 built into a temporary folder: FMI 2 with the native forwarding wrapper unless
 --python-only, or FMI 3 with --fmi3).
 """
@@ -67,9 +67,9 @@ def one_run(system: System, steps: int) -> float:
 
 def build(folder: Path, native: bool, fmi3: bool = False) -> dict[str, Path]:
     if fmi3:
-        from esoservo.build3 import build_fmu3
+        from esoservo.build.python_fmi3 import build_fmu3
         return {model: build_fmu3(model, folder) for model in MODELS}
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     return {model: build_fmu(model, folder, native=native) for model in MODELS}
 
 
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-soak-") as tmp:
         if args.fmus:
             if args.fmi3:
-                from esoservo.build3 import fmu3_path
+                from esoservo.build.python_fmi3 import fmu3_path
                 fmus = {m: fmu3_path(m, args.fmus) for m in MODELS}
             else:
                 fmus = {m: args.fmus / f"{m}.fmu" for m in MODELS}

@@ -64,7 +64,7 @@ metrics = ["rms(reference.x1d - plant.theta_true)", "max_abs_z1"]
 
 def main():
     from esoservo.base import paths
-    from esoservo.build import build_all
+    from esoservo.build.python_fmi2 import build_all
     from esoservo.study import load_study, run_point, run_study
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

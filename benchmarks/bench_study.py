@@ -24,7 +24,7 @@ import statistics
 import time
 from pathlib import Path
 
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from esoservo.base.paths import STUDIES
 from esoservo.study import connect, load_study, run_point
 

@@ -27,8 +27,8 @@ import time
 from pathlib import Path
 
 from esoservo.base import paths
-from esoservo.build import build_all
-from esoservo.build_native import build_all_native
+from esoservo.build.python_fmi2 import build_all
+from esoservo.build.native import build_all_native
 from esoservo.study import load_study, run_point, run_study
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

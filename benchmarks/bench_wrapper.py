@@ -1,4 +1,4 @@
-"""Cost of the state-machine wrappers (the C FMI layer native/src over python_backend.c,
+"""Cost of the state-machine wrappers (the C FMI layer fmi_layer/c over python_backend.c,
 FMI 2 and FMI 3) per macro step.
 
 Builds ESOController twice per FMI version, with the wrapper (as `esoservo build` ships it)
@@ -22,8 +22,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from esoservo.build import build_fmu
-from esoservo.build3 import build_fmu3
+from esoservo.build.python_fmi2 import build_fmu
+from esoservo.build.python_fmi3 import build_fmu3
 
 TS = 2e-4   # s, the controller's default sample time
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from ..fmu_support.variables import Variable as V
+from ..fmi_layer.variables import Variable as V
 from .laws import LAWS, Gains, Reference, SampledController
 from ..servo.model import PARAMETERS, MotorParameters
 from ..servo.paper import DOFC_BETA, GAINS, PLANT, TS
@@ -129,7 +129,7 @@ def outputs(c: SampledController) -> dict:
             "beta_hat": c.beta_hat, "z1": c.z1, "mu": c.mu}
 
 
-# the controller's fields in a saved FMU state (fmu_support/saved_state.py), in order; the
+# the controller's fields in a saved FMU state (fmi_layer/saved_state.py), in order; the
 # rest (law, gains, Ts, limits) is made again from the restored parameters by create()
 _OBSERVER = ("xh1", "xh2", "xh3")
 _SAMPLED = ("zf", "p", "abs_mu0", "int_abs_mu", "integral", "derivative", "y", "z1", "mu",

@@ -169,11 +169,11 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         else:
             fmu_dir = Path(scenario_dir).absolute().parent / "fmus"
         if build:
-            from esoservo.build import build_all
+            from esoservo.build.python_fmi2 import build_all
             for fmu in build_all(fmu_dir):
                 print(f"built {fmu}")
             if native:
-                from esoservo.build_native import build_all_native
+                from esoservo.build.native import build_all_native
                 for fmu in build_all_native(fmu_dir / "native", versions=(2,)):
                     print(f"built {fmu}")
         work = [(name, str(out_dir), overrides or {}, native, str(scenario_dir), str(fmu_dir))
@@ -358,12 +358,12 @@ def _command(args) -> int:
         if args.command == "build":
             args.dest = paths.fmu_dir(args.dest)
             check_folder(args.dest, "--out")
-            from esoservo.build import build_all
+            from esoservo.build.python_fmi2 import build_all
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):
-                from esoservo.build3 import build_all3
+                from esoservo.build.python_fmi3 import build_all3
                 fmus += build_all3(args.dest)
-            from esoservo.build_native import NativeBuildError, build_all_native
+            from esoservo.build.native import NativeBuildError, build_all_native
             versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
             try:
                 fmus += build_all_native(args.dest / "native", versions)

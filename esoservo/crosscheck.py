@@ -244,7 +244,7 @@ def write_case(root: Path, model: str, fmu: Path | None = None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{model}.fmu"
     if fmu is None:
-        from esoservo.build import build_fmu
+        from esoservo.build.python_fmi2 import build_fmu
         with __import__("tempfile").TemporaryDirectory() as tmp:
             shutil.copyfile(build_fmu(model, Path(tmp), native=False), target)
     elif Path(fmu).resolve() != target.resolve():

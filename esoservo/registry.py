@@ -1,9 +1,9 @@
-"""Our FMUs, listed once: every build (esoservo.build, esoservo.build3, esoservo.build_native),
+"""Our FMUs, listed once: every build (esoservo.build, esoservo.build.python_fmi3, esoservo.build.native),
 the FMU scripts they generate, the C tables and the file names of the built FMUs come from here.
 
 A model is one folder at the repository's top level, <package>/ (installed as esoservo.<package>
 by pyproject.toml's package-dir), holding its physics, interface.py (VARIABLES, MODEL_NAME,
-DESCRIPTION, DEFAULT_STEP and the hooks esoservo.fmu_support.table_logic calls: check, create,
+DESCRIPTION, DEFAULT_STEP and the hooks esoservo.fmi_layer.table_logic calls: check, create,
 advance, outputs, internal_steps, SAVED / save / load) and c/, the C port of that physics for the
 Python-free builds. The FMI slaves are not written
 per model: the builds generate each FMU's script from `Model.interface` over the one FMI 2.0 /
@@ -14,7 +14,7 @@ A new model therefore touches only its own folder, this list and pyproject.toml:
     (`from ..servo.model import X`; the FMU carries them under its bundle name, and the build
     refuses an absolute `esoservo` import);
   * for the native builds, its C port <package>/c/<name>*.c / .h (the model part declared by
-    esoservo/native/src/model.h), named in `c_sources` as "<package>/<file>";
+    esoservo/fmi_layer/c/model.h), named in `c_sources` as "<package>/<file>";
   * one `Model(...)` line in MODELS below;
   * in pyproject.toml, its line in package-dir and in packages, and its c/ files in package-data
     (tests/test_layout.py checks both against this list).
@@ -37,9 +37,9 @@ FMI_VERSIONS = (2, 3)
 # native builds (those go to a native/ folder beside the Python builds)
 SUFFIX = {2: "", 3: "_fmi3"}
 # the slave class every Python build of an FMI version runs (a module of the bundle, its class)
-SLAVE = {2: ("fmu_support.slave", "TableSlave"), 3: ("fmu_support.slave3", "TableSlave3")}
+SLAVE = {2: ("fmi_layer.slave", "TableSlave"), 3: ("fmi_layer.slave3", "TableSlave3")}
 # the subpackage every FMU's Python code needs: the table-driven FMI slaves and their rules
-SUPPORT = "fmu_support"
+SUPPORT = "fmi_layer"
 # the C port of esoservo.servo (the motor model both motor-side FMUs share; with the generated
 # servo_parameters.h), a model file like the others
 SERVO_C = ("servo/servo_model.c", "servo/servo_model.h")

@@ -1209,7 +1209,7 @@ def main(args, overrides, exit_failed) -> int:
     max_points = getattr(args, "max_points", None) or MAX_POINTS
     if max_points < 1:
         raise StudyError(f"--max-points {max_points}: needs 1 or more")
-    from esoservo.build_native import NativeBuildError
+    from esoservo.build.native import NativeBuildError
     try:
         study = load_study(args.study, overrides, native=args.native, max_points=max_points)
     except NativeBuildError as e:   # --native without a compiler, ...

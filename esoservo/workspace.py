@@ -84,14 +84,14 @@ def load(scenario_path, overrides=None, signals=None, native=False, fmus=None):
     scenario = load_scenario(scenario_path, overrides or {}, signals=signals,
                              locate_fmu=partial(locate_fmu, fmus=str(paths.fmu_dir(fmus))))
     if native:
-        from esoservo.build_native import use_native
+        from esoservo.runs.native_counterparts import use_native
         use_native(scenario)
     return scenario
 
 
 def _build_first_use(target: Path, model: str, fmi_version: int) -> None:
-    from esoservo.build import build_fmu
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi2 import build_fmu
+    from esoservo.build.python_fmi3 import build_fmu3
     print(f"esoservo: building {target} (first use; `esoservo build` builds them all)",
           file=sys.stderr, flush=True)
     (build_fmu3 if fmi_version == 3 else build_fmu)(model, target.parent)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from ..fmu_support.variables import Variable as V
+from ..fmi_layer.variables import Variable as V
 from .motor import DCMotor, Disturbance, Sensor
 from ..servo.model import PARAMETERS, MotorParameters
 from ..servo.paper import PLANT, TS
@@ -86,7 +86,7 @@ def outputs(motor: DCMotor) -> dict:
             "tau_friction": motor.tau_friction}
 
 
-# the motor's fields in a saved FMU state (fmu_support/saved_state.py), in order; the rest
+# the motor's fields in a saved FMU state (fmi_layer/saved_state.py), in order; the rest
 # of the motor is made again from the restored parameters by create()
 SAVED = (("time", "f64"), ("theta", "f64"), ("omega", "f64"), ("theta_meas", "f64"),
          ("noise", "mt19937"))

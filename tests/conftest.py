@@ -4,7 +4,7 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
                     once into a session tmp dir as `esoservo build` ships them: with the
-                    C wrapper (the one C FMI layer, native/src, over python_backend.c) when
+                    C wrapper (the one C FMI layer, fmi_layer/c, over python_backend.c) when
                     gcc exists
     fmus_python_only  the same without the wrapper (a build on a machine without gcc)
     scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
@@ -72,28 +72,28 @@ def vendor_fmus() -> Path:
 # ---- our FMUs ----------------------------------------------------------------------------
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     dest = tmp_path_factory.mktemp("fmus")
     return {model: build_fmu(model, dest, native=True) for model in MODELS}
 
 
 @pytest.fixture(scope="session")
 def fmus_python_only(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     dest = tmp_path_factory.mktemp("fmus_python_only")
     return {model: build_fmu(model, dest, native=False) for model in MODELS}
 
 
 @pytest.fixture(scope="session")
 def fmus3(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi3 import build_fmu3
     dest = tmp_path_factory.mktemp("fmus3")
     return {model: build_fmu3(model, dest, native=True) for model in MODELS}
 
 
 @pytest.fixture(scope="session")
 def fmus3_python_only(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi3 import build_fmu3
     dest = tmp_path_factory.mktemp("fmus3_python_only")
     return {model: build_fmu3(model, dest, native=False) for model in MODELS}
 
@@ -301,7 +301,7 @@ atexit.register(shutil.rmtree, PROJECT, True)
 @pytest.fixture(scope="session")
 def scenario_dir(fmus) -> Path:
     """SCENARIOS, with the FMI 2 builds of `fmus` and FMI 3 builds in FMUS beside it."""
-    from esoservo.build3 import build_all3
+    from esoservo.build.python_fmi3 import build_all3
     for path in fmus.values():
         shutil.copy2(path, FMUS / path.name)
     build_all3(FMUS)

@@ -10,7 +10,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from esoservo.build_native import build_native_fmu
+from esoservo.build.native import build_native_fmu
 
 TOKEN = {2: "guid", 3: "instantiationToken"}   # the attribute the probe passes back at instantiation
 

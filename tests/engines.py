@@ -48,14 +48,14 @@ def run(cmd, cwd=None, timeout=TIMEOUT):
 
 
 def native_tools_or_skip():
-    from esoservo.fmu_support import native
+    from esoservo.build import wrapper as native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no C compiler (gcc): FMUs cannot be made native-loadable")
 
 
 def native_fmus(dest: Path) -> dict[str, Path]:
     native_tools_or_skip()
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     return {m: build_fmu(m, dest, native=True) for m in MODELS}
 
 

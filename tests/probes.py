@@ -124,8 +124,8 @@ def build_probes(folder) -> dict[str, str]:
 
 
 def build_table_probe(script, **kwargs):
-    """Build a pythonfmu probe whose script imports our TableSlave as `fmu_support.slave`: the
-    FMU carries esoservo/fmu_support as its own top-level package (its modules import each
+    """Build a pythonfmu probe whose script imports our TableSlave as `fmi_layer.slave`: the
+    FMU carries esoservo/fmi_layer as its own top-level package (its modules import each
     other relatively), so it runs in native hosts that cannot import esoservo. The builder
     imports the script, so esoservo's folder is on sys.path while it does."""
     import sys
@@ -136,6 +136,6 @@ def build_table_probe(script, **kwargs):
     sys.path.insert(0, str(paths.PACKAGE))
     try:
         return pathlib.Path(FmuBuilder.build_FMU(
-            script, project_files=[paths.PACKAGE / "fmu_support"], **kwargs))
+            script, project_files=[paths.PACKAGE / "fmi_layer"], **kwargs))
     finally:
         sys.path.remove(str(paths.PACKAGE))

@@ -12,7 +12,7 @@ import pytest
 from conftest import SCENARIOS
 
 from conftest import REPO as ROOT
-from esoservo.build import build_fmu
+from esoservo.build.python_fmi2 import build_fmu
 
 MODELS = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
 
@@ -50,7 +50,7 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
         assert b.returncode == 0, err
         assert all(f"built {dest / m}" in out for m in MODELS)
     assert bad == [] and len(seen) > 10
-    names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build_native's
+    names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build.native's
     assert names == sorted(MODELS)
     for name in names:
         with zipfile.ZipFile(dest / name) as z:

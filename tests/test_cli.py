@@ -8,7 +8,7 @@ import pytest
 
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 

@@ -16,7 +16,7 @@ CASE = SCENARIOS / "case1_ofceso.toml"
 @pytest.fixture(scope="module")
 def paper_fmus():
     """The FMUs the shipped scenarios name, built where the tests' copy of them looks."""
-    from esoservo.build import build_all
+    from esoservo.build.python_fmi2 import build_all
     return build_all(FMUS)
 
 

@@ -8,7 +8,7 @@ the Python FMI 3.0 build (pythonfmu3 behind the C forwarding layer, as `esoservo
 it) and the native FMI 3.0 build of each model. The twin of test_differential_calls.py (FMI 2.0).
 A short run in the default set; >= 100,000 calls per build pair in the slow set.
 
-Found by it and removed by the one C layer (fmu_support/native.py's layer_files, merge of
+Found by it and removed by the one C layer (build/wrapper.py's layer_files, merge of
 branch fmi): NULL value-reference / value arrays with nvr > 0 (the native build crashed), NULL
 output pointers, FMU states, sizes and categories, nValues != nValueReferences, huge counts
 of Boolean get/set, and numbers in lines written as shortest %g instead of Python's repr

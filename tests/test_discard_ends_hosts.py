@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from esoservo.build_native import build_native_fmu
+from esoservo.build.native import build_native_fmu
 
 RUN = r'''
 import json, math, sys

@@ -1,6 +1,6 @@
 """A model whose step raises must not crash the native hosts.
 
-The FMU is built here on esoservo.fmu_support.slave.TableSlave, with an interface whose
+The FMU is built here on esoservo.fmi_layer.slave.TableSlave, with an interface whose
 `advance` raises RuntimeError once t >= T_FAIL. TableSlave catches it, logs it
 through the FMI logger (status Error) and fmi2DoStep returns fmi2Discard. The hosts
 run in subprocesses: a negative return code (a signal, e.g. SIGSEGV) fails the test.
@@ -28,8 +28,8 @@ T_FAIL = 0.5   # s
 H = 0.01       # s  (stop/step >= 10: ecos 0.7.2 dies of SIGFPE in its progress report below)
 
 SCRIPT = '''"""RaisingProbe: y = 2*u + t, and advance raises from t >= T_FAIL on."""
-from fmu_support.slave import TableSlave
-from fmu_support.variables import Variable as V
+from fmi_layer.slave import TableSlave
+from fmi_layer.variables import Variable as V
 
 T_FAIL = %r
 
@@ -78,7 +78,7 @@ class RaisingProbe(TableSlave):
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
     native_tools_or_skip()
-    from esoservo.fmu_support import native
+    from esoservo.build import wrapper as native
     d = tmp_path_factory.mktemp("raising")
     script = d / "raising_probe.py"
     script.write_text(SCRIPT)

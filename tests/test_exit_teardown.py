@@ -1,7 +1,7 @@
 """pythonfmu 0.7.0's library frees its static Python-state pointer at process exit and
 then resets it again from its ELF destructor, a use-after-free that can abort the host
 after its work is done. TableSlave registers the reset as an exit handler so that it
-runs first (fmu_support/slave.py). valgrind watches a Python host load, step and free
+runs first (fmi_layer/slave.py). valgrind watches a Python host load, step and free
 one of our FMUs and exit: no invalid access inside pythonfmu's library."""
 import shutil
 import subprocess

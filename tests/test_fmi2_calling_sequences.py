@@ -2,7 +2,7 @@
 fmpy's FMU2Slave along the calling sequences of FMI 2.0 (section 4.2.4).
 
 Allowed sequences succeed with the right results. Forbidden ones return fmi2Error, log one
-line that names the function or the variable and the rule (the text of esoservo.fmu_support.rules),
+line that names the function or the variable and the rule (the text of esoservo.fmi_layer.rules),
 and change nothing: the values read back are the old ones, and the model goes on computing
 exactly what it computes without the refused call. The forbidden calls are derived from
 rules.FMI2_CS: every function in every reachable state where it is not allowed.
@@ -22,8 +22,8 @@ from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
 
 from conftest import MODELS
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance, has_wrapper
-from esoservo.fmu_support import rules
-from esoservo.fmu_support.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
+from esoservo.fmi_layer import rules
+from esoservo.fmi_layer.rules import ERROR, INITIALIZATION, INSTANTIATED, STEP, TERMINATED
 from esoservo.base import paths
 
 TS = 2e-4              # s, the controller's default sample time and our step
@@ -564,7 +564,7 @@ def test_unusable_instance_names_are_refused_with_a_line(shipped, unzipped, name
 
 # ---- builds without gcc --------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu("ESOController", tmp_path)

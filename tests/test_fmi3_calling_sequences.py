@@ -1,9 +1,9 @@
 """Our three FMI 3 FMUs, as shipped (pythonfmu3 + the C state-machine wrapper,
-native/src/fmi3.c over python_backend.c), driven through fmpy's FMU3Slave along the
+fmi_layer/c/fmi3.c over python_backend.c), driven through fmpy's FMU3Slave along the
 calling sequences of FMI 3.0 Co-Simulation; the twin of test_fmi2_calling_sequences.py.
 
 Allowed sequences succeed with the right results. Forbidden ones return fmi3Error, log one
-line naming the function or the variable and the rule (the text of esoservo.fmu_support.rules), and
+line naming the function or the variable and the rule (the text of esoservo.fmi_layer.rules), and
 change nothing: values read back are the old ones, and the model goes on computing exactly
 what it computes without the refused call. The forbidden calls are derived from
 rules.FMI3_CS: every function in every reachable state where it is not allowed.
@@ -29,8 +29,8 @@ from conftest import MODELS
 from conftest import FMI2_DISCARD as DISCARD, FMI2_ERROR as ERROR, FMI2_OK as OK
 from conftest import Instance3, has_wrapper
 from esoservo.base.cc import compiler
-from esoservo.fmu_support import rules
-from esoservo.fmu_support.rules import INITIALIZATION, INSTANTIATED, STEP, TERMINATED
+from esoservo.fmi_layer import rules
+from esoservo.fmi_layer.rules import INITIALIZATION, INSTANTIATED, STEP, TERMINATED
 from test_fmi2_calling_sequences import N_STEPS, REACHABLE, READABLE, X1D, new_lines, status
 
 TS = 2e-4              # s, the controller's default sample time and our step
@@ -85,7 +85,7 @@ def test_the_tables_from_the_fmi3_model_description_are_the_interfaces(shipped):
     FMI 3 builds, the header of the interface's VARIABLES with `time` appended (one source)."""
     import importlib
     from esoservo.registry import MODELS
-    from esoservo.fmu_support import ctables
+    from esoservo.build import ctables
     for model, path in shipped.items():
         interface = importlib.import_module(MODELS[model].interface)
         xml = zipfile.ZipFile(path).read("modelDescription.xml")
@@ -94,7 +94,7 @@ def test_the_tables_from_the_fmi3_model_description_are_the_interfaces(shipped):
 
 
 def test_the_wrapper_exports_every_function_of_pythonfmu3s_library(unzipped):
-    from esoservo.fmu_support import native
+    from esoservo.build import wrapper as native
     nm = native.find_tool("nm")
     if not nm:
         pytest.skip("nm (binutils) not installed")
@@ -318,7 +318,7 @@ def test_the_first_step_starts_at_the_start_time(open_fmu):
 def _table_var(name):
     from esoservo.controller_fmu.interface import VARIABLES
     if name == "time":
-        from esoservo.fmu_support.ctables import rows
+        from esoservo.build.ctables import rows
         return rows(VARIABLES, 3)[-1]
     return next(v for v in VARIABLES if v.name == name)
 
@@ -545,7 +545,7 @@ def test_a_missing_resources_folder_is_refused_with_a_line(shipped, tmp_path):
 
 # ---- builds without gcc ----------------------------------------------------------------------------------
 def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi3 import build_fmu3
     monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
     with pytest.warns(UserWarning, match="Python hosts only"):
         path = build_fmu3("ESOController", tmp_path)
@@ -563,7 +563,7 @@ def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatc
 # ---- native hosts -----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def c_host3(tmp_path_factory):
-    from esoservo.fmu_support import native
+    from esoservo.build import wrapper as native
     cc = native.find_tool("gcc") or native.find_tool("cc")
     if not cc:
         pytest.skip("no C compiler")
@@ -665,7 +665,7 @@ def test_any_pythonfmu3_fmu_is_wrapped_and_a_fatal_instance_is_refused_then_free
     fmi3FreeInstance is refused with a line, and freeing it does not release it a second time."""
     import sys
     from pythonfmu3 import FmuBuilder
-    from esoservo.fmu_support import native
+    from esoservo.build import wrapper as native
     shutil.copy(DATA / "native_probe3.py", tmp_path / "native_probe3.py")
     fmu = Path(FmuBuilder.build_FMU(tmp_path / "native_probe3.py", dest=tmp_path))
     sys.modules.pop("native_probe3", None)

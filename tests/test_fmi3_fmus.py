@@ -1,4 +1,4 @@
-"""The FMI 3.0 Co-Simulation build (esoservo.build3, esoservo.fmu_support.slave3) against the
+"""The FMI 3.0 Co-Simulation build (esoservo.build.python_fmi3, esoservo.fmi_layer.slave3) against the
 FMI standard (fmpy's validation), against the FMI 2.0 build of the same tables and
 physics, and against the plain Python loop; with FMI 2 and FMI 3 FMUs loaded into
 this one process together."""
@@ -15,11 +15,11 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from esoservo.build import build_fmu
+from esoservo.build.python_fmi2 import build_fmu
 from esoservo.registry import MODELS as REGISTRY
-from esoservo.build3 import build_fmu3
+from esoservo.build.python_fmi3 import build_fmu3
 from esoservo.plain_loop import run_plain_loop
-from esoservo.fmu_support.variables import UNITS
+from esoservo.fmi_layer.variables import UNITS
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 MODELS = tuple(REGISTRY)
@@ -106,10 +106,10 @@ class Instance:
 # ---- the slave ------------------------------------------------------------------------------
 @pytest.mark.parametrize("model", MODELS)
 def test_slave3_has_every_attribute_the_shared_fmi2_methods_use(model):
-    """Both versions run esoservo.fmu_support.table_logic's code: each must hold the table state it uses."""
-    from esoservo.fmu_support.slave import TableSlave
-    from esoservo.fmu_support.slave3 import TableSlave3
-    from esoservo.fmu_support.table_logic import TableLogic
+    """Both versions run esoservo.fmi_layer.table_logic's code: each must hold the table state it uses."""
+    from esoservo.fmi_layer.slave import TableSlave
+    from esoservo.fmi_layer.slave3 import TableSlave3
+    from esoservo.fmi_layer.table_logic import TableLogic
 
     interface = importlib.import_module(REGISTRY[model].interface)
 
@@ -247,9 +247,9 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 def test_bad_parameter_gives_error_and_a_message(fmus, values, says, build):
     """One Error line at exitInitializationMode, and every later doStep returns fmi3Error. With
     the C wrapper, exitInitializationMode itself returns fmi3Error and doStep is refused with the
-    rules' line; pythonfmu3 alone cannot return fmi3Error there (see esoservo.fmu_support.slave3): the
+    rules' line; pythonfmu3 alone cannot return fmi3Error there (see esoservo.fmi_layer.slave3): the
     call returns fmi3OK with the line, and the Python side refuses the steps."""
-    from esoservo.fmu_support import rules
+    from esoservo.fmi_layer import rules
     inst = Instance(fmus["DCMotor", build])
     wrapped = _wrapped(fmus["DCMotor", build])
     try:

@@ -1,5 +1,5 @@
 """The native FMI 3 builds and the Python FMI 3 builds (pythonfmu3 behind the C forwarding
-wrapper, the one C FMI layer native/src over python_backend.c: the builds `esoservo build` ships) answer the same
+wrapper, the one C FMI layer fmi_layer/c over python_backend.c: the builds `esoservo build` ships) answer the same
 calling sequences of error cases with the same statuses and the same logged lines; the FMI 3
 twin of test_native_vs_python_errors.py (two implementations of rules.py and the models'
 checks, one in C, one in Python + the wrapper). Each build runs in its own process."""
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from esoservo import registry
 
-from esoservo.build_native import build_native_fmu
+from esoservo.build.native import build_native_fmu
 
 MODELS = tuple(registry.MODELS)
 TESTS = Path(__file__).resolve().parent

@@ -1,5 +1,5 @@
 """Bad parameters, non-finite inputs and unusable communication steps, as FMI 2.0 and our
-contract (COMMON.md, fmu_support/rules.py) want them:
+contract (COMMON.md, fmi_layer/rules.py) want them:
 
 * parameters the model refuses: fmi2ExitInitializationMode returns fmi2Error with one Error
   line per problem naming the variable; the instance is then in state error, where fmi2DoStep

@@ -7,7 +7,7 @@ from esoservo.trajectory_fmu.trajectory import paper
 from fmpy import simulate_fmu
 
 from conftest import FMI2_OK
-from esoservo.build import build_fmu
+from esoservo.build.python_fmi2 import build_fmu
 from esoservo.plain_loop import run_plain_loop
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
@@ -115,7 +115,7 @@ def test_rebuilt_default_is_the_start_value_in_the_model_description(tmp_path):
 
 def test_many_instances_of_one_fmu(fmus, fmu_factory):
     """Instantiation more than once per process (pythonfmu 0.7.0 lost a reference to the
-    script's globals on each one; see esoservo/build.py)."""
+    script's globals on each one; see esoservo/build/python_fmi2.py)."""
     import gc
     for i in range(8):
         inst = fmu_factory(fmus["Trajectory"]).initialize(shape=1, amplitude=float(i))

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from conftest import MODELS
-from esoservo.build_native import build_native_fmu
-from esoservo.fmu_support import rules
+from esoservo.build.native import build_native_fmu
+from esoservo.fmi_layer import rules
 from fmpy import read_model_description
 
 PROBE = Path(__file__).resolve().parent / "host_probe.py"

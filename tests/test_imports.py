@@ -6,7 +6,7 @@ from pathlib import Path
 
 from layout import module_files   # one import namespace: every module of ours is esoservo.*
 
-SUBPACKAGES = ("base", "servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
+SUBPACKAGES = ("base", "build", "runs", "servo", "fmi_layer", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
                "scenarios")
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
            "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
@@ -117,11 +117,11 @@ def test_our_packages_import_no_circle():
 def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
     everything = {m: _imports(p, m) for m, p in _our_modules().items()}
     assert set(PHYSICS) <= set(everything)
-    fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmu_support", "cosim", "esoservo")
+    fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmi_layer", "cosim", "esoservo")
     for module in PHYSICS:
         bad = sorted(i for i in everything[module] if _layer(i) in fmi)
         assert not bad, f"{module} imports {bad}"
-    ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_support", "esoservo")
+    ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmi_layer", "build", "runs", "esoservo")
     for module, imported in everything.items():
         if _layer(module) == "cosim":
             bad = sorted(i for i in imported if _layer(i) in ours)
@@ -130,6 +130,11 @@ def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
     for module, imported in everything.items():
         if _layer(module) == "base":
             bad = sorted(i for i in imported if i.startswith("esoservo") and _layer(i) != "base")
+            assert not bad, f"{module} imports {bad}"
+    # a build imports nothing of the master (function-level imports count too)
+    for module, imported in everything.items():
+        if _layer(module) == "build":
+            bad = sorted(i for i in imported if _layer(i) in ("cosim", "runs"))
             assert not bad, f"{module} imports {bad}"
     controller = {i for m, imp in everything.items() if _layer(m) == "controller_fmu" for i in imp}
     assert not [i for i in controller if _layer(i) == "plant_fmu"]

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from esoservo.cosim import load_scenario, run_scenario
-from esoservo.build_native import build_all_native, use_native
+from esoservo.build.native import build_all_native
+from esoservo.runs.native_counterparts import use_native
 from esoservo.cosim.ssp_export import export_ssp
 from engines import ecos_column, run_ecos_cli, run_ecospy, run_libcosim
 
@@ -79,11 +80,11 @@ def test_ecospy_runs_the_fmi3_native_ssp_like_our_jacobi_master(tmp_path, monkey
     """FMI 3.0 native builds in Ecos (libcosim reads FMI 1 and 2 only). Ecos computes the
     communication points its own way (within 1e-12 of ours, not bit for bit)."""
     import shutil
-    from esoservo.build_native import native_path
+    from esoservo.build.native import native_path
     from esoservo.registry import MODELS
     natives = tmp_path / "native"
     for model in MODELS:
-        from esoservo.build_native import build_native_fmu
+        from esoservo.build.native import build_native_fmu
         build_native_fmu(model, 3, natives)
     shutil.copytree(scenario_dir, tmp_path / "scenarios")
     instances = {"reference": "Trajectory", "plant": "DCMotor", "controller": "ESOController"}

@@ -1,5 +1,5 @@
 """Error reporting of the native FMUs: the statuses of the contract (COMMON.md,
-fmu_support/rules.py) and the messages of the Python builds, whose texts come from the
+fmi_layer/rules.py) and the messages of the Python builds, whose texts come from the
 same interface modules (check(), advance()) and rules.py's formats - derived here from
 them, not retyped. Also FMU states (get/set, serialize), freed instances and logging."""
 import math
@@ -11,8 +11,8 @@ from fmpy.fmi1 import FMICallException
 
 from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance
 from esoservo.controller_fmu import interface as controller_interface
-from esoservo.build_native import build_native_fmu
-from esoservo.fmu_support import rules
+from esoservo.build.native import build_native_fmu
+from esoservo.fmi_layer import rules
 from esoservo.plant_fmu import interface as plant_interface
 
 

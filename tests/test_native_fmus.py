@@ -3,7 +3,7 @@
 They must be valid FMUs needing only libc/libm, equal to the Python builds per recorded
 step (the Python physics are the specification), equal between FMI 2 and FMI 3, rebuilt
 from their own sources by FMPy's helper with the same results, reproducible, and report
-errors with the statuses and messages of the contract (fmu_support/rules.py)."""
+errors with the statuses and messages of the contract (fmi_layer/rules.py)."""
 import shutil
 import subprocess
 import zipfile
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from esoservo.cosim import load_scenario, run_scenario
-from esoservo.build_native import (build_all_native, build_native_fmu, native_counterpart,
-                                   native_path, use_native)
+from esoservo.build.native import build_all_native, build_native_fmu, native_path
+from esoservo.runs.native_counterparts import native_counterpart, use_native
 from esoservo.cli import PAPER_RUNS
 from esoservo.registry import MODELS
 
@@ -274,7 +274,7 @@ def _exported_functions(dll: Path) -> tuple[set[str], set[str]]:
 def test_win64_binaries_export_the_fmi_functions(natives, tmp_path, version):
     if shutil.which("x86_64-w64-mingw32-objdump") is None:
         pytest.skip("mingw-w64 not installed (apt-get install gcc-mingw-w64-x86-64)")
-    from esoservo.fmu_support import rules
+    from esoservo.fmi_layer import rules
     platform = "win64" if version == 2 else "x86_64-windows"
     for fmu in natives:
         if fmu.stem.endswith("_fmi3") != (version == 3):

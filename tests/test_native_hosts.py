@@ -1,5 +1,5 @@
 """Native (non-Python) FMI hosts run pythonfmu FMUs made loadable by
-esoservo.fmu_support.native.make_native_loadable (a forwarding wrapper as <id>.so, pythonfmu's
+esoservo.build.wrapper.make_native_loadable (a forwarding wrapper as <id>.so, pythonfmu's
 library unmodified next to it), and Python hosts still do.
 
 Hosts: (a) a small C host compiled here that dlopens the FMU with RTLD_LOCAL,
@@ -27,7 +27,7 @@ from esoservo.base.cc import compiler
 from engines import clean_env, ecos_exe_or_skip, probe_ssd, read_ecos_csv
 from probes import build_table_probe
 
-from esoservo.fmu_support import native
+from esoservo.build import wrapper as native
 
 DATA = Path(__file__).resolve().parent / "data"   # the probe model and the C host, as files
 
@@ -41,10 +41,10 @@ assert "numpy" not in PLAIN_SOURCE.split("class")[0]
 
 # The probe again, on our TableSlave (as our FMUs are), numpy included, the variables in
 # the order the C host expects: k=0, mode=1, u=2, y=3.
-TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on esoservo.fmu_support.slave.TableSlave, with numpy."""
+TABLE_SOURCE = '''"""NativeProbeTable: y = k*u on esoservo.fmi_layer.slave.TableSlave, with numpy."""
 import numpy as np
-from fmu_support.slave import TableSlave
-from fmu_support.variables import Variable as V
+from fmi_layer.slave import TableSlave
+from fmi_layer.variables import Variable as V
 
 
 class _Model:
@@ -192,7 +192,7 @@ def test_wrapper_exports_every_fmi2_function(work):
                               capture_output=True, text=True, check=True).stdout
     fmi2 = {line.split()[-1] for line in original.splitlines() if line.split()[-1].startswith("fmi2")}
     assert len(fmi2) == 34 and fmi2 <= exported
-    assert "finalizePythonInterpreter" in exported     # fmu_support/slave.py looks it up
+    assert "finalizePythonInterpreter" in exported     # fmi_layer/slave.py looks it up
 
 
 def test_idempotent_and_windows_untouched(work, tmp_path):

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from esoservo.build_native import build_all_native, use_native
+from esoservo.build.native import build_all_native
+from esoservo.runs.native_counterparts import use_native
 from esoservo.cosim import CosimError, SignalTable, System, load_scenario, run_scenario, simulate
 from esoservo.cosim.result import CsvSink
 from loop_oracle import python_loop

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from esoservo.controller_fmu.laws import Gains, Reference, SampledController
-from esoservo.build_native import compile_physics_probe
+from esoservo.build.native import compile_physics_probe
 from esoservo.plant_fmu.motor import DCMotor, Disturbance, Sensor
 from esoservo.servo.model import MotorParameters
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.build_native import build_native_fmu
+from esoservo.build.native import build_native_fmu
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
 TESTS = Path(__file__).resolve().parent
@@ -74,8 +74,8 @@ def _answers(folder):
 
 
 def test_same_statuses_and_messages_as_the_python_builds(tmp_path):
-    from esoservo.build import build_fmu
-    from esoservo.fmu_support import native
+    from esoservo.build.python_fmi2 import build_fmu
+    from esoservo.build import wrapper as native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no gcc: the Python builds would ship without the forwarding wrapper")
     python, natives = tmp_path / "python", tmp_path / "native"

@@ -1,6 +1,6 @@
 """One C FMI layer for every compiled build (issue 14 item 1): the C sources compiled into each
 built FMU, the native builds' and the Python builds' forwarding wrapper, come from one folder
-(esoservo/native/src, fmu_support.native.layer_files) plus the model's own files
+(esoservo/fmi_layer/c, fmi_layer.native.layer_files) plus the model's own files
 (esoservo.registry) and generated headers; no C file outside that folder applies FMI rules.
 
 What is compiled is read from the compiler itself (`-MM`: every file a unit includes), not
@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from esoservo import build_native, registry
-from esoservo.fmu_support import native
-from esoservo.fmu_support.native import LAYER_DIR, layer_files
+from esoservo import registry
+from esoservo.build import native as build_native
+from esoservo.build import wrapper as native
+from esoservo.build.wrapper import LAYER_DIR, layer_files
 from layout import REPO, source_files
 
 GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
@@ -92,7 +93,7 @@ def test_the_layer_folder_holds_the_layer_only():
 
 
 def test_no_fmi_rules_in_c_outside_the_layer():
-    """The rules reach C once, through fmi_rules.h into native/src; the models, the tests'
+    """The rules reach C once, through fmi_rules.h into fmi_layer/c; the models, the tests'
     C hosts and the master's loop hold none of them."""
     outside = [p for p in source_files((".c", ".h")) + sorted((REPO / "tests" / "c").glob("*.c"))
                if LAYER_DIR not in p.parents]
@@ -107,7 +108,7 @@ def test_no_fmi_rules_in_c_outside_the_layer():
 def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     """$CC reaches the Python builds' wrapper through the one driver (cosim.cc), as it reaches
     the native builds and the master's loop: a recording compiler sees both compiles."""
-    from esoservo.build import make_native_loadable
+    from esoservo.build.python_fmi2 import make_native_loadable
     log = tmp_path / "cc.log"
     recorder = tmp_path / "recording-cc"
     recorder.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec gcc "$@"\n')

@@ -19,7 +19,7 @@ import pytest
 from esoservo.cosim import read_csv
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 LONG = "simulation.stop_time=40"      # 200,000 steps: some seconds, longer than any test waits

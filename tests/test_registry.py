@@ -20,9 +20,9 @@ from layout import module_files
 PACKAGE = paths.PACKAGE
 # the code that builds our FMUs or runs inside them for every model: it may know the models
 # only through the registry (or, inside an FMU, through the INTERFACE the script gives it)
-GENERIC = ("build.py", "build3.py", "build_native.py", "fmu_support/slave.py",
-           "fmu_support/slave3.py", "fmu_support/table_logic.py", "fmu_support/native.py",
-           "fmu_support/ctables.py")
+GENERIC = ("build/python_fmi2.py", "build/python_fmi3.py", "build/native.py", "fmi_layer/slave.py",
+           "fmi_layer/slave3.py", "fmi_layer/table_logic.py", "build/wrapper.py",
+           "build/ctables.py")
 
 
 def _strings(path: Path, code_only: bool = False):
@@ -104,7 +104,7 @@ def test_the_registry_and_the_native_build_import_no_python_fmu_builder():
         "        if name.split('.')[0] in ('pythonfmu', 'pythonfmu3'):\n"
         "            raise ImportError('no ' + name)\n"
         "sys.meta_path.insert(0, Refuse())\n"
-        "from esoservo import build_native\n"
+        "from esoservo.build import native as build_native\n"
         "for name in esoservo.registry.MODELS:\n"
         "    for v in esoservo.registry.MODELS[name].fmi_versions:\n"
         "        assert build_native.native_path(name, v, '.').name == esoservo.registry.fmu_file_name(name, v)\n"
@@ -115,8 +115,8 @@ def test_the_registry_and_the_native_build_import_no_python_fmu_builder():
 
 
 def test_native_sources_are_the_layer_plus_the_registered_model_files():
-    from esoservo import build_native
-    from esoservo.fmu_support.native import layer_files
+    from esoservo.build import native as build_native
+    from esoservo.build.wrapper import layer_files
     generated = {"eso_tables.h", "fmi_rules.h", "model_values.h", "servo_parameters.h"}
     for name, model in registry.MODELS.items():
         for version in model.fmi_versions:
@@ -128,7 +128,7 @@ def test_native_sources_are_the_layer_plus_the_registered_model_files():
 
 
 def test_the_fmu_script_is_the_registered_slave_over_the_interface():
-    from esoservo.build import fmu_script
+    from esoservo.build.python_fmi2 import fmu_script
     for name, model in registry.MODELS.items():
         for version in model.fmi_versions:
             module, cls = registry.SLAVE[version]
@@ -149,9 +149,9 @@ def _mode(path) -> int:
 
 def test_every_build_writes_mode_0644_under_umask_022(tmp_path):
     """Python FMI 2 / FMI 3 builds (with and without the C wrapper) and native FMI 2 / 3."""
-    from esoservo.build import build_fmu
-    from esoservo.build3 import build_fmu3
-    from esoservo.build_native import build_native_fmu
+    from esoservo.build.python_fmi2 import build_fmu
+    from esoservo.build.python_fmi3 import build_fmu3
+    from esoservo.build.native import build_native_fmu
     name = "Trajectory"
     old = os.umask(0o022)
     try:

@@ -214,7 +214,7 @@ def test_ten_million_random_bit_patterns():
 
 @pytest.fixture(scope="module")
 def natives(tmp_path_factory):
-    from esoservo.build_native import build_all_native
+    from esoservo.build.native import build_all_native
     folder = tmp_path_factory.mktemp("csv_natives")
     build_all_native(folder, versions=(2,))
     return folder
@@ -226,7 +226,7 @@ PAPER = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 def paper_csv_equals_python_formatter(scenario_dir, natives, name, tmp_path, stop_time):
     """The paper run's CSV as the master streams it (C) against the Python formatter (repr
     of every value, as the writer of main before this formatter) of the kept rows."""
-    from esoservo.build_native import use_native
+    from esoservo.runs.native_counterparts import use_native
     from esoservo.cosim import load_scenario, run_scenario
     over = {} if stop_time is None else {"simulation.stop_time": repr(stop_time)}
     scenario = use_native(load_scenario(scenario_dir / f"{name}.toml", over), natives)

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from esoservo.build_native import build_all_native, use_native
+from esoservo.build.native import build_all_native
+from esoservo.runs.native_counterparts import use_native
 from esoservo.controller_fmu import interface
 from esoservo.controller_fmu.laws import Gains, Reference, SampledController
 from esoservo.cosim import load_scenario, run_scenario

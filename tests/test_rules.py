@@ -1,4 +1,4 @@
-"""esoservo.fmu_support.rules against the FMI standards' state tables, and the C tables generated from it.
+"""esoservo.fmi_layer.rules against the FMI standards' state tables, and the C tables generated from it.
 
 The expectations below are read off the standards, independently of rules.py:
 FMI 2.0.4 section 4.2.4 (table of the Co-Simulation calling sequence; the Reference FMUs /
@@ -14,10 +14,11 @@ from types import SimpleNamespace
 import pytest
 
 from esoservo.controller_fmu import interface as controller
-from esoservo.fmu_support import ctables, rules
-from esoservo.fmu_support.rules import (ERROR, FATAL, FREED, INITIALIZATION, INSTANTIATED, STEP, STATES,
+from esoservo.build import ctables
+from esoservo.fmi_layer import rules
+from esoservo.fmi_layer.rules import (ERROR, FATAL, FREED, INITIALIZATION, INSTANTIATED, STEP, STATES,
                                TERMINATED)
-from esoservo.fmu_support.variables import Variable
+from esoservo.fmi_layer.variables import Variable
 
 # (function, state, allowed?) quoted from FMI 2.0, table in 4.2.4 (columns instantiated,
 # initializationMode, stepComplete, ..., terminated, error, fatal)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.build_native import (NativeBuildError, PLATFORMS, build_native_fmu, c_files, compile_shared,
+from esoservo.build.native import (NativeBuildError, PLATFORMS, build_native_fmu, c_files, compile_shared,
                                    native_sources)
 
 TESTS = Path(__file__).resolve().parent

@@ -1,4 +1,4 @@
-"""Saved FMU states: one declared binary layout (esoservo/fmu_support/saved_state.py) in all
+"""Saved FMU states: one declared binary layout (esoservo/fmi_layer/saved_state.py) in all
 four builds of each model, decoded without pickle, every field checked before anything
 changes.
 
@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 
 from conftest import MODELS
-from esoservo.build_native import build_native_fmu
-from esoservo.fmu_support import saved_state
+from esoservo.build.native import build_native_fmu
+from esoservo.fmi_layer import saved_state
 
 PROBE = Path(__file__).resolve().parent / "state_probe.py"
 INTERFACES = {"DCMotor": "esoservo.plant_fmu.interface", "ESOController": "esoservo.controller_fmu.interface",

@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from esoservo.cosim import Scenario, ScenarioError, load_scenario
 from conftest import FMUS, SCENARIOS
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from esoservo.cli import UsageError, _overrides
 
 CASE = SCENARIOS / "case1_ofceso.toml"

@@ -44,7 +44,7 @@ def assert_flat(reports, kib_per_run):
 
 @pytest.fixture(scope="module")
 def fmi3_dir(tmp_path_factory):
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi3 import build_fmu3
     folder = tmp_path_factory.mktemp("fmi3-soak")
     for model in MODELS:
         build_fmu3(model, folder)

@@ -18,7 +18,7 @@ import pytest
 from esoservo import study as st
 from conftest import FMUS, SCENARIOS, STUDIES
 from conftest import REPO as ROOT
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 
 CASE1 = SCENARIOS / "case1_ofceso.toml"
 SHIPPED = sorted(STUDIES.glob("*.toml"))   # copies, beside the copied scenarios
@@ -376,7 +376,7 @@ def _with_scenario(tmp_path, name):
 
 
 def test_native_builds_give_the_same_rows(tmp_path):
-    from esoservo.build_native import NativeBuildError
+    from esoservo.build.native import NativeBuildError
     python = st.load_study(write_study(tmp_path, TINY))
     try:
         native = st.load_study(write_study(tmp_path, TINY), native=True)

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from esoservo.cli import main
 from conftest import FMUS, SCENARIOS
 

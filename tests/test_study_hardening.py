@@ -11,7 +11,7 @@ import threading
 import pytest
 
 from esoservo import study as st
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from conftest import REPO as ROOT
 from esoservo.cosim.outdir import OutputFolder
 from conftest import FMUS

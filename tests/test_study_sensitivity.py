@@ -7,7 +7,7 @@ import math
 import pytest
 
 from esoservo import study as st
-from esoservo.build import build_all
+from esoservo.build.python_fmi2 import build_all
 from conftest import FMUS
 from test_study import quiet, write_study
 
@@ -129,7 +129,7 @@ def test_design_mistakes(tmp_path, body, expected):
 def test_on_our_loop_sobol_ranks_the_factors_as_a_one_at_a_time_grid(tmp_path):
     """Inertia m and viscous friction B within +-20 % (case 1, OFCESO, 1 s): the factor with
     the larger total index is the one whose one-at-a-time swing moves the metric more."""
-    from esoservo.build_native import NativeBuildError
+    from esoservo.build.native import NativeBuildError
     metrics = ["rms(reference.x1d - plant.theta_true)", "max_abs_z1"]
     common = ('[set]\n"simulation.stop_time" = 1.0\n'
               '[metrics]\nsignals = { "reference.x1d - plant.theta_true" = ["rms"] }\n'

@@ -1,13 +1,13 @@
-"""The Python side of our FMUs' state machine (esoservo.fmu_support.table_logic) along FMI calling
+"""The Python side of our FMUs' state machine (esoservo.fmi_layer.table_logic) along FMI calling
 sequences, through fmpy: the FMI 3.0 and FMI 2.0 builds without the C wrapper (what a
 machine without gcc gets: pythonfmu(3) alone between host and TableLogic). The C wrappers'
 own sequences are tests/test_fmi2_calling_sequences.py and test_fmi3_calling_sequences.py.
 
 Forbidden calls and writes log one line with status Error naming the function or the
-variable and the rule of esoservo.fmu_support.rules, and change nothing (values read back and
+variable and the rule of esoservo.fmi_layer.rules, and change nothing (values read back and
 the model's later results are those of an instance that never got the call). What the
 host sees as the status follows from what pythonfmu(3) can return (see
-esoservo.fmu_support.slave3 / table_logic): doStep gives fmi3Error (FMI 3) or fmi2Discard (FMI 2
+esoservo.fmi_layer.slave3 / table_logic): doStep gives fmi3Error (FMI 3) or fmi2Discard (FMI 2
 without the wrapper); every other call returns OK with the Error line.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from conftest import Instance as Fmi2Instance
-from esoservo.fmu_support import rules
+from esoservo.fmi_layer import rules
 
 TS = 2e-4                      # s
 OK, DISCARD, ERROR = 0, 2, 3
@@ -32,8 +32,8 @@ MODELS = tuple(registry.MODELS)
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
     """{(model, version): FMU path}: FMI 2 and FMI 3 without the C wrapper."""
-    from esoservo.build import build_fmu
-    from esoservo.build3 import build_fmu3
+    from esoservo.build.python_fmi2 import build_fmu
+    from esoservo.build.python_fmi3 import build_fmu3
     two, three = tmp_path_factory.mktemp("fmi2-python"), tmp_path_factory.mktemp("fmi3")
     out = {}
     for model in MODELS:

@@ -63,11 +63,11 @@ def test_the_wheel_installs_esoservo_and_nothing_else_at_the_top_level(dist):
                for package in PACKAGES for folder in [folder_of(package)]
                for p in folder.glob("*") if p.is_file() and p.suffix != ".pyc"}
     shipped |= {f"esoservo/{p.relative_to(paths.PACKAGE).as_posix()}"
-                for p in paths.NATIVE_SOURCES.rglob("*") if p.is_file()}
+                for p in paths.FMI_LAYER_C.rglob("*") if p.is_file()}
     shipped |= {f"esoservo/{m.package}/c/{p.name}" for m in registry.MODELS.values()
                 for p in (paths.package_folder(m.package) / "c").iterdir()}
     assert shipped and shipped <= set(names), sorted(shipped - set(names))
-    assert "esoservo/native/src/python_backend.c" in names and "esoservo/native/src/fmi2.c" in names
+    assert "esoservo/fmi_layer/c/python_backend.c" in names and "esoservo/fmi_layer/c/fmi2.c" in names
     # metadata a package index shows
     assert "License-Expression: MIT" in metadata and "Classifier: " in metadata
     assert "Description-Content-Type: text/markdown" in metadata
@@ -77,7 +77,7 @@ def test_the_wheel_installs_esoservo_and_nothing_else_at_the_top_level(dist):
 def test_the_sdist_carries_the_sources_tests_need_not(dist):
     with tarfile.open(dist["sdist"]) as sdist:
         names = {n.split("/", 1)[1] for n in sdist.getnames() if "/" in n}
-    for needed in ("pyproject.toml", "README.md", "LICENSE", "esoservo/native/src/fmi3.c",
+    for needed in ("pyproject.toml", "README.md", "LICENSE", "esoservo/fmi_layer/c/fmi3.c",
                    "scenarios/case1_ofceso.toml", "scenarios/studies/monte_carlo.toml",
                    "plant_fmu/c/dcmotor.c", "controller_fmu/interface.py"):
         assert needed in names, needed

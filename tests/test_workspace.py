@@ -91,16 +91,16 @@ def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)
     assert paths.fmu_dir() == tmp_path / "fmus"
     assert paths.out_dir("paper") == tmp_path / "out" / "paper"
-    from esoservo.build_native import native_path
-    from esoservo.build3 import fmu3_path
+    from esoservo.build.native import native_path
+    from esoservo.build.python_fmi3 import fmu3_path
     assert native_path("DCMotor") == tmp_path / "fmus" / "native" / "DCMotor.fmu"
     assert fmu3_path("DCMotor") == tmp_path / "fmus" / "DCMotor_fmi3.fmu"
 
 
 @pytest.mark.parametrize("module", ["servo", "plant_fmu", "controller_fmu", "trajectory_fmu",
-                                    "fmu_support"])
+                                    "fmi_layer"])
 def test_code_an_fmu_carries_imports_esoservo_only_relatively(module, tmp_path):
-    from esoservo.build import write_bundle
+    from esoservo.build.python_fmi2 import write_bundle
     files = {f"{module}/{p.name}": p.read_text() for p in paths.package_folder(module).glob("*.py")}
     write_bundle(tmp_path, "bundle", files, "")    # refuses an absolute import
     with pytest.raises(ValueError, match="imports esoservo absolutely"):

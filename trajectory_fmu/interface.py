@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from ..fmu_support.variables import Variable as V
+from ..fmi_layer.variables import Variable as V
 from ..servo.paper import TS
 from .trajectory import SHAPES, TrajectorySettings
 
@@ -66,7 +66,7 @@ def outputs(clock: _Clock) -> dict:
     return {"x1d": x, "dx1d": dx, "ddx1d": ddx}
 
 
-# the clock's field in a saved FMU state (fmu_support/saved_state.py); the settings are made
+# the clock's field in a saved FMU state (fmi_layer/saved_state.py); the settings are made
 # again from the restored parameters by create()
 SAVED = (("t", "f64"),)
 

@@ -8,7 +8,7 @@ the master compiles for itself (its native stepping loop).
                                                 once per source, compiler and flags
 
 $CC is honoured everywhere a C compiler is needed (the native FMU builds, the Python builds'
-wrapper: build.py passes compiler() to fmu_support.native, which is carried inside the FMUs
+wrapper: build.py passes compiler() to fmi_layer.native, which is carried inside the FMUs
 and imports nothing outside them; and the master); without it gcc, then cc, is looked up on
 PATH.
 """

@@ -26,7 +26,7 @@ def package_folder(package: str) -> Path:
 PACKAGE = Path(str(files("esoservo")))   # esoservo/ itself: the master, builds, tools
 SCENARIOS = package_folder("scenarios")  # the paper's scenarios and the vendor-motor examples
 STUDIES = SCENARIOS / "studies"          # the shipped robustness studies
-NATIVE_SOURCES = PACKAGE / "native"      # the one C FMI layer of the compiled builds (src/)
+FMI_LAYER_C = PACKAGE / "fmi_layer" / "c"   # the one C FMI layer of every compiled build
 
 
 def fmu_dir(folder=None) -> Path:

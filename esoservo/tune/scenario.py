@@ -159,7 +159,7 @@ def result_metrics(result, motor: MotorFile) -> RunMetrics:
 
 def ensure_fmus(fmu_dir: Path) -> Path:
     """Our three FMUs in fmu_dir (built there if missing); returns the folder."""
-    from esoservo.build import build_fmu
+    from esoservo.build.python_fmi2 import build_fmu
     fmu_dir = Path(fmu_dir)
     for model in MODELS:
         if not (fmu_dir / f"{model}.fmu").is_file():
@@ -172,6 +172,6 @@ def run(scenario_path: Path, native: bool = True):
     from esoservo.cosim import load_scenario, run_scenario
     scenario = load_scenario(scenario_path)
     if native:
-        from esoservo.build_native import use_native
+        from esoservo.runs.native_counterparts import use_native
         use_native(scenario)
     return run_scenario(scenario, keep=True)

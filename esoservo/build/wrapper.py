@@ -7,7 +7,7 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 
 * the original library moves, unmodified, to ``<id>_pythonfmu.so`` / ``<id>_pythonfmu3.so``
   beside it;
-* ``<id>.so`` becomes a small forwarding wrapper: the one C FMI layer (``native/src``: the
+* ``<id>.so`` becomes a small forwarding wrapper: the one C FMI layer (``fmi_layer/c``: the
   core, the functions of the FMU's FMI version, the backend forwarding to pythonfmu) with the
   state-machine tables of its modelDescription.xml and the building Python's facts baked in
   (version, libpython, home, packages): it exports the FMI functions, loads libpython in
@@ -16,8 +16,7 @@ inside Python hosts (fmpy) only. `make_native_loadable` post-processes a built F
 
 See NATIVE.md for what an importing machine needs. Running it twice gives the
 same FMU (the wrapper is rebuilt, the original is kept). Needs a C compiler only: the caller
-passes it (esoservo.base.cc.compiler(), the one driver: $CC, else gcc, else cc); this package
-is carried inside the FMUs and imports nothing outside them.
+passes it (esoservo.base.cc.compiler(), the one driver: $CC, else gcc, else cc).
 """
 from __future__ import annotations
 
@@ -33,14 +32,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
+from esoservo.base import paths
+
 __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts",
            "make_native_loadable", "original_name", "find_tool"]
 
-_HERE = Path(__file__).parent
-
 # The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
 # files. Each build compiles the core, the function layer of its FMI version and its backend.
-LAYER_DIR = _HERE.parent / "native" / "src"
+LAYER_DIR = paths.FMI_LAYER_C
 LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "saved_layout.h", "pyfloat.c",
               "pyfloat.h")
 LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
@@ -186,7 +185,7 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: li
                     model_description: bytes) -> None:
     """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
     state-machine tables of `model_description`
-    (esoservo.fmu_support.ctables from its variables and esoservo.fmu_support.rules) and the build's facts."""
+    (esoservo.build.ctables from its variables and esoservo.fmi_layer.rules) and the build's facts."""
     from . import ctables
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)

@@ -25,7 +25,7 @@ from pythonfmu import FmuBuilder
 
 from esoservo.base import paths
 from esoservo import registry
-from esoservo.fmu_support.variables import UNITS
+from esoservo.fmi_layer.variables import UNITS
 
 
 def bundled(module: str) -> str:
@@ -63,7 +63,7 @@ def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = 
         tmp = Path(tmp)
         package = write_bundle(
             tmp, bundle, files,
-            "# references to the FMU script's globals; see _KEEP_GLOBALS in esoservo/build.py\n"
+            "# references to the FMU script's globals; see _KEEP_GLOBALS in esoservo/build/python_fmi2.py\n"
             "SCRIPT_GLOBALS = []\n")
         script = tmp / f"{bundle}_slave.py"
         script.write_text(fmu_script(source, bundle, 2, defaults, _KEEP_GLOBALS.format(bundle=bundle)))
@@ -164,7 +164,7 @@ def make_native_loadable(fmu: Path) -> None:
     """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
     import warnings
     from esoservo.base import cc
-    from esoservo.fmu_support.native import NativeToolMissing, make_native_loadable
+    from esoservo.build.wrapper import NativeToolMissing, make_native_loadable
     try:
         make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
     except (NativeToolMissing, cc.CompilerError) as missing:

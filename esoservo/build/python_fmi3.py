@@ -2,7 +2,7 @@
 
 Same physics modules, same interface modules and variable tables as
 `esoservo.build`, whose helpers this reuses; the FMI 3 slave is
-`esoservo.fmu_support.slave3.TableSlave3`. The FMUs are written as `<Model>_fmi3.fmu`.
+`esoservo.fmi_layer.slave3.TableSlave3`. The FMUs are written as `<Model>_fmi3.fmu`.
 
 pythonfmu3 0.3.4 writes units, the DefaultExperiment, <Output> and
 <InitialUnknown> from what the slave registers; `complete_model_description3`
@@ -18,8 +18,8 @@ FMI 3 build bundles under `esoservo3_<model>_<hash>`, a name the FMI 2 build
 defaults, the build code (this file and `esoservo.build`, whose helpers write
 the bundle) and pythonfmu3's version.
 
-`esoservo.fmu_support.slave3` imports pythonfmu3 only (the state machine it shares with
-the FMI 2 slave is `esoservo.fmu_support.table_logic`), so the FMU carries pythonfmu3,
+`esoservo.fmi_layer.slave3` imports pythonfmu3 only (the state machine it shares with
+the FMI 2 slave is `esoservo.fmi_layer.table_logic`), so the FMU carries pythonfmu3,
 which its builder embeds, and nothing of pythonfmu. The bundle's __init__ needs
 no SCRIPT_GLOBALS (see `_KEEP_GLOBALS` in esoservo.build): pythonfmu3 0.3.4's
 instantiation imports the script with PyImport_ImportModule and releases only
@@ -34,12 +34,12 @@ from xml.etree import ElementTree as ET
 import pythonfmu3
 from pythonfmu3 import FmuBuilder as Fmu3Builder
 
-from esoservo import build
+from esoservo.build import python_fmi2 as build
 from esoservo.base import paths
 from esoservo import registry
-from esoservo.build import (bundle_name, rewrite_model_description, source_and_defaults,
+from esoservo.build.python_fmi2 import (bundle_name, rewrite_model_description, source_and_defaults,
                             package_sources, write_bundle, fmu_script, install_fmu)
-from esoservo.fmu_support.variables import UNITS
+from esoservo.fmi_layer.variables import UNITS
 
 _TYPE_TAGS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
@@ -51,7 +51,7 @@ def fmu3_path(model: str, dest_dir: Path | None = None) -> Path:
 def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
                native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
-    `defaults` overrides start values. native: put the one C FMI layer (native/src, FMI 3.0,
+    `defaults` overrides start values. native: put the one C FMI layer (fmi_layer/c, FMI 3.0,
     forwarding backend; native hosts) in front of pythonfmu3's library when a C compiler exists."""
     source, interface, defaults = source_and_defaults(model, defaults, 3)
     files = package_sources(source.packages)

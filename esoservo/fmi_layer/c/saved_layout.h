@@ -1,4 +1,4 @@
-/* The serialized FMU state, layout version 1: the C half of fmu_support/saved_state.py
+/* The serialized FMU state, layout version 1: the C half of fmi_layer/saved_state.py
  * (which documents the layout and is its home). Read with explicit little-endian byte
  * access, never by casting the host's buffer. Used by the native core (whole state) and
  * by the Python builds' C layer (the header, before anything is forwarded). Needs

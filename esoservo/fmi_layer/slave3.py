@@ -1,7 +1,7 @@
-"""The FMI 3.0 Co-Simulation twin of `esoservo.fmu_support.slave.TableSlave`, over pythonfmu3.
+"""The FMI 3.0 Co-Simulation twin of `esoservo.fmi_layer.slave.TableSlave`, over pythonfmu3.
 
 The same interface modules drive it, and the version-free half of the state
-machine is `esoservo.fmu_support.table_logic.TableLogic`, shared with the FMI 2 slave;
+machine is `esoservo.fmi_layer.table_logic.TableLogic`, shared with the FMI 2 slave;
 nothing here imports pythonfmu. What is here is what FMI 3 / pythonfmu3 does
 differently:
 
@@ -21,7 +21,7 @@ differently:
   fmi_functions.cpp): every call but doStep is `void` towards Python and returns
   fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
   Every FMI 3 build made where gcc exists therefore has the C forwarding wrapper in
-  front of pythonfmu3's library (the one C FMI layer, native/src/fmi3.c over
+  front of pythonfmu3's library (the one C FMI layer, fmi_layer/c/fmi3.c over
   python_backend.c, that of the FMI 2 builds and the native ones; see NATIVE.md): it applies rules.FMI3_CS, the value references
   and may_set itself before forwarding and returns fmi3Error with the rules' line, and
   an Error line logged here during a call (refused parameters at
@@ -94,7 +94,7 @@ class TableSlave3(TableLogic, Fmi3Slave):
             TIME, causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous,
             description="simulation time", unit="s"))
         self._init_access()
-        try:   # pythonfmu3 has pythonfmu's exit-time double reset too (esoservo.fmu_support.exit_reset)
+        try:   # pythonfmu3 has pythonfmu's exit-time double reset too (esoservo.fmi_layer.exit_reset)
             reset_state_at_exit(self.resources, "x86_64-linux", type(self).__name__)
         except Exception as exc:   # the FMU still works; only the exit-time risk remains
             self._log(f"{self.instance_name}: could not register pythonfmu3's state reset "

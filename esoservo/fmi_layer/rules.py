@@ -2,9 +2,9 @@
 
 Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
 builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
-(native/src over python_backend.c) and the native C builds (the same layer over
-physics_backend.c): one C layer, native/src. The C layers get them
-as tables generated from this module (fmu_support/ctables.py); nothing here imports FMI
+(fmi_layer/c over python_backend.c) and the native C builds (the same layer over
+physics_backend.c): one C layer, fmi_layer/c. The C layers get them
+as tables generated from this module (build/ctables.py); nothing here imports FMI
 code, so any build and any test can use it.
 
 Sources. FMI 2.0.4, section 4.2.4 "State Machine of Calling Sequence from Master to Slave"
@@ -145,7 +145,7 @@ STATUS_KINDS = {"fmi2GetStatus": "fmi2DoStepStatus", "fmi2GetRealStatus": "fmi2L
                 "fmi2GetBooleanStatus": "fmi2Terminated"}
 STATUS_KIND_NOT_PROVIDED = ("{instance}: {function}: status kind {kind} is not provided (doStep is "
                             "synchronous); provided: {provided}")
-# a serialized FMU state that is not usable (fmu_support/saved_state.py says why)
+# a serialized FMU state that is not usable (fmi_layer/saved_state.py says why)
 STATE_REFUSED = "{instance}: {function}: the FMU state is refused, the instance is unchanged: {why}"
 EXPERIMENT_REFUSED = ("{instance}: {function}: startTime = {start} s must be finite and stopTime = {stop} s "
                       "(when defined) finite and >= startTime")
@@ -241,7 +241,7 @@ def _variability(variable) -> str:
 
 
 def may_set(variable, state: str) -> str | None:
-    """None if `variable` (esoservo.fmu_support.variables.Variable or anything with .causality and
+    """None if `variable` (esoservo.fmi_layer.variables.Variable or anything with .causality and
     .fmi_variability) may be written in `state`, else the rule that forbids it."""
     return write_rule(variable.causality, _variability(variable), state)
 

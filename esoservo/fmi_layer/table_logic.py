@@ -1,7 +1,7 @@
 """The half of our table-driven FMU state machine that knows nothing of the FMI version.
 
-`TableLogic` is mixed into `esoservo.fmu_support.slave.TableSlave` (FMI 2.0, pythonfmu) and
-`esoservo.fmu_support.slave3.TableSlave3` (FMI 3.0, pythonfmu3); it imports neither, so an
+`TableLogic` is mixed into `esoservo.fmi_layer.slave.TableSlave` (FMI 2.0, pythonfmu) and
+`esoservo.fmi_layer.slave3.TableSlave3` (FMI 3.0, pythonfmu3); it imports neither, so an
 FMU of one version needs nothing of the other's package. A model names its
 interface module, which holds the variable table and functions that know nothing
 of FMI: `check(values) -> [problem]`, `create(values) -> model`,
@@ -13,8 +13,8 @@ the end of initialization);
 `values` is any object with one attribute per variable (here: the slave).
 
 When these checks apply. Every Python build made where a C compiler exists has the one C
-FMI layer (native/src, with its backend forwarding to pythonfmu(3); fmu_support/native.py,
-called by esoservo.build and esoservo.build3) in front of pythonfmu(3), which applies rules.py to every host call (call allowed in this state,
+FMI layer (fmi_layer/c, with its backend forwarding to pythonfmu(3); build/wrapper.py,
+called by esoservo.build and esoservo.build.python_fmi3) in front of pythonfmu(3), which applies rules.py to every host call (call allowed in this state,
 value references, write rules, doStep's arguments, the experiment's times, NULL pointers) and
 forwards only what it accepts: behind it the FMI-rule checks here never refuse anything. They
 are what a build made without a compiler has (pythonfmu's library alone, Python hosts only),
@@ -22,7 +22,7 @@ so they stay, once, here. What only the model knows (check, the internal-step ca
 inputs and outputs, a saved state's fields) is checked here in every Python build.
 
 The FMI state machine. Which call is allowed in which state, and which variable may
-be written in which state, is not decided here: `esoservo.fmu_support.rules` holds it for
+be written in which state, is not decided here: `esoservo.fmi_layer.rules` holds it for
 every build of our FMUs (the C builds' tables are generated from it). Here the state
 is tracked from the calls pythonfmu(3) forwards (setup_experiment,
 enter/exit_initialization_mode, do_step, terminate; fmi2Reset/fmi3Reset make
@@ -33,7 +33,7 @@ before anything is written). A getter called in a state that forbids it (FMI 2:
 `instantiated`) logs its refusal but still returns the values: reading changes
 nothing, and pythonfmu(3)'s builder reads the start values that way.
 
-Status convention (agreed with the C FMI layer in front, native/src over python_backend.c,
+Status convention (agreed with the C FMI layer in front, fmi_layer/c over python_backend.c,
 which maps an Error logged during a call to that call's fmi2Error):
 * logged with status Error exactly when the call must fail: refused call or write,
   unknown value reference, doStep with illegal arguments (non-finite time, non-finite
@@ -453,7 +453,7 @@ class TableLogic:
                         instance=self.instance_name, name=name, causality=causality,
                         variability=variability, state=self.fmi_state, rule=rule))
 
-    # ---- FMU state: the bytes of fmu_support/saved_state.py, checked before use -------
+    # ---- FMU state: the bytes of fmi_layer/saved_state.py, checked before use -------
     def _saved(self):
         return getattr(self.INTERFACE, "SAVED", ())
 
@@ -528,7 +528,7 @@ class TableLogic:
     # The state is already bytes: nothing to convert, nothing decoded by a code-running
     # decoder. pythonfmu(3) call these on the class, so a refused buffer cannot be logged
     # here: it becomes a _RefusedState whose bytes say why, which the C layer in front
-    # (native/src/python_backend.c) turns into Error with that line at deserialization; a build
+    # (fmi_layer/c/python_backend.c) turns into Error with that line at deserialization; a build
     # without it refuses the state at setFMUstate.
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

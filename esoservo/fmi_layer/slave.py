@@ -1,12 +1,12 @@
 """The FMI 2.0 state machine, written once for all our pythonfmu slaves.
 
 A model subclasses `TableSlave` and names its interface module (see
-`esoservo.fmu_support.table_logic`, which holds all that does not depend on the FMI
+`esoservo.fmi_layer.table_logic`, which holds all that does not depend on the FMI
 version). What is here is what FMI 2.0 / pythonfmu does its own way: the
 variable types and enums, Fmi2Status, the FMI 2 getter/setter names, and
 doStep's bool: a step that is not OK returns `fmi2Discard`, the only non-OK
 status pythonfmu can return without destroying the instance. Where the build has
-the forwarding wrapper (the C FMI layer, native/src over python_backend.c), a call during which an Error
+the forwarding wrapper (the C FMI layer, fmi_layer/c over python_backend.c), a call during which an Error
 was logged returns fmi2Error instead (see table_logic's status convention).
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
 
 def _reset_pythonfmu_state_at_exit(resources, model_identifier: str) -> None:
-    """See esoservo.fmu_support.exit_reset: pythonfmu's exit-time double reset of its state."""
+    """See esoservo.fmi_layer.exit_reset: pythonfmu's exit-time double reset of its state."""
     reset_state_at_exit(resources, "linux64", model_identifier)
 
 

@@ -1,6 +1,6 @@
 """The serialized FMU state of our FMUs: one declared, versioned binary layout for every
-build (Python and native C, which writes and reads the same bytes: fmu_support/native's
-native/src/saved_layout.h and physics_backend.c), decoded with `struct` only: nothing in it is
+build (Python and native C, which writes and reads the same bytes: fmi_layer/native's
+fmi_layer/c/saved_layout.h and physics_backend.c), decoded with `struct` only: nothing in it is
 ever executed (no pickle, no eval).
 
 Layout version 1, little-endian, fixed length for a model:

@@ -1,7 +1,7 @@
 /* The backend of the native builds (backend.h): our C physics behind the one FMI layer. The
  * values of every variable and the model (<package>/c/<model>_model.c, model.h) live in
  * one block per instance, which an FMU state copies; initialization and a step behave as the
- * Python builds' fmu_support/table_logic.py. Portable C99 (Windows too). */
+ * Python builds' fmi_layer/table_logic.py. Portable C99 (Windows too). */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -301,7 +301,7 @@ void backend_free_state(Instance *w, void *body)
     free(body);
 }
 
-/* ---- serialized FMU states: the layout of fmu_support/saved_state.py (saved_layout.h) ------ */
+/* ---- serialized FMU states: the layout of fmi_layer/saved_state.py (saved_layout.h) ------ */
 static size_t values_bytes(void)
 {
     size_t n = 0;

@@ -2,7 +2,7 @@
  * python_backend.c - the backend of the Python builds (backend.h): the one FMI layer (fmi2.c /
  * fmi3.c over fmu_core.c) in front of pythonfmu's (FMI 2) or pythonfmu3's (FMI 3) own library,
  * which ships unmodified beside it (<id>_pythonfmu.so / <id>_pythonfmu3.so); see NATIVE.md.
- * Linux only (dlopen); compiled by fmu_support/native.py.
+ * Linux only (dlopen); compiled by build/wrapper.py.
  *
  * pythonfmu's and pythonfmu3's libraries embed CPython without linking libpython. When a host
  * loads the wrapper, its constructor makes sure the Python C API is there:
@@ -254,7 +254,7 @@ static void *original_symbol(const char *name)
     return original ? dlsym(original, name) : NULL;
 }
 
-/* the original's Python-state reset; fmu_support/slave.py registers it as an exit handler */
+/* the original's Python-state reset; fmi_layer/slave.py registers it as an exit handler */
 EXPORT void finalizePythonInterpreter(void)
 {
     if (o_finalizePythonInterpreter) o_finalizePythonInterpreter();
