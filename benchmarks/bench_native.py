@@ -149,11 +149,12 @@ def c_host(seconds: float, plant=CASE1_PLANT) -> float | None:
     """us per step of the three native FMUs driven by a C loop (no Python at all), with the
     DCMotor parameters `plant` {name: value} set."""
     from fmpy import extract, read_model_description
-    from esoservo.build.native import NativeBuildError, compile_executable
+    from esoservo.base.cc import CompilerError, compile_c
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            exe = compile_executable([Path(__file__).resolve().parent.parent / "tests" / "c" / "loop_host.c"], Path(tmp) / "loop_host", libs=("-ldl",))
-        except NativeBuildError as missing:
+            exe = compile_c([Path(__file__).resolve().parent.parent / "tests" / "c" / "loop_host.c"],
+                            Path(tmp) / "loop_host", shared=False, libs=("-ldl",))
+        except CompilerError as missing:
             print(f"    (C host: {missing})")
             return None
         args, vrs = [], {}

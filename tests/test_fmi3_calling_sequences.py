@@ -563,14 +563,13 @@ def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatc
 # ---- native hosts -----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def c_host3(tmp_path_factory):
-    from esoservo.build import wrapper as native
-    cc = native.find_tool("gcc") or native.find_tool("cc")
-    if not cc:
+    from esoservo.base import cc
+    try:
+        cc.compiler()
+    except cc.CompilerError:
         pytest.skip("no C compiler")
     exe = tmp_path_factory.mktemp("host3") / "native_host3"
-    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(DATA / "native_host3.c"), "-ldl", "-lpthread"],
-                   check=True)
-    return exe
+    return cc.compile_c([DATA / "native_host3.c"], exe, shared=False, libs=["-ldl", "-lpthread"])
 
 
 def _clean_env():

@@ -151,9 +151,8 @@ def c_host(work):
     src = work["dir"] / "native_host.c"
     src.write_text(HOST_SOURCE)
     exe = work["dir"] / "native_host"
-    cc = native.find_tool("gcc") or native.find_tool("cc")
-    subprocess.run([cc, "-O1", "-Wall", "-o", str(exe), str(src), "-ldl", "-lpthread"], check=True)
-    return exe
+    from esoservo.base import cc
+    return cc.compile_c([src], exe, shared=False, libs=["-ldl", "-lpthread"])
 
 
 def _run(cmd, cwd=None, env=None):

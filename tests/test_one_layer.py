@@ -71,8 +71,9 @@ def test_native_builds_compile_the_layer_and_their_model_only(model, version, tm
 @pytest.mark.parametrize("version", (2, 3))
 def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3, tmp_path, monkeypatch):
     fmu = (fmus if version == 2 else fmus3)["ESOController"]
+    from esoservo.base import cc
     commands = []
-    monkeypatch.setattr(native, "_run", lambda cmd: commands.append(cmd) or "")
+    monkeypatch.setattr(cc, "_run", lambda cmd, cwd=None: commands.append(cmd))
     with zipfile.ZipFile(fmu) as z:
         description = z.read("modelDescription.xml")
     out = tmp_path / "ESOController.so"
@@ -108,7 +109,7 @@ def test_no_fmi_rules_in_c_outside_the_layer():
 def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     """$CC reaches the Python builds' wrapper through the one driver (cosim.cc), as it reaches
     the native builds and the master's loop: a recording compiler sees both compiles."""
-    from esoservo.build.python_fmi2 import make_native_loadable
+    from esoservo.build.python import make_native_loadable
     log = tmp_path / "cc.log"
     recorder = tmp_path / "recording-cc"
     recorder.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec gcc "$@"\n')
@@ -124,7 +125,7 @@ def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
 
 @needs_gcc
 def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
-    """The native binaries are linked with -flto where the compiler can (build_native's
+    """The native binaries are linked with -flto where the compiler can (esoservo.base.cc's
     FMU_BINARY_FLAGS); a compiler that refuses it builds them without, with the same results."""
     import numpy as np
     from fmpy import simulate_fmu

@@ -128,7 +128,7 @@ def test_native_sources_are_the_layer_plus_the_registered_model_files():
 
 
 def test_the_fmu_script_is_the_registered_slave_over_the_interface():
-    from esoservo.build.python_fmi2 import fmu_script
+    from esoservo.build.python import fmu_script
     for name, model in registry.MODELS.items():
         for version in model.fmi_versions:
             module, cls = registry.SLAVE[version]

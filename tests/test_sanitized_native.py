@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.build.native import (NativeBuildError, PLATFORMS, build_native_fmu, c_files, compile_shared,
-                                   native_sources)
+from esoservo.base.cc import CompilerError, compile_c
+from esoservo.build.native import PLATFORMS, build_native_fmu, c_files, native_sources
 
 TESTS = Path(__file__).resolve().parent
 SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
@@ -41,8 +41,8 @@ def _sanitized_fmu(model, version, tmp_path):
         (src / name).write_text(text)
     target = folder / "binaries" / PLATFORMS[version]["linux"] / f"{model}.so"
     try:
-        compile_shared(c_files(files), target, include=["."], cwd=src, extra=SANITIZE)
-    except NativeBuildError as exc:
+        compile_c(c_files(files), target, include=["."], cwd=src, extra=SANITIZE)
+    except CompilerError as exc:
         pytest.skip(f"gcc cannot build with -fsanitize=address,undefined: {str(exc)[-300:]}")
     return fmu, folder
 

@@ -100,7 +100,7 @@ def test_defaults_are_the_current_folder_never_the_package(tmp_path, monkeypatch
 @pytest.mark.parametrize("module", ["servo", "plant_fmu", "controller_fmu", "trajectory_fmu",
                                     "fmi_layer"])
 def test_code_an_fmu_carries_imports_esoservo_only_relatively(module, tmp_path):
-    from esoservo.build.python_fmi2 import write_bundle
+    from esoservo.build.python import write_bundle
     files = {f"{module}/{p.name}": p.read_text() for p in paths.package_folder(module).glob("*.py")}
     write_bundle(tmp_path, "bundle", files, "")    # refuses an absolute import
     with pytest.raises(ValueError, match="imports esoservo absolutely"):

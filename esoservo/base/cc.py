@@ -2,14 +2,15 @@
 the master compiles for itself (its native stepping loop).
 
     compiler()                                  [$CC split into words] or gcc or cc; CompilerError
-    compile_shared(sources, output, ...)        a shared library with CFLAGS (-fPIC where needed)
+    compile_c(sources, output, ...)             the one compile recipe: a shared library (-fPIC
+                                                where needed) or a program, with CFLAGS; lto=
+                                                for the FMU binaries (-O3 -flto, else -O3)
     cached_shared_library(name, source)         path of the library built from one C source
                                                 (and generated tables, header=), compiled
                                                 once per source, compiler and flags
 
 $CC is honoured everywhere a C compiler is needed (the native FMU builds, the Python builds'
-wrapper: build.py passes compiler() to fmi_layer.native, which is carried inside the FMUs
-and imports nothing outside them; and the master); without it gcc, then cc, is looked up on
+wrapper, the master's helpers, the test programs); without it gcc, then cc, is looked up on
 PATH.
 """
 from __future__ import annotations
@@ -25,6 +26,13 @@ from pathlib import Path
 # IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
 CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra",
           "-fvisibility=hidden")
+# the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
+# call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
+# unrolls more (the arithmetic is the same: CFLAGS hold for every function). A compiler or
+# linker without LTO ($CC=clang without its linker plugin) builds with -O3 alone: slower, the
+# same results.
+FMU_BINARY_FLAGS = ("-O3", "-flto")
+WITHOUT_LTO = ("-O3",)
 
 
 class CompilerError(RuntimeError):
@@ -48,26 +56,31 @@ def compiler() -> list[str]:
                         "install one, e.g. apt-get install gcc")
 
 
-def compile_shared(sources, output, include=(), defines=(), extra=(), cwd=None,
-                   flags=CFLAGS, libs=(), command=None) -> Path:
-    """Compile C sources into the shared library `output`; CompilerError on failure.
-    With cwd, sources are named relative to it (no build folder path in the binary).
-    command: another compiler than compiler()'s (a cross compiler), as a list of words."""
+def compile_c(sources, output, *, shared=True, lto=False, include=(), defines=(), extra=(), libs=(),
+              cwd=None, command=None, flags=CFLAGS) -> Path:
+    """The one compile recipe of every compiled build (the native FMUs' binaries, their mingw
+    cross build, the Python builds' wrapper, the master's cached helpers, the test programs):
+    CFLAGS (its arithmetic) for every one, -fPIC for shared libraries (not for Windows DLLs).
+    lto: optimize across the files (FMU_BINARY_FLAGS), or with WITHOUT_LTO where the compiler or
+    linker refuses -flto. With cwd, sources are named relative to it (no build folder path in the
+    binary). command: another compiler than compiler()'s (a cross compiler), as a list of words.
+    CompilerError on failure."""
+    if lto:
+        try:
+            return compile_c(sources, output, shared=shared, include=include, defines=defines,
+                             extra=(*FMU_BINARY_FLAGS, *extra), libs=libs, cwd=cwd, command=command,
+                             flags=flags)
+        except CompilerError:
+            extra = (*WITHOUT_LTO, *extra)
     cmd = list(command) if command else compiler()
     output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
-    pic = [] if cmd[-1].endswith("mingw32-gcc") else ["-fPIC"]
-    cmd = [*cmd, *pic, *flags, "-shared", "-o", str(output)]
+    pic = ["-fPIC"] if shared and not cmd[-1].endswith("mingw32-gcc") else []   # DLLs need none
+    cmd = [*cmd, *pic, *flags, *(["-shared"] if shared else []), "-o", str(output)]
     cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
     cmd += [str(s) for s in sources] + list(libs) + ["-lm"]
     _run(cmd, cwd)
     return output
-
-
-def compile_executable(sources, output, libs=(), flags=CFLAGS) -> Path:
-    """A test or benchmark program with our compiler flags."""
-    _run([*compiler(), *flags, "-o", str(output), *map(str, sources), *libs, "-lm"])
-    return Path(output)
 
 
 def _run(cmd, cwd=None):
@@ -107,7 +120,6 @@ def cached_shared_library(name: str, source: bytes, flags=CFLAGS, libs=(), heade
     with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=folder) as tmp:
         c_file = Path(tmp) / f"{name}.c"
         c_file.write_bytes((header[1]() + b"\n" if header else b"") + source)
-        built = compile_shared([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags,
-                               libs=libs)
+        built = compile_c([c_file.name], Path(tmp) / f"{name}.so", cwd=tmp, flags=flags, libs=libs)
         os.replace(built, path)
     return str(path)

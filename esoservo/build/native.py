@@ -1,87 +1,79 @@
-"""Python-free builds of our three FMUs: C physics + one FMI 2.0 / 3.0 layer.
+"""Python-free builds of our FMUs: C physics + the one FMI 2.0 / 3.0 layer.
 
 The physics are C ports of the Python modules (each model's c/ folder, registry.c_source); the
-FMI layer (fmi_layer/c/,
-the one of every compiled build, fmi_layer.native.layer_files) is written once for all
-three FMUs, here over its physics backend; each FMU's variable table
-(value references, names, types, causality, variability, start, min, max, unit) and
-its model descriptions are generated here from the same `interface.py` VARIABLES that
-the Python builds use, so that the builds cannot differ in them.
+FMI layer (fmi_layer/c/, wrapper.layer_files: the one of every compiled build) is written once
+for all our FMUs, here over its physics backend. The generated headers (esoservo.build.headers)
+and the model description (esoservo.build.description) come from the same interface.py
+VARIABLES as the Python builds', so that the builds cannot differ in them; the binaries are
+compiled by the one recipe (esoservo.base.cc.compile_c, with link-time optimization).
 """
 from __future__ import annotations
 
+import hashlib
+import re
 import shutil
+import tempfile
+import zipfile
 from pathlib import Path
 
+from esoservo import registry
 from esoservo.base import cc
+from esoservo.build import description
+from esoservo.build.headers import generated_headers, servo_parameters_header
+from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
 
-CFLAGS = cc.CFLAGS   # IEEE double arithmetic in the Python's operation order (esoservo.base.cc)
-# the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
-# call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
-# unrolls more (the arithmetic is the same: no contraction, no fast-math, CFLAGS hold for
-# every function). A compiler or linker without LTO ($CC=clang without its linker plugin)
-# builds without it: slower, the same results. The source FMU's own build is the user's.
-FMU_BINARY_FLAGS = ("-O3", "-flto")
-WITHOUT_LTO = ("-O3",)
+MINGW = "x86_64-w64-mingw32-gcc"
+PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
+             3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
+# reproducible DLLs: no symbols, no time stamp, and a fixed image base (the automatic one is a
+# hash of the output path, here a temporary folder)
+REPRODUCIBLE_DLL = ("-static-libgcc", "-s", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base")
 
 
 class NativeBuildError(RuntimeError):
     """A native FMU cannot be built (no C compiler, a compile error)."""
 
 
-def find_compiler(name: str | None = None) -> str | None:
-    """The compiler `name` on PATH, or without a name the C compiler of esoservo.base.cc
-    ($CC, else gcc, else cc); None when there is none."""
-    if name is not None:
-        return shutil.which(name)
-    try:
-        return " ".join(cc.compiler())
-    except cc.CompilerError:
-        return None
+def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
+    """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
+    if dest_dir is None:
+        from esoservo.base.paths import fmu_dir
+        dest_dir = fmu_dir() / "native"
+    return Path(dest_dir) / registry.fmu_file_name(model, fmi_version)
 
 
-def compile_shared(sources, output: Path, compiler: str | None = None, include=(), defines=(),
-                   extra=(), cwd=None) -> Path:
-    """Compile C sources into the shared library `output` (compiler: a cross compiler's
-    name; default esoservo.base.cc's, $CC honoured); raises NativeBuildError. With cwd,
-    sources are named relative to it (no build folder path in the binary)."""
-    command = None
-    if compiler is not None:
-        found = shutil.which(compiler)
-        if found is None:
-            raise NativeBuildError(f"no C compiler {compiler!r} on PATH")
-        command = [found]
-    try:
-        return cc.compile_shared(sources, output, include, defines, extra, cwd, command=command)
-    except cc.CompilerError as e:
-        raise NativeBuildError(str(e)) from None
+def _token(model: str, fmi_version: int, files: dict) -> str:
+    """GUID / instantiationToken: a hash of every source and generated table (reproducible)."""
+    digest = hashlib.sha256(repr((model, fmi_version, sorted(files.items()))).encode()).hexdigest()
+    return "{" + f"{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}" + "}"
 
 
-def compile_executable(sources, output: Path, libs=()) -> Path:
-    """A test or benchmark program (tests/c/) with our compiler flags."""
-    try:
-        return cc.compile_executable(sources, output, libs)
-    except cc.CompilerError as e:
-        raise NativeBuildError(str(e)) from None
+def native_sources(model: str, fmi_version: int) -> dict[str, str]:
+    """{file name in sources/: text} of one native FMU, headers generated."""
+    spec = registry.model(model)
+    files = {f: (LAYER_DIR / f).read_text() for f in layer_files(fmi_version, "physics")}
+    files.update({Path(f).name: registry.c_source(f).read_text() for f in spec.c_sources})
+    # the token hashes every file, the headers without it; then model_values.h is made with it
+    unsigned = {**files, **generated_headers(fmi_version, "physics", model=model)}
+    return {**files, **generated_headers(fmi_version, "physics", model=model,
+                                         token=_token(model, fmi_version, unsigned))}
 
 
-def servo_parameters_header() -> str:
-    """servo_parameters.h: MotorParameters and its table (name, unit, > 0 or >= 0), generated
-    from esoservo.servo.model.PARAMETERS, the one home of the motor model's parameters."""
-    from esoservo.servo.model import PARAMETERS
-    from esoservo.build.ctables import c_string
-    lines = ["/* Generated by esoservo/build/native.py from esoservo.servo.model.PARAMETERS; do not edit. */",
-             "#ifndef SERVO_PARAMETERS_H", "#define SERVO_PARAMETERS_H", "#include <stddef.h>", "",
-             "typedef struct {"]
-    lines += [f"    double {p.name};   /* {p.unit}: {p.description} */" for p in PARAMETERS]
-    lines += ["} MotorParameters;", "",
-              "typedef struct { const char *name; const char *unit; int positive; size_t offset; } ServoParameter;",
-              f"#define SERVO_N_PARAMETERS {len(PARAMETERS)}",
-              "static const ServoParameter servo_parameters[SERVO_N_PARAMETERS] = {"]
-    lines += [f"    {{{c_string(p.name)}, {c_string(p.unit)}, {int(p.positive)}, offsetof(MotorParameters, {p.name})}},"
-              for p in PARAMETERS]
-    lines += ["};", "", "#endif", ""]
-    return "\n".join(lines)
+def token_of(files) -> str:
+    """The token a native FMU's sources were generated with (model_values.h's MODEL_TOKEN)."""
+    return re.search(r'#define MODEL_TOKEN "([^"]+)"', files["model_values.h"]).group(1)
+
+
+def c_files(files) -> list[str]:
+    """The compilation units, FMI layer first."""
+    return sorted((f for f in files if f.endswith(".c")), key=lambda f: (not f.startswith("fmi"), f))
+
+
+def model_description(model: str, fmi_version: int, files: dict) -> bytes:
+    """The native FMU's modelDescription.xml (esoservo.build.description, the one writer)."""
+    return description.model_description(
+        model, fmi_version, token_of(files), generation_tool="esoservo build_native",
+        source_files=c_files(files) if fmi_version == 2 else ())
 
 
 def compile_physics_probe(folder: Path, probe: Path) -> Path:
@@ -94,205 +86,11 @@ def compile_physics_probe(folder: Path, probe: Path) -> Path:
     # the FMI part of each model (over the layer's model.h) is left out: the probe calls the physics
     sources = [s for s in sources if '#include "model.h"' not in s.read_text()]
     include = dict.fromkeys(registry.c_source(f).parent for f in entries)
-    return compile_shared(sources + [LAYER_DIR / "pyfloat.c", Path(probe)],
-                          folder / "physics_probe.so", include=[*include, LAYER_DIR, folder])
-
-
-# ---- the FMUs ------------------------------------------------------------------------------------
-import hashlib
-import importlib
-import tempfile
-import zipfile
-from xml.etree import ElementTree as ET
-
-from esoservo import registry
-from esoservo.build import ctables
-from esoservo.fmi_layer import saved_state
-from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
-from esoservo.fmi_layer.variables import UNITS
-
-MINGW = "x86_64-w64-mingw32-gcc"
-PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
-             3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
-
-
-def native_path(model: str, fmi_version: int = 2, dest_dir: Path | None = None) -> Path:
-    """Where the native build of `model` goes: dest_dir (default ./fmus/native)/<model>[_fmi3].fmu."""
-    if dest_dir is None:
-        from esoservo.base.paths import fmu_dir
-        dest_dir = fmu_dir() / "native"
-    return Path(dest_dir) / registry.fmu_file_name(model, fmi_version)
-
-
-def _values_header(interface, fmi_version: int, token: str) -> str:
-    """model_values.h: the Values struct (one field per variable), value references, offsets."""
-    rows = ctables.rows(interface.VARIABLES, fmi_version)
-    ctype = {"Real": "double", "Integer": "int", "Boolean": "int"}
-    lines = [f"/* Generated by esoservo/build/native.py from {interface.__name__} for FMI {fmi_version}.0;",
-             " * do not edit. One field per variable of the table (Integer and Boolean as int). */",
-             "#ifndef MODEL_VALUES_H", "#define MODEL_VALUES_H", "#include <stddef.h>", "",
-             f"#define MODEL_IDENTIFIER {ctables.c_string(interface.MODEL_NAME)}",
-             f"#define MODEL_TOKEN {ctables.c_string(token)}",
-             f"#define MODEL_DEFAULT_STEP {interface.DEFAULT_STEP!r}"]
-    if hasattr(interface, "NOMINAL"):    # the suffix of the controller's nominal parameters
-        lines.append(f"#define MODEL_NOMINAL_SUFFIX {ctables.c_string(interface.NOMINAL)}")
-    saved = getattr(interface, "SAVED", ())
-    kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
-    lines += ["", "/* the model's fields in a saved FMU state: interface.SAVED (fmi_layer/saved_state.py) */",
-              f"#define MODEL_STATE_SCHEMA {saved_state.schema(interface.VARIABLES, saved):#010x}u",
-              f"#define MODEL_N_SAVED {len(saved)}",
-              f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
-              "static const char *const model_saved_names[MODEL_N_SAVED] = {"
-              + ", ".join(ctables.c_string(name) for name, _ in saved) + "};",
-              "static const int model_saved_kinds[MODEL_N_SAVED] = {"
-              + ", ".join(kinds[kind] for _, kind in saved) + "};"]
-    lines += ["", "typedef struct {"]
-    table = [r for r in rows if r.causality != "independent"]
-    lines += [f"    {ctype[r.type]} {r.name};   /* {r.unit or r.type} */" for r in table]
-    lines += ["} Values;", "", "enum {"]
-    lines += [f"    VR_{r.name} = {r.vr}," for r in rows]
-    lines += ["};", "", "static const size_t model_value_offsets[] = {"]
-    lines += [f"    {'(size_t)-1' if r.causality == 'independent' else f'offsetof(Values, {r.name})'},"
-              for r in rows]
-    lines += ["};", "",
-              "/* the Real variables of each causality, checked for finite values: value references",
-              " * and offsets in Values (a -1 / 0 ends each list: C has no empty arrays) */"]
-    for causality in ("parameter", "input", "output"):
-        reals = [r for r in table if r.type == "Real" and r.causality == causality]
-        lines += [f"#define MODEL_N_REAL_{causality.upper()}S {len(reals)}",
-                  f"static const int model_real_{causality}_vrs[] = {{"
-                  + ", ".join([str(r.vr) for r in reals] + ["-1"]) + "};",
-                  f"static const size_t model_real_{causality}_offsets[] = {{"
-                  + ", ".join([f"offsetof(Values, {r.name})" for r in reals] + ["0"]) + "};"]
-    lines += ["", "#endif", ""]
-    return "\n".join(lines)
-
-
-def _token(model: str, fmi_version: int, files: dict) -> str:
-    """GUID / instantiationToken: a hash of every source and generated table (reproducible)."""
-    digest = hashlib.sha256(repr((model, fmi_version, sorted(files.items()))).encode()).hexdigest()
-    return "{" + f"{digest[:8]}-{digest[8:12]}-{digest[12:16]}-{digest[16:20]}-{digest[20:32]}" + "}"
-
-
-def native_sources(model: str, fmi_version: int) -> dict[str, str]:
-    """{file name in sources/: text} of one native FMU, tables generated."""
-    spec = registry.model(model)
-    interface = importlib.import_module(spec.interface)
-    files = {f: (LAYER_DIR / f).read_text() for f in layer_files(fmi_version, "physics")}
-    files.update({Path(f).name: registry.c_source(f).read_text() for f in spec.c_sources})
-    if any(f in registry.SERVO_C for f in spec.c_sources):
-        files["servo_parameters.h"] = servo_parameters_header()
-    files["fmi_rules.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
-                                           interface.__name__)
-    files["model_values.h"] = _values_header(interface, fmi_version, "")
-    token = _token(model, fmi_version, files)
-    files["model_values.h"] = _values_header(interface, fmi_version, token)
-    return files
-
-
-def c_files(files) -> list[str]:
-    """The compilation units, FMI layer first."""
-    return sorted((f for f in files if f.endswith(".c")), key=lambda f: (not f.startswith("fmi"), f))
-
-
-def _token_of(files) -> str:
-    import re
-    return re.search(r'#define MODEL_TOKEN "([^"]+)"', files["model_values.h"]).group(1)
-
-
-def _start_text(row) -> str:
-    if row.type == "Real":
-        return repr(float(row.start))
-    if row.type == "Boolean":
-        return "true" if row.start else "false"
-    return str(int(row.start))
-
-
-def model_description(model: str, fmi_version: int, files: dict) -> bytes:
-    spec = registry.model(model)
-    interface = importlib.import_module(spec.interface)
-    rows = ctables.rows(interface.VARIABLES, fmi_version)
-    token = _token_of(files)
-    units = sorted({r.unit for r in rows if r.type == "Real"})
-    attrs = {"fmiVersion": f"{fmi_version}.0", "modelName": model,
-             ("guid" if fmi_version == 2 else "instantiationToken"): token,
-             "description": interface.DESCRIPTION, "generationTool": "esoservo build_native",
-             "variableNamingConvention": "structured"}
-    root = ET.Element("fmiModelDescription", attrs)
-    cs = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": model, "canHandleVariableCommunicationStepSize": "true",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        ("canGetAndSetFMUstate" if fmi_version == 2 else "canGetAndSetFMUState"): "true",
-        ("canSerializeFMUstate" if fmi_version == 2 else "canSerializeFMUState"): "true",
-        **({"canNotUseMemoryManagementFunctions": "true", "canInterpolateInputs": "false"}
-           if fmi_version == 2 else {})})
-    if fmi_version == 2:
-        source_files = ET.SubElement(cs, "SourceFiles")
-        for name in c_files(files):
-            ET.SubElement(source_files, "File", name=name)
-    unit_defs = ET.SubElement(root, "UnitDefinitions")
-    for unit in units:
-        element = ET.SubElement(unit_defs, "Unit", name=unit)
-        ET.SubElement(element, "BaseUnit", {k: str(e) for k, e in UNITS[unit].items()})
-    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stepSize=repr(interface.DEFAULT_STEP))
-    variables = ET.SubElement(root, "ModelVariables")
-    tag3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
-    for r in rows:
-        common = {"name": r.name, "valueReference": str(r.vr), "description": r.description,
-                  "causality": r.causality, "variability": r.fmi_variability}
-        typed = {}
-        if r.causality in ("input", "parameter"):
-            typed["start"] = _start_text(r)
-        if r.type == "Real":
-            typed["unit"] = r.unit
-        if r.type in ("Real", "Integer"):
-            for key, value in (("min", r.minimum), ("max", r.maximum)):
-                if value is not None:
-                    typed[key] = repr(float(value)) if r.type == "Real" else str(int(value))
-        if fmi_version == 2:
-            sv = ET.SubElement(variables, "ScalarVariable", common)
-            ET.SubElement(sv, r.type, typed)
-        else:
-            ET.SubElement(variables, tag3[r.type], {**common, **typed})
-    structure = ET.SubElement(root, "ModelStructure")
-    outputs = [r for r in rows if r.causality == "output"]
-    if fmi_version == 2:
-        index = {r.vr: i for i, r in enumerate(rows, start=1)}
-        if outputs:
-            out = ET.SubElement(structure, "Outputs")
-            for r in outputs:
-                ET.SubElement(out, "Unknown", index=str(index[r.vr]))
-            initial = ET.SubElement(structure, "InitialUnknowns")
-            for r in outputs:
-                ET.SubElement(initial, "Unknown", index=str(index[r.vr]))
-    else:
-        for r in outputs:
-            ET.SubElement(structure, "Output", valueReference=str(r.vr))
-        for r in outputs:
-            ET.SubElement(structure, "InitialUnknown", valueReference=str(r.vr))
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
-def build_description(model: str, files: dict) -> bytes:
-    """FMI 3 sources/buildDescription.xml."""
-    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
-    config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model)
-    file_set = ET.SubElement(config, "SourceFileSet", language="C99")
-    for name in c_files(files):
-        ET.SubElement(file_set, "SourceFile", name=name)
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
-def _compile_fmu_binary(units, output: Path, src: Path, compiler=None, extra=()) -> Path:
-    """One binary of an FMU with FMU_BINARY_FLAGS, or without LTO where that fails."""
     try:
-        return compile_shared(units, output, compiler=compiler, include=["."], cwd=src,
-                              extra=(*FMU_BINARY_FLAGS, *extra))
-    except NativeBuildError:
-        return compile_shared(units, output, compiler=compiler, include=["."], cwd=src,
-                              extra=(*WITHOUT_LTO, *extra))
+        return cc.compile_c(sources + [LAYER_DIR / "pyfloat.c", Path(probe)], folder / "physics_probe.so",
+                            include=[*include, LAYER_DIR, folder])
+    except cc.CompilerError as e:
+        raise NativeBuildError(str(e)) from None
 
 
 def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
@@ -303,18 +101,19 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
     for name, text in files.items():
         (src / name).write_text(text)
     units = c_files(files)     # relative to src: the binary holds no path of this build
-    out = {}
-    so = _compile_fmu_binary(units, Path(folder) / "linux" / f"{model}.so", src)
-    out[f"binaries/{PLATFORMS[fmi_version]['linux']}/{model}.so"] = so.read_bytes()
     if windows is None:
-        windows = find_compiler(MINGW) is not None
+        windows = shutil.which(MINGW) is not None
+    targets = [("linux", f"{model}.so", None, ())]
     if windows:
-        # reproducible DLLs: no symbols, no time stamp, and a fixed image base (the automatic
-        # one is a hash of the output path, here a temporary folder)
-        dll = _compile_fmu_binary(units, Path(folder) / "windows" / f"{model}.dll", src, MINGW,
-                                  ("-static-libgcc", "-s", "-Wl,--no-insert-timestamp",
-                                   "-Wl,--disable-auto-image-base"))
-        out[f"binaries/{PLATFORMS[fmi_version]['windows']}/{model}.dll"] = dll.read_bytes()
+        targets.append(("windows", f"{model}.dll", [shutil.which(MINGW) or MINGW], REPRODUCIBLE_DLL))
+    out = {}
+    for platform, name, command, extra in targets:
+        try:
+            binary = cc.compile_c(units, Path(folder) / platform / name, lto=True, include=["."],
+                                  cwd=src, command=command, extra=extra)
+        except cc.CompilerError as e:
+            raise NativeBuildError(str(e)) from None
+        out[f"binaries/{PLATFORMS[fmi_version][platform]}/{name}"] = binary.read_bytes()
     return out
 
 
@@ -343,7 +142,7 @@ def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = N
     entries = {f"sources/{name}": text.encode() for name, text in files.items()}
     entries["modelDescription.xml"] = model_description(model, fmi_version, files)
     if fmi_version == 3:
-        entries["sources/buildDescription.xml"] = build_description(model, files)
+        entries["sources/buildDescription.xml"] = description.build_description(model, c_files(files))
     with tempfile.TemporaryDirectory(prefix="esoservo_native_") as tmp:
         entries.update(compile_binaries(model, fmi_version, files, Path(tmp), windows))
     return _write_zip_atomically(native_path(model, fmi_version, dest_dir), entries)
@@ -352,6 +151,3 @@ def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = N
 def build_all_native(dest_dir: Path | None = None, versions=(2, 3)) -> list[Path]:
     return [build_native_fmu(m, v, dest_dir) for v in versions for m, spec in registry.MODELS.items()
             if v in spec.fmi_versions]
-
-
-# ---- selecting the native builds in a scenario -------------------------------------------------

@@ -183,17 +183,18 @@ def _run(cmd: list[str]) -> str:
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: list[str],
                     model_description: bytes) -> None:
-    """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
-    state-machine tables of `model_description`
-    (esoservo.build.ctables from its variables and esoservo.fmi_layer.rules) and the build's facts."""
-    from . import ctables
+    """Compile the C FMI layer (layer_files(version, "python")) into `out` with the generated
+    headers of `model_description` (esoservo.build.headers: the state-machine tables from its
+    variables and esoservo.fmi_layer.rules) and the build's facts, by the one compile recipe
+    (esoservo.base.cc.compile_c)."""
+    from esoservo.base import cc as compile_recipe
+    from .headers import generated_headers
+    from .ctables import c_string
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)
     token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
-    tables = out.parent / "fmi_rules.h"
-    tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
-                                     root.get("modelName", ""), "modelDescription.xml"),
-                      encoding="ascii")
+    for name, text in generated_headers(version, "python", description=model_description).items():
+        (out.parent / name).write_text(text, encoding="ascii")
     defines = {
         "NATIVE_PY_VERSION": facts.version,
         "NATIVE_LIBPYTHON_SONAME": facts.libpython_soname,
@@ -204,16 +205,17 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: li
         "NATIVE_ORIGINAL": original_name(model_identifier, version),
         "NATIVE_ORIGINAL_KIND": ORIGINAL_KIND[version],
     }
-    # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
-    # wrapper that points into it (exit handlers registered through it stay valid).
-    cmd = [*cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-           f"-I{tables.parent}", f"-I{LAYER_DIR}",
-           *(str(LAYER_DIR / f) for f in layer_files(version, "python") if f.endswith(".c")),
-           f"-Wl,-soname,{model_identifier}.so",
-           "-Wl,-z,nodelete"]
-    cmd += [f"-D{k}={_c_string(v)}" for k, v in defines.items()]
-    cmd += [f"-DNATIVE_GUID={ctables.c_string(token)}", "-ldl", "-lpthread", "-lm"]
-    _run(cmd)
+    try:
+        compile_recipe.compile_c(
+            [LAYER_DIR / f for f in layer_files(version, "python") if f.endswith(".c")], out,
+            include=[out.parent, LAYER_DIR],
+            defines=[f"{k}={_c_string(v)}" for k, v in defines.items()] + [f"NATIVE_GUID={c_string(token)}"],
+            # -z nodelete: the original (and Python in it) is never unloaded, so neither is the
+            # wrapper that points into it (exit handlers registered through it stay valid).
+            extra=[f"-Wl,-soname,{model_identifier}.so", "-Wl,-z,nodelete"],
+            libs=["-ldl", "-lpthread"], command=cc)
+    except compile_recipe.CompilerError as e:
+        raise NativeBuildError(str(e)) from None
 
 
 def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
