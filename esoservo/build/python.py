@@ -203,26 +203,30 @@ def make_native_loadable(fmu: Path) -> None:
 
 # ---- model description ---------------------------------------------------------------
 def replace_model_description(fmu: Path, model: str, fmi_version: int, defaults: dict) -> None:
-    """Put esoservo.build.description's modelDescription.xml in place of pythonfmu(3)'s, keeping
-    what its library and its build say of themselves (GUID / instantiationToken, generation tool
-    and time); refused if pythonfmu numbered, named or typed the variables otherwise, or gave
-    the model another identifier, than the description does (its library answers to those)."""
-    def replace(packed: bytes) -> bytes:
-        root = ET.fromstring(packed)
-        ours = description.model_description(
-            model, fmi_version, root.get(description.TOKEN_ATTRIBUTE[fmi_version]),
-            generation_tool=root.get("generationTool"),
-            generation_date=root.get("generationDateAndTime"),
-            needs_execution_tool=True, defaults=defaults)
-        identifier = root.find("CoSimulation").get("modelIdentifier")
-        if identifier != model:
-            raise RuntimeError(f"{model}: pythonfmu's modelIdentifier is {identifier!r}")
-        theirs, mine = (ctables.rows_from_model_description(x) for x in (packed, ours))
-        if [(r.vr, r.name, r.type) for r in theirs] != [(r.vr, r.name, r.type) for r in mine]:
-            raise RuntimeError(f"{model}: pythonfmu's variables {[(r.vr, r.name, r.type) for r in theirs]} "
-                               f"are not the table's {[(r.vr, r.name, r.type) for r in mine]}")
-        return ours
-    rewrite_model_description(fmu, replace)
+    """Put esoservo.build.description's modelDescription.xml in place of pythonfmu(3)'s inside
+    the FMU (see in_place_of_pythonfmus)."""
+    rewrite_model_description(fmu, lambda packed: in_place_of_pythonfmus(packed, model, fmi_version,
+                                                                        defaults))
+
+
+def in_place_of_pythonfmus(packed: bytes, model: str, fmi_version: int, defaults: dict) -> bytes:
+    """Our modelDescription.xml for the FMU whose pythonfmu(3) file is `packed`, keeping what its
+    library and its build say of themselves (GUID / instantiationToken, generation tool and time).
+    RuntimeError if pythonfmu gave the model another identifier, or numbered, named or typed the
+    variables otherwise, than ours does: its library answers to those."""
+    root = ET.fromstring(packed)
+    ours = description.model_description(
+        model, fmi_version, root.get(description.TOKEN_ATTRIBUTE[fmi_version]),
+        generation_tool=root.get("generationTool"), generation_date=root.get("generationDateAndTime"),
+        needs_execution_tool=True, defaults=defaults)
+    identifier = root.find("CoSimulation").get("modelIdentifier")
+    if identifier != model:
+        raise RuntimeError(f"{model}: pythonfmu's modelIdentifier is {identifier!r}")
+    theirs, mine = ([(r.vr, r.name, r.type) for r in ctables.rows_from_model_description(xml)]
+                    for xml in (packed, ours))
+    if theirs != mine:
+        raise RuntimeError(f"{model}: pythonfmu's variables {theirs} are not the table's {mine}")
+    return ours
 
 
 def rewrite_model_description(fmu: Path, change) -> None:
