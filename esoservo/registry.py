@@ -1,4 +1,4 @@
-"""Our FMUs, listed once: every build (esoservo.build, esoservo.build.python_fmi3, esoservo.build.native),
+"""Our FMUs, listed once: every build (esoservo.build.python, esoservo.build.native),
 the FMU scripts they generate, the C tables and the file names of the built FMUs come from here.
 
 A model is one folder at the repository's top level, <package>/ (installed as esoservo.<package>

@@ -201,8 +201,8 @@ int main(void) {
 def test_c_tables_match_rules(tmp_path, version):
     ctables.write_header(tmp_path / "tables.h", controller, version)
     (tmp_path / "probe.c").write_text(PROBE)
-    subprocess.run(["gcc", "-Wall", "-Werror", "-o", str(tmp_path / "probe"), str(tmp_path / "probe.c")],
-                   check=True, cwd=tmp_path)
+    from esoservo.base import cc
+    cc.compile_c(["probe.c"], tmp_path / "probe", shared=False, extra=["-Werror"], cwd=tmp_path)
     out = subprocess.run([str(tmp_path / "probe")], capture_output=True, text=True, check=True).stdout
     expected = []
     for function in rules.CALLS[version]:
