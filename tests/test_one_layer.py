@@ -54,6 +54,10 @@ def test_native_builds_compile_the_layer_and_their_model_only(model, version, tm
             assert text == own[name].read_text(), name
         else:
             assert name in GENERATED, f"{name}: neither the layer's, nor {model}'s, nor generated"
+    from esoservo.build.headers import generated_headers
+    generated = {n: t for n, t in files.items() if n not in layer and n not in own}
+    assert generated == generated_headers(version, "physics", model=model,
+                                          token=build_native.token_of(files))
     assert layer <= set(files)
     for name, text in files.items():
         (tmp_path / name).write_text(text)
@@ -86,6 +90,10 @@ def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3,
     read = _included(units, tmp_path, [LAYER_DIR])
     assert read <= {(LAYER_DIR / f).resolve() for f in layer_files(version, "python")} | \
         {(tmp_path / "fmi_rules.h").resolve()}, sorted(map(str, read))
+    # the headers beside it are the one generator's, for this backend and this description
+    from esoservo.build.headers import generated_headers
+    made = generated_headers(version, "python", description=description)
+    assert {p.name: p.read_text() for p in tmp_path.glob("*.h")} == made and "fmi_rules.h" in made
 
 
 def test_the_layer_folder_holds_the_layer_only():
