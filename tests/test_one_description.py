@@ -91,3 +91,18 @@ def test_pythonfmus_file_is_replaced_keeping_its_token_and_refused_when_it_numbe
     renamed = shipped.replace(b'modelIdentifier="Trajectory"', b'modelIdentifier="Other"')
     with pytest.raises(RuntimeError, match="modelIdentifier"):
         in_place_of_pythonfmus(renamed, "Trajectory", version, {})
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("model", sorted(registry.MODELS))
+def test_the_description_gives_the_c_layer_the_tables_of_the_interface(model, version, natives):
+    """The wrapper's tables are read back from the written XML, the native build's from the
+    interface: the same rules header but for the line naming its source."""
+    from esoservo.build.headers import generated_headers
+    from_xml = generated_headers(version, "python", description=_description(natives[model, version]))
+    from_interface = generated_headers(version, "python", model=model)
+    assert from_xml.keys() == from_interface.keys()
+    for name in from_xml:
+        assert from_xml[name].splitlines()[1:] == from_interface[name].splitlines()[1:], name
+    with pytest.raises(ValueError, match="need our model"):
+        generated_headers(version, "physics", description=_description(natives[model, version]))

@@ -22,25 +22,25 @@ BACKENDS = ("physics", "python")
 def generated_headers(fmi_version: int, backend: str, *, model: str | None = None,
                       description: bytes | None = None, token: str = "") -> dict[str, str]:
     """{file name: text} of the generated headers a build of the one C layer over `backend`
-    compiles. Its variable table comes from our `model` (a registry name; the physics backend
-    needs one: its model headers are made from the interface) or from a built `description`
-    (modelDescription.xml of any pythonfmu / pythonfmu3 FMU: what the wrapper wraps).
+    compiles. The variable table comes from a built `description` when given (modelDescription.xml
+    of any pythonfmu / pythonfmu3 FMU: what the wrapper wraps answers to it), else from our
+    `model`'s interface (a registry name); the model's own headers need `model` (the physics
+    backend always; the wrapper passes it for our FMUs).
     token: the GUID / instantiationToken the physics backend checks (model_values.h)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
-    if (model is None) == (description is None):
-        raise ValueError("generated_headers needs one of model and description")
-    if backend == "physics" and model is None:
-        raise ValueError("the physics backend is built from our model's interface, not a description")
-    if model is not None:
-        interface = importlib.import_module(registry.model(model).interface)
-        files = {"fmi_rules.h": ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
-                                               interface.__name__)}
-    else:
+    if model is None and (backend == "physics" or description is None):
+        raise ValueError(f"the {backend} backend's headers need our model"
+                         + ("" if backend == "physics" else " or a model description"))
+    interface = importlib.import_module(registry.model(model).interface) if model else None
+    if description is not None:
         from xml.etree import ElementTree
         files = {"fmi_rules.h": ctables.header(ctables.rows_from_model_description(description),
                                                fmi_version, ElementTree.fromstring(description).get("modelName", ""),
                                                "modelDescription.xml")}
+    else:
+        files = {"fmi_rules.h": ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
+                                               interface.__name__)}
     if backend == "physics":
         files["model_values.h"] = values_header(interface, fmi_version, token)
         if any(f in registry.SERVO_C for f in registry.model(model).c_sources):

@@ -106,7 +106,7 @@ def build_python_fmu(model: str, fmi_version: int, dest_dir: Path | None = None,
         built = _pack(model, fmi_version, script, package, tmp / "out")
         replace_model_description(built, model, fmi_version, defaults)
         if native:
-            make_native_loadable(built)
+            make_native_loadable(built, model)
         return install_fmu(built, dest)
 
 
@@ -190,13 +190,14 @@ def install_fmu(built: Path, dest: Path) -> Path:
     return dest
 
 
-def make_native_loadable(fmu: Path) -> None:
-    """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
+def make_native_loadable(fmu: Path, model: str | None = None) -> None:
+    """Wrap the binary for native hosts (our `model`'s headers in the wrapper when given); without
+    a C compiler the FMU still runs in Python hosts."""
     import warnings
     from esoservo.base import cc
     from esoservo.build.wrapper import NativeToolMissing, make_native_loadable
     try:
-        make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
+        make_native_loadable(fmu, cc.compiler(), model=model)   # the one compiler driver: $CC, else gcc, else cc
     except (NativeToolMissing, cc.CompilerError) as missing:
         warnings.warn(f"{fmu.name}: built for Python hosts only (fmpy, ...), not native ones: {missing}")
 

@@ -182,18 +182,19 @@ def _run(cmd: list[str]) -> str:
 
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: list[str],
-                    model_description: bytes) -> None:
+                    model_description: bytes, model: str | None = None) -> None:
     """Compile the C FMI layer (layer_files(version, "python")) into `out` with the generated
     headers of `model_description` (esoservo.build.headers: the state-machine tables from its
-    variables and esoservo.fmi_layer.rules) and the build's facts, by the one compile recipe
-    (esoservo.base.cc.compile_c)."""
+    variables and esoservo.fmi_layer.rules; with our `model`'s own headers when it is one of
+    ours) and the build's facts, by the one compile recipe (esoservo.base.cc.compile_c)."""
     from esoservo.base import cc as compile_recipe
     from .headers import generated_headers
     from .ctables import c_string
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)
     token = (root.get("guid") if version == 2 else root.get("instantiationToken")) or ""
-    for name, text in generated_headers(version, "python", description=model_description).items():
+    for name, text in generated_headers(version, "python", description=model_description,
+                                         model=model).items():
         (out.parent / name).write_text(text, encoding="ascii")
     defines = {
         "NATIVE_PY_VERSION": facts.version,
@@ -219,13 +220,14 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: li
 
 
 def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
-                         facts: PythonFacts | None = None) -> Path:
+                         facts: PythonFacts | None = None, model: str | None = None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
     cc: the C compiler command as words (esoservo.base.cc.compiler()); None: there is none.
     extra_pythonpath: folders the embedded Python must also search (appended
     to PYTHONPATH by the wrapper when they exist on the importing machine).
     facts: the Python to bake in (default: this one; tests use others).
+    model: our model's registry name when the FMU is one of ours (its own generated headers).
     Raises NativeToolMissing without a compiler, NativeBuildError otherwise.
     """
     fmu_path = Path(fmu_path)
@@ -250,7 +252,7 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
 
         with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
             wrapper = Path(tmp) / f"{mid}.so"
-            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"))
+            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"), model)
             so_info = zf.getinfo(so_arc)
             out = Path(tmp) / "out.fmu"
             with zipfile.ZipFile(out, "w") as dst:
