@@ -2,7 +2,7 @@
 
 Prints, measured side by side in this run on the same FMUs:
   * microseconds per macro step of our master (cosim), of fmpy.ssp's simulate_ssp,
-    and of the plain Python loop of the physics modules (esoservo.plain_loop);
+    and of the plain Python loop of the physics modules (esoservo.verify.plain_loop);
   * the ratios that the targets are about (ours / fmpy.ssp <= 0.5, ours / plain <= 2);
   * the cost of the divergence guard: our master with and without its checks (best of 3,
     interleaved);
@@ -21,11 +21,11 @@ import tracemalloc
 from pathlib import Path
 
 from esoservo.cosim import run_scenario
-from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
+from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
 from esoservo.build import build_all
-from esoservo.workspace import fmu_dir
+from esoservo.runs.workspace import fmu_dir
 from esoservo.cli import SCENARIO_DIR
-from esoservo.plain_loop import paper_case, run_plain_loop
+from esoservo.verify.plain_loop import paper_case, run_plain_loop
 from esoservo.servo.paper import TS
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"

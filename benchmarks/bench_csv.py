@@ -28,7 +28,7 @@ from esoservo.build_native import build_all_native, use_native
 from esoservo.base import cc
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink, native_csv_rows
-from esoservo.workspace import load as load_scenario
+from esoservo.runs.workspace import load as load_scenario
 
 # the writer as it was: one PyOS_double_to_string (David Gay's dtoa) per number
 PYOS_WRITER = rb"""

@@ -4,7 +4,7 @@ The paper's three-FMU loop (Trajectory + ESOController + DCMotor, case 1, OFCESO
 microseconds per macro step of 0.2 ms (the best of --repeats rounds, interleaved: this
 machine's speed changes by up to two times within minutes) for:
   * our master (cosim) with the Python builds and with the native builds;
-  * the plain Python loop of the physics modules (esoservo.plain_loop), the baseline;
+  * the plain Python loop of the physics modules (esoservo.verify.plain_loop), the baseline;
   * a minimal C host (tests/c/loop_host.c) over the native builds: the floor of any
     host's per-step cost, i.e. what the FMUs themselves take;
   * libcosim (libcosimpy) and Ecos (ecospy) on the SSP exported by `esoservo export-ssp`,
@@ -43,11 +43,11 @@ from esoservo.base import paths
 from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink
-from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
+from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
 from esoservo.build import build_all
 from esoservo.build_native import build_all_native, native_path, use_native
-from esoservo.metrics import MetricsSink
-from esoservo.plain_loop import run_plain_loop
+from esoservo.runs.metrics import MetricsSink
+from esoservo.verify.plain_loop import run_plain_loop
 from esoservo.cosim.ssp_export import export_ssp
 from esoservo.plant_fmu.motor import Disturbance
 

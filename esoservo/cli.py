@@ -30,12 +30,12 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from esoservo.base import paths
-from esoservo import workspace
+from esoservo.runs import workspace
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 
 PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
-from esoservo.figure_files import FORMATS as FIGURE_FORMATS  # noqa: E402
+from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS  # noqa: E402
 
 
 def _version() -> str:
@@ -77,10 +77,10 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
     into out_dir; memory stays flat for any run length (the rows are not kept).
     signals: {name: CSV file} (--signal), see esoservo.cosim.load_scenario.
     native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one.
-    fmus: the folder of our FMUs for a shipped scenario (default ./fmus; see esoservo.workspace)."""
+    fmus: the folder of our FMUs for a shipped scenario (default ./fmus; see esoservo.runs.workspace)."""
     from esoservo.cosim import run_scenario
     from esoservo.cosim.scenario import check_output, output_size_of
-    from esoservo.metrics import MetricsSink
+    from esoservo.runs.metrics import MetricsSink
 
     out_dir = Path(out_dir)
     scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
@@ -112,7 +112,7 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 def _metrics_json(metrics: dict, result, scenario=None, windows=None) -> bytes:
     from esoservo.cosim import ConfigurationError
     from esoservo.cosim.outdir import json_bytes
-    from esoservo.metrics import DEFAULT_SPEC, metric_units
+    from esoservo.runs.metrics import DEFAULT_SPEC, metric_units
     spec = getattr(scenario, "metrics", None)
 
     def unit_of(ref):
@@ -155,8 +155,8 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     built into `fmus` (default: ./fmus for the shipped scenarios, else the fmus/ folder beside
     scenario_dir, which its scenarios name as ../fmus/...)."""
     from esoservo.cosim import read_csv
-    from esoservo.figures import paper_figures
-    from esoservo.metrics import markdown_table
+    from esoservo.runs.figures import paper_figures
+    from esoservo.runs.metrics import markdown_table
 
     from esoservo.cosim.outdir import OutputFolder
     from esoservo.cosim.outdir import json_bytes
@@ -312,12 +312,12 @@ def main(argv=None) -> int:
                    help="png (200 dpi), svg or pdf (default: -o's suffix, else png)")
     p.add_argument("--partial", action="store_true",
                    help="also plot the partial result of a run that did not complete")
-    p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/crosscheck.py)")
+    p = sub.add_parser("crosscheck", help="FMI cross-check folders of our FMUs (esoservo/verify/crosscheck.py)")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: out/crosscheck in the current folder)")
     p.add_argument("--simulate", action="store_true", help="also simulate with fmpy and validate")
     p = sub.add_parser("study", help="a parameter study / Monte Carlo of a scenario on Dask "
-                       "(esoservo/study.py)")
+                       "(esoservo/study/)")
     p.add_argument("study", type=Path, help="the study file, or the name of a shipped study "
                    "(esoservo scenarios lists them)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/studies/<study>)")
@@ -405,7 +405,7 @@ def _command(args) -> int:
         elif args.command in ("tune", "analyze"):
             return _tune_command(args)
         elif args.command == "study":
-            from esoservo.study import main as study
+            from esoservo.study.command import main as study
             args.study = workspace.find(args.study, "study")
             if not args.study.is_file():
                 raise UsageError(workspace.missing_line(args.study, "study"))
@@ -413,18 +413,18 @@ def _command(args) -> int:
         elif args.command == "scenarios":
             _scenarios(args.copy)
         elif args.command == "crosscheck":
-            from esoservo.crosscheck import main as crosscheck
+            from esoservo.verify.crosscheck import main as crosscheck
             args.out = args.out or paths.out_dir("crosscheck")
             check_folder(args.out, "--out")
             return crosscheck(args.out, simulate=args.simulate)
         elif args.command == "plot":
             from esoservo.cosim import read_csv
             from esoservo.cosim.outdir import verify
-            from esoservo.figures import plot_columns
+            from esoservo.runs.figures import plot_columns
             if not args.csv.is_file():
                 raise UsageError(f"result file {args.csv} does not exist")
             verify(args.csv, allow_partial=args.partial)
-            from esoservo.figures import column_units
+            from esoservo.runs.figures import column_units
             fmt = args.format or (args.output.suffix[1:].lower() if args.output is not None
                                   and args.output.suffix[1:].lower() in FIGURE_FORMATS else "png")
             png = args.output or args.csv.with_suffix("." + fmt)

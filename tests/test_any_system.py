@@ -18,7 +18,7 @@ import pytest
 from esoservo.cosim.scenario import load_scenario
 from conftest import REPO as ROOT
 from esoservo.cli import main
-from esoservo.metrics import result_metrics
+from esoservo.runs.metrics import result_metrics
 from probes import build_probes
 from esoservo.base import paths
 

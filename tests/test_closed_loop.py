@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from esoservo.cosim import load_scenario, run_scenario
-from esoservo.plain_loop import paper_case, run_plain_loop
+from esoservo.verify.plain_loop import paper_case, run_plain_loop
 from esoservo.servo.paper import TS
 
 HORIZON = 0.6   # s: 3000 samples, through the start-up transient

@@ -1,4 +1,4 @@
-"""FMI cross-check artefacts (esoservo/crosscheck.py): generated into a tmp dir, each FMU
+"""FMI cross-check artefacts (esoservo/verify/crosscheck.py): generated into a tmp dir, each FMU
 simulated with fmpy as the cross-check does (simulate_fmu with the _in.csv and the
 _ref.opt options, output_interval = StepSize as the communication step) and checked
 against the reference computed from the plain physics modules."""
@@ -7,7 +7,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.util import read_csv, read_ref_opt_file
 
-from esoservo import crosscheck as cc
+from esoservo.verify import crosscheck as cc
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 from esoservo.build import build_fmu
 from esoservo.registry import MODELS as REGISTRY
 from esoservo.build3 import build_fmu3
-from esoservo.plain_loop import run_plain_loop
+from esoservo.verify.plain_loop import run_plain_loop
 from esoservo.fmu_support.variables import UNITS
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
@@ -376,7 +376,7 @@ def test_fmu_state_get_set_and_serialize(fmus):
 
 # ---- FMI 2 and FMI 3 together in one process -------------------------------------------------
 def _closed_loop(traj, ctrl, plant, Ts, n):
-    """Gauss-Seidel, plant first: the sampled loop of esoservo.plain_loop (delayed=False)."""
+    """Gauss-Seidel, plant first: the sampled loop of esoservo.verify.plain_loop (delayed=False)."""
     traj.init(shape=1, amplitude=1.0, omega=10.0)
     plant.init()
     ctrl.init(theta_meas=plant.get("theta"), **dict(zip(

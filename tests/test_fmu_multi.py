@@ -8,7 +8,7 @@ from fmpy import simulate_fmu
 
 from conftest import FMI2_OK
 from esoservo.build import build_fmu
-from esoservo.plain_loop import run_plain_loop
+from esoservo.verify.plain_loop import run_plain_loop
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 TS = 2e-4
@@ -33,7 +33,7 @@ def test_two_fmus_interleaved(fmus, fmu_factory):
 
 def test_three_fmus_closed_loop_equals_the_plain_loop(fmus, fmu_factory):
     """Trajectory -> ESOController (PID) -> DCMotor, Gauss-Seidel, against
-    esoservo.plain_loop (physics modules only, no FMI), with a fourth instance, a
+    esoservo.verify.plain_loop (physics modules only, no FMI), with a fourth instance, a
     second frictionless DCMotor, stepped in between with its own right answer."""
     n = 500
     ref = run_plain_loop("PID", n * TS, TS, trajectory=TrajectorySettings("sine", 0.5, 10.0))

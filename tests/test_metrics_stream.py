@@ -1,4 +1,4 @@
-"""The streamed metrics (esoservo.metrics.MetricsSink, what `esoservo run` writes without
+"""The streamed metrics (esoservo.runs.metrics.MetricsSink, what `esoservo run` writes without
 keeping the rows) equal the array version (tracking_metrics) on the same data, for any
 split into blocks; metrics.json is strict JSON (NaN and infinities as null)."""
 import json
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from esoservo.cosim.outdir import json_bytes
-from esoservo.metrics import ERROR, GAIN, INPUT, TRUE_ERROR, MetricsSink, tracking_metrics
+from esoservo.runs.metrics import ERROR, GAIN, INPUT, TRUE_ERROR, MetricsSink, tracking_metrics
 
 COLUMNS = ["time", "plant.theta", ERROR, INPUT, GAIN, *TRUE_ERROR]
 

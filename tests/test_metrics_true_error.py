@@ -9,7 +9,7 @@ import pytest
 
 from esoservo import study as st
 from esoservo.cosim import read_csv
-from esoservo.metrics import METRICS, TRUE_METRICS, markdown_table
+from esoservo.runs.metrics import METRICS, TRUE_METRICS, markdown_table
 
 # 12 s (longer than the 10 s window, so "last 10 s" is not the whole run), a coarse encoder and
 # noise (theta_meas != theta_true); Ts = 0.5 ms keeps the Python builds quick

@@ -183,7 +183,7 @@ def test_vendor_fmus_with_a_signal_table(vendor_fmus, tmp_path):
 
 
 def test_metrics_see_every_sample_whatever_is_recorded(scenario_dir, natives):
-    from esoservo.metrics import MetricsSink, result_metrics
+    from esoservo.runs.metrics import MetricsSink, result_metrics
 
     def metrics(**settings):
         scenario = paper(scenario_dir, "case1_dofc", natives)

@@ -172,7 +172,7 @@ def test_saturation_limits_u():
 @pytest.mark.parametrize("law", ["PID", "OFCESO"])
 def test_plant_integration_is_converged_in_the_closed_loop(law):
     # the default (20 us near zero velocity, 100 us elsewhere) against a 10 us RK4 throughout
-    from esoservo.plain_loop import run_plain_loop
+    from esoservo.verify.plain_loop import run_plain_loop
     kwargs = dict(disturbance=Disturbance(f_const=1.0), record_every=5)
     default = run_plain_loop(law, 8.0, **kwargs)
     fine = run_plain_loop(law, 8.0, h_internal=10e-6, h_smooth=0.0, **kwargs)

@@ -183,7 +183,7 @@ def test_mistakes_are_one_line_before_any_point_runs(tmp_path, body, expected):
 
 def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path, monkeypatch, capsys):
     from esoservo.cli import main
-    monkeypatch.setattr(st, "CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr(st.cluster, "CONNECT_TIMEOUT", 1.0)
     port = free_port()   # nobody listens there
     rc = main(["study", str(write_study(tmp_path, TINY)), "--out", str(tmp_path / "out"),
                "--scheduler", f"tcp://127.0.0.1:{port}"])
@@ -207,7 +207,7 @@ def test_rows_equal_single_runs_and_the_signal_statistics(tmp_path):
     single = run_one(CASE1, tmp_path / "single", {k: v for k, v in p.overrides.items()
                                                   if k != "simulation.record"}, progress=False)
     rec = records[p.key]
-    for k in st.SCENARIO_METRICS:
+    for k in st.measure.SCENARIO_METRICS:
         assert rec["metrics"][k] == single[k] or (math.isnan(single[k]) and math.isnan(rec["metrics"][k])), k
     omega = read_csv(tmp_path / "single" / "result.csv")["plant.omega"]
     assert rec["metrics"]["final(plant.omega)"] == omega[-1]
@@ -231,7 +231,7 @@ def test_rerun_skips_stored_points_and_limit_runs_the_first(tmp_path, monkeypatc
     assert len(first) == 2 and not list((out / "runs").glob(".*tmp"))
     ran = []
     real = st.run_point
-    monkeypatch.setattr(st, "run_point", lambda *a: ran.append(a[1]) or real(*a))
+    monkeypatch.setattr(st.runner, "run_point", lambda *a: ran.append(a[1]) or real(*a))
     st.run_study(s, out, workers=0, progress=False, log=quiet)
     assert ran == [s.points[2].overrides, s.points[3].overrides]
     assert {p.name: p.read_text() for p in (out / "runs").iterdir() if p.name in first} == first

@@ -13,6 +13,7 @@ import pytest
 from esoservo import study as st
 from esoservo.build import build_all
 from conftest import REPO as ROOT
+from esoservo.cosim import ConfigurationError
 from esoservo.cosim.outdir import OutputFolder
 from conftest import FMUS
 from test_study import TINY, quiet, rows, write_study
@@ -66,7 +67,7 @@ def test_the_count_comes_before_the_expansion_and_max_points_raises_it(tmp_path,
     def no_expansion(*_):
         raise AssertionError("expanded a study over the limit")
     with monkeypatch.context() as m:
-        m.setattr(st, "_expand", no_expansion)
+        m.setattr(st.loader, "expand", no_expansion)
         with pytest.raises(st.StudyError, match=r"4 points \(w0: 2 x law: 2\) are over the limit of 3"):
             st.load_study(path, max_points=3)
     assert len(st.load_study(path, max_points=4).points) == 4
@@ -147,7 +148,7 @@ def test_a_scheduler_address_that_is_an_http_server_is_one_line_within_the_timeo
 @pytest.mark.parametrize("address", ["http://127.0.0.1:8786", "ftp://x:1", "tcp://"])
 def test_an_address_dask_does_not_accept_is_one_line_exit_2(tmp_path, capsys, address, monkeypatch):
     from esoservo.cli import main
-    monkeypatch.setattr(st, "CONNECT_TIMEOUT", 2.0)
+    monkeypatch.setattr(st.cluster, "CONNECT_TIMEOUT", 2.0)
     rc = main(["study", str(write_study(tmp_path, TINY)), "--out", str(tmp_path / "out"),
                "--scheduler", address])
     err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
@@ -167,8 +168,8 @@ def test_a_second_study_on_a_folder_in_use_is_refused_before_any_point(tmp_path,
         assert done.returncode == 2 and "in use by another run" in lines[-1], done.stderr
         assert not (out / "runs").exists()
         ran = []
-        monkeypatch.setattr(st, "run_point", lambda *a: ran.append(a))
-        with pytest.raises(st.ConfigurationError, match="in use by another run"):
+        monkeypatch.setattr(st.runner, "run_point", lambda *a: ran.append(a))
+        with pytest.raises(ConfigurationError, match="in use by another run"):
             st.run_study(st.load_study(path), out, workers=0, progress=False, log=quiet)
         assert ran == []
     monkeypatch.undo()

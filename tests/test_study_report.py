@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from esoservo.metrics import GAIN, METRICS, MetricsSink, markdown_table, result_metrics
-from esoservo.study_report import fd_bins, wilson
+from esoservo.runs.metrics import GAIN, METRICS, MetricsSink, markdown_table, result_metrics
+from esoservo.study.report import fd_bins, wilson
 
 
 def parse_markdown_table(text):
@@ -103,7 +103,7 @@ def test_wilson_interval_and_freedman_diaconis_bins():
 
 
 def test_table_headings_and_the_nominal_line_of_a_grid():
-    from esoservo.study_report import _factor_text, _nearest
+    from esoservo.study.report import _factor_text, _nearest
     assert [_factor_text(x) for x in (4096, 1048576.0, 0.0, 2.5e-4, "case1")] == \
         ["4096", "1048576", "0", "0.00025", "case1"]
     grid = [float(x) for x in np.geomspace(0.01, 0.04, 5)]   # 0.020000000000000004, not 0.02

@@ -63,7 +63,7 @@ def fake_run(scenario, overrides, spec):
 def test_sobol_indices_of_the_ishigami_function(tmp_path, monkeypatch, no_fsync):
     s = ishigami_study(tmp_path, "sobol", 2048)
     assert len(s.points) == 2048 * (2 * 3 + 2)
-    monkeypatch.setattr(st, "run_point", fake_run)
+    monkeypatch.setattr(st.runner, "run_point", fake_run)
     out = tmp_path / "out"
     st.run_study(s, out, workers=0, progress=False, log=quiet)
     doc = json.loads((out / "sensitivity.json").read_text())
@@ -84,7 +84,7 @@ def test_morris_ranks_the_ishigami_factors(tmp_path, monkeypatch, no_fsync):
     assert len(s.points) == 200 * (3 + 1)
     grid = sorted({round(p.values["x1"] - 1.0, 9) for p in s.points})   # 4 levels over the range
     assert grid == pytest.approx([0, 2 * math.pi / 3, 4 * math.pi / 3, 2 * math.pi])
-    monkeypatch.setattr(st, "run_point", fake_run)
+    monkeypatch.setattr(st.runner, "run_point", fake_run)
     out = tmp_path / "out"
     st.run_study(s, out, workers=0, progress=False, log=quiet)
     rows = json.loads((out / "sensitivity.json").read_text())["final(plant.omega)"][""]["rows"]
@@ -102,7 +102,7 @@ def test_a_failed_point_leaves_a_series_without_indices(tmp_path, monkeypatch):
     def run(scenario, overrides, spec):
         row = fake_run(scenario, overrides, spec)
         return dict(row, status="failed", reason="test", metrics={}) if overrides == victim else row
-    monkeypatch.setattr(st, "run_point", run)
+    monkeypatch.setattr(st.runner, "run_point", run)
     st.run_study(s, tmp_path / "out", workers=0, progress=False, log=quiet, limit=3)   # --limit 3
     doc = json.loads((tmp_path / "out" / "sensitivity.json").read_text())
     assert doc["final(plant.omega)"][""]["note"].startswith("no indices: 61 of 64 points not run")

@@ -168,7 +168,7 @@ def test_noise_gain_is_the_rms_of_u_under_white_noise():
 def test_linear_response_matches_the_plain_python_loop():
     """Without friction, with gamma = beta_hat0 = 0, the loop is linear: the linear model's
     response to a sine and a load is the plain Python loop's (RK4 plant, laws.py) to 1e-8 rad."""
-    from esoservo.plain_loop import run_plain_loop
+    from esoservo.verify.plain_loop import run_plain_loop
     from esoservo.plant_fmu.motor import Disturbance
     from esoservo.trajectory_fmu.trajectory import TrajectorySettings
     traj = TrajectorySettings("sine", 1.0, 2 * math.pi)

@@ -12,7 +12,7 @@ import pytest
 
 from conftest import REPO
 from esoservo.base import paths
-from esoservo import workspace
+from esoservo.runs import workspace
 
 
 def esoservo(*args, cwd):

@@ -258,7 +258,7 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     recorded rows in blocks during the run (e.g. esoservo.cosim.result.CsvSink). A sink with
     an attribute `samples` (a list of "instance.variable" names) gets instead the rows of
     every macro step of those of its names that the system has, whatever is recorded
-    (e.g. esoservo.metrics.MetricsSink: metrics on every sample). keep: also keep
+    (e.g. esoservo.runs.metrics.MetricsSink: metrics on every sample). keep: also keep
     every row in memory for the returned Result (False: its values have no rows and
     memory stays flat for any run length; metadata["recorded_rows"] says how many).
     time_limit: wall-clock seconds for the run; beyond, TimeLimitExceeded (with the

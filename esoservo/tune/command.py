@@ -209,7 +209,7 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
 
 def analyze(scenario_path, controller: str = "controller") -> str:
     """The linear analysis (Markdown) of a scenario's instance of our ESOController."""
-    from esoservo.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
+    from esoservo.runs.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
     from esoservo.servo.model import PARAMETERS, MotorParameters
     from esoservo.controller_fmu import interface
     scenario = load_scenario(scenario_path)

@@ -8,7 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from esoservo.figure_files import save_figure  # noqa: E402
+from esoservo.runs.figure_files import save_figure  # noqa: E402
 
 COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
 

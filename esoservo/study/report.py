@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.base.files import atomic_file
-from esoservo.figure_files import save_figure as write_figure
-from esoservo.study_sensitivity import analyse
+from esoservo.runs.figure_files import save_figure as write_figure
+from esoservo.study.sensitivity import analyse
 
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
@@ -97,7 +97,7 @@ def wilson(k, n, z=1.959963984540054):
 
 
 def save_figure(fig, stem: Path, formats=("png",)) -> list[Path]:
-    """The figure as stem.png, stem.svg ... (esoservo/figure_files.py), cropped to its content."""
+    """The figure as stem.png, stem.svg ... (esoservo/runs/figure_files.py), cropped to its content."""
     return write_figure(fig, [stem.with_name(stem.name + "." + fmt) for fmt in formats],
                         bbox_inches="tight")
 

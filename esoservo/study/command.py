@@ -1,0 +1,47 @@
+"""`esoservo study STUDY.toml`: the command's checks of its options, then load, run, report;
+its exit code (points left without a result: `exit_failed`)."""
+from __future__ import annotations
+
+import sys
+
+from esoservo.study.cluster import connect
+from esoservo.study.loader import load_study
+from esoservo.study.runner import run_study
+from esoservo.study.spec import MAX_POINTS, STATUSES, StudyError
+
+
+def main(args, overrides, exit_failed) -> int:
+    """`esoservo study` (wired in esoservo/cli.py, which parses --set into `overrides` and
+    gives its exit code for points left without a result): returns the exit code."""
+    if args.workers is not None and args.workers < 0:
+        raise StudyError(f"--workers {args.workers}: needs 0 (in this process) or more")
+    if args.limit is not None and args.limit < 1:
+        raise StudyError(f"--limit {args.limit}: needs 1 or more points")
+    if args.scheduler and args.workers is not None:
+        raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
+    max_points = getattr(args, "max_points", None) or MAX_POINTS
+    if max_points < 1:
+        raise StudyError(f"--max-points {max_points}: needs 1 or more")
+    from esoservo.build_native import NativeBuildError
+    try:
+        study = load_study(args.study, overrides, native=args.native, max_points=max_points)
+    except NativeBuildError as e:   # --native without a compiler, ...
+        raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
+    if args.scheduler:   # a scheduler that does not answer is an input error: check it now
+        connect(args.scheduler)[0].close()
+    from esoservo.base import paths
+    out = args.out or paths.out_dir("studies", args.study.stem)
+    print(f"{study.path}: {len(study.points)} points"
+          + (f", running the first {args.limit}" if args.limit else "")
+          + f" -> {out}", file=sys.stderr)
+    try:
+        records = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
+                            limit=args.limit, formats=tuple(getattr(args, "format", None) or ("png",)))
+    except KeyboardInterrupt:
+        stored = len(list((out / "runs").glob("*.json")))
+        print(f"esoservo: study interrupted; {stored} points are stored in {out / 'runs'}, "
+              "the same command runs the rest", file=sys.stderr)
+        return 130
+    counts = {s: sum(r["status"] == s for r in records.values()) for s in STATUSES}
+    print(", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else exit_failed

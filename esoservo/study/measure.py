@@ -1,0 +1,79 @@
+"""Measuring one finished run: the study's statistics of a signal (a recorded variable or the
+difference of two), the scenario metrics a study collects, a down-sampled trace, and the first
+divergence limit a (partial) result exceeds. Plain data in, plain data out (runs in a worker)."""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from esoservo.runs.metrics import METRICS, TRUE_METRICS, result_metrics
+
+STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
+SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
+
+
+def scenario_metric_names(true_error: bool) -> list:
+    """The scenario metrics a study collects: SCENARIO_METRICS, without TRUE_METRICS when the
+    system lacks TRUE_ERROR's variables."""
+    return [k for k in SCENARIO_METRICS if true_error or k not in TRUE_METRICS]
+
+
+def signal_parts(sig):
+    """A signal is a recorded variable "inst.var" or the difference "inst.a - inst.b"."""
+    return [x.strip() for x in sig.split(" - ")] if " - " in sig else [sig]
+
+
+def signal_values(result, sig):
+    a, *b = signal_parts(sig)
+    x = np.asarray(result[a], dtype=float)
+    return x - np.asarray(result[b[0]], dtype=float) if b else x
+
+
+def _stat(kind, x, t):
+    if kind == "rms_after_5s":   # as the scenario metric rms_z1_after_5s (esoservo/runs/metrics.py)
+        x = x[t > 5.0]
+        return float(np.sqrt(np.mean(x * x))) if len(x) else math.nan
+    if kind == "final":
+        return float(x[-1])
+    if kind == "max":
+        return float(np.max(x))
+    if kind == "min":
+        return float(np.min(x))
+    if kind == "max_abs":
+        return float(np.max(np.abs(x)))
+    if kind == "mean":
+        return float(np.mean(x))
+    return float(np.sqrt(np.mean(x * x)))
+
+
+def measure_point(result, spec):
+    metrics = {}
+    if spec["scenario_metrics"]:
+        m = result_metrics(result)
+        metrics.update({k: m[k] for k in scenario_metric_names(spec["true_error"])})
+    for sig, stats in spec["signal_stats"].items():
+        for s in stats:
+            metrics[f"{s}({sig})"] = _stat(s, signal_values(result, sig), result.time)
+    trace = None
+    if spec["trace"]:
+        n = len(result)
+        idx = np.unique(np.linspace(0, n - 1, min(spec["trace"]["points"], n)).round().astype(int))
+        trace = {"time": result.time[idx].tolist()}
+        trace.update({s: signal_values(result, s)[idx].tolist()
+                      for s in spec["trace"]["signals"]})
+    return metrics, trace
+
+
+def beyond(result, limits):
+    """The first limit that the (partial) result exceeds, as a reason, or None."""
+    for sig, limit in limits.items():
+        if all(part in result.names for part in signal_parts(sig)) and len(result):
+            x = signal_values(result, sig)
+            # one pass: NaN and +-inf fail the comparison too (a limit of inf: the largest double)
+            bad = ~(np.abs(x) <= min(limit, sys.float_info.max))
+            if bad.any():
+                i = int(np.argmax(bad))
+                return f"|{sig}| = {abs(x[i]):.3g} > {limit:g} at t = {result.time[i]:.6g} s"
+    return None
