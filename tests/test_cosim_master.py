@@ -407,6 +407,7 @@ def test_failure_keeps_partial_result_and_explains(cosim_fmus):
 
 def test_keyboard_interrupt_keeps_partial_result(cosim_fmus, monkeypatch):
     import esoservo.cosim.master as master
+    from esoservo.cosim import observers
     monkeypatch.setattr(master, "_CHUNK", 4)
     calls = []
 
@@ -415,7 +416,7 @@ def test_keyboard_interrupt_keeps_partial_result(cosim_fmus, monkeypatch):
         if len(calls) == 2:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(master._Progress, "update", interrupt)
+    monkeypatch.setattr(observers.Progress, "update", interrupt)
     with pytest.raises(KeyboardInterrupt) as e:
         simulate(ramp_integrator(cosim_fmus), 100 * H, H, record=["ramp.n"])
     r = e.value.result
@@ -772,8 +773,8 @@ class _Blocks:
 
 def test_streamed_csv_equals_the_in_memory_result_and_keep_false_keeps_no_rows(cosim_fmus, tmp_path,
                                                                              monkeypatch):
-    import esoservo.cosim.master as master
-    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 7)     # many blocks, a partial last one
+    from esoservo.cosim import recorder
+    monkeypatch.setattr(recorder.Recorder, "BLOCK_ROWS", 7)     # many blocks, a partial last one
     record = ["ramp.y", "ramp.n", "ramp.odd", "integ.x"]
     full = simulate(ramp_integrator(cosim_fmus, slope=0.3), 100 * H, H, record=record)
     full.to_csv(tmp_path / "memory.csv")
@@ -793,8 +794,9 @@ def test_streamed_csv_equals_the_in_memory_result_and_keep_false_keeps_no_rows(c
 def test_a_signal_stops_the_run_between_chunks_and_the_handlers_come_back(cosim_fmus, monkeypatch):
     import signal
     import esoservo.cosim.master as master
+    from esoservo.cosim import recorder
     monkeypatch.setattr(master, "_CHUNK", 10)
-    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 5)
+    monkeypatch.setattr(recorder.Recorder, "BLOCK_ROWS", 5)
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     # the signal arrives in the middle of a chunk (while rows are handed out, rows 11..15)
     sink = _Blocks(lambda n: n == 3 and os.kill(os.getpid(), signal.SIGTERM))
@@ -815,9 +817,10 @@ def test_a_signal_stops_the_run_between_chunks_and_the_handlers_come_back(cosim_
 
 def test_time_limit_stops_with_the_partial_result(cosim_fmus, monkeypatch):
     import esoservo.cosim.master as master
+    from esoservo.cosim import recorder
     monkeypatch.setattr(master, "_CHUNK", 10)
     slow = _Blocks(lambda n: time.sleep(0.05))
-    monkeypatch.setattr(master._Recorder, "BLOCK_ROWS", 1)
+    monkeypatch.setattr(recorder.Recorder, "BLOCK_ROWS", 1)
     with pytest.raises(cosim.TimeLimitExceeded) as e:
         simulate(ramp_integrator(cosim_fmus), 1000 * H, H, record=["ramp.n"], sinks=[slow],
                  time_limit=0.2)
@@ -842,11 +845,12 @@ def test_tick_grid_refuses_what_a_double_cannot_count(args, words):
 
 def test_a_recording_that_cannot_fit_in_memory_is_refused_before_loading(cosim_fmus, monkeypatch):
     import esoservo.cosim.master as master
-    monkeypatch.setattr(master, "_available_memory", lambda: 10_000_000)   # 10 MB
+    from esoservo.cosim import recorder
+    monkeypatch.setattr(recorder, "available_memory", lambda: 10_000_000)   # 10 MB
     loaded = []
     monkeypatch.setattr(master.Instance, "instantiate", lambda self: loaded.append(self))
     with pytest.raises(ConfigurationError, match=r"1,000,001 rows x 2 columns.*32 MB.*10 MB"):
         simulate(ramp_integrator(cosim_fmus), 1e6 * H, H, record=["ramp.n"])
     assert loaded == []
-    rows, cols, csv_bytes, memory = master.output_size(TickGrid(0, 1e6 * H, H), ["f", "i"])
+    rows, cols, csv_bytes, memory = recorder.output_size(TickGrid(0, 1e6 * H, H), ["f", "i"])
     assert (rows, cols, memory) == (1_000_001, 2, 32_000_032)

@@ -144,11 +144,11 @@ def test_streamed_rows_end_at_the_offending_row(probes, tmp_path, monkeypatch):
     the CSV gets it, so the file ends at the offending row even when it lies in a block
     that is written before the next chunk check."""
     import esoservo.cosim.master as master
-    from esoservo.cosim import read_csv
+    from esoservo.cosim import read_csv, recorder
     monkeypatch.setattr(master, "_CHUNK", 100_000)     # no chunk check before the block flush
     k, h = 1.5, 1e-3
     n_out = next(n for n in range(10_000) if (1 + k * h) ** n > 100.0)
-    assert 0 < n_out < master._Recorder.BLOCK_ROWS < 2 * n_out
+    assert 0 < n_out < recorder.Recorder.BLOCK_ROWS < 2 * n_out
     path = tmp_path / "loop.toml"
     path.write_text(f"""
 [simulation]

@@ -1,6 +1,6 @@
 """Divergence guard: stop a run whose Reals become non-finite or leave their limits.
 
-Checked once per chunk of macro steps (esoservo.cosim.master._CHUNK), not per step, so it costs
+Checked once per chunk of macro steps (esoservo.cosim.master._CHUNK, through observers.GuardWatch), not per step, so it costs
 nothing measurable in the loop:
 
 * every recorded Real, on each row recorded since the last check (numpy, vectorized;

@@ -72,7 +72,7 @@ class _Stop(Structure):
 
 
 def no_step(t, h, no_set_prior):
-    """The step of a Jacobi entry that only publishes (master._jacobi_entries)."""
+    """The step of a Jacobi entry that only publishes (plan.jacobi_entries)."""
     return 0
 
 
@@ -115,8 +115,8 @@ def _calls(ports, setter):
 
 
 class NativeLoop:
-    """The C loop over the entries of a master._Plan (its `loop`: Gauss-Seidel entries or
-    their Jacobi split), filling master._Recorders (each on its own grid of record ticks)."""
+    """The C loop over the entries of a plan.Plan (its `loop`: Gauss-Seidel entries or
+    their Jacobi split), filling recorder.Recorders (each on its own grid of record ticks)."""
 
     def __init__(self, entries, grid, recs):
         self.fn = library()

@@ -9,233 +9,34 @@ Gauss-Seidel: for each instance in `order`: set its inputs from the published ou
 (already updated in this macro step for instances earlier in the order), step, publish.
 Jacobi: set every instance's inputs from the outputs published at t_k, then step all,
 then publish all.
+
+This module is the run itself (`simulate`): check, initialize, step to the end in chunks,
+finish or fail. What it steps is the plan (plan.py), what it keeps the recorder
+(recorder.py), what watches it the observers (observers.py); the steps run in C (loop.py).
 """
 
-import datetime
-import math
-import os
 import sys
 import time as _time
 import warnings
-from typing import NamedTuple
-
-import numpy as np
 
 from . import interrupt
-from .errors import ConfigurationError, CosimError, DivergedError, TimeLimitExceeded, fmt_time
+from .errors import ConfigurationError, CosimError, DivergedError
 from .instance import Instance
 from .values import value_class
 from .grid import TickGrid
 from .guard import Guard, check_limits
-from .loop import NativeLoop, no_step
+from .loop import NativeLoop
 from .loop import library as native_loop
-from .result import CsvSink, Result
+from .observers import GuardWatch, Progress, SignalWatch, TimeLimit
+from .plan import Plan
+from .recorder import (VALUE_KINDS, Recorder, check_memory, memory_text, numeric, output_size,
+                       run_metadata, run_result)
 from .settings import algorithm_name, check_order, record_problems, step_multiple_problems
-from .version import VERSION
+
+__all__ = ["simulate", "output_size", "VALUE_KINDS", "INIT_PASSES"]
 
 INIT_PASSES = 20      # bound on the output -> input propagation during initialization
-_CHUNK = 1000         # ticks between progress updates and checks for a signal
-
-
-class _Entry(NamedTuple):
-    """What the loop does for one instance (an FMU or a signal table) in a macro step."""
-    inst: object       # esoservo.cosim.instance.Instance or esoservo.cosim.signals.SignalInstance
-    m: int             # step_multiple: it steps at ticks k % m == 0 ...
-    hm: float          # ... over m * step_size seconds
-    plain: list        # (dst array, index, src array, index): input = published output
-    scaled: list       # (dst, di, src, si, factor, offset): input = factor * output + offset
-    setters: list      # esoservo.cosim.instance.Port per FMI type of its connected inputs (Port.set)
-    getters: list      # Port per FMI type of what it publishes (Port.get)
-    step: object       # Instance.stepper(): step(t, h, 1) -> status
-    call: str          # "fmi2DoStep" / "fmi3DoStep", named in errors
-
-
-class _Plan:
-    """Precomputed per-instance call lists for the macro step loop.
-
-    entries: one _Entry per instance, in stepping order (signals last). loop: what the
-    native loop (esoservo.cosim.loop) runs: the entries (Gauss-Seidel) or _jacobi_entries of them.
-    """
-
-    def __init__(self, system, order, record, instances, grid, algorithm):
-        self.instances = instances
-        inputs = {n: [] for n in order}     # connected inputs per instance (variables)
-        pubs = {n: [] for n in order}       # connected outputs + recorded variables
-        for c in system.connections:
-            s_spec, s_var = system.variable(c.src)
-            d_spec, d_var = system.variable(c.dst)
-            if s_var not in pubs[s_spec.name]:
-                pubs[s_spec.name].append(s_var)
-            inputs[d_spec.name].append(d_var)
-        for ref in record:
-            spec, var = system.variable(ref)
-            if var not in pubs[spec.name]:
-                pubs[spec.name].append(var)
-
-        in_pos, pub_pos, in_ports, pub_ports = {}, {}, {}, {}
-        for n in order:
-            inst = instances[n]
-            in_ports[n] = inst.port(inputs[n]) if inputs[n] else []
-            pub_ports[n] = inst.port(pubs[n]) if pubs[n] else []
-            for ports, vars_, pos in ((in_ports[n], inputs[n], in_pos),
-                                      (pub_ports[n], pubs[n], pub_pos)):
-                for port in ports:
-                    for j, i in enumerate(port.indices):
-                        pos[(n, vars_[i].name)] = (port.values, j)
-
-        copies = {n: ([], []) for n in order}
-        for c in system.connections:
-            si_n, si_v = c.src.split(".", 1)
-            di_n, di_v = c.dst.split(".", 1)
-            src, si = pub_pos[(si_n, si_v)]
-            dst, di = in_pos[(di_n, di_v)]
-            if c.factor == 1.0 and c.offset == 0.0:
-                copies[di_n][0].append((dst, di, src, si))
-            else:
-                copies[di_n][1].append((dst, di, src, si, c.factor, c.offset))
-
-        self.entries = []
-        for n in order:
-            inst = instances[n]
-            m = (system.instances.get(n) or system.signals[n]).step_multiple
-            self.entries.append(_Entry(
-                inst, m, m * grid.step_size, copies[n][0], copies[n][1],
-                in_ports[n], pub_ports[n],
-                inst.stepper(), inst.step_call))
-        self.loop = self.entries if algorithm == "gauss-seidel" else _jacobi_entries(self.entries)
-        self.record = [pub_pos[tuple(ref.split(".", 1))] for ref in record]
-        self.pub_pos = pub_pos
-        self.pub_arrays = [p.values for n in order for p in pub_ports[n]]
-
-    def snapshot(self):
-        return [list(a) for a in self.pub_arrays]
-
-    def read_all(self, t):
-        """Fetch every published variable (initial outputs, before the first pass)."""
-        for e in self.entries:
-            _publish(e, t)
-
-    def exchange(self, t):
-        """One Gauss-Seidel pass without stepping: set inputs, read outputs (initialization)."""
-        for e in self.entries:
-            _transfer(e, t)
-            _publish(e, t)
-
-
-def _transfer(e, t):
-    """The entry's inputs from the published outputs (slow path: the loop has it inline)."""
-    for dst, di, src, si in e.plain:
-        dst[di] = src[si]
-    for dst, di, src, si, f, o in e.scaled:
-        dst[di] = src[si] * f + o
-    for p in e.setters:
-        st = p.set()
-        if st > 1:
-            raise e.inst.fail(p.set_name, st, time=t)
-
-
-def _publish(e, t):
-    for p in e.getters:
-        st = p.get()
-        if st > 1:
-            raise e.inst.fail(p.get_name, st, time=t)
-
-
-def _jacobi_entries(entries):
-    """Jacobi as a Gauss-Seidel pass over split entries: first each instance's input
-    transfer and step, without its output fetch, then each one's output fetch alone. Only
-    the fetch changes the published outputs, so every input comes from the outputs at t_k
-    (as if all inputs were set before any step), and one loop serves both algorithms."""
-    return ([e._replace(getters=[]) for e in entries]
-            + [e._replace(plain=[], scaled=[], setters=[], step=no_step) for e in entries])
-
-
-class _Recorder:
-    """Fills float64 rows at the record ticks and hands them to the sinks in blocks.
-
-    keep=True: one table of all rows (the in-memory Result), blocks are views of it;
-    keep=False: a buffer of BLOCK_ROWS rows, reused, so memory does not grow with the run.
-    """
-
-    BLOCK_ROWS = CsvSink.BLOCK_ROWS
-
-    def __init__(self, grid, columns, sinks=(), keep=True):
-        self.grid = grid
-        self.sources = []      # (ctypes array, index) per recorded column but time
-        self.sinks = list(sinks)
-        self.keep = keep
-        size = grid.n_rows if keep else min(grid.n_rows, self.BLOCK_ROWS)
-        self.data = np.zeros((size, columns))
-        self.rows = 0          # rows taken in all
-        self.fill = 0          # rows in self.data
-        self.flushed = 0       # rows of self.data already given to the sinks
-        self.last_tick = None
-        self.sink_time = 0.0   # seconds spent in the sinks (not the master's step time)
-        self.next_tick = 0
-        self.guard = None      # esoservo.cosim.guard.Guard: checks each block before the sinks get it
-
-    def take(self, k):
-        # grid.time(k) and grid.next_record_tick(k) written out: this runs once per row
-        g = self.grid
-        n = g.n_steps
-        row = self.data[self.fill]
-        row[0] = g.start_time + k * g.step_size if k != n else g.stop_time
-        if self.sources:
-            row[1:] = [a[i] for a, i in self.sources]
-        self.fill += 1
-        self.rows += 1
-        self.last_tick = k
-        following = k + g.record_every - k % g.record_every
-        self.next_tick = following if following < n else (n if k < n else -1)
-        if self.fill - self.flushed == self.BLOCK_ROWS:
-            self.flush()
-
-    def flush_until(self, time):
-        """Flush the rows not given to the sinks yet up to `time` [s] (None: all)."""
-        if time is not None:
-            times = self.data[self.flushed:self.fill, 0]
-            self.fill = self.flushed + int(np.searchsorted(times, time, side="right"))
-        self.flush()
-
-    def flush(self):
-        if self.guard is not None:
-            self.guard.scan(self)   # DivergedError: the rows end at the offending one
-        if self.fill > self.flushed and self.sinks:
-            t0 = _time.perf_counter()
-            block = self.data[self.flushed:self.fill]
-            for sink in self.sinks:
-                sink.write(block)
-            self.sink_time += _time.perf_counter() - t0
-        if self.keep:
-            self.flushed = self.fill
-        else:
-            self.fill = self.flushed = 0
-        if self.guard is not None:
-            self.guard.checked = self.fill
-
-
-class _Progress:
-    def __init__(self, enabled, total):
-        self.enabled = enabled
-        self.total = total
-        self.last = 0.0
-        self.start = _time.perf_counter()
-
-    def update(self, k, t, done=False):
-        if not self.enabled:
-            return
-        now = _time.perf_counter()
-        if not done and now - self.last < 0.2:
-            return
-        self.last = now
-        frac = k / self.total
-        width = 30
-        bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
-        eta = (now - self.start) * (1 - frac) / frac if frac > 0 else 0.0
-        sys.stderr.write(f"\rcosim [{bar}] {frac * 100:5.1f}%  t={t:.6g} s  eta {eta:5.1f} s ")
-        if done:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+_CHUNK = 1000         # ticks between two calls of the observers (signal, time limit, guard, progress)
 
 
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
@@ -311,10 +112,10 @@ class _Run:
         self.kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)] for r in self.record]
         self.keep = keep
         if keep:
-            _check_memory(grid, len(self.kinds))
+            check_memory(grid, len(self.kinds))
         self.show = (sys.stderr.isatty() and grid.n_steps >= 10 * _CHUNK if progress is None
                      else bool(progress))
-        self.meta = _metadata(system, grid, self.algorithm, self.order, self.record)
+        self.meta = run_metadata(system, grid, self.algorithm, self.order, self.record)
         self.meta["limits"] = {ref: list(b) for ref, b in self.limits.items()}
         self.meta.update(metadata or {})
         native_loop()                # compiled (or found in the cache) before any work
@@ -332,7 +133,7 @@ class _Run:
         sinks = [s for s in sinks if getattr(s, "samples", None) is None]
         samples = []
         for sink in per_step:
-            samples += [r for r in sink.samples if r not in samples and _numeric(system, r)]
+            samples += [r for r in sink.samples if r not in samples and numeric(system, r)]
         for sink in sinks:
             sink.open(["time"] + self.record, self.kinds)
         sample_kinds = ["f"] + [VALUE_KINDS[value_class(system.variable(r)[1].type)]
@@ -340,11 +141,11 @@ class _Run:
         for sink in per_step:
             sink.open(["time"] + samples, sample_kinds)
         try:
-            rec = self.rec = _Recorder(grid, len(self.kinds), sinks, self.keep)
+            rec = self.rec = Recorder(grid, len(self.kinds), sinks, self.keep)
         except MemoryError:
-            raise ConfigurationError(_memory_text(grid, len(self.kinds))) from None
+            raise ConfigurationError(memory_text(grid, len(self.kinds))) from None
         every_step = TickGrid(grid.start_time, grid.stop_time, grid.step_size)
-        self.samples = _Recorder(every_step, len(sample_kinds), per_step, keep=False) \
+        self.samples = Recorder(every_step, len(sample_kinds), per_step, keep=False) \
             if per_step else None
         instances = self.instances
         for n in order:
@@ -357,7 +158,7 @@ class _Run:
             sig.start(grid)
         # signals last: an FMU stepping from t_k sees a table's value at t_k
         published = self.record + [r for r in samples if r not in self.record]
-        plan = self.plan = _Plan(system, order + list(signals), published,
+        plan = self.plan = Plan(system, order + list(signals), published,
                                  {**instances, **signals}, grid, self.algorithm)
         rec.sources = plan.record[:len(self.record)]
         rec.guard = self.guard = Guard(system, self.record, self.limits, plan.pub_pos)
@@ -395,29 +196,30 @@ class _Run:
         self.stepper = NativeLoop(plan.loop, grid, recorders)
 
     def step_to_the_end(self):
-        """The macro steps, in chunks of _CHUNK; between two chunks: a signal, the time
-        limit, the divergence guard, the progress bar."""
-        grid, guard = self.grid, self.guard
-        bar = _Progress(self.show, grid.n_steps)
+        """The macro steps, in chunks of _CHUNK; before and after each chunk the observers
+        (a signal, the time limit before; the divergence guard, the progress bar after)."""
+        grid = self.grid
+        observers = [SignalWatch()]
+        if self.time_limit is not None:
+            observers.append(TimeLimit(self.wall0, self.time_limit))
+        observers += [GuardWatch(self.guard, self.rec), Progress(self.show, grid.n_steps)]
         loop0 = _time.perf_counter()
-        pending = interrupt._pending
-        deadline = math.inf if self.time_limit is None else self.wall0 + float(self.time_limit)
         k = self.k
         while k < grid.n_steps:
-            if pending[0] is not None:   # a signal: stop here, between two steps
-                interrupt.check(grid.time(k))
-            if _time.perf_counter() > deadline:
-                raise TimeLimitExceeded(
-                    f"the run exceeded its time limit of {self.time_limit!r} s (wall clock) at "
-                    f"t = {fmt_time(grid.time(k))} s", time=grid.time(k))
+            t = grid.time(k)
+            for o in observers:
+                o.before_chunk(k, t)
             k_end = min(k + _CHUNK, grid.n_steps)
             self.advance(k, k_end)
             k = self.k = k_end
-            guard.check(self.rec, grid.time(k))
-            bar.update(k, grid.time(k))
-        interrupt.check(grid.time(k))
+            t = grid.time(k)
+            for o in observers:
+                o.after_chunk(k, t)
+        t = grid.time(k)
+        observers[0].finished(k, t)      # a signal in the last chunk: not completed
         self.loop_time = _time.perf_counter() - loop0
-        bar.update(k, grid.time(k), done=True)
+        for o in observers[1:]:
+            o.finished(k, t)
 
     def advance(self, k0, k1):
         """Macro steps k0 .. k1-1, in C (esoservo.cosim.loop)."""
@@ -467,52 +269,8 @@ class _Run:
 
     def result(self):
         steps = self.grid.n_steps if self.meta.get("completed") else self.k
-        return _result(self.rec, self.meta, self.system, self.record, self.wall0,
+        return run_result(self.rec, self.meta, self.system, self.record, self.wall0,
                        self.loop_time, steps)
-
-
-VALUE_KINDS = {"float": "f", "int": "i", "bool": "b"}   # sink column kind of each value class
-_CSV_WIDTH = {"f": 20, "i": 12, "b": 2}   # typical characters per value, with the comma
-
-
-def output_size(grid, kinds):
-    """(rows, columns, CSV bytes, bytes in memory with keep=True) of a run's recording;
-    kinds as for the sinks ("f", "i", "b"), time included. The CSV size is an estimate."""
-    rows, cols = grid.n_rows, len(kinds)
-    return rows, cols, rows * sum(_CSV_WIDTH[k] for k in kinds), 2 * 8 * rows * cols
-
-
-def _available_memory():
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def _memory_text(grid, cols, available=None):
-    need = output_size(grid, ["f"] * cols)[3]
-    have = "" if available is None else f", more than the {available / 1e6:,.0f} MB available"
-    return (f"recording {grid.n_rows:,} rows x {cols} columns in memory needs about "
-            f"{need / 1e6:,.0f} MB{have}; record fewer variables, a longer output_interval, "
-            "or stream to a file (keep=False with a sink, as the command line does)")
-
-
-def _check_memory(grid, cols):
-    need = output_size(grid, ["f"] * cols)[3]
-    available = _available_memory()
-    if available is not None and need > available:
-        raise ConfigurationError(_memory_text(grid, cols, available))
-
-
-def _numeric(system, ref):
-    try:
-        return value_class(system.variable(ref)[1].type) in VALUE_KINDS
-    except ConfigurationError:
-        return False
 
 
 def _diverged_cause(guard, rec, e):
@@ -525,68 +283,3 @@ def _diverged_cause(guard, rec, e):
     except Exception:
         return e
     return e if found is None else found
-
-
-def _result(rec, meta, system, record, wall0, loop_time, steps):
-    fields = [("time", np.float64)]
-    for ref in record:
-        _, var = system.variable(ref)
-        cls = value_class(var.type)
-        fields.append((ref, {"float": np.float64, "int": np.int64, "bool": np.bool_}[cls]))
-    rows = rec.rows if rec is not None else 0
-    kept = rec.fill if rec is not None and rec.keep else 0
-    dtype = np.dtype(fields)
-    if kept and all(t == np.float64 for _, t in fields):
-        # every column a float64: the recorder's rows are the table already (a view, no copy)
-        values = rec.data[:kept].view(dtype)[:, 0]
-    else:
-        values = np.zeros(kept, dtype=dtype)
-        for j, (name, _) in enumerate(fields):
-            values[name] = rec.data[:kept, j]
-    sink_time = rec.sink_time if rec is not None else 0.0
-    meta["wall_time_s"] = _time.perf_counter() - wall0
-    meta["recorded_rows"] = rows
-    meta["output_time_s"] = sink_time
-    if meta.get("completed"):
-        meta["completed_steps"] = steps
-        # the master's own time per step: what the sinks (writing the CSV) took is not in it
-        meta["us_per_step"] = 1e6 * max(loop_time - sink_time, 0.0) / steps if steps else None
-    else:
-        # the last recorded tick: how far the run is known to have come
-        meta["completed_steps"] = None if rows == 0 else rec.last_tick
-    meta.setdefault("error", None)
-    return Result(values, meta)
-
-
-def _metadata(system, grid, alg, order, record):
-    inst = {}
-    for n in order:
-        spec = system.instances[n]
-        md = spec.model_description
-        inst[n] = {
-            "fmu": os.path.abspath(spec.fmu_path),
-            "guid": md.guid,
-            "fmi_version": md.fmiVersion,
-            "model_name": md.modelName,
-            "generation_tool": md.generationTool,
-            "parameters": dict(spec.parameters),
-            "step_multiple": spec.step_multiple,
-        }
-    return {
-        "cosim_version": VERSION,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "instances": inst,
-        "signals": {n: spec.metadata() for n, spec in system.signals.items()},
-        "connections": [{"from": c.src, "to": c.dst, "factor": c.factor, "offset": c.offset}
-                        for c in system.connections],
-        "start_time": grid.start_time,
-        "stop_time": grid.stop_time,
-        "step_size": grid.step_size,
-        "output_interval": grid.output_interval,
-        "n_steps": grid.n_steps,
-        "algorithm": alg,
-        "order": list(order),
-        "record": list(record),
-        "completed": False,
-        "error": None,
-    }

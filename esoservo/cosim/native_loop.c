@@ -1,4 +1,4 @@
-/* The master's macro-step loop (esoservo/cosim/master.py), in C.
+/* The master's macro-step loop (esoservo/cosim/master.py, plan.py), in C.
 
    It calls the FMUs' FMI functions through the pointers of the libraries the master
    loaded (fmpy), on the master's own ctypes arrays, and records rows into the master's
@@ -57,7 +57,7 @@ typedef struct {
     double *table; int64_t table_tick0; int64_t n_columns; double *published;
 } Entry;
 
-typedef struct {            /* a master._Recorder, the part the loop fills (the recorded
+typedef struct {            /* a recorder.Recorder, the part the loop fills (the recorded
                                rows; the rows of every step for the sinks that want them) */
     double *data;
     int64_t columns;
