@@ -103,3 +103,9 @@ def test_run_writes_the_results_tree(root, tmp_path):
     out = cc.result_folder(tmp_path, "Trajectory")
     assert (out / "passed").is_file() and not (out / "failed").exists()
     assert read_csv(str(out / "Trajectory_out.csv")).size == 501
+
+
+def test_the_models_are_the_registrys_each_with_its_case():
+    from esoservo import registry
+    assert cc.MODELS == tuple(registry.MODELS)
+    assert set(cc.CASES) == set(registry.MODELS)

@@ -255,10 +255,11 @@ def test_export_ssp_onto_its_own_inputs_or_a_folder_is_refused(tmp_path, target)
 def test_an_internal_value_error_is_not_reported_as_bad_input(monkeypatch, tmp_path):
     """Only our own error types mean bad input (exit 2); a bug in our code must show."""
     from esoservo import cli
+    from esoservo.runs import commands
 
     def broken(*args, **kwargs):
         raise ValueError("a bug in our code")
-    monkeypatch.setattr(cli, "run_one", broken)
+    monkeypatch.setattr(commands, "run_one", broken)
     with pytest.raises(ValueError, match="a bug in our code"):
         cli.main(["run", str(CASE), "--out", str(tmp_path / "out")])
 

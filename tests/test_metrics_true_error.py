@@ -27,7 +27,7 @@ def window_metrics(t, e, after=5.0):
 
 @pytest.fixture(scope="module")
 def sensor_run(scenario_dir, tmp_path_factory):
-    from esoservo.cli import run_one
+    from esoservo.runs.run import run_one
     out = tmp_path_factory.mktemp("true_error") / "run"
     run_one(scenario_dir / "case1_ofceso.toml", out, SENSOR, progress=False)
     return json.loads((out / "metrics.json").read_text()), read_csv(out / "result.csv")

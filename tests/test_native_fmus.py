@@ -15,7 +15,7 @@ import pytest
 from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build_native import (build_all_native, build_native_fmu, native_counterpart,
                                    native_path, use_native)
-from esoservo.cli import PAPER_RUNS
+from esoservo.runs.reproduce import PAPER_RUNS
 from esoservo.registry import MODELS
 
 TOLERANCE = 1e-12       # rad (positions), V (u): per recorded step

@@ -8,7 +8,7 @@ import pytest
 from fmpy import read_model_description
 
 from esoservo.cosim import ScenarioError, load_scenario
-from esoservo.cli import PAPER_RUNS
+from esoservo.runs.reproduce import PAPER_RUNS
 from esoservo.servo import paper
 from esoservo.servo.model import PARAMETERS, MotorParameters
 

@@ -8,7 +8,7 @@ import pytest
 
 from conftest import SCENARIOS
 from esoservo.cosim import read_csv
-from esoservo.cli import PAPER_RUNS, reproduce
+from esoservo.runs.reproduce import PAPER_RUNS, reproduce
 
 pytestmark = pytest.mark.slow   # about 3 minutes on 2 cores: `pytest -m slow`
 

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from esoservo.cosim import Scenario, ScenarioError, load_scenario
 from conftest import FMUS, SCENARIOS
 from esoservo.build import build_all
-from esoservo.cli import UsageError, _overrides
+from esoservo.runs.commandline import UsageError, parse_overrides
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 SETTINGS = settings(max_examples=150, deadline=None,
@@ -113,7 +113,7 @@ def test_any_set_strings(tmp_path, pairs):
     if not path.exists():
         path.write_text(valid_text())
     try:
-        overrides = _overrides(pairs)
+        overrides = parse_overrides(pairs)
     except UsageError as e:
         assert "\n" not in str(e)
         return

@@ -196,7 +196,7 @@ def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path, monkeypatch, cap
 
 def test_rows_equal_single_runs_and_the_signal_statistics(tmp_path):
     from esoservo.cosim import read_csv
-    from esoservo.cli import run_one
+    from esoservo.runs.run import run_one
     s = st.load_study(write_study(tmp_path, TINY))
     out = tmp_path / "out"
     records = st.run_study(s, out, workers=0, progress=False, log=quiet)

@@ -45,3 +45,13 @@ def main(args, overrides, exit_failed) -> int:
     counts = {s: sum(r["status"] == s for r in records.values()) for s in STATUSES}
     print(", ".join(f"{n} {s}" for s, n in counts.items() if n))
     return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else exit_failed
+
+
+def command(args) -> int:
+    """The handler of `esoservo study` (esoservo/cli.py): the study file found by name, --set."""
+    from esoservo.runs import workspace
+    from esoservo.runs.commandline import EXIT_FAILED, UsageError, parse_overrides
+    args.study = workspace.find(args.study, "study")
+    if not args.study.is_file():
+        raise UsageError(workspace.missing_line(args.study, "study"))
+    return main(args, parse_overrides(args.set), EXIT_FAILED)   # --format: args.format

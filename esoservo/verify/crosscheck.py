@@ -1,4 +1,5 @@
-"""FMI cross-check artefacts for our three FMUs, in the layout of modelica/fmi-cross-check.
+"""FMI cross-check artefacts for our FMUs (esoservo.registry's models), in the layout of
+modelica/fmi-cross-check.
 
     fmus/2.0/cs/<platform>/esoservo/<version>/<Model>/
         <Model>.fmu        the FMU, built from the current sources
@@ -33,13 +34,14 @@ from typing import Callable
 
 import numpy as np
 
+from esoservo import registry
 from esoservo.controller_fmu.laws import Gains, Reference, SampledController
 from esoservo.plant_fmu.motor import DCMotor, Disturbance
 from esoservo.servo.model import MotorParameters
 from esoservo.servo.paper import DISTURBANCE, TS
 from esoservo.trajectory_fmu import trajectory
 
-MODELS = ("DCMotor", "ESOController", "Trajectory")
+MODELS = tuple(registry.MODELS)   # every one of our models has its case in CASES (a test checks)
 TOOL, TOOL_VERSION = "esoservo", "0.1.0"
 REL_TOL = 1e-4       # written to _ref.opt; our FMUs are fixed-step and ignore it
 
@@ -351,6 +353,15 @@ def main(out: Path, simulate: bool = False) -> int:
     for model, problem in outcome.items():
         print(f"{model}: {'passed' if problem is None else 'failed: ' + problem}")
     return 0 if all(p is None for p in outcome.values()) else 1
+
+
+def command(args) -> int:
+    """The handler of `esoservo crosscheck` (esoservo/cli.py)."""
+    from esoservo.base import paths
+    from esoservo.cosim.outdir import check_folder
+    args.out = args.out or paths.out_dir("crosscheck")
+    check_folder(args.out, "--out")
+    return main(args.out, simulate=args.simulate)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,180 @@
+"""The command handlers of running our scenarios and of the workspace, one function per command
+of `esoservo` (esoservo/cli.py parses, then calls one of them): build, run, inspect, export-ssp,
+reproduce, scenarios, plot; and tune / analyze, which hand over to esoservo/tune. A handler
+returns its exit code (None: 0) or raises; esoservo.runs.commandline.handle turns what it
+raises into one line and an exit code."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from esoservo.base import paths
+from esoservo.runs import workspace
+from esoservo.runs.commandline import UsageError, parse_overrides, parse_signals
+from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS
+from esoservo.runs.reproduce import reproduce as reproduce_paper
+from esoservo.runs.run import run_one
+
+
+def build(args):
+    """`esoservo build`: our FMUs (FMI 2.0, 3.0 or both) and their native builds into DIR/native/
+    (a missing compiler: one line, the Python builds are built)."""
+    from esoservo.cosim.outdir import check_folder
+    args.dest = paths.fmu_dir(args.dest)
+    check_folder(args.dest, "--out")
+    from esoservo.build import build_all
+    fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
+    if args.fmi in ("3", "both"):
+        from esoservo.build3 import build_all3
+        fmus += build_all3(args.dest)
+    from esoservo.build_native import NativeBuildError, build_all_native
+    versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+    try:
+        fmus += build_all_native(args.dest / "native", versions)
+    except NativeBuildError as missing:
+        print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
+    for fmu in fmus:
+        print(f"built {fmu}")
+
+
+def run(args):
+    """`esoservo run SCENARIO`: one run (runs/run.py), its metrics printed."""
+    from esoservo.cosim.outdir import finite
+    args.scenario = workspace.find(args.scenario, "scenario")
+    if not args.scenario.exists():
+        raise UsageError(workspace.missing_line(args.scenario, "scenario"))
+    out = args.out or paths.out_dir(args.scenario.stem)
+    metrics = run_one(args.scenario, out, parse_overrides(args.set),
+                      progress=False if args.no_progress else None, native=args.native,
+                      announce=lambda text: print(f"esoservo: {text}", flush=True),
+                      signals=parse_signals(args.signal))
+    print(json.dumps(finite(metrics), indent=2))
+    print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+
+
+def inspect(args):
+    """`esoservo inspect FMU|SCENARIO`."""
+    from esoservo.cosim.inspect import describe_scenario, inspect_path
+    path = workspace.find(args.path, "scenario")
+    if path.suffix.lower() == ".toml":   # our FMUs of a shipped scenario: see workspace
+        print(describe_scenario(workspace.load(path)))
+    else:
+        print(inspect_path(path))
+
+
+def export_ssp(args):
+    """`esoservo export-ssp SCENARIO -o FILE.ssp`."""
+    from esoservo.cosim.ssp_export import export_ssp as write_ssp
+    args.scenario = workspace.find(args.scenario, "scenario")
+    if not args.scenario.is_file():
+        raise UsageError(workspace.missing_line(args.scenario, "scenario"))
+    path = write_ssp(workspace.load(args.scenario, parse_overrides(args.set)), args.output,
+                     parameter_files=args.ssv)
+    print(f"wrote {path}")
+
+
+def reproduce(args):
+    """`esoservo reproduce`: the paper's six runs (runs/reproduce.py)."""
+    overrides = {} if args.stop_time is None else {"simulation.stop_time": str(args.stop_time)}
+    reproduce_paper(args.out or paths.out_dir("paper"), overrides, jobs=args.jobs,
+                    native=args.native, scenario_dir=args.scenarios,
+                    formats=tuple(args.format or ("png",)))
+
+
+def scenarios(args):
+    """`esoservo scenarios [--copy DIR]`."""
+    _list_or_copy_scenarios(args.copy)
+
+
+def plot(args):
+    """`esoservo plot RESULT.csv [VAR ...]`: a figure of recorded columns (runs/figures.py)."""
+    from esoservo.cosim import read_csv
+    from esoservo.cosim.outdir import check_folder, verify
+    from esoservo.runs.figures import column_units, plot_columns
+    if not args.csv.is_file():
+        raise UsageError(f"result file {args.csv} does not exist")
+    verify(args.csv, allow_partial=args.partial)
+    fmt = args.format or (args.output.suffix[1:].lower() if args.output is not None
+                          and args.output.suffix[1:].lower() in FIGURE_FORMATS else "png")
+    png = args.output or args.csv.with_suffix("." + fmt)
+    if png.is_dir():
+        raise UsageError(f"-o {png} is a folder; give the .{fmt} file to write")
+    if args.start is not None and args.stop is not None and args.start >= args.stop:
+        raise UsageError(f"--from {args.start:g} s is not before --to {args.stop:g} s")
+    check_folder(png.parent, "folder of -o")
+    result = read_csv(args.csv)
+    unknown = [n for n in args.names if n not in result.names]
+    if unknown:
+        from esoservo.cosim.errors import closest_names
+        raise UsageError(f"{args.csv} has no column {unknown}; it has {list(result.names)}"
+                         + closest_names(unknown[0], result.names))
+    title = args.title
+    if title is None:   # the run's own description, not a file path
+        try:
+            title = json.loads((args.csv.parent / "run.json").read_text()).get("description", "")
+        except (OSError, ValueError, AttributeError):
+            title = ""
+    path = plot_columns(result, args.names, png, title=title, units=column_units(args.csv),
+                        start=args.start, stop=args.stop, formats=[fmt])[0]
+    print(f"wrote {path}")
+
+
+def tune(args) -> int:
+    """`esoservo tune MOTOR.toml` and `esoservo analyze SCENARIO` (esoservo/tune)."""
+    from esoservo.cosim.outdir import check_folder
+    from esoservo.runs.commandline import EXIT_BAD_INPUT
+    from esoservo.tune.motorfile import MotorFileError
+    try:
+        if args.command == "tune":
+            from esoservo.tune.command import tune as tune_motor
+            out = args.out or paths.out_dir("tune", args.motor.stem)
+            check_folder(out, "--out")
+            if args.workers is not None and args.workers < 0:
+                raise UsageError(f"--workers {args.workers}: needs a number of workers >= 0 "
+                                 "(0 or 1: no Dask cluster)")
+            return tune_motor(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus,
+                              workers=args.workers)
+        from esoservo.tune.command import analyze
+        args.scenario = workspace.find(args.scenario, "scenario")
+        if not args.scenario.is_file():
+            raise UsageError(workspace.missing_line(args.scenario, "scenario"))
+        print(analyze(args.scenario, args.controller), end="")
+        return 0
+    except MotorFileError as err:
+        for line in err.problems:
+            print(f"esoservo: error: {line}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as err:   # analyze: the scenario has no ESOController of that name
+        raise UsageError(str(err)) from None
+
+
+def _list_or_copy_scenarios(copy_to: Path | None) -> None:
+    """`esoservo scenarios`: list the shipped scenario and study files with their descriptions,
+    or copy them (with the CSV tables they name) into copy_to/scenarios and
+    copy_to/scenarios/studies, where they name ../fmus/ (copy_to/fmus) and each other as they
+    do in the package."""
+    import tomllib
+
+    from esoservo.base.files import atomic_file
+    from esoservo.cosim.outdir import check_folder
+    if copy_to is None:
+        for kind, title, folder in (("scenario", "scenarios", paths.SCENARIOS),
+                                    ("study", "studies", paths.STUDIES)):
+            print(f"{title} ({folder}):")
+            for path in workspace.shipped(kind):
+                doc = tomllib.loads(path.read_text(encoding="utf-8"))
+                print(f"  {path.stem:<28} {doc.get('description', '')}")
+        print("run one by name from any folder, e.g. `esoservo run case2_ofceso`; "
+              "`esoservo scenarios --copy DIR` copies them for editing")
+        return
+    check_folder(copy_to, "--copy")
+    for path, relative in workspace.shipped_data():
+        dest = Path(copy_to) / relative
+        if dest.exists():
+            print(f"kept {dest} (exists)")
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(dest, "wb") as f:
+            f.write(path.read_bytes())
+        print(f"wrote {dest}")

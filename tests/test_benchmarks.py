@@ -1,0 +1,38 @@
+"""Benchmarks cannot rot: every benchmarks/*.py answers --help and runs its short mode
+(--quick, seconds) to the end, printing its ratios ("a / b = x" or "a / b: x"). A new
+benchmark is covered by being in the folder."""
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = sorted((Path(__file__).resolve().parent.parent / "benchmarks").glob("*.py"))
+RATIO = re.compile(r" / [^=:\n]*[=:]\s*[-+]?(\d|nan|inf)")
+
+
+def _run(path, *args, cwd, timeout):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, str(path), *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=timeout, env=env)
+
+
+def test_the_folder_is_read():
+    assert len(BENCHMARKS) >= 9 and {p.name for p in BENCHMARKS} >= {"bench_cosim.py", "bench_native.py"}
+
+
+@pytest.mark.parametrize("path", BENCHMARKS, ids=lambda p: p.stem)
+def test_help_names_the_short_mode(path, tmp_path):
+    done = _run(path, "--help", cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "--quick" in done.stdout
+
+
+@pytest.mark.parametrize("path", BENCHMARKS, ids=lambda p: p.stem)
+def test_the_short_mode_runs_and_prints_its_ratios(path, tmp_path):
+    """In a fresh folder (what a benchmark builds into ./fmus stays there)."""
+    done = _run(path, "--quick", cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, (done.stdout[-2000:], done.stderr[-3000:])
+    assert RATIO.search(done.stdout), done.stdout[-3000:]
