@@ -10,7 +10,7 @@ Prints, measured side by side in this run on the same FMUs:
   * memory: the peak traced by tracemalloc during our master's loop for two run
     lengths; equal peaks mean the loop does not allocate per step.
 
-    python benchmarks/bench_cosim.py [--seconds 2] [--full]
+    python benchmarks/bench_cosim.py [--seconds 2] [--full] [--quick]
 """
 from __future__ import annotations
 
@@ -23,8 +23,7 @@ from pathlib import Path
 from esoservo.cosim import run_scenario
 from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
 from esoservo.build import build_all
-from esoservo.runs.workspace import fmu_dir
-from esoservo.cli import SCENARIO_DIR
+from esoservo.base.paths import SCENARIOS as SCENARIO_DIR, fmu_dir
 from esoservo.verify.plain_loop import paper_case, run_plain_loop
 from esoservo.servo.paper import TS
 
@@ -94,7 +93,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated time per measurement (s)")
     parser.add_argument("--full", action="store_true", help="also time case 2's 500,000 steps")
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round")
     args = parser.parse_args()
+    if args.quick:
+        args.seconds, args.full = 0.2, False
     if not all((fmu_dir() / f"{m}.fmu").exists() for m in ("DCMotor", "ESOController", "Trajectory")):
         build_all()
 
@@ -112,7 +114,7 @@ def main():
         print(f"  ours / fmpy.ssp  = {us_ours / us_ssp:5.2f}   (target <= 0.5)")
     print(f"  ours / plain     = {us_ours / us_plain:5.2f}   (target <= 2)")
     print(f"  case 2 (500,000 steps) at this rate: {us_ours * 5e5 / 1e6:.1f} s (target < 20 s)")
-    with_guard, without = guard_cost(args.seconds)
+    with_guard, without = guard_cost(args.seconds, repeat=1 if args.quick else 3)
     print(f"  divergence guard (+ a limit on plant.theta): {with_guard:.1f} us/step, its checks "
           f"off: {without:.1f} us/step, ratio {with_guard / without:5.3f}")
 

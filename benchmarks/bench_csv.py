@@ -8,7 +8,7 @@ native builds (--seconds simulated), and random doubles of ordinary magnitudes. 
 nanoseconds per number (best CPU time of --repeat), the ratios, and that the three texts are
 the same bytes.
 
-    python benchmarks/bench_csv.py [--seconds 4] [--repeat 7]
+    python benchmarks/bench_csv.py [--seconds 4] [--repeat 7] [--quick]
 """
 from __future__ import annotations
 
@@ -88,7 +88,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds of case 2")
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round")
     args = ap.parse_args()
+    if args.quick:
+        args.seconds, args.repeat = 0.4, 1
     project = Path(tempfile.mkdtemp(prefix="bench-csv-"))
     try:
         rng = np.random.default_rng(1)

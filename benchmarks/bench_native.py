@@ -23,7 +23,7 @@ average is printed with them: other processes share the cores. Everything is bui
 temporary project.
 
     python benchmarks/bench_native.py [--seconds 10] [--engine-seconds 1] [--no-case2] [--no-engines]
-                                      [--repeats 3]
+                                      [--repeats 3] [--quick]
 """
 from __future__ import annotations
 
@@ -202,7 +202,10 @@ def main() -> int:
     parser.add_argument("--no-engines", action="store_true")
     parser.add_argument("--repeats", type=int, default=3,
                         help="rounds of every measurement, interleaved; the best of each is shown")
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round; no engines, no case 2")
     args = parser.parse_args()
+    if args.quick:
+        args.seconds, args.repeats, args.no_case2, args.no_engines = 0.2, 1, True, True
     shutil.copytree(paths.SCENARIOS, SCENARIOS)
     build_all(FMUS)
     build_all_native(FMUS / "native", versions=(2,))

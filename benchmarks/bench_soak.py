@@ -9,7 +9,7 @@ macro steps each and prints, every `--every` runs, the resident set size
 and ~0 maps per run.
 
     python benchmarks/bench_soak.py [--runs 10000] [--every 1000] [--steps 10]
-                                    [--fmus DIR] [--python-only] [--fmi3]
+                                    [--fmus DIR] [--python-only] [--fmi3] [--quick]
 
 --fmus: a folder with DCMotor.fmu, ESOController.fmu, Trajectory.fmu (with --fmi3:
 the names esoservo.build3 gives them) (default:
@@ -113,7 +113,10 @@ def main(argv=None) -> int:
     parser.add_argument("--python-only", action="store_true",
                         help="build without the native forwarding wrapper")
     parser.add_argument("--fmi3", action="store_true", help="build the FMI 3.0 FMUs")
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round: 200 runs")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.runs, args.every = 200, 50
     if args.runs < 2 or args.every < 1 or args.steps < 1:
         parser.error("--runs >= 2, --every >= 1 and --steps >= 1 are accepted")
     with tempfile.TemporaryDirectory(prefix="bench-soak-") as tmp:
@@ -133,6 +136,8 @@ def main(argv=None) -> int:
     per_run_kib, per_run_maps = growth(reports)
     print(f"growth after the first {reports[1][0]} runs: {per_run_kib:+.3f} KiB/run, "
           f"{per_run_maps:+.4f} maps/run; {reports[-1][3] / (reports[-1][0] - 1) * 1e3:.2f} ms/run")
+    print(f"ratio RSS at the end / after the warm-up = {reports[-1][1] / reports[1][1]:.4f}   "
+          "(target: 1.0, a flat process)")
     return 0
 
 

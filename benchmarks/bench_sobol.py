@@ -14,7 +14,7 @@ process, the scheduler and the workers, from getrusage once the cluster is close
 share divided by the workers, plus the report's, which runs in this process alone) estimates
 what the study takes on an idle machine, whatever the load.
 
-    python benchmarks/bench_sobol.py [--samples 256] [--workers 2] [--seconds 1] [--python]
+    python benchmarks/bench_sobol.py [--samples 256] [--workers 2] [--seconds 1] [--python] [--quick]
 
 It works in a temporary copy of the scenarios with freshly built FMUs (never in the repository).
 """
@@ -73,7 +73,10 @@ def main():
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated time per run (s)")
     ap.add_argument("--python", action="store_true", help="the Python builds, not the native ones")
     ap.add_argument("--baseline-runs", type=int, default=12, help="runs timed in this process")
+    ap.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round: N = 2, 0.05 s runs")
     args = ap.parse_args()
+    if args.quick:
+        args.samples, args.seconds, args.baseline_runs, args.workers = 2, 0.05, 2, 1
 
     def cpu_seconds():   # this process and its finished children (the cluster's processes)
         return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),

@@ -11,7 +11,7 @@ Prints:
     storing (the client's time per point minus the workers' time), as % of the loop (target < 5 %);
   * instantiate + free against fmi2Reset on a live instance (what a reused FMU would cost).
 
-    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1] [--native]
+    python benchmarks/bench_study.py [--seconds 1] [--points 24] [--repeat 1] [--native] [--quick]
 
 The clusters are started before the clock starts and each worker runs one point first, so
 start-up and the first load of the FMUs are not counted (a study runs thousands of points).
@@ -138,7 +138,10 @@ def main():
     ap.add_argument("--native", action="store_true", help="our FMUs' native (C) builds")
     ap.add_argument("--repeat", type=int, default=1, help="measure each configuration N times, "
                     "interleaved, and keep the best (for a busy machine)")
+    ap.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round: 4 points of 0.05 s")
     args = ap.parse_args()
+    if args.quick:
+        args.seconds, args.points, args.repeat = 0.05, 4, 1
     build_all()
     study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)}, native=args.native)
     points = study.points[:args.points]

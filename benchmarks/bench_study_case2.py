@@ -14,7 +14,7 @@ within +-20 %, the three laws in turn), everything built into a temporary projec
     points, and their ratio;
   * the load average: other processes share the 2 cores.
 
-    python benchmarks/bench_study_case2.py [--runs 500] [--baseline-runs 8] [--workers 2]
+    python benchmarks/bench_study_case2.py [--runs 500] [--baseline-runs 8] [--workers 2] [--quick]
 """
 from __future__ import annotations
 
@@ -57,11 +57,15 @@ def main() -> int:
     ap.add_argument("--baseline-runs", type=int, default=8,
                     help="points run with the former Python loop (default 8)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round: 4 runs of 0.2 s")
     args = ap.parse_args()
+    if args.quick:
+        args.runs, args.baseline_runs = 4, 1
     shutil.copytree(paths.SCENARIOS, PROJECT / "scenarios")
     build_all(FMUS)
     build_all_native(FMUS / "native", versions=(2,))
-    study = load_study(PROJECT / "scenarios" / "studies" / "monte_carlo.toml", native=True, fmus=FMUS)
+    study = load_study(PROJECT / "scenarios" / "studies" / "monte_carlo.toml",
+                       {"simulation.stop_time": "0.2"} if args.quick else None, native=True, fmus=FMUS)
     points = study.points[:args.runs]
     load0 = os.getloadavg()[0]
     print(f"{study.path.name}: {len(points)} runs of case 2, 100 s (500,000 steps) each, native "

@@ -3,7 +3,7 @@ native builds, against the 60 s target; and the time of one verification-length 
 tuned scenario in the same process, as the baseline the ratio is printed against. The load
 average (1 min) is printed before and after: on 2 shared cores it decides the wall time.
 
-    python benchmarks/bench_tune.py [--counts 4096] [--law ofceso|dofc|pid] [--cluster]
+    python benchmarks/bench_tune.py [--counts 4096] [--law ofceso|dofc|pid] [--cluster] [--quick]
 
 --cluster also measures what refine's rule for the local Dask cluster (esoservo/tune/refine.py,
 use_cluster) assumes: the cluster's start-up with each worker's first run (CLUSTER_START_S) and
@@ -68,7 +68,11 @@ def main(argv=None) -> int:
     parser.add_argument("--cluster", action="store_true", help="measure the Dask rule's figures too")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="workers of the measured cluster (default: one per core)")
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py "
+                        "runs it): the tune and its run, no cluster, no 60 s target")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.cluster = False
     from esoservo.tune.command import tune
     from esoservo.tune.motorfile import read_motor_file
     from esoservo.tune.scenario import ensure_fmus, run
@@ -96,7 +100,7 @@ def main(argv=None) -> int:
         if args.cluster and scenario.is_file():
             measure_cluster(scenario, read_motor_file(motor), args.workers)
     met_expected = code == 0 or args.law == "dofc"     # DOFC cannot meet 2 mrad here (exit 1)
-    return 0 if seconds < 60.0 and met_expected else 1
+    return 0 if (seconds < 60.0 or args.quick) and met_expected else 1
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ fmpy's FMU2Slave / FMU3Slave on each, interleaved `--repeat` times, best of each
 microseconds per macro step and the ratio wrapper / original alone (1.0 = no cost; the work
 is in Python).
 
-    python benchmarks/bench_wrapper.py [--steps 5000] [--repeat 5] [--fmi 2 3]
+    python benchmarks/bench_wrapper.py [--steps 5000] [--repeat 5] [--fmi 2 3] [--quick]
 """
 from __future__ import annotations
 
@@ -68,7 +68,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--fmi", type=int, nargs="+", choices=(2, 3), default=[2, 3])
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round: 500 steps")
     args = parser.parse_args()
+    if args.quick:
+        args.steps, args.repeat = 500, 1
     build = {2: build_fmu, 3: build_fmu3}
     with tempfile.TemporaryDirectory(prefix="bench_wrapper_") as tmp:
         builds = {}

@@ -40,8 +40,8 @@ COMMANDS = {
     "scenarios": "esoservo.runs.commands:scenarios",
     "crosscheck": "esoservo.verify.crosscheck:command",
     "study": "esoservo.study.command:command",
-    "tune": "esoservo.runs.commands:tune",
-    "analyze": "esoservo.runs.commands:tune",
+    "tune": "esoservo.tune.cli_handler:tune",
+    "analyze": "esoservo.tune.cli_handler:tune",
 }
 
 

@@ -7,7 +7,12 @@ from pathlib import Path
 from layout import module_files   # one import namespace: every module of ours is esoservo.*
 
 SUBPACKAGES = ("base", "servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
-               "scenarios")
+               "scenarios", "runs", "study", "tune", "verify")
+# the application's rooms, one way: a room imports only rooms before it (verify: none imports it)
+APPLICATION = ("runs", "study", "tune")
+# the one edge against that order: tune/guards.py is the guards of every `esoservo run` and
+# belongs in runs/ (issue 23's layout); it moves there with the rework of tune/
+AGAINST_THE_ORDER = {("esoservo.runs.run", "esoservo.tune.guards")}
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
            "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
 
@@ -117,11 +122,12 @@ def test_our_packages_import_no_circle():
 def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
     everything = {m: _imports(p, m) for m, p in _our_modules().items()}
     assert set(PHYSICS) <= set(everything)
-    fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmu_support", "cosim", "esoservo")
+    fmi = ("fmpy", "pythonfmu", "pythonfmu3", "fmu_support", "cosim", "esoservo", *APPLICATION, "verify")
     for module in PHYSICS:
         bad = sorted(i for i in everything[module] if _layer(i) in fmi)
         assert not bad, f"{module} imports {bad}"
-    ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_support", "esoservo")
+    ours = ("servo", "plant_fmu", "controller_fmu", "trajectory_fmu", "fmu_support", "esoservo",
+            *APPLICATION, "verify")
     for module, imported in everything.items():
         if _layer(module) == "cosim":
             bad = sorted(i for i in imported if _layer(i) in ours)
@@ -133,6 +139,26 @@ def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
             assert not bad, f"{module} imports {bad}"
     controller = {i for m, imp in everything.items() if _layer(m) == "controller_fmu" for i in imp}
     assert not [i for i in controller if _layer(i) == "plant_fmu"]
+
+
+def test_the_application_rooms_point_one_way():
+    """runs (our scenarios) <- study <- tune; nothing of ours imports verify; the models, the
+    FMU side, the master and the builds import none of them; the command line (cli.py) is the
+    top and may import any."""
+    everything = {m: _imports(p, m) for m, p in _our_modules().items()}
+    rooms = APPLICATION + ("verify",)
+    for module, imported in everything.items():
+        layer = _layer(module)
+        if module == "esoservo.cli":
+            continue
+        if layer in rooms:
+            allowed = set(APPLICATION[:APPLICATION.index(layer) + 1]) if layer in APPLICATION else {layer}
+        else:
+            allowed = set()
+        modules = {i if i in everything else i.rpartition(".")[0] for i in imported}
+        bad = sorted(i for i in modules if _layer(i) in rooms and _layer(i) not in allowed
+                     and (module, i) not in AGAINST_THE_ORDER)
+        assert not bad, f"{module} imports {bad}"
 
 
 def test_the_layer_of_a_module():

@@ -1,6 +1,6 @@
 """The command handlers of running our scenarios and of the workspace, one function per command
 of `esoservo` (esoservo/cli.py parses, then calls one of them): build, run, inspect, export-ssp,
-reproduce, scenarios, plot; and tune / analyze, which hand over to esoservo/tune. A handler
+reproduce, scenarios, plot. A handler
 returns its exit code (None: 0) or raises; esoservo.runs.commandline.handle turns what it
 raises into one line and an exit code."""
 from __future__ import annotations
@@ -118,35 +118,6 @@ def plot(args):
     path = plot_columns(result, args.names, png, title=title, units=column_units(args.csv),
                         start=args.start, stop=args.stop, formats=[fmt])[0]
     print(f"wrote {path}")
-
-
-def tune(args) -> int:
-    """`esoservo tune MOTOR.toml` and `esoservo analyze SCENARIO` (esoservo/tune)."""
-    from esoservo.cosim.outdir import check_folder
-    from esoservo.runs.commandline import EXIT_BAD_INPUT
-    from esoservo.tune.motorfile import MotorFileError
-    try:
-        if args.command == "tune":
-            from esoservo.tune.command import tune as tune_motor
-            out = args.out or paths.out_dir("tune", args.motor.stem)
-            check_folder(out, "--out")
-            if args.workers is not None and args.workers < 0:
-                raise UsageError(f"--workers {args.workers}: needs a number of workers >= 0 "
-                                 "(0 or 1: no Dask cluster)")
-            return tune_motor(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus,
-                              workers=args.workers)
-        from esoservo.tune.command import analyze
-        args.scenario = workspace.find(args.scenario, "scenario")
-        if not args.scenario.is_file():
-            raise UsageError(workspace.missing_line(args.scenario, "scenario"))
-        print(analyze(args.scenario, args.controller), end="")
-        return 0
-    except MotorFileError as err:
-        for line in err.problems:
-            print(f"esoservo: error: {line}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as err:   # analyze: the scenario has no ESOController of that name
-        raise UsageError(str(err)) from None
 
 
 def _list_or_copy_scenarios(copy_to: Path | None) -> None:
