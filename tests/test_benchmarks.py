@@ -30,9 +30,15 @@ def test_help_names_the_short_mode(path, tmp_path):
     assert "--quick" in done.stdout
 
 
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """One folder for all of them: what a benchmark builds into ./fmus stays there, and the next
+    one that takes its FMUs from ./fmus finds them built."""
+    return tmp_path_factory.mktemp("benchmarks")
+
+
 @pytest.mark.parametrize("path", BENCHMARKS, ids=lambda p: p.stem)
-def test_the_short_mode_runs_and_prints_its_ratios(path, tmp_path):
-    """In a fresh folder (what a benchmark builds into ./fmus stays there)."""
-    done = _run(path, "--quick", cwd=tmp_path, timeout=600)
+def test_the_short_mode_runs_and_prints_its_ratios(path, folder):
+    done = _run(path, "--quick", cwd=folder, timeout=600)
     assert done.returncode == 0, (done.stdout[-2000:], done.stderr[-3000:])
     assert RATIO.search(done.stdout), done.stdout[-3000:]

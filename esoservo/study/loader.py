@@ -95,6 +95,15 @@ class _Loader:
         if self.errors:
             raise StudyError("\n".join(self.errors))
 
+    def table(self, key, default, mistake):
+        """doc[key] (or `default`) if it is a table, else {} with the mistake noted."""
+        value = self.doc.get(key, default)
+        if not isinstance(value, dict):
+            with self.checking():
+                self.fail(key, mistake)
+            return {}
+        return value
+
     # --- the steps ---
 
     def top_level(self):
@@ -129,11 +138,7 @@ class _Loader:
 
     def fixed_overrides(self, overrides):
         """[set] with the command line's overrides on top."""
-        fixed = self.doc.get("set", {})
-        with self.checking():
-            if not isinstance(fixed, dict):
-                self.fail("set", "must be a table of \"instance.variable\" = value")
-        self.fixed = dict(fixed) if isinstance(fixed, dict) else {}
+        self.fixed = dict(self.table("set", {}, "must be a table of \"instance.variable\" = value"))
         self.fixed.update(overrides or {})
 
     def base_scenario(self):
@@ -384,11 +389,8 @@ class _Loader:
                 except _Mistake:
                     del signal_stats[sig]
                     raise
-        diverge = doc.get("diverge", {ERROR: 1.0} if ERROR in self.names else {})
-        with checking():
-            if not isinstance(diverge, dict):
-                diverge = {}
-                fail("diverge", "must be a table: \"instance.variable\" = limit")
+        diverge = self.table("diverge", {ERROR: 1.0} if ERROR in self.names else {},
+                             "must be a table: \"instance.variable\" = limit")
         for sig, limit in diverge.items():
             with checking():
                 self.signal_unit(sig, f"diverge.{sig}")
@@ -428,11 +430,7 @@ class _Loader:
                 fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
                      + closest_names(unknown[0], study.metric_names))
             study.figure_metrics = list(fm)
-        limits = doc.get("spec", {})
-        with checking():
-            if not isinstance(limits, dict):
-                limits = {}
-                fail("spec", "must be a table of metric = upper limit, e.g. rms_z1_after_5s = 1e-5")
+        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. rms_z1_after_5s = 1e-5")
         for name, limit in limits.items():
             with checking():
                 if name not in study.metric_names:
