@@ -125,3 +125,23 @@ def test_an_internal_error_is_not_reported_as_bad_input(tmp_path, monkeypatch):
     monkeypatch.setattr(esoservo.cosim.ssp_export, "export_ssp", broken)
     with pytest.raises(ValueError, match="a bug"):
         main(["export-ssp", str(CASE), "-o", str(tmp_path / "x.ssp")])
+
+
+def test_every_command_has_its_handler_in_the_table(monkeypatch):
+    """cli.py is the parsers and the table {command: handler}: each parsed command has one
+    entry, and each entry names a function that exists in its room."""
+    import argparse
+    from esoservo import cli
+    seen = {}
+
+    def capture(self, argv=None, namespace=None):
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                seen.update(action.choices)
+        raise SystemExit(0)
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert set(seen) == set(cli.COMMANDS)
+    for command in cli.COMMANDS:
+        assert callable(cli._handler(command)), command
