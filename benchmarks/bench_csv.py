@@ -8,7 +8,7 @@ native builds (--seconds simulated), and random doubles of ordinary magnitudes. 
 nanoseconds per number (best CPU time of --repeat), the ratios, and that the three texts are
 the same bytes.
 
-    python benchmarks/bench_csv.py [--seconds 4] [--repeat 7]
+    python benchmarks/bench_csv.py [--seconds 4] [--repeat 7] [--quick]
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from esoservo.runs.native_counterparts import use_native
 from esoservo.base import cc
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink, native_csv_rows
-from esoservo.workspace import load as load_scenario
+from esoservo.runs.workspace import load as load_scenario
 
 # the writer as it was: one PyOS_double_to_string (David Gay's dtoa) per number
 PYOS_WRITER = rb"""
@@ -89,7 +89,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds of case 2")
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round")
     args = ap.parse_args()
+    if args.quick:
+        args.seconds, args.repeat = 0.4, 1
     project = Path(tempfile.mkdtemp(prefix="bench-csv-"))
     try:
         rng = np.random.default_rng(1)

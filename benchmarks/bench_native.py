@@ -4,7 +4,7 @@ The paper's three-FMU loop (Trajectory + ESOController + DCMotor, case 1, OFCESO
 microseconds per macro step of 0.2 ms (the best of --repeats rounds, interleaved: this
 machine's speed changes by up to two times within minutes) for:
   * our master (cosim) with the Python builds and with the native builds;
-  * the plain Python loop of the physics modules (esoservo.plain_loop), the baseline;
+  * the plain Python loop of the physics modules (esoservo.verify.plain_loop), the baseline;
   * a minimal C host (tests/c/loop_host.c) over the native builds: the floor of any
     host's per-step cost, i.e. what the FMUs themselves take;
   * libcosim (libcosimpy) and Ecos (ecospy) on the SSP exported by `esoservo export-ssp`,
@@ -23,7 +23,7 @@ average is printed with them: other processes share the cores. Everything is bui
 temporary project.
 
     python benchmarks/bench_native.py [--seconds 10] [--engine-seconds 1] [--no-case2] [--no-engines]
-                                      [--repeats 3]
+                                      [--repeats 3] [--quick]
 """
 from __future__ import annotations
 
@@ -43,12 +43,12 @@ from esoservo.base import paths
 from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink
-from esoservo.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
+from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
 from esoservo.build.python_fmi2 import build_all
 from esoservo.build.native import build_all_native, native_path
 from esoservo.runs.native_counterparts import use_native
-from esoservo.metrics import MetricsSink
-from esoservo.plain_loop import run_plain_loop
+from esoservo.runs.metrics import MetricsSink
+from esoservo.verify.plain_loop import run_plain_loop
 from esoservo.cosim.ssp_export import export_ssp
 from esoservo.plant_fmu.motor import Disturbance
 
@@ -204,7 +204,10 @@ def main() -> int:
     parser.add_argument("--no-engines", action="store_true")
     parser.add_argument("--repeats", type=int, default=3,
                         help="rounds of every measurement, interleaved; the best of each is shown")
+    parser.add_argument("--quick", action="store_true", help="a run of seconds (tests/test_benchmarks.py runs it): short runs, one round; no engines, no case 2")
     args = parser.parse_args()
+    if args.quick:
+        args.seconds, args.repeats, args.no_case2, args.no_engines = 0.2, 1, True, True
     shutil.copytree(paths.SCENARIOS, SCENARIOS)
     build_all(FMUS)
     build_all_native(FMUS / "native", versions=(2,))

@@ -1,4 +1,4 @@
-"""FMI cross-check artefacts (esoservo/crosscheck.py): generated into a tmp dir, each FMU
+"""FMI cross-check artefacts (esoservo/verify/crosscheck.py): generated into a tmp dir, each FMU
 simulated with fmpy as the cross-check does (simulate_fmu with the _in.csv and the
 _ref.opt options, output_interval = StepSize as the communication step) and checked
 against the reference computed from the plain physics modules."""
@@ -7,7 +7,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.util import read_csv, read_ref_opt_file
 
-from esoservo import crosscheck as cc
+from esoservo.verify import crosscheck as cc
 
 
 @pytest.fixture(scope="module")
@@ -103,3 +103,9 @@ def test_run_writes_the_results_tree(root, tmp_path):
     out = cc.result_folder(tmp_path, "Trajectory")
     assert (out / "passed").is_file() and not (out / "failed").exists()
     assert read_csv(str(out / "Trajectory_out.csv")).size == 501
+
+
+def test_the_models_are_the_registrys_each_with_its_case():
+    from esoservo import registry
+    assert cc.MODELS == tuple(registry.MODELS)
+    assert set(cc.CASES) == set(registry.MODELS)

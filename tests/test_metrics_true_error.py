@@ -9,7 +9,7 @@ import pytest
 
 from esoservo import study as st
 from esoservo.cosim import read_csv
-from esoservo.metrics import METRICS, TRUE_METRICS, markdown_table
+from esoservo.runs.metrics import METRICS, TRUE_METRICS, markdown_table
 
 # 12 s (longer than the 10 s window, so "last 10 s" is not the whole run), a coarse encoder and
 # noise (theta_meas != theta_true); Ts = 0.5 ms keeps the Python builds quick
@@ -27,7 +27,7 @@ def window_metrics(t, e, after=5.0):
 
 @pytest.fixture(scope="module")
 def sensor_run(scenario_dir, tmp_path_factory):
-    from esoservo.cli import run_one
+    from esoservo.runs.run import run_one
     out = tmp_path_factory.mktemp("true_error") / "run"
     run_one(scenario_dir / "case1_ofceso.toml", out, SENSOR, progress=False)
     return json.loads((out / "metrics.json").read_text()), read_csv(out / "result.csv")

@@ -15,7 +15,7 @@ import pytest
 from esoservo.cosim import load_scenario, run_scenario
 from esoservo.build.native import build_all_native, build_native_fmu, native_path
 from esoservo.runs.native_counterparts import native_counterpart, use_native
-from esoservo.cli import PAPER_RUNS
+from esoservo.runs.reproduce import PAPER_RUNS
 from esoservo.registry import MODELS
 
 TOLERANCE = 1e-12       # rad (positions), V (u): per recorded step
