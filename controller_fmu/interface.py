@@ -15,13 +15,13 @@ import math
 from dataclasses import fields
 
 from ..fmu_support.variables import Variable as V
-from .laws import LAWS, Gains, Reference, SampledController
+from .laws import DEFAULT_LAW, GAINS, LAW_CHOICES, LAWS, Gains, Reference, SampledController, users
 from ..servo.model import PARAMETERS, MotorParameters
-from ..servo.paper import DOFC_BETA, GAINS, PLANT, TS
+from ..servo.paper import PLANT, TS
 
 MODEL_NAME = "ESOController"
-DESCRIPTION = ("Sampled servo controller from position only: extended state observer with "
-               "OFCESO (Deng et al., CCC 2015), DOFC or PID")
+DESCRIPTION = ("Sampled servo controller from position only, one of the laws: "
+               + "; ".join(f"{law.name}, {law.summary}" for law in LAWS))
 DEFAULT_STEP = TS   # s
 NOMINAL = "_nom"   # the suffix of the nominal model's parameters
 
@@ -35,30 +35,20 @@ VARIABLES = (
     V("xhat2", "output", 0.0, "rad/s", "ESO estimate of the velocity", variability="discrete"),
     V("xhat3", "output", 0.0, "rad/s2", "ESO estimate of the lumped disturbance",
       variability="discrete"),
-    V("beta_hat", "output", 0.0, "rad/s2", "robust gain in use: adaptive (OFCESO), beta (DOFC), 0 (PID)",
+    V("beta_hat", "output", 0.0, "rad/s2", "robust gain in use: " + ", ".join(
+      f"{law.robust_gain or 0} ({law.name})" for law in LAWS),
       variability="discrete"),
     V("z1", "output", 0.0, "rad", "tracking error x1d - theta_meas", variability="discrete"),
     V("mu", "output", 0.0, "rad", "filtered error z1 + zf", variability="discrete"),
-    V("law", "parameter", 2, "", "control law: 0 = PID, 1 = DOFC, 2 = OFCESO", type="Integer",
-      minimum=0, maximum=2),
+    V("law", "parameter", LAWS.index(DEFAULT_LAW), "", "control law: " + ", ".join(
+      f"{k} = {law.name}" for k, law in enumerate(LAWS)), type="Integer",
+      minimum=0, maximum=len(LAWS) - 1),
     V("Ts", "parameter", TS, "s", "sample time; a communication step must be a whole number of samples",
       minimum=0.0),
-    V("alpha", "parameter", GAINS["alpha"], "1", "filter gain alpha (OFCESO, DOFC)", minimum=0.0),
-    V("gamma", "parameter", GAINS["gamma"], "1/s", "adaptation gain gamma of beta_hat (OFCESO)", minimum=0.0),
-    V("w0", "parameter", GAINS["w0"], "rad/s", "observer bandwidth w0", minimum=0.0),
-    V("beta_hat0", "parameter", GAINS["beta_hat0"], "rad/s2", "initial beta_hat (OFCESO)"),
-    V("beta_leakage", "parameter", 0.0, "1/s",
-      "leakage (sigma-modification) of beta_hat's adaptation, pulling it back to beta_hat0 "
-      "(OFCESO; 0 = off, the paper's law; below 1/Ts)", minimum=0.0),
-    V("beta_dead_zone", "parameter", 0.0, "rad",
-      "|mu| below this does not raise beta_hat (OFCESO; 0 = off, the paper's law)", minimum=0.0),
-    V("beta", "parameter", GAINS["beta"], "rad/s2",
-      "fixed robust gain (DOFC; paper: %g case 1, %g case 2)" % (DOFC_BETA[1], DOFC_BETA[2])),
-    V("kp", "parameter", GAINS["kp"], "V/rad", "PID proportional gain"),
-    V("ki", "parameter", GAINS["ki"], "V/(rad.s)", "PID integral gain"),
-    V("kd", "parameter", GAINS["kd"], "V.s/rad", "PID derivative gain"),
-    V("Tf", "parameter", GAINS["Tf"], "s", "PID derivative filter time constant (0 = plain difference)",
-      minimum=0.0),
+    # every law's gains (laws.GAINS), each saying which laws read it
+    *(V(g.name, "parameter", g.default, g.unit,
+        f"{g.description} ({', '.join(law.name for law in users(g))})",
+        minimum=g.minimum, maximum=g.maximum) for g in GAINS),
     *(V(p.name + NOMINAL, "parameter", PLANT[p.name], p.unit,
         f"nominal {p.description} used by the law", minimum=0.0) for p in PARAMETERS),
     V("saturate", "parameter", False, "", "limit u to [u_min, u_max]", type="Boolean"),
@@ -67,6 +57,8 @@ VARIABLES = (
 )
 
 UNIT = {var.name: var.unit for var in VARIABLES}
+GAIN_VARIABLES = tuple(var for var in VARIABLES if var.name in {g.name for g in GAINS})
+POSITIVE = {g.name for g in GAINS if g.positive}   # divisors: > 0, which FMI's min cannot say
 
 
 def nominal(v) -> MotorParameters:
@@ -80,12 +72,17 @@ def reference(v) -> Reference:
 def check(v) -> list[str]:
     problems = nominal(v).check(suffix=NOMINAL)
     if not 0 <= v.law < len(LAWS):
-        problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
+        problems.append(f"law = {v.law} must be {LAW_CHOICES}")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
         problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
-    for name in ("alpha", "gamma", "w0", "Tf", "beta_leakage", "beta_dead_zone"):
-        if getattr(v, name) < 0.0:
-            problems.append(f"{name} = {getattr(v, name)} {UNIT[name]} must be >= 0")
+    for var in GAIN_VARIABLES:   # the bounds the table declares (the C port: generated from them)
+        value, named = getattr(v, var.name), f"{var.name} = {getattr(v, var.name)} {var.unit}"
+        if var.minimum is not None and value < var.minimum:
+            problems.append(f"{named} must be >= {var.minimum:g}")
+        elif var.maximum is not None and value > var.maximum:
+            problems.append(f"{named} must be <= {var.maximum:g}")
+        elif var.name in POSITIVE and not value > 0.0:
+            problems.append(f"{named} must be > 0")
     if v.Ts > 0.0 and math.isfinite(v.Ts) and v.beta_leakage * v.Ts >= 1.0:
         # forward Euler: beta_hat - beta_hat0 shrinks by (1 - beta_leakage*Ts) per sample
         problems.append(f"beta_leakage = {v.beta_leakage} 1/s must be below 1/Ts = {1.0 / v.Ts} 1/s")

@@ -40,11 +40,13 @@ _ABSOLUTE_IMPORT = re.compile(r"^\s*(from|import)\s+esoservo\b", re.MULTILINE)
 
 
 def package_sources(packages) -> dict[str, str]:
-    """{relative path: text} of the packages' Python files."""
+    """{relative path: text} of the packages' Python files, their subpackages' too
+    (controller_fmu/laws/)."""
     files = {}
     for package in packages:
-        for path in sorted(paths.package_folder(package).glob("*.py")):
-            files[f"{package}/{path.name}"] = path.read_text()
+        folder = paths.package_folder(package)
+        for path in sorted(folder.rglob("*.py")):
+            files[f"{package}/{path.relative_to(folder).as_posix()}"] = path.read_text()
     return files
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from esoservo.controller_fmu.laws import Gains, Reference, SampledController
 from esoservo.plant_fmu.motor import DCMotor, Disturbance
 from esoservo.servo.model import MotorParameters
-from esoservo.servo.paper import DISTURBANCE, DOFC_BETA, TS
+from esoservo.servo.paper import DISTURBANCE, BETA_BY_CASE, TS
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 
 COLUMNS = ("time", "x1d", "theta_true", "theta", "u", "z1", "beta_hat")
@@ -52,4 +52,4 @@ def run_plain_loop(law: str, stop_time: float, Ts: float = TS, *, gains: Gains |
 
 def paper_case(case: int) -> dict:
     """run_plain_loop's gains and disturbance for the paper's case 1 or 2."""
-    return {"gains": Gains(beta=DOFC_BETA[case]), "disturbance": Disturbance(**DISTURBANCE[case])}
+    return {"gains": Gains(beta=BETA_BY_CASE[case]), "disturbance": Disturbance(**DISTURBANCE[case])}

@@ -18,9 +18,9 @@ A new model therefore touches only its own folder, this list and pyproject.toml:
   * one `Model(...)` line in MODELS below;
   * in pyproject.toml, its line in package-dir and in packages, and its c/ files in package-data
     (tests/test_layout.py checks both against this list).
-A new law of the controller is a change inside controller_fmu/ (laws, interface.py, c/); nothing
-here changes unless its Python code needs another of our subpackages (`uses`) or its C port
-another file (`c_sources`).
+A new law of the controller is a change inside controller_fmu/ (its module in laws/, its line in
+laws.LAWS, its C file in c/, taken up by the controller's c_sources below) and its tune object
+(esoservo/tune/laws/); nothing here changes.
 
 Imports nothing but the standard library and esoservo.base.paths: the native builds (no pythonfmu), the master and the
 CLI read it, and no code carried inside an FMU does (that code imports only relatively).
@@ -67,9 +67,12 @@ class Model:
 MODELS = {m.name: m for m in (
     Model("DCMotor", "plant_fmu",
           SERVO_C + ("plant_fmu/dcmotor.c", "plant_fmu/dcmotor.h", "plant_fmu/dcmotor_model.c")),
+    # the controller's C port is every file of controller_fmu/c/: the sampled controller
+    # (esocontroller*) and one file per law (controller_fmu/laws.LAWS), so a new law adds a file
     Model("ESOController", "controller_fmu",
-          SERVO_C + ("controller_fmu/esocontroller.c", "controller_fmu/esocontroller.h",
-                     "controller_fmu/esocontroller_model.c")),
+          SERVO_C + tuple(f"controller_fmu/{f.name}"
+                          for f in sorted((package_folder("controller_fmu") / "c").iterdir())
+                          if f.suffix in (".c", ".h"))),
     Model("Trajectory", "trajectory_fmu",
           ("trajectory_fmu/trajectory.c", "trajectory_fmu/trajectory.h", "trajectory_fmu/trajectory_model.c")),
 )}

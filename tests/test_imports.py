@@ -9,7 +9,8 @@ from layout import module_files   # one import namespace: every module of ours i
 SUBPACKAGES = ("base", "servo", "fmu_support", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
                "scenarios")
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
-           "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
+           "esoservo.controller_fmu.laws", "esoservo.controller_fmu.laws.law", "esoservo.controller_fmu.laws.sampled",
+           "esoservo.trajectory_fmu.trajectory")
 
 
 def _imports(path: Path, module: str) -> set[str]:

@@ -1,7 +1,7 @@
 """The C physics (each model's c/ folder) equal the Python physics modules, which are the
 specification, step by step and to the last bit: the motor (RK4 with its shorter last
 sub-step, the h_smooth rule, friction, disturbance, sensor noise from CPython's own
-generator, encoder quantization), the ESO and the three laws with saturation, the
+generator, encoder quantization), the ESO and every law with saturation, the
 trajectories, and the repr() of floats that the error messages use."""
 import ctypes
 from pathlib import Path
@@ -12,7 +12,7 @@ import random
 import numpy as np
 import pytest
 
-from esoservo.controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.controller_fmu.laws import NAMES, Gains, Reference, SampledController
 from esoservo.build_native import compile_physics_probe
 from esoservo.plant_fmu.motor import DCMotor, Disturbance, Sensor
 from esoservo.servo.model import MotorParameters
@@ -103,7 +103,8 @@ def test_gauss_sequence_equals_random_gauss(lib):
 LAW_CASES = [("OFCESO", False, {}), ("DOFC", False, {}), ("PID", False, {}), ("OFCESO", True, {}),
              ("PID", True, {}), ("OFCESO", False, dict(beta_leakage=40.0)),
              ("OFCESO", True, dict(beta_leakage=3.0, beta_dead_zone=2e-5)),
-             ("OFCESO", False, dict(beta_dead_zone=1e-4))]
+             ("OFCESO", False, dict(beta_dead_zone=1e-4)), ("LADRC", False, {}), ("LADRC", True, {}),
+             ("LADRC", False, dict(w0=2500.0, wc=400.0, b0=180.0))]
 
 
 @pytest.mark.parametrize("law,saturate,robust", LAW_CASES)
@@ -116,7 +117,7 @@ def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
     g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])   # the C struct's order
     n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3,
                   nominal.l4, nominal.l5])
-    lib.probe_controller_init(c, ["PID", "DOFC", "OFCESO"].index(law), g, n, 2e-4, saturate,
+    lib.probe_controller_init(c, NAMES.index(law), g, n, 2e-4, saturate,
                               *(limits or (0.0, 0.0)))
     out = np.zeros(7)
     traj = TrajectorySettings()

@@ -51,19 +51,19 @@ def test_parameter_problems_name_the_variable_value_and_unit():
 def test_the_controller_fmu_carries_no_plant_code(fmus):
     with zipfile.ZipFile(fmus["ESOController"]) as z:
         names = z.namelist()
-    assert any("/controller_fmu/laws.py" in n for n in names)
+    assert any("/controller_fmu/laws/__init__.py" in n for n in names)
     assert any("/servo/model.py" in n for n in names)
     assert not [n for n in names if "plant_fmu" in n]
 
 
 # ---- the paper's scenarios: five of them extend case1_ofceso.toml -----------------------
 EXPECTED = {   # (law, plant disturbance, DOFC beta, stop time) of each paper run
-    "case1_pid": (0, paper.DISTURBANCE[1], paper.DOFC_BETA[1], paper.HORIZON[1]),
-    "case1_dofc": (1, paper.DISTURBANCE[1], paper.DOFC_BETA[1], paper.HORIZON[1]),
-    "case1_ofceso": (2, paper.DISTURBANCE[1], paper.DOFC_BETA[1], paper.HORIZON[1]),
-    "case2_pid": (0, paper.DISTURBANCE[2], paper.DOFC_BETA[1], paper.HORIZON[2]),
-    "case2_dofc": (1, paper.DISTURBANCE[2], paper.DOFC_BETA[2], paper.HORIZON[2]),
-    "case2_ofceso": (2, paper.DISTURBANCE[2], paper.DOFC_BETA[1], paper.HORIZON[2]),
+    "case1_pid": (0, paper.DISTURBANCE[1], paper.BETA_BY_CASE[1], paper.HORIZON[1]),
+    "case1_dofc": (1, paper.DISTURBANCE[1], paper.BETA_BY_CASE[1], paper.HORIZON[1]),
+    "case1_ofceso": (2, paper.DISTURBANCE[1], paper.BETA_BY_CASE[1], paper.HORIZON[1]),
+    "case2_pid": (0, paper.DISTURBANCE[2], paper.BETA_BY_CASE[1], paper.HORIZON[2]),
+    "case2_dofc": (1, paper.DISTURBANCE[2], paper.BETA_BY_CASE[2], paper.HORIZON[2]),
+    "case2_ofceso": (2, paper.DISTURBANCE[2], paper.BETA_BY_CASE[1], paper.HORIZON[2]),
 }
 
 

@@ -20,7 +20,7 @@ from esoservo.fmu_support import native
 from esoservo.fmu_support.native import LAYER_DIR, layer_files
 from layout import REPO, source_files
 
-GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
+GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h", "controller_laws.h", "controller_dispatch.h"}   # made per build from Python tables
 # what only the FMI layer may hold: the generated rule tables and the rule lines' words
 RULE_MARKS = ("FMI_RULE_FMT_", "fmi_rule_calls", "fmi_rule_set_rules", "is not allowed in state", "FMI_RULE_CALL_")
 

@@ -333,12 +333,13 @@ def test_the_sampled_data_floor_is_the_linear_loops_and_the_rules_beta_hat0_remo
     from esoservo.controller_fmu.laws import Gains
     from esoservo.base.paths import SCENARIOS
     from esoservo.tune import rules
+    from esoservo.tune.laws import tune_law
     path = tmp_path / "paper_motor.toml"
     path.write_text(PAPER_MOTOR)
     motor = read_motor_file(path)
     nominal, _ = nominal_model(motor)
     predicted = rules.predict("OFCESO", Gains(alpha=2000.0, w0=1000.0), motor, nominal, 2e-4)
-    beta_hat0 = rules.floor_beta_hat0(predicted)
+    beta_hat0 = tune_law("OFCESO").floor_beta_hat0(predicted)
     assert beta_hat0 == pytest.approx(3.0 * 2000.0 * predicted.steady_error, rel=0.05)
     case = tmp_path / "case1_ofceso.toml"
     case.write_text((SCENARIOS / "case1_ofceso.toml").read_text()

@@ -1,6 +1,6 @@
-/* Extended state observer (eqs. 5-6, forward Euler at Ts) and the sampled laws OFCESO
- * (18)-(21), DOFC (28) and PID: the C port of controller_fmu/eso.py and laws.py.
- * Every expression keeps the Python's operation order. */
+/* Extended state observer (eqs. 5-6, forward Euler at Ts) and the sampled controller every law
+ * runs in: the C port of controller_fmu/eso.py and laws/sampled.py, laws/law.py. Every
+ * expression keeps the Python's operation order. */
 #include <math.h>
 #include <string.h>
 #include "esocontroller.h"
@@ -25,16 +25,19 @@ void eso_update(ExtendedStateObserver *eso, double y, double u)
     eso->xh3 += eso->Ts * d3;
 }
 
-/* ---- laws.py --------------------------------------------------------------------------- */
-static double sgn(double x)
+/* ---- laws/law.py ----------------------------------------------------------------------- */
+double sgn(double x)
 {
     return (double)((x > 0.0) - (x < 0.0));
 }
 
-static double model_compensation(double v, const MotorParameters *n, FrictionMemo *memo)
+double model_compensation(double v, const MotorParameters *n, FrictionMemo *memo)
 {
     return (n->B * v + friction_torque(v, n, memo)) / n->kf;
 }
+
+/* ---- laws/sampled.py ------------------------------------------------------------------- */
+#include "controller_dispatch.h"   /* law_output, law_observe: generated from laws.LAWS */
 
 void controller_init(SampledController *c, int law, const Gains *g, const MotorParameters *nominal,
                      double Ts, int saturate, double u_min, double u_max)
@@ -59,54 +62,12 @@ void controller_init(SampledController *c, int law, const Gains *g, const MotorP
     c->u = 0.0;
 }
 
-/* laws.py's _adaptation_increment: the sample's increment of the integral in (21), with the
- * optional dead zone and leakage (both 0: the paper's trapezoid rule, bit for bit) */
-static double adaptation_increment(const SampledController *c, double mu)
-{
-    const Gains *g = &c->g;
-    const double Ts = c->Ts;
-    double before = fabs(c->mu), now = fabs(mu), increment;
-    if (g->beta_dead_zone > 0.0) {   /* Python's max(x - d, 0.0) */
-        before = before - g->beta_dead_zone;
-        before = 0.0 > before ? 0.0 : before;
-        now = now - g->beta_dead_zone;
-        now = 0.0 > now ? 0.0 : now;
-    }
-    increment = 0.5 * Ts * (before + now);      /* trapezoid rule */
-    if (g->beta_leakage > 0.0 && g->gamma > 0.0 && c->law == LAW_OFCESO)
-        increment -= Ts * (g->beta_leakage / g->gamma) * (c->beta_hat - g->beta_hat0);
-    return increment;
-}
-
 static double output(SampledController *c, double y, double z1, const Reference *ref, int first)
 {
-    const Gains *g = &c->g;
-    const MotorParameters *n = &c->nominal;
-    const double Ts = c->Ts, a = g->alpha;
+    const double a = c->g.alpha;
     double gf = c->p - (a + 1.0) * z1;
     double mu = z1 + c->zf;
-    double u;
-    if (!first)
-        c->int_abs_mu += adaptation_increment(c, mu);
-    if (c->law == LAW_OFCESO) {
-        double xh2 = c->eso.xh2;
-        c->beta_hat = g->beta_hat0 + g->gamma * (fabs(mu) - c->abs_mu0) + g->gamma * c->int_abs_mu;
-        u = (n->m / n->kf) * (ref->ddx1d - c->eso.xh3 + c->beta_hat * sgn(mu) + z1 - c->zf
-                              - (a + 3.0) * gf) + model_compensation(xh2, n, &c->eso.friction);
-    } else if (c->law == LAW_DOFC) {
-        c->beta_hat = g->beta;
-        u = (n->m / n->kf) * (ref->ddx1d + g->beta * sgn(mu) + z1 - c->zf - (a + 3.0) * gf)
-            + model_compensation(ref->dx1d, n, &c->eso.friction);
-    } else {   /* PID on e = z1 */
-        c->beta_hat = 0.0;
-        c->integral += Ts * z1;
-        if (!first) {
-            double difference = (z1 - c->z1) / Ts;
-            /* first-order filter, backward Euler; Tf = 0 gives the plain difference */
-            c->derivative = (g->Tf * c->derivative + Ts * difference) / (g->Tf + Ts);
-        }
-        u = g->kp * z1 + g->ki * c->integral + g->kd * c->derivative;
-    }
+    double u = law_output(c, y, z1, mu, gf, ref, first);
     if (c->saturate) {   /* Python's min(max(u, lo), hi) */
         u = c->u_min > u ? c->u_min : u;
         u = c->u_max < u ? c->u_max : u;
@@ -136,7 +97,7 @@ double controller_sample(SampledController *c, double y, const Reference *ref)
 {
     const double Ts = c->Ts, a = c->g.alpha;
     double z1_prev = c->z1, zf_prev = c->zf, p_prev = c->p;
-    eso_update(&c->eso, c->y, c->u);
+    law_observe(c);
     c->zf = zf_prev + Ts * (-zf_prev + c->g_filter);
     c->p = p_prev + Ts * (-(a + 2.0) * p_prev + ((a + 1.0) * (a + 2.0) - a) * z1_prev - zf_prev);
     return output(c, y, ref->x1d - y, ref, 0);

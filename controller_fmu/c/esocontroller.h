@@ -1,34 +1,30 @@
-/* The sampled controllers of Deng et al. 2015 (OFCESO, DOFC, PID) and the extended
- * state observer: the C port of controller_fmu/laws.py and eso.py, which stay the
- * specification (same operations in the same order). No FMI here. */
+/* The sampled controller (the states every law shares: the extended state observer, the
+ * filters, the held sample) and its laws: the C port of controller_fmu/eso.py and laws/, which
+ * stay the specification (same operations in the same order). The law enum, Gains, the gain
+ * table and each law's entry points are generated from laws.LAWS (controller_laws.h); each law's
+ * output is in its own file, <key>.c. No FMI here. */
 #ifndef ESOSERVO_ESOCONTROLLER_H
 #define ESOSERVO_ESOCONTROLLER_H
 #include "servo_model.h"
-
-enum { LAW_PID = 0, LAW_DOFC = 1, LAW_OFCESO = 2 };   /* the FMU parameter `law` */
+#include "controller_laws.h"
 
 typedef struct {
     double w0;                   /* rad/s */
     MotorParameters nominal;
     double Ts;                   /* s */
     double xh1, xh2, xh3;        /* rad, rad/s, rad/s2 */
-    /* the nominal friction's tanh at the velocity seen last: OFCESO's compensation at xh2
-       and the next sample's phi(xh2) share them (values of a pure function: the results
-       are the same without it) */
+    /* the nominal friction's tanh at the velocity seen last: the compensation at xh2 and the
+       next sample's phi(xh2) share them (values of a pure function: the results are the same
+       without it) */
     FrictionMemo friction;
 } ExtendedStateObserver;
 
-typedef struct {
-    double alpha, gamma, w0, beta_hat0, beta, kp, ki, kd, Tf;
-    double beta_leakage, beta_dead_zone;   /* 1/s, rad: 0 = off, the paper's law */
-} Gains;
-
-typedef struct {
+typedef struct Reference {
     double x1d, dx1d, ddx1d;     /* rad, rad/s, rad/s2 */
 } Reference;
 
-typedef struct {
-    int law;
+typedef struct SampledController {
+    int law;                     /* an index of laws.LAWS: LAW_<NAME> */
     Gains g;
     MotorParameters nominal;
     double Ts;
@@ -45,5 +41,9 @@ INTERNAL void controller_init(SampledController *c, int law, const Gains *g,
                               int saturate, double u_min, double u_max);
 INTERNAL double controller_start(SampledController *c, double y, const Reference *ref);
 INTERNAL double controller_sample(SampledController *c, double y, const Reference *ref);
+
+/* laws/law.py's helpers, for the laws' files */
+INTERNAL double sgn(double x);
+INTERNAL double model_compensation(double v, const MotorParameters *n, FrictionMemo *memo);
 
 #endif

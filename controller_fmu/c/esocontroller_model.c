@@ -28,21 +28,30 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     char motor_problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH], text[40], text2[40];
     MotorParameters p = nominal(v);
     int n = 0, k, count = motor_parameters_check(&p, MODEL_NOMINAL_SUFFIX, motor_problems, SERVO_N_PARAMETERS);
-    const char *names[6] = {"alpha", "gamma", "w0", "Tf", "beta_leakage", "beta_dead_zone"},
-               *units[6] = {"1", "1/s", "rad/s", "s", "1/s", "rad"};
-    const double values[6] = {v->alpha, v->gamma, v->w0, v->Tf, v->beta_leakage, v->beta_dead_zone};
+    const Gains gains = GAINS_FROM(v);
     for (k = 0; k < count && n < max_problems; k++)
         snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
-    if (n < max_problems && !(0 <= v->law && v->law < 3))
-        snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be 0 (PID), 1 (DOFC) or 2 (OFCESO)", v->law);
+    if (n < max_problems && !(0 <= v->law && v->law < N_LAWS))
+        snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be %s", v->law, LAW_CHOICES);
     if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {
         py_repr(v->Ts, text, sizeof text);
         snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s s must be a finite sample time > 0 s", text);
     }
-    for (k = 0; k < 6 && n < max_problems; k++) {
-        if (values[k] < 0.0) {
-            py_repr(values[k], text, sizeof text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be >= 0", names[k], text, units[k]);
+    for (k = 0; k < N_GAINS && n < max_problems; k++) {   /* interface.check: the table's bounds */
+        const LawGain *gain = &law_gains[k];
+        double value = *(const double *)((const char *)&gains + gain->offset);
+        const char *why = NULL;
+        double limit = 0.0;
+        if (gain->has_minimum && value < gain->minimum)
+            why = ">=", limit = gain->minimum;
+        else if (gain->has_maximum && value > gain->maximum)
+            why = "<=", limit = gain->maximum;
+        else if (gain->positive && !(value > 0.0))
+            why = ">";
+        if (why) {
+            py_repr(value, text, sizeof text);
+            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be %s %g", gain->name, text, gain->unit,
+                     why, limit);
         }
     }
     if (n < max_problems && v->Ts > 0.0 && isfinite(v->Ts) && v->beta_leakage * v->Ts >= 1.0) {
@@ -66,8 +75,7 @@ double model_internal_steps(const Values *v, double dt, unsigned *parameter_vr)
 
 void model_create(ModelState *m, const Values *v, double start_time)
 {
-    Gains g = {v->alpha, v->gamma, v->w0, v->beta_hat0, v->beta, v->kp, v->ki, v->kd, v->Tf,
-               v->beta_leakage, v->beta_dead_zone};
+    Gains g = GAINS_FROM(v);
     MotorParameters p = nominal(v);
     Reference r = reference(v);
     (void)start_time;

@@ -57,6 +57,7 @@ UNITS: dict[str, dict[str, int]] = {
     "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
     "V/rad": {"kg": 1, "m": 2, "s": -3, "A": -1, "rad": -1},
     "V/(rad.s)": {"kg": 1, "m": 2, "s": -4, "A": -1, "rad": -1},
+    "rad/(V.s2)": {"kg": -1, "m": -2, "s": 1, "A": 1, "rad": 1},   # an input gain: y'' per volt
 }
 
 

@@ -5,32 +5,32 @@ import time
 from dataclasses import asdict, fields
 from pathlib import Path
 
-from esoservo.controller_fmu.laws import LAWS, Gains
+from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS, Gains, law_named
 
 from . import linear, refine, report, rules
 from .motorfile import MotorFile, read_motor_file
 from .nominal import electrical_time_constant, nominal_model
-from .scenario import GAIN_NAMES, GAIN_UNITS, ensure_fmus, result_metrics, run, scenario_text
+from .laws import tune_law
+from .scenario import GAIN_UNITS, ensure_fmus, result_metrics, run, scenario_text
 
 EXIT_OK, EXIT_NOT_MET, EXIT_BAD_INPUT = 0, 1, 2
 BEST_ATTEMPT = "best_attempt.toml"   # written instead of scenario.toml when no run met the spec
-LAW_NAMES = {"ofceso": "OFCESO", "dofc": "DOFC", "pid": "PID"}
 
 
-def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=None,
+def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, fmu_dir=None,
          log=print, workers: int | None = None) -> int:
     """Derive, propose, refine, verify, write; the exit status (0 met, 1 not met; a bad motor
     file raises motorfile.MotorFileError before anything is done)."""
     from esoservo.base.paths import fmu_dir as default_fmu_dir
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
-    law = LAW_NAMES[law.lower()]
+    law = law_named(law).name
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     nominal, derivation = nominal_model(motor)
     doc = {"motor_file": str(Path(motor_path).resolve()), "law": law,
            "nominal": [asdict(d) for d in derivation], "warnings": [],
-           "gain_units": {g: GAIN_UNITS[g] for g in GAIN_NAMES[law]}}
+           "gain_units": {g: GAIN_UNITS[g] for g in tune_law(law).gain_names}}
     warnings = doc["warnings"]
     try:
         limits = rules.check_limits(motor, nominal)
@@ -90,12 +90,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
     met = verified.meets(motor)
     doc["spec"] = {"settling_time_s": motor.settling_time, "max_error_rad": motor.max_error,
                    "max_chatter_V": motor.max_chatter, "met": met}
-    tau_e = electrical_time_constant(motor)
-    w0 = getattr(chosen.gains, "w0", 0.0)
-    if law == "OFCESO" and tau_e > 0.1 / w0:
-        warnings.append(f"inductance: L/R = {tau_e:.3g} s is not small against 1/w0 = {1 / w0:.3g} s; "
-                        "our DCMotor has no electrical dynamics, so the verification does not "
-                        "see the current lag")
+    warnings += tune_law(law).warnings(motor, chosen.gains)
     if verified.saturated > 0:
         warnings.append(f"u at its limit in {verified.saturated:.1%} of the samples")
     if verified.beta_hat_growth > 0.01 * max(1.0, abs(verified.beta_hat_final)):
@@ -122,7 +117,7 @@ def tune(motor_path, out_dir, law: str = "ofceso", native: bool = True, fmu_dir=
 
 def _gains(law, gains) -> dict:
     """{parameter of the ESOController FMU: value}; their units are tuning.json's gain_units."""
-    return {g: getattr(gains, g) for g in GAIN_NAMES[law]}
+    return {g: getattr(gains, g) for g in tune_law(law).gain_names}
 
 
 def _remove(out: Path, names) -> None:
@@ -221,7 +216,7 @@ def analyze(scenario_path, controller: str = "controller") -> str:
     start = {v.name: v.start for v in interface.VARIABLES}
     values = dict(start)
     values.update(getattr(spec, "parameters", {}) or {})
-    law = LAWS[int(values["law"])]
+    law = LAWS[int(values["law"])].name
     gains = Gains(**{f.name: float(values[f.name]) for f in fields(Gains)})   # named as the parameters
     nominal = MotorParameters(*(float(values[p.name + interface.NOMINAL]) for p in PARAMETERS))
     Ts = float(values["Ts"])

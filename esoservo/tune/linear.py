@@ -25,6 +25,8 @@ import numpy as np
 from esoservo.controller_fmu.laws import Gains
 from esoservo.servo.model import MotorParameters
 
+from .laws import tune_law
+
 CONTROLLER_INPUTS = ("y", "x1d", "dx1d", "ddx1d")
 
 
@@ -40,57 +42,10 @@ def controller(law: str, gains: Gains, nominal: MotorParameters, Ts: float) -> c
     """The law's linear part as a discrete state space: inputs (y, x1d, dx1d, ddx1d), output u.
 
     With c the internal states at sample k and w = (y, x1d, dx1d, ddx1d) its inputs:
-    u_k = Cc c_k + Dc w_k and c_(k+1) = Ac c_k + Bw w_k + Bu u_k (the updates of laws.py
-    use the previous sample and the held u), closed here into one state space."""
-    m, kf, B = nominal.m, nominal.kf, nominal.B
-    if law == "OFCESO":
-        a, w0 = gains.alpha, gains.w0
-        # c = (xh1, xh2, xh3, zf, p); z1 = x1d - y; g = p - (a+1)*z1
-        # u = (m/kf)*(ddx1d - xh3 + z1 - zf - (a+3)*g) + (B/kf)*xh2
-        k = m / kf
-        Cc = np.array([[0.0, B / kf, -k, -k, -k * (a + 3.0)]])
-        z1_gain = k * (1.0 + (a + 3.0) * (a + 1.0))          # u per rad of z1
-        Dc = np.array([[-z1_gain, z1_gain, 0.0, k]])
-        Ac = np.eye(5)
-        Ac[0, :] += Ts * np.array([-3.0 * w0, 1.0, 0.0, 0.0, 0.0])
-        Ac[1, :] += Ts * np.array([-3.0 * w0 * w0, -B / m, 1.0, 0.0, 0.0])
-        Ac[2, :] += Ts * np.array([-w0 ** 3, 0.0, 0.0, 0.0, 0.0])
-        Ac[3, :] += Ts * np.array([0.0, 0.0, 0.0, -1.0, 1.0])          # zf' = -zf + g (p part)
-        Ac[4, :] += Ts * np.array([0.0, 0.0, 0.0, -1.0, -(a + 2.0)])
-        Bw = np.zeros((5, 4))
-        Bw[0, 0] = Ts * 3.0 * w0
-        Bw[1, 0] = Ts * 3.0 * w0 * w0
-        Bw[2, 0] = Ts * w0 ** 3
-        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])                        # z1 in terms of w
-        Bw[3, :] = Ts * (-(a + 1.0)) * z1_row                           # g's z1 part
-        Bw[4, :] = Ts * ((a + 1.0) * (a + 2.0) - a) * z1_row
-        Bu = np.zeros((5, 1))
-        Bu[1, 0] = Ts * kf / m
-    elif law == "DOFC":
-        a = gains.alpha
-        k = m / kf
-        # c = (zf, p); u = (m/kf)*(ddx1d + z1 - zf - (a+3)*g) + (B/kf)*dx1d
-        Cc = np.array([[-k, -k * (a + 3.0)]])
-        z1_gain = k * (1.0 + (a + 3.0) * (a + 1.0))
-        Dc = np.array([[-z1_gain, z1_gain, B / kf, k]])
-        Ac = np.eye(2) + Ts * np.array([[-1.0, 1.0], [-1.0, -(a + 2.0)]])
-        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])
-        Bw = Ts * np.vstack([-(a + 1.0) * z1_row, ((a + 1.0) * (a + 2.0) - a) * z1_row])
-        Bu = np.zeros((2, 1))
-    elif law == "PID":
-        kp, ki, kd, Tf = gains.kp, gains.ki, gains.kd, gains.Tf
-        # c = (integral before this sample rad.s, derivative rad/s, previous z1 rad)
-        # integral_k = integral + Ts*z1; derivative_k = (Tf*derivative + z1 - z1_prev)/(Tf + Ts)
-        h = 1.0 / (Tf + Ts)
-        z1_gain = kp + ki * Ts + kd * h
-        Cc = np.array([[ki, kd * Tf * h, -kd * h]])
-        Dc = np.array([[-z1_gain, z1_gain, 0.0, 0.0]])
-        Ac = np.array([[1.0, 0.0, 0.0], [0.0, Tf * h, -h], [0.0, 0.0, 0.0]])
-        z1_row = np.array([-1.0, 1.0, 0.0, 0.0])
-        Bw = np.vstack([Ts * z1_row, h * z1_row, z1_row])
-        Bu = np.zeros((3, 1))
-    else:
-        raise ValueError(f"law {law!r} is not one of OFCESO, DOFC, PID")
+    u_k = Cc c_k + Dc w_k and c_(k+1) = Ac c_k + Bw w_k + Bu u_k (the updates of the laws
+    use the previous sample and the held u; the law's tune object, esoservo/tune/laws/, writes
+    them), closed here into one state space."""
+    Ac, Bw, Bu, Cc, Dc = tune_law(law).controller(gains, nominal, Ts)   # the law's own model
     # close the held-u loop: c_(k+1) = (Ac + Bu Cc) c_k + (Bw + Bu Dc) w_k
     return ct.ss(Ac + Bu @ Cc, Bw + Bu @ Dc, Cc, Dc, Ts)
 

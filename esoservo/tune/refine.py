@@ -2,11 +2,9 @@
 loop (friction, quantization, saturation, load, the switching term), until the spec is met
 with margin or no candidate is left.
 
-The linear analysis cannot see the switching term beta_hat*sgn(mu); it is what removes the
-slow tail the reference's start leaves in the filters (poles near -1 rad/s) and the
-sampled-data floor (rules.py), so each candidate is run with a few initial robust gains
-beta_hat0 (rad/s2), smallest first: the floor's (rules.floor_beta_hat0), then shares of the
-load's and the reference's acceleration.
+The linear analysis cannot see what is not linear (a switching term, friction), so each
+candidate is run in the variants its law's tune object gives (esoservo/tune/laws/<law>.py:
+initial robust gains, fixed robust gains, or the candidate alone).
 """
 from __future__ import annotations
 
@@ -14,15 +12,15 @@ import math
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from esoservo.controller_fmu.laws import Gains
 
 from . import rules
+from .laws import tune_law
 from .motorfile import MotorFile
-from .nominal import reference_peaks
-from .scenario import RunMetrics, horizon, result_metrics, run, scenario_text
+from .scenario import RunMetrics, result_metrics, run, scenario_text
 
 MARGIN = 0.8                          # 1, the share of each spec limit a run may take to be accepted
 MAX_CANDIDATES = 5                    # gain sets of the screening run on the nonlinear loop
@@ -31,7 +29,6 @@ MAX_CANDIDATES = 5                    # gain sets of the screening run on the no
 # one run here, i.e. no core free; with the cores free a round of 2 takes about one run's time)
 CLUSTER_START_S = 20.0                # s, a local cluster up and each worker's first run done
 CLUSTER_RUN_FACTOR = 1.0              # 1, a warm run on a free worker against one here
-BETA_HAT0_SHARES = (0.01, 0.05, 0.12)   # after the floor's, of (|f|/m + max|x1d''|), rad/s2
 
 
 @dataclass
@@ -57,22 +54,6 @@ class Search:
     cluster: bool = False             # the runs after the first went to a local Dask cluster
 
 
-def _beta_hat0s(motor: MotorFile, nominal, cand: rules.Candidate) -> list[float]:
-    _, acc = reference_peaks(motor, horizon(motor))
-    scale = abs(motor.load_torque + motor.disturbance + nominal.l1) / nominal.m + acc
-    floor = rules.floor_beta_hat0(cand)
-    return [floor] + [b for b in (round(share * scale, 3) for share in BETA_HAT0_SHARES) if b > floor]
-
-
-def _variants(law, motor, nominal, cand: rules.Candidate) -> list[Gains]:
-    """The gain sets run for one candidate: OFCESO with each beta_hat0, DOFC with each beta."""
-    if law == "OFCESO":
-        return [replace(cand.gains, beta_hat0=b0) for b0 in _beta_hat0s(motor, nominal, cand)]
-    if law == "DOFC":
-        return [replace(cand.gains, beta=b) for b in rules.dofc_betas(motor, nominal)]
-    return [cand.gains]
-
-
 def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = True,
            log=lambda text: None, workers: int | None = None) -> Search:
     """Screen, then run; Search.chosen is the accepted trial (None: no run met the spec): the
@@ -90,7 +71,7 @@ def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = Tr
                 break
     stable = robust or stable
     runs = [(gains, cand.Ts) for cand in stable[:MAX_CANDIDATES]
-            for gains in _variants(law, motor, nominal, cand)]
+            for gains in tune_law(law).variants(motor, nominal, cand)]
     with tempfile.TemporaryDirectory(prefix="esoservo-tune-") as tmp:
         paths = []
         for i, (gains, Ts) in enumerate(runs):
@@ -164,6 +145,6 @@ def _on_cluster(paths, motor, native, workers):
 
 
 def _describe(law, gains, Ts) -> str:
-    from .scenario import GAIN_NAMES, GAIN_UNITS
-    return ", ".join(f"{g} {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in GAIN_NAMES[law]) + \
+    from .scenario import GAIN_UNITS
+    return ", ".join(f"{g} {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in tune_law(law).gain_names) + \
         f", Ts {Ts:g} s"

@@ -10,7 +10,8 @@ from esoservo.base.files import atomic_write
 from esoservo.cosim.outdir import json_bytes
 
 from . import linear
-from .scenario import GAIN_NAMES, GAIN_UNITS
+from .laws import tune_law
+from .scenario import GAIN_UNITS
 
 LEFT_OUT = ("the discontinuous term beta_hat*sgn(mu) and beta_hat's adaptation, Coulomb and "
             "Stribeck friction (plant and compensation), saturation and quantization")
@@ -39,7 +40,7 @@ def analysis_lines(a: linear.Analysis) -> list[str]:
 
 
 def gains_line(law, gains, Ts) -> str:
-    return ", ".join(f"{g} = {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in GAIN_NAMES[law]) + \
+    return ", ".join(f"{g} = {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in tune_law(law).gain_names) + \
         f", Ts = {Ts:g} s"
 
 

@@ -1,6 +1,7 @@
 """The first proposal of gains and Ts, from documented rules, and the limits no tuning passes.
 
-Rules (OFCESO; see docs/your_motor.md for where they come from):
+Rules (of the observer-based law with the filters; see docs/your_motor.md for where they come
+from, and each law's tune object for its own):
 * Error dynamics. With the ESO converged, z1 obeys a 4th-order linear system whose poles are
   a fast pair of modulus about alpha (rad/s, damping 0.5) and a slow pair at about -1 rad/s
   (the filter zf' = -zf + g). An acceleration error e of the ESO moves z1 by e/alpha (static
@@ -18,7 +19,7 @@ Rules (OFCESO; see docs/your_motor.md for where they come from):
 * Voltage: the reference's acceleration, velocity (B including the back EMF), Coulomb
   friction and load need (m*|x1d''| + B*|x1d'| + l1 + |f|)/kf volts; that must fit in
   VOLTAGE_SHARE of the limit.
-* Sampled-data floor (OFCESO): u, and with it the reference's acceleration ddx1d, is held over
+* Sampled-data floor (with the filters and the switching term): u, and with it the reference's acceleration ddx1d, is held over
   each sample while the reference's acceleration goes on changing; that leaves the linear loop
   an acceleration error of order Ts*|x1d'''| which the ESO cannot see (the plant does exactly
   what the held u says), and a periodic z1 of about that over alpha, whatever w0 (measured on
@@ -29,15 +30,8 @@ Rules (OFCESO; see docs/your_motor.md for where they come from):
 * gamma: beta_hat grows by gamma*|mu| per second; under quantization |mu| is about q/4, and
   the switching step 2*(m/kf)*beta_hat must stay below a tenth of max_chatter over the run.
 
-DOFC (no observer): the same filters and error dynamics (alpha as above, Euler alpha*Ts <=
-ALPHATS_MAX); the load and the Coulomb friction, d = (|f| + l1)/m rad/s2, are held only by the
-switching term beta*sgn(mu), so beta > d (the paper: 55 rad/s2 for d = 50); the linear
-prediction leaves the load out (the switching term holds it) and refine tries beta =
-DOFC_BETA_SHARES * d, smallest first (each flip of sgn(mu) moves u by 2*(m/kf)*beta).
-PID: pole placement of the loop with viscous friction, m s^3 + (B + kf kd) s^2 + kf kp s + kf ki
-= m (s + wc)^3, wc from PID_BANDWIDTHS with wc*Ts <= PID_WCTS_MAX, each with the derivative
-a plain difference (Tf = 0) and filtered at PID_FILTERS * wc (Tf = 1/(that)): the filter is
-what keeps an encoder's counts (differenced every Ts) out of u; the integral holds the load.
+Each law's own rules (its candidate gain sets, the variants refine runs, its Euler limit, what
+it says when its runs miss the spec) are its tune object's: esoservo/tune/laws/<law>.py.
 """
 from __future__ import annotations
 
@@ -48,38 +42,21 @@ import numpy as np
 
 from esoservo.controller_fmu.laws import Gains
 from esoservo.servo.model import MotorParameters
-from esoservo.servo.paper import GAINS, TS
+from esoservo.servo.paper import TS
 
 from . import linear
 from .motorfile import MotorFile
 from .nominal import reference_period, trajectory, voltage_needed
 from .scenario import horizon
+from .laws import ALPHATS_MAX, ERROR_SHARE, W0TS_MAX, Infeasible, tune_law   # noqa: F401 (rules.X)
 
-W0TS_MAX = 0.5          # 1, largest w0*Ts proposed
 MIN_PHASE_MARGIN = 30.0  # deg, of the linear loop, for a gain set to be run
 MIN_GAIN_MARGIN = 2.0    # 1 (6 dB)
-ALPHATS_MAX = 0.5       # 1, largest alpha*Ts proposed
 VOLTAGE_SHARE = 0.8     # 1, share of the voltage limit the reference and load may take
 DEFAULT_TS = TS         # s, the paper's sample time, proposed when the motor file has none
 MIN_TS = 2.5e-5         # s, shortest sample time proposed
-ERROR_SHARE = 0.5       # 1, share of max_error (and max_chatter) the linear prediction may take
-BETA_HAT0_FLOOR = 3.0   # 1, beta_hat0 = this * the sampled-data floor (2..15 worked on case 1)
 HOPELESS = 4.0          # 1, a best predicted share beyond this is not worth running
-ALPHAS = (30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0)
-W0S = (300.0, 1000.0, 2000.0, 3000.0, 5000.0, 10000.0, 20000.0, 40000.0)
-DOFC_BETA_SHARES = (1.1, 1.5, 2.0)   # 1, of d = (|f| + l1)/m: beta tried by refine
-PID_FILTERS = (None, 10.0, 3.0)   # 1, PID's derivative filter pole over wc (None: no filter)
-PID_WCTS_MAX = 0.2      # 1, largest wc*Ts of PID's pole placement
-PID_BANDWIDTHS = (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 2000.0, 3000.0)
-
-
-class Infeasible(Exception):
-    """No tuning can meet the spec: `limit` names the binding one, the message what to change."""
-
-    def __init__(self, limit: str, message: str, candidate=None):
-        self.limit, self.message = limit, message
-        self.candidate = candidate      # the closest gain set (Candidate), when there is one
-        super().__init__(f"{limit}: {message}")
+# shared by the laws' rules (esoservo/tune/laws): W0TS_MAX, ALPHATS_MAX, ERROR_SHARE, the grids
 
 
 @dataclass
@@ -128,55 +105,6 @@ def _sample_times(motor: MotorFile) -> list[float]:
     return out
 
 
-def gamma_for(motor: MotorFile, nominal: MotorParameters) -> float:
-    """1/s: the paper's gamma, lowered so that the switching step stays small (see the rules)."""
-    gamma = GAINS["gamma"]
-    q = motor.quantum
-    if q and motor.max_chatter is not None:
-        bound = 0.1 * motor.max_chatter * nominal.kf / (2.0 * nominal.m * (q / 4.0) * horizon(motor))
-        gamma = min(gamma, bound)
-    return gamma
-
-
-def product_rule(motor: MotorFile, nominal: MotorParameters) -> float:
-    """rad2/s2: the smallest alpha*w0 the load-step rule allows."""
-    load = abs(motor.load_torque + motor.disturbance) + nominal.l1
-    return 3.0 * load / nominal.m * math.exp(-motor.settling_time) / (ERROR_SHARE * motor.max_error)
-
-
-def dofc_disturbance(motor: MotorFile, nominal: MotorParameters) -> float:
-    """rad/s2: what DOFC's beta must exceed, (|f| + l1)/m (at least 1 rad/s2)."""
-    return max(1.0, (abs(motor.load_torque + motor.disturbance) + nominal.l1) / nominal.m)
-
-
-def dofc_betas(motor: MotorFile, nominal: MotorParameters) -> list[float]:
-    """rad/s2: the betas refine tries, smallest first, three significant digits."""
-    d = dofc_disturbance(motor, nominal)
-    return [float(f"{share * d:.3g}") for share in DOFC_BETA_SHARES]
-
-
-def _gain_sets(law: str, motor: MotorFile, nominal: MotorParameters, Ts: float):
-    m, kf, B = nominal.m, nominal.kf, nominal.B
-    if law == "OFCESO":
-        gamma = gamma_for(motor, nominal)
-        for a in ALPHAS:
-            for w0 in W0S:
-                if w0 * Ts <= W0TS_MAX and a * Ts <= ALPHATS_MAX:
-                    yield Gains(alpha=a, gamma=gamma, w0=w0, beta_hat0=0.0)
-    elif law == "DOFC":
-        beta = DOFC_BETA_SHARES[0] * dofc_disturbance(motor, nominal)
-        for a in ALPHAS:
-            if a * Ts <= ALPHATS_MAX:
-                yield Gains(alpha=a, beta=beta)
-    else:   # PID by pole placement: m s^3 + (B + kf kd) s^2 + kf kp s + kf ki = m (s + wc)^3
-        for wc in PID_BANDWIDTHS:
-            if wc * Ts <= PID_WCTS_MAX:
-                kd = max(0.0, (3.0 * m * wc - B) / kf)
-                for n in PID_FILTERS:
-                    yield Gains(kp=3.0 * m * wc * wc / kf, ki=m * wc ** 3 / kf, kd=kd,
-                                Tf=0.0 if n is None else float(f"{1.0 / (n * wc):.3g}"))
-
-
 def predict(law: str, gains: Gains, motor: MotorFile, nominal: MotorParameters, Ts: float,
             reference=None) -> Candidate:
     """One gain set with its linear prediction (reference: linear.reference_samples of the
@@ -199,7 +127,7 @@ def predict_many(law: str, gains_list, motor: MotorFile, nominal: MotorParameter
     if not stable:
         return out
     r = linear.reference_samples(trajectory(motor), Ts, stop) if reference is None else reference
-    load = 0.0 if law == "DOFC" else motor.load_torque + motor.disturbance   # DOFC: beta holds it
+    load = tune_law(law).predicted_load(motor)
     t, y = linear.simulate_many(law, [out[i].gains for i in stable], nominal, Ts, r, stop, load)
     settled, steady = t >= motor.settling_time, t >= t_steady(motor)
     for i, (theta, u, z1) in zip(stable, y):
@@ -220,7 +148,7 @@ def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Can
     out = []
     q = motor.quantum
     for Ts in _sample_times(motor):
-        out += predict_many(law, list(_gain_sets(law, motor, nominal, Ts)), motor, nominal, Ts)
+        out += predict_many(law, list(tune_law(law).gain_sets(motor, nominal, Ts)), motor, nominal, Ts)
     # those predicted to meet the spec first: with an encoder the least noise-sensitive of them
     # first, with an ideal sensor the most accurate; then the others, the closest first
     def rank(c):
@@ -237,13 +165,6 @@ def t_steady(motor: MotorFile) -> float:
     return horizon(motor) - 0.5 * reference_period(motor)
 
 
-def floor_beta_hat0(c: Candidate) -> float:
-    """rad/s2: the initial robust gain that removes the sampled-data floor (see the rules),
-    two significant digits."""
-    b = BETA_HAT0_FLOOR * c.gains.alpha * c.steady_error
-    return float(f"{b:.2g}") if math.isfinite(b) and b > 0.0 else 0.0
-
-
 def robust(c: Candidate, nominal: MotorParameters, law: str) -> bool:
     """The linear loop's margins are the usual minimum (30 deg, 6 dB): the model leaves out the
     inductance and the friction's shape, which a loop without margins would not survive."""
@@ -256,16 +177,9 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=No
     """Why no candidate is predicted to meet the spec, or (trials: refine's runs, none of which
     met it) why none did: the limit that binds."""
     stable = [c for c in cands if c.stable]
-    if law == "DOFC" and trials and nominal is not None:
-        d = dofc_disturbance(motor, nominal)
-        beta = min(t.gains.beta for t in trials)
-        return Infeasible("robust gain", f"DOFC has no observer: the load and the Coulomb friction "
-                          f"(|f| + l1)/m = {d:.4g} rad/s2 are held only by beta*sgn(mu) with beta > "
-                          f"that, and each flip of sgn(mu) moves u by 2*(m/kf)*beta = "
-                          f"{2.0 * nominal.m / nominal.kf * beta:.3g} V at beta = {beta:.4g} rad/s2, "
-                          "while z1 on the sliding surface decays only as the filter's e^-t; use "
-                          "--law ofceso (its ESO estimates the load), a smaller load, or relax "
-                          "max_error / max_chatter")
+    own = tune_law(law).infeasible_after_runs(motor, nominal, trials) if nominal is not None else None
+    if own is not None:
+        return own
     if not stable:
         return Infeasible("observer stability", f"no gain set of the rules' grid gives a stable "
                           f"sampled loop at Ts = {min(c.Ts for c in cands):g} s; shorten the sample time")
@@ -280,13 +194,10 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=No
                           "revolution or more, or accept more chattering", best)
     best = min(stable, key=lambda c: c.predicted_error)
     Ts = best.Ts
-    at_euler_limit = {"OFCESO": best.gains.w0 * Ts >= W0TS_MAX * 0.99,
-                      "DOFC": False}.get(law, False) or \
-        (law != "PID" and best.gains.alpha * Ts >= ALPHATS_MAX * 0.99)
+    at_euler_limit = tune_law(law).at_euler_limit(best.gains, Ts)
     if at_euler_limit:
         return Infeasible("sample time", f"the best gain set the Euler observer allows at "
-                          f"Ts = {Ts:g} s (alpha {best.gains.alpha:g}, w0 {best.gains.w0:g} rad/s, "
-                          f"w0*Ts <= {W0TS_MAX:g}) still leaves {best.predicted_error:.3g} rad "
+                          f"Ts = {Ts:g} s ({tune_law(law).euler_gains(best.gains)}) still leaves {best.predicted_error:.3g} rad "
                           f"against max_error = {motor.max_error:g} rad; shorten [drive] sample_time "
                           f"(or leave it out: tune tries down to {MIN_TS:g} s) or relax the spec", best)
     return Infeasible("observer stability", f"the best stable gain set leaves "

@@ -15,16 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.controller_fmu.interface import UNIT
-from esoservo.controller_fmu.laws import LAWS, Gains
+from esoservo.controller_fmu.laws import GAINS, LAWS, Gains, law_named
 from esoservo.servo.model import PARAMETERS, MotorParameters
 from esoservo.servo.paper import TS
 
+from .laws import tune_law
 from .motorfile import MotorFile
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
-GAIN_NAMES = {"OFCESO": ("alpha", "gamma", "w0", "beta_hat0"), "DOFC": ("alpha", "beta"),
-              "PID": ("kp", "ki", "kd", "Tf")}
-GAIN_UNITS = {g: UNIT[g] for names in GAIN_NAMES.values() for g in names}   # the FMU's table
+GAIN_UNITS = {g.name: UNIT[g.name] for g in GAINS}   # the FMU's table
 RECORD = ("reference.x1d", "plant.theta_true", "plant.theta", "controller.u", "controller.z1",
           "controller.beta_hat", "controller.xhat3")
 
@@ -64,9 +63,10 @@ def scenario_text(motor: MotorFile, nominal: MotorParameters, law: str, gains: G
                  "(positive opposes positive motion)")
     if motor.counts_per_rev:
         plant.append(f"encoder_counts = {motor.counts_per_rev}   # counts per revolution")
-    ctrl = [f"law = {LAWS.index(law)}                   # 0 = PID, 1 = DOFC, 2 = OFCESO",
+    ctrl = [f"law = {LAWS.index(law_named(law))}                   # "
+            + ", ".join(f"{k} = {each.name}" for k, each in enumerate(LAWS)),
             f"Ts = {_num(Ts)}   # s, sample time"]
-    ctrl += [f"{g} = {_num(getattr(gains, g))}   # {GAIN_UNITS[g]}" for g in GAIN_NAMES[law]]
+    ctrl += [f"{g} = {_num(getattr(gains, g))}   # {GAIN_UNITS[g]}" for g in tune_law(law).gain_names]
     ctrl += [f"{p.name}_nom = {_num(getattr(nominal, p.name))}   # {p.unit}, nominal {p.description}"
              for p in PARAMETERS]
     ctrl += ["saturate = true",

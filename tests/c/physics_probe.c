@@ -58,8 +58,11 @@ PROBE void probe_motor_advance(DCMotor *motor, double t, double dt, double u, do
 PROBE void probe_controller_init(SampledController *c, int law, const double *g, const double *n,
                                  double Ts, int saturate, double u_min, double u_max)
 {
-    Gains gains = {g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9], g[10]};   /* laws.Gains' fields */
+    Gains gains;   /* g: laws.Gains' fields in order, which the generated table lists */
     MotorParameters nominal = parameters(n);
+    int k;
+    for (k = 0; k < N_GAINS; k++)
+        *(double *)((char *)&gains + law_gains[k].offset) = g[k];
     controller_init(c, law, &gains, &nominal, Ts, saturate, u_min, u_max);
 }
 
