@@ -11,7 +11,7 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
-    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python] [--workers N]
+    esoservo tune MOTOR.toml [--out DIR] [--law LAW] [--python] [--workers N]
     esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
@@ -33,7 +33,8 @@ from esoservo.base import paths
 from esoservo import workspace
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 
-PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
+from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS   # noqa: E402 (the one list of laws)
+PAPER_RUNS = [f"case{c}_{law.key}" for c in (1, 2) for law in LAWS if law.in_paper]
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 from esoservo.figure_files import FORMATS as FIGURE_FORMATS  # noqa: E402
 
@@ -204,8 +205,8 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         figures = paper_figures(results, out_dir, formats)
         table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
                  "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-                 "over the samples; \"-\": does not apply (PID has no beta_hat; DOFC's is its fixed "
-                 "beta).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
+                 "over the samples; \"-\": does not apply (a law without a robust gain has no beta_hat; "
+                 "a fixed one is marked so).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
         for f in figures:
             folder.add(Path(f).name)
         folder.write("metrics.md", table.encode())
@@ -477,8 +478,8 @@ def _tune_parsers(sub):
                        "controller: scenario.toml, tuning.md, tuning.json, figures")
     p.add_argument("motor", type=Path, help="the motor file (TOML; docs/your_motor.md)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/tune/<motor>)")
-    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso",
-                   help="the control law to tune (default: ofceso)")
+    p.add_argument("--law", choices=[law.key for law in LAWS], default=DEFAULT_LAW.key,
+                   help=f"the control law to tune (default: {DEFAULT_LAW.key})")
     p.add_argument("--native", dest="native", action="store_true", default=True,
                    help="run the Python-free builds of our FMUs (the default)")
     p.add_argument("--python", dest="native", action="store_false",

@@ -33,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-from esoservo.controller_fmu.laws import Gains, Reference, SampledController
+from esoservo.controller_fmu.laws import DEFAULT_LAW, Gains, Reference, SampledController
 from esoservo.plant_fmu.motor import DCMotor, Disturbance
 from esoservo.servo.model import MotorParameters
 from esoservo.servo.paper import DISTURBANCE, TS
@@ -116,10 +116,10 @@ def _motor_reference(t, inputs):
 
 
 def _controller_inputs(t):
-    """theta_meas from the plain closed loop (paper's plant, f = 1 N.m, OFCESO) sampled on
+    """theta_meas from the plain closed loop (paper's plant, f = 1 N.m, the FMU's default law) sampled on
     the grid; x1d, dx1d, ddx1d the paper's trajectory on the grid."""
     motor = DCMotor(MotorParameters(), Disturbance(**DISTURBANCE[1]))
-    law = SampledController("OFCESO", Gains(), MotorParameters(), TS)
+    law = SampledController(DEFAULT_LAW, Gains(), MotorParameters(), TS)
     every = int(round((t[1] - t[0]) / TS))
     theta = np.empty(len(t))
     theta[0] = motor.theta_meas
@@ -135,7 +135,7 @@ def _controller_inputs(t):
 
 
 def _controller_reference(t, inputs):
-    law = SampledController("OFCESO", Gains(), MotorParameters(), TS)   # the FMU's defaults
+    law = SampledController(DEFAULT_LAW, Gains(), MotorParameters(), TS)   # the FMU's defaults
     names = ("u", "xhat1", "xhat2", "xhat3", "beta_hat", "z1", "mu")
     cols = {k: np.empty(len(t)) for k in names}
 
@@ -172,7 +172,7 @@ CASES = {
                     "at 0.2 s. Reference: esoservo.plant_fmu.motor.DCMotor.advance over each step with "
                     "the inputs at its start."),
     "ESOController": Case(1.0, 2e-3, _controller_inputs, _controller_reference,
-                          "Open loop, the FMU's defaults: OFCESO with the paper's gains and "
+                          f"Open loop, the FMU's defaults: {DEFAULT_LAW.name} with the paper's gains and "
                           "nominal model, Ts = 0.2 ms, so each 2 ms step holds 10 samples. Inputs: "
                           "theta_meas is the position of the paper's case 1 closed loop (plain "
                           "Python, f = 1 N.m) on the 2 ms grid, x1d/dx1d/ddx1d the paper's "

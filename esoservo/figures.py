@@ -10,7 +10,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from esoservo.figure_files import save_figure  # noqa: E402
 
-COLORS = {"pid": "tab:red", "dofc": "tab:blue", "ofceso": "tab:green"}
+from esoservo.controller_fmu.laws import LAWS  # noqa: E402 (the one list of laws)
+
+# the paper's three laws (their runs are case<c>_<key>), in its colours
+PAPER_LAWS = [law for law in LAWS if law.in_paper]
+COLORS = dict(zip((law.key for law in PAPER_LAWS), ("tab:red", "tab:blue", "tab:green")))
+SWITCHING = [law.key for law in PAPER_LAWS if law.robust_gain]   # figs 3, 4, 6, 7: their inputs
+ADAPTIVE = next(law.key for law in PAPER_LAWS if law.robust_gain == "adaptive")   # figs 1, 8
 
 
 def _save(fig, path: Path, formats=None) -> list[Path] | Path:
@@ -31,7 +37,7 @@ def _axes(title, ylabel):
 
 
 def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
-    """results: {"case1_pid": Result, ...}; writes fig1 ... fig8 into out_dir in each format."""
+    """results: {"case1_<law key>": Result, ...}; writes fig1 ... fig8 into out_dir in each format."""
     import numpy as np
     out_dir = Path(out_dir)
     written = []
@@ -39,22 +45,23 @@ def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
     def _save(fig, path):
         return _save_formats(fig, path, formats)
 
-    ref = results["case2_ofceso"] if "case2_ofceso" in results else next(iter(results.values()))
+    first = f"case2_{ADAPTIVE}"
+    ref = results[first] if first in results else next(iter(results.values()))
     fig, ax = _axes("Fig. 1: desired trajectory x1d = atan(sin t)(1 - exp(-0.01 t^3))", "x1d [rad]")
     ax.plot(ref.time, ref["reference.x1d"], "k")
     written.extend(_save(fig, out_dir / "fig1_trajectory.png"))
 
     number = 2
     for case in (1, 2):
-        # the paper's linear panel, and |z1| on a log scale below it: OFCESO's error decays to
-        # 1e-7 rad, a flat line on the linear scale
+        # the paper's linear panel, and |z1| on a log scale below it: the adaptive law's error
+        # decays to 1e-7 rad, a flat line on the linear scale
         fig, (ax, ax_log) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True,
                                          gridspec_kw={"height_ratios": [1, 1]})
         ax.set_title(f"Fig. {number}: tracking errors, case {case}")
         ax.set_ylabel("z1 [rad]")
         ax_log.set_ylabel("|z1| [rad]")
         ax_log.set_xlabel("time [s]")
-        for law in ("pid", "dofc", "ofceso"):
+        for law in COLORS:
             r = results.get(f"case{case}_{law}")
             if r is not None:
                 z1 = np.asarray(r["controller.z1"], dtype=float)
@@ -66,7 +73,7 @@ def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
         ax.legend(loc="upper right")
         written.extend(_save(fig, out_dir / f"fig{number}_case{case}_errors.png"))
         number += 1
-        for law in ("dofc", "ofceso"):
+        for law in SWITCHING:
             r = results.get(f"case{case}_{law}")
             if r is None:
                 continue
@@ -74,9 +81,9 @@ def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
             ax.plot(r.time, r["controller.u"], color=COLORS[law], lw=0.5)
             written.extend(_save(fig, out_dir / f"fig{number}_case{case}_{law}_input.png"))
             number += 1
-    fig, ax = _axes(f"Fig. {number}: adaptive gain beta_hat of OFCESO", "beta_hat [rad/s2]")
+    fig, ax = _axes(f"Fig. {number}: adaptive gain beta_hat of {ADAPTIVE.upper()}", "beta_hat [rad/s2]")
     for case, style in ((1, "-"), (2, "--")):
-        r = results.get(f"case{case}_ofceso")
+        r = results.get(f"case{case}_{ADAPTIVE}")
         if r is not None:
             ax.plot(r.time, r["controller.beta_hat"], "g" + style, label=f"case {case}")
     ax.legend(loc="lower right")

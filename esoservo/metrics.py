@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from esoservo.controller_fmu.laws import LAWS
+
 ERROR, INPUT, GAIN = "controller.z1", "controller.u", "controller.beta_hat"
 # the true tracking error x1d - theta_true: our reference's and our plant's true position
 TRUE_ERROR = ("reference.x1d", "plant.theta_true")
@@ -140,10 +142,11 @@ def rms_key(after, name="z1") -> str:
     return f"rms_{name}_after_{float(after):g}s"
 
 
-# how each law of our controller uses beta_hat (interface.py: adaptive in OFCESO, the fixed
-# beta in DOFC, 0 in PID): the table writes "-" where a metric does not apply
-LAW_CELLS = {"pid": {"final_beta_hat": lambda v: "-"},
-             "dofc": {"final_beta_hat": lambda v: f"{v:.3g} (fixed)"}}
+# how each law of our controller uses beta_hat (its Law.robust_gain: adaptive, fixed, or none,
+# when beta_hat is 0): the table writes "-" where a metric does not apply
+_ROBUST_CELLS = {None: {"final_beta_hat": lambda v: "-"},
+                 "fixed": {"final_beta_hat": lambda v: f"{v:.3g} (fixed)"}, "adaptive": {}}
+LAW_CELLS = {law.key: _ROBUST_CELLS[law.robust_gain] for law in LAWS}
 
 
 def _cell_text(text):
@@ -153,7 +156,7 @@ def _cell_text(text):
 
 def markdown_table(rows: dict[str, dict], laws: dict | None = None) -> str:
     """A Markdown table: one row per run name, one column per metric with its unit.
-    laws: {run name: "pid" | "dofc" | "ofceso"}, for the metrics that do not apply to a law
+    laws: {run name: a law's key (controller_fmu.laws.LAWS)}, for the metrics that do not apply to a law
     ("-"); a metric that is NaN or missing (no input recorded, ...) is "-" too."""
     head = "| run | " + " | ".join(_cell_text(f"{d} [{u}]") for u, d in METRICS.values()) + " |"
     rule = "|---" * (len(METRICS) + 1) + "|"

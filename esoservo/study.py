@@ -20,7 +20,7 @@ A study file (TOML, paths relative to it):
                              # uniform = {low, high}, normal = {mean, std}, lognormal = {median, sigma}
     [[factor]]
     name = "law"             # a factor of whole override sets, one table per level
-    [factor.levels.PID]
+    [factor.levels.baseline]
     "controller.law" = 0
     [metrics]
     scenario = true          # the metrics of metrics.json (esoservo/metrics.py), without wall time;

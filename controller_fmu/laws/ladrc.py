@@ -25,7 +25,7 @@ GAINS_OF_LADRC = (
     Gain("b0", "rad/(V.s2)", PLANT["kf"] / PLANT["m"],
          "input gain b0 of the linear observer, y'' per volt (the motor's kf/m)",
          minimum=0.0, positive=True),
-    Gain("wc", "rad/s", 150.0, "controller bandwidth wc: kp = wc^2, kd = 2*wc",
+    Gain("wc", "rad/s", 200.0, "controller bandwidth wc: kp = wc^2, kd = 2*wc",
          minimum=0.0),
 )
 

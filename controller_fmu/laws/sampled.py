@@ -45,7 +45,7 @@ class SampledController:
         # adaptation (21)
         self.abs_mu0 = 0.0
         self.int_abs_mu = 0.0    # rad.s
-        # PID
+        # the tracking error's integral and filtered derivative, for a law that uses them
         self.integral = 0.0      # rad.s
         self.derivative = 0.0    # rad/s
         # the previous sample, which drives the forward-Euler updates
