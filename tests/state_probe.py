@@ -18,11 +18,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest import Instance, Instance3   # noqa: E402
 from fmpy.fmi1 import FMICallException   # noqa: E402
 
+CONTROLLER_INPUTS = {"theta_meas": 0.01, "x1d": 0.2, "dx1d": 0.1, "ddx1d": 0.0}
 SETTINGS = {   # a run where every part of the state matters (noise generator, observer, clock)
     "DCMotor": ({"noise_std": 1e-3, "noise_seed": 7, "encoder_counts": 4096}, {"u": 2.0}),
-    "ESOController": ({}, {"theta_meas": 0.01, "x1d": 0.2, "dx1d": 0.1, "ddx1d": 0.0}),
+    "ESOController": ({}, CONTROLLER_INPUTS),
     "Trajectory": ({"shape": 1}, {}),
 }
+# "ESOController:<law key>": the controller running that law (controller_fmu.laws.LAWS)
+from esoservo.controller_fmu.laws import LAWS   # noqa: E402
+SETTINGS.update({f"ESOController:{law.key}": ({"law": k}, CONTROLLER_INPUTS) for k, law in enumerate(LAWS)})
 H = 2e-4
 STEPS = 25
 

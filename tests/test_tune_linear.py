@@ -22,12 +22,14 @@ PAPER = MotorParameters(l1=0.0, l3=0.0)                       # the paper's plan
 EXAMPLE = MotorParameters(m=1.2e-5, kf=0.0235 / 1.9, B=2e-6 + 0.0235 ** 2 / 1.9, l1=0.0, l2=0.0,
                           l3=0.0, l4=0.0, l5=0.0)
 CASES = [("OFCESO", Gains(gamma=0.0), PAPER), ("OFCESO", Gains(alpha=300, w0=1000, gamma=0.0), EXAMPLE),
-         ("DOFC", Gains(beta=0.0), PAPER), ("PID", Gains(), PAPER), ("PID", Gains(Tf=1e-3), PAPER)]
+         ("DOFC", Gains(beta=0.0), PAPER), ("PID", Gains(), PAPER), ("PID", Gains(Tf=1e-3), PAPER),
+         ("LADRC", Gains(), PAPER), ("LADRC", Gains(w0=3000.0, wc=300.0, b0=EXAMPLE.kf / EXAMPLE.m), EXAMPLE)]
 # the SampledController's variables each law's output depends on (the ESO runs under every law
 # but only OFCESO reads it; the filters only OFCESO and DOFC)
 STATES = {"OFCESO": ("xh1", "xh2", "xh3", "zf", "p", "y", "u", "z1", "g_filter"),
           "DOFC": ("zf", "p", "y", "u", "z1", "g_filter"),
-          "PID": ("y", "u", "z1", "derivative", "integral")}
+          "PID": ("y", "u", "z1", "derivative", "integral"),
+          "LADRC": ("xh1", "xh2", "xh3", "y", "u")}     # its own observer in the ESO's states
 
 
 def zoh(nominal, Ts):
@@ -131,7 +133,7 @@ def independent_margins(L, Ts):
     return out
 
 
-@pytest.mark.parametrize("law,gains,nominal", CASES[:4])
+@pytest.mark.parametrize("law,gains,nominal", CASES[:4] + CASES[5:])
 def test_margins_agree_with_root_finding_on_the_probed_loop_to_1_percent(law, gains, nominal):
     a = linear.analyze(law, gains, nominal, TS)
     ref = independent_margins(independent_loop(law, gains, nominal, TS), TS)
