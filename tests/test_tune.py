@@ -168,6 +168,22 @@ def test_pid_with_the_4096_count_encoder_meets_the_spec_in_esoservo_run(tmp_path
     _units_everywhere((out / "tuning.md").read_text())
 
 
+def test_ladrc_with_the_4096_count_encoder_meets_the_spec_in_esoservo_run(tmp_path, fmus, capsys):
+    """LADRC by bandwidth (esoservo/tune/laws/ladrc.py): b0 = kf/m of the nominal model, wc
+    settling the error by the settling time, w0 a few wc: from result.csv of `esoservo run`
+    (measured: w0 600 rad/s, wc 200 rad/s, 0.955 mrad, 0.064 V against 2 mrad, 0.1 V)."""
+    path = motor_file(tmp_path, **{"sensor.counts_per_rev": "4096"})
+    out, doc, _ = _tune_and_run(tmp_path, path, fmus, capsys, law="ladrc")
+    text = (out / "scenario.toml").read_text()
+    assert "law = 3 " in text and "encoder_counts = 4096" in text
+    gains = doc["final"]["gains"]
+    assert doc["law"] == "LADRC" and set(gains) == {"w0", "b0", "wc"}
+    assert gains["b0"] == pytest.approx((0.0235 / 1.9) / 1.2e-5)          # kf/m, rad/(V.s2)
+    assert 3.0 <= gains["w0"] / gains["wc"] <= 10.0
+    assert doc["gain_units"] == {"w0": "rad/s", "b0": "rad/(V.s2)", "wc": "rad/s"}
+    _units_everywhere((out / "tuning.md").read_text())
+
+
 @pytest.mark.slow
 def test_dofc_meets_a_spec_it_can_in_esoservo_run(tmp_path, fmus, capsys):
     """DOFC holds the example motor's load by beta*sgn(mu) alone: 50 mrad after 2 s it can."""
