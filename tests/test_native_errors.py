@@ -261,7 +261,7 @@ def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
     with pytest.raises(FMICallException) as error:
         fmu.exitInitializationMode()
     assert error.value.status == FMI2_ERROR
-    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
+    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC), 2 (OFCESO) or 3 (LADRC)")
     fmu.freeInstance()
 
 

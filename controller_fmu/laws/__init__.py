@@ -43,7 +43,6 @@ Gains = make_dataclass("Gains", [(g.name, float, field(default=g.default)) for g
 Gains.__doc__ = ("Every law's gains (laws.GAINS, SI units); the defaults are the laws' "
                  "(the paper's: esoservo.servo.paper.GAINS)")
 Gains.__module__ = __name__
-UNIT = {g.name: g.unit for g in GAINS}
 
 __all__ = ["DEFAULT_LAW", "LAW_CHOICES", "LAWS", "NAMES", "GAINS", "Gain", "Gains", "Law", "Reference", "SampledController",
            "law_named", "model_compensation", "sgn", "users"]

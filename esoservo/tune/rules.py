@@ -48,7 +48,7 @@ from . import linear
 from .motorfile import MotorFile
 from .nominal import reference_period, trajectory, voltage_needed
 from .scenario import horizon
-from .laws import ALPHATS_MAX, ERROR_SHARE, W0TS_MAX, Infeasible, tune_law   # noqa: F401 (rules.X)
+from .laws import ERROR_SHARE, Infeasible, tune_law
 
 MIN_PHASE_MARGIN = 30.0  # deg, of the linear loop, for a gain set to be run
 MIN_GAIN_MARGIN = 2.0    # 1 (6 dB)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-from esoservo.controller_fmu.laws import LAWS, law_named
+from esoservo.controller_fmu.laws import law_named
 
 W0TS_MAX = 0.5          # 1, largest w0*Ts proposed (forward-Euler observer)
 ALPHATS_MAX = 0.5       # 1, largest alpha*Ts proposed (forward-Euler filters)
@@ -94,8 +94,3 @@ def tune_law(name) -> TuneLaw:
     """The tune object of the law `name` (any case) or of a Law: esoservo/tune/laws/<key>.py's TUNE."""
     law = name if not isinstance(name, str) else law_named(name)
     return importlib.import_module(f"{__name__}.{law.key}").TUNE
-
-
-def keys() -> tuple:
-    """The laws' keys, as --law takes them."""
-    return tuple(law.key for law in LAWS)
