@@ -18,6 +18,9 @@ from fmpy import read_model_description
 from esoservo.cosim import ScenarioError, load_scenario
 from esoservo.cosim.errors import ConfigurationError
 from esoservo.cosim.values import accepted_range, coerce, parse_value
+from esoservo.controller_fmu.laws import LAWS
+
+LAW_RANGE = f"[0, {len(LAWS) - 1}]"   # the law parameter's declared bounds: one per law
 
 INT32 = "[-2147483648, 2147483647]"
 REPO = Path(__file__).resolve().parent.parent
@@ -64,7 +67,7 @@ def variables(fmus):
 
 # ---- the checks themselves ------------------------------------------------------------------
 def test_accepted_ranges_follow_type_and_declared_bounds(variables):
-    assert accepted_range(variables["ESOController"]["law"]) == (0, 2)
+    assert accepted_range(variables["ESOController"]["law"]) == (0, len(LAWS) - 1)
     assert accepted_range(variables["DCMotor"]["noise_seed"]) == (-2**31, 2**31 - 1)
     assert accepted_range(variables["DCMotor"]["encoder_counts"]) == (0, 2**31 - 1)
     assert accepted_range(variables["DCMotor"]["m"]) == (0.0, None)
@@ -91,17 +94,17 @@ def test_huge_integer_for_a_real_is_one_line(variables):
     assert "double range" in str(err.value) and len(str(err.value)) < 200
 
 
-@pytest.mark.parametrize("text", ["4294967297", "1e20", "2147483648", "3"])
+@pytest.mark.parametrize("text", ["4294967297", "1e20", "2147483648", str(len(LAWS))])
 def test_parse_value_refuses_integers_out_of_range(variables, text):
     with pytest.raises(ConfigurationError) as err:
         parse_value(variables["ESOController"]["law"], text, "controller.law")
-    assert "[0, 2]" in str(err.value)
+    assert LAW_RANGE in str(err.value)
 
 
 # ---- each entry -------------------------------------------------------------------------------
 @pytest.mark.parametrize("controller, plant, words", [
     ("law = 4294967297", "", "controller.law: 4294967297 is outside the accepted range"),
-    ("law = -1", "", "[0, 2]"),
+    ("law = -1", "", LAW_RANGE),
     ("", "noise_seed = 1e20", INT32),
     ("", "noise_seed = 2147483648", INT32),
     ("", "encoder_counts = -1", "[0, 2147483647]"),
@@ -122,7 +125,7 @@ def test_scenario_file_values_in_range_load(tmp_path, fmus):
 
 
 @pytest.mark.parametrize("key, text, words", [
-    ("controller.law", "4294967297", "[0, 2]"), ("plant.noise_seed", "100000000000000000000", INT32),
+    ("controller.law", "4294967297", LAW_RANGE), ("plant.noise_seed", "100000000000000000000", INT32),
     ("plant.noise_seed", "1e20", INT32)])
 def test_set_override_out_of_range(tmp_path, fmus, key, text, words):
     path = scenario(tmp_path, fmus)
@@ -140,7 +143,7 @@ def test_command_line_set_refuses_a_wrapping_law_with_one_line_and_exit_2(tmp_pa
         env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.returncode == 2, done.stdout + done.stderr
     assert "Traceback" not in done.stderr
-    assert "controller.law" in done.stderr and "[0, 2]" in done.stderr
+    assert "controller.law" in done.stderr and LAW_RANGE in done.stderr
     assert not (tmp_path / "out" / "result.csv").exists()
 
 
@@ -164,4 +167,4 @@ def test_ssp_parameter_binding_out_of_range(tmp_path, fmus):
     load_ssp(ssp)                                   # the exported one loads
     with pytest.raises((ConfigurationError, ScenarioError)) as err:
         load_ssp(bad)
-    assert "law" in str(err.value) and "[0, 2]" in str(err.value)
+    assert "law" in str(err.value) and LAW_RANGE in str(err.value)
