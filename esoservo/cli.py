@@ -11,7 +11,7 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
-    esoservo tune MOTOR.toml [--out DIR] [--law ofceso|dofc|pid] [--python] [--workers N]
+    esoservo tune MOTOR.toml [--out DIR] [--law LAW] [--python] [--workers N]
     esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
@@ -28,6 +28,7 @@ from pathlib import Path
 
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS
+from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS   # the one list of laws
 
 # each command's handler, in its room ("module:function"); imported when the command runs
 COMMANDS = {
@@ -162,8 +163,8 @@ def _tune_parsers(sub):
                        "controller: scenario.toml, tuning.md, tuning.json, figures")
     p.add_argument("motor", type=Path, help="the motor file (TOML; docs/your_motor.md)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: out/tune/<motor>)")
-    p.add_argument("--law", choices=("ofceso", "dofc", "pid"), default="ofceso",
-                   help="the control law to tune (default: ofceso)")
+    p.add_argument("--law", choices=[law.key for law in LAWS], default=DEFAULT_LAW.key,
+                   help=f"the control law to tune (default: {DEFAULT_LAW.key})")
     p.add_argument("--native", dest="native", action="store_true", default=True,
                    help="run the Python-free builds of our FMUs (the default)")
     p.add_argument("--python", dest="native", action="store_false",

@@ -14,7 +14,8 @@ APPLICATION = ("runs", "study", "tune")
 # belongs in runs/ (issue 23's layout); it moves there with the rework of tune/
 AGAINST_THE_ORDER = {("esoservo.runs.run", "esoservo.tune.guards")}
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
-           "esoservo.controller_fmu.laws", "esoservo.trajectory_fmu.trajectory")
+           "esoservo.controller_fmu.laws", "esoservo.controller_fmu.laws.law", "esoservo.controller_fmu.laws.sampled",
+           "esoservo.trajectory_fmu.trajectory")
 
 
 def _imports(path: Path, module: str) -> set[str]:

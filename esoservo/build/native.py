@@ -10,6 +10,7 @@ compiled by the one recipe (esoservo.base.cc.compile_c, with link-time optimizat
 from __future__ import annotations
 
 import hashlib
+import importlib
 import re
 import shutil
 import tempfile
@@ -19,7 +20,7 @@ from pathlib import Path
 from esoservo import registry
 from esoservo.base import cc
 from esoservo.build import description
-from esoservo.build.headers import generated_headers, servo_parameters_header
+from esoservo.build.headers import generated_headers, model_headers, servo_parameters_header
 from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
 
 MINGW = "x86_64-w64-mingw32-gcc"
@@ -81,6 +82,10 @@ def compile_physics_probe(folder: Path, probe: Path) -> Path:
     `probe` (tests/c/physics_probe.c, for tests/test_native_physics.py)."""
     folder = Path(folder)
     (folder / "servo_parameters.h").write_text(servo_parameters_header())
+    for spec in registry.MODELS.values():
+        interface = importlib.import_module(spec.interface)
+        for name, text in model_headers(interface).items():
+            (folder / name).write_text(text)
     entries = dict.fromkeys(f for m in registry.MODELS.values() for f in m.c_sources)
     sources = [registry.c_source(f) for f in entries if f.endswith(".c")]
     # the FMI part of each model (over the layer's model.h) is left out: the probe calls the physics

@@ -135,11 +135,13 @@ def fmu_script(source: registry.Model, bundle: str, fmi_version: int, defaults: 
 
 
 def package_sources(packages) -> dict[str, str]:
-    """{relative path: text} of the packages' Python files."""
+    """{relative path: text} of the packages' Python files, their subpackages' too
+    (controller_fmu/laws/)."""
     files = {}
     for package in packages:
-        for path in sorted(paths.package_folder(package).glob("*.py")):
-            files[f"{package}/{path.name}"] = path.read_text()
+        folder = paths.package_folder(package)
+        for path in sorted(folder.rglob("*.py")):
+            files[f"{package}/{path.relative_to(folder).as_posix()}"] = path.read_text()
     return files
 
 

@@ -9,11 +9,12 @@ from pathlib import Path
 
 from esoservo.base import paths
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
+from esoservo.controller_fmu.laws import LAWS   # the one list of laws
 from esoservo.runs import workspace
 from esoservo.runs.commandline import release_fmus
 from esoservo.runs.run import run_one
 
-PAPER_RUNS = [f"case{c}_{law}" for c in (1, 2) for law in ("pid", "dofc", "ofceso")]
+PAPER_RUNS = [f"case{c}_{law.key}" for c in (1, 2) for law in LAWS if law.in_paper]
 
 
 def _reproduce_worker(args):
@@ -87,8 +88,8 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         figures = paper_figures(results, out_dir, formats)
         table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
                  "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
-                 "over the samples; \"-\": does not apply (PID has no beta_hat; DOFC's is its fixed "
-                 "beta).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
+                 "over the samples; \"-\": does not apply (a law without a robust gain has no beta_hat; "
+                 "a fixed one is marked so).\n\n" + markdown_table(metrics, {n: n.split("_", 1)[1] for n in metrics}))
         for f in figures:
             folder.add(Path(f).name)
         folder.write("metrics.md", table.encode())
