@@ -78,14 +78,11 @@ def reference(v) -> Reference:
 
 
 def check(v) -> list[str]:
+    """What the table does not say (its declared bounds and finite Reals are checked by the
+    C layer first, for every build): strict signs, relations between parameters."""
     problems = nominal(v).check(suffix=NOMINAL)
-    if not 0 <= v.law < len(LAWS):
-        problems.append(f"law = {v.law} must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
         problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
-    for name in ("alpha", "gamma", "w0", "Tf", "beta_leakage", "beta_dead_zone"):
-        if getattr(v, name) < 0.0:
-            problems.append(f"{name} = {getattr(v, name)} {UNIT[name]} must be >= 0")
     if v.Ts > 0.0 and math.isfinite(v.Ts) and v.beta_leakage * v.Ts >= 1.0:
         # forward Euler: beta_hat - beta_hat0 shrinks by (1 - beta_leakage*Ts) per sample
         problems.append(f"beta_leakage = {v.beta_leakage} 1/s must be below 1/Ts = {1.0 / v.Ts} 1/s")

@@ -44,15 +44,11 @@ def parameters(v) -> MotorParameters:
 
 
 def check(v) -> list[str]:
+    """What the table does not say (its declared bounds and finite Reals are checked by the
+    C layer first, for every build): strict signs."""
     problems = parameters(v).check()
     if not (v.h_internal > 0.0 and math.isfinite(v.h_internal)):
         problems.append(f"h_internal = {v.h_internal} s must be a finite step > 0 s")
-    if not (v.h_smooth >= 0.0 and math.isfinite(v.h_smooth)):
-        problems.append(f"h_smooth = {v.h_smooth} s must be a finite step >= 0 s (0 = off)")
-    if v.noise_std < 0.0:
-        problems.append(f"noise_std = {v.noise_std} rad must be >= 0 rad")
-    if v.encoder_counts < 0:
-        problems.append(f"encoder_counts = {v.encoder_counts} must be >= 0 (0 = off)")
     return problems
 
 

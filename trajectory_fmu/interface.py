@@ -35,8 +35,8 @@ class _Clock:
 
 
 def check(v) -> list[str]:
-    if not 0 <= v.shape < len(SHAPES):
-        return [f"shape = {v.shape} must be 0 (paper), 1 (sine) or 2 (point to point)"]
+    """What the table does not say (the shape's declared range and finite Reals are checked
+    by the C layer first, for every build)."""
     return settings(v).check()
 
 

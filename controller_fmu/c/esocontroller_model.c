@@ -28,22 +28,11 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     char motor_problems[SERVO_N_PARAMETERS][SERVO_PROBLEM_LENGTH], text[40], text2[40];
     MotorParameters p = nominal(v);
     int n = 0, k, count = motor_parameters_check(&p, MODEL_NOMINAL_SUFFIX, motor_problems, SERVO_N_PARAMETERS);
-    const char *names[6] = {"alpha", "gamma", "w0", "Tf", "beta_leakage", "beta_dead_zone"},
-               *units[6] = {"1", "1/s", "rad/s", "s", "1/s", "rad"};
-    const double values[6] = {v->alpha, v->gamma, v->w0, v->Tf, v->beta_leakage, v->beta_dead_zone};
     for (k = 0; k < count && n < max_problems; k++)
         snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
-    if (n < max_problems && !(0 <= v->law && v->law < 3))
-        snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be 0 (PID), 1 (DOFC) or 2 (OFCESO)", v->law);
     if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {
         py_repr(v->Ts, text, sizeof text);
         snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s s must be a finite sample time > 0 s", text);
-    }
-    for (k = 0; k < 6 && n < max_problems; k++) {
-        if (values[k] < 0.0) {
-            py_repr(values[k], text, sizeof text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be >= 0", names[k], text, units[k]);
-        }
     }
     if (n < max_problems && v->Ts > 0.0 && isfinite(v->Ts) && v->beta_leakage * v->Ts >= 1.0) {
         py_repr(v->beta_leakage, text, sizeof text);

@@ -156,10 +156,28 @@ def c_double(value) -> str:
     return repr(value)
 
 
-def c_format(template: str, numeric=()) -> str:
-    """A rules message template ('{instance}: ...') as a printf format ('%s: ...')."""
+def c_format(template: str, numeric=(), conversions=None) -> str:
+    """A rules message template ('{instance}: ...') as a printf format ('%s: ...'): a field
+    is %s, %u if in `numeric`, its conversion in `conversions` (rules.C_CONVERSIONS), or its
+    own format spec ({count:.6g} -> %.6g)."""
+    conversions = conversions or {}
     escaped = template.replace("%", "%%")
-    return re.sub(r"\{(\w+)\}", lambda m: "%u" if m.group(1) in numeric else "%s", escaped)
+
+    def field(m):
+        name, spec = m.group(1), m.group(2)
+        if spec:
+            return "%" + spec
+        if name in numeric:
+            return "%u"
+        return conversions.get(name, "%s")
+    return re.sub(r"\{(\w+)(?::([^}]+))?\}", field, escaped)
+
+
+def message_macros() -> list[str]:
+    """#define FMI_RULE_FMT_<NAME> for every line of rules.C_MESSAGES."""
+    return [f"#define FMI_RULE_FMT_{name} "
+            f"{c_string(c_format(getattr(rules, name), conversions=rules.C_CONVERSIONS.get(name)))}"
+            for name in rules.C_MESSAGES]
 
 
 def _ranges(numbers) -> str:
@@ -211,36 +229,13 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         "static const char *const fmi_rule_state_names[FMI_RULE_N_STATES] = {"
         + ", ".join(c_string(s) for s in states) + "};",
         "",
-        "/* messages: printf formats of rules.CALL_REFUSED, SET_REFUSED, UNKNOWN_VR */",
-        f"#define FMI_RULE_FMT_CALL_REFUSED {c_string(c_format(rules.CALL_REFUSED))}",
-        f"#define FMI_RULE_FMT_SET_REFUSED {c_string(c_format(rules.SET_REFUSED))}",
-        f"#define FMI_RULE_FMT_UNKNOWN_VR {c_string(c_format(rules.UNKNOWN_VR, numeric=('vr',)))}",
-        "/* instantiation (rules.NAME_EMPTY ...): type as %d, n as %zu */",
-        f"#define FMI_RULE_FMT_NAME_EMPTY {c_string(c_format(rules.NAME_EMPTY))}",
-        f"#define FMI_RULE_FMT_NAME_NOT_UTF8 {c_string(c_format(rules.NAME_NOT_UTF8))}",
+        "/* messages: printf formats of rules.C_MESSAGES (fields: rules.C_CONVERSIONS, else %s) */",
+        *message_macros(),
         f"#define FMI_RULE_NAME_SHOWN_WHEN_UNUSABLE {c_string(rules.NAME_SHOWN_WHEN_UNUSABLE)}",
-        f"#define FMI_RULE_FMT_NOT_CO_SIMULATION {c_string(c_format(rules.NOT_CO_SIMULATION, numeric=('type',)).replace('%u', '%d'))}",
-        f"#define FMI_RULE_FMT_WRONG_TOKEN {c_string(c_format(rules.WRONG_TOKEN))}",
         "#define FMI_RULE_ONLY_CO_SIMULATION(function) "
         + " function ".join(c_string(part) for part in rules.ONLY_CO_SIMULATION.split("{function}")),
-        f"#define FMI_RULE_FMT_NO_EVENT_MODE {c_string(c_format(rules.NO_EVENT_MODE))}",
-        "/* status queries (rules.STATUS_KINDS): kind as %d */",
-        f"#define FMI_RULE_FMT_STATUS_KIND_NOT_PROVIDED "
-        f"{c_string(c_format(rules.STATUS_KIND_NOT_PROVIDED, numeric=('kind',)).replace('%u', '%d'))}",
         f"#define FMI_RULE_STATUS_KINDS_PROVIDED "
         f"{c_string(', '.join(f'{k} ({f})' for f, k in rules.STATUS_KINDS.items()))}",
-        f"#define FMI_RULE_FMT_STATE_REFUSED {c_string(c_format(rules.STATE_REFUSED))}",
-        f"#define FMI_RULE_FMT_EXPERIMENT_REFUSED {c_string(c_format(rules.EXPERIMENT_REFUSED))}",
-        f"#define FMI_RULE_FMT_STATE_UNKNOWN {c_string(c_format(rules.STATE_UNKNOWN))}",
-        f"#define FMI_RULE_FMT_BUFFER_TOO_SMALL "
-        f"{c_string(c_format(rules.BUFFER_TOO_SMALL, numeric=('given', 'needed')).replace('%u', '%zu'))}",
-        f"#define FMI_RULE_FMT_NULL_ARGUMENT {c_string(c_format(rules.NULL_ARGUMENT))}",
-        f"#define FMI_RULE_FMT_REQUIRED_NULL {c_string(c_format(rules.REQUIRED_NULL, numeric=('n',)).replace('%u', '%zu'))}",
-        "/* doStep's arguments (rules.step_problem): the numbers as Python's repr, %s */",
-        f"#define FMI_RULE_FMT_STEP_ILLEGAL {c_string(c_format(rules.STEP_ILLEGAL))}",
-        f"#define FMI_RULE_FMT_STEP_TIME_NOT_FINITE {c_string(c_format(rules.STEP_TIME_NOT_FINITE))}",
-        f"#define FMI_RULE_FMT_STEP_SIZE_ILLEGAL {c_string(c_format(rules.STEP_SIZE_ILLEGAL))}",
-        f"#define FMI_RULE_FMT_STEP_NOT_WHERE_ENDED {c_string(c_format(rules.STEP_NOT_WHERE_ENDED))}",
         "",
         f"/* calls: the states where each FMI {fmi_version}.0 CS function may be called */",
         "enum { " + ", ".join(f"FMI_RULE_CALL_{name}" for name in calls) + ", FMI_RULE_N_CALLS };",
@@ -250,7 +245,7 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
     for name, allowed in calls.items():
         nxt = transitions.get(name)
         lines.append(f"    {{{c_string(name)}, {mask(allowed)}, "
-                     f"{c_string(rules.describe_states(allowed))}, "
+                     f"{c_string(rules.describe_states(allowed, name))}, "
                      f"{'FMI_RULE_' + nxt.upper() if nxt else -1}}},")
     lines += ["};", ""]
 
@@ -296,7 +291,33 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
             f"{int(row.minimum is not None)}, {c_double(row.minimum or 0.0)}, "
             f"{int(row.maximum is not None)}, {c_double(row.maximum or 0.0)}, "
             f"{c_string(row.unit)}, {c_string(row.description)}, {mask(settable)}, {rule_index}}},")
-    lines += ["};", "", "#endif /* FMI_RULES_H */", ""]
+    lines += ["};", ""]
+
+    # what the core checks against the table (fmu_core.c): the parameters and inputs at the
+    # end of initialization and in a restored state, the inputs before a step, the Real
+    # outputs after it; what the FMU computes (never set), which a backend may cache
+    def vr_list(name, vrs, comment):
+        return [f"/* {comment} */", f"#define FMI_RULE_N_{name.upper()} {len(vrs)}",
+                f"static const unsigned fmi_rule_{name}[{len(vrs)} + 1] = {{"
+                + ", ".join(str(v) for v in [*vrs, 0]) + "};"]
+
+    def checked(row):
+        return row.type == "Real" or row.minimum is not None or row.maximum is not None
+    lines += vr_list("checked_parameters", [r.vr for r in table if r.causality == "parameter" and checked(r)],
+                     "parameters that are Real or declare a bound, in table order")
+    lines += vr_list("checked_inputs", [r.vr for r in table if r.causality == "input" and checked(r)],
+                     "inputs that are Real or declare a bound, in table order")
+    lines += vr_list("real_outputs", [r.vr for r in table if r.causality == "output" and r.type == "Real"],
+                     "Real outputs: finite after every step")
+    for t in TYPES[:3]:
+        lines += vr_list(f"computed_{t.lower()}s",
+                         [r.vr for r in table if r.type == t and r.causality != "independent"
+                          and not any(rules.may_set(r, s) is None for s in states)],
+                         f"{t} variables the FMU computes (never set)")
+        lines += vr_list(f"all_{t.lower()}s",
+                         [r.vr for r in table if r.type == t and r.causality != "independent"],
+                         f"every {t} variable but the independent one")
+    lines += ["", "#endif /* FMI_RULES_H */", ""]
     return "\n".join(lines)
 
 

@@ -78,6 +78,32 @@ FMI2_CS: dict[str, tuple[str, ...]] = {
 }
 
 # ---- FMI 3.0 Co-Simulation (without Event Mode, Configuration Mode, clocks) ---------------
+# FMI 3.0 functions this Co-Simulation FMU does not provide (Model Exchange, Scheduled
+# Execution, clocks, Event Mode, dependencies): allowed in no state, so every call is refused
+# with CALL_REFUSED; the reason is the `allowed` text (why no state allows it)
+FMI3_NOT_PROVIDED = {
+    "fmi3GetNumberOfVariableDependencies": "variable dependencies are not provided",
+    "fmi3GetVariableDependencies": "variable dependencies are not provided",
+    "fmi3GetIntervalDecimal": "clocks are not provided",
+    "fmi3GetIntervalFraction": "clocks are not provided",
+    "fmi3GetShiftDecimal": "clocks are not provided",
+    "fmi3GetShiftFraction": "clocks are not provided",
+    "fmi3SetIntervalDecimal": "clocks are not provided",
+    "fmi3SetIntervalFraction": "clocks are not provided",
+    "fmi3SetShiftDecimal": "clocks are not provided",
+    "fmi3SetShiftFraction": "clocks are not provided",
+    "fmi3EvaluateDiscreteStates": "Event Mode is not provided",
+    "fmi3UpdateDiscreteStates": "Event Mode is not provided",
+    "fmi3EnterContinuousTimeMode": "Model Exchange only",
+    "fmi3CompletedIntegratorStep": "Model Exchange only",
+    "fmi3SetTime": "Model Exchange only",
+    "fmi3SetContinuousStates": "Model Exchange only",
+    "fmi3GetContinuousStateDerivatives": "Model Exchange only",
+    "fmi3GetEventIndicators": "Model Exchange only",
+    "fmi3GetContinuousStates": "Model Exchange only",
+    "fmi3GetNominalsOfContinuousStates": "Model Exchange only",
+    "fmi3ActivateModelPartition": "Scheduled Execution only",
+}
 _FMI3_SETTABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)   # FMU State Settable
 _FMI3_GET = (INITIALIZATION, STEP, TERMINATED, ERROR)
 _FMI3_SET = (INSTANTIATED, INITIALIZATION, STEP)     # which variables: may_set
@@ -109,6 +135,7 @@ FMI3_CS: dict[str, tuple[str, ...]] = {
     **{f"fmi3Get{t}": _FMI3_GET for t in _FMI3_TYPES},
     **{f"fmi3Set{t}": _FMI3_SET for t in _FMI3_TYPES},
 }
+FMI3_CS.update({name: () for name in FMI3_NOT_PROVIDED})
 
 CALLS = {2: FMI2_CS, 3: FMI3_CS}
 
@@ -162,6 +189,47 @@ STEP_SIZE_ILLEGAL = "communicationStepSize = {step_size} s is not a finite numbe
 STEP_NOT_WHERE_ENDED = ("currentCommunicationPoint = {current_time} s is not where the previous step "
                         "ended ({expected_time} s)")
 
+# ---- what the model side of every build says (the C core applies it over the backend) -----
+# exitInitializationMode: one line per problem with the parameters (and inputs)
+CANNOT_INITIALIZE = "{instance}: cannot initialize: {problem}"
+# the generic checks of every variable against its table entry (fmi_layer/variables.py):
+# Reals finite; a declared minimum / maximum (written once, in the model's VARIABLES)
+NOT_FINITE = "{causality} {name} = {value} [{unit}] is not finite; a finite real number is accepted"
+BELOW_MINIMUM = "{name} = {value}{unit} must be >= {minimum}{unit}"
+ABOVE_MAXIMUM = "{name} = {value}{unit} must be <= {maximum}{unit}"
+# doStep: a step the model cannot take (Discard, nothing changed) ...
+STEP_DISCARDED = "{instance}: {function} at t = {time} s: {problem}"
+# ... and outputs that are not finite after it (Error: the instance can no longer step)
+STEP_FAILED = "{instance}: at t = {time} s: {problem}"
+# the work cap (MAX_INTERNAL_STEPS) of a step, and of the default step at initialization
+TOO_MANY_INTERNAL_STEPS = ("communication step {step_size} s needs {count:.6g} internal steps of "
+                           "{parameter} = {value} {unit}, more than the {limit} allowed in one call; "
+                           "accepted: 0 < h <= {longest:.6g} s")
+DEFAULT_STEP_TOO_LONG = ("{parameter} = {value} {unit} makes the default step of {step_size} s need "
+                         "{count:.6g} internal steps, more than the {limit} allowed in one call; "
+                         "accepted: {parameter} >= {shortest:.6g} {unit}")
+# an exception in the model's Python code (Python builds): the call fails with Error
+MODEL_RAISED = "{instance}: {function} failed: {error}"
+# a restored FMU state whose parameters exitInitializationMode would refuse (STATE_REFUSED's why)
+PARAMETERS_REFUSED = "its parameters are refused: {problems}"
+
+
+
+# The lines above reach C as printf formats FMI_RULE_FMT_<NAME> (build/ctables.py): every
+# field is a string (%s; numbers as Python writes them, made by the C layer's py_repr) except
+# these (per line: field -> conversion), and a field with a format spec ({count:.6g}) keeps it.
+C_CONVERSIONS = {"UNKNOWN_VR": {"vr": "%u"}, "NOT_CO_SIMULATION": {"type": "%d"},
+                 "STATUS_KIND_NOT_PROVIDED": {"kind": "%d"}, "REQUIRED_NULL": {"n": "%zu"},
+                 "BUFFER_TOO_SMALL": {"given": "%zu", "needed": "%zu"},
+                 "TOO_MANY_INTERNAL_STEPS": {"limit": "%d"}, "DEFAULT_STEP_TOO_LONG": {"limit": "%d"}}
+C_MESSAGES = ("CALL_REFUSED", "SET_REFUSED", "UNKNOWN_VR", "NAME_EMPTY", "NAME_NOT_UTF8",
+              "NOT_CO_SIMULATION", "WRONG_TOKEN", "NO_EVENT_MODE", "STATUS_KIND_NOT_PROVIDED",
+              "STATE_REFUSED", "EXPERIMENT_REFUSED", "STATE_UNKNOWN", "BUFFER_TOO_SMALL",
+              "NULL_ARGUMENT", "REQUIRED_NULL", "STEP_ILLEGAL", "STEP_TIME_NOT_FINITE",
+              "STEP_SIZE_ILLEGAL", "STEP_NOT_WHERE_ENDED", "CANNOT_INITIALIZE", "NOT_FINITE",
+              "BELOW_MINIMUM", "ABOVE_MAXIMUM", "STEP_DISCARDED", "STEP_FAILED",
+              "TOO_MANY_INTERNAL_STEPS", "DEFAULT_STEP_TOO_LONG", "PARAMETERS_REFUSED")
+
 
 def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
     calls = CALLS[fmi_version]
@@ -170,8 +238,14 @@ def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
     return calls[function]
 
 
-def describe_states(states) -> str:
-    return ", ".join(states) if states else "no state of a Co-Simulation FMU like this one"
+def describe_states(states, function: str | None = None) -> str:
+    """The states where a call is allowed, as the refusal line says them (a function allowed
+    in none that this FMU does not provide at all: why)."""
+    if states:
+        return ", ".join(states)
+    if function in FMI3_NOT_PROVIDED:
+        return f"no state: {function} is not provided ({FMI3_NOT_PROVIDED[function]})"
+    return "no state of a Co-Simulation FMU like this one"
 
 
 def may_call(function: str, state: str, fmi_version: int = 2) -> str | None:
@@ -180,7 +254,7 @@ def may_call(function: str, state: str, fmi_version: int = 2) -> str | None:
     if state in allowed:
         return None
     return CALL_REFUSED.format(instance="", function=function, state=state,
-                               allowed=describe_states(allowed))[2:]
+                               allowed=describe_states(allowed, function))[2:]
 
 
 def call_refusal(instance: str, function: str, state: str, fmi_version: int = 2) -> str | None:
@@ -189,7 +263,7 @@ def call_refusal(instance: str, function: str, state: str, fmi_version: int = 2)
     if state in allowed:
         return None
     return CALL_REFUSED.format(instance=instance, function=function, state=state,
-                               allowed=describe_states(allowed))
+                               allowed=describe_states(allowed, function))
 
 
 # ---- variable writes -----------------------------------------------------------------------

@@ -28,16 +28,6 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
         py_repr(v->h_internal, text, sizeof text);
         snprintf(problems[n++], PROBLEM_LENGTH, "h_internal = %s s must be a finite step > 0 s", text);
     }
-    if (n < max_problems && !(v->h_smooth >= 0.0 && isfinite(v->h_smooth))) {
-        py_repr(v->h_smooth, text, sizeof text);
-        snprintf(problems[n++], PROBLEM_LENGTH, "h_smooth = %s s must be a finite step >= 0 s (0 = off)", text);
-    }
-    if (n < max_problems && v->noise_std < 0.0) {
-        py_repr(v->noise_std, text, sizeof text);
-        snprintf(problems[n++], PROBLEM_LENGTH, "noise_std = %s rad must be >= 0 rad", text);
-    }
-    if (n < max_problems && v->encoder_counts < 0)
-        snprintf(problems[n++], PROBLEM_LENGTH, "encoder_counts = %d must be >= 0 (0 = off)", v->encoder_counts);
     return n;
 }
 

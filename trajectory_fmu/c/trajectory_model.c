@@ -17,11 +17,6 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     char text[40];
     int n = 0;
     if (max_problems < 1) return 0;
-    if (!(0 <= v->shape && v->shape < 3)) {
-        snprintf(problems[n++], PROBLEM_LENGTH, "shape = %d must be 0 (paper), 1 (sine) or 2 (point to point)",
-                 v->shape);
-        return n;
-    }
     if (v->shape == SHAPE_POINT_TO_POINT && !(v->duration > 0.0)) {
         py_repr(v->duration, text, sizeof text);
         snprintf(problems[n++], PROBLEM_LENGTH, "duration = %s s must be > 0 s", text);

@@ -38,6 +38,9 @@ INTERNAL int backend_reset(Instance *w);
 INTERNAL int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values);
 INTERNAL int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values);
 INTERNAL int backend_do_step(Instance *w, double t, double h, int no_set_prior);
+/* the values of variables vr[] as doubles (Integer and Boolean exactly), for the core's checks
+   against the table: no status, no line (physics: its block; python: its copy of the values) */
+INTERNAL void backend_values(Instance *w, const unsigned vr[], size_t n, double out[]);
 
 /* FMU states: *body NULL makes a new copy, else the copy is overwritten */
 INTERNAL int backend_get_state(Instance *w, void **body);

@@ -82,7 +82,7 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     BEGIN(fmi2ExitInitializationMode);
-    return FINISH(fmi2ExitInitializationMode, backend_exit_initialization(w));
+    return (fmi2Status)core_exit_initialization(w, CALL(fmi2ExitInitializationMode));
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c)

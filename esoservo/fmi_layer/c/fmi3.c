@@ -110,7 +110,7 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean tolera
 EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance c)
 {
     BEGIN(fmi3ExitInitializationMode);
-    return FINISH(fmi3ExitInitializationMode, backend_exit_initialization(w));
+    return (fmi3Status)core_exit_initialization(w, CALL(fmi3ExitInitializationMode));
 }
 
 EXPORT fmi3Status fmi3Terminate(fmi3Instance c)

@@ -577,6 +577,39 @@ int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, si
     return r;
 }
 
+/* A serialized state whose header is sound, of a built model that steps: its parameters checked
+ * against the table as exitInitializationMode checks them (rules.PARAMETERS_REFUSED), before the
+ * backend sees the bytes; 1 after the line. The values follow the header in table order (the
+ * independent variable is not saved): Real float64, the others int32 (saved_state.py). */
+static int restored_parameters_refused(Instance *w, const char *fn, const unsigned char *bytes, size_t size)
+{
+    SavedStateHeader h;
+    char why[1400], problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH], list[1024];
+    double value_of[FMI_RULE_N_VARIABLES + 1], x[FMI_RULE_N_CHECKED_PARAMETERS + 1];
+    size_t offset = SAVED_HEADER_SIZE, pos = 0;
+    int i, k, n;
+    if (!saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why, sizeof why))
+        return 0;   /* the backend says why */
+    if (!(h.flags & SAVED_FLAG_MODEL) || !(h.state == FMI_RULE_STEP || h.state == FMI_RULE_TERMINATED)) return 0;
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
+        int real = fmi_rule_variables[i].type == FMI_RULE_REAL;
+        if ((long)i == FMI_RULE_VR_INDEPENDENT) continue;
+        if (offset + (real ? 8u : 4u) > size) return 0;   /* too short: the backend says so */
+        value_of[i] = real ? saved_get_f64(bytes + offset) : (double)(int32_t)saved_get_u32(bytes + offset);
+        offset += real ? 8u : 4u;
+    }
+    for (k = 0; k < FMI_RULE_N_CHECKED_PARAMETERS; k++) x[k] = value_of[fmi_rule_checked_parameters[k]];
+    n = core_list_problems(fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x, problems, 0,
+                           CORE_MAX_PROBLEMS);
+    if (n == 0) return 0;
+    list[0] = '\0';
+    for (k = 0; k < n && pos < sizeof list; k++)
+        pos += (size_t)snprintf(list + pos, sizeof list - pos, "%s%s", k ? "; " : "", problems[k]);
+    snprintf(why, sizeof why, FMI_RULE_FMT_PARAMETERS_REFUSED, list);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
+    return 1;
+}
+
 int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t size, void **FMUstate)
 {
     SavedStateHeader h;
@@ -587,6 +620,7 @@ int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t s
         core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, STATE_ARGUMENT);
         return CORE_ERROR;
     }
+    if (restored_parameters_refused(w, fmi_rule_calls[call].name, bytes, size)) return CORE_ERROR;
     r = core_finish(w, call, backend_deserialize(w, bytes, size, fmi_rule_calls[call].name, &h, &body));
     if (r > CORE_WARNING) {   /* refused (the backend said why): the instance is as it was */
         if (w->state != FMI_RULE_FATAL) w->state = before;
@@ -653,12 +687,103 @@ int core_reset(Instance *w, int call)
     return s;
 }
 
-/* doStep after the layer's checks of its pointers: the arguments, the backend's step */
+/* ---- the model side's generic checks (rules.NOT_FINITE, BELOW_MINIMUM, ABOVE_MAXIMUM) -------- */
+/* the problem of variable vr holding x (its table entry: finite if Real, its declared bounds): 1
+   with the text in out, or 0 */
+static int variable_problem(unsigned vr, double x, char *out, size_t size)
+{
+    const fmi_rule_variable *v = &fmi_rule_variables[vr];
+    char text[40], bound[40], unit[48];
+    if (v->type == FMI_RULE_REAL && !isfinite(x)) {
+        py_repr(x, text, sizeof text);
+        snprintf(out, size, FMI_RULE_FMT_NOT_FINITE, v->causality, v->name, text, v->unit);
+        return 1;
+    }
+    if (!(v->has_min && x < v->min) && !(v->has_max && x > v->max)) return 0;
+    if (v->type == FMI_RULE_REAL) py_repr(x, text, sizeof text);
+    else snprintf(text, sizeof text, "%d", (int)x);
+    snprintf(unit, sizeof unit, "%s%s", *v->unit ? " " : "", v->unit);
+    if (v->has_min && x < v->min) {
+        if (v->type == FMI_RULE_REAL) py_repr(v->min, bound, sizeof bound);
+        else snprintf(bound, sizeof bound, "%d", (int)v->min);
+        snprintf(out, size, FMI_RULE_FMT_BELOW_MINIMUM, v->name, text, unit, bound, unit);
+    } else {
+        if (v->type == FMI_RULE_REAL) py_repr(v->max, bound, sizeof bound);
+        else snprintf(bound, sizeof bound, "%d", (int)v->max);
+        snprintf(out, size, FMI_RULE_FMT_ABOVE_MAXIMUM, v->name, text, unit, bound, unit);
+    }
+    return 1;
+}
+
+int core_list_problems(const unsigned vr[], size_t n, const double x[], char problems[][CORE_PROBLEM_LENGTH],
+                       int count, int max)
+{
+    size_t k;
+    for (k = 0; k < n && count < max; k++)
+        count += variable_problem(vr[k], x[k], problems[count], CORE_PROBLEM_LENGTH);
+    return count;
+}
+
+int core_value_problems(Instance *w, char problems[][CORE_PROBLEM_LENGTH], int max, int inputs)
+{
+    double x[FMI_RULE_N_CHECKED_PARAMETERS + FMI_RULE_N_CHECKED_INPUTS + 1];
+    int n;
+    backend_values(w, fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x);
+    n = core_list_problems(fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x, problems, 0, max);
+    if (!inputs) return n;
+    backend_values(w, fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x);
+    return core_list_problems(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x, problems, n, max);
+}
+
+/* exitInitializationMode: what the table says of the parameters and inputs, then the model's
+   own checks and its making (the backend) */
+int core_exit_initialization(Instance *w, int call)
+{
+    char problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH];
+    int n = core_value_problems(w, problems, CORE_MAX_PROBLEMS, 1), k;
+    for (k = 0; k < n; k++)   /* one line per problem */
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CANNOT_INITIALIZE, w->name, problems[k]);
+    return core_finish(w, call, n > 0 ? CORE_ERROR : backend_exit_initialization(w));
+}
+
+/* every step's case: all finite and within bounds, no text made */
+static int all_usable(const unsigned vr[], size_t n, const double x[])
+{
+    size_t k;
+    int ok = 1;
+    for (k = 0; k < n; k++) {
+        const fmi_rule_variable *v = &fmi_rule_variables[vr[k]];
+        ok &= (v->type != FMI_RULE_REAL || isfinite(x[k])) && !(v->has_min && x[k] < v->min)
+              && !(v->has_max && x[k] > v->max);
+    }
+    return ok;
+}
+
+/* doStep after the layer's checks of its pointers: the arguments; inputs the model cannot take
+   (Discard, nothing changed); the backend's step; outputs that are not finite (Error) */
 int core_do_step(Instance *w, int call, double t, double h, int no_set_prior)
 {
+    double x[FMI_RULE_N_CHECKED_INPUTS + FMI_RULE_N_REAL_OUTPUTS + 1];
+    char problem[CORE_PROBLEM_LENGTH], text[40];
     int s;
     if (core_step_refused(w, fmi_rule_calls[call].name, t, h)) return CORE_ERROR;
+    backend_values(w, fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x);
+    if (!all_usable(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x)) {
+        core_list_problems(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x, &problem, 0, 1);
+        py_repr(t, text, sizeof text);
+        core_say(w, CORE_DISCARD, FMI_RULE_FMT_STEP_DISCARDED, w->name, fmi_rule_calls[call].name, text, problem);
+        return core_finish(w, call, CORE_DISCARD);
+    }
     s = core_finish(w, call, backend_do_step(w, t, h, no_set_prior));
-    if (s <= CORE_WARNING) { w->t_end = t + h; w->t_end_known = 1; }
+    if (s > CORE_WARNING) return s;
+    backend_values(w, fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x);
+    if (!all_usable(fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x)) {
+        core_list_problems(fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x, &problem, 0, 1);
+        py_repr(t + h, text, sizeof text);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STEP_FAILED, w->name, text, problem);
+        return core_finish(w, call, CORE_ERROR);
+    }
+    w->t_end = t + h;
+    w->t_end_known = 1;
     return s;
 }

@@ -95,6 +95,17 @@ INTERNAL int core_setup(Instance *w, int call, int tolerance_defined, double tol
                         int stop_defined, double stop);
 INTERNAL int core_reset(Instance *w, int call);
 INTERNAL int core_do_step(Instance *w, int call, double t, double h, int no_set_prior);
+INTERNAL int core_exit_initialization(Instance *w, int call);
+
+/* ---- the model side's generic checks: every variable against its table entry --------------- */
+#define CORE_PROBLEM_LENGTH 240
+#define CORE_MAX_PROBLEMS 16
+/* the problems (finite Reals, declared min/max) of the parameters (and the inputs), one line
+   each, read through backend_values; returns the count */
+/* the problems of variables vr[] holding x[], appended to problems from `count`; the new count */
+INTERNAL int core_list_problems(const unsigned vr[], size_t n, const double x[],
+                                char problems[][CORE_PROBLEM_LENGTH], int count, int max);
+INTERNAL int core_value_problems(Instance *w, char problems[][CORE_PROBLEM_LENGTH], int max, int inputs);
 
 /* ---- the FMI 2 status queries (rules.STATUS_KINDS) ------------------------------------------ */
 enum { CORE_GET_STATUS, CORE_GET_REAL_STATUS, CORE_GET_INTEGER_STATUS, CORE_GET_BOOLEAN_STATUS,

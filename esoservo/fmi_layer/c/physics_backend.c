@@ -68,71 +68,31 @@ static double real_in(void *block, int vr)
     return *(double *)((char *)values_in(block) + model_value_offsets[vr]);
 }
 
-/* the Real variables of one causality, by value reference and where each lives in the
-   values (tables generated into model_values.h): checked every step */
-typedef struct { int count; const int *vr; const size_t *offset; } RealList;
-
-enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
-static const char *const real_causalities[3] = {"parameter", "input", "output"};
-static const RealList real_lists[3] = {
-    {MODEL_N_REAL_PARAMETERS, model_real_parameter_vrs, model_real_parameter_offsets},
-    {MODEL_N_REAL_INPUTS, model_real_input_vrs, model_real_input_offsets},
-    {MODEL_N_REAL_OUTPUTS, model_real_output_vrs, model_real_output_offsets},
-};
-
-static const RealList *reals_of(int which) { return &real_lists[which]; }
-
-/* every step's case: all finite (no text, no search) */
-static int all_finite(void *block, int which)
+/* the values of vr[] in `block`, as doubles (the FMI 3 independent variable has no field) */
+static void values_of(void *block, const unsigned vr[], size_t n, double out[])
 {
-    const RealList *list = reals_of(which);
     const char *values = (const char *)values_in(block);
-    int k, finite = 1;
-    for (k = 0; k < list->count; k++)
-        finite &= isfinite(*(const double *)(values + list->offset[k])) != 0;
-    return finite;
-}
-
-/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
-static int first_non_finite(void *block, int which, char *out, size_t size)
-{
-    const RealList *list = reals_of(which);
-    int k;
-    char text[40];
-    if (all_finite(block, which)) return 0;
-    for (k = 0; k < list->count; k++) {
-        int vr = list->vr[k];
-        double value = real_in(block, vr);
-        if (!isfinite(value)) {
-            const fmi_rule_variable *var = &fmi_rule_variables[vr];
-            py_repr(value, text, sizeof text);
-            snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
-                     real_causalities[which], var->name, text, var->unit);
-            return 1;
-        }
+    size_t k;
+    for (k = 0; k < n; k++) {
+        size_t offset = model_value_offsets[vr[k]];
+        if (offset == NO_FIELD) out[k] = 0.0;
+        else if (fmi_rule_variables[vr[k]].type == FMI_RULE_REAL) out[k] = *(const double *)(values + offset);
+        else out[k] = (double)*(const int *)(values + offset);
     }
-    return 0;
 }
 
-/* what exitInitializationMode refuses; a restored FMU state is checked without its inputs
- * (inputs 0): a host may have set a non-finite input before saving it */
-static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int inputs)
+void backend_values(Instance *w, const unsigned vr[], size_t n, double out[])
 {
-    char bad[PROBLEM_LENGTH];
+    values_of(w->backend, vr, n, out);
+}
+
+/* what the model itself refuses (model_check: what no table entry says, e.g. relations between
+ * parameters), then the work cap of the default step (rules.DEFAULT_STEP_TOO_LONG); the table's
+ * checks (fmu_core.c) come first */
+static int model_problems(void *block, char problems[][PROBLEM_LENGTH])
+{
     const Values *v = values_in(block);
-    int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
-    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
-    for (c = 0; c < (inputs ? 2 : 1); c++) {
-        if (first_non_finite(block, causalities[c], bad, sizeof bad)) {
-            /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
-            const char *name = strchr(bad, ' ') + 1;
-            size_t length = (size_t)(strchr(name, ' ') - name);
-            int named = 0;
-            for (k = 0; k < n; k++)
-                if (strncmp(problems[k], name, length) == 0 && problems[k][length] == ' ') named = 1;
-            if (!named) snprintf(problems[n++], PROBLEM_LENGTH, "%s", bad);
-        }
-    }
+    int n = model_check(v, problems, MAX_PROBLEMS - 1);   /* each names its unit */
     if (n == 0) {   /* Ts / h_internal so short that a default step is unbounded work */
         unsigned parameter = 0;
         double dt = MODEL_DEFAULT_STEP, count = model_internal_steps(v, dt, &parameter);
@@ -142,8 +102,7 @@ static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int 
             char value_text[40], dt_text[40];
             py_repr(value, value_text, sizeof value_text);
             py_repr(dt, dt_text, sizeof dt_text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s makes the default step of %s s need %.6g "
-                     "internal steps, more than the %d allowed in one call; accepted: %s >= %.6g %s",
+            snprintf(problems[n++], PROBLEM_LENGTH, FMI_RULE_FMT_DEFAULT_STEP_TOO_LONG,
                      fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit, dt_text,
                      count, FMI_RULE_MAX_INTERNAL_STEPS, fmi_rule_variables[parameter].name, shortest,
                      fmi_rule_variables[parameter].unit);
@@ -163,7 +122,7 @@ static void build(void *block, double start_time)
 static void build_if_accepted(Instance *w)
 {
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    if (parameter_problems(w->backend, problems, 1) == 0)
+    if (core_value_problems(w, problems, MAX_PROBLEMS, 1) == 0 && model_problems(w->backend, problems) == 0)
         build(w->backend, w->start_time);
 }
 
@@ -227,55 +186,43 @@ int backend_reset(Instance *w)
 int backend_exit_initialization(Instance *w)
 {
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    int n = parameter_problems(w->backend, problems, 1), k;
+    int n = model_problems(w->backend, problems), k;
     for (k = 0; k < n; k++)   /* one line per problem */
-        core_say(w, CORE_ERROR, "%s: cannot initialize: %s", w->name, problems[k]);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CANNOT_INITIALIZE, w->name, problems[k]);
     if (n > 0) return CORE_ERROR;
     build(w->backend, w->start_time);
     return CORE_OK;
 }
 
+/* the step after the core's checks of its arguments and inputs: the work cap, the model's own
+   refusal (Discard, nothing changed), the step and the outputs (which the core checks) */
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
     const char *function = FMI_RULE_FMI_VERSION == 2 ? "fmi2DoStep" : "fmi3DoStep";
-    char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
+    char t_text[40], h_text[40], bad[PROBLEM_LENGTH];
     unsigned parameter = 0;
     double count;
     void *block = w->backend;
     (void)no_set_prior;
-    /* a step the model cannot take (Discard, nothing changed) */
     bad[0] = '\0';
-    if (!first_non_finite(block, REALS_INPUT, bad, sizeof bad)) {
-        count = model_internal_steps(values_in(block), h, &parameter);
-        if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
-            double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
-            char value_text[40];
-            py_repr(h, h_text, sizeof h_text);
-            py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
-            snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
-                     "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
-                     fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit,
-                     FMI_RULE_MAX_INTERNAL_STEPS, longest);
-        }
+    count = model_internal_steps(values_in(block), h, &parameter);
+    if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
+        double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
+        char value_text[40];
+        py_repr(h, h_text, sizeof h_text);
+        py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
+        snprintf(bad, sizeof bad, FMI_RULE_FMT_TOO_MANY_INTERNAL_STEPS, h_text, count,
+                 fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit,
+                 FMI_RULE_MAX_INTERNAL_STEPS, longest);
+    } else if (model_advance(model_in(block), values_in(block), t, h, bad, sizeof bad)) {
+        /* bad holds the model's reason */
+    } else {
+        model_outputs(model_in(block), values_in(block));
+        return CORE_OK;
     }
-    if (!bad[0] && model_advance(model_in(block), values_in(block), t, h, problem, sizeof problem))
-        snprintf(bad, sizeof bad, "%s", problem);
-    if (bad[0]) {
-        py_repr(t, t_text, sizeof t_text);
-        core_say(w, CORE_DISCARD, "%s: %s at t = %s s: %s", w->name, function, t_text, bad);
-        return CORE_DISCARD;
-    }
-    model_outputs(model_in(block), values_in(block));
-    if (first_non_finite(block, REALS_OUTPUT, bad, sizeof bad)) {
-        py_repr(t + h, end_text, sizeof end_text);
-        core_say(w, CORE_ERROR, "%s: at t = %s s: %s", w->name, end_text, bad);
-        return CORE_ERROR;
-    }
-    /* where the last step ended moves with a step that succeeded only, in every backend
-       (core_do_step), so `time` and the saved machine agree between the builds */
-    w->t_end = t + h;
-    w->t_end_known = 1;
-    return CORE_OK;
+    py_repr(t, t_text, sizeof t_text);
+    core_say(w, CORE_DISCARD, FMI_RULE_FMT_STEP_DISCARDED, w->name, function, t_text, bad);
+    return CORE_DISCARD;
 }
 
 /* ---- FMU states: copies of the block ------------------------------------------------------------ */
@@ -435,11 +382,14 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
     }
     if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
         char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-        int n = parameter_problems(block, problems, 0);
+        int n = model_problems(block, problems);   /* the table's checks: the core's, before */
         if (n > 0) {
-            size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
-            for (k = 0; k < n && pos < why_size; k++)
-                pos += (size_t)snprintf(why + pos, why_size - pos, "%s%s", k ? "; " : "", problems[k]);
+            char list[900];
+            size_t pos = 0;
+            list[0] = '\0';
+            for (k = 0; k < n && pos < sizeof list; k++)
+                pos += (size_t)snprintf(list + pos, sizeof list - pos, "%s%s", k ? "; " : "", problems[k]);
+            snprintf(why, why_size, FMI_RULE_FMT_PARAMETERS_REFUSED, list);
             return 0;
         }
     }

@@ -479,8 +479,6 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     if (w && w->magic == 0x45534f57u) core_backend_message(w, (int)status, category, message);
 }
 
-/* what pythonfmu keeps a pointer to: our logger, env = the instance */
-typedef struct { fmi2CallbackFunctions callbacks; } Layer;
 #else
 /* pythonfmu3 calls it with its own Component as the environment: the instance is the one whose
    call is forwarded right now (or, outside calls, the one owning that Component) */
@@ -492,6 +490,78 @@ static void inner_logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3Str
 }
 #endif
 
+/* The backend's data: what pythonfmu keeps a pointer to (FMI 2: our logger, env = the instance)
+ * and our copy of every value. The core checks the values against the table (backend_values)
+ * and the host reads them: what is set is copied on its way to Python; what the FMU computes is
+ * read back once after each call that computes it (exitInitializationMode, doStep, a restored
+ * state, reset), so the host's getters in step mode and after never call into Python. */
+typedef struct {
+#if FMI_RULE_FMI_VERSION == 2
+    fmi2CallbackFunctions callbacks;
+#endif
+    double value[FMI_RULE_N_VARIABLES + 1];
+} Layer;
+
+static Layer *layer_of(Instance *w) { return (Layer *)w->backend; }
+
+void backend_values(Instance *w, const unsigned vr[], size_t n, double out[])
+{
+    size_t k;
+    for (k = 0; k < n; k++) out[k] = layer_of(w)->value[vr[k]];
+}
+
+static GetValues *const *getters_table(void);
+#define MAX_LIST (FMI_RULE_N_VARIABLES + 1)
+
+/* read vr[] of `type` from Python into the copy; the status of that get */
+static int read_back(Instance *w, int type, const unsigned vr[], size_t n)
+{
+    GetValues get = *getters_table()[type];
+    double *value = layer_of(w)->value;
+    double reals[MAX_LIST];
+    int ints[MAX_LIST];
+#if FMI_RULE_FMI_VERSION == 3
+    _Bool bools[MAX_LIST];
+#endif
+    void *out = type == FMI_RULE_REAL ? (void *)reals : (void *)ints;
+    size_t k;
+    int s;
+    if (n == 0 || !get || w->state == FMI_RULE_FATAL) return CORE_OK;
+#if FMI_RULE_FMI_VERSION == 3
+    if (type == FMI_RULE_BOOLEAN) out = bools;
+#endif
+    calling = w;
+#if FMI_RULE_FMI_VERSION == 2
+    s = (int)get(w->inner, vr, n, out);
+#else
+    s = (int)get(w->inner, vr, n, out, n);
+#endif
+    calling = NULL;
+    if (s > CORE_WARNING) return s;
+    for (k = 0; k < n; k++) {
+        if (type == FMI_RULE_REAL) value[vr[k]] = reals[k];
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = bools[k] ? 1.0 : 0.0;
+#endif
+        else value[vr[k]] = (double)ints[k];
+    }
+    return s;
+}
+
+/* the copy of what the FMU computes (every_value: of every value, after a restore or reset) */
+static void refresh(Instance *w, int every_value)
+{
+    if (every_value) {
+        read_back(w, FMI_RULE_REAL, fmi_rule_all_reals, FMI_RULE_N_ALL_REALS);
+        read_back(w, FMI_RULE_INTEGER, fmi_rule_all_integers, FMI_RULE_N_ALL_INTEGERS);
+        read_back(w, FMI_RULE_BOOLEAN, fmi_rule_all_booleans, FMI_RULE_N_ALL_BOOLEANS);
+    } else {
+        read_back(w, FMI_RULE_REAL, fmi_rule_computed_reals, FMI_RULE_N_COMPUTED_REALS);
+        read_back(w, FMI_RULE_INTEGER, fmi_rule_computed_integers, FMI_RULE_N_COMPUTED_INTEGERS);
+        read_back(w, FMI_RULE_BOOLEAN, fmi_rule_computed_booleans, FMI_RULE_N_COMPUTED_BOOLEANS);
+    }
+}
+
 /* ---- instances ---------------------------------------------------------------------------------- */
 int backend_instantiate(Instance *w, const Instantiation *a)
 {
@@ -502,16 +572,16 @@ int backend_instantiate(Instance *w, const Instantiation *a)
         free(why);
         return CORE_ERROR;
     }
+    Layer *layer = (Layer *)calloc(1, sizeof *layer);
+    if (!layer) { free(folder); core_say(w, CORE_ERROR, "%s: %s: out of memory", a->name, fn); return CORE_ERROR; }
+    w->backend = layer;
 #if FMI_RULE_FMI_VERSION == 2
     {
         const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)a->callbacks;
-        Layer *layer = (Layer *)calloc(1, sizeof *layer);
-        if (!layer) { free(folder); core_say(w, CORE_ERROR, "%s: %s: out of memory", a->name, fn); return CORE_ERROR; }
         layer->callbacks.logger = inner_logger;
         layer->callbacks.allocateMemory = cb ? cb->allocateMemory : NULL;
         layer->callbacks.freeMemory = cb ? cb->freeMemory : NULL;
         layer->callbacks.componentEnvironment = w;
-        w->backend = layer;
         /* pythonfmu's logger passes nothing on unless logging is on: always on, the core filters */
         w->inner = o_fmi2Instantiate(a->name, (fmi2Type)a->fmu_type, a->token, folder, &layer->callbacks,
                                      a->visible, fmi2True);
@@ -531,6 +601,7 @@ int backend_instantiate(Instance *w, const Instantiation *a)
         w->backend = NULL;
         return CORE_ERROR;
     }
+    refresh(w, 1);
     return CORE_OK;
 }
 
@@ -577,9 +648,25 @@ int backend_enter_initialization(Instance *w)
         if (!O(name)) return missing(w, O_NAME(name)); \
         return FORWARD(w, O(name)(w->inner)); \
     }
-PLAIN(backend_exit_initialization, ExitInitializationMode)
 PLAIN(backend_terminate, Terminate)
-PLAIN(backend_reset, Reset)
+
+int backend_exit_initialization(Instance *w)
+{
+    int s;
+    if (!O(ExitInitializationMode)) return missing(w, O_NAME(ExitInitializationMode));
+    s = FORWARD(w, O(ExitInitializationMode)(w->inner));
+    if (s < CORE_FATAL) refresh(w, 0);
+    return s;
+}
+
+int backend_reset(Instance *w)
+{
+    int s;
+    if (!O(Reset)) return missing(w, O_NAME(Reset));
+    s = FORWARD(w, O(Reset)(w->inner));
+    if (s < CORE_FATAL) refresh(w, 1);
+    return s;
+}
 
 /* ---- values ------------------------------------------------------------------------------------- */
 #if FMI_RULE_FMI_VERSION == 2
@@ -591,13 +678,36 @@ static GetValues *const getters[FMI_RULE_N_TYPES] = {&o_fmi3GetFloat64, &o_fmi3G
 static SetValues *const setters[FMI_RULE_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3SetInt32, &o_fmi3SetBoolean, &o_fmi3SetString};
 #define VALUES_ARGS(n) , (n)   /* nValues: our variables are scalars */
 #endif
+static GetValues *const *getters_table(void) { return getters; }
+
+/* the copy's values of vr[] in the FMI version's C type */
+static void from_copy(Instance *w, int type, const unsigned vr[], size_t n, void *values)
+{
+    const double *value = layer_of(w)->value;
+    size_t k;
+    for (k = 0; k < n; k++) {
+        if (type == FMI_RULE_REAL) ((double *)values)[k] = value[vr[k]];
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN) ((_Bool *)values)[k] = value[vr[k]] != 0.0;
+#endif
+        else ((int *)values)[k] = (int)value[vr[k]];
+    }
+}
 
 int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
 {
     GetValues get = *getters[type];
-    int s;
+    char problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH];
+    int s = CORE_OK;
     if (!get) return missing(w, fmi_rule_type_names[type]);
-    s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+    if (type != FMI_RULE_STRING && (w->state != FMI_RULE_INITIALIZATION
+                                    || core_value_problems(w, problems, CORE_MAX_PROBLEMS, 1) > 0)) {
+        /* what Python holds is in the copy (in initialization mode outputs follow what is set,
+           which Python computes: only from values the table accepts) */
+        from_copy(w, type, vr, n, values);
+    } else {
+        s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+    }
 #if FMI_RULE_FMI_VERSION == 3
     /* the independent variable is the layer's, as in the physics backend: pythonfmu3 drops
        fmi3EnterInitializationMode's startTime (its `time` would read 0.0 until the first step),
@@ -615,21 +725,37 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
 int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
 {
     SetValues set = *setters[type];
+    double *value = layer_of(w)->value;
+    size_t k;
+    int s;
     if (!set) return missing(w, fmi_rule_type_names[type]);
-    return FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
+    s = FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
+    if (s <= CORE_WARNING && type != FMI_RULE_STRING)
+        for (k = 0; k < n; k++) {
+            if (type == FMI_RULE_REAL) value[vr[k]] = ((const double *)values)[k];
+#if FMI_RULE_FMI_VERSION == 3
+            else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = ((const _Bool *)values)[k] ? 1.0 : 0.0;
+#endif
+            else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = ((const int *)values)[k] != 0;
+            else value[vr[k]] = (double)((const int *)values)[k];
+        }
+    return s;
 }
 
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
+    int s;
 #if FMI_RULE_FMI_VERSION == 2
     NEED(w, fmi2DoStep);
-    return FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
+    s = FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
 #else
     fmi3Boolean e1 = 0, e2 = 0, e3 = 0;   /* pythonfmu3 writes none of these: the layer does */
     double last = t;
     NEED(w, fmi3DoStep);
-    return FORWARD(w, o_fmi3DoStep(w->inner, t, h, no_set_prior, &e1, &e2, &e3, &last));
+    s = FORWARD(w, o_fmi3DoStep(w->inner, t, h, no_set_prior, &e1, &e2, &e3, &last));
 #endif
+    if (s < CORE_DISCARD) refresh(w, 0);   /* the outputs it computed, which the core checks */
+    return s;
 }
 
 /* ---- FMU states: the original's ------------------------------------------------------------------- */
@@ -647,8 +773,11 @@ int backend_get_state(Instance *w, void **body)
 
 int backend_set_state(Instance *w, void *body)
 {
+    int s;
     NEED(w, ORIGINAL_SET_STATE);
-    return FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
+    s = FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
+    if (s <= CORE_WARNING) refresh(w, 1);
+    return s;
 }
 
 void backend_free_state(Instance *w, void *body)
