@@ -358,6 +358,12 @@ def _command(args) -> int:
         if args.command == "build":
             args.dest = paths.fmu_dir(args.dest)
             check_folder(args.dest, "--out")
+            from esoservo.base.cc import CompilerError, compiler
+            try:   # every build has the C FMI layer: no compiler, no build (no unwrapped fallback)
+                compiler()
+            except CompilerError as missing:
+                print(f"esoservo build: {missing}", file=sys.stderr)
+                return 2
             from esoservo.build.python_fmi2 import build_all
             fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
             if args.fmi in ("3", "both"):

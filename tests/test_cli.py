@@ -125,3 +125,19 @@ def test_an_internal_error_is_not_reported_as_bad_input(tmp_path, monkeypatch):
     monkeypatch.setattr(esoservo.cosim.ssp_export, "export_ssp", broken)
     with pytest.raises(ValueError, match="a bug"):
         main(["export-ssp", str(CASE), "-o", str(tmp_path / "x.ssp")])
+
+
+def test_build_without_a_c_compiler_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """Every build has the C FMI layer (the rules' one applier): without a compiler `esoservo
+    build` builds nothing (no pythonfmu library alone) and says so in one line naming what it
+    looked for."""
+    from esoservo import cli
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(empty))
+    out = tmp_path / "fmus"
+    assert cli.main(["build", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(word in err[0] for word in ("$CC", "gcc", "cc")), err
+    assert not any(out.glob("**/*.fmu"))

@@ -40,6 +40,27 @@ def _values(interface, **overrides):
     return SimpleNamespace(**{v.name: overrides.get(v.name, v.start) for v in interface.VARIABLES})
 
 
+def _table_problems(interface, values):
+    """What the table declares, checked by the C layer before the model's own check(): every
+    Real parameter finite, every declared min / max (FMI: min <= value <= max), in table order."""
+    out = []
+    for v in interface.VARIABLES:
+        if v.causality not in ("parameter", "input"):
+            continue
+        x = getattr(values, v.name)
+        unit = f" {v.unit}" if v.unit else ""
+        text = repr(float(x)) if v.type == "Real" else str(int(x))
+        if v.type == "Real" and not math.isfinite(x):
+            out.append(f"{v.causality} {v.name} = {text} [{v.unit}] is not finite; a finite real number is accepted")
+        elif v.minimum is not None and x < v.minimum:
+            bound = repr(float(v.minimum)) if v.type == "Real" else str(int(v.minimum))
+            out.append(f"{v.name} = {text}{unit} must be >= {bound}{unit}")
+        elif v.maximum is not None and x > v.maximum:
+            bound = repr(float(v.maximum)) if v.type == "Real" else str(int(v.maximum))
+            out.append(f"{v.name} = {text}{unit} must be <= {bound}{unit}")
+    return out
+
+
 def _names_its_unit(interface, problem):
     """The contract: 'h_internal = -1e-05 s must be ...' gives the value with its unit."""
     name, _, rest = problem.partition(" = ")
@@ -67,12 +88,13 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     inst.set(**bad)
     inst.fmu.enterInitializationMode()
     assert _exit_initialization(inst) == FMI2_ERROR
-    problems = interface.check(_values(interface, **bad))
+    values = _values(interface, **bad)
+    problems = _table_problems(interface, values) or interface.check(values)
     assert problems and all(_names_its_unit(interface, p) for p in problems), problems
     expected = [f"bad: cannot initialize: {p}" for p in problems]
     errors = [text for status, _, text in inst.messages if status == "Error"]
-    # the model's check first, then (if not named already) the first non-finite parameter
-    assert errors[:len(expected)] == expected
+    # what the table declares (every build's C layer), else the model's own check
+    assert errors == expected
     # state error: doStep is refused with the contract's line, getters still work
     assert inst.step(2e-4) == FMI2_ERROR
     assert inst.messages[-1][2] == rules.call_refusal("bad", "fmi2DoStep", "error", 2)
@@ -261,7 +283,7 @@ def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
     with pytest.raises(FMICallException) as error:
         fmu.exitInitializationMode()
     assert error.value.status == FMI2_ERROR
-    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC) or 2 (OFCESO)")
+    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be <= 2")   # the declared maximum
     fmu.freeInstance()
 
 

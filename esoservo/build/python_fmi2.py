@@ -161,14 +161,12 @@ def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
 
 
 def make_native_loadable(fmu: Path) -> None:
-    """Wrap the binary for native hosts; without a C compiler the FMU still runs in Python hosts."""
-    import warnings
+    """Put the one C FMI layer in front of the binary (the rules' one applier): needs a C
+    compiler, no fallback to pythonfmu's library alone (NativeToolMissing without one)."""
     from esoservo.base import cc
-    from esoservo.build.wrapper import NativeToolMissing, make_native_loadable
-    try:
-        make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
-    except (NativeToolMissing, cc.CompilerError) as missing:
-        warnings.warn(f"{fmu.name}: built for Python hosts only (fmpy, ...), not native ones: {missing}")
+    from esoservo.build.wrapper import make_native_loadable, without_windows_binary
+    make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
+    without_windows_binary(fmu)
 
 
 # ---- model description ---------------------------------------------------------------

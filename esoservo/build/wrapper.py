@@ -228,8 +228,7 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
     """
     fmu_path = Path(fmu_path)
     if not cc:
-        raise NativeToolMissing("no C compiler (gcc) found: install gcc "
-                                "(apt-get install gcc) to make FMUs loadable by native hosts")
+        raise NativeToolMissing(NO_COMPILER)
     facts = facts or python_facts(extra_pythonpath)
 
     with zipfile.ZipFile(fmu_path) as zf:
@@ -262,6 +261,31 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
                     orig_info = zipfile.ZipInfo(orig_arc, date_time=so_info.date_time)
                     orig_info.external_attr = so_info.external_attr or 0o755 << 16
                     dst.writestr(orig_info, original, compress_type=zipfile.ZIP_DEFLATED)
+            zf.close()
+            os.replace(out, fmu_path)
+    return fmu_path
+
+
+# the one line of a build without a C compiler (esoservo build exits 2 with it)
+NO_COMPILER = ("no C compiler: building an FMU needs one for its C FMI layer ($CC, else gcc, else cc "
+               "on PATH; Debian/Ubuntu: apt-get install gcc)")
+
+
+def without_windows_binary(fmu_path) -> Path:
+    """Drop pythonfmu(3)'s own Windows library from a Python build: no C layer stands in front of
+    it (none is compiled for Windows), so it would apply none of the rules. Windows hosts take
+    the native builds (esoservo build-native), cross-compiled for win64 where mingw exists."""
+    fmu_path = Path(fmu_path)
+    with zipfile.ZipFile(fmu_path) as zf:
+        drop = [n for n in zf.namelist() if n.startswith(("binaries/win", "binaries/x86_64-windows"))]
+        if not drop:
+            return fmu_path
+        with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
+            out = Path(tmp) / "out.fmu"
+            with zipfile.ZipFile(out, "w") as dst:
+                for info in zf.infolist():
+                    if info.filename not in drop:
+                        dst.writestr(info, zf.read(info), compress_type=info.compress_type)
             zf.close()
             os.replace(out, fmu_path)
     return fmu_path

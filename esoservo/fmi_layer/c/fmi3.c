@@ -272,24 +272,26 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
     return s;
 }
 
-/* ---- refused: what a Co-Simulation FMU without events, clocks, derivatives does not do ------------ */
+/* ---- refused: what a Co-Simulation FMU without events, clocks, derivatives does not do ------------
+ * Each of these functions has its rule entry (rules.FMI3_CS; the ones not provided at all are
+ * rules.FMI3_NOT_PROVIDED, allowed in no state): core_allowed refuses it with rules.CALL_REFUSED.
+ * `why` stays for a call a rule would allow (none today): no host line is written here. */
 static fmi3Status refused(fmi3Instance c, int call, const char *why)
 {
-    char fn[64];   /* the function: its call's name, or the first word of why */
-    Instance *w;
-    snprintf(fn, sizeof fn, "%.*s", (int)strcspn(why, " :"), why);
-    w = core_find(c, call >= 0 ? fmi_rule_calls[call].name : fn);
-    if (!w || (call >= 0 && !core_allowed(w, call))) return fmi3Error;
-    core_say(w, CORE_ERROR, "%s: %s", w->name, why);
+    Instance *w = core_find(c, fmi_rule_calls[call].name);
+    (void)why;
+    if (!w || !core_allowed(w, call)) return fmi3Error;
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_CALL_REFUSED, w->name, fmi_rule_calls[call].name,
+             fmi_rule_state_names[w->state], fmi_rule_calls[call].allowed);
     return fmi3Error;
 }
 
-#define UNPROVIDED(name) -1, #name " is not provided by this Co-Simulation FMU"
+#define UNPROVIDED(name) CALL(name), NULL
 
-EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterEventMode), "fmi3EnterEventMode: no Event Mode"); }
-EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterStepMode), "fmi3EnterStepMode: no Event Mode"); }
-EXPORT fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterConfigurationMode), "fmi3EnterConfigurationMode: no structural parameters"); }
-EXPORT fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return refused(c, CALL(fmi3ExitConfigurationMode), "fmi3ExitConfigurationMode: no structural parameters"); }
+EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterEventMode), NULL); }
+EXPORT fmi3Status fmi3EnterStepMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterStepMode), NULL); }
+EXPORT fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return refused(c, CALL(fmi3EnterConfigurationMode), NULL); }
+EXPORT fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return refused(c, CALL(fmi3ExitConfigurationMode), NULL); }
 
 EXPORT fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference vr, size_t *n)
 { (void)vr; (void)n; return refused(c, UNPROVIDED(fmi3GetNumberOfVariableDependencies)); }
@@ -300,16 +302,16 @@ EXPORT fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueRe
                                                const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                                size_t ns, fmi3Float64 r[], size_t nr)
 { (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-  return refused(c, CALL(fmi3GetDirectionalDerivative), "fmi3GetDirectionalDerivative: providesDirectionalDerivatives is false"); }
+  return refused(c, CALL(fmi3GetDirectionalDerivative), NULL); }
 EXPORT fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                            const fmi3ValueReference k[], size_t nk, const fmi3Float64 s[],
                                            size_t ns, fmi3Float64 r[], size_t nr)
 { (void)u; (void)nu; (void)k; (void)nk; (void)s; (void)ns; (void)r; (void)nr;
-  return refused(c, CALL(fmi3GetAdjointDerivative), "fmi3GetAdjointDerivative: providesAdjointDerivatives is false"); }
+  return refused(c, CALL(fmi3GetAdjointDerivative), NULL); }
 EXPORT fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                            const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
 { (void)vr; (void)nvr; (void)orders; (void)values; (void)nValues;
-  return refused(c, CALL(fmi3GetOutputDerivatives), "fmi3GetOutputDerivatives: maxOutputDerivativeOrder is 0"); }
+  return refused(c, CALL(fmi3GetOutputDerivatives), NULL); }
 EXPORT fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                                          fmi3Float64 i[], fmi3IntervalQualifier q[])
 { (void)vr; (void)nvr; (void)i; (void)q; return refused(c, UNPROVIDED(fmi3GetIntervalDecimal)); }
@@ -351,8 +353,8 @@ EXPORT fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_
 EXPORT fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
 { (void)x; (void)n; return refused(c, UNPROVIDED(fmi3GetNominalsOfContinuousStates)); }
 EXPORT fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n)
-{ (void)n; return refused(c, CALL(fmi3GetNumberOfEventIndicators), "fmi3GetNumberOfEventIndicators: Model Exchange only"); }
+{ (void)n; return refused(c, CALL(fmi3GetNumberOfEventIndicators), NULL); }
 EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n)
-{ (void)n; return refused(c, CALL(fmi3GetNumberOfContinuousStates), "fmi3GetNumberOfContinuousStates: Model Exchange only"); }
+{ (void)n; return refused(c, CALL(fmi3GetNumberOfContinuousStates), NULL); }
 EXPORT fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference clock, fmi3Float64 t)
 { (void)clock; (void)t; return refused(c, UNPROVIDED(fmi3ActivateModelPartition)); }
