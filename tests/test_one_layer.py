@@ -146,3 +146,44 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
     for name in ("theta", "omega", "tau_friction"):
         assert np.array_equal(runs[0][name], runs[1][name]), name
     assert np.ptp(runs[0]["omega"]) > 0.1                                   # it moved
+
+
+# ---- host lines in C come from rules.py (through fmi_rules.h), never hand-written -------------
+_HOST_TEXT = re.compile(r"[A-Za-z]{2,}\W+[A-Za-z]{2,}\W+[A-Za-z]{2,}")   # three words or more
+# the lines not moved into rules.py yet (resource / libpython diagnostics of python_backend.c,
+# saved_layout.h's header reasons, out-of-memory lines): this list may only shrink
+LEFT = Path(__file__).parent / "data" / "c_host_lines_left.json"
+
+
+def host_text_in_c(folder: Path) -> dict[str, list[str]]:
+    """{file: [string literal of three words or more]} in the layer's C, comments and
+    #include lines left out: text a host could be given that is not from the generated tables."""
+    found = {}
+    for f in sorted(folder.glob("*.[ch]")):
+        text = re.sub(r"/\*.*?\*/|//[^\n]*", "", f.read_text(), flags=re.S)
+        text = "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("#include"))
+        hits = sorted({s for s in re.findall(r'"((?:[^"\\\n]|\\.)*)"', text) if _HOST_TEXT.search(s)})
+        if hits:
+            found[f.name] = hits
+    return found
+
+
+def test_no_host_line_of_the_c_layer_outside_the_generated_tables():
+    import json
+    left = json.loads(LEFT.read_text())
+    new = {f: sorted(set(hits) - set(left.get(f, ()))) for f, hits in host_text_in_c(LAYER_DIR).items()}
+    assert not {f: h for f, h in new.items() if h}, (
+        "host-visible text written in C: put it in esoservo/fmi_layer/rules.py (C_MESSAGES) and use "
+        "its FMI_RULE_FMT_ macro", new)
+
+
+def test_the_host_line_check_finds_a_planted_line(tmp_path):
+    """The check above can fail: a line written by hand in a copy of the core is found."""
+    for f in LAYER_DIR.glob("*.[ch]"):
+        (tmp_path / f.name).write_text(f.read_text())
+    core = tmp_path / "fmu_core.c"
+    core.write_text(core.read_text() + '\nstatic const char *planted = "%s: the step is refused by hand";\n')
+    import json
+    left = json.loads(LEFT.read_text())
+    found = host_text_in_c(tmp_path)
+    assert set(found["fmu_core.c"]) - set(left["fmu_core.c"]) == {"%s: the step is refused by hand"}
