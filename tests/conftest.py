@@ -4,9 +4,7 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
                     once into a session tmp dir as `esoservo build` ships them: with the
-                    C wrapper (the one C FMI layer, fmi_layer/c, over python_backend.c) when
-                    gcc exists
-    fmus_python_only  the same without the wrapper (a build on a machine without gcc)
+                    C layer (the one C FMI layer, fmi_layer/c, over python_backend.c) in front
     scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
                     FMI 2 and FMI 3 builds, so tests never build into the repository
     fmu_factory     open_fmu(path, name=..., start={...}) -> Instance (see below);
@@ -14,7 +12,6 @@ Fixtures
     vendor_fmus     Path of the vendor FMUs folder; skips the test when there is none
     fmus3           {"DCMotor": Path, ...}: the FMI 3 builds as `esoservo build` ships them,
                     with the C wrapper (the same layer, FMI 3) when gcc exists
-    fmus3_python_only  the FMI 3 builds without it (pythonfmu3's library alone)
 Helpers (importable as `from conftest import ...`)
     vendor_fmus_dir()  the folder or None;  VENDOR_ENV  the environment variable
     Instance           one FMU instance with set/get by name and captured messages
@@ -78,24 +75,10 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
-def fmus_python_only(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build.python_fmi2 import build_fmu
-    dest = tmp_path_factory.mktemp("fmus_python_only")
-    return {model: build_fmu(model, dest, native=False) for model in MODELS}
-
-
-@pytest.fixture(scope="session")
 def fmus3(tmp_path_factory) -> dict[str, Path]:
     from esoservo.build.python_fmi3 import build_fmu3
     dest = tmp_path_factory.mktemp("fmus3")
     return {model: build_fmu3(model, dest, native=True) for model in MODELS}
-
-
-@pytest.fixture(scope="session")
-def fmus3_python_only(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build.python_fmi3 import build_fmu3
-    dest = tmp_path_factory.mktemp("fmus3_python_only")
-    return {model: build_fmu3(model, dest, native=False) for model in MODELS}
 
 
 def has_wrapper(fmu_path) -> bool:

@@ -563,20 +563,26 @@ def test_unusable_instance_names_are_refused_with_a_line(shipped, unzipped, name
 
 
 # ---- builds without gcc --------------------------------------------------------------------------
-def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
+def test_a_build_without_gcc_is_refused_not_shipped_unwrapped(tmp_path, monkeypatch):
+    """The C layer is the one applier of the rules: no compiler, no FMU (pythonfmu's library
+    alone would refuse nothing)."""
+    from esoservo.base.cc import CompilerError
     from esoservo.build.python_fmi2 import build_fmu
-    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
-    with pytest.warns(UserWarning, match="Python hosts only"):
-        path = build_fmu("ESOController", tmp_path)
-    assert not has_wrapper(path)
-    inst = Instance(path)
-    try:
-        inst.initialize()
-        assert inst.step(TS) == FMI2_OK
-        assert inst.step(3e-4) == FMI2_DISCARD        # pythonfmu's Discard, with the line
-        assert "communication step" in inst.errors()[-1]
-    finally:
-        inst.free()
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (base.cc) finds none
+    with pytest.raises(CompilerError, match="no-such-compiler-here"):
+        build_fmu("ESOController", tmp_path)
+    assert not list(tmp_path.glob("**/*.fmu"))
+
+
+def test_python_builds_ship_no_windows_library_without_the_layer(shipped):
+    """pythonfmu's own win64 DLL has no C layer in front: the Python builds do not ship it
+    (Windows hosts take the native builds)."""
+    import zipfile
+    for path in shipped.values():
+        with zipfile.ZipFile(path) as zf:
+            names = zf.namelist()
+        assert any(n.startswith("binaries/linux64/") for n in names), names
+        assert not [n for n in names if n.startswith("binaries/win")], names
 
 
 def test_a_scenario_runs_from_folders_with_spaces_and_non_ascii_letters(shipped, tmp_path):

@@ -212,6 +212,39 @@ def calls(inst):
         "fmi3DoStep": lambda: raw(inst, "fmi3DoStep", c_double(inst.time), c_double(TS), c_bool(True),
                                   *(byref(f) for f in flags), byref(last)),
     }
+    # the functions this FMU does not provide (rules.FMI3_NOT_PROVIDED), each with valid
+    # arguments of its C signature (FMI 3.0.2, fmi3FunctionTypes.h)
+    q = (c_int * 1)()
+    u64 = (ctypes.c_uint64 * 1)()
+    table.update({
+        "fmi3GetNumberOfVariableDependencies": lambda: raw(inst, "fmi3GetNumberOfVariableDependencies",
+                                                           c_uint(0), byref(size)),
+        "fmi3GetVariableDependencies": lambda: raw(inst, "fmi3GetVariableDependencies", c_uint(0),
+                                                   (c_size_t * 1)(), none, (c_size_t * 1)(), q, c_size_t(0)),
+        "fmi3GetIntervalDecimal": lambda: raw(inst, "fmi3GetIntervalDecimal", none, c_size_t(0), out_r, q),
+        "fmi3GetIntervalFraction": lambda: raw(inst, "fmi3GetIntervalFraction", none, c_size_t(0), u64, u64, q),
+        "fmi3GetShiftDecimal": lambda: raw(inst, "fmi3GetShiftDecimal", none, c_size_t(0), out_r),
+        "fmi3GetShiftFraction": lambda: raw(inst, "fmi3GetShiftFraction", none, c_size_t(0), u64, u64),
+        "fmi3SetIntervalDecimal": lambda: raw(inst, "fmi3SetIntervalDecimal", none, c_size_t(0), out_r),
+        "fmi3SetIntervalFraction": lambda: raw(inst, "fmi3SetIntervalFraction", none, c_size_t(0), u64, u64),
+        "fmi3SetShiftDecimal": lambda: raw(inst, "fmi3SetShiftDecimal", none, c_size_t(0), out_r),
+        "fmi3SetShiftFraction": lambda: raw(inst, "fmi3SetShiftFraction", none, c_size_t(0), u64, u64),
+        "fmi3EvaluateDiscreteStates": lambda: raw(inst, "fmi3EvaluateDiscreteStates"),
+        "fmi3UpdateDiscreteStates": lambda: raw(inst, "fmi3UpdateDiscreteStates",
+                                                *(byref(c_bool()) for _ in range(5)), byref(c_double())),
+        "fmi3EnterContinuousTimeMode": lambda: raw(inst, "fmi3EnterContinuousTimeMode"),
+        "fmi3CompletedIntegratorStep": lambda: raw(inst, "fmi3CompletedIntegratorStep", c_bool(True),
+                                                   byref(c_bool()), byref(c_bool())),
+        "fmi3SetTime": lambda: raw(inst, "fmi3SetTime", c_double(1.0)),
+        "fmi3SetContinuousStates": lambda: raw(inst, "fmi3SetContinuousStates", out_r, c_size_t(0)),
+        "fmi3GetContinuousStateDerivatives": lambda: raw(inst, "fmi3GetContinuousStateDerivatives", out_r,
+                                                         c_size_t(0)),
+        "fmi3GetEventIndicators": lambda: raw(inst, "fmi3GetEventIndicators", out_r, c_size_t(0)),
+        "fmi3GetContinuousStates": lambda: raw(inst, "fmi3GetContinuousStates", out_r, c_size_t(0)),
+        "fmi3GetNominalsOfContinuousStates": lambda: raw(inst, "fmi3GetNominalsOfContinuousStates", out_r,
+                                                         c_size_t(0)),
+        "fmi3ActivateModelPartition": lambda: raw(inst, "fmi3ActivateModelPartition", c_uint(0), c_double(0.0)),
+    })
     for t in _TYPES:
         refs, new, out, n = values.get(t, (none, (c_double * 1)(), (c_double * 1)(), 0))
         if t == "Binary":
@@ -405,7 +438,9 @@ def test_functions_of_other_interfaces_are_refused_not_thrown(open_fmu, function
     inst = open_fmu().initialize()
     args = (c_double(1.0),) if function == "fmi3SetTime" else ()
     assert raw(inst, function, *args) == ERROR
-    assert inst.errors()[-1] == f"{inst.name}: {function} is not provided by this Co-Simulation FMU"
+    # allowed in no state (FMI 3.0: Model Exchange / Event Mode functions of a CS-only FMU)
+    assert inst.errors()[-1] == rules.call_refusal(inst.name, function, "step", 3)
+    assert "is not provided" in inst.errors()[-1]
     assert inst.step(TS) == OK
 
 
@@ -544,20 +579,15 @@ def test_a_missing_resources_folder_is_refused_with_a_line(shipped, tmp_path):
 
 
 # ---- builds without gcc ----------------------------------------------------------------------------------
-def test_a_build_without_gcc_warns_and_runs_in_python_hosts(tmp_path, monkeypatch):
+def test_a_build_without_gcc_is_refused_not_shipped_unwrapped(tmp_path, monkeypatch):
+    """The C layer is the one applier of the rules: no compiler, no FMU (pythonfmu3's library
+    alone would refuse nothing)."""
+    from esoservo.base.cc import CompilerError
     from esoservo.build.python_fmi3 import build_fmu3
-    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (cosim.cc) finds none
-    with pytest.warns(UserWarning, match="Python hosts only"):
-        path = build_fmu3("ESOController", tmp_path)
-    assert not has_wrapper(path)
-    inst = Instance3(path)
-    try:
-        inst.initialize()
-        assert inst.step(TS) == OK
-        inst.set(Ts=1e-3)                     # pythonfmu3 alone: the Error line, status OK
-        assert "cannot set Ts" in inst.errors()[-1]
-    finally:
-        inst.free()
+    monkeypatch.setenv("CC", "no-such-compiler-here")   # the one driver (base.cc) finds none
+    with pytest.raises(CompilerError, match="no-such-compiler-here"):
+        build_fmu3("ESOController", tmp_path)
+    assert not list(tmp_path.glob("**/*.fmu"))
 
 
 # ---- native hosts -----------------------------------------------------------------------------------------

@@ -28,16 +28,14 @@ DISCARD, ERROR = 2, 3
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
-    """{(model, 2 | 3 | "3py"): path}: every FMU built once, FMI 2 and FMI 3 in separate folders;
-    3 as shipped (with the C wrapper where gcc exists), "3py" without it (pythonfmu3 alone)."""
+    """{(model, 2 | 3): path}: every FMU built once as shipped (the C layer in front of
+    pythonfmu / pythonfmu3), FMI 2 and FMI 3 in separate folders."""
     fmi2 = tmp_path_factory.mktemp("fmi2")
     fmi3 = tmp_path_factory.mktemp("fmi3")
-    fmi3py = tmp_path_factory.mktemp("fmi3py")
     built = {}
     for model in MODELS:
-        built[model, 2] = build_fmu(model, fmi2, native=False)
+        built[model, 2] = build_fmu(model, fmi2)
         built[model, 3] = build_fmu3(model, fmi3)
-        built[model, "3py"] = build_fmu3(model, fmi3py, native=False)
     return built
 
 
@@ -240,15 +238,14 @@ def test_esocontroller_with_the_same_inputs_gives_the_same_u(fmus):
 
 
 # ---- failures: a status, a message, and the process goes on -----------------------------
-@pytest.mark.parametrize("build", [3, "3py"])
-@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2 must be > 0"),
-                                          ({"B": math.nan}, "B = nan N.m.s/rad is not finite"),
+@pytest.mark.parametrize("build", [3])
+@pytest.mark.parametrize("values, says", [({"m": -1.0}, "m = -1.0 kg.m2 must be >= 0.0 kg.m2"),   # declared min
+                                          ({"m": 0.0}, "m = 0.0 kg.m2 must be > 0"),   # the model's own
+                                          ({"B": math.nan}, "parameter B = nan [N.m.s/rad] is not finite"),
                                           ({"h_internal": 0.0}, "h_internal = 0.0 s must be")])
 def test_bad_parameter_gives_error_and_a_message(fmus, values, says, build):
-    """One Error line at exitInitializationMode, and every later doStep returns fmi3Error. With
-    the C wrapper, exitInitializationMode itself returns fmi3Error and doStep is refused with the
-    rules' line; pythonfmu3 alone cannot return fmi3Error there (see esoservo.fmi_layer.slave3): the
-    call returns fmi3OK with the line, and the Python side refuses the steps."""
+    """One Error line at exitInitializationMode, which returns fmi3Error (the C layer); every
+    later doStep is refused with the rules' line."""
     from esoservo.fmi_layer import rules
     inst = Instance(fmus["DCMotor", build])
     wrapped = _wrapped(fmus["DCMotor", build])
@@ -275,7 +272,7 @@ def test_bad_parameter_gives_error_and_a_message(fmus, values, says, build):
         inst.free() if not wrapped else inst.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("build", [3, "3py"])
+@pytest.mark.parametrize("build", [3])
 def test_bad_controller_parameter_and_wrong_step_size(fmus, build):
     bad = Instance(fmus["ESOController", build], "bad")
     good = Instance(fmus["ESOController", build], "good")
@@ -327,7 +324,7 @@ def test_nan_input_gives_discard_and_a_message_then_recovers(fmus):
         ref.free()
 
 
-@pytest.mark.parametrize("build", [3, "3py"])
+@pytest.mark.parametrize("build", [3])
 def test_setting_the_independent_variable_is_refused_not_fatal(fmus, build):
     inst = Instance(fmus["Trajectory", build])
     try:

@@ -1,14 +1,13 @@
-"""The Python side of our FMUs' state machine (esoservo.fmi_layer.table_logic) along FMI calling
-sequences, through fmpy: the FMI 3.0 and FMI 2.0 builds without the C wrapper (what a
-machine without gcc gets: pythonfmu(3) alone between host and TableLogic). The C wrappers'
-own sequences are tests/test_fmi2_calling_sequences.py and test_fmi3_calling_sequences.py.
+"""Our Python builds (pythonfmu / pythonfmu3 behind the one C FMI layer) along FMI calling
+sequences, through fmpy, FMI 2.0 and FMI 3.0 with the same code: the C layer is the one applier
+of esoservo.fmi_layer.rules in front of the Python side (esoservo.fmi_layer.table_logic, which
+re-checks nothing). The layer's own sequences in depth are tests/test_fmi2_calling_sequences.py
+and test_fmi3_calling_sequences.py.
 
 Forbidden calls and writes log one line with status Error naming the function or the
-variable and the rule of esoservo.fmi_layer.rules, and change nothing (values read back and
-the model's later results are those of an instance that never got the call). What the
-host sees as the status follows from what pythonfmu(3) can return (see
-esoservo.fmi_layer.slave3 / table_logic): doStep gives fmi3Error (FMI 3) or fmi2Discard (FMI 2
-without the wrapper); every other call returns OK with the Error line.
+variable and the rule of esoservo.fmi_layer.rules, return Error (FMI 2.0.4 2.1.3, FMI 3.0.2
+2.2.3: fmi2Error / fmi3Error) and change nothing (values read back and the model's later
+results are those of an instance that never got the call).
 """
 from __future__ import annotations
 
@@ -31,14 +30,14 @@ MODELS = tuple(registry.MODELS)
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
-    """{(model, version): FMU path}: FMI 2 and FMI 3 without the C wrapper."""
+    """{(model, version): FMU path}: FMI 2 and FMI 3 Python builds, as shipped (the C layer in front)."""
     from esoservo.build.python_fmi2 import build_fmu
     from esoservo.build.python_fmi3 import build_fmu3
     two, three = tmp_path_factory.mktemp("fmi2-python"), tmp_path_factory.mktemp("fmi3")
     out = {}
     for model in MODELS:
-        out[model, 2] = build_fmu(model, two, native=False)
-        out[model, 3] = build_fmu3(model, three, native=False)
+        out[model, 2] = build_fmu(model, two)
+        out[model, 3] = build_fmu3(model, three)
     return out
 
 
@@ -140,8 +139,8 @@ def raw_set(inst, type_name, refs, values):
 
 
 def refused_step_status(inst):
-    """What a doStep that TableLogic refuses with Error returns in this build."""
-    return ERROR if inst.version == 3 else DISCARD
+    """What a refused doStep returns: Error (FMI 2 and FMI 3 alike, the C layer's)."""
+    return ERROR
 
 
 def func(inst, name):
@@ -177,7 +176,7 @@ def test_a_call_with_one_refused_write_writes_nothing(open_fmu, version):
     n = len(c.messages)
     status = raw_set(c, "Real", [vr["theta_meas"].valueReference, vr["Ts"].valueReference],
                      [0.5, 1e-3])
-    assert status == OK                             # pythonfmu(3): setters cannot fail
+    assert status == ERROR                          # refused whole (FMI: Error)
     assert len(lines_since(c, n)) == 1 and "cannot set Ts" in lines_since(c, n)[0]
     assert c.get("theta_meas", "Ts") == [0.0, TS]   # the allowed input was not written either
 
@@ -227,7 +226,7 @@ def test_unknown_and_mistyped_value_references(open_fmu, version):
     reals = sorted(v.valueReference for v in c.md.modelVariables
                    if v.type in ("Real", "Float64"))
     n = len(c.messages)
-    assert raw_set(c, "Real", [c.vars["theta_meas"].valueReference, 999], [0.5, 1.0]) == OK
+    assert raw_set(c, "Real", [c.vars["theta_meas"].valueReference, 999], [0.5, 1.0]) == ERROR
     lines = lines_since(c, n)
     assert len(lines) == 1 and "unknown value reference 999" in lines[0], lines
     assert c.get("theta_meas") == 0.0
