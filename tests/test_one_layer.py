@@ -17,11 +17,12 @@ import pytest
 
 from esoservo import registry
 from esoservo.build import native as build_native
+from esoservo.build import ctables
 from esoservo.build import wrapper as native
 from esoservo.build.wrapper import LAYER_DIR, layer_files
 from layout import REPO, source_files
 
-GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h"}   # made per build from Python tables
+GENERATED = {"fmi_rules.h", "saved_layout.h", "model_values.h", "servo_parameters.h"}   # per build, from Python
 # what only the FMI layer may hold: the generated rule tables and the rule lines' words
 RULE_MARKS = ("FMI_RULE_FMT_", "fmi_rule_calls", "fmi_rule_set_rules", "is not allowed in state", "FMI_RULE_CALL_")
 
@@ -81,10 +82,11 @@ def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3,
     units = [Path(w) for w in cmd if w.endswith(".c")]
     includes = {Path(w[2:]) for w in cmd if w.startswith("-I")}
     assert set(units) == {LAYER_DIR / f for f in layer_files(version, "python") if f.endswith(".c")}
-    assert includes == {LAYER_DIR, tmp_path}          # the layer and the generated fmi_rules.h
+    assert includes == {LAYER_DIR, tmp_path}          # the layer and its generated headers
     read = _included(units, tmp_path, [LAYER_DIR])
     assert read <= {(LAYER_DIR / f).resolve() for f in layer_files(version, "python")} | \
-        {(tmp_path / "fmi_rules.h").resolve()}, sorted(map(str, read))
+        {(tmp_path / f).resolve() for f in native.LAYER_GENERATED}, sorted(map(str, read))
+    assert (tmp_path / "saved_layout.h").read_text() == ctables.saved_layout_header()   # no model given
 
 
 def test_the_layer_folder_holds_the_layer_only():

@@ -117,7 +117,7 @@ def test_the_registry_and_the_native_build_import_no_python_fmu_builder():
 def test_native_sources_are_the_layer_plus_the_registered_model_files():
     from esoservo.build import native as build_native
     from esoservo.build.wrapper import layer_files
-    generated = {"eso_tables.h", "fmi_rules.h", "model_values.h", "servo_parameters.h"}
+    generated = {"eso_tables.h", "fmi_rules.h", "saved_layout.h", "model_values.h", "servo_parameters.h"}
     for name, model in registry.MODELS.items():
         for version in model.fmi_versions:
             files = set(build_native.native_sources(name, version))

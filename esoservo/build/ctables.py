@@ -321,6 +321,250 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
     return "\n".join(lines)
 
 
+# ---- saved_layout.h: the serialized FMU state of fmi_layer/saved_state.py ------------------------
+_SAVED_CODE = r"""
+static inline void saved_put_u32(unsigned char *p, uint32_t x)
+{
+    p[0] = (unsigned char)x; p[1] = (unsigned char)(x >> 8); p[2] = (unsigned char)(x >> 16);
+    p[3] = (unsigned char)(x >> 24);
+}
+
+static inline uint32_t saved_get_u32(const unsigned char *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static inline void saved_put_f64(unsigned char *p, double x)
+{
+    uint64_t bits;
+    int k;
+    memcpy(&bits, &x, sizeof bits);
+    for (k = 0; k < 8; k++) p[k] = (unsigned char)(bits >> (8 * k));
+}
+
+static inline double saved_get_f64(const unsigned char *p)
+{
+    uint64_t bits = 0;
+    double x;
+    int k;
+    for (k = 0; k < 8; k++) bits |= (uint64_t)p[k] << (8 * k);
+    memcpy(&x, &bits, sizeof x);
+    return x;
+}
+
+/* zlib's CRC-32 (reflected, polynomial 0xEDB88320) */
+static inline uint32_t saved_crc32(const unsigned char *p, size_t n)
+{
+    uint32_t crc = 0xFFFFFFFFu;
+    size_t i;
+    int k;
+    for (i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return crc ^ 0xFFFFFFFFu;
+}
+
+typedef struct {
+    uint32_t length, schema, fmi_version, flags;
+    int32_t state;
+    double start_time, t_end;
+} SavedStateHeader;
+
+/* The header of `bytes` checked in the order of saved_state.decode: 1, or 0 with the one-line
+ * reason in why. expected_length and schema 0: not known to the caller. */
+static inline int saved_check_header(const unsigned char *bytes, size_t n, size_t expected_length,
+                                     uint32_t schema, const char *model_name, uint32_t fmi_version,
+                                     SavedStateHeader *h, char *why, size_t why_size)
+{
+    char name[33];
+    if (bytes == NULL) { snprintf(why, why_size, SAVED_FMT_NULL_BUFFER); return 0; }
+    if (n < SAVED_HEADER_SIZE) { snprintf(why, why_size, SAVED_FMT_TOO_SHORT, n, SAVED_HEADER_SIZE); return 0; }
+    if (memcmp(bytes, SAVED_MAGIC, 8) != 0) { snprintf(why, why_size, SAVED_FMT_NO_MAGIC); return 0; }
+    if (saved_get_u32(bytes + 8) != SAVED_LAYOUT_VERSION) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_LAYOUT, (unsigned)saved_get_u32(bytes + 8), SAVED_LAYOUT_VERSION);
+        return 0;
+    }
+    h->length = saved_get_u32(bytes + 12);
+    if (h->length != n) { snprintf(why, why_size, SAVED_FMT_LENGTH_MISMATCH, n, (unsigned)h->length); return 0; }
+    if (expected_length && n != expected_length) {
+        snprintf(why, why_size, SAVED_FMT_WRONG_SIZE, n, expected_length);
+        return 0;
+    }
+    if (saved_crc32(bytes + SAVED_CRC_FROM, n - SAVED_CRC_FROM) != saved_get_u32(bytes + 16)) {
+        snprintf(why, why_size, SAVED_FMT_BAD_CHECKSUM);
+        return 0;
+    }
+    memcpy(name, bytes + 20, 32);
+    name[32] = '\0';
+    if (strcmp(name, model_name) != 0 || strlen(model_name) > 32) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_MODEL, model_name);
+        return 0;
+    }
+    h->schema = saved_get_u32(bytes + 52);
+    h->fmi_version = saved_get_u32(bytes + 56);
+    if (h->fmi_version != fmi_version) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_FMI, (unsigned)h->fmi_version, (unsigned)fmi_version);
+        return 0;
+    }
+    if (schema && h->schema != schema) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_SCHEMA, model_name, (unsigned)h->schema, (unsigned)schema);
+        return 0;
+    }
+    h->state = (int32_t)saved_get_u32(bytes + 60);
+    h->flags = saved_get_u32(bytes + 64);
+    h->start_time = saved_get_f64(bytes + 68);
+    h->t_end = saved_get_f64(bytes + 76);
+    if (h->state < 0 || h->state >= SAVED_N_RESTORABLE) {
+        snprintf(why, why_size, SAVED_FMT_BAD_STATE, (int)h->state, SAVED_RESTORABLE);
+        return 0;
+    }
+    if (h->flags & ~(SAVED_FLAG_T_END | SAVED_FLAG_MODEL)) {
+        snprintf(why, why_size, SAVED_FMT_BAD_FLAGS, (unsigned)h->flags);
+        return 0;
+    }
+    if ((h->flags & SAVED_FLAG_MODEL) && h->state == SAVED_STATE_INSTANTIATED) {
+        snprintf(why, why_size, SAVED_FMT_BUILT_INSTANTIATED);
+        return 0;
+    }
+    if (!isfinite(h->start_time) || !isfinite(h->t_end)) {
+        snprintf(why, why_size, SAVED_FMT_TIMES_NOT_FINITE);
+        return 0;
+    }
+    return 1;
+}
+"""
+
+_SAVED_BODY_CODE = r"""
+/* Every field of a state of this model checked, in the order of saved_state.decode (header,
+ * Booleans 0/1, the model's fields: finite where the model steps, the generator's index and
+ * flags, all zero when the model is not built): 1, or 0 with the reason in why. */
+static inline int saved_check(const unsigned char *bytes, size_t n, SavedStateHeader *h, char *why, size_t why_size)
+{
+    const unsigned char *p, *fields;
+    int i, k, built, steps;
+    char text[40];
+    if (!saved_check_header(bytes, n, SAVED_STATE_SIZE, MODEL_STATE_SCHEMA, SAVED_MODEL_NAME, SAVED_FMI_VERSION, h,
+                            why, why_size))
+        return 0;
+    built = (h->flags & SAVED_FLAG_MODEL) != 0;
+    steps = h->state == SAVED_STATE_STEP || h->state == SAVED_STATE_TERMINATED;
+    p = bytes + SAVED_HEADER_SIZE;
+    for (i = 0; i < SAVED_N_VALUES; i++) {
+        if (saved_value_kinds[i] == SAVED_VALUE_F64) { p += 8; continue; }
+        if (saved_value_kinds[i] == SAVED_VALUE_BOOLEAN) {
+            int value = (int)(int32_t)saved_get_u32(p);
+            if (value != 0 && value != 1) {
+                snprintf(why, why_size, SAVED_FMT_BAD_BOOLEAN, saved_value_names[i], value);
+                return 0;
+            }
+        }
+        p += 4;
+    }
+    fields = p;
+    for (k = 0; k < MODEL_N_SAVED; k++) {
+        if (model_saved_kinds[k] == SAVED_F64) {
+            double x = saved_get_f64(p);
+            p += 8;
+            if (built && steps && !isfinite(x)) {
+                py_repr(x, text, sizeof text);
+                snprintf(why, why_size, SAVED_FMT_FIELD_NOT_FINITE, model_saved_names[k], text);
+                return 0;
+            }
+        } else {
+            uint32_t any = 0;
+            int j, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
+            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
+            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
+            for (j = 0; j < SAVED_MT_WORDS; j++) any |= saved_get_u32(p + 4 * j);
+            p += 4 * SAVED_MT_WORDS + 16;
+            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
+                || (built && any == 0)) {
+                py_repr(gauss, text, sizeof text);
+                snprintf(why, why_size, SAVED_FMT_BAD_GENERATOR, model_saved_names[k], index, SAVED_MT_WORDS,
+                         has_gauss, text);
+                return 0;
+            }
+        }
+    }
+    if (!built) {
+        const unsigned char *q;
+        for (q = fields; q < bytes + n; q++)
+            if (*q) { snprintf(why, why_size, SAVED_FMT_FIELDS_WITHOUT_MODEL); return 0; }
+    }
+    return 1;
+}
+"""
+
+
+def saved_layout_header(variables=None, saved=None, model_name: str = "", fmi_version: int = 2,
+                        source: str = "") -> str:
+    """saved_layout.h: the layout of esoservo.fmi_layer.saved_state in C (its constants, its
+    reasons as printf formats SAVED_FMT_<NAME>, the byte access and the header check) and, with
+    `variables` and `saved` (an interface's VARIABLES and SAVED), this model's layout (size,
+    schema, value kinds, its fields) and saved_check(): every field checked. Needs pyfloat.h."""
+    from ..fmi_layer import saved_state as ss
+    restorable = ss.RESTORABLE
+    if list(restorable) != list(rules.STATES[:len(restorable)]):
+        raise ValueError("saved_state.RESTORABLE must be the first states of rules.STATES")
+    lines = [
+        f"/* Generated by build/ctables.py from esoservo/fmi_layer/saved_state.py"
+        f"{' and ' + source if source else ''}: the serialized FMU state in C,",
+        " * read with explicit little-endian byte access, never by casting the host's buffer.",
+        " * Do not edit: change saved_state.py (or the model's table and SAVED) and regenerate. */",
+        "#ifndef ESOSERVO_SAVED_LAYOUT_H", "#define ESOSERVO_SAVED_LAYOUT_H",
+        "#include <math.h>", "#include <stdint.h>", "#include <stdio.h>", "#include <string.h>",
+        '#include "pyfloat.h"', "",
+        f"#define SAVED_MAGIC {c_string(ss.MAGIC.decode('ascii'))}",
+        f"#define SAVED_LAYOUT_VERSION {ss.LAYOUT_VERSION}u",
+        f"#define SAVED_HEADER_SIZE {ss.HEADER.size}u",
+        f"#define SAVED_CRC_FROM {ss.CRC_FROM}u",
+        f"#define SAVED_FLAG_T_END {ss.FLAG_T_END}u",
+        f"#define SAVED_FLAG_MODEL {ss.FLAG_MODEL}u",
+        f"#define SAVED_MT_WORDS {ss.MT_WORDS}",
+        f"#define SAVED_REFUSED_PREFIX {c_string(ss.REFUSED_PREFIX.decode('ascii'))}",
+        f"#define SAVED_N_RESTORABLE {len(restorable)}   /* the state index: rules.STATES[0 ..] */",
+        f"#define SAVED_RESTORABLE {c_string(', '.join(restorable))}",
+        *(f"#define SAVED_STATE_{name.upper()} {rules.STATES.index(name)}"
+          for name in (rules.INSTANTIATED, rules.STEP, rules.TERMINATED)),
+        "enum { SAVED_F64 = 0, SAVED_MT19937 = 1 };   /* the kinds of a model field */",
+        "enum { SAVED_VALUE_F64 = 0, SAVED_VALUE_I32 = 1, SAVED_VALUE_BOOLEAN = 2 };   /* a value's */",
+        "/* the reasons of saved_state.py */",
+        *(f"#define SAVED_FMT_{name} "
+          f"{c_string(c_format(getattr(ss, name), conversions=ss.C_CONVERSIONS.get(name)))}"
+          for name in ss.REASONS),
+        _SAVED_CODE,
+    ]
+    if variables is not None and saved is not None:
+        kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
+        value_kind = {"Real": "SAVED_VALUE_F64", "Integer": "SAVED_VALUE_I32", "Boolean": "SAVED_VALUE_BOOLEAN"}
+        table = [v for v in variables if getattr(v, "causality", "") != "independent"]
+        lines += [
+            f"/* this model's layout: {model_name}, FMI {fmi_version}.0 */",
+            "#define SAVED_MODEL_KNOWN 1",
+            f"#define SAVED_MODEL_NAME {c_string(model_name)}",
+            f"#define SAVED_FMI_VERSION {fmi_version}u",
+            f"#define SAVED_STATE_SIZE {ss.size(table, saved)}u",
+            f"#define MODEL_STATE_SCHEMA {ss.schema(table, saved):#010x}u",
+            f"#define SAVED_N_VALUES {len(table)}",
+            f"static const int saved_value_kinds[SAVED_N_VALUES + 1] = {{"
+            + ", ".join([value_kind[v.type] for v in table] + ["0"]) + "};",
+            f"static const char *const saved_value_names[SAVED_N_VALUES + 1] = {{"
+            + ", ".join([c_string(v.name) for v in table] + ["NULL"]) + "};",
+            f"#define MODEL_N_SAVED {len(saved)}",
+            f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
+            f"static const char *const model_saved_names[MODEL_N_SAVED + 1] = {{"
+            + ", ".join([c_string(name) for name, _ in saved] + ["NULL"]) + "};",
+            f"static const int model_saved_kinds[MODEL_N_SAVED + 1] = {{"
+            + ", ".join([kinds[kind] for _, kind in saved] + ["0"]) + "};",
+            _SAVED_BODY_CODE,
+        ]
+    else:
+        lines += ["#define SAVED_MODEL_KNOWN 0   /* a pythonfmu FMU not of ours: the header only */"]
+    lines += ["#endif", ""]
+    return "\n".join(lines)
+
+
 def write_header(path, interface, fmi_version: int = 2, value_references=None) -> Path:
     """Write the header of `interface` (a module or its dotted name) to `path`, atomically."""
     if isinstance(interface, str):

@@ -107,7 +107,6 @@ from xml.etree import ElementTree as ET
 
 from esoservo import registry
 from esoservo.build import ctables
-from esoservo.fmi_layer import saved_state
 from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
 from esoservo.fmi_layer.variables import UNITS
 
@@ -136,16 +135,6 @@ def _values_header(interface, fmi_version: int, token: str) -> str:
              f"#define MODEL_DEFAULT_STEP {interface.DEFAULT_STEP!r}"]
     if hasattr(interface, "NOMINAL"):    # the suffix of the controller's nominal parameters
         lines.append(f"#define MODEL_NOMINAL_SUFFIX {ctables.c_string(interface.NOMINAL)}")
-    saved = getattr(interface, "SAVED", ())
-    kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
-    lines += ["", "/* the model's fields in a saved FMU state: interface.SAVED (fmi_layer/saved_state.py) */",
-              f"#define MODEL_STATE_SCHEMA {saved_state.schema(interface.VARIABLES, saved):#010x}u",
-              f"#define MODEL_N_SAVED {len(saved)}",
-              f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
-              "static const char *const model_saved_names[MODEL_N_SAVED] = {"
-              + ", ".join(ctables.c_string(name) for name, _ in saved) + "};",
-              "static const int model_saved_kinds[MODEL_N_SAVED] = {"
-              + ", ".join(kinds[kind] for _, kind in saved) + "};"]
     lines += ["", "typedef struct {"]
     table = [r for r in rows if r.causality != "independent"]
     lines += [f"    {ctype[r.type]} {r.name};   /* {r.unit or r.type} */" for r in table]
@@ -154,17 +143,7 @@ def _values_header(interface, fmi_version: int, token: str) -> str:
     lines += ["};", "", "static const size_t model_value_offsets[] = {"]
     lines += [f"    {'(size_t)-1' if r.causality == 'independent' else f'offsetof(Values, {r.name})'},"
               for r in rows]
-    lines += ["};", "",
-              "/* the Real variables of each causality, checked for finite values: value references",
-              " * and offsets in Values (a -1 / 0 ends each list: C has no empty arrays) */"]
-    for causality in ("parameter", "input", "output"):
-        reals = [r for r in table if r.type == "Real" and r.causality == causality]
-        lines += [f"#define MODEL_N_REAL_{causality.upper()}S {len(reals)}",
-                  f"static const int model_real_{causality}_vrs[] = {{"
-                  + ", ".join([str(r.vr) for r in reals] + ["-1"]) + "};",
-                  f"static const size_t model_real_{causality}_offsets[] = {{"
-                  + ", ".join([f"offsetof(Values, {r.name})" for r in reals] + ["0"]) + "};"]
-    lines += ["", "#endif", ""]
+    lines += ["};", "", "#endif", ""]
     return "\n".join(lines)
 
 
@@ -184,6 +163,8 @@ def native_sources(model: str, fmi_version: int) -> dict[str, str]:
         files["servo_parameters.h"] = servo_parameters_header()
     files["fmi_rules.h"] = ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
                                            interface.__name__)
+    files["saved_layout.h"] = ctables.saved_layout_header(interface.VARIABLES, getattr(interface, "SAVED", ()),
+                                                          interface.MODEL_NAME, fmi_version, interface.__name__)
     files["model_values.h"] = _values_header(interface, fmi_version, "")
     token = _token(model, fmi_version, files)
     files["model_values.h"] = _values_header(interface, fmi_version, token)

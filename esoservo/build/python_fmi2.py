@@ -74,7 +74,7 @@ def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = 
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         rewrite_model_description(fmu, lambda xml: complete_model_description(xml, interface))
         if native:
-            make_native_loadable(fmu)
+            make_native_loadable(fmu, interface)
         return install_fmu(fmu, dest_dir / registry.fmu_file_name(model, 2))
 
 
@@ -160,12 +160,13 @@ def build_all(dest_dir: Path | None = None, native: bool = True) -> list[Path]:
             if 2 in source.fmi_versions]
 
 
-def make_native_loadable(fmu: Path) -> None:
+def make_native_loadable(fmu: Path, interface=None) -> None:
     """Put the one C FMI layer in front of the binary (the rules' one applier): needs a C
-    compiler, no fallback to pythonfmu's library alone (NativeToolMissing without one)."""
+    compiler, no fallback to pythonfmu's library alone (CompilerError without one)."""
     from esoservo.base import cc
     from esoservo.build.wrapper import make_native_loadable, without_windows_binary
-    make_native_loadable(fmu, cc.compiler())   # the one compiler driver: $CC, else gcc, else cc
+    # the one compiler driver: $CC, else gcc, else cc
+    make_native_loadable(fmu, cc.compiler(), interface=interface)
     without_windows_binary(fmu)
 
 

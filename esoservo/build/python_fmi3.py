@@ -76,7 +76,7 @@ def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None =
         rewrite_model_description(built, lambda xml: complete_model_description3(
             xml, interface, defaults))
         if native:
-            build.make_native_loadable(built)
+            build.make_native_loadable(built, interface)
         return install_fmu(built, dest)
 
 

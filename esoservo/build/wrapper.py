@@ -40,8 +40,10 @@ __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts
 # The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
 # files. Each build compiles the core, the function layer of its FMI version and its backend.
 LAYER_DIR = paths.FMI_LAYER_C
-LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "saved_layout.h", "pyfloat.c",
-              "pyfloat.h")
+LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "pyfloat.c", "pyfloat.h")
+# generated for each build beside them (build/ctables.py): the rules and variable table, the
+# serialized FMU state's layout (fmi_layer/saved_state.py; with the model's fields when known)
+LAYER_GENERATED = ("fmi_rules.h", "saved_layout.h")
 LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
 LAYER_BACKEND = {"physics": ("physics_backend.c", "model.h"),   # our C physics (build_native)
                  "python": ("python_backend.c",)}               # pythonfmu / pythonfmu3 (this module)
@@ -182,10 +184,12 @@ def _run(cmd: list[str]) -> str:
 
 
 def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: list[str],
-                    model_description: bytes) -> None:
+                    model_description: bytes, interface=None) -> None:
     """Compile the C FMI layer (layer_files(version, "python")) into `out` with the
     state-machine tables of `model_description`
-    (esoservo.build.ctables from its variables and esoservo.fmi_layer.rules) and the build's facts."""
+    (esoservo.build.ctables from its variables and esoservo.fmi_layer.rules), the saved-state
+    layout (of `interface`'s VARIABLES and SAVED when given: our FMUs, every field checked in
+    C) and the build's facts."""
     from . import ctables
     root = ElementTree.fromstring(model_description)
     version = fmi_version_of(model_description)
@@ -194,6 +198,10 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: li
     tables.write_text(ctables.header(ctables.rows_from_model_description(model_description), version,
                                      root.get("modelName", ""), "modelDescription.xml"),
                       encoding="ascii")
+    layout = (ctables.saved_layout_header(interface.VARIABLES, getattr(interface, "SAVED", ()),
+                                          interface.MODEL_NAME, version, interface.__name__)
+              if interface is not None else ctables.saved_layout_header())
+    (out.parent / "saved_layout.h").write_text(layout, encoding="ascii")
     defines = {
         "NATIVE_PY_VERSION": facts.version,
         "NATIVE_LIBPYTHON_SONAME": facts.libpython_soname,
@@ -217,13 +225,14 @@ def compile_wrapper(out: Path, facts: PythonFacts, model_identifier: str, cc: li
 
 
 def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
-                         facts: PythonFacts | None = None) -> Path:
+                         facts: PythonFacts | None = None, interface=None) -> Path:
     """Post-process the pythonfmu FMU at `fmu_path` in place; returns its path.
 
     cc: the C compiler command as words (esoservo.base.cc.compiler()); None: there is none.
     extra_pythonpath: folders the embedded Python must also search (appended
     to PYTHONPATH by the wrapper when they exist on the importing machine).
     facts: the Python to bake in (default: this one; tests use others).
+    interface: our model's interface module (its saved-state layout is checked in C).
     Raises NativeToolMissing without a compiler, NativeBuildError otherwise.
     """
     fmu_path = Path(fmu_path)
@@ -247,7 +256,7 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
 
         with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
             wrapper = Path(tmp) / f"{mid}.so"
-            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"))
+            compile_wrapper(wrapper, facts, mid, cc, zf.read("modelDescription.xml"), interface)
             so_info = zf.getinfo(so_arc)
             out = Path(tmp) / "out.fmu"
             with zipfile.ZipFile(out, "w") as dst:

@@ -53,6 +53,41 @@ MT_WORDS = 624
 KIND_FORMAT = {"f64": "d", "mt19937": f"{MT_WORDS}Iiid"}
 
 
+# Why a buffer is refused, one line each: the reasons of every build. The C layer checks every
+# field before anything else sees the bytes (fmi_layer/c/saved_layout.h, generated from this
+# module by build/ctables.py: these lines as printf formats, fields %s unless C_CONVERSIONS
+# says otherwise); `decode` here reads what the layer accepted, with the same checks for a
+# Python caller.
+NULL_BUFFER = "the buffer is NULL"
+TOO_SHORT = "{size} bytes, fewer than the {header} of the header"
+NO_MAGIC = "no ESOSTATE magic: not a serialized FMU state of our FMUs"
+OTHER_LAYOUT = "layout version {version}; this build reads version {ours}"
+LENGTH_MISMATCH = "{size} bytes, but its header says {length}"
+WRONG_SIZE = "{size} bytes; a state of this FMU has {expected}"
+BAD_CHECKSUM = "the checksum does not match: the bytes were changed"
+OTHER_MODEL = "a state of another model, not of {model}"
+OTHER_FMI = "a state of an FMI {fmi} build; this one is FMI {ours}"
+OTHER_SCHEMA = "a state of another version of {model} (schema {schema:08x}; this one: {ours:08x})"
+BAD_STATE = "state index {state} is not one of {states}"
+BAD_FLAGS = "flags {flags:#x} has bits this layout does not define"
+BUILT_INSTANTIATED = "a built model in state instantiated"
+TIMES_NOT_FINITE = "start time or step end is not finite"
+BAD_BOOLEAN = "Boolean {name} = {value}: 0 or 1 is accepted"
+FIELD_NOT_FINITE = "model field {name} = {value} is not finite"
+BAD_GENERATOR = ("model field {name}: generator index {index} (0..{words}), has_gauss {has_gauss} (0/1), "
+                 "gauss_next {gauss} (finite) or all-zero words")
+FIELDS_WITHOUT_MODEL = "model fields are set although the model is not built"
+REASONS = ("NULL_BUFFER", "TOO_SHORT", "NO_MAGIC", "OTHER_LAYOUT", "LENGTH_MISMATCH", "WRONG_SIZE",
+           "BAD_CHECKSUM", "OTHER_MODEL", "OTHER_FMI", "OTHER_SCHEMA", "BAD_STATE", "BAD_FLAGS",
+           "BUILT_INSTANTIATED", "TIMES_NOT_FINITE", "BAD_BOOLEAN", "FIELD_NOT_FINITE", "BAD_GENERATOR",
+           "FIELDS_WITHOUT_MODEL")
+C_CONVERSIONS = {"TOO_SHORT": {"size": "%zu", "header": "%u"}, "OTHER_LAYOUT": {"version": "%u", "ours": "%u"},
+                 "LENGTH_MISMATCH": {"size": "%zu", "length": "%u"},
+                 "WRONG_SIZE": {"size": "%zu", "expected": "%zu"}, "OTHER_FMI": {"fmi": "%u", "ours": "%u"},
+                 "BAD_STATE": {"state": "%d"}, "BAD_BOOLEAN": {"value": "%d"},
+                 "BAD_GENERATOR": {"index": "%d", "words": "%d", "has_gauss": "%d"}}
+
+
 class Refused(ValueError):
     """A buffer that is not a usable FMU state of this FMU; str() is the one line why."""
 
@@ -108,42 +143,41 @@ def decode(data, model_name: str, variables, saved, fmi_version: int) -> dict:
     data = bytes(data)
     expected = size(variables, saved)
     if len(data) < HEADER.size:
-        raise Refused(f"{len(data)} bytes, fewer than the {HEADER.size} of the header")
+        raise Refused(TOO_SHORT.format(size=len(data), header=HEADER.size))
     (magic, version, length, crc, name, its_schema, its_fmi, state, flags, start_time,
      t_end) = HEADER.unpack_from(data)
     if magic != MAGIC:
-        raise Refused("no ESOSTATE magic: not a serialized FMU state of our FMUs")
+        raise Refused(NO_MAGIC)
     if version != LAYOUT_VERSION:
-        raise Refused(f"layout version {version}; this build reads version {LAYOUT_VERSION}")
+        raise Refused(OTHER_LAYOUT.format(version=version, ours=LAYOUT_VERSION))
     if length != len(data):
-        raise Refused(f"{len(data)} bytes, but its header says {length}")
+        raise Refused(LENGTH_MISMATCH.format(size=len(data), length=length))
     if len(data) != expected:
-        raise Refused(f"{len(data)} bytes; a state of this FMU has {expected}")
+        raise Refused(WRONG_SIZE.format(size=len(data), expected=expected))
     if zlib.crc32(data[CRC_FROM:]) != crc:
-        raise Refused("the checksum does not match: the bytes were changed")
+        raise Refused(BAD_CHECKSUM)
     if name != model_name.encode("utf-8").ljust(32, b"\0"):
-        raise Refused(f"a state of another model, not of {model_name}")
+        raise Refused(OTHER_MODEL.format(model=model_name))
     if its_fmi != fmi_version:
-        raise Refused(f"a state of an FMI {its_fmi} build; this one is FMI {fmi_version}")
+        raise Refused(OTHER_FMI.format(fmi=its_fmi, ours=fmi_version))
     ours = schema(variables, saved)
     if its_schema != ours:
-        raise Refused(f"a state of another version of {model_name} (schema {its_schema:08x}; "
-                      f"this one: {ours:08x})")
+        raise Refused(OTHER_SCHEMA.format(model=model_name, schema=its_schema, ours=ours))
     if not 0 <= state < len(rules.STATES) or rules.STATES[state] not in RESTORABLE:
-        raise Refused(f"state index {state} is not one of {', '.join(RESTORABLE)}")
+        raise Refused(BAD_STATE.format(state=state, states=", ".join(RESTORABLE)))
     state_name = rules.STATES[state]
     if flags & ~(FLAG_T_END | FLAG_MODEL):
-        raise Refused(f"flags {flags:#x} has bits this layout does not define")
+        raise Refused(BAD_FLAGS.format(flags=flags))
     built = bool(flags & FLAG_MODEL)
     if built and state_name == rules.INSTANTIATED:
-        raise Refused("a built model in state instantiated")
+        raise Refused(BUILT_INSTANTIATED)
     if not math.isfinite(start_time) or not math.isfinite(t_end):
-        raise Refused("start time or step end is not finite")
+        raise Refused(TIMES_NOT_FINITE)
     flat = _body(variables, saved).unpack_from(data, HEADER.size)
     values = list(flat[:len(variables)])
     for var, value in zip(variables, values):
         if var.type == "Boolean" and value not in (0, 1):
-            raise Refused(f"Boolean {var.name} = {value}: 0 or 1 is accepted")
+            raise Refused(BAD_BOOLEAN.format(name=var.name, value=value))
     steps = state_name in (rules.STEP, rules.TERMINATED)
     fields, k = [], len(variables)
     for name, kind in saved:
@@ -151,19 +185,17 @@ def decode(data, model_name: str, variables, saved, fmi_version: int) -> dict:
             value = flat[k]
             k += 1
             if built and steps and not math.isfinite(value):
-                raise Refused(f"model field {name} = {value!r} is not finite")
+                raise Refused(FIELD_NOT_FINITE.format(name=name, value=repr(value)))
             fields.append(value)
         else:
             words, index, has_gauss, gauss = flat[k:k + MT_WORDS], *flat[k + MT_WORDS:k + MT_WORDS + 3]
             k += MT_WORDS + 3
             if not 0 <= index <= MT_WORDS or has_gauss not in (0, 1) or not math.isfinite(gauss) \
                     or (built and not any(words)):
-                raise Refused(f"model field {name}: generator index {index} (0..{MT_WORDS}), "
-                              f"has_gauss {has_gauss} (0/1), gauss_next {gauss!r} (finite) or "
-                              f"all-zero words")
+                raise Refused(BAD_GENERATOR.format(name=name, index=index, words=MT_WORDS, has_gauss=has_gauss, gauss=repr(gauss)))
             fields.append((tuple(words), index, gauss if has_gauss else None))
     if not built and any(flat[len(variables):]):
-        raise Refused("model fields are set although the model is not built")
+        raise Refused(FIELDS_WITHOUT_MODEL)
     return {"state": state_name, "start_time": start_time,
             "t_end": t_end if flags & FLAG_T_END else None, "values": values,
             "fields": fields if built else None}

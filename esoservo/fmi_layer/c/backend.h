@@ -48,8 +48,9 @@ INTERNAL int backend_set_state(Instance *w, void *body);
 INTERNAL void backend_free_state(Instance *w, void *body);
 INTERNAL int backend_state_size(Instance *w, void *body, size_t *size);
 INTERNAL int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size);
-/* every field checked; the header's machine fields into h; CORE_OK, or Error after the line */
+/* after the core checked every field (saved_layout.h's saved_check) and the parameters against
+   the table (h: the header read): the backend's copy; CORE_OK, or Error after the line */
 INTERNAL int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
-                                 SavedStateHeader *h, void **body);
+                                 const SavedStateHeader *h, void **body);
 
 #endif

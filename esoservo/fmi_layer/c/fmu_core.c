@@ -581,16 +581,14 @@ int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, si
  * against the table as exitInitializationMode checks them (rules.PARAMETERS_REFUSED), before the
  * backend sees the bytes; 1 after the line. The values follow the header in table order (the
  * independent variable is not saved): Real float64, the others int32 (saved_state.py). */
-static int restored_parameters_refused(Instance *w, const char *fn, const unsigned char *bytes, size_t size)
+static int restored_parameters_refused(Instance *w, const char *fn, const unsigned char *bytes, size_t size,
+                                       const SavedStateHeader *h)
 {
-    SavedStateHeader h;
     char why[1400], problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH], list[1024];
     double value_of[FMI_RULE_N_VARIABLES + 1], x[FMI_RULE_N_CHECKED_PARAMETERS + 1];
     size_t offset = SAVED_HEADER_SIZE, pos = 0;
     int i, k, n;
-    if (!saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why, sizeof why))
-        return 0;   /* the backend says why */
-    if (!(h.flags & SAVED_FLAG_MODEL) || !(h.state == FMI_RULE_STEP || h.state == FMI_RULE_TERMINATED)) return 0;
+    if (!(h->flags & SAVED_FLAG_MODEL) || !(h->state == FMI_RULE_STEP || h->state == FMI_RULE_TERMINATED)) return 0;
     for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         int real = fmi_rule_variables[i].type == FMI_RULE_REAL;
         if ((long)i == FMI_RULE_VR_INDEPENDENT) continue;
@@ -620,7 +618,20 @@ int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t s
         core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, STATE_ARGUMENT);
         return CORE_ERROR;
     }
-    if (restored_parameters_refused(w, fmi_rule_calls[call].name, bytes, size)) return CORE_ERROR;
+    {   /* every field (saved_layout.h, generated from saved_state.py), before anything sees them */
+        char why[1024];
+#if SAVED_MODEL_KNOWN
+        int sound = saved_check(bytes, size, &h, why, sizeof why);
+#else
+        int sound = saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why,
+                                       sizeof why);
+#endif
+        if (!sound) {
+            core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fmi_rule_calls[call].name, why);
+            return CORE_ERROR;
+        }
+    }
+    if (restored_parameters_refused(w, fmi_rule_calls[call].name, bytes, size, &h)) return CORE_ERROR;
     r = core_finish(w, call, backend_deserialize(w, bytes, size, fmi_rule_calls[call].name, &h, &body));
     if (r > CORE_WARNING) {   /* refused (the backend said why): the instance is as it was */
         if (w->state != FMI_RULE_FATAL) w->state = before;

@@ -249,24 +249,7 @@ void backend_free_state(Instance *w, void *body)
 }
 
 /* ---- serialized FMU states: the layout of fmi_layer/saved_state.py (saved_layout.h) ------ */
-static size_t values_bytes(void)
-{
-    size_t n = 0;
-    int i;
-    for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
-        if (model_value_offsets[i] != NO_FIELD) n += fmi_rule_variables[i].type == FMI_RULE_REAL ? 8 : 4;
-    return n;
-}
-
-static size_t model_bytes(void)
-{
-    size_t n = 0;
-    int k;
-    for (k = 0; k < MODEL_N_SAVED; k++) n += model_saved_kinds[k] == SAVED_F64 ? 8 : SAVED_MT_WORDS * 4 + 16;
-    return n;
-}
-
-static size_t serialized_size(void) { return SAVED_HEADER_SIZE + values_bytes() + model_bytes(); }
+static size_t serialized_size(void) { return SAVED_STATE_SIZE; }
 
 int backend_state_size(Instance *w, void *body, size_t *size)
 {
@@ -321,20 +304,15 @@ int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
     return CORE_OK;
 }
 
-/* every field of `bytes` checked, in the order of saved_state.decode, into the new block
- * (zeroed): 1, or 0 with the reason in why */
-static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeader *h, void *block, char *why,
+/* `bytes` (every field checked by the core: saved_check) into the new block (zeroed): 1, or 0
+ * with the reason in why when the model refuses the restored parameters (as at exit of
+ * initialization) */
+static int decode_state(const unsigned char *bytes, const SavedStateHeader *h, void *block, char *why,
                         size_t why_size)
 {
     const unsigned char *p = bytes + SAVED_HEADER_SIZE, *fields_at;
     int i, k, built, steps;
-    double start_time;
-    char text[40];
-    if (!saved_check_header(bytes, size, serialized_size(), MODEL_STATE_SCHEMA, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h,
-                            why, why_size))
-        return 0;
     ((Block *)block)->has_model = built = (h->flags & SAVED_FLAG_MODEL) != 0;
-    start_time = h->start_time;
     steps = h->state == FMI_RULE_STEP || h->state == FMI_RULE_TERMINATED;
     for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         char *field = (char *)values_in(block) + model_value_offsets[i];
@@ -342,44 +320,9 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
         if (fmi_rule_variables[i].type == FMI_RULE_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
         *(int *)field = (int)(int32_t)saved_get_u32(p);
         p += 4;
-        if (fmi_rule_variables[i].type == FMI_RULE_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
-            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", fmi_rule_variables[i].name, *(int *)field);
-            return 0;
-        }
     }
     fields_at = p;
-    for (k = 0; k < MODEL_N_SAVED; k++) {   /* checked here, written after the model is made */
-        if (model_saved_kinds[k] == SAVED_F64) {
-            double x = saved_get_f64(p);
-            p += 8;
-            if (built && steps && !isfinite(x)) {
-                py_repr(x, text, sizeof text);
-                snprintf(why, why_size, "model field %s = %s is not finite", model_saved_names[k], text);
-                return 0;
-            }
-        } else {
-            uint32_t any = 0;
-            int j, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
-            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
-            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
-            for (j = 0; j < SAVED_MT_WORDS; j++) any |= saved_get_u32(p + 4 * j);
-            p += 4 * SAVED_MT_WORDS + 16;
-            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
-                || (built && any == 0)) {
-                py_repr(gauss, text, sizeof text);
-                snprintf(why, why_size, "model field %s: generator index %d (0..%d), has_gauss %d (0/1), "
-                         "gauss_next %s (finite) or all-zero words", model_saved_names[k], index, SAVED_MT_WORDS,
-                         has_gauss, text);
-                return 0;
-            }
-        }
-    }
-    if (!built) {
-        const unsigned char *q;
-        for (q = fields_at; q < bytes + size; q++)
-            if (*q) { snprintf(why, why_size, "model fields are set although the model is not built"); return 0; }
-        return 1;
-    }
+    if (!built) return 1;
     if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
         char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
         int n = model_problems(block, problems);   /* the table's checks: the core's, before */
@@ -393,7 +336,7 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
             return 0;
         }
     }
-    model_create(model_in(block), values_in(block), start_time);   /* the model's own copies */
+    model_create(model_in(block), values_in(block), h->start_time);   /* the model's own copies */
     {
         void *fields[MODEL_N_SAVED + 1];
         model_saved_fields(model_in(block), fields);
@@ -416,8 +359,8 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
     return 1;
 }
 
-int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
-                        void **body)
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
+                        const SavedStateHeader *h, void **body)
 {
     char why[1024];
     void *block = calloc(1, BLOCK_SIZE);
@@ -425,7 +368,8 @@ int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, co
         core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
         return CORE_ERROR;
     }
-    if (!decode_state(bytes, size, h, block, why, sizeof why)) {
+    (void)size;
+    if (!decode_state(bytes, h, block, why, sizeof why)) {
         core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
         free(block);
         return CORE_ERROR;

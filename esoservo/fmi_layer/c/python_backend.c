@@ -826,17 +826,12 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     return refused;
 }
 
-int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
-                        void **body)
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
+                        const SavedStateHeader *h, void **body)
 {
-    char why[256];
     void *inner = NULL;
     int s;
-    /* the header is checked here, before the original sees the bytes; the rest by the Python side */
-    if (!saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h, why, sizeof why)) {
-        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
-        return CORE_ERROR;
-    }
+    (void)h;   /* checked by the core; the model's own checks of the parameters: the Python side */
     NEED(w, ORIGINAL_DESERIALIZE);
     s = FORWARD(w, o_ORIGINAL_DESERIALIZE(w->inner, (const void *)bytes, size, &inner));
     if (s <= CORE_WARNING && python_refused(w, inner, fn)) s = CORE_ERROR;
