@@ -126,6 +126,15 @@ def lines_since(inst, n, status="Error"):
     return [text for s, _, text in inst.messages[n:] if s == status]
 
 
+def status_of(call, *args, **kwargs):
+    """The FMI status of a call fmpy makes (it raises on Error)."""
+    try:
+        call(*args, **kwargs)
+    except FMICallException as exc:
+        return exc.status
+    return OK
+
+
 def raw_set(inst, type_name, refs, values):
     """setReal/setFloat64/... with raw value references; returns the status."""
     fmu = inst.fmu
@@ -156,7 +165,7 @@ def test_fixed_parameter_after_initialization_is_refused_and_the_model_keeps_the
     ref = open_fmu("ESOController", version).initialize(law=0, kp=100.0, x1d=0.2)
     c = open_fmu("ESOController", version).initialize(law=0, kp=100.0, x1d=0.2)
     n = len(c.messages)
-    c.set(kp=1.0)
+    assert status_of(c.set, kp=1.0) == ERROR
     lines = lines_since(c, n)
     assert lines == [rules.SET_REFUSED.format(
         instance=c.name, name="kp", causality="parameter", variability="fixed", state="step",
@@ -194,7 +203,7 @@ def test_outputs_are_never_set(open_fmu, version, state):
     if state == "step":
         p.fmu.exitInitializationMode()
     n = len(p.messages)
-    p.set(omega=5.0)
+    assert status_of(p.set, omega=5.0) == ERROR
     assert lines_since(p, n) == [rules.SET_REFUSED.format(
         instance=p.name, name="omega", causality="output", variability="continuous",
         state=state, rule=rules.NEVER_SET["output"])]
@@ -232,9 +241,9 @@ def test_unknown_and_mistyped_value_references(open_fmu, version):
     assert c.get("theta_meas") == 0.0
     n = len(c.messages)
     law = c.vars["law"].valueReference
-    raw_set(c, "Real", [law], [1.0])
+    assert raw_set(c, "Real", [law], [1.0]) == ERROR     # law is an Integer: not a Real's reference
     lines = lines_since(c, n)
-    assert len(lines) == 1 and f"value reference {law} is law" in lines[0], lines
+    assert len(lines) == 1 and f"unknown value reference {law}; this FMU's " in lines[0], lines
     assert c.get("law") == 2
     assert max(reals) < 999
 
@@ -249,7 +258,7 @@ def test_do_step_after_terminate_is_refused(open_fmu, version):
     x = t.get("x1d")
     assert t.step(TS) == refused_step_status(t)
     assert lines_since(t, n) == [rules.CALL_REFUSED.format(
-        instance=t.name, function=f"{func(t, 'DoStep')}(t = {TS} s)", state="terminated",
+        instance=t.name, function=func(t, 'DoStep'), state="terminated",
         allowed="step")]
     assert t.get("x1d") == x
 
@@ -258,11 +267,11 @@ def test_do_step_after_terminate_is_refused(open_fmu, version):
 def test_initialization_calls_out_of_order_are_refused(open_fmu, version):
     c = open_fmu("ESOController", version).initialize()
     n = len(c.messages)
-    c.fmu.exitInitializationMode()                  # already in step
+    assert status_of(c.fmu.exitInitializationMode) == ERROR                  # already in step
     if version == 2:
-        c.fmu.enterInitializationMode()
+        assert status_of(c.fmu.enterInitializationMode) == ERROR
     else:
-        c.fmu.enterInitializationMode(startTime=0.0)
+        assert status_of(c.fmu.enterInitializationMode, startTime=0.0) == ERROR
     lines = lines_since(c, n)
     assert lines == [
         rules.CALL_REFUSED.format(instance=c.name, function=func(c, "ExitInitializationMode"),
@@ -359,7 +368,8 @@ def test_plant_step_of_too_many_rk4_steps_is_discarded(open_fmu, version):
                                                     ("DCMotor", "h_internal", "s")])
 def test_a_step_length_that_makes_the_default_step_unbounded_is_refused_at_initialization(
         open_fmu, version, model, parameter, unit):
-    inst = open_fmu(model, version).initialize(**{parameter: 1e-300})
+    inst = open_fmu(model, version)
+    assert status_of(inst.initialize, **{parameter: 1e-300}) == ERROR
     lines = [t for s, _, t in inst.messages if s == "Error"]
     assert len(lines) == 1 and "cannot initialize" in lines[0], inst.messages
     assert f"{parameter} = 1e-300 {unit}" in lines[0]
@@ -377,10 +387,15 @@ def test_a_long_trajectory_step_is_one_evaluation(open_fmu, version):
 # ---- one line per refused parameter, with its unit ------------------------------------------------------
 @pytest.mark.parametrize("version", VERSIONS)
 def test_each_refused_parameter_has_its_own_line(open_fmu, version):
-    p = open_fmu("DCMotor", version).initialize(m=0.0, kf=-1.0, noise_std=-1.0)
+    p = open_fmu("DCMotor", version)
+    assert status_of(p.initialize, m=0.0, kf=-1.0, noise_std=-1.0) == ERROR
     lines = [t for s, _, t in p.messages if s == "Error"]
-    assert len(lines) == 3, lines
-    # each names the variable, its value and unit, and the accepted range
-    assert any("m = 0.0 kg.m2" in t and "> 0" in t for t in lines), lines
-    assert any("kf = -1.0 N.m/V" in t and "> 0" in t for t in lines), lines
-    assert any("noise_std = -1.0 rad" in t and ">= 0" in t for t in lines), lines
+    # what the table declares first (kf, noise_std: minimum 0), each naming the variable, its
+    # value and unit and the accepted range; m = 0 is within its declared minimum
+    assert lines == [f"{p.name}: cannot initialize: kf = -1.0 N.m/V must be >= 0.0 N.m/V",
+                     f"{p.name}: cannot initialize: noise_std = -1.0 rad must be >= 0.0 rad"], lines
+    q = open_fmu("DCMotor", version)
+    assert status_of(q.initialize, m=0.0) == ERROR
+    lines = [t for s, _, t in q.messages if s == "Error"]
+    # then the model's own check: m > 0 strictly (no declared bound says so)
+    assert lines == [f"{q.name}: cannot initialize: m = 0.0 kg.m2 must be > 0"], lines

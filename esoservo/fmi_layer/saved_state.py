@@ -1,7 +1,7 @@
 """The serialized FMU state of our FMUs: one declared, versioned binary layout for every
-build (Python and native C, which writes and reads the same bytes: fmi_layer/native's
-fmi_layer/c/saved_layout.h and physics_backend.c), decoded with `struct` only: nothing in it is
-ever executed (no pickle, no eval).
+build (Python and native C, which writes and reads the same bytes: saved_layout.h, generated
+from this module by build/ctables.py for every compiled build, and physics_backend.c), decoded
+with `struct` only: nothing in it is ever executed (no pickle, no eval).
 
 Layout version 1, little-endian, fixed length for a model:
 
@@ -23,7 +23,8 @@ Layout version 1, little-endian, fixed length for a model:
                       f64 float64; mt19937 624 uint32 words, int32 index (0..624),
                       int32 has_gauss (0/1), float64 gauss_next (CPython's random.Random)
 
-Every field is checked before anything changes (`decode` raises Refused with one line):
+Every field is checked before anything changes, by the C layer of every build (saved_check in
+the generated saved_layout.h, with this module's reasons; refused with one line):
 magic, version, length, checksum, model, schema, FMI version, state and flags, finite
 times, Booleans 0/1, the generator's index and flags, finite physics where the model
 steps; the caller then checks the restored parameters as exitInitializationMode does
@@ -32,7 +33,6 @@ step than one set by the host.
 """
 from __future__ import annotations
 
-import math
 import struct
 import zlib
 
@@ -54,10 +54,10 @@ KIND_FORMAT = {"f64": "d", "mt19937": f"{MT_WORDS}Iiid"}
 
 
 # Why a buffer is refused, one line each: the reasons of every build. The C layer checks every
-# field before anything else sees the bytes (fmi_layer/c/saved_layout.h, generated from this
-# module by build/ctables.py: these lines as printf formats, fields %s unless C_CONVERSIONS
-# says otherwise); `decode` here reads what the layer accepted, with the same checks for a
-# Python caller.
+# field before anything else sees the bytes (saved_layout.h, generated from this module by
+# build/ctables.py: these lines as printf formats, fields %s unless C_CONVERSIONS says
+# otherwise; the checks themselves are written there once, in C); `decode` here reads what the
+# layer accepted.
 NULL_BUFFER = "the buffer is NULL"
 TOO_SHORT = "{size} bytes, fewer than the {header} of the header"
 NO_MAGIC = "no ESOSTATE magic: not a serialized FMU state of our FMUs"
@@ -136,66 +136,29 @@ def seal(data: bytes) -> bytes:
     return data[:16] + struct.pack("<I", zlib.crc32(data[CRC_FROM:])) + data[CRC_FROM:]
 
 
-def decode(data, model_name: str, variables, saved, fmi_version: int) -> dict:
-    """The checked content of `data`, or Refused (one line: what is wrong)."""
-    if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise Refused("not a byte string")
+def decode(data, variables, saved) -> dict:
+    """The content of `data`, a state the C layer accepted: every field was checked there, in
+    C, before the bytes reached Python (saved_layout.h's saved_check, generated from this
+    module: the one home of the checks; their reasons are the lines above). Only what
+    unpacking needs is checked here: the size (else Refused, WRONG_SIZE)."""
     data = bytes(data)
     expected = size(variables, saved)
-    if len(data) < HEADER.size:
-        raise Refused(TOO_SHORT.format(size=len(data), header=HEADER.size))
-    (magic, version, length, crc, name, its_schema, its_fmi, state, flags, start_time,
-     t_end) = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise Refused(NO_MAGIC)
-    if version != LAYOUT_VERSION:
-        raise Refused(OTHER_LAYOUT.format(version=version, ours=LAYOUT_VERSION))
-    if length != len(data):
-        raise Refused(LENGTH_MISMATCH.format(size=len(data), length=length))
     if len(data) != expected:
         raise Refused(WRONG_SIZE.format(size=len(data), expected=expected))
-    if zlib.crc32(data[CRC_FROM:]) != crc:
-        raise Refused(BAD_CHECKSUM)
-    if name != model_name.encode("utf-8").ljust(32, b"\0"):
-        raise Refused(OTHER_MODEL.format(model=model_name))
-    if its_fmi != fmi_version:
-        raise Refused(OTHER_FMI.format(fmi=its_fmi, ours=fmi_version))
-    ours = schema(variables, saved)
-    if its_schema != ours:
-        raise Refused(OTHER_SCHEMA.format(model=model_name, schema=its_schema, ours=ours))
-    if not 0 <= state < len(rules.STATES) or rules.STATES[state] not in RESTORABLE:
-        raise Refused(BAD_STATE.format(state=state, states=", ".join(RESTORABLE)))
-    state_name = rules.STATES[state]
-    if flags & ~(FLAG_T_END | FLAG_MODEL):
-        raise Refused(BAD_FLAGS.format(flags=flags))
-    built = bool(flags & FLAG_MODEL)
-    if built and state_name == rules.INSTANTIATED:
-        raise Refused(BUILT_INSTANTIATED)
-    if not math.isfinite(start_time) or not math.isfinite(t_end):
-        raise Refused(TIMES_NOT_FINITE)
+    (magic, version, length, crc, name, its_schema, its_fmi, state, flags, start_time,
+     t_end) = HEADER.unpack_from(data)
     flat = _body(variables, saved).unpack_from(data, HEADER.size)
     values = list(flat[:len(variables)])
-    for var, value in zip(variables, values):
-        if var.type == "Boolean" and value not in (0, 1):
-            raise Refused(BAD_BOOLEAN.format(name=var.name, value=value))
-    steps = state_name in (rules.STEP, rules.TERMINATED)
+    built = bool(flags & FLAG_MODEL)
     fields, k = [], len(variables)
     for name, kind in saved:
         if kind == "f64":
-            value = flat[k]
+            fields.append(flat[k])
             k += 1
-            if built and steps and not math.isfinite(value):
-                raise Refused(FIELD_NOT_FINITE.format(name=name, value=repr(value)))
-            fields.append(value)
         else:
             words, index, has_gauss, gauss = flat[k:k + MT_WORDS], *flat[k + MT_WORDS:k + MT_WORDS + 3]
             k += MT_WORDS + 3
-            if not 0 <= index <= MT_WORDS or has_gauss not in (0, 1) or not math.isfinite(gauss) \
-                    or (built and not any(words)):
-                raise Refused(BAD_GENERATOR.format(name=name, index=index, words=MT_WORDS, has_gauss=has_gauss, gauss=repr(gauss)))
             fields.append((tuple(words), index, gauss if has_gauss else None))
-    if not built and any(flat[len(variables):]):
-        raise Refused(FIELDS_WITHOUT_MODEL)
-    return {"state": state_name, "start_time": start_time,
+    return {"state": rules.STATES[state], "start_time": start_time,
             "t_end": t_end if flags & FLAG_T_END else None, "values": values,
             "fields": fields if built else None}

@@ -24,8 +24,8 @@ what only the model knows, and its lines are rules.py's:
   problem one Error line (the C layer then fails the call); the model made, outputs published;
 * doStep: the work cap of this step and the interface's advance() refusing a step (one Discard
   line: nothing changed); an exception in the model (one Error line);
-* FMU states: the bytes of fmi_layer/saved_state.py, checked field by field before use, with
-  the restored parameters checked as exitInitializationMode checks them.
+* FMU states: the bytes of fmi_layer/saved_state.py (every field checked by the C layer before
+  they reach Python), the restored parameters checked by the model as at exitInitializationMode.
 
 Nothing here may raise into pythonfmu(3) (its C++ turns an exception into Fatal and frees the
 Python instance): problems are logged through `_log`, which each version maps to its own status.
@@ -250,11 +250,11 @@ class TableLogic:
 
     @classmethod
     def _checked(cls, data) -> dict:
-        """The content of saved state `data`, every field checked, and the model made again
-        from it; Refused (one line) if anything is wrong. Touches no instance: pythonfmu(3)
-        call _fmu_state_from_bytes on the class."""
-        content = saved_state.decode(data, cls.INTERFACE.MODEL_NAME, cls.INTERFACE.VARIABLES,
-                                     getattr(cls.INTERFACE, "SAVED", ()), cls.FMI_VERSION)
+        """The content of saved state `data` (every field checked by the C layer in front), the
+        restored parameters checked by the model as exitInitializationMode checks them, and the
+        model made again from it; Refused (one line) if the model refuses. Touches no
+        instance: pythonfmu(3) call _fmu_state_from_bytes on the class."""
+        content = saved_state.decode(data, cls.INTERFACE.VARIABLES, getattr(cls.INTERFACE, "SAVED", ()))
         candidate = cls.__new__(cls)   # the restored values, checked as exitInitializationMode does
         candidate._init_table_state()
         for var, value in zip(candidate.VARIABLES, content["values"]):
