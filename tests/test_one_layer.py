@@ -152,14 +152,12 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
 
 # ---- host lines in C come from rules.py (through fmi_rules.h), never hand-written -------------
 _HOST_TEXT = re.compile(r"[A-Za-z]{2,}\W+[A-Za-z]{2,}\W+[A-Za-z]{2,}")   # three words or more
-# the lines not moved into rules.py yet (resource / libpython diagnostics of python_backend.c,
-# saved_layout.h's header reasons, out-of-memory lines): this list may only shrink
-LEFT = Path(__file__).parent / "data" / "c_host_lines_left.json"
 
 
 def host_text_in_c(folder: Path) -> dict[str, list[str]]:
     """{file: [string literal of three words or more]} in the layer's C, comments and
-    #include lines left out: text a host could be given that is not from the generated tables."""
+    #include lines left out: text a host could be given that is not from the generated tables
+    (rules.C_MESSAGES, saved_state.REASONS)."""
     found = {}
     for f in sorted(folder.glob("*.[ch]")):
         text = re.sub(r"/\*.*?\*/|//[^\n]*", "", f.read_text(), flags=re.S)
@@ -171,21 +169,31 @@ def host_text_in_c(folder: Path) -> dict[str, list[str]]:
 
 
 def test_no_host_line_of_the_c_layer_outside_the_generated_tables():
-    import json
-    left = json.loads(LEFT.read_text())
-    new = {f: sorted(set(hits) - set(left.get(f, ()))) for f, hits in host_text_in_c(LAYER_DIR).items()}
-    assert not {f: h for f, h in new.items() if h}, (
+    assert host_text_in_c(LAYER_DIR) == {}, (
         "host-visible text written in C: put it in esoservo/fmi_layer/rules.py (C_MESSAGES) and use "
-        "its FMI_RULE_FMT_ macro", new)
+        "its FMI_RULE_FMT_ macro")
 
 
 def test_the_host_line_check_finds_a_planted_line(tmp_path):
-    """The check above can fail: a line written by hand in a copy of the core is found."""
+    """The check above can fail: a line written by hand in a copy of the core is found, and one
+    in a comment is not."""
     for f in LAYER_DIR.glob("*.[ch]"):
         (tmp_path / f.name).write_text(f.read_text())
     core = tmp_path / "fmu_core.c"
-    core.write_text(core.read_text() + '\nstatic const char *planted = "%s: the step is refused by hand";\n')
-    import json
-    left = json.loads(LEFT.read_text())
-    found = host_text_in_c(tmp_path)
-    assert set(found["fmu_core.c"]) - set(left["fmu_core.c"]) == {"%s: the step is refused by hand"}
+    core.write_text(core.read_text() + '\n/* "a line in a comment only" */\n'
+                    'static const char *planted = "%s: the step is refused by hand";\n')
+    assert host_text_in_c(tmp_path) == {"fmu_core.c": ["%s: the step is refused by hand"]}
+
+
+def test_the_generated_headers_carry_every_line():
+    """Every line of rules.C_MESSAGES and saved_state.REASONS is in the generated headers, as
+    its printf format."""
+    from esoservo.fmi_layer import rules, saved_state
+    from esoservo.plant_fmu import interface
+    text = ctables.header(interface.VARIABLES, 3, interface.MODEL_NAME)
+    layout = ctables.saved_layout_header(interface.VARIABLES, interface.SAVED, interface.MODEL_NAME, 3)
+    for name in rules.C_MESSAGES:
+        assert f"#define FMI_RULE_FMT_{name} " in text, name
+    for name in saved_state.REASONS:
+        assert f"#define SAVED_FMT_{name} " in layout, name
+    assert '#define FMI_RULE_FMT_TOO_MANY_INTERNAL_STEPS "communication step %s s needs %.6g internal steps' in text

@@ -239,14 +239,17 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         "",
         f"/* calls: the states where each FMI {fmi_version}.0 CS function may be called */",
         "enum { " + ", ".join(f"FMI_RULE_CALL_{name}" for name in calls) + ", FMI_RULE_N_CALLS };",
-        "typedef struct { const char *name; unsigned mask; const char *allowed; int next; } fmi_rule_call;",
+        "/* not_provided: why the function fails where it is allowed (rules.NOT_PROVIDED_WHY), or NULL */",
+        "typedef struct { const char *name; unsigned mask; const char *allowed; int next; const char *not_provided; } "
+        "fmi_rule_call;",
         "static const fmi_rule_call fmi_rule_calls[FMI_RULE_N_CALLS] = {",
     ]
     for name, allowed in calls.items():
         nxt = transitions.get(name)
         lines.append(f"    {{{c_string(name)}, {mask(allowed)}, "
                      f"{c_string(rules.describe_states(allowed, name))}, "
-                     f"{'FMI_RULE_' + nxt.upper() if nxt else -1}}},")
+                     f"{'FMI_RULE_' + nxt.upper() if nxt else -1}, "
+                     f"{c_string(rules.NOT_PROVIDED_WHY.get(name))}}},")
     lines += ["};", ""]
 
     # write rules: one row per distinct pattern over the states

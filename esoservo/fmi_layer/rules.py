@@ -208,6 +208,75 @@ TOO_MANY_INTERNAL_STEPS = ("communication step {step_size} s needs {count:.6g} i
 DEFAULT_STEP_TOO_LONG = ("{parameter} = {value} {unit} makes the default step of {step_size} s need "
                          "{count:.6g} internal steps, more than the {limit} allowed in one call; "
                          "accepted: {parameter} >= {shortest:.6g} {unit}")
+# a function allowed in its state whose capability this FMU does not have (the model
+# description says so): Error with this line
+NOT_PROVIDED = "{instance}: {function}: {why}"
+NOT_PROVIDED_WHY = {
+    "fmi2GetDirectionalDerivative": "directional derivatives are not provided (providesDirectionalDerivative is false)",
+    "fmi2SetRealInputDerivatives": ("input derivatives are not used (maxOutputDerivativeOrder and "
+                                    "canInterpolateInputs are 0/false)"),
+    "fmi2GetRealOutputDerivatives": "output derivatives are not provided (maxOutputDerivativeOrder is 0)",
+    "fmi3GetDirectionalDerivative": "providesDirectionalDerivatives is false",
+    "fmi3GetAdjointDerivative": "providesAdjointDerivatives is false",
+    "fmi3GetOutputDerivatives": "maxOutputDerivativeOrder is 0",
+}
+# the layer's own resources and the host's pointers
+CALL_FAILED = "{instance}: {function}: {why}"
+OUT_OF_MEMORY = "out of memory"
+INSTANCE_OUT_OF_MEMORY = "{instance}: {function}: out of memory"
+STATE_OUT_OF_MEMORY = "{instance}: out of memory for an FMU state"
+TOO_MANY_INSTANCES = "{instance}: more than {limit} instances alive; free some first"
+TOO_MANY_STATES = "{instance}: more than {limit} FMU states alive; free some first"
+NOT_LIVE = ("{function}: {pointer} is not a live instance of this FMU (freed already, or never returned by "
+            "{instantiate}); the call is refused")
+AFTER_FATAL = ("{instance}: {function} refused: this instance returned {fatal} from {call} (a Python "
+               "exception, reported above); only {free} is allowed now")
+CATEGORIES_NULL = "{instance}: {function}: categories[] is NULL with nCategories = {n}"
+REFS_OR_VALUES_NULL = "{instance}: {function}: the value references or the values are NULL with {n} value references"
+REFS_NULL = "{instance}: {function}: the value references are NULL with {n} value references"
+N_VALUES = ("{instance}: {function}: nValues = {n_values}, but the {n} value references name scalar "
+            "variables (nValues must be {n})")
+STEP_RESULTS_NULL = ("{instance}: {function}: eventHandlingNeeded, terminateSimulation, earlyReturn and "
+                     "lastSuccessfulTime must point to variables of the host")
+# the Python builds' C layer (python_backend.c): pythonfmu(3)'s library, the Python it needs,
+# the resources folder it reads
+MISSING_FUNCTION = "{instance}: {function} is not provided by {kind}'s library"
+COULD_NOT_CREATE = "{instance}: {function}: {kind} could not create the instance (see above)"
+LIBPYTHON_MISSING = ("this FMU runs Python code and needs Python {version}'s shared library {soname}, which "
+                     "was not found (tried {path}: {error}; then the library search path: {search_error}). "
+                     "Install Python {version} with its shared library (Debian/Ubuntu: apt-get install "
+                     "libpython{version}; pyenv: PYTHON_CONFIGURE_OPTS=--enable-shared), or put the folder "
+                     "holding {soname} on LD_LIBRARY_PATH (and PYTHONHOME on that installation's prefix).")
+PYTHONHOME_WITHOUT_STDLIB = ("PYTHONHOME={home} has no standard library of Python {version} (no "
+                             "lib/python{version}/os.py): Python would abort the process. Set PYTHONHOME to "
+                             "the prefix of a Python {version} installation, or unset it.")
+STDLIB_MISSING = ("the standard library of Python {version} ({landmark}) is missing although {loaded} is "
+                  "there: Python would abort the process. Set PYTHONHOME to the prefix of a complete Python "
+                  "{version} installation.")
+PYTHON_LOADED = "loaded {loaded} globally; {home}; PYTHONPATH={pythonpath}"
+PYTHONHOME_OF_USER = "PYTHONHOME set by the user"
+PYTHONHOME_PINNED = "PYTHONHOME={home}"
+PYTHONHOME_UNSET = "PYTHONHOME left unset"
+OTHER_PYTHON = ("this FMU was built for Python {version} but the host process runs Python {running}; its "
+                "Python code may fail. Rebuild the FMU with the host's Python.")
+PYTHON_HOST = "Python host (Python {running}): libpython not loaded"
+NO_LIBRARY_FOLDER = "cannot find the folder of this library"
+ORIGINAL_NOT_LOADED = "cannot load {kind}'s library of this FMU: {error}"
+NO_RESOURCES = "no fmuResourceLocation given: this FMU runs the Python code in its resources folder"
+RESOURCES_ON_OTHER_HOST = ("fmuResourceLocation {location} names another host; only local folders "
+                           "(file:///...) are supported")
+RESOURCES_NOT_A_PATH = "fmuResourceLocation {location} is neither a file URI (file:///...) nor an absolute path"
+RESOURCES_BAD_ESCAPE = "fmuResourceLocation {location}: '%' must be followed by two hexadecimal digits (not %00)"
+RESOURCES_NOT_UTF8 = ("the resources folder {folder} is not valid UTF-8: the FMU's Python code cannot be "
+                      "imported from it; extract the FMU to a folder whose name is UTF-8")
+RESOURCES_REWRITTEN = ('the resources folder {folder} contains "%20" or "file://", which pythonfmu rewrites; '
+                       "extract the FMU to another folder")
+RESOURCES_MISSING = ("the FMU's resources folder {folder} does not exist (fmuResourceLocation {location}): it "
+                     "holds this FMU's Python code; extract the whole FMU archive")
+SLAVEMODULE_MISSING = ("{folder}/slavemodule.txt is missing or empty: the resources folder is not the one of "
+                       "this FMU or was not extracted completely")
+SCRIPT_MISSING = ("{folder}/{module}.py (the model script named by slavemodule.txt) is missing: the resources "
+                  "folder is not the one of this FMU or was not extracted completely")
 # an exception in the model's Python code (Python builds): the call fails with Error
 MODEL_RAISED = "{instance}: {function} failed: {error}"
 # a restored FMU state whose parameters exitInitializationMode would refuse (STATE_REFUSED's why)
@@ -221,14 +290,27 @@ PARAMETERS_REFUSED = "its parameters are refused: {problems}"
 C_CONVERSIONS = {"UNKNOWN_VR": {"vr": "%u"}, "NOT_CO_SIMULATION": {"type": "%d"},
                  "STATUS_KIND_NOT_PROVIDED": {"kind": "%d"}, "REQUIRED_NULL": {"n": "%zu"},
                  "BUFFER_TOO_SMALL": {"given": "%zu", "needed": "%zu"},
-                 "TOO_MANY_INTERNAL_STEPS": {"limit": "%d"}, "DEFAULT_STEP_TOO_LONG": {"limit": "%d"}}
+                 "TOO_MANY_INTERNAL_STEPS": {"limit": "%d"}, "DEFAULT_STEP_TOO_LONG": {"limit": "%d"},
+                 "TOO_MANY_INSTANCES": {"limit": "%d"}, "TOO_MANY_STATES": {"limit": "%d"},
+                 "NOT_LIVE": {"pointer": "%p"}, "CATEGORIES_NULL": {"n": "%zu"},
+                 "REFS_OR_VALUES_NULL": {"n": "%zu"}, "REFS_NULL": {"n": "%zu"},
+                 "N_VALUES": {"n_values": "%zu", "n": "%zu"},
+                 "OTHER_PYTHON": {"running": "%.20s"}, "PYTHON_HOST": {"running": "%.20s"}}
 C_MESSAGES = ("CALL_REFUSED", "SET_REFUSED", "UNKNOWN_VR", "NAME_EMPTY", "NAME_NOT_UTF8",
               "NOT_CO_SIMULATION", "WRONG_TOKEN", "NO_EVENT_MODE", "STATUS_KIND_NOT_PROVIDED",
               "STATE_REFUSED", "EXPERIMENT_REFUSED", "STATE_UNKNOWN", "BUFFER_TOO_SMALL",
               "NULL_ARGUMENT", "REQUIRED_NULL", "STEP_ILLEGAL", "STEP_TIME_NOT_FINITE",
               "STEP_SIZE_ILLEGAL", "STEP_NOT_WHERE_ENDED", "CANNOT_INITIALIZE", "NOT_FINITE",
               "BELOW_MINIMUM", "ABOVE_MAXIMUM", "STEP_DISCARDED", "STEP_FAILED",
-              "TOO_MANY_INTERNAL_STEPS", "DEFAULT_STEP_TOO_LONG", "PARAMETERS_REFUSED")
+              "TOO_MANY_INTERNAL_STEPS", "DEFAULT_STEP_TOO_LONG", "PARAMETERS_REFUSED", "NOT_PROVIDED",
+              "CALL_FAILED", "OUT_OF_MEMORY", "INSTANCE_OUT_OF_MEMORY", "STATE_OUT_OF_MEMORY", "TOO_MANY_INSTANCES",
+              "TOO_MANY_STATES", "NOT_LIVE", "AFTER_FATAL", "CATEGORIES_NULL", "REFS_OR_VALUES_NULL",
+              "REFS_NULL", "N_VALUES", "STEP_RESULTS_NULL", "MISSING_FUNCTION", "COULD_NOT_CREATE",
+              "LIBPYTHON_MISSING", "PYTHONHOME_WITHOUT_STDLIB", "STDLIB_MISSING", "PYTHON_LOADED",
+              "PYTHONHOME_OF_USER", "PYTHONHOME_PINNED", "PYTHONHOME_UNSET", "OTHER_PYTHON", "PYTHON_HOST",
+              "NO_LIBRARY_FOLDER", "ORIGINAL_NOT_LOADED", "NO_RESOURCES", "RESOURCES_ON_OTHER_HOST",
+              "RESOURCES_NOT_A_PATH", "RESOURCES_BAD_ESCAPE", "RESOURCES_NOT_UTF8", "RESOURCES_REWRITTEN",
+              "RESOURCES_MISSING", "SLAVEMODULE_MISSING", "SCRIPT_MISSING")
 
 
 def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:

@@ -164,11 +164,13 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
 }
 
 /* ---- what these FMUs do not provide ------------------------------------------------------------- */
-static fmi2Status not_provided(fmi2Component c, int call, const char *what)
+/* allowed in its state (rules.FMI2_CS), not provided: rules.NOT_PROVIDED with its reason */
+static fmi2Status not_provided(fmi2Component c, int call)
 {
     Instance *w = core_find(c, fmi_rule_calls[call].name);
     if (!w || !core_allowed(w, call)) return fmi2Error;
-    core_say(w, CORE_ERROR, "%s: %s: %s", w->name, fmi_rule_calls[call].name, what);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_NOT_PROVIDED, w->name, fmi_rule_calls[call].name,
+             fmi_rule_calls[call].not_provided);
     return fmi2Error;
 }
 
@@ -177,24 +179,21 @@ EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueR
                                                size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return not_provided(c, CALL(fmi2GetDirectionalDerivative), "directional derivatives are not provided "
-                        "(providesDirectionalDerivative is false)");
+    return not_provided(c, CALL(fmi2GetDirectionalDerivative));
 }
 
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                               const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return not_provided(c, CALL(fmi2SetRealInputDerivatives), "input derivatives are not used "
-                        "(maxOutputDerivativeOrder and canInterpolateInputs are 0/false)");
+    return not_provided(c, CALL(fmi2SetRealInputDerivatives));
 }
 
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                                const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr; (void)nvr; (void)order; (void)value;
-    return not_provided(c, CALL(fmi2GetRealOutputDerivatives), "output derivatives are not provided "
-                        "(maxOutputDerivativeOrder is 0)");
+    return not_provided(c, CALL(fmi2GetRealOutputDerivatives));
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,

@@ -258,8 +258,7 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
     fmi3Status s;
     BEGIN(fmi3DoStep);
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
-        core_say(w, CORE_ERROR, "%s: fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
-                 "lastSuccessfulTime must point to variables of the host", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STEP_RESULTS_NULL, w->name, "fmi3DoStep");
         return fmi3Error;
     }
     *eventHandlingNeeded = 0;
@@ -273,16 +272,16 @@ EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoi
 }
 
 /* ---- refused: what a Co-Simulation FMU without events, clocks, derivatives does not do ------------
- * Each of these functions has its rule entry (rules.FMI3_CS; the ones not provided at all are
- * rules.FMI3_NOT_PROVIDED, allowed in no state): core_allowed refuses it with rules.CALL_REFUSED.
- * `why` stays for a call a rule would allow (none today): no host line is written here. */
-static fmi3Status refused(fmi3Instance c, int call, const char *why)
+ * Each of these functions has its rule entry (rules.FMI3_CS): those not provided at all
+ * (rules.FMI3_NOT_PROVIDED) are allowed in no state, so core_allowed refuses them with
+ * rules.CALL_REFUSED; one allowed in its state fails with rules.NOT_PROVIDED and its reason. */
+static fmi3Status refused(fmi3Instance c, int call, const char *unused)
 {
     Instance *w = core_find(c, fmi_rule_calls[call].name);
-    (void)why;
+    (void)unused;
     if (!w || !core_allowed(w, call)) return fmi3Error;
-    core_say(w, CORE_ERROR, FMI_RULE_FMT_CALL_REFUSED, w->name, fmi_rule_calls[call].name,
-             fmi_rule_state_names[w->state], fmi_rule_calls[call].allowed);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_NOT_PROVIDED, w->name, fmi_rule_calls[call].name,
+             fmi_rule_calls[call].not_provided ? fmi_rule_calls[call].not_provided : fmi_rule_calls[call].allowed);
     return fmi3Error;
 }
 

@@ -141,7 +141,7 @@ void core_say(Instance *w, int status, const char *format, ...)
     va_start(args, format);
     message = core_format(format, args);   /* whole, however long the instance name */
     va_end(args);
-    emit(w->host_logger, w->host_env, w->name, status, category_of(status), message ? message : "out of memory");
+    emit(w->host_logger, w->host_env, w->name, status, category_of(status), message ? message : FMI_RULE_FMT_OUT_OF_MEMORY);
     free(message);
 }
 
@@ -153,7 +153,7 @@ void core_say_to(void *logger, void *env, const char *shown_name, int status, co
     va_start(args, format);
     message = core_format(format, args);
     va_end(args);
-    emit(logger, env, shown_name, status, category_of(status), message ? message : "out of memory");
+    emit(logger, env, shown_name, status, category_of(status), message ? message : FMI_RULE_FMT_OUT_OF_MEMORY);
     free(message);
 }
 
@@ -179,8 +179,7 @@ int core_set_logging(Instance *w, int on, size_t n, const char *const categories
 {
     size_t i;
     if (n > 0 && !categories) {
-        core_say(w, CORE_ERROR, "%s: %s: categories[] is NULL with nCategories = %lu", w->name, fn,
-                 (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CATEGORIES_NULL, w->name, fn, n);
         return CORE_ERROR;
     }
     free_categories(w);
@@ -212,7 +211,7 @@ Instance *core_new(const char *shown_name, void *logger, void *env, int logging_
 int core_register(Instance *w)
 {
     if (registry_add(&instances, w)) return 1;
-    core_say(w, CORE_ERROR, "%s: more than %d instances alive; free some first", w->name, REGISTRY_SIZE);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_INSTANCES, w->name, REGISTRY_SIZE);
     return 0;
 }
 
@@ -222,9 +221,8 @@ Instance *core_find(void *c, const char *fn)
     char line[256];
     if (!c) return NULL;
     if (registry_has(&instances, c)) return (Instance *)c;
-    snprintf(line, sizeof line, "%s: %p is not a live instance of this FMU (freed already, or never returned by "
-             CORE_FMI(FMI_RULE_FMI_VERSION) "%s); the call is refused", fn, c,
-             FMI_RULE_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
+    snprintf(line, sizeof line, FMI_RULE_FMT_NOT_LIVE, fn, c,
+             FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
     backend_stderr(line);
     return NULL;
 }
@@ -269,9 +267,8 @@ void core_free(Instance *w)
 int core_allowed(Instance *w, int call)
 {
     if (w->state == FMI_RULE_FATAL) {
-        core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(FMI_RULE_FMI_VERSION) "Fatal from %s "
-                 "(a Python exception, reported above); only " CORE_FMI(FMI_RULE_FMI_VERSION) "FreeInstance is allowed now",
-                 w->name, fmi_rule_calls[call].name, w->fatal_in);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_AFTER_FATAL, w->name, fmi_rule_calls[call].name,
+                 CORE_FMI(FMI_RULE_FMI_VERSION) "Fatal", w->fatal_in, CORE_FMI(FMI_RULE_FMI_VERSION) "FreeInstance");
         return 0;
     }
     if (fmi_rule_calls[call].mask & FMI_RULE_BIT(w->state)) return 1;
@@ -304,8 +301,7 @@ int core_check_refs(Instance *w, const char *fn, const unsigned vr[], size_t n, 
     size_t i;
     if (n == 0) return 1;
     if (!vr || !values) {
-        core_say(w, CORE_ERROR, "%s: %s: the value references or the values are NULL with %lu value references",
-                 w->name, fn, (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_REFS_OR_VALUES_NULL, w->name, fn, n);
         return 0;
     }
     for (i = 0; i < n; i++) {
@@ -333,8 +329,7 @@ int core_no_variables(Instance *w, const char *fn, const char *type, const unsig
 {
     if (n == 0) return 1;
     if (!vr) {
-        core_say(w, CORE_ERROR, "%s: %s: the value references are NULL with %lu value references", w->name, fn,
-                 (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_REFS_NULL, w->name, fn, n);
         return 0;
     }
     core_say(w, CORE_ERROR, FMI_RULE_FMT_UNKNOWN_VR, w->name, fn, vr[0], type, "none");
@@ -345,8 +340,7 @@ int core_no_variables(Instance *w, const char *fn, const char *type, const unsig
 int core_scalar_counts(Instance *w, const char *fn, size_t nvr, size_t n_values)
 {
     if (nvr == n_values) return 1;
-    core_say(w, CORE_ERROR, "%s: %s: nValues = %lu, but the %lu value references name scalar variables "
-             "(nValues must be %lu)", w->name, fn, (unsigned long)n_values, (unsigned long)nvr, (unsigned long)nvr);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_N_VALUES, w->name, fn, n_values, nvr, nvr);
     return 0;
 }
 
@@ -441,12 +435,12 @@ SavedState *core_new_state(Instance *w)
 {
     SavedState *st = (SavedState *)calloc(1, sizeof *st);
     if (st == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return NULL;
     }
     if (!registry_add(&states, st)) {
         free(st);
-        core_say(w, CORE_ERROR, "%s: more than %d FMU states alive; free some first", w->name, REGISTRY_SIZE);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_STATES, w->name, REGISTRY_SIZE);
         return NULL;
     }
     st->magic = STATE_MAGIC;
@@ -661,7 +655,7 @@ Instance *core_start_instance(void *logger, void *env, const char *name, int log
     if (*backend_load_warning()) core_say_to(logger, env, shown, CORE_WARNING, "%s", backend_load_warning());
     w = core_new(shown, logger, env, logging_on);
     if (!w) {
-        core_say_to(logger, env, shown, CORE_ERROR, "%s: out of memory", fn);
+        core_say_to(logger, env, shown, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, shown, fn);
         return NULL;
     }
     if (core_check_name(w, fn, name)) return w;

@@ -47,7 +47,7 @@ int backend_instantiate(Instance *w, const Instantiation *a)
     (void)a;   /* the native builds need no resources */
     w->backend = malloc(BLOCK_SIZE);
     if (w->backend == NULL) {
-        core_say(w, CORE_ERROR, "%s: %s: out of memory", w->name,
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, w->name,
                  FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
         return CORE_ERROR;
     }
@@ -229,7 +229,7 @@ int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 int backend_get_state(Instance *w, void **body)
 {
     if (*body == NULL && (*body = malloc(BLOCK_SIZE)) == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return CORE_ERROR;
     }
     memcpy(*body, w->backend, BLOCK_SIZE);
@@ -365,7 +365,7 @@ int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, co
     char why[1024];
     void *block = calloc(1, BLOCK_SIZE);
     if (block == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return CORE_ERROR;
     }
     (void)size;

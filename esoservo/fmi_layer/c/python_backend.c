@@ -154,10 +154,6 @@ static void extend_pythonpath(const char *extra)
 /* Native host: libpython into the global scope and the environment Python reads. 0 = ok. */
 static int prepare_native_host(void)
 {
-    const char *fix = "Install Python " NATIVE_PY_VERSION " with its shared library (Debian/Ubuntu: "
-                      "apt-get install libpython" NATIVE_PY_VERSION "; pyenv: PYTHON_CONFIGURE_OPTS="
-                      "--enable-shared), or put the folder holding " NATIVE_LIBPYTHON_SONAME
-                      " on LD_LIBRARY_PATH (and PYTHONHOME on that installation's prefix)";
     char first_error[512] = "";
     void *h = NULL;
     if (*NATIVE_LIBPYTHON_PATH) {
@@ -166,9 +162,8 @@ static int prepare_native_host(void)
     }
     if (!h) h = dlopen(NATIVE_LIBPYTHON_SONAME, RTLD_NOW | RTLD_GLOBAL);
     if (!h) {
-        report(3, "this FMU runs Python code and needs Python " NATIVE_PY_VERSION "'s shared library "
-                  NATIVE_LIBPYTHON_SONAME ", which was not found (tried %s: %s; then the library search "
-                  "path: %s). %s.", NATIVE_LIBPYTHON_PATH, first_error, dlerror(), fix);
+        report(3, FMI_RULE_FMT_LIBPYTHON_MISSING, NATIVE_PY_VERSION, NATIVE_LIBPYTHON_SONAME, NATIVE_LIBPYTHON_PATH,
+               first_error, dlerror(), NATIVE_PY_VERSION, NATIVE_PY_VERSION, NATIVE_LIBPYTHON_SONAME);
         return -1;
     }
     Dl_info info;
@@ -176,31 +171,29 @@ static int prepare_native_host(void)
     const char *loaded = (sym && dladdr(sym, &info) && info.dli_fname) ? info.dli_fname : "?";
 
     const char *home = getenv("PYTHONHOME");
-    const char *home_note = "PYTHONHOME set by the user";
+    const char *home_note = FMI_RULE_FMT_PYTHONHOME_OF_USER;
+    char pinned[PATH_MAX + 16];
     if (home && *home) {
         if (!home_has_stdlib(home)) {
-            report(3, "PYTHONHOME=%s has no standard library of Python " NATIVE_PY_VERSION
-                      " (no lib/python" NATIVE_PY_VERSION "/os.py): Python would abort the process. "
-                      "Set PYTHONHOME to the prefix of a Python " NATIVE_PY_VERSION
-                      " installation, or unset it.", home);
+            report(3, FMI_RULE_FMT_PYTHONHOME_WITHOUT_STDLIB, home, NATIVE_PY_VERSION, NATIVE_PY_VERSION,
+                   NATIVE_PY_VERSION);
             return -1;
         }
     } else if (*NATIVE_PYTHONHOME && same_file(loaded, NATIVE_LIBPYTHON_PATH)) {
         if (access(NATIVE_STDLIB_LANDMARK, R_OK) != 0) {
-            report(3, "the standard library of Python " NATIVE_PY_VERSION " (" NATIVE_STDLIB_LANDMARK
-                      ") is missing although %s is there: Python would abort the process. Set "
-                      "PYTHONHOME to the prefix of a complete Python " NATIVE_PY_VERSION
-                      " installation.", loaded);
+            report(3, FMI_RULE_FMT_STDLIB_MISSING, NATIVE_PY_VERSION, NATIVE_STDLIB_LANDMARK, loaded,
+                   NATIVE_PY_VERSION);
             return -1;
         }
         setenv("PYTHONHOME", NATIVE_PYTHONHOME, 1);
-        home_note = "PYTHONHOME=" NATIVE_PYTHONHOME;
+        snprintf(pinned, sizeof pinned, FMI_RULE_FMT_PYTHONHOME_PINNED, NATIVE_PYTHONHOME);
+        home_note = pinned;
     } else {
-        home_note = "PYTHONHOME left unset";
+        home_note = FMI_RULE_FMT_PYTHONHOME_UNSET;
     }
     extend_pythonpath(NATIVE_PYTHONPATH);
     const char *pp = getenv("PYTHONPATH");
-    report(0, "loaded %s globally; %s; PYTHONPATH=%s", loaded, home_note, pp ? pp : "");
+    report(0, FMI_RULE_FMT_PYTHON_LOADED, loaded, home_note, pp ? pp : "");
     return 0;
 }
 
@@ -217,10 +210,9 @@ __attribute__((constructor(200))) static void load_original(void)
         const char *v = get_version ? get_version() : "";
         size_t n = strlen(NATIVE_PY_VERSION);
         if (n && (strncmp(v, NATIVE_PY_VERSION, n) != 0 || (v[n] != '.' && v[n] != ' ' && v[n] != '+')))
-            report(2, "this FMU was built for Python " NATIVE_PY_VERSION " but the host process runs "
-                      "Python %.20s; its Python code may fail. Rebuild the FMU with the host's Python.", v);
+            report(2, FMI_RULE_FMT_OTHER_PYTHON, NATIVE_PY_VERSION, v);
         else
-            report(1, "Python host (Python %.20s): libpython not loaded", v);
+            report(1, FMI_RULE_FMT_PYTHON_HOST, v);
     } else if (prepare_native_host() != 0) {
         return;
     }
@@ -229,7 +221,7 @@ __attribute__((constructor(200))) static void load_original(void)
     Dl_info self;
     char path[PATH_MAX];
     if (!dladdr((void *)load_original, &self) || !self.dli_fname) {
-        report(3, "cannot find the folder of this library");
+        report(3, FMI_RULE_FMT_NO_LIBRARY_FOLDER);
         return;
     }
     snprintf(path, sizeof path, "%s", self.dli_fname);
@@ -238,7 +230,7 @@ __attribute__((constructor(200))) static void load_original(void)
     snprintf(path + dir, sizeof path - dir, "%s", NATIVE_ORIGINAL);
     original = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!original) {
-        report(3, "cannot load " NATIVE_ORIGINAL_KIND "'s library of this FMU: %s", dlerror());
+        report(3, FMI_RULE_FMT_ORIGINAL_NOT_LOADED, NATIVE_ORIGINAL_KIND, dlerror());
         return;
     }
     o_finalizePythonInterpreter = (void (*)(void))dlsym(original, "finalizePythonInterpreter");
@@ -278,25 +270,25 @@ static char *resources_folder(const char *location, char **why)
 #define WHY(...) do { *why = NULL; if (asprintf(why, __VA_ARGS__) < 0) *why = NULL; free(path); return NULL; } while (0)
     char *path = NULL;
     if (!location || !*location)
-        WHY("no fmuResourceLocation given: this FMU runs the Python code in its resources folder");
+        WHY(FMI_RULE_FMT_NO_RESOURCES);
     const char *p = NULL;
     int decode = 1;
     if (strncmp(location, "file://localhost/", 17) == 0) p = location + 16;
     else if (strncmp(location, "file:///", 8) == 0) p = location + 7;
     else if (strncmp(location, "file://", 7) == 0)
-        WHY("fmuResourceLocation %s names another host; only local folders (file:///...) are supported", location);
+        WHY(FMI_RULE_FMT_RESOURCES_ON_OTHER_HOST, location);
     else if (strncmp(location, "file:/", 6) == 0) p = location + 5;
     else if (location[0] == '/') { p = location; decode = 0; }
     else
-        WHY("fmuResourceLocation %s is neither a file URI (file:///...) nor an absolute path", location);
+        WHY(FMI_RULE_FMT_RESOURCES_NOT_A_PATH, location);
     path = malloc(strlen(p) + 1);
-    if (!path) WHY("out of memory");
+    if (!path) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     char *out = path;
     for (; *p; p++) {
         if (decode && *p == '%') {
             int hi = hex_value(p[1]), lo = hi < 0 ? -1 : hex_value(p[2]);
             if (lo < 0 || (hi == 0 && lo == 0))
-                WHY("fmuResourceLocation %s: '%%' must be followed by two hexadecimal digits (not %%00)", location);
+                WHY(FMI_RULE_FMT_RESOURCES_BAD_ESCAPE, location);
             *out++ = (char)(hi * 16 + lo);
             p += 2;
         } else if (decode && (*p == '?' || *p == '#')) {
@@ -308,34 +300,29 @@ static char *resources_folder(const char *location, char **why)
     *out = '\0';
     while (out - path > 1 && out[-1] == '/') *--out = '\0';
     if (!core_utf8_ok(path))
-        WHY("the resources folder %s is not valid UTF-8: the FMU's Python code cannot be imported from it; "
-            "extract the FMU to a folder whose name is UTF-8", path);
+        WHY(FMI_RULE_FMT_RESOURCES_NOT_UTF8, path);
     /* pythonfmu 0.7.0 and pythonfmu3 0.3.4 turn every "%20" into a space and cut the first "file://" */
     if (strstr(path, "%20") || strstr(path, "file://"))
-        WHY("the resources folder %s contains \"%%20\" or \"file://\", which pythonfmu rewrites; "
-            "extract the FMU to another folder", path);
+        WHY(FMI_RULE_FMT_RESOURCES_REWRITTEN, path);
     struct stat st;
     if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode))
-        WHY("the FMU's resources folder %s does not exist (fmuResourceLocation %s): it holds this FMU's "
-            "Python code; extract the whole FMU archive", path, location);
+        WHY(FMI_RULE_FMT_RESOURCES_MISSING, path, location);
     /* what pythonfmu reads first: slavemodule.txt names the script <module>.py */
     char *file = NULL, line[512] = "";
-    if (asprintf(&file, "%s/slavemodule.txt", path) < 0) WHY("out of memory");
+    if (asprintf(&file, "%s/slavemodule.txt", path) < 0) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     FILE *f = fopen(file, "r");
     free(file);
     if (!f || !fgets(line, sizeof line, f)) {
         if (f) fclose(f);
-        WHY("%s/slavemodule.txt is missing or empty: the resources folder is not the one of this FMU "
-            "or was not extracted completely", path);
+        WHY(FMI_RULE_FMT_SLAVEMODULE_MISSING, path);
     }
     fclose(f);
     line[strcspn(line, "\r\n")] = '\0';
-    if (asprintf(&file, "%s/%s.py", path, line) < 0) WHY("out of memory");
+    if (asprintf(&file, "%s/%s.py", path, line) < 0) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     int readable = access(file, R_OK) == 0;
     free(file);
     if (!*line || !readable)
-        WHY("%s/%s.py (the model script named by slavemodule.txt) is missing: the resources folder is not "
-            "the one of this FMU or was not extracted completely", path, line);
+        WHY(FMI_RULE_FMT_SCRIPT_MISSING, path, line);
     return path;
 #undef WHY
 }
@@ -357,7 +344,7 @@ static int forwarded(int status) { calling = NULL; return status; }
 
 static int missing(Instance *w, const char *fn)
 {
-    core_say(w, CORE_ERROR, "%s: %s is not provided by " NATIVE_ORIGINAL_KIND "'s library", w->name, fn);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_MISSING_FUNCTION, w->name, fn, NATIVE_ORIGINAL_KIND);
     return CORE_ERROR;
 }
 #define NEED(w, fn) NEED_(w, fn)   /* fn macro-expanded first */
@@ -568,12 +555,12 @@ int backend_instantiate(Instance *w, const Instantiation *a)
     const char *fn = FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
     char *why = NULL, *folder = resources_folder(a->resources, &why);
     if (!folder) {
-        core_say(w, CORE_ERROR, "%s: %s: %s", a->name, fn, why ? why : "out of memory");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CALL_FAILED, a->name, fn, why ? why : FMI_RULE_FMT_OUT_OF_MEMORY);
         free(why);
         return CORE_ERROR;
     }
     Layer *layer = (Layer *)calloc(1, sizeof *layer);
-    if (!layer) { free(folder); core_say(w, CORE_ERROR, "%s: %s: out of memory", a->name, fn); return CORE_ERROR; }
+    if (!layer) { free(folder); core_say(w, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, a->name, fn); return CORE_ERROR; }
     w->backend = layer;
 #if FMI_RULE_FMI_VERSION == 2
     {
@@ -595,8 +582,7 @@ int backend_instantiate(Instance *w, const Instantiation *a)
 #endif
     free(folder);
     if (!w->inner) {
-        core_say(w, CORE_ERROR, "%s: %s: " NATIVE_ORIGINAL_KIND " could not create the instance (see above)",
-                 a->name, fn);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_COULD_NOT_CREATE, a->name, fn, NATIVE_ORIGINAL_KIND);
         free(w->backend);
         w->backend = NULL;
         return CORE_ERROR;
@@ -818,7 +804,7 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     if (bytes && (int)o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
         && n >= length && memcmp(bytes, SAVED_REFUSED_PREFIX, length) == 0) {
         char *why = strndup(bytes + length, n - length);
-        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why ? why : FMI_RULE_FMT_OUT_OF_MEMORY);
         free(why);
         refused = 1;
     }
