@@ -151,7 +151,7 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
 
 
 # ---- host lines in C come from rules.py (through fmi_rules.h), never hand-written -------------
-_HOST_TEXT = re.compile(r"[A-Za-z]{2,}\W+[A-Za-z]{2,}\W+[A-Za-z]{2,}")   # three words or more
+_HOST_TEXT = re.compile(r"[A-Za-z]{2,}(?:[ ,;:().'-]+[A-Za-z]+){2,}")   # three words or more
 
 
 def host_text_in_c(folder: Path) -> dict[str, list[str]]:
