@@ -105,9 +105,10 @@ def test_parameter_checks_name_the_limit():
     values = {v.name: v.start for v in interface.VARIABLES}
     ok = type("V", (), dict(values))
     assert interface.check(ok) == []
-    bad = type("V", (), dict(values, beta_leakage=-1.0, beta_dead_zone=-2.0))
-    assert interface.check(bad) == ["beta_leakage = -1.0 1/s must be >= 0",
-                                    "beta_dead_zone = -2.0 rad must be >= 0"]
+    # the signs are declared bounds (minimum 0), checked by the C layer of every build before the
+    # model's own check (tests/test_native_errors.py); check() holds what no bound says
+    by_name = {v.name: v for v in interface.VARIABLES}
+    assert by_name["beta_leakage"].minimum == 0.0 and by_name["beta_dead_zone"].minimum == 0.0
     fast = type("V", (), dict(values, beta_leakage=5000.0))           # Ts = 2e-4 s: 1/Ts = 5000
     assert interface.check(fast) == ["beta_leakage = 5000.0 1/s must be below 1/Ts = 5000.0 1/s"]
 
