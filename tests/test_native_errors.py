@@ -305,3 +305,45 @@ def test_freed_or_foreign_fmu_states_are_refused_not_read(open_native):
     with pytest.raises(FMICallException):
         inst.fmu.fmi2SetFMUstate(inst.fmu.component, foreign)
     assert inst.step(2e-4) == FMI2_OK                    # the instance is unharmed
+
+
+# ---- every declared bound, checked once by the C layer of every build -------------------------------
+def _bounds():
+    """(model, variable, value just past its declared bound, the bound's side) of every model."""
+    from esoservo import registry
+    import importlib
+    out = []
+    for model, spec in registry.MODELS.items():
+        for v in importlib.import_module(spec.interface).VARIABLES:
+            for side, bound in (("min", v.minimum), ("max", v.maximum)):
+                if bound is None or v.causality != "parameter":
+                    continue
+                step = 1 if v.type == "Integer" else max(abs(bound), 1.0) * 1e-3
+                out.append((model, v, bound - step if side == "min" else bound + step, side))
+    return out
+
+
+@pytest.mark.parametrize("model, var, value, side", _bounds(),
+                         ids=[f"{m}-{v.name}-{s}" for m, v, _, s in _bounds()])
+def test_every_declared_bound_is_refused_alike_by_the_python_and_native_builds(
+        open_native, fmus, model, var, value, side):
+    """FMI 2.0.4 2.2.7: a variable's min/max bound the values the FMU accepts. The bound is
+    written once, in the model's VARIABLES (its modelDescription.xml's min / max); the C layer
+    of every build refuses a value past it at exitInitializationMode with the one line."""
+    unit = f" {var.unit}" if var.unit else ""
+    text = repr(float(value)) if var.type == "Real" else str(int(value))
+    bound = var.minimum if side == "min" else var.maximum
+    bound_text = repr(float(bound)) if var.type == "Real" else str(int(bound))
+    expected = f"cannot initialize: {var.name} = {text}{unit} must be {'>=' if side == 'min' else '<='} {bound_text}{unit}"
+    # one after the other: fmpy's FMI 2 logger goes to the instance made last
+    for make in (lambda: open_native(model, name="c"), lambda: Instance(fmus[model], name="py")):
+        inst = make()
+        try:
+            inst.fmu.setupExperiment(startTime=0.0)
+            inst.set(**{var.name: value})
+            inst.fmu.enterInitializationMode()
+            assert _exit_initialization(inst) == FMI2_ERROR
+            assert [t for s, _, t in inst.messages if s == "Error"] == [f"{inst.name}: {expected}"]
+        finally:
+            if inst.name == "py":
+                inst.free()
