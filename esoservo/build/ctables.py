@@ -219,6 +219,7 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         f"#define FMI_RULE_FMI_VERSION {fmi_version}",
         f"#define FMI_RULE_MODEL_NAME {c_string(model_name)}",
         f"#define FMI_RULE_MAX_INTERNAL_STEPS {rules.MAX_INTERNAL_STEPS}",
+        f"#define FMI_RULE_INTERNAL_STEPS_ROUNDING {rules.INTERNAL_STEPS_ROUNDING!r}",
         f"#define FMI_RULE_STEP_TIME_TOLERANCE {rules.STEP_TIME_TOLERANCE!r}",
         f"#define FMI_RULE_INT32_MIN ({rules.INT32_MIN + 1} - 1)",
         f"#define FMI_RULE_INT32_MAX {rules.INT32_MAX}",

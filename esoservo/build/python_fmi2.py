@@ -51,7 +51,9 @@ def package_sources(packages) -> dict[str, str]:
 def build_fmu(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
               native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) into dest_dir (default
-    ./fmus); `defaults` overrides start values."""
+    ./fmus); `defaults` overrides start values. The one C FMI layer goes in front of pythonfmu's
+    library (a C compiler is needed: CompilerError without one). native=False leaves it out, for
+    tests of the build itself only: such an FMU applies no FMI rule and is never shipped."""
     source, interface, defaults = source_and_defaults(model, defaults)
     files = package_sources(source.packages)
     # this file is hashed too: it writes the FMU's script

@@ -51,8 +51,9 @@ def fmu3_path(model: str, dest_dir: Path | None = None) -> Path:
 def build_fmu3(model: str, dest_dir: Path | None = None, defaults: dict | None = None,
                native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) as FMI 3.0 CS into dest_dir/<model>_fmi3.fmu;
-    `defaults` overrides start values. native: put the one C FMI layer (fmi_layer/c, FMI 3.0,
-    forwarding backend; native hosts) in front of pythonfmu3's library when a C compiler exists."""
+    `defaults` overrides start values. The one C FMI layer (fmi_layer/c, FMI 3.0, forwarding
+    backend) goes in front of pythonfmu3's library (a C compiler is needed: CompilerError without
+    one); native=False leaves it out, for tests of the build itself only (no FMI rule applied)."""
     source, interface, defaults = source_and_defaults(model, defaults, 3)
     files = package_sources(source.packages)
     # the build code is hashed too: it writes the bundle and the FMU's script

@@ -37,6 +37,7 @@ STATES = ("instantiated", "initialization", "step", "terminated", "error", "fata
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR, FATAL, FREED = STATES
 
 MAX_INTERNAL_STEPS = 1_000_000     # internal steps / samples one doStep may take
+INTERNAL_STEPS_ROUNDING = 1e-9     # relative: h = MAX_INTERNAL_STEPS * Ts up to rounding is accepted
 STEP_TIME_TOLERANCE = 1e-9         # relative: doStep's t must equal the last step's end
 INT32_MIN, INT32_MAX = -2**31, 2**31 - 1   # FMI 2 Integer, FMI 3 Int32
 

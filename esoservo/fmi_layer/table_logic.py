@@ -122,7 +122,7 @@ class TableLogic:
             return None   # an interface without it does bounded work per step
         count, parameter = self._internal_steps(self, dt)
         limit = rules.MAX_INTERNAL_STEPS
-        if count <= limit * (1.0 + 1e-9):   # h = MAX*Ts up to rounding is accepted; nan is not
+        if count <= limit * (1.0 + rules.INTERNAL_STEPS_ROUNDING):   # nan is not
             return None
         var = self._by_name[parameter]
         longest = dt * limit / count if count > 0 and math.isfinite(count) else 0.0
@@ -219,14 +219,14 @@ class TableLogic:
         try:
             if self.fmi_state == rules.INITIALIZATION:   # outputs follow what is set now
                 self._build_quietly()
-            names = self._names[fmi_type]
+            names = self._names.get(fmi_type, {})
             return [getattr(self, names[vr]) for vr in vrs]
         except Exception:
             return [fallback] * len(vrs)
 
     def _set_values(self, fmi_type: str, vrs, values) -> None:
         try:
-            names = self._names[fmi_type]
+            names = self._names.get(fmi_type, {})
             if fmi_type == "Boolean":
                 values = [bool(v) for v in values]
             for vr, value in zip(vrs, values):

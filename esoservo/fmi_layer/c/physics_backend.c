@@ -206,7 +206,7 @@ int backend_do_step(Instance *w, double t, double h, int no_set_prior)
     (void)no_set_prior;
     bad[0] = '\0';
     count = model_internal_steps(values_in(block), h, &parameter);
-    if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
+    if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS * (1.0 + FMI_RULE_INTERNAL_STEPS_ROUNDING))) {   /* nan is not */
         double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
         char value_text[40];
         py_repr(h, h_text, sizeof h_text);

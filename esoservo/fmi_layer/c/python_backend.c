@@ -685,6 +685,7 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
     GetValues get = *getters[type];
     char problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH];
     int s = CORE_OK;
+    if (n == 0) return CORE_OK;   /* nothing to read: pythonfmu is not asked */
     if (!get) return missing(w, fmi_rule_type_names[type]);
     if (type != FMI_RULE_STRING && (w->state != FMI_RULE_INITIALIZATION
                                     || core_value_problems(w, problems, CORE_MAX_PROBLEMS, 1) > 0)) {
@@ -714,6 +715,7 @@ int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void
     double *value = layer_of(w)->value;
     size_t k;
     int s;
+    if (n == 0) return CORE_OK;   /* nothing to write: pythonfmu is not asked */
     if (!set) return missing(w, fmi_rule_type_names[type]);
     s = FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
     if (s <= CORE_WARNING && type != FMI_RULE_STRING)
