@@ -38,6 +38,7 @@ its status), and `_FUNCTION` (the FMI name of each call, for the lines).
 from __future__ import annotations
 
 import math
+import operator
 import sys
 
 from . import rules, saved_state
@@ -48,6 +49,14 @@ CAST = {"Real": float, "Integer": int, "Boolean": bool}
 OK, DISCARD, ERROR = "ok", "discard", "error"
 # the levels of `_log`
 LOG_ERROR, LOG_DISCARD, LOG_WARNING = "error", "discard", "warning"
+
+
+def _tuple_getter(names):
+    """obj -> tuple of its attributes `names` (attrgetter gives a bare value for one name)."""
+    if not names:
+        return lambda obj: ()
+    get = operator.attrgetter(*names)
+    return get if len(names) > 1 else (lambda obj: (get(obj),))
 
 
 def _one_line(exc: BaseException) -> str:
@@ -82,6 +91,7 @@ class TableLogic:
     def _init_access(self) -> None:
         """After registration: per FMI type, {vr: attribute name} (`self.vars`: pythonfmu(3)'s)."""
         self._names = {}
+        self._getters = {}      # (FMI type, *vrs) -> getter of those attributes
         for vr, var in self.vars.items():
             self._names.setdefault(self._fmi_type(var), {})[vr] = var.name
         self._drop_repeated_resource_path()
@@ -216,11 +226,17 @@ class TableLogic:
 
     # ---- getters and setters by value reference (checked by the C layer) ----------------
     def _get_values(self, fmi_type: str, vrs, fallback):
+        """The values of `vrs` (checked by the C layer). After every step the layer reads back
+        the same outputs: one attrgetter per list asked for, made once."""
         try:
             if self.fmi_state == rules.INITIALIZATION:   # outputs follow what is set now
                 self._build_quietly()
-            names = self._names.get(fmi_type, {})
-            return [getattr(self, names[vr]) for vr in vrs]
+            key = (fmi_type, *vrs)
+            get = self._getters.get(key)
+            if get is None:
+                names = self._names.get(fmi_type, {})
+                get = self._getters[key] = _tuple_getter([names[vr] for vr in vrs])
+            return list(get(self))   # pythonfmu(3) read a list
         except Exception:
             return [fallback] * len(vrs)
 
