@@ -1,11 +1,12 @@
 """Which FMI call, and which variable write, our FMUs allow when: the one home of these rules.
 
-Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
-builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
-(fmi_layer/c over python_backend.c) and the native C builds (the same layer over
-physics_backend.c): one C layer, fmi_layer/c. The C layers get them
-as tables generated from this module (build/ctables.py); nothing here imports FMI
-code, so any build and any test can use it.
+Every build of our FMUs applies exactly these rules, in one applier: the C FMI layer
+(fmi_layer/c), in front of pythonfmu and pythonfmu3 in the Python builds (over
+python_backend.c) and of our C physics in the native builds (over physics_backend.c); the
+Python side behind it (table_logic.py) applies none of them. The layer gets them as tables
+generated from this module (build/ctables.py), and every line a host gets from the layer is
+one of this module's (C_MESSAGES; the saved-state reasons are saved_state.py's); nothing here
+imports FMI code, so any build and any test can use it.
 
 Sources. FMI 2.0.4, section 4.2.4 "State Machine of Calling Sequence from Master to Slave"
 (the table of allowed calls per state; the Reference FMUs / FMU SDK encode it as the

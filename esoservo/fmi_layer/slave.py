@@ -1,13 +1,13 @@
 """The FMI 2.0 state machine, written once for all our pythonfmu slaves.
 
 A model subclasses `TableSlave` and names its interface module (see
-`esoservo.fmi_layer.table_logic`, which holds all that does not depend on the FMI
+`esoservo.fmi_layer.table_logic`, the model hooks' driver that does not depend on the FMI
 version). What is here is what FMI 2.0 / pythonfmu does its own way: the
 variable types and enums, Fmi2Status, the FMI 2 getter/setter names, and
 doStep's bool: a step that is not OK returns `fmi2Discard`, the only non-OK
-status pythonfmu can return without destroying the instance. Where the build has
-the forwarding wrapper (the C FMI layer, fmi_layer/c over python_backend.c), a call during which an Error
-was logged returns fmi2Error instead (see table_logic's status convention).
+status pythonfmu can return without destroying the instance. The C FMI layer in front
+(fmi_layer/c over python_backend.c) applies the FMI rules, and a call during which an Error
+was logged returns fmi2Error.
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ class TableSlave(TableLogic, Fmi2Slave):
     def do_step(self, current_time, step_size):
         return self._step(current_time, step_size) == OK
 
-    # Real get/set are on every macro step's path: TableLogic looks the value references
+    # Real get/set are on every macro step's path (checked by the C layer): TableLogic looks the value references
     # up in precomputed {vr: name} tables of what may be read / written in this state.
     def get_real(self, vrs):
         return self._get_values("Real", vrs, 0.0)

@@ -20,17 +20,13 @@ differently:
 * the limit of pythonfmu3 0.3.4 (its C++ read in PySlaveInstance.cpp and cppfmu's
   fmi_functions.cpp): every call but doStep is `void` towards Python and returns
   fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
-  Every FMI 3 build made where gcc exists therefore has the C forwarding wrapper in
-  front of pythonfmu3's library (the one C FMI layer, fmi_layer/c/fmi3.c over
-  python_backend.c, that of the FMI 2 builds and the native ones; see NATIVE.md): it applies rules.FMI3_CS, the value references
-  and may_set itself before forwarding and returns fmi3Error with the rules' line, and
-  an Error line logged here during a call (refused parameters at
-  fmi3ExitInitializationMode, a failed step) makes that call return fmi3Error. Without
-  the wrapper (a build without gcc) a refused fmi3SetXxx, an unknown value reference, a
-  refused call and refused parameters at fmi3ExitInitializationMode are reported by
-  this side's one logged line with status Error while the call itself returns fmi3OK;
-  nothing is changed, and after refused parameters the instance is in state `error`,
-  so every later fmi3DoStep returns fmi3Error naming the problem.
+  Every FMI 3 build therefore has the C FMI layer in front of pythonfmu3's library (the one
+  C FMI layer, fmi_layer/c/fmi3.c over python_backend.c, that of the FMI 2 builds and the
+  native ones; see NATIVE.md): it applies rules.FMI3_CS, the value references, may_set and
+  the table's checks itself before forwarding and returns fmi3Error with the rules' line,
+  and an Error line logged here during a call (refused parameters at
+  fmi3ExitInitializationMode, a failed step) makes that call return fmi3Error. `esoservo
+  build` needs a C compiler: there is no build of pythonfmu3's library alone.
 
 As with pythonfmu, a Python exception that reaches pythonfmu3's C++ makes it
 free the Python instance and return Fatal; the wrapper then refuses every later

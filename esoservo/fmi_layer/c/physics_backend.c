@@ -1,7 +1,9 @@
 /* The backend of the native builds (backend.h): our C physics behind the one FMI layer. The
  * values of every variable and the model (<package>/c/<model>_model.c, model.h) live in
- * one block per instance, which an FMU state copies; initialization and a step behave as the
- * Python builds' fmi_layer/table_logic.py. Portable C99 (Windows too). */
+ * one block per instance, which an FMU state copies. The core has checked the values against
+ * the table (fmu_core.c) before initialization and a step; here is what the model itself
+ * checks (model_check, the work cap), as the Python builds' fmi_layer/table_logic.py over the
+ * model's interface.py. Portable C99 (Windows too). */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>

@@ -793,7 +793,8 @@ int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
     return FORWARD(w, o_ORIGINAL_SERIALIZE(w->inner, body, (void *)out, size));
 }
 
-/* The Python side checks every field at deserialization but cannot log there (pythonfmu calls
+/* The Python side checks the restored parameters (the model's check) at deserialization, after
+   the core checked every field, but cannot log there (pythonfmu calls
    the decoder on the class): a refused buffer comes back as a state whose bytes say why
    (table_logic._RefusedState); 1 after that line. */
 static int python_refused(Instance *w, void *inner, const char *fn)
