@@ -15,7 +15,8 @@ import math
 from dataclasses import fields
 
 from ..fmi_layer.variables import Variable as V
-from .laws import DEFAULT_LAW, GAINS, LAW_CHOICES, LAWS, Gains, Reference, SampledController, users
+from .laws import LAW_CHOICES  # noqa: F401 (read by build/headers.py for the C law choices)
+from .laws import DEFAULT_LAW, GAINS, LAWS, Gains, Reference, SampledController, users
 from ..servo.model import PARAMETERS, MotorParameters
 from ..servo.paper import PLANT, TS
 
@@ -70,19 +71,14 @@ def reference(v) -> Reference:
 
 
 def check(v) -> list[str]:
+    """What the table does not say (its declared bounds and finite Reals are checked by the
+    C layer first, for every build): strict signs, relations between parameters."""
     problems = nominal(v).check(suffix=NOMINAL)
-    if not 0 <= v.law < len(LAWS):
-        problems.append(f"law = {v.law} must be {LAW_CHOICES}")
     if not (v.Ts > 0.0 and math.isfinite(v.Ts)):
         problems.append(f"Ts = {v.Ts} s must be a finite sample time > 0 s")
-    for var in GAIN_VARIABLES:   # the bounds the table declares (the C port: generated from them)
-        value, named = getattr(v, var.name), f"{var.name} = {getattr(v, var.name)} {var.unit}"
-        if var.minimum is not None and value < var.minimum:
-            problems.append(f"{named} must be >= {var.minimum:g}")
-        elif var.maximum is not None and value > var.maximum:
-            problems.append(f"{named} must be <= {var.maximum:g}")
-        elif var.name in POSITIVE and not value > 0.0:
-            problems.append(f"{named} must be > 0")
+    for var in GAIN_VARIABLES:   # a strict sign the table cannot declare (its min/max: the C layer)
+        if var.name in POSITIVE and not getattr(v, var.name) > 0.0:
+            problems.append(f"{var.name} = {getattr(v, var.name)} {var.unit} must be > 0")
     if v.Ts > 0.0 and math.isfinite(v.Ts) and v.beta_leakage * v.Ts >= 1.0:
         # forward Euler: beta_hat - beta_hat0 shrinks by (1 - beta_leakage*Ts) per sample
         problems.append(f"beta_leakage = {v.beta_leakage} 1/s must be below 1/Ts = {1.0 / v.Ts} 1/s")

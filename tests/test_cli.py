@@ -145,3 +145,19 @@ def test_every_command_has_its_handler_in_the_table(monkeypatch):
     assert set(seen) == set(cli.COMMANDS)
     for command in cli.COMMANDS:
         assert callable(cli._handler(command)), command
+
+
+def test_build_without_a_c_compiler_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """Every build has the C FMI layer (the rules' one applier): without a compiler `esoservo
+    build` builds nothing (no pythonfmu library alone) and says so in one line naming what it
+    looked for."""
+    from esoservo import cli
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(empty))
+    out = tmp_path / "fmus"
+    assert cli.main(["build", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(word in err[0] for word in ("$CC", "gcc", "cc")), err
+    assert not any(out.glob("**/*.fmu"))

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from esoservo.controller_fmu.laws import NAMES, Gains, Reference, SampledController
+from esoservo.controller_fmu.laws import LAWS, NAMES, Gains, Reference, SampledController
 from esoservo.plant_fmu.motor import DCMotor, Disturbance
 from esoservo.servo.model import MotorParameters
 
@@ -141,7 +141,7 @@ def test_saved_state_moves_between_the_builds_bit_for_bit(fmus, fmus3, tmp_path,
 @pytest.mark.parametrize("values,line", [
     ({"law": LADRC, "b0": 0.0}, "b0 = 0.0 rad/(V.s2) must be > 0"),
     ({"law": LADRC, "wc": -5.0}, "wc = -5.0 rad/s must be >= 0"),
-    ({"law": 9}, "law = 9 must be 0 (PID), 1 (DOFC), 2 (OFCESO) or 3 (LADRC)"),
+    ({"law": 9}, f"law = 9 must be <= {len(LAWS) - 1}"),   # the declared maximum (the C layer's check)
 ])
 def test_bad_gains_are_one_line_the_same_in_both_builds(fmus, fmu_factory, tmp_path, values, line):
     from fmpy.fmi1 import FMICallException

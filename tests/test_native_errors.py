@@ -40,6 +40,27 @@ def _values(interface, **overrides):
     return SimpleNamespace(**{v.name: overrides.get(v.name, v.start) for v in interface.VARIABLES})
 
 
+def _table_problems(interface, values):
+    """What the table declares, checked by the C layer before the model's own check(): every
+    Real parameter finite, every declared min / max (FMI: min <= value <= max), in table order."""
+    out = []
+    for v in interface.VARIABLES:
+        if v.causality not in ("parameter", "input"):
+            continue
+        x = getattr(values, v.name)
+        unit = f" {v.unit}" if v.unit else ""
+        text = repr(float(x)) if v.type == "Real" else str(int(x))
+        if v.type == "Real" and not math.isfinite(x):
+            out.append(f"{v.causality} {v.name} = {text} [{v.unit}] is not finite; a finite real number is accepted")
+        elif v.minimum is not None and x < v.minimum:
+            bound = repr(float(v.minimum)) if v.type == "Real" else str(int(v.minimum))
+            out.append(f"{v.name} = {text}{unit} must be >= {bound}{unit}")
+        elif v.maximum is not None and x > v.maximum:
+            bound = repr(float(v.maximum)) if v.type == "Real" else str(int(v.maximum))
+            out.append(f"{v.name} = {text}{unit} must be <= {bound}{unit}")
+    return out
+
+
 def _names_its_unit(interface, problem):
     """The contract: 'h_internal = -1e-05 s must be ...' gives the value with its unit."""
     name, _, rest = problem.partition(" = ")
@@ -67,12 +88,13 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     inst.set(**bad)
     inst.fmu.enterInitializationMode()
     assert _exit_initialization(inst) == FMI2_ERROR
-    problems = interface.check(_values(interface, **bad))
+    values = _values(interface, **bad)
+    problems = _table_problems(interface, values) or interface.check(values)
     assert problems and all(_names_its_unit(interface, p) for p in problems), problems
     expected = [f"bad: cannot initialize: {p}" for p in problems]
     errors = [text for status, _, text in inst.messages if status == "Error"]
-    # the model's check first, then (if not named already) the first non-finite parameter
-    assert errors[:len(expected)] == expected
+    # what the table declares (every build's C layer), else the model's own check
+    assert errors == expected
     # state error: doStep is refused with the contract's line, getters still work
     assert inst.step(2e-4) == FMI2_ERROR
     assert inst.messages[-1][2] == rules.call_refusal("bad", "fmi2DoStep", "error", 2)
@@ -261,7 +283,7 @@ def test_fmi3_build_has_the_same_statuses_and_messages(tmp_path):
     with pytest.raises(FMICallException) as error:
         fmu.exitInitializationMode()
     assert error.value.status == FMI2_ERROR
-    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be 0 (PID), 1 (DOFC), 2 (OFCESO) or 3 (LADRC)")
+    assert messages[-1] == (FMI2_ERROR, "ctl3: cannot initialize: law = 7 must be <= 3")   # the declared maximum
     fmu.freeInstance()
 
 
@@ -283,3 +305,45 @@ def test_freed_or_foreign_fmu_states_are_refused_not_read(open_native):
     with pytest.raises(FMICallException):
         inst.fmu.fmi2SetFMUstate(inst.fmu.component, foreign)
     assert inst.step(2e-4) == FMI2_OK                    # the instance is unharmed
+
+
+# ---- every declared bound, checked once by the C layer of every build -------------------------------
+def _bounds():
+    """(model, variable, value just past its declared bound, the bound's side) of every model."""
+    from esoservo import registry
+    import importlib
+    out = []
+    for model, spec in registry.MODELS.items():
+        for v in importlib.import_module(spec.interface).VARIABLES:
+            for side, bound in (("min", v.minimum), ("max", v.maximum)):
+                if bound is None or v.causality != "parameter":
+                    continue
+                step = 1 if v.type == "Integer" else max(abs(bound), 1.0) * 1e-3
+                out.append((model, v, bound - step if side == "min" else bound + step, side))
+    return out
+
+
+@pytest.mark.parametrize("model, var, value, side", _bounds(),
+                         ids=[f"{m}-{v.name}-{s}" for m, v, _, s in _bounds()])
+def test_every_declared_bound_is_refused_alike_by_the_python_and_native_builds(
+        open_native, fmus, model, var, value, side):
+    """FMI 2.0.4 2.2.7: a variable's min/max bound the values the FMU accepts. The bound is
+    written once, in the model's VARIABLES (its modelDescription.xml's min / max); the C layer
+    of every build refuses a value past it at exitInitializationMode with the one line."""
+    unit = f" {var.unit}" if var.unit else ""
+    text = repr(float(value)) if var.type == "Real" else str(int(value))
+    bound = var.minimum if side == "min" else var.maximum
+    bound_text = repr(float(bound)) if var.type == "Real" else str(int(bound))
+    expected = f"cannot initialize: {var.name} = {text}{unit} must be {'>=' if side == 'min' else '<='} {bound_text}{unit}"
+    # one after the other: fmpy's FMI 2 logger goes to the instance made last
+    for make in (lambda: open_native(model, name="c"), lambda: Instance(fmus[model], name="py")):
+        inst = make()
+        try:
+            inst.fmu.setupExperiment(startTime=0.0)
+            inst.set(**{var.name: value})
+            inst.fmu.enterInitializationMode()
+            assert _exit_initialization(inst) == FMI2_ERROR
+            assert [t for s, _, t in inst.messages if s == "Error"] == [f"{inst.name}: {expected}"]
+        finally:
+            if inst.name == "py":
+                inst.free()

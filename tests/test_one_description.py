@@ -102,7 +102,10 @@ def test_the_description_gives_the_c_layer_the_tables_of_the_interface(model, ve
     from_xml = generated_headers(version, "python", description=_description(natives[model, version]))
     from_interface = generated_headers(version, "python", model=model)
     assert from_xml.keys() == from_interface.keys()
-    for name in from_xml:
-        assert from_xml[name].splitlines()[1:] == from_interface[name].splitlines()[1:], name
+    # the variable table's header is the same read either way; the saved-state layout knows the
+    # model's fields only from its interface (from a description alone: the generic layout)
+    assert from_xml["fmi_rules.h"].splitlines()[1:] == from_interface["fmi_rules.h"].splitlines()[1:]
+    from esoservo.build.ctables import saved_layout_header
+    assert from_xml["saved_layout.h"] == saved_layout_header() != from_interface["saved_layout.h"]
     with pytest.raises(ValueError, match="need our model"):
         generated_headers(version, "physics", description=_description(natives[model, version]))

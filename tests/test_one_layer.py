@@ -17,11 +17,13 @@ import pytest
 
 from esoservo import registry
 from esoservo.build import native as build_native
+from esoservo.build import ctables
 from esoservo.build import wrapper as native
 from esoservo.build.wrapper import LAYER_DIR, layer_files
 from layout import REPO, source_files
 
-GENERATED = {"fmi_rules.h", "model_values.h", "servo_parameters.h", "controller_laws.h", "controller_dispatch.h"}   # made per build from Python tables
+GENERATED = {"fmi_rules.h", "saved_layout.h", "model_values.h", "servo_parameters.h", "controller_laws.h",
+             "controller_dispatch.h"}   # made per build from Python tables
 # what only the FMI layer may hold: the generated rule tables and the rule lines' words
 RULE_MARKS = ("FMI_RULE_FMT_", "fmi_rule_calls", "fmi_rule_set_rules", "is not allowed in state", "FMI_RULE_CALL_")
 
@@ -86,14 +88,15 @@ def test_the_python_builds_wrapper_compiles_the_layer_only(version, fmus, fmus3,
     units = [Path(w) for w in cmd if w.endswith(".c")]
     includes = {Path(w[2:]) for w in cmd if w.startswith("-I")}
     assert set(units) == {LAYER_DIR / f for f in layer_files(version, "python") if f.endswith(".c")}
-    assert includes == {LAYER_DIR, tmp_path}          # the layer and the generated fmi_rules.h
+    assert includes == {LAYER_DIR, tmp_path}          # the layer and its generated headers
     read = _included(units, tmp_path, [LAYER_DIR])
     assert read <= {(LAYER_DIR / f).resolve() for f in layer_files(version, "python")} | \
-        {(tmp_path / "fmi_rules.h").resolve()}, sorted(map(str, read))
+        {(tmp_path / f).resolve() for f in native.LAYER_GENERATED}, sorted(map(str, read))
     # the headers beside it are the one generator's, for this backend and this description
     from esoservo.build.headers import generated_headers
     made = generated_headers(version, "python", description=description)
     assert {p.name: p.read_text() for p in tmp_path.glob("*.h")} == made and "fmi_rules.h" in made
+    assert (tmp_path / "saved_layout.h").read_text() == ctables.saved_layout_header()   # no model given
 
 
 def test_the_layer_folder_holds_the_layer_only():
@@ -155,3 +158,52 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
     for name in ("theta", "omega", "tau_friction"):
         assert np.array_equal(runs[0][name], runs[1][name]), name
     assert np.ptp(runs[0]["omega"]) > 0.1                                   # it moved
+
+
+# ---- host lines in C come from rules.py (through fmi_rules.h), never hand-written -------------
+_HOST_TEXT = re.compile(r"[A-Za-z]{2,}(?:[ ,;:().'-]+[A-Za-z]+){2,}")   # three words or more
+
+
+def host_text_in_c(folder: Path) -> dict[str, list[str]]:
+    """{file: [string literal of three words or more]} in the layer's C, comments and
+    #include lines left out: text a host could be given that is not from the generated tables
+    (rules.C_MESSAGES, saved_state.REASONS)."""
+    found = {}
+    for f in sorted(folder.glob("*.[ch]")):
+        text = re.sub(r"/\*.*?\*/|//[^\n]*", "", f.read_text(), flags=re.S)
+        text = "\n".join(line for line in text.splitlines() if not line.lstrip().startswith("#include"))
+        hits = sorted({s for s in re.findall(r'"((?:[^"\\\n]|\\.)*)"', text) if _HOST_TEXT.search(s)})
+        if hits:
+            found[f.name] = hits
+    return found
+
+
+def test_no_host_line_of_the_c_layer_outside_the_generated_tables():
+    assert host_text_in_c(LAYER_DIR) == {}, (
+        "host-visible text written in C: put it in esoservo/fmi_layer/rules.py (C_MESSAGES) and use "
+        "its FMI_RULE_FMT_ macro")
+
+
+def test_the_host_line_check_finds_a_planted_line(tmp_path):
+    """The check above can fail: a line written by hand in a copy of the core is found, and one
+    in a comment is not."""
+    for f in LAYER_DIR.glob("*.[ch]"):
+        (tmp_path / f.name).write_text(f.read_text())
+    core = tmp_path / "fmu_core.c"
+    core.write_text(core.read_text() + '\n/* "a line in a comment only" */\n'
+                    'static const char *planted = "%s: the step is refused by hand";\n')
+    assert host_text_in_c(tmp_path) == {"fmu_core.c": ["%s: the step is refused by hand"]}
+
+
+def test_the_generated_headers_carry_every_line():
+    """Every line of rules.C_MESSAGES and saved_state.REASONS is in the generated headers, as
+    its printf format."""
+    from esoservo.fmi_layer import rules, saved_state
+    from esoservo.plant_fmu import interface
+    text = ctables.header(interface.VARIABLES, 3, interface.MODEL_NAME)
+    layout = ctables.saved_layout_header(interface.VARIABLES, interface.SAVED, interface.MODEL_NAME, 3)
+    for name in rules.C_MESSAGES:
+        assert f"#define FMI_RULE_FMT_{name} " in text, name
+    for name in saved_state.REASONS:
+        assert f"#define SAVED_FMT_{name} " in layout, name
+    assert '#define FMI_RULE_FMT_TOO_MANY_INTERNAL_STEPS "communication step %s s needs %.6g internal steps' in text

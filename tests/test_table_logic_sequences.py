@@ -1,14 +1,13 @@
-"""The Python side of our FMUs' state machine (esoservo.fmi_layer.table_logic) along FMI calling
-sequences, through fmpy: the FMI 3.0 and FMI 2.0 builds without the C wrapper (what a
-machine without gcc gets: pythonfmu(3) alone between host and TableLogic). The C wrappers'
-own sequences are tests/test_fmi2_calling_sequences.py and test_fmi3_calling_sequences.py.
+"""Our Python builds (pythonfmu / pythonfmu3 behind the one C FMI layer) along FMI calling
+sequences, through fmpy, FMI 2.0 and FMI 3.0 with the same code: the C layer is the one applier
+of esoservo.fmi_layer.rules in front of the Python side (esoservo.fmi_layer.table_logic, which
+re-checks nothing). The layer's own sequences in depth are tests/test_fmi2_calling_sequences.py
+and test_fmi3_calling_sequences.py.
 
 Forbidden calls and writes log one line with status Error naming the function or the
-variable and the rule of esoservo.fmi_layer.rules, and change nothing (values read back and
-the model's later results are those of an instance that never got the call). What the
-host sees as the status follows from what pythonfmu(3) can return (see
-esoservo.fmi_layer.slave3 / table_logic): doStep gives fmi3Error (FMI 3) or fmi2Discard (FMI 2
-without the wrapper); every other call returns OK with the Error line.
+variable and the rule of esoservo.fmi_layer.rules, return Error (FMI 2.0.4 2.1.3, FMI 3.0.2
+2.2.3: fmi2Error / fmi3Error) and change nothing (values read back and the model's later
+results are those of an instance that never got the call).
 """
 from __future__ import annotations
 
@@ -31,14 +30,14 @@ MODELS = tuple(registry.MODELS)
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
-    """{(model, version): FMU path}: FMI 2 and FMI 3 without the C wrapper."""
+    """{(model, version): FMU path}: FMI 2 and FMI 3 Python builds, as shipped (the C layer in front)."""
     from esoservo.build.python_fmi2 import build_fmu
     from esoservo.build.python_fmi3 import build_fmu3
     two, three = tmp_path_factory.mktemp("fmi2-python"), tmp_path_factory.mktemp("fmi3")
     out = {}
     for model in MODELS:
-        out[model, 2] = build_fmu(model, two, native=False)
-        out[model, 3] = build_fmu3(model, three, native=False)
+        out[model, 2] = build_fmu(model, two)
+        out[model, 3] = build_fmu3(model, three)
     return out
 
 
@@ -127,6 +126,15 @@ def lines_since(inst, n, status="Error"):
     return [text for s, _, text in inst.messages[n:] if s == status]
 
 
+def status_of(call, *args, **kwargs):
+    """The FMI status of a call fmpy makes (it raises on Error)."""
+    try:
+        call(*args, **kwargs)
+    except FMICallException as exc:
+        return exc.status
+    return OK
+
+
 def raw_set(inst, type_name, refs, values):
     """setReal/setFloat64/... with raw value references; returns the status."""
     fmu = inst.fmu
@@ -140,8 +148,8 @@ def raw_set(inst, type_name, refs, values):
 
 
 def refused_step_status(inst):
-    """What a doStep that TableLogic refuses with Error returns in this build."""
-    return ERROR if inst.version == 3 else DISCARD
+    """What a refused doStep returns: Error (FMI 2 and FMI 3 alike, the C layer's)."""
+    return ERROR
 
 
 def func(inst, name):
@@ -157,7 +165,7 @@ def test_fixed_parameter_after_initialization_is_refused_and_the_model_keeps_the
     ref = open_fmu("ESOController", version).initialize(law=0, kp=100.0, x1d=0.2)
     c = open_fmu("ESOController", version).initialize(law=0, kp=100.0, x1d=0.2)
     n = len(c.messages)
-    c.set(kp=1.0)
+    assert status_of(c.set, kp=1.0) == ERROR
     lines = lines_since(c, n)
     assert lines == [rules.SET_REFUSED.format(
         instance=c.name, name="kp", causality="parameter", variability="fixed", state="step",
@@ -177,7 +185,7 @@ def test_a_call_with_one_refused_write_writes_nothing(open_fmu, version):
     n = len(c.messages)
     status = raw_set(c, "Real", [vr["theta_meas"].valueReference, vr["Ts"].valueReference],
                      [0.5, 1e-3])
-    assert status == OK                             # pythonfmu(3): setters cannot fail
+    assert status == ERROR                          # refused whole (FMI: Error)
     assert len(lines_since(c, n)) == 1 and "cannot set Ts" in lines_since(c, n)[0]
     assert c.get("theta_meas", "Ts") == [0.0, TS]   # the allowed input was not written either
 
@@ -195,7 +203,7 @@ def test_outputs_are_never_set(open_fmu, version, state):
     if state == "step":
         p.fmu.exitInitializationMode()
     n = len(p.messages)
-    p.set(omega=5.0)
+    assert status_of(p.set, omega=5.0) == ERROR
     assert lines_since(p, n) == [rules.SET_REFUSED.format(
         instance=p.name, name="omega", causality="output", variability="continuous",
         state=state, rule=rules.NEVER_SET["output"])]
@@ -227,15 +235,15 @@ def test_unknown_and_mistyped_value_references(open_fmu, version):
     reals = sorted(v.valueReference for v in c.md.modelVariables
                    if v.type in ("Real", "Float64"))
     n = len(c.messages)
-    assert raw_set(c, "Real", [c.vars["theta_meas"].valueReference, 999], [0.5, 1.0]) == OK
+    assert raw_set(c, "Real", [c.vars["theta_meas"].valueReference, 999], [0.5, 1.0]) == ERROR
     lines = lines_since(c, n)
     assert len(lines) == 1 and "unknown value reference 999" in lines[0], lines
     assert c.get("theta_meas") == 0.0
     n = len(c.messages)
     law = c.vars["law"].valueReference
-    raw_set(c, "Real", [law], [1.0])
+    assert raw_set(c, "Real", [law], [1.0]) == ERROR     # law is an Integer: not a Real's reference
     lines = lines_since(c, n)
-    assert len(lines) == 1 and f"value reference {law} is law" in lines[0], lines
+    assert len(lines) == 1 and f"unknown value reference {law}; this FMU's " in lines[0], lines
     assert c.get("law") == 2
     assert max(reals) < 999
 
@@ -250,7 +258,7 @@ def test_do_step_after_terminate_is_refused(open_fmu, version):
     x = t.get("x1d")
     assert t.step(TS) == refused_step_status(t)
     assert lines_since(t, n) == [rules.CALL_REFUSED.format(
-        instance=t.name, function=f"{func(t, 'DoStep')}(t = {TS} s)", state="terminated",
+        instance=t.name, function=func(t, 'DoStep'), state="terminated",
         allowed="step")]
     assert t.get("x1d") == x
 
@@ -259,11 +267,11 @@ def test_do_step_after_terminate_is_refused(open_fmu, version):
 def test_initialization_calls_out_of_order_are_refused(open_fmu, version):
     c = open_fmu("ESOController", version).initialize()
     n = len(c.messages)
-    c.fmu.exitInitializationMode()                  # already in step
+    assert status_of(c.fmu.exitInitializationMode) == ERROR                  # already in step
     if version == 2:
-        c.fmu.enterInitializationMode()
+        assert status_of(c.fmu.enterInitializationMode) == ERROR
     else:
-        c.fmu.enterInitializationMode(startTime=0.0)
+        assert status_of(c.fmu.enterInitializationMode, startTime=0.0) == ERROR
     lines = lines_since(c, n)
     assert lines == [
         rules.CALL_REFUSED.format(instance=c.name, function=func(c, "ExitInitializationMode"),
@@ -360,7 +368,8 @@ def test_plant_step_of_too_many_rk4_steps_is_discarded(open_fmu, version):
                                                     ("DCMotor", "h_internal", "s")])
 def test_a_step_length_that_makes_the_default_step_unbounded_is_refused_at_initialization(
         open_fmu, version, model, parameter, unit):
-    inst = open_fmu(model, version).initialize(**{parameter: 1e-300})
+    inst = open_fmu(model, version)
+    assert status_of(inst.initialize, **{parameter: 1e-300}) == ERROR
     lines = [t for s, _, t in inst.messages if s == "Error"]
     assert len(lines) == 1 and "cannot initialize" in lines[0], inst.messages
     assert f"{parameter} = 1e-300 {unit}" in lines[0]
@@ -378,10 +387,15 @@ def test_a_long_trajectory_step_is_one_evaluation(open_fmu, version):
 # ---- one line per refused parameter, with its unit ------------------------------------------------------
 @pytest.mark.parametrize("version", VERSIONS)
 def test_each_refused_parameter_has_its_own_line(open_fmu, version):
-    p = open_fmu("DCMotor", version).initialize(m=0.0, kf=-1.0, noise_std=-1.0)
+    p = open_fmu("DCMotor", version)
+    assert status_of(p.initialize, m=0.0, kf=-1.0, noise_std=-1.0) == ERROR
     lines = [t for s, _, t in p.messages if s == "Error"]
-    assert len(lines) == 3, lines
-    # each names the variable, its value and unit, and the accepted range
-    assert any("m = 0.0 kg.m2" in t and "> 0" in t for t in lines), lines
-    assert any("kf = -1.0 N.m/V" in t and "> 0" in t for t in lines), lines
-    assert any("noise_std = -1.0 rad" in t and ">= 0" in t for t in lines), lines
+    # what the table declares first (kf, noise_std: minimum 0), each naming the variable, its
+    # value and unit and the accepted range; m = 0 is within its declared minimum
+    assert lines == [f"{p.name}: cannot initialize: kf = -1.0 N.m/V must be >= 0.0 N.m/V",
+                     f"{p.name}: cannot initialize: noise_std = -1.0 rad must be >= 0.0 rad"], lines
+    q = open_fmu("DCMotor", version)
+    assert status_of(q.initialize, m=0.0) == ERROR
+    lines = [t for s, _, t in q.messages if s == "Error"]
+    # then the model's own check: m > 0 strictly (no declared bound says so)
+    assert lines == [f"{q.name}: cannot initialize: m = 0.0 kg.m2 must be > 0"], lines

@@ -31,27 +31,16 @@ int model_check(const Values *v, char problems[][PROBLEM_LENGTH], int max_proble
     const Gains gains = GAINS_FROM(v);
     for (k = 0; k < count && n < max_problems; k++)
         snprintf(problems[n++], PROBLEM_LENGTH, "%s", motor_problems[k]);
-    if (n < max_problems && !(0 <= v->law && v->law < N_LAWS))
-        snprintf(problems[n++], PROBLEM_LENGTH, "law = %d must be %s", v->law, LAW_CHOICES);
     if (n < max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {
         py_repr(v->Ts, text, sizeof text);
         snprintf(problems[n++], PROBLEM_LENGTH, "Ts = %s s must be a finite sample time > 0 s", text);
     }
-    for (k = 0; k < N_GAINS && n < max_problems; k++) {   /* interface.check: the table's bounds */
+    for (k = 0; k < N_GAINS && n < max_problems; k++) {   /* interface.check: a strict sign */
         const LawGain *gain = &law_gains[k];
         double value = *(const double *)((const char *)&gains + gain->offset);
-        const char *why = NULL;
-        double limit = 0.0;
-        if (gain->has_minimum && value < gain->minimum)
-            why = ">=", limit = gain->minimum;
-        else if (gain->has_maximum && value > gain->maximum)
-            why = "<=", limit = gain->maximum;
-        else if (gain->positive && !(value > 0.0))
-            why = ">";
-        if (why) {
+        if (gain->positive && !(value > 0.0)) {
             py_repr(value, text, sizeof text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be %s %g", gain->name, text, gain->unit,
-                     why, limit);
+            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s must be > 0", gain->name, text, gain->unit);
         }
     }
     if (n < max_problems && v->Ts > 0.0 && isfinite(v->Ts) && v->beta_leakage * v->Ts >= 1.0) {

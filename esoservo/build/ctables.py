@@ -156,10 +156,28 @@ def c_double(value) -> str:
     return repr(value)
 
 
-def c_format(template: str, numeric=()) -> str:
-    """A rules message template ('{instance}: ...') as a printf format ('%s: ...')."""
+def c_format(template: str, numeric=(), conversions=None) -> str:
+    """A rules message template ('{instance}: ...') as a printf format ('%s: ...'): a field
+    is %s, %u if in `numeric`, its conversion in `conversions` (rules.C_CONVERSIONS), or its
+    own format spec ({count:.6g} -> %.6g)."""
+    conversions = conversions or {}
     escaped = template.replace("%", "%%")
-    return re.sub(r"\{(\w+)\}", lambda m: "%u" if m.group(1) in numeric else "%s", escaped)
+
+    def field(m):
+        name, spec = m.group(1), m.group(2)
+        if spec:
+            return "%" + spec
+        if name in numeric:
+            return "%u"
+        return conversions.get(name, "%s")
+    return re.sub(r"\{(\w+)(?::([^}]+))?\}", field, escaped)
+
+
+def message_macros() -> list[str]:
+    """#define FMI_RULE_FMT_<NAME> for every line of rules.C_MESSAGES."""
+    return [f"#define FMI_RULE_FMT_{name} "
+            f"{c_string(c_format(getattr(rules, name), conversions=rules.C_CONVERSIONS.get(name)))}"
+            for name in rules.C_MESSAGES]
 
 
 def _ranges(numbers) -> str:
@@ -201,6 +219,7 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         f"#define FMI_RULE_FMI_VERSION {fmi_version}",
         f"#define FMI_RULE_MODEL_NAME {c_string(model_name)}",
         f"#define FMI_RULE_MAX_INTERNAL_STEPS {rules.MAX_INTERNAL_STEPS}",
+        f"#define FMI_RULE_INTERNAL_STEPS_ROUNDING {rules.INTERNAL_STEPS_ROUNDING!r}",
         f"#define FMI_RULE_STEP_TIME_TOLERANCE {rules.STEP_TIME_TOLERANCE!r}",
         f"#define FMI_RULE_INT32_MIN ({rules.INT32_MIN + 1} - 1)",
         f"#define FMI_RULE_INT32_MAX {rules.INT32_MAX}",
@@ -211,47 +230,27 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
         "static const char *const fmi_rule_state_names[FMI_RULE_N_STATES] = {"
         + ", ".join(c_string(s) for s in states) + "};",
         "",
-        "/* messages: printf formats of rules.CALL_REFUSED, SET_REFUSED, UNKNOWN_VR */",
-        f"#define FMI_RULE_FMT_CALL_REFUSED {c_string(c_format(rules.CALL_REFUSED))}",
-        f"#define FMI_RULE_FMT_SET_REFUSED {c_string(c_format(rules.SET_REFUSED))}",
-        f"#define FMI_RULE_FMT_UNKNOWN_VR {c_string(c_format(rules.UNKNOWN_VR, numeric=('vr',)))}",
-        "/* instantiation (rules.NAME_EMPTY ...): type as %d, n as %zu */",
-        f"#define FMI_RULE_FMT_NAME_EMPTY {c_string(c_format(rules.NAME_EMPTY))}",
-        f"#define FMI_RULE_FMT_NAME_NOT_UTF8 {c_string(c_format(rules.NAME_NOT_UTF8))}",
+        "/* messages: printf formats of rules.C_MESSAGES (fields: rules.C_CONVERSIONS, else %s) */",
+        *message_macros(),
         f"#define FMI_RULE_NAME_SHOWN_WHEN_UNUSABLE {c_string(rules.NAME_SHOWN_WHEN_UNUSABLE)}",
-        f"#define FMI_RULE_FMT_NOT_CO_SIMULATION {c_string(c_format(rules.NOT_CO_SIMULATION, numeric=('type',)).replace('%u', '%d'))}",
-        f"#define FMI_RULE_FMT_WRONG_TOKEN {c_string(c_format(rules.WRONG_TOKEN))}",
         "#define FMI_RULE_ONLY_CO_SIMULATION(function) "
         + " function ".join(c_string(part) for part in rules.ONLY_CO_SIMULATION.split("{function}")),
-        f"#define FMI_RULE_FMT_NO_EVENT_MODE {c_string(c_format(rules.NO_EVENT_MODE))}",
-        "/* status queries (rules.STATUS_KINDS): kind as %d */",
-        f"#define FMI_RULE_FMT_STATUS_KIND_NOT_PROVIDED "
-        f"{c_string(c_format(rules.STATUS_KIND_NOT_PROVIDED, numeric=('kind',)).replace('%u', '%d'))}",
         f"#define FMI_RULE_STATUS_KINDS_PROVIDED "
         f"{c_string(', '.join(f'{k} ({f})' for f, k in rules.STATUS_KINDS.items()))}",
-        f"#define FMI_RULE_FMT_STATE_REFUSED {c_string(c_format(rules.STATE_REFUSED))}",
-        f"#define FMI_RULE_FMT_EXPERIMENT_REFUSED {c_string(c_format(rules.EXPERIMENT_REFUSED))}",
-        f"#define FMI_RULE_FMT_STATE_UNKNOWN {c_string(c_format(rules.STATE_UNKNOWN))}",
-        f"#define FMI_RULE_FMT_BUFFER_TOO_SMALL "
-        f"{c_string(c_format(rules.BUFFER_TOO_SMALL, numeric=('given', 'needed')).replace('%u', '%zu'))}",
-        f"#define FMI_RULE_FMT_NULL_ARGUMENT {c_string(c_format(rules.NULL_ARGUMENT))}",
-        f"#define FMI_RULE_FMT_REQUIRED_NULL {c_string(c_format(rules.REQUIRED_NULL, numeric=('n',)).replace('%u', '%zu'))}",
-        "/* doStep's arguments (rules.step_problem): the numbers as Python's repr, %s */",
-        f"#define FMI_RULE_FMT_STEP_ILLEGAL {c_string(c_format(rules.STEP_ILLEGAL))}",
-        f"#define FMI_RULE_FMT_STEP_TIME_NOT_FINITE {c_string(c_format(rules.STEP_TIME_NOT_FINITE))}",
-        f"#define FMI_RULE_FMT_STEP_SIZE_ILLEGAL {c_string(c_format(rules.STEP_SIZE_ILLEGAL))}",
-        f"#define FMI_RULE_FMT_STEP_NOT_WHERE_ENDED {c_string(c_format(rules.STEP_NOT_WHERE_ENDED))}",
         "",
         f"/* calls: the states where each FMI {fmi_version}.0 CS function may be called */",
         "enum { " + ", ".join(f"FMI_RULE_CALL_{name}" for name in calls) + ", FMI_RULE_N_CALLS };",
-        "typedef struct { const char *name; unsigned mask; const char *allowed; int next; } fmi_rule_call;",
+        "/* not_provided: why the function fails where it is allowed (rules.NOT_PROVIDED_WHY), or NULL */",
+        "typedef struct { const char *name; unsigned mask; const char *allowed; int next; const char *not_provided; } "
+        "fmi_rule_call;",
         "static const fmi_rule_call fmi_rule_calls[FMI_RULE_N_CALLS] = {",
     ]
     for name, allowed in calls.items():
         nxt = transitions.get(name)
         lines.append(f"    {{{c_string(name)}, {mask(allowed)}, "
-                     f"{c_string(rules.describe_states(allowed))}, "
-                     f"{'FMI_RULE_' + nxt.upper() if nxt else -1}}},")
+                     f"{c_string(rules.describe_states(allowed, name))}, "
+                     f"{'FMI_RULE_' + nxt.upper() if nxt else -1}, "
+                     f"{c_string(rules.NOT_PROVIDED_WHY.get(name))}}},")
     lines += ["};", ""]
 
     # write rules: one row per distinct pattern over the states
@@ -296,7 +295,277 @@ def header(variables, fmi_version: int = 2, model_name: str = "", source: str = 
             f"{int(row.minimum is not None)}, {c_double(row.minimum or 0.0)}, "
             f"{int(row.maximum is not None)}, {c_double(row.maximum or 0.0)}, "
             f"{c_string(row.unit)}, {c_string(row.description)}, {mask(settable)}, {rule_index}}},")
-    lines += ["};", "", "#endif /* FMI_RULES_H */", ""]
+    lines += ["};", ""]
+
+    # what the core checks against the table (fmu_core.c): the parameters and inputs at the
+    # end of initialization and in a restored state, the inputs before a step, the Real
+    # outputs after it; what the FMU computes (never set), which a backend may cache
+    def vr_list(name, vrs, comment):
+        return [f"/* {comment} */", f"#define FMI_RULE_N_{name.upper()} {len(vrs)}",
+                f"static const unsigned fmi_rule_{name}[{len(vrs)} + 1] = {{"
+                + ", ".join(str(v) for v in [*vrs, 0]) + "};"]
+
+    def checked(row):
+        return row.type == "Real" or row.minimum is not None or row.maximum is not None
+    lines += vr_list("checked_parameters", [r.vr for r in table if r.causality == "parameter" and checked(r)],
+                     "parameters that are Real or declare a bound, in table order")
+    lines += vr_list("checked_inputs", [r.vr for r in table if r.causality == "input" and checked(r)],
+                     "inputs that are Real or declare a bound, in table order")
+    lines += vr_list("real_outputs", [r.vr for r in table if r.causality == "output" and r.type == "Real"],
+                     "Real outputs: finite after every step")
+    for t in TYPES[:3]:
+        lines += vr_list(f"computed_{t.lower()}s",
+                         [r.vr for r in table if r.type == t and r.causality != "independent"
+                          and not any(rules.may_set(r, s) is None for s in states)],
+                         f"{t} variables the FMU computes (never set)")
+        lines += vr_list(f"all_{t.lower()}s",
+                         [r.vr for r in table if r.type == t and r.causality != "independent"],
+                         f"every {t} variable but the independent one")
+    lines += ["", "#endif /* FMI_RULES_H */", ""]
+    return "\n".join(lines)
+
+
+# ---- saved_layout.h: the serialized FMU state of fmi_layer/saved_state.py ------------------------
+_SAVED_CODE = r"""
+static inline void saved_put_u32(unsigned char *p, uint32_t x)
+{
+    p[0] = (unsigned char)x; p[1] = (unsigned char)(x >> 8); p[2] = (unsigned char)(x >> 16);
+    p[3] = (unsigned char)(x >> 24);
+}
+
+static inline uint32_t saved_get_u32(const unsigned char *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static inline void saved_put_f64(unsigned char *p, double x)
+{
+    uint64_t bits;
+    int k;
+    memcpy(&bits, &x, sizeof bits);
+    for (k = 0; k < 8; k++) p[k] = (unsigned char)(bits >> (8 * k));
+}
+
+static inline double saved_get_f64(const unsigned char *p)
+{
+    uint64_t bits = 0;
+    double x;
+    int k;
+    for (k = 0; k < 8; k++) bits |= (uint64_t)p[k] << (8 * k);
+    memcpy(&x, &bits, sizeof x);
+    return x;
+}
+
+/* zlib's CRC-32 (reflected, polynomial 0xEDB88320) */
+static inline uint32_t saved_crc32(const unsigned char *p, size_t n)
+{
+    uint32_t crc = 0xFFFFFFFFu;
+    size_t i;
+    int k;
+    for (i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return crc ^ 0xFFFFFFFFu;
+}
+
+typedef struct {
+    uint32_t length, schema, fmi_version, flags;
+    int32_t state;
+    double start_time, t_end;
+} SavedStateHeader;
+
+/* The header of `bytes` checked in the order of saved_state.decode: 1, or 0 with the one-line
+ * reason in why. expected_length and schema 0: not known to the caller. */
+static inline int saved_check_header(const unsigned char *bytes, size_t n, size_t expected_length,
+                                     uint32_t schema, const char *model_name, uint32_t fmi_version,
+                                     SavedStateHeader *h, char *why, size_t why_size)
+{
+    char name[33];
+    if (bytes == NULL) { snprintf(why, why_size, SAVED_FMT_NULL_BUFFER); return 0; }
+    if (n < SAVED_HEADER_SIZE) { snprintf(why, why_size, SAVED_FMT_TOO_SHORT, n, SAVED_HEADER_SIZE); return 0; }
+    if (memcmp(bytes, SAVED_MAGIC, 8) != 0) { snprintf(why, why_size, SAVED_FMT_NO_MAGIC); return 0; }
+    if (saved_get_u32(bytes + 8) != SAVED_LAYOUT_VERSION) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_LAYOUT, (unsigned)saved_get_u32(bytes + 8), SAVED_LAYOUT_VERSION);
+        return 0;
+    }
+    h->length = saved_get_u32(bytes + 12);
+    if (h->length != n) { snprintf(why, why_size, SAVED_FMT_LENGTH_MISMATCH, n, (unsigned)h->length); return 0; }
+    if (expected_length && n != expected_length) {
+        snprintf(why, why_size, SAVED_FMT_WRONG_SIZE, n, expected_length);
+        return 0;
+    }
+    if (saved_crc32(bytes + SAVED_CRC_FROM, n - SAVED_CRC_FROM) != saved_get_u32(bytes + 16)) {
+        snprintf(why, why_size, SAVED_FMT_BAD_CHECKSUM);
+        return 0;
+    }
+    memcpy(name, bytes + 20, 32);
+    name[32] = '\0';
+    if (strcmp(name, model_name) != 0 || strlen(model_name) > 32) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_MODEL, model_name);
+        return 0;
+    }
+    h->schema = saved_get_u32(bytes + 52);
+    h->fmi_version = saved_get_u32(bytes + 56);
+    if (h->fmi_version != fmi_version) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_FMI, (unsigned)h->fmi_version, (unsigned)fmi_version);
+        return 0;
+    }
+    if (schema && h->schema != schema) {
+        snprintf(why, why_size, SAVED_FMT_OTHER_SCHEMA, model_name, (unsigned)h->schema, (unsigned)schema);
+        return 0;
+    }
+    h->state = (int32_t)saved_get_u32(bytes + 60);
+    h->flags = saved_get_u32(bytes + 64);
+    h->start_time = saved_get_f64(bytes + 68);
+    h->t_end = saved_get_f64(bytes + 76);
+    if (h->state < 0 || h->state >= SAVED_N_RESTORABLE) {
+        snprintf(why, why_size, SAVED_FMT_BAD_STATE, (int)h->state, SAVED_RESTORABLE);
+        return 0;
+    }
+    if (h->flags & ~(SAVED_FLAG_T_END | SAVED_FLAG_MODEL)) {
+        snprintf(why, why_size, SAVED_FMT_BAD_FLAGS, (unsigned)h->flags);
+        return 0;
+    }
+    if ((h->flags & SAVED_FLAG_MODEL) && h->state == SAVED_STATE_INSTANTIATED) {
+        snprintf(why, why_size, SAVED_FMT_BUILT_INSTANTIATED);
+        return 0;
+    }
+    if (!isfinite(h->start_time) || !isfinite(h->t_end)) {
+        snprintf(why, why_size, SAVED_FMT_TIMES_NOT_FINITE);
+        return 0;
+    }
+    return 1;
+}
+"""
+
+_SAVED_BODY_CODE = r"""
+/* Every field of a state of this model checked, in the order of saved_state.decode (header,
+ * Booleans 0/1, the model's fields: finite where the model steps, the generator's index and
+ * flags, all zero when the model is not built): 1, or 0 with the reason in why. */
+static inline int saved_check(const unsigned char *bytes, size_t n, SavedStateHeader *h, char *why, size_t why_size)
+{
+    const unsigned char *p, *fields;
+    int i, k, built, steps;
+    char text[40];
+    if (!saved_check_header(bytes, n, SAVED_STATE_SIZE, MODEL_STATE_SCHEMA, SAVED_MODEL_NAME, SAVED_FMI_VERSION, h,
+                            why, why_size))
+        return 0;
+    built = (h->flags & SAVED_FLAG_MODEL) != 0;
+    steps = h->state == SAVED_STATE_STEP || h->state == SAVED_STATE_TERMINATED;
+    p = bytes + SAVED_HEADER_SIZE;
+    for (i = 0; i < SAVED_N_VALUES; i++) {
+        if (saved_value_kinds[i] == SAVED_VALUE_F64) { p += 8; continue; }
+        if (saved_value_kinds[i] == SAVED_VALUE_BOOLEAN) {
+            int value = (int)(int32_t)saved_get_u32(p);
+            if (value != 0 && value != 1) {
+                snprintf(why, why_size, SAVED_FMT_BAD_BOOLEAN, saved_value_names[i], value);
+                return 0;
+            }
+        }
+        p += 4;
+    }
+    fields = p;
+    for (k = 0; k < MODEL_N_SAVED; k++) {
+        if (model_saved_kinds[k] == SAVED_F64) {
+            double x = saved_get_f64(p);
+            p += 8;
+            if (built && steps && !isfinite(x)) {
+                py_repr(x, text, sizeof text);
+                snprintf(why, why_size, SAVED_FMT_FIELD_NOT_FINITE, model_saved_names[k], text);
+                return 0;
+            }
+        } else {
+            uint32_t any = 0;
+            int j, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
+            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
+            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
+            for (j = 0; j < SAVED_MT_WORDS; j++) any |= saved_get_u32(p + 4 * j);
+            p += 4 * SAVED_MT_WORDS + 16;
+            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
+                || (built && any == 0)) {
+                py_repr(gauss, text, sizeof text);
+                snprintf(why, why_size, SAVED_FMT_BAD_GENERATOR, model_saved_names[k], index, SAVED_MT_WORDS,
+                         has_gauss, text);
+                return 0;
+            }
+        }
+    }
+    if (!built) {
+        const unsigned char *q;
+        for (q = fields; q < bytes + n; q++)
+            if (*q) { snprintf(why, why_size, SAVED_FMT_FIELDS_WITHOUT_MODEL); return 0; }
+    }
+    return 1;
+}
+"""
+
+
+def saved_layout_header(variables=None, saved=None, model_name: str = "", fmi_version: int = 2,
+                        source: str = "") -> str:
+    """saved_layout.h: the layout of esoservo.fmi_layer.saved_state in C (its constants, its
+    reasons as printf formats SAVED_FMT_<NAME>, the byte access and the header check) and, with
+    `variables` and `saved` (an interface's VARIABLES and SAVED), this model's layout (size,
+    schema, value kinds, its fields) and saved_check(): every field checked. Needs pyfloat.h."""
+    from ..fmi_layer import saved_state as ss
+    restorable = ss.RESTORABLE
+    if list(restorable) != list(rules.STATES[:len(restorable)]):
+        raise ValueError("saved_state.RESTORABLE must be the first states of rules.STATES")
+    lines = [
+        f"/* Generated by build/ctables.py from esoservo/fmi_layer/saved_state.py"
+        f"{' and ' + source if source else ''}: the serialized FMU state in C,",
+        " * read with explicit little-endian byte access, never by casting the host's buffer.",
+        " * Do not edit: change saved_state.py (or the model's table and SAVED) and regenerate. */",
+        "#ifndef ESOSERVO_SAVED_LAYOUT_H", "#define ESOSERVO_SAVED_LAYOUT_H",
+        "#include <math.h>", "#include <stdint.h>", "#include <stdio.h>", "#include <string.h>",
+        '#include "pyfloat.h"', "",
+        f"#define SAVED_MAGIC {c_string(ss.MAGIC.decode('ascii'))}",
+        f"#define SAVED_LAYOUT_VERSION {ss.LAYOUT_VERSION}u",
+        f"#define SAVED_HEADER_SIZE {ss.HEADER.size}u",
+        f"#define SAVED_CRC_FROM {ss.CRC_FROM}u",
+        f"#define SAVED_FLAG_T_END {ss.FLAG_T_END}u",
+        f"#define SAVED_FLAG_MODEL {ss.FLAG_MODEL}u",
+        f"#define SAVED_MT_WORDS {ss.MT_WORDS}",
+        f"#define SAVED_REFUSED_PREFIX {c_string(ss.REFUSED_PREFIX.decode('ascii'))}",
+        f"#define SAVED_N_RESTORABLE {len(restorable)}   /* the state index: rules.STATES[0 ..] */",
+        f"#define SAVED_RESTORABLE {c_string(', '.join(restorable))}",
+        *(f"#define SAVED_STATE_{name.upper()} {rules.STATES.index(name)}"
+          for name in (rules.INSTANTIATED, rules.STEP, rules.TERMINATED)),
+        "enum { SAVED_F64 = 0, SAVED_MT19937 = 1 };   /* the kinds of a model field */",
+        "enum { SAVED_VALUE_F64 = 0, SAVED_VALUE_I32 = 1, SAVED_VALUE_BOOLEAN = 2 };   /* a value's */",
+        "/* the reasons of saved_state.py */",
+        *(f"#define SAVED_FMT_{name} "
+          f"{c_string(c_format(getattr(ss, name), conversions=ss.C_CONVERSIONS.get(name)))}"
+          for name in ss.REASONS),
+        _SAVED_CODE,
+    ]
+    if variables is not None and saved is not None:
+        kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
+        value_kind = {"Real": "SAVED_VALUE_F64", "Integer": "SAVED_VALUE_I32", "Boolean": "SAVED_VALUE_BOOLEAN"}
+        table = [v for v in variables if getattr(v, "causality", "") != "independent"]
+        lines += [
+            f"/* this model's layout: {model_name}, FMI {fmi_version}.0 */",
+            "#define SAVED_MODEL_KNOWN 1",
+            f"#define SAVED_MODEL_NAME {c_string(model_name)}",
+            f"#define SAVED_FMI_VERSION {fmi_version}u",
+            f"#define SAVED_STATE_SIZE {ss.size(table, saved)}u",
+            f"#define MODEL_STATE_SCHEMA {ss.schema(table, saved):#010x}u",
+            f"#define SAVED_N_VALUES {len(table)}",
+            f"static const int saved_value_kinds[SAVED_N_VALUES + 1] = {{"
+            + ", ".join([value_kind[v.type] for v in table] + ["0"]) + "};",
+            f"static const char *const saved_value_names[SAVED_N_VALUES + 1] = {{"
+            + ", ".join([c_string(v.name) for v in table] + ["NULL"]) + "};",
+            f"#define MODEL_N_SAVED {len(saved)}",
+            f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
+            f"static const char *const model_saved_names[MODEL_N_SAVED + 1] = {{"
+            + ", ".join([c_string(name) for name, _ in saved] + ["NULL"]) + "};",
+            f"static const int model_saved_kinds[MODEL_N_SAVED + 1] = {{"
+            + ", ".join([kinds[kind] for _, kind in saved] + ["0"]) + "};",
+            _SAVED_BODY_CODE,
+        ]
+    else:
+        lines += ["#define SAVED_MODEL_KNOWN 0   /* a pythonfmu FMU not of ours: the header only */"]
+    lines += ["#endif", ""]
     return "\n".join(lines)
 
 

@@ -14,7 +14,6 @@ import importlib
 
 from esoservo import registry
 from esoservo.build import ctables
-from esoservo.fmi_layer import saved_state
 
 BACKENDS = ("physics", "python")
 
@@ -41,6 +40,11 @@ def generated_headers(fmi_version: int, backend: str, *, model: str | None = Non
     else:
         files = {"fmi_rules.h": ctables.header(interface.VARIABLES, fmi_version, interface.MODEL_NAME,
                                                interface.__name__)}
+    # the serialized FMU state's layout (fmi_layer/saved_state.py): with our model's fields when
+    # known (every field then checked in C), else the generic layout (a wrapped foreign FMU)
+    files["saved_layout.h"] = (ctables.saved_layout_header(interface.VARIABLES, getattr(interface, "SAVED", ()),
+                                                           interface.MODEL_NAME, fmi_version, interface.__name__)
+                               if interface is not None else ctables.saved_layout_header())
     if backend == "physics":
         files["model_values.h"] = values_header(interface, fmi_version, token)
         if any(f in registry.SERVO_C for f in registry.model(model).c_sources):
@@ -87,16 +91,6 @@ def values_header(interface, fmi_version: int, token: str) -> str:
              f"#define MODEL_DEFAULT_STEP {interface.DEFAULT_STEP!r}"]
     if hasattr(interface, "NOMINAL"):    # the suffix of the controller's nominal parameters
         lines.append(f"#define MODEL_NOMINAL_SUFFIX {c_string(interface.NOMINAL)}")
-    saved = getattr(interface, "SAVED", ())
-    kinds = {"f64": "SAVED_F64", "mt19937": "SAVED_MT19937"}
-    lines += ["", "/* the model's fields in a saved FMU state: interface.SAVED (fmi_layer/saved_state.py) */",
-              f"#define MODEL_STATE_SCHEMA {saved_state.schema(interface.VARIABLES, saved):#010x}u",
-              f"#define MODEL_N_SAVED {len(saved)}",
-              f"#define MODEL_HAS_MT {int(any(kind == 'mt19937' for _, kind in saved))}",
-              "static const char *const model_saved_names[MODEL_N_SAVED] = {"
-              + ", ".join(c_string(name) for name, _ in saved) + "};",
-              "static const int model_saved_kinds[MODEL_N_SAVED] = {"
-              + ", ".join(kinds[kind] for _, kind in saved) + "};"]
     lines += ["", "typedef struct {"]
     table = [r for r in rows if r.causality != "independent"]
     lines += [f"    {ctype[r.type]} {r.name};   /* {r.unit or r.type} */" for r in table]
@@ -105,16 +99,7 @@ def values_header(interface, fmi_version: int, token: str) -> str:
     lines += ["};", "", "static const size_t model_value_offsets[] = {"]
     lines += [f"    {'(size_t)-1' if r.causality == 'independent' else f'offsetof(Values, {r.name})'},"
               for r in rows]
-    lines += ["};", "",
-              "/* the Real variables of each causality, checked for finite values: value references",
-              " * and offsets in Values (a -1 / 0 ends each list: C has no empty arrays) */"]
-    for causality in ("parameter", "input", "output"):
-        reals = [r for r in table if r.type == "Real" and r.causality == causality]
-        lines += [f"#define MODEL_N_REAL_{causality.upper()}S {len(reals)}",
-                  f"static const int model_real_{causality}_vrs[] = {{"
-                  + ", ".join([str(r.vr) for r in reals] + ["-1"]) + "};",
-                  f"static const size_t model_real_{causality}_offsets[] = {{"
-                  + ", ".join([f"offsetof(Values, {r.name})" for r in reals] + ["0"]) + "};"]
+    lines += ["};"]
     lines += ["", "#endif", ""]
     return "\n".join(lines)
 

@@ -84,8 +84,10 @@ def python_fmu_path(model: str, fmi_version: int, dest_dir: Path | None = None) 
 def build_python_fmu(model: str, fmi_version: int, dest_dir: Path | None = None,
                      defaults: dict | None = None, native: bool = True) -> Path:
     """Build one of our FMUs (a name of esoservo.registry.MODELS) for `fmi_version` into dest_dir
-    (default ./fmus); `defaults` overrides start values. native: put the one C FMI layer
-    (forwarding backend; native hosts) in front of pythonfmu's library when a C compiler exists."""
+    (default ./fmus); `defaults` overrides start values. The one C FMI layer (forwarding backend)
+    goes in front of pythonfmu's library (a C compiler is needed: CompilerError without one);
+    native=False leaves it out, for tests of the build itself only: such an FMU applies no FMI
+    rule and is never shipped."""
     source, interface, defaults = source_and_defaults(model, defaults, fmi_version)
     files = package_sources(source.packages)
     _, tool_version = _pythonfmu(fmi_version)
@@ -193,15 +195,14 @@ def install_fmu(built: Path, dest: Path) -> Path:
 
 
 def make_native_loadable(fmu: Path, model: str | None = None) -> None:
-    """Wrap the binary for native hosts (our `model`'s headers in the wrapper when given); without
-    a C compiler the FMU still runs in Python hosts."""
-    import warnings
+    """Put the one C FMI layer in front of the binary (the rules' one applier; our `model`'s
+    headers in the wrapper when given): needs a C compiler, no fallback to pythonfmu's library
+    alone (CompilerError without one); pythonfmu's own Windows library, which no layer fronts,
+    is dropped (Windows hosts take the native builds)."""
     from esoservo.base import cc
-    from esoservo.build.wrapper import NativeToolMissing, make_native_loadable
-    try:
-        make_native_loadable(fmu, cc.compiler(), model=model)   # the one compiler driver: $CC, else gcc, else cc
-    except (NativeToolMissing, cc.CompilerError) as missing:
-        warnings.warn(f"{fmu.name}: built for Python hosts only (fmpy, ...), not native ones: {missing}")
+    from esoservo.build.wrapper import make_native_loadable, without_windows_binary
+    make_native_loadable(fmu, cc.compiler(), model=model)   # the one compiler driver: $CC, else gcc, else cc
+    without_windows_binary(fmu)
 
 
 # ---- model description ---------------------------------------------------------------

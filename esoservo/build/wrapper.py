@@ -40,8 +40,10 @@ __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts
 # The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
 # files. Each build compiles the core, the function layer of its FMI version and its backend.
 LAYER_DIR = paths.FMI_LAYER_C
-LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "saved_layout.h", "pyfloat.c",
-              "pyfloat.h")
+LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "pyfloat.c", "pyfloat.h")
+# generated for each build beside them (build/ctables.py): the rules and variable table, the
+# serialized FMU state's layout (fmi_layer/saved_state.py; with the model's fields when known)
+LAYER_GENERATED = ("fmi_rules.h", "saved_layout.h")
 LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
 LAYER_BACKEND = {"physics": ("physics_backend.c", "model.h"),   # our C physics (build_native)
                  "python": ("python_backend.c",)}               # pythonfmu / pythonfmu3 (this module)
@@ -232,8 +234,7 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
     """
     fmu_path = Path(fmu_path)
     if not cc:
-        raise NativeToolMissing("no C compiler (gcc) found: install gcc "
-                                "(apt-get install gcc) to make FMUs loadable by native hosts")
+        raise NativeToolMissing(NO_COMPILER)
     facts = facts or python_facts(extra_pythonpath)
 
     with zipfile.ZipFile(fmu_path) as zf:
@@ -266,6 +267,31 @@ def make_native_loadable(fmu_path, cc: list[str] | None, *, extra_pythonpath=(),
                     orig_info = zipfile.ZipInfo(orig_arc, date_time=so_info.date_time)
                     orig_info.external_attr = so_info.external_attr or 0o755 << 16
                     dst.writestr(orig_info, original, compress_type=zipfile.ZIP_DEFLATED)
+            zf.close()
+            os.replace(out, fmu_path)
+    return fmu_path
+
+
+# the one line of a build without a C compiler (esoservo build exits 2 with it)
+NO_COMPILER = ("no C compiler: building an FMU needs one for its C FMI layer ($CC, else gcc, else cc "
+               "on PATH; Debian/Ubuntu: apt-get install gcc)")
+
+
+def without_windows_binary(fmu_path) -> Path:
+    """Drop pythonfmu(3)'s own Windows library from a Python build: no C layer stands in front of
+    it (none is compiled for Windows), so it would apply none of the rules. Windows hosts take
+    the native builds (esoservo build-native), cross-compiled for win64 where mingw exists."""
+    fmu_path = Path(fmu_path)
+    with zipfile.ZipFile(fmu_path) as zf:
+        drop = [n for n in zf.namelist() if n.startswith(("binaries/win", "binaries/x86_64-windows"))]
+        if not drop:
+            return fmu_path
+        with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:
+            out = Path(tmp) / "out.fmu"
+            with zipfile.ZipFile(out, "w") as dst:
+                for info in zf.infolist():
+                    if info.filename not in drop:
+                        dst.writestr(info, zf.read(info), compress_type=info.compress_type)
             zf.close()
             os.replace(out, fmu_path)
     return fmu_path

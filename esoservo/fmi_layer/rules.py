@@ -1,11 +1,12 @@
 """Which FMI call, and which variable write, our FMUs allow when: the one home of these rules.
 
-Every build of our FMUs applies exactly these rules: the Python side (TableLogic; alone in
-builds made without gcc), the C forwarding wrappers in front of pythonfmu and pythonfmu3
-(fmi_layer/c over python_backend.c) and the native C builds (the same layer over
-physics_backend.c): one C layer, fmi_layer/c. The C layers get them
-as tables generated from this module (build/ctables.py); nothing here imports FMI
-code, so any build and any test can use it.
+Every build of our FMUs applies exactly these rules, in one applier: the C FMI layer
+(fmi_layer/c), in front of pythonfmu and pythonfmu3 in the Python builds (over
+python_backend.c) and of our C physics in the native builds (over physics_backend.c); the
+Python side behind it (table_logic.py) applies none of them. The layer gets them as tables
+generated from this module (build/ctables.py), and every line a host gets from the layer is
+one of this module's (C_MESSAGES; the saved-state reasons are saved_state.py's); nothing here
+imports FMI code, so any build and any test can use it.
 
 Sources. FMI 2.0.4, section 4.2.4 "State Machine of Calling Sequence from Master to Slave"
 (the table of allowed calls per state; the Reference FMUs / FMU SDK encode it as the
@@ -37,6 +38,7 @@ STATES = ("instantiated", "initialization", "step", "terminated", "error", "fata
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR, FATAL, FREED = STATES
 
 MAX_INTERNAL_STEPS = 1_000_000     # internal steps / samples one doStep may take
+INTERNAL_STEPS_ROUNDING = 1e-9     # relative: h = MAX_INTERNAL_STEPS * Ts up to rounding is accepted
 STEP_TIME_TOLERANCE = 1e-9         # relative: doStep's t must equal the last step's end
 INT32_MIN, INT32_MAX = -2**31, 2**31 - 1   # FMI 2 Integer, FMI 3 Int32
 
@@ -78,6 +80,32 @@ FMI2_CS: dict[str, tuple[str, ...]] = {
 }
 
 # ---- FMI 3.0 Co-Simulation (without Event Mode, Configuration Mode, clocks) ---------------
+# FMI 3.0 functions this Co-Simulation FMU does not provide (Model Exchange, Scheduled
+# Execution, clocks, Event Mode, dependencies): allowed in no state, so every call is refused
+# with CALL_REFUSED; the reason is the `allowed` text (why no state allows it)
+FMI3_NOT_PROVIDED = {
+    "fmi3GetNumberOfVariableDependencies": "variable dependencies are not provided",
+    "fmi3GetVariableDependencies": "variable dependencies are not provided",
+    "fmi3GetIntervalDecimal": "clocks are not provided",
+    "fmi3GetIntervalFraction": "clocks are not provided",
+    "fmi3GetShiftDecimal": "clocks are not provided",
+    "fmi3GetShiftFraction": "clocks are not provided",
+    "fmi3SetIntervalDecimal": "clocks are not provided",
+    "fmi3SetIntervalFraction": "clocks are not provided",
+    "fmi3SetShiftDecimal": "clocks are not provided",
+    "fmi3SetShiftFraction": "clocks are not provided",
+    "fmi3EvaluateDiscreteStates": "Event Mode is not provided",
+    "fmi3UpdateDiscreteStates": "Event Mode is not provided",
+    "fmi3EnterContinuousTimeMode": "Model Exchange only",
+    "fmi3CompletedIntegratorStep": "Model Exchange only",
+    "fmi3SetTime": "Model Exchange only",
+    "fmi3SetContinuousStates": "Model Exchange only",
+    "fmi3GetContinuousStateDerivatives": "Model Exchange only",
+    "fmi3GetEventIndicators": "Model Exchange only",
+    "fmi3GetContinuousStates": "Model Exchange only",
+    "fmi3GetNominalsOfContinuousStates": "Model Exchange only",
+    "fmi3ActivateModelPartition": "Scheduled Execution only",
+}
 _FMI3_SETTABLE = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED, ERROR)   # FMU State Settable
 _FMI3_GET = (INITIALIZATION, STEP, TERMINATED, ERROR)
 _FMI3_SET = (INSTANTIATED, INITIALIZATION, STEP)     # which variables: may_set
@@ -109,6 +137,7 @@ FMI3_CS: dict[str, tuple[str, ...]] = {
     **{f"fmi3Get{t}": _FMI3_GET for t in _FMI3_TYPES},
     **{f"fmi3Set{t}": _FMI3_SET for t in _FMI3_TYPES},
 }
+FMI3_CS.update({name: () for name in FMI3_NOT_PROVIDED})
 
 CALLS = {2: FMI2_CS, 3: FMI3_CS}
 
@@ -162,6 +191,129 @@ STEP_SIZE_ILLEGAL = "communicationStepSize = {step_size} s is not a finite numbe
 STEP_NOT_WHERE_ENDED = ("currentCommunicationPoint = {current_time} s is not where the previous step "
                         "ended ({expected_time} s)")
 
+# ---- what the model side of every build says (the C core applies it over the backend) -----
+# exitInitializationMode: one line per problem with the parameters (and inputs)
+CANNOT_INITIALIZE = "{instance}: cannot initialize: {problem}"
+# the generic checks of every variable against its table entry (fmi_layer/variables.py):
+# Reals finite; a declared minimum / maximum (written once, in the model's VARIABLES)
+NOT_FINITE = "{causality} {name} = {value} [{unit}] is not finite; a finite real number is accepted"
+BELOW_MINIMUM = "{name} = {value}{unit} must be >= {minimum}{unit}"
+ABOVE_MAXIMUM = "{name} = {value}{unit} must be <= {maximum}{unit}"
+# doStep: a step the model cannot take (Discard, nothing changed) ...
+STEP_DISCARDED = "{instance}: {function} at t = {time} s: {problem}"
+# ... and outputs that are not finite after it (Error: the instance can no longer step)
+STEP_FAILED = "{instance}: at t = {time} s: {problem}"
+# the work cap (MAX_INTERNAL_STEPS) of a step, and of the default step at initialization
+TOO_MANY_INTERNAL_STEPS = ("communication step {step_size} s needs {count:.6g} internal steps of "
+                           "{parameter} = {value} {unit}, more than the {limit} allowed in one call; "
+                           "accepted: 0 < h <= {longest:.6g} s")
+DEFAULT_STEP_TOO_LONG = ("{parameter} = {value} {unit} makes the default step of {step_size} s need "
+                         "{count:.6g} internal steps, more than the {limit} allowed in one call; "
+                         "accepted: {parameter} >= {shortest:.6g} {unit}")
+# a function allowed in its state whose capability this FMU does not have (the model
+# description says so): Error with this line
+NOT_PROVIDED = "{instance}: {function}: {why}"
+NOT_PROVIDED_WHY = {
+    "fmi2GetDirectionalDerivative": "directional derivatives are not provided (providesDirectionalDerivative is false)",
+    "fmi2SetRealInputDerivatives": ("input derivatives are not used (maxOutputDerivativeOrder and "
+                                    "canInterpolateInputs are 0/false)"),
+    "fmi2GetRealOutputDerivatives": "output derivatives are not provided (maxOutputDerivativeOrder is 0)",
+    "fmi3GetDirectionalDerivative": "providesDirectionalDerivatives is false",
+    "fmi3GetAdjointDerivative": "providesAdjointDerivatives is false",
+    "fmi3GetOutputDerivatives": "maxOutputDerivativeOrder is 0",
+}
+# the layer's own resources and the host's pointers
+CALL_FAILED = "{instance}: {function}: {why}"
+OUT_OF_MEMORY = "out of memory"
+INSTANCE_OUT_OF_MEMORY = "{instance}: {function}: out of memory"
+STATE_OUT_OF_MEMORY = "{instance}: out of memory for an FMU state"
+TOO_MANY_INSTANCES = "{instance}: more than {limit} instances alive; free some first"
+TOO_MANY_STATES = "{instance}: more than {limit} FMU states alive; free some first"
+NOT_LIVE = ("{function}: {pointer} is not a live instance of this FMU (freed already, or never returned by "
+            "{instantiate}); the call is refused")
+AFTER_FATAL = ("{instance}: {function} refused: this instance returned {fatal} from {call} (a Python "
+               "exception, reported above); only {free} is allowed now")
+CATEGORIES_NULL = "{instance}: {function}: categories[] is NULL with nCategories = {n}"
+REFS_OR_VALUES_NULL = "{instance}: {function}: the value references or the values are NULL with {n} value references"
+REFS_NULL = "{instance}: {function}: the value references are NULL with {n} value references"
+N_VALUES = ("{instance}: {function}: nValues = {n_values}, but the {n} value references name scalar "
+            "variables (nValues must be {n})")
+STEP_RESULTS_NULL = ("{instance}: {function}: eventHandlingNeeded, terminateSimulation, earlyReturn and "
+                     "lastSuccessfulTime must point to variables of the host")
+# the Python builds' C layer (python_backend.c): pythonfmu(3)'s library, the Python it needs,
+# the resources folder it reads
+MISSING_FUNCTION = "{instance}: {function} is not provided by {kind}'s library"
+COULD_NOT_CREATE = "{instance}: {function}: {kind} could not create the instance (see above)"
+LIBPYTHON_MISSING = ("this FMU runs Python code and needs Python {version}'s shared library {soname}, which "
+                     "was not found (tried {path}: {error}; then the library search path: {search_error}). "
+                     "Install Python {version} with its shared library (Debian/Ubuntu: apt-get install "
+                     "libpython{version}; pyenv: PYTHON_CONFIGURE_OPTS=--enable-shared), or put the folder "
+                     "holding {soname} on LD_LIBRARY_PATH (and PYTHONHOME on that installation's prefix).")
+PYTHONHOME_WITHOUT_STDLIB = ("PYTHONHOME={home} has no standard library of Python {version} (no "
+                             "lib/python{version}/os.py): Python would abort the process. Set PYTHONHOME to "
+                             "the prefix of a Python {version} installation, or unset it.")
+STDLIB_MISSING = ("the standard library of Python {version} ({landmark}) is missing although {loaded} is "
+                  "there: Python would abort the process. Set PYTHONHOME to the prefix of a complete Python "
+                  "{version} installation.")
+PYTHON_LOADED = "loaded {loaded} globally; {home}; PYTHONPATH={pythonpath}"
+PYTHONHOME_OF_USER = "PYTHONHOME set by the user"
+PYTHONHOME_PINNED = "PYTHONHOME={home}"
+PYTHONHOME_UNSET = "PYTHONHOME left unset"
+OTHER_PYTHON = ("this FMU was built for Python {version} but the host process runs Python {running}; its "
+                "Python code may fail. Rebuild the FMU with the host's Python.")
+PYTHON_HOST = "Python host (Python {running}): libpython not loaded"
+NO_LIBRARY_FOLDER = "cannot find the folder of this library"
+ORIGINAL_NOT_LOADED = "cannot load {kind}'s library of this FMU: {error}"
+NO_RESOURCES = "no fmuResourceLocation given: this FMU runs the Python code in its resources folder"
+RESOURCES_ON_OTHER_HOST = ("fmuResourceLocation {location} names another host; only local folders "
+                           "(file:///...) are supported")
+RESOURCES_NOT_A_PATH = "fmuResourceLocation {location} is neither a file URI (file:///...) nor an absolute path"
+RESOURCES_BAD_ESCAPE = "fmuResourceLocation {location}: '%' must be followed by two hexadecimal digits (not %00)"
+RESOURCES_NOT_UTF8 = ("the resources folder {folder} is not valid UTF-8: the FMU's Python code cannot be "
+                      "imported from it; extract the FMU to a folder whose name is UTF-8")
+RESOURCES_REWRITTEN = ('the resources folder {folder} contains "%20" or "file://", which pythonfmu rewrites; '
+                       "extract the FMU to another folder")
+RESOURCES_MISSING = ("the FMU's resources folder {folder} does not exist (fmuResourceLocation {location}): it "
+                     "holds this FMU's Python code; extract the whole FMU archive")
+SLAVEMODULE_MISSING = ("{folder}/slavemodule.txt is missing or empty: the resources folder is not the one of "
+                       "this FMU or was not extracted completely")
+SCRIPT_MISSING = ("{folder}/{module}.py (the model script named by slavemodule.txt) is missing: the resources "
+                  "folder is not the one of this FMU or was not extracted completely")
+# an exception in the model's Python code (Python builds): the call fails with Error
+MODEL_RAISED = "{instance}: {function} failed: {error}"
+# a restored FMU state whose parameters exitInitializationMode would refuse (STATE_REFUSED's why)
+PARAMETERS_REFUSED = "its parameters are refused: {problems}"
+
+
+
+# The lines above reach C as printf formats FMI_RULE_FMT_<NAME> (build/ctables.py): every
+# field is a string (%s; numbers as Python writes them, made by the C layer's py_repr) except
+# these (per line: field -> conversion), and a field with a format spec ({count:.6g}) keeps it.
+C_CONVERSIONS = {"UNKNOWN_VR": {"vr": "%u"}, "NOT_CO_SIMULATION": {"type": "%d"},
+                 "STATUS_KIND_NOT_PROVIDED": {"kind": "%d"}, "REQUIRED_NULL": {"n": "%zu"},
+                 "BUFFER_TOO_SMALL": {"given": "%zu", "needed": "%zu"},
+                 "TOO_MANY_INTERNAL_STEPS": {"limit": "%d"}, "DEFAULT_STEP_TOO_LONG": {"limit": "%d"},
+                 "TOO_MANY_INSTANCES": {"limit": "%d"}, "TOO_MANY_STATES": {"limit": "%d"},
+                 "NOT_LIVE": {"pointer": "%p"}, "CATEGORIES_NULL": {"n": "%zu"},
+                 "REFS_OR_VALUES_NULL": {"n": "%zu"}, "REFS_NULL": {"n": "%zu"},
+                 "N_VALUES": {"n_values": "%zu", "n": "%zu"},
+                 "OTHER_PYTHON": {"running": "%.20s"}, "PYTHON_HOST": {"running": "%.20s"}}
+C_MESSAGES = ("CALL_REFUSED", "SET_REFUSED", "UNKNOWN_VR", "NAME_EMPTY", "NAME_NOT_UTF8",
+              "NOT_CO_SIMULATION", "WRONG_TOKEN", "NO_EVENT_MODE", "STATUS_KIND_NOT_PROVIDED",
+              "STATE_REFUSED", "EXPERIMENT_REFUSED", "STATE_UNKNOWN", "BUFFER_TOO_SMALL",
+              "NULL_ARGUMENT", "REQUIRED_NULL", "STEP_ILLEGAL", "STEP_TIME_NOT_FINITE",
+              "STEP_SIZE_ILLEGAL", "STEP_NOT_WHERE_ENDED", "CANNOT_INITIALIZE", "NOT_FINITE",
+              "BELOW_MINIMUM", "ABOVE_MAXIMUM", "STEP_DISCARDED", "STEP_FAILED",
+              "TOO_MANY_INTERNAL_STEPS", "DEFAULT_STEP_TOO_LONG", "PARAMETERS_REFUSED", "NOT_PROVIDED",
+              "CALL_FAILED", "OUT_OF_MEMORY", "INSTANCE_OUT_OF_MEMORY", "STATE_OUT_OF_MEMORY", "TOO_MANY_INSTANCES",
+              "TOO_MANY_STATES", "NOT_LIVE", "AFTER_FATAL", "CATEGORIES_NULL", "REFS_OR_VALUES_NULL",
+              "REFS_NULL", "N_VALUES", "STEP_RESULTS_NULL", "MISSING_FUNCTION", "COULD_NOT_CREATE",
+              "LIBPYTHON_MISSING", "PYTHONHOME_WITHOUT_STDLIB", "STDLIB_MISSING", "PYTHON_LOADED",
+              "PYTHONHOME_OF_USER", "PYTHONHOME_PINNED", "PYTHONHOME_UNSET", "OTHER_PYTHON", "PYTHON_HOST",
+              "NO_LIBRARY_FOLDER", "ORIGINAL_NOT_LOADED", "NO_RESOURCES", "RESOURCES_ON_OTHER_HOST",
+              "RESOURCES_NOT_A_PATH", "RESOURCES_BAD_ESCAPE", "RESOURCES_NOT_UTF8", "RESOURCES_REWRITTEN",
+              "RESOURCES_MISSING", "SLAVEMODULE_MISSING", "SCRIPT_MISSING")
+
 
 def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
     calls = CALLS[fmi_version]
@@ -170,8 +322,14 @@ def allowed_states(function: str, fmi_version: int = 2) -> tuple[str, ...]:
     return calls[function]
 
 
-def describe_states(states) -> str:
-    return ", ".join(states) if states else "no state of a Co-Simulation FMU like this one"
+def describe_states(states, function: str | None = None) -> str:
+    """The states where a call is allowed, as the refusal line says them (a function allowed
+    in none that this FMU does not provide at all: why)."""
+    if states:
+        return ", ".join(states)
+    if function in FMI3_NOT_PROVIDED:
+        return f"no state: {function} is not provided ({FMI3_NOT_PROVIDED[function]})"
+    return "no state of a Co-Simulation FMU like this one"
 
 
 def may_call(function: str, state: str, fmi_version: int = 2) -> str | None:
@@ -180,7 +338,7 @@ def may_call(function: str, state: str, fmi_version: int = 2) -> str | None:
     if state in allowed:
         return None
     return CALL_REFUSED.format(instance="", function=function, state=state,
-                               allowed=describe_states(allowed))[2:]
+                               allowed=describe_states(allowed, function))[2:]
 
 
 def call_refusal(instance: str, function: str, state: str, fmi_version: int = 2) -> str | None:
@@ -189,7 +347,7 @@ def call_refusal(instance: str, function: str, state: str, fmi_version: int = 2)
     if state in allowed:
         return None
     return CALL_REFUSED.format(instance=instance, function=function, state=state,
-                               allowed=describe_states(allowed))
+                               allowed=describe_states(allowed, function))
 
 
 # ---- variable writes -----------------------------------------------------------------------

@@ -19,10 +19,16 @@ from esoservo.runs.run import run_one
 
 def build(args):
     """`esoservo build`: our FMUs (FMI 2.0, 3.0 or both) and their native builds into DIR/native/
-    (a missing compiler: one line, the Python builds are built)."""
+    (every build has the C FMI layer: no compiler, no build, one line and exit 2)."""
+    from esoservo.base.cc import CompilerError, compiler
     from esoservo.cosim.outdir import check_folder
     args.dest = paths.fmu_dir(args.dest)
     check_folder(args.dest, "--out")
+    try:   # no unwrapped fallback: the C layer is the one applier of the FMI rules
+        compiler()
+    except CompilerError as missing:
+        print(f"esoservo build: {missing}", file=sys.stderr)
+        return 2
     from esoservo.build.python_fmi2 import build_all
     fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
     if args.fmi in ("3", "both"):

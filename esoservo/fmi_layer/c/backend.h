@@ -38,6 +38,9 @@ INTERNAL int backend_reset(Instance *w);
 INTERNAL int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values);
 INTERNAL int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values);
 INTERNAL int backend_do_step(Instance *w, double t, double h, int no_set_prior);
+/* the values of variables vr[] as doubles (Integer and Boolean exactly), for the core's checks
+   against the table: no status, no line (physics: its block; python: its copy of the values) */
+INTERNAL void backend_values(Instance *w, const unsigned vr[], size_t n, double out[]);
 
 /* FMU states: *body NULL makes a new copy, else the copy is overwritten */
 INTERNAL int backend_get_state(Instance *w, void **body);
@@ -45,8 +48,9 @@ INTERNAL int backend_set_state(Instance *w, void *body);
 INTERNAL void backend_free_state(Instance *w, void *body);
 INTERNAL int backend_state_size(Instance *w, void *body, size_t *size);
 INTERNAL int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size);
-/* every field checked; the header's machine fields into h; CORE_OK, or Error after the line */
+/* after the core checked every field (saved_layout.h's saved_check) and the parameters against
+   the table (h: the header read): the backend's copy; CORE_OK, or Error after the line */
 INTERNAL int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
-                                 SavedStateHeader *h, void **body);
+                                 const SavedStateHeader *h, void **body);
 
 #endif

@@ -141,7 +141,7 @@ void core_say(Instance *w, int status, const char *format, ...)
     va_start(args, format);
     message = core_format(format, args);   /* whole, however long the instance name */
     va_end(args);
-    emit(w->host_logger, w->host_env, w->name, status, category_of(status), message ? message : "out of memory");
+    emit(w->host_logger, w->host_env, w->name, status, category_of(status), message ? message : FMI_RULE_FMT_OUT_OF_MEMORY);
     free(message);
 }
 
@@ -153,7 +153,7 @@ void core_say_to(void *logger, void *env, const char *shown_name, int status, co
     va_start(args, format);
     message = core_format(format, args);
     va_end(args);
-    emit(logger, env, shown_name, status, category_of(status), message ? message : "out of memory");
+    emit(logger, env, shown_name, status, category_of(status), message ? message : FMI_RULE_FMT_OUT_OF_MEMORY);
     free(message);
 }
 
@@ -179,8 +179,7 @@ int core_set_logging(Instance *w, int on, size_t n, const char *const categories
 {
     size_t i;
     if (n > 0 && !categories) {
-        core_say(w, CORE_ERROR, "%s: %s: categories[] is NULL with nCategories = %lu", w->name, fn,
-                 (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CATEGORIES_NULL, w->name, fn, n);
         return CORE_ERROR;
     }
     free_categories(w);
@@ -212,7 +211,7 @@ Instance *core_new(const char *shown_name, void *logger, void *env, int logging_
 int core_register(Instance *w)
 {
     if (registry_add(&instances, w)) return 1;
-    core_say(w, CORE_ERROR, "%s: more than %d instances alive; free some first", w->name, REGISTRY_SIZE);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_INSTANCES, w->name, REGISTRY_SIZE);
     return 0;
 }
 
@@ -222,9 +221,8 @@ Instance *core_find(void *c, const char *fn)
     char line[256];
     if (!c) return NULL;
     if (registry_has(&instances, c)) return (Instance *)c;
-    snprintf(line, sizeof line, "%s: %p is not a live instance of this FMU (freed already, or never returned by "
-             CORE_FMI(FMI_RULE_FMI_VERSION) "%s); the call is refused", fn, c,
-             FMI_RULE_FMI_VERSION == 2 ? "Instantiate" : "InstantiateCoSimulation");
+    snprintf(line, sizeof line, FMI_RULE_FMT_NOT_LIVE, fn, c,
+             FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
     backend_stderr(line);
     return NULL;
 }
@@ -269,9 +267,8 @@ void core_free(Instance *w)
 int core_allowed(Instance *w, int call)
 {
     if (w->state == FMI_RULE_FATAL) {
-        core_say(w, CORE_ERROR, "%s: %s refused: this instance returned " CORE_FMI(FMI_RULE_FMI_VERSION) "Fatal from %s "
-                 "(a Python exception, reported above); only " CORE_FMI(FMI_RULE_FMI_VERSION) "FreeInstance is allowed now",
-                 w->name, fmi_rule_calls[call].name, w->fatal_in);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_AFTER_FATAL, w->name, fmi_rule_calls[call].name,
+                 CORE_FMI(FMI_RULE_FMI_VERSION) "Fatal", w->fatal_in, CORE_FMI(FMI_RULE_FMI_VERSION) "FreeInstance");
         return 0;
     }
     if (fmi_rule_calls[call].mask & FMI_RULE_BIT(w->state)) return 1;
@@ -304,8 +301,7 @@ int core_check_refs(Instance *w, const char *fn, const unsigned vr[], size_t n, 
     size_t i;
     if (n == 0) return 1;
     if (!vr || !values) {
-        core_say(w, CORE_ERROR, "%s: %s: the value references or the values are NULL with %lu value references",
-                 w->name, fn, (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_REFS_OR_VALUES_NULL, w->name, fn, n);
         return 0;
     }
     for (i = 0; i < n; i++) {
@@ -333,8 +329,7 @@ int core_no_variables(Instance *w, const char *fn, const char *type, const unsig
 {
     if (n == 0) return 1;
     if (!vr) {
-        core_say(w, CORE_ERROR, "%s: %s: the value references are NULL with %lu value references", w->name, fn,
-                 (unsigned long)n);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_REFS_NULL, w->name, fn, n);
         return 0;
     }
     core_say(w, CORE_ERROR, FMI_RULE_FMT_UNKNOWN_VR, w->name, fn, vr[0], type, "none");
@@ -345,8 +340,7 @@ int core_no_variables(Instance *w, const char *fn, const char *type, const unsig
 int core_scalar_counts(Instance *w, const char *fn, size_t nvr, size_t n_values)
 {
     if (nvr == n_values) return 1;
-    core_say(w, CORE_ERROR, "%s: %s: nValues = %lu, but the %lu value references name scalar variables "
-             "(nValues must be %lu)", w->name, fn, (unsigned long)n_values, (unsigned long)nvr, (unsigned long)nvr);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_N_VALUES, w->name, fn, n_values, nvr, nvr);
     return 0;
 }
 
@@ -441,12 +435,12 @@ SavedState *core_new_state(Instance *w)
 {
     SavedState *st = (SavedState *)calloc(1, sizeof *st);
     if (st == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return NULL;
     }
     if (!registry_add(&states, st)) {
         free(st);
-        core_say(w, CORE_ERROR, "%s: more than %d FMU states alive; free some first", w->name, REGISTRY_SIZE);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_STATES, w->name, REGISTRY_SIZE);
         return NULL;
     }
     st->magic = STATE_MAGIC;
@@ -577,6 +571,37 @@ int core_serialize(Instance *w, int call, void *FMUstate, unsigned char *out, si
     return r;
 }
 
+/* A serialized state whose header is sound, of a built model that steps: its parameters checked
+ * against the table as exitInitializationMode checks them (rules.PARAMETERS_REFUSED), before the
+ * backend sees the bytes; 1 after the line. The values follow the header in table order (the
+ * independent variable is not saved): Real float64, the others int32 (saved_state.py). */
+static int restored_parameters_refused(Instance *w, const char *fn, const unsigned char *bytes, size_t size,
+                                       const SavedStateHeader *h)
+{
+    char why[1400], problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH], list[1024];
+    double value_of[FMI_RULE_N_VARIABLES + 1], x[FMI_RULE_N_CHECKED_PARAMETERS + 1];
+    size_t offset = SAVED_HEADER_SIZE, pos = 0;
+    int i, k, n;
+    if (!(h->flags & SAVED_FLAG_MODEL) || !(h->state == FMI_RULE_STEP || h->state == FMI_RULE_TERMINATED)) return 0;
+    for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
+        int real = fmi_rule_variables[i].type == FMI_RULE_REAL;
+        if ((long)i == FMI_RULE_VR_INDEPENDENT) continue;
+        if (offset + (real ? 8u : 4u) > size) return 0;   /* too short: the backend says so */
+        value_of[i] = real ? saved_get_f64(bytes + offset) : (double)(int32_t)saved_get_u32(bytes + offset);
+        offset += real ? 8u : 4u;
+    }
+    for (k = 0; k < FMI_RULE_N_CHECKED_PARAMETERS; k++) x[k] = value_of[fmi_rule_checked_parameters[k]];
+    n = core_list_problems(fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x, problems, 0,
+                           CORE_MAX_PROBLEMS);
+    if (n == 0) return 0;
+    list[0] = '\0';
+    for (k = 0; k < n && pos < sizeof list; k++)
+        pos += (size_t)snprintf(list + pos, sizeof list - pos, "%s%s", k ? "; " : "", problems[k]);
+    snprintf(why, sizeof why, FMI_RULE_FMT_PARAMETERS_REFUSED, list);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
+    return 1;
+}
+
 int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t size, void **FMUstate)
 {
     SavedStateHeader h;
@@ -587,6 +612,20 @@ int core_deserialize(Instance *w, int call, const unsigned char *bytes, size_t s
         core_say(w, CORE_ERROR, FMI_RULE_FMT_NULL_ARGUMENT, w->name, fmi_rule_calls[call].name, STATE_ARGUMENT);
         return CORE_ERROR;
     }
+    {   /* every field (saved_layout.h, generated from saved_state.py), before anything sees them */
+        char why[1024];
+#if SAVED_MODEL_KNOWN
+        int sound = saved_check(bytes, size, &h, why, sizeof why);
+#else
+        int sound = saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why,
+                                       sizeof why);
+#endif
+        if (!sound) {
+            core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fmi_rule_calls[call].name, why);
+            return CORE_ERROR;
+        }
+    }
+    if (restored_parameters_refused(w, fmi_rule_calls[call].name, bytes, size, &h)) return CORE_ERROR;
     r = core_finish(w, call, backend_deserialize(w, bytes, size, fmi_rule_calls[call].name, &h, &body));
     if (r > CORE_WARNING) {   /* refused (the backend said why): the instance is as it was */
         if (w->state != FMI_RULE_FATAL) w->state = before;
@@ -616,7 +655,7 @@ Instance *core_start_instance(void *logger, void *env, const char *name, int log
     if (*backend_load_warning()) core_say_to(logger, env, shown, CORE_WARNING, "%s", backend_load_warning());
     w = core_new(shown, logger, env, logging_on);
     if (!w) {
-        core_say_to(logger, env, shown, CORE_ERROR, "%s: out of memory", fn);
+        core_say_to(logger, env, shown, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, shown, fn);
         return NULL;
     }
     if (core_check_name(w, fn, name)) return w;
@@ -653,12 +692,103 @@ int core_reset(Instance *w, int call)
     return s;
 }
 
-/* doStep after the layer's checks of its pointers: the arguments, the backend's step */
+/* ---- the model side's generic checks (rules.NOT_FINITE, BELOW_MINIMUM, ABOVE_MAXIMUM) -------- */
+/* the problem of variable vr holding x (its table entry: finite if Real, its declared bounds): 1
+   with the text in out, or 0 */
+static int variable_problem(unsigned vr, double x, char *out, size_t size)
+{
+    const fmi_rule_variable *v = &fmi_rule_variables[vr];
+    char text[40], bound[40], unit[48];
+    if (v->type == FMI_RULE_REAL && !isfinite(x)) {
+        py_repr(x, text, sizeof text);
+        snprintf(out, size, FMI_RULE_FMT_NOT_FINITE, v->causality, v->name, text, v->unit);
+        return 1;
+    }
+    if (!(v->has_min && x < v->min) && !(v->has_max && x > v->max)) return 0;
+    if (v->type == FMI_RULE_REAL) py_repr(x, text, sizeof text);
+    else snprintf(text, sizeof text, "%d", (int)x);
+    snprintf(unit, sizeof unit, "%s%s", *v->unit ? " " : "", v->unit);
+    if (v->has_min && x < v->min) {
+        if (v->type == FMI_RULE_REAL) py_repr(v->min, bound, sizeof bound);
+        else snprintf(bound, sizeof bound, "%d", (int)v->min);
+        snprintf(out, size, FMI_RULE_FMT_BELOW_MINIMUM, v->name, text, unit, bound, unit);
+    } else {
+        if (v->type == FMI_RULE_REAL) py_repr(v->max, bound, sizeof bound);
+        else snprintf(bound, sizeof bound, "%d", (int)v->max);
+        snprintf(out, size, FMI_RULE_FMT_ABOVE_MAXIMUM, v->name, text, unit, bound, unit);
+    }
+    return 1;
+}
+
+int core_list_problems(const unsigned vr[], size_t n, const double x[], char problems[][CORE_PROBLEM_LENGTH],
+                       int count, int max)
+{
+    size_t k;
+    for (k = 0; k < n && count < max; k++)
+        count += variable_problem(vr[k], x[k], problems[count], CORE_PROBLEM_LENGTH);
+    return count;
+}
+
+int core_value_problems(Instance *w, char problems[][CORE_PROBLEM_LENGTH], int max, int inputs)
+{
+    double x[FMI_RULE_N_CHECKED_PARAMETERS + FMI_RULE_N_CHECKED_INPUTS + 1];
+    int n;
+    backend_values(w, fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x);
+    n = core_list_problems(fmi_rule_checked_parameters, FMI_RULE_N_CHECKED_PARAMETERS, x, problems, 0, max);
+    if (!inputs) return n;
+    backend_values(w, fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x);
+    return core_list_problems(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x, problems, n, max);
+}
+
+/* exitInitializationMode: what the table says of the parameters and inputs, then the model's
+   own checks and its making (the backend) */
+int core_exit_initialization(Instance *w, int call)
+{
+    char problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH];
+    int n = core_value_problems(w, problems, CORE_MAX_PROBLEMS, 1), k;
+    for (k = 0; k < n; k++)   /* one line per problem */
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CANNOT_INITIALIZE, w->name, problems[k]);
+    return core_finish(w, call, n > 0 ? CORE_ERROR : backend_exit_initialization(w));
+}
+
+/* every step's case: all finite and within bounds, no text made */
+static int all_usable(const unsigned vr[], size_t n, const double x[])
+{
+    size_t k;
+    int ok = 1;
+    for (k = 0; k < n; k++) {
+        const fmi_rule_variable *v = &fmi_rule_variables[vr[k]];
+        ok &= (v->type != FMI_RULE_REAL || isfinite(x[k])) && !(v->has_min && x[k] < v->min)
+              && !(v->has_max && x[k] > v->max);
+    }
+    return ok;
+}
+
+/* doStep after the layer's checks of its pointers: the arguments; inputs the model cannot take
+   (Discard, nothing changed); the backend's step; outputs that are not finite (Error) */
 int core_do_step(Instance *w, int call, double t, double h, int no_set_prior)
 {
+    double x[FMI_RULE_N_CHECKED_INPUTS + FMI_RULE_N_REAL_OUTPUTS + 1];
+    char problem[CORE_PROBLEM_LENGTH], text[40];
     int s;
     if (core_step_refused(w, fmi_rule_calls[call].name, t, h)) return CORE_ERROR;
+    backend_values(w, fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x);
+    if (!all_usable(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x)) {
+        core_list_problems(fmi_rule_checked_inputs, FMI_RULE_N_CHECKED_INPUTS, x, &problem, 0, 1);
+        py_repr(t, text, sizeof text);
+        core_say(w, CORE_DISCARD, FMI_RULE_FMT_STEP_DISCARDED, w->name, fmi_rule_calls[call].name, text, problem);
+        return core_finish(w, call, CORE_DISCARD);
+    }
     s = core_finish(w, call, backend_do_step(w, t, h, no_set_prior));
-    if (s <= CORE_WARNING) { w->t_end = t + h; w->t_end_known = 1; }
+    if (s > CORE_WARNING) return s;
+    backend_values(w, fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x);
+    if (!all_usable(fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x)) {
+        core_list_problems(fmi_rule_real_outputs, FMI_RULE_N_REAL_OUTPUTS, x, &problem, 0, 1);
+        py_repr(t + h, text, sizeof text);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STEP_FAILED, w->name, text, problem);
+        return core_finish(w, call, CORE_ERROR);
+    }
+    w->t_end = t + h;
+    w->t_end_known = 1;
     return s;
 }

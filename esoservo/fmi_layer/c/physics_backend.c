@@ -1,7 +1,9 @@
 /* The backend of the native builds (backend.h): our C physics behind the one FMI layer. The
  * values of every variable and the model (<package>/c/<model>_model.c, model.h) live in
- * one block per instance, which an FMU state copies; initialization and a step behave as the
- * Python builds' fmi_layer/table_logic.py. Portable C99 (Windows too). */
+ * one block per instance, which an FMU state copies. The core has checked the values against
+ * the table (fmu_core.c) before initialization and a step; here is what the model itself
+ * checks (model_check, the work cap), as the Python builds' fmi_layer/table_logic.py over the
+ * model's interface.py. Portable C99 (Windows too). */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -47,7 +49,7 @@ int backend_instantiate(Instance *w, const Instantiation *a)
     (void)a;   /* the native builds need no resources */
     w->backend = malloc(BLOCK_SIZE);
     if (w->backend == NULL) {
-        core_say(w, CORE_ERROR, "%s: %s: out of memory", w->name,
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, w->name,
                  FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
         return CORE_ERROR;
     }
@@ -68,71 +70,31 @@ static double real_in(void *block, int vr)
     return *(double *)((char *)values_in(block) + model_value_offsets[vr]);
 }
 
-/* the Real variables of one causality, by value reference and where each lives in the
-   values (tables generated into model_values.h): checked every step */
-typedef struct { int count; const int *vr; const size_t *offset; } RealList;
-
-enum { REALS_PARAMETER, REALS_INPUT, REALS_OUTPUT };
-static const char *const real_causalities[3] = {"parameter", "input", "output"};
-static const RealList real_lists[3] = {
-    {MODEL_N_REAL_PARAMETERS, model_real_parameter_vrs, model_real_parameter_offsets},
-    {MODEL_N_REAL_INPUTS, model_real_input_vrs, model_real_input_offsets},
-    {MODEL_N_REAL_OUTPUTS, model_real_output_vrs, model_real_output_offsets},
-};
-
-static const RealList *reals_of(int which) { return &real_lists[which]; }
-
-/* every step's case: all finite (no text, no search) */
-static int all_finite(void *block, int which)
+/* the values of vr[] in `block`, as doubles (the FMI 3 independent variable has no field) */
+static void values_of(void *block, const unsigned vr[], size_t n, double out[])
 {
-    const RealList *list = reals_of(which);
     const char *values = (const char *)values_in(block);
-    int k, finite = 1;
-    for (k = 0; k < list->count; k++)
-        finite &= isfinite(*(const double *)(values + list->offset[k])) != 0;
-    return finite;
-}
-
-/* "<causality> <name> = <value> [<unit>] is not finite; ..." for the first non-finite Real, or 0 */
-static int first_non_finite(void *block, int which, char *out, size_t size)
-{
-    const RealList *list = reals_of(which);
-    int k;
-    char text[40];
-    if (all_finite(block, which)) return 0;
-    for (k = 0; k < list->count; k++) {
-        int vr = list->vr[k];
-        double value = real_in(block, vr);
-        if (!isfinite(value)) {
-            const fmi_rule_variable *var = &fmi_rule_variables[vr];
-            py_repr(value, text, sizeof text);
-            snprintf(out, size, "%s %s = %s [%s] is not finite; a finite real number is accepted",
-                     real_causalities[which], var->name, text, var->unit);
-            return 1;
-        }
+    size_t k;
+    for (k = 0; k < n; k++) {
+        size_t offset = model_value_offsets[vr[k]];
+        if (offset == NO_FIELD) out[k] = 0.0;
+        else if (fmi_rule_variables[vr[k]].type == FMI_RULE_REAL) out[k] = *(const double *)(values + offset);
+        else out[k] = (double)*(const int *)(values + offset);
     }
-    return 0;
 }
 
-/* what exitInitializationMode refuses; a restored FMU state is checked without its inputs
- * (inputs 0): a host may have set a non-finite input before saving it */
-static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int inputs)
+void backend_values(Instance *w, const unsigned vr[], size_t n, double out[])
 {
-    char bad[PROBLEM_LENGTH];
+    values_of(w->backend, vr, n, out);
+}
+
+/* what the model itself refuses (model_check: what no table entry says, e.g. relations between
+ * parameters), then the work cap of the default step (rules.DEFAULT_STEP_TOO_LONG); the table's
+ * checks (fmu_core.c) come first */
+static int model_problems(void *block, char problems[][PROBLEM_LENGTH])
+{
     const Values *v = values_in(block);
-    int n = model_check(v, problems, MAX_PROBLEMS - 3), k, c;   /* each names its unit */
-    static const int causalities[2] = {REALS_PARAMETER, REALS_INPUT};
-    for (c = 0; c < (inputs ? 2 : 1); c++) {
-        if (first_non_finite(block, causalities[c], bad, sizeof bad)) {
-            /* bad = "<causality> <name> = ...": skip if a problem names the variable already */
-            const char *name = strchr(bad, ' ') + 1;
-            size_t length = (size_t)(strchr(name, ' ') - name);
-            int named = 0;
-            for (k = 0; k < n; k++)
-                if (strncmp(problems[k], name, length) == 0 && problems[k][length] == ' ') named = 1;
-            if (!named) snprintf(problems[n++], PROBLEM_LENGTH, "%s", bad);
-        }
-    }
+    int n = model_check(v, problems, MAX_PROBLEMS - 1);   /* each names its unit */
     if (n == 0) {   /* Ts / h_internal so short that a default step is unbounded work */
         unsigned parameter = 0;
         double dt = MODEL_DEFAULT_STEP, count = model_internal_steps(v, dt, &parameter);
@@ -142,8 +104,7 @@ static int parameter_problems(void *block, char problems[][PROBLEM_LENGTH], int 
             char value_text[40], dt_text[40];
             py_repr(value, value_text, sizeof value_text);
             py_repr(dt, dt_text, sizeof dt_text);
-            snprintf(problems[n++], PROBLEM_LENGTH, "%s = %s %s makes the default step of %s s need %.6g "
-                     "internal steps, more than the %d allowed in one call; accepted: %s >= %.6g %s",
+            snprintf(problems[n++], PROBLEM_LENGTH, FMI_RULE_FMT_DEFAULT_STEP_TOO_LONG,
                      fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit, dt_text,
                      count, FMI_RULE_MAX_INTERNAL_STEPS, fmi_rule_variables[parameter].name, shortest,
                      fmi_rule_variables[parameter].unit);
@@ -163,7 +124,7 @@ static void build(void *block, double start_time)
 static void build_if_accepted(Instance *w)
 {
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    if (parameter_problems(w->backend, problems, 1) == 0)
+    if (core_value_problems(w, problems, MAX_PROBLEMS, 1) == 0 && model_problems(w->backend, problems) == 0)
         build(w->backend, w->start_time);
 }
 
@@ -227,62 +188,50 @@ int backend_reset(Instance *w)
 int backend_exit_initialization(Instance *w)
 {
     char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-    int n = parameter_problems(w->backend, problems, 1), k;
+    int n = model_problems(w->backend, problems), k;
     for (k = 0; k < n; k++)   /* one line per problem */
-        core_say(w, CORE_ERROR, "%s: cannot initialize: %s", w->name, problems[k]);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CANNOT_INITIALIZE, w->name, problems[k]);
     if (n > 0) return CORE_ERROR;
     build(w->backend, w->start_time);
     return CORE_OK;
 }
 
+/* the step after the core's checks of its arguments and inputs: the work cap, the model's own
+   refusal (Discard, nothing changed), the step and the outputs (which the core checks) */
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
     const char *function = FMI_RULE_FMI_VERSION == 2 ? "fmi2DoStep" : "fmi3DoStep";
-    char t_text[40], h_text[40], end_text[40], bad[PROBLEM_LENGTH], problem[PROBLEM_LENGTH];
+    char t_text[40], h_text[40], bad[PROBLEM_LENGTH];
     unsigned parameter = 0;
     double count;
     void *block = w->backend;
     (void)no_set_prior;
-    /* a step the model cannot take (Discard, nothing changed) */
     bad[0] = '\0';
-    if (!first_non_finite(block, REALS_INPUT, bad, sizeof bad)) {
-        count = model_internal_steps(values_in(block), h, &parameter);
-        if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS)) {
-            double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
-            char value_text[40];
-            py_repr(h, h_text, sizeof h_text);
-            py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
-            snprintf(bad, sizeof bad, "communication step %s s needs %.6g internal steps of %s = %s %s, more "
-                     "than the %d allowed in one call; accepted: 0 < h <= %.6g s", h_text, count,
-                     fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit,
-                     FMI_RULE_MAX_INTERNAL_STEPS, longest);
-        }
+    count = model_internal_steps(values_in(block), h, &parameter);
+    if (!(count <= FMI_RULE_MAX_INTERNAL_STEPS * (1.0 + FMI_RULE_INTERNAL_STEPS_ROUNDING))) {   /* nan is not */
+        double longest = count > 0 && isfinite(count) ? h * FMI_RULE_MAX_INTERNAL_STEPS / count : 0.0;
+        char value_text[40];
+        py_repr(h, h_text, sizeof h_text);
+        py_repr(real_in(block, (int)parameter), value_text, sizeof value_text);
+        snprintf(bad, sizeof bad, FMI_RULE_FMT_TOO_MANY_INTERNAL_STEPS, h_text, count,
+                 fmi_rule_variables[parameter].name, value_text, fmi_rule_variables[parameter].unit,
+                 FMI_RULE_MAX_INTERNAL_STEPS, longest);
+    } else if (model_advance(model_in(block), values_in(block), t, h, bad, sizeof bad)) {
+        /* bad holds the model's reason */
+    } else {
+        model_outputs(model_in(block), values_in(block));
+        return CORE_OK;
     }
-    if (!bad[0] && model_advance(model_in(block), values_in(block), t, h, problem, sizeof problem))
-        snprintf(bad, sizeof bad, "%s", problem);
-    if (bad[0]) {
-        py_repr(t, t_text, sizeof t_text);
-        core_say(w, CORE_DISCARD, "%s: %s at t = %s s: %s", w->name, function, t_text, bad);
-        return CORE_DISCARD;
-    }
-    model_outputs(model_in(block), values_in(block));
-    if (first_non_finite(block, REALS_OUTPUT, bad, sizeof bad)) {
-        py_repr(t + h, end_text, sizeof end_text);
-        core_say(w, CORE_ERROR, "%s: at t = %s s: %s", w->name, end_text, bad);
-        return CORE_ERROR;
-    }
-    /* where the last step ended moves with a step that succeeded only, in every backend
-       (core_do_step), so `time` and the saved machine agree between the builds */
-    w->t_end = t + h;
-    w->t_end_known = 1;
-    return CORE_OK;
+    py_repr(t, t_text, sizeof t_text);
+    core_say(w, CORE_DISCARD, FMI_RULE_FMT_STEP_DISCARDED, w->name, function, t_text, bad);
+    return CORE_DISCARD;
 }
 
 /* ---- FMU states: copies of the block ------------------------------------------------------------ */
 int backend_get_state(Instance *w, void **body)
 {
     if (*body == NULL && (*body = malloc(BLOCK_SIZE)) == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return CORE_ERROR;
     }
     memcpy(*body, w->backend, BLOCK_SIZE);
@@ -302,24 +251,7 @@ void backend_free_state(Instance *w, void *body)
 }
 
 /* ---- serialized FMU states: the layout of fmi_layer/saved_state.py (saved_layout.h) ------ */
-static size_t values_bytes(void)
-{
-    size_t n = 0;
-    int i;
-    for (i = 0; i < FMI_RULE_N_VARIABLES; i++)
-        if (model_value_offsets[i] != NO_FIELD) n += fmi_rule_variables[i].type == FMI_RULE_REAL ? 8 : 4;
-    return n;
-}
-
-static size_t model_bytes(void)
-{
-    size_t n = 0;
-    int k;
-    for (k = 0; k < MODEL_N_SAVED; k++) n += model_saved_kinds[k] == SAVED_F64 ? 8 : SAVED_MT_WORDS * 4 + 16;
-    return n;
-}
-
-static size_t serialized_size(void) { return SAVED_HEADER_SIZE + values_bytes() + model_bytes(); }
+static size_t serialized_size(void) { return SAVED_STATE_SIZE; }
 
 int backend_state_size(Instance *w, void *body, size_t *size)
 {
@@ -374,20 +306,15 @@ int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
     return CORE_OK;
 }
 
-/* every field of `bytes` checked, in the order of saved_state.decode, into the new block
- * (zeroed): 1, or 0 with the reason in why */
-static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeader *h, void *block, char *why,
+/* `bytes` (every field checked by the core: saved_check) into the new block (zeroed): 1, or 0
+ * with the reason in why when the model refuses the restored parameters (as at exit of
+ * initialization) */
+static int decode_state(const unsigned char *bytes, const SavedStateHeader *h, void *block, char *why,
                         size_t why_size)
 {
     const unsigned char *p = bytes + SAVED_HEADER_SIZE, *fields_at;
     int i, k, built, steps;
-    double start_time;
-    char text[40];
-    if (!saved_check_header(bytes, size, serialized_size(), MODEL_STATE_SCHEMA, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h,
-                            why, why_size))
-        return 0;
     ((Block *)block)->has_model = built = (h->flags & SAVED_FLAG_MODEL) != 0;
-    start_time = h->start_time;
     steps = h->state == FMI_RULE_STEP || h->state == FMI_RULE_TERMINATED;
     for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
         char *field = (char *)values_in(block) + model_value_offsets[i];
@@ -395,55 +322,23 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
         if (fmi_rule_variables[i].type == FMI_RULE_REAL) { *(double *)field = saved_get_f64(p); p += 8; continue; }
         *(int *)field = (int)(int32_t)saved_get_u32(p);
         p += 4;
-        if (fmi_rule_variables[i].type == FMI_RULE_BOOLEAN && *(int *)field != 0 && *(int *)field != 1) {
-            snprintf(why, why_size, "Boolean %s = %d: 0 or 1 is accepted", fmi_rule_variables[i].name, *(int *)field);
-            return 0;
-        }
     }
     fields_at = p;
-    for (k = 0; k < MODEL_N_SAVED; k++) {   /* checked here, written after the model is made */
-        if (model_saved_kinds[k] == SAVED_F64) {
-            double x = saved_get_f64(p);
-            p += 8;
-            if (built && steps && !isfinite(x)) {
-                py_repr(x, text, sizeof text);
-                snprintf(why, why_size, "model field %s = %s is not finite", model_saved_names[k], text);
-                return 0;
-            }
-        } else {
-            uint32_t any = 0;
-            int j, index = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS);
-            int has_gauss = (int)(int32_t)saved_get_u32(p + 4 * SAVED_MT_WORDS + 4);
-            double gauss = saved_get_f64(p + 4 * SAVED_MT_WORDS + 8);
-            for (j = 0; j < SAVED_MT_WORDS; j++) any |= saved_get_u32(p + 4 * j);
-            p += 4 * SAVED_MT_WORDS + 16;
-            if (index < 0 || index > SAVED_MT_WORDS || (has_gauss != 0 && has_gauss != 1) || !isfinite(gauss)
-                || (built && any == 0)) {
-                py_repr(gauss, text, sizeof text);
-                snprintf(why, why_size, "model field %s: generator index %d (0..%d), has_gauss %d (0/1), "
-                         "gauss_next %s (finite) or all-zero words", model_saved_names[k], index, SAVED_MT_WORDS,
-                         has_gauss, text);
-                return 0;
-            }
-        }
-    }
-    if (!built) {
-        const unsigned char *q;
-        for (q = fields_at; q < bytes + size; q++)
-            if (*q) { snprintf(why, why_size, "model fields are set although the model is not built"); return 0; }
-        return 1;
-    }
+    if (!built) return 1;
     if (steps) {   /* the restored parameters, checked as exitInitializationMode checks them */
         char problems[MAX_PROBLEMS][PROBLEM_LENGTH];
-        int n = parameter_problems(block, problems, 0);
+        int n = model_problems(block, problems);   /* the table's checks: the core's, before */
         if (n > 0) {
-            size_t pos = (size_t)snprintf(why, why_size, "its parameters are refused: ");
-            for (k = 0; k < n && pos < why_size; k++)
-                pos += (size_t)snprintf(why + pos, why_size - pos, "%s%s", k ? "; " : "", problems[k]);
+            char list[900];
+            size_t pos = 0;
+            list[0] = '\0';
+            for (k = 0; k < n && pos < sizeof list; k++)
+                pos += (size_t)snprintf(list + pos, sizeof list - pos, "%s%s", k ? "; " : "", problems[k]);
+            snprintf(why, why_size, FMI_RULE_FMT_PARAMETERS_REFUSED, list);
             return 0;
         }
     }
-    model_create(model_in(block), values_in(block), start_time);   /* the model's own copies */
+    model_create(model_in(block), values_in(block), h->start_time);   /* the model's own copies */
     {
         void *fields[MODEL_N_SAVED + 1];
         model_saved_fields(model_in(block), fields);
@@ -466,16 +361,17 @@ static int decode_state(const unsigned char *bytes, size_t size, SavedStateHeade
     return 1;
 }
 
-int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
-                        void **body)
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
+                        const SavedStateHeader *h, void **body)
 {
     char why[1024];
     void *block = calloc(1, BLOCK_SIZE);
     if (block == NULL) {
-        core_say(w, CORE_ERROR, "%s: out of memory for an FMU state", w->name);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return CORE_ERROR;
     }
-    if (!decode_state(bytes, size, h, block, why, sizeof why)) {
+    (void)size;
+    if (!decode_state(bytes, h, block, why, sizeof why)) {
         core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
         free(block);
         return CORE_ERROR;

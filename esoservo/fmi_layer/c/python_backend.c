@@ -154,10 +154,6 @@ static void extend_pythonpath(const char *extra)
 /* Native host: libpython into the global scope and the environment Python reads. 0 = ok. */
 static int prepare_native_host(void)
 {
-    const char *fix = "Install Python " NATIVE_PY_VERSION " with its shared library (Debian/Ubuntu: "
-                      "apt-get install libpython" NATIVE_PY_VERSION "; pyenv: PYTHON_CONFIGURE_OPTS="
-                      "--enable-shared), or put the folder holding " NATIVE_LIBPYTHON_SONAME
-                      " on LD_LIBRARY_PATH (and PYTHONHOME on that installation's prefix)";
     char first_error[512] = "";
     void *h = NULL;
     if (*NATIVE_LIBPYTHON_PATH) {
@@ -166,9 +162,8 @@ static int prepare_native_host(void)
     }
     if (!h) h = dlopen(NATIVE_LIBPYTHON_SONAME, RTLD_NOW | RTLD_GLOBAL);
     if (!h) {
-        report(3, "this FMU runs Python code and needs Python " NATIVE_PY_VERSION "'s shared library "
-                  NATIVE_LIBPYTHON_SONAME ", which was not found (tried %s: %s; then the library search "
-                  "path: %s). %s.", NATIVE_LIBPYTHON_PATH, first_error, dlerror(), fix);
+        report(3, FMI_RULE_FMT_LIBPYTHON_MISSING, NATIVE_PY_VERSION, NATIVE_LIBPYTHON_SONAME, NATIVE_LIBPYTHON_PATH,
+               first_error, dlerror(), NATIVE_PY_VERSION, NATIVE_PY_VERSION, NATIVE_LIBPYTHON_SONAME);
         return -1;
     }
     Dl_info info;
@@ -176,31 +171,29 @@ static int prepare_native_host(void)
     const char *loaded = (sym && dladdr(sym, &info) && info.dli_fname) ? info.dli_fname : "?";
 
     const char *home = getenv("PYTHONHOME");
-    const char *home_note = "PYTHONHOME set by the user";
+    const char *home_note = FMI_RULE_FMT_PYTHONHOME_OF_USER;
+    char pinned[PATH_MAX + 16];
     if (home && *home) {
         if (!home_has_stdlib(home)) {
-            report(3, "PYTHONHOME=%s has no standard library of Python " NATIVE_PY_VERSION
-                      " (no lib/python" NATIVE_PY_VERSION "/os.py): Python would abort the process. "
-                      "Set PYTHONHOME to the prefix of a Python " NATIVE_PY_VERSION
-                      " installation, or unset it.", home);
+            report(3, FMI_RULE_FMT_PYTHONHOME_WITHOUT_STDLIB, home, NATIVE_PY_VERSION, NATIVE_PY_VERSION,
+                   NATIVE_PY_VERSION);
             return -1;
         }
     } else if (*NATIVE_PYTHONHOME && same_file(loaded, NATIVE_LIBPYTHON_PATH)) {
         if (access(NATIVE_STDLIB_LANDMARK, R_OK) != 0) {
-            report(3, "the standard library of Python " NATIVE_PY_VERSION " (" NATIVE_STDLIB_LANDMARK
-                      ") is missing although %s is there: Python would abort the process. Set "
-                      "PYTHONHOME to the prefix of a complete Python " NATIVE_PY_VERSION
-                      " installation.", loaded);
+            report(3, FMI_RULE_FMT_STDLIB_MISSING, NATIVE_PY_VERSION, NATIVE_STDLIB_LANDMARK, loaded,
+                   NATIVE_PY_VERSION);
             return -1;
         }
         setenv("PYTHONHOME", NATIVE_PYTHONHOME, 1);
-        home_note = "PYTHONHOME=" NATIVE_PYTHONHOME;
+        snprintf(pinned, sizeof pinned, FMI_RULE_FMT_PYTHONHOME_PINNED, NATIVE_PYTHONHOME);
+        home_note = pinned;
     } else {
-        home_note = "PYTHONHOME left unset";
+        home_note = FMI_RULE_FMT_PYTHONHOME_UNSET;
     }
     extend_pythonpath(NATIVE_PYTHONPATH);
     const char *pp = getenv("PYTHONPATH");
-    report(0, "loaded %s globally; %s; PYTHONPATH=%s", loaded, home_note, pp ? pp : "");
+    report(0, FMI_RULE_FMT_PYTHON_LOADED, loaded, home_note, pp ? pp : "");
     return 0;
 }
 
@@ -217,10 +210,9 @@ __attribute__((constructor(200))) static void load_original(void)
         const char *v = get_version ? get_version() : "";
         size_t n = strlen(NATIVE_PY_VERSION);
         if (n && (strncmp(v, NATIVE_PY_VERSION, n) != 0 || (v[n] != '.' && v[n] != ' ' && v[n] != '+')))
-            report(2, "this FMU was built for Python " NATIVE_PY_VERSION " but the host process runs "
-                      "Python %.20s; its Python code may fail. Rebuild the FMU with the host's Python.", v);
+            report(2, FMI_RULE_FMT_OTHER_PYTHON, NATIVE_PY_VERSION, v);
         else
-            report(1, "Python host (Python %.20s): libpython not loaded", v);
+            report(1, FMI_RULE_FMT_PYTHON_HOST, v);
     } else if (prepare_native_host() != 0) {
         return;
     }
@@ -229,7 +221,7 @@ __attribute__((constructor(200))) static void load_original(void)
     Dl_info self;
     char path[PATH_MAX];
     if (!dladdr((void *)load_original, &self) || !self.dli_fname) {
-        report(3, "cannot find the folder of this library");
+        report(3, FMI_RULE_FMT_NO_LIBRARY_FOLDER);
         return;
     }
     snprintf(path, sizeof path, "%s", self.dli_fname);
@@ -238,7 +230,7 @@ __attribute__((constructor(200))) static void load_original(void)
     snprintf(path + dir, sizeof path - dir, "%s", NATIVE_ORIGINAL);
     original = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!original) {
-        report(3, "cannot load " NATIVE_ORIGINAL_KIND "'s library of this FMU: %s", dlerror());
+        report(3, FMI_RULE_FMT_ORIGINAL_NOT_LOADED, NATIVE_ORIGINAL_KIND, dlerror());
         return;
     }
     o_finalizePythonInterpreter = (void (*)(void))dlsym(original, "finalizePythonInterpreter");
@@ -278,25 +270,25 @@ static char *resources_folder(const char *location, char **why)
 #define WHY(...) do { *why = NULL; if (asprintf(why, __VA_ARGS__) < 0) *why = NULL; free(path); return NULL; } while (0)
     char *path = NULL;
     if (!location || !*location)
-        WHY("no fmuResourceLocation given: this FMU runs the Python code in its resources folder");
+        WHY(FMI_RULE_FMT_NO_RESOURCES);
     const char *p = NULL;
     int decode = 1;
     if (strncmp(location, "file://localhost/", 17) == 0) p = location + 16;
     else if (strncmp(location, "file:///", 8) == 0) p = location + 7;
     else if (strncmp(location, "file://", 7) == 0)
-        WHY("fmuResourceLocation %s names another host; only local folders (file:///...) are supported", location);
+        WHY(FMI_RULE_FMT_RESOURCES_ON_OTHER_HOST, location);
     else if (strncmp(location, "file:/", 6) == 0) p = location + 5;
     else if (location[0] == '/') { p = location; decode = 0; }
     else
-        WHY("fmuResourceLocation %s is neither a file URI (file:///...) nor an absolute path", location);
+        WHY(FMI_RULE_FMT_RESOURCES_NOT_A_PATH, location);
     path = malloc(strlen(p) + 1);
-    if (!path) WHY("out of memory");
+    if (!path) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     char *out = path;
     for (; *p; p++) {
         if (decode && *p == '%') {
             int hi = hex_value(p[1]), lo = hi < 0 ? -1 : hex_value(p[2]);
             if (lo < 0 || (hi == 0 && lo == 0))
-                WHY("fmuResourceLocation %s: '%%' must be followed by two hexadecimal digits (not %%00)", location);
+                WHY(FMI_RULE_FMT_RESOURCES_BAD_ESCAPE, location);
             *out++ = (char)(hi * 16 + lo);
             p += 2;
         } else if (decode && (*p == '?' || *p == '#')) {
@@ -308,34 +300,29 @@ static char *resources_folder(const char *location, char **why)
     *out = '\0';
     while (out - path > 1 && out[-1] == '/') *--out = '\0';
     if (!core_utf8_ok(path))
-        WHY("the resources folder %s is not valid UTF-8: the FMU's Python code cannot be imported from it; "
-            "extract the FMU to a folder whose name is UTF-8", path);
+        WHY(FMI_RULE_FMT_RESOURCES_NOT_UTF8, path);
     /* pythonfmu 0.7.0 and pythonfmu3 0.3.4 turn every "%20" into a space and cut the first "file://" */
     if (strstr(path, "%20") || strstr(path, "file://"))
-        WHY("the resources folder %s contains \"%%20\" or \"file://\", which pythonfmu rewrites; "
-            "extract the FMU to another folder", path);
+        WHY(FMI_RULE_FMT_RESOURCES_REWRITTEN, path);
     struct stat st;
     if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode))
-        WHY("the FMU's resources folder %s does not exist (fmuResourceLocation %s): it holds this FMU's "
-            "Python code; extract the whole FMU archive", path, location);
+        WHY(FMI_RULE_FMT_RESOURCES_MISSING, path, location);
     /* what pythonfmu reads first: slavemodule.txt names the script <module>.py */
     char *file = NULL, line[512] = "";
-    if (asprintf(&file, "%s/slavemodule.txt", path) < 0) WHY("out of memory");
+    if (asprintf(&file, "%s/slavemodule.txt", path) < 0) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     FILE *f = fopen(file, "r");
     free(file);
     if (!f || !fgets(line, sizeof line, f)) {
         if (f) fclose(f);
-        WHY("%s/slavemodule.txt is missing or empty: the resources folder is not the one of this FMU "
-            "or was not extracted completely", path);
+        WHY(FMI_RULE_FMT_SLAVEMODULE_MISSING, path);
     }
     fclose(f);
     line[strcspn(line, "\r\n")] = '\0';
-    if (asprintf(&file, "%s/%s.py", path, line) < 0) WHY("out of memory");
+    if (asprintf(&file, "%s/%s.py", path, line) < 0) WHY(FMI_RULE_FMT_OUT_OF_MEMORY);
     int readable = access(file, R_OK) == 0;
     free(file);
     if (!*line || !readable)
-        WHY("%s/%s.py (the model script named by slavemodule.txt) is missing: the resources folder is not "
-            "the one of this FMU or was not extracted completely", path, line);
+        WHY(FMI_RULE_FMT_SCRIPT_MISSING, path, line);
     return path;
 #undef WHY
 }
@@ -357,7 +344,7 @@ static int forwarded(int status) { calling = NULL; return status; }
 
 static int missing(Instance *w, const char *fn)
 {
-    core_say(w, CORE_ERROR, "%s: %s is not provided by " NATIVE_ORIGINAL_KIND "'s library", w->name, fn);
+    core_say(w, CORE_ERROR, FMI_RULE_FMT_MISSING_FUNCTION, w->name, fn, NATIVE_ORIGINAL_KIND);
     return CORE_ERROR;
 }
 #define NEED(w, fn) NEED_(w, fn)   /* fn macro-expanded first */
@@ -479,8 +466,6 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     if (w && w->magic == 0x45534f57u) core_backend_message(w, (int)status, category, message);
 }
 
-/* what pythonfmu keeps a pointer to: our logger, env = the instance */
-typedef struct { fmi2CallbackFunctions callbacks; } Layer;
 #else
 /* pythonfmu3 calls it with its own Component as the environment: the instance is the one whose
    call is forwarded right now (or, outside calls, the one owning that Component) */
@@ -492,26 +477,98 @@ static void inner_logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3Str
 }
 #endif
 
+/* The backend's data: what pythonfmu keeps a pointer to (FMI 2: our logger, env = the instance)
+ * and our copy of every value. The core checks the values against the table (backend_values)
+ * and the host reads them: what is set is copied on its way to Python; what the FMU computes is
+ * read back once after each call that computes it (exitInitializationMode, doStep, a restored
+ * state, reset), so the host's getters in step mode and after never call into Python. */
+typedef struct {
+#if FMI_RULE_FMI_VERSION == 2
+    fmi2CallbackFunctions callbacks;
+#endif
+    double value[FMI_RULE_N_VARIABLES + 1];
+} Layer;
+
+static Layer *layer_of(Instance *w) { return (Layer *)w->backend; }
+
+void backend_values(Instance *w, const unsigned vr[], size_t n, double out[])
+{
+    size_t k;
+    for (k = 0; k < n; k++) out[k] = layer_of(w)->value[vr[k]];
+}
+
+static GetValues *const *getters_table(void);
+#define MAX_LIST (FMI_RULE_N_VARIABLES + 1)
+
+/* read vr[] of `type` from Python into the copy; the status of that get */
+static int read_back(Instance *w, int type, const unsigned vr[], size_t n)
+{
+    GetValues get = *getters_table()[type];
+    double *value = layer_of(w)->value;
+    double reals[MAX_LIST];
+    int ints[MAX_LIST];
+#if FMI_RULE_FMI_VERSION == 3
+    _Bool bools[MAX_LIST];
+#endif
+    void *out = type == FMI_RULE_REAL ? (void *)reals : (void *)ints;
+    size_t k;
+    int s;
+    if (n == 0 || !get || w->state == FMI_RULE_FATAL) return CORE_OK;
+#if FMI_RULE_FMI_VERSION == 3
+    if (type == FMI_RULE_BOOLEAN) out = bools;
+#endif
+    calling = w;
+#if FMI_RULE_FMI_VERSION == 2
+    s = (int)get(w->inner, vr, n, out);
+#else
+    s = (int)get(w->inner, vr, n, out, n);
+#endif
+    calling = NULL;
+    if (s > CORE_WARNING) return s;
+    for (k = 0; k < n; k++) {
+        if (type == FMI_RULE_REAL) value[vr[k]] = reals[k];
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = bools[k] ? 1.0 : 0.0;
+#endif
+        else value[vr[k]] = (double)ints[k];
+    }
+    return s;
+}
+
+/* the copy of what the FMU computes (every_value: of every value, after a restore or reset) */
+static void refresh(Instance *w, int every_value)
+{
+    if (every_value) {
+        read_back(w, FMI_RULE_REAL, fmi_rule_all_reals, FMI_RULE_N_ALL_REALS);
+        read_back(w, FMI_RULE_INTEGER, fmi_rule_all_integers, FMI_RULE_N_ALL_INTEGERS);
+        read_back(w, FMI_RULE_BOOLEAN, fmi_rule_all_booleans, FMI_RULE_N_ALL_BOOLEANS);
+    } else {
+        read_back(w, FMI_RULE_REAL, fmi_rule_computed_reals, FMI_RULE_N_COMPUTED_REALS);
+        read_back(w, FMI_RULE_INTEGER, fmi_rule_computed_integers, FMI_RULE_N_COMPUTED_INTEGERS);
+        read_back(w, FMI_RULE_BOOLEAN, fmi_rule_computed_booleans, FMI_RULE_N_COMPUTED_BOOLEANS);
+    }
+}
+
 /* ---- instances ---------------------------------------------------------------------------------- */
 int backend_instantiate(Instance *w, const Instantiation *a)
 {
     const char *fn = FMI_RULE_FMI_VERSION == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation";
     char *why = NULL, *folder = resources_folder(a->resources, &why);
     if (!folder) {
-        core_say(w, CORE_ERROR, "%s: %s: %s", a->name, fn, why ? why : "out of memory");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_CALL_FAILED, a->name, fn, why ? why : FMI_RULE_FMT_OUT_OF_MEMORY);
         free(why);
         return CORE_ERROR;
     }
+    Layer *layer = (Layer *)calloc(1, sizeof *layer);
+    if (!layer) { free(folder); core_say(w, CORE_ERROR, FMI_RULE_FMT_INSTANCE_OUT_OF_MEMORY, a->name, fn); return CORE_ERROR; }
+    w->backend = layer;
 #if FMI_RULE_FMI_VERSION == 2
     {
         const fmi2CallbackFunctions *cb = (const fmi2CallbackFunctions *)a->callbacks;
-        Layer *layer = (Layer *)calloc(1, sizeof *layer);
-        if (!layer) { free(folder); core_say(w, CORE_ERROR, "%s: %s: out of memory", a->name, fn); return CORE_ERROR; }
         layer->callbacks.logger = inner_logger;
         layer->callbacks.allocateMemory = cb ? cb->allocateMemory : NULL;
         layer->callbacks.freeMemory = cb ? cb->freeMemory : NULL;
         layer->callbacks.componentEnvironment = w;
-        w->backend = layer;
         /* pythonfmu's logger passes nothing on unless logging is on: always on, the core filters */
         w->inner = o_fmi2Instantiate(a->name, (fmi2Type)a->fmu_type, a->token, folder, &layer->callbacks,
                                      a->visible, fmi2True);
@@ -525,12 +582,12 @@ int backend_instantiate(Instance *w, const Instantiation *a)
 #endif
     free(folder);
     if (!w->inner) {
-        core_say(w, CORE_ERROR, "%s: %s: " NATIVE_ORIGINAL_KIND " could not create the instance (see above)",
-                 a->name, fn);
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_COULD_NOT_CREATE, a->name, fn, NATIVE_ORIGINAL_KIND);
         free(w->backend);
         w->backend = NULL;
         return CORE_ERROR;
     }
+    refresh(w, 1);
     return CORE_OK;
 }
 
@@ -577,9 +634,25 @@ int backend_enter_initialization(Instance *w)
         if (!O(name)) return missing(w, O_NAME(name)); \
         return FORWARD(w, O(name)(w->inner)); \
     }
-PLAIN(backend_exit_initialization, ExitInitializationMode)
 PLAIN(backend_terminate, Terminate)
-PLAIN(backend_reset, Reset)
+
+int backend_exit_initialization(Instance *w)
+{
+    int s;
+    if (!O(ExitInitializationMode)) return missing(w, O_NAME(ExitInitializationMode));
+    s = FORWARD(w, O(ExitInitializationMode)(w->inner));
+    if (s < CORE_FATAL) refresh(w, 0);
+    return s;
+}
+
+int backend_reset(Instance *w)
+{
+    int s;
+    if (!O(Reset)) return missing(w, O_NAME(Reset));
+    s = FORWARD(w, O(Reset)(w->inner));
+    if (s < CORE_FATAL) refresh(w, 1);
+    return s;
+}
 
 /* ---- values ------------------------------------------------------------------------------------- */
 #if FMI_RULE_FMI_VERSION == 2
@@ -591,13 +664,37 @@ static GetValues *const getters[FMI_RULE_N_TYPES] = {&o_fmi3GetFloat64, &o_fmi3G
 static SetValues *const setters[FMI_RULE_N_TYPES] = {&o_fmi3SetFloat64, &o_fmi3SetInt32, &o_fmi3SetBoolean, &o_fmi3SetString};
 #define VALUES_ARGS(n) , (n)   /* nValues: our variables are scalars */
 #endif
+static GetValues *const *getters_table(void) { return getters; }
+
+/* the copy's values of vr[] in the FMI version's C type */
+static void from_copy(Instance *w, int type, const unsigned vr[], size_t n, void *values)
+{
+    const double *value = layer_of(w)->value;
+    size_t k;
+    for (k = 0; k < n; k++) {
+        if (type == FMI_RULE_REAL) ((double *)values)[k] = value[vr[k]];
+#if FMI_RULE_FMI_VERSION == 3
+        else if (type == FMI_RULE_BOOLEAN) ((_Bool *)values)[k] = value[vr[k]] != 0.0;
+#endif
+        else ((int *)values)[k] = (int)value[vr[k]];
+    }
+}
 
 int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *values)
 {
     GetValues get = *getters[type];
-    int s;
+    char problems[CORE_MAX_PROBLEMS][CORE_PROBLEM_LENGTH];
+    int s = CORE_OK;
+    if (n == 0) return CORE_OK;   /* nothing to read: pythonfmu is not asked */
     if (!get) return missing(w, fmi_rule_type_names[type]);
-    s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+    if (type != FMI_RULE_STRING && (w->state != FMI_RULE_INITIALIZATION
+                                    || core_value_problems(w, problems, CORE_MAX_PROBLEMS, 1) > 0)) {
+        /* what Python holds is in the copy (in initialization mode outputs follow what is set,
+           which Python computes: only from values the table accepts) */
+        from_copy(w, type, vr, n, values);
+    } else {
+        s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+    }
 #if FMI_RULE_FMI_VERSION == 3
     /* the independent variable is the layer's, as in the physics backend: pythonfmu3 drops
        fmi3EnterInitializationMode's startTime (its `time` would read 0.0 until the first step),
@@ -615,21 +712,38 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
 int backend_set(Instance *w, int type, const unsigned vr[], size_t n, const void *values)
 {
     SetValues set = *setters[type];
+    double *value = layer_of(w)->value;
+    size_t k;
+    int s;
+    if (n == 0) return CORE_OK;   /* nothing to write: pythonfmu is not asked */
     if (!set) return missing(w, fmi_rule_type_names[type]);
-    return FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
+    s = FORWARD(w, set(w->inner, vr, n, values VALUES_ARGS(n)));
+    if (s <= CORE_WARNING && type != FMI_RULE_STRING)
+        for (k = 0; k < n; k++) {
+            if (type == FMI_RULE_REAL) value[vr[k]] = ((const double *)values)[k];
+#if FMI_RULE_FMI_VERSION == 3
+            else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = ((const _Bool *)values)[k] ? 1.0 : 0.0;
+#endif
+            else if (type == FMI_RULE_BOOLEAN) value[vr[k]] = ((const int *)values)[k] != 0;
+            else value[vr[k]] = (double)((const int *)values)[k];
+        }
+    return s;
 }
 
 int backend_do_step(Instance *w, double t, double h, int no_set_prior)
 {
+    int s;
 #if FMI_RULE_FMI_VERSION == 2
     NEED(w, fmi2DoStep);
-    return FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
+    s = FORWARD(w, o_fmi2DoStep(w->inner, t, h, no_set_prior));
 #else
     fmi3Boolean e1 = 0, e2 = 0, e3 = 0;   /* pythonfmu3 writes none of these: the layer does */
     double last = t;
     NEED(w, fmi3DoStep);
-    return FORWARD(w, o_fmi3DoStep(w->inner, t, h, no_set_prior, &e1, &e2, &e3, &last));
+    s = FORWARD(w, o_fmi3DoStep(w->inner, t, h, no_set_prior, &e1, &e2, &e3, &last));
 #endif
+    if (s < CORE_DISCARD) refresh(w, 0);   /* the outputs it computed, which the core checks */
+    return s;
 }
 
 /* ---- FMU states: the original's ------------------------------------------------------------------- */
@@ -647,8 +761,11 @@ int backend_get_state(Instance *w, void **body)
 
 int backend_set_state(Instance *w, void *body)
 {
+    int s;
     NEED(w, ORIGINAL_SET_STATE);
-    return FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
+    s = FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
+    if (s <= CORE_WARNING) refresh(w, 1);
+    return s;
 }
 
 void backend_free_state(Instance *w, void *body)
@@ -676,7 +793,8 @@ int backend_serialize(Instance *w, void *body, unsigned char *out, size_t size)
     return FORWARD(w, o_ORIGINAL_SERIALIZE(w->inner, body, (void *)out, size));
 }
 
-/* The Python side checks every field at deserialization but cannot log there (pythonfmu calls
+/* The Python side checks the restored parameters (the model's check) at deserialization, after
+   the core checked every field, but cannot log there (pythonfmu calls
    the decoder on the class): a refused buffer comes back as a state whose bytes say why
    (table_logic._RefusedState); 1 after that line. */
 static int python_refused(Instance *w, void *inner, const char *fn)
@@ -689,7 +807,7 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     if (bytes && (int)o_ORIGINAL_SERIALIZE(w->inner, inner, (void *)bytes, n) <= CORE_WARNING
         && n >= length && memcmp(bytes, SAVED_REFUSED_PREFIX, length) == 0) {
         char *why = strndup(bytes + length, n - length);
-        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why ? why : "refused by the Python side");
+        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why ? why : FMI_RULE_FMT_OUT_OF_MEMORY);
         free(why);
         refused = 1;
     }
@@ -697,17 +815,12 @@ static int python_refused(Instance *w, void *inner, const char *fn)
     return refused;
 }
 
-int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn, SavedStateHeader *h,
-                        void **body)
+int backend_deserialize(Instance *w, const unsigned char *bytes, size_t size, const char *fn,
+                        const SavedStateHeader *h, void **body)
 {
-    char why[256];
     void *inner = NULL;
     int s;
-    /* the header is checked here, before the original sees the bytes; the rest by the Python side */
-    if (!saved_check_header(bytes, size, 0, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, h, why, sizeof why)) {
-        core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_REFUSED, w->name, fn, why);
-        return CORE_ERROR;
-    }
+    (void)h;   /* checked by the core; the model's own checks of the parameters: the Python side */
     NEED(w, ORIGINAL_DESERIALIZE);
     s = FORWARD(w, o_ORIGINAL_DESERIALIZE(w->inner, (const void *)bytes, size, &inner));
     if (s <= CORE_WARNING && python_refused(w, inner, fn)) s = CORE_ERROR;
