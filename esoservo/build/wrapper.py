@@ -40,7 +40,7 @@ __all__ = ["NativeToolMissing", "NativeBuildError", "PythonFacts", "python_facts
 # The one C FMI layer of every compiled build (native builds and this wrapper): its folder and
 # files. Each build compiles the core, the function layer of its FMI version and its backend.
 LAYER_DIR = paths.FMI_LAYER_C
-LAYER_CORE = ("fmu_core.c", "fmu_core.h", "backend.h", "fmi_types.h", "pyfloat.c", "pyfloat.h")
+LAYER_CORE = ("fmu_core.c", "fmu_states.c", "fmu_core.h", "backend.h", "fmi_types.h", "pyfloat.c", "pyfloat.h")
 # generated for each build beside them (build/ctables.py): the rules and variable table, the
 # serialized FMU state's layout (fmi_layer/saved_state.py; with the model's fields when known)
 LAYER_GENERATED = ("fmi_rules.h", "saved_layout.h")
