@@ -86,10 +86,10 @@ def test_missing_scenario_file(tmp_path):
 
 def test_a_failing_fmu_stops_the_run_keeps_the_results_and_exits_1(tmp_path, monkeypatch, capsys):
     # the controller refuses a communication step that is not a whole number of samples;
-    # `esoservo run` refuses it before the run (esoservo/tune/guards.py, exit 2), so the guard
+    # `esoservo run` refuses it before the run (esoservo/runs/guards.py, exit 2), so the guard
     # is switched off here to see the FMU's own refusal mid-run handled
     from esoservo.cli import main
-    from esoservo.tune import guards
+    from esoservo.runs import guards
     args = ["run", str(CASE), "--set", "simulation.stop_time=0.01", "--set", "controller.Ts=3e-4",
             "--out", str(tmp_path), "--no-progress"]
     assert main(args) == 2 and "step_multiple" in capsys.readouterr().err

@@ -10,9 +10,6 @@ SUBPACKAGES = ("base", "build", "servo", "fmi_layer", "plant_fmu", "controller_f
                "scenarios", "runs", "study", "tune", "verify")
 # the application's rooms, one way: a room imports only rooms before it (verify: none imports it)
 APPLICATION = ("runs", "study", "tune")
-# the one edge against that order: tune/guards.py is the guards of every `esoservo run` and
-# belongs in runs/ (issue 23's layout); it moves there with the rework of tune/
-AGAINST_THE_ORDER = {("esoservo.runs.run", "esoservo.tune.guards")}
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
            "esoservo.controller_fmu.laws", "esoservo.controller_fmu.laws.law", "esoservo.controller_fmu.laws.sampled",
            "esoservo.trajectory_fmu.trajectory")
@@ -162,8 +159,7 @@ def test_the_application_rooms_point_one_way():
         else:
             allowed = set()
         modules = {i if i in everything else i.rpartition(".")[0] for i in imported}
-        bad = sorted(i for i in modules if _layer(i) in rooms and _layer(i) not in allowed
-                     and (module, i) not in AGAINST_THE_ORDER)
+        bad = sorted(i for i in modules if _layer(i) in rooms and _layer(i) not in allowed)
         assert not bad, f"{module} imports {bad}"
 
 

@@ -225,9 +225,9 @@ def test_a_reused_out_folder_keeps_nothing_of_the_previous_run(tmp_path, monkeyp
     (tmp_path / "outside.txt").write_text("not in the folder")
     # a run that fails at its first step: its own, partial files only (the controller refuses
     # a step of 0.2 ms with Ts = 0.3 ms; the pre-run guard that refuses it first is switched off,
-    # in process: esoservo/tune/guards.py)
+    # in process: esoservo/runs/guards.py)
     from esoservo.cli import main
-    from esoservo.tune import guards
+    from esoservo.runs import guards
     monkeypatch.setattr(guards, "step_problems", lambda scenario: [])
     rc = main(["run", str(CASE), "--out", str(out), "--no-progress",
                "--set", "simulation.stop_time=0.01", "--set", "controller.Ts=3e-4"])

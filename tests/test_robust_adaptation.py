@@ -24,7 +24,7 @@ from esoservo.servo.model import MotorParameters
 from esoservo.servo.paper import TS
 from esoservo.trajectory_fmu.trajectory import TrajectorySettings
 from esoservo.tune import scenario as sc
-from esoservo.tune.guards import GuardSink
+from esoservo.runs.guards import GuardSink
 from esoservo.tune.motorfile import read_motor_file
 from esoservo.tune.nominal import nominal_model
 

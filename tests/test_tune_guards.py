@@ -1,4 +1,4 @@
-"""Guards of `esoservo run` with our ESOController (esoservo/tune/guards.py): the step against
+"""Guards of `esoservo run` with our ESOController (esoservo/runs/guards.py): the step against
 the controller's Ts before the run (exit 2, naming step_size and step_multiple),
 step_multiple settable by --set, and the warnings metrics.json carries."""
 from __future__ import annotations

@@ -21,7 +21,7 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
 
     out_dir = Path(out_dir)
     scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
-    from esoservo.tune.guards import GuardSink, step_problems
+    from esoservo.runs.guards import GuardSink, step_problems
     problems = step_problems(scenario)       # our controller's Ts against the step
     if problems:
         raise UsageError("\n".join(f"{scenario.path}: {line}" for line in problems))

@@ -1,5 +1,5 @@
 """Guards of every `esoservo run` with our ESOController (issue 15, item 4), kept out of the
-generic master: the communication step checked against the controller's Ts before the run,
+generic master (in runs/: running our scenarios): the communication step checked against the controller's Ts before the run,
 and warnings in metrics.json from the recorded u and beta_hat.
 
 `step_problems(scenario)` -> one line per ESOController instance whose step is not a whole
