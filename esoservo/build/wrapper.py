@@ -46,7 +46,7 @@ LAYER_CORE = ("fmu_core.c", "fmu_states.c", "fmu_core.h", "backend.h", "fmi_type
 LAYER_GENERATED = ("fmi_rules.h", "saved_layout.h")
 LAYER_FMI = {2: "fmi2.c", 3: "fmi3.c"}
 LAYER_BACKEND = {"physics": ("physics_backend.c", "model.h"),   # our C physics (build_native)
-                 "python": ("python_backend.c",)}               # pythonfmu / pythonfmu3 (this module)
+                 "python": ("python_backend.c", "python_host.c", "python_host.h")}               # pythonfmu / pythonfmu3 (this module)
 
 
 def layer_files(fmi_version: int, backend: str) -> tuple[str, ...]:
