@@ -15,7 +15,6 @@ import math
 from dataclasses import fields
 
 from ..fmi_layer.variables import Variable as V
-from .laws import LAW_CHOICES  # noqa: F401 (read by build/headers.py for the C law choices)
 from .laws import DEFAULT_LAW, GAINS, LAWS, Gains, Reference, SampledController, users
 from ..servo.model import PARAMETERS, MotorParameters
 from ..servo.paper import PLANT, TS

@@ -19,9 +19,6 @@ LAWS = (pid.LAW, dofc.LAW, ofceso.LAW, ladrc.LAW)   # FMU parameter `law`: 0, 1,
 DEFAULT_LAW = ofceso.LAW   # the FMU's default: the paper's proposed law
 
 NAMES = tuple(law.name for law in LAWS)
-# what the `law` parameter accepts, as its check says it: "0 (A), 1 (B) or 2 (C)"
-LAW_CHOICES = " or ".join(filter(None, (", ".join(f"{k} ({law.name})" for k, law in enumerate(LAWS[:-1])),
-                                         f"{len(LAWS) - 1} ({LAWS[-1].name})")))
 # every gain, the shared ones first: the order of the FMU's gain parameters and of the C Gains
 GAINS = SHARED_GAINS + tuple(g for law in LAWS for g in law.gains)
 
@@ -44,5 +41,5 @@ Gains.__doc__ = ("Every law's gains (laws.GAINS, SI units); the defaults are the
                  "(the paper's: esoservo.servo.paper.GAINS)")
 Gains.__module__ = __name__
 
-__all__ = ["DEFAULT_LAW", "LAW_CHOICES", "LAWS", "NAMES", "GAINS", "Gain", "Gains", "Law", "Reference", "SampledController",
+__all__ = ["DEFAULT_LAW", "LAWS", "NAMES", "GAINS", "Gain", "Gains", "Law", "Reference", "SampledController",
            "law_named", "model_compensation", "sgn", "users"]
