@@ -13,6 +13,14 @@ delay), so the controller has a direct feedthrough from y to u.
 
 Signals: y, x1d [rad], dx1d [rad/s], ddx1d [rad/s2], f [N.m] (load, opposing positive
 motion), u [V]. Frequencies in rad/s.
+
+Two paths to the same numbers. The python-control path (closed_loop, simulate_many,
+impulse_energy) builds each loop as a control.StateSpace and steps it sample by sample: the
+reference. The screening's fast path (closed_loop_batch, simulate_blocks, noise_energies)
+builds the same matrices for many gain sets at once in numpy (the plant sampled once per Ts)
+and evaluates the recursion exactly in blocks of samples (the powers A^i inside a block, one
+step of A^M between blocks), so that the Python loop runs over blocks, not samples.
+tests/test_tune_screening.py checks the two against each other on several gain sets of each law.
 """
 from __future__ import annotations
 
@@ -48,6 +56,33 @@ def controller(law: str, gains: Gains, nominal: MotorParameters, Ts: float) -> c
     Ac, Bw, Bu, Cc, Dc = tune_law(law).controller(gains, nominal, Ts)   # the law's own model
     # close the held-u loop: c_(k+1) = (Ac + Bu Cc) c_k + (Bw + Bu Dc) w_k
     return ct.ss(Ac + Bu @ Cc, Bw + Bu @ Dc, Cc, Dc, Ts)
+
+
+def closed_loop_batch(law, gains_list, nominal: MotorParameters, Ts: float):
+    """closed_loop's (A, B, C, D) for many gain sets at once, as stacked numpy arrays
+    (gain set, rows, columns): the plant sampled once (the same c2d as `plant`), each law's
+    model from its tune object, the same block formulas as closed_loop."""
+    P = plant(nominal, Ts)
+    Ap, Bp, Cp = (np.asarray(x, dtype=float) for x in (P.A, P.B, P.C))
+    law_model = tune_law(law)
+    out = {m: [] for m in "ABCD"}
+    for gains in gains_list:
+        Ac, Bw, Bu, Cc, Dc = law_model.controller(gains, nominal, Ts)
+        Ak, Bk, Ck, Dk = Ac + Bu @ Cc, Bw + Bu @ Dc, Cc, Dc
+        n_k = Ak.shape[0]
+        Ux, Ur, Un = Dk[:, :1] @ Cp, Dk[:, 1:], Dk[:, :1]
+        out["A"].append(np.block([[Ap + Bp[:, :1] @ Ux, Bp[:, :1] @ Ck], [Bk[:, :1] @ Cp, Ak]]))
+        out["B"].append(np.block([[Bp[:, :1] @ Ur, Bp[:, 1:], Bp[:, :1] @ Un],
+                                  [Bk[:, 1:], np.zeros((n_k, 1)), Bk[:, :1]]]))
+        out["C"].append(np.block([[Cp, np.zeros((1, n_k))], [Ux, Ck], [-Cp, np.zeros((1, n_k))]]))
+        out["D"].append(np.block([[np.zeros((1, 5))], [Ur, np.zeros((1, 1)), Un],
+                                  [np.array([[1.0, 0.0, 0.0, 0.0, 0.0]])]]))
+    return tuple(np.stack(out[m]) if gains_list else np.zeros((0, 0, 0)) for m in "ABCD")
+
+
+def spectral_radii(A) -> np.ndarray:
+    """1, the largest |eigenvalue| of each stacked matrix (< 1: a stable discrete loop)."""
+    return np.max(np.abs(np.linalg.eigvals(A)), axis=-1) if len(A) else np.zeros(0)
 
 
 def loop(law, gains, nominal, Ts) -> ct.StateSpace:
@@ -135,6 +170,95 @@ def impulse_energy(sys: ct.StateSpace, max_samples: int = 400_000) -> float:
         if k % 256 == 0 and np.linalg.norm(x) < 1e-9 * scale:
             break
     return math.sqrt(total)
+
+
+def _powers(A, count: int) -> np.ndarray:
+    """A^0 .. A^(count-1) of stacked matrices A (batch, n, n): (batch, count, n, n)."""
+    out = np.empty(A.shape[:1] + (count,) + A.shape[1:])
+    out[:, 0] = np.eye(A.shape[1])
+    for i in range(1, count):
+        out[:, i] = out[:, i - 1] @ A
+    return out
+
+
+def noise_energies(A, B, C, D, output: int = 1, noise_input: int = 4, block: int = 256,
+                   max_samples: int = 400_000, tolerance: float = 1e-9):
+    """impulse_energy of the path noise_input -> output of many stacked stable loops, and of
+    its first difference (u_k - u_(k-1)): (rms, rms of the difference), arrays over the batch.
+    The impulse response h_0 = D, h_(1+jM+i) = (C A^i) (A^(jM) B) is formed a block of M samples
+    at a time by one matrix product, summed until every state A^(jM) B has fallen below
+    `tolerance` times its start (impulse_energy's rule) or max_samples."""
+    n_sys = len(A)
+    b0 = B[:, :, noise_input]                                    # (batch, n)
+    c = C[:, output, :]                                          # (batch, n)
+    d = D[:, output, noise_input]
+    P = np.einsum("bn,bink->bik", c, _powers(A, block))          # C A^i: (batch, M, n)
+    AM = np.linalg.matrix_power(A, block) if n_sys else A
+    total = d * d
+    total_du = d * d
+    previous = d.copy()                                          # h_(k-1) across blocks
+    x = b0.copy()
+    scale = np.maximum(np.linalg.norm(b0, axis=1), 1e-300)
+    live = np.ones(n_sys, dtype=bool)
+    chunk = 64                                                   # blocks per matrix product
+    done = 0
+    while done < max_samples and live.any():
+        states = np.empty((n_sys, chunk) + x.shape[1:])
+        for j in range(chunk):
+            states[:, j] = x
+            x = (AM @ x[:, :, None])[:, :, 0]
+        h = np.einsum("bin,bjn->bji", P, states).reshape(n_sys, -1)   # samples in order
+        h = h[:, :max_samples - done]
+        h = np.where(live[:, None], h, 0.0)
+        total += np.sum(h * h, axis=1)
+        dh = np.diff(np.concatenate([previous[:, None], h], axis=1), axis=1)
+        dh[~live] = 0.0
+        total_du += np.sum(dh * dh, axis=1)
+        previous = np.where(live, h[:, -1], previous)
+        done += h.shape[1]
+        # impulse_energy's stop: the state has died out (a system that stops contributes no more)
+        norms = np.linalg.norm(states, axis=2)                   # (batch, chunk)
+        live &= ~np.any(norms < tolerance * scale[:, None], axis=1)
+    return np.sqrt(total), np.sqrt(total_du)
+
+
+def simulate_blocks(A, B, C, D, w, outputs=(0, 1, 2), block: int = 32) -> np.ndarray:
+    """y_k = C x_k + D w_k, x_(k+1) = A x_k + B w_k, x_0 = 0, of many stacked systems driven
+    by the same inputs w (samples, inputs), exactly (to rounding) and in blocks of M samples:
+    with x_j the state at the start of block j,
+        x_(j+1) = A^M x_j + sum_l A^(M-1-l) B w_(jM+l)
+        y_(jM+i) = C A^i x_j + sum_(l<i) C A^(i-1-l) B w_(jM+l) + D w_(jM+i),
+    each sum one matrix product over all blocks. Returns (systems, len(outputs), samples)."""
+    n_sys, n = A.shape[:2]
+    C, D = C[:, list(outputs), :], D[:, list(outputs), :]
+    p, m = C.shape[1], B.shape[2]
+    N = len(w)
+    J = -(-N // block)
+    W = np.zeros((J * block, m))
+    W[:N] = w
+    W = W.reshape(J, block * m)                                  # block j: w_(jM), ..., w_(jM+M-1)
+    Apow = _powers(A, block + 1)                                 # A^0 .. A^M
+    AM = Apow[:, block]
+    # forcing of each block: G = [A^(M-1) B, ..., A B, B]
+    G = np.einsum("blnk,bkm->bnlm", Apow[:, block - 1::-1], B).reshape(n_sys, n, block * m)
+    # one matrix product each over all systems and blocks (BLAS), not a stacked matmul
+    F = (G.reshape(n_sys * n, block * m) @ W.T).reshape(n_sys, n, J)
+    X = np.empty((n_sys, n, J))
+    x = np.zeros((n_sys, n))
+    for j in range(J):
+        X[:, :, j] = x
+        x = (AM @ x[:, :, None])[:, :, 0] + F[:, :, j]
+    CA = np.einsum("bpn,bink->bipk", C, Apow[:, :block])         # C A^i: (batch, M, p, n)
+    H = np.einsum("bipn,bnm->bipm", CA, B)                       # C A^d B: (batch, M, p, m)
+    T = np.zeros((n_sys, block, p, block, m))                    # within-block Toeplitz + D
+    for i in range(block):
+        T[:, i, :, i, :] = D
+        for l in range(i):
+            T[:, i, :, l, :] = H[:, i - 1 - l]
+    Y = np.einsum("bkn,bnj->bkj", CA.reshape(n_sys, block * p, n), X, optimize=True)
+    Y += (T.reshape(n_sys * block * p, block * m) @ W.T).reshape(n_sys, block * p, J)
+    Y = Y.reshape(n_sys, block, p, J).transpose(0, 2, 3, 1).reshape(n_sys, p, J * block)
+    return Y[:, :, :N]
 
 
 def difference(sys: ct.StateSpace) -> ct.StateSpace:
@@ -254,6 +378,20 @@ def simulate(law, gains, nominal, Ts, reference, stop_time: float, load: float =
     t, y = simulate_many(law, [gains], nominal, Ts, reference, stop_time, load)
     theta, u, z1 = y[0]
     return t, theta, u, z1
+
+
+def simulate_batch(law, gains_list, nominal, Ts, reference, stop_time: float, load: float = 0.0,
+                   outputs=(0, 1, 2), batch: int = 32, block: int = 32):
+    """simulate_many by the fast path (closed_loop_batch, simulate_blocks): the same
+    (t s, y) to rounding, y[i] holding the `outputs` (0 theta rad, 1 u V, 2 z1 rad)."""
+    r = reference if isinstance(reference, np.ndarray) else reference_samples(reference, Ts, stop_time)
+    n = r.shape[1]
+    w = np.vstack([r, np.full((1, n), load), np.zeros((1, n))]).T.copy()      # (n, 5)
+    out = np.empty((len(gains_list), len(outputs), n))
+    for first in range(0, len(gains_list), batch):
+        A, B, C, D = closed_loop_batch(law, gains_list[first:first + batch], nominal, Ts)
+        out[first:first + len(A)] = simulate_blocks(A, B, C, D, w, outputs, block)
+    return np.arange(n) * Ts, out
 
 
 def simulate_many(law, gains_list, nominal, Ts, reference, stop_time: float, load: float = 0.0,

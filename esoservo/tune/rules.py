@@ -113,33 +113,54 @@ def predict(law: str, gains: Gains, motor: MotorFile, nominal: MotorParameters, 
 
 
 def predict_many(law: str, gains_list, motor: MotorFile, nominal: MotorParameters, Ts: float,
-                 reference=None) -> list[Candidate]:
-    """predict for many gain sets at one Ts (their linear runs stepped together)."""
+                 reference=None, fast: bool = True, progress=None) -> list[Candidate]:
+    """predict for many gain sets at one Ts. fast: linear.py's batched numpy path (the loops'
+    matrices stacked, their recursion evaluated in blocks); False: the python-control path
+    (each loop a control.StateSpace, stepped sample by sample), which the fast one is checked
+    against (tests/test_tune_screening.py) and benchmarks/bench_tune.py times.
+    progress: a bar (esoservo.base.progress) advanced by the gain sets done."""
     stop = horizon(motor)
     q = motor.quantum
-    out, stable = [], []
-    for gains in gains_list:
-        cl = linear.closed_loop(law, gains, nominal, Ts)
-        radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A)))))
-        out.append(Candidate(gains, Ts, False, math.inf, math.inf, math.inf))
-        if radius < 1.0:
-            stable.append(len(out) - 1)
+    gains_list = list(gains_list)
+    out = [Candidate(g, Ts, False, math.inf, math.inf, math.inf) for g in gains_list]
+    if fast:
+        matrices = linear.closed_loop_batch(law, gains_list, nominal, Ts)
+        radii = linear.spectral_radii(matrices[0])
+    else:
+        radii = [float(np.max(np.abs(np.linalg.eigvals(np.asarray(
+            linear.closed_loop(law, g, nominal, Ts).A))))) for g in gains_list]
+    stable = [i for i, radius in enumerate(radii) if radius < 1.0]
+    if progress is not None:
+        progress.update(len(gains_list) - len(stable))    # the unstable ones are done
     if not stable:
         return out
     r = linear.reference_samples(trajectory(motor), Ts, stop) if reference is None else reference
     load = tune_law(law).predicted_load(motor)
-    t, y = linear.simulate_many(law, [out[i].gains for i in stable], nominal, Ts, r, stop, load)
+    n = r.shape[1]
+    t = np.arange(n) * Ts
     settled, steady = t >= motor.settling_time, t >= t_steady(motor)
-    for i, (theta, u, z1) in zip(stable, y):
-        gains = out[i].gains
-        err = float(np.max(np.abs(z1[settled]))) + q / 2.0
-        _, du = linear.noise_gains(law, gains, nominal, Ts)
-        chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * du
-        score = err / motor.max_error
-        if motor.max_chatter is not None:
-            score = max(score, chatter / motor.max_chatter)
-        out[i] = Candidate(gains, Ts, True, err, chatter, score, noise_to_du=du,
-                           steady_error=float(np.max(np.abs(z1[steady]))))
+    batch = 32
+    for first in range(0, len(stable), batch):
+        part = stable[first:first + batch]
+        if fast:
+            A, B, C, D = (m[part] for m in matrices)
+            w = np.vstack([r, np.full((1, n), load), np.zeros((1, n))]).T
+            z1s = linear.simulate_blocks(A, B, C, D, w, outputs=(2,))[:, 0]
+            dus = linear.noise_energies(A, B, C, D)[1]
+        else:
+            _, y = linear.simulate_many(law, [gains_list[i] for i in part], nominal, Ts, r, stop, load)
+            z1s = y[:, 2]
+            dus = [linear.noise_gains(law, gains_list[i], nominal, Ts)[1] for i in part]
+        for i, z1, du in zip(part, z1s, dus):
+            err = float(np.max(np.abs(z1[settled]))) + q / 2.0
+            chatter = math.sqrt(2.0 / math.pi) * q / math.sqrt(12.0) * float(du)
+            score = err / motor.max_error
+            if motor.max_chatter is not None:
+                score = max(score, chatter / motor.max_chatter)
+            out[i] = Candidate(gains_list[i], Ts, True, err, chatter, score, noise_to_du=float(du),
+                               steady_error=float(np.max(np.abs(z1[steady]))))
+        if progress is not None:
+            progress.update(len(part))
     return out
 
 
