@@ -11,7 +11,7 @@
     esoservo study STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--limit N] [--native]
                               [--max-points N] [--format png|svg|pdf]
     esoservo scenarios [--copy DIR]
-    esoservo tune MOTOR.toml [--out DIR] [--law LAW] [--python] [--workers N]
+    esoservo tune MOTOR.toml [--out DIR] [--law LAW] [--python] [--workers N] [--target-share S]
     esoservo analyze SCENARIO [--controller NAME]
     esoservo --version
 
@@ -174,6 +174,10 @@ def _tune_parsers(sub):
     p.add_argument("--workers", type=int, default=None, metavar="N", help="the refinement's "
                    "runs after the first on a local Dask cluster of N workers when that is "
                    "expected faster (default: one per core; 0 or 1: never)")
+    p.add_argument("--target-share", type=float, default=0.8, metavar="SHARE", help="the share "
+                   "of each spec bound (max_error, max_chatter) a run is aimed to take, in (0, 1] "
+                   "(default 0.8): tune stops at the first run within it; the verdict is the spec "
+                   "itself (exit 0 whenever the verification meets it)")
     p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
                        "bandwidth, sensitivity, sensor noise to u")
     p.add_argument("scenario", type=Path, help="a TOML scenario with our ESOController, or the "

@@ -28,7 +28,7 @@ from .ssp import load_ssp, load_ssp_scenario
 from .system import System
 
 _TOP = {"extends", "description", "simulation", "instances", "connections", "signals",
-        "limits", "metrics", "ssp"}
+        "limits", "metrics", "ssp", "spec"}
 MAX_EXTENDS = 16     # depth of a chain of `extends`
 _INST = {"fmu", "step_multiple", "parameters"}
 _CONN = {"from", "to", "factor", "offset"}

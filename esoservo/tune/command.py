@@ -1,6 +1,7 @@
 """`esoservo tune MOTOR.toml` and `esoservo analyze SCENARIO`: the commands' work (no argparse)."""
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -11,17 +12,30 @@ from . import linear, refine, report, rules
 from .motorfile import MotorFile, read_motor_file
 from .nominal import electrical_time_constant, nominal_model
 from .laws import tune_law
-from .scenario import GAIN_UNITS, ensure_fmus, result_metrics, run, scenario_text
+from .scenario import GAIN_UNITS, ensure_fmus, result_verdict, run, scenario_text
 
 EXIT_OK, EXIT_NOT_MET, EXIT_BAD_INPUT = 0, 1, 2
 BEST_ATTEMPT = "best_attempt.toml"   # written instead of scenario.toml when no run met the spec
 
 
+def stage_line(text: str) -> None:
+    """A stage of tune's work, one line on stderr (the results go to stdout)."""
+    print(f"esoservo tune: {text}", file=sys.stderr, flush=True)
+
+
 def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, fmu_dir=None,
-         log=print, workers: int | None = None) -> int:
-    """Derive, propose, refine, verify, write; the exit status (0 met, 1 not met; a bad motor
-    file raises motorfile.MotorFileError before anything is done)."""
+         log=print, workers: int | None = None, target_share: float = refine.DEFAULT_TARGET_SHARE,
+         stage=stage_line) -> int:
+    """Derive, propose, refine, verify, write; the exit status: 0 the verification run of the
+    written scenario.toml meets the spec (whatever share of the bounds it takes: target_share is
+    what tune aims for, not the verdict), 1 no run did (the binding limit named; best_attempt.toml
+    whenever a gain set was screened); a bad motor file raises motorfile.MotorFileError before
+    anything is done."""
     from esoservo.base.paths import fmu_dir as default_fmu_dir
+    if not (isinstance(target_share, (int, float)) and 0.0 < target_share <= 1.0):
+        raise ValueError(f"target share {target_share!r}: accepted: a number in (0, 1] (the share "
+                         "of each spec bound a run is aimed to take; default "
+                         f"{refine.DEFAULT_TARGET_SHARE:g})")
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
     law = law_named(law).name
@@ -30,52 +44,37 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     nominal, derivation = nominal_model(motor)
     doc = {"motor_file": str(Path(motor_path).resolve()), "law": law,
            "nominal": [asdict(d) for d in derivation], "warnings": [],
-           "gain_units": {g: GAIN_UNITS[g] for g in tune_law(law).gain_names}}
+           "gain_units": {g: GAIN_UNITS[g] for g in tune_law(law).gain_names},
+           "target_share": target_share}
     warnings = doc["warnings"]
     try:
         limits = rules.check_limits(motor, nominal)
     except rules.Infeasible as bad:
         return _infeasible(out, doc, motor, bad, log)
     doc["voltage_need_V"] = limits["voltage_need"]
-    fmus = ensure_fmus(default_fmu_dir(fmu_dir))   # ./fmus unless --fmus
+    fmus = ensure_fmus(default_fmu_dir(fmu_dir), native)   # ./fmus unless --fmus
     found = refine.search(law, motor, nominal, fmus, native=native,
-                          log=lambda text: log(f"esoservo tune: {text}"), workers=workers)
+                          log=lambda text: log(f"esoservo tune: {text}"), workers=workers,
+                          target_share=target_share, stage=stage)
     doc["screened"] = len(found.candidates)
-    doc["refinement"] = {"runs": len(found.trials), "where": (
-        f"the first in this process, the others on a local Dask cluster of "
+    doc["screening_s"] = found.screening_s
+    doc["sample_times"] = [asdict(at) for at in found.sample_times]
+    doc["refinement"] = {"runs": len(found.trials), "runs_s": found.runs_s, "where": (
+        f"the first in this process, some others on a local Dask cluster of "
         f"{workers or refine.default_workers()} workers" if found.cluster else "this process")}
     doc["trials"] = [{"gains": _gains(law, t.gains), "Ts_s": t.Ts, "metrics": asdict(t.metrics),
                       "wall_time_s": t.seconds} for t in found.trials]
     if found.chosen is None:
         bad = rules.binding_limit(law, motor, found.candidates, nominal, found.trials)
-        best = None
-        if found.trials:
-            best = min(found.trials, key=lambda t: t.score(motor))
-            bad = rules.Infeasible(bad.limit, f"{bad.message}; the best of {len(found.trials)} runs left "
-                                   f"{best.metrics.max_error:.3g} rad and {best.metrics.chatter:.3g} V "
-                                   f"(its scenario: {BEST_ATTEMPT})")
-            doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
-                                   "scenario": BEST_ATTEMPT, "metrics": asdict(best.metrics)}
-        elif bad.candidate is not None:     # screened out: the closest gain set, not run
-            best = bad.candidate
-            bad = rules.Infeasible(bad.limit, f"{bad.message} (the closest gain set's scenario, "
-                                   f"not run: {BEST_ATTEMPT})")
-            doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
-                                   "scenario": BEST_ATTEMPT,
-                                   "predicted_max_error_rad": best.predicted_error,
-                                   "predicted_chatter_V": best.predicted_chatter}
-        if best is not None:
-            # the closest scenario, for the user to see (and a test to check) how far it is
-            report.write_text(out / BEST_ATTEMPT, "# The best attempt: it does NOT meet the spec "
-                              "(see tuning.md).\n" + scenario_text(motor, nominal, law, best.gains,
-                                                                    best.Ts, fmus, out))
-        return _infeasible(out, doc, motor, bad, log)
+        return _not_met(out, doc, motor, nominal, law, bad, found, fmus, native, log)
     chosen = found.chosen
-    first = found.candidates[0]
+    first = found.proposed()
     doc["proposed"] = {"gains": _gains(law, first.gains), "Ts_s": first.Ts,
                        "predicted_max_error_rad": first.predicted_error,
                        "predicted_chatter_V": first.predicted_chatter}
-    doc["final"] = {"gains": _gains(law, chosen.gains), "Ts_s": chosen.Ts}
+    doc["final"] = {"gains": _gains(law, chosen.gains), "Ts_s": chosen.Ts,
+                    "run": found.trials.index(chosen) + 1}
+    doc["choices"] = _choices(motor, law, found, chosen)
     analysis = linear.analyze(law, chosen.gains, nominal, chosen.Ts)
     doc["linear_analysis"] = analysis.as_dict()
     doc["linear_analysis_units"] = linear.UNITS
@@ -83,16 +82,21 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     # the verification: the written scenario, run as `esoservo run` would
     scenario_path = out / "scenario.toml"
     report.write_text(scenario_path, scenario_text(motor, nominal, law, chosen.gains, chosen.Ts,
-                                                   fmus, out))
+                                                   fmus, out, native=native))
+    stage(f"verifying: a run of {scenario_path}")
     result = run(scenario_path, native=native)
-    verified = result_metrics(result, motor)
+    verified, verdict = result_verdict(result, motor)
     doc["verification"] = asdict(verified)
-    met = verified.meets(motor)
+    met = verdict.met
     doc["spec"] = {"settling_time_s": motor.settling_time, "max_error_rad": motor.max_error,
-                   "max_chatter_V": motor.max_chatter, "met": met}
+                   "max_chatter_V": motor.max_chatter, "max_voltage_V": motor.voltage_limit,
+                   "met": met, "target_share": target_share, "within_target": verified.within(target_share),
+                   "verdict": verdict.to_dict()}
+    if not met:     # the chosen run's own scenario missed: never expected, said as it is
+        bad = rules.Infeasible("verification", "the verification run of the chosen tuning (run "
+                               f"{doc['final']['run']}) missed the spec: " + "; ".join(verdict.lines()))
+        return _not_met(out, doc, motor, nominal, law, bad, found, fmus, native, log)
     warnings += tune_law(law).warnings(motor, chosen.gains)
-    if verified.saturated > 0:
-        warnings.append(f"u at its limit in {verified.saturated:.1%} of the samples")
     if verified.beta_hat_growth > 0.01 * max(1.0, abs(verified.beta_hat_final)):
         warnings.append(f"beta_hat still growing at {verified.beta_hat_growth:.3g} rad/s2 per s over "
                         "the last 10 % of the run (it grows without bound under quantization)")
@@ -100,19 +104,20 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     doc["figures"] = names
     doc["wall_time_s"] = time.perf_counter() - start
     report.write_text(out / "tuning.md", _markdown(motor, doc, derivation, analysis, law, chosen,
-                                                   first, verified))
+                                                   first, verified, verdict))
     report.write_json(out / "tuning.json", doc)
     _remove(out, (BEST_ATTEMPT,))
     log(f"esoservo tune: {report.gains_line(law, chosen.gains, chosen.Ts)}")
-    log(f"esoservo tune: verification: max error {verified.max_error:.3g} rad (spec "
-        f"{motor.max_error:g} rad), chattering {verified.chatter:.3g} V"
-        + (f" (spec {motor.max_chatter:g} V)" if motor.max_chatter is not None else "")
-        + f"; {'met' if met else 'NOT met'}")
+    log(f"esoservo tune: verification: spec met: " + "; ".join(
+        f"{b.key} {b.value:.3g} {b.unit} (bound {b.limit:g} {b.unit})" for b in verdict.bounds)
+        + ("" if verified.within(target_share) else
+           f"; the targeted margin ({target_share:.0%} of each bound) was not reached: "
+           f"{verified.share:.0%}"))
     for w in warnings:
         log(f"esoservo tune: warning: {w}")
     log(f"esoservo tune: wrote {scenario_path}, {out / 'tuning.md'}, {out / 'tuning.json'}, "
         + ", ".join(str(out / n) for n in names))
-    return EXIT_OK if met else EXIT_NOT_MET
+    return EXIT_OK
 
 
 def _gains(law, gains) -> dict:
@@ -127,6 +132,65 @@ def _remove(out: Path, names) -> None:
         (out / name).unlink(missing_ok=True)
 
 
+def _choices(motor, law, found, chosen) -> dict:
+    """Why each choice was made, in words: the sample time, the gains, the target."""
+    share = found.target_share
+    if found.given_ts:
+        ts = f"Ts = {chosen.Ts:g} s: the motor file's [drive] sample_time."
+    else:
+        tried = "; ".join(f"{at.Ts:g} s: {at.screened} gain sets screened, "
+                          + (f"runs {at.runs[0]}-{at.runs[-1]}, " if len(at.runs) > 1 else
+                             f"run {at.runs[0]}, " if at.runs else "no run, ") + at.outcome
+                          for at in found.sample_times)
+        ts = (f"Ts = {chosen.Ts:g} s: [drive] sample_time is left out, so tune tries "
+              f"{rules.DEFAULT_TS:g} s (the paper's) first and halves it, down to {rules.MIN_TS:g} s, "
+              "only while no run at the longer one takes at most the target share of each spec "
+              f"bound (a longer sample time asks less of the drive). Tried: {tried}.")
+    run_no = found.trials.index(chosen) + 1
+    if found.within_target:
+        gains = (f"run {run_no}: the first run taking at most {share:.0%} of each spec bound, with u "
+                 "never at its limit (the candidates in the rules' order, each in its law's variants).")
+    else:
+        gains = (f"run {run_no}: no run took at most {share:.0%} of each spec bound, so tune took the "
+                 f"run that meets the spec with the most margin ({chosen.metrics.share:.0%} of its "
+                 "tightest bound); the spec is the verdict, the target only an aim.")
+    target = (f"target share {share:g} (--target-share): the margin a run is aimed to leave "
+              "below each bound, room for what the verification leaves out (the inductance, "
+              "the friction's shape); tune exits 0 whenever the verification meets the spec.")
+    return {"sample_time": ts, "gains": gains, "target": target}
+
+
+def _not_met(out, doc, motor, nominal, law, bad: rules.Infeasible, found, fmus, native, log) -> int:
+    """No run met the spec: the best attempt's scenario (the best run's, or when none was run
+    the closest screened gain set's), then tuning.md / tuning.json and exit 1."""
+    best = None
+    if found.trials:
+        best = min(found.trials, key=lambda t: t.score(motor))
+        bad = rules.Infeasible(bad.limit, f"{bad.message}; the best of {len(found.trials)} runs "
+                               f"(run {found.trials.index(best) + 1}, Ts = {best.Ts:g} s) left "
+                               f"{best.metrics.max_error:.3g} rad and {best.metrics.chatter:.3g} V "
+                               f"(its scenario: {BEST_ATTEMPT})")
+        doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
+                               "run": found.trials.index(best) + 1,
+                               "scenario": BEST_ATTEMPT, "metrics": asdict(best.metrics)}
+    else:
+        best = bad.candidate or min((c for c in found.candidates if c.stable),
+                                    key=lambda c: c.score, default=None)
+        if best is not None:     # screened, none run: the closest gain set
+            bad = rules.Infeasible(bad.limit, f"{bad.message} (the closest gain set's scenario, "
+                                   f"not run: {BEST_ATTEMPT})")
+            doc["best_attempt"] = {"gains": _gains(law, best.gains), "Ts_s": best.Ts,
+                                   "scenario": BEST_ATTEMPT,
+                                   "predicted_max_error_rad": best.predicted_error,
+                                   "predicted_chatter_V": best.predicted_chatter}
+    if best is not None:
+        # the closest scenario, for the user to see (and a test to check) how far it is
+        report.write_text(out / BEST_ATTEMPT, "# The best attempt: it does NOT meet the spec "
+                          "(see tuning.md).\n" + scenario_text(motor, nominal, law, best.gains,
+                                                                best.Ts, fmus, out, native=native))
+    return _infeasible(out, doc, motor, bad, log)
+
+
 def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
     _remove(out, ("scenario.toml", "bode.png", "verification.png")
             + (() if "best_attempt" in doc else (BEST_ATTEMPT,)))
@@ -139,6 +203,11 @@ def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
                   f"{motor.max_error:g} rad and max_chatter = "
                   f"{'none' if motor.max_chatter is None else format(motor.max_chatter, 'g') + ' V'}:", ""]
         lines += _trials_table(doc["trials"])
+    elif "screened" in doc:
+        lines += [f"Screened {doc['screened']} gain sets with the linear loop; none was worth a run "
+                  "of our FMUs.", ""]
+    else:
+        lines += ["Nothing was screened or run: this limit holds for any gains.", ""]
     if "best_attempt" in doc:
         lines += ["", f"The closest tuning is in {BEST_ATTEMPT} (`esoservo run {BEST_ATTEMPT}` shows "
                   "how far it is)."]
@@ -148,22 +217,26 @@ def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
 
 
 def _trials_table(trials) -> list[str]:
-    lines = ["| run | gains | max error [rad] | chattering [V] | wall time [s] |",
-             "|---|---|---|---|---|"]
+    lines = [report.row("run", "Ts [s]", "gains", "max error [rad]", "chattering [V]",
+                        "u at the limit", "spec met", "wall time [s]"),
+             "|---|---|---|---|---|---|---|---|"]
     for i, t in enumerate(trials, 1):
         m = t["metrics"]
-        g = ", ".join(f"{k} {v:.4g} {GAIN_UNITS[k]}" for k, v in t["gains"].items())
-        lines.append(f"| {i} | {g} | {m['max_error']:.3g} | {m['chatter']:.3g} | {t['wall_time_s']:.2f} |")
+        g = ", ".join(report.with_unit(f"{k} {v:.4g}", GAIN_UNITS[k]) for k, v in t["gains"].items())
+        lines.append(report.row(i, f"{t['Ts_s']:g}", g, f"{m['max_error']:.3g}", f"{m['chatter']:.3g}",
+                                "yes" if m["saturated"] > 0 else "no", "yes" if m["met"] else "no",
+                                f"{t['wall_time_s']:.2f}"))
     return lines
 
 
-def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, verified) -> str:
+def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, verified, verdict) -> str:
+    row = report.row
     lines = [f"# Tuning of {Path(motor.path).name} ({law})", "",
              "Units: SI, radians. Written by `esoservo tune`; `esoservo run scenario.toml` "
-             "repeats the verification run.", "",
+             "repeats the verification run (the scenario carries the spec).", "",
              "## Nominal model (the controller's, and the plant's in scenario.toml)", "",
-             "| parameter | value | formula |", "|---|---|---|"]
-    lines += [f"| {d.name} | {d.value:.6g} {d.unit} | {d.formula} |" for d in derivation]
+             row("parameter", "value", "formula"), "|---|---|---|"]
+    lines += [row(d.name, report.with_unit(f"{d.value:.6g}", d.unit), d.formula) for d in derivation]
     lines += ["", f"Our DCMotor has no electrical dynamics: the inductance "
               f"({motor.inductance:g} H, L/R = {electrical_time_constant(motor):.3g} s) is left out. "
               f"The load torque {motor.load_torque:g} N.m is the plant's f_const (positive opposes "
@@ -172,30 +245,38 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
     lines += ["## Voltage the reference and the load need", "",
               ", ".join(f"{k} {v:.4g} V" for k, v in need.items()) +
               f" (limit {motor.voltage_limit:g} V).", ""]
+    choices = doc["choices"]
+    lines += ["## Why these choices", "",
+              f"* sample time: {choices['sample_time']}",
+              f"* gains: {choices['gains']}",
+              f"* {choices['target']}", ""]
     lines += ["## Gains", "",
               f"Screened {doc['screened']} gain sets of the rules' grid with the linear loop "
-              f"(esoservo/tune/rules.py), then ran {len(doc['trials'])} short runs of our FMUs "
-              f"({doc['refinement']['where']}).", "",
+              f"(esoservo/tune/rules.py; {doc['screening_s']:.2g} s), then ran {len(doc['trials'])} "
+              f"short runs of our FMUs ({doc['refinement']['where']}).", "",
               f"* proposed by the rules: {report.gains_line(law, first.gains, first.Ts)} "
               f"(linear prediction: max error {first.predicted_error:.3g} rad, chattering "
               f"{first.predicted_chatter:.3g} V)",
-              f"* final: {report.gains_line(law, chosen.gains, chosen.Ts)}", "",
+              f"* final (run {doc['final']['run']}): {report.gains_line(law, chosen.gains, chosen.Ts)}", "",
               *_trials_table(doc["trials"])]
     lines += ["", "## Linear analysis of the final tuning", "",
               f"Left out of the linear loop: {report.LEFT_OUT}.", ""]
     lines += report.analysis_lines(analysis)
-    spec_chatter = f"{motor.max_chatter:g} V" if motor.max_chatter is not None else "none"
     lines += ["", "## Verification (scenario.toml, our FMUs)", "",
-              "| metric | value | spec |", "|---|---|---|",
-              f"| max \\|x1d - theta_true\\| after {motor.settling_time:g} s | {verified.max_error:.3g} rad | {motor.max_error:g} rad |",
-              f"| RMS error after {motor.settling_time:g} s | {verified.rms_error:.3g} rad | |",
-              f"| mean \\|u_k - u_(k-1)\\| after {motor.settling_time:g} s | {verified.chatter:.3g} V | {spec_chatter} |",
-              f"| peak error (whole run) | {verified.peak_error:.3g} rad | |",
-              f"| max \\|u\\| | {verified.u_peak:.3g} V | {motor.voltage_limit:g} V |",
-              f"| samples at the voltage limit | {verified.saturated:.3g} (fraction, 1) | 0 (fraction, 1) |",
-              f"| final beta_hat | {verified.beta_hat_final:.3g} rad/s2 | |",
-              f"| beta_hat slope, last 10 % | {verified.beta_hat_growth:.3g} rad/s2 per s | |",
-              "", f"Spec met: **{doc['spec']['met']}**.", ""]
+              "The spec's verdict (esoservo/runs/spec.py, the same code as `esoservo run`'s; "
+              f"windows t >= {motor.settling_time:g} s):", "",
+              row("bound", "value", "limit", "margin", "met"), "|---|---|---|---|---|"]
+    lines += [row(f"{b.key}: {b.what}", f"{b.value:.4g} {b.unit}", f"{b.limit:.4g} {b.unit}",
+                  f"{b.margin:+.3g} {b.unit} ({b.margin / b.limit:+.1%})", "yes" if b.met else "NO")
+              for b in verdict.bounds]
+    lines += ["", row("other figures of the run", "value"), "|---|---|",
+              row(f"RMS error after {motor.settling_time:g} s", f"{verified.rms_error:.3g} rad"),
+              row("peak error (whole run)", f"{verified.peak_error:.3g} rad"),
+              row("final beta_hat", f"{verified.beta_hat_final:.3g} rad/s2"),
+              row("beta_hat slope, last 10 %", f"{verified.beta_hat_growth:.3g} rad/s2 per s"),
+              "", f"Spec met: **{doc['spec']['met']}**; the largest share of a bound "
+              f"{verified.share:.0%} (target {doc['target_share']:.0%}: "
+              f"{'reached' if doc['spec']['within_target'] else 'not reached'}).", ""]
     if doc["warnings"]:
         lines += ["## Warnings", ""] + [f"* {w}" for w in doc["warnings"]] + [""]
     lines += ["## Figures", ""] + [f"![{n}]({n})" for n in doc.get("figures", [])] + [""]

@@ -8,6 +8,7 @@ import numpy as np
 
 from esoservo.base.files import atomic_write
 from esoservo.cosim.outdir import json_bytes
+from esoservo.runs.metrics import _cell_text    # the one escaping rule of our Markdown tables
 
 from . import linear
 from .laws import tune_law
@@ -17,14 +18,25 @@ LEFT_OUT = ("the discontinuous term beta_hat*sgn(mu) and beta_hat's adaptation, 
             "Stribeck friction (plant and compensation), saturation and quantization")
 
 
+def with_unit(text: str, unit: str) -> str:
+    """A number's text with its unit; a dimensionless quantity (unit "1") prints none."""
+    return text if unit in ("", "1") else f"{text} {unit}"
+
+
+def row(*cells) -> str:
+    """A Markdown table row, each cell escaped (runs/metrics.py's one rule: a | would end it)."""
+    return "| " + " | ".join(_cell_text(str(c)) for c in cells) + " |"
+
+
 def _f(x, unit="") -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "n/a"
     text = f"{x:.4g}" if isinstance(x, float) else str(x)
-    return f"{text} {unit}".rstrip()
+    return with_unit(text, unit)
 
 
 def analysis_lines(a: linear.Analysis) -> list[str]:
+    """The linear analysis as a Markdown table (units from linear.UNITS; "1" printed as none)."""
     u = linear.UNITS
     rows = [("stable (largest closed-loop pole modulus)", f"{a.stable} ({_f(a.spectral_radius, '1')})"),
             ("gain margin (increase)", f"{_f(a.gain_margin, '1')} = {_f(a.gain_margin_db, 'dB')} at "
@@ -36,12 +48,12 @@ def analysis_lines(a: linear.Analysis) -> list[str]:
             ("sensor noise to u, peak gain", _f(a.noise_to_u_peak, "V/rad")),
             ("sensor noise to u, RMS gain (white noise)", _f(a.noise_to_u_rms, "V/rad")),
             ("sensor noise to u_k - u_(k-1), RMS gain", _f(a.noise_to_du_rms, "V/rad"))]
-    return ["| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
+    return [row("quantity", "value"), "|---|---|"] + [row(k, v) for k, v in rows]
 
 
 def gains_line(law, gains, Ts) -> str:
-    return ", ".join(f"{g} = {getattr(gains, g):.4g} {GAIN_UNITS[g]}" for g in tune_law(law).gain_names) + \
-        f", Ts = {Ts:g} s"
+    return ", ".join(with_unit(f"{g} = {getattr(gains, g):.4g}", GAIN_UNITS[g])
+                     for g in tune_law(law).gain_names) + f", Ts = {Ts:g} s"
 
 
 def figures(out: Path, law, gains, nominal, Ts, result=None, motor=None) -> list[str]:

@@ -48,7 +48,7 @@ from . import linear
 from .motorfile import MotorFile
 from .nominal import reference_period, trajectory, voltage_needed
 from .scenario import horizon
-from .laws import ERROR_SHARE, Infeasible, tune_law
+from .laws import ALPHATS_MAX, ERROR_SHARE, W0TS_MAX, Infeasible, tune_law
 
 MIN_PHASE_MARGIN = 30.0  # deg, of the linear loop, for a gain set to be run
 MIN_GAIN_MARGIN = 2.0    # 1 (6 dB)
@@ -95,7 +95,11 @@ def check_limits(motor: MotorFile, nominal: MotorParameters) -> dict:
     return {"voltage_need": need, "quantum": q}
 
 
-def _sample_times(motor: MotorFile) -> list[float]:
+def sample_times(motor: MotorFile) -> list[float]:
+    """s, the sample times tune tries, in order: the motor file's [drive] sample_time alone, or
+    (left out) DEFAULT_TS, the paper's, then halved while at least MIN_TS. The longest first: a
+    longer Ts asks less of the drive's hardware, so a shorter one is tried only when no run at
+    the longer one met the target (refine.search)."""
     if motor.sample_time is not None:
         return [motor.sample_time]
     out, Ts = [], DEFAULT_TS
@@ -167,17 +171,22 @@ def predict_many(law: str, gains_list, motor: MotorFile, nominal: MotorParameter
 def candidates(law: str, motor: MotorFile, nominal: MotorParameters) -> list[Candidate]:
     """Every gain set of the rules' grid with its linear prediction, best first."""
     out = []
-    q = motor.quantum
-    for Ts in _sample_times(motor):
+    for Ts in sample_times(motor):
         out += predict_many(law, list(tune_law(law).gain_sets(motor, nominal, Ts)), motor, nominal, Ts)
-    # those predicted to meet the spec first: with an encoder the least noise-sensitive of them
-    # first, with an ideal sensor the most accurate; then the others, the closest first
-    def rank(c):
+    return rank(out, motor)
+
+
+def rank(cands: list[Candidate], motor: MotorFile) -> list[Candidate]:
+    """The rules' order: those predicted to take at most ERROR_SHARE of each spec bound first,
+    with an encoder the least noise-sensitive of them first, with an ideal sensor the most
+    accurate; then the others, the closest first (a stable sort: ties keep the grid's order)."""
+    q = motor.quantum
+
+    def key(c):
         if c.score > ERROR_SHARE:
             return (1, c.score)
         return (0, c.noise_to_du if q else c.predicted_error)
-    out.sort(key=rank)
-    return out
+    return sorted(cands, key=key)
 
 
 def t_steady(motor: MotorFile) -> float:
@@ -195,33 +204,105 @@ def robust(c: Candidate, nominal: MotorParameters, law: str) -> bool:
 
 def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=None,
                   trials=()) -> Infeasible:
-    """Why no candidate is predicted to meet the spec, or (trials: refine's runs, none of which
-    met it) why none did: the limit that binds."""
-    stable = [c for c in cands if c.stable]
+    """Why no run met the spec (trials: refine's runs, maybe none) or no gain set was worth
+    running: the limit that binds, computed from the screening's figures and the runs, with
+    what would have to change, in numbers."""
     own = tune_law(law).infeasible_after_runs(motor, nominal, trials) if nominal is not None else None
     if own is not None:
         return own
+    given = motor.sample_time is not None
+    shortest = min(sample_times(motor))
+    set_ts = "set [drive] sample_time = {Ts:.2g} s" + ("" if given else
+                                                       f" (left out, tune tries down to {MIN_TS:g} s)")
+    if not cands:
+        Ts = _longest_ts_with(lambda Ts: bool(list(tune_law(law).gain_sets(motor, nominal, Ts))), shortest)
+        return Infeasible("sample time", f"no gain set of the rules' grid fits the forward-Euler "
+                          f"limits (w0*Ts <= {W0TS_MAX:g}, alpha*Ts <= {ALPHATS_MAX:g} or the law's) at "
+                          f"Ts = {shortest:g} s; the grid's slowest needs Ts <= {Ts:.3g} s: "
+                          + set_ts.format(Ts=Ts))
+    stable = [c for c in cands if c.stable]
     if not stable:
+        def any_stable(Ts):
+            gain_sets = list(tune_law(law).gain_sets(motor, nominal, Ts))
+            A = linear.closed_loop_batch(law, gain_sets, nominal, Ts)[0] if gain_sets else []
+            return bool(len(A)) and bool(np.any(linear.spectral_radii(A) < 1.0))
+        Ts = _longest_ts_with(any_stable, shortest)
         return Infeasible("observer stability", f"no gain set of the rules' grid gives a stable "
-                          f"sampled loop at Ts = {min(c.Ts for c in cands):g} s; shorten the sample time")
-    error_ok = [c for c in stable if c.predicted_error <= ERROR_SHARE * motor.max_error]
-    if error_ok and motor.max_chatter is not None and motor.quantum:
-        best = min(error_ok, key=lambda c: c.predicted_chatter)
-        need = math.ceil(motor.counts_per_rev * best.predicted_chatter / (ERROR_SHARE * motor.max_chatter))
-        return Infeasible("sensor resolution", f"the gains fast enough for max_error = "
-                          f"{motor.max_error:g} rad amplify the encoder's counts into at least "
-                          f"{best.predicted_chatter:.3g} V of chattering (mean |du|) against "
-                          f"max_chatter = {motor.max_chatter:g} V; use about {need} counts per "
-                          "revolution or more, or accept more chattering", best)
-    best = min(stable, key=lambda c: c.predicted_error)
+                          f"sampled loop at Ts = {shortest:g} s (every closed loop has a pole outside "
+                          f"the unit circle); the first stable one is at Ts = {Ts:.3g} s: "
+                          + set_ts.format(Ts=Ts))
+    runs = [t for t in trials]
+    if runs and all(t.metrics.saturated > 0 for t in runs):
+        best = min(stable, key=lambda c: c.predicted_error)
+        _, y = linear.simulate_batch(law, [best.gains], nominal, best.Ts, trajectory(motor),
+                                     horizon(motor), tune_law(law).predicted_load(motor), outputs=(1,))
+        peak = float(np.max(np.abs(y[0, 0])))
+        return Infeasible("voltage", f"u reached the {motor.voltage_limit:g} V limit in every one of "
+                          f"the {len(runs)} runs (the start's transient: the most accurate gain set's "
+                          f"linear loop asks for up to {peak:.3g} V); raise voltage_limit to about "
+                          f"{peak:.3g} V, or start the reference more gently")
+    q = motor.quantum
+    loop_error = min(c.predicted_error - q / 2.0 for c in stable)   # the linear loop's own, rad
+    best_loop = min(stable, key=lambda c: c.predicted_error)
+    if q and q / 2.0 + loop_error > motor.max_error and loop_error < motor.max_error:
+        counts = math.ceil(math.pi / (motor.max_error - loop_error))
+        return Infeasible("sensor resolution", f"half a count of the {motor.counts_per_rev}-count "
+                          f"encoder ({q / 2.0:.3g} rad) and the linear loop's best error "
+                          f"({loop_error:.3g} rad, at Ts = {best_loop.Ts:g} s) add up to more than "
+                          f"max_error = {motor.max_error:g} rad; use at least {counts} counts per "
+                          f"revolution (half a count {math.pi / counts:.3g} rad), or accept a max_error "
+                          f"of at least {q / 2.0 + loop_error:.3g} rad")
+    if q and motor.max_chatter is not None:
+        accurate = [t for t in runs if t.metrics.max_error <= motor.max_error and t.metrics.saturated == 0]
+        if accurate and all(t.metrics.chatter > motor.max_chatter for t in accurate):
+            best = min(accurate, key=lambda t: t.metrics.chatter)
+            need = math.ceil(motor.counts_per_rev * best.metrics.chatter / motor.max_chatter)
+            return Infeasible("sensor resolution", f"the runs accurate enough for max_error = "
+                              f"{motor.max_error:g} rad chatter more than max_chatter = "
+                              f"{motor.max_chatter:g} V (the least, run {runs.index(best) + 1}: "
+                              f"{best.metrics.chatter:.3g} V): the counts are what moves u, and the "
+                              f"chattering falls about in proportion to a count; use about {need} "
+                              f"counts per revolution or more, or accept max_chatter >= "
+                              f"{best.metrics.chatter:.3g} V")
+        error_ok = [c for c in stable if c.predicted_error <= ERROR_SHARE * motor.max_error]
+        if not runs and error_ok:
+            best = min(error_ok, key=lambda c: c.predicted_chatter)
+            need = math.ceil(motor.counts_per_rev * best.predicted_chatter / (ERROR_SHARE * motor.max_chatter))
+            return Infeasible("sensor resolution", f"the gains fast enough for max_error = "
+                              f"{motor.max_error:g} rad amplify the encoder's counts into at least "
+                              f"{best.predicted_chatter:.3g} V of chattering (mean |du|) against "
+                              f"max_chatter = {motor.max_chatter:g} V; use about {need} counts per "
+                              "revolution or more, or accept more chattering", best)
+    # the loop itself, at the shortest sample time tried
+    at_shortest = [c for c in stable if c.Ts == shortest] or stable
+    best = min(at_shortest, key=lambda c: c.predicted_error)
     Ts = best.Ts
-    at_euler_limit = tune_law(law).at_euler_limit(best.gains, Ts)
-    if at_euler_limit:
-        return Infeasible("sample time", f"the best gain set the Euler observer allows at "
-                          f"Ts = {Ts:g} s ({tune_law(law).euler_gains(best.gains)}) still leaves {best.predicted_error:.3g} rad "
-                          f"against max_error = {motor.max_error:g} rad; shorten [drive] sample_time "
-                          f"(or leave it out: tune tries down to {MIN_TS:g} s) or relax the spec", best)
-    return Infeasible("observer stability", f"the best stable gain set leaves "
-                      f"{best.predicted_error:.3g} rad after the settling time against "
-                      f"max_error = {motor.max_error:g} rad; relax the spec or lengthen settling_time",
-                      best)
+    run_errors = [t.metrics.max_error for t in runs if t.Ts == Ts and t.metrics.saturated == 0]
+    error = min([best.predicted_error - q / 2.0] + run_errors)       # the loop's, rad
+    room = motor.max_error - q / 2.0
+    if tune_law(law).at_euler_limit(best.gains, Ts):
+        # the sampled-data floor and the Euler-limited gains both scale with Ts
+        needed = Ts * room / error if error > 0 else Ts
+        return Infeasible("sample time", f"at Ts = {Ts:g} s the best gain set the forward-Euler "
+                          f"steps allow ({tune_law(law).euler_gains(best.gains)}) still leaves "
+                          f"{error:.3g} rad against max_error = {motor.max_error:g} rad"
+                          + (f" less half a count ({q / 2.0:.3g} rad)" if q else "")
+                          + "; the error falls about in proportion to Ts: "
+                          + set_ts.format(Ts=needed) + ", or relax the spec", best)
+    # not at the Euler limit: what is left is the slow e^-t tail of the start (rules.py)
+    later = motor.settling_time + math.log(error / room) if room > 0 and error > room else motor.settling_time
+    return Infeasible("settling time", f"the best stable gain set (at Ts = {Ts:g} s) leaves "
+                      f"{error:.3g} rad after the settling time against max_error = "
+                      f"{motor.max_error:g} rad, and it is not at the Euler limit: the start's slow "
+                      f"tail, which decays as e^-t; a settling_time of about {later:.3g} s, or a "
+                      "relaxed max_error", best)
+
+
+def _longest_ts_with(works, start: float, halvings: int = 40) -> float:
+    """s: the longest of start/2, start/4, ... for which works(Ts) holds (start/2^halvings if none)."""
+    Ts = start
+    for _ in range(halvings):
+        Ts /= 2.0
+        if works(Ts):
+            return Ts
+    return Ts

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.controller_fmu.interface import UNIT
+from esoservo.runs.spec import SATURATION, Spec, Verdict
 from esoservo.controller_fmu.laws import GAINS, LAWS, Gains, law_named
 from esoservo.servo.model import PARAMETERS, MotorParameters
 from esoservo.servo.paper import TS
@@ -42,15 +43,31 @@ def _num(x: float) -> str:
     return repr(float(x))
 
 
+def fmu_path(fmu_dir: Path, model: str, native: bool) -> Path:
+    """Where tune's scenario finds one of our FMUs: the Python build fmu_dir/X.fmu, or its
+    native build fmu_dir/native/X.fmu (as `esoservo build` writes them)."""
+    from esoservo.build.native import native_path
+    return native_path(model, 2, Path(fmu_dir) / "native") if native else Path(fmu_dir) / f"{model}.fmu"
+
+
 def scenario_text(motor: MotorFile, nominal: MotorParameters, law: str, gains: Gains, Ts: float,
-                  fmu_dir: Path, out_dir: Path, stop_time: float | None = None) -> str:
-    """The TOML of the scenario; FMU paths relative to out_dir when they can be."""
-    def fmu(model):
-        path = Path(fmu_dir).resolve() / f"{model}.fmu"
+                  fmu_dir: Path, out_dir: Path, stop_time: float | None = None,
+                  native: bool = True) -> str:
+    """The TOML of the scenario; FMU paths relative to out_dir when they can be. native: the
+    scenario names our FMUs' native builds (a run of about 0.1-0.3 s instead of tens of
+    seconds), with a comment naming the Python builds of the same models; else the Python builds."""
+    def relative(path):
+        path = Path(path).resolve()
         try:
             return os.path.relpath(path, Path(out_dir).resolve())
         except ValueError:   # another drive (Windows)
             return str(path)
+
+    def fmu(model):
+        line = f"fmu = \"{relative(fmu_path(fmu_dir, model, native))}\""
+        if native:
+            line += f"   # native build; the Python build: \"{relative(fmu_path(fmu_dir, model, False))}\""
+        return line
     stop = horizon(motor) if stop_time is None else stop_time
     ref = (["shape = 0                 # the paper's atan(sin t)*(1 - exp(-0.01 t^3)) rad"]
            if motor.shape == "paper" else
@@ -91,16 +108,20 @@ def scenario_text(motor: MotorFile, nominal: MotorParameters, law: str, gains: G
         "input = \"controller.u\"",
         f"after = {_num(motor.settling_time)}   # s, the spec's settling time",
         "",
+        "# the motor file's spec: `esoservo run` prints whether this run meets it, computed as",
+        "# tune's verification (esoservo/runs/spec.py; windows t >= settling_time)",
+        *motor_spec(motor).toml_lines(),
+        "",
         "[instances.reference]",
-        f"fmu = \"{fmu('Trajectory')}\"",
+        fmu('Trajectory'),
         "[instances.reference.parameters]", *ref,
         "",
         "[instances.plant]",
-        f"fmu = \"{fmu('DCMotor')}\"",
+        fmu('DCMotor'),
         "[instances.plant.parameters]", *plant,
         "",
         "[instances.controller]",
-        f"fmu = \"{fmu('ESOController')}\"",
+        fmu('ESOController'),
         "[instances.controller.parameters]", *ctrl,
         "",
     ]
@@ -111,64 +132,94 @@ def scenario_text(motor: MotorFile, nominal: MotorParameters, law: str, gains: G
     return "\n".join(lines) + "\n"
 
 
+def motor_spec(motor: MotorFile) -> Spec:
+    """The motor file's spec as a run's [spec] (esoservo.runs.spec, the one home of the verdict
+    that tune and `esoservo run` share): its bounds after the settling time, and the drive's
+    voltage limit as max_voltage (a run whose u touches it is saturated: a miss)."""
+    return Spec(settling_time=motor.settling_time, max_error=motor.max_error,
+                max_chatter=motor.max_chatter, max_voltage=motor.voltage_limit)
+
+
+# the spec's bounds a target share applies to (max_voltage is met or not: u never at the limit)
+SHARED_BOUNDS = ("max_error", "max_chatter")
+
+
 @dataclass
 class RunMetrics:
-    """The spec's figures of one run (after the settling time unless said)."""
-    max_error: float          # rad, max |x1d - theta_true|
-    rms_error: float          # rad
-    chatter: float            # V, mean |u_k - u_(k-1)|
+    """The spec's figures of one run: the Spec verdict's (esoservo.runs.spec: window t >= the
+    settling time) and a few more for the report."""
+    max_error: float          # rad, max |x1d - theta_true| for t >= settling time (the verdict's)
+    chatter: float            # V, mean |u_k - u_(k-1)| for t >= settling time (the verdict's; 0 if no bound)
+    u_peak: float             # V, max |u| over the whole run (the verdict's max_voltage value)
+    met: bool                 # the spec's verdict
+    share: float              # 1, the largest value / bound of max_error and max_chatter
+    rms_error: float          # rad, RMS of x1d - theta_true for t >= settling time
     saturated: float          # 1, fraction of samples (whole run) with |u| at the limit
     peak_error: float         # rad, max |x1d - theta_true| over the whole run
-    u_peak: float             # V, max |u| over the whole run
     beta_hat_final: float     # rad/s2
     beta_hat_growth: float    # rad/s2 per s, slope of beta_hat over the last 10 % of the run
 
-    def meets(self, motor: MotorFile, margin: float = 1.0) -> bool:
-        ok = self.max_error <= margin * motor.max_error
-        if motor.max_chatter is not None:
-            ok = ok and self.chatter <= margin * motor.max_chatter
-        return bool(ok and self.saturated == 0.0)
+    def within(self, share: float) -> bool:
+        """The spec met with each shared bound at most `share` of its limit (1: the spec)."""
+        return self.met and self.share <= share
 
 
-def run_metrics(time, x1d, theta_true, u, beta_hat, settling_time: float,
-                voltage_limit: float) -> RunMetrics:
+def run_metrics(time, x1d, theta_true, u, beta_hat, spec: Spec) -> tuple[RunMetrics, Verdict]:
+    """RunMetrics and the Spec verdict of one run's columns (time s, x1d rad, theta_true rad,
+    u V, beta_hat rad/s2)."""
     time, x1d, theta_true, u, beta_hat = (np.asarray(a, dtype=float)
                                           for a in (time, x1d, theta_true, u, beta_hat))
+    verdict = spec.verdict(time, x1d - theta_true, u)
+    bounds = {b.key: b for b in verdict.bounds}
     err = np.abs(x1d - theta_true)
-    after = time >= settling_time
-    if not np.all(np.isfinite(err)) or not np.all(np.isfinite(u)):
-        inf = float("inf")
-        return RunMetrics(inf, inf, inf, 1.0, inf, inf, inf, inf)
+    after = time >= spec.settling_time
+    finite = bool(np.all(np.isfinite(err)) and np.all(np.isfinite(u)))
+    inf = float("inf")
+    shares = [bounds[k].value / bounds[k].limit for k in SHARED_BOUNDS if k in bounds]
+    share = max(shares) if finite and not any(math.isnan(x) for x in shares) else inf
     ua = u[after]
+    chatter = bounds["max_chatter"].value if "max_chatter" in bounds else (
+        float(np.mean(np.abs(np.diff(ua)))) if len(ua) > 1 and finite else inf)
     last = time >= time[0] + 0.9 * (time[-1] - time[0])
-    slope = float(np.polyfit(time[last], beta_hat[last], 1)[0]) if last.sum() > 2 else 0.0
+    slope = float(np.polyfit(time[last], beta_hat[last], 1)[0]) if last.sum() > 2 and finite else inf
+    limit = spec.max_voltage if spec.max_voltage is not None else inf
     return RunMetrics(
-        max_error=float(np.max(err[after])), rms_error=float(np.sqrt(np.mean(err[after] ** 2))),
-        chatter=float(np.mean(np.abs(np.diff(ua)))) if len(ua) > 1 else 0.0,
-        saturated=float(np.mean(np.abs(u) >= voltage_limit * (1 - 1e-12))),
-        peak_error=float(np.max(err)), u_peak=float(np.max(np.abs(u))),
-        beta_hat_final=float(beta_hat[-1]), beta_hat_growth=slope)
+        max_error=bounds["max_error"].value, chatter=chatter,
+        u_peak=float(np.max(np.abs(u))) if finite else inf, met=verdict.met, share=share,
+        rms_error=float(np.sqrt(np.mean(err[after] ** 2))) if finite and after.any() else inf,
+        saturated=float(np.mean(np.abs(u) >= limit * (1 - SATURATION))) if finite else 1.0,
+        peak_error=float(np.max(err)) if finite else inf,
+        beta_hat_final=float(beta_hat[-1]), beta_hat_growth=slope), verdict
 
 
 def result_metrics(result, motor: MotorFile) -> RunMetrics:
     """RunMetrics of a co-simulation result (esoservo.cosim Result) or a read result.csv."""
+    return result_verdict(result, motor)[0]
+
+
+def result_verdict(result, motor: MotorFile) -> tuple[RunMetrics, Verdict]:
+    """(RunMetrics, the Spec verdict) of a co-simulation result or a read result.csv."""
     return run_metrics(result.time, result["reference.x1d"], result["plant.theta_true"],
-                       result["controller.u"], result["controller.beta_hat"],
-                       motor.settling_time, motor.voltage_limit)
+                       result["controller.u"], result["controller.beta_hat"], motor_spec(motor))
 
 
-def ensure_fmus(fmu_dir: Path) -> Path:
-    """Our three FMUs in fmu_dir (built there if missing); returns the folder."""
+def ensure_fmus(fmu_dir: Path, native: bool = True) -> Path:
+    """Our three FMUs in fmu_dir (built there if missing), and with native their native builds
+    in fmu_dir/native; returns the folder."""
     from esoservo.build.python_fmi2 import build_fmu
+    from esoservo.build.native import build_native_fmu
     fmu_dir = Path(fmu_dir)
     for model in MODELS:
         if not (fmu_dir / f"{model}.fmu").is_file():
             build_fmu(model, fmu_dir)
+        if native and not fmu_path(fmu_dir, model, True).is_file():
+            build_native_fmu(model, 2, fmu_dir / "native")
     return fmu_dir
 
 
 def run(scenario_path: Path, native: bool = True):
-    """One run of a written scenario with our FMUs (their native builds by default), in memory."""
+    """One run of a written scenario with our FMUs (their native builds by default, whatever
+    the scenario names), in memory."""
     from esoservo.cosim import load_scenario, run_scenario
     scenario = load_scenario(scenario_path)
     if native:
