@@ -286,8 +286,17 @@ def test_analyze_of_a_written_scenario(tmp_path, capsys, fmus):
     text = capsys.readouterr().out
     a = linear.analyze("OFCESO", gains, nominal, 2e-4)
     assert f"{a.phase_margin:.4g} deg at the crossover {a.crossover:.4g} rad/s" in text
-    assert f"{a.gain_margin:.4g} 1" in text
+    # a dimensionless figure prints no unit, and the | of |T| and max|S| are escaped in the table
+    assert f"| gain margin (increase) | {a.gain_margin:.4g} = " in text
+    assert f"{a.gain_margin:.4g} 1" not in text and "(1 1)" not in text
+    assert "| closed-loop bandwidth (\\|T\\| = -3 dB) |" in text
+    assert all(_cells(line) == 2 for line in text.splitlines() if line.startswith("|"))
     assert main(["analyze", str(path), "--controller", "nobody"]) == 2
+
+
+def _cells(line: str) -> int:
+    """The cells of a Markdown table row: split at the | that are not escaped."""
+    return len(re.split(r"(?<!\\)\|", line.strip())) - 2
 
 
 PAPER_MOTOR = """# The paper's plant as a motor file: kf = kt/R = 5 N.m/V, B = 5 + kt^2/R = 10 N.m.s/rad

@@ -280,22 +280,25 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=No
     run_errors = [t.metrics.max_error for t in runs if t.Ts == Ts and t.metrics.saturated == 0]
     error = min([best.predicted_error - q / 2.0] + run_errors)       # the loop's, rad
     room = motor.max_error - q / 2.0
-    if tune_law(law).at_euler_limit(best.gains, Ts):
-        # the sampled-data floor and the Euler-limited gains both scale with Ts
-        needed = Ts * room / error if error > 0 else Ts
-        return Infeasible("sample time", f"at Ts = {Ts:g} s the best gain set the forward-Euler "
-                          f"steps allow ({tune_law(law).euler_gains(best.gains)}) still leaves "
-                          f"{error:.3g} rad against max_error = {motor.max_error:g} rad"
+    floor = best.steady_error            # rad, the periodic steady state's max |z1|
+    if floor >= room or room <= 0:
+        # the sampled-data floor (the held u; rules' docstring) and the Euler-limited gains
+        # both scale with Ts
+        needed = Ts * room / floor if room > 0 and floor > 0 else Ts / 2.0
+        return Infeasible("sample time", f"at Ts = {Ts:g} s the most accurate gain set the "
+                          f"forward-Euler steps allow ({tune_law(law).euler_gains(best.gains)}) "
+                          f"leaves a periodic error of {floor:.3g} rad in its steady state (the "
+                          f"sampled-data floor) against max_error = {motor.max_error:g} rad"
                           + (f" less half a count ({q / 2.0:.3g} rad)" if q else "")
-                          + "; the error falls about in proportion to Ts: "
+                          + "; the floor falls about in proportion to Ts: "
                           + set_ts.format(Ts=needed) + ", or relax the spec", best)
-    # not at the Euler limit: what is left is the slow e^-t tail of the start (rules.py)
-    later = motor.settling_time + math.log(error / room) if room > 0 and error > room else motor.settling_time
-    return Infeasible("settling time", f"the best stable gain set (at Ts = {Ts:g} s) leaves "
+    # the steady state fits: what is left is the slow e^-t tail of the start (rules.py)
+    later = motor.settling_time + math.log(error / room) if error > room else motor.settling_time
+    return Infeasible("settling time", f"the most accurate gain set (at Ts = {Ts:g} s) leaves "
                       f"{error:.3g} rad after the settling time against max_error = "
-                      f"{motor.max_error:g} rad, and it is not at the Euler limit: the start's slow "
-                      f"tail, which decays as e^-t; a settling_time of about {later:.3g} s, or a "
-                      "relaxed max_error", best)
+                      f"{motor.max_error:g} rad, while its steady state would fit ({floor:.3g} rad): "
+                      f"what is left is the start's slow tail, which decays as e^-t; a "
+                      f"settling_time of about {later:.3g} s, or a relaxed max_error", best)
 
 
 def _longest_ts_with(works, start: float, halvings: int = 40) -> float:
