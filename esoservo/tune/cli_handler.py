@@ -14,10 +14,11 @@ def tune(args) -> int:
     """`esoservo tune MOTOR.toml` and `esoservo analyze SCENARIO` (esoservo/tune)."""
     from esoservo.cosim.outdir import check_folder
     from esoservo.runs.commandline import EXIT_BAD_INPUT
-    from esoservo.tune.motorfile import MotorFileError
+    from esoservo.tune.motorfile import MotorFileError, find_motor
     try:
         if args.command == "tune":
             from esoservo.tune.command import tune as tune_motor
+            args.motor = find_motor(args.motor)       # a shipped example motor by name
             out = args.out or paths.out_dir("tune", args.motor.stem)
             check_folder(out, "--out")
             if args.workers is not None and args.workers < 0:

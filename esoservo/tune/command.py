@@ -16,6 +16,7 @@ from .scenario import GAIN_UNITS, ensure_fmus, result_verdict, run, scenario_tex
 
 EXIT_OK, EXIT_NOT_MET, EXIT_BAD_INPUT = 0, 1, 2
 BEST_ATTEMPT = "best_attempt.toml"   # written instead of scenario.toml when no run met the spec
+MOTOR_COPY = "motor.toml"            # the motor file tune read, copied into its output folder
 
 
 def stage_line(text: str) -> None:
@@ -42,7 +43,11 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     nominal, derivation = nominal_model(motor)
-    doc = {"motor_file": str(Path(motor_path).resolve()), "law": law,
+    # the motor file beside what tune wrote from it: the folder tells its whole story, and a
+    # shipped example motor gets an editable copy
+    if Path(motor_path).resolve() != (out / MOTOR_COPY).resolve():
+        report.write_text(out / MOTOR_COPY, Path(motor_path).read_text())
+    doc = {"motor_file": str(Path(motor_path).resolve()), "motor_copy": MOTOR_COPY, "law": law,
            "nominal": [asdict(d) for d in derivation], "warnings": [],
            "gain_units": {g: GAIN_UNITS[g] for g in tune_law(law).gain_names},
            "target_share": target_share}
@@ -116,6 +121,7 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     for w in warnings:
         log(f"esoservo tune: warning: {w}")
     log(f"esoservo tune: wrote {scenario_path}, {out / 'tuning.md'}, {out / 'tuning.json'}, "
+        f"{out / MOTOR_COPY}, "
         + ", ".join(str(out / n) for n in names))
     return EXIT_OK
 

@@ -9,12 +9,20 @@
     [spec]      settling_time s, max_error rad, max_chatter V (optional)
 
 `read_motor_file` reports every mistake at once (MotorFileError, one line each).
+
+Example motors ship with the package (esoservo/tune/motors/, found by name from any folder:
+`esoservo tune datasheet_motor`): the datasheet motor of issue 25 and the example of
+docs/your_motor.md (issue 15). tune copies the motor file it read into its output folder
+(motor.toml), so a shipped one can be edited from there.
 """
 from __future__ import annotations
 
 import math
 import tomllib
 from dataclasses import dataclass, fields
+from pathlib import Path
+
+SHIPPED_MOTORS = Path(__file__).resolve().parent / "motors"   # package data (pyproject.toml)
 
 
 class MotorFileError(ValueError):
@@ -119,6 +127,22 @@ def _value(section, key, raw, unit, kind, fail):
     return value
 
 
+def shipped_motors() -> list[Path]:
+    """The example motor files shipped with the package, sorted by name."""
+    return sorted(SHIPPED_MOTORS.glob("*.toml"))
+
+
+def find_motor(path) -> Path:
+    """`path` if it exists, else the shipped example motor it names (`datasheet_motor` or
+    `datasheet_motor.toml`, a bare name only); else `path` itself (read_motor_file reports it
+    missing, naming the shipped ones)."""
+    path = Path(path)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    candidate = SHIPPED_MOTORS / (path.name if path.suffix == ".toml" else path.name + ".toml")
+    return candidate if candidate.is_file() else path
+
+
 def read_motor_file(path) -> MotorFile:
     """The checked MotorFile of `path`; MotorFileError with every problem otherwise."""
     problems: list[str] = []
@@ -126,7 +150,9 @@ def read_motor_file(path) -> MotorFile:
         with open(path, "rb") as f:
             doc = tomllib.load(f)
     except FileNotFoundError:
-        raise MotorFileError(path, ["motor file not found"]) from None
+        names = ", ".join(p.stem for p in shipped_motors())
+        raise MotorFileError(path, [f"motor file not found; the shipped example motors (by name, "
+                                    f"from any folder): {names}"]) from None
     except tomllib.TOMLDecodeError as e:
         raise MotorFileError(path, [f"not valid TOML: {e}"]) from None
     except (OSError, UnicodeDecodeError) as e:
