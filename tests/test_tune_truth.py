@@ -303,3 +303,63 @@ def test_the_datasheet_motor_meets_its_spec_exit_0(tmp_path, fmus, capsys, motor
     assert doc["spec"]["verdict"]["bounds"]["max_error"]["value"] == \
         pytest.approx({b.key: b for b in verdict.bounds}["max_error"].value, rel=1e-12)
     assert doc["final"]["Ts_s"] == 2e-4          # the longest Ts is tried first, and suffices
+
+
+# ---- progress, the shipped example motors, docs/your_motor.md ------------------------------
+def test_progress_bars_follow_the_screening_and_the_runs(faked, monkeypatch):
+    """refine draws its bars with esoservo.base.progress (tqdm on a terminal only): one for the
+    screening of each sample time tried, advanced by every gain set, one for its runs."""
+    bars = []
+
+    class Bar:
+        def __init__(self, total=None, desc="", unit=""):
+            self.total, self.desc, self.n = total, desc, 0
+            bars.append(self)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def update(self, n=1):
+            self.n += n
+    monkeypatch.setattr(refine, "progress", Bar)
+    code, out = faked(lambda p: 0.9)
+    assert code == 0
+    doc = json.loads((out / "tuning.json").read_text())
+    screening = [b for b in bars if "screening" in b.desc]
+    runs = [b for b in bars if "FMU runs" in b.desc]
+    assert [b.total for b in screening] == [at["screened"] for at in doc["sample_times"]]
+    assert all(b.n == b.total for b in screening)
+    assert sum(b.n for b in runs) == len(doc["trials"])
+
+
+def test_the_example_motors_ship_and_are_found_by_name(tmp_path, monkeypatch, faked, capsys):
+    from esoservo.tune.motorfile import SHIPPED_MOTORS, find_motor, shipped_motors
+    assert {p.name for p in shipped_motors()} >= {"datasheet_motor.toml", "motor_example.toml"}
+    assert DATASHEET.resolve() == (SHIPPED_MOTORS / "datasheet_motor.toml")   # one home
+    monkeypatch.chdir(tmp_path)                       # from any folder
+    assert find_motor("datasheet_motor") == SHIPPED_MOTORS / "datasheet_motor.toml"
+    assert find_motor("motor_example.toml") == SHIPPED_MOTORS / "motor_example.toml"
+    assert find_motor("sub/datasheet_motor") == Path("sub/datasheet_motor")   # a path is the user's
+    assert main(["tune", "no_such_motor"]) == 2
+    err = capsys.readouterr().err
+    assert "motor file not found" in err and "datasheet_motor" in err and "motor_example" in err
+    data = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    assert "motors/*.toml" in data["tool"]["setuptools"]["package-data"]["esoservo.tune"]
+    code, out = faked(lambda p: 0.5, motor=SHIPPED_MOTORS / "datasheet_motor.toml")
+    assert (out / "motor.toml").read_text() == DATASHEET.read_text()     # the editable copy
+
+
+def test_your_motor_md_links_exist_and_it_gives_the_coulomb_hint():
+    doc = Path(__file__).parent.parent / "docs" / "your_motor.md"
+    text = doc.read_text()
+    links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
+    assert links
+    for link in links:
+        if "://" not in link:
+            assert (doc.parent / link).exists(), link
+    assert "control-law.md" not in text
+    flat = " ".join(text.split())
+    assert "kt*I0" in flat and "no-load current" in flat
