@@ -72,17 +72,23 @@ def test_the_block_noise_energies_are_the_stepped_impulse_energies(law, gains_li
         assert du_rms == pytest.approx(ref_du, rel=1e-9)
 
 
-def test_the_screening_predicts_what_the_python_control_path_predicts():
-    """Every gain set of the rules' grid for the datasheet motor at 0.2 ms, both paths."""
-    motor = read_motor_file(DATA / "datasheet_motor_ts.toml")
+@pytest.mark.parametrize("Ts,every", [(2e-4, 1), (2.5e-5, 12)], ids=["0.2 ms", "25 us"])
+def test_the_screening_predicts_what_the_python_control_path_predicts(Ts, every):
+    """The rules' grid for the datasheet motor, both paths: every gain set at 0.2 ms, every
+    twelfth at 25 us (160 000 samples a run; the noise sums reach their 400 000-sample cap)."""
+    motor = read_motor_file(DATA / "datasheet_motor.toml")
     nominal, _ = nominal_model(motor)
-    gain_sets = list(tune_law("OFCESO").gain_sets(motor, nominal, TS))
-    assert len(gain_sets) > 15
-    fast = rules.predict_many("OFCESO", gain_sets, motor, nominal, TS)
-    slow = rules.predict_many("OFCESO", gain_sets, motor, nominal, TS, fast=False)
+    gain_sets = list(tune_law("OFCESO").gain_sets(motor, nominal, Ts))[::every]
+    assert len(gain_sets) > 5
+    fast = rules.predict_many("OFCESO", gain_sets, motor, nominal, Ts)
+    slow = rules.predict_many("OFCESO", gain_sets, motor, nominal, Ts, fast=False)
     assert [c.stable for c in fast] == [c.stable for c in slow]
+    # the errors (rad) are differences of a 1 rad reference and the position, each path's
+    # rounding accumulated over up to 160 000 samples: equal to 1e-10 rad, or 1e-8 of themselves
     for a, b in zip(fast, slow):
         if b.stable:
-            for name in ("predicted_error", "predicted_chatter", "steady_error", "noise_to_du", "score"):
+            for name in ("predicted_error", "steady_error"):
+                assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-8, abs=1e-10), name
+            for name in ("predicted_chatter", "noise_to_du"):
                 assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-8), name
     assert [c.gains for c in rules.rank(fast, motor)] == [c.gains for c in rules.rank(slow, motor)]

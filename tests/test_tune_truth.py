@@ -303,6 +303,12 @@ def test_the_datasheet_motor_meets_its_spec_exit_0(tmp_path, fmus, capsys, motor
     assert doc["spec"]["verdict"]["bounds"]["max_error"]["value"] == \
         pytest.approx({b.key: b for b in verdict.bounds}["max_error"].value, rel=1e-12)
     assert doc["final"]["Ts_s"] == 2e-4          # the longest Ts is tried first, and suffices
+    # docs/your_motor.md's worked example of the datasheet motor
+    gains = doc["final"]["gains"]
+    assert (gains["alpha"], gains["w0"]) == (300.0, 1000.0)
+    assert gains["beta_hat0"] == pytest.approx(26.9, abs=0.05) and doc["final"]["run"] == 11
+    assert doc["verification"]["max_error"] == pytest.approx(1.32e-3, abs=0.005e-3)
+    assert doc["verification"]["chatter"] == pytest.approx(0.054, abs=0.0005)
 
 
 # ---- progress, the shipped example motors, docs/your_motor.md ------------------------------
