@@ -6,4 +6,5 @@
     rules      the first proposal of gains and Ts, and the limits no tuning can pass
     refine     short runs of our FMUs until the spec is met (or clearly cannot be)
     report     tuning.md, tuning.json, figures
+    motors/    the example motor files shipped with the package (found by name from any folder)
 """

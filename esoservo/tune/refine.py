@@ -41,8 +41,9 @@ class Trial:
     metrics: RunMetrics
     seconds: float                    # s, wall time of the run
 
-    def score(self, motor: MotorFile) -> float:
-        """1, the largest share of a spec bound the run takes (+10 when u touched its limit)."""
+    def score(self, motor: MotorFile | None = None) -> float:
+        """1, the largest share of a spec bound the run takes (+10 when u touched its limit);
+        the motor's spec is already in the metrics (motor: kept for the callers' symmetry)."""
         return self.metrics.share + (10.0 if self.metrics.saturated > 0 else 0.0)
 
 
@@ -111,6 +112,7 @@ def search(law: str, motor: MotorFile, nominal, fmu_dir: Path, native: bool = Tr
             at.outcome = (f"no run took at most {target_share:.0%} of each spec bound (the best, run "
                           f"{found.trials.index(best) + 1}, took {best.metrics.share:.0%}"
                           + (", u at its limit" if best.metrics.saturated > 0 else "") + ")")
+            stage(f"at Ts = {Ts:g} s {at.outcome}")
     meeting = [t for t in found.trials if t.metrics.met]
     if meeting:
         found.chosen = min(meeting, key=lambda t: t.score(motor))

@@ -90,7 +90,8 @@ def check_limits(motor: MotorFile, nominal: MotorParameters) -> dict:
                          f"encoder is {q:.4g} rad: the true position cannot be held within "
                          f"max_error = {motor.max_error:g} rad of the reference by a controller that "
                          f"sees counts (half a count is {q / 2:.4g} rad); use at least {counts} "
-                         "counts per revolution or accept a max_error of at least "
+                         "counts per revolution (half a count then equals max_error and leaves nothing for "
+                         "the loop's own error: more in practice) or accept a max_error of at least "
                          f"{q / 2:.4g} rad")
     return {"voltage_need": need, "quantum": q}
 
