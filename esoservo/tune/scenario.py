@@ -52,10 +52,11 @@ def fmu_path(fmu_dir: Path, model: str, native: bool) -> Path:
 
 def scenario_text(motor: MotorFile, nominal: MotorParameters, law: str, gains: Gains, Ts: float,
                   fmu_dir: Path, out_dir: Path, stop_time: float | None = None,
-                  native: bool = True) -> str:
-    """The TOML of the scenario; FMU paths relative to out_dir when they can be. native: the
-    scenario names our FMUs' native builds (a run of about 0.1-0.3 s instead of tens of
-    seconds), with a comment naming the Python builds of the same models; else the Python builds."""
+                  native: bool = False) -> str:
+    """The TOML of the scenario; FMU paths relative to out_dir when they can be. native (what
+    tune writes unless --python): the scenario names our FMUs' native builds (a run of about
+    0.1-0.3 s instead of tens of seconds; ensure_fmus builds them), with a comment naming the
+    Python builds of the same models; else the Python builds."""
     def relative(path):
         path = Path(path).resolve()
         try:
