@@ -231,6 +231,18 @@ def test_the_sample_time_limit_says_what_to_set_when_it_was_left_out(tmp_path):
     assert "leave it out" not in bad.message and "tries down to" in bad.message
 
 
+def test_a_sample_time_too_long_for_the_grid_names_the_sample_time_that_fits(tmp_path, capsys, fmus):
+    """sample_time = 10 ms: no w0 of the grid (300 rad/s and up) keeps w0*Ts <= 0.5; the longest
+    of 5, 2.5, 1.25 ms that fits is 1.25 ms; nothing screened, so no best attempt."""
+    out = tmp_path / "out"
+    path = _motor(tmp_path, DATASHEET_TS, sample_time="1e-2")
+    assert main(["tune", str(path), "--out", str(out), "--fmus", str(fmus["DCMotor"].parent)]) == 1
+    printed = capsys.readouterr().out
+    assert "binding limit: sample time" in printed and "Ts <= 0.00125 s" in printed
+    assert "sample_time = 0.0013 s" in printed
+    assert not (out / "best_attempt.toml").exists()
+
+
 def test_no_stable_gain_set_names_the_observer_with_the_sample_time_that_would_do(tmp_path):
     """Every screened loop unstable (the candidates marked so): the longest of Ts/2, Ts/4, ...
     at which the rules' grid has a stable loop is computed, and checked here."""

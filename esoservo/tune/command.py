@@ -209,9 +209,11 @@ def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
                   f"{motor.max_error:g} rad and max_chatter = "
                   f"{'none' if motor.max_chatter is None else format(motor.max_chatter, 'g') + ' V'}:", ""]
         lines += _trials_table(doc["trials"])
-    elif "screened" in doc:
+    elif doc.get("screened"):
         lines += [f"Screened {doc['screened']} gain sets with the linear loop; none was worth a run "
                   "of our FMUs.", ""]
+    elif "screened" in doc:
+        lines += ["No gain set of the rules' grid fits the sample time: nothing was screened or run.", ""]
     else:
         lines += ["Nothing was screened or run: this limit holds for any gains.", ""]
     if "best_attempt" in doc:

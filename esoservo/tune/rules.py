@@ -245,7 +245,9 @@ def binding_limit(law: str, motor: MotorFile, cands: list[Candidate], nominal=No
     q = motor.quantum
     loop_error = min(c.predicted_error - q / 2.0 for c in stable)   # the linear loop's own, rad
     best_loop = min(stable, key=lambda c: c.predicted_error)
-    if q and q / 2.0 + loop_error > motor.max_error and loop_error < motor.max_error:
+    accurate_run = any(t.metrics.max_error <= motor.max_error for t in runs)
+    if q and q / 2.0 + loop_error > motor.max_error and loop_error < motor.max_error \
+            and not accurate_run:      # (a run that held max_error shows the counts can do)
         counts = math.ceil(math.pi / (motor.max_error - loop_error))
         return Infeasible("sensor resolution", f"half a count of the {motor.counts_per_rev}-count "
                           f"encoder ({q / 2.0:.3g} rad) and the linear loop's best error "
