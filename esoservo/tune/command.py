@@ -203,7 +203,15 @@ def _infeasible(out, doc, motor, bad: rules.Infeasible, log) -> int:
     doc["spec"] = {"met": False, "binding_limit": bad.limit, "why": str(bad)}
     report.write_json(out / "tuning.json", doc)
     lines = [f"# Tuning of {motor.path}: no tuning meets the spec", "",
-             f"Binding limit: **{bad.limit}**. {bad}", ""]
+             f"Binding limit: **{bad.limit}**: {bad.message}", ""]
+    if doc.get("sample_times"):
+        lines += ["Sample times tried (" + ("the motor file's" if motor.sample_time is not None else
+                  "sample_time left out: the longest first, a shorter one only while no run reached "
+                  f"the target share {doc['target_share']:g}") + "):", ""]
+        lines += [f"* {at['Ts']:g} s: {at['screened']} gain sets screened ({at['stable']} stable), "
+                  + (f"runs {at['runs'][0]}-{at['runs'][-1]}" if at["runs"] else "no run")
+                  + (f"; {at['outcome']}" if at["outcome"] else "") for at in doc["sample_times"]]
+        lines += [""]
     if doc.get("trials"):
         lines += [f"Runs of our FMUs ({doc['refinement']['where']}), against max_error = "
                   f"{motor.max_error:g} rad and max_chatter = "
