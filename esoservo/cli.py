@@ -174,10 +174,11 @@ def _tune_parsers(sub):
     p.add_argument("--workers", type=int, default=None, metavar="N", help="the refinement's "
                    "runs after the first on a local Dask cluster of N workers when that is "
                    "expected faster (default: one per core; 0 or 1: never)")
-    p.add_argument("--target-share", type=float, default=0.8, metavar="SHARE", help="the share "
+    from esoservo.tune import DEFAULT_TARGET_SHARE
+    p.add_argument("--target-share", type=float, default=None, metavar="SHARE", help="the share "
                    "of each spec bound (max_error, max_chatter) a run is aimed to take, in (0, 1] "
-                   "(default 0.8): tune stops at the first run within it; the verdict is the spec "
-                   "itself (exit 0 whenever the verification meets it)")
+                   f"(default {DEFAULT_TARGET_SHARE:g}): tune stops at the first run within it; the "
+                   "verdict is the spec itself (exit 0 whenever the verification meets it)")
     p = sub.add_parser("analyze", help="linear analysis of a scenario's ESOController: margins, "
                        "bandwidth, sensitivity, sensor noise to u")
     p.add_argument("scenario", type=Path, help="a TOML scenario with our ESOController, or the "

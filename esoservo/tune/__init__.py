@@ -8,3 +8,7 @@
     report     tuning.md, tuning.json, figures
     motors/    the example motor files shipped with the package (found by name from any folder)
 """
+
+# 1, the share of each spec bound a run is aimed to take (`--target-share`; refine.py): here,
+# importing nothing, so that the command line's parser shows it without loading the tune room
+DEFAULT_TARGET_SHARE = 0.8

@@ -24,10 +24,12 @@ def tune(args) -> int:
             if args.workers is not None and args.workers < 0:
                 raise UsageError(f"--workers {args.workers}: needs a number of workers >= 0 "
                                  "(0 or 1: no Dask cluster)")
-            share = args.target_share
+            from esoservo.tune import DEFAULT_TARGET_SHARE
+            share = DEFAULT_TARGET_SHARE if args.target_share is None else args.target_share
             if not 0.0 < share <= 1.0:
                 raise UsageError(f"--target-share {share:g}: accepted: a number in (0, 1], the "
-                                 "share of each spec bound a run is aimed to take (default 0.8)")
+                                 "share of each spec bound a run is aimed to take (default "
+                                 f"{DEFAULT_TARGET_SHARE:g})")
             return tune_motor(args.motor, out, law=args.law, native=args.native, fmu_dir=args.fmus,
                               workers=args.workers, target_share=share)
         from esoservo.tune.command import analyze

@@ -20,12 +20,11 @@ from pathlib import Path
 from esoservo.base.progress import progress
 from esoservo.controller_fmu.laws import Gains
 
-from . import rules
+from . import DEFAULT_TARGET_SHARE, rules
 from .laws import tune_law
 from .motorfile import MotorFile
 from .scenario import RunMetrics, result_metrics, run, scenario_text
 
-DEFAULT_TARGET_SHARE = 0.8            # 1, the share of each spec bound a run is aimed to take
 MAX_CANDIDATES = 5                    # gain sets of the screening run on the nonlinear loop, per Ts
 # benchmarks/bench_tune.py --cluster measures these (2 cores, load average 10-13 from other
 # work: start-up 21.6 s native, 34.9 s Python builds; a round of 2 warm runs on 2 workers 2.7 x
