@@ -77,11 +77,16 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="INST.VAR=VALUE",
                    help="override a parameter (or simulation.stop_time etc.); repeatable")
     p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: out/<scenario> in the current folder)")
+                   help="output folder (default: out/<name> in the current folder: the "
+                   "scenario file's name, or its folder's for scenario.toml, e.g. "
+                   "out/tune/X/scenario.toml -> out/X)")
+    p.add_argument("--stop-time", type=float, default=None, metavar="T",
+                   help="end the run at T s (as --set simulation.stop_time=T)")
     p.add_argument("--signal", action="append", metavar="NAME=FILE.csv",
                    help="a signal table: replaces [signals.NAME] of the scenario, or binds an "
                    "SSP's system inputs named like its columns; repeatable")
-    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr (one "
+                   "is drawn on a terminal only)")
     p.add_argument("--native", action="store_true", help="use the Python-free builds of our FMUs "
                    "(fmus/native/) wherever the scenario names one")
     p = sub.add_parser("inspect", help="what an FMU or a scenario contains (variables, wiring)")

@@ -86,8 +86,8 @@ def test_a_wrong_sign_ends_as_diverged_with_the_vendor_motor(dymola, tmp_path, c
                                     'from = "mass.wA"\nto = "emachine.U"\nfactor = 1.0')
     path.write_text(text.replace('record = ["supply.U", ', 'record = ['))
     assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-progress"]) == 1
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and re.search(r"diverged: mass.wA = [\d.e+-]+ left its limits "
+    announced, err = capsys.readouterr().err.strip().splitlines()   # the run's size, the error
+    assert "rows x" in announced and re.search(r"diverged: mass.wA = [\d.e+-]+ left its limits "
                                          r"\[-1000, 1000\] at t = [\d.]+ s", err), err
     assert json.loads((tmp_path / "o" / "run.json").read_text())["status"] == "diverged"
 
@@ -144,7 +144,8 @@ from = "mass.phiA"
 to = "emachine.phi"
 """)
     sc = load_scenario(path)
-    assert sc.metrics == {"error": ["setpoint.w_ref", "mass.wA"], "input": "pi.u", "after": 2.0}
+    assert sc.metrics == {"error": ["setpoint.w_ref", "mass.wA"], "input": "pi.u", "after": 2.0,
+                          "last": 10.0}
     assert sc.settings["record"] == ["mass.wA", "setpoint.w_ref", "pi.u"]   # added
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 0
@@ -158,7 +159,7 @@ to = "emachine.phi"
     assert r.time[np.argmax(np.abs(e))] == pytest.approx(0.2)   # at the setpoint's jump
     i = int(np.argmax(np.abs(e)))
     assert abs(r["mass.wA"][i]) < 0.5 and m["max_abs_z1"] == 50.0 - r["mass.wA"][i]   # rotor near rest
-    assert m["rms_z1_after_2s"] == pytest.approx(np.sqrt(np.mean(e[r.time > 2.0] ** 2)))
+    assert m["rms_z1_after_2s"] == pytest.approx(np.sqrt(np.mean(e[r.time >= 2.0] ** 2)))
     assert m["rms_z1_after_2s"] < 0.05            # PI: no steady error under a constant load
     assert m["u_min"] == pytest.approx(u.min()) and m["u_max"] == pytest.approx(u.max())
     assert m["mean_abs_du"] == pytest.approx(np.mean(np.abs(np.diff(u))))

@@ -105,8 +105,8 @@ to = "p.u"
     assert sc.settings["limits"] == {"p.x": (-100.0, 100.0)}
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--no-progress"]) == 1
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "p.x = 128 left its limits [-100, 100] at t = 0.7 s" in err
+    announced, err = capsys.readouterr().err.splitlines()   # the run's size (info), the error
+    assert "rows x" in announced and "p.x = 128 left its limits [-100, 100] at t = 0.7 s" in err
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "diverged" and meta["completed"] is False
     assert (out / "result.csv").read_text().count("\n") == 9        # header + 8 rows

@@ -259,7 +259,7 @@ def test_an_internal_value_error_is_not_reported_as_bad_input(monkeypatch, tmp_p
 
     def broken(*args, **kwargs):
         raise ValueError("a bug in our code")
-    monkeypatch.setattr(commands, "run_one", broken)
+    monkeypatch.setattr(commands, "run_report", broken)
     with pytest.raises(ValueError, match="a bug in our code"):
         cli.main(["run", str(CASE), "--out", str(tmp_path / "out")])
 

@@ -27,7 +27,7 @@ def streamed(data, cuts):
     for end in list(cuts) + [len(data)]:
         sink.write(data[start:end])
         start = end
-    return sink.metrics(wall_time=1.5)
+    return sink.metrics()
 
 
 @pytest.mark.parametrize("rows,seed,cuts", [
@@ -38,7 +38,7 @@ def streamed(data, cuts):
 ])
 def test_streamed_metrics_equal_the_array_metrics(rows, seed, cuts):
     data = table(rows, seed)
-    expected = tracking_metrics(data[:, 0], data[:, 2], data[:, 3], data[:, 4], wall_time=1.5,
+    expected = tracking_metrics(data[:, 0], data[:, 2], data[:, 3], data[:, 4],
                                 true_error=data[:, 5] - data[:, 6])
     got = streamed(data, cuts)
     assert got.keys() == expected.keys() and "rms_true_error_after_5s" in got

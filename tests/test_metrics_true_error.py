@@ -22,7 +22,7 @@ def window_metrics(t, e, after=5.0):
     """The three error metrics, computed directly on the rows."""
     return {"max_abs": np.max(np.abs(e)),
             "max_abs_last_10s": np.max(np.abs(e[t >= t[-1] - 10.0])),
-            "rms_after": np.sqrt(np.mean(e[t > after] ** 2))}
+            "rms_after": np.sqrt(np.mean(e[t >= after] ** 2))}
 
 
 @pytest.fixture(scope="module")
@@ -56,10 +56,10 @@ def test_run_metrics_have_the_true_error_besides_the_measured_one(sensor_run):
 def test_the_metrics_table_has_the_true_error_columns(sensor_run):
     m = sensor_run[0]["metrics"]
     text = markdown_table({"case1_ofceso": m}, {"case1_ofceso": "ofceso"})
-    head, _, row = (line.split(" | ") for line in text.strip().splitlines())
+    head, _, row = (line.strip("| ").split(" | ") for line in text.strip().splitlines())
     cells = dict(zip(head, row))
-    assert cells["RMS of x1d - theta_true after 5 s [rad]"] == f"{m['rms_true_error_after_5s']:.3g}"
-    assert cells["RMS of z1 after 5 s [rad]"] == f"{m['rms_z1_after_5s']:.3g}"
+    assert cells["RMS of x1d - theta_true for t >= 5 s [rad]"] == f"{m['rms_true_error_after_5s']:.3g}"
+    assert cells["RMS of z1 for t >= 5 s [rad]"] == f"{m['rms_z1_after_5s']:.3g}"
     assert len(head) == len(METRICS) + 1
 
 

@@ -192,7 +192,6 @@ def test_metrics_see_every_sample_whatever_is_recorded(scenario_dir, natives):
         sink = MetricsSink()
         result = run_scenario(scenario, progress=False, sinks=[sink])
         m = sink.metrics()
-        m.pop("wall_time")
         return {k: repr(v) for k, v in m.items()}, result     # repr: NaN equals NaN
 
     every, full = metrics()

@@ -57,7 +57,7 @@ def test_a_run_shorter_than_a_window_says_what_the_metric_covers():
     t = np.arange(0, 8.0 + 1e-9, 0.01)
     sink = sink_of(t, np.sin(t))
     notes = sink.windows()
-    assert "0 .. 8 s" in notes["max_abs_z1_last_10s"] and "shorter than 10 s" in notes["max_abs_z1_last_10s"]
+    assert "0 .. 8 s" in notes["max_abs_z1_last_10s"] and "longer than the run" in notes["max_abs_z1_last_10s"]
     assert "rms_z1_after_5s" not in notes
     assert sink.metrics()["max_abs_z1_last_10s"] == pytest.approx(1.0, abs=1e-4)  # the whole run
     assert "rms_z1_after_5s" in sink_of(t[t < 4.0], np.sin(t[t < 4.0])).windows()

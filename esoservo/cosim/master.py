@@ -42,7 +42,7 @@ _CHUNK = 1000         # ticks between two calls of the observers (signal, time l
 def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-seidel",
              order=None, record=(), output_interval=None, progress=None, tolerance=None,
              log_size=20, logging_on=False, metadata=None, sinks=(), keep=True,
-             time_limit=None, limits=None):
+             time_limit=None, limits=None, observers=()):
     """Co-simulate `system` from start_time to stop_time with base step `step_size` [s].
 
     algorithm: "gauss-seidel" (default) or "jacobi". order: instance names in stepping
@@ -63,7 +63,9 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     every row in memory for the returned Result (False: its values have no rows and
     memory stays flat for any run length; metadata["recorded_rows"] says how many).
     time_limit: wall-clock seconds for the run; beyond, TimeLimitExceeded (with the
-    partial result) at the next chunk boundary.
+    partial result) at the next chunk boundary. observers: more esoservo.cosim.observers.Observer
+    objects, called between chunks of steps after the master's own (e.g. an application's
+    progress bar).
 
     SIGINT/SIGTERM during the run stop it between two chunks of steps with
     esoservo.cosim.Interrupted (see esoservo.cosim.interrupt). Returns a Result. On failure (CosimError,
@@ -75,7 +77,7 @@ def simulate(system, stop_time, step_size, *, start_time=0.0, algorithm="gauss-s
     with interrupt.deferred():
         try:
             run.initialize(sinks, tolerance, log_size, logging_on)
-            run.step_to_the_end()
+            run.step_to_the_end(observers)
             run.finish()
         except BaseException as e:
             err = run.failed(e)
@@ -195,14 +197,15 @@ class _Run:
             recorders.append(self.samples)
         self.stepper = NativeLoop(plan.loop, grid, recorders)
 
-    def step_to_the_end(self):
+    def step_to_the_end(self, extra=()):
         """The macro steps, in chunks of _CHUNK; before and after each chunk the observers
-        (a signal, the time limit before; the divergence guard, the progress bar after)."""
+        (a signal, the time limit before; the divergence guard, the progress bar after;
+        then the `extra` ones)."""
         grid = self.grid
         observers = [SignalWatch()]
         if self.time_limit is not None:
             observers.append(TimeLimit(self.wall0, self.time_limit))
-        observers += [GuardWatch(self.guard, self.rec), Progress(self.show, grid.n_steps)]
+        observers += [GuardWatch(self.guard, self.rec), Progress(self.show, grid.n_steps), *extra]
         loop0 = _time.perf_counter()
         k = self.k
         while k < grid.n_steps:

@@ -6,6 +6,9 @@
     [instances.NAME]  fmu = "path relative to this file", step_multiple = 1
     [instances.NAME.parameters]  variable = value
     [[connections]]   from = "a.y", to = "b.u", factor = 1.0, offset = 0.0
+    [signals.NAME], [limits], [metrics]   see scenario_tables.py
+    [spec]            an application's table (APPLICATION_TABLES): kept unread in
+                      Scenario.tables; the application checks it (esoservo.runs.spec)
 
 Every mistake is a ScenarioError of one line: file, key, what is wrong, what is accepted.
 """
@@ -14,7 +17,7 @@ import os
 import tomllib
 
 from . import interrupt
-from .errors import ConfigurationError, CosimError, ScenarioError
+from .errors import ConfigurationError, CosimError, ScenarioError, closest_names
 from .values import value_class
 from .guard import check_limits
 from .master import VALUE_KINDS, output_size, simulate
@@ -27,17 +30,22 @@ from .signals import read_signal_csv
 from .ssp import load_ssp, load_ssp_scenario
 from .system import System
 
+# the tables of the applications that run scenarios: the master does not read them (it knows
+# nothing of motors or specs); each must be a table, kept as it is in Scenario.tables
+APPLICATION_TABLES = ("spec",)
 _TOP = {"extends", "description", "simulation", "instances", "connections", "signals",
-        "limits", "metrics", "ssp"}
+        "limits", "metrics", "ssp", *APPLICATION_TABLES}
 MAX_EXTENDS = 16     # depth of a chain of `extends`
 _INST = {"fmu", "step_multiple", "parameters"}
 _CONN = {"from", "to", "factor", "offset"}
 
 
 def _keys(table, allowed, where, fail):
+    """An unknown key of `table` is a mistake naming the accepted ones and the closest."""
     for k in table:
         if k not in allowed:
-            fail(where, f"unknown key '{short(k)}'; accepted: {', '.join(sorted(allowed))}")
+            fail(where, f"unknown key '{short(k)}'; accepted: {', '.join(sorted(allowed))}"
+                 + closest_names(str(k), allowed))
 
 
 def _read_toml(path, chain):
@@ -114,6 +122,7 @@ def load_scenario(path, overrides=None, signals=None, locate_fmu=None):
     check_settings(load.system, load.run_settings, load.problems, load.usable)  # a bad step fails now
     limits = load.limits()
     metrics = load.metrics()
+    tables = load.application_tables()
     load.problems.raise_if_any()
     settings = load.run_settings
     if limits:
@@ -121,7 +130,7 @@ def load_scenario(path, overrides=None, signals=None, locate_fmu=None):
     if metrics is not None:   # the metrics' variables must be recorded
         record = settings.setdefault("record", [])
         record += [r for r in metrics["error"] + [metrics["input"]] if r and r not in record]
-    return Scenario(path, load.doc.get("description", ""), load.system, settings, metrics)
+    return Scenario(path, load.doc.get("description", ""), load.system, settings, metrics, tables)
 
 
 class _Loader:
@@ -266,6 +275,17 @@ class _Loader:
                     limits.update(self.problems.check(check_limits, self.system, {ref: bounds}))
         return limits
 
+    def application_tables(self):
+        """{name: table} of APPLICATION_TABLES present, unread (each must be a table)."""
+        tables = {}
+        for name in APPLICATION_TABLES:
+            if name in self.doc:
+                if isinstance(self.doc[name], dict):
+                    tables[name] = self.doc[name]
+                else:
+                    self.problems.fail_each(name, f"must be a table [{name}]")
+        return tables
+
     def metrics(self):
         """[metrics] (esoservo.cosim.scenario_tables.read_metrics), or None."""
         m_doc = self.doc.get("metrics")
@@ -301,7 +321,7 @@ def _include_ssp(ssp, base, sig_doc, signal_files, fail, problems):
 
 
 def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
-                 extra_files=None, time_limit=None, result_file="result.csv"):
+                 extra_files=None, time_limit=None, result_file="result.csv", observers=()):
     """Simulate a Scenario (or a path to one).
 
     With out_dir: the folder is checked and locked before anything runs (OutputError),
@@ -313,7 +333,8 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     keep: keep the rows in memory for the returned Result (False: memory stays flat).
     sinks: more receivers of the recorded blocks (see `simulate`); time_limit: wall-clock
     seconds (see `simulate`). result_file: the name of the result in out_dir; its
-    extension chooses the format (result.RESULT_FORMATS: .csv, .npy).
+    extension chooses the format (result.RESULT_FORMATS: .csv, .npy). observers: more
+    esoservo.cosim.observers.Observer objects (see `simulate`).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -321,6 +342,7 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     meta = {"scenario": os.path.abspath(scenario.path), "description": scenario.description}
     stop, step = s.pop("stop_time"), s.pop("step_size")
     s["time_limit"] = time_limit
+    s["observers"] = tuple(observers)
     if out_dir is None:
         return simulate(scenario.system, stop, step, progress=progress, metadata=meta,
                         sinks=sinks, keep=keep, **s)

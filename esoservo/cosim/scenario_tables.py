@@ -14,7 +14,8 @@
     [metrics]                    # names only: cosim records them; esoservo computes metrics
     error = "controller.z1"      # or ["reference.x1d", "plant.theta"]: first - second
     input = "controller.u"
-    after = 5.0                  # s, start of the RMS window
+    after = 5.0                  # s: the window t >= after (max, RMS, chattering after it)
+    last = 10.0                  # s: the window t >= t_end - last (max over the last seconds)
 
 Each reader reports through `fail(key, what)` of the scenario loader.
 """
@@ -23,11 +24,12 @@ from __future__ import annotations
 import math
 import os
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, closest_names
 from .signals import INTERPOLATIONS, SignalTable, read_signal_csv
 
 _SIGNAL_KEYS = {"csv", "interpolation", "units"}
-METRICS_KEYS = {"error", "input", "after"}
+METRICS_KEYS = {"error", "input", "after", "last"}
+METRICS_WINDOWS = {"after": 5.0, "last": 10.0}   # s, each window's default
 
 
 def signal_table(name, table, base, fail, csv_override=None):
@@ -50,7 +52,7 @@ def signal_table(name, table, base, fail, csv_override=None):
         extra = sorted(set(table) - _SIGNAL_KEYS)
         if extra:
             fail(where, f"unknown key(s) {', '.join(extra)} beside csv; accepted: "
-                 + ", ".join(sorted(_SIGNAL_KEYS)))
+                 + ", ".join(sorted(_SIGNAL_KEYS)) + closest_names(extra[0], _SIGNAL_KEYS))
         if not isinstance(table["csv"], str):
             fail(f"{where}.csv", "must be the path of a CSV file, relative to the scenario")
         result = read_signal_csv(os.path.join(base, table["csv"]), interpolation, where, units)
@@ -68,15 +70,16 @@ def signal_table(name, table, base, fail, csv_override=None):
 
 
 def read_metrics(doc, system, fail):
-    """{"error": [ref] or [ref, ref], "input": ref or None, "after": s} or None."""
+    """{"error": [ref] or [ref, ref], "input": ref or None, "after": s, "last": s} or None."""
     table = doc.get("metrics")
     if table is None:
         return None
     if not isinstance(table, dict):
-        fail("metrics", "must be a table with error, input, after")
+        fail("metrics", f"must be a table with {', '.join(sorted(METRICS_KEYS))}")
     for k in table:
         if k not in METRICS_KEYS:
-            fail("metrics", f"unknown key '{k}'; accepted: {', '.join(sorted(METRICS_KEYS))}")
+            fail("metrics", f"unknown key '{k}'; accepted: {', '.join(sorted(METRICS_KEYS))}"
+                 + closest_names(k, METRICS_KEYS))
     error = table.get("error")
     if isinstance(error, str):
         error = [error]
@@ -87,9 +90,14 @@ def read_metrics(doc, system, fail):
     inp = table.get("input")
     if inp is not None and not isinstance(inp, str):
         fail("metrics.input", "needs \"instance.variable\"")
-    after = table.get("after", 5.0)
-    if isinstance(after, bool) or not isinstance(after, (int, float)) or not math.isfinite(after):
-        fail("metrics.after", f"needs a number of seconds, got {after!r}")
+    windows = {}
+    for key, default in METRICS_WINDOWS.items():
+        value = table.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or (key == "last" and value <= 0):
+            fail(f"metrics.{key}", f"needs a finite number of seconds"
+                 f"{' > 0' if key == 'last' else ''}, got {value!r}")
+        windows[key] = float(value)
     for key, ref in [("error", r) for r in error] + ([("input", inp)] if inp else []):
         try:
             _, var = system.variable(ref)
@@ -97,4 +105,4 @@ def read_metrics(doc, system, fail):
             fail(f"metrics.{key}", str(e))
         if var.type not in ("Real", "Float64", "Float32", "Integer", "Int32"):
             fail(f"metrics.{key}", f"{ref} is {var.type}; a number is needed")
-    return {"error": list(error), "input": inp, "after": float(after)}
+    return {"error": list(error), "input": inp, **windows}

@@ -16,7 +16,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 
-from .errors import ConfigurationError, ScenarioError
+from .errors import ConfigurationError, ScenarioError, closest_names
 from .values import parse_value, value_class
 from .grid import TickGrid
 from .system import System
@@ -34,7 +34,8 @@ class Scenario:
     description: str
     system: System
     settings: dict = field(default_factory=dict)
-    metrics: dict | None = None    # [metrics]: {"error": [ref(, ref)], "input": ref, "after": s}
+    metrics: dict | None = None    # [metrics]: {"error": [ref(, ref)], "input": ref, "after": s, "last": s}
+    tables: dict = field(default_factory=dict)   # the applications' tables, unread ([spec], ...)
 
 
 def short(text, limit=40):
@@ -193,7 +194,8 @@ def apply_simulation_overrides(settings, overrides, problems):
                 k = key.split(".", 1)[1]
                 if k not in SIMULATION_KEYS:
                     problems.fail(f"override {short(key)}", "unknown key; accepted: "
-                                  + ", ".join("simulation." + s for s in sorted(SIMULATION_KEYS)))
+                                  + ", ".join("simulation." + s for s in sorted(SIMULATION_KEYS))
+                                  + closest_names(k, SIMULATION_KEYS, "simulation."))
                 settings[k] = convert_setting(k, str(text), problems.fail, from_text=True)
             elif "." in key:
                 rest[key] = str(text)

@@ -215,7 +215,7 @@ class System:
             signals = f" and signals {_names(self.signals)}" if self.signals else ""
             raise ConfigurationError(
                 f"unknown instance '{name}' in '{ref}'; instances are {_names(self.instances)}"
-                + signals)
+                + signals + closest_names(name, [*self.instances, *self.signals]))
         return spec
 
     def variable(self, ref):

@@ -14,7 +14,7 @@ from esoservo.runs import workspace
 from esoservo.runs.commandline import UsageError, parse_overrides, parse_signals
 from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS
 from esoservo.runs.reproduce import reproduce as reproduce_paper
-from esoservo.runs.run import run_one
+from esoservo.runs.run import default_out, run_report
 
 
 def build(args):
@@ -45,18 +45,41 @@ def build(args):
 
 
 def run(args):
-    """`esoservo run SCENARIO`: one run (runs/run.py), its metrics printed."""
+    """`esoservo run SCENARIO`: one run (runs/run.py). stdout: the metrics JSON (what
+    metrics.json holds), nothing else, so that `| jq` reads it; stderr: the run's size, the
+    windows a short run does not fill, the spec's verdict with each bound's margin, the files."""
     from esoservo.cosim.outdir import finite
     args.scenario = workspace.find(args.scenario, "scenario")
     if not args.scenario.exists():
         raise UsageError(workspace.missing_line(args.scenario, "scenario"))
-    out = args.out or paths.out_dir(args.scenario.stem)
-    metrics = run_one(args.scenario, out, parse_overrides(args.set),
-                      progress=False if args.no_progress else None, native=args.native,
-                      announce=lambda text: print(f"esoservo: {text}", flush=True),
-                      signals=parse_signals(args.signal))
-    print(json.dumps(finite(metrics), indent=2))
-    print(f"wrote {out / 'result.csv'}, {out / 'run.json'}, {out / 'metrics.json'}")
+    overrides = parse_overrides(args.set)
+    if args.stop_time is not None:
+        given = overrides.get("simulation.stop_time")
+        if given is not None:
+            raise UsageError(f"--stop-time {args.stop_time:g} and --set simulation.stop_time="
+                             f"{given}: give one of them")
+        overrides["simulation.stop_time"] = repr(args.stop_time)
+    out = args.out or default_out(args.scenario)
+
+    def info(text):
+        print(f"esoservo: {text}", file=sys.stderr, flush=True)
+
+    report = run_report(args.scenario, out, overrides,
+                        progress=False if args.no_progress else None, native=args.native,
+                        announce=info, signals=parse_signals(args.signal))
+    print(json.dumps(finite(report.document), indent=2), flush=True)
+    grouped = {}   # one line per window: the metrics it holds
+    for metric, note in report.document.get("windows", {}).items():
+        grouped.setdefault(note, []).append(metric)
+    for note, metrics in grouped.items():
+        info(f"{', '.join(metrics)}: {note}")
+    if report.verdict is not None:
+        lines = report.verdict.lines()
+        info(lines[0])
+        for line in lines[1:]:
+            print(f"esoservo: {line}", file=sys.stderr)
+    info(f"wrote {out / 'result.csv'}, {out / 'metrics.json'}, {out / 'run.json'} "
+         f"(wall time {report.wall_time:.2f} s)")
 
 
 def inspect(args):

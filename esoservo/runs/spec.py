@@ -9,8 +9,10 @@ A scenario may carry it as a table (tune writes it from the motor file's [spec])
     max_voltage = 12.0       # V: max |u| over the whole run stays below it (optional; touching it
                              #    is saturation, a miss)
 
-Every window here is t >= T (the sample at exactly T belongs to it). A window that holds fewer
-than two samples (the run ends before settling_time) is named as such, never met.
+Every window here is t >= T (the sample at exactly T belongs to it): the figures judged are the
+metrics' own (esoservo.runs.metrics: error_figures, input_figures, window_start), from arrays
+(Spec.verdict) or streamed (SpecSink). A window that holds fewer than two samples (the run ends
+before settling_time) is named as such, never met.
 """
 from __future__ import annotations
 
@@ -18,6 +20,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from esoservo.cosim.errors import ConfigurationError, closest_names
+from esoservo.runs.metrics import (INPUT, TRUE_ERROR, MetricsSink, error_figures,
+                                    input_figures)
 
 # name: (unit, what is bounded); the order is the table's
 BOUNDS = {
@@ -29,8 +35,9 @@ KEYS = ("settling_time",) + tuple(BOUNDS)
 SATURATION = 1e-12   # 1: |u| >= limit * (1 - SATURATION) counts as touching the limit
 
 
-class SpecError(ValueError):
-    """A [spec] table that cannot be read: one line naming the key, the value and what is accepted."""
+class SpecError(ConfigurationError):
+    """A [spec] table that cannot be read: one line naming the key, the value and what is
+    accepted (a ConfigurationError, so a command reports it as bad input: exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +55,8 @@ class Spec:
             raise SpecError(f"{where}: must be a table with {', '.join(KEYS)}")
         for key in table:
             if key not in KEYS:
-                raise SpecError(f"{where}.{key}: unknown key; accepted: {', '.join(KEYS)}")
+                raise SpecError(f"{where}.{key}: unknown key; accepted: {', '.join(KEYS)}"
+                                + closest_names(key, KEYS))
         values = {}
         for key in KEYS:
             if key not in table:
@@ -75,39 +83,45 @@ class Spec:
         return lines
 
     def verdict(self, time, true_error, u=None) -> "Verdict":
-        """The verdict of one run from its columns on one time grid: time [s], the true
-        position error x1d - theta_true [rad] and the input u [V] (None: no input bounds)."""
+        """The verdict of one run from its columns on one non-decreasing time grid: time [s],
+        the true position error x1d - theta_true [rad] and the input u [V] (None: no input
+        bounds). The figures are the metrics' (esoservo.runs.metrics, the same window rule)."""
         time = np.asarray(time, dtype=float)
-        err = np.abs(np.asarray(true_error, dtype=float))
-        u = None if u is None else np.asarray(u, dtype=float)
-        window = time >= self.settling_time
-        n = int(np.count_nonzero(window))
-        end = float(time[-1]) if len(time) else float("nan")
+        if len(time) == 0:
+            return self.judge(None, None, 0, float("nan"))
+        error = error_figures(time, np.asarray(true_error, dtype=float), self.settling_time,
+                              math.inf)
+        inputs = None if u is None else input_figures(time, np.asarray(u, dtype=float),
+                                                      self.settling_time)
+        return self.judge(error, inputs, error["n_after"], float(time[-1]))
+
+    def judge(self, error, inputs, n_window: int, end: float) -> "Verdict":
+        """The verdict from a run's figures (esoservo.runs.metrics.error_figures of the true
+        error and input_figures of u, both with after = settling_time; streamed or not):
+        n_window samples with t >= settling_time, the run ending at `end` [s]."""
         results = []
         for key, (unit, what) in BOUNDS.items():
             limit = getattr(self, key)
-            if limit is None or (key != "max_error" and u is None):
+            if limit is None or (key != "max_error" and inputs is None):
                 continue
             if key == "max_voltage":
-                value = float(np.max(np.abs(u))) if len(u) else float("nan")
-                met = bool(np.all(np.isfinite(u)) and value < limit * (1 - SATURATION))
-            elif n < 2:
+                peaks = [abs(inputs["u_min"]), abs(inputs["u_max"])]
+                value = math.nan if any(math.isnan(p) for p in peaks) else max(peaks)
+                met = math.isfinite(value) and value < limit * (1 - SATURATION)
+            elif n_window < 2:
                 value, met = float("nan"), False
-            elif key == "max_error":
-                e = err[window]
-                value = float(np.max(e)) if np.all(np.isfinite(e)) else float("inf")
-                met = value <= limit
             else:
-                du = np.abs(np.diff(u[window]))
-                value = float(np.mean(du)) if np.all(np.isfinite(du)) else float("inf")
+                value = error["max_after"] if key == "max_error" else inputs["mean_abs_du_after"]
+                value = value if math.isfinite(value) else math.inf   # a non-finite sample
                 met = value <= limit
-            results.append(Bound(key, what.format(T=f"{self.settling_time:g}"), unit, value, limit, met))
-        empty = None if n >= 2 else (f"the window t >= {self.settling_time:g} s holds {n} sample(s): "
-                                     f"the run ends at {end:g} s")
+            results.append(Bound(key, what.format(T=f"{self.settling_time:g}"), unit, value,
+                                 limit, bool(met)))
+        empty = None if n_window >= 2 else (
+            f"the window t >= {self.settling_time:g} s holds {n_window} sample(s): "
+            f"the run ends at {end:g} s")
         return Verdict(self, results, empty)
 
-    def result_verdict(self, result, error=("reference.x1d", "plant.theta_true"),
-                       input="controller.u") -> "Verdict":
+    def result_verdict(self, result, error=TRUE_ERROR, input=INPUT) -> "Verdict":
         """The verdict of a co-simulation result (or a read result.csv): the true error is
         error[0] - error[1], the input `input` (None or absent: no input bounds)."""
         missing = [n for n in error if n not in result.names]
@@ -116,6 +130,46 @@ class Spec:
         e = np.asarray(result[error[0]], dtype=float) - np.asarray(result[error[1]], dtype=float)
         u = result[input] if input and input in result.names else None
         return self.verdict(result.time, e, u)
+
+
+def scenario_spec(scenario) -> Spec | None:
+    """The Spec of a loaded scenario's [spec] table (esoservo.cosim keeps it unread in
+    scenario.tables), or None; SpecError (one line naming the file) when it is wrong."""
+    table = getattr(scenario, "tables", {}).get("spec")
+    return None if table is None else Spec.from_table(table, f"{scenario.path}: spec")
+
+
+class SpecSink:
+    """The verdict of a run streamed (a `samples` sink of esoservo.cosim.simulate, beside
+    esoservo.runs.metrics.MetricsSink, whose streamed figures it judges): memory stays flat.
+    verdict() after the run; None when the run lacks the true error's columns."""
+
+    def __init__(self, spec: Spec, error=TRUE_ERROR, input=INPUT):
+        self.spec, self.error, self.input = spec, tuple(error), input
+        self.samples = list(self.error) + [input]   # the master gives those the system has
+        self.metrics = None
+
+    def open(self, columns, kinds):
+        if not all(name in columns for name in self.error):
+            self.missing = [name for name in self.error if name not in columns]
+            return
+        self.missing = []
+        self.metrics = MetricsSink({"error": list(self.error),
+                                    "input": self.input if self.input in columns else None,
+                                    "after": self.spec.settling_time, "last": math.inf})
+        self.metrics.open(columns, kinds)
+
+    def write(self, block):
+        if self.metrics is not None:
+            self.metrics.write(block)
+
+    def verdict(self) -> "Verdict | None":
+        if self.metrics is None:
+            return None
+        if self.metrics.rows == 0:
+            return self.spec.judge(None, None, 0, float("nan"))
+        f = self.metrics.figures()
+        return self.spec.judge(f["error"], f["input"], f["error"]["n_after"], f["end"])
 
 
 @dataclass(frozen=True)

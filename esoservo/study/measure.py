@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from esoservo.runs.metrics import METRICS, TRUE_METRICS, result_metrics
+from esoservo.runs.metrics import METRICS, TRUE_METRICS, result_metrics, window_start
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
 SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
@@ -33,7 +33,7 @@ def signal_values(result, sig):
 
 def _stat(kind, x, t):
     if kind == "rms_after_5s":   # as the scenario metric rms_z1_after_5s (esoservo/runs/metrics.py)
-        x = x[t > 5.0]
+        x = x[window_start(t, 5.0):]   # t >= 5 s: the one window rule
         return float(np.sqrt(np.mean(x * x))) if len(x) else math.nan
     if kind == "final":
         return float(x[-1])
