@@ -51,7 +51,9 @@ def esoservo(tmp_path, *args):
 
 
 def one_line(stderr):
-    lines = [line for line in stderr.splitlines() if line.strip()]
+    """The one line of an error; `esoservo run`'s announcement of the run's size (info, on
+    stderr too: stdout is the metrics JSON only) aside."""
+    lines = [line for line in stderr.splitlines() if line.strip() and " rows x " not in line]
     assert "Traceback" not in stderr and len(lines) == 1, stderr
     return lines[0]
 
@@ -208,7 +210,7 @@ def test_a_bad_out_folder_is_refused_before_any_work(tmp_path, kind):
     assert rc == 2 and str(out) in line
     assert {"file": "is a file", "under a file": "is a file", "read-only": "not writable",
             "result.csv a folder": "result.csv in it is a folder"}[kind] in line
-    assert "rows x" not in stdout          # refused before the run was even announced
+    assert "rows x" not in err             # refused before the run was even announced
     assert a_file.read_text() == "mine\n"
     assert time.monotonic() - t0 < 30      # the 50 s scenario did not run
 
