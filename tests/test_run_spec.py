@@ -180,3 +180,22 @@ def test_the_master_does_not_know_tqdm():
         if name.endswith(".py"):
             with open(os.path.join(folder, name), encoding="utf-8") as f:
                 assert "tqdm" not in f.read(), name
+
+
+def test_a_spec_the_system_cannot_be_judged_by_is_one_line():
+    from esoservo.cosim import ConfigurationError
+    from esoservo.runs.commandline import UsageError
+    from esoservo.runs.run import _check_spec_columns
+
+    class System:   # a loop with a true position but no controller.u
+        def variable(self, ref):
+            if ref == "controller.u":
+                raise ConfigurationError(f"unknown variable '{ref}'")
+
+    class Scenario:
+        path, system = "loop.toml", System()
+
+    _check_spec_columns(Scenario, Spec(1.0, 1e-3))            # max_error alone: judged
+    with pytest.raises(UsageError, match=r"^loop.toml: \[spec\] bounds max_chatter's input "
+                                         r"controller.u; this system has no controller.u$"):
+        _check_spec_columns(Scenario, Spec(1.0, 1e-3, max_chatter=0.1))

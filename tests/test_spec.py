@@ -66,3 +66,49 @@ def test_table_round_trip():
     assert Spec.from_table(s.to_table()) == s
     import tomllib
     assert Spec.from_table(tomllib.loads("\n".join(s.toml_lines()))["spec"]) == s
+
+
+@pytest.mark.parametrize("cuts", [[], [2], [3], [1, 2, 3, 4]])
+def test_the_streamed_verdict_is_the_one_of_the_arrays(cuts):
+    from esoservo.runs.spec import INPUT, TRUE_ERROR, SpecSink
+    t = np.arange(6.0)
+    e = np.array([9.0, 5.0, 3.0, -1.0, 0.5, 0.25])
+    u = np.array([100.0, -100.0, 1.0, 2.0, 0.0, 1.0])
+    spec = Spec(settling_time=2.0, max_error=3.0, max_chatter=4 / 3, max_voltage=101.0)
+    sink = SpecSink(spec)
+    columns = ["time", *sink.samples]
+    assert sink.samples == [*TRUE_ERROR, INPUT]
+    sink.open(columns, ["f"] * len(columns))
+    data = np.column_stack([t, e, np.zeros(6), u])      # x1d = e, theta_true = 0
+    start = 0
+    for end in [*cuts, 6]:
+        sink.write(data[start:end])
+        start = end
+    streamed, arrays = sink.verdict(), spec.verdict(t, e, u)
+    assert streamed.met and arrays.met
+    assert [(b.key, b.value) for b in streamed.bounds] == [(b.key, b.value) for b in arrays.bounds]
+    assert [b.value for b in arrays.bounds] == [3.0, pytest.approx(4 / 3), 100.0]
+
+
+def test_a_run_without_the_true_error_has_no_streamed_verdict():
+    from esoservo.runs.spec import SpecSink
+    sink = SpecSink(Spec(settling_time=1.0, max_error=1.0))
+    sink.open(["time", "controller.u"], ["f", "f"])
+    assert sink.verdict() is None and sink.missing == ["reference.x1d", "plant.theta_true"]
+
+
+def test_did_you_mean_for_a_misspelt_key():
+    with pytest.raises(SpecError, match="did you mean max_voltage"):
+        Spec.from_table({"settling_time": 1.0, "max_error": 1.0, "max_votage": 12.0})
+
+
+def test_the_streamed_verdict_keeps_one_block_whatever_the_run_length():
+    from esoservo.runs.spec import SpecSink
+    sink = SpecSink(Spec(settling_time=1.0, max_error=1.0))
+    columns = ["time", *sink.samples]
+    sink.open(columns, ["f"] * len(columns))
+    for k in range(50):   # 50 blocks of 100 samples, 1 ms apart
+        t = (k * 100 + np.arange(100)) * 1e-3
+        sink.write(np.column_stack([t, np.sin(t), np.zeros(100), np.cos(t)]))
+    assert len(sink.metrics.z1.recent) == 1
+    assert sink.verdict().bounds[0].value == pytest.approx(1.0, abs=1e-6)

@@ -77,26 +77,20 @@ def run_report(scenario_path, out_dir, overrides=None, progress=None, announce=N
     (fmus/native/) wherever the scenario names one. fmus: the folder of our FMUs for a shipped
     scenario (default ./fmus; see esoservo.runs.workspace). A bad [spec] or a spec the system
     cannot be judged by is one line (UsageError / SpecError) before anything runs."""
-    from esoservo.cosim import ConfigurationError, run_scenario
+    from esoservo.cosim import run_scenario
     from esoservo.cosim.outdir import json_bytes
     from esoservo.cosim.scenario import check_output, output_size_of
     from esoservo.cosim.settings import grid_of
     from esoservo.runs import workspace
     from esoservo.runs.guards import GuardSink, step_problems
     from esoservo.runs.metrics import MetricsSink
-    from esoservo.runs.spec import TRUE_ERROR, SpecSink, scenario_spec
+    from esoservo.runs.spec import SpecSink, scenario_spec
 
     out_dir = Path(out_dir)
     scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
     spec = scenario_spec(scenario)           # SpecError: one line, before the run
     if spec is not None:
-        for ref in TRUE_ERROR:
-            try:
-                scenario.system.variable(ref)
-            except ConfigurationError:
-                raise UsageError(f"{scenario.path}: [spec] bounds the true position error "
-                                 f"{TRUE_ERROR[0]} - {TRUE_ERROR[1]}; this system has no "
-                                 f"{ref}") from None
+        _check_spec_columns(scenario, spec)
     problems = step_problems(scenario)       # our controller's Ts against the step
     if problems:
         raise UsageError("\n".join(f"{scenario.path}: {line}" for line in problems))
@@ -132,6 +126,24 @@ def run_report(scenario_path, out_dir, overrides=None, progress=None, announce=N
         if bar is not None:
             bar.close()
     return RunReport(out_dir=out_dir, **report)
+
+
+def _check_spec_columns(scenario, spec) -> None:
+    """UsageError (one line) when the system lacks a variable the spec's bounds read: the true
+    position error's two, and our controller's u for max_chatter / max_voltage."""
+    from esoservo.cosim import ConfigurationError
+    from esoservo.runs.spec import INPUT, TRUE_ERROR
+    needed = {ref: f"the true position error {TRUE_ERROR[0]} - {TRUE_ERROR[1]}"
+              for ref in TRUE_ERROR}
+    for key in ("max_chatter", "max_voltage"):
+        if getattr(spec, key) is not None:
+            needed.setdefault(INPUT, f"{key}'s input {INPUT}")
+    for ref, what in needed.items():
+        try:
+            scenario.system.variable(ref)
+        except ConfigurationError:
+            raise UsageError(f"{scenario.path}: [spec] bounds {what}; this system has no "
+                             f"{ref}") from None
 
 
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,

@@ -156,7 +156,8 @@ class SpecSink:
         self.missing = []
         self.metrics = MetricsSink({"error": list(self.error),
                                     "input": self.input if self.input in columns else None,
-                                    "after": self.spec.settling_time, "last": math.inf})
+                                    "after": self.spec.settling_time,
+                                    "last": 0.0})   # no verdict reads it: keeps one block
         self.metrics.open(columns, kinds)
 
     def write(self, block):
