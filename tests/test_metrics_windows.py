@@ -104,7 +104,7 @@ def test_a_window_the_run_does_not_fill_is_named():
         assert "no value" in notes[key] and math.isnan(sink.metrics()[key])
     # a run exactly as long as the window fills it; one sample on the edge is a value
     assert window_notes(None, 0.0, 10.0, 1, False) == {
-        "mean_abs_du_after_5s": "no value: 1 sample(s) with t >= 5 s (the run ends at 10 s)"}
+        "mean_abs_du_after_5s": "no value: one sample with t >= 5 s, no step of u (the run ends at 10 s)"}
     assert window_notes(None, 0.0, 10.0, 2, True) == {}
     assert "max_abs_z1_last_10s" in window_notes(None, 0.0, 9.99, 2, False)
 

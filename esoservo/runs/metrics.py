@@ -221,12 +221,11 @@ def window_notes(spec, start: float, end: float, n_after: int, true_error: bool)
             notes[n["max_last"]] = (f"the last {last:g} s is longer than the run, "
                                     f"{start:g} .. {end:g} s: the value is the whole run's")
     if n_after == 0:
-        for n in names:
-            for figure in ("max_after", "rms_after"):
-                notes[n[figure]] = (f"no value: no sample with t >= {after:g} s "
-                                    f"(the run ends at {end:g} s)")
-    if n_after < 2:
-        notes[du_after] = (f"no value: {n_after} sample(s) with t >= {after:g} s "
+        empty = f"no value: no sample with t >= {after:g} s (the run ends at {end:g} s)"
+        for key in [n[figure] for n in names for figure in ("max_after", "rms_after")] + [du_after]:
+            notes[key] = empty
+    elif n_after == 1:
+        notes[du_after] = (f"no value: one sample with t >= {after:g} s, no step of u "
                            f"(the run ends at {end:g} s)")
     return notes
 
