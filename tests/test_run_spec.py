@@ -199,3 +199,15 @@ def test_a_spec_the_system_cannot_be_judged_by_is_one_line():
     with pytest.raises(UsageError, match=r"^loop.toml: \[spec\] bounds max_chatter's input "
                                          r"controller.u; this system has no controller.u$"):
         _check_spec_columns(Scenario, Spec(1.0, 1e-3, max_chatter=0.1))
+
+
+def test_a_bad_spec_is_refused_before_any_fmu_is_built(tmp_path, capsys, monkeypatch):
+    from esoservo.runs import workspace
+    monkeypatch.chdir(tmp_path)         # no ./fmus here: a load would build our FMUs first
+    monkeypatch.setattr(workspace, "_build_first_use", lambda *a: pytest.fail("built an FMU"))
+    path = tmp_path / "bad.toml"
+    path.write_text(CASE.read_text().replace('fmu = "../fmus/', 'fmu = "fmus/')
+                    + "[spec]\nsettling_time = 1.0\nmax_error = 0.0\n")
+    rc, _, err = run(capsys, path)
+    assert rc == 2 and "bad.toml: spec.max_error = 0.0: accepted: a finite number > 0 (rad)" in err
+    assert not (tmp_path / "fmus").exists() and not (tmp_path / "out").exists()

@@ -91,6 +91,13 @@ def _read_toml(path, chain):
     return _merged(base, doc)
 
 
+def scenario_document(path):
+    """The TOML scenario file's table with what it `extends` merged under it (what
+    load_scenario reads; ScenarioError of one line when it cannot be read): for an application
+    to check its own tables before any FMU is located or loaded."""
+    return _read_toml(os.fspath(path), [])
+
+
 def _merged(base, over):
     out = dict(base)
     for key, value in over.items():

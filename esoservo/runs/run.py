@@ -79,14 +79,18 @@ def run_report(scenario_path, out_dir, overrides=None, progress=None, announce=N
     cannot be judged by is one line (UsageError / SpecError) before anything runs."""
     from esoservo.cosim import run_scenario
     from esoservo.cosim.outdir import json_bytes
-    from esoservo.cosim.scenario import check_output, output_size_of
+    from esoservo.cosim.scenario import check_output, output_size_of, scenario_document
     from esoservo.cosim.settings import grid_of
     from esoservo.runs import workspace
     from esoservo.runs.guards import GuardSink, step_problems
     from esoservo.runs.metrics import MetricsSink
-    from esoservo.runs.spec import SpecSink, scenario_spec
+    from esoservo.runs.spec import Spec, SpecSink, scenario_spec
 
     out_dir = Path(out_dir)
+    if str(scenario_path).lower().endswith(".toml"):   # a bad [spec]: before any FMU is built
+        spec_table = scenario_document(scenario_path).get("spec")
+        if isinstance(spec_table, dict):
+            Spec.from_table(spec_table, f"{scenario_path}: spec")
     scenario = workspace.load(scenario_path, overrides, signals=signals, native=native, fmus=fmus)
     spec = scenario_spec(scenario)           # SpecError: one line, before the run
     if spec is not None:
