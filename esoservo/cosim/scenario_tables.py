@@ -29,7 +29,7 @@ from .signals import INTERPOLATIONS, SignalTable, read_signal_csv
 
 _SIGNAL_KEYS = {"csv", "interpolation", "units"}
 METRICS_KEYS = {"error", "input", "after", "last"}
-METRICS_WINDOWS = {"after": 5.0, "last": 10.0}   # s, each window's default
+METRICS_WINDOWS = {"after": 5.0, "last": 10.0}   # s, each window's default (esoservo.runs.metrics)
 
 
 def signal_table(name, table, base, fail, csv_override=None):

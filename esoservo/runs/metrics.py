@@ -28,11 +28,13 @@ import math
 import numpy as np
 
 from esoservo.controller_fmu.laws import LAWS
+from esoservo.cosim.scenario_tables import METRICS_WINDOWS
 
 ERROR, INPUT, GAIN = "controller.z1", "controller.u", "controller.beta_hat"
 # the true tracking error x1d - theta_true: our reference's and our plant's true position
 TRUE_ERROR = ("reference.x1d", "plant.theta_true")
-AFTER, LAST = 5.0, 10.0    # s, the default windows: t >= AFTER and the last LAST seconds
+# s, the default windows ([metrics] after, last): t >= AFTER and the last LAST seconds
+AFTER, LAST = METRICS_WINDOWS["after"], METRICS_WINDOWS["last"]
 DEFAULT_SPEC = {"error": [ERROR], "input": INPUT, "after": AFTER, "last": LAST}
 # an error signal's name in the metric names: its words in the descriptions
 _LABELS = {"z1": "z1", "true_error": "x1d - theta_true"}
