@@ -8,7 +8,7 @@ import numpy as np
 
 from esoservo.base.files import atomic_write
 from esoservo.cosim.outdir import json_bytes
-from esoservo.runs.metrics import _cell_text    # the one escaping rule of our Markdown tables
+from esoservo.runs.metrics import cell_text, unit_text   # the one rule of our tables' cells and units
 
 from . import linear
 from .laws import tune_law
@@ -20,12 +20,13 @@ LEFT_OUT = ("the discontinuous term beta_hat*sgn(mu) and beta_hat's adaptation, 
 
 def with_unit(text: str, unit: str) -> str:
     """A number's text with its unit; a dimensionless quantity (unit "1") prints none."""
-    return text if unit in ("", "1") else f"{text} {unit}"
+    unit = unit_text(unit)
+    return f"{text} {unit}" if unit else text
 
 
 def row(*cells) -> str:
     """A Markdown table row, each cell escaped (runs/metrics.py's one rule: a | would end it)."""
-    return "| " + " | ".join(_cell_text(str(c)) for c in cells) + " |"
+    return "| " + " | ".join(cell_text(c) for c in cells) + " |"
 
 
 def _f(x, unit="") -> str:
