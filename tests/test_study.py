@@ -207,7 +207,9 @@ def test_rows_equal_single_runs_and_the_signal_statistics(tmp_path):
     single = run_one(CASE1, tmp_path / "single", {k: v for k, v in p.overrides.items()
                                                   if k != "simulation.record"}, progress=False)
     rec = records[p.key]
-    for k in st.measure.SCENARIO_METRICS:
+    # the same metric names as `esoservo run`, each with the same value
+    assert set(s.scenario_units) == set(single) - {"wall_time", "warnings"}
+    for k in s.scenario_units:
         assert rec["metrics"][k] == single[k] or (math.isnan(single[k]) and math.isnan(rec["metrics"][k])), k
     omega = read_csv(tmp_path / "single" / "result.csv")["plant.omega"]
     assert rec["metrics"]["final(plant.omega)"] == omega[-1]

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from esoservo.runs.metrics import GAIN, METRICS, MetricsSink, markdown_table, result_metrics
-from esoservo.study.report import fd_bins, wilson
+from esoservo.study.coverage import wilson
+from esoservo.study.report import fd_bins
 
 
 def parse_markdown_table(text):

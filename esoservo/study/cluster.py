@@ -3,6 +3,7 @@ within a time limit (an address that does not is one StudyError line saying what
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import threading
 
@@ -25,10 +26,30 @@ def connect(scheduler=None, workers=None, timeout=None):
     n = workers or os.cpu_count() or 1
     # the workers' statistical profiler samples every thread's stack every 10 ms, which costs a
     # pure-Python stepping loop a good part of its time; nobody reads those profiles here
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+    # Ctrl-C is the client's alone: a terminal sends SIGINT to the whole process group, and a
+    # worker process that gets it prints its tracebacks (~30 lines each) while the client stops
+    # the cluster anyway. A worker process inherits an ignored SIGINT from the process that
+    # spawns it (Python then installs no handler of its own), so SIGINT is ignored while the
+    # cluster starts its workers (a Ctrl-C in those few seconds is lost), and `dask_setup` (a
+    # worker preload) ignores it in a worker the nanny starts later (after one died).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                   preload=[__name__])
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
     return Client(cluster), cluster
+
+
+def dask_setup(worker):
+    """A worker preload (distributed calls it in each worker process that `connect` starts):
+    SIGINT ignored there, as in the workers started with the cluster."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _client_within(address, timeout):

@@ -7,7 +7,10 @@ import sys
 from esoservo.study.cluster import connect
 from esoservo.study.loader import load_study
 from esoservo.study.runner import run_study
-from esoservo.study.spec import MAX_POINTS, STATUSES, StudyError
+from esoservo.study.coverage import coverage_text
+from esoservo.study.report import spec_coverage
+from esoservo.study.spec import MAX_POINTS, RERUN, StudyError
+from esoservo.study.store import counts, counts_text
 
 
 def main(args, overrides, exit_failed) -> int:
@@ -31,20 +34,25 @@ def main(args, overrides, exit_failed) -> int:
         connect(args.scheduler)[0].close()
     from esoservo.base import paths
     out = args.out or paths.out_dir("studies", args.study.stem)
+    runs = len({p.key for p in study.points})
     print(f"{study.path}: {len(study.points)} points"
-          + (f", running the first {args.limit}" if args.limit else "")
+          + (f" = {runs} distinct runs" if runs != len(study.points) else "")
+          + (f", running the first {args.limit} points" if args.limit else "")
           + f" -> {out}", file=sys.stderr)
     try:
         records = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
                             limit=args.limit, formats=tuple(getattr(args, "format", None) or ("png",)))
     except KeyboardInterrupt:
         stored = len(list((out / "runs").glob("*.json")))
-        print(f"esoservo: study interrupted; {stored} points are stored in {out / 'runs'}, "
+        print(f"esoservo: study interrupted; {stored} distinct runs are stored in {out / 'runs'}, "
               "the same command runs the rest", file=sys.stderr)
         return 130
-    counts = {s: sum(r["status"] == s for r in records.values()) for s in STATUSES}
-    print(", ".join(f"{n} {s}" for s, n in counts.items() if n))
-    return 0 if counts["ok"] + counts["diverged"] + counts["failed"] == len(records) else exit_failed
+    c = counts(study, records, study.points[:args.limit] if args.limit else None)
+    print(counts_text(study, c))
+    for label, fraction in spec_coverage(study, records).items():
+        print("spec met in " + coverage_text(fraction, label))
+    results = sum(n for s, n in c["statuses"].items() if s not in RERUN)
+    return 0 if results == c["runs_done"] else exit_failed
 
 
 def command(args) -> int:

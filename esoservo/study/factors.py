@@ -106,6 +106,9 @@ def size_text(study):
     return (" with " if study.combine == "zip" else " x ").join(parts)
 
 
+_ROW = object()   # the design row's place in a point's values while the product is made
+
+
 def expand(study, fail):
     """The points, in order: full factorial (last factor fastest) or zipped."""
     rand = [f for f in study.factors if f.kind == "random"]
@@ -115,6 +118,7 @@ def expand(study, fail):
             fail("combine", f"zip needs factors of one length; got {lengths}")
         combos = [dict(zip((f.name for f in study.factors), vals))
                   for vals in zip(*(f.values for f in study.factors))]
+        rows = list(range(len(combos))) if rand else [None] * len(combos)
     else:
         # the random factors form one axis (joint draws), at the place of the first of them
         axes, seen = [], False
@@ -122,12 +126,13 @@ def expand(study, fail):
             if f.kind == "random":
                 if not seen:
                     n = len(f.values)
-                    axes.append([{g.name: g.values[j] for g in rand} for j in range(n)])
+                    axes.append([{g.name: g.values[j] for g in rand} | {_ROW: j} for j in range(n)])
                     seen = True
             else:
                 axes.append([{f.name: v} for v in f.values])
         combos = [dict(kv for part in parts for kv in part.items())
                   for parts in itertools.product(*axes)]
+        rows = [values.pop(_ROW, None) for values in combos]
     points = []
     for i, values in enumerate(combos):
         over = {k: override_text(v) for k, v in study.fixed.items()}
@@ -137,5 +142,5 @@ def expand(study, fail):
                 over.update({k: override_text(x) for k, x in f.levels[v].items()})
             else:
                 over.update({k: override_text(v) for k in f.keys})
-        points.append(Point(i, {f.name: values[f.name] for f in study.factors}, over))
+        points.append(Point(i, {f.name: values[f.name] for f in study.factors}, over, row=rows[i]))
     return points

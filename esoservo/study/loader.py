@@ -13,11 +13,13 @@ from esoservo.cosim import ConfigurationError
 from esoservo.cosim.errors import closest_names
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.cosim.values import coerce, settable, value_class
-from esoservo.runs.metrics import ERROR, GAIN, INPUT, METRICS, TRUE_ERROR
+from esoservo.runs.metrics import DEFAULT_SPEC, ERROR, GAIN, INPUT, TRUE_ERROR
+from esoservo.runs.spec import KEYS as SPEC_KEYS
+from esoservo.runs.spec import Spec, SpecError
 from esoservo.study.factors import (GRIDS, RANDOM_LAWS, design_matrix, draws, expand,
                                     grid_values, is_number, override_text, random_law,
                                     size_text, study_size)
-from esoservo.study.measure import STATS, scenario_metric_names, signal_parts
+from esoservo.study.measure import STATS, scenario_metric_units, signal_parts
 from esoservo.study.spec import DESIGNS, MAX_POINTS, Factor, Study, StudyError
 from esoservo.study.store import point_key, scenario_content
 
@@ -417,8 +419,13 @@ class _Loader:
                       seed=seed if isinstance(seed, int) else 0, morris_levels=self.morris_levels,
                       samples=samples if isinstance(samples, int) else None,
                       true_error=all(name in self.names for name in TRUE_ERROR))
+        # the scenario's metrics as `esoservo run` names and computes them: its [metrics]
+        # definition (error, input, windows) or our controller's
+        study.metrics_definition = self.base.metrics
+        study.scenario_units = scenario_metric_units(self.base.metrics, self.unit_of,
+                                                     study.true_error)
         if scenario_metrics is True:
-            units.update({k: METRICS[k][0] for k in scenario_metric_names(study.true_error)})
+            units.update(study.scenario_units)
         study.units = units
         figs = doc.get("figures", {})
         with checking():
@@ -430,8 +437,12 @@ class _Loader:
                 fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
                      + closest_names(unknown[0], study.metric_names))
             study.figure_metrics = list(fm)
-        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. rms_z1_after_5s = 1e-5")
+        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. "
+                            "rms_z1_after_5s = 1e-5, or the run's spec (settling_time, max_error, ...)")
+        self.run_spec(study, {k: v for k, v in limits.items() if k in SPEC_KEYS})
         for name, limit in limits.items():
+            if name in SPEC_KEYS:
+                continue
             with checking():
                 if name not in study.metric_names:
                     fail(f"spec.{name}", f"unknown metric; the study collects {study.metric_names}"
@@ -441,14 +452,48 @@ class _Loader:
                 study.spec_limits[name] = float(limit)
         return study
 
+    def unit_of(self, ref):
+        """The declared unit of a recorded variable "inst.var", or None."""
+        try:
+            _, var = self.system.variable(ref)
+        except ConfigurationError:
+            return None
+        return var.unit or (var.declaredType.unit if var.declaredType is not None else None) or None
+
+    def run_spec(self, study, table):
+        """The run's spec: the study's [spec] keys of esoservo.runs.spec (settling_time,
+        max_error, ...) or else the base scenario's [spec]; the variables it reads."""
+        with self.checking():
+            try:
+                study.run_spec = (Spec.from_table(table, "spec") if table
+                                  else scenario_spec(self.base))
+            except SpecError as e:
+                self.fail("spec" if table else f"scenario {self.scenario}", str(e))
+            if study.run_spec is None:
+                return
+            where = "spec" if table else f"scenario {self.scenario}: spec"
+            if not study.true_error:
+                self.fail(where, "bounds the true position error "
+                          f"{TRUE_ERROR[0]} - {TRUE_ERROR[1]}; the system has no "
+                          + " / ".join(n for n in TRUE_ERROR if n not in self.names))
+            definition = self.base.metrics or {}
+            study.spec_input = definition.get("input") or (INPUT if INPUT in self.names else None)
+            bounded = [k for k in ("max_chatter", "max_voltage") if getattr(study.run_spec, k) is not None]
+            if bounded and study.spec_input is None:
+                self.fail(where, f"{', '.join(bounded)} bound the input; the system has no "
+                          f"{INPUT} and the scenario's [metrics] names no input")
+
     def records(self, study):
         """What the runs must record: the scenario's record plus what metrics, limits, traces read."""
         needed = [part for sig in [*study.signal_stats, *study.diverge,
                                    *(study.trace["signals"] if study.trace else [])]
                   for part in signal_parts(sig)]
+        definition = study.metrics_definition or DEFAULT_SPEC
         if study.scenario_metrics:
-            needed += [ERROR, INPUT] + ([GAIN] if GAIN in self.names else []) + (
-                list(TRUE_ERROR) if study.true_error else [])
+            needed += [*definition["error"]] + ([definition["input"]] if definition.get("input") else []) \
+                + ([GAIN] if GAIN in self.names else []) + (list(TRUE_ERROR) if study.true_error else [])
+        if study.run_spec is not None:
+            needed += list(TRUE_ERROR) + ([study.spec_input] if study.spec_input else [])
         record = list(self.base.settings.get("record", []))
         extra = [s for s in dict.fromkeys(needed) if s not in record]
         with self.checking():
@@ -505,6 +550,21 @@ class _Loader:
                 load_point_scenario(study.scenario, dict(p.overrides), study.native, study.fmus)
             except ConfigurationError as e:
                 self.fail(f"point {p.index} ({_describe(p)})", str(e))
+
+
+def scenario_spec(scenario):
+    """The base scenario's [spec] as an esoservo.runs.spec.Spec, or None. Until the scenario
+    loader reads [spec] itself (then its value, `scenario.spec`), the table is read here from
+    the scenario file's TOML; SpecError on a table Spec does not accept."""
+    spec = getattr(scenario, "spec", None)
+    if spec is not None:
+        return spec if isinstance(spec, Spec) else Spec.from_table(spec)
+    try:
+        doc = tomllib.loads(Path(scenario.path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None   # not a TOML scenario (an SSP): no [spec]
+    table = doc.get("spec")
+    return None if table is None else Spec.from_table(table)
 
 
 def _nominal(scenario, key):

@@ -1,23 +1,28 @@
-"""Measuring one finished run: the study's statistics of a signal (a recorded variable or the
-difference of two), the scenario metrics a study collects, a down-sampled trace, and the first
-divergence limit a (partial) result exceeds. Plain data in, plain data out (runs in a worker)."""
+"""Measuring one finished run: the scenario's metrics (esoservo/runs/metrics.py, with the
+scenario's own [metrics] definition, as `esoservo run` computes them), the spec's verdict
+(esoservo/runs/spec.py), the study's statistics of a signal (a recorded variable or the
+difference of two), a down-sampled trace, and the first divergence limit a (partial) result
+exceeds. Plain data in, plain data out (runs in a worker)."""
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
 
-from esoservo.runs.metrics import METRICS, TRUE_METRICS, result_metrics
+from esoservo.runs.metrics import metric_units, result_metrics, rms_key, tracking_metrics
+from esoservo.runs.spec import Spec
 
 STATS = ("final", "max", "min", "max_abs", "mean", "rms", "rms_after_5s")
-SCENARIO_METRICS = [k for k in METRICS if k != "wall_time"]   # wall time is a column of its own
+# not a metric of a study: wall time is a column of its own (runs.csv), machine-dependent
+NOT_COLLECTED = ("wall_time",)
 
 
-def scenario_metric_names(true_error: bool) -> list:
-    """The scenario metrics a study collects: SCENARIO_METRICS, without TRUE_METRICS when the
-    system lacks TRUE_ERROR's variables."""
-    return [k for k in SCENARIO_METRICS if true_error or k not in TRUE_METRICS]
+def scenario_metric_units(definition, unit_of, true_error: bool) -> dict:
+    """{metric: unit} of the scenario metrics a study collects: those `esoservo run` writes
+    for a scenario of this [metrics] `definition` (None: our controller's), without wall time;
+    true_error: the system has TRUE_ERROR's variables (their metrics are collected)."""
+    units = metric_units(definition, unit_of, true_error=true_error)
+    return {k: u for k, u in units.items() if k not in NOT_COLLECTED}
 
 
 def signal_parts(sig):
@@ -32,9 +37,8 @@ def signal_values(result, sig):
 
 
 def _stat(kind, x, t):
-    if kind == "rms_after_5s":   # as the scenario metric rms_z1_after_5s (esoservo/runs/metrics.py)
-        x = x[t > 5.0]
-        return float(np.sqrt(np.mean(x * x))) if len(x) else math.nan
+    if kind == "rms_after_5s":   # the window of the scenario metric rms_z1_after_5s, by its code
+        return tracking_metrics(t, x, None, after=5.0)[rms_key(5.0)]
     if kind == "final":
         return float(x[-1])
     if kind == "max":
@@ -49,10 +53,12 @@ def _stat(kind, x, t):
 
 
 def measure_point(result, spec):
+    """(metrics, trace, verdict) of a finished run; spec: Study.spec() (plain data). The
+    verdict is Verdict.to_dict() of the run's spec, or None without one."""
     metrics = {}
     if spec["scenario_metrics"]:
-        m = result_metrics(result)
-        metrics.update({k: m[k] for k in scenario_metric_names(spec["true_error"])})
+        m = result_metrics(result, spec["metrics_definition"])
+        metrics.update({k: m[k] for k in spec["scenario_metrics"]})
     for sig, stats in spec["signal_stats"].items():
         for s in stats:
             metrics[f"{s}({sig})"] = _stat(s, signal_values(result, sig), result.time)
@@ -63,7 +69,11 @@ def measure_point(result, spec):
         trace = {"time": result.time[idx].tolist()}
         trace.update({s: signal_values(result, s)[idx].tolist()
                       for s in spec["trace"]["signals"]})
-    return metrics, trace
+    verdict = None
+    if spec["run_spec"] is not None:
+        verdict = Spec.from_table(spec["run_spec"]).result_verdict(
+            result, input=spec["spec_input"]).to_dict()
+    return metrics, trace, verdict
 
 
 def beyond(result, limits):

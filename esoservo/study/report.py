@@ -22,7 +22,10 @@ import numpy as np
 
 from esoservo.base.files import atomic_file
 from esoservo.runs.figure_files import save_figure as write_figure
+from esoservo.runs.spec import BOUNDS
+from esoservo.study.coverage import coverage, coverage_text, meaning, sampled
 from esoservo.study.sensitivity import analyse
+from esoservo.study.store import RERUN, counts, counts_text, repeats_text, spec_bounds, spec_met
 
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
@@ -84,16 +87,6 @@ def fd_bins(x, log=False):
     if log:
         return 10 ** np.histogram_bin_edges(np.log10(x), bins="fd")
     return np.histogram_bin_edges(x, bins="fd")
-
-
-def wilson(k, n, z=1.959963984540054):
-    """The 95 % Wilson score interval of a proportion k / n: (low, high)."""
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def save_figure(fig, stem: Path, formats=("png",)) -> list[Path]:
@@ -350,15 +343,14 @@ def _fmt(v):
 def write_summary(study, records, out: Path) -> Path:
     """DIR/summary.md: the figure metrics per series, as the figures show them, in numbers."""
     points = [p for p in study.points if p.key in records]
-    series, _ = _series(study, points)
+    series, _ = _series(study, study.points)   # every point: the fractions count those not run
     labels = list(dict.fromkeys(series[p.key] for p in points))
     grids = [f for f in study.factors if f.kind == "grid"]
     random = [f for f in study.factors if f.kind == "random"]
-    counts = {s: sum(records[p.key]["status"] == s for p in points)
-              for s in ("ok", "diverged", "failed", "timeout", "lost")}
-    lines = [f"# {study.description}", "",
-             f"{len(points)} of {len(study.points)} points: "
-             + ", ".join(f"{n} {s}" for s, n in counts.items() if n) + ".", ""]
+    c = counts(study, records)
+    lines = [f"# {study.description}", "", counts_text(study, c) + "."
+             + (" " + repeats_text(study, c) if repeats_text(study, c) else ""), ""]
+    lines += _run_spec_lines(study, records, series)
 
     def value(p, metric):
         return _value(records, p, metric)
@@ -370,7 +362,7 @@ def write_summary(study, records, out: Path) -> Path:
     for metric in study.figure_metrics:
         lines += [f"## {_label(study, metric)}", ""]
         if random and not grids:
-            lines += ["| series | ok / runs | median | 90 % | 95 % | max |", "|---|---|---|---|---|---|"]
+            lines += ["| series | ok / points | median | 90 % | 95 % | max |", "|---|---|---|---|---|---|"]
             for lab in labels:
                 v = np.array([value(p, metric) for p in points if series[p.key] == lab])
                 ok = v[np.isfinite(v)]
@@ -404,7 +396,7 @@ def write_summary(study, records, out: Path) -> Path:
                     lines.append(f"| {_factor_text(y)} | " + " | ".join(cells) + " |")
                 lines.append("")
         lines.append("")
-        lines += _spec_lines(study, points, series, labels, metric, value)
+        lines += _spec_lines(study, records, series, metric)
         lines += _extremes(study, points, series, metric, value, records)
     lines += _sensitivity_lines(study, records, series)
     path = out / "summary.md"
@@ -413,19 +405,84 @@ def write_summary(study, records, out: Path) -> Path:
     return path
 
 
-def _spec_lines(study, points, series, labels, metric, value):
+def _interval(c):
+    return f"[{c['low']:.3f}, {c['high']:.3f}]" if math.isfinite(c["low"]) else "-"
+
+
+def _fraction_table(study, by_series, head):
+    """The rows of a coverage table: series, met / runs, fraction, interval, left out."""
+    lines = [f"| series | {head} / runs | fraction | 95 % interval | left out |", "|---|---|---|---|---|"]
+    for lab, c in by_series.items():
+        left = c["no_result"] + c["not_run"]
+        lines.append(f"| {lab or 'all'} | {c['met']} / {c['runs']} | "
+                     + (f"{c['fraction']:.3f}" if c["runs"] else "-")
+                     + f" | {_interval(c)} | {left or ''} |")
+    return lines
+
+
+def _limit_met(metric, limit):
+    """A record within a metric's upper limit: True / False (not ok: a miss) / None (no result)."""
+    def met(rec):
+        if rec["status"] in RERUN:
+            return None
+        v = (rec.get("metrics") or {}).get(metric, math.nan)
+        return bool(rec["status"] == "ok" and isinstance(v, (int, float)) and v <= limit)
+    return met
+
+
+def _spec_lines(study, records, series, metric):
     limit = study.spec_limits.get(metric)
     if limit is None:
         return []
-    lines = [f"Within spec ({metric} <= {limit:g}; a point that is not ok is not within spec; "
-             "95 % Wilson interval):", "",
-             "| series | within / points | fraction | 95 % interval |", "|---|---|---|---|"]
-    for lab in labels:
-        v = np.array([value(p, metric) for p in points if series[p.key] == lab])
-        k = int(np.sum(np.isfinite(v) & (v <= limit)))
-        lo, hi = wilson(k, len(v))
-        lines.append(f"| {lab or 'all'} | {k} / {len(v)} | {k / len(v):.3f} | [{lo:.3f}, {hi:.3f}] |")
+    by_series = coverage(study, records, series, _limit_met(metric, limit))
+    said = study.run_spec is not None or next(m for m in study.figure_metrics
+                                              if m in study.spec_limits) != metric
+    return [f"Within the limit {metric} <= {limit:g} (a run that diverged or failed is not):", ""] \
+        + _fraction_table(study, by_series, "within") \
+        + ["", "Counted as above." if said else meaning(study), ""]
+
+
+def _bound_met(key):
+    """A record meeting one bound of the run spec: True / False / None (no result)."""
+    def met(rec):
+        if rec["status"] in RERUN:
+            return None
+        return bool(rec["status"] == "ok" and ((rec.get("spec") or {}).get("bounds", {})
+                                               .get(key, {}).get("met")))
+    return met
+
+
+def spec_coverage(study, records):
+    """{series: coverage} of the run spec over the study's records ({} without a run spec)."""
+    if study.run_spec is None:
+        return {}
+    return coverage(study, records, _series(study, study.points)[0], spec_met)
+
+
+def _run_spec_lines(study, records, series):
+    """## Spec: the run spec, the fraction of runs meeting it per series with its meaning and
+    interval, and how often each bound holds (which one binds)."""
+    spec = study.run_spec
+    if spec is None:
+        return []
+    words = ", ".join(f"{k} = {v:g} {BOUNDS[k][0] if k in BOUNDS else 's'}"
+                      for k, v in spec.to_table().items())
+    lines = [f"## Spec: {words}", "",
+             "A run meets it when every bound holds (esoservo/runs/spec.py, as `esoservo run` "
+             "says \"spec met\"); a run that diverged or failed does not.", ""]
+    by_series = coverage(study, records, series, spec_met)
+    lines += _fraction_table(study, by_series, "met") + ["", meaning(study), ""]
+    bounds = spec_bounds(study)
+    lines += ["Each bound alone (runs meeting it):", "",
+              "| series | " + " | ".join(f"{k} ({BOUNDS[k][1].format(T=f'{spec.settling_time:g}')})"
+                                          .replace("|", "\\|") for k, _ in bounds) + " |",
+              "|---" * (len(bounds) + 1) + "|"]
+    per_bound = {k: coverage(study, records, series, _bound_met(k)) for k, _ in bounds}
+    for lab in by_series:
+        lines.append(f"| {lab or 'all'} | " + " | ".join(
+            f"{per_bound[k][lab]['met']} / {per_bound[k][lab]['runs']}" for k, _ in bounds) + " |")
     return lines + [""]
+
 
 
 def _describe_point(study, p):

@@ -1,6 +1,7 @@
 """Running a study: one point in a worker (plain data in, plain data out, never raises: a failure
 is a status and a one-line reason), and the points without a stored result on Dask (or in this
-process), each stored as it finishes, with a progress line; then runs.csv, figures, summary."""
+process), each stored as it finishes, with a progress bar on a terminal (esoservo.base.progress); then
+runs.csv, figures, summary."""
 from __future__ import annotations
 
 import math
@@ -11,12 +12,13 @@ import time
 from pathlib import Path
 
 from esoservo.base import tempdirs
+from esoservo.base.progress import progress as progress_bar
 from esoservo.cosim import CosimError
 from esoservo.study import cluster as cluster_of
 from esoservo.study.loader import load_point_scenario
 from esoservo.study.measure import beyond, measure_point
 from esoservo.study.spec import Study
-from esoservo.study.store import load_record, store_record, write_table
+from esoservo.study.store import counts, counts_text, load_record, store_record, write_table
 
 
 def _reason(err):
@@ -27,6 +29,12 @@ def _reason(err):
     return text
 
 
+def _windowed(metric):
+    """A metric over a time window (rms_z1_after_5s, ..._last_10s): NaN when the run ends
+    before its window, which is no divergence."""
+    return "_after_" in metric or "_last_" in metric
+
+
 def worker_name():
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -34,8 +42,10 @@ def worker_name():
 def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
     """Run one point; never raises (a failure is a status and a one-line reason).
 
-    Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"} and, for a
-    completed run, "loop_time_s" (the master's stepping loop; the rest is per-run overhead).
+    Returns {"status", "reason", "metrics", "trace", "wall_time_s", "worker"}, for an ok run
+    of a study with a run spec "spec" (esoservo.runs.spec.Verdict.to_dict(): met, each bound's
+    value, limit and margin) and, for a completed run, "loop_time_s" (the master's stepping
+    loop; the rest is per-run overhead).
     """
     from esoservo.cosim import TimeLimitExceeded, run_scenario
     t0 = time.perf_counter()
@@ -64,58 +74,21 @@ def run_point(scenario_path: str, overrides: dict, spec: dict) -> dict:
                        else f"{over}; then {out['reason']}")
     if out["status"] == "ok":
         try:
-            out["metrics"], out["trace"] = measure_point(result, spec)
+            out["metrics"], out["trace"], verdict = measure_point(result, spec)
         except (KeyError, ValueError) as e:
             out.update(status="failed", reason=f"metrics: {e}".split("\n")[0])
         else:
             bad = [k for k, v in out["metrics"].items() if not math.isfinite(v)
-                   and "after_5s" not in k]   # NaN there: a run of 5 s or less
+                   and not (math.isnan(v) and _windowed(k))]   # NaN there: a window the run does not reach
             if bad:
                 out.update(status="diverged", reason=f"non-finite {bad[0]}")
+            elif verdict is not None:
+                out["spec"] = verdict
     out["wall_time_s"] = time.perf_counter() - t0
     meta = result.metadata if result is not None else {}
     if meta.get("us_per_step") and meta.get("completed_steps"):   # the stepping loop alone
         out["loop_time_s"] = meta["us_per_step"] * meta["completed_steps"] * 1e-6
     return out
-
-
-class Progress:
-    """One status line on stderr: points done, failed, time left."""
-
-    def __init__(self, total, skipped, stream=sys.stderr):
-        self.total, self.skipped, self.stream = total, skipped, stream
-        self.done = self.failed = 0
-        self.start = time.perf_counter()
-        self.tty = stream.isatty()
-        self.last = 0.0
-
-    def update(self, status, final=False):
-        if status is not None:
-            self.done += 1
-            self.failed += status != "ok"
-        now = time.perf_counter()
-        if not final and now - self.last < (0.2 if self.tty else 10.0):
-            return
-        self.last = now
-        todo = self.total - self.skipped
-        frac = self.done / todo if todo else 1.0
-        left = (now - self.start) * (todo - self.done) / self.done if self.done else float("nan")
-        bar = "#" * int(frac * 30) + "-" * (30 - int(frac * 30))
-        text = (f"study [{bar}] {self.done}/{todo} done, {self.failed} not ok"
-                + (f", {self.skipped} stored before" if self.skipped else "")
-                + (f", {_duration(left)} left" if not final else
-                   f", {_duration(now - self.start)}"))
-        self.stream.write(("\r" + text + " ") if self.tty else text + "\n")
-        if final and self.tty:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-def _duration(s):
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
 def run_study(study: Study, out, scheduler=None, workers=None, limit=None, progress=True,
@@ -144,13 +117,20 @@ def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
             records[p.key] = rec
         elif p.key not in todo:
             todo[p.key] = p
-    bar = Progress(len(set(p.key for p in points)), len(records)) if progress else None
+    log_err = (lambda text: print(text, file=sys.stderr)) if progress else (lambda text: None)
+    log_err(f"{len(todo)} runs to make" + (f", {len(records)} stored before" if records else ""))
     spec, scenario = study.spec(), str(study.scenario)
+    bar = progress_bar(total=len(todo), desc="study", unit="run") if progress else None
+    not_ok = 0
 
     def finished(point, row):
+        nonlocal not_ok
         records[point.key] = store_record(out, study, point, row)
         if bar:
-            bar.update(row["status"])
+            not_ok += row["status"] != "ok"
+            bar.update(1)
+            if not_ok:
+                bar.set_postfix_str(f"{not_ok} not ok")
 
     client = cluster = None
     try:
@@ -179,13 +159,13 @@ def _run_locked(study, out, scheduler, workers, limit, progress, log, formats):
                 finished(p, row)
     finally:
         if bar:
-            bar.update(None, final=True)
+            bar.close()
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
         table = write_table(out, study, records)
-        log(f"wrote {table} ({len(records)} of {len(study.points)} points)")
+        log(f"wrote {table} (a row per point: {counts_text(study, counts(study, records))})")
     from esoservo.study.report import study_figures, write_summary
     for path in study_figures(study, records, out, formats) + [write_summary(study, records, out)]:
         log(f"wrote {path}")

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from esoservo.cosim import ConfigurationError
-from esoservo.study.measure import scenario_metric_names
+from esoservo.runs.spec import Spec
 
 STATUSES = ("ok", "diverged", "failed", "timeout", "lost")
 RERUN = ("timeout", "lost")      # statuses a rerun tries again; the others are results
@@ -36,6 +36,7 @@ class Point:
     values: dict          # factor name -> value (level name for level factors)
     overrides: dict       # "inst.var" / "simulation.key" -> text, as `esoservo run --set`
     key: str = ""
+    row: int | None = None   # the row of the random factors' design (None: no random factor)
 
 
 @dataclass
@@ -60,6 +61,10 @@ class Study:
     morris_levels: int = 4
     spec_limits: dict = field(default_factory=dict)   # metric -> upper limit ([spec])
     true_error: bool = False   # the system has TRUE_ERROR's variables: TRUE_METRICS are collected
+    metrics_definition: dict | None = None   # the base scenario's [metrics] (None: our controller's)
+    scenario_units: dict = field(default_factory=dict)   # scenario metric -> unit, as `run` names them
+    run_spec: Spec | None = None   # the run's spec (the scenario's [spec] or the study's): a verdict per run
+    spec_input: str | None = None  # the input its voltage and chatter bounds read (None: no such bounds)
     nominal: dict = field(default_factory=dict)   # factor name -> the base scenario's value
     points: list = field(default_factory=list)
     units: dict = field(default_factory=dict)    # column -> unit
@@ -67,12 +72,14 @@ class Study:
 
     @property
     def metric_names(self):
-        names = scenario_metric_names(self.true_error) if self.scenario_metrics else []
+        names = list(self.scenario_units) if self.scenario_metrics else []
         return names + [f"{s}({sig})" for sig, stats in self.signal_stats.items() for s in stats]
 
     def spec(self):
         """What a worker needs besides the scenario and the overrides (plain data)."""
-        return {"scenario_metrics": self.scenario_metrics, "true_error": self.true_error,
-                "signal_stats": self.signal_stats,
+        return {"scenario_metrics": list(self.scenario_units) if self.scenario_metrics else [],
+                "metrics_definition": self.metrics_definition,
+                "run_spec": None if self.run_spec is None else self.run_spec.to_table(),
+                "spec_input": self.spec_input, "signal_stats": self.signal_stats,
                 "diverge": self.diverge, "trace": self.trace, "timeout": self.timeout,
                 "native": self.native, "fmus": self.fmus}

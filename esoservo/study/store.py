@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from esoservo.base.files import atomic_write
+from esoservo.runs.spec import BOUNDS
 from esoservo.study.spec import RERUN, STATUSES, Point, Study
 
 
@@ -53,6 +54,10 @@ def _record_problem(rec):
         return "a metric that is not a number"
     if rec.get("trace") is not None and not isinstance(rec["trace"], dict):
         return "trace is not an object"
+    verdict = rec.get("spec")
+    if verdict is not None and not (isinstance(verdict, dict) and isinstance(verdict.get("met"), bool)
+                                    and isinstance(verdict.get("bounds"), dict)):
+        return "spec is not a verdict (met, bounds)"
     return ""
 
 
@@ -91,6 +96,11 @@ def load_record(out: Path, study: Study, point: Point, log=None):
     if rec["status"] == "ok":
         if any(m not in rec.get("metrics", {}) for m in study.metric_names):
             return None
+        # measured otherwise (another [metrics] definition, another spec): measured again
+        if rec.get("metrics_definition") != study.metrics_definition:
+            return None
+        if study.run_spec is not None and (rec.get("spec") or {}).get("spec") != study.run_spec.to_table():
+            return None
         if study.trace and not (rec.get("trace") and all(
                 s in rec["trace"] for s in study.trace["signals"])):
             return None
@@ -99,6 +109,7 @@ def load_record(out: Path, study: Study, point: Point, log=None):
 
 def store_record(out: Path, study: Study, point: Point, row: dict) -> dict:
     rec = dict(row, key=point.key, overrides=point.overrides, guids=study.guids,
+               metrics_definition=study.metrics_definition,
                scenario=str(study.scenario), stored=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     # not durable: an fsync per point costs the client 10-30 ms per point (branch study,
     # 31caadc); a point lost to a power cut only runs again
@@ -112,7 +123,37 @@ def csv_columns(study: Study):
     metric_cols = [f"{m} [{study.units[m]}]" if study.units.get(m) else m
                    for m in study.metric_names]
     return ["point", "key"] + factor_cols + ["status", "reason"] + metric_cols + [
-        "wall_time [s]", "worker"]
+        col for key, unit in spec_bounds(study) for col in (f"{key} [{unit}]", f"{key} margin [{unit}]")
+    ] + (["spec met"] if study.run_spec is not None else []) + ["wall_time [s]", "worker"]
+
+
+def spec_bounds(study: Study) -> list:
+    """[(bound key, unit)] of the study's run spec, in esoservo.runs.spec.BOUNDS' order."""
+    if study.run_spec is None:
+        return []
+    return [(k, unit) for k, (unit, _) in BOUNDS.items() if getattr(study.run_spec, k) is not None]
+
+
+def _spec_cells(study: Study, rec: dict) -> list:
+    """The verdict's cells of runs.csv: each bound's value and margin, then met (true/false;
+    a run that is not ok has no verdict: empty cells)."""
+    if study.run_spec is None:
+        return []
+    verdict = rec.get("spec")
+    bounds = verdict["bounds"] if verdict else {}
+    cells = [_cell(bounds[k][field]) if k in bounds else ""
+             for k, _ in spec_bounds(study) for field in ("value", "margin")]
+    met = spec_met(rec)
+    return cells + ["" if met is None else "true" if met else "false"]
+
+
+def spec_met(rec: dict):
+    """Whether a run met the run spec: its verdict for an ok run, False for a run that
+    diverged or failed (a result, and a miss), None for a run without a result (timeout,
+    lost: run again by a rerun)."""
+    if rec["status"] in RERUN:
+        return None
+    return bool(rec["status"] == "ok" and (rec.get("spec") or {}).get("met"))
 
 
 def write_table(out: Path, study: Study, records: dict) -> Path:
@@ -130,6 +171,7 @@ def write_table(out: Path, study: Study, records: dict) -> Path:
         w.writerow([p.index, p.key] + [_cell(p.values[f.name]) for f in study.factors]
                    + [rec["status"], rec.get("reason", "")]
                    + [_cell(metrics.get(m, "")) for m in study.metric_names]
+                   + _spec_cells(study, rec)
                    + [f"{rec.get('wall_time_s', float('nan')):.3f}", rec.get("worker", "")])
     path = out / "runs.csv"
     atomic_write(path, buf.getvalue().encode())
@@ -138,3 +180,44 @@ def write_table(out: Path, study: Study, records: dict) -> Path:
 
 def _cell(x):
     return repr(x) if isinstance(x, float) else str(x)
+
+
+def counts(study: Study, records: dict, points=None) -> dict:
+    """How much of a study is covered, in points (the design's rows, a repeated one included)
+    and in distinct runs (one per key: a repeated point is the same run, made and stored once):
+    {"points", "runs" (of the points asked for: --limit's first N, else all), "points_done",
+    "runs_done" (those with a record), "statuses" ({status: distinct runs})}."""
+    points = study.points if points is None else points
+    keys = {p.key for p in points}
+    done = keys & set(records)
+    return {"points": len(points), "runs": len(keys),
+            "points_done": sum(p.key in records for p in points), "runs_done": len(done),
+            "statuses": {s: n for s in STATUSES
+                         if (n := sum(records[k]["status"] == s for k in done))}}
+
+
+def counts_text(study: Study, c: dict) -> str:
+    """The one wording of a study's size everywhere (the command's lines, summary.md):
+    "384 points = 256 distinct runs: 250 ok, 6 diverged"; with points still to run,
+    "100 of 384 points = 70 of 256 distinct runs: 70 ok"; the statuses count runs."""
+    of = lambda done, n: f"{done}" if done == n else f"{done} of {n}"
+    text = f"{of(c['points_done'], c['points'])} points"
+    if c["runs"] != c["points"]:
+        text += f" = {of(c['runs_done'], c['runs'])} distinct runs"
+    return text + ": " + (", ".join(f"{n} {s}" for s, n in c["statuses"].items()) or "none run")
+
+
+def repeats_text(study: Study, c: dict) -> str:
+    """One sentence on repeated points ('' without any): why the design repeats them and how
+    they count."""
+    repeated = c["points"] - c["runs"]
+    if not repeated:
+        return ""
+    d = sum(f.kind == "random" for f in study.factors)
+    why = {"sobol": (f" (Saltelli's design of {d} factors: its rows AB_1 and BA_2, AB_2 and BA_1 "
+                     "coincide)" if d == 2 else " (Saltelli's design)"),
+           "morris": f" (Morris trajectories cross on their grid of {study.morris_levels} levels)"
+           }.get(study.design, " (a factor lists a value twice)")
+    return (f"{repeated} of the {c['points']} points repeat another point's overrides{why}: "
+            "each distinct run is made and stored once, the statuses count runs, and the design "
+            "(sensitivity indices, runs.csv's rows) keeps every point.")
