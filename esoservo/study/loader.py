@@ -559,11 +559,10 @@ def scenario_spec(scenario):
     spec = getattr(scenario, "spec", None)
     if spec is not None:
         return spec if isinstance(spec, Spec) else Spec.from_table(spec)
-    try:
-        doc = tomllib.loads(Path(scenario.path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None   # not a TOML scenario (an SSP): no [spec]
-    table = doc.get("spec")
+    if not str(scenario.path).lower().endswith(".toml"):
+        return None   # an SSP has no [spec]
+    from esoservo.cosim.scenario import _read_toml   # the loader's reading, `extends` merged
+    table = _read_toml(str(scenario.path), []).get("spec")
     return None if table is None else Spec.from_table(table)
 
 
