@@ -90,14 +90,14 @@ def _fake_verdict(spec, met):
                                      "margin": 0.0, "unit": "rad", "met": bool(met)}}}
 
 
-# the spec is met where the stand-in factor x (plant.B, uniform on [1, 2]) is below a level's
-# threshold: a probability known exactly (0.3 and 0.6)
-THRESHOLD = {"easy": 1.6, "hard": 1.3}
+# the spec is met where the stand-in factors x, y (plant.B, plant.kf, each uniform on [1, 2])
+# have x + y - 2 below a level's threshold c <= 1: a probability known exactly, c^2 / 2
+THRESHOLD = {"easy": 0.8, "hard": 0.6}
 
 
 def fake_run(scenario, overrides, spec):
-    x, level = float(overrides["plant.B"]), float(overrides["plant.f_amp"])
-    met = x < THRESHOLD["hard" if level else "easy"]
+    x, y, level = (float(overrides[k]) for k in ("plant.B", "plant.kf", "plant.f_amp"))
+    met = x + y - 2.0 < THRESHOLD["hard" if level else "easy"]
     return {"status": "ok", "reason": "", "metrics": {"final(plant.omega)": x}, "trace": None,
             "wall_time_s": 0.0, "worker": "test", "spec": _fake_verdict(spec, met)}
 
@@ -137,11 +137,11 @@ def test_sobol_fraction_counts_the_base_rows_as_a_second_implementation_finds_th
     # Saltelli's base matrices A and B: the scrambled Sobol' sequence of 2D dimensions that
     # SALib draws (its first D columns A, its last D columns B), x = 1 + u
     base = qmc.Sobol(d=4, scramble=True, seed=seed).random(n)
-    x_ab = np.concatenate([1.0 + base[:, 0], 1.0 + base[:, 2]])
+    sum_ab = np.concatenate([base[:, 0] + base[:, 1], base[:, 2] + base[:, 3]])   # x + y - 2
     from esoservo.study.report import spec_coverage
     got = spec_coverage(s, records)
     for level, threshold in THRESHOLD.items():
-        k = int(np.sum(x_ab < threshold))
+        k = int(np.sum(sum_ab < threshold))
         c = got[level]
         assert (c["met"], c["runs"], c["counted"]) == (k, 2 * n, "base rows (A, B)"), level
         assert (c["low"], c["high"]) == wilson(k, 2 * n)
@@ -159,11 +159,11 @@ def test_monte_carlo_fraction_is_the_share_of_draws_and_its_interval_holds_the_t
     from esoservo.study.report import spec_coverage
     got = spec_coverage(s, records)
     for level, threshold in THRESHOLD.items():
-        x = np.array([p.values["x"] for p in s.points if p.values["load"] == level])
-        k = int(np.sum(x < threshold))          # by hand, from the draws
+        mine = [p for p in s.points if p.values["load"] == level]
+        k = sum(p.values["x"] + p.values["y"] - 2.0 < threshold for p in mine)   # from the draws
         c = got[level]
         assert (c["met"], c["runs"]) == (k, 400) and c["fraction"] == k / 400
-        truth = threshold - 1.0                 # P(x < threshold) for x ~ U(1, 2)
+        truth = threshold ** 2 / 2              # P(x + y - 2 < c) for x, y ~ U(1, 2), c <= 1
         assert c["low"] < truth < c["high"], (level, c)
 
 
@@ -310,16 +310,26 @@ def test_measure_point_on_a_hand_made_result():
 
 # --- Ctrl-C on a cluster -----------------------------------------------------------------------
 
-def test_local_cluster_workers_ignore_sigint_also_after_a_restart():
+def test_local_cluster_workers_ignore_sigint_also_after_a_restart(monkeypatch):
+    from multiprocessing import popen_spawn_posix
     from esoservo.study.cluster import connect
+    at_spawn = []   # the client process's SIGINT handler as each worker process is spawned
+    launch = popen_spawn_posix.Popen._launch
+
+    def watched(self, process_obj):
+        at_spawn.append(signal.getsignal(signal.SIGINT))
+        return launch(self, process_obj)
+    monkeypatch.setattr(popen_spawn_posix.Popen, "_launch", watched)
     before = signal.getsignal(signal.SIGINT)
     client, cluster = connect(workers=1)
     try:
         assert signal.getsignal(signal.SIGINT) is before       # the client's own: unchanged
+        assert at_spawn == [signal.SIG_IGN]                    # inherited from the start
         ignored = lambda: signal.getsignal(signal.SIGINT) == signal.SIG_IGN
         assert list(client.run(ignored).values()) == [True]
-        client.restart()                                       # a new worker process
-        assert list(client.run(ignored).values()) == [True]
+        client.restart()                                       # a new worker process, spawned
+        assert at_spawn[1:] == [before]                        # with the client's handler: the
+        assert list(client.run(ignored).values()) == [True]    # preload ignores SIGINT there
     finally:
         client.close()
         cluster.close()
