@@ -357,3 +357,26 @@ def test_ctrl_c_on_a_local_cluster_is_one_line_and_keeps_the_stored_runs(tmp_pat
                         f"{out / 'runs'}, the same command runs the rest")
     assert 1 <= len(stored) < 8 and len(rows(out)) == len(stored)
     assert all(json.loads(p.read_text())["status"] == "ok" for p in stored)
+
+
+# --- names and units ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("body,expected", [
+    ("[random]\nsample = 4\n", "random: unknown key 'sample'; accepted: levels, samples, seed; did you mean samples?"),
+    ("[metrics]\nsignal = {}\n", "metrics: unknown key 'signal'; accepted: scenario, signals; did you mean signals?"),
+    ('[metrics]\nsignals = { "plant.omega" = ["max_ab"] }\n', "; did you mean max_abs, max?"),
+    ('[trace]\nsignals = ["controller.z1"]\npoint = 5\n', "trace: unknown key 'point'; accepted: points, signals; did you mean points?"),
+    ('[figures]\nmetric = ["max_abs_z1"]\n', "figures: unknown key 'metric'; accepted: metrics; did you mean metrics?"),
+    ("[spec]\nsettling_time = 0.5\nmax_eror = 2e-3\n", "; did you mean max_error"),
+])
+def test_every_key_of_a_study_table_gets_a_did_you_mean(tmp_path, body, expected):
+    path = write_study(tmp_path, GRID.split("[spec]")[0] + body)
+    with pytest.raises(st.StudyError) as e:
+        st.load_study(path)
+    assert expected in str(e.value), str(e.value)
+
+
+def test_a_dimensionless_factor_has_no_unit_1_in_its_labels(tmp_path):
+    s = st.load_study(write_study(tmp_path, '[[factor]]\nname = "alpha"\nkey = "controller.alpha"\nvalues = [100.0]\n'))
+    assert s.factors[0].unit == "" and "alpha" in st.store.csv_columns(s)
+    assert not any("[1]" in c for c in st.store.csv_columns(s))

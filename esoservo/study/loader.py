@@ -97,6 +97,13 @@ class _Loader:
         if self.errors:
             raise StudyError("\n".join(self.errors))
 
+    def known_keys(self, where, table, accepted):
+        """Fails on the first key of a table that is not accepted, with the closest ones."""
+        for k in table if isinstance(table, dict) else ():
+            if k not in accepted:
+                self.fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(accepted))}"
+                          + closest_names(k, accepted))
+
     def table(self, key, default, mistake):
         """doc[key] (or `default`) if it is a table, else {} with the mistake noted."""
         value = self.doc.get(key, default)
@@ -178,7 +185,7 @@ class _Loader:
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
-        unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+        unit = variable_unit(var)
         return unit, value_class(var.type), var
 
     def check_value(self, key, value, where):
@@ -222,7 +229,7 @@ class _Loader:
                 self.fail(where, str(e))
             if value_class(var.type) == "str":
                 self.fail(where, f"{part} is a String; only numbers are accepted")
-            units.append(var.unit or (var.declaredType.unit if var.declaredType is not None else "") or "")
+            units.append(variable_unit(var))
         if len(set(units)) > 1:
             self.fail(where, f"{sig!r}: the two signals have different units {units}")
         return units[0]
@@ -238,7 +245,8 @@ class _Loader:
         self.random_ok = True
         with self.checking():
             self.random_ok = False
-            if not isinstance(rnd, dict) or set(rnd) - {"samples", "seed", "levels"}:
+            self.known_keys("random", rnd, {"samples", "seed", "levels"})
+            if not isinstance(rnd, dict):
                 self.fail("random", "must be a table with samples = N, seed = N (and levels = N for morris)")
             self.random_ok = True
         rnd = rnd if isinstance(rnd, dict) else {}
@@ -370,7 +378,8 @@ class _Loader:
         m = doc.get("metrics", {})
         scenario_metrics, signal_stats, units = True, {}, {}
         with checking():
-            if not isinstance(m, dict) or set(m) - {"scenario", "signals"}:
+            self.known_keys("metrics", m, {"scenario", "signals"})
+            if not isinstance(m, dict):
                 fail("metrics", "must be a table with scenario = true/false and signals = {...}")
             scenario_metrics = m.get("scenario", True)
             if not isinstance(scenario_metrics, bool):
@@ -384,7 +393,10 @@ class _Loader:
             with checking():
                 if not isinstance(stats, list) or not stats or any(s not in STATS for s in stats):
                     del signal_stats[sig]   # not collected: no metric names from it
-                    fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}")
+                    wrong = next((s for s in stats if isinstance(s, str) and s not in STATS), "") \
+                        if isinstance(stats, list) else ""
+                    fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}"
+                         + (closest_names(wrong, STATS) if wrong else ""))
                 try:
                     units.update({f"{s}({sig})": self.signal_unit(sig, f"metrics.signals.{sig}")
                                   for s in stats})
@@ -401,7 +413,8 @@ class _Loader:
         trace = doc.get("trace")
         with checking():
             if trace is not None:
-                if (not isinstance(trace, dict) or set(trace) - {"signals", "points"}
+                self.known_keys("trace", trace, {"signals", "points"})
+                if (not isinstance(trace, dict)
                         or not isinstance(trace.get("signals"), list) or not trace["signals"]):
                     trace = None
                     fail("trace", "must be a table with signals = [\"instance.variable\", ...] and points = N")
@@ -429,7 +442,8 @@ class _Loader:
         study.units = units
         figs = doc.get("figures", {})
         with checking():
-            if not isinstance(figs, dict) or set(figs) - {"metrics"}:
+            self.known_keys("figures", figs, {"metrics"})
+            if not isinstance(figs, dict):
                 fail("figures", "must be a table with metrics = [\"...\"]")
             fm = figs.get("metrics", study.metric_names[:1])
             unknown = [x for x in fm if x not in study.metric_names]
@@ -445,8 +459,9 @@ class _Loader:
                 continue
             with checking():
                 if name not in study.metric_names:
-                    fail(f"spec.{name}", f"unknown metric; the study collects {study.metric_names}"
-                         + closest_names(name, study.metric_names))
+                    fail(f"spec.{name}", f"unknown: neither a metric the study collects "
+                         f"({', '.join(study.metric_names)}) nor a key of the run's spec "
+                         f"({', '.join(SPEC_KEYS)})" + closest_names(name, [*study.metric_names, *SPEC_KEYS]))
                 if not (is_number(limit) and math.isfinite(limit)):
                     fail(f"spec.{name}", f"needs a finite number (the metric's upper limit), got {limit!r}")
                 study.spec_limits[name] = float(limit)
@@ -458,7 +473,7 @@ class _Loader:
             _, var = self.system.variable(ref)
         except ConfigurationError:
             return None
-        return var.unit or (var.declaredType.unit if var.declaredType is not None else None) or None
+        return variable_unit(var) or None
 
     def run_spec(self, study, table):
         """The run's spec: the study's [spec] keys of esoservo.runs.spec (settling_time,
@@ -550,6 +565,13 @@ class _Loader:
                 load_point_scenario(study.scenario, dict(p.overrides), study.native, study.fmus)
             except ConfigurationError as e:
                 self.fail(f"point {p.index} ({_describe(p)})", str(e))
+
+
+def variable_unit(var) -> str:
+    """A variable's declared unit ('' for none; the dimensionless "1" is none too: a label
+    reads "alpha", not "alpha [1]")."""
+    unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+    return "" if unit == "1" else unit
 
 
 def scenario_spec(scenario):

@@ -23,7 +23,7 @@ import numpy as np
 from esoservo.base.files import atomic_file
 from esoservo.runs.figure_files import save_figure as write_figure
 from esoservo.runs.spec import BOUNDS
-from esoservo.study.coverage import coverage, coverage_text, meaning, sampled
+from esoservo.study.coverage import coverage, meaning
 from esoservo.study.sensitivity import analyse
 from esoservo.study.store import RERUN, counts, counts_text, repeats_text, spec_bounds, spec_met
 
