@@ -1,8 +1,9 @@
 """Parameter studies of any scenario: grids and Monte Carlo, run on Dask, nothing lost.
 
 The room, by job: spec (what a study is), loader (reading a study file), factors (grids,
-random draws, designs, points), measure (one run's metrics), store (points' keys, records,
-runs.csv), cluster (reaching Dask), runner (running the points), report (figures, summary.md),
+random draws, designs, points), measure (one run's metrics and spec verdict), store (points'
+keys, records, counts, runs.csv), cluster (reaching Dask), runner (running the points), report
+(figures, summary.md), coverage (the fraction of runs meeting the spec, per design),
 sensitivity (Sobol' and Morris indices), command (`esoservo study`).
 
 A study file (TOML, paths relative to it):
@@ -28,8 +29,10 @@ A study file (TOML, paths relative to it):
     [factor.levels.baseline]
     "controller.law" = 0
     [metrics]
-    scenario = true          # the metrics of metrics.json (esoservo/runs/metrics.py), without wall time;
-                             # the true-error ones (rms_true_error_after_5s, ...) where the base
+    scenario = true          # the metrics of metrics.json (esoservo/runs/metrics.py), without wall
+                             # time, as `esoservo run` computes and names them for the base
+                             # scenario (its own [metrics] table: error, input, windows); the
+                             # true-error ones (rms_true_error_after_5s, ...) where the base
                              # scenario has reference.x1d and plant.theta_true
     signals = { "plant.omega" = ["final", "max_abs", "rms"] }    # also: max, min, mean, rms_after_5s
                              # a signal may be a difference: "reference.x1d - plant.theta_true"
@@ -40,8 +43,14 @@ A study file (TOML, paths relative to it):
     points = 200
     [figures]
     metrics = ["rms_z1_after_5s"]
-    [spec]                   # optional: upper limits drawn in the figures; summary.md gives the
-    rms_z1_after_5s = 1e-5   # fraction of points within them with a 95 % Wilson interval
+    [spec]                   # optional: upper limits of metrics, drawn in the figures;
+    rms_z1_after_5s = 1e-5   # summary.md gives the fraction of runs within each, and
+    settling_time = 2.0      # the run's spec (esoservo/runs/spec.py; replaces the base scenario's
+    max_error = 2e-3         # [spec]; max_chatter, max_voltage too): each run stores its verdict
+                             # (met, each bound's value, limit, margin), summary.md and the last
+                             # line give the fraction meeting it (esoservo/study/coverage.py says
+                             # what it counts for each design, with a 95 % Wilson interval where
+                             # the runs are a random sample)
 
     design = "sobol"         # optional: the random factors' design: "monte_carlo" (default: joint
                              # draws), "sobol" (Saltelli: N (2D + 2) rows for D random factors,
@@ -49,6 +58,12 @@ A study file (TOML, paths relative to it):
                              # "morris" (samples = N trajectories of D + 1 points, uniform factors,
                              # [random] levels = 4); indices by SALib in sensitivity.json and
                              # summary.md, a bar chart per figure metric (esoservo/study/sensitivity.py)
+
+Counts: a design may repeat a point (Saltelli's design of two factors: rows AB_1 = BA_2 and
+AB_2 = BA_1); a repeated point is the same run, made and stored once, so every count says
+points and distinct runs ("384 points = 256 distinct runs: 256 ok", esoservo/study/store.py).
+Ctrl-C stops a study with one line, the stored runs kept (the local cluster's workers ignore
+SIGINT: esoservo/study/cluster.py); a progress bar shows on a terminal only.
 
 Random factors are drawn together (`samples` joint draws, each factor from its own
 stream seeded by (seed, factor index)) and enter the product as one factor; under "zip"
