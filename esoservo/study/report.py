@@ -481,6 +481,33 @@ def _run_spec_lines(study, records, series):
     for lab in by_series:
         lines.append(f"| {lab or 'all'} | " + " | ".join(
             f"{per_bound[k][lab]['met']} / {per_bound[k][lab]['runs']}" for k, _ in bounds) + " |")
+    return lines + [""] + _closest_to_missing(study, records)
+
+
+def _relative_margin(rec):
+    """The smallest margin / limit over a verdict's bounds (< 0: missed; NaN: not measured)."""
+    margins = [b["margin"] / b["limit"] for b in (rec.get("spec") or {}).get("bounds", {}).values()]
+    return min(margins) if margins else math.nan
+
+
+def _closest_to_missing(study, records, n=3):
+    """The runs that miss the spec by most (or come closest to missing it): not ok first, then
+    by the smallest relative margin of any bound, with their factor values."""
+    unique = [p for p in {p.key: p for p in reversed(study.points)}.values() if p.key in records][::-1]
+    with_result = [p for p in unique if records[p.key]["status"] not in RERUN]
+    not_ok = [p for p in with_result if records[p.key]["status"] != "ok"]
+    ok = sorted((p for p in with_result if records[p.key]["status"] == "ok"
+                 and math.isfinite(_relative_margin(records[p.key]))),
+                key=lambda p: _relative_margin(records[p.key]))
+    worst = (not_ok + ok)[:n]
+    if not worst:
+        return []
+    lines = ["Furthest from the spec (smallest margin / bound of any bound; < 0: missed):", "",
+             "| point | status | margin / bound | factors |", "|---|---|---|---|"]
+    for p in worst:
+        rec = records[p.key]
+        margin = f"{_relative_margin(rec):+.1%}" if rec["status"] == "ok" else "-"
+        lines.append(f"| {p.index} | {rec['status']} | {margin} | {_describe_point(study, p)} |")
     return lines + [""]
 
 
