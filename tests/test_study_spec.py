@@ -232,6 +232,9 @@ def test_each_run_has_the_spec_verdict_that_its_single_run_gives(tmp_path, monke
     assert "## Spec: settling_time = 0.5 s, max_error = 0.002 rad, max_chatter = 0.1 V" in summary
     assert "| all | 2 / 3 | 0.667 | - |  |" in summary and "a grid is no random sample" in summary
     assert "| all | 2 / 3 | 3 / 3 |" in summary       # max_error binds, chatter holds everywhere
+    # the default figure: the spec's first bound against the factor, its values in numbers
+    assert (out / "fig_spec.max_error.png").exists()
+    assert f"| 300 | {by_hand:.3g} |" in summary.split("## spec.max_error [rad]")[1]
     furthest = summary.split("Furthest from the spec")[1].splitlines()[4]
     assert furthest == f"| 0 | ok | {(2e-3 - by_hand) / 2e-3:+.1%} | w0 = 300 rad/s |"
     # another spec: the stored runs are measured again, not reused with the old verdict

@@ -21,7 +21,8 @@ from esoservo.study.factors import (GRIDS, RANDOM_LAWS, design_matrix, draws, ex
                                     size_text, study_size)
 from esoservo.study.measure import STATS, scenario_metric_units, signal_parts
 from esoservo.study.spec import DESIGNS, MAX_POINTS, Factor, Study, StudyError
-from esoservo.study.store import point_key, scenario_content
+from esoservo.study.store import (SPEC_METRIC, point_key, scenario_content, spec_bounds,
+                                  spec_metric_names)
 
 _TOP = {"description", "scenario", "combine", "design", "timeout", "set", "random", "factor",
         "metrics", "diverge", "trace", "figures", "spec"}
@@ -440,20 +441,23 @@ class _Loader:
         if scenario_metrics is True:
             units.update(study.scenario_units)
         study.units = units
+        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. "
+                            "rms_z1_after_5s = 1e-5, or the run's spec (settling_time, max_error, ...)")
+        self.run_spec(study, {k: v for k, v in limits.items() if k in SPEC_KEYS})
+        spec_metrics = spec_metric_names(study)   # "spec.max_error": the verdict's values
+        study.units.update({f"{SPEC_METRIC}{k}": unit for k, unit in spec_bounds(study)})
+        drawable = study.metric_names + spec_metrics
         figs = doc.get("figures", {})
         with checking():
             self.known_keys("figures", figs, {"metrics"})
             if not isinstance(figs, dict):
                 fail("figures", "must be a table with metrics = [\"...\"]")
-            fm = figs.get("metrics", study.metric_names[:1])
-            unknown = [x for x in fm if x not in study.metric_names]
+            fm = figs.get("metrics", (spec_metrics or study.metric_names)[:1])
+            unknown = [x for x in fm if x not in drawable]
             if unknown:
-                fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
-                     + closest_names(unknown[0], study.metric_names))
+                fail("figures.metrics", f"unknown {unknown}; the study collects {drawable}"
+                     + closest_names(unknown[0], drawable))
             study.figure_metrics = list(fm)
-        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. "
-                            "rms_z1_after_5s = 1e-5, or the run's spec (settling_time, max_error, ...)")
-        self.run_spec(study, {k: v for k, v in limits.items() if k in SPEC_KEYS})
         for name, limit in limits.items():
             if name in SPEC_KEYS:
                 continue

@@ -25,7 +25,8 @@ from esoservo.runs.figure_files import save_figure as write_figure
 from esoservo.runs.spec import BOUNDS
 from esoservo.study.coverage import coverage, meaning
 from esoservo.study.sensitivity import analyse
-from esoservo.study.store import RERUN, counts, counts_text, repeats_text, spec_bounds, spec_met
+from esoservo.study.store import (RERUN, counts, counts_text, metric_limit, metric_value,
+                                  repeats_text, spec_bounds, spec_met)
 
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
@@ -72,10 +73,7 @@ def _nearest(values, x):
 
 def _value(records, p, metric):
     rec = records[p.key]
-    if rec["status"] != "ok":
-        return math.nan
-    v = (rec.get("metrics") or {}).get(metric, math.nan)
-    return float(v) if isinstance(v, (int, float)) else math.nan
+    return metric_value(rec, metric) if rec["status"] == "ok" else math.nan
 
 
 def fd_bins(x, log=False):
@@ -125,7 +123,7 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
 
     for metric in study.figure_metrics:
         stem = out / f"fig_{_safe(metric)}"
-        limit = study.spec_limits.get(metric)
+        limit = metric_limit(study, metric)
         if random and not grids:
             fig, (ax_h, ax_e) = plt.subplots(1, 2, figsize=(11, 4.2))
             allv = [value(p, metric) for p in points]
@@ -261,7 +259,7 @@ def _against_factors(study, records, points, series, labels, metric, factors, st
                              squeeze=False, sharey=True)
     ys = np.array([_value(records, p, metric) for p in points])
     logy = _positive_spread(ys) and all(v > 0 for v in ys if np.isfinite(v))
-    limit = study.spec_limits.get(metric)
+    limit = metric_limit(study, metric)
     for ax, f in zip(axes.flat, factors):
         for i, lab in enumerate(labels):
             mine = [p for p in points if series[p.key] == lab]

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from esoservo.study.store import metric_value
+
 # SALib's names of our random laws; lognormal's parameters are ln-space mean and sigma there
 _DISTS = {"uniform": "unif", "normal": "norm", "lognormal": "lognorm"}
 
@@ -83,9 +85,8 @@ def analyse(study, records, series) -> dict:
             recs = [records.get(p.key) for p in mine]
             missing = sum(r is None for r in recs)
             failed = sum(r is not None and r["status"] != "ok" for r in recs)
-            y = np.array([(r.get("metrics") or {}).get(metric, math.nan)
-                          if r is not None and r["status"] == "ok" else math.nan for r in recs],
-                         dtype=float)
+            y = np.array([metric_value(r, metric) if r is not None and r["status"] == "ok"
+                          else math.nan for r in recs], dtype=float)
             empty = int((~np.isfinite(y)).sum()) - missing - failed
             if missing or failed or empty:
                 why = [f"{missing} of {len(mine)} points not run" if missing else "",

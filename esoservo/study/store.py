@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -125,6 +126,31 @@ def csv_columns(study: Study):
     return ["point", "key"] + factor_cols + ["status", "reason"] + metric_cols + [
         col for key, unit in spec_bounds(study) for col in (f"{key} [{unit}]", f"{key} margin [{unit}]")
     ] + (["spec met"] if study.run_spec is not None else []) + ["wall_time [s]", "worker"]
+
+
+SPEC_METRIC = "spec."   # a figure metric "spec.max_error": the verdict's value of that bound
+
+
+def spec_metric_names(study: Study) -> list:
+    """The figure metrics of the run spec's bounds: "spec.max_error", ... (their values)."""
+    return [SPEC_METRIC + k for k, _ in spec_bounds(study)]
+
+
+def metric_value(rec: dict, metric: str) -> float:
+    """A record's value of a metric (or of a spec bound, "spec.max_error"); NaN where it has none."""
+    if metric.startswith(SPEC_METRIC):
+        bound = (rec.get("spec") or {}).get("bounds", {}).get(metric[len(SPEC_METRIC):])
+        v = bound["value"] if bound else math.nan
+    else:
+        v = (rec.get("metrics") or {}).get(metric, math.nan)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+
+
+def metric_limit(study: Study, metric: str):
+    """The upper limit drawn for a figure metric: its [spec] limit, or its bound's; or None."""
+    if metric.startswith(SPEC_METRIC) and study.run_spec is not None:
+        return getattr(study.run_spec, metric[len(SPEC_METRIC):], None)
+    return study.spec_limits.get(metric)
 
 
 def spec_bounds(study: Study) -> list:
