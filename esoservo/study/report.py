@@ -26,7 +26,7 @@ from esoservo.runs.spec import BOUNDS
 from esoservo.study.coverage import coverage, meaning
 from esoservo.study.sensitivity import analyse
 from esoservo.study.store import (RERUN, counts, counts_text, metric_limit, metric_value,
-                                  repeats_text, spec_bounds, spec_met)
+                                  repeats_text, size_text, spec_bounds, spec_met)
 
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
@@ -148,11 +148,11 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
                     ax.axvline(limit, label=f"spec {limit:g}", **SPEC_STYLE)
                 ax.grid(True, alpha=0.3)
             ax_h.yaxis.set_major_locator(MaxNLocator(integer=True))
-            ax_h.set_ylabel("runs (Freedman-Diaconis bins)")
-            ax_e.set_ylabel("fraction of runs <= x")
+            ax_h.set_ylabel("points (Freedman-Diaconis bins)")
+            ax_e.set_ylabel("fraction of points <= x")
             ax_h.legend(fontsize=8)
             ax_e.legend(fontsize=8, loc="lower right")
-            fig.suptitle(f"{study.description}: {len(points)} runs")
+            fig.suptitle(f"{study.description}: {size_text(counts(study, records))}")
             paths += save_figure(fig, stem, formats)
             paths += _against_factors(study, records, points, series, labels, metric, random,
                                       out / f"fig_{_safe(metric)}_vs_factors", formats)

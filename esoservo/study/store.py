@@ -226,11 +226,17 @@ def counts_text(study: Study, c: dict) -> str:
     """The one wording of a study's size everywhere (the command's lines, summary.md):
     "384 points = 256 distinct runs: 250 ok, 6 diverged"; with points still to run,
     "100 of 384 points = 70 of 256 distinct runs: 70 ok"; the statuses count runs."""
+    return size_text(c) + ": " + (", ".join(f"{n} {s}" for s, n in c["statuses"].items()) or "none run")
+
+
+def size_text(c: dict) -> str:
+    """"384 points = 256 distinct runs" (done of all where some are not done), or "24 points"
+    where no point repeats another."""
     of = lambda done, n: f"{done}" if done == n else f"{done} of {n}"
     text = f"{of(c['points_done'], c['points'])} points"
     if c["runs"] != c["points"]:
         text += f" = {of(c['runs_done'], c['runs'])} distinct runs"
-    return text + ": " + (", ".join(f"{n} {s}" for s, n in c["statuses"].items()) or "none run")
+    return text
 
 
 def repeats_text(study: Study, c: dict) -> str:
