@@ -84,10 +84,11 @@ def test_coverage_counts_each_distinct_run_once_and_leaves_out_runs_without_a_re
     assert "interval" not in coverage_text(grid)
 
 
-def _fake_verdict(spec, met):
+def _fake_verdict(spec, met, value):
+    limit = spec["run_spec"]["max_error"]
     return {"met": bool(met), "empty_window": None, "spec": spec["run_spec"],
-            "bounds": {"max_error": {"value": 0.0, "limit": spec["run_spec"]["max_error"],
-                                     "margin": 0.0, "unit": "rad", "met": bool(met)}}}
+            "bounds": {"max_error": {"value": value, "limit": limit, "margin": limit - value,
+                                     "unit": "rad", "met": bool(met)}}}
 
 
 # the spec is met where the stand-in factors x, y (plant.B, plant.kf, each uniform on [1, 2])
@@ -99,7 +100,7 @@ def fake_run(scenario, overrides, spec):
     x, y, level = (float(overrides[k]) for k in ("plant.B", "plant.kf", "plant.f_amp"))
     met = x + y - 2.0 < THRESHOLD["hard" if level else "easy"]
     return {"status": "ok", "reason": "", "metrics": {"final(plant.omega)": x}, "trace": None,
-            "wall_time_s": 0.0, "worker": "test", "spec": _fake_verdict(spec, met)}
+            "wall_time_s": 0.0, "worker": "test", "spec": _fake_verdict(spec, met, x + y - 2.0)}
 
 
 FAKE = """
