@@ -13,13 +13,16 @@ from esoservo.cosim import ConfigurationError
 from esoservo.cosim.errors import closest_names
 from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.cosim.values import coerce, settable, value_class
-from esoservo.runs.metrics import ERROR, GAIN, INPUT, METRICS, TRUE_ERROR
+from esoservo.runs.metrics import DEFAULT_SPEC, ERROR, GAIN, INPUT, TRUE_ERROR
+from esoservo.runs.spec import KEYS as SPEC_KEYS
+from esoservo.runs.spec import Spec, SpecError
 from esoservo.study.factors import (GRIDS, RANDOM_LAWS, design_matrix, draws, expand,
                                     grid_values, is_number, override_text, random_law,
                                     size_text, study_size)
-from esoservo.study.measure import STATS, scenario_metric_names, signal_parts
+from esoservo.study.measure import STATS, scenario_metric_units, signal_parts
 from esoservo.study.spec import DESIGNS, MAX_POINTS, Factor, Study, StudyError
-from esoservo.study.store import point_key, scenario_content
+from esoservo.study.store import (SPEC_METRIC, point_key, scenario_content, spec_bounds,
+                                  spec_metric_names)
 
 _TOP = {"description", "scenario", "combine", "design", "timeout", "set", "random", "factor",
         "metrics", "diverge", "trace", "figures", "spec"}
@@ -94,6 +97,13 @@ class _Loader:
     def stop_if_wrong(self):
         if self.errors:
             raise StudyError("\n".join(self.errors))
+
+    def known_keys(self, where, table, accepted):
+        """Fails on the first key of a table that is not accepted, with the closest ones."""
+        for k in table if isinstance(table, dict) else ():
+            if k not in accepted:
+                self.fail(where, f"unknown key '{k}'; accepted: {', '.join(sorted(accepted))}"
+                          + closest_names(k, accepted))
 
     def table(self, key, default, mistake):
         """doc[key] (or `default`) if it is a table, else {} with the mistake noted."""
@@ -176,7 +186,7 @@ class _Loader:
         if not settable(var):
             fail(where, f"{key} cannot be set (causality {var.causality}, variability "
                  f"{var.variability}); accepted: parameters, inputs, start values")
-        unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+        unit = variable_unit(var)
         return unit, value_class(var.type), var
 
     def check_value(self, key, value, where):
@@ -220,7 +230,7 @@ class _Loader:
                 self.fail(where, str(e))
             if value_class(var.type) == "str":
                 self.fail(where, f"{part} is a String; only numbers are accepted")
-            units.append(var.unit or (var.declaredType.unit if var.declaredType is not None else "") or "")
+            units.append(variable_unit(var))
         if len(set(units)) > 1:
             self.fail(where, f"{sig!r}: the two signals have different units {units}")
         return units[0]
@@ -236,7 +246,8 @@ class _Loader:
         self.random_ok = True
         with self.checking():
             self.random_ok = False
-            if not isinstance(rnd, dict) or set(rnd) - {"samples", "seed", "levels"}:
+            self.known_keys("random", rnd, {"samples", "seed", "levels"})
+            if not isinstance(rnd, dict):
                 self.fail("random", "must be a table with samples = N, seed = N (and levels = N for morris)")
             self.random_ok = True
         rnd = rnd if isinstance(rnd, dict) else {}
@@ -368,7 +379,8 @@ class _Loader:
         m = doc.get("metrics", {})
         scenario_metrics, signal_stats, units = True, {}, {}
         with checking():
-            if not isinstance(m, dict) or set(m) - {"scenario", "signals"}:
+            self.known_keys("metrics", m, {"scenario", "signals"})
+            if not isinstance(m, dict):
                 fail("metrics", "must be a table with scenario = true/false and signals = {...}")
             scenario_metrics = m.get("scenario", True)
             if not isinstance(scenario_metrics, bool):
@@ -382,7 +394,10 @@ class _Loader:
             with checking():
                 if not isinstance(stats, list) or not stats or any(s not in STATS for s in stats):
                     del signal_stats[sig]   # not collected: no metric names from it
-                    fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}")
+                    wrong = next((s for s in stats if isinstance(s, str) and s not in STATS), "") \
+                        if isinstance(stats, list) else ""
+                    fail(f"metrics.signals.{sig}", f"needs a list of {', '.join(STATS)}; got {stats!r}"
+                         + (closest_names(wrong, STATS) if wrong else ""))
                 try:
                     units.update({f"{s}({sig})": self.signal_unit(sig, f"metrics.signals.{sig}")
                                   for s in stats})
@@ -399,7 +414,8 @@ class _Loader:
         trace = doc.get("trace")
         with checking():
             if trace is not None:
-                if (not isinstance(trace, dict) or set(trace) - {"signals", "points"}
+                self.known_keys("trace", trace, {"signals", "points"})
+                if (not isinstance(trace, dict)
                         or not isinstance(trace.get("signals"), list) or not trace["signals"]):
                     trace = None
                     fail("trace", "must be a table with signals = [\"instance.variable\", ...] and points = N")
@@ -417,38 +433,86 @@ class _Loader:
                       seed=seed if isinstance(seed, int) else 0, morris_levels=self.morris_levels,
                       samples=samples if isinstance(samples, int) else None,
                       true_error=all(name in self.names for name in TRUE_ERROR))
+        # the scenario's metrics as `esoservo run` names and computes them: its [metrics]
+        # definition (error, input, windows) or our controller's
+        study.metrics_definition = self.base.metrics
+        study.scenario_units = scenario_metric_units(self.base.metrics, self.unit_of,
+                                                     study.true_error)
         if scenario_metrics is True:
-            units.update({k: METRICS[k][0] for k in scenario_metric_names(study.true_error)})
+            units.update(study.scenario_units)
         study.units = units
+        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. "
+                            "rms_z1_after_5s = 1e-5, or the run's spec (settling_time, max_error, ...)")
+        self.run_spec(study, {k: v for k, v in limits.items() if k in SPEC_KEYS})
+        spec_metrics = spec_metric_names(study)   # "spec.max_error": the verdict's values
+        study.units.update({f"{SPEC_METRIC}{k}": unit for k, unit in spec_bounds(study)})
+        drawable = study.metric_names + spec_metrics
         figs = doc.get("figures", {})
         with checking():
-            if not isinstance(figs, dict) or set(figs) - {"metrics"}:
+            self.known_keys("figures", figs, {"metrics"})
+            if not isinstance(figs, dict):
                 fail("figures", "must be a table with metrics = [\"...\"]")
-            fm = figs.get("metrics", study.metric_names[:1])
-            unknown = [x for x in fm if x not in study.metric_names]
+            fm = figs.get("metrics", (spec_metrics or study.metric_names)[:1])
+            unknown = [x for x in fm if x not in drawable]
             if unknown:
-                fail("figures.metrics", f"unknown {unknown}; the study collects {study.metric_names}"
-                     + closest_names(unknown[0], study.metric_names))
+                fail("figures.metrics", f"unknown {unknown}; the study collects {drawable}"
+                     + closest_names(unknown[0], drawable))
             study.figure_metrics = list(fm)
-        limits = self.table("spec", {}, "must be a table of metric = upper limit, e.g. rms_z1_after_5s = 1e-5")
         for name, limit in limits.items():
+            if name in SPEC_KEYS:
+                continue
             with checking():
                 if name not in study.metric_names:
-                    fail(f"spec.{name}", f"unknown metric; the study collects {study.metric_names}"
-                         + closest_names(name, study.metric_names))
+                    fail(f"spec.{name}", f"unknown: neither a metric the study collects "
+                         f"({', '.join(study.metric_names)}) nor a key of the run's spec "
+                         f"({', '.join(SPEC_KEYS)})" + closest_names(name, [*study.metric_names, *SPEC_KEYS]))
                 if not (is_number(limit) and math.isfinite(limit)):
                     fail(f"spec.{name}", f"needs a finite number (the metric's upper limit), got {limit!r}")
                 study.spec_limits[name] = float(limit)
         return study
+
+    def unit_of(self, ref):
+        """The declared unit of a recorded variable "inst.var", or None."""
+        try:
+            _, var = self.system.variable(ref)
+        except ConfigurationError:
+            return None
+        return variable_unit(var) or None
+
+    def run_spec(self, study, table):
+        """The run's spec: the study's [spec] keys of esoservo.runs.spec (settling_time,
+        max_error, ...) or else the base scenario's [spec]; the variables it reads."""
+        with self.checking():
+            try:
+                study.run_spec = (Spec.from_table(table, "spec") if table
+                                  else scenario_spec(self.base))
+            except SpecError as e:
+                self.fail("spec" if table else f"scenario {self.scenario}", str(e))
+            if study.run_spec is None:
+                return
+            where = "spec" if table else f"scenario {self.scenario}: spec"
+            if not study.true_error:
+                self.fail(where, "bounds the true position error "
+                          f"{TRUE_ERROR[0]} - {TRUE_ERROR[1]}; the system has no "
+                          + " / ".join(n for n in TRUE_ERROR if n not in self.names))
+            definition = self.base.metrics or {}
+            study.spec_input = definition.get("input") or (INPUT if INPUT in self.names else None)
+            bounded = [k for k in ("max_chatter", "max_voltage") if getattr(study.run_spec, k) is not None]
+            if bounded and study.spec_input is None:
+                self.fail(where, f"{', '.join(bounded)} bound the input; the system has no "
+                          f"{INPUT} and the scenario's [metrics] names no input")
 
     def records(self, study):
         """What the runs must record: the scenario's record plus what metrics, limits, traces read."""
         needed = [part for sig in [*study.signal_stats, *study.diverge,
                                    *(study.trace["signals"] if study.trace else [])]
                   for part in signal_parts(sig)]
+        definition = study.metrics_definition or DEFAULT_SPEC
         if study.scenario_metrics:
-            needed += [ERROR, INPUT] + ([GAIN] if GAIN in self.names else []) + (
-                list(TRUE_ERROR) if study.true_error else [])
+            needed += [*definition["error"]] + ([definition["input"]] if definition.get("input") else []) \
+                + ([GAIN] if GAIN in self.names else []) + (list(TRUE_ERROR) if study.true_error else [])
+        if study.run_spec is not None:
+            needed += list(TRUE_ERROR) + ([study.spec_input] if study.spec_input else [])
         record = list(self.base.settings.get("record", []))
         extra = [s for s in dict.fromkeys(needed) if s not in record]
         with self.checking():
@@ -505,6 +569,20 @@ class _Loader:
                 load_point_scenario(study.scenario, dict(p.overrides), study.native, study.fmus)
             except ConfigurationError as e:
                 self.fail(f"point {p.index} ({_describe(p)})", str(e))
+
+
+def variable_unit(var) -> str:
+    """A variable's declared unit ('' for none; the dimensionless "1" is none too: a label
+    reads "alpha", not "alpha [1]")."""
+    unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+    return "" if unit == "1" else unit
+
+
+def scenario_spec(scenario):
+    """The base scenario's [spec] (kept unread by the loader in Scenario.tables) as an
+    esoservo.runs.spec.Spec, or None (an SSP has none); SpecError on a table Spec refuses."""
+    table = (getattr(scenario, "tables", None) or {}).get("spec")
+    return None if table is None else Spec.from_table(table)
 
 
 def _nominal(scenario, key):

@@ -22,7 +22,11 @@ import numpy as np
 
 from esoservo.base.files import atomic_file
 from esoservo.runs.figure_files import save_figure as write_figure
+from esoservo.runs.spec import BOUNDS
+from esoservo.study.coverage import coverage, meaning
 from esoservo.study.sensitivity import analyse
+from esoservo.study.store import (RERUN, counts, counts_text, metric_limit, metric_value,
+                                  repeats_text, size_text, spec_bounds, spec_met)
 
 SPEC_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 NOMINAL_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
@@ -69,10 +73,7 @@ def _nearest(values, x):
 
 def _value(records, p, metric):
     rec = records[p.key]
-    if rec["status"] != "ok":
-        return math.nan
-    v = (rec.get("metrics") or {}).get(metric, math.nan)
-    return float(v) if isinstance(v, (int, float)) else math.nan
+    return metric_value(rec, metric) if rec["status"] == "ok" else math.nan
 
 
 def fd_bins(x, log=False):
@@ -84,16 +85,6 @@ def fd_bins(x, log=False):
     if log:
         return 10 ** np.histogram_bin_edges(np.log10(x), bins="fd")
     return np.histogram_bin_edges(x, bins="fd")
-
-
-def wilson(k, n, z=1.959963984540054):
-    """The 95 % Wilson score interval of a proportion k / n: (low, high)."""
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def save_figure(fig, stem: Path, formats=("png",)) -> list[Path]:
@@ -132,7 +123,7 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
 
     for metric in study.figure_metrics:
         stem = out / f"fig_{_safe(metric)}"
-        limit = study.spec_limits.get(metric)
+        limit = metric_limit(study, metric)
         if random and not grids:
             fig, (ax_h, ax_e) = plt.subplots(1, 2, figsize=(11, 4.2))
             allv = [value(p, metric) for p in points]
@@ -157,11 +148,11 @@ def study_figures(study, records, out: Path, formats=("png",)) -> list[Path]:
                     ax.axvline(limit, label=f"spec {limit:g}", **SPEC_STYLE)
                 ax.grid(True, alpha=0.3)
             ax_h.yaxis.set_major_locator(MaxNLocator(integer=True))
-            ax_h.set_ylabel("runs (Freedman-Diaconis bins)")
-            ax_e.set_ylabel("fraction of runs <= x")
+            ax_h.set_ylabel("points (Freedman-Diaconis bins)")
+            ax_e.set_ylabel("fraction of points <= x")
             ax_h.legend(fontsize=8)
             ax_e.legend(fontsize=8, loc="lower right")
-            fig.suptitle(f"{study.description}: {len(points)} runs")
+            fig.suptitle(f"{study.description}: {size_text(counts(study, records))}")
             paths += save_figure(fig, stem, formats)
             paths += _against_factors(study, records, points, series, labels, metric, random,
                                       out / f"fig_{_safe(metric)}_vs_factors", formats)
@@ -268,7 +259,7 @@ def _against_factors(study, records, points, series, labels, metric, factors, st
                              squeeze=False, sharey=True)
     ys = np.array([_value(records, p, metric) for p in points])
     logy = _positive_spread(ys) and all(v > 0 for v in ys if np.isfinite(v))
-    limit = study.spec_limits.get(metric)
+    limit = metric_limit(study, metric)
     for ax, f in zip(axes.flat, factors):
         for i, lab in enumerate(labels):
             mine = [p for p in points if series[p.key] == lab]
@@ -350,15 +341,14 @@ def _fmt(v):
 def write_summary(study, records, out: Path) -> Path:
     """DIR/summary.md: the figure metrics per series, as the figures show them, in numbers."""
     points = [p for p in study.points if p.key in records]
-    series, _ = _series(study, points)
+    series, _ = _series(study, study.points)   # every point: the fractions count those not run
     labels = list(dict.fromkeys(series[p.key] for p in points))
     grids = [f for f in study.factors if f.kind == "grid"]
     random = [f for f in study.factors if f.kind == "random"]
-    counts = {s: sum(records[p.key]["status"] == s for p in points)
-              for s in ("ok", "diverged", "failed", "timeout", "lost")}
-    lines = [f"# {study.description}", "",
-             f"{len(points)} of {len(study.points)} points: "
-             + ", ".join(f"{n} {s}" for s, n in counts.items() if n) + ".", ""]
+    c = counts(study, records)
+    lines = [f"# {study.description}", "", counts_text(study, c) + "."
+             + (" " + repeats_text(study, c) if repeats_text(study, c) else ""), ""]
+    lines += _run_spec_lines(study, records, series)
 
     def value(p, metric):
         return _value(records, p, metric)
@@ -370,7 +360,7 @@ def write_summary(study, records, out: Path) -> Path:
     for metric in study.figure_metrics:
         lines += [f"## {_label(study, metric)}", ""]
         if random and not grids:
-            lines += ["| series | ok / runs | median | 90 % | 95 % | max |", "|---|---|---|---|---|---|"]
+            lines += ["| series | ok / points | median | 90 % | 95 % | max |", "|---|---|---|---|---|---|"]
             for lab in labels:
                 v = np.array([value(p, metric) for p in points if series[p.key] == lab])
                 ok = v[np.isfinite(v)]
@@ -404,7 +394,7 @@ def write_summary(study, records, out: Path) -> Path:
                     lines.append(f"| {_factor_text(y)} | " + " | ".join(cells) + " |")
                 lines.append("")
         lines.append("")
-        lines += _spec_lines(study, points, series, labels, metric, value)
+        lines += _spec_lines(study, records, series, metric)
         lines += _extremes(study, points, series, metric, value, records)
     lines += _sensitivity_lines(study, records, series)
     path = out / "summary.md"
@@ -413,19 +403,111 @@ def write_summary(study, records, out: Path) -> Path:
     return path
 
 
-def _spec_lines(study, points, series, labels, metric, value):
+def _interval(c):
+    return f"[{c['low']:.3f}, {c['high']:.3f}]" if math.isfinite(c["low"]) else "-"
+
+
+def _fraction_table(study, by_series, head):
+    """The rows of a coverage table: series, met / runs, fraction, interval, left out."""
+    lines = [f"| series | {head} / runs | fraction | 95 % interval | left out |", "|---|---|---|---|---|"]
+    for lab, c in by_series.items():
+        left = c["no_result"] + c["not_run"]
+        lines.append(f"| {lab or 'all'} | {c['met']} / {c['runs']} | "
+                     + (f"{c['fraction']:.3f}" if c["runs"] else "-")
+                     + f" | {_interval(c)} | {left or ''} |")
+    return lines
+
+
+def _limit_met(metric, limit):
+    """A record within a metric's upper limit: True / False (not ok: a miss) / None (no result)."""
+    def met(rec):
+        if rec["status"] in RERUN:
+            return None
+        v = (rec.get("metrics") or {}).get(metric, math.nan)
+        return bool(rec["status"] == "ok" and isinstance(v, (int, float)) and v <= limit)
+    return met
+
+
+def _spec_lines(study, records, series, metric):
     limit = study.spec_limits.get(metric)
     if limit is None:
         return []
-    lines = [f"Within spec ({metric} <= {limit:g}; a point that is not ok is not within spec; "
-             "95 % Wilson interval):", "",
-             "| series | within / points | fraction | 95 % interval |", "|---|---|---|---|"]
-    for lab in labels:
-        v = np.array([value(p, metric) for p in points if series[p.key] == lab])
-        k = int(np.sum(np.isfinite(v) & (v <= limit)))
-        lo, hi = wilson(k, len(v))
-        lines.append(f"| {lab or 'all'} | {k} / {len(v)} | {k / len(v):.3f} | [{lo:.3f}, {hi:.3f}] |")
+    by_series = coverage(study, records, series, _limit_met(metric, limit))
+    said = study.run_spec is not None or next(m for m in study.figure_metrics
+                                              if m in study.spec_limits) != metric
+    return [f"Within the limit {metric} <= {limit:g} (a run that diverged or failed is not):", ""] \
+        + _fraction_table(study, by_series, "within") \
+        + ["", "Counted as above." if said else meaning(study), ""]
+
+
+def _bound_met(key):
+    """A record meeting one bound of the run spec: True / False / None (no result)."""
+    def met(rec):
+        if rec["status"] in RERUN:
+            return None
+        return bool(rec["status"] == "ok" and ((rec.get("spec") or {}).get("bounds", {})
+                                               .get(key, {}).get("met")))
+    return met
+
+
+def spec_coverage(study, records):
+    """{series: coverage} of the run spec over the study's records ({} without a run spec)."""
+    if study.run_spec is None:
+        return {}
+    return coverage(study, records, _series(study, study.points)[0], spec_met)
+
+
+def _run_spec_lines(study, records, series):
+    """## Spec: the run spec, the fraction of runs meeting it per series with its meaning and
+    interval, and how often each bound holds (which one binds)."""
+    spec = study.run_spec
+    if spec is None:
+        return []
+    words = ", ".join(f"{k} = {v:g} {BOUNDS[k][0] if k in BOUNDS else 's'}"
+                      for k, v in spec.to_table().items())
+    lines = [f"## Spec: {words}", "",
+             "A run meets it when every bound holds (esoservo/runs/spec.py, as `esoservo run` "
+             "says \"spec met\"); a run that diverged or failed does not.", ""]
+    by_series = coverage(study, records, series, spec_met)
+    lines += _fraction_table(study, by_series, "met") + ["", meaning(study), ""]
+    bounds = spec_bounds(study)
+    lines += ["Each bound alone (runs meeting it):", "",
+              "| series | " + " | ".join(f"{k} ({BOUNDS[k][1].format(T=f'{spec.settling_time:g}')})"
+                                          .replace("|", "\\|") for k, _ in bounds) + " |",
+              "|---" * (len(bounds) + 1) + "|"]
+    per_bound = {k: coverage(study, records, series, _bound_met(k)) for k, _ in bounds}
+    for lab in by_series:
+        lines.append(f"| {lab or 'all'} | " + " | ".join(
+            f"{per_bound[k][lab]['met']} / {per_bound[k][lab]['runs']}" for k, _ in bounds) + " |")
+    return lines + [""] + _closest_to_missing(study, records)
+
+
+def _relative_margin(rec):
+    """The smallest margin / limit over a verdict's bounds (< 0: missed; NaN: not measured)."""
+    margins = [b["margin"] / b["limit"] for b in (rec.get("spec") or {}).get("bounds", {}).values()]
+    return min(margins) if margins else math.nan
+
+
+def _closest_to_missing(study, records, n=3):
+    """The runs that miss the spec by most (or come closest to missing it): not ok first, then
+    by the smallest relative margin of any bound, with their factor values."""
+    unique = [p for p in {p.key: p for p in reversed(study.points)}.values() if p.key in records][::-1]
+    with_result = [p for p in unique if records[p.key]["status"] not in RERUN]
+    not_ok = [p for p in with_result if records[p.key]["status"] != "ok"]
+    ok = sorted((p for p in with_result if records[p.key]["status"] == "ok"
+                 and math.isfinite(_relative_margin(records[p.key]))),
+                key=lambda p: _relative_margin(records[p.key]))
+    worst = (not_ok + ok)[:n]
+    if not worst:
+        return []
+    lines = ["Furthest from the spec (smallest margin / bound of any bound; < 0: missed):", "",
+             "| point | status | margin / bound | factors |", "|---|---|---|---|"]
+    for p in worst:
+        rec = records[p.key]
+        margin = f"{_relative_margin(rec):+.1%}" if rec["status"] == "ok" else "-"
+        lines.append(f"| {p.index} | {rec['status']} | {margin} | {_describe_point(study, p)} |")
     return lines + [""]
+
 
 
 def _describe_point(study, p):
