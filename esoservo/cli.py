@@ -1,6 +1,6 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
-    esoservo build [--fmi 2|3|both] [--out DIR]                  (default: ./fmus)
+    esoservo build [--fmi 2|3|both] [--out DIR] [--platforms LIST]  (default: ./fmus)
     esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
                                                                  (TOML, .ssp or .ssd)
     esoservo inspect FMU|SCENARIO
@@ -59,6 +59,15 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
+def _platform_names(text: str) -> list[str]:
+    """--platforms of build: names of esoservo.base.cc.PLATFORMS (one line listing them else)."""
+    from esoservo.base import cc
+    try:
+        return [cc.platform(name.strip()).name for name in text.split(",") if name.strip()]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -71,6 +80,10 @@ def main(argv=None) -> int:
                    "builds go to DIR/native/)")
     p.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2 (Model.fmu), 3 (Model_fmi3.fmu) or both (default)")
+    p.add_argument("--platforms", type=_platform_names, default=None, metavar="LIST",
+                   help="the native FMUs' binaries, comma-separated: x86_64-linux (linux64), "
+                   "x86_64-windows (win64), aarch64-linux (default: every one whose compiler "
+                   "is installed; a missing one is named with its package)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
     p.add_argument("scenario", type=Path, help="a TOML scenario, an .ssp or an .ssd; or the name "
                    "of a shipped scenario (esoservo scenarios lists them)")

@@ -41,7 +41,7 @@ def _description(fmu) -> bytes:
 @pytest.fixture(scope="module")
 def natives(tmp_path_factory):
     folder = tmp_path_factory.mktemp("native")
-    return {(m, v): build_native_fmu(m, v, folder, windows=False)
+    return {(m, v): build_native_fmu(m, v, folder)
             for m, spec in registry.MODELS.items() for v in spec.fmi_versions}
 
 

@@ -67,7 +67,7 @@ def test_native_builds_compile_the_layer_and_their_model_only(model, version, tm
     assert {u for u in units if u in layer} == {f for f in layer if f.endswith(".c")}
     assert _included(units, tmp_path) <= {(tmp_path / n).resolve() for n in files}
     # the FMU ships what it was compiled from, and names it
-    fmu = build_native.build_native_fmu(model, version, tmp_path / "fmus", windows=False)
+    fmu = build_native.build_native_fmu(model, version, tmp_path / "fmus")
     with zipfile.ZipFile(fmu) as z:
         shipped = {n[len("sources/"):] for n in z.namelist() if n.startswith("sources/")}
     assert shipped - {"buildDescription.xml"} == set(files)
@@ -130,7 +130,7 @@ def test_every_build_compiles_with_CC(fmus, tmp_path, monkeypatch):
     shutil.copy(fmus["ESOController"], fmu)
     make_native_loadable(fmu)
     assert "python_backend.c" in log.read_text()
-    build_native.build_native_fmu("Trajectory", 2, tmp_path / "native", windows=False)
+    build_native.build_native_fmu("Trajectory", 2, tmp_path / "native")
     assert "physics_backend.c" in log.read_text()
 
 
@@ -147,9 +147,9 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
                         'for a in "$@"; do [ "$a" = "-flto" ] && { echo "no-lto-cc: -flto unsupported" >&2; exit 1; }; done\n'
                         'exec gcc "$@"\n')
     refusing.chmod(0o755)
-    with_lto = build_native.build_native_fmu("DCMotor", 2, tmp_path / "lto", windows=False)
+    with_lto = build_native.build_native_fmu("DCMotor", 2, tmp_path / "lto")
     monkeypatch.setenv("CC", str(refusing))
-    without = build_native.build_native_fmu("DCMotor", 2, tmp_path / "no-lto", windows=False)
+    without = build_native.build_native_fmu("DCMotor", 2, tmp_path / "no-lto")
     compiles = log.read_text().splitlines()
     assert any("-flto" in line for line in compiles)                      # tried first,
     assert any("physics_backend.c" in line and "-flto" not in line for line in compiles)   # then without

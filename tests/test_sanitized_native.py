@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from esoservo.base.cc import CompilerError, compile_c
-from esoservo.build.native import PLATFORMS, build_native_fmu, c_files, native_sources
+from esoservo.base.cc import CompilerError, compile_c, host_platform
+from esoservo.build.native import build_native_fmu, c_files, native_sources
 
 TESTS = Path(__file__).resolve().parent
 SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
@@ -39,7 +39,7 @@ def _sanitized_fmu(model, version, tmp_path):
     src.mkdir()
     for name, text in files.items():
         (src / name).write_text(text)
-    target = folder / "binaries" / PLATFORMS[version]["linux"] / f"{model}.so"
+    target = folder / "binaries" / host_platform().folder(version) / f"{model}.so"
     try:
         compile_c(c_files(files), target, include=["."], cwd=src, extra=SANITIZE)
     except CompilerError as exc:

@@ -12,15 +12,26 @@ the master compiles for itself (its native stepping loop).
 $CC is honoured everywhere a C compiler is needed (the native FMU builds, the Python builds'
 wrapper, the master's helpers, the test programs); without it gcc, then cc, is looked up on
 PATH.
+
+The platforms our FMUs' binaries are built for (PLATFORMS, the one table): a platform is a GNU
+cross compiler (its Debian package), its flags, its library suffix and, for running its
+programs on an x86_64 Linux machine, an emulator (its package); the binary folder names of
+FMI 2.0 and 3.0 are derived from its architecture and system. The platform of this machine
+compiles with compiler() ($CC), every other with <triple>-gcc.
+
+    PLATFORMS, platform(name), host_platform(), available(platforms) -> (found, missing lines)
 """
 from __future__ import annotations
 
 import hashlib
 import os
+import platform as _machine
 import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 # IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
@@ -33,6 +44,104 @@ CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-W
 # same results.
 FMU_BINARY_FLAGS = ("-O3", "-flto")
 WITHOUT_LTO = ("-O3",)
+
+
+@dataclass(frozen=True)
+class Platform:
+    """Where a binary runs, and how it is compiled for it."""
+    arch: str                  # the FMI 3.0 architecture: x86_64, aarch64
+    system: str                # the FMI 3.0 system: linux, windows
+    triple: str                # the GNU target of its cross compiler: <triple>-gcc
+    package: str               # the Debian package bringing that compiler
+    suffix: str                # of its shared libraries
+    shared_flags: tuple        # for a shared library (after CFLAGS)
+    program_flags: tuple = ()  # for a program
+    emulator: tuple = ()       # runs its programs on an x86_64 Linux machine (() natively)
+    emulator_package: str = ""
+
+    @property
+    def name(self) -> str:
+        """The FMI-neutral name (FMI 3.0's folder): <arch>-<system>."""
+        return f"{self.arch}-{self.system}"
+
+    def folder(self, fmi_version: int) -> str:
+        """The binaries/ folder of FMI 3.0 (<arch>-<system>) or FMI 2.0 (its standard names
+        linux64, win64, darwin64 for x86_64; the FMI 3.0 name where 2.0 defines none)."""
+        if fmi_version == 2 and self.arch == "x86_64":
+            return {"windows": "win", "linux": "linux", "darwin": "darwin"}[self.system] + "64"
+        return self.name
+
+    @property
+    def names(self) -> tuple:
+        """The names --platforms accepts for it: its own and its FMI 2.0 folder's."""
+        return tuple(dict.fromkeys((self.name, self.folder(2))))
+
+    @property
+    def is_host(self) -> bool:
+        return self == host_platform()
+
+    def compiler(self) -> list[str] | None:
+        """Its compiler command: compiler() on this machine's platform, else <triple>-gcc on
+        PATH; None when not installed."""
+        if self.is_host:
+            return compiler()
+        found = shutil.which(f"{self.triple}-gcc")
+        return [found] if found else None
+
+    def missing_line(self) -> str:
+        return (f"no {self.name} binaries: {self.triple}-gcc not found "
+                f"(Debian/Ubuntu: apt-get install {self.package})")
+
+
+# reproducible DLLs: libgcc linked in (no libgcc_s DLL), no symbols, no time stamp, and a fixed
+# image base (the automatic one is a hash of the output path, here a temporary folder)
+_WINDOWS = ("-static-libgcc", "-s", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base")
+PLATFORMS = {p.name: p for p in (
+    Platform("x86_64", "linux", "x86_64-linux-gnu", "gcc-x86-64-linux-gnu", ".so", ("-fPIC",)),
+    # mingw-w64's C99 mode (__USE_MINGW_ANSI_STDIO) brings its own printf and strtod: %zu and
+    # the shortest round-tripping digits as on Linux; the DLL imports KERNEL32 and msvcrt only
+    Platform("x86_64", "windows", "x86_64-w64-mingw32", "gcc-mingw-w64-x86-64", ".dll", _WINDOWS,
+             ("-static-libgcc",), ("wine",), "wine64"),
+    Platform("aarch64", "linux", "aarch64-linux-gnu", "gcc-aarch64-linux-gnu", ".so", ("-fPIC",), (),
+             ("qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"), "qemu-user"),
+)}
+_ARCH = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64"}
+
+
+def host_platform() -> Platform:
+    """The platform of this machine: its entry in PLATFORMS, else one made for it (.so, -fPIC)."""
+    arch = _ARCH.get(_machine.machine().lower(), _machine.machine().lower())
+    system = {"win32": "windows", "cygwin": "windows"}.get(sys.platform, sys.platform.rstrip("0123456789"))
+    known = PLATFORMS.get(f"{arch}-{system}")
+    if known:
+        return known
+    return Platform(arch, system, "", "gcc", ".dylib" if system == "darwin" else ".so", ("-fPIC",))
+
+
+def platform(name: str) -> Platform:
+    """The platform a name of PLATFORMS names (its own or its FMI 2.0 folder's); ValueError
+    listing the accepted otherwise."""
+    for p in PLATFORMS.values():
+        if name in p.names:
+            return p
+    accepted = ", ".join(" or ".join(p.names) for p in PLATFORMS.values())
+    raise ValueError(f"unknown platform {name!r}; accepted: {accepted}")
+
+
+def available(platforms) -> tuple[list[Platform], list[str]]:
+    """(the platforms whose compiler is installed, one line per other naming its package)."""
+    found, missing = [], []
+    for p in platforms:
+        try:
+            command = p.compiler()
+        except CompilerError as e:   # this machine's: no gcc, or $CC names none
+            missing.append(str(e))
+            continue
+        if command:
+            found.append(p)
+        else:
+            missing.append(p.missing_line())
+    return found, missing
 
 
 class CompilerError(RuntimeError):
@@ -57,26 +166,30 @@ def compiler() -> list[str]:
 
 
 def compile_c(sources, output, *, shared=True, lto=False, include=(), defines=(), extra=(), libs=(),
-              cwd=None, command=None, flags=CFLAGS) -> Path:
-    """The one compile recipe of every compiled build (the native FMUs' binaries, their mingw
-    cross build, the Python builds' wrapper, the master's cached helpers, the test programs):
-    CFLAGS (its arithmetic) for every one, -fPIC for shared libraries (not for Windows DLLs).
+              cwd=None, command=None, flags=CFLAGS, target: Platform | None = None) -> Path:
+    """The one compile recipe of every compiled build (the native FMUs' binaries for each
+    platform, the Python builds' wrapper, the master's cached helpers, the test programs):
+    CFLAGS (its arithmetic) for every one, then the target platform's flags for a shared
+    library or a program (target: a PLATFORMS entry; default this machine's, with compiler()).
     lto: optimize across the files (FMU_BINARY_FLAGS), or with WITHOUT_LTO where the compiler or
     linker refuses -flto. With cwd, sources are named relative to it (no build folder path in the
-    binary). command: another compiler than compiler()'s (a cross compiler), as a list of words.
+    binary). command: another compiler than the target's, as a list of words.
     CompilerError on failure."""
     if lto:
         try:
             return compile_c(sources, output, shared=shared, include=include, defines=defines,
                              extra=(*FMU_BINARY_FLAGS, *extra), libs=libs, cwd=cwd, command=command,
-                             flags=flags)
+                             flags=flags, target=target)
         except CompilerError:
             extra = (*WITHOUT_LTO, *extra)
-    cmd = list(command) if command else compiler()
+    target = target or host_platform()
+    cmd = list(command) if command else target.compiler()
+    if not cmd:
+        raise CompilerError(target.missing_line())
     output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
-    pic = ["-fPIC"] if shared and not cmd[-1].endswith("mingw32-gcc") else []   # DLLs need none
-    cmd = [*cmd, *pic, *flags, *(["-shared"] if shared else []), "-o", str(output)]
+    own = target.shared_flags if shared else target.program_flags
+    cmd = [*cmd, *own, *flags, *(["-shared"] if shared else []), "-o", str(output)]
     cmd += [f"-I{i}" for i in include] + [f"-D{d}" for d in defines] + list(extra)
     cmd += [str(s) for s in sources] + list(libs) + ["-lm"]
     _run(cmd, cwd)

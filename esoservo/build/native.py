@@ -5,14 +5,17 @@ FMI layer (fmi_layer/c/, wrapper.layer_files: the one of every compiled build) i
 for all our FMUs, here over its physics backend. The generated headers (esoservo.build.headers)
 and the model description (esoservo.build.description) come from the same interface.py
 VARIABLES as the Python builds', so that the builds cannot differ in them; the binaries are
-compiled by the one recipe (esoservo.base.cc.compile_c, with link-time optimization).
+compiled by the one recipe (esoservo.base.cc.compile_c, with link-time optimization) for each
+platform of esoservo.base.cc.PLATFORMS asked for and whose compiler is installed: this machine's
+(the default of the functions here, what running needs) and, from `esoservo build`, every one
+found (Windows x86_64 with mingw-w64, Linux aarch64 with gcc-aarch64-linux-gnu).
 """
 from __future__ import annotations
 
 import hashlib
 import importlib
 import re
-import shutil
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -23,12 +26,6 @@ from esoservo.build import description
 from esoservo.build.headers import generated_headers, model_headers, servo_parameters_header
 from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
 
-MINGW = "x86_64-w64-mingw32-gcc"
-PLATFORMS = {2: {"linux": "linux64", "windows": "win64"},
-             3: {"linux": "x86_64-linux", "windows": "x86_64-windows"}}
-# reproducible DLLs: no symbols, no time stamp, and a fixed image base (the automatic one is a
-# hash of the output path, here a temporary folder)
-REPRODUCIBLE_DLL = ("-static-libgcc", "-s", "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base")
 
 
 class NativeBuildError(RuntimeError):
@@ -98,27 +95,28 @@ def compile_physics_probe(folder: Path, probe: Path) -> Path:
         raise NativeBuildError(str(e)) from None
 
 
+def binary_name(model: str, fmi_version: int, target: cc.Platform) -> str:
+    """The archive path of a binary: binaries/<folder of the FMI version>/<model><suffix>."""
+    return f"binaries/{target.folder(fmi_version)}/{model}{target.suffix}"
+
+
 def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
-                     windows: bool | None = None) -> dict[str, bytes]:
-    """{archive path: bytes} of the binaries: linux always, win64 where mingw-w64 is installed."""
+                     platforms=None) -> dict[str, bytes]:
+    """{archive path: bytes} of the binaries, one per platform (cc.Platform entries; default
+    this machine's), each compiled from the same sources/ by the one recipe."""
     src = Path(folder) / "sources"
     src.mkdir(parents=True, exist_ok=True)
     for name, text in files.items():
         (src / name).write_text(text)
     units = c_files(files)     # relative to src: the binary holds no path of this build
-    if windows is None:
-        windows = shutil.which(MINGW) is not None
-    targets = [("linux", f"{model}.so", None, ())]
-    if windows:
-        targets.append(("windows", f"{model}.dll", [shutil.which(MINGW) or MINGW], REPRODUCIBLE_DLL))
     out = {}
-    for platform, name, command, extra in targets:
+    for target in platforms or (cc.host_platform(),):
+        name = binary_name(model, fmi_version, target)
         try:
-            binary = cc.compile_c(units, Path(folder) / platform / name, lto=True, include=["."],
-                                  cwd=src, command=command, extra=extra)
+            binary = cc.compile_c(units, Path(folder) / name, lto=True, include=["."], cwd=src, target=target)
         except cc.CompilerError as e:
             raise NativeBuildError(str(e)) from None
-        out[f"binaries/{PLATFORMS[fmi_version][platform]}/{name}"] = binary.read_bytes()
+        out[name] = binary.read_bytes()
     return out
 
 
@@ -138,8 +136,9 @@ def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
 
 
 def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = None,
-                     windows: bool | None = None) -> Path:
-    """Build the native FMU of one of our models (FMI 2 or 3) into dest_dir."""
+                     platforms=None) -> Path:
+    """Build the native FMU of one of our models (FMI 2 or 3) into dest_dir, with a binary for
+    each of `platforms` (cc.Platform entries; default this machine's)."""
     if registry.check_fmi_version(fmi_version) not in registry.model(model).fmi_versions:
         raise ValueError(f"{model} is built for FMI {list(registry.model(model).fmi_versions)}, "
                          f"not {fmi_version}")
@@ -149,10 +148,23 @@ def build_native_fmu(model: str, fmi_version: int = 2, dest_dir: Path | None = N
     if fmi_version == 3:
         entries["sources/buildDescription.xml"] = description.build_description(model, c_files(files))
     with tempfile.TemporaryDirectory(prefix="esoservo_native_") as tmp:
-        entries.update(compile_binaries(model, fmi_version, files, Path(tmp), windows))
+        entries.update(compile_binaries(model, fmi_version, files, Path(tmp), platforms))
     return _write_zip_atomically(native_path(model, fmi_version, dest_dir), entries)
 
 
-def build_all_native(dest_dir: Path | None = None, versions=(2, 3)) -> list[Path]:
-    return [build_native_fmu(m, v, dest_dir) for v in versions for m, spec in registry.MODELS.items()
+def _say(line: str) -> None:
+    print(f"esoservo build: {line}", file=sys.stderr)
+
+
+def build_all_native(dest_dir: Path | None = None, versions=(2, 3), platforms=None, say=_say) -> list[Path]:
+    """Every native FMU of `versions`, with a binary for each of `platforms` (names of
+    cc.PLATFORMS; default this machine's) whose compiler is installed: one line to `say` for
+    each other, naming its package; NativeBuildError when none is."""
+    wanted = [cc.platform(name) for name in platforms] if platforms else [cc.host_platform()]
+    found, missing = cc.available(dict.fromkeys(wanted))
+    for line in missing:
+        say(line)
+    if not found:
+        raise NativeBuildError(f"no compiler for any platform asked for ({', '.join(p.name for p in wanted)})")
+    return [build_native_fmu(m, v, dest_dir, found) for v in versions for m, spec in registry.MODELS.items()
             if v in spec.fmi_versions]

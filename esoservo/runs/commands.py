@@ -34,10 +34,11 @@ def build(args):
     if args.fmi in ("3", "both"):
         from esoservo.build.python_fmi3 import build_all3
         fmus += build_all3(args.dest)
+    from esoservo.base.cc import PLATFORMS
     from esoservo.build.native import NativeBuildError, build_all_native
     versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
     try:
-        fmus += build_all_native(args.dest / "native", versions)
+        fmus += build_all_native(args.dest / "native", versions, args.platforms or list(PLATFORMS))
     except NativeBuildError as missing:
         print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
     for fmu in fmus:
