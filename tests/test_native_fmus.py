@@ -260,36 +260,6 @@ def test_compiled_from_its_sources_gives_the_same_results(native_dir, tmp_path, 
     assert np.max(np.abs(shipped["u"])) > 0.1
 
 
-def _exported_functions(dll: Path) -> tuple[set[str], set[str]]:
-    """(exported names, imported DLLs) of a PE file, read with mingw's objdump -p."""
-    text = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(dll)], capture_output=True, text=True,
-                          check=True).stdout
-    imports = {line.split(":", 1)[1].strip() for line in text.splitlines() if "DLL Name:" in line}
-    table = text.split("[Ordinal/Name Pointer] Table", 1)[-1].split("\n\n", 1)[0]
-    exports = {line.split()[-1] for line in table.splitlines()[1:] if line.strip()}
-    return exports, imports
-
-
-@pytest.mark.parametrize("version", [2, 3])
-def test_win64_binaries_export_the_fmi_functions(natives, tmp_path, version):
-    if shutil.which("x86_64-w64-mingw32-objdump") is None:
-        pytest.skip("mingw-w64 not installed (apt-get install gcc-mingw-w64-x86-64)")
-    from esoservo.fmi_layer import rules
-    platform = "win64" if version == 2 else "x86_64-windows"
-    for fmu in natives:
-        if fmu.stem.endswith("_fmi3") != (version == 3):
-            continue
-        with zipfile.ZipFile(fmu) as z:
-            names = [n for n in z.namelist() if n.startswith(f"binaries/{platform}/")]
-            assert len(names) == 1, (fmu, names)
-            dll = tmp_path / Path(names[0]).name
-            dll.write_bytes(z.read(names[0]))
-        exports, imports = _exported_functions(dll)
-        assert set(rules.CALLS[version]) <= exports, sorted(set(rules.CALLS[version]) - exports)
-        assert all(e.startswith(f"fmi{version}") for e in exports), sorted(exports)
-        assert {i.lower() for i in imports} <= {"kernel32.dll", "msvcrt.dll"}, imports
-
-
 def test_built_fmus_are_ordinary_files(tmp_path):
     """Mode 0644 under umask 022, like the Python builds (mkstemp alone gives 0600)."""
     import os

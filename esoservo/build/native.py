@@ -18,6 +18,7 @@ import re
 import sys
 import tempfile
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from esoservo import registry
@@ -109,15 +110,18 @@ def compile_binaries(model: str, fmi_version: int, files: dict, folder: Path,
     for name, text in files.items():
         (src / name).write_text(text)
     units = c_files(files)     # relative to src: the binary holds no path of this build
-    out = {}
-    for target in platforms or (cc.host_platform(),):
+
+    def compile_for(target):
         name = binary_name(model, fmi_version, target)
+        return name, cc.compile_c(units, Path(folder) / name, lto=True, include=["."], cwd=src,
+                                  target=target).read_bytes()
+    targets = list(platforms or (cc.host_platform(),))
+    # the compilers of the platforms side by side (each writes its own folder)
+    with ThreadPoolExecutor(max_workers=len(targets)) as pool:
         try:
-            binary = cc.compile_c(units, Path(folder) / name, lto=True, include=["."], cwd=src, target=target)
+            return dict(pool.map(compile_for, targets))
         except cc.CompilerError as e:
             raise NativeBuildError(str(e)) from None
-        out[name] = binary.read_bytes()
-    return out
 
 
 def _write_zip_atomically(path: Path, entries: dict[str, bytes]) -> Path:
