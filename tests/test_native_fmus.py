@@ -1,6 +1,7 @@
 """The native (C, Python-free) builds of our three FMUs, FMI 2.0 and 3.0 CS.
 
-They must be valid FMUs needing only libc/libm, equal to the Python builds per recorded
+They must be valid FMUs needing only libc/libm (this machine's binary here, the other
+platforms' in tests/test_platforms.py), equal to the Python builds per recorded
 step (the Python physics are the specification), equal between FMI 2 and FMI 3, rebuilt
 from their own sources by FMPy's helper with the same results, reproducible, and report
 errors with the statuses and messages of the contract (fmi_layer/rules.py)."""

@@ -336,10 +336,13 @@ def _hostile(runner, model):
 def test_untrusted_names_and_values_are_answered_alike_on_every_platform(runners, name, version):
     for model in MODELS:
         reference = _hostile(runners("x86_64-linux", version), model)
-        # refused where they must be: each hostile value fails initialization with its line
-        assert reference.count("exit initialization -> 3") + reference.count("-> 3, exit") >= \
-            sum(len(v) for v in HOSTILE[model].values()) - 2, reference
-        assert "log" in reference and "name NULL\n -> NULL" in reference
+        # refused where they must be, each with its line: the unusable names (NULL, empty,
+        # blank, not UTF-8 twice), values at initialization, bad inputs, illegal steps
+        assert reference.count(" -> NULL\n") == 5, reference
+        assert reference.count("exit initialization -> 3\n") >= 2, reference
+        assert reference.count("step 2\n") == 3 * len(INPUTS[model]), reference
+        assert reference.count("\nstep 3\n") == 5, reference
+        assert reference.count(" logStatusError: ") >= 13, reference
         assert _hostile(runners(name, version), model) == reference, (name, model)
 
 
@@ -373,3 +376,21 @@ def test_damaged_states_are_refused_alike_on_every_platform(runners, name, versi
 def _answers(text):
     """The host's lines but its numbers (those of the loop before: within BOUND, not equal)."""
     return [line for line in text.splitlines() if line.split(" ", 1)[0] not in MODELS]
+
+
+@pytest.mark.parametrize("version, kept", [(2, "linux64"), (3, "x86_64-linux")])
+def test_the_python_builds_keep_only_the_binary_behind_our_c_layer(tmp_path, version, kept):
+    """pythonfmu's own Windows (or other) libraries would apply none of our rules: left out;
+    Windows and aarch64 hosts take the native builds."""
+    from esoservo.build.wrapper import without_windows_binary
+    fmu = tmp_path / "X.fmu"
+    others = ["binaries/win64/X.dll", "binaries/x86_64-windows/X.dll", "binaries/darwin64/X.dylib",
+              "binaries/aarch64-linux/X.so", "binaries/linux64/X.so" if version == 3 else "binaries/x86_64-linux/X.so"]
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", f'<fmiModelDescription fmiVersion="{version}.0"/>')
+        for name in [f"binaries/{kept}/X.so", f"binaries/{kept}/X_pythonfmu.so", "resources/x.txt", *others]:
+            z.writestr(name, b"x")
+    without_windows_binary(fmu)
+    with zipfile.ZipFile(fmu) as z:
+        assert sorted(z.namelist()) == sorted(["modelDescription.xml", f"binaries/{kept}/X.so",
+                                               f"binaries/{kept}/X_pythonfmu.so", "resources/x.txt"])

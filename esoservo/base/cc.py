@@ -101,7 +101,7 @@ PLATFORMS = {p.name: p for p in (
     # mingw-w64's C99 mode (__USE_MINGW_ANSI_STDIO) brings its own printf and strtod: %zu and
     # the shortest round-tripping digits as on Linux; the DLL imports KERNEL32 and msvcrt only
     Platform("x86_64", "windows", "x86_64-w64-mingw32", "gcc-mingw-w64-x86-64", ".dll", _WINDOWS,
-             ("-static-libgcc",), ("wine",), "wine64"),
+             ("-static-libgcc",), ("wine",), "wine"),   # wine: the wine and wineserver commands over wine64
     Platform("aarch64", "linux", "aarch64-linux-gnu", "gcc-aarch64-linux-gnu", ".so", ("-fPIC",), (),
              ("qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"), "qemu-user"),
 )}

@@ -278,12 +278,15 @@ NO_COMPILER = ("no C compiler: building an FMU needs one for its C FMI layer ($C
 
 
 def without_windows_binary(fmu_path) -> Path:
-    """Drop pythonfmu(3)'s own Windows library from a Python build: no C layer stands in front of
-    it (none is compiled for Windows), so it would apply none of the rules. Windows hosts take
-    the native builds (esoservo build-native), cross-compiled for win64 where mingw exists."""
+    """Drop pythonfmu(3)'s own libraries for Windows (and every platform but Linux x86_64) from a
+    Python build: no C layer stands in front of them (the wrapper is built for this Linux only),
+    so they would apply none of the rules. Windows and aarch64 hosts take the native builds
+    (`esoservo build`: fmus/native/, a binary for each platform whose cross compiler is found)."""
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zf:
-        drop = [n for n in zf.namelist() if n.startswith(("binaries/win", "binaries/x86_64-windows"))]
+        version = fmi_version_of(zf.read("modelDescription.xml"))
+        drop = [n for n in zf.namelist()
+                if n.startswith("binaries/") and not n.startswith(f"binaries/{PLATFORM_DIR[version]}/")]
         if not drop:
             return fmu_path
         with tempfile.TemporaryDirectory(prefix="native_fmu_") as tmp:

@@ -402,8 +402,8 @@ static void hostile(Fmu *f, double h)
     for (k = 0; k < f->n_settings; k++) {   /* each value alone, then initialization */
         const Setting *v = &f->settings[k];
         s = start(f, "v", v);
-        printf("set %c%u=%.17g -> %d", v->type, v->vr, v->value, s);
-        printf(", exit initialization -> %d\n", s > 1 ? -1 : exit_initialization(f));
+        printf("set %c%u=%.17g -> %d\n", v->type, v->vr, v->value, s);
+        printf("exit initialization -> %d\n", s > 1 ? -1 : exit_initialization(f));
         if (f->c) free_instance(f);
     }
     for (k = 0; k < f->n_inputs; k++) {     /* each input NaN, inf, then a step */
@@ -414,8 +414,9 @@ static void hostile(Fmu *f, double h)
             g.n_settings = 0;
             s = start(&g, "i", NULL);
             if (s <= 1) s = exit_initialization(&g);
-            printf("input %u=%g: init %d, set %d", f->inputs[k], bad[b], s, set_real(&g, &f->inputs[k], 1, &bad[b]));
-            printf(", step %d\n", do_step(&g, 0.0, h));
+            printf("input %u=%g: init %d\n", f->inputs[k], bad[b], s);
+            printf("set %d\n", set_real(&g, &f->inputs[k], 1, &bad[b]));
+            printf("step %d\n", do_step(&g, 0.0, h));
             free_instance(&g);
         }
     }
@@ -428,13 +429,13 @@ static void hostile(Fmu *f, double h)
         for (k = 0; k < sizeof steps / sizeof steps[0]; k++) {
             s = start(&g, "s", NULL);
             if (s <= 1) s = exit_initialization(&g);
-            printf("step t=%g h=%g: init %d, step %d\n", steps[k][0], steps[k][1], s,
-                   do_step(&g, steps[k][0], steps[k][1]));
+            printf("step t=%g h=%g: init %d\n", steps[k][0], steps[k][1], s);
+            printf("step %d\n", do_step(&g, steps[k][0], steps[k][1]));
             free_instance(&g);
         }
         start(&g, "r", NULL);
-        printf("unknown vrs: set %d", set_real(&g, unknown, 2, x));
-        printf(", get %d\n", get_real(&g, unknown, 2, x));
+        printf("unknown vrs: set %d\n", set_real(&g, unknown, 2, x));
+        printf("get %d\n", get_real(&g, unknown, 2, x));
         free_instance(&g);
     }
 }
