@@ -9,12 +9,14 @@ agree bit for bit (every printed step, every output). The Windows DLL takes tanh
 (wine's under wine; on Windows, Microsoft's) and sin, cos, exp, log, pow from mingw-w64's static
 libmingwex, whose last bit differs from glibc's for some arguments (tanh(0.3) is 1 ulp apart).
 Measured under wine, as the largest difference of an output over a run relative to that
-output's largest magnitude: DCMotor at u = 2 V for 1 s 9.6e-17 (one ulp of tau_friction at a
-few steps; theta_true equal); the closed loop with a sine reference, noise and encoder for
-0.5 s 9.3e-13 (in the ESO's disturbance estimate xhat3: the ulps are amplified at each velocity
-reversal, where the friction's tanh(l2 omega), l2 = 700 s/rad, is steep; 2.8e-12 after 2 s).
-Stated and tested: OPEN_LOOP_BOUND for the motor and for a state restored from the same bytes,
-LOOP_BOUND for the closed loop. Statuses and every logged line are the same bytes everywhere.
+output's largest magnitude (every output, every step): DCMotor at u = 2 V for 1 s 9.6e-17 (one
+ulp of tau_friction at a few steps; theta_true equal); the closed loop with a sine reference,
+noise and encoder for 0.5 s 9.3e-13 (in the ESO's disturbance estimate xhat3: the ulps are
+amplified at each velocity reversal, where the friction's tanh(l2 omega), l2 = 700 s/rad, is
+steep; it grows with the horizon: 2.8e-12 after 2 s); its 0.25 s continuation from a state
+saved on linux64 1.4e-13, and from one saved under wine and continued on linux64 5.5e-13.
+Tested: BOUND (the issue's 1e-12) on these runs. Statuses and every logged line are the same
+bytes everywhere.
 
 Each test skips with the reason when a platform's cross compiler or emulator is missing
 (.ci/run installs them); the untrusted-input runs (names, values, states) are in the slow set.
@@ -37,9 +39,7 @@ HOST = Path(__file__).resolve().parent / "c" / "platform_host.c"
 H = 2e-4                 # s, the communication step
 MOTOR_STEPS = 5000       # 1 s
 LOOP_STEPS = 2500        # 0.5 s
-# relative to the output's largest magnitude over the run (see the docstring for the measured)
-OPEN_LOOP_BOUND = 1e-12
-LOOP_BOUND = 1e-11
+BOUND = 1e-12   # relative to the output's largest magnitude over the run (the docstring: measured)
 MODELS = ("Trajectory", "DCMotor", "ESOController")   # the host's order
 # what the host reads and writes of each model, by name (the value references come from the FMU)
 OUTPUTS = {"Trajectory": ("x1d", "dx1d", "ddx1d"),
@@ -208,7 +208,7 @@ def _compare(reference, other, name, bound):
 def test_dcmotor_at_2V_for_1s_agrees_with_linux64(runners, name, version):
     reference = runners("x86_64-linux", version).run("motor", MOTOR_STEPS)
     other = runners(name, version).run("motor", MOTOR_STEPS)
-    _compare(reference, other, name, OPEN_LOOP_BOUND)
+    _compare(reference, other, name, BOUND)
     theta = {p: _numbers(t)["DCMotor", MOTOR_STEPS][3] for p, t in (("linux64", reference), (name, other))}
     assert abs(theta[name] - theta["linux64"]) <= 1e-12 * abs(theta["linux64"]), theta   # the issue's
 
@@ -217,7 +217,7 @@ def test_dcmotor_at_2V_for_1s_agrees_with_linux64(runners, name, version):
 @pytest.mark.parametrize("name", OTHERS)
 def test_the_closed_loop_of_the_three_agrees_with_linux64(runners, name, version):
     reference = runners("x86_64-linux", version).run("loop", LOOP_STEPS)
-    difference = _compare(reference, runners(name, version).run("loop", LOOP_STEPS), name, LOOP_BOUND)
+    difference = _compare(reference, runners(name, version).run("loop", LOOP_STEPS), name, BOUND)
     if name == "x86_64-windows":
         assert difference > 0.0      # as the docstring says: not bit for bit (else say so there)
     u = np.array([v[1] for (label, _), v in _numbers(reference).items() if label == "ESOController"])
@@ -234,11 +234,11 @@ def test_a_state_saved_on_linux64_continues_alike_on_the_other_platforms(runners
     continued = linux.run("save", LOOP_STEPS // 2, "states.bin").split("saved\n", 1)[1]
     shutil.copy(linux.work / "states.bin", other.work / "states.bin")
     restored = other.run("restore", LOOP_STEPS // 2, "states.bin").split("saved\n", 1)[1]
-    _compare(continued, restored, name, OPEN_LOOP_BOUND)
+    _compare(continued, restored, name, BOUND)
     theirs = other.run("save", LOOP_STEPS // 2, "mine.bin").split("saved\n", 1)[1]
     shutil.copy(other.work / "mine.bin", linux.work / "theirs.bin")
     back = linux.run("restore", LOOP_STEPS // 2, "theirs.bin").split("saved\n", 1)[1]
-    _compare(theirs, back, name, OPEN_LOOP_BOUND)
+    _compare(theirs, back, name, BOUND)
 
 
 # ---- what each binary needs and exports -----------------------------------------------------
@@ -374,7 +374,7 @@ def test_damaged_states_are_refused_alike_on_every_platform(runners, name, versi
 
 
 def _answers(text):
-    """The host's lines but its numbers (those of the loop before: within BOUND, not equal)."""
+    """The host's lines but its numbers (those of the loop before: within BOUND on Windows, not equal)."""
     return [line for line in text.splitlines() if line.split(" ", 1)[0] not in MODELS]
 
 
