@@ -53,7 +53,8 @@ SETTINGS = {"Trajectory": {"shape": 1, "amplitude": 0.5, "omega": 6.0},
 # untrusted values, each alone at initialization (a Real parameter, an Integer, a bound)
 HOSTILE = {"Trajectory": {"amplitude": (float("nan"), float("inf")), "shape": (-1, 2 ** 31 - 1),
                           "duration": (-1.0, 0.0)},
-           "DCMotor": {"m": (float("nan"), -1.0, 0.0, 1e308), "noise_seed": (-2 ** 31,), "h_internal": (1e-300,),
+           "DCMotor": {"m": (float("nan"), -1.0, -0.30000000000000004, 0.0, 1e308),   # 17 digits in a line
+                       "noise_seed": (-2 ** 31,), "h_internal": (1e-300,),
                        "encoder_counts": (-5,)},
            "ESOController": {"Ts": (0.0, float("-inf")), "law": (-1, 99), "alpha": (float("nan"),),
                              "saturate": (2,), "u_min": (13.0,)}}
