@@ -72,8 +72,8 @@ def _platform(name):
     target = cc.platform(name)
     if not target.compiler():
         pytest.skip(f"{target.triple}-gcc not installed (apt-get install {target.package})")
-    if target.emulator and shutil.which(target.emulator[0]) is None:
-        pytest.skip(f"{target.emulator[0]} not installed (apt-get install {target.emulator_package})")
+    if target.runner and shutil.which(target.runner[0]) is None:
+        pytest.skip(f"{target.runner[0]} not installed (apt-get install {target.emulator_package})")
     return target
 
 
@@ -117,7 +117,7 @@ class Runner:
         # pipes and hold them open after the run (seen: runs of 3 s and hangs)
         out, err = self.work / "stdout.txt", self.work / "stderr.txt"
         with open(out, "wb") as stdout, open(err, "wb") as stderr:
-            done = subprocess.run([*self.target.emulator, str(self.exe), *self.argv(mode, steps, *files, settings=settings)],
+            done = subprocess.run([*self.target.runner, str(self.exe), *self.argv(mode, steps, *files, settings=settings)],
                                   cwd=self.work, stdin=subprocess.DEVNULL, stdout=stdout, stderr=stderr,
                                   timeout=timeout, env=_wine(self.work.parent) if self.target.system == "windows" else None)
         assert done.returncode == 0, (self.target.name, mode, done.returncode, err.read_text(errors="replace")[-2000:])

@@ -54,9 +54,9 @@ class Platform:
     triple: str                # the GNU target of its cross compiler: <triple>-gcc
     package: str               # the Debian package bringing that compiler
     suffix: str                # of its shared libraries
-    shared_flags: tuple        # for a shared library (after CFLAGS)
-    program_flags: tuple = ()  # for a program
-    emulator: tuple = ()       # runs its programs on an x86_64 Linux machine (() natively)
+    shared_flags: tuple        # for a shared library (with CFLAGS)
+    program_flags: tuple = ()  # for a program (with CFLAGS)
+    emulator: tuple = ()       # runs its programs on an x86_64 Linux machine (see runner)
     emulator_package: str = ""
 
     @property
@@ -79,6 +79,12 @@ class Platform:
     @property
     def is_host(self) -> bool:
         return self == host_platform()
+
+    @property
+    def runner(self) -> tuple:
+        """The command words before a program of this platform to run it here: none on this
+        machine's platform, else its emulator."""
+        return () if self.is_host else self.emulator
 
     def compiler(self) -> list[str] | None:
         """Its compiler command: compiler() on this machine's platform, else <triple>-gcc on

@@ -28,7 +28,6 @@ from esoservo.build.headers import generated_headers, model_headers, servo_param
 from esoservo.build.wrapper import LAYER_DIR, layer_files   # the one C FMI layer
 
 
-
 class NativeBuildError(RuntimeError):
     """A native FMU cannot be built (no C compiler, a compile error)."""
 
