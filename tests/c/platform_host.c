@@ -85,7 +85,7 @@ static Function symbol(const Fmu *f, const char *name)
     return fn;
 }
 
-/* a function of the FMU's version: name without its fmi2 / fmi3 prefix */
+/* the FMU's function `name` as a pointer of `type` (exit 2 when the binary has none) */
 #define CALL(f, type, name) ((type)symbol(f, name))
 
 /* ---- logging: every line the FMU gives a host, as data -------------------------------- */
