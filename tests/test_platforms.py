@@ -395,3 +395,17 @@ def test_the_python_builds_keep_only_the_binary_behind_our_c_layer(tmp_path, ver
     with zipfile.ZipFile(fmu) as z:
         assert sorted(z.namelist()) == sorted(["modelDescription.xml", f"binaries/{kept}/X.so",
                                                f"binaries/{kept}/X_pythonfmu.so", "resources/x.txt"])
+
+
+@pytest.mark.parametrize("given, asked", [([], list(cc.PLATFORMS)), (["--platforms", "win64,aarch64-linux"],
+                                                                     ["x86_64-windows", "aarch64-linux"])])
+def test_esoservo_build_asks_for_every_platform_unless_told(tmp_path, monkeypatch, given, asked):
+    """The command's wiring (the builds themselves are stood in for: tested above)."""
+    import esoservo.build.native as native
+    import esoservo.build.python_fmi2 as python_fmi2
+    from esoservo.cli import main
+    seen = []
+    monkeypatch.setattr(python_fmi2, "build_all", lambda dest: [])
+    monkeypatch.setattr(native, "build_all_native", lambda dest, versions, platforms: seen.append(platforms) or [])
+    assert main(["build", "--out", str(tmp_path), "--fmi", "2", *given]) in (0, None)
+    assert seen == [asked]
