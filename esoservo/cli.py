@@ -26,6 +26,7 @@ import importlib
 import sys
 from pathlib import Path
 
+from esoservo.base.arguments import Parser   # no abbreviations, subcommands' own usage
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS
 from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS   # the one list of laws
@@ -59,9 +60,10 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> Parser:
+    """esoservo's parser with every subcommand (tests/test_cli_abbrev.py walks them)."""
+    parser = Parser(prog="esoservo", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"esoservo {_version()}",
                         help="print esoservo's version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -147,7 +149,11 @@ def main(argv=None) -> int:
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
                    help="copy them into DIR/scenarios and DIR/scenarios/studies (existing files are kept)")
     _tune_parsers(sub)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
 
     from esoservo.cosim import interrupt
     from esoservo.base.tempdirs import remove_leftovers

@@ -6,16 +6,16 @@ Exit status: 0 done, 1 the run failed (partial results written), 2 configuration
 (or an unusable --out), 130 / 143 interrupted by SIGINT / SIGTERM (partial results written).
 """
 
-import argparse
 import sys
 
+from ..base.arguments import Parser   # no abbreviated options
 from . import interrupt
 from .errors import ConfigurationError, CosimError, Interrupted
 from .scenario import check_output, load_scenario, output_size_of, run_scenario
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m esoservo.cosim", description="Run a co-simulation scenario.")
+    p = Parser(prog="python -m esoservo.cosim", description="Run a co-simulation scenario.")
     p.add_argument("scenario", help="TOML scenario file")
     p.add_argument("--out", help="folder for result.csv and run.json")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
