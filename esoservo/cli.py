@@ -73,6 +73,8 @@ def build_parser() -> Parser:
                    "builds go to DIR/native/)")
     p.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2 (Model.fmu), 3 (Model_fmi3.fmu) or both (default)")
+    p.add_argument("--force", action="store_true", help="rebuild every FMU, also those whose "
+                   "sources did not change since their build (X.fmu.stamp beside each)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
     p.add_argument("scenario", type=Path, help="a TOML scenario, an .ssp or an .ssd; or the name "
                    "of a shipped scenario (esoservo scenarios lists them)")

@@ -78,7 +78,8 @@ def test_two_reproduce_at_once_both_succeed_and_one_out_is_not_shared(tmp_path):
     results = [p.communicate(timeout=300) + (p.returncode,) for p in (first, second, third)]
     for out, err, rc in results[:2]:
         assert rc == 0, err
-        assert out.count("built ") >= 3 and "fig8_beta_hat.png" in out
+        # each FMU built, or found up to date (esoservo/build/stamp.py) when the other built it
+        assert out.count("built ") + out.count("up to date ") >= 3 and "fig8_beta_hat.png" in out
     out, err, rc = results[2]
     assert rc == 2 and "in use by another run" in err and "Traceback" not in err
     for folder in ("a", "b"):

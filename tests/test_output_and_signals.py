@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy
 import pytest
 
 from esoservo.cosim import read_csv
@@ -264,7 +265,7 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     end = time.monotonic() + 120
     while time.monotonic() < end:
-        parts = glob.glob(str(out / "*" / ".result.csv.*.part"))
+        parts = glob.glob(str(out / "*" / ".result.npy.*.part"))   # reproduce records .npy
         if parts and os.path.getsize(parts[0]) > 100_000:
             break
         time.sleep(0.02)
@@ -280,9 +281,9 @@ def test_sigterm_to_reproduce_stops_its_workers_cleanly(tmp_path):
     assert written                                   # the running cases kept their rows
     for run_json in written:
         doc = json.loads(Path(run_json).read_text())
-        csv_file = Path(run_json).with_name("result.csv")
-        assert doc["files"]["result.csv"]["sha256"] == sha256(csv_file)
-        assert len(read_csv(csv_file)) == doc["files"]["result.csv"]["rows"]
+        npy_file = Path(run_json).with_name("result.npy")
+        assert doc["files"]["result.npy"]["sha256"] == sha256(npy_file)
+        assert len(numpy.load(npy_file)) == doc["files"]["result.npy"]["rows"]
     assert not (out / "run.json").exists()           # the paper's set is not complete
 
 

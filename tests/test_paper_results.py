@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from esoservo.cosim import read_csv
-from esoservo.runs.reproduce import PAPER_RUNS, reproduce
+from esoservo.runs.reproduce import PAPER_RUNS, RESULT_FILE, read_result, reproduce
 
 pytestmark = pytest.mark.slow   # about 3 minutes on 2 cores: `pytest -m slow`
 
@@ -21,7 +20,7 @@ def paper(tmp_path_factory):
 
 
 def error(out, name):
-    r = read_csv(out / name / "result.csv")
+    r = read_result(out / name / RESULT_FILE)
     return r.time, r["controller.z1"]
 
 
@@ -71,7 +70,7 @@ def test_ofceso_error_decays_in_case_2_while_beta_hat_grows(paper):
     # With f = sin t the ESO lags the disturbance by about 3 f'/(m w0) = 0.15 rad/s2;
     # the error shrinks as beta_hat grows towards that residual.
     out, _ = paper
-    r = read_csv(out / "case2_ofceso" / "result.csv")
+    r = read_result(out / "case2_ofceso" / RESULT_FILE)
     t, z1, bh = r.time, r["controller.z1"], r["controller.beta_hat"]
     early = np.max(np.abs(z1[(t > 10.0) & (t < 20.0)]))
     late = np.max(np.abs(z1[t > 90.0]))
@@ -81,7 +80,7 @@ def test_ofceso_error_decays_in_case_2_while_beta_hat_grows(paper):
 
 def test_beta_hat_of_case_1_settles(paper):
     out, _ = paper
-    r = read_csv(out / "case1_ofceso" / "result.csv")
+    r = read_result(out / "case1_ofceso" / RESULT_FILE)
     bh = r["controller.beta_hat"]
     assert bh[-1] > 0.0
     assert abs(bh[-1] - bh[r.time >= 40.0][0]) < 0.01 * bh[-1]

@@ -29,19 +29,18 @@ def build(args):
     except CompilerError as missing:
         print(f"esoservo build: {missing}", file=sys.stderr)
         return 2
-    from esoservo.build.python_fmi2 import build_all
-    fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
-    if args.fmi in ("3", "both"):
-        from esoservo.build.python_fmi3 import build_all3
-        fmus += build_all3(args.dest)
-    from esoservo.build.native import NativeBuildError, build_all_native
+    # each FMU built only when what it is built from changed (build/stamp.py), or --force
+    from esoservo.build import stamp
+    from esoservo.build.native import NativeBuildError
     versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+
+    def report(fmu, built):
+        print(stamp.report_line(fmu, built), flush=True)
+    stamp.build_all(args.dest, versions, ("python",), args.force, report)
     try:
-        fmus += build_all_native(args.dest / "native", versions)
+        stamp.build_all(args.dest, versions, ("native",), args.force, report)
     except NativeBuildError as missing:
         print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
-    for fmu in fmus:
-        print(f"built {fmu}")
 
 
 def run(args):

@@ -17,6 +17,8 @@ PAPER_LAWS = [law for law in LAWS if law.in_paper]
 COLORS = dict(zip((law.key for law in PAPER_LAWS), ("tab:red", "tab:blue", "tab:green")))
 SWITCHING = [law.key for law in PAPER_LAWS if law.robust_gain]   # figs 3, 4, 6, 7: their inputs
 ADAPTIVE = next(law.key for law in PAPER_LAWS if law.robust_gain == "adaptive")   # figs 1, 8
+# the columns paper_figures reads (what reproduce records of each case)
+PAPER_COLUMNS = ("reference.x1d", "controller.z1", "controller.u", "controller.beta_hat")
 
 
 def _save(fig, path: Path, formats=None) -> list[Path] | Path:

@@ -6,7 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from esoservo import registry
-from esoservo.build.native import build_native_fmu, native_path
+from esoservo.build import stamp
+from esoservo.build.native import native_path
 
 
 def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
@@ -23,15 +24,14 @@ def native_counterpart(fmu_path, native_dir: Path | None = None) -> Path | None:
 
 def use_native(scenario, native_dir: Path | None = None):
     """Point every instance of one of our FMUs in a loaded scenario at its native build
-    (built there if missing); other FMUs are left alone, so mixed systems stay mixed."""
+    (built there if missing or stale: esoservo.build.stamp); other FMUs are left alone, so mixed systems stay mixed."""
     from esoservo.cosim.system import checked_model_description
     system = scenario.system
     for spec in system.instances.values():
         target = native_counterpart(spec.fmu_path, native_dir)
         if target is None:
             continue
-        if not target.is_file():
-            build_native_fmu(*registry.our_fmu_name(target.name), target.parent)
+        stamp.on_use(target, "native")   # built there if missing or stale
         spec.fmu_path = str(target)
         spec.model_description = checked_model_description(str(target), spec.name)
     return scenario

@@ -1,9 +1,16 @@
-"""`esoservo reproduce`: build the FMUs, run the paper's six cases in parallel processes (each
-one run of runs/run.py), write the paper's figures, metrics.md and metrics.json."""
+"""`esoservo reproduce`: build our FMUs whose sources changed (esoservo.build.stamp), run the
+paper's six cases in parallel processes (each one run of runs/run.py, recording what the
+figures need as result.npy), write the paper's figures, metrics.md and metrics.json.
+
+Ctrl-C (SIGINT) or SIGTERM stops the running cases (each writes its partial result) and starts
+no other: the parent tells the workers through an Event and a worker interrupted once starts
+nothing more."""
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -15,31 +22,126 @@ from esoservo.runs.commandline import release_fmus
 from esoservo.runs.run import run_one
 
 PAPER_RUNS = [f"case{c}_{law.key}" for c in (1, 2) for law in LAWS if law.in_paper]
+# each case records what the figures read (figures.PAPER_COLUMNS, every sample) as NumPy:
+# 40 bytes a row against about 170 for the scenarios' ten columns as CSV; the metrics come from
+# every macro step as the run streams (runs/metrics.MetricsSink), whatever is recorded
+RESULT_FILE = "result.npy"
+
+_stop = [None]        # the pool's Event, set once the parent is interrupted
+_stopped = [False]    # this worker was interrupted: it starts no further case
+_running = [False]    # a case is running in this worker
+
+
+def _init_worker(stop) -> None:
+    """A pool worker: our SIGINT/SIGTERM handling (esoservo.cosim.interrupt) while a case runs;
+    a signal between cases (waiting for the next one) only stops it from starting another."""
+    from esoservo.cosim import interrupt
+    interrupt.install()
+    during_a_run = {s: signal.getsignal(s) for s in interrupt.SIGNALS}
+
+    def on_signal(signum, frame):
+        _stopped[0] = True
+        if _running[0]:
+            during_a_run[signum](signum, frame)
+    for s in interrupt.SIGNALS:
+        signal.signal(s, on_signal)
+    _stop[0] = stop
+
+
+def _interrupted() -> bool:
+    return _stopped[0] or (_stop[0] is not None and _stop[0].is_set())
 
 
 def _reproduce_worker(args):
+    """(name, metrics) of one case; (name, None) when reproduce was interrupted before it began."""
     from esoservo.base import tempdirs
-    from esoservo.cosim import interrupt
-    interrupt.install()   # a worker stops cleanly on SIGINT/SIGTERM too
     name, out_dir, overrides, native, scenario_dir, fmus = args
+    if _interrupted():
+        return name, None
+    _running[0] = True
     try:
         return name, run_one(Path(scenario_dir) / f"{name}.toml", Path(out_dir) / name, overrides,
-                             progress=False, native=native, fmus=fmus)
+                             progress=False, native=native, fmus=fmus, result_file=RESULT_FILE)
+    except KeyboardInterrupt:   # esoservo's Interrupted too: no other case starts anywhere
+        _stopped[0] = True
+        if _stop[0] is not None:
+            _stop[0].set()
+        raise
     finally:   # a pool's worker process ends without running atexit: clean up now
+        _running[0] = False
         release_fmus()
         tempdirs.remove_all()
+
+
+def _case_line(name: str, m: dict) -> str:
+    return f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s"
+
+
+def _say(line: str) -> None:
+    """A line on stdout that a progress bar on stderr (tqdm) leaves intact."""
+    from tqdm import tqdm
+    tqdm.write(line, file=sys.stdout)
+
+
+def _run_cases(work, jobs: int) -> dict:
+    """{name: metrics} of the cases in `work`, `jobs` at a time; a line as each one ends and a
+    progress bar on a terminal (esoservo.base.progress). Ctrl-C / SIGTERM: the running cases
+    stop (each writes its partial result), no other starts, and the interrupt is raised."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from esoservo.base.progress import progress
+    done = {}
+    with progress(total=len(work), desc="reproduce", unit="run") as bar:
+        if jobs <= 1:
+            _stop[0], _stopped[0] = None, False
+            for item in work:
+                name, m = _reproduce_worker(item)
+                done[name] = m
+                bar.update(1)
+                _say(_case_line(name, m))
+            return done
+        context = multiprocessing.get_context()
+        stop = context.Event()
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker,
+                                 initargs=(stop,)) as pool:
+            pending = {pool.submit(_reproduce_worker, item) for item in work}
+            try:
+                while pending:
+                    finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        name, m = future.result()
+                        done[name] = m
+                        bar.update(1)
+                        _say(_case_line(name, m))
+                    if not finished and hasattr(bar, "refresh"):
+                        bar.refresh()   # a drawn bar's clock moves between cases
+            except KeyboardInterrupt:
+                # first: no worker starts another case; then stop the running ones (SIGTERM: a
+                # worker that got Ctrl-C's SIGINT as well stops once, cleanly); each writes its
+                # partial result
+                stop.set()
+                for future in pending:
+                    future.cancel()
+                for process in list(getattr(pool, "_processes", {}).values()):
+                    try:
+                        os.kill(process.pid, signal.SIGTERM)
+                    except (OSError, AttributeError):
+                        pass
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+    return done
 
 
 def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
               build: bool = True, native: bool = False, scenario_dir: Path = SCENARIO_DIR,
               fmus: Path | None = None, formats=("png",)) -> dict:
-    """Build the FMUs, run the paper's six cases (in parallel processes), write figures and metrics.md.
+    """Build the FMUs whose sources changed (esoservo.build.stamp), run the paper's six cases (in
+    parallel processes), write figures, metrics.md and metrics.json.
 
     scenario_dir: the folder of the paper's scenarios (default: the shipped ones). Our FMUs are
     built into `fmus` (default: ./fmus for the shipped scenarios, else the fmus/ folder beside
     scenario_dir, which its scenarios name as ../fmus/...)."""
-    from esoservo.cosim import read_csv
-    from esoservo.runs.figures import paper_figures
+    from esoservo.runs.figures import PAPER_COLUMNS, paper_figures
     from esoservo.runs.metrics import markdown_table
 
     from esoservo.cosim.outdir import OutputFolder
@@ -53,38 +155,15 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         else:
             fmu_dir = Path(scenario_dir).absolute().parent / "fmus"
         if build:
-            from esoservo.build.python_fmi2 import build_all
-            for fmu in build_all(fmu_dir):
-                print(f"built {fmu}")
-            if native:
-                from esoservo.build.native import build_all_native
-                for fmu in build_all_native(fmu_dir / "native", versions=(2,)):
-                    print(f"built {fmu}")
-        work = [(name, str(out_dir), overrides or {}, native, str(scenario_dir), str(fmu_dir))
+            from esoservo.build import stamp
+            stamp.build_all(fmu_dir, versions=(2,), kinds=("python", "native") if native else ("python",),
+                            report=lambda fmu, built: print(stamp.report_line(fmu, built), flush=True))
+        overrides = {"simulation.record": ", ".join(PAPER_COLUMNS), **(overrides or {})}
+        work = [(name, str(out_dir), overrides, native, str(scenario_dir), str(fmu_dir))
                 for name in PAPER_RUNS]
-        metrics = {}
-        if jobs > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                try:
-                    for name, m in pool.map(_reproduce_worker, work):
-                        metrics[name] = m
-                        print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-                except KeyboardInterrupt:
-                    # stop the workers too (SIGTERM: a worker that got Ctrl-C's SIGINT as
-                    # well stops once, cleanly); each writes its partial result
-                    for process in list(getattr(pool, "_processes", {}).values()):
-                        try:
-                            os.kill(process.pid, signal.SIGTERM)
-                        except (OSError, AttributeError):
-                            pass
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    raise
-        else:
-            for item in work:
-                name, m = _reproduce_worker(item)
-                metrics[name] = m
-                print(f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s")
-        results = {name: read_csv(out_dir / name / "result.csv") for name in PAPER_RUNS}
+        done = _run_cases(work, jobs)
+        metrics = {name: done[name] for name in PAPER_RUNS}
+        results = {name: read_result(out_dir / name / RESULT_FILE) for name in PAPER_RUNS}
         figures = paper_figures(results, out_dir, formats)
         table = ("# Metrics of the paper's six runs\n\nUnits: rad, V, rad/s2, s. z1 = x1d - theta "
                  "(the controller's tracking error); RMS after 5 s; chattering = mean |u_k - u_(k-1)| "
@@ -97,8 +176,15 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         for name in PAPER_RUNS:   # each case's own run.json names (and checks) its files
             folder.add(f"{name}/run.json")
         folder.finish({"command": "reproduce", "runs": PAPER_RUNS, "completed": True,
-                       "overrides": overrides or {}})
+                       "overrides": overrides})
     print(table)
     for f in figures:
         print(f"wrote {f}")
     return metrics
+
+
+def read_result(path):
+    """A case's result.npy (numpy.load) as an esoservo.cosim Result."""
+    import numpy as np
+    from esoservo.cosim.result import Result
+    return Result(np.load(path), {"source": str(path)})

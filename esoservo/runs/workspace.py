@@ -7,8 +7,9 @@ works. Two rules make the shipped files usable from any folder:
 - a scenario or study path that does not exist is looked up among the shipped ones, by its
   name (`scenarios/case1_pid.toml`, `case1_pid.toml` and `case1_pid` all name it);
 - an FMU that a shipped file names (`../fmus/DCMotor.fmu`, beside the shipped scenarios) is taken
-  from the FMU folder instead (default ./fmus), and one of ours that is missing there is
-  built there on first use, with a line saying so.
+  from the FMU folder instead (default ./fmus), and one of ours that is missing there, or was
+  built by us from sources that changed since (esoservo.build.stamp), is built there before
+  the run, with a line saying so.
 """
 from __future__ import annotations
 
@@ -64,14 +65,14 @@ def missing_line(path, kind: str) -> str:
 
 def locate_fmu(path: str, fmus: str) -> str:
     """An FMU path named by a scenario -> the file to load: one that a shipped file names is
-    taken from the FMU folder `fmus`; one of ours missing in `fmus` is built there first."""
+    taken from the FMU folder `fmus`; one of ours missing or stale in `fmus` is built there first."""
     target = Path(path)
     if target.is_relative_to(_SHIPPED_FMUS):
         target = Path(fmus) / target.relative_to(_SHIPPED_FMUS)
     from esoservo.registry import our_fmu_name
     ours = our_fmu_name(target.name)
-    if ours is not None and not target.is_file() and target.parent == Path(fmus):
-        _build_first_use(target, *ours)
+    if ours is not None and target.parent == Path(fmus):
+        _build_first_use(target)
     return str(target)
 
 
@@ -89,9 +90,8 @@ def load(scenario_path, overrides=None, signals=None, native=False, fmus=None):
     return scenario
 
 
-def _build_first_use(target: Path, model: str, fmi_version: int) -> None:
-    from esoservo.build.python_fmi2 import build_fmu
-    from esoservo.build.python_fmi3 import build_fmu3
-    print(f"esoservo: building {target} (first use; `esoservo build` builds them all)",
-          file=sys.stderr, flush=True)
-    (build_fmu3 if fmi_version == 3 else build_fmu)(model, target.parent)
+def _build_first_use(target: Path) -> None:
+    """Build our FMU `target` when it is missing, or stale (esoservo.build.stamp: stamped by us,
+    from sources that changed since), with a line on stderr saying so."""
+    from esoservo.build import stamp
+    stamp.on_use(target, "python")
