@@ -38,26 +38,37 @@ def _axes(title, ylabel):
     return fig, ax
 
 
+def _legend(ax):
+    """The legend outside the axes, right of them: never over the data (figs 2 and 5 had it over
+    PID's peaks, fig 8 over case 1's beta_hat); tight_layout makes room for it."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                     frameon=False)
+
+
 def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
     """results: {"case1_<law key>": Result, ...}; writes fig1 ... fig8 into out_dir in each format."""
-    import numpy as np
     out_dir = Path(out_dir)
     written = []
+    for fig, name in paper_figure_objects(results):
+        written.extend(_save_formats(fig, out_dir / name, formats))
+    return written
 
-    def _save(fig, path):
-        return _save_formats(fig, path, formats)
 
+def paper_figure_objects(results: dict):
+    """(matplotlib Figure, file name) of the paper's figures 1-8, one at a time (each is closed
+    when it is saved); results as for paper_figures."""
+    import numpy as np
     first = f"case2_{ADAPTIVE}"
     ref = results[first] if first in results else next(iter(results.values()))
     fig, ax = _axes("Fig. 1: desired trajectory x1d = atan(sin t)(1 - exp(-0.01 t^3))", "x1d [rad]")
     ax.plot(ref.time, ref["reference.x1d"], "k")
-    written.extend(_save(fig, out_dir / "fig1_trajectory.png"))
+    yield fig, "fig1_trajectory.png"
 
     number = 2
     for case in (1, 2):
         # the paper's linear panel, and |z1| on a log scale below it: the adaptive law's error
         # decays to 1e-7 rad, a flat line on the linear scale
-        fig, (ax, ax_log) = plt.subplots(2, 1, figsize=(7.5, 5.6), sharex=True,
+        fig, (ax, ax_log) = plt.subplots(2, 1, figsize=(8.4, 5.6), sharex=True,
                                          gridspec_kw={"height_ratios": [1, 1]})
         ax.set_title(f"Fig. {number}: tracking errors, case {case}")
         ax.set_ylabel("z1 [rad]")
@@ -72,8 +83,8 @@ def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
         for a in (ax, ax_log):
             a.grid(True, alpha=0.3, which="both")
         ax_log.set_ylim(bottom=1e-9)
-        ax.legend(loc="upper right")
-        written.extend(_save(fig, out_dir / f"fig{number}_case{case}_errors.png"))
+        _legend(ax)
+        yield fig, f"fig{number}_case{case}_errors.png"
         number += 1
         for law in SWITCHING:
             r = results.get(f"case{case}_{law}")
@@ -81,16 +92,16 @@ def paper_figures(results: dict, out_dir: Path, formats=("png",)) -> list[Path]:
                 continue
             fig, ax = _axes(f"Fig. {number}: control input of {law.upper()}, case {case}", "u [V]")
             ax.plot(r.time, r["controller.u"], color=COLORS[law], lw=0.5)
-            written.extend(_save(fig, out_dir / f"fig{number}_case{case}_{law}_input.png"))
+            yield fig, f"fig{number}_case{case}_{law}_input.png"
             number += 1
     fig, ax = _axes(f"Fig. {number}: adaptive gain beta_hat of {ADAPTIVE.upper()}", "beta_hat [rad/s2]")
+    fig.set_size_inches(8.4, 3.4)
     for case, style in ((1, "-"), (2, "--")):
         r = results.get(f"case{case}_{ADAPTIVE}")
         if r is not None:
             ax.plot(r.time, r["controller.beta_hat"], "g" + style, label=f"case {case}")
-    ax.legend(loc="lower right")
-    written.extend(_save(fig, out_dir / f"fig{number}_beta_hat.png"))
-    return written
+    _legend(ax)
+    yield fig, f"fig{number}_beta_hat.png"
 
 
 def _save_formats(fig, path, formats):
