@@ -1,0 +1,70 @@
+"""`esoservo reproduce` records what the figures need and no more, with the metrics of a full
+recording, and builds no FMU whose sources did not change."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS
+from esoservo.build import stamp
+from esoservo.runs.figures import PAPER_COLUMNS
+from esoservo.runs.reproduce import PAPER_RUNS, RESULT_FILE, reproduce
+from esoservo.runs.run import run_one
+
+STOP = "0.5"   # s
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    fmus = SCENARIOS.parent / "fmus"     # the FMUs the scenarios beside them name
+    stamp.build_all(fmus, versions=(2,), kinds=("python",))
+    out = tmp_path_factory.mktemp("paper")
+    import contextlib
+    import io
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
+        metrics = reproduce(out, {"simulation.stop_time": STOP}, jobs=2, scenario_dir=SCENARIOS)
+    return out, metrics, said.getvalue()
+
+
+def test_no_fmu_is_rebuilt_when_its_sources_did_not_change(paper):
+    _, _, said = paper
+    lines = said.splitlines()
+    assert sum(line.startswith("up to date ") for line in lines) == 3, said
+    assert not any(line.startswith("built ") for line in lines), said
+
+
+def test_a_line_per_finished_case(paper):
+    _, metrics, said = paper
+    for name in PAPER_RUNS:
+        assert f"{name}: max|z1| = {metrics[name]['max_abs_z1']:.3g} rad" in said
+
+
+def test_each_case_records_only_the_figures_columns_as_npy(paper):
+    out, _, _ = paper
+    rows = round(float(STOP) / 2e-4) + 1         # every sample of Ts = 0.2 ms, both ends
+    for name in PAPER_RUNS:
+        values = np.load(out / name / RESULT_FILE)
+        assert values.dtype.names == ("time", *PAPER_COLUMNS)
+        assert len(values) == rows
+        assert (out / name / RESULT_FILE).stat().st_size == 4096 + rows * 8 * (1 + len(PAPER_COLUMNS))
+        assert not (out / name / "result.csv").exists()
+        run = json.loads((out / name / "run.json").read_text())
+        assert run["completed"] and RESULT_FILE in run["files"]
+
+
+def test_the_metrics_are_those_of_a_run_that_records_everything(paper, tmp_path):
+    """The metrics stream from every macro step (runs/metrics.MetricsSink), not from what is
+    recorded: the scenario's own ten columns as CSV give the same numbers."""
+    _, metrics, _ = paper
+    for name in ("case1_dofc", "case2_ofceso"):
+        full = run_one(SCENARIOS / f"{name}.toml", tmp_path / name, {"simulation.stop_time": STOP},
+                       progress=False)
+        assert len(np.genfromtxt(tmp_path / name / "result.csv", delimiter=",", max_rows=1,
+                                 dtype=str)) == 10
+        mine = metrics[name]
+        assert set(full) == set(mine)
+        for key in full:       # to the last bit; NaN (a window past the run's end) as NaN
+            if key != "wall_time":
+                assert np.array_equal(full[key], mine[key], equal_nan=True), (name, key)
+        assert full["mean_abs_du"] > 0     # the chattering metric: every sample counts
