@@ -141,6 +141,8 @@ def _list_or_copy_scenarios(copy_to: Path | None) -> None:
             for path in workspace.shipped(kind):
                 doc = tomllib.loads(path.read_text(encoding="utf-8"))
                 print(f"  {path.stem:<28} {doc.get('description', '')}")
+                for note in workspace.needs_not_shipped(path):   # FMUs we do not ship
+                    print(f"  {'':<28} {note}")
         print("run one by name from any folder, e.g. `esoservo run case2_ofceso`; "
               "`esoservo scenarios --copy DIR` copies them for editing")
         return

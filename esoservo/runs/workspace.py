@@ -23,6 +23,15 @@ from esoservo.base import paths
 # package, where no FMU ever is
 _SHIPPED_FMUS = paths.SCENARIOS.parent / "fmus"
 _KINDS = {"scenario": (paths.SCENARIOS, (".toml", ".ssp", ".ssd")), "study": (paths.STUDIES, (".toml",))}
+_PLURAL = {"scenario": "scenarios", "study": "studies"}
+# FMUs that shipped scenarios name but esoservo neither ships nor builds: the last two parts of
+# the folder the scenarios name them in -> (what they are, the page that describes them); said
+# when one is missing, and by `esoservo scenarios` beside each scenario that needs them
+NOT_SHIPPED = {
+    ("vendor-fmus", "dymola-dcmotor"):
+        ("Dymola's DC motor FMUs (emachine_model.fmu, edrive_mass.fmu), a vendor's",
+         "docs/vendor_motor.md"),
+}
 
 
 def is_shipped(path) -> bool:
@@ -59,8 +68,41 @@ def find(path, kind: str) -> Path:
 
 def missing_line(path, kind: str) -> str:
     names = ", ".join(p.stem for p in shipped(kind))
-    return (f"{kind} file {path} does not exist; the shipped {kind}s (by name, from any folder): "
+    return (f"{kind} file {path} does not exist; the shipped {_PLURAL[kind]} (by name, from any folder): "
             f"{names}; `esoservo scenarios --copy DIR` copies them for editing")
+
+
+def not_shipped(fmu) -> tuple[str, str] | None:
+    """(what it is, the page describing it) when an FMU is one of NOT_SHIPPED's, else None."""
+    return NOT_SHIPPED.get(tuple(Path(fmu).parent.parts[-2:]))
+
+
+def needs_not_shipped(scenario_path) -> list[str]:
+    """One line per kind of NOT_SHIPPED FMU a TOML scenario names (its instances' fmu = paths,
+    relative to the file); [] for other files or a file that is no such TOML."""
+    import tomllib
+    try:
+        doc = tomllib.loads(Path(scenario_path).read_text(encoding="utf-8"))
+        fmus = [table["fmu"] for table in doc.get("instances", {}).values()]
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return []
+    found = [not_shipped(Path(scenario_path).parent / fmu) for fmu in fmus if isinstance(fmu, str)]
+    return [f"needs {what}, not shipped with esoservo: see {page}"
+            for what, page in dict.fromkeys(f for f in found if f)]
+
+
+def _said_where_from(error, missing: list) -> None:
+    """Append where it comes from to each "FMU file not found: X" line of a loader's error whose
+    X is a missing NOT_SHIPPED FMU."""
+    lines = str(error).split("\n")
+    for i, line in enumerate(lines):
+        for fmu in missing:
+            if line.endswith(f"FMU file not found: {fmu}"):
+                what, page = not_shipped(fmu)
+                lines[i] = (f"{line}; {what}, not shipped with esoservo: put them there, or copy "
+                            f"the scenario (`esoservo scenarios --copy DIR`) and point its fmu = "
+                            f"at yours ({page})")
+    error.args = ("\n".join(lines), *error.args[1:])
 
 
 def locate_fmu(path: str, fmus: str) -> str:
@@ -79,11 +121,19 @@ def locate_fmu(path: str, fmus: str) -> str:
 def load(scenario_path, overrides=None, signals=None, native=False, fmus=None):
     """esoservo.cosim.load_scenario with the rules above; native: our FMUs' Python-free builds
     (fmus/native/, built there if missing) wherever the scenario names one of ours."""
-    from functools import partial
+    from esoservo.cosim import ConfigurationError, load_scenario
+    missing = []   # the NOT_SHIPPED FMUs that are not there: their lines say where they come from
 
-    from esoservo.cosim import load_scenario
-    scenario = load_scenario(scenario_path, overrides or {}, signals=signals,
-                             locate_fmu=partial(locate_fmu, fmus=str(paths.fmu_dir(fmus))))
+    def locate(path):
+        target = locate_fmu(path, fmus=str(paths.fmu_dir(fmus)))
+        if not Path(target).is_file() and not_shipped(target):
+            missing.append(target)
+        return target
+    try:
+        scenario = load_scenario(scenario_path, overrides or {}, signals=signals, locate_fmu=locate)
+    except ConfigurationError as error:
+        _said_where_from(error, missing)
+        raise
     if native:
         from esoservo.runs.native_counterparts import use_native
         use_native(scenario)
