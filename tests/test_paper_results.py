@@ -31,6 +31,22 @@ def test_ofceso_has_the_smallest_rms_error_and_pid_the_largest(paper, case):
     assert rms["ofceso"] < rms["dofc"] < rms["pid"], rms
 
 
+@pytest.mark.parametrize("case", [1, 2])
+def test_the_readmes_claims_per_metric(paper, case):
+    """README, "What it measures": OFCESO tracks best by the RMS after 5 s and the max over the
+    last 10 s, DOFC has the smallest peak, PID is worst by every error metric."""
+    _, m = paper
+    laws = ("pid", "dofc", "ofceso")
+    for metric in ("rms_z1_after_5s", "max_abs_z1_last_10s"):
+        values = {law: m[f"case{case}_{law}"][metric] for law in laws}
+        assert min(values, key=values.get) == "ofceso", (metric, values)
+    peaks = {law: m[f"case{case}_{law}"]["max_abs_z1"] for law in laws}
+    assert min(peaks, key=peaks.get) == "dofc", peaks
+    for metric in ("rms_z1_after_5s", "max_abs_z1_last_10s", "max_abs_z1"):
+        values = {law: m[f"case{case}_{law}"][metric] for law in laws}
+        assert max(values, key=values.get) == "pid", (metric, values)
+
+
 def test_ofceso_after_the_transient_is_100_times_better_than_pid_in_case_1(paper):
     _, m = paper
     assert m["case1_ofceso"]["max_abs_z1_last_10s"] * 100 <= m["case1_pid"]["max_abs_z1_last_10s"]

@@ -68,3 +68,29 @@ def test_the_metrics_are_those_of_a_run_that_records_everything(paper, tmp_path)
             if key != "wall_time":
                 assert np.array_equal(full[key], mine[key], equal_nan=True), (name, key)
         assert full["mean_abs_du"] > 0     # the chattering metric: every sample counts
+
+
+@pytest.mark.parametrize("bar", ["1", None])
+def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
+    """ESOSERVO_PROGRESS=1 stands for a terminal (base/progress.py); without it, in a pipe, no
+    bar is drawn; the case lines on stdout are whole in both."""
+    import os
+    import subprocess
+    import sys
+    from conftest import REPO
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.pop("ESOSERVO_PROGRESS", None)
+    if bar:
+        env["ESOSERVO_PROGRESS"] = bar
+    done = subprocess.run([sys.executable, "-m", "esoservo.cli", "reproduce", "--scenarios",
+                           str(SCENARIOS), "--out", str(tmp_path / "p"), "--stop-time", "0.2",
+                           "--jobs", "2"], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    case_lines = [line for line in done.stdout.splitlines() if line.startswith("case")]
+    assert sorted(line.split(":")[0] for line in case_lines) == sorted(PAPER_RUNS)
+    assert all(" rad, wall " in line for line in case_lines)
+    if bar:
+        assert "reproduce:" in done.stderr and "6/6" in done.stderr, done.stderr
+    else:
+        assert "reproduce:" not in done.stderr and "6/6" not in done.stderr, done.stderr
