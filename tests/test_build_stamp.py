@@ -31,7 +31,8 @@ def test_the_digest_covers_the_models_python_c_layer_and_builder_files():
                      for p in paths.package_folder(package).rglob("*.py")
                      if "__pycache__" not in p.parts}
         expected |= {p.resolve() for p in paths.FMI_LAYER_C.iterdir() if p.is_file()}
-        expected |= {p.resolve() for p in (REPO / "esoservo" / "build").glob("*.py")}
+        expected |= {p.resolve() for p in (REPO / "esoservo" / "build").glob("*.py")
+                     if p.name != "stamp.py"}     # it decides; it writes nothing into an FMU
         expected |= {(REPO / "esoservo" / "registry.py").resolve(),
                      (REPO / "esoservo" / "base" / "cc.py").resolve()}
         assert expected <= files, sorted(map(str, expected - files))[:5]

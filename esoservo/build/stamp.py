@@ -8,8 +8,8 @@ FMU is built from and the sha256 of the FMU file it describes. The digest (sourc
   * the model's Python sources (every package its Python build carries: esoservo.registry's
     Model.packages; their VARIABLES also make the native builds' generated headers),
   * the model's C sources (registry c_sources) and the one C FMI layer (fmi_layer/c),
-  * the builders' own code (esoservo/build/*.py, esoservo/registry.py, the compile recipe
-    esoservo/base/cc.py),
+  * the builders' own code (esoservo/build/*.py but this file, esoservo/registry.py, the
+    compile recipe esoservo/base/cc.py),
   * what else the build takes from the machine: the kind and FMI version, the Python that runs
     the build (a Python build embeds its facts), pythonfmu's version, the C compiler, and for the
     native builds whether the Windows cross-compiler is there.
@@ -62,7 +62,8 @@ def _files(model: str) -> list[Path]:
     files = [p for package in spec.packages for p in paths.package_folder(package).rglob("*.py")]
     files += [registry.c_source(entry) for entry in spec.c_sources]
     files += [p for p in paths.FMI_LAYER_C.rglob("*") if p.is_file()]
-    files += sorted(_BUILDERS.glob("*.py"))
+    # the builders, not this file: it decides, it writes nothing into an FMU
+    files += [p for p in _BUILDERS.glob("*.py") if p.name != Path(__file__).name]
     files += [Path(registry.__file__), paths.package_folder("base") / "cc.py"]
     return sorted({p.resolve() for p in files if "__pycache__" not in p.parts})
 
