@@ -1,6 +1,6 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
-    esoservo build [--fmi 2|3|both] [--out DIR]                  (default: ./fmus)
+    esoservo build [--fmi 2|3|both] [--out DIR] [--force]        (default: ./fmus; only what changed)
     esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
                                                                  (TOML, .ssp or .ssd)
     esoservo inspect FMU|SCENARIO
