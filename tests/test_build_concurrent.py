@@ -48,10 +48,14 @@ def test_two_builds_at_once_into_one_folder_and_a_reader_during_them(tmp_path):
     thread.join()
     for b, (out, err) in zip(builds, outputs):
         assert b.returncode == 0, err
-        assert all(f"built {dest / m}" in out for m in MODELS)
+        # each FMU built, or found up to date when the other build had just made it
+        # (esoservo/build/stamp.py); each built by one of them at least
+        assert all(f"built {dest / m}" in out or f"up to date {dest / m}" in out for m in MODELS)
+    assert all(any(f"built {dest / m}" in out for out, _ in outputs) for m in MODELS)
     assert bad == [] and len(seen) > 10
     names = sorted(n for n in os.listdir(dest) if n != "native")   # esoservo.build.native's
-    assert names == sorted(MODELS)
+    assert names == sorted(MODELS + tuple(m + ".stamp" for m in MODELS))   # build/stamp.py's
+    names = sorted(MODELS)
     for name in names:
         with zipfile.ZipFile(dest / name) as z:
             assert z.testzip() is None
