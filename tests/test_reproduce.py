@@ -89,7 +89,7 @@ def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
     assert done.returncode == 0, done.stderr
     case_lines = [line for line in done.stdout.splitlines() if line.startswith("case")]
     assert sorted(line.split(":")[0] for line in case_lines) == sorted(PAPER_RUNS)
-    assert all(" rad, wall " in line for line in case_lines)
+    assert all(" rad, done after " in line for line in case_lines)
     if bar:
         assert "reproduce:" in done.stderr and "6/6" in done.stderr, done.stderr
     else:

@@ -11,6 +11,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -28,7 +29,7 @@ PAPER_RUNS = [f"case{c}_{law.key}" for c in (1, 2) for law in LAWS if law.in_pap
 RESULT_FILE = "result.npy"
 
 _stop = [None]        # the pool's Event, set once the parent is interrupted
-_stopped = [False]    # this worker was interrupted: it starts no further case
+_stopped = [None]     # the signal that interrupted this worker: it starts no further case
 _running = [False]    # a case is running in this worker
 
 
@@ -40,7 +41,7 @@ def _init_worker(stop) -> None:
     during_a_run = {s: signal.getsignal(s) for s in interrupt.SIGNALS}
 
     def on_signal(signum, frame):
-        _stopped[0] = True
+        _stopped[0] = _stopped[0] or signum
         if _running[0]:
             during_a_run[signum](signum, frame)
     for s in interrupt.SIGNALS:
@@ -48,22 +49,22 @@ def _init_worker(stop) -> None:
     _stop[0] = stop
 
 
-def _interrupted() -> bool:
-    return _stopped[0] or (_stop[0] is not None and _stop[0].is_set())
-
-
 def _reproduce_worker(args):
-    """(name, metrics) of one case; (name, None) when reproduce was interrupted before it began."""
+    """(name, metrics) of one case; (name, None) when the parent was interrupted before it began;
+    Interrupted when this worker was (by a signal of its own while it waited)."""
     from esoservo.base import tempdirs
+    from esoservo.cosim import Interrupted
     name, out_dir, overrides, native, scenario_dir, fmus = args
-    if _interrupted():
-        return name, None
+    if _stopped[0] is not None:
+        raise Interrupted(_stopped[0])
+    if _stop[0] is not None and _stop[0].is_set():
+        return name, None    # the parent no longer reads results
     _running[0] = True
     try:
         return name, run_one(Path(scenario_dir) / f"{name}.toml", Path(out_dir) / name, overrides,
                              progress=False, native=native, fmus=fmus, result_file=RESULT_FILE)
-    except KeyboardInterrupt:   # esoservo's Interrupted too: no other case starts anywhere
-        _stopped[0] = True
+    except KeyboardInterrupt as stop:   # esoservo's Interrupted too: no other case starts anywhere
+        _stopped[0] = _stopped[0] or getattr(stop, "signum", signal.SIGINT)
         if _stop[0] is not None:
             _stop[0].set()
         raise
@@ -73,8 +74,8 @@ def _reproduce_worker(args):
         tempdirs.remove_all()
 
 
-def _case_line(name: str, m: dict) -> str:
-    return f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, wall {m['wall_time']:.1f} s"
+def _case_line(name: str, m: dict, seconds: float) -> str:
+    return f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, done after {seconds:.0f} s"
 
 
 def _say(line: str) -> None:
@@ -91,14 +92,15 @@ def _run_cases(work, jobs: int) -> dict:
 
     from esoservo.base.progress import progress
     done = {}
+    start = time.monotonic()
     with progress(total=len(work), desc="reproduce", unit="run") as bar:
         if jobs <= 1:
-            _stop[0], _stopped[0] = None, False
+            _stop[0], _stopped[0] = None, None
             for item in work:
                 name, m = _reproduce_worker(item)
                 done[name] = m
                 bar.update(1)
-                _say(_case_line(name, m))
+                _say(_case_line(name, m, time.monotonic() - start))
             return done
         context = multiprocessing.get_context()
         stop = context.Event()
@@ -112,7 +114,7 @@ def _run_cases(work, jobs: int) -> dict:
                         name, m = future.result()
                         done[name] = m
                         bar.update(1)
-                        _say(_case_line(name, m))
+                        _say(_case_line(name, m, time.monotonic() - start))
                     if not finished and hasattr(bar, "refresh"):
                         bar.refresh()   # a drawn bar's clock moves between cases
             except KeyboardInterrupt:
