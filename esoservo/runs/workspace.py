@@ -13,7 +13,6 @@ works. Two rules make the shipped files usable from any folder:
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from esoservo.base import paths
