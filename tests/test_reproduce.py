@@ -83,7 +83,7 @@ def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
     if bar:
         env["ESOSERVO_PROGRESS"] = bar
     done = subprocess.run([sys.executable, "-m", "esoservo.cli", "reproduce", "--scenarios",
-                           str(SCENARIOS), "--out", str(tmp_path / "p"), "--stop-time", "0.2",
+                           str(SCENARIOS), "--out", str(tmp_path / "p"), "--stop-time", "1",
                            "--jobs", "2"], cwd=REPO, env=env, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stderr
@@ -91,6 +91,33 @@ def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
     assert sorted(line.split(":")[0] for line in case_lines) == sorted(PAPER_RUNS)
     assert all(" rad, done after " in line for line in case_lines)
     if bar:
-        assert "reproduce:" in done.stderr and "6/6" in done.stderr, done.stderr
+        # in simulated seconds: six cases of 1 s
+        assert "reproduce (simulated):" in done.stderr and "6/6" in done.stderr, done.stderr
     else:
-        assert "reproduce:" not in done.stderr and "6/6" not in done.stderr, done.stderr
+        assert "reproduce" not in done.stderr and "6/6" not in done.stderr, done.stderr
+
+
+def test_the_bar_counts_simulated_seconds_as_the_cases_run(tmp_path, monkeypatch):
+    """Within a case too (each block of recorded rows moves it), up to the six cases' horizon."""
+    from esoservo.base import progress as progress_module
+
+    class Bar:
+        def __init__(self, total=None, **kwargs):
+            self.total, self.updates = total, []
+
+        def __enter__(self):
+            bars.append(self)
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def update(self, n=1):
+            self.updates.append(n)
+    bars = []
+    monkeypatch.setattr(progress_module, "progress", Bar)
+    reproduce(tmp_path / "p", {"simulation.stop_time": "2"}, jobs=1, scenario_dir=SCENARIOS)
+    bar, = bars
+    assert bar.total == 12                     # 6 cases x 2 s
+    assert sum(bar.updates) == 12 and all(n >= 0 for n in bar.updates)
+    assert sum(1 for n in bar.updates if n) > 6   # moved inside the cases, not only at their ends

@@ -31,9 +31,25 @@ RESULT_FILE = "result.npy"
 _stop = [None]        # the pool's Event, set once the parent is interrupted
 _stopped = [None]     # the signal that interrupted this worker: it starts no further case
 _running = [False]    # a case is running in this worker
+_reached = [None]     # the pool's shared array: the simulated time [s] each case has reached
 
 
-def _init_worker(stop) -> None:
+class _Reached:
+    """A sink of a case's recorded blocks (esoservo.cosim.simulate): report(the time reached, s)
+    after each block, for the progress bar."""
+
+    def __init__(self, report):
+        self.report = report
+
+    def open(self, columns, kinds):
+        pass
+
+    def write(self, block):
+        if len(block):
+            self.report(float(block[-1, 0]))
+
+
+def _init_worker(stop, reached) -> None:
     """A pool worker: our SIGINT/SIGTERM handling (esoservo.cosim.interrupt) while a case runs;
     a signal between cases (waiting for the next one) only stops it from starting another."""
     from esoservo.cosim import interrupt
@@ -46,7 +62,7 @@ def _init_worker(stop) -> None:
             during_a_run[signum](signum, frame)
     for s in interrupt.SIGNALS:
         signal.signal(s, on_signal)
-    _stop[0] = stop
+    _stop[0], _reached[0] = stop, reached
 
 
 def _reproduce_worker(args):
@@ -54,15 +70,18 @@ def _reproduce_worker(args):
     Interrupted when this worker was (by a signal of its own while it waited)."""
     from esoservo.base import tempdirs
     from esoservo.cosim import Interrupted
-    name, out_dir, overrides, native, scenario_dir, fmus = args
+    index, name, out_dir, overrides, native, scenario_dir, fmus = args
     if _stopped[0] is not None:
         raise Interrupted(_stopped[0])
     if _stop[0] is not None and _stop[0].is_set():
         return name, None    # the parent no longer reads results
     _running[0] = True
     try:
+        sinks = () if _reached[0] is None else \
+            [_Reached(lambda t, slots=_reached[0]: slots.__setitem__(index, t))]
         return name, run_one(Path(scenario_dir) / f"{name}.toml", Path(out_dir) / name, overrides,
-                             progress=False, native=native, fmus=fmus, result_file=RESULT_FILE)
+                             progress=False, native=native, fmus=fmus, result_file=RESULT_FILE,
+                             sinks=sinks)
     except KeyboardInterrupt as stop:   # esoservo's Interrupted too: no other case starts anywhere
         _stopped[0] = _stopped[0] or getattr(stop, "signum", signal.SIGINT)
         if _stop[0] is not None:
@@ -78,45 +97,73 @@ def _case_line(name: str, m: dict, seconds: float) -> str:
     return f"{name}: max|z1| = {m['max_abs_z1']:.3g} rad, done after {seconds:.0f} s"
 
 
+class _Slots:
+    """The in-process stand-in of the pool's shared array: setting a slot redraws the bar."""
+
+    def __init__(self, reached, redraw):
+        self.reached, self.redraw = reached, redraw
+
+    def __setitem__(self, index, value):
+        self.reached[index] = value
+        self.redraw()
+
+
 def _say(line: str) -> None:
     """A line on stdout that a progress bar on stderr (tqdm) leaves intact."""
     from tqdm import tqdm
     tqdm.write(line, file=sys.stdout)
 
 
-def _run_cases(work, jobs: int) -> dict:
+def _run_cases(work, jobs: int, times) -> dict:
     """{name: metrics} of the cases in `work`, `jobs` at a time; a line as each one ends and a
-    progress bar on a terminal (esoservo.base.progress). Ctrl-C / SIGTERM: the running cases
-    stop (each writes its partial result), no other starts, and the interrupt is raised."""
+    progress bar on a terminal (esoservo.base.progress) in simulated seconds (times: each case's
+    (start, stop) time, s). Ctrl-C / SIGTERM: the running cases stop (each writes its partial
+    result), no other starts, and the interrupt is raised."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
     from esoservo.base.progress import progress
     done = {}
     start = time.monotonic()
-    with progress(total=len(work), desc="reproduce", unit="run") as bar:
+    shown = [0]      # simulated seconds the bar shows
+
+    spans = [stop - begin for begin, stop in times]
+
+    def show(bar, reached):   # reached: the time [s] each case got to (0: not begun)
+        total = int(sum(max(0.0, min(t - begin, stop - begin)) if t else 0.0
+                        for t, (begin, stop) in zip(reached, times)))   # whole seconds
+        bar.update(total - shown[0])
+        shown[0] = total
+    with progress(total=int(sum(spans)), desc="reproduce (simulated)", unit="s") as bar:
         if jobs <= 1:
-            _stop[0], _stopped[0] = None, None
+            _stop[0], _stopped[0], _reached[0] = None, None, None
+            reached = [0.0] * len(work)
             for item in work:
-                name, m = _reproduce_worker(item)
+                index = item[0]
+                _reached[0] = _Slots(reached, lambda: show(bar, reached))
+                try:
+                    name, m = _reproduce_worker(item)
+                finally:
+                    _reached[0] = None
                 done[name] = m
-                bar.update(1)
+                reached[index] = times[index][1]
+                show(bar, reached)
                 _say(_case_line(name, m, time.monotonic() - start))
             return done
         context = multiprocessing.get_context()
-        stop = context.Event()
+        stop, reached = context.Event(), context.Array("d", len(work), lock=False)
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker,
-                                 initargs=(stop,)) as pool:
-            pending = {pool.submit(_reproduce_worker, item) for item in work}
+                                 initargs=(stop, reached)) as pool:
+            futures = {pool.submit(_reproduce_worker, item): item[0] for item in work}
+            pending = set(futures)
             try:
                 while pending:
                     finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
                     for future in finished:
                         name, m = future.result()
                         done[name] = m
-                        bar.update(1)
+                        reached[futures[future]] = times[futures[future]][1]
                         _say(_case_line(name, m, time.monotonic() - start))
-                    if not finished and hasattr(bar, "refresh"):
-                        bar.refresh()   # a drawn bar's clock moves between cases
+                    show(bar, list(reached))
             except KeyboardInterrupt:
                 # first: no worker starts another case; then stop the running ones (SIGTERM: a
                 # worker that got Ctrl-C's SIGINT as well stops once, cleanly); each writes its
@@ -161,9 +208,10 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
             stamp.build_all(fmu_dir, versions=(2,), kinds=("python", "native") if native else ("python",),
                             report=lambda fmu, built: print(stamp.report_line(fmu, built), flush=True))
         overrides = {"simulation.record": ", ".join(PAPER_COLUMNS), **(overrides or {})}
-        work = [(name, str(out_dir), overrides, native, str(scenario_dir), str(fmu_dir))
-                for name in PAPER_RUNS]
-        done = _run_cases(work, jobs)
+        work = [(index, name, str(out_dir), overrides, native, str(scenario_dir), str(fmu_dir))
+                for index, name in enumerate(PAPER_RUNS)]
+        times = [_times(Path(scenario_dir) / f"{name}.toml", overrides, fmu_dir) for name in PAPER_RUNS]
+        done = _run_cases(work, jobs, times)
         metrics = {name: done[name] for name in PAPER_RUNS}
         results = {name: read_result(out_dir / name / RESULT_FILE) for name in PAPER_RUNS}
         figures = paper_figures(results, out_dir, formats)
@@ -183,6 +231,12 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     for f in figures:
         print(f"wrote {f}")
     return metrics
+
+
+def _times(scenario_path, overrides, fmus) -> tuple[float, float]:
+    """A case's (start, stop) time [s], as it will run (overrides included)."""
+    settings = workspace.load(scenario_path, overrides, fmus=fmus).settings
+    return float(settings.get("start_time", 0.0)), float(settings["stop_time"])
 
 
 def read_result(path):

@@ -8,13 +8,14 @@ from esoservo.runs.commandline import UsageError
 
 
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-            signals=None, native=False, fmus=None, result_file="result.csv") -> dict:
+            signals=None, native=False, fmus=None, result_file="result.csv", sinks=()) -> dict:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
     signals: {name: CSV file} (--signal), see esoservo.cosim.load_scenario.
     native: our FMUs' Python-free builds (fmus/native/) wherever the scenario names one.
     fmus: the folder of our FMUs for a shipped scenario (default ./fmus; see esoservo.runs.workspace).
-    result_file: result.csv, or result.npy (NumPy; esoservo.cosim.result.RESULT_FORMATS)."""
+    result_file: result.csv, or result.npy (NumPy; esoservo.cosim.result.RESULT_FORMATS).
+    sinks: more receivers of the recorded blocks (esoservo.cosim.simulate), e.g. a progress."""
     from esoservo.cosim import run_scenario
     from esoservo.runs import workspace
     from esoservo.cosim.scenario import check_output, output_size_of
@@ -42,7 +43,7 @@ def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None
             metrics["warnings"] = warnings
         return {"metrics.json": metrics_json(metrics, result, scenario, sink.windows())}
 
-    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink, guard],
+    run_scenario(scenario, out_dir=out_dir, progress=progress, keep=False, sinks=[sink, guard, *sinks],
                  extra_files=metrics_file, result_file=result_file)
     return metrics
 
