@@ -70,10 +70,11 @@ def test_the_metrics_are_those_of_a_run_that_records_everything(paper, tmp_path)
         assert full["mean_abs_du"] > 0     # the chattering metric: every sample counts
 
 
-@pytest.mark.parametrize("bar", ["1", None])
+@pytest.mark.parametrize("bar", ["1", pytest.param(None, marks=pytest.mark.slow)])
 def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
     """ESOSERVO_PROGRESS=1 stands for a terminal (base/progress.py); without it, in a pipe, no
-    bar is drawn; the case lines on stdout are whole in both."""
+    bar is drawn (slow: base/progress's own tests hold the rule); the case lines on stdout are
+    whole in both."""
     import os
     import subprocess
     import sys
@@ -98,7 +99,8 @@ def test_a_bar_on_a_terminal_only_and_a_line_per_case_either_way(tmp_path, bar):
 
 
 def test_the_bar_counts_simulated_seconds_as_the_cases_run(tmp_path, monkeypatch):
-    """Within a case too (each block of recorded rows moves it), up to the six cases' horizon."""
+    """Within a case too (each block of recorded rows moves it), up to the six cases' horizon
+    (one process: every block is seen, not only those of a poll)."""
     from esoservo.base import progress as progress_module
 
     class Bar:
