@@ -123,3 +123,13 @@ def test_the_bar_counts_simulated_seconds_as_the_cases_run(tmp_path, monkeypatch
     assert bar.total == 12                     # 6 cases x 2 s
     assert sum(bar.updates) == 12 and all(n >= 0 for n in bar.updates)
     assert sum(1 for n in bar.updates if n) > 6   # moved inside the cases, not only at their ends
+
+
+def test_the_size_it_writes_is_said_before_the_cases_run(paper):
+    out, _, said = paper
+    line, = [line for line in said.splitlines() if line.startswith("reproduce: ")]
+    rows = sum(len(np.load(out / name / RESULT_FILE)) for name in PAPER_RUNS)
+    size = sum((out / name / RESULT_FILE).stat().st_size for name in PAPER_RUNS)
+    assert line == (f"reproduce: 6 cases, {rows:,} rows, about {size / 1e6:,.0f} MB of "
+                    f"{RESULT_FILE} into {out}")
+    assert said.index(line) < said.index("case1_pid: ")

@@ -210,8 +210,10 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
         overrides = {"simulation.record": ", ".join(PAPER_COLUMNS), **(overrides or {})}
         work = [(index, name, str(out_dir), overrides, native, str(scenario_dir), str(fmu_dir))
                 for index, name in enumerate(PAPER_RUNS)]
-        times = [_times(Path(scenario_dir) / f"{name}.toml", overrides, fmu_dir) for name in PAPER_RUNS]
-        done = _run_cases(work, jobs, times)
+        plans = [_plan(Path(scenario_dir) / f"{name}.toml", overrides, fmu_dir) for name in PAPER_RUNS]
+        print(f"reproduce: {len(PAPER_RUNS)} cases, {sum(p[2] for p in plans):,} rows, about "
+              f"{sum(p[3] for p in plans) / 1e6:,.0f} MB of {RESULT_FILE} into {out_dir}", flush=True)
+        done = _run_cases(work, jobs, [p[:2] for p in plans])
         metrics = {name: done[name] for name in PAPER_RUNS}
         results = {name: read_result(out_dir / name / RESULT_FILE) for name in PAPER_RUNS}
         figures = paper_figures(results, out_dir, formats)
@@ -233,10 +235,16 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     return metrics
 
 
-def _times(scenario_path, overrides, fmus) -> tuple[float, float]:
-    """A case's (start, stop) time [s], as it will run (overrides included)."""
-    settings = workspace.load(scenario_path, overrides, fmus=fmus).settings
-    return float(settings.get("start_time", 0.0)), float(settings["stop_time"])
+def _plan(scenario_path, overrides, fmus) -> tuple[float, float, int, int]:
+    """A case as it will run (overrides included): (start, stop) time [s], the rows it records
+    and the bytes of its result.npy (a header, then 8 bytes a value)."""
+    from esoservo.cosim.result import NpySink
+    from esoservo.cosim.scenario import output_size_of
+    scenario = workspace.load(scenario_path, overrides, fmus=fmus)
+    rows, columns, _, _ = output_size_of(scenario)
+    settings = scenario.settings
+    return (float(settings.get("start_time", 0.0)), float(settings["stop_time"]), rows,
+            NpySink.HEADER_BYTES + 8 * rows * columns)
 
 
 def read_result(path):
