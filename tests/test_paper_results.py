@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from esoservo.runs.reproduce import PAPER_RUNS, RESULT_FILE, read_result, reproduce
+from esoservo.runs.figures import read_result
+from esoservo.runs.reproduce import PAPER_RUNS, RESULT_FILE, reproduce
 
 pytestmark = pytest.mark.slow   # about 3 minutes on 2 cores: `pytest -m slow`
 

@@ -94,9 +94,8 @@ def scenarios(args):
 
 def plot(args):
     """`esoservo plot RESULT.csv [VAR ...]`: a figure of recorded columns (runs/figures.py)."""
-    from esoservo.cosim import read_csv
     from esoservo.cosim.outdir import check_folder, verify
-    from esoservo.runs.figures import column_units, plot_columns
+    from esoservo.runs.figures import column_units, plot_columns, read_result
     if not args.csv.is_file():
         raise UsageError(f"result file {args.csv} does not exist")
     verify(args.csv, allow_partial=args.partial)
@@ -108,7 +107,7 @@ def plot(args):
     if args.start is not None and args.stop is not None and args.start >= args.stop:
         raise UsageError(f"--from {args.start:g} s is not before --to {args.stop:g} s")
     check_folder(png.parent, "folder of -o")
-    result = read_csv(args.csv)
+    result = read_result(args.csv)     # a run's result.csv, or reproduce's result.npy
     unknown = [n for n in args.names if n not in result.names]
     if unknown:
         from esoservo.cosim.errors import closest_names

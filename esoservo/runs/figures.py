@@ -108,6 +108,28 @@ def _save_formats(fig, path, formats):
     return _save(fig, path, formats)
 
 
+def read_result(path):
+    """A recorded result as an esoservo.cosim Result: result.npy (numpy.load; what reproduce
+    writes) or a result CSV (esoservo.cosim.read_csv), by the file's suffix."""
+    if Path(path).suffix.lower() != ".npy":
+        from esoservo.cosim import read_csv
+        return read_csv(path)
+    import numpy as np
+    from esoservo.cosim import ConfigurationError
+    from esoservo.cosim.result import Result
+    try:
+        with open(path, "rb") as f:
+            if f.read(6) != b"\x93NUMPY":
+                raise ValueError("no .npy header")
+        values = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise ConfigurationError(f"{path}: not a NumPy .npy result ({str(e)[:80]})") from None
+    if values.dtype.names is None or values.dtype.names[0] != "time":
+        raise ConfigurationError(f"{path}: not a result of ours (a structured array with "
+                                 f"\"time\" first)")
+    return Result(values, {"source": str(path)})
+
+
 def column_units(csv_path) -> dict:
     """{column: unit} of a result CSV, from the model descriptions of the FMUs its run.json
     names ({} where that file or an FMU is gone: the plot then has no units)."""

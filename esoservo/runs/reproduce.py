@@ -190,7 +190,7 @@ def reproduce(out_dir: Path, overrides: dict | None = None, jobs: int = 2,
     scenario_dir: the folder of the paper's scenarios (default: the shipped ones). Our FMUs are
     built into `fmus` (default: ./fmus for the shipped scenarios, else the fmus/ folder beside
     scenario_dir, which its scenarios name as ../fmus/...)."""
-    from esoservo.runs.figures import PAPER_COLUMNS, paper_figures
+    from esoservo.runs.figures import PAPER_COLUMNS, paper_figures, read_result
     from esoservo.runs.metrics import markdown_table
 
     from esoservo.cosim.outdir import OutputFolder
@@ -245,10 +245,3 @@ def _plan(scenario_path, overrides, fmus) -> tuple[float, float, int, int]:
     settings = scenario.settings
     return (float(settings.get("start_time", 0.0)), float(settings["stop_time"]), rows,
             NpySink.HEADER_BYTES + 8 * rows * columns)
-
-
-def read_result(path):
-    """A case's result.npy (numpy.load) as an esoservo.cosim Result."""
-    import numpy as np
-    from esoservo.cosim.result import Result
-    return Result(np.load(path), {"source": str(path)})
