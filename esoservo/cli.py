@@ -110,7 +110,8 @@ def build_parser() -> Parser:
     p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
                    help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
-    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run")
+    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run, or a result.npy "
+                   "of esoservo reproduce")
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="the figure to write (default: the CSV's name with the format's suffix)")
