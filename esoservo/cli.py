@@ -1,6 +1,7 @@
 """esoservo: build the FMUs, co-simulate scenarios, reproduce the paper.
 
-    esoservo build [--fmi 2|3|both] [--out DIR] [--platforms LIST]  (default: ./fmus)
+    esoservo build [--fmi 2|3|both] [--out DIR] [--platforms LIST] [--force]
+                                          (default: ./fmus; only what changed; every platform found)
     esoservo run SCENARIO [--set inst.var=value ...] [--signal NAME=FILE.csv ...] [--out DIR]
                                                                  (TOML, .ssp or .ssd)
     esoservo inspect FMU|SCENARIO
@@ -26,6 +27,7 @@ import importlib
 import sys
 from pathlib import Path
 
+from esoservo.base.arguments import Parser   # no abbreviations, subcommands' own usage
 from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 from esoservo.runs.figure_files import FORMATS as FIGURE_FORMATS
 from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS   # the one list of laws
@@ -68,9 +70,10 @@ def _platform_names(text: str) -> list[str]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="esoservo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> Parser:
+    """esoservo's parser with every subcommand (tests/test_cli_abbrev.py walks them)."""
+    parser = Parser(prog="esoservo", description=__doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"esoservo {_version()}",
                         help="print esoservo's version and exit")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -84,6 +87,8 @@ def main(argv=None) -> int:
                    help="the native FMUs' binaries, comma-separated: x86_64-linux (linux64), "
                    "x86_64-windows (win64), aarch64-linux (default: every one whose compiler "
                    "is installed; a missing one is named with its package)")
+    p.add_argument("--force", action="store_true", help="rebuild every FMU, also those whose "
+                   "sources did not change since their build (X.fmu.stamp beside each)")
     p = sub.add_parser("run", help="one co-simulation from a scenario file")
     p.add_argument("scenario", type=Path, help="a TOML scenario, an .ssp or an .ssd; or the name "
                    "of a shipped scenario (esoservo scenarios lists them)")
@@ -124,7 +129,8 @@ def main(argv=None) -> int:
     p.add_argument("--format", action="append", choices=FIGURE_FORMATS, default=None,
                    help="figure format: png (200 dpi, default), svg or pdf; repeatable")
     p = sub.add_parser("plot", help="plot recorded variables of a result CSV")
-    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run")
+    p.add_argument("csv", type=Path, help="a result.csv written by esoservo run, or a result.npy "
+                   "of esoservo reproduce")
     p.add_argument("names", nargs="*", help="columns to plot (default: all)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="the figure to write (default: the CSV's name with the format's suffix)")
@@ -165,7 +171,11 @@ def main(argv=None) -> int:
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
                    help="copy them into DIR/scenarios and DIR/scenarios/studies (existing files are kept)")
     _tune_parsers(sub)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
 
     from esoservo.cosim import interrupt
     from esoservo.base.tempdirs import remove_leftovers

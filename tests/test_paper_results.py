@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from esoservo.cosim import read_csv
-from esoservo.runs.reproduce import PAPER_RUNS, reproduce
+from esoservo.runs.figures import read_result
+from esoservo.runs.reproduce import PAPER_RUNS, RESULT_FILE, reproduce
 
 pytestmark = pytest.mark.slow   # about 3 minutes on 2 cores: `pytest -m slow`
 
@@ -21,7 +21,7 @@ def paper(tmp_path_factory):
 
 
 def error(out, name):
-    r = read_csv(out / name / "result.csv")
+    r = read_result(out / name / RESULT_FILE)
     return r.time, r["controller.z1"]
 
 
@@ -30,6 +30,22 @@ def test_ofceso_has_the_smallest_rms_error_and_pid_the_largest(paper, case):
     _, m = paper
     rms = {law: m[f"case{case}_{law}"]["rms_z1_after_5s"] for law in ("pid", "dofc", "ofceso")}
     assert rms["ofceso"] < rms["dofc"] < rms["pid"], rms
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_the_readmes_claims_per_metric(paper, case):
+    """README, "What it measures": OFCESO tracks best by the RMS after 5 s and the max over the
+    last 10 s, DOFC has the smallest peak, PID is worst by every error metric."""
+    _, m = paper
+    laws = ("pid", "dofc", "ofceso")
+    for metric in ("rms_z1_after_5s", "max_abs_z1_last_10s"):
+        values = {law: m[f"case{case}_{law}"][metric] for law in laws}
+        assert min(values, key=values.get) == "ofceso", (metric, values)
+    peaks = {law: m[f"case{case}_{law}"]["max_abs_z1"] for law in laws}
+    assert min(peaks, key=peaks.get) == "dofc", peaks
+    for metric in ("rms_z1_after_5s", "max_abs_z1_last_10s", "max_abs_z1"):
+        values = {law: m[f"case{case}_{law}"][metric] for law in laws}
+        assert max(values, key=values.get) == "pid", (metric, values)
 
 
 def test_ofceso_after_the_transient_is_100_times_better_than_pid_in_case_1(paper):
@@ -71,7 +87,7 @@ def test_ofceso_error_decays_in_case_2_while_beta_hat_grows(paper):
     # With f = sin t the ESO lags the disturbance by about 3 f'/(m w0) = 0.15 rad/s2;
     # the error shrinks as beta_hat grows towards that residual.
     out, _ = paper
-    r = read_csv(out / "case2_ofceso" / "result.csv")
+    r = read_result(out / "case2_ofceso" / RESULT_FILE)
     t, z1, bh = r.time, r["controller.z1"], r["controller.beta_hat"]
     early = np.max(np.abs(z1[(t > 10.0) & (t < 20.0)]))
     late = np.max(np.abs(z1[t > 90.0]))
@@ -81,7 +97,7 @@ def test_ofceso_error_decays_in_case_2_while_beta_hat_grows(paper):
 
 def test_beta_hat_of_case_1_settles(paper):
     out, _ = paper
-    r = read_csv(out / "case1_ofceso" / "result.csv")
+    r = read_result(out / "case1_ofceso" / RESULT_FILE)
     bh = r["controller.beta_hat"]
     assert bh[-1] > 0.0
     assert abs(bh[-1] - bh[r.time >= 40.0][0]) < 0.01 * bh[-1]

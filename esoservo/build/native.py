@@ -159,15 +159,23 @@ def _say(line: str) -> None:
     print(f"esoservo build: {line}", file=sys.stderr)
 
 
-def build_all_native(dest_dir: Path | None = None, versions=(2, 3), platforms=None, say=_say) -> list[Path]:
-    """Every native FMU of `versions`, with a binary for each of `platforms` (names of
-    cc.PLATFORMS; default this machine's) whose compiler is installed: one line to `say` for
-    each other, naming its package; NativeBuildError when none is."""
+def buildable_platforms(platforms=None, say=_say) -> list:
+    """The cc.Platform entries of `platforms` (names of cc.PLATFORMS; default this machine's)
+    whose compiler is installed: one line to `say` for each other, naming its package;
+    NativeBuildError when none is."""
     wanted = [cc.platform(name) for name in platforms] if platforms else [cc.host_platform()]
     found, missing = cc.available(dict.fromkeys(wanted))
     for line in missing:
         say(line)
     if not found:
         raise NativeBuildError(f"no compiler for any platform asked for ({', '.join(p.name for p in wanted)})")
+    return found
+
+
+def build_all_native(dest_dir: Path | None = None, versions=(2, 3), platforms=None, say=_say) -> list[Path]:
+    """Every native FMU of `versions`, with a binary for each of `platforms` (names of
+    cc.PLATFORMS; default this machine's) whose compiler is installed: one line to `say` for
+    each other, naming its package; NativeBuildError when none is."""
+    found = buildable_platforms(platforms, say)
     return [build_native_fmu(m, v, dest_dir, found) for v in versions for m, spec in registry.MODELS.items()
             if v in spec.fmi_versions]

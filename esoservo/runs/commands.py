@@ -29,20 +29,21 @@ def build(args):
     except CompilerError as missing:
         print(f"esoservo build: {missing}", file=sys.stderr)
         return 2
-    from esoservo.build.python_fmi2 import build_all
-    fmus = build_all(args.dest) if args.fmi in ("2", "both") else []
-    if args.fmi in ("3", "both"):
-        from esoservo.build.python_fmi3 import build_all3
-        fmus += build_all3(args.dest)
+    # each FMU built only when what it is built from changed (build/stamp.py), or --force
     from esoservo.base.cc import PLATFORMS
-    from esoservo.build.native import NativeBuildError, build_all_native
+    from esoservo.build import stamp
+    from esoservo.build.native import NativeBuildError
     versions = {"2": (2,), "3": (3,), "both": (2, 3)}[args.fmi]
+
+    def report(fmu, built):
+        print(stamp.report_line(fmu, built), flush=True)
+    stamp.build_all(args.dest, versions, ("python",), args.force, report)
     try:
-        fmus += build_all_native(args.dest / "native", versions, args.platforms or list(PLATFORMS))
+        # default: every platform whose compiler is installed (the others named with their package)
+        stamp.build_all(args.dest, versions, ("native",), args.force, report,
+                        platforms=args.platforms or list(PLATFORMS))
     except NativeBuildError as missing:
         print(f"esoservo: native FMUs not built: {missing}", file=sys.stderr)
-    for fmu in fmus:
-        print(f"built {fmu}")
 
 
 def run(args):
@@ -119,9 +120,8 @@ def scenarios(args):
 
 def plot(args):
     """`esoservo plot RESULT.csv [VAR ...]`: a figure of recorded columns (runs/figures.py)."""
-    from esoservo.cosim import read_csv
     from esoservo.cosim.outdir import check_folder, verify
-    from esoservo.runs.figures import column_units, plot_columns
+    from esoservo.runs.figures import column_units, plot_columns, read_result
     if not args.csv.is_file():
         raise UsageError(f"result file {args.csv} does not exist")
     verify(args.csv, allow_partial=args.partial)
@@ -133,7 +133,7 @@ def plot(args):
     if args.start is not None and args.stop is not None and args.start >= args.stop:
         raise UsageError(f"--from {args.start:g} s is not before --to {args.stop:g} s")
     check_folder(png.parent, "folder of -o")
-    result = read_csv(args.csv)
+    result = read_result(args.csv)     # a run's result.csv, or reproduce's result.npy
     unknown = [n for n in args.names if n not in result.names]
     if unknown:
         from esoservo.cosim.errors import closest_names
@@ -166,6 +166,8 @@ def _list_or_copy_scenarios(copy_to: Path | None) -> None:
             for path in workspace.shipped(kind):
                 doc = tomllib.loads(path.read_text(encoding="utf-8"))
                 print(f"  {path.stem:<28} {doc.get('description', '')}")
+                for note in workspace.needs_not_shipped(path):   # FMUs we do not ship
+                    print(f"  {'':<28} {note}")
         print("run one by name from any folder, e.g. `esoservo run case2_ofceso`; "
               "`esoservo scenarios --copy DIR` copies them for editing")
         return

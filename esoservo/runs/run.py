@@ -68,15 +68,17 @@ class ProgressObserver(Observer):
 
 
 def run_report(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-               signals=None, native=False, fmus=None) -> RunReport:
+               signals=None, native=False, fmus=None, result_file="result.csv", sinks=()) -> RunReport:
     """One co-simulation: streams result.csv, then writes metrics.json and run.json (last)
     into out_dir; memory stays flat for any run length (the rows are not kept).
     progress: False draws no bar; otherwise a bar on a terminal for a long run.
     announce(text): told the run's size before it starts. signals: {name: CSV file}
     (--signal), see esoservo.cosim.load_scenario. native: our FMUs' Python-free builds
     (fmus/native/) wherever the scenario names one. fmus: the folder of our FMUs for a shipped
-    scenario (default ./fmus; see esoservo.runs.workspace). A bad [spec] or a spec the system
-    cannot be judged by is one line (UsageError / SpecError) before anything runs."""
+    scenario (default ./fmus; see esoservo.runs.workspace). result_file: result.csv, or
+    result.npy (NumPy; esoservo.cosim.result.RESULT_FORMATS). sinks: more receivers of the
+    recorded blocks (esoservo.cosim.simulate), e.g. reproduce's progress. A bad [spec] or a spec
+    the system cannot be judged by is one line (UsageError / SpecError) before anything runs."""
     from esoservo.cosim import run_scenario
     from esoservo.cosim.outdir import json_bytes
     from esoservo.cosim.scenario import check_output, output_size_of, scenario_document
@@ -122,10 +124,10 @@ def run_report(scenario_path, out_dir, overrides=None, progress=None, announce=N
             document=metrics_document(metrics, result, scenario, sink.windows(), verdict))
         return {"metrics.json": json_bytes(report["document"])}
 
-    sinks = [sink, guard] + ([spec_sink] if spec_sink is not None else [])
+    sinks = [sink, guard] + ([spec_sink] if spec_sink is not None else []) + list(sinks)
     try:
         run_scenario(scenario, out_dir=out_dir, progress=False, keep=False, sinks=sinks,
-                     extra_files=metrics_file, observers=[bar] if bar else [])
+                     extra_files=metrics_file, observers=[bar] if bar else [], result_file=result_file)
     finally:
         if bar is not None:
             bar.close()
@@ -151,11 +153,11 @@ def _check_spec_columns(scenario, spec) -> None:
 
 
 def run_one(scenario_path, out_dir, overrides=None, progress=None, announce=None,
-            signals=None, native=False, fmus=None) -> dict:
+            signals=None, native=False, fmus=None, result_file="result.csv", sinks=()) -> dict:
     """run_report's metrics, with the run's wall time (s, this machine's) as "wall_time" for
     progress lines (metrics.json and the metrics tables do not have it: run.json does)."""
     report = run_report(scenario_path, out_dir, overrides, progress, announce, signals,
-                        native, fmus)
+                        native, fmus, result_file, sinks)
     return {**report.metrics, "wall_time": report.wall_time}
 
 
