@@ -13,6 +13,7 @@
     esoservo scenarios [--copy DIR]
     esoservo tune MOTOR.toml [--out DIR] [--law LAW] [--python] [--workers N]
     esoservo analyze SCENARIO [--controller NAME]
+    esoservo report DIR                                          (DIR/report.html)
     esoservo --version
 
 The paper's scenarios and the studies are shipped with esoservo and found by name from any
@@ -43,6 +44,7 @@ COMMANDS = {
     "study": "esoservo.study.command:command",
     "tune": "esoservo.tune.cli_handler:tune",
     "analyze": "esoservo.tune.cli_handler:tune",
+    "report": "esoservo.report.command:command",
 }
 
 
@@ -147,6 +149,10 @@ def main(argv=None) -> int:
     p.add_argument("--copy", type=Path, default=None, metavar="DIR",
                    help="copy them into DIR/scenarios and DIR/scenarios/studies (existing files are kept)")
     _tune_parsers(sub)
+    p = sub.add_parser("report", help="DIR/report.html: one self-contained interactive page "
+                       "(traces, metrics, spec, a study's points) of an output folder")
+    p.add_argument("folder", type=Path, metavar="DIR", help="the output folder of esoservo run, "
+                   "reproduce, tune or study")
     args = parser.parse_args(argv)
 
     from esoservo.cosim import interrupt

@@ -7,9 +7,10 @@ from pathlib import Path
 from layout import module_files   # one import namespace: every module of ours is esoservo.*
 
 SUBPACKAGES = ("base", "build", "servo", "fmi_layer", "plant_fmu", "controller_fmu", "trajectory_fmu", "cosim",
-               "scenarios", "runs", "study", "tune", "verify")
-# the application's rooms, one way: a room imports only rooms before it (verify: none imports it)
-APPLICATION = ("runs", "study", "tune")
+               "scenarios", "runs", "study", "tune", "report", "api", "verify")
+# the application's rooms, one way: a room imports only rooms before it (verify: none imports it);
+# report reads what runs, study and tune write; api wraps them all
+APPLICATION = ("runs", "study", "tune", "report", "api")
 PHYSICS = ("esoservo.servo.model", "esoservo.servo.paper", "esoservo.plant_fmu.motor", "esoservo.controller_fmu.eso",
            "esoservo.controller_fmu.laws", "esoservo.controller_fmu.laws.law", "esoservo.controller_fmu.laws.sampled",
            "esoservo.trajectory_fmu.trajectory")
@@ -145,7 +146,7 @@ def test_physics_imports_nothing_of_fmi_and_the_master_nothing_of_motors():
 
 
 def test_the_application_rooms_point_one_way():
-    """runs (our scenarios) <- study <- tune; nothing of ours imports verify; the models, the
+    """runs (our scenarios) <- study <- tune <- report <- api; nothing of ours imports verify; the models, the
     FMU side, the master and the builds import none of them; the command line (cli.py) is the
     top and may import any."""
     everything = {m: _imports(p, m) for m, p in _our_modules().items()}
