@@ -43,7 +43,7 @@ class InputError(ConfigurationError):
 
 
 def run(scenario, native: bool = True, set: dict | None = None, stop_time: float | None = None,
-        out=None, signals: dict | None = None, progress: bool = False):
+        out=None, signals: dict | None = None, progress: bool = False, fmus=None):
     """One co-simulation of a scenario, as `esoservo run` does it; its RunResult.
 
     scenario: a TOML scenario, an .ssp or an .ssd (a path), or the name of a shipped one
@@ -58,6 +58,7 @@ def run(scenario, native: bool = True, set: dict | None = None, stop_time: float
         in the current folder, as `esoservo run`.
     signals: {signal name: CSV file}, as --signal NAME=FILE.csv.
     progress: a progress line on stderr during the run.
+    fmus: the folder of our FMUs for a shipped scenario (default ./fmus; built there on first use).
     """
     from esoservo.base import paths
     from esoservo.runs.commandline import UsageError
@@ -73,7 +74,7 @@ def run(scenario, native: bool = True, set: dict | None = None, stop_time: float
         raise InputError(f"signals = {_short(signals)}: accepted: a dict {{signal name: CSV file}}")
     try:
         run_one(path, out, overrides, progress=bool(progress), native=bool(native),
-                signals={k: str(v) for k, v in (signals or {}).items()})
+                signals={k: str(v) for k, v in (signals or {}).items()}, fmus=fmus)
     except UsageError as err:   # the command line's bad-input type, a ValueError here
         raise InputError(str(err)) from None
     return RunResult.read(out)
@@ -127,7 +128,7 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
 
 def study(study_file, out=None, set: dict | None = None, native: bool = True, workers: int | None = 0,
           limit: int | None = None, max_points: int | None = None, progress: bool = False,
-          formats=("png",), log=print):
+          formats=("png",), log=print, fmus=None):
     """A parameter study, as `esoservo study`; its StudyResult (every point stored in
     out/runs/ as it finishes: the same call again runs only the points without a result).
 
@@ -142,6 +143,7 @@ def study(study_file, out=None, set: dict | None = None, native: bool = True, wo
     limit: run only the first N points; max_points: refuse a study of more points (default 10^6).
     progress: the progress line on stderr; formats: the figures' formats (png, svg, pdf).
     log: called with each "wrote ..." line (default print; None: silent).
+    fmus: the folder of our FMUs for a shipped scenario (default ./fmus).
     """
     from esoservo.study.loader import load_study
     from esoservo.study.runner import run_study
@@ -155,6 +157,7 @@ def study(study_file, out=None, set: dict | None = None, native: bool = True, wo
     if log is not None and not callable(log):
         raise InputError(f"log = {_short(log)}: accepted: a function of one text, or None")
     the_study = load_study(path, overrides_text(set), native=bool(native),
+                           fmus=None if fmus is None else str(Path(fmus).absolute()),
                            max_points=max_points or MAX_POINTS)
     out = Path(out) if out is not None else paths.out_dir("studies", path.stem)
     records = run_study(the_study, out, workers=workers, limit=limit, progress=bool(progress),
