@@ -31,7 +31,9 @@ subpackage when it is imported), so only `run` is also at the top level (esoserv
 """
 from __future__ import annotations
 
+import functools
 import numbers
+from contextlib import contextmanager
 from pathlib import Path
 
 from esoservo.cosim.errors import ConfigurationError
@@ -42,6 +44,36 @@ class InputError(ConfigurationError):
     scenario or study): one line naming the argument, the value and what is accepted."""
 
 
+@contextmanager
+def _callers_matplotlib_backend():
+    """The commands draw their figures with matplotlib's Agg backend (their modules call
+    matplotlib.use("Agg") when imported: no display is needed); a backend the caller chose (a
+    notebook's inline figures, MPLBACKEND, a matplotlibrc) is put back after the call."""
+    import sys
+
+    import matplotlib
+    before = dict.__getitem__(matplotlib.rcParams, "backend")   # as set: not resolved
+    pyplot = sys.modules.get("matplotlib.pyplot")
+    if isinstance(before, str) and pyplot is not None and not pyplot.get_fignums():
+        # load it now, as the caller's first figure would (a notebook's inline backend hooks
+        # itself into IPython only when loaded as the chosen one); no figure is open to close
+        pyplot.switch_backend(before)
+    try:
+        yield
+    finally:
+        if isinstance(before, str) and dict.__getitem__(matplotlib.rcParams, "backend") != before:
+            matplotlib.use(before)
+
+
+def _keeps_backend(call):
+    @functools.wraps(call)
+    def wrapped(*args, **kwargs):
+        with _callers_matplotlib_backend():
+            return call(*args, **kwargs)
+    return wrapped
+
+
+@_keeps_backend
 def run(scenario, native: bool = True, set: dict | None = None, stop_time: float | None = None,
         out=None, signals: dict | None = None, progress: bool = False, fmus=None):
     """One co-simulation of a scenario, as `esoservo run` does it; its RunResult.
@@ -80,6 +112,7 @@ def run(scenario, native: bool = True, set: dict | None = None, stop_time: float
     return RunResult.read(out)
 
 
+@_keeps_backend
 def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None,
          workers: int | None = 0, log=print):
     """From a motor file to a tuned, verified controller, as `esoservo tune`; its TuneResult
@@ -126,6 +159,7 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
     return TuneResult.read(out, code)
 
 
+@_keeps_backend
 def study(study_file, out=None, set: dict | None = None, native: bool = True, workers: int | None = 0,
           limit: int | None = None, max_points: int | None = None, progress: bool = False,
           formats=("png",), log=print, fmus=None):
@@ -165,6 +199,7 @@ def study(study_file, out=None, set: dict | None = None, native: bool = True, wo
     return StudyResult(the_study, records, out)
 
 
+@_keeps_backend
 def report(folder) -> Path:
     """DIR/report.html of an output folder of run, reproduce, tune or study, as `esoservo
     report DIR`: one self-contained HTML file (plotly, its JavaScript inlined); its path."""
