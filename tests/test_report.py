@@ -5,6 +5,7 @@ saying why, where it is absent) the plots render with no script error, in the ex
 number, and a screenshot is saved and is not blank."""
 from __future__ import annotations
 
+import html
 import json
 import os
 import re
@@ -115,7 +116,7 @@ def test_long_traces_are_decimated_and_the_page_says_so(workspace, tmp_path):
     assert "each trace keeps at most 4,000 of its samples" in markup and "20,001 rows" in markup
 
 
-def test_several_runs_overlaid_with_a_metrics_row_each(workspace, tmp_path):
+def test_several_runs_overlaid_with_a_metrics_row_each(workspace, tmp_path, capsys):
     """A folder of runs (as reproduce writes one per case): one figure, a line per run in each
     panel, one legend entry per run, a metrics row per run."""
     for name in ("case1_ofceso", "case1_pid"):
@@ -127,6 +128,9 @@ def test_several_runs_overlaid_with_a_metrics_row_each(workspace, tmp_path):
     assert count == 1 and len(data) == 2 * 9
     assert [d["name"] for d in data if d["showlegend"]] == ["case1_ofceso", "case1_pid"]
     assert markup.count("<tr><td>case1_") == 2
+    assert main(["report", str(tmp_path / "cases")]) == 0      # the command writes the same page
+    assert capsys.readouterr().out == f"wrote {tmp_path / 'cases' / 'report.html'}\n"
+    assert len(_figures((tmp_path / "cases" / "report.html").read_text())[0]["data"]) == 18
 
 
 def test_a_folder_without_output_is_one_line_exit_2(tmp_path, capsys):
@@ -174,7 +178,7 @@ def render(report: Path, screenshot: Path, tmp_path: Path) -> dict:
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
            "--disable-extensions", f"--user-data-dir={tmp_path / 'chromium-profile'}",
            "--host-resolver-rules=MAP * ~NOTFOUND", "--hide-scrollbars", "--window-size=1280,1800",
-           "--virtual-time-budget=5000", f"--screenshot={screenshot}", "--dump-dom", probe.as_uri()]
+           "--virtual-time-budget=2000", f"--screenshot={screenshot}", "--dump-dom", probe.as_uri()]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=180,
                           env={**os.environ, "HOME": str(tmp_path)})
     probe.unlink()
@@ -244,3 +248,21 @@ def test_a_studys_points_render_in_chromium_and_link_their_runs(workspace, tmp_p
     assert seen["panels"] == [2] * len(with_values) + [1]    # alpha and law; the one traced signal
     assert seen["points"] == 2 * 8 * len(with_values)        # every point in both panels
     assert _not_blank(shot) > 0.05
+
+
+def test_a_runs_spec_verdict_is_a_table_of_its_bounds(run_dir):
+    """A run that stored its [spec] verdict (Verdict.to_dict() in metrics.json): the page says
+    met or MISSED and lists each bound's value, limit and margin, as the verdict has them."""
+    from esoservo.cosim import read_csv
+    from esoservo.runs.spec import Spec
+    spec = Spec.from_table({"settling_time": 0.3, "max_error": 1e-3, "max_chatter": 1e-6})
+    verdict = spec.result_verdict(read_csv(run_dir / "result.csv"))
+    assert [b.met for b in verdict.bounds] == [False, False]   # case 1's error and chattering
+    doc = json.loads((run_dir / "metrics.json").read_text())
+    doc["spec"] = verdict.to_dict()
+    (run_dir / "metrics.json").write_text(json.dumps(doc))
+    markup = write_report(run_dir).read_text()
+    assert 'Spec: <span class="missed">MISSED</span>' in markup
+    for b in verdict.bounds:
+        assert (f"<td>{b.key}</td><td>{html.escape(b.what)}</td><td class=\"num\">{b.value:.4g}</td>"
+                f"<td class=\"num\">{b.limit:.4g}</td><td class=\"num\">{b.margin:.3g}</td>") in markup
