@@ -127,7 +127,7 @@ def test_several_runs_overlaid_with_a_metrics_row_each(workspace, tmp_path, caps
     data = _figures(markup)[0]["data"]
     assert count == 1 and len(data) == 2 * 9
     assert [d["name"] for d in data if d["showlegend"]] == ["case1_ofceso", "case1_pid"]
-    assert markup.count("<tr><td>case1_") == 2
+    assert markup.count("<tr><td>case1_") == 2 * 2        # the runs table, the metrics table
     assert main(["report", str(tmp_path / "cases")]) == 0      # the command writes the same page
     assert capsys.readouterr().out == f"wrote {tmp_path / 'cases' / 'report.html'}\n"
     assert len(_figures((tmp_path / "cases" / "report.html").read_text())[0]["data"]) == 18

@@ -3,7 +3,7 @@
     import esoservo
     from esoservo import api
 
-    result = esoservo.run("case1_ofceso", set={"simulation.stop_time": 2.0, "plant.J": 2e-3})
+    result = esoservo.run("case1_ofceso", set={"simulation.stop_time": 2.0, "plant.m": 2e-3})
     result.time, result["controller.z1"], result.units["controller.z1"]   # s, rad, "rad"
     result.metrics["max_abs_z1"], result.spec        # as `esoservo run` prints; Verdict or None
     frame = result.to_pandas()                       # with pandas installed
@@ -17,10 +17,10 @@
 Each call does what its command does (`esoservo run`, `tune`, `study`, `report`), by the same
 code, and writes the same files into the same output folder (default: the command's, below
 ./out of the current folder); then reads them back into a result object. Values given as
-numbers stay numbers: `set={"plant.J": 2e-3}` is `--set plant.J=0.002`, with the scenario's own
+numbers stay numbers: `set={"plant.m": 2e-3}` is `--set plant.m=0.002`, with the scenario's own
 checks (type, range, did-you-mean). Bad input raises one exception naming the thing at fault
 and what is accepted, a ValueError: InputError here, or the room's own (ScenarioError of a
-scenario file, MotorFileError, StudyError, OutputError; all esoservo.cosim.ConfigurationError
+scenario file, MotorFileError, StudyError, OutputError, ReportError; all esoservo.cosim.ConfigurationError
 but MotorFileError). A run that fails raises esoservo.cosim.CosimError (DivergedError when it
 left its limits), Ctrl-C esoservo.cosim.Interrupted (a KeyboardInterrupt), each with the
 partial result in the output folder.
@@ -214,12 +214,12 @@ def overrides_text(values, what: str = "set") -> dict:
         return {}
     if not isinstance(values, dict):
         raise InputError(f"{what} = {_short(values)}: accepted: a dict "
-                         "{\"instance.variable\": value}, e.g. {\"plant.J\": 2e-3}")
+                         "{\"instance.variable\": value}, e.g. {\"plant.m\": 2e-3}")
     out = {}
     for key, value in values.items():
         if not isinstance(key, str) or "." not in key:
             raise InputError(f"{what}: key {key!r}: accepted: \"instance.variable\" or "
-                             "\"simulation.key\", e.g. \"plant.J\" or \"simulation.stop_time\"")
+                             "\"simulation.key\", e.g. \"plant.m\" or \"simulation.stop_time\"")
         if isinstance(value, bool):
             text = "true" if value else "false"
         elif isinstance(value, numbers.Integral):

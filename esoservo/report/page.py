@@ -25,7 +25,7 @@ th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: left; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .met { color: #1a7f37; font-weight: bold; } .missed { color: #c62828; font-weight: bold; }
 .note { color: #555; font-size: 0.9em; } pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; }
-img { max-width: 100%; }
+img { max-width: 100%; } .wide { overflow-x: auto; }
 """
 # a click on a point or line that carries a link (a study's stored run) opens it
 CLICK_SCRIPT = ("var plot = document.getElementById('{plot_id}');"
@@ -102,31 +102,45 @@ def _verdict_html(verdict) -> str:
                          numeric=(2, 3, 4))
 
 
-def _runs_section(page: Page, runs: dict, command: str):
-    page.add("<h2>Runs</h2>" if len(runs) > 1 else "<h2>Run</h2>")
-    for label, run in runs.items():
-        where = run.out.name if label else str(run.out)
-        state = "" if run.metadata.get("completed", True) else \
-            ' <span class="missed">partial: the run did not complete</span>'
-        page.add(f"<h3>{_e(label or run.description or where)}</h3><p class=\"note\">"
-                 f"{_e(run.description)} &mdash; {len(run.time):,} rows of {_e(run.result_file.name)} "
-                 f"in {_e(where)}{state}</p>")
+def _state(run) -> str:
+    return "completed" if run.metadata.get("completed", True) else \
+        '<span class="missed">partial: the run did not complete</span>'
+
+
+def _runs_section(page: Page, runs: dict):
+    if len(runs) == 1:
+        (label, run), = runs.items()
+        page.add(f"<h2>Run: {_e(run.description or label or run.out.name)}</h2><p class=\"note\">"
+                 f"{len(run.time):,} rows of {_e(run.result_file.name)} in "
+                 f"{_e(run.out.name if label else run.out)}, {_state(run)}</p>")
         if run.verdict is not None:
             page.add(_verdict_html(run.verdict))
-        if len(runs) == 1 and run.metrics:
-            rows = [(k, _num(v), run.metric_units.get(k, ""), run.windows.get(k, ""))
-                    for k, v in run.metrics.items()]
+        rows = [(k, _num(v), run.metric_units.get(k, ""), run.windows.get(k, ""))
+                for k, v in run.metrics.items()]
+        if rows:
             page.add(_table(["metric", "value", "unit", "window"], rows, numeric=(1,)))
         for w in run.warnings:
             page.add(f'<p class="note">warning: {_e(w)}</p>')
-    if len(runs) > 1:
+    else:
+        page.add("<h2>Runs</h2>" + _table(
+            ["run", "description", "rows", "state", "spec"],
+            [(label, run.description, f"{len(run.time):,}", ("html", _state(run)),
+              ("html", "-" if run.verdict is None else
+               f'<span class="{"met" if run.verdict.met else "missed"}">{"met" if run.verdict.met else "MISSED"}</span>'))
+             for label, run in runs.items()], numeric=(2,)))
         names = []
         for run in runs.values():
             names += [k for k in run.metrics if k not in names]
         units = {k: u for run in runs.values() for k, u in run.metric_units.items()}
         head = ["run"] + [f"{k} [{units[k]}]" if units.get(k) else k for k in names]
         rows = [[label] + [_num(run.metrics.get(k)) for k in names] for label, run in runs.items()]
-        page.add("<h3>Metrics</h3>" + _table(head, rows, numeric=range(1, len(head))))
+        page.add('<h3>Metrics</h3><div class="wide">' + _table(head, rows, numeric=range(1, len(head)))
+                 + "</div>")
+        for label, run in runs.items():
+            if run.verdict is not None:
+                page.add(f"<h3>Spec of {_e(label)}</h3>" + _verdict_html(run.verdict))
+            for w in run.warnings:
+                page.add(f'<p class="note">{_e(label)}: warning: {_e(w)}</p>')
     traces = sum(len(r.columns) for r in runs.values())
     points = figures.points_per_trace(traces)
     fig, decimated = figures.traces_figure(runs, points)
@@ -231,7 +245,7 @@ def build(contents: Contents) -> tuple[str, int]:
     if contents.study is not None:
         _study_section(page, contents.study)
     if contents.runs:
-        _runs_section(page, contents.runs, contents.command)
+        _runs_section(page, contents.runs)
     title = f"esoservo {contents.command}: {contents.folder.resolve().name}"
     return page.html(title), page.figures
 
