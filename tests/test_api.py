@@ -211,3 +211,15 @@ def test_the_readmes_python_api_example_runs(workspace, capsys):
     result = namespace["result"]
     assert result.completed and result.metrics["max_abs_true_error"] > 0
     assert (result.out / "report.html").is_file()
+
+
+def test_the_callers_matplotlib_backend_is_kept(workspace):
+    """The commands draw with Agg (matplotlib.use("Agg") in their modules); a backend the caller
+    chose (here svg, by MPLBACKEND; a notebook's inline one the same way) is in use after a call."""
+    import os
+    code = ("import matplotlib, matplotlib.pyplot as plt, esoservo; "
+            "esoservo.run('case1_ofceso', stop_time=0.01, out='out/backend'); "
+            "import esoservo.runs.figures; print(matplotlib.get_backend(), plt.get_backend())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=workspace, env={**os.environ, "MPLBACKEND": "svg"}).stdout.split()
+    assert out == ["svg", "svg"]

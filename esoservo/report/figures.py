@@ -43,9 +43,14 @@ def points_per_trace(traces: int) -> int:
     return int(max(500, min(TRACE_POINTS, PAGE_POINTS // max(traces, 1))))
 
 
-def _label(name, unit):
-    """A name with its unit; a dimensionless one ("1") without."""
-    return f"{name} [{unit}]" if unit and unit != "1" else name
+def unit_text(unit) -> str:
+    """A unit as printed: a dimensionless one ("1") as nothing."""
+    return "" if not unit or unit == "1" else str(unit)
+
+
+def axis_label(name, unit):
+    """A name with its unit in brackets; a dimensionless one ("1") without."""
+    return f"{name} [{unit_text(unit)}]" if unit_text(unit) else name
 
 
 def traces_figure(runs: dict, points: int):
@@ -81,7 +86,7 @@ def traces_figure(runs: dict, points: int):
             shown = True
     for row, name in enumerate(names, 1):
         unit = next((r.units.get(name, "") for r in runs.values() if name in r.columns), "")
-        fig.update_yaxes(title_text=_label(name, unit), title_font={"size": 11}, row=row, col=1)
+        fig.update_yaxes(title_text=axis_label(name, unit), title_font={"size": 11}, row=row, col=1)
     fig.update_xaxes(title_text="time [s]", row=len(names), col=1)
     fig.update_layout(height=PANEL_HEIGHT * len(names) + 90, margin={"l": 80, "r": 20, "t": 30, "b": 50},
                       hovermode="closest", legend={"orientation": "h", "y": 1.0, "yanchor": "bottom"})
@@ -113,8 +118,8 @@ def study_figure(study, metric: tuple[str, str]):
     for col, (factor, factor_unit) in enumerate(factors, 1):
         for i, (label, rows) in enumerate(series.items()):
             text = ["<br>".join([f"point {r['point']} ({r['status']})"]
-                                + [f"{f} = {_value_text(r[f])} {u}".rstrip() for f, u in factors]
-                                + [f"{name} = {r[name]:.4g} {unit}".rstrip(),
+                                + [f"{f} = {value_text(r[f])} {unit_text(u)}".rstrip() for f, u in factors]
+                                + [f"{name} = {r[name]:.4g} {unit_text(unit)}".rstrip(),
                                    f"click: {study.link(r['key'])}"]) for r in rows]
             fig.add_trace(go.Scatter(
                 x=[r[factor] for r in rows], y=[r[name] for r in rows], mode="markers",
@@ -123,9 +128,9 @@ def study_figure(study, metric: tuple[str, str]):
                         "symbol": ["circle" if r["status"] == "ok" else "x" for r in rows]},
                 text=text, hovertemplate="%{text}<extra></extra>",
                 customdata=[study.link(r["key"]) for r in rows]), row=1, col=col)
-        fig.update_xaxes(title_text=_label(factor, factor_unit), row=1, col=col,
+        fig.update_xaxes(title_text=axis_label(factor, factor_unit), row=1, col=col,
                          type="log" if _log_axis([r[factor] for r in ok]) else None)
-    fig.update_yaxes(title_text=_label(name, unit), row=1, col=1,
+    fig.update_yaxes(title_text=axis_label(name, unit), row=1, col=1,
                      type="log" if _log_axis([r[name] for r in ok]) else None)
     fig.update_layout(height=360, margin={"l": 80, "r": 20, "t": 30, "b": 60}, hovermode="closest",
                       legend={"orientation": "h", "y": 1.02, "yanchor": "bottom"})
@@ -148,7 +153,7 @@ def study_traces_figure(study, limit: int = STUDY_TRACES):
     shown = traced[:limit]
     for r in shown:
         trace = study.records[r["key"]]["trace"]
-        params = ", ".join(f"{f} = {_value_text(r[f])}" for f, _ in study.factors)
+        params = ", ".join(f"{f} = {value_text(r[f])}" for f, _ in study.factors)
         for row, signal in enumerate(signals, 1):
             if signal not in trace or "time" not in trace:
                 continue
@@ -179,7 +184,7 @@ def trials_figure(doc: dict):
     y = [t["metrics"].get("max_error") for t in trials]
     text = []
     for i, t in enumerate(trials, 1):
-        gains = "<br>".join(f"{k} = {v:.4g} {units.get(k, '')}".rstrip() for k, v in t.get("gains", {}).items())
+        gains = "<br>".join(f"{k} = {v:.4g} {unit_text(units.get(k))}".rstrip() for k, v in t.get("gains", {}).items())
         text.append(f"run {i}<br>{gains}<br>Ts = {t.get('Ts_s', float('nan')):.4g} s<br>"
                     f"wall time {t.get('wall_time_s', float('nan')):.2f} s")
     fig = go.Figure(go.Scatter(x=x, y=y, mode="markers+text", text=[str(i) for i in range(1, len(trials) + 1)],
@@ -213,7 +218,7 @@ def trials_figure(doc: dict):
     return fig
 
 
-def _value_text(x) -> str:
+def value_text(x) -> str:
     if isinstance(x, float):
         return str(int(x)) if x.is_integer() and abs(x) < 1e9 else f"{x:.4g}"
     return str(x)

@@ -167,7 +167,7 @@ def _tune_section(page: Page, tune, has_runs: bool):
     chosen = doc.get("final") or doc.get("best_attempt")
     if chosen:
         title = "Final tuning" if doc.get("final") else "Best attempt (does NOT meet the spec)"
-        rows = [(k, _num(v), units.get(k, "")) for k, v in chosen.get("gains", {}).items()]
+        rows = [(k, _num(v), figures.unit_text(units.get(k))) for k, v in chosen.get("gains", {}).items()]
         rows.append(("Ts", _num(chosen.get("Ts_s")), "s"))
         page.add(f"<h3>{title}</h3>" + _table(["parameter", "value", "unit"], rows, numeric=(1,)))
     ver = doc.get("verification")
@@ -215,7 +215,7 @@ def _study_section(page: Page, study):
                  + " (e.g. a window after the runs' end): no figure.</p>")
     for metric in (m for m in study.metrics if m not in empty):
         fig, missing = figures.study_figure(study, metric)
-        page.add(f"<h3>{_e(figures._label(*metric))}</h3>"
+        page.add(f"<h3>{_e(figures.axis_label(*metric))}</h3>"
                  + (f'<p class="note">{missing} points without a value (not ok or NaN) are not '
                     "drawn; the table lists them.</p>" if missing else ""))
         page.figure(fig, clickable=True)
@@ -225,8 +225,8 @@ def _study_section(page: Page, study):
                  "traces (down-sampled by the study's [trace] points); hover a line for its point, "
                  "click to open its run.</p>")
         page.figure(fig, clickable=True)
-    head = ["point"] + [figures._label(f, u) for f, u in study.factors] + ["status", "reason", "run"]
-    rows = [[r["point"]] + [figures._value_text(r[f]) for f, _ in study.factors]
+    head = ["point"] + [figures.axis_label(f, u) for f, u in study.factors] + ["status", "reason", "run"]
+    rows = [[r["point"]] + [figures.value_text(r[f]) for f, _ in study.factors]
             + [r["status"], r["reason"], ("html", f'<a href="{_e(study.link(r["key"]))}">{_e(r["key"])}</a>'
                                           if r["key"] in study.records else _e(r["key"]))]
             for r in study.rows[:TABLE_ROWS]]
