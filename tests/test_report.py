@@ -238,6 +238,8 @@ def test_a_studys_points_render_in_chromium_and_link_their_runs(workspace, tmp_p
     for rec in points.records.values():   # each point's hover names its parameters and run
         alpha = float(rec["overrides"]["controller.alpha"])
         assert sum(f"alpha = {alpha:g}" in t and f"runs/{rec['key']}.json" in t for t in hover) == 2
+        given = ", ".join(f"{k} = {v}" for k, v in rec["overrides"].items())   # e.g. controller.beta
+        assert sum(given in t for t in hover) == 2
         assert (path.parent / "runs" / f"{rec['key']}.json").is_file()
         assert f'<a href="runs/{rec["key"]}.json">' in markup
     assert {c for d in first for c in d["customdata"]} == {f"runs/{k}.json" for k in points.records}

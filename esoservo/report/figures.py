@@ -119,8 +119,9 @@ def study_figure(study, metric: tuple[str, str]):
         for i, (label, rows) in enumerate(series.items()):
             text = ["<br>".join([f"point {r['point']} ({r['status']})"]
                                 + [f"{f} = {value_text(r[f])} {unit_text(u)}".rstrip() for f, u in factors]
-                                + [f"{name} = {r[name]:.4g} {unit_text(unit)}".rstrip(),
-                                   f"click: {study.link(r['key'])}"]) for r in rows]
+                                + [f"{name} = {r[name]:.4g} {unit_text(unit)}".rstrip()]
+                                + _overrides(study, r["key"])
+                                + [f"click: {study.link(r['key'])}"]) for r in rows]
             fig.add_trace(go.Scatter(
                 x=[r[factor] for r in rows], y=[r[name] for r in rows], mode="markers",
                 name=label or name, legendgroup=label, showlegend=bool(label) and col == 1,
@@ -135,6 +136,14 @@ def study_figure(study, metric: tuple[str, str]):
     fig.update_layout(height=360, margin={"l": 80, "r": 20, "t": 30, "b": 60}, hovermode="closest",
                       legend={"orientation": "h", "y": 1.02, "yanchor": "bottom"})
     return fig, len(study.rows) - len(ok)
+
+
+def _overrides(study, key: str) -> list[str]:
+    """The parameters the point's run was given (its stored overrides), for its hover."""
+    overrides = (study.records.get(key) or {}).get("overrides")
+    if not isinstance(overrides, dict):
+        return []
+    return ["set: " + ", ".join(f"{k} = {v}" for k, v in list(overrides.items())[:12])]
 
 
 def study_traces_figure(study, limit: int = STUDY_TRACES):
