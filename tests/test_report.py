@@ -19,7 +19,7 @@ import pytest
 from esoservo import api
 from esoservo.cli import main
 from esoservo.report import ReportError, read_folder, write_report
-from esoservo.report.figures import decimate, points_per_trace, traces_figure
+from esoservo.report.figures import decimate, points_per_trace
 from esoservo.report.page import build
 
 REPO = Path(__file__).resolve().parent.parent

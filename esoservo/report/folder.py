@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -251,7 +250,3 @@ def read_folder(folder) -> Contents:
                           f"(expected run.json with {' or '.join(RESULT_FILES)}, tuning.json or "
                           "runs.csv, or subfolders with a run)")
     return found
-
-
-def finite_or_none(x: float):
-    return x if isinstance(x, (int, float)) and math.isfinite(x) else None
