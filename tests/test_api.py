@@ -81,7 +81,7 @@ def test_run_by_name_with_numbers_equals_the_command_line(workspace, capsys):
         np.testing.assert_array_equal(result[name], cli[name])
         assert result[name].dtype == np.float64 and result[name].shape == (3001,)
     ours = {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in result.metrics.items()}
-    ours.pop("wall_time"), printed.pop("wall_time")
+    ours.pop("wall_time", None), printed.pop("wall_time", None)   # this machine's, not a result
     assert result.warnings == printed.pop("warnings", [])
     assert ours == printed
     # the metric from the arrays, independently: max |x1d - theta_true| over the run
@@ -114,6 +114,8 @@ def test_to_pandas_without_pandas_is_one_clear_line(workspace, monkeypatch):
     (lambda: api.run(3), "scenario = 3: accepted: the path of a scenario file"),
     (lambda: api.run("case1_ofceso", stop_time=-1.0), "stop_time = -1.0: accepted: a number > 0 (s)"),
     (lambda: api.run("case1_ofceso", stop_time=True), "stop_time = True"),
+    (lambda: api.run("case1_ofceso", stop_time=1.0, set={"simulation.stop_time": 2}),
+     "stop_time = 1.0 and set[\"simulation.stop_time\"] = 2: give one of them"),
     (lambda: api.run("case1_ofceso", set={"plant.mm": 1.0}, out="out/bad"), "did you mean plant.m?"),
     (lambda: api.run("case1_ofceso", set={"plant.m": "heavy"}, out="out/bad"), "override plant.m"),
     (lambda: api.run("case1_ofceso", signals=["U.csv"]), "signals = ['U.csv']: accepted: a dict"),

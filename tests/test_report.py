@@ -102,7 +102,9 @@ def test_a_runs_page_is_self_contained_with_its_traces_metrics_and_units(run_dir
     for name, value in metrics["metrics"].items():
         if isinstance(value, float):
             assert f"<td>{name}</td><td class=\"num\">{value:.4g}</td><td>{metrics['units'][name]}</td>" in markup
-    assert "the whole run, 0 .. 0.6 s: it is shorter than 10 s" in markup      # its window note
+    assert metrics["windows"]                  # a 0.6 s run does not fill the 10 s windows:
+    for note in metrics["windows"].values():   # each note is on the page
+        assert html.escape(note) in markup
     assert "Every recorded row (3,001 per run)" in markup
 
 
@@ -230,7 +232,8 @@ def test_a_studys_points_render_in_chromium_and_link_their_runs(workspace, tmp_p
     # each, a panel per factor; then the stored traces
     with_values = [m for m in points.study.metric_names
                    if any(np.isfinite(r[m]) for r in points.rows)]
-    assert len(with_values) == len(points.study.metric_names) - 2
+    without = set(points.study.metric_names) - set(with_values)
+    assert without and all("after_5s" in m for m in without)
     figs = _figures(markup)
     assert len(figs) == len(with_values) + 1
     first = figs[0]["data"]

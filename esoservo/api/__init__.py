@@ -86,21 +86,23 @@ def run(scenario, native: bool = True, set: dict | None = None, stop_time: float
     set: overrides {"instance.variable" or "simulation.key": value}, as --set; a value is a
         number, a bool or a string (converted to the variable's FMI type and checked).
     stop_time: the run's stop time in s (simulation.stop_time); None: the scenario's.
-    out: the output folder (result.csv, run.json, metrics.json); None: out/<scenario name>
-        in the current folder, as `esoservo run`.
+    out: the output folder (result.csv, run.json, metrics.json); None: the folder
+        `esoservo run` writes to (out/<scenario name> in the current folder).
     signals: {signal name: CSV file}, as --signal NAME=FILE.csv.
     progress: a progress line on stderr during the run.
     fmus: the folder of our FMUs for a shipped scenario (default ./fmus; built there on first use).
     """
-    from esoservo.base import paths
     from esoservo.runs.commandline import UsageError
     from esoservo.runs.run import run_one
     from .results import RunResult
     path = _found(scenario, "scenario")
     overrides = overrides_text(set)
     if stop_time is not None:
+        if "simulation.stop_time" in overrides:
+            raise InputError(f"stop_time = {stop_time!r} and set[\"simulation.stop_time\"] = "
+                             f"{overrides['simulation.stop_time']}: give one of them")
         overrides["simulation.stop_time"] = _positive(stop_time, "stop_time", "s")
-    out = Path(out) if out is not None else paths.out_dir(path.stem)
+    out = Path(out) if out is not None else _default_run_out(path)
     if signals is not None and not (isinstance(signals, dict)
                                     and all(isinstance(k, str) for k in signals)):
         raise InputError(f"signals = {_short(signals)}: accepted: a dict {{signal name: CSV file}}")
@@ -205,6 +207,16 @@ def report(folder) -> Path:
     report DIR`: one self-contained HTML file (plotly, its JavaScript inlined); its path."""
     from esoservo.report import write_report
     return write_report(folder)
+
+
+def _default_run_out(path: Path) -> Path:
+    """Where `esoservo run` writes without --out: its rule (esoservo.runs.run.default_out: the
+    scenario's name, or its folder's for a generic one such as a tune's scenario.toml), else
+    out/<scenario name> in the current folder, the rule before it."""
+    from esoservo.base import paths
+    from esoservo.runs import run as one_run
+    rule = getattr(one_run, "default_out", None)
+    return Path(rule(path)) if rule is not None else paths.out_dir(path.stem)
 
 
 def overrides_text(values, what: str = "set") -> dict:
