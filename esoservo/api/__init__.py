@@ -130,8 +130,10 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
     fmus: the folder of our FMUs (default ./fmus), built there if missing.
     workers: the refinement's runs after the first on a local Dask cluster of this many
         workers when faster (0, the default here: all in this process; None: one per core).
-    log: called with each progress line (default print; None: silent).
+    log: called with each progress and stage line (default print; None: silent).
     """
+    import inspect
+
     from esoservo.base import paths
     from esoservo.controller_fmu.laws import DEFAULT_LAW, law_named
     from esoservo.cosim.outdir import check_folder
@@ -156,8 +158,10 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
         out = Path(out) if out is not None else paths.out_dir("tune", Path(motor).stem)
     check_folder(out, "out")
     path = motor_path(motor, out, InputError)
-    code = tune_motor(path, out, law=law, native=bool(native), fmu_dir=fmus,
-                      log=log or (lambda text: None), workers=workers)
+    # its stage lines (where tune has them: stderr by default) go where log says too
+    stages = {"stage": log or _silent} if "stage" in inspect.signature(tune_motor).parameters else {}
+    code = tune_motor(path, out, law=law, native=bool(native), fmu_dir=fmus, log=log or _silent,
+                      workers=workers, **stages)
     return TuneResult.read(out, code)
 
 
@@ -197,7 +201,7 @@ def study(study_file, out=None, set: dict | None = None, native: bool = True, wo
                            max_points=max_points or MAX_POINTS)
     out = Path(out) if out is not None else paths.out_dir("studies", path.stem)
     records = run_study(the_study, out, workers=workers, limit=limit, progress=bool(progress),
-                        log=log or (lambda text: None), formats=tuple(formats))
+                        log=log or _silent, formats=tuple(formats))
     return StudyResult(the_study, records, out)
 
 
@@ -245,6 +249,10 @@ def overrides_text(values, what: str = "set") -> dict:
                              "or a string")
         out[key] = text
     return out
+
+
+def _silent(text: str) -> None:
+    """A log that says nothing (log=None)."""
 
 
 def _found(path, kind: str) -> Path:
