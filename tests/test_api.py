@@ -168,12 +168,12 @@ def test_study_rows_are_runs_csv_and_a_second_call_runs_nothing(workspace, tmp_p
         table = list(csv.DictReader(f))
     assert [r["point"] for r in first.rows] == [int(r["point"]) for r in table] == [0, 1, 2]
     for row, line in zip(first.rows, table):
-        assert row["alpha"] == float(line["alpha [1]"]) and row["law"] == line["law"]
+        assert row["alpha"] == float(line["alpha"])   # a dimensionless column: no "[1]" and row["law"] == line["law"]
         assert row["max_abs_true_error"] == float(line["max_abs_true_error [rad]"])
         rec = json.loads((tmp_path / "out" / "runs" / f"{line['key']}.json").read_text())
         assert rec["overrides"]["controller.alpha"] == repr(row["alpha"])
     frame = first.to_pandas()
-    assert list(frame["law"]) == ["DOFC", "OFCESO", "DOFC"] and frame.attrs["units"]["alpha"] == "1"
+    assert list(frame["law"]) == ["DOFC", "OFCESO", "DOFC"] and frame.attrs["units"]["alpha"] == ""   # dimensionless: no unit
     stored = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "out" / "runs").iterdir()}
     again = api.study(study, out=tmp_path / "out", limit=3, log=None)
     assert again.rows == first.rows or all(

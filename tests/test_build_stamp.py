@@ -100,8 +100,11 @@ def test_esoservo_build_builds_once_then_says_up_to_date_and_force_rebuilds(tmp_
     out = tmp_path / "fmus"
     built = []
 
-    def compile_(fmu, kind):
+    platforms_of = {}
+
+    def compile_(fmu, kind, platforms):
         built.append(fmu)
+        platforms_of[fmu] = platforms
         fmu.parent.mkdir(parents=True, exist_ok=True)
         fmu.write_bytes(f"{fmu.name} {len(built)}".encode())
         return fmu
@@ -116,6 +119,20 @@ def test_esoservo_build_builds_once_then_says_up_to_date_and_force_rebuilds(tmp_
     assert built == [] and len(lines) == 6 and all(line.startswith("up to date ") for line in lines)
     assert main(["build", "--fmi", "2", "--out", str(out), "--force"]) == 0
     assert len(built) == 6
+    # the platforms are part of what a native FMU is built from: another set rebuilds the native
+    # ones only, and a run's use checks an FMU for the platforms its stamp lists
+    from esoservo.base import cc
+    found = tuple(sorted(p.name for p in cc.available(cc.PLATFORMS.values())[0]))
+    native = out / "native" / "DCMotor.fmu"
+    assert platforms_of[native] == found and platforms_of[out / "DCMotor.fmu"] == ()
+    built.clear()
+    assert main(["build", "--fmi", "2", "--out", str(out), "--platforms", cc.host_platform().name]) == 0
+    assert sorted(built) == sorted(out / "native" / f"{m}.fmu" for m in registry.MODELS) or found == (
+        cc.host_platform().name,)
+    assert platforms_of[native] == (cc.host_platform().name,)
+    assert stamp.state(native, "native") == "current"
+    if len(found) > 1:
+        assert stamp.state(native, "native", found) == "stale"
 
 
 @pytest.mark.slow   # the six real FMI 2 builds, about 20-40 s

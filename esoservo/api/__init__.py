@@ -132,8 +132,6 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
         workers when faster (0, the default here: all in this process; None: one per core).
     log: called with each progress and stage line (default print; None: silent).
     """
-    import inspect
-
     from esoservo.base import paths
     from esoservo.controller_fmu.laws import DEFAULT_LAW, law_named
     from esoservo.cosim.outdir import check_folder
@@ -158,10 +156,9 @@ def tune(motor, out=None, law: str | None = None, native: bool = True, fmus=None
         out = Path(out) if out is not None else paths.out_dir("tune", Path(motor).stem)
     check_folder(out, "out")
     path = motor_path(motor, out, InputError)
-    # its stage lines (where tune has them: stderr by default) go where log says too
-    stages = {"stage": log or _silent} if "stage" in inspect.signature(tune_motor).parameters else {}
+    # its stage lines (stderr by default) go where log says too
     code = tune_motor(path, out, law=law, native=bool(native), fmu_dir=fmus, log=log or _silent,
-                      workers=workers, **stages)
+                      workers=workers, stage=log or _silent)
     return TuneResult.read(out, code)
 
 
@@ -215,12 +212,9 @@ def report(folder) -> Path:
 
 def _default_run_out(path: Path) -> Path:
     """Where `esoservo run` writes without --out: its rule (esoservo.runs.run.default_out: the
-    scenario's name, or its folder's for a generic one such as a tune's scenario.toml), else
-    out/<scenario name> in the current folder, the rule before it."""
-    from esoservo.base import paths
-    from esoservo.runs import run as one_run
-    rule = getattr(one_run, "default_out", None)
-    return Path(rule(path)) if rule is not None else paths.out_dir(path.stem)
+    scenario's name, or its folder's for a generic one such as a tune's scenario.toml)."""
+    from esoservo.runs.run import default_out
+    return Path(default_out(path))
 
 
 def overrides_text(values, what: str = "set") -> dict:

@@ -12,6 +12,9 @@ import math
 
 import numpy as np
 
+from esoservo.runs.metrics import heading as axis_label   # a name [unit]; none for "1"
+from esoservo.runs.metrics import unit_text
+
 TRACE_POINTS = 4000        # at most this many points per trace of one run
 PAGE_POINTS = 240_000      # at most this many trace points in a page (SVG stays responsive)
 STUDY_TRACES = 200         # at most this many stored traces of a study in one figure
@@ -41,16 +44,6 @@ def decimate(time, values, points: int):
 def points_per_trace(traces: int) -> int:
     """The decimation target of each of `traces` traces in one page."""
     return int(max(500, min(TRACE_POINTS, PAGE_POINTS // max(traces, 1))))
-
-
-def unit_text(unit) -> str:
-    """A unit as printed: a dimensionless one ("1") as nothing."""
-    return "" if not unit or unit == "1" else str(unit)
-
-
-def axis_label(name, unit):
-    """A name with its unit in brackets; a dimensionless one ("1") without."""
-    return f"{name} [{unit_text(unit)}]" if unit_text(unit) else name
 
 
 def traces_figure(runs: dict, points: int):
