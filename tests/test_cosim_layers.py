@@ -100,7 +100,7 @@ def test_a_study_record_that_fails_to_write_leaves_nothing_behind(tmp_path, monk
     from types import SimpleNamespace
     from esoservo import study as st
     (tmp_path / "runs").mkdir()
-    study = SimpleNamespace(guids={}, scenario="s.toml")
+    study = SimpleNamespace(guids={}, scenario="s.toml", metrics_definition=None)
     point = SimpleNamespace(key="k1", overrides={"plant.m": 1.0})
 
     def cannot_rename(src, dst):

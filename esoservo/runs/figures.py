@@ -40,7 +40,7 @@ def _axes(title, ylabel):
 
 def _legend(ax):
     """The legend outside the axes, right of them: never over the data (figs 2 and 5 had it over
-    PID's peaks, fig 8 over case 1's beta_hat); tight_layout makes room for it."""
+    a law's peaks, fig 8 over case 1's beta_hat); tight_layout makes room for it."""
     return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                      frameon=False)
 
