@@ -400,12 +400,21 @@ def test_the_python_builds_keep_only_the_binary_behind_our_c_layer(tmp_path, ver
 @pytest.mark.parametrize("given, asked", [([], list(cc.PLATFORMS)), (["--platforms", "win64,aarch64-linux"],
                                                                      ["x86_64-windows", "aarch64-linux"])])
 def test_esoservo_build_asks_for_every_platform_unless_told(tmp_path, monkeypatch, given, asked):
-    """The command's wiring (the builds themselves are stood in for: tested above)."""
-    import esoservo.build.native as native
-    import esoservo.build.python_fmi2 as python_fmi2
+    """The command's wiring, through the build stamps (esoservo/build/stamp.py) to each native
+    FMU's builder (the builds themselves are stood in for: tested above), every compiler taken
+    as installed."""
+    from esoservo.build import stamp
     from esoservo.cli import main
-    seen = []
-    monkeypatch.setattr(python_fmi2, "build_all", lambda dest: [])
-    monkeypatch.setattr(native, "build_all_native", lambda dest, versions, platforms: seen.append(platforms) or [])
+    seen = {}
+
+    def compile_(fmu, kind, platforms):
+        seen[fmu] = platforms
+        fmu.parent.mkdir(parents=True, exist_ok=True)
+        fmu.write_bytes(fmu.name.encode())
+        return fmu
+    monkeypatch.setattr(stamp, "_compile", compile_)
+    monkeypatch.setattr(cc, "available", lambda platforms: (list(platforms), []))
     assert main(["build", "--out", str(tmp_path), "--fmi", "2", *given]) in (0, None)
-    assert seen == [asked]
+    native = {f: p for f, p in seen.items() if f.parent.name == "native"}
+    assert len(native) == 3 and set(native.values()) == {tuple(sorted(asked))}
+    assert [p for f, p in seen.items() if f not in native] == [(), (), ()]   # the Python builds
