@@ -1,5 +1,13 @@
 /* The FMI-version-free core of our one FMI layer; see fmu_core.h. Portable C99 (the native
- * builds compile it for Windows too): the registries are lock-free arrays of pointers. */
+ * builds compile it for Windows too). The registries are safe under concurrent use of different
+ * instances from different threads (FMI's rule): lookups (every call's) read the slots lock-free
+ * with acquire loads; adding and removing (instantiate, free, get/free/deserialize an FMU state)
+ * take one lock, so that freeing an instance never reads an FMU state another thread is
+ * creating or freeing. */
+#if defined(_WIN32) && (!defined(_WIN32_WINNT) || _WIN32_WINNT < 0x0600)
+#undef _WIN32_WINNT
+#define _WIN32_WINNT 0x0600   /* SRWLOCK (kernel32, Windows Vista and later) */
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -8,8 +16,10 @@
 #include <string.h>
 #include "backend.h"
 #include "fmi_types.h"
-#if defined(_MSC_VER)
+#if defined(_WIN32)
 #include <windows.h>
+#else
+#include <pthread.h>
 #endif
 
 #define LIVE_MAGIC 0x45534f57u    /* "ESOW" */
@@ -19,58 +29,86 @@
 #define STATE_GETTER (FMI_RULE_FMI_VERSION == 2 ? "fmi2GetFMUstate" : "fmi3GetFMUState")
 #define STATE_DESERIALIZER (FMI_RULE_FMI_VERSION == 2 ? "fmi2DeSerializeFMUstate" : "fmi3DeserializeFMUState")
 
+/* ---- the one lock of the registries' changes: pthreads, or an SRWLOCK on Windows (C11
+ * threads are not in mingw; both need nothing beyond the C runtime and kernel32) ------------ */
+#if defined(_WIN32)
+static SRWLOCK registry_lock = SRWLOCK_INIT;
+static void lock_registries(void) { AcquireSRWLockExclusive(&registry_lock); }
+static void unlock_registries(void) { ReleaseSRWLockExclusive(&registry_lock); }
+#else
+static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
+static void lock_registries(void) { pthread_mutex_lock(&registry_lock); }
+static void unlock_registries(void) { pthread_mutex_unlock(&registry_lock); }
+#endif
+
 /* ---- registries of live pointers (instances, FMU states): a freed pointer is recognised,
  * never dereferenced. Lookups scan only the slots ever used. ------------------------------- */
 #define REGISTRY_SIZE 4096
 typedef struct {
-    void *volatile slot[REGISTRY_SIZE];
-    volatile long top;
+    void *slot[REGISTRY_SIZE];
+    long top;                  /* slots ever used: the lookups' bound */
 } Registry;
 static Registry instances, states;
 
-static int cas_pointer(void *volatile *where, void *expected, void *value)
-{
-#if defined(_MSC_VER)
-    return InterlockedCompareExchangePointer((void *volatile *)where, value, expected) == expected;
+#if defined(_MSC_VER)   /* volatile accesses are acquire / release under MSVC */
+#define LOAD(x) (*(void *volatile *)&(x))
+#define LOAD_TOP(x) (*(volatile long *)&(x))
+#define STORE(x, v) (*(void *volatile *)&(x) = (v))
+#define STORE_TOP(x, v) (*(volatile long *)&(x) = (v))
 #else
-    return __sync_bool_compare_and_swap(where, expected, value);
+#define LOAD(x) __atomic_load_n(&(x), __ATOMIC_ACQUIRE)
+#define LOAD_TOP(x) __atomic_load_n(&(x), __ATOMIC_ACQUIRE)
+#define STORE(x, v) __atomic_store_n(&(x), (v), __ATOMIC_RELEASE)
+#define STORE_TOP(x, v) __atomic_store_n(&(x), (v), __ATOMIC_RELEASE)
 #endif
-}
 
+/* under the lock: p (fully made) published in a free slot; 0 when the registry is full */
 static int registry_add(Registry *r, void *p)
 {
     long i;
     for (i = 0; i < REGISTRY_SIZE; i++) {
-        if (cas_pointer(&r->slot[i], NULL, p)) {
-            while (r->top < i + 1) {   /* raise the high-water mark to i + 1 */
-                long top = r->top;
-#if defined(_MSC_VER)
-                InterlockedCompareExchange(&r->top, i + 1, top);
-#else
-                __sync_bool_compare_and_swap(&r->top, top, i + 1);
-#endif
-            }
+        if (r->slot[i] == NULL) {
+            STORE(r->slot[i], p);
+            if (r->top < i + 1) STORE_TOP(r->top, i + 1);
             return 1;
         }
     }
     return 0;
 }
 
+/* under the lock */
 static int registry_remove(Registry *r, const void *p)
 {
-    long i, top = r->top;
-    for (i = 0; i < top; i++)
-        if (r->slot[i] == p && cas_pointer(&r->slot[i], (void *)p, NULL)) return 1;
+    long i;
+    for (i = 0; i < r->top; i++)
+        if (r->slot[i] == p) { STORE(r->slot[i], NULL); return 1; }
     return 0;
 }
 
+/* without the lock: is p registered now */
 static int registry_has(Registry *r, const void *p)
 {
-    long i, top = r->top;
+    long i, top = LOAD_TOP(r->top);
     if (p == NULL) return 0;
     for (i = 0; i < top; i++)
-        if (r->slot[i] == p) return 1;
+        if (LOAD(r->slot[i]) == p) return 1;
     return 0;
+}
+
+static int registry_add_locked(Registry *r, void *p)
+{
+    int added;
+    lock_registries();
+    added = registry_add(r, p);
+    unlock_registries();
+    return added;
+}
+
+static void registry_remove_locked(Registry *r, const void *p)
+{
+    lock_registries();
+    registry_remove(r, p);
+    unlock_registries();
 }
 
 static char *copy_text(const char *s)
@@ -210,7 +248,7 @@ Instance *core_new(const char *shown_name, void *logger, void *env, int logging_
 
 int core_register(Instance *w)
 {
-    if (registry_add(&instances, w)) return 1;
+    if (registry_add_locked(&instances, w)) return 1;
     core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_INSTANCES, w->name, REGISTRY_SIZE);
     return 0;
 }
@@ -229,9 +267,9 @@ Instance *core_find(void *c, const char *fn)
 
 Instance *core_by_inner(const void *inner)
 {
-    long i, top = instances.top;
-    for (i = 0; i < top; i++) {
-        Instance *w = (Instance *)instances.slot[i];
+    long i, top = LOAD_TOP(instances.top);
+    for (i = 0; i < top; i++) {   /* the logger of an instance being made or used: its thread's */
+        Instance *w = (Instance *)LOAD(instances.slot[i]);
         if (w && w->inner == inner) return w;
     }
     return NULL;
@@ -247,17 +285,27 @@ void core_delete(Instance *w)
 
 void core_free(Instance *w)
 {
-    long i, top;
+    long i;
+    SavedState *dropped = NULL;
+    /* FMU states the host did not free go with the instance (FMI: freeInstance frees all):
+       unregistered under the lock (no other thread is then making or freeing one), freed after */
+    lock_registries();
     registry_remove(&instances, w);
-    /* FMU states the host did not free go with the instance (FMI: freeInstance frees all) */
-    top = states.top;
-    for (i = 0; i < top; i++) {
+    for (i = 0; i < states.top; i++) {
         SavedState *st = (SavedState *)states.slot[i];
-        if (st && st->owner == w && registry_remove(&states, st)) {
-            backend_free_state(w, st->body);
-            st->magic = 0;
-            free(st);
+        if (st && st->owner == w) {
+            STORE(states.slot[i], NULL);
+            st->next_dropped = dropped;
+            dropped = st;
         }
+    }
+    unlock_registries();
+    while (dropped) {
+        SavedState *st = dropped;
+        dropped = st->next_dropped;
+        backend_free_state(w, st->body);
+        st->magic = 0;
+        free(st);
     }
     backend_free(w);
     core_delete(w);
@@ -438,19 +486,19 @@ SavedState *core_new_state(Instance *w)
         core_say(w, CORE_ERROR, FMI_RULE_FMT_STATE_OUT_OF_MEMORY, w->name);
         return NULL;
     }
-    if (!registry_add(&states, st)) {
+    st->magic = STATE_MAGIC;
+    st->owner = w;   /* made before it is published: core_free of another instance reads it */
+    if (!registry_add_locked(&states, st)) {
         free(st);
         core_say(w, CORE_ERROR, FMI_RULE_FMT_TOO_MANY_STATES, w->name, REGISTRY_SIZE);
         return NULL;
     }
-    st->magic = STATE_MAGIC;
-    st->owner = w;
     return st;
 }
 
 void core_drop_state(SavedState *st)
 {
-    registry_remove(&states, st);
+    registry_remove_locked(&states, st);
     st->magic = 0;
     free(st);
 }

@@ -43,6 +43,7 @@ typedef struct SavedState {
     double start_time, t_end;
     int t_end_known;
     void *body;
+    struct SavedState *next_dropped;   /* core_free's list of the states it frees */
 } SavedState;
 
 /* ---- instances ---------------------------------------------------------------------------- */
