@@ -18,6 +18,7 @@ import math
 import random
 from dataclasses import dataclass
 
+from ..servo import ieee
 from ..servo.model import MotorParameters, friction_torque
 
 TWO_PI = 2.0 * math.pi
@@ -37,7 +38,7 @@ class Disturbance:
     def __call__(self, t: float) -> float:
         if self.f_amp == 0.0:
             return self.f_const
-        return self.f_const + self.f_amp * math.sin(self.f_omega * t + self.f_phase)
+        return self.f_const + self.f_amp * ieee.sin(self.f_omega * t + self.f_phase)   # as C's
 
 
 @dataclass
@@ -56,7 +57,7 @@ class Sensor:
             theta += self.rng.gauss(0.0, self.noise_std)
         if self.counts_per_rev > 0:
             q = TWO_PI / self.counts_per_rev
-            theta = math.floor(theta / q + 0.5) * q
+            theta = ieee.floor(theta / q + 0.5) * q   # a float as C's: any position, even nan
         return theta
 
 

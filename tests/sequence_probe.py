@@ -6,7 +6,7 @@ freed twice, serialized, damaged and deserialized. Run in its own process:
 
     python sequence_probe.py <unzipped FMU dir> <model identifier> <guid> <seed> <calls> [finite]
 
-("finite": no step of 1e300 s, whose overflow the Trajectory builds still report differently)
+("finite": no step longer than 1 s)
 
 prints one JSON list, per call [function, status, [logged lines]]: the answers that
 must be the same in the Python and the native build of the model."""
@@ -19,8 +19,12 @@ import sys
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
-REALS = (0.0, 1.0, -2.5, 2e-4, 1e-310, float("nan"), float("inf"), -float("inf"), 1e300, 7.0)
-STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), 1e300, 1e-12)
+# in-range values and hostile ones: huge (overflowing t**3, exp, sin's argument, a quantized
+# position), tiny and subnormal (a step of 1e-300 s, h_internal = 1e-300 s), non-finite
+REALS = (0.0, 1.0, -2.5, 2e-4, 1e-310, 5e-324, -0.0, float("nan"), float("inf"), -float("inf"),
+         1e300, 7.0, 1e308, -1e308, 1.7e308, 1e-300, 4096.0, -1e8)
+STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), 1e300, 1e-12, 5e-324, 1e-300, 1.7e308)
+STARTS = (0.0, 0.0, 1.0, 10.0, -1e8, 1e300, 5e-324, -1.7e308, float("nan"))   # setupExperiment's start time
 
 
 def main(folder, identifier, guid, seed, calls, only_finite=""):
@@ -73,7 +77,7 @@ def main(folder, identifier, guid, seed, calls, only_finite=""):
     def value_arrays(kind, n):
         if kind == "Real":
             return (c_double * max(n, 1))(*[rng.choice(REALS) for _ in range(max(n, 1))])
-        return (c_int * max(n, 1))(*[rng.choice((0, 1, -1, 3, 2**31 - 1, -2**31)) for _ in range(max(n, 1))])
+        return (c_int * max(n, 1))(*[rng.choice((0, 1, -1, 3, 4096, 2**31 - 1, -2**31)) for _ in range(max(n, 1))])
 
     phase = "instantiated"   # the host's guess, to steer most calls towards deep states
     sensible = {"instantiated": "setup", "setup": "enter", "initialization": "exit", "step": "step",
@@ -89,7 +93,7 @@ def main(folder, identifier, guid, seed, calls, only_finite=""):
         steer = op == sensible.get(phase)
         status = None
         if op == "setup":
-            start = 0.0 if steer else rng.choice((0.0, 0.0, 1.0, float("nan")))
+            start = 0.0 if steer else rng.choice(STARTS)
             status = f.fmi2SetupExperiment(inst, 0, 0.0, start, 0, 0.0)
             name = "fmi2SetupExperiment"
             if status == 0:

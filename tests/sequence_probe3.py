@@ -24,10 +24,12 @@ from ctypes import (CFUNCTYPE, POINTER, byref, c_bool, c_char, c_char_p, c_doubl
                     c_size_t, c_uint32, c_void_p)
 from pathlib import Path
 
+# in-range values and hostile ones: huge (overflowing t**3, exp, sin's argument, a quantized
+# position), tiny and subnormal (a step of 1e-300 s, h_internal = 1e-300 s), non-finite
 REALS = (0.0, 1.0, -2.5, 2e-4, 1e-310, 5e-324, -0.0, float("nan"), float("inf"), -float("inf"),
-         1e300, 7.0)
-INTS = (0, 1, -1, 2, 3, 2**31 - 1, -2**31)
-STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), float("inf"), 1e300, 1e-12, 5e-324)
+         1e300, 7.0, 1e308, -1e308, 1.7e308, 1e-300, 4096.0, -1e8)
+INTS = (0, 1, -1, 2, 3, 4096, 2**31 - 1, -2**31)
+STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), float("inf"), 1e300, 1e-12, 5e-324, 1e-300, 1.7e308)
 HUGE = (2**31, 2**62, 2**64 - 1)      # sizes no host array has: a bad reference comes first
 STRINGS = (b"", b"%s%n%x", b"abc", "\u00e9".encode(), b"\xff\xfe")
 NAMES = (None, b"", b"   ", b"%s%n%p", b"\xff\xfe", b"x" * 100_000, b"second")
@@ -168,7 +170,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
         status = None
         if op == "enter":
             start = 0.0 if steer else rng.choice((0.0, 0.0, float("nan"), float("inf"))
-                                                 + ((1.0, -1.0) if other_starts else ()))
+                                                 + ((1.0, -1.0, 10.0, -1e8, 1e300, 5e-324, -1.7e308) if other_starts else ()))
             stop_defined = rng.random() < 0.3
             stop = rng.choice((10.0, 0.5, start, -5.0, float("nan"), float("inf")))
             tolerance_defined = rng.random() < 0.2

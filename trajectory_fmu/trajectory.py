@@ -1,41 +1,34 @@
 """Reference trajectories with analytic first and second derivatives.
 
-Each function returns (x1d [rad], dx1d [rad/s], ddx1d [rad/s2]) at time t [s].
+Each function returns (x1d [rad], dx1d [rad/s], ddx1d [rad/s2]) at time t [s]. The math is
+esoservo.servo.ieee's (C's libm results where CPython's math raises), as in the C port.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from math import atan
+
+from ..servo.ieee import cos, divide, exp, power, sin
 
 SHAPES = ("paper", "sine", "point_to_point")   # FMU parameter `shape`: 0, 1, 2
 
 
-def _power(x: float, y: float) -> float:
-    """x ** y, but an overflow gives +-inf as IEEE (and the C build's py_pow) do instead of
-    raising OverflowError, so that a huge time or parameter gives the same non-finite
-    outputs, and the same FMI answer, in both builds."""
-    try:
-        return x ** y
-    except OverflowError:
-        return -math.inf if x < 0.0 and y % 2.0 == 1.0 else math.inf
-
-
 def paper(t: float) -> tuple[float, float, float]:
     """x1d = atan(sin t) * (1 - exp(-0.01 t^3)), the paper's trajectory."""
-    s, c = math.sin(t), math.cos(t)
-    a = math.atan(s)
+    s, c = sin(t), cos(t)
+    a = atan(s)
     da = c / (1.0 + s * s)
-    dda = -s * (3.0 - s * s) / _power(1.0 + s * s, 2.0)
-    e = math.exp(-0.01 * _power(t, 3.0))
+    dda = -s * (3.0 - s * s) / power(1.0 + s * s, 2.0)
+    e = exp(-0.01 * power(t, 3.0))
     w = 1.0 - e                       # the smooth start-up window
     dw = 0.03 * t * t * e
-    ddw = (0.06 * t - 0.0009 * _power(t, 4.0)) * e
+    ddw = (0.06 * t - 0.0009 * power(t, 4.0)) * e
     return a * w, da * w + a * dw, dda * w + 2.0 * da * dw + a * ddw
 
 
 def sine(t: float, amplitude: float, omega: float) -> tuple[float, float, float]:
     """x1d = amplitude * sin(omega t)."""
-    s, c = math.sin(omega * t), math.cos(omega * t)
+    s, c = sin(omega * t), cos(omega * t)
     return amplitude * s, amplitude * omega * c, -amplitude * omega * omega * s
 
 
@@ -48,9 +41,9 @@ def point_to_point(t: float, x_start: float, x_end: float, t_start: float,
         return x_end, 0.0, 0.0
     r = (t - t_start) / duration
     h = x_end - x_start
-    s = _power(r, 3.0) * (10.0 - 15.0 * r + 6.0 * r * r)
-    ds = 30.0 * r * r * _power(1.0 - r, 2.0) / duration
-    dds = 60.0 * r * (1.0 - r) * (1.0 - 2.0 * r) / _power(duration, 2.0)
+    s = power(r, 3.0) * (10.0 - 15.0 * r + 6.0 * r * r)
+    ds = 30.0 * r * r * power(1.0 - r, 2.0) / duration
+    dds = divide(60.0 * r * (1.0 - r) * (1.0 - 2.0 * r), power(duration, 2.0))   # duration**2 may underflow
     return x_start + h * s, h * ds, h * dds
 
 

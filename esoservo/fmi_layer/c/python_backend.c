@@ -410,6 +410,9 @@ int backend_get(Instance *w, int type, const unsigned vr[], size_t n, void *valu
         from_copy(w, type, vr, n, values);
     } else {
         s = FORWARD(w, get(w->inner, vr, n, values VALUES_ARGS(n)));
+        /* the copy holds what Python computed last, as the physics backend's block does: read
+           while a later value is refused, outputs are those of the last accepted values */
+        if (s <= CORE_WARNING) refresh(w, 0);
     }
 #if FMI_RULE_FMI_VERSION == 3
     /* the independent variable is the layer's, as in the physics backend: pythonfmu3 drops
