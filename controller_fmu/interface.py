@@ -96,7 +96,10 @@ def create(v) -> SampledController:
 
 def samples_in(dt: float, Ts: float) -> int | None:
     """How many samples a communication step holds, or None if it is not a whole number."""
-    n = round(dt / Ts)
+    count = dt / Ts
+    if not count <= 2.0 ** 53:   # no whole number as a float beyond (nan and inf are none either)
+        return None
+    n = round(count)
     return n if n >= 1 and abs(n * Ts - dt) <= 1e-9 * dt else None
 
 

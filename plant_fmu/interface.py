@@ -9,6 +9,9 @@ from ..servo.model import PARAMETERS, MotorParameters
 from ..servo.paper import PLANT, TS
 
 MODEL_NAME = "DCMotor"
+# internal steps a step's count may have as an integer, in both builds (the work cap,
+# rules.MAX_INTERNAL_STEPS, refuses far fewer before: this guards the conversion itself)
+MOST_STEPS = 2.0 ** 53
 DESCRIPTION = ("DC motor with Coulomb and Stribeck friction and a disturbance torque "
                "(Deng et al., CCC 2015, eqs. 1-4), RK4 with a fixed internal step")
 DEFAULT_STEP = TS   # s, the paper's controller sample time
@@ -73,6 +76,9 @@ def internal_steps(v, dt: float) -> tuple[float, str]:
 def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:
     if not dt > 0.0:
         return f"communication step {dt} s must be > 0"
+    if not dt / motor.h_internal <= MOST_STEPS:   # the step count must be an integer (nan is not)
+        return (f"communication step {dt!r} s is more than 2**53 internal steps of h_internal = "
+                f"{motor.h_internal!r} s")
     motor.advance(t, dt, v.u, v.tau_ext)
     return None
 

@@ -135,3 +135,18 @@ def test_outputs_in_initialization_mode_are_those_of_the_last_accepted_values(an
     x1d, ddx1d = move[2][0]
     assert 0.0 < float(x1d) < 1.0 and ddx1d == "inf"
     assert move[3:] == [[0, []], [0, []]]
+
+
+def test_step_counts_beyond_two_to_the_53_are_refused_before_any_integer_conversion():
+    """The conversions the work cap (rules.MAX_INTERNAL_STEPS) normally keeps far from: a
+    sample or RK4 step count that is nan, inf or beyond 2**53 is no integer in either build."""
+    from types import SimpleNamespace
+    from esoservo.controller_fmu.interface import samples_in
+    from esoservo.plant_fmu import interface as plant
+    from esoservo.plant_fmu.motor import DCMotor
+    assert samples_in(1.0, 5e-324) is None and samples_in(float("inf"), 1.0) is None
+    assert samples_in(2.0 ** 53 * 1e-3, 1e-3) == 2 ** 53 and samples_in(3e-4, 1e-4) == 3
+    motor = DCMotor(h_internal=1e-300)
+    line = plant.advance(motor, SimpleNamespace(u=0.0, tau_ext=0.0), 0.0, 1.0)
+    assert line == "communication step 1.0 s is more than 2**53 internal steps of h_internal = 1e-300 s"
+    assert motor.time == 0.0   # nothing changed

@@ -75,7 +75,9 @@ void model_create(ModelState *m, const Values *v, double start_time)
 /* interface.samples_in: how many samples a step holds, or 0 if it is not a whole number */
 static long samples_in(double dt, double Ts)
 {
-    double n = nearbyint(dt / Ts);   /* Python's round(): half to even, the default rounding mode */
+    double count = dt / Ts, n;
+    if (!(count <= 9007199254740992.0)) return 0;   /* interface.samples_in: beyond 2**53, nan, inf */
+    n = nearbyint(count);   /* Python's round(): half to even, the default rounding mode */
     return n >= 1 && fabs(n * Ts - dt) <= 1e-9 * dt ? (long)n : 0;
 }
 

@@ -8,6 +8,8 @@
 
 struct ModelState { DCMotor motor; };
 
+static const double MOST_STEPS = 9007199254740992.0;   /* 2**53: interface.MOST_STEPS */
+
 size_t model_state_size(void) { return sizeof(struct ModelState); }
 
 static MotorParameters parameters(const Values *v)
@@ -57,6 +59,14 @@ int model_advance(ModelState *m, const Values *v, double t, double dt, char *pro
         char text[40];
         py_repr(dt, text, sizeof text);
         snprintf(problem, size, "communication step %s s must be > 0", text);
+        return 1;
+    }
+    if (!(dt / m->motor.h_internal <= MOST_STEPS)) {   /* interface.MOST_STEPS: (long) of it is defined */
+        char text[40], h_text[40];
+        py_repr(dt, text, sizeof text);
+        py_repr(m->motor.h_internal, h_text, sizeof h_text);
+        snprintf(problem, size, "communication step %s s is more than 2**53 internal steps of h_internal = %s s",
+                 text, h_text);
         return 1;
     }
     motor_advance(&m->motor, t, dt, v->u, v->tau_ext);
