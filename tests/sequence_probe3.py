@@ -2,14 +2,13 @@
 makes them: any FMI 3.0 function (Co-Simulation, and the Model Exchange, clock, event,
 derivative functions our FMUs refuse) in any state, value references in and out of range,
 sizes 0 to huge, nValues that do not match, NULL where FMI allows it and where not, NaN /
-inf / denormal values, doStep times off the clock, strings with `%`, second instances with
+inf / denormal / huge / tiny values (parameters, inputs, start times, step sizes), doStep times off the clock, strings with `%`, second instances with
 hostile instantiation arguments, FMU states got, set, freed twice, serialized, damaged and
 deserialized. The twin of sequence_probe.py (FMI 2.0). Run in its own process:
 
     python sequence_probe3.py <unzipped FMU dir> <model identifier> <token> <seed> <calls> [flags]
 
-flags, comma-separated: "finite": no step of 1e300 s, whose overflow the Trajectory builds
-report differently; "start": startTime other than 0, whose variable `time` the Python build
+flags, comma-separated: "finite": no step longer than 1 s; "start": startTime other than 0, whose variable `time` the Python build
 reads as 0 until the first step (tests/test_differential_calls3.py, a strict xfail)
 
 prints one JSON list, per call [function, status, [logged lines]]: the answers that must be

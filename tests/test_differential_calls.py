@@ -31,7 +31,7 @@ def test_random_call_sequences_answer_alike(pairs, model):
 
 def test_trajectory_huge_steps_answer_alike(pairs):
     """A step of 1e300 s overflows t**3: the Python physics gives inf as the C build does
-    (trajectory._power), both builds then refuse the non-finite outputs with the same line."""
+    (esoservo.servo.ieee), both builds then refuse the non-finite outputs with the same line."""
     _compare(pairs, "Trajectory", seeds=(1,), n=600)
 
 
