@@ -2,14 +2,13 @@
 makes them: any FMI 3.0 function (Co-Simulation, and the Model Exchange, clock, event,
 derivative functions our FMUs refuse) in any state, value references in and out of range,
 sizes 0 to huge, nValues that do not match, NULL where FMI allows it and where not, NaN /
-inf / denormal values, doStep times off the clock, strings with `%`, second instances with
+inf / denormal / huge / tiny values (parameters, inputs, start times, step sizes), doStep times off the clock, strings with `%`, second instances with
 hostile instantiation arguments, FMU states got, set, freed twice, serialized, damaged and
 deserialized. The twin of sequence_probe.py (FMI 2.0). Run in its own process:
 
     python sequence_probe3.py <unzipped FMU dir> <model identifier> <token> <seed> <calls> [flags]
 
-flags, comma-separated: "finite": no step of 1e300 s, whose overflow the Trajectory builds
-report differently; "start": startTime other than 0, whose variable `time` the Python build
+flags, comma-separated: "finite": no step longer than 1 s; "start": startTime other than 0, whose variable `time` the Python build
 reads as 0 until the first step (tests/test_differential_calls3.py, a strict xfail)
 
 prints one JSON list, per call [function, status, [logged lines]]: the answers that must be
@@ -24,10 +23,12 @@ from ctypes import (CFUNCTYPE, POINTER, byref, c_bool, c_char, c_char_p, c_doubl
                     c_size_t, c_uint32, c_void_p)
 from pathlib import Path
 
+# in-range values and hostile ones: huge (overflowing t**3, exp, sin's argument, a quantized
+# position), tiny and subnormal (a step of 1e-300 s, h_internal = 1e-300 s), non-finite
 REALS = (0.0, 1.0, -2.5, 2e-4, 1e-310, 5e-324, -0.0, float("nan"), float("inf"), -float("inf"),
-         1e300, 7.0)
-INTS = (0, 1, -1, 2, 3, 2**31 - 1, -2**31)
-STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), float("inf"), 1e300, 1e-12, 5e-324)
+         1e300, 7.0, 1e308, -1e308, 1.7e308, 1e-300, 4096.0, -1e8)
+INTS = (0, 1, -1, 2, 3, 4096, 2**31 - 1, -2**31)
+STEPS = (2e-4, 4e-4, 3e-4, 0.0, -1e-3, float("nan"), float("inf"), 1e300, 1e-12, 5e-324, 1e-300, 1.7e308)
 HUGE = (2**31, 2**62, 2**64 - 1)      # sizes no host array has: a bad reference comes first
 STRINGS = (b"", b"%s%n%x", b"abc", "\u00e9".encode(), b"\xff\xfe")
 NAMES = (None, b"", b"   ", b"%s%n%p", b"\xff\xfe", b"x" * 100_000, b"second")
@@ -168,7 +169,7 @@ def main(folder, identifier, token, seed, calls, flags=""):
         status = None
         if op == "enter":
             start = 0.0 if steer else rng.choice((0.0, 0.0, float("nan"), float("inf"))
-                                                 + ((1.0, -1.0) if other_starts else ()))
+                                                 + ((1.0, -1.0, 10.0, -1e8, 1e300, 5e-324, -1.7e308) if other_starts else ()))
             stop_defined = rng.random() < 0.3
             stop = rng.choice((10.0, 0.5, start, -5.0, float("nan"), float("inf")))
             tolerance_defined = rng.random() < 0.2
