@@ -14,7 +14,8 @@ Every mistake is a ScenarioError of one line: file, key, what is wrong, what is 
 """
 
 import os
-import tomllib
+
+from esoservo.base.tomlfile import TomlFileError, read_toml
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError, closest_names
@@ -53,16 +54,11 @@ def _read_toml(path, chain):
     key by key, any other value (arrays too) replaces the base's. FMU paths of a base
     are made absolute first, since they are relative to the base's own file."""
     try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
+        doc = read_toml(path)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: scenario file not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are UTF-8") from None
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot be read: {e.strerror or e}") from None
+    except TomlFileError as e:
+        raise ScenarioError(f"{path}: {e}") from None
     base_name = doc.pop("extends", None)
     if base_name is None:
         return doc

@@ -5,6 +5,8 @@ Works on fmpy's ModelVariable objects (type, min, max, causality, variability, i
 imports nothing of fmpy: the checkers of scenarios and studies do not load it for this.
 """
 
+import math
+
 from .errors import ConfigurationError
 
 # Python value class of each FMI type: connections need equal classes.
@@ -76,8 +78,8 @@ def _short(value):
 
 
 def coerce(variable, value, where):
-    """Check a Python value against the variable's FMI type and declared min/max;
-    return it converted.
+    """Check a Python value against the variable's FMI type and declared min/max (a real
+    value must also be finite, declared bounds or not); return it converted.
 
     `where` names the variable in the error, e.g. "plant.m". Every value a scenario,
     a --set override or an SSP parameter binding gives passes through here.
@@ -94,6 +96,17 @@ def coerce(variable, value, where):
                 raise ConfigurationError(
                     f"{where}: {variable.type} variable needs a number of double range "
                     f"(|x| <= 1.8e308), got {_short(value)}") from None
+            if not math.isfinite(value):
+                # FMI's Real (IEEE 754 double) holds inf and nan, and a variable without
+                # min/max may take any double; refusing them here is our rule (no model of
+                # ours has a meaning for them, and a nan only fails later, at initialization)
+                low, high = accepted_range(variable)
+                bounds = ("" if low is None and high is None else
+                          f" in {_range_text(low, high)}" if low is not None and high is not None
+                          else f" {_range_text(low, high)}")
+                raise ConfigurationError(
+                    f"{where}: {_short(given)} is not a finite number; accepted: a finite number"
+                    f"{bounds} (esoservo refuses inf and nan for every {variable.type} variable)")
     elif cls == "int":
         ok = isinstance(value, int) and not isinstance(value, bool)
         if isinstance(value, float) and value.is_integer():

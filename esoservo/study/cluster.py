@@ -9,7 +9,8 @@ import threading
 
 from esoservo.study.spec import StudyError
 
-CONNECT_TIMEOUT = 10.0           # s to wait for a scheduler to answer
+CONNECT_TIMEOUT = 10.0           # s before a scheduler that does not answer is refused, in all
+PROBE_TIME = 2.0                 # s of it kept for saying what answers there instead (_what_answers)
 
 
 def connect(scheduler=None, workers=None, timeout=None):
@@ -53,9 +54,13 @@ def dask_setup(worker):
 
 
 def _client_within(address, timeout):
-    """Client(address) or a StudyError within about `timeout` s: Dask's own timeout does not
+    """Client(address) or a StudyError within `timeout` s: Dask's own timeout does not
     cover a server that accepts the connection and never speaks its protocol (an HTTP server
-    waits for a request forever), so the attempt runs in a thread we stop waiting for."""
+    waits for a request forever), so the attempt runs in a thread we stop waiting for; the
+    last PROBE_TIME s of the budget go to asking what answers instead."""
+    import time
+    deadline = time.monotonic() + timeout
+    probe = min(PROBE_TIME, timeout / 2)
     from distributed import Client
     from distributed.comm import parse_address
     where = f"--scheduler {address}"
@@ -70,21 +75,21 @@ def _client_within(address, timeout):
 
     def attempt():
         try:
-            done["client"] = Client(address, timeout=timeout)
+            done["client"] = Client(address, timeout=timeout - probe)
         except BaseException as e:   # reported by the caller's thread
             done["error"] = e
 
     thread = threading.Thread(target=attempt, name="esoservo-connect", daemon=True)
     thread.start()
-    thread.join(timeout + 1.0)
+    thread.join(max(0.0, deadline - probe - time.monotonic()))
     if "client" in done:
         return done["client"]
     error = done.get("error")
     if error is not None and not isinstance(error, (OSError, TimeoutError)):
         raise StudyError(f"{where}: not an address Dask accepts ({type(error).__name__}: "
                          f"{str(error).splitlines()[0] if str(error) else ''}); give tcp://HOST:PORT") from None
-    raise StudyError(f"{where}: no Dask scheduler answered within {timeout:g} s "
-                     f"({_what_answers(address)}); start one with `dask scheduler` and give "
+    raise StudyError(f"{where}: no Dask scheduler answered within {timeout - probe:g} s "
+                     f"({_what_answers(address, probe / 3)}); start one with `dask scheduler` and give "
                      "its tcp://HOST:PORT") from None
 
 

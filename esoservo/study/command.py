@@ -22,9 +22,8 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError(f"--limit {args.limit}: needs 1 or more points")
     if args.scheduler and args.workers is not None:
         raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
-    max_points = getattr(args, "max_points", None) or MAX_POINTS
-    if max_points < 1:
-        raise StudyError(f"--max-points {max_points}: needs 1 or more")
+    max_points = getattr(args, "max_points", None)   # 0 is a value (refused), not "unset"
+    max_points = MAX_POINTS if max_points is None else max_points
     from esoservo.build.native import NativeBuildError
     try:
         study = load_study(args.study, overrides, native=args.native, max_points=max_points)

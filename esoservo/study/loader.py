@@ -5,10 +5,10 @@ methods of `_Loader`, in the order they run."""
 from __future__ import annotations
 
 import math
-import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 
+from esoservo.base.tomlfile import TomlFileError, read_toml
 from esoservo.cosim import ConfigurationError
 from esoservo.cosim.errors import closest_names
 from esoservo.cosim.settings import SIMULATION_KEYS
@@ -49,6 +49,9 @@ def load_study(path, overrides=None, native=False, fmus=None, max_points=MAX_POI
     before any is made. Raises StudyError (one line per mistake, every mistake of the file at
     once) before anything runs."""
     from esoservo.base import paths
+    if not isinstance(max_points, int) or isinstance(max_points, bool) or max_points < 1:
+        raise StudyError(f"--max-points {max_points}: accepted: a whole number of points >= 1 "
+                         f"(default {MAX_POINTS:,})")
     load = _Loader(Path(path), str(paths.fmu_dir(fmus)), native, max_points)  # fmus absolute: the workers may run elsewhere
     load.top_level()
     load.fixed_overrides(overrides)
@@ -71,11 +74,11 @@ class _Loader:
         self.path, self.fmus, self.native, self.max_points = path, fmus, native, max_points
         self.errors = []
         try:
-            self.doc = tomllib.loads(path.read_text())
+            self.doc = read_toml(path)
         except FileNotFoundError:
             raise StudyError(f"{path}: study file not found") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise StudyError(f"{path}: not valid TOML: {e}") from None
+        except TomlFileError as e:
+            raise StudyError(f"{path}: {e}") from None
 
     # --- noting mistakes ---
 

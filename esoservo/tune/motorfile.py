@@ -18,9 +18,10 @@ docs/your_motor.md (issue 15). tune copies the motor file it read into its outpu
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
+
+from esoservo.base.tomlfile import TomlFileError, read_toml
 
 SHIPPED_MOTORS = Path(__file__).resolve().parent / "motors"   # package data (pyproject.toml)
 
@@ -147,16 +148,13 @@ def read_motor_file(path) -> MotorFile:
     """The checked MotorFile of `path`; MotorFileError with every problem otherwise."""
     problems: list[str] = []
     try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
+        doc = read_toml(path)
     except FileNotFoundError:
         names = ", ".join(p.stem for p in shipped_motors())
         raise MotorFileError(path, [f"motor file not found; the shipped example motors (by name, "
                                     f"from any folder): {names}"]) from None
-    except tomllib.TOMLDecodeError as e:
-        raise MotorFileError(path, [f"not valid TOML: {e}"]) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise MotorFileError(path, [f"cannot be read: {e}"]) from None
+    except TomlFileError as e:
+        raise MotorFileError(path, [str(e)]) from None
     for section in doc:
         if section not in SCHEMA:
             problems.append(f"unknown section [{section}]; accepted: "
