@@ -201,14 +201,21 @@ class NpySink(CsvSink):
         self._f.write(self._header())
 
     def _header(self):
+        """The .npy header of HEADER_BYTES bytes, in NumPy's format (numpy/lib/format.py):
+        version 1.0 (Latin-1 text, 2-byte length) when the column names are Latin-1, else
+        version 3.0 (UTF-8 text, 4-byte length), as numpy.save chooses for such names."""
         text = repr({"descr": np.lib.format.dtype_to_descr(self.dtype), "fortran_order": False,
                      "shape": (self.rows,)})
-        size = self.HEADER_BYTES - 10
-        if len(text) + 1 > size:
+        try:
+            head, version, length_bytes = text.encode("latin1"), b"\x01\x00", 2
+        except UnicodeEncodeError:
+            head, version, length_bytes = text.encode("utf-8"), b"\x03\x00", 4
+        size = self.HEADER_BYTES - 8 - length_bytes
+        if len(head) + 1 > size:
             raise ValueError(f"{self.path}: the column names need more than "
                              f"{self.HEADER_BYTES} bytes of .npy header")
-        head = text.ljust(size - 1) + "\n"
-        return b"\x93NUMPY\x01\x00" + size.to_bytes(2, "little") + head.encode("latin1")
+        head = head + b" " * (size - len(head) - 1) + b"\n"
+        return b"\x93NUMPY" + version + size.to_bytes(length_bytes, "little") + head
 
     def write(self, block):
         if not len(block):

@@ -67,6 +67,10 @@ def _move_aside(out: Path, path: Path, why: str, log):
     aside = out / "runs-aside"
     aside.mkdir(exist_ok=True)
     target = aside / path.name
+    number = 1
+    while target.is_dir() or (path.is_dir() and target.exists()):   # os.replace cannot overwrite those
+        number += 1
+        target = aside / f"{path.name}.{number}"
     os.replace(path, target)
     log(f"esoservo: {path}: {why}; moved to {target}, the point runs again")
 
@@ -79,6 +83,12 @@ def load_record(out: Path, study: Study, point: Point, log=None):
     try:
         text = path.read_bytes()
     except FileNotFoundError:
+        return None
+    except IsADirectoryError:    # would also stop the point's new result from being stored
+        _move_aside(out, path, "a folder, not a stored point's file", log)
+        return None
+    except OSError as e:
+        _move_aside(out, path, f"cannot be read ({e.strerror or type(e).__name__})", log)
         return None
     try:
         rec = json.loads(text.decode("utf-8"))
