@@ -299,6 +299,47 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
     return "\n".join(lines)
 
 
+# the magnitudes (in SI units) of the nominal model's positive parameters the linear analysis
+# takes: it forms products of up to the third power of gains, b0 = kf/m and 1/b0, and a
+# double holds 1e±308; no motor is within a factor 1e12 of either end
+NOMINAL_MAGNITUDE = (1e-12, 1e12)
+
+
+def _check_analyzable(scenario_path, controller, values) -> None:
+    """ValueError of one line (the first problem) when the controller's values cannot be
+    analysed: the FMU's own checks (interface.check: finite values, Ts > 0, nominal values
+    > 0 or >= 0, positive gains), each bandwidth (a rad/s gain) at most the Nyquist frequency
+    pi/Ts of the sampled loop, the nominal values within NOMINAL_MAGNITUDE."""
+    import math
+    from types import SimpleNamespace
+    from esoservo.controller_fmu import interface
+    from esoservo.servo.model import PARAMETERS
+    where = f"{scenario_path}: {controller}"
+    problems = []
+    for name, value in values.items():   # the FMU's checks compare numbers: say a nan first
+        if isinstance(value, float) and not math.isfinite(value):
+            problems.append(f"{name} = {value} {interface.UNIT.get(name, '')}: must be finite")
+    problems = problems or interface.check(SimpleNamespace(**values))
+    if problems:
+        raise ValueError(f"{where}: {problems[0]}")
+    Ts = float(values["Ts"])
+    nyquist = math.pi / Ts
+    for var in interface.GAIN_VARIABLES:
+        if var.unit == "rad/s" and not float(values[var.name]) <= nyquist:
+            raise ValueError(f"{where}: {var.name} = {values[var.name]} rad/s: accepted: a "
+                             f"bandwidth <= pi/Ts = {nyquist:.6g} rad/s, the Nyquist frequency of "
+                             f"the sample time Ts = {Ts:g} s")
+    low, high = NOMINAL_MAGNITUDE
+    for p in PARAMETERS:
+        name = p.name + interface.NOMINAL
+        value = float(values[name])
+        if value != 0.0 and not low <= value <= high:
+            raise ValueError(f"{where}: {name} = {value} {p.unit}: accepted: 0 or a value in "
+                             f"[{low:g}, {high:g}] {p.unit}" if not p.positive else
+                             f"{where}: {name} = {value} {p.unit}: accepted: a value in "
+                             f"[{low:g}, {high:g}] {p.unit}")
+
+
 def analyze(scenario_path, controller: str = "controller") -> str:
     """The linear analysis (Markdown) of a scenario's instance of our ESOController."""
     from esoservo.runs.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
@@ -313,11 +354,19 @@ def analyze(scenario_path, controller: str = "controller") -> str:
     start = {v.name: v.start for v in interface.VARIABLES}
     values = dict(start)
     values.update(getattr(spec, "parameters", {}) or {})
+    _check_analyzable(scenario_path, controller, values)
     law = LAWS[int(values["law"])].name
     gains = Gains(**{f.name: float(values[f.name]) for f in fields(Gains)})   # named as the parameters
     nominal = MotorParameters(*(float(values[p.name + interface.NOMINAL]) for p in PARAMETERS))
     Ts = float(values["Ts"])
-    a = linear.analyze(law, gains, nominal, Ts)
+    import numpy as np
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            a = linear.analyze(law, gains, nominal, Ts)
+    except (ArithmeticError, FloatingPointError, np.linalg.LinAlgError, ValueError) as e:
+        raise ValueError(f"{scenario_path}: {controller}: the linear analysis of these gains and "
+                         f"nominal values ({type(e).__name__}: {e}) overflows double range; "
+                         f"accepted: values whose loop a double can hold") from None
     return "\n".join([f"# Linear analysis of {scenario_path} ({controller}, {law})", "",
                       f"{report.gains_line(law, gains, Ts)}; nominal m = {nominal.m:g} kg.m2, "
                       f"kf = {nominal.kf:g} N.m/V, B = {nominal.B:g} N.m.s/rad.", "",
