@@ -9,7 +9,7 @@ from pathlib import Path
 from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS, Gains, law_named
 
 from . import linear, refine, report, rules
-from .motorfile import MotorFile, read_motor_file
+from .motorfile import MotorFile, MotorFileError, read_motor_file
 from .nominal import electrical_time_constant, nominal_model
 from .laws import tune_law
 from .scenario import GAIN_UNITS, ensure_fmus, result_verdict, run, scenario_text
@@ -32,7 +32,6 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     what tune aims for, not the verdict), 1 no run did (the binding limit named; best_attempt.toml
     whenever a gain set was screened); a bad motor file raises motorfile.MotorFileError before
     anything is done."""
-    from esoservo.base.paths import fmu_dir as default_fmu_dir
     if not (isinstance(target_share, (int, float)) and 0.0 < target_share <= 1.0):
         raise ValueError(f"target share {target_share!r}: accepted: a number in (0, 1] (the share "
                          "of each spec bound a run is aimed to take; default "
@@ -40,9 +39,29 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
     law = law_named(law).name
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     nominal, derivation = nominal_model(motor)
+    problem = rules.check_inputs(motor, derivation)   # before any work, and before --out exists
+    if problem:
+        raise MotorFileError(motor_path, [problem])
+    out = Path(out_dir)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _tune(motor_path, motor, out, law, nominal, derivation, native, fmu_dir, log,
+                     workers, target_share, stage, start)
+    except BaseException:
+        # a failure before tune wrote anything of its own leaves no folder it made behind
+        if created and {p.name for p in out.iterdir()} <= {MOTOR_COPY}:
+            for p in out.iterdir():
+                p.unlink()
+            out.rmdir()
+        raise
+
+
+def _tune(motor_path, motor, out, law, nominal, derivation, native, fmu_dir, log, workers,
+          target_share, stage, start) -> int:
+    """tune's work once its inputs are checked and `out` exists."""
+    from esoservo.base.paths import fmu_dir as default_fmu_dir
     # the motor file beside what tune wrote from it: the folder tells its whole story, and a
     # shipped example motor gets an editable copy
     if Path(motor_path).resolve() != (out / MOTOR_COPY).resolve():
@@ -299,17 +318,11 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
     return "\n".join(lines)
 
 
-# the magnitudes (in SI units) of the nominal model's positive parameters the linear analysis
-# takes: it forms products of up to the third power of gains, b0 = kf/m and 1/b0, and a
-# double holds 1e±308; no motor is within a factor 1e12 of either end
-NOMINAL_MAGNITUDE = (1e-12, 1e12)
-
-
 def _check_analyzable(scenario_path, controller, values) -> None:
     """ValueError of one line (the first problem) when the controller's values cannot be
     analysed: the FMU's own checks (interface.check: finite values, Ts > 0, nominal values
     > 0 or >= 0, positive gains), each bandwidth (a rad/s gain) at most the Nyquist frequency
-    pi/Ts of the sampled loop, the nominal values within NOMINAL_MAGNITUDE."""
+    pi/Ts of the sampled loop, the nominal values within rules.NOMINAL_MAGNITUDE."""
     import math
     from types import SimpleNamespace
     from esoservo.controller_fmu import interface
@@ -329,15 +342,11 @@ def _check_analyzable(scenario_path, controller, values) -> None:
             raise ValueError(f"{where}: {var.name} = {values[var.name]} rad/s: accepted: a "
                              f"bandwidth <= pi/Ts = {nyquist:.6g} rad/s, the Nyquist frequency of "
                              f"the sample time Ts = {Ts:g} s")
-    low, high = NOMINAL_MAGNITUDE
     for p in PARAMETERS:
-        name = p.name + interface.NOMINAL
-        value = float(values[name])
-        if value != 0.0 and not low <= value <= high:
-            raise ValueError(f"{where}: {name} = {value} {p.unit}: accepted: 0 or a value in "
-                             f"[{low:g}, {high:g}] {p.unit}" if not p.positive else
-                             f"{where}: {name} = {value} {p.unit}: accepted: a value in "
-                             f"[{low:g}, {high:g}] {p.unit}")
+        why = rules.nominal_problem(p.name + interface.NOMINAL, float(values[p.name + interface.NOMINAL]),
+                                    p.unit, p.positive)
+        if why:
+            raise ValueError(f"{where}: {why}")
 
 
 def analyze(scenario_path, controller: str = "controller") -> str:

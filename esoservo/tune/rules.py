@@ -72,6 +72,76 @@ class Candidate:
     notes: list = field(default_factory=list)
 
 
+# the inputs tune can work with, checked (check_inputs) before any work or any file:
+MAX_SAMPLES = 4_000_000   # samples of the horizon at the shortest Ts tried: the screening's
+#                           arrays and the verification run's rows grow with it (the shipped
+#                           motors take 40,000-160,000)
+MIN_SAMPLES = 10          # samples per reference period and per settling time: fewer is no
+#                           sampled control of that reference (Nyquist asks for more than 2)
+NOMINAL_MAGNITUDE = (1e-12, 1e12)   # SI units, each positive value of the nominal model (and of
+#                           analyze's): the analysis forms powers up to the third of the gains,
+#                           b0 = kf/m and 1/b0 in doubles (1e+-308); no motor is near either end
+SAMPLE_TIME_RANGE = (1e-6, 1.0)   # s, a [drive] sample_time: drives sample from about a
+#                           microsecond to a second
+MAX_COUNTS = 2**31 - 1    # counts per revolution: the plant FMU's encoder_counts is an FMI Integer
+
+
+def nominal_problem(name: str, value: float, unit: str, positive: bool = True) -> str:
+    """'' when a nominal model's value is usable (0 allowed unless positive), else what is
+    accepted: a value within NOMINAL_MAGNITUDE."""
+    low, high = NOMINAL_MAGNITUDE
+    if (value == 0.0 and not positive) or (math.isfinite(value) and low <= value <= high):
+        return ""
+    return (f"{name} = {value:g} {unit}; accepted: {'0 or ' if not positive else ''}a value in "
+            f"[{low:g}, {high:g}] {unit}")
+
+
+def check_inputs(motor: MotorFile, derivation) -> str:
+    """The first problem of the values tune derives from a motor file, '' when there is none:
+    [drive] sample_time within SAMPLE_TIME_RANGE, then with the sample times tried the
+    reference's frequency and the settling time (at least MIN_SAMPLES samples per period and per
+    settling time, at most MAX_SAMPLES in the horizon at the shortest), the encoder's counts,
+    the nominal model's m, kf, B (NOMINAL_MAGNITUDE). Each line names the motor file's key, its
+    value and the accepted range; each comparison is made before any division that could
+    overflow."""
+    if motor.sample_time is not None:
+        low, high = SAMPLE_TIME_RANGE
+        if not low <= motor.sample_time <= high:
+            return (f"[drive] sample_time = {motor.sample_time:g} s: accepted: [{low:g}, {high:g}] s")
+        where_ts = f"at [drive] sample_time = {motor.sample_time:g} s"
+    else:
+        where_ts = f"at the sample times tried ({DEFAULT_TS:g} s down to {MIN_TS:g} s)"
+    times = sample_times(motor)
+    shortest, longest = min(times), max(times)
+    per_sample = MIN_SAMPLES * longest     # s, the shortest period and settling time served
+    budget = MAX_SAMPLES * shortest        # s, the longest horizon
+    if motor.shape == "sine":
+        # the horizon adds max(2 periods, 1 s) to the settling time: two periods fit the budget
+        f_low, f_high = 2.0 / (budget - per_sample), 1.0 / per_sample
+        if not f_low <= motor.frequency <= f_high:
+            return (f"[reference] frequency = {motor.frequency:g} Hz: accepted {where_ts}: "
+                    f"[{f_low:.3g}, {f_high:.3g}] Hz (at least {MIN_SAMPLES} samples per period, "
+                    f"at most {MAX_SAMPLES:,} samples in the run)")
+        after = max(2.0 / motor.frequency, 1.0)
+    else:
+        after = 2.0 * math.pi
+    settle_high = budget - after - 0.1
+    if not per_sample <= motor.settling_time <= settle_high:
+        return (f"[spec] settling_time = {motor.settling_time:g} s: accepted {where_ts}: "
+                f"[{per_sample:.3g}, {settle_high:.4g}] s (at least {MIN_SAMPLES} samples, at most "
+                f"{MAX_SAMPLES:,} in the run of settling_time + {after:.3g} s)")
+    if motor.counts_per_rev > MAX_COUNTS:
+        return (f"[sensor] counts_per_rev = {motor.counts_per_rev}: accepted: 0 (ideal position) "
+                f"to {MAX_COUNTS} counts per revolution (the plant FMU's encoder_counts is a 32-bit "
+                "FMI Integer)")
+    for d in derivation:
+        if d.name in ("m", "kf", "B"):
+            why = nominal_problem(d.name, d.value, d.unit, positive=d.name != "B")
+            if why:
+                return f"the nominal model's {why}; {d.name} = {d.formula}"
+    return ""
+
+
 def check_limits(motor: MotorFile, nominal: MotorParameters) -> dict:
     """The limits that do not depend on the gains; Infeasible when one already binds.
     Returns the figures (voltage need V, quantum rad) for the report."""
