@@ -1,6 +1,6 @@
 """What is read from an FMU file, read once per file version and process: its model
 description (fmpy's read_model_description), the names in its archive (checked by
-esoservo.cosim.archive) and its SHA-256 (the library pool's key).
+esoservo.cosim.archive: names, sizes, CRCs) and its SHA-256 (the library pool's key).
 
 The one cache of these: a file version is its real path, size, mtime, inode and device,
 so a rebuilt FMU is read again. The objects returned are shared: callers must not change
@@ -43,6 +43,7 @@ def _read_description(path):
 
 def _read_entries(path):
     with archive.open_checked(path, "FMU") as z:   # ConfigurationError for a bad archive
+        archive.check_contents(path, z, "FMU")       # sizes and CRCs too: before any run begins
         return frozenset(z.namelist())
 
 

@@ -35,7 +35,7 @@ import atexit
 import threading
 
 from ..base import tempdirs
-from . import fmpy_adapter, fmufile, fmulog
+from . import archive, fmpy_adapter, fmufile, fmulog
 from .fmi_calls import calls_for
 
 # FMUs whose instances are reset and parked instead of freed, by the start of their
@@ -61,11 +61,10 @@ class Library:
     and the instances parked on it by name."""
 
     def __init__(self, key, path, md):
-        import fmpy
         self.key = key
         self.dir = tempdirs.make("fmu")
         try:
-            fmpy.extract(path, unzipdir=self.dir)
+            archive.extract(path, self.dir, "FMU")   # sizes, CRC, depth checked (not fmpy.extract)
             self.fmu = fmpy_adapter.load_library(md, self.dir)
         except BaseException:
             tempdirs.remove(self.dir)

@@ -352,6 +352,24 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     csv = result_sink(result_file)   # the name checked before anything is touched
     folder = check_output(scenario, out_dir)
     csv = result_sink(folder.file(result_file), before_open=folder.begin)
+    existed = os.path.isdir(folder.path)
+    try:
+        return _run_into(scenario, folder, csv, stop, step, progress, meta, sinks, keep, s,
+                         extra_files, result_file)
+    except BaseException:
+        # a refused input found once the run began (an FMU that cannot be unpacked, ...)
+        # leaves no empty folder behind that this run made
+        if not existed:
+            try:
+                os.rmdir(folder.path)    # only when empty
+            except OSError:
+                pass
+        raise
+
+
+def _run_into(scenario, folder, csv, stop, step, progress, meta, sinks, keep, s, extra_files,
+              result_file):
+    """run_scenario's run into a checked OutputFolder."""
     with folder, interrupt.deferred():
         try:
             result = simulate(scenario.system, stop, step, progress=progress, metadata=meta,
