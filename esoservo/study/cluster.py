@@ -19,10 +19,12 @@ def connect(scheduler=None, workers=None, timeout=None):
     A scheduler that does not answer within `timeout` s (default CONNECT_TIMEOUT), or an
     address Dask does not accept, is a StudyError naming the address and what answered."""
     import logging
-    from distributed import Client, LocalCluster
+    import time
     timeout = CONNECT_TIMEOUT if timeout is None else timeout
+    deadline = time.monotonic() + timeout     # from here: importing distributed takes a while
+    from distributed import Client, LocalCluster
     if scheduler:
-        return _client_within(scheduler, timeout), None
+        return _client_within(scheduler, timeout, deadline), None
     import dask
     n = workers or os.cpu_count() or 1
     # the workers' statistical profiler samples every thread's stack every 10 ms, which costs a
@@ -53,13 +55,12 @@ def dask_setup(worker):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _client_within(address, timeout):
+def _client_within(address, timeout, deadline):
     """Client(address) or a StudyError within `timeout` s: Dask's own timeout does not
     cover a server that accepts the connection and never speaks its protocol (an HTTP server
     waits for a request forever), so the attempt runs in a thread we stop waiting for; the
     last PROBE_TIME s of the budget go to asking what answers instead."""
     import time
-    deadline = time.monotonic() + timeout
     probe = min(PROBE_TIME, timeout / 2)
     from distributed import Client
     from distributed.comm import parse_address
@@ -75,7 +76,7 @@ def _client_within(address, timeout):
 
     def attempt():
         try:
-            done["client"] = Client(address, timeout=timeout - probe)
+            done["client"] = Client(address, timeout=max(0.1, deadline - probe - time.monotonic()))
         except BaseException as e:   # reported by the caller's thread
             done["error"] = e
 
@@ -88,7 +89,7 @@ def _client_within(address, timeout):
     if error is not None and not isinstance(error, (OSError, TimeoutError)):
         raise StudyError(f"{where}: not an address Dask accepts ({type(error).__name__}: "
                          f"{str(error).splitlines()[0] if str(error) else ''}); give tcp://HOST:PORT") from None
-    raise StudyError(f"{where}: no Dask scheduler answered within {timeout - probe:g} s "
+    raise StudyError(f"{where}: no Dask scheduler answered within {timeout:g} s "
                      f"({_what_answers(address, probe / 3)}); start one with `dask scheduler` and give "
                      "its tcp://HOST:PORT") from None
 

@@ -24,13 +24,13 @@ def main(args, overrides, exit_failed) -> int:
         raise StudyError("--scheduler and --workers exclude each other: the cluster has its workers")
     max_points = getattr(args, "max_points", None)   # 0 is a value (refused), not "unset"
     max_points = MAX_POINTS if max_points is None else max_points
+    if args.scheduler:   # a scheduler that does not answer is an input error: first (it takes
+        connect(args.scheduler)[0].close()   # CONNECT_TIMEOUT s to tell, the whole refusal's time)
     from esoservo.build.native import NativeBuildError
     try:
         study = load_study(args.study, overrides, native=args.native, max_points=max_points)
     except NativeBuildError as e:   # --native without a compiler, ...
         raise StudyError(f"--native: {str(e).splitlines()[0]}") from None
-    if args.scheduler:   # a scheduler that does not answer is an input error: check it now
-        connect(args.scheduler)[0].close()
     from esoservo.base import paths
     out = args.out or paths.out_dir("studies", args.study.stem)
     runs = len({p.key for p in study.points})
