@@ -143,6 +143,7 @@ TUNE_CASES = [
      "[1e-12, 1e+12] kg.m2"),
     ("sensor", "counts_per_rev", "2147483648", (), "[sensor] counts_per_rev = 2147483648",
      "to 2147483647 counts"),
+    ("spec", "max_error", "5e-324", (), "[spec] max_error = 4.94066e-324 rad", "at least 1e-12 rad"),
 ]
 
 
@@ -186,6 +187,8 @@ def test_tune_limits_hold_at_their_edges(tmp_path):
     # frequency: at least 10 samples per period of 2e-4 s (500 Hz) ...
     assert problem("reference", "frequency", "500") == ""
     assert problem("reference", "frequency", "500.001").startswith("[reference] frequency")
+    assert not problem("spec", "max_error", "1e-12").startswith("[spec] max_error")
+    assert problem("spec", "max_error", "9.9e-13").startswith("[spec] max_error")
     # the nominal model: kf = kt/R within [1e-12, 1e12] N.m/V
     assert problem("motor", "resistance", repr(0.0136 / 1e12 * 1.0000001)) == ""
     assert "nominal model's kf" in problem("motor", "resistance", repr(0.0136 / 1e12 / 1.0000001))

@@ -83,6 +83,7 @@ NOMINAL_MAGNITUDE = (1e-12, 1e12)   # SI units, each positive value of the nomin
 #                           b0 = kf/m and 1/b0 in doubles (1e+-308); no motor is near either end
 SAMPLE_TIME_RANGE = (1e-6, 1.0)   # s, a [drive] sample_time: drives sample from about a
 #                           microsecond to a second
+MIN_ERROR = 1e-12         # rad, the smallest [spec] max_error
 MAX_COUNTS = 2**31 - 1    # counts per revolution: the plant FMU's encoder_counts is an FMI Integer
 
 
@@ -130,6 +131,9 @@ def check_inputs(motor: MotorFile, derivation) -> str:
         return (f"[spec] settling_time = {motor.settling_time:g} s: accepted {where_ts}: "
                 f"[{per_sample:.3g}, {settle_high:.4g}] s (at least {MIN_SAMPLES} samples, at most "
                 f"{MAX_SAMPLES:,} in the run of settling_time + {after:.3g} s)")
+    if motor.max_error < MIN_ERROR:
+        return (f"[spec] max_error = {motor.max_error:g} rad: accepted: at least {MIN_ERROR:g} rad "
+                "(a double resolves about 1e-16 of a turn; no sensor 1e-12 rad)")
     if motor.counts_per_rev > MAX_COUNTS:
         return (f"[sensor] counts_per_rev = {motor.counts_per_rev}: accepted: 0 (ideal position) "
                 f"to {MAX_COUNTS} counts per revolution (the plant FMU's encoder_counts is a 32-bit "
