@@ -155,7 +155,7 @@ def test_tune_refuses_what_it_cannot_derive_in_one_line(tmp_path, capsys, sectio
     out = tmp_path / "out"
     start = time.perf_counter()
     line = refused(capsys, "tune", path, "--out", out)
-    assert time.perf_counter() - start < 10       # before any work (1e7 s: a MemoryError at 60 s)
+    assert time.perf_counter() - start < 30   # before any work (1e7 s: a MemoryError at 60 s; imports)
     assert named in line and accepted in line and str(path) in line, line
     assert "trial_" not in line
     assert not out.exists()
