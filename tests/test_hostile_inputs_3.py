@@ -444,3 +444,16 @@ def test_a_silent_scheduler_is_refused_within_10_s(tmp_path, capsys, silent_serv
     assert took < 10.0, took
     assert address in line and "accepted the connection but said nothing" in line
     assert not (tmp_path / "out").exists()
+
+
+# ---- a reader that goes away ------------------------------------------------------------------
+
+def test_a_closed_stdout_is_no_traceback():
+    """`esoservo scenarios | head -1`: the pipe closes before the listing is written."""
+    proc = subprocess.Popen([sys.executable, "-m", "esoservo.cli", "scenarios"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()       # before the child (still importing) writes a line
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert proc.returncode in (0, 1)

@@ -58,6 +58,14 @@ def handle(handler, args) -> int:
     except KeyboardInterrupt:
         print("esoservo: interrupted (SIGINT)", file=sys.stderr)
         return 128 + signal.SIGINT
+    except BrokenPipeError:
+        # the reader of our output went away (`esoservo scenarios | head`): nothing to say to
+        # it; stdout goes to /dev/null so that Python's flush at exit does not fail again
+        # (the Python documentation's recipe, "Note on SIGPIPE")
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILED
     finally:
         release_fmus()
         remove_all()

@@ -155,16 +155,15 @@ def _list_or_copy_scenarios(copy_to: Path | None) -> None:
     or copy them (with the CSV tables they name) into copy_to/scenarios and
     copy_to/scenarios/studies, where they name ../fmus/ (copy_to/fmus) and each other as they
     do in the package."""
-    import tomllib
-
     from esoservo.base.files import atomic_file
+    from esoservo.base.tomlfile import read_toml
     from esoservo.cosim.outdir import check_folder
     if copy_to is None:
         for kind, title, folder in (("scenario", "scenarios", paths.SCENARIOS),
                                     ("study", "studies", paths.STUDIES)):
             print(f"{title} ({folder}):")
             for path in workspace.shipped(kind):
-                doc = tomllib.loads(path.read_text(encoding="utf-8"))
+                doc = read_toml(path)
                 print(f"  {path.stem:<28} {doc.get('description', '')}")
                 for note in workspace.needs_not_shipped(path):   # FMUs we do not ship
                     print(f"  {'':<28} {note}")

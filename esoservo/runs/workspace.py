@@ -79,9 +79,9 @@ def not_shipped(fmu) -> tuple[str, str] | None:
 def needs_not_shipped(scenario_path) -> list[str]:
     """One line per kind of NOT_SHIPPED FMU a TOML scenario names (its instances' fmu = paths,
     relative to the file); [] for other files or a file that is no such TOML."""
-    import tomllib
+    from esoservo.base.tomlfile import read_toml
     try:
-        doc = tomllib.loads(Path(scenario_path).read_text(encoding="utf-8"))
+        doc = read_toml(scenario_path)
         fmus = [table["fmu"] for table in doc.get("instances", {}).values()]
     except (OSError, ValueError, TypeError, KeyError, AttributeError):
         return []
