@@ -228,6 +228,13 @@ def test_analyze_refuses_values_it_cannot_analyse(tmp_path, capsys, key, value, 
     assert expected in line and "controller" in line, line
 
 
+def test_an_analysis_that_overflows_names_the_value_farthest_from_its_default(tmp_path, capsys):
+    path = case_file(tmp_path, lambda t: t.replace(
+        "[instances.controller.parameters]\n", "[instances.controller.parameters]\nalpha = 1e300\n"))
+    line = refused(capsys, "analyze", path)
+    assert "overflows double range" in line and "alpha = 1e+300" in line, line
+
+
 def test_analyze_accepts_the_nyquist_bandwidth_itself(tmp_path, capsys):
     nyquist = math.pi / 2e-4
     for w0, ok in ((nyquist, True), (nyquist * (1 + 1e-9), False)):

@@ -349,6 +349,19 @@ def _check_analyzable(scenario_path, controller, values) -> None:
             raise ValueError(f"{where}: {why}")
 
 
+def _most_extreme(values, defaults) -> str:
+    """The name of the real value farthest, by orders of magnitude, from its default."""
+    import math
+
+    def orders(name):
+        value, default = values[name], defaults[name]
+        if (isinstance(value, bool) or not isinstance(value, float)
+                or not isinstance(default, float) or value == default):
+            return -1.0
+        return abs(math.log10(max(abs(value), 1e-320)) - math.log10(abs(default) or 1.0))
+    return max(values, key=orders)
+
+
 def analyze(scenario_path, controller: str = "controller") -> str:
     """The linear analysis (Markdown) of a scenario's instance of our ESOController."""
     from esoservo.runs.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
@@ -373,9 +386,12 @@ def analyze(scenario_path, controller: str = "controller") -> str:
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             a = linear.analyze(law, gains, nominal, Ts)
     except (ArithmeticError, FloatingPointError, np.linalg.LinAlgError, ValueError) as e:
-        raise ValueError(f"{scenario_path}: {controller}: the linear analysis of these gains and "
-                         f"nominal values ({type(e).__name__}: {e}) overflows double range; "
-                         f"accepted: values whose loop a double can hold") from None
+        name = _most_extreme(values, start)
+        raise ValueError(f"{scenario_path}: {controller}: the linear analysis overflows double "
+                         f"range ({type(e).__name__}: {e}); the value farthest from its default: "
+                         f"{name} = {values[name]} {interface.UNIT.get(name, '')} (default "
+                         f"{start[name]}); accepted: values whose sampled loop a double can hold"
+                         ) from None
     return "\n".join([f"# Linear analysis of {scenario_path} ({controller}, {law})", "",
                       f"{report.gains_line(law, gains, Ts)}; nominal m = {nominal.m:g} kg.m2, "
                       f"kf = {nominal.kf:g} N.m/V, B = {nominal.B:g} N.m.s/rad.", "",
