@@ -144,6 +144,7 @@ TUNE_CASES = [
     ("sensor", "counts_per_rev", "2147483648", (), "[sensor] counts_per_rev = 2147483648",
      "to 2147483647 counts"),
     ("spec", "max_error", "5e-324", (), "[spec] max_error = 4.94066e-324 rad", "at least 1e-12 rad"),
+    ("spec", "max_chatter", "5e-324", (), "[spec] max_chatter = 4.94066e-324 V", "at least 1e-12 V"),
 ]
 
 
@@ -189,6 +190,8 @@ def test_tune_limits_hold_at_their_edges(tmp_path):
     assert problem("reference", "frequency", "500.001").startswith("[reference] frequency")
     assert not problem("spec", "max_error", "1e-12").startswith("[spec] max_error")
     assert problem("spec", "max_error", "9.9e-13").startswith("[spec] max_error")
+    assert not problem("spec", "max_chatter", "1e-12").startswith("[spec] max_chatter")
+    assert problem("spec", "max_chatter", "9.9e-13").startswith("[spec] max_chatter")
     # the nominal model: kf = kt/R within [1e-12, 1e12] N.m/V
     assert problem("motor", "resistance", repr(0.0136 / 1e12 * 1.0000001)) == ""
     assert "nominal model's kf" in problem("motor", "resistance", repr(0.0136 / 1e12 / 1.0000001))

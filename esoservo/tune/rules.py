@@ -84,6 +84,7 @@ NOMINAL_MAGNITUDE = (1e-12, 1e12)   # SI units, each positive value of the nomin
 SAMPLE_TIME_RANGE = (1e-6, 1.0)   # s, a [drive] sample_time: drives sample from about a
 #                           microsecond to a second
 MIN_ERROR = 1e-12         # rad, the smallest [spec] max_error
+MIN_CHATTER = 1e-12       # V, the smallest [spec] max_chatter (no drive resolves a picovolt)
 MAX_COUNTS = 2**31 - 1    # counts per revolution: the plant FMU's encoder_counts is an FMI Integer
 
 
@@ -101,7 +102,8 @@ def check_inputs(motor: MotorFile, derivation) -> str:
     """The first problem of the values tune derives from a motor file, '' when there is none:
     [drive] sample_time within SAMPLE_TIME_RANGE, then with the sample times tried the
     reference's frequency and the settling time (at least MIN_SAMPLES samples per period and per
-    settling time, at most MAX_SAMPLES in the horizon at the shortest), the encoder's counts,
+    settling time, at most MAX_SAMPLES in the horizon at the shortest), max_error and max_chatter
+    (MIN_ERROR, MIN_CHATTER), the encoder's counts,
     the nominal model's m, kf, B (NOMINAL_MAGNITUDE). Each line names the motor file's key, its
     value and the accepted range; each comparison is made before any division that could
     overflow."""
@@ -134,6 +136,9 @@ def check_inputs(motor: MotorFile, derivation) -> str:
     if motor.max_error < MIN_ERROR:
         return (f"[spec] max_error = {motor.max_error:g} rad: accepted: at least {MIN_ERROR:g} rad "
                 "(a double resolves about 1e-16 of a turn; no sensor 1e-12 rad)")
+    if motor.max_chatter is not None and motor.max_chatter < MIN_CHATTER:
+        return (f"[spec] max_chatter = {motor.max_chatter:g} V: accepted: at least {MIN_CHATTER:g} V "
+                "(or left out: no chatter bound)")
     if motor.counts_per_rev > MAX_COUNTS:
         return (f"[sensor] counts_per_rev = {motor.counts_per_rev}: accepted: 0 (ideal position) "
                 f"to {MAX_COUNTS} counts per revolution (the plant FMU's encoder_counts is a 32-bit "
