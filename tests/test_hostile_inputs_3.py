@@ -317,7 +317,10 @@ def lying_fmu(src, dest, name="resources/big.bin", size=8 << 20, declared=1000):
     with zipfile.ZipFile(src) as z, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
         for info in z.infolist():
             out.writestr(info, z.read(info))
-        out.writestr(name, b"\0" * size)
+        with out.open(name, "w", force_zip64=size >= 1 << 31) as entry:
+            block = b"\0" * (1 << 20)
+            for _ in range(size // len(block)):
+                entry.write(block)
     data = bytearray(Path(dest).read_bytes())
     with zipfile.ZipFile(dest) as z:
         offset = z.getinfo(name).header_offset
@@ -351,6 +354,15 @@ def test_a_hostile_fmu_archive_is_one_line_before_the_run(tmp_path, make, expect
     rc, lines, stdout = child("run", path, "--out", out, "--no-progress")
     assert rc == 2 and len(lines) == 1 and expected in lines[0] and str(bad) in lines[0], lines
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_an_fmu_entry_declaring_1000_bytes_and_holding_1_gib_is_one_line(tmp_path):
+    bad = lying_fmu(FMUS / "DCMotor.fmu", tmp_path / "DCMotor.fmu", size=1 << 30)
+    path = case_file(tmp_path, lambda t: t.replace(str(FMUS / "DCMotor.fmu"), str(bad)))
+    rc, lines, _ = child("run", path, "--out", tmp_path / "out", "--no-progress")
+    assert rc == 2 and len(lines) == 1 and "Bad CRC-32" in lines[0], lines
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_lying_fmu_inside_an_ssp_is_one_line(tmp_path):
