@@ -14,7 +14,8 @@ Every mistake is a ScenarioError of one line: file, key, what is wrong, what is 
 """
 
 import os
-import tomllib
+
+from esoservo.base.tomlfile import TomlFileError, read_toml
 
 from . import interrupt
 from .errors import ConfigurationError, CosimError, ScenarioError, closest_names
@@ -53,16 +54,11 @@ def _read_toml(path, chain):
     key by key, any other value (arrays too) replaces the base's. FMU paths of a base
     are made absolute first, since they are relative to the base's own file."""
     try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
+        doc = read_toml(path)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: scenario file not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte {e.start}); TOML files are UTF-8") from None
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot be read: {e.strerror or e}") from None
+    except TomlFileError as e:
+        raise ScenarioError(f"{path}: {e}") from None
     base_name = doc.pop("extends", None)
     if base_name is None:
         return doc
@@ -356,6 +352,24 @@ def run_scenario(scenario, out_dir=None, progress=None, *, keep=True, sinks=(),
     csv = result_sink(result_file)   # the name checked before anything is touched
     folder = check_output(scenario, out_dir)
     csv = result_sink(folder.file(result_file), before_open=folder.begin)
+    existed = os.path.isdir(folder.path)
+    try:
+        return _run_into(scenario, folder, csv, stop, step, progress, meta, sinks, keep, s,
+                         extra_files, result_file)
+    except BaseException:
+        # a refused input found once the run began (an FMU that cannot be unpacked, ...)
+        # leaves no empty folder behind that this run made
+        if not existed:
+            try:
+                os.rmdir(folder.path)    # only when empty
+            except OSError:
+                pass
+        raise
+
+
+def _run_into(scenario, folder, csv, stop, step, progress, meta, sinks, keep, s, extra_files,
+              result_file):
+    """run_scenario's run into a checked OutputFolder."""
     with folder, interrupt.deferred():
         try:
             result = simulate(scenario.system, stop, step, progress=progress, metadata=meta,

@@ -9,7 +9,7 @@ from pathlib import Path
 from esoservo.controller_fmu.laws import DEFAULT_LAW, LAWS, Gains, law_named
 
 from . import linear, refine, report, rules
-from .motorfile import MotorFile, read_motor_file
+from .motorfile import MotorFile, MotorFileError, read_motor_file
 from .nominal import electrical_time_constant, nominal_model
 from .laws import tune_law
 from .scenario import GAIN_UNITS, ensure_fmus, result_verdict, run, scenario_text
@@ -32,7 +32,6 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     what tune aims for, not the verdict), 1 no run did (the binding limit named; best_attempt.toml
     whenever a gain set was screened); a bad motor file raises motorfile.MotorFileError before
     anything is done."""
-    from esoservo.base.paths import fmu_dir as default_fmu_dir
     if not (isinstance(target_share, (int, float)) and 0.0 < target_share <= 1.0):
         raise ValueError(f"target share {target_share!r}: accepted: a number in (0, 1] (the share "
                          "of each spec bound a run is aimed to take; default "
@@ -40,9 +39,29 @@ def tune(motor_path, out_dir, law: str = DEFAULT_LAW.key, native: bool = True, f
     start = time.perf_counter()
     motor = read_motor_file(motor_path)
     law = law_named(law).name
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     nominal, derivation = nominal_model(motor)
+    problem = rules.check_inputs(motor, derivation)   # before any work, and before --out exists
+    if problem:
+        raise MotorFileError(motor_path, [problem])
+    out = Path(out_dir)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _tune(motor_path, motor, out, law, nominal, derivation, native, fmu_dir, log,
+                     workers, target_share, stage, start)
+    except BaseException:
+        # a failure before tune wrote anything of its own leaves no folder it made behind
+        if created and {p.name for p in out.iterdir()} <= {MOTOR_COPY}:
+            for p in out.iterdir():
+                p.unlink()
+            out.rmdir()
+        raise
+
+
+def _tune(motor_path, motor, out, law, nominal, derivation, native, fmu_dir, log, workers,
+          target_share, stage, start) -> int:
+    """tune's work once its inputs are checked and `out` exists."""
+    from esoservo.base.paths import fmu_dir as default_fmu_dir
     # the motor file beside what tune wrote from it: the folder tells its whole story, and a
     # shipped example motor gets an editable copy
     if Path(motor_path).resolve() != (out / MOTOR_COPY).resolve():
@@ -299,6 +318,50 @@ def _markdown(motor: MotorFile, doc, derivation, analysis, law, chosen, first, v
     return "\n".join(lines)
 
 
+def _check_analyzable(scenario_path, controller, values) -> None:
+    """ValueError of one line (the first problem) when the controller's values cannot be
+    analysed: the FMU's own checks (interface.check: finite values, Ts > 0, nominal values
+    > 0 or >= 0, positive gains), each bandwidth (a rad/s gain) at most the Nyquist frequency
+    pi/Ts of the sampled loop, the nominal values within rules.NOMINAL_MAGNITUDE."""
+    import math
+    from types import SimpleNamespace
+    from esoservo.controller_fmu import interface
+    from esoservo.servo.model import PARAMETERS
+    where = f"{scenario_path}: {controller}"
+    problems = []
+    for name, value in values.items():   # the FMU's checks compare numbers: say a nan first
+        if isinstance(value, float) and not math.isfinite(value):
+            problems.append(f"{name} = {value} {interface.UNIT.get(name, '')}: must be finite")
+    problems = problems or interface.check(SimpleNamespace(**values))
+    if problems:
+        raise ValueError(f"{where}: {problems[0]}")
+    Ts = float(values["Ts"])
+    nyquist = math.pi / Ts
+    for var in interface.GAIN_VARIABLES:
+        if var.unit == "rad/s" and not float(values[var.name]) <= nyquist:
+            raise ValueError(f"{where}: {var.name} = {values[var.name]} rad/s: accepted: a "
+                             f"bandwidth <= pi/Ts = {nyquist:.6g} rad/s, the Nyquist frequency of "
+                             f"the sample time Ts = {Ts:g} s")
+    for p in PARAMETERS:
+        why = rules.nominal_problem(p.name + interface.NOMINAL, float(values[p.name + interface.NOMINAL]),
+                                    p.unit, p.positive)
+        if why:
+            raise ValueError(f"{where}: {why}")
+
+
+def _most_extreme(values, defaults) -> str:
+    """The name of the real value farthest, by orders of magnitude, from its default."""
+    import math
+
+    def orders(name):
+        value, default = values[name], defaults[name]
+        if (isinstance(value, bool) or not isinstance(value, float)
+                or not isinstance(default, float) or value == default):
+            return -1.0
+        return abs(math.log10(max(abs(value), 1e-320)) - math.log10(abs(default) or 1.0))
+    return max(values, key=orders)
+
+
 def analyze(scenario_path, controller: str = "controller") -> str:
     """The linear analysis (Markdown) of a scenario's instance of our ESOController."""
     from esoservo.runs.workspace import load as load_scenario   # shipped ones: our FMUs in ./fmus
@@ -313,11 +376,22 @@ def analyze(scenario_path, controller: str = "controller") -> str:
     start = {v.name: v.start for v in interface.VARIABLES}
     values = dict(start)
     values.update(getattr(spec, "parameters", {}) or {})
+    _check_analyzable(scenario_path, controller, values)
     law = LAWS[int(values["law"])].name
     gains = Gains(**{f.name: float(values[f.name]) for f in fields(Gains)})   # named as the parameters
     nominal = MotorParameters(*(float(values[p.name + interface.NOMINAL]) for p in PARAMETERS))
     Ts = float(values["Ts"])
-    a = linear.analyze(law, gains, nominal, Ts)
+    import numpy as np
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            a = linear.analyze(law, gains, nominal, Ts)
+    except (ArithmeticError, FloatingPointError, np.linalg.LinAlgError, ValueError) as e:
+        name = _most_extreme(values, start)
+        raise ValueError(f"{scenario_path}: {controller}: the linear analysis overflows double "
+                         f"range ({type(e).__name__}: {e}); the value farthest from its default: "
+                         f"{name} = {values[name]} {interface.UNIT.get(name, '')} (default "
+                         f"{start[name]}); accepted: values whose sampled loop a double can hold"
+                         ) from None
     return "\n".join([f"# Linear analysis of {scenario_path} ({controller}, {law})", "",
                       f"{report.gains_line(law, gains, Ts)}; nominal m = {nominal.m:g} kg.m2, "
                       f"kf = {nominal.kf:g} N.m/V, B = {nominal.B:g} N.m.s/rad.", "",
