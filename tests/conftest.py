@@ -24,6 +24,7 @@ import itertools
 import os
 import shutil
 import tempfile
+import weakref
 from ctypes import byref
 from pathlib import Path
 
@@ -92,6 +93,27 @@ def has_wrapper(fmu_path) -> bool:
 _counter = itertools.count()
 
 
+# fmpy's logger proxy (addLoggerProxy) keeps ONE static target logger per loaded copy of its
+# library: the closure of the callbacks registered last. A closure per instance made every
+# line go to the instance made last, and, once that one was freed and collected, the next line
+# through the proxy called a freed closure (SIGSEGV in a later doStep that logs: issue 27,
+# tests/test_failure_then_more.py). So one closure for the process, routing by
+# componentEnvironment, over a private copy of the proxy (esoservo.cosim.fmpy_adapter).
+_routes: dict = {}            # componentEnvironment number -> weakref to the Instance
+_envs = itertools.count(1)
+
+
+def _route_message(env, instance_name, status, category, message):
+    ref = _routes.get(env)
+    inst = ref() if ref is not None else None
+    if inst is not None:
+        inst._record(status, category, message)
+
+
+_ROUTER = fmi2CallbackLoggerTYPE(_route_message)
+_MEMORY = (fmi2CallbackAllocateMemoryTYPE(calloc), fmi2CallbackFreeMemoryTYPE(free))
+
+
 class Instance:
     """One Co-Simulation instance through fmpy's FMU2Slave, with every log message kept.
 
@@ -120,16 +142,18 @@ class Instance:
                               (message or b"").decode("utf-8", "replace")))
 
     def _callbacks(self):
-        def logger(component, instance_name, status, category, message):
-            self._record(status, category, message)
-
+        """This instance's fmi2CallbackFunctions: the one routing logger of the process (see
+        _route_message), componentEnvironment = this instance's number."""
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(callbacks))
+        callbacks.logger = _ROUTER
+        callbacks.allocateMemory = _MEMORY[0]
+        callbacks.freeMemory = _MEMORY[1]
+        self._env = next(_envs)
+        _routes[self._env] = weakref.ref(self)
+        callbacks.componentEnvironment = self._env
+        try:   # fmpy's proxy formats the variadic message in C (a private copy of it)
+            from esoservo.cosim.fmpy_adapter import logger_proxy
+            logger_proxy()(byref(callbacks))
         except Exception:   # without the proxy the message is the unformatted string
             pass
         return callbacks
