@@ -3,10 +3,13 @@
     python state_probe.py <fmu> <model> save <out file>     run, save a state midway, run on
     python state_probe.py <fmu> <model> load <state file>   restore that state, run on
     python state_probe.py <fmu> <model> mutate <state file> <mutations file>
+    python state_probe.py <fmu> <model> answers <state file> <mutations file>
 
 prints JSON: the serialized bytes (hex) and the outputs after the continued run (as hex of
 the doubles, so bit for bit), or per mutation the status, the lines and whether the
-instance still answers as before."""
+instance still answers as before; `answers` adds, for a buffer accepted, what the restored
+instance answers next (a step from where the state says the last step ended: its status,
+lines and outputs), for the differential test of tests/test_state_meaning.py."""
 from __future__ import annotations
 
 import json
@@ -105,6 +108,9 @@ def main(path, model, action, state_file, mutations_file=None):
             inst.time += H
         print(json.dumps({"state": serialize(inst).hex(), "outputs": run_on(inst, model, STEPS)}))
         return
+    if action == "answers":
+        print(json.dumps(answers(inst, model, json.loads(Path(mutations_file).read_text()))))
+        return
     # mutate: every buffer is refused (or accepted as a valid state); the instance keeps its state
     run_on(inst, model, 3)
     before = serialize(inst)
@@ -117,6 +123,51 @@ def main(path, model, action, state_file, mutations_file=None):
             restore(inst, before)
         results.append([status, lines, unchanged])
     print(json.dumps(results))
+
+
+def step_answer(inst, model, data):
+    """After `data` was accepted: one step from where it says the last step ended (flag 1),
+    else from its start time: [status, lines, outputs as hex of the doubles]."""
+    flags, = struct.unpack_from("<I", data, 64)
+    start, t_end = struct.unpack_from("<dd", data, 68)
+    inst.time = t_end if flags & 1 else start
+    n = len(inst.messages)
+    _, inputs = SETTINGS[model]
+    try:
+        inst.set(**inputs)
+    except FMICallException:
+        pass
+    status = inst.step(H)
+    outputs = [v.name for v in inst.md.modelVariables if v.causality == "output"]
+    try:
+        got = bits(inst.get(*outputs))
+    except FMICallException as exc:
+        got = f"get refused: {exc.status}"
+    return [status, [m[2] for m in inst.messages[n:]], got]
+
+
+def answers(inst, model, buffers):
+    """Per buffer: [status, lines, unchanged, after]; after: step_answer when accepted, else None.
+    The instance goes back to the state before each buffer (deserialized from its own bytes)."""
+    run_on(inst, model, 3)
+    before, time = serialize(inst), inst.time
+    results = []
+    for hex_buffer in buffers:
+        data = bytes.fromhex(hex_buffer)
+        status, lines = try_restore(inst, data)
+        unchanged = serialize(inst) == before
+        after = step_answer(inst, model, data) if status <= 1 else None
+        if status <= 1 or not unchanged:
+            try:
+                restore(inst, before)
+            except FMICallException:   # an instance in state error after that step: a new one
+                inst.free()
+                inst = open_instance(inst.path)
+                inst.initialize(**SETTINGS[model][0])
+                run_on(inst, model, 3)
+            inst.time = time
+        results.append([status, lines, unchanged, after])
+    return results
 
 
 if __name__ == "__main__":

@@ -399,9 +399,10 @@ static inline int saved_check_header(const unsigned char *bytes, size_t n, size_
         snprintf(why, why_size, SAVED_FMT_BAD_CHECKSUM);
         return 0;
     }
-    memcpy(name, bytes + 20, 32);
-    name[32] = '\0';
-    if (strcmp(name, model_name) != 0 || strlen(model_name) > 32) {
+    /* exactly the name, then zero bytes to the field's end: the one reading of the field */
+    memset(name, 0, sizeof name);
+    if (strlen(model_name) < 32) memcpy(name, model_name, strlen(model_name));
+    if (strlen(model_name) >= 32 || memcmp(name, bytes + 20, 32) != 0) {
         snprintf(why, why_size, SAVED_FMT_OTHER_MODEL, model_name);
         return 0;
     }
@@ -429,6 +430,10 @@ static inline int saved_check_header(const unsigned char *bytes, size_t n, size_
     }
     if ((h->flags & SAVED_FLAG_MODEL) && h->state == SAVED_STATE_INSTANTIATED) {
         snprintf(why, why_size, SAVED_FMT_BUILT_INSTANTIATED);
+        return 0;
+    }
+    if (!(h->flags & SAVED_FLAG_MODEL) && (h->state == SAVED_STATE_STEP || h->state == SAVED_STATE_TERMINATED)) {
+        snprintf(why, why_size, SAVED_FMT_STEPS_WITHOUT_MODEL, saved_state_names[h->state]);
         return 0;
     }
     if (!isfinite(h->start_time) || !isfinite(h->t_end)) {
@@ -529,6 +534,8 @@ def saved_layout_header(variables=None, saved=None, model_name: str = "", fmi_ve
         f"#define SAVED_REFUSED_PREFIX {c_string(ss.REFUSED_PREFIX.decode('ascii'))}",
         f"#define SAVED_N_RESTORABLE {len(restorable)}   /* the state index: rules.STATES[0 ..] */",
         f"#define SAVED_RESTORABLE {c_string(', '.join(restorable))}",
+        "static const char *const saved_state_names[SAVED_N_RESTORABLE] = {"
+        + ", ".join(c_string(name) for name in restorable) + "};",
         *(f"#define SAVED_STATE_{name.upper()} {rules.STATES.index(name)}"
           for name in (rules.INSTANTIATED, rules.STEP, rules.TERMINATED)),
         "enum { SAVED_F64 = 0, SAVED_MT19937 = 1 };   /* the kinds of a model field */",

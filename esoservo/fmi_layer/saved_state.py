@@ -10,11 +10,14 @@ Layout version 1, little-endian, fixed length for a model:
     8       uint32    layout version (1)
     12      uint32    length of the whole state in bytes
     16      uint32    CRC-32 (zlib) of bytes 20 .. length
-    20      32 bytes  model name (MODEL_NAME, UTF-8, NUL-padded)
+    20      32 bytes  model name: MODEL_NAME (UTF-8, at most 31 bytes), then zero bytes to
+                      the end of the field (nothing after the first NUL but NULs)
     52      uint32    schema: CRC-32 of schema_text() (the variable table and the fields)
     56      uint32    FMI version (2 or 3)
     60      int32     state: index into rules.STATES (instantiated .. error)
     64      uint32    flags: 1 = where the last step ended is known, 2 = the model is built
+                      (never in instantiated; always in step and terminated, which step or
+                      stepped the model: their model fields must be there and finite)
     68      float64   start time [s]
     76      float64   where the last step ended [s] (0 if not known)
     84      values    every variable of the interface's table in its order: Real float64,
@@ -25,8 +28,9 @@ Layout version 1, little-endian, fixed length for a model:
 
 Every field is checked before anything changes, by the C layer of every build (saved_check in
 the generated saved_layout.h, with this module's reasons; refused with one line):
-magic, version, length, checksum, model, schema, FMI version, state and flags, finite
-times, Booleans 0/1, the generator's index and flags, finite physics where the model
+magic, version, length, checksum, model name (exactly MODEL_NAME and zero padding), schema,
+FMI version, state and flags (a known state; the model built exactly where the state needs
+it: not in instantiated, always in step and terminated), finite times, Booleans 0/1, the generator's index and flags, finite physics where the model
 steps; the caller then checks the restored parameters as exitInitializationMode does
 (the interface's check and the work cap), so a restored state can do no more work per
 step than one set by the host.
@@ -71,6 +75,8 @@ OTHER_SCHEMA = "a state of another version of {model} (schema {schema:08x}; this
 BAD_STATE = "state index {state} is not one of {states}"
 BAD_FLAGS = "flags {flags:#x} has bits this layout does not define"
 BUILT_INSTANTIATED = "a built model in state instantiated"
+STEPS_WITHOUT_MODEL = ("state {state} needs the built model (flag 2) and its fields; "
+                       "this state has no model")
 TIMES_NOT_FINITE = "start time or step end is not finite"
 BAD_BOOLEAN = "Boolean {name} = {value}: 0 or 1 is accepted"
 FIELD_NOT_FINITE = "model field {name} = {value} is not finite"
@@ -79,7 +85,7 @@ BAD_GENERATOR = ("model field {name}: generator index {index} (0..{words}), has_
 FIELDS_WITHOUT_MODEL = "model fields are set although the model is not built"
 REASONS = ("NULL_BUFFER", "TOO_SHORT", "NO_MAGIC", "OTHER_LAYOUT", "LENGTH_MISMATCH", "WRONG_SIZE",
            "BAD_CHECKSUM", "OTHER_MODEL", "OTHER_FMI", "OTHER_SCHEMA", "BAD_STATE", "BAD_FLAGS",
-           "BUILT_INSTANTIATED", "TIMES_NOT_FINITE", "BAD_BOOLEAN", "FIELD_NOT_FINITE", "BAD_GENERATOR",
+           "BUILT_INSTANTIATED", "STEPS_WITHOUT_MODEL", "TIMES_NOT_FINITE", "BAD_BOOLEAN", "FIELD_NOT_FINITE", "BAD_GENERATOR",
            "FIELDS_WITHOUT_MODEL")
 C_CONVERSIONS = {"TOO_SHORT": {"size": "%zu", "header": "%u"}, "OTHER_LAYOUT": {"version": "%u", "ours": "%u"},
                  "LENGTH_MISMATCH": {"size": "%zu", "length": "%u"},
