@@ -1,6 +1,8 @@
 """The native C layer and models compiled with -fsanitize=address,undefined (errors fatal)
 and driven by the hostile-host probes: every instance name of tests/host_probe.py and the
-saved-state mutations of tests/test_saved_states.py, with no sanitizer report. Skipped
+saved-state mutations of tests/test_saved_states.py and the states of
+tests/test_state_meaning.py (named cases in the default set, thousands of checksum-valid
+mutations, restored and stepped, in the slow set), with no sanitizer report. Skipped
 with the reason where the compiler or its runtime lacks the sanitizers."""
 import json
 import os
@@ -61,6 +63,7 @@ def _run(args, libasan):
 def test_hostile_names_and_states_under_the_sanitizers(version, tmp_path):
     from fmpy import read_model_description
     from test_saved_states import _mutations
+    from test_state_meaning import named_cases
     libasan = _runtime()
     for model in ("DCMotor", "ESOController"):
         fmu, folder = _sanitized_fmu(model, version, tmp_path / model)
@@ -81,3 +84,36 @@ def test_hostile_names_and_states_under_the_sanitizers(version, tmp_path):
         listed.write_text(json.dumps([m.hex() for m in mutations]))
         results = _run([TESTS / "state_probe.py", sanitized, model, "mutate", state, listed], libasan)
         assert all(status == 3 and unchanged for status, _, unchanged in results)
+        # the states whose meaning is checked (tests/test_state_meaning.py), restored and stepped
+        cases = named_cases(state.read_bytes(), model)
+        listed.write_text(json.dumps([buffer.hex() for buffer, _ in cases.values()]))
+        results = _run([TESTS / "state_probe.py", sanitized, model, "answers", state, listed], libasan)
+        assert [status for status, *_ in results] == [0 if reason is None else 3 for _, reason in cases.values()]
+
+
+def _sanitized_state_fmu(model, version, tmp_path):
+    fmu, folder = _sanitized_fmu(model, version, tmp_path)
+    sanitized = tmp_path / f"sanitized{version}.fmu"
+    with zipfile.ZipFile(sanitized, "w") as z:
+        for path in folder.rglob("*"):
+            if path.is_file():
+                z.write(path, path.relative_to(folder).as_posix())
+    return sanitized
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("model", ("DCMotor", "ESOController", "Trajectory"))
+def test_checksum_valid_mutations_under_the_sanitizers(model, version, tmp_path):
+    """Thousands of checksum-valid mutated states (tests/test_state_meaning.py's), each restored
+    and, where accepted, stepped, in the sanitized native build: no report."""
+    from test_state_meaning import mutations
+    libasan = _runtime()
+    sanitized = _sanitized_state_fmu(model, version, tmp_path)
+    state = tmp_path / "state.bin"
+    _run([TESTS / "state_probe.py", sanitized, model, "save", state], libasan)
+    listed = tmp_path / "mutations.json"
+    listed.write_text(json.dumps([m.hex() for m in mutations(state.read_bytes(), model, 2000, seed=7)]))
+    results = _run([TESTS / "state_probe.py", sanitized, model, "answers", state, listed], libasan)
+    assert all(status in (0, 3) for status, *_ in results)
+    assert any(status == 0 for status, *_ in results) and any(status == 3 for status, *_ in results)
