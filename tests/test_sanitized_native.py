@@ -18,7 +18,7 @@ from esoservo.base.cc import CompilerError, compile_c, host_platform
 from esoservo.build.native import build_native_fmu, c_files, native_sources
 
 TESTS = Path(__file__).resolve().parent
-SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
+SANITIZE = ("-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
 
 
 def _runtime():

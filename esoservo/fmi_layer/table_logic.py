@@ -258,7 +258,9 @@ class TableLogic:
     def _state(self) -> bytes:
         """This instance as a saved FMU state (an immutable byte string; the C layer writes the
         state machine's fields of the header)."""
-        fields = None if self.model is None else self.INTERFACE.save(self.model)
+        model = self.model
+        fields = None if model is None else model.fields if isinstance(model, _HeldFields) else \
+            self.INTERFACE.save(model)
         state = self.fmi_state
         return saved_state.encode(self.INTERFACE.MODEL_NAME, self.VARIABLES, self._saved(),
                                   self.FMI_VERSION, state, self.start_time, self.t_end,
@@ -277,13 +279,18 @@ class TableLogic:
             setattr(candidate, var.name, CAST[var.type](value))
         candidate.start_time, candidate.t_end = content["start_time"], content["t_end"]
         model = None
-        if content["fields"] is not None:
-            if content["state"] in (rules.STEP, rules.TERMINATED):
-                problems = candidate._model_problems()
-                if problems:
-                    raise saved_state.Refused(rules.PARAMETERS_REFUSED.format(problems="; ".join(problems)))
+        if content["fields"] is not None and content["state"] in (rules.STEP, rules.TERMINATED):
+            problems = candidate._model_problems()
+            if problems:
+                raise saved_state.Refused(rules.PARAMETERS_REFUSED.format(problems="; ".join(problems)))
             model = cls.INTERFACE.create(candidate)
             cls.INTERFACE.load(model, content["fields"])
+        elif content["fields"] is not None:
+            # initialization, error: the model is never stepped there (exitInitializationMode
+            # and the outputs of initialization mode make it again from the values), so its
+            # fields are carried as saved, whatever the parameters; the native build keeps them
+            # the same way and both serialize the same bytes again
+            model = _HeldFields(content["fields"])
         content["model"] = model
         content["values"] = {v.name: getattr(candidate, v.name) for v in candidate.VARIABLES}
         return content
@@ -339,6 +346,13 @@ class TableLogic:
         except Exception as exc:
             return _RefusedState(_one_line(exc))
         return bytes(data)
+
+
+class _HeldFields:
+    """The model fields of a restored state that does not step (initialization, error), as saved."""
+
+    def __init__(self, fields):
+        self.fields = fields
 
 
 class _RefusedState:

@@ -475,12 +475,46 @@ int backend_get_state(Instance *w, void **body)
     return s;
 }
 
+/* The copy of every value from the restored state's own bytes (the layout's values in table
+   order), as the physics block holds them: 1, or 0 when they cannot be read. Not by asking
+   Python: a get in initialization mode makes the Python side build its model from whatever the
+   state holds (also values the table refuses), which the native build never does. */
+static int values_from_state(Instance *w, void *body)
+{
+#if SAVED_MODEL_KNOWN
+    size_t n = 0, offset = SAVED_HEADER_SIZE;
+    unsigned char *bytes;
+    int i, ok = 0;
+    if ((int)o_ORIGINAL_STATE_SIZE(w->inner, body, &n) > CORE_WARNING || n != SAVED_STATE_SIZE) return 0;
+    if (!(bytes = (unsigned char *)malloc(n))) return 0;
+    if ((int)o_ORIGINAL_SERIALIZE(w->inner, body, (void *)bytes, n) <= CORE_WARNING
+        && memcmp(bytes, SAVED_MAGIC, 8) == 0) {
+        double *value = layer_of(w)->value;
+        for (i = 0; i < FMI_RULE_N_VARIABLES; i++) {
+            if ((long)i == FMI_RULE_VR_INDEPENDENT) continue;
+            if (fmi_rule_variables[i].type == FMI_RULE_REAL) { value[i] = saved_get_f64(bytes + offset); offset += 8; }
+            else { value[i] = (double)(int32_t)saved_get_u32(bytes + offset); offset += 4; }
+        }
+        ok = 1;
+    }
+    free(bytes);
+    return ok;
+#else
+    (void)w; (void)body;
+    return 0;
+#endif
+}
+
 int backend_set_state(Instance *w, void *body)
 {
     int s;
     NEED(w, ORIGINAL_SET_STATE);
     s = FORWARD(w, o_ORIGINAL_SET_STATE(w->inner, body));
-    if (s <= CORE_WARNING) refresh(w, 1);
+    if (s <= CORE_WARNING) {
+        calling = w;
+        if (!values_from_state(w, body)) refresh(w, 1);
+        calling = NULL;
+    }
     return s;
 }
 
