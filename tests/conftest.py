@@ -99,15 +99,15 @@ _counter = itertools.count()
 # through the proxy called a freed closure (SIGSEGV in a later doStep that logs: issue 27,
 # tests/test_failure_then_more.py). So one closure for the process, routing by
 # componentEnvironment, over a private copy of the proxy (esoservo.cosim.fmpy_adapter).
-_routes: dict = {}            # componentEnvironment number -> weakref to the Instance
+_routes: dict = {}            # componentEnvironment number -> weakref to its callbacks (.owner)
 _envs = itertools.count(1)
 
 
 def _route_message(env, instance_name, status, category, message):
     ref = _routes.get(env)
-    inst = ref() if ref is not None else None
-    if inst is not None:
-        inst._record(status, category, message)
+    callbacks = ref() if ref is not None else None
+    if callbacks is not None:
+        callbacks.owner._record(status, category, message)
 
 
 _ROUTER = fmi2CallbackLoggerTYPE(_route_message)
@@ -149,7 +149,8 @@ class Instance:
         callbacks.allocateMemory = _MEMORY[0]
         callbacks.freeMemory = _MEMORY[1]
         self._env = next(_envs)
-        _routes[self._env] = weakref.ref(self)
+        callbacks.owner = self   # the lines go to this instance while its callbacks live
+        _routes[self._env] = weakref.ref(callbacks)
         callbacks.componentEnvironment = self._env
         try:   # fmpy's proxy formats the variadic message in C (a private copy of it)
             from esoservo.cosim.fmpy_adapter import logger_proxy
