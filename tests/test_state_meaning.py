@@ -38,6 +38,7 @@ INTERFACES = {"DCMotor": "esoservo.plant_fmu.interface", "ESOController": "esose
 REFUSED = "the FMU state is refused, the instance is unchanged: "
 F64 = (0.0, -0.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -5e-324, 1e-300, -1.0, 1.0, 0.5,
        1.7e308, 2.0 ** 53, 4096.0)
+DEFAULT_MUTATIONS = 150   # per model and FMI version in the default set (the slow set: 3000)
 I32 = (0, 1, 2, 3, 4, 5, 6, 7, -1, 2 ** 31 - 1, -2 ** 31, 4096, 624, 625, 99999)
 
 
@@ -151,14 +152,26 @@ def _answers(builds, model, version, tmp_path, buffers):
             for build, fmu in zip(("python", "native"), builds[model][version])}
 
 
+_ANSWERED = {}   # (model, version) -> (named cases, mutations, answers): one probe run per build
+
+
+def _answered(builds, model, version, tmp_path):
+    if (model, version) not in _ANSWERED:
+        data = _base_state(builds, model, version, tmp_path)
+        cases = named_cases(data, model)
+        buffers = mutations(data, model, DEFAULT_MUTATIONS, seed=version)
+        answers = _answers(builds, model, version, tmp_path, [b for b, _ in cases.values()] + buffers)
+        _ANSWERED[model, version] = (cases, buffers, {build: (a[:len(cases)], a[len(cases):])
+                                                      for build, a in answers.items()})
+    return _ANSWERED[model, version]
+
+
 @pytest.mark.parametrize("version", (2, 3))
 @pytest.mark.parametrize("model", MODELS)
 def test_a_state_means_what_its_machine_state_needs(builds, model, version, tmp_path):
-    data = _base_state(builds, model, version, tmp_path)
-    cases = named_cases(data, model)
-    answers = _answers(builds, model, version, tmp_path, [buffer for buffer, _ in cases.values()])
+    cases, _, answers = _answered(builds, model, version, tmp_path)
     for k, (case, (_, reason)) in enumerate(cases.items()):
-        python, native = answers["python"][k], answers["native"][k]
+        python, native = answers["python"][0][k], answers["native"][0][k]
         assert python == native, (case, python, native)       # the same status, lines, next step
         status, lines, unchanged, after = python
         if reason is None:
@@ -195,13 +208,10 @@ def mutations(data, model, count, seed):
     return out
 
 
-def _differential(builds, model, version, tmp_path, count, seed):
-    data = _base_state(builds, model, version, tmp_path)
-    buffers = mutations(data, model, count, seed)
-    answers = _answers(builds, model, version, tmp_path, buffers)
+def _compare(model, version, buffers, python_answers, native_answers):
     accepted = 0
     for k, buffer in enumerate(buffers):
-        python, native = answers["python"][k], answers["native"][k]
+        python, native = python_answers[k], native_answers[k]
         assert python == native, (model, version, k, buffer.hex(), python, native)
         status, lines, unchanged, _ = python
         if status == 3:
@@ -210,17 +220,20 @@ def _differential(builds, model, version, tmp_path, count, seed):
             accepted += 1
             assert status == 0 and lines == [], (k, python)
     assert 0 < accepted < len(buffers)   # both kinds were drawn
-    return accepted
 
 
 @pytest.mark.parametrize("version", (2, 3))
 @pytest.mark.parametrize("model", MODELS)
 def test_checksum_valid_mutations_give_the_same_answer_in_both_builds(builds, model, version, tmp_path):
-    _differential(builds, model, version, tmp_path, count=150, seed=version)
+    _, buffers, answers = _answered(builds, model, version, tmp_path)
+    _compare(model, version, buffers, answers["python"][1], answers["native"][1])
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("version", (2, 3))
 @pytest.mark.parametrize("model", MODELS)
 def test_thousands_of_checksum_valid_mutations_in_both_builds(builds, model, version, tmp_path):
-    _differential(builds, model, version, tmp_path, count=3000, seed=1000 + version)
+    data = _base_state(builds, model, version, tmp_path)
+    buffers = mutations(data, model, 3000, seed=1000 + version)
+    answers = _answers(builds, model, version, tmp_path, buffers)
+    _compare(model, version, buffers, answers["python"], answers["native"])
