@@ -222,5 +222,5 @@ def test_the_pid_controller_state_space_is_the_difference_equation():
             derivative = (Tf * derivative + z - z_prev) / (Tf + Ts)
             z_prev = z
             u = kp * z + ki * integral + kd * derivative
-            assert float(Cc @ c + Dc @ w) == pytest.approx(u, rel=1e-12, abs=1e-12)
+            assert float((Cc @ c + Dc @ w)[0]) == pytest.approx(u, rel=1e-12, abs=1e-12)
             c = Ac @ c + Bw @ w + (Bu @ np.array([u])).ravel()
