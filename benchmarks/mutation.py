@@ -1,0 +1,143 @@
+"""Mutation testing with the field's tools: mutmut for a Python module, universalmutator (its
+`mutate` command) for a C file of the layer or a model; each run against the tests of that
+module, printing the score: killed / (killed + survived) mutants (mutmut's "no tests" mutants,
+in functions the chosen tests never run, are reported apart and left out of the score).
+
+    python benchmarks/mutation.py python esoservo/runs/metrics.py tests/test_boundaries_py.py
+    python benchmarks/mutation.py c esoservo/fmi_layer/c/fmu_core.c tests/test_boundaries_c.py \
+        --lines 296-345 -k "DCMotor-fmi2"
+    python benchmarks/mutation.py --quick      # a handful of mutants of metrics.window_start
+
+mutmut works on a copy of the checkout (it rewrites the module there); the C mutants are
+applied to the checkout's file one at a time and the file is restored after each (never run
+two of these at once in one checkout). Needs the `mutation` extra: pip install -e .[mutation].
+Slow (minutes to hours): not part of the default test set; --quick is (tests/test_mutation_tool.py)."""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def python_score(module: str, tests: list[str]) -> dict:
+    """mutmut 3 on `module` in a copy of the checkout; its counts (mutmut export-cicd-stats)."""
+    with tempfile.TemporaryDirectory(prefix="esoservo_mutmut_") as tmp:
+        copy = Path(tmp) / "checkout"
+        files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                               text=True, check=True).stdout.split()
+        for name in files:
+            if (REPO / name).is_file():
+                (copy / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(REPO / name, copy / name)
+        top = sorted({name.split("/")[0] for name in files if "/" in name})
+        with open(copy / "pyproject.toml", "a") as f:
+            f.write("\n[tool.mutmut]\n"
+                    f"source_paths = [{json.dumps(module)}]\n"
+                    f"also_copy = {json.dumps(top)}\n"
+                    f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
+                    'pytest_add_cli_args = ["-x", "-q", "-p", "no:cacheprovider"]\n')
+        subprocess.run([str(BIN / "mutmut"), "run", "--max-children", "1"], cwd=copy, check=True,
+                       stdout=subprocess.DEVNULL)
+        subprocess.run([str(BIN / "mutmut"), "export-cicd-stats"], cwd=copy, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        stats = json.loads((copy / "mutants" / "mutmut-cicd-stats.json").read_text())
+    return {"module": module, "killed": stats["killed"] + stats.get("timeout", 0) + stats.get("segfault", 0),
+            "survived": stats["survived"] + stats.get("suspicious", 0), "no_tests": stats["no_tests"],
+            "total": stats["total"]}
+
+
+def _lines(spec: str | None):
+    if not spec:
+        return None
+    first, _, last = spec.partition("-")
+    return range(int(first), int(last or first) + 1)
+
+
+def c_score(source: str, tests: list[str], lines: str | None = None, limit: int | None = None,
+            pytest_args: list[str] = ()) -> dict:
+    """universalmutator's mutants of `source` (only those changing a line in `lines`), each
+    applied to the checkout's file, the tests run, the file restored."""
+    path = REPO / source
+    original = path.read_bytes()
+    wanted = _lines(lines)
+    killed, survived, survivors = 0, 0, []
+    with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
+        subprocess.run([str(BIN / "mutate"), str(path), "--noCheck", "--mutantDir", tmp], cwd=tmp, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        base = original.decode().splitlines()
+        mutants = []
+        for mutant in sorted(Path(tmp).glob(f"{path.stem}.mutant.*{path.suffix}"),
+                             key=lambda p: int(p.name.split(".")[-2])):
+            text = mutant.read_text().splitlines()
+            changed = [i + 1 for i, (a, b) in enumerate(zip(base, text)) if a != b]
+            if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
+                mutants.append((mutant, changed[0]))
+        if limit:
+            mutants = mutants[:limit]
+        try:
+            for mutant, line in mutants:
+                path.write_bytes(mutant.read_bytes())
+                r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests,
+                                    *pytest_args], cwd=REPO, capture_output=True, text=True)
+                if r.returncode == 0:
+                    survived += 1
+                    survivors.append(f"{source}:{line}: {mutant.read_text().splitlines()[line - 1].strip()}")
+                else:
+                    killed += 1
+        finally:
+            path.write_bytes(original)
+    return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
+            "total": len(mutants)}
+
+
+def line(score: dict) -> str:
+    scored = score["killed"] + score["survived"]
+    ratio = score["killed"] / scored if scored else float("nan")
+    text = f"{score['module']}: killed / non-equivalent mutants = {score['killed']} / {scored} = {ratio:.3f}"
+    if score.get("no_tests"):
+        text += f"; {score['no_tests']} mutants in code the chosen tests do not run"
+    return text
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tool", nargs="?", choices=("python", "c"))
+    parser.add_argument("module", nargs="?")
+    parser.add_argument("tests", nargs="*")
+    parser.add_argument("--lines", help="C: only mutants of these lines (A-B)")
+    parser.add_argument("--limit", type=int, help="C: at most this many mutants")
+    parser.add_argument("-k", help="C: pytest's -k for the tests")
+    parser.add_argument("--quick", action="store_true", help="a handful of mutants of metrics.window_start")
+    args = parser.parse_args(argv)
+    if (args.quick or args.tool == "c") and not (BIN / "mutate").exists():
+        print("killed / non-equivalent mutants: nan (universalmutator is not installed: "
+              "pip install -e .[mutation])")
+        return 0
+    if args.quick:
+        source = "esoservo/runs/metrics.py"
+        text = (REPO / source).read_text().splitlines()
+        at = next(i for i, t in enumerate(text) if t.startswith("def window_start")) + 1
+        score = c_score(source, ["tests/test_boundaries_py.py"], f"{at}-{at + 5}", limit=4,
+                        pytest_args=["-k", "window or edge"])
+    elif args.tool == "python":
+        score = python_score(args.module, args.tests)
+    elif args.tool == "c":
+        score = c_score(args.module, args.tests, args.lines, args.limit, ["-k", args.k] if args.k else [])
+    else:
+        parser.error("give a tool (python or c) with a module and its tests, or --quick")
+    print(line(score))
+    for survivor in score.get("survivors", []):
+        print("  survived:", survivor)
+    print(json.dumps(score))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
