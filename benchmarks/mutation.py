@@ -11,7 +11,8 @@ in functions the chosen tests never run, are reported apart and left out of the 
 mutmut works on a copy of the checkout (it rewrites the module there); the C mutants are
 applied to the checkout's file one at a time and the file is restored after each (never run
 two of these at once in one checkout). Needs the `mutation` extra: pip install -e .[mutation].
-Slow (minutes to hours): not part of the default test set; --quick is (tests/test_mutation_tool.py)."""
+Slow (minutes to hours): not part of the default test set; --quick is (tests/test_benchmarks.py
+runs it; it exits 1 if one of its mutants survives)."""
 from __future__ import annotations
 
 import argparse
@@ -79,8 +80,9 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             changed = [i + 1 for i, (a, b) in enumerate(zip(base, text)) if a != b]
             if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
                 mutants.append((mutant, changed[0]))
-        if limit:
-            mutants = mutants[:limit]
+        if limit and len(mutants) > limit:   # evenly spaced over the lines: an unbiased sample
+            mutants = [mutants[round(i * (len(mutants) - 1) / (limit - 1))] for i in range(limit)] \
+                if limit > 1 else mutants[:1]
         try:
             for mutant, line in mutants:
                 path.write_bytes(mutant.read_bytes())
@@ -112,7 +114,7 @@ def main(argv=None) -> int:
     parser.add_argument("module", nargs="?")
     parser.add_argument("tests", nargs="*")
     parser.add_argument("--lines", help="C: only mutants of these lines (A-B)")
-    parser.add_argument("--limit", type=int, help="C: at most this many mutants")
+    parser.add_argument("--limit", type=int, help="C: at most this many mutants, evenly spaced over the lines")
     parser.add_argument("-k", help="C: pytest's -k for the tests")
     parser.add_argument("--quick", action="store_true", help="a handful of mutants of metrics.window_start")
     args = parser.parse_args(argv)
@@ -136,6 +138,8 @@ def main(argv=None) -> int:
     for survivor in score.get("survivors", []):
         print("  survived:", survivor)
     print(json.dumps(score))
+    if args.quick:   # the short mode is a test: every mutant of the window rule must be killed
+        return 0 if score["total"] >= 2 and score["killed"] == score["total"] else 1
     return 0
 
 
