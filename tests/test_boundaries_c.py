@@ -18,7 +18,9 @@ table is a report, not luck):
   (Error naming the input) and at doStep (Discard naming the input), a finite one accepted.
 
 Each build runs in a subprocess (this file as its own probe, `python test_boundaries_c.py
-FMU VERSION`), with the sanitizer runtime preloaded; the test asserts on what it reports."""
+FMU VERSION`), with the sanitizer runtime preloaded; the test asserts on what it reports.
+DCMotor and ESOController (every type, the generator) in FMI 2 and 3 are in the default set,
+Trajectory in the slow one."""
 from __future__ import annotations
 
 import json
@@ -96,7 +98,29 @@ def _probe(fmu_path: str, version: int) -> dict:
         refs[t] = entry
     report["n"] = n
     report["refs"] = refs
+    # NULL arrays with n = 1, and a write the state refuses (an output in initialization mode,
+    # a fixed parameter in step mode): Error, one line, the value unchanged
+    raw = {2: ("fmi2GetReal", "fmi2SetReal"), 3: ("fmi3GetFloat64", "fmi3SetFloat64")}[version]
+    for fn in raw:
+        args = (inst.fmu.component, None, 1, None) if version == 2 else (inst.fmu.component, None, 1, None, 1)
+        report[f"null_{fn}"] = call(inst, lambda: getattr(inst.fmu, fn)(*args))[:2]
+    real = types["Real"]
+    output = next(v for v in variables if v.type == real and v.causality == "output")
+    parameter = next(v for v in variables if v.type == real and v.causality == "parameter"
+                     and v.variability == "fixed")
+    refused = {}
+    before = inst.get(output.name)
+    refused["output"] = [*call(inst, setters["Real"], [output.valueReference], [before + 1.0])[:2],
+                         inst.get(output.name) == before, output.name]
     inst.free()
+    inst = kind(fmu_path)
+    inst.initialize()
+    before = inst.get(parameter.name)
+    refused["parameter"] = [*call(inst, getattr(inst.fmu, "set" + real), [parameter.valueReference],
+                                  [before + 1.0])[:2],
+                            inst.get(parameter.name) == before, parameter.name]
+    inst.free()
+    report["refused_writes"] = refused
 
     # non-finite values in each Real input and parameter
     reals = [v for v in variables if v.type == types["Real"] and v.causality in ("input", "parameter")
@@ -303,10 +327,12 @@ def _report(model, version, tmp_path_factory):
 import pytest  # noqa: E402  (the probe above runs without pytest's collection)
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
-CASES = [(m, v) for v in (2, 3) for m in MODELS]
+# the core's code is one for every model; Trajectory (no inputs, no generator) in the slow set
+CASES = [pytest.param((m, v), id=f"{m}-fmi{v}", marks=[pytest.mark.slow] if m == "Trajectory" else [])
+         for v in (2, 3) for m in MODELS]
 
 
-@pytest.fixture(params=CASES, ids=[f"{m}-fmi{v}" for m, v in CASES], scope="module")
+@pytest.fixture(params=CASES, scope="module")
 def report(request, tmp_path_factory):
     model, version = request.param
     return model, version, _report(model, version, tmp_path_factory)
@@ -330,6 +356,13 @@ def test_the_last_value_reference_of_each_type_is_accepted_and_the_next_refused(
                 assert status == "Error", (t, label, io, status)
                 _one_line(lines, f"unknown value reference {vr}")
     assert any(e.get("set_last") for e in r["refs"].values())
+    for fn in [k for k in r if k.startswith("null_")]:
+        status, lines = r[fn]
+        assert status == "Error", (fn, r[fn])
+        _one_line(lines, "NULL")
+    for what, (status, lines, unchanged, name) in r["refused_writes"].items():
+        assert status == "Error" and unchanged, (what, status, lines)
+        _one_line(lines, f"cannot set {name} (")
 
 
 def test_a_non_finite_value_in_each_real_input_and_parameter_is_refused(report):
