@@ -61,6 +61,27 @@ def _lines(spec: str | None):
     return range(int(first), int(last or first) + 1)
 
 
+def _code(suffix: str, text: str):
+    """What a compiler sees of a source: Python's AST without docstrings, C without comments and
+    with whitespace collapsed. Two sources with the same code are equivalent mutants (trivial
+    compiler equivalence); None: the mutant does not parse (it cannot be scored either)."""
+    if suffix == ".py":
+        import ast
+        try:
+            tree = ast.parse(text)
+        except SyntaxError:
+            return None
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
+                    and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str)):
+                body[0] = ast.Pass()
+        return ast.dump(tree)
+    import re
+    text = re.sub(r"/\*.*?\*/|//[^\n]*", " ", text, flags=re.S)
+    return " ".join(text.split())
+
+
 def c_score(source: str, tests: list[str], lines: str | None = None, limit: int | None = None,
             pytest_args: list[str] = ()) -> dict:
     """universalmutator's mutants of `source` (only those changing a line in `lines`), each
@@ -68,7 +89,8 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     path = REPO / source
     original = path.read_bytes()
     wanted = _lines(lines)
-    killed, survived, survivors = 0, 0, []
+    killed, survived, survivors, equivalent = 0, 0, [], 0
+    ours = _code(path.suffix, original.decode())
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
         subprocess.run([str(BIN / "mutate"), str(path), "--noCheck", "--mutantDir", tmp], cwd=tmp, check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -79,7 +101,11 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             text = mutant.read_text().splitlines()
             changed = [i + 1 for i, (a, b) in enumerate(zip(base, text)) if a != b]
             if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
-                mutants.append((mutant, changed[0]))
+                code = _code(path.suffix, mutant.read_text())
+                if code == ours:
+                    equivalent += 1     # a comment or docstring changed: nothing to kill
+                elif code is not None:
+                    mutants.append((mutant, changed[0]))
         if limit and len(mutants) > limit:   # evenly spaced over the lines: an unbiased sample
             mutants = [mutants[round(i * (len(mutants) - 1) / (limit - 1))] for i in range(limit)] \
                 if limit > 1 else mutants[:1]
@@ -96,13 +122,15 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
         finally:
             path.write_bytes(original)
     return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
-            "total": len(mutants)}
+            "total": len(mutants), "equivalent": equivalent}
 
 
 def line(score: dict) -> str:
     scored = score["killed"] + score["survived"]
     ratio = score["killed"] / scored if scored else float("nan")
     text = f"{score['module']}: killed / non-equivalent mutants = {score['killed']} / {scored} = {ratio:.3f}"
+    if score.get("equivalent"):
+        text += f"; {score['equivalent']} equivalent (comments, docstrings) left out"
     if score.get("no_tests"):
         text += f"; {score['no_tests']} mutants in code the chosen tests do not run"
     return text
