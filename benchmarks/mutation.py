@@ -7,6 +7,7 @@ in functions the chosen tests never run, are reported apart and left out of the 
     python benchmarks/mutation.py c esoservo/fmi_layer/c/fmu_core.c tests/test_boundaries_c.py \
         --lines 296-345 -k "DCMotor-fmi2"
     python benchmarks/mutation.py --quick      # a handful of mutants of metrics.window_start
+    python benchmarks/mutation.py --all        # every module of issue 27 (ALL_PYTHON, ALL_C): hours
 
 mutmut works on a copy of the checkout (it rewrites the module there); the C mutants are
 applied to the checkout's file one at a time and the file is restored after each (never run
@@ -136,6 +137,27 @@ def line(score: dict) -> str:
     return text
 
 
+# --all: every module issue 27 names, each against its tests (hours on 2 cores)
+TARGET = 0.90   # the issue's bar: killed / non-equivalent of each module
+ALL_PYTHON = {
+    "esoservo/runs/metrics.py": ["tests/test_boundaries_py.py", "tests/test_metrics_windows.py",
+                                 "tests/test_metrics_stream.py"],
+    "esoservo/study/factors.py": ["tests/test_boundaries_py.py", "tests/test_study_spec.py"],
+    "esoservo/study/loader.py": ["tests/test_study_spec.py", "tests/test_study_hardening.py"],
+    "esoservo/study/sensitivity.py": ["tests/test_boundaries_py.py", "tests/test_study_sensitivity.py"],
+    "esoservo/tune/rules.py": ["tests/test_tune_guards.py", "tests/test_tune.py"],
+    "esoservo/tune/linear.py": ["tests/test_tune_linear.py"],
+    "esoservo/tune/laws/pid.py": ["tests/test_boundaries_py.py", "tests/test_tune_linear.py"],
+    "esoservo/cosim/scenario.py": ["tests/test_scenario_properties.py", "tests/test_hostile_inputs.py"],
+}
+ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
+    "esoservo/fmi_layer/c/fmu_core.c": ["tests/test_boundaries_c.py"],
+    "esoservo/fmi_layer/c/fmu_states.c": ["tests/test_boundaries_c.py", "tests/test_saved_states.py"],
+    "esoservo/fmi_layer/c/physics_backend.c": ["tests/test_boundaries_c.py", "tests/test_native_errors.py"],
+    "plant_fmu/c/dcmotor.c": ["tests/test_boundaries_c.py", "tests/test_native_physics.py"],
+}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tool", nargs="?", choices=("python", "c"))
@@ -145,11 +167,22 @@ def main(argv=None) -> int:
     parser.add_argument("--limit", type=int, help="C: at most this many mutants, evenly spaced over the lines")
     parser.add_argument("-k", help="C: pytest's -k for the tests")
     parser.add_argument("--quick", action="store_true", help="a handful of mutants of metrics.window_start")
+    parser.add_argument("--all", action="store_true",
+                        help=f"every module of ALL_PYTHON and ALL_C against its tests; exit 1 below {round(TARGET * 100)} %%")
     args = parser.parse_args(argv)
     if (args.quick or args.tool == "c") and not (BIN / "mutate").exists():
         print("killed / non-equivalent mutants: nan (universalmutator is not installed: "
               "pip install -e .[mutation])")
         return 0
+    if args.all:
+        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()]
+        scores += [c_score(m, t) for m, t in ALL_C.items()]
+        low = 0
+        for score in scores:
+            print(line(score))
+            scored = score["killed"] + score["survived"]
+            low += scored == 0 or score["killed"] / scored < TARGET
+        return 1 if low else 0
     if args.quick:
         source = "esoservo/runs/metrics.py"
         text = (REPO / source).read_text().splitlines()
