@@ -1,0 +1,208 @@
+"""Mutation testing with the field's tools: mutmut for a Python module, universalmutator (its
+`mutate` command) for a C file of the layer or a model; each run against the tests of that
+module, printing the score: killed / (killed + survived) mutants (mutmut's "no tests" mutants,
+in functions the chosen tests never run, are reported apart and left out of the score).
+
+    python benchmarks/mutation.py python esoservo/runs/metrics.py tests/test_boundaries_py.py
+    python benchmarks/mutation.py c esoservo/fmi_layer/c/fmu_core.c tests/test_boundaries_c.py \
+        --lines 296-345 -k "DCMotor-fmi2"
+    python benchmarks/mutation.py --quick      # a handful of mutants of metrics.window_start
+    python benchmarks/mutation.py --all        # every module of issue 27 (ALL_PYTHON, ALL_C): hours
+
+mutmut works on a copy of the checkout (it rewrites the module there); the C mutants are
+applied to the checkout's file one at a time and the file is restored after each (never run
+two of these at once in one checkout). Needs the `mutation` extra: pip install -e .[mutation].
+Slow (minutes to hours): not part of the default test set; --quick is (tests/test_benchmarks.py
+runs it; it exits 1 if one of its mutants survives)."""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def python_score(module: str, tests: list[str]) -> dict:
+    """mutmut 3 on `module` in a copy of the checkout; its counts (mutmut export-cicd-stats)."""
+    with tempfile.TemporaryDirectory(prefix="esoservo_mutmut_") as tmp:
+        copy = Path(tmp) / "checkout"
+        files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                               text=True, check=True).stdout.split()
+        for name in files:
+            if (REPO / name).is_file():
+                (copy / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(REPO / name, copy / name)
+        top = sorted({name.split("/")[0] for name in files if "/" in name})
+        with open(copy / "pyproject.toml", "a") as f:
+            f.write("\n[tool.mutmut]\n"
+                    f"source_paths = [{json.dumps(module)}]\n"
+                    f"also_copy = {json.dumps(top)}\n"
+                    f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
+                    'pytest_add_cli_args = ["-x", "-q", "-p", "no:cacheprovider"]\n')
+        subprocess.run([str(BIN / "mutmut"), "run", "--max-children", "1"], cwd=copy, check=True,
+                       stdout=subprocess.DEVNULL)
+        subprocess.run([str(BIN / "mutmut"), "export-cicd-stats"], cwd=copy, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        stats = json.loads((copy / "mutants" / "mutmut-cicd-stats.json").read_text())
+    return {"module": module, "killed": stats["killed"] + stats.get("timeout", 0) + stats.get("segfault", 0),
+            "survived": stats["survived"] + stats.get("suspicious", 0), "no_tests": stats["no_tests"],
+            "total": stats["total"]}
+
+
+def _lines(spec: str | None):
+    if not spec:
+        return None
+    first, _, last = spec.partition("-")
+    return range(int(first), int(last or first) + 1)
+
+
+def _code(suffix: str, text: str):
+    """What a compiler sees of a source: Python's AST without docstrings, C without comments and
+    with whitespace collapsed. Two sources with the same code are equivalent mutants (trivial
+    compiler equivalence); None: the mutant does not parse (it cannot be scored either)."""
+    if suffix == ".py":
+        import ast
+        try:
+            tree = ast.parse(text)
+        except SyntaxError:
+            return None
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
+                    and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str)):
+                body[0] = ast.Pass()
+        return ast.dump(tree)
+    import re
+    text = re.sub(r"/\*.*?\*/|//[^\n]*", " ", text, flags=re.S)
+    return " ".join(text.split())
+
+
+def c_score(source: str, tests: list[str], lines: str | None = None, limit: int | None = None,
+            pytest_args: list[str] = ()) -> dict:
+    """universalmutator's mutants of `source` (only those changing a line in `lines`), each
+    applied to the checkout's file, the tests run, the file restored."""
+    path = REPO / source
+    original = path.read_bytes()
+    wanted = _lines(lines)
+    killed, survived, survivors, equivalent = 0, 0, [], 0
+    ours = _code(path.suffix, original.decode())
+    with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
+        subprocess.run([str(BIN / "mutate"), str(path), "--noCheck", "--mutantDir", tmp], cwd=tmp, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        base = original.decode().splitlines()
+        mutants = []
+        for mutant in sorted(Path(tmp).glob(f"{path.stem}.mutant.*{path.suffix}"),
+                             key=lambda p: int(p.name.split(".")[-2])):
+            text = mutant.read_text().splitlines()
+            changed = [i + 1 for i, (a, b) in enumerate(zip(base, text)) if a != b]
+            if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
+                code = _code(path.suffix, mutant.read_text())
+                if code == ours:
+                    equivalent += 1     # a comment or docstring changed: nothing to kill
+                elif code is not None:
+                    mutants.append((mutant, changed[0]))
+        if limit and len(mutants) > limit:   # evenly spaced over the lines: an unbiased sample
+            mutants = [mutants[round(i * (len(mutants) - 1) / (limit - 1))] for i in range(limit)] \
+                if limit > 1 else mutants[:1]
+        try:
+            for mutant, line in mutants:
+                path.write_bytes(mutant.read_bytes())
+                r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests,
+                                    *pytest_args], cwd=REPO, capture_output=True, text=True)
+                if r.returncode == 0:
+                    survived += 1
+                    survivors.append(f"{source}:{line}: {mutant.read_text().splitlines()[line - 1].strip()}")
+                else:
+                    killed += 1
+        finally:
+            path.write_bytes(original)
+    return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
+            "total": len(mutants), "equivalent": equivalent}
+
+
+def line(score: dict) -> str:
+    scored = score["killed"] + score["survived"]
+    ratio = score["killed"] / scored if scored else float("nan")
+    text = f"{score['module']}: killed / non-equivalent mutants = {score['killed']} / {scored} = {ratio:.3f}"
+    if score.get("equivalent"):
+        text += f"; {score['equivalent']} equivalent (comments, docstrings) left out"
+    if score.get("no_tests"):
+        text += f"; {score['no_tests']} mutants in code the chosen tests do not run"
+    return text
+
+
+# --all: every module issue 27 names, each against its tests (hours on 2 cores)
+TARGET = 0.90   # the issue's bar: killed / non-equivalent of each module
+ALL_PYTHON = {
+    "esoservo/runs/metrics.py": ["tests/test_boundaries_py.py", "tests/test_metrics_windows.py",
+                                 "tests/test_metrics_stream.py"],
+    "esoservo/study/factors.py": ["tests/test_boundaries_py.py", "tests/test_study_spec.py"],
+    "esoservo/study/loader.py": ["tests/test_study_spec.py", "tests/test_study_hardening.py"],
+    "esoservo/study/sensitivity.py": ["tests/test_boundaries_py.py", "tests/test_study_sensitivity.py"],
+    "esoservo/tune/rules.py": ["tests/test_tune_guards.py", "tests/test_tune.py"],
+    "esoservo/tune/linear.py": ["tests/test_tune_linear.py"],
+    "esoservo/tune/laws/pid.py": ["tests/test_boundaries_py.py", "tests/test_tune_linear.py"],
+    "esoservo/cosim/scenario.py": ["tests/test_scenario_properties.py", "tests/test_hostile_inputs.py"],
+}
+ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
+    "esoservo/fmi_layer/c/fmu_core.c": ["tests/test_boundaries_c.py"],
+    "esoservo/fmi_layer/c/fmu_states.c": ["tests/test_boundaries_c.py", "tests/test_saved_states.py"],
+    "esoservo/fmi_layer/c/physics_backend.c": ["tests/test_boundaries_c.py", "tests/test_native_errors.py"],
+    "plant_fmu/c/dcmotor.c": ["tests/test_boundaries_c.py", "tests/test_native_physics.py"],
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tool", nargs="?", choices=("python", "c"))
+    parser.add_argument("module", nargs="?")
+    parser.add_argument("tests", nargs="*")
+    parser.add_argument("--lines", help="C: only mutants of these lines (A-B)")
+    parser.add_argument("--limit", type=int, help="C: at most this many mutants, evenly spaced over the lines")
+    parser.add_argument("-k", help="C: pytest's -k for the tests")
+    parser.add_argument("--quick", action="store_true", help="a handful of mutants of metrics.window_start")
+    parser.add_argument("--all", action="store_true",
+                        help=f"every module of ALL_PYTHON and ALL_C against its tests; exit 1 below {round(TARGET * 100)} %%")
+    args = parser.parse_args(argv)
+    if (args.quick or args.tool == "c") and not (BIN / "mutate").exists():
+        print("killed / non-equivalent mutants: nan (universalmutator is not installed: "
+              "pip install -e .[mutation])")
+        return 0
+    if args.all:
+        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()]
+        scores += [c_score(m, t) for m, t in ALL_C.items()]
+        low = 0
+        for score in scores:
+            print(line(score))
+            scored = score["killed"] + score["survived"]
+            low += scored == 0 or score["killed"] / scored < TARGET
+        return 1 if low else 0
+    if args.quick:
+        source = "esoservo/runs/metrics.py"
+        text = (REPO / source).read_text().splitlines()
+        at = next(i for i, t in enumerate(text) if t.startswith("def window_start")) + 1
+        score = c_score(source, ["tests/test_boundaries_py.py"], f"{at}-{at + 5}", limit=4,
+                        pytest_args=["-k", "window or edge"])
+    elif args.tool == "python":
+        score = python_score(args.module, args.tests)
+    elif args.tool == "c":
+        score = c_score(args.module, args.tests, args.lines, args.limit, ["-k", args.k] if args.k else [])
+    else:
+        parser.error("give a tool (python or c) with a module and its tests, or --quick")
+    print(line(score))
+    for survivor in score.get("survivors", []):
+        print("  survived:", survivor)
+    print(json.dumps(score))
+    if args.quick:   # the short mode is a test: every mutant of the window rule must be killed
+        return 0 if score["total"] >= 2 and score["killed"] == score["total"] else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
