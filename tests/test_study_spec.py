@@ -273,12 +273,12 @@ def test_the_scenarios_spec_is_read_with_what_it_extends(tmp_path):
     as the loader merged it over what the file extends."""
     from esoservo.cosim.scenario import scenario_document
     from esoservo.runs.spec import Spec
-    from esoservo.study.loader import scenario_spec
+    from esoservo.runs.spec import scenario_spec   # what the study's loader calls
     (tmp_path / "base.toml").write_text("[spec]\nsettling_time = 2.0\nmax_error = 2e-3\n")
     (tmp_path / "mine.toml").write_text('extends = "base.toml"\n[spec]\nmax_voltage = 12.0\n')
 
     def loaded(name):   # what load_scenario keeps of a file's application tables
-        return SimpleNamespace(tables={k: v for k, v in scenario_document(tmp_path / name).items()
+        return SimpleNamespace(path=tmp_path / name, tables={k: v for k, v in scenario_document(tmp_path / name).items()
                                        if k == "spec"})
     assert scenario_spec(loaded("mine.toml")) == Spec(settling_time=2.0, max_error=2e-3, max_voltage=12.0)
     assert scenario_spec(loaded("base.toml")).max_voltage is None

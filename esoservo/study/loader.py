@@ -15,7 +15,7 @@ from esoservo.cosim.settings import SIMULATION_KEYS
 from esoservo.cosim.values import coerce, settable, value_class
 from esoservo.runs.metrics import DEFAULT_SPEC, ERROR, GAIN, INPUT, TRUE_ERROR
 from esoservo.runs.spec import KEYS as SPEC_KEYS
-from esoservo.runs.spec import Spec, SpecError
+from esoservo.runs.spec import Spec, SpecError, scenario_spec
 from esoservo.study.factors import (GRIDS, RANDOM_LAWS, design_matrix, draws, expand,
                                     grid_values, is_number, override_text, random_law,
                                     size_text, study_size)
@@ -579,13 +579,6 @@ def variable_unit(var) -> str:
     reads "alpha", not "alpha [1]")."""
     unit = var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
     return "" if unit == "1" else unit
-
-
-def scenario_spec(scenario):
-    """The base scenario's [spec] (kept unread by the loader in Scenario.tables) as an
-    esoservo.runs.spec.Spec, or None (an SSP has none); SpecError on a table Spec refuses."""
-    table = (getattr(scenario, "tables", None) or {}).get("spec")
-    return None if table is None else Spec.from_table(table)
 
 
 def _nominal(scenario, key):
