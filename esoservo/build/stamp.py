@@ -148,16 +148,22 @@ def state(fmu, kind: str, platforms=None) -> str:
     """"current", "stale" (stamped by us, from other sources), "unstamped" (a file no valid
     stamp describes) or "missing", of our FMU file `fmu` (a build of `kind`); a native FMU is
     checked for `platforms` (default: those its stamp lists)."""
+    return _state_and_stamp(fmu, kind, platforms)[0]
+
+
+def _state_and_stamp(fmu, kind: str, platforms=None) -> tuple[str, dict | None]:
+    """state() and the valid stamp it read (None: none), so a caller reads the file once."""
     fmu = Path(fmu)
     model, version = _ours(fmu)
     if not fmu.is_file():
-        return "missing"
+        return "missing", None
     stamp = read_stamp(fmu)
     if stamp is None:
-        return "unstamped"
+        return "unstamped", None
     if platforms is None:
         platforms = _stamped_platforms(stamp, kind)
-    return "current" if stamp.get("sources") == sources_digest(model, version, kind, platforms) else "stale"
+    current = stamp.get("sources") == sources_digest(model, version, kind, platforms)
+    return ("current" if current else "stale"), stamp
 
 
 def _stamped_platforms(stamp: dict | None, kind: str):
@@ -236,7 +242,7 @@ def on_use(fmu, kind: str, announce=_to_stderr) -> str | None:
     from other sources), after announce(a line saying so; default: on stderr); a file without a
     valid stamp is somebody's own and is left alone. Returns why it was built ("missing" /
     "stale"), None when it was not."""
-    why = state(fmu, kind)
+    why, stamp = _state_and_stamp(fmu, kind)
     if why not in ("missing", "stale"):
         return None
     if announce is not None:
@@ -245,7 +251,7 @@ def on_use(fmu, kind: str, announce=_to_stderr) -> str | None:
     platforms = None
     if why == "stale":   # rebuilt for the platforms it had that can still be built here
         from esoservo.base import cc
-        had = _stamped_platforms(read_stamp(fmu), kind)
+        had = _stamped_platforms(stamp, kind)
         platforms = cc.available([cc.platform(n) for n in had])[0] if had else None
     _build(Path(fmu), kind, platforms or None)
     return why
