@@ -8,8 +8,9 @@ deserialized. The twin of sequence_probe.py (FMI 2.0). Run in its own process:
 
     python sequence_probe3.py <unzipped FMU dir> <model identifier> <token> <seed> <calls> [flags]
 
-flags, comma-separated: "finite": no step longer than 1 s; "start": startTime other than 0, whose variable `time` the Python build
-reads as 0 until the first step (tests/test_differential_calls3.py, a strict xfail)
+flags, comma-separated: "finite": no step longer than 1 s; "start": startTime other than 0 (pythonfmu3
+drops it: the C layer answers `time` and hands startTime to the Python slave, so that outputs read in
+Initialization Mode are those of startTime; tests/test_fmi3_fmus.py)
 
 prints one JSON list, per call [function, status, [logged lines]]: the answers that must be
 the same in the Python and the native FMI 3.0 build of the model."""

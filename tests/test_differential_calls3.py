@@ -14,7 +14,9 @@ output pointers, FMU states, sizes and categories, nValues != nValueReferences, 
 of Boolean get/set, and numbers in lines written as shortest %g instead of Python's repr
 ('1e+01' for 10.0); then (issue 14) `time` in Initialization Mode of the Python build (0.0
 instead of startTime: the layer answers it now) and the 1e300 s step (an OverflowError in the
-Python physics against inf in C: esoservo.servo.ieee gives inf)."""
+Python physics against inf in C: esoservo.servo.ieee gives inf); then (issue 27, the slow
+run) the Trajectory's outputs read in Initialization Mode at a startTime other than 0 (the
+Python build's were those of t = 0: the layer hands startTime to the Python slave now)."""
 from collections import Counter
 from pathlib import Path
 

@@ -417,13 +417,35 @@ def test_fmi2_and_fmi3_fmus_together_in_one_process(fmus):
     assert np.max(np.abs(plain["theta_true"])) > 0.1 and np.max(np.abs(u_a)) > 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="pythonfmu3 0.3.4's fmi3EnterInitializationMode drops "
-                   "startTime, so outputs read before the first doStep belong to t = 0")
 def test_trajectory_initial_outputs_at_a_nonzero_start_time(fmus):
+    """pythonfmu3 0.3.4 drops fmi3EnterInitializationMode's startTime; the C layer hands it to
+    the slave, so the first row (read in Initialization Mode) is the sine at startTime too."""
     r2, r3 = _both(fmus, "Trajectory", start_time=1.0, stop_time=1.5, output_interval=0.25,
                    start_values={"shape": 1})
-    np.testing.assert_array_equal(r3["x1d"][1:], r2["x1d"][1:])   # from the first step on: right
-    np.testing.assert_array_equal(r3["x1d"][0], r2["x1d"][0])
+    np.testing.assert_array_equal(r3["x1d"], r2["x1d"])
+    np.testing.assert_array_equal(r3["dx1d"], r2["dx1d"])
+    assert r3["x1d"][0] == math.sin(1.0) and r3["dx1d"][0] == math.cos(1.0)
+
+
+@pytest.mark.parametrize("start_time", [-1.0, 10.0, 0.0])
+def test_initialization_outputs_follow_start_time_in_every_fmi3_instance(fmus, start_time, tmp_path):
+    """Found by the 100,000-call differential run: at startTime -1 the paper's reference read
+    in Initialization Mode was x1d(0) = 0.0 from the Python build, x1d(-1) from the native one.
+    Two instances of one FMU entered at different start times each get their own."""
+    from conftest import Instance3
+    from esoservo.trajectory_fmu.trajectory import paper
+    folder = extract(str(fmus["Trajectory", 3]), unzipdir=str(tmp_path / "unzipped"))
+    a, b = Instance3(folder, unzipdir=folder, name="a"), Instance3(folder, unzipdir=folder, name="b")
+    try:
+        vr = a.vars["x1d"].valueReference
+        a.fmu.enterInitializationMode(startTime=start_time)
+        b.fmu.enterInitializationMode(startTime=start_time + 2.0)
+        seen = a.fmu.getFloat64([vr])[0], b.fmu.getFloat64([vr])[0]
+    finally:
+        a.free()
+        b.free()
+    expected = paper(start_time)[0], paper(start_time + 2.0)[0]   # the default shape: the paper's
+    assert seen == expected and expected[0] != expected[1]
 
 
 def test_fmi3_loaded_first_then_fmi2_in_a_fresh_process(fmus):

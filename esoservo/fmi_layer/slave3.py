@@ -15,8 +15,11 @@ differently:
   illegal or the instance can no longer step (refused call, illegal arguments,
   unusable parameters, non-finite outputs, an exception);
 * pythonfmu3 0.3.4 never calls `setup_experiment` (its fmi3EnterInitializationMode
-  drops startTime), so the start time is taken from the first doStep; the C wrapper
-  (below) keeps startTime and refuses a first doStep that does not start there;
+  drops startTime): the C layer (below) hands startTime to the slave's class
+  (`hand_start_time`) just before it forwards the call, holding the GIL across both, and
+  `enter_initialization_mode` takes it, so that outputs read in Initialization Mode are those
+  of startTime, as in the FMI 2.0 and the native builds; the layer also keeps startTime and
+  refuses a first doStep that does not start there;
 * the limit of pythonfmu3 0.3.4 (its C++ read in PySlaveInstance.cpp and cppfmu's
   fmi_functions.cpp): every call but doStep is `void` towards Python and returns
   fmi3OK, or fmi3Fatal after a Python exception (having freed the Python instance).
@@ -45,6 +48,9 @@ from .model_exchange import ModelExchangeEntry
 from .table_logic import (DISCARD, ERROR, LOG_DISCARD, LOG_ERROR, LOG_WARNING, OK,
                                      TableLogic)
 from .variables import UNITS
+
+# the startTime the C layer hands over for the fmi3EnterInitializationMode it forwards next
+_HANDED_START_TIME: list[float] = []
 
 _TYPES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
 _STATUS = {OK: Fmi3Status.ok, DISCARD: Fmi3Status.discard, ERROR: Fmi3Status.error}
@@ -106,8 +112,19 @@ class TableSlave3(TableLogic, ModelExchangeEntry, Fmi3Slave):
         except Exception:
             pass
 
+    @classmethod
+    def hand_start_time(cls, start_time):
+        """fmi3EnterInitializationMode's startTime [s], from the C layer just before it forwards
+        that call to pythonfmu3 (which drops it), the GIL held across both."""
+        _HANDED_START_TIME[:] = [start_time]
+
+    def enter_initialization_mode(self):
+        if _HANDED_START_TIME:
+            self.setup_experiment(_HANDED_START_TIME.pop())
+        super().enter_initialization_mode()
+
     def setup_experiment(self, start_time, *args, **kwargs):
-        # not called by pythonfmu3 0.3.4; kept for a release that passes startTime on
+        # from enter_initialization_mode (pythonfmu3 0.3.4 calls it never)
         super().setup_experiment(start_time)
         self.time = self.start_time
 

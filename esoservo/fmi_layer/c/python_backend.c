@@ -208,6 +208,9 @@ typedef struct {
        the states x, their derivatives dx (of the last evaluation), the pending time event */
     PyObj *me;
     int me_changed;
+    /* FMI 3.0 Co-Simulation: the FMU script's module name (resources/slavemodule.txt), whose
+       slave class takes fmi3EnterInitializationMode's startTime (enter_initialization3) */
+    char *script;
     double io[2 * FMI_RULE_N_CONTINUOUS_STATES + 1];
 } Layer;
 #define IO_DX FMI_RULE_N_CONTINUOUS_STATES
@@ -565,10 +568,12 @@ int backend_instantiate(Instance *w, const Instantiation *a)
     w->inner = o_fmi3InstantiateCoSimulation(a->name, a->token, folder, a->visible, 1, 0, a->early_return,
                                              a->required, a->n_required, w, inner_logger, NULL);
     calling = NULL;
+    layer->script = resources_script(folder);
 #endif
     free(folder);
     if (!w->inner) {
         core_say(w, CORE_ERROR, FMI_RULE_FMT_COULD_NOT_CREATE, a->name, fn, NATIVE_ORIGINAL_KIND);
+        free(layer->script);
         free(w->backend);
         w->backend = NULL;
         return CORE_ERROR;
@@ -587,11 +592,42 @@ void backend_free(Instance *w)
         O(FreeInstance)(w->inner);
         calling = NULL;
     }
+    if (layer_of(w)) free(layer_of(w)->script);
     free(w->backend);
     w->backend = NULL;
 }
 
 /* ---- the state machine's steps ------------------------------------------------------------------ */
+#if FMI_RULE_FMI_VERSION == 3
+/* pythonfmu3 0.3.4 drops fmi3EnterInitializationMode's startTime (cppfmu calls the slave's
+   enter_initialization_mode() without it), so outputs read in Initialization Mode would be those
+   of t = 0: the slave's class is handed startTime just before the call is forwarded, the GIL
+   held across both, so that the slave taking it is this call's (esoservo/fmi_layer/slave3.py) */
+static int enter_initialization3(Instance *w, int tolerance_defined, double tolerance, double start,
+                                 int stop_defined, double stop)
+{
+    const PythonApi *py = layer_of(w)->script ? python_api(NULL) : NULL;
+    PyObj *script = NULL, *cls = NULL, *r = NULL;
+    int gil = 0, s;
+    if (py) {
+        gil = py->GILState_Ensure();
+        if ((script = py->Import_ImportModule(layer_of(w)->script))
+            && (cls = py->Object_GetAttrString(script, NATIVE_MODEL_IDENTIFIER)))
+            r = py->Object_CallMethod(cls, "hand_start_time", "d", start);
+        if (r) py->DecRef(r);
+        else py->Err_Clear();   /* not with the bundle built beside it; else: t = 0's outputs */
+    }
+    s = FORWARD(w, o_fmi3EnterInitializationMode(w->inner, tolerance_defined, tolerance, start, stop_defined,
+                                                 stop));
+    if (py) {
+        if (cls) py->DecRef(cls);
+        if (script) py->DecRef(script);
+        py->GILState_Release(gil);
+    }
+    return s;
+}
+#endif
+
 int backend_setup(Instance *w, int tolerance_defined, double tolerance, double start, int stop_defined, double stop)
 {
     if (layer_of(w)->me) return CORE_OK;   /* the core keeps the times */
@@ -599,9 +635,8 @@ int backend_setup(Instance *w, int tolerance_defined, double tolerance, double s
     NEED(w, fmi2SetupExperiment);
     return FORWARD(w, o_fmi2SetupExperiment(w->inner, tolerance_defined, tolerance, start, stop_defined, stop));
 #else
-    NEED(w, fmi3EnterInitializationMode);   /* pythonfmu3 drops the start time: the core keeps it */
-    return FORWARD(w, o_fmi3EnterInitializationMode(w->inner, tolerance_defined, tolerance, start, stop_defined,
-                                                    stop));
+    NEED(w, fmi3EnterInitializationMode);   /* the core keeps the times; the slave gets startTime */
+    return enter_initialization3(w, tolerance_defined, tolerance, start, stop_defined, stop);
 #endif
 }
 
