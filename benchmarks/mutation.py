@@ -212,16 +212,8 @@ ALL_PYTHON = {
                                  "tests/test_metrics_stream.py", "tests/test_mutants_metrics.py"],
     "esoservo/study/factors.py": ["tests/test_boundaries_py.py", "tests/test_mutants_study.py"],
     "esoservo/study/sensitivity.py": ["tests/test_boundaries_py.py", "tests/test_mutants_study.py"],
-    "esoservo/study/loader.py": [f"tests/test_study.py::{t}" for t in (
-        "test_product_of_a_grid_and_levels_in_order", "test_linspace_logspace_zip_and_tied_keys",
-        "test_random_factors_are_seeded_joint_draws_within_their_laws", "test_the_shipped_studies_load",
-        "test_mistakes_are_one_line_before_any_point_runs")] + [f"tests/test_study_spec.py::{t}" for t in (
-        "test_a_study_uses_the_scenarios_metrics_as_run_does", "test_the_scenarios_spec_is_read_with_what_it_extends",
-        "test_a_wrong_run_spec_in_a_study_is_one_line", "test_every_key_of_a_study_table_gets_a_did_you_mean",
-        "test_a_dimensionless_factor_has_no_unit_1_in_its_labels")] + [f"tests/test_study_hardening.py::{t}" for t in (
-        "test_a_huge_study_is_one_line_not_a_memory_error",
-        "test_the_count_comes_before_the_expansion_and_max_points_raises_it",
-        "test_every_mistake_of_a_study_file_is_reported_at_once")],
+    # the study files' tests build our FMUs per module (7 s per mutant and module): the fast file only
+    "esoservo/study/loader.py": ["tests/test_mutants_loader.py"],
     "esoservo/tune/rules.py": ["tests/test_mutants_tune.py", f"{_SCREENING}[0.2 ms]"],
     "esoservo/tune/laws/pid.py": ["tests/test_boundaries_py.py", "tests/test_mutants_tune.py"],
     "esoservo/tune/linear.py": ["tests/test_tune_linear.py", "tests/test_tune_screening.py",
