@@ -251,6 +251,17 @@ EQUIVALENT_KINDS = {
     "order": "a sort key's constant changed to another that sorts the same (1 or 2 for the "
              "group after the 0 group)",
     "dash": "a missing metric read as None, not NaN: neither is a finite number, both give '-'",
+    "otherwise": "a name only compared with others ('float', 'list'): any other spelling takes the "
+                 "same else branch",
+    "dead": "a value overwritten before any read (or the study is refused before it is read)",
+    "samecheck": "a default changed to another value the same check refuses with the same line, "
+                 "then replaced by the same value (factor = None or []: 'needs at least one [[factor]] "
+                 "table', then [])",
+    "redundant": "a condition the next one covers: a factor that failed is not in the list of "
+                 "factors, whether f is None or ''",
+    "blank": "'' for None (or the reverse) where the value is only read as a condition: both are false",
+    "nomatch": "a name closest_names matches to nothing ('', 'XXXX' against the statistics' names): "
+               "no 'did you mean' either way",
 }
 # The survivors judged equivalent, by module: {mutmut name: (its changed line, a kind of
 # EQUIVALENT_KINDS)}. A name whose mutant no longer changes that line (the function was edited)
@@ -302,6 +313,30 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
         'esoservo.tune.rules.x_binding_limit__mutmut_262': ('if floor >= room or room < 0:', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_272': ('needed = Ts * room / floor if room > 0 and floor >= 0 else Ts / 2.0', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_307': ('later = motor.settling_time + math.log(error / room) if error >= room else motor.settling_time', 'samevalue'),
+    },
+    # guarded: _nominal reads keys variable() accepted ("simulation." and one name, no other dot);
+    # a Study whose trace is no dict is refused before it is read
+    "esoservo/study/loader.py": {
+        'esoservo.study.loader.xǁ_Loaderǁvariable__mutmut_45': ("return (unit, {float: 'float', str: 'XXstrXX', list: 'list'}[kind], None)", 'otherwise'),
+        'esoservo.study.loader.xǁ_Loaderǁvariable__mutmut_46': ("return (unit, {float: 'float', str: 'STR', list: 'list'}[kind], None)", 'otherwise'),
+        'esoservo.study.loader.xǁ_Loaderǁrandom_settings__mutmut_8': ('self.random_ok = None', 'dead'),
+        'esoservo.study.loader.xǁ_Loaderǁrandom_settings__mutmut_9': ('self.random_ok = False', 'dead'),
+        'esoservo.study.loader.xǁ_Loaderǁrandom_settings__mutmut_10': ('self.random_ok = None', 'falsy'),
+        'esoservo.study.loader.xǁ_Loaderǁfactors__mutmut_3': ("raw = self.doc.get('factor', None)", 'samecheck'),
+        'esoservo.study.loader.xǁ_Loaderǁfactors__mutmut_5': ("raw = self.doc.get('factor')", 'samecheck'),
+        'esoservo.study.loader.xǁ_Loaderǁfactors__mutmut_26': ('self.broken = None', 'falsy'),
+        'esoservo.study.loader.xǁ_Loaderǁfactors__mutmut_29': ("f = ''", 'redundant'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_77': ("wrong = next((s for s in stats if isinstance(s, str) and s not in STATS), None) if isinstance(stats, list) else ''", 'blank'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_82': ("wrong = next((s for s in stats if isinstance(s, str) and s not in STATS), 'XXXX') if isinstance(stats, list) else ''", 'nomatch'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_83': ("wrong = next((s for s in stats if isinstance(s, str) and s not in STATS), '') if isinstance(stats, list) else 'XXXX'", 'nomatch'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_92': ('fail(f\'metrics.signals.{sig}\', f"needs a list of {\', \'.join(STATS)}; got {stats!r}" + (closest_names(wrong, STATS) if wrong or True else \'\'))', 'nomatch'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_155': ("trace = ''", 'empty'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_213': ("study = Study(self.path, doc.get('description', ''), self.scenario, self.fixed, self.factor_list, self.combine, self.timeout, scenario_metrics, dict(signal_stats), dict(diverge), trace if isinstance(trace, dict) else None, None, design=self.design, seed=seed if isinstance(seed, int) else 0, morris_levels=self.morris_levels, samples=samples if isinstance(samples, int) else None, true_error=all((name in self.names for name in TRUE_ERROR)))", 'dead'),
+        'esoservo.study.loader.xǁ_Loaderǁoutputs__mutmut_246': ("study = Study(self.path, doc.get('description', ''), self.scenario, self.fixed, self.factor_list, self.combine, self.timeout, scenario_metrics, dict(signal_stats), dict(diverge), trace if isinstance(trace, dict) or True else None, [], design=self.design, seed=seed if isinstance(seed, int) else 0, morris_levels=self.morris_levels, samples=samples if isinstance(samples, int) else None, true_error=all((name in self.names for name in TRUE_ERROR)))", 'guarded'),
+        'esoservo.study.loader.xǁ_Loaderǁrun_spec__mutmut_7': ('study.run_spec = Spec.from_table(table) if table else scenario_spec(self.base)', 'default'),
+        'esoservo.study.loader.x__nominal__mutmut_9': ("value = scenario.settings.get(key.split('.')[1])", 'guarded'),
+        'esoservo.study.loader.x__nominal__mutmut_10': ("value = scenario.settings.get(key.rsplit('.', 1)[1])", 'guarded'),
+        'esoservo.study.loader.x__nominal__mutmut_12': ("value = scenario.settings.get(key.split('.', 2)[1])", 'guarded'),
     },
 }
 

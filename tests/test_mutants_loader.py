@@ -18,20 +18,28 @@ from esoservo.study.spec import MAX_POINTS, StudyError
 from esoservo.study.store import point_key, scenario_content
 
 CASE1 = (SCENARIOS / "case1_ofceso.toml").read_text()
-_FMUS = PROJECT / "mutants-loader-fmus"   # built once per session, reused by every later test run
+_FMUS = PROJECT / "mutants-fmus"   # built once per session, reused by every later test run
+
+
+def our_fmus(request):
+    """A folder with our three FMI 2 FMUs: the session's builds (conftest `fmus`), copied once
+    into the session's project folder. mutmut runs each mutant in a fork of the process that
+    ran the tests first: the folder is there already, and nothing is built again."""
+    names = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
+    if not all((_FMUS / n).is_file() for n in names):
+        import shutil
+        built = request.getfixturevalue("fmus")
+        _FMUS.mkdir(exist_ok=True)
+        for n in names:
+            shutil.copy2(built[n.removesuffix(".fmu")], _FMUS / f".{n}")
+            (_FMUS / f".{n}").replace(_FMUS / n)     # whole or not there
+    return _FMUS
 
 
 @pytest.fixture(scope="module")
 def base(request, tmp_path_factory):
     """A folder with base.toml (case 1 over our FMUs, by absolute paths) and its variants."""
-    names = ("DCMotor.fmu", "ESOController.fmu", "Trajectory.fmu")
-    if not all((_FMUS / n).is_file() for n in names):
-        import shutil
-        built = request.getfixturevalue("fmus")   # the session's FMI 2 builds
-        _FMUS.mkdir(exist_ok=True)
-        for n in names:
-            shutil.copy2(built[n.removesuffix(".fmu")], _FMUS / f".{n}")
-            (_FMUS / f".{n}").replace(_FMUS / n)
+    our_fmus(request)
     folder = tmp_path_factory.mktemp("loader")
     text = CASE1.replace("../fmus/", f"{_FMUS}/")
     (folder / "base.toml").write_text(text)
@@ -214,6 +222,12 @@ def test_an_integer_and_a_boolean_variable_take_what_coerce_gives(base):
     s = load(base, factor('key = "controller.law"\nvalues = [0, 3]') + factor(
         'key = "controller.saturate"\nvalues = [true, false]', "sat"))
     assert s.factors[0].values == [0, 3] and s.factors[1].values == [True, False]
+    # the checked value, not the written one: a whole float of an Integer is an int, 1/0 of a Boolean a bool
+    s = load(base, factor('key = "controller.law"\nvalues = [2.0]') + factor(
+        'key = "controller.saturate"\nvalues = [1, 0]', "sat"))
+    assert s.factors[0].values == [2] and type(s.factors[0].values[0]) is int
+    assert s.factors[1].values == [True, False] and all(type(v) is bool for v in s.factors[1].values)
+    assert s.points[0].overrides == {"controller.law": "2", "controller.saturate": "true"}
     assert mistakes(base, factor('key = "controller.law"\nvalues = [4]')) == [
         "factor 'x': controller.law: 4 is outside the accepted range (its type and declared min/max) of this Integer "
         "variable: [0, 3]"]
@@ -710,3 +724,159 @@ def test_nominal_of_a_key():
     assert lo._nominal(SimpleNamespace(system=system), "plant.m") == 0.25
     system = SimpleNamespace(variable=lambda key: (SimpleNamespace(parameters={"m": 3}), var))
     assert lo._nominal(SimpleNamespace(system=system), "plant.m") == 3.0
+
+
+def test_a_simulation_key_has_one_dot(base):
+    simulation = ("simulation.algorithm, simulation.order, simulation.output_interval, simulation.record, "
+                  "simulation.start_time, simulation.step_size, simulation.stop_time")
+    assert mistakes(base, factor('key = "simulation.stop_time.x"\nvalues = [1.0]')
+                    + factor('key = "simulation.x.stop_time"\nvalues = [1.0]', "y")) == [
+        f"factor 'x': unknown key simulation.stop_time.x; accepted: {simulation}; did you mean simulation.stop_time, "
+        "simulation.start_time, simulation.step_size?",
+        f"factor 'y': unknown key simulation.x.stop_time; accepted: {simulation}; did you mean "
+        "simulation.stop_time, simulation.start_time, simulation.step_size?"]
+
+
+def test_zip_pairs_factors_of_one_length(base, capsys):
+    """(Factors of unequal lengths ended in the loader's internal _Mistake, a traceback with
+    exit 1, before this was tested: the mutant that dropped the failure callback survived.)"""
+    s = load(base, 'combine = "zip"\n' + W0 + factor('key = "plant.m"\nvalues = [0.01, 0.02]', "m"))
+    assert [(p.values["w0"], p.values["m"]) for p in s.points] == [(500.0, 0.01), (1000.0, 0.02)]
+    assert mistakes(base, 'combine = "zip"\n' + W0 + factor('key = "plant.m"\nvalues = [0.01, 0.02, 0.03]', "m")) == [
+        "combine: zip needs factors of one length; got {'w0': 2, 'm': 3}"]
+    from esoservo.cli import main
+    path = write(base, 'combine = "zip"\n' + W0 + factor('key = "plant.m"\nvalues = [0.01, 0.02, 0.03]', "m"))
+    assert main(["study", str(path), "--workers", "0", "--out", str(base / "zip_out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"esoservo: error: {path}: combine: zip needs factors of one length; got " + "{'w0': 2, 'm': 3}"]
+    assert not (base / "zip_out").exists()
+
+
+def test_every_load_uses_the_studys_builds_and_each_setting_once(base, monkeypatch):
+    """native and fmus reach every load of the scenario (the base, each distinct simulation
+    setting once, the points' keys); the loads here are of the Python builds, a spy records
+    what was asked."""
+    asked, real = [], lo.load_point_scenario
+
+    def spy(path, overrides, native, fmus):
+        asked.append((native, fmus, dict(overrides or {})))
+        return real(path, overrides, False, fmus)
+    monkeypatch.setattr(lo, "load_point_scenario", spy)
+    s = lo.load_study(write(base, W0 + factor('key = "simulation.stop_time"\nvalues = [1.0, 2.0]', "T")),
+                      native=True, fmus=base)
+    assert len(s.points) == 4 and s.native is True and s.fmus == str(base)
+    assert [a[:2] for a in asked] == [(True, str(base))] * 4
+    # the base, the two stop times (not once per point), then the base again for the keys
+    assert [a[2].get("simulation.stop_time") for a in asked] == [None, "1.0", "2.0", None]
+
+
+def test_a_string_variable_is_no_signal(base, monkeypatch):
+    """Our FMUs have no String variable: plant.omega's declared type is made one, in the model
+    description the loads share (fmufile caches it per file)."""
+    _, mu = lo.load_point_scenario(base / "base.toml", {}, False, None).system.variable("controller.mu")
+    monkeypatch.setattr(mu, "type", "String")     # not recorded by the scenario: it loads
+    assert mistakes(base, W0 + '[metrics]\nsignals = { "controller.mu" = ["max"] }\n') == [
+        "metrics.signals.controller.mu: controller.mu is a String; only numbers are accepted"]
+    assert mistakes(base, W0 + '[diverge]\n"controller.z1 - controller.mu" = 1.0\n') == [
+        "diverge.controller.z1 - controller.mu: controller.mu is a String; only numbers are accepted"]
+
+
+def test_each_mistake_of_a_random_law_names_its_table(base):
+    assert mistakes(base, "[random]\nsamples = 2\n" + factor('key = "plant.m"\nuniform = { low = 0.03, high = 0.01 }',
+                                                             "m")) == [
+        "factor 'm'.uniform: empty range: needs low < high, got 0.03, 0.01"]
+    assert mistakes(base, "[random]\nsamples = 2\n" + factor('key = "plant.m"\nnormal = { mean = 1.0 }', "m"))[0] \
+        .startswith("factor 'm'.normal: ")
+    s = load(base, "[random]\nsamples = 2\n" + UNIFORM + W0)
+    assert [f.law for f in s.factors] == [("uniform", [0.01, 0.03]), None]   # a grid has no law
+
+
+def test_a_sensitivity_design_draws_nothing_before_the_size_is_known(base):
+    """Its columns are made (and checked) once the rest of the study is right: a random factor
+    of an Integer variable, whose every value is refused, gives no line beside the others."""
+    body = ('design = "sobol"\n[random]\nsamples = 2\n' + UNIFORM
+            + factor('key = "plant.noise_seed"\nuniform = { low = 0.2, high = 0.8 }', "n"))
+    assert mistakes(base, body + "[metrics]\nscenario = 1\n") == ["metrics.scenario: needs true or false, got 1"]
+    line = mistakes(base, body)
+    assert len(line) == 1 and line[0].startswith("factor 'n': plant.noise_seed: Integer variable needs an integer")
+
+
+def test_a_broken_factor_leaves_the_count_of_random_factors_unknown(base):
+    """A factor with a mistake may be one more random factor: a sensitivity design's count of
+    them is not judged, whether the mistake is in its table or in its keys, and whatever
+    factors follow it."""
+    sobol = 'design = "sobol"\n[random]\nsamples = 2\n'
+    assert mistakes(base, sobol + '[set]\n"plant.B" = 9.0\n' + NORMAL + UNIFORM) == [
+        "factor 'B': plant.B is set by [set] too; each key has one source"]
+    assert mistakes(base, sobol + factor('key = "plant.B"\nnormal = { mean = 1.0, std = 0.1 }\nbogus = 1', "B")
+                    + UNIFORM) == [f"factor[0]: unknown key 'bogus'; accepted: {FACTOR_KEYS}"]
+
+
+def test_what_a_study_holds_when_tables_are_left_out(base):
+    path = write(base, W0)
+    s = lo.load_study(path)
+    assert s.path == path and s.description == "" and s.trace is None and s.timeout is None
+    # [random] is read only for random factors: without one its values are not used
+    s = load(base, '[random]\nseed = "x"\nsamples = "y"\n' + W0)
+    assert (s.seed, s.samples) == (0, None)
+    s = load(base, '[random]\nseed = 5\nsamples = 7\n' + W0)
+    assert (s.seed, s.samples) == (5, 7)
+
+
+def test_a_wrong_metrics_table_keeps_the_scenario_metrics(base):
+    """metrics = 3 is one line; the scenario's metrics (the default) are still known, so a
+    figure of one of them is not a second mistake."""
+    assert mistakes(base, 'metrics = 3\n' + W0 + '[figures]\nmetrics = ["u_max"]\n') == [
+        "metrics: must be a table with scenario = true/false and signals = {...}"]
+    stats = "final, max, min, max_abs, mean, rms, rms_after_5s"
+    assert mistakes(base, W0 + '[metrics]\nsignals = { "plant.omega" = 3 }\n') == [
+        f"metrics.signals.plant.omega: needs a list of {stats}; got 3"]
+
+
+def test_the_units_of_a_scenarios_own_metrics(base):
+    s = load(base, W0, scenario="own_metrics.toml")
+    assert s.units["rms_z1_after_2s"] == "rad" and s.units["max_abs_z1_last_10s"] == "rad"
+    assert s.scenario_units == {k: v for k, v in s.units.items() if k in s.scenario_units}
+
+
+def test_load_point_scenario_passes_the_builds_on(base, monkeypatch):
+    from esoservo.runs import workspace
+    asked, real = [], workspace.load
+
+    def spy(path, overrides=None, signals=None, native=False, fmus=None):
+        asked.append((native, fmus))
+        return real(path, overrides, signals, False, fmus)
+    monkeypatch.setattr(workspace, "load", spy)
+    lo.load_point_scenario(base / "base.toml", {}, True, str(base))
+    assert asked == [(True, str(base))]
+
+
+def test_where_a_spec_mistake_is(base):
+    text = (base / "base.toml").read_text()
+    (base / "no_ref_spec.toml").write_text(text.replace("reference", "ref")
+                                           + "\n[spec]\nsettling_time = 1.0\nmax_error = 5e-4\n")
+    assert mistakes(base, W0, scenario="no_ref_spec.toml") == [
+        f"scenario {base / 'no_ref_spec.toml'}: spec: bounds the true position error reference.x1d - "
+        "plant.theta_true; the system has no reference.x1d"]
+    # neither variable: both named
+    (base / "neither.toml").write_text(text.replace("reference", "ref").replace("plant", "motor"))
+    assert mistakes(base, W0 + "[spec]\nsettling_time = 2.0\nmax_error = 1e-3\n", scenario="neither.toml") == [
+        "spec: bounds the true position error reference.x1d - plant.theta_true; the system has no "
+        "reference.x1d / plant.theta_true"]
+
+
+def test_the_record_of_the_true_error_and_of_a_scenario_without_one(base):
+    text = (base / "short_record.toml").read_text().replace('"plant.theta", "plant.theta_true",', '"plant.theta",')
+    (base / "no_true.toml").write_text(text)
+    record = ["reference.x1d", "reference.dx1d", "plant.theta", "plant.omega", "controller.z1"]
+    # the scenario metrics of the true error read plant.theta_true
+    assert load(base, W0, scenario="no_true.toml").fixed["simulation.record"] == record + [
+        "controller.u", "controller.beta_hat", "plant.theta_true"]
+    # a run spec adds its variables to those of the signals
+    s = load(base, W0 + '[metrics]\nscenario = false\n[diverge]\n"controller.xhat1" = 1.0\n'
+                        "[spec]\nsettling_time = 2.0\nmax_error = 1e-3\n", scenario="no_true.toml")
+    assert s.fixed["simulation.record"] == record + ["controller.xhat1", "plant.theta_true", "controller.u"]
+    # a scenario that records nothing: the study's variables only
+    (base / "no_record.toml").write_text(text.split("record = [")[0] + text.split('"controller.z1",\n]\n')[1])
+    assert load(base, W0, scenario="no_record.toml").fixed["simulation.record"] == [
+        "controller.z1", "controller.u", "controller.beta_hat", "reference.x1d", "plant.theta_true"]

@@ -548,12 +548,12 @@ class _Loader:
     def points(self, study):
         """The points, each distinct set of simulation overrides loaded once (step multiples,
         record names ...), the factors' nominal values and the points' keys."""
-        study.points = expand(study, self.fail)
+        study.native, study.fmus = self.native, self.fmus   # the points are checked on these builds
         with self.checking():
+            study.points = expand(study, self.fail)   # zip: factors of one length, else a mistake
             self.check_points(study)
         self.stop_if_wrong()
         study.guids = {n: s.model_description.guid for n, s in self.system.instances.items()}
-        study.native, study.fmus = self.native, self.fmus
         for f in study.factors:
             if f.keys:
                 study.nominal[f.name] = _nominal(self.base, f.keys[0])
