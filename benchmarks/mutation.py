@@ -218,7 +218,8 @@ ALL_PYTHON = {
     "esoservo/tune/laws/pid.py": ["tests/test_boundaries_py.py", "tests/test_mutants_tune.py"],
     "esoservo/tune/linear.py": ["tests/test_tune_linear.py", "tests/test_tune_screening.py",
                                 "tests/test_tune_refine.py::test_the_batched_linear_runs_are_python_controls_forced_response"],
-    "esoservo/cosim/scenario.py": ["tests/test_scenario_properties.py", "tests/test_hostile_inputs.py"],
+    # the property and hostile-input tests build our FMUs per module and run hypothesis: the fast file
+    "esoservo/cosim/scenario.py": ["tests/test_mutants_scenario.py"],
 }
 ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
     "esoservo/fmi_layer/c/fmu_core.c": ["tests/test_boundaries_c.py"],
