@@ -263,6 +263,10 @@ EQUIVALENT_KINDS = {
     "blank": "'' for None (or the reverse) where the value is only read as a condition: both are false",
     "nomatch": "a name closest_names matches to nothing ('', 'XXXX' against the statistics' names): "
                "no 'did you mean' either way",
+    "twice": "the instance's interface applied a second time, by the loop of its other settings: "
+             "the same check of the same value, the same result",
+    "samesplit": "the text before the first dot, however many splits are asked (split('.'), "
+                 "split('.', 2) for split('.', 1)), of a name",
 }
 # The survivors judged equivalent, by module: {mutmut name: (its changed line, a kind of
 # EQUIVALENT_KINDS)}. A name whose mutant no longer changes that line (the function was edited)
@@ -338,6 +342,14 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
         'esoservo.study.loader.x__nominal__mutmut_9': ("value = scenario.settings.get(key.split('.')[1])", 'guarded'),
         'esoservo.study.loader.x__nominal__mutmut_10': ("value = scenario.settings.get(key.rsplit('.', 1)[1])", 'guarded'),
         'esoservo.study.loader.x__nominal__mutmut_12': ("value = scenario.settings.get(key.split('.', 2)[1])", 'guarded'),
+    },
+    "esoservo/cosim/scenario.py": {
+        'esoservo.cosim.scenario.xǁ_Loaderǁinstance__mutmut_92': ("if key != 'XXinterfaceXX' and key in table:", 'twice'),
+        'esoservo.cosim.scenario.xǁ_Loaderǁinstance__mutmut_93': ("if key != 'INTERFACE' and key in table:", 'twice'),
+        'esoservo.cosim.scenario.xǁ_Loaderǁusable__mutmut_13': ("return not any((isinstance(r, str) and (r.split('.')[0] in broken or (broken and r.split('.', 1)[0] not in known)) for r in refs))", 'samesplit'),
+        'esoservo.cosim.scenario.xǁ_Loaderǁusable__mutmut_16': ("return not any((isinstance(r, str) and (r.split('.', 2)[0] in broken or (broken and r.split('.', 1)[0] not in known)) for r in refs))", 'samesplit'),
+        'esoservo.cosim.scenario.xǁ_Loaderǁusable__mutmut_23': ("return not any((isinstance(r, str) and (r.split('.', 1)[0] in broken or (broken and r.split('.')[0] not in known)) for r in refs))", 'samesplit'),
+        'esoservo.cosim.scenario.xǁ_Loaderǁusable__mutmut_26': ("return not any((isinstance(r, str) and (r.split('.', 1)[0] in broken or (broken and r.split('.', 2)[0] not in known)) for r in refs))", 'samesplit'),
     },
 }
 

@@ -478,3 +478,157 @@ def test_the_size_of_a_run(tmp_path, motor):
     with pytest.raises(OutputError, match="the run would write about"):
         sc.check_output(huge, tmp_path / "huge")
     assert sc.output_size_of(huge)[0] == 10 ** 15 + 1
+
+
+# ---- more of the same, each pinning a rule the first mutation run found loose ---------------------
+def test_a_wrong_setting_and_a_wrong_signal_table_are_lines(tmp_path, motor):
+    assert mistakes(write(tmp_path, motor.replace("stop_time = 0.01", 'stop_time = "x"'))) == [
+        "simulation.stop_time: needs a number, got str 'x'", "simulation.stop_time: missing (a number, seconds)"]
+    assert mistakes(write(tmp_path, motor.replace("v = [1.0, 1.0]", 'v = [1.0, 1.0]\ninterpolation = "cubic"'))) == [
+        "signals.volt.interpolation: unknown 'cubic'; accepted: linear, previous"]
+    # two signals: both named when a --signal names neither
+    two = motor.replace("[instances.plant]", '[signals.load]\ntime = [0.0]\nw = [0.0]\n[instances.plant]')
+    assert mistakes(write(tmp_path, two), signals={"nope": "x.csv"}) == [
+        "--signal nope: the scenario has no [signals.nope]; its signals: volt, load"]
+
+
+def test_an_unknown_instance_is_reported_beside_signals_and_an_ssp(tmp_path, motor, ours):
+    """Once the signals (or the included SSP) loaded, a name of no instance is a mistake again."""
+    ghost = '[[connections]]\nfrom = "ghost.y"\nto = "plant.tau_ext"\n'
+    line = mistakes(write(tmp_path, motor + ghost))
+    assert len(line) == 1 and line[0].startswith("connections[1]: ") and "ghost" in line[0]
+    (tmp_path / "motor.ssd").write_text(SSD.replace("FMU", f"{ours}/DCMotor.fmu"))
+    line = mistakes(write(tmp_path, 'ssp = "motor.ssd"\n' + SIM + '[signals.volt]\ntime = [0.0, 1.0]\nv = [1.0, 1.0]\n'
+                          + ghost.replace("connections[1]", "connections[0]")))
+    assert len(line) == 1 and line[0].startswith("connections[0]: ") and "ghost" in line[0]
+
+
+def test_the_signals_of_an_included_ssp(tmp_path, ours):
+    """Its [signals.NAME] tables are read as any scenario's: a csv relative to the scenario, a
+    --signal file replacing a table's data, each mistake a line."""
+    (tmp_path / "motor.ssd").write_text(SSD.replace("FMU", f"{ours}/DCMotor.fmu"))
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "v.csv").write_text("time,v\n0,3\n1,3\n")
+    path = write(tmp_path, 'ssp = "motor.ssd"\n' + SIM + '[signals.volt]\ncsv = "sub/v.csv"\n')
+    assert load_scenario(path).system.signals["volt"].table.columns == {"v": [3.0, 3.0]}
+    (tmp_path / "other.csv").write_text("time,v\n0,4\n1,4\n")
+    s = load_scenario(path, signals={"volt": str(tmp_path / "other.csv")})
+    assert s.system.signals["volt"].table.columns == {"v": [4.0, 4.0]}
+    lines = mistakes(write(tmp_path, 'ssp = "motor.ssd"\n' + SIM + '[signals.volt]\ncsv = "sub/v.csv"\n'
+                                     'interpolation = "cubic"\n'))
+    assert lines == ["signals.volt.interpolation: unknown 'cubic'; accepted: linear, previous", UNBOUND]
+
+
+def test_progress_keep_and_an_interruption_reach_the_run(tmp_path, motor, capsys):
+    s = load_scenario(write(tmp_path, motor))
+    sc.run_scenario(s, progress=True)
+    assert "100.0%" in capsys.readouterr().err
+    sc.run_scenario(s, tmp_path / "bar", progress=True)
+    assert "100.0%" in capsys.readouterr().err
+    sc.run_scenario(s, progress=False)
+    assert capsys.readouterr().err == ""
+    # keep=False: no rows in memory, the file has them all
+    r = sc.run_scenario(s, tmp_path / "flat", progress=False, keep=False)
+    assert len(r["time"]) == 0 and r.metadata["recorded_rows"] == 11
+    assert len((tmp_path / "flat" / "result.csv").read_text().splitlines()) == 12
+    assert len(sc.run_scenario(s, progress=False, keep=False)["time"]) == 0
+    # a signal while the files are written: Interrupted at the end, at the run's stop time
+    import signal
+
+    def extra(result):
+        os.kill(os.getpid(), signal.SIGINT)
+        return {"x.txt": b"1"}
+    with pytest.raises(KeyboardInterrupt) as e:
+        sc.run_scenario(s, tmp_path / "sig", progress=False, extra_files=extra)
+    assert e.value.time == 0.01 and sorted(os.listdir(tmp_path / "sig")) == ["result.csv", "run.json", "x.txt"]
+
+
+def test_a_keyboard_interrupt_without_a_result(tmp_path, motor):
+    """A KeyboardInterrupt raised inside the run carries no partial result: the result file is
+    dropped, the folder this run made removed, the interrupt raised as it came."""
+    s = load_scenario(write(tmp_path, motor))
+
+    class Interrupting:
+        def open(self, columns, kinds):
+            pass
+
+        def write(self, block):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as e:
+        sc.run_scenario(s, tmp_path / "ki", progress=False, sinks=[Interrupting()])
+    assert type(e.value) is KeyboardInterrupt and not (tmp_path / "ki").exists()
+
+
+def test_a_wrong_result_name_is_found_before_the_folder(tmp_path, motor):
+    s = load_scenario(write(tmp_path, motor))
+    with pytest.raises(ConfigurationError, match="unknown format .txt"):
+        sc.run_scenario(s, write(tmp_path, "x", "a_file"), progress=False, result_file="result.txt")
+
+
+def test_the_size_of_a_run_by_the_kinds_of_its_columns(tmp_path, motor):
+    from esoservo.cosim.recorder import output_size
+    from esoservo.cosim.settings import grid_of
+    s = load_scenario(write(tmp_path, motor.replace('record = ["plant.omega", "plant.u"]',
+                                                   'record = ["plant.omega", "plant.noise_seed"]')))
+    assert sc.output_size_of(s) == output_size(grid_of(s.settings), ["f", "f", "i"])
+    assert sc.output_size_of(s)[2] == 11 * (20 + 20 + 12)     # an Integer column is narrower
+    s = load_scenario(write(tmp_path, motor.replace('record = ["plant.omega", "plant.u"]\n', "")))
+    assert sc.output_size_of(s)[:2] == (11, 1)                  # time only
+
+
+def test_an_ssp_or_ssd_given_as_the_scenario(tmp_path, ours):
+    """An .ssp or .ssd (any case) is read as an SSP, with the overrides and --signal files."""
+    import zipfile
+    (tmp_path / "v.csv").write_text("time,v\n0,2\n1,2\n")
+    ssd = SSD.replace("FMU", "resources/DCMotor.fmu")
+    with zipfile.ZipFile(tmp_path / "motor.SSP", "w") as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(f"{ours}/DCMotor.fmu", "resources/DCMotor.fmu")
+    for name in ("motor.SSP",):
+        s = load_scenario(tmp_path / name, {"plant.m": "0.03", "simulation.stop_time": "0.5",
+                                            "simulation.step_size": "0.1"},
+                          signals={"volt": str(tmp_path / "v.csv")})
+        assert s.system.instances["plant"].parameters["m"] == 0.03
+        assert (s.settings["stop_time"], s.settings["step_size"]) == (0.5, 0.1)
+        assert [(c.src, c.dst) for c in s.system.connections] == [("volt.v", "plant.u")]
+
+
+def test_what_refers_to_a_broken_instance_is_skipped_and_nothing_else(tmp_path, case1, ours):
+    broken = case1.replace(f"{ours}/DCMotor.fmu", f"{ours}/Nope.fmu")
+    first = f"instances.plant.fmu: FMU file not found: {ours}/Nope.fmu"
+    # an override, the [metrics] error (one or a pair) and input of the broken instance: not again
+    assert mistakes(write(tmp_path, broken), {"plant.m": "x"}) == [first]
+    assert mistakes(write(tmp_path, broken + '[metrics]\nerror = "controller.z1"\ninput = "plant.u"\n')) == [first]
+    assert mistakes(write(tmp_path, broken + '[metrics]\nerror = ["reference.x1d", "plant.theta"]\n')) == [first]
+    # what names only instances that loaded is checked as ever: a connection, a reference of
+    # two dots (the instance is what comes before the first)
+    lines = mistakes(write(tmp_path, broken + '[[connections]]\nfrom = "reference.x1d"\nto = "controller.nope"\n'
+                                             '[[connections]]\nfrom = "reference.x.y"\nto = "controller.x1d"\n'))
+    assert lines[0] == first and [line.split(":")[0] for line in lines[1:]] == ["connections[5]", "connections[6]"]
+    assert "controller.nope" in lines[1] and "reference.x.y" in lines[2]
+
+
+def test_the_disk_room_is_that_of_the_csv(tmp_path, motor, monkeypatch):
+    """check_output compares the free space with the CSV's estimated size (1001 rows of 3
+    columns: 60 characters a row; 48 bytes a row in memory)."""
+    import shutil
+    from collections import namedtuple
+    s = load_scenario(write(tmp_path, motor.replace("stop_time = 0.01", "stop_time = 1.0")))
+    assert sc.output_size_of(s)[2:] == (1001 * 60, 1001 * 48)
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10 ** 9, 0, 55_000))
+    with pytest.raises(OutputError, match="the run would write about"):
+        sc.check_output(s, tmp_path / "out")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10 ** 9, 0, 61_000))
+    assert sc.check_output(s, tmp_path / "out").path == str(tmp_path / "out")
+
+
+def test_an_instance_added_but_broken_by_its_settings_is_skipped_too(tmp_path, case1):
+    """A wrong integrator setting fails the instance after its FMU was added: what refers to it
+    (by its name before the first dot) is not checked again."""
+    text = case1.replace("[instances.plant.parameters]", "max_step = -1.0\n[instances.plant.parameters]") + (
+        '[[connections]]\nfrom = "plant.nope"\nto = "controller.x1d"\n'
+        '[[connections]]\nfrom = "plant.a.b"\nto = "controller.x1d"\n')
+    assert mistakes(write(tmp_path, text)) == [
+        "instances.plant: instance 'plant': max_step = -1.0; accepted: a number of seconds > 0"]
