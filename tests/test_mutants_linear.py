@@ -219,3 +219,104 @@ def test_analyze_of_loops_that_are_not_stable():
     d = linear.analyze("PID", Gains(kp=0.0, ki=0.0, kd=0.1), PAPER, TS)
     assert math.isnan(ref["bandwidth"]) and math.isnan(d.bandwidth)
     assert d.peak_sensitivity == pytest.approx(ref["S"], rel=1e-9) and d.peak_sensitivity_freq == ref["S_at"]
+
+
+# ---- the armature circuit through every path; the batched paths' own arguments -------------------
+def test_the_circuit_plants_load_path_is_the_motors_transfer_function():
+    """theta/f = -(L s + R) / (s ((L s + R)(m s + B_mech) + kt^2)) (the load opposes positive
+    motion), B_mech = B - kt^2/R, discretized by python-control itself; and the rigid plant's
+    theta/f = -1/(s (m s + B))."""
+    L, R, kt = CIRCUIT.L, CIRCUIT.R, CIRCUIT.kt
+    m, B = EXAMPLE.m, EXAMPLE.B - kt * kt / R
+    w = linear.frequency_grid(TS, 200)
+    circuit = ct.c2d(ct.ss(ct.tf([-L, -R], [L * m, L * B + R * m, R * B + kt * kt, 0.0])), TS, method="zoh")
+    ours = linear.plant(EXAMPLE, TS, CIRCUIT)[0, 1]
+    assert linear.response(ours, w) == pytest.approx(freq(circuit, w), rel=1e-8)
+    rigid = ct.c2d(ct.ss(ct.tf([-1.0], [EXAMPLE.m, EXAMPLE.B, 0.0])), TS, method="zoh")
+    assert linear.response(linear.plant(EXAMPLE, TS)[0, 1], w) == pytest.approx(freq(rigid, w), rel=1e-8)
+    # an armature without inductance is the rigid plant
+    assert linear.plant(EXAMPLE, TS, Armature(0.0, R, kt)).nstates == 2
+
+
+def test_the_loop_with_the_circuit_is_the_controller_times_that_plant():
+    w = linear.frequency_grid(TS, 200)
+    L = linear.loop("OFCESO", Gains(alpha=300.0, w0=1000.0), EXAMPLE, TS, CIRCUIT)
+    K = linear.controller("OFCESO", Gains(alpha=300.0, w0=1000.0), EXAMPLE, TS)[0, 0]
+    P = linear.plant(EXAMPLE, TS, CIRCUIT)[0, 0]
+    assert linear.response(L, w) == pytest.approx(-freq(K, w) * freq(P, w), rel=1e-9)
+    assert L.nstates == 3 + 5
+
+
+GAIN_SETS = [Gains(alpha=300.0, w0=1000.0), Gains(alpha=100.0, w0=2000.0), Gains(alpha=1000.0, w0=3000.0)]
+
+
+def forced(law, gains, nominal, Ts, r, load, armature=None):
+    """python-control's own simulation of the closed loop (theta, u, z1)."""
+    n = r.shape[1]
+    inputs = np.vstack([r, np.full((1, n), load), np.zeros((1, n))])
+    return np.asarray(ct.forced_response(linear.closed_loop(law, gains, nominal, Ts, armature),
+                                         np.arange(n) * Ts, inputs).outputs)
+
+
+def sine(t):
+    return (0.01 * math.sin(20.0 * t), 0.2 * math.cos(20.0 * t), -4.0 * math.sin(20.0 * t))
+
+
+def test_every_simulation_path_with_the_circuit_is_python_controls_forced_response():
+    law, stop, load = "OFCESO", 0.2, 1e-4
+    r = linear.reference_samples(sine, TS, stop)
+    theirs = [forced(law, g, EXAMPLE, TS, r, load, CIRCUIT) for g in GAIN_SETS]
+    rigid = forced(law, GAIN_SETS[0], EXAMPLE, TS, r, load)
+
+    def close(a, b):
+        return np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)) + 1e-13
+    assert not close(theirs[0][2], rigid[2])             # the circuit changes the error
+    t, y = linear.simulate_many(law, GAIN_SETS, EXAMPLE, TS, sine, stop, load, armature=CIRCUIT)
+    assert t == pytest.approx(np.arange(r.shape[1]) * TS, rel=1e-15)
+    t1, theta, u, z1 = linear.simulate(law, GAIN_SETS[0], EXAMPLE, TS, sine, stop, load, armature=CIRCUIT)
+    assert all(close(a, b) for a, b in zip((theta, u, z1), theirs[0]))
+    # the fast path: two batches (2 + 1 gain sets), outputs chosen and reordered
+    t2, yb = linear.simulate_batch(law, GAIN_SETS, EXAMPLE, TS, sine, stop, load, outputs=(2, 0), batch=2,
+                                   block=7, armature=CIRCUIT)
+    assert yb.shape == (3, 2, r.shape[1]) and t2 == pytest.approx(t, rel=1e-15)
+    for i, ref in enumerate(theirs):
+        assert all(close(a, b) for a, b in zip(y[i], ref))
+        assert close(yb[i, 0], ref[2]) and close(yb[i, 1], ref[0])
+    # the defaults: every output, a reference given as samples, no load (the unloaded loop)
+    _, yd = linear.simulate_batch(law, GAIN_SETS[:1], EXAMPLE, TS, r, stop, armature=CIRCUIT)
+    unloaded = forced(law, GAIN_SETS[0], EXAMPLE, TS, r, 0.0, CIRCUIT)
+    assert all(close(a, b) for a, b in zip(yd[0], unloaded))
+    _, _, _, z1_free = linear.simulate(law, GAIN_SETS[0], EXAMPLE, TS, sine, stop, armature=CIRCUIT)
+    assert close(z1_free, unloaded[2])
+
+
+def test_the_batched_loop_and_its_noise_with_the_circuit():
+    A, B, C, D = linear.closed_loop_batch("OFCESO", GAIN_SETS, EXAMPLE, TS, CIRCUIT)
+    for i, g in enumerate(GAIN_SETS):
+        cl = linear.closed_loop("OFCESO", g, EXAMPLE, TS, CIRCUIT)
+        for ours, theirs in zip((A[i], B[i], C[i], D[i]), (cl.A, cl.B, cl.C, cl.D)):
+            assert np.array_equal(ours, np.asarray(theirs))
+    u, du = linear.noise_energies(A, B, C, D)
+    for i, g in enumerate(GAIN_SETS):
+        assert linear.noise_gains("OFCESO", g, EXAMPLE, TS, CIRCUIT) == pytest.approx((u[i], du[i]), rel=1e-9)
+    assert linear.noise_gains("OFCESO", GAIN_SETS[0], EXAMPLE, TS)[0] != pytest.approx(u[0], rel=1e-3)
+    # no gain sets: empty stacks, no radii
+    empty = linear.closed_loop_batch("OFCESO", [], EXAMPLE, TS)
+    assert all(m.shape == (0, 0, 0) for m in empty) and linear.spectral_radii(empty[0]).shape == (0,)
+
+
+def test_the_bandwidth_at_the_grids_first_step_and_a_loop_that_starts_below():
+    """bandwidth: the first grid frequency where |T| < 1/sqrt(2), given |T| starts at or above
+    it. A proportional gain alone on the paper's plant (kf/(s (m s + B))): |T| = 1/sqrt(2) near
+    w = kp kf/B, put between the grid's first two frequencies; a derivative gain alone, L(0) =
+    kd kf/B, with |T(0)| = 0.65: between 1/sqrt(3) and 1/sqrt(2), no bandwidth."""
+    w = linear.frequency_grid(TS)
+    kp = PAPER.B / PAPER.kf * math.sqrt(w[0] * w[1])
+    ref = figures("PID", Gains(kp=kp, ki=0.0, kd=0.0), PAPER, TS)
+    assert ref["bandwidth"] == w[1]
+    assert linear.analyze("PID", Gains(kp=kp, ki=0.0, kd=0.0), PAPER, TS).bandwidth == w[1]
+    kd = 0.65 / 0.35 * PAPER.B / PAPER.kf          # T(0) = L0/(1+L0) = 0.65
+    ref = figures("PID", Gains(kp=0.0, ki=0.0, kd=kd), PAPER, TS)
+    T0 = abs(freq(ref["L"], w[0])[0] / (1.0 + freq(ref["L"], w[0])[0]))
+    assert 1.0 / math.sqrt(3.0) < T0 < 1.0 / math.sqrt(2.0) and math.isnan(ref["bandwidth"])
+    assert math.isnan(linear.analyze("PID", Gains(kp=0.0, ki=0.0, kd=kd), PAPER, TS).bandwidth)
