@@ -320,3 +320,25 @@ def test_the_bandwidth_at_the_grids_first_step_and_a_loop_that_starts_below():
     T0 = abs(freq(ref["L"], w[0])[0] / (1.0 + freq(ref["L"], w[0])[0]))
     assert 1.0 / math.sqrt(3.0) < T0 < 1.0 / math.sqrt(2.0) and math.isnan(ref["bandwidth"])
     assert math.isnan(linear.analyze("PID", Gains(kp=0.0, ki=0.0, kd=kd), PAPER, TS).bandwidth)
+
+
+def test_margins_find_a_light_resonance_that_rises_above_one_for_a_fifth_of_a_rad_per_s():
+    """K/((z - p)(z - conj p)), p = r e^(j wn Ts): |L| above 1 only within about 0.1 rad/s of
+    wn = 100 rad/s (the grid of margins is dense there: 0.06 rad/s a step); its gain crossings
+    and the phase crossover at the peak are those of the closed form."""
+    Ts, wn, half = 1e-3, 100.1, 0.1
+    theta = wn * Ts
+    delta = half * Ts / math.sqrt(1.2 ** 2 - 1.0)      # 1 - r: a peak of about 1.2
+    r = 1.0 - delta
+    K = 1.2 * delta * 2.0 * math.sin(theta)
+    L = ct.ss(ct.tf([K], [1.0, -2.0 * r * math.cos(theta), r * r], Ts))
+
+    def value(w):
+        z = np.exp(1j * np.asarray(w, dtype=float) * Ts)
+        p = r * np.exp(1j * theta)
+        return K / ((z - p) * (z - np.conj(p)))
+    ours, theirs = linear.margins(L), closed_form_margins(value, Ts)
+    assert abs(ours["crossover"] - wn) < 2 * half
+    for name in ("crossover", "gain_margin_low", "phase_crossover_low"):
+        assert ours[name] == pytest.approx(theirs[name], rel=1e-9), name
+    assert ours["phase_margin"] == pytest.approx(theirs["phase_margin"], abs=1e-7)
