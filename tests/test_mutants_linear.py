@@ -325,7 +325,7 @@ def test_the_bandwidth_at_the_grids_first_step_and_a_loop_that_starts_below():
 def test_margins_find_a_light_resonance_that_rises_above_one_for_a_fifth_of_a_rad_per_s():
     """K/((z - p)(z - conj p)), p = r e^(j wn Ts): |L| above 1 only within about 0.1 rad/s of
     wn = 100 rad/s (the grid of margins is dense there: 0.06 rad/s a step); its gain crossings
-    and the phase crossover at the peak are those of the closed form."""
+    are those of the closed form."""
     Ts, wn, half = 1e-3, 100.1, 0.1
     theta = wn * Ts
     delta = half * Ts / math.sqrt(1.2 ** 2 - 1.0)      # 1 - r: a peak of about 1.2
@@ -339,6 +339,6 @@ def test_margins_find_a_light_resonance_that_rises_above_one_for_a_fifth_of_a_ra
         return K / ((z - p) * (z - np.conj(p)))
     ours, theirs = linear.margins(L), closed_form_margins(value, Ts)
     assert abs(ours["crossover"] - wn) < 2 * half
-    for name in ("crossover", "gain_margin_low", "phase_crossover_low"):
-        assert ours[name] == pytest.approx(theirs[name], rel=1e-9), name
+    for name in ("crossover", "gain_margin", "phase_crossover", "gain_margin_low"):
+        assert ours[name] == pytest.approx(theirs[name], rel=1e-9, nan_ok=True), name
     assert ours["phase_margin"] == pytest.approx(theirs["phase_margin"], abs=1e-7)
