@@ -342,3 +342,31 @@ def test_margins_find_a_light_resonance_that_rises_above_one_for_a_fifth_of_a_ra
     for name in ("crossover", "gain_margin", "phase_crossover", "gain_margin_low"):
         assert ours[name] == pytest.approx(theirs[name], rel=1e-9, nan_ok=True), name
     assert ours["phase_margin"] == pytest.approx(theirs["phase_margin"], abs=1e-7)
+
+
+def one_pole(p, b, c, d):
+    """Stacked (A, B, C, D) of one system with one state: noise n (input 4) -> u (output 1) is
+    h_0 = d, h_(1+k) = c p^k b."""
+    A = np.array([[[p]]])
+    B, C, D = np.zeros((1, 1, 5)), np.zeros((1, 3, 1)), np.zeros((1, 3, 5))
+    B[0, 0, 4], C[0, 1, 0], D[0, 1, 4] = b, c, d
+    return A, B, C, D
+
+
+def test_noise_energies_of_a_slow_pole_stop_at_the_sample_cap_in_closed_form():
+    """h_0 = d, h_(1+k) = c b p^k: the sums over the first max_samples = 400 000 samples of
+    h^2 and of its differences (h_(-1) = 0), here with p^400000 = e^-0.8: the state has not
+    died out by the cap, and the input is tiny (b = 1e-12: impulse_energy's stop is relative to
+    the state's start)."""
+    p, b, c, d = 1.0 - 1e-6, 1e-12, 3.0, 2e-12
+    N = 400_000
+    cb = c * b
+    u2 = d * d + cb * cb * (1.0 - p ** (2 * N)) / (1.0 - p * p)
+    du2 = d * d + (cb - d) ** 2 + (cb * (p - 1.0)) ** 2 * (1.0 - p ** (2 * (N - 1))) / (1.0 - p * p)
+    u, du = linear.noise_energies(*one_pole(p, b, c, d))
+    assert u[0] == pytest.approx(math.sqrt(u2), rel=1e-9, abs=0.0)
+    assert du[0] == pytest.approx(math.sqrt(du2), rel=1e-9, abs=0.0)
+    # a pole that dies out: every sample that matters is in the sum
+    fast = 0.99
+    u, du = linear.noise_energies(*one_pole(fast, b, c, d))
+    assert u[0] == pytest.approx(math.sqrt(d * d + cb * cb / (1.0 - fast * fast)), rel=1e-12, abs=0.0)
