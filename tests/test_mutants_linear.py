@@ -370,3 +370,24 @@ def test_noise_energies_of_a_slow_pole_stop_at_the_sample_cap_in_closed_form():
     fast = 0.99
     u, du = linear.noise_energies(*one_pole(fast, b, c, d))
     assert u[0] == pytest.approx(math.sqrt(d * d + cb * cb / (1.0 - fast * fast)), rel=1e-12, abs=0.0)
+
+
+def test_noise_energies_of_a_batch_where_one_dies_out_and_one_rings_to_the_cap():
+    """Two systems stacked: a lightly damped rotation (r = 1 - 1e-6 a sample, 0.7 rad a
+    sample: h_(1+k) = c b r^k cos(0.7 k), still ringing at the 400 000-sample cap) and a pole
+    at 0.5 (h_(1+k) = 0.5^k: u and du both sqrt(4/3)). The first's sums written out sample by
+    sample (its differences cross every block and chunk boundary); the second's dying out
+    must not stop the first."""
+    r, theta, b, c, d = 1.0 - 1e-6, 0.7, 1e-12, 3.0, 2e-12
+    A = np.zeros((2, 2, 2))
+    A[0] = r * np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+    A[1, 0, 0] = 0.5
+    B, C, D = np.zeros((2, 2, 5)), np.zeros((2, 3, 2)), np.zeros((2, 3, 5))
+    B[0, 0, 4], C[0, 1, 0], D[0, 1, 4] = b, c, d
+    B[1, 0, 4], C[1, 1, 0] = 1.0, 1.0
+    k = np.arange(400_000)
+    h = np.concatenate([[d], c * b * r ** k * np.cos(theta * k)])       # u_0 .. u_400000
+    u, du = linear.noise_energies(A, B, C, D)
+    assert u[0] == pytest.approx(math.sqrt(np.sum(h * h)), rel=1e-9, abs=0.0)
+    assert du[0] == pytest.approx(math.sqrt(d * d + np.sum(np.diff(h) ** 2)), rel=1e-9, abs=0.0)
+    assert (u[1], du[1]) == pytest.approx((math.sqrt(4 / 3), math.sqrt(4 / 3)), rel=1e-12, abs=0.0)
