@@ -391,3 +391,16 @@ def test_noise_energies_of_a_batch_where_one_dies_out_and_one_rings_to_the_cap()
     assert u[0] == pytest.approx(math.sqrt(np.sum(h * h)), rel=1e-9, abs=0.0)
     assert du[0] == pytest.approx(math.sqrt(d * d + np.sum(np.diff(h) ** 2)), rel=1e-9, abs=0.0)
     assert (u[1], du[1]) == pytest.approx((math.sqrt(4 / 3), math.sqrt(4 / 3)), rel=1e-12, abs=0.0)
+
+
+def test_impulse_energy_in_closed_form_for_a_tiny_input_and_at_the_sample_cap():
+    """python-control's path: sqrt(d^2 + sum_k (c b p^k)^2) over the first 400 000 samples
+    (its cap), its stop relative to the state's start (b = 1e-12)."""
+    b, c, d = 1e-12, 3.0, 2e-12
+    fast = ct.ss([[0.5]], [[b]], [[c]], [[d]], TS)
+    assert linear.impulse_energy(fast) == pytest.approx(math.sqrt(d * d + (c * b) ** 2 / 0.75), rel=1e-12, abs=0.0)
+    p = 1.0 - 1e-6
+    slow = ct.ss([[p]], [[b]], [[c]], [[d]], TS)
+    N = 400_000
+    want = math.sqrt(d * d + (c * b) ** 2 * (1.0 - p ** (2 * N)) / (1.0 - p * p))
+    assert linear.impulse_energy(slow) == pytest.approx(want, rel=1e-9, abs=0.0)
