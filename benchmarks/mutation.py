@@ -224,8 +224,20 @@ ALL_PYTHON = {
         "test_every_mistake_of_a_study_file_is_reported_at_once")],
     "esoservo/tune/rules.py": ["tests/test_mutants_tune.py", f"{_SCREENING}[0.2 ms]"],
     "esoservo/tune/laws/pid.py": ["tests/test_boundaries_py.py", "tests/test_mutants_tune.py"],
-    "esoservo/tune/linear.py": ["tests/test_tune_linear.py", "tests/test_tune_screening.py",
-                                "tests/test_tune_refine.py::test_the_batched_linear_runs_are_python_controls_forced_response"],
+    # tune's linear analysis: not test_tune_linear's run of our FMUs (it builds them, 16 s a mutant)
+    "esoservo/tune/linear.py": [f"tests/test_tune_linear.py::{t}" for t in (
+        "test_closed_loop_poles_match_the_controllers_own_code",
+        "test_margins_agree_with_root_finding_on_the_probed_loop_to_1_percent", "test_the_papers_ofceso_loop_figures",
+        "test_noise_gain_is_the_rms_of_u_under_white_noise", "test_linear_response_matches_the_plain_python_loop")] + [
+        "tests/test_tune_screening.py",
+        "tests/test_tune_refine.py::test_the_batched_linear_runs_are_python_controls_forced_response",
+        "tests/test_tune_circuit.py::test_the_plant_with_the_circuit_is_the_motors_transfer_function",
+        "tests/test_tune_circuit.py::test_the_plant_tends_to_the_rigid_one_as_the_inductance_vanishes",
+        "tests/test_mutants_linear.py"],
+    "esoservo/tune/laws/ofceso.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
+    "esoservo/tune/laws/ladrc.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
+    "esoservo/tune/laws/dofc.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
+    "esoservo/tune/laws/__init__.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
     "esoservo/cosim/scenario.py": ["tests/test_scenario_properties.py", "tests/test_hostile_inputs.py"],
 }
 ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
@@ -259,6 +271,24 @@ EQUIVALENT_KINDS = {
     "order": "a sort key's constant changed to another that sorts the same (1 or 2 for the "
              "group after the 0 group)",
     "dash": "a missing metric read as None, not NaN: neither is a finite number, both give '-'",
+    "promoted": "dtype=float dropped (or None, astype(None)) for an array that is float64 already "
+                "(a python-control StateSpace's matrices) or that enters only arithmetic with "
+                "complex numbers (the frequencies of exp(1j*w*Ts)): the same values",
+    "square": "a square matrix's shape[1] read for its shape[0] (a state matrix, A^i)",
+    "unread": "a value made and never read: extra keys of a dict read only at 'ABCD', a second "
+              "right-hand side identical to the first of which only the first column is read",
+    "axis": "axis=+1 for axis=-1 of a 2-D array, or np.diff's axis dropped (its default is the "
+            "last axis): the same axis",
+    "labels": "einsum's subscripts in upper case: labels are letters of either case, the same "
+              "contraction",
+    "infer": "reshape(n, -2) for reshape(n, -1): numpy infers the size of any negative entry",
+    "converged": "one more bisection step: 60 halvings of a grid step of margins (at most 0.1 % "
+                 "in frequency at tune's shortest Ts, 1e-6 s) reach adjacent doubles after about "
+                 "42, where a step changes nothing",
+    "tail": "the noise sums go on after the state has died out (below tolerance = 1e-9 of its "
+            "start: squares about 1e-18 of the first ones, under a double's resolution of the "
+            "sum): a later stop (a larger block or chunk of samples per product, a norm over "
+            "more states), the same sums",
 }
 # The survivors judged equivalent, by module: {mutmut name: (its changed line, a kind of
 # EQUIVALENT_KINDS)}. A name whose mutant no longer changes that line (the function was edited)
