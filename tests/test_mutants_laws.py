@@ -19,7 +19,7 @@ from esoservo.servo.paper import GAINS
 from esoservo.tune.laws import (ALPHAS, ALPHATS_MAX, W0S, W0TS_MAX, Infeasible, TuneLaw, tune_law)
 from esoservo.tune.laws import dofc, ladrc, ofceso
 from esoservo.tune.motorfile import read_motor_file
-from esoservo.tune.nominal import nominal_model
+from esoservo.tune.nominal import nominal_model, reference_peaks
 from esoservo.tune.scenario import horizon
 
 EXAMPLE = read_motor_file(Path(__file__).parent / "data" / "motor_example.toml")
@@ -86,16 +86,17 @@ def test_the_linear_model_steps_as_the_controllers_own_code(law):
 
 # ---- OFCESO --------------------------------------------------------------------------------------
 def test_ofceso_gain_sets_are_the_grids_within_both_euler_limits_inclusive():
-    nominal = nominal_model(EXAMPLE)[0]
+    m = motor(counts_per_rev=4096, max_chatter=1e-3)     # gamma below the paper's (the chatter bound)
+    nominal = nominal_model(m)[0]
     Ts = W0TS_MAX / 10000.0             # w0 = alpha = 10000 exactly at both limits
     assert 10000.0 * Ts == W0TS_MAX == ALPHATS_MAX
-    sets = list(ofceso.TUNE.gain_sets(EXAMPLE, nominal, Ts))
+    sets = list(ofceso.TUNE.gain_sets(m, nominal, Ts))
     want = [(a, w0) for a in ALPHAS for w0 in W0S if a <= 10000.0 and w0 <= 10000.0]
     assert [(g.alpha, g.w0) for g in sets] == want
-    gamma = ofceso.gamma_for(EXAMPLE, nominal)
-    assert all(g.gamma == gamma and g.beta_hat0 == 0.0 for g in sets)
+    gamma = ofceso.gamma_for(m, nominal)
+    assert gamma < GAINS["gamma"] and all(g.gamma == gamma and g.beta_hat0 == 0.0 for g in sets)
     # just past the limits the 10000s drop out, alpha's and w0's each
-    above = [(g.alpha, g.w0) for g in ofceso.TUNE.gain_sets(EXAMPLE, nominal, up(Ts))]
+    above = [(g.alpha, g.w0) for g in ofceso.TUNE.gain_sets(m, nominal, up(Ts))]
     assert above == [(a, w0) for a, w0 in want if a < 10000.0 and w0 < 10000.0]
 
 
@@ -130,8 +131,8 @@ def test_ofceso_variants_are_the_floor_then_the_larger_shares():
     """beta_hat0 (rad/s2): the floor's, then 1 %, 5 %, 12 % of |f|/m + max|x1d''|, to three
     decimals, only those above the floor, each with the candidate's other gains."""
     m = motor(load_torque=-0.004, disturbance=0.001, amplitude=0.5, frequency=2.0)
-    nominal = nominal_model(m)[0]
-    scale = abs(-0.004 + 0.001 + nominal.l1) / nominal.m + 0.5 * (2.0 * math.pi * 2.0) ** 2
+    nominal = dataclasses.replace(nominal_model(m)[0], l1=0.0007)     # with Coulomb friction
+    scale = abs(-0.004 + 0.001 + 0.0007) / nominal.m + 0.5 * (2.0 * math.pi * 2.0) ** 2
     gains = Gains(alpha=300.0, w0=1000.0, gamma=17.0)
     c = SimpleNamespace(gains=gains, steady_error=2e-5)            # floor 3*300*2e-5 = 0.018
     got = ofceso.TUNE.variants(m, nominal, c)
@@ -148,6 +149,12 @@ def test_ofceso_variants_are_the_floor_then_the_larger_shares():
     equal = SimpleNamespace(gains=gains, steady_error=1.0 / 900.0)
     assert ofceso.floor_beta_hat0(equal) == 1.0
     assert [g.beta_hat0 for g in ofceso.TUNE.variants(even, nominal_model(even)[0], equal)] == [1.0, 5.0, 12.0]
+    # the paper's reference: its peak acceleration over the verification run's horizon
+    paper = motor(shape="paper", load_torque=0.0, disturbance=0.0)
+    acc = reference_peaks(paper, horizon(paper))[1]
+    assert acc > 0.0
+    got = ofceso.TUNE.variants(paper, nominal_model(paper)[0], SimpleNamespace(gains=gains, steady_error=0.0))
+    assert [g.beta_hat0 for g in got] == [0.0] + [round(s * acc, 3) for s in (0.01, 0.05, 0.12)]
 
 
 def test_ofceso_at_its_euler_limit_from_either_gain():
@@ -157,6 +164,7 @@ def test_ofceso_at_its_euler_limit_from_either_gain():
     assert t.at_euler_limit(Gains(alpha=edge, w0=1e-3), 1.0)
     assert not t.at_euler_limit(Gains(alpha=down(edge), w0=down(edge)), 1.0)
     assert t.at_euler_limit(Gains(alpha=1.0, w0=2000.0), W0TS_MAX / 2000.0)
+    assert not t.at_euler_limit(Gains(alpha=1000.0, w0=1000.0), 1e-4)      # products 0.1: well inside
     assert t.euler_gains(Gains(alpha=300.0, w0=2500.0)) == "alpha 300, w0 2500 rad/s, w0*Ts <= 0.5"
     assert t.gain_names == ("alpha", "gamma", "w0", "beta_hat0") and t.name == "OFCESO"
 
@@ -189,6 +197,7 @@ def test_ladrc_at_its_euler_limit():
     edge = 0.99 * W0TS_MAX
     assert t.at_euler_limit(Gains(w0=edge, wc=1.0), 1.0)
     assert not t.at_euler_limit(Gains(w0=down(edge), wc=1.0), 1.0)
+    assert not t.at_euler_limit(Gains(w0=1000.0, wc=100.0), 1e-4)
     assert t.euler_gains(Gains(w0=1500.0, wc=300.0)) == "w0 1500 rad/s, wc 300 rad/s, w0*Ts <= 0.5"
     assert t.gain_names == ("w0", "b0", "wc") and t.name == "LADRC"
     assert t.predicted_load(motor(load_torque=0.003, disturbance=0.002)) == pytest.approx(0.005)
@@ -223,6 +232,7 @@ def test_dofc_at_its_euler_limit_and_its_verdict_after_the_runs():
     t = dofc.TUNE
     edge = 0.99 * ALPHATS_MAX
     assert t.at_euler_limit(Gains(alpha=edge), 1.0) and not t.at_euler_limit(Gains(alpha=down(edge)), 1.0)
+    assert not t.at_euler_limit(Gains(alpha=1000.0), 1e-4)
     assert t.euler_gains(Gains(alpha=700.0)) == "alpha 700, alpha*Ts <= 0.5"
     m = motor(load_torque=0.003, disturbance=0.0)
     nominal = nominal_model(m)[0]
