@@ -137,12 +137,61 @@ def _code(suffix: str, text: str):
     return " ".join(text.split())
 
 
+def _c_model(source: str) -> str | None:
+    """The model whose native build compiles `source` (a layer file: every model's; DCMotor's
+    is taken), or None when no native build does (then no compile check)."""
+    from esoservo import registry
+    from esoservo.build.native import native_sources
+    name = Path(source).name
+    for model in registry.MODELS:
+        if name in native_sources(model, 2):
+            return model
+    return None
+
+
+def _stillborn(source: str, texts: list[str]) -> list[bool]:
+    """For each text of `source`: True when it does not compile (gcc -fsyntax-only over the
+    native build's sources of its model, FMI 2 and 3: a mutant the compiler refuses is not a
+    mutant a test could kill; universalmutator's own compile check, done for the sample only)."""
+    import shutil as _shutil
+    from esoservo.build.native import native_sources
+    model, gcc = _c_model(source), _shutil.which("gcc")
+    if model is None or gcc is None:
+        return [False] * len(texts)
+    name = Path(source).name
+    out = [False] * len(texts)
+    with tempfile.TemporaryDirectory(prefix="esoservo_syntax_") as tmp:
+        for version in (2, 3):
+            folder = Path(tmp) / f"fmi{version}"
+            folder.mkdir()
+            for file, text in native_sources(model, version).items():
+                (folder / file).write_text(text)
+            for i, text in enumerate(texts):
+                if out[i]:
+                    continue
+                (folder / name).write_text(text)
+                out[i] = subprocess.run([gcc, "-fsyntax-only", "-std=c99", "-I.", name], cwd=folder,
+                                        capture_output=True).returncode != 0
+    return out
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval (95 %) of a proportion k / n measured on a sample of n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    centre, half = p + z * z / (2 * n), z * ((p * (1 - p) + z * z / (4 * n)) / n) ** 0.5
+    return (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
+
+
 def c_score(source: str, tests: list[str], lines: str | None = None, limit: int | None = None,
             pytest_args: list[str] = ()) -> dict:
-    """universalmutator's mutants of `source` (only those changing a line in `lines`), each
-    written over the file in a copy of the checkout, the tests run there, the file restored."""
+    """universalmutator's mutants of `source` (only those changing a line in `lines`; at most
+    `limit` of them, evenly spaced over the file: an unbiased sample), each written over the file
+    in a copy of the checkout, the tests run there, the file restored. A mutant that does not
+    compile is left out (stillborn), one of EQUIVALENT_C (by the mutated line's text) too."""
     wanted = _lines(lines)
-    killed, survived, survivors, equivalent = 0, 0, [], 0
+    killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
         copy, made = Path(tmp) / "checkout", Path(tmp) / "mutants"
         made.mkdir()
@@ -153,7 +202,7 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
         subprocess.run([str(BIN / "mutate"), str(path), "--noCheck", "--mutantDir", str(made)], cwd=made,
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         base = original.decode().splitlines()
-        mutants = []
+        mutants, same_code = [], 0
         for mutant in sorted(made.glob(f"{path.stem}.mutant.*{path.suffix}"),
                              key=lambda p: int(p.name.split(".")[-2])):
             text = mutant.read_text().splitlines()
@@ -161,18 +210,34 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
                 code = _code(path.suffix, mutant.read_text())
                 if code == ours:
-                    equivalent += 1     # a comment or docstring changed: nothing to kill
+                    same_code += 1     # a comment or docstring changed: nothing to kill
                 elif code is not None:
                     mutants.append((mutant, changed[0]))
+        population = len(mutants)
         if limit and len(mutants) > limit:   # evenly spaced over the lines: an unbiased sample
             mutants = [mutants[round(i * (len(mutants) - 1) / (limit - 1))] for i in range(limit)] \
                 if limit > 1 else mutants[:1]
+        sample = len(mutants)
+        stillborn = 0
+        if path.suffix == ".c":
+            dead = _stillborn(source, [m.read_text() for m, _ in mutants])
+            stillborn = sum(dead)
+            mutants = [m for m, d in zip(mutants, dead) if not d]
+        known = EQUIVALENT_C.get(source, {})
+        kept = []
+        for mutant, line in mutants:
+            changed = mutant.read_text().splitlines()[line - 1].strip()
+            if changed in known:
+                equivalent += 1
+                kinds[known[changed]] = kinds.get(known[changed], 0) + 1
+            else:
+                kept.append((mutant, line))
         command = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests, *pytest_args]
         clean = subprocess.run(command, cwd=copy, capture_output=True, text=True)
         if clean.returncode != 0:   # else every mutant would count as killed
             raise Unscorable(f"the tests {' '.join(tests + list(pytest_args))} fail on the unmutated "
                              f"copy: {(clean.stdout.strip().splitlines() or ['no output'])[-1]}")
-        for mutant, line in mutants:
+        for mutant, line in kept:
             path.write_bytes(mutant.read_bytes())
             r = subprocess.run(command, cwd=copy, capture_output=True, text=True)
             path.write_bytes(original)
@@ -182,7 +247,8 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             else:
                 killed += 1
     return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
-            "total": len(mutants), "equivalent": equivalent}
+            "total": population, "sample": sample, "stillborn": stillborn, "equivalent": equivalent,
+            "equivalent_kinds": kinds, "same_code": same_code}
 
 
 def scored(score: dict) -> int:
@@ -195,10 +261,18 @@ def line(score: dict) -> str:
     n = scored(score)
     ratio = score["killed"] / n if n else float("nan")
     text = f"{score['module']}: killed / non-equivalent mutants = {score['killed']} / {n} = {ratio:.3f}"
+    if score.get("sample") is not None and score["sample"] < score["total"]:   # a sample (c_score)
+        low, high = wilson(score["killed"], n)
+        text += (f" (sample {score['sample']} of {score['total']} mutants; 95 % interval "
+                 f"{low:.3f}-{high:.3f})")
     if score.get("no_tests"):
         text += f" ({score['no_tests']} of them in code the tests do not run)"
+    if score.get("stillborn"):
+        text += f"; {score['stillborn']} not compiling left out"
     if score.get("equivalent"):
         text += f"; {score['equivalent']} equivalent left out"
+        if score.get("equivalent_kinds"):
+            text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(score["equivalent_kinds"].items())) + ")"
     return text
 
 
@@ -314,6 +388,30 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
 }
 
 
+# Why a C survivor is equivalent in the native builds the C runs measure (Linux, the physics
+# backend), kind by kind (mutation_equivalents.md, "C")
+EQUIVALENT_C_KINDS = {
+    "platform": "code compiled only for another platform (Windows: SRWLOCK, _WIN32_WINNT): the "
+                "Linux build the tests load is the same binary",
+    "flag": "a flag set to another non-zero value: it is only read as a condition",
+    "stderr": "the changed path ends in backend_stderr, which writes nothing in a native build (a "
+              "native build never writes to the host's stderr), and returns what it returned",
+    "nowarning": "a comparison with Warning (> or >=) of a status that is never Warning: the "
+                 "physics backend and me_refresh return OK, Discard or Error only",
+}
+# The C survivors judged equivalent, by file: {the mutated line's text (stripped): a kind of
+# EQUIVALENT_C_KINDS}. The same text at another place of the file is left out too: each such
+# text is listed only when every place it can be made at is equivalent.
+EQUIVALENT_C: dict[str, dict[str, str]] = {
+    "esoservo/fmi_layer/c/fmu_core.c": {
+        "#if defined(_WIN32) && (!defined(_WIN32_WINNT) || _WIN32_WINNT > 0x0600)": "platform",
+        "if (status == CORE_ERROR || status == CORE_FATAL) w->logged_error = (1+1);": "flag",
+        "/*if (!c) return NULL;*/": "stderr",
+        "if (s >= CORE_WARNING) return s;": "nowarning",
+        "if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
+    },
+}
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tool", nargs="?", choices=("python", "c"))
@@ -354,7 +452,8 @@ def _main(parser, args) -> int:
                          "tests/test_metrics_windows.py")
     if args.all or args.all_python:
         scores = [python_score(m, t) for m, t in ALL_PYTHON.items()]
-        scores += [c_score(m, t) for m, t in ALL_C.items()] if args.all else []
+        scores += [c_score(m, c["tests"], limit=c.get("limit"), pytest_args=["-k", c["k"]] if c.get("k") else [])
+                   for m, c in ALL_C.items()] if args.all else []
         low = 0
         for score in scores:
             print(line(score))
