@@ -117,8 +117,8 @@ def _lines(spec: str | None):
 
 
 def _code(suffix: str, text: str):
-    """What a compiler sees of a source: Python's AST without docstrings, C without comments and
-    with whitespace collapsed. Two sources with the same code are equivalent mutants (trivial
+    """What a compiler sees of a source: Python's AST without docstrings, C as its tokens
+    without comments. Two sources with the same code are equivalent mutants (trivial
     compiler equivalence); None: the mutant does not parse (it cannot be scored either)."""
     if suffix == ".py":
         import ast
@@ -134,7 +134,8 @@ def _code(suffix: str, text: str):
         return ast.dump(tree)
     import re
     text = re.sub(r"/\*.*?\*/|//[^\n]*", " ", text, flags=re.S)
-    return " ".join(text.split())
+    # C's tokens (string and character literals whole): `DCMotor * ,` is `DCMotor *,`
+    return " ".join(re.findall(r'"(?:\\.|[^"\\])*"|\'(?:\\.|[^\'\\])*\'|\w+|[^\w\s]', text))
 
 
 def _c_model(source: str) -> str | None:
@@ -150,28 +151,39 @@ def _c_model(source: str) -> str | None:
 
 
 def _stillborn(source: str, texts: list[str]) -> list[bool]:
-    """For each text of `source`: True when it does not compile (gcc -fsyntax-only over the
-    native build's sources of its model, FMI 2 and 3: a mutant the compiler refuses is not a
-    mutant a test could kill; universalmutator's own compile check, done for the sample only)."""
+    """For each text of `source`: True when it does not build (compiled alone, -O0, over the
+    native build's sources of its model, FMI 2 and 3, it fails, or it no longer defines a global
+    function the original defines: the FMU's link or load would fail). A mutant the compiler
+    refuses is not one a test could kill (universalmutator's own compile check, done for the
+    sample only)."""
     import shutil as _shutil
     from esoservo.build.native import native_sources
-    model, gcc = _c_model(source), _shutil.which("gcc")
-    if model is None or gcc is None:
+    model, gcc, nm = _c_model(source), _shutil.which("gcc"), _shutil.which("nm")
+    if model is None or gcc is None or nm is None:
         return [False] * len(texts)
     name = Path(source).name
     out = [False] * len(texts)
+
+    def defined(folder: Path, text: str):
+        (folder / name).write_text(text)
+        if subprocess.run([gcc, "-c", "-O0", "-std=c99", "-I.", name, "-o", "m.o"], cwd=folder,
+                          capture_output=True).returncode != 0:
+            return None
+        listed = subprocess.run([nm, "-g", "--defined-only", "m.o"], cwd=folder, capture_output=True, text=True)
+        return {row.split()[-1] for row in listed.stdout.splitlines() if row.strip()}
+
     with tempfile.TemporaryDirectory(prefix="esoservo_syntax_") as tmp:
         for version in (2, 3):
             folder = Path(tmp) / f"fmi{version}"
             folder.mkdir()
-            for file, text in native_sources(model, version).items():
+            files = native_sources(model, version)
+            for file, text in files.items():
                 (folder / file).write_text(text)
+            ours = defined(folder, files[name]) or set()
             for i, text in enumerate(texts):
-                if out[i]:
-                    continue
-                (folder / name).write_text(text)
-                out[i] = subprocess.run([gcc, "-fsyntax-only", "-std=c99", "-I.", name], cwd=folder,
-                                        capture_output=True).returncode != 0
+                if not out[i]:
+                    symbols = defined(folder, text)
+                    out[i] = symbols is None or not ours <= symbols
     return out
 
 

@@ -14,7 +14,7 @@ builds format the same templates), in the session's native builds (conftest.nati
 from __future__ import annotations
 
 import math
-from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, cast, c_bool, c_double, c_int, c_size_t, c_ubyte, c_uint, c_void_p
 
 import pytest
 from fmpy.fmi1 import FMICallException
@@ -136,3 +136,189 @@ def test_me_event_functions_with_null_results_are_one_line(natives, opened, vers
         assert inst.raw(function, *args) == ERROR, argument
         assert _new_lines(inst, before) == [rules.NULL_ARGUMENT.format(instance=inst.name, function=function,
                                                                        argument=argument)]
+
+
+# ---- saved FMU states (fmu_states.c): the bytes are saved_state.py's layout ------------------------
+_STATE_CALLS = {2: ("getFMUstate", "setFMUstate", "serializeFMUstate", "deSerializeFMUstate", "freeFMUstate"),
+                3: ("getFMUState", "setFMUState", "serializeFMUState", "deserializeFMUState", "freeFMUState")}
+
+
+def _saved(inst, version):
+    get, _, serialize, _, free = _STATE_CALLS[version]
+    state = getattr(inst.fmu, get)()
+    data = bytes(getattr(inst.fmu, serialize)(state))
+    getattr(inst.fmu, free)(state)
+    return data
+
+
+def _states_of_every_machine_state(natives, opened, version):
+    """{machine state: serialized state} of DCMotor Co-Simulation (with noise: the generator saved)
+    and Model Exchange (event and continuous-time mode)."""
+    from test_model_exchange import ME2, ME3
+    out = {}
+    inst = _cs(natives, opened, version, f"machine{version}")
+    inst.set(noise_std=0.01, noise_seed=7)
+    out["instantiated"] = _saved(inst, version)
+    if version == 2:
+        inst.fmu.setupExperiment(startTime=0.25)
+        inst.fmu.enterInitializationMode()
+    else:
+        inst.fmu.enterInitializationMode(startTime=0.25)
+    out["initialization"] = _saved(inst, version)
+    inst.fmu.exitInitializationMode()
+    inst.time = 0.25
+    assert inst.step(1e-3) == OK
+    out["step"] = _saved(inst, version)
+    inst.fmu.terminate()
+    out["terminated"] = _saved(inst, version)
+    inst = _cs(natives, opened, version, f"machine_error{version}")
+    inst.initialize()
+    assert inst.step(-1.0) == ERROR
+    out["error"] = _saved(inst, version)
+    me = (ME2 if version == 2 else ME3)(natives[version], f"machine_me{version}")
+    opened.append(me)
+    me.initialize(start_time=0.5)
+    out["eventMode"] = _saved(me, version)
+    me.update()
+    me.fmu.enterContinuousTimeMode()
+    me.fmu.setTime(0.75)
+    out["continuousTimeMode"] = _saved(me, version)
+    return out
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_serialized_states_are_the_layout_of_saved_state_and_restore_to_the_same_bytes(natives, opened, version):
+    """Every header field as saved_state.encode (the Python builds' writer) makes it from the
+    decoded content: the machine state, flags, start time, step end (0 when not known), size and
+    checksum; and a state deserialized into a fresh instance serializes to the same bytes."""
+    import importlib
+    from esoservo.fmi_layer import saved_state
+    interface = importlib.import_module("esoservo.plant_fmu.interface")
+    from test_model_exchange import ME2, ME3
+    expected_state = {"instantiated": rules.INSTANTIATED, "initialization": rules.INITIALIZATION,
+                      "step": rules.STEP, "terminated": rules.TERMINATED, "error": rules.ERROR,
+                      "eventMode": rules.EVENT, "continuousTimeMode": rules.CONTINUOUS}
+    for name, data in _states_of_every_machine_state(natives, opened, version).items():
+        content = saved_state.decode(data, interface.VARIABLES, interface.SAVED)
+        assert content["state"] == expected_state[name], name
+        assert content["t_end"] == {"instantiated": None, "initialization": 0.25, "step": 0.251,
+                                    "terminated": 0.251, "eventMode": 0.5,
+                                    "continuousTimeMode": 0.75}.get(name, content["t_end"]), (name, content)
+        assert (content["fields"] is None) == (name in ("instantiated", "initialization")), name
+        remade = saved_state.encode(interface.MODEL_NAME, interface.VARIABLES, interface.SAVED, version,
+                                    content["state"], content["start_time"], content["t_end"],
+                                    content["values"], content["fields"], content["next_event"])
+        assert remade == data, name
+        me = name in ("eventMode", "continuousTimeMode")
+        fresh = ((ME2 if version == 2 else ME3)(natives[version], f"again_{name}{version}") if me
+                 else _cs(natives, opened, version, f"again_{name}{version}"))
+        if me:
+            opened.append(fresh)
+        _, set_state, serialize, deserialize, free = _STATE_CALLS[version]
+        state = getattr(fresh.fmu, deserialize)(data)
+        assert bytes(getattr(fresh.fmu, serialize)(state)) == data, name
+        getattr(fresh.fmu, set_state)(state)
+        getattr(fresh.fmu, free)(state)
+        assert _saved(fresh, version) == data, name
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_a_state_of_the_other_interface_is_refused_both_ways_with_one_line(natives, opened, version):
+    from esoservo.fmi_layer import saved_state
+    from test_model_exchange import ME2, ME3
+    get, set_state, serialize, deserialize, free = _STATE_CALLS[version]
+    me = (ME2 if version == 2 else ME3)(natives[version], f"me_side{version}")
+    opened.append(me)
+    me.initialize()
+    # the same loaded binary (one registry of FMU states): an in-memory state is its pointer
+    cs = (Instance if version == 2 else Instance3)(natives[version], name=f"cs_side{version}", unzipdir=me.unzipdir)
+    opened.append(cs)
+    cs.initialize()
+    names = {False: "Co-Simulation", True: "Model Exchange"}
+    for ours, theirs, is_me in ((cs, me, False), (me, cs, True)):
+        state = getattr(theirs.fmu, get)()
+        data = bytes(getattr(theirs.fmu, serialize)(state))
+        why = saved_state.OTHER_INTERFACE.format(theirs=names[not is_me], ours=names[is_me])
+        for function, call in ((set_state, lambda: getattr(ours.fmu, set_state)(state)),
+                               (deserialize, lambda: getattr(ours.fmu, deserialize)(data))):
+            before = len(ours.messages)
+            with pytest.raises(FMICallException) as refused:
+                call()
+            assert refused.value.status == ERROR, function
+            fn = f"fmi{version}{function[0].upper()}{function[1:]}"
+            assert _new_lines(ours, before) == [rules.STATE_REFUSED.format(instance=ours.name, function=fn,
+                                                                           why=why)], function
+        getattr(theirs.fmu, free)(state)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_null_fmu_state_arguments_are_one_line(natives, opened, version):
+    inst = _cs(natives, opened, version, f"null_state{version}")
+    inst.initialize()
+    argument = "FMUstate" if version == 2 else "FMUState"
+    get = f"fmi{version}Get{argument}"
+    deserialize = "fmi2DeSerializeFMUstate" if version == 2 else "fmi3DeserializeFMUState"
+    data = _saved(inst, version)
+    buffer = (c_ubyte * len(data)).from_buffer_copy(data)
+    as_bytes = cast(buffer, getattr(inst.fmu.dll, deserialize).argtypes[1])   # fmi2Byte* / fmi3Byte*
+    for function, args in ((get, (None,)), (deserialize, (as_bytes, c_size_t(len(data)), None))):
+        before = len(inst.messages)
+        assert _raw(inst, function, *args) == ERROR, function
+        assert _new_lines(inst, before) == [rules.NULL_ARGUMENT.format(instance=inst.name, function=function,
+                                                                       argument=argument)]
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_restored_parameters_are_checked_as_exit_initialization_checks_them(natives, opened, version):
+    """A checksum-valid state of a stepping motor with two parameters below their minimum:
+    Error, one line naming both, with the problems exitInitializationMode gives for them."""
+    import importlib
+    from esoservo.fmi_layer import saved_state
+    interface = importlib.import_module("esoservo.plant_fmu.interface")
+    bad = {"m": -1.0, "kf": -2.0}
+    reference = _cs(natives, opened, version, f"reference{version}")
+    with pytest.raises(FMICallException):
+        reference.initialize(**bad)
+    prefix = rules.CANNOT_INITIALIZE.format(instance=reference.name, problem="")
+    problems = [line[len(prefix):] for line in reference.errors() if line.startswith(prefix)]
+    assert len(problems) == 2, reference.errors()
+    inst = _cs(natives, opened, version, f"restored{version}")
+    inst.initialize()
+    assert inst.step(1e-3) == OK
+    content = saved_state.decode(_saved(inst, version), interface.VARIABLES, interface.SAVED)
+    values = [bad.get(v.name, x) for v, x in zip(interface.VARIABLES, content["values"])]
+    data = saved_state.encode(interface.MODEL_NAME, interface.VARIABLES, interface.SAVED, version, content["state"],
+                              content["start_time"], content["t_end"], values, content["fields"])
+    deserialize = _STATE_CALLS[version][3]
+    before = len(inst.messages)
+    with pytest.raises(FMICallException):
+        getattr(inst.fmu, deserialize)(data)
+    fn = f"fmi{version}{deserialize[0].upper()}{deserialize[1:]}"
+    assert _new_lines(inst, before) == [rules.STATE_REFUSED.format(
+        instance=inst.name, function=fn, why=rules.PARAMETERS_REFUSED.format(problems="; ".join(problems)))]
+    assert inst.step(1e-3) == OK   # the instance unchanged
+
+
+def test_the_last_fmu_state_the_registry_holds_is_accepted_and_the_next_refused(natives, opened):
+    """4096 FMU states alive (fmu_core.c REGISTRY_SIZE, rules.TOO_MANY_STATES): the next get and
+    deserialize are Error with one line, the instance unchanged; freeing one makes room."""
+    import re
+    from esoservo.build.wrapper import LAYER_DIR
+    limit = int(re.search(r"#define REGISTRY_SIZE (\d+)", (LAYER_DIR / "fmu_core.c").read_text()).group(1))
+    inst = _cs(natives, opened, 2, "many_states")
+    inst.initialize()
+    data = _saved(inst, 2)
+    states = [inst.fmu.getFMUstate() for _ in range(limit)]
+    line = rules.TOO_MANY_STATES.format(instance=inst.name, limit=limit)
+    for call in (inst.fmu.getFMUstate, lambda: inst.fmu.deSerializeFMUstate(data)):
+        before = len(inst.messages)
+        with pytest.raises(FMICallException):
+            call()
+        assert _new_lines(inst, before) == [line]
+    assert inst.step(1e-3) == OK
+    inst.fmu.freeFMUstate(states.pop())
+    states.append(inst.fmu.deSerializeFMUstate(data))
+    inst.fmu.setFMUstate(states[-1])
+    for state in states:
+        inst.fmu.freeFMUstate(state)
+    assert inst.step(1e-3, t=0.0) == OK   # back where the state was saved
