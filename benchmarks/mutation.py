@@ -10,6 +10,7 @@ run) count as not killed; the other survivors are printed with the line they cha
     python benchmarks/mutation.py --quick      # a handful of mutants of metrics.window_start
     python benchmarks/mutation.py --all        # every module of issue 27 (ALL_PYTHON, ALL_C): hours
     python benchmarks/mutation.py --all-python # the Python modules only (ALL_PYTHON)
+    python benchmarks/mutation.py --all-c      # the C files only (ALL_C: a sample of each)
 
 Every mode works on a copy of the checkout (its tracked and untracked, not ignored files) in
 a temporary folder, and runs the tests there: mutmut rewrites the module in its copy, the C (and
@@ -202,6 +203,8 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     `limit` of them, evenly spaced over the file: an unbiased sample), each written over the file
     in a copy of the checkout, the tests run there, the file restored. A mutant that does not
     compile is left out (stillborn), one of EQUIVALENT_C (by the mutated line's text) too."""
+    import time
+    began = time.monotonic()
     wanted = _lines(lines)
     killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
@@ -260,7 +263,7 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
                 killed += 1
     return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
             "total": population, "sample": sample, "stillborn": stillborn, "equivalent": equivalent,
-            "equivalent_kinds": kinds, "same_code": same_code}
+            "equivalent_kinds": kinds, "same_code": same_code, "seconds": round(time.monotonic() - began)}
 
 
 def scored(score: dict) -> int:
@@ -285,6 +288,8 @@ def line(score: dict) -> str:
         text += f"; {score['equivalent']} equivalent left out"
         if score.get("equivalent_kinds"):
             text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(score["equivalent_kinds"].items())) + ")"
+    if score.get("seconds") is not None:
+        text += f"; {score['seconds']} s"
     return text
 
 
@@ -314,11 +319,19 @@ ALL_PYTHON = {
                                 "tests/test_tune_refine.py::test_the_batched_linear_runs_are_python_controls_forced_response"],
     "esoservo/cosim/scenario.py": ["tests/test_scenario_properties.py", "tests/test_hostile_inputs.py"],
 }
-ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
-    "esoservo/fmi_layer/c/fmu_core.c": ["tests/test_boundaries_c.py"],
-    "esoservo/fmi_layer/c/fmu_states.c": ["tests/test_boundaries_c.py", "tests/test_saved_states.py"],
-    "esoservo/fmi_layer/c/physics_backend.c": ["tests/test_boundaries_c.py", "tests/test_native_errors.py"],
-    "plant_fmu/c/dcmotor.c": ["tests/test_boundaries_c.py", "tests/test_native_physics.py"],
+# the C files, each against the default tests that reach it, fastest (and most killing) first,
+# the sanitized boundary probe of one model and FMI version (the layer's code is one for all);
+# a sample of `limit` mutants evenly spaced over the file (a full run is a day: each mutant
+# rebuilds the native FMUs)
+_LAYER_TESTS = ["tests/test_mutants_c.py", "tests/test_boundaries_c.py", "tests/test_native_errors.py",
+                "tests/test_model_exchange.py"]
+_LAYER_K = "not test_boundaries_c or DCMotor-fmi2"
+ALL_C = {
+    "esoservo/fmi_layer/c/fmu_core.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 80},
+    "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
+    "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
+    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_native_errors.py"],
+                              "limit": 70},
 }
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
@@ -436,6 +449,7 @@ def main(argv=None) -> int:
     parser.add_argument("--all", action="store_true",
                         help=f"every module of ALL_PYTHON and ALL_C against its tests; exit 1 below {round(TARGET * 100)} %%")
     parser.add_argument("--all-python", action="store_true", help="every module of ALL_PYTHON (mutmut) only")
+    parser.add_argument("--all-c", action="store_true", help="every file of ALL_C (universalmutator) only")
     parser.add_argument("--keep", type=Path, help="Python: keep mutmut's copy of the checkout in this folder "
                         "(for `mutmut show NAME` there)")
     args = parser.parse_args(argv)
@@ -449,12 +463,13 @@ def main(argv=None) -> int:
 def _main(parser, args) -> int:
     needed = {"python": ["mutmut"], "c": ["mutate"]}.get(args.tool, [])
     needed = ["mutate"] if args.quick else ["mutmut", "mutate"] if args.all else ["mutmut"] if args.all_python else needed
+    needed = ["mutate"] if args.all_c else needed
     missing = [tool for tool in needed if not (BIN / tool).exists()]
     if missing:   # one line; --quick (a default test) is not a failure without the extra
         print(f"killed / non-equivalent mutants: nan ({' and '.join(missing)} not installed in {BIN}: "
               "pip install -e .[mutation])")
         return 0 if args.quick else 2
-    if args.tool and not args.quick and not args.all and not args.all_python:
+    if args.tool and not args.quick and not args.all and not args.all_python and not args.all_c:
         if not args.module or not (REPO / args.module).is_file():
             parser.error(f"module: {args.module!r} is not a file of the checkout {REPO} "
                          "(give a path relative to it, e.g. esoservo/runs/metrics.py)")
@@ -462,15 +477,19 @@ def _main(parser, args) -> int:
         if not args.tests or absent:
             parser.error(f"tests: {absent or 'none given'}: give test files of the checkout, e.g. "
                          "tests/test_metrics_windows.py")
-    if args.all or args.all_python:
-        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()]
-        scores += [c_score(m, c["tests"], limit=c.get("limit"), pytest_args=["-k", c["k"]] if c.get("k") else [])
-                   for m, c in ALL_C.items()] if args.all else []
+    if args.all or args.all_python or args.all_c:
+        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()] if not args.all_c else []
         low = 0
         for score in scores:
             print(line(score))
             for survivor in score.get("survivors", []):
                 print("  survived:", survivor)
+            low += scored(score) == 0 or score["killed"] / scored(score) < TARGET
+        for m, c in ALL_C.items() if args.all or args.all_c else ():   # each printed when scored: hours
+            score = c_score(m, c["tests"], limit=c.get("limit"), pytest_args=["-k", c["k"]] if c.get("k") else [])
+            print(line(score), flush=True)
+            for survivor in score["survivors"]:
+                print("  survived:", survivor, flush=True)
             low += scored(score) == 0 or score["killed"] / scored(score) < TARGET
         return 1 if low else 0
     if args.quick:
