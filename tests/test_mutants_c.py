@@ -322,3 +322,129 @@ def test_the_last_fmu_state_the_registry_holds_is_accepted_and_the_next_refused(
     for state in states:
         inst.fmu.freeFMUstate(state)
     assert inst.step(1e-3, t=0.0) == OK   # back where the state was saved
+
+
+# ---- more of the layer's arguments (fmu_core.c) ---------------------------------------------------
+@pytest.mark.parametrize("version", (2, 3))
+def test_calls_with_no_variables_of_their_type_and_null_categories(natives, opened, version):
+    """String (FMI 2) / Int64 (FMI 3): n = 0 is nothing to do (OK), one reference is unknown
+    (rules.UNKNOWN_VR, "none"); setDebugLogging with n = 1 and NULL categories: Error,
+    rules.CATEGORIES_NULL; a refused experiment: rules.EXPERIMENT_REFUSED with its values."""
+    inst = _cs(natives, opened, version, f"none{version}")
+    inst.initialize()
+    vr = (c_uint * 1)(0)
+    function, tail, type_name = ("fmi2GetString", (), "String") if version == 2 else \
+        ("fmi3GetInt64", (c_size_t(1),), "Int64")
+    values = cast((c_double * 1)(), getattr(inst.fmu.dll, function).argtypes[3])
+    before = len(inst.messages)
+    assert _raw(inst, function, vr, c_size_t(0), values, *((c_size_t(0),) if version == 3 else ())) == OK
+    assert _new_lines(inst, before) == []
+    assert _raw(inst, function, vr, c_size_t(1), values, *tail) == ERROR
+    assert _new_lines(inst, before) == [rules.UNKNOWN_VR.format(instance=inst.name, function=function, vr=0,
+                                                                type=type_name, known="none")]
+    inst = _cs(natives, opened, version, f"categories{version}")
+    function = f"fmi{version}SetDebugLogging"
+    before = len(inst.messages)
+    assert _raw(inst, function, c_int(1), c_size_t(1), None) == ERROR
+    assert _new_lines(inst, before) == [rules.CATEGORIES_NULL.format(instance=inst.name, function=function, n=1)]
+    inst = _cs(natives, opened, version, f"experiment{version}")
+    before = len(inst.messages)
+    with pytest.raises(FMICallException):
+        if version == 2:
+            inst.fmu.setupExperiment(startTime=1.5, stopTime=0.5)
+        else:
+            inst.fmu.enterInitializationMode(startTime=1.5, stopTime=0.5)
+    function = "fmi2SetupExperiment" if version == 2 else "fmi3EnterInitializationMode"
+    assert _new_lines(inst, before) == [rules.EXPERIMENT_REFUSED.format(instance=inst.name, function=function,
+                                                                        start=1.5, stop=0.5)]
+
+
+def test_instance_names_get_rules_lines_from_the_native_builds(natives, tmp_path):
+    """test_host_names' probe (NULL, empty, blank, not UTF-8, overlong, printf formats, huge)
+    on the native FMI 2 build alone (the four builds: test_host_names, with the Python ones)."""
+    from test_host_names import CASES, _expected, _probe
+    version, got = _probe(natives[2], tmp_path / "names")
+    for case in CASES:
+        made, lines = _expected(case, version)
+        assert got[case]["instance"] is made, case
+        assert [(line[1], line[3]) for line in got[case]["lines"]] == [(s, t) for _, s, t in lines], case
+
+
+def test_a_model_without_inputs_initializes_and_steps(tmp_path):
+    """Trajectory (no inputs: the layer's arrays of inputs are empty) through init and steps,
+    its outputs the sine's at each communication point."""
+    inst = Instance(native_fmu("Trajectory", 2, tmp_path))
+    try:
+        inst.initialize(shape=1, amplitude=2.0, omega=3.0)
+        for k in range(3):
+            assert inst.step(0.1) == OK
+            t = 0.1 * (k + 1)
+            assert inst.get("x1d") == pytest.approx(2.0 * math.sin(3.0 * t), rel=1e-12, abs=1e-15)
+        assert inst.errors() == []
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_me_inputs_are_checked_at_each_evaluation_and_time_may_go_back(natives, opened, tmp_path, version):
+    """A non-finite input in continuous-time mode: the derivatives are Error with the line of
+    a failed step naming the input (rules.STEP_FAILED, NOT_FINITE). The outputs at a time do not
+    depend on the times set before (setTime back to an earlier time evaluates again)."""
+    from test_model_exchange import ME2, ME3
+    kind = ME2 if version == 2 else ME3
+    me = kind(natives[version], f"me_inputs{version}")
+    opened.append(me)
+    me.initialize()
+    me.update()
+    me.fmu.enterContinuousTimeMode()
+    me.fmu.setTime(0.125)
+    me.derivatives()
+    me.set(u=math.nan)
+    before = len(me.messages)
+    with pytest.raises(FMICallException):
+        me.derivatives()
+    problem = rules.NOT_FINITE.format(causality="input", name="u", value="nan", unit="V")
+    assert _new_lines(me, before) == [rules.STEP_FAILED.format(instance=me.name, time=0.125, problem=problem)]
+    trajectory = native_fmu("Trajectory", version, tmp_path / f"t{version}")
+    values = {}
+    for order in ((0.7, 0.3), (0.3,)):
+        me = kind(trajectory, f"time_back{version}_{len(order)}")
+        opened.append(me)
+        me.initialize(shape=1, amplitude=1.0, omega=2.0)
+        me.update()
+        me.fmu.enterContinuousTimeMode()
+        for t in order:
+            me.fmu.setTime(t)
+            values.setdefault(t, []).append(me.get("x1d"))
+    assert values[0.3][0] == values[0.3][1] == pytest.approx(math.sin(0.6), rel=1e-12)
+    assert values[0.7][0] == pytest.approx(math.sin(1.4), rel=1e-12)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_me_arrays_of_the_wrong_size_are_one_line(natives, opened, version):
+    """getContinuousStates with nx + 1 and getEventIndicators with ni = 1 (there are none):
+    Error, rules.ARRAY_SIZE, for each function in a fresh instance."""
+    from test_model_exchange import ME2, ME3
+    kind = ME2 if version == 2 else ME3
+    argument = "nx" if version == 2 else "nContinuousStates"
+    cases = [(f"fmi{version}GetContinuousStates", argument, "states"),
+             ("fmi2GetEventIndicators" if version == 2 else "fmi3GetEventIndicators",
+              "ni" if version == 2 else "nEventIndicators", "indicators")]
+    for function, name, what in cases:
+        me = kind(natives[version], f"arrays{version}_{what}")
+        opened.append(me)
+        me.initialize()
+        given = me.nx + 1 if what == "states" else 1
+        array = (c_double * (given + 1))()
+        before = len(me.messages)
+        assert me.raw(function, array, c_size_t(given)) == ERROR, function
+        lines = _new_lines(me, before)
+        if what == "states":
+            states = [d.variable.derivative.name for d in me.md.derivatives]   # the states in their order
+            states_text = f"continuous states ({', '.join(states)})"
+            expected = rules.ARRAY_SIZE.format(instance=me.name, function=function, argument=name, given=given,
+                                               expected=me.nx, what=states_text)
+        else:
+            expected = rules.ARRAY_SIZE.format(instance=me.name, function=function, argument=name, given=1,
+                                               expected=0, what="event indicators")
+        assert lines == [expected], (function, lines)
