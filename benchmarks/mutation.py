@@ -202,7 +202,7 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     """universalmutator's mutants of `source` (only those changing a line in `lines`; at most
     `limit` of them, evenly spaced over the file: an unbiased sample), each written over the file
     in a copy of the checkout, the tests run there, the file restored. A mutant that does not
-    compile is left out (stillborn), one of EQUIVALENT_C (by the mutated line's text) too."""
+    compile is left out (stillborn), one of EQUIVALENT_C (by the line and its mutated text) too."""
     import time
     began = time.monotonic()
     wanted = _lines(lines)
@@ -238,10 +238,13 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             dead = _stillborn(source, [m.read_text() for m, _ in mutants])
             stillborn = sum(dead)
             mutants = [m for m, d in zip(mutants, dead) if not d]
-        known = EQUIVALENT_C.get(source, {})
+        known = {}   # (line, its tokens): kind
+        for key, kind in EQUIVALENT_C.get(source, {}).items():
+            at, _, text = key.partition(": ")
+            known[int(at), _code(".c", text)] = kind
         kept = []
         for mutant, line in mutants:
-            changed = mutant.read_text().splitlines()[line - 1].strip()
+            changed = (line, _code(".c", mutant.read_text().splitlines()[line - 1]))
             if changed in known:
                 equivalent += 1
                 kinds[known[changed]] = kinds.get(known[changed], 0) + 1
@@ -416,26 +419,48 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
 # Why a C survivor is equivalent in the native builds the C runs measure (Linux, the physics
 # backend), kind by kind (mutation_equivalents.md, "C")
 EQUIVALENT_C_KINDS = {
-    "platform": "code compiled only for another platform (Windows: SRWLOCK, _WIN32_WINNT): the "
-                "Linux build the tests load is the same binary",
-    "flag": "a flag set to another non-zero value: it is only read as a condition",
+    "platform": "code compiled only for another platform or compiler (Windows' _WIN32_WINNT, MSVC's "
+                "volatile accesses): the Linux build the tests load is the same binary",
+    "flag": "a flag or truth value set to another non-zero value: it is only read as a condition",
     "stderr": "the changed path ends in backend_stderr, which writes nothing in a native build (a "
               "native build never writes to the host's stderr), and returns what it returned",
     "nowarning": "a comparison with Warning (> or >=) of a status that is never Warning: the "
                  "physics backend and me_refresh return OK, Discard or Error only",
+    "nolog": "what only OK-status lines go through (their category, the category filter): a native "
+             "build logs no OK-status line",
+    "pythonbuild": "code only the Python builds run (core_backend_message: the Python side's lines; "
+                   "the decoder's branch for a build without its model's layout)",
+    "leak": "memory not freed (a list's first entry, the FMU states of a freed instance): nothing "
+            "a host sees changes (the sanitized runs do not look for leaks)",
+    "loopbound": "`i < n` made `i != n` in a loop that counts up from 0 by 1: it stops at the same i",
+    "roomy": "a buffer one byte shorter or larger that still holds its longest text (the repr of "
+             "a double is at most 24 characters) or all its values",
+    "unused": "an argument the physics backend ignores (backend_setup's tolerance) swapped with "
+              "another",
 }
-# The C survivors judged equivalent, by file: {the mutated line's text (stripped): a kind of
-# EQUIVALENT_C_KINDS}. The same text at another place of the file is left out too: each such
-# text is listed only when every place it can be made at is equivalent.
+# The C survivors judged equivalent, by file: {"<line>: <the mutated line's text>" (compared as
+# C tokens): a kind of EQUIVALENT_C_KINDS}. An entry whose line moved (the file was edited) is not met: the
+# mutant then counts as a survivor until judged again.
 EQUIVALENT_C: dict[str, dict[str, str]] = {
     "esoservo/fmi_layer/c/fmu_core.c": {
-        "#if defined(_WIN32) && (!defined(_WIN32_WINNT) || _WIN32_WINNT > 0x0600)": "platform",
-        "if (status == CORE_ERROR || status == CORE_FATAL) w->logged_error = (1+1);": "flag",
-        "/*if (!c) return NULL;*/": "stderr",
-        "if (s >= CORE_WARNING) return s;": "nowarning",
-        "if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
+        "7: #if defined(_WIN32) && (!defined(_WIN32_WINNT) || _WIN32_WINNT > 0x0600)": "platform",
+        "57: /*#define STORE_TOP(x, v) (*(volatile long *)&(x) = (v))*/": "platform",
+        "139: case CORE_OK: return \"\";": "nolog",
+        "166: if (w->n_categories == 1) return 1;": "nolog",
+        "201: if (status == CORE_ERROR || status == CORE_FATAL) w->logged_error = (1+1);": "flag",
+        "201: if (status <= CORE_ERROR || status == CORE_FATAL) w->logged_error = 1;": "pythonbuild",
+        "210: for (i = 1; i < w->n_categories; i++) free(w->categories[i]);": "leak",
+        "228: for (i = 0; i != n; i++) w->categories[i] = copy_text(categories[i] ? categories[i] : \"\");": "loopbound",
+        "261: /*if (!c) return NULL;*/": "stderr",
+        "300: /*dropped = st;*/": "leak",
+        "325: return -1;": "flag",
+        "407: char bt[40], bh[(40-1)], be[40], what[256];": "roomy",
+        "567: s = core_finish(w, call, backend_setup(w, tolerance, tolerance_defined, start, stop_defined, stop));": "unused",
+        "699: if (s >= CORE_WARNING) return s;": "nowarning",
+        "857: if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
     },
 }
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
