@@ -268,20 +268,39 @@ def test_null_fmu_state_arguments_are_one_line(natives, opened, version):
                                                                        argument=argument)]
 
 
+def _default_step_problem(interface, **values):
+    """The Python builds' line for a default step that needs too many internal steps
+    (table_logic._model_problems: rules.DEFAULT_STEP_TOO_LONG from the interface's count)."""
+    from types import SimpleNamespace
+    v = SimpleNamespace(**{var.name: values.get(var.name, var.start) for var in interface.VARIABLES})
+    count, parameter = interface.internal_steps(v, interface.DEFAULT_STEP)
+    unit = next(var.unit for var in interface.VARIABLES if var.name == parameter)
+    value = getattr(v, parameter)
+    return rules.DEFAULT_STEP_TOO_LONG.format(parameter=parameter, value=repr(value), unit=unit,
+                                              step_size=repr(interface.DEFAULT_STEP), count=count,
+                                              limit=rules.MAX_INTERNAL_STEPS,
+                                              shortest=value * count / rules.MAX_INTERNAL_STEPS)
+
+
 @pytest.mark.parametrize("version", (2, 3))
-def test_restored_parameters_are_checked_as_exit_initialization_checks_them(natives, opened, version):
-    """A checksum-valid state of a stepping motor with two parameters below their minimum:
-    Error, one line naming both, with the problems exitInitializationMode gives for them."""
+@pytest.mark.parametrize("bad", [{"m": -1.0, "kf": -2.0}, {"h_internal": 1e-12}], ids=["table", "model"])
+def test_restored_parameters_are_checked_as_exit_initialization_checks_them(natives, opened, version, bad):
+    """A checksum-valid state of a stepping motor with parameters the table refuses (two below
+    their minimum: the layer's check) or the model refuses (a default step of 10^9 internal
+    steps: the backend's): Error, one line naming every problem, the problems
+    exitInitializationMode gives for them (there: the Python builds' line), the instance
+    unchanged."""
     import importlib
     from esoservo.fmi_layer import saved_state
     interface = importlib.import_module("esoservo.plant_fmu.interface")
-    bad = {"m": -1.0, "kf": -2.0}
     reference = _cs(natives, opened, version, f"reference{version}")
     with pytest.raises(FMICallException):
         reference.initialize(**bad)
     prefix = rules.CANNOT_INITIALIZE.format(instance=reference.name, problem="")
     problems = [line[len(prefix):] for line in reference.errors() if line.startswith(prefix)]
-    assert len(problems) == 2, reference.errors()
+    assert len(problems) == len(bad), reference.errors()
+    if "h_internal" in bad:
+        assert problems == [_default_step_problem(interface, **bad)]
     inst = _cs(natives, opened, version, f"restored{version}")
     inst.initialize()
     assert inst.step(1e-3) == OK
@@ -448,3 +467,20 @@ def test_me_arrays_of_the_wrong_size_are_one_line(natives, opened, version):
             expected = rules.ARRAY_SIZE.format(instance=me.name, function=function, argument=name, given=1,
                                                expected=0, what="event indicators")
         assert lines == [expected], (function, lines)
+
+
+def test_fmi3_booleans_are_one_byte_each(tmp_path):
+    """fmi3Boolean is C's bool (one byte): getBoolean of the same reference twice fills both
+    entries, setBoolean reads each entry (ESOController's saturate)."""
+    inst = Instance3(native_fmu("ESOController", 3, tmp_path))
+    try:
+        vr = (c_uint * 2)(*[inst.vars["saturate"].valueReference] * 2)
+        inst.fmu.enterInitializationMode(startTime=0.0)   # where parameters are set and read
+        for value in (True, False, True):
+            values = (c_bool * 2)(value, value)
+            assert _raw(inst, "fmi3SetBoolean", vr, c_size_t(2), values, c_size_t(2)) == OK
+            out = (c_bool * 2)(not value, not value)
+            assert _raw(inst, "fmi3GetBoolean", vr, c_size_t(2), out, c_size_t(2)) == OK
+            assert list(out) == [value, value]
+    finally:
+        inst.free()
