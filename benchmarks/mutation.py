@@ -333,8 +333,9 @@ ALL_C = {
     "esoservo/fmi_layer/c/fmu_core.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 80},
     "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
     "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
-    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_native_errors.py"],
-                              "limit": 70},
+    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
+                                        "tests/test_native_errors.py"],
+                              "k": "not test_armature or c_derivatives or c_motor or c_step_bound", "limit": 70},
 }
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
