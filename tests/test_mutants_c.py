@@ -484,3 +484,14 @@ def test_fmi3_booleans_are_one_byte_each(tmp_path):
             assert list(out) == [value, value]
     finally:
         inst.free()
+
+
+# ---- the motor (plant_fmu/c/dcmotor.c) ------------------------------------------------------------
+@pytest.mark.parametrize("inductance", [1e-4, 0.05, 2.0])
+def test_the_initial_current_is_i0_whenever_there_is_a_circuit(natives, opened, inductance):
+    """plant_fmu/interface.py: i0 is the initial armature current, read when L > 0 (any
+    inductance); i = 0 without a circuit (L = 0) whatever i0."""
+    for L, expected in ((inductance, 0.5), (0.0, 0.0)):
+        inst = _cs(natives, opened, 2, f"circuit_{inductance}_{L}")
+        inst.initialize(L=L, i0=0.5, R=1.0, kt=0.1, h_internal=1e-5)
+        assert inst.get("i") == expected, (L, inst.errors())
