@@ -10,6 +10,7 @@ run) count as not killed; the other survivors are printed with the line they cha
     python benchmarks/mutation.py --quick      # a handful of mutants of metrics.window_start
     python benchmarks/mutation.py --all        # every module of issue 27 (ALL_PYTHON, ALL_C): hours
     python benchmarks/mutation.py --all-python # the Python modules only (ALL_PYTHON)
+    python benchmarks/mutation.py --all-c      # the C files only (ALL_C: a sample of each)
 
 Every mode works on a copy of the checkout (its tracked and untracked, not ignored files) in
 a temporary folder, and runs the tests there: mutmut rewrites the module in its copy, the C (and
@@ -117,8 +118,8 @@ def _lines(spec: str | None):
 
 
 def _code(suffix: str, text: str):
-    """What a compiler sees of a source: Python's AST without docstrings, C without comments and
-    with whitespace collapsed. Two sources with the same code are equivalent mutants (trivial
+    """What a compiler sees of a source: Python's AST without docstrings, C as its tokens
+    without comments. Two sources with the same code are equivalent mutants (trivial
     compiler equivalence); None: the mutant does not parse (it cannot be scored either)."""
     if suffix == ".py":
         import ast
@@ -134,15 +135,78 @@ def _code(suffix: str, text: str):
         return ast.dump(tree)
     import re
     text = re.sub(r"/\*.*?\*/|//[^\n]*", " ", text, flags=re.S)
-    return " ".join(text.split())
+    # C's tokens (string and character literals whole): `DCMotor * ,` is `DCMotor *,`
+    return " ".join(re.findall(r'"(?:\\.|[^"\\])*"|\'(?:\\.|[^\'\\])*\'|\w+|[^\w\s]', text))
+
+
+def _c_model(source: str) -> str | None:
+    """The model whose native build compiles `source` (a layer file: every model's; DCMotor's
+    is taken), or None when no native build does (then no compile check)."""
+    from esoservo import registry
+    from esoservo.build.native import native_sources
+    name = Path(source).name
+    for model in registry.MODELS:
+        if name in native_sources(model, 2):
+            return model
+    return None
+
+
+def _stillborn(source: str, texts: list[str]) -> list[bool]:
+    """For each text of `source`: True when it does not build (compiled alone, -O0, over the
+    native build's sources of its model, FMI 2 and 3, it fails, or it no longer defines a global
+    function the original defines: the FMU's link or load would fail). A mutant the compiler
+    refuses is not one a test could kill (universalmutator's own compile check, done for the
+    sample only)."""
+    import shutil as _shutil
+    from esoservo.build.native import native_sources
+    model, gcc, nm = _c_model(source), _shutil.which("gcc"), _shutil.which("nm")
+    if model is None or gcc is None or nm is None:
+        return [False] * len(texts)
+    name = Path(source).name
+    out = [False] * len(texts)
+
+    def defined(folder: Path, text: str):
+        (folder / name).write_text(text)
+        if subprocess.run([gcc, "-c", "-O0", "-std=c99", "-I.", name, "-o", "m.o"], cwd=folder,
+                          capture_output=True).returncode != 0:
+            return None
+        listed = subprocess.run([nm, "-g", "--defined-only", "m.o"], cwd=folder, capture_output=True, text=True)
+        return {row.split()[-1] for row in listed.stdout.splitlines() if row.strip()}
+
+    with tempfile.TemporaryDirectory(prefix="esoservo_syntax_") as tmp:
+        for version in (2, 3):
+            folder = Path(tmp) / f"fmi{version}"
+            folder.mkdir()
+            files = native_sources(model, version)
+            for file, text in files.items():
+                (folder / file).write_text(text)
+            ours = defined(folder, files[name]) or set()
+            for i, text in enumerate(texts):
+                if not out[i]:
+                    symbols = defined(folder, text)
+                    out[i] = symbols is None or not ours <= symbols
+    return out
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval (95 %) of a proportion k / n measured on a sample of n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    centre, half = p + z * z / (2 * n), z * ((p * (1 - p) + z * z / (4 * n)) / n) ** 0.5
+    return (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
 
 
 def c_score(source: str, tests: list[str], lines: str | None = None, limit: int | None = None,
             pytest_args: list[str] = ()) -> dict:
-    """universalmutator's mutants of `source` (only those changing a line in `lines`), each
-    written over the file in a copy of the checkout, the tests run there, the file restored."""
+    """universalmutator's mutants of `source` (only those changing a line in `lines`; at most
+    `limit` of them, evenly spaced over the file: an unbiased sample), each written over the file
+    in a copy of the checkout, the tests run there, the file restored. A mutant that does not
+    compile is left out (stillborn), one of EQUIVALENT_C (by the line and its mutated text) too."""
+    import time
+    began = time.monotonic()
     wanted = _lines(lines)
-    killed, survived, survivors, equivalent = 0, 0, [], 0
+    killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
         copy, made = Path(tmp) / "checkout", Path(tmp) / "mutants"
         made.mkdir()
@@ -153,7 +217,7 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
         subprocess.run([str(BIN / "mutate"), str(path), "--noCheck", "--mutantDir", str(made)], cwd=made,
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         base = original.decode().splitlines()
-        mutants = []
+        mutants, same_code = [], 0
         for mutant in sorted(made.glob(f"{path.stem}.mutant.*{path.suffix}"),
                              key=lambda p: int(p.name.split(".")[-2])):
             text = mutant.read_text().splitlines()
@@ -161,18 +225,37 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             if len(text) == len(base) and changed and (wanted is None or changed[0] in wanted):
                 code = _code(path.suffix, mutant.read_text())
                 if code == ours:
-                    equivalent += 1     # a comment or docstring changed: nothing to kill
+                    same_code += 1     # a comment or docstring changed: nothing to kill
                 elif code is not None:
                     mutants.append((mutant, changed[0]))
+        population = len(mutants)
         if limit and len(mutants) > limit:   # evenly spaced over the lines: an unbiased sample
             mutants = [mutants[round(i * (len(mutants) - 1) / (limit - 1))] for i in range(limit)] \
                 if limit > 1 else mutants[:1]
+        sample = len(mutants)
+        stillborn = 0
+        if path.suffix == ".c":
+            dead = _stillborn(source, [m.read_text() for m, _ in mutants])
+            stillborn = sum(dead)
+            mutants = [m for m, d in zip(mutants, dead) if not d]
+        known = {}   # (line, its tokens): kind
+        for key, kind in EQUIVALENT_C.get(source, {}).items():
+            at, _, text = key.partition(": ")
+            known[int(at), _code(".c", text)] = kind
+        kept = []
+        for mutant, line in mutants:
+            changed = (line, _code(".c", mutant.read_text().splitlines()[line - 1]))
+            if changed in known:
+                equivalent += 1
+                kinds[known[changed]] = kinds.get(known[changed], 0) + 1
+            else:
+                kept.append((mutant, line))
         command = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *tests, *pytest_args]
         clean = subprocess.run(command, cwd=copy, capture_output=True, text=True)
         if clean.returncode != 0:   # else every mutant would count as killed
             raise Unscorable(f"the tests {' '.join(tests + list(pytest_args))} fail on the unmutated "
                              f"copy: {(clean.stdout.strip().splitlines() or ['no output'])[-1]}")
-        for mutant, line in mutants:
+        for mutant, line in kept:
             path.write_bytes(mutant.read_bytes())
             r = subprocess.run(command, cwd=copy, capture_output=True, text=True)
             path.write_bytes(original)
@@ -182,7 +265,8 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
             else:
                 killed += 1
     return {"module": source, "killed": killed, "survived": survived, "survivors": survivors,
-            "total": len(mutants), "equivalent": equivalent}
+            "total": population, "sample": sample, "stillborn": stillborn, "equivalent": equivalent,
+            "equivalent_kinds": kinds, "same_code": same_code, "seconds": round(time.monotonic() - began)}
 
 
 def scored(score: dict) -> int:
@@ -195,10 +279,20 @@ def line(score: dict) -> str:
     n = scored(score)
     ratio = score["killed"] / n if n else float("nan")
     text = f"{score['module']}: killed / non-equivalent mutants = {score['killed']} / {n} = {ratio:.3f}"
+    if score.get("sample") is not None and score["sample"] < score["total"]:   # a sample (c_score)
+        low, high = wilson(score["killed"], n)
+        text += (f" (sample {score['sample']} of {score['total']} mutants; 95 % interval "
+                 f"{low:.3f}-{high:.3f})")
     if score.get("no_tests"):
         text += f" ({score['no_tests']} of them in code the tests do not run)"
+    if score.get("stillborn"):
+        text += f"; {score['stillborn']} not compiling left out"
     if score.get("equivalent"):
         text += f"; {score['equivalent']} equivalent left out"
+        if score.get("equivalent_kinds"):
+            text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(score["equivalent_kinds"].items())) + ")"
+    if score.get("seconds") is not None:
+        text += f"; {score['seconds']} s"
     return text
 
 
@@ -233,11 +327,20 @@ ALL_PYTHON = {
     # the property and hostile-input tests build our FMUs per module and run hypothesis: the fast file
     "esoservo/cosim/scenario.py": ["tests/test_mutants_scenario.py"],
 }
-ALL_C = {   # the files with checks, against the sanitized boundary tests and the state tests
-    "esoservo/fmi_layer/c/fmu_core.c": ["tests/test_boundaries_c.py"],
-    "esoservo/fmi_layer/c/fmu_states.c": ["tests/test_boundaries_c.py", "tests/test_saved_states.py"],
-    "esoservo/fmi_layer/c/physics_backend.c": ["tests/test_boundaries_c.py", "tests/test_native_errors.py"],
-    "plant_fmu/c/dcmotor.c": ["tests/test_boundaries_c.py", "tests/test_native_physics.py"],
+# the C files, each against the default tests that reach it, fastest (and most killing) first,
+# the sanitized boundary probe of one model and FMI version (the layer's code is one for all);
+# a sample of `limit` mutants evenly spaced over the file (a full run is a day: each mutant
+# rebuilds the native FMUs)
+_LAYER_TESTS = ["tests/test_mutants_c.py", "tests/test_boundaries_c.py", "tests/test_native_errors.py",
+                "tests/test_model_exchange.py"]
+_LAYER_K = "not test_boundaries_c or DCMotor-fmi2"
+ALL_C = {
+    "esoservo/fmi_layer/c/fmu_core.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 80},
+    "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
+    "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
+    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
+                                        "tests/test_native_errors.py"],
+                              "k": "not test_armature or c_derivatives or c_motor or c_step_bound", "limit": 70},
 }
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
@@ -384,6 +487,52 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
 }
 
 
+# Why a C survivor is equivalent in the native builds the C runs measure (Linux, the physics
+# backend), kind by kind (mutation_equivalents.md, "C")
+EQUIVALENT_C_KINDS = {
+    "platform": "code compiled only for another platform or compiler (Windows' _WIN32_WINNT, MSVC's "
+                "volatile accesses): the Linux build the tests load is the same binary",
+    "flag": "a flag or truth value set to another non-zero value: it is only read as a condition",
+    "stderr": "the changed path ends in backend_stderr, which writes nothing in a native build (a "
+              "native build never writes to the host's stderr), and returns what it returned",
+    "nowarning": "a comparison with Warning (> or >=) of a status that is never Warning: the "
+                 "physics backend and me_refresh return OK, Discard or Error only",
+    "nolog": "what only OK-status lines go through (their category, the category filter): a native "
+             "build logs no OK-status line",
+    "pythonbuild": "code only the Python builds run (core_backend_message: the Python side's lines; "
+                   "the decoder's branch for a build without its model's layout)",
+    "leak": "memory not freed (a list's first entry, the FMU states of a freed instance): nothing "
+            "a host sees changes (the sanitized runs do not look for leaks)",
+    "loopbound": "`i < n` made `i != n` in a loop that counts up from 0 by 1: it stops at the same i",
+    "roomy": "a buffer one byte shorter or larger that still holds its longest text (the repr of "
+             "a double is at most 24 characters) or all its values",
+    "unused": "an argument the physics backend ignores (backend_setup's tolerance) swapped with "
+              "another",
+}
+# The C survivors judged equivalent, by file: {"<line>: <the mutated line's text>" (compared as
+# C tokens): a kind of EQUIVALENT_C_KINDS}. An entry whose line moved (the file was edited) is not met: the
+# mutant then counts as a survivor until judged again.
+EQUIVALENT_C: dict[str, dict[str, str]] = {
+    "esoservo/fmi_layer/c/fmu_core.c": {
+        "7: #if defined(_WIN32) && (!defined(_WIN32_WINNT) || _WIN32_WINNT > 0x0600)": "platform",
+        "57: /*#define STORE_TOP(x, v) (*(volatile long *)&(x) = (v))*/": "platform",
+        "139: case CORE_OK: return \"\";": "nolog",
+        "166: if (w->n_categories == 1) return 1;": "nolog",
+        "201: if (status == CORE_ERROR || status == CORE_FATAL) w->logged_error = (1+1);": "flag",
+        "201: if (status <= CORE_ERROR || status == CORE_FATAL) w->logged_error = 1;": "pythonbuild",
+        "210: for (i = 1; i < w->n_categories; i++) free(w->categories[i]);": "leak",
+        "228: for (i = 0; i != n; i++) w->categories[i] = copy_text(categories[i] ? categories[i] : \"\");": "loopbound",
+        "261: /*if (!c) return NULL;*/": "stderr",
+        "300: /*dropped = st;*/": "leak",
+        "325: return -1;": "flag",
+        "407: char bt[40], bh[(40-1)], be[40], what[256];": "roomy",
+        "567: s = core_finish(w, call, backend_setup(w, tolerance, tolerance_defined, start, stop_defined, stop));": "unused",
+        "699: if (s >= CORE_WARNING) return s;": "nowarning",
+        "857: if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
+    },
+}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tool", nargs="?", choices=("python", "c"))
@@ -396,6 +545,7 @@ def main(argv=None) -> int:
     parser.add_argument("--all", action="store_true",
                         help=f"every module of ALL_PYTHON and ALL_C against its tests; exit 1 below {round(TARGET * 100)} %%")
     parser.add_argument("--all-python", action="store_true", help="every module of ALL_PYTHON (mutmut) only")
+    parser.add_argument("--all-c", action="store_true", help="every file of ALL_C (universalmutator) only")
     parser.add_argument("--keep", type=Path, help="Python: keep mutmut's copy of the checkout in this folder "
                         "(for `mutmut show NAME` there)")
     args = parser.parse_args(argv)
@@ -409,12 +559,13 @@ def main(argv=None) -> int:
 def _main(parser, args) -> int:
     needed = {"python": ["mutmut"], "c": ["mutate"]}.get(args.tool, [])
     needed = ["mutate"] if args.quick else ["mutmut", "mutate"] if args.all else ["mutmut"] if args.all_python else needed
+    needed = ["mutate"] if args.all_c else needed
     missing = [tool for tool in needed if not (BIN / tool).exists()]
     if missing:   # one line; --quick (a default test) is not a failure without the extra
         print(f"killed / non-equivalent mutants: nan ({' and '.join(missing)} not installed in {BIN}: "
               "pip install -e .[mutation])")
         return 0 if args.quick else 2
-    if args.tool and not args.quick and not args.all and not args.all_python:
+    if args.tool and not args.quick and not args.all and not args.all_python and not args.all_c:
         if not args.module or not (REPO / args.module).is_file():
             parser.error(f"module: {args.module!r} is not a file of the checkout {REPO} "
                          "(give a path relative to it, e.g. esoservo/runs/metrics.py)")
@@ -422,14 +573,19 @@ def _main(parser, args) -> int:
         if not args.tests or absent:
             parser.error(f"tests: {absent or 'none given'}: give test files of the checkout, e.g. "
                          "tests/test_metrics_windows.py")
-    if args.all or args.all_python:
-        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()]
-        scores += [c_score(m, t) for m, t in ALL_C.items()] if args.all else []
+    if args.all or args.all_python or args.all_c:
+        scores = [python_score(m, t) for m, t in ALL_PYTHON.items()] if not args.all_c else []
         low = 0
         for score in scores:
             print(line(score))
             for survivor in score.get("survivors", []):
                 print("  survived:", survivor)
+            low += scored(score) == 0 or score["killed"] / scored(score) < TARGET
+        for m, c in ALL_C.items() if args.all or args.all_c else ():   # each printed when scored: hours
+            score = c_score(m, c["tests"], limit=c.get("limit"), pytest_args=["-k", c["k"]] if c.get("k") else [])
+            print(line(score), flush=True)
+            for survivor in score["survivors"]:
+                print("  survived:", survivor, flush=True)
             low += scored(score) == 0 or score["killed"] / scored(score) < TARGET
         return 1 if low else 0
     if args.quick:
