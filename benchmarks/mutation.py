@@ -342,6 +342,8 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
         'esoservo.study.loader.x__nominal__mutmut_9': ("value = scenario.settings.get(key.split('.')[1])", 'guarded'),
         'esoservo.study.loader.x__nominal__mutmut_10': ("value = scenario.settings.get(key.rsplit('.', 1)[1])", 'guarded'),
         'esoservo.study.loader.x__nominal__mutmut_12': ("value = scenario.settings.get(key.split('.', 2)[1])", 'guarded'),
+        # workspace.load reads dict(overrides or {})
+        'esoservo.study.loader.xǁ_Loaderǁpoints__mutmut_18': ('content = scenario_content(load_point_scenario(self.scenario, None, self.native, self.fmus))', 'default'),
     },
     "esoservo/cosim/scenario.py": {
         'esoservo.cosim.scenario.xǁ_Loaderǁinstance__mutmut_92': ("if key != 'XXinterfaceXX' and key in table:", 'twice'),

@@ -539,9 +539,9 @@ def test_diverge_limits(base):
     assert load(base, W0, scenario="no_ref.toml").diverge == {"controller.z1": 1.0}
     s = load(base, W0 + '[diverge]\n"plant.omega" = 1e-9\n"reference.x1d - plant.theta" = 2\n')
     assert s.diverge == {"plant.omega": 1e-9, "reference.x1d - plant.theta": 2}
-    for bad in ("0", "-1.0", "true", '"1"'):
-        assert mistakes(base, W0 + f'[diverge]\n"plant.omega" = {bad}\n') == [
-            f"diverge.plant.omega: needs a limit > 0, got {eval(bad.replace('true', 'True'))!r}"]
+    for toml, value in (("0", 0), ("-1.0", -1.0), ("true", True), ('"1"', "1")):
+        assert mistakes(base, W0 + f'[diverge]\n"plant.omega" = {toml}\n') == [
+            f"diverge.plant.omega: needs a limit > 0, got {value!r}"]
     assert mistakes(base, 'diverge = 3\n' + W0) == ['diverge: must be a table: "instance.variable" = limit']
     assert mistakes(base, W0 + '[diverge]\n"plant.omegaa" = 1.0\n') == [
         "diverge.plant.omegaa: " + OMEGAA]
@@ -559,9 +559,9 @@ def test_trace(base):
               "trace: unknown key 'point'; accepted: points, signals; did you mean points?"),
              ('[trace]\nsignals = ["plant.omegaa"]\n',
               "trace.signals: " + OMEGAA)]
-    for bad in ("1", "0", "2.0", "true"):
-        cases.append((f'[trace]\nsignals = ["plant.omega"]\npoints = {bad}\n',
-                      f"trace.points: needs an integer >= 2, got {eval(bad.replace('true', 'True'))!r}"))
+    for toml, value in (("1", 1), ("0", 0), ("2.0", 2.0), ("true", True)):
+        cases.append((f'[trace]\nsignals = ["plant.omega"]\npoints = {toml}\n',
+                      f"trace.points: needs an integer >= 2, got {value!r}"))
     for body, line in cases:
         assert mistakes(base, body + W0) == [line], body
 
@@ -584,10 +584,9 @@ def test_spec_limits_of_metrics(base):
     s = load(base, W0 + "[spec]\nrms_z1_after_5s = 1\nu_max = 1e-5\n")
     assert s.spec_limits == {"rms_z1_after_5s": 1.0, "u_max": 1e-5}
     assert type(s.spec_limits["rms_z1_after_5s"]) is float and s.run_spec is None
-    for bad in ("nan", "inf", "true", '"1"'):
-        assert mistakes(base, W0 + f"[spec]\nu_max = {bad}\n") == [
-            f"spec.u_max: needs a finite number (the metric's upper limit), got "
-            f"{ {'nan': math.nan, 'inf': math.inf, 'true': True, chr(34) + '1' + chr(34): '1'}[bad]!r}"]
+    for toml, value in (("nan", math.nan), ("inf", math.inf), ("true", True), ('"1"', "1")):
+        assert mistakes(base, W0 + f"[spec]\nu_max = {toml}\n") == [
+            f"spec.u_max: needs a finite number (the metric's upper limit), got {value!r}"]
     line = mistakes(base, W0 + "[spec]\nu_maxx = 1.0\n")[0]
     assert line.startswith("spec.u_maxx: unknown: neither a metric the study collects (max_abs_z1, ")
     assert line.endswith("nor a key of the run's spec (settling_time, max_error, max_chatter, max_voltage); "

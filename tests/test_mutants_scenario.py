@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from esoservo.cosim import CosimError, ConfigurationError, Scenario, ScenarioError, load_scenario
+from esoservo.cosim import CosimError, ConfigurationError, ScenarioError, load_scenario
 from esoservo.cosim import scenario as sc
 from esoservo.cosim.outdir import OutputError
 from test_mutants_loader import our_fmus
@@ -291,12 +291,12 @@ def test_merged():
 
 
 def test_the_chain_of_extends(tmp_path):
-    for bad in ("3", '""', '"  "'):
-        path = write(tmp_path, f"extends = {bad}\n")
+    for toml, value in (("3", 3), ('""', ""), ('"  "', "  ")):
+        path = write(tmp_path, f"extends = {toml}\n")
         with pytest.raises(ScenarioError) as e:
             load_scenario(path)
         assert str(e.value) == f"{path}: extends: needs the path of a scenario file, relative to this one, " \
-                               f"got {eval(bad)!r}"
+                               f"got {value!r}"
     path = write(tmp_path, 'extends = "none.toml"\n')
     with pytest.raises(ScenarioError) as e:
         load_scenario(path)
