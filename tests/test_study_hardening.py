@@ -141,7 +141,8 @@ def test_a_scheduler_address_that_is_an_http_server_is_one_line_within_the_timeo
                "--scheduler", address, timeout=90)
     lines = error_lines(done)
     assert done.returncode == 2 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    assert address in lines[0] and "within 10 s" in lines[0] and "HTTP server" in lines[0]
+    from esoservo.study.cluster import CONNECT_TIMEOUT
+    assert address in lines[0] and f"within {CONNECT_TIMEOUT:g} s" in lines[0] and "HTTP server" in lines[0]
     assert not (tmp_path / "out").exists()
 
 

@@ -9,7 +9,7 @@ import threading
 
 from esoservo.study.spec import StudyError
 
-CONNECT_TIMEOUT = 10.0           # s before a scheduler that does not answer is refused, in all
+CONNECT_TIMEOUT = 8.0            # s in all before a scheduler that does not answer is refused (the command: < 10 s)
 PROBE_TIME = 2.0                 # s of it kept for saying what answers there instead (_what_answers)
 
 
