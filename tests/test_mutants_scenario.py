@@ -538,8 +538,14 @@ def test_progress_keep_and_an_interruption_reach_the_run(tmp_path, motor, capsys
     def extra(result):
         os.kill(os.getpid(), signal.SIGINT)
         return {"x.txt": b"1"}
-    with pytest.raises(KeyboardInterrupt) as e:
-        sc.run_scenario(s, tmp_path / "sig", progress=False, extra_files=extra)
+    # Python's own SIGINT handler, as in a terminal (a process started in the background by a
+    # shell inherits SIGINT ignored, a handler of the caller's own that the run leaves alone)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt) as e:
+            sc.run_scenario(s, tmp_path / "sig", progress=False, extra_files=extra)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert e.value.time == 0.01 and sorted(os.listdir(tmp_path / "sig")) == ["result.csv", "run.json", "x.txt"]
 
 
