@@ -319,24 +319,32 @@ def test_restored_parameters_are_checked_as_exit_initialization_checks_them(nati
 
 
 def test_the_last_fmu_state_the_registry_holds_is_accepted_and_the_next_refused(natives, opened):
-    """4096 FMU states alive (fmu_core.c REGISTRY_SIZE, rules.TOO_MANY_STATES): the next get and
-    deserialize are Error with one line, the instance unchanged; freeing one makes room."""
-    import re
-    from esoservo.build.wrapper import LAYER_DIR
-    limit = int(re.search(r"#define REGISTRY_SIZE (\d+)", (LAYER_DIR / "fmu_core.c").read_text()).group(1))
+    """FMU states are made until one is refused (the registry's capacity: thousands): that get
+    and a deserialize are Error with rules.TOO_MANY_STATES naming the capacity, the instance
+    unchanged; freeing one makes room for exactly one."""
     inst = _cs(natives, opened, 2, "many_states")
     inst.initialize()
     data = _saved(inst, 2)
-    states = [inst.fmu.getFMUstate() for _ in range(limit)]
-    line = rules.TOO_MANY_STATES.format(instance=inst.name, limit=limit)
-    for call in (inst.fmu.getFMUstate, lambda: inst.fmu.deSerializeFMUstate(data)):
+    states = []
+    while len(states) < 100_000:
         before = len(inst.messages)
-        with pytest.raises(FMICallException):
-            call()
-        assert _new_lines(inst, before) == [line]
+        try:
+            states.append(inst.fmu.getFMUstate())
+        except FMICallException:
+            break
+    limit = len(states)
+    assert limit >= 1000
+    line = rules.TOO_MANY_STATES.format(instance=inst.name, limit=limit)
+    assert _new_lines(inst, before) == [line]
+    before = len(inst.messages)
+    with pytest.raises(FMICallException):
+        inst.fmu.deSerializeFMUstate(data)
+    assert _new_lines(inst, before) == [line]
     assert inst.step(1e-3) == OK
     inst.fmu.freeFMUstate(states.pop())
     states.append(inst.fmu.deSerializeFMUstate(data))
+    with pytest.raises(FMICallException):
+        inst.fmu.getFMUstate()
     inst.fmu.setFMUstate(states[-1])
     for state in states:
         inst.fmu.freeFMUstate(state)
@@ -495,3 +503,21 @@ def test_the_initial_current_is_i0_whenever_there_is_a_circuit(natives, opened, 
         inst = _cs(natives, opened, 2, f"circuit_{inductance}_{L}")
         inst.initialize(L=L, i0=0.5, R=1.0, kt=0.1, h_internal=1e-5)
         assert inst.get("i") == expected, (L, inst.errors())
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_me_values_after_initialization_are_checked_at_the_first_read(natives, opened, version):
+    """A motor started at omega0 = 1e308 (finite, accepted at exitInitializationMode): its
+    derivative der(omega) overflows to -inf; the first getDerivatives after initialization is
+    Error with the line naming it (rules.STEP_FAILED, NOT_FINITE), not an infinite result."""
+    from test_model_exchange import ME2, ME3
+    me = (ME2 if version == 2 else ME3)(natives[version], f"me_overflow{version}")
+    opened.append(me)
+    me.initialize(omega0=1e308, B=10.0)
+    before = len(me.messages)
+    with pytest.raises(FMICallException):
+        me.derivatives()
+    lines = _new_lines(me, before)
+    der = next(v for v in me.md.modelVariables if v.derivative is not None and v.derivative.name == "omega")
+    problem = rules.NOT_FINITE.format(causality=der.causality, name=der.name, value="-inf", unit=der.unit or "")
+    assert lines == [rules.STEP_FAILED.format(instance=me.name, time=0.0, problem=problem)], lines
