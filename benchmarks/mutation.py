@@ -438,6 +438,10 @@ EQUIVALENT_C_KINDS = {
              "a double is at most 24 characters) or all its values",
     "unused": "an argument the physics backend ignores (backend_setup's tolerance) swapped with "
               "another",
+    "ownbytes": "core_patch_machine's guard of the bytes the backend has just written (its magic, "
+                "its size): weakened, it still never refuses them",
+    "oom": "a path that runs only when malloc fails",
+    "overwritten": "an initial value every path overwrites before it is read",
 }
 # The C survivors judged equivalent, by file: {"<line>: <the mutated line's text>" (compared as
 # C tokens): a kind of EQUIVALENT_C_KINDS}. An entry whose line moved (the file was edited) is not met: the
@@ -459,6 +463,11 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "567: s = core_finish(w, call, backend_setup(w, tolerance, tolerance_defined, start, stop_defined, stop));": "unused",
         "699: if (s >= CORE_WARNING) return s;": "nowarning",
         "857: if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
+    },
+    "esoservo/fmi_layer/c/fmu_states.c": {
+        "18: if (!b || body < SAVED_HEADER_SIZE || memcmp(b, SAVED_MAGIC, 8) < 0 || saved_get_u32(b + 12) != body) return;": "ownbytes",
+        "18: if (!b || body < SAVED_HEADER_SIZE || (0==1)) return;": "ownbytes",
+        "183: int sound = saved_check_header(bytes, size, -1, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why,": "pythonbuild",
     },
 }
 

@@ -204,6 +204,8 @@ def test_serialized_states_are_the_layout_of_saved_state_and_restore_to_the_same
         assert content["t_end"] == {"instantiated": None, "initialization": 0.25, "step": 0.251,
                                     "terminated": 0.251, "eventMode": 0.5,
                                     "continuousTimeMode": 0.75}.get(name, content["t_end"]), (name, content)
+        assert content["start_time"] == {"initialization": 0.25, "step": 0.25, "terminated": 0.25, "eventMode": 0.5,
+                                         "continuousTimeMode": 0.5}.get(name, 0.0), (name, content["start_time"])
         assert (content["fields"] is None) == (name in ("instantiated", "initialization")), name
         remade = saved_state.encode(interface.MODEL_NAME, interface.VARIABLES, interface.SAVED, version,
                                     content["state"], content["start_time"], content["t_end"],
