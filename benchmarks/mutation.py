@@ -469,6 +469,11 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "18: if (!b || body < SAVED_HEADER_SIZE || (0==1)) return;": "ownbytes",
         "183: int sound = saved_check_header(bytes, size, -1, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why,": "pythonbuild",
     },
+    "esoservo/fmi_layer/c/physics_backend.c": {
+        "23: typedef struct { int has_model; double dx[MODEL_N_STATES + (1+1)]; } Block;": "roomy",
+        "52: if (w->backend < NULL) {": "oom",
+        "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
+    },
 }
 
 

@@ -285,7 +285,8 @@ def _default_step_problem(interface, **values):
 
 
 @pytest.mark.parametrize("version", (2, 3))
-@pytest.mark.parametrize("bad", [{"m": -1.0, "kf": -2.0}, {"h_internal": 1e-12}], ids=["table", "model"])
+@pytest.mark.parametrize("bad", [{"m": -1.0, "kf": -2.0}, {"h_internal": 1e-12}, {"L": 0.01, "R": 0.0, "kt": 0.0}],
+                         ids=["table", "model", "model_two"])
 def test_restored_parameters_are_checked_as_exit_initialization_checks_them(natives, opened, version, bad):
     """A checksum-valid state of a stepping motor with parameters the table refuses (two below
     their minimum: the layer's check) or the model refuses (a default step of 10^9 internal
@@ -300,7 +301,7 @@ def test_restored_parameters_are_checked_as_exit_initialization_checks_them(nati
         reference.initialize(**bad)
     prefix = rules.CANNOT_INITIALIZE.format(instance=reference.name, problem="")
     problems = [line[len(prefix):] for line in reference.errors() if line.startswith(prefix)]
-    assert len(problems) == len(bad), reference.errors()
+    assert len(problems) == min(len(bad), 2), reference.errors()
     if "h_internal" in bad:
         assert problems == [_default_step_problem(interface, **bad)]
     inst = _cs(natives, opened, version, f"restored{version}")
