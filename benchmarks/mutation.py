@@ -551,7 +551,7 @@ def _main(parser, args) -> int:
         print("  listed as equivalent but not found as that survivor (judge again):", name)
     print(json.dumps(score))
     if args.quick:   # the short mode is a test: every mutant of the window rule must be killed
-        return 0 if score["total"] >= 2 and score["killed"] == score["total"] else 1
+        return 0 if scored(score) >= 2 and score["killed"] == scored(score) else 1
     return 0
 
 
