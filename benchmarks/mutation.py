@@ -205,6 +205,9 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     compile is left out (stillborn), one of EQUIVALENT_C (by the line and its mutated text) too."""
     import time
     began = time.monotonic()
+    if Path(source).suffix == ".c" and Path(source).parts[0] != "esoservo":
+        raise Unscorable(f"{source}: the models' packages resolve to the checkout through the editable "
+                         "install, not to the copy the mutants are written in; only esoservo/ files are scored")
     wanted = _lines(lines)
     killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
@@ -333,10 +336,11 @@ ALL_C = {
     "esoservo/fmi_layer/c/fmu_core.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 80},
     "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
     "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
-    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
-                                        "tests/test_native_errors.py"],
-                              "k": "not test_armature or c_derivatives or c_motor or c_step_bound", "limit": 70},
 }
+# Not yet: the models' C (plant_fmu/c/dcmotor.c against test_native_physics, test_armature's C
+# cases and test_native_errors; controller_fmu/c, trajectory_fmu/c). Their packages are mapped
+# onto esoservo by the editable install, which resolves them to the checkout, not to the copy:
+# a mutant written in the copy is never compiled (a run scored 0 / 30). c_score refuses them.
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
