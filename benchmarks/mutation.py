@@ -1,5 +1,5 @@
 """Mutation testing with the field's tools: mutmut for a Python module, universalmutator (its
-`mutate` command) for a C file of the layer or a model; each run against the tests of that
+`mutate` command) for a C file of the layer (esoservo/fmi_layer/c); each run against the tests of that
 module, printing the score: killed / non-equivalent mutants, where the survivors listed in
 EQUIVALENT are left out and mutmut's "no tests" mutants (in functions the chosen tests never
 run) count as not killed; the other survivors are printed with the line they change.
