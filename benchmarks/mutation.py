@@ -1,5 +1,5 @@
 """Mutation testing with the field's tools: mutmut for a Python module, universalmutator (its
-`mutate` command) for a C file of the layer or a model; each run against the tests of that
+`mutate` command) for a C file of the layer (esoservo/fmi_layer/c); each run against the tests of that
 module, printing the score: killed / non-equivalent mutants, where the survivors listed in
 EQUIVALENT are left out and mutmut's "no tests" mutants (in functions the chosen tests never
 run) count as not killed; the other survivors are printed with the line they change.
@@ -205,6 +205,9 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     compile is left out (stillborn), one of EQUIVALENT_C (by the line and its mutated text) too."""
     import time
     began = time.monotonic()
+    if Path(source).suffix == ".c" and Path(source).parts[0] != "esoservo":
+        raise Unscorable(f"{source}: the models' packages resolve to the checkout through the editable "
+                         "install, not to the copy the mutants are written in; only esoservo/ files are scored")
     wanted = _lines(lines)
     killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
@@ -338,10 +341,11 @@ ALL_C = {
     "esoservo/fmi_layer/c/fmu_core.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 80},
     "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
     "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
-    "plant_fmu/c/dcmotor.c": {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
-                                        "tests/test_native_errors.py"],
-                              "k": "not test_armature or c_derivatives or c_motor or c_step_bound", "limit": 70},
 }
+# Not yet: the models' C (plant_fmu/c/dcmotor.c against test_native_physics, test_armature's C
+# cases and test_native_errors; controller_fmu/c, trajectory_fmu/c). Their packages are mapped
+# onto esoservo by the editable install, which resolves them to the checkout, not to the copy:
+# a mutant written in the copy is never compiled (a run scored 0 / 30). c_score refuses them.
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
@@ -510,6 +514,10 @@ EQUIVALENT_C_KINDS = {
              "a double is at most 24 characters) or all its values",
     "unused": "an argument the physics backend ignores (backend_setup's tolerance) swapped with "
               "another",
+    "ownbytes": "core_patch_machine's guard of the bytes the backend has just written (its magic, "
+                "its size): weakened, it still never refuses them",
+    "oom": "a path that runs only when malloc fails",
+    "overwritten": "an initial value every path overwrites before it is read",
 }
 # The C survivors judged equivalent, by file: {"<line>: <the mutated line's text>" (compared as
 # C tokens): a kind of EQUIVALENT_C_KINDS}. An entry whose line moved (the file was edited) is not met: the
@@ -531,6 +539,16 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "567: s = core_finish(w, call, backend_setup(w, tolerance, tolerance_defined, start, stop_defined, stop));": "unused",
         "699: if (s >= CORE_WARNING) return s;": "nowarning",
         "857: if (s >= CORE_WARNING) return core_finish(w, call, s);": "nowarning",
+    },
+    "esoservo/fmi_layer/c/fmu_states.c": {
+        "18: if (!b || body < SAVED_HEADER_SIZE || memcmp(b, SAVED_MAGIC, 8) < 0 || saved_get_u32(b + 12) != body) return;": "ownbytes",
+        "18: if (!b || body < SAVED_HEADER_SIZE || (0==1)) return;": "ownbytes",
+        "183: int sound = saved_check_header(bytes, size, -1, 0, FMI_RULE_MODEL_NAME, FMI_RULE_FMI_VERSION, &h, why,": "pythonbuild",
+    },
+    "esoservo/fmi_layer/c/physics_backend.c": {
+        "23: typedef struct { int has_model; double dx[MODEL_N_STATES + (1+1)]; } Block;": "roomy",
+        "52: if (w->backend < NULL) {": "oom",
+        "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
     },
 }
 
@@ -609,7 +627,7 @@ def _main(parser, args) -> int:
         print("  listed as equivalent but not found as that survivor (judge again):", name)
     print(json.dumps(score))
     if args.quick:   # the short mode is a test: every mutant of the window rule must be killed
-        return 0 if score["total"] >= 2 and score["killed"] == score["total"] else 1
+        return 0 if scored(score) >= 2 and score["killed"] == scored(score) else 1
     return 0
 
 
