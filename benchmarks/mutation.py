@@ -48,6 +48,15 @@ def copy_checkout(copy: Path) -> list[str]:
         if (REPO / name).is_file():
             (copy / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / name, copy / name)
+    # the packages pyproject.toml maps onto esoservo (esoservo.plant_fmu = plant_fmu/, ...): the
+    # editable install resolves them to the checkout; a link inside the copy's esoservo/ makes
+    # the copy's own folder the one imported (the import system looks there first)
+    import tomllib
+    mapped = tomllib.loads((copy / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    for package, folder in mapped.items():
+        top, _, name = package.partition(".")
+        if top == "esoservo" and name and not (copy / "esoservo" / name).exists():
+            (copy / "esoservo" / name).symlink_to(Path("..") / folder, target_is_directory=True)
     return files
 
 
@@ -205,9 +214,6 @@ def c_score(source: str, tests: list[str], lines: str | None = None, limit: int 
     compile is left out (stillborn), one of EQUIVALENT_C (by the line and its mutated text) too."""
     import time
     began = time.monotonic()
-    if Path(source).suffix == ".c" and Path(source).parts[0] != "esoservo":
-        raise Unscorable(f"{source}: the models' packages resolve to the checkout through the editable "
-                         "install, not to the copy the mutants are written in; only esoservo/ files are scored")
     wanted = _lines(lines)
     killed, survived, survivors, equivalent, kinds = 0, 0, [], 0, {}
     with tempfile.TemporaryDirectory(prefix="esoservo_mutate_") as tmp:
@@ -342,10 +348,13 @@ ALL_C = {
     "esoservo/fmi_layer/c/fmu_states.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
     "esoservo/fmi_layer/c/physics_backend.c": {"tests": _LAYER_TESTS, "k": _LAYER_K, "limit": 60},
 }
-# Not yet: the models' C (plant_fmu/c/dcmotor.c against test_native_physics, test_armature's C
-# cases and test_native_errors; controller_fmu/c, trajectory_fmu/c). Their packages are mapped
-# onto esoservo by the editable install, which resolves them to the checkout, not to the copy:
-# a mutant written in the copy is never compiled (a run scored 0 / 30). c_score refuses them.
+# the models' C: the physics probed against the Python physics bit for bit (test_native_physics,
+# test_armature's C cases), the model's checks (test_native_errors, test_mutants_c). Their
+# packages are mapped onto esoservo: copy_checkout links the copy's folders in (before that a
+# mutant written in the copy was never compiled: a run scored 0 / 30)
+ALL_C["plant_fmu/c/dcmotor.c"] = {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
+                                            "tests/test_native_errors.py", "tests/test_mutants_c.py"],
+                                  "k": None, "limit": 40}
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
