@@ -285,10 +285,13 @@ EQUIVALENT_KINDS = {
     "converged": "one more bisection step: 60 halvings of a grid step of margins (at most 0.1 % "
                  "in frequency at tune's shortest Ts, 1e-6 s) reach adjacent doubles after about "
                  "42, where a step changes nothing",
-    "tail": "the noise sums go on after the state has died out (below tolerance = 1e-9 of its "
-            "start: squares about 1e-18 of the first ones, under a double's resolution of the "
-            "sum): a later stop (a larger block or chunk of samples per product, a norm over "
-            "more states), the same sums",
+    "tail": "the impulse-response sums (impulse_energy, noise_energies) stop earlier or later "
+            "with the state at or below 1e-9 of its start (a check at other samples, a larger "
+            "block or chunk per product, a norm over more states, a dead system's later terms): "
+            "what it changes are squares about 1e-18 of the first ones, under a double's "
+            "resolution of the sum",
+    "dt": "python-control's dt=None (a time base not given) multiplied with a discrete system "
+          "takes its dt: the same system",
 }
 # The survivors judged equivalent, by module: {mutmut name: (its changed line, a kind of
 # EQUIVALENT_KINDS)}. A name whose mutant no longer changes that line (the function was edited)
@@ -340,6 +343,10 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
         'esoservo.tune.rules.x_binding_limit__mutmut_262': ('if floor >= room or room < 0:', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_272': ('needed = Ts * room / floor if room > 0 and floor >= 0 else Ts / 2.0', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_307': ('later = motor.settling_time + math.log(error / room) if error >= room else motor.settling_time', 'samevalue'),
+    },
+    "esoservo/tune/laws/ofceso.py": {
+        'esoservo.tune.laws.ofceso.x_floor_beta_hat0__mutmut_9': ("return float(f'{b:.2g}') if math.isfinite(b) and b >= 0.0 else 0.0", 'samevalue'),
+        'esoservo.tune.laws.ofceso.xǁOfcesoTuneǁgain_sets__mutmut_18': ('yield Gains(alpha=a, gamma=gamma, w0=w0)', 'default'),
     },
 }
 
