@@ -234,7 +234,7 @@ ALL_PYTHON = {
         "tests/test_tune_circuit.py::test_the_plant_with_the_circuit_is_the_motors_transfer_function",
         "tests/test_tune_circuit.py::test_the_plant_tends_to_the_rigid_one_as_the_inductance_vanishes",
         "tests/test_mutants_linear.py"],
-    "esoservo/tune/laws/ofceso.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
+    "esoservo/tune/laws/ofceso.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/ladrc.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/dofc.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/__init__.py": ["tests/test_mutants_laws.py"],
