@@ -290,9 +290,10 @@ EQUIVALENT_KINDS = {
             "block or chunk per product, a norm over more states, a dead system's later terms): "
             "what it changes are squares about 1e-18 of the first ones, under a double's "
             "resolution of the sum",
-    "blocksize": "how many samples simulate_blocks takes per block (33 for 32, its default for "
-                 "the one given): the same recursion exactly, to rounding (tests/"
-                 "test_tune_screening.py: blocks of 1, 7 and 32 agree with python-control)",
+    "blocksize": "how many samples one block takes (simulate_blocks' 33 for 32, its default for "
+                 "the one given; simulate_many's inputs 2049 at a time for 2048): the same "
+                 "recursion, to rounding (tests/test_tune_screening.py: blocks of 1, 7 and 32 "
+                 "agree with python-control)",
     "dt": "python-control's dt=None (a time base not given) multiplied with a discrete system "
           "takes its dt: the same system",
 }

@@ -288,6 +288,8 @@ def test_every_simulation_path_with_the_circuit_is_python_controls_forced_respon
     assert all(close(a, b) for a, b in zip(yd[0], unloaded))
     _, _, _, z1_free = linear.simulate(law, GAIN_SETS[0], EXAMPLE, TS, sine, stop, armature=CIRCUIT)
     assert close(z1_free, unloaded[2])
+    _, ym = linear.simulate_many(law, GAIN_SETS[:1], EXAMPLE, TS, r, stop, armature=CIRCUIT)
+    assert all(close(a, b) for a, b in zip(ym[0], unloaded))
 
 
 def test_the_batched_loop_and_its_noise_with_the_circuit():
