@@ -406,3 +406,17 @@ def test_impulse_energy_in_closed_form_for_a_tiny_input_and_at_the_sample_cap():
     N = 400_000
     want = math.sqrt(d * d + (c * b) ** 2 * (1.0 - p ** (2 * N)) / (1.0 - p * p))
     assert linear.impulse_energy(slow) == pytest.approx(want, rel=1e-9, abs=0.0)
+
+
+def test_margins_of_an_integrator_behind_three_samples_two_phase_crossovers_above_one():
+    """L(z) = k/(z^3 (z - 1)): angle -pi/2 - 3.5 w Ts, -180 deg (mod 360) at w Ts = pi/7 and
+    5 pi/7, |L| = k/(2 sin(w Ts/2)) there: both crossings give a gain above 1 at k = 0.1; the
+    gain margin is the smaller, and there is no margin below 1."""
+    Ts, k = 1e-3, 0.1
+    L = ct.ss(ct.tf([k], [1.0, -1.0, 0.0, 0.0, 0.0], Ts))
+    m = linear.margins(L)
+    g1, g2 = (2.0 * math.sin(x / 2.0) / k for x in (math.pi / 7.0, 5.0 * math.pi / 7.0))
+    assert 1.0 < g1 < g2
+    assert m["gain_margin"] == pytest.approx(g1, rel=1e-9)
+    assert m["phase_crossover"] == pytest.approx(math.pi / (7.0 * Ts), rel=1e-9)
+    assert m["gain_margin_low"] == 0.0 and math.isnan(m["phase_crossover_low"])
