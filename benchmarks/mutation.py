@@ -276,7 +276,8 @@ EQUIVALENT_KINDS = {
                 "complex numbers (the frequencies of exp(1j*w*Ts)): the same values",
     "square": "a square matrix's shape[1] read for its shape[0] (a state matrix, A^i)",
     "unread": "a value made and never read: extra keys of a dict read only at 'ABCD', a second "
-              "right-hand side identical to the first of which only the first column is read",
+              "right-hand side identical to the first of which only the first column is read, "
+              "one more power A^(M+1) than the block uses",
     "axis": "axis=+1 for axis=-1 of a 2-D array, or np.diff's axis dropped (its default is the "
             "last axis): the same axis",
     "labels": "einsum's subscripts in upper case: labels are letters of either case, the same "
@@ -294,6 +295,8 @@ EQUIVALENT_KINDS = {
                  "the one given; simulate_many's inputs 2049 at a time for 2048): the same "
                  "recursion, to rounding (tests/test_tune_screening.py: blocks of 1, 7 and 32 "
                  "agree with python-control)",
+    "optimize": "einsum's optimize flag changed (True, False, None: how it orders one "
+                "contraction): the same products, to rounding",
     "dt": "python-control's dt=None (a time base not given) multiplied with a discrete system "
           "takes its dt: the same system",
 }
