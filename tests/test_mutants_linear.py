@@ -197,7 +197,8 @@ def test_analyze_gives_each_figure_of_its_definition(law, gains, nominal, armatu
     assert a.bandwidth == ref["bandwidth"] and math.isfinite(a.bandwidth)
     assert a.noise_to_u_peak == pytest.approx(ref["noise_peak"], rel=1e-9)
     m = linear.margins(ref["L"])
-    for name in ("gain_margin", "phase_crossover", "gain_margin_low", "phase_margin", "crossover"):
+    for name in ("gain_margin", "phase_crossover", "gain_margin_low", "phase_crossover_low", "phase_margin",
+                 "crossover"):
         assert getattr(a, name) == pytest.approx(m[name], rel=1e-9, nan_ok=True), name
     assert a.gain_margin_db == pytest.approx(20.0 * math.log10(m["gain_margin"]), rel=1e-12)
     u, du = linear.noise_gains(law, gains, nominal, TS, armature)
