@@ -329,7 +329,7 @@ ALL_PYTHON = {
         "tests/test_tune_circuit.py::test_the_plant_with_the_circuit_is_the_motors_transfer_function",
         "tests/test_tune_circuit.py::test_the_plant_tends_to_the_rigid_one_as_the_inductance_vanishes",
         "tests/test_mutants_linear.py"],
-    "esoservo/tune/laws/ofceso.py": ["tests/test_mutants_laws.py", "tests/test_mutants_tune.py"],
+    "esoservo/tune/laws/ofceso.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/ladrc.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/dofc.py": ["tests/test_mutants_laws.py"],
     "esoservo/tune/laws/__init__.py": ["tests/test_mutants_laws.py"],
@@ -400,7 +400,8 @@ EQUIVALENT_KINDS = {
                 "complex numbers (the frequencies of exp(1j*w*Ts)): the same values",
     "square": "a square matrix's shape[1] read for its shape[0] (a state matrix, A^i)",
     "unread": "a value made and never read: extra keys of a dict read only at 'ABCD', a second "
-              "right-hand side identical to the first of which only the first column is read",
+              "right-hand side identical to the first of which only the first column is read, "
+              "one more power A^(M+1) than the block uses",
     "axis": "axis=+1 for axis=-1 of a 2-D array, or np.diff's axis dropped (its default is the "
             "last axis): the same axis",
     "labels": "einsum's subscripts in upper case: labels are letters of either case, the same "
@@ -409,10 +410,20 @@ EQUIVALENT_KINDS = {
     "converged": "one more bisection step: 60 halvings of a grid step of margins (at most 0.1 % "
                  "in frequency at tune's shortest Ts, 1e-6 s) reach adjacent doubles after about "
                  "42, where a step changes nothing",
-    "tail": "the noise sums go on after the state has died out (below tolerance = 1e-9 of its "
-            "start: squares about 1e-18 of the first ones, under a double's resolution of the "
-            "sum): a later stop (a larger block or chunk of samples per product, a norm over "
-            "more states), the same sums",
+    "tail": "the impulse-response sums (impulse_energy, noise_energies) stop earlier or later "
+            "with the state at or below 1e-9 of its start (a check at other samples, a larger "
+            "block or chunk per product, a norm over more states, a dead system's later terms): "
+            "what it changes are squares about 1e-18 of the first ones, under a double's "
+            "resolution of the sum",
+    "blocksize": "how many samples one block takes (simulate_blocks' 33 for 32, its default for "
+                 "the one given; simulate_many's inputs 2049 at a time for 2048): the same "
+                 "recursion, to rounding (tests/test_tune_screening.py: blocks of 1, 7 and 32 "
+                 "agree with python-control)",
+    "period": "(p - 180) % 360 for (p + 180) % 360: arguments one period apart, the same angle",
+    "optimize": "einsum's optimize flag changed (True, False, None: how it orders one "
+                "contraction): the same products, to rounding",
+    "dt": "python-control's dt=None (a time base not given) multiplied with a discrete system "
+          "takes its dt: the same system",
 }
 # The survivors judged equivalent, by module: {mutmut name: (its changed line, a kind of
 # EQUIVALENT_KINDS)}. A name whose mutant no longer changes that line (the function was edited)
@@ -464,6 +475,75 @@ EQUIVALENT: dict[str, dict[str, tuple[str, str]]] = {
         'esoservo.tune.rules.x_binding_limit__mutmut_262': ('if floor >= room or room < 0:', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_272': ('needed = Ts * room / floor if room > 0 and floor >= 0 else Ts / 2.0', 'guarded'),
         'esoservo.tune.rules.x_binding_limit__mutmut_307': ('later = motor.settling_time + math.log(error / room) if error >= room else motor.settling_time', 'samevalue'),
+    },
+    "esoservo/tune/linear.py": {
+        'esoservo.tune.linear.x__powers__mutmut_10': ('out[:, 0] = np.eye(A.shape[2])', 'square'),
+        'esoservo.tune.linear.x__refine__mutmut_1': ('def f(f, lo, hi, steps=61):', 'converged'),
+        'esoservo.tune.linear.x_analyze__mutmut_143': ("return Analysis(law=law, Ts=Ts, stable=stable, spectral_radius=radius, gain_margin=gm, gain_margin_db=20.0 * math.log10(gm) if math.isfinite(gm) or True else gm, phase_crossover=mg['phase_crossover'], gain_margin_low=mg['gain_margin_low'], phase_crossover_low=mg['phase_crossover_low'], phase_margin=mg['phase_margin'], crossover=mg['crossover'], bandwidth=bw, peak_sensitivity=float(S[i]), peak_sensitivity_freq=float(w[i]), noise_to_u_peak=nu_peak, noise_to_u_rms=u_rms, noise_to_du_rms=du_rms)", 'samevalue'),
+        'esoservo.tune.linear.x_analyze__mutmut_74': ("bw = float(w[below[0]]) if len(below) and T[0] >= 1.0 / math.sqrt(2.0) else float('NAN')", 'case'),
+        'esoservo.tune.linear.x_analyze__mutmut_81': ("nan = float('NAN')", 'case'),
+        'esoservo.tune.linear.x_closed_loop__mutmut_22': ('n_k = Ak.shape[1]', 'square'),
+        'esoservo.tune.linear.x_closed_loop_batch__mutmut_10': ('Ap, Bp, Cp = (np.asarray(x, dtype=None) for x in (P.A, P.B, P.C))', 'promoted'),
+        'esoservo.tune.linear.x_closed_loop_batch__mutmut_12': ('Ap, Bp, Cp = (np.asarray(x) for x in (P.A, P.B, P.C))', 'promoted'),
+        'esoservo.tune.linear.x_closed_loop_batch__mutmut_16': ("out = {m: [] for m in 'XXABCDXX'}", 'unread'),
+        'esoservo.tune.linear.x_closed_loop_batch__mutmut_29': ('n_k = Ak.shape[1]', 'square'),
+        'esoservo.tune.linear.x_difference__mutmut_6': ('return ct.ss([[0.0]], [[1.0]], [[-1.0]], [[1.0]], None) * sys', 'dt'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_32': ('if k / 256 == 0 and np.linalg.norm(x) < 1e-09 * scale:', 'tail'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_33': ('if k % 257 == 0 and np.linalg.norm(x) < 1e-09 * scale:', 'tail'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_34': ('if k % 256 != 0 and np.linalg.norm(x) < 1e-09 * scale:', 'tail'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_35': ('if k % 256 == 1 and np.linalg.norm(x) < 1e-09 * scale:', 'tail'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_37': ('if k % 256 == 0 and np.linalg.norm(x) <= 1e-09 * scale:', 'tail'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_4': ('A, B, C, D = (np.asarray(x, dtype=None) for x in (sys.A, sys.B, sys.C, sys.D))', 'promoted'),
+        'esoservo.tune.linear.x_impulse_energy__mutmut_6': ('A, B, C, D = (np.asarray(x) for x in (sys.A, sys.B, sys.C, sys.D))', 'promoted'),
+        'esoservo.tune.linear.x_margins__mutmut_115': ('p = (p - 180.0) % 360.0 - 180.0', 'period'),
+        'esoservo.tune.linear.x_margins__mutmut_24': ("nan, inf = (float('NAN'), float('inf'))", 'case'),
+        'esoservo.tune.linear.x_margins__mutmut_27': ("nan, inf = (float('nan'), float('INF'))", 'case'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_103': ('dh = np.diff(np.concatenate([previous[:, None], h], axis=1))', 'axis'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_135': ('norms = np.linalg.norm(states, axis=None)', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_137': ('norms = np.linalg.norm(states)', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_139': ('live = ~np.any(norms < tolerance * scale[:, None], axis=1)', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_140': ('live |= ~np.any(norms < tolerance * scale[:, None], axis=1)', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_146': ('live &= ~np.any(norms <= tolerance * scale[:, None], axis=1)', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_18': ("P = np.einsum('BN,BINK->BIK', c, _powers(A, block))", 'labels'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_25': ('AM = np.linalg.matrix_power(A, block) if n_sys or True else A', 'empty'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_53': ('chunk = 65', 'tail'),
+        'esoservo.tune.linear.x_noise_energies__mutmut_80': ("h = np.einsum('bin,bjn->bji', P, states).reshape(n_sys, -2)", 'infer'),
+        'esoservo.tune.linear.x_plant__mutmut_39': ('return ct.c2d(ct.ss(A, Bm, [[1.0, 0.0, 0.0]], [[0.0, 0.0]]), Ts)', 'default'),
+        'esoservo.tune.linear.x_plant__mutmut_73': ('return ct.c2d(ct.ss(A, Bm, [[1.0, 0.0]], [[0.0, 0.0]]), Ts)', 'default'),
+        'esoservo.tune.linear.x_response__mutmut_11': ('w = np.atleast_1d(np.asarray(w))', 'promoted'),
+        'esoservo.tune.linear.x_response__mutmut_18': ('n = A.shape[1]', 'square'),
+        'esoservo.tune.linear.x_response__mutmut_3': ('A, B, C, D = (np.asarray(x, dtype=None) for x in (sys.A, sys.B, sys.C, sys.D))', 'promoted'),
+        'esoservo.tune.linear.x_response__mutmut_32': ('x = np.linalg.solve(M, np.broadcast_to(B[:, :1].astype(None), (len(w), n, 1)))', 'promoted'),
+        'esoservo.tune.linear.x_response__mutmut_33': ('x = np.linalg.solve(M, np.broadcast_to(B[:, :2].astype(complex), (len(w), n, 1)))', 'guarded'),
+        'esoservo.tune.linear.x_response__mutmut_34': ('x = np.linalg.solve(M, np.broadcast_to(B[:, :1].astype(complex), (len(w), n, 2)))', 'unread'),
+        'esoservo.tune.linear.x_response__mutmut_36': ('return (C[:2] @ x)[:, 0, 0] + D[0, 0]', 'guarded'),
+        'esoservo.tune.linear.x_response__mutmut_5': ('A, B, C, D = (np.asarray(x) for x in (sys.A, sys.B, sys.C, sys.D))', 'promoted'),
+        'esoservo.tune.linear.x_response__mutmut_9': ('w = np.atleast_1d(np.asarray(w, dtype=None))', 'promoted'),
+        'esoservo.tune.linear.x_simulate_batch__mutmut_2': ('def f(law, gains_list, nominal, Ts, reference, stop_time: float, load: float=0.0, outputs=(0, 1, 2), batch: int=33, block: int=32, armature=None):', 'batch'),
+        'esoservo.tune.linear.x_simulate_batch__mutmut_3': ('def f(law, gains_list, nominal, Ts, reference, stop_time: float, load: float=0.0, outputs=(0, 1, 2), batch: int=32, block: int=33, armature=None):', 'blocksize'),
+        'esoservo.tune.linear.x_simulate_batch__mutmut_31': ('for first in range(0, len(gains_list)):', 'batch'),
+        'esoservo.tune.linear.x_simulate_batch__mutmut_60': ('out[first:first + len(A)] = simulate_blocks(A, B, C, D, w, outputs)', 'blocksize'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_1': ('def f(A, B, C, D, w, outputs=(0, 1, 2), block: int=33) -> np.ndarray:', 'blocksize'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_106': ("Y = np.einsum('bkn,bnj->bkj', CA.reshape(n_sys, block * p, n), X, optimize=None)", 'optimize'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_110': ("Y = np.einsum('bkn,bnj->bkj', CA.reshape(n_sys, block * p, n), X)", 'optimize'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_112': ("Y = np.einsum('BKN,BNJ->BKJ', CA.reshape(n_sys, block * p, n), X, optimize=True)", 'labels'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_120': ("Y = np.einsum('bkn,bnj->bkj', CA.reshape(n_sys, block * p, n), X, optimize=False)", 'optimize'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_31': ('Apow = _powers(A, block + 2)', 'unread'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_47': ("G = np.einsum('BLNK,BKM->BNLM', Apow[:, block - 1::-1], B).reshape(n_sys, n, block * m)", 'labels'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_83': ("CA = np.einsum('BPN,BINK->BIPK', C, Apow[:, :block])", 'labels'),
+        'esoservo.tune.linear.x_simulate_blocks__mutmut_92': ("H = np.einsum('BIPN,BNM->BIPM', CA, B)", 'labels'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_101': ("Bw = np.einsum('BIJ,KJ->KBI', B, w[start:start + block])", 'labels'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_111': ("Dw = np.einsum('BIJ,KJ->KBI', D, w[start:start + block])", 'labels'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_2': ('def f(law, gains_list, nominal, Ts, reference, stop_time: float, load: float=0.0, batch: int=65, block: int=2048, armature=None):', 'batch'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_3': ('def f(law, gains_list, nominal, Ts, reference, stop_time: float, load: float=0.0, batch: int=64, block: int=2049, armature=None):', 'blocksize'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_35': ('for first in range(0, len(gains_list)):', 'batch'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_52': ("A, B, C, D = (np.stack([np.asarray(getattr(s, m), dtype=None) for s in systems]) for m in 'ABCD')", 'promoted'),
+        'esoservo.tune.linear.x_simulate_many__mutmut_54': ("A, B, C, D = (np.stack([np.asarray(getattr(s, m)) for s in systems]) for m in 'ABCD')", 'promoted'),
+        'esoservo.tune.linear.x_spectral_radii__mutmut_9': ('return np.max(np.abs(np.linalg.eigvals(A)), axis=+1) if len(A) else np.zeros(0)', 'axis'),
+    },
+    "esoservo/tune/laws/ofceso.py": {
+        'esoservo.tune.laws.ofceso.x_floor_beta_hat0__mutmut_9': ("return float(f'{b:.2g}') if math.isfinite(b) and b >= 0.0 else 0.0", 'samevalue'),
+        'esoservo.tune.laws.ofceso.xǁOfcesoTuneǁgain_sets__mutmut_18': ('yield Gains(alpha=a, gamma=gamma, w0=w0)', 'default'),
     },
     # guarded: _nominal reads keys variable() accepted ("simulation." and one name, no other dot);
     # a Study whose trace is no dict is refused before it is read

@@ -197,7 +197,8 @@ def test_analyze_gives_each_figure_of_its_definition(law, gains, nominal, armatu
     assert a.bandwidth == ref["bandwidth"] and math.isfinite(a.bandwidth)
     assert a.noise_to_u_peak == pytest.approx(ref["noise_peak"], rel=1e-9)
     m = linear.margins(ref["L"])
-    for name in ("gain_margin", "phase_crossover", "gain_margin_low", "phase_margin", "crossover"):
+    for name in ("gain_margin", "phase_crossover", "gain_margin_low", "phase_crossover_low", "phase_margin",
+                 "crossover"):
         assert getattr(a, name) == pytest.approx(m[name], rel=1e-9, nan_ok=True), name
     assert a.gain_margin_db == pytest.approx(20.0 * math.log10(m["gain_margin"]), rel=1e-12)
     u, du = linear.noise_gains(law, gains, nominal, TS, armature)
@@ -288,6 +289,8 @@ def test_every_simulation_path_with_the_circuit_is_python_controls_forced_respon
     assert all(close(a, b) for a, b in zip(yd[0], unloaded))
     _, _, _, z1_free = linear.simulate(law, GAIN_SETS[0], EXAMPLE, TS, sine, stop, armature=CIRCUIT)
     assert close(z1_free, unloaded[2])
+    _, ym = linear.simulate_many(law, GAIN_SETS[:1], EXAMPLE, TS, r, stop, armature=CIRCUIT)
+    assert all(close(a, b) for a, b in zip(ym[0], unloaded))
 
 
 def test_the_batched_loop_and_its_noise_with_the_circuit():
@@ -404,3 +407,17 @@ def test_impulse_energy_in_closed_form_for_a_tiny_input_and_at_the_sample_cap():
     N = 400_000
     want = math.sqrt(d * d + (c * b) ** 2 * (1.0 - p ** (2 * N)) / (1.0 - p * p))
     assert linear.impulse_energy(slow) == pytest.approx(want, rel=1e-9, abs=0.0)
+
+
+def test_margins_of_an_integrator_behind_three_samples_two_phase_crossovers_above_one():
+    """L(z) = k/(z^3 (z - 1)): angle -pi/2 - 3.5 w Ts, -180 deg (mod 360) at w Ts = pi/7 and
+    5 pi/7, |L| = k/(2 sin(w Ts/2)) there: both crossings give a gain above 1 at k = 0.1; the
+    gain margin is the smaller, and there is no margin below 1."""
+    Ts, k = 1e-3, 0.1
+    L = ct.ss(ct.tf([k], [1.0, -1.0, 0.0, 0.0, 0.0], Ts))
+    m = linear.margins(L)
+    g1, g2 = (2.0 * math.sin(x / 2.0) / k for x in (math.pi / 7.0, 5.0 * math.pi / 7.0))
+    assert 1.0 < g1 < g2
+    assert m["gain_margin"] == pytest.approx(g1, rel=1e-9)
+    assert m["phase_crossover"] == pytest.approx(math.pi / (7.0 * Ts), rel=1e-9)
+    assert m["gain_margin_low"] == 0.0 and math.isnan(m["phase_crossover_low"])
