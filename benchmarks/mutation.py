@@ -167,6 +167,7 @@ def _stillborn(source: str, texts: list[str]) -> list[bool]:
     refuses is not one a test could kill (universalmutator's own compile check, done for the
     sample only)."""
     import shutil as _shutil
+    from esoservo.base.cc import CFLAGS
     from esoservo.build.native import native_sources
     model, gcc, nm = _c_model(source), _shutil.which("gcc"), _shutil.which("nm")
     if model is None or gcc is None or nm is None:
@@ -176,7 +177,7 @@ def _stillborn(source: str, texts: list[str]) -> list[bool]:
 
     def defined(folder: Path, text: str):
         (folder / name).write_text(text)
-        if subprocess.run([gcc, "-c", "-O0", "-std=c99", "-I.", name, "-o", "m.o"], cwd=folder,
+        if subprocess.run([gcc, "-c", *CFLAGS, "-I.", name, "-o", "m.o"], cwd=folder,   # the build's flags
                           capture_output=True).returncode != 0:
             return None
         listed = subprocess.run([nm, "-g", "--defined-only", "m.o"], cwd=folder, capture_output=True, text=True)

@@ -35,8 +35,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 # IEEE double arithmetic in the Python's operation order: no fused multiply-add, no fast-math
+# (a non-void function that can end without its return value is refused: undefined behaviour)
 CFLAGS = ("-O2", "-fno-fast-math", "-ffp-contract=off", "-std=c99", "-Wall", "-Wextra",
-          "-fvisibility=hidden")
+          "-Werror=return-type", "-fvisibility=hidden")
 # the binaries of our FMUs: the FMI layer, the backend and the model are separate files, and a
 # call crosses three of them; link-time optimization inlines across them, and -O3 inlines and
 # unrolls more (the arithmetic is the same: CFLAGS hold for every function). A compiler or
