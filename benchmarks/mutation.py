@@ -354,8 +354,9 @@ ALL_C = {
 # packages are mapped onto esoservo: copy_checkout links the copy's folders in (before that a
 # mutant written in the copy was never compiled: a run scored 0 / 30)
 ALL_C["plant_fmu/c/dcmotor.c"] = {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
-                                            "tests/test_native_errors.py", "tests/test_mutants_c.py"],
-                                  "k": None, "limit": 40}
+                                            "tests/test_native_errors.py", "tests/test_mutants_c.py",
+                                            "tests/test_boundaries_c.py"],   # UBSan: the generator's bounds
+                                  "k": _LAYER_K, "limit": 30}
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
