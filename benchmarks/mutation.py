@@ -357,6 +357,12 @@ ALL_C["plant_fmu/c/dcmotor.c"] = {"tests": ["tests/test_native_physics.py", "tes
                                             "tests/test_native_errors.py", "tests/test_mutants_c.py",
                                             "tests/test_boundaries_c.py"],   # UBSan: the generator's bounds
                                   "k": _LAYER_K, "limit": 30}
+_MODEL_TESTS = ["tests/test_native_physics.py", "tests/test_native_errors.py", "tests/test_mutants_c.py",
+                "tests/test_boundaries_c.py"]
+ALL_C["controller_fmu/c/esocontroller.c"] = {"tests": _MODEL_TESTS, "k": "not test_boundaries_c or ESOController-fmi2",
+                                             "limit": 20}
+ALL_C["trajectory_fmu/c/trajectory.c"] = {"tests": _MODEL_TESTS, "k": "not test_boundaries_c or ESOController-fmi2",
+                                          "limit": 20}
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
@@ -609,6 +615,8 @@ EQUIVALENT_C_KINDS = {
                 "its size): weakened, it still never refuses them",
     "oom": "a path that runs only when malloc fails",
     "overwritten": "an initial value every path overwrites before it is read",
+    "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
+             "takes such a parameter as a pointer, the size is no part of its type",
 }
 # The C survivors judged equivalent, by file: {"<line>: <the mutated line's text>" (compared as
 # C tokens): a kind of EQUIVALENT_C_KINDS}. An entry whose line moved (the file was edited) is not met: the
@@ -640,6 +648,10 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "23: typedef struct { int has_model; double dx[MODEL_N_STATES + (1+1)]; } Block;": "roomy",
         "52: if (w->backend < NULL) {": "oom",
         "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
+    },
+    "trajectory_fmu/c/trajectory.c": {
+        "6: static void paper(double t, double out[0])": "decay",
+        "51: void trajectory_at(const TrajectorySettings *s, double t, double out[(3-1)])": "decay",
     },
 }
 
