@@ -104,8 +104,7 @@ def internal_steps(v, dt: float) -> tuple[float, str]:
 
 
 def advance(motor: DCMotor, v, t: float, dt: float) -> str | None:
-    if not dt > 0.0:
-        return f"communication step {dt} s must be > 0"
+    # dt is finite and > 0: the layer's step rule (rules.step_problem) refuses any other first
     if not dt / motor.h_internal <= MOST_STEPS:   # the step count must be an integer (nan is not)
         return (f"communication step {dt!r} s is more than 2**53 internal steps of h_internal = "
                 f"{motor.h_internal!r} s")

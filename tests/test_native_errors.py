@@ -13,6 +13,7 @@ from conftest import FMI2_DISCARD, FMI2_ERROR, FMI2_OK, Instance
 from esoservo.controller_fmu import interface as controller_interface
 from esoservo.fmi_layer import rules
 from esoservo.plant_fmu import interface as plant_interface
+from esoservo.trajectory_fmu import interface as trajectory_interface
 from conftest import native_fmu
 
 
@@ -76,13 +77,19 @@ def _exit_initialization(instance):
     return FMI2_OK
 
 
-@pytest.mark.parametrize("model,interface,bad", [
-    ("DCMotor", plant_interface, dict(m=0.0, l2=-700.0, h_internal=-1e-5, encoder_counts=-3)),
-    ("DCMotor", plant_interface, dict(kf=math.nan, h_smooth=math.inf, noise_std=-0.1)),
-    ("ESOController", controller_interface, dict(law=5, Ts=0.0, m_nom=-0.02, gamma=-1.0)),
-    ("ESOController", controller_interface, dict(saturate=True, u_min=3.0, u_max=1.0)),
+@pytest.mark.parametrize("model,interface,bad,n_lines", [
+    ("DCMotor", plant_interface, dict(m=0.0, l2=-700.0, h_internal=-1e-5, encoder_counts=-3), 3),
+    ("DCMotor", plant_interface, dict(kf=math.nan, h_smooth=math.inf, noise_std=-0.1), 3),
+    ("ESOController", controller_interface, dict(law=5, Ts=0.0, m_nom=-0.02, gamma=-1.0), 3),
+    ("ESOController", controller_interface, dict(saturate=True, u_min=3.0, u_max=1.0), 1),
+    # values the table accepts and the model's own check refuses: one line each, no more
+    ("DCMotor", plant_interface, dict(m=0.0), 1),
+    ("DCMotor", plant_interface, dict(m=0.0, kf=0.0, h_internal=0.0), 3),
+    ("ESOController", controller_interface, dict(m_nom=0.0, kf_nom=0.0), 2),
+    ("ESOController", controller_interface, dict(Ts=1e-3, beta_leakage=1000.0), 1),   # beta_leakage*Ts = 1
+    ("Trajectory", trajectory_interface, dict(shape=2, duration=0.0), 1),
 ])
-def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, model, interface, bad):
+def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, model, interface, bad, n_lines):
     inst = open_native(model, name="bad")
     inst.fmu.setupExperiment(startTime=0.0)
     inst.set(**bad)
@@ -95,10 +102,23 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     errors = [text for status, _, text in inst.messages if status == "Error"]
     # what the table declares (every build's C layer), else the model's own check
     assert errors == expected
+    assert len(errors) == n_lines   # one line per value at fault, counted here by hand
     # state error: doStep is refused with the contract's line, getters still work
     assert inst.step(2e-4) == FMI2_ERROR
     assert inst.messages[-1][2] == rules.call_refusal("bad", "fmi2DoStep", "error", 2)
     inst.get(inst.outputs()[0])
+
+
+@pytest.mark.parametrize("model,values", [
+    ("ESOController", dict(Ts=1e-3, beta_leakage=999.0)),    # beta_leakage*Ts = 0.999 < 1 (1000.0: refused above)
+    ("ESOController", dict(Ts=0.1, beta_leakage=2.0)),       # the product, not the difference, is bounded
+    ("Trajectory", dict(shape=1, duration=0.0)),             # a duration matters to shape 2 only
+    ("DCMotor", dict(L=0.0, R=0.0, kt=0.0)),                 # R, kt matter with a circuit only
+])
+def test_values_next_to_the_models_own_bounds_are_accepted(open_native, model, values):
+    inst = open_native(model, name="near")
+    inst.initialize(**values)
+    assert inst.step(0.1) == FMI2_OK and not inst.errors()
 
 
 def test_non_finite_input_is_discard_and_changes_nothing(open_native):

@@ -55,8 +55,7 @@ def internal_steps(v, dt: float) -> tuple[float, None]:
 
 
 def advance(clock: _Clock, v, t: float, dt: float) -> str | None:
-    if not (dt > 0.0 and math.isfinite(dt)):
-        return f"communication step {dt} s must be > 0"
+    # dt is finite and > 0: the layer's step rule (rules.step_problem) refuses any other first
     clock.t = t + dt
     return None
 

@@ -93,12 +93,7 @@ void model_create(ModelState *m, const Values *v, double start_time)
 
 int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size)
 {
-    if (!(dt > 0.0)) {
-        char text[40];
-        py_repr(dt, text, sizeof text);
-        snprintf(problem, size, "communication step %s s must be > 0", text);
-        return 1;
-    }
+    /* dt is finite and > 0: the layer's step rule (fmu_core.c step_refusal) refuses any other first */
     if (!(dt / m->motor.h_internal <= MOST_STEPS)) {   /* interface.MOST_STEPS: (long) of it is defined */
         char text[40], h_text[40];
         py_repr(dt, text, sizeof text);

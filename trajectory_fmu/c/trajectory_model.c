@@ -40,13 +40,8 @@ void model_create(ModelState *m, const Values *v, double start_time)
 
 int model_advance(ModelState *m, const Values *v, double t, double dt, char *problem, size_t size)
 {
-    (void)v;
-    if (!(dt > 0.0 && isfinite(dt))) {
-        char text[40];
-        py_repr(dt, text, sizeof text);
-        snprintf(problem, size, "communication step %s s must be > 0", text);
-        return 1;
-    }
+    (void)v; (void)problem; (void)size;
+    /* dt is finite and > 0: the layer's step rule (fmu_core.c step_refusal) refuses any other first */
     m->t = t + dt;
     return 0;
 }
