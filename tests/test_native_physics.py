@@ -103,7 +103,9 @@ def test_gauss_sequence_equals_random_gauss(lib):
 LAW_CASES = [("OFCESO", False, {}), ("DOFC", False, {}), ("PID", False, {}), ("OFCESO", True, {}),
              ("PID", True, {}), ("OFCESO", False, dict(beta_leakage=40.0)),
              ("OFCESO", True, dict(beta_leakage=3.0, beta_dead_zone=2e-5)),
-             ("OFCESO", False, dict(beta_dead_zone=1e-4)), ("LADRC", False, {}), ("LADRC", True, {}),
+             ("OFCESO", False, dict(beta_dead_zone=1e-4)),
+             # no adaptation (gamma = 0, its declared minimum) with leakage: no sigma/gamma division
+             ("OFCESO", False, dict(gamma=0.0, beta_leakage=40.0)), ("LADRC", False, {}), ("LADRC", True, {}),
              ("LADRC", False, dict(w0=2500.0, wc=400.0, b0=180.0))]
 
 
