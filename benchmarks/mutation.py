@@ -615,6 +615,13 @@ EQUIVALENT_C_KINDS = {
                 "its size): weakened, it still never refuses them",
     "oom": "a path that runs only when malloc fails",
     "overwritten": "an initial value every path overwrites before it is read",
+    "tie": "a strict comparison made non-strict (or the reverse) where both branches give the same "
+           "value at the tie (max(x, 0.0) at x = 0.0: 0.0 either way)",
+    "tablefirst": "a model's check weakened only for values the variable table refuses before the model "
+                  "is asked (fmu_core.c checks every declared minimum and finiteness first: a Ts below 0 "
+                  "or not finite never reaches model_check)",
+    "room": "a bound on model_check's room for problems, which physics_backend.c always gives as "
+            "MAX_PROBLEMS - 1 = 15 (model.h): Trajectory's one check is not near it, changed it is not reached",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -648,6 +655,13 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "23: typedef struct { int has_model; double dx[MODEL_N_STATES + (1+1)]; } Block;": "roomy",
         "52: if (w->backend < NULL) {": "oom",
         "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
+    },
+    "controller_fmu/c/ofceso.c": {
+        "14: before = 0.0 >= before ? 0.0 : before;": "tie",
+        "16: now = 0.0 >= now ? 0.0 : now;": "tie",
+    },
+    "trajectory_fmu/c/trajectory_model.c": {
+        "19: if (max_problems < (1+1)) return 0;": "room",
     },
     "trajectory_fmu/c/trajectory.c": {
         "6: static void paper(double t, double out[0])": "decay",

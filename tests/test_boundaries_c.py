@@ -328,8 +328,9 @@ def _report(model, version, tmp_path_factory):
 import pytest  # noqa: E402  (the probe above runs without pytest's collection)
 
 MODELS = ("DCMotor", "ESOController", "Trajectory")
-# the core's code is one for every model; Trajectory (no inputs, no generator) in the slow set
-CASES = [pytest.param((m, v), id=f"{m}-fmi{v}", marks=[pytest.mark.slow] if m == "Trajectory" else [])
+# the core's code is one for every model; Trajectory (no inputs, no generator) for FMI 3.0 in the
+# slow set (its FMI 2.0 build stays: the sanitizer sees its model's own buffers, e.g. the outputs')
+CASES = [pytest.param((m, v), id=f"{m}-fmi{v}", marks=[pytest.mark.slow] if (m, v) == ("Trajectory", 3) else [])
          for v in (2, 3) for m in MODELS]
 
 
