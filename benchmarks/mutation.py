@@ -635,7 +635,8 @@ EQUIVALENT_C_KINDS = {
                   "is asked (fmu_core.c checks every declared minimum and finiteness first: a Ts below 0 "
                   "or not finite never reaches model_check)",
     "room": "a bound on model_check's room for problems, which physics_backend.c always gives as "
-            "MAX_PROBLEMS - 1 = 15 (model.h): Trajectory's one check is not near it, changed it is not reached",
+            "at least 1 (model_check: MAX_PROBLEMS - 1 = 15, model.h; model_me_check: what is left of "
+            "MAX_PROBLEMS, asked only while some is): a guard for no room is never reached",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -673,6 +674,12 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
     "controller_fmu/c/ofceso.c": {
         "14: before = 0.0 >= before ? 0.0 : before;": "tie",
         "16: now = 0.0 >= now ? 0.0 : now;": "tie",
+    },
+    "plant_fmu/c/dcmotor_model.c": {
+        '40: const char *names[2] = {"R", "kt"}, *units[(2+1)] = {"Ohm", "N.m/A"};': "roomy",
+        "43: if (n < max_problems && !(values[k] != 0.0)) {": "tablefirst",   # R, kt: minimum 0.0
+        "98: char text[(40+1)], h_text[40];": "roomy",
+        "198: if ((0==1) || !(v->noise_std > 0.0)) return 0;": "room",
     },
     "trajectory_fmu/c/trajectory_model.c": {
         "19: if (max_problems < (1+1)) return 0;": "room",

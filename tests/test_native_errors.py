@@ -88,6 +88,10 @@ def _exit_initialization(instance):
     ("ESOController", controller_interface, dict(m_nom=0.0, kf_nom=0.0), 2),
     ("ESOController", controller_interface, dict(Ts=1e-3, beta_leakage=1000.0), 1),   # beta_leakage*Ts = 1
     ("Trajectory", trajectory_interface, dict(shape=2, duration=0.0), 1),
+    # the armature circuit: R, kt > 0 with L > 0; both steps beyond RK4's bound 2.785*L/R = 2.785e-4 s
+    ("DCMotor", plant_interface, dict(L=1e-3, R=0.0, kt=0.0), 2),
+    ("DCMotor", plant_interface, dict(L=1e-3, R=10.0, kt=0.05, h_internal=1e-3, h_smooth=5e-4), 2),
+    ("DCMotor", plant_interface, dict(L=1e-3, R=10.0, kt=0.05, h_internal=1e-5, h_smooth=5e-4), 1),
 ])
 def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, model, interface, bad, n_lines):
     inst = open_native(model, name="bad")
@@ -119,6 +123,21 @@ def test_values_next_to_the_models_own_bounds_are_accepted(open_native, model, v
     inst = open_native(model, name="near")
     inst.initialize(**values)
     assert inst.step(0.1) == FMI2_OK and not inst.errors()
+
+
+@pytest.mark.parametrize("past", [False, True])
+def test_the_armature_steps_bound_is_accepted_and_the_next_double_refused(open_native, past):
+    values = _values(plant_interface, L=1e-3, R=10.0, kt=0.05)
+    bound = plant_interface.armature(values).step_bound()      # the Python physics' bound
+    h = math.nextafter(bound, math.inf) if past else bound
+    inst = open_native("DCMotor", name="rk4")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.set(L=1e-3, R=10.0, kt=0.05, h_internal=h, h_smooth=0.0)
+    inst.fmu.enterInitializationMode()
+    expected = plant_interface.check(_values(plant_interface, L=1e-3, R=10.0, kt=0.05, h_internal=h, h_smooth=0.0))
+    assert len(expected) == past     # the Python check refuses exactly the step past the bound
+    assert _exit_initialization(inst) == (FMI2_ERROR if past else FMI2_OK)
+    assert inst.errors() == [f"rk4: cannot initialize: {p}" for p in expected]
 
 
 def test_non_finite_input_is_discard_and_changes_nothing(open_native):
