@@ -636,7 +636,8 @@ EQUIVALENT_C_KINDS = {
                   "or not finite never reaches model_check)",
     "room": "a bound on model_check's room for problems, which physics_backend.c always gives as "
             "at least 1 (model_check: MAX_PROBLEMS - 1 = 15, model.h; model_me_check: what is left of "
-            "MAX_PROBLEMS, asked only while some is): a guard for no room is never reached",
+            "MAX_PROBLEMS, asked only while some is), more than a model's checks fill (ESOController's: 5 at "
+            "most): a guard for no room is never reached, `n < max` and `n != max` stop alike",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -680,6 +681,13 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "43: if (n < max_problems && !(values[k] != 0.0)) {": "tablefirst",   # R, kt: minimum 0.0
         "98: char text[(40+1)], h_text[40];": "roomy",
         "198: if ((0==1) || !(v->noise_std > 0.0)) return 0;": "room",
+    },
+    "controller_fmu/c/esocontroller_model.c": {
+        "37: if (n != max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {": "room",
+        # the room and the Ts guard dropped together: Ts = 0 gives 0 >= 1, a Ts < 0 or not finite is
+        # refused by the table first (tablefirst)
+        "49: if ((1==1) && v->beta_leakage * v->Ts >= 1.0) {": "room",
+        "107: char dt_text[40], end_text[40], start_text[(40+1)], ts_text[40];": "roomy",
     },
     "trajectory_fmu/c/trajectory_model.c": {
         "19: if (max_problems < (1+1)) return 0;": "room",

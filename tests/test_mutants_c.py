@@ -9,7 +9,8 @@ builds format the same templates), in the session's native builds (conftest.nati
 * FMI 3 nValues != nValueReferences: Error with rules.N_VALUES, nothing read or written;
 * NULL value references or values (n = 1): rules.REFS_OR_VALUES_NULL, the instance named first;
 * the Model Exchange event functions with NULL results: Error and rules.NULL_ARGUMENT naming
-  the argument.
+  the argument;
+* the controller's step of N samples: the N samples of N steps of Ts, bit for bit.
 """
 from __future__ import annotations
 
@@ -524,3 +525,27 @@ def test_me_values_after_initialization_are_checked_at_the_first_read(natives, o
     der = next(v for v in me.md.modelVariables if v.derivative is not None and v.derivative.name == "omega")
     problem = rules.NOT_FINITE.format(causality=der.causality, name=der.name, value="-inf", unit=der.unit or "")
     assert lines == [rules.STEP_FAILED.format(instance=me.name, time=0.0, problem=problem)], lines
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_a_step_of_n_samples_is_n_samples(tmp_path, version):
+    """ESOController: one communication step of 4*Ts takes the four samples that four steps of Ts
+    take (the controller's inputs held over the step), bit for bit; and not one sample only."""
+    fmu = native_fmu("ESOController", version, tmp_path)
+    inputs = dict(theta_meas=0.01, x1d=0.3, dx1d=0.2, ddx1d=-0.1)
+    opened = [(Instance if version == 2 else Instance3)(fmu, name=name) for name in ("long", "short", "one")]
+    try:
+        long, short, one = opened
+        for inst in opened:
+            inst.initialize(**inputs)
+        names = long.outputs()
+        Ts = long.get("Ts")
+        assert long.step(4 * Ts) == OK and one.step(Ts) == OK
+        for k in range(4):
+            assert short.step(Ts, t=k * Ts) == OK
+        assert long.get(*names) == short.get(*names)
+        assert long.get(*names) != one.get(*names)     # four samples are not one
+        assert long.errors() == short.errors() == []
+    finally:
+        for inst in reversed(opened):
+            inst.free()
