@@ -679,11 +679,13 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
     "plant_fmu/c/dcmotor_model.c": {
         '40: const char *names[2] = {"R", "kt"}, *units[(2+1)] = {"Ohm", "N.m/A"};': "roomy",
         "43: if (n < max_problems && !(values[k] != 0.0)) {": "tablefirst",   # R, kt: minimum 0.0
+        "54: char bound_text[40], L_text[(40-1)], R_text[40];": "roomy",
         "98: char text[(40+1)], h_text[40];": "roomy",
         "198: if ((0==1) || !(v->noise_std > 0.0)) return 0;": "room",
     },
     "controller_fmu/c/esocontroller_model.c": {
         "37: if (n != max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {": "room",
+        "37: if (n < max_problems && !(v->Ts != 0.0 && isfinite(v->Ts))) {": "tablefirst",   # Ts: minimum 0.0
         # the room and the Ts guard dropped together: Ts = 0 gives 0 >= 1, a Ts < 0 or not finite is
         # refused by the table first (tablefirst)
         "49: if ((1==1) && v->beta_leakage * v->Ts >= 1.0) {": "room",
