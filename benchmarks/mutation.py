@@ -638,6 +638,9 @@ EQUIVALENT_C_KINDS = {
             "at least 1 (model_check: MAX_PROBLEMS - 1 = 15, model.h; model_me_check: what is left of "
             "MAX_PROBLEMS, asked only while some is), more than a model's checks fill (ESOController's: 5 at "
             "most): a guard for no room is never reached, `n < max` and `n != max` stop alike",
+    "uncapped": "the parameter a model names for the work cap's line where its count of internal steps is "
+                "a constant 1.0 (Trajectory: one evaluation a step), never above the cap: never read",
+    "commutes": "two arguments swapped that are only added (t + dt: IEEE addition is commutative)",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -692,7 +695,13 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "107: char dt_text[40], end_text[40], start_text[(40+1)], ts_text[40];": "roomy",
     },
     "trajectory_fmu/c/trajectory_model.c": {
+        "17: char text[(40-1)];": "roomy",
         "19: if (max_problems < (1+1)) return 0;": "room",
+        "19: if (max_problems == 1) return 0;": "room",
+        "19: if (0==1) return 0;": "room",
+        "30: *parameter_vr = -1;": "uncapped",
+        "41: int model_advance(ModelState *m, const Values *v , double dt, double t, char *problem, size_t size)":
+            "commutes",
     },
     "trajectory_fmu/c/trajectory.c": {
         "6: static void paper(double t, double out[0])": "decay",
