@@ -641,6 +641,9 @@ EQUIVALENT_C_KINDS = {
     "uncapped": "the parameter a model names for the work cap's line where its count of internal steps is "
                 "a constant 1.0 (Trajectory: one evaluation a step), never above the cap: never read",
     "commutes": "two arguments swapped that are only added (t + dt: IEEE addition is commutative)",
+    "zeroterm": "a guard widened to where the term it guards is an exact zero (OFCESO's leakage at "
+                "beta_leakage = 0: x - Ts*(0/gamma)*d is x, bit for bit)",
+    "void": "a `(void)x;` statement dropped: it only tells the compiler an argument is unused",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -678,6 +681,10 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
     "controller_fmu/c/ofceso.c": {
         "14: before = 0.0 >= before ? 0.0 : before;": "tie",
         "16: now = 0.0 >= now ? 0.0 : now;": "tie",
+        "19: if (g->beta_leakage >= 0.0 && g->gamma > 0.0)": "zeroterm",
+        "19: if (g->beta_leakage > 0.-1 && g->gamma > 0.0)": "zeroterm",   # and beta_leakage's minimum 0.0
+        "19: if (g->beta_leakage > 0.0 && g->gamma != 0.0)": "tablefirst",   # gamma: minimum 0.0
+        "31: /*(void)y;*/": "void",
     },
     "plant_fmu/c/dcmotor_model.c": {
         '40: const char *names[2] = {"R", "kt"}, *units[(2+1)] = {"Ohm", "N.m/A"};': "roomy",

@@ -105,12 +105,17 @@ LAW_CASES = [("OFCESO", False, {}), ("DOFC", False, {}), ("PID", False, {}), ("O
              ("OFCESO", True, dict(beta_leakage=3.0, beta_dead_zone=2e-5)),
              ("OFCESO", False, dict(beta_dead_zone=1e-4)),
              # no adaptation (gamma = 0, its declared minimum) with leakage: no sigma/gamma division
-             ("OFCESO", False, dict(gamma=0.0, beta_leakage=40.0)), ("LADRC", False, {}), ("LADRC", True, {}),
+             ("OFCESO", False, dict(gamma=0.0, beta_leakage=40.0)),
+             # started off the reference (mu(0) != 0): |mu(0)| in (21), the integral from the second sample
+             ("OFCESO", False, dict(theta0=0.02)), ("PID", True, dict(theta0=-0.01)),
+             ("LADRC", False, {}), ("LADRC", True, {}),
              ("LADRC", False, dict(w0=2500.0, wc=400.0, b0=180.0))]
 
 
 @pytest.mark.parametrize("law,saturate,robust", LAW_CASES)
 def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
+    robust = dict(robust)
+    theta0 = robust.pop("theta0", 0.0)   # rad, the motor's start: the error at the first sample
     gains = Gains(Tf=1e-3 if law == "PID" and saturate else 0.0, beta_hat0=0.5, **robust)
     nominal = MotorParameters(m=0.021, B=9.5)
     limits = (-0.02, 0.22) if saturate else None
@@ -123,7 +128,7 @@ def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
                               *(limits or (0.0, 0.0)))
     out = np.zeros(7)
     traj = TrajectorySettings()
-    motor = DCMotor(MotorParameters(), Disturbance(f_const=1.0))
+    motor = DCMotor(MotorParameters(), Disturbance(f_const=1.0), theta0=theta0)
 
     def state():
         return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
@@ -133,6 +138,7 @@ def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
     py.start(motor.theta_meas, reference(ref))
     lib.probe_controller_start(c, motor.theta_meas, ref, out)
     assert list(out) == state()
+    assert (py.mu != 0.0) == (theta0 != 0.0 and law != "LADRC")
     clipped = 0
     for k in range(1, 5000):
         motor.advance((k - 1) * 2e-4, 2e-4, py.u)
