@@ -687,10 +687,14 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "31: /*(void)y;*/": "void",
     },
     "plant_fmu/c/dcmotor_model.c": {
+        "39: if (v->L != 0.0) {": "tablefirst",   # L: minimum 0.0
         '40: const char *names[2] = {"R", "kt"}, *units[(2+1)] = {"Ohm", "N.m/A"};': "roomy",
         "43: if (n < max_problems && !(values[k] != 0.0)) {": "tablefirst",   # R, kt: minimum 0.0
         "54: char bound_text[40], L_text[(40-1)], R_text[40];": "roomy",
         "98: char text[(40+1)], h_text[40];": "roomy",
+        "118: double x[(3+1)] = {m->motor.theta, m->motor.omega, m->motor.i}, dx[3];": "roomy",
+        "144: void model_mt_set(void *generator, const uint32_t words[0], int index, int has_gauss, double gauss)":
+            "decay",
         "198: if ((0==1) || !(v->noise_std > 0.0)) return 0;": "room",
     },
     "controller_fmu/c/esocontroller_model.c": {

@@ -10,7 +10,8 @@ builds format the same templates), in the session's native builds (conftest.nati
 * NULL value references or values (n = 1): rules.REFS_OR_VALUES_NULL, the instance named first;
 * the Model Exchange event functions with NULL results: Error and rules.NULL_ARGUMENT naming
   the argument;
-* the controller's step of N samples: the N samples of N steps of Ts, bit for bit.
+* the controller's step of N samples: the N samples of N steps of Ts, bit for bit;
+* DCMotor's di_dt output: the circuit's equation at the step's end (0 without a circuit).
 """
 from __future__ import annotations
 
@@ -549,3 +550,20 @@ def test_a_step_of_n_samples_is_n_samples(tmp_path, version):
     finally:
         for inst in reversed(opened):
             inst.free()
+
+
+@pytest.mark.parametrize("inductance", [0.0, 2e-3])
+def test_di_dt_is_the_circuits_equation_after_a_step(natives, opened, inductance):
+    """DCMotor's output di_dt after a step: L di/dt = u - R i - kt omega at the step's end (the
+    outputs i, omega and the held input u), 0 without a circuit (L = 0)."""
+    inst = _cs(natives, opened, 2, "circuit")
+    R, kt, u = 1.5, 0.05, 2.0
+    inst.initialize(L=inductance, R=R, kt=kt, i0=0.3, u=u)
+    for _ in range(3):
+        assert inst.step(1e-3) == OK
+    i, omega, di_dt = inst.get("i", "omega", "di_dt")
+    assert omega != 0.0
+    if inductance:
+        assert i != 0.3 and di_dt == pytest.approx((u - R * i - kt * omega) / inductance, rel=1e-12)
+    else:
+        assert (i, di_dt) == (0.0, 0.0)
