@@ -3,7 +3,7 @@ and a thin helper over fmpy's low-level FMU2Slave that captures the FMU's log.
 
 Fixtures
     fmus            {"DCMotor": Path, "ESOController": Path, "Trajectory": Path}, built
-                    once into a session tmp dir as `esoservo build` ships them: with the
+                    once per session (python_fmu) as `esoservo build` ships them: with the
                     C layer (the one C FMI layer, fmi_layer/c, over python_backend.c) in front
     scenario_dir    a session tmp copy of scenarios/ beside a fmus/ folder holding the
                     FMI 2 and FMI 3 builds, so tests never build into the repository
@@ -16,6 +16,8 @@ Helpers (importable as `from conftest import ...`)
     vendor_fmus_dir()  the folder or None;  VENDOR_ENV  the environment variable
     native_fmu(model, version, dest)   the native build, copied into dest (built once per
                        session and sources digest); all_native_fmus(dest, versions) every one
+    python_fmu(model, version, dest)   the same for the Python builds as shipped (the C layer
+                       in front); python_fmus(dest, version) every model, as build_all writes them
     Instance           one FMU instance with set/get by name and captured messages
     Instance3          the same over fmpy's FMU3Slave (FMI 3.0)
 """
@@ -75,7 +77,14 @@ def vendor_fmus() -> Path:
 # changes them gets a fresh build); the tests of the builder itself (reproducible, LTO,
 # platforms, concurrent builds) call esoservo.build.native directly.
 _NATIVE_BUILDS: dict = {}
-_NATIVE_CACHE: list = []
+_CACHE: list = []   # the one folder of the session's builds (made on first use)
+
+
+def _cache_dir() -> Path:
+    if not _CACHE:
+        _CACHE.append(Path(tempfile.mkdtemp(prefix="esoservo-build-cache-")))
+        atexit.register(shutil.rmtree, _CACHE[0], True)
+    return _CACHE[0]
 
 
 def native_fmu(model: str, version: int, dest_dir) -> Path:
@@ -87,10 +96,7 @@ def native_fmu(model: str, version: int, dest_dir) -> Path:
     digest = hashlib.sha256(repr(sorted(files.items())).encode()).hexdigest()
     key = (model, version, digest)
     if key not in _NATIVE_BUILDS:
-        if not _NATIVE_CACHE:
-            _NATIVE_CACHE.append(Path(tempfile.mkdtemp(prefix="esoservo-native-cache-")))
-            atexit.register(shutil.rmtree, _NATIVE_CACHE[0], True)
-        _NATIVE_BUILDS[key] = native.build_native_fmu(model, version, _NATIVE_CACHE[0] / digest[:16])
+        _NATIVE_BUILDS[key] = native.build_native_fmu(model, version, _cache_dir() / digest[:16])
     built = _NATIVE_BUILDS[key]
     dest = Path(dest_dir)
     dest.mkdir(parents=True, exist_ok=True)
@@ -103,19 +109,47 @@ def all_native_fmus(dest_dir, versions=(2, 3)) -> list[Path]:
             if v in spec.fmi_versions]
 
 
+# ---- Python builds, once per session -------------------------------------------------------
+# The same for the Python builds (pythonfmu, the C layer in front: 2 s each): two dozen modules
+# each building their own three cost two minutes of the default set. Keyed by
+# esoservo.build.stamp's sources digest (everything a build is made from); each use gets its own
+# copy, put in place as a build puts it (atomically), so a test that changes its file changes no
+# other test's. The tests of the builder itself (defaults, concurrent builds, stamps, no
+# compiler) call esoservo.build.python directly.
+_PYTHON_BUILDS: dict = {}
+
+
+def python_fmu(model: str, version: int, dest_dir) -> Path:
+    """The Python build of `model` for FMI `version` as `esoservo build` ships it, copied into
+    dest_dir under the builder's file name (what build_fmu / build_fmu3 return)."""
+    from esoservo.build import stamp
+    from esoservo.build.python import build_python_fmu, install_fmu, python_fmu_path
+    digest = stamp.sources_digest(model, version, "python")
+    key = (model, version, digest)
+    if key not in _PYTHON_BUILDS:
+        _PYTHON_BUILDS[key] = build_python_fmu(model, version, _cache_dir() / f"python-{digest[:16]}")
+    dest = python_fmu_path(model, version, dest_dir)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    return install_fmu(_PYTHON_BUILDS[key], dest)
+
+
+def python_fmus(dest_dir, version: int = 2) -> list[Path]:
+    """python_fmu of every model made for FMI `version`, as build_all / build_all3 write them."""
+    return [python_fmu(model, version, dest_dir) for model, spec in registry.MODELS.items()
+            if version in spec.fmi_versions]
+
+
 # ---- our FMUs ----------------------------------------------------------------------------
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build.python_fmi2 import build_fmu
     dest = tmp_path_factory.mktemp("fmus")
-    return {model: build_fmu(model, dest, native=True) for model in MODELS}
+    return {model: python_fmu(model, 2, dest) for model in MODELS}
 
 
 @pytest.fixture(scope="session")
 def fmus3(tmp_path_factory) -> dict[str, Path]:
-    from esoservo.build.python_fmi3 import build_fmu3
     dest = tmp_path_factory.mktemp("fmus3")
-    return {model: build_fmu3(model, dest, native=True) for model in MODELS}
+    return {model: python_fmu(model, 3, dest) for model in MODELS}
 
 
 def has_wrapper(fmu_path) -> bool:
@@ -345,8 +379,7 @@ atexit.register(shutil.rmtree, PROJECT, True)
 @pytest.fixture(scope="session")
 def scenario_dir(fmus) -> Path:
     """SCENARIOS, with the FMI 2 builds of `fmus` and FMI 3 builds in FMUS beside it."""
-    from esoservo.build.python_fmi3 import build_all3
     for path in fmus.values():
         shutil.copy2(path, FMUS / path.name)
-    build_all3(FMUS)
+    python_fmus(FMUS, 3)
     return SCENARIOS

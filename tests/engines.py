@@ -55,8 +55,8 @@ def native_tools_or_skip():
 
 def native_fmus(dest: Path) -> dict[str, Path]:
     native_tools_or_skip()
-    from esoservo.build.python_fmi2 import build_fmu
-    return {m: build_fmu(m, dest, native=True) for m in MODELS}
+    from conftest import python_fmu    # built once per session (conftest)
+    return {m: python_fmu(m, 2, dest) for m in MODELS}
 
 
 def case1_scenario(fmus: dict[str, Path], folder: Path, stop_time=2.0, algorithm="jacobi",

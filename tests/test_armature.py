@@ -292,9 +292,9 @@ def test_both_builds_refuse_alike(fmus, tmp_path):
     import json
     import subprocess
     import sys
-    from esoservo.build.native import build_native_fmu
+    from conftest import native_fmu
     answers = []
-    for fmu in (fmus["DCMotor"], build_native_fmu("DCMotor", 2, tmp_path)):
+    for fmu in (fmus["DCMotor"], native_fmu("DCMotor", 2, tmp_path)):
         r = subprocess.run([sys.executable, "-c", REFUSALS, str(fmu), str(Path(__file__).parent)],
                            capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
@@ -320,11 +320,11 @@ record = ["plant.theta", "plant.theta_true", "plant.omega", "plant.i", "controll
 # FMI 3.0 in the slow set: 11 s per variant, and the two versions share every line of the physics
 @pytest.mark.parametrize("base", ["case1_ofceso", pytest.param("case1_ofceso_fmi3", marks=pytest.mark.slow)])
 def test_python_build_equals_native_build_with_the_circuit(scenario_dir, tmp_path, base):
-    from esoservo.build.native import build_all_native
+    from conftest import all_native_fmus
     from esoservo.cosim import load_scenario, run_scenario
     from esoservo.runs.native_counterparts import use_native
     native_dir = tmp_path / "native"
-    build_all_native(native_dir)
+    all_native_fmus(native_dir)     # built once per session (conftest)
     path = scenario_dir / f"armature_{base}.toml"
     path.write_text(WITH_CURRENT.format(base=base))
     runs = []
@@ -377,14 +377,14 @@ def test_a_saved_state_with_the_circuit_moves_between_builds_bit_for_bit(fmus, t
     import json
     import subprocess
     import sys
-    from esoservo.build.native import build_native_fmu
+    from conftest import native_fmu
 
     def probe(fmu, action, file):
         r = subprocess.run([sys.executable, "-c", STATES, str(fmu), str(Path(__file__).parent), action,
                             str(file)], capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
         return json.loads(r.stdout.strip().splitlines()[-1])
-    builds = {"python": fmus["DCMotor"], "native": build_native_fmu("DCMotor", 2, tmp_path)}
+    builds = {"python": fmus["DCMotor"], "native": native_fmu("DCMotor", 2, tmp_path)}
     saved = {name: probe(fmu, "save", tmp_path / f"{name}.bin") for name, fmu in builds.items()}
     assert saved["python"] == saved["native"]              # the same bytes, the same run after
     assert bytes.fromhex(saved["python"]["after"][2]) != bytes(8)   # the current i is not zero

@@ -16,8 +16,8 @@ CASE = SCENARIOS / "case1_ofceso.toml"
 @pytest.fixture(scope="module")
 def paper_fmus():
     """The FMUs the shipped scenarios name, built where the tests' copy of them looks."""
-    from esoservo.build.python_fmi2 import build_all
-    return build_all(FMUS)
+    from conftest import python_fmus
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def test_checking_values_and_settings_loads_neither_fmpy_nor_the_master():

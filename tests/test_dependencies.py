@@ -30,9 +30,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from conftest import Instance, Instance3
+from conftest import Instance, Instance3, all_native_fmus
 from esoservo.build import ctables, description, structure
-from esoservo.build.native import build_all_native, native_path
+from esoservo.build.native import native_path
 from esoservo.controller_fmu.laws import LAWS
 from esoservo.fmi_layer.variables import Variable as V
 from esoservo.registry import MODELS
@@ -47,7 +47,7 @@ STEPS_BEFORE = 3          # doSteps of the default step before an input is set i
 @pytest.fixture(scope="module")
 def native_builds(tmp_path_factory):
     folder = tmp_path_factory.mktemp("native")
-    build_all_native(folder)
+    all_native_fmus(folder)    # built once per session (conftest)
     return folder
 
 

@@ -15,7 +15,6 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from esoservo.build.python_fmi2 import build_fmu
 from esoservo.registry import MODELS as REGISTRY
 from esoservo.build.python_fmi3 import build_fmu3
 from esoservo.verify.plain_loop import run_plain_loop
@@ -30,13 +29,10 @@ DISCARD, ERROR = 2, 3
 def fmus(tmp_path_factory):
     """{(model, 2 | 3): path}: every FMU built once as shipped (the C layer in front of
     pythonfmu / pythonfmu3), FMI 2 and FMI 3 in separate folders."""
+    from conftest import python_fmu    # built once per session (conftest)
     fmi2 = tmp_path_factory.mktemp("fmi2")
     fmi3 = tmp_path_factory.mktemp("fmi3")
-    built = {}
-    for model in MODELS:
-        built[model, 2] = build_fmu(model, fmi2)
-        built[model, 3] = build_fmu3(model, fmi3)
-    return built
+    return {(model, v): python_fmu(model, v, folder) for model in MODELS for v, folder in ((2, fmi2), (3, fmi3))}
 
 
 def _wrapped(path) -> bool:

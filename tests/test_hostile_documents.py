@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 MOTOR = ROOT / "esoservo" / "tune" / "motors" / "datasheet_motor.toml"
@@ -44,7 +44,7 @@ KIND = {"run": "scenario", "inspect": "scenario", "export-ssp": "scenario",
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 @pytest.fixture(autouse=True)

@@ -17,14 +17,14 @@ import pytest
 
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def esoservo(*args, cwd=ROOT):

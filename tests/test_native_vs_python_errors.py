@@ -74,13 +74,13 @@ def _answers(folder):
 
 
 def test_same_statuses_and_messages_as_the_python_builds(tmp_path):
-    from esoservo.build.python_fmi2 import build_fmu
+    from conftest import python_fmu    # built once per session (conftest)
     from esoservo.build import wrapper as native
     if not (native.find_tool("gcc") or native.find_tool("cc")):
         pytest.skip("no gcc: the Python builds would ship without the forwarding wrapper")
     python, natives = tmp_path / "python", tmp_path / "native"
     for model in MODELS:
-        build_fmu(model, python, native=True)
+        python_fmu(model, 2, python)
         native_fmu(model, 2, natives)
     expected, got = _answers(python), _answers(natives)
     assert sorted(got) == sorted(expected)

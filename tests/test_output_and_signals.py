@@ -20,7 +20,7 @@ import pytest
 from esoservo.cosim import read_csv
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 
 CASE = SCENARIOS / "case1_ofceso.toml"
 LONG = "simulation.stop_time=40"      # 200,000 steps: some seconds, longer than any test waits
@@ -28,7 +28,7 @@ LONG = "simulation.stop_time=40"      # 200,000 steps: some seconds, longer than
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def environment(tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import FMUS, SCENARIOS
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 from esoservo.cli import main
 from esoservo.cosim import load_scenario, read_csv
 from esoservo.cosim.errors import ScenarioError
@@ -22,7 +22,7 @@ STOP = "simulation.stop_time=0.3"
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def scenario(tmp_path, extra, name="spec.toml"):

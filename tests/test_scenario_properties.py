@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from esoservo.cosim import Scenario, ScenarioError, load_scenario
 from conftest import FMUS, SCENARIOS
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 from esoservo.runs.commandline import UsageError, parse_overrides
 
 CASE = SCENARIOS / "case1_ofceso.toml"
@@ -17,7 +17,7 @@ SETTINGS = settings(max_examples=150, deadline=None,
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def valid_text():

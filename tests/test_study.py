@@ -18,7 +18,7 @@ import pytest
 from esoservo import study as st
 from conftest import FMUS, SCENARIOS, STUDIES
 from conftest import REPO as ROOT
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 
 CASE1 = SCENARIOS / "case1_ofceso.toml"
 SHIPPED = sorted(STUDIES.glob("*.toml"))   # copies, beside the copied scenarios
@@ -26,7 +26,7 @@ SHIPPED = sorted(STUDIES.glob("*.toml"))   # copies, beside the copied scenarios
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def write_study(tmp_path, body, name="s.toml"):

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 from esoservo.cli import main
 from conftest import FMUS, SCENARIOS
 
@@ -16,7 +16,7 @@ CASE = SCENARIOS / "case1_ofceso.toml"
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def test_version(capsys):

@@ -11,7 +11,7 @@ import threading
 import pytest
 
 from esoservo import study as st
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 from conftest import REPO as ROOT
 from esoservo.cosim import ConfigurationError
 from esoservo.cosim.outdir import OutputFolder
@@ -21,7 +21,7 @@ from test_study import TINY, quiet, rows, write_study
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def cli(*args, timeout=120, memory=None):

@@ -7,14 +7,14 @@ import math
 import pytest
 
 from esoservo import study as st
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 from conftest import FMUS
 from test_study import quiet, write_study
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 # Ishigami: f = sin x1 + a sin^2 x2 + b x3^4 sin x1, x_i ~ U(-pi, pi); with a = 7, b = 0.1

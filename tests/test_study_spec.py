@@ -22,14 +22,14 @@ from esoservo.study.coverage import coverage, coverage_text, wilson
 from esoservo.study.store import counts, counts_text, repeats_text, spec_met
 from conftest import FMUS, SCENARIOS
 from conftest import REPO as ROOT
-from esoservo.build.python_fmi2 import build_all
+from conftest import python_fmus
 
 CASE1 = SCENARIOS / "case1_ofceso.toml"
 
 
 @pytest.fixture(scope="module", autouse=True)
 def paper_fmus():
-    return build_all(FMUS)
+    return python_fmus(FMUS)   # built once per session (conftest)
 
 
 def write_study(tmp_path, body, name="s.toml", scenario=CASE1):

@@ -31,14 +31,9 @@ MODELS = tuple(registry.MODELS)
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
     """{(model, version): FMU path}: FMI 2 and FMI 3 Python builds, as shipped (the C layer in front)."""
-    from esoservo.build.python_fmi2 import build_fmu
-    from esoservo.build.python_fmi3 import build_fmu3
+    from conftest import python_fmu    # built once per session (conftest)
     two, three = tmp_path_factory.mktemp("fmi2-python"), tmp_path_factory.mktemp("fmi3")
-    out = {}
-    for model in MODELS:
-        out[model, 2] = build_fmu(model, two)
-        out[model, 3] = build_fmu3(model, three)
-    return out
+    return {(model, v): python_fmu(model, v, folder) for model in MODELS for v, folder in ((2, two), (3, three))}
 
 
 class Fmi3Instance:
