@@ -22,9 +22,9 @@ from pathlib import Path
 
 from esoservo.cosim import run_scenario
 from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
-from esoservo.build.python_fmi2 import build_all
-from esoservo.base.paths import SCENARIOS as SCENARIO_DIR, fmu_dir
+from esoservo.base.paths import SCENARIOS as SCENARIO_DIR
 from esoservo.verify.plain_loop import paper_case, run_plain_loop
+from _our_fmus import current_fmus   # noqa: E402  (benchmarks/: the script's folder)
 from esoservo.servo.paper import TS
 
 SCENARIO = SCENARIO_DIR / "case1_ofceso.toml"
@@ -97,8 +97,7 @@ def main():
     args = parser.parse_args()
     if args.quick:
         args.seconds, args.full = 0.2, False
-    if not all((fmu_dir() / f"{m}.fmu").exists() for m in ("DCMotor", "ESOController", "Trajectory")):
-        build_all()
+    current_fmus(kinds=("python",))   # ./fmus: built there unless current (benchmarks/_our_fmus.py)
 
     n = int(round(args.seconds / TS))
     print(f"three-FMU loop, case 1 OFCESO, {n} macro steps of {TS * 1e3} ms")

@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from esoservo.base import paths
-from esoservo.build.native import build_all_native
 from esoservo.runs.native_counterparts import use_native
 from esoservo.base import cc
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink, native_csv_rows
 from esoservo.runs.workspace import load as load_scenario
+from _our_fmus import current_fmus   # benchmarks/: the script's folder
 
 # the writer as it was: one PyOS_double_to_string (David Gay's dtoa) per number
 PYOS_WRITER = rb"""
@@ -67,9 +67,7 @@ int64_t pyos_rows(const double *data, int64_t rows, int64_t columns, char *out) 
 
 def case2_rows(seconds, project):
     shutil.copytree(paths.SCENARIOS, project / "scenarios")
-    build_all_native(project / "fmus" / "native", versions=(2,))
-    from esoservo.build.python_fmi2 import build_all
-    build_all(project / "fmus")
+    current_fmus(project / "fmus")   # ./fmus's (built there unless current), copied into the project
     scenario = use_native(load_scenario(project / "scenarios" / "case2_ofceso.toml",
                                         {"simulation.stop_time": repr(seconds)}))
     values = run_scenario(scenario, progress=False).values

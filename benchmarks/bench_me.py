@@ -35,6 +35,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests"))
 from me_fmus import build_me_fmu, fmpy_replay  # noqa: E402  (our ME test FMUs; fmpy's ME driver)
+from _our_fmus import current_fmus  # noqa: E402  (benchmarks/: the script's folder)
 
 from esoservo.cosim import System, fmufile, simulate  # noqa: E402
 
@@ -243,7 +244,7 @@ def main() -> int:
         fmus = {m: build_me_fmu(m, 2, tmp / "me") for m in ("BouncingBall", "VanDerPol")}
         print(f"Model Exchange in the master ({load()})")
 
-        numbers, why = case1(seconds, tmp / "fmus")
+        numbers, why = case1(seconds, current_fmus(tmp / "fmus"))   # ./fmus's, built unless current
         print(f"case 1 OFCESO, {seconds:g} s, native builds, plant ME vs CS:")
         if numbers is None:
             print(f"  skipped: {why}")

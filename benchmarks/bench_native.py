@@ -19,8 +19,8 @@ and the master's former Python loop and Python CSV formatter measured in the sam
 (tests/loop_oracle.py, CsvSink.write_rows), in this process (wall and CPU seconds, and where
 they go: the stepping, the sinks, the rest) and as the command `esoservo run
 scenarios/case2_ofceso.toml --native` in a new process (its imports included). The load
-average is printed with them: other processes share the cores. Everything is built into a
-temporary project.
+average is printed with them: other processes share the cores. It runs in a temporary project,
+our FMUs copied into it from ./fmus (built there unless current: benchmarks/_our_fmus.py).
 
     python benchmarks/bench_native.py [--seconds 10] [--engine-seconds 1] [--no-case2] [--no-engines]
                                       [--repeats 3] [--quick]
@@ -44,13 +44,13 @@ from esoservo.controller_fmu.laws import Gains
 from esoservo.cosim import run_scenario
 from esoservo.cosim.result import CsvSink
 from esoservo.runs.workspace import load as load_scenario   # shipped scenarios, our FMUs in ./fmus
-from esoservo.build.python_fmi2 import build_all
-from esoservo.build.native import build_all_native, native_path
+from esoservo.build.native import native_path
 from esoservo.runs.native_counterparts import use_native
 from esoservo.runs.metrics import MetricsSink
 from esoservo.verify.plain_loop import run_plain_loop
 from esoservo.cosim.ssp_export import export_ssp
 from esoservo.plant_fmu.motor import Disturbance
+from _our_fmus import current_fmus   # benchmarks/: the script's folder
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from loop_oracle import python_loop  # noqa: E402  (the master's former loop, the baseline)
@@ -209,8 +209,7 @@ def main() -> int:
     if args.quick:
         args.seconds, args.repeats, args.no_case2, args.no_engines = 0.2, 1, True, True
     shutil.copytree(paths.SCENARIOS, SCENARIOS)
-    build_all(FMUS)
-    build_all_native(FMUS / "native", versions=(2,))
+    current_fmus(FMUS)   # ./fmus's (built there unless current), copied into the project
 
     for native in (False, True):       # warm-up: imports, FMU extraction and loading, caches
         master(0.1, native)

@@ -12,9 +12,9 @@ and ~0 maps per run.
                                     [--fmus DIR] [--python-only] [--fmi3] [--quick]
 
 --fmus: a folder with DCMotor.fmu, ESOController.fmu, Trajectory.fmu (with --fmi3:
-the names esoservo.build.python_fmi3 gives them) (default:
-built into a temporary folder: FMI 2 with the native forwarding wrapper unless
---python-only, or FMI 3 with --fmi3).
+the names esoservo.build.python_fmi3 gives them) (default: FMI 2 with the native forwarding
+wrapper unless --python-only, or FMI 3 with --fmi3, those of ./fmus, built there unless
+current, copied into a temporary folder; --python-only's are built there).
 """
 from __future__ import annotations
 
@@ -66,11 +66,16 @@ def one_run(system: System, steps: int) -> float:
 
 
 def build(folder: Path, native: bool, fmi3: bool = False) -> dict[str, Path]:
-    if fmi3:
-        from esoservo.build.python_fmi3 import build_fmu3
-        return {model: build_fmu3(model, folder) for model in MODELS}
+    """The three FMUs in `folder`: as shipped (./fmus's, built there unless current, copied in),
+    or without the wrapper (built here: never shipped, so never kept)."""
+    from esoservo.registry import fmu_file_name
+    if native or fmi3:
+        from _our_fmus import current_fmus
+        version = 3 if fmi3 else 2
+        current_fmus(folder, versions=(version,), kinds=("python",))
+        return {model: folder / fmu_file_name(model, version) for model in MODELS}
     from esoservo.build.python_fmi2 import build_fmu
-    return {model: build_fmu(model, folder, native=native) for model in MODELS}
+    return {model: build_fmu(model, folder, native=False) for model in MODELS}
 
 
 def soak(fmus: dict[str, Path], runs: int, every: int, steps: int, out=sys.stdout) -> list[tuple]:

@@ -16,7 +16,8 @@ what the study takes on an idle machine, whatever the load.
 
     python benchmarks/bench_sobol.py [--samples 256] [--workers 2] [--seconds 1] [--python] [--quick]
 
-It works in a temporary copy of the scenarios with freshly built FMUs (never in the repository).
+It works in a temporary copy of the scenarios with our FMUs copied from ./fmus (built there
+unless current: benchmarks/_our_fmus.py).
 """
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ metrics = ["rms(reference.x1d - plant.theta_true)", "max_abs_z1"]
 
 def main():
     from esoservo.base import paths
-    from esoservo.build.python_fmi2 import build_all
+    from _our_fmus import current_fmus
     from esoservo.study import load_study, run_point, run_study
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -86,7 +87,7 @@ def main():
     try:
         shutil.copytree(paths.SCENARIOS, work / "scenarios")
         (work / "studies").mkdir()
-        build_all(work / "fmus")
+        current_fmus(work / "fmus", kinds=("python",) if args.python else ("python", "native"))   # ./fmus's, built unless current
         path = work / "studies" / "sobol.toml"
         path.write_text(STUDY.format(seconds=args.seconds, samples=args.samples))
         study = load_study(path, native=not args.python)

@@ -24,9 +24,9 @@ import statistics
 import time
 from pathlib import Path
 
-from esoservo.build.python_fmi2 import build_all
 from esoservo.base.paths import STUDIES
 from esoservo.study import connect, load_study, run_point
+from _our_fmus import current_fmus   # benchmarks/: the script's folder
 
 STUDY = STUDIES / "monte_carlo.toml"
 
@@ -142,7 +142,7 @@ def main():
     args = ap.parse_args()
     if args.quick:
         args.seconds, args.points, args.repeat = 0.05, 4, 1
-    build_all()
+    current_fmus(kinds=("python", "native") if args.native else ("python",))   # ./fmus, built unless current
     study = load_study(STUDY, {"simulation.stop_time": repr(args.seconds)}, native=args.native)
     points = study.points[:args.points]
     print(f"{STUDY.name}, first {len(points)} points, {args.seconds:g} s simulated per run "

@@ -4,7 +4,8 @@ hour, against the master's former Python loop (tests/loop_oracle.py, the loop of
 "today") measured in the same run on the same cluster.
 
 The runs are the first --runs points of studies/monte_carlo.toml (plant parameters drawn
-within +-20 %, the three laws in turn), everything built into a temporary project. Prints:
+within +-20 %, the three laws in turn), in a temporary project (our FMUs copied into it from
+./fmus, built there unless current: benchmarks/_our_fmus.py). Prints:
   * `esoservo study` end to end (run_study: cluster start, the runs, runs.csv, figures,
     summary) for --runs points: wall seconds, runs per hour (target: 500 runs < 3 min), and
     the runs' stepping alone (their loop_time_s: the FMUs and the master's loop) divided by
@@ -27,12 +28,11 @@ import time
 from pathlib import Path
 
 from esoservo.base import paths
-from esoservo.build.python_fmi2 import build_all
-from esoservo.build.native import build_all_native
 from esoservo.study import load_study, run_point, run_study
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_study import throughput  # noqa: E402  (warm workers, runs per hour)
+from _our_fmus import current_fmus  # noqa: E402  (./fmus's, built there unless current)
 
 TESTS = str(Path(__file__).resolve().parent.parent / "tests")
 PROJECT = Path(tempfile.mkdtemp(prefix="bench-study-case2-"))
@@ -62,8 +62,7 @@ def main() -> int:
     if args.quick:
         args.runs, args.baseline_runs = 4, 1
     shutil.copytree(paths.SCENARIOS, PROJECT / "scenarios")
-    build_all(FMUS)
-    build_all_native(FMUS / "native", versions=(2,))
+    current_fmus(FMUS)
     study = load_study(PROJECT / "scenarios" / "studies" / "monte_carlo.toml",
                        {"simulation.stop_time": "0.2"} if args.quick else None, native=True, fmus=FMUS)
     points = study.points[:args.runs]

@@ -110,10 +110,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.cluster = False
-    from esoservo.base.paths import fmu_dir
     from esoservo.tune.command import tune
     from esoservo.tune.motorfile import read_motor_file
-    from esoservo.tune.scenario import ensure_fmus, run
+    from esoservo.tune.scenario import run
+    from _our_fmus import current_fmus
     source = args.motor or (DATASHEET_TS if args.quick else DATASHEET)
     print(f"before: {_load()} on {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
         motor.write_text(text)
         law = args.law.upper()
         fast, _ = measure_screening(motor, law, 2e-4 if args.quick else None)
-        fmus = ensure_fmus(fmu_dir())     # ./fmus, built there if missing (kept for the next run)
+        fmus = current_fmus()     # ./fmus, built there unless current (kept for the next run)
         run_once = None
         start = time.perf_counter()
         code = tune(motor, Path(tmp) / "out", law=args.law, fmu_dir=fmus, log=lambda text: None,

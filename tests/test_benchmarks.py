@@ -1,6 +1,7 @@
 """Benchmarks cannot rot: every benchmarks/*.py answers --help and runs its short mode
 (--quick, seconds) to the end, printing its ratios ("a / b = x" or "a / b: x"). A new
-benchmark is covered by being in the folder."""
+benchmark is covered by being in the folder; a file whose name starts with "_" is a helper the
+benchmarks import (benchmarks/_our_fmus.py), not a benchmark."""
 import os
 import re
 import subprocess
@@ -9,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = sorted((Path(__file__).resolve().parent.parent / "benchmarks").glob("*.py"))
+BENCHMARKS = sorted(p for p in (Path(__file__).resolve().parent.parent / "benchmarks").glob("*.py")
+                    if not p.name.startswith("_"))
 RATIO = re.compile(r" / [^=:\n]*[=:]\s*[-+]?(\d|nan|inf)")
 
 
@@ -33,7 +35,7 @@ def test_help_names_the_short_mode(path, tmp_path):
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     """One folder for all of them: what a benchmark builds into ./fmus stays there, and the next
-    one that takes its FMUs from ./fmus finds them built."""
+    one finds it current (benchmarks/_our_fmus.py) and builds nothing."""
     return tmp_path_factory.mktemp("benchmarks")
 
 
