@@ -51,6 +51,12 @@ def former(scenario, overrides, spec):
     return former_run_point(TESTS, scenario, overrides, spec)
 
 
+def same_metrics(a: dict, b: dict) -> bool:
+    """Metric for metric the same number; NaN (a window the run does not reach: a short run's
+    metrics after 5 s) the same as NaN, which == is not."""
+    return a.keys() == b.keys() and all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=500, help="points of the study to run (default 500)")
@@ -91,7 +97,7 @@ def main() -> int:
     rate, rows = throughput(study, points[:4 * max(args.baseline_runs, args.workers)],
                             args.workers)
     before, before_rows = throughput(study, points[:args.baseline_runs], args.workers, former)
-    same = all(a["metrics"] == b["metrics"] for a, b in zip(rows, before_rows))
+    same = all(same_metrics(a["metrics"], b["metrics"]) for a, b in zip(rows, before_rows))
     print(f"  warm workers, this master       : {rate:7.0f} runs/h")
     print(f"  warm workers, former Python loop: {before:7.0f} runs/h "
           f"({args.baseline_runs} runs; the same metrics: {same})")
