@@ -20,6 +20,7 @@ from esoservo.build import native as build_native
 from esoservo.build import ctables
 from esoservo.build import wrapper as native
 from esoservo.build.wrapper import LAYER_DIR, layer_files
+from conftest import native_fmu
 from layout import REPO, source_files
 
 GENERATED = {"fmi_rules.h", "saved_layout.h", "model_values.h", "servo_parameters.h", "controller_laws.h",
@@ -66,8 +67,8 @@ def test_native_builds_compile_the_layer_and_their_model_only(model, version, tm
     units = build_native.c_files(files)
     assert {u for u in units if u in layer} == {f for f in layer if f.endswith(".c")}
     assert _included(units, tmp_path) <= {(tmp_path / n).resolve() for n in files}
-    # the FMU ships what it was compiled from, and names it
-    fmu = build_native.build_native_fmu(model, version, tmp_path / "fmus")
+    # the FMU ships what it was compiled from, and names it (the session's build of these files)
+    fmu = native_fmu(model, version, tmp_path / "fmus")
     with zipfile.ZipFile(fmu) as z:
         shipped = {n[len("sources/"):] for n in z.namelist() if n.startswith("sources/")}
     assert shipped - {"buildDescription.xml"} == set(files)
@@ -147,7 +148,7 @@ def test_a_compiler_without_lto_builds_the_same_fmus(tmp_path, monkeypatch):
                         'for a in "$@"; do [ "$a" = "-flto" ] && { echo "no-lto-cc: -flto unsupported" >&2; exit 1; }; done\n'
                         'exec gcc "$@"\n')
     refusing.chmod(0o755)
-    with_lto = build_native.build_native_fmu("DCMotor", 2, tmp_path / "lto")
+    with_lto = native_fmu("DCMotor", 2, tmp_path / "lto")   # the session's build, with -flto
     monkeypatch.setenv("CC", str(refusing))
     without = build_native.build_native_fmu("DCMotor", 2, tmp_path / "no-lto")
     compiles = log.read_text().splitlines()
