@@ -417,7 +417,10 @@ def test_fmpy_still_runs_patched_fmu(work):
 
 @pytest.fixture(scope="session")
 def static_python(tmp_path_factory):
-    """A venv with fmpy on Debian's python3.11, which is linked statically (no libpython)."""
+    """A venv with fmpy on Debian's python3.11, which is linked statically (no libpython). When
+    this run's Python is a 3.11 too, the venv sees this run's fmpy (its site-packages folders
+    after the venv's own, by a .pth file: the same ABI for their compiled modules) instead of
+    pip installing the same files again (10-17 s of the default set)."""
     exe = Path("/usr/bin/python3.11")
     if not exe.is_file():
         pytest.skip("no /usr/bin/python3.11 (Debian's statically linked Python)")
@@ -426,10 +429,18 @@ def static_python(tmp_path_factory):
         pytest.skip(f"{exe} links libpython: not the static case")
     venv = tmp_path_factory.mktemp("static_python_venv")
     py = venv / "bin/python"
+    ours = [p for p in sys.path if Path(p).name == "site-packages"]
+    share = sys.version_info[:2] == (3, 11) and ours
     try:
-        subprocess.run([exe, "-m", "venv", venv], check=True, capture_output=True, timeout=120)
-        subprocess.run([py, "-m", "pip", "install", "-q", "fmpy"], check=True, capture_output=True,
-                       timeout=300)
+        subprocess.run([exe, "-m", "venv", *(["--without-pip"] if share else []), venv], check=True,
+                       capture_output=True, timeout=120)
+        if share:
+            own = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                 check=True, capture_output=True, text=True, timeout=60).stdout.strip()
+            Path(own, "fmpy_of_this_run.pth").write_text("".join(f"{p}\n" for p in ours))
+        else:
+            subprocess.run([py, "-m", "pip", "install", "-q", "fmpy"], check=True, capture_output=True,
+                           timeout=300)
     except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as e:
         pytest.skip(f"cannot make a venv with fmpy on {exe}: {e}")
     return py
