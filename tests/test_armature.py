@@ -324,7 +324,7 @@ def test_python_build_equals_native_build_with_the_circuit(scenario_dir, tmp_pat
     from esoservo.cosim import load_scenario, run_scenario
     from esoservo.runs.native_counterparts import use_native
     native_dir = tmp_path / "native"
-    all_native_fmus(native_dir)     # built once per session (conftest)
+    all_native_fmus(native_dir, (3,) if base.endswith("_fmi3") else (2,))   # once per session (conftest)
     path = scenario_dir / f"armature_{base}.toml"
     path.write_text(WITH_CURRENT.format(base=base))
     runs = []
