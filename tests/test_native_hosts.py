@@ -259,6 +259,23 @@ def test_c_host_main_thread_with_numpy_in_the_model(c_host, work):
         assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_c_host_standard_library_is_not_shadowed_by_a_site_folder(c_host, work, tmp_path):
+    # a folder the embedded Python searches (a venv's site-packages, extra_pythonpath) holding a
+    # module named like one of the standard library's (the old `typing` backport that
+    # universalmutator's comby installs crashed every native host): the standard library's wins
+    shadow = tmp_path / "shadowing site"
+    shadow.mkdir()
+    (shadow / "typing.py").write_text("raise ImportError('the shadowing typing.py was imported')\n")
+    fmu = tmp_path / "NativeProbeGain.fmu"
+    shutil.copy(work["raw"], fmu)
+    native.make_native_loadable(fmu, compiler(), extra_pythonpath=[shadow])
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path / "unpacked")
+    r = _run([c_host, tmp_path / "unpacked", "NativeProbeGain", work["guid"], 3, 0, 4])
+    assert r.returncode == 0 and "shadowing" not in r.stdout + r.stderr, r.stdout + r.stderr
+    assert _ys(r.stdout) == [3.0, 6.0, 9.0, 12.0]
+
+
 @pytest.mark.parametrize("mode,expected", [(1, "status fmi2DoStep 2"),   # False -> fmi2Discard
                                            (2, "status fmi2DoStep 4")])  # raise -> fmi2Fatal
 def test_c_host_failing_step_is_reported(c_host, work, mode, expected):

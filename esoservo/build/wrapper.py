@@ -121,7 +121,10 @@ def python_facts(extra_paths=()) -> PythonFacts:
         f"{sys.base_prefix}:{sys.base_exec_prefix}"
     stdlib = sysconfig.get_paths(vars={"base": sys.base_prefix, "installed_base": sys.base_prefix,
                                        "platbase": sys.base_exec_prefix})["stdlib"]
-    paths: list[str] = []
+    # PYTHONPATH's entries come before the standard library in sys.path: the standard library
+    # goes first, so that a package's module named like one of it (the `typing` backport that
+    # universalmutator's comby pulls in) cannot shadow it in the embedded Python
+    paths: list[str] = [stdlib, str(Path(stdlib) / "lib-dynload")]
     if sys.prefix != sys.base_prefix:  # a venv: its site-packages are unknown to the embedded Python
         paths.extend(site.getsitepackages())
     paths.extend(str(Path(p).resolve()) for p in extra_paths)
