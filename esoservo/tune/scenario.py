@@ -242,16 +242,15 @@ def result_verdict(result, motor: MotorFile) -> tuple[RunMetrics, Verdict]:
 
 
 def ensure_fmus(fmu_dir: Path, native: bool = True) -> Path:
-    """Our three FMUs in fmu_dir (built there if missing), and with native their native builds
-    in fmu_dir/native; returns the folder."""
-    from esoservo.build.python_fmi2 import build_fmu
-    from esoservo.build.native import build_native_fmu
+    """Our three FMUs in fmu_dir, and with native their native builds in fmu_dir/native, each
+    built there when missing or stale (stamp.on_use: the one rule of a run's first use; a file
+    without our stamp is the user's own and is left alone); returns the folder."""
+    from esoservo.build import stamp
     fmu_dir = Path(fmu_dir)
     for model in MODELS:
-        if not (fmu_dir / f"{model}.fmu").is_file():
-            build_fmu(model, fmu_dir)
-        if native and not fmu_path(fmu_dir, model, True).is_file():
-            build_native_fmu(model, 2, fmu_dir / "native")
+        stamp.on_use(fmu_path(fmu_dir, model, False), "python")
+        if native:
+            stamp.on_use(fmu_path(fmu_dir, model, True), "native")
     return fmu_dir
 
 
