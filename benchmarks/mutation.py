@@ -698,12 +698,14 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "198: if ((0==1) || !(v->noise_std > 0.0)) return 0;": "room",
     },
     "controller_fmu/c/esocontroller_model.c": {
+        "35: for (k = 0; k != count && n < max_problems; k++)": "loopbound",
         "37: if (n != max_problems && !(v->Ts > 0.0 && isfinite(v->Ts))) {": "room",
         "37: if (n < max_problems && !(v->Ts != 0.0 && isfinite(v->Ts))) {": "tablefirst",   # Ts: minimum 0.0
         # the room and the Ts guard dropped together: Ts = 0 gives 0 >= 1, a Ts < 0 or not finite is
         # refused by the table first (tablefirst)
         "49: if ((1==1) && v->beta_leakage * v->Ts >= 1.0) {": "room",
         "107: char dt_text[40], end_text[40], start_text[(40+1)], ts_text[40];": "roomy",
+        "107: char dt_text[40], end_text[40], start_text[(40-1)], ts_text[40];": "roomy",
     },
     "trajectory_fmu/c/trajectory_model.c": {
         "17: char text[(40-1)];": "roomy",

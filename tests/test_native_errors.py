@@ -87,6 +87,7 @@ def _exit_initialization(instance):
     ("DCMotor", plant_interface, dict(m=0.0, kf=0.0, h_internal=0.0), 3),
     ("ESOController", controller_interface, dict(m_nom=0.0, kf_nom=0.0), 2),
     ("ESOController", controller_interface, dict(Ts=1e-3, beta_leakage=1000.0), 1),   # beta_leakage*Ts = 1
+    ("ESOController", controller_interface, dict(Ts=0.0), 1),   # its minimum, not a sample time
     ("Trajectory", trajectory_interface, dict(shape=2, duration=0.0), 1),
     # the armature circuit: R, kt > 0 with L > 0; both steps beyond RK4's bound 2.785*L/R = 2.785e-4 s
     ("DCMotor", plant_interface, dict(L=1e-3, R=0.0, kt=0.0), 2),
@@ -118,6 +119,7 @@ def test_bad_parameters_one_error_line_each_at_exit_initialization(open_native, 
     ("ESOController", dict(Ts=0.1, beta_leakage=2.0)),       # the product, not the difference, is bounded
     ("Trajectory", dict(shape=1, duration=0.0)),             # a duration matters to shape 2 only
     ("DCMotor", dict(L=0.0, R=0.0, kt=0.0)),                 # R, kt matter with a circuit only
+    ("ESOController", dict(saturate=True, u_min=-1.0, u_max=1.0)),
 ])
 def test_values_next_to_the_models_own_bounds_are_accepted(open_native, model, values):
     inst = open_native(model, name="near")
@@ -166,6 +168,30 @@ def test_step_not_a_whole_number_of_samples_is_discard(open_native):
     assert inst.errors()[-1] == f"ctl: fmi2DoStep at t = 0.0 s: {problem}"
     assert inst.get("u") == u0
     assert inst.step(4e-4) == FMI2_OK and inst.get("u") != u0
+
+
+def test_a_step_where_the_tolerance_cannot_tell_samples_apart_is_discard(open_native):
+    # the grid's tolerance is 1e-9 relative to max(|t|, Ts): at t = 1e6 s it is 1e-3 s, and with
+    # Ts = 1e-3 s (2*tolerance >= Ts) no instant is a sample; at 1e5 s (2e-4 s < Ts) they are
+    Ts = 1e-3
+    far, near = open_native("ESOController", name="far"), open_native("ESOController", name="near")
+    far.initialize(start_time=1e6, Ts=Ts)
+    near.initialize(start_time=1e5, Ts=Ts)
+    assert far.step(Ts) == FMI2_DISCARD and near.step(Ts) == FMI2_OK
+    values = _values(controller_interface, Ts=Ts)
+    values.start_time = 1e6
+    problem = controller_interface.advance(controller_interface.create(values), values, 1e6, Ts)
+    assert problem and far.errors()[-1] == f"far: fmi2DoStep at t = 1000000.0 s: {problem}"
+
+
+@pytest.mark.parametrize("x1d,limit", [(1.0, "u_max"), (-1.0, "u_min")])
+def test_saturation_holds_u_at_the_limit_it_reaches(open_native, x1d, limit):
+    limits = dict(u_min=-0.004, u_max=0.003)   # V: |u| is about 0.016 V at the first samples unsaturated
+    inst = open_native("ESOController", name="sat")
+    inst.initialize(saturate=True, x1d=x1d, **limits)    # a large error: u far beyond either limit
+    for _ in range(3):
+        assert inst.step(2e-4) == FMI2_OK
+        assert inst.get("u") == limits[limit]
 
 
 def test_more_than_max_internal_steps_is_discard(open_native):
