@@ -678,6 +678,11 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "52: if (w->backend < NULL) {": "oom",
         "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
     },
+    "controller_fmu/c/esocontroller.c": {   # controller_init's values that controller_start sets again
+        "58: c->abs_mu0 = c->int_abs_mu = 0.1;": "overwritten",
+        "59: c->integral = c->derivative = -1.0;": "overwritten",
+        "62: c->u = -1.0;": "overwritten",   # output() sets u before anything reads it
+    },
     "controller_fmu/c/ofceso.c": {
         "14: before = 0.0 >= before ? 0.0 : before;": "tie",
         "16: now = 0.0 >= now ? 0.0 : now;": "tie",

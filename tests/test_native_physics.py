@@ -202,3 +202,30 @@ def test_parameter_check_messages_are_pythons(lib, bad, suffix):
     buf = ctypes.create_string_buffer(2048)
     n = lib.probe_motor_check(values, suffix.encode(), buf, 2048)
     assert buf.value.decode().split("\n") == p.check(suffix) and n == len(p.check(suffix)) > 0
+
+
+@pytest.mark.parametrize("law", ["OFCESO", "PID"])
+def test_a_restarted_controller_equals_python_bit_for_bit(lib, law):
+    """start() after samples restarts the controller (the adaptation integral, the PID's integral
+    and derivative from zero, |mu(0)| anew), as the Python controller's start() does."""
+    gains, nominal, Ts = Gains(beta_hat0=0.5), MotorParameters(m=0.021, B=9.5), 2e-4
+    py = SampledController(law, gains, nominal, Ts, None)
+    c = ctypes.create_string_buffer(lib.probe_controller_size())
+    g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])
+    n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3, nominal.l4, nominal.l5])
+    lib.probe_controller_init(c, NAMES.index(law), g, n, Ts, 0, 0.0, 0.0)
+    out = np.zeros(7)
+    ref = np.array([0.3, 0.2, -0.1])
+
+    def state():
+        return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
+
+    for y in (0.0, 0.05):   # the first start, then a restart from another position
+        py.start(y, Reference(*map(float, ref)))
+        lib.probe_controller_start(c, y, ref, out)
+        assert list(out) == state(), (law, y)
+        for _ in range(50):
+            py.sample(y, Reference(*map(float, ref)))
+            lib.probe_controller_sample(c, y, ref, out)
+            assert list(out) == state(), (law, y)
+    assert py.int_abs_mu != 0.0 or law != "OFCESO"
