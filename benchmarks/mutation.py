@@ -360,23 +360,23 @@ ALL_C["plant_fmu/c/dcmotor.c"] = {"tests": ["tests/test_native_physics.py", "tes
 _MODEL_TESTS = ["tests/test_native_physics.py", "tests/test_native_errors.py", "tests/test_mutants_c.py",
                 "tests/test_boundaries_c.py"]
 ALL_C["controller_fmu/c/esocontroller.c"] = {"tests": _MODEL_TESTS, "k": "not test_boundaries_c or ESOController-fmi2",
-                                             "limit": 20}
+                                             "limit": 60}
 ALL_C["trajectory_fmu/c/trajectory.c"] = {"tests": _MODEL_TESTS, "k": "not test_boundaries_c or Trajectory-fmi2",
-                                          "limit": 20}
+                                          "limit": 60}
 # the models' FMI glue (*_model.c: the parameter checks, the step, Model Exchange's derivatives and
 # events): the FMUs' messages against the Python interface's (test_native_errors), the ME runs, and
 # the model's sanitized boundary probe (its buffers under ASan)
 _GLUE_TESTS = ["tests/test_native_physics.py", "tests/test_native_errors.py", "tests/test_mutants_c.py",
                "tests/test_model_exchange.py", "tests/test_boundaries_c.py"]
-for _model, _name in (("plant_fmu/c/dcmotor_model.c", "DCMotor"), ("controller_fmu/c/esocontroller_model.c",
-                                                                    "ESOController"),
-                      ("trajectory_fmu/c/trajectory_model.c", "Trajectory")):
-    ALL_C[_model] = {"tests": _GLUE_TESTS, "k": f"not test_boundaries_c or {_name}-fmi2", "limit": 40}
+for _model, _name, _limit in (("plant_fmu/c/dcmotor_model.c", "DCMotor", 60),
+                              ("controller_fmu/c/esocontroller_model.c", "ESOController", 60),
+                              ("trajectory_fmu/c/trajectory_model.c", "Trajectory", 40)):   # the README's samples
+    ALL_C[_model] = {"tests": _GLUE_TESTS, "k": f"not test_boundaries_c or {_name}-fmi2", "limit": _limit}
 # the control laws: each probed against its Python law bit for bit (test_native_physics' LAW_CASES);
-# small files, every mutant
-for _law in ("ofceso", "ladrc", "dofc", "pid"):
+# the README's samples
+for _law, _limit in (("ofceso", 60), ("ladrc", 30), ("dofc", 30), ("pid", 30)):
     ALL_C[f"controller_fmu/c/{_law}.c"] = {"tests": ["tests/test_native_physics.py", "tests/test_native_errors.py",
-                                                     "tests/test_mutants_c.py"], "k": None, "limit": None}
+                                                     "tests/test_mutants_c.py"], "k": None, "limit": _limit}
 # Why a survivor is equivalent (no input tells it from the original), kind by kind; the method:
 # benchmarks/mutation_equivalents.md
 EQUIVALENT_KINDS = {
