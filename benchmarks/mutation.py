@@ -356,7 +356,7 @@ ALL_C = {
 ALL_C["plant_fmu/c/dcmotor.c"] = {"tests": ["tests/test_native_physics.py", "tests/test_armature.py",
                                             "tests/test_native_errors.py", "tests/test_mutants_c.py",
                                             "tests/test_boundaries_c.py"],   # UBSan: the generator's bounds
-                                  "k": _LAYER_K, "limit": 30}
+                                  "k": _LAYER_K, "limit": 60}
 _MODEL_TESTS = ["tests/test_native_physics.py", "tests/test_native_errors.py", "tests/test_mutants_c.py",
                 "tests/test_boundaries_c.py"]
 ALL_C["controller_fmu/c/esocontroller.c"] = {"tests": _MODEL_TESTS, "k": "not test_boundaries_c or ESOController-fmi2",
@@ -620,7 +620,7 @@ EQUIVALENT_C_KINDS = {
                    "the decoder's branch for a build without its model's layout)",
     "leak": "memory not freed (a list's first entry, the FMU states of a freed instance): nothing "
             "a host sees changes (the sanitized runs do not look for leaks)",
-    "loopbound": "`i < n` made `i != n` in a loop that counts up from 0 by 1: it stops at the same i",
+    "loopbound": "`i < n` made `i != n` in a loop that counts up by 1 from below n: it stops at the same i",
     "roomy": "a buffer one byte shorter or larger that still holds its longest text (the repr of "
              "a double is at most 24 characters) or all its values",
     "unused": "an argument the physics backend ignores (backend_setup's tolerance) swapped with "
@@ -644,6 +644,8 @@ EQUIVALENT_C_KINDS = {
     "zeroterm": "a guard widened to where the term it guards is an exact zero (OFCESO's leakage at "
                 "beta_leakage = 0: x - Ts*(0/gamma)*d is x, bit for bit)",
     "void": "a `(void)x;` statement dropped: it only tells the compiler an argument is unused",
+    "unread": "a value changed where nothing reads it afterwards (a step's rest <= 0 makes no sub-step, "
+              "whatever its value)",
     "decay": "the size in an array parameter's declaration changed (double out[3] -> out[2]): C "
              "takes such a parameter as a pointer, the size is no part of its type",
 }
@@ -677,6 +679,12 @@ EQUIVALENT_C: dict[str, dict[str, str]] = {
         "23: typedef struct { int has_model; double dx[MODEL_N_STATES + (1+1)]; } Block;": "roomy",
         "52: if (w->backend < NULL) {": "oom",
         "222: bad[0] = '\\(0-1)';": "overwritten",   # every refusing model_advance writes its reason
+    },
+    "plant_fmu/c/dcmotor.c": {
+        "36: for (i = 1; i != 624; i++)": "loopbound",
+        # read only with a circuit (L > 0), which motor_set_armature sets after motor_init
+        "138: motor->armature.R = -1.0;": "overwritten",
+        "235: rest = -1.0;": "unread",
     },
     "controller_fmu/c/esocontroller.c": {   # controller_init's values that controller_start sets again
         "58: c->abs_mu0 = c->int_abs_mu = 0.1;": "overwritten",
