@@ -112,26 +112,33 @@ LAW_CASES = [("OFCESO", False, {}), ("DOFC", False, {}), ("PID", False, {}), ("O
              ("LADRC", False, dict(w0=2500.0, wc=400.0, b0=180.0))]
 
 
+def _controller_pair(lib, law, gains, limits, nominal=MotorParameters(m=0.021, B=9.5), Ts=2e-4):
+    """The Python controller and the C one (a probe buffer), made alike."""
+    py = SampledController(law, gains, nominal, Ts, limits)
+    c = ctypes.create_string_buffer(lib.probe_controller_size())
+    g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])   # the C struct's order
+    n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3,
+                  nominal.l4, nominal.l5])
+    lib.probe_controller_init(c, NAMES.index(law), g, n, Ts, limits is not None, *(limits or (0.0, 0.0)))
+    return py, c
+
+
+def _controller_state(py):
+    """What the probe writes after start and each sample, in its order."""
+    return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
+
+
 @pytest.mark.parametrize("law,saturate,robust", LAW_CASES)
 def test_controller_equals_python_bit_for_bit(lib, law, saturate, robust):
     robust = dict(robust)
     theta0 = robust.pop("theta0", 0.0)   # rad, the motor's start: the error at the first sample
     gains = Gains(Tf=1e-3 if law == "PID" and saturate else 0.0, beta_hat0=0.5, **robust)
-    nominal = MotorParameters(m=0.021, B=9.5)
     limits = (-0.02, 0.22) if saturate else None
-    py = SampledController(law, gains, nominal, 2e-4, limits)
-    c = ctypes.create_string_buffer(lib.probe_controller_size())
-    g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])   # the C struct's order
-    n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3,
-                  nominal.l4, nominal.l5])
-    lib.probe_controller_init(c, NAMES.index(law), g, n, 2e-4, saturate,
-                              *(limits or (0.0, 0.0)))
+    py, c = _controller_pair(lib, law, gains, limits)
     out = np.zeros(7)
     traj = TrajectorySettings()
     motor = DCMotor(MotorParameters(), Disturbance(f_const=1.0), theta0=theta0)
-
-    def state():
-        return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
+    state = lambda: _controller_state(py)
 
     ref = np.array(traj(0.0))
     reference = lambda r: Reference(*map(float, r))
@@ -208,17 +215,10 @@ def test_parameter_check_messages_are_pythons(lib, bad, suffix):
 def test_a_restarted_controller_equals_python_bit_for_bit(lib, law):
     """start() after samples restarts the controller (the adaptation integral, the PID's integral
     and derivative from zero, |mu(0)| anew), as the Python controller's start() does."""
-    gains, nominal, Ts = Gains(beta_hat0=0.5), MotorParameters(m=0.021, B=9.5), 2e-4
-    py = SampledController(law, gains, nominal, Ts, None)
-    c = ctypes.create_string_buffer(lib.probe_controller_size())
-    g = np.array([getattr(gains, f.name) for f in dataclasses.fields(Gains)])
-    n = np.array([nominal.m, nominal.kf, nominal.B, nominal.l1, nominal.l2, nominal.l3, nominal.l4, nominal.l5])
-    lib.probe_controller_init(c, NAMES.index(law), g, n, Ts, 0, 0.0, 0.0)
+    py, c = _controller_pair(lib, law, Gains(beta_hat0=0.5), None)
     out = np.zeros(7)
     ref = np.array([0.3, 0.2, -0.1])
-
-    def state():
-        return [py.u, py.eso.xh1, py.eso.xh2, py.eso.xh3, py.beta_hat, py.z1, py.mu]
+    state = lambda: _controller_state(py)
 
     for y in (0.0, 0.05):   # the first start, then a restart from another position
         py.start(y, Reference(*map(float, ref)))
